@@ -1,0 +1,32 @@
+/* backend.h -- the I/O interface the loop calls, and what each backend
+ * implements.  The loop knows a backend only through these operations.
+ *
+ *   read      RT    measured positions (rad); q_true gets the true positions
+ *                   where the backend knows them (sim) and NaN otherwise.
+ *   write     RT    apply a torque (N*m), already clamped by the limits.
+ *   safe_off  any   write zero torque now; used on every exit path.
+ *   close     setup release the device (after safe_off).
+ *
+ * read and write return FR_OK or FR_EIO; an FR_EIO trips the loop.       */
+#ifndef FURUTA_BACKEND_H
+#define FURUTA_BACKEND_H
+
+#include "furuta.h"
+
+#define FR_BK_VIRTUAL_TIME 1 /* may run in free-run and stepped modes */
+
+typedef struct fr_backend_ops {
+    const char *name;
+    int caps;
+    int (*read)(fr_backend *b, double q_m[2], double q_true[2]);
+    int (*write)(fr_backend *b, double tau_nm);
+    int (*safe_off)(fr_backend *b);
+    void (*close)(fr_backend *b);
+} fr_backend_ops;
+
+struct fr_backend {
+    const fr_backend_ops *ops;
+    double last_tau; /* the last torque written (N*m) */
+};
+
+#endif

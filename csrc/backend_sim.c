@@ -1,0 +1,98 @@
+/* backend_sim.c -- the plant-model backend: the C plant behind the backend
+ * interface, so the same loop runs without hardware.  Every write advances
+ * the plant by one control period with the torque held (zero-order hold). */
+#include <math.h>
+#include <stdlib.h>
+
+#include "backend.h"
+
+typedef struct {
+    fr_backend base; /* first: a fr_backend* is a fr_sim* */
+    fr_plant plant;
+    double T;
+} fr_sim;
+
+static const fr_backend_ops sim_ops;
+
+static fr_sim *as_sim(const fr_backend *b)
+{
+    return (b && b->ops == &sim_ops) ? (fr_sim *)b : NULL;
+}
+
+static int sim_read(fr_backend *b, double q_m[2], double q_true[2])
+{
+    fr_sim *s = (fr_sim *)b;
+    fr_plant_measure(&s->plant, q_m);
+    q_true[0] = s->plant.x[0];
+    q_true[1] = s->plant.x[1];
+    return FR_OK;
+}
+
+static int sim_write(fr_backend *b, double tau)
+{
+    fr_sim *s = (fr_sim *)b;
+    b->last_tau = tau;
+    fr_plant_step(&s->plant, tau, s->T);
+    return FR_OK;
+}
+
+static int sim_safe_off(fr_backend *b)
+{
+    b->last_tau = 0.0; /* the held torque becomes zero; time does not move */
+    return FR_OK;
+}
+
+static void sim_close(fr_backend *b) { free(b); }
+
+static const fr_backend_ops sim_ops = {
+    "sim", FR_BK_VIRTUAL_TIME, sim_read, sim_write, sim_safe_off, sim_close,
+};
+
+int fr_sim_open(const fr_plant_params *pp, double period_s, fr_backend **out)
+{
+    if (!(period_s > 0.0) || !isfinite(period_s))
+        return FR_EINVAL;
+    fr_sim *s = calloc(1, sizeof *s);
+    if (!s)
+        return FR_ENOMEM;
+    int rc = fr_plant_init(&s->plant, pp);
+    if (rc != FR_OK) {
+        free(s);
+        return rc;
+    }
+    s->base.ops = &sim_ops;
+    s->base.last_tau = 0.0;
+    s->T = period_s;
+    *out = &s->base;
+    return FR_OK;
+}
+
+int fr_sim_disturb(fr_backend *b, double tau_arm_nm, double tau_pend_nm)
+{
+    fr_sim *s = as_sim(b);
+    if (!s || !isfinite(tau_arm_nm) || !isfinite(tau_pend_nm))
+        return FR_EINVAL;
+    s->plant.dist_tau[0] = tau_arm_nm;
+    s->plant.dist_tau[1] = tau_pend_nm;
+    return FR_OK;
+}
+
+int fr_sim_get_state(const fr_backend *b, double x[4])
+{
+    fr_sim *s = as_sim(b);
+    if (!s)
+        return FR_EINVAL;
+    for (int i = 0; i < 4; i++)
+        x[i] = s->plant.x[i];
+    return FR_OK;
+}
+
+int fr_sim_set_state(fr_backend *b, const double x[4])
+{
+    fr_sim *s = as_sim(b);
+    if (!s)
+        return FR_EINVAL;
+    for (int i = 0; i < 4; i++)
+        s->plant.x[i] = x[i];
+    return FR_OK;
+}

@@ -1,0 +1,31 @@
+/* ctrl_pid.c -- tau_pid, eq. (53): tau = -K_PD x - K_I xi, with
+ * x = [e1 e2 de1 de2] and xi the integral of e (eq. 52) by forward Euler:
+ * xi_k = xi_{k-1} + T e_{k-1}, xi_0 = 0 (READING.md). */
+#include "furuta.h"
+
+void fr_pid_reset(fr_pid_state *s, double T)
+{
+    s->xi[0] = s->xi[1] = 0.0;
+    s->e_prev[0] = s->e_prev[1] = 0.0;
+    s->T = T;
+    s->primed = 0;
+}
+
+double fr_pid_step(const fr_pid_gains *g, fr_pid_state *s,
+                   const fr_ctrl_in *in)
+{
+    double e[2] = {in->qd1 - in->q[0], 0.0 - in->q[1]};
+    double de[2] = {in->dqd1 - in->dq[0], 0.0 - in->dq[1]};
+
+    if (s->primed) {
+        s->xi[0] += s->T * s->e_prev[0];
+        s->xi[1] += s->T * s->e_prev[1];
+    }
+    s->primed = 1;
+    s->e_prev[0] = e[0];
+    s->e_prev[1] = e[1];
+
+    return -(g->k_pd[0] * e[0] + g->k_pd[1] * e[1] + g->k_pd[2] * de[0] +
+             g->k_pd[3] * de[1]) -
+           (g->k_i[0] * s->xi[0] + g->k_i[1] * s->xi[1]);
+}

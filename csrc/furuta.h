@@ -1,0 +1,387 @@
+/*
+ * furuta.h -- the public contract of the furuta-rt C core.
+ *
+ * Everything between FR_CDEF_BEGIN and FR_CDEF_END is also the cffi cdef
+ * (furuta_rt/_build.py reads it from here), so that section holds only
+ * plain C declarations: no #include, no function-like macros, integer
+ * #defines only.
+ *
+ * Units: SI throughout (rad, rad/s, s, N*m).  Angles follow the paper:
+ * q1 is the arm (positive counter-clockwise), q2 the pendulum measured from
+ * the upright position.
+ *
+ * RT column: "RT" means the function may run on the 1 ms real-time thread
+ * (it does not allocate, lock, print, or call into Python); "setup" means it
+ * must not (it may allocate, open files, or take time).
+ */
+#ifndef FURUTA_H
+#define FURUTA_H
+
+#include <stdint.h>
+#include <stddef.h>
+
+/* FR_CDEF_BEGIN */
+
+/* ---- return codes (all int-returning functions) ------------------------ */
+#define FR_OK 0
+#define FR_EINVAL -1     /* a parameter is out of its allowed range */
+#define FR_ENOMEM -2     /* a buffer is too small */
+#define FR_ESTATE -3     /* the call is not allowed in the current state */
+#define FR_EIO -4        /* the backend failed */
+#define FR_EPERM -5      /* the OS refused (scheduling, memory locking) */
+#define FR_ESYS -6       /* another OS error; see errno */
+
+/* ---- model (model.c) ------------------------------------------------------
+ * Eqs. (1)-(4) of Aguilar-Avelar & Moreno-Valenzuela (2016).
+ * theta[0..8] = theta1..theta9 of Table I (kg*m^2, N*m, N*m*s/rad, N*m);
+ * beta is the slope of the smooth Coulomb term tanh(beta*dq) (rad/s)^-1.   */
+typedef struct {
+    double theta[9];
+    double beta;
+} fr_params;
+
+/* M(q), C(q,dq), g(q), f_v(dq), f_c(dq), each row-major.             RT */
+void fr_model_M(const fr_params *p, const double q[2], double M[4]);
+void fr_model_C(const fr_params *p, const double q[2], const double dq[2],
+                double C[4]);
+void fr_model_g(const fr_params *p, const double q[2], double g[2]);
+void fr_model_fv(const fr_params *p, const double dq[2], double fv[2]);
+void fr_model_fc(const fr_params *p, const double dq[2], double fc[2]);
+/* f_z (eq. 3) and g_z (eq. 4); the only place they are computed.     RT */
+void fr_model_fz_gz(const fr_params *p, const double q[2], const double dq[2],
+                    double fz[2], double gz[2]);
+/* ddq = f_z + g_z * tau (eq. 2).                                       RT */
+void fr_model_accel(const fr_params *p, const double q[2], const double dq[2],
+                    double tau, double ddq[2]);
+
+/* ---- reference (reference.c) ---------------------------------------------
+ * q_d1(t) and its analytic derivatives.  Shapes: FR_REF_SINE
+ * q_d1 = offset + A sin(w t);  FR_REF_CONSTANT q_d1 = offset.             */
+#define FR_REF_SINE 0
+#define FR_REF_CONSTANT 1
+typedef struct {
+    int shape;
+    double amplitude_rad;
+    double omega_rad_s;
+    double offset_rad;
+} fr_ref_params;
+
+typedef struct {
+    double qd1, dqd1, ddqd1;
+} fr_ref_out;
+
+int fr_ref_check(const fr_ref_params *r);                           /* any */
+void fr_ref_eval(const fr_ref_params *r, double t, fr_ref_out *out);   /* RT */
+/* the same with the part around the offset scaled by a quintic smoothstep
+ * s(t/ramp_s) (C2, s = 1 from t = ramp_s on); ramp_s <= 0: no ramp.    RT */
+void fr_ref_eval_ramped(const fr_ref_params *r, double ramp_s, double t,
+                        fr_ref_out *out);
+
+/* ---- velocity estimate (velocity.c) --------------------------------------
+ * FR_VEL_DIFFERENCE: eq. (60), (q_k - q_{k-1})/T with q_{-1} := q_0.
+ * FR_VEL_FILTERED: that difference through a first-order low-pass,
+ *   dq_k = a dq_{k-1} + (1 - a) (q_k - q_{k-1})/T,  a = exp(-2 pi fc T),
+ *   the exact discretisation of a first-order lag of cutoff fc (Hz).     */
+#define FR_VEL_DIFFERENCE 0
+#define FR_VEL_FILTERED 1
+typedef struct {
+    int method;
+    double cutoff_hz;
+} fr_vel_params;
+
+typedef struct {
+    double a;          /* filter pole, derived from cutoff_hz and T */
+    double T;
+    double q_prev[2];
+    double dq[2];
+    int primed;
+} fr_vel_state;
+
+int fr_vel_init(fr_vel_state *s, const fr_vel_params *p, double T); /* any */
+/* change method or cutoff and keep the history (a runtime change).    RT */
+int fr_vel_configure(fr_vel_state *s, const fr_vel_params *p, double T);
+void fr_vel_step(fr_vel_state *s, const double q_m[2], double dq[2]); /* RT */
+
+/* ---- controllers (ctrl_fl.c, ctrl_pid.c, ctrl_ot.c, controller.c) -------
+ * Every controller sees the same input: measured positions, estimated
+ * velocities, and the reference at this tick.                           */
+typedef struct {
+    double q[2];
+    double dq[2];
+    double qd1, dqd1, ddqd1;
+} fr_ctrl_in;
+
+/* tau_fl, eqs. (9)-(11).  y is the output of eq. (9).                    */
+typedef struct {
+    double kp, delta1, delta2;
+} fr_fl_gains;
+double fr_fl_step(const fr_params *p, const fr_fl_gains *g,
+                  const fr_ctrl_in *in, double *y);                     /* RT */
+
+/* tau_pid, eq. (53); the integral of eq. (52) by forward Euler,
+ * xi_k = xi_{k-1} + T e_{k-1}, xi_0 = 0.                                  */
+typedef struct {
+    double k_pd[4];   /* k_p1, k_p2 (N*m/rad), k_d1, k_d2 (N*m*s/rad) */
+    double k_i[2];    /* k_i1, k_i2 (N*m/(rad*s)) */
+} fr_pid_gains;
+typedef struct {
+    double xi[2];
+    double e_prev[2];
+    double T;
+    int primed;
+} fr_pid_state;
+void fr_pid_reset(fr_pid_state *s, double T);                          /* RT */
+double fr_pid_step(const fr_pid_gains *g, fr_pid_state *s,
+                   const fr_ctrl_in *in);                               /* RT */
+
+/* tau_ot, eq. (56), Z = r* q1 + h sin q2, Z_d = r* q_d1.
+ * FR_OT_PRINTED: theta2 in the denominator of G(q2), as printed (the paper
+ *   assumes theta2 = theta4, eq. 54).
+ * FR_OT_EXACT: theta4 there, the exact output linearisation of (1).      */
+#define FR_OT_PRINTED 0
+#define FR_OT_EXACT 1
+typedef struct {
+    double r_star, h;     /* m-like lengths of the output, dimensionless use */
+    double k1, k2, k3;
+    int variant;
+} fr_ot_gains;
+double fr_ot_step(const fr_params *p, const fr_ot_gains *g,
+                  const fr_ctrl_in *in);                                /* RT */
+/* the denominator of G(q2); tau_ot is singular where it is zero.    any */
+double fr_ot_g_denominator(const fr_params *p, const fr_ot_gains *g, double q2);
+
+/* The controller selected by name (kind) from the config.                 */
+#define FR_CTRL_NONE 0     /* zero torque */
+#define FR_CTRL_FL 1
+#define FR_CTRL_PID 2
+#define FR_CTRL_OT 3
+typedef struct {
+    int kind;
+    fr_fl_gains fl;
+    fr_pid_gains pid;
+    fr_ot_gains ot;
+} fr_ctrl_params;
+typedef struct {
+    fr_pid_state pid;
+} fr_ctrl_state;
+int fr_ctrl_check(const fr_ctrl_params *c);                          /* any */
+void fr_ctrl_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T); /* RT */
+/* returns the commanded torque; *y gets eq. (9) for FL and NaN otherwise. */
+double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
+                    fr_ctrl_state *s, const fr_ctrl_in *in, double *y); /* RT */
+
+/* ---- simulated plant (plant.c) ---------------------------------------------
+ * The model integrated by fixed-step RK4, substeps per control period,
+ * tau held constant over the period (zero-order hold), saturated at
+ * tau_max_nm; encoders quantised to counts_per_rev (0 = exact).          */
+typedef struct {
+    fr_params model;
+    int substeps;
+    int counts_per_rev;
+    double tau_max_nm;     /* > 0; use a large value for "none" */
+    double x0[4];          /* initial q1, q2 (rad), dq1, dq2 (rad/s) */
+} fr_plant_params;
+
+typedef struct {
+    fr_plant_params p;
+    double x[4];           /* true state q1, q2, dq1, dq2 */
+    double t;              /* plant time (s) */
+    double dist_tau[2];    /* external torque on each joint (N*m), held */
+} fr_plant;
+
+int fr_plant_init(fr_plant *pl, const fr_plant_params *p);            /* any */
+/* advance the true state by T with the applied torque held.           RT */
+void fr_plant_step(fr_plant *pl, double tau, double T);
+/* measured positions: Delta*round(q/Delta).                           RT */
+void fr_plant_measure(const fr_plant *pl, double q_m[2]);
+double fr_quantize(double q, int counts_per_rev);                      /* RT */
+
+/* ---- records ----------------------------------------------------------------
+ * One per tick; the same struct in the free-run buffer and the log ring.  */
+typedef struct {
+    uint64_t tick;
+    double t;                    /* trajectory time t_k = k T (s) */
+    double q1, q2;               /* true positions (NaN on hardware) */
+    double q1_m, q2_m;           /* measured positions (rad) */
+    double dq1_est, dq2_est;     /* velocity estimate (rad/s) */
+    double qd1, dqd1, ddqd1;     /* reference */
+    double tau;                  /* torque written to the output (N*m) */
+    double tau_cmd;              /* torque the controller asked for (N*m) */
+    double y;                    /* eq. (9) for tau_fl, NaN otherwise */
+    int64_t wake_latency_ns;     /* actual wake - deadline (0 unless realtime) */
+    int64_t compute_ns;          /* time from wake to the end of the tick */
+    uint32_t state;              /* FR_STATE_* at the end of the tick */
+    uint32_t trip_cause;         /* FR_TRIP_* latched, 0 if none */
+    uint32_t flags;              /* FR_RECF_* */
+    uint32_t overruns;           /* cumulative skipped periods */
+} fr_record;
+
+#define FR_RECF_CLAMPED 1        /* tau_cmd was clamped to tau_max */
+
+/* ---- safety limits (safety.c) ---------------------------------------------
+ * Checked inside every tick.  A limit of 0 disables that check.          */
+typedef struct {
+    double q1_limit_rad;          /* |q1| beyond this trips */
+    double q2_limit_rad;          /* |q2| beyond this trips */
+    double dq1_limit_rad_s;       /* |estimated dq1| beyond this trips */
+    double dq2_limit_rad_s;       /* |estimated dq2| beyond this trips */
+    double jump_limit_rad;        /* |q_m,k - q_m,k-1| beyond this trips */
+    double tau_max_nm;            /* the output is clamped to +-tau_max (> 0) */
+    uint32_t max_consecutive_overruns;  /* K late ticks in a row trip */
+    uint32_t heartbeat_timeout_ticks;   /* no heartbeat for this long trips */
+} fr_safety_params;
+
+#define FR_TRIP_NONE 0
+#define FR_TRIP_Q1 1
+#define FR_TRIP_Q2 2
+#define FR_TRIP_DQ1 3
+#define FR_TRIP_DQ2 4
+#define FR_TRIP_NONFINITE 5
+#define FR_TRIP_JUMP 6
+#define FR_TRIP_OVERRUN 7
+#define FR_TRIP_HEARTBEAT 8
+#define FR_TRIP_BACKEND 9
+#define FR_TRIP_EXTERNAL 10
+
+int fr_safety_check_params(const fr_safety_params *s);               /* any */
+/* the name of a trip cause, e.g. "q2_limit".                          any */
+const char *fr_trip_name(uint32_t cause);
+
+/* ---- backend (backend.h is the interface) ----------------------------------
+ * An opaque I/O object: read positions, write torque, safe-off.  The sim
+ * backend wraps the C plant; it advances the plant by one period on every
+ * write, so it works in every clock mode.                                 */
+typedef struct fr_backend fr_backend;
+
+int fr_sim_open(const fr_plant_params *pp, double period_s,
+                fr_backend **out);                                  /* setup */
+void fr_backend_close(fr_backend *b);                               /* setup */
+/* write zero torque now (any thread that owns the backend).                */
+int fr_backend_safe_off(fr_backend *b);
+/* the last torque written to the output (N*m).                        any */
+double fr_backend_last_tau(const fr_backend *b);
+/* sim only: hold an external torque on each joint (N*m), e.g. a push.   */
+int fr_sim_disturb(fr_backend *b, double tau_arm_nm, double tau_pend_nm);
+/* sim only: the true state [q1 q2 dq1 dq2]; get and set.                */
+int fr_sim_get_state(const fr_backend *b, double x[4]);
+int fr_sim_set_state(fr_backend *b, const double x[4]);
+
+/* ---- the loop (loop.c) ---------------------------------------------------
+ * One tick: read backend -> velocity estimate -> reference -> controller
+ * -> hard limits -> write backend -> record.  The same tick serves every
+ * clock mode (free-run, stepped, real-time thread).                       */
+#define FR_STATE_DISARMED 0
+#define FR_STATE_ARMED 1
+#define FR_STATE_TRIPPED 2
+
+typedef struct {
+    double period_s;
+    fr_params model;          /* the controller's model */
+    fr_ctrl_params ctrl;
+    fr_vel_params vel;
+    fr_ref_params ref;
+    double ramp_s;            /* reference amplitude ramped in over this (0 = off) */
+} fr_loop_params;
+
+#define FR_HIST_BUCKETS 1000  /* 1 us buckets; the last one holds >= 999 us */
+typedef struct {
+    uint64_t ticks;               /* ticks executed */
+    uint64_t overruns;            /* periods skipped (cyclictest's overruns) */
+    uint64_t late_ticks;          /* ticks that woke a period or more late */
+    uint32_t consecutive_late;
+    uint32_t _pad;
+    uint64_t clamped;             /* ticks whose torque was clamped */
+    uint64_t params_applied;      /* parameter sets taken at a tick boundary */
+    int64_t lat_min_ns, lat_max_ns;
+    double lat_sum_ns;
+    int64_t comp_min_ns, comp_max_ns;
+    double comp_sum_ns;
+    uint64_t lat_hist[FR_HIST_BUCKETS];
+    uint64_t comp_hist[FR_HIST_BUCKETS];
+} fr_stats;
+
+typedef struct fr_loop fr_loop;
+typedef struct fr_ring fr_ring;
+
+int fr_loop_new(const fr_loop_params *lp, const fr_safety_params *sp,
+                fr_backend *b, fr_loop **out);                      /* setup */
+void fr_loop_free(fr_loop *L);                                      /* setup */
+/* Stage a new parameter set; the RT thread copies it in at the next tick
+ * boundary.  FR_ESTATE while the previous set is still pending.   non-RT */
+int fr_loop_set_params(fr_loop *L, const fr_loop_params *lp);
+int fr_loop_set_safety(fr_loop *L, const fr_safety_params *sp);
+int fr_loop_pending(const fr_loop *L);     /* 1 while a set is staged */
+/* requests taken at the next tick boundary.                        non-RT */
+void fr_loop_arm(fr_loop *L);       /* from DISARMED or TRIPPED: t = 0 there */
+void fr_loop_disarm(fr_loop *L);    /* zero torque, DISARMED */
+void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
+void fr_loop_heartbeat(fr_loop *L);
+uint32_t fr_loop_state(const fr_loop *L);
+uint32_t fr_loop_trip_cause(const fr_loop *L);
+uint64_t fr_loop_ticks(const fr_loop *L);
+void fr_loop_get_stats(const fr_loop *L, fr_stats *out);
+/* the last record the loop produced (a copy).                          any */
+void fr_loop_last_record(const fr_loop *L, fr_record *out);
+/* push every record into this ring as well (NULL detaches).        setup */
+void fr_loop_attach_ring(fr_loop *L, fr_ring *r);
+
+/* free-run: n ticks back to back, no sleeping; out[n] may be NULL.  RT-safe
+ * body; call from one thread at a time, never while the RT thread runs.  */
+int fr_loop_run(fr_loop *L, uint64_t n, fr_record *out, double *wall_s);
+/* stepped: n ticks on a virtual clock; tick i wakes wake_late_ns[i] after its
+ * deadline (NULL = on time) and computes for compute_ns[i] (NULL = 0).    */
+int fr_loop_stepped(fr_loop *L, uint64_t n, const int64_t *wake_late_ns,
+                    const int64_t *compute_ns, fr_record *out);
+
+/* ---- the log ring (ring.c; layout in ring.h) -------------------------------
+ * SPSC, lock-free, in POSIX shared memory (shm_name "/furuta-rt-...") or in
+ * private memory (shm_name NULL, for tests).  capacity: a power of two.   */
+int fr_ring_create(const char *shm_name, uint32_t capacity,
+                   fr_ring **out);                                  /* setup */
+int fr_ring_open(const char *shm_name, fr_ring **out);              /* setup */
+void fr_ring_close(fr_ring *r);                                     /* setup */
+int fr_ring_unlink(const char *shm_name);                           /* setup */
+/* producer: 0 pushed, 1 dropped (ring full; drop_count incremented).  RT */
+int fr_ring_push(fr_ring *r, const fr_record *rec);
+uint32_t fr_ring_capacity(const fr_ring *r);
+uint64_t fr_ring_write_count(const fr_ring *r);
+uint64_t fr_ring_read_count(const fr_ring *r);
+uint64_t fr_ring_drop_count(const fr_ring *r);
+/* consumer: the slot array (for a numpy view) and the commit of what was
+ * read; or fr_ring_read, which copies up to max records and commits.      */
+fr_record *fr_ring_slots(fr_ring *r);
+int fr_ring_consume(fr_ring *r, uint64_t new_read_count);
+size_t fr_ring_read(fr_ring *r, fr_record *out, size_t max);
+
+/* ---- the real-time clock (rt.c) ----------------------------------------------
+ * A SCHED_FIFO pthread on absolute CLOCK_MONOTONIC deadlines
+ * (clock_nanosleep, TIMER_ABSTIME), memory locked, stack prefaulted.      */
+typedef struct {
+    int priority;            /* SCHED_FIFO priority, 1..99 */
+    int cpu;                 /* CPU to pin the thread to, -1 = any */
+    uint32_t stack_kib;      /* thread stack size (KiB), prefaulted */
+    int require_realtime;    /* 1: refuse to run without FIFO and mlockall */
+    int hold_dma_latency;    /* 1: hold /dev/cpu_dma_latency at 0 */
+} fr_rt_params;
+
+typedef struct {
+    int fifo;                /* 1 if the thread runs SCHED_FIFO */
+    int priority;
+    int mlocked;             /* 1 if mlockall succeeded */
+    int dma_latency_held;    /* 1 if /dev/cpu_dma_latency is held at 0 */
+    int pinned;              /* 1 if the affinity was set */
+    int degraded;            /* 1 if running without FIFO or mlockall */
+    char message[320];       /* what was refused and what to grant */
+} fr_rt_info;
+
+/* start the thread; the loop ticks on it until fr_rt_stop.         setup */
+int fr_rt_start(fr_loop *L, const fr_rt_params *rp, fr_rt_info *info);
+/* stop: one last tick writes zero torque (DISARMED), then join.   setup */
+int fr_rt_stop(fr_loop *L);
+int fr_rt_alive(const fr_loop *L);
+/* why the thread ended on its own (FR_*), 0 if it did not.          any */
+int fr_rt_error(const fr_loop *L);
+
+/* FR_CDEF_END */
+
+#endif /* FURUTA_H */

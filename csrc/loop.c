@@ -1,0 +1,349 @@
+/* loop.c -- the tick, and the free-run and stepped clocks that drive it.
+ * The real-time clock is in rt.c; it calls the same fr_loop_tick. */
+#define _GNU_SOURCE
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "loop_internal.h"
+#include "safety.h"
+
+static int check_loop_params(const fr_loop_params *lp)
+{
+    if (!(lp->period_s > 0.0) || !isfinite(lp->period_s) ||
+        lp->period_s > 1.0)
+        return FR_EINVAL;
+    if (!isfinite(lp->ramp_s) || lp->ramp_s < 0.0)
+        return FR_EINVAL;
+    if (fr_ctrl_check(&lp->ctrl) != FR_OK || fr_ref_check(&lp->ref) != FR_OK)
+        return FR_EINVAL;
+    fr_vel_state v;
+    return fr_vel_init(&v, &lp->vel, lp->period_s);
+}
+
+int fr_loop_new(const fr_loop_params *lp, const fr_safety_params *sp,
+                fr_backend *b, fr_loop **out)
+{
+    if (!b || check_loop_params(lp) != FR_OK ||
+        fr_safety_check_params(sp) != FR_OK)
+        return FR_EINVAL;
+    fr_loop *L = calloc(1, sizeof *L);
+    if (!L)
+        return FR_ENOMEM;
+    L->p = *lp;
+    L->sp = *sp;
+    L->b = b;
+    L->period_ns = (int64_t)llround(lp->period_s * 1e9);
+    fr_vel_init(&L->vel, &L->p.vel, L->p.period_s);
+    fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
+    L->state = FR_STATE_DISARMED;
+    L->stats.lat_min_ns = L->stats.comp_min_ns = INT64_MAX;
+    L->stats.lat_max_ns = L->stats.comp_max_ns = INT64_MIN;
+    *out = L;
+    return FR_OK;
+}
+
+void fr_loop_free(fr_loop *L) { free(L); }
+
+int fr_loop_set_params(fr_loop *L, const fr_loop_params *lp)
+{
+    if (check_loop_params(lp) != FR_OK)
+        return FR_EINVAL;
+    if (fabs(lp->period_s - L->p.period_s) > 1e-12)
+        return FR_EINVAL; /* the period is fixed for the life of the loop */
+    if (atomic_load_explicit(&L->p_pending, memory_order_acquire))
+        return FR_ESTATE;
+    L->p_next = *lp;
+    atomic_store_explicit(&L->p_pending, 1, memory_order_release);
+    return FR_OK;
+}
+
+int fr_loop_set_safety(fr_loop *L, const fr_safety_params *sp)
+{
+    if (fr_safety_check_params(sp) != FR_OK)
+        return FR_EINVAL;
+    if (atomic_load_explicit(&L->sp_pending, memory_order_acquire))
+        return FR_ESTATE;
+    L->sp_next = *sp;
+    atomic_store_explicit(&L->sp_pending, 1, memory_order_release);
+    return FR_OK;
+}
+
+int fr_loop_pending(const fr_loop *L)
+{
+    return atomic_load(&L->p_pending) || atomic_load(&L->sp_pending);
+}
+
+void fr_loop_arm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_ARM); }
+void fr_loop_disarm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_DISARM); }
+void fr_loop_trip(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_TRIP); }
+void fr_loop_heartbeat(fr_loop *L) { atomic_fetch_add(&L->heartbeat, 1); }
+uint32_t fr_loop_state(const fr_loop *L) { return atomic_load(&L->state_pub); }
+uint32_t fr_loop_trip_cause(const fr_loop *L)
+{
+    return atomic_load(&L->cause_pub);
+}
+uint64_t fr_loop_ticks(const fr_loop *L) { return atomic_load(&L->ticks_pub); }
+void fr_loop_attach_ring(fr_loop *L, fr_ring *r) { L->ring = r; }
+
+/* seqlock reader: copy while the sequence is even and unchanged */
+static void read_published(const fr_loop *L, fr_stats *st, fr_record *rec)
+{
+    for (;;) {
+        uint32_t s0 = atomic_load_explicit(&L->seq, memory_order_acquire);
+        if (s0 & 1u)
+            continue;
+        if (st)
+            memcpy(st, &L->stats, sizeof *st);
+        if (rec)
+            memcpy(rec, &L->last, sizeof *rec);
+        atomic_thread_fence(memory_order_acquire);
+        if (atomic_load_explicit(&L->seq, memory_order_relaxed) == s0)
+            return;
+    }
+}
+
+void fr_loop_get_stats(const fr_loop *L, fr_stats *out)
+{
+    read_published(L, out, NULL);
+}
+
+void fr_loop_last_record(const fr_loop *L, fr_record *out)
+{
+    read_published(L, NULL, out);
+}
+
+/* ---- the tick ------------------------------------------------------------ */
+
+static void engage(fr_loop *L, uint64_t index)
+{
+    L->state = FR_STATE_ARMED;
+    L->cause = FR_TRIP_NONE;
+    L->index0 = index;
+    fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
+    L->hb_seen = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
+    L->hb_index = index;
+}
+
+static void trip(fr_loop *L, uint32_t cause)
+{
+    if (L->state == FR_STATE_TRIPPED)
+        return; /* keep the first cause */
+    L->state = FR_STATE_TRIPPED;
+    L->cause = cause;
+}
+
+/* the tick boundary: staged parameters and requests from outside */
+static void take_staged(fr_loop *L, uint64_t index)
+{
+    if (atomic_load_explicit(&L->p_pending, memory_order_acquire)) {
+        L->p = L->p_next; /* one consistent set; the controller state stays */
+        fr_vel_configure(&L->vel, &L->p.vel, L->p.period_s);
+        L->stats.params_applied++;
+        atomic_store_explicit(&L->p_pending, 0, memory_order_release);
+    }
+    if (atomic_load_explicit(&L->sp_pending, memory_order_acquire)) {
+        L->sp = L->sp_next;
+        L->stats.params_applied++;
+        atomic_store_explicit(&L->sp_pending, 0, memory_order_release);
+    }
+    uint32_t req = atomic_exchange_explicit(&L->req, 0, memory_order_acq_rel);
+    if (req & FR_REQ_TRIP)
+        trip(L, FR_TRIP_EXTERNAL);
+    else if (req & FR_REQ_DISARM)
+        L->state = FR_STATE_DISARMED;
+    else if (req & FR_REQ_ARM)
+        engage(L, index);
+}
+
+void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
+{
+    /* timing: a wake a period or more late skips periods (cyclictest) */
+    uint64_t skipped = 0;
+    if (late_ns >= L->period_ns)
+        skipped = (uint64_t)(late_ns / L->period_ns);
+    uint64_t index = L->next_index + skipped;
+    L->next_index = index + 1;
+    fr_stats *st = &L->stats;
+    st->overruns += skipped;
+    if (skipped) {
+        st->late_ticks++;
+        st->consecutive_late++;
+    } else {
+        st->consecutive_late = 0;
+    }
+
+    take_staged(L, index);
+
+    /* 1. read the backend */
+    double q_m[2], q_true[2] = {NAN, NAN};
+    int io = L->b->ops->read(L->b, q_m, q_true);
+
+    /* 2. velocity estimate */
+    double dq[2];
+    fr_vel_step(&L->vel, q_m, dq);
+
+    /* 3. reference, on the trajectory clock (t = 0 where control engaged) */
+    int armed = L->state == FR_STATE_ARMED;
+    double t = armed ? (double)(index - L->index0) * L->p.period_s : 0.0;
+    fr_ref_out r;
+    fr_ref_eval_ramped(&L->p.ref, L->p.ramp_s, t, &r);
+
+    /* 4. controller */
+    double y = NAN, tau_cmd = 0.0;
+    if (armed) {
+        fr_ctrl_in in = {{q_m[0], q_m[1]}, {dq[0], dq[1]}, r.qd1, r.dqd1,
+                         r.ddqd1};
+        tau_cmd = fr_ctrl_step(&L->p.model, &L->p.ctrl, &L->cs, &in, &y);
+    }
+
+    /* 5. hard limits */
+    uint32_t cause = FR_TRIP_NONE;
+    if (io != FR_OK)
+        cause = FR_TRIP_BACKEND;
+    if (!cause)
+        cause = fr_safety_check_inputs(&L->sp, q_m,
+                                       L->have_prev ? L->q_prev : NULL, dq);
+    uint64_t hb = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
+    if (hb != L->hb_seen) {
+        L->hb_seen = hb;
+        L->hb_index = index;
+    }
+    if (!cause)
+        cause = fr_safety_check_timing(&L->sp, st->consecutive_late,
+                                       index - L->hb_index);
+    double tau = tau_cmd;
+    int clamped = 0;
+    if (!cause)
+        cause = fr_safety_limit_tau(&L->sp, &tau, &clamped);
+    /* a limit trips only while control is engaged; a backend fault or a
+     * non-finite reading latches in any state */
+    if (cause && (armed || cause == FR_TRIP_BACKEND ||
+                  cause == FR_TRIP_NONFINITE))
+        trip(L, cause);
+    if (L->state != FR_STATE_ARMED) {
+        tau = 0.0; /* zero torque in the tripping tick and every one after */
+        clamped = 0;
+    }
+    if (clamped)
+        st->clamped++;
+
+    /* 6. write the backend */
+    if (L->b->ops->write(L->b, tau) != FR_OK) {
+        trip(L, FR_TRIP_BACKEND);
+        L->b->ops->safe_off(L->b);
+        tau = 0.0;
+    }
+
+    L->q_prev[0] = q_m[0];
+    L->q_prev[1] = q_m[1];
+    L->have_prev = 1;
+
+    /* 7. the record */
+    rec->tick = index;
+    rec->t = t;
+    rec->q1 = q_true[0];
+    rec->q2 = q_true[1];
+    rec->q1_m = q_m[0];
+    rec->q2_m = q_m[1];
+    rec->dq1_est = dq[0];
+    rec->dq2_est = dq[1];
+    rec->qd1 = r.qd1;
+    rec->dqd1 = r.dqd1;
+    rec->ddqd1 = r.ddqd1;
+    rec->tau = tau;
+    rec->tau_cmd = tau_cmd;
+    rec->y = y;
+    rec->wake_latency_ns = late_ns;
+    rec->compute_ns = 0;
+    rec->state = L->state;
+    rec->trip_cause = L->cause;
+    rec->flags = clamped ? FR_RECF_CLAMPED : 0u;
+    rec->overruns = (uint32_t)st->overruns;
+}
+
+static void hist_add(uint64_t *hist, int64_t ns)
+{
+    int64_t us = ns / 1000;
+    if (us < 0)
+        us = 0;
+    if (us >= FR_HIST_BUCKETS)
+        us = FR_HIST_BUCKETS - 1;
+    hist[us]++;
+}
+
+void fr_loop_emit(fr_loop *L, fr_record *rec)
+{
+    atomic_fetch_add_explicit(&L->seq, 1, memory_order_acq_rel); /* odd */
+    fr_stats *st = &L->stats;
+    st->ticks++;
+    int64_t lat = rec->wake_latency_ns, comp = rec->compute_ns;
+    if (lat < st->lat_min_ns)
+        st->lat_min_ns = lat;
+    if (lat > st->lat_max_ns)
+        st->lat_max_ns = lat;
+    st->lat_sum_ns += (double)lat;
+    if (comp < st->comp_min_ns)
+        st->comp_min_ns = comp;
+    if (comp > st->comp_max_ns)
+        st->comp_max_ns = comp;
+    st->comp_sum_ns += (double)comp;
+    hist_add(st->lat_hist, lat);
+    hist_add(st->comp_hist, comp);
+    L->last = *rec;
+    atomic_fetch_add_explicit(&L->seq, 1, memory_order_release); /* even */
+    atomic_store_explicit(&L->state_pub, L->state, memory_order_release);
+    atomic_store_explicit(&L->cause_pub, L->cause, memory_order_release);
+    atomic_store_explicit(&L->ticks_pub, st->ticks, memory_order_release);
+    if (L->ring)
+        fr_ring_push(L->ring, rec);
+}
+
+/* ---- free-run and stepped clocks ----------------------------------------- */
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int virtual_time_ok(const fr_loop *L)
+{
+    return !atomic_load(&L->rt_alive) && (L->b->ops->caps & FR_BK_VIRTUAL_TIME);
+}
+
+int fr_loop_run(fr_loop *L, uint64_t n, fr_record *out, double *wall_s)
+{
+    if (!virtual_time_ok(L))
+        return FR_ESTATE;
+    double t0 = now_s();
+    fr_record scratch;
+    for (uint64_t i = 0; i < n; i++) {
+        fr_record *rec = out ? &out[i] : &scratch;
+        fr_loop_tick(L, 0, rec);
+        fr_loop_emit(L, rec);
+    }
+    if (wall_s)
+        *wall_s = now_s() - t0;
+    return FR_OK;
+}
+
+int fr_loop_stepped(fr_loop *L, uint64_t n, const int64_t *wake_late_ns,
+                    const int64_t *compute_ns, fr_record *out)
+{
+    if (!virtual_time_ok(L))
+        return FR_ESTATE;
+    fr_record scratch;
+    for (uint64_t i = 0; i < n; i++) {
+        fr_record *rec = out ? &out[i] : &scratch;
+        int64_t late = wake_late_ns ? wake_late_ns[i] : 0;
+        if (late < 0)
+            late = 0;
+        fr_loop_tick(L, late, rec);
+        rec->compute_ns = compute_ns ? compute_ns[i] : 0;
+        fr_loop_emit(L, rec);
+    }
+    return FR_OK;
+}

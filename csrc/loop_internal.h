@@ -1,0 +1,62 @@
+/* loop_internal.h -- the loop object, shared by loop.c (the tick and the
+ * free-run and stepped clocks) and rt.c (the real-time thread).  Not part
+ * of the public contract. */
+#ifndef FURUTA_LOOP_INTERNAL_H
+#define FURUTA_LOOP_INTERNAL_H
+
+#include <pthread.h>
+#include <stdatomic.h>
+
+#include "backend.h"
+#include "furuta.h"
+
+#define FR_REQ_ARM 1u
+#define FR_REQ_DISARM 2u
+#define FR_REQ_TRIP 4u
+
+struct fr_loop {
+    /* owned by the tick (the RT thread while it runs) */
+    fr_loop_params p;
+    fr_safety_params sp;
+    fr_vel_state vel;
+    fr_ctrl_state cs;
+    fr_backend *b;
+    fr_ring *ring;
+    uint32_t state, cause;
+    uint64_t next_index;  /* period index of the next tick */
+    uint64_t index0;      /* period index where control engaged (t = 0) */
+    double q_prev[2];
+    int have_prev;
+    uint64_t hb_seen, hb_index;
+    int64_t period_ns;
+
+    /* staged by other threads, taken at a tick boundary */
+    fr_loop_params p_next;
+    fr_safety_params sp_next;
+    _Atomic int p_pending, sp_pending;
+    _Atomic uint32_t req;
+    _Atomic uint64_t heartbeat;
+
+    /* published by the tick: a seqlock over stats and last */
+    _Atomic uint32_t state_pub, cause_pub;
+    _Atomic uint64_t ticks_pub;
+    _Atomic uint32_t seq;
+    fr_stats stats;
+    fr_record last;
+
+    /* the real-time thread (rt.c) */
+    pthread_t thread;
+    _Atomic int rt_run;     /* 1 while the thread should keep running */
+    _Atomic int rt_alive;   /* 1 while the thread is in its loop */
+    int rt_started;
+    uint32_t rt_stack_kib;
+    int rt_rc;              /* why the thread stopped early (FR_*), 0 if not */
+};
+
+/* one tick, woken late_ns after its deadline (0 in free-run).  Fills rec
+ * except compute_ns; the caller sets that and calls fr_loop_emit. RT */
+void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec);
+/* account compute time, publish stats and last record, push the ring. RT */
+void fr_loop_emit(fr_loop *L, fr_record *rec);
+
+#endif

@@ -1,0 +1,79 @@
+/* model.c -- eqs. (1)-(4): the Furuta pendulum dynamics, written once.
+ * Used by the plant (plant.c) and by the model-based controllers. */
+#include <math.h>
+
+#include "furuta.h"
+
+#define TH(i) (p->theta[(i) - 1])
+
+void fr_model_M(const fr_params *p, const double q[2], double M[4])
+{
+    double s = sin(q[1]), c = cos(q[1]);
+    M[0] = TH(1) + TH(2) * s * s;
+    M[1] = TH(3) * c;
+    M[2] = M[1];
+    M[3] = TH(4);
+}
+
+void fr_model_C(const fr_params *p, const double q[2], const double dq[2],
+                double C[4])
+{
+    double s2 = sin(2.0 * q[1]);
+    C[0] = 0.5 * TH(2) * dq[1] * s2;
+    C[1] = -TH(3) * dq[1] * sin(q[1]) + 0.5 * TH(2) * dq[0] * s2;
+    C[2] = -0.5 * TH(2) * dq[0] * s2;
+    C[3] = 0.0;
+}
+
+void fr_model_g(const fr_params *p, const double q[2], double g[2])
+{
+    g[0] = 0.0;
+    g[1] = -TH(5) * sin(q[1]);
+}
+
+void fr_model_fv(const fr_params *p, const double dq[2], double fv[2])
+{
+    fv[0] = TH(6) * dq[0];
+    fv[1] = TH(7) * dq[1];
+}
+
+void fr_model_fc(const fr_params *p, const double dq[2], double fc[2])
+{
+    fc[0] = TH(8) * tanh(p->beta * dq[0]);
+    fc[1] = TH(9) * tanh(p->beta * dq[1]);
+}
+
+/* f_z and g_z with every term of M, C, g, f_v, f_c written out, so that
+ * sin q2 and cos q2 are computed once: this runs 40 times per plant tick.
+ * The separate M, C, g, f_v, f_c above are the same terms, for tests and
+ * analysis; tests check the two against each other and against numpy. */
+void fr_model_fz_gz(const fr_params *p, const double q[2], const double dq[2],
+                    double fz[2], double gz[2])
+{
+    double s = sin(q[1]), c = cos(q[1]);
+    double s2 = 2.0 * s * c; /* sin(2 q2) */
+    double M11 = TH(1) + TH(2) * s * s, M12 = TH(3) * c, M22 = TH(4);
+
+    /* b = -C dq - g - f_v - f_c */
+    double Cdq0 = 0.5 * TH(2) * dq[1] * s2 * dq[0] +
+                  (-TH(3) * dq[1] * s + 0.5 * TH(2) * dq[0] * s2) * dq[1];
+    double Cdq1 = -0.5 * TH(2) * dq[0] * s2 * dq[0];
+    double b0 = -Cdq0 - TH(6) * dq[0] - TH(8) * tanh(p->beta * dq[0]);
+    double b1 = -Cdq1 + TH(5) * s - TH(7) * dq[1] - TH(9) * tanh(p->beta * dq[1]);
+    double inv_det = 1.0 / (M11 * M22 - M12 * M12);
+
+    /* M^-1 = [M22 -M12; -M12 M11] / det */
+    fz[0] = (M22 * b0 - M12 * b1) * inv_det;
+    fz[1] = (-M12 * b0 + M11 * b1) * inv_det;
+    gz[0] = M22 * inv_det;
+    gz[1] = -M12 * inv_det;
+}
+
+void fr_model_accel(const fr_params *p, const double q[2], const double dq[2],
+                    double tau, double ddq[2])
+{
+    double fz[2], gz[2];
+    fr_model_fz_gz(p, q, dq, fz, gz);
+    ddq[0] = fz[0] + gz[0] * tau;
+    ddq[1] = fz[1] + gz[1] * tau;
+}

@@ -1,0 +1,55 @@
+/* reference.c -- the desired arm trajectory q_d1(t) with analytic
+ * derivatives.  New shapes go here as another FR_REF_* case. */
+#include <math.h>
+
+#include "furuta.h"
+
+int fr_ref_check(const fr_ref_params *r)
+{
+    if (!isfinite(r->amplitude_rad) || !isfinite(r->omega_rad_s) ||
+        !isfinite(r->offset_rad))
+        return FR_EINVAL;
+    switch (r->shape) {
+    case FR_REF_SINE:
+    case FR_REF_CONSTANT:
+        return FR_OK;
+    default:
+        return FR_EINVAL;
+    }
+}
+
+void fr_ref_eval(const fr_ref_params *r, double t, fr_ref_out *out)
+{
+    switch (r->shape) {
+    case FR_REF_SINE: {
+        double w = r->omega_rad_s, a = r->amplitude_rad;
+        double s = sin(w * t), c = cos(w * t);
+        out->qd1 = r->offset_rad + a * s;
+        out->dqd1 = a * w * c;
+        out->ddqd1 = -a * w * w * s;
+        break;
+    }
+    default: /* FR_REF_CONSTANT; fr_ref_check rejects anything else */
+        out->qd1 = r->offset_rad;
+        out->dqd1 = 0.0;
+        out->ddqd1 = 0.0;
+        break;
+    }
+}
+
+void fr_ref_eval_ramped(const fr_ref_params *r, double ramp_s, double t,
+                        fr_ref_out *out)
+{
+    fr_ref_eval(r, t, out);
+    if (!(ramp_s > 0.0) || t >= ramp_s)
+        return;
+    double u = t > 0.0 ? t / ramp_s : 0.0;
+    /* s = 10u^3 - 15u^4 + 6u^5, and its time derivatives */
+    double s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
+    double ds = 30.0 * u * u * (1.0 - u) * (1.0 - u) / ramp_s;
+    double dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (ramp_s * ramp_s);
+    double f = out->qd1 - r->offset_rad, df = out->dqd1, ddf = out->ddqd1;
+    out->qd1 = r->offset_rad + s * f;
+    out->dqd1 = ds * f + s * df;
+    out->ddqd1 = dds * f + 2.0 * ds * df + s * ddf;
+}

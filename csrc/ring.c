@@ -1,0 +1,177 @@
+/* ring.c -- the SPSC log ring (see ring.h for the layout). */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "ring.h"
+
+_Static_assert(sizeof(fr_ring_hdr) == FR_RING_DATA_OFFSET,
+               "ring header must fill the data offset exactly");
+
+static size_t map_size(uint32_t capacity)
+{
+    return FR_RING_DATA_OFFSET + (size_t)capacity * sizeof(fr_record);
+}
+
+static int wrap(fr_ring_hdr *h, size_t size, int shared, fr_ring **out)
+{
+    fr_ring *r = calloc(1, sizeof *r);
+    if (!r)
+        return FR_ENOMEM;
+    r->h = h;
+    r->slots = (fr_record *)((char *)h + FR_RING_DATA_OFFSET);
+    r->map_size = size;
+    r->shared = shared;
+    *out = r;
+    return FR_OK;
+}
+
+int fr_ring_create(const char *shm_name, uint32_t capacity, fr_ring **out)
+{
+    if (capacity < 2 || (capacity & (capacity - 1)))
+        return FR_EINVAL;
+    size_t size = map_size(capacity);
+    fr_ring_hdr *h;
+    int shared = shm_name && *shm_name;
+    if (shared) {
+        int fd = shm_open(shm_name, O_RDWR | O_CREAT | O_TRUNC, 0640);
+        if (fd < 0)
+            return FR_ESYS;
+        if (ftruncate(fd, (off_t)size) != 0) {
+            close(fd);
+            return FR_ESYS;
+        }
+        h = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+        close(fd);
+        if (h == MAP_FAILED)
+            return FR_ESYS;
+        memset(h, 0, size); /* prefault every page now, not on the RT path */
+    } else {
+        h = calloc(1, size);
+        if (!h)
+            return FR_ENOMEM;
+    }
+    h->version = FR_RING_VERSION;
+    h->record_size = sizeof(fr_record);
+    h->capacity = capacity;
+    h->data_offset = FR_RING_DATA_OFFSET;
+    atomic_store(&h->write_count, 0);
+    atomic_store(&h->read_count, 0);
+    atomic_store(&h->drop_count, 0);
+    atomic_thread_fence(memory_order_release);
+    h->magic = FR_RING_MAGIC; /* last: a reader sees a complete header */
+    int rc = wrap(h, size, shared, out);
+    if (rc != FR_OK) {
+        if (shared)
+            munmap(h, size);
+        else
+            free(h);
+    }
+    return rc;
+}
+
+int fr_ring_open(const char *shm_name, fr_ring **out)
+{
+    int fd = shm_open(shm_name, O_RDWR, 0);
+    if (fd < 0)
+        return errno == ENOENT ? FR_ESTATE : FR_ESYS;
+    struct stat st;
+    if (fstat(fd, &st) != 0 || (size_t)st.st_size < FR_RING_DATA_OFFSET) {
+        close(fd);
+        return FR_EINVAL;
+    }
+    size_t size = (size_t)st.st_size;
+    fr_ring_hdr *h = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+    close(fd);
+    if (h == MAP_FAILED)
+        return FR_ESYS;
+    if (h->magic != FR_RING_MAGIC || h->version != FR_RING_VERSION ||
+        h->record_size != sizeof(fr_record) ||
+        map_size(h->capacity) > size) {
+        munmap(h, size);
+        return FR_EINVAL;
+    }
+    int rc = wrap(h, size, 1, out);
+    if (rc != FR_OK)
+        munmap(h, size);
+    return rc;
+}
+
+void fr_ring_close(fr_ring *r)
+{
+    if (!r)
+        return;
+    if (r->shared)
+        munmap(r->h, r->map_size);
+    else
+        free(r->h);
+    free(r);
+}
+
+int fr_ring_unlink(const char *shm_name)
+{
+    return shm_unlink(shm_name) == 0 ? FR_OK : FR_ESYS;
+}
+
+int fr_ring_push(fr_ring *r, const fr_record *rec)
+{
+    fr_ring_hdr *h = r->h;
+    uint64_t w = atomic_load_explicit(&h->write_count, memory_order_relaxed);
+    uint64_t rd = atomic_load_explicit(&h->read_count, memory_order_acquire);
+    if (w - rd >= h->capacity) {
+        atomic_fetch_add_explicit(&h->drop_count, 1, memory_order_relaxed);
+        return 1;
+    }
+    r->slots[w & (h->capacity - 1)] = *rec;
+    atomic_store_explicit(&h->write_count, w + 1, memory_order_release);
+    return 0;
+}
+
+uint32_t fr_ring_capacity(const fr_ring *r) { return r->h->capacity; }
+
+uint64_t fr_ring_write_count(const fr_ring *r)
+{
+    return atomic_load_explicit(&r->h->write_count, memory_order_acquire);
+}
+
+uint64_t fr_ring_read_count(const fr_ring *r)
+{
+    return atomic_load_explicit(&r->h->read_count, memory_order_acquire);
+}
+
+uint64_t fr_ring_drop_count(const fr_ring *r)
+{
+    return atomic_load_explicit(&r->h->drop_count, memory_order_relaxed);
+}
+
+fr_record *fr_ring_slots(fr_ring *r) { return r->slots; }
+
+int fr_ring_consume(fr_ring *r, uint64_t new_read_count)
+{
+    uint64_t w = fr_ring_write_count(r);
+    uint64_t rd = fr_ring_read_count(r);
+    if (new_read_count < rd || new_read_count > w)
+        return FR_EINVAL;
+    atomic_store_explicit(&r->h->read_count, new_read_count,
+                          memory_order_release);
+    return FR_OK;
+}
+
+size_t fr_ring_read(fr_ring *r, fr_record *out, size_t max)
+{
+    uint64_t rd = fr_ring_read_count(r);
+    uint64_t w = fr_ring_write_count(r);
+    size_t n = (size_t)(w - rd);
+    if (n > max)
+        n = max;
+    uint32_t mask = r->h->capacity - 1;
+    for (size_t i = 0; i < n; i++)
+        out[i] = r->slots[(rd + i) & mask];
+    atomic_store_explicit(&r->h->read_count, rd + n, memory_order_release);
+    return n;
+}

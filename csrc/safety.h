@@ -1,0 +1,22 @@
+/* safety.h -- the hard limits, evaluated inside every tick (all RT).
+ * Each check returns 0 or the FR_TRIP_* cause it found.  The trip latch
+ * itself (TRIPPED until re-armed from outside the RT thread) is the loop's
+ * state, in loop.c. */
+#ifndef FURUTA_SAFETY_H
+#define FURUTA_SAFETY_H
+
+#include "furuta.h"
+
+/* measurements: non-finite, encoder jump (q_prev NULL: no previous
+ * reading), |q1|, |q2|, estimated joint speeds.                           */
+uint32_t fr_safety_check_inputs(const fr_safety_params *s, const double q_m[2],
+                                const double *q_prev, const double dq[2]);
+/* timing: K consecutive late ticks, heartbeat missing too long.          */
+uint32_t fr_safety_check_timing(const fr_safety_params *s,
+                                uint32_t consecutive_late,
+                                uint64_t ticks_since_heartbeat);
+/* torque: non-finite trips; beyond tau_max is clamped and *clamped set.  */
+uint32_t fr_safety_limit_tau(const fr_safety_params *s, double *tau,
+                             int *clamped);
+
+#endif

@@ -1,0 +1,41 @@
+"""The cffi builder (API mode, out-of-line) for the C core in ``csrc/``.
+
+The C declarations are read from ``csrc/furuta.h``, the public contract of
+the core, between its ``FR_CDEF_BEGIN`` and ``FR_CDEF_END`` markers.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from cffi import FFI
+
+ROOT = Path(__file__).resolve().parent.parent
+CSRC = ROOT / "csrc"
+
+# Paths handed to setuptools must be relative to the project root.
+_REL = os.path.relpath(CSRC, os.getcwd()) if Path.cwd() == ROOT else str(CSRC)
+
+
+def read_cdef(header: Path = CSRC / "furuta.h") -> str:
+    text = header.read_text()
+    begin = text.index("/* FR_CDEF_BEGIN */") + len("/* FR_CDEF_BEGIN */")
+    end = text.index("/* FR_CDEF_END */")
+    return text[begin:end]
+
+
+SOURCES = sorted(p.name for p in CSRC.glob("*.c"))
+
+ffibuilder = FFI()
+ffibuilder.cdef(read_cdef())
+ffibuilder.set_source(
+    "furuta_rt._core",
+    '#include "furuta.h"\n',
+    sources=[os.path.join(_REL, name) for name in SOURCES],
+    include_dirs=[_REL],
+    extra_compile_args=["-std=c11", "-O2", "-Wall", "-Wextra", "-D_GNU_SOURCE"],
+    libraries=["m", "pthread", "rt"],
+)
+
+if __name__ == "__main__":
+    ffibuilder.compile(verbose=True)

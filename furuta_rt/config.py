@@ -1,0 +1,357 @@
+"""The YAML configuration: schema, typed defaults, and validation that names
+the key path, the value and what is allowed.
+
+Precedence (as black and pip-tools do it): a ``--set KEY.PATH=VALUE`` on the
+command line beats the config file, which beats the defaults below.
+
+This module imports nothing else of furuta_rt.  Units are in the key names
+(``_rad``, ``_s``, ``_nm``, ``_hz``) or, for the model parameters, in
+:data:`THETA_UNITS`.
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence, Union
+
+import yaml
+
+__all__ = [
+    "ConfigError",
+    "Field",
+    "SCHEMA",
+    "THETA_PAPER",
+    "THETA_UNITS",
+    "defaults",
+    "load_config",
+    "load_config_text",
+    "apply_override",
+    "validate",
+    "get_path",
+]
+
+#: Table I of the paper: theta1..theta9.
+THETA_PAPER = (0.0619, 0.0149, 0.0185, 0.0131, 0.5076, 0.0083, 0.0007, 0.0188, 0.0087)
+#: the units of theta1..theta9 (READING.md).
+THETA_UNITS = ("kg·m²",) * 4 + ("N·m",) + ("N·m·s/rad",) * 2 + ("N·m",) * 2
+
+
+class ConfigError(ValueError):
+    """A configuration value is not allowed.  ``path`` is the dotted key."""
+
+    def __init__(self, path: str, value: Any, allowed: str, source: str = "") -> None:
+        self.path = path
+        self.value = value
+        self.allowed = allowed
+        self.source = source
+        where = f" in {source}" if source else ""
+        super().__init__(f"{path or '(top level)'}{where}: got {value!r}; allowed: {allowed}")
+
+
+Number = Union[int, float]
+
+
+@dataclass(frozen=True)
+class Field:
+    """One configurable value."""
+
+    kind: str  # "float", "int", "bool", "str", "floats", "path"
+    default: Any
+    doc: str = ""
+    gt: Optional[float] = None  # value > gt
+    ge: Optional[float] = None  # value >= ge
+    le: Optional[float] = None  # value <= le
+    lt: Optional[float] = None  # value < lt
+    choices: Optional[Sequence[str]] = None
+    length: Optional[int] = None  # for "floats"
+    nullable: bool = False
+
+    def allowed(self) -> str:
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "str" and self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind in ("str", "path"):
+            return "a string" + (" or null" if self.nullable else "")
+        bounds = []
+        if self.gt is not None:
+            bounds.append(f"> {self.gt:g}")
+        if self.ge is not None:
+            bounds.append(f">= {self.ge:g}")
+        if self.lt is not None:
+            bounds.append(f"< {self.lt:g}")
+        if self.le is not None:
+            bounds.append(f"<= {self.le:g}")
+        what = {"float": "a finite number", "int": "an integer"}.get(self.kind, "")
+        if self.kind == "floats":
+            what = f"a list of {self.length} finite numbers" if self.length else "a list of finite numbers"
+            if bounds:
+                what += ", each"
+        s = what + (" " + " and ".join(bounds) if bounds else "")
+        if self.nullable:
+            s += " or null"
+        return s + (f" ({self.doc})" if self.doc else "")
+
+    def coerce(self, path: str, value: Any, source: str = "") -> Any:
+        def bad() -> ConfigError:
+            return ConfigError(path, value, self.allowed(), source)
+
+        if value is None:
+            if self.nullable:
+                return None
+            raise bad()
+        if self.kind == "bool":
+            if not isinstance(value, bool):
+                raise bad()
+            return value
+        if self.kind in ("str", "path"):
+            if not isinstance(value, str):
+                raise bad()
+            if self.choices and value not in self.choices:
+                raise bad()
+            return value
+        if self.kind == "int":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise bad()
+            self._check_bounds(value, bad)
+            return value
+        if self.kind == "float":
+            v = self._number(value, bad)
+            self._check_bounds(v, bad)
+            return v
+        if self.kind == "floats":
+            if not isinstance(value, (list, tuple)):
+                raise bad()
+            if self.length is not None and len(value) != self.length:
+                raise bad()
+            out = [self._number(v, bad) for v in value]
+            for v in out:
+                self._check_bounds(v, bad)
+            return out
+        raise AssertionError(self.kind)
+
+    @staticmethod
+    def _number(value: Any, bad: Callable[[], ConfigError]) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad()
+        v = float(value)
+        if not math.isfinite(v):
+            raise bad()
+        return v
+
+    def _check_bounds(self, v: Number, bad: Callable[[], ConfigError]) -> None:
+        if self.gt is not None and not v > self.gt:
+            raise bad()
+        if self.ge is not None and not v >= self.ge:
+            raise bad()
+        if self.lt is not None and not v < self.lt:
+            raise bad()
+        if self.le is not None and not v <= self.le:
+            raise bad()
+
+
+F = Field
+Schema = Dict[str, Any]  # nested dict of dicts and Fields
+
+SCHEMA: Schema = {
+    "model": {
+        # the model used by the controllers, and by the simulated plant
+        **{
+            f"theta{i + 1}": F("float", THETA_PAPER[i], f"theta{i + 1} of Table I, {THETA_UNITS[i]}", gt=0)
+            for i in range(9)
+        },
+        "beta": F("float", 100.0, "slope of the smooth Coulomb term tanh(beta·dq), s/rad", gt=0),
+    },
+    "controller": {
+        "kind": F("str", "fl", "the control law", choices=("fl", "pid", "ot", "none")),
+        "fl": {
+            "kp": F("float", 2.0, "K_p of eq. (11), 1/s", gt=0),
+            "delta1": F("float", 6.0, "Δ1 of eq. (9), 1/s", gt=0),
+            "delta2": F("float", 8.0, "Δ2 of eq. (9), 1/s", gt=0),
+            "allow_untuned": F("bool", False, "accept Δ2 <= κ2 of eq. (66) (A not Hurwitz)"),
+        },
+        "pid": {
+            "k_pd": F("floats", [1.62, 8.1, 0.89, 1.18],
+                      "[k_p1, k_p2] N·m/rad, [k_d1, k_d2] N·m·s/rad of eq. (49)", length=4),
+            "k_i": F("floats", [0.17, 1.75], "[k_i1, k_i2] N·m/(rad·s) of eq. (53)", length=2),
+        },
+        "ot": {
+            "r_star": F("float", 0.55, "r* of eq. (55)", gt=0),
+            "h": F("float", 0.6, "h of eq. (55)", gt=0),
+            "k1": F("float", 6.0, "K1 of eq. (56), 1/s", gt=0),
+            "k2": F("float", 8.0, "K2 of eq. (56), 1/s²", gt=0),
+            "k3": F("float", 1.0, "K3 of eq. (56)", ge=0),
+            "variant": F("str", "printed", "theta2 (printed) or theta4 (exact) in G(q2)",
+                         choices=("printed", "exact")),
+        },
+    },
+    "velocity": {
+        "method": F("str", "difference", "eq. (60) backward difference, or it low-pass filtered",
+                    choices=("difference", "filtered")),
+        "cutoff_hz": F("float", 50.0, "cutoff of the filtered derivative, Hz", gt=0),
+    },
+    "reference": {
+        "shape": F("str", "sine", "q_d1 shape", choices=("sine", "constant")),
+        "amplitude_rad": F("float", 1.0, "A of q_d1 = A sin(ωt), rad", ge=0),
+        "omega_rad_s": F("float", 1.0, "ω of q_d1, rad/s", ge=0),
+        "offset_rad": F("float", 0.0, "constant added to q_d1, rad"),
+        "ramp_s": F("float", 0.0, "amplitude ramped in over this time (0 = off), s", ge=0),
+    },
+    "plant": {
+        "substeps": F("int", 10, "RK4 substeps per control period", ge=1, le=10000),
+        "counts_per_rev": F("int", 4000, "encoder counts per revolution (0 = exact)", ge=0),
+        "tau_max_nm": F("float", 10.0, "amplifier saturation of the simulated rig, N·m", gt=0),
+        "initial_state": {
+            "q1_rad": F("float", 0.0, "arm angle at t = 0, rad"),
+            "q2_rad": F("float", 0.0, "pendulum angle from upright at t = 0, rad"),
+            "dq1_rad_s": F("float", 0.0, "arm speed at t = 0, rad/s"),
+            "dq2_rad_s": F("float", 0.0, "pendulum speed at t = 0, rad/s"),
+        },
+    },
+    "loop": {
+        "period_s": F("float", 0.001, "control period T, s", gt=0, le=0.1),
+        "clock": F("str", "realtime", "how ticks are paced", choices=("realtime", "freerun")),
+        "priority": F("int", 80, "SCHED_FIFO priority of the loop thread", ge=1, le=99),
+        "cpu": F("int", -1, "CPU to pin the loop thread to (-1 = any)", ge=-1),
+        "stack_kib": F("int", 256, "loop thread stack, KiB (prefaulted)", ge=64, le=65536),
+        "require_realtime": F("bool", True, "refuse to run without SCHED_FIFO and mlockall"),
+        "hold_dma_latency": F("bool", True, "hold /dev/cpu_dma_latency at 0 while running"),
+        "ring_capacity": F("int", 65536, "log ring records (a power of two)", ge=2, le=1 << 24),
+    },
+    "safety": {
+        "q1_limit_rad": F("float", 6.0, "|q1| beyond this trips (0 = off), rad", ge=0),
+        "q2_limit_rad": F("float", 0.5, "|q2| beyond this trips, rad; below the controller's singularity", gt=0),
+        "dq1_limit_rad_s": F("float", 50.0, "|dq1 estimate| beyond this trips (0 = off), rad/s", ge=0),
+        "dq2_limit_rad_s": F("float", 50.0, "|dq2 estimate| beyond this trips (0 = off), rad/s", ge=0),
+        "jump_limit_rad": F("float", 0.5, "encoder step per tick beyond this trips (0 = off), rad", ge=0),
+        "tau_max_nm": F("float", 10.0, "torque clamp, N·m", gt=0),
+        "max_consecutive_overruns": F("int", 10, "this many late ticks in a row trip (0 = off)", ge=0),
+        "heartbeat_timeout_s": F("float", 0.5, "supervisor heartbeat missing this long trips (0 = off), s", ge=0),
+    },
+    "experiment": {
+        "duration_s": F("float", 15.0, "length of the run, s", gt=0),
+        "window_s": F("floats", [8.71, 15.0], "[t1, t2] of the indexes, s", length=2, ge=0),
+    },
+}
+
+
+def _is_section(node: Any) -> bool:
+    return isinstance(node, dict)
+
+
+def defaults(schema: Schema = SCHEMA) -> Dict[str, Any]:
+    """The full default configuration."""
+    out: Dict[str, Any] = {}
+    for key, node in schema.items():
+        out[key] = defaults(node) if _is_section(node) else copy.deepcopy(node.default)
+    return out
+
+
+def _suggest(key: str, options: Sequence[str]) -> str:
+    close = difflib.get_close_matches(key, list(options), n=1, cutoff=0.5)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _known_keys(schema: Schema) -> str:
+    return "keys " + ", ".join(sorted(schema))
+
+
+def validate(raw: Any, schema: Schema = SCHEMA, path: str = "", source: str = "") -> Dict[str, Any]:
+    """Check a raw mapping against the schema and fill in the defaults."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ConfigError(path, raw, "a mapping with " + _known_keys(schema), source)
+    out: Dict[str, Any] = {}
+    for key in raw:
+        if not isinstance(key, str) or key not in schema:
+            sub = f"{path}.{key}" if path else str(key)
+            raise ConfigError(sub, raw[key], "a known key: " + _known_keys(schema)
+                              + _suggest(str(key), list(schema)), source)
+    for key, node in schema.items():
+        sub = f"{path}.{key}" if path else key
+        if _is_section(node):
+            out[key] = validate(raw.get(key), node, sub, source)
+        elif key in raw:
+            out[key] = node.coerce(sub, raw[key], source)
+        else:
+            out[key] = copy.deepcopy(node.default)
+    return out
+
+
+def schema_node(dotted: str, schema: Schema = SCHEMA) -> Any:
+    """The schema node at a dotted path, or a ConfigError naming it."""
+    node: Any = schema
+    done: List[str] = []
+    for part in dotted.split("."):
+        if not _is_section(node) or part not in node:
+            where = ".".join(done) or "(top level)"
+            options = list(node) if _is_section(node) else []
+            raise ConfigError(dotted, part, f"an existing key path; under {where} there are "
+                              + (", ".join(sorted(options)) if options else "no keys")
+                              + _suggest(part, options))
+        node = node[part]
+        done.append(part)
+    return node
+
+
+def apply_override(raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA) -> None:
+    """Apply one ``KEY.PATH=VALUE`` (the value is read as YAML) to a raw config."""
+    if "=" not in assignment:
+        raise ConfigError("--set", assignment, "KEY.PATH=VALUE, e.g. controller.fl.kp=3")
+    dotted, _, text = assignment.partition("=")
+    dotted = dotted.strip()
+    node = schema_node(dotted, schema)
+    if _is_section(node):
+        raise ConfigError(dotted, text, "a value, not a section: use one of "
+                          + ", ".join(f"{dotted}.{k}" for k in sorted(node)))
+    try:
+        value = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError as e:
+        raise ConfigError(dotted, text, f"a YAML value ({e.__class__.__name__})") from None
+    target = raw
+    parts = dotted.split(".")
+    for part in parts[:-1]:
+        nxt = target.get(part)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            target[part] = nxt
+        target = nxt
+    target[parts[-1]] = value
+
+
+def load_config_text(text: str, overrides: Sequence[str] = (), source: str = "<string>") -> Dict[str, Any]:
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
+        raise ConfigError("", f"unreadable YAML at {where}", "a YAML mapping", source) from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ConfigError("", raw, "a YAML mapping at the top level", source)
+    for ov in overrides:
+        apply_override(raw, ov)
+    return validate(raw, source=source)
+
+
+def load_config(path: Union[str, Path], overrides: Sequence[str] = ()) -> Dict[str, Any]:
+    """Read, override and validate a YAML config file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise ConfigError("--config", str(p), f"a readable YAML file ({e.strerror})") from None
+    return load_config_text(text, overrides, source=str(p))
+
+
+def get_path(cfg: Dict[str, Any], dotted: str) -> Any:
+    node: Any = cfg
+    for part in dotted.split("."):
+        node = node[part]
+    return node
+

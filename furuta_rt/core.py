@@ -1,0 +1,405 @@
+"""Thin wrappers over the C core (``csrc/furuta.h``).
+
+Each wrapper owns its C memory (``ffi.new`` / ``ffi.gc``) and turns the
+core's return codes into exceptions that say what to do.  Nothing here
+knows about YAML or the command line; :mod:`furuta_rt.config` builds the
+parameter structs through the ``*_struct`` helpers below.
+"""
+from __future__ import annotations
+
+import os
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from ._core import ffi, lib
+
+__all__ = [
+    "ffi",
+    "lib",
+    "CoreError",
+    "RECORD_DTYPE",
+    "SimBackend",
+    "Loop",
+    "Ring",
+    "trip_name",
+]
+
+
+class CoreError(RuntimeError):
+    """A call into the C core failed."""
+
+    def __init__(self, what: str, code: int, hint: str = "") -> None:
+        self.code = code
+        names = {
+            lib.FR_EINVAL: "invalid parameter",
+            lib.FR_ENOMEM: "out of memory",
+            lib.FR_ESTATE: "not allowed in this state",
+            lib.FR_EIO: "I/O error",
+            lib.FR_EPERM: "permission denied",
+            lib.FR_ESYS: "system error",
+        }
+        msg = f"{what}: {names.get(code, f'error {code}')}"
+        if code == lib.FR_ESYS:
+            e = ffi.errno
+            msg += f" ({os.strerror(e)})" if e else ""
+        if hint:
+            msg += f". {hint}"
+        super().__init__(msg)
+
+
+def check(rc: int, what: str, hint: str = "") -> int:
+    if rc < 0:
+        raise CoreError(what, rc, hint)
+    return rc
+
+
+def _record_dtype() -> np.dtype:
+    """The numpy dtype of ``fr_record``, laid out from cffi's offsets."""
+    fields = {
+        "tick": "u8", "t": "f8", "q1": "f8", "q2": "f8", "q1_m": "f8",
+        "q2_m": "f8", "dq1_est": "f8", "dq2_est": "f8", "qd1": "f8",
+        "dqd1": "f8", "ddqd1": "f8", "tau": "f8", "tau_cmd": "f8", "y": "f8",
+        "wake_latency_ns": "i8", "compute_ns": "i8", "state": "u4",
+        "trip_cause": "u4", "flags": "u4", "overruns": "u4",
+    }
+    ctype = ffi.typeof("fr_record")
+    declared = [name for name, _ in ctype.fields]
+    if sorted(declared) != sorted(fields):
+        raise ImportError(
+            "furuta_rt: fr_record in csrc/furuta.h and core.py disagree; "
+            "rebuild with `pip install -e .`"
+        )
+    return np.dtype(
+        {
+            "names": declared,
+            "formats": [fields[n] for n in declared],
+            "offsets": [ffi.offsetof("fr_record", n) for n in declared],
+            "itemsize": ffi.sizeof("fr_record"),
+        }
+    )
+
+
+RECORD_DTYPE: np.dtype = _record_dtype()
+
+STATE_NAMES = {
+    lib.FR_STATE_DISARMED: "DISARMED",
+    lib.FR_STATE_ARMED: "ARMED",
+    lib.FR_STATE_TRIPPED: "TRIPPED",
+}
+
+
+def trip_name(cause: int) -> str:
+    return ffi.string(lib.fr_trip_name(cause)).decode()
+
+
+def records(n: int) -> np.ndarray:
+    """A zeroed record buffer that C can write into."""
+    return np.zeros(n, dtype=RECORD_DTYPE)
+
+
+def _rec_ptr(buf: Optional[np.ndarray]) -> Any:
+    if buf is None:
+        return ffi.NULL
+    if buf.dtype != RECORD_DTYPE or not buf.flags.c_contiguous:
+        raise ValueError("record buffer must be a contiguous RECORD_DTYPE array")
+    return ffi.cast("fr_record *", ffi.from_buffer(buf, require_writable=True))
+
+
+# ---- parameter structs ---------------------------------------------------
+
+
+def params_struct(theta: Sequence[float], beta: float) -> Any:
+    p = ffi.new("fr_params *")
+    if len(theta) != 9:
+        raise ValueError("theta needs 9 values (theta1..theta9)")
+    p.theta = list(map(float, theta))
+    p.beta = float(beta)
+    return p
+
+
+def ctrl_in_struct(q: Sequence[float], dq: Sequence[float], qd1: float,
+                   dqd1: float, ddqd1: float) -> Any:
+    c = ffi.new("fr_ctrl_in *")
+    c.q = list(map(float, q))
+    c.dq = list(map(float, dq))
+    c.qd1, c.dqd1, c.ddqd1 = float(qd1), float(dqd1), float(ddqd1)
+    return c
+
+
+# ---- backends --------------------------------------------------------------
+
+
+class Backend:
+    """Base of the backend wrappers: owns a ``fr_backend *``."""
+
+    _ptr: Any
+
+    @property
+    def ptr(self) -> Any:
+        return self._ptr
+
+    def safe_off(self) -> None:
+        check(lib.fr_backend_safe_off(self._ptr), "safe-off")
+
+    @property
+    def last_tau(self) -> float:
+        return float(lib.fr_backend_last_tau(self._ptr))
+
+
+class SimBackend(Backend):
+    """The C plant behind the backend interface."""
+
+    def __init__(self, plant: Any, period_s: float) -> None:
+        out = ffi.new("fr_backend **")
+        check(lib.fr_sim_open(plant, float(period_s), out), "open sim backend",
+              "check plant.substeps >= 1, plant.tau_max_nm > 0 and loop.period_s > 0")
+        self._ptr = ffi.gc(out[0], lib.fr_backend_close)
+
+    def disturb(self, tau_arm_nm: float = 0.0, tau_pend_nm: float = 0.0) -> None:
+        check(lib.fr_sim_disturb(self._ptr, tau_arm_nm, tau_pend_nm), "disturb")
+
+    @property
+    def state(self) -> np.ndarray:
+        x = ffi.new("double[4]")
+        check(lib.fr_sim_get_state(self._ptr, x), "sim state")
+        return np.array(list(x))
+
+    @state.setter
+    def state(self, x: Sequence[float]) -> None:
+        check(lib.fr_sim_set_state(self._ptr, list(map(float, x))), "sim state")
+
+
+# ---- the loop ----------------------------------------------------------------
+
+
+def _free_loop(ptr: Any) -> None:
+    if lib.fr_rt_alive(ptr):
+        lib.fr_rt_stop(ptr)
+    lib.fr_loop_free(ptr)
+
+
+class Loop:
+    """The C loop over one backend: the tick and its three clocks."""
+
+    def __init__(self, loop_params: Any, safety: Any, backend: Backend) -> None:
+        out = ffi.new("fr_loop **")
+        check(lib.fr_loop_new(loop_params, safety, backend.ptr, out),
+              "create loop", "the configuration was not validated; run `furuta-rt check`")
+        self._ptr = ffi.gc(out[0], _free_loop)
+        self.backend = backend  # keep the backend alive as long as the loop
+        self.period_s = float(loop_params.period_s)
+        self.ring: Optional[Ring] = None
+        self.rt_info: Optional[dict] = None
+
+    # requests, taken at the next tick boundary
+    def arm(self) -> None:
+        lib.fr_loop_arm(self._ptr)
+
+    def disarm(self) -> None:
+        lib.fr_loop_disarm(self._ptr)
+
+    def trip(self) -> None:
+        lib.fr_loop_trip(self._ptr)
+
+    def heartbeat(self) -> None:
+        lib.fr_loop_heartbeat(self._ptr)
+
+    def set_params(self, loop_params: Any) -> None:
+        check(lib.fr_loop_set_params(self._ptr, loop_params), "set parameters",
+              "wait until the previous set was taken (pending) and keep the period")
+
+    def set_safety(self, safety: Any) -> None:
+        check(lib.fr_loop_set_safety(self._ptr, safety), "set safety limits")
+
+    @property
+    def pending(self) -> bool:
+        return bool(lib.fr_loop_pending(self._ptr))
+
+    @property
+    def state(self) -> str:
+        return STATE_NAMES[lib.fr_loop_state(self._ptr)]
+
+    @property
+    def trip_cause(self) -> str:
+        return trip_name(lib.fr_loop_trip_cause(self._ptr))
+
+    @property
+    def ticks(self) -> int:
+        return int(lib.fr_loop_ticks(self._ptr))
+
+    def stats(self) -> dict:
+        st = ffi.new("fr_stats *")
+        lib.fr_loop_get_stats(self._ptr, st)
+        n = int(st.ticks)
+        return {
+            "ticks": n,
+            "overruns": int(st.overruns),
+            "late_ticks": int(st.late_ticks),
+            "clamped": int(st.clamped),
+            "params_applied": int(st.params_applied),
+            "wake_latency_ns": {
+                "min": int(st.lat_min_ns) if n else 0,
+                "mean": st.lat_sum_ns / n if n else 0.0,
+                "max": int(st.lat_max_ns) if n else 0,
+            },
+            "compute_ns": {
+                "min": int(st.comp_min_ns) if n else 0,
+                "mean": st.comp_sum_ns / n if n else 0.0,
+                "max": int(st.comp_max_ns) if n else 0,
+            },
+            "latency_hist_us": np.frombuffer(
+                ffi.buffer(st.lat_hist), dtype=np.uint64).copy(),
+            "compute_hist_us": np.frombuffer(
+                ffi.buffer(st.comp_hist), dtype=np.uint64).copy(),
+        }
+
+    def last_record(self) -> np.ndarray:
+        rec = records(1)
+        lib.fr_loop_last_record(self._ptr, _rec_ptr(rec))
+        return rec[0]
+
+    def attach_ring(self, ring: Optional["Ring"]) -> None:
+        self.ring = ring
+        lib.fr_loop_attach_ring(self._ptr, ring.ptr if ring else ffi.NULL)
+
+    # clocks
+    def run(self, n: int, out: Optional[np.ndarray] = None) -> tuple[np.ndarray, float]:
+        """Free-run: n ticks back to back in one C call."""
+        buf = records(n) if out is None else out
+        wall = ffi.new("double *")
+        check(lib.fr_loop_run(self._ptr, n, _rec_ptr(buf), wall), "free-run",
+              "free-run needs a simulated backend and no running real-time thread")
+        return buf, float(wall[0])
+
+    def stepped(self, n: int, wake_late_ns: Optional[Sequence[int]] = None,
+                compute_ns: Optional[Sequence[int]] = None) -> np.ndarray:
+        """Stepped: n ticks on a virtual clock (deterministic)."""
+        buf = records(n)
+        late = ffi.NULL if wake_late_ns is None else ffi.new("int64_t[]", list(wake_late_ns))
+        comp = ffi.NULL if compute_ns is None else ffi.new("int64_t[]", list(compute_ns))
+        check(lib.fr_loop_stepped(self._ptr, n, late, comp, _rec_ptr(buf)), "stepped run",
+              "stepped mode needs a simulated backend and no running real-time thread")
+        return buf
+
+    def start_rt(self, priority: int, cpu: int = -1, stack_kib: int = 256,
+                 require_realtime: bool = True, hold_dma_latency: bool = True) -> dict:
+        rp = ffi.new("fr_rt_params *")
+        rp.priority, rp.cpu, rp.stack_kib = priority, cpu, stack_kib
+        rp.require_realtime = int(require_realtime)
+        rp.hold_dma_latency = int(hold_dma_latency)
+        info = ffi.new("fr_rt_info *")
+        rc = lib.fr_rt_start(self._ptr, rp, info)
+        message = ffi.string(info.message).decode().strip()
+        if rc == lib.FR_EPERM:
+            raise PermissionError(
+                "the real-time loop needs privileges: " + message
+                + " Or set loop.require_realtime: false to run without them."
+            )
+        check(rc, "start the real-time thread",
+              "check loop.priority (1..99) and loop.stack_kib (64..65536)")
+        self.rt_info = {
+            "policy": "SCHED_FIFO" if info.fifo else "SCHED_OTHER",
+            "priority": int(info.priority),
+            "mlocked": bool(info.mlocked),
+            "dma_latency_held": bool(info.dma_latency_held),
+            "pinned": bool(info.pinned),
+            "degraded": bool(info.degraded),
+            "message": message,
+        }
+        return self.rt_info
+
+    def stop_rt(self) -> None:
+        if lib.fr_rt_alive(self._ptr):
+            lib.fr_rt_stop(self._ptr)
+
+    @property
+    def rt_alive(self) -> bool:
+        return bool(lib.fr_rt_alive(self._ptr))
+
+
+# ---- the ring ---------------------------------------------------------------
+
+
+class Ring:
+    """The SPSC log ring; the consumer side reads through numpy views."""
+
+    def __init__(self, ptr: Any, name: Optional[str], owner: bool) -> None:
+        self._ptr = ffi.gc(ptr, lib.fr_ring_close)
+        self.name = name
+        self.owner = owner
+        cap = int(lib.fr_ring_capacity(ptr))
+        self.capacity = cap
+        raw = ffi.buffer(lib.fr_ring_slots(ptr), cap * RECORD_DTYPE.itemsize)
+        self._slots = np.frombuffer(raw, dtype=RECORD_DTYPE)
+
+    @classmethod
+    def create(cls, capacity: int, name: Optional[str] = None) -> "Ring":
+        out = ffi.new("fr_ring **")
+        cname = ffi.NULL if name is None else name.encode()
+        rc = lib.fr_ring_create(cname, capacity, out)
+        check(rc, f"create log ring {name or '(private)'}",
+              "capacity must be a power of two >= 2; check /dev/shm is writable")
+        return cls(out[0], name, True)
+
+    @classmethod
+    def open(cls, name: str) -> "Ring":
+        out = ffi.new("fr_ring **")
+        rc = lib.fr_ring_open(name.encode(), out)
+        if rc == lib.FR_ESTATE:
+            raise FileNotFoundError(f"no log ring {name}: is the loop running?")
+        check(rc, f"open log ring {name}", "the segment is not a furuta-rt ring of this version")
+        return cls(out[0], name, False)
+
+    @property
+    def ptr(self) -> Any:
+        return self._ptr
+
+    @property
+    def write_count(self) -> int:
+        return int(lib.fr_ring_write_count(self._ptr))
+
+    @property
+    def read_count(self) -> int:
+        return int(lib.fr_ring_read_count(self._ptr))
+
+    @property
+    def drops(self) -> int:
+        return int(lib.fr_ring_drop_count(self._ptr))
+
+    def push(self, rec: np.ndarray) -> bool:
+        """Producer side, for tests: False if the ring was full."""
+        one = np.ascontiguousarray(np.atleast_1d(rec).astype(RECORD_DTYPE))
+        return lib.fr_ring_push(self._ptr, _rec_ptr(one)) == 0
+
+    def drain(self, max_records: Optional[int] = None) -> np.ndarray:
+        """Consume what is there: a copy out of the numpy view of the slots."""
+        r, w = self.read_count, self.write_count
+        n = w - r
+        if max_records is not None:
+            n = min(n, max_records)
+        if n <= 0:
+            return records(0)
+        idx = (r + np.arange(n)) & (self.capacity - 1)
+        out = self._slots[idx]  # fancy indexing copies
+        check(lib.fr_ring_consume(self._ptr, r + n), "consume ring")
+        return out
+
+    def peek_latest(self, n: int) -> np.ndarray:
+        """Observe without consuming: the newest n intact records."""
+        w0 = self.write_count
+        n = min(n, w0, self.capacity)
+        if n <= 0:
+            return records(0)
+        first = w0 - n
+        idx = (first + np.arange(n)) & (self.capacity - 1)
+        out = self._slots[idx]
+        w1 = self.write_count
+        # slots overwritten while copying are no longer the records we wanted
+        keep = (w1 - (first + np.arange(n))) <= self.capacity
+        return out[keep]
+
+    def unlink(self) -> None:
+        if self.name and self.owner:
+            lib.fr_ring_unlink(self.name.encode())
+

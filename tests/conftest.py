@@ -1,0 +1,33 @@
+"""Shared helpers: the C core through cffi, the numpy reference beside it."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))  # npref
+
+CONFIGS = ROOT / "configs"
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20161)
+
+
+def rel_close(a, b, rtol: float = 1e-12, atol_scale: float = 1e-12) -> bool:
+    """|a - b| <= rtol * max(|a|, |b|, atol_scale)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), atol_scale)
+    return bool(np.all(np.abs(a - b) <= rtol * scale))
+
+
+def cli_env() -> dict:
+    env = dict(os.environ)
+    env.setdefault("PYTHONPATH", "")
+    return env
