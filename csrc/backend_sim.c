@@ -10,6 +10,7 @@ typedef struct {
     fr_backend base; /* first: a fr_backend* is a fr_sim* */
     fr_plant plant;
     double T;
+    int fail_reads; /* fault injection: reads left that fail */
 } fr_sim;
 
 static const fr_backend_ops sim_ops;
@@ -22,6 +23,11 @@ static fr_sim *as_sim(const fr_backend *b)
 static int sim_read(fr_backend *b, double q_m[2], double q_true[2])
 {
     fr_sim *s = (fr_sim *)b;
+    if (s->fail_reads > 0) {
+        s->fail_reads--;
+        q_m[0] = q_m[1] = NAN;
+        return FR_EIO;
+    }
     fr_plant_measure(&s->plant, q_m);
     q_true[0] = s->plant.x[0];
     q_true[1] = s->plant.x[1];
@@ -94,5 +100,14 @@ int fr_sim_set_state(fr_backend *b, const double x[4])
         return FR_EINVAL;
     for (int i = 0; i < 4; i++)
         s->plant.x[i] = x[i];
+    return FR_OK;
+}
+
+int fr_sim_fail_reads(fr_backend *b, int n)
+{
+    fr_sim *s = as_sim(b);
+    if (!s || n < 0)
+        return FR_EINVAL;
+    s->fail_reads = n;
     return FR_OK;
 }

@@ -200,7 +200,8 @@ double fr_quantize(double q, int counts_per_rev);                      /* RT */
  * One per tick; the same struct in the free-run buffer and the log ring.  */
 typedef struct {
     uint64_t tick;
-    double t;                    /* trajectory time t_k = k T (s) */
+    double t;                    /* trajectory time (s): k T since control last
+                                    engaged; 0 before it ever did */
     double q1, q2;               /* true positions (NaN on hardware) */
     double q1_m, q2_m;           /* measured positions (rad) */
     double dq1_est, dq2_est;     /* velocity estimate (rad/s) */
@@ -227,7 +228,7 @@ typedef struct {
     double dq2_limit_rad_s;       /* |estimated dq2| beyond this trips */
     double jump_limit_rad;        /* |q_m,k - q_m,k-1| beyond this trips */
     double tau_max_nm;            /* the output is clamped to +-tau_max (> 0) */
-    uint32_t max_consecutive_overruns;  /* K late ticks in a row trip */
+    uint32_t max_consecutive_overruns;  /* K periods missed in a row trip */
     uint32_t heartbeat_timeout_ticks;   /* no heartbeat for this long trips */
 } fr_safety_params;
 
@@ -262,6 +263,8 @@ int fr_backend_safe_off(fr_backend *b);
 double fr_backend_last_tau(const fr_backend *b);
 /* sim only: hold an external torque on each joint (N*m), e.g. a push.   */
 int fr_sim_disturb(fr_backend *b, double tau_arm_nm, double tau_pend_nm);
+/* sim only: make the next n reads fail with FR_EIO (fault injection).  */
+int fr_sim_fail_reads(fr_backend *b, int n);
 /* sim only: the true state [q1 q2 dq1 dq2]; get and set.                */
 int fr_sim_get_state(const fr_backend *b, double x[4]);
 int fr_sim_set_state(fr_backend *b, const double x[4]);
@@ -288,7 +291,7 @@ typedef struct {
     uint64_t ticks;               /* ticks executed */
     uint64_t overruns;            /* periods skipped (cyclictest's overruns) */
     uint64_t late_ticks;          /* ticks that woke a period or more late */
-    uint32_t consecutive_late;
+    uint32_t consecutive_missed;  /* periods skipped since the last on-time tick */
     uint32_t _pad;
     uint64_t clamped;             /* ticks whose torque was clamped */
     uint64_t params_applied;      /* parameter sets taken at a tick boundary */

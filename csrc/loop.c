@@ -1,6 +1,8 @@
 /* loop.c -- the tick, and the free-run and stepped clocks that drive it.
  * The real-time clock is in rt.c; it calls the same fr_loop_tick. */
+#ifndef _GNU_SOURCE
 #define _GNU_SOURCE
+#endif
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -121,6 +123,7 @@ static void engage(fr_loop *L, uint64_t index)
     L->state = FR_STATE_ARMED;
     L->cause = FR_TRIP_NONE;
     L->index0 = index;
+    L->engaged = 1;
     fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
     L->hb_seen = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
     L->hb_index = index;
@@ -169,9 +172,9 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     st->overruns += skipped;
     if (skipped) {
         st->late_ticks++;
-        st->consecutive_late++;
+        st->consecutive_missed += (uint32_t)skipped;
     } else {
-        st->consecutive_late = 0;
+        st->consecutive_missed = 0;
     }
 
     take_staged(L, index);
@@ -179,6 +182,10 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     /* 1. read the backend */
     double q_m[2], q_true[2] = {NAN, NAN};
     int io = L->b->ops->read(L->b, q_m, q_true);
+    if (io != FR_OK) { /* hold the last good reading; the limits trip below */
+        q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
+        q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
+    }
 
     /* 2. velocity estimate */
     double dq[2];
@@ -186,7 +193,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 
     /* 3. reference, on the trajectory clock (t = 0 where control engaged) */
     int armed = L->state == FR_STATE_ARMED;
-    double t = armed ? (double)(index - L->index0) * L->p.period_s : 0.0;
+    double t = L->engaged ? (double)(index - L->index0) * L->p.period_s : 0.0;
     fr_ref_out r;
     fr_ref_eval_ramped(&L->p.ref, L->p.ramp_s, t, &r);
 
@@ -211,7 +218,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         L->hb_index = index;
     }
     if (!cause)
-        cause = fr_safety_check_timing(&L->sp, st->consecutive_late,
+        cause = fr_safety_check_timing(&L->sp, st->consecutive_missed,
                                        index - L->hb_index);
     double tau = tau_cmd;
     int clamped = 0;

@@ -24,7 +24,8 @@ struct fr_loop {
     fr_ring *ring;
     uint32_t state, cause;
     uint64_t next_index;  /* period index of the next tick */
-    uint64_t index0;      /* period index where control engaged (t = 0) */
+    uint64_t index0;      /* period index where control last engaged (t = 0) */
+    int engaged;          /* 1 once control has engaged */
     double q_prev[2];
     int have_prev;
     uint64_t hb_seen, hb_index;

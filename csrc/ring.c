@@ -1,5 +1,7 @@
 /* ring.c -- the SPSC log ring (see ring.h for the layout). */
+#ifndef _GNU_SOURCE
 #define _GNU_SOURCE
+#endif
 #include <errno.h>
 #include <fcntl.h>
 #include <stdlib.h>

@@ -4,7 +4,9 @@
  * period or more late counted as skipped periods (overruns) and the
  * deadline moved past them.  Nothing in the thread's loop allocates,
  * locks, prints or calls into Python. */
+#ifndef _GNU_SOURCE
 #define _GNU_SOURCE
+#endif
 #include <errno.h>
 #include <fcntl.h>
 #include <sched.h>

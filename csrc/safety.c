@@ -42,11 +42,11 @@ uint32_t fr_safety_check_inputs(const fr_safety_params *s, const double q_m[2],
 }
 
 uint32_t fr_safety_check_timing(const fr_safety_params *s,
-                                uint32_t consecutive_late,
+                                uint32_t consecutive_missed,
                                 uint64_t ticks_since_heartbeat)
 {
     if (s->max_consecutive_overruns &&
-        consecutive_late >= s->max_consecutive_overruns)
+        consecutive_missed >= s->max_consecutive_overruns)
         return FR_TRIP_OVERRUN;
     if (s->heartbeat_timeout_ticks &&
         ticks_since_heartbeat > s->heartbeat_timeout_ticks)

@@ -11,9 +11,10 @@
  * reading), |q1|, |q2|, estimated joint speeds.                           */
 uint32_t fr_safety_check_inputs(const fr_safety_params *s, const double q_m[2],
                                 const double *q_prev, const double dq[2]);
-/* timing: K consecutive late ticks, heartbeat missing too long.          */
+/* timing: K periods missed in a row (the skipped periods of consecutive
+ * late ticks), heartbeat missing too long.                              */
 uint32_t fr_safety_check_timing(const fr_safety_params *s,
-                                uint32_t consecutive_late,
+                                uint32_t consecutive_missed,
                                 uint64_t ticks_since_heartbeat);
 /* torque: non-finite trips; beyond tau_max is clamped and *clamped set.  */
 uint32_t fr_safety_limit_tau(const fr_safety_params *s, double *tau,

@@ -34,7 +34,12 @@ int fr_vel_configure(fr_vel_state *s, const fr_vel_params *p, double T)
 
 void fr_vel_step(fr_vel_state *s, const double q_m[2], double dq[2])
 {
-    if (!s->primed) { /* q_{-1} := q_0, so the first estimate is zero */
+    /* q_{-1} := q_0, so the first estimate is zero; the same after a
+     * non-finite reading, so that one bad sample does not poison the
+     * estimate forever */
+    if (!s->primed || !isfinite(s->q_prev[0]) || !isfinite(s->q_prev[1]) ||
+        !isfinite(s->dq[0]) || !isfinite(s->dq[1])) {
+        s->dq[0] = s->dq[1] = 0.0;
         s->q_prev[0] = q_m[0];
         s->q_prev[1] = q_m[1];
         s->primed = 1;

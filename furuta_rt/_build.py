@@ -33,7 +33,7 @@ ffibuilder.set_source(
     '#include "furuta.h"\n',
     sources=[os.path.join(_REL, name) for name in SOURCES],
     include_dirs=[_REL],
-    extra_compile_args=["-std=c11", "-O2", "-Wall", "-Wextra", "-D_GNU_SOURCE"],
+    extra_compile_args=["-std=c11", "-O2", "-Wall", "-Wextra"],
     libraries=["m", "pthread", "rt"],
 )
 

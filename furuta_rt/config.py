@@ -228,7 +228,7 @@ SCHEMA: Schema = {
         "dq2_limit_rad_s": F("float", 50.0, "|dq2 estimate| beyond this trips (0 = off), rad/s", ge=0),
         "jump_limit_rad": F("float", 0.5, "encoder step per tick beyond this trips (0 = off), rad", ge=0),
         "tau_max_nm": F("float", 10.0, "torque clamp, N·m", gt=0),
-        "max_consecutive_overruns": F("int", 10, "this many late ticks in a row trip (0 = off)", ge=0),
+        "max_consecutive_overruns": F("int", 50, "this many periods missed in a row trip (0 = off)", ge=0),
         "heartbeat_timeout_s": F("float", 0.5, "supervisor heartbeat missing this long trips (0 = off), s", ge=0),
     },
     "experiment": {

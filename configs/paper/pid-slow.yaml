@@ -36,6 +36,8 @@ plant:                # the simulated rig
 
 loop:
   period_s: 0.001     # T = 1 ms
+  clock: realtime     # paced by the SCHED_FIFO thread; --free-run runs it flat out
+  require_realtime: false  # the simulated rig may run without privileges (warns once)
 
 safety:
   q2_limit_rad: 0.5   # below tau_ot's singular |q2| = 0.537 rad and tau_fl's 0.784 rad

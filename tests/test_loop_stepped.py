@@ -1,0 +1,226 @@
+"""Deterministic tick tests in stepped mode: every trip cause, zero torque in
+the tripping tick, the latch until re-arm, clamping, overrun accounting
+against a virtual clock, parameters taken at a tick boundary."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from furuta_rt import config, params
+from furuta_rt.core import Loop, SimBackend, lib
+
+PERIOD_NS = 1_000_000
+
+
+def make(kind="fl", safety=None, cpr=0, **sections):
+    raw = {"controller": {"kind": kind}, "plant": {"counts_per_rev": cpr},
+           "safety": {"heartbeat_timeout_s": 0.0, **(safety or {})}}
+    for k, v in sections.items():
+        raw.setdefault(k, {}).update(v)
+    cfg = config.validate(raw)
+    be = SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
+    return Loop(params.loop_params(cfg), params.safety_params(cfg), be), cfg
+
+
+def armed_loop(**kw):
+    loop, cfg = make(**kw)
+    loop.arm()
+    loop.stepped(5)
+    assert loop.state == "ARMED"
+    return loop, cfg
+
+
+def test_disarmed_loop_writes_zero_torque():
+    loop, _ = make()
+    r = loop.stepped(10)
+    assert (r["tau"] == 0).all() and (r["state"] == lib.FR_STATE_DISARMED).all()
+    assert np.isnan(r["y"]).all()
+
+
+def test_arm_engages_at_a_tick_boundary_with_t_zero():
+    loop, _ = make()
+    loop.stepped(3)
+    loop.arm()
+    r = loop.stepped(3)
+    assert r["state"].tolist() == [1, 1, 1]
+    assert r["t"].tolist() == [0.0, 0.001, 0.002]
+    assert r["tick"].tolist() == [3, 4, 5]
+    assert r["tau"][0] != 0.0
+
+
+def _trip_and_check(loop, expected, ticks=1):
+    r = loop.stepped(ticks)
+    assert loop.state == "TRIPPED", (loop.state, r["trip_cause"])
+    assert loop.trip_cause == expected
+    trip_tick = np.argmax(r["state"] == lib.FR_STATE_TRIPPED)
+    assert r["tau"][trip_tick] == 0.0  # zero torque in the tripping tick
+    assert loop.backend.last_tau == 0.0
+    return r
+
+
+def test_trip_q2_limit():
+    loop, _ = armed_loop(safety={"q2_limit_rad": 0.3, "jump_limit_rad": 0})
+    x = loop.backend.state
+    x[1] = 0.31
+    loop.backend.state = x
+    _trip_and_check(loop, "q2_limit")
+
+
+def test_trip_q1_limit():
+    loop, _ = armed_loop(safety={"q1_limit_rad": 1.0, "jump_limit_rad": 0})
+    x = loop.backend.state
+    x[0] = -1.01
+    loop.backend.state = x
+    _trip_and_check(loop, "q1_limit")
+
+
+@pytest.mark.parametrize("joint, cause", [(0, "dq1_limit"), (1, "dq2_limit")])
+def test_trip_speed_limits(joint, cause):
+    # speeds are checked on the estimate: a 0.02 rad step in 1 ms is 20 rad/s
+    loop, _ = armed_loop(safety={"dq1_limit_rad_s": 10, "dq2_limit_rad_s": 10,
+                                 "jump_limit_rad": 0, "q2_limit_rad": 0.7})
+    x = loop.backend.state
+    x[joint] += 0.02
+    loop.backend.state = x
+    _trip_and_check(loop, cause)
+
+
+def test_trip_encoder_jump():
+    loop, _ = armed_loop(safety={"jump_limit_rad": 0.05, "q2_limit_rad": 0.7})
+    x = loop.backend.state
+    x[1] += 0.06
+    loop.backend.state = x
+    _trip_and_check(loop, "encoder_jump")
+
+
+def test_trip_nonfinite_reading():
+    loop, _ = armed_loop()
+    x = loop.backend.state
+    x[1] = math.nan
+    loop.backend.state = x
+    _trip_and_check(loop, "nonfinite")
+
+
+def test_trip_nonfinite_torque():
+    # tau_fl divides by g_z1 + g_z2 = (theta4 - theta3 cos q2)/det M, which is
+    # exactly zero at q2 = 0 when theta3 = theta4: the torque is not finite
+    loop, _ = make(model={"theta3": 0.0131, "theta4": 0.0131})
+    loop.arm()
+    r = loop.stepped(1)
+    assert not np.isfinite(r["tau_cmd"][0])
+    assert loop.trip_cause == "nonfinite" and r["tau"][0] == 0.0
+
+
+def test_trip_backend_fault():
+    loop, _ = armed_loop()
+    lib.fr_sim_fail_reads(loop.backend.ptr, 1)
+    _trip_and_check(loop, "backend")
+
+
+def test_trip_external():
+    loop, _ = armed_loop()
+    loop.trip()
+    _trip_and_check(loop, "external")
+
+
+def test_trip_heartbeat_missing():
+    loop, _ = make(safety={"heartbeat_timeout_s": 0.005})
+    loop.arm()
+    for _ in range(20):  # fed every tick: no trip
+        loop.heartbeat()
+        loop.stepped(1)
+    assert loop.state == "ARMED"
+    r = loop.stepped(10)
+    assert loop.trip_cause == "heartbeat"
+    first = int(np.argmax(r["state"] == 2))
+    assert first == 5  # more than 5 ticks (5 ms) without a heartbeat
+    assert r["tau"][first] == 0.0
+
+
+def test_trip_consecutive_overruns():
+    loop, _ = armed_loop(safety={"max_consecutive_overruns": 5})
+    # two ticks that each woke 2.5 periods late: 2 + 2 = 4 missed, no trip
+    loop.stepped(2, wake_late_ns=[int(2.5 * PERIOD_NS)] * 2)
+    assert loop.state == "ARMED"
+    loop.stepped(1)  # on time: the run of missed periods ends
+    loop.stepped(2, wake_late_ns=[int(2.5 * PERIOD_NS)] * 2)
+    assert loop.state == "ARMED"
+    r = loop.stepped(1, wake_late_ns=[PERIOD_NS])  # 2 + 2 + 1 = 5 in a row
+    assert loop.trip_cause == "overruns" and r["tau"][0] == 0.0
+
+
+def test_overrun_accounting_against_a_virtual_clock():
+    loop, _ = make(safety={"max_consecutive_overruns": 0})
+    late = [0, 300_000, int(2.5 * PERIOD_NS), 0, PERIOD_NS, 0]
+    comp = [1000, 2000, 3000, 4000, 5000, 6000]
+    r = loop.stepped(6, wake_late_ns=late, compute_ns=comp)
+    # a wake k periods late skips k periods (cyclictest): indices jump
+    assert r["tick"].tolist() == [0, 1, 4, 5, 7, 8]
+    assert r["overruns"].tolist() == [0, 0, 2, 2, 3, 3]
+    assert r["wake_latency_ns"].tolist() == late
+    st = loop.stats()
+    assert st["overruns"] == 3 and st["late_ticks"] == 2 and st["ticks"] == 6
+    assert st["wake_latency_ns"]["max"] == 2_500_000 and st["wake_latency_ns"]["min"] == 0
+    assert st["compute_ns"]["mean"] == pytest.approx(3500)
+    assert st["latency_hist_us"][300] == 1 and st["latency_hist_us"][999] == 2
+    assert st["compute_hist_us"][1:7].tolist() == [1, 1, 1, 1, 1, 1]
+
+
+def test_trip_latches_until_rearm():
+    loop, _ = armed_loop(safety={"q2_limit_rad": 0.3, "jump_limit_rad": 0})
+    x = loop.backend.state
+    x[1], x[3] = 0.35, 0.0
+    loop.backend.state = x
+    loop.stepped(1)
+    assert loop.state == "TRIPPED"
+    loop.backend.state = [0.0, 0.0, 0.0, 0.0]  # the cause is gone...
+    r = loop.stepped(50)
+    assert (r["state"] == 2).all() and (r["tau"] == 0).all()  # ...the latch holds
+    assert (r["trip_cause"] == lib.FR_TRIP_Q2).all()
+    loop.arm()  # re-armed from outside the RT thread
+    r = loop.stepped(3)
+    assert loop.state == "ARMED" and loop.trip_cause == "none"
+    assert r["t"][0] == 0.0 and r["tau"][0] != 0.0
+
+
+def test_limits_do_not_trip_while_disarmed():
+    loop, _ = make(safety={"q2_limit_rad": 0.3})
+    loop.backend.state = [0.0, 3.0, 0.0, 0.0]  # hanging
+    loop.stepped(5)
+    assert loop.state == "DISARMED"
+
+
+def test_torque_clamped_and_counted():
+    loop, _ = make(safety={"tau_max_nm": 0.05})
+    loop.arm()
+    r = loop.stepped(5)
+    assert np.abs(r["tau"]).max() == pytest.approx(0.05)
+    assert (r["flags"][np.abs(r["tau_cmd"]) > 0.05] & 1).all()
+    assert loop.stats()["clamped"] == int((np.abs(r["tau_cmd"]) > 0.05).sum()) > 0
+
+
+def test_parameters_change_at_a_tick_boundary():
+    loop, cfg = make()
+    loop.arm()
+    loop.stepped(10)
+    cfg2 = config.validate({**cfg, "controller": {**cfg["controller"],
+                                                  "fl": {**cfg["controller"]["fl"], "kp": 5.0}}})
+    loop.set_params(params.loop_params(cfg2))
+    assert loop.pending
+    with pytest.raises(Exception, match="pending"):
+        loop.set_params(params.loop_params(cfg2))
+    loop.stepped(1)
+    assert not loop.pending and loop.stats()["params_applied"] == 1
+    assert loop.state == "ARMED"
+
+
+def test_stepped_refuses_while_realtime_thread_runs():
+    loop, cfg = make()
+    loop.start_rt(priority=10, require_realtime=False, hold_dma_latency=False)
+    try:
+        with pytest.raises(Exception, match="stepped"):
+            loop.stepped(1)
+    finally:
+        loop.stop_rt()
