@@ -385,6 +385,12 @@ int fr_rt_alive(const fr_loop *L);
 /* why the thread ended on its own (FR_*), 0 if it did not.          any */
 int fr_rt_error(const fr_loop *L);
 
+/* ---- benchmarks (bench.c), for tools/bench_core.py ---------------------------
+ * ns per call of n calls in a tight C loop.                         setup */
+double fr_bench_ctrl(const fr_params *p, const fr_ctrl_params *c,
+                     const fr_ctrl_in *in, uint64_t n, double *sink);
+double fr_bench_plant(fr_plant *pl, double tau, double T, uint64_t n);
+
 /* FR_CDEF_END */
 
 #endif /* FURUTA_H */

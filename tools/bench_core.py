@@ -1,0 +1,109 @@
+#!/usr/bin/env python3
+"""Benchmark of the C core against a pure-numpy implementation of the same
+loop (tests/npref.py), run in the same process.
+
+Prints, per controller: ns per controller step, ns per plant tick (RK4,
+10 substeps), and the wall time and x real time of the 15 s paper
+experiment through the C loop; each next to the numpy figure.
+
+    .venv/bin/python tools/bench_core.py [--repeat 5]
+
+Targets (issue 2): controller step <= 200 ns, plant tick <= 2 us, 15 s
+experiment <= 30 ms (>= 500x real time).
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+
+import numpy as np  # noqa: E402
+
+import npref  # noqa: E402
+from furuta_rt import config, experiment, params  # noqa: E402
+from furuta_rt.core import ctrl_in_struct, ffi, lib  # noqa: E402
+
+CONFIGS = ROOT / "configs" / "paper"
+IN = dict(q=[0.3, 0.05], dq=[0.4, -0.2], qd1=0.5, dqd1=0.8, ddqd1=-0.3)
+
+
+def numpy_ctrl_ns(kind: str, n: int) -> float:
+    th, be, g = npref.THETA_PAPER, npref.BETA, npref.PAPER_GAINS[kind]
+    q, dq = np.array(IN["q"]), np.array(IN["dq"])
+    pid = npref.PidRef(g["k_pd"], g["k_i"], 1e-3) if kind == "pid" else None
+    t0 = time.perf_counter_ns()
+    for _ in range(n):
+        if kind == "fl":
+            npref.tau_fl(th, be, q, dq, IN["qd1"], IN["dqd1"], IN["ddqd1"], **g)
+        elif kind == "pid":
+            pid.step(q, dq, IN["qd1"], IN["dqd1"])
+        else:
+            npref.tau_ot(th, be, q, dq, IN["qd1"], IN["dqd1"], IN["ddqd1"], **g)
+    return (time.perf_counter_ns() - t0) / n
+
+
+def c_ctrl_ns(cfg: dict, n: int) -> float:
+    lp = params.loop_params(cfg)
+    sink = ffi.new("double *")
+    cin = ctrl_in_struct(IN["q"], IN["dq"], IN["qd1"], IN["dqd1"], IN["ddqd1"])
+    return lib.fr_bench_ctrl(ffi.addressof(lp, "model"), ffi.addressof(lp, "ctrl"), cin, n, sink)
+
+
+def c_plant_ns(cfg: dict, n: int) -> float:
+    pl = ffi.new("fr_plant *")
+    lib.fr_plant_init(pl, params.plant_params(cfg))
+    return lib.fr_bench_plant(pl, 0.05, 1e-3, n)
+
+
+def numpy_plant_ns(n: int) -> float:
+    x = np.zeros(4)
+    t0 = time.perf_counter_ns()
+    for i in range(n):
+        x = npref.rk4_step(npref.THETA_PAPER, npref.BETA, x, 0.05 if i & 1 else -0.05, 1e-3, 10)
+    return (time.perf_counter_ns() - t0) / n
+
+
+def best(f, repeat: int) -> float:
+    return min(f() for _ in range(repeat))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5, help="repetitions; the best is shown")
+    ap.add_argument("--numpy-loop-seconds", type=float, default=15.0,
+                    help="length of the numpy closed loop (15 s = the paper's)")
+    a = ap.parse_args()
+
+    print(f"{'':28} {'C core':>14} {'numpy':>14} {'ratio':>8}   target (C)")
+    plant_c = best(lambda: c_plant_ns(config.validate({}), 200_000), a.repeat)
+    plant_np = best(lambda: numpy_plant_ns(2_000), max(1, a.repeat // 2))
+    print(f"{'plant tick (RK4, 10 sub)':28} {plant_c:11.0f} ns {plant_np:11.0f} ns "
+          f"{plant_np / plant_c:7.0f}x   <= 2000 ns")
+    for kind in ("fl", "pid", "ot"):
+        path = CONFIGS / f"{kind}-fast.yaml"
+        cfg = config.load_config(path)
+        c_ns = best(lambda: c_ctrl_ns(cfg, 2_000_000), a.repeat)
+        np_ns = best(lambda: numpy_ctrl_ns(kind, 20_000), max(1, a.repeat // 2))
+        print(f"{'tau_' + kind + ' step':28} {c_ns:11.1f} ns {np_ns:11.0f} ns "
+              f"{np_ns / c_ns:7.0f}x   <= 200 ns")
+    for kind in ("fl", "pid", "ot"):
+        cfg = config.load_config(CONFIGS / f"{kind}-fast.yaml")
+        walls = [experiment.free_run(cfg).sim_wall_s for _ in range(a.repeat)]
+        c_wall = min(walls)
+        dur = a.numpy_loop_seconds
+        t0 = time.perf_counter()
+        npref.run_closed_loop(kind, duration=dur, omega=2.5, counts_per_rev=4000)
+        np_wall = (time.perf_counter() - t0) * 15.0 / dur
+        print(f"{kind + '-fast 15 s loop':28} {c_wall * 1e3:11.1f} ms {np_wall * 1e3:11.0f} ms "
+              f"{np_wall / c_wall:7.0f}x   <= 30 ms  "
+              f"(C: {15.0 / c_wall:.0f}x real time, median {statistics.median(walls) * 1e3:.1f} ms;"
+              f" numpy: {15.0 / np_wall:.1f}x real time)")
+
+
+if __name__ == "__main__":
+    main()
