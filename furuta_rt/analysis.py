@@ -54,11 +54,13 @@ __all__ = [
     "w1",
     "w2",
     "linearize_error_dynamics",
+    "check_conjugate_pairs",
     "place_poles",
     "place_pid",
     "closed_loop_eigenvalues",
     "lyapunov",
     "ultimate_bound",
+    "bound_feasibility",
     "tuning_checks",
     "eig_pairs",
 ]
@@ -355,7 +357,8 @@ def linearize_error_dynamics(theta: Theta, beta: float = 100.0,
     return A, B
 
 
-def _check_conjugate(poles: Sequence[complex]) -> Array:
+def check_conjugate_pairs(poles: Sequence[complex]) -> Array:
+    """The poles as a complex array; ValueError unless complex ones come in conjugate pairs."""
     p = np.asarray([complex(v) for v in poles])
     scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
     rest = list(p)
@@ -382,7 +385,7 @@ def place_poles(A: Array, B: Array, poles: Sequence[complex]) -> Array:
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(-1, 1)
     n = A.shape[0]
-    p = _check_conjugate(poles)
+    p = check_conjugate_pairs(poles)
     if p.size != n:
         raise ValueError(f"need {n} poles for a {n}-state system, got {p.size}")
     Co = np.hstack([np.linalg.matrix_power(A, i) @ B for i in range(n)])
@@ -538,8 +541,12 @@ def ultimate_bound(theta: Theta, beta: float, gains: Mapping[str, float], r: flo
     if not p_pd:
         reasons.append("P of (31) is not positive definite")
     if lam_Q0 <= 0:
-        reasons.append(f"lambda_min(Q0) = {lam_Q0:.4g} <= 0: c0 ||P|| = {c0 * normP:.4g} "
-                       f"vs lambda_min(Q) = {lam_Q:.4g}, or the coupling k0 is too large")
+        if c0 * normP >= lam_Q:
+            reasons.append(f"lambda_min(Q0) = {lam_Q0:.4g} <= 0 for every eps: c0 ||P|| = "
+                           f"{c0 * normP:.4g} >= lambda_min(Q) = {lam_Q:.4g}")
+        else:
+            reasons.append(f"lambda_min(Q0) = {lam_Q0:.4g} <= 0: the coupling eps ||P|| k0 / 2 = "
+                           f"{-off:.4g} is too large for this eps")
     g = gamma
     if g is None:
         g = 0.5 * lam_Q0 if lam_Q0 > 0 else None
@@ -570,6 +577,38 @@ def ultimate_bound(theta: Theta, beta: float, gains: Mapping[str, float], r: flo
         "mu": None if mu is None else float(mu), "b": b,
         "applies": not reasons, "reasons": reasons,
     }
+
+
+def bound_feasibility(theta: Theta, delta1: float, delta2: float, ddqd1_max: float,
+                      beta: float = 100.0, friction: str = "viscous") -> Dict[str, Any]:
+    """A necessary condition of Proposition 1's bound, for every Q, eps, gamma and r (exact, no sampling).
+
+    For an eigenvector v of A with Re(lambda) = -alpha (the slowest mode),
+    (31) gives v*(PA + A^T P)v = 2 Re(lambda) v*Pv = -2 v*Qv, hence
+    ||P|| >= lambda_min(Q) / alpha.  lambda_min(Q0) > 0 needs
+    lambda_min(Q) > c0 ||P||, so gamma < lambda_min(Q0) <= eps lambda_min(Q)
+    and b >= mu = eps c1 ||P|| / gamma > c1 / alpha.  With
+    c1 >= ||w2(t, 0, 0)|| = (theta3/theta4) max|ddqd1| (eq. 62 at eta = 0):
+    b > b_lower = (theta3/theta4) max|ddqd1| / alpha.  The bound needs
+    r > b and r < arccos(theta4/theta3) (H of (16) invertible), so it can
+    apply only if b_lower < arccos(theta4/theta3); likewise it needs
+    c0(r) < alpha.
+    """
+    th = _th(theta)
+    A = internal_matrix(th, delta1, delta2, theta7=_theta7(th, friction, beta))
+    alpha = float(-np.max(np.linalg.eigvals(A).real))
+    region = fl_region_q2(th)
+    if alpha <= 0:
+        return {"alpha": alpha, "c1_lower": None, "b_lower": None, "r_max": region, "feasible": False,
+                "friction_terms": FRICTION_TERMS[friction],
+                "reason": "A is not Hurwitz"}
+    c1_lower = float(th[2] / th[3] * abs(ddqd1_max))
+    b_lower = c1_lower / alpha
+    ok = b_lower < region
+    return {"alpha": alpha, "c1_lower": c1_lower, "b_lower": b_lower, "r_max": region,
+            "feasible": bool(ok), "friction_terms": FRICTION_TERMS[friction],
+            "reason": (f"b > (theta3/theta4) max|ddqd1| / alpha = {b_lower:.4f} rad "
+                       + ("<" if ok else ">=") + f" arccos(theta4/theta3) = {region:.4f} rad")}
 
 
 # ---------------------------------------------------------------------------

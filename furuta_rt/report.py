@@ -263,51 +263,90 @@ def _coulomb_part_fl(th: Sequence[float], beta: float, q2: np.ndarray, dq1: np.n
     return (fz1 + fz2) / (-analysis.gz_sum(th, q2))
 
 
-def _coulomb_part_ot(th: Sequence[float], beta: float, ot: Mapping[str, Any], q2: np.ndarray,
-                     dq1: np.ndarray, dq2: np.ndarray) -> np.ndarray:
-    """The Coulomb compensation in τ_ot (56): θ8 tanh(β dq1) − G(q2) cos(q2) θ9 tanh(β dq2)."""
+def _ot_G_N(th: Sequence[float], ot: Mapping[str, Any], q2: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """G(q2), N(q2) of (56)."""
     s, c = np.sin(q2), np.cos(q2)
     th_den = th[1] if ot["variant"] == "printed" else th[3]
-    G = ((th[0] + th[1] * s * s) * ot["h"] - th[2] * ot["r_star"]) / (th[2] * ot["h"] * c * c
-                                                                       - th_den * ot["r_star"])
-    return th[7] * np.tanh(beta * dq1) - G * c * th[8] * np.tanh(beta * dq2)
+    m11 = th[0] + th[1] * s * s
+    G = (m11 * ot["h"] - th[2] * ot["r_star"]) / (th[2] * ot["h"] * c * c - th_den * ot["r_star"])
+    N = (m11 - G * th[2] * c * c) / ot["r_star"]
+    return G, N
+
+
+def _parts(cfg: Mapping[str, Any], q2: np.ndarray, dq1: np.ndarray,
+           dq2: np.ndarray) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """(gain × velocity-estimate part, Coulomb-compensation part or None) of the configured τ."""
+    th = [float(cfg["model"][f"theta{i}"]) for i in range(1, 10)]
+    beta = float(cfg["model"]["beta"])
+    ctrl = cfg["controller"]
+    if ctrl["kind"] == "fl":
+        g = ctrl["fl"]
+        den = -analysis.gz_sum(th, q2)
+        vel = ((g["delta1"] + g["kp"]) * dq1 + (g["delta2"] + g["kp"]) * dq2) / den
+        return vel, _coulomb_part_fl(th, beta, q2, dq1, dq2)
+    if ctrl["kind"] == "ot":
+        ot = ctrl["ot"]
+        G, N = _ot_G_N(th, ot, q2)
+        c = np.cos(q2)
+        vel = (-ot["k1"] * N * (ot["r_star"] * dq1 + ot["h"] * c * dq2) - N * ot["k3"] * dq2
+               + th[5] * dq1 - G * c * th[6] * dq2)
+        coul = th[7] * np.tanh(beta * dq1) - G * c * th[8] * np.tanh(beta * dq2)
+        return vel, coul
+    kd1, kd2 = ctrl["pid"]["k_pd"][2:]
+    return kd1 * dq1 + kd2 * dq2, None
+
+
+PART_NAMES = {
+    "fl": ("((Δ1 + K_p) q̇1 + (Δ2 + K_p) q̇2) / (−(g_z1 + g_z2)) of (9)–(11)",
+           "Coulomb compensation in f_z1 + f_z2 of (11)"),
+    "ot": ("−K1 N (r* q̇1 + h cos q2 q̇2) − K3 N q̇2 + θ6 q̇1 − G cos q2 θ7 q̇2 of (56)",
+           "Coulomb compensation θ8 tanh(β q̇1) − G cos q2 θ9 tanh(β q̇2) of (56)"),
+    "pid": ("k_d1 q̇1 + k_d2 q̇2 of (49)", None),
+}
 
 
 def torque_parts(result: experiment.RunResult, cfg: Mapping[str, Any]) -> Dict[str, Any]:
-    """RMS over the window of τ and of the part of τ that a velocity estimate enters sharply.
+    """How much of τ the noise of the velocity estimate makes, and by which path.
 
-    τ_fl, τ_ot: their Coulomb compensation, evaluated on the recorded
-    measured positions and velocity estimates.  τ_pid: its derivative part
-    −(k_d1 ė1 + k_d2 ė2).  Also the size of one encoder count in the
-    backward difference (60), Δ/T, and β Δ/T.
+    The noise is n = q̇_est − (q_k − q_{k−1})/T of the *true* recorded
+    positions (the backward difference of the true positions differs from
+    the true velocity by O(T q̈), ~0.01 rad/s here, against the 1.57 rad/s of
+    one encoder count).  Over the window, RMS of: τ; n (per joint); the
+    gains times n (the part of τ linear in the velocity estimate, with its
+    coefficients at the measured q2); and, for τ_fl and τ_ot, the change of
+    the Coulomb compensation, c(q̇_est) − c(q̇_true).  Also one encoder count
+    in (60), Δ/T, and β Δ/T.
     """
     rec = result.records
     t1, t2 = cfg["experiment"]["window_s"]
     m = metrics.window_mask(rec["t"], t1, t2)
-    th = [float(cfg["model"][f"theta{i}"]) for i in range(1, 10)]
-    beta = float(cfg["model"]["beta"])
     kind = cfg["controller"]["kind"]
-    q2, dq1, dq2 = rec["q2_m"][m], rec["dq1_est"][m], rec["dq2_est"][m]
-    if kind == "fl":
-        part, what = _coulomb_part_fl(th, beta, q2, dq1, dq2), "Coulomb compensation in f_z of (11)"
-    elif kind == "ot":
-        part, what = (_coulomb_part_ot(th, beta, cfg["controller"]["ot"], q2, dq1, dq2),
-                      "Coulomb compensation θ8 tanh(β q̇1) − G cos(q2) θ9 tanh(β q̇2) of (56)")
-    else:
-        kd1, kd2 = cfg["controller"]["pid"]["k_pd"][2:]
-        part = -(kd1 * (rec["dqd1"][m] - dq1) + kd2 * (0.0 - dq2))
-        what = "derivative part −(k_d1 ė1 + k_d2 ė2) of (49)"
+    T = float(cfg["loop"]["period_s"])
+    true = [np.diff(rec[k], prepend=rec[k][:1]) / T for k in ("q1", "q2")]
+    q2 = rec["q2_m"][m]
+    est = (rec["dq1_est"][m], rec["dq2_est"][m])
+    tru = (true[0][m], true[1][m])
+    v_est, c_est = _parts(cfg, q2, *est)
+    v_tru, c_tru = _parts(cfg, q2, *tru)
     tw = rec["t"][m]
     span = t2 - t1
 
-    def rms(v: np.ndarray) -> Optional[float]:
-        return _num(math.sqrt(metrics.cumtrapz(tw, v * v)[-1] / span)) if len(v) > 1 else None
+    def rms(v: Optional[np.ndarray]) -> Optional[float]:
+        if v is None or len(v) < 2:
+            return None
+        return _num(math.sqrt(metrics.cumtrapz(tw, v * v)[-1] / span))
 
     cpr = int(cfg["plant"]["counts_per_rev"])
-    step = (2.0 * math.pi / cpr) / float(cfg["loop"]["period_s"]) if cpr else 0.0
-    return {"part": what, "rms_part": rms(part), "rms_tau": rms(rec["tau"][m]),
-            "rms_rest": rms(rec["tau"][m] - part),
-            "count_step_rad_s": step, "beta_times_count_step": beta * step}
+    step = (2.0 * math.pi / cpr) / T if cpr else 0.0
+    vname, cname = PART_NAMES[kind]
+    return {
+        "velocity_part": vname, "coulomb_part": cname,
+        "rms_tau": rms(rec["tau"][m]),
+        "rms_velocity_noise_rad_s": [rms(est[0] - tru[0]), rms(est[1] - tru[1])],
+        "rms_noise_through_gains": rms(v_est - v_tru),
+        "rms_noise_through_coulomb": None if c_est is None else rms(c_est - c_tru),
+        "count_step_rad_s": step, "beta_times_count_step": float(cfg["model"]["beta"]) * step,
+    }
 
 
 # ---------------------------------------------------------------------------
@@ -346,7 +385,8 @@ def write_figures(runs: Runs, out_dir: Path) -> Dict[str, Path]:
         for ax, om in zip(axes[:, 0], oms):
             for c in ("fl", "ot", "pid"):
                 rec = runs[om][c].records
-                ax.plot(rec["t"], get(rec), color=COLORS[c], lw=0.8, label=NAMES[c])
+                ax.plot(rec["t"], get(rec), color=COLORS[c], lw=0.5 if name == "fig6" else 0.8,
+                        alpha=0.7 if name == "fig6" else 1.0, label=NAMES[c])
             if name == "fig4":
                 rec = runs[om]["fl"].records
                 ax.plot(rec["t"], rec["qd1"], "k--", lw=0.8, label="q_d1")
@@ -444,6 +484,9 @@ def analysis_block(cfgs: Cfgs) -> Dict[str, Any]:
                               analysis.closed_loop_eigenvalues(th, PAPER_K_PD, beta, "viscous")),
                           "viscous_with_paper_kp2_poles": analysis.eig_pairs(
                               analysis.closed_loop_eigenvalues(th, only_kp2, beta, "viscous"))},
+        "bound_feasibility": [{"omega_rad_s": om, **analysis.bound_feasibility(
+            th, gains["delta1"], gains["delta2"], om * om * c["fl"]["reference"]["amplitude_rad"], beta)}
+            for om in cfgs],
         "ultimate_bound_scan": {"Q": "identity", "eps_grid": list(BOUND_EPS),
                                 "method": scan[0]["method"] if scan else "", "rows": scan},
     }
@@ -538,18 +581,37 @@ def _torque_text(t2: Mapping[str, Any], parts: Mapping[float, Mapping[str, Any]]
         step = any_parts["count_step_rad_s"] if any_parts else float("nan")
         lines.append(f"The median ratio drops from {q_med:.2f} to {x_med:.2f} when only the encoder "
                      f"quantisation is removed, so the excess comes from it: one count in (60) is a "
-                     f"Δ/T = {step:.3f} rad/s step of the velocity estimate, and β·Δ/T = "
-                     f"{any_parts['beta_times_count_step']:.0f}, so tanh(β q̇) swings over its whole "
-                     "range with a single count.")
-    lines += ["", "The part of τ (over the window, sim with 4000 counts/rev) that the velocity "
-              "estimate enters sharply:", ""]
+                     f"Δ/T = {step:.3f} rad/s step of the velocity estimate (β·Δ/T = "
+                     f"{any_parts['beta_times_count_step']:.0f}: a single count also swings tanh(β q̇) "
+                     "over its whole range).  Which path carries it to τ is below.")
+    lines += ["", "Where the velocity-estimate noise n = q̇_est − (backward difference of the true "
+              "positions) goes (over the window, sim with 4000 counts/rev):", ""]
+    g_share, c_share = [], []
     for om, pp in parts.items():
         for c in CONTROLLERS:
             p = pp[c]
-            share = _rel(p["rms_part"], p["rms_tau"])
-            lines.append(f"- ω = {om:g}, {NAMES[c]}: RMS of the {p['part']} = {_f(p['rms_part'])} N·m "
-                         f"of RMS{{τ}} = {_f(p['rms_tau'])} ({_f(share, 2)} of it); the rest of τ has "
-                         f"RMS {_f(p['rms_rest'])}")
+            gs = _rel(p["rms_noise_through_gains"], p["rms_tau"])
+            g_share.append(gs)
+            n1, n2 = p["rms_velocity_noise_rad_s"]
+            line = (f"- ω = {om:g}, {NAMES[c]}: RMS{{τ}} = {_f(p['rms_tau'])} N·m; RMS n = "
+                    f"[{_f(n1, 3)}, {_f(n2, 3)}] rad/s; through the gains ({p['velocity_part']}): "
+                    f"RMS {_f(p['rms_noise_through_gains'])} N·m ({_f(gs, 2)} of RMS{{τ}})")
+            if p["coulomb_part"]:
+                cs = _rel(p["rms_noise_through_coulomb"], p["rms_tau"])
+                c_share.append(cs)
+                line += f"; through the {p['coulomb_part']}: RMS {_f(p['rms_noise_through_coulomb'])} ({_f(cs, 2)})"
+            lines.append(line)
+    cs_v = [v for v in c_share if v is not None]
+    gs_v = [v for v in g_share if v is not None]
+    if cs_v and gs_v:
+        lines.append("")
+        lines.append(f"Through the gains the noise makes {_span(gs_v)} of RMS{{τ}}; through the Coulomb "
+                     f"compensation of τ_fl and τ_ot {_span(cs_v)}.")
+        if max(cs_v) < 0.5 * min(gs_v):
+            lines.append("So the velocity-estimate steps reach τ mainly through the gains (Δ1, Δ2, K_p; "
+                         "K1, K3; k_d1, k_d2), not through the Coulomb compensation tanh(β q̇).")
+        elif min(cs_v) > 0.5 * max(gs_v):
+            lines.append("So the Coulomb compensation tanh(β q̇) carries a large share of the noise.")
     lines.append("")
     return lines
 
@@ -608,9 +670,14 @@ def _analysis_text(an: Mapping[str, Any]) -> List[str]:
                      + ("bound applies, b ≈ " + _f(r["b"]) if r["applies"] else
                         "does not apply (" + "; ".join(r["reasons"]) + ")"))
     if not ok:
-        lines.append("- The bound does not apply at any (r, ε) scanned.  Because the sampled k0, c0, c1 "
-                     "are lower bounds on the true maxima and λmin(Q0) falls and μ grows with them, "
-                     "this failure holds for the true constants too (for this Q and these r, ε).")
+        lines.append("- The bound does not apply at any (r, ε) scanned.  The sampled k0, c0, c1 are lower "
+                     "bounds on the true maxima, and λmin(Q0) falls and μ grows with them, so the failure "
+                     "holds for the true constants too (for Q = I, these r and ε).")
+    for f in an["bound_feasibility"]:
+        lines.append(f"- For any Q, ε, γ and r (exact, eq. (31) with the slowest mode α = "
+                     f"{f['alpha']:.4f} of A): at ω = {f['omega_rad_s']:g}, {f['reason']}: the bound "
+                     + ("can" if f["feasible"] else "cannot") + " satisfy r > b inside the region where "
+                     "H of (16) is invertible.")
     lines.append("")
     return lines
 
@@ -640,6 +707,12 @@ def _slips_text(t2: Mapping[str, Any], an: Mapping[str, Any]) -> List[str]:
     lines.append(f"- The PD gains: closest placement uses friction '{an['pid_placement']['closest']}' "
                  "(see Analysis); the printed k_p2 = 8.1 has two digits where the others have three.")
     lines.append("- Table III: the τ_fl IAE(t2) at ω = 2.5 is lost in the OCR (implied value above).")
+    for f in an["bound_feasibility"]:
+        if not f["feasible"] and f["b_lower"] is not None:
+            lines.append(f"- Proposition 1's ultimate bound (45) for the experiment at ω = {f['omega_rad_s']:g}: "
+                         f"b > {f['b_lower']:.3f} rad for any Q, ε, γ, while r must stay below "
+                         f"arccos(θ4/θ3) = {f['r_max']:.4f} rad and above b: the bound is not "
+                         "attainable with the paper's gains (the UUB claim is not quantified by it).")
     lines.append("")
     return lines
 
