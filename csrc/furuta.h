@@ -218,6 +218,7 @@ typedef struct {
 } fr_record;
 
 #define FR_RECF_CLAMPED 1        /* tau_cmd was clamped to tau_max */
+#define FR_RECF_PARAMS 2         /* a staged parameter set took effect here */
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */
@@ -309,10 +310,13 @@ typedef struct fr_ring fr_ring;
 int fr_loop_new(const fr_loop_params *lp, const fr_safety_params *sp,
                 fr_backend *b, fr_loop **out);                      /* setup */
 void fr_loop_free(fr_loop *L);                                      /* setup */
-/* Stage a new parameter set; the RT thread copies it in at the next tick
- * boundary.  FR_ESTATE while the previous set is still pending.   non-RT */
-int fr_loop_set_params(fr_loop *L, const fr_loop_params *lp);
-int fr_loop_set_safety(fr_loop *L, const fr_safety_params *sp);
+/* Stage a new parameter set (loop parameters, safety limits, or both;
+ * NULL keeps the current one); the RT thread copies it in as one set at
+ * the next tick boundary and flags that tick's record FR_RECF_PARAMS.
+ * Checked here, outside the RT thread.  FR_ESTATE while the previous set
+ * is still pending; FR_EINVAL for a bad value or a changed period. non-RT */
+int fr_loop_stage(fr_loop *L, const fr_loop_params *lp,
+                  const fr_safety_params *sp);
 int fr_loop_pending(const fr_loop *L);     /* 1 while a set is staged */
 /* requests taken at the next tick boundary.                        non-RT */
 void fr_loop_arm(fr_loop *L);       /* from DISARMED or TRIPPED: t = 0 there */
@@ -341,7 +345,9 @@ int fr_loop_stepped(fr_loop *L, uint64_t n, const int64_t *wake_late_ns,
  * private memory (shm_name NULL, for tests).  capacity: a power of two.   */
 int fr_ring_create(const char *shm_name, uint32_t capacity,
                    fr_ring **out);                                  /* setup */
-int fr_ring_open(const char *shm_name, fr_ring **out);              /* setup */
+/* consumer = 1: the one consumer (read-write); 0: an observer that maps the
+ * segment read-only and never commits (a live dump).                 setup */
+int fr_ring_open(const char *shm_name, int consumer, fr_ring **out);
 void fr_ring_close(fr_ring *r);                                     /* setup */
 int fr_ring_unlink(const char *shm_name);                           /* setup */
 /* producer: 0 pushed, 1 dropped (ring full; drop_count incremented).  RT */

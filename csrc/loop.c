@@ -48,34 +48,29 @@ int fr_loop_new(const fr_loop_params *lp, const fr_safety_params *sp,
 
 void fr_loop_free(fr_loop *L) { free(L); }
 
-int fr_loop_set_params(fr_loop *L, const fr_loop_params *lp)
+int fr_loop_stage(fr_loop *L, const fr_loop_params *lp,
+                  const fr_safety_params *sp)
 {
-    if (check_loop_params(lp) != FR_OK)
+    if (!lp && !sp)
         return FR_EINVAL;
-    if (fabs(lp->period_s - L->p.period_s) > 1e-12)
+    if (lp && (check_loop_params(lp) != FR_OK ||
+               fabs(lp->period_s - L->p.period_s) > 1e-12))
         return FR_EINVAL; /* the period is fixed for the life of the loop */
-    if (atomic_load_explicit(&L->p_pending, memory_order_acquire))
-        return FR_ESTATE;
-    L->p_next = *lp;
-    atomic_store_explicit(&L->p_pending, 1, memory_order_release);
-    return FR_OK;
-}
-
-int fr_loop_set_safety(fr_loop *L, const fr_safety_params *sp)
-{
-    if (fr_safety_check_params(sp) != FR_OK)
+    if (sp && fr_safety_check_params(sp) != FR_OK)
         return FR_EINVAL;
-    if (atomic_load_explicit(&L->sp_pending, memory_order_acquire))
+    if (atomic_load_explicit(&L->pending, memory_order_acquire))
         return FR_ESTATE;
-    L->sp_next = *sp;
-    atomic_store_explicit(&L->sp_pending, 1, memory_order_release);
+    L->has_p_next = lp != NULL;
+    L->has_sp_next = sp != NULL;
+    if (lp)
+        L->p_next = *lp;
+    if (sp)
+        L->sp_next = *sp;
+    atomic_store_explicit(&L->pending, 1, memory_order_release);
     return FR_OK;
 }
 
-int fr_loop_pending(const fr_loop *L)
-{
-    return atomic_load(&L->p_pending) || atomic_load(&L->sp_pending);
-}
+int fr_loop_pending(const fr_loop *L) { return atomic_load(&L->pending); }
 
 void fr_loop_arm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_ARM); }
 void fr_loop_disarm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_DISARM); }
@@ -137,19 +132,22 @@ static void trip(fr_loop *L, uint32_t cause)
     L->cause = cause;
 }
 
-/* the tick boundary: staged parameters and requests from outside */
-static void take_staged(fr_loop *L, uint64_t index)
+/* the tick boundary: staged parameters and requests from outside;
+ * returns 1 if a parameter set was taken */
+static int take_staged(fr_loop *L, uint64_t index)
 {
-    if (atomic_load_explicit(&L->p_pending, memory_order_acquire)) {
-        L->p = L->p_next; /* one consistent set; the controller state stays */
-        fr_vel_configure(&L->vel, &L->p.vel, L->p.period_s);
+    int taken = 0;
+    if (atomic_load_explicit(&L->pending, memory_order_acquire)) {
+        /* one consistent set; the controller and estimator states stay */
+        if (L->has_p_next) {
+            L->p = L->p_next;
+            fr_vel_configure(&L->vel, &L->p.vel, L->p.period_s);
+        }
+        if (L->has_sp_next)
+            L->sp = L->sp_next;
         L->stats.params_applied++;
-        atomic_store_explicit(&L->p_pending, 0, memory_order_release);
-    }
-    if (atomic_load_explicit(&L->sp_pending, memory_order_acquire)) {
-        L->sp = L->sp_next;
-        L->stats.params_applied++;
-        atomic_store_explicit(&L->sp_pending, 0, memory_order_release);
+        taken = 1;
+        atomic_store_explicit(&L->pending, 0, memory_order_release);
     }
     uint32_t req = atomic_exchange_explicit(&L->req, 0, memory_order_acq_rel);
     if (req & FR_REQ_TRIP)
@@ -158,6 +156,7 @@ static void take_staged(fr_loop *L, uint64_t index)
         L->state = FR_STATE_DISARMED;
     else if (req & FR_REQ_ARM)
         engage(L, index);
+    return taken;
 }
 
 void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
@@ -177,7 +176,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         st->consecutive_missed = 0;
     }
 
-    take_staged(L, index);
+    int staged = take_staged(L, index);
 
     /* 1. read the backend */
     double q_m[2], q_true[2] = {NAN, NAN};
@@ -266,7 +265,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     rec->compute_ns = 0;
     rec->state = L->state;
     rec->trip_cause = L->cause;
-    rec->flags = clamped ? FR_RECF_CLAMPED : 0u;
+    rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | (staged ? FR_RECF_PARAMS : 0u);
     rec->overruns = (uint32_t)st->overruns;
 }
 

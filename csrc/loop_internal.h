@@ -34,7 +34,8 @@ struct fr_loop {
     /* staged by other threads, taken at a tick boundary */
     fr_loop_params p_next;
     fr_safety_params sp_next;
-    _Atomic int p_pending, sp_pending;
+    int has_p_next, has_sp_next;
+    _Atomic int pending;
     _Atomic uint32_t req;
     _Atomic uint64_t heartbeat;
 

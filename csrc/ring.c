@@ -29,6 +29,7 @@ static int wrap(fr_ring_hdr *h, size_t size, int shared, fr_ring **out)
     r->slots = (fr_record *)((char *)h + FR_RING_DATA_OFFSET);
     r->map_size = size;
     r->shared = shared;
+    r->consumer = 1;
     *out = r;
     return FR_OK;
 }
@@ -77,9 +78,9 @@ int fr_ring_create(const char *shm_name, uint32_t capacity, fr_ring **out)
     return rc;
 }
 
-int fr_ring_open(const char *shm_name, fr_ring **out)
+int fr_ring_open(const char *shm_name, int consumer, fr_ring **out)
 {
-    int fd = shm_open(shm_name, O_RDWR, 0);
+    int fd = shm_open(shm_name, consumer ? O_RDWR : O_RDONLY, 0);
     if (fd < 0)
         return errno == ENOENT ? FR_ESTATE : FR_ESYS;
     struct stat st;
@@ -88,7 +89,8 @@ int fr_ring_open(const char *shm_name, fr_ring **out)
         return FR_EINVAL;
     }
     size_t size = (size_t)st.st_size;
-    fr_ring_hdr *h = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+    int prot = consumer ? PROT_READ | PROT_WRITE : PROT_READ;
+    fr_ring_hdr *h = mmap(NULL, size, prot, MAP_SHARED, fd, 0);
     close(fd);
     if (h == MAP_FAILED)
         return FR_ESYS;
@@ -101,6 +103,8 @@ int fr_ring_open(const char *shm_name, fr_ring **out)
     int rc = wrap(h, size, 1, out);
     if (rc != FR_OK)
         munmap(h, size);
+    else
+        (*out)->consumer = consumer;
     return rc;
 }
 
@@ -155,6 +159,8 @@ fr_record *fr_ring_slots(fr_ring *r) { return r->slots; }
 
 int fr_ring_consume(fr_ring *r, uint64_t new_read_count)
 {
+    if (!r->consumer)
+        return FR_ESTATE;
     uint64_t w = fr_ring_write_count(r);
     uint64_t rd = fr_ring_read_count(r);
     if (new_read_count < rd || new_read_count > w)
@@ -166,6 +172,8 @@ int fr_ring_consume(fr_ring *r, uint64_t new_read_count)
 
 size_t fr_ring_read(fr_ring *r, fr_record *out, size_t max)
 {
+    if (!r->consumer)
+        return 0;
     uint64_t rd = fr_ring_read_count(r);
     uint64_t w = fr_ring_write_count(r);
     size_t n = (size_t)(w - rd);

@@ -43,7 +43,8 @@ struct fr_ring {
     fr_ring_hdr *h;
     fr_record *slots;
     size_t map_size;
-    int shared; /* 1: mmap of a shm segment; 0: private heap memory */
+    int shared;   /* 1: mmap of a shm segment; 0: private heap memory */
+    int consumer; /* 1: may consume (commit read_count); 0: observer */
 };
 
 #endif

@@ -58,7 +58,7 @@ Number = Union[int, float]
 class Field:
     """One configurable value."""
 
-    kind: str  # "float", "int", "bool", "str", "floats", "path"
+    kind: str  # "float", "int", "bool", "str", "strs", "floats", "path"
     default: Any
     doc: str = ""
     gt: Optional[float] = None  # value > gt
@@ -76,6 +76,8 @@ class Field:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         if self.kind in ("str", "path"):
             return "a string" + (" or null" if self.nullable else "")
+        if self.kind == "strs":
+            return "a list of strings or integers" + (f" ({self.doc})" if self.doc else "")
         bounds = []
         if self.gt is not None:
             bounds.append(f"> {self.gt:g}")
@@ -113,6 +115,11 @@ class Field:
             if self.choices and value not in self.choices:
                 raise bad()
             return value
+        if self.kind == "strs":
+            if not isinstance(value, list) or not all(
+                    isinstance(v, (str, int)) and not isinstance(v, bool) for v in value):
+                raise bad()
+            return [str(v) for v in value]
         if self.kind == "int":
             if isinstance(value, bool) or not isinstance(value, int):
                 raise bad()
@@ -235,6 +242,32 @@ SCHEMA: Schema = {
         "duration_s": F("float", 15.0, "length of the run, s", gt=0),
         "window_s": F("floats", [8.71, 15.0], "[t1, t2] of the indexes, s", length=2, ge=0),
     },
+    "arming": {
+        "catch_q2_rad": F("float", 0.05, "arming needs |q2| within this, rad", gt=0),
+        "catch_speed_rad_s": F("float", 0.5, "and both joint speed estimates within this, rad/s", gt=0),
+        "catch_hold_s": F("float", 0.2, "held for this long, s", ge=0),
+        "timeout_s": F("float", 0.0, "give up an arm request after this (0 = wait), s", ge=0),
+    },
+    "backend": {
+        "kind": F("str", "sim", "the I/O: the simulated plant or the Sensoray 626",
+                  choices=("sim", "s626")),
+    },
+    "log": {
+        "dir": F("path", None, "run log directory ($LOGS_DIRECTORY overrides; "
+                 "default ~/.local/state/furuta-rt/runs)", nullable=True),
+        "flush_interval_s": F("float", 0.1, "records are written to the file this often, s",
+                              gt=0, le=5),
+    },
+    "daemon": {
+        "runtime_dir": F("path", None, "socket and shared memory ($RUNTIME_DIRECTORY overrides; "
+                         "default $XDG_RUNTIME_DIR/furuta-rt or /tmp/furuta-rt-UID)", nullable=True),
+        "allow_users": F("strs", [], "user names or uids allowed on the control socket "
+                         "(besides root and the daemon's own user)"),
+        "allow_groups": F("strs", [], "group names or gids allowed on the control socket"),
+        "supervise_period_s": F("float", 0.01, "the supervisor's cycle, s", gt=0, le=0.1),
+        "disarm_after_s": F("float", 0.0, "daemon: disarm this long after engaging "
+                            "(0 = run until disarmed), s", ge=0),
+    },
 }
 
 
@@ -259,24 +292,39 @@ def _known_keys(schema: Schema) -> str:
     return "keys " + ", ".join(sorted(schema))
 
 
-def validate(raw: Any, schema: Schema = SCHEMA, path: str = "", source: str = "") -> Dict[str, Any]:
-    """Check a raw mapping against the schema and fill in the defaults."""
+def validate(raw: Any, schema: Schema = SCHEMA, path: str = "", source: str = "",
+             errors: Optional[List[ConfigError]] = None) -> Dict[str, Any]:
+    """Check a raw mapping against the schema and fill in the defaults.
+
+    Raises the first ConfigError, or, when ``errors`` is a list, appends
+    every error to it and uses the default for each bad value."""
+
+    def fail(e: ConfigError) -> None:
+        if errors is None:
+            raise e
+        errors.append(e)
+
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
-        raise ConfigError(path, raw, "a mapping with " + _known_keys(schema), source)
+        fail(ConfigError(path, raw, "a mapping with " + _known_keys(schema), source))
+        raw = {}
     out: Dict[str, Any] = {}
     for key in raw:
         if not isinstance(key, str) or key not in schema:
             sub = f"{path}.{key}" if path else str(key)
-            raise ConfigError(sub, raw[key], "a known key: " + _known_keys(schema)
-                              + _suggest(str(key), list(schema)), source)
+            fail(ConfigError(sub, raw[key], "a known key: " + _known_keys(schema)
+                             + _suggest(str(key), list(schema)), source))
     for key, node in schema.items():
         sub = f"{path}.{key}" if path else key
         if _is_section(node):
-            out[key] = validate(raw.get(key), node, sub, source)
+            out[key] = validate(raw.get(key), node, sub, source, errors)
         elif key in raw:
-            out[key] = node.coerce(sub, raw[key], source)
+            try:
+                out[key] = node.coerce(sub, raw[key], source)
+            except ConfigError as e:
+                fail(e)
+                out[key] = copy.deepcopy(node.default)
         else:
             out[key] = copy.deepcopy(node.default)
     return out

@@ -205,12 +205,15 @@ class Loop:
     def heartbeat(self) -> None:
         lib.fr_loop_heartbeat(self._ptr)
 
-    def set_params(self, loop_params: Any) -> None:
-        check(lib.fr_loop_set_params(self._ptr, loop_params), "set parameters",
-              "wait until the previous set was taken (pending) and keep the period")
-
-    def set_safety(self, safety: Any) -> None:
-        check(lib.fr_loop_set_safety(self._ptr, safety), "set safety limits")
+    def stage(self, loop_params: Any = None, safety: Any = None) -> None:
+        """Stage loop parameters and/or safety limits, taken as one set at the
+        next tick boundary (that tick's record has FR_RECF_PARAMS)."""
+        rc = lib.fr_loop_stage(self._ptr, loop_params if loop_params is not None else ffi.NULL,
+                               safety if safety is not None else ffi.NULL)
+        if rc == lib.FR_ESTATE:
+            raise CoreError("stage parameters", rc,
+                            "the previous set is still pending; wait one tick and retry")
+        check(rc, "stage parameters", "a value is out of range or the period changed")
 
     @property
     def pending(self) -> bool:
@@ -332,6 +335,7 @@ class Ring:
         self.capacity = cap
         raw = ffi.buffer(lib.fr_ring_slots(ptr), cap * RECORD_DTYPE.itemsize)
         self._slots = np.frombuffer(raw, dtype=RECORD_DTYPE)
+        self._slots.flags.writeable = False
 
     @classmethod
     def create(cls, capacity: int, name: Optional[str] = None) -> "Ring":
@@ -343,9 +347,10 @@ class Ring:
         return cls(out[0], name, True)
 
     @classmethod
-    def open(cls, name: str) -> "Ring":
+    def open(cls, name: str, consumer: bool = True) -> "Ring":
+        """Open another process's ring: as its consumer, or as an observer."""
         out = ffi.new("fr_ring **")
-        rc = lib.fr_ring_open(name.encode(), out)
+        rc = lib.fr_ring_open(name.encode(), int(consumer), out)
         if rc == lib.FR_ESTATE:
             raise FileNotFoundError(f"no log ring {name}: is the loop running?")
         check(rc, f"open log ring {name}", "the segment is not a furuta-rt ring of this version")
@@ -384,6 +389,21 @@ class Ring:
         out = self._slots[idx]  # fancy indexing copies
         check(lib.fr_ring_consume(self._ptr, r + n), "consume ring")
         return out
+
+    def peek_since(self, seen: int) -> tuple[np.ndarray, int, int]:
+        """Observe without consuming: the intact records from write count
+        ``seen`` on; returns (records, new seen, records lost to overwrite)."""
+        w0 = self.write_count
+        first = max(seen, w0 - self.capacity)
+        lost = first - seen
+        if w0 <= first:
+            return records(0), w0, lost
+        idx = np.arange(first, w0)
+        out = self._slots[idx & (self.capacity - 1)]
+        w1 = self.write_count
+        keep = (w1 - idx) <= self.capacity
+        lost += int((~keep).sum())
+        return out[keep], w0, lost
 
     def peek_latest(self, n: int) -> np.ndarray:
         """Observe without consuming: the newest n intact records."""

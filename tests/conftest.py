@@ -31,3 +31,13 @@ def cli_env() -> dict:
     env = dict(os.environ)
     env.setdefault("PYTHONPATH", "")
     return env
+
+
+@pytest.fixture(autouse=True)
+def isolated_dirs(tmp_path_factory, monkeypatch):
+    """Every test gets its own runtime and log directory (as systemd would set
+    them), so no test touches ~/.local/state or another test's socket."""
+    base = tmp_path_factory.mktemp("dirs")
+    monkeypatch.setenv("RUNTIME_DIRECTORY", str(base / "run"))
+    monkeypatch.setenv("LOGS_DIRECTORY", str(base / "logs"))
+    return base

@@ -68,6 +68,7 @@ def test_run_prints_the_indexes_and_writes_json_and_log(tmp_path):
     log = tmp_path / "l.npz"
     res = CliRunner().invoke(main, ["run", "--config", str(CONFIGS / "paper" / "fl-fast.yaml"),
                                     "--free-run", "--set", "experiment.duration_s=11",
+                                    "--set", "experiment.window_s=[9.97, 11]",
                                     "--summary-json", str(out), "--log", str(log)])
     assert res.exit_code == 0, res.output
     assert "MAV{e}" in res.output and "RMS{tau}" in res.output and "ISE fit" in res.output
@@ -75,7 +76,7 @@ def test_run_prints_the_indexes_and_writes_json_and_log(tmp_path):
     for k in ("mav_e", "rms_e", "rms_tau", "iae", "ise", "sim_wall_s"):
         assert isinstance(s[k], float)
     assert set(s["iae_fit"]) == {"m", "b"} and set(s["ise_fit"]) == {"m", "b"}
-    assert s["window"] == [9.97, 15.0]
+    assert s["window"] == [9.97, 11.0]
     z = np.load(log)
     assert len(z["t"]) == 11001 and "meta" in z.files
 

@@ -207,13 +207,21 @@ def test_parameters_change_at_a_tick_boundary():
     loop.stepped(10)
     cfg2 = config.validate({**cfg, "controller": {**cfg["controller"],
                                                   "fl": {**cfg["controller"]["fl"], "kp": 5.0}}})
-    loop.set_params(params.loop_params(cfg2))
+    sp = params.safety_params(cfg2)
+    sp.tau_max_nm = 0.01
+    loop.stage(params.loop_params(cfg2), sp)
     assert loop.pending
     with pytest.raises(Exception, match="pending"):
-        loop.set_params(params.loop_params(cfg2))
-    loop.stepped(1)
+        loop.stage(params.loop_params(cfg2))
+    r = loop.stepped(2)
     assert not loop.pending and loop.stats()["params_applied"] == 1
+    assert (r["flags"] & 2).tolist() == [2, 0]  # the tick that took the set
+    assert np.abs(r["tau"]).max() <= 0.01  # both halves of the set, in that tick
     assert loop.state == "ARMED"
+    bad = params.loop_params(cfg2)
+    bad.period_s = 0.002
+    with pytest.raises(Exception, match="period"):
+        loop.stage(bad)
 
 
 def test_stepped_refuses_while_realtime_thread_runs():

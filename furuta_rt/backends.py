@@ -1,0 +1,34 @@
+"""Opening the configured backend: the simulated plant, or the Sensoray 626
+through comedi (furuta_rt.s626).  The one place that maps ``backend.kind``
+to a backend object; the loop sees only the C interface (csrc/backend.h)."""
+from __future__ import annotations
+
+from typing import Any, Dict, List
+
+from . import params
+from .core import Backend, SimBackend
+
+Config = Dict[str, Any]
+
+
+def open_backend(cfg: Config) -> Backend:
+    kind = cfg["backend"]["kind"]
+    if kind == "sim":
+        return SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
+    from . import s626
+
+    return s626.open_backend(cfg)
+
+
+def virtual_time_ok(cfg: Config) -> bool:
+    """Free-run and stepped clocks need a backend whose time is simulated."""
+    return cfg["backend"]["kind"] == "sim"
+
+
+def findings(cfg: Config) -> List[Any]:
+    """Rig values the configured backend needs (validate.Finding list)."""
+    if cfg["backend"]["kind"] == "sim":
+        return []
+    from . import s626
+
+    return s626.findings(cfg)

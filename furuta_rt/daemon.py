@@ -1,0 +1,309 @@
+"""The process around the supervisor: the control socket, signals, sd_notify.
+
+``furuta-rt run`` (foreground experiment: arms by itself once the catch
+window holds, stops after ``experiment.duration_s``) and ``furuta-rt
+daemon`` (service: waits for ``arm``) are both :func:`serve`.
+
+The control socket is a Unix stream socket, mode 0660, in the runtime
+directory.  A client sends one JSON object per line and gets one JSON
+object back: ``{"cmd": "status" | "arm" | "disarm" | "stop" | "set",
+"set": ["KEY.PATH=VALUE", ...]}`` -> ``{"ok": true, ...}`` or
+``{"ok": false, "error": "..."}``.  The peer's credentials (SO_PEERCRED)
+are checked against the daemon's own user, ``daemon.allow_users`` and
+``daemon.allow_groups``; a malformed request gets an error reply and never
+reaches the loop.
+"""
+from __future__ import annotations
+
+import grp
+import json
+import os
+import pwd
+import selectors
+import signal
+import socket
+import struct
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Set
+
+from . import config, dirs
+from .notify import Notifier
+from .realtime import StatusLine
+from .supervisor import State, Supervisor, SupervisorError
+
+Config = Dict[str, Any]
+MAX_REQUEST = 64 * 1024
+
+
+class DaemonError(RuntimeError):
+    """The daemon cannot start; the message says what to do."""
+
+
+# ---- peer credentials -------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Peer:
+    pid: int
+    uid: int
+    gid: int
+    groups: frozenset = field(default_factory=frozenset)
+
+
+def peer_of(conn: socket.socket) -> Peer:
+    raw = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+    pid, uid, gid = struct.unpack("3i", raw)
+    groups: Set[int] = set()
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("Groups:"):
+                groups = {int(g) for g in line.split()[1:]}
+    except OSError:
+        pass
+    return Peer(pid, uid, gid, frozenset(groups))
+
+
+def _ids(names: List[str], lookup: Callable[[str], int]) -> Set[int]:
+    out: Set[int] = set()
+    for n in names:
+        if n.isdigit():
+            out.add(int(n))
+        else:
+            try:
+                out.add(lookup(n))
+            except KeyError:
+                pass  # an unknown name allows nobody; `check` reports it
+    return out
+
+
+class Access:
+    """Who may use the control socket."""
+
+    def __init__(self, cfg: Config) -> None:
+        d = cfg["daemon"]
+        self.uids = {os.getuid()} | _ids(d["allow_users"], lambda n: pwd.getpwnam(n).pw_uid)
+        self.gids = _ids(d["allow_groups"], lambda n: grp.getgrnam(n).gr_gid)
+
+    def allows(self, peer: Peer) -> bool:
+        if peer.uid in self.uids:
+            return True
+        return bool(({peer.gid} | set(peer.groups)) & self.gids)
+
+
+# ---- the server ---------------------------------------------------------------
+
+
+class ControlServer:
+    def __init__(self, path: Path, access: Access, handle: Callable[[Dict[str, Any]], Dict[str, Any]]) -> None:
+        self.path = path
+        self.access = access
+        self.handle = handle
+        self.sel = selectors.DefaultSelector()
+        path.parent.mkdir(parents=True, exist_ok=True, mode=0o750)
+        self._claim(path)
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM | socket.SOCK_CLOEXEC)
+        old = os.umask(0o117)  # the socket file is created 0660
+        try:
+            self.sock.bind(str(path))
+        finally:
+            os.umask(old)
+        os.chmod(path, 0o660)
+        self.sock.listen(8)
+        self.sock.setblocking(False)
+        self.sel.register(self.sock, selectors.EVENT_READ, self._accept)
+        self.buffers: Dict[socket.socket, bytes] = {}
+
+    @staticmethod
+    def _claim(path: Path) -> None:
+        """Refuse a live daemon's socket; remove a stale one."""
+        if not path.exists():
+            return
+        probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            probe.connect(str(path))
+        except OSError:
+            path.unlink()  # nobody listens: left by a crash
+            return
+        finally:
+            probe.close()
+        raise DaemonError(f"another furuta-rt daemon answers on {path}; stop it first "
+                          "(`furuta-rt stop --config ...`)")
+
+    def poll(self, timeout: float) -> None:
+        for key, _ in self.sel.select(timeout):
+            key.data(key.fileobj)
+
+    def _accept(self, sock: socket.socket) -> None:
+        try:
+            conn, _ = sock.accept()
+        except OSError:
+            return
+        peer = peer_of(conn)
+        if not self.access.allows(peer):
+            self._reply(conn, {"ok": False, "error": f"permission denied for uid {peer.uid} "
+                               f"gid {peer.gid}: not in daemon.allow_users / allow_groups"})
+            conn.close()
+            return
+        conn.setblocking(False)
+        self.buffers[conn] = b""
+        self.sel.register(conn, selectors.EVENT_READ, self._read)
+
+    def _read(self, conn: socket.socket) -> None:
+        try:
+            data = conn.recv(4096)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self._drop(conn)
+            return
+        buf = self.buffers[conn] + data
+        if len(buf) > MAX_REQUEST:
+            self._reply(conn, {"ok": False, "error": "request too large"})
+            self._drop(conn)
+            return
+        while b"\n" in buf:
+            line, buf = buf.split(b"\n", 1)
+            self._reply(conn, self._dispatch(line))
+        self.buffers[conn] = buf
+
+    def _dispatch(self, line: bytes) -> Dict[str, Any]:
+        try:
+            req = json.loads(line)
+        except ValueError:
+            return {"ok": False, "error": "malformed request: not JSON"}
+        if not isinstance(req, dict) or not isinstance(req.get("cmd"), str):
+            return {"ok": False, "error": 'malformed request: expected {"cmd": "..."}'}
+        try:
+            return self.handle(req)
+        except (SupervisorError, config.ConfigError, ValueError) as e:
+            return {"ok": False, "error": str(e)}
+
+    @staticmethod
+    def _reply(conn: socket.socket, obj: Dict[str, Any]) -> None:
+        try:
+            conn.setblocking(True)
+            conn.settimeout(1.0)
+            conn.sendall(json.dumps(obj).encode() + b"\n")
+            conn.setblocking(False)
+        except OSError:
+            pass
+
+    def _drop(self, conn: socket.socket) -> None:
+        self.sel.unregister(conn)
+        self.buffers.pop(conn, None)
+        conn.close()
+
+    def close(self) -> None:
+        for conn in list(self.buffers):
+            self._drop(conn)
+        self.sel.unregister(self.sock)
+        self.sock.close()
+        try:
+            self.path.unlink()
+        except FileNotFoundError:
+            pass
+
+
+# ---- serve ----------------------------------------------------------------------
+
+
+def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
+    def handle(req: Dict[str, Any]) -> Dict[str, Any]:
+        cmd = req["cmd"]
+        if cmd == "status":
+            return {"ok": True, "status": sup.status()}
+        if cmd == "arm":
+            sup.arm()
+            return {"ok": True, "state": sup.state.value}
+        if cmd == "disarm":
+            sup.disarm()
+            return {"ok": True, "state": sup.state.value}
+        if cmd == "stop":
+            sup.request_stop()
+            return {"ok": True, "state": sup.state.value}
+        if cmd == "set":
+            items = req.get("set")
+            if not isinstance(items, list) or not all(isinstance(i, str) for i in items):
+                return {"ok": False, "error": 'malformed request: "set" must be a list of '
+                        '"KEY.PATH=VALUE" strings'}
+            changed = sup.set(items)
+            return {"ok": True, "changed": changed}
+        return {"ok": False, "error": f"unknown command {cmd!r}; known: status, arm, disarm, "
+                "stop, set"}
+
+    return handle
+
+
+class Signals:
+    """SIGTERM/SIGINT: stop cleanly; a second SIGINT: zero torque and exit now."""
+
+    def __init__(self, sup: Supervisor) -> None:
+        self.sup = sup
+        self.stop_requested = False
+        self.ints = 0
+        self._old = {s: signal.signal(s, self._on) for s in (signal.SIGTERM, signal.SIGINT)}
+
+    def _on(self, signum: int, frame: Any) -> None:
+        if signum == signal.SIGINT:
+            self.ints += 1
+            if self.ints >= 2:
+                self.sup.emergency_off()
+                os._exit(130)
+        self.stop_requested = True
+
+    def restore(self) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: None,
+          status_line: Optional[StatusLine] = None, keep_records: bool = False,
+          notifier: Optional[Notifier] = None) -> Supervisor:
+    """Run the supervisor until stopped; returns it (records, log path, events)."""
+    run = mode == "run"
+    sup = Supervisor(cfg, auto_arm=run,
+                     stop_after_s=cfg["experiment"]["duration_s"] if run else None,
+                     disarm_after_s=0.0 if run else cfg["daemon"]["disarm_after_s"],
+                     warn=warn, status=status_line, keep_records=keep_records)
+    notify = notifier or Notifier()
+    server = ControlServer(dirs.socket_path(cfg), Access(cfg), handler(sup))
+    signals = Signals(sup)
+    period = cfg["daemon"]["supervise_period_s"]
+    try:
+        sup.start()
+        notify.send(READY=1, STATUS=f"{sup.state.value}, {cfg['controller']['kind']}")
+        last_state = sup.state
+        last_ticks = -1
+        next_wd = 0.0
+        while sup.state != State.STOPPED:
+            server.poll(period)
+            if signals.stop_requested and sup.state != State.STOPPING:
+                sup.request_stop()
+            if sup.state == State.STOPPING:
+                notify.send(STOPPING=1, STATUS="STOPPING")
+            sup.cycle()
+            if sup.state != last_state:
+                last_state = sup.state
+                extra = f" ({sup.trip_cause})" if sup.state == State.TRIPPED else ""
+                notify.send(STATUS=f"{sup.state.value}{extra}")
+            now = time.monotonic()
+            if notify.watchdog_s and now >= next_wd and sup.loop is not None:
+                ticks = sup.loop.ticks
+                if ticks != last_ticks:  # only while the RT tick counter advances
+                    notify.send(WATCHDOG=1)
+                    last_ticks = ticks
+                next_wd = now + notify.watchdog_s / 4
+    except BaseException:
+        sup.emergency_off()
+        raise
+    finally:
+        signals.restore()
+        server.close()
+        if sup.state != State.STOPPED:
+            sup.stop()
+    return sup
+

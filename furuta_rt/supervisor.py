@@ -1,0 +1,340 @@
+"""The supervisor: the state machine around the real-time loop.
+
+    DISARMED --arm--> ARMED --catch window held--> RUNNING --trip--> TRIPPED
+        ^               |                            |                 |
+        +----disarm-----+-------------disarm---------+-------arm-------+ (to ARMED)
+    any --stop--> STOPPING --loop stopped, log closed--> STOPPED
+
+ARMED waits until the pendulum is inside the catch window (|q2| and both
+speed estimates small for ``arming.catch_hold_s``); then it asks the C loop to
+engage, and the tick where it does is t = 0 of the trajectory.  The C loop
+trips by itself (hard limits, a missing heartbeat); the supervisor sees the
+trip in the records and latches TRIPPED until the next arm.
+
+One supervision cycle (``cycle``): feed the heartbeat, drain the ring, write
+the run log, advance the state machine.  Nothing here knows about sockets
+or signals (daemon.py does).
+"""
+from __future__ import annotations
+
+import copy
+import enum
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from . import backends, config, dirs, logs, params, validate
+from .core import Loop, Ring, lib, records, trip_name
+from .realtime import StatusLine, loop_summary, start as start_rt
+
+Config = Dict[str, Any]
+
+#: keys that may change while the loop runs (gains, reference, limits)
+RUNTIME_PREFIXES = ("controller.fl.", "controller.pid.", "controller.ot.", "reference.",
+                    "velocity.", "safety.")
+#: keys that may change only while control is not engaged
+IDLE_PREFIXES = ("controller.kind",)
+
+
+class State(str, enum.Enum):
+    DISARMED = "DISARMED"
+    ARMED = "ARMED"
+    RUNNING = "RUNNING"
+    TRIPPED = "TRIPPED"
+    STOPPING = "STOPPING"
+    STOPPED = "STOPPED"
+
+
+class SupervisorError(Exception):
+    """A request that cannot be carried out now; the message says why."""
+
+
+@dataclass
+class Catch:
+    """Consecutive ticks inside the catch window."""
+
+    needed: int
+    count: int = 0
+    since: float = field(default_factory=time.monotonic)
+
+
+class Supervisor:
+    def __init__(self, cfg: Config, *, auto_arm: bool = False, stop_after_s: Optional[float] = None,
+                 disarm_after_s: float = 0.0, warn: Callable[[str], None] = lambda m: None,
+                 status: Optional[StatusLine] = None, keep_records: bool = False) -> None:
+        self.cfg = cfg
+        self.auto_arm = auto_arm
+        self.stop_after_s = stop_after_s
+        self.disarm_after_s = disarm_after_s
+        self.warn = warn
+        self.status_line = status
+        self.keep_records = keep_records
+        self.state = State.STOPPED
+        self.trip_cause = "none"
+        self.log_path: Optional[Path] = None
+        self.kept: List[np.ndarray] = []
+        self.last: Optional[np.void] = None
+        self.events: List[Dict[str, Any]] = []
+        self._pending: List[np.ndarray] = []
+        self._catch: Optional[Catch] = None
+        self._arm_deadline = 0.0
+        self._last_flush = 0.0
+        self._worst_latency_ns = 0
+        self._staged: Optional[Dict[str, Any]] = None
+        self._c_state = int(lib.FR_STATE_DISARMED)
+        self.loop: Optional[Loop] = None
+        self.ring: Optional[Ring] = None
+        self.log: Optional[logs.LogWriter] = None
+
+    # ---- life cycle ----------------------------------------------------------
+
+    def start(self) -> None:
+        """Open the backend, start the RT thread (zero torque, DISARMED), open the log."""
+        cfg = self.cfg
+        backend = backends.open_backend(cfg)
+        self.loop = Loop(params.loop_params(cfg), params.safety_params(cfg), backend)
+        self.ring = Ring.create(cfg["loop"]["ring_capacity"], dirs.ring_name(cfg))
+        self.loop.attach_ring(self.ring)
+        try:
+            info = start_rt(self.loop, cfg, self.warn)
+        except Exception:
+            self.ring.unlink()
+            backend.safe_off()
+            raise
+        ldir = dirs.log_dir(cfg)
+        self.log_path = ldir / logs.run_file_name(cfg)
+        self.log = logs.LogWriter(self.log_path, logs.header(cfg, {"loop": info}))
+        self.state = State.DISARMED
+        self._event("start", rt=info)
+        if self.auto_arm:
+            self.arm()
+
+    def stop(self) -> None:
+        """Zero torque, stop the loop, flush and close the log."""
+        if self.state == State.STOPPED or self.loop is None:
+            return
+        self.state = State.STOPPING
+        self.loop.stop_rt()  # its last tick writes zero torque, and is recorded
+        self._drain()
+        self._flush(force=True)
+        assert self.ring is not None
+        summary = loop_summary(self.loop, self.ring, self.records() if self.keep_records
+                               else records(0))
+        self._event("stop", ticks=summary["ticks"], overruns=summary["overruns"],
+                    ring_drops=summary["ring_drops"])
+        self.loop.backend.safe_off()
+        if self.log:
+            self.log.close()
+        self.ring.unlink()
+        if self.status_line:
+            self.status_line.close()
+        self.state = State.STOPPED
+
+    def emergency_off(self) -> None:
+        """Zero torque now, from a signal handler: no log flush."""
+        if self.loop is not None:
+            self.loop.trip()
+            self.loop.stop_rt()
+            self.loop.backend.safe_off()
+
+    # ---- requests ---------------------------------------------------------------
+
+    def arm(self) -> None:
+        if self.state in (State.RUNNING, State.ARMED):
+            return
+        if self.state not in (State.DISARMED, State.TRIPPED):
+            raise SupervisorError(f"cannot arm while {self.state.value}")
+        hold = self.cfg["arming"]["catch_hold_s"]
+        self._catch = Catch(max(1, int(round(hold / self.cfg["loop"]["period_s"]))))
+        t = self.cfg["arming"]["timeout_s"]
+        self._arm_deadline = time.monotonic() + t if t > 0 else 0.0
+        self.state = State.ARMED
+        self._event("arm_requested")
+
+    def disarm(self) -> None:
+        if self.state in (State.STOPPING, State.STOPPED):
+            raise SupervisorError(f"cannot disarm while {self.state.value}")
+        assert self.loop is not None
+        self.loop.disarm()
+        self._catch = None
+        if self.state != State.DISARMED:
+            self.state = State.DISARMED
+            self._event("disarm")
+
+    def request_stop(self) -> None:
+        if self.state not in (State.STOPPING, State.STOPPED):
+            self.state = State.STOPPING
+
+    def set(self, assignments: Sequence[str]) -> Dict[str, Any]:
+        """Validate a runtime change in Python; the RT thread applies it at
+        one tick boundary as one set.  Returns the changed values."""
+        if not assignments:
+            raise SupervisorError("nothing to set: give KEY.PATH=VALUE")
+        assert self.loop is not None
+        if self._staged is not None or self.loop.pending:
+            raise SupervisorError("the previous change is not applied yet; retry")
+        raw = copy.deepcopy(self.cfg)
+        changed: Dict[str, Any] = {}
+        for a in assignments:
+            config.apply_override(raw, a)  # ConfigError names the path
+            key = a.partition("=")[0].strip()
+            if key.startswith(IDLE_PREFIXES):
+                if self.state in (State.RUNNING,):
+                    raise SupervisorError(f"{key} can change only while control is not engaged "
+                                          "(disarm first)")
+            elif not key.startswith(RUNTIME_PREFIXES):
+                raise SupervisorError(f"{key} cannot change while the loop runs; allowed: "
+                                      + ", ".join(p + "*" for p in RUNTIME_PREFIXES))
+            changed[key] = config.get_path(raw, key)
+        new = config.validate(raw)
+        validate.require_valid(new)
+        if new["loop"]["period_s"] != self.cfg["loop"]["period_s"]:  # pragma: no cover
+            raise SupervisorError("loop.period_s cannot change")
+        self.loop.stage(params.loop_params(new), params.safety_params(new))
+        old = {k: config.get_path(self.cfg, k) for k in changed}
+        self.cfg = new
+        self._staged = {"changes": changed, "old": old}
+        return changed
+
+    # ---- the cycle ----------------------------------------------------------------
+
+    def cycle(self) -> None:
+        assert self.loop is not None
+        if self.state == State.STOPPED:
+            return
+        self.loop.heartbeat()
+        self._drain()
+        self._flush()
+        if self.state == State.STOPPING:
+            self.stop()
+            return
+        if self._arm_deadline and self.state == State.ARMED and time.monotonic() > self._arm_deadline:
+            self._catch = None
+            self.state = State.DISARMED
+            self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"])
+        if not self.loop.rt_alive:  # pragma: no cover - the thread only ends on stop
+            self.warn("the real-time thread ended; stopping")
+            self.request_stop()
+
+    def _drain(self) -> None:
+        assert self.ring is not None
+        chunk = self.ring.drain()
+        if not len(chunk):
+            return
+        self._pending.append(chunk)
+        if self.keep_records:
+            self.kept.append(chunk)
+        self._worst_latency_ns = max(self._worst_latency_ns, int(chunk["wake_latency_ns"].max()))
+        self.last = chunk[-1]
+        self._observe(chunk)
+        if self.status_line:
+            self.status_line.update(self.last, int(self.last["overruns"]), self._worst_latency_ns / 1e3)
+
+    def _observe(self, chunk: np.ndarray) -> None:
+        """Advance the state machine over the new records, tick by tick."""
+        if self._staged is not None:
+            hit = np.nonzero(chunk["flags"] & lib.FR_RECF_PARAMS)[0]
+            if len(hit):
+                self._event("set", applied_at_tick=int(chunk["tick"][hit[0]]), **self._staged)
+                self._staged = None
+        # a trip is a transition of the C state into TRIPPED; while re-arming,
+        # the C loop stays TRIPPED (zero torque) until it engages again
+        st = chunk["state"].astype(np.int64)
+        prev = np.concatenate(([self._c_state], st[:-1]))
+        self._c_state = int(st[-1])
+        new_trip = np.nonzero((st == lib.FR_STATE_TRIPPED) & (prev != lib.FR_STATE_TRIPPED))[0]
+        if len(new_trip) and self.state != State.STOPPING:
+            first = chunk[new_trip[0]]
+            self.trip_cause = trip_name(int(first["trip_cause"]))
+            self.state = State.TRIPPED
+            self._catch = None
+            self._event("trip", cause=self.trip_cause, tick=int(first["tick"]),
+                        t=float(first["t"]), q1=float(first["q1_m"]), q2=float(first["q2_m"]))
+            if self.auto_arm:  # an experiment ends at a trip
+                self.request_stop()
+            return
+        if self.state == State.ARMED and self._catch is not None:
+            self._watch_catch(chunk)
+        elif self.state == State.RUNNING:
+            engaged = chunk[chunk["state"] == lib.FR_STATE_ARMED]
+            if len(engaged):
+                t = float(engaged["t"][-1])
+                if self.stop_after_s is not None and t >= self.stop_after_s - 1e-9:
+                    self._event("duration_reached", t=t)
+                    self.request_stop()
+                elif self.disarm_after_s and t >= self.disarm_after_s - 1e-9:
+                    self.disarm()
+
+    def _watch_catch(self, chunk: np.ndarray) -> None:
+        a = self.cfg["arming"]
+        inside = ((np.abs(chunk["q2_m"]) <= a["catch_q2_rad"])
+                  & (np.abs(chunk["dq1_est"]) <= a["catch_speed_rad_s"])
+                  & (np.abs(chunk["dq2_est"]) <= a["catch_speed_rad_s"]))
+        assert self._catch is not None and self.loop is not None
+        catch = self._catch
+        for ok in inside:
+            catch.count = catch.count + 1 if ok else 0
+            if catch.count >= catch.needed:
+                self.loop.arm()  # engages at the next tick boundary: t = 0 there
+                self._catch = None
+                self.trip_cause = "none"
+                self.state = State.RUNNING
+                self._event("engage", tick=int(self.last["tick"]) if self.last is not None else 0)
+                return
+
+    def _flush(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not self._pending or (not force and now - self._last_flush < self.cfg["log"]["flush_interval_s"]):
+            return
+        if self.log:
+            self.log.records(np.concatenate(self._pending))
+        self._pending = []
+        self._last_flush = now
+
+    def _event(self, kind: str, **data: Any) -> None:
+        ev = {"event": kind, "state": self.state.value, **data}
+        self.events.append(ev)
+        if self.log:
+            self.log.event(kind, state=self.state.value, **data)
+
+    # ---- what it reports ------------------------------------------------------------
+
+    def records(self) -> np.ndarray:
+        return np.concatenate(self.kept) if self.kept else records(0)
+
+    def status(self) -> Dict[str, Any]:
+        assert self.loop is not None and self.ring is not None
+        st = self.loop.stats()
+        last = self.last
+        out: Dict[str, Any] = {
+            "state": self.state.value,
+            "loop_state": self.loop.state,
+            "trip_cause": self.trip_cause,
+            "controller": self.cfg["controller"]["kind"],
+            "ticks": st["ticks"],
+            "overruns": st["overruns"],
+            "ring_drops": self.ring.drops,
+            "ring": dirs.ring_name(self.cfg),
+            "log": str(self.log_path) if self.log_path else None,
+            "wake_latency_us_max": st["wake_latency_ns"]["max"] / 1e3,
+            "compute_us_max": st["compute_ns"]["max"] / 1e3,
+            "rt": self.loop.rt_info,
+        }
+        if last is not None:
+            out.update({k: float(last[k]) for k in ("t", "q1_m", "q2_m", "dq1_est", "dq2_est",
+                                                     "qd1", "tau")})
+        return out
+
+    @property
+    def log_records_written(self) -> int:
+        return self.log.records_written if self.log else 0
+
+
+def run_window(cfg: Config, recs: np.ndarray) -> np.ndarray:
+    """The engaged ticks of an experiment, t in [0, duration_s]."""
+    dur = cfg["experiment"]["duration_s"]
+    return recs[(recs["state"] == lib.FR_STATE_ARMED) & (recs["t"] <= dur + 1e-9)]
+
