@@ -2,7 +2,9 @@
  * interface, so the same loop runs without hardware.  Every write advances
  * the plant by one control period with the torque held (zero-order hold). */
 #include <math.h>
+#include <stdatomic.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "backend.h"
 
@@ -10,8 +12,27 @@ typedef struct {
     fr_backend base; /* first: a fr_backend* is a fr_sim* */
     fr_plant plant;
     double T;
-    int fail_reads; /* fault injection: reads left that fail */
+    /* set from other threads while the loop runs, taken at the next write:
+     * the disturbance as bit patterns, a new state behind a flag */
+    _Atomic uint64_t dist_bits[2];
+    double x_next[4];
+    _Atomic int x_pending;
+    _Atomic int fail_reads; /* fault injection: reads left that fail */
 } fr_sim;
+
+static uint64_t bits(double d)
+{
+    uint64_t u;
+    memcpy(&u, &d, sizeof u);
+    return u;
+}
+
+static double from_bits(uint64_t u)
+{
+    double d;
+    memcpy(&d, &u, sizeof d);
+    return d;
+}
 
 static const fr_backend_ops sim_ops;
 
@@ -23,8 +44,13 @@ static fr_sim *as_sim(const fr_backend *b)
 static int sim_read(fr_backend *b, double q_m[2], double q_true[2])
 {
     fr_sim *s = (fr_sim *)b;
-    if (s->fail_reads > 0) {
-        s->fail_reads--;
+    if (atomic_load_explicit(&s->x_pending, memory_order_acquire)) {
+        for (int i = 0; i < 4; i++)
+            s->plant.x[i] = s->x_next[i];
+        atomic_store_explicit(&s->x_pending, 0, memory_order_release);
+    }
+    if (atomic_load_explicit(&s->fail_reads, memory_order_relaxed) > 0) {
+        atomic_fetch_sub(&s->fail_reads, 1);
         q_m[0] = q_m[1] = NAN;
         return FR_EIO;
     }
@@ -38,6 +64,8 @@ static int sim_write(fr_backend *b, double tau)
 {
     fr_sim *s = (fr_sim *)b;
     b->last_tau = tau;
+    s->plant.dist_tau[0] = from_bits(atomic_load(&s->dist_bits[0]));
+    s->plant.dist_tau[1] = from_bits(atomic_load(&s->dist_bits[1]));
     fr_plant_step(&s->plant, tau, s->T);
     return FR_OK;
 }
@@ -66,6 +94,8 @@ int fr_sim_open(const fr_plant_params *pp, double period_s, fr_backend **out)
         free(s);
         return rc;
     }
+    atomic_store(&s->dist_bits[0], bits(0.0));
+    atomic_store(&s->dist_bits[1], bits(0.0));
     s->base.ops = &sim_ops;
     s->base.last_tau = 0.0;
     s->T = period_s;
@@ -78,8 +108,8 @@ int fr_sim_disturb(fr_backend *b, double tau_arm_nm, double tau_pend_nm)
     fr_sim *s = as_sim(b);
     if (!s || !isfinite(tau_arm_nm) || !isfinite(tau_pend_nm))
         return FR_EINVAL;
-    s->plant.dist_tau[0] = tau_arm_nm;
-    s->plant.dist_tau[1] = tau_pend_nm;
+    atomic_store(&s->dist_bits[0], bits(tau_arm_nm));
+    atomic_store(&s->dist_bits[1], bits(tau_pend_nm));
     return FR_OK;
 }
 
@@ -98,8 +128,11 @@ int fr_sim_set_state(fr_backend *b, const double x[4])
     fr_sim *s = as_sim(b);
     if (!s)
         return FR_EINVAL;
+    if (atomic_load_explicit(&s->x_pending, memory_order_acquire))
+        return FR_ESTATE;
     for (int i = 0; i < 4; i++)
-        s->plant.x[i] = x[i];
+        s->x_next[i] = x[i];
+    atomic_store_explicit(&s->x_pending, 1, memory_order_release);
     return FR_OK;
 }
 
@@ -108,6 +141,6 @@ int fr_sim_fail_reads(fr_backend *b, int n)
     fr_sim *s = as_sim(b);
     if (!s || n < 0)
         return FR_EINVAL;
-    s->fail_reads = n;
+    atomic_store(&s->fail_reads, n);
     return FR_OK;
 }

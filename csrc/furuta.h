@@ -262,11 +262,14 @@ void fr_backend_close(fr_backend *b);                               /* setup */
 int fr_backend_safe_off(fr_backend *b);
 /* the last torque written to the output (N*m).                        any */
 double fr_backend_last_tau(const fr_backend *b);
-/* sim only: hold an external torque on each joint (N*m), e.g. a push.   */
+/* sim only, from any thread: hold an external torque on each joint (N*m),
+ * e.g. a push; taken at the next write (tick).                          */
 int fr_sim_disturb(fr_backend *b, double tau_arm_nm, double tau_pend_nm);
 /* sim only: make the next n reads fail with FR_EIO (fault injection).  */
 int fr_sim_fail_reads(fr_backend *b, int n);
-/* sim only: the true state [q1 q2 dq1 dq2]; get and set.                */
+/* sim only: the true state [q1 q2 dq1 dq2].  get: a snapshot (exact when
+ * the loop is not running).  set: taken at the next read (the start of the
+ * next tick), from any thread; FR_ESTATE while the previous one pends.   */
 int fr_sim_get_state(const fr_backend *b, double x[4]);
 int fr_sim_set_state(fr_backend *b, const double x[4]);
 

@@ -237,6 +237,38 @@ def set_cmd(config_path: str, assignments: List[str]) -> None:
         click.echo(f"set {k} = {v!r}")
 
 
+@main.group()
+def sim() -> None:
+    """Act on the simulated rig of a running daemon (backend.kind: sim)."""
+
+
+@sim.command(name="push")
+@config_option
+@click.option("--tau-arm", type=float, default=0.0, show_default=True, help="Torque on the arm, N·m.")
+@click.option("--tau-pend", type=float, default=0.0, show_default=True,
+              help="Torque on the pendulum joint, N·m.")
+@click.option("--seconds", type=float, default=0.1, show_default=True, help="How long, s.")
+def sim_push(config_path: str, tau_arm: float, tau_pend: float, seconds: float) -> None:
+    """Push the simulated pendulum: an external torque for a while."""
+    from . import client
+
+    cfg = _load(config_path, full=False)
+    _client_call(client.request, cfg, "sim", disturb=[tau_arm, tau_pend], for_s=seconds)
+    click.echo(f"pushed: arm {tau_arm:g} N·m, pendulum {tau_pend:g} N·m for {seconds:g} s")
+
+
+@sim.command(name="place")
+@config_option
+@click.argument("state", nargs=4, type=float, metavar="Q1 Q2 DQ1 DQ2")
+def sim_place(config_path: str, state: Sequence[float]) -> None:
+    """Put the simulated rig in a state (rad, rad/s), e.g. upright: 0 0 0 0."""
+    from . import client
+
+    cfg = _load(config_path, full=False)
+    _client_call(client.request, cfg, "sim", state=list(state))
+    click.echo("placed: q1 {:g} q2 {:g} rad, dq1 {:g} dq2 {:g} rad/s".format(*state))
+
+
 # ---- checks and safety -------------------------------------------------------------
 
 

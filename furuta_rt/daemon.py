@@ -179,7 +179,7 @@ class ControlServer:
             return {"ok": False, "error": 'malformed request: expected {"cmd": "..."}'}
         try:
             return self.handle(req)
-        except (SupervisorError, config.ConfigError, ValueError) as e:
+        except (SupervisorError, config.ConfigError, ValueError, TypeError) as e:
             return {"ok": False, "error": str(e)}
 
     @staticmethod
@@ -232,8 +232,11 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
                         '"KEY.PATH=VALUE" strings'}
             changed = sup.set(items)
             return {"ok": True, "changed": changed}
+        if cmd == "sim":
+            return {"ok": True, **sup.sim(disturb=req.get("disturb"), for_s=float(req.get("for_s", 0.1)),
+                                          state=req.get("state"))}
         return {"ok": False, "error": f"unknown command {cmd!r}; known: status, arm, disarm, "
-                "stop, set"}
+                "stop, set, sim"}
 
     return handle
 
@@ -279,12 +282,14 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
         last_state = sup.state
         last_ticks = -1
         next_wd = 0.0
+        stopping_sent = False
         while sup.state != State.STOPPED:
             server.poll(period)
             if signals.stop_requested and sup.state != State.STOPPING:
                 sup.request_stop()
-            if sup.state == State.STOPPING:
+            if sup.state == State.STOPPING and not stopping_sent:
                 notify.send(STOPPING=1, STATUS="STOPPING")
+                stopping_sent = True
             sup.cycle()
             if sup.state != last_state:
                 last_state = sup.state

@@ -13,7 +13,9 @@ class Notifier:
         self.path = path if path is not None else os.environ.get("NOTIFY_SOCKET", "")
         self._sock: Optional[socket.socket] = None
         if self.path:
-            self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+            # never block the supervisor on a slow reader: a full queue drops
+            self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC
+                                       | socket.SOCK_NONBLOCK)
         usec = os.environ.get("WATCHDOG_USEC", "")
         pid = os.environ.get("WATCHDOG_PID", "")
         self.watchdog_s = (int(usec) / 1e6 if usec.isdigit() and (not pid or pid == str(os.getpid()))
@@ -34,7 +36,7 @@ class Notifier:
         try:
             self._sock.sendto(msg, addr)
         except OSError:
-            pass  # systemd gone; nothing to tell
+            pass  # systemd gone or its queue full: nothing to wait for
 
     def close(self) -> None:
         if self._sock:

@@ -85,6 +85,7 @@ class Supervisor:
         self._worst_latency_ns = 0
         self._staged: Optional[Dict[str, Any]] = None
         self._c_state = int(lib.FR_STATE_DISARMED)
+        self._disturb_until = 0.0
         self.loop: Optional[Loop] = None
         self.ring: Optional[Ring] = None
         self.log: Optional[logs.LogWriter] = None
@@ -188,9 +189,10 @@ class Supervisor:
             elif not key.startswith(RUNTIME_PREFIXES):
                 raise SupervisorError(f"{key} cannot change while the loop runs; allowed: "
                                       + ", ".join(p + "*" for p in RUNTIME_PREFIXES))
-            changed[key] = config.get_path(raw, key)
+            changed[key] = None
         new = config.validate(raw)
         validate.require_valid(new)
+        changed = {k: config.get_path(new, k) for k in changed}
         if new["loop"]["period_s"] != self.cfg["loop"]["period_s"]:  # pragma: no cover
             raise SupervisorError("loop.period_s cannot change")
         self.loop.stage(params.loop_params(new), params.safety_params(new))
@@ -199,6 +201,35 @@ class Supervisor:
         self._staged = {"changes": changed, "old": old}
         return changed
 
+    def sim(self, disturb: Optional[Sequence[float]] = None, for_s: float = 0.1,
+            state: Optional[Sequence[float]] = None) -> Dict[str, Any]:
+        """Sim backend only: push the simulated rig (a torque on each joint for
+        ``for_s``), or place it in a state [q1, q2, dq1, dq2]."""
+        from .core import SimBackend
+
+        assert self.loop is not None
+        be = self.loop.backend
+        if not isinstance(be, SimBackend):
+            raise SupervisorError("sim commands need backend.kind: sim")
+        out: Dict[str, Any] = {}
+        if state is not None:
+            x = [float(v) for v in state]
+            if len(x) != 4 or not all(np.isfinite(x)):
+                raise SupervisorError("state must be 4 finite numbers [q1, q2, dq1, dq2]")
+            be.state = x
+            out["state"] = x
+            self._event("sim_state", x=x)
+        if disturb is not None:
+            d = [float(v) for v in disturb]
+            if len(d) != 2 or not all(np.isfinite(d)) or not (0 < for_s <= 10):
+                raise SupervisorError("disturb must be [tau_arm, tau_pend] in N·m and "
+                                      "0 < for_s <= 10 s")
+            be.disturb(*d)
+            self._disturb_until = time.monotonic() + for_s
+            out["disturb"] = d
+            self._event("sim_disturb", tau_nm=d, for_s=for_s)
+        return out
+
     # ---- the cycle ----------------------------------------------------------------
 
     def cycle(self) -> None:
@@ -206,6 +237,12 @@ class Supervisor:
         if self.state == State.STOPPED:
             return
         self.loop.heartbeat()
+        if self._disturb_until and time.monotonic() >= self._disturb_until:
+            from .core import SimBackend
+
+            if isinstance(self.loop.backend, SimBackend):
+                self.loop.backend.disturb(0.0, 0.0)
+            self._disturb_until = 0.0
         self._drain()
         self._flush()
         if self.state == State.STOPPING:

@@ -1,0 +1,127 @@
+"""Run log files: what they hold, how a crash leaves them, and how a
+damaged one is reported."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from furuta_rt import config, logs
+from furuta_rt.cli import main
+from furuta_rt.core import records
+
+
+def make_log(path, n_blocks=4, per_block=50):
+    cfg = config.defaults()
+    w = logs.LogWriter(path, logs.header(cfg))
+    w.event("start")
+    all_recs = []
+    for b in range(n_blocks):
+        r = records(per_block)
+        r["tick"] = np.arange(b * per_block, (b + 1) * per_block)
+        r["t"] = r["tick"] * 1e-3
+        r["tau"] = np.sin(r["t"])
+        w.records(r)
+        all_recs.append(r)
+    w.event("stop")
+    w.close()
+    return np.concatenate(all_recs)
+
+
+def test_round_trip(tmp_path):
+    p = tmp_path / "run.frlog"
+    recs = make_log(p)
+    run = logs.read_run(p)
+    assert np.array_equal(run.records, recs)
+    assert [e["event"] for e in run.events] == ["start", "stop"]
+    assert run.complete and run.truncated_at is None
+    assert run.header["format_version"] == 1
+    units = {c["name"]: c["unit"] for c in run.header["columns"]}
+    assert units["tau"] == "N·m" and units["t"] == "s" and units["q2"] == "rad"
+
+
+def test_a_file_cut_anywhere_reads_up_to_its_last_complete_block(tmp_path):
+    p = tmp_path / "run.frlog"
+    make_log(p)
+    data = p.read_bytes()
+    blocks = list(logs.iter_blocks_for_test(p))
+    rec_blocks = [b for b in blocks if b[1] == logs.KIND_RECORDS]
+    last_off = rec_blocks[-1][0]
+    for cut in range(last_off + 1, last_off + 60, 7):
+        q = tmp_path / f"cut{cut}.frlog"
+        q.write_bytes(data[:cut])
+        run = logs.read_run(q)
+        assert run.truncated_at == last_off
+        assert len(run.records) == 150 and not run.complete
+
+
+def test_a_damaged_block_is_an_error_with_its_offset(tmp_path):
+    p = tmp_path / "run.frlog"
+    make_log(p)
+    off, kind, n = [b for b in logs.iter_blocks_for_test(p) if b[1] == logs.KIND_RECORDS][1]
+    data = bytearray(p.read_bytes())
+    data[off + 16 + 5] ^= 0xFF
+    p.write_bytes(bytes(data))
+    with pytest.raises(logs.LogError, match=f"offset {off}.*checksum"):
+        logs.read_run(p)
+
+
+def test_not_a_log(tmp_path):
+    p = tmp_path / "x.frlog"
+    p.write_bytes(b"hello world")
+    with pytest.raises(logs.LogError, match="offset 0"):
+        logs.read_run(p)
+
+
+@pytest.fixture
+def logdir(tmp_path, monkeypatch):
+    d = tmp_path / "logs"
+    d.mkdir()
+    monkeypatch.setenv("LOGS_DIRECTORY", str(d))
+    return d
+
+
+def test_dump_formats_and_time_window(logdir, tmp_path):
+    make_log(logdir / "run-20260101-000000-fl.frlog")
+    r = CliRunner().invoke(main, ["log", "dump", "latest", "--from", "0.05", "--to", "0.0599"])
+    assert r.exit_code == 0, r.output
+    lines = r.output.splitlines()
+    assert lines[0].split(",")[:3] == ["tick", "t", "q1"] and len(lines) == 1 + 10
+    r = CliRunner().invoke(main, ["log", "dump", "20260101", "--format", "json"])
+    j = json.loads(r.output)
+    assert len(j["columns"]["t"]) == 200 and [e["event"] for e in j["events"]] == ["start", "stop"]
+    out = tmp_path / "d.npz"
+    r = CliRunner().invoke(main, ["log", "dump", "latest", "--format", "npz", "--out", str(out)])
+    assert r.exit_code == 0
+    assert len(np.load(out)["tau"]) == 200
+    r = CliRunner().invoke(main, ["log", "ls"])
+    assert "run-20260101-000000-fl.frlog" in r.output and "200 records" in r.output
+
+
+def test_dump_of_a_damaged_file_is_a_clear_error(logdir):
+    p = logdir / "run-20260101-000000-fl.frlog"
+    make_log(p)
+    off = [b for b in logs.iter_blocks_for_test(p) if b[1] == logs.KIND_RECORDS][0][0]
+    data = bytearray(p.read_bytes())
+    data[off] ^= 0xFF  # the block magic
+    p.write_bytes(bytes(data))
+    r = CliRunner().invoke(main, ["log", "dump", "latest"])
+    assert r.exit_code == 1
+    assert f"corrupt block at offset {off}" in r.output and "Traceback" not in r.output
+
+
+def test_dump_of_a_cut_file_warns_with_the_offset(logdir):
+    p = logdir / "run-20260101-000000-fl.frlog"
+    make_log(p)
+    data = p.read_bytes()
+    p.write_bytes(data[:-30])
+    r = CliRunner().invoke(main, ["log", "dump", "latest"])
+    assert r.exit_code == 0
+    assert "incomplete block at byte offset" in r.output
+
+
+def test_unknown_run_says_how_to_list(logdir):
+    r = CliRunner().invoke(main, ["log", "dump", "nosuchrun"])
+    assert r.exit_code == 1 and "furuta-rt log ls" in r.output

@@ -1,0 +1,128 @@
+"""The supervisor in-process on the sim backend: the catch window, t = 0 at
+engagement, the smooth start, the heartbeat trip when Python stalls."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from furuta_rt import config
+from furuta_rt.supervisor import State, Supervisor, SupervisorError
+
+
+def make(**over):
+    raw = {"loop": {"require_realtime": False, "ring_capacity": 16384},
+           "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 0.3},
+           "arming": {"catch_hold_s": 0.1}}
+    for k, v in over.items():
+        raw.setdefault(k, {}).update(v)
+    sup = Supervisor(config.validate(raw), keep_records=True)
+    sup.start()
+    return sup
+
+
+def spin(sup, seconds, until=None):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        sup.cycle()
+        if until is not None and sup.state == until:
+            return True
+        time.sleep(0.01)
+    return False
+
+
+@pytest.fixture
+def sup_factory():
+    made = []
+
+    def f(**over):
+        s = make(**over)
+        made.append(s)
+        return s
+
+    yield f
+    for s in made:
+        s.stop()
+
+
+def test_arms_only_inside_the_catch_window(sup_factory):
+    sup = sup_factory()
+    sup.loop.backend.state = [0.0, 0.2, 0.0, 0.0]  # 0.2 rad off upright: outside
+    spin(sup, 0.05)
+    sup.arm()
+    assert not spin(sup, 0.6, until=State.RUNNING)
+    assert sup.state == State.ARMED and sup.loop.state == "DISARMED"
+    assert (sup.records()["tau"] == 0).all()  # nothing moved while waiting
+    sup.loop.backend.state = [0.0, 0.0, 0.0, 0.0]
+    assert spin(sup, 3.0, until=State.RUNNING)
+    spin(sup, 0.2)
+    r = sup.records()
+    engaged = r[r["state"] == 1]
+    # t = 0 is the tick where control engaged, which came after the window
+    # had held for catch_hold_s
+    assert engaged["t"][0] == 0.0
+    first = int(np.nonzero(r["state"] == 1)[0][0])
+    before = r[first - 100:first]
+    assert (np.abs(before["q2_m"]) <= 0.05).all() and (before["tau"] == 0).all()
+
+
+def test_arm_timeout_returns_to_disarmed(sup_factory):
+    sup = sup_factory(arming={"timeout_s": 0.3})
+    sup.loop.backend.state = [0.0, 3.0, 0.0, 0.0]  # hanging
+    sup.arm()
+    spin(sup, 0.6)
+    assert sup.state == State.DISARMED
+    assert any(e["event"] == "arm_timeout" for e in sup.events)
+
+
+def test_smooth_start_removes_the_kick(sup_factory):
+    sup = sup_factory(reference={"ramp_s": 1.0, "omega_rad_s": 2.5})
+    sup.arm()
+    assert spin(sup, 3.0, until=State.RUNNING)
+    spin(sup, 0.3)
+    r = sup.records()
+    e = r[r["state"] == 1]
+    assert e["qd1"][0] == 0.0 and e["dqd1"][0] == 0.0  # de1(0) = 0, not omega
+    assert abs(e["tau"][0]) < 1e-9 and np.abs(e["tau"][:10]).max() < 0.01  # no step
+
+
+def test_without_the_ramp_the_start_kicks(sup_factory):
+    sup = sup_factory(reference={"omega_rad_s": 2.5})
+    sup.arm()
+    assert spin(sup, 3.0, until=State.RUNNING)
+    spin(sup, 0.3)
+    e = sup.records()
+    e = e[e["state"] == 1]
+    assert e["dqd1"][0] == pytest.approx(2.5) and abs(e["tau"][0]) > 0.1  # a step at t = 0
+
+
+def test_a_stalled_supervisor_trips_the_loop(sup_factory):
+    sup = sup_factory()
+    sup.arm()
+    assert spin(sup, 3.0, until=State.RUNNING)
+    time.sleep(0.6)  # Python stalls: no heartbeat for longer than 0.3 s
+    assert sup.loop.state == "TRIPPED" and sup.loop.trip_cause == "heartbeat"
+    assert sup.loop.backend.last_tau == 0.0
+    sup.cycle()
+    assert sup.state == State.TRIPPED and sup.trip_cause == "heartbeat"
+
+
+def test_runtime_set_rules(sup_factory):
+    sup = sup_factory()
+    sup.arm()
+    assert spin(sup, 3.0, until=State.RUNNING)
+    with pytest.raises(SupervisorError, match="cannot change while the loop runs"):
+        sup.set(["plant.substeps=3"])
+    with pytest.raises(SupervisorError, match="disarm first"):
+        sup.set(["controller.kind=pid"])
+    with pytest.raises(config.ConfigError, match="controller.fl.kq"):
+        sup.set(["controller.fl.kq=1"])
+    from furuta_rt.validate import ConfigErrors
+
+    with pytest.raises(ConfigErrors, match="kappa2"):
+        sup.set(["controller.fl.delta2=4"])  # validated in Python, never staged
+    assert sup.set(["controller.fl.kp=2.5"]) == {"controller.fl.kp": 2.5}
+    spin(sup, 0.1)
+    assert any(e["event"] == "set" for e in sup.events)
+    assert sup.cfg["controller"]["fl"]["kp"] == 2.5
