@@ -5,6 +5,9 @@
  *                   where the backend knows them (sim) and NaN otherwise.
  *   write     RT    apply a torque (N*m), already clamped by the limits.
  *   safe_off  any   write zero torque now; used on every exit path.
+ *   advance   RT    optional (NULL on hardware): the periods a late tick
+ *                   skipped passed with the last torque held (the sim
+ *                   integrates them, as time passes for a real plant).
  *   close     setup release the device (after safe_off).
  *
  * read and write return FR_OK or FR_EIO; an FR_EIO trips the loop.       */
@@ -22,11 +25,16 @@ typedef struct fr_backend_ops {
     int (*write)(fr_backend *b, double tau_nm);
     int (*safe_off)(fr_backend *b);
     void (*close)(fr_backend *b);
+    void (*advance)(fr_backend *b, uint64_t periods);
 } fr_backend_ops;
 
 struct fr_backend {
     const fr_backend_ops *ops;
-    double last_tau; /* the last torque written (N*m) */
+    double last_tau;      /* the last torque written (N*m) */
+    int samples_at_write; /* 1: read() returns positions sampled by the previous
+                             tick's write (one insnlist per tick), so the loop
+                             dates them to that tick */
+    int virtual_time;     /* 1: this instance's time is simulated (as caps) */
 };
 
 #endif

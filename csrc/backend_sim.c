@@ -78,8 +78,15 @@ static int sim_safe_off(fr_backend *b)
 
 static void sim_close(fr_backend *b) { free(b); }
 
+static void sim_advance(fr_backend *b, uint64_t periods)
+{
+    fr_sim *s = (fr_sim *)b;
+    for (uint64_t i = 0; i < periods; i++)
+        fr_plant_step(&s->plant, b->last_tau, s->T);
+}
+
 static const fr_backend_ops sim_ops = {
-    "sim", FR_BK_VIRTUAL_TIME, sim_read, sim_write, sim_safe_off, sim_close,
+    "sim", FR_BK_VIRTUAL_TIME, sim_read, sim_write, sim_safe_off, sim_close, sim_advance,
 };
 
 int fr_sim_open(const fr_plant_params *pp, double period_s, fr_backend **out)

@@ -101,6 +101,10 @@ int fr_vel_init(fr_vel_state *s, const fr_vel_params *p, double T); /* any */
 /* change method or cutoff and keep the history (a runtime change).    RT */
 int fr_vel_configure(fr_vel_state *s, const fr_vel_params *p, double T);
 void fr_vel_step(fr_vel_state *s, const double q_m[2], double dq[2]); /* RT */
+/* the same when `periods` periods passed since the last sample (a late
+ * tick that skipped periods divides by the time that really passed).  RT */
+void fr_vel_step_n(fr_vel_state *s, const double q_m[2], uint64_t periods,
+                   double dq[2]);
 
 /* ---- controllers (ctrl_fl.c, ctrl_pid.c, ctrl_ot.c, controller.c) -------
  * Every controller sees the same input: measured positions, estimated
@@ -231,6 +235,8 @@ typedef struct {
     double tau_max_nm;            /* the output is clamped to +-tau_max (> 0) */
     uint32_t max_consecutive_overruns;  /* K periods missed in a row trip */
     uint32_t heartbeat_timeout_ticks;   /* no heartbeat for this long trips */
+    uint32_t stale_timeout_ticks;       /* an encoder that has not changed for
+                                           this long while armed trips */
 } fr_safety_params;
 
 #define FR_TRIP_NONE 0
@@ -244,6 +250,7 @@ typedef struct {
 #define FR_TRIP_HEARTBEAT 8
 #define FR_TRIP_BACKEND 9
 #define FR_TRIP_EXTERNAL 10
+#define FR_TRIP_STALE 11
 
 int fr_safety_check_params(const fr_safety_params *s);               /* any */
 /* the name of a trip cause, e.g. "q2_limit".                          any */
@@ -260,6 +267,10 @@ int fr_sim_open(const fr_plant_params *pp, double period_s,
 void fr_backend_close(fr_backend *b);                               /* setup */
 /* write zero torque now (any thread that owns the backend).                */
 int fr_backend_safe_off(fr_backend *b);
+/* one read or write outside a loop (tools and tests; never while a loop
+ * runs on the backend): FR_OK or FR_EIO.                            non-RT */
+int fr_backend_read(fr_backend *b, double q_m[2], double q_true[2]);
+int fr_backend_write(fr_backend *b, double tau_nm);
 /* the last torque written to the output (N*m).                        any */
 double fr_backend_last_tau(const fr_backend *b);
 /* sim only, from any thread: hold an external torque on each joint (N*m),
@@ -272,6 +283,43 @@ int fr_sim_fail_reads(fr_backend *b, int n);
  * next tick), from any thread; FR_ESTATE while the previous one pends.   */
 int fr_sim_get_state(const fr_backend *b, double x[4]);
 int fr_sim_set_state(fr_backend *b, const double x[4]);
+
+/* ---- the Sensoray 626 backend (backend_s626.c) -------------------------------
+ * comedilib is dlopen()ed from `library` (e.g. "libcomedi.so.0", or the
+ * simulated board).  Joint 0 is the arm, 1 the pendulum.                   */
+typedef struct {
+    char device[256];            /* e.g. "/dev/comedi0" */
+    char library[512];           /* dlopen path of comedilib */
+    uint32_t ao_subdev, ao_channel;       /* the DAC driving the amplifier */
+    uint32_t counter_subdev;
+    uint32_t enc_channel[2];     /* counter channels: 0 = 0A, 1 = 1A */
+    int32_t enc_sign[2];         /* +1 or -1 */
+    double counts_per_rev[2];    /* after the driver's decoding (stock: 1x) */
+    double zero_rad[2];          /* each joint's angle at open (q2: 0 upright, pi hanging) */
+    int wrap_q2;                 /* 1: q2 wrapped into (-pi, pi] */
+    double amp_gain_a_per_v;     /* amplifier, current mode (A/V) */
+    double kt_nm_per_a;          /* motor torque constant (N*m/A) */
+    double tau_max_nm;           /* saturation, applied before the DAC code */
+    uint32_t preload;            /* counter preload, e.g. 0x800000 */
+    int combined_io;             /* 1: one insnlist per tick (see backend_s626.c) */
+    int virtual_time;            /* 1: the board is simulated with its clock driven
+                                    by the loop's reads (free-run and stepped allowed) */
+} fr_s626_params;
+
+/* open, lock, zero the DAC, preload the counters; err gets what to do. setup */
+int fr_s626_open(const fr_s626_params *p, fr_backend **out, char *err,
+                 size_t errlen);
+/* the subdevices found, as text (for `furuta-rt hw probe`).          setup */
+int fr_s626_describe(fr_backend *b, char *buf, size_t n);
+/* counts since open (unwrapped) and the last raw 24-bit readings.     any */
+int fr_s626_counts(const fr_backend *b, int64_t counts[2], uint32_t raw[2]);
+uint64_t fr_s626_faults(const fr_backend *b);
+/* read both encoders now, outside the loop (no DAC write).         non-RT */
+int fr_s626_poll(fr_backend *b, double q[2]);
+/* the conversions, pure functions (for tests and tools).              any */
+uint32_t fr_s626_code(const fr_s626_params *p, double tau_nm);
+double fr_s626_angle(const fr_s626_params *p, int joint, int64_t count);
+int64_t fr_s626_unwrap(uint32_t raw_prev, uint32_t raw);
 
 /* ---- the loop (loop.c) ---------------------------------------------------
  * One tick: read backend -> velocity estimate -> reference -> controller

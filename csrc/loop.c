@@ -177,6 +177,8 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     }
 
     int staged = take_staged(L, index);
+    if (skipped && L->b->ops->advance)
+        L->b->ops->advance(L->b, skipped); /* the missed periods passed */
 
     /* 1. read the backend */
     double q_m[2], q_true[2] = {NAN, NAN};
@@ -187,8 +189,16 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     }
 
     /* 2. velocity estimate */
+    /* the period index the positions were sampled at, and the velocity over
+     * the periods that really passed between two samples */
+    uint64_t sample_index = L->b->samples_at_write ? L->prev_index : index;
+    uint64_t periods = L->have_prev && sample_index > L->prev_sample_index
+                           ? sample_index - L->prev_sample_index
+                           : 1;
+    L->prev_sample_index = sample_index;
+    L->prev_index = index;
     double dq[2];
-    fr_vel_step(&L->vel, q_m, dq);
+    fr_vel_step_n(&L->vel, q_m, periods, dq);
 
     /* 3. reference, on the trajectory clock (t = 0 where control engaged) */
     int armed = L->state == FR_STATE_ARMED;
@@ -219,6 +229,14 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     if (!cause)
         cause = fr_safety_check_timing(&L->sp, st->consecutive_missed,
                                        index - L->hb_index);
+    for (int j = 0; j < 2; j++)
+        if (!L->have_prev || q_m[j] != L->q_prev[j] || !armed)
+            L->changed_index[j] = index;
+    if (!cause && armed) {
+        uint64_t unchanged[2] = {index - L->changed_index[0],
+                                 index - L->changed_index[1]};
+        cause = fr_safety_check_stale(&L->sp, unchanged);
+    }
     double tau = tau_cmd;
     int clamped = 0;
     if (!cause)
@@ -317,7 +335,8 @@ static double now_s(void)
 
 static int virtual_time_ok(const fr_loop *L)
 {
-    return !atomic_load(&L->rt_alive) && (L->b->ops->caps & FR_BK_VIRTUAL_TIME);
+    return !atomic_load(&L->rt_alive) &&
+           ((L->b->ops->caps & FR_BK_VIRTUAL_TIME) || L->b->virtual_time);
 }
 
 int fr_loop_run(fr_loop *L, uint64_t n, fr_record *out, double *wall_s)

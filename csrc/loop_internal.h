@@ -29,6 +29,9 @@ struct fr_loop {
     double q_prev[2];
     int have_prev;
     uint64_t hb_seen, hb_index;
+    uint64_t changed_index[2]; /* period index of each encoder's last change */
+    uint64_t prev_index;        /* period index of the previous tick */
+    uint64_t prev_sample_index; /* and of the positions it used */
     int64_t period_ns;
 
     /* staged by other threads, taken at a tick boundary */

@@ -77,9 +77,19 @@ const char *fr_trip_name(uint32_t cause)
     static const char *const names[] = {
         "none",      "q1_limit", "q2_limit",  "dq1_limit",
         "dq2_limit", "nonfinite", "encoder_jump", "overruns",
-        "heartbeat", "backend",  "external",
+        "heartbeat", "backend",  "external", "encoder_stale",
     };
     if (cause < sizeof names / sizeof names[0])
         return names[cause];
     return "unknown";
+}
+
+uint32_t fr_safety_check_stale(const fr_safety_params *s,
+                               const uint64_t ticks_unchanged[2])
+{
+    if (s->stale_timeout_ticks &&
+        (ticks_unchanged[0] > s->stale_timeout_ticks ||
+         ticks_unchanged[1] > s->stale_timeout_ticks))
+        return FR_TRIP_STALE;
+    return FR_TRIP_NONE;
 }

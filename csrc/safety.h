@@ -16,6 +16,10 @@ uint32_t fr_safety_check_inputs(const fr_safety_params *s, const double q_m[2],
 uint32_t fr_safety_check_timing(const fr_safety_params *s,
                                 uint32_t consecutive_missed,
                                 uint64_t ticks_since_heartbeat);
+/* encoders: a joint whose reading has not changed for stale_timeout_ticks
+ * while armed (a stuck counter; off for regulation at a constant q_d). */
+uint32_t fr_safety_check_stale(const fr_safety_params *s,
+                               const uint64_t ticks_unchanged[2]);
 /* torque: non-finite trips; beyond tau_max is clamped and *clamped set.  */
 uint32_t fr_safety_limit_tau(const fr_safety_params *s, double *tau,
                              int *clamped);

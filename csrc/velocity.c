@@ -34,6 +34,13 @@ int fr_vel_configure(fr_vel_state *s, const fr_vel_params *p, double T)
 
 void fr_vel_step(fr_vel_state *s, const double q_m[2], double dq[2])
 {
+    fr_vel_step_n(s, q_m, 1, dq);
+}
+
+void fr_vel_step_n(fr_vel_state *s, const double q_m[2], uint64_t periods,
+                   double dq[2])
+{
+    double dt = s->T * (double)(periods ? periods : 1);
     /* q_{-1} := q_0, so the first estimate is zero; the same after a
      * non-finite reading, so that one bad sample does not poison the
      * estimate forever */
@@ -45,7 +52,13 @@ void fr_vel_step(fr_vel_state *s, const double q_m[2], double dq[2])
         s->primed = 1;
     }
     for (int i = 0; i < 2; i++) {
-        double raw = (q_m[i] - s->q_prev[i]) / s->T;
+        /* the step wrapped into (-pi, pi]: a wrapped angle (q2 of the rig)
+         * crossing +-pi is a small step, not a 2 pi one; no joint moves
+         * pi in one period */
+        double d = q_m[i] - s->q_prev[i];
+        if (d > FR_PI || d <= -FR_PI)
+            d -= 2.0 * FR_PI * floor((d + FR_PI) / (2.0 * FR_PI));
+        double raw = d / dt;
         s->dq[i] = s->a * s->dq[i] + (1.0 - s->a) * raw;
         s->q_prev[i] = q_m[i];
         dq[i] = s->dq[i];

@@ -11,18 +11,25 @@ from .core import Backend, SimBackend
 Config = Dict[str, Any]
 
 
-def open_backend(cfg: Config) -> Backend:
+def open_backend(cfg: Config, starting: bool = False) -> Backend:
+    """The configured backend.  ``starting``: for `run`/`daemon`, which may
+    re-create the simulated board (backend.simulated.reset); safe-off and
+    the probe never do."""
     kind = cfg["backend"]["kind"]
     if kind == "sim":
         return SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
     from . import s626
 
-    return s626.open_backend(cfg)
+    return s626.open_backend(
+        cfg, reset_simulated=starting and cfg["backend"]["simulated"]["reset"])
 
 
 def virtual_time_ok(cfg: Config) -> bool:
-    """Free-run and stepped clocks need a backend whose time is simulated."""
-    return cfg["backend"]["kind"] == "sim"
+    """Free-run and stepped clocks need a backend whose time is simulated:
+    the sim, or the simulated board on its "ticks" clock."""
+    b = cfg["backend"]
+    return b["kind"] == "sim" or (b["s626"]["library"] == "simulated"
+                                  and b["simulated"]["clock"] == "ticks")
 
 
 def findings(cfg: Config) -> List[Any]:

@@ -65,7 +65,8 @@ def format_indexes(s: Dict[str, Any]) -> str:
         ("IAE(t2)", "rad·s", s["iae"]),
         ("ISE(t2)", "rad²·s", s["ise"]),
     ]
-    lines = [f"indexes over [{t1:g}, {t2:g}] s (true positions, applied torque)"]
+    lines = [f"indexes over [{t1:g}, {t2:g}] s ({s.get('positions', 'true')} positions, "
+             "applied torque)"]
     lines += [f"  {name:<10} {_fmt(v)}  [{unit}]" for name, unit, v in rows]
     lines.append(f"  {'IAE fit':<10} m = {_fmt(s['iae_fit']['m'], 0)}  b = {_fmt(s['iae_fit']['b'], 0)}")
     lines.append(f"  {'ISE fit':<10} m = {_fmt(s['ise_fit']['m'], 0)}  b = {_fmt(s['ise_fit']['b'], 0)}")
@@ -102,8 +103,12 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
 
     cfg = _load(config_path, sets)
     mode = "freerun" if free_run or cfg["loop"]["clock"] == "freerun" else "realtime"
-    if mode == "freerun" and cfg["backend"]["kind"] != "sim":
-        raise click.UsageError("--free-run needs backend.kind: sim (hardware runs in real time)")
+    from . import backends
+
+    if mode == "freerun" and not backends.virtual_time_ok(cfg):
+        raise click.UsageError("--free-run needs a simulated clock: backend.kind: sim, or the "
+                               "simulated board with backend.simulated.clock: ticks (hardware "
+                               "runs in real time)")
     ctrl = cfg["controller"]["kind"]
     ref = cfg["reference"]
     rig = "simulated rig" if cfg["backend"]["kind"] == "sim" else f"backend {cfg['backend']['kind']}"
@@ -329,6 +334,34 @@ def safe_off(config_path: str, sets: List[str]) -> None:
     except Exception as e:  # every failure here must be loud
         raise click.ClickException(f"safe-off failed: {e}") from None
     click.echo(f"safe-off: zero torque written ({cfg['backend']['kind']} backend)")
+
+
+@main.group()
+def hw() -> None:
+    """The hardware: look at the board without moving anything."""
+
+
+@hw.command(name="probe")
+@config_option
+@set_option
+@click.option("--seconds", type=float, default=3.0, show_default=True,
+              help="How long to read the encoders, s.")
+def hw_probe(config_path: str, sets: List[str], seconds: float) -> None:
+    """Open the board, list its subdevices, read both encoders (counts and
+    degrees) for a few seconds, write zero torque.  Never applies torque."""
+    cfg = _load(config_path, sets, full=False)
+    if cfg["backend"]["kind"] != "s626":
+        raise click.UsageError("hw probe needs backend.kind: s626")
+    from . import s626
+    from .core import CoreError
+
+    for f in s626.findings(cfg):
+        if f.level == "error":
+            raise click.UsageError(f"config error: {f.as_error(config_path)}\n{HINT}")
+    try:
+        s626.probe(cfg, seconds, click.echo)
+    except (CoreError, OSError, ValueError) as e:
+        raise click.ClickException(str(e)) from None
 
 
 # ---- logs -------------------------------------------------------------------------------

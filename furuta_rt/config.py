@@ -48,7 +48,8 @@ class ConfigError(ValueError):
         self.allowed = allowed
         self.source = source
         where = f" in {source}" if source else ""
-        super().__init__(f"{path or '(top level)'}{where}: got {value!r}; allowed: {allowed}")
+        got = "null (not set)" if value is None else repr(value)
+        super().__init__(f"{path or '(top level)'}{where}: got {got}; allowed: {allowed}")
 
 
 Number = Union[int, float]
@@ -58,7 +59,7 @@ Number = Union[int, float]
 class Field:
     """One configurable value."""
 
-    kind: str  # "float", "int", "bool", "str", "strs", "floats", "path"
+    kind: str  # "float", "int", "bool", "str", "strs", "floats", "ints", "path"
     default: Any
     doc: str = ""
     gt: Optional[float] = None  # value > gt
@@ -88,8 +89,9 @@ class Field:
         if self.le is not None:
             bounds.append(f"<= {self.le:g}")
         what = {"float": "a finite number", "int": "an integer"}.get(self.kind, "")
-        if self.kind == "floats":
-            what = f"a list of {self.length} finite numbers" if self.length else "a list of finite numbers"
+        if self.kind in ("floats", "ints"):
+            noun = "integers" if self.kind == "ints" else "finite numbers"
+            what = f"a list of {self.length} {noun}" if self.length else f"a list of {noun}"
             if bounds:
                 what += ", each"
         s = what + (" " + " and ".join(bounds) if bounds else "")
@@ -120,6 +122,14 @@ class Field:
                     isinstance(v, (str, int)) and not isinstance(v, bool) for v in value):
                 raise bad()
             return [str(v) for v in value]
+        if self.kind == "ints":
+            if not isinstance(value, (list, tuple)) or (
+                    self.length is not None and len(value) != self.length) or not all(
+                    isinstance(v, int) and not isinstance(v, bool) for v in value):
+                raise bad()
+            for v in value:
+                self._check_bounds(v, bad)
+            return list(value)
         if self.kind == "int":
             if isinstance(value, bool) or not isinstance(value, int):
                 raise bad()
@@ -237,6 +247,9 @@ SCHEMA: Schema = {
         "tau_max_nm": F("float", 10.0, "torque clamp, N·m", gt=0),
         "max_consecutive_overruns": F("int", 50, "this many periods missed in a row trip (0 = off)", ge=0),
         "heartbeat_timeout_s": F("float", 0.5, "supervisor heartbeat missing this long trips (0 = off), s", ge=0),
+        "encoder_stale_s": F("float", 0.0, "an encoder reading unchanged this long while armed "
+                             "trips (a stuck counter; 0 = off, as for regulation at a constant "
+                             "reference), s", ge=0),
     },
     "experiment": {
         "duration_s": F("float", 15.0, "length of the run, s", gt=0),
@@ -251,6 +264,44 @@ SCHEMA: Schema = {
     "backend": {
         "kind": F("str", "sim", "the I/O: the simulated plant or the Sensoray 626",
                   choices=("sim", "s626")),
+        # the Sensoray 626 through comedi; null = must be measured on the rig
+        "s626": {
+            "device": F("str", "/dev/comedi0", "the comedi device node"),
+            "library": F("str", "libcomedi.so.0", "comedilib to dlopen, a path, or 'simulated' "
+                         "for the simulated board built with the package"),
+            "ao_subdevice": F("int", 1, "the analog output subdevice", ge=0),
+            "ao_channel": F("int", 0, "the DAC channel driving the amplifier", ge=0, le=3),
+            "counter_subdevice": F("int", 5, "the counter subdevice", ge=0),
+            "encoder_channels": F("ints", [0, 1], "[arm, pendulum] counter channels (0 = 0A, 1 = 1A)",
+                                  length=2, ge=0, le=5),
+            "encoder_signs": F("ints", [1, 1], "[arm, pendulum] +1 or -1 so that q follows Fig. 1",
+                               length=2, ge=-1, le=1),
+            "counts_per_rev": F("floats", None, "[arm, pendulum] counts per revolution as decoded "
+                                "(stock s626 driver: 1x, 1000 for a 1000-line encoder)", length=2,
+                                gt=0, nullable=True),
+            "pendulum_at_start": F("str", None, "where the pendulum is when the backend opens: "
+                                   "'hanging' (q2 = pi) or 'upright' (q2 = 0)",
+                                   choices=("hanging", "upright"), nullable=True),
+            "amp_gain_a_per_v": F("float", None, "servo amplifier gain in current mode, A/V",
+                                  gt=0, nullable=True),
+            "motor_kt_nm_per_a": F("float", None, "motor torque constant, N·m/A", gt=0, nullable=True),
+            "tau_max_nm": F("float", None, "the amplifier and motor limit as torque, N·m "
+                            "(saturation before the DAC code)", gt=0, nullable=True),
+            "preload": F("int", 0x800000, "counter preload", ge=0, le=0xFFFFFF),
+            "io": F("str", "combined", "'combined': one insnlist per tick (DAC and encoders at "
+                    "the end of the tick); 'split': encoders at its start, DAC at its end",
+                    choices=("combined", "split")),
+        },
+        # the simulated board (backend.s626.library: simulated)
+        "simulated": {
+            "start": F("str", "hanging", "where the simulated pendulum starts",
+                       choices=("hanging", "upright")),
+            "reset": F("bool", True, "re-create the board (DAC at 0 V, pendulum at start) when "
+                       "`run` or `daemon` starts; safe-off and hw probe never do"),
+            "clock": F("str", "realtime", "'realtime': the board's pendulum moves with the "
+                       "wall clock; 'ticks': one loop period per encoder read, deterministic "
+                       "(free-run and stepped work)", choices=("realtime", "ticks")),
+        },
     },
     "log": {
         "dir": F("path", None, "run log directory ($LOGS_DIRECTORY overrides; "

@@ -146,6 +146,17 @@ class Backend:
     def last_tau(self) -> float:
         return float(lib.fr_backend_last_tau(self._ptr))
 
+    def read(self) -> tuple:
+        """One reading outside a loop: (measured [q1, q2], true or NaN)."""
+        q, qt = ffi.new("double[2]"), ffi.new("double[2]")
+        check(lib.fr_backend_read(self._ptr, q, qt), "backend read", "the backend reported a fault")
+        return [q[0], q[1]], [qt[0], qt[1]]
+
+    def write(self, tau_nm: float) -> None:
+        """One torque write outside a loop (tools and tests)."""
+        check(lib.fr_backend_write(self._ptr, float(tau_nm)), "backend write",
+              "the backend reported a fault")
+
 
 class SimBackend(Backend):
     """The C plant behind the backend interface."""

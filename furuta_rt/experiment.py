@@ -9,7 +9,7 @@ from typing import Any, Dict
 import numpy as np
 
 from . import metrics, params
-from .core import Loop, SimBackend
+from .core import Loop
 
 Config = Dict[str, Any]
 
@@ -25,8 +25,11 @@ class RunResult:
 
 
 def build_sim(cfg: Config) -> Loop:
-    """A loop over the C plant, armed so that control engages at tick 0."""
-    backend = SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
+    """A loop over the configured simulated backend (the C plant, or the
+    simulated board on its "ticks" clock), not yet armed."""
+    from . import backends
+
+    backend = backends.open_backend(cfg, starting=True)
     return Loop(params.loop_params(cfg), params.safety_params(cfg), backend)
 
 

@@ -8,15 +8,23 @@ positions.  numpy only.
 """
 from __future__ import annotations
 
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
 WINDOW_TOL_S = 1e-9
 
 
-def errors(rec: np.ndarray, measured: bool = False) -> Tuple[np.ndarray, np.ndarray]:
-    """e1 = q_d1 - q1, e2 = 0 - q2 (true positions unless measured=True)."""
+def uses_measured(rec: np.ndarray) -> bool:
+    """True positions exist only in simulation; on hardware they are NaN."""
+    return len(rec) > 0 and bool(np.isnan(rec["q1"]).all())
+
+
+def errors(rec: np.ndarray, measured: Optional[bool] = None) -> Tuple[np.ndarray, np.ndarray]:
+    """e1 = q_d1 - q1, e2 = 0 - q2: the true positions in simulation, the
+    measured ones on hardware (or when measured=True)."""
+    if measured is None:
+        measured = uses_measured(rec)
     q1 = rec["q1_m"] if measured else rec["q1"]
     q2 = rec["q2_m"] if measured else rec["q2"]
     return rec["qd1"] - q1, -q2
@@ -74,6 +82,9 @@ def curves(rec: np.ndarray, t1: float, t2: float) -> Dict[str, np.ndarray]:
 
 
 def run_indexes(rec: np.ndarray, t1: float, t2: float) -> Dict[str, object]:
-    """The indexes of a run's records (true positions, applied torque)."""
+    """The indexes of a run's records (positions as :func:`errors` picks
+    them, applied torque)."""
     e1, e2 = errors(rec)
-    return indexes(rec["t"], e1, e2, rec["tau"], t1, t2)
+    out = indexes(rec["t"], e1, e2, rec["tau"], t1, t2)
+    out["positions"] = "measured" if uses_measured(rec) else "true"
+    return out

@@ -65,6 +65,7 @@ def safety_params(cfg: Config) -> Any:
     sp.max_consecutive_overruns = s["max_consecutive_overruns"]
     period = cfg["loop"]["period_s"]
     sp.heartbeat_timeout_ticks = int(math.ceil(s["heartbeat_timeout_s"] / period))
+    sp.stale_timeout_ticks = int(math.ceil(s["encoder_stale_s"] / period))
     return sp
 
 

@@ -110,7 +110,7 @@ class SimboardParams(ctypes.Structure):
         ("pend_sign", ctypes.c_int32),
         ("start", ctypes.c_int32),
         ("virtual_time", ctypes.c_int32),
-        ("_reserved", ctypes.c_int32),
+        ("virtual_tick_us", ctypes.c_int32),
     ]
 
 
@@ -329,12 +329,14 @@ class SimBoard:
                x0: Sequence[float] = (0.0, 0.0, 0.0, 0.0), start: str = "upright",
                ao_channel: int = 0, arm_counter: int = 0, pend_counter: int = 1,
                arm_sign: int = 1, pend_sign: int = 1, virtual_time: bool = False,
-               max_catchup_s: float = 10.0,
+               max_catchup_s: float = 10.0, tick_s: Optional[float] = None,
                lib_path: Optional[PathLike] = None) -> "SimBoard":
         """simboard_init: a freshly attached board (DAC at 0 V, readback 0,
         counters 0).  Unset plant values take the C defaults (Table I, beta 100,
         10 substeps, 1000 counts/rev, 10 N*m).  ``start``: "upright" (x0 as given,
-        q2 = 0 is up) or "hanging" (q1 = x0[0], q2 = pi, at rest)."""
+        q2 = 0 is up) or "hanging" (q1 = x0[0], q2 = pi, at rest).  ``tick_s``:
+        the "ticks" clock (virtual_time 2): every insnlist that reads a counter
+        first advances the plant by tick_s."""
         if start not in START:
             raise ValueError(f"start: got {start!r}; allowed: upright, hanging")
         p = default_params(lib_path)
@@ -360,6 +362,9 @@ class SimBoard:
         p.arm_sign, p.pend_sign = arm_sign, pend_sign
         p.start = START[start]
         p.virtual_time = 1 if virtual_time else 0
+        if tick_s is not None:
+            p.virtual_time = 2
+            p.virtual_tick_us = int(round(tick_s * 1e6))
         return cls.create_from_params(state_path, p, lib_path=lib_path)
 
     @classmethod

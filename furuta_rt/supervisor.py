@@ -95,7 +95,7 @@ class Supervisor:
     def start(self) -> None:
         """Open the backend, start the RT thread (zero torque, DISARMED), open the log."""
         cfg = self.cfg
-        backend = backends.open_backend(cfg)
+        backend = backends.open_backend(cfg, starting=True)
         self.loop = Loop(params.loop_params(cfg), params.safety_params(cfg), backend)
         self.ring = Ring.create(cfg["loop"]["ring_capacity"], dirs.ring_name(cfg))
         self.loop.attach_ring(self.ring)

@@ -40,4 +40,6 @@ def isolated_dirs(tmp_path_factory, monkeypatch):
     base = tmp_path_factory.mktemp("dirs")
     monkeypatch.setenv("RUNTIME_DIRECTORY", str(base / "run"))
     monkeypatch.setenv("LOGS_DIRECTORY", str(base / "logs"))
+    # the simulated Sensoray board's state file (not /dev/shm's shared one)
+    monkeypatch.setenv("FURUTA_SIMBOARD_STATE", str(base / "simboard"))
     return base

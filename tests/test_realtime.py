@@ -83,7 +83,8 @@ UNPRIV = textwrap.dedent("""
         print(json.dumps({"error": str(e)}))
         sys.exit(0)
     print(json.dumps({"policy": res.loop["policy"], "degraded": res.loop["degraded"],
-                      "warned": warned, "ticks": res.loop["ticks"]}))
+                      "warned": warned, "ticks": res.loop["ticks"],
+                      "overruns": res.loop["overruns"]}))
 """)
 
 
@@ -115,4 +116,4 @@ def test_without_privileges_runs_degraded_when_allowed():
     out = run_unprivileged(require=False)
     assert out["degraded"] is True and out["policy"] == "SCHED_OTHER"
     assert len(out["warned"]) == 1 and "LimitRTPRIO" in out["warned"][0]
-    assert out["ticks"] >= 250
+    assert out["ticks"] + out["overruns"] >= 300  # periods run or skipped: 0.3 s

@@ -812,6 +812,15 @@ int comedi_do_insnlist(comedi_t *it, comedi_insnlist *il)
         return fail_errno(-r);
     struct sb_shm *s = it->shm;
     s->n_insnlists++;
+    if (s->params.virtual_time == 2) { /* ticks: a list that reads a counter */
+        for (unsigned k = 0; k < il->n_insns; k++) {
+            if (il->insns[k].insn == INSN_READ && il->insns[k].subdev < SIMBOARD_N_SUBDEV &&
+                SUBDEV[il->insns[k].subdev].type == COMEDI_SUBD_COUNTER) {
+                integrate(s, 1e-6 * s->params.virtual_tick_us);
+                break;
+            }
+        }
+    }
     int err = 0;
     int fault_at = take_fault(s, il->n_insns, &err);
     unsigned i;
@@ -1036,7 +1045,9 @@ static int check_params(const simboard_params *p)
         return -1;
     if (p->start != SIMBOARD_START_X0 && p->start != SIMBOARD_START_HANGING)
         return -1;
-    if (p->virtual_time != 0 && p->virtual_time != 1)
+    if (p->virtual_time < 0 || p->virtual_time > 2)
+        return -1;
+    if (p->virtual_time == 2 && !(p->virtual_tick_us > 0))
         return -1;
     return 0;
 }

@@ -55,6 +55,10 @@
  * catch-up integrates at most params.max_catchup_s (default 10 s) of
  * simulated time; the rest of a longer gap is skipped (the state stays where
  * the capped integration left it; state.n_time_skips counts such gaps).
+ * With params.virtual_time = 2 ("ticks") every insnlist that reads a
+ * counter first integrates params.virtual_tick_us: a loop reading its
+ * encoders once per tick drives the board's clock, deterministically and as
+ * fast as it can go (free-run and stepped loops on the hardware path).
  * With params.virtual_time = 1 only simboard_advance() moves the plant
  * (deterministic tests).  The torque on the arm is
  *   tau = volts(ao_channel) * amp_gain_a_per_v * kt_nm_per_a,
@@ -128,8 +132,10 @@ typedef struct {
     int32_t arm_sign;          /* +1 or -1: counter direction per joint */
     int32_t pend_sign;
     int32_t start;             /* SIMBOARD_START_* */
-    int32_t virtual_time;      /* 1: only simboard_advance moves time */
-    int32_t _reserved;
+    int32_t virtual_time;      /* 1: only simboard_advance moves time;
+                                  2: "ticks": every insnlist that reads a
+                                  counter first advances virtual_tick_us */
+    int32_t virtual_tick_us;   /* the period of virtual_time 2, microseconds */
 } simboard_params;
 
 /* faults (simboard_inject).  Faults live in the state file, so they can be
