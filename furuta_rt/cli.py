@@ -139,7 +139,7 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
     if result.state == "TRIPPED":
         click.echo(f"  TRIPPED: {result.trip_cause} (torque was set to zero)", err=True)
     if summary_json:
-        Path(summary_json).write_text(json.dumps(s, indent=2) + "\n")
+        Path(summary_json).write_text(json.dumps(_json_safe(s), indent=2) + "\n")
     if log_path:
         from . import logs
 
@@ -148,11 +148,25 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
         sys.exit(3)
 
 
+def _json_safe(o: Any) -> Any:
+    """NaN (a run that tripped before its window) as null: strict JSON."""
+    if isinstance(o, float) and o != o:
+        return None
+    if isinstance(o, dict):
+        return {k: _json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_json_safe(v) for v in o]
+    return o
+
+
 def _run_realtime(cfg: Dict[str, Any], quiet: bool):
     from . import daemon, experiment, supervisor
     from .realtime import StatusLine, loop_summary
 
+    import time
+
     status = None if quiet or not sys.stderr.isatty() else StatusLine(sys.stderr)
+    t0 = time.monotonic()
     try:
         sup = daemon.serve(cfg, mode="run", status_line=status, keep_records=True,
                            warn=lambda m: click.echo(f"warning: {m}", err=True))
@@ -167,7 +181,7 @@ def _run_realtime(cfg: Dict[str, Any], quiet: bool):
                                   trip_cause=sup.trip_cause,
                                   state="TRIPPED" if any(e["event"] == "trip" for e in sup.events)
                                   else "ARMED")
-    result.sim_wall_s = float(len(recs)) * cfg["loop"]["period_s"]
+    result.sim_wall_s = time.monotonic() - t0  # the whole real-time run
     return result, sup.log_path
 
 

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Set
 
 from . import config, dirs
-from .notify import Notifier
+from .notify import Notifier, WatchdogGate
 from .realtime import StatusLine
 from .supervisor import State, Supervisor, SupervisorError
 
@@ -280,8 +280,7 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
         sup.start()
         notify.send(READY=1, STATUS=f"{sup.state.value}, {cfg['controller']['kind']}")
         last_state = sup.state
-        last_ticks = -1
-        next_wd = 0.0
+        watchdog = WatchdogGate(notify.watchdog_s / 4)
         stopping_sent = False
         while sup.state != State.STOPPED:
             server.poll(period)
@@ -295,13 +294,8 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
                 last_state = sup.state
                 extra = f" ({sup.trip_cause})" if sup.state == State.TRIPPED else ""
                 notify.send(STATUS=f"{sup.state.value}{extra}")
-            now = time.monotonic()
-            if notify.watchdog_s and now >= next_wd and sup.loop is not None:
-                ticks = sup.loop.ticks
-                if ticks != last_ticks:  # only while the RT tick counter advances
-                    notify.send(WATCHDOG=1)
-                    last_ticks = ticks
-                next_wd = now + notify.watchdog_s / 4
+            if sup.loop is not None and watchdog.due(time.monotonic(), sup.loop.ticks):
+                notify.send(WATCHDOG=1)
     except BaseException:
         sup.emergency_off()
         raise

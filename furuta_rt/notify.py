@@ -42,3 +42,23 @@ class Notifier:
         if self._sock:
             self._sock.close()
             self._sock = None
+
+
+class WatchdogGate:
+    """WATCHDOG=1 only while the RT tick counter advances: ping at most every
+    ``interval_s``, and only if the counter moved since the last ping, so a
+    stuck RT thread lets systemd's WatchdogSec kill the service."""
+
+    def __init__(self, interval_s: float) -> None:
+        self.interval_s = interval_s
+        self._next = 0.0
+        self._ticks = -1
+
+    def due(self, now: float, ticks: int) -> bool:
+        if self.interval_s <= 0 or now < self._next:
+            return False
+        self._next = now + self.interval_s
+        if ticks == self._ticks:
+            return False
+        self._ticks = ticks
+        return True

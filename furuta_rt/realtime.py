@@ -85,8 +85,11 @@ def start(loop: Loop, cfg: Config, warn: Callable[[str], None]) -> Dict[str, Any
 
 def run_realtime(cfg: Config, status: Optional[StatusLine] = None,
                  warn: Callable[[str], None] = lambda m: None,
-                 ring_name: Optional[str] = None) -> RunResult:
-    """Run the experiment paced by the real-time thread over the sim backend."""
+                 ring_name: Optional[str] = None, stop_on_trip: bool = True) -> RunResult:
+    """Run the experiment paced by the real-time thread over the sim backend,
+    without the supervisor's arming (the loop engages at its first tick).
+    ``stop_on_trip=False`` keeps the loop ticking (at zero torque) after a
+    trip until duration_s, for benchmarks."""
     loop = build_sim(cfg)
     ring = Ring.create(cfg["loop"]["ring_capacity"], ring_name)
     loop.attach_ring(ring)
@@ -110,7 +113,7 @@ def run_realtime(cfg: Config, status: Optional[StatusLine] = None,
                 if status:
                     status.update(chunk[-1], int(chunk[-1]["overruns"]), worst / 1e3)
                 last = chunk[-1]
-                if last["state"] != 1 or last["t"] >= duration - 1e-9:
+                if (stop_on_trip and last["state"] != 1) or last["t"] >= duration - 1e-9:
                     break
             if not loop.rt_alive:
                 break

@@ -406,3 +406,16 @@ def test_systemd_unit_verifies(tmp_path):
                  "RuntimeDirectory=", "LogsDirectory="):
         assert line in unit
     assert "RestrictRealtime=yes" not in unit
+
+
+def test_watchdog_pings_only_while_ticks_advance():
+    from furuta_rt.notify import WatchdogGate
+
+    g = WatchdogGate(0.25)
+    assert g.due(0.0, 100)  # ticking
+    assert not g.due(0.1, 200)  # too soon
+    assert g.due(0.3, 300)
+    assert not g.due(0.6, 300)  # the RT tick counter is stuck: no ping
+    assert not g.due(0.9, 300)  # ...and systemd's WatchdogSec will fire
+    assert g.due(1.2, 301)  # moving again
+    assert not WatchdogGate(0.0).due(5.0, 1)  # no WATCHDOG_USEC: never

@@ -232,3 +232,18 @@ def test_stepped_refuses_while_realtime_thread_runs():
             loop.stepped(1)
     finally:
         loop.stop_rt()
+
+
+def test_a_late_tick_estimates_velocity_over_the_time_that_passed():
+    """A wake 2.5 periods late skips 2 periods: the sim plant moves on through
+    them with the torque held (as a real plant would), and the velocity
+    estimate divides by the 3 periods between its two samples."""
+    loop, _ = make(kind="none", safety={"max_consecutive_overruns": 0, "dq1_limit_rad_s": 0})
+    loop.backend.state = [0.0, 0.0, 2.0, 0.0]  # the arm turning at 2 rad/s, nothing applied
+    r = loop.stepped(4, wake_late_ns=[0, 0, int(2.5 * PERIOD_NS), 0])
+    assert r["tick"].tolist() == [0, 1, 4, 5]
+    # friction slows the free arm a little; the estimates stay near 2 rad/s
+    assert r["dq1_est"][1] == pytest.approx(2.0, rel=0.02)
+    assert r["dq1_est"][2] == pytest.approx(2.0, rel=0.02)  # (q(4T) - q(T)) / 3T
+    assert r["dq1_est"][3] == pytest.approx(2.0, rel=0.02)
+    assert r["q1_m"][2] - r["q1_m"][1] == pytest.approx(3 * 2.0e-3, rel=0.02)

@@ -61,7 +61,7 @@ def run_ours(cfg_path: Path, seconds: float, priority: int, period_us: int, cpu:
         f"loop.priority={priority}", f"loop.period_s={period_us * 1e-6}", f"loop.cpu={cpu}",
         "loop.require_realtime=true", "safety.max_consecutive_overruns=0",
     ])
-    res = realtime.run_realtime(cfg)
+    res = realtime.run_realtime(cfg, stop_on_trip=False)
     r = res.records
     lat_us = np.floor(r["wake_latency_ns"] / 1000.0)
     comp_us = r["compute_ns"] / 1000.0
@@ -69,7 +69,8 @@ def run_ours(cfg_path: Path, seconds: float, priority: int, period_us: int, cpu:
         "lat": pct_from_samples(lat_us),
         "compute": {"p50": float(np.percentile(comp_us, 50)), "p99": float(np.percentile(comp_us, 99))},
         "samples": len(r), "overruns": res.loop["overruns"], "drops": res.loop["ring_drops"],
-        "policy": res.loop["policy"],
+        "policy": res.loop["policy"], "armed": int((r["state"] == 1).sum()),
+        "trip": res.trip_cause,
     }
 
 
@@ -135,8 +136,12 @@ def main(argv: Optional[List[str]] = None) -> int:
         f"round {i + 1}: p50 {o['compute']['p50']:.2f} p99 {o['compute']['p99']:.2f}"
         for i, o in enumerate(ours)) + "   (target p99 <= 10)")
     print("furuta-rt ring drops: " + ", ".join(str(o["drops"]) for o in ours)
-          + f"   overruns: " + ", ".join(str(o["overruns"]) for o in ours)
+          + "   overruns (periods): " + ", ".join(str(o["overruns"]) for o in ours)
           + f"   policy: {ours[0]['policy']}")
+    print("furuta-rt ticks with control engaged: " + ", ".join(
+        f"{o['armed']}/{o['samples']}" + (f" (tripped: {o['trip']})" if o["trip"] != "none" else "")
+        for o in ours) + "   (a trip, e.g. after a long VM stall, leaves the loop ticking at "
+          "zero torque)")
     med = {k: (float(np.median([o['lat'][k] for o in ours])),
                float(np.median([t['lat'][k] for t in theirs]))) for k in QS}
     print("median over rounds, ours / cyclictest: " + ", ".join(

@@ -38,20 +38,28 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
     sp->tau_max_nm = 10.0;
 }
 
-static unsigned long freerun(void)
+/* a sim backend, an armed loop over it and a ring: all set up before the
+ * shim is armed */
+static fr_loop *make_loop(double period, fr_backend **b, fr_ring **r)
 {
     fr_loop_params lp;
     fr_plant_params pp;
     fr_safety_params sp;
-    setup_params(&lp, &pp, &sp, 1e-3);
-    fr_backend *b;
+    setup_params(&lp, &pp, &sp, period);
     fr_loop *L;
-    fr_ring *r;
-    if (fr_sim_open(&pp, lp.period_s, &b) || fr_loop_new(&lp, &sp, b, &L) ||
-        fr_ring_create(NULL, 1u << 15, &r))
+    if (fr_sim_open(&pp, lp.period_s, b) || fr_loop_new(&lp, &sp, *b, &L) ||
+        fr_ring_create(NULL, 1u << 15, r))
         exit(2);
-    fr_loop_attach_ring(L, r);
+    fr_loop_attach_ring(L, *r);
     fr_loop_arm(L);
+    return L;
+}
+
+static unsigned long freerun(void)
+{
+    fr_backend *b;
+    fr_ring *r;
+    fr_loop *L = make_loop(1e-3, &b, &r);
     double wall;
     shim_reset();
     shim_arm(1);
@@ -68,18 +76,9 @@ static unsigned long freerun(void)
 
 static unsigned long realtime(uint64_t *ticks)
 {
-    fr_loop_params lp;
-    fr_plant_params pp;
-    fr_safety_params sp;
-    setup_params(&lp, &pp, &sp, 200e-6);
     fr_backend *b;
-    fr_loop *L;
     fr_ring *r;
-    if (fr_sim_open(&pp, lp.period_s, &b) || fr_loop_new(&lp, &sp, b, &L) ||
-        fr_ring_create(NULL, 1u << 15, &r))
-        exit(2);
-    fr_loop_attach_ring(L, r);
-    fr_loop_arm(L);
+    fr_loop *L = make_loop(200e-6, &b, &r);
     fr_rt_params rp = {.priority = 50, .cpu = -1, .stack_kib = 256,
                        .require_realtime = 0, .hold_dma_latency = 0};
     fr_rt_info info;
