@@ -27,9 +27,11 @@ BASE = {
     "controller": {"kind": "fl"},
     "reference": {"omega_rad_s": 1.0},
     "loop": {"require_realtime": False, "ring_capacity": 16384, "priority": 70},
-    # a shared VM can stall the loop for tens of ms: keep those trips out of
-    # these tests (the stepped tests cover them)
-    "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 2.0},
+    # a shared VM can stall the loop for 100+ ms: keep the trips such a stall
+    # can cause out of these tests (the stepped tests cover every limit)
+    "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 2.0,
+               "jump_limit_rad": 0.0, "dq1_limit_rad_s": 0.0, "dq2_limit_rad_s": 0.0,
+               "q2_limit_rad": 0.75},
     "arming": {"catch_hold_s": 0.05},
     "log": {"flush_interval_s": 0.05},
 }
@@ -207,7 +209,7 @@ def test_trip_latches_and_needs_rearm(daemon):
     d.cli("sim", "push", "--tau-pend", "0.6", "--seconds", "0.5")
     st = d.wait_state("TRIPPED", timeout=10)
     cause = st["trip_cause"]
-    assert cause in ("q2_limit", "dq2_limit", "encoder_jump")
+    assert cause == "q2_limit"
     assert st["loop_state"] == "TRIPPED" and st["tau"] == 0.0
     assert "tripped" in d.cli("status").stdout
     d.cli("sim", "place", "0", "0", "0", "0")  # the cause is gone...
@@ -297,7 +299,7 @@ BAD_CONFIGS = [
      "denominator of G(q2)"),
     ({"controller": {"fl": {"delta2": 5.0}}}, "controller.fl.delta2", "kappa2"),
     ({"experiment": {"window_s": [8, 20]}}, "experiment.window_s", "duration_s"),
-    ({"arming": {"catch_q2_rad": 0.6}}, "arming.catch_q2_rad", "q2_limit_rad"),
+    ({"arming": {"catch_q2_rad": 0.76}}, "arming.catch_q2_rad", "q2_limit_rad"),
 ]
 
 

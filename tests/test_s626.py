@@ -264,8 +264,10 @@ def test_rig_config_requires_every_calibration_value():
 def _daemon(tmp_path, extra=()):
     cfgfile = tmp_path / "rig.yaml"
     raw = yaml.safe_load(SIMCFG.read_text())
-    raw["safety"]["max_consecutive_overruns"] = 0
-    raw["safety"]["heartbeat_timeout_s"] = 2.0
+    # a VM stall of 100+ ms must not trip these tests: they are about the DAC
+    raw["safety"].update(max_consecutive_overruns=0, heartbeat_timeout_s=2.0,
+                         jump_limit_rad=0.0, dq1_limit_rad_s=0.0, dq2_limit_rad_s=0.0,
+                         q2_limit_rad=0.75)
     cfgfile.write_text(yaml.safe_dump(raw))
     proc = subprocess.Popen([sys.executable, "-m", "furuta_rt.cli", "daemon", "--config",
                              str(cfgfile)], cwd=ROOT, stdout=subprocess.DEVNULL,
@@ -299,13 +301,24 @@ def _wait_ready(cfgfile, proc):
     raise AssertionError("the daemon did not start")
 
 
+def _wait_torque(cfgfile):
+    """Until the DAC holds a non-zero torque while the daemon runs."""
+    end = time.monotonic() + 10
+    while time.monotonic() < end:
+        if board().state().ao_code[0] != 8191:
+            return
+        time.sleep(0.01)
+    raise AssertionError("no torque on the DAC: " + _cli("status", "--config", str(cfgfile)).stdout)
+
+
 def test_safe_off_zeroes_the_output_a_killed_daemon_left(tmp_path):
     proc, cfgfile = _daemon(tmp_path)
     try:
         _wait_ready(cfgfile, proc)
         assert _cli("arm", "--config", str(cfgfile)).returncode == 0
         _wait_running(cfgfile, proc)
-        time.sleep(0.5)
+        time.sleep(0.3)
+        _wait_torque(cfgfile)
         proc.kill()  # SIGKILL while applying torque
         proc.wait(10)
     finally:
@@ -327,8 +340,7 @@ def test_second_sigint_still_writes_zero_torque(tmp_path):
         _wait_ready(cfgfile, proc)
         _cli("arm", "--config", str(cfgfile))
         _wait_running(cfgfile, proc)
-        time.sleep(0.3)
-        assert board().state().ao_code[0] != 8191
+        _wait_torque(cfgfile)
         proc.send_signal(signal.SIGINT)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(10) in (0, 130)
