@@ -197,8 +197,10 @@ class Loop:
         out = ffi.new("fr_loop **")
         check(lib.fr_loop_new(loop_params, safety, backend.ptr, out),
               "create loop", "the configuration was not validated; run `furuta-rt check`")
-        self._ptr = ffi.gc(out[0], _free_loop)
-        self.backend = backend  # keep the backend alive as long as the loop
+        # the destructor holds the backend: it is closed only after the loop
+        # (whose stop runs a last zero-torque tick on it) is gone
+        self._ptr = ffi.gc(out[0], lambda p, _b=backend: _free_loop(p))
+        self.backend = backend
         self.period_s = float(loop_params.period_s)
         self.ring: Optional[Ring] = None
         self.rt_info: Optional[dict] = None
