@@ -72,8 +72,12 @@ typedef struct {
 
 int fr_ref_check(const fr_ref_params *r);                           /* any */
 void fr_ref_eval(const fr_ref_params *r, double t, fr_ref_out *out);   /* RT */
-/* the same with the part around the offset scaled by a quintic smoothstep
- * s(t/ramp_s) (C2, s = 1 from t = ramp_s on); ramp_s <= 0: no ramp.    RT */
+/* a smooth change of reference: from + s(u) (to - from) with the quintic
+ * smoothstep s (C2), u = (t - t_start)/ramp_s, and the derivatives by the
+ * product rule; `to` alone from u = 1 on or when ramp_s <= 0.           RT */
+void fr_ref_blend(const fr_ref_params *from, const fr_ref_params *to,
+                  double t_start, double ramp_s, double t, fr_ref_out *out);
+/* the blend from the constant offset_rad to r, starting at t = 0.      RT */
 void fr_ref_eval_ramped(const fr_ref_params *r, double ramp_s, double t,
                         fr_ref_out *out);
 
@@ -335,7 +339,9 @@ typedef struct {
     fr_ctrl_params ctrl;
     fr_vel_params vel;
     fr_ref_params ref;
-    double ramp_s;            /* reference amplitude ramped in over this (0 = off) */
+    double ramp_s;            /* reference changes blended in over this (0 = off):
+                                 at engagement from the measured arm angle,
+                                 at a runtime change from the old reference */
 } fr_loop_params;
 
 #define FR_HIST_BUCKETS 1000  /* 1 us buckets; the last one holds >= 999 us */
@@ -377,6 +383,8 @@ void fr_loop_heartbeat(fr_loop *L);
 uint32_t fr_loop_state(const fr_loop *L);
 uint32_t fr_loop_trip_cause(const fr_loop *L);
 uint64_t fr_loop_ticks(const fr_loop *L);
+/* how often control engaged and tripped since the loop was made.      any */
+void fr_loop_counts(const fr_loop *L, uint64_t *engages, uint64_t *trips);
 void fr_loop_get_stats(const fr_loop *L, fr_stats *out);
 /* the last record the loop produced (a copy).                          any */
 void fr_loop_last_record(const fr_loop *L, fr_record *out);
@@ -410,6 +418,11 @@ uint64_t fr_ring_drop_count(const fr_ring *r);
 /* consumer: the slot array (for a numpy view) and the commit of what was
  * read; or fr_ring_read, which copies up to max records and commits.      */
 fr_record *fr_ring_slots(fr_ring *r);
+/* observer: copy records first..first+n-1 (all < write count), then keep
+ * only those no producer write can have touched meanwhile; *lost gets how
+ * many of the oldest were dropped for that.  Returns n - *lost.       any */
+size_t fr_ring_observe(const fr_ring *r, uint64_t first, size_t n,
+                       fr_record *out, size_t *lost);
 int fr_ring_consume(fr_ring *r, uint64_t new_read_count);
 size_t fr_ring_read(fr_ring *r, fr_record *out, size_t max);
 

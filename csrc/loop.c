@@ -82,6 +82,11 @@ uint32_t fr_loop_trip_cause(const fr_loop *L)
     return atomic_load(&L->cause_pub);
 }
 uint64_t fr_loop_ticks(const fr_loop *L) { return atomic_load(&L->ticks_pub); }
+void fr_loop_counts(const fr_loop *L, uint64_t *engages, uint64_t *trips)
+{
+    *engages = atomic_load_explicit(&L->engages_pub, memory_order_acquire);
+    *trips = atomic_load_explicit(&L->trips_pub, memory_order_acquire);
+}
 void fr_loop_attach_ring(fr_loop *L, fr_ring *r) { L->ring = r; }
 
 /* seqlock reader: copy while the sequence is even and unchanged */
@@ -119,6 +124,12 @@ static void engage(fr_loop *L, uint64_t index)
     L->cause = FR_TRIP_NONE;
     L->index0 = index;
     L->engaged = 1;
+    /* with a ramp, the reference starts where the arm is: no step in e1 */
+    double q1 = L->have_prev ? L->q_prev[0] : L->p.ref.offset_rad;
+    L->ref_from = (fr_ref_params){FR_REF_CONSTANT, 0.0, 0.0, q1};
+    L->blend_t0 = 0.0;
+    L->blending = L->p.ramp_s > 0.0;
+    atomic_fetch_add_explicit(&L->engages_pub, 1, memory_order_release);
     fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
     L->hb_seen = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
     L->hb_index = index;
@@ -130,6 +141,13 @@ static void trip(fr_loop *L, uint32_t cause)
         return; /* keep the first cause */
     L->state = FR_STATE_TRIPPED;
     L->cause = cause;
+    atomic_fetch_add_explicit(&L->trips_pub, 1, memory_order_release);
+}
+
+static int ref_equal(const fr_ref_params *a, const fr_ref_params *b)
+{
+    return a->shape == b->shape && a->amplitude_rad == b->amplitude_rad &&
+           a->omega_rad_s == b->omega_rad_s && a->offset_rad == b->offset_rad;
 }
 
 /* the tick boundary: staged parameters and requests from outside;
@@ -140,6 +158,15 @@ static int take_staged(fr_loop *L, uint64_t index)
     if (atomic_load_explicit(&L->pending, memory_order_acquire)) {
         /* one consistent set; the controller and estimator states stay */
         if (L->has_p_next) {
+            if (L->state == FR_STATE_ARMED && L->p_next.ramp_s > 0.0 &&
+                !ref_equal(&L->p.ref, &L->p_next.ref)) {
+                /* a runtime change of reference is blended in too, from the
+                 * old reference (a change during a blend starts from the
+                 * old target) */
+                L->ref_from = L->p.ref;
+                L->blend_t0 = (double)(index - L->index0) * L->p.period_s;
+                L->blending = 1;
+            }
             L->p = L->p_next;
             fr_vel_configure(&L->vel, &L->p.vel, L->p.period_s);
         }
@@ -161,6 +188,8 @@ static int take_staged(fr_loop *L, uint64_t index)
 
 void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 {
+    /* the stats change from here to the end of fr_loop_emit: seq odd */
+    atomic_fetch_add_explicit(&L->seq, 1, memory_order_acq_rel);
     /* timing: a wake a period or more late skips periods (cyclictest) */
     uint64_t skipped = 0;
     if (late_ns >= L->period_ns)
@@ -204,7 +233,12 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     int armed = L->state == FR_STATE_ARMED;
     double t = L->engaged ? (double)(index - L->index0) * L->p.period_s : 0.0;
     fr_ref_out r;
-    fr_ref_eval_ramped(&L->p.ref, L->p.ramp_s, t, &r);
+    if (L->blending && t < L->blend_t0 + L->p.ramp_s)
+        fr_ref_blend(&L->ref_from, &L->p.ref, L->blend_t0, L->p.ramp_s, t, &r);
+    else {
+        L->blending = 0;
+        fr_ref_eval(&L->p.ref, t, &r);
+    }
 
     /* 4. controller */
     double y = NAN, tau_cmd = 0.0;
@@ -299,8 +333,7 @@ static void hist_add(uint64_t *hist, int64_t ns)
 
 void fr_loop_emit(fr_loop *L, fr_record *rec)
 {
-    atomic_fetch_add_explicit(&L->seq, 1, memory_order_acq_rel); /* odd */
-    fr_stats *st = &L->stats;
+    fr_stats *st = &L->stats; /* seq is odd since fr_loop_tick */
     st->ticks++;
     int64_t lat = rec->wake_latency_ns, comp = rec->compute_ns;
     if (lat < st->lat_min_ns)

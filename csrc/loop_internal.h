@@ -42,7 +42,13 @@ struct fr_loop {
     _Atomic uint32_t req;
     _Atomic uint64_t heartbeat;
 
+    /* reference blending (p.ramp_s > 0): from ref_from, starting at t0 */
+    fr_ref_params ref_from;
+    double blend_t0;
+    int blending;
+
     /* published by the tick: a seqlock over stats and last */
+    _Atomic uint64_t engages_pub, trips_pub;
     _Atomic uint32_t state_pub, cause_pub;
     _Atomic uint64_t ticks_pub;
     _Atomic uint32_t seq;

@@ -37,19 +37,30 @@ void fr_ref_eval(const fr_ref_params *r, double t, fr_ref_out *out)
     }
 }
 
-void fr_ref_eval_ramped(const fr_ref_params *r, double ramp_s, double t,
-                        fr_ref_out *out)
+void fr_ref_blend(const fr_ref_params *from, const fr_ref_params *to,
+                  double t_start, double ramp_s, double t, fr_ref_out *out)
 {
-    fr_ref_eval(r, t, out);
-    if (!(ramp_s > 0.0) || t >= ramp_s)
+    fr_ref_eval(to, t, out);
+    double u = ramp_s > 0.0 ? (t - t_start) / ramp_s : 1.0;
+    if (u >= 1.0)
         return;
-    double u = t > 0.0 ? t / ramp_s : 0.0;
-    /* s = 10u^3 - 15u^4 + 6u^5, and its time derivatives */
+    if (u < 0.0)
+        u = 0.0;
+    fr_ref_out a;
+    fr_ref_eval(from, t, &a);
+    /* s = 10u^3 - 15u^4 + 6u^5 (C2), and its time derivatives */
     double s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
     double ds = 30.0 * u * u * (1.0 - u) * (1.0 - u) / ramp_s;
     double dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (ramp_s * ramp_s);
-    double f = out->qd1 - r->offset_rad, df = out->dqd1, ddf = out->ddqd1;
-    out->qd1 = r->offset_rad + s * f;
-    out->dqd1 = ds * f + s * df;
-    out->ddqd1 = dds * f + 2.0 * ds * df + s * ddf;
+    double f = out->qd1 - a.qd1, df = out->dqd1 - a.dqd1, ddf = out->ddqd1 - a.ddqd1;
+    out->qd1 = a.qd1 + s * f;
+    out->dqd1 = a.dqd1 + ds * f + s * df;
+    out->ddqd1 = a.ddqd1 + dds * f + 2.0 * ds * df + s * ddf;
+}
+
+void fr_ref_eval_ramped(const fr_ref_params *r, double ramp_s, double t,
+                        fr_ref_out *out)
+{
+    fr_ref_params hold = {FR_REF_CONSTANT, 0.0, 0.0, r->offset_rad};
+    fr_ref_blend(&hold, r, 0.0, ramp_s, t, out);
 }

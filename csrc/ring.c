@@ -185,3 +185,23 @@ size_t fr_ring_read(fr_ring *r, fr_record *out, size_t max)
     atomic_store_explicit(&r->h->read_count, rd + n, memory_order_release);
     return n;
 }
+
+size_t fr_ring_observe(const fr_ring *r, uint64_t first, size_t n,
+                       fr_record *out, size_t *lost)
+{
+    uint32_t cap = r->h->capacity, mask = cap - 1;
+    for (size_t i = 0; i < n; i++)
+        out[i] = r->slots[(first + i) & mask];
+    atomic_thread_fence(memory_order_acquire); /* the copies before the recheck */
+    uint64_t w1 = atomic_load_explicit(&r->h->write_count, memory_order_relaxed);
+    /* slot of record m is rewritten while write_count == m + cap: record m
+     * is intact iff w1 < m + cap */
+    uint64_t oldest_ok = w1 >= cap ? w1 - cap + 1 : 0;
+    size_t drop = first >= oldest_ok ? 0 : (size_t)(oldest_ok - first);
+    if (drop > n)
+        drop = n;
+    if (drop)
+        memmove(out, out + drop, (n - drop) * sizeof *out);
+    *lost = drop;
+    return n - drop;
+}

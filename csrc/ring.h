@@ -13,8 +13,9 @@
  *               slot n % capacity.
  * The producer never waits: when write_count - read_count == capacity the
  * record is dropped and drop_count incremented.  An observer that does not
- * consume (a live dump) may copy slots and then re-read write_count: a slot
- * n is intact if write_count_after - n <= capacity.                         */
+ * consume (a live dump) copies slots, then (after an acquire fence) re-reads
+ * write_count: record n is intact iff write_count_after < n + capacity
+ * (its slot is rewritten while write_count == n + capacity): fr_ring_observe. */
 #ifndef FURUTA_RING_H
 #define FURUTA_RING_H
 

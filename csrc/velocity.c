@@ -40,7 +40,11 @@ void fr_vel_step(fr_vel_state *s, const double q_m[2], double dq[2])
 void fr_vel_step_n(fr_vel_state *s, const double q_m[2], uint64_t periods,
                    double dq[2])
 {
-    double dt = s->T * (double)(periods ? periods : 1);
+    if (!periods)
+        periods = 1;
+    double dt = s->T * (double)periods;
+    /* the filter over n periods: pole a^n, the exact discretisation over nT */
+    double a = periods == 1 ? s->a : pow(s->a, (double)periods);
     /* q_{-1} := q_0, so the first estimate is zero; the same after a
      * non-finite reading, so that one bad sample does not poison the
      * estimate forever */
@@ -59,7 +63,7 @@ void fr_vel_step_n(fr_vel_state *s, const double q_m[2], uint64_t periods,
         if (d > FR_PI || d <= -FR_PI)
             d -= 2.0 * FR_PI * floor((d + FR_PI) / (2.0 * FR_PI));
         double raw = d / dt;
-        s->dq[i] = s->a * s->dq[i] + (1.0 - s->a) * raw;
+        s->dq[i] = a * s->dq[i] + (1.0 - a) * raw;
         s->q_prev[i] = q_m[i];
         dq[i] = s->dq[i];
     }
