@@ -227,6 +227,8 @@ typedef struct {
 
 #define FR_RECF_CLAMPED 1        /* tau_cmd was clamped to tau_max */
 #define FR_RECF_PARAMS 2         /* a staged parameter set took effect here */
+#define FR_RECF_ENGAGED 4        /* control engaged at this tick (t = 0) */
+#define FR_RECF_TRIPPED 8        /* this tick tripped (its zero torque is here) */
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */

@@ -129,6 +129,7 @@ static void engage(fr_loop *L, uint64_t index)
     L->ref_from = (fr_ref_params){FR_REF_CONSTANT, 0.0, 0.0, q1};
     L->blend_t0 = 0.0;
     L->blending = L->p.ramp_s > 0.0;
+    L->events |= FR_RECF_ENGAGED;
     atomic_fetch_add_explicit(&L->engages_pub, 1, memory_order_release);
     fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
     L->hb_seen = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
@@ -141,6 +142,7 @@ static void trip(fr_loop *L, uint32_t cause)
         return; /* keep the first cause */
     L->state = FR_STATE_TRIPPED;
     L->cause = cause;
+    L->events |= FR_RECF_TRIPPED;
     atomic_fetch_add_explicit(&L->trips_pub, 1, memory_order_release);
 }
 
@@ -190,6 +192,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 {
     /* the stats change from here to the end of fr_loop_emit: seq odd */
     atomic_fetch_add_explicit(&L->seq, 1, memory_order_acq_rel);
+    L->events = 0;
     /* timing: a wake a period or more late skips periods (cyclictest) */
     uint64_t skipped = 0;
     if (late_ns >= L->period_ns)
@@ -317,7 +320,8 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     rec->compute_ns = 0;
     rec->state = L->state;
     rec->trip_cause = L->cause;
-    rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | (staged ? FR_RECF_PARAMS : 0u);
+    rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | (staged ? FR_RECF_PARAMS : 0u) |
+                 L->events;
     rec->overruns = (uint32_t)st->overruns;
 }
 

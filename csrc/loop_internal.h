@@ -46,6 +46,7 @@ struct fr_loop {
     fr_ref_params ref_from;
     double blend_t0;
     int blending;
+    uint32_t events; /* FR_RECF_ENGAGED / FR_RECF_TRIPPED of this tick */
 
     /* published by the tick: a seqlock over stats and last */
     _Atomic uint64_t engages_pub, trips_pub;

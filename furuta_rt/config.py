@@ -215,7 +215,9 @@ SCHEMA: Schema = {
         "amplitude_rad": F("float", 1.0, "A of q_d1 = A sin(ωt), rad", ge=0),
         "omega_rad_s": F("float", 1.0, "ω of q_d1, rad/s", ge=0),
         "offset_rad": F("float", 0.0, "constant added to q_d1, rad"),
-        "ramp_s": F("float", 0.0, "amplitude ramped in over this time (0 = off), s", ge=0),
+        "ramp_s": F("float", 0.0, "reference blended in over this time (0 = off): at engagement "
+                    "from the measured arm angle, at a runtime change from the old reference, s",
+                    ge=0),
     },
     "plant": {
         "substeps": F("int", 10, "RK4 substeps per control period", ge=1, le=10000),

@@ -244,6 +244,13 @@ class Loop:
     def ticks(self) -> int:
         return int(lib.fr_loop_ticks(self._ptr))
 
+    def counts(self) -> tuple[int, int]:
+        """(engagements, trips) since the loop was made: these count even
+        when the ring dropped the records that show them."""
+        e, t = ffi.new("uint64_t *"), ffi.new("uint64_t *")
+        lib.fr_loop_counts(self._ptr, e, t)
+        return int(e[0]), int(t[0])
+
     def stats(self) -> dict:
         st = ffi.new("fr_stats *")
         lib.fr_loop_get_stats(self._ptr, st)
@@ -403,6 +410,14 @@ class Ring:
         check(lib.fr_ring_consume(self._ptr, r + n), "consume ring")
         return out
 
+    def _observe(self, first: int, n: int) -> tuple[np.ndarray, int]:
+        """Copy records first..first+n-1 and keep those no producer write
+        can have touched meanwhile (fr_ring_observe); returns (records, lost)."""
+        buf = records(n)
+        lost = ffi.new("size_t *")
+        kept = int(lib.fr_ring_observe(self._ptr, first, n, _rec_ptr(buf), lost))
+        return buf[:kept], int(lost[0])
+
     def peek_since(self, seen: int) -> tuple[np.ndarray, int, int]:
         """Observe without consuming: the intact records from write count
         ``seen`` on; returns (records, new seen, records lost to overwrite)."""
@@ -411,12 +426,8 @@ class Ring:
         lost = first - seen
         if w0 <= first:
             return records(0), w0, lost
-        idx = np.arange(first, w0)
-        out = self._slots[idx & (self.capacity - 1)]
-        w1 = self.write_count
-        keep = (w1 - idx) <= self.capacity
-        lost += int((~keep).sum())
-        return out[keep], w0, lost
+        out, torn = self._observe(first, w0 - first)
+        return out, w0, lost + torn
 
     def peek_latest(self, n: int) -> np.ndarray:
         """Observe without consuming: the newest n intact records."""
@@ -424,13 +435,7 @@ class Ring:
         n = min(n, w0, self.capacity)
         if n <= 0:
             return records(0)
-        first = w0 - n
-        idx = (first + np.arange(n)) & (self.capacity - 1)
-        out = self._slots[idx]
-        w1 = self.write_count
-        # slots overwritten while copying are no longer the records we wanted
-        keep = (w1 - (first + np.arange(n))) <= self.capacity
-        return out[keep]
+        return self._observe(w0 - n, n)[0]
 
     def unlink(self) -> None:
         if self.name and self.owner:

@@ -83,7 +83,9 @@ class Access:
 
     def __init__(self, cfg: Config) -> None:
         d = cfg["daemon"]
-        self.uids = {os.getuid()} | _ids(d["allow_users"], lambda n: pwd.getpwnam(n).pw_uid)
+        # root may always (it could take the socket anyway), and so may the
+        # daemon's own user
+        self.uids = {0, os.getuid()} | _ids(d["allow_users"], lambda n: pwd.getpwnam(n).pw_uid)
         self.gids = _ids(d["allow_groups"], lambda n: grp.getgrnam(n).gr_gid)
 
     def allows(self, peer: Peer) -> bool:
@@ -95,7 +97,26 @@ class Access:
 # ---- the server ---------------------------------------------------------------
 
 
+@dataclass
+class Conn:
+    """One client: what it sent that is not handled yet, what it is owed."""
+
+    sock: socket.socket
+    inbuf: bytes = b""
+    outbuf: bytes = b""
+    close_when_sent: bool = False
+
+
 class ControlServer:
+    """Non-blocking throughout: a client that sends much or reads slowly
+    costs the supervisor at most MAX_LINES_PER_POLL requests per poll, and is
+    dropped once MAX_OUTPUT bytes of replies wait for it; nothing here waits
+    on a client."""
+
+    MAX_LINES_PER_POLL = 16
+    MAX_OUTPUT = 1 << 20
+    MAX_CLIENTS = 64
+
     def __init__(self, path: Path, access: Access, handle: Callable[[Dict[str, Any]], Dict[str, Any]]) -> None:
         self.path = path
         self.access = access
@@ -112,8 +133,9 @@ class ControlServer:
         os.chmod(path, 0o660)
         self.sock.listen(8)
         self.sock.setblocking(False)
-        self.sel.register(self.sock, selectors.EVENT_READ, self._accept)
-        self.buffers: Dict[socket.socket, bytes] = {}
+        self.sel.register(self.sock, selectors.EVENT_READ, None)
+        self.conns: Dict[socket.socket, Conn] = {}
+        self.dropped_slow = 0
 
     @staticmethod
     def _claim(path: Path) -> None:
@@ -132,74 +154,131 @@ class ControlServer:
                           "(`furuta-rt stop --config ...`)")
 
     def poll(self, timeout: float) -> None:
-        for key, _ in self.sel.select(timeout):
-            key.data(key.fileobj)
+        # a client with complete requests still waiting is served without waiting
+        if any(b"\n" in c.inbuf and not c.outbuf for c in self.conns.values()):
+            timeout = 0.0
+        for key, events in self.sel.select(timeout):
+            if key.fileobj is self.sock:
+                self._accept()
+                continue
+            c = self.conns.get(key.fileobj)  # type: ignore[call-overload]
+            if c is None:
+                continue
+            if events & selectors.EVENT_WRITE:
+                self._send(c)
+            if events & selectors.EVENT_READ and c.sock in self.conns:
+                self._recv(c)
+        for c in list(self.conns.values()):
+            self._serve(c)
 
-    def _accept(self, sock: socket.socket) -> None:
+    def _accept(self) -> None:
         try:
-            conn, _ = sock.accept()
+            sock, _ = self.sock.accept()
         except OSError:
             return
-        peer = peer_of(conn)
-        if not self.access.allows(peer):
-            self._reply(conn, {"ok": False, "error": f"permission denied for uid {peer.uid} "
-                               f"gid {peer.gid}: not in daemon.allow_users / allow_groups"})
-            conn.close()
+        sock.setblocking(False)
+        c = Conn(sock)
+        self.conns[sock] = c
+        self.sel.register(sock, selectors.EVENT_READ)
+        if len(self.conns) > self.MAX_CLIENTS:
+            self._queue(c, {"ok": False, "error": f"too many clients (more than "
+                            f"{self.MAX_CLIENTS}); retry later"}, close=True)
             return
-        conn.setblocking(False)
-        self.buffers[conn] = b""
-        self.sel.register(conn, selectors.EVENT_READ, self._read)
-
-    def _read(self, conn: socket.socket) -> None:
         try:
-            data = conn.recv(4096)
+            peer = peer_of(sock)
+        except OSError:
+            self._drop(c)
+            return
+        if not self.access.allows(peer):
+            self._queue(c, {"ok": False, "error": f"permission denied for uid {peer.uid} "
+                            f"gid {peer.gid}: not in daemon.allow_users / allow_groups"},
+                        close=True)
+
+    def _recv(self, c: Conn) -> None:
+        try:
+            data = c.sock.recv(65536)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
             data = b""
         if not data:
-            self._drop(conn)
+            self._drop(c)
             return
-        buf = self.buffers[conn] + data
-        if len(buf) > MAX_REQUEST:
-            self._reply(conn, {"ok": False, "error": "request too large"})
-            self._drop(conn)
+        if c.close_when_sent:
+            return  # refused: what it sends is ignored
+        c.inbuf += data
+        if len(c.inbuf) > 4 * MAX_REQUEST:  # far more pipelined than it lets us answer
+            self.dropped_slow += 1
+            self._drop(c)
             return
-        while b"\n" in buf:
-            line, buf = buf.split(b"\n", 1)
-            self._reply(conn, self._dispatch(line))
-        self.buffers[conn] = buf
+        if len(c.inbuf) > MAX_REQUEST and b"\n" not in c.inbuf[:MAX_REQUEST + 1]:
+            self._queue(c, {"ok": False, "error": f"request too large (over {MAX_REQUEST} "
+                            "bytes)"}, close=True)
+
+    def _serve(self, c: Conn) -> None:
+        """Answer up to MAX_LINES_PER_POLL complete requests, not while the
+        client has not read the previous replies (it reads too slowly)."""
+        n = 0
+        while (not c.close_when_sent and b"\n" in c.inbuf and n < self.MAX_LINES_PER_POLL
+               and len(c.outbuf) < MAX_REQUEST):
+            line, c.inbuf = c.inbuf.split(b"\n", 1)
+            self._queue(c, self._dispatch(line))
+            n += 1
 
     def _dispatch(self, line: bytes) -> Dict[str, Any]:
         try:
             req = json.loads(line)
         except ValueError:
             return {"ok": False, "error": "malformed request: not JSON"}
+        except RecursionError:
+            return {"ok": False, "error": "malformed request: nested too deeply"}
         if not isinstance(req, dict) or not isinstance(req.get("cmd"), str):
             return {"ok": False, "error": 'malformed request: expected {"cmd": "..."}'}
         try:
             return self.handle(req)
         except (SupervisorError, config.ConfigError, ValueError, TypeError) as e:
             return {"ok": False, "error": str(e)}
+        except Exception as e:  # a bad request never takes the daemon down
+            return {"ok": False, "error": f"request failed: {type(e).__name__}: {e}"}
 
-    @staticmethod
-    def _reply(conn: socket.socket, obj: Dict[str, Any]) -> None:
+    def _queue(self, c: Conn, obj: Dict[str, Any], close: bool = False) -> None:
         try:
-            conn.setblocking(True)
-            conn.settimeout(1.0)
-            conn.sendall(json.dumps(obj).encode() + b"\n")
-            conn.setblocking(False)
-        except OSError:
-            pass
+            data = json.dumps(obj).encode() + b"\n"
+        except (TypeError, ValueError) as e:
+            data = json.dumps({"ok": False, "error": f"reply not encodable: {e}"}).encode() + b"\n"
+        c.outbuf += data
+        c.close_when_sent = c.close_when_sent or close
+        if len(c.outbuf) > self.MAX_OUTPUT:
+            self.dropped_slow += 1  # it does not read its replies
+            self._drop(c)
+            return
+        self._send(c)
 
-    def _drop(self, conn: socket.socket) -> None:
-        self.sel.unregister(conn)
-        self.buffers.pop(conn, None)
-        conn.close()
+    def _send(self, c: Conn) -> None:
+        if c.outbuf:
+            try:
+                sent = c.sock.send(c.outbuf)
+                c.outbuf = c.outbuf[sent:]
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError:
+                self._drop(c)
+                return
+        if not c.outbuf and c.close_when_sent:
+            self._drop(c)
+            return
+        want = selectors.EVENT_READ | (selectors.EVENT_WRITE if c.outbuf else 0)
+        self.sel.modify(c.sock, want)
+
+    def _drop(self, c: Conn) -> None:
+        if self.conns.pop(c.sock, None) is None:
+            return
+        self.sel.unregister(c.sock)
+        c.sock.close()
 
     def close(self) -> None:
-        for conn in list(self.buffers):
-            self._drop(conn)
+        for c in list(self.conns.values()):
+            self._drop(c)
         self.sel.unregister(self.sock)
         self.sock.close()
         try:

@@ -7,9 +7,12 @@
 
 ARMED waits until the pendulum is inside the catch window (|q2| and both
 speed estimates small for ``arming.catch_hold_s``); then it asks the C loop to
-engage, and the tick where it does is t = 0 of the trajectory.  The C loop
-trips by itself (hard limits, a missing heartbeat); the supervisor sees the
-trip in the records and latches TRIPPED until the next arm.
+engage, and the tick where it does is t = 0 of the trajectory; the state is
+RUNNING once a record flagged FR_RECF_ENGAGED shows it.  The C loop trips by
+itself (hard limits, a missing heartbeat) and flags the tripping tick
+FR_RECF_TRIPPED; the supervisor latches TRIPPED until the next arm.  The
+loop's engage and trip counters back the records up: a trip whose record
+the ring dropped is seen all the same.
 
 One supervision cycle (``cycle``): feed the heartbeat, drain the ring, write
 the run log, advance the state machine.  Nothing here knows about sockets
@@ -85,6 +88,9 @@ class Supervisor:
         self._worst_latency_ns = 0
         self._staged: Optional[Dict[str, Any]] = None
         self._c_state = int(lib.FR_STATE_DISARMED)
+        self._engages_seen = 0
+        self._trips_seen = 0
+        self._engage_requested = False
         self._disturb_until = 0.0
         self.loop: Optional[Loop] = None
         self.ring: Optional[Ring] = None
@@ -161,6 +167,7 @@ class Supervisor:
         assert self.loop is not None
         self.loop.disarm()
         self._catch = None
+        self._engage_requested = False
         if self.state != State.DISARMED:
             self.state = State.DISARMED
             self._event("disarm")
@@ -257,46 +264,53 @@ class Supervisor:
             self.request_stop()
 
     def _drain(self) -> None:
-        assert self.ring is not None
+        assert self.ring is not None and self.loop is not None
+        # read before draining: every engagement, trip and parameter set these
+        # counted has its record in the ring already, or dropped
+        engages, trips = self.loop.counts()
+        params_pending = self.loop.pending
         chunk = self.ring.drain()
-        if not len(chunk):
-            return
-        self._pending.append(chunk)
-        if self.keep_records:
-            self.kept.append(chunk)
-        self._worst_latency_ns = max(self._worst_latency_ns, int(chunk["wake_latency_ns"].max()))
-        self.last = chunk[-1]
-        self._observe(chunk)
-        if self.status_line:
-            self.status_line.update(self.last, int(self.last["overruns"]), self._worst_latency_ns / 1e3)
+        if len(chunk):
+            self._pending.append(chunk)
+            if self.keep_records:
+                self.kept.append(chunk)
+            self._worst_latency_ns = max(self._worst_latency_ns,
+                                         int(chunk["wake_latency_ns"].max()))
+            self.last = chunk[-1]
+            self._observe(chunk)
+            if self.status_line:
+                self.status_line.update(self.last, int(self.last["overruns"]),
+                                        self._worst_latency_ns / 1e3)
+        self._reconcile(engages, trips, params_pending)
 
     def _observe(self, chunk: np.ndarray) -> None:
-        """Advance the state machine over the new records, tick by tick."""
+        """Advance the state machine over the new records, tick by tick: the
+        C loop flags the tick that engaged (t = 0) and the tick that tripped
+        (both in one tick when the engaging tick trips)."""
+        flags = chunk["flags"]
         if self._staged is not None:
-            hit = np.nonzero(chunk["flags"] & lib.FR_RECF_PARAMS)[0]
+            hit = np.nonzero(flags & lib.FR_RECF_PARAMS)[0]
             if len(hit):
                 self._event("set", applied_at_tick=int(chunk["tick"][hit[0]]), **self._staged)
                 self._staged = None
-        # a trip is a transition of the C state into TRIPPED; while re-arming,
-        # the C loop stays TRIPPED (zero torque) until it engages again
-        st = chunk["state"].astype(np.int64)
-        prev = np.concatenate(([self._c_state], st[:-1]))
-        self._c_state = int(st[-1])
-        new_trip = np.nonzero((st == lib.FR_STATE_TRIPPED) & (prev != lib.FR_STATE_TRIPPED))[0]
-        if len(new_trip) and self.state != State.STOPPING:
-            first = chunk[new_trip[0]]
-            self.trip_cause = trip_name(int(first["trip_cause"]))
-            self.state = State.TRIPPED
-            self._catch = None
-            self._event("trip", cause=self.trip_cause, tick=int(first["tick"]),
-                        t=float(first["t"]), q1=float(first["q1_m"]), q2=float(first["q2_m"]))
-            if self.auto_arm:  # an experiment ends at a trip
-                self.request_stop()
-            return
+        self._c_state = int(chunk["state"][-1])
+        marks = np.nonzero(flags & (lib.FR_RECF_ENGAGED | lib.FR_RECF_TRIPPED))[0]
+        start = 0
+        for i in marks:
+            rec = chunk[i]
+            if rec["flags"] & lib.FR_RECF_ENGAGED:
+                self._engages_seen += 1
+                self._on_engaged(int(rec["tick"]))
+            if rec["flags"] & lib.FR_RECF_TRIPPED:
+                self._trips_seen += 1
+                self._on_trip(trip_name(int(rec["trip_cause"])), tick=int(rec["tick"]), t=float(rec["t"]),
+                              q1=float(rec["q1_m"]), q2=float(rec["q2_m"]))
+            start = i + 1
+        rest = chunk[start:] if marks.size else chunk
         if self.state == State.ARMED and self._catch is not None:
-            self._watch_catch(chunk)
+            self._watch_catch(rest)
         elif self.state == State.RUNNING:
-            engaged = chunk[chunk["state"] == lib.FR_STATE_ARMED]
+            engaged = rest[rest["state"] == lib.FR_STATE_ARMED]
             if len(engaged):
                 t = float(engaged["t"][-1])
                 if self.stop_after_s is not None and t >= self.stop_after_s - 1e-9:
@@ -304,6 +318,38 @@ class Supervisor:
                     self.request_stop()
                 elif self.disarm_after_s and t >= self.disarm_after_s - 1e-9:
                     self.disarm()
+
+    def _reconcile(self, engages: int, trips: int, params_pending: bool) -> None:
+        """What the counters show and the records did not (the ring dropped
+        them): a trip is never missed, an engagement and an applied set are
+        noticed all the same."""
+        assert self.loop is not None
+        if engages > self._engages_seen:
+            self._engages_seen = engages
+            self._on_engaged(None)
+        if trips > self._trips_seen:
+            self._trips_seen = trips
+            self._on_trip(self.loop.trip_cause, tick=None)
+        if self._staged is not None and not params_pending:
+            self._event("set", applied_at_tick=None, **self._staged)  # record dropped
+            self._staged = None
+
+    def _on_engaged(self, tick: Optional[int]) -> None:
+        if self.state == State.ARMED and self._engage_requested:
+            self._engage_requested = False
+            self.state = State.RUNNING
+            self._event("engage", tick=tick)
+
+    def _on_trip(self, cause: str, **where: Any) -> None:
+        self._engage_requested = False
+        if self.state == State.STOPPING:
+            return
+        self.trip_cause = cause
+        self.state = State.TRIPPED
+        self._catch = None
+        self._event("trip", cause=self.trip_cause, **where)
+        if self.auto_arm:  # an experiment ends at a trip
+            self.request_stop()
 
     def _watch_catch(self, chunk: np.ndarray) -> None:
         a = self.cfg["arming"]
@@ -318,8 +364,8 @@ class Supervisor:
                 self.loop.arm()  # engages at the next tick boundary: t = 0 there
                 self._catch = None
                 self.trip_cause = "none"
-                self.state = State.RUNNING
-                self._event("engage", tick=int(self.last["tick"]) if self.last is not None else 0)
+                self._engage_requested = True  # RUNNING once a record shows it
+                self._event("engage_requested")
                 return
 
     def _flush(self, force: bool = False) -> None:

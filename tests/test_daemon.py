@@ -261,7 +261,9 @@ def test_malformed_requests_get_errors_and_leave_the_loop_alone(daemon):
     bad = [b"not json\n", b'{"cmd": 5}\n', b"[1, 2]\n", b'{"cmd": "set", "set": "x"}\n',
            b'{"cmd": "set", "set": ["loop.period_s=0.002"]}\n',
            b'{"cmd": "set", "set": ["controller.fl.kq=1"]}\n',
-           b'{"cmd": "sim", "state": [1, 2]}\n', b'{"cmd": "bogus"}\n', b"\xff\xfe\n"]
+           b'{"cmd": "sim", "state": [1, 2]}\n', b'{"cmd": "bogus"}\n', b"\xff\xfe\n",
+           b"[" * 30000 + b"]" * 30000 + b"\n",  # RecursionError in the parser
+           b'{"cmd": "sim", "for_s": 1' + b"0" * 4000 + b'}\n']  # OverflowError in float()
     for req in bad:
         s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         s.settimeout(5)
@@ -282,6 +284,30 @@ def test_malformed_requests_get_errors_and_leave_the_loop_alone(daemon):
     after = d.status()
     assert after["state"] == "RUNNING" and after["ticks"] > before["ticks"]
     assert after["trip_cause"] == "none"
+    assert d.stop() == 0
+
+
+def test_a_client_that_does_not_read_its_replies_stalls_nothing(daemon):
+    """Thousands of pipelined requests from a client that never reads: the
+    daemon answers what the client lets it, then waits for it without
+    blocking; other clients are served and the loop keeps its heartbeat."""
+    d = daemon()
+    d.cli("arm")
+    d.wait_state("RUNNING")
+    path = Path(os.environ["RUNTIME_DIRECTORY"]) / "control.sock"
+    flood = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    flood.connect(str(path))
+    flood.sendall(b'{"cmd": "status"}\n' * 5000)
+    try:
+        for _ in range(5):
+            t0 = time.monotonic()
+            st = d.status()
+            assert st["state"] == "RUNNING" and st["trip_cause"] == "none"
+            assert time.monotonic() - t0 < 10
+            time.sleep(0.5)  # 2.5 s in all: longer than the 2 s heartbeat timeout
+    finally:
+        flood.close()
+    assert d.status()["state"] == "RUNNING"
     assert d.stop() == 0
 
 

@@ -247,3 +247,76 @@ def test_a_late_tick_estimates_velocity_over_the_time_that_passed():
     assert r["dq1_est"][2] == pytest.approx(2.0, rel=0.02)  # (q(4T) - q(T)) / 3T
     assert r["dq1_est"][3] == pytest.approx(2.0, rel=0.02)
     assert r["q1_m"][2] - r["q1_m"][1] == pytest.approx(3 * 2.0e-3, rel=0.02)
+
+
+def smoothstep(u):
+    u = np.clip(u, 0.0, 1.0)
+    return u ** 3 * (10 - 15 * u + 6 * u ** 2)
+
+
+def test_engagement_with_the_arm_off_the_reference_does_not_kick():
+    """The arm rests at q1 = 1 rad while q_d1(0) = 0: with reference.ramp_s
+    the reference starts where the arm is and blends into A sin(wt), so
+    e1(0) = de1(0) = 0 and the first torque is small."""
+    ramp, w = 1.0, 2.5
+    loop, _ = make(reference={"ramp_s": ramp, "omega_rad_s": w})
+    loop.backend.state = [1.0, 0.0, 0.0, 0.0]
+    loop.stepped(3)
+    loop.arm()
+    r = loop.stepped(2000)
+    assert loop.state == "ARMED"
+    t = r["t"]
+    assert r["qd1"][0] == pytest.approx(1.0, abs=1e-12) and r["dqd1"][0] == 0.0
+    assert abs(r["tau"][0]) < 1e-9
+    s = smoothstep(t / ramp)
+    assert np.allclose(r["qd1"], 1.0 + s * (np.sin(w * t) - 1.0), atol=1e-12)
+    # torque grows from zero (with the reference blended from 0 instead,
+    # the first tick would apply about 0.7 N·m here, as without a ramp)
+    assert np.abs(r["tau"][:5]).max() < 0.05
+
+
+def test_engagement_off_the_reference_without_a_ramp_kicks():
+    loop, _ = make()
+    loop.backend.state = [1.0, 0.0, 0.0, 0.0]
+    loop.stepped(3)
+    loop.arm()
+    r = loop.stepped(1)
+    assert r["qd1"][0] == 0.0 and abs(r["tau"][0]) > 0.3
+
+
+def test_a_reference_change_while_armed_is_blended_in():
+    ramp = 2.0
+    loop, cfg = make(reference={"ramp_s": ramp, "omega_rad_s": 1.0, "amplitude_rad": 1.0})
+    loop.arm()
+    before = loop.stepped(3000)
+    cfg2 = config.validate({**cfg, "reference": {**cfg["reference"], "amplitude_rad": 0.5,
+                                                  "omega_rad_s": 2.0}})
+    loop.stage(params.loop_params(cfg2))
+    r = loop.stepped(3000)
+    assert r["flags"][0] & 2
+    t, t0 = r["t"], r["t"][0]
+    s = smoothstep((t - t0) / ramp)
+    old, new = np.sin(t), 0.5 * np.sin(2.0 * t)
+    assert np.allclose(r["qd1"], old + s * (new - old), atol=1e-12)
+    # no step at the change: the first step is the old reference's own
+    assert r["qd1"][0] - before["qd1"][-1] == pytest.approx(np.sin(t0) - np.sin(t0 - 1e-3),
+                                                           rel=1e-9)
+    assert loop.state == "ARMED"
+
+
+def test_filtered_velocity_over_a_late_tick_uses_the_pole_to_the_nth():
+    """Over n periods the first-order filter's pole is a^n (the exact
+    discretisation), so a late tick weighs the new sample as n on-time ticks
+    with the same difference quotient would."""
+    fc, T = 5.0, 1e-3
+    loop, _ = make(kind="none", velocity={"method": "filtered", "cutoff_hz": fc},
+                   safety={"max_consecutive_overruns": 0, "dq1_limit_rad_s": 0})
+    loop.backend.state = [0.0, 0.0, 2.0, 0.0]
+    r = loop.stepped(3, wake_late_ns=[0, 0, int(2.5 * PERIOD_NS)])
+    a = math.exp(-2 * math.pi * fc * T)
+    q = r["q1_m"]
+    d1 = (1 - a) * (q[1] - q[0]) / T
+    d4 = a ** 3 * d1 + (1 - a ** 3) * (q[2] - q[1]) / (3 * T)
+    assert r["dq1_est"][0] == 0.0
+    assert r["dq1_est"][1] == pytest.approx(d1, rel=1e-12)
+    assert r["dq1_est"][2] == pytest.approx(d4, rel=1e-12)

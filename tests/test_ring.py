@@ -81,6 +81,23 @@ def test_peek_does_not_consume():
     assert len(ring.drain()) == 5
 
 
+def test_observer_drops_records_whose_slot_may_be_rewritten():
+    """An observer never returns a record whose slot the producer has
+    rewritten, or may be rewriting, while it copied (a torn record)."""
+    ring = Ring.create(4)
+    for i in range(4):
+        ring.push(rec(i))
+    ring.drain()
+    ring.push(rec(4))  # record 4 went into record 0's slot; record 5 would go into 1's
+    out, seen, lost = ring.peek_since(0)
+    assert out["tick"].tolist() == [2, 3, 4] and seen == 5
+    assert lost == 2  # record 0 overwritten, record 1 not trusted
+    assert ring.peek_latest(4)["tick"].tolist() == [2, 3, 4]
+    assert ring.peek_latest(3)["tick"].tolist() == [2, 3, 4]
+    out, seen, lost = ring.peek_since(3)
+    assert out["tick"].tolist() == [3, 4] and lost == 0
+
+
 def test_reader_in_another_process():
     name = f"/furuta-rt-test-{os.getpid()}"
     ring = Ring.create(1024, name)

@@ -126,3 +126,38 @@ def test_runtime_set_rules(sup_factory):
     spin(sup, 0.1)
     assert any(e["event"] == "set" for e in sup.events)
     assert sup.cfg["controller"]["fl"]["kp"] == 2.5
+
+
+def test_a_trip_in_the_engaging_tick_after_a_rearm_is_seen(sup_factory):
+    """The arm rests beyond q1_limit (limits do not act while disarmed, and
+    the catch window looks at q2 and the speeds only): control trips in the
+    very tick it engages, and again after the re-arm from TRIPPED, where the
+    C state stays TRIPPED throughout."""
+    sup = sup_factory(safety={"q1_limit_rad": 1.0})
+    sup.loop.backend.state = [1.5, 0.0, 0.0, 0.0]
+    for n in (1, 2):
+        sup.arm()
+        assert spin(sup, 3.0, until=State.TRIPPED), sup.state
+        assert sup.trip_cause == "q1_limit"
+        trips = [e for e in sup.events if e["event"] == "trip"]
+        assert len(trips) == n
+        spin(sup, 0.05)
+        assert sup.state == State.TRIPPED
+    r = sup.records()
+    hits = r[(r["flags"] & 8) != 0]
+    assert len(hits) == 2 and ((hits["flags"] & 4) != 0).all() and (hits["tau"] == 0).all()
+
+
+def test_trips_and_applied_sets_are_seen_when_the_ring_dropped_their_records(sup_factory):
+    sup = sup_factory(loop={"ring_capacity": 64})
+    sup.arm()
+    assert spin(sup, 3.0, until=State.RUNNING)
+    time.sleep(0.1)  # no draining: the ring fills
+    sup.set(["controller.fl.kp=2.5"])  # the record of the tick that takes it is dropped
+    time.sleep(0.5)  # and the heartbeat trips the loop
+    assert sup.ring.drops > 0
+    sup.cycle()
+    assert sup.state == State.TRIPPED and sup.trip_cause == "heartbeat"
+    applied = [e for e in sup.events if e["event"] == "set"]
+    assert len(applied) == 1 and applied[0]["applied_at_tick"] is None
+    assert sup.set(["controller.fl.kp=3.0"])  # not stuck on "previous change not applied"
