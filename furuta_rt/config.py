@@ -221,7 +221,8 @@ SCHEMA: Schema = {
     },
     "plant": {
         "substeps": F("int", 10, "RK4 substeps per control period", ge=1, le=10000),
-        "counts_per_rev": F("int", 4000, "encoder counts per revolution (0 = exact)", ge=0),
+        "counts_per_rev": F("int", 4000, "encoder counts per revolution (0 = exact)", ge=0,
+                            le=1 << 24),
         "tau_max_nm": F("float", 10.0, "amplifier saturation of the simulated rig, N·m", gt=0),
         "initial_state": {
             "q1_rad": F("float", 0.0, "arm angle at t = 0, rad"),
@@ -231,10 +232,10 @@ SCHEMA: Schema = {
         },
     },
     "loop": {
-        "period_s": F("float", 0.001, "control period T, s", gt=0, le=0.1),
+        "period_s": F("float", 0.001, "control period T, s", ge=1e-4, le=0.1),
         "clock": F("str", "realtime", "how ticks are paced", choices=("realtime", "freerun")),
         "priority": F("int", 80, "SCHED_FIFO priority of the loop thread", ge=1, le=99),
-        "cpu": F("int", -1, "CPU to pin the loop thread to (-1 = any)", ge=-1),
+        "cpu": F("int", -1, "CPU to pin the loop thread to (-1 = any)", ge=-1, le=4095),
         "stack_kib": F("int", 256, "loop thread stack, KiB (prefaulted)", ge=64, le=65536),
         "require_realtime": F("bool", True, "refuse to run without SCHED_FIFO and mlockall"),
         "hold_dma_latency": F("bool", True, "hold /dev/cpu_dma_latency at 0 while running"),
@@ -247,20 +248,23 @@ SCHEMA: Schema = {
         "dq2_limit_rad_s": F("float", 50.0, "|dq2 estimate| beyond this trips (0 = off), rad/s", ge=0),
         "jump_limit_rad": F("float", 0.5, "encoder step per tick beyond this trips (0 = off), rad", ge=0),
         "tau_max_nm": F("float", 10.0, "torque clamp, N·m", gt=0),
-        "max_consecutive_overruns": F("int", 50, "this many periods missed in a row trip (0 = off)", ge=0),
-        "heartbeat_timeout_s": F("float", 0.5, "supervisor heartbeat missing this long trips (0 = off), s", ge=0),
+        "max_consecutive_overruns": F("int", 50, "this many periods missed in a row trip (0 = off)",
+                                      ge=0, le=1_000_000),
+        "heartbeat_timeout_s": F("float", 0.5, "supervisor heartbeat missing this long trips (0 = off), s",
+                                 ge=0, le=60),
         "encoder_stale_s": F("float", 0.0, "an encoder reading unchanged this long while armed "
                              "trips (a stuck counter; 0 = off, as for regulation at a constant "
-                             "reference), s", ge=0),
+                             "reference), s", ge=0, le=60),
     },
     "experiment": {
-        "duration_s": F("float", 15.0, "length of the run, s", gt=0),
+        "duration_s": F("float", 15.0, "length of the run (its records are kept in memory: "
+                        "about 9 MB per minute at 1 kHz), s", gt=0, le=86400),
         "window_s": F("floats", [8.71, 15.0], "[t1, t2] of the indexes, s", length=2, ge=0),
     },
     "arming": {
         "catch_q2_rad": F("float", 0.05, "arming needs |q2| within this, rad", gt=0),
         "catch_speed_rad_s": F("float", 0.5, "and both joint speed estimates within this, rad/s", gt=0),
-        "catch_hold_s": F("float", 0.2, "held for this long, s", ge=0),
+        "catch_hold_s": F("float", 0.2, "held for this long, s", ge=0, le=60),
         "timeout_s": F("float", 0.0, "give up an arm request after this (0 = wait), s", ge=0),
     },
     "backend": {
@@ -271,9 +275,9 @@ SCHEMA: Schema = {
             "device": F("str", "/dev/comedi0", "the comedi device node"),
             "library": F("str", "libcomedi.so.0", "comedilib to dlopen, a path, or 'simulated' "
                          "for the simulated board built with the package"),
-            "ao_subdevice": F("int", 1, "the analog output subdevice", ge=0),
+            "ao_subdevice": F("int", 1, "the analog output subdevice", ge=0, le=255),
             "ao_channel": F("int", 0, "the DAC channel driving the amplifier", ge=0, le=3),
-            "counter_subdevice": F("int", 5, "the counter subdevice", ge=0),
+            "counter_subdevice": F("int", 5, "the counter subdevice", ge=0, le=255),
             "encoder_channels": F("ints", [0, 1], "[arm, pendulum] counter channels (0 = 0A, 1 = 1A)",
                                   length=2, ge=0, le=5),
             "encoder_signs": F("ints", [1, 1], "[arm, pendulum] +1 or -1 so that q follows Fig. 1",

@@ -88,6 +88,20 @@ def run_file_name(cfg: Dict[str, Any], now: Optional[_dt.datetime] = None) -> st
     return f"run-{now:%Y%m%d-%H%M%S}-{cfg['controller']['kind']}{SUFFIX}"
 
 
+def create_run(directory: Union[str, Path], cfg: Dict[str, Any],
+               hdr: Dict[str, Any]) -> "LogWriter":
+    """A new run file in directory, never another run's: two runs started in
+    the same second get -2, -3, ... appended to the name."""
+    base = run_file_name(cfg)[: -len(SUFFIX)]
+    for n in range(1, 1000):
+        name = base + (f"-{n}" if n > 1 else "") + SUFFIX
+        try:
+            return LogWriter(Path(directory) / name, hdr)
+        except FileExistsError:
+            continue
+    raise LogError(f"{directory}: 999 runs named {base}*; clean up the log directory")
+
+
 class LogWriter:
     """Appends blocks to a run file; each block is one write, flushed."""
 

@@ -80,6 +80,11 @@ def start(loop: Loop, cfg: Config, warn: Callable[[str], None]) -> Dict[str, Any
     if info["degraded"]:
         warn("running without real-time guarantees (loop.require_realtime: false): "
              + info["message"])
+    if lc["hold_dma_latency"] and not info["dma_latency_held"]:
+        warn("loop.hold_dma_latency: /dev/cpu_dma_latency could not be opened for writing, so "
+             "the CPUs may enter deep idle states (wake-up latency of tens of µs); run as root "
+             "or give the service group write access (README: udev rule for cpu_dma_latency), "
+             "or set loop.hold_dma_latency: false to silence this")
     return info
 
 

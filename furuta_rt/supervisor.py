@@ -99,23 +99,35 @@ class Supervisor:
     # ---- life cycle ----------------------------------------------------------
 
     def start(self) -> None:
-        """Open the backend, start the RT thread (zero torque, DISARMED), open the log."""
+        """Open the backend, the ring and the run log, then start the RT thread
+        (zero torque, DISARMED).  A failure at any step undoes the steps before
+        it: the ring is unlinked, the backend left at zero torque."""
         cfg = self.cfg
         backend = backends.open_backend(cfg, starting=True)
-        self.loop = Loop(params.loop_params(cfg), params.safety_params(cfg), backend)
-        self.ring = Ring.create(cfg["loop"]["ring_capacity"], dirs.ring_name(cfg))
+        try:
+            self.loop = Loop(params.loop_params(cfg), params.safety_params(cfg), backend)
+            self.ring = Ring.create(cfg["loop"]["ring_capacity"], dirs.ring_name(cfg))
+        except Exception:
+            backend.safe_off()
+            raise
         self.loop.attach_ring(self.ring)
         try:
-            info = start_rt(self.loop, cfg, self.warn)
+            self.log = logs.create_run(dirs.log_dir(cfg), cfg, logs.header(cfg))
+            self.log_path = self.log.path
         except Exception:
             self.ring.unlink()
             backend.safe_off()
             raise
-        ldir = dirs.log_dir(cfg)
-        self.log_path = ldir / logs.run_file_name(cfg)
-        self.log = logs.LogWriter(self.log_path, logs.header(cfg, {"loop": info}))
+        try:
+            info = start_rt(self.loop, cfg, self.warn)
+        except Exception as e:
+            self.log.event("start_failed", error=str(e))
+            self.log.close()
+            self.ring.unlink()
+            backend.safe_off()
+            raise
         self.state = State.DISARMED
-        self._event("start", rt=info)
+        self._event("start", rt=info)  # the scheduling the loop got
         if self.auto_arm:
             self.arm()
 

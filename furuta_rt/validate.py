@@ -8,6 +8,7 @@ allowed.  Run by every command before anything moves, and by
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Any, Dict, List, Sequence
 
@@ -87,6 +88,9 @@ def findings(cfg: Config) -> List[Finding]:
     if not (t1 < t2 <= dur + 1e-9):
         add(Finding("error", "experiment.window_s", [t1, t2],
                     f"t1 < t2 <= experiment.duration_s = {dur:g}"))
+    cpu, ncpu = cfg["loop"]["cpu"], os.cpu_count() or 1
+    if cpu >= ncpu:
+        add(Finding("error", "loop.cpu", cpu, f"-1 (any) or a CPU of this machine, 0..{ncpu - 1}"))
     cap = cfg["loop"]["ring_capacity"]
     if cap & (cap - 1):
         add(Finding("error", "loop.ring_capacity", cap, "a power of two"))

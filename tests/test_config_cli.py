@@ -37,12 +37,19 @@ def test_file_then_override_precedence(tmp_path):
     ("controller: {kindd: fl}", "controller.kindd", "did you mean 'kind'"),
     ("plant: {substeps: 2.5}", "plant.substeps", "an integer >= 1"),
     ("plant: {substeps: 0}", "plant.substeps", ">= 1"),
-    ("loop: {period_s: -0.001}", "loop.period_s", "> 0"),
+    ("loop: {period_s: -0.001}", "loop.period_s", ">= 0.0001"),
     ("loop: {period_s: fast}", "loop.period_s", "a finite number"),
     ("controller: {kind: lqr}", "controller.kind", "one of 'fl', 'pid', 'ot', 'none'"),
     ("controller: {pid: {k_pd: [1, 2, 3]}}", "controller.pid.k_pd", "a list of 4"),
     ("loop: {require_realtime: 1}", "loop.require_realtime", "true or false"),
     ("safety: 5", "safety", "a mapping"),
+    # values that would not fit the C structs (uint32 ticks, int counts)
+    ("safety: {max_consecutive_overruns: 99999999999999999999}",
+     "safety.max_consecutive_overruns", "<= 1e+06"),
+    ("safety: {heartbeat_timeout_s: 1.0e+30}", "safety.heartbeat_timeout_s", "<= 60"),
+    ("safety: {encoder_stale_s: 1.0e+30}", "safety.encoder_stale_s", "<= 60"),
+    ("plant: {counts_per_rev: 4294967296}", "plant.counts_per_rev", "<= 1.67772e+07"),
+    ("loop: {cpu: 100000}", "loop.cpu", "<= 4095"),
 ])
 def test_config_errors_name_the_key_path(text, path, fragment):
     with pytest.raises(config.ConfigError) as ei:
@@ -86,6 +93,18 @@ def test_run_config_error_exits_2_and_names_the_key(tmp_path):
                                     "--free-run", "--set", "plant.substepz=3"])
     assert res.exit_code == 2
     assert "plant.substepz" in res.output and "substeps" in res.output
+
+
+@pytest.mark.parametrize("assignment, path", [
+    ("safety.max_consecutive_overruns=99999999999999999999", "safety.max_consecutive_overruns"),
+    (f"loop.cpu={(__import__('os').cpu_count() or 1)}", "loop.cpu"),
+])
+def test_out_of_range_values_exit_2_without_a_traceback(assignment, path):
+    res = CliRunner().invoke(main, ["run", "--config", str(CONFIGS / "paper" / "fl-fast.yaml"),
+                                    "--free-run", "--set", assignment])
+    assert res.exit_code == 2, res.output
+    assert path in res.output and "Traceback" not in res.output
+    assert not isinstance(res.exception, (OverflowError, RuntimeError))
 
 
 def test_run_missing_config_file_exits_2(tmp_path):

@@ -319,7 +319,7 @@ def test_client_errors_say_what_to_do(tmp_path):
 
 BAD_CONFIGS = [
     ({"controller": {"kindd": "fl"}}, "controller.kindd", "did you mean 'kind'"),
-    ({"loop": {"period_s": 0}}, "loop.period_s", "> 0"),
+    ({"loop": {"period_s": 0}}, "loop.period_s", ">= 0.0001"),
     ({"safety": {"q2_limit_rad": 0.8}}, "safety.q2_limit_rad", "arccos(theta4/theta3)"),
     ({"controller": {"kind": "ot"}, "safety": {"q2_limit_rad": 0.55}}, "safety.q2_limit_rad",
      "denominator of G(q2)"),

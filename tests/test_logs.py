@@ -125,3 +125,16 @@ def test_dump_of_a_cut_file_warns_with_the_offset(logdir):
 def test_unknown_run_says_how_to_list(logdir):
     r = CliRunner().invoke(main, ["log", "dump", "nosuchrun"])
     assert r.exit_code == 1 and "furuta-rt log ls" in r.output
+
+
+def test_runs_started_in_the_same_second_get_their_own_files(tmp_path):
+    cfg = config.defaults()
+    ws = [logs.create_run(tmp_path, cfg, logs.header(cfg)) for _ in range(3)]
+    for w in ws:
+        w.close()
+    names = [w.path.name for w in ws]
+    assert len(set(names)) == 3
+    # within one second: the base name, then -2, -3 (unless the clock ticked over)
+    if names[0][:19] == names[2][:19]:
+        assert names[1].endswith("-fl-2.frlog") and names[2].endswith("-fl-3.frlog")
+    assert all(logs.read_run(w.path).header["format_version"] == 1 for w in ws)

@@ -117,3 +117,18 @@ def test_without_privileges_runs_degraded_when_allowed():
     assert out["degraded"] is True and out["policy"] == "SCHED_OTHER"
     assert len(out["warned"]) == 1 and "LimitRTPRIO" in out["warned"][0]
     assert out["ticks"] + out["overruns"] >= 300  # periods run or skipped: 0.3 s
+
+
+def test_warns_when_dma_latency_is_asked_for_but_not_held():
+    class FakeLoop:
+        def start_rt(self, **kw):
+            return {"degraded": False, "dma_latency_held": False, "message": ""}
+
+    warned = []
+    realtime.start(FakeLoop(), config.defaults(), warned.append)
+    assert len(warned) == 1 and "cpu_dma_latency" in warned[0] and "udev" in warned[0]
+    cfg = config.defaults()
+    cfg["loop"]["hold_dma_latency"] = False
+    warned.clear()
+    realtime.start(FakeLoop(), cfg, warned.append)
+    assert warned == []

@@ -161,3 +161,23 @@ def test_trips_and_applied_sets_are_seen_when_the_ring_dropped_their_records(sup
     applied = [e for e in sup.events if e["event"] == "set"]
     assert len(applied) == 1 and applied[0]["applied_at_tick"] is None
     assert sup.set(["controller.fl.kp=3.0"])  # not stuck on "previous change not applied"
+
+
+def test_a_failed_start_leaves_no_ring_and_zero_torque(monkeypatch):
+    import os
+
+    from furuta_rt import dirs, logs, supervisor
+
+    def refuse(loop, cfg, warn):
+        raise RuntimeError("SCHED_FIFO refused")
+
+    monkeypatch.setattr(supervisor, "start_rt", refuse)
+    raw = {"loop": {"require_realtime": False, "ring_capacity": 1024}}
+    sup = Supervisor(config.validate(raw))
+    with pytest.raises(RuntimeError, match="refused"):
+        sup.start()
+    assert not os.path.exists("/dev/shm" + dirs.ring_name(sup.cfg))
+    assert sup.loop.backend.last_tau == 0.0
+    run = logs.read_run(sup.log_path)  # the attempt is on record
+    assert [e["event"] for e in run.events] == ["start_failed"]
+    assert "refused" in run.events[0]["error"]
