@@ -343,7 +343,10 @@ typedef struct {
     fr_ref_params ref;
     double ramp_s;            /* reference changes blended in over this (0 = off):
                                  at engagement from the measured arm angle,
-                                 at a runtime change from the old reference */
+                                 at a runtime change from the old reference;
+                                 a set that changes the reference or ramp_s
+                                 staged during a blend is taken, whole, at the
+                                 first tick boundary after the blend */
 } fr_loop_params;
 
 #define FR_HIST_BUCKETS 1000  /* 1 us buckets; the last one holds >= 999 us */
@@ -385,8 +388,12 @@ void fr_loop_heartbeat(fr_loop *L);
 uint32_t fr_loop_state(const fr_loop *L);
 uint32_t fr_loop_trip_cause(const fr_loop *L);
 uint64_t fr_loop_ticks(const fr_loop *L);
-/* how often control engaged and tripped since the loop was made.      any */
-void fr_loop_counts(const fr_loop *L, uint64_t *engages, uint64_t *trips);
+/* how often control engaged, tripped, and took a staged set since the loop
+ * was made; each is counted after its tick's record went into the ring (or
+ * was dropped), so a reader that reads these and then drains the ring finds
+ * every counted record that was not dropped.                          any */
+void fr_loop_counts(const fr_loop *L, uint64_t *engages, uint64_t *trips,
+                    uint64_t *params);
 void fr_loop_get_stats(const fr_loop *L, fr_stats *out);
 /* the last record the loop produced (a copy).                          any */
 void fr_loop_last_record(const fr_loop *L, fr_record *out);

@@ -82,10 +82,12 @@ uint32_t fr_loop_trip_cause(const fr_loop *L)
     return atomic_load(&L->cause_pub);
 }
 uint64_t fr_loop_ticks(const fr_loop *L) { return atomic_load(&L->ticks_pub); }
-void fr_loop_counts(const fr_loop *L, uint64_t *engages, uint64_t *trips)
+void fr_loop_counts(const fr_loop *L, uint64_t *engages, uint64_t *trips,
+                    uint64_t *params)
 {
     *engages = atomic_load_explicit(&L->engages_pub, memory_order_acquire);
     *trips = atomic_load_explicit(&L->trips_pub, memory_order_acquire);
+    *params = atomic_load_explicit(&L->params_pub, memory_order_acquire);
 }
 void fr_loop_attach_ring(fr_loop *L, fr_ring *r) { L->ring = r; }
 
@@ -124,13 +126,13 @@ static void engage(fr_loop *L, uint64_t index)
     L->cause = FR_TRIP_NONE;
     L->index0 = index;
     L->engaged = 1;
-    /* with a ramp, the reference starts where the arm is: no step in e1 */
+    /* with a ramp, the reference starts where the arm is: no step in e1
+     * (the previous reading for now; the tick puts this tick's in) */
     double q1 = L->have_prev ? L->q_prev[0] : L->p.ref.offset_rad;
     L->ref_from = (fr_ref_params){FR_REF_CONSTANT, 0.0, 0.0, q1};
     L->blend_t0 = 0.0;
     L->blending = L->p.ramp_s > 0.0;
-    L->events |= FR_RECF_ENGAGED;
-    atomic_fetch_add_explicit(&L->engages_pub, 1, memory_order_release);
+    L->events |= FR_RECF_ENGAGED; /* counted once its record is out */
     fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
     L->hb_seen = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
     L->hb_index = index;
@@ -143,7 +145,6 @@ static void trip(fr_loop *L, uint32_t cause)
     L->state = FR_STATE_TRIPPED;
     L->cause = cause;
     L->events |= FR_RECF_TRIPPED;
-    atomic_fetch_add_explicit(&L->trips_pub, 1, memory_order_release);
 }
 
 static int ref_equal(const fr_ref_params *a, const fr_ref_params *b)
@@ -157,7 +158,13 @@ static int ref_equal(const fr_ref_params *a, const fr_ref_params *b)
 static int take_staged(fr_loop *L, uint64_t index)
 {
     int taken = 0;
-    if (atomic_load_explicit(&L->pending, memory_order_acquire)) {
+    int defer = 0;
+    if (atomic_load_explicit(&L->pending, memory_order_acquire) && L->has_p_next &&
+        L->state == FR_STATE_ARMED && L->blending &&
+        (!ref_equal(&L->p.ref, &L->p_next.ref) || L->p.ramp_s != L->p_next.ramp_s))
+        defer = 1; /* a new reference or ramp waits for the blend to end: the
+                      whole set, so that it stays one consistent set */
+    if (!defer && atomic_load_explicit(&L->pending, memory_order_acquire)) {
         /* one consistent set; the controller and estimator states stay */
         if (L->has_p_next) {
             if (L->state == FR_STATE_ARMED && L->p_next.ramp_s > 0.0 &&
@@ -219,6 +226,8 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
         q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
     }
+    if ((L->events & FR_RECF_ENGAGED) && io == FR_OK && isfinite(q_m[0]))
+        L->ref_from.offset_rad = q_m[0]; /* the blend starts at this reading */
 
     /* 2. velocity estimate */
     /* the period index the positions were sampled at, and the velocity over
@@ -359,6 +368,14 @@ void fr_loop_emit(fr_loop *L, fr_record *rec)
     atomic_store_explicit(&L->ticks_pub, st->ticks, memory_order_release);
     if (L->ring)
         fr_ring_push(L->ring, rec);
+    /* counted after the record is in the ring (or dropped): a reader that
+     * sees a count and then drains finds the record, or its drop */
+    if (rec->flags & FR_RECF_ENGAGED)
+        atomic_fetch_add_explicit(&L->engages_pub, 1, memory_order_release);
+    if (rec->flags & FR_RECF_TRIPPED)
+        atomic_fetch_add_explicit(&L->trips_pub, 1, memory_order_release);
+    if (rec->flags & FR_RECF_PARAMS)
+        atomic_fetch_add_explicit(&L->params_pub, 1, memory_order_release);
 }
 
 /* ---- free-run and stepped clocks ----------------------------------------- */

@@ -49,7 +49,7 @@ struct fr_loop {
     uint32_t events; /* FR_RECF_ENGAGED / FR_RECF_TRIPPED of this tick */
 
     /* published by the tick: a seqlock over stats and last */
-    _Atomic uint64_t engages_pub, trips_pub;
+    _Atomic uint64_t engages_pub, trips_pub, params_pub; /* after the push */
     _Atomic uint32_t state_pub, cause_pub;
     _Atomic uint64_t ticks_pub;
     _Atomic uint32_t seq;

@@ -133,6 +133,10 @@ int fr_ring_push(fr_ring *r, const fr_record *rec)
         atomic_fetch_add_explicit(&h->drop_count, 1, memory_order_relaxed);
         return 1;
     }
+    /* the write_count store of the previous push before this slot's bytes:
+     * an observer that sees the new bytes then sees a count that marks the
+     * old record in this slot as overwritten (fr_ring_observe) */
+    atomic_thread_fence(memory_order_release);
     r->slots[w & (h->capacity - 1)] = *rec;
     atomic_store_explicit(&h->write_count, w + 1, memory_order_release);
     return 0;

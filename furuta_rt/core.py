@@ -244,12 +244,13 @@ class Loop:
     def ticks(self) -> int:
         return int(lib.fr_loop_ticks(self._ptr))
 
-    def counts(self) -> tuple[int, int]:
-        """(engagements, trips) since the loop was made: these count even
-        when the ring dropped the records that show them."""
-        e, t = ffi.new("uint64_t *"), ffi.new("uint64_t *")
-        lib.fr_loop_counts(self._ptr, e, t)
-        return int(e[0]), int(t[0])
+    def counts(self) -> tuple[int, int, int]:
+        """(engagements, trips, parameter sets taken) since the loop was made,
+        each counted once its record is in the ring: these count even when
+        the ring dropped the records that show them."""
+        e, t, p = (ffi.new("uint64_t *") for _ in range(3))
+        lib.fr_loop_counts(self._ptr, e, t, p)
+        return int(e[0]), int(t[0]), int(p[0])
 
     def stats(self) -> dict:
         st = ffi.new("fr_stats *")

@@ -105,6 +105,8 @@ class Conn:
     inbuf: bytes = b""
     outbuf: bytes = b""
     close_when_sent: bool = False
+    read_closed: bool = False  # the client shut its side: answer what it sent, then close
+    events: int = selectors.EVENT_READ  # what the selector watches (0: not registered)
 
 
 class ControlServer:
@@ -155,7 +157,8 @@ class ControlServer:
 
     def poll(self, timeout: float) -> None:
         # a client with complete requests still waiting is served without waiting
-        if any(b"\n" in c.inbuf and not c.outbuf for c in self.conns.values()):
+        if any(b"\n" in c.inbuf and not c.outbuf and not c.close_when_sent
+               for c in self.conns.values()):
             timeout = 0.0
         for key, events in self.sel.select(timeout):
             if key.fileobj is self.sock:
@@ -202,7 +205,8 @@ class ControlServer:
         except OSError:
             data = b""
         if not data:
-            self._drop(c)
+            c.read_closed = True  # half-closed (or gone): what it sent is still answered
+            self._settle(c)
             return
         if c.close_when_sent:
             return  # refused: what it sends is ignored
@@ -223,7 +227,10 @@ class ControlServer:
                and len(c.outbuf) < MAX_REQUEST):
             line, c.inbuf = c.inbuf.split(b"\n", 1)
             self._queue(c, self._dispatch(line))
+            if c.sock not in self.conns:
+                return
             n += 1
+        self._settle(c)
 
     def _dispatch(self, line: bytes) -> Dict[str, Any]:
         try:
@@ -264,16 +271,33 @@ class ControlServer:
             except OSError:
                 self._drop(c)
                 return
-        if not c.outbuf and c.close_when_sent:
+        self._settle(c)
+
+    def _settle(self, c: Conn) -> None:
+        """Close a finished connection; watch a live one for what it needs."""
+        if c.sock not in self.conns:
+            return
+        done_reading = c.close_when_sent or (c.read_closed and b"\n" not in c.inbuf)
+        if done_reading and not c.outbuf:
             self._drop(c)
             return
-        want = selectors.EVENT_READ | (selectors.EVENT_WRITE if c.outbuf else 0)
-        self.sel.modify(c.sock, want)
+        want = ((0 if c.read_closed else selectors.EVENT_READ)
+                | (selectors.EVENT_WRITE if c.outbuf else 0))
+        if want == c.events:
+            return
+        if c.events and want:
+            self.sel.modify(c.sock, want)
+        elif want:
+            self.sel.register(c.sock, want)
+        else:
+            self.sel.unregister(c.sock)  # half-closed, requests waiting to be served
+        c.events = want
 
     def _drop(self, c: Conn) -> None:
         if self.conns.pop(c.sock, None) is None:
             return
-        self.sel.unregister(c.sock)
+        if c.events:
+            self.sel.unregister(c.sock)
         c.sock.close()
 
     def close(self) -> None:

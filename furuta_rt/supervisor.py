@@ -91,6 +91,7 @@ class Supervisor:
         self._engages_seen = 0
         self._trips_seen = 0
         self._engage_requested = False
+        self._params_target = 0
         self._disturb_until = 0.0
         self.loop: Optional[Loop] = None
         self.ring: Optional[Ring] = None
@@ -195,14 +196,15 @@ class Supervisor:
             raise SupervisorError("nothing to set: give KEY.PATH=VALUE")
         assert self.loop is not None
         if self._staged is not None or self.loop.pending:
-            raise SupervisorError("the previous change is not applied yet; retry")
+            raise SupervisorError("the previous change is not applied yet (a change of the "
+                                  "reference waits for a running blend to end); retry")
         raw = copy.deepcopy(self.cfg)
         changed: Dict[str, Any] = {}
         for a in assignments:
             config.apply_override(raw, a)  # ConfigError names the path
             key = a.partition("=")[0].strip()
             if key.startswith(IDLE_PREFIXES):
-                if self.state in (State.RUNNING,):
+                if self.state == State.RUNNING or self._engage_requested:
                     raise SupervisorError(f"{key} can change only while control is not engaged "
                                           "(disarm first)")
             elif not key.startswith(RUNTIME_PREFIXES):
@@ -214,6 +216,7 @@ class Supervisor:
         changed = {k: config.get_path(new, k) for k in changed}
         if new["loop"]["period_s"] != self.cfg["loop"]["period_s"]:  # pragma: no cover
             raise SupervisorError("loop.period_s cannot change")
+        self._params_target = self.loop.counts()[2] + 1  # nothing is pending: stable
         self.loop.stage(params.loop_params(new), params.safety_params(new))
         old = {k: config.get_path(self.cfg, k) for k in changed}
         self.cfg = new
@@ -267,7 +270,8 @@ class Supervisor:
         if self.state == State.STOPPING:
             self.stop()
             return
-        if self._arm_deadline and self.state == State.ARMED and time.monotonic() > self._arm_deadline:
+        if (self._arm_deadline and self.state == State.ARMED and not self._engage_requested
+                and time.monotonic() > self._arm_deadline):
             self._catch = None
             self.state = State.DISARMED
             self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"])
@@ -279,8 +283,7 @@ class Supervisor:
         assert self.ring is not None and self.loop is not None
         # read before draining: every engagement, trip and parameter set these
         # counted has its record in the ring already, or dropped
-        engages, trips = self.loop.counts()
-        params_pending = self.loop.pending
+        engages, trips, sets = self.loop.counts()
         chunk = self.ring.drain()
         if len(chunk):
             self._pending.append(chunk)
@@ -293,7 +296,7 @@ class Supervisor:
             if self.status_line:
                 self.status_line.update(self.last, int(self.last["overruns"]),
                                         self._worst_latency_ns / 1e3)
-        self._reconcile(engages, trips, params_pending)
+        self._reconcile(engages, trips, sets)
 
     def _observe(self, chunk: np.ndarray) -> None:
         """Advance the state machine over the new records, tick by tick: the
@@ -331,7 +334,7 @@ class Supervisor:
                 elif self.disarm_after_s and t >= self.disarm_after_s - 1e-9:
                     self.disarm()
 
-    def _reconcile(self, engages: int, trips: int, params_pending: bool) -> None:
+    def _reconcile(self, engages: int, trips: int, sets: int) -> None:
         """What the counters show and the records did not (the ring dropped
         them): a trip is never missed, an engagement and an applied set are
         noticed all the same."""
@@ -342,7 +345,7 @@ class Supervisor:
         if trips > self._trips_seen:
             self._trips_seen = trips
             self._on_trip(self.loop.trip_cause, tick=None)
-        if self._staged is not None and not params_pending:
+        if self._staged is not None and sets >= self._params_target:
             self._event("set", applied_at_tick=None, **self._staged)  # record dropped
             self._staged = None
 
@@ -354,7 +357,8 @@ class Supervisor:
 
     def _on_trip(self, cause: str, **where: Any) -> None:
         self._engage_requested = False
-        if self.state == State.STOPPING:
+        if self.state == State.STOPPING:  # on record, but stopping goes on
+            self._event("trip", cause=cause, **where)
             return
         self.trip_cause = cause
         self.state = State.TRIPPED

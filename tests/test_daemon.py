@@ -308,6 +308,15 @@ def test_a_client_that_does_not_read_its_replies_stalls_nothing(daemon):
     finally:
         flood.close()
     assert d.status()["state"] == "RUNNING"
+    # a client that sends its requests and shuts its side (nc -N) gets every reply
+    half = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    half.settimeout(10)
+    half.connect(str(path))
+    half.sendall(b'{"cmd": "status"}\n' * 40)
+    half.shutdown(socket.SHUT_WR)
+    replies = half.makefile().read().splitlines()  # until the daemon closes
+    half.close()
+    assert len(replies) == 40 and all(json.loads(x)["ok"] for x in replies)
     assert d.stop() == 0
 
 

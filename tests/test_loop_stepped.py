@@ -320,3 +320,37 @@ def test_filtered_velocity_over_a_late_tick_uses_the_pole_to_the_nth():
     assert r["dq1_est"][0] == 0.0
     assert r["dq1_est"][1] == pytest.approx(d1, rel=1e-12)
     assert r["dq1_est"][2] == pytest.approx(d4, rel=1e-12)
+
+
+def test_a_reference_change_during_a_blend_waits_for_its_end():
+    """Taken mid-blend, a new reference would step q_d1 from the blended value
+    to the old target: the set waits, whole, for the blend to end; a set
+    that leaves the reference alone is taken at once."""
+    ramp = 1.0
+    loop, cfg = make(reference={"ramp_s": ramp, "omega_rad_s": 1.0})
+    loop.backend.state = [0.3, 0.0, 0.0, 0.0]
+    loop.stepped(2)
+    loop.arm()
+    loop.stepped(200)  # t = 0.2 s: blending from q1 = 0.3
+    gains = config.validate({**cfg, "controller": {**cfg["controller"],
+                                                   "fl": {**cfg["controller"]["fl"], "kp": 2.5}}})
+    loop.stage(params.loop_params(gains))
+    assert loop.stepped(1)["flags"][0] & 2  # taken at once
+    new = config.validate({**gains, "reference": {**gains["reference"], "amplitude_rad": 0.5}})
+    loop.stage(params.loop_params(new))
+    r = loop.stepped(1500)
+    taken = np.nonzero(r["flags"] & 2)[0]
+    assert len(taken) == 1 and r["t"][taken[0]] == pytest.approx(ramp + 0.001)
+    assert np.abs(np.diff(r["qd1"])).max() < 3e-3  # no step anywhere
+    assert loop.counts() == (1, 0, 2)
+
+
+def test_counts_follow_the_records():
+    loop, _ = make(safety={"q1_limit_rad": 1.0})
+    assert loop.counts() == (0, 0, 0)
+    loop.arm()
+    r = loop.stepped(2)
+    assert loop.counts() == (1, 0, 0) and r["flags"][0] & 4 and not r["flags"][1] & 4
+    loop.backend.state = [1.5, 0.0, 0.0, 0.0]
+    r = loop.stepped(2)
+    assert loop.counts() == (1, 1, 0) and r["flags"][0] & 8 and not r["flags"][1] & 8

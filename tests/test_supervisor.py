@@ -181,3 +181,21 @@ def test_a_failed_start_leaves_no_ring_and_zero_torque(monkeypatch):
     run = logs.read_run(sup.log_path)  # the attempt is on record
     assert [e["event"] for e in run.events] == ["start_failed"]
     assert "refused" in run.events[0]["error"]
+
+
+def test_between_the_engage_request_and_its_record(sup_factory):
+    """Once the supervisor has asked the C loop to engage, control may be
+    running before a record shows it: the arm timeout does not fire and the
+    controller kind cannot change in that window."""
+    sup = sup_factory(arming={"timeout_s": 0.05})
+    sup.arm()
+    sup._catch = None
+    sup._engage_requested = True  # as _watch_catch leaves it, the record not yet seen
+    time.sleep(0.1)  # past the arm deadline
+    with pytest.raises(SupervisorError, match="disarm first"):
+        sup.set(["controller.kind=pid"])
+    sup.cycle()
+    assert sup.state == State.ARMED  # no arm timeout while the engagement is under way
+    sup.loop.arm()  # the request _watch_catch made reaches the loop
+    assert spin(sup, 1.0, until=State.RUNNING)
+    assert not any(e["event"] == "arm_timeout" for e in sup.events)
