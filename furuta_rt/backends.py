@@ -11,17 +11,19 @@ from .core import Backend, SimBackend
 Config = Dict[str, Any]
 
 
-def open_backend(cfg: Config, starting: bool = False) -> Backend:
+def open_backend(cfg: Config, starting: bool = False, calibrated: bool = True) -> Backend:
     """The configured backend.  ``starting``: for `run`/`daemon`, which may
     re-create the simulated board (backend.simulated.reset); safe-off and
-    the probe never do."""
+    the probe never do.  ``calibrated=False`` (safe-off): rig values not set
+    yet get stand-ins that do not change the zero-torque code."""
     kind = cfg["backend"]["kind"]
     if kind == "sim":
         return SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
     from . import s626
 
     return s626.open_backend(
-        cfg, reset_simulated=starting and cfg["backend"]["simulated"]["reset"])
+        cfg, reset_simulated=starting and cfg["backend"]["simulated"]["reset"],
+        calibrated=calibrated)
 
 
 def virtual_time_ok(cfg: Config) -> bool:

@@ -343,7 +343,7 @@ def safe_off(config_path: str, sets: List[str]) -> None:
 
     cfg = _load(config_path, sets, full=False)
     try:
-        be = backends.open_backend(cfg)
+        be = backends.open_backend(cfg, calibrated=False)  # zero needs no calibration
         be.safe_off()
     except Exception as e:  # every failure here must be loud
         raise click.ClickException(f"safe-off failed: {e}") from None
@@ -369,8 +369,9 @@ def hw_probe(config_path: str, sets: List[str], seconds: float) -> None:
     from . import s626
     from .core import CoreError
 
+    uncalibrated = {f"backend.s626.{k}" for k in s626.REQUIRED}
     for f in s626.findings(cfg):
-        if f.level == "error":
+        if f.level == "error" and not (f.path in uncalibrated and f.value is None):
             raise click.UsageError(f"config error: {f.as_error(config_path)}\n{HINT}")
     try:
         s626.probe(cfg, seconds, click.echo)
@@ -416,15 +417,19 @@ def log_ls(config_path: Optional[str]) -> None:
               help="The config whose log directory (or daemon, with --live) to use.")
 @click.option("--format", "fmt", type=click.Choice(["csv", "npz", "json"]), default="csv",
               show_default=True)
-@click.option("--from", "t_from", type=float, default=None, help="From this trajectory time, s.")
+@click.option("--from", "t_from", type=float, default=None,
+              help="From this trajectory time, s (t = 0 before control engages).")
 @click.option("--to", "t_to", type=float, default=None, help="Up to this trajectory time, s.")
+@click.option("--engagement", type=int, default=None,
+              help="Only the N-th engagement (1 = first, -1 = last): t restarts at 0 at each.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Write here instead of standard output (npz needs it).")
 @click.option("--live", is_flag=True, help="Read the ring of the running daemon instead.")
 @click.option("--seconds", type=float, default=5.0, show_default=True,
               help="With --live: how long to watch, s.")
 def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_from: Optional[float],
-             t_to: Optional[float], out_path: Optional[str], live: bool, seconds: float) -> None:
+             t_to: Optional[float], engagement: Optional[int], out_path: Optional[str], live: bool,
+             seconds: float) -> None:
     """Dump a run (a name from `log ls`, a unique part of it, `latest`, or a path)."""
     import io
 
@@ -464,6 +469,14 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
                        f"{len(run_log.records)} complete records before it are dumped", err=True)
         recs = run_log.records
         meta = {"source": str(path), "header": run_log.header, "events": run_log.events}
+    if engagement is not None:
+        try:
+            recs = logs.select_engagement(recs, engagement)
+        except logs.LogError as e:
+            raise click.UsageError(f"--engagement {engagement}: {e}") from None
+    elif (t_from is not None or t_to is not None) and len(logs.engagements(recs)) > 1:
+        click.echo(f"warning: this run engaged {len(logs.engagements(recs))} times and t "
+                   "restarts at each; --engagement N selects one", err=True)
     recs = logs.select(recs, t_from, t_to)
     if fmt == "npz":
         logs.write_npz(out_path, recs, meta.get("header", {}).get("config", {}), {"dump": {

@@ -280,8 +280,8 @@ SCHEMA: Schema = {
             "counter_subdevice": F("int", 5, "the counter subdevice", ge=0, le=255),
             "encoder_channels": F("ints", [0, 1], "[arm, pendulum] counter channels (0 = 0A, 1 = 1A)",
                                   length=2, ge=0, le=5),
-            "encoder_signs": F("ints", [1, 1], "[arm, pendulum] +1 or -1 so that q follows Fig. 1",
-                               length=2, ge=-1, le=1),
+            "encoder_signs": F("ints", None, "[arm, pendulum] +1 or -1 so that q follows Fig. 1",
+                               length=2, ge=-1, le=1, nullable=True),
             "counts_per_rev": F("floats", None, "[arm, pendulum] counts per revolution as decoded "
                                 "(stock s626 driver: 1x, 1000 for a 1000-line encoder)", length=2,
                                 gt=0, nullable=True),

@@ -256,7 +256,29 @@ def find_run(log_dir: Union[str, Path], run: str) -> Path:
                    + ", ".join(r.name for r in partial[:5]))
 
 
+ENGAGED_FLAG = 4  # FR_RECF_ENGAGED: control engaged at this tick (t = 0)
+
+
+def engagements(recs: np.ndarray) -> List[slice]:
+    """The records of each engagement: from its flagged tick up to the next
+    engagement (the trip or disarm, and the zero-torque ticks after it,
+    belong to the engagement they end)."""
+    starts = np.nonzero(recs["flags"] & ENGAGED_FLAG)[0].tolist()
+    return [slice(a, b) for a, b in zip(starts, starts[1:] + [len(recs)])]
+
+
+def select_engagement(recs: np.ndarray, n: int) -> np.ndarray:
+    """The n-th engagement (1 = first, -1 = last); LogError if there is none."""
+    segs = engagements(recs)
+    if not segs or n == 0 or not (-len(segs) <= n <= len(segs)):
+        raise LogError(f"no engagement {n}: this run has {len(segs)} "
+                       "(numbered 1.., or -1 for the last)")
+    return recs[segs[n - 1 if n > 0 else n]]
+
+
 def select(recs: np.ndarray, t_from: Optional[float], t_to: Optional[float]) -> np.ndarray:
+    """By trajectory time t, which is 0 on every tick before control engages
+    and restarts at 0 at each engagement (see select_engagement)."""
     m = np.ones(len(recs), dtype=bool)
     if t_from is not None:
         m &= recs["t"] >= t_from - 1e-9

@@ -28,7 +28,17 @@ __all__ = ["PAPER_DIR", "CONTROLLERS", "PAPER_TABLE2", "PAPER_TABLE2_PCT", "PAPE
            "write_figures", "report_text", "write_report"]
 
 #: the paper configurations of the repository.
-PAPER_DIR = Path(__file__).resolve().parent.parent / "configs" / "paper"
+def _paper_dir() -> Path:
+    """The paper configs: shipped in the package (setup.py copies configs/
+    into it), or the source tree's configs/ in an editable install."""
+    here = Path(__file__).resolve().parent
+    for d in (here / "configs" / "paper", here.parent / "configs" / "paper"):
+        if (d / "fl-fast.yaml").is_file():
+            return d
+    return here / "configs" / "paper"  # the error then names the path it looked at
+
+
+PAPER_DIR = _paper_dir()
 #: the controllers in the order of Tables II and III.
 CONTROLLERS = ("pid", "ot", "fl")
 NAMES = {"pid": "τ_pid", "ot": "τ_ot", "fl": "τ_fl"}

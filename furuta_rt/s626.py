@@ -3,9 +3,10 @@ rig values that must be measured, the simulated board for dry runs, and the
 probe.  The per-tick I/O is C (csrc/backend_s626.c)."""
 from __future__ import annotations
 
+import copy
 import math
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 from . import params
 from .core import Backend, CoreError, ffi, lib
@@ -20,7 +21,32 @@ REQUIRED = {
     "amp_gain_a_per_v": "the servo amplifier's current-mode gain, from its DIP switches / manual",
     "motor_kt_nm_per_a": "the motor's torque constant, from its data sheet",
     "tau_max_nm": "the amplifier's current limit times Kt, or less",
+    "encoder_signs": "+1 or -1 per joint: run `furuta-rt hw probe` and turn each joint by hand; "
+                     "q1 must grow counter-clockwise, q2 clockwise (Fig. 1)",
 }
+
+#: stand-ins for the rig values where nothing is driven: safe-off writes
+#: DAC code 8191 and hw probe only reads, and no value here changes that
+#: code; the torque limit is tiny all the same.
+STAND_INS: Dict[str, Any] = {
+    "counts_per_rev": [1000.0, 1000.0], "pendulum_at_start": "upright",
+    "amp_gain_a_per_v": 1.0, "motor_kt_nm_per_a": 1.0, "tau_max_nm": 1e-3,
+    "encoder_signs": [1, 1],
+}
+
+
+def with_stand_ins(cfg: Config) -> Tuple[Config, List[str]]:
+    """cfg with the rig values not set yet replaced by STAND_INS (for
+    safe-off and hw probe, which must work before the rig is calibrated),
+    and the names of those values."""
+    s = cfg["backend"]["s626"]
+    missing = [k for k in REQUIRED if s[k] is None]
+    if not missing:
+        return cfg, []
+    out = copy.deepcopy(cfg)
+    for k in missing:
+        out["backend"]["s626"][k] = copy.deepcopy(STAND_INS[k])
+    return out, missing
 
 
 def findings(cfg: Config) -> List[Any]:
@@ -32,7 +58,7 @@ def findings(cfg: Config) -> List[Any]:
         if s[key] is None:
             out.append(Finding("error", f"backend.s626.{key}", None,
                                f"a value measured on the rig (required by backend.kind: s626): {how}"))
-    for i, sign in enumerate(s["encoder_signs"]):
+    for i, sign in enumerate(s["encoder_signs"] or []):
         if sign not in (1, -1):
             out.append(Finding("error", "backend.s626.encoder_signs", s["encoder_signs"],
                                "+1 or -1 for each joint"))
@@ -140,9 +166,13 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None) -> None:
         tick_s=cfg["loop"]["period_s"] if sim["clock"] == "ticks" else None)
 
 
-def open_backend(cfg: Config, reset_simulated: bool = False) -> S626Backend:
+def open_backend(cfg: Config, reset_simulated: bool = False,
+                 calibrated: bool = True) -> S626Backend:
     """Open the board; with the simulated board, create it if missing (and
-    re-create it when ``reset_simulated``)."""
+    re-create it when ``reset_simulated``).  ``calibrated=False``: rig values
+    not set yet get stand-ins (only for writing zero and reading)."""
+    if not calibrated:
+        cfg, _ = with_stand_ins(cfg)
     if cfg["backend"]["s626"]["library"] == "simulated":
         prepare_simulated(cfg, reset=True if reset_simulated else False)
     return S626Backend(s626_params(cfg))
@@ -150,9 +180,16 @@ def open_backend(cfg: Config, reset_simulated: bool = False) -> S626Backend:
 
 def probe(cfg: Config, seconds: float, emit: Any, interval_s: float = 0.25) -> Dict[str, Any]:
     """Open the board, describe it, read both encoders for a while, write
-    zero torque.  Never applies torque."""
+    zero torque.  Never applies torque.  Works before the rig is calibrated:
+    values not set yet are named, and the degrees then assume the stand-ins."""
+    cfg, missing = with_stand_ins(cfg)
     be = open_backend(cfg)
     emit(be.describe().rstrip())
+    if missing:
+        emit("not calibrated yet: " + ", ".join(f"backend.s626.{k}" for k in missing)
+             + "; the degrees below use the stand-ins "
+             + ", ".join(f"{k}={STAND_INS[k]}" for k in missing if k in (
+                 "counts_per_rev", "encoder_signs", "pendulum_at_start")))
     be.safe_off()
     end = time.monotonic() + seconds
     last: List[float] = [0.0, 0.0]

@@ -367,6 +367,10 @@ def test_check_reports_every_problem_and_the_tuning(tmp_path):
     j = json.loads(good.stdout)
     assert j["ok"] and j["tuning"]["hurwitz"] is True
     assert j["tuning"]["kappa2"] < 8.0
+    t = j["tuning"]
+    assert {"kappa1", "kappa2", "A_eigenvalues", "hurwitz", "region_q2_rad"} <= set(t)
+    assert all(len(ev) == 2 for ev in t["A_eigenvalues"]) and len(t["A_eigenvalues"]) == 3  # A of eq. (64) is 3 x 3
+    assert t["region_q2_rad"] > 0
 
 
 @pytest.fixture

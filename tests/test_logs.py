@@ -138,3 +138,40 @@ def test_runs_started_in_the_same_second_get_their_own_files(tmp_path):
     if names[0][:19] == names[2][:19]:
         assert names[1].endswith("-fl-2.frlog") and names[2].endswith("-fl-3.frlog")
     assert all(logs.read_run(w.path).header["format_version"] == 1 for w in ws)
+
+
+def test_dump_one_engagement_and_every_format_to_a_file(logdir, tmp_path):
+    """A daemon run that engaged twice: t restarts at 0, ticks before each
+    engagement have t = 0, and --engagement picks one."""
+    cfg = config.defaults()
+    w = logs.LogWriter(logdir / "run-20260102-000000-fl.frlog", logs.header(cfg))
+    r = records(300)
+    r["tick"] = np.arange(300)
+    r["t"] = 0.0
+    r["t"][50:150] = np.arange(100) * 1e-3    # engaged at tick 50, tripped at 150
+    r["t"][200:300] = np.arange(100) * 1e-3   # again at tick 200
+    r["flags"][[50, 200]] = 4
+    w.records(r)
+    w.close()
+    runner = CliRunner()
+    res = runner.invoke(main, ["log", "dump", "latest", "--to", "0.0099"])
+    assert "engaged 2 times" in res.output
+    res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "2", "--to", "0.0099"])
+    assert res.exit_code == 0 and "warning" not in res.output
+    ticks = [int(x.split(",")[0]) for x in res.output.splitlines()[1:]]
+    assert ticks == list(range(200, 210))
+    res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "1"])
+    ticks = [int(x.split(",")[0]) for x in res.output.splitlines()[1:]]
+    assert ticks == list(range(50, 200))  # the trip and the idle ticks after it belong to it
+    res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "3"])
+    assert res.exit_code == 2 and "has 2" in res.output
+    for fmt in ("csv", "json"):
+        out = tmp_path / f"d.{fmt}"
+        res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "-1", "--format", fmt,
+                                   "--out", str(out)])
+        assert res.exit_code == 0 and "100 records" in res.output
+        text = out.read_text()
+        if fmt == "csv":
+            assert len(text.splitlines()) == 101
+        else:
+            assert json.loads(text)["columns"]["tick"][0] == 200

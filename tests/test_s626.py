@@ -231,6 +231,39 @@ def test_probe_cli(tmp_path):
     assert "subdevices" in proc.stdout and "pendulum" in proc.stdout
 
 
+def test_probe_and_safe_off_work_before_the_rig_is_calibrated(tmp_path):
+    """The rig config as shipped (every calibration value null) on the
+    simulated board: hw probe reads and names what is not set, safe-off
+    writes code 8191; the run itself is refused."""
+    raw = yaml.safe_load((CONFIGS / "rig" / "s626.yaml").read_text())
+    raw["backend"]["s626"]["library"] = "simulated"
+    raw["loop"]["require_realtime"] = False
+    cfgfile = tmp_path / "uncalibrated.yaml"
+    cfgfile.write_text(yaml.safe_dump(raw))
+    b = fresh(config.load_config(SIMCFG))
+
+    def leave_output_on():
+        with simboard.Comedi() as c:
+            c.data_write(1, 0, 12000)
+        assert b.state().ao_code[0] == 12000
+
+    leave_output_on()
+    base = [sys.executable, "-m", "furuta_rt.cli"]
+    probe = subprocess.run(base + ["hw", "probe", "--config", str(cfgfile), "--seconds", "0.2"],
+                           capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert probe.returncode == 0, probe.stderr
+    assert "not calibrated yet" in probe.stdout and "backend.s626.encoder_signs" in probe.stdout
+    assert b.state().ao_code[0] == 8191
+    leave_output_on()
+    off = subprocess.run(base + ["safe-off", "--config", str(cfgfile)], capture_output=True,
+                         text=True, cwd=ROOT, timeout=60)
+    assert off.returncode == 0, off.stderr
+    assert b.state().ao_code[0] == 8191
+    run = subprocess.run(base + ["run", "--config", str(cfgfile)], capture_output=True,
+                         text=True, cwd=ROOT, timeout=60)
+    assert run.returncode == 2 and "backend.s626.encoder_signs" in run.stderr + run.stdout
+
+
 def test_missing_library_says_what_to_install():
     cfg = load("backend.s626.library=/nonexistent/libcomedi.so.0")
     with pytest.raises(CoreError, match="libcomedi0"):
@@ -254,7 +287,8 @@ def test_rig_config_requires_every_calibration_value():
     # and with the values measured it passes
     raw = yaml.safe_load((CONFIGS / "rig" / "s626.yaml").read_text())
     raw["backend"]["s626"].update(counts_per_rev=[1000, 1000], pendulum_at_start="hanging",
-                                  amp_gain_a_per_v=2.0, motor_kt_nm_per_a=0.5, tau_max_nm=2.0)
+                                  amp_gain_a_per_v=2.0, motor_kt_nm_per_a=0.5, tau_max_nm=2.0,
+                                  encoder_signs=[1, -1])
     cfg = config.validate(raw)
     from furuta_rt import validate
 

@@ -39,7 +39,7 @@ backend:
     ao_channel: 0
     counter_subdevice: 5
     encoder_channels: [0, 1]    # 0A arm, 1A pendulum
-    encoder_signs: [1, 1]       # REQUIRED to check: q1 positive counter-clockwise, q2 clockwise (Fig. 1)
+    encoder_signs: null         # REQUIRED, e.g. [1, -1]: with `furuta-rt hw probe`, q1 grows counter-clockwise, q2 clockwise (Fig. 1)
     counts_per_rev: null        # REQUIRED, e.g. [1000, 1000] with the stock driver (1x)
     pendulum_at_start: null     # REQUIRED: hanging (normal) or upright
     amp_gain_a_per_v: null      # REQUIRED: the 30A20AC's current-mode gain, A/V
