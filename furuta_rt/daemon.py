@@ -124,7 +124,10 @@ class ControlServer:
         self.access = access
         self.handle = handle
         self.sel = selectors.DefaultSelector()
-        path.parent.mkdir(parents=True, exist_ok=True, mode=0o750)
+        try:
+            dirs.ensure_private_dir(path.parent)
+        except PermissionError as e:
+            raise DaemonError(f"control socket directory: {e}") from None
         self._claim(path)
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM | socket.SOCK_CLOEXEC)
         old = os.umask(0o117)  # the socket file is created 0660

@@ -41,6 +41,27 @@ def log_dir(cfg: Config) -> Path:
     return Path(state) / "furuta-rt" / "runs"
 
 
+def ensure_private_dir(path: Path) -> Path:
+    """Create path (0750) if missing; refuse one that another user owns or
+    may write to (e.g. a /tmp/furuta-rt-UID someone else made first), since
+    whoever controls the directory controls the socket in it."""
+    path.mkdir(parents=True, exist_ok=True, mode=0o750)
+    st = os.lstat(path)
+    import stat
+
+    if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
+        raise PermissionError(f"{path} is not a plain directory; remove it or set "
+                              "daemon.runtime_dir")
+    if st.st_uid != os.geteuid():
+        raise PermissionError(f"{path} belongs to uid {st.st_uid}, not to this user "
+                              f"({os.geteuid()}); remove it or set daemon.runtime_dir")
+    if st.st_mode & 0o022:
+        raise PermissionError(f"{path} is writable by group or others (mode "
+                              f"{stat.S_IMODE(st.st_mode):04o}); chmod go-w it or set "
+                              "daemon.runtime_dir")
+    return path
+
+
 def socket_path(cfg: Config) -> Path:
     return runtime_dir(cfg) / SOCKET_NAME
 

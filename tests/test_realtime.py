@@ -82,9 +82,17 @@ UNPRIV = textwrap.dedent("""
     except PermissionError as e:
         print(json.dumps({"error": str(e)}))
         sys.exit(0)
+    # and the run log of a supervised run records it in its start event
+    from furuta_rt import logs
+    from furuta_rt.supervisor import Supervisor
+    sup = Supervisor(cfg)
+    sup.start()
+    sup.cycle()
+    sup.stop()
+    start = [e for e in logs.read_run(sup.log_path).events if e["event"] == "start"][0]
     print(json.dumps({"policy": res.loop["policy"], "degraded": res.loop["degraded"],
                       "warned": warned, "ticks": res.loop["ticks"],
-                      "overruns": res.loop["overruns"]}))
+                      "overruns": res.loop["overruns"], "log_rt": start["rt"]}))
 """)
 
 
@@ -117,6 +125,8 @@ def test_without_privileges_runs_degraded_when_allowed():
     assert out["degraded"] is True and out["policy"] == "SCHED_OTHER"
     assert len(out["warned"]) == 1 and "LimitRTPRIO" in out["warned"][0]
     assert out["ticks"] + out["overruns"] >= 300  # periods run or skipped: 0.3 s
+    assert out["log_rt"]["degraded"] is True and out["log_rt"]["policy"] == "SCHED_OTHER"
+    assert "LimitRTPRIO" in out["log_rt"]["message"]
 
 
 def test_warns_when_dma_latency_is_asked_for_but_not_held():
