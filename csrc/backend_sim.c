@@ -1,10 +1,15 @@
 /* backend_sim.c -- the plant-model backend: the C plant behind the backend
  * interface, so the same loop runs without hardware.  Every write advances
  * the plant by one control period with the torque held (zero-order hold). */
+#ifndef _GNU_SOURCE
+#define _GNU_SOURCE /* clock_nanosleep */
+#endif
+#include <errno.h>
 #include <math.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "backend.h"
 
@@ -18,6 +23,7 @@ typedef struct {
     double x_next[4];
     _Atomic int x_pending;
     _Atomic int fail_reads; /* fault injection: reads left that fail */
+    _Atomic int64_t stall_ns; /* fault injection: the next read blocks this long */
 } fr_sim;
 
 static uint64_t bits(double d)
@@ -48,6 +54,12 @@ static int sim_read(fr_backend *b, double q_m[2], double q_true[2])
         for (int i = 0; i < 4; i++)
             s->plant.x[i] = s->x_next[i];
         atomic_store_explicit(&s->x_pending, 0, memory_order_release);
+    }
+    int64_t stall = atomic_exchange_explicit(&s->stall_ns, 0, memory_order_relaxed);
+    if (stall > 0) { /* a stuck driver: the tick, and with it the loop, stops */
+        struct timespec d = {(time_t)(stall / 1000000000), (long)(stall % 1000000000)};
+        while (clock_nanosleep(CLOCK_MONOTONIC, 0, &d, &d) == EINTR)
+            ;
     }
     if (atomic_load_explicit(&s->fail_reads, memory_order_relaxed) > 0) {
         atomic_fetch_sub(&s->fail_reads, 1);
@@ -140,6 +152,15 @@ int fr_sim_set_state(fr_backend *b, const double x[4])
     for (int i = 0; i < 4; i++)
         s->x_next[i] = x[i];
     atomic_store_explicit(&s->x_pending, 1, memory_order_release);
+    return FR_OK;
+}
+
+int fr_sim_stall(fr_backend *b, double seconds)
+{
+    fr_sim *s = as_sim(b);
+    if (!s || !(seconds >= 0.0) || seconds > 60.0)
+        return FR_EINVAL;
+    atomic_store(&s->stall_ns, (int64_t)llround(seconds * 1e9));
     return FR_OK;
 }
 

@@ -284,6 +284,10 @@ double fr_backend_last_tau(const fr_backend *b);
 int fr_sim_disturb(fr_backend *b, double tau_arm_nm, double tau_pend_nm);
 /* sim only: make the next n reads fail with FR_EIO (fault injection).  */
 int fr_sim_fail_reads(fr_backend *b, int n);
+/* sim only, from any thread: the next read blocks for this long (<= 60 s),
+ * as a stuck driver would: no ticks meanwhile (fault injection for the
+ * watchdog; the only sleep on any tick path, and only when asked).       */
+int fr_sim_stall(fr_backend *b, double seconds);
 /* sim only: the true state [q1 q2 dq1 dq2].  get: a snapshot (exact when
  * the loop is not running).  set: taken at the next read (the start of the
  * next tick), from any thread; FR_ESTATE while the previous one pends.   */

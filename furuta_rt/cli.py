@@ -288,6 +288,20 @@ def sim_place(config_path: str, state: Sequence[float]) -> None:
     click.echo("placed: q1 {:g} q2 {:g} rad, dq1 {:g} dq2 {:g} rad/s".format(*state))
 
 
+@sim.command(name="stall")
+@config_option
+@click.option("--seconds", type=float, default=1.0, show_default=True,
+              help="How long the next backend read blocks, s (at most 60).")
+def sim_stall(config_path: str, seconds: float) -> None:
+    """Stall the real-time thread as a stuck driver would (fault injection:
+    WATCHDOG=1 stops, and under systemd WatchdogSec then kills the service)."""
+    from . import client
+
+    cfg = _load(config_path, full=False)
+    _client_call(client.request, cfg, "sim", stall_s=seconds)
+    click.echo(f"stalled: the next tick blocks for {seconds:g} s")
+
+
 # ---- checks and safety -------------------------------------------------------------
 
 

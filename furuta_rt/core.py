@@ -170,6 +170,10 @@ class SimBackend(Backend):
     def disturb(self, tau_arm_nm: float = 0.0, tau_pend_nm: float = 0.0) -> None:
         check(lib.fr_sim_disturb(self._ptr, tau_arm_nm, tau_pend_nm), "disturb")
 
+    def stall(self, seconds: float) -> None:
+        """The next read blocks this long (fault injection: a stuck driver)."""
+        check(lib.fr_sim_stall(self._ptr, seconds), "stall", "0 <= seconds <= 60")
+
     @property
     def state(self) -> np.ndarray:
         x = ffi.new("double[4]")

@@ -340,7 +340,7 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
             return {"ok": True, "changed": changed}
         if cmd == "sim":
             return {"ok": True, **sup.sim(disturb=req.get("disturb"), for_s=float(req.get("for_s", 0.1)),
-                                          state=req.get("state"))}
+                                          state=req.get("state"), stall_s=req.get("stall_s"))}
         return {"ok": False, "error": f"unknown command {cmd!r}; known: status, arm, disarm, "
                 "stop, set, sim"}
 

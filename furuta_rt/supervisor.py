@@ -224,9 +224,11 @@ class Supervisor:
         return changed
 
     def sim(self, disturb: Optional[Sequence[float]] = None, for_s: float = 0.1,
-            state: Optional[Sequence[float]] = None) -> Dict[str, Any]:
+            state: Optional[Sequence[float]] = None,
+            stall_s: Optional[float] = None) -> Dict[str, Any]:
         """Sim backend only: push the simulated rig (a torque on each joint for
-        ``for_s``), or place it in a state [q1, q2, dq1, dq2]."""
+        ``for_s``), place it in a state [q1, q2, dq1, dq2], or stall the RT
+        thread's next read for ``stall_s`` (a stuck driver)."""
         from .core import SimBackend
 
         assert self.loop is not None
@@ -241,6 +243,13 @@ class Supervisor:
             be.state = x
             out["state"] = x
             self._event("sim_state", x=x)
+        if stall_s is not None:
+            st = float(stall_s)
+            if not (0 < st <= 60):
+                raise SupervisorError("stall_s must be 0 < stall_s <= 60 s")
+            be.stall(st)
+            out["stall_s"] = st
+            self._event("sim_stall", stall_s=st)
         if disturb is not None:
             d = [float(v) for v in disturb]
             if len(d) != 2 or not all(np.isfinite(d)) or not (0 < for_s <= 10):

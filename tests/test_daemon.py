@@ -65,6 +65,7 @@ class Notify:
         self.sock.bind(self.path)
         self.sock.settimeout(0.1)
         self.messages: list = []
+        self.times: list = []  # monotonic arrival time of each message
         self._done = False
         self._t = threading.Thread(target=self._read, daemon=True)
         self._t.start()
@@ -72,7 +73,9 @@ class Notify:
     def _read(self) -> None:
         while not self._done:
             try:
-                self.messages.append(self.sock.recv(4096).decode())
+                m = self.sock.recv(4096).decode()
+                self.times.append(time.monotonic())
+                self.messages.append(m)
             except socket.timeout:
                 continue
             except OSError:
@@ -317,6 +320,31 @@ def test_a_client_that_does_not_read_its_replies_stalls_nothing(daemon):
     replies = half.makefile().read().splitlines()  # until the daemon closes
     half.close()
     assert len(replies) == 40 and all(json.loads(x)["ok"] for x in replies)
+    assert d.stop() == 0
+
+
+def test_watchdog_stops_while_the_rt_thread_is_stuck(daemon):
+    """WATCHDOG=1 on the real notify socket only while ticks advance: the sim
+    backend's next read blocks for 2 s (a stuck driver); the pings stop, so
+    that systemd's WatchdogSec would kill the service, and resume after."""
+    d = daemon()
+    n = d.notify
+
+    def pings(t0, t1):
+        return [t for t, m in zip(list(n.times), list(n.messages))
+                if "WATCHDOG=1" in m.split("\n") and t0 <= t <= t1]
+
+    time.sleep(1.0)
+    assert pings(0, time.monotonic())  # pinging while the loop runs
+    ticks = d.status()["ticks"]
+    d.cli("sim", "stall", "--seconds", "2")
+    t_stall = time.monotonic()
+    time.sleep(1.0)
+    assert d.status()["ticks"] - ticks < 1000  # stuck (it would have made ~1000)
+    time.sleep(2.0)
+    assert pings(t_stall + 0.6, t_stall + 1.9) == []
+    assert pings(t_stall + 2.1, time.monotonic())  # ticking again, pinging again
+    assert d.status()["state"] in ("DISARMED", "TRIPPED")
     assert d.stop() == 0
 
 
