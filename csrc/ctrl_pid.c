@@ -1,6 +1,7 @@
 /* ctrl_pid.c -- tau_pid, eq. (53): tau = -K_PD x - K_I xi, with
  * x = [e1 e2 de1 de2] and xi the integral of e (eq. 52) by forward Euler:
- * xi_k = xi_{k-1} + T e_{k-1}, xi_0 = 0 (READING.md). */
+ * xi_k = xi_{k-1} + T e_{k-1}, xi_0 = 0 (READING.md); after a late tick
+ * T is the time that really passed since the previous sample (in->dt_s). */
 #include "furuta.h"
 
 void fr_pid_reset(fr_pid_state *s, double T)
@@ -17,9 +18,10 @@ double fr_pid_step(const fr_pid_gains *g, fr_pid_state *s,
     double e[2] = {in->qd1 - in->q[0], 0.0 - in->q[1]};
     double de[2] = {in->dqd1 - in->dq[0], 0.0 - in->dq[1]};
 
-    if (s->primed) {
-        s->xi[0] += s->T * s->e_prev[0];
-        s->xi[1] += s->T * s->e_prev[1];
+    if (s->primed) { /* e_prev held since the previous sample: dt_s of it */
+        double dt = in->dt_s > 0.0 ? in->dt_s : s->T;
+        s->xi[0] += dt * s->e_prev[0];
+        s->xi[1] += dt * s->e_prev[1];
     }
     s->primed = 1;
     s->e_prev[0] = e[0];

@@ -117,6 +117,8 @@ typedef struct {
     double q[2];
     double dq[2];
     double qd1, dqd1, ddqd1;
+    double dt_s; /* time since the previous sample, s (a late tick: several
+                    periods); 0 = the nominal period.  Used by integrators. */
 } fr_ctrl_in;
 
 /* tau_fl, eqs. (9)-(11).  y is the output of eq. (9).                    */

@@ -256,7 +256,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     double y = NAN, tau_cmd = 0.0;
     if (armed) {
         fr_ctrl_in in = {{q_m[0], q_m[1]}, {dq[0], dq[1]}, r.qd1, r.dqd1,
-                         r.ddqd1};
+                         r.ddqd1, (double)periods * L->p.period_s};
         tau_cmd = fr_ctrl_step(&L->p.model, &L->p.ctrl, &L->cs, &in, &y);
     }
 

@@ -197,8 +197,9 @@ class PidRef:
 
     tau = -K_PD x - K_I xi, x = [e1, e2, de1, de2], K_PD = [kp1, kp2, kd1, kd2],
     K_I = [ki1, ki2], d/dt xi = e (52).  The integral is forward Euler as
-    READING.md pins: xi_k = xi_{k-1} + T e_{k-1}, xi_0 = 0.  So step() uses
-    the current xi, then advances it with the current e for the next call.
+    READING.md pins: xi_k = xi_{k-1} + T e_{k-1}, xi_0 = 0.  The error of
+    the previous call is held until this one: after a late tick ``dt`` (the
+    time since the previous call) replaces T in that step.
     """
 
     def __init__(self, k_pd: ArrayLike, k_i: ArrayLike, T: float) -> None:
@@ -206,17 +207,22 @@ class PidRef:
         self.k_i: FloatArray = np.asarray(k_i, dtype=float).reshape(2)
         self.T: float = float(T)
         self.xi: FloatArray = np.zeros(2)
+        self.e_prev: Optional[FloatArray] = None
 
     def reset(self) -> None:
         """Set the integral state back to xi_0 = 0."""
         self.xi = np.zeros(2)
+        self.e_prev = None
 
-    def step(self, q: ArrayLike, dq: ArrayLike, qd1: float, dqd1: float) -> float:
+    def step(self, q: ArrayLike, dq: ArrayLike, qd1: float, dqd1: float,
+             dt: Optional[float] = None) -> float:
         """One control instant: return tau_k = -K_PD x_k - K_I xi_k, eq. (53)."""
         e1, e2, de1, de2 = _errors(q, dq, qd1, dqd1)
+        if self.e_prev is not None:
+            self.xi = self.xi + (self.T if dt is None else dt) * self.e_prev
         x = np.array([e1, e2, de1, de2])
         tau = -float(self.k_pd @ x) - float(self.k_i @ self.xi)
-        self.xi = self.xi + self.T * np.array([e1, e2])
+        self.e_prev = np.array([e1, e2])
         return tau
 
 

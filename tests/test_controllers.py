@@ -96,6 +96,22 @@ def test_pid_integral_is_forward_euler():
     assert taus == [0.0, -0.5, -1.0]
 
 
+def test_tau_pid_integrates_over_the_time_that_passed(rng):
+    """After a late tick the integral step is the time since the previous
+    sample (fr_ctrl_in.dt_s), not the nominal T."""
+    g = ffi.new("fr_pid_gains *")
+    g.k_pd, g.k_i = G["pid"]["k_pd"], G["pid"]["k_i"]
+    s = ffi.new("fr_pid_state *")
+    lib.fr_pid_reset(s, 1e-3)
+    ref = npref.PidRef(G["pid"]["k_pd"], G["pid"]["k_i"], 1e-3)
+    for q, dq, qd1, dqd1, _ in random_inputs(rng, 300):
+        dt = float(rng.choice([1e-3, 2e-3, 5e-3]))
+        c = ctrl_in_struct(q, dq, qd1, dqd1, 0.0)
+        c.dt_s = dt
+        assert rel_close(lib.fr_pid_step(g, s, c), ref.step(q, dq, qd1, dqd1, dt=dt),
+                         atol_scale=1e-9)
+
+
 def test_controller_dispatch_by_kind(rng):
     c = ffi.new("fr_ctrl_params *")
     c.kind = lib.FR_CTRL_FL

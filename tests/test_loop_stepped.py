@@ -354,3 +354,24 @@ def test_counts_follow_the_records():
     loop.backend.state = [1.5, 0.0, 0.0, 0.0]
     r = loop.stepped(2)
     assert loop.counts() == (1, 1, 0) and r["flags"][0] & 8 and not r["flags"][1] & 8
+
+
+def test_pid_in_the_loop_integrates_over_skipped_periods():
+    """The loop passes the time since the previous sample to the controller:
+    tau_pid over a late tick matches numpy fed the records' own inputs."""
+    import npref
+
+    loop, cfg = make(kind="pid", safety={"max_consecutive_overruns": 0})
+    loop.arm()
+    late = [0] * 5 + [int(2.5 * PERIOD_NS)] + [0] * 4 + [int(1.2 * PERIOD_NS)] + [0] * 3
+    r = loop.stepped(len(late), wake_late_ns=late)
+    pid = cfg["controller"]["pid"]
+    ref = npref.PidRef(pid["k_pd"], pid["k_i"], 1e-3)
+    prev = None
+    for rec in r:
+        dt = None if prev is None else (int(rec["tick"]) - prev) * 1e-3
+        tau = ref.step([rec["q1_m"], rec["q2_m"]], [rec["dq1_est"], rec["dq2_est"]],
+                       rec["qd1"], rec["dqd1"], dt=dt)
+        assert rec["tau_cmd"] == pytest.approx(tau, rel=1e-12, abs=1e-15)
+        prev = int(rec["tick"])
+    assert np.diff(r["tick"]).max() == 3  # the late tick skipped two periods
