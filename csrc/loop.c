@@ -181,7 +181,7 @@ static int take_staged(fr_loop *L, uint64_t index)
         }
         if (L->has_sp_next)
             L->sp = L->sp_next;
-        L->stats.params_applied++;
+        L->n_params++;
         taken = 1;
         atomic_store_explicit(&L->pending, 0, memory_order_release);
     }
@@ -197,8 +197,9 @@ static int take_staged(fr_loop *L, uint64_t index)
 
 void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 {
-    /* the stats change from here to the end of fr_loop_emit: seq odd */
-    atomic_fetch_add_explicit(&L->seq, 1, memory_order_acq_rel);
+    /* the tick counts in its own fields (n_*); fr_loop_emit publishes them
+     * with the rest under the seqlock, which is odd only while it does, so
+     * a reader never waits on the backend I/O of a tick (a stuck driver) */
     L->events = 0;
     /* timing: a wake a period or more late skips periods (cyclictest) */
     uint64_t skipped = 0;
@@ -206,13 +207,12 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         skipped = (uint64_t)(late_ns / L->period_ns);
     uint64_t index = L->next_index + skipped;
     L->next_index = index + 1;
-    fr_stats *st = &L->stats;
-    st->overruns += skipped;
+    L->n_overruns += skipped;
     if (skipped) {
-        st->late_ticks++;
-        st->consecutive_missed += (uint32_t)skipped;
+        L->n_late++;
+        L->n_consecutive += (uint32_t)skipped;
     } else {
-        st->consecutive_missed = 0;
+        L->n_consecutive = 0;
     }
 
     int staged = take_staged(L, index);
@@ -273,7 +273,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         L->hb_index = index;
     }
     if (!cause)
-        cause = fr_safety_check_timing(&L->sp, st->consecutive_missed,
+        cause = fr_safety_check_timing(&L->sp, L->n_consecutive,
                                        index - L->hb_index);
     for (int j = 0; j < 2; j++)
         if (!L->have_prev || q_m[j] != L->q_prev[j] || !armed)
@@ -297,7 +297,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         clamped = 0;
     }
     if (clamped)
-        st->clamped++;
+        L->n_clamped++;
 
     /* 6. write the backend */
     if (L->b->ops->write(L->b, tau) != FR_OK) {
@@ -331,7 +331,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     rec->trip_cause = L->cause;
     rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | (staged ? FR_RECF_PARAMS : 0u) |
                  L->events;
-    rec->overruns = (uint32_t)st->overruns;
+    rec->overruns = (uint32_t)L->n_overruns;
 }
 
 static void hist_add(uint64_t *hist, int64_t ns)
@@ -346,8 +346,15 @@ static void hist_add(uint64_t *hist, int64_t ns)
 
 void fr_loop_emit(fr_loop *L, fr_record *rec)
 {
-    fr_stats *st = &L->stats; /* seq is odd since fr_loop_tick */
+    atomic_fetch_add_explicit(&L->seq, 1, memory_order_acq_rel); /* odd */
+    atomic_thread_fence(memory_order_release); /* odd before the stats change */
+    fr_stats *st = &L->stats;
     st->ticks++;
+    st->overruns = L->n_overruns;
+    st->late_ticks = L->n_late;
+    st->consecutive_missed = L->n_consecutive;
+    st->clamped = L->n_clamped;
+    st->params_applied = L->n_params;
     int64_t lat = rec->wake_latency_ns, comp = rec->compute_ns;
     if (lat < st->lat_min_ns)
         st->lat_min_ns = lat;

@@ -47,6 +47,9 @@ struct fr_loop {
     double blend_t0;
     int blending;
     uint32_t events; /* FR_RECF_ENGAGED / FR_RECF_TRIPPED of this tick */
+    /* the tick's own counters, published into stats by fr_loop_emit */
+    uint64_t n_overruns, n_late, n_clamped, n_params;
+    uint32_t n_consecutive;
 
     /* published by the tick: a seqlock over stats and last */
     _Atomic uint64_t engages_pub, trips_pub, params_pub; /* after the push */

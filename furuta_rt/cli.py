@@ -484,6 +484,12 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
         recs = run_log.records
         meta = {"source": str(path), "header": run_log.header, "events": run_log.events}
     if engagement is not None:
+        n_ev = sum(1 for e in meta.get("events", []) if e.get("event") == "engage")
+        n_rec = len(logs.engagements(recs))
+        if meta.get("events") is not None and n_ev != n_rec:
+            click.echo(f"warning: the run's events show {n_ev} engagements but its records "
+                       f"{n_rec} (the ring dropped records); --engagement counts the records",
+                       err=True)
         try:
             recs = logs.select_engagement(recs, engagement)
         except logs.LogError as e:

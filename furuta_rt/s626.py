@@ -142,9 +142,12 @@ class S626Backend(Backend):
         return [q[0], q[1]]
 
 
-def prepare_simulated(cfg: Config, reset: Optional[bool] = None) -> None:
+def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
+                      stand_ins: bool = False) -> None:
     """Create the simulated board's state (from the config's model and plant)
-    when it is missing, or always when ``reset``."""
+    when it is missing, or always when ``reset``.  A board made from stand-in
+    rig values (``stand_ins``: safe-off or the probe before calibration) is
+    marked so, and re-created by the next calibrated open."""
     from . import simboard
 
     s = cfg["backend"]["s626"]
@@ -152,8 +155,16 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None) -> None:
     path = simboard.state_path_for(s["device"])
     import os
 
+    marker = path + ".stand-ins"
+    if os.path.exists(marker) and not stand_ins:
+        reset = True  # never drive a board whose gains were stand-ins
     if not (reset if reset is not None else sim["reset"]) and os.path.exists(path):
         return
+    if stand_ins:
+        with open(marker, "w") as f:
+            f.write("made from stand-in rig values by safe-off or hw probe\n")
+    elif os.path.exists(marker):
+        os.unlink(marker)
     pp = params.plant_params(cfg)
     simboard.SimBoard.create(
         path,
@@ -171,10 +182,12 @@ def open_backend(cfg: Config, reset_simulated: bool = False,
     """Open the board; with the simulated board, create it if missing (and
     re-create it when ``reset_simulated``).  ``calibrated=False``: rig values
     not set yet get stand-ins (only for writing zero and reading)."""
+    missing: List[str] = []
     if not calibrated:
-        cfg, _ = with_stand_ins(cfg)
+        cfg, missing = with_stand_ins(cfg)
     if cfg["backend"]["s626"]["library"] == "simulated":
-        prepare_simulated(cfg, reset=True if reset_simulated else False)
+        prepare_simulated(cfg, reset=True if reset_simulated else False,
+                          stand_ins=bool(missing))
     return S626Backend(s626_params(cfg))
 
 
@@ -182,8 +195,9 @@ def probe(cfg: Config, seconds: float, emit: Any, interval_s: float = 0.25) -> D
     """Open the board, describe it, read both encoders for a while, write
     zero torque.  Never applies torque.  Works before the rig is calibrated:
     values not set yet are named, and the degrees then assume the stand-ins."""
+    cfg0 = cfg
     cfg, missing = with_stand_ins(cfg)
-    be = open_backend(cfg)
+    be = open_backend(cfg0, calibrated=False)
     emit(be.describe().rstrip())
     if missing:
         emit("not calibrated yet: " + ", ".join(f"backend.s626.{k}" for k in missing)

@@ -326,7 +326,8 @@ def test_a_client_that_does_not_read_its_replies_stalls_nothing(daemon):
 def test_watchdog_stops_while_the_rt_thread_is_stuck(daemon):
     """WATCHDOG=1 on the real notify socket only while ticks advance: the sim
     backend's next read blocks for 2 s (a stuck driver); the pings stop, so
-    that systemd's WatchdogSec would kill the service, and resume after."""
+    that systemd's WatchdogSec would kill the service, and resume after.  The
+    supervisor itself is not stuck: status is answered meanwhile."""
     d = daemon()
     n = d.notify
 
@@ -340,7 +341,14 @@ def test_watchdog_stops_while_the_rt_thread_is_stuck(daemon):
     d.cli("sim", "stall", "--seconds", "2")
     t_stall = time.monotonic()
     time.sleep(1.0)
-    assert d.status()["ticks"] - ticks < 1000  # stuck (it would have made ~1000)
+    t0 = time.monotonic()
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as c:
+        c.settimeout(5)
+        c.connect(str(Path(os.environ["RUNTIME_DIRECTORY"]) / "control.sock"))
+        c.sendall(b'{"cmd": "status"}\n')
+        st = json.loads(c.makefile().readline())["status"]
+    assert time.monotonic() - t0 < 0.5  # answered while the tick is stuck in the read
+    assert st["ticks"] - ticks < 500  # stuck (it would have made ~1000)
     time.sleep(2.0)
     assert pings(t_stall + 0.6, t_stall + 1.9) == []
     assert pings(t_stall + 2.1, time.monotonic())  # ticking again, pinging again

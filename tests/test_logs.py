@@ -151,7 +151,11 @@ def test_dump_one_engagement_and_every_format_to_a_file(logdir, tmp_path):
     r["t"][50:150] = np.arange(100) * 1e-3    # engaged at tick 50, tripped at 150
     r["t"][200:300] = np.arange(100) * 1e-3   # again at tick 200
     r["flags"][[50, 200]] = 4
-    w.records(r)
+    w.event("engage", tick=50)
+    w.records(r[:150])
+    w.event("trip", tick=150)
+    w.event("engage", tick=200)
+    w.records(r[150:])
     w.close()
     runner = CliRunner()
     res = runner.invoke(main, ["log", "dump", "latest", "--to", "0.0099"])
@@ -175,3 +179,17 @@ def test_dump_one_engagement_and_every_format_to_a_file(logdir, tmp_path):
             assert len(text.splitlines()) == 101
         else:
             assert json.loads(text)["columns"]["tick"][0] == 200
+
+
+def test_dump_warns_when_records_of_an_engagement_were_dropped(logdir):
+    cfg = config.defaults()
+    w = logs.LogWriter(logdir / "run-20260103-000000-fl.frlog", logs.header(cfg))
+    r = records(100)
+    r["tick"] = np.arange(100)
+    r["flags"][60] = 4
+    w.event("engage", tick=None)  # its record was dropped by the ring
+    w.event("engage", tick=60)
+    w.records(r)
+    w.close()
+    res = CliRunner().invoke(main, ["log", "dump", "latest", "--engagement", "1"])
+    assert res.exit_code == 0 and "events show 2 engagements but its records 1" in res.output

@@ -262,6 +262,18 @@ def test_probe_and_safe_off_work_before_the_rig_is_calibrated(tmp_path):
     run = subprocess.run(base + ["run", "--config", str(cfgfile)], capture_output=True,
                          text=True, cwd=ROOT, timeout=60)
     assert run.returncode == 2 and "backend.s626.encoder_signs" in run.stderr + run.stdout
+    # a board that safe-off had to make from stand-ins is re-made by the next
+    # calibrated open, even with backend.simulated.reset: false
+    path = simboard.state_path_for("/dev/comedi0")
+    os.unlink(path)
+    off = subprocess.run(base + ["safe-off", "--config", str(cfgfile)], capture_output=True,
+                         text=True, cwd=ROOT, timeout=60)
+    assert off.returncode == 0, off.stderr
+    assert os.path.exists(path + ".stand-ins")
+    calibrated = config.load_config(SIMCFG, ["backend.simulated.reset=false"])
+    s626.prepare_simulated(calibrated)
+    assert not os.path.exists(path + ".stand-ins")
+    assert b.state().ao_code[0] == 8191
 
 
 def test_missing_library_says_what_to_install():
