@@ -125,8 +125,9 @@ class LogWriter:
             self._block(KIND_RECORDS, np.ascontiguousarray(recs, dtype=RECORD_DTYPE).tobytes())
             self.records_written += len(recs)
 
-    def event(self, kind: str, **data: Any) -> None:
-        ev = {"event": kind, "wall_time": _dt.datetime.now(_dt.timezone.utc).isoformat(), **data}
+    def event(self, kind: str, wall_time: Optional[str] = None, **data: Any) -> None:
+        ev = {"event": kind,
+              "wall_time": wall_time or _dt.datetime.now(_dt.timezone.utc).isoformat(), **data}
         self._block(KIND_EVENT, json.dumps(ev, default=_json_default).encode())
 
     def close(self) -> None:

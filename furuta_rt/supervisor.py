@@ -14,8 +14,9 @@ FR_RECF_TRIPPED; the supervisor latches TRIPPED until the next arm.  The
 loop's engage and trip counters back the records up: a trip whose record
 the ring dropped is seen all the same.
 
-One supervision cycle (``cycle``): feed the heartbeat, drain the ring, write
-the run log, advance the state machine.  Nothing here knows about sockets
+One supervision cycle (``cycle``): feed the heartbeat, drain the ring, hand
+the records to the drain thread that writes the run log (drain.py), advance
+the state machine.  Nothing here knows about sockets
 or signals (daemon.py does).
 """
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 
 from . import backends, config, dirs, logs, params, validate
 from .core import Loop, Ring, lib, records, trip_name
+from .drain import LogThread
 from .realtime import StatusLine, loop_summary, start as start_rt
 
 Config = Dict[str, Any]
@@ -95,7 +97,7 @@ class Supervisor:
         self._disturb_until = 0.0
         self.loop: Optional[Loop] = None
         self.ring: Optional[Ring] = None
-        self.log: Optional[logs.LogWriter] = None
+        self.log: Optional[LogThread] = None
 
     # ---- life cycle ----------------------------------------------------------
 
@@ -113,7 +115,7 @@ class Supervisor:
             raise
         self.loop.attach_ring(self.ring)
         try:
-            self.log = logs.create_run(dirs.log_dir(cfg), cfg, logs.header(cfg))
+            self.log = LogThread(logs.create_run(dirs.log_dir(cfg), cfg, logs.header(cfg)))
             self.log_path = self.log.path
         except Exception:
             self.ring.unlink()
@@ -146,8 +148,9 @@ class Supervisor:
         self._event("stop", ticks=summary["ticks"], overruns=summary["overruns"],
                     ring_drops=summary["ring_drops"])
         self.loop.backend.safe_off()
-        if self.log:
-            self.log.close()
+        if self.log and not self.log.close():
+            self.warn(f"the run log {self.log_path} was not fully written within 30 s "
+                      "(a stuck disk?); it is readable up to its last complete block")
         self.ring.unlink()
         if self.status_line:
             self.status_line.close()
@@ -427,6 +430,9 @@ class Supervisor:
             "ring_drops": self.ring.drops,
             "ring": dirs.ring_name(self.cfg),
             "log": str(self.log_path) if self.log_path else None,
+            "log_pending_blocks": self.log.pending if self.log else 0,
+            "log_dropped_blocks": self.log.dropped_blocks if self.log else 0,
+            "log_error": self.log.error if self.log else None,
             "wake_latency_us_max": st["wake_latency_ns"]["max"] / 1e3,
             "compute_us_max": st["compute_ns"]["max"] / 1e3,
             "rt": self.loop.rt_info,
