@@ -50,6 +50,9 @@ void fr_model_fc(const fr_params *p, const double dq[2], double fc[2]);
 /* f_z (eq. 3) and g_z (eq. 4); the only place they are computed.     RT */
 void fr_model_fz_gz(const fr_params *p, const double q[2], const double dq[2],
                     double fz[2], double gz[2]);
+/* the same with s, c = sin q2, cos q2 given (the plant carries them).  RT */
+void fr_model_fz_gz_sc(const fr_params *p, double s, double c,
+                       const double dq[2], double fz[2], double gz[2]);
 /* ddq = f_z + g_z * tau (eq. 2).                                       RT */
 void fr_model_accel(const fr_params *p, const double q[2], const double dq[2],
                     double tau, double ddq[2]);

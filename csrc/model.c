@@ -6,15 +6,26 @@
 
 #define TH(i) (p->theta[(i) - 1])
 
-/* tanh through expm1: 30 % cheaper than libm's tanh here (it runs 80 times
- * per plant tick) and within 5e-16 relative of it; exact +-1 beyond 20. */
+/* tanh, 80 times per plant tick, where libm's (or expm1) was the longest
+ * part of a model evaluation.  The method of Cody and Waite ("Software
+ * Manual for the Elementary Functions", 1980, ch. 13): for |x| <= ln(3)/2,
+ * x + x g P(g)/Q(g) with g = x^2 and their rational approximation for 53-bit
+ * doubles; above, 1 - 2/(e^2|x| + 1) (tanh >= 1/2 there: nothing cancels);
+ * exactly +-1 beyond 20.  Within 1e-15 relative of numpy's tanh on every
+ * branch (tests/test_model.py). */
 static inline double fr_tanh(double x)
 {
     double a = fabs(x);
     if (a > 20.0)
         return copysign(1.0, x);
-    double e = expm1(2.0 * a);
-    return copysign(e / (e + 2.0), x);
+    if (a > 0.54930614433405484570) /* ln(3)/2 */
+        return copysign(1.0 - 2.0 / (exp(2.0 * a) + 1.0), x);
+    double g = a * a;
+    double pg = ((-0.96437492777225469787e+0 * g - 0.99225929672236083313e+2) * g -
+                 0.16134119023996228053e+4) * g;
+    double qg = ((g + 0.11274474380534949335e+3) * g + 0.22337720718962312926e+4) * g +
+                0.48402357071988688686e+4;
+    return copysign(a + a * (pg / qg), x);
 }
 
 void fr_model_M(const fr_params *p, const double q[2], double M[4])
@@ -61,7 +72,12 @@ void fr_model_fc(const fr_params *p, const double dq[2], double fc[2])
 void fr_model_fz_gz(const fr_params *p, const double q[2], const double dq[2],
                     double fz[2], double gz[2])
 {
-    double s = sin(q[1]), c = cos(q[1]);
+    fr_model_fz_gz_sc(p, sin(q[1]), cos(q[1]), dq, fz, gz);
+}
+
+void fr_model_fz_gz_sc(const fr_params *p, double s, double c,
+                       const double dq[2], double fz[2], double gz[2])
+{
     double s2 = 2.0 * s * c; /* sin(2 q2) */
     double M11 = TH(1) + TH(2) * s * s, M12 = TH(3) * c, M22 = TH(4);
 

@@ -22,24 +22,41 @@ int fr_plant_init(fr_plant *pl, const fr_plant_params *p)
     return FR_OK;
 }
 
-/* dx/dt for x = [q1 q2 dq1 dq2]: the arm gets tau + disturbance, the
- * pendulum only its disturbance (u = [tau 0]^T in eq. 1). */
-static void deriv(const fr_plant *pl, const double x[4], double tau,
+/* sin and cos of q + d from those of q, for the small steps of one RK4
+ * substep: d^9/9! and d^10/10! below 1e-21 for |d| <= 0.02; larger steps
+ * take libm's sincos. */
+static inline void rotate(double s, double c, double d, double *so, double *co)
+{
+    double sd, cd;
+    if (fabs(d) > 0.02) { /* rare: more than 200 rad/s at 10 substeps per ms */
+        sd = sin(d);
+        cd = cos(d);
+    } else { /* the Taylor series, Horner form */
+        double d2 = d * d;
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
+        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    }
+    *so = s * cd + c * sd;
+    *co = c * cd - s * sd;
+}
+
+/* dx/dt for x = [q1 q2 dq1 dq2] with s, c = sin q2, cos q2 */
+static void deriv(const fr_plant *pl, const double x[4], double s, double c, double tau,
                   double dx[4])
 {
-    double ddq_arm[2];
-    fr_model_accel(&pl->p.model, x, x + 2, tau + pl->dist_tau[0], ddq_arm);
+    double fz[2], gz[2];
+    fr_model_fz_gz_sc(&pl->p.model, s, c, x + 2, fz, gz);
+    double u = tau + pl->dist_tau[0];
     dx[0] = x[2];
     dx[1] = x[3];
-    dx[2] = ddq_arm[0];
-    dx[3] = ddq_arm[1];
+    dx[2] = fz[0] + gz[0] * u;
+    dx[3] = fz[1] + gz[1] * u;
     if (pl->dist_tau[1] != 0.0) {
-        /* a torque on the pendulum joint: M^-1 [0 d]^T = d [-M12, M11]/det */
-        double M[4];
-        fr_model_M(&pl->p.model, x, M);
-        double inv_det = 1.0 / (M[0] * M[3] - M[1] * M[2]);
-        dx[2] += -M[1] * inv_det * pl->dist_tau[1];
-        dx[3] += M[0] * inv_det * pl->dist_tau[1];
+        const double *th = pl->p.model.theta;
+        double M11 = th[0] + th[1] * s * s, M12 = th[2] * c, M22 = th[3];
+        double inv_det = 1.0 / (M11 * M22 - M12 * M12);
+        dx[2] += -M12 * inv_det * pl->dist_tau[1];
+        dx[3] += M11 * inv_det * pl->dist_tau[1];
     }
 }
 
@@ -56,20 +73,31 @@ void fr_plant_step(fr_plant *pl, double tau, double T)
     int n = pl->p.substeps;
     double h = T / n;
     double *x = pl->x;
-    for (int s = 0; s < n; s++) {
-        double k1[4], k2[4], k3[4], k4[4], xt[4];
-        deriv(pl, x, tau, k1);
+    /* sin and cos of q2 once per tick; within it, each stage's from the
+     * substep's start by the angle-addition formulas (it saves 39 of 40
+     * sincos per tick; the tests hold the plant to numpy's RK4) */
+    double s = sin(x[1]), c = cos(x[1]);
+    for (int k = 0; k < n; k++) {
+        double k1[4], k2[4], k3[4], k4[4], xt[4], st, ct;
+        deriv(pl, x, s, c, tau, k1);
         for (int i = 0; i < 4; i++)
             xt[i] = x[i] + 0.5 * h * k1[i];
-        deriv(pl, xt, tau, k2);
+        rotate(s, c, xt[1] - x[1], &st, &ct);
+        deriv(pl, xt, st, ct, tau, k2);
         for (int i = 0; i < 4; i++)
             xt[i] = x[i] + 0.5 * h * k2[i];
-        deriv(pl, xt, tau, k3);
+        rotate(s, c, xt[1] - x[1], &st, &ct);
+        deriv(pl, xt, st, ct, tau, k3);
         for (int i = 0; i < 4; i++)
             xt[i] = x[i] + h * k3[i];
-        deriv(pl, xt, tau, k4);
+        rotate(s, c, xt[1] - x[1], &st, &ct);
+        deriv(pl, xt, st, ct, tau, k4);
+        double q2 = x[1];
         for (int i = 0; i < 4; i++)
             x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        rotate(s, c, x[1] - q2, &st, &ct);
+        s = st;
+        c = ct;
     }
     pl->t += T;
 }

@@ -90,6 +90,29 @@ def test_plant_rk4_matches_numpy(rng):
         assert rel_close(list(pl.x), ref, atol_scale=1e-9)
 
 
+@pytest.mark.parametrize("speed", [0.01, 5.0, 150.0, 400.0])
+def test_plant_rk4_matches_numpy_at_every_speed(rng, speed):
+    """The plant carries sin/cos q2 through a tick by angle addition (a
+    series below 0.02 rad per stage, sincos above, i.e. beyond 200 rad/s):
+    slow and fast pendulums alike match numpy's RK4 over 20 ticks."""
+    pp = ffi.new("fr_plant_params *")
+    pp.model = P[0]
+    pp.substeps = 10
+    pp.counts_per_rev = 0
+    pp.tau_max_nm = 100.0
+    pl = ffi.new("fr_plant *")
+    for _ in range(10):
+        x0 = [*rng.uniform(-3, 3, size=2), *rng.uniform(-speed, speed, size=2)]
+        pp.x0 = x0
+        assert lib.fr_plant_init(pl, pp) == 0
+        x = np.array(x0)
+        for _ in range(20):
+            tau = rng.uniform(-1, 1)
+            lib.fr_plant_step(pl, tau, 1e-3)
+            x = npref.rk4_step(THETA, npref.BETA, x, tau, 1e-3, 10)
+        assert rel_close(list(pl.x), x, atol_scale=1e-9)
+
+
 def test_plant_saturates_torque():
     pp = ffi.new("fr_plant_params *")
     pp.model = P[0]
@@ -110,3 +133,17 @@ def test_plant_rejects_bad_parameters():
     pp.model = P[0]
     pp.substeps, pp.counts_per_rev, pp.tau_max_nm = 0, 0, 1.0
     assert lib.fr_plant_init(ffi.new("fr_plant *"), pp) == lib.FR_EINVAL
+
+
+def test_coulomb_tanh_on_every_branch():
+    """f_c's tanh(beta dq) is computed three ways (a rational function up to
+    |beta dq| = ln(3)/2, exp up to 20, +-1 beyond): each within 1e-15 of
+    numpy's tanh, also at and next to the joins."""
+    j = np.log(3) / 2
+    x = np.concatenate([np.linspace(-25, 25, 20001), np.geomspace(1e-12, 0.6, 2000),
+                        [j, -j, 20.0, -20.0, 1e-300, 0.0],
+                        np.nextafter(j, [0, 1]), np.nextafter(20.0, [0, 30])])
+    for bx in x:
+        fc = c_vec(lib.fr_model_fc, [bx / npref.BETA, bx / npref.BETA])
+        want = THETA[7] * np.tanh(bx)
+        assert abs(fc[0] - want) <= 1e-15 * abs(want) + 1e-300, bx
