@@ -142,3 +142,35 @@ def test_warns_when_dma_latency_is_asked_for_but_not_held():
     warned.clear()
     realtime.start(FakeLoop(), cfg, warned.append)
     assert warned == []
+
+
+def test_live_status_line_shows_the_state_a_few_times_a_second():
+    """The one-line status of `furuta-rt run` on a terminal: t, q1, q2, tau,
+    overruns and worst latency, rewritten in place, rate-limited."""
+    import io
+    import re
+    import time as _time
+
+    from furuta_rt.supervisor import Supervisor
+
+    buf = io.StringIO()
+    status = realtime.StatusLine(buf, interval_s=0.1)
+    raw = {"loop": {"require_realtime": False, "ring_capacity": 16384},
+           "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 2.0},
+           "arming": {"catch_hold_s": 0.05}}
+    sup = Supervisor(config.validate(raw), auto_arm=True, status=status)
+    sup.start()
+    t0 = _time.monotonic()
+    try:
+        while _time.monotonic() - t0 < 0.8:
+            sup.cycle()
+            _time.sleep(0.01)
+    finally:
+        sup.stop()
+    elapsed = _time.monotonic() - t0
+    lines = [x for x in buf.getvalue().split("\r") if x.strip()]
+    pat = re.compile(r"t +[\d.]+ s  q1 [+-][\d.]+  q2 [+-][\d.]+ rad  tau [+-][\d.]+ N·m  "
+                     r"overruns \d+  worst latency \d+ us")
+    assert len(lines) >= 3 and all(pat.search(x) for x in lines), lines[:3]
+    assert len(lines) <= elapsed / 0.1 + 2  # rewritten in place, not once per cycle
+    assert buf.getvalue().endswith("\n")  # closed on stop
