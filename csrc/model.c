@@ -67,8 +67,13 @@ void fr_model_fc(const fr_params *p, const double dq[2], double fc[2])
 
 /* f_z and g_z with every term of M, C, g, f_v, f_c written out, so that
  * sin q2 and cos q2 are computed once: this runs 40 times per plant tick.
- * The separate M, C, g, f_v, f_c above are the same terms, for tests and
- * analysis; tests check the two against each other and against numpy. */
+ * The terms are grouped so that little waits on sin and cos (the last
+ * inputs to be ready in the plant's RK4 chain): C dq = [s (c P - R),
+ * -Q s c] with P = 2 theta2 dq1 dq2, R = theta3 dq2^2, Q = theta2 dq1^2, and
+ * det M = theta1 theta4 + theta2 theta4 s^2 - theta3^2 c^2 (> 0: theta1
+ * theta4 > theta3^2).  The separate M, C, g, f_v, f_c above are the same
+ * terms as printed, for tests and analysis; tests check the two against
+ * each other and against numpy. */
 void fr_model_fz_gz(const fr_params *p, const double q[2], const double dq[2],
                     double fz[2], double gz[2])
 {
@@ -78,20 +83,22 @@ void fr_model_fz_gz(const fr_params *p, const double q[2], const double dq[2],
 void fr_model_fz_gz_sc(const fr_params *p, double s, double c,
                        const double dq[2], double fz[2], double gz[2])
 {
-    double s2 = 2.0 * s * c; /* sin(2 q2) */
-    double M11 = TH(1) + TH(2) * s * s, M12 = TH(3) * c, M22 = TH(4);
+    /* the parts without q2 first: they are ready before sin and cos are */
+    double w0 = dq[0], w1 = dq[1];
+    double P = 2.0 * TH(2) * w0 * w1, R = TH(3) * w1 * w1, Q = TH(2) * w0 * w0;
+    double v0 = -TH(6) * w0 - TH(8) * fr_tanh(p->beta * w0);
+    double v1 = -TH(7) * w1 - TH(9) * fr_tanh(p->beta * w1);
+    double det0 = TH(1) * TH(4), kss = TH(2) * TH(4), kcc = TH(3) * TH(3);
 
-    /* b = -C dq - g - f_v - f_c */
-    double Cdq0 = 0.5 * TH(2) * dq[1] * s2 * dq[0] +
-                  (-TH(3) * dq[1] * s + 0.5 * TH(2) * dq[0] * s2) * dq[1];
-    double Cdq1 = -0.5 * TH(2) * dq[0] * s2 * dq[0];
-    double b0 = -Cdq0 - TH(6) * dq[0] - TH(8) * fr_tanh(p->beta * dq[0]);
-    double b1 = -Cdq1 + TH(5) * s - TH(7) * dq[1] - TH(9) * fr_tanh(p->beta * dq[1]);
-    double inv_det = 1.0 / (M11 * M22 - M12 * M12);
+    /* b = -C dq - g - f_v - f_c, with C dq = [s (c P - R), -Q s c] */
+    double b0 = v0 - s * (c * P - R);
+    double b1 = v1 + s * (Q * c + TH(5));
+    double M11 = TH(1) + TH(2) * (s * s), M12 = TH(3) * c, M22 = TH(4);
+    double inv_det = 1.0 / (det0 + (kss * (s * s) - kcc * (c * c)));
 
     /* M^-1 = [M22 -M12; -M12 M11] / det */
     fz[0] = (M22 * b0 - M12 * b1) * inv_det;
-    fz[1] = (-M12 * b0 + M11 * b1) * inv_det;
+    fz[1] = (M11 * b1 - M12 * b0) * inv_det;
     gz[0] = M22 * inv_det;
     gz[1] = -M12 * inv_det;
 }

@@ -23,18 +23,20 @@ int fr_plant_init(fr_plant *pl, const fr_plant_params *p)
 }
 
 /* sin and cos of q + d from those of q, for the small steps of one RK4
- * substep: d^9/9! and d^10/10! below 1e-21 for |d| <= 0.02; larger steps
- * take libm's sincos. */
+ * substep.  For |d| <= 0.005 rad the Taylor series to d^5 and d^6 (the
+ * first terms left out, d^7/7! and d^8/8!, are below 3e-18 of sin d and
+ * 1e-23): multiplications only, a short dependency chain.  Larger steps
+ * (a pendulum beyond 50-100 rad/s at 10 substeps per ms) take libm's. */
 static inline void rotate(double s, double c, double d, double *so, double *co)
 {
     double sd, cd;
-    if (fabs(d) > 0.02) { /* rare: more than 200 rad/s at 10 substeps per ms */
+    if (fabs(d) > 0.005) {
         sd = sin(d);
         cd = cos(d);
-    } else { /* the Taylor series, Horner form */
+    } else {
         double d2 = d * d;
-        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
-        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+        sd = d * (1.0 + d2 * (-1.0 / 6 + d2 * (1.0 / 120)));
+        cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24 + d2 * (-1.0 / 720)));
     }
     *so = s * cd + c * sd;
     *co = c * cd - s * sd;
@@ -71,7 +73,7 @@ void fr_plant_step(fr_plant *pl, double tau, double T)
         tau = 0.0; /* the amplifier cannot output NaN */
 
     int n = pl->p.substeps;
-    double h = T / n;
+    double h = T / n, h2 = 0.5 * h, h6 = h / 6.0;
     double *x = pl->x;
     /* sin and cos of q2 once per tick; within it, each stage's from the
      * substep's start by the angle-addition formulas (it saves 39 of 40
@@ -81,11 +83,11 @@ void fr_plant_step(fr_plant *pl, double tau, double T)
         double k1[4], k2[4], k3[4], k4[4], xt[4], st, ct;
         deriv(pl, x, s, c, tau, k1);
         for (int i = 0; i < 4; i++)
-            xt[i] = x[i] + 0.5 * h * k1[i];
+            xt[i] = x[i] + h2 * k1[i];
         rotate(s, c, xt[1] - x[1], &st, &ct);
         deriv(pl, xt, st, ct, tau, k2);
         for (int i = 0; i < 4; i++)
-            xt[i] = x[i] + 0.5 * h * k2[i];
+            xt[i] = x[i] + h2 * k2[i];
         rotate(s, c, xt[1] - x[1], &st, &ct);
         deriv(pl, xt, st, ct, tau, k3);
         for (int i = 0; i < 4; i++)
@@ -94,7 +96,7 @@ void fr_plant_step(fr_plant *pl, double tau, double T)
         deriv(pl, xt, st, ct, tau, k4);
         double q2 = x[1];
         for (int i = 0; i < 4; i++)
-            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            x[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         rotate(s, c, x[1] - q2, &st, &ct);
         s = st;
         c = ct;

@@ -33,7 +33,10 @@ ffibuilder.set_source(
     '#include "furuta.h"\n',
     sources=[os.path.join(_REL, name) for name in SOURCES],
     include_dirs=[_REL],
-    extra_compile_args=["-std=c11", "-O2", "-Wall", "-Wextra"],
+    # hidden: the C core's functions are called only from within this module
+    # (cffi's wrappers are compiled into it), so calls between its files go
+    # direct instead of through the PLT (40 model calls per plant tick)
+    extra_compile_args=["-std=c11", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden"],
     libraries=["m", "pthread", "rt"],
 )
 

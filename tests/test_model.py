@@ -90,11 +90,11 @@ def test_plant_rk4_matches_numpy(rng):
         assert rel_close(list(pl.x), ref, atol_scale=1e-9)
 
 
-@pytest.mark.parametrize("speed", [0.01, 5.0, 150.0, 400.0])
+@pytest.mark.parametrize("speed", [0.01, 5.0, 40.0, 80.0, 150.0, 400.0])
 def test_plant_rk4_matches_numpy_at_every_speed(rng, speed):
     """The plant carries sin/cos q2 through a tick by angle addition (a
-    series below 0.02 rad per stage, sincos above, i.e. beyond 200 rad/s):
-    slow and fast pendulums alike match numpy's RK4 over 20 ticks."""
+    series up to 0.005 rad per stage, sincos above, i.e. beyond 50-100
+    rad/s): slow and fast pendulums alike match numpy's RK4 over 20 ticks."""
     pp = ffi.new("fr_plant_params *")
     pp.model = P[0]
     pp.substeps = 10
