@@ -115,10 +115,26 @@ class LogWriter:
         self.records_written = 0
 
     def _block(self, kind: int, payload: bytes) -> None:
+        """Append one block, whole or not at all: a short write is continued,
+        and a failed one (a full disk) is cut off again, so that the blocks
+        written after it still read back."""
         if self._f is None:
             raise LogError(f"{self.path}: already closed")
         crc = zlib.crc32(payload) & 0xFFFFFFFF
-        self._f.write(BLOCK_HDR.pack(BLOCK_MAGIC, kind, len(payload), crc) + payload)
+        data = memoryview(BLOCK_HDR.pack(BLOCK_MAGIC, kind, len(payload), crc) + payload)
+        fd = self._f.fileno()
+        start = os.lseek(fd, 0, os.SEEK_CUR)
+        try:
+            while data:
+                n = os.write(fd, data)
+                data = data[n:]
+        except OSError:
+            try:
+                os.ftruncate(fd, start)
+                os.lseek(fd, start, os.SEEK_SET)
+            except OSError:
+                pass
+            raise
 
     def records(self, recs: np.ndarray) -> None:
         if len(recs):

@@ -147,14 +147,16 @@ class Supervisor:
                                else records(0))
         self._event("stop", ticks=summary["ticks"], overruns=summary["overruns"],
                     ring_drops=summary["ring_drops"])
-        self.loop.backend.safe_off()
-        if self.log and not self.log.close():
-            self.warn(f"the run log {self.log_path} was not fully written within 30 s "
-                      "(a stuck disk?); it is readable up to its last complete block")
-        self.ring.unlink()
-        if self.status_line:
-            self.status_line.close()
-        self.state = State.STOPPED
+        try:
+            self.loop.backend.safe_off()
+        finally:  # the log and the ring are closed even if the backend fails
+            self.ring.unlink()
+            if self.log and not self.log.close():
+                self.warn(f"the run log {self.log_path} was not fully written within 5 s "
+                          "(a stuck disk?); it is readable up to its last complete block")
+            if self.status_line:
+                self.status_line.close()
+            self.state = State.STOPPED
 
     def emergency_off(self) -> None:
         """Zero torque now, from a signal handler: no log flush."""
@@ -400,8 +402,8 @@ class Supervisor:
         now = time.monotonic()
         if not self._pending or (not force and now - self._last_flush < self.cfg["log"]["flush_interval_s"]):
             return
-        if self.log:
-            self.log.records(np.concatenate(self._pending))
+        if self.log:  # the last flush (stop) is kept even when the disk is behind
+            self.log.records(np.concatenate(self._pending), keep=force)
         self._pending = []
         self._last_flush = now
 

@@ -54,6 +54,7 @@ def test_a_stuck_disk_never_blocks_the_caller_and_drops_are_counted(tmp_path):
     assert w.closed
     assert w.blocks[-1][:2] == ("event", "log_dropped")  # the loss is on record
     assert w.blocks[-1][2]["blocks"] == log.dropped_blocks
+    assert ("event", "trip", {"cause": "q2_limit"}) in w.blocks  # events are never dropped
 
 
 def test_order_is_kept_and_a_write_error_is_reported(tmp_path):
@@ -99,3 +100,34 @@ def test_a_slow_disk_does_not_trip_the_heartbeat(monkeypatch):
         sup.stop()
     run = logs.read_run(sup.log_path)
     assert run.complete and len(run.records) == sup.log.records_written > 1500
+
+
+def test_a_block_the_disk_refuses_leaves_the_file_readable(tmp_path, monkeypatch):
+    """A full disk mid-block: the part written is cut off again, the block
+    is counted as refused, and the blocks after it read back."""
+    import os as _os
+
+    w = logs.LogWriter(tmp_path / "run.frlog", logs.header(config.defaults()))
+    log = LogThread(w)
+    real_write = _os.write
+    calls = {"n": 0}
+
+    def full_disk_once(fd, data):
+        calls["n"] += 1
+        if calls["n"] == 2:  # the second block: half of it, then ENOSPC
+            real_write(fd, bytes(data[: len(data) // 2]))
+            raise OSError(28, "No space left on device")
+        return real_write(fd, data)
+
+    monkeypatch.setattr(logs.os, "write", full_disk_once)
+    a, b, c = records(3), records(4), records(5)
+    for i, r in enumerate((a, b, c)):
+        r["tick"] = i
+        log.records(r)
+    log.event("stop")
+    assert log.close()
+    run = logs.read_run(tmp_path / "run.frlog")
+    assert run.truncated_at is None and run.records["tick"].tolist() == [0] * 3 + [2] * 5
+    assert log.failed_blocks == 1 and "No space left" in log.error
+    assert [e["event"] for e in run.events] == ["stop", "log_dropped"]
+    assert run.events[-1]["refused_by_disk"] == 1
