@@ -106,6 +106,7 @@ class Conn:
     outbuf: bytes = b""
     close_when_sent: bool = False
     read_closed: bool = False  # the client shut its side: answer what it sent, then close
+    linger_until: float = 0.0  # refused and answered: read and discard until EOF or then
     events: int = selectors.EVENT_READ  # what the selector watches (0: not registered)
 
 
@@ -174,7 +175,11 @@ class ControlServer:
                 self._send(c)
             if events & selectors.EVENT_READ and c.sock in self.conns:
                 self._recv(c)
+        now = time.monotonic()
         for c in list(self.conns.values()):
+            if c.linger_until and now > c.linger_until:
+                self._drop(c)
+                continue
             self._serve(c)
 
     def _accept(self) -> None:
@@ -212,7 +217,7 @@ class ControlServer:
             self._settle(c)
             return
         if c.close_when_sent:
-            return  # refused: what it sends is ignored
+            return  # refused: what it sends is read and ignored
         c.inbuf += data
         if len(c.inbuf) > 4 * MAX_REQUEST:  # far more pipelined than it lets us answer
             self.dropped_slow += 1
@@ -280,10 +285,22 @@ class ControlServer:
         """Close a finished connection; watch a live one for what it needs."""
         if c.sock not in self.conns:
             return
-        done_reading = c.close_when_sent or (c.read_closed and b"\n" not in c.inbuf)
-        if done_reading and not c.outbuf:
-            self._drop(c)
-            return
+        if c.close_when_sent and not c.outbuf and not c.read_closed:
+            # answered a refusal: shut our side, read (and drop) what the
+            # client still sends until it closes, so that its write of the
+            # request it had under way does not fail with EPIPE
+            if not c.linger_until:
+                c.linger_until = time.monotonic() + 1.0
+                try:
+                    c.sock.shutdown(socket.SHUT_WR)
+                except OSError:
+                    self._drop(c)
+                    return
+        else:
+            done_reading = c.close_when_sent or (c.read_closed and b"\n" not in c.inbuf)
+            if done_reading and not c.outbuf:
+                self._drop(c)
+                return
         want = ((0 if c.read_closed else selectors.EVENT_READ)
                 | (selectors.EVENT_WRITE if c.outbuf else 0))
         if want == c.events:
