@@ -80,9 +80,6 @@ void fr_ref_eval(const fr_ref_params *r, double t, fr_ref_out *out);   /* RT */
  * product rule; `to` alone from u = 1 on or when ramp_s <= 0.           RT */
 void fr_ref_blend(const fr_ref_params *from, const fr_ref_params *to,
                   double t_start, double ramp_s, double t, fr_ref_out *out);
-/* the blend from the constant offset_rad to r, starting at t = 0.      RT */
-void fr_ref_eval_ramped(const fr_ref_params *r, double ramp_s, double t,
-                        fr_ref_out *out);
 
 /* ---- velocity estimate (velocity.c) --------------------------------------
  * FR_VEL_DIFFERENCE: eq. (60), (q_k - q_{k-1})/T with q_{-1} := q_0.

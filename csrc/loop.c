@@ -153,37 +153,35 @@ static int ref_equal(const fr_ref_params *a, const fr_ref_params *b)
            a->omega_rad_s == b->omega_rad_s && a->offset_rad == b->offset_rad;
 }
 
-/* the tick boundary: staged parameters and requests from outside;
- * returns 1 if a parameter set was taken */
-static int take_staged(fr_loop *L, uint64_t index)
+/* the tick boundary: staged parameters and requests from outside; a set
+ * taken flags the tick FR_RECF_PARAMS */
+static void take_staged(fr_loop *L, uint64_t index)
 {
-    int taken = 0;
-    int defer = 0;
-    if (atomic_load_explicit(&L->pending, memory_order_acquire) && L->has_p_next &&
-        L->state == FR_STATE_ARMED && L->blending &&
-        (!ref_equal(&L->p.ref, &L->p_next.ref) || L->p.ramp_s != L->p_next.ramp_s))
-        defer = 1; /* a new reference or ramp waits for the blend to end: the
-                      whole set, so that it stays one consistent set */
-    if (!defer && atomic_load_explicit(&L->pending, memory_order_acquire)) {
-        /* one consistent set; the controller and estimator states stay */
-        if (L->has_p_next) {
-            if (L->state == FR_STATE_ARMED && L->p_next.ramp_s > 0.0 &&
-                !ref_equal(&L->p.ref, &L->p_next.ref)) {
-                /* a runtime change of reference is blended in too, from the
-                 * old reference (a change during a blend starts from the
-                 * old target) */
-                L->ref_from = L->p.ref;
-                L->blend_t0 = (double)(index - L->index0) * L->p.period_s;
-                L->blending = 1;
+    int armed = L->state == FR_STATE_ARMED;
+    if (atomic_load_explicit(&L->pending, memory_order_acquire)) {
+        int ref_changes = L->has_p_next && !ref_equal(&L->p.ref, &L->p_next.ref);
+        int ramp_changes = L->has_p_next && L->p.ramp_s != L->p_next.ramp_s;
+        /* a set with a new reference or ramp waits, whole, for a running
+         * blend to end: taken mid-blend it would step q_d1 from the blended
+         * value.  Otherwise one consistent set; the controller and
+         * estimator states stay. */
+        if (!(armed && L->blending && (ref_changes || ramp_changes))) {
+            if (L->has_p_next) {
+                if (armed && ref_changes && L->p_next.ramp_s > 0.0) {
+                    /* a runtime change of reference is blended in from the old */
+                    L->ref_from = L->p.ref;
+                    L->blend_t0 = (double)(index - L->index0) * L->p.period_s;
+                    L->blending = 1;
+                }
+                L->p = L->p_next;
+                fr_vel_configure(&L->vel, &L->p.vel, L->p.period_s);
             }
-            L->p = L->p_next;
-            fr_vel_configure(&L->vel, &L->p.vel, L->p.period_s);
+            if (L->has_sp_next)
+                L->sp = L->sp_next;
+            L->n_params++;
+            L->events |= FR_RECF_PARAMS;
+            atomic_store_explicit(&L->pending, 0, memory_order_release);
         }
-        if (L->has_sp_next)
-            L->sp = L->sp_next;
-        L->n_params++;
-        taken = 1;
-        atomic_store_explicit(&L->pending, 0, memory_order_release);
     }
     uint32_t req = atomic_exchange_explicit(&L->req, 0, memory_order_acq_rel);
     if (req & FR_REQ_TRIP)
@@ -192,7 +190,6 @@ static int take_staged(fr_loop *L, uint64_t index)
         L->state = FR_STATE_DISARMED;
     else if (req & FR_REQ_ARM)
         engage(L, index);
-    return taken;
 }
 
 void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
@@ -215,7 +212,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         L->n_consecutive = 0;
     }
 
-    int staged = take_staged(L, index);
+    take_staged(L, index);
     if (skipped && L->b->ops->advance)
         L->b->ops->advance(L->b, skipped); /* the missed periods passed */
 
@@ -329,8 +326,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     rec->compute_ns = 0;
     rec->state = L->state;
     rec->trip_cause = L->cause;
-    rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | (staged ? FR_RECF_PARAMS : 0u) |
-                 L->events;
+    rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | L->events;
     rec->overruns = (uint32_t)L->n_overruns;
 }
 

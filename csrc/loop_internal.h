@@ -46,7 +46,7 @@ struct fr_loop {
     fr_ref_params ref_from;
     double blend_t0;
     int blending;
-    uint32_t events; /* FR_RECF_ENGAGED / FR_RECF_TRIPPED of this tick */
+    uint32_t events; /* FR_RECF_ENGAGED / _TRIPPED / _PARAMS of this tick */
     /* the tick's own counters, published into stats by fr_loop_emit */
     uint64_t n_overruns, n_late, n_clamped, n_params;
     uint32_t n_consecutive;

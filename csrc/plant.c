@@ -54,11 +54,13 @@ static void deriv(const fr_plant *pl, const double x[4], double s, double c, dou
     dx[2] = fz[0] + gz[0] * u;
     dx[3] = fz[1] + gz[1] * u;
     if (pl->dist_tau[1] != 0.0) {
-        const double *th = pl->p.model.theta;
-        double M11 = th[0] + th[1] * s * s, M12 = th[2] * c, M22 = th[3];
-        double inv_det = 1.0 / (M11 * M22 - M12 * M12);
-        dx[2] += -M12 * inv_det * pl->dist_tau[1];
-        dx[3] += M11 * inv_det * pl->dist_tau[1];
+        /* a torque on the pendulum joint: M^-1 [0 d]^T = d [-M12, M11]/det
+         * (test pushes only: M from model.c, sin and cos again) */
+        double M[4];
+        fr_model_M(&pl->p.model, x, M);
+        double inv_det = 1.0 / (M[0] * M[3] - M[1] * M[2]);
+        dx[2] += -M[1] * inv_det * pl->dist_tau[1];
+        dx[3] += M[0] * inv_det * pl->dist_tau[1];
     }
 }
 

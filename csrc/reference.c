@@ -57,10 +57,3 @@ void fr_ref_blend(const fr_ref_params *from, const fr_ref_params *to,
     out->dqd1 = a.dqd1 + ds * f + s * df;
     out->ddqd1 = a.ddqd1 + dds * f + 2.0 * ds * df + s * ddf;
 }
-
-void fr_ref_eval_ramped(const fr_ref_params *r, double ramp_s, double t,
-                        fr_ref_out *out)
-{
-    fr_ref_params hold = {FR_REF_CONSTANT, 0.0, 0.0, r->offset_rad};
-    fr_ref_blend(&hold, r, 0.0, ramp_s, t, out);
-}

@@ -383,9 +383,9 @@ def hw_probe(config_path: str, sets: List[str], seconds: float) -> None:
     from . import s626
     from .core import CoreError
 
-    uncalibrated = {f"backend.s626.{k}" for k in s626.REQUIRED}
-    for f in s626.findings(cfg):
-        if f.level == "error" and not (f.path in uncalibrated and f.value is None):
+    uncalibrated = {f"backend.s626.{k}" for k in s626.missing_rig_values(cfg)}
+    for f in s626.findings(cfg):  # the probe is how a rig gets calibrated
+        if f.level == "error" and f.path not in uncalibrated:
             raise click.UsageError(f"config error: {f.as_error(config_path)}\n{HINT}")
     try:
         s626.probe(cfg, seconds, click.echo)
@@ -483,9 +483,9 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
                        f"{len(run_log.records)} complete records before it are dumped", err=True)
         recs = run_log.records
         meta = {"source": str(path), "header": run_log.header, "events": run_log.events}
+    n_rec = len(logs.engagements(recs))
     if engagement is not None:
         n_ev = sum(1 for e in meta.get("events", []) if e.get("event") == "engage")
-        n_rec = len(logs.engagements(recs))
         if meta.get("events") is not None and n_ev != n_rec:
             click.echo(f"warning: the run's events show {n_ev} engagements but its records "
                        f"{n_rec} (the ring dropped records); --engagement counts the records",
@@ -494,8 +494,8 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
             recs = logs.select_engagement(recs, engagement)
         except logs.LogError as e:
             raise click.UsageError(f"--engagement {engagement}: {e}") from None
-    elif (t_from is not None or t_to is not None) and len(logs.engagements(recs)) > 1:
-        click.echo(f"warning: this run engaged {len(logs.engagements(recs))} times and t "
+    elif (t_from is not None or t_to is not None) and n_rec > 1:
+        click.echo(f"warning: this run engaged {n_rec} times and t "
                    "restarts at each; --engagement N selects one", err=True)
     recs = logs.select(recs, t_from, t_to)
     if fmt == "npz":

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import stat
 from pathlib import Path
 from typing import Any, Dict
 
@@ -47,8 +48,6 @@ def ensure_private_dir(path: Path) -> Path:
     whoever controls the directory controls the socket in it."""
     path.mkdir(parents=True, exist_ok=True, mode=0o750)
     st = os.lstat(path)
-    import stat
-
     if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
         raise PermissionError(f"{path} is not a plain directory; remove it or set "
                               "daemon.runtime_dir")

@@ -30,7 +30,7 @@ from typing import Any, BinaryIO, Dict, Iterator, List, Optional, Tuple, Union
 
 import numpy as np
 
-from .core import RECORD_DTYPE
+from .core import RECORD_DTYPE, lib
 
 FILE_MAGIC = b"FRLOG1\n"
 BLOCK_MAGIC = 0x4B4C4246  # "FBLK" little-endian
@@ -273,14 +273,11 @@ def find_run(log_dir: Union[str, Path], run: str) -> Path:
                    + ", ".join(r.name for r in partial[:5]))
 
 
-ENGAGED_FLAG = 4  # FR_RECF_ENGAGED: control engaged at this tick (t = 0)
-
-
 def engagements(recs: np.ndarray) -> List[slice]:
     """The records of each engagement: from its flagged tick up to the next
     engagement (the trip or disarm, and the zero-torque ticks after it,
     belong to the engagement they end)."""
-    starts = np.nonzero(recs["flags"] & ENGAGED_FLAG)[0].tolist()
+    starts = np.nonzero(recs["flags"] & lib.FR_RECF_ENGAGED)[0].tolist()
     return [slice(a, b) for a, b in zip(starts, starts[1:] + [len(recs)])]
 
 

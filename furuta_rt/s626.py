@@ -35,12 +35,17 @@ STAND_INS: Dict[str, Any] = {
 }
 
 
+def missing_rig_values(cfg: Config) -> List[str]:
+    """The REQUIRED rig values the config does not set yet."""
+    s = cfg["backend"]["s626"]
+    return [k for k in REQUIRED if s[k] is None]
+
+
 def with_stand_ins(cfg: Config) -> Tuple[Config, List[str]]:
     """cfg with the rig values not set yet replaced by STAND_INS (for
     safe-off and hw probe, which must work before the rig is calibrated),
     and the names of those values."""
-    s = cfg["backend"]["s626"]
-    missing = [k for k in REQUIRED if s[k] is None]
+    missing = missing_rig_values(cfg)
     if not missing:
         return cfg, []
     out = copy.deepcopy(cfg)
@@ -87,7 +92,7 @@ def library_path(cfg: Config) -> str:
 
 def s626_params(cfg: Config) -> Any:
     s = cfg["backend"]["s626"]
-    missing = [k for k in REQUIRED if s[k] is None]
+    missing = missing_rig_values(cfg)
     if missing:
         raise ValueError("backend.s626 is missing rig values: " + ", ".join(missing)
                          + "; run `furuta-rt check --config FILE`")
@@ -195,9 +200,8 @@ def probe(cfg: Config, seconds: float, emit: Any, interval_s: float = 0.25) -> D
     """Open the board, describe it, read both encoders for a while, write
     zero torque.  Never applies torque.  Works before the rig is calibrated:
     values not set yet are named, and the degrees then assume the stand-ins."""
-    cfg0 = cfg
-    cfg, missing = with_stand_ins(cfg)
-    be = open_backend(cfg0, calibrated=False)
+    missing = missing_rig_values(cfg)
+    be = open_backend(cfg, calibrated=False)
     emit(be.describe().rstrip())
     if missing:
         emit("not calibrated yet: " + ", ".join(f"backend.s626.{k}" for k in missing)

@@ -21,6 +21,7 @@ or signals (daemon.py does).
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import enum
 import time
@@ -89,7 +90,6 @@ class Supervisor:
         self._last_flush = 0.0
         self._worst_latency_ns = 0
         self._staged: Optional[Dict[str, Any]] = None
-        self._c_state = int(lib.FR_STATE_DISARMED)
         self._engages_seen = 0
         self._trips_seen = 0
         self._engage_requested = False
@@ -107,28 +107,21 @@ class Supervisor:
         it: the ring is unlinked, the backend left at zero torque."""
         cfg = self.cfg
         backend = backends.open_backend(cfg, starting=True)
-        try:
+        with contextlib.ExitStack() as undo:  # on failure: in reverse order
+            undo.callback(backend.safe_off)
             self.loop = Loop(params.loop_params(cfg), params.safety_params(cfg), backend)
-            self.ring = Ring.create(cfg["loop"]["ring_capacity"], dirs.ring_name(cfg))
-        except Exception:
-            backend.safe_off()
-            raise
-        self.loop.attach_ring(self.ring)
-        try:
-            self.log = LogThread(logs.create_run(dirs.log_dir(cfg), cfg, logs.header(cfg)))
-            self.log_path = self.log.path
-        except Exception:
-            self.ring.unlink()
-            backend.safe_off()
-            raise
-        try:
-            info = start_rt(self.loop, cfg, self.warn)
-        except Exception as e:
-            self.log.event("start_failed", error=str(e))
-            self.log.close()
-            self.ring.unlink()
-            backend.safe_off()
-            raise
+            self.ring = ring = Ring.create(cfg["loop"]["ring_capacity"], dirs.ring_name(cfg))
+            undo.callback(ring.unlink)
+            self.loop.attach_ring(ring)
+            self.log = log = LogThread(logs.create_run(dirs.log_dir(cfg), cfg, logs.header(cfg)))
+            self.log_path = log.path
+            undo.callback(log.close)
+            try:
+                info = start_rt(self.loop, cfg, self.warn)
+            except Exception as e:
+                log.event("start_failed", error=str(e))
+                raise
+            undo.pop_all()
         self.state = State.DISARMED
         self._event("start", rt=info)  # the scheduling the loop got
         if self.auto_arm:
@@ -322,7 +315,6 @@ class Supervisor:
             if len(hit):
                 self._event("set", applied_at_tick=int(chunk["tick"][hit[0]]), **self._staged)
                 self._staged = None
-        self._c_state = int(chunk["state"][-1])
         marks = np.nonzero(flags & (lib.FR_RECF_ENGAGED | lib.FR_RECF_TRIPPED))[0]
         start = 0
         for i in marks:
@@ -335,7 +327,7 @@ class Supervisor:
                 self._on_trip(trip_name(int(rec["trip_cause"])), tick=int(rec["tick"]), t=float(rec["t"]),
                               q1=float(rec["q1_m"]), q2=float(rec["q2_m"]))
             start = i + 1
-        rest = chunk[start:] if marks.size else chunk
+        rest = chunk[start:]  # after the last mark: what the state machine watches
         if self.state == State.ARMED and self._catch is not None:
             self._watch_catch(rest)
         elif self.state == State.RUNNING:

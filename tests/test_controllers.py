@@ -74,15 +74,22 @@ def test_tau_ot_variants_differ_only_by_theta2_theta4():
         lib.fr_ot_step(P, ot_gains("exact"), cin), rel=1e-6)
 
 
-def test_tau_pid_matches_numpy_over_a_sequence(rng):
+@pytest.mark.parametrize("late", [False, True])
+def test_tau_pid_matches_numpy_over_a_sequence(rng, late):
+    """On time (dt_s = 0: the nominal T) and after late ticks, where the
+    integral step is the time since the previous sample (fr_ctrl_in.dt_s)."""
     g = ffi.new("fr_pid_gains *")
     g.k_pd, g.k_i = G["pid"]["k_pd"], G["pid"]["k_i"]
     s = ffi.new("fr_pid_state *")
     lib.fr_pid_reset(s, 1e-3)
     ref = npref.PidRef(G["pid"]["k_pd"], G["pid"]["k_i"], 1e-3)
     for q, dq, qd1, dqd1, _ in random_inputs(rng, 500):
-        tau = lib.fr_pid_step(g, s, ctrl_in_struct(q, dq, qd1, dqd1, 0.0))
-        assert rel_close(tau, ref.step(q, dq, qd1, dqd1), atol_scale=1e-9)
+        c = ctrl_in_struct(q, dq, qd1, dqd1, 0.0)
+        dt = float(rng.choice([1e-3, 2e-3, 5e-3])) if late else None
+        if late:
+            c.dt_s = dt
+        assert rel_close(lib.fr_pid_step(g, s, c), ref.step(q, dq, qd1, dqd1, dt=dt),
+                         atol_scale=1e-9)
 
 
 def test_pid_integral_is_forward_euler():
@@ -94,22 +101,6 @@ def test_pid_integral_is_forward_euler():
     # constant e1 = 1: tau = -xi1 = 0, -0.5, -1.0
     taus = [lib.fr_pid_step(g, s, ctrl_in_struct([0, 0], [0, 0], 1.0, 0, 0)) for _ in range(3)]
     assert taus == [0.0, -0.5, -1.0]
-
-
-def test_tau_pid_integrates_over_the_time_that_passed(rng):
-    """After a late tick the integral step is the time since the previous
-    sample (fr_ctrl_in.dt_s), not the nominal T."""
-    g = ffi.new("fr_pid_gains *")
-    g.k_pd, g.k_i = G["pid"]["k_pd"], G["pid"]["k_i"]
-    s = ffi.new("fr_pid_state *")
-    lib.fr_pid_reset(s, 1e-3)
-    ref = npref.PidRef(G["pid"]["k_pd"], G["pid"]["k_i"], 1e-3)
-    for q, dq, qd1, dqd1, _ in random_inputs(rng, 300):
-        dt = float(rng.choice([1e-3, 2e-3, 5e-3]))
-        c = ctrl_in_struct(q, dq, qd1, dqd1, 0.0)
-        c.dt_s = dt
-        assert rel_close(lib.fr_pid_step(g, s, c), ref.step(q, dq, qd1, dqd1, dt=dt),
-                         atol_scale=1e-9)
 
 
 def test_controller_dispatch_by_kind(rng):
@@ -214,16 +205,19 @@ def test_sine_reference_and_its_derivatives(rng):
         assert rel_close([out.qd1, out.dqd1, out.ddqd1], ref, atol_scale=1e-12)
 
 
-def test_ramped_reference_is_smooth_and_reaches_full_amplitude():
+def test_blended_reference_is_smooth_and_reaches_full_amplitude():
+    """fr_ref_blend from a constant 0 into sin(2.5 t): the smooth start."""
     r = ffi.new("fr_ref_params *")
     r.shape, r.amplitude_rad, r.omega_rad_s = lib.FR_REF_SINE, 1.0, 2.5
+    hold = ffi.new("fr_ref_params *")
+    hold.shape = lib.FR_REF_CONSTANT
     out = ffi.new("fr_ref_out *")
     ramp = 2.0
     T = 1e-4
     ts = np.arange(0, 4.0, T)
     vals = []
     for t in ts:
-        lib.fr_ref_eval_ramped(r, ramp, t, out)
+        lib.fr_ref_blend(hold, r, 0.0, ramp, t, out)
         vals.append((out.qd1, out.dqd1, out.ddqd1))
     v = np.array(vals)
     assert v[0].tolist() == [0.0, 0.0, 0.0]  # no kick at engagement: de1(0) = 0

@@ -73,25 +73,8 @@ def test_quantize_matches_numpy(rng, cpr):
         assert lib.fr_quantize(q, cpr) == pytest.approx(float(npref.quantize(q, cpr)), abs=1e-15)
 
 
-def test_plant_rk4_matches_numpy(rng):
-    pp = ffi.new("fr_plant_params *")
-    pp.model = P[0]
-    pp.substeps = 10
-    pp.counts_per_rev = 0
-    pp.tau_max_nm = 100.0
-    pl = ffi.new("fr_plant *")
-    for _ in range(50):
-        x0 = list(rng.uniform(-1, 1, size=4))
-        pp.x0 = x0
-        assert lib.fr_plant_init(pl, pp) == 0
-        tau = rng.uniform(-1, 1)
-        lib.fr_plant_step(pl, tau, 1e-3)
-        ref = npref.rk4_step(THETA, npref.BETA, x0, tau, 1e-3, 10)
-        assert rel_close(list(pl.x), ref, atol_scale=1e-9)
-
-
-@pytest.mark.parametrize("speed", [0.01, 5.0, 40.0, 80.0, 150.0, 400.0])
-def test_plant_rk4_matches_numpy_at_every_speed(rng, speed):
+@pytest.mark.parametrize("speed", [0.01, 1.0, 5.0, 40.0, 80.0, 150.0, 400.0])
+def test_plant_rk4_matches_numpy(rng, speed):
     """The plant carries sin/cos q2 through a tick by angle addition (a
     series up to 0.005 rad per stage, sincos above, i.e. beyond 50-100
     rad/s): slow and fast pendulums alike match numpy's RK4 over 20 ticks."""
