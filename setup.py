@@ -26,7 +26,9 @@ class build_py_with_configs(build_py):
 
 
 SIMBOARD = [
-    "csrc/simboard/simboard.c",
+    "csrc/simboard/board.c",
+    "csrc/simboard/comedilib.c",
+    "csrc/simboard/s626_driver.c",
     "csrc/model.c",
     "csrc/plant.c",
 ]

@@ -1,7 +1,7 @@
 /* backend_s626.c -- the Sensoray 626 through the kernel's comedi s626
  * driver and comedilib, loaded at run time with dlopen so that the package
- * builds and the sim runs where comedi is absent (../shared/rig/SENSORAY626.md
- * holds the facts this file relies on).
+ * builds and the sim runs where comedi is absent (docs/sensoray626.md holds
+ * the facts this file relies on).
  *
  * I/O per tick (fr_s626_params.combined_io):
  *   1 (default): ONE comedi_do_insnlist per tick, at the end of the tick:

@@ -1,7 +1,7 @@
 /*
  * comedi_abi.h -- the subset of the comedilib ABI that furuta-rt uses.
  *
- * Written from ../shared/rig/SENSORAY626.md and checked against comedilib's
+ * Written from docs/sensoray626.md and checked against comedilib's
  * own headers (include/comedi.h and include/comedilib.h of
  * Linux-Comedi/comedilib; lib/comedi.c, lib/data.c, lib/get.c, lib/error.c,
  * lib/range.c for the return conventions).  Every struct layout and constant

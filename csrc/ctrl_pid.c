@@ -1,6 +1,6 @@
 /* ctrl_pid.c -- tau_pid, eq. (53): tau = -K_PD x - K_I xi, with
  * x = [e1 e2 de1 de2] and xi the integral of e (eq. 52) by forward Euler:
- * xi_k = xi_{k-1} + T e_{k-1}, xi_0 = 0 (READING.md); after a late tick
+ * xi_k = xi_{k-1} + T e_{k-1}, xi_0 = 0 (docs/conventions.md); after a late tick
  * T is the time that really passed since the previous sample (in->dt_s). */
 #include "furuta.h"
 

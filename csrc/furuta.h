@@ -337,8 +337,8 @@ int64_t fr_s626_unwrap(uint32_t raw_prev, uint32_t raw);
  * One tick: read backend -> velocity estimate -> reference -> controller
  * -> hard limits -> write backend -> record.  The same tick serves every
  * clock mode (free-run, stepped, real-time thread).                       */
-#define FR_STATE_DISARMED 0
-#define FR_STATE_ARMED 1
+#define FR_STATE_IDLE 0
+#define FR_STATE_ENGAGED 1
 #define FR_STATE_TRIPPED 2
 
 typedef struct {

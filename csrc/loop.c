@@ -39,7 +39,7 @@ int fr_loop_new(const fr_loop_params *lp, const fr_safety_params *sp,
     L->period_ns = (int64_t)llround(lp->period_s * 1e9);
     fr_vel_init(&L->vel, &L->p.vel, L->p.period_s);
     fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
-    L->state = FR_STATE_DISARMED;
+    L->state = FR_STATE_IDLE;
     L->stats.lat_min_ns = L->stats.comp_min_ns = INT64_MAX;
     L->stats.lat_max_ns = L->stats.comp_max_ns = INT64_MIN;
     *out = L;
@@ -91,7 +91,9 @@ void fr_loop_counts(const fr_loop *L, uint64_t *engages, uint64_t *trips,
 }
 void fr_loop_attach_ring(fr_loop *L, fr_ring *r) { L->ring = r; }
 
-/* seqlock reader: copy while the sequence is even and unchanged */
+/* seqlock reader: copy while the sequence is even and unchanged; the copy
+ * is of relaxed atomics (loop_internal.h), the fence orders it before the
+ * recheck */
 static void read_published(const fr_loop *L, fr_stats *st, fr_record *rec)
 {
     for (;;) {
@@ -99,9 +101,9 @@ static void read_published(const fr_loop *L, fr_stats *st, fr_record *rec)
         if (s0 & 1u)
             continue;
         if (st)
-            memcpy(st, &L->stats, sizeof *st);
+            fr_pub_load_words(st, &L->stats, sizeof *st);
         if (rec)
-            memcpy(rec, &L->last, sizeof *rec);
+            fr_pub_load_words(rec, &L->last, sizeof *rec);
         atomic_thread_fence(memory_order_acquire);
         if (atomic_load_explicit(&L->seq, memory_order_relaxed) == s0)
             return;
@@ -122,7 +124,7 @@ void fr_loop_last_record(const fr_loop *L, fr_record *out)
 
 static void engage(fr_loop *L, uint64_t index)
 {
-    L->state = FR_STATE_ARMED;
+    L->state = FR_STATE_ENGAGED;
     L->cause = FR_TRIP_NONE;
     L->index0 = index;
     L->engaged = 1;
@@ -157,7 +159,7 @@ static int ref_equal(const fr_ref_params *a, const fr_ref_params *b)
  * taken flags the tick FR_RECF_PARAMS */
 static void take_staged(fr_loop *L, uint64_t index)
 {
-    int armed = L->state == FR_STATE_ARMED;
+    int armed = L->state == FR_STATE_ENGAGED;
     if (atomic_load_explicit(&L->pending, memory_order_acquire)) {
         int ref_changes = L->has_p_next && !ref_equal(&L->p.ref, &L->p_next.ref);
         int ramp_changes = L->has_p_next && L->p.ramp_s != L->p_next.ramp_s;
@@ -187,7 +189,7 @@ static void take_staged(fr_loop *L, uint64_t index)
     if (req & FR_REQ_TRIP)
         trip(L, FR_TRIP_EXTERNAL);
     else if (req & FR_REQ_DISARM)
-        L->state = FR_STATE_DISARMED;
+        L->state = FR_STATE_IDLE;
     else if (req & FR_REQ_ARM)
         engage(L, index);
 }
@@ -239,7 +241,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     fr_vel_step_n(&L->vel, q_m, periods, dq);
 
     /* 3. reference, on the trajectory clock (t = 0 where control engaged) */
-    int armed = L->state == FR_STATE_ARMED;
+    int armed = L->state == FR_STATE_ENGAGED;
     double t = L->engaged ? (double)(index - L->index0) * L->p.period_s : 0.0;
     fr_ref_out r;
     if (L->blending && t < L->blend_t0 + L->p.ramp_s)
@@ -289,7 +291,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     if (cause && (armed || cause == FR_TRIP_BACKEND ||
                   cause == FR_TRIP_NONFINITE))
         trip(L, cause);
-    if (L->state != FR_STATE_ARMED) {
+    if (L->state != FR_STATE_ENGAGED) {
         tau = 0.0; /* zero torque in the tripping tick and every one after */
         clamped = 0;
     }
@@ -337,34 +339,35 @@ static void hist_add(uint64_t *hist, int64_t ns)
         us = 0;
     if (us >= FR_HIST_BUCKETS)
         us = FR_HIST_BUCKETS - 1;
-    hist[us]++;
+    FR_PUB_STORE(hist[us], hist[us] + 1);
 }
 
 void fr_loop_emit(fr_loop *L, fr_record *rec)
 {
     atomic_fetch_add_explicit(&L->seq, 1, memory_order_acq_rel); /* odd */
     atomic_thread_fence(memory_order_release); /* odd before the stats change */
+    /* the payload is stored with relaxed atomics (loop_internal.h) */
     fr_stats *st = &L->stats;
-    st->ticks++;
-    st->overruns = L->n_overruns;
-    st->late_ticks = L->n_late;
-    st->consecutive_missed = L->n_consecutive;
-    st->clamped = L->n_clamped;
-    st->params_applied = L->n_params;
+    FR_PUB_STORE(st->ticks, st->ticks + 1);
+    FR_PUB_STORE(st->overruns, L->n_overruns);
+    FR_PUB_STORE(st->late_ticks, L->n_late);
+    FR_PUB_STORE(st->consecutive_missed, L->n_consecutive);
+    FR_PUB_STORE(st->clamped, L->n_clamped);
+    FR_PUB_STORE(st->params_applied, L->n_params);
     int64_t lat = rec->wake_latency_ns, comp = rec->compute_ns;
     if (lat < st->lat_min_ns)
-        st->lat_min_ns = lat;
+        FR_PUB_STORE(st->lat_min_ns, lat);
     if (lat > st->lat_max_ns)
-        st->lat_max_ns = lat;
-    st->lat_sum_ns += (double)lat;
+        FR_PUB_STORE(st->lat_max_ns, lat);
+    FR_PUB_STORE(st->lat_sum_ns, st->lat_sum_ns + (double)lat);
     if (comp < st->comp_min_ns)
-        st->comp_min_ns = comp;
+        FR_PUB_STORE(st->comp_min_ns, comp);
     if (comp > st->comp_max_ns)
-        st->comp_max_ns = comp;
-    st->comp_sum_ns += (double)comp;
+        FR_PUB_STORE(st->comp_max_ns, comp);
+    FR_PUB_STORE(st->comp_sum_ns, st->comp_sum_ns + (double)comp);
     hist_add(st->lat_hist, lat);
     hist_add(st->comp_hist, comp);
-    L->last = *rec;
+    fr_pub_store_words(&L->last, rec, sizeof *rec);
     atomic_fetch_add_explicit(&L->seq, 1, memory_order_release); /* even */
     atomic_store_explicit(&L->state_pub, L->state, memory_order_release);
     atomic_store_explicit(&L->cause_pub, L->cause, memory_order_release);

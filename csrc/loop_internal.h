@@ -6,6 +6,8 @@
 
 #include <pthread.h>
 #include <stdatomic.h>
+#include <stddef.h>
+#include <stdint.h>
 
 #include "backend.h"
 #include "furuta.h"
@@ -67,6 +69,49 @@ struct fr_loop {
     uint32_t rt_stack_kib;
     int rt_rc;              /* why the thread stopped early (FR_*), 0 if not */
 };
+
+/* ---- the seqlock's payload (stats, last) ---------------------------------
+ * Readers copy it while the tick may be writing it; the sequence tells them
+ * to retry, but a plain copy would still be a data race (undefined, and what
+ * ThreadSanitizer reports).  So every access to the payload from either side
+ * is a relaxed atomic (GCC/Clang __atomic builtins on the plain fields),
+ * ordered by the fences around the sequence: Boehm, "Can seqlocks get along
+ * with programming language memory models?" (MSPC 2012).  On x86-64 and
+ * AArch64 these are the same plain 8-byte loads and stores as before: no
+ * lock, no allocation.  Only the tick writes the payload, so its own plain
+ * reads of it race with nothing. */
+typedef uint64_t fr_pub_word __attribute__((__may_alias__));
+_Static_assert(__atomic_always_lock_free(sizeof(fr_pub_word), 0),
+               "the seqlock payload needs lock-free 8-byte atomics");
+_Static_assert(sizeof(fr_stats) % sizeof(fr_pub_word) == 0 &&
+                   _Alignof(fr_stats) >= _Alignof(fr_pub_word) &&
+                   sizeof(fr_record) % sizeof(fr_pub_word) == 0 &&
+                   _Alignof(fr_record) >= _Alignof(fr_pub_word),
+               "the seqlock payload is copied in 8-byte words");
+
+/* one payload field, written by the tick */
+#define FR_PUB_STORE(lvalue, value)                                \
+    do {                                                           \
+        __typeof__(lvalue) fr_pub_v_ = (value);                    \
+        __atomic_store(&(lvalue), &fr_pub_v_, __ATOMIC_RELAXED);   \
+    } while (0)
+
+/* a whole payload struct (size a multiple of 8, 8-aligned), word by word */
+static inline void fr_pub_store_words(void *dst, const void *src, size_t size)
+{
+    fr_pub_word *d = dst;
+    const fr_pub_word *s = src;
+    for (size_t i = 0; i < size / sizeof *d; i++)
+        __atomic_store_n(&d[i], s[i], __ATOMIC_RELAXED);
+}
+
+static inline void fr_pub_load_words(void *dst, const void *src, size_t size)
+{
+    fr_pub_word *d = dst;
+    const fr_pub_word *s = src;
+    for (size_t i = 0; i < size / sizeof *d; i++)
+        d[i] = __atomic_load_n(&s[i], __ATOMIC_RELAXED);
+}
 
 /* one tick, woken late_ns after its deadline (0 in free-run).  Fills rec
  * except compute_ns; the caller sets that and calls fr_loop_emit. RT */

@@ -15,6 +15,36 @@
 _Static_assert(sizeof(fr_ring_hdr) == FR_RING_DATA_OFFSET,
                "ring header must fill the data offset exactly");
 
+/* A slot can be rewritten by the producer while an observer copies it
+ * (fr_ring_observe finds out afterwards, from write_count).  So that this is
+ * no data race, the producer stores a record, and the observer loads it, as
+ * relaxed atomic 8-byte words, ordered by the fences around write_count: the
+ * seqlock argument of loop_internal.h's fr_pub_*_words, whose twin these
+ * are.  On x86-64 and AArch64 they are plain loads and stores: no lock.  The
+ * consumer needs none of this: read_count keeps the producer off its slots. */
+typedef uint64_t ring_word __attribute__((__may_alias__));
+_Static_assert(__atomic_always_lock_free(sizeof(ring_word), 0) &&
+                   sizeof(fr_record) % sizeof(ring_word) == 0 &&
+                   _Alignof(fr_record) >= _Alignof(ring_word) &&
+                   FR_RING_DATA_OFFSET % sizeof(ring_word) == 0,
+               "a record is copied in lock-free 8-byte words");
+
+static void store_record(fr_record *slot, const fr_record *rec)
+{
+    ring_word *d = (ring_word *)slot;
+    const ring_word *s = (const ring_word *)rec;
+    for (size_t i = 0; i < sizeof *rec / sizeof *d; i++)
+        __atomic_store_n(&d[i], s[i], __ATOMIC_RELAXED);
+}
+
+static void load_record(fr_record *out, const fr_record *slot)
+{
+    ring_word *d = (ring_word *)out;
+    const ring_word *s = (const ring_word *)slot;
+    for (size_t i = 0; i < sizeof *out / sizeof *d; i++)
+        d[i] = __atomic_load_n(&s[i], __ATOMIC_RELAXED);
+}
+
 static size_t map_size(uint32_t capacity)
 {
     return FR_RING_DATA_OFFSET + (size_t)capacity * sizeof(fr_record);
@@ -137,7 +167,7 @@ int fr_ring_push(fr_ring *r, const fr_record *rec)
      * an observer that sees the new bytes then sees a count that marks the
      * old record in this slot as overwritten (fr_ring_observe) */
     atomic_thread_fence(memory_order_release);
-    r->slots[w & (h->capacity - 1)] = *rec;
+    store_record(&r->slots[w & (h->capacity - 1)], rec);
     atomic_store_explicit(&h->write_count, w + 1, memory_order_release);
     return 0;
 }
@@ -195,7 +225,7 @@ size_t fr_ring_observe(const fr_ring *r, uint64_t first, size_t n,
 {
     uint32_t cap = r->h->capacity, mask = cap - 1;
     for (size_t i = 0; i < n; i++)
-        out[i] = r->slots[(first + i) & mask];
+        load_record(&out[i], &r->slots[(first + i) & mask]);
     atomic_thread_fence(memory_order_acquire); /* the copies before the recheck */
     uint64_t w1 = atomic_load_explicit(&r->h->write_count, memory_order_relaxed);
     /* slot of record m is rewritten while write_count == m + cap: record m

@@ -12,7 +12,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from ._core import ffi, lib
+from furuta_rt._core import ffi, lib
 
 __all__ = [
     "ffi",
@@ -82,9 +82,12 @@ def _record_dtype() -> np.dtype:
 
 RECORD_DTYPE: np.dtype = _record_dtype()
 
+#: the loop's per-tick state (docs/design.md, "States"): IDLE (zero torque,
+#: control not applied), ENGAGED (the controller applies torque), TRIPPED (a
+#: limit or fault latched zero torque until re-armed)
 STATE_NAMES = {
-    lib.FR_STATE_DISARMED: "DISARMED",
-    lib.FR_STATE_ARMED: "ARMED",
+    lib.FR_STATE_IDLE: "IDLE",
+    lib.FR_STATE_ENGAGED: "ENGAGED",
     lib.FR_STATE_TRIPPED: "TRIPPED",
 }
 
@@ -287,7 +290,7 @@ class Loop:
         lib.fr_loop_last_record(self._ptr, _rec_ptr(rec))
         return rec[0]
 
-    def attach_ring(self, ring: Optional["Ring"]) -> None:
+    def attach_ring(self, ring: Optional[Ring]) -> None:
         self.ring = ring
         lib.fr_loop_attach_ring(self._ptr, ring.ptr if ring else ffi.NULL)
 
@@ -363,7 +366,7 @@ class Ring:
         self._slots.flags.writeable = False
 
     @classmethod
-    def create(cls, capacity: int, name: Optional[str] = None) -> "Ring":
+    def create(cls, capacity: int, name: Optional[str] = None) -> Ring:
         out = ffi.new("fr_ring **")
         cname = ffi.NULL if name is None else name.encode()
         rc = lib.fr_ring_create(cname, capacity, out)
@@ -372,7 +375,7 @@ class Ring:
         return cls(out[0], name, True)
 
     @classmethod
-    def open(cls, name: str, consumer: bool = True) -> "Ring":
+    def open(cls, name: str, consumer: bool = True) -> Ring:
         """Open another process's ring: as its consumer, or as an observer."""
         out = ffi.new("fr_ring **")
         rc = lib.fr_ring_open(name.encode(), int(consumer), out)

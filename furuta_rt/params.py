@@ -5,21 +5,20 @@ The one place that knows both the YAML names and the C struct fields.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict
+from typing import Any, Dict, List, Mapping
 
-from .core import ffi, lib
+from furuta_rt import controllers
+from furuta_rt.core import ffi, lib
 
 Config = Dict[str, Any]
 
-CTRL_KIND = {"none": lib.FR_CTRL_NONE, "fl": lib.FR_CTRL_FL, "pid": lib.FR_CTRL_PID,
-             "ot": lib.FR_CTRL_OT}
-OT_VARIANT = {"printed": lib.FR_OT_PRINTED, "exact": lib.FR_OT_EXACT}
 VEL_METHOD = {"difference": lib.FR_VEL_DIFFERENCE, "filtered": lib.FR_VEL_FILTERED}
 REF_SHAPE = {"sine": lib.FR_REF_SINE, "constant": lib.FR_REF_CONSTANT}
 
 
-def theta(cfg: Config) -> list:
-    return [cfg["model"][f"theta{i}"] for i in range(1, 10)]
+def theta(cfg: Mapping[str, Any]) -> List[float]:
+    """theta1..theta9 of the controllers' model (model.*): the one reader of them."""
+    return [float(cfg["model"][f"theta{i}"]) for i in range(1, 10)]
 
 
 def fill_model(p: Any, cfg: Config) -> None:
@@ -31,17 +30,7 @@ def loop_params(cfg: Config) -> Any:
     lp = ffi.new("fr_loop_params *")
     lp.period_s = cfg["loop"]["period_s"]
     fill_model(lp.model, cfg)
-    c = cfg["controller"]
-    lp.ctrl.kind = CTRL_KIND[c["kind"]]
-    lp.ctrl.fl.kp = c["fl"]["kp"]
-    lp.ctrl.fl.delta1 = c["fl"]["delta1"]
-    lp.ctrl.fl.delta2 = c["fl"]["delta2"]
-    lp.ctrl.pid.k_pd = c["pid"]["k_pd"]
-    lp.ctrl.pid.k_i = c["pid"]["k_i"]
-    ot = c["ot"]
-    lp.ctrl.ot.r_star, lp.ctrl.ot.h = ot["r_star"], ot["h"]
-    lp.ctrl.ot.k1, lp.ctrl.ot.k2, lp.ctrl.ot.k3 = ot["k1"], ot["k2"], ot["k3"]
-    lp.ctrl.ot.variant = OT_VARIANT[ot["variant"]]
+    controllers.fill(lp.ctrl, cfg)
     lp.vel.method = VEL_METHOD[cfg["velocity"]["method"]]
     lp.vel.cutoff_hz = cfg["velocity"]["cutoff_hz"]
     r = cfg["reference"]

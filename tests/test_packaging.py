@@ -11,8 +11,9 @@ import sys
 import zipfile
 
 import pytest
-
 from conftest import ROOT
+
+pytestmark = [pytest.mark.slow]
 
 SKIP = shutil.ignore_patterns(".venv", "build", "dist", "*.egg-info", ".git", "__pycache__",
                               "*.so", ".pytest_cache")

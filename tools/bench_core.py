@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Benchmark of the C core against a pure-numpy implementation of the same
-loop (tests/npref.py), run in the same process.
+loop (tests/oracle/npref.py), run in the same process.
 
 Prints, per controller: ns per controller step, ns per plant tick (RK4,
 10 substeps), and the wall time and x real time of the 15 s paper
@@ -23,10 +23,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 import numpy as np  # noqa: E402
+from oracle import npref  # noqa: E402
 
-import npref  # noqa: E402
-from furuta_rt import config, experiment, params  # noqa: E402
+from furuta_rt import config, params
 from furuta_rt.core import ctrl_in_struct, ffi, lib  # noqa: E402
+from furuta_rt.study import experiment
 
 CONFIGS = ROOT / "configs" / "paper"
 IN = dict(q=[0.3, 0.05], dq=[0.4, -0.2], qd1=0.5, dqd1=0.8, ddqd1=-0.3)

@@ -2,8 +2,9 @@
 """Wake-up latency of the furuta-rt loop next to cyclictest's, measured in the
 same run on the same machine, alternately.
 
-The furuta-rt loop runs on the sim backend (RK4, 10 substeps) with the
-Python drain and heartbeat, SCHED_FIFO at the given priority and period;
+The furuta-rt loop runs the path `furuta-rt run` takes (the supervisor, its
+drain thread, heartbeat and run log; furuta_rt.runtime.run.realtime) on the
+sim backend (RK4, 10 substeps), SCHED_FIFO at the given priority and period;
 cyclictest (Debian package rt-tests) runs one thread at the same priority
 and interval with memory locked.  Both measure latency as actual wake minus
 the absolute CLOCK_MONOTONIC deadline; cyclictest in whole microseconds, so
@@ -31,7 +32,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from furuta_rt import config, realtime  # noqa: E402
+from furuta_rt import config
+from furuta_rt.core import lib
+from furuta_rt.runtime import run as rtrun
 
 QS = {"p50": 50.0, "p99": 99.0, "p99.9": 99.9, "max": 100.0}
 
@@ -61,7 +64,7 @@ def run_ours(cfg_path: Path, seconds: float, priority: int, period_us: int, cpu:
         f"loop.priority={priority}", f"loop.period_s={period_us * 1e-6}", f"loop.cpu={cpu}",
         "loop.require_realtime=true", "safety.max_consecutive_overruns=0",
     ])
-    res = realtime.run_realtime(cfg, stop_on_trip=False)
+    res = rtrun.realtime(cfg)
     r = res.records
     lat_us = np.floor(r["wake_latency_ns"] / 1000.0)
     comp_us = r["compute_ns"] / 1000.0
@@ -69,7 +72,7 @@ def run_ours(cfg_path: Path, seconds: float, priority: int, period_us: int, cpu:
         "lat": pct_from_samples(lat_us),
         "compute": {"p50": float(np.percentile(comp_us, 50)), "p99": float(np.percentile(comp_us, 99))},
         "samples": len(r), "overruns": res.loop["overruns"], "drops": res.loop["ring_drops"],
-        "policy": res.loop["policy"], "armed": int((r["state"] == 1).sum()),
+        "policy": res.loop["policy"], "engaged": int((r["state"] == lib.FR_STATE_ENGAGED).sum()),
         "trip": res.trip_cause,
     }
 
@@ -139,7 +142,7 @@ def main(argv: Optional[List[str]] = None) -> int:
           + "   overruns (periods): " + ", ".join(str(o["overruns"]) for o in ours)
           + f"   policy: {ours[0]['policy']}")
     print("furuta-rt ticks with control engaged: " + ", ".join(
-        f"{o['armed']}/{o['samples']}" + (f" (tripped: {o['trip']})" if o["trip"] != "none" else "")
+        f"{o['engaged']}/{o['samples']}" + (f" (tripped: {o['trip']})" if o["trip"] != "none" else "")
         for o in ours) + "   (a trip, e.g. after a long VM stall, leaves the loop ticking at "
           "zero torque)")
     med = {k: (float(np.median([o['lat'][k] for o in ours])),

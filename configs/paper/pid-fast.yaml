@@ -36,7 +36,7 @@ plant:                # the simulated rig
 
 loop:
   period_s: 0.001     # T = 1 ms
-  clock: realtime     # paced by the SCHED_FIFO thread; --free-run runs it flat out
+  pacing: realtime     # paced by the SCHED_FIFO thread; --free-run runs it flat out
   require_realtime: false  # the simulated rig may run without privileges (warns once)
 
 safety:

@@ -50,7 +50,7 @@ backend:
 
 loop:
   period_s: 0.001
-  clock: realtime
+  pacing: realtime
   require_realtime: false
 
 safety:

@@ -49,7 +49,7 @@ backend:
 
 loop:
   period_s: 0.001
-  clock: realtime
+  pacing: realtime
   priority: 80
   require_realtime: true
 

@@ -4,7 +4,7 @@
  * The library (built as furuta_rt/_simboard*.so) exports the comedilib
  * functions of ../comedi_abi.h, so that a backend that dlopen()s
  * "libcomedi.so.0" can dlopen() this file instead and talk to a board that
- * behaves as the kernel's s626 driver does (../../../shared/rig/SENSORAY626.md),
+ * behaves as the kernel's s626 driver does (docs/sensoray626.md),
  * with the Furuta pendulum of ../plant.c on its outputs and encoders.  It
  * also exports the simboard_* functions below to create a board, watch it
  * and break it (furuta_rt/simboard.py wraps them).

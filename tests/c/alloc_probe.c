@@ -66,7 +66,7 @@ static unsigned long freerun(void)
     fr_loop_run(L, 20000, NULL, &wall);
     shim_arm(0);
     unsigned long n = shim_count();
-    if (fr_loop_ticks(L) != 20000 || fr_loop_state(L) != FR_STATE_ARMED)
+    if (fr_loop_ticks(L) != 20000 || fr_loop_state(L) != FR_STATE_ENGAGED)
         exit(3);
     fr_loop_free(L);
     fr_ring_close(r);

@@ -1,0 +1,22 @@
+"""The ``furuta-rt`` command line: click commands only (parse, call, print),
+one module per command group; nothing below this package prints for the user.
+"""
+from __future__ import annotations
+
+import click
+
+from furuta_rt.cli import analysis, check, control, logs, run
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="furuta-rt")
+def main() -> None:
+    """furuta-rt: real-time arm trajectory tracking for a Furuta pendulum."""
+
+
+for _cmd in (run.run, run.daemon, control.status, *control.SIMPLE, control.set_cmd, control.sim,
+             check.check, check.safe_off, check.hw, logs.log, analysis.design, analysis.report):
+    main.add_command(_cmd)
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,4 @@
+"""python -m furuta_rt.cli: the command line."""
+from furuta_rt.cli import main
+
+main()

@@ -1,0 +1,104 @@
+"""``furuta-rt check``, ``safe-off`` and ``hw`` (look at the board without
+moving anything)."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any, Dict, List
+
+import click
+
+from furuta_rt import config as cfgmod
+from furuta_rt.cli.common import (
+    HINT,
+    config_option,
+    load,
+    set_option,
+)
+from furuta_rt.config import checks
+from furuta_rt.config import checks as validate
+from furuta_rt.core import CoreError
+from furuta_rt.hw import backends, s626
+
+
+@click.command()
+@config_option
+@set_option
+@click.option("--json", "as_json", is_flag=True, help="Print the findings and tuning checks as JSON.")
+def check(config_path: str, sets: List[str], as_json: bool) -> None:
+    """Validate a config (every problem, not just the first) and check the tuning."""
+
+    try:
+        text = Path(config_path).read_text()
+    except OSError as e:
+        raise click.UsageError(f"config error: --config: cannot read {config_path} ({e.strerror})") from None
+    try:
+        cfg, errors, found = validate.check_text(text, sets, config_path)
+    except cfgmod.ConfigError as e:
+        raise click.UsageError(f"config error: {e}\n{HINT}") from None
+    errs = [str(x) for x in errors] + [str(f.as_error(config_path)) for f in found if f.level == "error"]
+    warns = [str(f) for f in found if f.level == "warning"]
+    tuning: Dict[str, Any] = {}
+    if cfg is not None and not errors:
+        tuning = _tuning(cfg)
+    if as_json:
+        click.echo(json.dumps({"ok": not errs, "errors": errs, "warnings": warns,
+                               "tuning": tuning}, indent=2, default=str))
+    else:
+        for msg in errs:
+            click.echo(f"error: {msg}")
+        for w in warns:
+            click.echo(w)
+        for line in tuning.get("verdicts", []):
+            click.echo(f"tuning: {line}")
+        if not errs:
+            click.echo(f"{config_path}: ok")
+    if errs:
+        sys.exit(2)
+
+
+def _tuning(cfg: Dict[str, Any]) -> Dict[str, Any]:
+
+    return checks.tuning_checks(cfg)
+
+
+@click.command(name="safe-off")
+@config_option
+@set_option
+def safe_off(config_path: str, sets: List[str]) -> None:
+    """Open the backend and write zero torque; nothing else (systemd's ExecStopPost)."""
+    cfg = load(config_path, sets, full=False)
+    try:
+        be = backends.open_backend(cfg, calibrated=False)  # zero needs no calibration
+        be.safe_off()
+    except Exception as e:  # every failure here must be loud
+        raise click.ClickException(f"safe-off failed: {e}") from None
+    click.echo(f"safe-off: zero torque written ({cfg['backend']['kind']} backend)")
+
+
+@click.group()
+def hw() -> None:
+    """The hardware: look at the board without moving anything."""
+
+
+@hw.command(name="probe")
+@config_option
+@set_option
+@click.option("--seconds", type=float, default=3.0, show_default=True,
+              help="How long to read the encoders, s.")
+def hw_probe(config_path: str, sets: List[str], seconds: float) -> None:
+    """Open the board, list its subdevices, read both encoders (counts and
+    degrees) for a few seconds, write zero torque.  Never applies torque."""
+    cfg = load(config_path, sets, full=False)
+    if cfg["backend"]["kind"] != "s626":
+        raise click.UsageError("hw probe needs backend.kind: s626")
+
+    uncalibrated = {f"backend.s626.{k}" for k in s626.missing_rig_values(cfg)}
+    for f in s626.findings(cfg):  # the probe is how a rig gets calibrated
+        if f.level == "error" and f.path not in uncalibrated:
+            raise click.UsageError(f"config error: {f.as_error(config_path)}\n{HINT}")
+    try:
+        s626.probe(cfg, seconds, click.echo)
+    except (CoreError, OSError, ValueError) as e:
+        raise click.ClickException(str(e)) from None

@@ -1,0 +1,128 @@
+"""``furuta-rt log``: list run logs, dump one, or watch a running daemon."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Dict, Optional
+
+import click
+
+from furuta_rt import config as cfgmod
+from furuta_rt.cli.common import (
+    client_call,
+    load,
+)
+from furuta_rt.runtime import client, dirs, logs
+
+
+@click.group()
+def log() -> None:
+    """Run logs: list them, dump one, or watch a running daemon."""
+
+
+def _log_dir(config_path: Optional[str]) -> Path:
+
+    cfg = load(config_path, full=False) if config_path else cfgmod.defaults()
+    return dirs.log_dir(cfg)
+
+
+@log.command(name="ls")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="The config whose log directory to list (default: the default one).")
+def log_ls(config_path: Optional[str]) -> None:
+    """List the runs in the log directory."""
+    d = _log_dir(config_path)
+    runs = logs.list_runs(d)
+    if not runs:
+        click.echo(f"no runs in {d}")
+        return
+    for p in runs:
+        name, desc = logs.summary_line(p)
+        click.echo(f"{name}  {desc}")
+
+
+@log.command(name="dump")
+@click.argument("run_name", required=False, metavar="RUN")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="The config whose log directory (or daemon, with --live) to use.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "npz", "json"]), default="csv",
+              show_default=True)
+@click.option("--from", "t_from", type=float, default=None,
+              help="From this trajectory time, s (t = 0 before control engages).")
+@click.option("--to", "t_to", type=float, default=None, help="Up to this trajectory time, s.")
+@click.option("--engagement", type=int, default=None,
+              help="Only the N-th engagement (1 = first, -1 = last): t restarts at 0 at each.")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Write here instead of standard output (npz needs it).")
+@click.option("--live", is_flag=True, help="Read the ring of the running daemon instead.")
+@click.option("--seconds", type=float, default=5.0, show_default=True,
+              help="With --live: how long to watch, s.")
+def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_from: Optional[float],
+             t_to: Optional[float], engagement: Optional[int], out_path: Optional[str], live: bool,
+             seconds: float) -> None:
+    """Dump a run (a name from `log ls`, a unique part of it, `latest`, or a path)."""
+    import io
+
+    import numpy as np
+
+
+    if fmt == "npz" and not out_path:
+        raise click.UsageError("--format npz needs --out PATH")
+    meta: Dict[str, Any] = {}
+    if live:
+        if not config_path:
+            raise click.UsageError("--live needs --config FILE to find the daemon")
+
+        cfg = load(config_path, full=False)
+        chunks, lost = [], 0
+        for recs, n_lost in client_call(lambda: list(client.live_records(cfg, seconds))):
+            chunks.append(recs)
+            lost += n_lost
+        recs = np.concatenate(chunks) if chunks else np.zeros(0, dtype=logs.RECORD_DTYPE)
+        if lost:
+            click.echo(f"warning: {lost} records were overwritten before they could be read",
+                       err=True)
+        meta = {"source": "live", "lost": lost}
+    else:
+        if not run_name:
+            raise click.UsageError("give a RUN (see `furuta-rt log ls`) or --live")
+        try:
+            path = logs.find_run(_log_dir(config_path), run_name)
+            run_log = logs.read_run(path)
+        except logs.LogError as e:
+            raise click.ClickException(str(e)) from None
+        if run_log.truncated_at is not None:
+            click.echo(f"warning: {path} ends in an incomplete block at byte offset "
+                       f"{run_log.truncated_at} (the writer was killed?); the "
+                       f"{len(run_log.records)} complete records before it are dumped", err=True)
+        recs = run_log.records
+        meta = {"source": str(path), "header": run_log.header, "events": run_log.events}
+    n_rec = len(logs.engagements(recs))
+    if engagement is not None:
+        n_ev = sum(1 for e in meta.get("events", []) if e.get("event") == "engage")
+        if meta.get("events") is not None and n_ev != n_rec:
+            click.echo(f"warning: the run's events show {n_ev} engagements but its records "
+                       f"{n_rec} (the ring dropped records); --engagement counts the records",
+                       err=True)
+        try:
+            recs = logs.select_engagement(recs, engagement)
+        except logs.LogError as e:
+            raise click.UsageError(f"--engagement {engagement}: {e}") from None
+    elif (t_from is not None or t_to is not None) and n_rec > 1:
+        click.echo(f"warning: this run engaged {n_rec} times and t "
+                   "restarts at each; --engagement N selects one", err=True)
+    recs = logs.select(recs, t_from, t_to)
+    if fmt == "npz":
+        logs.write_npz(str(out_path), recs, meta.get("header", {}).get("config", {}), {"dump": {
+            k: v for k, v in meta.items() if k != "header"}})
+        click.echo(f"{len(recs)} records -> {out_path}", err=True)
+        return
+    buf = io.StringIO()
+    if fmt == "csv":
+        logs.to_csv(recs, buf)
+    else:
+        logs.to_json(recs, {k: v for k, v in meta.items()}, buf)
+    if out_path:
+        Path(out_path).write_text(buf.getvalue())
+        click.echo(f"{len(recs)} records -> {out_path}", err=True)
+    else:
+        click.echo(buf.getvalue(), nl=False)

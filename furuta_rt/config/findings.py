@@ -1,0 +1,26 @@
+"""A finding of a config check: the key path, the value and what is allowed.
+
+Its own module so that both the cross-field checks (:mod:`.checks`) and the
+hardware backends (which report the rig values they miss) can use it without
+importing each other.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from furuta_rt.config.schema import ConfigError
+
+
+@dataclass(frozen=True)
+class Finding:
+    level: str  # "error" or "warning"
+    path: str
+    value: Any
+    allowed: str
+
+    def __str__(self) -> str:
+        return f"{self.level}: {self.path}: got {self.value!r}; allowed: {self.allowed}"
+
+    def as_error(self, source: str = "") -> ConfigError:
+        return ConfigError(self.path, self.value, self.allowed, source)

@@ -1,0 +1,153 @@
+"""The controller registry: one entry per `controller.kind`.
+
+Each entry says everything the Python side knows about a control law: its C
+constant (``FR_CTRL_*`` in ``csrc/furuta.h``), its config keys (the section
+``controller.<kind>``, declared here as plain data and turned into schema
+fields by :mod:`furuta_rt.config.schema`), how those keys fill the C struct,
+which keys may change while the loop runs, the |q2| where it becomes singular,
+its tuning checks and its labels.  Adding a control law touches its C file,
+this registry and its tests.
+
+This module imports no config code (the schema imports it), so the registry
+can be read from anywhere.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, Mapping, Optional, Sequence
+
+from furuta_rt.core import lib
+from furuta_rt.study import analysis, tuning
+
+Config = Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a controller's config section: a schema field as data
+    (``kind`` and ``bounds`` as :class:`furuta_rt.config.schema.Field` takes
+    them)."""
+
+    kind: str
+    default: Any
+    doc: str
+    bounds: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    name: str  #: the value of controller.kind
+    c_kind: int  #: FR_CTRL_* of csrc/furuta.h
+    label: str  #: what the CLI prints, e.g. "tau_fl (eq. 11)"
+    symbol: str  #: what tables and figures print, e.g. "τ_fl"
+    keys: Mapping[str, Key]  #: the section controller.<name>
+    #: writes the section into the C struct fr_ctrl_params (``ctrl.<name>``)
+    fill: Callable[[Any, Mapping[str, Any]], None]
+    #: the |q2| (rad) where the law is singular, or None: (theta1..9, section)
+    singular: Callable[[Sequence[float], Mapping[str, Any]], Optional[float]]
+    singular_what: str  #: the reason, for a config error
+    #: the tuning checks of `check`: (config, theta1..9) -> JSON-able dict with verdicts
+    checks: Callable[[Config, Sequence[float]], Dict[str, Any]]
+    runtime_settable: bool = True  #: controller.<name>.* may change while running
+    extra: Dict[str, Any] = field(default_factory=dict)
+
+
+def _fill_fl(ctrl: Any, s: Mapping[str, Any]) -> None:
+    ctrl.fl.kp, ctrl.fl.delta1, ctrl.fl.delta2 = s["kp"], s["delta1"], s["delta2"]
+
+
+def _fill_pid(ctrl: Any, s: Mapping[str, Any]) -> None:
+    ctrl.pid.k_pd = s["k_pd"]
+    ctrl.pid.k_i = s["k_i"]
+
+
+OT_VARIANT = {"printed": lib.FR_OT_PRINTED, "exact": lib.FR_OT_EXACT}
+
+
+def _fill_ot(ctrl: Any, s: Mapping[str, Any]) -> None:
+    ctrl.ot.r_star, ctrl.ot.h = s["r_star"], s["h"]
+    ctrl.ot.k1, ctrl.ot.k2, ctrl.ot.k3 = s["k1"], s["k2"], s["k3"]
+    ctrl.ot.variant = OT_VARIANT[s["variant"]]
+
+
+def _fill_none(ctrl: Any, s: Mapping[str, Any]) -> None:
+    pass
+
+
+def _never(theta: Sequence[float], s: Mapping[str, Any]) -> Optional[float]:
+    return None
+
+
+FL = ControllerKind(
+    name="fl", c_kind=lib.FR_CTRL_FL, label="tau_fl (eq. 11)", symbol="τ_fl",
+    keys={
+        "kp": Key("float", 2.0, "K_p of eq. (11), 1/s", {"gt": 0}),
+        "delta1": Key("float", 6.0, "Δ1 of eq. (9), 1/s", {"gt": 0}),
+        "delta2": Key("float", 8.0, "Δ2 of eq. (9), 1/s", {"gt": 0}),
+        "allow_untuned": Key("bool", False, "accept Δ2 <= κ2 of eq. (66) (A not Hurwitz)"),
+    },
+    fill=_fill_fl,
+    singular=lambda th, s: analysis.fl_region_q2(th),
+    singular_what="arccos(theta4/theta3), where tau_fl is singular (eq. 14)",
+    checks=tuning.fl_checks,
+)
+
+PID = ControllerKind(
+    name="pid", c_kind=lib.FR_CTRL_PID, label="tau_pid (eq. 53)", symbol="τ_pid",
+    keys={
+        "k_pd": Key("floats", [1.62, 8.1, 0.89, 1.18],
+                    "[k_p1, k_p2] N·m/rad, [k_d1, k_d2] N·m·s/rad of eq. (49)", {"length": 4}),
+        "k_i": Key("floats", [0.17, 1.75], "[k_i1, k_i2] N·m/(rad·s) of eq. (53)", {"length": 2}),
+    },
+    fill=_fill_pid,
+    singular=_never,
+    singular_what="",
+    checks=tuning.pid_checks,
+)
+
+OT = ControllerKind(
+    name="ot", c_kind=lib.FR_CTRL_OT, label="tau_ot (eq. 56)", symbol="τ_ot",
+    keys={
+        "r_star": Key("float", 0.55, "r* of eq. (55)", {"gt": 0}),
+        "h": Key("float", 0.6, "h of eq. (55)", {"gt": 0}),
+        "k1": Key("float", 6.0, "K1 of eq. (56), 1/s", {"gt": 0}),
+        "k2": Key("float", 8.0, "K2 of eq. (56), 1/s²", {"gt": 0}),
+        "k3": Key("float", 1.0, "K3 of eq. (56)", {"ge": 0}),
+        "variant": Key("str", "printed", "theta2 (printed) or theta4 (exact) in G(q2)",
+                       {"choices": tuple(OT_VARIANT)}),
+    },
+    fill=_fill_ot,
+    singular=lambda th, s: analysis.ot_singular_q2(th, s["r_star"], s["h"], s["variant"]),
+    singular_what="the |q2| where the denominator of G(q2) in tau_ot vanishes",
+    checks=tuning.ot_checks,
+)
+
+NONE = ControllerKind(
+    name="none", c_kind=lib.FR_CTRL_NONE, label="no control (zero torque)", symbol="none",
+    keys={}, fill=_fill_none, singular=_never, singular_what="", checks=tuning.none_checks,
+)
+
+#: every controller kind, by its config name
+REGISTRY: Dict[str, ControllerKind] = {k.name: k for k in (FL, PID, OT, NONE)}
+#: the paper's three controllers, in the order of its tables
+PAPER_KINDS = ("pid", "ot", "fl")
+
+
+def get(name: str) -> ControllerKind:
+    return REGISTRY[name]
+
+
+def fill(ctrl: Any, cfg: Config) -> None:
+    """Write controller.kind and every controller's section into fr_ctrl_params
+    (all of them, so that a runtime change of kind finds its gains set)."""
+    c = cfg["controller"]
+    ctrl.kind = REGISTRY[c["kind"]].c_kind
+    for k in REGISTRY.values():
+        if k.keys:
+            k.fill(ctrl, c[k.name])
+
+
+def runtime_prefixes() -> tuple:
+    """The controller keys that may change while the loop runs."""
+    return tuple(f"controller.{k.name}." for k in REGISTRY.values()
+                 if k.keys and k.runtime_settable)

@@ -1,0 +1,226 @@
+"""The Sensoray 626 backend from Python: config -> ``fr_s626_params``, the
+rig values that must be measured, the simulated board for dry runs, and the
+probe.  The per-tick I/O is C (csrc/backend_s626.c)."""
+from __future__ import annotations
+
+import copy
+import math
+import time
+from typing import Any, Dict, List, Optional, Tuple
+
+from furuta_rt import params
+from furuta_rt.config.findings import Finding
+from furuta_rt.core import Backend, CoreError, ffi, lib
+from furuta_rt.hw import simboard
+
+Config = Dict[str, Any]
+
+#: rig values with no default: each could move a real motor if guessed
+REQUIRED = {
+    "counts_per_rev": "count an encoder turn by hand, or read the encoder's data sheet and "
+                      "the driver's decoding (stock s626: 1x)",
+    "pendulum_at_start": "where the pendulum rests when the daemon starts (normally 'hanging')",
+    "amp_gain_a_per_v": "the servo amplifier's current-mode gain, from its DIP switches / manual",
+    "motor_kt_nm_per_a": "the motor's torque constant, from its data sheet",
+    "tau_max_nm": "the amplifier's current limit times Kt, or less",
+    "encoder_signs": "+1 or -1 per joint: run `furuta-rt hw probe` and turn each joint by hand; "
+                     "q1 must grow counter-clockwise, q2 clockwise (Fig. 1)",
+}
+
+#: stand-ins for the rig values where nothing is driven: safe-off writes
+#: DAC code 8191 and hw probe only reads, and no value here changes that
+#: code; the torque limit is tiny all the same.
+STAND_INS: Dict[str, Any] = {
+    "counts_per_rev": [1000.0, 1000.0], "pendulum_at_start": "upright",
+    "amp_gain_a_per_v": 1.0, "motor_kt_nm_per_a": 1.0, "tau_max_nm": 1e-3,
+    "encoder_signs": [1, 1],
+}
+
+
+def missing_rig_values(cfg: Config) -> List[str]:
+    """The REQUIRED rig values the config does not set yet."""
+    s = cfg["backend"]["s626"]
+    return [k for k in REQUIRED if s[k] is None]
+
+
+def with_stand_ins(cfg: Config) -> Tuple[Config, List[str]]:
+    """cfg with the rig values not set yet replaced by STAND_INS (for
+    safe-off and hw probe, which must work before the rig is calibrated),
+    and the names of those values."""
+    missing = missing_rig_values(cfg)
+    if not missing:
+        return cfg, []
+    out = copy.deepcopy(cfg)
+    for k in missing:
+        out["backend"]["s626"][k] = copy.deepcopy(STAND_INS[k])
+    return out, missing
+
+
+def findings(cfg: Config) -> List[Any]:
+
+    s = cfg["backend"]["s626"]
+    out: List[Finding] = []
+    for key, how in REQUIRED.items():
+        if s[key] is None:
+            out.append(Finding("error", f"backend.s626.{key}", None,
+                               f"a value measured on the rig (required by backend.kind: s626): {how}"))
+    for sign in s["encoder_signs"] or []:
+        if sign not in (1, -1):
+            out.append(Finding("error", "backend.s626.encoder_signs", s["encoder_signs"],
+                               "+1 or -1 for each joint"))
+            break
+    if s["encoder_channels"][0] == s["encoder_channels"][1]:
+        out.append(Finding("error", "backend.s626.encoder_channels", s["encoder_channels"],
+                           "two different counter channels"))
+    if s["library"] != "simulated" and not cfg["loop"]["require_realtime"]:
+        out.append(Finding("warning", "loop.require_realtime", False,
+                           "true on real hardware: a loop without SCHED_FIFO can miss periods"))
+    if s["tau_max_nm"] is not None and cfg["safety"]["tau_max_nm"] > s["tau_max_nm"]:
+        out.append(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
+                           f"<= backend.s626.tau_max_nm = {s['tau_max_nm']:g} (the clamp should "
+                           "bind before the amplifier saturates)"))
+    return out
+
+
+def library_path(cfg: Config) -> str:
+    lib_name = cfg["backend"]["s626"]["library"]
+    if lib_name == "simulated":
+        return str(simboard.library_path())
+    return lib_name
+
+
+def s626_params(cfg: Config) -> Any:
+    s = cfg["backend"]["s626"]
+    missing = missing_rig_values(cfg)
+    if missing:
+        raise ValueError("backend.s626 is missing rig values: " + ", ".join(missing)
+                         + "; run `furuta-rt check --config FILE`")
+    p = ffi.new("fr_s626_params *")
+    p.device = s["device"].encode()
+    p.library = library_path(cfg).encode()
+    p.ao_subdev, p.ao_channel = s["ao_subdevice"], s["ao_channel"]
+    p.counter_subdev = s["counter_subdevice"]
+    p.enc_channel = s["encoder_channels"]
+    p.enc_sign = s["encoder_signs"]
+    p.counts_per_rev = s["counts_per_rev"]
+    p.zero_rad = [0.0, math.pi if s["pendulum_at_start"] == "hanging" else 0.0]
+    p.wrap_q2 = 1
+    p.amp_gain_a_per_v = s["amp_gain_a_per_v"]
+    p.kt_nm_per_a = s["motor_kt_nm_per_a"]
+    p.tau_max_nm = s["tau_max_nm"]
+    p.preload = s["preload"]
+    p.combined_io = int(s["io"] == "combined")
+    p.virtual_time = int(s["library"] == "simulated"
+                         and cfg["backend"]["simulated"]["time_base"] == "ticks")
+    return p
+
+
+class S626Backend(Backend):
+    """The board, opened, locked, zeroed and with its counters preloaded."""
+
+    def __init__(self, p: Any) -> None:
+        out = ffi.new("fr_backend **")
+        err = ffi.new("char[512]")
+        rc = lib.fr_s626_open(p, out, err, 512)
+        if rc < 0:
+            raise CoreError("open the Sensoray 626", rc, ffi.string(err).decode())
+        self._ptr = ffi.gc(out[0], lib.fr_backend_close)
+        self.params = p
+
+    def describe(self) -> str:
+        buf = ffi.new("char[4096]")
+        lib.fr_s626_describe(self._ptr, buf, 4096)
+        return ffi.string(buf).decode()
+
+    def counts(self) -> tuple:
+        c, r = ffi.new("int64_t[2]"), ffi.new("uint32_t[2]")
+        lib.fr_s626_counts(self._ptr, c, r)
+        return list(c), list(r)
+
+    def read_positions(self) -> List[float]:
+        """Read both encoders now, outside the loop (no DAC write)."""
+        q = ffi.new("double[2]")
+        rc = lib.fr_s626_poll(self._ptr, q)
+        if rc < 0:
+            raise CoreError("read the encoders", rc, "the board did not answer the read list")
+        return [q[0], q[1]]
+
+
+def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
+                      stand_ins: bool = False) -> None:
+    """Create the simulated board's state (from the config's model and plant)
+    when it is missing, or always when ``reset``.  A board made from stand-in
+    rig values (``stand_ins``: safe-off or the probe before calibration) is
+    marked so, and re-created by the next calibrated open."""
+
+    s = cfg["backend"]["s626"]
+    sim = cfg["backend"]["simulated"]
+    path = simboard.state_path_for(s["device"])
+    import os
+
+    marker = path + ".stand-ins"
+    if os.path.exists(marker) and not stand_ins:
+        reset = True  # never drive a board whose gains were stand-ins
+    if not (reset if reset is not None else sim["reset"]) and os.path.exists(path):
+        return
+    if stand_ins:
+        with open(marker, "w") as f:
+            f.write("made from stand-in rig values by safe-off or hw probe\n")
+    elif os.path.exists(marker):
+        os.unlink(marker)
+    pp = params.plant_params(cfg)
+    simboard.SimBoard.create(
+        path,
+        amp_gain_a_per_v=s["amp_gain_a_per_v"], kt_nm_per_a=s["motor_kt_nm_per_a"],
+        theta=params.theta(cfg), beta=cfg["model"]["beta"], substeps=cfg["plant"]["substeps"],
+        counts_per_rev=int(round(s["counts_per_rev"][1])), tau_max_nm=cfg["plant"]["tau_max_nm"],
+        x0=list(pp.x0), start=sim["start"], ao_channel=s["ao_channel"],
+        arm_counter=s["encoder_channels"][0], pend_counter=s["encoder_channels"][1],
+        arm_sign=s["encoder_signs"][0], pend_sign=s["encoder_signs"][1],
+        tick_s=cfg["loop"]["period_s"] if sim["time_base"] == "ticks" else None)
+
+
+def open_backend(cfg: Config, reset_simulated: bool = False,
+                 calibrated: bool = True) -> S626Backend:
+    """Open the board; with the simulated board, create it if missing (and
+    re-create it when ``reset_simulated``).  ``calibrated=False``: rig values
+    not set yet get stand-ins (only for writing zero and reading)."""
+    missing: List[str] = []
+    if not calibrated:
+        cfg, missing = with_stand_ins(cfg)
+    if cfg["backend"]["s626"]["library"] == "simulated":
+        prepare_simulated(cfg, reset=True if reset_simulated else False,
+                          stand_ins=bool(missing))
+    return S626Backend(s626_params(cfg))
+
+
+def probe(cfg: Config, seconds: float, emit: Any, interval_s: float = 0.25) -> Dict[str, Any]:
+    """Open the board, describe it, read both encoders for a while, write
+    zero torque.  Never applies torque.  Works before the rig is calibrated:
+    values not set yet are named, and the degrees then assume the stand-ins."""
+    missing = missing_rig_values(cfg)
+    be = open_backend(cfg, calibrated=False)
+    emit(be.describe().rstrip())
+    if missing:
+        emit("not calibrated yet: " + ", ".join(f"backend.s626.{k}" for k in missing)
+             + "; the degrees below use the stand-ins "
+             + ", ".join(f"{k}={STAND_INS[k]}" for k in missing if k in (
+                 "counts_per_rev", "encoder_signs", "pendulum_at_start")))
+    be.safe_off()
+    end = time.monotonic() + seconds
+    last: List[float] = [0.0, 0.0]
+    n = 0
+    while True:
+        q = be.read_positions()
+        counts, raw = be.counts()
+        emit(f"  arm {counts[0]:+8d} counts {math.degrees(q[0]):+9.2f} deg   "
+             f"pendulum {counts[1]:+8d} counts {math.degrees(q[1]):+9.2f} deg   "
+             f"(raw 0x{raw[0]:06x} 0x{raw[1]:06x})")
+        last = q
+        n += 1
+        if time.monotonic() >= end:
+            break
+        time.sleep(interval_s)
+    be.safe_off()
+    emit(f"zero torque written (DAC code 8191); last tau {be.last_tau:g} N·m")
+    return {"readings": n, "q": last}

@@ -1,0 +1,46 @@
+"""A runtime change (``furuta-rt set``) checked outside the RT thread: which
+keys may change while the loop runs, the whole new config validated as a
+file would be.  The supervisor stages the result; the RT thread takes it at
+one tick boundary as one set.
+"""
+from __future__ import annotations
+
+import copy
+from typing import Any, Dict, Sequence, Tuple
+
+from furuta_rt import config, controllers
+from furuta_rt.config import checks
+from furuta_rt.runtime.errors import SupervisorError
+
+Config = Dict[str, Any]
+
+#: keys that may change while the loop runs (gains, reference, limits)
+RUNTIME_PREFIXES = (*controllers.runtime_prefixes(), "reference.", "velocity.", "safety.")
+#: keys that may change only while control is not engaged
+IDLE_PREFIXES = ("controller.kind",)
+
+
+def prepare(cfg: Config, assignments: Sequence[str], *,
+            engaged: bool) -> Tuple[Config, Dict[str, Any], Dict[str, Any]]:
+    """(the new config, {key: new value}, {key: old value}); SupervisorError
+    or ConfigError (naming the key) when the change is not allowed now."""
+    raw = copy.deepcopy(cfg)
+    changed: Dict[str, Any] = {}
+    for a in assignments:
+        config.apply_override(raw, a)  # ConfigError names the path
+        key = a.partition("=")[0].strip()
+        if key.startswith(IDLE_PREFIXES):
+            if engaged:
+                raise SupervisorError(f"{key} can change only while control is not engaged "
+                                      "(disarm first)")
+        elif not key.startswith(RUNTIME_PREFIXES):
+            raise SupervisorError(f"{key} cannot change while the loop runs; allowed: "
+                                  + ", ".join(p + "*" for p in RUNTIME_PREFIXES))
+        changed[key] = None
+    new = config.validate(raw)
+    checks.require_valid(new)
+    if new["loop"]["period_s"] != cfg["loop"]["period_s"]:  # pragma: no cover
+        raise SupervisorError("loop.period_s cannot change")
+    changed = {k: config.get_path(new, k) for k in changed}
+    old = {k: config.get_path(cfg, k) for k in changed}
+    return new, changed, old

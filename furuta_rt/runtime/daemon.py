@@ -1,0 +1,141 @@
+"""The process around the supervisor: its control socket's requests, signals,
+sd_notify.  The socket server itself is :mod:`furuta_rt.runtime.server`.
+
+``furuta-rt run`` (foreground experiment: arms by itself once the catch
+window holds, stops after ``experiment.duration_s``) and ``furuta-rt
+daemon`` (service: waits for ``arm``) are both :func:`serve`.
+
+The control socket is a Unix stream socket, mode 0660, in the runtime
+directory.  A client sends one JSON object per line and gets one JSON
+object back: ``{"cmd": "status" | "arm" | "disarm" | "stop" | "set",
+"set": ["KEY.PATH=VALUE", ...]}`` -> ``{"ok": true, ...}`` or
+``{"ok": false, "error": "..."}``.  The peer's credentials (SO_PEERCRED)
+are checked against the daemon's own user, ``daemon.allow_users`` and
+``daemon.allow_groups``; a malformed request gets an error reply and never
+reaches the loop.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import time
+from typing import Any, Callable, Dict, Optional
+
+from furuta_rt import config
+from furuta_rt.runtime import dirs
+from furuta_rt.runtime.notify import Notifier, WatchdogGate
+from furuta_rt.runtime.realtime import StatusLine
+from furuta_rt.runtime.server import Access, ControlServer, ServerError
+from furuta_rt.runtime.supervisor import State, Supervisor, SupervisorError
+
+Config = Dict[str, Any]
+
+
+#: the daemon cannot start (its control socket); the message says what to do
+DaemonError = ServerError
+
+
+# ---- serve ----------------------------------------------------------------------
+
+
+def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
+    def handle(req: Dict[str, Any]) -> Dict[str, Any]:
+        try:
+            return answer(req)
+        except (SupervisorError, config.ConfigError, ValueError, TypeError) as e:
+            return {"ok": False, "error": str(e)}
+
+    def answer(req: Dict[str, Any]) -> Dict[str, Any]:
+        cmd = req["cmd"]
+        if cmd == "status":
+            return {"ok": True, "status": sup.status()}
+        if cmd == "arm":
+            sup.arm()
+            return {"ok": True, "state": sup.state.value}
+        if cmd == "disarm":
+            sup.disarm()
+            return {"ok": True, "state": sup.state.value}
+        if cmd == "stop":
+            sup.request_stop()
+            return {"ok": True, "state": sup.state.value}
+        if cmd == "set":
+            items = req.get("set")
+            if not isinstance(items, list) or not all(isinstance(i, str) for i in items):
+                return {"ok": False, "error": 'malformed request: "set" must be a list of '
+                        '"KEY.PATH=VALUE" strings'}
+            changed = sup.set(items)
+            return {"ok": True, "changed": changed}
+        if cmd == "sim":
+            return {"ok": True, **sup.sim(disturb=req.get("disturb"), for_s=float(req.get("for_s", 0.1)),
+                                          state=req.get("state"), stall_s=req.get("stall_s"))}
+        return {"ok": False, "error": f"unknown command {cmd!r}; known: status, arm, disarm, "
+                "stop, set, sim"}
+
+    return handle
+
+
+class Signals:
+    """SIGTERM/SIGINT: stop cleanly; a second SIGINT: zero torque and exit now."""
+
+    def __init__(self, sup: Supervisor) -> None:
+        self.sup = sup
+        self.stop_requested = False
+        self.ints = 0
+        self._old = {s: signal.signal(s, self._on) for s in (signal.SIGTERM, signal.SIGINT)}
+
+    def _on(self, signum: int, frame: Any) -> None:
+        if signum == signal.SIGINT:
+            self.ints += 1
+            if self.ints >= 2:
+                self.sup.emergency_off()
+                os._exit(130)
+        self.stop_requested = True
+
+    def restore(self) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: None,
+          status_line: Optional[StatusLine] = None, keep_records: bool = False,
+          notifier: Optional[Notifier] = None) -> Supervisor:
+    """Run the supervisor until stopped; returns it (records, log path, events)."""
+    run = mode == "run"
+    sup = Supervisor(cfg, auto_arm=run,
+                     stop_after_s=cfg["experiment"]["duration_s"] if run else None,
+                     disarm_after_s=0.0 if run else cfg["daemon"]["disarm_after_s"],
+                     warn=warn, status=status_line, keep_records=keep_records)
+    notify = notifier or Notifier()
+    server = ControlServer(dirs.socket_path(cfg), Access(cfg), handler(sup))
+    signals = Signals(sup)
+    period = cfg["daemon"]["supervise_period_s"]
+    try:
+        sup.start()
+        notify.send(READY=1, STATUS=f"{sup.state.value}, {cfg['controller']['kind']}")
+        last_state = sup.state
+        watchdog = WatchdogGate(notify.watchdog_s / 4)
+        stopping_sent = False
+        while sup.state != State.STOPPED:
+            server.poll(period)
+            if signals.stop_requested and sup.state != State.STOPPING:
+                sup.request_stop()
+            if sup.state == State.STOPPING and not stopping_sent:
+                notify.send(STOPPING=1, STATUS="STOPPING")
+                stopping_sent = True
+            sup.cycle()
+            if sup.state != last_state:
+                last_state = sup.state
+                extra = f" ({sup.trip_cause})" if sup.state == State.TRIPPED else ""
+                notify.send(STATUS=f"{sup.state.value}{extra}")
+            if sup.loop is not None and watchdog.due(time.monotonic(), sup.loop.ticks):
+                notify.send(WATCHDOG=1)
+    except BaseException:
+        sup.emergency_off()
+        raise
+    finally:
+        signals.restore()
+        server.close()
+        if sup.state != State.STOPPED:
+            sup.stop()
+    return sup
+

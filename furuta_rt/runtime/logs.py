@@ -1,0 +1,370 @@
+"""Run logs: self-describing, written incrementally, crash-safe.
+
+A run file (``<log dir>/run-YYYYmmdd-HHMMSS-<controller>.frlog``) is
+
+* ``FRLOG1\\n`` (7 bytes), then a u32 length and a JSON header: format
+  version, start time, the config, package and core versions, the record
+  dtype (numpy ``descr``) with one unit per column;
+* then blocks, each ``u32 magic, u32 kind, u32 payload bytes, u32 crc32`` and
+  the payload.  kind 1: records (``n * record_size`` bytes, the C
+  ``fr_record`` layout); kind 2: an event (JSON: a state change, a
+  parameter change, a trip, the stop).
+
+Every block is written with one ``write`` and flushed to the OS when the
+drain writes it, so a process killed with SIGKILL leaves a file that reads
+back up to its last complete block.  The reader checks every block's
+length and CRC: a file cut short (a crash) reads up to the cut, with a
+warning naming the offset; a damaged block is an error naming its offset.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import io
+import json
+import os
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO, Dict, Iterator, List, Mapping, Optional, Tuple, Union
+
+import numpy as np
+
+from furuta_rt.core import RECORD_DTYPE, lib
+
+FILE_MAGIC = b"FRLOG1\n"
+BLOCK_MAGIC = 0x4B4C4246  # "FBLK" little-endian
+KIND_RECORDS = 1
+KIND_EVENT = 2
+BLOCK_HDR = struct.Struct("<IIII")
+FORMAT_VERSION = 1
+SUFFIX = ".frlog"
+
+UNITS = {
+    "tick": "period index", "t": "s", "q1": "rad", "q2": "rad", "q1_m": "rad", "q2_m": "rad",
+    "dq1_est": "rad/s", "dq2_est": "rad/s", "qd1": "rad", "dqd1": "rad/s",
+    "ddqd1": "rad/s²", "tau": "N·m", "tau_cmd": "N·m", "y": "rad/s",
+    "wake_latency_ns": "ns", "compute_ns": "ns", "state": "0 disarmed, 1 armed, 2 tripped",
+    "trip_cause": "FR_TRIP_* code", "flags": "1 = torque clamped", "overruns": "periods",
+}
+
+
+class LogError(Exception):
+    """A log file that cannot be read; says where."""
+
+
+# ---- writing -----------------------------------------------------------------
+
+
+def versions() -> Dict[str, str]:
+    import platform
+
+    try:
+        from importlib.metadata import version
+
+        pkg = version("furuta-rt")
+    except Exception:  # pragma: no cover - not installed as a distribution
+        pkg = "unknown"
+    return {"furuta_rt": pkg, "record_size": str(RECORD_DTYPE.itemsize),
+            "python": platform.python_version(), "numpy": np.__version__}
+
+
+#: the record's columns (RECORD_DTYPE is a structured dtype)
+FIELDS: Mapping[str, Any] = RECORD_DTYPE.fields or {}
+NAMES: Tuple[str, ...] = RECORD_DTYPE.names or ()
+
+
+def header(cfg: Dict[str, Any], extra: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+    return {
+        "format": "furuta-rt run log", "format_version": FORMAT_VERSION,
+        "start_time": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+        "versions": versions(),
+        "columns": [{"name": n, "dtype": FIELDS[n][0].str, "offset": FIELDS[n][1],
+                     "unit": UNITS.get(n, "")} for n in NAMES],
+        "record_size": RECORD_DTYPE.itemsize,
+        "config": cfg,
+        **(extra or {}),
+    }
+
+
+def run_file_name(cfg: Dict[str, Any], now: Optional[_dt.datetime] = None) -> str:
+    now = now or _dt.datetime.now()
+    return f"run-{now:%Y%m%d-%H%M%S}-{cfg['controller']['kind']}{SUFFIX}"
+
+
+def create_run(directory: Union[str, Path], cfg: Dict[str, Any],
+               hdr: Dict[str, Any]) -> LogWriter:
+    """A new run file in directory, never another run's: two runs started in
+    the same second get -2, -3, ... appended to the name."""
+    base = run_file_name(cfg)[: -len(SUFFIX)]
+    for n in range(1, 1000):
+        name = base + (f"-{n}" if n > 1 else "") + SUFFIX
+        try:
+            return LogWriter(Path(directory) / name, hdr)
+        except FileExistsError:
+            continue
+    raise LogError(f"{directory}: 999 runs named {base}*; clean up the log directory")
+
+
+class LogWriter:
+    """Appends blocks to a run file; each block is one write, flushed."""
+
+    def __init__(self, path: Union[str, Path], hdr: Dict[str, Any]) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o640)
+        self._f: Optional[BinaryIO] = os.fdopen(fd, "wb", buffering=0)
+        body = json.dumps(hdr, default=_json_default).encode()
+        self._f.write(FILE_MAGIC + struct.pack("<I", len(body)) + body)
+        self.records_written = 0
+
+    def _block(self, kind: int, payload: bytes) -> None:
+        """Append one block, whole or not at all: a short write is continued,
+        and a failed one (a full disk) is cut off again, so that the blocks
+        written after it still read back."""
+        if self._f is None:
+            raise LogError(f"{self.path}: already closed")
+        crc = zlib.crc32(payload) & 0xFFFFFFFF
+        data = memoryview(BLOCK_HDR.pack(BLOCK_MAGIC, kind, len(payload), crc) + payload)
+        fd = self._f.fileno()
+        start = os.lseek(fd, 0, os.SEEK_CUR)
+        try:
+            while data:
+                n = os.write(fd, data)
+                data = data[n:]
+        except OSError:
+            try:
+                os.ftruncate(fd, start)
+                os.lseek(fd, start, os.SEEK_SET)
+            except OSError:
+                pass
+            raise
+
+    def records(self, recs: np.ndarray) -> None:
+        if len(recs):
+            self._block(KIND_RECORDS, np.ascontiguousarray(recs, dtype=RECORD_DTYPE).tobytes())
+            self.records_written += len(recs)
+
+    def event(self, kind: str, wall_time: Optional[str] = None, **data: Any) -> None:
+        ev = {"event": kind,
+              "wall_time": wall_time or _dt.datetime.now(_dt.timezone.utc).isoformat(), **data}
+        self._block(KIND_EVENT, json.dumps(ev, default=_json_default).encode())
+
+    def close(self) -> None:
+        if self._f is not None:
+            os.fsync(self._f.fileno())
+            self._f.close()
+            self._f = None
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+# ---- reading -------------------------------------------------------------------
+
+
+@dataclass
+class RunLog:
+    path: Path
+    header: Dict[str, Any]
+    records: np.ndarray
+    events: List[Dict[str, Any]] = field(default_factory=list)
+    truncated_at: Optional[int] = None  # byte offset of an incomplete last block
+
+    @property
+    def complete(self) -> bool:
+        return self.truncated_at is None and any(e.get("event") == "stop" for e in self.events)
+
+
+def read_run(path: Union[str, Path]) -> RunLog:
+    """Read a run file; truncation is reported in ``truncated_at``."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise LogError(f"{p}: cannot read ({e.strerror})") from None
+    f = io.BytesIO(data)
+    if f.read(len(FILE_MAGIC)) != FILE_MAGIC:
+        raise LogError(f"{p}: not a furuta-rt run log (bad magic at offset 0)")
+    raw = f.read(4)
+    if len(raw) < 4:
+        raise LogError(f"{p}: truncated in the header at offset {len(FILE_MAGIC)}")
+    (hlen,) = struct.unpack("<I", raw)
+    body = f.read(hlen)
+    if len(body) < hlen:
+        raise LogError(f"{p}: truncated in the header at offset {len(FILE_MAGIC) + 4}")
+    try:
+        hdr = json.loads(body)
+    except ValueError:
+        raise LogError(f"{p}: corrupt header at offset {len(FILE_MAGIC) + 4}") from None
+    dtype = _dtype_from_header(p, hdr)
+    chunks: List[np.ndarray] = []
+    events: List[Dict[str, Any]] = []
+    truncated: Optional[int] = None
+    while True:
+        off = f.tell()
+        bh = f.read(BLOCK_HDR.size)
+        if not bh:
+            break
+        if len(bh) < BLOCK_HDR.size:
+            truncated = off
+            break
+        magic, kind, n, crc = BLOCK_HDR.unpack(bh)
+        if magic != BLOCK_MAGIC:
+            raise LogError(f"{p}: corrupt block at offset {off} (bad block magic)")
+        payload = f.read(n)
+        if len(payload) < n:
+            truncated = off
+            break
+        if zlib.crc32(payload) & 0xFFFFFFFF != crc:
+            raise LogError(f"{p}: corrupt block at offset {off} (checksum mismatch)")
+        if kind == KIND_RECORDS:
+            if n % dtype.itemsize:
+                raise LogError(f"{p}: corrupt block at offset {off} (size {n} is not a "
+                               f"multiple of the record size {dtype.itemsize})")
+            chunks.append(np.frombuffer(payload, dtype=dtype))
+        elif kind == KIND_EVENT:
+            try:
+                events.append(json.loads(payload))
+            except ValueError:
+                raise LogError(f"{p}: corrupt event at offset {off}") from None
+        else:
+            raise LogError(f"{p}: unknown block kind {kind} at offset {off}")
+    recs = np.concatenate(chunks) if chunks else np.zeros(0, dtype=dtype)
+    return RunLog(p, hdr, recs, events, truncated)
+
+
+def _dtype_from_header(p: Path, hdr: Dict[str, Any]) -> np.dtype:
+    try:
+        cols = hdr["columns"]
+        return np.dtype({"names": [c["name"] for c in cols],
+                         "formats": [c["dtype"] for c in cols],
+                         "offsets": [c["offset"] for c in cols],
+                         "itemsize": hdr["record_size"]})
+    except (KeyError, TypeError, ValueError):
+        raise LogError(f"{p}: the header does not describe its columns") from None
+
+
+def list_runs(log_dir: Union[str, Path]) -> List[Path]:
+    d = Path(log_dir)
+    return sorted(d.glob(f"*{SUFFIX}")) if d.is_dir() else []
+
+
+def find_run(log_dir: Union[str, Path], run: str) -> Path:
+    """A run by path, file name, or a unique part of its name ("latest" too)."""
+    p = Path(run)
+    if p.is_file():
+        return p
+    runs = list_runs(log_dir)
+    if run == "latest" and runs:
+        return runs[-1]
+    exact = [r for r in runs if r.name == run or r.stem == run]
+    if exact:
+        return exact[0]
+    partial = [r for r in runs if run in r.name]
+    if len(partial) == 1:
+        return partial[0]
+    if not partial:
+        raise LogError(f"no run {run!r} in {log_dir}; `furuta-rt log ls` lists the runs")
+    raise LogError(f"{run!r} matches {len(partial)} runs in {log_dir}: "
+                   + ", ".join(r.name for r in partial[:5]))
+
+
+def engagements(recs: np.ndarray) -> List[slice]:
+    """The records of each engagement: from its flagged tick up to the next
+    engagement (the trip or disarm, and the zero-torque ticks after it,
+    belong to the engagement they end)."""
+    starts = np.nonzero(recs["flags"] & lib.FR_RECF_ENGAGED)[0].tolist()
+    return [slice(a, b) for a, b in zip(starts, starts[1:] + [len(recs)])]
+
+
+def select_engagement(recs: np.ndarray, n: int) -> np.ndarray:
+    """The n-th engagement (1 = first, -1 = last); LogError if there is none."""
+    segs = engagements(recs)
+    if not segs or n == 0 or not (-len(segs) <= n <= len(segs)):
+        raise LogError(f"no engagement {n}: this run has {len(segs)} "
+                       "(numbered 1.., or -1 for the last)")
+    return recs[segs[n - 1 if n > 0 else n]]
+
+
+def select(recs: np.ndarray, t_from: Optional[float], t_to: Optional[float]) -> np.ndarray:
+    """By trajectory time t, which is 0 on every tick before control engages
+    and restarts at 0 at each engagement (see select_engagement)."""
+    m = np.ones(len(recs), dtype=bool)
+    if t_from is not None:
+        m &= recs["t"] >= t_from - 1e-9
+    if t_to is not None:
+        m &= recs["t"] <= t_to + 1e-9
+    return recs[m]
+
+
+def _names(recs: np.ndarray) -> Tuple[str, ...]:
+    names = recs.dtype.names
+    assert names is not None, "a structured array of records"
+    return names
+
+
+def to_csv(recs: np.ndarray, out: io.TextIOBase) -> None:
+    out.write(",".join(_names(recs)) + "\n")
+    for row in recs.tolist():
+        out.write(",".join(repr(v) if isinstance(v, float) else str(v) for v in row) + "\n")
+
+
+def to_json(recs: np.ndarray, meta: Dict[str, Any], out: io.TextIOBase) -> None:
+    cols = {n: recs[n].tolist() for n in _names(recs)}
+    json.dump({**meta, "columns": cols}, out, default=_json_default)
+    out.write("\n")
+
+
+def write_npz(path: Union[str, Path], records: np.ndarray, cfg: Dict[str, Any],
+              extra: Optional[Dict[str, Any]] = None) -> None:
+    """One array per column, plus the config and units as JSON in ``meta``."""
+    cols = {name: np.ascontiguousarray(records[name]) for name in _names(records)}
+    meta = {"config": cfg, "units": {k: UNITS.get(k, "") for k in cols}, **(extra or {})}
+    cols["meta"] = np.array(json.dumps(meta, default=_json_default))
+    np.savez(path, **cols)  # type: ignore[arg-type]  # numpy's stub types savez's kwargs as bool
+
+
+def read_npz(path: Union[str, Path]) -> Dict[str, Any]:
+    with np.load(path) as z:
+        out: Dict[str, Any] = {k: z[k] for k in z.files if k != "meta"}
+        out["meta"] = json.loads(str(z["meta"]))
+    return out
+
+
+def summary_line(p: Path) -> Tuple[str, str]:
+    """(name, description) of a run for `log ls`; never raises."""
+    try:
+        run = read_run(p)
+    except LogError as e:
+        return p.name, f"unreadable: {e}"
+    r = run.records
+    ctrl = run.header.get("config", {}).get("controller", {}).get("kind", "?")
+    start = run.header.get("start_time", "?")[:19]
+    dur = f"{(r['tick'][-1] - r['tick'][0] + 1) * run.header['config']['loop']['period_s']:.1f} s" \
+        if len(r) else "0 s"
+    status = "complete" if run.complete else (
+        f"truncated at byte {run.truncated_at}" if run.truncated_at is not None else "no stop event")
+    trips = [e for e in run.events if e.get("event") == "trip"]
+    trip = f", tripped: {trips[0].get('cause')}" if trips else ""
+    return p.name, f"{start}  {ctrl:<4} {len(r):8d} records {dur:>8}  {status}{trip}"
+
+
+def iter_blocks_for_test(path: Union[str, Path]) -> Iterator[Tuple[int, int, int]]:
+    """(offset, kind, payload bytes) of every complete block; for tests."""
+    data = Path(path).read_bytes()
+    (hlen,) = struct.unpack("<I", data[7:11])
+    off = 11 + hlen
+    while off + BLOCK_HDR.size <= len(data):
+        magic, kind, n, _ = BLOCK_HDR.unpack(data[off:off + BLOCK_HDR.size])
+        if off + BLOCK_HDR.size + n > len(data):
+            return
+        yield off, kind, n
+        off += BLOCK_HDR.size + n

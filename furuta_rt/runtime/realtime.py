@@ -1,0 +1,83 @@
+"""The real-time thread from Python: start it as configured (warning once
+when it runs degraded), the live one-line status, and the loop's timing
+statistics of a run.  The supervision itself (arming, drain, heartbeat, stop)
+is :mod:`furuta_rt.runtime.supervisor`'s.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable, Dict, TextIO
+
+import numpy as np
+
+from furuta_rt.core import Loop, Ring
+
+Config = Dict[str, Any]
+
+
+class StatusLine:
+    """A one-line live status, rewritten in place a few times a second."""
+
+    def __init__(self, stream: TextIO, interval_s: float = 0.25) -> None:
+        self.stream = stream
+        self.interval_s = interval_s
+        self._next = 0.0
+
+    def update(self, rec: np.void, overruns: int, worst_latency_us: float, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now < self._next:
+            return
+        self._next = now + self.interval_s
+        self.stream.write(
+            f"\r t {rec['t']:7.3f} s  q1 {rec['q1_m']:+.3f}  q2 {rec['q2_m']:+.3f} rad  "
+            f"tau {rec['tau']:+.3f} N·m  overruns {overruns}  worst latency {worst_latency_us:.0f} us "
+        )
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def percentiles_us(values_ns: np.ndarray, qs: Dict[str, float]) -> Dict[str, float]:
+    if len(values_ns) == 0:
+        return {k: 0.0 for k in qs}
+    v = values_ns.astype(float) / 1e3
+    return {k: (float(v.max()) if q == 100 else float(np.percentile(v, q))) for k, q in qs.items()}
+
+
+def loop_summary(loop: Loop, ring: Ring, recs: np.ndarray) -> Dict[str, Any]:
+    st = loop.stats()
+    info = loop.rt_info or {}
+    lat = recs["wake_latency_ns"]
+    comp = recs["compute_ns"]
+    return {
+        "policy": info.get("policy", "none"),
+        "priority": info.get("priority", 0),
+        "degraded": info.get("degraded", False),
+        "mlocked": info.get("mlocked", False),
+        "dma_latency_held": info.get("dma_latency_held", False),
+        "ticks": st["ticks"],
+        "overruns": st["overruns"],
+        "ring_drops": ring.drops,
+        "clamped": st["clamped"],
+        "wake_latency_us": percentiles_us(lat, {"p50": 50, "p99": 99, "p999": 99.9, "max": 100}),
+        "compute_us": percentiles_us(comp, {"p50": 50, "p99": 99, "max": 100}),
+    }
+
+
+def start(loop: Loop, cfg: Config, warn: Callable[[str], None]) -> Dict[str, Any]:
+    """Start the RT thread as configured; warn once if it runs degraded."""
+    lc = cfg["loop"]
+    info = loop.start_rt(priority=lc["priority"], cpu=lc["cpu"], stack_kib=lc["stack_kib"],
+                         require_realtime=lc["require_realtime"],
+                         hold_dma_latency=lc["hold_dma_latency"])
+    if info["degraded"]:
+        warn("running without real-time guarantees (loop.require_realtime: false): "
+             + info["message"])
+    if lc["hold_dma_latency"] and not info["dma_latency_held"]:
+        warn("loop.hold_dma_latency: /dev/cpu_dma_latency could not be opened for writing, so "
+             "the CPUs may enter deep idle states (wake-up latency of tens of µs); run as root "
+             "or give the service group write access (docs/operator.md: the udev rule for cpu_dma_latency), "
+             "or set loop.hold_dma_latency: false to silence this")
+    return info

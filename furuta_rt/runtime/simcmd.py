@@ -1,0 +1,42 @@
+"""The simulated rig's commands (``furuta-rt sim``): push it, place it in a
+state, stall the RT thread's next read (a stuck driver).  Checked here; the
+C sim backend carries them out.
+"""
+from __future__ import annotations
+
+from typing import Any, Dict, Optional, Sequence
+
+import numpy as np
+
+from furuta_rt.core import Backend, SimBackend
+from furuta_rt.runtime.errors import SupervisorError
+
+
+def apply(be: Backend, *, disturb: Optional[Sequence[float]] = None, for_s: float = 0.1,
+          state: Optional[Sequence[float]] = None,
+          stall_s: Optional[float] = None) -> Dict[str, Any]:
+    """What was done, as {"state": ..., "stall_s": ..., "disturb": ...}."""
+    if not isinstance(be, SimBackend):
+        raise SupervisorError("sim commands need backend.kind: sim")
+    out: Dict[str, Any] = {}
+    if state is not None:
+        x = [float(v) for v in state]
+        if len(x) != 4 or not all(np.isfinite(x)):
+            raise SupervisorError("state must be 4 finite numbers [q1, q2, dq1, dq2]")
+        be.state = x
+        out["state"] = x
+    if stall_s is not None:
+        st = float(stall_s)
+        if not (0 < st <= 60):
+            raise SupervisorError("stall_s must be 0 < stall_s <= 60 s")
+        be.stall(st)
+        out["stall_s"] = st
+    if disturb is not None:
+        d = [float(v) for v in disturb]
+        if len(d) != 2 or not all(np.isfinite(d)) or not (0 < for_s <= 10):
+            raise SupervisorError("disturb must be [tau_arm, tau_pend] in N·m and "
+                                  "0 < for_s <= 10 s")
+        be.disturb(*d)
+        out["disturb"] = d
+    return out
+

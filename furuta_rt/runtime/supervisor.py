@@ -1,0 +1,395 @@
+"""The supervisor: the state machine around the real-time loop.
+
+    DISARMED --arm--> ARMED --catch window held--> ENGAGED --trip--> TRIPPED
+        ^               |                            |                 |
+        +----disarm-----+-------------disarm---------+-------arm-------+ (to ARMED)
+    any --stop--> STOPPING --loop stopped, log closed--> STOPPED
+
+ARMED waits until the pendulum is inside the catch window (|q2| and both
+speed estimates small for ``arming.catch_hold_s``); then it asks the C loop to
+engage, and the tick where it does is t = 0 of the trajectory; the state is
+ENGAGED once a record flagged FR_RECF_ENGAGED shows it.  The C loop trips by
+itself (hard limits, a missing heartbeat) and flags the tripping tick
+FR_RECF_TRIPPED; the supervisor latches TRIPPED until the next arm.  The
+loop's engage and trip counters back the records up: a trip whose record
+the ring dropped is seen all the same.
+
+One supervision cycle (``cycle``): feed the heartbeat, drain the ring, hand
+the records to the drain thread that writes the run log (drain.py), advance
+the state machine.  Nothing here knows about sockets
+or signals (daemon.py does).
+"""
+from __future__ import annotations
+
+import contextlib
+import enum
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from furuta_rt import params
+from furuta_rt.core import Loop, Ring, SimBackend, lib, records, trip_name
+from furuta_rt.hw import backends
+from furuta_rt.runtime import changes, dirs, logs, simcmd
+from furuta_rt.runtime.drain import LogThread
+from furuta_rt.runtime.errors import SupervisorError
+from furuta_rt.runtime.realtime import StatusLine, loop_summary
+from furuta_rt.runtime.realtime import start as start_rt
+from furuta_rt.study import experiment
+
+Config = Dict[str, Any]
+
+class State(str, enum.Enum):
+    DISARMED = "DISARMED"
+    ARMED = "ARMED"
+    ENGAGED = "ENGAGED"
+    TRIPPED = "TRIPPED"
+    STOPPING = "STOPPING"
+    STOPPED = "STOPPED"
+
+
+@dataclass
+class Catch:
+    """Consecutive ticks inside the catch window."""
+
+    needed: int
+    count: int = 0
+    since: float = field(default_factory=time.monotonic)
+
+
+class Supervisor:
+    def __init__(self, cfg: Config, *, auto_arm: bool = False, stop_after_s: Optional[float] = None,
+                 disarm_after_s: float = 0.0, warn: Callable[[str], None] = lambda m: None,
+                 status: Optional[StatusLine] = None, keep_records: bool = False) -> None:
+        self.cfg = cfg
+        self.auto_arm = auto_arm
+        self.stop_after_s = stop_after_s
+        self.disarm_after_s = disarm_after_s
+        self.warn = warn
+        self.status_line = status
+        self.keep_records = keep_records
+        self.state = State.STOPPED
+        self.trip_cause = "none"
+        self.log_path: Optional[Path] = None
+        self.kept: List[np.ndarray] = []
+        self.last: Optional[np.void] = None
+        self.events: List[Dict[str, Any]] = []
+        self._pending: List[np.ndarray] = []
+        self._catch: Optional[Catch] = None
+        self._arm_deadline = 0.0
+        self._last_flush = 0.0
+        self._worst_latency_ns = 0
+        self._staged: Optional[Dict[str, Any]] = None
+        self._engages_seen = 0
+        self._trips_seen = 0
+        self._engage_requested = False
+        self._params_target = 0
+        self._disturb_until = 0.0
+        self.loop: Optional[Loop] = None
+        self.ring: Optional[Ring] = None
+        self.log: Optional[LogThread] = None
+
+    # ---- life cycle ----------------------------------------------------------
+
+    def start(self) -> None:
+        """Open the backend, the ring and the run log, then start the RT thread
+        (zero torque, DISARMED).  A failure at any step undoes the steps before
+        it: the ring is unlinked, the backend left at zero torque."""
+        cfg = self.cfg
+        backend = backends.open_backend(cfg, starting=True)
+        with contextlib.ExitStack() as undo:  # on failure: in reverse order
+            undo.callback(backend.safe_off)
+            self.loop = experiment.build_loop(cfg, backend)
+            self.ring = ring = Ring.create(cfg["loop"]["ring_capacity"], dirs.ring_name(cfg))
+            undo.callback(ring.unlink)
+            self.loop.attach_ring(ring)
+            self.log = log = LogThread(logs.create_run(dirs.log_dir(cfg), cfg, logs.header(cfg)))
+            self.log_path = log.path
+            undo.callback(log.close)
+            try:
+                info = start_rt(self.loop, cfg, self.warn)
+            except Exception as e:
+                log.event("start_failed", error=str(e))
+                raise
+            undo.pop_all()
+        self.state = State.DISARMED
+        self._event("start", rt=info)  # the scheduling the loop got
+        if self.auto_arm:
+            self.arm()
+
+    def stop(self) -> None:
+        """Zero torque, stop the loop, flush and close the log."""
+        if self.state == State.STOPPED or self.loop is None:
+            return
+        self.state = State.STOPPING
+        self.loop.stop_rt()  # its last tick writes zero torque, and is recorded
+        self._drain()
+        self._flush(force=True)
+        assert self.ring is not None
+        summary = loop_summary(self.loop, self.ring, self.records() if self.keep_records
+                               else records(0))
+        self._event("stop", ticks=summary["ticks"], overruns=summary["overruns"],
+                    ring_drops=summary["ring_drops"])
+        try:
+            self.loop.backend.safe_off()
+        finally:  # the log and the ring are closed even if the backend fails
+            self.ring.unlink()
+            if self.log and not self.log.close():
+                self.warn(f"the run log {self.log_path} was not fully written within 5 s "
+                          "(a stuck disk?); it is readable up to its last complete block")
+            if self.status_line:
+                self.status_line.close()
+            self.state = State.STOPPED
+
+    def emergency_off(self) -> None:
+        """Zero torque now, from a signal handler: no log flush."""
+        if self.loop is not None:
+            self.loop.trip()
+            self.loop.stop_rt()
+            self.loop.backend.safe_off()
+
+    # ---- requests ---------------------------------------------------------------
+
+    def arm(self) -> None:
+        if self.state in (State.ENGAGED, State.ARMED):
+            return
+        if self.state not in (State.DISARMED, State.TRIPPED):
+            raise SupervisorError(f"cannot arm while {self.state.value}")
+        hold = self.cfg["arming"]["catch_hold_s"]
+        self._catch = Catch(max(1, int(round(hold / self.cfg["loop"]["period_s"]))))
+        t = self.cfg["arming"]["timeout_s"]
+        self._arm_deadline = time.monotonic() + t if t > 0 else 0.0
+        self.state = State.ARMED
+        self._event("arm_requested")
+
+    def disarm(self) -> None:
+        if self.state in (State.STOPPING, State.STOPPED):
+            raise SupervisorError(f"cannot disarm while {self.state.value}")
+        assert self.loop is not None
+        self.loop.disarm()
+        self._catch = None
+        self._engage_requested = False
+        if self.state != State.DISARMED:
+            self.state = State.DISARMED
+            self._event("disarm")
+
+    def request_stop(self) -> None:
+        if self.state not in (State.STOPPING, State.STOPPED):
+            self.state = State.STOPPING
+
+    def set(self, assignments: Sequence[str]) -> Dict[str, Any]:
+        """Validate a runtime change in Python; the RT thread applies it at
+        one tick boundary as one set.  Returns the changed values."""
+        if not assignments:
+            raise SupervisorError("nothing to set: give KEY.PATH=VALUE")
+        assert self.loop is not None
+        if self._staged is not None or self.loop.pending:
+            raise SupervisorError("the previous change is not applied yet (a change of the "
+                                  "reference waits for a running blend to end); retry")
+        new, changed, old = changes.prepare(self.cfg, assignments,
+                                            engaged=self.state == State.ENGAGED or self._engage_requested)
+        self._params_target = self.loop.counts()[2] + 1  # nothing is pending: stable
+        self.loop.stage(params.loop_params(new), params.safety_params(new))
+        self.cfg = new
+        self._staged = {"changes": changed, "old": old}
+        return changed
+
+    def sim(self, disturb: Optional[Sequence[float]] = None, for_s: float = 0.1,
+            state: Optional[Sequence[float]] = None,
+            stall_s: Optional[float] = None) -> Dict[str, Any]:
+        """Sim backend only: push the simulated rig (a torque on each joint for
+        ``for_s``), place it in a state [q1, q2, dq1, dq2], or stall the RT
+        thread's next read for ``stall_s`` (a stuck driver)."""
+        assert self.loop is not None
+        out = simcmd.apply(self.loop.backend, disturb=disturb, for_s=for_s, state=state,
+                           stall_s=stall_s)
+        if "state" in out:
+            self._event("sim_state", x=out["state"])
+        if "stall_s" in out:
+            self._event("sim_stall", stall_s=out["stall_s"])
+        if "disturb" in out:
+            self._disturb_until = time.monotonic() + for_s
+            self._event("sim_disturb", tau_nm=out["disturb"], for_s=for_s)
+        return out
+
+    # ---- the cycle ----------------------------------------------------------------
+
+    def cycle(self) -> None:
+        assert self.loop is not None
+        if self.state == State.STOPPED:
+            return
+        self.loop.heartbeat()
+        if self._disturb_until and time.monotonic() >= self._disturb_until:
+            if isinstance(self.loop.backend, SimBackend):
+                self.loop.backend.disturb(0.0, 0.0)
+            self._disturb_until = 0.0
+        self._drain()
+        self._flush()
+        if self.state == State.STOPPING:
+            self.stop()
+            return
+        if (self._arm_deadline and self.state == State.ARMED and not self._engage_requested
+                and time.monotonic() > self._arm_deadline):
+            self._catch = None
+            self.state = State.DISARMED
+            self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"])
+        if not self.loop.rt_alive:  # pragma: no cover - the thread only ends on stop
+            self.warn("the real-time thread ended; stopping")
+            self.request_stop()
+
+    def _drain(self) -> None:
+        assert self.ring is not None and self.loop is not None
+        # read before draining: every engagement, trip and parameter set these
+        # counted has its record in the ring already, or dropped
+        engages, trips, sets = self.loop.counts()
+        chunk = self.ring.drain()
+        if len(chunk):
+            self._pending.append(chunk)
+            if self.keep_records:
+                self.kept.append(chunk)
+            self._worst_latency_ns = max(self._worst_latency_ns,
+                                         int(chunk["wake_latency_ns"].max()))
+            self.last = chunk[-1]
+            self._observe(chunk)
+            if self.status_line:
+                self.status_line.update(self.last, int(self.last["overruns"]),
+                                        self._worst_latency_ns / 1e3)
+        self._reconcile(engages, trips, sets)
+
+    def _observe(self, chunk: np.ndarray) -> None:
+        """Advance the state machine over the new records, tick by tick: the
+        C loop flags the tick that engaged (t = 0) and the tick that tripped
+        (both in one tick when the engaging tick trips)."""
+        flags = chunk["flags"]
+        if self._staged is not None:
+            hit = np.nonzero(flags & lib.FR_RECF_PARAMS)[0]
+            if len(hit):
+                self._event("set", applied_at_tick=int(chunk["tick"][hit[0]]), **self._staged)
+                self._staged = None
+        marks = np.nonzero(flags & (lib.FR_RECF_ENGAGED | lib.FR_RECF_TRIPPED))[0]
+        start = 0
+        for i in (int(j) for j in marks):
+            rec = chunk[i]
+            if rec["flags"] & lib.FR_RECF_ENGAGED:
+                self._engages_seen += 1
+                self._on_engaged(int(rec["tick"]))
+            if rec["flags"] & lib.FR_RECF_TRIPPED:
+                self._trips_seen += 1
+                self._on_trip(trip_name(int(rec["trip_cause"])), tick=int(rec["tick"]), t=float(rec["t"]),
+                              q1=float(rec["q1_m"]), q2=float(rec["q2_m"]))
+            start = i + 1
+        rest = chunk[start:]  # after the last mark: what the state machine watches
+        if self.state == State.ARMED and self._catch is not None:
+            self._watch_catch(rest)
+        elif self.state == State.ENGAGED:
+            engaged = rest[rest["state"] == lib.FR_STATE_ENGAGED]
+            if len(engaged):
+                t = float(engaged["t"][-1])
+                if self.stop_after_s is not None and t >= self.stop_after_s - 1e-9:
+                    self._event("duration_reached", t=t)
+                    self.request_stop()
+                elif self.disarm_after_s and t >= self.disarm_after_s - 1e-9:
+                    self.disarm()
+
+    def _reconcile(self, engages: int, trips: int, sets: int) -> None:
+        """What the counters show and the records did not (the ring dropped
+        them): a trip is never missed, an engagement and an applied set are
+        noticed all the same."""
+        assert self.loop is not None
+        if engages > self._engages_seen:
+            self._engages_seen = engages
+            self._on_engaged(None)
+        if trips > self._trips_seen:
+            self._trips_seen = trips
+            self._on_trip(self.loop.trip_cause, tick=None)
+        if self._staged is not None and sets >= self._params_target:
+            self._event("set", applied_at_tick=None, **self._staged)  # record dropped
+            self._staged = None
+
+    def _on_engaged(self, tick: Optional[int]) -> None:
+        if self.state == State.ARMED and self._engage_requested:
+            self._engage_requested = False
+            self.state = State.ENGAGED
+            self._event("engage", tick=tick)
+
+    def _on_trip(self, cause: str, **where: Any) -> None:
+        self._engage_requested = False
+        if self.state == State.STOPPING:  # on record, but stopping goes on
+            self._event("trip", cause=cause, **where)
+            return
+        self.trip_cause = cause
+        self.state = State.TRIPPED
+        self._catch = None
+        self._event("trip", cause=self.trip_cause, **where)
+        if self.auto_arm:  # an experiment ends at a trip
+            self.request_stop()
+
+    def _watch_catch(self, chunk: np.ndarray) -> None:
+        a = self.cfg["arming"]
+        inside = ((np.abs(chunk["q2_m"]) <= a["catch_q2_rad"])
+                  & (np.abs(chunk["dq1_est"]) <= a["catch_speed_rad_s"])
+                  & (np.abs(chunk["dq2_est"]) <= a["catch_speed_rad_s"]))
+        assert self._catch is not None and self.loop is not None
+        catch = self._catch
+        for ok in inside:
+            catch.count = catch.count + 1 if ok else 0
+            if catch.count >= catch.needed:
+                self.loop.arm()  # engages at the next tick boundary: t = 0 there
+                self._catch = None
+                self.trip_cause = "none"
+                self._engage_requested = True  # ENGAGED once a record shows it
+                self._event("engage_requested")
+                return
+
+    def _flush(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not self._pending or (not force and now - self._last_flush < self.cfg["log"]["flush_interval_s"]):
+            return
+        if self.log:  # the last flush (stop) is kept even when the disk is behind
+            self.log.records(np.concatenate(self._pending), keep=force)
+        self._pending = []
+        self._last_flush = now
+
+    def _event(self, kind: str, **data: Any) -> None:
+        ev = {"event": kind, "state": self.state.value, **data}
+        self.events.append(ev)
+        if self.log:
+            self.log.event(kind, state=self.state.value, **data)
+
+    # ---- what it reports ------------------------------------------------------------
+
+    def records(self) -> np.ndarray:
+        return np.concatenate(self.kept) if self.kept else records(0)
+
+    def status(self) -> Dict[str, Any]:
+        assert self.loop is not None and self.ring is not None
+        st = self.loop.stats()
+        last = self.last
+        out: Dict[str, Any] = {
+            "state": self.state.value,
+            "loop_state": self.loop.state,
+            "trip_cause": self.trip_cause,
+            "controller": self.cfg["controller"]["kind"],
+            "ticks": st["ticks"],
+            "overruns": st["overruns"],
+            "ring_drops": self.ring.drops,
+            "ring": dirs.ring_name(self.cfg),
+            "log": str(self.log_path) if self.log_path else None,
+            "log_pending_blocks": self.log.pending if self.log else 0,
+            "log_dropped_blocks": self.log.dropped_blocks if self.log else 0,
+            "log_error": self.log.error if self.log else None,
+            "wake_latency_us_max": st["wake_latency_ns"]["max"] / 1e3,
+            "compute_us_max": st["compute_ns"]["max"] / 1e3,
+            "rt": self.loop.rt_info,
+        }
+        if last is not None:
+            out.update({k: float(last[k]) for k in ("t", "q1_m", "q2_m", "dq1_est", "dq2_est",
+                                                     "qd1", "tau")})
+        return out
+
+    @property
+    def log_records_written(self) -> int:
+        return self.log.records_written if self.log else 0

@@ -1,0 +1,40 @@
+"""No allocation on the RT path: a malloc-counting shim preloaded into a C
+test process that runs the loop for 20 000 free-run ticks and >= 10 000
+ticks on the real-time thread."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+
+import pytest
+from conftest import HERE, ROOT
+
+CSRC = ROOT / "csrc"
+
+
+def build(tmp_path):
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if not cc:
+        pytest.skip("no C compiler")
+    shim = tmp_path / "malloc_count.so"
+    probe = tmp_path / "alloc_probe"
+    flags = ["-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-D_GNU_SOURCE"]
+    subprocess.run([cc, *flags, "-shared", "-fPIC", str(HERE / "c" / "malloc_count.c"),
+                    "-ldl", "-o", str(shim)], check=True)
+    sources = sorted(str(p) for p in CSRC.glob("*.c"))
+    subprocess.run([cc, *flags, f"-I{CSRC}", str(HERE / "c" / "alloc_probe.c"), *sources,
+                    "-lm", "-lpthread", "-ldl", "-lrt", "-o", str(probe)], check=True)
+    return shim, probe
+
+
+def test_tick_allocates_nothing(tmp_path):
+    shim, probe = build(tmp_path)
+    proc = subprocess.run([str(probe)], env={**os.environ, "LD_PRELOAD": str(shim)},
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["control_allocs"] >= 1  # the shim works
+    assert out["freerun_ticks"] == 20000 and out["freerun_allocs"] == 0
+    assert out["rt_ticks"] >= 10000 and out["rt_allocs"] == 0
