@@ -34,7 +34,7 @@
 #include "backend.h"
 #include "comedi_abi.h"
 
-#define S626_DAC_ZERO 8191u
+#define S626_DAC_ZERO ((unsigned)FR_S626_DAC_ZERO)
 #define S626_DAC_MAX 16382u
 #define S626_VOLTS 10.0
 #define COUNTER_MASK 0xffffffu

@@ -318,6 +318,10 @@ typedef struct {
                                     by the loop's reads (free-run and stepped allowed) */
 } fr_s626_params;
 
+/* the DAC code of 0 V, zero torque (the s626 driver's 14-bit bipolar DAC,
+ * 8191 = 0 V; not the 8192 comedi_from_phys(0) gives): docs/sensoray626.md */
+#define FR_S626_DAC_ZERO 8191
+
 /* open, lock, zero the DAC, preload the counters; err gets what to do. setup */
 int fr_s626_open(const fr_s626_params *p, fr_backend **out, char *err,
                  size_t errlen);

@@ -222,5 +222,5 @@ def probe(cfg: Config, seconds: float, emit: Any, interval_s: float = 0.25) -> D
             break
         time.sleep(interval_s)
     be.safe_off()
-    emit(f"zero torque written (DAC code 8191); last tau {be.last_tau:g} N·m")
+    emit(f"zero torque written (DAC code {lib.FR_S626_DAC_ZERO}); last tau {be.last_tau:g} N·m")
     return {"readings": n, "q": last}

@@ -69,6 +69,8 @@ INSN_CONFIG = 0xC000003
 INSN_GTOD = 0x6000004
 SUBD_AI, SUBD_AO, SUBD_DIO, SUBD_COUNTER = 1, 2, 5, 6
 
+#: the simulated board's own statement of the s626 DAC's 0 V code (simboard.h), kept
+#: apart from the backend's FR_S626_DAC_ZERO so that each checks the other
 AO_ZERO_CODE = 8191
 COUNTER_MASK = 0xFFFFFF
 N_AO, N_COUNTERS, N_SUBDEV, N_DIO_GROUPS = 4, 6, 6, 3
