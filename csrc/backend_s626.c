@@ -18,7 +18,8 @@
  * data[0] = preload, n = 1: the s626 quirk), 24 bits, unwrapped every read.
  * Angles: q = zero + sign * 2 pi * count / counts_per_rev, count relative to
  * the reading at open; q2 optionally wrapped into (-pi, pi].
- * DAC: tau saturated at tau_max_nm first, then volts = tau / (gain * Kt),
+ * DAC: tau saturated at tau_max_nm first, negated if torque_sign < 0 (a
+ * motor wired backwards), then volts = tau / (gain * Kt),
  * code = 8191 + round(volts * 8191 / 10) in [0, 16382]; zero is 8191.     */
 #ifndef _GNU_SOURCE
 #define _GNU_SOURCE
@@ -103,6 +104,8 @@ uint32_t fr_s626_code(const fr_s626_params *p, double tau)
         tau = p->tau_max_nm;
     else if (tau < -p->tau_max_nm)
         tau = -p->tau_max_nm;
+    if (p->torque_sign < 0)
+        tau = -tau; /* the motor is wired backwards: the polarity flips here */
     double volts = tau / (p->amp_gain_a_per_v * p->kt_nm_per_a);
     if (volts > S626_VOLTS)
         volts = S626_VOLTS;

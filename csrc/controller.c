@@ -33,9 +33,19 @@ int fr_ctrl_check(const fr_ctrl_params *c)
             !isfinite(c->ot.k2) || !isfinite(c->ot.k3))
             return FR_EINVAL;
         return FR_OK;
+    case FR_CTRL_ARMPD:
+        return all_finite(&c->armpd.kp, 1) && all_finite(&c->armpd.kd, 1) &&
+                       c->armpd.kp >= 0.0 && c->armpd.kd >= 0.0
+                   ? FR_OK
+                   : FR_EINVAL;
     default:
         return FR_EINVAL;
     }
+}
+
+int fr_ctrl_hanging(int kind)
+{
+    return kind == FR_CTRL_ARMPD;
 }
 
 void fr_ctrl_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T)
@@ -55,6 +65,8 @@ double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
         return fr_pid_step(&c->pid, &s->pid, in);
     case FR_CTRL_OT:
         return fr_ot_step(p, &c->ot, in);
+    case FR_CTRL_ARMPD:
+        return fr_armpd_step(&c->armpd, in);
     default:
         return 0.0;
     }

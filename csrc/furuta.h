@@ -59,14 +59,23 @@ void fr_model_accel(const fr_params *p, const double q[2], const double dq[2],
 
 /* ---- reference (reference.c) ---------------------------------------------
  * q_d1(t) and its analytic derivatives.  Shapes: FR_REF_SINE
- * q_d1 = offset + A sin(w t);  FR_REF_CONSTANT q_d1 = offset.             */
+ * q_d1 = offset + A sin(w t);  FR_REF_CONSTANT q_d1 = offset;
+ * FR_REF_MULTISINE q_d1 = offset + sum_k a_k sin(w_k t + phi_k) over the
+ * n_tones tones (an identification excitation; amplitude_rad and
+ * omega_rad_s unused).                                                     */
 #define FR_REF_SINE 0
 #define FR_REF_CONSTANT 1
+#define FR_REF_MULTISINE 2
+#define FR_REF_MAX_TONES 16
 typedef struct {
     int shape;
     double amplitude_rad;
     double omega_rad_s;
     double offset_rad;
+    int n_tones;                             /* MULTISINE: 1..FR_REF_MAX_TONES */
+    double tone_amp_rad[16];                 /* a_k, rad */
+    double tone_omega_rad_s[16];             /* w_k, rad/s */
+    double tone_phase_rad[16];               /* phi_k, rad */
 } fr_ref_params;
 
 typedef struct {
@@ -160,17 +169,31 @@ double fr_ot_step(const fr_params *p, const fr_ot_gains *g,
 /* the denominator of G(q2); tau_ot is singular where it is zero.    any */
 double fr_ot_g_denominator(const fr_params *p, const fr_ot_gains *g, double q2);
 
+/* the arm PD for identification with the pendulum hanging (ctrl_armpd.c):
+ * tau = kp (q_d1 - q1) + kd (dq_d1 - dq1); the pendulum is not controlled. */
+typedef struct {
+    double kp;    /* N*m/rad */
+    double kd;    /* N*m*s/rad */
+} fr_armpd_gains;
+double fr_armpd_step(const fr_armpd_gains *g, const fr_ctrl_in *in);   /* RT */
+
 /* The controller selected by name (kind) from the config.                 */
 #define FR_CTRL_NONE 0     /* zero torque */
 #define FR_CTRL_FL 1
 #define FR_CTRL_PID 2
 #define FR_CTRL_OT 3
+#define FR_CTRL_ARMPD 4    /* arm PD, pendulum hanging (a "hanging" kind) */
 typedef struct {
     int kind;
     fr_fl_gains fl;
     fr_pid_gains pid;
     fr_ot_gains ot;
+    fr_armpd_gains armpd;
 } fr_ctrl_params;
+/* 1 for the kinds that run with the pendulum hanging (FR_CTRL_ARMPD): the
+ * tick skips the q2 limit for them (it guards the upright controllers'
+ * singular region); the arm, speed, jump and torque limits stay.     any */
+int fr_ctrl_hanging(int kind);
 typedef struct {
     fr_pid_state pid;
 } fr_ctrl_state;
@@ -316,6 +339,8 @@ typedef struct {
     int combined_io;             /* 1: one insnlist per tick (see backend_s626.c) */
     int virtual_time;            /* 1: the board is simulated with its clock driven
                                     by the loop's reads (free-run and stepped allowed) */
+    int32_t torque_sign;         /* -1: the motor turns against the DAC's sign (wired
+                                    backwards); anything else: +1 */
 } fr_s626_params;
 
 /* open, lock, zero the DAC, preload the counters; err gets what to do. setup */

@@ -129,7 +129,7 @@ static void engage(fr_loop *L, uint64_t index)
     /* with a ramp, the reference starts where the arm is: no step in e1
      * (the previous reading for now; the tick puts this tick's in) */
     double q1 = L->have_prev ? L->q_prev[0] : L->p.ref.offset_rad;
-    L->ref_from = (fr_ref_params){FR_REF_CONSTANT, 0.0, 0.0, q1};
+    L->ref_from = (fr_ref_params){.shape = FR_REF_CONSTANT, .offset_rad = q1};
     L->blend_t0 = 0.0;
     L->blending = L->p.ramp_s > 0.0;
     L->events |= FR_RECF_ENGAGED; /* counted once its record is out */
@@ -149,8 +149,19 @@ static void trip(fr_loop *L, uint32_t cause)
 
 static int ref_equal(const fr_ref_params *a, const fr_ref_params *b)
 {
-    return a->shape == b->shape && a->amplitude_rad == b->amplitude_rad &&
-           a->omega_rad_s == b->omega_rad_s && a->offset_rad == b->offset_rad;
+    if (!(a->shape == b->shape && a->amplitude_rad == b->amplitude_rad &&
+          a->omega_rad_s == b->omega_rad_s && a->offset_rad == b->offset_rad))
+        return 0;
+    if (a->shape != FR_REF_MULTISINE)
+        return 1;
+    if (a->n_tones != b->n_tones)
+        return 0;
+    for (int k = 0; k < a->n_tones && k < FR_REF_MAX_TONES; k++)
+        if (a->tone_amp_rad[k] != b->tone_amp_rad[k] ||
+            a->tone_omega_rad_s[k] != b->tone_omega_rad_s[k] ||
+            a->tone_phase_rad[k] != b->tone_phase_rad[k])
+            return 0;
+    return 1;
 }
 
 /* the tick boundary: staged parameters and requests from outside; a set
@@ -263,7 +274,8 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         cause = FR_TRIP_BACKEND;
     if (!cause)
         cause = fr_safety_check_inputs(&L->sp, q_m,
-                                       L->have_prev ? L->q_prev : NULL, dq);
+                                       L->have_prev ? L->q_prev : NULL, dq,
+                                       !fr_ctrl_hanging(L->p.ctrl.kind));
     uint64_t hb = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
     if (hb != L->hb_seen) {
         L->hb_seen = hb;

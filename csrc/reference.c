@@ -13,6 +13,14 @@ int fr_ref_check(const fr_ref_params *r)
     case FR_REF_SINE:
     case FR_REF_CONSTANT:
         return FR_OK;
+    case FR_REF_MULTISINE:
+        if (r->n_tones < 1 || r->n_tones > FR_REF_MAX_TONES)
+            return FR_EINVAL;
+        for (int k = 0; k < r->n_tones; k++)
+            if (!isfinite(r->tone_amp_rad[k]) || !isfinite(r->tone_omega_rad_s[k]) ||
+                !isfinite(r->tone_phase_rad[k]))
+                return FR_EINVAL;
+        return FR_OK;
     default:
         return FR_EINVAL;
     }
@@ -27,6 +35,21 @@ void fr_ref_eval(const fr_ref_params *r, double t, fr_ref_out *out)
         out->qd1 = r->offset_rad + a * s;
         out->dqd1 = a * w * c;
         out->ddqd1 = -a * w * w * s;
+        break;
+    }
+    case FR_REF_MULTISINE: {
+        double q = r->offset_rad, dq = 0.0, ddq = 0.0;
+        for (int k = 0; k < r->n_tones; k++) {
+            double w = r->tone_omega_rad_s[k], a = r->tone_amp_rad[k];
+            double ph = w * t + r->tone_phase_rad[k];
+            double s = sin(ph), c = cos(ph);
+            q += a * s;
+            dq += a * w * c;
+            ddq -= a * w * w * s;
+        }
+        out->qd1 = q;
+        out->dqd1 = dq;
+        out->ddqd1 = ddq;
         break;
     }
     default: /* FR_REF_CONSTANT; fr_ref_check rejects anything else */

@@ -22,7 +22,7 @@ static int beyond(double x, double limit)
 }
 
 uint32_t fr_safety_check_inputs(const fr_safety_params *s, const double q_m[2],
-                                const double *q_prev, const double dq[2])
+                                const double *q_prev, const double dq[2], int check_q2)
 {
     if (!isfinite(q_m[0]) || !isfinite(q_m[1]) || !isfinite(dq[0]) ||
         !isfinite(dq[1]))
@@ -30,7 +30,7 @@ uint32_t fr_safety_check_inputs(const fr_safety_params *s, const double q_m[2],
     if (q_prev && (beyond(q_m[0] - q_prev[0], s->jump_limit_rad) ||
                    beyond(q_m[1] - q_prev[1], s->jump_limit_rad)))
         return FR_TRIP_JUMP;
-    if (beyond(q_m[1], s->q2_limit_rad))
+    if (check_q2 && beyond(q_m[1], s->q2_limit_rad))
         return FR_TRIP_Q2;
     if (beyond(q_m[0], s->q1_limit_rad))
         return FR_TRIP_Q1;

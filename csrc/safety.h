@@ -8,9 +8,10 @@
 #include "furuta.h"
 
 /* measurements: non-finite, encoder jump (q_prev NULL: no previous
- * reading), |q1|, |q2|, estimated joint speeds.                           */
+ * reading), |q1|, |q2| (only if check_q2: the loop passes 0 for the
+ * hanging controller kinds, fr_ctrl_hanging), estimated joint speeds.     */
 uint32_t fr_safety_check_inputs(const fr_safety_params *s, const double q_m[2],
-                                const double *q_prev, const double dq[2]);
+                                const double *q_prev, const double dq[2], int check_q2);
 /* timing: K periods missed in a row (the skipped periods of consecutive
  * late ticks), heartbeat missing too long.                              */
 uint32_t fr_safety_check_timing(const fr_safety_params *s,

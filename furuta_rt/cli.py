@@ -15,7 +15,7 @@ import click
 from . import config as cfgmod
 
 CONTROLLER_NAMES = {"fl": "tau_fl (eq. 11)", "pid": "tau_pid (eq. 53)", "ot": "tau_ot (eq. 56)",
-                    "none": "no control (zero torque)"}
+                    "none": "no control (zero torque)", "armpd": "arm PD (identification)"}
 HINT = ("Hint: fix the file or override it with --set KEY.PATH=VALUE; "
         "`furuta-rt check --config FILE` lists every problem.")
 

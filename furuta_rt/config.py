@@ -183,7 +183,8 @@ SCHEMA: Schema = {
         "beta": F("float", 100.0, "slope of the smooth Coulomb term tanh(beta·dq), s/rad", gt=0),
     },
     "controller": {
-        "kind": F("str", "fl", "the control law", choices=("fl", "pid", "ot", "none")),
+        "kind": F("str", "fl", "the control law ('armpd': the arm PD of identification "
+                  "experiments, pendulum hanging)", choices=("fl", "pid", "ot", "none", "armpd")),
         "fl": {
             "kp": F("float", 2.0, "K_p of eq. (11), 1/s", gt=0),
             "delta1": F("float", 6.0, "Δ1 of eq. (9), 1/s", gt=0),
@@ -204,6 +205,12 @@ SCHEMA: Schema = {
             "variant": F("str", "printed", "theta2 (printed) or theta4 (exact) in G(q2)",
                          choices=("printed", "exact")),
         },
+        # the arm PD of identification (a "hanging" kind: no q2 limit, see
+        # furuta_rt/identify.py and docs/commissioning.md)
+        "armpd": {
+            "kp_nm_per_rad": F("float", 1.2, "arm PD proportional gain, N·m/rad", ge=0),
+            "kd_nm_s_per_rad": F("float", 0.05, "arm PD derivative gain, N·m·s/rad", ge=0),
+        },
     },
     "velocity": {
         "method": F("str", "difference", "eq. (60) backward difference, or it low-pass filtered",
@@ -211,13 +218,20 @@ SCHEMA: Schema = {
         "cutoff_hz": F("float", 50.0, "cutoff of the filtered derivative, Hz", gt=0),
     },
     "reference": {
-        "shape": F("str", "sine", "q_d1 shape", choices=("sine", "constant")),
+        "shape": F("str", "sine", "q_d1 shape ('multisine': the tones of reference.multisine)",
+                   choices=("sine", "constant", "multisine")),
         "amplitude_rad": F("float", 1.0, "A of q_d1 = A sin(ωt), rad", ge=0),
         "omega_rad_s": F("float", 1.0, "ω of q_d1, rad/s", ge=0),
         "offset_rad": F("float", 0.0, "constant added to q_d1, rad"),
         "ramp_s": F("float", 0.0, "reference blended in over this time (0 = off): at engagement "
                     "from the measured arm angle, at a runtime change from the old reference, s",
                     ge=0),
+        # q_d1 = offset + sum_k a_k sin(2 pi f_k t + phi_k), up to 16 tones
+        "multisine": {
+            "amplitudes_rad": F("floats", [], "a_k of each tone, rad"),
+            "frequencies_hz": F("floats", [], "f_k of each tone, Hz", ge=0),
+            "phases_rad": F("floats", [], "phi_k of each tone, rad"),
+        },
     },
     "plant": {
         "substeps": F("int", 10, "RK4 substeps per control period", ge=1, le=10000),
@@ -229,6 +243,18 @@ SCHEMA: Schema = {
             "q2_rad": F("float", 0.0, "pendulum angle from upright at t = 0, rad"),
             "dq1_rad_s": F("float", 0.0, "arm speed at t = 0, rad/s"),
             "dq2_rad_s": F("float", 0.0, "pendulum speed at t = 0, rad/s"),
+        },
+        # the simulated rig's own parameters (sim backend and simulated board);
+        # null = the same as model.<key>.  The controllers always use `model`.
+        "model": {
+            **{
+                f"theta{i + 1}": F("float", None, f"the simulated rig's theta{i + 1}, "
+                                   f"{THETA_UNITS[i]} (null = model.theta{i + 1})", gt=0,
+                                   nullable=True)
+                for i in range(9)
+            },
+            "beta": F("float", None, "the simulated rig's beta, s/rad (null = model.beta)",
+                      gt=0, nullable=True),
         },
     },
     "loop": {
@@ -297,6 +323,9 @@ SCHEMA: Schema = {
             "io": F("str", "combined", "'combined': one insnlist per tick (DAC and encoders at "
                     "the end of the tick); 'split': encoders at its start, DAC at its end",
                     choices=("combined", "split")),
+            "torque_sign": F("int", None, "+1, or -1 when the motor turns against the DAC's "
+                             "sign (wired backwards); `furuta-rt hw calibrate` measures it "
+                             "(null: +1, with a warning)", ge=-1, le=1, nullable=True),
         },
         # the simulated board (backend.s626.library: simulated)
         "simulated": {
@@ -307,7 +336,45 @@ SCHEMA: Schema = {
             "clock": F("str", "realtime", "'realtime': the board's pendulum moves with the "
                        "wall clock; 'ticks': one loop period per encoder read, deterministic "
                        "(free-run and stepped work)", choices=("realtime", "ticks")),
+            # how the simulated board is really wired, against what backend.s626
+            # believes (to test calibration): all off = as configured
+            "counts_per_rev": F("int", None, "the simulated encoders' true counts per "
+                                "revolution (null = backend.s626.counts_per_rev)", ge=1,
+                                le=1 << 24, nullable=True),
+            "arm_encoder_reversed": F("bool", False, "the arm encoder counts against "
+                                      "backend.s626.encoder_signs[0]"),
+            "pendulum_encoder_reversed": F("bool", False, "the pendulum encoder counts "
+                                           "against backend.s626.encoder_signs[1]"),
+            "motor_reversed": F("bool", False, "the motor is wired backwards (a positive DAC "
+                                "voltage turns the arm clockwise)"),
+            "amp_gain_factor": F("float", 1.0, "the simulated amplifier's true gain over "
+                                 "backend.s626.amp_gain_a_per_v", gt=0),
         },
+    },
+    # `furuta-rt identify`: the excitation and the fit (docs/commissioning.md);
+    # the defaults stay inside configs/rig/s626.yaml's limits
+    "identify": {
+        "duration_s": F("float", 20.0, "length of each excitation run, s", gt=2, le=600),
+        "arm_amplitude_rad": F("float", 0.8, "peak |q_d1 - offset| of the multisine, rad", gt=0),
+        "tones": F("int", 10, "multisine tones (Schroeder phases), log-spaced", ge=2, le=15),
+        "f_min_hz": F("float", 0.2, "lowest tone, Hz", gt=0),
+        "f_max_hz": F("float", 3.2, "highest tone, Hz", gt=0),
+        "reversal_hz": F("float", 0.05, "a slow arm sweep on top (slow reversals for the "
+                         "Coulomb terms; 0 = none), Hz", ge=0),
+        "reversal_amplitude_rad": F("float", 0.5, "its amplitude, rad", ge=0),
+        "ramp_s": F("float", 1.0, "the excitation blended in over this time, s", ge=0),
+        "kp_nm_per_rad": F("float", 1.2, "arm PD gain of the excitation, N·m/rad", gt=0),
+        "kd_nm_s_per_rad": F("float", 0.05, "arm PD damping of the excitation, N·m·s/rad", ge=0),
+        "smooth_hz": F("float", 10.0, "zero-phase low-pass of the positions before the "
+                       "velocities are taken, Hz", gt=0),
+        "filter_lambda_1_s": F("float", 15.0, "lambda of the regression filter "
+                               "lambda/(s + lambda), 1/s", gt=0),
+        "drop_s": F("float", 1.0, "seconds dropped at each end of a run (filter transients), s",
+                    ge=0),
+        "max_cond": F("float", 1000.0, "a fit whose column-scaled regressor has a larger "
+                      "condition number is refused", gt=1),
+        "poor_rel_std": F("float", 0.1, "a theta whose standard error exceeds this fraction "
+                          "of its value is flagged as poorly determined", gt=0),
     },
     "log": {
         "dir": F("path", None, "run log directory ($LOGS_DIRECTORY overrides; "

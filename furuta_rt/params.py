@@ -5,17 +5,18 @@ The one place that knows both the YAML names and the C struct fields.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict
+from typing import Any, Dict, List, Tuple
 
 from .core import ffi, lib
 
 Config = Dict[str, Any]
 
 CTRL_KIND = {"none": lib.FR_CTRL_NONE, "fl": lib.FR_CTRL_FL, "pid": lib.FR_CTRL_PID,
-             "ot": lib.FR_CTRL_OT}
+             "ot": lib.FR_CTRL_OT, "armpd": lib.FR_CTRL_ARMPD}
 OT_VARIANT = {"printed": lib.FR_OT_PRINTED, "exact": lib.FR_OT_EXACT}
 VEL_METHOD = {"difference": lib.FR_VEL_DIFFERENCE, "filtered": lib.FR_VEL_FILTERED}
-REF_SHAPE = {"sine": lib.FR_REF_SINE, "constant": lib.FR_REF_CONSTANT}
+REF_SHAPE = {"sine": lib.FR_REF_SINE, "constant": lib.FR_REF_CONSTANT,
+             "multisine": lib.FR_REF_MULTISINE}
 
 
 def theta(cfg: Config) -> list:
@@ -25,6 +26,22 @@ def theta(cfg: Config) -> list:
 def fill_model(p: Any, cfg: Config) -> None:
     p.theta = theta(cfg)
     p.beta = cfg["model"]["beta"]
+
+
+def plant_theta(cfg: Config) -> Tuple[List[float], float]:
+    """The simulated rig's theta1..theta9 and beta: plant.model.<key>, or
+    model.<key> where that is null (the controllers always use `model`)."""
+    pm = cfg["plant"].get("model") or {}
+    th = [float(cfg["model"][f"theta{i}"] if pm.get(f"theta{i}") is None else pm[f"theta{i}"])
+          for i in range(1, 10)]
+    beta = cfg["model"]["beta"] if pm.get("beta") is None else pm["beta"]
+    return th, float(beta)
+
+
+def hanging(cfg: Config) -> bool:
+    """The configured controller runs with the pendulum hanging (no q2 limit,
+    catch window around q2 = pi): lib.fr_ctrl_hanging."""
+    return bool(lib.fr_ctrl_hanging(CTRL_KIND[cfg["controller"]["kind"]]))
 
 
 def loop_params(cfg: Config) -> Any:
@@ -42,6 +59,9 @@ def loop_params(cfg: Config) -> Any:
     lp.ctrl.ot.r_star, lp.ctrl.ot.h = ot["r_star"], ot["h"]
     lp.ctrl.ot.k1, lp.ctrl.ot.k2, lp.ctrl.ot.k3 = ot["k1"], ot["k2"], ot["k3"]
     lp.ctrl.ot.variant = OT_VARIANT[ot["variant"]]
+    if "armpd" in c:
+        lp.ctrl.armpd.kp = c["armpd"]["kp_nm_per_rad"]
+        lp.ctrl.armpd.kd = c["armpd"]["kd_nm_s_per_rad"]
     lp.vel.method = VEL_METHOD[cfg["velocity"]["method"]]
     lp.vel.cutoff_hz = cfg["velocity"]["cutoff_hz"]
     r = cfg["reference"]
@@ -50,6 +70,13 @@ def loop_params(cfg: Config) -> Any:
     lp.ref.omega_rad_s = r["omega_rad_s"]
     lp.ref.offset_rad = r["offset_rad"]
     lp.ramp_s = r["ramp_s"]
+    ms = r.get("multisine")
+    if ms and r["shape"] == "multisine":
+        n = len(ms["amplitudes_rad"])
+        lp.ref.n_tones = n
+        lp.ref.tone_amp_rad[0:n] = ms["amplitudes_rad"]
+        lp.ref.tone_omega_rad_s[0:n] = [2 * math.pi * f for f in ms["frequencies_hz"]]
+        lp.ref.tone_phase_rad[0:n] = ms["phases_rad"]
     return lp
 
 
@@ -72,7 +99,7 @@ def safety_params(cfg: Config) -> Any:
 def plant_params(cfg: Config) -> Any:
     pl = cfg["plant"]
     pp = ffi.new("fr_plant_params *")
-    fill_model(pp.model, cfg)
+    pp.model.theta, pp.model.beta = plant_theta(cfg)
     pp.substeps = pl["substeps"]
     pp.counts_per_rev = pl["counts_per_rev"]
     pp.tau_max_nm = pl["tau_max_nm"]

@@ -68,6 +68,13 @@ def findings(cfg: Config) -> List[Any]:
             out.append(Finding("error", "backend.s626.encoder_signs", s["encoder_signs"],
                                "+1 or -1 for each joint"))
             break
+    if s.get("torque_sign", 1) is None:
+        out.append(Finding("warning", "backend.s626.torque_sign", None,
+                           "+1 or -1 as measured by `furuta-rt hw calibrate` (+1 assumed: a "
+                           "motor wired backwards would drive the arm the wrong way)"))
+    elif s.get("torque_sign", 1) not in (1, -1):
+        out.append(Finding("error", "backend.s626.torque_sign", s["torque_sign"],
+                           "+1 or -1 (-1: the motor is wired backwards)"))
     if s["encoder_channels"][0] == s["encoder_channels"][1]:
         out.append(Finding("error", "backend.s626.encoder_channels", s["encoder_channels"],
                            "two different counter channels"))
@@ -105,7 +112,9 @@ def s626_params(cfg: Config) -> Any:
     p.enc_sign = s["encoder_signs"]
     p.counts_per_rev = s["counts_per_rev"]
     p.zero_rad = [0.0, math.pi if s["pendulum_at_start"] == "hanging" else 0.0]
-    p.wrap_q2 = 1
+    # a hanging experiment (identification) would cross the wrap at +-pi
+    p.wrap_q2 = 0 if params.hanging(cfg) else 1
+    p.torque_sign = -1 if s.get("torque_sign") == -1 else 1
     p.amp_gain_a_per_v = s["amp_gain_a_per_v"]
     p.kt_nm_per_a = s["motor_kt_nm_per_a"]
     p.tau_max_nm = s["tau_max_nm"]
@@ -171,14 +180,24 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
     elif os.path.exists(marker):
         os.unlink(marker)
     pp = params.plant_params(cfg)
+    theta, beta = params.plant_theta(cfg)  # the rig's own model (plant.model)
+    # the board's wiring against what backend.s626 believes (backend.simulated.*):
+    # a reversed encoder counts against the configured sign, a reversed motor
+    # or an amplifier gain off by a factor scale the DAC's torque
+    flip = {True: -1, False: 1}
+    gain = s["amp_gain_a_per_v"] * sim.get("amp_gain_factor", 1.0) \
+        * flip[bool(sim.get("motor_reversed", False))]
+    cpr = sim.get("counts_per_rev") or int(round(s["counts_per_rev"][1]))
     simboard.SimBoard.create(
         path,
-        amp_gain_a_per_v=s["amp_gain_a_per_v"], kt_nm_per_a=s["motor_kt_nm_per_a"],
-        theta=params.theta(cfg), beta=cfg["model"]["beta"], substeps=cfg["plant"]["substeps"],
-        counts_per_rev=int(round(s["counts_per_rev"][1])), tau_max_nm=cfg["plant"]["tau_max_nm"],
+        amp_gain_a_per_v=gain, kt_nm_per_a=s["motor_kt_nm_per_a"],
+        theta=theta, beta=beta, substeps=cfg["plant"]["substeps"],
+        counts_per_rev=cpr, tau_max_nm=cfg["plant"]["tau_max_nm"],
         x0=list(pp.x0), start=sim["start"], ao_channel=s["ao_channel"],
         arm_counter=s["encoder_channels"][0], pend_counter=s["encoder_channels"][1],
-        arm_sign=s["encoder_signs"][0], pend_sign=s["encoder_signs"][1],
+        arm_sign=s["encoder_signs"][0] * flip[bool(sim.get("arm_encoder_reversed", False))],
+        pend_sign=s["encoder_signs"][1]
+        * flip[bool(sim.get("pendulum_encoder_reversed", False))],
         tick_s=cfg["loop"]["period_s"] if sim["clock"] == "ticks" else None)
 
 

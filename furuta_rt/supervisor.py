@@ -375,7 +375,10 @@ class Supervisor:
 
     def _watch_catch(self, chunk: np.ndarray) -> None:
         a = self.cfg["arming"]
-        inside = ((np.abs(chunk["q2_m"]) <= a["catch_q2_rad"])
+        q2 = chunk["q2_m"]
+        if params.hanging(self.cfg):  # the catch window is around q2 = pi
+            q2 = np.angle(np.exp(1j * (q2 - np.pi)))
+        inside = ((np.abs(q2) <= a["catch_q2_rad"])
                   & (np.abs(chunk["dq1_est"]) <= a["catch_speed_rad_s"])
                   & (np.abs(chunk["dq2_est"]) <= a["catch_speed_rad_s"]))
         assert self._catch is not None and self.loop is not None

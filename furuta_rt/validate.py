@@ -62,7 +62,8 @@ def findings(cfg: Config) -> List[Finding]:
                     f"< theta3 = {th[2]:g}: with theta4 >= theta3, g_z1 + g_z2 < 0 nowhere "
                     "(eq. 14) and tau_fl has no valid region"))
     q2s = singular_q2(cfg)
-    if s["q2_limit_rad"] >= q2s:
+    hanging = kind == "armpd"  # params.hanging: no q2 limit, no upright catch
+    if s["q2_limit_rad"] >= q2s and not hanging:
         what = {"fl": "arccos(theta4/theta3), where tau_fl is singular (eq. 14)",
                 "ot": "the |q2| where the denominator of G(q2) in tau_ot vanishes"}[kind]
         add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"],
@@ -80,7 +81,7 @@ def findings(cfg: Config) -> List[Finding]:
                         "condition (48) that makes A of eq. (64) Hurwitz"
                         + ("" if fl["allow_untuned"] else
                            " (set controller.fl.allow_untuned: true to run anyway)")))
-    if cfg["arming"]["catch_q2_rad"] >= s["q2_limit_rad"]:
+    if cfg["arming"]["catch_q2_rad"] >= s["q2_limit_rad"] and not hanging:
         add(Finding("error", "arming.catch_q2_rad", cfg["arming"]["catch_q2_rad"],
                     f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: arming must happen inside the limits"))
     t1, t2 = cfg["experiment"]["window_s"]
@@ -106,7 +107,29 @@ def findings(cfg: Config) -> List[Finding]:
         add(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
                     f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
                     "saturates first)"))
+    out.extend(commissioning_findings(cfg))
     out.extend(backend_findings(cfg))
+    return out
+
+
+def commissioning_findings(cfg: Config) -> List[Finding]:
+    """The multisine reference, the simulated rig's own model (plant.model)."""
+    out: List[Finding] = []
+    ms = cfg["reference"]["multisine"]
+    n = len(ms["amplitudes_rad"])
+    if cfg["reference"]["shape"] == "multisine" and not 1 <= n <= 16:
+        out.append(Finding("error", "reference.multisine.amplitudes_rad", ms["amplitudes_rad"],
+                           "1 to 16 tones with reference.shape: multisine"))
+    for key in ("frequencies_hz", "phases_rad"):
+        if len(ms[key]) != n:
+            out.append(Finding("error", f"reference.multisine.{key}", ms[key],
+                               f"as many values as reference.multisine.amplitudes_rad ({n})"))
+    from . import params
+
+    th, _ = params.plant_theta(cfg)
+    if not th[0] * th[3] > th[2] ** 2:
+        out.append(Finding("error", "plant.model", {f"theta{i + 1}": th[i] for i in (0, 2, 3)},
+                           "theta1·theta4 > theta3² for the simulated rig (M positive definite)"))
     return out
 
 

@@ -1,0 +1,509 @@
+"""System identification of theta1..theta9 with the pendulum hanging.
+
+The excitation: the arm follows a multisine (Schroeder phases, log-spaced
+tones) plus a slow sweep (slow reversals for the Coulomb terms), tracked by
+the plain arm PD (``controller.kind: armpd``, csrc/ctrl_armpd.c); the
+pendulum hangs and swings, uncontrolled.  The fit: the filtered-regression
+method of Moreno-Valenzuela's group.  Both rows of eq. (1),
+
+  row 1: d/dt[th1 dq1 + th2 s^2 dq1 + th3 c dq2] + th6 dq1 + th8 tanh(b dq1) = tau
+  row 2: d/dt[th3 c dq1 + th4 dq2] + th3 s dq1 dq2 - th2 s c dq1^2 - th5 s
+         + th7 dq2 + th9 tanh(b dq2) = 0,     s, c = sin q2, cos q2,
+
+(M, C, g as in csrc/model.c: q2 from upright, g2 = -th5 sin q2) are linear
+in theta.  Through F = lambda/(s + lambda), F[d/dt h] = lambda (h - F[h]),
+so no acceleration is ever formed: only the positions are smoothed (a
+zero-phase low-pass) and differentiated once.  beta is given, not fitted.
+Plain least squares on column-scaled regressors, the two rows weighted by
+their residual levels; standard errors with a Newey-West (Bartlett)
+correction for the residuals' correlation (the filter makes them smooth).
+
+Nothing here moves a motor: :func:`run_excitation` runs an experiment
+through the ordinary loop (free-run on a simulated rig; real time through
+the supervisor's arming on hardware), everything else is offline.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .config import THETA_PAPER
+
+Config = Dict[str, Any]
+
+THETA_NAMES = [f"theta{i}" for i in range(1, 10)]
+
+
+class IdentifyError(Exception):
+    """Identification refused: the message names what is wrong."""
+
+
+# ---- the excitation ---------------------------------------------------------------
+
+
+def schroeder_phases(n: int, sign: float = 1.0) -> List[float]:
+    """Schroeder's phases phi_k = -pi k (k - 1) / n (k = 1..n): a low crest
+    factor for equal tones.  ``sign`` -1 gives the mirrored set (the
+    validation run's excitation: another trajectory with the same spectrum)."""
+    return [sign * (-math.pi * k * (k - 1) / n) % (2 * math.pi) for k in range(1, n + 1)]
+
+
+def tones(ic: Dict[str, Any], variant: int = 0) -> Tuple[List[float], List[float], List[float]]:
+    """(amplitudes_rad, frequencies_hz, phases_rad) of the excitation.
+
+    Log-spaced tones from f_min_hz to f_max_hz, each amplitude ~ 1/sqrt(f)
+    (the torque of the PD grows with the frequency, the arm's motion falls),
+    scaled so that the peak of the multisine over the run is
+    arm_amplitude_rad; plus the slow sweep (reversal_hz) on top.
+    variant 0: the fit run; 1: the validation run (mirrored phases)."""
+    n = ic["tones"]
+    f = np.geomspace(ic["f_min_hz"], ic["f_max_hz"], n)
+    a = 1.0 / np.sqrt(f)
+    ph = np.array(schroeder_phases(n, 1.0 if variant == 0 else -1.0))
+    t = np.arange(0.0, ic["duration_s"], 1e-3)
+    peak = np.max(np.abs(np.sin(2 * np.pi * np.outer(t, f) + ph) @ a))
+    a = a * ic["arm_amplitude_rad"] / peak
+    amps, freqs, phases = list(a), list(f), list(ph)
+    if ic["reversal_hz"] > 0 and ic["reversal_amplitude_rad"] > 0:
+        amps.append(ic["reversal_amplitude_rad"])
+        freqs.append(ic["reversal_hz"])
+        phases.append(0.0 if variant == 0 else math.pi)
+    return [float(v) for v in amps], [float(v) for v in freqs], [float(v) for v in phases]
+
+
+def excitation_config(cfg: Config, variant: int = 0) -> Config:
+    """The config of one excitation run: the config's rig (backend, plant,
+    limits, encoders, loop) with the arm PD and the multisine of
+    ``identify``; the pendulum hanging.  Not the config's controller or
+    reference."""
+    ic = cfg["identify"]
+    out = copy.deepcopy(cfg)
+    amps, freqs, phases = tones(ic, variant)
+    out["controller"]["kind"] = "armpd"
+    out["controller"]["armpd"] = {"kp_nm_per_rad": ic["kp_nm_per_rad"],
+                                  "kd_nm_s_per_rad": ic["kd_nm_s_per_rad"]}
+    out["reference"].update(shape="multisine", offset_rad=0.0, ramp_s=ic["ramp_s"],
+                            multisine={"amplitudes_rad": amps, "frequencies_hz": freqs,
+                                       "phases_rad": phases})
+    out["experiment"]["duration_s"] = ic["duration_s"]
+    out["experiment"]["window_s"] = [0.0, ic["duration_s"]]
+    # the simulated rigs start hanging; a real one must (backend.s626.pendulum_at_start)
+    out["plant"]["initial_state"]["q2_rad"] = math.pi
+    out["plant"]["initial_state"]["dq2_rad_s"] = 0.0
+    out["backend"]["simulated"]["start"] = "hanging"
+    if out["backend"]["kind"] == "s626" and out["backend"]["s626"]["library"] == "simulated":
+        out["backend"]["s626"]["pendulum_at_start"] = "hanging"
+    out["arming"]["catch_speed_rad_s"] = max(out["arming"]["catch_speed_rad_s"], 0.5)
+    return out
+
+
+def reference_peaks(ref: Dict[str, Any], duration_s: float) -> Tuple[float, float, float]:
+    """max |q_d1|, |dq_d1|, |ddq_d1| of a multisine over the run."""
+    ms = ref["multisine"]
+    a = np.asarray(ms["amplitudes_rad"])
+    w = 2 * np.pi * np.asarray(ms["frequencies_hz"])
+    ph = np.asarray(ms["phases_rad"])
+    t = np.arange(0.0, duration_s, 1e-3)
+    arg = np.outer(t, w) + ph
+    s, c = np.sin(arg), np.cos(arg)
+    return (float(np.max(np.abs(ref["offset_rad"] + s @ a))), float(np.max(np.abs(c @ (a * w)))),
+            float(np.max(np.abs(s @ (a * w * w)))))
+
+
+def check_limits(cfg: Config, xcfg: Config) -> List[str]:
+    """Why the excitation of xcfg would exceed the config's limits ([] = fits).
+
+    The arm must stay within 80 % of safety.q1_limit_rad and the reference's
+    speed within 80 % of dq1_limit_rad_s; the PD's torque on the reference
+    (kp |q_d1 - q1| can reach kp (peak + the arm's lag); bounded here by kp
+    times twice the peak plus kd times the peak speed) must not exceed
+    safety.tau_max_nm by more than a factor 1.5 (clamping distorts nothing the
+    fit sees: it uses the applied torque)."""
+    s, ic = cfg["safety"], cfg["identify"]
+    qmax, dqmax, _ = reference_peaks(xcfg["reference"], ic["duration_s"])
+    out = []
+    if s["q1_limit_rad"] > 0 and qmax > 0.8 * s["q1_limit_rad"]:
+        out.append(f"identify.arm_amplitude_rad (+ reversal_amplitude_rad): the arm reference "
+                   f"reaches {qmax:.3f} rad, beyond 80 % of safety.q1_limit_rad = "
+                   f"{s['q1_limit_rad']:g} rad")
+    if s["dq1_limit_rad_s"] > 0 and dqmax > 0.8 * s["dq1_limit_rad_s"]:
+        out.append(f"identify.f_max_hz / arm_amplitude_rad: the arm reference's speed reaches "
+                   f"{dqmax:.2f} rad/s, beyond 80 % of safety.dq1_limit_rad_s = "
+                   f"{s['dq1_limit_rad_s']:g} rad/s")
+    tau = 2.0 * ic["kp_nm_per_rad"] * qmax + ic["kd_nm_s_per_rad"] * dqmax
+    if tau > 1.5 * s["tau_max_nm"]:
+        out.append(f"identify.kp_nm_per_rad / arm_amplitude_rad: the PD could ask for "
+                   f"{tau:.2f} N·m, more than 1.5 x safety.tau_max_nm = {s['tau_max_nm']:g} N·m")
+    if cfg["backend"]["kind"] == "s626" and cfg["backend"]["s626"]["library"] != "simulated" \
+            and cfg["backend"]["s626"]["pendulum_at_start"] != "hanging":
+        out.append("backend.s626.pendulum_at_start: identification needs 'hanging' (the "
+                   "pendulum hangs at rest when the backend opens)")
+    return out
+
+
+# ---- running the experiments --------------------------------------------------------
+
+
+@dataclass
+class Run:
+    """One excitation run's records (engaged ticks only) and how it ended."""
+
+    t: np.ndarray
+    q1: np.ndarray
+    q2: np.ndarray
+    tau: np.ndarray
+    qd1: np.ndarray
+    tripped: str = ""          # the trip cause, "" if none
+    source: str = ""
+    tau_delay: float = 0.5     # periods from a record's position sample to the middle of
+                               # its torque's zero-order hold (torque_delay)
+
+
+def torque_delay(cfg: Config) -> float:
+    """Periods from the instant a record's positions were sampled to the
+    middle of the interval its torque was held: 0.5 when the encoders are
+    read at the start of the tick (the sim backend, s626 io: split); 1.5
+    with s626 io: combined (the encoders of a record were read with the
+    previous tick's DAC write, one period before this tick's torque goes
+    out).  A misalignment shows as a bias of the velocity terms (theta6)."""
+    b = cfg["backend"]
+    if b["kind"] == "s626" and b["s626"]["io"] == "combined":
+        return 1.5
+    return 0.5
+
+
+def run_from_records(recs: np.ndarray, source: str, trip_name: Callable[[int], str],
+                     tau_delay: float = 0.5) -> Run:
+    """The engaged part of a run's records; a trip is kept as its cause."""
+    from .core import lib
+
+    flags = recs["flags"]
+    tripped = ""
+    trip_idx = np.nonzero(flags & lib.FR_RECF_TRIPPED)[0]
+    if len(trip_idx):
+        tripped = trip_name(int(recs["trip_cause"][trip_idx[0]]))
+    eng = recs["state"] == lib.FR_STATE_ARMED
+    idx = np.nonzero(eng)[0]
+    if len(idx) == 0:
+        return Run(*(np.zeros(0),) * 5, tripped=tripped or "never engaged", source=source,
+                   tau_delay=tau_delay)
+    # the first engagement's contiguous engaged ticks
+    start = idx[0]
+    stop = start
+    while stop + 1 < len(recs) and eng[stop + 1]:
+        stop += 1
+    r = recs[start:stop + 1]
+    return Run(t=np.asarray(r["t"], float), q1=np.asarray(r["q1_m"], float),
+               q2=np.unwrap(np.asarray(r["q2_m"], float)), tau=np.asarray(r["tau"], float),
+               qd1=np.asarray(r["qd1"], float), tripped=tripped, source=source,
+               tau_delay=tau_delay)
+
+
+def run_excitation(xcfg: Config, warn: Callable[[str], None] = lambda m: None) -> Run:
+    """One excitation experiment on the configured rig: free-run where the
+    rig's time is simulated, else in real time through the supervisor
+    (its arming: the catch window around the hanging position)."""
+    from . import backends, experiment
+    from .core import trip_name
+
+    if backends.virtual_time_ok(xcfg):
+        res = experiment.free_run(xcfg)
+        return run_from_records(res.records, "free-run", trip_name, torque_delay(xcfg))
+    from . import daemon
+
+    sup = daemon.serve(xcfg, mode="run", keep_records=True, warn=warn)
+    return run_from_records(sup.records(), str(sup.log_path or "real time"), trip_name,
+                            torque_delay(xcfg))
+
+
+# ---- signal processing ------------------------------------------------------------------
+
+
+def zero_phase_lowpass(x: np.ndarray, T: float, fc: float) -> np.ndarray:
+    """A zero-phase low-pass with the magnitude of a 4th-order Butterworth
+    run forwards and backwards (|H|^2 = 1/(1 + (f/fc)^8)), in the frequency
+    domain, the signal mirrored at both ends against edge effects."""
+    n = len(x)
+    pad = min(n - 1, int(round(1.0 / (fc * T))) * 4)
+    xp = np.concatenate([2 * x[0] - x[pad:0:-1], x, 2 * x[-1] - x[-2:-pad - 2:-1]])
+    f = np.fft.rfftfreq(len(xp), T)
+    h = 1.0 / (1.0 + (f / fc) ** 8)
+    y = np.fft.irfft(np.fft.rfft(xp) * h, len(xp))
+    return y[pad:pad + n]
+
+
+def lambda_filter(u: np.ndarray, T: float, lam: float) -> np.ndarray:
+    """F = lambda/(s + lambda) on each column of u (samples along axis 0),
+    discretised by the trapezoidal rule (Tustin), zero initial state:
+    y_k = a y_{k-1} + b (u_k + u_{k-1}), a = (2 - lam T)/(2 + lam T),
+    b = lam T/(2 + lam T)."""
+    a = (2.0 - lam * T) / (2.0 + lam * T)
+    b = lam * T / (2.0 + lam * T)
+    v = np.empty_like(u)
+    v[0] = b * u[0]
+    v[1:] = b * (u[1:] + u[:-1])
+    # y_k = a y_{k-1} + v_k in blocks: inside a block y = a^j (y0 + cumsum(v a^-j))
+    y = np.empty_like(u)
+    blk = max(1, min(len(u), int(20.0 / max(1e-12, -math.log(a))) if a > 0 else 1))
+    prev = np.zeros(u.shape[1:])
+    for s0 in range(0, len(u), blk):
+        seg = v[s0:s0 + blk]
+        j = np.arange(1, len(seg) + 1).reshape((-1,) + (1,) * (u.ndim - 1))
+        p = a ** j
+        y[s0:s0 + blk] = p * (prev + np.cumsum(seg / p, axis=0))
+        prev = y[s0 + len(seg) - 1]
+    return y
+
+
+def regressor(run: Run, T: float, beta: float, ic: Dict[str, Any]) -> Tuple[np.ndarray, ...]:
+    """(Phi1, y1, Phi2): the filtered rows of the linear-in-parameters model,
+    every `decimate`-th sample after drop_s at each end.  Phi1 @ theta ~ y1
+    (the filtered torque), Phi2 @ theta ~ 0."""
+    lam, fc = ic["filter_lambda_1_s"], ic["smooth_hz"]
+    q1 = zero_phase_lowpass(run.q1, T, fc)
+    q2 = zero_phase_lowpass(run.q2, T, fc)
+    k = np.arange(len(run.tau), dtype=float)
+    tau = zero_phase_lowpass(np.interp(k, k + run.tau_delay, run.tau), T, fc)
+    w1 = np.gradient(q1, T)
+    w2 = np.gradient(q2, T)
+    s, c = np.sin(q2), np.cos(q2)
+    # the terms under d/dt (h) and the others (g), per column theta1..theta9
+    h = np.stack([w1, s * s * w1, c * w2, c * w1, w2], axis=1)
+    g = np.stack([w1, np.tanh(beta * w1), s * w1 * w2, -s * c * w1 * w1, -s, w2,
+                  np.tanh(beta * w2), tau], axis=1)
+    Fh = lambda_filter(h, T, lam)
+    Fg = lambda_filter(g, T, lam)
+    dh = lam * (h - Fh)  # F[d/dt h]
+    n = len(q1)
+    Phi1 = np.zeros((n, 9))
+    Phi2 = np.zeros((n, 9))
+    Phi1[:, 0] = dh[:, 0]
+    Phi1[:, 1] = dh[:, 1]
+    Phi1[:, 2] = dh[:, 2]
+    Phi1[:, 5] = Fg[:, 0]
+    Phi1[:, 7] = Fg[:, 1]
+    y1 = Fg[:, 7]
+    Phi2[:, 2] = dh[:, 3] + Fg[:, 2]
+    Phi2[:, 1] = Fg[:, 3]
+    Phi2[:, 3] = dh[:, 4]
+    Phi2[:, 4] = Fg[:, 4]
+    Phi2[:, 6] = Fg[:, 5]
+    Phi2[:, 8] = Fg[:, 6]
+    k0 = int(round(ic["drop_s"] / T))
+    k1 = n - k0
+    dec = max(1, int(round(0.005 / T)))  # one row per 5 ms: the filtered rows are smooth
+    sl = slice(k0, k1, dec)
+    return Phi1[sl], y1[sl], Phi2[sl]
+
+
+# ---- the fit ------------------------------------------------------------------------
+
+
+@dataclass
+class Fit:
+    theta: np.ndarray
+    theta_std: np.ndarray
+    cond: float
+    weights: Tuple[float, float]
+    residual_rms: Tuple[float, float]
+    rows: int
+
+
+def _newey_west(X: np.ndarray, r: np.ndarray, lags: int) -> np.ndarray:
+    g = X * r[:, None]
+    S = g.T @ g
+    for lag in range(1, lags + 1):
+        w = 1.0 - lag / (lags + 1.0)
+        G = g[lag:].T @ g[:-lag]
+        S += w * (G + G.T)
+    return S
+
+
+def fit(Phi1: np.ndarray, y1: np.ndarray, Phi2: np.ndarray, T_row: float = 0.005,
+        hac_s: float = 0.25) -> Fit:
+    """Weighted least squares over both rows (two passes: the second weights
+    each row by 1/its residual RMS), on column-scaled regressors."""
+    n = len(y1)
+    if n < 20:
+        raise IdentifyError(f"too few samples to fit ({n} rows after drop_s)")
+    X = np.vstack([Phi1, Phi2])
+    y = np.concatenate([y1, np.zeros(len(Phi2))])
+    scale = np.sqrt(np.mean(X * X, axis=0))
+    if np.any(scale == 0) or not np.all(np.isfinite(scale)):
+        dead = [THETA_NAMES[i] for i in np.nonzero(~(scale > 0))[0]]
+        raise IdentifyError("the run does not excite " + ", ".join(dead)
+                            + " at all (its regressor column is zero)")
+    w = np.ones(2)
+    for _ in range(2):
+        W = np.concatenate([np.full(len(Phi1), w[0]), np.full(len(Phi2), w[1])])
+        Xs = (X / scale) * W[:, None]
+        ys = y * W
+        sol, *_ = np.linalg.lstsq(Xs, ys, rcond=None)
+        theta = sol / scale
+        r = y - X @ theta
+        rms = (float(np.sqrt(np.mean(r[:n] ** 2))), float(np.sqrt(np.mean(r[n:] ** 2))))
+        w = np.array([1.0 / max(rms[0], 1e-15), 1.0 / max(rms[1], 1e-15)])
+        w = w / w[0]
+    sv = np.linalg.svd(Xs, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    # Newey-West covariance of the scaled solution, per row block
+    rs = ys - Xs @ sol
+    lags = max(1, int(round(hac_s / T_row)))
+    A = np.linalg.pinv(Xs.T @ Xs)
+    S = _newey_west(Xs[:n], rs[:n], lags) + _newey_west(Xs[n:], rs[n:], lags)
+    cov = A @ S @ A
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0)) / scale
+    return Fit(theta, std, cond, (float(w[0]), float(w[1])), rms, len(y))
+
+
+def prediction_error(theta: Sequence[float], Phi1: np.ndarray, y1: np.ndarray,
+                     Phi2: np.ndarray) -> Dict[str, float]:
+    """Normalised prediction errors on a run the fit did not see: the
+    filtered torque ||F tau - Phi1 theta|| / ||F tau||, and the pendulum row
+    ||Phi2 theta|| / ||its gravity term th5 F[-s]||."""
+    th = np.asarray(theta)
+    e1 = float(np.linalg.norm(y1 - Phi1 @ th) / max(np.linalg.norm(y1), 1e-300))
+    e2 = float(np.linalg.norm(Phi2 @ th) / max(np.linalg.norm(Phi2[:, 4] * th[4]), 1e-300))
+    return {"npe_torque": e1, "npe_pendulum": e2}
+
+
+def consistency(theta: Sequence[float]) -> Dict[str, Any]:
+    """Physical consistency of an identified theta."""
+    th = list(theta)
+    return {
+        "M_positive_definite": {"ok": bool(th[0] * th[3] > th[2] ** 2),
+                                "what": "theta1·theta4 > theta3²",
+                                "value": th[0] * th[3] - th[2] ** 2},
+        "theta4_gt_theta2": {"ok": bool(th[3] > th[1]),
+                             "what": "theta4 > theta2 (a pendulum of point mass and rod about "
+                                     "its pivot; Table I itself has theta4 < theta2, so this "
+                                     "is reported, not required)",
+                             "value": th[3] - th[1], "required": False},
+        "positive_inertia_gravity": {"ok": bool(all(v > 0 for v in th[:5])),
+                                     "what": "theta1..theta5 > 0"},
+        "positive_friction": {"ok": bool(all(v > 0 for v in th[5:])),
+                              "what": "theta6..theta9 > 0"},
+        "fl_region": {"ok": bool(th[3] < th[2]),
+                      "what": "theta4 < theta3 (tau_fl has a valid region, eq. 14)",
+                      "required": False},
+    }
+
+
+# ---- the whole procedure -------------------------------------------------------------
+
+
+@dataclass
+class Result:
+    theta: List[float]
+    theta_std: List[float]
+    cond: float
+    validation: Dict[str, Any]
+    checks: Dict[str, Any]
+    beta: float
+    poorly_determined: List[str] = field(default_factory=list)
+    runs: Dict[str, Any] = field(default_factory=dict)
+    fit_cpu_s: float = 0.0
+
+    def as_json(self) -> Dict[str, Any]:
+        return {"theta": self.theta, "theta_std": self.theta_std, "cond": self.cond,
+                "validation": self.validation, "checks": self.checks, "beta": self.beta,
+                "poorly_determined": self.poorly_determined, "runs": self.runs,
+                "fit_cpu_s": self.fit_cpu_s}
+
+
+def check_run(run: Run, ic: Dict[str, Any], T: float, what: str) -> None:
+    """Refuse a run that tripped, is too short, or has no excitation."""
+    if run.tripped:
+        raise IdentifyError(f"the {what} run ({run.source}) tripped: {run.tripped}; "
+                            "torque went to zero and the rest of it is not an excitation. "
+                            "Lower identify.arm_amplitude_rad or check the limits")
+    need = 2 * ic["drop_s"] + 2.0
+    if len(run.t) * T < need:
+        raise IdentifyError(f"the {what} run ({run.source}) has {len(run.t) * T:.2f} s of engaged "
+                            f"ticks; at least {need:g} s needed (2 x identify.drop_s + 2 s)")
+    dq = 2 * math.pi / 4000
+    if np.ptp(run.qd1) < 1e-9 or np.std(run.q1) < 5 * dq or np.std(run.q2) < 5 * dq:
+        raise IdentifyError(f"the {what} run ({run.source}) has no excitation: the arm "
+                            f"reference spans {np.ptp(run.qd1):.3g} rad, the arm moved "
+                            f"{np.std(run.q1):.3g} rad RMS and the pendulum {np.std(run.q2):.3g} "
+                            "rad RMS; identification needs the multisine of `furuta-rt "
+                            "identify` (reference.shape: multisine)")
+
+
+def identify_runs(fit_run: Run, val_run: Run, cfg: Config) -> Result:
+    """Fit on one run, validate on the other; refuse what cannot be trusted."""
+    ic = cfg["identify"]
+    T = cfg["loop"]["period_s"]
+    beta = cfg["model"]["beta"]
+    check_run(fit_run, ic, T, "fit")
+    check_run(val_run, ic, T, "validation")
+    c0 = time.process_time()
+    P1, y1, P2 = regressor(fit_run, T, beta, ic)
+    f = fit(P1, y1, P2)
+    V1, v1, V2 = regressor(val_run, T, beta, ic)
+    val = prediction_error(f.theta, V1, v1, V2)
+    cpu = time.process_time() - c0
+    if not math.isfinite(f.cond) or f.cond > ic["max_cond"]:
+        raise IdentifyError(f"the fit is ill-conditioned: the column-scaled regressor's condition "
+                            f"number is {f.cond:.3g} > identify.max_cond = {ic['max_cond']:g}; "
+                            "the excitation does not separate the parameters (more tones, a "
+                            "larger arm_amplitude_rad, or larger pendulum swings)")
+    theta = [float(v) for v in f.theta]
+    std = [float(v) for v in f.theta_std]
+    poor = [THETA_NAMES[i] for i in range(9)
+            if not (abs(theta[i]) > 0 and std[i] / abs(theta[i]) <= ic["poor_rel_std"])]
+    checks = consistency(theta)
+    val.update(rows=int(len(v1)))
+    return Result(theta=theta, theta_std=std, cond=f.cond, validation=val, checks=checks,
+                  beta=beta, poorly_determined=poor, fit_cpu_s=cpu,
+                  runs={"fit": _run_info(fit_run), "validation": _run_info(val_run)})
+
+
+def _run_info(run: Run) -> Dict[str, Any]:
+    return {"source": run.source, "seconds": float(len(run.t) and run.t[-1] - run.t[0]),
+            "q2_range_rad": [float(np.min(run.q2)), float(np.max(run.q2))],
+            "q1_range_rad": [float(np.min(run.q1)), float(np.max(run.q1))],
+            "tau_max_nm": float(np.max(np.abs(run.tau)))}
+
+
+def required_failures(res: Result) -> List[str]:
+    """The consistency checks an identified model must pass to be written."""
+    return [f"{k}: {v['what']}" for k, v in res.checks.items()
+            if not v["ok"] and v.get("required", True)]
+
+
+def model_yaml(res: Result, source: str = "") -> str:
+    """A `model:` section, ready to paste into a config."""
+    lines = ["# identified by `furuta-rt identify`" + (f" ({source})" if source else ""),
+             f"# column-scaled condition number {res.cond:.1f}; validation NPE "
+             f"torque {res.validation['npe_torque']:.4f}, pendulum "
+             f"{res.validation['npe_pendulum']:.4f}", "model:"]
+    from .config import THETA_UNITS
+
+    for i in range(9):
+        note = "  POORLY DETERMINED" if THETA_NAMES[i] in res.poorly_determined else ""
+        lines.append(f"  theta{i + 1}: {res.theta[i]:.6g}   # ± {res.theta_std[i]:.2g} "
+                     f"{THETA_UNITS[i]}{note}")
+    lines.append(f"  beta: {res.beta:g}   # given, not fitted")
+    return "\n".join(lines) + "\n"
+
+
+def table(res: Result, truth: Optional[Sequence[float]] = None) -> str:
+    """The identified theta as text."""
+    out = [f"{'':8} {'identified':>12} {'std err':>10} {'rel':>7}  {'Table I':>8}"
+           + ("  true" if truth is not None else "")]
+    for i in range(9):
+        th, sd = res.theta[i], res.theta_std[i]
+        rel = sd / abs(th) if th else math.inf
+        row = f"{THETA_NAMES[i]:8} {th:12.6g} {sd:10.2g} {rel:7.1%}  {THETA_PAPER[i]:8.4g}"
+        if truth is not None:
+            row += f"  {truth[i]:.6g} ({(th - truth[i]) / truth[i]:+.1%})"
+        if THETA_NAMES[i] in res.poorly_determined:
+            row += "  poorly determined"
+        out.append(row)
+    return "\n".join(out)
