@@ -523,6 +523,10 @@ def _register_optional() -> None:
         return
     main.add_command(design)
     main.add_command(report)
+    from .cli_commission import calibrate, identify
+
+    main.add_command(identify)
+    hw.add_command(calibrate)
 
 
 _register_optional()

@@ -376,6 +376,16 @@ SCHEMA: Schema = {
         "poor_rel_std": F("float", 0.1, "a theta whose standard error exceeds this fraction "
                           "of its value is flagged as poorly determined", gt=0),
     },
+    # `furuta-rt hw calibrate`: the torque pulse that finds the torque sign
+    "calibrate": {
+        "pulse_fraction": F("float", 0.2, "the pulse as a fraction of backend.s626.tau_max_nm",
+                            gt=0, le=0.5),
+        "pulse_s": F("float", 0.1, "how long the pulse lasts, s", gt=0, le=1),
+        "observe_s": F("float", 0.2, "how long the arm's answer is watched after it, s",
+                       ge=0, le=5),
+        "max_travel_rad": F("float", 0.5, "the pulse is cut as soon as the arm moved this "
+                            "far, rad", gt=0, le=3.2),
+    },
     "log": {
         "dir": F("path", None, "run log directory ($LOGS_DIRECTORY overrides; "
                  "default ~/.local/state/furuta-rt/runs)", nullable=True),

@@ -115,30 +115,56 @@ def reference_peaks(ref: Dict[str, Any], duration_s: float) -> Tuple[float, floa
             float(np.max(np.abs(s @ (a * w * w)))))
 
 
+def predict_peaks(xcfg: Config) -> Dict[str, float]:
+    """The excitation run on the config's own model (the sim backend, exact
+    encoders, no limits but the torque clamp): the peaks of |q1|, |dq1|,
+    |dq2| and of the torque the PD asks for, as the config believes them."""
+    from . import experiment
+
+    p = copy.deepcopy(xcfg)
+    p["backend"]["kind"] = "sim"
+    p["plant"]["model"] = {k: None for k in p["plant"]["model"]}
+    p["plant"]["counts_per_rev"] = 0
+    p["plant"]["tau_max_nm"] = max(p["plant"]["tau_max_nm"], p["safety"]["tau_max_nm"])
+    p["safety"].update(q1_limit_rad=0.0, dq1_limit_rad_s=0.0, dq2_limit_rad_s=0.0,
+                       jump_limit_rad=0.0, max_consecutive_overruns=0, encoder_stale_s=0.0)
+    p["loop"]["clock"] = "freerun"
+    recs = experiment.free_run(p).records
+    return {"q1_rad": float(np.max(np.abs(recs["q1"]))),
+            "dq1_rad_s": float(np.max(np.abs(recs["dq1_est"]))),
+            "dq2_rad_s": float(np.max(np.abs(recs["dq2_est"]))),
+            "tau_cmd_nm": float(np.max(np.abs(recs["tau_cmd"])))}
+
+
 def check_limits(cfg: Config, xcfg: Config) -> List[str]:
     """Why the excitation of xcfg would exceed the config's limits ([] = fits).
 
-    The arm must stay within 80 % of safety.q1_limit_rad and the reference's
-    speed within 80 % of dq1_limit_rad_s; the PD's torque on the reference
-    (kp |q_d1 - q1| can reach kp (peak + the arm's lag); bounded here by kp
-    times twice the peak plus kd times the peak speed) must not exceed
-    safety.tau_max_nm by more than a factor 1.5 (clamping distorts nothing the
-    fit sees: it uses the applied torque)."""
+    On the reference (exact) and on the excitation run predicted with the
+    config's model (predict_peaks): the arm within 80 % of
+    safety.q1_limit_rad, both joint speeds within 80 % of their limits, and
+    the torque the PD asks for within 1.5 x safety.tau_max_nm (a little
+    clamping distorts nothing the fit sees: it uses the applied torque)."""
     s, ic = cfg["safety"], cfg["identify"]
     qmax, dqmax, _ = reference_peaks(xcfg["reference"], ic["duration_s"])
+    pk = predict_peaks(xcfg)
     out = []
-    if s["q1_limit_rad"] > 0 and qmax > 0.8 * s["q1_limit_rad"]:
-        out.append(f"identify.arm_amplitude_rad (+ reversal_amplitude_rad): the arm reference "
-                   f"reaches {qmax:.3f} rad, beyond 80 % of safety.q1_limit_rad = "
-                   f"{s['q1_limit_rad']:g} rad")
-    if s["dq1_limit_rad_s"] > 0 and dqmax > 0.8 * s["dq1_limit_rad_s"]:
-        out.append(f"identify.f_max_hz / arm_amplitude_rad: the arm reference's speed reaches "
-                   f"{dqmax:.2f} rad/s, beyond 80 % of safety.dq1_limit_rad_s = "
+    q1 = max(qmax, pk["q1_rad"])
+    if s["q1_limit_rad"] > 0 and q1 > 0.8 * s["q1_limit_rad"]:
+        out.append(f"identify.arm_amplitude_rad / reversal_amplitude_rad: the arm would reach "
+                   f"{q1:.3f} rad, beyond 80 % of safety.q1_limit_rad = {s['q1_limit_rad']:g} rad")
+    dq1 = max(dqmax, pk["dq1_rad_s"])
+    if s["dq1_limit_rad_s"] > 0 and dq1 > 0.8 * s["dq1_limit_rad_s"]:
+        out.append(f"identify.f_max_hz / arm_amplitude_rad: the arm's speed would reach "
+                   f"{dq1:.2f} rad/s, beyond 80 % of safety.dq1_limit_rad_s = "
                    f"{s['dq1_limit_rad_s']:g} rad/s")
-    tau = 2.0 * ic["kp_nm_per_rad"] * qmax + ic["kd_nm_s_per_rad"] * dqmax
-    if tau > 1.5 * s["tau_max_nm"]:
-        out.append(f"identify.kp_nm_per_rad / arm_amplitude_rad: the PD could ask for "
-                   f"{tau:.2f} N·m, more than 1.5 x safety.tau_max_nm = {s['tau_max_nm']:g} N·m")
+    if s["dq2_limit_rad_s"] > 0 and pk["dq2_rad_s"] > 0.8 * s["dq2_limit_rad_s"]:
+        out.append(f"identify.arm_amplitude_rad: the pendulum's speed would reach "
+                   f"{pk['dq2_rad_s']:.2f} rad/s, beyond 80 % of safety.dq2_limit_rad_s = "
+                   f"{s['dq2_limit_rad_s']:g} rad/s")
+    if pk["tau_cmd_nm"] > 1.5 * s["tau_max_nm"]:
+        out.append(f"identify.kp_nm_per_rad / arm_amplitude_rad: the PD would ask for "
+                   f"{pk['tau_cmd_nm']:.2f} N·m, more than 1.5 x safety.tau_max_nm = "
+                   f"{s['tau_max_nm']:g} N·m")
     if cfg["backend"]["kind"] == "s626" and cfg["backend"]["s626"]["library"] != "simulated" \
             and cfg["backend"]["s626"]["pendulum_at_start"] != "hanging":
         out.append("backend.s626.pendulum_at_start: identification needs 'hanging' (the "
@@ -182,26 +208,65 @@ def run_from_records(recs: np.ndarray, source: str, trip_name: Callable[[int], s
     """The engaged part of a run's records; a trip is kept as its cause."""
     from .core import lib
 
-    flags = recs["flags"]
+    flags = np.asarray(recs["flags"])
+    n = len(flags)
     tripped = ""
     trip_idx = np.nonzero(flags & lib.FR_RECF_TRIPPED)[0]
     if len(trip_idx):
-        tripped = trip_name(int(recs["trip_cause"][trip_idx[0]]))
-    eng = recs["state"] == lib.FR_STATE_ARMED
+        tripped = trip_name(int(np.asarray(recs["trip_cause"])[trip_idx[0]]))
+    eng = np.asarray(recs["state"]) == lib.FR_STATE_ARMED
     idx = np.nonzero(eng)[0]
     if len(idx) == 0:
         return Run(*(np.zeros(0),) * 5, tripped=tripped or "never engaged", source=source,
                    tau_delay=tau_delay)
     # the first engagement's contiguous engaged ticks
-    start = idx[0]
-    stop = start
-    while stop + 1 < len(recs) and eng[stop + 1]:
-        stop += 1
-    r = recs[start:stop + 1]
-    return Run(t=np.asarray(r["t"], float), q1=np.asarray(r["q1_m"], float),
-               q2=np.unwrap(np.asarray(r["q2_m"], float)), tau=np.asarray(r["tau"], float),
-               qd1=np.asarray(r["qd1"], float), tripped=tripped, source=source,
-               tau_delay=tau_delay)
+    start = int(idx[0])
+    off = np.nonzero(~eng[start:])[0]
+    stop = start + int(off[0]) if len(off) else n
+
+    def col(name: str) -> np.ndarray:
+        return np.asarray(recs[name], float)[start:stop]
+
+    return Run(t=col("t"), q1=col("q1_m"), q2=np.unwrap(col("q2_m")), tau=col("tau"),
+               qd1=col("qd1"), tripped=tripped, source=source, tau_delay=tau_delay)
+
+
+def load_logged_run(path: str, log_dir: Any = None) -> Run:
+    """A run from a log: a run log (.frlog: a name from `log ls`, `latest`,
+    or a path) or the npz of `furuta-rt run --log`.  Its torque timing
+    comes from the config in the log's header."""
+    from pathlib import Path
+
+    from . import config as cfgmod, logs
+    from .core import trip_name
+
+    p = Path(path)
+    if p.suffix == ".npz":
+        d = logs.read_npz(p)
+        hdr_cfg = d["meta"].get("config", {})
+        recs: Any = d
+    else:
+        if not p.exists() and log_dir is not None:
+            p = logs.find_run(log_dir, path)
+        log = logs.read_run(p)
+        hdr_cfg = log.header.get("config", {})
+        recs = log.records
+    try:
+        delay = torque_delay(cfgmod.validate(hdr_cfg))
+    except cfgmod.ConfigError:
+        delay = 0.5
+    return run_from_records(recs, str(p), trip_name, delay)
+
+
+def split_run(run: Run) -> Tuple[Run, Run]:
+    """One logged run as two: the first half to fit, the second to validate."""
+    h = len(run.t) // 2
+
+    def part(sl: slice, what: str) -> Run:
+        return Run(run.t[sl], run.q1[sl], run.q2[sl], run.tau[sl], run.qd1[sl], run.tripped,
+                   f"{run.source} ({what} half)", run.tau_delay)
+
+    return part(slice(0, h), "first"), part(slice(h, None), "second")
 
 
 def run_excitation(xcfg: Config, warn: Callable[[str], None] = lambda m: None) -> Run:

@@ -1,0 +1,142 @@
+"""Commissioning commands: ``furuta-rt identify`` and ``furuta-rt hw calibrate``
+(registered at the end of furuta_rt/cli.py).  docs/commissioning.md walks
+through them."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence
+
+import click
+
+from .cli import HINT, _json_safe, _load, config_option, set_option
+
+
+def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str, Any]]:
+    """The two excitation runs' configs, validated; a bad one is exit 2."""
+    from . import config as cfgmod, identify, validate
+
+    out = []
+    for variant in (0, 1):
+        x = identify.excitation_config(cfg, variant)
+        try:
+            for w in validate.require_valid(x, config_path):
+                if variant == 0:
+                    click.echo(f"warning: {w}", err=True)
+        except validate.ConfigErrors as e:
+            lines = "\n".join(f"config error: {x}" for x in e.errors)
+            raise click.UsageError(f"{lines}\n{HINT}") from None
+        except cfgmod.ConfigError as e:
+            raise click.UsageError(f"config error: {e}\n{HINT}") from None
+        out.append(x)
+    return out
+
+
+@click.command()
+@config_option
+@set_option
+@click.option("--from-log", "from_logs", multiple=True, metavar="RUN",
+              help="Fit logged runs instead of running the excitation (a run log name from "
+                   "`log ls`, `latest`, a path, or the npz of `run --log`); the first fits, "
+                   "the second validates; one run alone is split in halves.")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the identified `model:` section here (YAML).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
+              help="Write theta, theta_std, cond, validation and checks as JSON here.")
+def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
+             out_path: Optional[str], json_path: Optional[str]) -> None:
+    """Identify theta1..theta9 of the config's rig (pendulum hanging).
+
+    Uses the config's rig (backend, plant, limits, encoders), not its
+    controller or reference: two excitation runs of the arm PD on a
+    multisine (the first to fit, the second to validate; free-run on a
+    simulated rig, real time on hardware), or logged runs; then the
+    filtered-regression least-squares fit.  Nothing is written unless the
+    fit is well conditioned and physically consistent."""
+    from . import dirs, identify as idm, logs
+
+    cfg = _load(config_path, sets, full=False)
+    if len(from_logs) > 2:
+        raise click.UsageError("--from-log: one run (split in halves) or two (fit, validation)")
+    if from_logs:
+        try:
+            runs = [idm.load_logged_run(r, dirs.log_dir(cfg)) for r in from_logs]
+        except logs.LogError as e:
+            raise click.ClickException(str(e)) from None
+        fit_run, val_run = (runs[0], runs[1]) if len(runs) == 2 else idm.split_run(runs[0])
+    else:
+        xcfgs = _excitation_configs(cfg, config_path)
+        problems = idm.check_limits(cfg, xcfgs[0]) + idm.check_limits(cfg, xcfgs[1])
+        if problems:
+            lines = "\n".join(f"  {p}" for p in dict.fromkeys(problems))
+            raise click.UsageError("the excitation would exceed the config's limits; no run "
+                                   f"was started, no model written:\n{lines}\n"
+                                   "Lower the identify.* values named, or review the limits.")
+        runs = []
+        for name, x in zip(("fit", "validation"), xcfgs):
+            click.echo(f"excitation run ({name}): arm PD on a {len(x['reference']['multisine']['amplitudes_rad'])}"
+                       f"-tone multisine, {x['identify']['duration_s']:g} s, pendulum hanging",
+                       err=True)
+            runs.append(idm.run_excitation(x, warn=lambda m: click.echo(f"warning: {m}",
+                                                                          err=True)))
+        fit_run, val_run = runs
+    try:
+        res = idm.identify_runs(fit_run, val_run, cfg)
+    except idm.IdentifyError as e:
+        raise click.ClickException(f"identification refused, no model written: {e}") from None
+    click.echo(idm.table(res))
+    click.echo(f"condition number (column-scaled regressor) {res.cond:.1f}; fit CPU "
+               f"{res.fit_cpu_s:.2f} s")
+    click.echo(f"validation ({res.runs['validation']['source']}): normalised prediction error "
+               f"torque {res.validation['npe_torque']:.4f}, pendulum row "
+               f"{res.validation['npe_pendulum']:.4f}")
+    for name, c in res.checks.items():
+        mark = "ok " if c["ok"] else ("FAIL" if c.get("required", True) else "note")
+        click.echo(f"  [{mark}] {c['what']}")
+    if res.poorly_determined:
+        click.echo("poorly determined (standard error > "
+                   f"{cfg['identify']['poor_rel_std']:.0%} of the value): "
+                   + ", ".join(res.poorly_determined))
+    failures = idm.required_failures(res)
+    if json_path:
+        Path(json_path).write_text(json.dumps(_json_safe({**res.as_json(), "written": not failures}),
+                                              indent=2) + "\n")
+    if failures:
+        raise click.ClickException("the identified model is not physically consistent, no model "
+                                   "written: " + "; ".join(failures))
+    if out_path:
+        Path(out_path).write_text(idm.model_yaml(res, source=config_path))
+        click.echo(f"model -> {out_path}")
+
+
+@click.command(name="calibrate")
+@config_option
+@set_option
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the measured rig values as a config snippet here (YAML).")
+@click.option("--pulse-fraction", type=float, default=None,
+              help="The torque pulse as a fraction of backend.s626.tau_max_nm "
+                   "(default: calibrate.pulse_fraction of the config).")
+def calibrate(config_path: str, sets: List[str], out_path: Optional[str],
+              pulse_fraction: Optional[float]) -> None:
+    """Guided calibration of the s626 rig: encoder signs and counts per
+    revolution (you turn each joint, prompted), the torque sign (a short
+    pulse with the arm free) and the pendulum's hanging zero.  Never leaves
+    torque on; prints (and with --out writes) the values as a config snippet."""
+    from . import calibrate as cal
+
+    cfg = _load(config_path, sets, full=False)
+    if cfg["backend"]["kind"] != "s626":
+        raise click.UsageError("hw calibrate needs backend.kind: s626 (the sim backend has no "
+                               "wiring to find)")
+    try:
+        result = cal.run(cfg, prompt=lambda m: click.echo(m),
+                         wait=lambda step, m: click.prompt(m, default="", show_default=False),
+                         pulse_fraction=pulse_fraction)
+    except cal.CalibrationError as e:
+        raise click.ClickException(f"calibration stopped (zero torque written): {e}") from None
+    snippet = cal.snippet(result)
+    click.echo(snippet)
+    if out_path:
+        Path(out_path).write_text(snippet)
+        click.echo(f"rig values -> {out_path}")
