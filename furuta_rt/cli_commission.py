@@ -9,12 +9,30 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import click
 
-from .cli import HINT, _json_safe, _load, config_option, set_option
+# the same options as furuta_rt/cli.py's (not imported: cli.py imports this module)
+config_option = click.option("--config", "config_path", required=True,
+                             type=click.Path(dir_okay=False),
+                             help="YAML config of the rig, e.g. configs/rig/s626.yaml.")
+set_option = click.option("--set", "sets", multiple=True, metavar="KEY.PATH=VALUE",
+                          help="Override a config value (repeatable); beats the file.")
+
+
+def _load(config_path: str, sets: Sequence[str] = (), full: bool = True) -> Dict[str, Any]:
+    from . import cli
+
+    return cli._load(config_path, sets, full)
+
+
+def _json_safe(o: Any) -> Any:
+    from . import cli
+
+    return cli._json_safe(o)
 
 
 def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str, Any]]:
     """The two excitation runs' configs, validated; a bad one is exit 2."""
     from . import config as cfgmod, identify, validate
+    from .cli import HINT
 
     out = []
     for variant in (0, 1):

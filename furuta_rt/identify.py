@@ -516,8 +516,10 @@ def identify_runs(fit_run: Run, val_run: Run, cfg: Config) -> Result:
     if not math.isfinite(f.cond) or f.cond > ic["max_cond"]:
         raise IdentifyError(f"the fit is ill-conditioned: the column-scaled regressor's condition "
                             f"number is {f.cond:.3g} > identify.max_cond = {ic['max_cond']:g}; "
-                            "the excitation does not separate the parameters (more tones, a "
-                            "larger arm_amplitude_rad, or larger pendulum swings)")
+                            "its columns are nearly dependent, so the parameters cannot be "
+                            "told apart (more tones, a larger arm_amplitude_rad or larger "
+                            "pendulum swings; a model.beta so small that tanh(beta dq) is "
+                            "linear makes the Coulomb terms look viscous)")
     theta = [float(v) for v in f.theta]
     std = [float(v) for v in f.theta_std]
     poor = [THETA_NAMES[i] for i in range(9)
