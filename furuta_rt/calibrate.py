@@ -131,43 +131,70 @@ def run(cfg: Config, prompt: Callable[[str], None], wait: Callable[[str, str], A
         wait("hanging", "Let the pendulum hang at rest again (arm still), then press Enter")
         be.read_positions()
         c2, _ = be.counts()
-        res.hanging_offset_rad = signs[1] * 2 * math.pi * (c2[1] - c0[1]) / cpr[1]
+        off = signs[1] * 2 * math.pi * (c2[1] - c0[1]) / cpr[1]
+        res.hanging_offset_rad = math.remainder(off, 2 * math.pi)  # whole turns are no offset
+        if abs(res.hanging_offset_rad) > math.radians(5):
+            raise CalibrationError(
+                f"the pendulum rests {math.degrees(res.hanging_offset_rad):+.1f} deg from where "
+                "it hung before: it was not at rest, or the encoder slips; repeat")
         prompt(f"  pendulum at rest {math.degrees(res.hanging_offset_rad):+.2f} deg from where "
                "it hung before the turn (its zero is where it hangs when the backend opens)")
         tau = frac * s["tau_max_nm"]
         wait("pulse", f"The arm must be free to turn. Press Enter to apply {tau:.3g} N·m "
                       f"for {cc['pulse_s']:g} s")
-        res.torque_sign, res.arm_response_rad = _pulse(be, pcfg, tau, cc, signs, cpr, virtual,
-                                                       sleep)
+        res.torque_sign, res.arm_response_rad, cut = _pulse(be, pcfg, tau, cc, signs, cpr,
+                                                            virtual, sleep)
         prompt(f"  the arm moved {math.degrees(res.arm_response_rad):+.2f} deg for a pulse of "
                f"{tau:+.3g} N·m: torque sign {res.torque_sign:+d}")
-        res.predicted_response_rad = predicted_response(cfg, tau, cc)
-        ratio = abs(res.arm_response_rad) / res.predicted_response_rad
-        res.notes.append(f"the arm moved {ratio:.2f} x what the config's model predicts for the "
-                         "pulse (amplifier gain x Kt x 1/inertia; identification absorbs a "
-                         "gain error into theta)")
+        if cut:
+            res.notes.append(f"the pulse was cut at calibrate.max_travel_rad: no estimate of "
+                             "the torque scale (lower the pulse fraction for one)")
+        else:
+            res.predicted_response_rad = predicted_response(cfg, tau, cc)
+            ratio = abs(res.arm_response_rad) / res.predicted_response_rad
+            res.notes.append(f"the arm moved {ratio:.2f} x what the config's model predicts "
+                             "for the pulse (amplifier gain x Kt against the model's inertia "
+                             "and friction; identification absorbs a gain error into theta)")
         return res
     finally:
         be.safe_off()
 
 
+def _clock(pcfg: Config) -> Callable[[], float]:
+    """The rig's time: the simulated board's own clock (it may run on the
+    loop's reads, not the wall clock), else CLOCK_MONOTONIC."""
+    if pcfg["backend"]["s626"]["library"] == "simulated":
+        from . import simboard
+
+        board = simboard.SimBoard(simboard.state_path_for(pcfg["backend"]["s626"]["device"]))
+        return lambda: board.state().sim_time_s
+    return time.monotonic
+
+
 def _pulse(be: Any, pcfg: Config, tau: float, cc: Dict[str, Any], signs: List[int],
            cpr: List[float], virtual: bool, sleep: Callable[[float], None]) -> tuple:
-    """A positive torque pulse, then coasting; the arm's move and its sign."""
+    """A positive torque pulse of pulse_s, then observe_s at zero torque; the
+    arm's move and its sign.  Cut to zero as soon as the arm moved
+    max_travel_rad."""
     T = pcfg["loop"]["period_s"]
+    clock = _clock(pcfg)
     be.read_positions()
     c0, _ = be.counts()
     limit = cc["max_travel_rad"]
     moved = 0.0
+    cut = False
     try:
-        n_on = max(1, int(round(cc["pulse_s"] / T)))
-        n_all = n_on + int(round(cc["observe_s"] / T))
-        for k in range(n_all):
-            be.write(tau if k < n_on else 0.0)
+        t0 = clock()
+        while True:
+            el = clock() - t0
+            if el >= cc["pulse_s"] + cc["observe_s"]:
+                break
+            be.write(tau if el < cc["pulse_s"] else 0.0)
             be.read_positions()
             c, _ = be.counts()
             moved = signs[0] * 2 * math.pi * (c[0] - c0[0]) / cpr[0]
             if abs(moved) > limit:
+                cut = True
                 break  # far enough: zero now
             if not virtual:
                 sleep(T)
@@ -177,7 +204,7 @@ def _pulse(be: Any, pcfg: Config, tau: float, cc: Dict[str, Any], signs: List[in
         raise CalibrationError(f"the arm moved {math.degrees(moved):+.2f} deg for the pulse: "
                                "too little to tell the torque sign; is the amplifier enabled? "
                                "(or raise --pulse-fraction)")
-    return (1 if moved > 0 else -1), moved
+    return (1 if moved > 0 else -1), moved, cut
 
 
 def predicted_response(cfg: Config, tau: float, cc: Dict[str, Any]) -> float:
@@ -194,7 +221,7 @@ def predicted_response(cfg: Config, tau: float, cc: Dict[str, Any]) -> float:
     p["plant"]["initial_state"].update(q1_rad=0.0, q2_rad=math.pi, dq1_rad_s=0.0, dq2_rad_s=0.0)
     T = p["loop"]["period_s"]
     be = SimBackend(params.plant_params(p), T)
-    n_on = max(1, int(round(cc["pulse_s"] / T)))
+    n_on = max(1, int(math.ceil(cc["pulse_s"] / T - 1e-9)))
     n_all = n_on + int(round(cc["observe_s"] / T))
     q = []
     for k in range(n_all):

@@ -336,15 +336,16 @@ SCHEMA: Schema = {
             "clock": F("str", "realtime", "'realtime': the board's pendulum moves with the "
                        "wall clock; 'ticks': one loop period per encoder read, deterministic "
                        "(free-run and stepped work)", choices=("realtime", "ticks")),
-            # how the simulated board is really wired, against what backend.s626
-            # believes (to test calibration): all off = as configured
+            # how the simulated board is really wired, whatever backend.s626 believes
+            # (to test calibration): all off = encoders count with q1, q2 of Fig. 1, the
+            # motor turns q1 positive for a positive voltage, the gain as configured
             "counts_per_rev": F("int", None, "the simulated encoders' true counts per "
                                 "revolution (null = backend.s626.counts_per_rev)", ge=1,
                                 le=1 << 24, nullable=True),
-            "arm_encoder_reversed": F("bool", False, "the arm encoder counts against "
-                                      "backend.s626.encoder_signs[0]"),
-            "pendulum_encoder_reversed": F("bool", False, "the pendulum encoder counts "
-                                           "against backend.s626.encoder_signs[1]"),
+            "arm_encoder_reversed": F("bool", False, "the arm encoder counts down as q1 "
+                                      "grows (the rig needs encoder_signs[0] = -1)"),
+            "pendulum_encoder_reversed": F("bool", False, "the pendulum encoder counts down as "
+                                           "q2 grows (the rig needs encoder_signs[1] = -1)"),
             "motor_reversed": F("bool", False, "the motor is wired backwards (a positive DAC "
                                 "voltage turns the arm clockwise)"),
             "amp_gain_factor": F("float", 1.0, "the simulated amplifier's true gain over "

@@ -181,9 +181,9 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
         os.unlink(marker)
     pp = params.plant_params(cfg)
     theta, beta = params.plant_theta(cfg)  # the rig's own model (plant.model)
-    # the board's wiring against what backend.s626 believes (backend.simulated.*):
-    # a reversed encoder counts against the configured sign, a reversed motor
-    # or an amplifier gain off by a factor scale the DAC's torque
+    # the board's own wiring (backend.simulated.*), whatever backend.s626 believes:
+    # its encoders count with q (Fig. 1) unless reversed, a reversed motor or an
+    # amplifier gain off by a factor scale the DAC's torque
     flip = {True: -1, False: 1}
     gain = s["amp_gain_a_per_v"] * sim.get("amp_gain_factor", 1.0) \
         * flip[bool(sim.get("motor_reversed", False))]
@@ -195,9 +195,8 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
         counts_per_rev=cpr, tau_max_nm=cfg["plant"]["tau_max_nm"],
         x0=list(pp.x0), start=sim["start"], ao_channel=s["ao_channel"],
         arm_counter=s["encoder_channels"][0], pend_counter=s["encoder_channels"][1],
-        arm_sign=s["encoder_signs"][0] * flip[bool(sim.get("arm_encoder_reversed", False))],
-        pend_sign=s["encoder_signs"][1]
-        * flip[bool(sim.get("pendulum_encoder_reversed", False))],
+        arm_sign=flip[bool(sim.get("arm_encoder_reversed", False))],
+        pend_sign=flip[bool(sim.get("pendulum_encoder_reversed", False))],
         tick_s=cfg["loop"]["period_s"] if sim["clock"] == "ticks" else None)
 
 
