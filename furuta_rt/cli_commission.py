@@ -40,7 +40,7 @@ def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str,
         try:
             for w in validate.require_valid(x, config_path):
                 if variant == 0:
-                    click.echo(f"warning: {w}", err=True)
+                    click.echo(str(w), err=True)
         except validate.ConfigErrors as e:
             lines = "\n".join(f"config error: {x}" for x in e.errors)
             raise click.UsageError(f"{lines}\n{HINT}") from None

@@ -286,3 +286,21 @@ def test_ill_conditioned_fit(tmp_path):
     assert proc.returncode == 1, proc.stdout
     assert "ill-conditioned" in proc.stderr and "identify.max_cond" in proc.stderr
     assert "no model written" in proc.stderr and not out.exists()
+
+
+def test_identify_on_the_simulated_board_in_real_time(tmp_path):
+    """The hardware path: both runs through the supervisor's arming (the
+    catch window around the hanging position) on the simulated board in
+    real time, 4.5 s each (limits that a shared VM's stalls could trip are
+    off, as in the other real-time tests)."""
+    js = tmp_path / "id.json"
+    sets = ["plant.model.theta1=0.077", "plant.model.theta5=0.66", "identify.duration_s=4.5",
+            "safety.tau_max_nm=1", "safety.max_consecutive_overruns=0",
+            "safety.jump_limit_rad=0", "safety.heartbeat_timeout_s=2"]
+    proc = cli("identify", "--config", str(CONFIGS / "rig" / "s626-simulated.yaml"),
+               *[a for s in sets for a in ("--set", s)], "--json", str(js))
+    assert proc.returncode == 0, proc.stderr
+    d = json.loads(js.read_text())
+    assert d["runs"]["fit"]["source"].endswith(".frlog")  # a real-time run with its run log
+    assert d["theta"][0] == pytest.approx(0.077, rel=0.05)
+    assert d["theta"][4] == pytest.approx(0.66, rel=0.05)

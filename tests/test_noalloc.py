@@ -38,4 +38,5 @@ def test_tick_allocates_nothing(tmp_path):
     out = json.loads(proc.stdout)
     assert out["control_allocs"] >= 1  # the shim works
     assert out["freerun_ticks"] == 20000 and out["freerun_allocs"] == 0
+    assert out["armpd_allocs"] == 0  # the arm PD on a multisine, pendulum hanging
     assert out["rt_ticks"] >= 10000 and out["rt_allocs"] == 0

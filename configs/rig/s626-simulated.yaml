@@ -44,6 +44,7 @@ backend:
     motor_kt_nm_per_a: 0.5      # 10 V -> 10 N·m
     tau_max_nm: 10.0
     io: combined
+    torque_sign: 1
   simulated:
     start: upright
     reset: true

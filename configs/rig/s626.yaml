@@ -2,7 +2,7 @@
 # Every value marked REQUIRED must be measured on your rig; until it is,
 # `furuta-rt check --config configs/rig/s626.yaml` fails and nothing starts.
 # Copy this file to /etc/furuta-rt/rig.yaml for the systemd service.
-model:                  # Table I: identify your own rig's parameters
+model:                  # Table I: identify your own rig's with `furuta-rt identify` (docs/commissioning.md)
   theta1: 0.0619
   theta2: 0.0149
   theta3: 0.0185
@@ -39,9 +39,10 @@ backend:
     ao_channel: 0
     counter_subdevice: 5
     encoder_channels: [0, 1]    # 0A arm, 1A pendulum
-    encoder_signs: null         # REQUIRED, e.g. [1, -1]: with `furuta-rt hw probe`, q1 grows counter-clockwise, q2 clockwise (Fig. 1)
-    counts_per_rev: null        # REQUIRED, e.g. [1000, 1000] with the stock driver (1x)
+    encoder_signs: null         # REQUIRED, e.g. [1, -1]: `furuta-rt hw calibrate` finds them (q1 grows counter-clockwise, q2 clockwise, Fig. 1)
+    counts_per_rev: null        # REQUIRED, e.g. [1000, 1000] with the stock driver (1x): `hw calibrate` counts them
     pendulum_at_start: null     # REQUIRED: hanging (normal) or upright
+    torque_sign: null           # -1 if the motor is wired backwards: `hw calibrate` measures it (null: +1, with a warning)
     amp_gain_a_per_v: null      # REQUIRED: the 30A20AC's current-mode gain, A/V
     motor_kt_nm_per_a: null     # REQUIRED: the motor's torque constant, N·m/A
     tau_max_nm: null            # REQUIRED: amplifier current limit x Kt, N·m

@@ -30,7 +30,7 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
     lp->ctrl.kind = FR_CTRL_FL;
     lp->ctrl.fl = (fr_fl_gains){2.0, 6.0, 8.0};
     lp->vel.method = FR_VEL_DIFFERENCE;
-    lp->ref = (fr_ref_params){FR_REF_SINE, 1.0, 1.0, 0.0};
+    lp->ref = (fr_ref_params){.shape = FR_REF_SINE, .amplitude_rad = 1.0, .omega_rad_s = 1.0};
     pp->substeps = 10;
     pp->counts_per_rev = 4000;
     pp->tau_max_nm = 10.0;
@@ -40,12 +40,23 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
 
 /* a sim backend, an armed loop over it and a ring: all set up before the
  * shim is armed */
-static fr_loop *make_loop(double period, fr_backend **b, fr_ring **r)
+static fr_loop *make_loop(double period, fr_backend **b, fr_ring **r, int hanging)
 {
     fr_loop_params lp;
     fr_plant_params pp;
     fr_safety_params sp;
     setup_params(&lp, &pp, &sp, period);
+    if (hanging) { /* the identification excitation: arm PD, multisine, q2 = pi */
+        lp.ctrl.kind = FR_CTRL_ARMPD;
+        lp.ctrl.armpd = (fr_armpd_gains){1.2, 0.05};
+        lp.ref = (fr_ref_params){.shape = FR_REF_MULTISINE, .n_tones = 16};
+        for (int k = 0; k < 16; k++) {
+            lp.ref.tone_amp_rad[k] = 0.05;
+            lp.ref.tone_omega_rad_s[k] = 1.0 + k;
+            lp.ref.tone_phase_rad[k] = 0.1 * k;
+        }
+        pp.x0[1] = 3.14159265358979;
+    }
     fr_loop *L;
     if (fr_sim_open(&pp, lp.period_s, b) || fr_loop_new(&lp, &sp, *b, &L) ||
         fr_ring_create(NULL, 1u << 15, r))
@@ -55,11 +66,11 @@ static fr_loop *make_loop(double period, fr_backend **b, fr_ring **r)
     return L;
 }
 
-static unsigned long freerun(void)
+static unsigned long freerun(int hanging)
 {
     fr_backend *b;
     fr_ring *r;
-    fr_loop *L = make_loop(1e-3, &b, &r);
+    fr_loop *L = make_loop(1e-3, &b, &r, hanging);
     double wall;
     shim_reset();
     shim_arm(1);
@@ -78,7 +89,7 @@ static unsigned long realtime(uint64_t *ticks)
 {
     fr_backend *b;
     fr_ring *r;
-    fr_loop *L = make_loop(200e-6, &b, &r);
+    fr_loop *L = make_loop(200e-6, &b, &r, 0);
     fr_rt_params rp = {.priority = 50, .cpu = -1, .stack_kib = 256,
                        .require_realtime = 0, .hold_dma_latency = 0};
     fr_rt_info info;
@@ -119,11 +130,12 @@ int main(void)
     free(p);
     unsigned long control = shim_count();
 
-    unsigned long fr = freerun();
+    unsigned long fr = freerun(0);
+    unsigned long hang = freerun(1); /* exits 3 if it tripped or stopped short */
     uint64_t ticks = 0;
     unsigned long rt = realtime(&ticks);
     printf("{\"control_allocs\": %lu, \"freerun_allocs\": %lu, \"freerun_ticks\": 20000, "
-           "\"rt_allocs\": %lu, \"rt_ticks\": %llu}\n",
-           control, fr, rt, (unsigned long long)ticks);
+           "\"armpd_allocs\": %lu, \"rt_allocs\": %lu, \"rt_ticks\": %llu}\n",
+           control, fr, hang, rt, (unsigned long long)ticks);
     return 0;
 }
