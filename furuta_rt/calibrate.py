@@ -147,7 +147,7 @@ def run(cfg: Config, prompt: Callable[[str], None], wait: Callable[[str, str], A
         prompt(f"  the arm moved {math.degrees(res.arm_response_rad):+.2f} deg for a pulse of "
                f"{tau:+.3g} N·m: torque sign {res.torque_sign:+d}")
         if cut:
-            res.notes.append(f"the pulse was cut at calibrate.max_travel_rad: no estimate of "
+            res.notes.append("the pulse was cut at calibrate.max_travel_rad: no estimate of "
                              "the torque scale (lower the pulse fraction for one)")
         else:
             res.predicted_response_rad = predicted_response(cfg, tau, cc)
@@ -212,8 +212,8 @@ def predicted_response(cfg: Config, tau: float, cc: Dict[str, Any]) -> float:
     backend, hanging pendulum, zero torque after pulse_s, observe_s more)."""
     import numpy as np
 
-    from .core import SimBackend
     from . import params
+    from .core import SimBackend
 
     p = copy.deepcopy(cfg)
     p["plant"]["model"] = {k: None for k in p["plant"]["model"]}

@@ -31,7 +31,8 @@ def _json_safe(o: Any) -> Any:
 
 def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str, Any]]:
     """The two excitation runs' configs, validated; a bad one is exit 2."""
-    from . import config as cfgmod, identify, validate
+    from . import config as cfgmod
+    from . import identify, validate
     from .cli import HINT
 
     out = []
@@ -71,7 +72,8 @@ def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
     simulated rig, real time on hardware), or logged runs; then the
     filtered-regression least-squares fit.  Nothing is written unless the
     fit is well conditioned and physically consistent."""
-    from . import dirs, identify as idm, logs
+    from . import dirs, logs
+    from . import identify as idm
 
     cfg = _load(config_path, sets, full=False)
     if len(from_logs) > 2:
@@ -92,9 +94,9 @@ def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
                                    "Lower the identify.* values named, or review the limits.")
         runs = []
         for name, x in zip(("fit", "validation"), xcfgs):
-            click.echo(f"excitation run ({name}): arm PD on a {len(x['reference']['multisine']['amplitudes_rad'])}"
-                       f"-tone multisine, {x['identify']['duration_s']:g} s, pendulum hanging",
-                       err=True)
+            n = len(x["reference"]["multisine"]["amplitudes_rad"])
+            click.echo(f"excitation run ({name}): arm PD on a {n}-tone multisine, "
+                       f"{x['identify']['duration_s']:g} s, pendulum hanging", err=True)
             runs.append(idm.run_excitation(x, warn=lambda m: click.echo(f"warning: {m}",
                                                                           err=True)))
         fit_run, val_run = runs
@@ -117,8 +119,8 @@ def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
                    + ", ".join(res.poorly_determined))
     failures = idm.required_failures(res)
     if json_path:
-        Path(json_path).write_text(json.dumps(_json_safe({**res.as_json(), "written": not failures}),
-                                              indent=2) + "\n")
+        doc = _json_safe({**res.as_json(), "written": not failures})
+        Path(json_path).write_text(json.dumps(doc, indent=2) + "\n")
     if failures:
         raise click.ClickException("the identified model is not physically consistent, no model "
                                    "written: " + "; ".join(failures))

@@ -237,7 +237,8 @@ def load_logged_run(path: str, log_dir: Any = None) -> Run:
     comes from the config in the log's header."""
     from pathlib import Path
 
-    from . import config as cfgmod, logs
+    from . import config as cfgmod
+    from . import logs
     from .core import trip_name
 
     p = Path(path)
@@ -426,14 +427,14 @@ def fit(Phi1: np.ndarray, y1: np.ndarray, Phi2: np.ndarray, T_row: float = 0.005
     return Fit(theta, std, cond, (float(w[0]), float(w[1])), rms, len(y))
 
 
-def prediction_error(theta: Sequence[float], Phi1: np.ndarray, y1: np.ndarray,
+def prediction_error(theta: Any, Phi1: np.ndarray, y1: np.ndarray,
                      Phi2: np.ndarray) -> Dict[str, float]:
     """Normalised prediction errors on a run the fit did not see: the
     filtered torque ||F tau - Phi1 theta|| / ||F tau||, and the pendulum row
     ||Phi2 theta|| / ||its gravity term th5 F[-s]||."""
     th = np.asarray(theta)
-    e1 = float(np.linalg.norm(y1 - Phi1 @ th) / max(np.linalg.norm(y1), 1e-300))
-    e2 = float(np.linalg.norm(Phi2 @ th) / max(np.linalg.norm(Phi2[:, 4] * th[4]), 1e-300))
+    e1 = float(np.linalg.norm(y1 - Phi1 @ th)) / max(float(np.linalg.norm(y1)), 1e-300)
+    e2 = float(np.linalg.norm(Phi2 @ th)) / max(float(np.linalg.norm(Phi2[:, 4] * th[4])), 1e-300)
     return {"npe_torque": e1, "npe_pendulum": e2}
 
 

@@ -76,7 +76,8 @@ def regressor(q1: np.ndarray, q2: np.ndarray, tau: np.ndarray, T: float, beta: f
     """(X, y): both rows of every kept sample, X @ theta ~ y."""
     k = np.arange(len(tau), dtype=float)
     tau_al = np.interp(k, k + tau_delay, tau)
-    q1s, q2s, taus = smooth(q1, T, smooth_hz), smooth(q2, T, smooth_hz), smooth(tau_al, T, smooth_hz)
+    q1s, q2s = smooth(q1, T, smooth_hz), smooth(q2, T, smooth_hz)
+    taus = smooth(tau_al, T, smooth_hz)
     dq = np.stack([np.gradient(q1s, T), np.gradient(q2s, T)], axis=1)
     n = len(q1s)
     eps = 1e-6

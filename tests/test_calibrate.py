@@ -8,8 +8,8 @@ import math
 
 import pytest
 import yaml
-
 from conftest import CONFIGS
+
 from furuta_rt import calibrate, config, s626, simboard
 
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
@@ -88,7 +88,8 @@ def test_gain_off_by_a_factor_shows_in_the_arms_answer():
 
 def test_calibrated_values_make_the_rig_work():
     """The snippet, merged into the config, gives q that follows the plant."""
-    res = run("backend.simulated.counts_per_rev=2000", "backend.simulated.arm_encoder_reversed=true",
+    res = run("backend.simulated.counts_per_rev=2000",
+              "backend.simulated.arm_encoder_reversed=true",
               "backend.simulated.motor_reversed=true")
     snip = yaml.safe_load(calibrate.snippet(res))["backend"]["s626"]
     assert snip == {"encoder_signs": [-1, 1], "counts_per_rev": [2000, 2000],

@@ -10,12 +10,12 @@ import math
 import subprocess
 import sys
 
+import npref_identify
 import numpy as np
 import pytest
 import yaml
-
-import npref_identify
 from conftest import CONFIGS, ROOT, rel_close
+
 from furuta_rt import config, experiment, identify, logs, params
 from furuta_rt.config import THETA_PAPER
 from furuta_rt.core import ctrl_in_struct, ffi, lib
