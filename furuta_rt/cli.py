@@ -112,9 +112,11 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
     ctrl = cfg["controller"]["kind"]
     ref = cfg["reference"]
     rig = "simulated rig" if cfg["backend"]["kind"] == "sim" else f"backend {cfg['backend']['kind']}"
+    qd1 = (f"{ref['amplitude_rad']:g}·sin({ref['omega_rad_s']:g} t) rad"
+           if ref["shape"] != "multisine"
+           else f"a {len(ref['multisine']['amplitudes_rad'])}-tone multisine")
     click.echo(
-        f"furuta-rt: {CONTROLLER_NAMES[ctrl]}, q_d1 = {ref['amplitude_rad']:g}·sin("
-        f"{ref['omega_rad_s']:g} t) rad, {cfg['experiment']['duration_s']:g} s, "
+        f"furuta-rt: {CONTROLLER_NAMES[ctrl]}, q_d1 = {qd1}, {cfg['experiment']['duration_s']:g} s, "
         f"T = {cfg['loop']['period_s'] * 1e3:g} ms, {rig}, {mode}"
     )
     run_log = None

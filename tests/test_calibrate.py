@@ -140,3 +140,18 @@ def test_cli_is_a_subcommand_of_hw_and_stops_cleanly(tmp_path):
     assert "calibration stopped (zero torque written)" in proc.stderr
     assert "arm encoder counted +0" in proc.stderr and not out.exists()
     assert board().state().tau_nm == 0.0
+
+
+def test_torque_sign_flips_the_dac_code_and_is_a_rig_value():
+    from furuta_rt import validate
+    from furuta_rt.core import lib
+
+    plus = s626.s626_params(config.load_config(SIMCFG))
+    minus = s626.s626_params(config.load_config(SIMCFG, ["backend.s626.torque_sign=-1"]))
+    for tau in (0.0, 0.7, -2.5, 12.0):
+        assert lib.fr_s626_code(minus, tau) - 8191 == -(lib.fr_s626_code(plus, tau) - 8191)
+    unset = config.load_config(SIMCFG, ["backend.s626.torque_sign=null"])
+    found = [f for f in validate.findings(unset) if f.path == "backend.s626.torque_sign"]
+    assert [f.level for f in found] == ["warning"] and "hw calibrate" in found[0].allowed
+    with pytest.raises(config.ConfigError, match="torque_sign"):
+        config.load_config(SIMCFG, ["backend.s626.torque_sign=2"])

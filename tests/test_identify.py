@@ -304,3 +304,19 @@ def test_identify_on_the_simulated_board_in_real_time(tmp_path):
     assert d["runs"]["fit"]["source"].endswith(".frlog")  # a real-time run with its run log
     assert d["theta"][0] == pytest.approx(0.077, rel=0.05)
     assert d["theta"][4] == pytest.approx(0.66, rel=0.05)
+    # the two run logs identify the same, from the log directory by name
+    names = [p.name for p in logs.list_runs(logs_dir())][-2:]
+    assert len(names) == 2 and all("armpd" in n for n in names)
+    js2 = tmp_path / "id2.json"
+    proc = cli("identify", "--config", str(CONFIGS / "rig" / "s626-simulated.yaml"),
+               *[a for s in sets for a in ("--set", s)], "--from-log", names[0],
+               "--from-log", names[1], "--json", str(js2))
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(js2.read_text())["theta"] == pytest.approx(d["theta"], rel=1e-9)
+
+
+def logs_dir():
+    import os
+    from pathlib import Path
+
+    return Path(os.environ["LOGS_DIRECTORY"])
