@@ -116,7 +116,8 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
            if ref["shape"] != "multisine"
            else f"a {len(ref['multisine']['amplitudes_rad'])}-tone multisine")
     click.echo(
-        f"furuta-rt: {CONTROLLER_NAMES[ctrl]}, q_d1 = {qd1}, {cfg['experiment']['duration_s']:g} s, "
+        f"furuta-rt: {CONTROLLER_NAMES[ctrl]}, q_d1 = {qd1}, "
+        f"{cfg['experiment']['duration_s']:g} s, "
         f"T = {cfg['loop']['period_s'] * 1e3:g} ms, {rig}, {mode}"
     )
     run_log = None
