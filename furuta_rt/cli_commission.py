@@ -89,11 +89,17 @@ def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
         problems = idm.check_limits(cfg, xcfgs[0]) + idm.check_limits(cfg, xcfgs[1])
         if problems:
             lines = "\n".join(f"  {p}" for p in dict.fromkeys(problems))
-            raise click.UsageError("the excitation would exceed the config's limits; no run "
-                                   f"was started, no model written:\n{lines}\n"
+            raise click.UsageError("the excitation does not fit this config (its limits, or "
+                                   "where the pendulum starts); no run was started, no model "
+                                   f"written:\n{lines}\n"
                                    "Lower the identify.* values named, or review the limits.")
+        hardware = (cfg["backend"]["kind"] == "s626"
+                    and cfg["backend"]["s626"]["library"] != "simulated")
         runs = []
         for name, x in zip(("fit", "validation"), xcfgs):
+            if hardware:  # q2 = pi is where the pendulum hangs when the backend opens
+                click.prompt(f"Let the pendulum hang at rest for the {name} run, arm free, "
+                             "then press Enter", default="", show_default=False)
             n = len(x["reference"]["multisine"]["amplitudes_rad"])
             click.echo(f"excitation run ({name}): arm PD on a {n}-tone multisine, "
                        f"{x['identify']['duration_s']:g} s, pendulum hanging", err=True)

@@ -234,7 +234,8 @@ def test_limits_the_excitation_would_exceed(tmp_path):
                "--out", str(out))
     assert proc.returncode == 2
     assert "safety.q1_limit_rad = 1" in proc.stderr and "safety.tau_max_nm = 0.5" in proc.stderr
-    assert "no model written" in proc.stderr and not out.exists()
+    assert "no model written" in proc.stderr and "no run was started" in proc.stderr
+    assert not out.exists()
 
 
 def _npz_of(cfg: dict, path) -> str:
