@@ -321,3 +321,25 @@ def logs_dir():
     from pathlib import Path
 
     return Path(os.environ["LOGS_DIRECTORY"])
+
+
+def test_identification_absorbs_an_amplifier_gain_error():
+    """The simulated board's amplifier gives 0.8 x what the config says: the
+    identified theta is the true one / 0.8, and tau_fl on it tracks as on a
+    board whose gain is right with the true theta (docs/commissioning.md, 5)."""
+    board = CONFIGS / "rig" / "s626-simulated.yaml"
+    rig = [f"plant.model.theta{i + 1}={TRUE[i]}" for i in range(9)] + [
+        "backend.simulated.clock=ticks"]
+    cfg = config.load_config(board, [*rig, "backend.simulated.amp_gain_factor=0.8",
+                                     "safety.tau_max_nm=1"])
+    res = identify.identify_runs(*[identify.run_excitation(identify.excitation_config(cfg, v))
+                                   for v in (0, 1)], cfg)
+    for i in range(5):
+        assert res.theta[i] * 0.8 == pytest.approx(TRUE[i], rel=0.03), f"theta{i + 1}"
+    ident = [f"model.theta{i + 1}={res.theta[i]}" for i in range(9)]
+    true = [f"model.theta{i + 1}={TRUE[i]}" for i in range(9)]
+    off = experiment.free_run(config.load_config(board, [*rig, *ident,
+                                                         "backend.simulated.amp_gain_factor=0.8"]))
+    right = experiment.free_run(config.load_config(board, [*rig, *true]))
+    assert off.state == right.state == "ARMED"
+    assert off.indexes["mav_e"] == pytest.approx(right.indexes["mav_e"], rel=0.03)
