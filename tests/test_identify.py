@@ -343,3 +343,17 @@ def test_identification_absorbs_an_amplifier_gain_error():
     right = experiment.free_run(config.load_config(board, [*rig, *true]))
     assert off.state == right.state == "ARMED"
     assert off.indexes["mav_e"] == pytest.approx(right.indexes["mav_e"], rel=0.03)
+
+
+def test_multisine_config_is_checked():
+    from furuta_rt import validate
+
+    cfg = config.load_config(FL_FAST, ["reference.shape=multisine",
+                                       "reference.multisine.amplitudes_rad=[0.1, 0.2]",
+                                       "reference.multisine.frequencies_hz=[1.0]",
+                                       "reference.multisine.phases_rad=[0, 0]"])
+    errs = {f.path for f in validate.findings(cfg) if f.level == "error"}
+    assert "reference.multisine.frequencies_hz" in errs
+    cfg = config.load_config(FL_FAST, ["reference.shape=multisine"])
+    assert "reference.multisine.amplitudes_rad" in {
+        f.path for f in validate.findings(cfg) if f.level == "error"}
