@@ -74,6 +74,8 @@ def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
     fit is well conditioned and physically consistent."""
     from . import dirs, logs
     from . import identify as idm
+    from .core import CoreError
+    from .daemon import DaemonError
 
     cfg = _load(config_path, sets, full=False)
     if len(from_logs) > 2:
@@ -103,8 +105,12 @@ def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
             n = len(x["reference"]["multisine"]["amplitudes_rad"])
             click.echo(f"excitation run ({name}): arm PD on a {n}-tone multisine, "
                        f"{x['identify']['duration_s']:g} s, pendulum hanging", err=True)
-            runs.append(idm.run_excitation(x, warn=lambda m: click.echo(f"warning: {m}",
-                                                                          err=True)))
+            try:
+                runs.append(idm.run_excitation(x, warn=lambda m: click.echo(f"warning: {m}",
+                                                                              err=True)))
+            except (CoreError, DaemonError, PermissionError, OSError) as e:
+                raise click.ClickException(f"the {name} run could not start (zero torque): "
+                                           f"{e}") from None
         fit_run, val_run = runs
     try:
         res = idm.identify_runs(fit_run, val_run, cfg)
@@ -150,6 +156,7 @@ def calibrate(config_path: str, sets: List[str], out_path: Optional[str],
     pulse with the arm free) and the pendulum's hanging zero.  Never leaves
     torque on; prints (and with --out writes) the values as a config snippet."""
     from . import calibrate as cal
+    from .core import CoreError
 
     cfg = _load(config_path, sets, full=False)
     if cfg["backend"]["kind"] != "s626":
@@ -161,6 +168,8 @@ def calibrate(config_path: str, sets: List[str], out_path: Optional[str],
                          pulse_fraction=pulse_fraction)
     except cal.CalibrationError as e:
         raise click.ClickException(f"calibration stopped (zero torque written): {e}") from None
+    except (CoreError, OSError) as e:
+        raise click.ClickException(f"calibration could not start: {e}") from None
     snippet = cal.snippet(result)
     click.echo(snippet)
     if out_path:

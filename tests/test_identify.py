@@ -357,3 +357,17 @@ def test_multisine_config_is_checked():
     cfg = config.load_config(FL_FAST, ["reference.shape=multisine"])
     assert "reference.multisine.amplitudes_rad" in {
         f.path for f in validate.findings(cfg) if f.level == "error"}
+
+
+def test_consistency_checks():
+    ok = identify.consistency(THETA_PAPER)
+    assert ok["M_positive_definite"]["ok"] and ok["positive_friction"]["ok"]
+    assert not ok["theta4_gt_theta2"]["ok"]  # Table I itself: a note, not a refusal
+    assert identify.required_failures(identify.Result(
+        list(THETA_PAPER), [0.0] * 9, 1.0, {}, ok, 100.0)) == []
+    bad = list(THETA_PAPER)
+    bad[2], bad[7] = 0.03, -0.001  # theta1 theta4 < theta3^2, negative Coulomb friction
+    fails = identify.required_failures(identify.Result(bad, [0.0] * 9, 1.0, {},
+                                                       identify.consistency(bad), 100.0))
+    assert any("theta1·theta4 > theta3²" in f for f in fails)
+    assert any("theta6..theta9 > 0" in f for f in fails)
