@@ -49,7 +49,12 @@ class ControllerKind:
     #: the tuning checks of `check`: (config, theta1..9) -> JSON-able dict with verdicts
     checks: Callable[[Config, Sequence[float]], Dict[str, Any]]
     runtime_settable: bool = True  #: controller.<name>.* may change while running
-    extra: Dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def hanging(self) -> bool:
+        """Runs with the pendulum hanging: the tick skips the upright q2 limit
+        for it, and no upright catch applies (the C core's fr_ctrl_hanging)."""
+        return bool(lib.fr_ctrl_hanging(self.c_kind))
 
 
 def _fill_fl(ctrl: Any, s: Mapping[str, Any]) -> None:
@@ -122,13 +127,30 @@ OT = ControllerKind(
     checks=tuning.ot_checks,
 )
 
+def _fill_armpd(ctrl: Any, s: Mapping[str, Any]) -> None:
+    ctrl.armpd.kp, ctrl.armpd.kd = s["kp_nm_per_rad"], s["kd_nm_s_per_rad"]
+
+
+ARMPD = ControllerKind(
+    name="armpd", c_kind=lib.FR_CTRL_ARMPD, label="arm PD (identification, pendulum hanging)",
+    symbol="PD_arm",
+    keys={
+        "kp_nm_per_rad": Key("float", 1.2, "arm PD proportional gain, N·m/rad", {"ge": 0}),
+        "kd_nm_s_per_rad": Key("float", 0.05, "arm PD derivative gain, N·m·s/rad", {"ge": 0}),
+    },
+    fill=_fill_armpd,
+    singular=_never,
+    singular_what="",
+    checks=tuning.armpd_checks,
+)
+
 NONE = ControllerKind(
     name="none", c_kind=lib.FR_CTRL_NONE, label="no control (zero torque)", symbol="none",
     keys={}, fill=_fill_none, singular=_never, singular_what="", checks=tuning.none_checks,
 )
 
 #: every controller kind, by its config name
-REGISTRY: Dict[str, ControllerKind] = {k.name: k for k in (FL, PID, OT, NONE)}
+REGISTRY: Dict[str, ControllerKind] = {k.name: k for k in (FL, PID, OT, ARMPD, NONE)}
 #: the paper's three controllers, in the order of its tables
 PAPER_KINDS = ("pid", "ot", "fl")
 

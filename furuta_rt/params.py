@@ -5,7 +5,7 @@ The one place that knows both the YAML names and the C struct fields.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Mapping
+from typing import Any, Dict, List, Mapping, Tuple
 
 from furuta_rt import controllers
 from furuta_rt.core import ffi, lib
@@ -13,7 +13,8 @@ from furuta_rt.core import ffi, lib
 Config = Dict[str, Any]
 
 VEL_METHOD = {"difference": lib.FR_VEL_DIFFERENCE, "filtered": lib.FR_VEL_FILTERED}
-REF_SHAPE = {"sine": lib.FR_REF_SINE, "constant": lib.FR_REF_CONSTANT}
+REF_SHAPE = {"sine": lib.FR_REF_SINE, "constant": lib.FR_REF_CONSTANT,
+             "multisine": lib.FR_REF_MULTISINE}
 
 
 def theta(cfg: Mapping[str, Any]) -> List[float]:
@@ -24,6 +25,22 @@ def theta(cfg: Mapping[str, Any]) -> List[float]:
 def fill_model(p: Any, cfg: Config) -> None:
     p.theta = theta(cfg)
     p.beta = cfg["model"]["beta"]
+
+
+def plant_theta(cfg: Config) -> Tuple[List[float], float]:
+    """The simulated rig's theta1..theta9 and beta: plant.model.<key>, or
+    model.<key> where that is null (the controllers always use `model`)."""
+    pm = cfg["plant"].get("model") or {}
+    th = [float(cfg["model"][f"theta{i}"] if pm.get(f"theta{i}") is None else pm[f"theta{i}"])
+          for i in range(1, 10)]
+    beta = cfg["model"]["beta"] if pm.get("beta") is None else pm["beta"]
+    return th, float(beta)
+
+
+def hanging(cfg: Config) -> bool:
+    """The configured controller runs with the pendulum hanging (no q2 limit,
+    catch window around q2 = pi): lib.fr_ctrl_hanging."""
+    return bool(lib.fr_ctrl_hanging(controllers.get(cfg["controller"]["kind"]).c_kind))
 
 
 def loop_params(cfg: Config) -> Any:
@@ -39,6 +56,13 @@ def loop_params(cfg: Config) -> Any:
     lp.ref.omega_rad_s = r["omega_rad_s"]
     lp.ref.offset_rad = r["offset_rad"]
     lp.ramp_s = r["ramp_s"]
+    ms = r.get("multisine")
+    if ms and r["shape"] == "multisine":
+        n = len(ms["amplitudes_rad"])
+        lp.ref.n_tones = n
+        lp.ref.tone_amp_rad[0:n] = ms["amplitudes_rad"]
+        lp.ref.tone_omega_rad_s[0:n] = [2 * math.pi * f for f in ms["frequencies_hz"]]
+        lp.ref.tone_phase_rad[0:n] = ms["phases_rad"]
     return lp
 
 
@@ -61,7 +85,7 @@ def safety_params(cfg: Config) -> Any:
 def plant_params(cfg: Config) -> Any:
     pl = cfg["plant"]
     pp = ffi.new("fr_plant_params *")
-    fill_model(pp.model, cfg)
+    pp.model.theta, pp.model.beta = plant_theta(cfg)
     pp.substeps = pl["substeps"]
     pp.counts_per_rev = pl["counts_per_rev"]
     pp.tau_max_nm = pl["tau_max_nm"]

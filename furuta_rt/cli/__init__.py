@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import click
 
-from furuta_rt.cli import analysis, check, control, logs, run
+from furuta_rt.cli import analysis, check, commission, control, logs, run
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -15,8 +15,10 @@ def main() -> None:
 
 
 for _cmd in (run.run, run.daemon, control.status, *control.SIMPLE, control.set_cmd, control.sim,
-             check.check, check.safe_off, check.hw, logs.log, analysis.design, analysis.report):
+             check.check, check.safe_off, check.hw, logs.log, analysis.design, analysis.report,
+             commission.identify):
     main.add_command(_cmd)
+check.hw.add_command(commission.calibrate)
 
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -12,8 +12,9 @@ import os
 from typing import Any, Dict, List, Sequence
 
 from furuta_rt import controllers, params
-from furuta_rt.config import ConfigError, load_config_text, validate
+from furuta_rt.config import ConfigError, apply_override, load_config_text, validate
 from furuta_rt.config.findings import Finding
+from furuta_rt.hw import backends
 from furuta_rt.study import analysis
 
 Config = Dict[str, Any]
@@ -45,7 +46,8 @@ def findings(cfg: Config) -> List[Finding]:
                     f"< theta3 = {th[2]:g}: with theta4 >= theta3, g_z1 + g_z2 < 0 nowhere "
                     "(eq. 14) and tau_fl has no valid region"))
     q2s = singular_q2(cfg)
-    if s["q2_limit_rad"] >= q2s:
+    hanging = controllers.get(kind).hanging  # no q2 limit, no upright catch
+    if s["q2_limit_rad"] >= q2s and not hanging:
         what = controllers.get(kind).singular_what
         add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"],
                     f"< {q2s:.4f} rad, {what}"))
@@ -62,7 +64,7 @@ def findings(cfg: Config) -> List[Finding]:
                         "condition (48) that makes A of eq. (64) Hurwitz"
                         + ("" if fl["allow_untuned"] else
                            " (set controller.fl.allow_untuned: true to run anyway)")))
-    if cfg["arming"]["catch_q2_rad"] >= s["q2_limit_rad"]:
+    if cfg["arming"]["catch_q2_rad"] >= s["q2_limit_rad"] and not hanging:
         add(Finding("error", "arming.catch_q2_rad", cfg["arming"]["catch_q2_rad"],
                     f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: arming must happen inside the limits"))
     t1, t2 = cfg["experiment"]["window_s"]
@@ -88,20 +90,37 @@ def findings(cfg: Config) -> List[Finding]:
         add(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
                     f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
                     "saturates first)"))
+    out.extend(commissioning_findings(cfg))
     out.extend(backend_findings(cfg))
+    return out
+
+
+def commissioning_findings(cfg: Config) -> List[Finding]:
+    """The multisine reference, the simulated rig's own model (plant.model)."""
+    out: List[Finding] = []
+    ms = cfg["reference"]["multisine"]
+    n = len(ms["amplitudes_rad"])
+    if cfg["reference"]["shape"] == "multisine" and not 1 <= n <= 16:
+        out.append(Finding("error", "reference.multisine.amplitudes_rad", ms["amplitudes_rad"],
+                           "1 to 16 tones with reference.shape: multisine"))
+    for key in ("frequencies_hz", "phases_rad"):
+        if len(ms[key]) != n:
+            out.append(Finding("error", f"reference.multisine.{key}", ms[key],
+                               f"as many values as reference.multisine.amplitudes_rad ({n})"))
+    th, _ = params.plant_theta(cfg)
+    if not th[0] * th[3] > th[2] ** 2:
+        out.append(Finding("error", "plant.model", {f"theta{i + 1}": th[i] for i in (0, 2, 3)},
+                           "theta1·theta4 > theta3² for the simulated rig (M positive definite)"))
     return out
 
 
 def backend_findings(cfg: Config) -> List[Finding]:
     """Rig values a hardware backend needs (see furuta_rt.backends)."""
-    from furuta_rt.hw import backends
-
     return backends.findings(cfg)
 
 
 class ConfigErrors(ValueError):
     """Several config errors at once."""
-
     def __init__(self, errors: Sequence[ConfigError]) -> None:
         self.errors = list(errors)
         super().__init__("\n".join(str(e) for e in self.errors))
@@ -111,7 +130,6 @@ def check_text(text: str, overrides: Sequence[str] = (), source: str = "") -> tu
     """(cfg or None, schema errors, findings) for `furuta-rt check`."""
     import yaml
 
-    from furuta_rt.config import apply_override
 
     errors: List[ConfigError] = []
     try:

@@ -6,6 +6,7 @@ import socket
 from pathlib import Path
 from typing import Any, Dict, Optional
 
+from furuta_rt.core import Ring
 from furuta_rt.runtime import dirs
 
 Config = Dict[str, Any]
@@ -61,7 +62,6 @@ def live_records(cfg: Config, seconds: float, poll_s: float = 0.02,
     yields (records, lost) chunks."""
     import time
 
-    from furuta_rt.core import Ring
 
     name = ring_name or status(cfg)["ring"]
     try:

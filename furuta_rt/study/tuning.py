@@ -106,3 +106,12 @@ def none_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
     return {"open_loop_eigenvalues": eig_pairs(eig),
             "verdicts": [f"no controller: the open loop (viscous) has max Re eig = "
                          f"{float(np.max(eig.real)):.4f} (the upright pendulum is unstable)"]}
+
+
+def armpd_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
+    """The arm PD of identification: the pendulum hangs, so there is no upright
+    region to check; says so."""
+    a = cfg["controller"]["armpd"]
+    return {"kp_nm_per_rad": a["kp_nm_per_rad"], "kd_nm_s_per_rad": a["kd_nm_s_per_rad"],
+            "verdicts": ["arm PD (identification): the pendulum hangs; the q2 limit does not "
+                         "apply and no upright tuning condition does"]}
