@@ -4,6 +4,7 @@
 #ifndef _GNU_SOURCE
 #define _GNU_SOURCE
 #endif
+#include <math.h>
 #include <time.h>
 
 #include "furuta.h"
@@ -38,4 +39,29 @@ double fr_bench_plant(fr_plant *pl, double tau, double T, uint64_t n)
     for (uint64_t i = 0; i < n; i++)
         fr_plant_step(pl, (i & 1) ? tau : -tau, T);
     return (now_ns() - t0) / (double)n;
+}
+
+double fr_bench_vel(const fr_vel_params *p, double T, uint64_t n, double *sink)
+{
+    fr_vel_state s;
+    if (fr_vel_init(&s, p, T) != FR_OK)
+        return NAN;
+    /* a sine through a 1000-count encoder, precomputed outside the timing */
+    enum { NQ = 1024 };
+    double qs[NQ][2];
+    const double d = 2.0 * 3.14159265358979323846 / 1000.0;
+    for (int i = 0; i < NQ; i++) {
+        double t = (double)i * T;
+        qs[i][0] = d * floor(sin(2.5 * t) / d + 0.5);
+        qs[i][1] = d * floor(0.1 * sin(5.0 * t) / d + 0.5);
+    }
+    double dq[2], qf[2], acc = 0.0;
+    double t0 = now_ns();
+    for (uint64_t i = 0; i < n; i++) {
+        fr_vel_step_q(&s, qs[i & (NQ - 1)], 1, dq, qf);
+        acc += dq[0] + qf[1];
+    }
+    double dt = now_ns() - t0;
+    *sink = acc;
+    return dt / (double)n;
 }

@@ -88,9 +88,30 @@ void fr_ref_blend(const fr_ref_params *from, const fr_ref_params *to,
  *   the exact discretisation of a first-order lag of cutoff fc (Hz).     */
 #define FR_VEL_DIFFERENCE 0
 #define FR_VEL_FILTERED 1
+/* FR_VEL_KALMAN (kalman.c): per joint a steady-state Kalman filter on the
+ *   constant-acceleration model x = [q, dq, ddq], F(h) = [[1, h, h^2/2],
+ *   [0, 1, h], [0, 0, 1]], measurement q_m = q + v:
+ *   predict x- = F(nT) x over the n periods that passed, then
+ *   x = x- + K (q_m - q-), K the steady-state gain of the sampled
+ *   white-jerk model (furuta_rt/kalman.py computes it at configuration time
+ *   from the encoder resolution, R = Delta^2/12, and the process noise).
+ *   The innovation is wrapped into (-pi, pi] as the difference's step is. */
+#define FR_VEL_KALMAN 2
+#define FR_KPOS_MEASURED 0   /* the controllers get the measured position */
+#define FR_KPOS_FILTERED 1   /* or the Kalman filter's position */
+/* the model of the prediction: constant acceleration (state q, dq, ddq), or
+ * the plant (state q, dq; the acceleration predicted by f_z + g_z tau of the
+ * controller's model at the last estimate and the torque applied since the
+ * last sample, set by fr_vel_model_input; K2 = 0) */
+#define FR_KMODEL_ACCELERATION 0
+#define FR_KMODEL_PLANT 1
 typedef struct {
     int method;
     double cutoff_hz;
+    double kalman_gain[2][3];  /* FR_VEL_KALMAN: K per joint, [q, dq, ddq];
+                                  0 < K0 <= 1, K1 >= 0, K2 >= 0 (1/s, 1/s^2) */
+    int kalman_position;       /* FR_KPOS_*: which position the controllers use */
+    int kalman_model;          /* FR_KMODEL_* */
 } fr_vel_params;
 
 typedef struct {
@@ -99,6 +120,12 @@ typedef struct {
     double q_prev[2];
     double dq[2];
     int primed;
+    int method;        /* the method configured (a change re-seeds the Kalman) */
+    double K[2][3];    /* the Kalman gain in use */
+    double x[2][3];    /* the Kalman state per joint: q, dq, ddq */
+    int model;         /* FR_KMODEL_* in use */
+    double u[2];       /* FR_KMODEL_PLANT: the acceleration predicted for
+                          the next step (fr_vel_model_input) */
 } fr_vel_state;
 
 int fr_vel_init(fr_vel_state *s, const fr_vel_params *p, double T); /* any */
@@ -109,6 +136,20 @@ void fr_vel_step(fr_vel_state *s, const double q_m[2], double dq[2]); /* RT */
  * tick that skipped periods divides by the time that really passed).  RT */
 void fr_vel_step_n(fr_vel_state *s, const double q_m[2], uint64_t periods,
                    double dq[2]);
+/* the same, and q_f gets the position estimate: the Kalman filter's
+ * position for FR_VEL_KALMAN, the measurement itself otherwise.        RT */
+void fr_vel_step_q(fr_vel_state *s, const double q_m[2], uint64_t periods,
+                   double dq[2], double q_f[2]);
+/* the Kalman part alone (kalman.c), called by fr_vel_step_q: one joint j,
+ * predict over `periods` periods then correct with the measurement z. RT */
+void fr_kalman_step(fr_vel_state *s, int j, double z, uint64_t periods);
+/* FR_KMODEL_PLANT: before the step, the acceleration it predicts with,
+ * u = f_z + g_z tau (eqs. 2-4) at the current estimate (q, dq) and the
+ * torque tau applied since the last sample (0 where not finite); a no-op
+ * for the other methods and models.                                     RT */
+void fr_vel_model_input(fr_vel_state *s, const fr_params *model, double tau);
+/* 1 if a gain is one fr_vel_configure accepts.                        any */
+int fr_kalman_check(const double K[3]);
 
 /* ---- controllers (ctrl_fl.c, ctrl_pid.c, ctrl_ot.c, controller.c) -------
  * Every controller sees the same input: measured positions, estimated
@@ -475,6 +516,9 @@ int fr_rt_error(const fr_loop *L);
 double fr_bench_ctrl(const fr_params *p, const fr_ctrl_params *c,
                      const fr_ctrl_in *in, uint64_t n, double *sink);
 double fr_bench_plant(fr_plant *pl, double tau, double T, uint64_t n);
+/* ns per velocity estimate (both joints) of n estimates on a moving,
+ * quantised position.                                               setup */
+double fr_bench_vel(const fr_vel_params *p, double T, uint64_t n, double *sink);
 
 /* FR_CDEF_END */
 

@@ -235,8 +235,20 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
                            : 1;
     L->prev_sample_index = sample_index;
     L->prev_index = index;
-    double dq[2];
-    fr_vel_step_n(&L->vel, q_m, periods, dq);
+    double dq[2], q_f[2];
+    /* the Kalman filter's plant model predicts with the torque held since
+     * the last sample: the last one written, or, when the positions are
+     * read with the write, the one before */
+    fr_vel_model_input(&L->vel, &L->p.model,
+                       L->tau_out[L->b->samples_at_write ? 1 : 0]);
+    fr_vel_step_q(&L->vel, q_m, periods, dq, q_f);
+    /* the position the controllers use: the measurement, or the Kalman
+     * filter's (velocity.kalman.position); the limits check the measurement */
+    const double *q_c =
+        L->p.vel.method == FR_VEL_KALMAN &&
+                L->p.vel.kalman_position == FR_KPOS_FILTERED
+            ? q_f
+            : q_m;
 
     /* 3. reference, on the trajectory clock (t = 0 where control engaged) */
     int armed = L->state == FR_STATE_ARMED;
@@ -252,7 +264,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     /* 4. controller */
     double y = NAN, tau_cmd = 0.0;
     if (armed) {
-        fr_ctrl_in in = {{q_m[0], q_m[1]}, {dq[0], dq[1]}, r.qd1, r.dqd1,
+        fr_ctrl_in in = {{q_c[0], q_c[1]}, {dq[0], dq[1]}, r.qd1, r.dqd1,
                          r.ddqd1, (double)periods * L->p.period_s};
         tau_cmd = fr_ctrl_step(&L->p.model, &L->p.ctrl, &L->cs, &in, &y);
     }
@@ -306,6 +318,8 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     L->q_prev[0] = q_m[0];
     L->q_prev[1] = q_m[1];
     L->have_prev = 1;
+    L->tau_out[1] = L->tau_out[0];
+    L->tau_out[0] = tau;
 
     /* 7. the record */
     rec->tick = index;

@@ -32,6 +32,8 @@ struct fr_loop {
     uint64_t changed_index[2]; /* period index of each encoder's last change */
     uint64_t prev_index;        /* period index of the previous tick */
     uint64_t prev_sample_index; /* and of the positions it used */
+    double tau_out[2];          /* the torque written by the last tick and
+                                   the one before (the Kalman plant model) */
     int64_t period_ns;
 
     /* staged by other threads, taken at a tick boundary */

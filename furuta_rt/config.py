@@ -206,9 +206,24 @@ SCHEMA: Schema = {
         },
     },
     "velocity": {
-        "method": F("str", "difference", "eq. (60) backward difference, or it low-pass filtered",
-                    choices=("difference", "filtered")),
+        "method": F("str", "difference", "eq. (60) backward difference, or it low-pass filtered, "
+                    "or a steady-state Kalman filter per joint (docs/velocity.md)",
+                    choices=("difference", "filtered", "kalman")),
         "cutoff_hz": F("float", 50.0, "cutoff of the filtered derivative, Hz", gt=0),
+        "kalman": {
+            "process_noise": F("floats", [100.0, 100.0], "[arm, pendulum] spectral density of "
+                               "the white jerk of the constant-acceleration model "
+                               "(model: acceleration), rad²/s⁵",
+                               length=2, ge=1e-6, le=1e12),
+            "position": F("str", "measured", "the position the controllers use: the measured "
+                          "one, or the Kalman filter's", choices=("measured", "filtered")),
+            "model": F("str", "plant", "the prediction: the plant's f_z + g_z·tau (the "
+                       "controller's model), or a constant acceleration per joint",
+                       choices=("plant", "acceleration")),
+            "plant_process_noise": F("floats", [1e-4, 1e-4], "[arm, pendulum] spectral density "
+                                     "of the white acceleration the plant model misses "
+                                     "(model: plant), rad²/s³", length=2, ge=1e-9, le=1e12),
+        },
     },
     "reference": {
         "shape": F("str", "sine", "q_d1 shape", choices=("sine", "constant")),

@@ -14,7 +14,10 @@ Config = Dict[str, Any]
 CTRL_KIND = {"none": lib.FR_CTRL_NONE, "fl": lib.FR_CTRL_FL, "pid": lib.FR_CTRL_PID,
              "ot": lib.FR_CTRL_OT}
 OT_VARIANT = {"printed": lib.FR_OT_PRINTED, "exact": lib.FR_OT_EXACT}
-VEL_METHOD = {"difference": lib.FR_VEL_DIFFERENCE, "filtered": lib.FR_VEL_FILTERED}
+VEL_METHOD = {"difference": lib.FR_VEL_DIFFERENCE, "filtered": lib.FR_VEL_FILTERED,
+              "kalman": lib.FR_VEL_KALMAN}
+KALMAN_POSITION = {"measured": lib.FR_KPOS_MEASURED, "filtered": lib.FR_KPOS_FILTERED}
+KALMAN_MODEL = {"acceleration": lib.FR_KMODEL_ACCELERATION, "plant": lib.FR_KMODEL_PLANT}
 REF_SHAPE = {"sine": lib.FR_REF_SINE, "constant": lib.FR_REF_CONSTANT}
 
 
@@ -44,6 +47,12 @@ def loop_params(cfg: Config) -> Any:
     lp.ctrl.ot.variant = OT_VARIANT[ot["variant"]]
     lp.vel.method = VEL_METHOD[cfg["velocity"]["method"]]
     lp.vel.cutoff_hz = cfg["velocity"]["cutoff_hz"]
+    if cfg["velocity"]["method"] == "kalman":  # the gain from the encoders' resolution
+        from . import kalman
+
+        lp.vel.kalman_gain = kalman.gains(cfg)
+    lp.vel.kalman_position = KALMAN_POSITION[cfg["velocity"]["kalman"]["position"]]
+    lp.vel.kalman_model = KALMAN_MODEL[cfg["velocity"]["kalman"]["model"]]
     r = cfg["reference"]
     lp.ref.shape = REF_SHAPE[r["shape"]]
     lp.ref.amplitude_rad = r["amplitude_rad"]

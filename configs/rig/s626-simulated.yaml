@@ -20,7 +20,13 @@ controller:
   fl: {kp: 2.0, delta1: 6.0, delta2: 8.0}
 
 velocity:
-  method: difference    # the paper's eq. (60)
+  # 1000 counts/rev: the steady-state Kalman filter (docs/velocity.md); the
+  # simulated board's pendulum is the model, so the plant model predicts it
+  method: kalman
+  kalman:
+    model: plant
+    plant_process_noise: [1.0e-4, 1.0e-4]   # rad²/s³
+    position: measured
 
 reference:
   shape: sine

@@ -20,9 +20,17 @@ controller:
 
 velocity:
   # with the stock driver's 1x decoding one count is 6.3 mrad, a 6.3 rad/s
-  # step of the backward difference at 1 kHz; a filtered derivative tames it
-  method: filtered
-  cutoff_hz: 50.0
+  # step of the backward difference at 1 kHz: a steady-state Kalman filter
+  # per joint (docs/velocity.md), its measurement noise from counts_per_rev.
+  # The constant-acceleration model needs no plant model; once the model
+  # (theta1..theta9) is identified on your rig, `model: plant` with
+  # plant_process_noise [1.0e-4, 1.0e-4] rad²/s³ is smoother still.
+  method: kalman
+  kalman:
+    model: acceleration
+    process_noise: [100.0, 100.0]   # rad²/s⁵
+    position: measured
+  cutoff_hz: 50.0                   # for `set velocity.method=filtered`
 
 reference:
   shape: sine
