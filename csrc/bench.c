@@ -41,7 +41,8 @@ double fr_bench_plant(fr_plant *pl, double tau, double T, uint64_t n)
     return (now_ns() - t0) / (double)n;
 }
 
-double fr_bench_vel(const fr_vel_params *p, double T, uint64_t n, double *sink)
+double fr_bench_vel(const fr_vel_params *p, const fr_params *model, double T,
+                    uint64_t n, double *sink)
 {
     fr_vel_state s;
     if (fr_vel_init(&s, p, T) != FR_OK)
@@ -55,9 +56,10 @@ double fr_bench_vel(const fr_vel_params *p, double T, uint64_t n, double *sink)
         qs[i][0] = d * floor(sin(2.5 * t) / d + 0.5);
         qs[i][1] = d * floor(0.1 * sin(5.0 * t) / d + 0.5);
     }
-    double dq[2], qf[2], acc = 0.0;
+    double dq[2] = {0.0, 0.0}, qf[2], acc = 0.0;
     double t0 = now_ns();
     for (uint64_t i = 0; i < n; i++) {
+        fr_vel_model_input(&s, model, 0.01 * dq[1]);
         fr_vel_step_q(&s, qs[i & (NQ - 1)], 1, dq, qf);
         acc += dq[0] + qf[1];
     }

@@ -516,9 +516,10 @@ int fr_rt_error(const fr_loop *L);
 double fr_bench_ctrl(const fr_params *p, const fr_ctrl_params *c,
                      const fr_ctrl_in *in, uint64_t n, double *sink);
 double fr_bench_plant(fr_plant *pl, double tau, double T, uint64_t n);
-/* ns per velocity estimate (both joints) of n estimates on a moving,
- * quantised position.                                               setup */
-double fr_bench_vel(const fr_vel_params *p, double T, uint64_t n, double *sink);
+/* ns per velocity estimate (both joints, with fr_vel_model_input as the
+ * tick calls it) of n estimates on a moving, quantised position.    setup */
+double fr_bench_vel(const fr_vel_params *p, const fr_params *model, double T,
+                    uint64_t n, double *sink);
 
 /* FR_CDEF_END */
 

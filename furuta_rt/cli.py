@@ -527,5 +527,9 @@ def _register_optional() -> None:
 
 _register_optional()
 
+from .cli_velocity import velocity as _velocity  # noqa: E402  (issue 12)
+
+main.add_command(_velocity)
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -81,6 +81,7 @@ Cfgs = Dict[float, Dict[str, Dict[str, Any]]]
 VARIANTS: Dict[str, Tuple[str, ...]] = {
     "exact_encoders": ("plant.counts_per_rev=0",),
     "filtered_velocity": ("velocity.method=filtered",),
+    "kalman_velocity": ("velocity.method=kalman",),  # docs/velocity.md
 }
 
 
@@ -213,7 +214,8 @@ def table2_markdown(t2: Mapping[str, Any]) -> str:
     lines = ["# Table II: MAV and RMS indexes, simulation beside the paper", "",
              "Percentages: improvement over τ_pid, (pid − x)/pid·100, as in the paper.  "
              "sim: the paper configuration on the simulated rig (4000 counts/rev, eq. (60)); "
-             "exact encoders: `plant.counts_per_rev=0`; filtered velocity: `velocity.method=filtered`.", ""]
+             "exact encoders: `plant.counts_per_rev=0`; filtered velocity: `velocity.method=filtered`; "
+             "kalman velocity: `velocity.method=kalman` (docs/velocity.md).", ""]
     for block in t2.values():
         om = block["omega_rad_s"]
         w = block["window_s"]
@@ -567,7 +569,7 @@ def _tracking_text(t2: Mapping[str, Any]) -> List[str]:
 
 def _torque_text(t2: Mapping[str, Any], parts: Mapping[float, Mapping[str, Any]]) -> List[str]:
     lines = ["## Applied torque (RMS{τ})", ""]
-    r_q, r_x, r_f = [], [], []
+    r_q, r_x, r_f, r_k = [], [], [], []
     for block in t2.values():
         om = block["omega_rad_s"]
         for c in CONTROLLERS:
@@ -575,15 +577,19 @@ def _torque_text(t2: Mapping[str, Any], parts: Mapping[float, Mapping[str, Any]]
             s = block["sim"][c]["rms_tau"]
             x = block.get("sim_exact_encoders", {}).get(c, {}).get("rms_tau")
             f = block.get("sim_filtered_velocity", {}).get(c, {}).get("rms_tau")
+            kf = block.get("sim_kalman_velocity", {}).get(c, {}).get("rms_tau")
             r_q.append(_rel(s, p))
             r_x.append(_rel(x, p))
             r_f.append(_rel(f, p))
+            r_k.append(_rel(kf, p))
             lines.append(f"- ω = {om:g}, {NAMES[c]}: sim {_f(s)} N·m ({_f(_rel(s, p), 2)}× the paper's "
                          f"{p:.4f}); exact encoders {_f(x)} ({_f(_rel(x, p), 2)}×); filtered velocity "
-                         f"{_f(f)} ({_f(_rel(f, p), 2)}×)")
+                         f"{_f(f)} ({_f(_rel(f, p), 2)}×); Kalman velocity {_f(kf)} "
+                         f"({_f(_rel(kf, p), 2)}×)")
     lines += ["", f"With the paper's 4000 counts/rev and the backward difference (60) the simulated RMS{{τ}} "
               f"is {_span(r_q)}× the paper's; with exact encoders (`plant.counts_per_rev=0`) it is "
-              f"{_span(r_x)}×, with the filtered velocity estimate {_span(r_f)}×."]
+              f"{_span(r_x)}×, with the filtered velocity estimate {_span(r_f)}×, with the Kalman "
+              f"filter (`velocity.method=kalman`) {_span(r_k)}×."]
     q_med = float(np.median([v for v in r_q if v is not None])) if any(v is not None for v in r_q) else None
     x_med = float(np.median([v for v in r_x if v is not None])) if any(v is not None for v in r_x) else None
     any_parts = next(iter(next(iter(parts.values())).values()), None) if parts else None
@@ -732,8 +738,9 @@ def report_text(t2: Mapping[str, Any], t3: Mapping[str, Any], parts: Mapping[flo
     """report.md, generated from the numbers."""
     head = ["# furuta-rt: the paper's experiments on the simulated rig", "",
             f"Runs: configs/paper/{{pid,ot,fl}}-{{slow,fast}}.yaml, {duration_s:g} s each, free-run; "
-            "variants by config override: exact encoders (`plant.counts_per_rev=0`) and the filtered "
-            "velocity estimate (`velocity.method=filtered`).  Tables: table2.md/json, table3.md/json.",
+            "variants by config override: exact encoders (`plant.counts_per_rev=0`), the filtered "
+            "velocity estimate (`velocity.method=filtered`) and the Kalman filter "
+            "(`velocity.method=kalman`).  Tables: table2.md/json, table3.md/json.",
             ""]
     if shortened:
         head += ["**The runs are shorter than the paper's 15 s: the windows were moved to end at the "

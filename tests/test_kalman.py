@@ -372,3 +372,85 @@ def test_through_the_simulated_board_the_experiment_agrees_with_the_sim_backend(
         assert rb.indexes[key] == pytest.approx(rs.indexes[key], rel=0.05), key
     ex = experiment.free_run(paper_cfg("fl-fast", "plant.counts_per_rev=0")).indexes
     assert rb.indexes["rms_tau"] <= 1.10 * ex["rms_tau"]
+
+
+# ---- offline comparison and the report -----------------------------------------
+
+
+def test_velocity_compare_replays_a_logged_run(tmp_path):
+    """`furuta-rt velocity compare` on the npz of a run at 1000 counts/rev:
+    the replay of the run's own method reproduces its records exactly; the
+    lags against the zero-phase reference are the known ones (T/2 for the
+    backward difference, 1/(2 pi fc) for the filter); the Kalman filter is
+    far less noisy than both."""
+    log = tmp_path / "run.npz"
+    cfg = str(PAPER / "fl-fast.yaml")
+    p = subprocess.run([sys.executable, "-m", "furuta_rt.cli", "run", "--config", cfg,
+                        "--free-run", "--set", "plant.counts_per_rev=1000", "--log", str(log)],
+                       capture_output=True, text=True, env=cli_env(), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    p = subprocess.run([sys.executable, "-m", "furuta_rt.cli", "velocity", "compare", str(log),
+                        "--from", "1", "--json"], capture_output=True, text=True, env=cli_env(),
+                       cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    import json
+
+    res = json.loads(p.stdout)
+    assert res["replay_error_rad_s"] == 0.0
+    assert res["resolution_rad"] == pytest.approx([2 * math.pi / 1000] * 2)
+    m = res["methods"]
+    assert m["difference"]["run's own"] and not m["kalman-plant"]["run's own"]
+    zp = {k: v["zero_phase"] for k, v in m.items()}
+    for j in range(2):
+        assert zp["difference"][j]["lag_s"] == pytest.approx(0.5e-3, abs=0.2e-3)
+        assert zp["filtered"][j]["lag_s"] == pytest.approx(1 / (2 * math.pi * 50), abs=0.4e-3)
+        for k in ("kalman-plant", "kalman-acceleration"):
+            assert zp[k][j]["noise"] < 0.2 * zp["filtered"][j]["noise"], (k, j)
+            assert zp[k][j]["lag_s"] < 5e-3
+    # against the true velocity (the simulated rig records it)
+    tr = m["kalman-plant"]["true"]
+    assert tr[0]["rms"] < 0.1 and tr[1]["rms"] < 0.1
+    # the text form names every method
+    p = subprocess.run([sys.executable, "-m", "furuta_rt.cli", "velocity", "compare", str(log)],
+                       capture_output=True, text=True, env=cli_env(), cwd=tmp_path)
+    assert p.returncode == 0
+    for word in ("backward difference", "filtered 50 Hz", "const. accel.", "plant model"):
+        assert word in p.stdout
+    # a missing run is an error without a traceback
+    p = subprocess.run([sys.executable, "-m", "furuta_rt.cli", "velocity", "compare",
+                        str(tmp_path / "nope.frlog")], capture_output=True, text=True,
+                       env=cli_env(), cwd=tmp_path)
+    assert p.returncode == 1 and "Traceback" not in p.stderr
+
+
+def test_velocity_compare_on_a_combined_io_board_run_matches_its_records():
+    """Through the simulated board with one insnlist per tick the positions
+    are dated one tick back and the plant model predicts with the torque of
+    two ticks before: the replay reproduces the run exactly."""
+    from furuta_rt import velocity_replay
+
+    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml")
+    config.apply_override(raw, "backend.simulated.clock=ticks")
+    config.apply_override(raw, "experiment.duration_s=3.0")
+    config.apply_override(raw, "experiment.window_s=[1.0, 3.0]")
+    cfg = config.validate(raw)
+    assert cfg["backend"]["s626"]["io"] == "combined"
+    rec = experiment.free_run(cfg).records
+    dq = velocity_replay.replay(rec, cfg)
+    assert np.array_equal(dq[:, 0], rec["dq1_est"]) and np.array_equal(dq[:, 1], rec["dq2_est"])
+    ref, _ = nk.replay(rec, 1e-3, kalman.gains(cfg), "plant", samples_at_write=True)
+    assert close_per_step(rec["dq1_est"], ref[:, 0]) <= 1e-12
+
+
+def test_report_table2_has_a_kalman_row():
+    from furuta_rt import report
+
+    runs, _ = report.run_all(omegas=(2.5,), duration_s=2.0)
+    variants = {name: report.run_all(omegas=(2.5,), duration_s=2.0, overrides=ov)[0]
+                for name, ov in report.VARIANTS.items()}
+    t2 = report.table2(runs, variants)
+    block = t2["omega=2.5"]
+    assert set(block["sim_kalman_velocity"]) == {"pid", "ot", "fl"}
+    assert block["sim_kalman_velocity"]["fl"]["rms_tau"] < block["sim"]["fl"]["rms_tau"]
+    md = report.table2_markdown(t2)
+    assert "| kalman velocity |" in md and "| filtered velocity |" in md

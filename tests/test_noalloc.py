@@ -30,12 +30,14 @@ def build(tmp_path):
     return shim, probe
 
 
-def test_tick_allocates_nothing(tmp_path):
+@pytest.mark.parametrize("velocity", ["difference", "kalman"])
+def test_tick_allocates_nothing(tmp_path, velocity):
     shim, probe = build(tmp_path)
-    proc = subprocess.run([str(probe)], env={**os.environ, "LD_PRELOAD": str(shim)},
+    proc = subprocess.run([str(probe), velocity], env={**os.environ, "LD_PRELOAD": str(shim)},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["control_allocs"] >= 1  # the shim works
     assert out["freerun_ticks"] == 20000 and out["freerun_allocs"] == 0
     assert out["rt_ticks"] >= 10000 and out["rt_allocs"] == 0
+    assert out["kalman"] == (velocity == "kalman")

@@ -9,7 +9,8 @@ experiment through the C loop; each next to the numpy figure.
     .venv/bin/python tools/bench_core.py [--repeat 5]
 
 Targets (issue 2): controller step <= 200 ns, plant tick <= 2 us, 15 s
-experiment <= 30 ms (>= 500x real time).
+experiment <= 30 ms (>= 500x real time).  Issue 12: the Kalman velocity
+estimate <= 60 ns per step, printed beside eq. (60)'s.
 """
 from __future__ import annotations
 
@@ -68,6 +69,27 @@ def numpy_plant_ns(n: int) -> float:
     return (time.perf_counter_ns() - t0) / n
 
 
+#: the velocity estimates timed (both joints per step), 1000 counts/rev
+VELOCITY_METHODS = [
+    ("eq. (60) difference", {"velocity": {"method": "difference"}}),
+    ("filtered 50 Hz", {"velocity": {"method": "filtered"}}),
+    ("kalman, const. accel.", {"plant": {"counts_per_rev": 1000},
+                               "velocity": {"method": "kalman",
+                                            "kalman": {"model": "acceleration"}}}),
+    ("kalman, plant model", {"plant": {"counts_per_rev": 1000},
+                             "velocity": {"method": "kalman", "kalman": {"model": "plant"}}}),
+]
+
+
+def c_vel_ns(cfg: dict, n: int) -> float:
+    """ns per velocity estimate of both joints; the plant model's includes
+    its prediction, f_z + g_z tau (fr_vel_model_input), as the tick calls it."""
+    lp = params.loop_params(cfg)
+    sink = ffi.new("double *")
+    return lib.fr_bench_vel(ffi.addressof(lp, "vel"), ffi.addressof(lp, "model"),
+                            1e-3, n, sink)
+
+
 def best(f, repeat: int) -> float:
     return min(f() for _ in range(repeat))
 
@@ -91,6 +113,14 @@ def main() -> None:
         np_ns = best(lambda: numpy_ctrl_ns(kind, 20_000), max(1, a.repeat // 2))
         print(f"{'tau_' + kind + ' step':28} {c_ns:11.1f} ns {np_ns:11.0f} ns "
               f"{np_ns / c_ns:7.0f}x   <= 200 ns")
+    vel_ns = {}
+    for label, sets in VELOCITY_METHODS:
+        cfg = config.validate(dict(sets))
+        vel_ns[label] = best(lambda: c_vel_ns(cfg, 2_000_000), a.repeat)
+    ref = vel_ns["eq. (60) difference"]
+    for label, ns in vel_ns.items():
+        print(f"{'velocity: ' + label:28} {ns:11.1f} ns {'':>14} {ns / ref:7.2f}x   "
+              f"{'<= 60 ns' if 'kalman' in label else '(eq. (60) = 1.00x)'}")
     for kind in ("fl", "pid", "ot"):
         cfg = config.load_config(CONFIGS / f"{kind}-fast.yaml")
         walls = [experiment.free_run(cfg).sim_wall_s for _ in range(a.repeat)]

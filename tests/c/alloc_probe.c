@@ -1,12 +1,15 @@
 /* alloc_probe.c -- runs the loop over the sim backend in free-run (20 000
  * ticks) and on the real-time thread (>= 10 000 ticks at 200 us) while the
- * malloc_count shim is armed, and prints what it counted as JSON. */
+ * malloc_count shim is armed, and prints what it counted as JSON.
+ * `alloc_probe kalman`: with the Kalman velocity estimate (the plant model,
+ * switched to the constant-acceleration model half-way through free-run). */
 #ifndef _GNU_SOURCE
 #define _GNU_SOURCE
 #endif
 #include <dlfcn.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <time.h>
 
 #include "furuta.h"
@@ -14,6 +17,20 @@
 static void (*shim_arm)(int);
 static unsigned long (*shim_count)(void);
 static void (*shim_reset)(void);
+static int kalman; /* 1: velocity.method kalman */
+
+static void kalman_params(fr_vel_params *v, int model)
+{
+    /* steady-state gains at 1000 counts/rev (furuta_rt/kalman.py) */
+    static const double plant[3] = {0.0185, 0.17272528, 0.0};
+    static const double accel[3] = {0.10571365, 5.90411853, 164.872816};
+    v->method = FR_VEL_KALMAN;
+    v->kalman_model = model;
+    v->kalman_position = FR_KPOS_FILTERED;
+    for (int j = 0; j < 2; j++)
+        for (int i = 0; i < 3; i++)
+            v->kalman_gain[j][i] = model == FR_KMODEL_PLANT ? plant[i] : accel[i];
+}
 
 static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
                          fr_safety_params *sp, double period)
@@ -30,6 +47,8 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
     lp->ctrl.kind = FR_CTRL_FL;
     lp->ctrl.fl = (fr_fl_gains){2.0, 6.0, 8.0};
     lp->vel.method = FR_VEL_DIFFERENCE;
+    if (kalman)
+        kalman_params(&lp->vel, FR_KMODEL_PLANT);
     lp->ref = (fr_ref_params){FR_REF_SINE, 1.0, 1.0, 0.0};
     pp->substeps = 10;
     pp->counts_per_rev = 4000;
@@ -61,9 +80,18 @@ static unsigned long freerun(void)
     fr_ring *r;
     fr_loop *L = make_loop(1e-3, &b, &r);
     double wall;
+    fr_loop_params lp2;
+    fr_plant_params pp2;
+    fr_safety_params sp2;
+    setup_params(&lp2, &pp2, &sp2, 1e-3);
+    if (kalman)
+        kalman_params(&lp2.vel, FR_KMODEL_ACCELERATION);
     shim_reset();
     shim_arm(1);
-    fr_loop_run(L, 20000, NULL, &wall);
+    fr_loop_run(L, 10000, NULL, &wall);
+    if (kalman && fr_loop_stage(L, &lp2, NULL) != FR_OK)
+        exit(5);
+    fr_loop_run(L, 10000, NULL, &wall);
     shim_arm(0);
     unsigned long n = shim_count();
     if (fr_loop_ticks(L) != 20000 || fr_loop_state(L) != FR_STATE_ARMED)
@@ -102,8 +130,9 @@ static unsigned long realtime(uint64_t *ticks)
     return n;
 }
 
-int main(void)
+int main(int argc, char **argv)
 {
+    kalman = argc > 1 && strcmp(argv[1], "kalman") == 0;
     shim_arm = (void (*)(int))dlsym(RTLD_DEFAULT, "shim_arm");
     shim_count = (unsigned long (*)(void))dlsym(RTLD_DEFAULT, "shim_count");
     shim_reset = (void (*)(void))dlsym(RTLD_DEFAULT, "shim_reset");
@@ -123,7 +152,7 @@ int main(void)
     uint64_t ticks = 0;
     unsigned long rt = realtime(&ticks);
     printf("{\"control_allocs\": %lu, \"freerun_allocs\": %lu, \"freerun_ticks\": 20000, "
-           "\"rt_allocs\": %lu, \"rt_ticks\": %llu}\n",
-           control, fr, rt, (unsigned long long)ticks);
+           "\"rt_allocs\": %lu, \"rt_ticks\": %llu, \"kalman\": %d}\n",
+           control, fr, rt, (unsigned long long)ticks, kalman);
     return 0;
 }
