@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple
 
 import click
-import numpy as np
+
+if TYPE_CHECKING:  # numpy is imported when the command runs: every CLI start pays for it
+    import numpy as np
 
 
 @click.group()
@@ -16,9 +18,11 @@ def velocity() -> None:
     """Velocity estimates: compare them offline on a logged run."""
 
 
-def _load_run(run: str, config_path: Optional[str]) -> Tuple[np.ndarray, Dict[str, Any], str]:
+def _load_run(run: str, config_path: Optional[str]) -> Tuple["np.ndarray", Dict[str, Any], str]:
     """(records, the run's config, where): a run log (.frlog, from the log
     directory too, as `log dump` finds it) or an npz of `run --log`."""
+    import numpy as np
+
     from . import logs
     from .core import RECORD_DTYPE
 

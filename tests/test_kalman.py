@@ -454,3 +454,12 @@ def test_report_table2_has_a_kalman_row():
     assert block["sim_kalman_velocity"]["fl"]["rms_tau"] < block["sim"]["fl"]["rms_tau"]
     md = report.table2_markdown(t2)
     assert "| kalman velocity |" in md and "| filtered velocity |" in md
+
+
+def test_the_velocity_command_does_not_slow_every_cli_start():
+    """numpy is imported by `velocity compare` when it runs, not when the CLI
+    starts (every `furuta-rt status` would pay ~0.2 s for it)."""
+    p = subprocess.run([sys.executable, "-c", "import sys, furuta_rt.cli; "
+                        "print('numpy' in sys.modules)"], capture_output=True, text=True,
+                       env=cli_env(), cwd=ROOT)
+    assert p.returncode == 0 and p.stdout.strip() == "False", p.stdout + p.stderr
