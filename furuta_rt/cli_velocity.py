@@ -38,7 +38,7 @@ def _load_run(run: str, config_path: Optional[str]) -> Tuple["np.ndarray", Dict[
             raise click.ClickException(f"{p}: lacks the columns {', '.join(missing)}")
         n = len(z["tick"])
         recs = np.zeros(n, dtype=RECORD_DTYPE)
-        for name in RECORD_DTYPE.names:
+        for name in RECORD_DTYPE.names or ():
             if name in z:
                 recs[name] = z[name]
         return recs, z["meta"].get("config", {}), str(p)

@@ -107,8 +107,8 @@ class KalmanRef:
     """The estimator of both joints.  step(q_m, periods, tau) -> (dq, q_f):
     tau is the torque held since the previous sample (the plant model)."""
 
-    def __init__(self, T: float, K: Sequence[Sequence[float]], model: str = "acceleration",
-                 theta: Sequence[float] = tuple(npref.THETA_PAPER),
+    def __init__(self, T: float, K: Any, model: str = "acceleration",
+                 theta: Any = tuple(npref.THETA_PAPER),
                  beta: float = npref.BETA) -> None:
         self.T = float(T)
         self.K = np.array(K, dtype=float).reshape(2, 3)
