@@ -143,10 +143,10 @@ void fr_vel_step_q(fr_vel_state *s, const double q_m[2], uint64_t periods,
 /* the Kalman part alone (kalman.c), called by fr_vel_step_q: one joint j,
  * predict over `periods` periods then correct with the measurement z. RT */
 void fr_kalman_step(fr_vel_state *s, int j, double z, uint64_t periods);
-/* FR_KMODEL_PLANT: before the step, the acceleration it predicts with,
+/* FR_KMODEL_PLANT: the acceleration the next step predicts with,
  * u = f_z + g_z tau (eqs. 2-4) at the current estimate (q, dq) and the
- * torque tau applied since the last sample (0 where not finite); a no-op
- * for the other methods and models.                                     RT */
+ * torque tau held until the next sample (0 where not finite); the loop
+ * calls it after its write.  A no-op for the other methods and models. RT */
 void fr_vel_model_input(fr_vel_state *s, const fr_params *model, double tau);
 /* 1 if a gain is one fr_vel_configure accepts.                        any */
 int fr_kalman_check(const double K[3]);

@@ -236,11 +236,6 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     L->prev_sample_index = sample_index;
     L->prev_index = index;
     double dq[2], q_f[2];
-    /* the Kalman filter's plant model predicts with the torque held since
-     * the last sample: the last one written, or, when the positions are
-     * read with the write, the one before */
-    fr_vel_model_input(&L->vel, &L->p.model,
-                       L->tau_out[L->b->samples_at_write ? 1 : 0]);
     fr_vel_step_q(&L->vel, q_m, periods, dq, q_f);
     /* the position the controllers use: the measurement, or the Kalman
      * filter's (velocity.kalman.position); the limits check the measurement */
@@ -320,6 +315,13 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     L->have_prev = 1;
     L->tau_out[1] = L->tau_out[0];
     L->tau_out[0] = tau;
+    /* the Kalman filter's plant model: the acceleration of the next
+     * prediction, from this tick's estimate and the torque held until the
+     * next sample (this one; or, when the positions are read with the
+     * write, the one before), computed after the write so that it adds
+     * nothing between reading and writing */
+    fr_vel_model_input(&L->vel, &L->p.model,
+                       L->tau_out[L->b->samples_at_write ? 1 : 0]);
 
     /* 7. the record */
     rec->tick = index;

@@ -50,7 +50,10 @@ int fr_vel_configure(fr_vel_state *s, const fr_vel_params *p, double T)
             /* switched to the Kalman filter with a history: it starts from
              * the last reading and estimate (a gain change alone keeps its
              * state) */
-            s->u[j] = 0.0;
+            /* the plant model's next acceleration stays through a change of
+             * gain (computed after the last tick's write) */
+            if (s->method != FR_VEL_KALMAN || s->model != FR_KMODEL_PLANT)
+                s->u[j] = 0.0;
             if (s->method != FR_VEL_KALMAN) {
                 s->x[j][0] = s->q_prev[j];
                 s->x[j][1] = s->dq[j];

@@ -117,15 +117,20 @@ class KalmanRef:
         self.beta = float(beta)
         self.x: Optional[FloatArray] = None  # rows: joints; q, dq, ddq
 
-    def step(self, q_m: Sequence[float], periods: int = 1,
-             tau: float = 0.0) -> Tuple[FloatArray, FloatArray]:
+    def step(self, q_m: Sequence[float], periods: int = 1, tau: float = 0.0,
+             u: Optional[Sequence[float]] = None) -> Tuple[FloatArray, FloatArray]:
+        """u: the plant model's acceleration for this prediction instead of
+        f_z + g_z tau (the first step after switching to the plant model
+        at run time predicts with none)."""
         z = np.array(q_m, dtype=float)
         if self.x is None:  # the first sample: at rest there, nothing predicted
             self.x = np.zeros((2, 3))
             self.x[:, 0] = z
             return self.x[:, 1].copy(), self.x[:, 0].copy()
         h = self.T * max(1, int(periods))
-        if self.model == "plant":
+        if self.model == "plant" and u is not None:
+            acc = np.array(u, dtype=float)
+        elif self.model == "plant":
             qe, ve = self.x[:, 0], self.x[:, 1]
             t = tau if math.isfinite(tau) else 0.0
             acc = npref.fz(self.theta, self.beta, qe, ve) + npref.gz(self.theta, qe) * t

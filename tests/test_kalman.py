@@ -193,8 +193,13 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     loop.stage(params.loop_params(cfg3))
     after = loop.stepped(1000)
     assert after["flags"][0] & lib.FR_RECF_PARAMS
+    config.apply_override(raw, "velocity.kalman.model=plant")
+    cfg4 = config.validate(raw)
+    loop.stage(params.loop_params(cfg4))
+    plant = loop.stepped(1000)
+    assert plant["flags"][0] & lib.FR_RECF_PARAMS
     # the oracle: seeded with the last reading and the difference's estimate
-    K2, K3 = kalman.gains(cfg2), kalman.gains(cfg3)
+    K2, K3, K4 = kalman.gains(cfg2), kalman.gains(cfg3), kalman.gains(cfg4)
     est = nk.KalmanRef(1e-3, K2, "acceleration")
     est.x = np.array([[before["q1_m"][-1], before["dq1_est"][-1], 0.0],
                       [before["q2_m"][-1], before["dq2_est"][-1], 0.0]])
@@ -204,10 +209,19 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     est.K = np.array(K3)
     for i in range(1000):
         out.append(est.step([after["q1_m"][i], after["q2_m"][i]])[0])
+    # to the plant model: the state kept, the first prediction without an
+    # acceleration, then f_z + g_z tau with the torque of the tick before
+    est.K, est.model = np.array(K4), "plant"
+    for i in range(1000):
+        t_held = float(plant["tau"][i - 1]) if i else float(after["tau"][-1])
+        out.append(est.step([plant["q1_m"][i], plant["q2_m"][i]], 1, t_held,
+                            u=[0.0, 0.0] if i == 0 else None)[0])
     dq = np.array(out)
-    c = np.concatenate([mid["dq1_est"], after["dq1_est"]])
-    assert close_per_step(c, dq[:, 0]) <= 1e-12
-    assert (np.concatenate([mid["state"], after["state"]]) == lib.FR_STATE_ARMED).all()
+    for j, name in enumerate(("dq1_est", "dq2_est")):
+        c = np.concatenate([mid[name], after[name], plant[name]])
+        assert close_per_step(c, dq[:, j]) <= 1e-12, name
+    assert (np.concatenate([mid["state"], after["state"], plant["state"]])
+            == lib.FR_STATE_ARMED).all()
 
 
 def test_runtime_set_through_the_supervisor():
