@@ -71,12 +71,12 @@ def numpy_plant_ns(n: int) -> float:
 
 #: the velocity estimates timed (both joints per step), 1000 counts/rev
 VELOCITY_METHODS = [
-    ("eq. (60) difference", {"velocity": {"method": "difference"}}),
+    ("eq. (60)", {"velocity": {"method": "difference"}}),
     ("filtered 50 Hz", {"velocity": {"method": "filtered"}}),
-    ("kalman, const. accel.", {"plant": {"counts_per_rev": 1000},
+    ("kalman (const. accel.)", {"plant": {"counts_per_rev": 1000},
                                "velocity": {"method": "kalman",
                                             "kalman": {"model": "acceleration"}}}),
-    ("kalman, plant model", {"plant": {"counts_per_rev": 1000},
+    ("kalman (plant model)", {"plant": {"counts_per_rev": 1000},
                              "velocity": {"method": "kalman", "kalman": {"model": "plant"}}}),
 ]
 
@@ -117,10 +117,10 @@ def main() -> None:
     for label, sets in VELOCITY_METHODS:
         cfg = config.validate(dict(sets))
         vel_ns[label] = best(lambda: c_vel_ns(cfg, 2_000_000), a.repeat)
-    ref = vel_ns["eq. (60) difference"]
+    ref = vel_ns["eq. (60)"]
     for label, ns in vel_ns.items():
-        print(f"{'velocity: ' + label:28} {ns:11.1f} ns {'':>14} {ns / ref:7.2f}x   "
-              f"{'<= 60 ns' if 'kalman' in label else '(eq. (60) = 1.00x)'}")
+        print(f"{'vel. ' + label:28} {ns:11.1f} ns {'':>14} {ns / ref:7.2f}x   "
+              f"{'<= 60 ns' if 'kalman' in label else ''}  (ratio: to eq. (60), same run)")
     for kind in ("fl", "pid", "ot"):
         cfg = config.load_config(CONFIGS / f"{kind}-fast.yaml")
         walls = [experiment.free_run(cfg).sim_wall_s for _ in range(a.repeat)]
