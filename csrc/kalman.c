@@ -8,12 +8,13 @@
  * (furuta_rt/kalman.py: the discrete Riccati equation of the sampled
  * white-jerk model, R = Delta^2/12 from the encoder resolution).  A late
  * tick predicts over every period that passed and corrects once with the
- * steady-state gain.  Nine multiply-adds per joint, no division.
+ * steady-state gain.  A handful of multiply-adds per joint, no division.
  *
  * With the plant model (FR_KMODEL_PLANT) the state is q, dq alone and the
  * acceleration of the prediction is u = f_z + g_z tau of eqs. (2)-(4) at the
- * last estimate and the torque applied since the last sample
- * (fr_vel_model_input); x[2] then holds that u, and K2 = 0.
+ * last estimate and the torque held until the next sample
+ * (fr_vel_model_input, after the tick's write); x[2] then holds that u,
+ * and K2 = 0.
  *
  * RT: fr_kalman_step, fr_vel_model_input.  any: fr_kalman_check.
  */
@@ -35,9 +36,8 @@ void fr_kalman_step(fr_vel_state *s, int j, double z, uint64_t periods)
     double *x = s->x[j];
     const double *K = s->K[j];
     double h = s->T * (double)(periods ? periods : 1);
-    /* predict over the periods that passed */
-    /* the acceleration over the periods that passed: the estimated one, or
-     * the plant's prediction */
+    /* predict over the periods that passed, the acceleration held: the
+     * estimated one, or the plant's */
     double a = s->model == FR_KMODEL_PLANT ? s->u[j] : x[2];
     double q = x[0] + h * x[1] + 0.5 * h * h * a;
     double v = x[1] + h * a;

@@ -47,13 +47,14 @@ int fr_vel_configure(fr_vel_state *s, const fr_vel_params *p, double T)
         for (int j = 0; j < 2; j++) {
             for (int i = 0; i < 3; i++)
                 s->K[j][i] = p->kalman_gain[j][i];
+            /* the plant model's next acceleration (made after the last
+             * tick's write) stays through a change of gain; a switch to the
+             * plant model predicts once without one */
+            if (s->method != FR_VEL_KALMAN || s->model != FR_KMODEL_PLANT)
+                s->u[j] = 0.0;
             /* switched to the Kalman filter with a history: it starts from
              * the last reading and estimate (a gain change alone keeps its
              * state) */
-            /* the plant model's next acceleration stays through a change of
-             * gain (computed after the last tick's write) */
-            if (s->method != FR_VEL_KALMAN || s->model != FR_KMODEL_PLANT)
-                s->u[j] = 0.0;
             if (s->method != FR_VEL_KALMAN) {
                 s->x[j][0] = s->q_prev[j];
                 s->x[j][1] = s->dq[j];
