@@ -477,3 +477,37 @@ def test_the_velocity_command_does_not_slow_every_cli_start():
                         "print('numpy' in sys.modules)"], capture_output=True, text=True,
                        env=cli_env(), cwd=ROOT)
     assert p.returncode == 0 and p.stdout.strip() == "False", p.stdout + p.stderr
+
+
+def test_velocity_compare_finds_a_run_log_in_the_log_directory(tmp_path, monkeypatch):
+    """A daemon's run log (.frlog) by name from the log directory; --set
+    changes the replayed noise (the run's own method no longer matches)."""
+    import json
+
+    from furuta_rt import logs
+
+    cfg = paper_cfg("fl-fast", *kalman_sets(1000), "experiment.duration_s=3.0",
+                    "experiment.window_s=[1.0, 3.0]")
+    rec = experiment.free_run(cfg).records
+    logdir = tmp_path / "logs"
+    monkeypatch.setenv("LOGS_DIRECTORY", str(logdir))
+    w = logs.create_run(logdir, cfg, logs.header(cfg))
+    w.records(rec[:1500])
+    w.records(rec[1500:])
+    w.close()
+    env = {**cli_env(), "LOGS_DIRECTORY": str(logdir)}
+    p = subprocess.run([sys.executable, "-m", "furuta_rt.cli", "velocity", "compare", "latest",
+                        "--json"], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["run"].endswith(".frlog") and res["replay_error_rad_s"] == 0.0
+    assert res["methods"]["kalman-plant"]["run's own"]
+    p = subprocess.run([sys.executable, "-m", "furuta_rt.cli", "velocity", "compare", "latest",
+                        "--json", "--set", "velocity.kalman.plant_process_noise=[1.0, 1.0]"],
+                       capture_output=True, text=True, env=env, cwd=tmp_path)
+    res = json.loads(p.stdout)
+    assert res["replay_error_rad_s"] > 1e-3 and "q [1, 1]" in res["run_method"]
+    p = subprocess.run([sys.executable, "-m", "furuta_rt.cli", "velocity", "compare", "latest",
+                        "--set", "velocity.kalman.plant_process_noise=[-1, 1]"],
+                       capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert p.returncode == 2 and "velocity.kalman.plant_process_noise" in p.stderr
