@@ -13,8 +13,9 @@ with Δ = 2π / counts per revolution of the backend that is configured
 (``plant.counts_per_rev`` for the sim plant, ``backend.s626.counts_per_rev``
 for the Sensoray 626).  The gain is K = P Hᵀ / (H P Hᵀ + R), P the
 predicted covariance of the discrete algebraic Riccati equation, found by
-iterating the Riccati recursion to convergence (numpy only; no scipy at run
-time).
+the doubling algorithm (numpy only; no scipy at run time): about a
+millisecond, so that a runtime `set` of the noise does not hold up the
+supervisor.
 
 With ``velocity.kalman.model: plant`` the state is [q, q̇] alone: the
 acceleration of the prediction is f_z + g_z τ of the controller's model
@@ -34,20 +35,34 @@ Config = Dict[str, Any]
 #: schema's bound), used for exact encoders (counts_per_rev 0): the filter
 #: needs some R, and this one makes it follow the measurement closely.
 EXACT_DELTA_RAD = 2.0 * math.pi / float(1 << 24)
-MAX_ITERATIONS = 1_000_000
+MAX_DOUBLINGS = 200
 
 
 class KalmanError(ValueError):
-    """The Riccati recursion did not converge (a process noise far outside
+    """The Riccati equation did not converge (a process noise far outside
     any sensible range)."""
 
 
-def transition(T: float, order: int = 3) -> np.ndarray:
+def transition(T: float, order: int = 3, stiffness: float = 0.0) -> np.ndarray:
     """F over one period: [[1, T, T²/2], [0, 1, T], [0, 0, 1]] (order 3, the
-    constant-acceleration model) or [[1, T], [0, 1]] (order 2, the plant model,
-    whose acceleration is an input)."""
-    F = np.array([[1.0, T, 0.5 * T * T], [0.0, 1.0, T], [0.0, 0.0, 1.0]])
-    return F[:order, :order].copy()
+    constant-acceleration model), or for order 2, the plant model, the
+    linearisation of its prediction q⁻ = q + T q̇ + T²/2 u, q̇⁻ = q̇ + T u with
+    ∂u/∂q = stiffness: [[1 + T²/2 a, T], [T a, 1]]."""
+    if order == 2:
+        a = float(stiffness)
+        return np.array([[1.0 + 0.5 * T * T * a, T], [T * a, 1.0]])
+    return np.array([[1.0, T, 0.5 * T * T], [0.0, 1.0, T], [0.0, 0.0, 1.0]])
+
+
+def plant_stiffness(cfg: Config) -> List[float]:
+    """∂u_j/∂q_j of the plant model's acceleration u = f_z + g_z τ at the
+    upright at rest, per joint (1/s²): 0 for the arm (nothing in the model
+    depends on q1), θ1 θ5 / (θ1 θ4 - θ3²) for the pendulum (gravity, eqs.
+    (1)-(4)).  The gain of the plant model is designed with it, so that the
+    filter's error dynamics are stable about the unstable upright however
+    little process noise is configured."""
+    th = [cfg["model"][f"theta{i}"] for i in range(1, 10)]
+    return [0.0, th[0] * th[4] / (th[0] * th[3] - th[2] ** 2)]
 
 
 def process_covariance(T: float, q: float, order: int = 3) -> np.ndarray:
@@ -68,31 +83,43 @@ def measurement_variance(delta_rad: float) -> float:
     return d * d / 12.0
 
 
-def steady_state_gain(T: float, q: float, R: float,
-                      order: int = 3) -> Tuple[List[float], np.ndarray]:
+def steady_state_gain(T: float, q: float, R: float, order: int = 3,
+                      stiffness: float = 0.0) -> Tuple[List[float], np.ndarray]:
     """(K, P): the steady-state Kalman gain [K_q, K_dq, K_ddq] (K_ddq = 0 for
-    order 2) and the predicted covariance P of the discrete Riccati equation,
-    by iterating P <- F (P - P Hᵀ (H P Hᵀ + R)⁻¹ H P) Fᵀ + Q until P stops
-    changing (relative 1e-14 in every element)."""
+    order 2) and the predicted covariance P of the discrete Riccati equation
+    P = F P Fᵀ - F P Hᵀ (H P Hᵀ + R)⁻¹ H P Fᵀ + Q, H = [1, 0, ...].
+
+    By the doubling algorithm: P_{2k} from P_k, so that it converges in a few
+    tens of steps where the plain recursion P <- F (P - ...) Fᵀ + Q needs as
+    many as its slowest pole takes (10⁵ steps and seconds for a slow filter:
+    too long for a `set` on a running daemon, whose supervisor must keep
+    feeding the heartbeat).  In the form X = Aᵀ X (I + G X)⁻¹ A + Q of the
+    doubling algorithm, A = Fᵀ and G = Hᵀ R⁻¹ H."""
     if not (T > 0 and math.isfinite(T) and q > 0 and math.isfinite(q) and R > 0
             and math.isfinite(R)) or order not in (2, 3):
         raise ValueError(f"steady_state_gain needs T, q, R > 0 and finite; got {T}, {q}, {R}")
-    F = transition(T, order)
-    Q = process_covariance(T, q, order)
-    P = Q.copy() + np.diag([R, R / T**2, R / T**4][:order])
-    for _ in range(MAX_ITERATIONS):
-        S = P[0, 0] + R
-        Pu = P - np.outer(P[:, 0], P[0, :]) / S  # the updated covariance
-        Pn = F @ Pu @ F.T + Q
-        Pn = 0.5 * (Pn + Pn.T)
-        if np.all(np.abs(Pn - P) <= 1e-14 * np.abs(Pn)):
-            P = Pn
+    A = transition(T, order, stiffness).T
+    G = np.zeros((order, order))
+    G[0, 0] = 1.0 / R
+    P = process_covariance(T, q, order)
+    eye = np.eye(order)
+    for _ in range(MAX_DOUBLINGS):
+        M = eye + G @ P
+        MA = np.linalg.solve(M, A)
+        MG = np.linalg.solve(M, G)
+        P_next = P + A.T @ P @ MA
+        G = G + A @ MG @ A.T
+        A = A @ MA
+        P_next = 0.5 * (P_next + P_next.T)
+        G = 0.5 * (G + G.T)
+        if not np.all(np.isfinite(P_next)):
             break
-        P = Pn
-    else:
-        raise KalmanError(f"the Riccati recursion did not converge for q = {q:g}, R = {R:g}")
-    K = [float(k) for k in P[:, 0] / (P[0, 0] + R)]
-    return K + [0.0] * (3 - order), P
+        done = bool(np.all(np.abs(P_next - P) <= 1e-15 * np.abs(P_next)))
+        P = P_next
+        if done:
+            K = [float(k) for k in P[:, 0] / (P[0, 0] + R)]
+            return K + [0.0] * (3 - order), P
+    raise KalmanError(f"the Riccati equation did not converge for q = {q:g}, R = {R:g}")
 
 
 def resolution_rad(cfg: Config) -> List[float]:
@@ -113,5 +140,7 @@ def gains(cfg: Config) -> List[List[float]]:
     k = cfg["velocity"]["kalman"]
     plant = k["model"] == "plant"
     qn: Sequence[float] = k["plant_process_noise"] if plant else k["process_noise"]
-    return [steady_state_gain(T, float(qn[j]), measurement_variance(d), 2 if plant else 3)[0]
+    a = plant_stiffness(cfg) if plant else [0.0, 0.0]
+    return [steady_state_gain(T, float(qn[j]), measurement_variance(d), 2 if plant else 3,
+                              a[j])[0]
             for j, d in enumerate(resolution_rad(cfg))]

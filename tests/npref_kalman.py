@@ -1,8 +1,8 @@
 """Independent numpy reference of the Kalman velocity estimate
 (``velocity.method: kalman``), written apart from the package: its own
-steady-state gain (the structured doubling algorithm for the discrete
-Riccati equation, not the package's Riccati recursion), its own filter
-step, and a closed loop of the plant (npref) with it.
+steady-state gain (the Riccati recursion run to convergence, not the
+package's doubling algorithm), its own filter step, and a closed loop of
+the plant (npref) with it.
 
 Model per joint (docs/velocity.md):
 
@@ -12,7 +12,9 @@ Model per joint (docs/velocity.md):
 * ``plant``: x = [q, dq], the acceleration of the prediction is
   u = f_z + g_z tau (npref.fz, npref.gz) at the last estimate and the torque
   held since the last sample; white acceleration of density q:
-  Q = q [[T^3/3, T^2/2], [T^2/2, T]];
+  Q = q [[T^3/3, T^2/2], [T^2/2, T]]; the gain is designed on the
+  prediction linearised about the upright at rest, F = [[1 + T^2/2 a, T],
+  [T a, 1]], a = d(ddq_j)/dq_j (the pendulum's gravity; 0 for the arm);
 
 measured q_m = q + v, R = Delta^2/12.  A sample n periods after the last is
 predicted with F(nT) (the acceleration held) and corrected once with the
@@ -34,9 +36,21 @@ FloatArray = np.ndarray
 EXACT_DELTA = 2.0 * math.pi / 2**24
 
 
-def f_matrix(h: float, order: int) -> FloatArray:
-    full = np.array([[1.0, h, h * h / 2.0], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
-    return full[:order, :order]
+def f_matrix(h: float, order: int, a: float = 0.0) -> FloatArray:
+    """The transition of the gain's design.  Order 2 (the plant model): the
+    Jacobian of the prediction q + h v + h^2/2 u(q), v + h u(q) with
+    du/dq = a."""
+    if order == 2:
+        return np.array([[1.0 + h * h / 2.0 * a, h], [h * a, 1.0]])
+    return np.array([[1.0, h, h * h / 2.0], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
+
+
+def stiffness(theta: Sequence[float] = tuple(npref.THETA_PAPER)) -> FloatArray:
+    """d(ddq_j)/dq_j at the upright at rest: M(0) ddq = -dg/dq q, g from
+    eq. (1) (g2 = -theta5 sin q2), so ddq = M(0)^-1 [0, theta5 q2]."""
+    th = np.asarray(theta, dtype=float)
+    col = np.linalg.solve(npref.M(th, [0.0, 0.0]), np.array([0.0, th[4]]))
+    return np.array([0.0, col[1]])
 
 
 def q_matrix(h: float, q: float, order: int) -> FloatArray:
@@ -53,28 +67,21 @@ def r_of(counts_per_rev: float) -> float:
     return d * d / 12.0
 
 
-def dare_sda(A0: FloatArray, Q: FloatArray, R: float, tol: float = 1e-15,
-             max_iter: int = 200) -> FloatArray:
-    """X of X = Aᵀ X (I + G X)⁻¹ A + Q, G = Hᵀ R⁻¹ H, H = [1, 0, ...], by the
-    structured doubling algorithm (Chu, Fan, Lin and Wang 2004).  With
-    A = Fᵀ this is the filter's P = F P Fᵀ - F P Hᵀ (H P Hᵀ + R)⁻¹ H P Fᵀ + Q."""
-    n = A0.shape[0]
-    Hm = np.zeros((1, n))
-    Hm[0, 0] = 1.0
-    A = A0.copy()
-    G = Hm.T @ Hm / R
-    X = Q.copy()
-    eye = np.eye(n)
+def dare_recursion(F: FloatArray, Q: FloatArray, R: float,
+                   max_iter: int = 2_000_000) -> FloatArray:
+    """The predicted covariance P of the steady state: the Riccati recursion
+    P <- F (P - P Hᵀ (H P Hᵀ + R)⁻¹ H P) Fᵀ + Q, H = [1, 0, ...], iterated from
+    P = Q until it stops changing (the filter's own covariance run to its
+    end; the package uses the doubling algorithm instead)."""
+    P = Q.copy()
     for _ in range(max_iter):
-        W = np.linalg.inv(eye + G @ X)
-        A_next = A @ W @ A
-        G_next = G + A @ W @ G @ A.T
-        X_next = X + A.T @ X @ W @ A
-        done = np.max(np.abs(X_next - X)) <= tol * np.max(np.abs(X_next))
-        A, G, X = A_next, G_next, 0.5 * (X_next + X_next.T)
-        if done:
-            return X
-    raise RuntimeError("doubling did not converge")
+        Pu = P - np.outer(P[:, 0], P[0, :]) / (P[0, 0] + R)
+        Pn = F @ Pu @ F.T + Q
+        Pn = 0.5 * (Pn + Pn.T)
+        if np.all(np.abs(Pn - P) <= 1e-15 * np.abs(Pn)):
+            return Pn
+        P = Pn
+    raise RuntimeError("the Riccati recursion did not converge")
 
 
 def dare_residual(F: FloatArray, Q: FloatArray, R: float, P: FloatArray) -> float:
@@ -84,14 +91,14 @@ def dare_residual(F: FloatArray, Q: FloatArray, R: float, P: FloatArray) -> floa
     return float(np.max(np.abs(rhs - P)) / np.max(np.abs(P)))
 
 
-def gain(T: float, q: float, counts_per_rev: float, order: int = 3) -> FloatArray:
-    """The steady-state gain [K_q, K_dq, K_ddq] (K_ddq = 0 for order 2)."""
-    F = f_matrix(T, order)
+def gain(T: float, q: float, counts_per_rev: float, order: int = 3,
+         a: float = 0.0) -> FloatArray:
+    """The steady-state gain [K_q, K_dq, K_ddq] (K_ddq = 0 for order 2, whose
+    design has the plant's stiffness a, see :func:`stiffness`)."""
+    F = f_matrix(T, order, a)
     Q = q_matrix(T, q, order)
     R = r_of(counts_per_rev)
-    # Chu's form X = Aᵀ X (I + G X)⁻¹ A + H_0 is the control Riccati equation;
-    # the filter's is its dual, A = Fᵀ
-    P = dare_sda(F.T, Q, R)
+    P = dare_recursion(F, Q, R)
     assert dare_residual(F, Q, R, P) < 1e-10
     K = P[:, 0] / (P[0, 0] + R)
     return np.concatenate([K, np.zeros(3 - order)])
@@ -190,7 +197,8 @@ def run_closed_loop_kalman(
     beta = npref.BETA
     gn = dict(npref.PAPER_GAINS[controller])
     order = 2 if model == "plant" else 3
-    K = [gain(T, q[j], counts_per_rev, order) for j in range(2)]
+    a = stiffness(th) if model == "plant" else np.zeros(2)
+    K = [gain(T, q[j], counts_per_rev, order, a[j]) for j in range(2)]
     est = KalmanRef(T, K, model, th, beta)
     pid = npref.PidRef(gn["k_pd"], gn["k_i"], T) if controller == "pid" else None
     N = int(round(duration / T))
