@@ -106,6 +106,14 @@ def findings(cfg: Config) -> List[Finding]:
         add(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
                     f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
                     "saturates first)"))
+    v = cfg["velocity"]
+    if (v["method"] == "kalman" and v["kalman"]["model"] == "plant"
+            and cfg["backend"]["kind"] == "s626"
+            and cfg["backend"]["s626"]["library"] != "simulated"):
+        add(Finding("warning", "velocity.kalman.model", "plant",
+                    "'acceleration' until model.theta1..9 are identified on this rig: the plant "
+                    "model predicts with them, and a wrong model biases the velocity estimate "
+                    "(docs/velocity.md)"))
     out.extend(backend_findings(cfg))
     return out
 

@@ -535,3 +535,19 @@ def test_velocity_compare_finds_a_run_log_in_the_log_directory(tmp_path, monkeyp
                         "--set", "velocity.kalman.plant_process_noise=[-1, 1]"],
                        capture_output=True, text=True, env=env, cwd=tmp_path)
     assert p.returncode == 2 and "velocity.kalman.plant_process_noise" in p.stderr
+
+
+def test_the_plant_model_on_the_real_board_is_a_warning_not_on_the_simulated_one():
+    from furuta_rt import validate
+
+    def warned(raw: dict) -> bool:
+        cfg = config.validate(raw)
+        return any(f.path == "velocity.kalman.model" and f.level == "warning"
+                   for f in validate.findings(cfg))
+
+    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml")
+    assert raw["velocity"]["kalman"]["model"] == "plant" and not warned(raw)
+    config.apply_override(raw, "backend.s626.library=libcomedi.so.0")
+    assert warned(raw)
+    config.apply_override(raw, "velocity.kalman.model=acceleration")
+    assert not warned(raw)
