@@ -45,7 +45,7 @@ def f_matrix(h: float, order: int, a: float = 0.0) -> FloatArray:
     return np.array([[1.0, h, h * h / 2.0], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
 
 
-def stiffness(theta: Sequence[float] = tuple(npref.THETA_PAPER)) -> FloatArray:
+def stiffness(theta: Any = tuple(npref.THETA_PAPER)) -> FloatArray:
     """d(ddq_j)/dq_j at the upright at rest: M(0) ddq = -dg/dq q, g from
     eq. (1) (g2 = -theta5 sin q2), so ddq = M(0)^-1 [0, theta5 q2]."""
     th = np.asarray(theta, dtype=float)
