@@ -7,12 +7,15 @@ from __future__ import annotations
 import math
 from typing import Any, Dict, List, Mapping, Tuple
 
-from furuta_rt import controllers
+from furuta_rt import controllers, kalman
 from furuta_rt.core import ffi, lib
 
 Config = Dict[str, Any]
 
-VEL_METHOD = {"difference": lib.FR_VEL_DIFFERENCE, "filtered": lib.FR_VEL_FILTERED}
+VEL_METHOD = {"difference": lib.FR_VEL_DIFFERENCE, "filtered": lib.FR_VEL_FILTERED,
+              "kalman": lib.FR_VEL_KALMAN}
+KALMAN_POSITION = {"measured": lib.FR_KPOS_MEASURED, "filtered": lib.FR_KPOS_FILTERED}
+KALMAN_MODEL = {"acceleration": lib.FR_KMODEL_ACCELERATION, "plant": lib.FR_KMODEL_PLANT}
 REF_SHAPE = {"sine": lib.FR_REF_SINE, "constant": lib.FR_REF_CONSTANT,
              "multisine": lib.FR_REF_MULTISINE}
 
@@ -50,6 +53,11 @@ def loop_params(cfg: Config) -> Any:
     controllers.fill(lp.ctrl, cfg)
     lp.vel.method = VEL_METHOD[cfg["velocity"]["method"]]
     lp.vel.cutoff_hz = cfg["velocity"]["cutoff_hz"]
+    if cfg["velocity"]["method"] == "kalman":  # the gain from the encoders' resolution
+
+        lp.vel.kalman_gain = kalman.gains(cfg)
+    lp.vel.kalman_position = KALMAN_POSITION[cfg["velocity"]["kalman"]["position"]]
+    lp.vel.kalman_model = KALMAN_MODEL[cfg["velocity"]["kalman"]["model"]]
     r = cfg["reference"]
     lp.ref.shape = REF_SHAPE[r["shape"]]
     lp.ref.amplitude_rad = r["amplitude_rad"]

@@ -19,7 +19,7 @@ def log() -> None:
     """Run logs: list them, dump one, or watch a running daemon."""
 
 
-def _log_dir(config_path: Optional[str]) -> Path:
+def log_dir_of(config_path: Optional[str]) -> Path:
 
     cfg = load(config_path, full=False) if config_path else cfgmod.defaults()
     return dirs.log_dir(cfg)
@@ -30,7 +30,7 @@ def _log_dir(config_path: Optional[str]) -> Path:
               help="The config whose log directory to list (default: the default one).")
 def log_ls(config_path: Optional[str]) -> None:
     """List the runs in the log directory."""
-    d = _log_dir(config_path)
+    d = log_dir_of(config_path)
     runs = logs.list_runs(d)
     if not runs:
         click.echo(f"no runs in {d}")
@@ -86,7 +86,7 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
         if not run_name:
             raise click.UsageError("give a RUN (see `furuta-rt log ls`) or --live")
         try:
-            path = logs.find_run(_log_dir(config_path), run_name)
+            path = logs.find_run(log_dir_of(config_path), run_name)
             run_log = logs.read_run(path)
         except logs.LogError as e:
             raise click.ClickException(str(e)) from None

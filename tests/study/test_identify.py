@@ -330,8 +330,10 @@ def test_identification_absorbs_an_amplifier_gain_error():
     identified theta is the true one / 0.8, and tau_fl on it tracks as on a
     board whose gain is right with the true theta (docs/commissioning.md, 5)."""
     board = CONFIGS / "rig" / "s626-simulated.yaml"
+    # a smooth start: with the step start of the paper (de1(0) = omega) this heavier rig
+    # loses the pendulum at 0.65 s under the rig config's Kalman estimate (docs/findings.md)
     rig = [f"plant.model.theta{i + 1}={TRUE[i]}" for i in range(9)] + [
-        "backend.simulated.time_base=ticks"]
+        "backend.simulated.time_base=ticks", "reference.ramp_s=2"]
     cfg = config.load_config(board, [*rig, "backend.simulated.amp_gain_factor=0.8",
                                      "safety.tau_max_nm=1"])
     res = identify.identify_runs(*[identify.run_excitation(identify.excitation_config(cfg, v))

@@ -64,6 +64,7 @@ Cfgs = Dict[float, Dict[str, Dict[str, Any]]]
 VARIANTS: Dict[str, Tuple[str, ...]] = {
     "exact_encoders": ("plant.counts_per_rev=0",),
     "filtered_velocity": ("velocity.method=filtered",),
+    "kalman_velocity": ("velocity.method=kalman",),  # docs/velocity.md
 }
 
 

@@ -99,7 +99,8 @@ def table2_markdown(t2: Mapping[str, Any]) -> str:
     lines = ["# Table II: MAV and RMS indexes, simulation beside the paper", "",
              "Percentages: improvement over τ_pid, (pid − x)/pid·100, as in the paper.  "
              "sim: the paper configuration on the simulated rig (4000 counts/rev, eq. (60)); "
-             "exact encoders: `plant.counts_per_rev=0`; filtered velocity: `velocity.method=filtered`.", ""]
+             "exact encoders: `plant.counts_per_rev=0`; filtered velocity: `velocity.method=filtered`; "
+             "kalman velocity: `velocity.method=kalman` (docs/velocity.md).", ""]
     for block in t2.values():
         om = block["omega_rad_s"]
         w = block["window_s"]
