@@ -527,5 +527,9 @@ def _register_optional() -> None:
 
 _register_optional()
 
+from .cli_scope import scope as _scope  # noqa: E402  (the scope imports aiohttp only when run)
+
+main.add_command(_scope)
+
 if __name__ == "__main__":  # pragma: no cover
     main()
