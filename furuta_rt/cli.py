@@ -429,8 +429,11 @@ def log_ls(config_path: Optional[str]) -> None:
 @click.argument("run_name", required=False, metavar="RUN")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="The config whose log directory (or daemon, with --live) to use.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "npz", "json"]), default="csv",
-              show_default=True)
+@click.option("--format", "fmt", type=click.Choice(["csv", "npz", "json", "mcap", "mat"]),
+              default="csv", show_default=True,
+              help="csv (units and metadata in # lines), json (with --follow: JSON lines), npz, "
+                   "mcap (Foxglove, PlotJuggler) or mat (MATLAB v5); mcap and mat need the "
+                   "[export] extra.")
 @click.option("--from", "t_from", type=float, default=None,
               help="From this trajectory time, s (t = 0 before control engages).")
 @click.option("--to", "t_to", type=float, default=None, help="Up to this trajectory time, s.")
@@ -441,9 +444,12 @@ def log_ls(config_path: Optional[str]) -> None:
 @click.option("--live", is_flag=True, help="Read the ring of the running daemon instead.")
 @click.option("--seconds", type=float, default=5.0, show_default=True,
               help="With --live: how long to watch, s.")
+@click.option("--follow", is_flag=True,
+              help="With --live: stream rows as they arrive (csv, or json as JSON lines) until "
+                   "interrupted or the daemon stops.")
 def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_from: Optional[float],
              t_to: Optional[float], engagement: Optional[int], out_path: Optional[str], live: bool,
-             seconds: float) -> None:
+             seconds: float, follow: bool = False) -> None:
     """Dump a run (a name from `log ls`, a unique part of it, `latest`, or a path)."""
     import io
 
@@ -451,9 +457,14 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
 
     from . import logs
 
-    if fmt == "npz" and not out_path:
-        raise click.UsageError("--format npz needs --out PATH")
+    if fmt in ("npz", "mcap", "mat") and not out_path:
+        raise click.UsageError(f"--format {fmt} needs --out PATH")
     meta: Dict[str, Any] = {}
+    if follow:
+        from .cli_logstudy import dump_follow
+
+        dump_follow(config_path, fmt, out_path, live)
+        return
     if live:
         if not config_path:
             raise click.UsageError("--live needs --config FILE to find the daemon")
@@ -468,7 +479,7 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
         if lost:
             click.echo(f"warning: {lost} records were overwritten before they could be read",
                        err=True)
-        meta = {"source": "live", "lost": lost}
+        meta = {"source": "live", "lost": lost, "header": {"config": cfg}}
     else:
         if not run_name:
             raise click.UsageError("give a RUN (see `furuta-rt log ls`) or --live")
@@ -503,9 +514,14 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
             k: v for k, v in meta.items() if k != "header"}})
         click.echo(f"{len(recs)} records -> {out_path}", err=True)
         return
+    if fmt in ("mcap", "mat"):
+        from .cli_logstudy import dump_binary
+
+        dump_binary(fmt, out_path, recs, meta)
+        return
     buf = io.StringIO()
     if fmt == "csv":
-        logs.to_csv(recs, buf)
+        logs.to_csv(recs, buf, meta)
     else:
         logs.to_json(recs, {k: v for k, v in meta.items()}, buf)
     if out_path:
@@ -530,6 +546,12 @@ _register_optional()
 from .cli_scope import scope as _scope  # noqa: E402  (the scope imports aiohttp only when run)
 
 main.add_command(_scope)
+
+from .cli_logstudy import log_compare, log_plot, log_summary  # noqa: E402
+
+log.add_command(log_summary)
+log.add_command(log_plot)
+log.add_command(log_compare)
 
 if __name__ == "__main__":  # pragma: no cover
     main()

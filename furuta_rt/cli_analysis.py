@@ -192,9 +192,25 @@ def pid(poles: Sequence[str], friction: str, config_path: Optional[str], as_json
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Run length, s (default: the paper's 15 s).  Shorter runs keep each window's "
                    "length but end it at the duration, so their numbers are not the paper's.")
-def report(out_dir: str, duration_s: Optional[float]) -> None:
-    """Run the paper's six experiments on the simulated rig and write the report."""
+@click.option("--config", "config_paths", multiple=True, type=click.Path(dir_okay=False),
+              help="Your own experiment (repeatable): run it free on the simulated rig and put "
+                   "it in the tables and figures instead of the paper's six.")
+@click.option("--from-logs", "log_runs", multiple=True, metavar="RUN",
+              help="Your own run log (repeatable; a name from `log ls`, `latest` or a path): "
+                   "its engagements go into the tables and figures.")
+@click.option("--log-config", "log_config", type=click.Path(dir_okay=False), default=None,
+              help="With --from-logs: the config whose log directory to look in.")
+def report(out_dir: str, duration_s: Optional[float], config_paths: Sequence[str] = (),
+           log_runs: Sequence[str] = (), log_config: Optional[str] = None) -> None:
+    """Run the paper's six experiments on the simulated rig and write the report
+    (or, with --config / --from-logs, the paper's tables and figures for yours)."""
     from . import report as reportmod
+
+    if config_paths or log_runs:
+        from .cli_logstudy import report_own
+
+        report_own(out_dir, config_paths, log_runs, log_config)
+        return
 
     paths = reportmod.write_report(out_dir, duration_s=duration_s)
     for name, path in paths.items():

@@ -301,17 +301,18 @@ def select(recs: np.ndarray, t_from: Optional[float], t_to: Optional[float]) -> 
     return recs[m]
 
 
-def to_csv(recs: np.ndarray, out: io.TextIOBase) -> None:
-    names = recs.dtype.names
-    out.write(",".join(names) + "\n")
-    for row in recs.tolist():
-        out.write(",".join(repr(v) if isinstance(v, float) else str(v) for v in row) + "\n")
+def to_csv(recs: np.ndarray, out: io.TextIOBase, meta: Optional[Dict[str, Any]] = None) -> None:
+    """CSV with the run's metadata and units in # comment lines (exports.py)."""
+    from . import exports
+
+    exports.to_csv(recs, out, meta)
 
 
 def to_json(recs: np.ndarray, meta: Dict[str, Any], out: io.TextIOBase) -> None:
-    cols = {n: recs[n].tolist() for n in recs.dtype.names}
-    json.dump({**meta, "columns": cols}, out, default=_json_default)
-    out.write("\n")
+    """JSON with units and decoded names beside the columns (exports.py)."""
+    from . import exports
+
+    exports.to_json(recs, meta, out)
 
 
 def write_npz(path: Union[str, Path], records: np.ndarray, cfg: Dict[str, Any],

@@ -1,0 +1,210 @@
+"""``furuta-rt log summary|plot|compare`` and the helpers of ``log dump``'s
+new formats (mcap, mat) and ``--follow``: click commands only.
+
+Registered in :mod:`furuta_rt.cli` with ``log.add_command(...)``.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import click
+
+__all__ = ["log_summary", "log_plot", "log_compare", "dump_follow", "dump_binary",
+           "report_own"]
+
+window_option = click.option("--window", "window", type=float, nargs=2, default=None,
+                             metavar="T1 T2",
+                             help="Index window [t1, t2] in s of trajectory time (default: the "
+                                  "run's experiment.window_s).")
+config_option = click.option("--config", "config_path", type=click.Path(dir_okay=False),
+                             default=None, help="The config whose log directory to use.")
+
+
+def _read(config_path: Optional[str], run_name: str) -> Any:
+    from . import logs
+    from .cli import _log_dir
+
+    try:
+        run = logs.read_run(logs.find_run(_log_dir(config_path), run_name))
+    except logs.LogError as e:
+        raise click.ClickException(str(e)) from None
+    if run.truncated_at is not None:
+        click.echo(f"warning: {run.path} ends in an incomplete block at byte offset "
+                   f"{run.truncated_at}; the records before it are used", err=True)
+    return run
+
+
+def _studies(config_path: Optional[str], runs: Sequence[str], engagement: Optional[int],
+             window: Optional[Tuple[float, float]]) -> List[Any]:
+    from . import logs, logstudy
+
+    out = []
+    for name in runs:
+        run = _read(config_path, name)
+        try:
+            if engagement is None:
+                found = logstudy.engagements(run, window)
+                if not found:
+                    raise logs.LogError(f"{run.path}: control never engaged in this run")
+                out += found
+            else:
+                out.append(logstudy.study_of(run, engagement, window))
+        except (logs.LogError, KeyError) as e:
+            raise click.ClickException(str(e)) from None
+    return out
+
+
+def _need_matplotlib() -> None:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise click.ClickException("plots need matplotlib: pip install 'furuta-rt[plot]'") from None
+
+
+@click.command("summary")
+@click.argument("run_name", metavar="RUN")
+@config_option
+@window_option
+@click.option("--engagement", type=int, default=None,
+              help="Only the N-th engagement (1 = first, -1 = last); default: each.")
+@click.option("--json", "as_json", is_flag=True, help="Print the indexes as JSON (a list).")
+def log_summary(run_name: str, config_path: Optional[str], window: Optional[Tuple[float, float]],
+                engagement: Optional[int], as_json: bool) -> None:
+    """The paper's indexes of a run, per engagement (t restarts at each)."""
+    from . import logstudy
+    from .cli import _json_safe, format_indexes
+
+    studies = _studies(config_path, [run_name], engagement, window)
+    rows = logstudy.summary_rows(studies)
+    if as_json:
+        click.echo(json.dumps(_json_safe(rows), indent=2))
+        return
+    for s, r in zip(studies, rows):
+        click.echo(f"{s.source}: engagement {s.engagement}, {r['controller']}, engaged for "
+                   f"{r['engaged_s']:.3f} s, {r['end']}")
+        click.echo(format_indexes({**s.indexes, "positions": r["positions"]}))
+
+
+@click.command("plot")
+@click.argument("run_name", metavar="RUN")
+@config_option
+@window_option
+@click.option("--engagement", type=int, default=1, show_default=True,
+              help="Which engagement (1 = first, -1 = last).")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Image file (.png, .pdf, .svg); default: RUN's name with .png, here.")
+def log_plot(run_name: str, config_path: Optional[str], window: Optional[Tuple[float, float]],
+             engagement: int, out_path: Optional[str]) -> None:
+    """The paper's figure layout for one run: q1 and q_d1, q2, e1, τ."""
+    from . import logstudy
+
+    _need_matplotlib()
+    (s,) = _studies(config_path, [run_name], engagement, window)
+    out = out_path or f"{Path(s.source).stem}.png"
+    logstudy.plot_runs([s], out, title=f"{Path(s.source).name}, engagement {s.engagement}")
+    click.echo(out)
+
+
+@click.command("compare")
+@click.argument("run_names", nargs=-1, required=True, metavar="RUN RUN...")
+@config_option
+@window_option
+@click.option("--engagement", type=int, default=1, show_default=True,
+              help="Which engagement of each run (1 = first, -1 = last).")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Also draw the runs overlaid into this image file.")
+@click.option("--json", "as_json", is_flag=True, help="Print the indexes as JSON (a list).")
+def log_compare(run_names: Sequence[str], config_path: Optional[str],
+                window: Optional[Tuple[float, float]], engagement: int, out_path: Optional[str],
+                as_json: bool) -> None:
+    """The indexes of several runs side by side (and their plots overlaid)."""
+    from . import logstudy
+    from .cli import _json_safe
+
+    studies = _studies(config_path, run_names, engagement, window)
+    for s in studies:
+        s.label = Path(s.source).stem
+    rows = logstudy.summary_rows(studies)
+    if as_json:
+        click.echo(json.dumps(_json_safe(rows), indent=2))
+    else:
+        click.echo(logstudy.side_by_side(rows))
+    if out_path:
+        _need_matplotlib()
+        logstudy.plot_runs(studies, out_path)
+        click.echo(out_path, err=as_json)
+
+
+# ---- report for one's own runs ------------------------------------------------------
+
+
+def report_own(out_dir: str, config_paths: Sequence[str], log_runs: Sequence[str],
+               log_config: Optional[str] = None) -> None:
+    """`report --config CFG... --from-logs RUN...`: the paper's tables and
+    figures for one's own experiments."""
+    from . import logstudy
+    from .cli import _load
+
+    studies = []
+    for p in config_paths:
+        cfg = _load(p)
+        try:
+            studies.append(logstudy.study_of_config(cfg, Path(p).stem))
+        except ValueError as e:
+            raise click.UsageError(str(e)) from None
+    if log_runs:
+        found = _studies(log_config, log_runs, None, None)
+        for s in found:
+            if not s.label.startswith(Path(s.source).stem):
+                s.label = Path(s.source).stem
+        studies += found
+    paths = logstudy.write_own_report(out_dir, studies)
+    for p in paths.values():
+        click.echo(str(p))
+
+
+# ---- log dump helpers ------------------------------------------------------------------
+
+
+def dump_binary(fmt: str, out_path: str, recs: Any, meta: Dict[str, Any]) -> None:
+    from . import exports
+
+    try:
+        if fmt == "mcap":
+            exports.write_mcap(out_path, recs, meta)
+        else:
+            exports.write_mat(out_path, recs, meta)
+    except ImportError as e:
+        raise click.ClickException(f"--format {fmt} needs the [export] extra ({e.name} is "
+                                   "missing): pip install 'furuta-rt[export]'") from None
+    click.echo(f"{len(recs)} records -> {out_path}", err=True)
+
+
+def dump_follow(config_path: Optional[str], fmt: str, out_path: Optional[str], live: bool) -> None:
+    from . import exports
+    from .cli import _client_call, _load
+
+    if not live or not config_path:
+        raise click.UsageError("--follow needs --live --config FILE (it follows the running daemon)")
+    if fmt not in ("csv", "json"):
+        raise click.UsageError("--follow writes csv or json (JSON lines)")
+    cfg = _load(config_path, full=False)
+    out = open(out_path, "w") if out_path else sys.stdout
+    try:
+        lost = _client_call(exports.follow, cfg, fmt, out,
+                            warn=lambda m: click.echo(f"warning: {m}", err=True))
+        if lost:
+            click.echo(f"warning: {lost} records in all were lost", err=True)
+    except KeyboardInterrupt:
+        pass
+    except BrokenPipeError:  # the reader (head, a pipe) went away
+        try:
+            sys.stdout = open("/dev/null", "w")
+        except OSError:
+            pass
+    finally:
+        if out_path:
+            out.close()

@@ -1,0 +1,347 @@
+"""Exports of run records for analysis tools: CSV, JSON (and JSON lines),
+MCAP (Foxglove, PlotJuggler) and MATLAB v5 .mat.
+
+Every export carries, besides the record columns:
+
+* ``t_run`` [s]: time since the run (the loop) started, ``tick * period_s``,
+  monotonic over the whole run (``t`` is the trajectory time: 0 until control
+  engages, and it restarts at 0 at every engagement);
+* ``state_name`` and ``trip_cause_name``: the loop state and the latched
+  trip cause decoded (``DISARMED``/``ARMED``/``TRIPPED``; ``q2_limit`` ...);
+* ``rec_flags`` instead of the record's ``flags`` (a column named ``flags``
+  collides with pandas' ``DataFrame.flags``).
+
+The CSV starts with ``#`` comment lines: the source, the run's metadata and
+each column's unit (read it with ``pandas.read_csv(path, comment="#")``).
+MCAP needs the ``mcap`` package and .mat ``scipy`` (the ``[export]`` extra).
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from .core import STATE_NAMES, lib, trip_name
+
+Meta = Mapping[str, Any]
+
+#: renamed columns (record name -> export name)
+RENAME = {"flags": "rec_flags"}
+
+UNITS: Dict[str, str] = {
+    "tick": "period index", "t": "s (trajectory time: 0 until engaged, restarts each engagement)",
+    "t_run": "s (since the run started, monotonic)",
+    "q1": "rad", "q2": "rad", "q1_m": "rad", "q2_m": "rad",
+    "dq1_est": "rad/s", "dq2_est": "rad/s", "qd1": "rad", "dqd1": "rad/s",
+    "ddqd1": "rad/s^2", "tau": "N*m", "tau_cmd": "N*m", "y": "rad/s",
+    "wake_latency_ns": "ns", "compute_ns": "ns",
+    "state": "loop state code (state_name decodes it)",
+    "trip_cause": "trip cause code (trip_cause_name decodes it)",
+    "rec_flags": "bits: 1 torque clamped, 2 parameters applied, 4 engaged (t = 0), 8 tripped",
+    "overruns": "periods (cumulative)",
+    "state_name": "DISARMED, ARMED (control engaged) or TRIPPED",
+    "trip_cause_name": "none, q1_limit, q2_limit, ...",
+    "e1": "rad", "e2": "rad",
+}
+
+
+def period_of(meta: Meta, default: float = 1e-3) -> float:
+    cfg = (meta.get("header") or {}).get("config") or meta.get("config") or {}
+    try:
+        return float(cfg["loop"]["period_s"])
+    except (KeyError, TypeError, ValueError):
+        return default
+
+
+def _names(codes: np.ndarray, table: Mapping[int, str]) -> np.ndarray:
+    out = np.empty(len(codes), dtype=object)
+    for c in np.unique(codes):
+        out[codes == c] = table.get(int(c), str(int(c)))
+    return out
+
+
+def state_names(codes: np.ndarray) -> np.ndarray:
+    return _names(codes, STATE_NAMES)
+
+
+def trip_names(codes: np.ndarray) -> np.ndarray:
+    return _names(codes, {int(c): trip_name(int(c)) for c in np.unique(codes)})
+
+
+def columns(recs: np.ndarray, period_s: float) -> Dict[str, np.ndarray]:
+    """The export's columns, in order: the record's (renamed), then t_run,
+    state_name, trip_cause_name."""
+    cols: Dict[str, np.ndarray] = {RENAME.get(n, n): recs[n] for n in recs.dtype.names}
+    cols["t_run"] = recs["tick"].astype(np.float64) * period_s
+    cols["state_name"] = state_names(recs["state"])
+    cols["trip_cause_name"] = trip_names(recs["trip_cause"])
+    return cols
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def _meta_lines(meta: Meta) -> List[str]:
+    hdr = meta.get("header") or {}
+    cfg = hdr.get("config") or {}
+    lines = ["furuta-rt run records"]
+    if meta.get("source"):
+        lines.append(f"source: {meta['source']}")
+    if hdr.get("start_time"):
+        lines.append(f"start_time: {hdr['start_time']}")
+    if cfg:
+        ref = cfg.get("reference", {})
+        lines.append(f"controller: {cfg.get('controller', {}).get('kind')}; backend: "
+                     f"{cfg.get('backend', {}).get('kind')}; period_s: {cfg.get('loop', {}).get('period_s')}"
+                     f"; reference: {ref.get('shape')} amplitude_rad {ref.get('amplitude_rad')} "
+                     f"omega_rad_s {ref.get('omega_rad_s')}; window_s: "
+                     f"{cfg.get('experiment', {}).get('window_s')}")
+    if hdr.get("versions"):
+        lines.append("versions: " + ", ".join(f"{k} {v}" for k, v in hdr["versions"].items()))
+    for ev in meta.get("events") or []:
+        if ev.get("event") in ("engage", "trip", "set", "stop", "log_dropped"):
+            what = {k: v for k, v in ev.items() if k not in ("event", "wall_time")}
+            lines.append(f"event {ev['event']}: {json.dumps(what, default=str)}")
+    if meta.get("lost"):
+        lines.append(f"lost: {meta['lost']} records overwritten before they were read")
+    return lines
+
+
+def csv_header(names: Sequence[str], meta: Meta) -> str:
+    out = [f"# {ln}" for ln in _meta_lines(meta)]
+    out.append("# units: " + "; ".join(f"{n} [{UNITS.get(n, '')}]" for n in names))
+    out.append(",".join(names))
+    return "\n".join(out) + "\n"
+
+
+def csv_rows(recs: np.ndarray, period_s: float) -> Iterator[str]:
+    cols = columns(recs, period_s)
+    lists = [c.tolist() for c in cols.values()]
+    for row in zip(*lists):
+        yield ",".join(_fmt(v) for v in row) + "\n"
+
+
+def export_names(recs_dtype: np.dtype) -> List[str]:
+    return [RENAME.get(n, n) for n in recs_dtype.names] + ["t_run", "state_name", "trip_cause_name"]
+
+
+def to_csv(recs: np.ndarray, out: io.TextIOBase, meta: Optional[Meta] = None) -> None:
+    meta = meta or {}
+    out.write(csv_header(export_names(recs.dtype), meta))
+    for line in csv_rows(recs, period_of(meta)):
+        out.write(line)
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def json_lines(recs: np.ndarray, period_s: float) -> Iterator[str]:
+    """One JSON object per record (NaN as null)."""
+    cols = columns(recs, period_s)
+    names = list(cols)
+    lists = [c.tolist() for c in cols.values()]
+    for row in zip(*lists):
+        yield json.dumps({n: _json_safe(v) for n, v in zip(names, row)}) + "\n"
+
+
+def to_json(recs: np.ndarray, meta: Meta, out: io.TextIOBase) -> None:
+    from .logs import _json_default
+
+    cols = columns(recs, period_of(meta))
+    body = {**meta, "units": {n: UNITS.get(n, "") for n in cols},
+            "columns": {n: [_json_safe(v) for v in c.tolist()] for n, c in cols.items()}}
+    json.dump(body, out, default=_json_default, allow_nan=False)
+    out.write("\n")
+
+
+# ---- MATLAB ----------------------------------------------------------------------------
+
+
+def write_mat(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
+    """MATLAB v5 (scipy.io.savemat): one variable per column (the npz's
+    values, same names but ``rec_flags``), t_run, e1, state_name and
+    trip_cause_name as cell arrays of strings, and ``meta`` (units as a
+    struct, the config, the header and the events as JSON text)."""
+    import scipy.io
+
+    from .logs import _json_default
+
+    cols = columns(recs, period_of(meta))
+    out: Dict[str, Any] = {}
+    for n, c in cols.items():
+        if c.dtype == object:
+            out[n] = np.array(c.tolist(), dtype=object).reshape(-1, 1)
+        else:
+            out[n] = np.ascontiguousarray(c).reshape(-1, 1)
+    from . import metrics
+
+    out["e1"] = metrics.errors(recs)[0].reshape(-1, 1)  # true q1 in simulation, else measured
+    out["e1_measured"] = (recs["qd1"] - recs["q1_m"]).reshape(-1, 1)
+    hdr = meta.get("header") or {}
+    out["meta"] = {
+        "units": {n: UNITS.get(n, "") for n in list(cols) + ["e1", "e1_measured"]},
+        "config_json": json.dumps(hdr.get("config") or meta.get("config") or {},
+                                  default=_json_default),
+        "header_json": json.dumps({k: v for k, v in hdr.items() if k != "config"},
+                                  default=_json_default),
+        "events_json": json.dumps(meta.get("events") or [], default=_json_default),
+        "source": str(meta.get("source", "")),
+        "period_s": period_of(meta),
+    }
+    scipy.io.savemat(str(path), out, format="5", do_compression=True, oned_as="column")
+
+
+# ---- MCAP ------------------------------------------------------------------------------
+
+#: one channel per signal group: (topic, title, [(field, record column or derived, unit)])
+MCAP_GROUPS: List[tuple] = [
+    ("/arm", "furuta_rt.Arm", [
+        ("q1", "q1", "rad"), ("q1_m", "q1_m", "rad"), ("qd1", "qd1", "rad"),
+        ("dqd1", "dqd1", "rad/s"), ("ddqd1", "ddqd1", "rad/s^2"), ("dq1_est", "dq1_est", "rad/s"),
+        ("e1", "e1", "rad")]),
+    ("/pendulum", "furuta_rt.Pendulum", [
+        ("q2", "q2", "rad"), ("q2_m", "q2_m", "rad"), ("dq2_est", "dq2_est", "rad/s"),
+        ("e2", "e2", "rad")]),
+    ("/torque", "furuta_rt.Torque", [
+        ("tau", "tau", "N*m"), ("tau_cmd", "tau_cmd", "N*m"), ("y", "y", "rad/s"),
+        ("clamped", "clamped", "1 if tau_cmd was clamped")]),
+    ("/loop", "furuta_rt.Loop", [
+        ("tick", "tick", "period index"), ("t", "t", "s (trajectory time)"),
+        ("t_run", "t_run", "s (since the run started)"),
+        ("wake_latency_us", "wake_latency_us", "us"), ("compute_us", "compute_us", "us"),
+        ("overruns", "overruns", "periods (cumulative)"), ("state", "state", "code"),
+        ("state_name", "state_name", ""), ("trip_cause", "trip_cause", "code"),
+        ("trip_cause_name", "trip_cause_name", ""), ("rec_flags", "rec_flags", "bits")]),
+]
+
+
+def _schema(title: str, fields: Sequence[tuple], values: Mapping[str, np.ndarray]) -> bytes:
+    props = {}
+    for name, src, unit in fields:
+        kind = values[src].dtype.kind
+        typ = "string" if kind == "O" else ("integer" if kind in "iu" else "number")
+        props[name] = {"type": typ if typ != "number" else ["number", "null"],
+                       "description": f"[{unit}]" if unit else name, "title": name}
+    return json.dumps({"title": title, "type": "object", "properties": props}).encode()
+
+
+def _start_ns(meta: Meta) -> int:
+    st = (meta.get("header") or {}).get("start_time")
+    try:
+        return int(_dt.datetime.fromisoformat(st).timestamp() * 1e9) if st else 0
+    except ValueError:
+        return 0
+
+
+def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
+    """MCAP with JSON-schema channels (one per signal group: /arm,
+    /pendulum, /torque, /loop; and /events), each field's unit in its schema
+    description, the units and the config as metadata records.  Message
+    time: the run's start time plus t_run."""
+    from mcap.writer import CompressionType, Writer
+
+    from .logs import _json_default
+
+    period = period_of(meta)
+    cols = columns(recs, period)
+    vals: Dict[str, np.ndarray] = dict(cols)
+    from . import metrics
+
+    vals["e1"], vals["e2"] = metrics.errors(recs)  # true positions in simulation
+    vals["clamped"] = (recs["flags"] & lib.FR_RECF_CLAMPED).astype(np.int64)
+    vals["wake_latency_us"] = recs["wake_latency_ns"] / 1e3
+    vals["compute_us"] = recs["compute_ns"] / 1e3
+    t0 = _start_ns(meta)
+    times = (t0 + np.round(recs["tick"].astype(np.float64) * period * 1e9)).astype(np.int64).tolist()
+    with open(path, "wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD)
+        w.start(profile="", library="furuta-rt")
+        chans = []
+        for topic, title, fields in MCAP_GROUPS:
+            sid = w.register_schema(title, "jsonschema", _schema(title, fields, vals))
+            cid = w.register_channel(topic, "json", sid,
+                                     {"units": json.dumps({n: u for n, _, u in fields})})
+            chans.append((cid, [(n, vals[src].tolist()) for n, src, _ in fields]))
+        for cid, fields in chans:
+            for i, t in enumerate(times):
+                msg = {n: _json_safe(v[i]) for n, v in fields}
+                w.add_message(cid, t, json.dumps(msg).encode(), t, sequence=i)
+        ev_schema = w.register_schema("furuta_rt.Event", "jsonschema", json.dumps({
+            "title": "furuta_rt.Event", "type": "object",
+            "properties": {"event": {"type": "string"}, "wall_time": {"type": "string"}}}).encode())
+        ev_chan = w.register_channel("/events", "json", ev_schema)
+        for i, ev in enumerate(meta.get("events") or []):
+            try:
+                t = int(_dt.datetime.fromisoformat(ev["wall_time"]).timestamp() * 1e9)
+            except (KeyError, TypeError, ValueError):
+                t = t0
+            w.add_message(ev_chan, t, json.dumps(ev, default=_json_default).encode(), t, sequence=i)
+        w.add_metadata("units", {n: u for _, _, fs in MCAP_GROUPS for n, _, u in fs})
+        hdr = meta.get("header") or {}
+        w.add_metadata("run", {"source": str(meta.get("source", "")),
+                               "start_time": str(hdr.get("start_time", "")),
+                               "period_s": repr(period),
+                               "config": json.dumps(hdr.get("config") or {}, default=_json_default)})
+        w.finish()
+
+
+
+# ---- live: follow the ring ---------------------------------------------------------
+
+
+def follow(cfg: Mapping[str, Any], fmt: str, out: Any, poll_s: float = 0.02,
+           warn: Any = None, max_s: Optional[float] = None) -> int:
+    """Stream the running daemon's records as they arrive (CSV rows or JSON
+    lines), observing its ring read-only, until interrupted or the daemon
+    stops.  Each poll's rows are written and flushed at once (every
+    ``poll_s``), so a row leaves within about poll_s of its tick.  Returns the
+    number of records lost to overwrite (the reader was too slow)."""
+    import time
+
+    from . import client
+    from .core import Ring
+
+    name = client.status(dict(cfg))["ring"]
+    try:
+        ring = Ring.open(name, consumer=False)
+    except FileNotFoundError:
+        raise client.ClientError(f"the daemon's log ring {name} is gone: did it stop?") from None
+    period = float(cfg["loop"]["period_s"])
+    meta = {"source": f"live ring {name}", "config": cfg}
+    if fmt == "csv":
+        out.write(csv_header(export_names(ring._slots.dtype), {**meta, "header": {"config": cfg}}))
+        out.flush()
+    seen = max(0, ring.write_count - 1)
+    lost_total = 0
+    idle_since = time.monotonic()
+    end = None if max_s is None else time.monotonic() + max_s
+    while end is None or time.monotonic() < end:
+        time.sleep(poll_s)
+        recs, seen, lost = ring.peek_since(seen)
+        if lost:
+            lost_total += lost
+            if warn:
+                warn(f"{lost} records were overwritten before they could be read")
+        if len(recs):
+            idle_since = time.monotonic()
+            rows = csv_rows(recs, period) if fmt == "csv" else json_lines(recs, period)
+            out.write("".join(rows))
+            out.flush()
+        elif time.monotonic() - idle_since > 2.0:
+            try:  # nothing for 2 s: is the daemon still there?
+                client.status(dict(cfg))
+                idle_since = time.monotonic()
+            except client.ClientError:
+                break
+    return lost_total
