@@ -173,7 +173,8 @@ def test_end_to_end(daemon):
     assert st["state"] == "RUNNING" and st["t"] > 1.5
     human = d.cli("status").stdout
     assert "state RUNNING" in human and "ticks" in human
-    live = d.cli("log", "dump", "--live", "--seconds", "1").stdout.splitlines()
+    live = [ln for ln in d.cli("log", "dump", "--live", "--seconds", "1").stdout.splitlines()
+            if not ln.startswith("#")]  # the metadata and units lines
     assert live[0].startswith("tick,t,q1,q2")
     assert len(live) > 500  # ~1000 ticks in a second
     assert d.stop(signal.SIGTERM) == 0
@@ -241,7 +242,8 @@ def test_sigkill_leaves_a_readable_log(daemon):
     assert len(run.records) > 500
     assert not run.complete  # no stop event: it was killed
     out = cli("log", "dump", "latest")
-    assert out.returncode == 0 and len(out.stdout.splitlines()) == len(run.records) + 1
+    rows = [ln for ln in out.stdout.splitlines() if not ln.startswith("#")]
+    assert out.returncode == 0 and len(rows) == len(run.records) + 1
     # a stale socket does not keep the next daemon from starting
     d2 = daemon()
     assert d2.status()["state"] == "DISARMED"

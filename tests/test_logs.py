@@ -87,7 +87,7 @@ def test_dump_formats_and_time_window(logdir, tmp_path):
     make_log(logdir / "run-20260101-000000-fl.frlog")
     r = CliRunner().invoke(main, ["log", "dump", "latest", "--from", "0.05", "--to", "0.0599"])
     assert r.exit_code == 0, r.output
-    lines = r.output.splitlines()
+    lines = [ln for ln in r.output.splitlines() if not ln.startswith("#")]  # metadata, units
     assert lines[0].split(",")[:3] == ["tick", "t", "q1"] and len(lines) == 1 + 10
     r = CliRunner().invoke(main, ["log", "dump", "20260101", "--format", "json"])
     j = json.loads(r.output)
@@ -162,10 +162,12 @@ def test_dump_one_engagement_and_every_format_to_a_file(logdir, tmp_path):
     assert "engaged 2 times" in res.output
     res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "2", "--to", "0.0099"])
     assert res.exit_code == 0 and "warning" not in res.output
-    ticks = [int(x.split(",")[0]) for x in res.output.splitlines()[1:]]
+    ticks = [int(x.split(",")[0]) for x in [ln for ln in res.output.splitlines()
+                                            if not ln.startswith("#")][1:]]
     assert ticks == list(range(200, 210))
     res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "1"])
-    ticks = [int(x.split(",")[0]) for x in res.output.splitlines()[1:]]
+    ticks = [int(x.split(",")[0]) for x in [ln for ln in res.output.splitlines()
+                                            if not ln.startswith("#")][1:]]
     assert ticks == list(range(50, 200))  # the trip and the idle ticks after it belong to it
     res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "3"])
     assert res.exit_code == 2 and "has 2" in res.output
@@ -176,7 +178,7 @@ def test_dump_one_engagement_and_every_format_to_a_file(logdir, tmp_path):
         assert res.exit_code == 0 and "100 records" in res.output
         text = out.read_text()
         if fmt == "csv":
-            assert len(text.splitlines()) == 101
+            assert len([ln for ln in text.splitlines() if not ln.startswith("#")]) == 101
         else:
             assert json.loads(text)["columns"]["tick"][0] == 200
 
