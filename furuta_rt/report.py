@@ -390,21 +390,48 @@ def write_figures(runs: Runs, out_dir: Path) -> Dict[str, Path]:
         ("fig8", "e2 [rad]", lambda r: metrics.errors(r)[1], "Fig. 8: regulation error e2"),
     ]
     paths: Dict[str, Path] = {}
+
+    def shade(ax: Any, om: float, c: str = "fl", label: bool = True) -> None:
+        t1, t2 = runs[om][c].indexes["window"]  # the index window
+        ax.axvspan(t1, t2, color="0.85", alpha=0.5, lw=0, zorder=0,
+                   label="index window" if label else None)
+
     for name, ylabel, get, title in specs:
+        if name == "fig6":  # one panel per controller: three noisy traces would cover each other
+            fig, axes = plt.subplots(len(oms), len(CONTROLLERS), figsize=(12, 3.0 * len(oms)),
+                                     squeeze=False, sharey="row")
+            for row, om in enumerate(oms):
+                for col, c in enumerate(("fl", "ot", "pid")):
+                    ax = axes[row, col]
+                    rec = runs[om][c].records
+                    ax.plot(rec["t"], rec["tau"], color=COLORS[c], lw=0.4, label=NAMES[c])
+                    shade(ax, om, c, label=(row == 0 and col == 0))
+                    ax.set_title(f"{NAMES[c]}, ω = {om:g} rad/s", fontsize=9)
+                    ax.set_xlabel("t [s]")
+                    ax.set_ylabel(ylabel)
+                    ax.tick_params(labelleft=True)
+                    ax.grid(True, lw=0.3)
+            axes[0, 0].legend(fontsize=7, loc="upper right")
+            fig.suptitle(title + ", one panel per controller (simulated rig)")
+            fig.tight_layout()
+            paths[f"{name}.png"] = out_dir / f"{name}.png"
+            fig.savefig(paths[f"{name}.png"], dpi=110)
+            plt.close(fig)
+            continue
         fig, axes = plt.subplots(len(oms), 1, figsize=(8, 3.2 * len(oms)), squeeze=False)
         for ax, om in zip(axes[:, 0], oms):
             for c in ("fl", "ot", "pid"):
                 rec = runs[om][c].records
-                ax.plot(rec["t"], get(rec), color=COLORS[c], lw=0.5 if name == "fig6" else 0.8,
-                        alpha=0.7 if name == "fig6" else 1.0, label=NAMES[c])
+                ax.plot(rec["t"], get(rec), color=COLORS[c], lw=0.8, label=NAMES[c])
             if name == "fig4":
                 rec = runs[om]["fl"].records
                 ax.plot(rec["t"], rec["qd1"], "k--", lw=0.8, label="q_d1")
+            shade(ax, om)
             ax.set_ylabel(ylabel)
+            ax.set_xlabel("t [s]")
             ax.set_title(f"ω = {om:g} rad/s", fontsize=9)
             ax.grid(True, lw=0.3)
             ax.legend(fontsize=7, loc="upper right")
-        axes[-1, 0].set_xlabel("t [s]")
         fig.suptitle(title + " (simulated rig)")
         fig.tight_layout()
         paths[f"{name}.png"] = out_dir / f"{name}.png"
@@ -426,6 +453,7 @@ def write_figures(runs: Runs, out_dir: Path) -> Dict[str, Path]:
             ax.grid(True, lw=0.3)
             ax.legend(fontsize=7, loc="upper left")
             ax.set_xlabel("t [s]")
+            ax.set_ylabel(f"{key.upper()} [{'rad²·s' if key == 'ise' else 'rad·s'}]")
     fig.suptitle("Fig. 9: ISE(t) (left) and IAE(t) (right), dashed: best-fit lines (simulated rig)")
     fig.tight_layout()
     paths["fig9.png"] = out_dir / "fig9.png"
@@ -778,7 +806,9 @@ def write_report(out_dir: Union[str, Path], duration_s: Optional[float] = None,
         f"omega={om:g}": v for om, v in parts.items()}})
     if _have_matplotlib():
         paths.update(write_figures(runs, out))
-        note = "Figures: fig4.png … fig9.png (Figs. 4–9 of the paper, simulated)."
+        note = ("Figures: fig4.png … fig9.png (Figs. 4–9 of the paper, simulated; the index "
+                "window shaded).\n\n" + "\n\n".join(
+                    f"![Fig. {n}](fig{n}.png)" for n in range(4, 10)))
     else:
         note = ("Figures skipped: matplotlib is not installed (install the `[plot]` extra, "
                 "`pip install 'furuta-rt[plot]'`, for fig4.png … fig9.png).")
