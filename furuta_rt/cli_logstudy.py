@@ -162,8 +162,8 @@ def report_own(out_dir: str, config_paths: Sequence[str], log_runs: Sequence[str
                 s.label = Path(s.source).stem
         studies += found
     paths = logstudy.write_own_report(out_dir, studies)
-    for p in paths.values():
-        click.echo(str(p))
+    for written in paths.values():
+        click.echo(str(written))
 
 
 # ---- log dump helpers ------------------------------------------------------------------
@@ -188,7 +188,8 @@ def dump_follow(config_path: Optional[str], fmt: str, out_path: Optional[str], l
     from .cli import _client_call, _load
 
     if not live or not config_path:
-        raise click.UsageError("--follow needs --live --config FILE (it follows the running daemon)")
+        raise click.UsageError("--follow needs --live --config FILE (it follows the running "
+                               "daemon)")
     if fmt not in ("csv", "json"):
         raise click.UsageError("--follow writes csv or json (JSON lines)")
     cfg = _load(config_path, full=False)

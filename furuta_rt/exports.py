@@ -76,7 +76,7 @@ def trip_names(codes: np.ndarray) -> np.ndarray:
 def columns(recs: np.ndarray, period_s: float) -> Dict[str, np.ndarray]:
     """The export's columns, in order: the record's (renamed), then t_run,
     state_name, trip_cause_name."""
-    cols: Dict[str, np.ndarray] = {RENAME.get(n, n): recs[n] for n in recs.dtype.names}
+    cols: Dict[str, np.ndarray] = {RENAME.get(n, n): recs[n] for n in recs.dtype.names or ()}
     cols["t_run"] = recs["tick"].astype(np.float64) * period_s
     cols["state_name"] = state_names(recs["state"])
     cols["trip_cause_name"] = trip_names(recs["trip_cause"])
@@ -100,8 +100,9 @@ def _meta_lines(meta: Meta) -> List[str]:
     if cfg:
         ref = cfg.get("reference", {})
         lines.append(f"controller: {cfg.get('controller', {}).get('kind')}; backend: "
-                     f"{cfg.get('backend', {}).get('kind')}; period_s: {cfg.get('loop', {}).get('period_s')}"
-                     f"; reference: {ref.get('shape')} amplitude_rad {ref.get('amplitude_rad')} "
+                     f"{cfg.get('backend', {}).get('kind')}; "
+                     f"period_s: {cfg.get('loop', {}).get('period_s')}; "
+                     f"reference: {ref.get('shape')} amplitude_rad {ref.get('amplitude_rad')} "
                      f"omega_rad_s {ref.get('omega_rad_s')}; window_s: "
                      f"{cfg.get('experiment', {}).get('window_s')}")
     if hdr.get("versions"):
@@ -130,7 +131,8 @@ def csv_rows(recs: np.ndarray, period_s: float) -> Iterator[str]:
 
 
 def export_names(recs_dtype: np.dtype) -> List[str]:
-    return [RENAME.get(n, n) for n in recs_dtype.names] + ["t_run", "state_name", "trip_cause_name"]
+    return ([RENAME.get(n, n) for n in recs_dtype.names or ()]
+            + ["t_run", "state_name", "trip_cause_name"])
 
 
 def to_csv(recs: np.ndarray, out: io.TextIOBase, meta: Optional[Meta] = None) -> None:
@@ -263,7 +265,8 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
     vals["wake_latency_us"] = recs["wake_latency_ns"] / 1e3
     vals["compute_us"] = recs["compute_ns"] / 1e3
     t0 = _start_ns(meta)
-    times = (t0 + np.round(recs["tick"].astype(np.float64) * period * 1e9)).astype(np.int64).tolist()
+    t_ns = np.round(recs["tick"].astype(np.float64) * period * 1e9)
+    times = (t0 + t_ns).astype(np.int64).tolist()
     with open(path, "wb") as f:
         w = Writer(f, compression=CompressionType.ZSTD)
         w.start(profile="", library="furuta-rt")
@@ -292,7 +295,8 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
         w.add_metadata("run", {"source": str(meta.get("source", "")),
                                "start_time": str(hdr.get("start_time", "")),
                                "period_s": repr(period),
-                               "config": json.dumps(hdr.get("config") or {}, default=_json_default)})
+                               "config": json.dumps(hdr.get("config") or {},
+                                                    default=_json_default)})
         w.finish()
 
 

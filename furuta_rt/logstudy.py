@@ -166,8 +166,10 @@ def side_by_side(rows: Sequence[Dict[str, Any]]) -> str:
     lines = [f"{'':<22}" + "".join(f"{n:>{w + 2}}" for n in names)]
     spec = [("controller", "", lambda r: r["controller"]),
             ("window [s]", "", lambda r: f"[{r['window'][0]:g}, {r['window'][1]:g}]"),
-            ("MAV{e}", "rad", lambda r: _f(r["mav_e"])), ("RMS{e}", "rad", lambda r: _f(r["rms_e"])),
-            ("RMS{tau}", "N·m", lambda r: _f(r["rms_tau"])), ("IAE(t2)", "rad·s", lambda r: _f(r["iae"])),
+            ("MAV{e}", "rad", lambda r: _f(r["mav_e"])),
+            ("RMS{e}", "rad", lambda r: _f(r["rms_e"])),
+            ("RMS{tau}", "N·m", lambda r: _f(r["rms_tau"])),
+            ("IAE(t2)", "rad·s", lambda r: _f(r["iae"])),
             ("ISE(t2)", "rad²·s", lambda r: _f(r["ise"])),
             ("IAE fit m", "rad", lambda r: _f(r["iae_fit"]["m"], 5)),
             ("ISE fit m", "rad²", lambda r: _f(r["ise_fit"]["m"], 5)),
@@ -195,8 +197,10 @@ def _shade(ax: Any, window: Tuple[float, float], label: bool) -> None:
                label="index window" if label else None, zorder=0)
 
 
-PANELS = [("q1 [rad]", lambda r: r["q1_m"] if metrics.uses_measured(r) else r["q1"], "arm position q1"),
-          ("q2 [rad]", lambda r: r["q2_m"] if metrics.uses_measured(r) else r["q2"], "pendulum position q2"),
+PANELS = [("q1 [rad]", lambda r: r["q1_m"] if metrics.uses_measured(r) else r["q1"],
+           "arm position q1"),
+          ("q2 [rad]", lambda r: r["q2_m"] if metrics.uses_measured(r) else r["q2"],
+           "pendulum position q2"),
           ("e1 [rad]", lambda r: metrics.errors(r)[0], "tracking error e1 = q_d1 − q1"),
           ("τ [N·m]", lambda r: r["tau"], "applied torque τ")]
 
@@ -213,7 +217,7 @@ def plot_runs(studies: Sequence[Study], out: Union[str, Path], title: str = "") 
     for i, s in enumerate(studies):
         c = COLORS[i % len(COLORS)]
         r = s.records
-        for k, (ylabel, get, name) in enumerate(PANELS[:3]):
+        for k, (_, get, _name) in enumerate(PANELS[:3]):
             ax[k].plot(r["t"], get(r), color=c, lw=0.9, label=s.label)
         if i == 0 or len(studies) > 1:
             ax[0].plot(r["t"], r["qd1"], "--", color="k" if len(studies) == 1 else c, lw=0.8,
@@ -316,7 +320,8 @@ def write_own_report(out_dir: Union[str, Path], studies: Sequence[Study]) -> Dic
     t2 = [{k: r[k] for k in ("run", "source", "engagement", "controller", "omega_rad_s", "window",
                              "positions", "mav_e", "rms_e", "rms_tau", "end")} for r in rows]
     t3 = [{k: r[k] for k in ("run", "window", "iae", "ise", "iae_fit", "ise_fit")} for r in rows]
-    for name, obj, md in (("table2", t2, table2_markdown(rows)), ("table3", t3, table3_markdown(rows))):
+    for name, obj, md in (("table2", t2, table2_markdown(rows)),
+                          ("table3", t3, table3_markdown(rows))):
         paths[f"{name}.json"] = out / f"{name}.json"
         paths[f"{name}.json"].write_text(json.dumps(obj, indent=2, ensure_ascii=False) + "\n")
         paths[f"{name}.md"] = out / f"{name}.md"

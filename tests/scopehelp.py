@@ -91,7 +91,8 @@ class Daemon:
             self.notify.wait("READY=1")
         except AssertionError:
             self.proc.kill()
-            raise AssertionError(f"daemon did not get ready: {self.proc.communicate()[1]}")
+            err = self.proc.communicate()[1]
+            raise AssertionError(f"daemon did not get ready: {err}") from None
 
     def cli(self, *args: str, check: bool = True) -> subprocess.CompletedProcess:
         return cli(*args, "--config", self.cfg, check=check)

@@ -2,14 +2,11 @@
 (Foxglove, PlotJuggler), MATLAB .mat; and log dump --live --follow."""
 from __future__ import annotations
 
-import io
 import json
-import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -120,7 +117,7 @@ def test_mcap_reads_back_with_one_channel_per_signal_group(logged, tmp_path):
         torque = json.loads(summary.schemas[topics["/torque"].schema_id].data)["properties"]
         assert torque["tau"]["description"] == "[N*m]"
         q1, tau, names, times = [], [], [], []
-        for schema, channel, message in reader.iter_messages(topics=["/arm", "/torque", "/loop"]):
+        for _, channel, message in reader.iter_messages(topics=["/arm", "/torque", "/loop"]):
             m = json.loads(message.data)
             if channel.topic == "/arm":
                 q1.append(m["q1"])
@@ -149,7 +146,8 @@ def test_mat_loads_in_scipy_with_the_npz_values(logged, tmp_path):
             if name == "meta":
                 continue
             key = "rec_flags" if name == "flags" else name
-            assert np.array_equal(m[key].ravel(), z[name], equal_nan=z[name].dtype.kind == "f"), name
+            nan_ok = z[name].dtype.kind == "f"
+            assert np.array_equal(m[key].ravel(), z[name], equal_nan=nan_ok), name
             assert m[key].dtype == z[name].dtype, name
     assert m["state_name"].ravel()[-1] == "TRIPPED"
     units = m["meta"]["units"][0, 0]

@@ -46,11 +46,13 @@ def _wait(page, expr: str, timeout_s: float, what: str):
         if v:
             return v
         time.sleep(0.1)
-    raise AssertionError(f"{what}: {page.evaluate('JSON.stringify({f: window.scopeState.frames, s: window.scopeState.shownState})')}")
+    seen = page.evaluate("JSON.stringify({f: window.scopeState.frames, "
+                         "s: window.scopeState.shownState})")
+    raise AssertionError(f"{what}: {seen}")
 
 
 DRAWN = """() => {
-  const out = {};
+  const out = {ticks: window.scopeState.ticks(), dropped: window.scopeState.dropped};
   for (const id of ["q1", "tau"]) {
     const u = window.scopeState.plots[id];
     out[id] = {x: u.data[0], cols: u._spec.columns, data: u.data.slice(1)};
@@ -109,6 +111,7 @@ def test_scope_page_follows_the_run_over_a_trip_and_a_rearm(tmp_path):
     run = latest_log()
     by_tick = {int(t): i for i, t in enumerate(run.records["tick"])}
     period = run.header["config"]["loop"]["period_s"]
+    first_of = dict(zip(drawn["ticks"]["last"], drawn["ticks"]["first"]))  # frame: last -> first
     for plot, sig, field in (("q1", "q1", "q1_m"), ("tau", "tau", "tau")):
         x = np.array(drawn[plot]["x"], dtype=float)
         cols = drawn[plot]["cols"]
@@ -116,19 +119,14 @@ def test_scope_page_follows_the_run_over_a_trip_and_a_rearm(tmp_path):
         lo = np.array(drawn[plot]["data"][cols.index([sig, 1])], dtype=float)
         hi = np.array(drawn[plot]["data"][cols.index([sig, 2])], dtype=float)
         ticks = np.rint(x / period).astype(int)
-        assert len(ticks) > 200 and (np.diff(ticks) > 0).all()  # 10 s at 30 Hz, in order
+        assert len(ticks) > 100 and (np.diff(ticks) > 0).all()  # seconds at 30 Hz, in order
         vals = run.records[field]
-        matched = 0
-        for k in range(1, len(ticks)):
-            i = by_tick[int(ticks[k])]
-            assert abs(vals[i] - last[k]) <= 1e-9 * max(1.0, abs(vals[i])), (plot, ticks[k])
-            # min/max over the frame's ticks (the previous frame's tick excluded)
-            j = by_tick[int(ticks[k - 1])]
-            seg = vals[j + 1:i + 1]
-            if len(seg) == ticks[k] - ticks[k - 1]:  # the scope lost none in between
-                assert abs(seg.min() - lo[k]) <= 1e-9 and abs(seg.max() - hi[k]) <= 1e-9
-                matched += 1
-        assert matched > 0.9 * (len(ticks) - 1)
+        for k, tick in enumerate(ticks):
+            i = by_tick[int(tick)]
+            assert abs(vals[i] - last[k]) <= 1e-9 * max(1.0, abs(vals[i])), (plot, tick)
+            # min and max over the frame's own ticks, spikes included
+            seg = vals[by_tick[first_of[int(tick)]]:i + 1]
+            assert abs(seg.min() - lo[k]) <= 1e-9 and abs(seg.max() - hi[k]) <= 1e-9, (plot, tick)
 
 
 def test_scope_is_read_only_and_loopback_by_default(tmp_path):

@@ -90,7 +90,7 @@ class Source:
     def _reopen(self) -> None:
         try:
             ring = Ring.open(self.name, consumer=False)
-        except (FileNotFoundError, Exception):
+        except Exception:  # not there (yet), or not a ring of this version
             self.ring = None
             return
         if self.ring is not None and ring.write_count == self.ring.write_count:
@@ -175,16 +175,20 @@ class Scope:
     async def index(self, request: web.Request) -> web.StreamResponse:
         return web.FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
 
+    async def no_icon(self, request: web.Request) -> web.StreamResponse:
+        return web.Response(status=204)
+
     async def websocket(self, request: web.Request) -> web.StreamResponse:
         ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=4096)
         await ws.prepare(request)
         c = Client(ws)
-        await ws.send_str(json.dumps(self.meta()))
-        # what came before it connected, in one message (frames are JSON already)
-        await ws.send_str('{"type": "history", "frames": [' + ",".join(self.history) + "]}")
+        # what came before it connected (taken as it joins: no frame missed or repeated)
+        past = list(self.history)
         self.clients.add(c)
+        await ws.send_str(json.dumps(self.meta()))
+        await ws.send_str('{"type": "history", "frames": [' + ",".join(past) + "]}")
         sender = asyncio.ensure_future(self._send(c))
-        try:
+        try:  # (the queue holds what was published while the history went out)
             async for msg in ws:  # read-only: whatever a page sends is ignored
                 if msg.type in (WSMsgType.ERROR, WSMsgType.CLOSE):
                     break
@@ -209,7 +213,7 @@ class Scope:
         app = web.Application()
         app.router.add_get("/", self.index)
         app.router.add_get("/ws", self.websocket)
-        app.router.add_get("/favicon.ico", lambda r: web.Response(status=204))
+        app.router.add_get("/favicon.ico", self.no_icon)
         app.router.add_static("/static/", STATIC, show_index=False)
         app.on_startup.append(self._start)
         app.on_cleanup.append(self._stop)
@@ -236,8 +240,8 @@ def serve(cfg: Config, port: int, bind: str, rate_hz: float, window_s: float,
         await runner.setup()
         site = web.TCPSite(runner, bind, port)
         await site.start()
-        socks = [s.getsockname() for s in site._server.sockets] if site._server else []  # type: ignore[union-attr]
-        real_port = socks[0][1] if socks else port
+        addrs = runner.addresses
+        real_port = addrs[0][1] if addrs else port
         host = f"[{bind}]" if ":" in bind else bind
         say(f"furuta-rt scope: http://{host}:{real_port}/  ({audience(bind)}; read-only: it "
             f"cannot arm, disarm or set; {rate_hz:g} Hz, ring {scope.source.name})")

@@ -4,8 +4,10 @@
 "use strict";
 (function () {
   const S = window.scopeState = {frames: 0, lastTick: -1, lastSeq: 0, state: null,
-                                 dropped: 0, connected: false, plots: {}, meta: null};
+                                 dropped: 0, connected: false, plots: {}, meta: null,
+                                 ticks: () => ({first: T0.slice(), last: T1.slice()})};
   const X = [];            // t_run of each frame, s
+  const T0 = [], T1 = [];  // the first and last tick of each frame (what its min/max cover)
   const cols = {};          // key -> [last[], min[], max[]]
   let meta = null, dirty = false, reconnectDelay = 500;
 
@@ -79,6 +81,8 @@
 
   function push(fr) {
     X.push(fr.t_run);
+    T0.push(fr.tick0);
+    T1.push(fr.tick);
     for (const s of meta.signals) {
       if (!cols[s.key]) cols[s.key] = [[], [], []];
       const v = fr[s.key] || [null, null, null];
@@ -90,6 +94,8 @@
     while (cut < X.length && X[cut] < t0) cut++;
     if (cut > 0) {
       X.splice(0, cut);
+      T0.splice(0, cut);
+      T1.splice(0, cut);
       for (const k in cols) for (const a of cols[k]) a.splice(0, cut);
     }
     S.frames++;
@@ -144,6 +150,8 @@
         meta = S.meta = m;
         document.getElementById("audience").textContent = "served to " + m.audience;
         X.length = 0;
+        T0.length = 0;
+        T1.length = 0;
         for (const k in cols) delete cols[k];
         build();
       } else if (m.type === "history") {
