@@ -52,3 +52,10 @@ def test_report_runs_from_the_installed_package(wheel, tmp_path):
                           capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (tmp_path / "r" / "table2.md").is_file() and (tmp_path / "r" / "report.md").is_file()
+
+
+def test_the_wheel_holds_the_scope_page(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    for f in ("index.html", "scope.js", "uPlot.iife.min.js", "uPlot.min.css", "uPlot.LICENSE"):
+        assert f"furuta_rt/scope/static/{f}" in names
+    assert "furuta_rt/scope/server.py" in names
