@@ -195,3 +195,17 @@ def test_follow_streams_rows_within_100_ms_of_their_tick(tmp_path):
         assert np.median(lags) < 0.1, np.percentile(lags, [50, 90, 99])
     finally:
         assert d.stop() == 0
+
+
+def test_json_lines_one_object_per_record_nan_as_null():
+    from furuta_rt import exports
+
+    _, recs = two_engagements()
+    recs = recs[:5].copy()
+    recs["q1"][2] = np.nan  # as on hardware: no true position
+    lines = list(exports.json_lines(recs, 1e-3))
+    rows = [json.loads(ln) for ln in lines]  # strict JSON: no NaN token
+    assert len(rows) == 5 and all(ln.endswith("\n") for ln in lines)
+    assert rows[2]["q1"] is None and rows[1]["q1"] == recs["q1"][1]
+    assert rows[0]["t_run"] == recs["tick"][0] * 1e-3 and rows[0]["state_name"] == "ARMED"
+    assert "flags" not in rows[0] and rows[0]["rec_flags"] == int(recs["flags"][0])
