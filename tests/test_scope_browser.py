@@ -52,7 +52,7 @@ def _wait(page, expr: str, timeout_s: float, what: str):
 
 
 DRAWN = """() => {
-  const out = {ticks: window.scopeState.ticks(), dropped: window.scopeState.dropped};
+  const out = {ticks: window.scopeState.drawnTicks, dropped: window.scopeState.dropped};
   for (const id of ["q1", "tau"]) {
     const u = window.scopeState.plots[id];
     out[id] = {x: u.data[0], cols: u._spec.columns, data: u.data.slice(1)};
@@ -173,3 +173,20 @@ def test_a_slow_page_loses_frames_and_never_holds_up_the_others():
     dropped, fast_dropped, waiting = asyncio.run(main())
     assert dropped == 2 * server.CLIENT_QUEUE and fast_dropped == 0
     assert waiting == server.CLIENT_QUEUE  # bounded
+
+
+def test_without_a_daemon_the_page_says_so(tmp_path):
+    sync_playwright = _browser_or_skip()
+    scope, url, _ = start_scope(str(write_cfg(tmp_path)))
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+            page = browser.new_page()
+            page.goto(url)
+            _wait(page, "window.scopeState.shownState === 'no daemon'", 10, "no idle state")
+            assert "no records from the loop" in page.text_content("#conn")
+            assert page.evaluate("window.scopeState.frames") == 0
+            browser.close()
+    finally:
+        scope.terminate()
+        scope.wait(10)

@@ -65,6 +65,7 @@ class Source:
         self.seen = 0
         self.idle_since = time.monotonic()
         self._next_open = 0.0
+        self.error = "not opened yet"
 
     def read(self) -> tuple:
         """(records, lost) observed since the last call; empty while no
@@ -90,9 +91,11 @@ class Source:
     def _reopen(self) -> None:
         try:
             ring = Ring.open(self.name, consumer=False)
-        except Exception:  # not there (yet), or not a ring of this version
+        except Exception as e:  # not there (yet), unreadable, or not a ring of this version
             self.ring = None
+            self.error = str(e)
             return
+        self.error = ""
         if self.ring is not None and ring.write_count == self.ring.write_count:
             return  # the same (stalled or stopped) segment
         self.ring = ring
@@ -150,20 +153,29 @@ class Scope:
     async def _produce(self) -> None:
         period = 1.0 / self.rate_hz
         nxt = time.monotonic()
+        last_sent = 0.0
         while True:
             nxt += period
             recs, lost = self.source.read()
             fr = self.frames.frame(recs, lost)
+            now = time.monotonic()
             if fr is not None:
                 fr["daemon"] = self.status
                 self.publish(json.dumps(fr, allow_nan=False))
+                last_sent = now
+            elif now - last_sent > 1.0:  # no records: say why, once a second (not kept)
+                last_sent = now
+                self.publish(json.dumps({"type": "idle", "daemon": self.status,
+                                         "ring": self.source.name,
+                                         "ring_error": self.source.error}), keep=False)
             delay = nxt - time.monotonic()
             if delay < -1.0:  # far behind (suspended): do not catch up in a burst
                 nxt = time.monotonic()
             await asyncio.sleep(max(0.0, delay))
 
-    def publish(self, msg: str) -> None:
-        self.history.append(msg)
+    def publish(self, msg: str, keep: bool = True) -> None:
+        if keep:
+            self.history.append(msg)
         for c in list(self.clients):
             try:
                 c.queue.put_nowait(msg)

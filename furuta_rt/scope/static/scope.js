@@ -5,7 +5,7 @@
 (function () {
   const S = window.scopeState = {frames: 0, lastTick: -1, lastSeq: 0, state: null,
                                  dropped: 0, connected: false, plots: {}, meta: null,
-                                 ticks: () => ({first: T0.slice(), last: T1.slice()})};
+                                 drawnTicks: {first: [], last: []}};
   const X = [];            // t_run of each frame, s
   const T0 = [], T1 = [];  // the first and last tick of each frame (what its min/max cover)
   const cols = {};          // key -> [last[], min[], max[]]
@@ -80,6 +80,8 @@
   }
 
   function push(fr) {
+    const conn = document.getElementById("conn");
+    if (conn.className === "kv down" && S.connected) { conn.textContent = ""; conn.className = "kv"; }
     X.push(fr.t_run);
     T0.push(fr.tick0);
     T1.push(fr.tick);
@@ -109,6 +111,7 @@
   function render() {
     if (!dirty || !meta) return;
     dirty = false;
+    S.drawnTicks = {first: T0.slice(), last: T1.slice()};  // of the points drawn now
     for (const id in S.plots) {
       const u = S.plots[id], p = u._spec;
       const data = [X.slice()];
@@ -158,6 +161,15 @@
         for (const fr of m.frames) push(fr);
       } else if (m.type === "frame") {
         push(m);
+      } else if (m.type === "idle") {
+        const st = document.getElementById("state");
+        const d = m.daemon || {};
+        st.textContent = d.state || "no daemon";
+        st.className = "badge " + (d.state || "");
+        S.shownState = st.textContent;
+        conn.textContent = "no records from the loop (" + (m.ring_error || d.error ||
+                           "the ring " + m.ring + " does not advance") + ")";
+        conn.className = "kv down";
       } else if (m.type === "dropped") {
         S.dropped = m.dropped;
       }
