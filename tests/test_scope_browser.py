@@ -190,3 +190,38 @@ def test_without_a_daemon_the_page_says_so(tmp_path):
     finally:
         scope.terminate()
         scope.wait(10)
+
+
+def test_the_scope_observes_the_ring_without_consuming_it():
+    """The drain (the ring's consumer) gets every record while the scope reads
+    the same ring: the observer never moves the read counter."""
+    from furuta_rt import config
+    from furuta_rt.core import Ring, records
+    from furuta_rt.scope import frames, server
+
+    name = f"/furuta-rt-scopetest-{os.getpid()}"
+    ring = Ring.create(1024, name)
+    try:
+        cfg = config.defaults()
+        src = server.Source(cfg, ring_name=name)
+        build = frames.FrameBuilder(1e-3)
+        src.read()  # opens it
+        seen = []
+        for k in range(5):
+            r = records(30)
+            r["tick"] = np.arange(30) + 30 * k
+            r["tau"] = np.sin(r["tick"])
+            for one in r:
+                assert ring.push(one)
+            recs, lost = src.read()
+            fr = build.frame(recs, lost)
+            seen.append(fr)
+            assert ring.read_count == 0  # nothing consumed by the scope
+        got = ring.drain()
+        assert len(got) == 150 and ring.read_count == 150
+        last = seen[-1]
+        assert last["tick0"] == 120 and last["tick"] == 149
+        assert last["tau"][1] == pytest.approx(np.sin(np.arange(120, 150)).min())
+        assert last["tau"][2] == pytest.approx(np.sin(np.arange(120, 150)).max())
+    finally:
+        ring.unlink()

@@ -74,8 +74,13 @@
         legend: {live: false},
         cursor: {drag: {x: false, y: false}},
       };
-      S.plots[p.id] = new uPlot(opts, [[]].concat(p.columns.map(() => [])), el);
-      S.plots[p.id]._spec = p;
+      const u = new uPlot(opts, [[]].concat(p.columns.map(() => [])), el);
+      u._spec = p;
+      // the min/max bands need no legend entry of their own
+      u.root.querySelectorAll(".u-legend .u-series").forEach((row) => {
+        if (/ (min|max)\s*$/.test(row.textContent)) row.style.display = "none";
+      });
+      S.plots[p.id] = u;
     }
   }
 
