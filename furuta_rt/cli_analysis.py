@@ -209,6 +209,10 @@ def report(out_dir: str, duration_s: Optional[float], config_paths: Sequence[str
     if config_paths or log_runs:
         from .cli_logstudy import report_own
 
+        if duration_s is not None:
+            raise click.UsageError("--duration shortens the paper's six runs; for your own, set "
+                                   "experiment.duration_s and window_s in their configs")
+
         report_own(out_dir, config_paths, log_runs, log_config)
         return
 
