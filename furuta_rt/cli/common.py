@@ -4,12 +4,14 @@ path, the value and what is allowed, before anything moves), client errors
 as messages, strict JSON."""
 from __future__ import annotations
 
-from typing import Any, Dict, Sequence
+from pathlib import Path
+from typing import Any, Dict, Optional, Sequence
 
 import click
 
 from furuta_rt import config as cfgmod
 from furuta_rt.config import checks as validate
+from furuta_rt.runtime import dirs
 from furuta_rt.runtime.client import ClientError
 
 HINT = ("Hint: fix the file or override it with --set KEY.PATH=VALUE; "
@@ -57,3 +59,30 @@ def json_safe(o: Any) -> Any:
     if isinstance(o, (list, tuple)):
         return [json_safe(v) for v in o]
     return o
+
+
+def log_dir_of(config_path: Optional[str]) -> Path:
+    """The log directory of a config (the default one without)."""
+    cfg = load(config_path, full=False) if config_path else cfgmod.defaults()
+    return dirs.log_dir(cfg)
+
+
+def _fmt(v: float, width: int = 10) -> str:
+    return f"{v:{width}.4f}" if v == v else f"{'nan':>{width}}"
+
+
+def format_indexes(s: Dict[str, Any]) -> str:
+    t1, t2 = s["window"]
+    rows = [
+        ("MAV{e}", "rad", s["mav_e"]),
+        ("RMS{e}", "rad", s["rms_e"]),
+        ("RMS{tau}", "N·m", s["rms_tau"]),
+        ("IAE(t2)", "rad·s", s["iae"]),
+        ("ISE(t2)", "rad²·s", s["ise"]),
+    ]
+    lines = [f"indexes over [{t1:g}, {t2:g}] s ({s.get('positions', 'true')} positions, "
+             "applied torque)"]
+    lines += [f"  {name:<10} {_fmt(v)}  [{unit}]" for name, unit, v in rows]
+    lines.append(f"  {'IAE fit':<10} m = {_fmt(s['iae_fit']['m'], 0)}  b = {_fmt(s['iae_fit']['b'], 0)}")
+    lines.append(f"  {'ISE fit':<10} m = {_fmt(s['ise_fit']['m'], 0)}  b = {_fmt(s['ise_fit']['b'], 0)}")
+    return "\n".join(lines)

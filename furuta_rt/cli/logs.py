@@ -6,23 +6,14 @@ from typing import Any, Dict, Optional
 
 import click
 
-from furuta_rt import config as cfgmod
-from furuta_rt.cli.common import (
-    client_call,
-    load,
-)
-from furuta_rt.runtime import client, dirs, logs
+from furuta_rt.cli import logstudy
+from furuta_rt.cli.common import client_call, load, log_dir_of
+from furuta_rt.runtime import client, exports, logs
 
 
 @click.group()
 def log() -> None:
     """Run logs: list them, dump one, or watch a running daemon."""
-
-
-def log_dir_of(config_path: Optional[str]) -> Path:
-
-    cfg = load(config_path, full=False) if config_path else cfgmod.defaults()
-    return dirs.log_dir(cfg)
 
 
 @log.command(name="ls")
@@ -44,8 +35,11 @@ def log_ls(config_path: Optional[str]) -> None:
 @click.argument("run_name", required=False, metavar="RUN")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="The config whose log directory (or daemon, with --live) to use.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "npz", "json"]), default="csv",
-              show_default=True)
+@click.option("--format", "fmt", type=click.Choice(["csv", "npz", "json", "mcap", "mat"]),
+              default="csv", show_default=True,
+              help="csv (units and metadata in # lines), json (with --follow: JSON lines), npz, "
+                   "mcap (Foxglove, PlotJuggler) or mat (MATLAB v5); mcap and mat need the "
+                   "[export] extra.")
 @click.option("--from", "t_from", type=float, default=None,
               help="From this trajectory time, s (t = 0 before control engages).")
 @click.option("--to", "t_to", type=float, default=None, help="Up to this trajectory time, s.")
@@ -56,18 +50,24 @@ def log_ls(config_path: Optional[str]) -> None:
 @click.option("--live", is_flag=True, help="Read the ring of the running daemon instead.")
 @click.option("--seconds", type=float, default=5.0, show_default=True,
               help="With --live: how long to watch, s.")
+@click.option("--follow", is_flag=True,
+              help="With --live: stream rows as they arrive (csv, or json as JSON lines) until "
+                   "interrupted or the daemon stops.")
 def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_from: Optional[float],
              t_to: Optional[float], engagement: Optional[int], out_path: Optional[str], live: bool,
-             seconds: float) -> None:
+             seconds: float, follow: bool = False) -> None:
     """Dump a run (a name from `log ls`, a unique part of it, `latest`, or a path)."""
     import io
 
     import numpy as np
 
 
-    if fmt == "npz" and not out_path:
-        raise click.UsageError("--format npz needs --out PATH")
+    if fmt in ("npz", "mcap", "mat") and not out_path:
+        raise click.UsageError(f"--format {fmt} needs --out PATH")
     meta: Dict[str, Any] = {}
+    if follow:
+        logstudy.dump_follow(config_path, fmt, out_path, live)
+        return
     if live:
         if not config_path:
             raise click.UsageError("--live needs --config FILE to find the daemon")
@@ -81,7 +81,7 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
         if lost:
             click.echo(f"warning: {lost} records were overwritten before they could be read",
                        err=True)
-        meta = {"source": "live", "lost": lost}
+        meta = {"source": "live", "lost": lost, "header": {"config": cfg}}
     else:
         if not run_name:
             raise click.UsageError("give a RUN (see `furuta-rt log ls`) or --live")
@@ -116,13 +116,20 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
             k: v for k, v in meta.items() if k != "header"}})
         click.echo(f"{len(recs)} records -> {out_path}", err=True)
         return
+    if fmt in ("mcap", "mat"):
+        logstudy.dump_binary(fmt, str(out_path), recs, meta)
+        return
     buf = io.StringIO()
     if fmt == "csv":
-        logs.to_csv(recs, buf)
+        exports.to_csv(recs, buf, meta)
     else:
-        logs.to_json(recs, {k: v for k, v in meta.items()}, buf)
+        exports.to_json(recs, {k: v for k, v in meta.items()}, buf)
     if out_path:
         Path(out_path).write_text(buf.getvalue())
         click.echo(f"{len(recs)} records -> {out_path}", err=True)
     else:
         click.echo(buf.getvalue(), nl=False)
+
+
+for _cmd in (logstudy.log_summary, logstudy.log_plot, logstudy.log_compare):
+    log.add_command(_cmd)

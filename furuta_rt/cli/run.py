@@ -4,44 +4,18 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Any, Dict, List, Optional
+from typing import List, Optional
 
 import click
 
 from furuta_rt import controllers
-from furuta_rt.cli.common import (
-    config_option,
-    json_safe,
-    load,
-    set_option,
-)
+from furuta_rt.cli.common import config_option, format_indexes, json_safe, load, set_option
 from furuta_rt.hw import backends
 from furuta_rt.runtime import daemon as dmod
 from furuta_rt.runtime import logs
 from furuta_rt.runtime import run as rtrun
 from furuta_rt.runtime.realtime import StatusLine
 from furuta_rt.study import experiment
-
-
-def _fmt(v: float, width: int = 10) -> str:
-    return f"{v:{width}.4f}" if v == v else f"{'nan':>{width}}"
-
-
-def format_indexes(s: Dict[str, Any]) -> str:
-    t1, t2 = s["window"]
-    rows = [
-        ("MAV{e}", "rad", s["mav_e"]),
-        ("RMS{e}", "rad", s["rms_e"]),
-        ("RMS{tau}", "N·m", s["rms_tau"]),
-        ("IAE(t2)", "rad·s", s["iae"]),
-        ("ISE(t2)", "rad²·s", s["ise"]),
-    ]
-    lines = [f"indexes over [{t1:g}, {t2:g}] s ({s.get('positions', 'true')} positions, "
-             "applied torque)"]
-    lines += [f"  {name:<10} {_fmt(v)}  [{unit}]" for name, unit, v in rows]
-    lines.append(f"  {'IAE fit':<10} m = {_fmt(s['iae_fit']['m'], 0)}  b = {_fmt(s['iae_fit']['b'], 0)}")
-    lines.append(f"  {'ISE fit':<10} m = {_fmt(s['ise_fit']['m'], 0)}  b = {_fmt(s['ise_fit']['b'], 0)}")
-    return "\n".join(lines)
 
 
 @click.command()

@@ -114,7 +114,7 @@ class LogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o640)
         self._f: Optional[BinaryIO] = os.fdopen(fd, "wb", buffering=0)
-        body = json.dumps(hdr, default=_json_default).encode()
+        body = json.dumps(hdr, default=json_default).encode()
         self._f.write(FILE_MAGIC + struct.pack("<I", len(body)) + body)
         self.records_written = 0
 
@@ -148,7 +148,7 @@ class LogWriter:
     def event(self, kind: str, wall_time: Optional[str] = None, **data: Any) -> None:
         ev = {"event": kind,
               "wall_time": wall_time or _dt.datetime.now(_dt.timezone.utc).isoformat(), **data}
-        self._block(KIND_EVENT, json.dumps(ev, default=_json_default).encode())
+        self._block(KIND_EVENT, json.dumps(ev, default=json_default).encode())
 
     def close(self) -> None:
         if self._f is not None:
@@ -157,7 +157,7 @@ class LogWriter:
             self._f = None
 
 
-def _json_default(o: Any) -> Any:
+def json_default(o: Any) -> Any:
     if isinstance(o, (np.integer,)):
         return int(o)
     if isinstance(o, (np.floating,)):
@@ -311,24 +311,12 @@ def _names(recs: np.ndarray) -> Tuple[str, ...]:
     return names
 
 
-def to_csv(recs: np.ndarray, out: io.TextIOBase) -> None:
-    out.write(",".join(_names(recs)) + "\n")
-    for row in recs.tolist():
-        out.write(",".join(repr(v) if isinstance(v, float) else str(v) for v in row) + "\n")
-
-
-def to_json(recs: np.ndarray, meta: Dict[str, Any], out: io.TextIOBase) -> None:
-    cols = {n: recs[n].tolist() for n in _names(recs)}
-    json.dump({**meta, "columns": cols}, out, default=_json_default)
-    out.write("\n")
-
-
 def write_npz(path: Union[str, Path], records: np.ndarray, cfg: Dict[str, Any],
               extra: Optional[Dict[str, Any]] = None) -> None:
     """One array per column, plus the config and units as JSON in ``meta``."""
     cols = {name: np.ascontiguousarray(records[name]) for name in _names(records)}
     meta = {"config": cfg, "units": {k: UNITS.get(k, "") for k in cols}, **(extra or {})}
-    cols["meta"] = np.array(json.dumps(meta, default=_json_default))
+    cols["meta"] = np.array(json.dumps(meta, default=json_default))
     np.savez(path, **cols)  # type: ignore[arg-type]  # numpy's stub types savez's kwargs as bool
 
 

@@ -78,7 +78,9 @@ def write_report(out_dir: Union[str, Path], duration_s: Optional[float] = None,
         f"omega={om:g}": v for om, v in parts.items()}})
     if _have_matplotlib():
         paths.update(write_figures(runs, out))
-        note = "Figures: fig4.png … fig9.png (Figs. 4–9 of the paper, simulated)."
+        note = ("Figures: fig4.png … fig9.png (Figs. 4–9 of the paper, simulated; the index "
+                "window shaded).\n\n" + "\n\n".join(
+                    f"![Fig. {n}](fig{n}.png)" for n in range(4, 10)))
     else:
         note = ("Figures skipped: matplotlib is not installed (install the `[plot]` extra, "
                 "`pip install 'furuta-rt[plot]'`, for fig4.png … fig9.png).")
