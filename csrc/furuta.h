@@ -180,6 +180,82 @@ void fr_ctrl_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T); /* RT *
 double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
                     fr_ctrl_state *s, const fr_ctrl_in *in, double *y); /* RT */
 
+/* ---- swing-up (ctrl_swingup.c) ----------------------------------------------
+ * Energy control (Astrom & Furuta, Automatica 36, 2000) through the arm:
+ * the pendulum's energy E = 1/2 theta4 dq2^2 + theta5 (cos q2 - 1) (0 upright
+ * at rest, -2 theta5 hanging at rest, J) is driven towards a target (0 to
+ * swing up, -2 theta5 to let down) by the commanded arm acceleration
+ *   v = sat_amax(k_E (E - E_target) sgn(dq2 cos q2)) - kp_arm q1 - kd_arm dq1
+ *       - (kp_arm beyond the soft travel) ...,
+ * realised by collocated partial feedback linearisation through the model,
+ * tau = (v - f_z1)/g_z1, saturated at tau_max_nm.  A pendulum hanging at
+ * rest (E within kick_energy_j of -2 theta5, |dq2| below kick_speed_rad_s)
+ * is kicked with v = +accel_max.  The let-down uses its own k_E, kp_arm
+ * and kd_arm (let_down_*) and adds let_down_damping *
+ * dq2 cos q2 inside the saturation (dE/dt of that term is -theta3
+ * let_down_damping (dq2 cos q2)^2 <= 0: it still removes energy where the
+ * energy term has little left).  Angles: q2 from upright, any winding.
+ * The E of the energy term is held (fr_swingup_state): E itself while
+ * |q2| <= energy_top_q2_rad, and theta5 (cos q2 - 1) at each turning point
+ * of the pendulum (dq2 changes sign) below that, so that a model whose
+ * theta4 and theta5 are off still pumps the turning points to the top (the
+ * instantaneous E of a wrong model swings by +-|dtheta5| 2 along an orbit). */
+#define FR_SU_OFF 0          /* arming starts the controller (catch window) */
+#define FR_SU_START 1        /* arming starts the swing-up */
+#define FR_SU_PUMP 0         /* fr_swingup_step: swing up (E -> 0) */
+#define FR_SU_LETDOWN 1      /* let down (E -> -2 theta5) */
+typedef struct {
+    int start;                   /* FR_SU_OFF or FR_SU_START */
+    int let_down;                /* 1: a let-down request lets the pendulum down */
+    double k_energy;             /* k_E, (rad/s^2)/J */
+    double accel_max_rad_s2;     /* saturation of the energy term, rad/s^2 */
+    double kp_arm;               /* arm centring, 1/s^2 */
+    double kd_arm;               /* arm damping, 1/s */
+    double travel_rad;           /* |q1| the arm should stay within (> 0) */
+    double tau_max_nm;           /* the swing-up's own torque limit (> 0) */
+    double kick_speed_rad_s;     /* |dq2| below this ... */
+    double kick_energy_j;        /* ... and E below -2 theta5 + this: kick */
+    double energy_top_q2_rad;    /* E itself is used within this |q2| */
+    double catch_q2_rad;         /* caught: |q2| <= this ... */
+    double catch_energy_j;       /* ... and |E| <= this */
+    double catch_ramp_s;         /* at a catch the reference is blended in from
+                                    the arm's position over this (0 = a step) */
+    double fall_back_q2_rad;     /* once caught, |q2| beyond this swings up
+                                    again instead of tripping (0 = off) */
+    double let_down_damping;     /* let-down: + this * dq2 cos q2 (damping), 1/s */
+    double let_down_k_energy;    /* the let-down's k_E, kp_arm, kd_arm (gentler */
+    double let_down_kp_arm;      /*  than the swing-up's: a stiff arm and a     */
+    double let_down_kd_arm;      /*  saturated energy term lock into a cycle)   */
+    double rest_energy_j;        /* let-down done: E within this of -2 theta5 */
+    double rest_speed_rad_s;     /* and both speeds below this */
+    uint32_t let_down_ticks;     /* let-down gives up (zero torque) after this */
+} fr_swingup_params;
+
+typedef struct {
+    double e_hold;               /* the held energy the law pumps with (J) */
+    double dq2_prev;             /* the previous tick's dq2 (rad/s) */
+    int primed;
+} fr_swingup_state;
+
+int fr_swingup_check(const fr_swingup_params *s);                     /* any */
+void fr_swingup_reset(fr_swingup_state *st);                           /* RT */
+/* E of the pendulum (J).                                               RT */
+double fr_swingup_energy(const fr_params *p, double q2, double dq2);
+/* the swing-up (FR_SU_PUMP) or let-down (FR_SU_LETDOWN) torque, saturated
+ * at s->tau_max_nm; *v gets the commanded arm acceleration (rad/s^2).  RT */
+double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
+                       fr_swingup_state *st, int mode, const double q[2],
+                       const double dq[2], double *v);
+/* the catch condition (|q2| wrapped, energy error), the fall-back
+ * condition, the let-down's end (1 or 0).                                RT */
+int fr_swingup_caught(const fr_params *p, const fr_swingup_params *s,
+                      double q2, double dq2);
+int fr_swingup_fell(const fr_swingup_params *s, double q2);
+int fr_swingup_rested(const fr_params *p, const fr_swingup_params *s,
+                      const double q[2], const double dq[2]);
+/* q wrapped into (-pi, pi].                                             RT */
+double fr_wrap_pi(double q);
+
 /* ---- simulated plant (plant.c) ---------------------------------------------
  * The model integrated by fixed-step RK4, substeps per control period,
  * tau held constant over the period (zero-order hold), saturated at
@@ -231,6 +307,11 @@ typedef struct {
 #define FR_RECF_PARAMS 2         /* a staged parameter set took effect here */
 #define FR_RECF_ENGAGED 4        /* control engaged at this tick (t = 0) */
 #define FR_RECF_TRIPPED 8        /* this tick tripped (its zero torque is here) */
+#define FR_RECF_SWINGUP 16       /* the swing-up law ran this tick (the mode) */
+#define FR_RECF_CAUGHT 32        /* caught here: swing-up -> the controller */
+#define FR_RECF_FELL 64          /* fell here: the controller -> swing-up */
+#define FR_RECF_LETDOWN 128      /* the let-down law ran this tick */
+#define FR_RECF_RESTED 256       /* the let-down ended here: zero torque, DISARMED */
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */
@@ -353,6 +434,7 @@ typedef struct {
                                  a set that changes the reference or ramp_s
                                  staged during a blend is taken, whole, at the
                                  first tick boundary after the blend */
+    fr_swingup_params su;     /* swing-up, catch, fall-back, let-down (zeros: off) */
 } fr_loop_params;
 
 #define FR_HIST_BUCKETS 1000  /* 1 us buckets; the last one holds >= 999 us */
@@ -390,6 +472,10 @@ int fr_loop_pending(const fr_loop *L);     /* 1 while a set is staged */
 void fr_loop_arm(fr_loop *L);       /* from DISARMED or TRIPPED: t = 0 there */
 void fr_loop_disarm(fr_loop *L);    /* zero torque, DISARMED */
 void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
+/* with su.let_down: let the pendulum down (energy removed until it hangs
+ * still), then zero torque, DISARMED (flag FR_RECF_RESTED); without it, or
+ * when not engaged, the same as fr_loop_disarm.                        */
+void fr_loop_let_down(fr_loop *L);
 void fr_loop_heartbeat(fr_loop *L);
 uint32_t fr_loop_state(const fr_loop *L);
 uint32_t fr_loop_trip_cause(const fr_loop *L);
@@ -475,6 +561,9 @@ int fr_rt_error(const fr_loop *L);
 double fr_bench_ctrl(const fr_params *p, const fr_ctrl_params *c,
                      const fr_ctrl_in *in, uint64_t n, double *sink);
 double fr_bench_plant(fr_plant *pl, double tau, double T, uint64_t n);
+double fr_bench_swingup(const fr_params *p, const fr_swingup_params *s,
+                        const double q[2], const double dq[2], uint64_t n,
+                        double *sink);
 
 /* FR_CDEF_END */
 

@@ -18,7 +18,8 @@ static int check_loop_params(const fr_loop_params *lp)
         return FR_EINVAL;
     if (!isfinite(lp->ramp_s) || lp->ramp_s < 0.0)
         return FR_EINVAL;
-    if (fr_ctrl_check(&lp->ctrl) != FR_OK || fr_ref_check(&lp->ref) != FR_OK)
+    if (fr_ctrl_check(&lp->ctrl) != FR_OK || fr_ref_check(&lp->ref) != FR_OK ||
+        fr_swingup_check(&lp->su) != FR_OK)
         return FR_EINVAL;
     fr_vel_state v;
     return fr_vel_init(&v, &lp->vel, lp->period_s);
@@ -75,6 +76,7 @@ int fr_loop_pending(const fr_loop *L) { return atomic_load(&L->pending); }
 void fr_loop_arm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_ARM); }
 void fr_loop_disarm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_DISARM); }
 void fr_loop_trip(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_TRIP); }
+void fr_loop_let_down(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_LETDOWN); }
 void fr_loop_heartbeat(fr_loop *L) { atomic_fetch_add(&L->heartbeat, 1); }
 uint32_t fr_loop_state(const fr_loop *L) { return atomic_load(&L->state_pub); }
 uint32_t fr_loop_trip_cause(const fr_loop *L)
@@ -124,6 +126,18 @@ static void engage(fr_loop *L, uint64_t index)
 {
     L->state = FR_STATE_ARMED;
     L->cause = FR_TRIP_NONE;
+    if (L->p.su.start == FR_SU_START) {
+        /* the swing-up runs first; the trajectory's clock (t = 0, the
+         * engagement) starts at the catch, in the tick */
+        L->mode = FR_MODE_SWINGUP;
+        fr_swingup_reset(&L->su);
+        L->engaged = 0;
+        L->blending = 0;
+        L->hb_seen = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
+        L->hb_index = index;
+        return;
+    }
+    L->mode = FR_MODE_CONTROL;
     L->index0 = index;
     L->engaged = 1;
     /* with a ramp, the reference starts where the arm is: no step in e1
@@ -131,6 +145,7 @@ static void engage(fr_loop *L, uint64_t index)
     double q1 = L->have_prev ? L->q_prev[0] : L->p.ref.offset_rad;
     L->ref_from = (fr_ref_params){FR_REF_CONSTANT, 0.0, 0.0, q1};
     L->blend_t0 = 0.0;
+    L->blend_s = L->p.ramp_s;
     L->blending = L->p.ramp_s > 0.0;
     L->events |= FR_RECF_ENGAGED; /* counted once its record is out */
     fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
@@ -171,6 +186,7 @@ static void take_staged(fr_loop *L, uint64_t index)
                     /* a runtime change of reference is blended in from the old */
                     L->ref_from = L->p.ref;
                     L->blend_t0 = (double)(index - L->index0) * L->p.period_s;
+                    L->blend_s = L->p_next.ramp_s;
                     L->blending = 1;
                 }
                 L->p = L->p_next;
@@ -188,8 +204,55 @@ static void take_staged(fr_loop *L, uint64_t index)
         trip(L, FR_TRIP_EXTERNAL);
     else if (req & FR_REQ_DISARM)
         L->state = FR_STATE_DISARMED;
-    else if (req & FR_REQ_ARM)
+    else if (req & FR_REQ_LETDOWN) {
+        if (armed && L->p.su.let_down && L->mode != FR_MODE_LETDOWN) {
+            L->mode = FR_MODE_LETDOWN;
+            fr_swingup_reset(&L->su);
+            L->letdown_index = index;
+        } else if (!(armed && L->mode == FR_MODE_LETDOWN))
+            L->state = FR_STATE_DISARMED;
+    } else if (req & FR_REQ_ARM)
         engage(L, index);
+}
+
+/* while ARMED, before the reference: swing-up -> controller the tick the
+ * catch condition holds (the first catch starts the trajectory's clock,
+ * t = 0; the reference is blended in from the arm's position there),
+ * controller -> swing-up past the fall-back bound, and the let-down's end
+ * (zero torque from this tick, DISARMED) */
+static void switch_mode(fr_loop *L, uint64_t index, const double q_m[2],
+                        const double dq[2])
+{
+    const fr_swingup_params *su = &L->p.su;
+    if (L->mode == FR_MODE_SWINGUP) {
+        if (!fr_swingup_caught(&L->p.model, su, q_m[1], dq[1]))
+            return;
+        L->mode = FR_MODE_CONTROL;
+        L->events |= FR_RECF_CAUGHT;
+        if (!L->engaged) {
+            L->engaged = 1;
+            L->index0 = index;
+            L->events |= FR_RECF_ENGAGED; /* counted once its record is out */
+        }
+        L->ref_from = (fr_ref_params){FR_REF_CONSTANT, 0.0, 0.0, q_m[0]};
+        L->blend_t0 = (double)(index - L->index0) * L->p.period_s;
+        L->blend_s = su->catch_ramp_s;
+        L->blending = su->catch_ramp_s > 0.0;
+        fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
+    } else if (L->mode == FR_MODE_CONTROL) {
+        if (fr_swingup_fell(su, q_m[1])) {
+            L->mode = FR_MODE_SWINGUP;
+            fr_swingup_reset(&L->su);
+            L->events |= FR_RECF_FELL;
+            L->blending = 0;
+        }
+    } else if (L->mode == FR_MODE_LETDOWN) {
+        if (fr_swingup_rested(&L->p.model, su, q_m, dq) ||
+            index - L->letdown_index >= su->let_down_ticks) {
+            L->state = FR_STATE_DISARMED;
+            L->events |= FR_RECF_RESTED;
+        }
+    }
 }
 
 void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
@@ -223,6 +286,10 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
         q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
     }
+    /* the pendulum's angle wrapped into (-pi, pi]: a pendulum that swung
+     * over is upright at 0 whichever way it went */
+    q_m[1] = fr_wrap_pi(q_m[1]);
+    q_true[1] = fr_wrap_pi(q_true[1]);
     if ((L->events & FR_RECF_ENGAGED) && io == FR_OK && isfinite(q_m[0]))
         L->ref_from.offset_rad = q_m[0]; /* the blend starts at this reading */
 
@@ -238,31 +305,50 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     double dq[2];
     fr_vel_step_n(&L->vel, q_m, periods, dq);
 
-    /* 3. reference, on the trajectory clock (t = 0 where control engaged) */
+    /* 3. the mode switches (swing-up <-> controller, the let-down's end) */
     int armed = L->state == FR_STATE_ARMED;
+    if (armed)
+        switch_mode(L, index, q_m, dq);
+    armed = L->state == FR_STATE_ARMED;
+
+    /* 4. reference, on the trajectory clock (t = 0 where control engaged) */
     double t = L->engaged ? (double)(index - L->index0) * L->p.period_s : 0.0;
     fr_ref_out r;
-    if (L->blending && t < L->blend_t0 + L->p.ramp_s)
-        fr_ref_blend(&L->ref_from, &L->p.ref, L->blend_t0, L->p.ramp_s, t, &r);
+    if (L->blending && t < L->blend_t0 + L->blend_s)
+        fr_ref_blend(&L->ref_from, &L->p.ref, L->blend_t0, L->blend_s, t, &r);
     else {
         L->blending = 0;
         fr_ref_eval(&L->p.ref, t, &r);
     }
 
-    /* 4. controller */
+    /* 5. controller, or the swing-up law */
     double y = NAN, tau_cmd = 0.0;
-    if (armed) {
+    if (armed && L->mode == FR_MODE_CONTROL) {
         fr_ctrl_in in = {{q_m[0], q_m[1]}, {dq[0], dq[1]}, r.qd1, r.dqd1,
                          r.ddqd1, (double)periods * L->p.period_s};
         tau_cmd = fr_ctrl_step(&L->p.model, &L->p.ctrl, &L->cs, &in, &y);
+    } else if (armed) {
+        int letdown = L->mode == FR_MODE_LETDOWN;
+        double v;
+        tau_cmd = fr_swingup_step(&L->p.model, &L->p.su, &L->su,
+                                  letdown ? FR_SU_LETDOWN : FR_SU_PUMP, q_m, dq, &v);
+        L->events |= letdown ? FR_RECF_LETDOWN : FR_RECF_SWINGUP;
     }
 
-    /* 5. hard limits */
+    /* 6. hard limits; the upright q2 limit only while the controller runs
+     * (and not when a fall-back to swing-up replaces it) */
+    const fr_safety_params *sp = &L->sp;
+    fr_safety_params sp_mode;
+    if (armed && (L->mode != FR_MODE_CONTROL || L->p.su.fall_back_q2_rad > 0.0)) {
+        sp_mode = L->sp;
+        sp_mode.q2_limit_rad = 0.0;
+        sp = &sp_mode;
+    }
     uint32_t cause = FR_TRIP_NONE;
     if (io != FR_OK)
         cause = FR_TRIP_BACKEND;
     if (!cause)
-        cause = fr_safety_check_inputs(&L->sp, q_m,
+        cause = fr_safety_check_inputs(sp, q_m,
                                        L->have_prev ? L->q_prev : NULL, dq);
     uint64_t hb = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
     if (hb != L->hb_seen) {
@@ -296,7 +382,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     if (clamped)
         L->n_clamped++;
 
-    /* 6. write the backend */
+    /* 7. write the backend */
     if (L->b->ops->write(L->b, tau) != FR_OK) {
         trip(L, FR_TRIP_BACKEND);
         L->b->ops->safe_off(L->b);
@@ -307,7 +393,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     L->q_prev[1] = q_m[1];
     L->have_prev = 1;
 
-    /* 7. the record */
+    /* 8. the record */
     rec->tick = index;
     rec->t = t;
     rec->q1 = q_true[0];

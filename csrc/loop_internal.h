@@ -13,6 +13,13 @@
 #define FR_REQ_ARM 1u
 #define FR_REQ_DISARM 2u
 #define FR_REQ_TRIP 4u
+#define FR_REQ_LETDOWN 8u
+
+/* what runs while ARMED (loop.c): the configured controller, the swing-up,
+ * or the let-down (fr_loop_params.su) */
+#define FR_MODE_CONTROL 0
+#define FR_MODE_SWINGUP 1
+#define FR_MODE_LETDOWN 2
 
 struct fr_loop {
     /* owned by the tick (the RT thread while it runs) */
@@ -20,6 +27,7 @@ struct fr_loop {
     fr_safety_params sp;
     fr_vel_state vel;
     fr_ctrl_state cs;
+    fr_swingup_state su;  /* the swing-up's held energy */
     fr_backend *b;
     fr_ring *ring;
     uint32_t state, cause;
@@ -46,6 +54,9 @@ struct fr_loop {
     fr_ref_params ref_from;
     double blend_t0;
     int blending;
+    double blend_s;       /* the running blend's length (s) */
+    int mode;             /* FR_MODE_*, while ARMED */
+    uint64_t letdown_index; /* period index where the let-down began */
     uint32_t events; /* FR_RECF_ENGAGED / _TRIPPED / _PARAMS of this tick */
     /* the tick's own counters, published into stats by fr_loop_emit */
     uint64_t n_overruns, n_late, n_clamped, n_params;

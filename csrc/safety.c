@@ -27,8 +27,11 @@ uint32_t fr_safety_check_inputs(const fr_safety_params *s, const double q_m[2],
     if (!isfinite(q_m[0]) || !isfinite(q_m[1]) || !isfinite(dq[0]) ||
         !isfinite(dq[1]))
         return FR_TRIP_NONFINITE;
-    if (q_prev && (beyond(q_m[0] - q_prev[0], s->jump_limit_rad) ||
-                   beyond(q_m[1] - q_prev[1], s->jump_limit_rad)))
+    /* the step wrapped into (-pi, pi], as the velocity estimate takes it:
+     * a wrapped q2 crossing +-pi (a pendulum swinging through the bottom)
+     * is a small step, not a 2 pi jump */
+    if (q_prev && (beyond(fr_wrap_pi(q_m[0] - q_prev[0]), s->jump_limit_rad) ||
+                   beyond(fr_wrap_pi(q_m[1] - q_prev[1]), s->jump_limit_rad)))
         return FR_TRIP_JUMP;
     if (beyond(q_m[1], s->q2_limit_rad))
         return FR_TRIP_Q2;

@@ -123,6 +123,11 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
     else:
         result, run_log = _run_realtime(cfg, quiet)
     s = experiment.summary(result)
+    if cfg["arming"]["mode"] == "swing_up" or cfg["safety"]["on_q2_limit"] == "swing_up":
+        from . import swingup
+
+        s["swing_up"] = swingup.summary(cfg, result.records)
+        click.echo(swingup.format_summary(s["swing_up"]))
     click.echo(format_indexes(s))
     dur = cfg["experiment"]["duration_s"]
     if mode == "freerun":

@@ -224,6 +224,18 @@ SCHEMA: Schema = {
         "counts_per_rev": F("int", 4000, "encoder counts per revolution (0 = exact)", ge=0,
                             le=1 << 24),
         "tau_max_nm": F("float", 10.0, "amplifier saturation of the simulated rig, N·m", gt=0),
+        # the simulated rig's own model (a plant that differs from the controllers'
+        # model): null = the same as model.<key>
+        "model": {
+            **{
+                f"theta{i + 1}": F("float", None, f"the simulated plant's theta{i + 1}, "
+                                   f"{THETA_UNITS[i]} (null = model.theta{i + 1})", gt=0,
+                                   nullable=True)
+                for i in range(9)
+            },
+            "beta": F("float", None, "the simulated plant's beta, s/rad (null = model.beta)",
+                      gt=0, nullable=True),
+        },
         "initial_state": {
             "q1_rad": F("float", 0.0, "arm angle at t = 0, rad"),
             "q2_rad": F("float", 0.0, "pendulum angle from upright at t = 0, rad"),
@@ -255,6 +267,9 @@ SCHEMA: Schema = {
         "encoder_stale_s": F("float", 0.0, "an encoder reading unchanged this long while armed "
                              "trips (a stuck counter; 0 = off, as for regulation at a constant "
                              "reference), s", ge=0, le=60),
+        "on_q2_limit": F("str", "trip", "once caught, |q2| beyond the limit trips ('trip'), or "
+                         "swings the pendulum up again ('swing_up', beyond "
+                         "swing_up.fall_back_q2_rad)", choices=("trip", "swing_up")),
     },
     "experiment": {
         "duration_s": F("float", 15.0, "length of the run (its records are kept in memory: "
@@ -266,6 +281,46 @@ SCHEMA: Schema = {
         "catch_speed_rad_s": F("float", 0.5, "and both joint speed estimates within this, rad/s", gt=0),
         "catch_hold_s": F("float", 0.2, "held for this long, s", ge=0, le=60),
         "timeout_s": F("float", 0.0, "give up an arm request after this (0 = wait), s", ge=0),
+        "mode": F("str", "catch", "'catch': control engages once the pendulum is held in the "
+                  "catch window (lifted by hand); 'swing_up': arming swings it up from "
+                  "hanging and the loop switches to the controller at the catch",
+                  choices=("catch", "swing_up")),
+    },
+    # swing-up by energy control (docs/swing-up.md); used by arming.mode: swing_up,
+    # safety.on_q2_limit: swing_up and swing_up.let_down
+    "swing_up": {
+        "k_energy": F("float", 400.0, "k_E: commanded arm acceleration per joule of energy "
+                      "error, (rad/s²)/J", gt=0),
+        "accel_max_rad_s2": F("float", 15.0, "saturation of the energy term, rad/s²", gt=0),
+        "kp_arm": F("float", 10.0, "arm centring, 1/s²", ge=0),
+        "kd_arm": F("float", 3.0, "arm damping, 1/s", ge=0),
+        "travel_rad": F("float", math.pi, "|q1| the arm stays within while swinging, rad", gt=0),
+        "tau_max_nm": F("float", 2.0, "the swing-up's own torque limit, N·m", gt=0),
+        "kick_speed_rad_s": F("float", 0.3, "a pendulum slower than this ...", ge=0),
+        "kick_energy_j": F("float", 0.02, "... with less energy than hanging + this is kicked "
+                           "(full arm acceleration) to start, J", ge=0),
+        "energy_top_q2_rad": F("float", 0.5, "the energy term uses E itself within this |q2| "
+                               "and the height of the last turning point below it, rad", ge=0),
+        "catch_q2_rad": F("float", 0.2, "caught: |q2| within this ..., rad", gt=0),
+        "catch_energy_j": F("float", 0.015, "... and |E| (0 upright at rest) within this, J", gt=0),
+        "catch_ramp_s": F("float", 2.0, "at the catch the reference is blended in from the "
+                          "arm's position over this (0 = a step), s", ge=0),
+        "fall_back_q2_rad": F("float", None, "with safety.on_q2_limit: swing_up, |q2| beyond "
+                              "this swings up again (null = safety.q2_limit_rad), rad", gt=0,
+                              nullable=True),
+        "timeout_s": F("float", 30.0, "a swing-up not caught after this is given up (zero "
+                       "torque, disarmed), s", gt=0, le=3600),
+        "let_down": F("bool", False, "at the end of an experiment (duration or disarm) remove "
+                      "the energy until the pendulum hangs still, then zero torque"),
+        "let_down_damping": F("float", 5.0, "let down: arm acceleration per rad/s of "
+                              "dq2·cos q2 on top of the energy term (damping), 1/s", ge=0),
+        "let_down_k_energy": F("float", 50.0, "let down: k_E, (rad/s²)/J", ge=0),
+        "let_down_kp_arm": F("float", 3.0, "let down: arm centring, 1/s²", ge=0),
+        "let_down_kd_arm": F("float", 5.0, "let down: arm damping, 1/s", ge=0),
+        "rest_energy_j": F("float", 0.005, "let down: E within this of hanging ..., J", gt=0),
+        "rest_speed_rad_s": F("float", 0.2, "... and both speeds below this, rad/s", gt=0),
+        "let_down_timeout_s": F("float", 15.0, "the let-down gives up (zero torque) after "
+                                "this, s", gt=0, le=600),
     },
     "backend": {
         "kind": F("str", "sim", "the I/O: the simulated plant or the Sensoray 626",

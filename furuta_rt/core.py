@@ -219,6 +219,10 @@ class Loop:
     def trip(self) -> None:
         lib.fr_loop_trip(self._ptr)
 
+    def let_down(self) -> None:
+        """With swing_up.let_down: let the pendulum down, then DISARMED."""
+        lib.fr_loop_let_down(self._ptr)
+
     def heartbeat(self) -> None:
         lib.fr_loop_heartbeat(self._ptr)
 

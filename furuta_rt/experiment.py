@@ -41,7 +41,12 @@ def free_run(cfg: Config) -> RunResult:
     cfg = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
     loop = build_sim(cfg)
     loop.arm()
-    recs, wall = loop.run(params.n_ticks(cfg))
+    if cfg["arming"]["mode"] == "swing_up":
+        from . import swingup
+
+        recs, wall = swingup.free_run(cfg, loop)
+    else:
+        recs, wall = loop.run(params.n_ticks(cfg))
     t1, t2 = cfg["experiment"]["window_s"]
     return RunResult(recs, safe_indexes(recs, t1, t2), wall,
                      trip_cause=loop.trip_cause, state=loop.state)

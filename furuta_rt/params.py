@@ -27,6 +27,46 @@ def fill_model(p: Any, cfg: Config) -> None:
     p.beta = cfg["model"]["beta"]
 
 
+def plant_theta(cfg: Config) -> tuple:
+    """The simulated plant's (theta1..theta9, beta): plant.model, each null
+    key the same as model.<key>.  The controllers keep using ``model``."""
+    pm = cfg["plant"]["model"]
+    th = [pm[f"theta{i}"] if pm[f"theta{i}"] is not None else cfg["model"][f"theta{i}"]
+          for i in range(1, 10)]
+    beta = pm["beta"] if pm["beta"] is not None else cfg["model"]["beta"]
+    return th, beta
+
+
+def swing_up_params(cfg: Config, su: Any) -> None:
+    """Fill fr_swingup_params from swing_up, arming.mode and safety.on_q2_limit."""
+    s = cfg["swing_up"]
+    period = cfg["loop"]["period_s"]
+    su.start = lib.FR_SU_START if cfg["arming"]["mode"] == "swing_up" else lib.FR_SU_OFF
+    su.let_down = 1 if s["let_down"] else 0
+    su.k_energy = s["k_energy"]
+    su.accel_max_rad_s2 = s["accel_max_rad_s2"]
+    su.kp_arm, su.kd_arm = s["kp_arm"], s["kd_arm"]
+    su.travel_rad = s["travel_rad"]
+    su.tau_max_nm = s["tau_max_nm"]
+    su.kick_speed_rad_s, su.kick_energy_j = s["kick_speed_rad_s"], s["kick_energy_j"]
+    su.energy_top_q2_rad = s["energy_top_q2_rad"]
+    su.catch_q2_rad, su.catch_energy_j = s["catch_q2_rad"], s["catch_energy_j"]
+    su.catch_ramp_s = s["catch_ramp_s"]
+    su.fall_back_q2_rad = (fall_back_q2(cfg) if cfg["safety"]["on_q2_limit"] == "swing_up"
+                           else 0.0)
+    su.let_down_damping = s["let_down_damping"]
+    su.let_down_k_energy = s["let_down_k_energy"]
+    su.let_down_kp_arm, su.let_down_kd_arm = s["let_down_kp_arm"], s["let_down_kd_arm"]
+    su.rest_energy_j, su.rest_speed_rad_s = s["rest_energy_j"], s["rest_speed_rad_s"]
+    su.let_down_ticks = int(math.ceil(s["let_down_timeout_s"] / period))
+
+
+def fall_back_q2(cfg: Config) -> float:
+    """swing_up.fall_back_q2_rad, null meaning safety.q2_limit_rad."""
+    fb = cfg["swing_up"]["fall_back_q2_rad"]
+    return float(cfg["safety"]["q2_limit_rad"] if fb is None else fb)
+
+
 def loop_params(cfg: Config) -> Any:
     lp = ffi.new("fr_loop_params *")
     lp.period_s = cfg["loop"]["period_s"]
@@ -50,6 +90,7 @@ def loop_params(cfg: Config) -> Any:
     lp.ref.omega_rad_s = r["omega_rad_s"]
     lp.ref.offset_rad = r["offset_rad"]
     lp.ramp_s = r["ramp_s"]
+    swing_up_params(cfg, lp.su)
     return lp
 
 
@@ -72,7 +113,7 @@ def safety_params(cfg: Config) -> Any:
 def plant_params(cfg: Config) -> Any:
     pl = cfg["plant"]
     pp = ffi.new("fr_plant_params *")
-    fill_model(pp.model, cfg)
+    pp.model.theta, pp.model.beta = plant_theta(cfg)
     pp.substeps = pl["substeps"]
     pp.counts_per_rev = pl["counts_per_rev"]
     pp.tau_max_nm = pl["tau_max_nm"]

@@ -174,7 +174,7 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
     simboard.SimBoard.create(
         path,
         amp_gain_a_per_v=s["amp_gain_a_per_v"], kt_nm_per_a=s["motor_kt_nm_per_a"],
-        theta=params.theta(cfg), beta=cfg["model"]["beta"], substeps=cfg["plant"]["substeps"],
+        theta=list(pp.model.theta), beta=pp.model.beta, substeps=cfg["plant"]["substeps"],
         counts_per_rev=int(round(s["counts_per_rev"][1])), tau_max_nm=cfg["plant"]["tau_max_nm"],
         x0=list(pp.x0), start=sim["start"], ao_channel=s["ao_channel"],
         arm_counter=s["encoder_channels"][0], pend_counter=s["encoder_channels"][1],

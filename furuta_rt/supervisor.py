@@ -95,6 +95,10 @@ class Supervisor:
         self._engage_requested = False
         self._params_target = 0
         self._disturb_until = 0.0
+        self._swing_deadline = 0.0  # arming.mode swing_up: give up after swing_up.timeout_s
+        self._letting_down = False
+        self.catches = 0
+        self.falls = 0
         self.loop: Optional[Loop] = None
         self.ring: Optional[Ring] = None
         self.log: Optional[LogThread] = None
@@ -165,6 +169,9 @@ class Supervisor:
             return
         if self.state not in (State.DISARMED, State.TRIPPED):
             raise SupervisorError(f"cannot arm while {self.state.value}")
+        if self.cfg["arming"]["mode"] == "swing_up":
+            self._arm_swing_up()
+            return
         hold = self.cfg["arming"]["catch_hold_s"]
         self._catch = Catch(max(1, int(round(hold / self.cfg["loop"]["period_s"]))))
         t = self.cfg["arming"]["timeout_s"]
@@ -172,10 +179,28 @@ class Supervisor:
         self.state = State.ARMED
         self._event("arm_requested")
 
+    def _arm_swing_up(self) -> None:
+        """arming.mode swing_up: the loop swings the pendulum up from hanging
+        and switches to the controller in the tick (RUNNING at the catch)."""
+        assert self.loop is not None
+        self.loop.arm()
+        self._catch = None
+        self.trip_cause = "none"
+        self._engage_requested = True
+        self._swing_deadline = time.monotonic() + self.cfg["swing_up"]["timeout_s"]
+        self.state = State.ARMED
+        self._event("arm_requested", mode="swing_up")
+
     def disarm(self) -> None:
         if self.state in (State.STOPPING, State.STOPPED):
             raise SupervisorError(f"cannot disarm while {self.state.value}")
         assert self.loop is not None
+        if (self.cfg["swing_up"]["let_down"] and self.state == State.RUNNING
+                and not self._letting_down):
+            self._let_down()  # DISARMED once a record shows the pendulum at rest
+            return
+        self._letting_down = False
+        self._swing_deadline = 0.0
         self.loop.disarm()
         self._catch = None
         self._engage_requested = False
@@ -282,6 +307,10 @@ class Supervisor:
             self._catch = None
             self.state = State.DISARMED
             self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"])
+        if (self._swing_deadline and self.state == State.ARMED and self._engage_requested
+                and time.monotonic() > self._swing_deadline):
+            self._event("swing_up_timeout", timeout_s=self.cfg["swing_up"]["timeout_s"])
+            self.disarm()
         if not self.loop.rt_alive:  # pragma: no cover - the thread only ends on stop
             self.warn("the real-time thread ended; stopping")
             self.request_stop()
@@ -315,13 +344,15 @@ class Supervisor:
             if len(hit):
                 self._event("set", applied_at_tick=int(chunk["tick"][hit[0]]), **self._staged)
                 self._staged = None
-        marks = np.nonzero(flags & (lib.FR_RECF_ENGAGED | lib.FR_RECF_TRIPPED))[0]
+        marks = np.nonzero(flags & (lib.FR_RECF_ENGAGED | lib.FR_RECF_TRIPPED | SWITCH_FLAGS))[0]
         start = 0
         for i in marks:
             rec = chunk[i]
             if rec["flags"] & lib.FR_RECF_ENGAGED:
                 self._engages_seen += 1
                 self._on_engaged(int(rec["tick"]))
+            if rec["flags"] & SWITCH_FLAGS:
+                self._on_switch(rec)
             if rec["flags"] & lib.FR_RECF_TRIPPED:
                 self._trips_seen += 1
                 self._on_trip(trip_name(int(rec["trip_cause"])), tick=int(rec["tick"]), t=float(rec["t"]),
@@ -334,9 +365,14 @@ class Supervisor:
             engaged = rest[rest["state"] == lib.FR_STATE_ARMED]
             if len(engaged):
                 t = float(engaged["t"][-1])
-                if self.stop_after_s is not None and t >= self.stop_after_s - 1e-9:
+                if self._letting_down:
+                    pass  # the let-down ends with a FR_RECF_RESTED record
+                elif self.stop_after_s is not None and t >= self.stop_after_s - 1e-9:
                     self._event("duration_reached", t=t)
-                    self.request_stop()
+                    if self.cfg["swing_up"]["let_down"]:
+                        self._let_down()
+                    else:
+                        self.request_stop()
                 elif self.disarm_after_s and t >= self.disarm_after_s - 1e-9:
                     self.disarm()
 
@@ -361,8 +397,36 @@ class Supervisor:
             self.state = State.RUNNING
             self._event("engage", tick=tick)
 
+    def _let_down(self) -> None:
+        assert self.loop is not None
+        self.loop.let_down()
+        self._letting_down = True
+        self._event("let_down")
+
+    def _on_switch(self, rec: np.void) -> None:
+        """The tick's mode switches (swing-up -> controller, back, the
+        let-down's end), each an event."""
+        f = int(rec["flags"])
+        where = {"tick": int(rec["tick"]), "t": float(rec["t"]), "q1": float(rec["q1_m"]),
+                 "q2": float(rec["q2_m"]), "dq2": float(rec["dq2_est"])}
+        if f & lib.FR_RECF_CAUGHT:
+            self.catches += 1
+            self._swing_deadline = 0.0
+            self._event("caught", **where)
+        if f & lib.FR_RECF_FELL:
+            self.falls += 1
+            self._event("fell", **where)
+        if f & lib.FR_RECF_RESTED and self.state not in (State.STOPPING, State.STOPPED):
+            self._letting_down = False
+            self.state = State.DISARMED
+            self._event("let_down_done", **where)
+            if self.auto_arm:  # an experiment ends with the pendulum at rest
+                self.request_stop()
+
     def _on_trip(self, cause: str, **where: Any) -> None:
         self._engage_requested = False
+        self._letting_down = False
+        self._swing_deadline = 0.0
         if self.state == State.STOPPING:  # on record, but stopping goes on
             self._event("trip", cause=cause, **where)
             return
@@ -430,6 +494,9 @@ class Supervisor:
             "wake_latency_us_max": st["wake_latency_ns"]["max"] / 1e3,
             "compute_us_max": st["compute_ns"]["max"] / 1e3,
             "rt": self.loop.rt_info,
+            "mode": _mode(last),
+            "catches": self.catches,
+            "falls": self.falls,
         }
         if last is not None:
             out.update({k: float(last[k]) for k in ("t", "q1_m", "q2_m", "dq1_est", "dq2_est",
@@ -442,7 +509,26 @@ class Supervisor:
 
 
 def run_window(cfg: Config, recs: np.ndarray) -> np.ndarray:
-    """The engaged ticks of an experiment, t in [0, duration_s]."""
+    """The engaged ticks of an experiment, t in [0, duration_s] (without the
+    swing-up before the first catch, whose t is 0)."""
     dur = cfg["experiment"]["duration_s"]
-    return recs[(recs["state"] == lib.FR_STATE_ARMED) & (recs["t"] <= dur + 1e-9)]
+    before_catch = ((recs["flags"] & lib.FR_RECF_SWINGUP) != 0) & (recs["t"] == 0)
+    return recs[(recs["state"] == lib.FR_STATE_ARMED) & (recs["t"] <= dur + 1e-9)
+                & ~before_catch]
+
+
+#: the records of the tick's mode switches
+SWITCH_FLAGS = lib.FR_RECF_CAUGHT | lib.FR_RECF_FELL | lib.FR_RECF_RESTED
+
+
+def _mode(last: Optional[np.void]) -> str:
+    """What the loop ran in its last tick: control, swing_up, let_down or idle."""
+    if last is None or int(last["state"]) != lib.FR_STATE_ARMED:
+        return "idle"
+    f = int(last["flags"])
+    if f & lib.FR_RECF_SWINGUP:
+        return "swing_up"
+    if f & lib.FR_RECF_LETDOWN:
+        return "let_down"
+    return "control"
 

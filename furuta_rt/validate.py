@@ -106,7 +106,37 @@ def findings(cfg: Config) -> List[Finding]:
         add(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
                     f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
                     "saturates first)"))
+    out.extend(swing_up_findings(cfg, q2s))
     out.extend(backend_findings(cfg))
+    return out
+
+
+def swing_up_findings(cfg: Config, q2_singular: float) -> List[Finding]:
+    """The swing-up's bounds against the limits, when a swing-up is used
+    (arming.mode: swing_up, safety.on_q2_limit: swing_up or swing_up.let_down)."""
+    out: List[Finding] = []
+    su, s = cfg["swing_up"], cfg["safety"]
+    fall_back = s["on_q2_limit"] == "swing_up"
+    if not (cfg["arming"]["mode"] == "swing_up" or fall_back or su["let_down"]):
+        return out
+    if su["catch_q2_rad"] >= s["q2_limit_rad"]:
+        out.append(Finding("error", "swing_up.catch_q2_rad", su["catch_q2_rad"],
+                           f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: the catch must "
+                           "happen inside the limits"))
+    if s["q1_limit_rad"] > 0 and su["travel_rad"] > s["q1_limit_rad"]:
+        out.append(Finding("error", "swing_up.travel_rad", su["travel_rad"],
+                           f"<= safety.q1_limit_rad = {s['q1_limit_rad']:g}: the swing-up's arm "
+                           "travel must lie inside the arm limit"))
+    if su["tau_max_nm"] > s["tau_max_nm"]:
+        out.append(Finding("warning", "swing_up.tau_max_nm", su["tau_max_nm"],
+                           f"<= safety.tau_max_nm = {s['tau_max_nm']:g} (the clamp binds first)"))
+    if fall_back:
+        fb = s["q2_limit_rad"] if su["fall_back_q2_rad"] is None else su["fall_back_q2_rad"]
+        if not su["catch_q2_rad"] < fb < q2_singular:
+            out.append(Finding("error", "swing_up.fall_back_q2_rad", fb,
+                               f"> swing_up.catch_q2_rad = {su['catch_q2_rad']:g} and < "
+                               f"{q2_singular:.4f} rad, where the controller is singular "
+                               "(null = safety.q2_limit_rad)"))
     return out
 
 

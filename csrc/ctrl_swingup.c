@@ -1,0 +1,145 @@
+/* ctrl_swingup.c -- swing-up by energy control (Astrom & Furuta, "Swinging
+ * up a pendulum by energy control", Automatica 36(2), 2000), realised
+ * through the arm by collocated partial feedback linearisation, and the
+ * conditions the loop switches modes on (catch, fall-back, rest).  All RT
+ * except fr_swingup_check (any).  The mode switch itself is in loop.c. */
+#include <math.h>
+
+#include "furuta.h"
+
+#define TH(i) (p->theta[(i) - 1])
+
+static const double FR_PI = 3.14159265358979323846;
+
+double fr_wrap_pi(double q)
+{
+    if (q > FR_PI || q <= -FR_PI)
+        q -= 2.0 * FR_PI * floor((q + FR_PI) / (2.0 * FR_PI));
+    return q;
+}
+
+static int ok_pos(double x) { return isfinite(x) && x > 0.0; }
+static int ok_nonneg(double x) { return isfinite(x) && x >= 0.0; }
+
+int fr_swingup_check(const fr_swingup_params *s)
+{
+    if ((s->start != FR_SU_OFF && s->start != FR_SU_START) ||
+        (s->let_down != 0 && s->let_down != 1))
+        return FR_EINVAL;
+    const double nonneg[] = {s->kp_arm, s->kd_arm, s->kick_speed_rad_s,
+                             s->energy_top_q2_rad, s->let_down_damping,
+                             s->let_down_k_energy, s->let_down_kp_arm,
+                             s->let_down_kd_arm,
+                             s->kick_energy_j, s->catch_ramp_s,
+                             s->fall_back_q2_rad, s->rest_energy_j,
+                             s->rest_speed_rad_s, s->catch_q2_rad,
+                             s->catch_energy_j, s->k_energy,
+                             s->accel_max_rad_s2, s->travel_rad, s->tau_max_nm};
+    for (unsigned i = 0; i < sizeof nonneg / sizeof nonneg[0]; i++)
+        if (!ok_nonneg(nonneg[i]))
+            return FR_EINVAL;
+    int used = s->start || s->let_down || s->fall_back_q2_rad > 0.0;
+    if (!used)
+        return FR_OK; /* all zeros: no swing-up configured */
+    if (!ok_pos(s->k_energy) || !ok_pos(s->accel_max_rad_s2) ||
+        !ok_pos(s->travel_rad) || !ok_pos(s->tau_max_nm) ||
+        !ok_pos(s->catch_q2_rad) || !ok_pos(s->catch_energy_j))
+        return FR_EINVAL;
+    if (s->fall_back_q2_rad > 0.0 && !(s->fall_back_q2_rad > s->catch_q2_rad))
+        return FR_EINVAL;
+    return FR_OK;
+}
+
+void fr_swingup_reset(fr_swingup_state *st)
+{
+    st->e_hold = 0.0;
+    st->dq2_prev = 0.0;
+    st->primed = 0;
+}
+
+double fr_swingup_energy(const fr_params *p, double q2, double dq2)
+{
+    return 0.5 * TH(4) * dq2 * dq2 + TH(5) * (cos(q2) - 1.0);
+}
+
+double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
+                       fr_swingup_state *st, int mode, const double q[2],
+                       const double dq[2], double *v_out)
+{
+    double sn = sin(q[1]), c = cos(q[1]);
+    double E = 0.5 * TH(4) * dq[1] * dq[1] + TH(5) * (c - 1.0);
+    double E_hang = -2.0 * TH(5);
+    /* the held energy: E near the top, the height at each turning point */
+    if (!st->primed) {
+        st->e_hold = E;
+        st->primed = 1;
+    } else if (fabs(fr_wrap_pi(q[1])) <= s->energy_top_q2_rad) {
+        st->e_hold = E;
+    } else if ((dq[1] > 0.0) != (st->dq2_prev > 0.0)) {
+        st->e_hold = TH(5) * (c - 1.0);
+    }
+    st->dq2_prev = dq[1];
+    double amax = s->accel_max_rad_s2;
+    int up = mode == FR_SU_PUMP;
+    double kE = up ? s->k_energy : s->let_down_k_energy;
+    double kp = up ? s->kp_arm : s->let_down_kp_arm;
+    double kd = up ? s->kd_arm : s->let_down_kd_arm;
+    double pump;
+    if (mode == FR_SU_PUMP && E - E_hang < s->kick_energy_j &&
+        fabs(dq[1]) < s->kick_speed_rad_s) {
+        pump = amax; /* hanging at rest: nothing to pump with yet */
+    } else {
+        double err = st->e_hold - (mode == FR_SU_PUMP ? 0.0 : E_hang);
+        double w = dq[1] * c;
+        double sg = (w > 0.0) - (w < 0.0);
+        pump = kE * err * sg;
+        if (mode != FR_SU_PUMP)
+            pump += s->let_down_damping * w;
+        if (pump > amax)
+            pump = amax;
+        else if (pump < -amax)
+            pump = -amax;
+    }
+    /* the arm's travel: an energy term that pushes the arm further out
+     * fades to zero at the travel, and the centring terms pull it back */
+    double r = fabs(q[0]) / s->travel_rad;
+    if (pump * q[0] > 0.0)
+        pump *= r < 1.0 ? 1.0 - r * r : 0.0;
+    double v = pump - kp * q[0] - kd * dq[0];
+    if (v_out)
+        *v_out = v;
+    /* collocated PFL: ddq1 = f_z1 + g_z1 tau = v, with g_z1 = theta4/det > 0 */
+    double fz[2], gz[2];
+    fr_model_fz_gz_sc(p, sn, c, dq, fz, gz);
+    double tau = (v - fz[0]) / gz[0];
+    double tm = s->tau_max_nm;
+    if (tau > tm)
+        tau = tm;
+    else if (tau < -tm)
+        tau = -tm;
+    return tau;
+}
+
+int fr_swingup_caught(const fr_params *p, const fr_swingup_params *s,
+                      double q2, double dq2)
+{
+    double qw = fr_wrap_pi(q2);
+    /* inside the window and not leaving it: a pendulum that is already
+     * moving away from upright would be caught on its way down */
+    if (!(fabs(qw) <= s->catch_q2_rad) || qw * dq2 > 0.0)
+        return 0;
+    return fabs(fr_swingup_energy(p, qw, dq2)) <= s->catch_energy_j;
+}
+
+int fr_swingup_fell(const fr_swingup_params *s, double q2)
+{
+    return s->fall_back_q2_rad > 0.0 && fabs(fr_wrap_pi(q2)) > s->fall_back_q2_rad;
+}
+
+int fr_swingup_rested(const fr_params *p, const fr_swingup_params *s,
+                      const double q[2], const double dq[2])
+{
+    double E = fr_swingup_energy(p, q[1], dq[1]);
+    return fabs(E + 2.0 * TH(5)) <= s->rest_energy_j &&
+           fabs(dq[0]) <= s->rest_speed_rad_s && fabs(dq[1]) <= s->rest_speed_rad_s;
+}

@@ -1,0 +1,164 @@
+"""Independent numpy reference of the swing-up (docs/swing-up.md): the
+pendulum's energy, the energy-control law realised through the arm by
+collocated partial feedback linearisation, and the mode switch of the tick
+(swing-up -> controller at the catch, back at the fall-back bound).
+
+Written from Astrom and Furuta, "Swinging up a pendulum by energy control"
+(Automatica 36(2), 2000) and the design in docs/swing-up.md; the model
+comes from npref (eqs. (1)-(4) solved with numpy.linalg), nothing from
+furuta_rt.  q2 is measured from upright (the paper's convention).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+import npref
+
+PUMP, LETDOWN = "pump", "letdown"
+
+
+def wrap(q: float) -> float:
+    """q in (-pi, pi]."""
+    r = math.remainder(q, 2.0 * math.pi)  # [-pi, pi]
+    return math.pi if r == -math.pi else r
+
+
+def energy(theta: Sequence[float], q2: float, dq2: float) -> float:
+    """E = 1/2 theta4 dq2^2 + theta5 (cos q2 - 1): 0 upright at rest,
+    -2 theta5 hanging at rest (J)."""
+    return 0.5 * theta[3] * dq2 ** 2 + theta[4] * (math.cos(q2) - 1.0)
+
+
+@dataclass
+class Gains:
+    """The swing_up section (units as in the config)."""
+
+    k_energy: float
+    accel_max_rad_s2: float
+    kp_arm: float
+    kd_arm: float
+    travel_rad: float
+    tau_max_nm: float
+    kick_speed_rad_s: float
+    kick_energy_j: float
+    energy_top_q2_rad: float
+    catch_q2_rad: float
+    catch_energy_j: float
+    let_down_damping: float = 0.0
+    let_down_k_energy: float = 0.0
+    let_down_kp_arm: float = 0.0
+    let_down_kd_arm: float = 0.0
+    fall_back_q2_rad: float = 0.0  # 0: no fall-back
+
+    @classmethod
+    def from_config(cls, su: Mapping[str, Any], fall_back_q2_rad: float = 0.0) -> "Gains":
+        keys = [k for k in cls.__dataclass_fields__ if k != "fall_back_q2_rad"]
+        return cls(**{k: float(su[k]) for k in keys}, fall_back_q2_rad=fall_back_q2_rad)
+
+
+@dataclass
+class HeldEnergy:
+    """The energy the law pumps with: E near the top (|q2| within
+    energy_top_q2_rad), the potential energy of each turning point (dq2
+    changes sign) elsewhere; the first sample primes it with E."""
+
+    value: Optional[float] = None
+    dq2_prev: float = 0.0
+
+    def update(self, theta: Sequence[float], g: Gains, q2: float, dq2: float) -> float:
+        e = energy(theta, q2, dq2)
+        if self.value is None or abs(wrap(q2)) <= g.energy_top_q2_rad:
+            self.value = e
+        elif (dq2 > 0) != (self.dq2_prev > 0):
+            self.value = theta[4] * (math.cos(q2) - 1.0)
+        self.dq2_prev = dq2
+        return self.value
+
+
+def law(theta: Sequence[float], beta: float, g: Gains, held: HeldEnergy, mode: str,
+        q: Sequence[float], dq: Sequence[float]) -> Dict[str, float]:
+    """One step: the commanded arm acceleration v and the torque that
+    realises it through the model, saturated at tau_max_nm."""
+    e = energy(theta, q[1], dq[1])
+    e_hang = -2.0 * theta[4]
+    eh = held.update(theta, g, q[1], dq[1])
+    up = mode == PUMP
+    k_e = g.k_energy if up else g.let_down_k_energy
+    kp = g.kp_arm if up else g.let_down_kp_arm
+    kd = g.kd_arm if up else g.let_down_kd_arm
+    if mode == PUMP and e - e_hang < g.kick_energy_j and abs(dq[1]) < g.kick_speed_rad_s:
+        pump = g.accel_max_rad_s2  # at rest hanging: a deterministic kick
+    else:
+        target = 0.0 if mode == PUMP else e_hang
+        w = dq[1] * math.cos(q[1])
+        a = k_e * (eh - target) * np.sign(w)
+        if mode == LETDOWN:  # and a damping term: d/dt E of it is -theta3 c w^2
+            a += g.let_down_damping * w
+        pump = float(np.clip(a, -g.accel_max_rad_s2, g.accel_max_rad_s2))
+    if pump * q[0] > 0:  # outwards: fades to nothing at the travel
+        r = abs(q[0]) / g.travel_rad
+        pump *= max(0.0, 1.0 - r * r)
+    v = pump - kp * q[0] - kd * dq[0]
+    # collocated PFL: ddq1 = fz1 + gz1 tau = v
+    f = npref.fz(theta, beta, q, dq)
+    b = npref.gz(theta, q)
+    tau = float(np.clip((v - f[0]) / b[0], -g.tau_max_nm, g.tau_max_nm))
+    return {"v": v, "tau": tau, "E": e, "E_held": eh}
+
+
+def caught(theta: Sequence[float], g: Gains, q2: float, dq2: float) -> bool:
+    """|q2| within the catch bound, moving towards upright (or still), and
+    |E| within the catch energy."""
+    w = wrap(q2)
+    return abs(w) <= g.catch_q2_rad and w * dq2 <= 0 and abs(energy(theta, w, dq2)) <= g.catch_energy_j
+
+
+def fell(g: Gains, q2: float) -> bool:
+    return g.fall_back_q2_rad > 0 and abs(wrap(q2)) > g.fall_back_q2_rad
+
+
+@dataclass
+class Expected:
+    """What the tick must have done, tick by tick, from its inputs."""
+
+    mode: List[str] = field(default_factory=list)      # "swing_up" or "control"
+    caught: List[bool] = field(default_factory=list)
+    fell: List[bool] = field(default_factory=list)
+    engaged: List[bool] = field(default_factory=list)
+    tau_cmd: List[float] = field(default_factory=list)  # NaN where the controller ran
+    t: List[float] = field(default_factory=list)
+
+
+def replay(theta: Sequence[float], beta: float, g: Gains, q_m: np.ndarray, dq: np.ndarray,
+           period_s: float) -> Expected:
+    """The mode machine over the inputs of consecutive armed ticks (measured
+    positions and the velocity estimate), starting in swing-up: the tick the
+    catch condition holds runs the controller (the first catch is t = 0),
+    the tick |q2| leaves the fall-back bound runs the swing-up again with
+    its held energy started afresh."""
+    out = Expected()
+    mode = "swing_up"
+    held = HeldEnergy()
+    k0: Optional[int] = None
+    for k in range(len(q_m)):
+        q, w = q_m[k], dq[k]
+        c = f = e = False
+        if mode == "swing_up" and caught(theta, g, q[1], w[1]):
+            mode, c = "control", True
+            if k0 is None:
+                k0, e = k, True
+        elif mode == "control" and fell(g, q[1]):
+            mode, f = "swing_up", True
+            held = HeldEnergy()
+        tau = law(theta, beta, g, held, PUMP, q, w)["tau"] if mode == "swing_up" else math.nan
+        out.mode.append(mode)
+        out.caught.append(c)
+        out.fell.append(f)
+        out.engaged.append(e)
+        out.tau_cmd.append(tau)
+        out.t.append(0.0 if k0 is None else (k - k0) * period_s)
+    return out
