@@ -1,6 +1,7 @@
 """No allocation on the RT path: a malloc-counting shim preloaded into a C
 test process that runs the loop for 20 000 free-run ticks and >= 10 000
-ticks on the real-time thread."""
+ticks on the real-time thread, with the controller alone and with the
+swing-up (its law, the catch, the controller, the let-down)."""
 from __future__ import annotations
 
 import json
@@ -11,6 +12,7 @@ import subprocess
 import pytest
 
 from conftest import HERE, ROOT
+from furuta_rt.core import lib
 
 CSRC = ROOT / "csrc"
 
@@ -39,3 +41,9 @@ def test_tick_allocates_nothing(tmp_path):
     assert out["control_allocs"] >= 1  # the shim works
     assert out["freerun_ticks"] == 20000 and out["freerun_allocs"] == 0
     assert out["rt_ticks"] >= 10000 and out["rt_allocs"] == 0
+    # the swing-up path: the law, the catch, the controller, the let-down
+    want = (lib.FR_RECF_SWINGUP | lib.FR_RECF_CAUGHT | lib.FR_RECF_LETDOWN
+            | lib.FR_RECF_RESTED)
+    assert out["swing_up_flags"] & want == want, out["swing_up_flags"]
+    assert out["swing_up_freerun_allocs"] == 0
+    assert out["swing_up_rt_ticks"] >= 10000 and out["swing_up_rt_allocs"] == 0

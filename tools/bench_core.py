@@ -9,7 +9,8 @@ experiment through the C loop; each next to the numpy figure.
     .venv/bin/python tools/bench_core.py [--repeat 5]
 
 Targets (issue 2): controller step <= 200 ns, plant tick <= 2 us, 15 s
-experiment <= 30 ms (>= 500x real time).
+experiment <= 30 ms (>= 500x real time); (issue 14) swing-up step <= 150 ns,
+next to the numpy swing-up law of tests/npref_swingup.py.
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 import numpy as np  # noqa: E402
 
 import npref  # noqa: E402
+import npref_swingup  # noqa: E402
 from furuta_rt import config, experiment, params  # noqa: E402
 from furuta_rt.core import ctrl_in_struct, ffi, lib  # noqa: E402
 
@@ -68,6 +70,27 @@ def numpy_plant_ns(n: int) -> float:
     return (time.perf_counter_ns() - t0) / n
 
 
+SU_Q, SU_DQ = [0.4, 2.6], [1.5, 4.0]  # mid-swing: the energy term, PFL, saturation
+
+
+def c_swingup_ns(cfg: dict, n: int) -> float:
+    lp = params.loop_params(cfg)
+    sink = ffi.new("double *")
+    return lib.fr_bench_swingup(ffi.addressof(lp, "model"), ffi.addressof(lp, "su"),
+                                ffi.new("double[2]", SU_Q), ffi.new("double[2]", SU_DQ), n, sink)
+
+
+def numpy_swingup_ns(cfg: dict, n: int) -> float:
+    g = npref_swingup.Gains.from_config(cfg["swing_up"])
+    held = npref_swingup.HeldEnergy()
+    th, be = params.theta(cfg), cfg["model"]["beta"]
+    t0 = time.perf_counter_ns()
+    for i in range(n):
+        dq = [SU_DQ[0], SU_DQ[1] if i & 64 else -SU_DQ[1]]
+        npref_swingup.law(th, be, g, held, npref_swingup.PUMP, SU_Q, dq)
+    return (time.perf_counter_ns() - t0) / n
+
+
 def best(f, repeat: int) -> float:
     return min(f() for _ in range(repeat))
 
@@ -91,6 +114,11 @@ def main() -> None:
         np_ns = best(lambda: numpy_ctrl_ns(kind, 20_000), max(1, a.repeat // 2))
         print(f"{'tau_' + kind + ' step':28} {c_ns:11.1f} ns {np_ns:11.0f} ns "
               f"{np_ns / c_ns:7.0f}x   <= 200 ns")
+    su_cfg = config.load_config(CONFIGS / "fl-fast.yaml", ["arming.mode=swing_up"])
+    su_c = best(lambda: c_swingup_ns(su_cfg, 2_000_000), a.repeat)
+    su_np = best(lambda: numpy_swingup_ns(su_cfg, 20_000), max(1, a.repeat // 2))
+    print(f"{'swing-up step':28} {su_c:11.1f} ns {su_np:11.0f} ns "
+          f"{su_np / su_c:7.0f}x   <= 150 ns")
     for kind in ("fl", "pid", "ot"):
         cfg = config.load_config(CONFIGS / f"{kind}-fast.yaml")
         walls = [experiment.free_run(cfg).sim_wall_s for _ in range(a.repeat)]

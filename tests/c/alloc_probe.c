@@ -38,14 +38,34 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
     sp->tau_max_nm = 10.0;
 }
 
+/* the swing-up from hanging with its catch, fall-back and let-down (the
+ * defaults of the swing_up config section), 1000 counts, filtered velocity */
+static void setup_swing_up(fr_loop_params *lp, fr_plant_params *pp)
+{
+    lp->su = (fr_swingup_params){
+        .start = FR_SU_START, .let_down = 1, .k_energy = 400.0,
+        .accel_max_rad_s2 = 15.0, .kp_arm = 10.0, .kd_arm = 3.0,
+        .travel_rad = 3.14159, .tau_max_nm = 2.0, .kick_speed_rad_s = 0.3,
+        .kick_energy_j = 0.02, .energy_top_q2_rad = 0.5, .catch_q2_rad = 0.2,
+        .catch_energy_j = 0.015, .catch_ramp_s = 2.0, .fall_back_q2_rad = 0.5,
+        .let_down_damping = 5.0, .let_down_k_energy = 50.0,
+        .let_down_kp_arm = 3.0, .let_down_kd_arm = 5.0, .rest_energy_j = 0.005,
+        .rest_speed_rad_s = 0.2, .let_down_ticks = 15000};
+    lp->vel = (fr_vel_params){FR_VEL_FILTERED, 50.0};
+    pp->counts_per_rev = 1000;
+    pp->x0[1] = 3.14159 - 0.05;
+}
+
 /* a sim backend, an armed loop over it and a ring: all set up before the
  * shim is armed */
-static fr_loop *make_loop(double period, fr_backend **b, fr_ring **r)
+static fr_loop *make_loop(double period, int swing_up, fr_backend **b, fr_ring **r)
 {
     fr_loop_params lp;
     fr_plant_params pp;
     fr_safety_params sp;
     setup_params(&lp, &pp, &sp, period);
+    if (swing_up)
+        setup_swing_up(&lp, &pp);
     fr_loop *L;
     if (fr_sim_open(&pp, lp.period_s, b) || fr_loop_new(&lp, &sp, *b, &L) ||
         fr_ring_create(NULL, 1u << 15, r))
@@ -55,11 +75,39 @@ static fr_loop *make_loop(double period, fr_backend **b, fr_ring **r)
     return L;
 }
 
+/* 20 000 free-run ticks over the swing-up, its catch, the controller and
+ * the let-down, one tick per call; *flags gets every record's flags */
+static unsigned long freerun_swing_up(uint32_t *flags)
+{
+    fr_backend *b;
+    fr_ring *r;
+    fr_loop *L = make_loop(1e-3, 1, &b, &r);
+    fr_record rec;
+    double wall;
+    *flags = 0;
+    shim_reset();
+    shim_arm(1);
+    for (int i = 0; i < 20000; i++) {
+        if (i == 12000)
+            fr_loop_let_down(L);
+        fr_loop_run(L, 1, &rec, &wall);
+        *flags |= rec.flags;
+    }
+    shim_arm(0);
+    unsigned long n = shim_count();
+    if (fr_loop_ticks(L) != 20000)
+        exit(5);
+    fr_loop_free(L);
+    fr_ring_close(r);
+    fr_backend_close(b);
+    return n;
+}
+
 static unsigned long freerun(void)
 {
     fr_backend *b;
     fr_ring *r;
-    fr_loop *L = make_loop(1e-3, &b, &r);
+    fr_loop *L = make_loop(1e-3, 0, &b, &r);
     double wall;
     shim_reset();
     shim_arm(1);
@@ -74,11 +122,11 @@ static unsigned long freerun(void)
     return n;
 }
 
-static unsigned long realtime(uint64_t *ticks)
+static unsigned long realtime(int swing_up, uint64_t *ticks)
 {
     fr_backend *b;
     fr_ring *r;
-    fr_loop *L = make_loop(200e-6, &b, &r);
+    fr_loop *L = make_loop(200e-6, swing_up, &b, &r);
     fr_rt_params rp = {.priority = 50, .cpu = -1, .stack_kib = 256,
                        .require_realtime = 0, .hold_dma_latency = 0};
     fr_rt_info info;
@@ -120,10 +168,15 @@ int main(void)
     unsigned long control = shim_count();
 
     unsigned long fr = freerun();
-    uint64_t ticks = 0;
-    unsigned long rt = realtime(&ticks);
+    uint64_t ticks = 0, su_ticks = 0;
+    unsigned long rt = realtime(0, &ticks);
+    uint32_t su_flags = 0;
+    unsigned long su_fr = freerun_swing_up(&su_flags);
+    unsigned long su_rt = realtime(1, &su_ticks);
     printf("{\"control_allocs\": %lu, \"freerun_allocs\": %lu, \"freerun_ticks\": 20000, "
-           "\"rt_allocs\": %lu, \"rt_ticks\": %llu}\n",
-           control, fr, rt, (unsigned long long)ticks);
+           "\"rt_allocs\": %lu, \"rt_ticks\": %llu, \"swing_up_freerun_allocs\": %lu, "
+           "\"swing_up_flags\": %u, \"swing_up_rt_allocs\": %lu, \"swing_up_rt_ticks\": %llu}\n",
+           control, fr, rt, (unsigned long long)ticks, su_fr, (unsigned)su_flags, su_rt,
+           (unsigned long long)su_ticks);
     return 0;
 }
