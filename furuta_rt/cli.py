@@ -223,7 +223,9 @@ def status(config_path: str, as_json: bool) -> None:
         click.echo(json.dumps(st, indent=2))
         return
     click.echo(f"state {st['state']} (loop {st['loop_state']}), controller {st['controller']}"
-               + (f", tripped: {st['trip_cause']}" if st["state"] == "TRIPPED" else ""))
+               + (f", tripped: {st['trip_cause']}" if st["state"] == "TRIPPED" else "")
+               + (f", mode {st['mode']} ({st['catches']} catches, {st['falls']} falls)"
+                  if st.get("mode") not in (None, "idle", "control") or st.get("catches") else ""))
     if "t" in st:
         click.echo(f"t {st['t']:.3f} s  q1 {st['q1_m']:+.4f}  q2 {st['q2_m']:+.4f} rad  "
                    f"tau {st['tau']:+.4f} N·m")
@@ -243,7 +245,8 @@ def _simple(cmd: str, doc: str) -> None:
         click.echo(f"{cmd}: {reply.get('state', 'ok')}")
 
 
-_simple("arm", "Arm the daemon: control engages once the catch window holds.")
+_simple("arm", "Arm the daemon: control engages once the catch window holds "
+        "(arming.mode: swing_up: the pendulum is swung up from hanging and caught).")
 _simple("disarm", "Disarm the daemon: zero torque, the loop keeps running.")
 _simple("stop", "Stop the daemon: zero torque, log flushed, the process exits.")
 

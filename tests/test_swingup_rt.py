@@ -1,0 +1,132 @@
+"""Swing-up on the real-time thread: the supervisor's arming with
+arming.mode swing_up (the switch is in the tick), the fall-back after a
+push, the let-down on disarm, and one run on the simulated Sensoray board.
+Timing trips are off (a shared VM)."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from conftest import CONFIGS
+from furuta_rt import config, simboard
+from furuta_rt.core import lib
+from furuta_rt.supervisor import State, Supervisor
+
+RIG = ["plant.counts_per_rev=1000", "velocity.method=filtered", "arming.mode=swing_up",
+       "loop.require_realtime=false", "loop.ring_capacity=65536",
+       "safety.max_consecutive_overruns=0", "safety.heartbeat_timeout_s=0.5",
+       f"plant.initial_state.q2_rad={math.pi - 0.05}"]
+
+
+def cfg_of(path, *extra):
+    return config.load_config(path, [*RIG, *extra])
+
+
+def spin(sup, seconds, until=None, every=None):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        sup.cycle()
+        if every:
+            every()
+        if until is not None and until(sup):
+            return True
+        time.sleep(0.005)
+    return False
+
+
+def events(sup, kind):
+    return [e for e in sup.events if e["event"] == kind]
+
+
+@pytest.fixture
+def made():
+    sups = []
+    yield sups
+    for s in sups:
+        s.stop()
+
+
+def test_run_swings_up_catches_in_the_tick_and_times_from_the_catch(made):
+    cfg = cfg_of(CONFIGS / "paper" / "fl-fast.yaml", "experiment.duration_s=3",
+                 "experiment.window_s=[1, 3]")
+    sup = Supervisor(cfg, auto_arm=True, stop_after_s=3.0, keep_records=True)
+    made.append(sup)
+    sup.start()
+    assert sup.state == State.ARMED and events(sup, "arm_requested")[0]["mode"] == "swing_up"
+    assert spin(sup, 15, until=lambda s: s.state == State.RUNNING)
+    assert sup.status()["mode"] == "control" and sup.status()["catches"] == 1
+    assert spin(sup, 10, until=lambda s: s.state == State.STOPPED)
+    kinds = [e["event"] for e in sup.events]
+    assert kinds.index("caught") < kinds.index("duration_reached") < kinds.index("stop")
+    assert "trip" not in kinds
+    r = sup.records()
+    f = r["flags"]
+    swing = (f & lib.FR_RECF_SWINGUP) != 0
+    k = int(np.nonzero(f & lib.FR_RECF_CAUGHT)[0][0])
+    assert swing[:k].any() and not swing[k:].any()
+    assert f[k] & lib.FR_RECF_ENGAGED and r["t"][k] == 0.0 and np.all(r["t"][:k] == 0.0)
+    assert events(sup, "caught")[0]["tick"] == int(r["tick"][k])
+    # the experiment ran its duration from the catch
+    armed = r[r["state"] == lib.FR_STATE_ARMED]
+    assert armed["t"].max() >= 3.0 - 1e-9
+    assert np.abs(r["q2_m"][k:][r["state"][k:] == lib.FR_STATE_ARMED]).max() < 0.5
+
+
+def test_a_push_past_the_fall_back_bound_is_swung_up_and_caught_again(made):
+    cfg = cfg_of(CONFIGS / "paper" / "fl-fast.yaml", "experiment.duration_s=8",
+                 "experiment.window_s=[1, 8]", "safety.on_q2_limit=swing_up")
+    sup = Supervisor(cfg, auto_arm=True, stop_after_s=8.0, keep_records=True)
+    made.append(sup)
+    sup.start()
+    assert spin(sup, 15, until=lambda s: s.state == State.RUNNING)
+    spin(sup, 1.0)
+    sup.sim(disturb=[0.0, 0.4], for_s=0.1)  # what `furuta-rt sim push` asks for
+    assert spin(sup, 15, until=lambda s: len(events(s, "fell")) and len(events(s, "caught")) >= 2)
+    assert sup.status()["falls"] >= 1
+    assert spin(sup, 20, until=lambda s: s.state == State.STOPPED)
+    kinds = [e["event"] for e in sup.events]
+    assert "trip" not in kinds and "duration_reached" in kinds
+    assert kinds.index("sim_disturb") < kinds.index("fell")
+
+
+def test_disarm_lets_the_pendulum_down_then_zero_torque(made):
+    cfg = cfg_of(CONFIGS / "paper" / "fl-fast.yaml", "swing_up.let_down=true")
+    sup = Supervisor(cfg, keep_records=True)  # the daemon's: arm, then disarm
+    made.append(sup)
+    sup.start()
+    sup.arm()
+    assert spin(sup, 15, until=lambda s: s.state == State.RUNNING)
+    spin(sup, 1.0)
+    sup.disarm()
+    assert sup.state == State.RUNNING and events(sup, "let_down")
+    assert spin(sup, 20, until=lambda s: s.state == State.DISARMED)
+    assert events(sup, "let_down_done")
+    spin(sup, 0.2)
+    r = sup.records()
+    k = int(np.nonzero(r["flags"] & lib.FR_RECF_RESTED)[0][0])
+    assert np.all(r["tau"][k:] == 0.0) and abs(math.cos(r["q2_m"][k]) + 1) < 0.02
+    assert sup.status()["mode"] == "idle"
+
+
+def test_swing_up_on_the_simulated_board_in_real_time(made, tmp_path):
+    try:
+        simboard.library_path()
+    except FileNotFoundError:
+        pytest.skip("the simulated board is not built")
+    cfg = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml", [
+        *RIG[:-1], "backend.s626.pendulum_at_start=hanging", "backend.simulated.start=hanging",
+        "experiment.duration_s=3", "experiment.window_s=[1, 3]"])
+    sup = Supervisor(cfg, auto_arm=True, stop_after_s=3.0, keep_records=True)
+    made.append(sup)
+    sup.start()
+    assert spin(sup, 20, until=lambda s: s.state == State.RUNNING)
+    assert spin(sup, 10, until=lambda s: s.state == State.STOPPED)
+    kinds = [e["event"] for e in sup.events]
+    assert "caught" in kinds and "trip" not in kinds and "duration_reached" in kinds
+    r = sup.records()
+    sw = (r["flags"] & lib.FR_RECF_SWINGUP) != 0
+    assert np.isnan(r["q1"]).all()  # hardware path: measured positions only
+    assert np.abs(r["q1_m"][sw]).max() <= math.pi and np.abs(r["tau"][sw]).max() <= 2.0
