@@ -192,11 +192,18 @@ def pid(poles: Sequence[str], friction: str, config_path: Optional[str], as_json
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Run length, s (default: the paper's 15 s).  Shorter runs keep each window's "
                    "length but end it at the duration, so their numbers are not the paper's.")
-def report(out_dir: str, duration_s: Optional[float]) -> None:
+@click.option("--swing-up", "swing_up", is_flag=True,
+              help="Also one swing-up-and-track run from hanging: swingup.png, swingup.json.")
+def report(out_dir: str, duration_s: Optional[float], swing_up: bool = False) -> None:
     """Run the paper's six experiments on the simulated rig and write the report."""
     from . import report as reportmod
 
     paths = reportmod.write_report(out_dir, duration_s=duration_s)
+    if swing_up and reportmod._have_matplotlib():
+        from . import swingup
+
+        fig = swingup.write_figure(out_dir)
+        paths.update({k: v for k, v in fig.items() if k != "summary"})
     for name, path in paths.items():
         click.echo(str(path))
     if not any(n.endswith(".png") for n in paths):

@@ -104,3 +104,69 @@ def format_summary(s: Dict[str, Any]) -> str:
     if "let_down_rested" in s:
         line += ", let down to rest" if s["let_down_rested"] else ", let-down timed out"
     return line
+
+
+def demo_config(extra: Tuple[str, ...] = ()) -> Config:
+    """The paper's fast tau_fl experiment from the hanging pendulum on the
+    rig's encoders (1000 counts/rev) and velocity estimate (50 Hz filtered),
+    with the let-down at the end: the report's swing-up-and-track run."""
+    from . import config, report
+
+    return config.load_config(report.PAPER_DIR / "fl-fast.yaml", [
+        "arming.mode=swing_up", "plant.counts_per_rev=1000", "velocity.method=filtered",
+        "plant.initial_state.q2_rad=3.1", "plant.initial_state.q1_rad=0.1",
+        "swing_up.let_down=true", *extra])
+
+
+def write_figure(out_dir: Any, cfg: Config | None = None) -> Dict[str, Any]:
+    """One swing-up-and-track run (free-run) as swingup.png (q1 and q_d1,
+    q2, tau against the tick time, the swing-up and let-down shaded, the
+    catch marked) and its summary as swingup.json.  Needs matplotlib."""
+    import json
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    from . import experiment
+
+    cfg = cfg or demo_config()
+    res = experiment.free_run(cfg)
+    r = res.records
+    s = summary(cfg, r)
+    s["mav_e"] = res.indexes["mav_e"]
+    s["window_s"] = cfg["experiment"]["window_s"]
+    t = (r["tick"] - r["tick"][0]) * cfg["loop"]["period_s"]
+    flags = r["flags"]
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    axes[0].plot(t, r["q1"], label="q1")
+    ctrl = (flags & (lib.FR_RECF_SWINGUP | lib.FR_RECF_LETDOWN)) == 0
+    axes[0].plot(t[ctrl & (r["state"] == lib.FR_STATE_ARMED)],
+                 r["qd1"][ctrl & (r["state"] == lib.FR_STATE_ARMED)], "--", label="q_d1")
+    axes[1].plot(t, r["q2"], label="q2 (0 upright)")
+    axes[2].plot(t, r["tau"], label="τ")
+    for ax, unit in zip(axes, ("rad", "rad", "N·m")):
+        for mask, color, name in ((flags & lib.FR_RECF_SWINGUP, "tab:orange", "swing-up"),
+                                  (flags & lib.FR_RECF_LETDOWN, "tab:green", "let-down")):
+            idx = np.nonzero(mask)[0]
+            if len(idx):
+                ax.axvspan(t[idx[0]], t[idx[-1]], color=color, alpha=0.15, label=name)
+        for k in np.nonzero(flags & lib.FR_RECF_CAUGHT)[0]:
+            ax.axvline(t[k], color="k", lw=0.8)
+        ax.set_ylabel(unit)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[2].set_xlabel("time since arming [s]")
+    tc = s["time_to_catch_s"]
+    axes[0].set_title("fl-fast from hanging: swing-up, catch"
+                      + (f" after {tc:.2f} s" if tc is not None else " (not caught)")
+                      + ", 15 s of tracking, let-down")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    png = out / "swingup.png"
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    (out / "swingup.json").write_text(json.dumps(s, indent=2) + "\n")
+    return {"swingup.png": png, "swingup.json": out / "swingup.json", "summary": s}

@@ -311,3 +311,12 @@ def test_run_summary_json_has_the_swing_up(tmp_path):
     assert s["q1_max_rad"] <= math.pi and s["tau_max_nm"] <= 2.0 and s["falls"] == 0
     assert "swing-up: caught" in p.stdout
     del rng
+
+
+def test_report_figure_of_one_swing_up_and_track_run(tmp_path):
+    pytest.importorskip("matplotlib")
+    out = swingup.write_figure(tmp_path)
+    assert (tmp_path / "swingup.png").stat().st_size > 10_000
+    s = json.loads((tmp_path / "swingup.json").read_text())
+    assert s["caught"] and s["let_down_rested"] and s["falls"] == 0
+    assert s == json.loads(json.dumps(out["summary"]))
