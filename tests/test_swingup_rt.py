@@ -130,3 +130,37 @@ def test_swing_up_on_the_simulated_board_in_real_time(made, tmp_path):
     sw = (r["flags"] & lib.FR_RECF_SWINGUP) != 0
     assert np.isnan(r["q1"]).all()  # hardware path: measured positions only
     assert np.abs(r["q1_m"][sw]).max() <= math.pi and np.abs(r["tau"][sw]).max() <= 2.0
+
+
+def test_daemon_sim_push_falls_back_and_catches_again(tmp_path):
+    """The daemon: `arm` swings up, `sim push` knocks the pendulum past the
+    fall-back bound, it is swung up and caught again; status and the run
+    log show each switch."""
+    from test_daemon import Daemon, Notify, latest_log, write_cfg
+
+    d = Daemon(write_cfg(tmp_path, arming={"mode": "swing_up"},
+                         safety={"on_q2_limit": "swing_up"}, swing_up={"fall_back_q2_rad": 0.5},
+                         velocity={"method": "filtered"},
+                         plant={"counts_per_rev": 1000,
+                                "initial_state": {"q2_rad": math.pi - 0.05}}),
+               Notify(tmp_path))
+    try:
+        d.cli("arm")
+        st = d.wait_state("RUNNING", timeout=20)
+        assert st["catches"] == 1 and st["mode"] == "control"
+        time.sleep(1.0)
+        d.cli("sim", "push", "--tau-pend", "0.6", "--seconds", "0.1")
+        end = time.monotonic() + 20
+        while time.monotonic() < end:
+            st = d.status()
+            if st["falls"] >= 1 and st["catches"] >= 2 and st["mode"] == "control":
+                break
+            time.sleep(0.1)
+        assert st["falls"] >= 1 and st["catches"] >= 2, st
+        assert st["state"] == "RUNNING" and "mode control" in d.cli("status").stdout
+        assert d.stop() == 0
+    finally:
+        d.kill()
+    kinds = [e["event"] for e in latest_log().events]
+    assert "trip" not in kinds
+    assert kinds.index("sim_disturb") < kinds.index("fell") < len(kinds) - 1 - kinds[::-1].index("caught")
