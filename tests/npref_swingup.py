@@ -14,9 +14,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
-import numpy as np
-
 import npref
+import numpy as np
 
 PUMP, LETDOWN = "pump", "letdown"
 

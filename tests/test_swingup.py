@@ -8,13 +8,13 @@ import math
 import subprocess
 import sys
 
+import npref_swingup as ref
 import numpy as np
 import pytest
-
-import npref_swingup as ref
 from conftest import CONFIGS, cli_env, rel_close
-from furuta_rt import config, experiment, params, swingup, validate
-from furuta_rt.core import Loop, SimBackend, ffi, lib
+
+from furuta_rt import config, experiment, params, swingup
+from furuta_rt.core import ffi, lib
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"
 #: the rig configs' encoders and velocity estimate
@@ -74,7 +74,7 @@ def test_swing_up_step_matches_numpy(rng, mode):
     v = ffi.new("double *")
     cmode = lib.FR_SU_PUMP if mode == "pump" else lib.FR_SU_LETDOWN
     x = np.array([0.0, math.pi, 0.0, 0.0])
-    sat = kicked = 0
+    sat = 0
     for k in range(3000):
         if k % 500 == 0:
             x = rng.uniform([-3.5, -4, -6, -12], [3.5, 4, 6, 12])
@@ -89,14 +89,22 @@ def test_swing_up_step_matches_numpy(rng, mode):
         assert rel_close(v[0], want["v"], 1e-12, 1e-9), (k, v[0], want)
         assert rel_close(st.e_hold, want["E_held"], 1e-12, 1e-9)
         sat += abs(tau) == su.tau_max_nm
-        kicked += mode == "pump" and abs(want["E"] + 2 * th[4]) < g.kick_energy_j
     assert 0 < sat < 3000  # both branches of the saturation were exercised
+    # hanging at rest: the kick (full arm acceleration) when swinging up, nothing to remove
+    # when letting down
+    lib.fr_swingup_reset(st)
+    rest = ffi.new("double[2]", [0.0, math.pi]), ffi.new("double[2]", [0.0, 0.0])
+    tau = lib.fr_swingup_step(ffi.addressof(lp.model), ffi.addressof(lp, "su"), st, cmode,
+                              rest[0], rest[1], v)
+    want = ref.law(th, beta, g, ref.HeldEnergy(), mode, [0.0, math.pi], [0.0, 0.0])
+    assert v[0] == want["v"] == (su.accel_max_rad_s2 if mode == "pump" else 0.0)
+    assert rel_close(tau, want["tau"], 1e-11, 1e-9) and (tau > 0) == (mode == "pump")
 
 
 def test_catch_and_fall_conditions_match_numpy(rng):
     cfg = config.load_config(FL_FAST, [*SWING, "safety.on_q2_limit=swing_up"])
     th, _ = theta(cfg)
-    lp, su = su_struct(cfg)
+    lp, _ = su_struct(cfg)
     g = ref.Gains.from_config(cfg["swing_up"], params.fall_back_q2(cfg))
     hits = 0
     for q2, dq2 in rng.uniform([-7, -3], [7, 3], size=(4000, 2)):
@@ -120,7 +128,7 @@ def test_tick_mode_switch_matches_numpy():
     controller with t = 0 and the reference starting at the arm (bumpless),
     all as the numpy replay of the same inputs says."""
     cfg = hanging_cfg(3, perturb=False)
-    res, r = run_free(cfg)
+    _, r = run_free(cfg)
     th, beta = theta(cfg)
     g = ref.Gains.from_config(cfg["swing_up"])
     armed = r[r["state"] == lib.FR_STATE_ARMED]
@@ -299,7 +307,6 @@ def test_plant_model_defaults_to_model_and_overrides_the_plant_only():
 
 def test_run_summary_json_has_the_swing_up(tmp_path):
     out = tmp_path / "s.json"
-    rng = np.random.default_rng(5)
     p = subprocess.run([sys.executable, "-m", "furuta_rt.cli", "run", "--free-run", "--config",
                         str(FL_FAST), *[a for s in SWING for a in ("--set", s)],
                         "--set", f"plant.initial_state.q2_rad={math.pi - 0.05}",
@@ -310,7 +317,6 @@ def test_run_summary_json_has_the_swing_up(tmp_path):
     assert s["caught"] is True and 0 < s["time_to_catch_s"] <= 10
     assert s["q1_max_rad"] <= math.pi and s["tau_max_nm"] <= 2.0 and s["falls"] == 0
     assert "swing-up: caught" in p.stdout
-    del rng
 
 
 def test_report_figure_of_one_swing_up_and_track_run(tmp_path):

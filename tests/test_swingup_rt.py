@@ -9,8 +9,8 @@ import time
 
 import numpy as np
 import pytest
-
 from conftest import CONFIGS
+
 from furuta_rt import config, simboard
 from furuta_rt.core import lib
 from furuta_rt.supervisor import State, Supervisor
