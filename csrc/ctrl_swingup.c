@@ -27,7 +27,8 @@ int fr_swingup_check(const fr_swingup_params *s)
         (s->let_down != 0 && s->let_down != 1))
         return FR_EINVAL;
     const double nonneg[] = {s->kp_arm, s->kd_arm, s->kick_speed_rad_s,
-                             s->energy_top_q2_rad, s->let_down_damping,
+                             s->energy_top_q2_rad, s->target_energy_j,
+                             s->let_down_damping,
                              s->let_down_k_energy, s->let_down_kp_arm,
                              s->let_down_kd_arm,
                              s->kick_energy_j, s->catch_ramp_s,
@@ -89,7 +90,7 @@ double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
         fabs(dq[1]) < s->kick_speed_rad_s) {
         pump = amax; /* hanging at rest: nothing to pump with yet */
     } else {
-        double err = st->e_hold - (mode == FR_SU_PUMP ? 0.0 : E_hang);
+        double err = st->e_hold - (up ? s->target_energy_j : E_hang);
         double w = dq[1] * c;
         double sg = (w > 0.0) - (w < 0.0);
         pump = kE * err * sg;

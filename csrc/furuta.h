@@ -185,8 +185,9 @@ double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
  * the pendulum's energy E = 1/2 theta4 dq2^2 + theta5 (cos q2 - 1) (0 upright
  * at rest, -2 theta5 hanging at rest, J) is driven towards a target (0 to
  * swing up, -2 theta5 to let down) by the commanded arm acceleration
- *   v = sat_amax(k_E (E - E_target) sgn(dq2 cos q2)) - kp_arm q1 - kd_arm dq1
- *       - (kp_arm beyond the soft travel) ...,
+ *   v = sat_amax(k_E (E - E_target) sgn(dq2 cos q2)) fade(q1) - kp_arm q1
+ *       - kd_arm dq1   (E_target = target_energy_j, or -2 theta5 to let down;
+ *   fade: an outward energy term times 1 - (q1/travel)^2, 0 beyond),
  * realised by collocated partial feedback linearisation through the model,
  * tau = (v - f_z1)/g_z1, saturated at tau_max_nm.  A pendulum hanging at
  * rest (E within kick_energy_j of -2 theta5, |dq2| below kick_speed_rad_s)
@@ -216,6 +217,7 @@ typedef struct {
     double kick_speed_rad_s;     /* |dq2| below this ... */
     double kick_energy_j;        /* ... and E below -2 theta5 + this: kick */
     double energy_top_q2_rad;    /* E itself is used within this |q2| */
+    double target_energy_j;      /* the swing-up pumps E towards this (J, >= 0) */
     double catch_q2_rad;         /* caught: |q2| <= this ... */
     double catch_energy_j;       /* ... and |E| <= this */
     double catch_ramp_s;         /* at a catch the reference is blended in from

@@ -289,7 +289,7 @@ SCHEMA: Schema = {
     # swing-up by energy control (docs/swing-up.md); used by arming.mode: swing_up,
     # safety.on_q2_limit: swing_up and swing_up.let_down
     "swing_up": {
-        "k_energy": F("float", 400.0, "k_E: commanded arm acceleration per joule of energy "
+        "k_energy": F("float", 300.0, "k_E: commanded arm acceleration per joule of energy "
                       "error, (rad/s²)/J", gt=0),
         "accel_max_rad_s2": F("float", 15.0, "saturation of the energy term, rad/s²", gt=0),
         "kp_arm": F("float", 10.0, "arm centring, 1/s²", ge=0),
@@ -301,7 +301,10 @@ SCHEMA: Schema = {
                            "(full arm acceleration) to start, J", ge=0),
         "energy_top_q2_rad": F("float", 0.5, "the energy term uses E itself within this |q2| "
                                "and the height of the last turning point below it, rad", ge=0),
-        "catch_q2_rad": F("float", 0.2, "caught: |q2| within this ..., rad", gt=0),
+        "target_energy_j": F("float", 0.0025, "the swing-up pumps E towards this (a little above "
+                             "upright at rest, so the pendulum arrives with a little speed), J",
+                             ge=0),
+        "catch_q2_rad": F("float", 0.25, "caught: |q2| within this ..., rad", gt=0),
         "catch_energy_j": F("float", 0.015, "... and |E| (0 upright at rest) within this, J", gt=0),
         "catch_ramp_s": F("float", 2.0, "at the catch the reference is blended in from the "
                           "arm's position over this (0 = a step), s", ge=0),

@@ -50,6 +50,7 @@ def swing_up_params(cfg: Config, su: Any) -> None:
     su.tau_max_nm = s["tau_max_nm"]
     su.kick_speed_rad_s, su.kick_energy_j = s["kick_speed_rad_s"], s["kick_energy_j"]
     su.energy_top_q2_rad = s["energy_top_q2_rad"]
+    su.target_energy_j = s["target_energy_j"]
     su.catch_q2_rad, su.catch_energy_j = s["catch_q2_rad"], s["catch_energy_j"]
     su.catch_ramp_s = s["catch_ramp_s"]
     su.fall_back_q2_rad = (fall_back_q2(cfg) if cfg["safety"]["on_q2_limit"] == "swing_up"

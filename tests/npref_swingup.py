@@ -45,6 +45,7 @@ class Gains:
     kick_speed_rad_s: float
     kick_energy_j: float
     energy_top_q2_rad: float
+    target_energy_j: float
     catch_q2_rad: float
     catch_energy_j: float
     let_down_damping: float = 0.0
@@ -92,7 +93,7 @@ def law(theta: Sequence[float], beta: float, g: Gains, held: HeldEnergy, mode: s
     if mode == PUMP and e - e_hang < g.kick_energy_j and abs(dq[1]) < g.kick_speed_rad_s:
         pump = g.accel_max_rad_s2  # at rest hanging: a deterministic kick
     else:
-        target = 0.0 if mode == PUMP else e_hang
+        target = g.target_energy_j if mode == PUMP else e_hang
         w = dq[1] * math.cos(q[1])
         a = k_e * (eh - target) * np.sign(w)
         if mode == LETDOWN:  # and a damping term: d/dt E of it is -theta3 c w^2

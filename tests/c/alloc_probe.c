@@ -43,10 +43,10 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
 static void setup_swing_up(fr_loop_params *lp, fr_plant_params *pp)
 {
     lp->su = (fr_swingup_params){
-        .start = FR_SU_START, .let_down = 1, .k_energy = 400.0,
-        .accel_max_rad_s2 = 15.0, .kp_arm = 10.0, .kd_arm = 3.0,
+        .start = FR_SU_START, .let_down = 1, .k_energy = 300.0,
+        .accel_max_rad_s2 = 15.0, .kp_arm = 10.0, .kd_arm = 3.0, .target_energy_j = 0.0025,
         .travel_rad = 3.14159, .tau_max_nm = 2.0, .kick_speed_rad_s = 0.3,
-        .kick_energy_j = 0.02, .energy_top_q2_rad = 0.5, .catch_q2_rad = 0.2,
+        .kick_energy_j = 0.02, .energy_top_q2_rad = 0.5, .catch_q2_rad = 0.25,
         .catch_energy_j = 0.015, .catch_ramp_s = 2.0, .fall_back_q2_rad = 0.5,
         .let_down_damping = 5.0, .let_down_k_energy = 50.0,
         .let_down_kp_arm = 3.0, .let_down_kd_arm = 5.0, .rest_energy_j = 0.005,
