@@ -14,6 +14,13 @@ FR_RECF_TRIPPED; the supervisor latches TRIPPED until the next arm.  The
 loop's engage and trip counters back the records up: a trip whose record
 the ring dropped is seen all the same.
 
+With arming.mode swing_up, arm asks the loop at once: the C tick swings the
+pendulum up and switches to the controller at the catch (RUNNING once the
+catch's record, flagged FR_RECF_ENGAGED and FR_RECF_CAUGHT, shows it); the
+tick's other switches (FR_RECF_FELL, FR_RECF_RESTED) are events here, and
+with swing_up.let_down the end of a run and disarm let the pendulum down
+first (DISARMED at the FR_RECF_RESTED record).
+
 One supervision cycle (``cycle``): feed the heartbeat, drain the ring, hand
 the records to the drain thread that writes the run log (drain.py), advance
 the state machine.  Nothing here knows about sockets

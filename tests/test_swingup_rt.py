@@ -111,6 +111,23 @@ def test_disarm_lets_the_pendulum_down_then_zero_torque(made):
     assert sup.status()["mode"] == "idle"
 
 
+def test_run_with_let_down_ends_at_rest_after_the_duration(made):
+    cfg = cfg_of(CONFIGS / "paper" / "fl-fast.yaml", "experiment.duration_s=2",
+                 "experiment.window_s=[1, 2]", "swing_up.let_down=true")
+    sup = Supervisor(cfg, auto_arm=True, stop_after_s=2.0, keep_records=True)
+    made.append(sup)
+    sup.start()
+    assert spin(sup, 40, until=lambda s: s.state == State.STOPPED)
+    kinds = [e["event"] for e in sup.events]
+    assert "trip" not in kinds
+    order = [kinds.index(k) for k in ("caught", "duration_reached", "let_down",
+                                      "let_down_done", "stop")]
+    assert order == sorted(order)
+    r = sup.records()
+    k = int(np.nonzero(r["flags"] & lib.FR_RECF_RESTED)[0][0])
+    assert r["t"][k] >= 2.0 and np.all(r["tau"][k:] == 0.0)
+
+
 def test_swing_up_on_the_simulated_board_in_real_time(made, tmp_path):
     try:
         simboard.library_path()
