@@ -235,6 +235,20 @@ def test_swing_up_loses_no_run_fl_fast_survives_on_perturbed_plants():
     assert len(lost) <= 1, lost
 
 
+def test_with_the_fall_back_every_perturbed_run_completes():
+    """Where fl-fast loses the pendulum on a perturbed plant, the fall-back
+    swings it up and catches it again: all 20 runs reach their duration."""
+    falls = 0
+    for seed in range(20):
+        cfg = hanging_cfg(seed, ["safety.on_q2_limit=swing_up"])
+        res, r = run_free(cfg)
+        assert res.state == "ARMED" and r["t"].max() >= 15.0 - 1e-9, seed
+        s = swingup.summary(cfg, r)
+        assert s["catches"] == s["falls"] + 1
+        falls += s["falls"]
+    assert falls > 0  # some plants did need it
+
+
 def test_safety_per_mode():
     """Swing-up: |q2| far beyond the q2 limit does not trip, the arm speed
     limit does; once caught the q2 limit applies (a push trips it)."""
