@@ -244,7 +244,7 @@ def test_with_the_fall_back_every_perturbed_run_completes():
         res, r = run_free(cfg)
         assert res.state == "ARMED" and r["t"].max() >= 15.0 - 1e-9, seed
         s = swingup.summary(cfg, r)
-        assert s["catches"] == s["falls"] + 1
+        assert s["falls"] <= s["catches"] <= s["falls"] + 1  # the last fall may end the run
         falls += s["falls"]
     assert falls > 0  # some plants did need it
 
