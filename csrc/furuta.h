@@ -291,7 +291,8 @@ typedef struct {
     double t;                    /* trajectory time (s): k T since control last
                                     engaged; 0 before it ever did */
     double q1, q2;               /* true positions (NaN on hardware) */
-    double q1_m, q2_m;           /* measured positions (rad) */
+    double q1_m, q2_m;           /* measured positions (rad); q2 and q2_m are
+                                    wrapped into (-pi, pi] by the tick */
     double dq1_est, dq2_est;     /* velocity estimate (rad/s) */
     double qd1, dqd1, ddqd1;     /* reference */
     double tau;                  /* torque written to the output (N*m) */
