@@ -169,4 +169,22 @@ def write_figure(out_dir: Any, cfg: Config | None = None) -> Dict[str, Any]:
     fig.savefig(png, dpi=110)
     plt.close(fig)
     (out / "swingup.json").write_text(json.dumps(s, indent=2) + "\n")
+    report_md = out / "report.md"
+    if report_md.is_file():  # written by `furuta-rt report` just before
+        with report_md.open("a") as f:
+            f.write("\n## Swing-up from hanging\n\n" + report_section(s) + "\n")
     return {"swingup.png": png, "swingup.json": out / "swingup.json", "summary": s}
+
+
+def report_section(s: Dict[str, Any]) -> str:
+    """The report's paragraph on the swing-up-and-track run, from its numbers."""
+    if not s["caught"]:
+        return "fl-fast from hanging (swingup.png): the swing-up did not catch the pendulum."
+    text = (f"fl-fast from hanging (swingup.png, docs/swing-up.md): caught after "
+            f"{s['time_to_catch_s']:.2f} s of swing-up with |q1| <= {s['q1_max_rad']:.2f} rad "
+            f"and |τ| <= {s['tau_max_nm']:.2f} N·m; the 15 s experiment then gave MAV{{e}} = "
+            f"{s['mav_e']:.4f} rad over [{s['window_s'][0]:g}, {s['window_s'][1]:g}] s")
+    if "let_down_rested" in s:
+        text += (", and the let-down brought the pendulum to rest" if s["let_down_rested"]
+                 else ", and the let-down timed out")
+    return text + "."

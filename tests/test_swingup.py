@@ -335,7 +335,9 @@ def test_run_summary_json_has_the_swing_up(tmp_path):
 
 def test_report_figure_of_one_swing_up_and_track_run(tmp_path):
     pytest.importorskip("matplotlib")
+    (tmp_path / "report.md").write_text("# report\n")
     out = swingup.write_figure(tmp_path)
+    assert "## Swing-up from hanging" in (tmp_path / "report.md").read_text()
     assert (tmp_path / "swingup.png").stat().st_size > 10_000
     s = json.loads((tmp_path / "swingup.json").read_text())
     assert s["caught"] and s["let_down_rested"] and s["falls"] == 0
