@@ -18,6 +18,7 @@ from furuta_rt import params
 from furuta_rt.cli import logstudy
 from furuta_rt.study import analysis
 from furuta_rt.study import report as reportmod
+from furuta_rt.study.report import swingup as swingup_report
 
 __all__ = ["design", "report", "parse_poles", "PolesCommand"]
 
@@ -200,8 +201,11 @@ def pid(poles: Sequence[str], friction: str, config_path: Optional[str], as_json
                    "its engagements go into the tables and figures.")
 @click.option("--log-config", "log_config", type=click.Path(dir_okay=False), default=None,
               help="With --from-logs: the config whose log directory to look in.")
+@click.option("--swing-up", "swing_up", is_flag=True,
+              help="Also one swing-up-and-track run from hanging: swingup.png, swingup.json.")
 def report(out_dir: str, duration_s: Optional[float], config_paths: Sequence[str] = (),
-           log_runs: Sequence[str] = (), log_config: Optional[str] = None) -> None:
+           log_runs: Sequence[str] = (), log_config: Optional[str] = None,
+           swing_up: bool = False) -> None:
     """Run the paper's six experiments on the simulated rig and write the report
     (or, with --config / --from-logs, the paper's tables and figures for yours)."""
     if config_paths or log_runs:
@@ -211,6 +215,9 @@ def report(out_dir: str, duration_s: Optional[float], config_paths: Sequence[str
         logstudy.report_own(out_dir, config_paths, log_runs, log_config)
         return
     paths = reportmod.write_report(out_dir, duration_s=duration_s)
+    if swing_up and reportmod._have_matplotlib():
+        fig = swingup_report.write_figure(out_dir)
+        paths.update({k: v for k, v in fig.items() if k != "summary"})
     for path in paths.values():
         click.echo(str(path))
     if not any(n.endswith(".png") for n in paths):

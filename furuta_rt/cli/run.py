@@ -15,7 +15,7 @@ from furuta_rt.runtime import daemon as dmod
 from furuta_rt.runtime import logs
 from furuta_rt.runtime import run as rtrun
 from furuta_rt.runtime.realtime import StatusLine
-from furuta_rt.study import experiment
+from furuta_rt.study import experiment, swingup
 
 
 @click.command()
@@ -63,6 +63,9 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
         except (PermissionError, dmod.DaemonError) as e:
             raise click.ClickException(str(e)) from None
     s = experiment.summary(result)
+    if cfg["arming"]["mode"] == "swing_up" or cfg["safety"]["on_q2_limit"] == "swing_up":
+        s["swing_up"] = swingup.summary(cfg, result.records)
+        click.echo(swingup.format_summary(s["swing_up"]))
     click.echo(format_indexes(s))
     dur = cfg["experiment"]["duration_s"]
     if mode == "free_run":

@@ -14,6 +14,13 @@ FR_RECF_TRIPPED; the supervisor latches TRIPPED until the next arm.  The
 loop's engage and trip counters back the records up: a trip whose record
 the ring dropped is seen all the same.
 
+With arming.mode swing_up, arm asks the loop at once: the C tick swings the
+pendulum up and switches to the controller at the catch (ENGAGED once the
+catch's record, flagged FR_RECF_ENGAGED and FR_RECF_CAUGHT, shows it); the
+tick's other switches (FR_RECF_FELL, FR_RECF_RESTED) are events here, and
+with swing_up.let_down the end of a run and disarm let the pendulum down
+first (DISARMED at the FR_RECF_RESTED record).
+
 One supervision cycle (``cycle``): feed the heartbeat, drain the ring, hand
 the records to the drain thread that writes the run log (drain.py), advance
 the state machine.  Nothing here knows about sockets
@@ -88,6 +95,10 @@ class Supervisor:
         self._engage_requested = False
         self._params_target = 0
         self._disturb_until = 0.0
+        self._swing_deadline = 0.0  # arming.mode swing_up: give up after swing_up.timeout_s
+        self._letting_down = False
+        self.catches = 0
+        self.falls = 0
         self.loop: Optional[Loop] = None
         self.ring: Optional[Ring] = None
         self.log: Optional[LogThread] = None
@@ -158,6 +169,9 @@ class Supervisor:
             return
         if self.state not in (State.DISARMED, State.TRIPPED):
             raise SupervisorError(f"cannot arm while {self.state.value}")
+        if self.cfg["arming"]["mode"] == "swing_up":
+            self._arm_swing_up()
+            return
         hold = self.cfg["arming"]["catch_hold_s"]
         self._catch = Catch(max(1, int(round(hold / self.cfg["loop"]["period_s"]))))
         t = self.cfg["arming"]["timeout_s"]
@@ -165,10 +179,28 @@ class Supervisor:
         self.state = State.ARMED
         self._event("arm_requested")
 
+    def _arm_swing_up(self) -> None:
+        """arming.mode swing_up: the loop swings the pendulum up from hanging
+        and switches to the controller in the tick (ENGAGED at the catch)."""
+        assert self.loop is not None
+        self.loop.arm()
+        self._catch = None
+        self.trip_cause = "none"
+        self._engage_requested = True
+        self._swing_deadline = time.monotonic() + self.cfg["swing_up"]["timeout_s"]
+        self.state = State.ARMED
+        self._event("arm_requested", mode="swing_up")
+
     def disarm(self) -> None:
         if self.state in (State.STOPPING, State.STOPPED):
             raise SupervisorError(f"cannot disarm while {self.state.value}")
         assert self.loop is not None
+        if (self.cfg["swing_up"]["let_down"] and self.state == State.ENGAGED
+                and not self._letting_down):
+            self._let_down()  # DISARMED once a record shows the pendulum at rest
+            return
+        self._letting_down = False
+        self._swing_deadline = 0.0
         self.loop.disarm()
         self._catch = None
         self._engage_requested = False
@@ -236,6 +268,10 @@ class Supervisor:
             self._catch = None
             self.state = State.DISARMED
             self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"])
+        if (self._swing_deadline and self.state == State.ARMED and self._engage_requested
+                and time.monotonic() > self._swing_deadline):
+            self._event("swing_up_timeout", timeout_s=self.cfg["swing_up"]["timeout_s"])
+            self.disarm()
         if not self.loop.rt_alive:  # pragma: no cover - the thread only ends on stop
             self.warn("the real-time thread ended; stopping")
             self.request_stop()
@@ -269,13 +305,15 @@ class Supervisor:
             if len(hit):
                 self._event("set", applied_at_tick=int(chunk["tick"][hit[0]]), **self._staged)
                 self._staged = None
-        marks = np.nonzero(flags & (lib.FR_RECF_ENGAGED | lib.FR_RECF_TRIPPED))[0]
+        marks = np.nonzero(flags & (lib.FR_RECF_ENGAGED | lib.FR_RECF_TRIPPED | SWITCH_FLAGS))[0]
         start = 0
         for i in (int(j) for j in marks):
             rec = chunk[i]
             if rec["flags"] & lib.FR_RECF_ENGAGED:
                 self._engages_seen += 1
                 self._on_engaged(int(rec["tick"]))
+            if rec["flags"] & SWITCH_FLAGS:
+                self._on_switch(rec)
             if rec["flags"] & lib.FR_RECF_TRIPPED:
                 self._trips_seen += 1
                 self._on_trip(trip_name(int(rec["trip_cause"])), tick=int(rec["tick"]), t=float(rec["t"]),
@@ -288,9 +326,14 @@ class Supervisor:
             engaged = rest[rest["state"] == lib.FR_STATE_ENGAGED]
             if len(engaged):
                 t = float(engaged["t"][-1])
-                if self.stop_after_s is not None and t >= self.stop_after_s - 1e-9:
+                if self._letting_down:
+                    pass  # the let-down ends with a FR_RECF_RESTED record
+                elif self.stop_after_s is not None and t >= self.stop_after_s - 1e-9:
                     self._event("duration_reached", t=t)
-                    self.request_stop()
+                    if self.cfg["swing_up"]["let_down"]:
+                        self._let_down()
+                    else:
+                        self.request_stop()
                 elif self.disarm_after_s and t >= self.disarm_after_s - 1e-9:
                     self.disarm()
 
@@ -315,8 +358,36 @@ class Supervisor:
             self.state = State.ENGAGED
             self._event("engage", tick=tick)
 
+    def _let_down(self) -> None:
+        assert self.loop is not None
+        self.loop.let_down()
+        self._letting_down = True
+        self._event("let_down")
+
+    def _on_switch(self, rec: np.void) -> None:
+        """The tick's mode switches (swing-up -> controller, back, the
+        let-down's end), each an event."""
+        f = int(rec["flags"])
+        where = {"tick": int(rec["tick"]), "t": float(rec["t"]), "q1": float(rec["q1_m"]),
+                 "q2": float(rec["q2_m"]), "dq2": float(rec["dq2_est"])}
+        if f & lib.FR_RECF_CAUGHT:
+            self.catches += 1
+            self._swing_deadline = 0.0
+            self._event("caught", **where)
+        if f & lib.FR_RECF_FELL:
+            self.falls += 1
+            self._event("fell", **where)
+        if f & lib.FR_RECF_RESTED and self.state not in (State.STOPPING, State.STOPPED):
+            self._letting_down = False
+            self.state = State.DISARMED
+            self._event("let_down_done", **where)
+            if self.auto_arm:  # an experiment ends with the pendulum at rest
+                self.request_stop()
+
     def _on_trip(self, cause: str, **where: Any) -> None:
         self._engage_requested = False
+        self._letting_down = False
+        self._swing_deadline = 0.0
         if self.state == State.STOPPING:  # on record, but stopping goes on
             self._event("trip", cause=cause, **where)
             return
@@ -387,6 +458,9 @@ class Supervisor:
             "wake_latency_us_max": st["wake_latency_ns"]["max"] / 1e3,
             "compute_us_max": st["compute_ns"]["max"] / 1e3,
             "rt": self.loop.rt_info,
+            "mode": _mode(last),
+            "catches": self.catches,
+            "falls": self.falls,
         }
         if last is not None:
             out.update({k: float(last[k]) for k in ("t", "q1_m", "q2_m", "dq1_est", "dq2_est",
@@ -396,3 +470,20 @@ class Supervisor:
     @property
     def log_records_written(self) -> int:
         return self.log.records_written if self.log else 0
+
+
+#: the records of the tick's mode switches
+SWITCH_FLAGS = lib.FR_RECF_CAUGHT | lib.FR_RECF_FELL | lib.FR_RECF_RESTED
+
+
+def _mode(last: Optional[np.void]) -> str:
+    """What the loop ran in its last tick: control, swing_up, let_down or idle."""
+    if last is None or int(last["state"]) != lib.FR_STATE_ENGAGED:
+        return "idle"
+    f = int(last["flags"])
+    if f & lib.FR_RECF_SWINGUP:
+        return "swing_up"
+    if f & lib.FR_RECF_LETDOWN:
+        return "let_down"
+    return "control"
+

@@ -21,7 +21,7 @@ import numpy as np
 from furuta_rt import params
 from furuta_rt.core import Backend, Loop, lib
 from furuta_rt.hw import backends
-from furuta_rt.study import metrics
+from furuta_rt.study import metrics, swingup
 
 Config = Dict[str, Any]
 
@@ -49,9 +49,12 @@ def build_loop(cfg: Config, backend: Optional[Backend] = None) -> Loop:
 
 
 def run_window(cfg: Config, recs: np.ndarray) -> np.ndarray:
-    """The engaged ticks of an experiment, t in [0, duration_s]."""
+    """The engaged ticks of an experiment, t in [0, duration_s] (without the
+    swing-up before the first catch, whose t is 0)."""
     dur = cfg["experiment"]["duration_s"]
-    return recs[(recs["state"] == lib.FR_STATE_ENGAGED) & (recs["t"] <= dur + 1e-9)]
+    before_catch = ((recs["flags"] & lib.FR_RECF_SWINGUP) != 0) & (recs["t"] == 0)
+    return recs[(recs["state"] == lib.FR_STATE_ENGAGED) & (recs["t"] <= dur + 1e-9)
+                & ~before_catch]
 
 
 def end_state(cfg: Config, recs: np.ndarray, trip_cause: str = "none") -> str:
@@ -81,7 +84,10 @@ def free_run(cfg: Config) -> RunResult:
     cfg = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
     loop = build_loop(cfg)
     loop.arm()
-    recs, wall = loop.run(params.n_ticks(cfg))
+    if cfg["arming"]["mode"] == "swing_up":
+        recs, wall = swingup.free_run(cfg, loop)
+    else:
+        recs, wall = loop.run(params.n_ticks(cfg))
     return judge(cfg, recs, loop.trip_cause, wall)
 
 
