@@ -81,9 +81,9 @@ def _never(theta: Sequence[float], s: Mapping[str, Any]) -> Optional[float]:
 FL = ControllerKind(
     name="fl", c_kind=lib.FR_CTRL_FL, label="tau_fl (eq. 11)", symbol="τ_fl",
     keys={
-        "kp": Key("float", 2.0, "K_p of eq. (11), 1/s", {"gt": 0}),
-        "delta1": Key("float", 6.0, "Δ1 of eq. (9), 1/s", {"gt": 0}),
-        "delta2": Key("float", 8.0, "Δ2 of eq. (9), 1/s", {"gt": 0}),
+        "kp": Key("float", 2.0, "K_p of eq. (11), 1/s", {"gt": 0, "le": 1000}),
+        "delta1": Key("float", 6.0, "Δ1 of eq. (9), 1/s", {"gt": 0, "le": 1000}),
+        "delta2": Key("float", 8.0, "Δ2 of eq. (9), 1/s", {"gt": 0, "le": 1000}),
         "allow_untuned": Key("bool", False, "accept Δ2 <= κ2 of eq. (66) (A not Hurwitz)"),
     },
     fill=_fill_fl,
@@ -96,8 +96,10 @@ PID = ControllerKind(
     name="pid", c_kind=lib.FR_CTRL_PID, label="tau_pid (eq. 53)", symbol="τ_pid",
     keys={
         "k_pd": Key("floats", [1.62, 8.1, 0.89, 1.18],
-                    "[k_p1, k_p2] N·m/rad, [k_d1, k_d2] N·m·s/rad of eq. (49)", {"length": 4}),
-        "k_i": Key("floats", [0.17, 1.75], "[k_i1, k_i2] N·m/(rad·s) of eq. (53)", {"length": 2}),
+                    "[k_p1, k_p2] N·m/rad, [k_d1, k_d2] N·m·s/rad of eq. (49)",
+                    {"length": 4, "ge": -1000, "le": 1000}),
+        "k_i": Key("floats", [0.17, 1.75], "[k_i1, k_i2] N·m/(rad·s) of eq. (53)",
+                   {"length": 2, "ge": -1000, "le": 1000}),
     },
     fill=_fill_pid,
     singular=_never,
@@ -108,11 +110,11 @@ PID = ControllerKind(
 OT = ControllerKind(
     name="ot", c_kind=lib.FR_CTRL_OT, label="tau_ot (eq. 56)", symbol="τ_ot",
     keys={
-        "r_star": Key("float", 0.55, "r* of eq. (55)", {"gt": 0}),
-        "h": Key("float", 0.6, "h of eq. (55)", {"gt": 0}),
-        "k1": Key("float", 6.0, "K1 of eq. (56), 1/s", {"gt": 0}),
-        "k2": Key("float", 8.0, "K2 of eq. (56), 1/s²", {"gt": 0}),
-        "k3": Key("float", 1.0, "K3 of eq. (56)", {"ge": 0}),
+        "r_star": Key("float", 0.55, "r* of eq. (55)", {"gt": 0, "le": 100}),
+        "h": Key("float", 0.6, "h of eq. (55)", {"gt": 0, "le": 100}),
+        "k1": Key("float", 6.0, "K1 of eq. (56), 1/s", {"gt": 0, "le": 1000}),
+        "k2": Key("float", 8.0, "K2 of eq. (56), 1/s²", {"gt": 0, "le": 1000}),
+        "k3": Key("float", 1.0, "K3 of eq. (56)", {"ge": 0, "le": 1000}),
         "variant": Key("str", "printed", "theta2 (printed) or theta4 (exact) in G(q2)",
                        {"choices": tuple(OT_VARIANT)}),
     },

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 from typing import Any, Dict, List
 
 import click
@@ -13,10 +12,11 @@ from furuta_rt import config as cfgmod
 from furuta_rt.cli.common import (
     HINT,
     config_option,
+    hint_for,
     load,
     set_option,
 )
-from furuta_rt.config import checks
+from furuta_rt.config import budget, checks
 from furuta_rt.config import checks as validate
 from furuta_rt.core import CoreError
 from furuta_rt.hw import backends, s626
@@ -30,21 +30,22 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
     """Validate a config (every problem, not just the first) and check the tuning."""
 
     try:
-        text = Path(config_path).read_text()
-    except OSError as e:
-        raise click.UsageError(f"config error: --config: cannot read {config_path} ({e.strerror})") from None
-    try:
+        text = cfgmod.read_text(config_path)
         cfg, errors, found = validate.check_text(text, sets, config_path)
     except cfgmod.ConfigError as e:
-        raise click.UsageError(f"config error: {e}\n{HINT}") from None
-    errs = [str(x) for x in errors] + [str(f.as_error(config_path)) for f in found if f.level == "error"]
+        raise click.UsageError(f"config error: {e}\n{hint_for(e)}") from None
+    paths = cfgmod.override_paths(sets)
+    errs = [str(x) for x in errors] + [str(cfgmod.blame(f.as_error(config_path), paths))
+                                       for f in found if f.level == "error"]
     warns = [str(f) for f in found if f.level == "warning"]
     tuning: Dict[str, Any] = {}
+    estimate: Dict[str, Any] = {}
     if cfg is not None and not errors:
         tuning = _tuning(cfg)
+        estimate = budget.estimate(cfg)
     if as_json:
         click.echo(json.dumps({"ok": not errs, "errors": errs, "warnings": warns,
-                               "tuning": tuning}, indent=2, default=str))
+                               "tuning": tuning, "estimate": estimate}, indent=2, default=str))
     else:
         for msg in errs:
             click.echo(f"error: {msg}")
@@ -52,6 +53,11 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
             click.echo(w)
         for line in tuning.get("verdicts", []):
             click.echo(f"tuning: {line}")
+        if estimate:
+            click.echo(f"estimate: {estimate['ticks']} ticks, records "
+                       f"{estimate['record_bytes'] / 2 ** 20:.1f} MiB, ring "
+                       f"{estimate['ring_bytes'] / 2 ** 20:.1f} MiB, free-run about "
+                       f"{estimate['free_run_s']:.2g} s")
         if not errs:
             click.echo(f"{config_path}: ok")
     if errs:
@@ -59,7 +65,6 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
 
 
 def _tuning(cfg: Dict[str, Any]) -> Dict[str, Any]:
-
     return checks.tuning_checks(cfg)
 
 

@@ -22,15 +22,27 @@ set_option = click.option("--set", "sets", multiple=True, metavar="KEY.PATH=VALU
                           help="Override a config value (repeatable); beats the file.")
 
 
+def hint_for(e: cfgmod.ConfigError) -> str:
+    """What to do about a config error: a missing file is not fixed with --set."""
+    if e.path == "--config":
+        return ("Hint: check the path (the shipped configs are configs/paper/*.yaml and "
+                "configs/rig/*.yaml in the source tree).")
+    if e.source.startswith("--set"):
+        return "Hint: fix the --set value; `furuta-rt config show` prints the merged config."
+    if isinstance(e, cfgmod.DocumentError):
+        return "Hint: fix the file; `furuta-rt check --config FILE` lists every problem."
+    return HINT
+
+
 def load(config_path: str, sets: Sequence[str] = (), full: bool = True) -> Dict[str, Any]:
     """Load and validate a config; a bad one is a usage error (exit 2)."""
     try:
         cfg = cfgmod.load_config(config_path, sets)
         if full:
-            for w in validate.require_valid(cfg, config_path):
-                click.echo(f"warning: {w}", err=True)
+            for w in validate.require_valid(cfg, config_path, sets):
+                click.echo(f"warning: {w.text}", err=True)
     except cfgmod.ConfigError as e:
-        raise click.UsageError(f"config error: {e}\n{HINT}") from None
+        raise click.UsageError(f"config error: {e}\n{hint_for(e)}") from None
     except validate.ConfigErrors as e:
         lines = "\n".join(f"config error: {x}" for x in e.errors)
         raise click.UsageError(f"{lines}\n{HINT}") from None

@@ -12,7 +12,7 @@ import os
 from typing import Any, Dict, List, Sequence
 
 from furuta_rt import controllers, params
-from furuta_rt.config import ConfigError, load_config_text, validate
+from furuta_rt.config import ConfigError, blame, budget, override_paths, parse_document, validate
 from furuta_rt.config.findings import Finding
 from furuta_rt.study import analysis
 
@@ -70,6 +70,7 @@ def findings(cfg: Config) -> List[Finding]:
     if not (t1 < t2 <= dur + 1e-9):
         add(Finding("error", "experiment.window_s", [t1, t2],
                     f"t1 < t2 <= experiment.duration_s = {dur:g}"))
+    out.extend(reference_findings(cfg))
     cpu, ncpu = cfg["loop"]["cpu"], os.cpu_count() or 1
     if cpu >= ncpu:
         add(Finding("error", "loop.cpu", cpu, f"-1 (any) or a CPU of this machine, 0..{ncpu - 1}"))
@@ -88,7 +89,37 @@ def findings(cfg: Config) -> List[Finding]:
         add(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
                     f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
                     "saturates first)"))
+    out.extend(budget.findings(cfg))
     out.extend(backend_findings(cfg))
+    return out
+
+
+def reference_findings(cfg: Config) -> List[Finding]:
+    """The reference must fit inside the hard limits it would trip: its
+    largest |q_d1| inside safety.q1_limit_rad, its largest speed inside
+    safety.dq1_limit_rad_s; a filtered estimate's cutoff below Nyquist."""
+    out: List[Finding] = []
+    r, s = cfg["reference"], cfg["safety"]
+    amp = r["amplitude_rad"] if r["shape"] == "sine" else 0.0
+    peak = abs(r["offset_rad"]) + amp
+    lim = s["q1_limit_rad"]
+    if lim > 0 and peak >= lim:
+        what = ("reference.amplitude_rad" if amp >= abs(r["offset_rad"])
+                else "reference.offset_rad")
+        out.append(Finding("error", what, r[what.split(".")[1]],
+                           f"|offset_rad| + amplitude_rad < safety.q1_limit_rad = {lim:g} "
+                           f"(here {peak:g} rad): the reference must stay inside the arm's limit"))
+    speed = amp * r["omega_rad_s"]
+    dlim = s["dq1_limit_rad_s"]
+    if dlim > 0 and speed >= dlim:
+        out.append(Finding("error", "reference.omega_rad_s", r["omega_rad_s"],
+                           f"amplitude_rad x omega_rad_s < safety.dq1_limit_rad_s = {dlim:g} "
+                           f"(here {speed:g} rad/s): tracking it would trip the speed limit"))
+    v = cfg["velocity"]
+    nyq = 0.5 / cfg["loop"]["period_s"]
+    if v["method"] == "filtered" and v["cutoff_hz"] >= nyq:
+        out.append(Finding("error", "velocity.cutoff_hz", v["cutoff_hz"],
+                           f"< {nyq:g} Hz, half the loop rate (Nyquist)"))
     return out
 
 
@@ -108,20 +139,15 @@ class ConfigErrors(ValueError):
 
 
 def check_text(text: str, overrides: Sequence[str] = (), source: str = "") -> tuple:
-    """(cfg or None, schema errors, findings) for `furuta-rt check`."""
-    import yaml
-
+    """(cfg or None, schema errors, findings) for `furuta-rt check`: every
+    problem at once; the errors of keys given with --set say so."""
     from furuta_rt.config import apply_override
 
     errors: List[ConfigError] = []
     try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError:
-        try:
-            load_config_text(text, overrides, source)
-        except ConfigError as e:
-            return None, [e], []
-        raise
+        raw = parse_document(text, source)
+    except ConfigError as e:
+        return None, [e], []
     if raw is None:
         raw = {}
     if isinstance(raw, dict):
@@ -130,16 +156,20 @@ def check_text(text: str, overrides: Sequence[str] = (), source: str = "") -> tu
                 apply_override(raw, ov)
             except ConfigError as e:
                 errors.append(e)
+    paths = override_paths(overrides)
     cfg = validate(raw, source=source, errors=errors)
+    errors = [blame(e, paths) for e in errors]
     if errors:
         return cfg, errors, []
     return cfg, [], findings(cfg)
 
 
-def require_valid(cfg: Config, source: str = "") -> List[Finding]:
-    """Raise ConfigErrors for every error finding; return the warnings."""
+def require_valid(cfg: Config, source: str = "", overrides: Sequence[str] = ()) -> List[Finding]:
+    """Raise ConfigErrors for every error finding (those of keys given in
+    ``overrides`` said to come from --set); return the warnings."""
     found = findings(cfg)
-    errs = [f.as_error(source) for f in found if f.level == "error"]
+    paths = override_paths(overrides)
+    errs = [blame(f.as_error(source), paths) for f in found if f.level == "error"]
     if errs:
         raise ConfigErrors(errs)
     return [f for f in found if f.level == "warning"]

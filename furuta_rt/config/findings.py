@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from furuta_rt.config.schema import ConfigError
+from furuta_rt.config.yamlio import brief
 
 
 @dataclass(frozen=True)
@@ -20,7 +21,12 @@ class Finding:
     allowed: str
 
     def __str__(self) -> str:
-        return f"{self.level}: {self.path}: got {self.value!r}; allowed: {self.allowed}"
+        return f"{self.level}: {self.text}"
+
+    @property
+    def text(self) -> str:
+        """The finding without its level (a caller that prints "warning:" adds it)."""
+        return f"{self.path}: got {brief(self.value)}; allowed: {self.allowed}"
 
     def as_error(self, source: str = "") -> ConfigError:
         return ConfigError(self.path, self.value, self.allowed, source)

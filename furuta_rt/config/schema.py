@@ -17,12 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
-import yaml
-
 from furuta_rt import controllers
+from furuta_rt.config.yamlio import MAX_BYTES, YamlError, brief, decode, load_yaml
 
 __all__ = [
     "ConfigError",
+    "DocumentError",
     "Field",
     "SCHEMA",
     "THETA_PAPER",
@@ -31,6 +31,10 @@ __all__ = [
     "load_config",
     "load_config_text",
     "apply_override",
+    "blame",
+    "override_paths",
+    "parse_document",
+    "read_text",
     "validate",
     "get_path",
 ]
@@ -39,6 +43,8 @@ __all__ = [
 THETA_PAPER = (0.0619, 0.0149, 0.0185, 0.0131, 0.5076, 0.0083, 0.0007, 0.0188, 0.0087)
 #: the units of theta1..theta9 (docs/conventions.md).
 THETA_UNITS = ("kg·m²",) * 4 + ("N·m",) + ("N·m·s/rad",) * 2 + ("N·m",) * 2
+#: the largest theta1..theta9 accepted: a bench-top rig's are 0.001-0.5 (Table I)
+THETA_MAX = (10.0,) * 4 + (100.0,) + (10.0,) * 4
 
 
 class ConfigError(ValueError):
@@ -49,9 +55,29 @@ class ConfigError(ValueError):
         self.value = value
         self.allowed = allowed
         self.source = source
-        where = f" in {source}" if source else ""
-        got = "null (not set)" if value is None else repr(value)
+        if source.startswith("--set"):
+            where = f" from {source}"
+        else:
+            where = f" in {source}" if source else ""
+        got = "null (not set)" if value is None else brief(value)
         super().__init__(f"{path or '(top level)'}{where}: got {got}; allowed: {allowed}")
+
+    def from_source(self, source: str) -> ConfigError:
+        """The same error, said to come from ``source``."""
+        return type(self)(self.path, self.value, self.allowed, source)
+
+
+class DocumentError(ConfigError):
+    """A config that is not read at all (not text, not YAML, a duplicate key,
+    past the bounds): where and why, with the parser's own description."""
+
+    def __init__(self, what: str, source: str = "", path: str = "") -> None:
+        self.what = what
+        ValueError.__init__(self, f"{source or '<string>'}: {what}")
+        self.path, self.value, self.allowed, self.source = path, None, what, source
+
+    def from_source(self, source: str) -> ConfigError:
+        return DocumentError(self.what, source, self.path)
 
 
 Number = Union[int, float]
@@ -111,6 +137,9 @@ class Field:
             raise bad()
         if self.kind == "bool":
             if not isinstance(value, bool):
+                if isinstance(value, str) and value.lower() in _YAML11_BOOLS:
+                    raise ConfigError(path, value, "true or false (yes, no, on and off are "
+                                      "strings in YAML 1.2)", source)
                 raise bad()
             return value
         if self.kind in ("str", "path"):
@@ -125,6 +154,8 @@ class Field:
                 raise bad()
             return [str(v) for v in value]
         if self.kind == "ints":
+            if isinstance(value, (list, tuple)):
+                value = [_integral(v) for v in value]
             if not isinstance(value, (list, tuple)) or (
                     self.length is not None and len(value) != self.length) or not all(
                     isinstance(v, int) and not isinstance(v, bool) for v in value):
@@ -133,6 +164,7 @@ class Field:
                 self._check_bounds(v, bad)
             return list(value)
         if self.kind == "int":
+            value = _integral(value)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise bad()
             self._check_bounds(value, bad)
@@ -172,6 +204,17 @@ class Field:
             raise bad()
 
 
+_YAML11_BOOLS = {"yes", "no", "on", "off", "y", "n"}
+
+
+def _integral(value: Any) -> Any:
+    """1e3 (a float in YAML 1.2) for an integer key: 1000, as written."""
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer() \
+            and abs(value) < 2 ** 53:
+        return int(value)
+    return value
+
+
 F = Field
 
 #: keys renamed in the one-vocabulary change (docs/changelog.md): an old key
@@ -183,10 +226,12 @@ SCHEMA: Schema = {
     "model": {
         # the model used by the controllers, and by the simulated plant
         **{
-            f"theta{i + 1}": F("float", THETA_PAPER[i], f"theta{i + 1} of Table I, {THETA_UNITS[i]}", gt=0)
+            f"theta{i + 1}": F("float", THETA_PAPER[i], f"theta{i + 1} of Table I, {THETA_UNITS[i]}", gt=0,
+                                   le=THETA_MAX[i])
             for i in range(9)
         },
-        "beta": F("float", 100.0, "slope of the smooth Coulomb term tanh(beta·dq), s/rad", gt=0),
+        "beta": F("float", 100.0, "slope of the smooth Coulomb term tanh(beta·dq), s/rad", gt=0,
+                  le=1e5),
     },
     "controller": {
         "kind": F("str", "fl", "the control law", choices=tuple(controllers.REGISTRY)),
@@ -197,27 +242,32 @@ SCHEMA: Schema = {
     "velocity": {
         "method": F("str", "difference", "eq. (60) backward difference, or it low-pass filtered",
                     choices=("difference", "filtered")),
-        "cutoff_hz": F("float", 50.0, "cutoff of the filtered derivative, Hz", gt=0),
+        "cutoff_hz": F("float", 50.0, "cutoff of the filtered derivative, Hz (below half the loop "
+                       "rate)", gt=0, le=5000),
     },
     "reference": {
         "shape": F("str", "sine", "q_d1 shape", choices=("sine", "constant")),
-        "amplitude_rad": F("float", 1.0, "A of q_d1 = A sin(ωt), rad", ge=0),
-        "omega_rad_s": F("float", 1.0, "ω of q_d1, rad/s", ge=0),
-        "offset_rad": F("float", 0.0, "constant added to q_d1, rad"),
+        "amplitude_rad": F("float", 1.0, "A of q_d1 = A sin(ωt), rad (|offset_rad| + A inside "
+                           "safety.q1_limit_rad)", ge=0, le=100),
+        "omega_rad_s": F("float", 1.0, "ω of q_d1, rad/s (A·ω inside safety.dq1_limit_rad_s)",
+                         ge=0, le=1000),
+        "offset_rad": F("float", 0.0, "constant added to q_d1, rad", ge=-100, le=100),
         "ramp_s": F("float", 0.0, "reference blended in over this time (0 = off): at engagement "
                     "from the measured arm angle, at a runtime change from the old reference, s",
-                    ge=0),
+                    ge=0, le=3600),
     },
     "plant": {
         "substeps": F("int", 10, "RK4 substeps per control period", ge=1, le=10000),
         "counts_per_rev": F("int", 4000, "encoder counts per revolution (0 = exact)", ge=0,
                             le=1 << 24),
-        "tau_max_nm": F("float", 10.0, "amplifier saturation of the simulated rig, N·m", gt=0),
+        "tau_max_nm": F("float", 10.0, "amplifier saturation of the simulated rig, N·m", gt=0,
+                          le=1000),
         "initial_state": {
-            "q1_rad": F("float", 0.0, "arm angle at t = 0, rad"),
-            "q2_rad": F("float", 0.0, "pendulum angle from upright at t = 0, rad"),
-            "dq1_rad_s": F("float", 0.0, "arm speed at t = 0, rad/s"),
-            "dq2_rad_s": F("float", 0.0, "pendulum speed at t = 0, rad/s"),
+            "q1_rad": F("float", 0.0, "arm angle at t = 0, rad", ge=-100, le=100),
+            "q2_rad": F("float", 0.0, "pendulum angle from upright at t = 0, rad",
+                        ge=-math.pi, le=math.pi),
+            "dq1_rad_s": F("float", 0.0, "arm speed at t = 0, rad/s", ge=-1000, le=1000),
+            "dq2_rad_s": F("float", 0.0, "pendulum speed at t = 0, rad/s", ge=-1000, le=1000),
         },
     },
     "loop": {
@@ -232,12 +282,16 @@ SCHEMA: Schema = {
         "ring_capacity": F("int", 65536, "log ring records (a power of two)", ge=2, le=1 << 24),
     },
     "safety": {
-        "q1_limit_rad": F("float", 6.0, "|q1| beyond this trips (0 = off), rad", ge=0),
-        "q2_limit_rad": F("float", 0.5, "|q2| beyond this trips, rad; below the controller's singularity", gt=0),
-        "dq1_limit_rad_s": F("float", 50.0, "|dq1 estimate| beyond this trips (0 = off), rad/s", ge=0),
-        "dq2_limit_rad_s": F("float", 50.0, "|dq2 estimate| beyond this trips (0 = off), rad/s", ge=0),
-        "jump_limit_rad": F("float", 0.5, "encoder step per tick beyond this trips (0 = off), rad", ge=0),
-        "tau_max_nm": F("float", 10.0, "torque clamp, N·m", gt=0),
+        "q1_limit_rad": F("float", 6.0, "|q1| beyond this trips (0 = off), rad", ge=0, le=100),
+        "q2_limit_rad": F("float", 0.5, "|q2| beyond this trips, rad; below the controller's singularity", gt=0,
+                          le=math.pi),
+        "dq1_limit_rad_s": F("float", 50.0, "|dq1 estimate| beyond this trips (0 = off), rad/s", ge=0,
+                             le=1000),
+        "dq2_limit_rad_s": F("float", 50.0, "|dq2 estimate| beyond this trips (0 = off), rad/s", ge=0,
+                             le=1000),
+        "jump_limit_rad": F("float", 0.5, "encoder step per tick beyond this trips (0 = off), rad", ge=0,
+                            le=2 * math.pi),
+        "tau_max_nm": F("float", 10.0, "torque clamp, N·m", gt=0, le=100),
         "max_consecutive_overruns": F("int", 50, "this many periods missed in a row trip (0 = off)",
                                       ge=0, le=1_000_000),
         "heartbeat_timeout_s": F("float", 0.5, "supervisor heartbeat missing this long trips (0 = off), s",
@@ -249,13 +303,16 @@ SCHEMA: Schema = {
     "experiment": {
         "duration_s": F("float", 15.0, "length of the run (its records are kept in memory: "
                         "about 9 MB per minute at 1 kHz), s", gt=0, le=86400),
-        "window_s": F("floats", [8.71, 15.0], "[t1, t2] of the indexes, s", length=2, ge=0),
+        "window_s": F("floats", [8.71, 15.0], "[t1, t2] of the indexes, s", length=2, ge=0,
+                      le=86400),
     },
     "arming": {
-        "catch_q2_rad": F("float", 0.05, "arming needs |q2| within this, rad", gt=0),
-        "catch_speed_rad_s": F("float", 0.5, "and both joint speed estimates within this, rad/s", gt=0),
+        "catch_q2_rad": F("float", 0.05, "arming needs |q2| within this, rad", gt=0, le=math.pi),
+        "catch_speed_rad_s": F("float", 0.5, "and both joint speed estimates within this, rad/s", gt=0,
+                                   le=1000),
         "catch_hold_s": F("float", 0.2, "held for this long, s", ge=0, le=60),
-        "timeout_s": F("float", 0.0, "give up an arm request after this (0 = wait), s", ge=0),
+        "timeout_s": F("float", 0.0, "give up an arm request after this (0 = wait), s", ge=0,
+                       le=86400),
     },
     "backend": {
         "kind": F("str", "sim", "the I/O: the simulated plant or the Sensoray 626",
@@ -274,15 +331,16 @@ SCHEMA: Schema = {
                                length=2, ge=-1, le=1, nullable=True),
             "counts_per_rev": F("floats", None, "[arm, pendulum] counts per revolution as decoded "
                                 "(stock s626 driver: 1x, 1000 for a 1000-line encoder)", length=2,
-                                gt=0, nullable=True),
+                                gt=0, le=1 << 24, nullable=True),
             "pendulum_at_start": F("str", None, "where the pendulum is when the backend opens: "
                                    "'hanging' (q2 = pi) or 'upright' (q2 = 0)",
                                    choices=("hanging", "upright"), nullable=True),
             "amp_gain_a_per_v": F("float", None, "servo amplifier gain in current mode, A/V",
-                                  gt=0, nullable=True),
-            "motor_kt_nm_per_a": F("float", None, "motor torque constant, N·m/A", gt=0, nullable=True),
+                                  gt=0, le=100, nullable=True),
+            "motor_kt_nm_per_a": F("float", None, "motor torque constant, N·m/A", gt=0, le=100,
+                                   nullable=True),
             "tau_max_nm": F("float", None, "the amplifier and motor limit as torque, N·m "
-                            "(saturation before the DAC code)", gt=0, nullable=True),
+                            "(saturation before the DAC code)", gt=0, le=100, nullable=True),
             "preload": F("int", 0x800000, "counter preload", ge=0, le=0xFFFFFF),
             "io": F("str", "combined", "'combined': one insnlist per tick (DAC and encoders at "
                     "the end of the tick); 'split': encoders at its start, DAC at its end",
@@ -313,7 +371,7 @@ SCHEMA: Schema = {
         "allow_groups": F("strs", [], "group names or gids allowed on the control socket"),
         "supervise_period_s": F("float", 0.01, "the supervisor's cycle, s", gt=0, le=0.1),
         "disarm_after_s": F("float", 0.0, "daemon: disarm this long after engaging "
-                            "(0 = run until disarmed), s", ge=0),
+                            "(0 = run until disarmed), s", ge=0, le=86400),
     },
 }
 
@@ -394,20 +452,26 @@ def schema_node(dotted: str, schema: Schema = SCHEMA) -> Any:
     return node
 
 
-def apply_override(raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA) -> None:
-    """Apply one ``KEY.PATH=VALUE`` (the value is read as YAML) to a raw config."""
+def apply_override(raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA,
+                   source: str = "--set") -> str:
+    """Apply one ``KEY.PATH=VALUE`` (the value is read as YAML, bounded as a
+    file is) to a raw config; returns the key path.  Its errors say they come
+    from ``source`` (``--set``, or ``set`` over the control socket)."""
     if "=" not in assignment:
-        raise ConfigError("--set", assignment, "KEY.PATH=VALUE, e.g. controller.fl.kp=3")
+        raise ConfigError(source, brief(assignment), "KEY.PATH=VALUE, e.g. controller.fl.kp=3")
     dotted, _, text = assignment.partition("=")
     dotted = dotted.strip()
-    node = schema_node(dotted, schema)
+    try:
+        node = schema_node(dotted, schema)
+    except ConfigError as e:
+        raise e.from_source(source) from None
     if _is_section(node):
         raise ConfigError(dotted, text, "a value, not a section: use one of "
-                          + ", ".join(f"{dotted}.{k}" for k in sorted(node)))
+                          + ", ".join(f"{dotted}.{k}" for k in sorted(node)), source)
     try:
-        value = yaml.safe_load(text) if text.strip() else None
-    except yaml.YAMLError as e:
-        raise ConfigError(dotted, text, f"a YAML value ({e.__class__.__name__})") from None
+        value = load_yaml(text) if text.strip() else None
+    except YamlError as e:
+        raise ConfigError(dotted, text, f"a YAML value ({e.what})", source) from None
     target = raw
     parts = dotted.split(".")
     for part in parts[:-1]:
@@ -417,32 +481,64 @@ def apply_override(raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA
             target[part] = nxt
         target = nxt
     target[parts[-1]] = value
+    return dotted
+
+
+def override_paths(overrides: Sequence[str]) -> List[str]:
+    """The key paths that ``--set`` assignments name."""
+    return [a.partition("=")[0].strip() for a in overrides if "=" in a]
+
+
+def blame(e: ConfigError, paths: Sequence[str], source: str = "--set") -> ConfigError:
+    """The error said to come from ``--set`` when its key was set there."""
+    if e.source.startswith(source):
+        return e
+    for p in paths:
+        if e.path == p or e.path.startswith(p + ".") or p.startswith(e.path + "."):
+            return e.from_source(source)
+    return e
+
+
+def parse_document(text: str, source: str = "<string>") -> Any:
+    """The raw YAML of a config (bounded, YAML 1.2, no duplicate keys), or a
+    DocumentError with the line, the column and the parser's description."""
+    try:
+        return load_yaml(text)
+    except YamlError as e:
+        raise DocumentError(str(e), source, e.path) from None
 
 
 def load_config_text(text: str, overrides: Sequence[str] = (), source: str = "<string>") -> Dict[str, Any]:
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
-        raise ConfigError("", f"unreadable YAML at {where}", "a YAML mapping", source) from None
+    raw = parse_document(text, source)
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
         raise ConfigError("", raw, "a YAML mapping at the top level", source)
-    for ov in overrides:
-        apply_override(raw, ov)
-    return validate(raw, source=source)
+    paths = [apply_override(raw, ov) for ov in overrides]
+    try:
+        return validate(raw, source=source)
+    except ConfigError as e:
+        raise blame(e, paths) from None
+
+
+def read_text(path: Union[str, Path]) -> str:
+    """A config file's text: readable, at most yamlio.MAX_BYTES, UTF-8; else a
+    ConfigError (``--config``) or a DocumentError saying why."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            data = f.read(MAX_BYTES + 1)
+    except OSError as e:
+        raise ConfigError("--config", str(p), f"a readable YAML file ({e.strerror})") from None
+    try:
+        return decode(data)
+    except YamlError as e:
+        raise DocumentError(str(e), str(p)) from None
 
 
 def load_config(path: Union[str, Path], overrides: Sequence[str] = ()) -> Dict[str, Any]:
     """Read, override and validate a YAML config file."""
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise ConfigError("--config", str(p), f"a readable YAML file ({e.strerror})") from None
-    return load_config_text(text, overrides, source=str(p))
+    return load_config_text(read_text(path), overrides, source=str(path))
 
 
 def get_path(cfg: Dict[str, Any], dotted: str) -> Any:

@@ -1,0 +1,88 @@
+"""What a run of a config will cost, estimated before it starts: the memory
+its records take and the work a free-run does, each with a bound.
+
+``furuta-rt run`` keeps every record of the experiment in memory (to judge
+it) and a free-run allocates them all at once; the log ring is shared
+memory, locked while the loop runs.  So ``check`` and ``run`` refuse, with
+a message naming the keys, a config whose records would pass
+:data:`MAX_RECORD_BYTES` or whose ring would pass :data:`MAX_RING_BYTES`,
+a simulated plant that would ask more than :data:`MAX_STEPS_PER_S` RK4
+steps per second of real time, and a free-run past :data:`MAX_FREE_RUN_WORK`
+(docs/configs.md, "What check estimates").
+"""
+from __future__ import annotations
+
+from typing import Any, Dict, List
+
+from furuta_rt.config.findings import Finding
+
+Config = Dict[str, Any]
+
+#: bytes of one record (furuta_rt.core.RECORD_DTYPE; tests/config holds them equal)
+RECORD_BYTES = 144
+#: the records a `run` keeps (a free-run allocates them at once), bytes
+MAX_RECORD_BYTES = 512 * 2 ** 20
+#: the log ring (POSIX shared memory, locked while the loop runs), bytes
+MAX_RING_BYTES = 256 * 2 ** 20
+#: RK4 substeps of the simulated plant per second of real time (each about
+#: 0.2 us on the reference VM: 1e6 per second is a fifth of a core)
+MAX_STEPS_PER_S = 1_000_000
+#: a free-run's work: plant substeps plus one per tick for the rest of it
+#: (about 0.23 us each on the reference VM: 5e7 is some 12 s)
+MAX_FREE_RUN_WORK = 50_000_000
+#: what a unit of work takes on the reference VM, s (docs/benchmarks.md)
+WORK_UNIT_S = 0.23e-6
+
+
+def estimate(cfg: Config) -> Dict[str, Any]:
+    """The figures ``check --json`` shows as ``estimate``."""
+    period = cfg["loop"]["period_s"]
+    ticks = int(round(cfg["experiment"]["duration_s"] / period)) + 1
+    sim = cfg["backend"]["kind"] == "sim"
+    substeps = cfg["plant"]["substeps"] if sim else 0
+    work = ticks * (substeps + 1)
+    return {
+        "ticks": ticks,
+        "record_bytes": ticks * RECORD_BYTES,
+        "ring_bytes": cfg["loop"]["ring_capacity"] * RECORD_BYTES,
+        "plant_steps_per_s": substeps / period,
+        "free_run_work": work,
+        "free_run_s": work * WORK_UNIT_S,
+        "bounds": {"record_bytes": MAX_RECORD_BYTES, "ring_bytes": MAX_RING_BYTES,
+                   "plant_steps_per_s": MAX_STEPS_PER_S, "free_run_work": MAX_FREE_RUN_WORK},
+    }
+
+
+def _mib(n: float) -> str:
+    return f"{n / 2 ** 20:.0f} MiB"
+
+
+def findings(cfg: Config, free_run: bool = False) -> List[Finding]:
+    """Errors for what a run could not afford; a free-run's work is an error
+    when the config is paced free-run (or ``free_run``), else a warning."""
+    e = estimate(cfg)
+    out: List[Finding] = []
+    dur, period = cfg["experiment"]["duration_s"], cfg["loop"]["period_s"]
+    if e["record_bytes"] > MAX_RECORD_BYTES:
+        most = (MAX_RECORD_BYTES // RECORD_BYTES - 1) * period
+        out.append(Finding("error", "experiment.duration_s", dur,
+                           f"<= {most:.0f} s at loop.period_s = {period:g}: a run keeps "
+                           f"{RECORD_BYTES} bytes per tick in memory, {_mib(e['record_bytes'])} "
+                           f"here, at most {_mib(MAX_RECORD_BYTES)}"))
+    if e["ring_bytes"] > MAX_RING_BYTES:
+        out.append(Finding("error", "loop.ring_capacity", cfg["loop"]["ring_capacity"],
+                           f"<= {MAX_RING_BYTES // RECORD_BYTES} records: the ring is locked "
+                           f"shared memory, {_mib(e['ring_bytes'])} here, at most "
+                           f"{_mib(MAX_RING_BYTES)}"))
+    if e["plant_steps_per_s"] > MAX_STEPS_PER_S:
+        out.append(Finding("error", "plant.substeps", cfg["plant"]["substeps"],
+                           f"<= {int(MAX_STEPS_PER_S * period)} at loop.period_s = {period:g}: "
+                           f"at most {MAX_STEPS_PER_S:.0e} RK4 steps of the simulated plant "
+                           "per second"))
+    if e["free_run_work"] > MAX_FREE_RUN_WORK:
+        level = "error" if free_run or cfg["loop"]["pacing"] == "free_run" else "warning"
+        out.append(Finding(level, "experiment.duration_s", dur,
+                           f"a free-run of at most {MAX_FREE_RUN_WORK:.0e} steps (ticks x "
+                           f"(plant.substeps + 1)); this one is {e['free_run_work']:.2e}, some "
+                           f"{e['free_run_s']:.0f} s: shorten it or run it in real time"))
+    return out
