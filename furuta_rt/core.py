@@ -325,7 +325,11 @@ class Loop:
         if rc == lib.FR_EPERM:
             raise PermissionError(
                 "the real-time loop needs privileges: " + message
-                + " Or set loop.require_realtime: false to run without them."
+                + " Outside systemd, as a user: raise the limits in the shell (`ulimit -r 99; "
+                "ulimit -l unlimited`, allowed up to the hard limits) or for good in "
+                "/etc/security/limits.conf (`USER - rtprio 99` and `USER - memlock unlimited`, "
+                "then log in again)."
+                " Or set loop.require_realtime: false to run without them."
             )
         check(rc, "start the real-time thread",
               "check loop.priority (1..99) and loop.stack_kib (64..65536)")

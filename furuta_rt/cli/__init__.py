@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import click
 
-from furuta_rt.cli import analysis, check, control, logs, run
+from furuta_rt.cli import analysis, check, configcmd, control, logs, run
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -14,8 +14,9 @@ def main() -> None:
     """furuta-rt: real-time arm trajectory tracking for a Furuta pendulum."""
 
 
-for _cmd in (run.run, run.daemon, control.status, *control.SIMPLE, control.set_cmd, control.sim,
-             check.check, check.safe_off, check.hw, logs.log, analysis.design, analysis.report):
+for _cmd in (run.run, run.daemon, control.status, *control.SIMPLE, control.set_cmd,
+             control.get_cmd, control.sim, configcmd.config_group, check.check, check.safe_off,
+             check.hw, logs.log, analysis.design, analysis.report):
     main.add_command(_cmd)
 
 if __name__ == "__main__":  # pragma: no cover

@@ -139,7 +139,9 @@ def _fmt_pole(re_: float, im: float) -> str:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 def design() -> None:
-    """Controller design from the model (eqs. (49)-(51))."""
+    """Controller design from the model: PID gains by pole placement.
+
+    The gains of eqs. (49)-(51)."""
 
 
 @design.command("pid", cls=PolesCommand)
@@ -192,8 +194,14 @@ def pid(poles: Sequence[str], friction: str, config_path: Optional[str], as_json
               help="Run length, s (default: the paper's 15 s).  Shorter runs keep each window's "
                    "length but end it at the duration, so their numbers are not the paper's.")
 def report(out_dir: str, duration_s: Optional[float]) -> None:
-    """Run the paper's six experiments on the simulated rig and write the report."""
-    paths = reportmod.write_report(out_dir, duration_s=duration_s)
+    """Run the paper's six experiments and write the report.
+
+    On the simulated rig: tables, figures and the text."""
+    from furuta_rt.cli.common import output_dir, runtime_errors
+
+    output_dir(out_dir, "--out")  # before the six runs
+    with runtime_errors("report --out"):
+        paths = reportmod.write_report(out_dir, duration_s=duration_s)
     for path in paths.values():
         click.echo(str(path))
     if not any(n.endswith(".png") for n in paths):

@@ -27,7 +27,10 @@ from furuta_rt.hw import backends, s626
 @set_option
 @click.option("--json", "as_json", is_flag=True, help="Print the findings and tuning checks as JSON.")
 def check(config_path: str, sets: List[str], as_json: bool) -> None:
-    """Validate a config (every problem, not just the first) and check the tuning."""
+    """Validate a config, every problem at once; check tuning.
+
+    Lists every problem, not just the first, the tuning checks of the
+    configured controller and an estimate of what a run costs."""
 
     try:
         text = cfgmod.read_text(config_path)
@@ -72,7 +75,9 @@ def _tuning(cfg: Dict[str, Any]) -> Dict[str, Any]:
 @config_option
 @set_option
 def safe_off(config_path: str, sets: List[str]) -> None:
-    """Open the backend and write zero torque; nothing else (systemd's ExecStopPost)."""
+    """Write zero torque through the backend; nothing else.
+
+    Opens the backend and writes zero torque (systemd's ExecStopPost)."""
     cfg = load(config_path, sets, full=False)
     try:
         be = backends.open_backend(cfg, calibrated=False)  # zero needs no calibration

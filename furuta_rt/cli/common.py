@@ -4,7 +4,10 @@ path, the value and what is allowed, before anything moves), client errors
 as messages, strict JSON."""
 from __future__ import annotations
 
-from typing import Any, Dict, Sequence
+import contextlib
+import os
+from pathlib import Path
+from typing import Any, Dict, Iterator, Optional, Sequence
 
 import click
 
@@ -58,6 +61,63 @@ def client_call(fn: Any, *args: Any, **kw: Any) -> Any:
 
 
 
+
+
+force_option = click.option("--force", is_flag=True,
+                            help="Overwrite output files that exist.")
+
+
+def output_path(path: Optional[str], force: bool, option: str,
+                suffix: Optional[str] = None) -> Optional[Path]:
+    """An output file checked before any work: its directory exists and is
+    writable, it is not a directory, and it is not overwritten without
+    --force.  ``suffix``: the name the writer really uses (numpy's savez
+    appends .npz), which is the one returned (and printed)."""
+    if path is None:
+        return None
+    p = Path(path)
+    if suffix and p.suffix != suffix:
+        p = p.with_name(p.name + suffix)
+    if p.is_dir():
+        raise click.UsageError(f"{option} {p}: is a directory; give a file name")
+    if p.exists() and not force:
+        raise click.UsageError(f"{option} {p}: the file exists; use --force to overwrite it")
+    parent = p.parent
+    if not parent.is_dir():
+        raise click.UsageError(f"{option} {p}: the directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise click.UsageError(f"{option} {p}: the directory {parent} is not writable")
+    return p
+
+
+def output_dir(path: str, option: str) -> Path:
+    """An output directory made (or found writable) before any work."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise click.UsageError(f"{option} {p}: cannot create the directory ({e.strerror})") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise click.UsageError(f"{option} {p}: the directory is not writable")
+    return p
+
+
+@contextlib.contextmanager
+def runtime_errors(what: str) -> Iterator[None]:
+    """What can go wrong once a run starts, as a message and exit 1, never a
+    traceback: a backend that does not open (a missing /dev/comedi0), a log or
+    runtime directory that cannot be written, the RT privileges missing."""
+    from furuta_rt.core import CoreError
+    from furuta_rt.runtime.logs import LogError
+    from furuta_rt.runtime.server import ServerError
+
+    try:
+        yield
+    except (CoreError, LogError, ServerError) as e:
+        raise click.ClickException(f"{what}: {e}") from None
+    except OSError as e:
+        name = f" {e.filename}:" if getattr(e, "filename", None) else ""
+        raise click.ClickException(f"{what}:{name} {e.strerror or e}") from None
 
 
 def json_safe(o: Any) -> Any:

@@ -3,26 +3,66 @@ simulated rig of a running daemon)."""
 from __future__ import annotations
 
 import json
-from typing import List, Sequence
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence
 
 import click
+import yaml
 
+from furuta_rt import config as cfgmod
+from furuta_rt import controllers
 from furuta_rt.cli.common import (
     client_call,
-    config_option,
     load,
 )
 from furuta_rt.runtime import client
 
 
-@click.command()
-@config_option
-@click.option("--json", "as_json", is_flag=True, help="Print the status as JSON.")
-def status(config_path: str, as_json: bool) -> None:
-    """Show the state of the daemon that uses this config."""
+def daemon_option(f: Any) -> Any:
+    """--config (optional) and --socket: where the daemon is.  Without either,
+    the default runtime directory's socket ($RUNTIME_DIRECTORY, else
+    $XDG_RUNTIME_DIR/furuta-rt, else /tmp/furuta-rt-UID)."""
+    f = click.option("--socket", "socket_path", type=click.Path(dir_okay=False), default=None,
+                     help="The daemon's control socket (default: control.sock in the "
+                          "runtime directory).")(f)
+    return click.option("--config", "config_path", type=click.Path(dir_okay=False),
+                        default=None, help="A config whose daemon.runtime_dir finds the "
+                        "daemon (only needed when it sets one).")(f)
 
-    cfg = load(config_path, full=False)
-    st = client_call(client.status, cfg)
+
+def target(config_path: Optional[str], socket_path: Optional[str]) -> client.Target:
+    if socket_path:
+        return Path(socket_path)
+    if config_path:
+        return load(config_path, full=False)
+    return cfgmod.defaults()
+
+
+def _runs(reply: Dict[str, Any]) -> str:
+    ctrl = reply.get("controller")
+    if not ctrl:
+        return ""
+    label = controllers.REGISTRY[ctrl].label if ctrl in controllers.REGISTRY else ctrl
+    return f" (the daemon runs {label})"
+
+
+def _compare(config_path: Optional[str], reply: Dict[str, Any]) -> None:
+    """Say so when --config names another controller than the daemon runs."""
+    if not config_path or "controller" not in reply:
+        return
+    mine = load(config_path, full=False)["controller"]["kind"]
+    if mine != reply["controller"]:
+        click.echo(f"warning: {config_path} configures controller {mine}, but the daemon "
+                   f"runs {reply['controller']}", err=True)
+
+
+@click.command()
+@daemon_option
+@click.option("--json", "as_json", is_flag=True, help="Print the status as JSON.")
+def status(config_path: Optional[str], socket_path: Optional[str], as_json: bool) -> None:
+    """Show the state of the running daemon."""
+
+    st = client_call(client.status, target(config_path, socket_path))
     if as_json:
         click.echo(json.dumps(st, indent=2))
         return
@@ -38,12 +78,11 @@ def status(config_path: str, as_json: bool) -> None:
 
 def _simple(cmd: str, doc: str) -> click.Command:
     @click.command(name=cmd, help=doc)
-    @config_option
-    def _cmd(config_path: str) -> None:
-
-        cfg = load(config_path, full=False)
-        reply = client_call(client.request, cfg, cmd)
-        click.echo(f"{cmd}: {reply.get('state', 'ok')}")
+    @daemon_option
+    def _cmd(config_path: Optional[str], socket_path: Optional[str]) -> None:
+        reply = client_call(client.request, target(config_path, socket_path), cmd)
+        click.echo(f"{cmd}: {reply.get('state', 'ok')}{_runs(reply)}")
+        _compare(config_path, reply)
 
     return _cmd
 
@@ -56,52 +95,71 @@ SIMPLE = (
 
 
 @click.command(name="set")
-@config_option
+@daemon_option
 @click.argument("assignments", nargs=-1, required=True, metavar="KEY.PATH=VALUE...")
-def set_cmd(config_path: str, assignments: List[str]) -> None:
-    """Change gains, the reference or limits of a running daemon, as one set."""
-    cfg = load(config_path, full=False)
-    reply = client_call(client.request, cfg, "set", set=list(assignments))
+def set_cmd(config_path: Optional[str], socket_path: Optional[str], assignments: List[str]) -> None:
+    """Change gains, reference or limits of a running daemon.
+
+    All the assignments are applied as one set at one tick boundary."""
+    reply = client_call(client.request, target(config_path, socket_path), "set",
+                        set=list(assignments))
     for k, v in reply["changed"].items():
         click.echo(f"set {k} = {v!r}")
+    if reply.get("controller"):
+        click.echo(f"controller {reply['controller']}")
+
+
+@click.command(name="get")
+@daemon_option
+@click.argument("key", required=False, metavar="[KEY.PATH]")
+def get_cmd(config_path: Optional[str], socket_path: Optional[str], key: Optional[str]) -> None:
+    """Print the live config of the running daemon (or one key of it).
+
+    The config as the daemon runs it now, its `set` changes included, as YAML."""
+    reply = client_call(client.request, target(config_path, socket_path), "get",
+                        **({"key": key} if key else {}))
+    click.echo(yaml.safe_dump(reply["value"], sort_keys=False, default_flow_style=None)
+               .rstrip("\n").removesuffix("\n..."))
 
 
 @click.group()
 def sim() -> None:
-    """Act on the simulated rig of a running daemon (backend.kind: sim)."""
+    """Act on the simulated rig of a running daemon.
+
+    For backend.kind: sim."""
 
 
 @sim.command(name="push")
-@config_option
+@daemon_option
 @click.option("--tau-arm", type=float, default=0.0, show_default=True, help="Torque on the arm, N·m.")
 @click.option("--tau-pend", type=float, default=0.0, show_default=True,
               help="Torque on the pendulum joint, N·m.")
 @click.option("--seconds", type=float, default=0.1, show_default=True, help="How long, s.")
-def sim_push(config_path: str, tau_arm: float, tau_pend: float, seconds: float) -> None:
+def sim_push(config_path: Optional[str], socket_path: Optional[str], tau_arm: float, tau_pend: float, seconds: float) -> None:
     """Push the simulated pendulum: an external torque for a while."""
-    cfg = load(config_path, full=False)
+    cfg = target(config_path, socket_path)
     client_call(client.request, cfg, "sim", disturb=[tau_arm, tau_pend], for_s=seconds)
     click.echo(f"pushed: arm {tau_arm:g} N·m, pendulum {tau_pend:g} N·m for {seconds:g} s")
 
 
 @sim.command(name="place")
-@config_option
+@daemon_option
 @click.argument("state", nargs=4, type=float, metavar="Q1 Q2 DQ1 DQ2")
-def sim_place(config_path: str, state: Sequence[float]) -> None:
+def sim_place(config_path: Optional[str], socket_path: Optional[str], state: Sequence[float]) -> None:
     """Put the simulated rig in a state (rad, rad/s), e.g. upright: 0 0 0 0."""
 
-    cfg = load(config_path, full=False)
+    cfg = target(config_path, socket_path)
     client_call(client.request, cfg, "sim", state=list(state))
     click.echo("placed: q1 {:g} q2 {:g} rad, dq1 {:g} dq2 {:g} rad/s".format(*state))
 
 
 @sim.command(name="stall")
-@config_option
+@daemon_option
 @click.option("--seconds", type=float, default=1.0, show_default=True,
               help="How long the next backend read blocks, s (at most 60).")
-def sim_stall(config_path: str, seconds: float) -> None:
+def sim_stall(config_path: Optional[str], socket_path: Optional[str], seconds: float) -> None:
     """Stall the real-time thread as a stuck driver would (fault injection:
     WATCHDOG=1 stops, and under systemd WatchdogSec then kills the service)."""
-    cfg = load(config_path, full=False)
+    cfg = target(config_path, socket_path)
     client_call(client.request, cfg, "sim", stall_s=seconds)
     click.echo(f"stalled: the next tick blocks for {seconds:g} s")

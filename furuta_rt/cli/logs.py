@@ -9,7 +9,10 @@ import click
 from furuta_rt import config as cfgmod
 from furuta_rt.cli.common import (
     client_call,
+    force_option,
     load,
+    output_path,
+    runtime_errors,
 )
 from furuta_rt.runtime import client, dirs, logs
 
@@ -35,38 +38,45 @@ def log_ls(config_path: Optional[str]) -> None:
     if not runs:
         click.echo(f"no runs in {d}")
         return
-    for p in runs:
-        name, desc = logs.summary_line(p)
-        click.echo(f"{name}  {desc}")
+    rows = [logs.SUMMARY_COLUMNS] + [logs.summary_row(p) for p in runs]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    right = {logs.SUMMARY_COLUMNS.index("RECORDS"), logs.SUMMARY_COLUMNS.index("LENGTH")}
+    for r in rows:
+        cells = [c.rjust(w) if i in right else c.ljust(w)
+                 for i, (c, w) in enumerate(zip(r, widths))]
+        click.echo("  ".join(cells + [r[-1]]))
 
 
 @log.command(name="dump")
-@click.argument("run_name", required=False, metavar="RUN")
+@click.argument("run_name", required=False, metavar="[RUN]")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="The config whose log directory (or daemon, with --live) to use.")
 @click.option("--format", "fmt", type=click.Choice(["csv", "npz", "json"]), default="csv",
-              show_default=True)
+              show_default=True, help="csv (a header row, one row per tick), npz (one array "
+              "per column and the config; needs --out) or json (records and metadata).")
 @click.option("--from", "t_from", type=float, default=None,
               help="From this trajectory time, s (t = 0 before control engages).")
 @click.option("--to", "t_to", type=float, default=None, help="Up to this trajectory time, s.")
 @click.option("--engagement", type=int, default=None,
               help="Only the N-th engagement (1 = first, -1 = last): t restarts at 0 at each.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Write here instead of standard output (npz needs it).")
+              help="Write here instead of standard output (npz needs it; .npz is appended "
+                   "if missing).")
+@force_option
 @click.option("--live", is_flag=True, help="Read the ring of the running daemon instead.")
 @click.option("--seconds", type=float, default=5.0, show_default=True,
               help="With --live: how long to watch, s.")
 def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_from: Optional[float],
              t_to: Optional[float], engagement: Optional[int], out_path: Optional[str], live: bool,
-             seconds: float) -> None:
+             seconds: float, force: bool) -> None:
     """Dump a run (a name from `log ls`, a unique part of it, `latest`, or a path)."""
     import io
 
     import numpy as np
 
-
     if fmt == "npz" and not out_path:
         raise click.UsageError("--format npz needs --out PATH")
+    out = output_path(out_path, force, "--out", suffix=".npz" if fmt == "npz" else None)
     meta: Dict[str, Any] = {}
     if live:
         if not config_path:
@@ -112,17 +122,20 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
                    "restarts at each; --engagement N selects one", err=True)
     recs = logs.select(recs, t_from, t_to)
     if fmt == "npz":
-        logs.write_npz(str(out_path), recs, meta.get("header", {}).get("config", {}), {"dump": {
-            k: v for k, v in meta.items() if k != "header"}})
-        click.echo(f"{len(recs)} records -> {out_path}", err=True)
+        assert out is not None
+        with runtime_errors("--out"):
+            logs.write_npz(out, recs, meta.get("header", {}).get("config", {}), {"dump": {
+                k: v for k, v in meta.items() if k != "header"}})
+        click.echo(f"{len(recs)} records -> {out}", err=True)
         return
     buf = io.StringIO()
     if fmt == "csv":
         logs.to_csv(recs, buf)
     else:
         logs.to_json(recs, {k: v for k, v in meta.items()}, buf)
-    if out_path:
-        Path(out_path).write_text(buf.getvalue())
-        click.echo(f"{len(recs)} records -> {out_path}", err=True)
+    if out:
+        with runtime_errors("--out"):
+            out.write_text(buf.getvalue())
+        click.echo(f"{len(recs)} records -> {out}", err=True)
     else:
         click.echo(buf.getvalue(), nl=False)

@@ -1,20 +1,27 @@
 """``furuta-rt run`` and ``furuta-rt daemon``: an experiment, or the service."""
 from __future__ import annotations
 
+import hashlib
 import json
+import logging
+import os
 import sys
 from pathlib import Path
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Sequence
 
 import click
 
 from furuta_rt import controllers
 from furuta_rt.cli.common import (
     config_option,
+    force_option,
     json_safe,
     load,
+    output_path,
+    runtime_errors,
     set_option,
 )
+from furuta_rt.config import budget
 from furuta_rt.hw import backends
 from furuta_rt.runtime import daemon as dmod
 from furuta_rt.runtime import logs
@@ -27,7 +34,7 @@ def _fmt(v: float, width: int = 10) -> str:
     return f"{v:{width}.4f}" if v == v else f"{'nan':>{width}}"
 
 
-def format_indexes(s: Dict[str, Any]) -> str:
+def format_indexes(s: Dict[str, Any], tripped: bool = False) -> str:
     t1, t2 = s["window"]
     rows = [
         ("MAV{e}", "rad", s["mav_e"]),
@@ -37,11 +44,47 @@ def format_indexes(s: Dict[str, Any]) -> str:
         ("ISE(t2)", "rad²·s", s["ise"]),
     ]
     lines = [f"indexes over [{t1:g}, {t2:g}] s ({s.get('positions', 'true')} positions, "
-             "applied torque)"]
-    lines += [f"  {name:<10} {_fmt(v)}  [{unit}]" for name, unit, v in rows]
+             "applied torque)" + (" -- TRIPPED: of a run cut short, not comparable"
+                                  if tripped else "")]
+    mark = "  (tripped)" if tripped else ""
+    lines += [f"  {name:<10} {_fmt(v)}  [{unit}]{mark}" for name, unit, v in rows]
     lines.append(f"  {'IAE fit':<10} m = {_fmt(s['iae_fit']['m'], 0)}  b = {_fmt(s['iae_fit']['b'], 0)}")
     lines.append(f"  {'ISE fit':<10} m = {_fmt(s['ise_fit']['m'], 0)}  b = {_fmt(s['ise_fit']['b'], 0)}")
     return "\n".join(lines)
+
+
+def setup_logging() -> None:
+    """The daemon's log to stderr: plain under journald (which adds the time
+    and the level's priority), timestamped on a terminal."""
+    h = logging.StreamHandler(sys.stderr)
+    journal = bool(os.environ.get("JOURNAL_STREAM")) or not sys.stderr.isatty()
+    h.setFormatter(logging.Formatter("%(levelname)s: %(message)s" if journal else
+                                     "%(asctime)s %(levelname)s: %(message)s"))
+    dmod.log.addHandler(h)
+    dmod.log.setLevel(logging.INFO)
+    dmod.log.propagate = False
+
+
+def moved_window(window: Sequence[float], old_s: float, new_s: float) -> List[float]:
+    """The window [t1, t2] kept at the same distance from the end of the run
+    when its length changes from ``old_s`` to ``new_s`` (the paper's windows
+    are the end of the run); its start cut at 0."""
+    shift = new_s - old_s
+    t1, t2 = float(window[0]) + shift, float(window[1]) + shift
+    if t2 <= 0:
+        raise click.UsageError(f"--duration {new_s:g}: the window {list(window)} ends "
+                               f"{old_s - float(window[1]):g} s before the end of the run, "
+                               "before this run starts; set experiment.window_s too")
+    return [max(0.0, t1), t2]
+
+
+def config_identity(config_path: str, sets: Sequence[str]) -> Dict[str, Any]:
+    """The config a run used: its path, the SHA-256 of the file and the --set."""
+    try:
+        digest = hashlib.sha256(Path(config_path).read_bytes()).hexdigest()
+    except OSError:
+        digest = None
+    return {"path": str(Path(config_path).resolve()), "sha256": digest, "sets": list(sets)}
 
 
 @click.command()
@@ -49,25 +92,42 @@ def format_indexes(s: Dict[str, Any]) -> str:
 @set_option
 @click.option("--free-run", is_flag=True,
               help="Run the simulation as fast as possible instead of in real time.")
+@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True),
+              default=None, help="Run length, s: sets experiment.duration_s and moves "
+              "experiment.window_s with it (same distance from the end).")
 @click.option("--summary-json", type=click.Path(dir_okay=False), default=None,
               help="Write the indexes (and loop statistics) as JSON here.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
-              help="Also write every tick's record here (.npz).")
+              help="Also write every tick's record here (.npz is appended if missing).")
+@force_option
 @click.option("--quiet", is_flag=True, help="No live status line.")
-def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optional[str],
-        log_path: Optional[str], quiet: bool) -> None:
+def run(config_path: str, sets: List[str], free_run: bool, duration_s: Optional[float],
+        summary_json: Optional[str], log_path: Optional[str], force: bool, quiet: bool) -> None:
     """Run the configured experiment and print the paper's indexes.
 
     In real time (the default) the supervisor arms by itself once the catch
     window holds, runs experiment.duration_s, stops with zero torque and
     writes a run log; --free-run runs the simulated rig flat out in one call."""
+    sets = list(sets)
+    if duration_s is not None:
+        base = load(config_path, sets, full=False)
+        window = moved_window(base["experiment"]["window_s"],
+                              base["experiment"]["duration_s"], duration_s)
+        sets += [f"experiment.duration_s={duration_s!r}",
+                 f"experiment.window_s=[{window[0]!r}, {window[1]!r}]"]
     cfg = load(config_path, sets)
+    summary_out = output_path(summary_json, force, "--summary-json")
+    log_out = output_path(log_path, force, "--log", suffix=".npz")
     mode = "free_run" if free_run or cfg["loop"]["pacing"] == "free_run" else "realtime"
 
     if mode == "free_run" and not backends.virtual_time_ok(cfg):
         raise click.UsageError("--free-run needs a simulated clock: backend.kind: sim, or the "
                                "simulated board with backend.simulated.time_base: ticks (hardware "
                                "runs in real time)")
+    if mode == "free_run":
+        for f in budget.findings(cfg, free_run=True):
+            if f.level == "error":
+                raise click.UsageError(f"config error: {f.as_error(config_path)}")
     ctrl = cfg["controller"]["kind"]
     ref = cfg["reference"]
     rig = "simulated rig" if cfg["backend"]["kind"] == "sim" else f"backend {cfg['backend']['kind']}"
@@ -76,17 +136,22 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
         f"{ref['omega_rad_s']:g} t) rad, {cfg['experiment']['duration_s']:g} s, "
         f"T = {cfg['loop']['period_s'] * 1e3:g} ms, {rig}, {mode}"
     )
-    if mode == "free_run":
-        result = experiment.free_run(cfg)
-    else:
-        status = None if quiet or not sys.stderr.isatty() else StatusLine(sys.stderr)
-        try:
+    with runtime_errors("the run could not start"):
+        if mode == "free_run":
+            result = experiment.free_run(cfg)
+        else:
+            status = None if quiet or not sys.stderr.isatty() else StatusLine(sys.stderr)
             result = rtrun.realtime(cfg, status_line=status,
                                     warn=lambda m: click.echo(f"warning: {m}", err=True))
-        except (PermissionError, dmod.DaemonError) as e:
-            raise click.ClickException(str(e)) from None
     s = experiment.summary(result)
-    click.echo(format_indexes(s))
+    s["controller"] = ctrl
+    s["config"] = config_identity(config_path, sets)
+    s["run_log"] = result.log_path
+    tripped = result.state == "TRIPPED"
+    if tripped:
+        click.echo(f"TRIPPED: {result.trip_cause} (torque was set to zero); the indexes below "
+                   "are of a run cut short", err=True)
+    click.echo(format_indexes(s, tripped=tripped))
     dur = cfg["experiment"]["duration_s"]
     if mode == "free_run":
         click.echo(f"  C loop wall time {s['sim_wall_s'] * 1e3:.1f} ms "
@@ -99,14 +164,14 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
                    f"p50 {lat['p50']:.1f} / p99 {lat['p99']:.1f} / max {lat['max']:.1f} us")
     if result.log_path:
         click.echo(f"  run log {result.log_path}")
-    if result.state == "TRIPPED":
-        click.echo(f"  TRIPPED: {result.trip_cause} (torque was set to zero)", err=True)
-    if summary_json:
-        Path(summary_json).write_text(json.dumps(json_safe(s), indent=2) + "\n")
-    if log_path:
-
-        logs.write_npz(log_path, result.records, cfg)
-    if result.state == "TRIPPED":
+    with runtime_errors("writing the outputs"):
+        if summary_out:
+            summary_out.write_text(json.dumps(json_safe(s), indent=2) + "\n")
+            click.echo(f"  summary {summary_out}")
+        if log_out:
+            logs.write_npz(log_out, result.records, cfg)
+            click.echo(f"  records {log_out}")
+    if tripped:
         sys.exit(3)
 
 
@@ -119,7 +184,6 @@ def daemon(config_path: str, sets: List[str]) -> None:
     Stops on SIGTERM or SIGINT (zero torque, log flushed, exit 0); a second
     SIGINT exits at once, still writing zero torque."""
     cfg = load(config_path, sets)
-    try:
-        dmod.serve(cfg, mode="daemon", warn=lambda m: click.echo(f"warning: {m}", err=True))
-    except (PermissionError, dmod.DaemonError) as e:
-        raise click.ClickException(str(e)) from None
+    setup_logging()
+    with runtime_errors("the daemon could not start"):
+        dmod.serve(cfg, mode="daemon", warn=dmod.log.warning)

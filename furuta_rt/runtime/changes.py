@@ -27,7 +27,7 @@ def prepare(cfg: Config, assignments: Sequence[str], *,
     raw = copy.deepcopy(cfg)
     changed: Dict[str, Any] = {}
     for a in assignments:
-        config.apply_override(raw, a)  # ConfigError names the path
+        config.apply_override(raw, a, source="set")  # ConfigError names the path
         key = a.partition("=")[0].strip()
         if key.startswith(IDLE_PREFIXES):
             if engaged:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import socket
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Union
 
 from furuta_rt.runtime import dirs
 
@@ -15,9 +15,16 @@ class ClientError(RuntimeError):
     """The daemon could not be reached or refused; the message says what to do."""
 
 
-def request(cfg: Config, cmd: str, timeout_s: float = 5.0, **fields: Any) -> Dict[str, Any]:
-    path = dirs.socket_path(cfg)
-    return request_at(path, {"cmd": cmd, **fields}, timeout_s)
+#: where a client finds the daemon: its config, or the socket's path
+Target = Union[Config, Path]
+
+
+def socket_of(target: Target) -> Path:
+    return target if isinstance(target, Path) else dirs.socket_path(target)
+
+
+def request(target: Target, cmd: str, timeout_s: float = 5.0, **fields: Any) -> Dict[str, Any]:
+    return request_at(socket_of(target), {"cmd": cmd, **fields}, timeout_s)
 
 
 def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0) -> Dict[str, Any]:
@@ -27,7 +34,8 @@ def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0) -> Dict[
         s.connect(str(path))
     except (FileNotFoundError, ConnectionRefusedError):
         raise ClientError(f"no furuta-rt daemon at {path}: is it running "
-                          "(`furuta-rt daemon --config FILE`), and is --config the daemon's?") from None
+                          "(`furuta-rt daemon --config FILE`)? Give its socket with --socket PATH, "
+                          "or the daemon's --config") from None
     except PermissionError:
         raise ClientError(f"permission denied on {path}: join the daemon's group, or add your "
                           "user to daemon.allow_users") from None
@@ -51,11 +59,11 @@ def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0) -> Dict[
     return reply
 
 
-def status(cfg: Config) -> Dict[str, Any]:
-    return request(cfg, "status")["status"]
+def status(target: Target) -> Dict[str, Any]:
+    return request(target, "status")["status"]
 
 
-def live_records(cfg: Config, seconds: float, poll_s: float = 0.02,
+def live_records(cfg: Target, seconds: float, poll_s: float = 0.02,
                  ring_name: Optional[str] = None):
     """Observe the running daemon's ring for ``seconds`` without consuming:
     yields (records, lost) chunks."""

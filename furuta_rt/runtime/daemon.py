@@ -16,12 +16,14 @@ reaches the loop.
 """
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import time
 from typing import Any, Callable, Dict, Optional
 
 from furuta_rt import config
+from furuta_rt.config.yamlio import brief
 from furuta_rt.runtime import dirs
 from furuta_rt.runtime.notify import Notifier, WatchdogGate
 from furuta_rt.runtime.realtime import StatusLine
@@ -33,6 +35,10 @@ Config = Dict[str, Any]
 
 #: the daemon cannot start (its control socket); the message says what to do
 DaemonError = ServerError
+
+#: the daemon's own log (state changes, trips, warnings, the socket): the
+#: `daemon` command sends it to stderr, where journald takes it
+log = logging.getLogger("furuta_rt.daemon")
 
 
 # ---- serve ----------------------------------------------------------------------
@@ -47,29 +53,38 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
 
     def answer(req: Dict[str, Any]) -> Dict[str, Any]:
         cmd = req["cmd"]
+        runs = {"controller": sup.cfg["controller"]["kind"]}  # what it runs, in every reply
         if cmd == "status":
             return {"ok": True, "status": sup.status()}
         if cmd == "arm":
             sup.arm()
-            return {"ok": True, "state": sup.state.value}
+            return {"ok": True, "state": sup.state.value, **runs}
         if cmd == "disarm":
             sup.disarm()
-            return {"ok": True, "state": sup.state.value}
+            return {"ok": True, "state": sup.state.value, **runs}
         if cmd == "stop":
             sup.request_stop()
-            return {"ok": True, "state": sup.state.value}
+            return {"ok": True, "state": sup.state.value, **runs}
+        if cmd == "get":
+            key = req.get("key")
+            if key is None:
+                return {"ok": True, "value": sup.cfg, **runs}
+            if not isinstance(key, str):
+                return {"ok": False, "error": 'malformed request: "key" must be a string'}
+            config.schema_node(key)  # a ConfigError naming the path if there is none
+            return {"ok": True, "key": key, "value": config.get_path(sup.cfg, key), **runs}
         if cmd == "set":
             items = req.get("set")
             if not isinstance(items, list) or not all(isinstance(i, str) for i in items):
                 return {"ok": False, "error": 'malformed request: "set" must be a list of '
                         '"KEY.PATH=VALUE" strings'}
             changed = sup.set(items)
-            return {"ok": True, "changed": changed}
+            return {"ok": True, "changed": changed, "controller": sup.cfg["controller"]["kind"]}
         if cmd == "sim":
             return {"ok": True, **sup.sim(disturb=req.get("disturb"), for_s=float(req.get("for_s", 0.1)),
                                           state=req.get("state"), stall_s=req.get("stall_s"))}
-        return {"ok": False, "error": f"unknown command {cmd!r}; known: status, arm, disarm, "
-                "stop, set, sim"}
+        return {"ok": False, "error": f"unknown command {brief(cmd)}; known: status, arm, "
+                "disarm, stop, set, get, sim"}
 
     return handle
 
@@ -106,11 +121,17 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
                      disarm_after_s=0.0 if run else cfg["daemon"]["disarm_after_s"],
                      warn=warn, status=status_line, keep_records=keep_records)
     notify = notifier or Notifier()
+    say = log.info if not run else (lambda *a: None)
     server = ControlServer(dirs.socket_path(cfg), Access(cfg), handler(sup))
+    say("control socket %s", server.path)
     signals = Signals(sup)
     period = cfg["daemon"]["supervise_period_s"]
     try:
         sup.start()
+        say("started: controller %s, backend %s, %s, run log %s", cfg["controller"]["kind"],
+            cfg["backend"]["kind"], (sup.loop.rt_info or {}).get("policy", "?") if sup.loop
+            else "?", sup.log_path)
+        say("state %s", sup.state.value)
         notify.send(READY=1, STATUS=f"{sup.state.value}, {cfg['controller']['kind']}")
         last_state = sup.state
         watchdog = WatchdogGate(notify.watchdog_s / 4)
@@ -124,6 +145,11 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
                 stopping_sent = True
             sup.cycle()
             if sup.state != last_state:
+                if sup.state == State.TRIPPED and not run:
+                    log.warning("TRIPPED: %s (zero torque; `furuta-rt arm` to re-arm)",
+                                sup.trip_cause)
+                else:
+                    say("state %s -> %s", last_state.value, sup.state.value)
                 last_state = sup.state
                 extra = f" ({sup.trip_cause})" if sup.state == State.TRIPPED else ""
                 notify.send(STATUS=f"{sup.state.value}{extra}")
@@ -137,5 +163,6 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
         server.close()
         if sup.state != State.STOPPED:
             sup.stop()
+        say("stopped")
     return sup
 

@@ -115,7 +115,12 @@ class LogWriter:
         fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o640)
         self._f: Optional[BinaryIO] = os.fdopen(fd, "wb", buffering=0)
         body = json.dumps(hdr, default=_json_default).encode()
-        self._f.write(FILE_MAGIC + struct.pack("<I", len(body)) + body)
+        try:
+            self._f.write(FILE_MAGIC + struct.pack("<I", len(body)) + body)
+        except OSError:  # a full disk: no header-less (0-byte) log left behind
+            self._f.close()
+            self.path.unlink()
+            raise
         self.records_written = 0
 
     def _block(self, kind: int, payload: bytes) -> None:
@@ -339,12 +344,16 @@ def read_npz(path: Union[str, Path]) -> Dict[str, Any]:
     return out
 
 
-def summary_line(p: Path) -> Tuple[str, str]:
-    """(name, description) of a run for `log ls`; never raises."""
+#: the columns of `log ls`, in order (:func:`summary_row`)
+SUMMARY_COLUMNS = ("RUN", "STARTED", "CTRL", "RECORDS", "LENGTH", "STATUS")
+
+
+def summary_row(p: Path) -> Tuple[str, ...]:
+    """The :data:`SUMMARY_COLUMNS` of a run for `log ls`; never raises."""
     try:
         run = read_run(p)
     except LogError as e:
-        return p.name, f"unreadable: {e}"
+        return (p.name, "?", "?", "?", "?", f"unreadable: {e}")
     r = run.records
     ctrl = run.header.get("config", {}).get("controller", {}).get("kind", "?")
     start = run.header.get("start_time", "?")[:19]
@@ -354,7 +363,13 @@ def summary_line(p: Path) -> Tuple[str, str]:
         f"truncated at byte {run.truncated_at}" if run.truncated_at is not None else "no stop event")
     trips = [e for e in run.events if e.get("event") == "trip"]
     trip = f", tripped: {trips[0].get('cause')}" if trips else ""
-    return p.name, f"{start}  {ctrl:<4} {len(r):8d} records {dur:>8}  {status}{trip}"
+    return (p.name, start, ctrl, str(len(r)), dur, status + trip)
+
+
+def summary_line(p: Path) -> Tuple[str, str]:
+    """(name, description) of a run; never raises."""
+    row = summary_row(p)
+    return row[0], "  ".join(row[1:])
 
 
 def iter_blocks_for_test(path: Union[str, Path]) -> Iterator[Tuple[int, int, int]]:
