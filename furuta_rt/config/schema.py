@@ -55,7 +55,7 @@ class ConfigError(ValueError):
         self.value = value
         self.allowed = allowed
         self.source = source
-        if source.startswith("--set"):
+        if source.startswith("--set") or source == "set":
             where = f" from {source}"
         else:
             where = f" in {source}" if source else ""
