@@ -26,6 +26,14 @@ __all__ = [
 ]
 
 
+#: what a user outside systemd does about a refused SCHED_FIFO or mlockall
+#: (the C core's message names systemd's LimitRTPRIO= and the capabilities)
+RT_LIMITS_HINT = ("Outside systemd, as a user: raise the limits in the shell (`ulimit -r 99; "
+                  "ulimit -l unlimited`, up to the hard limits) or for good in "
+                  "/etc/security/limits.conf (`USER - rtprio 99` and `USER - memlock "
+                  "unlimited`, then log in again).")
+
+
 class CoreError(RuntimeError):
     """A call into the C core failed."""
 
@@ -324,12 +332,8 @@ class Loop:
         message = ffi.string(info.message).decode().strip()
         if rc == lib.FR_EPERM:
             raise PermissionError(
-                "the real-time loop needs privileges: " + message
-                + " Outside systemd, as a user: raise the limits in the shell (`ulimit -r 99; "
-                "ulimit -l unlimited`, allowed up to the hard limits) or for good in "
-                "/etc/security/limits.conf (`USER - rtprio 99` and `USER - memlock unlimited`, "
-                "then log in again)."
-                " Or set loop.require_realtime: false to run without them."
+                "the real-time loop needs privileges: " + message + " " + RT_LIMITS_HINT
+                + " Or set loop.require_realtime: false to run without them."
             )
         check(rc, "start the real-time thread",
               "check loop.priority (1..99) and loop.stack_kib (64..65536)")

@@ -10,7 +10,7 @@ from typing import Any, Callable, Dict, TextIO
 
 import numpy as np
 
-from furuta_rt.core import Loop, Ring
+from furuta_rt.core import RT_LIMITS_HINT, Loop, Ring
 
 Config = Dict[str, Any]
 
@@ -74,7 +74,7 @@ def start(loop: Loop, cfg: Config, warn: Callable[[str], None]) -> Dict[str, Any
                          hold_dma_latency=lc["hold_dma_latency"])
     if info["degraded"]:
         warn("running without real-time guarantees (loop.require_realtime: false): "
-             + info["message"])
+             + info["message"] + " " + RT_LIMITS_HINT)
     if lc["hold_dma_latency"] and not info["dma_latency_held"]:
         warn("loop.hold_dma_latency: /dev/cpu_dma_latency could not be opened for writing, so "
              "the CPUs may enter deep idle states (wake-up latency of tens of µs); run as root "

@@ -122,6 +122,7 @@ def test_without_privileges_refuses_and_says_what_to_grant():
     assert "LimitRTPRIO" in msg or "LimitMEMLOCK" in msg
     assert "CAP_SYS_NICE" in msg or "CAP_IPC_LOCK" in msg
     assert "require_realtime: false" in msg
+    assert "ulimit -r" in msg and "limits.conf" in msg  # a user outside systemd too
 
 
 @pytest.mark.root
@@ -129,6 +130,7 @@ def test_without_privileges_runs_degraded_when_allowed():
     out = run_unprivileged(require=False)
     assert out["degraded"] is True and out["policy"] == "SCHED_OTHER"
     assert len(out["warned"]) == 1 and "LimitRTPRIO" in out["warned"][0]
+    assert "ulimit -r" in out["warned"][0] and "limits.conf" in out["warned"][0]
     assert out["ticks"] + out["overruns"] >= 300  # periods run or skipped: 0.3 s
     assert out["log_rt"]["degraded"] is True and out["log_rt"]["policy"] == "SCHED_OTHER"
     assert "LimitRTPRIO" in out["log_rt"]["message"]
