@@ -69,7 +69,8 @@ def findings(cfg: Config) -> List[Finding]:
     dur = cfg["experiment"]["duration_s"]
     if not (t1 < t2 <= dur + 1e-9):
         add(Finding("error", "experiment.window_s", [t1, t2],
-                    f"t1 < t2 <= experiment.duration_s = {dur:g}"))
+                    f"t1 < t2 <= experiment.duration_s = {dur:g} (`run --duration S` "
+                    "moves the window with the duration)"))
     out.extend(reference_findings(cfg))
     cpu, ncpu = cfg["loop"]["cpu"], os.cpu_count() or 1
     if cpu >= ncpu:

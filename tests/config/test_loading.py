@@ -202,3 +202,13 @@ def test_check_json_has_the_estimate_and_a_free_run_past_it_is_refused():
     res = CliRunner().invoke(main, ["run", "--free-run", "--config", FL_FAST,
                                     "--set", "experiment.duration_s=86400"])
     assert res.exit_code == 2 and "MiB" in res.output
+
+
+def test_the_documented_key_table_is_the_schemas():
+    from conftest import ROOT
+
+    from furuta_rt.config.reference import key_table
+
+    text = (ROOT / "docs" / "configs.md").read_text()
+    between = text.split("<!-- key-table:begin -->\n")[1].split("\n<!-- key-table:end -->")[0]
+    assert between == key_table(), "regenerate the table: furuta_rt.config.reference.key_table()"
