@@ -42,6 +42,13 @@ def test_the_sdist_carries_headers_license_configs_and_docs(sdist):
                  "configs/rig/s626.yaml", "setup.py", "pyproject.toml"):
         assert need in names, need
     assert any(n.startswith("csrc/simboard/") and n.endswith(".c") for n in names)
+    tar = tarfile.open(sdist)
+    pkg_info = next(m for m in tar.getmembers() if m.name.count("/") == 1
+                    and m.name.endswith("/PKG-INFO"))
+    meta = tar.extractfile(pkg_info).read().decode()
+    assert "License-Expression: MIT" in meta or "License: MIT" in meta
+    assert "Classifier: Operating System :: POSIX :: Linux" in meta
+    assert "Classifier: Programming Language :: C" in meta
 
 
 def test_installing_the_sdist_gives_a_working_package(sdist, tmp_path):

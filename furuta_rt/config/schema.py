@@ -60,7 +60,8 @@ class ConfigError(ValueError):
         else:
             where = f" in {source}" if source else ""
         got = "null (not set)" if value is None else brief(value)
-        super().__init__(f"{path or '(top level)'}{where}: got {got}; allowed: {allowed}")
+        shown = path if len(path) <= 120 else path[:117] + "..."  # a --set path is the user's
+        super().__init__(f"{shown or '(top level)'}{where}: got {got}; allowed: {allowed}")
 
     def from_source(self, source: str) -> ConfigError:
         """The same error, said to come from ``source``."""

@@ -154,3 +154,48 @@ def test_a_backend_that_does_not_open_is_a_message():
                  "--set", "loop.require_realtime=false")
     assert res.exit_code == 1 and "could not start" in res.output, res.output
     assert isinstance(res.exception, SystemExit)
+
+
+def test_a_log_whose_header_cannot_be_written_is_not_left_behind(tmp_path, monkeypatch):
+    """A full disk when the run log starts: an error, and no 0-byte log."""
+    import errno
+
+    real_fdopen = os.fdopen
+
+    class Full:
+        def __init__(self, f):
+            self.f = f
+
+        def write(self, b):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def close(self):
+            self.f.close()
+
+    monkeypatch.setattr(logs.os, "fdopen", lambda *a, **k: Full(real_fdopen(*a, **k)))
+    cfg = config.defaults()
+    with pytest.raises(OSError):
+        logs.create_run(tmp_path, cfg, logs.header(cfg))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_daemon_log_format_plain_for_journald_timestamped_on_a_terminal(monkeypatch):
+    import io
+    import logging
+
+    from furuta_rt.cli import run as runcmd
+    from furuta_rt.runtime import daemon as dmod
+
+    for tty, journal, stamped in ((False, "", False), (True, "8:123", False), (True, "", True)):
+        buf = io.StringIO()
+        buf.isatty = lambda t=tty: t  # type: ignore[method-assign]
+        monkeypatch.setattr(sys, "stderr", buf)
+        monkeypatch.setenv("JOURNAL_STREAM", journal)
+        dmod.log.handlers.clear()
+        runcmd.setup_logging()
+        dmod.log.warning("TRIPPED: q2_limit")
+        line = buf.getvalue().strip()
+        assert line.endswith("WARNING: TRIPPED: q2_limit")
+        assert line.startswith("WARNING") is not stamped, line
+    dmod.log.handlers.clear()
+    logging.getLogger("furuta_rt.daemon").propagate = True

@@ -131,6 +131,9 @@ def test_a_missing_file_hint_does_not_mention_set(tmp_path):
 def test_messages_show_values_bounded():
     e = config.ConfigError("x", list(range(100000)), "small")
     assert len(str(e)) < 200
+    with pytest.raises(config.ConfigError) as ei:
+        config.load_config_text("{}", ["controller." + "x" * 60000 + "=1"])
+    assert len(str(ei.value)) < 1000
     assert len(yamlio.brief("a" * 10 ** 6)) <= yamlio.BRIEF_CHARS
 
 
