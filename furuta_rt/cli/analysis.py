@@ -111,10 +111,10 @@ def write_k_pd(path: str, k_pd: Sequence[float]) -> None:
     p = Path(path)
     raw: Any = {}
     if p.exists():
-        try:
-            raw = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise click.UsageError(f"--write {path}: not readable YAML ({e.__class__.__name__})") from None
+        try:  # read as every config is (YAML 1.2, bounded), so 1e-3 stays a number
+            raw = cfgmod.parse_document(cfgmod.read_text(p), str(p)) or {}
+        except cfgmod.ConfigError as e:
+            raise click.UsageError(f"--write {path}: {e}") from None
     if not isinstance(raw, dict):
         raise click.UsageError(f"--write {path}: the file is not a YAML mapping")
     ctrl = raw.setdefault("controller", {})

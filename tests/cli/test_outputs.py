@@ -199,3 +199,12 @@ def test_the_daemon_log_format_plain_for_journald_timestamped_on_a_terminal(monk
         assert line.startswith("WARNING") is not stamped, line
     dmod.log.handlers.clear()
     logging.getLogger("furuta_rt.daemon").propagate = True
+
+
+def test_design_write_keeps_yaml12_numbers(tmp_path):
+    p = tmp_path / "pid.yaml"
+    p.write_text("controller: {kind: pid}\nloop: {period_s: 1e-3}\n")
+    res = invoke("design", "pid", "--poles", "-7", "-5", "-5+5j", "-5-5j", "--write", str(p))
+    assert res.exit_code == 0, res.output
+    cfg = config.load_config(p)
+    assert cfg["loop"]["period_s"] == 0.001 and len(cfg["controller"]["pid"]["k_pd"]) == 4

@@ -98,7 +98,9 @@ def test_dump_formats_and_time_window(logdir, tmp_path):
     assert r.exit_code == 0
     assert len(np.load(out)["tau"]) == 200
     r = CliRunner().invoke(main, ["log", "ls"])
-    assert "run-20260101-000000-fl.frlog" in r.output and "200 records" in r.output
+    header, row = r.output.splitlines()[:2]  # `log ls`: a header row, then one row per run
+    assert row.startswith("run-20260101-000000-fl.frlog") and row.split()[3] == "200"
+    assert header.split()[3] == "RECORDS"
 
 
 def test_dump_of_a_damaged_file_is_a_clear_error(logdir):
