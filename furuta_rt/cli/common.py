@@ -37,12 +37,15 @@ def hint_for(e: cfgmod.ConfigError) -> str:
     return HINT
 
 
-def load(config_path: str, sets: Sequence[str] = (), full: bool = True) -> Dict[str, Any]:
-    """Load and validate a config; a bad one is a usage error (exit 2)."""
+def load(config_path: str, sets: Sequence[str] = (), full: bool = True,
+         purpose: str = "check") -> Dict[str, Any]:
+    """Load and validate a config; a bad one is a usage error (exit 2).
+    ``purpose``: what the config is for (config/budget.py: run, free_run,
+    daemon, ...), which selects the costs of a run that count."""
     try:
         cfg = cfgmod.load_config(config_path, sets)
         if full:
-            for w in validate.require_valid(cfg, config_path, sets):
+            for w in validate.require_valid(cfg, config_path, sets, purpose):
                 click.echo(f"warning: {w.text}", err=True)
     except cfgmod.ConfigError as e:
         raise click.UsageError(f"config error: {e}\n{hint_for(e)}") from None

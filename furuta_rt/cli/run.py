@@ -21,7 +21,6 @@ from furuta_rt.cli.common import (
     runtime_errors,
     set_option,
 )
-from furuta_rt.config import budget
 from furuta_rt.hw import backends
 from furuta_rt.runtime import daemon as dmod
 from furuta_rt.runtime import logs
@@ -115,7 +114,7 @@ def run(config_path: str, sets: List[str], free_run: bool, duration_s: Optional[
                               base["experiment"]["duration_s"], duration_s)
         sets += [f"experiment.duration_s={duration_s!r}",
                  f"experiment.window_s=[{window[0]!r}, {window[1]!r}]"]
-    cfg = load(config_path, sets)
+    cfg = load(config_path, sets, purpose="free_run" if free_run else "run")
     summary_out = output_path(summary_json, force, "--summary-json")
     log_out = output_path(log_path, force, "--log", suffix=".npz")
     mode = "free_run" if free_run or cfg["loop"]["pacing"] == "free_run" else "realtime"
@@ -124,10 +123,6 @@ def run(config_path: str, sets: List[str], free_run: bool, duration_s: Optional[
         raise click.UsageError("--free-run needs a simulated clock: backend.kind: sim, or the "
                                "simulated board with backend.simulated.time_base: ticks (hardware "
                                "runs in real time)")
-    if mode == "free_run":
-        for f in budget.findings(cfg, free_run=True):
-            if f.level == "error":
-                raise click.UsageError(f"config error: {f.as_error(config_path)}")
     ctrl = cfg["controller"]["kind"]
     ref = cfg["reference"]
     rig = "simulated rig" if cfg["backend"]["kind"] == "sim" else f"backend {cfg['backend']['kind']}"
@@ -183,7 +178,7 @@ def daemon(config_path: str, sets: List[str]) -> None:
 
     Stops on SIGTERM or SIGINT (zero torque, log flushed, exit 0); a second
     SIGINT exits at once, still writing zero torque."""
-    cfg = load(config_path, sets)
+    cfg = load(config_path, sets, purpose="daemon")
     setup_logging()
     with runtime_errors("the daemon could not start"):
         dmod.serve(cfg, mode="daemon", warn=dmod.log.warning)

@@ -12,7 +12,7 @@ steps per second of real time, and a free-run past :data:`MAX_FREE_RUN_WORK`
 """
 from __future__ import annotations
 
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Tuple
 
 from furuta_rt.config.findings import Finding
 
@@ -30,8 +30,11 @@ MAX_STEPS_PER_S = 1_000_000
 #: a free-run's work: plant substeps plus one per tick for the rest of it
 #: (about 0.23 us each on the reference VM: 5e7 is some 12 s)
 MAX_FREE_RUN_WORK = 50_000_000
-#: what a unit of work takes on the reference VM, s (docs/benchmarks.md)
+#: what a unit of work takes on the reference VM, s (docs/configs.md)
 WORK_UNIT_S = 0.23e-6
+#: what a config is checked for: `check`, a real-time `run`, `run
+#: --free-run`, the `daemon` (keeps no records, never free-runs), a `set`
+PURPOSES: Tuple[str, ...] = ("check", "run", "free_run", "daemon", "set")
 
 
 def estimate(cfg: Config) -> Dict[str, Any]:
@@ -57,13 +60,18 @@ def _mib(n: float) -> str:
     return f"{n / 2 ** 20:.0f} MiB"
 
 
-def findings(cfg: Config, free_run: bool = False) -> List[Finding]:
-    """Errors for what a run could not afford; a free-run's work is an error
-    when the config is paced free-run (or ``free_run``), else a warning."""
+def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
+    """Errors for what a run could not afford (see :data:`PURPOSES`): the
+    records count for `check` and `run`; a free-run's work is an error for
+    `run --free-run` or a config paced free-run, a warning in `check`."""
+    assert purpose in PURPOSES, purpose
     e = estimate(cfg)
+    paced_free = cfg["loop"]["pacing"] == "free_run"
+    if purpose == "run" and paced_free:
+        purpose = "free_run"
     out: List[Finding] = []
     dur, period = cfg["experiment"]["duration_s"], cfg["loop"]["period_s"]
-    if e["record_bytes"] > MAX_RECORD_BYTES:
+    if e["record_bytes"] > MAX_RECORD_BYTES and purpose in ("check", "run", "free_run"):
         most = (MAX_RECORD_BYTES // RECORD_BYTES - 1) * period
         out.append(Finding("error", "experiment.duration_s", dur,
                            f"<= {most:.0f} s at loop.period_s = {period:g}: a run keeps "
@@ -79,8 +87,8 @@ def findings(cfg: Config, free_run: bool = False) -> List[Finding]:
                            f"<= {int(MAX_STEPS_PER_S * period)} at loop.period_s = {period:g}: "
                            f"at most {MAX_STEPS_PER_S:.0e} RK4 steps of the simulated plant "
                            "per second"))
-    if e["free_run_work"] > MAX_FREE_RUN_WORK:
-        level = "error" if free_run or cfg["loop"]["pacing"] == "free_run" else "warning"
+    if e["free_run_work"] > MAX_FREE_RUN_WORK and purpose in ("check", "free_run"):
+        level = "error" if purpose == "free_run" or paced_free else "warning"
         out.append(Finding(level, "experiment.duration_s", dur,
                            f"a free-run of at most {MAX_FREE_RUN_WORK:.0e} steps (ticks x "
                            f"(plant.substeps + 1)); this one is {e['free_run_work']:.2e}, some "

@@ -32,8 +32,10 @@ def tuning_checks(cfg: Config) -> Dict[str, Any]:
     return {"controller": kind, **controllers.get(kind).checks(cfg, params.theta(cfg))}
 
 
-def findings(cfg: Config) -> List[Finding]:
-    """Every cross-field problem of a schema-valid config."""
+def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
+    """Every cross-field problem of a schema-valid config; ``purpose``
+    (config/budget.py: check, run, free_run, daemon, set) selects which of a
+    run's costs count."""
     out: List[Finding] = []
     add = out.append
     kind = cfg["controller"]["kind"]
@@ -90,7 +92,7 @@ def findings(cfg: Config) -> List[Finding]:
         add(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
                     f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
                     "saturates first)"))
-    out.extend(budget.findings(cfg))
+    out.extend(budget.findings(cfg, purpose))
     out.extend(backend_findings(cfg))
     return out
 
@@ -165,10 +167,11 @@ def check_text(text: str, overrides: Sequence[str] = (), source: str = "") -> tu
     return cfg, [], findings(cfg)
 
 
-def require_valid(cfg: Config, source: str = "", overrides: Sequence[str] = ()) -> List[Finding]:
+def require_valid(cfg: Config, source: str = "", overrides: Sequence[str] = (),
+                  purpose: str = "check") -> List[Finding]:
     """Raise ConfigErrors for every error finding (those of keys given in
     ``overrides`` said to come from --set); return the warnings."""
-    found = findings(cfg)
+    found = findings(cfg, purpose)
     paths = override_paths(overrides)
     errs = [blame(f.as_error(source), paths) for f in found if f.level == "error"]
     if errs:

@@ -38,7 +38,7 @@ def prepare(cfg: Config, assignments: Sequence[str], *,
                                   + ", ".join(p + "*" for p in RUNTIME_PREFIXES))
         changed[key] = None
     new = config.validate(raw)
-    checks.require_valid(new)
+    checks.require_valid(new, purpose="set")
     if new["loop"]["period_s"] != cfg["loop"]["period_s"]:  # pragma: no cover
         raise SupervisorError("loop.period_s cannot change")
     changed = {k: config.get_path(new, k) for k in changed}

@@ -189,6 +189,9 @@ def test_check_estimates_memory_and_work(sets, path, level):
     cfg = config.load_config(FL_FAST, sets)
     found = [f for f in budget.findings(cfg) if f.path == path]
     assert found and found[0].level == level
+    if path == "experiment.duration_s":  # a daemon keeps no records and never free-runs
+        assert not [f for f in budget.findings(cfg, "daemon") if f.path == path]
+        assert [f.level for f in budget.findings(cfg, "free_run") if f.path == path][-1] == "error"
 
 
 def test_check_json_has_the_estimate_and_a_free_run_past_it_is_refused():
