@@ -44,7 +44,7 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
     tuning: Dict[str, Any] = {}
     estimate: Dict[str, Any] = {}
     if cfg is not None and not errors:
-        tuning = _tuning(cfg)
+        tuning = checks.tuning_for_check(cfg, found)
         estimate = budget.estimate(cfg)
     if as_json:
         click.echo(json.dumps({"ok": not errs, "errors": errs, "warnings": warns,
@@ -65,10 +65,6 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
             click.echo(f"{config_path}: ok")
     if errs:
         sys.exit(2)
-
-
-def _tuning(cfg: Dict[str, Any]) -> Dict[str, Any]:
-    return checks.tuning_checks(cfg)
 
 
 @click.command(name="safe-off")

@@ -32,6 +32,20 @@ def tuning_checks(cfg: Config) -> Dict[str, Any]:
     return {"controller": kind, **controllers.get(kind).checks(cfg, params.theta(cfg))}
 
 
+def tuning_for_check(cfg: Config, found: Sequence[Finding]) -> Dict[str, Any]:
+    """The tuning checks as `check` shows them beside the findings: not
+    computed for an invalid model (theta4 >= theta3 makes g_z singular), and
+    a numerical failure reported as a verdict, never raised."""
+    kind = cfg["controller"]["kind"]
+    if any(f.level == "error" and f.path.startswith("model.") for f in found):
+        return {"controller": kind,
+                "verdicts": ["not computed: the model is invalid (see the errors)"]}
+    try:
+        return tuning_checks(cfg)
+    except (ArithmeticError, ValueError) as e:  # numpy's LinAlgError is a ValueError
+        return {"controller": kind, "verdicts": [f"not computed: {type(e).__name__}: {e}"]}
+
+
 def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     """Every cross-field problem of a schema-valid config; ``purpose``
     (config/budget.py: check, run, free_run, daemon, set) selects which of a
@@ -46,7 +60,8 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
         add(Finding("error", "model.theta4", th[3],
                     f"< theta3 = {th[2]:g}: with theta4 >= theta3, g_z1 + g_z2 < 0 nowhere "
                     "(eq. 14) and tau_fl has no valid region"))
-    q2s = singular_q2(cfg)
+    model_ok = th[3] < th[2]  # else g_z is singular and what follows from it meaningless
+    q2s = singular_q2(cfg) if model_ok else math.inf
     if s["q2_limit_rad"] >= q2s:
         what = controllers.get(kind).singular_what
         add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"],
@@ -54,7 +69,7 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     if kind == "pid" and s["q2_limit_rad"] >= math.pi / 2:
         add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"],
                     "< pi/2 rad: beyond that the pendulum is below the horizontal"))
-    if kind == "fl":
+    if kind == "fl" and model_ok:
         fl = cfg["controller"]["fl"]
         k2 = analysis.kappa2(th, fl["delta1"])
         if k2 is not None and not fl["delta2"] > k2:

@@ -149,6 +149,8 @@ def test_mutated_configs_through_check_set_and_free_run():
     live = {str(p): config.load_config(p) for p in BASES}
     for base, text, sets in CASES:
         cfg, errors, found = checks.check_text(text, sets, base)
+        if cfg is not None and not errors:  # what `check` prints beside the findings
+            assert "verdicts" in checks.tuning_for_check(cfg, found)
         errs = list(errors) + [f.as_error(base) for f in found if f.level == "error"]
         for e in errs:
             assert_names_a_key(e)

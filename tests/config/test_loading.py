@@ -218,3 +218,10 @@ def test_the_documented_key_table_is_the_schemas():
     text = (ROOT / "docs" / "configs.md").read_text()
     between = text.split("<!-- key-table:begin -->\n")[1].split("\n<!-- key-table:end -->")[0]
     assert between == key_table(), "regenerate the table: furuta_rt.config.reference.key_table()"
+
+
+@pytest.mark.parametrize("sets", [["model.theta4=0.0185"], ["model.theta4=10", "model.theta3=10"]])
+def test_check_of_a_singular_model_is_an_error_not_a_traceback(sets):
+    res = CliRunner().invoke(main, ["check", "--config", FL_FAST, *[a for s in sets for a in ("--set", s)]])
+    assert res.exit_code == 2 and "model.theta4" in res.output, res.output
+    assert "not computed" in res.output and res.exception is None or isinstance(res.exception, SystemExit)
