@@ -55,6 +55,16 @@ def load(config_path: str, sets: Sequence[str] = (), full: bool = True,
     return cfg
 
 
+def target(config_path: Optional[str], socket_path: Optional[str]) -> Any:
+    """Where a client command finds the daemon (furuta_rt.runtime.client.Target):
+    --socket, else the runtime directory of --config, else the default one."""
+    if socket_path:
+        return Path(socket_path)
+    if config_path:
+        return load(config_path, full=False)
+    return cfgmod.defaults()
+
+
 def client_call(fn: Any, *args: Any, **kw: Any) -> Any:
 
     try:

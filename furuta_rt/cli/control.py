@@ -3,17 +3,16 @@ simulated rig of a running daemon)."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
 import click
 import yaml
 
-from furuta_rt import config as cfgmod
 from furuta_rt import controllers
 from furuta_rt.cli.common import (
     client_call,
     load,
+    target,
 )
 from furuta_rt.runtime import client
 
@@ -28,14 +27,6 @@ def daemon_option(f: Any) -> Any:
     return click.option("--config", "config_path", type=click.Path(dir_okay=False),
                         default=None, help="A config whose daemon.runtime_dir finds the "
                         "daemon (only needed when it sets one).")(f)
-
-
-def target(config_path: Optional[str], socket_path: Optional[str]) -> client.Target:
-    if socket_path:
-        return Path(socket_path)
-    if config_path:
-        return load(config_path, full=False)
-    return cfgmod.defaults()
 
 
 def _runs(reply: Dict[str, Any]) -> str:

@@ -13,6 +13,7 @@ from furuta_rt.cli.common import (
     load,
     output_path,
     runtime_errors,
+    target,
 )
 from furuta_rt.runtime import client, dirs, logs
 
@@ -64,11 +65,14 @@ def log_ls(config_path: Optional[str]) -> None:
                    "if missing).")
 @force_option
 @click.option("--live", is_flag=True, help="Read the ring of the running daemon instead.")
+@click.option("--socket", "socket_path", type=click.Path(dir_okay=False), default=None,
+              help="With --live: the daemon's control socket (default: the runtime "
+                   "directory's, or that of --config).")
 @click.option("--seconds", type=float, default=5.0, show_default=True,
               help="With --live: how long to watch, s.")
 def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_from: Optional[float],
              t_to: Optional[float], engagement: Optional[int], out_path: Optional[str], live: bool,
-             seconds: float, force: bool) -> None:
+             seconds: float, force: bool, socket_path: Optional[str]) -> None:
     """Dump a run (a name from `log ls`, a unique part of it, `latest`, or a path)."""
     import io
 
@@ -79,10 +83,7 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
     out = output_path(out_path, force, "--out", suffix=".npz" if fmt == "npz" else None)
     meta: Dict[str, Any] = {}
     if live:
-        if not config_path:
-            raise click.UsageError("--live needs --config FILE to find the daemon")
-
-        cfg = load(config_path, full=False)
+        cfg = target(config_path, socket_path)
         chunks, lost = [], 0
         for recs, n_lost in client_call(lambda: list(client.live_records(cfg, seconds))):
             chunks.append(recs)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import os
 import sys
 from pathlib import Path
@@ -108,6 +109,8 @@ def run(config_path: str, sets: List[str], free_run: bool, duration_s: Optional[
     window holds, runs experiment.duration_s, stops with zero torque and
     writes a run log; --free-run runs the simulated rig flat out in one call."""
     sets = list(sets)
+    if duration_s is not None and not math.isfinite(duration_s):
+        raise click.BadParameter(f"{duration_s} is not a finite duration", param_hint="--duration")
     if duration_s is not None:
         base = load(config_path, sets, full=False)
         window = moved_window(base["experiment"]["window_s"],

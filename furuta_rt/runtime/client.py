@@ -39,6 +39,9 @@ def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0) -> Dict[
     except PermissionError:
         raise ClientError(f"permission denied on {path}: join the daemon's group, or add your "
                           "user to daemon.allow_users") from None
+    except OSError as e:  # not a socket, a path too long for AF_UNIX, ...
+        s.close()
+        raise ClientError(f"cannot reach a daemon at {path}: {e.strerror or e}") from None
     try:
         s.sendall(json.dumps(req).encode() + b"\n")
         buf = b""
@@ -53,7 +56,13 @@ def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0) -> Dict[
         s.close()
     if not buf:
         raise ClientError(f"the daemon at {path} closed the connection without an answer")
-    reply = json.loads(buf)
+    try:
+        reply = json.loads(buf)
+    except ValueError:
+        reply = None
+    if not isinstance(reply, dict):
+        raise ClientError(f"{path} answered something that is not a furuta-rt reply: is it "
+                          "a furuta-rt daemon's socket?")
     if not reply.get("ok"):
         raise ClientError(reply.get("error", "the daemon refused"))
     return reply

@@ -116,3 +116,13 @@ def test_the_daemon_logs_a_trip_with_its_cause(running):
     proc.wait(30)
     err = proc.stderr.read()
     assert "WARNING: TRIPPED: q2_limit" in err, err
+
+
+def test_the_live_dump_finds_the_daemon_without_a_config(running, tmp_path):
+    proc, sock = running
+    out = tmp_path / "live.csv"
+    env = {**os.environ, "RUNTIME_DIRECTORY": "/nonexistent"}
+    d = cli("log", "dump", "--live", "--seconds", "0.5", "--socket", str(sock), "--out", str(out),
+            env=env)
+    assert d.returncode == 0, d.stderr
+    assert out.read_text().startswith("tick") and len(out.read_text().splitlines()) > 10
