@@ -49,7 +49,8 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
         try:
             return answer(req)
         except (SupervisorError, config.ConfigError, ValueError, TypeError) as e:
-            return {"ok": False, "error": str(e)}
+            msg = str(e)  # bounded: a request's own text can be 64 KiB
+            return {"ok": False, "error": msg if len(msg) <= 500 else msg[:497] + "..."}
 
     def answer(req: Dict[str, Any]) -> Dict[str, Any]:
         cmd = req["cmd"]

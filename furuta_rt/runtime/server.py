@@ -243,7 +243,8 @@ class ControlServer:
         try:
             return self.handle(req)
         except Exception as e:  # a bad request never takes the daemon down
-            return {"ok": False, "error": f"request failed: {type(e).__name__}: {e}"}
+            msg = f"request failed: {type(e).__name__}: {e}"
+            return {"ok": False, "error": msg if len(msg) <= 500 else msg[:497] + "..."}
 
     def _queue(self, c: Conn, obj: Dict[str, Any], close: bool = False) -> None:
         try:

@@ -126,3 +126,21 @@ def test_the_live_dump_finds_the_daemon_without_a_config(running, tmp_path):
             env=env)
     assert d.returncode == 0, d.stderr
     assert out.read_text().startswith("tick") and len(out.read_text().splitlines()) > 10
+
+
+def test_replies_never_echo_a_request_unbounded(running):
+    import socket
+
+    _, sock = running
+    for req in ({"cmd": "set", "set": ["controller.fl.kp=" + "x" * 50000]},
+                {"cmd": "set", "set": ["controller." + "x" * 50000 + "=1"]},
+                {"cmd": "sim", "for_s": "x" * 50000},
+                {"cmd": "y" * 50000}):
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        s.settimeout(5)
+        s.connect(str(sock))
+        s.sendall(json.dumps(req).encode() + b"\n")
+        line = s.makefile().readline()
+        s.close()
+        reply = json.loads(line)
+        assert reply["ok"] is False and len(line) < 1000, line[:200]
