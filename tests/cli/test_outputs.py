@@ -84,14 +84,9 @@ def test_the_summary_names_controller_config_and_state(tmp_path):
 
 def test_a_tripped_run_is_marked_before_its_indexes(tmp_path):
     s = tmp_path / "s.json"
-    res = CliRunner(mix_stderr=False).invoke(main, [
-        "run", "--free-run", "--config", FL_FAST, *SHORT, "--set", "safety.q1_limit_rad=1.2",
-        "--set", "reference.amplitude_rad=1.1", "--set", "controller.fl.kp=50",
-        "--summary-json", str(s)]) if "mix_stderr" in CliRunner.__init__.__code__.co_varnames \
-        else CliRunner().invoke(main, [
-            "run", "--free-run", "--config", FL_FAST, *SHORT, "--set", "safety.q1_limit_rad=1.2",
-            "--set", "reference.amplitude_rad=1.1", "--set", "controller.fl.kp=50",
-            "--summary-json", str(s)])
+    res = invoke("run", "--free-run", "--config", FL_FAST, *SHORT,
+                 "--set", "safety.q1_limit_rad=1.2", "--set", "reference.amplitude_rad=1.1",
+                 "--set", "controller.fl.kp=50", "--summary-json", str(s))
     assert res.exit_code == 3, res.output
     j = json.loads(s.read_text())
     assert j["state"] == "TRIPPED" and j["trip_cause"] != "none"

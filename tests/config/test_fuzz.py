@@ -130,14 +130,17 @@ def assert_names_a_key(e: config.ConfigError) -> None:
         assert e.path and msg.startswith(e.path), msg
 
 
-def cases() -> List[Tuple[str, str, List[str]]]:
+def cases() -> List[Tuple[str, str, List[str], List[str]]]:
+    """(base config, mutated text, --set, the assignments of a runtime set:
+    the --set, or for a mutated document one drawn like them)."""
     rng = random.Random(SEED)
     texts = {str(p): p.read_text() for p in BASES}
     out = []
     for _ in range(N_MUTATIONS):
         base = rng.choice(list(texts))
         text, sets = mutate(rng, texts[base])
-        out.append((base, text, sets))
+        runtime = sets or [f"{path}={value_for(rng, f)}" for path, f in [rng.choice(LEAVES)]]
+        out.append((base, text, sets, runtime))
     return out
 
 
@@ -147,7 +150,7 @@ CASES = cases()
 def test_mutated_configs_through_check_set_and_free_run():
     outcomes = {"error": 0, "ok": 0, "ran": 0, "set_ok": 0, "set_refused": 0}
     live = {str(p): config.load_config(p) for p in BASES}
-    for base, text, sets in CASES:
+    for base, text, sets, runtime in CASES:
         cfg, errors, found = checks.check_text(text, sets, base)
         if cfg is not None and not errors:  # what `check` prints beside the findings
             assert "verdicts" in checks.tuning_for_check(cfg, found)
@@ -165,28 +168,28 @@ def test_mutated_configs_through_check_set_and_free_run():
                 res = experiment.free_run(cfg)
                 assert res.state in experiment.END_STATES
                 outcomes["ran"] += 1
-        # the same assignments as a runtime `set` on the base config
-        if sets:
-            try:
-                new, _, _ = changes.prepare(live[base], sets, engaged=True)
-            except (config.ConfigError, checks.ConfigErrors, SupervisorError) as e:
-                for x in getattr(e, "errors", [e]):
-                    if isinstance(x, config.ConfigError):
-                        assert_names_a_key(x)
-                outcomes["set_refused"] += 1
-            else:
-                outcomes["set_ok"] += 1
-                for path, f in LEAVES:
-                    assert in_range(path, f, config.get_path(new, path))
+        # a runtime `set` on the base config, as the daemon checks it
+        try:
+            new, _, _ = changes.prepare(live[base], runtime, engaged=True)
+        except (config.ConfigError, checks.ConfigErrors, SupervisorError) as e:
+            for x in getattr(e, "errors", [e]):
+                if isinstance(x, config.ConfigError):
+                    assert_names_a_key(x)
+            outcomes["set_refused"] += 1
+        else:
+            outcomes["set_ok"] += 1
+            for path, f in LEAVES:
+                assert in_range(path, f, config.get_path(new, path))
     print(outcomes)
     assert sum(outcomes[k] for k in ("error", "ok")) == N_MUTATIONS >= 500
     assert outcomes["error"] > 100 and outcomes["ok"] > 20 and outcomes["ran"] >= 5
+    assert outcomes["set_refused"] + outcomes["set_ok"] == N_MUTATIONS
     assert outcomes["set_refused"] > 100 and outcomes["set_ok"] > 10
 
 
 @pytest.mark.parametrize("i", range(0, N_MUTATIONS, N_MUTATIONS // N_CLI))
 def test_a_sample_through_the_cli(tmp_path, i):
-    base, text, sets = CASES[i]
+    base, text, sets, _ = CASES[i]
     p = tmp_path / "c.yaml"
     p.write_text(text)
     args = [a for s in sets for a in ("--set", s)]
