@@ -25,12 +25,13 @@ MAX_RECORD_BYTES = 512 * 2 ** 20
 #: the log ring (POSIX shared memory, locked while the loop runs), bytes
 MAX_RING_BYTES = 256 * 2 ** 20
 #: RK4 substeps of the simulated plant per second of real time (each about
-#: 0.2 us on the reference VM: 1e6 per second is a fifth of a core)
+#: 0.14-0.23 us on the 2-core VM of docs/configs.md: 1e6 per second is at most a
+#: quarter of a core)
 MAX_STEPS_PER_S = 1_000_000
 #: a free-run's work: plant substeps plus one per tick for the rest of it
-#: (about 0.23 us each on the reference VM: 5e7 is some 12 s)
+#: (at most about 0.23 us each there: 5e7 is some 12 s)
 MAX_FREE_RUN_WORK = 50_000_000
-#: what a unit of work takes on the reference VM, s (docs/configs.md)
+#: what a unit of work takes at most on that VM, s (docs/configs.md)
 WORK_UNIT_S = 0.23e-6
 #: what a config is checked for: `check`, a real-time `run`, `run
 #: --free-run`, the `daemon` (keeps no records, never free-runs), a `set`
