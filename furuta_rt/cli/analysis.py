@@ -163,7 +163,9 @@ def design() -> None:
                    "formatting.")
 def pid(poles: Sequence[str], friction: str, config_path: Optional[str], as_json: bool,
         write_path: Optional[str]) -> None:
-    """K_PD of tau = -K_PD x (49) by pole placement: eig(A_lin - B K_PD) = POLES (50)-(51)."""
+    """PD gains K_PD of (49) placing the closed-loop poles.
+
+    K_PD of tau = -K_PD x (49) such that eig(A_lin - B K_PD) = POLES (50)-(51)."""
     pl = parse_poles(poles)
     cfg, source = _load_model(config_path, write_path)
     th = params.theta(cfg)

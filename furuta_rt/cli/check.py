@@ -94,8 +94,10 @@ def hw() -> None:
 @click.option("--seconds", type=float, default=3.0, show_default=True,
               help="How long to read the encoders, s.")
 def hw_probe(config_path: str, sets: List[str], seconds: float) -> None:
-    """Open the board, list its subdevices, read both encoders (counts and
-    degrees) for a few seconds, write zero torque.  Never applies torque."""
+    """Read the board's encoders; write zero torque, never more.
+
+    Opens the board, lists its subdevices, reads both encoders (counts and
+    degrees) for a few seconds, writes zero torque.  Never applies torque."""
     cfg = load(config_path, sets, full=False)
     if cfg["backend"]["kind"] != "s626":
         raise click.UsageError("hw probe needs backend.kind: s626")

@@ -137,7 +137,9 @@ def sim_push(config_path: Optional[str], socket_path: Optional[str], tau_arm: fl
 @daemon_option
 @click.argument("state", nargs=4, type=float, metavar="Q1 Q2 DQ1 DQ2")
 def sim_place(config_path: Optional[str], socket_path: Optional[str], state: Sequence[float]) -> None:
-    """Put the simulated rig in a state (rad, rad/s), e.g. upright: 0 0 0 0."""
+    """Put the simulated rig in a state (rad, rad/s).
+
+    Q1 Q2 DQ1 DQ2, e.g. upright at rest: 0 0 0 0."""
 
     cfg = target(config_path, socket_path)
     client_call(client.request, cfg, "sim", state=list(state))
@@ -149,8 +151,10 @@ def sim_place(config_path: Optional[str], socket_path: Optional[str], state: Seq
 @click.option("--seconds", type=float, default=1.0, show_default=True,
               help="How long the next backend read blocks, s (at most 60).")
 def sim_stall(config_path: Optional[str], socket_path: Optional[str], seconds: float) -> None:
-    """Stall the real-time thread as a stuck driver would (fault injection:
-    WATCHDOG=1 stops, and under systemd WatchdogSec then kills the service)."""
+    """Stall the real-time thread as a stuck driver would.
+
+    Fault injection: WATCHDOG=1 stops, and under systemd WatchdogSec then
+    kills the service."""
     cfg = target(config_path, socket_path)
     client_call(client.request, cfg, "sim", stall_s=seconds)
     click.echo(f"stalled: the next tick blocks for {seconds:g} s")

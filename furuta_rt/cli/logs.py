@@ -73,7 +73,9 @@ def log_ls(config_path: Optional[str]) -> None:
 def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_from: Optional[float],
              t_to: Optional[float], engagement: Optional[int], out_path: Optional[str], live: bool,
              seconds: float, force: bool, socket_path: Optional[str]) -> None:
-    """Dump a run (a name from `log ls`, a unique part of it, `latest`, or a path)."""
+    """Dump a run as csv, npz or json, or watch the daemon's ring.
+
+    RUN is a name from `log ls`, a unique part of it, `latest`, or a path."""
     import io
 
     import numpy as np

@@ -113,6 +113,10 @@ def test_help_texts_are_whole():
     top = invoke("--help").output
     assert "design    Controller design from the model: PID gains by pole placement." in top
     assert "..." not in top.split("Commands:")[1]
+    for group in (["log"], ["sim"], ["hw"], ["design"], ["config"]):
+        listing = invoke(*group, "--help").output.split("Commands:")[1]
+        assert "..." not in listing, (group, listing)
+        assert all(line.rstrip().endswith(".") for line in listing.strip().splitlines()), listing
     dump = invoke("log", "dump", "--help").output
     assert "[RUN]" in dump and "csv (a header row" in dump
 
