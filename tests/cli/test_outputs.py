@@ -207,3 +207,12 @@ def test_design_write_keeps_yaml12_numbers(tmp_path):
     assert res.exit_code == 0, res.output
     cfg = config.load_config(p)
     assert cfg["loop"]["period_s"] == 0.001 and len(cfg["controller"]["pid"]["k_pd"]) == 4
+
+
+def test_config_show_reads_back_as_the_same_config(tmp_path):
+    for name in ("paper/fl-fast.yaml", "paper/pid-slow.yaml", "rig/s626-simulated.yaml"):
+        res = invoke("config", "show", "--config", str(CONFIGS / name), "--set", "loop.period_s=1e-3")
+        assert res.exit_code == 0, res.output
+        p = tmp_path / "merged.yaml"
+        p.write_text(res.output)
+        assert config.load_config(p) == config.load_config(CONFIGS / name, ["loop.period_s=1e-3"])
