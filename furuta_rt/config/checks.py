@@ -108,6 +108,13 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
                     f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
                     "saturates first)"))
     out.extend(budget.findings(cfg, purpose))
+    b = cfg["backend"]
+    if (purpose == "check" and b["kind"] == "s626" and b["s626"]["library"] != "simulated"
+            and not os.path.exists(b["s626"]["device"])):
+        out.append(Finding("warning", "backend.s626.device", b["s626"]["device"],
+                           "a comedi device of this machine: it does not exist here, so `run` "
+                           "and `daemon` would not open the backend (is the s626 driver "
+                           "loaded: modprobe s626? is this the rig?)"))
     out.extend(backend_findings(cfg))
     return out
 

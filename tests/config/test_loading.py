@@ -225,3 +225,12 @@ def test_check_of_a_singular_model_is_an_error_not_a_traceback(sets):
     res = CliRunner().invoke(main, ["check", "--config", FL_FAST, *[a for s in sets for a in ("--set", s)]])
     assert res.exit_code == 2 and "model.theta4" in res.output, res.output
     assert "not computed" in res.output and res.exception is None or isinstance(res.exception, SystemExit)
+
+
+def test_check_warns_when_the_rigs_device_is_missing_here(tmp_path):
+    cfg = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml",
+                             ["backend.s626.library=libcomedi.so.0",
+                              f"backend.s626.device={tmp_path / 'comedi0'}"])
+    warned = [f for f in checks.findings(cfg) if f.path == "backend.s626.device"]
+    assert warned and warned[0].level == "warning" and "modprobe s626" in warned[0].allowed
+    assert not [f for f in checks.findings(cfg, "run") if f.path == "backend.s626.device"]
