@@ -5,7 +5,17 @@ from __future__ import annotations
 
 import click
 
-from furuta_rt.cli import analysis, check, commission, control, logs, run, scope, velocity
+from furuta_rt.cli import (
+    analysis,
+    check,
+    commission,
+    configcmd,
+    control,
+    logs,
+    run,
+    scope,
+    velocity,
+)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -14,9 +24,10 @@ def main() -> None:
     """furuta-rt: real-time arm trajectory tracking for a Furuta pendulum."""
 
 
-for _cmd in (run.run, run.daemon, control.status, *control.SIMPLE, control.set_cmd, control.sim,
-             check.check, check.safe_off, check.hw, logs.log, analysis.design, analysis.report,
-             commission.identify, velocity.velocity, scope.scope):
+for _cmd in (run.run, run.daemon, control.status, *control.SIMPLE, control.set_cmd,
+             control.get_cmd, control.sim, configcmd.config_group, check.check, check.safe_off,
+             check.hw, logs.log, analysis.design, analysis.report, commission.identify,
+             velocity.velocity, scope.scope):
     main.add_command(_cmd)
 check.hw.add_command(commission.calibrate)
 

@@ -16,6 +16,7 @@ import yaml
 from furuta_rt import config as cfgmod
 from furuta_rt import params
 from furuta_rt.cli import logstudy
+from furuta_rt.cli.common import output_dir, runtime_errors
 from furuta_rt.study import analysis
 from furuta_rt.study import report as reportmod
 from furuta_rt.study.report import swingup as swingup_report
@@ -113,10 +114,10 @@ def write_k_pd(path: str, k_pd: Sequence[float]) -> None:
     p = Path(path)
     raw: Any = {}
     if p.exists():
-        try:
-            raw = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise click.UsageError(f"--write {path}: not readable YAML ({e.__class__.__name__})") from None
+        try:  # read as every config is (YAML 1.2, bounded), so 1e-3 stays a number
+            raw = cfgmod.parse_document(cfgmod.read_text(p), str(p)) or {}
+        except cfgmod.ConfigError as e:
+            raise click.UsageError(f"--write {path}: {e}") from None
     if not isinstance(raw, dict):
         raise click.UsageError(f"--write {path}: the file is not a YAML mapping")
     ctrl = raw.setdefault("controller", {})
@@ -141,7 +142,9 @@ def _fmt_pole(re_: float, im: float) -> str:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 def design() -> None:
-    """Controller design from the model (eqs. (49)-(51))."""
+    """Controller design from the model: PID gains by pole placement.
+
+    The gains of eqs. (49)-(51)."""
 
 
 @design.command("pid", cls=PolesCommand)
@@ -163,7 +166,9 @@ def design() -> None:
                    "formatting.")
 def pid(poles: Sequence[str], friction: str, config_path: Optional[str], as_json: bool,
         write_path: Optional[str]) -> None:
-    """K_PD of tau = -K_PD x (49) by pole placement: eig(A_lin - B K_PD) = POLES (50)-(51)."""
+    """PD gains K_PD of (49) placing the closed-loop poles.
+
+    K_PD of tau = -K_PD x (49) such that eig(A_lin - B K_PD) = POLES (50)-(51)."""
     pl = parse_poles(poles)
     cfg, source = _load_model(config_path, write_path)
     th = params.theta(cfg)
@@ -206,15 +211,21 @@ def pid(poles: Sequence[str], friction: str, config_path: Optional[str], as_json
 def report(out_dir: str, duration_s: Optional[float], config_paths: Sequence[str] = (),
            log_runs: Sequence[str] = (), log_config: Optional[str] = None,
            swing_up: bool = False) -> None:
-    """Run the paper's six experiments on the simulated rig and write the report
-    (or, with --config / --from-logs, the paper's tables and figures for yours)."""
+    """Write the paper's tables and figures: its six runs, or yours.
+
+    Runs the paper's six experiments on the simulated rig and writes the
+    report (or, with --config / --from-logs, the paper's tables and figures
+    for your own experiments)."""
     if config_paths or log_runs:
+        output_dir(out_dir, "--out")
         if duration_s is not None:
             raise click.UsageError("--duration shortens the paper's six runs; for your own, set "
                                    "experiment.duration_s and window_s in their configs")
         logstudy.report_own(out_dir, config_paths, log_runs, log_config)
         return
-    paths = reportmod.write_report(out_dir, duration_s=duration_s)
+    output_dir(out_dir, "--out")  # before the six runs
+    with runtime_errors("report --out"):
+        paths = reportmod.write_report(out_dir, duration_s=duration_s)
     if swing_up and reportmod._have_matplotlib():
         fig = swingup_report.write_figure(out_dir)
         paths.update({k: v for k, v in fig.items() if k != "summary"})

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 from typing import Any, Dict, List
 
 import click
@@ -13,10 +12,11 @@ from furuta_rt import config as cfgmod
 from furuta_rt.cli.common import (
     HINT,
     config_option,
+    hint_for,
     load,
     set_option,
 )
-from furuta_rt.config import checks
+from furuta_rt.config import budget, checks
 from furuta_rt.config import checks as validate
 from furuta_rt.core import CoreError
 from furuta_rt.hw import backends, s626
@@ -27,24 +27,28 @@ from furuta_rt.hw import backends, s626
 @set_option
 @click.option("--json", "as_json", is_flag=True, help="Print the findings and tuning checks as JSON.")
 def check(config_path: str, sets: List[str], as_json: bool) -> None:
-    """Validate a config (every problem, not just the first) and check the tuning."""
+    """Validate a config, every problem at once; check tuning.
+
+    Lists every problem, not just the first, the tuning checks of the
+    configured controller and an estimate of what a run costs."""
 
     try:
-        text = Path(config_path).read_text()
-    except OSError as e:
-        raise click.UsageError(f"config error: --config: cannot read {config_path} ({e.strerror})") from None
-    try:
+        text = cfgmod.read_text(config_path)
         cfg, errors, found = validate.check_text(text, sets, config_path)
     except cfgmod.ConfigError as e:
-        raise click.UsageError(f"config error: {e}\n{HINT}") from None
-    errs = [str(x) for x in errors] + [str(f.as_error(config_path)) for f in found if f.level == "error"]
+        raise click.UsageError(f"config error: {e}\n{hint_for(e)}") from None
+    paths = cfgmod.override_paths(sets)
+    errs = [str(x) for x in errors] + [str(cfgmod.blame(f.as_error(config_path), paths))
+                                       for f in found if f.level == "error"]
     warns = [str(f) for f in found if f.level == "warning"]
     tuning: Dict[str, Any] = {}
+    estimate: Dict[str, Any] = {}
     if cfg is not None and not errors:
-        tuning = _tuning(cfg)
+        tuning = checks.tuning_for_check(cfg, found)
+        estimate = budget.estimate(cfg)
     if as_json:
         click.echo(json.dumps({"ok": not errs, "errors": errs, "warnings": warns,
-                               "tuning": tuning}, indent=2, default=str))
+                               "tuning": tuning, "estimate": estimate}, indent=2, default=str))
     else:
         for msg in errs:
             click.echo(f"error: {msg}")
@@ -52,22 +56,24 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
             click.echo(w)
         for line in tuning.get("verdicts", []):
             click.echo(f"tuning: {line}")
+        if estimate:
+            click.echo(f"estimate: {estimate['ticks']} ticks, records "
+                       f"{estimate['record_bytes'] / 2 ** 20:.1f} MiB, ring "
+                       f"{estimate['ring_bytes'] / 2 ** 20:.1f} MiB, free-run about "
+                       f"{estimate['free_run_s']:.2g} s")
         if not errs:
             click.echo(f"{config_path}: ok")
     if errs:
         sys.exit(2)
 
 
-def _tuning(cfg: Dict[str, Any]) -> Dict[str, Any]:
-
-    return checks.tuning_checks(cfg)
-
-
 @click.command(name="safe-off")
 @config_option
 @set_option
 def safe_off(config_path: str, sets: List[str]) -> None:
-    """Open the backend and write zero torque; nothing else (systemd's ExecStopPost)."""
+    """Write zero torque through the backend; nothing else.
+
+    Opens the backend and writes zero torque (systemd's ExecStopPost)."""
     cfg = load(config_path, sets, full=False)
     try:
         be = backends.open_backend(cfg, calibrated=False)  # zero needs no calibration
@@ -88,8 +94,10 @@ def hw() -> None:
 @click.option("--seconds", type=float, default=3.0, show_default=True,
               help="How long to read the encoders, s.")
 def hw_probe(config_path: str, sets: List[str], seconds: float) -> None:
-    """Open the board, list its subdevices, read both encoders (counts and
-    degrees) for a few seconds, write zero torque.  Never applies torque."""
+    """Read the board's encoders; write zero torque, never more.
+
+    Opens the board, lists its subdevices, reads both encoders (counts and
+    degrees) for a few seconds, writes zero torque.  Never applies torque."""
     cfg = load(config_path, sets, full=False)
     if cfg["backend"]["kind"] != "s626":
         raise click.UsageError("hw probe needs backend.kind: s626")

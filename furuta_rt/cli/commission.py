@@ -138,7 +138,9 @@ def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
                    "(default: calibrate.pulse_fraction of the config).")
 def calibrate(config_path: str, sets: List[str], out_path: Optional[str],
               pulse_fraction: Optional[float]) -> None:
-    """Guided calibration of the s626 rig: encoder signs and counts per
+    """Calibrate the s626 rig: its signs and counts per revolution.
+
+    A guided procedure: encoder signs and counts per
     revolution (you turn each joint, prompted), the torque sign (a short
     pulse with the arm free) and the pendulum's hanging zero.  Never leaves
     torque on; prints (and with --out writes) the values as a config snippet."""

@@ -4,8 +4,10 @@ path, the value and what is allowed, before anything moves), client errors
 as messages, strict JSON."""
 from __future__ import annotations
 
+import contextlib
+import os
 from pathlib import Path
-from typing import Any, Dict, Optional, Sequence
+from typing import Any, Dict, Iterator, Optional, Sequence
 
 import click
 
@@ -24,19 +26,44 @@ set_option = click.option("--set", "sets", multiple=True, metavar="KEY.PATH=VALU
                           help="Override a config value (repeatable); beats the file.")
 
 
-def load(config_path: str, sets: Sequence[str] = (), full: bool = True) -> Dict[str, Any]:
-    """Load and validate a config; a bad one is a usage error (exit 2)."""
+def hint_for(e: cfgmod.ConfigError) -> str:
+    """What to do about a config error: a missing file is not fixed with --set."""
+    if e.path == "--config":
+        return ("Hint: check the path (the shipped configs are configs/paper/*.yaml and "
+                "configs/rig/*.yaml in the source tree).")
+    if e.source.startswith("--set"):
+        return "Hint: fix the --set value; `furuta-rt config show` prints the merged config."
+    if isinstance(e, cfgmod.DocumentError):
+        return "Hint: fix the file; `furuta-rt check --config FILE` lists every problem."
+    return HINT
+
+
+def load(config_path: str, sets: Sequence[str] = (), full: bool = True,
+         purpose: str = "check") -> Dict[str, Any]:
+    """Load and validate a config; a bad one is a usage error (exit 2).
+    ``purpose``: what the config is for (config/budget.py: run, free_run,
+    daemon, ...), which selects the costs of a run that count."""
     try:
         cfg = cfgmod.load_config(config_path, sets)
         if full:
-            for w in validate.require_valid(cfg, config_path):
-                click.echo(f"warning: {w}", err=True)
+            for w in validate.require_valid(cfg, config_path, sets, purpose):
+                click.echo(f"warning: {w.text}", err=True)
     except cfgmod.ConfigError as e:
-        raise click.UsageError(f"config error: {e}\n{HINT}") from None
+        raise click.UsageError(f"config error: {e}\n{hint_for(e)}") from None
     except validate.ConfigErrors as e:
         lines = "\n".join(f"config error: {x}" for x in e.errors)
         raise click.UsageError(f"{lines}\n{HINT}") from None
     return cfg
+
+
+def target(config_path: Optional[str], socket_path: Optional[str]) -> Any:
+    """Where a client command finds the daemon (furuta_rt.runtime.client.Target):
+    --socket, else the runtime directory of --config, else the default one."""
+    if socket_path:
+        return Path(socket_path)
+    if config_path:
+        return load(config_path, full=False)
+    return cfgmod.defaults()
 
 
 def client_call(fn: Any, *args: Any, **kw: Any) -> Any:
@@ -48,6 +75,63 @@ def client_call(fn: Any, *args: Any, **kw: Any) -> Any:
 
 
 
+
+
+force_option = click.option("--force", is_flag=True,
+                            help="Overwrite output files that exist.")
+
+
+def output_path(path: Optional[str], force: bool, option: str,
+                suffix: Optional[str] = None) -> Optional[Path]:
+    """An output file checked before any work: its directory exists and is
+    writable, it is not a directory, and it is not overwritten without
+    --force.  ``suffix``: the name the writer really uses (numpy's savez
+    appends .npz), which is the one returned (and printed)."""
+    if path is None:
+        return None
+    p = Path(path)
+    if suffix and p.suffix != suffix:
+        p = p.with_name(p.name + suffix)
+    if p.is_dir():
+        raise click.UsageError(f"{option} {p}: is a directory; give a file name")
+    if p.exists() and not force:
+        raise click.UsageError(f"{option} {p}: the file exists; use --force to overwrite it")
+    parent = p.parent
+    if not parent.is_dir():
+        raise click.UsageError(f"{option} {p}: the directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise click.UsageError(f"{option} {p}: the directory {parent} is not writable")
+    return p
+
+
+def output_dir(path: str, option: str) -> Path:
+    """An output directory made (or found writable) before any work."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise click.UsageError(f"{option} {p}: cannot create the directory ({e.strerror})") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise click.UsageError(f"{option} {p}: the directory is not writable")
+    return p
+
+
+@contextlib.contextmanager
+def runtime_errors(what: str) -> Iterator[None]:
+    """What can go wrong once a run starts, as a message and exit 1, never a
+    traceback: a backend that does not open (a missing /dev/comedi0), a log or
+    runtime directory that cannot be written, the RT privileges missing."""
+    from furuta_rt.core import CoreError
+    from furuta_rt.runtime.logs import LogError
+    from furuta_rt.runtime.server import ServerError
+
+    try:
+        yield
+    except (CoreError, LogError, ServerError) as e:
+        raise click.ClickException(f"{what}: {e}") from None
+    except OSError as e:
+        name = f" {e.filename}:" if getattr(e, "filename", None) else ""
+        raise click.ClickException(f"{what}:{name} {e.strerror or e}") from None
 
 
 def json_safe(o: Any) -> Any:
@@ -71,7 +155,7 @@ def _fmt(v: float, width: int = 10) -> str:
     return f"{v:{width}.4f}" if v == v else f"{'nan':>{width}}"
 
 
-def format_indexes(s: Dict[str, Any]) -> str:
+def format_indexes(s: Dict[str, Any], tripped: bool = False) -> str:
     t1, t2 = s["window"]
     rows = [
         ("MAV{e}", "rad", s["mav_e"]),
@@ -81,8 +165,10 @@ def format_indexes(s: Dict[str, Any]) -> str:
         ("ISE(t2)", "rad²·s", s["ise"]),
     ]
     lines = [f"indexes over [{t1:g}, {t2:g}] s ({s.get('positions', 'true')} positions, "
-             "applied torque)"]
-    lines += [f"  {name:<10} {_fmt(v)}  [{unit}]" for name, unit, v in rows]
+             "applied torque)" + (" -- TRIPPED: of a run cut short, not comparable"
+                                  if tripped else "")]
+    mark = "  (tripped)" if tripped else ""
+    lines += [f"  {name:<10} {_fmt(v)}  [{unit}]{mark}" for name, unit, v in rows]
     lines.append(f"  {'IAE fit':<10} m = {_fmt(s['iae_fit']['m'], 0)}  b = {_fmt(s['iae_fit']['b'], 0)}")
     lines.append(f"  {'ISE fit':<10} m = {_fmt(s['ise_fit']['m'], 0)}  b = {_fmt(s['ise_fit']['b'], 0)}")
     return "\n".join(lines)

@@ -1,13 +1,19 @@
 """``furuta-rt log``: list run logs, dump one, or watch a running daemon."""
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, Dict, Optional
 
 import click
 
 from furuta_rt.cli import logstudy
-from furuta_rt.cli.common import client_call, load, log_dir_of
+from furuta_rt.cli.common import (
+    client_call,
+    force_option,
+    log_dir_of,
+    output_path,
+    runtime_errors,
+    target,
+)
 from furuta_rt.runtime import client, exports, logs
 
 
@@ -26,18 +32,23 @@ def log_ls(config_path: Optional[str]) -> None:
     if not runs:
         click.echo(f"no runs in {d}")
         return
-    for p in runs:
-        name, desc = logs.summary_line(p)
-        click.echo(f"{name}  {desc}")
+    rows = [logs.SUMMARY_COLUMNS] + [logs.summary_row(p) for p in runs]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    right = {logs.SUMMARY_COLUMNS.index("RECORDS"), logs.SUMMARY_COLUMNS.index("LENGTH")}
+    for r in rows:
+        cells = [c.rjust(w) if i in right else c.ljust(w)
+                 for i, (c, w) in enumerate(zip(r, widths))]
+        click.echo("  ".join(cells + [r[-1]]))
 
 
 @log.command(name="dump")
-@click.argument("run_name", required=False, metavar="RUN")
+@click.argument("run_name", required=False, metavar="[RUN]")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="The config whose log directory (or daemon, with --live) to use.")
 @click.option("--format", "fmt", type=click.Choice(["csv", "npz", "json", "mcap", "mat"]),
               default="csv", show_default=True,
-              help="csv (units and metadata in # lines), json (with --follow: JSON lines), npz, "
+              help="csv (a header row, one row per tick; units and metadata in # lines), json "
+                   "(with --follow: JSON lines), npz (one array per column; needs --out), "
                    "mcap (Foxglove, PlotJuggler) or mat (MATLAB v5); mcap and mat need the "
                    "[export] extra.")
 @click.option("--from", "t_from", type=float, default=None,
@@ -46,8 +57,13 @@ def log_ls(config_path: Optional[str]) -> None:
 @click.option("--engagement", type=int, default=None,
               help="Only the N-th engagement (1 = first, -1 = last): t restarts at 0 at each.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Write here instead of standard output (npz needs it).")
+              help="Write here instead of standard output (npz needs it; .npz is appended "
+                   "if missing).")
+@force_option
 @click.option("--live", is_flag=True, help="Read the ring of the running daemon instead.")
+@click.option("--socket", "socket_path", type=click.Path(dir_okay=False), default=None,
+              help="With --live: the daemon's control socket (default: the runtime "
+                   "directory's, or that of --config).")
 @click.option("--seconds", type=float, default=5.0, show_default=True,
               help="With --live: how long to watch, s.")
 @click.option("--follow", is_flag=True,
@@ -55,24 +71,27 @@ def log_ls(config_path: Optional[str]) -> None:
                    "interrupted or the daemon stops.")
 def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_from: Optional[float],
              t_to: Optional[float], engagement: Optional[int], out_path: Optional[str], live: bool,
-             seconds: float, follow: bool = False) -> None:
-    """Dump a run (a name from `log ls`, a unique part of it, `latest`, or a path)."""
+             seconds: float, force: bool, socket_path: Optional[str],
+             follow: bool = False) -> None:
+    """Dump a run (csv, npz, json, mcap, mat), or watch the daemon.
+
+    The daemon's ring is read with --live.
+
+    RUN is a name from `log ls`, a unique part of it, `latest`, or a path."""
     import io
 
     import numpy as np
 
-
     if fmt in ("npz", "mcap", "mat") and not out_path:
         raise click.UsageError(f"--format {fmt} needs --out PATH")
+    out = output_path(out_path, force, "--out",
+                      suffix={"npz": ".npz", "mcap": ".mcap", "mat": ".mat"}.get(fmt))
     meta: Dict[str, Any] = {}
     if follow:
         logstudy.dump_follow(config_path, fmt, out_path, live)
         return
     if live:
-        if not config_path:
-            raise click.UsageError("--live needs --config FILE to find the daemon")
-
-        cfg = load(config_path, full=False)
+        cfg = target(config_path, socket_path)
         chunks, lost = [], 0
         for recs, n_lost in client_call(lambda: list(client.live_records(cfg, seconds))):
             chunks.append(recs)
@@ -81,7 +100,9 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
         if lost:
             click.echo(f"warning: {lost} records were overwritten before they could be read",
                        err=True)
-        meta = {"source": "live", "lost": lost, "header": {"config": cfg}}
+        # the daemon's live config (the target may be only its socket)
+        live_cfg = client_call(client.request, cfg, "get").get("value", {})
+        meta = {"source": "live", "lost": lost, "header": {"config": live_cfg}}
     else:
         if not run_name:
             raise click.UsageError("give a RUN (see `furuta-rt log ls`) or --live")
@@ -112,9 +133,11 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
                    "restarts at each; --engagement N selects one", err=True)
     recs = logs.select(recs, t_from, t_to)
     if fmt == "npz":
-        logs.write_npz(str(out_path), recs, meta.get("header", {}).get("config", {}), {"dump": {
-            k: v for k, v in meta.items() if k != "header"}})
-        click.echo(f"{len(recs)} records -> {out_path}", err=True)
+        assert out is not None
+        with runtime_errors("--out"):
+            logs.write_npz(out, recs, meta.get("header", {}).get("config", {}), {"dump": {
+                k: v for k, v in meta.items() if k != "header"}})
+        click.echo(f"{len(recs)} records -> {out}", err=True)
         return
     if fmt in ("mcap", "mat"):
         logstudy.dump_binary(fmt, str(out_path), recs, meta)
@@ -124,9 +147,10 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
         exports.to_csv(recs, buf, meta)
     else:
         exports.to_json(recs, {k: v for k, v in meta.items()}, buf)
-    if out_path:
-        Path(out_path).write_text(buf.getvalue())
-        click.echo(f"{len(recs)} records -> {out_path}", err=True)
+    if out:
+        with runtime_errors("--out"):
+            out.write_text(buf.getvalue())
+        click.echo(f"{len(recs)} records -> {out}", err=True)
     else:
         click.echo(buf.getvalue(), nl=False)
 

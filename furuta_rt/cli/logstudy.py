@@ -74,7 +74,9 @@ def _need_matplotlib() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the indexes as JSON (a list).")
 def log_summary(run_name: str, config_path: Optional[str], window: Optional[Tuple[float, float]],
                 engagement: Optional[int], as_json: bool) -> None:
-    """The paper's indexes of a run, per engagement (t restarts at each)."""
+    """The paper's indexes of a run, per engagement.
+
+    t restarts at each engagement."""
 
     studies = _studies(config_path, [run_name], engagement, window)
     rows = study_ls.summary_rows(studies)
@@ -117,7 +119,9 @@ def log_plot(run_name: str, config_path: Optional[str], window: Optional[Tuple[f
 def log_compare(run_names: Sequence[str], config_path: Optional[str],
                 window: Optional[Tuple[float, float]], engagement: int, out_path: Optional[str],
                 as_json: bool) -> None:
-    """The indexes of several runs side by side (and their plots overlaid)."""
+    """The indexes of several runs side by side.
+
+    With --out, their plots overlaid."""
 
     studies = _studies(config_path, run_names, engagement, window)
     for s in studies:

@@ -25,8 +25,10 @@ __all__ = ["scope"]
 @click.option("--window", "window_s", type=click.FloatRange(1.0, 120.0), default=10.0,
               show_default=True, help="Seconds of history on the plots.")
 def scope(config_path: str, port: int, bind: str, rate_hz: float, window_s: float) -> None:
-    """Serve live, scrolling plots of the running daemon (q1 and q_d1, q2, e1,
-    τ, the velocity estimates, the loop's state, overruns and latency).
+    """Serve a live, read-only web scope of the running daemon.
+
+    Scrolling plots of q1 and q_d1, q2, e1, τ, the velocity estimates, the
+    loop's state, overruns and latency.
 
     It observes the daemon's log ring read-only, in its own process: it
     cannot arm, disarm or set anything, and a slow browser loses frames,

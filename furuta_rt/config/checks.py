@@ -12,7 +12,15 @@ import os
 from typing import Any, Dict, List, Sequence
 
 from furuta_rt import controllers, params
-from furuta_rt.config import ConfigError, apply_override, load_config_text, validate
+from furuta_rt.config import (
+    ConfigError,
+    apply_override,
+    blame,
+    budget,
+    override_paths,
+    parse_document,
+    validate,
+)
 from furuta_rt.config.findings import Finding
 from furuta_rt.hw import backends
 from furuta_rt.study import analysis
@@ -33,8 +41,24 @@ def tuning_checks(cfg: Config) -> Dict[str, Any]:
     return {"controller": kind, **controllers.get(kind).checks(cfg, params.theta(cfg))}
 
 
-def findings(cfg: Config) -> List[Finding]:
-    """Every cross-field problem of a schema-valid config."""
+def tuning_for_check(cfg: Config, found: Sequence[Finding]) -> Dict[str, Any]:
+    """The tuning checks as `check` shows them beside the findings: not
+    computed for an invalid model (theta4 >= theta3 makes g_z singular), and
+    a numerical failure reported as a verdict, never raised."""
+    kind = cfg["controller"]["kind"]
+    if any(f.level == "error" and f.path.startswith("model.") for f in found):
+        return {"controller": kind,
+                "verdicts": ["not computed: the model is invalid (see the errors)"]}
+    try:
+        return tuning_checks(cfg)
+    except (ArithmeticError, ValueError) as e:  # numpy's LinAlgError is a ValueError
+        return {"controller": kind, "verdicts": [f"not computed: {type(e).__name__}: {e}"]}
+
+
+def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
+    """Every cross-field problem of a schema-valid config; ``purpose``
+    (config/budget.py: check, run, free_run, daemon, set) selects which of a
+    run's costs count."""
     out: List[Finding] = []
     add = out.append
     kind = cfg["controller"]["kind"]
@@ -45,7 +69,8 @@ def findings(cfg: Config) -> List[Finding]:
         add(Finding("error", "model.theta4", th[3],
                     f"< theta3 = {th[2]:g}: with theta4 >= theta3, g_z1 + g_z2 < 0 nowhere "
                     "(eq. 14) and tau_fl has no valid region"))
-    q2s = singular_q2(cfg)
+    model_ok = th[3] < th[2]  # else g_z is singular and what follows from it meaningless
+    q2s = singular_q2(cfg) if model_ok else math.inf
     hanging = controllers.get(kind).hanging  # no q2 limit, no upright catch
     if s["q2_limit_rad"] >= q2s and not hanging:
         what = controllers.get(kind).singular_what
@@ -54,7 +79,7 @@ def findings(cfg: Config) -> List[Finding]:
     if kind == "pid" and s["q2_limit_rad"] >= math.pi / 2:
         add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"],
                     "< pi/2 rad: beyond that the pendulum is below the horizontal"))
-    if kind == "fl":
+    if kind == "fl" and model_ok:
         fl = cfg["controller"]["fl"]
         k2 = analysis.kappa2(th, fl["delta1"])
         if k2 is not None and not fl["delta2"] > k2:
@@ -71,7 +96,9 @@ def findings(cfg: Config) -> List[Finding]:
     dur = cfg["experiment"]["duration_s"]
     if not (t1 < t2 <= dur + 1e-9):
         add(Finding("error", "experiment.window_s", [t1, t2],
-                    f"t1 < t2 <= experiment.duration_s = {dur:g}"))
+                    f"t1 < t2 <= experiment.duration_s = {dur:g} (`run --duration S` "
+                    "moves the window with the duration)"))
+    out.extend(reference_findings(cfg))
     cpu, ncpu = cfg["loop"]["cpu"], os.cpu_count() or 1
     if cpu >= ncpu:
         add(Finding("error", "loop.cpu", cpu, f"-1 (any) or a CPU of this machine, 0..{ncpu - 1}"))
@@ -100,6 +127,14 @@ def findings(cfg: Config) -> List[Finding]:
                     "model predicts with them, and a wrong model biases the velocity estimate "
                     "(docs/velocity.md)"))
     out.extend(swing_up_findings(cfg, q2s))
+    out.extend(budget.findings(cfg, purpose))
+    b = cfg["backend"]
+    if (purpose == "check" and b["kind"] == "s626" and b["s626"]["library"] != "simulated"
+            and not os.path.exists(b["s626"]["device"])):
+        out.append(Finding("warning", "backend.s626.device", b["s626"]["device"],
+                           "a comedi device of this machine: it does not exist here, so `run` "
+                           "and `daemon` would not open the backend (is the s626 driver "
+                           "loaded: modprobe s626? is this the rig?)"))
     out.extend(backend_findings(cfg))
     return out
 
@@ -152,6 +187,37 @@ def swing_up_findings(cfg: Config, q2_singular: float) -> List[Finding]:
     return out
 
 
+def reference_findings(cfg: Config) -> List[Finding]:
+    """The reference must fit inside the hard limits it would trip: its
+    largest |q_d1| inside safety.q1_limit_rad, its largest speed inside
+    safety.dq1_limit_rad_s; a filtered estimate's cutoff below Nyquist."""
+    out: List[Finding] = []
+    r, s = cfg["reference"], cfg["safety"]
+    # a multisine is the identification excitation: `identify` predicts its travel,
+    # speed and torque against the limits itself (study/identify.py, check_limits)
+    amp = r["amplitude_rad"] if r["shape"] == "sine" else 0.0
+    peak = abs(r["offset_rad"]) + amp
+    lim = s["q1_limit_rad"]
+    if lim > 0 and peak >= lim:
+        what = ("reference.amplitude_rad" if amp >= abs(r["offset_rad"])
+                else "reference.offset_rad")
+        out.append(Finding("error", what, r[what.split(".")[1]],
+                           f"|offset_rad| + amplitude_rad < safety.q1_limit_rad = {lim:g} "
+                           f"(here {peak:g} rad): the reference must stay inside the arm's limit"))
+    speed = amp * r["omega_rad_s"]
+    dlim = s["dq1_limit_rad_s"]
+    if dlim > 0 and speed >= dlim:
+        out.append(Finding("error", "reference.omega_rad_s", r["omega_rad_s"],
+                           f"amplitude_rad x omega_rad_s < safety.dq1_limit_rad_s = {dlim:g} "
+                           f"(here {speed:g} rad/s): tracking it would trip the speed limit"))
+    v = cfg["velocity"]
+    nyq = 0.5 / cfg["loop"]["period_s"]
+    if v["method"] == "filtered" and v["cutoff_hz"] >= nyq:
+        out.append(Finding("error", "velocity.cutoff_hz", v["cutoff_hz"],
+                           f"< {nyq:g} Hz, half the loop rate (Nyquist)"))
+    return out
+
+
 def backend_findings(cfg: Config) -> List[Finding]:
     """Rig values a hardware backend needs (see furuta_rt.backends)."""
     return backends.findings(cfg)
@@ -165,19 +231,14 @@ class ConfigErrors(ValueError):
 
 
 def check_text(text: str, overrides: Sequence[str] = (), source: str = "") -> tuple:
-    """(cfg or None, schema errors, findings) for `furuta-rt check`."""
-    import yaml
-
+    """(cfg or None, schema errors, findings) for `furuta-rt check`: every
+    problem at once; the errors of keys given with --set say so."""
 
     errors: List[ConfigError] = []
     try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError:
-        try:
-            load_config_text(text, overrides, source)
-        except ConfigError as e:
-            return None, [e], []
-        raise
+        raw = parse_document(text, source)
+    except ConfigError as e:
+        return None, [e], []
     if raw is None:
         raw = {}
     if isinstance(raw, dict):
@@ -186,16 +247,21 @@ def check_text(text: str, overrides: Sequence[str] = (), source: str = "") -> tu
                 apply_override(raw, ov)
             except ConfigError as e:
                 errors.append(e)
+    paths = override_paths(overrides)
     cfg = validate(raw, source=source, errors=errors)
+    errors = [blame(e, paths) for e in errors]
     if errors:
         return cfg, errors, []
     return cfg, [], findings(cfg)
 
 
-def require_valid(cfg: Config, source: str = "") -> List[Finding]:
-    """Raise ConfigErrors for every error finding; return the warnings."""
-    found = findings(cfg)
-    errs = [f.as_error(source) for f in found if f.level == "error"]
+def require_valid(cfg: Config, source: str = "", overrides: Sequence[str] = (),
+                  purpose: str = "check") -> List[Finding]:
+    """Raise ConfigErrors for every error finding (those of keys given in
+    ``overrides`` said to come from --set); return the warnings."""
+    found = findings(cfg, purpose)
+    paths = override_paths(overrides)
+    errs = [blame(f.as_error(source), paths) for f in found if f.level == "error"]
     if errs:
         raise ConfigErrors(errs)
     return [f for f in found if f.level == "warning"]

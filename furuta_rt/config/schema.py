@@ -13,16 +13,16 @@ from __future__ import annotations
 import copy
 import difflib
 import math
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Union
-
-import yaml
+from typing import Any, Dict, List, Optional, Sequence, Union
 
 from furuta_rt import controllers
+from furuta_rt.config.field import ConfigError, DocumentError, Field
+from furuta_rt.config.yamlio import MAX_BYTES, YamlError, brief, decode, load_yaml
 
 __all__ = [
     "ConfigError",
+    "DocumentError",
     "Field",
     "SCHEMA",
     "THETA_PAPER",
@@ -31,6 +31,10 @@ __all__ = [
     "load_config",
     "load_config_text",
     "apply_override",
+    "blame",
+    "override_paths",
+    "parse_document",
+    "read_text",
     "validate",
     "get_path",
 ]
@@ -39,137 +43,8 @@ __all__ = [
 THETA_PAPER = (0.0619, 0.0149, 0.0185, 0.0131, 0.5076, 0.0083, 0.0007, 0.0188, 0.0087)
 #: the units of theta1..theta9 (docs/conventions.md).
 THETA_UNITS = ("kg·m²",) * 4 + ("N·m",) + ("N·m·s/rad",) * 2 + ("N·m",) * 2
-
-
-class ConfigError(ValueError):
-    """A configuration value is not allowed.  ``path`` is the dotted key."""
-
-    def __init__(self, path: str, value: Any, allowed: str, source: str = "") -> None:
-        self.path = path
-        self.value = value
-        self.allowed = allowed
-        self.source = source
-        where = f" in {source}" if source else ""
-        got = "null (not set)" if value is None else repr(value)
-        super().__init__(f"{path or '(top level)'}{where}: got {got}; allowed: {allowed}")
-
-
-Number = Union[int, float]
-
-
-@dataclass(frozen=True)
-class Field:
-    """One configurable value."""
-
-    kind: str  # "float", "int", "bool", "str", "strs", "floats", "ints", "path"
-    default: Any
-    doc: str = ""
-    gt: Optional[float] = None  # value > gt
-    ge: Optional[float] = None  # value >= ge
-    le: Optional[float] = None  # value <= le
-    lt: Optional[float] = None  # value < lt
-    choices: Optional[Sequence[str]] = None
-    length: Optional[int] = None  # for "floats"
-    nullable: bool = False
-
-    def allowed(self) -> str:
-        if self.kind == "bool":
-            return "true or false"
-        if self.kind == "str" and self.choices:
-            return "one of " + ", ".join(repr(c) for c in self.choices)
-        if self.kind in ("str", "path"):
-            return "a string" + (" or null" if self.nullable else "")
-        if self.kind == "strs":
-            return "a list of strings or integers" + (f" ({self.doc})" if self.doc else "")
-        bounds = []
-        if self.gt is not None:
-            bounds.append(f"> {self.gt:g}")
-        if self.ge is not None:
-            bounds.append(f">= {self.ge:g}")
-        if self.lt is not None:
-            bounds.append(f"< {self.lt:g}")
-        if self.le is not None:
-            bounds.append(f"<= {self.le:g}")
-        what = {"float": "a finite number", "int": "an integer"}.get(self.kind, "")
-        if self.kind in ("floats", "ints"):
-            noun = "integers" if self.kind == "ints" else "finite numbers"
-            what = f"a list of {self.length} {noun}" if self.length else f"a list of {noun}"
-            if bounds:
-                what += ", each"
-        s = what + (" " + " and ".join(bounds) if bounds else "")
-        if self.nullable:
-            s += " or null"
-        return s + (f" ({self.doc})" if self.doc else "")
-
-    def coerce(self, path: str, value: Any, source: str = "") -> Any:
-        def bad() -> ConfigError:
-            return ConfigError(path, value, self.allowed(), source)
-
-        if value is None:
-            if self.nullable:
-                return None
-            raise bad()
-        if self.kind == "bool":
-            if not isinstance(value, bool):
-                raise bad()
-            return value
-        if self.kind in ("str", "path"):
-            if not isinstance(value, str):
-                raise bad()
-            if self.choices and value not in self.choices:
-                raise bad()
-            return value
-        if self.kind == "strs":
-            if not isinstance(value, list) or not all(
-                    isinstance(v, (str, int)) and not isinstance(v, bool) for v in value):
-                raise bad()
-            return [str(v) for v in value]
-        if self.kind == "ints":
-            if not isinstance(value, (list, tuple)) or (
-                    self.length is not None and len(value) != self.length) or not all(
-                    isinstance(v, int) and not isinstance(v, bool) for v in value):
-                raise bad()
-            for v in value:
-                self._check_bounds(v, bad)
-            return list(value)
-        if self.kind == "int":
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise bad()
-            self._check_bounds(value, bad)
-            return value
-        if self.kind == "float":
-            v = self._number(value, bad)
-            self._check_bounds(v, bad)
-            return v
-        if self.kind == "floats":
-            if not isinstance(value, (list, tuple)):
-                raise bad()
-            if self.length is not None and len(value) != self.length:
-                raise bad()
-            out = [self._number(v, bad) for v in value]
-            for v in out:
-                self._check_bounds(v, bad)
-            return out
-        raise AssertionError(self.kind)
-
-    @staticmethod
-    def _number(value: Any, bad: Callable[[], ConfigError]) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad()
-        v = float(value)
-        if not math.isfinite(v):
-            raise bad()
-        return v
-
-    def _check_bounds(self, v: Number, bad: Callable[[], ConfigError]) -> None:
-        if self.gt is not None and not v > self.gt:
-            raise bad()
-        if self.ge is not None and not v >= self.ge:
-            raise bad()
-        if self.lt is not None and not v < self.lt:
-            raise bad()
-        if self.le is not None and not v <= self.le:
-            raise bad()
+#: the largest theta1..theta9 accepted: a bench-top rig's are 0.001-0.5 (Table I)
+THETA_MAX = (10.0,) * 4 + (100.0,) + (10.0,) * 4
 
 
 F = Field
@@ -183,10 +58,12 @@ SCHEMA: Schema = {
     "model": {
         # the model used by the controllers, and by the simulated plant
         **{
-            f"theta{i + 1}": F("float", THETA_PAPER[i], f"theta{i + 1} of Table I, {THETA_UNITS[i]}", gt=0)
+            f"theta{i + 1}": F("float", THETA_PAPER[i], f"theta{i + 1} of Table I, {THETA_UNITS[i]}", gt=0,
+                                   le=THETA_MAX[i])
             for i in range(9)
         },
-        "beta": F("float", 100.0, "slope of the smooth Coulomb term tanh(beta·dq), s/rad", gt=0),
+        "beta": F("float", 100.0, "slope of the smooth Coulomb term tanh(beta·dq), s/rad", gt=0,
+                  le=1e5),
     },
     "controller": {
         "kind": F("str", "fl", "the control law", choices=tuple(controllers.REGISTRY)),
@@ -198,7 +75,8 @@ SCHEMA: Schema = {
         "method": F("str", "difference", "eq. (60) backward difference, or it low-pass filtered, "
                     "or a steady-state Kalman filter per joint (docs/velocity.md)",
                     choices=("difference", "filtered", "kalman")),
-        "cutoff_hz": F("float", 50.0, "cutoff of the filtered derivative, Hz", gt=0),
+        "cutoff_hz": F("float", 50.0, "cutoff of the filtered derivative, Hz (below half the loop "
+                       "rate)", gt=0, le=5000),
         "kalman": {
             "process_noise": F("floats", [100.0, 100.0], "[arm, pendulum] spectral density of "
                                "the white jerk of the constant-acceleration model "
@@ -217,41 +95,45 @@ SCHEMA: Schema = {
     "reference": {
         "shape": F("str", "sine", "q_d1 shape ('multisine': the tones of reference.multisine)",
                    choices=("sine", "constant", "multisine")),
-        "amplitude_rad": F("float", 1.0, "A of q_d1 = A sin(ωt), rad", ge=0),
-        "omega_rad_s": F("float", 1.0, "ω of q_d1, rad/s", ge=0),
-        "offset_rad": F("float", 0.0, "constant added to q_d1, rad"),
+        "amplitude_rad": F("float", 1.0, "A of q_d1 = A sin(ωt), rad (|offset_rad| + A inside "
+                           "safety.q1_limit_rad)", ge=0, le=100),
+        "omega_rad_s": F("float", 1.0, "ω of q_d1, rad/s (A·ω inside safety.dq1_limit_rad_s)",
+                         ge=0, le=1000),
+        "offset_rad": F("float", 0.0, "constant added to q_d1, rad", ge=-100, le=100),
         "ramp_s": F("float", 0.0, "reference blended in over this time (0 = off): at engagement "
                     "from the measured arm angle, at a runtime change from the old reference, s",
-                    ge=0),
+                    ge=0, le=3600),
         # q_d1 = offset + sum_k a_k sin(2 pi f_k t + phi_k), up to 16 tones
         "multisine": {
-            "amplitudes_rad": F("floats", [], "a_k of each tone, rad"),
-            "frequencies_hz": F("floats", [], "f_k of each tone, Hz", ge=0),
-            "phases_rad": F("floats", [], "phi_k of each tone, rad"),
+            "amplitudes_rad": F("floats", [], "a_k of each tone, rad", ge=0, le=100),
+            "frequencies_hz": F("floats", [], "f_k of each tone, Hz", ge=0, le=500),
+            "phases_rad": F("floats", [], "phi_k of each tone, rad", ge=-100, le=100),
         },
     },
     "plant": {
         "substeps": F("int", 10, "RK4 substeps per control period", ge=1, le=10000),
         "counts_per_rev": F("int", 4000, "encoder counts per revolution (0 = exact)", ge=0,
                             le=1 << 24),
-        "tau_max_nm": F("float", 10.0, "amplifier saturation of the simulated rig, N·m", gt=0),
+        "tau_max_nm": F("float", 10.0, "amplifier saturation of the simulated rig, N·m", gt=0,
+                          le=1000),
         # the simulated rig's own model (a plant that differs from the controllers'
         # model): null = the same as model.<key>
         "model": {
             **{
                 f"theta{i + 1}": F("float", None, f"the simulated plant's theta{i + 1}, "
                                    f"{THETA_UNITS[i]} (null = model.theta{i + 1})", gt=0,
-                                   nullable=True)
+                                   le=100, nullable=True)
                 for i in range(9)
             },
             "beta": F("float", None, "the simulated plant's beta, s/rad (null = model.beta)",
-                      gt=0, nullable=True),
+                      gt=0, le=1e6, nullable=True),
         },
         "initial_state": {
-            "q1_rad": F("float", 0.0, "arm angle at t = 0, rad"),
-            "q2_rad": F("float", 0.0, "pendulum angle from upright at t = 0, rad"),
-            "dq1_rad_s": F("float", 0.0, "arm speed at t = 0, rad/s"),
-            "dq2_rad_s": F("float", 0.0, "pendulum speed at t = 0, rad/s"),
+            "q1_rad": F("float", 0.0, "arm angle at t = 0, rad", ge=-100, le=100),
+            "q2_rad": F("float", 0.0, "pendulum angle from upright at t = 0, rad (the tick "
+                        "wraps it into (-pi, pi])", ge=-2 * math.pi, le=2 * math.pi),
+            "dq1_rad_s": F("float", 0.0, "arm speed at t = 0, rad/s", ge=-1000, le=1000),
+            "dq2_rad_s": F("float", 0.0, "pendulum speed at t = 0, rad/s", ge=-1000, le=1000),
         },
     },
     "loop": {
@@ -266,12 +148,16 @@ SCHEMA: Schema = {
         "ring_capacity": F("int", 65536, "log ring records (a power of two)", ge=2, le=1 << 24),
     },
     "safety": {
-        "q1_limit_rad": F("float", 6.0, "|q1| beyond this trips (0 = off), rad", ge=0),
-        "q2_limit_rad": F("float", 0.5, "|q2| beyond this trips, rad; below the controller's singularity", gt=0),
-        "dq1_limit_rad_s": F("float", 50.0, "|dq1 estimate| beyond this trips (0 = off), rad/s", ge=0),
-        "dq2_limit_rad_s": F("float", 50.0, "|dq2 estimate| beyond this trips (0 = off), rad/s", ge=0),
-        "jump_limit_rad": F("float", 0.5, "encoder step per tick beyond this trips (0 = off), rad", ge=0),
-        "tau_max_nm": F("float", 10.0, "torque clamp, N·m", gt=0),
+        "q1_limit_rad": F("float", 6.0, "|q1| beyond this trips (0 = off), rad", ge=0, le=100),
+        "q2_limit_rad": F("float", 0.5, "|q2| beyond this trips, rad; below the controller's singularity", gt=0,
+                          le=math.pi),
+        "dq1_limit_rad_s": F("float", 50.0, "|dq1 estimate| beyond this trips (0 = off), rad/s", ge=0,
+                             le=1000),
+        "dq2_limit_rad_s": F("float", 50.0, "|dq2 estimate| beyond this trips (0 = off), rad/s", ge=0,
+                             le=1000),
+        "jump_limit_rad": F("float", 0.5, "encoder step per tick beyond this trips (0 = off), rad", ge=0,
+                            le=2 * math.pi),
+        "tau_max_nm": F("float", 10.0, "torque clamp, N·m", gt=0, le=100),
         "max_consecutive_overruns": F("int", 50, "this many periods missed in a row trip (0 = off)",
                                       ge=0, le=1_000_000),
         "heartbeat_timeout_s": F("float", 0.5, "supervisor heartbeat missing this long trips (0 = off), s",
@@ -286,13 +172,16 @@ SCHEMA: Schema = {
     "experiment": {
         "duration_s": F("float", 15.0, "length of the run (its records are kept in memory: "
                         "about 9 MB per minute at 1 kHz), s", gt=0, le=86400),
-        "window_s": F("floats", [8.71, 15.0], "[t1, t2] of the indexes, s", length=2, ge=0),
+        "window_s": F("floats", [8.71, 15.0], "[t1, t2] of the indexes, s", length=2, ge=0,
+                      le=86400),
     },
     "arming": {
-        "catch_q2_rad": F("float", 0.05, "arming needs |q2| within this, rad", gt=0),
-        "catch_speed_rad_s": F("float", 0.5, "and both joint speed estimates within this, rad/s", gt=0),
+        "catch_q2_rad": F("float", 0.05, "arming needs |q2| within this, rad", gt=0, le=math.pi),
+        "catch_speed_rad_s": F("float", 0.5, "and both joint speed estimates within this, rad/s", gt=0,
+                                   le=1000),
         "catch_hold_s": F("float", 0.2, "held for this long, s", ge=0, le=60),
-        "timeout_s": F("float", 0.0, "give up an arm request after this (0 = wait), s", ge=0),
+        "timeout_s": F("float", 0.0, "give up an arm request after this (0 = wait), s", ge=0,
+                       le=86400),
         "mode": F("str", "catch", "'catch': control engages once the pendulum is held in the "
                   "catch window (lifted by hand); 'swing_up': arming swings it up from "
                   "hanging and the loop switches to the controller at the catch",
@@ -302,38 +191,38 @@ SCHEMA: Schema = {
     # safety.on_q2_limit: swing_up and swing_up.let_down
     "swing_up": {
         "k_energy": F("float", 300.0, "k_E: commanded arm acceleration per joule of energy "
-                      "error, (rad/s²)/J", gt=0),
-        "accel_max_rad_s2": F("float", 15.0, "saturation of the energy term, rad/s²", gt=0),
-        "kp_arm": F("float", 10.0, "arm centring, 1/s²", ge=0),
-        "kd_arm": F("float", 3.0, "arm damping, 1/s", ge=0),
-        "travel_rad": F("float", math.pi, "|q1| the arm stays within while swinging, rad", gt=0),
-        "tau_max_nm": F("float", 2.0, "the swing-up's own torque limit, N·m", gt=0),
-        "kick_speed_rad_s": F("float", 0.3, "a pendulum slower than this ...", ge=0),
+                      "error, (rad/s²)/J", gt=0, le=1e5),
+        "accel_max_rad_s2": F("float", 15.0, "saturation of the energy term, rad/s²", gt=0, le=1000),
+        "kp_arm": F("float", 10.0, "arm centring, 1/s²", ge=0, le=1e4),
+        "kd_arm": F("float", 3.0, "arm damping, 1/s", ge=0, le=1e3),
+        "travel_rad": F("float", math.pi, "|q1| the arm stays within while swinging, rad", gt=0, le=100),
+        "tau_max_nm": F("float", 2.0, "the swing-up's own torque limit, N·m", gt=0, le=100),
+        "kick_speed_rad_s": F("float", 0.3, "a pendulum slower than this ...", ge=0, le=100),
         "kick_energy_j": F("float", 0.02, "... with less energy than hanging + this is kicked "
-                           "(full arm acceleration) to start, J", ge=0),
+                           "(full arm acceleration) to start, J", ge=0, le=10),
         "energy_top_q2_rad": F("float", 0.5, "the energy term uses E itself within this |q2| "
-                               "and the height of the last turning point below it, rad", ge=0),
+                               "and the height of the last turning point below it, rad", ge=0, le=3.2),
         "target_energy_j": F("float", 0.0025, "the swing-up pumps E towards this (a little above "
                              "upright at rest, so the pendulum arrives with a little speed), J",
-                             ge=0),
-        "catch_q2_rad": F("float", 0.25, "caught: |q2| within this ..., rad", gt=0),
-        "catch_energy_j": F("float", 0.015, "... and |E| (0 upright at rest) within this, J", gt=0),
+                             ge=0, le=10),
+        "catch_q2_rad": F("float", 0.25, "caught: |q2| within this ..., rad", gt=0, le=3.2),
+        "catch_energy_j": F("float", 0.015, "... and |E| (0 upright at rest) within this, J", gt=0, le=10),
         "catch_ramp_s": F("float", 2.0, "at the catch the reference is blended in from the "
-                          "arm's position over this (0 = a step), s", ge=0),
+                          "arm's position over this (0 = a step), s", ge=0, le=3600),
         "fall_back_q2_rad": F("float", None, "with safety.on_q2_limit: swing_up, |q2| beyond "
                               "this swings up again (null = safety.q2_limit_rad), rad", gt=0,
-                              nullable=True),
+                              nullable=True, le=3.2),
         "timeout_s": F("float", 30.0, "a swing-up not caught after this is given up (zero "
                        "torque, disarmed), s", gt=0, le=3600),
         "let_down": F("bool", False, "at the end of an experiment (duration or disarm) remove "
                       "the energy until the pendulum hangs still, then zero torque"),
         "let_down_damping": F("float", 5.0, "let down: arm acceleration per rad/s of "
-                              "dq2·cos q2 on top of the energy term (damping), 1/s", ge=0),
-        "let_down_k_energy": F("float", 50.0, "let down: k_E, (rad/s²)/J", ge=0),
-        "let_down_kp_arm": F("float", 3.0, "let down: arm centring, 1/s²", ge=0),
-        "let_down_kd_arm": F("float", 5.0, "let down: arm damping, 1/s", ge=0),
-        "rest_energy_j": F("float", 0.005, "let down: E within this of hanging ..., J", gt=0),
-        "rest_speed_rad_s": F("float", 0.2, "... and both speeds below this, rad/s", gt=0),
+                              "dq2·cos q2 on top of the energy term (damping), 1/s", ge=0, le=1e3),
+        "let_down_k_energy": F("float", 50.0, "let down: k_E, (rad/s²)/J", ge=0, le=1e5),
+        "let_down_kp_arm": F("float", 3.0, "let down: arm centring, 1/s²", ge=0, le=1e4),
+        "let_down_kd_arm": F("float", 5.0, "let down: arm damping, 1/s", ge=0, le=1e3),
+        "rest_energy_j": F("float", 0.005, "let down: E within this of hanging ..., J", gt=0, le=10),
+        "rest_speed_rad_s": F("float", 0.2, "... and both speeds below this, rad/s", gt=0, le=100),
         "let_down_timeout_s": F("float", 15.0, "the let-down gives up (zero torque) after "
                                 "this, s", gt=0, le=600),
     },
@@ -354,15 +243,16 @@ SCHEMA: Schema = {
                                length=2, ge=-1, le=1, nullable=True),
             "counts_per_rev": F("floats", None, "[arm, pendulum] counts per revolution as decoded "
                                 "(stock s626 driver: 1x, 1000 for a 1000-line encoder)", length=2,
-                                gt=0, nullable=True),
+                                gt=0, le=1 << 24, nullable=True),
             "pendulum_at_start": F("str", None, "where the pendulum is when the backend opens: "
                                    "'hanging' (q2 = pi) or 'upright' (q2 = 0)",
                                    choices=("hanging", "upright"), nullable=True),
             "amp_gain_a_per_v": F("float", None, "servo amplifier gain in current mode, A/V",
-                                  gt=0, nullable=True),
-            "motor_kt_nm_per_a": F("float", None, "motor torque constant, N·m/A", gt=0, nullable=True),
+                                  gt=0, le=100, nullable=True),
+            "motor_kt_nm_per_a": F("float", None, "motor torque constant, N·m/A", gt=0, le=100,
+                                   nullable=True),
             "tau_max_nm": F("float", None, "the amplifier and motor limit as torque, N·m "
-                            "(saturation before the DAC code)", gt=0, nullable=True),
+                            "(saturation before the DAC code)", gt=0, le=100, nullable=True),
             "preload": F("int", 0x800000, "counter preload", ge=0, le=0xFFFFFF),
             "io": F("str", "combined", "'combined': one insnlist per tick (DAC and encoders at "
                     "the end of the tick); 'split': encoders at its start, DAC at its end",
@@ -393,33 +283,33 @@ SCHEMA: Schema = {
             "motor_reversed": F("bool", False, "the motor is wired backwards (a positive DAC "
                                 "voltage turns the arm clockwise)"),
             "amp_gain_factor": F("float", 1.0, "the simulated amplifier's true gain over "
-                                 "backend.s626.amp_gain_a_per_v", gt=0),
+                                 "backend.s626.amp_gain_a_per_v", gt=0, le=100),
         },
     },
     # `furuta-rt identify`: the excitation and the fit (docs/commissioning.md);
     # the defaults stay inside configs/rig/s626.yaml's limits
     "identify": {
         "duration_s": F("float", 20.0, "length of each excitation run, s", gt=2, le=600),
-        "arm_amplitude_rad": F("float", 0.8, "peak |q_d1 - offset| of the multisine, rad", gt=0),
+        "arm_amplitude_rad": F("float", 0.8, "peak |q_d1 - offset| of the multisine, rad", gt=0, le=10),
         "tones": F("int", 10, "multisine tones (Schroeder phases), log-spaced", ge=2, le=15),
-        "f_min_hz": F("float", 0.2, "lowest tone, Hz", gt=0),
-        "f_max_hz": F("float", 3.2, "highest tone, Hz", gt=0),
+        "f_min_hz": F("float", 0.2, "lowest tone, Hz", gt=0, le=500),
+        "f_max_hz": F("float", 3.2, "highest tone, Hz", gt=0, le=500),
         "reversal_hz": F("float", 0.05, "a slow arm sweep on top (slow reversals for the "
-                         "Coulomb terms; 0 = none), Hz", ge=0),
-        "reversal_amplitude_rad": F("float", 0.5, "its amplitude, rad", ge=0),
-        "ramp_s": F("float", 1.0, "the excitation blended in over this time, s", ge=0),
-        "kp_nm_per_rad": F("float", 1.2, "arm PD gain of the excitation, N·m/rad", gt=0),
-        "kd_nm_s_per_rad": F("float", 0.05, "arm PD damping of the excitation, N·m·s/rad", ge=0),
+                         "Coulomb terms; 0 = none), Hz", ge=0, le=100),
+        "reversal_amplitude_rad": F("float", 0.5, "its amplitude, rad", ge=0, le=10),
+        "ramp_s": F("float", 1.0, "the excitation blended in over this time, s", ge=0, le=3600),
+        "kp_nm_per_rad": F("float", 1.2, "arm PD gain of the excitation, N·m/rad", gt=0, le=100),
+        "kd_nm_s_per_rad": F("float", 0.05, "arm PD damping of the excitation, N·m·s/rad", ge=0, le=10),
         "smooth_hz": F("float", 10.0, "zero-phase low-pass of the positions before the "
-                       "velocities are taken, Hz", gt=0),
+                       "velocities are taken, Hz", gt=0, le=500),
         "filter_lambda_1_s": F("float", 15.0, "lambda of the regression filter "
-                               "lambda/(s + lambda), 1/s", gt=0),
+                               "lambda/(s + lambda), 1/s", gt=0, le=1e4),
         "drop_s": F("float", 1.0, "seconds dropped at each end of a run (filter transients), s",
-                    ge=0),
+                    ge=0, le=600),
         "max_cond": F("float", 1000.0, "a fit whose column-scaled regressor has a larger "
-                      "condition number is refused", gt=1),
+                      "condition number is refused", gt=1, le=1e12),
         "poor_rel_std": F("float", 0.1, "a theta whose standard error exceeds this fraction "
-                          "of its value is flagged as poorly determined", gt=0),
+                          "of its value is flagged as poorly determined", gt=0, le=100),
     },
     # `furuta-rt hw calibrate`: the torque pulse that finds the torque sign
     "calibrate": {
@@ -445,7 +335,7 @@ SCHEMA: Schema = {
         "allow_groups": F("strs", [], "group names or gids allowed on the control socket"),
         "supervise_period_s": F("float", 0.01, "the supervisor's cycle, s", gt=0, le=0.1),
         "disarm_after_s": F("float", 0.0, "daemon: disarm this long after engaging "
-                            "(0 = run until disarmed), s", ge=0),
+                            "(0 = run until disarmed), s", ge=0, le=86400),
     },
 }
 
@@ -526,20 +416,26 @@ def schema_node(dotted: str, schema: Schema = SCHEMA) -> Any:
     return node
 
 
-def apply_override(raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA) -> None:
-    """Apply one ``KEY.PATH=VALUE`` (the value is read as YAML) to a raw config."""
+def apply_override(raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA,
+                   source: str = "--set") -> str:
+    """Apply one ``KEY.PATH=VALUE`` (the value is read as YAML, bounded as a
+    file is) to a raw config; returns the key path.  Its errors say they come
+    from ``source`` (``--set``, or ``set`` over the control socket)."""
     if "=" not in assignment:
-        raise ConfigError("--set", assignment, "KEY.PATH=VALUE, e.g. controller.fl.kp=3")
+        raise ConfigError(source, brief(assignment), "KEY.PATH=VALUE, e.g. controller.fl.kp=3")
     dotted, _, text = assignment.partition("=")
     dotted = dotted.strip()
-    node = schema_node(dotted, schema)
+    try:
+        node = schema_node(dotted, schema)
+    except ConfigError as e:
+        raise e.from_source(source) from None
     if _is_section(node):
         raise ConfigError(dotted, text, "a value, not a section: use one of "
-                          + ", ".join(f"{dotted}.{k}" for k in sorted(node)))
+                          + ", ".join(f"{dotted}.{k}" for k in sorted(node)), source)
     try:
-        value = yaml.safe_load(text) if text.strip() else None
-    except yaml.YAMLError as e:
-        raise ConfigError(dotted, text, f"a YAML value ({e.__class__.__name__})") from None
+        value = load_yaml(text) if text.strip() else None
+    except YamlError as e:
+        raise ConfigError(dotted, text, f"a YAML value ({e.what})", source) from None
     target = raw
     parts = dotted.split(".")
     for part in parts[:-1]:
@@ -549,32 +445,64 @@ def apply_override(raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA
             target[part] = nxt
         target = nxt
     target[parts[-1]] = value
+    return dotted
+
+
+def override_paths(overrides: Sequence[str]) -> List[str]:
+    """The key paths that ``--set`` assignments name."""
+    return [a.partition("=")[0].strip() for a in overrides if "=" in a]
+
+
+def blame(e: ConfigError, paths: Sequence[str], source: str = "--set") -> ConfigError:
+    """The error said to come from ``--set`` when its key was set there."""
+    if e.source.startswith(source):
+        return e
+    for p in paths:
+        if e.path == p or e.path.startswith(p + ".") or p.startswith(e.path + "."):
+            return e.from_source(source)
+    return e
+
+
+def parse_document(text: str, source: str = "<string>") -> Any:
+    """The raw YAML of a config (bounded, YAML 1.2, no duplicate keys), or a
+    DocumentError with the line, the column and the parser's description."""
+    try:
+        return load_yaml(text)
+    except YamlError as e:
+        raise DocumentError(str(e), source, e.path) from None
 
 
 def load_config_text(text: str, overrides: Sequence[str] = (), source: str = "<string>") -> Dict[str, Any]:
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
-        raise ConfigError("", f"unreadable YAML at {where}", "a YAML mapping", source) from None
+    raw = parse_document(text, source)
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
         raise ConfigError("", raw, "a YAML mapping at the top level", source)
-    for ov in overrides:
-        apply_override(raw, ov)
-    return validate(raw, source=source)
+    paths = [apply_override(raw, ov) for ov in overrides]
+    try:
+        return validate(raw, source=source)
+    except ConfigError as e:
+        raise blame(e, paths) from None
+
+
+def read_text(path: Union[str, Path]) -> str:
+    """A config file's text: readable, at most yamlio.MAX_BYTES, UTF-8; else a
+    ConfigError (``--config``) or a DocumentError saying why."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            data = f.read(MAX_BYTES + 1)
+    except OSError as e:
+        raise ConfigError("--config", str(p), f"a readable YAML file ({e.strerror})") from None
+    try:
+        return decode(data)
+    except YamlError as e:
+        raise DocumentError(str(e), str(p)) from None
 
 
 def load_config(path: Union[str, Path], overrides: Sequence[str] = ()) -> Dict[str, Any]:
     """Read, override and validate a YAML config file."""
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise ConfigError("--config", str(p), f"a readable YAML file ({e.strerror})") from None
-    return load_config_text(text, overrides, source=str(p))
+    return load_config_text(read_text(path), overrides, source=str(path))
 
 
 def get_path(cfg: Dict[str, Any], dotted: str) -> Any:

@@ -27,7 +27,7 @@ def prepare(cfg: Config, assignments: Sequence[str], *,
     raw = copy.deepcopy(cfg)
     changed: Dict[str, Any] = {}
     for a in assignments:
-        config.apply_override(raw, a)  # ConfigError names the path
+        config.apply_override(raw, a, source="set")  # ConfigError names the path
         key = a.partition("=")[0].strip()
         if key.startswith(IDLE_PREFIXES):
             if engaged:
@@ -38,7 +38,7 @@ def prepare(cfg: Config, assignments: Sequence[str], *,
                                   + ", ".join(p + "*" for p in RUNTIME_PREFIXES))
         changed[key] = None
     new = config.validate(raw)
-    checks.require_valid(new)
+    checks.require_valid(new, purpose="set")
     if new["loop"]["period_s"] != cfg["loop"]["period_s"]:  # pragma: no cover
         raise SupervisorError("loop.period_s cannot change")
     changed = {k: config.get_path(new, k) for k in changed}

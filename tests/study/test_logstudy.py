@@ -3,13 +3,14 @@ what `run` printed), log plot, log compare, report --config / --from-logs."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
 import pytest
 from click.testing import CliRunner
 from conftest import CONFIGS, ROOT, rel_close
-from test_exports import logged  # noqa: F401  (fixture: a log of two engagements)
+from runtime.test_exports import logged  # noqa: F401  (fixture: a log of two engagements)
 
 from furuta_rt.cli import main
 from furuta_rt.runtime import logs
@@ -83,8 +84,9 @@ def test_plot_and_compare(logged, tmp_path):  # noqa: F811
 def test_report_for_ones_own_configs_and_logs(logged, tmp_path):  # noqa: F811
     pytest.importorskip("matplotlib")
     cfg_file = tmp_path / "mine.yaml"
-    cfg_file.write_text((CONFIGS / "paper" / "pid-slow.yaml").read_text()
-                        + "\nexperiment:\n  duration_s: 2\n  window_s: [1.0, 2.0]\n")
+    text = (CONFIGS / "paper" / "pid-slow.yaml").read_text()
+    text = re.sub(r"(?ms)^experiment:\n(?:[ #].*?\n|\n)*", "", text)  # one experiment: section
+    cfg_file.write_text(text + "\nexperiment:\n  duration_s: 2\n  window_s: [1.0, 2.0]\n")
     out = tmp_path / "rep"
     r = CliRunner().invoke(main, ["report", "--out", str(out), "--config", str(cfg_file),
                                   "--from-logs", "latest"])
