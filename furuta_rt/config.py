@@ -220,6 +220,18 @@ SCHEMA: Schema = {
                     ge=0),
     },
     "plant": {
+        # the simulated rig's own parameters (null = the same as model.*): a plant that
+        # differs from the controllers' model; see params.plant_theta
+        "model": {
+            **{
+                f"theta{i + 1}": F("float", None, f"theta{i + 1} of the simulated rig, "
+                                   f"{THETA_UNITS[i]} (null = model.theta{i + 1})", gt=0,
+                                   nullable=True)
+                for i in range(9)
+            },
+            "beta": F("float", None, "beta of the simulated rig, s/rad (null = model.beta)",
+                      gt=0, nullable=True),
+        },
         "substeps": F("int", 10, "RK4 substeps per control period", ge=1, le=10000),
         "counts_per_rev": F("int", 4000, "encoder counts per revolution (0 = exact)", ge=0,
                             le=1 << 24),

@@ -69,10 +69,20 @@ def safety_params(cfg: Config) -> Any:
     return sp
 
 
+def plant_theta(cfg: Config) -> tuple:
+    """(theta1..theta9, beta) of the simulated rig: each ``plant.model`` value,
+    or the controllers' ``model`` value where it is null (not set)."""
+    pm = cfg["plant"].get("model") or {}
+    th = [cfg["model"][f"theta{i}"] if pm.get(f"theta{i}") is None else pm[f"theta{i}"]
+          for i in range(1, 10)]
+    beta = cfg["model"]["beta"] if pm.get("beta") is None else pm["beta"]
+    return th, beta
+
+
 def plant_params(cfg: Config) -> Any:
     pl = cfg["plant"]
     pp = ffi.new("fr_plant_params *")
-    fill_model(pp.model, cfg)
+    pp.model.theta, pp.model.beta = plant_theta(cfg)
     pp.substeps = pl["substeps"]
     pp.counts_per_rev = pl["counts_per_rev"]
     pp.tau_max_nm = pl["tau_max_nm"]
@@ -84,3 +94,14 @@ def plant_params(cfg: Config) -> Any:
 def n_ticks(cfg: Config) -> int:
     """Ticks k = 0..N for a run of duration_s: N + 1 records."""
     return int(round(cfg["experiment"]["duration_s"] / cfg["loop"]["period_s"])) + 1
+
+
+def batch_exp(e: Any, cfg: Config) -> None:
+    """Fill one fr_batch_exp (csrc/batch.c) from a validated config: the
+    experiment `run --free-run` runs (heartbeat off, as experiment.free_run)."""
+    free = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
+    e.loop = loop_params(free)[0]
+    e.safety = safety_params(free)[0]
+    e.plant = plant_params(free)[0]
+    e.n_ticks = n_ticks(free)
+    e.window_s = list(free["experiment"]["window_s"])

@@ -106,8 +106,23 @@ def findings(cfg: Config) -> List[Finding]:
         add(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
                     f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
                     "saturates first)"))
+    out.extend(plant_model_findings(cfg))
     out.extend(backend_findings(cfg))
     return out
+
+
+def plant_model_findings(cfg: Config) -> List[Finding]:
+    """The simulated rig's M(q) (plant.model, else model) must be positive
+    definite at every q2: det M >= theta1 theta4 - theta3^2 > 0."""
+    from .params import plant_theta
+
+    th, _ = plant_theta(cfg)
+    det0 = th[0] * th[3] - th[2] ** 2
+    if det0 > 0 or cfg["backend"]["kind"] != "sim":
+        return []
+    return [Finding("error", "plant.model", {"theta1": th[0], "theta3": th[2], "theta4": th[3]},
+                    f"theta1·theta4 > theta3² (got {th[0] * th[3]:.6g} <= {th[2] ** 2:.6g}): "
+                    "otherwise M(q) of the simulated rig is singular at q2 = 0")]
 
 
 def backend_findings(cfg: Config) -> List[Finding]:
