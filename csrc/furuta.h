@@ -470,6 +470,46 @@ int fr_rt_alive(const fr_loop *L);
 /* why the thread ended on its own (FR_*), 0 if it did not.          any */
 int fr_rt_error(const fr_loop *L);
 
+/* ---- batches of free-run experiments (batch.c), for sweeps ------------------
+ * Each experiment: the loop (loop params, safety limits) over the simulated
+ * plant, armed before its first tick, n_ticks free-run ticks, as `furuta-rt
+ * run --free-run` runs it; out of it only the paper's indexes over
+ * window_s (true positions, applied torque; NaN when fewer than two
+ * samples fall in the window) and how it ended.  Up to `lanes` (1 ..
+ * FR_BATCH_MAX_LANES) experiments run side by side; every number is the
+ * same as one at a time.  A bad experiment gets its FR_* code in status and
+ * the others run.                                                    setup */
+#define FR_BATCH_MAX_LANES 8
+typedef struct {
+    fr_loop_params loop;
+    fr_safety_params safety;
+    fr_plant_params plant;
+    uint64_t n_ticks;
+    double window_s[2];          /* [t1, t2] of the indexes, s */
+} fr_batch_exp;
+
+typedef struct {
+    int status;                  /* FR_OK, or why the experiment did not run */
+    uint32_t state;              /* FR_STATE_* after the last tick */
+    uint32_t trip_cause;         /* FR_TRIP_*, 0 if it did not trip */
+    uint32_t _pad;
+    uint64_t ticks;
+    uint64_t n_window;           /* samples in the window */
+    uint64_t trip_tick;          /* the tick that tripped, UINT64_MAX if none */
+    double trip_t_s;             /* its trajectory time, NaN if none */
+    double mav_e, rms_e, rms_tau, iae, ise;   /* rad, rad, N*m, rad*s, rad^2*s */
+    double iae_fit_m, iae_fit_b, ise_fit_m, ise_fit_b;
+    double peak_tau_nm;          /* max |applied torque| over the run */
+    double peak_tau_window_nm;   /* and over the window */
+} fr_batch_result;
+
+int fr_batch_run(const fr_batch_exp *exps, size_t n, int lanes,
+                 fr_batch_result *out, double *wall_s);
+/* m plants advanced by T with their torques held, side by side (the same
+ * numbers as fr_plant_step on each).                                  RT */
+void fr_plant_step_lanes(fr_plant *const *plants, const double *tau, int m,
+                         double T);
+
 /* ---- benchmarks (bench.c), for tools/bench_core.py ---------------------------
  * ns per call of n calls in a tight C loop.                         setup */
 double fr_bench_ctrl(const fr_params *p, const fr_ctrl_params *c,

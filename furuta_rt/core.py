@@ -346,6 +346,19 @@ class Loop:
         return bool(lib.fr_rt_alive(self._ptr))
 
 
+# ---- batches of free-run experiments ------------------------------------------
+
+
+def batch_run(exps: Any, n: int, lanes: int = 4) -> tuple[Any, float]:
+    """Run n ``fr_batch_exp`` in one call (csrc/batch.c); returns the
+    ``fr_batch_result[n]`` and the wall time of the call (s)."""
+    out = ffi.new("fr_batch_result[]", max(n, 1))
+    wall = ffi.new("double *")
+    check(lib.fr_batch_run(exps if n else ffi.NULL, n, lanes, out, wall), "batch run",
+          f"lanes must be 1..{lib.FR_BATCH_MAX_LANES}")
+    return out, float(wall[0])
+
+
 # ---- the ring ---------------------------------------------------------------
 
 

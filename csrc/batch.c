@@ -1,0 +1,390 @@
+/* batch.c -- many free-run experiments in one call, for sweeps.
+ *
+ * Each experiment is the loop of loop.c (the same fr_loop_tick: velocity,
+ * reference, controller, hard limits) over the simulated plant, run for
+ * n_ticks free-run ticks after one arm request, as `furuta-rt run
+ * --free-run` does.  Two things differ from fr_loop_run, and neither
+ * changes a number:
+ *
+ *  - no per-tick record leaves C: the paper's indexes are accumulated from
+ *    each tick's record (a stack scratch) as furuta_rt/metrics.py computes
+ *    them: the trapezoidal rule over the samples in [t1 - 1e-9, t2 + 1e-9],
+ *    both ends included, in the same order of operations as numpy's
+ *    0.5 * (f[1:] + f[:-1]) * diff(t) and its sequential cumsum, so MAV{e},
+ *    RMS{e}, RMS{tau}, IAE and ISE are bit for bit those of metrics.py.  The
+ *    fit lines (numpy.polyfit(t, IAE, 1)) are a closed-form least-squares
+ *    line over t - t_first: equal to polyfit to rounding (1e-9 relative is
+ *    what the tests allow), not bit for bit;
+ *  - up to FR_BATCH_MAX_LANES experiments advance tick by tick together and
+ *    their plants take each RK4 stage side by side (plant_step_lanes): the
+ *    plant is a serial chain of 40 model evaluations per tick, so one
+ *    experiment leaves the FPU waiting; independent lanes fill that time.
+ *    Each lane does exactly the operations of fr_plant_step (plant.c), in
+ *    the same order: bit for bit the same trajectory (tested).
+ *
+ * The fr_loop objects are not published (fr_loop_emit is not called: no
+ * stats, no ring, no seqlock); the final state and trip cause are read
+ * from the loop itself.  Setup side only: allocates per experiment.      */
+#ifndef _GNU_SOURCE
+#define _GNU_SOURCE /* clock_gettime */
+#endif
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "backend.h"
+#include "loop_internal.h"
+
+/* ---- the batch plant backend -------------------------------------------------
+ * As backend_sim.c without its cross-thread injections (state, pushes,
+ * stalls, failing reads): read measures, write only records the torque;
+ * the batch steps every lane's plant after all lanes have ticked (nothing
+ * reads the plant between a tick's write and the next tick's read). */
+typedef struct {
+    fr_backend base; /* first */
+    fr_plant plant;
+    double T;
+    double tau; /* the torque this tick wrote, applied by the batch */
+} fr_bsim;
+
+static int bsim_read(fr_backend *b, double q_m[2], double q_true[2])
+{
+    fr_bsim *s = (fr_bsim *)b;
+    fr_plant_measure(&s->plant, q_m);
+    q_true[0] = s->plant.x[0];
+    q_true[1] = s->plant.x[1];
+    return FR_OK;
+}
+
+static int bsim_write(fr_backend *b, double tau)
+{
+    fr_bsim *s = (fr_bsim *)b;
+    b->last_tau = tau;
+    s->tau = tau;
+    return FR_OK;
+}
+
+static int bsim_safe_off(fr_backend *b)
+{
+    b->last_tau = 0.0;
+    return FR_OK;
+}
+
+static void bsim_close(fr_backend *b) { free(b); }
+
+static void bsim_advance(fr_backend *b, uint64_t periods)
+{
+    fr_bsim *s = (fr_bsim *)b; /* never in free-run (no late ticks) */
+    for (uint64_t i = 0; i < periods; i++)
+        fr_plant_step(&s->plant, b->last_tau, s->T);
+}
+
+static const fr_backend_ops bsim_ops = {
+    "batch-sim", FR_BK_VIRTUAL_TIME, bsim_read, bsim_write, bsim_safe_off, bsim_close,
+    bsim_advance,
+};
+
+/* ---- the plant, several lanes side by side -----------------------------------
+ * The same arithmetic as plant.c (rotate, deriv without the push term,
+ * fr_plant_step), per lane and in the same order.  Keep the two in step:
+ * tests/test_sweep.py holds this to fr_plant_step bit for bit. */
+static inline void rotate(double s, double c, double d, double *so, double *co)
+{
+    double sd, cd;
+    if (fabs(d) > 0.005) {
+        sd = sin(d);
+        cd = cos(d);
+    } else {
+        double d2 = d * d;
+        sd = d * (1.0 + d2 * (-1.0 / 6 + d2 * (1.0 / 120)));
+        cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24 + d2 * (-1.0 / 720)));
+    }
+    *so = s * cd + c * sd;
+    *co = c * cd - s * sd;
+}
+
+static inline void deriv(const fr_plant *pl, const double x[4], double s, double c,
+                         double tau, double dx[4])
+{
+    double fz[2], gz[2];
+    fr_model_fz_gz_sc(&pl->p.model, s, c, x + 2, fz, gz);
+    double u = tau + pl->dist_tau[0];
+    dx[0] = x[2];
+    dx[1] = x[3];
+    dx[2] = fz[0] + gz[0] * u;
+    dx[3] = fz[1] + gz[1] * u;
+}
+
+static double clamp_tau(double tau, double tm)
+{
+    if (tau > tm)
+        tau = tm;
+    else if (tau < -tm)
+        tau = -tm;
+    else if (!(tau == tau))
+        tau = 0.0;
+    return tau;
+}
+
+/* m plants with equal substeps and T, no pushes (dist_tau[1] == 0) */
+static void plant_step_lanes(fr_plant *const *pl, const double *tau_in, int m, double T)
+{
+    double tau[FR_BATCH_MAX_LANES], s[FR_BATCH_MAX_LANES], c[FR_BATCH_MAX_LANES];
+    double k1[FR_BATCH_MAX_LANES][4], k2[FR_BATCH_MAX_LANES][4];
+    double k3[FR_BATCH_MAX_LANES][4], k4[FR_BATCH_MAX_LANES][4];
+    double xt[FR_BATCH_MAX_LANES][4], st[FR_BATCH_MAX_LANES], ct[FR_BATCH_MAX_LANES];
+    int n = pl[0]->p.substeps;
+    double h = T / n, h2 = 0.5 * h, h6 = h / 6.0;
+    for (int l = 0; l < m; l++) {
+        tau[l] = clamp_tau(tau_in[l], pl[l]->p.tau_max_nm);
+        s[l] = sin(pl[l]->x[1]);
+        c[l] = cos(pl[l]->x[1]);
+    }
+    for (int k = 0; k < n; k++) {
+        for (int l = 0; l < m; l++)
+            deriv(pl[l], pl[l]->x, s[l], c[l], tau[l], k1[l]);
+        for (int l = 0; l < m; l++) {
+            const double *x = pl[l]->x;
+            for (int i = 0; i < 4; i++)
+                xt[l][i] = x[i] + h2 * k1[l][i];
+            rotate(s[l], c[l], xt[l][1] - x[1], &st[l], &ct[l]);
+        }
+        for (int l = 0; l < m; l++)
+            deriv(pl[l], xt[l], st[l], ct[l], tau[l], k2[l]);
+        for (int l = 0; l < m; l++) {
+            const double *x = pl[l]->x;
+            for (int i = 0; i < 4; i++)
+                xt[l][i] = x[i] + h2 * k2[l][i];
+            rotate(s[l], c[l], xt[l][1] - x[1], &st[l], &ct[l]);
+        }
+        for (int l = 0; l < m; l++)
+            deriv(pl[l], xt[l], st[l], ct[l], tau[l], k3[l]);
+        for (int l = 0; l < m; l++) {
+            const double *x = pl[l]->x;
+            for (int i = 0; i < 4; i++)
+                xt[l][i] = x[i] + h * k3[l][i];
+            rotate(s[l], c[l], xt[l][1] - x[1], &st[l], &ct[l]);
+        }
+        for (int l = 0; l < m; l++)
+            deriv(pl[l], xt[l], st[l], ct[l], tau[l], k4[l]);
+        for (int l = 0; l < m; l++) {
+            double *x = pl[l]->x;
+            double q2 = x[1];
+            for (int i = 0; i < 4; i++)
+                x[i] += h6 * (k1[l][i] + 2.0 * k2[l][i] + 2.0 * k3[l][i] + k4[l][i]);
+            rotate(s[l], c[l], x[1] - q2, &st[l], &ct[l]);
+            s[l] = st[l];
+            c[l] = ct[l];
+        }
+    }
+    for (int l = 0; l < m; l++)
+        pl[l]->t += T;
+}
+
+void fr_plant_step_lanes(fr_plant *const *plants, const double *tau, int m, double T)
+{
+    int same = m >= 1 && m <= FR_BATCH_MAX_LANES;
+    for (int l = 1; same && l < m; l++)
+        same = plants[l]->p.substeps == plants[0]->p.substeps;
+    for (int l = 0; same && l < m; l++)
+        same = plants[l]->dist_tau[1] == 0.0;
+    if (same) {
+        plant_step_lanes(plants, tau, m, T);
+        return;
+    }
+    for (int l = 0; l < m; l++)
+        fr_plant_step(plants[l], tau[l], T);
+}
+
+/* ---- the indexes, accumulated tick by tick ------------------------------------ */
+typedef struct {
+    fr_loop *L;
+    fr_bsim *b;
+    const fr_batch_exp *e;
+    fr_batch_result *r;
+    double lo, hi;        /* the window with metrics.py's WINDOW_TOL_S */
+    uint64_t nw;          /* samples in the window so far */
+    double t_prev, ae_prev, se_prev, ts_prev;
+    double iae, ise, tsq;
+    double t_first, su, suu, s_iae, su_iae, s_ise, su_ise;
+} fr_lane;
+
+#define FR_WINDOW_TOL_S 1e-9 /* metrics.WINDOW_TOL_S */
+
+static void lane_add(fr_lane *ln, const fr_record *rec)
+{
+    fr_batch_result *r = ln->r;
+    double a = fabs(rec->tau);
+    if (a > r->peak_tau_nm)
+        r->peak_tau_nm = a;
+    if ((rec->flags & FR_RECF_TRIPPED) && r->trip_tick == UINT64_MAX) {
+        r->trip_tick = rec->tick;
+        r->trip_t_s = rec->t;
+    }
+    double t = rec->t;
+    if (!(t >= ln->lo && t <= ln->hi))
+        return;
+    if (a > r->peak_tau_window_nm)
+        r->peak_tau_window_nm = a;
+    double e1 = rec->qd1 - rec->q1, e2 = -rec->q2;
+    double ae = fabs(e1) + fabs(e2);
+    double se = e1 * e1 + e2 * e2;
+    double ts = rec->tau * rec->tau;
+    if (ln->nw == 0) {
+        ln->t_first = t;
+    } else {
+        double dt = t - ln->t_prev;
+        ln->iae += 0.5 * (ae + ln->ae_prev) * dt;
+        ln->ise += 0.5 * (se + ln->se_prev) * dt;
+        ln->tsq += 0.5 * (ts + ln->ts_prev) * dt;
+    }
+    ln->t_prev = t;
+    ln->ae_prev = ae;
+    ln->se_prev = se;
+    ln->ts_prev = ts;
+    ln->nw++;
+    /* the fit lines: least squares of IAE(t), ISE(t) on u = t - t_first */
+    double u = t - ln->t_first;
+    ln->su += u;
+    ln->suu += u * u;
+    ln->s_iae += ln->iae;
+    ln->su_iae += u * ln->iae;
+    ln->s_ise += ln->ise;
+    ln->su_ise += u * ln->ise;
+}
+
+static void fit(double n, double su, double suu, double sy, double suy, double t0,
+                double *m, double *b)
+{
+    double mu = su / n, my = sy / n;
+    double cuu = suu - su * mu, cuy = suy - su * my;
+    *m = cuy / cuu;
+    *b = my - *m * mu - *m * t0;
+}
+
+static void lane_finish(fr_lane *ln)
+{
+    fr_batch_result *r = ln->r;
+    r->ticks = ln->e->n_ticks;
+    r->state = ln->L->state;
+    r->trip_cause = ln->L->cause;
+    r->n_window = ln->nw;
+    if (ln->nw < 2)
+        return; /* the indexes stay NaN: the window held fewer than two samples */
+    double span = ln->e->window_s[1] - ln->e->window_s[0];
+    r->mav_e = ln->iae / span;
+    r->rms_e = sqrt(ln->ise / span);
+    r->rms_tau = sqrt(ln->tsq / span);
+    r->iae = ln->iae;
+    r->ise = ln->ise;
+    double n = (double)ln->nw;
+    fit(n, ln->su, ln->suu, ln->s_iae, ln->su_iae, ln->t_first, &r->iae_fit_m, &r->iae_fit_b);
+    fit(n, ln->su, ln->suu, ln->s_ise, ln->su_ise, ln->t_first, &r->ise_fit_m, &r->ise_fit_b);
+}
+
+static void result_init(fr_batch_result *r)
+{
+    memset(r, 0, sizeof *r);
+    r->mav_e = r->rms_e = r->rms_tau = r->iae = r->ise = NAN;
+    r->iae_fit_m = r->iae_fit_b = r->ise_fit_m = r->ise_fit_b = NAN;
+    r->trip_t_s = NAN;
+    r->trip_tick = UINT64_MAX;
+}
+
+static int lane_open(fr_lane *ln, const fr_batch_exp *e, fr_batch_result *r)
+{
+    memset(ln, 0, sizeof *ln);
+    ln->e = e;
+    ln->r = r;
+    result_init(r);
+    if (e->window_s[0] >= e->window_s[1] || !(e->n_ticks >= 1))
+        return FR_EINVAL;
+    fr_bsim *s = calloc(1, sizeof *s);
+    if (!s)
+        return FR_ENOMEM;
+    int rc = fr_plant_init(&s->plant, &e->plant);
+    if (rc == FR_OK && (!(e->loop.period_s > 0.0) || !isfinite(e->loop.period_s)))
+        rc = FR_EINVAL;
+    if (rc != FR_OK) {
+        free(s);
+        return rc;
+    }
+    s->base.ops = &bsim_ops;
+    s->T = e->loop.period_s;
+    rc = fr_loop_new(&e->loop, &e->safety, &s->base, &ln->L);
+    if (rc != FR_OK) {
+        free(s);
+        return rc;
+    }
+    ln->b = s;
+    ln->lo = e->window_s[0] - FR_WINDOW_TOL_S;
+    ln->hi = e->window_s[1] + FR_WINDOW_TOL_S;
+    fr_loop_arm(ln->L);
+    return FR_OK;
+}
+
+static void lane_close(fr_lane *ln)
+{
+    if (ln->L)
+        fr_loop_free(ln->L);
+    if (ln->b)
+        free(ln->b);
+    ln->L = NULL;
+    ln->b = NULL;
+}
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+int fr_batch_run(const fr_batch_exp *exps, size_t n, int lanes, fr_batch_result *out,
+                 double *wall_s)
+{
+    if (lanes < 1 || lanes > FR_BATCH_MAX_LANES || (n && (!exps || !out)))
+        return FR_EINVAL;
+    double t0 = now_s();
+    fr_lane ln[FR_BATCH_MAX_LANES];
+    for (size_t g = 0; g < n; g += (size_t)lanes) {
+        int k = (n - g) < (size_t)lanes ? (int)(n - g) : lanes;
+        uint64_t most = 0;
+        for (int l = 0; l < k; l++) {
+            out[g + l].status = lane_open(&ln[l], &exps[g + l], &out[g + l]);
+            if (out[g + l].status == FR_OK && exps[g + l].n_ticks > most)
+                most = exps[g + l].n_ticks;
+        }
+        for (uint64_t i = 0; i < most; i++) {
+            fr_plant *pl[FR_BATCH_MAX_LANES];
+            double tau[FR_BATCH_MAX_LANES], T[FR_BATCH_MAX_LANES];
+            int m = 0, same_T = 1;
+            for (int l = 0; l < k; l++) {
+                if (!ln[l].L || i >= ln[l].e->n_ticks)
+                    continue;
+                fr_record rec;
+                fr_loop_tick(ln[l].L, 0, &rec);
+                lane_add(&ln[l], &rec);
+                pl[m] = &ln[l].b->plant;
+                tau[m] = ln[l].b->tau;
+                T[m] = ln[l].b->T;
+                same_T = same_T && T[m] == T[0];
+                m++;
+            }
+            if (m && same_T)
+                fr_plant_step_lanes(pl, tau, m, T[0]);
+            else
+                for (int j = 0; j < m; j++)
+                    fr_plant_step(pl[j], tau[j], T[j]);
+        }
+        for (int l = 0; l < k; l++) {
+            if (ln[l].L)
+                lane_finish(&ln[l]);
+            lane_close(&ln[l]);
+        }
+    }
+    if (wall_s)
+        *wall_s = now_s() - t0;
+    return FR_OK;
+}
