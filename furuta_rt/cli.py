@@ -523,6 +523,10 @@ def _register_optional() -> None:
         return
     main.add_command(design)
     main.add_command(report)
+    from .cli_sweep import sweep, tune
+
+    main.add_command(sweep)
+    main.add_command(tune)
 
 
 _register_optional()

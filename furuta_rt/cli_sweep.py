@@ -1,0 +1,261 @@
+"""``furuta-rt sweep`` and ``furuta-rt tune``: click commands only.
+
+Registered in :mod:`furuta_rt.cli` with ``main.add_command(sweep)`` and
+``main.add_command(tune)``.  Every problem with the config, the spec or
+the scheduler is a usage error (exit 2) before any point runs.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional
+
+import click
+import yaml
+
+__all__ = ["sweep", "tune"]
+
+config_option = click.option("--config", "config_path", required=True,
+                             type=click.Path(dir_okay=False),
+                             help="YAML config of the base experiment, e.g. configs/paper/fl-fast.yaml.")
+set_option = click.option("--set", "sets", multiple=True, metavar="KEY.PATH=VALUE",
+                          help="Override a config value (repeatable); beats the file.")
+workers_option = click.option("--workers", type=click.IntRange(1, 4096), default=None,
+                              help="Local worker processes (default: the CPUs this process may "
+                                   "use; 1 runs in this process).")
+scheduler_option = click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                                help="Run on this Dask scheduler instead of a local pool "
+                                     "(needs the [cluster] extra).")
+lanes_option = click.option("--lanes", type=click.IntRange(1, 8), default=None,
+                            help="Experiments side by side in one C call (default 4; the "
+                                 "numbers do not depend on it).")
+
+
+def _load(config_path: str, sets: List[str]) -> Dict[str, Any]:
+    from .cli import _load as load
+
+    return load(config_path, sets)
+
+
+def _client(scheduler: Optional[str]) -> Any:
+    from .sweep_exec import ExecError, connect
+
+    if not scheduler:
+        return None
+    try:
+        return connect(scheduler)
+    except ExecError as e:
+        raise click.UsageError(str(e)) from None
+
+
+def _workers(workers: Optional[int]) -> int:
+    from .sweep_exec import default_workers
+
+    return workers if workers is not None else default_workers()
+
+
+@click.command()
+@config_option
+@set_option
+@click.option("--spec", "spec_path", required=True, type=click.Path(dir_okay=False),
+              help="The sweep spec (YAML; see docs/sweeps.md).")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Directory for results.csv, results.parquet, summary.md and figures.")
+@workers_option
+@scheduler_option
+@click.option("--batch-size", type=click.IntRange(1, 100000), default=None,
+              help="Points per task (default: about 4 tasks per worker, at most 64 points).")
+@lanes_option
+@click.option("--no-plots", is_flag=True, help="No figures, even with matplotlib installed.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
+          workers: Optional[int], scheduler: Optional[str], batch_size: Optional[int],
+          lanes: Optional[int], no_plots: bool, quiet: bool) -> None:
+    """Run every free-run experiment a spec describes; one row per point.
+
+    The points are the spec's grid (axes, zip) crossed with its seeded
+    samples (random, perturb of plant.model.*), each a `run --free-run` of
+    the base config with those values.  Exit status 1 if any point failed,
+    130 if interrupted (what finished is written)."""
+    from . import sweep as sw
+    from . import sweep_exec, sweep_out
+
+    base = _load(config_path, sets)
+    try:
+        spec = sw.load_spec(spec_path)
+        sw.check_base(base, config_path)
+    except sw.SpecError as e:
+        raise click.UsageError(f"spec error: {e}") from None
+    pts = sw.points(spec, base)
+    bad = [p for p in pts if p.cfg is None]
+    if len(bad) == len(pts):
+        raise click.UsageError(f"spec error: no point of {spec_path} can run; point 0: "
+                               f"{bad[0].error}")
+    client = _client(scheduler)
+    n_workers = _workers(workers)
+    lanes = lanes or spec.lanes
+    engine = (f"Dask at {scheduler}" if client is not None else
+              f"{n_workers} local worker{'s' if n_workers > 1 else ''}")
+    click.echo(f"furuta-rt sweep: {sw.describe(spec)}"
+               + (f", {len(bad)} of them not runnable (rows with their error)" if bad else "")
+               + f"; {engine}", err=True)
+    rows: Dict[int, Dict[str, Any]] = {}
+    for p in bad:
+        rows[p.index] = {"error": p.error}
+    progress = sweep_exec.Progress(len(pts), enabled=not quiet)
+    progress.settled(len(bad), len(bad))
+
+    def on_rows(got: List[Any]) -> None:
+        progress.update(len(got), sum(1 for _, r in got if r.get("error")))
+
+    t0 = time.monotonic()
+    good = [(p.index, p.cfg) for p in pts if p.cfg is not None]
+    try:
+        done, interrupted = sweep_exec.execute(good, workers=n_workers, client=client,
+                                               size=batch_size, lanes=lanes, on_rows=on_rows)
+    finally:
+        if client is not None:
+            client.close()
+    progress.close()
+    wall = time.monotonic() - t0
+    rows.update(done)
+    table = []
+    for p in pts:
+        if p.index in rows:
+            table.append({"point": p.index, **p.inputs, **_blank_outputs(), **rows[p.index]})
+    out = Path(out_dir)
+    files = sweep_out.write_all(out, spec, table, config_path, len(pts), interrupted, wall,
+                                engine, plots=not no_plots)
+    n_err = sum(1 for r in table if r.get("error"))
+    click.echo(f"{len(table)} of {len(pts)} points in {wall:.1f} s "
+               f"({len(table) / wall if wall > 0 else math.inf:.1f}/s), {n_err} with errors -> "
+               f"{files['csv']}" + (f", {files['parquet']}" if files["parquet"] else "")
+               + f", {files['summary']}", err=True)
+    if interrupted:
+        click.echo("interrupted: the points that finished are written; the rest did not run",
+                   err=True)
+        sys.exit(130)
+    if n_err:
+        sys.exit(1)
+
+
+def _blank_outputs() -> Dict[str, Any]:
+    from .sweep_out import OUTPUT_COLS
+
+    return {c: (float("nan") if c not in ("state", "trip_cause", "error", "ticks") else "")
+            for c in OUTPUT_COLS}
+
+
+@click.command()
+@config_option
+@set_option
+@click.option("--budget-rms-tau", type=float, required=True, metavar="N·m",
+              help="RMS{tau} over the window may not exceed this (N·m).")
+@click.option("--keys", "keys_text", required=True, metavar="KEY,KEY,...",
+              help="The config values to tune, e.g. controller.fl.kp,controller.fl.delta1,"
+                   "controller.fl.delta2.")
+@click.option("--objective", default="mav_e", show_default=True,
+              type=click.Choice(["mav_e", "rms_e", "iae", "ise"]),
+              help="The index to minimise.")
+@click.option("--bounds", "bounds_text", multiple=True, metavar="KEY=LO:HI",
+              help="The search box of a key (repeatable; default nominal/5 .. nominal*5).")
+@click.option("--seed", type=int, default=1, show_default=True, help="Seed of the optimiser.")
+@click.option("--maxiter", type=click.IntRange(1, 10000), default=25, show_default=True,
+              help="Generations of differential evolution.")
+@click.option("--popsize", type=click.IntRange(2, 1000), default=12, show_default=True,
+              help="Population per key (scipy's popsize).")
+@workers_option
+@scheduler_option
+@lanes_option
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the tuned keys here as a config snippet (nested YAML).")
+def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: str,
+         objective: str, bounds_text: List[str], seed: int, maxiter: int, popsize: int,
+         workers: Optional[int], scheduler: Optional[str], lanes: Optional[int],
+         out_path: Optional[str]) -> None:
+    """Find the values of --keys that minimise --objective with RMS{tau}
+    within --budget-rms-tau (free-run experiments of the config).
+
+    For tau_fl the tuning condition Δ2 > κ2 (eq. 66) is a constraint: no
+    answer breaks it.  Exit status 1 if no point of the box met the budget."""
+    from . import tune as tn
+
+    try:
+        import scipy  # noqa: F401
+    except ImportError:
+        raise click.UsageError("tune needs scipy: pip install 'furuta-rt[cluster]'") from None
+    base = _load(config_path, sets)
+    if base["backend"]["kind"] != "sim":
+        raise click.UsageError("tune runs the simulated plant: backend.kind must be sim")
+    if not budget_rms_tau > 0:
+        raise click.UsageError(f"--budget-rms-tau {budget_rms_tau}: a torque > 0 N·m")
+    keys = [k.strip() for k in keys_text.split(",") if k.strip()]
+    try:
+        tn.check_keys(keys, base)
+        bounds = tn.parse_bounds(bounds_text, keys, base)
+    except tn.TuneError as e:
+        raise click.UsageError(str(e)) from None
+    client = _client(scheduler)
+    n_workers = _workers(workers)
+    t0 = time.monotonic()
+
+    def progress(gen: int, best: Any) -> None:
+        b = (f"best {objective} {best.objective:.6g}, RMS{{tau}} {best.row['rms_tau']:.4g}"
+             if best else "nothing within the budget yet")
+        click.echo(f"\rgeneration {gen}/{maxiter + 1}: {b}        ", nl=False, err=True)
+
+    try:
+        res = tn.tune(base, keys, budget_rms_tau, objective=objective, bounds=bounds, seed=seed,
+                      maxiter=maxiter, popsize=popsize, workers=n_workers, client=client,
+                      lanes=lanes or 4, progress=progress)
+    except KeyboardInterrupt:
+        click.echo("\ninterrupted: no answer", err=True)
+        sys.exit(130)
+    finally:
+        if client is not None:
+            client.close()
+    click.echo("", err=True)
+    wall = time.monotonic() - t0
+    bl = res.baseline
+    click.echo(f"searched {len(res.trials)} points in {wall:.1f} s, box "
+               + ", ".join(f"{k} in [{lo:.4g}, {hi:.4g}]" for k, (lo, hi) in zip(keys, bounds)))
+    click.echo("config's own values: " + ", ".join(f"{k} = {v:g}" for k, v in bl.values.items())
+               + (f": {objective} = {bl.row.get(objective, math.nan):.6g}, RMS{{tau}} = "
+                  f"{bl.row.get('rms_tau', math.nan):.4g} N·m" if not bl.why or bl.row.get('rms_tau')
+                  else "")
+               + ("" if bl.feasible else f" (not within the constraints: {bl.why})"))
+    if res.best is None:
+        feas = [t for t in res.trials if t.row.get("rms_tau") == t.row.get("rms_tau")
+                and "rms_tau" in t.row and t.row.get("state") != "TRIPPED"]
+        closest = min(feas, key=lambda t: t.row["rms_tau"]) if feas else None
+        click.echo(f"no point of the box met RMS{{tau}} <= {budget_rms_tau:g} N·m"
+                   + (": the lowest RMS{tau} found was "
+                      f"{closest.row['rms_tau']:.4g} N·m at "
+                      + ", ".join(f"{k} = {v:.4g}" for k, v in closest.values.items())
+                      + f" ({objective} = {closest.objective:.6g})" if closest else ""))
+        sys.exit(1)
+    b = res.best
+    click.echo("tuned: " + ", ".join(f"{k} = {v:g}" for k, v in b.values.items())
+               + f": {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
+               f"(budget {budget_rms_tau:g}), peak |tau| {b.row['peak_tau_nm']:.3g} N·m")
+    if base["controller"]["kind"] == "fl":
+        from . import analysis
+
+        th = [base["model"][f"theta{i}"] for i in range(1, 10)]
+        fl = {**base["controller"]["fl"], **{k.split(".")[-1]: v for k, v in b.values.items()
+                                              if k.startswith("controller.fl.")}}
+        k2 = analysis.kappa2(th, fl["delta1"])
+        if k2 is not None:
+            click.echo(f"  tuning condition: delta2 = {fl['delta2']:g} > kappa2 = {k2:.4f}")
+    if bl.feasible:
+        gain = bl.objective - b.objective
+        click.echo(f"  against the config's values: {objective} {bl.objective:.6g} -> "
+                   f"{b.objective:.6g} ({'better' if gain > 0 else 'not better'})")
+    if out_path:
+        Path(out_path).write_text(
+            f"# furuta-rt tune --config {config_path}: {objective} = {b.objective:.6g}, "
+            f"RMS{{tau}} = {b.row['rms_tau']:.4g} N·m <= {budget_rms_tau:g}\n"
+            + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False))
+        click.echo(f"  -> {out_path}")

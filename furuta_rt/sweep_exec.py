@@ -1,0 +1,289 @@
+"""Running a sweep's points: in batches, through one C call per batch
+(csrc/batch.c), in this process, a local process pool, or on a Dask
+cluster (``dask.distributed``, the optional extra ``[cluster]``).
+
+A batch is a list of (index, config); its result a list of rows.  A point
+that fails (its parameters rejected by the core, or its batch lost with a
+worker) comes back as a row with its error; a Ctrl-C stops the sweep and
+keeps every row that finished.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import time
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, TextIO, Tuple
+
+Config = Dict[str, Any]
+Row = Dict[str, Any]
+Item = Tuple[int, Config]
+
+MAX_BATCH = 64
+CONNECT_TIMEOUT_S = 10.0
+
+
+class ExecError(RuntimeError):
+    """The execution engine could not be used (a message that says what to do)."""
+
+
+# ---- one batch (runs in a worker) ------------------------------------------------
+
+
+def result_row(r: Any) -> Row:
+    """The table row of one ``fr_batch_result``: the names of `run --summary-json`."""
+    from .core import STATE_NAMES, trip_name
+
+    return {
+        "mav_e": r.mav_e, "rms_e": r.rms_e, "rms_tau": r.rms_tau, "iae": r.iae, "ise": r.ise,
+        "iae_fit.m": r.iae_fit_m, "iae_fit.b": r.iae_fit_b,
+        "ise_fit.m": r.ise_fit_m, "ise_fit.b": r.ise_fit_b,
+        "peak_tau_nm": r.peak_tau_nm, "peak_tau_window_nm": r.peak_tau_window_nm,
+        "state": STATE_NAMES.get(r.state, str(r.state)),
+        "trip_cause": trip_name(r.trip_cause),
+        "trip_t_s": r.trip_t_s,
+        "ticks": int(r.ticks),
+        "error": "",
+    }
+
+
+def run_batch(items: Sequence[Item], lanes: int = 4) -> List[Tuple[int, Row]]:
+    """Every point of a batch in one call into C; (index, row) per point."""
+    from . import params
+    from .core import CoreError, batch_run, ffi
+
+    out: List[Tuple[int, Row]] = []
+    good: List[int] = []
+    exps = ffi.new("fr_batch_exp[]", max(len(items), 1))
+    for idx, cfg in items:
+        try:
+            params.batch_exp(exps[len(good)], cfg)
+        except (KeyError, TypeError, ValueError, OverflowError) as e:
+            out.append((idx, {"error": f"cannot build the experiment: {e}"}))
+            continue
+        good.append(idx)
+    try:
+        res, _ = batch_run(exps, len(good), lanes)
+    except CoreError as e:
+        return out + [(i, {"error": str(e)}) for i in good]
+    for j, idx in enumerate(good):
+        r = res[j]
+        if r.status != 0:
+            out.append((idx, {"error": "the core rejected this point's parameters "
+                              f"(code {r.status}): run `furuta-rt check` on its config"}))
+        else:
+            out.append((idx, result_row(r)))
+    return out
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+
+
+# ---- batching and progress -------------------------------------------------------
+
+
+def batch_size(n_points: int, workers: int, lanes: int) -> int:
+    """About 4 batches per worker, at most MAX_BATCH points (about 0.6 s of
+    work at 10 ms a point), a multiple of lanes where that is possible."""
+    size = math.ceil(n_points / max(1, 4 * workers))
+    size = max(1, min(MAX_BATCH, size))
+    if size > lanes:
+        size = lanes * math.ceil(size / lanes)
+    return min(size, max(1, n_points))
+
+
+def batches(items: Sequence[Item], size: int) -> List[List[Item]]:
+    return [list(items[i:i + size]) for i in range(0, len(items), size)]
+
+
+class Progress:
+    """Points done, rate and time left on one line of stderr (rewritten in
+    place on a terminal, a line every 10 % otherwise)."""
+
+    def __init__(self, total: int, stream: Optional[TextIO] = None, enabled: bool = True) -> None:
+        self.total, self.done, self.errors = total, 0, 0
+        self.stream = stream or sys.stderr
+        self.enabled = enabled and total > 0
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.monotonic()
+        self.skipped = 0  # points settled before the work (not in the rate)
+        self._last = 0.0
+        self._last_decile = -1
+
+    def line(self) -> str:
+        dt = time.monotonic() - self.t0
+        rate = (self.done - self.skipped) / dt if dt > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
+        width = 24
+        fill = int(width * self.done / self.total) if self.total else width
+        eta = "--:--" if left != left else f"{int(left) // 60:d}:{int(left) % 60:02d}"
+        err = f", {self.errors} errors" if self.errors else ""
+        return (f"[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} points, "
+                f"{rate:.1f}/s, {eta} left{err}")
+
+    def settled(self, n: int, errors: int = 0) -> None:
+        """Points done before any work (rows of errors found up front)."""
+        self.done += n
+        self.errors += errors
+        self.skipped += n
+
+    def update(self, n: int, errors: int = 0) -> None:
+        self.done += n
+        self.errors += errors
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if self.tty:
+            if now - self._last >= 0.25 or self.done >= self.total:
+                self.stream.write("\r" + self.line())
+                self.stream.flush()
+                self._last = now
+        else:
+            decile = 10 * self.done // self.total
+            if decile != self._last_decile:
+                self._last_decile = decile
+                self.stream.write(self.line() + "\n")
+                self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            self.stream.write("\r" + self.line() + "\n")
+            self.stream.flush()
+
+
+# ---- engines ----------------------------------------------------------------------
+
+
+def lost_rows(batch: Sequence[Item], why: str) -> List[Tuple[int, Row]]:
+    return [(idx, {"error": why}) for idx, _ in batch]
+
+
+def execute(items: Sequence[Item], *, workers: int = 1, scheduler: Optional[str] = None,
+            size: Optional[int] = None, lanes: int = 4,
+            on_rows: Optional[Callable[[List[Tuple[int, Row]]], None]] = None,
+            client: Any = None) -> Tuple[Dict[int, Row], bool]:
+    """Run the items; returns ({index: row}, interrupted).  ``scheduler``: a
+    Dask scheduler address (tcp://HOST:PORT); otherwise ``workers``
+    processes (1: this process)."""
+    rows: Dict[int, Row] = {}
+    n_workers = workers
+    if client is None and scheduler:
+        client = connect(scheduler)
+    if client is not None:
+        n_workers = max(1, sum(client.nthreads().values()))
+    bs = batches(items, size or batch_size(len(items), n_workers, lanes))
+
+    def take(got: List[Tuple[int, Row]]) -> None:
+        rows.update(got)
+        if on_rows:
+            on_rows(got)
+
+    try:
+        if client is not None:
+            _run_dask(client, bs, lanes, take)
+        elif workers <= 1:
+            for b in bs:
+                take(run_batch(b, lanes))
+        else:
+            _run_pool(workers, bs, lanes, take)
+    except KeyboardInterrupt:
+        return rows, True
+    return rows, False
+
+
+def _run_pool(workers: int, bs: List[List[Item]], lanes: int,
+              take: Callable[[List[Tuple[int, Row]]], None]) -> None:
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+    futs = {ex.submit(run_batch, b, lanes): b for b in bs}
+    taken = set()
+
+    def collect(f: Any) -> None:
+        taken.add(f)
+        try:
+            take(f.result())
+        except BrokenProcessPool:
+            take(lost_rows(futs[f], "lost: a worker process died running this batch"))
+        except Exception as e:  # noqa: BLE001 - a failed batch is rows, not a lost sweep
+            take(lost_rows(futs[f], f"batch failed: {e.__class__.__name__}: {e}"))
+
+    try:
+        pending = set(futs)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                collect(f)
+    except KeyboardInterrupt:
+        # stop: nothing new starts; the batches under way finish (under a
+        # second each) and are kept
+        for f in futs:
+            f.cancel()
+        ex.shutdown(wait=True, cancel_futures=True)
+        for f in futs:
+            if f not in taken and f.done() and not f.cancelled():
+                collect(f)
+        raise
+    ex.shutdown(wait=True)
+
+
+def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
+    """A Dask client of the scheduler at address, or an ExecError saying why not."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ExecError("--scheduler needs Dask: pip install 'furuta-rt[cluster]' "
+                        "(dask[distributed])") from None
+    try:
+        return Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+    except (OSError, TimeoutError) as e:
+        raise ExecError(f"no Dask scheduler answered at {address} within {timeout_s:g} s "
+                        f"({e.__class__.__name__}): start one (`dask scheduler` and "
+                        "`dask worker ADDRESS` on each machine) or fix --scheduler") from None
+    except ValueError as e:
+        raise ExecError(f"--scheduler {address}: {e}; give tcp://HOST:PORT") from None
+
+
+def _run_dask(client: Any, bs: List[List[Item]], lanes: int,
+              take: Callable[[List[Tuple[int, Row]]], None]) -> None:
+    from distributed import as_completed
+
+    futs = client.map(run_batch, bs, lanes=lanes, pure=False)
+    batch_of = {f.key: b for f, b in zip(futs, bs)}
+    taken = set()
+    try:
+        for f in as_completed(futs, loop=client.loop):
+            taken.add(f.key)
+            try:
+                take(f.result())
+            except Exception as e:  # noqa: BLE001 - a failed batch is rows, not a lost sweep
+                take(lost_rows(batch_of[f.key], f"batch failed on the cluster: "
+                                                f"{e.__class__.__name__}: {e}"))
+    except KeyboardInterrupt:
+        client.cancel([f for f in futs if f.status != "finished"])
+        for f in futs:
+            if f.key not in taken and f.status == "finished":
+                take(f.result())
+        raise
+
+
+def default_workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover
+        return os.cpu_count() or 1
+
+
+def run_configs(cfgs: Iterable[Config], workers: int = 1, lanes: int = 4,
+                client: Any = None) -> List[Row]:
+    """Rows for a list of configs, in order (for tune)."""
+    items = list(enumerate(cfgs))
+    rows, interrupted = execute(items, workers=workers, lanes=lanes, client=client)
+    if interrupted:
+        raise KeyboardInterrupt
+    return [rows[i] for i, _ in items]

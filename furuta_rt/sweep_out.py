@@ -1,0 +1,208 @@
+"""A sweep's outputs: results.csv (and results.parquet with pyarrow),
+summary.md, and with matplotlib the figures (an index over a 2-D grid as
+a heat map; the distribution of MAV{e} and the trip rate over samples)."""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence
+
+from .sweep import Spec, describe, input_columns, summary_keys
+
+Row = Dict[str, Any]
+
+OUTPUT_COLS = list(summary_keys()) + ["peak_tau_nm", "peak_tau_window_nm", "state",
+                                      "trip_cause", "trip_t_s", "ticks", "error"]
+
+
+def columns(spec: Spec) -> List[str]:
+    return ["point"] + input_columns(spec) + OUTPUT_COLS
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)  # round-trips exactly; nan as "nan"
+    return str(v)
+
+
+def write_csv(path: Path, rows: Sequence[Row], cols: Sequence[str]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([_cell(r.get(c)) for c in cols])
+
+
+def read_csv(path: Path) -> List[Dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def write_parquet(path: Path, rows: Sequence[Row], cols: Sequence[str]) -> bool:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return False
+    data = {c: [r.get(c) for r in rows] for c in cols}
+    arrays = {}
+    for c, vals in data.items():
+        try:
+            arrays[c] = pa.array(vals)
+        except (pa.ArrowInvalid, pa.ArrowTypeError):
+            arrays[c] = pa.array([None if v is None else str(v) for v in vals])
+    pq.write_table(pa.table(arrays), path)
+    return True
+
+
+def _finite(rows: Sequence[Row], key: str) -> List[float]:
+    out = []
+    for r in rows:
+        v = r.get(key)
+        if isinstance(v, (int, float)) and math.isfinite(v):
+            out.append(float(v))
+    return out
+
+
+def _q(vals: List[float], q: float) -> float:
+    import numpy as np
+
+    return float(np.quantile(vals, q)) if vals else float("nan")
+
+
+def write_summary(path: Path, spec: Spec, rows: Sequence[Row], config_path: str,
+                  total: int, interrupted: bool, figures: Sequence[str],
+                  wall_s: float, engine: str) -> None:
+    ran = [r for r in rows if not r.get("error")]
+    errors = [r for r in rows if r.get("error")]
+    tripped = [r for r in ran if r.get("state") == "TRIPPED"]
+    lines = [f"# Sweep of {config_path}", "",
+             f"{describe(spec)}; {len(rows)} of {total} done"
+             + (" (interrupted: the rest did not run)" if interrupted else "")
+             + f", {len(errors)} with errors, {len(tripped)} tripped"
+             + (f" ({100.0 * len(tripped) / len(ran):.1f} % of those that ran)" if ran else "")
+             + f"; {engine}, {wall_s:.1f} s.", ""]
+    kept = [r for r in ran if r.get("state") != "TRIPPED"]
+    if kept:
+        lines += [f"Over the {len(kept)} points that ran without a trip:", "",
+                  "| index | min | p5 | median | p95 | max |", "|---|---|---|---|---|---|"]
+        for k in ("mav_e", "rms_e", "rms_tau", "iae", "ise", "peak_tau_nm"):
+            v = _finite(kept, k)
+            if v:
+                lines.append(f"| {k} | {min(v):.6g} | {_q(v, 0.05):.6g} | {_q(v, 0.5):.6g} | "
+                             f"{_q(v, 0.95):.6g} | {max(v):.6g} |")
+        lines.append("")
+        ok = [r for r in ran if r.get("state") != "TRIPPED" and _finite([r], "mav_e")]
+        if ok:
+            best = min(ok, key=lambda r: r["mav_e"])
+            ins = ", ".join(f"{k} = {best[k]!r}" for k in input_columns(spec) if k in best)
+            lines += [f"Lowest MAV{{e}} without a trip: point {best['point']} "
+                      f"({ins or 'the base config'}): MAV{{e}} = {best['mav_e']:.6g} rad, "
+                      f"RMS{{tau}} = {best['rms_tau']:.6g} N·m.", ""]
+    if tripped:
+        causes: Dict[str, int] = {}
+        for r in tripped:
+            causes[r["trip_cause"]] = causes.get(r["trip_cause"], 0) + 1
+        lines += ["Trip causes: " + ", ".join(f"{c} {n}" for c, n in sorted(causes.items())), ""]
+    if errors:
+        lines += ["Errors (first 10):", ""]
+        lines += [f"- point {r['point']}: {r['error']}" for r in errors[:10]]
+        lines.append("")
+    if figures:
+        lines += ["Figures: " + ", ".join(f"[{f}]({f})" for f in figures), ""]
+    lines += ["Columns of results.csv: `point`, the inputs, then the indexes under the names of "
+              "`furuta-rt run --summary-json` (fits as `iae_fit.m` ...), `peak_tau_nm` (max |tau| "
+              "over the run), `peak_tau_window_nm`, `state`, `trip_cause`, `trip_t_s`, `ticks`, "
+              "`error`.", ""]
+    path.write_text("\n".join(lines))
+
+
+def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") -> List[str]:
+    """The figures that fit the spec, written as PNG; [] without matplotlib."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        import numpy as np
+    except ImportError:
+        return []
+    made: List[str] = []
+    grid = [(keys, vals) for keys, vals in spec.axes if len(keys) == 1]
+    if len(spec.axes) == 2 and len(grid) == 2:
+        (kx,), xs = grid[1][0], [v[0] for v in grid[1][1]]
+        (ky,), ys = grid[0][0], [v[0] for v in grid[0][1]]
+        z = np.full((len(ys), len(xs)), np.nan)
+        trip = np.zeros((len(ys), len(xs)))
+        count = np.zeros((len(ys), len(xs)))
+        errs = np.zeros((len(ys), len(xs)))
+        for r in rows:
+            if kx not in r or ky not in r or r[kx] not in xs or r[ky] not in ys:
+                continue
+            i, j = ys.index(r[ky]), xs.index(r[kx])
+            if r.get("error"):
+                errs[i, j] += 1
+                continue
+            count[i, j] += 1
+            trip[i, j] += r.get("state") == "TRIPPED"
+            v = r.get(index)
+            if isinstance(v, float) and math.isfinite(v) and r.get("state") != "TRIPPED":
+                z[i, j] = v if np.isnan(z[i, j]) else z[i, j] + v
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ok = count - trip
+            z = np.where(ok > 0, z / np.maximum(ok, 1), np.nan)
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        im = ax.imshow(z, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+        ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+        ax.set_xlabel(kx)
+        ax.set_ylabel(ky)
+        for i in range(len(ys)):
+            for j in range(len(xs)):
+                txt = "trip" if count[i, j] and trip[i, j] == count[i, j] else (
+                    f"{z[i, j]:.3g}" if np.isfinite(z[i, j]) else "error" if errs[i, j] else "")
+                ax.text(j, i, txt, ha="center", va="center", color="k", fontsize=8,
+                        bbox={"facecolor": "w", "alpha": 0.6, "lw": 0})
+        fig.colorbar(im, ax=ax, label=index + (" (mean over samples)" if spec.samples else ""))
+        ax.set_title(f"{index} over {ky} x {kx}")
+        fig.tight_layout()
+        name = f"heatmap_{index}.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        made.append(name)
+    if spec.samples > 1:
+        ran = [r for r in rows if not r.get("error")]
+        vals = [r["mav_e"] for r in ran if r.get("state") != "TRIPPED"
+                and isinstance(r.get("mav_e"), float) and math.isfinite(r["mav_e"])]
+        n_trip = sum(r.get("state") == "TRIPPED" for r in ran)
+        fig, ax = plt.subplots(figsize=(6, 4))
+        if vals:
+            ax.hist(vals, bins=min(50, max(5, len(vals) // 5)), color="tab:blue")
+        ax.set_xlabel("MAV{e} (rad)")
+        ax.set_ylabel("points")
+        rate = 100.0 * n_trip / len(ran) if ran else float("nan")
+        what = "model error" if spec.perturb else "random draws"
+        ax.set_title(f"MAV{{e}} under {what}: {len(ran)} runs, trip rate {rate:.1f} %")
+        fig.tight_layout()
+        fig.savefig(out / "mav_e_distribution.png", dpi=110)
+        plt.close(fig)
+        made.append("mav_e_distribution.png")
+    return made
+
+
+def write_all(out: Path, spec: Spec, rows: Sequence[Row], config_path: str, total: int,
+              interrupted: bool, wall_s: float, engine: str,
+              plots: bool = True) -> Dict[str, Optional[Path]]:
+    out.mkdir(parents=True, exist_ok=True)
+    cols = columns(spec)
+    write_csv(out / "results.csv", rows, cols)
+    pq = out / "results.parquet"
+    has_pq = write_parquet(pq, rows, cols)
+    figs = figures(out, spec, rows) if plots else []
+    write_summary(out / "summary.md", spec, rows, config_path, total, interrupted, figs,
+                  wall_s, engine)
+    return {"csv": out / "results.csv", "parquet": pq if has_pq else None,
+            "summary": out / "summary.md"}
