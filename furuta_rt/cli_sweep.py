@@ -28,6 +28,9 @@ workers_option = click.option("--workers", type=click.IntRange(1, 4096), default
 scheduler_option = click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
                                 help="Run on this Dask scheduler instead of a local pool "
                                      "(needs the [cluster] extra).")
+timeout_option = click.option("--scheduler-timeout", type=click.FloatRange(0.1, 3600), default=10.0,
+                              show_default=True, metavar="S",
+                              help="How long to wait for the Dask scheduler to answer (s).")
 lanes_option = click.option("--lanes", type=click.IntRange(1, 8), default=None,
                             help="Experiments side by side in one C call (default 4; the "
                                  "numbers do not depend on it).")
@@ -39,13 +42,13 @@ def _load(config_path: str, sets: List[str]) -> Dict[str, Any]:
     return load(config_path, sets)
 
 
-def _client(scheduler: Optional[str]) -> Any:
+def _client(scheduler: Optional[str], timeout_s: float) -> Any:
     from .sweep_exec import ExecError, connect
 
     if not scheduler:
         return None
     try:
-        return connect(scheduler)
+        return connect(scheduler, timeout_s)
     except ExecError as e:
         raise click.UsageError(str(e)) from None
 
@@ -65,14 +68,15 @@ def _workers(workers: Optional[int]) -> int:
               help="Directory for results.csv, results.parquet, summary.md and figures.")
 @workers_option
 @scheduler_option
+@timeout_option
 @click.option("--batch-size", type=click.IntRange(1, 100000), default=None,
               help="Points per task (default: about 4 tasks per worker, at most 64 points).")
 @lanes_option
 @click.option("--no-plots", is_flag=True, help="No figures, even with matplotlib installed.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
-          workers: Optional[int], scheduler: Optional[str], batch_size: Optional[int],
-          lanes: Optional[int], no_plots: bool, quiet: bool) -> None:
+          workers: Optional[int], scheduler: Optional[str], scheduler_timeout: float,
+          batch_size: Optional[int], lanes: Optional[int], no_plots: bool, quiet: bool) -> None:
     """Run every free-run experiment a spec describes; one row per point.
 
     The points are the spec's grid (axes, zip) crossed with its seeded
@@ -93,7 +97,7 @@ def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
     if len(bad) == len(pts):
         raise click.UsageError(f"spec error: no point of {spec_path} can run; point 0: "
                                f"{bad[0].error}")
-    client = _client(scheduler)
+    client = _client(scheduler, scheduler_timeout)
     n_workers = _workers(workers)
     lanes = lanes or spec.lanes
     engine = (f"Dask at {scheduler}" if client is not None else
@@ -168,13 +172,14 @@ def _blank_outputs() -> Dict[str, Any]:
               help="Population per key (scipy's popsize).")
 @workers_option
 @scheduler_option
+@timeout_option
 @lanes_option
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Write the tuned keys here as a config snippet (nested YAML).")
 def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: str,
          objective: str, bounds_text: List[str], seed: int, maxiter: int, popsize: int,
-         workers: Optional[int], scheduler: Optional[str], lanes: Optional[int],
-         out_path: Optional[str]) -> None:
+         workers: Optional[int], scheduler: Optional[str], scheduler_timeout: float,
+         lanes: Optional[int], out_path: Optional[str]) -> None:
     """Find the values of --keys that minimise --objective with RMS{tau}
     within --budget-rms-tau (free-run experiments of the config).
 
@@ -197,7 +202,7 @@ def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: st
         bounds = tn.parse_bounds(bounds_text, keys, base)
     except tn.TuneError as e:
         raise click.UsageError(str(e)) from None
-    client = _client(scheduler)
+    client = _client(scheduler, scheduler_timeout)
     n_workers = _workers(workers)
     t0 = time.monotonic()
 
