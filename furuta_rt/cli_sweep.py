@@ -206,10 +206,15 @@ def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: st
     n_workers = _workers(workers)
     t0 = time.monotonic()
 
+    tty = sys.stderr.isatty()
+
     def progress(gen: int, best: Any) -> None:
         b = (f"best {objective} {best.objective:.6g}, RMS{{tau}} {best.row['rms_tau']:.4g}"
              if best else "nothing within the budget yet")
-        click.echo(f"\rgeneration {gen}/{maxiter + 1}: {b}        ", nl=False, err=True)
+        if tty:
+            click.echo(f"\rgeneration {gen}/{maxiter + 1}: {b}        ", nl=False, err=True)
+        elif gen % 5 == 0:
+            click.echo(f"generation {gen}/{maxiter + 1}: {b}", err=True)
 
     try:
         res = tn.tune(base, keys, budget_rms_tau, objective=objective, bounds=bounds, seed=seed,
@@ -221,7 +226,8 @@ def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: st
     finally:
         if client is not None:
             client.close()
-    click.echo("", err=True)
+    if tty:
+        click.echo("", err=True)
     wall = time.monotonic() - t0
     bl = res.baseline
     click.echo(f"searched {len(res.trials)} points in {wall:.1f} s, box "
@@ -254,13 +260,19 @@ def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: st
         k2 = analysis.kappa2(th, fl["delta1"])
         if k2 is not None:
             click.echo(f"  tuning condition: delta2 = {fl['delta2']:g} > kappa2 = {k2:.4f}")
-    if bl.feasible:
-        gain = bl.objective - b.objective
-        click.echo(f"  against the config's values: {objective} {bl.objective:.6g} -> "
-                   f"{b.objective:.6g} ({'better' if gain > 0 else 'not better'})")
+    bl_obj = bl.row.get(objective, math.nan)
+    if bl_obj == bl_obj:
+        verdict = ("better than" if b.objective < bl_obj else
+                   "NOT better than: no values in the box meet the budget and beat")
+        click.echo(f"  {objective} {b.objective:.6g}: {verdict} the config's own values' "
+                   f"{bl_obj:.6g}" + ("" if bl.feasible else
+                                      f" (at RMS{{tau}} {bl.row.get('rms_tau', math.nan):.4g} "
+                                      "N·m, over the budget)"))
     if out_path:
+        given = "".join(f" --set {s}" for s in sets)
         Path(out_path).write_text(
-            f"# furuta-rt tune --config {config_path}: {objective} = {b.objective:.6g}, "
-            f"RMS{{tau}} = {b.row['rms_tau']:.4g} N·m <= {budget_rms_tau:g}\n"
+            f"# furuta-rt tune --config {config_path}{given}\n"
+            f"# {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
+            f"<= {budget_rms_tau:g}\n"
             + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False))
         click.echo(f"  -> {out_path}")
