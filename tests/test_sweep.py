@@ -345,8 +345,29 @@ def test_grid_local_pool_and_dask_identical_and_equal_to_single_runs(tmp_path, d
                                  ["controller.fl.delta2=10"])
     summary = (local / "summary.md").read_text()
     assert "9 of 9 done" in summary and "Lowest MAV{e}" in summary
-    if pytest.importorskip("matplotlib", reason="no matplotlib: no figures"):
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:  # the plot extra is optional: no figures then
+        assert not (local / "heatmap_mav_e.png").exists()
+    else:
         assert (local / "heatmap_mav_e.png").stat().st_size > 1000
+
+
+def test_parquet_holds_the_same_table(tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow (the [cluster] extra) is not "
+                             "installed: no results.parquet")
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--set", "experiment.duration_s=2",
+                                  "--set", "experiment.window_s=[1, 2]", "--spec",
+                                  write(tmp_path, GRID), "--out", str(out), "--workers", "1",
+                                  "--quiet", "--no-plots"])
+    assert r.exit_code == 0, r.output
+    table = pq.read_table(out / "results.parquet").to_pylist()
+    rows = read_rows(out / "results.csv")
+    assert len(table) == len(rows) == 9
+    for t, c in zip(table, rows):
+        assert t["mav_e"] == float(c["mav_e"]) and t["controller.fl.kp"] == float(c["controller.fl.kp"])
+        assert t["state"] == c["state"] and t["point"] == int(c["point"])
 
 
 def test_grid_with_untuned_points_gives_error_rows(tmp_path):
