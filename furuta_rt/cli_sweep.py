@@ -261,7 +261,7 @@ def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: st
         if k2 is not None:
             click.echo(f"  tuning condition: delta2 = {fl['delta2']:g} > kappa2 = {k2:.4f}")
     bl_obj = bl.row.get(objective, math.nan)
-    if bl_obj == bl_obj:
+    if not math.isnan(bl_obj):
         verdict = ("better than" if b.objective < bl_obj else
                    "NOT better than: no values in the box meet the budget and beat")
         click.echo(f"  {objective} {b.objective:.6g}: {verdict} the config's own values' "

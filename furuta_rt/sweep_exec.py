@@ -14,7 +14,17 @@ import os
 import signal
 import sys
 import time
-from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, TextIO, Tuple
+from typing import (
+    Any,
+    Callable,
+    Dict,
+    Iterable,
+    List,
+    Optional,
+    Sequence,
+    TextIO,
+    Tuple,
+)
 
 Config = Dict[str, Any]
 Row = Dict[str, Any]
@@ -118,7 +128,7 @@ class Progress:
         left = (self.total - self.done) / rate if rate > 0 else float("nan")
         width = 24
         fill = int(width * self.done / self.total) if self.total else width
-        eta = "--:--" if left != left else f"{int(left) // 60:d}:{int(left) % 60:02d}"
+        eta = "--:--" if math.isnan(left) else f"{int(left) // 60:d}:{int(left) % 60:02d}"
         err = f", {self.errors} errors" if self.errors else ""
         return (f"[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} points, "
                 f"{rate:.1f}/s, {eta} left{err}")
@@ -210,7 +220,7 @@ def _run_pool(workers: int, bs: List[List[Item]], lanes: int,
             take(f.result())
         except BrokenProcessPool:
             take(lost_rows(futs[f], "lost: a worker process died running this batch"))
-        except Exception as e:  # noqa: BLE001 - a failed batch is rows, not a lost sweep
+        except Exception as e:
             take(lost_rows(futs[f], f"batch failed: {e.__class__.__name__}: {e}"))
 
     try:
@@ -261,7 +271,7 @@ def _run_dask(client: Any, bs: List[List[Item]], lanes: int,
             taken.add(f.key)
             try:
                 take(f.result())
-            except Exception as e:  # noqa: BLE001 - a failed batch is rows, not a lost sweep
+            except Exception as e:
                 take(lost_rows(batch_of[f.key], f"batch failed on the cluster: "
                                                 f"{e.__class__.__name__}: {e}"))
     except KeyboardInterrupt:

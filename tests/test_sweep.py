@@ -17,11 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
 from conftest import CONFIGS, ROOT
-from furuta_rt import config, core, experiment, params
+
+from furuta_rt import config, core, experiment, params, sweep_exec
 from furuta_rt import sweep as sw
-from furuta_rt import sweep_exec
 from furuta_rt.cli import main
 from furuta_rt.core import ffi, lib
 
@@ -240,6 +239,11 @@ def test_bad_specs_are_errors_that_name_the_key(text, fragment):
     assert fragment in str(e.value)
 
 
+def read_rows(path: Path) -> list:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def write(tmp_path: Path, text: str, name: str = "spec.yaml") -> str:
     p = tmp_path / name
     p.write_text(text)
@@ -268,7 +272,7 @@ def test_cli_perturbation_that_makes_m_singular(tmp_path):
                                   "experiment.duration_s=1", "--set", "experiment.window_s=[0.5, 1]",
                                   "--spec", write(tmp_path, some), "--out", str(out), "--workers", "1"])
     assert r.exit_code == 1, r.output
-    rows = list(csv.DictReader(open(out / "results.csv")))
+    rows = read_rows(out / "results.csv")
     bad = [x for x in rows if x["error"]]
     assert 0 < len(bad) < 40 and all("singular" in x["error"] for x in bad)
     assert all(x["mav_e"] != "nan" for x in rows if not x["error"])
@@ -292,8 +296,6 @@ def test_cli_scheduler_that_does_not_answer(tmp_path):
 # ---- the grid, locally and on Dask, against single runs -----------------------------------
 
 
-def read_rows(path: Path) -> list:
-    return list(csv.DictReader(open(path)))
 
 
 def single_run_summary(tmp_path: Path, sets: list) -> dict:
@@ -494,3 +496,27 @@ def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(tmp_path):
     assert 0 < len(rows) < 4000
     assert all(x["error"] == "" and float(x["mav_e"]) > 0 for x in rows)
     assert "interrupted" in (out / "summary.md").read_text()
+
+
+def test_batch_allocates_per_experiment_not_per_tick(tmp_path):
+    """The malloc-counting shim of test_noalloc around fr_batch_run: as many
+    allocations for 20 000 ticks as for 1 000 (the loop and plant of each
+    experiment, made before its first tick)."""
+    import shutil
+
+    from test_noalloc import build
+
+    shim, _ = build(tmp_path)
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    probe = tmp_path / "alloc_probe_batch"
+    csrc = ROOT / "csrc"
+    subprocess.run([cc, "-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-D_GNU_SOURCE",
+                    f"-I{csrc}", str(ROOT / "tests" / "c" / "alloc_probe_batch.c"),
+                    *sorted(str(p) for p in csrc.glob("*.c")), "-lm", "-lpthread", "-ldl", "-lrt",
+                    "-o", str(probe)], check=True)
+    proc = subprocess.run([str(probe)], env={**os.environ, "LD_PRELOAD": str(shim)},
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["armed"] == 1
+    assert out["allocs_1000"] == out["allocs_20000"] == 12  # a loop and a plant each

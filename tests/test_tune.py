@@ -8,13 +8,13 @@ import math
 import pytest
 import yaml
 from click.testing import CliRunner
-
 from conftest import CONFIGS
+
 from furuta_rt import analysis, config
 from furuta_rt.cli import main
 
 pytest.importorskip("scipy", reason="tune needs scipy (the [cluster] extra) and it is not installed")
-from furuta_rt import tune as tn  # noqa: E402
+from furuta_rt import tune as tn
 
 FL_FAST = str(CONFIGS / "paper" / "fl-fast.yaml")
 KEYS = "controller.fl.kp,controller.fl.delta1,controller.fl.delta2"

@@ -29,12 +29,11 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from furuta_rt import config, core, experiment, params, sweep_exec
+from furuta_rt import sweep as sw
+from furuta_rt.core import ffi
 
-from furuta_rt import config, core, experiment, params  # noqa: E402
-from furuta_rt import sweep as sw  # noqa: E402
-from furuta_rt import sweep_exec  # noqa: E402
-from furuta_rt.core import ffi  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def children_cpu() -> float:
@@ -71,7 +70,7 @@ def line(name: str, n: int, wall: float, cores: float, cpu: float = float("nan")
          note: str = "") -> None:
     rate = n / wall
     print(f"{name:44} {n:6d} {wall:8.2f} s {rate:9.1f}/s {rate / cores:9.1f}/s/core "
-          f"{cpu / n * 1e3 if cpu == cpu else float('nan'):9.2f} ms  {note}")
+          f"{cpu / n * 1e3:9.2f} ms  {note}")
 
 
 def main() -> None:
