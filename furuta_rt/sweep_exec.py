@@ -203,23 +203,33 @@ def execute(items: Sequence[Item], *, workers: int = 1, scheduler: Optional[str]
     return rows, False
 
 
+def _pool_context() -> Any:
+    import multiprocessing as mp
+
+    return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+
+
 def _run_pool(workers: int, bs: List[List[Item]], lanes: int,
               take: Callable[[List[Tuple[int, Row]]], None]) -> None:
-    import multiprocessing as mp
+    """The batches on one pool of worker processes.  A worker that dies
+    breaks the pool for every batch not yet finished: those are run again,
+    each in a process of its own (so a batch that kills its process again
+    loses only its own rows)."""
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(),
+                             initializer=_ignore_sigint)
     futs = {ex.submit(run_batch, b, lanes): b for b in bs}
     taken = set()
+    broken: List[List[Item]] = []
 
     def collect(f: Any) -> None:
         taken.add(f)
         try:
             take(f.result())
         except BrokenProcessPool:
-            take(lost_rows(futs[f], "lost: a worker process died running this batch"))
+            broken.append(futs[f])
         except Exception as e:
             take(lost_rows(futs[f], f"batch failed: {e.__class__.__name__}: {e}"))
 
@@ -240,6 +250,43 @@ def _run_pool(workers: int, bs: List[List[Item]], lanes: int,
                 collect(f)
         raise
     ex.shutdown(wait=True)
+    if broken:
+        _run_isolated(workers, broken, lanes, take)
+
+
+def _run_isolated(workers: int, bs: List[List[Item]], lanes: int,
+                  take: Callable[[List[Tuple[int, Row]]], None]) -> None:
+    """Each batch in a fresh process of its own, up to ``workers`` at once."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    todo = list(bs)
+    running: Dict[Any, Tuple[Any, List[Item]]] = {}
+    try:
+        while todo or running:
+            while todo and len(running) < workers:
+                b = todo.pop(0)
+                ex = ProcessPoolExecutor(max_workers=1, mp_context=_pool_context(),
+                                         initializer=_ignore_sigint)
+                running[ex.submit(run_batch, b, lanes)] = (ex, b)
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for f in done:
+                ex, b = running.pop(f)
+                try:
+                    take(f.result())
+                except BrokenProcessPool:
+                    take(lost_rows(b, "lost: the worker process died running this batch, "
+                                      "twice (the other batches ran)"))
+                except Exception as e:
+                    take(lost_rows(b, f"batch failed: {e.__class__.__name__}: {e}"))
+                ex.shutdown(wait=True)
+    except KeyboardInterrupt:
+        for f, (ex, _) in running.items():
+            ex.shutdown(wait=True, cancel_futures=True)
+        for f, (_, b) in running.items():
+            if f.done() and not f.cancelled() and f.exception() is None:
+                take(f.result())
+        raise
 
 
 def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:

@@ -520,3 +520,27 @@ def test_batch_allocates_per_experiment_not_per_tick(tmp_path):
     out = json.loads(proc.stdout)
     assert out["armed"] == 1
     assert out["allocs_1000"] == out["allocs_20000"] == 12  # a loop and a plant each
+
+
+def _dies_on_point_5(items, lanes=4):
+    if any(i == 5 for i, _ in items):
+        os._exit(1)  # a worker killed (a crash, the OOM killer)
+    return _real_run_batch(items, lanes)
+
+
+_real_run_batch = sweep_exec.run_batch
+
+
+def test_a_worker_that_dies_loses_only_its_batch(monkeypatch):
+    """The pool breaks when a worker dies: the unfinished batches run again,
+    each in a process of its own; only the batch that kills its process
+    again comes back as error rows."""
+    if "fork" not in __import__("multiprocessing").get_all_start_methods():
+        pytest.skip("needs the fork start method (the patched batch function is inherited)")
+    monkeypatch.setattr(sweep_exec, "run_batch", _dies_on_point_5)
+    cfg = short("pid", "experiment.duration_s=1", "experiment.window_s=[0.5, 1]")
+    rows, interrupted = sweep_exec.execute([(i, cfg) for i in range(12)], workers=2, size=2)
+    assert not interrupted and sorted(rows) == list(range(12))
+    lost = sorted(i for i, r in rows.items() if r["error"])
+    assert lost == [4, 5] and "died" in rows[5]["error"]
+    assert all(rows[i]["mav_e"] == rows[0]["mav_e"] for i in rows if i not in (4, 5))
