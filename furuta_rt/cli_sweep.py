@@ -93,7 +93,7 @@ def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
     except sw.SpecError as e:
         raise click.UsageError(f"spec error: {e}") from None
     pts = sw.points(spec, base)
-    bad = [p for p in pts if p.cfg is None]
+    bad = [p for p in pts if p.overrides is None]
     if len(bad) == len(pts):
         raise click.UsageError(f"spec error: no point of {spec_path} can run; point 0: "
                                f"{bad[0].error}")
@@ -115,10 +115,11 @@ def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
         progress.update(len(got), sum(1 for _, r in got if r.get("error")))
 
     t0 = time.monotonic()
-    good = [(p.index, p.cfg) for p in pts if p.cfg is not None]
+    good = [(p.index, p.overrides) for p in pts if p.overrides is not None]
     try:
         done, interrupted = sweep_exec.execute(good, workers=n_workers, client=client,
-                                               size=batch_size, lanes=lanes, on_rows=on_rows)
+                                               size=batch_size, lanes=lanes, on_rows=on_rows,
+                                               base=sw.sweep_base(spec, base))
     finally:
         if client is not None:
             client.close()

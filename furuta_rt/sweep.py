@@ -61,12 +61,22 @@ class SpecError(ValueError):
 @dataclass
 class Point:
     """One experiment: its index, the values it varies (dotted key -> value,
-    for the table), its config, or the error that keeps it from running."""
+    for the table), the config values it sets over the sweep's base
+    (checked: the point's whole config is valid), or the error that keeps it
+    from running.  The config itself is made when needed (:attr:`cfg`), so
+    a large sweep holds only the overrides."""
 
     index: int
     inputs: Dict[str, Any]
-    cfg: Optional[Config] = None
+    overrides: Optional[Dict[str, Any]] = None
     error: str = ""
+    base: Optional[Config] = field(default=None, repr=False, compare=False)
+
+    @property
+    def cfg(self) -> Optional[Config]:
+        if self.overrides is None or self.base is None:
+            return None
+        return apply(self.base, self.overrides)
 
 
 @dataclass
@@ -345,12 +355,24 @@ def sample_values(spec: Spec, sample: int, base: Config) -> Tuple[Dict[str, Any]
     return rand, factors
 
 
+def apply(base: Config, overrides: Dict[str, Any]) -> Config:
+    """A copy of base with the (already coerced) dotted-key values set."""
+    cfg = copy.deepcopy(base)
+    for k, v in overrides.items():
+        _set(cfg, k, v)
+    return cfg
+
+
+def sweep_base(spec: Spec, base: Config) -> Config:
+    """The base config with the spec's ``set`` applied: what every point's
+    overrides go over."""
+    return apply(base, spec.set)
+
+
 def points(spec: Spec, base: Config) -> List[Point]:
     """Every point of the spec over a validated base config, in order: the
     grid (first axis slowest), and within each grid point the samples."""
-    base = copy.deepcopy(base)
-    for k, v in spec.set.items():
-        _set(base, k, v)
+    base = sweep_base(spec, base)
     grid = list(itertools.product(*[vals for _, vals in spec.axes])) if spec.axes else [()]
     draws = [sample_values(spec, s, base) for s in range(spec.samples)] or [({}, {})]
     out: List[Point] = []
@@ -370,10 +392,12 @@ def points(spec: Spec, base: Config) -> List[Point]:
 def _make_point(index: int, base: Config, inputs: Dict[str, Any],
                 factors: Dict[str, float]) -> Point:
     cfg = copy.deepcopy(base)
+    overrides: Dict[str, Any] = {}
     try:
         for k, v in inputs.items():
             if k != "sample":
-                _set(cfg, k, _leaf("", k, "").coerce(k, v))
+                overrides[k] = _leaf("", k, "").coerce(k, v)
+                _set(cfg, k, overrides[k])
         if factors:
             th, beta = params.plant_theta(cfg)
             nominal = dict(zip(PLANT_MODEL_KEYS, list(th) + [beta]))
@@ -381,13 +405,14 @@ def _make_point(index: int, base: Config, inputs: Dict[str, Any],
                 name = k.split(".", 2)[2]
                 v = nominal[name] * f
                 inputs[k] = v
-                _set(cfg, k, cfgmod.schema_node(k).coerce(k, v))
+                overrides[k] = cfgmod.schema_node(k).coerce(k, v)
+                _set(cfg, k, overrides[k])
     except cfgmod.ConfigError as e:
         return Point(index, inputs, None, f"config error: {e}")
     errs = [f for f in validate.findings(cfg) if f.level == "error"]
     if errs:
         return Point(index, inputs, None, "; ".join(f"config error: {f.as_error()}" for f in errs))
-    return Point(index, inputs, cfg)
+    return Point(index, inputs, overrides, base=base)
 
 
 def check_base(cfg: Config, source: str = "") -> None:

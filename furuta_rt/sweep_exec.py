@@ -58,9 +58,14 @@ def result_row(r: Any) -> Row:
     }
 
 
-def run_batch(items: Sequence[Item], lanes: int = 4) -> List[Tuple[int, Row]]:
-    """Every point of a batch in one call into C; (index, row) per point."""
+def run_batch(items: Sequence[Item], lanes: int = 4,
+              base: Optional[Config] = None) -> List[Tuple[int, Row]]:
+    """Every point of a batch in one call into C; (index, row) per point.
+    An item is (index, config), or with ``base`` (index, the dotted-key
+    values that point sets over base)."""
     from . import params
+    from .sweep import apply
+
     from .core import CoreError, batch_run, ffi
 
     out: List[Tuple[int, Row]] = []
@@ -68,6 +73,8 @@ def run_batch(items: Sequence[Item], lanes: int = 4) -> List[Tuple[int, Row]]:
     exps = ffi.new("fr_batch_exp[]", max(len(items), 1))
     for idx, cfg in items:
         try:
+            if base is not None:
+                cfg = apply(base, cfg)
             params.batch_exp(exps[len(good)], cfg)
         except (KeyError, TypeError, ValueError, OverflowError) as e:
             out.append((idx, {"error": f"cannot build the experiment: {e}"}))
@@ -173,10 +180,10 @@ def lost_rows(batch: Sequence[Item], why: str) -> List[Tuple[int, Row]]:
 def execute(items: Sequence[Item], *, workers: int = 1, scheduler: Optional[str] = None,
             size: Optional[int] = None, lanes: int = 4,
             on_rows: Optional[Callable[[List[Tuple[int, Row]]], None]] = None,
-            client: Any = None) -> Tuple[Dict[int, Row], bool]:
-    """Run the items; returns ({index: row}, interrupted).  ``scheduler``: a
-    Dask scheduler address (tcp://HOST:PORT); otherwise ``workers``
-    processes (1: this process)."""
+            client: Any = None, base: Optional[Config] = None) -> Tuple[Dict[int, Row], bool]:
+    """Run the items (see :func:`run_batch`); returns ({index: row},
+    interrupted).  ``scheduler``: a Dask scheduler address (tcp://HOST:PORT);
+    otherwise ``workers`` processes (1: this process)."""
     rows: Dict[int, Row] = {}
     n_workers = workers
     if client is None and scheduler:
@@ -192,12 +199,12 @@ def execute(items: Sequence[Item], *, workers: int = 1, scheduler: Optional[str]
 
     try:
         if client is not None:
-            _run_dask(client, bs, lanes, take)
+            _run_dask(client, bs, lanes, base, take)
         elif workers <= 1:
             for b in bs:
-                take(run_batch(b, lanes))
+                take(run_batch(b, lanes, base))
         else:
-            _run_pool(workers, bs, lanes, take)
+            _run_pool(workers, bs, lanes, base, take)
     except KeyboardInterrupt:
         return rows, True
     return rows, False
@@ -209,7 +216,7 @@ def _pool_context() -> Any:
     return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
 
 
-def _run_pool(workers: int, bs: List[List[Item]], lanes: int,
+def _run_pool(workers: int, bs: List[List[Item]], lanes: int, base: Optional[Config],
               take: Callable[[List[Tuple[int, Row]]], None]) -> None:
     """The batches on one pool of worker processes.  A worker that dies
     breaks the pool for every batch not yet finished: those are run again,
@@ -220,7 +227,7 @@ def _run_pool(workers: int, bs: List[List[Item]], lanes: int,
 
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(),
                              initializer=_ignore_sigint)
-    futs = {ex.submit(run_batch, b, lanes): b for b in bs}
+    futs = {ex.submit(run_batch, b, lanes, base): b for b in bs}
     taken = set()
     broken: List[List[Item]] = []
 
@@ -251,10 +258,10 @@ def _run_pool(workers: int, bs: List[List[Item]], lanes: int,
         raise
     ex.shutdown(wait=True)
     if broken:
-        _run_isolated(workers, broken, lanes, take)
+        _run_isolated(workers, broken, lanes, base, take)
 
 
-def _run_isolated(workers: int, bs: List[List[Item]], lanes: int,
+def _run_isolated(workers: int, bs: List[List[Item]], lanes: int, base: Optional[Config],
                   take: Callable[[List[Tuple[int, Row]]], None]) -> None:
     """Each batch in a fresh process of its own, up to ``workers`` at once."""
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -268,7 +275,7 @@ def _run_isolated(workers: int, bs: List[List[Item]], lanes: int,
                 b = todo.pop(0)
                 ex = ProcessPoolExecutor(max_workers=1, mp_context=_pool_context(),
                                          initializer=_ignore_sigint)
-                running[ex.submit(run_batch, b, lanes)] = (ex, b)
+                running[ex.submit(run_batch, b, lanes, base)] = (ex, b)
             done, _ = wait(list(running), return_when=FIRST_COMPLETED)
             for f in done:
                 ex, b = running.pop(f)
@@ -306,11 +313,11 @@ def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
         raise ExecError(f"--scheduler {address}: {e}; give tcp://HOST:PORT") from None
 
 
-def _run_dask(client: Any, bs: List[List[Item]], lanes: int,
+def _run_dask(client: Any, bs: List[List[Item]], lanes: int, base: Optional[Config],
               take: Callable[[List[Tuple[int, Row]]], None]) -> None:
     from distributed import as_completed
 
-    futs = client.map(run_batch, bs, lanes=lanes, pure=False)
+    futs = client.map(run_batch, bs, lanes=lanes, base=base, pure=False)
     batch_of = {f.key: b for f, b in zip(futs, bs)}
     taken = set()
     try:

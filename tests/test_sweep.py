@@ -522,10 +522,10 @@ def test_batch_allocates_per_experiment_not_per_tick(tmp_path):
     assert out["allocs_1000"] == out["allocs_20000"] == 12  # a loop and a plant each
 
 
-def _dies_on_point_5(items, lanes=4):
+def _dies_on_point_5(items, lanes=4, base=None):
     if any(i == 5 for i, _ in items):
         os._exit(1)  # a worker killed (a crash, the OOM killer)
-    return _real_run_batch(items, lanes)
+    return _real_run_batch(items, lanes, base)
 
 
 _real_run_batch = sweep_exec.run_batch

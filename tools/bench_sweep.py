@@ -66,6 +66,14 @@ def items_for(cfg: dict, n: int) -> list:
     return [(p.index, p.cfg) for p in pts if p.cfg is not None]
 
 
+def overrides_for(cfg: dict, n: int) -> tuple:
+    """The same points as `furuta-rt sweep` ships them: (index, overrides)
+    items over one base config."""
+    spec = sw.parse_spec({"axes": {"controller.fl.kp": {"linspace": [1.0, 3.0, n]}}})
+    pts = sw.points(spec, cfg)
+    return [(p.index, p.overrides) for p in pts if p.overrides is not None], sw.sweep_base(spec, cfg)
+
+
 def line(name: str, n: int, wall: float, cores: float, cpu: float = float("nan"),
          note: str = "") -> None:
     rate = n / wall
@@ -119,7 +127,7 @@ def main() -> None:
 
     # 4. the local pool and Dask on the same n experiments
     t0 = time.perf_counter()
-    items = items_for(cfg, n)
+    items, base = overrides_for(cfg, n)
     prep = time.perf_counter() - t0
     print(f"  (making and checking the {n} points' configs in the parent: {prep:.2f} s, "
           "not in the figures below)")
@@ -133,7 +141,7 @@ def main() -> None:
             cluster = LocalCluster(n_workers=a.workers, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=40)
             client = Client(cluster)
-            sweep_exec.execute(items[: 4 * a.workers], client=client)  # warm the workers
+            sweep_exec.execute(items[: 4 * a.workers], client=client, base=base)  # warm up
     best = {"one": (1e9, 0.0), "pool": (1e9, 0.0), "dask": (1e9, 0.0)}
     ref = None
     for rnd in range(a.rounds):  # alternated, best of each: a busy machine's noise
@@ -142,11 +150,11 @@ def main() -> None:
                 continue
             c0, o0, t0 = children_cpu(), own_cpu(), time.perf_counter()
             if what == "one":
-                rows, _ = sweep_exec.execute(items, workers=1)
+                rows, _ = sweep_exec.execute(items, workers=1, base=base)
             elif what == "pool":
-                rows, _ = sweep_exec.execute(items, workers=a.workers)
+                rows, _ = sweep_exec.execute(items, workers=a.workers, base=base)
             else:
-                rows, _ = sweep_exec.execute(items, client=client)
+                rows, _ = sweep_exec.execute(items, client=client, base=base)
             w = time.perf_counter() - t0
             cpu = (own_cpu() - o0) if what == "one" else (children_cpu() - c0)
             if w < best[what][0]:
