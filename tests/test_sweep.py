@@ -470,14 +470,18 @@ def test_interrupt_keeps_what_finished():
         assert all(r["mav_e"] > 0 for r in rows.values())
 
 
-def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(tmp_path):
+@pytest.mark.parametrize("engine", ["pool", "dask"])
+def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(tmp_path, engine, request):
     """Ctrl-C on a real `furuta-rt sweep` process: exit 130, the rows that
-    finished in results.csv, no traceback."""
+    finished in results.csv, no traceback; on the pool and on Dask."""
+    how = ["--workers", "2"]
+    if engine == "dask":
+        how = ["--scheduler", request.getfixturevalue("dask_cluster").scheduler_address]
     spec_path = write(tmp_path, "samples: 4000\nseed: 1\n"
                                 "perturb: {plant.model.theta*: {relative: 0.05}}\n")
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "furuta_rt.cli", "sweep", "--config", FL_FAST,
-                             "--spec", spec_path, "--out", str(out), "--workers", "2",
+                             "--spec", spec_path, "--out", str(out), *how,
                              "--batch-size", "8", "--no-plots"],
                             stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=ROOT)
     deadline = time.monotonic() + 60
