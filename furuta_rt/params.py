@@ -5,7 +5,7 @@ The one place that knows both the YAML names and the C struct fields.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict
+from typing import Any, Dict, List, Tuple
 
 from .core import ffi, lib
 
@@ -69,7 +69,7 @@ def safety_params(cfg: Config) -> Any:
     return sp
 
 
-def plant_theta(cfg: Config) -> tuple:
+def plant_theta(cfg: Config) -> Tuple[List[float], float]:
     """(theta1..theta9, beta) of the simulated rig: each ``plant.model`` value,
     or the controllers' ``model`` value where it is null (not set)."""
     pm = cfg["plant"].get("model") or {}

@@ -116,9 +116,10 @@ def plant_model_findings(cfg: Config) -> List[Finding]:
     definite at every q2: det M >= theta1 theta4 - theta3^2 > 0."""
     from .params import plant_theta
 
+    b = cfg["backend"]
+    simulated = b["kind"] == "sim" or b["s626"]["library"] == "simulated"
     th, _ = plant_theta(cfg)
-    det0 = th[0] * th[3] - th[2] ** 2
-    if det0 > 0 or cfg["backend"]["kind"] != "sim":
+    if th[0] * th[3] - th[2] ** 2 > 0 or not simulated:
         return []
     return [Finding("error", "plant.model", {"theta1": th[0], "theta3": th[2], "theta4": th[3]},
                     f"theta1·theta4 > theta3² (got {th[0] * th[3]:.6g} <= {th[2] ** 2:.6g}): "
