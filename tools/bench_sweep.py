@@ -41,6 +41,18 @@ def children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def workers_cpu(pids: list) -> float:
+    """CPU time (s) of the Dask worker processes so far (psutil comes with
+    distributed)."""
+    import psutil
+
+    total = 0.0
+    for pid in pids:
+        t = psutil.Process(pid).cpu_times()
+        total += t.user + t.system
+    return total
+
+
 def own_cpu() -> float:
     return time.process_time()
 
@@ -132,6 +144,7 @@ def main() -> None:
     print(f"  (making and checking the {n} points' configs in the parent: {prep:.2f} s, "
           "not in the figures below)")
     client = cluster = None
+    dask_pids: list = []
     if not a.no_dask:
         try:
             from distributed import Client, LocalCluster
@@ -142,6 +155,7 @@ def main() -> None:
                                    dashboard_address=None, silence_logs=40)
             client = Client(cluster)
             sweep_exec.execute(items[: 4 * a.workers], client=client, base=base)  # warm up
+            dask_pids = list(client.run(os.getpid).values())
     best = {"one": (1e9, 0.0), "pool": (1e9, 0.0), "dask": (1e9, 0.0)}
     ref = None
     for rnd in range(a.rounds):  # alternated, best of each: a busy machine's noise
@@ -149,6 +163,7 @@ def main() -> None:
             if what == "dask" and client is None:
                 continue
             c0, o0, t0 = children_cpu(), own_cpu(), time.perf_counter()
+            d0 = workers_cpu(dask_pids) if what == "dask" else 0.0
             if what == "one":
                 rows, _ = sweep_exec.execute(items, workers=1, base=base)
             elif what == "pool":
@@ -156,7 +171,11 @@ def main() -> None:
             else:
                 rows, _ = sweep_exec.execute(items, client=client, base=base)
             w = time.perf_counter() - t0
-            cpu = (own_cpu() - o0) if what == "one" else (children_cpu() - c0)
+            # all the CPU the engine took: this process (for Dask: the scheduler, the
+            # nannies and the client) and its workers
+            cpu = own_cpu() - o0 + (children_cpu() - c0 if what == "pool" else 0.0)
+            if what == "dask":
+                cpu += workers_cpu(dask_pids) - d0
             if w < best[what][0]:
                 best[what] = (w, cpu)
             ref = ref or rows
@@ -168,9 +187,10 @@ def main() -> None:
     line(f"local pool, {a.workers} workers", n, w2, a.workers, cpu2,
          f"{w1 / w2:.2f}x one worker (target >= 1.8x)")
     if client is not None:
-        w3, _ = best["dask"]
-        line(f"Dask LocalCluster, {a.workers} worker processes", n, w3, a.workers,
-             note=f"{100 * (w3 / w2 - 1):+.1f} % against the pool (target <= +10 %)")
+        w3, cpu3 = best["dask"]
+        line(f"Dask LocalCluster, {a.workers} worker processes", n, w3, a.workers, cpu3,
+             note=f"wall {100 * (w3 / w2 - 1):+.1f} %, CPU {100 * (cpu3 / cpu2 - 1):+.1f} % "
+                  "against the pool (target <= +10 %)")
         client.close()
         cluster.close()
 
