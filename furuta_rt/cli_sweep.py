@@ -131,8 +131,12 @@ def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
         if p.index in rows:
             table.append({"point": p.index, **p.inputs, **_blank_outputs(), **rows[p.index]})
     out = Path(out_dir)
-    files = sweep_out.write_all(out, spec, table, config_path, len(pts), interrupted, wall,
-                                engine, plots=not no_plots)
+    try:
+        files = sweep_out.write_all(out, spec, table, config_path, len(pts), interrupted, wall,
+                                    engine, plots=not no_plots)
+    except OSError as e:
+        raise click.ClickException(f"cannot write the results to {out}: {e.strerror or e}; "
+                                   "give --out a directory you may write") from None
     n_err = sum(1 for r in table if r.get("error"))
     click.echo(f"{len(table)} of {len(pts)} points in {wall:.1f} s "
                f"({len(table) / wall if wall > 0 else math.inf:.1f}/s), {n_err} with errors -> "
