@@ -175,14 +175,32 @@ def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") ->
         made.append(name)
     if spec.samples > 1:
         ran = [r for r in rows if not r.get("error")]
-        vals = [r["mav_e"] for r in ran if r.get("state") != "TRIPPED"
-                and isinstance(r.get("mav_e"), float) and math.isfinite(r["mav_e"])]
-        n_trip = sum(r.get("state") == "TRIPPED" for r in ran)
-        fig, ax = plt.subplots(figsize=(6, 4))
-        if vals:
-            ax.hist(vals, bins=min(50, max(5, len(vals) // 5)), color="tab:blue")
+        keys = spec.grid_keys
+        groups: Dict[tuple, List[Row]] = {}
+        for r in ran:
+            groups.setdefault(tuple(r.get(k) for k in keys), []).append(r)
+        if len(groups) > 8:  # too many to tell apart: one distribution
+            groups = {(): ran}
+        fig, ax = plt.subplots(figsize=(6.5, 4))
+        allv = [r["mav_e"] for r in ran if isinstance(r.get("mav_e"), float)
+                and math.isfinite(r["mav_e"]) and r.get("state") != "TRIPPED"]
+        bins = np.histogram_bin_edges(allv, bins=min(50, max(5, len(allv) // 5))) if allv else 10
+        for g, rs in groups.items():
+            vals = [r["mav_e"] for r in rs if r.get("state") != "TRIPPED"
+                    and isinstance(r.get("mav_e"), float) and math.isfinite(r["mav_e"])]
+            n_trip = sum(r.get("state") == "TRIPPED" for r in rs)
+            label = ", ".join(f"{k.split('.')[-1]} = {v:g}" if isinstance(v, (int, float))
+                              else f"{k.split('.')[-1]} = {v}" for k, v in zip(keys, g))
+            label = (label + ": " if label else "") + f"trip rate {100.0 * n_trip / len(rs):.1f} %"
+            if vals:
+                ax.hist(vals, bins=bins, histtype="stepfilled" if len(groups) == 1 else "step",
+                        lw=1.5, label=label)
+            else:
+                ax.plot([], [], label=label)
+        ax.legend(fontsize=8)
         ax.set_xlabel("MAV{e} (rad)")
-        ax.set_ylabel("points")
+        ax.set_ylabel("points that did not trip")
+        n_trip = sum(r.get("state") == "TRIPPED" for r in ran)
         rate = 100.0 * n_trip / len(ran) if ran else float("nan")
         what = "model error" if spec.perturb else "random draws"
         ax.set_title(f"MAV{{e}} under {what}: {len(ran)} runs, trip rate {rate:.1f} %")
