@@ -43,14 +43,20 @@ def _load(config_path: str, sets: List[str]) -> Dict[str, Any]:
 
 
 def _client(scheduler: Optional[str], timeout_s: float) -> Any:
-    from .sweep_exec import ExecError, connect
+    from .sweep_exec import ExecError, check_workers, connect
 
     if not scheduler:
         return None
     try:
-        return connect(scheduler, timeout_s)
+        client = connect(scheduler, timeout_s)
     except ExecError as e:
         raise click.UsageError(str(e)) from None
+    try:
+        check_workers(client, timeout_s)
+    except ExecError as e:
+        client.close()
+        raise click.UsageError(str(e)) from None
+    return client
 
 
 def _workers(workers: Optional[int]) -> int:

@@ -64,9 +64,8 @@ def run_batch(items: Sequence[Item], lanes: int = 4,
     An item is (index, config), or with ``base`` (index, the dotted-key
     values that point sets over base)."""
     from . import params
-    from .sweep import apply
-
     from .core import CoreError, batch_run, ffi
+    from .sweep import apply
 
     out: List[Tuple[int, Row]] = []
     good: List[int] = []
@@ -189,7 +188,7 @@ def execute(items: Sequence[Item], *, workers: int = 1, scheduler: Optional[str]
     if client is None and scheduler:
         client = connect(scheduler)
     if client is not None:
-        n_workers = max(1, sum(client.nthreads().values()))
+        n_workers = check_workers(client)
     bs = batches(items, size or batch_size(len(items), n_workers, lanes))
 
     def take(got: List[Tuple[int, Row]]) -> None:
@@ -288,9 +287,9 @@ def _run_isolated(workers: int, bs: List[List[Item]], lanes: int, base: Optional
                     take(lost_rows(b, f"batch failed: {e.__class__.__name__}: {e}"))
                 ex.shutdown(wait=True)
     except KeyboardInterrupt:
-        for f, (ex, _) in running.items():
+        for ex, _ in running.values():
             ex.shutdown(wait=True, cancel_futures=True)
-        for f, (_, b) in running.items():
+        for f in running:
             if f.done() and not f.cancelled() and f.exception() is None:
                 take(f.result())
         raise
@@ -311,6 +310,40 @@ def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
                         "`dask worker ADDRESS` on each machine) or fix --scheduler") from None
     except ValueError as e:
         raise ExecError(f"--scheduler {address}: {e}; give tcp://HOST:PORT") from None
+
+
+def _worker_version() -> str:
+    """furuta-rt's version and the C batch entry's, where this runs."""
+    from importlib.metadata import version
+
+    from .core import ffi  # the C core loads there too
+
+    return f"{version('furuta-rt')} (fr_batch_exp {ffi.sizeof('fr_batch_exp')} bytes)"
+
+
+def check_workers(client: Any, timeout_s: float = CONNECT_TIMEOUT_S,
+                  expected: Optional[str] = None) -> int:
+    """The cluster's worker threads, once every worker has shown it can run
+    a batch (furuta-rt of this version imports there); an ExecError
+    otherwise, before any work."""
+    deadline = time.monotonic() + timeout_s
+    while not client.nthreads():
+        if time.monotonic() > deadline:
+            raise ExecError(f"the Dask scheduler has no workers after {timeout_s:g} s: start "
+                            "some (`dask worker ADDRESS --nthreads 1`)")
+        time.sleep(0.1)
+    mine = expected or _worker_version()
+    try:
+        seen = client.run(_worker_version)
+    except Exception as e:
+        raise ExecError(f"the Dask workers cannot run furuta-rt ({e.__class__.__name__}: {e}): "
+                        f"install furuta-rt[cluster] {mine.split()[0]} on every worker") from None
+    wrong = {w: v for w, v in seen.items() if v != mine}
+    if wrong:
+        w, v = next(iter(wrong.items()))
+        raise ExecError(f"Dask worker {w} runs furuta-rt {v}, this is {mine}: install the same "
+                        "version on every worker")
+    return max(1, sum(client.nthreads().values()))
 
 
 def _run_dask(client: Any, bs: List[List[Item]], lanes: int, base: Optional[Config],

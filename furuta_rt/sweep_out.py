@@ -184,7 +184,8 @@ def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") ->
         fig, ax = plt.subplots(figsize=(6.5, 4))
         allv = [r["mav_e"] for r in ran if isinstance(r.get("mav_e"), float)
                 and math.isfinite(r["mav_e"]) and r.get("state") != "TRIPPED"]
-        bins = np.histogram_bin_edges(allv, bins=min(50, max(5, len(allv) // 5))) if allv else 10
+        bins: Any = (list(np.histogram_bin_edges(allv, bins=min(50, max(5, len(allv) // 5))))
+                     if allv else 10)
         for g, rs in groups.items():
             vals = [r["mav_e"] for r in rs if r.get("state") != "TRIPPED"
                     and isinstance(r.get("mav_e"), float) and math.isfinite(r["mav_e"])]

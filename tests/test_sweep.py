@@ -548,3 +548,14 @@ def test_a_worker_that_dies_loses_only_its_batch(monkeypatch):
     lost = sorted(i for i, r in rows.items() if r["error"])
     assert lost == [4, 5] and "died" in rows[5]["error"]
     assert all(rows[i]["mav_e"] == rows[0]["mav_e"] for i in rows if i not in (4, 5))
+
+
+def test_dask_workers_are_checked_before_any_work(dask_cluster):
+    """A worker with another furuta-rt is an error up front, not a table of
+    failed rows."""
+    from distributed import Client
+
+    with Client(dask_cluster.scheduler_address) as client:
+        assert sweep_exec.check_workers(client) == 2
+        with pytest.raises(sweep_exec.ExecError, match="install the same version"):
+            sweep_exec.check_workers(client, expected="0.0-other")
