@@ -330,17 +330,18 @@ def dask_cluster():
     cluster.close()
 
 
-def test_grid_local_pool_and_dask_identical_and_equal_to_single_runs(tmp_path, dask_cluster):
-    spec_path = write(tmp_path, GRID)
-    local, remote = tmp_path / "local", tmp_path / "dask"
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec", spec_path, "--out",
-                                  str(local), "--workers", "2", "--quiet"])
+def run_grid_locally(tmp_path: Path) -> Path:
+    local = tmp_path / "local"
+    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec", write(tmp_path, GRID),
+                                  "--out", str(local), "--workers", "2", "--quiet"])
     assert r.exit_code == 0, r.output
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec", spec_path, "--out",
-                                  str(remote), "--scheduler", dask_cluster.scheduler_address,
-                                  "--batch-size", "2", "--quiet"])
-    assert r.exit_code == 0, r.output
-    assert (local / "results.csv").read_bytes() == (remote / "results.csv").read_bytes()
+    return local
+
+
+def test_grid_rows_equal_single_runs(tmp_path):
+    """A 3x3 gain grid on the local pool: each row is `run --free-run
+    --summary-json` of its point."""
+    local = run_grid_locally(tmp_path)
     rows = read_rows(local / "results.csv")
     assert len(rows) == 9 and not any(x["error"] for x in rows)
     check_rows_equal_single_runs(tmp_path, rows, ["controller.fl.kp", "controller.fl.delta1"],
@@ -353,6 +354,19 @@ def test_grid_local_pool_and_dask_identical_and_equal_to_single_runs(tmp_path, d
         assert not (local / "heatmap_mav_e.png").exists()
     else:
         assert (local / "heatmap_mav_e.png").stat().st_size > 1000
+
+
+def test_grid_on_dask_identical_to_the_local_pool(tmp_path, dask_cluster):
+    """The same grid on a Dask LocalCluster with 2 workers (small batches, so
+    both workers take some): the same results.csv, byte for byte."""
+    local = run_grid_locally(tmp_path)
+    remote = tmp_path / "dask"
+    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec", str(tmp_path / "spec.yaml"),
+                                  "--out", str(remote), "--scheduler", dask_cluster.scheduler_address,
+                                  "--batch-size", "2", "--quiet"])
+    assert r.exit_code == 0, r.output
+    assert (local / "results.csv").read_bytes() == (remote / "results.csv").read_bytes()
+    assert "Dask at tcp://" in (remote / "summary.md").read_text()
 
 
 def test_parquet_holds_the_same_table(tmp_path):
