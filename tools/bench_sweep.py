@@ -156,7 +156,9 @@ def main() -> None:
             client = Client(cluster)
             sweep_exec.execute(items[: 4 * a.workers], client=client, base=base)  # warm up
             dask_pids = list(client.run(os.getpid).values())
-    best = {"one": (1e9, 0.0), "pool": (1e9, 0.0), "dask": (1e9, 0.0)}
+    # the best wall and the least CPU of each engine over the rounds (on a busy
+    # machine both only grow with the other load)
+    best = {"one": (1e9, 1e9), "pool": (1e9, 1e9), "dask": (1e9, 1e9)}
     ref = None
     for rnd in range(a.rounds):  # alternated, best of each: a busy machine's noise
         for what in ("one", "pool", "dask"):
@@ -176,8 +178,7 @@ def main() -> None:
             cpu = own_cpu() - o0 + (children_cpu() - c0 if what == "pool" else 0.0)
             if what == "dask":
                 cpu += workers_cpu(dask_pids) - d0
-            if w < best[what][0]:
-                best[what] = (w, cpu)
+            best[what] = (min(best[what][0], w), min(best[what][1], cpu))
             ref = ref or rows
             assert same(rows, ref)
         print(f"  round {rnd + 1}: load average {os.getloadavg()[0]:.2f}")
