@@ -120,6 +120,14 @@ def write_summary(path: Path, spec: Spec, rows: Sequence[Row], config_path: str,
     path.write_text("\n".join(lines))
 
 
+def _label(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_label(x) for x in v) + "]"
+    return str(v)
+
+
 def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") -> List[str]:
     """The figures that fit the spec, written as PNG; [] without matplotlib."""
     try:
@@ -156,8 +164,8 @@ def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") ->
             z = np.where(ok > 0, z / np.maximum(ok, 1), np.nan)
         fig, ax = plt.subplots(figsize=(6, 4.5))
         im = ax.imshow(z, origin="lower", aspect="auto", cmap="viridis")
-        ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
-        ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+        ax.set_xticks(range(len(xs)), [_label(x) for x in xs])
+        ax.set_yticks(range(len(ys)), [_label(y) for y in ys])
         ax.set_xlabel(kx)
         ax.set_ylabel(ky)
         for i in range(len(ys)):
@@ -190,8 +198,7 @@ def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") ->
             vals = [r["mav_e"] for r in rs if r.get("state") != "TRIPPED"
                     and isinstance(r.get("mav_e"), float) and math.isfinite(r["mav_e"])]
             n_trip = sum(r.get("state") == "TRIPPED" for r in rs)
-            label = ", ".join(f"{k.split('.')[-1]} = {v:g}" if isinstance(v, (int, float))
-                              else f"{k.split('.')[-1]} = {v}" for k, v in zip(keys, g))
+            label = ", ".join(f"{k.split('.')[-1]} = {_label(v)}" for k, v in zip(keys, g))
             label = (label + ": " if label else "") + f"trip rate {100.0 * n_trip / len(rs):.1f} %"
             if vals:
                 ax.hist(vals, bins=bins, histtype="stepfilled" if len(groups) == 1 else "step",
@@ -220,7 +227,13 @@ def write_all(out: Path, spec: Spec, rows: Sequence[Row], config_path: str, tota
     write_csv(out / "results.csv", rows, cols)
     pq = out / "results.parquet"
     has_pq = write_parquet(pq, rows, cols)
-    figs = figures(out, spec, rows) if plots else []
+    try:
+        figs = figures(out, spec, rows) if plots else []
+    except Exception as e:  # a figure never costs the table
+        import sys
+
+        print(f"warning: no figures ({e.__class__.__name__}: {e})", file=sys.stderr)
+        figs = []
     write_summary(out / "summary.md", spec, rows, config_path, total, interrupted, figs,
                   wall_s, engine)
     return {"csv": out / "results.csv", "parquet": pq if has_pq else None,

@@ -573,3 +573,24 @@ def test_dask_workers_are_checked_before_any_work(dask_cluster):
         assert sweep_exec.check_workers(client) == 2
         with pytest.raises(sweep_exec.ExecError, match="install the same version"):
             sweep_exec.check_workers(client, expected="0.0-other")
+
+
+def test_list_valued_keys_as_axes(tmp_path):
+    """An axis over a list-valued key (tau_pid's gains): its values in the
+    table as written, the figures made, each row its own run."""
+    text = ("set: {experiment.duration_s: 2, experiment.window_s: [1, 2]}\n"
+            "axes:\n  controller.pid.k_pd: [[1.62, 8.1, 0.89, 1.18], [2.0, 9.0, 1.0, 1.3]]\n"
+            "  controller.pid.k_i: [[0.17, 1.75], [0.3, 2.0]]\n")
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["sweep", "--config", str(CONFIGS / "paper" / "pid-fast.yaml"),
+                                  "--spec", write(tmp_path, text), "--out", str(out),
+                                  "--workers", "1", "--quiet"])
+    assert r.exit_code == 0, r.output
+    rows = read_rows(out / "results.csv")
+    assert rows[3]["controller.pid.k_pd"] == "[2.0, 9.0, 1.0, 1.3]"
+    assert len({x["mav_e"] for x in rows}) == 4
+    cfg = config.load_config(CONFIGS / "paper" / "pid-fast.yaml",
+                             ["experiment.duration_s=2", "experiment.window_s=[1, 2]",
+                              "controller.pid.k_pd=[2.0, 9.0, 1.0, 1.3]",
+                              "controller.pid.k_i=[0.3, 2.0]"])
+    assert float(rows[3]["mav_e"]) == experiment.free_run(cfg).indexes["mav_e"]
