@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import click
 
-from furuta_rt.cli import analysis, check, commission, control, logs, run, scope, velocity
+from furuta_rt.cli import analysis, check, commission, control, logs, run, scope, sweep, velocity
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -16,7 +16,7 @@ def main() -> None:
 
 for _cmd in (run.run, run.daemon, control.status, *control.SIMPLE, control.set_cmd, control.sim,
              check.check, check.safe_off, check.hw, logs.log, analysis.design, analysis.report,
-             commission.identify, velocity.velocity, scope.scope):
+             commission.identify, velocity.velocity, scope.scope, sweep.sweep, sweep.tune):
     main.add_command(_cmd)
 check.hw.add_command(commission.calibrate)
 

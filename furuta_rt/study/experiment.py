@@ -64,6 +64,15 @@ def end_state(cfg: Config, recs: np.ndarray, trip_cause: str = "none") -> str:
     return STOPPED
 
 
+def batch_end_state(r: Any) -> str:
+    """The end state of one ``fr_batch_result`` (csrc/batch.c, a sweep's
+    point): the one :func:`end_state` gives the free-run of its experiment,
+    which batch.c arms before its first tick and runs to its last."""
+    if r.trip_cause != lib.FR_TRIP_NONE or r.state == lib.FR_STATE_TRIPPED:
+        return TRIPPED
+    return COMPLETED if r.state == lib.FR_STATE_ENGAGED else STOPPED
+
+
 def judge(cfg: Config, recs: np.ndarray, trip_cause: str, wall_s: float,
           loop: Optional[Dict[str, Any]] = None, log_path: Optional[str] = None) -> RunResult:
     """The indexes over the configured window and the end state of a run."""
