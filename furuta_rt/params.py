@@ -137,3 +137,14 @@ def plant_params(cfg: Config) -> Any:
 def n_ticks(cfg: Config) -> int:
     """Ticks k = 0..N for a run of duration_s: N + 1 records."""
     return int(round(cfg["experiment"]["duration_s"] / cfg["loop"]["period_s"])) + 1
+
+
+def batch_exp(e: Any, cfg: Config) -> None:
+    """Fill one fr_batch_exp (csrc/batch.c) from a validated config: the
+    experiment `run --free-run` runs (heartbeat off, as experiment.free_run)."""
+    free = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
+    e.loop = loop_params(free)[0]
+    e.safety = safety_params(free)[0]
+    e.plant = plant_params(free)[0]
+    e.n_ticks = n_ticks(free)
+    e.window_s = list(free["experiment"]["window_s"])

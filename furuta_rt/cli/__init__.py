@@ -14,6 +14,7 @@ from furuta_rt.cli import (
     logs,
     run,
     scope,
+    sweep,
     velocity,
 )
 
@@ -27,7 +28,7 @@ def main() -> None:
 for _cmd in (run.run, run.daemon, control.status, *control.SIMPLE, control.set_cmd,
              control.get_cmd, control.sim, configcmd.config_group, check.check, check.safe_off,
              check.hw, logs.log, analysis.design, analysis.report, commission.identify,
-             velocity.velocity, scope.scope):
+             velocity.velocity, scope.scope, sweep.sweep, sweep.tune):
     main.add_command(_cmd)
 check.hw.add_command(commission.calibrate)
 

@@ -154,7 +154,8 @@ def commissioning_findings(cfg: Config) -> List[Finding]:
     th, _ = params.plant_theta(cfg)
     if not th[0] * th[3] > th[2] ** 2:
         out.append(Finding("error", "plant.model", {f"theta{i + 1}": th[i] for i in (0, 2, 3)},
-                           "theta1·theta4 > theta3² for the simulated rig (M positive definite)"))
+                           "theta1·theta4 > theta3² for the simulated rig (M positive definite; "
+                           "otherwise M(q) is singular at q2 = 0)"))
     return out
 
 
