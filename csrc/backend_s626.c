@@ -11,6 +11,12 @@
  *      are one period (less the compute time) old when used.
  *   0: two lists: the encoders at the start of the tick (fresh positions),
  *      the DAC at the end.
+ * With the charge pump (fr_s626_params.charge_pump) the write list also
+ * toggles one DIO bit, right after the DAC: [DAC, pump, enc A, enc B] and
+ * [DAC, pump]; an external circuit enables the amplifier only while it
+ * toggles, so a stalled or dead process, or a vanished device, leaves the
+ * motor without torque whatever the DAC holds (docs/safety.md).  safe_off
+ * sets the pump bit to 0 (after the DAC, and even when the DAC fails).
  * A list that does not return n_insns is a fault: the call returns FR_EIO
  * and the loop trips; the next read reports FR_EIO too.
  *
@@ -64,10 +70,10 @@ typedef struct {
     void *dl;
     comedi_api c;
     comedi_t *dev;
-    int locked_ao, locked_counter;
+    int locked_ao, locked_counter, locked_cp;
     /* the per-tick lists, built once at open (nothing allocates per tick) */
-    lsampl_t dac_data, enc_data[2];
-    comedi_insn insns[3];
+    lsampl_t dac_data, enc_data[2], cp_data;
+    comedi_insn insns[4];
     comedi_insnlist combined, reads, write1;
     uint32_t raw_prev[2];
     int64_t count[2];
@@ -176,6 +182,7 @@ static int s626_write(fr_backend *b, double tau)
 {
     fr_s626 *s = (fr_s626 *)b;
     s->dac_data = fr_s626_code(&s->p, tau);
+    s->cp_data ^= 1u; /* the pump: one edge per tick */
     int rc = run_list(s, s->p.combined_io ? &s->combined : &s->write1);
     if (rc != FR_OK)
         return rc;
@@ -191,6 +198,10 @@ static int s626_safe_off(fr_backend *b)
 {
     fr_s626 *s = (fr_s626 *)b;
     int ret = s->c.data_write(s->dev, s->p.ao_subdev, s->p.ao_channel, 0, 0, S626_DAC_ZERO);
+    if (s->p.charge_pump) { /* stop the pump even if the DAC failed */
+        s->cp_data = 0;
+        s->c.data_write(s->dev, s->p.cp_subdev, s->p.cp_channel, 0, 0, 0);
+    }
     if (ret < 0)
         return FR_EIO;
     b->last_tau = 0.0;
@@ -205,6 +216,8 @@ static void s626_close(fr_backend *b)
             s->c.unlock(s->dev, s->p.ao_subdev);
         if (s->locked_counter)
             s->c.unlock(s->dev, s->p.counter_subdev);
+        if (s->locked_cp)
+            s->c.unlock(s->dev, s->p.cp_subdev);
         s->c.close(s->dev);
     }
     if (s->dl)
@@ -283,7 +296,9 @@ static int expect_subdev(fr_s626 *s, unsigned subdev, int type, unsigned chan, c
     if ((int)subdev >= nsub || s->c.get_subdevice_type(s->dev, subdev) != type ||
         (int)chan >= s->c.get_n_channels(s->dev, subdev)) {
         seterr(err, n, "%s has no %s channel %u on subdevice %u: is it a Sensoray 626 "
-               "(driver s626)?", s->p.device, type == COMEDI_SUBD_AO ? "analog output" : "counter",
+               "(driver s626)?", s->p.device,
+               type == COMEDI_SUBD_AO ? "analog output"
+                                      : type == COMEDI_SUBD_DIO ? "digital I/O" : "counter",
                chan, subdev);
         return FR_EINVAL;
     }
@@ -318,7 +333,9 @@ int fr_s626_open(const fr_s626_params *p, fr_backend **out, char *err, size_t er
         (rc = expect_subdev(s, p->counter_subdev, COMEDI_SUBD_COUNTER, p->enc_channel[0], err,
                             errlen)) ||
         (rc = expect_subdev(s, p->counter_subdev, COMEDI_SUBD_COUNTER, p->enc_channel[1], err,
-                            errlen)))
+                            errlen)) ||
+        (p->charge_pump &&
+         (rc = expect_subdev(s, p->cp_subdev, COMEDI_SUBD_DIO, p->cp_channel, err, errlen))))
         goto fail;
     if (s->c.get_maxdata(s->dev, p->ao_subdev, p->ao_channel) < S626_DAC_MAX) {
         seterr(err, errlen, "%s: the analog output's maxdata is below %u: not an s626 DAC",
@@ -328,12 +345,26 @@ int fr_s626_open(const fr_s626_params *p, fr_backend **out, char *err, size_t er
     }
     s->locked_ao = s->c.lock(s->dev, p->ao_subdev) >= 0;
     s->locked_counter = s->locked_ao && s->c.lock(s->dev, p->counter_subdev) >= 0;
-    if (!s->locked_ao || !s->locked_counter) {
+    s->locked_cp = p->charge_pump && s->locked_counter && s->c.lock(s->dev, p->cp_subdev) >= 0;
+    if (!s->locked_ao || !s->locked_counter || (p->charge_pump && !s->locked_cp)) {
         seterr(err, errlen, "cannot lock %s subdevices %u and %u (%s): another process uses the "
                "board (is a furuta-rt daemon running?)", s->p.device, p->ao_subdev,
                p->counter_subdev, cerr(s));
         rc = FR_EIO;
         goto fail;
+    }
+    /* the pump's bit an output, at 0 (the amplifier stays disabled) */
+    if (p->charge_pump) {
+        lsampl_t d[2] = {INSN_CONFIG_DIO_OUTPUT, 0};
+        comedi_insn cfg = {INSN_CONFIG, 1, d, p->cp_subdev, CR_PACK(p->cp_channel, 0, 0),
+                           {0, 0, 0}};
+        comedi_insnlist l = {1, &cfg};
+        if (s->c.do_insnlist(s->dev, &l) != 1) {
+            seterr(err, errlen, "cannot make DIO %u channel %u of %s an output for the charge "
+                   "pump (%s)", p->cp_subdev, p->cp_channel, s->p.device, cerr(s));
+            rc = FR_EIO;
+            goto fail;
+        }
     }
     /* zero torque first, then the counters: preload via INSN_CONFIG, n = 1 */
     if (s626_safe_off(&s->base) != FR_OK) {
@@ -353,15 +384,20 @@ int fr_s626_open(const fr_s626_params *p, fr_backend **out, char *err, size_t er
             goto fail;
         }
     }
-    /* the lists, built once: [DAC, enc A, enc B]; the reads alone; the DAC */
+    /* the lists, built once: [DAC, (pump,) enc A, enc B]; the reads alone;
+     * the DAC (and the pump) */
+    unsigned nw = p->charge_pump ? 2u : 1u;
     s->insns[0] = (comedi_insn){INSN_WRITE, 1, &s->dac_data, p->ao_subdev,
                                 CR_PACK(p->ao_channel, 0, 0), {0, 0, 0}};
+    if (p->charge_pump)
+        s->insns[1] = (comedi_insn){INSN_WRITE, 1, &s->cp_data, p->cp_subdev,
+                                    CR_PACK(p->cp_channel, 0, 0), {0, 0, 0}};
     for (int j = 0; j < 2; j++)
-        s->insns[1 + j] = (comedi_insn){INSN_READ, 1, &s->enc_data[j], p->counter_subdev,
-                                        CR_PACK(p->enc_channel[j], 0, 0), {0, 0, 0}};
-    s->combined = (comedi_insnlist){3, &s->insns[0]};
-    s->reads = (comedi_insnlist){2, &s->insns[1]};
-    s->write1 = (comedi_insnlist){1, &s->insns[0]};
+        s->insns[nw + j] = (comedi_insn){INSN_READ, 1, &s->enc_data[j], p->counter_subdev,
+                                         CR_PACK(p->enc_channel[j], 0, 0), {0, 0, 0}};
+    s->combined = (comedi_insnlist){nw + 2, &s->insns[0]};
+    s->reads = (comedi_insnlist){2, &s->insns[nw]};
+    s->write1 = (comedi_insnlist){nw, &s->insns[0]};
     if (run_list(s, &s->reads) != FR_OK) {
         seterr(err, errlen, "cannot read the encoders of %s (%s)", s->p.device, cerr(s));
         rc = FR_EIO;

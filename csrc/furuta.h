@@ -231,6 +231,8 @@ typedef struct {
 #define FR_RECF_PARAMS 2         /* a staged parameter set took effect here */
 #define FR_RECF_ENGAGED 4        /* control engaged at this tick (t = 0) */
 #define FR_RECF_TRIPPED 8        /* this tick tripped (its zero torque is here) */
+#define FR_RECF_OUTPUT_UNKNOWN 16 /* the write AND the safe-off failed: what the
+                                     output holds is unknown (tau is NaN) */
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */
@@ -245,6 +247,10 @@ typedef struct {
     uint32_t heartbeat_timeout_ticks;   /* no heartbeat for this long trips */
     uint32_t stale_timeout_ticks;       /* an encoder that has not changed for
                                            this long while armed trips */
+    uint32_t _pad;
+    double stuck_limit_rad;       /* a joint's counter standing still while the
+                                     model, under the applied torque, predicts it
+                                     moved this far trips (0 = off) */
 } fr_safety_params;
 
 #define FR_TRIP_NONE 0
@@ -259,6 +265,7 @@ typedef struct {
 #define FR_TRIP_BACKEND 9
 #define FR_TRIP_EXTERNAL 10
 #define FR_TRIP_STALE 11
+#define FR_TRIP_STUCK 12     /* "encoder_stuck": the model predicts motion, the counter holds still */
 
 int fr_safety_check_params(const fr_safety_params *s);               /* any */
 /* the name of a trip cause, e.g. "q2_limit".                          any */
@@ -316,6 +323,10 @@ typedef struct {
     int combined_io;             /* 1: one insnlist per tick (see backend_s626.c) */
     int virtual_time;            /* 1: the board is simulated with its clock driven
                                     by the loop's reads (free-run and stepped allowed) */
+    int charge_pump;             /* 1: toggle a digital output in every tick's write
+                                    list (the amplifier's enable circuit) and set it
+                                    to 0 on safe-off (docs/safety.md) */
+    uint32_t cp_subdev, cp_channel;  /* the DIO subdevice and channel of the pump */
 } fr_s626_params;
 
 /* the DAC code of 0 V, zero torque (the s626 driver's 14-bit bipolar DAC,
@@ -397,6 +408,9 @@ void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
 void fr_loop_heartbeat(fr_loop *L);
 uint32_t fr_loop_state(const fr_loop *L);
 uint32_t fr_loop_trip_cause(const fr_loop *L);
+/* 1 while the last write and its safe-off both failed: the output may still
+ * hold torque (every tick retries the zero write).                    any */
+int fr_loop_output_unknown(const fr_loop *L);
 uint64_t fr_loop_ticks(const fr_loop *L);
 /* how often control engaged, tripped, and took a staged set since the loop
  * was made; each is counted after its tick's record went into the ring (or
@@ -420,7 +434,11 @@ int fr_loop_stepped(fr_loop *L, uint64_t n, const int64_t *wake_late_ns,
 
 /* ---- the log ring (ring.c; layout in ring.h) -------------------------------
  * SPSC, lock-free, in POSIX shared memory (shm_name "/furuta-rt-...") or in
- * private memory (shm_name NULL, for tests).  capacity: a power of two.   */
+ * private memory (shm_name NULL, for tests).  capacity: a power of two.
+ * create: O_EXCL, mode 0640, owner checked; a segment of that name left
+ * behind is unlinked first (FR_ESYS with errno EEXIST if that is refused:
+ * another user made it).  open: refuses a segment that is not a regular
+ * file or that group or others may write (FR_EINVAL).                   */
 int fr_ring_create(const char *shm_name, uint32_t capacity,
                    fr_ring **out);                                  /* setup */
 /* consumer = 1: the one consumer (read-write); 0: an observer that maps the
@@ -444,6 +462,8 @@ size_t fr_ring_observe(const fr_ring *r, uint64_t first, size_t n,
                        fr_record *out, size_t *lost);
 int fr_ring_consume(fr_ring *r, uint64_t new_read_count);
 size_t fr_ring_read(fr_ring *r, fr_record *out, size_t max);
+/* the owner (uid) of an opened segment, as fstat saw it at open.      any */
+uint32_t fr_ring_owner(const fr_ring *r);
 
 /* ---- the real-time clock (rt.c) ----------------------------------------------
  * A SCHED_FIFO pthread on absolute CLOCK_MONOTONIC deadlines
@@ -470,6 +490,11 @@ typedef struct {
 int fr_rt_start(fr_loop *L, const fr_rt_params *rp, fr_rt_info *info);
 /* stop: one last tick writes zero torque (DISARMED), then join.   setup */
 int fr_rt_stop(fr_loop *L);
+/* ask the thread to stop (its last tick writes zero torque) and return at
+ * once; fr_rt_alive turns 0 when it has, fr_rt_stop then joins.  A caller
+ * can so wait in small steps (signals are handled) or give up on a thread
+ * stuck in the backend.                                               any */
+void fr_rt_request_stop(fr_loop *L);
 int fr_rt_alive(const fr_loop *L);
 /* why the thread ended on its own (FR_*), 0 if it did not.          any */
 int fr_rt_error(const fr_loop *L);

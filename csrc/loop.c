@@ -82,6 +82,10 @@ uint32_t fr_loop_trip_cause(const fr_loop *L)
     return atomic_load(&L->cause_pub);
 }
 uint64_t fr_loop_ticks(const fr_loop *L) { return atomic_load(&L->ticks_pub); }
+int fr_loop_output_unknown(const fr_loop *L)
+{
+    return atomic_load(&L->out_unknown_pub);
+}
 void fr_loop_counts(const fr_loop *L, uint64_t *engages, uint64_t *trips,
                     uint64_t *params)
 {
@@ -136,6 +140,7 @@ static void engage(fr_loop *L, uint64_t index)
     L->blending = L->p.ramp_s > 0.0;
     L->events |= FR_RECF_ENGAGED; /* counted once its record is out */
     fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
+    L->stuck_v[0] = L->stuck_v[1] = L->stuck_d[0] = L->stuck_d[1] = 0.0;
     L->hb_seen = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
     L->hb_index = index;
 }
@@ -259,21 +264,21 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         tau_cmd = fr_ctrl_step(&L->p.model, &L->p.ctrl, &L->cs, &in, &y);
     }
 
-    /* 5. hard limits */
+    /* 5. hard limits, the cause that happened first named: missed periods
+     * (a stall) before what the stall did to the readings, a failed read
+     * before the limits its held reading might break */
     uint32_t cause = FR_TRIP_NONE;
-    if (io != FR_OK)
-        cause = FR_TRIP_BACKEND;
-    if (!cause)
-        cause = fr_safety_check_inputs(&L->sp, q_m,
-                                       L->have_prev ? L->q_prev : NULL, dq);
     uint64_t hb = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
     if (hb != L->hb_seen) {
         L->hb_seen = hb;
         L->hb_index = index;
     }
+    cause = fr_safety_check_timing(&L->sp, L->n_consecutive, index - L->hb_index);
+    if (!cause && io != FR_OK)
+        cause = FR_TRIP_BACKEND;
     if (!cause)
-        cause = fr_safety_check_timing(&L->sp, L->n_consecutive,
-                                       index - L->hb_index);
+        cause = fr_safety_check_inputs(&L->sp, q_m,
+                                       L->have_prev ? L->q_prev : NULL, dq);
     for (int j = 0; j < 2; j++)
         if (!L->have_prev || q_m[j] != L->q_prev[j] || !armed)
             L->changed_index[j] = index;
@@ -281,6 +286,30 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         uint64_t unchanged[2] = {index - L->changed_index[0],
                                  index - L->changed_index[1]};
         cause = fr_safety_check_stale(&L->sp, unchanged);
+    }
+    /* a stuck counter: since a joint's counter last moved, integrate twice
+     * what the model says that joint does under the torque written last
+     * tick (less the arm's Coulomb level, which stiction may hold), from
+     * rest; a counter that holds still while that grows past the limit is
+     * stuck.  A well-balanced pendulum moves its counter, or is told to
+     * stay by a torque too small to predict much. */
+    if (armed && io == FR_OK && L->have_prev && L->sp.stuck_limit_rad > 0.0) {
+        double Tp = (double)periods * L->p.period_s, ddq[2];
+        double te = fabs(L->tau_prev) - L->p.model.theta[7];
+        te = te > 0.0 ? copysign(te, L->tau_prev) : 0.0;
+        fr_model_accel(&L->p.model, q_m, dq, te, ddq);
+        for (int j = 0; j < 2; j++) {
+            if (q_m[j] != L->q_prev[j] || !isfinite(ddq[j])) {
+                L->stuck_v[j] = L->stuck_d[j] = 0.0;
+            } else {
+                L->stuck_v[j] += ddq[j] * Tp;
+                L->stuck_d[j] += L->stuck_v[j] * Tp;
+            }
+        }
+        if (!cause)
+            cause = fr_safety_check_stuck(&L->sp, L->stuck_d);
+    } else {
+        L->stuck_v[0] = L->stuck_v[1] = L->stuck_d[0] = L->stuck_d[1] = 0.0;
     }
     double tau = tau_cmd;
     int clamped = 0;
@@ -301,9 +330,14 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     /* 6. write the backend */
     if (L->b->ops->write(L->b, tau) != FR_OK) {
         trip(L, FR_TRIP_BACKEND);
-        L->b->ops->safe_off(L->b);
+        /* if zero cannot be written either, the output is unknown: said so
+         * (flag, tau NaN), and every next tick tries the zero write again */
+        L->out_unknown = L->b->ops->safe_off(L->b) != FR_OK;
         tau = 0.0;
+    } else {
+        L->out_unknown = 0;
     }
+    L->tau_prev = tau;
 
     L->q_prev[0] = q_m[0];
     L->q_prev[1] = q_m[1];
@@ -321,14 +355,15 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     rec->qd1 = r.qd1;
     rec->dqd1 = r.dqd1;
     rec->ddqd1 = r.ddqd1;
-    rec->tau = tau;
+    rec->tau = L->out_unknown ? NAN : tau;
     rec->tau_cmd = tau_cmd;
     rec->y = y;
     rec->wake_latency_ns = late_ns;
     rec->compute_ns = 0;
     rec->state = L->state;
     rec->trip_cause = L->cause;
-    rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | L->events;
+    rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | L->events |
+                 (L->out_unknown ? (uint32_t)FR_RECF_OUTPUT_UNKNOWN : 0u);
     rec->overruns = (uint32_t)L->n_overruns;
 }
 
@@ -371,6 +406,7 @@ void fr_loop_emit(fr_loop *L, fr_record *rec)
     atomic_fetch_add_explicit(&L->seq, 1, memory_order_release); /* even */
     atomic_store_explicit(&L->state_pub, L->state, memory_order_release);
     atomic_store_explicit(&L->cause_pub, L->cause, memory_order_release);
+    atomic_store_explicit(&L->out_unknown_pub, L->out_unknown, memory_order_release);
     atomic_store_explicit(&L->ticks_pub, st->ticks, memory_order_release);
     if (L->ring)
         fr_ring_push(L->ring, rec);

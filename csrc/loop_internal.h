@@ -35,6 +35,11 @@ struct fr_loop {
     uint64_t prev_index;        /* period index of the previous tick */
     uint64_t prev_sample_index; /* and of the positions it used */
     int64_t period_ns;
+    double tau_prev;            /* the torque written by the previous tick */
+    double stuck_v[2], stuck_d[2]; /* per joint, since its counter last moved:
+                                      the velocity and displacement the model
+                                      predicts under the applied torque */
+    int out_unknown;            /* the write and the safe-off failed */
 
     /* staged by other threads, taken at a tick boundary */
     fr_loop_params p_next;
@@ -56,6 +61,7 @@ struct fr_loop {
     /* published by the tick: a seqlock over stats and last */
     _Atomic uint64_t engages_pub, trips_pub, params_pub; /* after the push */
     _Atomic uint32_t state_pub, cause_pub;
+    _Atomic int out_unknown_pub;
     _Atomic uint64_t ticks_pub;
     _Atomic uint32_t seq;
     fr_stats stats;

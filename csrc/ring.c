@@ -71,19 +71,41 @@ int fr_ring_create(const char *shm_name, uint32_t capacity, fr_ring **out)
     size_t size = map_size(capacity);
     fr_ring_hdr *h;
     int shared = shm_name && *shm_name;
+    uint32_t owner = (uint32_t)geteuid();
     if (shared) {
-        int fd = shm_open(shm_name, O_RDWR | O_CREAT | O_TRUNC, 0640);
+        /* exclusively, private until fchmod: nobody else may have made it,
+         * nobody else may write or truncate it (a truncated mapping is a
+         * SIGBUS in the RT thread).  One left behind by a run that died is
+         * unlinked first; in a sticky /dev/shm only its owner (or root) can. */
+        int fd = shm_open(shm_name, O_RDWR | O_CREAT | O_EXCL, 0600);
+        if (fd < 0 && errno == EEXIST) {
+            if (shm_unlink(shm_name) != 0) {
+                errno = EEXIST;
+                return FR_ESYS;
+            }
+            fd = shm_open(shm_name, O_RDWR | O_CREAT | O_EXCL, 0600);
+        }
         if (fd < 0)
             return FR_ESYS;
-        if (ftruncate(fd, (off_t)size) != 0) {
+        struct stat st;
+        if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || st.st_uid != geteuid() ||
+            fchmod(fd, 0640) != 0 || ftruncate(fd, (off_t)size) != 0) {
+            int e = errno;
             close(fd);
+            shm_unlink(shm_name);
+            errno = e ? e : EPERM;
             return FR_ESYS;
         }
         h = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
         close(fd);
-        if (h == MAP_FAILED)
+        if (h == MAP_FAILED) {
+            int e = errno;
+            shm_unlink(shm_name);
+            errno = e;
             return FR_ESYS;
+        }
         memset(h, 0, size); /* prefault every page now, not on the RT path */
+        h->writer_pid = (int32_t)getpid();
     } else {
         h = calloc(1, size);
         if (!h)
@@ -99,6 +121,8 @@ int fr_ring_create(const char *shm_name, uint32_t capacity, fr_ring **out)
     atomic_thread_fence(memory_order_release);
     h->magic = FR_RING_MAGIC; /* last: a reader sees a complete header */
     int rc = wrap(h, size, shared, out);
+    if (rc == FR_OK)
+        (*out)->owner_uid = owner;
     if (rc != FR_OK) {
         if (shared)
             munmap(h, size);
@@ -114,7 +138,9 @@ int fr_ring_open(const char *shm_name, int consumer, fr_ring **out)
     if (fd < 0)
         return errno == ENOENT ? FR_ESTATE : FR_ESYS;
     struct stat st;
-    if (fstat(fd, &st) != 0 || (size_t)st.st_size < FR_RING_DATA_OFFSET) {
+    /* a segment anyone but its owner may write is not the daemon's ring */
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || (st.st_mode & 022) ||
+        (size_t)st.st_size < FR_RING_DATA_OFFSET) {
         close(fd);
         return FR_EINVAL;
     }
@@ -131,10 +157,12 @@ int fr_ring_open(const char *shm_name, int consumer, fr_ring **out)
         return FR_EINVAL;
     }
     int rc = wrap(h, size, 1, out);
-    if (rc != FR_OK)
+    if (rc != FR_OK) {
         munmap(h, size);
-    else
+    } else {
         (*out)->consumer = consumer;
+        (*out)->owner_uid = (uint32_t)st.st_uid;
+    }
     return rc;
 }
 
@@ -173,6 +201,8 @@ int fr_ring_push(fr_ring *r, const fr_record *rec)
 }
 
 uint32_t fr_ring_capacity(const fr_ring *r) { return r->h->capacity; }
+
+uint32_t fr_ring_owner(const fr_ring *r) { return r->owner_uid; }
 
 uint64_t fr_ring_write_count(const fr_ring *r)
 {

@@ -6,6 +6,8 @@
  *   offset   0  u32 magic 'FRNG' (0x474e5246)   u32 version (1)
  *   offset   8  u32 record_size                  u32 capacity (power of 2)
  *   offset  16  u64 data_offset (256)
+ *   offset  24  i32 writer_pid (the creating process; a later start reclaims
+ *               the segment of a writer that is gone)
  *   offset  64  u64 write_count  (producer; release)
  *   offset 128  u64 read_count   (consumer; release)
  *   offset 192  u64 drop_count   (producer)
@@ -31,7 +33,8 @@ typedef struct {
     uint32_t magic, version;
     uint32_t record_size, capacity;
     uint64_t data_offset;
-    char _pad0[64 - 24];
+    int32_t writer_pid;
+    char _pad0[64 - 28];
     _Atomic uint64_t write_count;
     char _pad1[64 - 8];
     _Atomic uint64_t read_count;
@@ -46,6 +49,7 @@ struct fr_ring {
     size_t map_size;
     int shared;   /* 1: mmap of a shm segment; 0: private heap memory */
     int consumer; /* 1: may consume (commit read_count); 0: observer */
+    uint32_t owner_uid; /* the segment's owner at open or create */
 };
 
 #endif

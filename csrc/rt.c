@@ -10,6 +10,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <sched.h>
+#include <signal.h>
 #include <stdio.h>
 #include <string.h>
 #include <sys/mman.h>
@@ -158,6 +159,12 @@ int fr_rt_start(fr_loop *L, const fr_rt_params *rp, fr_rt_info *info)
 
     atomic_store(&L->rt_run, 1);
     L->rt_rc = 0;
+    /* the thread is made with every signal blocked (it inherits the mask):
+     * no handler ever runs on the RT thread, and a signal for the process
+     * goes to a thread that handles it (the supervisor's) */
+    sigset_t all, old;
+    sigfillset(&all);
+    pthread_sigmask(SIG_SETMASK, &all, &old);
     int rc = pthread_create(&L->thread, &attr, rt_main, L);
     if (rc == 0) {
         info->fifo = 1;
@@ -168,6 +175,7 @@ int fr_rt_start(fr_loop *L, const fr_rt_params *rp, fr_rt_info *info)
                                  "or CAP_SYS_NICE. ",
                                  rp->priority);
         if (rp->require_realtime) {
+            pthread_sigmask(SIG_SETMASK, &old, NULL);
             pthread_attr_destroy(&attr);
             release_dma_latency();
             if (info->mlocked)
@@ -177,6 +185,7 @@ int fr_rt_start(fr_loop *L, const fr_rt_params *rp, fr_rt_info *info)
         pthread_attr_setinheritsched(&attr, PTHREAD_INHERIT_SCHED);
         rc = pthread_create(&L->thread, &attr, rt_main, L);
     }
+    pthread_sigmask(SIG_SETMASK, &old, NULL);
     pthread_attr_destroy(&attr);
     if (rc != 0) {
         release_dma_latency();
@@ -202,6 +211,11 @@ int fr_rt_stop(fr_loop *L)
     L->rt_started = 0;
     release_dma_latency();
     return FR_OK;
+}
+
+void fr_rt_request_stop(fr_loop *L)
+{
+    atomic_store_explicit(&L->rt_run, 0, memory_order_release);
 }
 
 int fr_rt_alive(const fr_loop *L) { return atomic_load(&L->rt_alive); }

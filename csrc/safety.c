@@ -7,7 +7,8 @@ int fr_safety_check_params(const fr_safety_params *s)
 {
     const double *v[] = {&s->q1_limit_rad,    &s->q2_limit_rad,
                          &s->dq1_limit_rad_s, &s->dq2_limit_rad_s,
-                         &s->jump_limit_rad,  &s->tau_max_nm};
+                         &s->jump_limit_rad,  &s->tau_max_nm,
+                         &s->stuck_limit_rad};
     for (unsigned i = 0; i < sizeof v / sizeof v[0]; i++)
         if (!isfinite(*v[i]) || *v[i] < 0.0)
             return FR_EINVAL;
@@ -78,6 +79,7 @@ const char *fr_trip_name(uint32_t cause)
         "none",      "q1_limit", "q2_limit",  "dq1_limit",
         "dq2_limit", "nonfinite", "encoder_jump", "overruns",
         "heartbeat", "backend",  "external", "encoder_stale",
+        "encoder_stuck",
     };
     if (cause < sizeof names / sizeof names[0])
         return names[cause];
@@ -91,5 +93,13 @@ uint32_t fr_safety_check_stale(const fr_safety_params *s,
         (ticks_unchanged[0] > s->stale_timeout_ticks ||
          ticks_unchanged[1] > s->stale_timeout_ticks))
         return FR_TRIP_STALE;
+    return FR_TRIP_NONE;
+}
+
+uint32_t fr_safety_check_stuck(const fr_safety_params *s, const double predicted_rad[2])
+{
+    if (beyond(predicted_rad[0], s->stuck_limit_rad) ||
+        beyond(predicted_rad[1], s->stuck_limit_rad))
+        return FR_TRIP_STUCK;
     return FR_TRIP_NONE;
 }

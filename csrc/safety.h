@@ -20,6 +20,10 @@ uint32_t fr_safety_check_timing(const fr_safety_params *s,
  * while armed (a stuck counter; off for regulation at a constant q_d). */
 uint32_t fr_safety_check_stale(const fr_safety_params *s,
                                const uint64_t ticks_unchanged[2]);
+/* a stuck counter: per joint, the displacement the model predicts since the
+ * joint's counter last moved (loop.c integrates it); beyond
+ * stuck_limit_rad while the counter holds still trips.                  */
+uint32_t fr_safety_check_stuck(const fr_safety_params *s, const double predicted_rad[2]);
 /* torque: non-finite trips; beyond tau_max is clamped and *clamped set.  */
 uint32_t fr_safety_limit_tau(const fr_safety_params *s, double *tau,
                              int *clamped);

@@ -8,6 +8,7 @@ parameter structs through the ``*_struct`` helpers below.
 from __future__ import annotations
 
 import os
+import time
 from typing import Any, Optional, Sequence
 
 import numpy as np
@@ -251,6 +252,12 @@ class Loop:
     def ticks(self) -> int:
         return int(lib.fr_loop_ticks(self._ptr))
 
+    @property
+    def output_unknown(self) -> bool:
+        """The last write and its safe-off both failed: the output may hold
+        torque (every tick tries the zero write again)."""
+        return bool(lib.fr_loop_output_unknown(self._ptr))
+
     def counts(self) -> tuple[int, int, int]:
         """(engagements, trips, parameter sets taken) since the loop was made,
         each counted once its record is in the ring: these count even when
@@ -340,9 +347,20 @@ class Loop:
         }
         return self.rt_info
 
-    def stop_rt(self) -> None:
-        if lib.fr_rt_alive(self._ptr):
-            lib.fr_rt_stop(self._ptr)
+    def stop_rt(self, timeout_s: Optional[float] = None) -> bool:
+        """Stop the RT thread (its last tick writes zero torque).  Waits in
+        small sleeps, so signals are handled meanwhile; with ``timeout_s``
+        gives up on a thread stuck in the backend (False) and leaves it."""
+        if not lib.fr_rt_alive(self._ptr):
+            return True
+        lib.fr_rt_request_stop(self._ptr)
+        end = None if timeout_s is None else time.monotonic() + timeout_s
+        while lib.fr_rt_alive(self._ptr):
+            if end is not None and time.monotonic() >= end:
+                return False
+            time.sleep(0.002)
+        lib.fr_rt_stop(self._ptr)  # joins a thread that has left its loop
+        return True
 
     @property
     def rt_alive(self) -> bool:

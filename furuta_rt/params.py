@@ -55,6 +55,7 @@ def safety_params(cfg: Config) -> Any:
     period = cfg["loop"]["period_s"]
     sp.heartbeat_timeout_ticks = int(math.ceil(s["heartbeat_timeout_s"] / period))
     sp.stale_timeout_ticks = int(math.ceil(s["encoder_stale_s"] / period))
+    sp.stuck_limit_rad = s["encoder_stuck_rad"]
     return sp
 
 

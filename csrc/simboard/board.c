@@ -39,8 +39,38 @@ static double tau_cmd(const struct sb_shm *s)
            s->params.amp_gain_a_per_v * s->params.kt_nm_per_a;
 }
 
+/* the amplifier is gated by an enable input (a charge pump) */
+static int amp_gated(const struct sb_shm *s)
+{
+    return s->params.enable_subdev >= 0;
+}
+
+/* plant time at which the enable drops (-inf: off, no edge yet) */
+static double enable_until(const struct sb_shm *s)
+{
+    return s->enable_seen ? s->enable_edge_t + s->params.enable_drop_s : -INFINITY;
+}
+
+static int amp_enabled(const struct sb_shm *s)
+{
+    return !amp_gated(s) || s->plant.t < enable_until(s);
+}
+
+void sb_dio_changed(struct sb_shm *s, int g, uint32_t before)
+{
+    if (!amp_gated(s) || s->params.enable_subdev != SD_DIO0 + g)
+        return;
+    uint32_t bit = 1u << s->params.enable_channel;
+    if ((before ^ s->dio_state[g]) & bit) {
+        s->enable_edge_t = s->plant.t;
+        s->enable_seen = 1;
+    }
+}
+
 static double tau_applied(const struct sb_shm *s)
 {
+    if (!amp_enabled(s))
+        return 0.0;
     double t = tau_cmd(s), m = s->plant.p.tau_max_nm;
     if (t > m)
         return m;
@@ -81,7 +111,15 @@ void sb_integrate(struct sb_shm *s, double seconds)
     double rem = seconds;
     while (rem > 1e-12) {
         double h = rem > SB_STEP_S ? SB_STEP_S : rem;
-        fr_plant_step(&s->plant, tau, h);
+        double u = tau;
+        if (amp_gated(s)) { /* the enable drops at t_drop: step to it, then 0 */
+            double left = enable_until(s) - s->plant.t;
+            if (left < 1e-9)
+                u = 0.0;
+            else if (h > left)
+                h = left;
+        }
+        fr_plant_step(&s->plant, u, h);
         rem -= h;
     }
     update_counters(s);
@@ -178,9 +216,11 @@ int sb_lock_check(const comedi_t *h, struct sb_shm *s, int sd)
 /* ---- opening state files ---------------------------------------------------------------- */
 int sb_map_board(const char *path, int *fd_out, struct sb_shm **out, int quiet)
 {
-    int fd = open(path, O_RDWR | O_CLOEXEC);
+    int fd = open(path, O_RDWR | O_CLOEXEC | O_NOFOLLOW);
     if (fd < 0) {
         int e = errno;
+        if (e == ELOOP)
+            e = ENODEV; /* a symlink is not a board */
         if (!quiet)
             sb_log("%s: %s", path, strerror(e));
         return -e;
@@ -260,6 +300,9 @@ void simboard_default_params(simboard_params *p)
     p->pend_sign = 1;
     p->start = SIMBOARD_START_X0;
     p->virtual_time = 0;
+    p->enable_subdev = -1;
+    p->enable_channel = 0;
+    p->enable_drop_s = 0.02;
 }
 
 static int check_params(const simboard_params *p)
@@ -284,6 +327,10 @@ static int check_params(const simboard_params *p)
     if (p->virtual_time < 0 || p->virtual_time > 2)
         return -1;
     if (p->virtual_time == 2 && !(p->virtual_tick_us > 0))
+        return -1;
+    if (p->enable_subdev != -1 &&
+        (p->enable_subdev < SD_DIO0 || p->enable_subdev >= SD_DIO0 + SIMBOARD_N_DIO_GROUPS ||
+         p->enable_channel >= 16 || !(p->enable_drop_s > 0.0) || !(p->enable_drop_s <= 60.0)))
         return -1;
     return 0;
 }
@@ -314,13 +361,22 @@ int simboard_init(const char *state_path, const simboard_params *p)
         sb_unmap_board(ofd, old);
     }
 
+    /* a new file of a name nobody can have planted (mkostemp: O_EXCL, a
+     * random suffix, so no symlink is ever followed), 0660, renamed over
+     * the path (rename replaces a symlink there, never its target) */
     char tmp[PATH_MAX];
-    int n = snprintf(tmp, sizeof tmp, "%s.tmp.%d", state_path, (int)getpid());
+    int n = snprintf(tmp, sizeof tmp, "%s.tmp.XXXXXX", state_path);
     if (n < 0 || (size_t)n >= sizeof tmp)
         return errno = ENAMETOOLONG, -1;
-    int fd = open(tmp, O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+    int fd = mkostemp(tmp, O_CLOEXEC);
     if (fd < 0)
         return -1;
+    if (fchmod(fd, 0660) != 0) {
+        int e = errno;
+        close(fd);
+        unlink(tmp);
+        return errno = e, -1;
+    }
     if (ftruncate(fd, (off_t)sizeof(struct sb_shm)) != 0) {
         int e = errno;
         close(fd);
@@ -447,6 +503,7 @@ int simboard_read_state(const char *state_path, simboard_state *out)
     out->stuck_mask = s->stuck_mask;
     memcpy(out->glitch_counts, s->glitch_counts, sizeof out->glitch_counts);
     out->vanished = s->vanished;
+    out->amp_enabled = amp_enabled(s);
     out->params = s->params;
     sb_end(fd, s);
     return 0;

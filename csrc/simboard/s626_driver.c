@@ -100,7 +100,7 @@ static int do_ao(struct sb_shm *s, comedi_insn *insn, lsampl_t *data)
     }
 }
 
-static int do_dio(struct sb_shm *s, int g, comedi_insn *insn, lsampl_t *data)
+static int do_dio_insn(struct sb_shm *s, int g, comedi_insn *insn, lsampl_t *data)
 {
     unsigned chan = CR_CHAN(insn->chanspec);
     uint32_t bit = 1u << chan;
@@ -141,6 +141,15 @@ static int do_dio(struct sb_shm *s, int g, comedi_insn *insn, lsampl_t *data)
     default:
         return -EINVAL;
     }
+}
+
+/* a DIO instruction; an edge on the amplifier-enable input is seen by the board */
+static int do_dio(struct sb_shm *s, int g, comedi_insn *insn, lsampl_t *data)
+{
+    uint32_t before = s->dio_state[g];
+    int r = do_dio_insn(s, g, insn, data);
+    sb_dio_changed(s, g, before);
+    return r;
 }
 
 static int do_counter(struct sb_shm *s, comedi_insn *insn, lsampl_t *data)

@@ -35,6 +35,13 @@
  *                          loads the counter with data[0] too (returns 1).
  *                          INSN_READ returns the current 24-bit count.
  *
+ * ---- the amplifier's enable (a charge pump) ------------------------------------
+ * With params.enable_subdev >= 0, the amplifier is enabled only while the
+ * DIO channel enable_subdev/enable_channel keeps changing: within
+ * enable_drop_s of plant time after its last edge (as an external charge
+ * pump circuit on a real rig: docs/safety.md).  Disabled, the torque on
+ * the arm is 0 whatever the DAC holds (state.tau_nm 0, state.amp_enabled 0).
+ *
  * ---- encoders --------------------------------------------------------------------
  * Each joint drives one counter channel (params.arm_counter,
  * params.pend_counter; 0 = 0A and 1 = 1A by default).  A counter counts the
@@ -104,7 +111,7 @@
 
 #include "furuta.h"
 
-#define SIMBOARD_STATE_VERSION 1
+#define SIMBOARD_STATE_VERSION 2
 
 #define SIMBOARD_N_SUBDEV 6
 #define SIMBOARD_N_AO 4
@@ -136,6 +143,14 @@ typedef struct {
                                   2: "ticks": every insnlist that reads a
                                   counter first advances virtual_tick_us */
     int32_t virtual_tick_us;   /* the period of virtual_time 2, microseconds */
+    int32_t enable_subdev;     /* the amplifier's enable input: a DIO subdevice
+                                  (2..4) fed by a charge pump, or -1: none (the
+                                  amplifier is always enabled) */
+    uint32_t enable_channel;   /* its channel, 0..15 */
+    double enable_drop_s;      /* the enable drops this long (plant time) after
+                                  the last edge on that channel; it is off until
+                                  the first edge.  Disabled, the motor's torque
+                                  is 0 whatever the DAC holds. */
 } simboard_params;
 
 /* faults (simboard_inject).  Faults live in the state file, so they can be
@@ -201,7 +216,8 @@ typedef struct {
     uint32_t stuck_mask;           /* bit c: counter c stuck */
     int32_t glitch_counts[SIMBOARD_N_COUNTERS];  /* pending glitches */
     int32_t vanished;
-    int32_t _pad;
+    int32_t amp_enabled;           /* 1: the amplifier is enabled (no enable
+                                      input, or its pump toggles) */
     simboard_params params;
 } simboard_state;
 

@@ -84,6 +84,10 @@ struct sb_shm {
     int32_t vanished;
     uint64_t n_insnlists, n_single, n_insns, n_failed, n_time_skips;
     double skipped_s;
+    double enable_edge_t;            /* plant time of the last edge on the
+                                        amplifier-enable input (the pump) */
+    int32_t enable_seen;             /* 1 once an edge was seen */
+    int32_t _pad1;
 };
 
 /* one comedi_open */
@@ -151,6 +155,8 @@ SB_HIDDEN void sb_unmap_board(int fd, struct sb_shm *s);
 /* the plant: integrate `seconds` with the DAC torque held; bring it to now */
 SB_HIDDEN void sb_integrate(struct sb_shm *s, double seconds);
 SB_HIDDEN void sb_catch_up(struct sb_shm *s);
+/* a DIO group's outputs were `before`: note an edge on the enable input */
+SB_HIDDEN void sb_dio_changed(struct sb_shm *s, int g, uint32_t before);
 /* lock holders */
 SB_HIDDEN uint64_t sb_proc_start_time(pid_t pid, int *zombie);
 SB_HIDDEN int sb_holder_alive(const struct sb_shm *s, int sd);

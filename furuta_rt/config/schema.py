@@ -245,6 +245,9 @@ SCHEMA: Schema = {
         "encoder_stale_s": F("float", 0.0, "an encoder reading unchanged this long while armed "
                              "trips (a stuck counter; 0 = off, as for regulation at a constant "
                              "reference), s", ge=0, le=60),
+        "encoder_stuck_rad": F("float", 0.15, "a joint's counter holding still while the model, "
+                               "under the applied torque, predicts it moved this far trips "
+                               "(encoder_stuck; 0 = off), rad", ge=0, le=10),
     },
     "experiment": {
         "duration_s": F("float", 15.0, "length of the run (its records are kept in memory: "
@@ -287,6 +290,14 @@ SCHEMA: Schema = {
             "io": F("str", "combined", "'combined': one insnlist per tick (DAC and encoders at "
                     "the end of the tick); 'split': encoders at its start, DAC at its end",
                     choices=("combined", "split")),
+            # a DIO bit toggled every tick; the amplifier's enable circuit
+            # needs the toggling (docs/safety.md)
+            "charge_pump": {
+                "enabled": F("bool", False, "toggle a digital output in every tick's write list "
+                             "(wire it to the amplifier's enable through a charge pump)"),
+                "subdevice": F("int", 2, "its DIO subdevice (s626: 2, 3 or 4)", ge=0, le=255),
+                "channel": F("int", 0, "its channel", ge=0, le=15),
+            },
         },
         # the simulated board (backend.s626.library: simulated)
         "simulated": {
@@ -297,6 +308,9 @@ SCHEMA: Schema = {
             "time_base": F("str", "wall", "'wall': the board's pendulum moves with the "
                            "wall clock; 'ticks': one loop period per encoder read, deterministic "
                            "(free-run and stepped work)", choices=("wall", "ticks")),
+            "amp_enable_drop_s": F("float", 0.02, "with backend.s626.charge_pump.enabled: the "
+                                   "simulated amplifier is disabled (no torque) this long after "
+                                   "the pump stops toggling, s", gt=0, le=60),
         },
     },
     "log": {
@@ -314,6 +328,9 @@ SCHEMA: Schema = {
         "supervise_period_s": F("float", 0.01, "the supervisor's cycle, s", gt=0, le=0.1),
         "disarm_after_s": F("float", 0.0, "daemon: disarm this long after engaging "
                             "(0 = run until disarmed), s", ge=0),
+        "user": F("str", None, "the user the daemon runs as (a name or uid, e.g. furuta-rt "
+                  "under systemd): clients trust a control socket owned by it, root or "
+                  "themselves only", nullable=True),
     },
 }
 

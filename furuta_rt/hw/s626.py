@@ -112,6 +112,9 @@ def s626_params(cfg: Config) -> Any:
     p.combined_io = int(s["io"] == "combined")
     p.virtual_time = int(s["library"] == "simulated"
                          and cfg["backend"]["simulated"]["time_base"] == "ticks")
+    cp = s["charge_pump"]
+    p.charge_pump = int(cp["enabled"])
+    p.cp_subdev, p.cp_channel = cp["subdevice"], cp["channel"]
     return p
 
 
@@ -177,7 +180,10 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
         x0=list(pp.x0), start=sim["start"], ao_channel=s["ao_channel"],
         arm_counter=s["encoder_channels"][0], pend_counter=s["encoder_channels"][1],
         arm_sign=s["encoder_signs"][0], pend_sign=s["encoder_signs"][1],
-        tick_s=cfg["loop"]["period_s"] if sim["time_base"] == "ticks" else None)
+        tick_s=cfg["loop"]["period_s"] if sim["time_base"] == "ticks" else None,
+        enable=((s["charge_pump"]["subdevice"], s["charge_pump"]["channel"])
+                if s["charge_pump"]["enabled"] else None),
+        enable_drop_s=sim["amp_enable_drop_s"])
 
 
 def open_backend(cfg: Config, reset_simulated: bool = False,

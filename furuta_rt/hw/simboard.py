@@ -56,7 +56,7 @@ __all__ = [
 
 PathLike = Union[str, "os.PathLike[str]"]
 
-STATE_VERSION = 1
+STATE_VERSION = 2
 ENV_LIB = "FURUTA_SIMBOARD_LIB"
 ENV_STATE = "FURUTA_SIMBOARD_STATE"
 SHM_PREFIX = "/dev/shm/furuta-simboard-"
@@ -113,6 +113,9 @@ class SimboardParams(ctypes.Structure):
         ("start", ctypes.c_int32),
         ("virtual_time", ctypes.c_int32),
         ("virtual_tick_us", ctypes.c_int32),
+        ("enable_subdev", ctypes.c_int32),
+        ("enable_channel", ctypes.c_uint32),
+        ("enable_drop_s", ctypes.c_double),
     ]
 
 
@@ -158,7 +161,7 @@ class SimboardState(ctypes.Structure):
         ("stuck_mask", ctypes.c_uint32),
         ("glitch_counts", ctypes.c_int32 * N_COUNTERS),
         ("vanished", ctypes.c_int32),
-        ("_pad", ctypes.c_int32),
+        ("amp_enabled", ctypes.c_int32),
         ("params", SimboardParams),
     ]
 
@@ -305,6 +308,7 @@ class BoardState:
     stuck_mask: int
     glitch_counts: Tuple[int, ...]
     vanished: bool
+    amp_enabled: bool  # False: the enable input's pump stopped, the torque is 0
     virtual_time: bool
     ao_channel: int
     arm_counter: int
@@ -332,13 +336,17 @@ class SimBoard:
                ao_channel: int = 0, arm_counter: int = 0, pend_counter: int = 1,
                arm_sign: int = 1, pend_sign: int = 1, virtual_time: bool = False,
                max_catchup_s: float = 10.0, tick_s: Optional[float] = None,
+               enable: Optional[Tuple[int, int]] = None, enable_drop_s: float = 0.02,
                lib_path: Optional[PathLike] = None) -> SimBoard:
         """simboard_init: a freshly attached board (DAC at 0 V, readback 0,
         counters 0).  Unset plant values take the C defaults (Table I, beta 100,
         10 substeps, 1000 counts/rev, 10 N*m).  ``start``: "upright" (x0 as given,
         q2 = 0 is up) or "hanging" (q1 = x0[0], q2 = pi, at rest).  ``tick_s``:
         the "ticks" clock (virtual_time 2): every insnlist that reads a counter
-        first advances the plant by tick_s."""
+        first advances the plant by tick_s.  ``enable``: (DIO subdevice,
+        channel) of the amplifier's enable input, fed by a charge pump: the
+        motor gets torque only within ``enable_drop_s`` (plant time) of the
+        last edge there; None: always enabled."""
         if start not in START:
             raise ValueError(f"start: got {start!r}; allowed: upright, hanging")
         p = default_params(lib_path)
@@ -367,6 +375,9 @@ class SimBoard:
         if tick_s is not None:
             p.virtual_time = 2
             p.virtual_tick_us = int(round(tick_s * 1e6))
+        if enable is not None:
+            p.enable_subdev, p.enable_channel = int(enable[0]), int(enable[1])
+            p.enable_drop_s = float(enable_drop_s)
         return cls.create_from_params(state_path, p, lib_path=lib_path)
 
     @classmethod
@@ -393,6 +404,7 @@ class SimBoard:
             fail_insn_index=s.fail_insn_index, fail_every_list=bool(s.fail_every_list),
             fail_err=s.fail_err, stuck_mask=s.stuck_mask,
             glitch_counts=tuple(s.glitch_counts), vanished=bool(s.vanished),
+            amp_enabled=bool(s.amp_enabled),
             virtual_time=bool(s.virtual_time), ao_channel=s.params.ao_channel,
             arm_counter=s.params.arm_counter, pend_counter=s.params.pend_counter,
             counts_per_rev=s.params.plant.counts_per_rev)

@@ -145,7 +145,7 @@ TICKS = ("backend.simulated.time_base=ticks", "safety.heartbeat_timeout_s=0",
 
 @pytest.mark.parametrize("fault, cause", [
     ("insn_once", "backend"), ("insn_every", "backend"), ("dac_dead", "backend"),
-    ("stuck", "encoder_stale"), ("glitch", "encoder_jump"), ("vanish", "backend")])
+    ("stuck", "encoder_stuck"), ("glitch", "encoder_jump"), ("vanish", "backend")])
 def test_each_injected_fault_trips_with_zero_torque(fault, cause):
     cfg = load(*TICKS)
     loop = ticks_loop(cfg)
@@ -168,10 +168,16 @@ def test_each_injected_fault_trips_with_zero_torque(fault, cause):
     r = loop.stepped(600)
     assert loop.state == "TRIPPED" and loop.trip_cause == cause
     first = int(np.argmax(r["state"] == lib.FR_STATE_TRIPPED))
-    assert (r["tau"][first:] == 0).all()  # zero torque from the tripping tick on
+    unknown = (r["flags"][first:] & lib.FR_RECF_OUTPUT_UNKNOWN) != 0
     # a board that is gone, or a DAC that refuses every write, cannot be
-    # zeroed by software: that is what the amplifier's hardware inhibit is for
-    if fault not in ("vanish", "dac_dead"):
+    # zeroed by software: the records say so (tau NaN, OUTPUT UNKNOWN), and
+    # the amplifier's charge pump is what stops the motor (docs/safety.md)
+    if fault in ("vanish", "dac_dead"):
+        assert unknown.all() and np.isnan(r["tau"][first:]).all()
+        assert loop.output_unknown
+    else:
+        assert not unknown.any() and not loop.output_unknown
+        assert (r["tau"][first:] == 0).all()  # zero torque from the tripping tick on
         assert b.state().ao_code[0] == 8191
 
 
