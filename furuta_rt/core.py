@@ -7,6 +7,7 @@ parameter structs through the ``*_struct`` helpers below.
 """
 from __future__ import annotations
 
+import errno
 import os
 import time
 from typing import Any, Optional, Sequence
@@ -379,6 +380,7 @@ class Ring:
         self.owner = owner
         cap = int(lib.fr_ring_capacity(ptr))
         self.capacity = cap
+        self.owner_uid = int(lib.fr_ring_owner(ptr))
         raw = ffi.buffer(lib.fr_ring_slots(ptr), cap * RECORD_DTYPE.itemsize)
         self._slots = np.frombuffer(raw, dtype=RECORD_DTYPE)
         self._slots.flags.writeable = False
@@ -388,6 +390,11 @@ class Ring:
         out = ffi.new("fr_ring **")
         cname = ffi.NULL if name is None else name.encode()
         rc = lib.fr_ring_create(cname, capacity, out)
+        if rc == lib.FR_ESYS and ffi.errno == errno.EEXIST:
+            raise CoreError(f"create log ring {name}", rc,
+                            f"/dev/shm{name} exists and cannot be removed: another user made "
+                            "it (a run that must not share this runtime directory, or someone "
+                            "trying to read or break the log); remove it as root")
         check(rc, f"create log ring {name or '(private)'}",
               "capacity must be a power of two >= 2; check /dev/shm is writable")
         return cls(out[0], name, True)
@@ -399,7 +406,8 @@ class Ring:
         rc = lib.fr_ring_open(name.encode(), int(consumer), out)
         if rc == lib.FR_ESTATE:
             raise FileNotFoundError(f"no log ring {name}: is the loop running?")
-        check(rc, f"open log ring {name}", "the segment is not a furuta-rt ring of this version")
+        check(rc, f"open log ring {name}", "the segment is not a furuta-rt ring of this version, "
+              "or group or others may write it (then it is not the daemon's)")
         return cls(out[0], name, False)
 
     @property

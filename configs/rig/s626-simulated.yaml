@@ -44,9 +44,17 @@ backend:
     motor_kt_nm_per_a: 0.5      # 10 V -> 10 N·m
     tau_max_nm: 10.0
     io: combined
+    charge_pump:        # toggled every tick; the amplifier's enable needs it (docs/safety.md)
+      enabled: true
+      subdevice: 2
+      channel: 0
   simulated:
     start: upright
     reset: true
+    # the simulated amplifier's enable drops this long after the pump stops
+    # (a stalled or killed process, a vanished board); a VM stall longer than
+    # this drops it too, as a real charge pump would
+    amp_enable_drop_s: 0.05
 
 loop:
   period_s: 0.001

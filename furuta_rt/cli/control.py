@@ -28,6 +28,17 @@ def status(config_path: str, as_json: bool) -> None:
         return
     click.echo(f"state {st['state']} (loop {st['loop_state']}), controller {st['controller']}"
                + (f", tripped: {st['trip_cause']}" if st["state"] == "TRIPPED" else ""))
+    if st.get("output_unknown"):
+        click.echo("OUTPUT UNKNOWN: zero torque could not be written (device gone or I/O "
+                   "failing); the amplifier may still drive the motor: cut its power or "
+                   "enable (docs/safety.md)")
+    if st.get("loop_stalled"):
+        click.echo(f"STALLED: the real-time loop has not ticked for {st['stalled_s']:.2f} s "
+                   f"(tick {st['ticks']}); the torque last written is held")
+    if st.get("log_incomplete"):
+        click.echo(f"LOG INCOMPLETE: {st['log_dropped_blocks']} blocks lost "
+                   f"({st.get('log_refused_blocks', 0)} refused by the disk): "
+                   f"{st.get('log_error') or 'the disk is too slow'}")
     if "t" in st:
         click.echo(f"t {st['t']:.3f} s  q1 {st['q1_m']:+.4f}  q2 {st['q2_m']:+.4f} rad  "
                    f"tau {st['tau']:+.4f} N·m")

@@ -19,6 +19,7 @@ from furuta_rt.hw import backends
 from furuta_rt.runtime import daemon as dmod
 from furuta_rt.runtime import logs
 from furuta_rt.runtime import run as rtrun
+from furuta_rt.runtime.errors import OutputUnknown
 from furuta_rt.runtime.realtime import StatusLine
 from furuta_rt.study import experiment
 
@@ -85,6 +86,8 @@ def run(config_path: str, sets: List[str], free_run: bool, summary_json: Optiona
                                     warn=lambda m: click.echo(f"warning: {m}", err=True))
         except (PermissionError, dmod.DaemonError) as e:
             raise click.ClickException(str(e)) from None
+        except OutputUnknown as e:
+            _output_unknown(e)
     s = experiment.summary(result)
     click.echo(format_indexes(s))
     dur = cfg["experiment"]["duration_s"]
@@ -123,3 +126,17 @@ def daemon(config_path: str, sets: List[str]) -> None:
         dmod.serve(cfg, mode="daemon", warn=lambda m: click.echo(f"warning: {m}", err=True))
     except (PermissionError, dmod.DaemonError) as e:
         raise click.ClickException(str(e)) from None
+    except OutputUnknown as e:
+        _output_unknown(e)
+
+
+#: the exit status when zero torque could not be written at the stop
+EXIT_OUTPUT_UNKNOWN = 4
+
+
+def _output_unknown(e: OutputUnknown) -> None:
+    try:
+        click.echo(f"error: {e}", err=True)
+    except OSError:
+        pass
+    sys.exit(EXIT_OUTPUT_UNKNOWN)

@@ -1,8 +1,11 @@
 """The client side of the control socket: one JSON request, one JSON reply."""
 from __future__ import annotations
 
+import errno
 import json
 import socket
+import struct
+import time
 from pathlib import Path
 from typing import Any, Dict, Optional
 
@@ -15,23 +18,73 @@ class ClientError(RuntimeError):
     """The daemon could not be reached or refused; the message says what to do."""
 
 
+#: a full listen backlog (EAGAIN on connect) is retried this long
+BACKLOG_RETRY_S = 2.0
+
+
 def request(cfg: Config, cmd: str, timeout_s: float = 5.0, **fields: Any) -> Dict[str, Any]:
     path = dirs.socket_path(cfg)
-    return request_at(path, {"cmd": cmd, **fields}, timeout_s)
+    owner = _trusted(path, cfg)
+    return request_at(path, {"cmd": cmd, **fields}, timeout_s, owner=owner)
 
 
-def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0) -> Dict[str, Any]:
+def _trusted(path: Path, cfg: Config) -> Optional[int]:
+    """The socket's owner once it is known to be the daemon's user (None:
+    no socket, the connect says so)."""
+    try:
+        return dirs.trusted_socket_owner(path, cfg)
+    except FileNotFoundError:
+        return None
+    except PermissionError as e:
+        raise ClientError(f"refusing to talk to {path}: {e}") from None
+
+
+def _connect(s: socket.socket, path: Path, retry_s: float) -> None:
+    """connect, retrying briefly while the daemon's backlog is full."""
+    end = time.monotonic() + retry_s
+    delay = 0.005
+    while True:
+        try:
+            s.connect(str(path))
+            return
+        except (BlockingIOError, InterruptedError) as e:
+            if e.errno not in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EINTR, None):
+                raise
+            if time.monotonic() >= end:
+                raise ClientError(f"the daemon at {path} accepts no connection (its backlog "
+                                  f"stayed full for {retry_s:g} s): it is overloaded, or many "
+                                  "clients connect at once; retry") from None
+            time.sleep(delay)
+            delay = min(delay * 2, 0.1)
+
+
+def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0,
+               owner: Optional[int] = None) -> Dict[str, Any]:
     s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     s.settimeout(timeout_s)
     try:
-        s.connect(str(path))
+        _connect(s, path, BACKLOG_RETRY_S)
+    except ClientError:
+        s.close()
+        raise
     except (FileNotFoundError, ConnectionRefusedError):
+        s.close()
         raise ClientError(f"no furuta-rt daemon at {path}: is it running "
                           "(`furuta-rt daemon --config FILE`), and is --config the daemon's?") from None
     except PermissionError:
+        s.close()
         raise ClientError(f"permission denied on {path}: join the daemon's group, or add your "
                           "user to daemon.allow_users") from None
+    except OSError as e:
+        s.close()
+        raise ClientError(f"cannot connect to {path}: {e.strerror or e}") from None
     try:
+        if owner is not None:  # the socket we checked is the one we reached
+            raw = s.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+            peer_uid = struct.unpack("3i", raw)[1]
+            if peer_uid != owner:
+                raise ClientError(f"refusing to talk to {path}: the process answering runs as "
+                                  f"uid {peer_uid}, not as the socket's owner uid {owner}")
         s.sendall(json.dumps(req).encode() + b"\n")
         buf = b""
         while not buf.endswith(b"\n"):
@@ -41,11 +94,19 @@ def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0) -> Dict[
             buf += chunk
     except socket.timeout:
         raise ClientError(f"the daemon at {path} did not answer within {timeout_s:g} s") from None
+    except OSError as e:
+        raise ClientError(f"the connection to the daemon at {path} failed: "
+                          f"{e.strerror or e}") from None
     finally:
         s.close()
     if not buf:
         raise ClientError(f"the daemon at {path} closed the connection without an answer")
-    reply = json.loads(buf)
+    try:
+        reply = json.loads(buf)
+    except ValueError:
+        raise ClientError(f"the daemon at {path} answered something that is not JSON") from None
+    if not isinstance(reply, dict):
+        raise ClientError(f"the daemon at {path} answered something that is not a reply")
     if not reply.get("ok"):
         raise ClientError(reply.get("error", "the daemon refused"))
     return reply
@@ -68,6 +129,10 @@ def live_records(cfg: Config, seconds: float, poll_s: float = 0.02,
         ring = Ring.open(name, consumer=False)
     except FileNotFoundError:
         raise ClientError(f"the daemon's log ring {name} is gone: did it stop?") from None
+    owner = _trusted(dirs.socket_path(cfg), cfg)
+    if owner is not None and ring.owner_uid != owner:
+        raise ClientError(f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, "
+                          f"not to the daemon's user (uid {owner})")
     seen = ring.write_count
     end = time.monotonic() + seconds
     while time.monotonic() < end:

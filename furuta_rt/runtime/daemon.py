@@ -19,7 +19,7 @@ from __future__ import annotations
 import os
 import signal
 import time
-from typing import Any, Callable, Dict, Optional
+from typing import Any, Callable, Dict, List, Optional
 
 from furuta_rt import config
 from furuta_rt.runtime import dirs
@@ -74,14 +74,36 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
     return handle
 
 
+def _stop_signals() -> List[int]:
+    """Every signal whose default action ends or stops the process and that
+    can be caught (SIGKILL and SIGSTOP cannot: the charge pump covers them;
+    the synchronous faults SIGSEGV, SIGBUS, SIGILL, SIGFPE, SIGABRT, SIGSYS
+    and SIGTRAP cannot go on safely either).  SIGPIPE and SIGXFSZ stay
+    ignored, as Python sets them: a broken pipe or a file over the limit is
+    an error of that call, not a reason to die."""
+    names = ["SIGTERM", "SIGINT", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM",
+             "SIGVTALRM", "SIGPROF", "SIGXCPU", "SIGIO", "SIGPWR", "SIGSTKFLT",
+             "SIGTSTP", "SIGTTIN", "SIGTTOU"]
+    out = [int(getattr(signal, n)) for n in names if hasattr(signal, n)]
+    out += list(range(signal.SIGRTMIN, signal.SIGRTMAX + 1))
+    return sorted(set(out))
+
+
+#: the signals that take the safe stop (as SIGTERM does)
+STOP_SIGNALS = _stop_signals()
+
+
 class Signals:
-    """SIGTERM/SIGINT: stop cleanly; a second SIGINT: zero torque and exit now."""
+    """Every terminating or stopping signal (STOP_SIGNALS: SIGTERM, SIGINT,
+    SIGHUP of a closed terminal, SIGQUIT, SIGUSR1, SIGTSTP, ...): stop cleanly,
+    zero torque, the log flushed; a second SIGINT: zero torque and exit now."""
 
     def __init__(self, sup: Supervisor) -> None:
         self.sup = sup
         self.stop_requested = False
+        self.signal_name: Optional[str] = None
         self.ints = 0
-        self._old = {s: signal.signal(s, self._on) for s in (signal.SIGTERM, signal.SIGINT)}
+        self._old = {s: signal.signal(s, self._on) for s in STOP_SIGNALS}
 
     def _on(self, signum: int, frame: Any) -> None:
         if signum == signal.SIGINT:
@@ -89,6 +111,11 @@ class Signals:
             if self.ints >= 2:
                 self.sup.emergency_off()
                 os._exit(130)
+        if not self.stop_requested:
+            try:
+                self.signal_name = signal.Signals(signum).name
+            except ValueError:
+                self.signal_name = f"signal {signum}"
         self.stop_requested = True
 
     def restore(self) -> None:
@@ -101,6 +128,7 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
           notifier: Optional[Notifier] = None) -> Supervisor:
     """Run the supervisor until stopped; returns it (records, log path, events)."""
     run = mode == "run"
+    warn = _quiet_on_error(warn)
     sup = Supervisor(cfg, auto_arm=run,
                      stop_after_s=cfg["experiment"]["duration_s"] if run else None,
                      disarm_after_s=0.0 if run else cfg["daemon"]["disarm_after_s"],
@@ -112,20 +140,23 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
     try:
         sup.start()
         notify.send(READY=1, STATUS=f"{sup.state.value}, {cfg['controller']['kind']}")
-        last_state = sup.state
+        last_state: Any = (sup.state, False, False)
         watchdog = WatchdogGate(notify.watchdog_s / 4)
         stopping_sent = False
         while sup.state != State.STOPPED:
             server.poll(period)
-            if signals.stop_requested and sup.state != State.STOPPING:
-                sup.request_stop()
+            if signals.stop_requested and sup.state not in (State.STOPPING, State.STOPPED):
+                sup.request_stop(reason=signals.signal_name)
             if sup.state == State.STOPPING and not stopping_sent:
                 notify.send(STOPPING=1, STATUS="STOPPING")
                 stopping_sent = True
             sup.cycle()
-            if sup.state != last_state:
-                last_state = sup.state
+            shown = (sup.state, sup.stalled, sup.output_unknown)
+            if shown != last_state:
+                last_state = shown
                 extra = f" ({sup.trip_cause})" if sup.state == State.TRIPPED else ""
+                extra += ", STALLED" if sup.stalled else ""
+                extra += ", OUTPUT UNKNOWN" if sup.output_unknown else ""
                 notify.send(STATUS=f"{sup.state.value}{extra}")
             if sup.loop is not None and watchdog.due(time.monotonic(), sup.loop.ticks):
                 notify.send(WATCHDOG=1)
@@ -138,4 +169,14 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
         if sup.state != State.STOPPED:
             sup.stop()
     return sup
+
+
+def _quiet_on_error(warn: Callable[[str], None]) -> Callable[[str], None]:
+    """A warning to a terminal that went away (SIGHUP) is lost, not fatal."""
+    def w(msg: str) -> None:
+        try:
+            warn(msg)
+        except (OSError, ValueError):
+            pass
+    return w
 

@@ -93,6 +93,12 @@ class LogThread:
                                           refused_by_disk=self.failed_blocks)
                 else:
                     _, kind, when, data = item
+                    if kind == "stop" and (self.dropped_blocks or self.failed_blocks):
+                        # the last word on the file: what it lacks (the
+                        # log_dropped event after it may not fit on a full disk)
+                        data = {**data, "log_incomplete": True,
+                                "log_dropped_blocks": self.dropped_blocks,
+                                "log_refused_blocks": self.failed_blocks}
                     self.writer.event(kind, wall_time=when, **data)
             except Exception as e:  # keep going: control does not depend on the log
                 self.failed_blocks += 1

@@ -3,3 +3,8 @@
 
 class SupervisorError(Exception):
     """A request that cannot be carried out now; the message says why."""
+
+
+class OutputUnknown(SupervisorError):
+    """Zero torque could not be written at the stop: the output may still
+    hold torque.  The message says so and what to do."""

@@ -179,8 +179,15 @@ class RunLog:
     truncated_at: Optional[int] = None  # byte offset of an incomplete last block
 
     @property
+    def lost(self) -> bool:
+        """Blocks are missing: dropped by a slow disk or refused by a full one."""
+        return any(e.get("event") == "log_dropped" or e.get("log_incomplete")
+                   for e in self.events)
+
+    @property
     def complete(self) -> bool:
-        return self.truncated_at is None and any(e.get("event") == "stop" for e in self.events)
+        return (self.truncated_at is None and not self.lost
+                and any(e.get("event") == "stop" for e in self.events))
 
 
 def read_run(path: Union[str, Path]) -> RunLog:
@@ -351,7 +358,8 @@ def summary_line(p: Path) -> Tuple[str, str]:
     dur = f"{(r['tick'][-1] - r['tick'][0] + 1) * run.header['config']['loop']['period_s']:.1f} s" \
         if len(r) else "0 s"
     status = "complete" if run.complete else (
-        f"truncated at byte {run.truncated_at}" if run.truncated_at is not None else "no stop event")
+        f"truncated at byte {run.truncated_at}" if run.truncated_at is not None
+        else "incomplete: blocks lost (disk full or too slow)" if run.lost else "no stop event")
     trips = [e for e in run.events if e.get("event") == "trip"]
     trip = f", tripped: {trips[0].get('cause')}" if trips else ""
     return p.name, f"{start}  {ctrl:<4} {len(r):8d} records {dur:>8}  {status}{trip}"

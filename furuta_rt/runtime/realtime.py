@@ -6,7 +6,7 @@ is :mod:`furuta_rt.runtime.supervisor`'s.
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Dict, TextIO
+from typing import Any, Callable, Dict, Optional, TextIO
 
 import numpy as np
 
@@ -19,7 +19,7 @@ class StatusLine:
     """A one-line live status, rewritten in place a few times a second."""
 
     def __init__(self, stream: TextIO, interval_s: float = 0.25) -> None:
-        self.stream = stream
+        self.stream: Optional[TextIO] = stream
         self.interval_s = interval_s
         self._next = 0.0
 
@@ -28,15 +28,24 @@ class StatusLine:
         if not force and now < self._next:
             return
         self._next = now + self.interval_s
-        self.stream.write(
+        self._write(
             f"\r t {rec['t']:7.3f} s  q1 {rec['q1_m']:+.3f}  q2 {rec['q2_m']:+.3f} rad  "
             f"tau {rec['tau']:+.3f} N·m  overruns {overruns}  worst latency {worst_latency_us:.0f} us "
         )
-        self.stream.flush()
 
     def close(self) -> None:
-        self.stream.write("\n")
-        self.stream.flush()
+        self._write("\n")
+
+    def _write(self, text: str) -> None:
+        """A terminal that went away (SIGHUP, a dropped ssh session) ends the
+        status line, never the run."""
+        if self.stream is None:
+            return
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (OSError, ValueError):
+            self.stream = None
 
 
 def percentiles_us(values_ns: np.ndarray, qs: Dict[str, float]) -> Dict[str, float]:

@@ -99,6 +99,7 @@ class Conn:
     read_closed: bool = False  # the client shut its side: answer what it sent, then close
     linger_until: float = 0.0  # refused and answered: read and discard until EOF or then
     events: int = selectors.EVENT_READ  # what the selector watches (0: not registered)
+    last_active: float = field(default_factory=time.monotonic)  # connected, or last request
 
 
 class ControlServer:
@@ -110,6 +111,10 @@ class ControlServer:
     MAX_LINES_PER_POLL = 16
     MAX_OUTPUT = 1 << 20
     MAX_CLIENTS = 64
+    #: a client that sends no complete request for this long is closed
+    IDLE_TIMEOUT_S = 10.0
+    #: connections taken from the backlog per poll (listen's backlog is SOMAXCONN)
+    MAX_ACCEPTS_PER_POLL = 64
 
     def __init__(self, path: Path, access: Access, handle: Callable[[Dict[str, Any]], Dict[str, Any]]) -> None:
         self.path = path
@@ -128,11 +133,13 @@ class ControlServer:
         finally:
             os.umask(old)
         os.chmod(path, 0o660)
-        self.sock.listen(8)
+        self.sock.listen(socket.SOMAXCONN)
         self.sock.setblocking(False)
         self.sel.register(self.sock, selectors.EVENT_READ, None)
         self.conns: Dict[socket.socket, Conn] = {}
         self.dropped_slow = 0
+        self.dropped_idle = 0
+        self.evicted = 0
 
     @staticmethod
     def _claim(path: Path) -> None:
@@ -157,7 +164,9 @@ class ControlServer:
             timeout = 0.0
         for key, events in self.sel.select(timeout):
             if key.fileobj is self.sock:
-                self._accept()
+                for _ in range(self.MAX_ACCEPTS_PER_POLL):
+                    if not self._accept():
+                        break
                 continue
             c = self.conns.get(key.fileobj)  # type: ignore[call-overload]
             if c is None:
@@ -171,30 +180,47 @@ class ControlServer:
             if c.linger_until and now > c.linger_until:
                 self._drop(c)
                 continue
+            if (now - c.last_active > self.IDLE_TIMEOUT_S and b"\n" not in c.inbuf
+                    and not c.outbuf):
+                self.dropped_idle += 1  # it holds a slot and asks nothing
+                self._drop(c)
+                continue
             self._serve(c)
 
-    def _accept(self) -> None:
+    def _accept(self) -> bool:
+        """One connection from the backlog; False when there was none."""
         try:
             sock, _ = self.sock.accept()
         except OSError:
-            return
+            return False
         sock.setblocking(False)
         c = Conn(sock)
-        self.conns[sock] = c
-        self.sel.register(sock, selectors.EVENT_READ)
-        if len(self.conns) > self.MAX_CLIENTS:
-            self._queue(c, {"ok": False, "error": f"too many clients (more than "
-                            f"{self.MAX_CLIENTS}); retry later"}, close=True)
-            return
         try:
             peer = peer_of(sock)
         except OSError:
-            self._drop(c)
-            return
-        if not self.access.allows(peer):
+            sock.close()
+            return True
+        allowed = self.access.allows(peer)
+        if not allowed and len(self.conns) >= 2 * self.MAX_CLIENTS:
+            sock.close()  # a flood of refused peers: not even answered
+            return True
+        if allowed and len(self.conns) >= self.MAX_CLIENTS:
+            # an authorised client is always served: the connection that has
+            # asked nothing for the longest makes room
+            idle = [o for o in self.conns.values() if not o.outbuf]
+            victim = min(idle or list(self.conns.values()), key=lambda o: o.last_active)
+            self.evicted += 1
+            self._drop(victim)
+        self.conns[sock] = c
+        self.sel.register(sock, selectors.EVENT_READ)
+        if not allowed:
             self._queue(c, {"ok": False, "error": f"permission denied for uid {peer.uid} "
                             f"gid {peer.gid}: not in daemon.allow_users / allow_groups"},
                         close=True)
+        elif len(self.conns) > self.MAX_CLIENTS:  # pragma: no cover - room was made above
+            self._queue(c, {"ok": False, "error": f"too many clients (more than "
+                            f"{self.MAX_CLIENTS}); retry later"}, close=True)
+        return True
 
     def _recv(self, c: Conn) -> None:
         try:
@@ -225,6 +251,7 @@ class ControlServer:
         while (not c.close_when_sent and b"\n" in c.inbuf and n < self.MAX_LINES_PER_POLL
                and len(c.outbuf) < MAX_REQUEST):
             line, c.inbuf = c.inbuf.split(b"\n", 1)
+            c.last_active = time.monotonic()
             self._queue(c, self._dispatch(line))
             if c.sock not in self.conns:
                 return

@@ -31,16 +31,27 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from furuta_rt import params
-from furuta_rt.core import Loop, Ring, SimBackend, lib, records, trip_name
+from furuta_rt.core import CoreError, Loop, Ring, SimBackend, lib, records, trip_name
 from furuta_rt.hw import backends
 from furuta_rt.runtime import changes, dirs, logs, simcmd
 from furuta_rt.runtime.drain import LogThread
-from furuta_rt.runtime.errors import SupervisorError
+from furuta_rt.runtime.errors import OutputUnknown, SupervisorError
 from furuta_rt.runtime.realtime import StatusLine, loop_summary
 from furuta_rt.runtime.realtime import start as start_rt
 from furuta_rt.study import experiment
 
 Config = Dict[str, Any]
+
+#: the RT tick counter standing still this long is a stalled loop (status, event)
+STALL_AFTER_S = 0.25
+#: at the stop, zero torque is retried this often for this long before the
+#: output is declared unknown (the amplifier's charge pump is then what stops it)
+ZERO_RETRY_S, ZERO_RETRIES = 0.1, 20
+OUTPUT_UNKNOWN_MSG = ("OUTPUT UNKNOWN: the backend refused the zero-torque write (device "
+                      "gone or I/O failing): the amplifier may still drive the motor. Cut "
+                      "its power or its enable now; with backend.s626.charge_pump wired "
+                      "(docs/safety.md) it is disabled already")
+
 
 class State(str, enum.Enum):
     DISARMED = "DISARMED"
@@ -91,6 +102,11 @@ class Supervisor:
         self.loop: Optional[Loop] = None
         self.ring: Optional[Ring] = None
         self.log: Optional[LogThread] = None
+        self.output_unknown = False
+        self._ticks_seen = -1
+        self._ticks_at = time.monotonic()
+        self.stalled = False
+        self._disk_warned = False
 
     # ---- life cycle ----------------------------------------------------------
 
@@ -99,6 +115,7 @@ class Supervisor:
         (zero torque, DISARMED).  A failure at any step undoes the steps before
         it: the ring is unlinked, the backend left at zero torque."""
         cfg = self.cfg
+        dirs.reclaim_rings()  # of runs that died before they could unlink theirs
         backend = backends.open_backend(cfg, starting=True)
         with contextlib.ExitStack() as undo:  # on failure: in reverse order
             undo.callback(backend.safe_off)
@@ -131,10 +148,13 @@ class Supervisor:
         assert self.ring is not None
         summary = loop_summary(self.loop, self.ring, self.records() if self.keep_records
                                else records(0))
-        self._event("stop", ticks=summary["ticks"], overruns=summary["overruns"],
-                    ring_drops=summary["ring_drops"])
+        zeroed = False
         try:
-            self.loop.backend.safe_off()
+            zeroed = self._zero_output()
+            if not zeroed:
+                self._mark_output_unknown("stop")
+            self._event("stop", ticks=summary["ticks"], overruns=summary["overruns"],
+                        ring_drops=summary["ring_drops"], output_zeroed=zeroed)
         finally:  # the log and the ring are closed even if the backend fails
             self.ring.unlink()
             if self.log and not self.log.close():
@@ -143,13 +163,38 @@ class Supervisor:
             if self.status_line:
                 self.status_line.close()
             self.state = State.STOPPED
+        if not zeroed:
+            raise OutputUnknown(OUTPUT_UNKNOWN_MSG)
+
+    def _zero_output(self) -> bool:
+        """safe-off, retried at a bounded rate; False if it never succeeded."""
+        assert self.loop is not None
+        for i in range(ZERO_RETRIES):
+            try:
+                self.loop.backend.safe_off()
+                return True
+            except CoreError:
+                if i + 1 < ZERO_RETRIES:
+                    time.sleep(ZERO_RETRY_S)
+        return False
+
+    def _mark_output_unknown(self, where: str) -> None:
+        if not self.output_unknown:
+            self.output_unknown = True
+            self._event("output_unknown", where=where)
+            self.warn(OUTPUT_UNKNOWN_MSG)
 
     def emergency_off(self) -> None:
-        """Zero torque now, from a signal handler: no log flush."""
+        """Zero torque now, from a signal handler: no log flush.  Does not
+        wait for an RT thread stuck in the backend beyond 0.2 s: zero is
+        written from here then (the process exits right after)."""
         if self.loop is not None:
             self.loop.trip()
-            self.loop.stop_rt()
-            self.loop.backend.safe_off()
+            self.loop.stop_rt(timeout_s=0.2)
+            try:
+                self.loop.backend.safe_off()
+            except CoreError:
+                self.warn(OUTPUT_UNKNOWN_MSG)
 
     # ---- requests ---------------------------------------------------------------
 
@@ -176,8 +221,10 @@ class Supervisor:
             self.state = State.DISARMED
             self._event("disarm")
 
-    def request_stop(self) -> None:
+    def request_stop(self, reason: Optional[str] = None) -> None:
         if self.state not in (State.STOPPING, State.STOPPED):
+            if reason:
+                self._event("stop_requested", reason=reason)
             self.state = State.STOPPING
 
     def set(self, assignments: Sequence[str]) -> Dict[str, Any]:
@@ -228,6 +275,7 @@ class Supervisor:
             self._disturb_until = 0.0
         self._drain()
         self._flush()
+        self._watch_health()
         if self.state == State.STOPPING:
             self.stop()
             return
@@ -239,6 +287,29 @@ class Supervisor:
         if not self.loop.rt_alive:  # pragma: no cover - the thread only ends on stop
             self.warn("the real-time thread ended; stopping")
             self.request_stop()
+
+    def _watch_health(self) -> None:
+        """What the records alone do not say: a tick counter that stopped (a
+        stalled loop), an output that could not be zeroed, a disk that refuses
+        the log."""
+        assert self.loop is not None
+        now = time.monotonic()
+        ticks = self.loop.ticks
+        if ticks != self._ticks_seen:
+            if self.stalled:
+                self._event("loop_resumed", stalled_s=round(now - self._ticks_at, 3), tick=ticks)
+            self._ticks_seen, self._ticks_at, self.stalled = ticks, now, False
+        elif not self.stalled and now - self._ticks_at > STALL_AFTER_S and self.loop.rt_alive:
+            self.stalled = True
+            self._event("loop_stalled", tick=ticks)
+            self.warn(f"the real-time loop is stalled: no tick for {now - self._ticks_at:.2f} s "
+                      "(a stuck driver or backend?); the torque last written is held")
+        if self.loop.output_unknown:
+            self._mark_output_unknown("tick")
+        if self.log and not self._disk_warned and self.log.failed_blocks:
+            self._disk_warned = True
+            self.warn(f"the disk refused the run log ({self.log.error}): {self.log_path} is "
+                      "incomplete from here on; free space in the log directory")
 
     def _drain(self) -> None:
         assert self.ring is not None and self.loop is not None
@@ -379,8 +450,16 @@ class Supervisor:
             "ring": dirs.ring_name(self.cfg),
             "log": str(self.log_path) if self.log_path else None,
             "log_pending_blocks": self.log.pending if self.log else 0,
-            "log_dropped_blocks": self.log.dropped_blocks if self.log else 0,
+            "log_dropped_blocks": (self.log.dropped_blocks + self.log.failed_blocks
+                                   if self.log else 0),
+            "log_refused_blocks": self.log.failed_blocks if self.log else 0,
+            "log_incomplete": bool(self.log and (self.log.dropped_blocks
+                                                 or self.log.failed_blocks)),
             "log_error": self.log.error if self.log else None,
+            "loop_stalled": self.stalled,
+            "stalled_s": (round(time.monotonic() - self._ticks_at, 3) if self.stalled
+                          else 0.0),
+            "output_unknown": self.output_unknown or self.loop.output_unknown,
             "wake_latency_us_max": st["wake_latency_ns"]["max"] / 1e3,
             "compute_us_max": st["compute_ns"]["max"] / 1e3,
             "rt": self.loop.rt_info,

@@ -156,7 +156,7 @@ def test_each_injected_fault_trips_with_zero_torque(fault, cause):
     if fault == "insn_once":
         b.inject_insn_fail(0)
     elif fault == "insn_every":  # an encoder read fails in every list from now on
-        b.inject_insn_fail(1, every_list=True)
+        b.inject_insn_fail(2, every_list=True)  # [DAC, pump, enc A, enc B]
     elif fault == "dac_dead":  # the DAC write itself fails, in lists and alone
         b.inject_insn_fail(0, every_list=True)
     elif fault == "stuck":
