@@ -36,6 +36,7 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
     pp->tau_max_nm = 10.0;
     sp->q2_limit_rad = 0.5;
     sp->tau_max_nm = 10.0;
+    sp->stuck_limit_rad = 0.15; /* the stuck-encoder model runs every tick */
 }
 
 /* a sim backend, an armed loop over it and a ring: all set up before the
