@@ -162,15 +162,17 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
     import os
 
     marker = path + ".stand-ins"
-    if os.path.exists(marker) and not stand_ins:
+    if os.path.lexists(marker) and not stand_ins:
         reset = True  # never drive a board whose gains were stand-ins
     if not (reset if reset is not None else sim["reset"]) and os.path.exists(path):
         return
+    if os.path.lexists(marker):
+        os.unlink(marker)  # never written through: it may be a planted symlink
     if stand_ins:
-        with open(marker, "w") as f:
+        fd = os.open(marker, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC,
+                     0o640)
+        with os.fdopen(fd, "w") as f:
             f.write("made from stand-in rig values by safe-off or hw probe\n")
-    elif os.path.exists(marker):
-        os.unlink(marker)
     pp = params.plant_params(cfg)
     simboard.SimBoard.create(
         path,
