@@ -113,6 +113,10 @@ class ControlServer:
     MAX_CLIENTS = 64
     #: a client that sends no complete request for this long is closed
     IDLE_TIMEOUT_S = 10.0
+    #: when MAX_CLIENTS are connected, an authorised client evicts one idle this
+    #: long; if none is, up to HARD_MAX_CLIENTS are served at once
+    EVICT_IDLE_S = 0.5
+    HARD_MAX_CLIENTS = 4 * MAX_CLIENTS
     #: connections taken from the backlog per poll (listen's backlog is SOMAXCONN)
     MAX_ACCEPTS_PER_POLL = 64
 
@@ -204,22 +208,27 @@ class ControlServer:
         if not allowed and len(self.conns) >= 2 * self.MAX_CLIENTS:
             sock.close()  # a flood of refused peers: not even answered
             return True
-        if allowed and len(self.conns) >= self.MAX_CLIENTS:
+        active = [o for o in self.conns.values() if not o.close_when_sent]  # not leaving
+        if allowed and len(active) >= self.MAX_CLIENTS:
             # an authorised client is always served: the connection that has
-            # asked nothing for the longest makes room
-            idle = [o for o in self.conns.values() if not o.outbuf]
-            victim = min(idle or list(self.conns.values()), key=lambda o: o.last_active)
-            self.evicted += 1
-            self._drop(victim)
+            # asked nothing for the longest makes room, if it has been idle a
+            # while; clients that all just connected share a few more slots
+            now = time.monotonic()
+            idle = [o for o in active if not o.outbuf and now - o.last_active > self.EVICT_IDLE_S]
+            if idle:
+                victim = min(idle, key=lambda o: o.last_active)
+                self.evicted += 1
+                self._drop(victim)
+                active.remove(victim)
         self.conns[sock] = c
         self.sel.register(sock, selectors.EVENT_READ)
         if not allowed:
             self._queue(c, {"ok": False, "error": f"permission denied for uid {peer.uid} "
                             f"gid {peer.gid}: not in daemon.allow_users / allow_groups"},
                         close=True)
-        elif len(self.conns) > self.MAX_CLIENTS:  # pragma: no cover - room was made above
+        elif len(active) >= self.HARD_MAX_CLIENTS:
             self._queue(c, {"ok": False, "error": f"too many clients (more than "
-                            f"{self.MAX_CLIENTS}); retry later"}, close=True)
+                            f"{self.HARD_MAX_CLIENTS} active at once); retry later"}, close=True)
         return True
 
     def _recv(self, c: Conn) -> None:
