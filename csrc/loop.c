@@ -293,7 +293,8 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
      * rest; a counter that holds still while that grows past the limit is
      * stuck.  A well-balanced pendulum moves its counter, or is told to
      * stay by a torque too small to predict much. */
-    if (armed && io == FR_OK && L->have_prev && L->sp.stuck_limit_rad > 0.0) {
+    int both_moved = L->have_prev && q_m[0] != L->q_prev[0] && q_m[1] != L->q_prev[1];
+    if (armed && io == FR_OK && L->have_prev && L->sp.stuck_limit_rad > 0.0 && !both_moved) {
         double Tp = (double)periods * L->p.period_s, ddq[2];
         double te = fabs(L->tau_prev) - L->p.model.theta[7];
         te = te > 0.0 ? copysign(te, L->tau_prev) : 0.0;
