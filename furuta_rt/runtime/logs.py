@@ -359,7 +359,8 @@ def summary_line(p: Path) -> Tuple[str, str]:
         if len(r) else "0 s"
     status = "complete" if run.complete else (
         f"truncated at byte {run.truncated_at}" if run.truncated_at is not None
-        else "incomplete: blocks lost (disk full or too slow)" if run.lost else "no stop event")
+        else "incomplete: blocks lost (disk full or too slow)" if run.lost
+        else "incomplete: no stop event (killed, or the disk refused the end)")
     trips = [e for e in run.events if e.get("event") == "trip"]
     trip = f", tripped: {trips[0].get('cause')}" if trips else ""
     return p.name, f"{start}  {ctrl:<4} {len(r):8d} records {dur:>8}  {status}{trip}"
