@@ -46,6 +46,10 @@ backend:
     motor_kt_nm_per_a: null     # REQUIRED: the motor's torque constant, N·m/A
     tau_max_nm: null            # REQUIRED: amplifier current limit x Kt, N·m
     io: combined                # one comedi_do_insnlist per tick
+    charge_pump:                # toggled every tick: wire it to the amplifier's enable
+      enabled: true             # through a charge pump (docs/safety.md)
+      subdevice: 2
+      channel: 0
 
 loop:
   period_s: 0.001
@@ -76,3 +80,4 @@ experiment:
 
 daemon:
   allow_groups: [furuta-rt]
+  user: furuta-rt   # the unit's User=: clients trust a socket of this user (docs/safety.md)

@@ -72,6 +72,11 @@ def findings(cfg: Config) -> List[Any]:
     if s["encoder_channels"][0] == s["encoder_channels"][1]:
         out.append(Finding("error", "backend.s626.encoder_channels", s["encoder_channels"],
                            "two different counter channels"))
+    if s["library"] != "simulated" and not s["charge_pump"]["enabled"]:
+        out.append(Finding("warning", "backend.s626.charge_pump.enabled", False,
+                           "true on real hardware, with the amplifier's enable wired to a "
+                           "charge pump on that DIO channel: otherwise nothing stops the motor "
+                           "when the process stalls or dies (docs/safety.md)"))
     if s["library"] != "simulated" and not cfg["loop"]["require_realtime"]:
         out.append(Finding("warning", "loop.require_realtime", False,
                            "true on real hardware: a loop without SCHED_FIFO can miss periods"))

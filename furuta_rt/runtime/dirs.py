@@ -124,15 +124,11 @@ def trusted_socket_owner(path: Path, cfg: Config) -> int:
     ``daemon.user``), or a process of someone else may be answering in the
     daemon's name.  Returns the owner's uid; PermissionError says what is
     wrong.  FileNotFoundError if there is no socket."""
-    trusted = {0, os.geteuid()}
-    du = daemon_uid(cfg)
-    if du is not None:
-        trusted.add(du)
     st = os.lstat(path)
     if not stat.S_ISSOCK(st.st_mode):
         raise PermissionError(f"{path} is not a socket")
     owner = st.st_uid
-    if owner not in trusted:
+    if owner not in (0, os.geteuid()) and owner != daemon_uid(cfg):
         raise PermissionError(
             f"the control socket {path} belongs to {_owner_name(owner)}, not to the daemon's "
             "user (root, you, or daemon.user): someone else may have put it there; check "

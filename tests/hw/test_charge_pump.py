@@ -155,3 +155,13 @@ def test_a_stalled_process_leaves_zero_torque_at_the_motor(tmp_path):
             proc.kill()
     st = board().state()
     assert st.ao_code[0] == 8191 and st.dio_state[0] & 1 == 0  # stopped: zero, pump off
+
+
+def test_check_warns_when_real_hardware_has_no_charge_pump():
+    rig = CONFIGS / "rig" / "s626.yaml"
+    assert config.load_config(rig, [])["backend"]["s626"]["charge_pump"]["enabled"]
+    paths = [f.path for f in s626.findings(config.load_config(rig, []))]
+    assert "backend.s626.charge_pump.enabled" not in paths
+    off = s626.findings(config.load_config(rig, ["backend.s626.charge_pump.enabled=false"]))
+    warn = [f for f in off if f.path == "backend.s626.charge_pump.enabled"]
+    assert warn and warn[0].level == "warning" and "stalls or dies" in warn[0].allowed

@@ -364,3 +364,14 @@ def test_the_cli_is_served_while_a_hundred_idle_clients_hold_the_daemon(tmp_path
         for s in idle:
             s.close()
         d.kill()
+
+
+def test_the_client_trusts_root_and_itself_without_daemon_user(tmp_path):
+    path = tmp_path / "run" / "control.sock"
+    srv = _server(path)
+    try:
+        cfg = config.defaults()
+        cfg["daemon"]["user"] = "no-such-user-here"  # not even resolved when not needed
+        assert dirs.trusted_socket_owner(path, cfg) == os.geteuid()
+    finally:
+        srv.close()
