@@ -337,3 +337,85 @@ def test_full_disk_is_counted_warned_once_and_marked(tmp_path, tiny_tmpfs, monke
                          env={**os.environ, "LOGS_DIRECTORY": str(tiny_tmpfs)})
     assert "incomplete" in out.stdout and "complete" not in out.stdout.replace("incomplete", "")
     json.dumps(st)  # status stays plain JSON
+
+
+# ---- measured fine today, and kept so ------------------------------------------------
+
+
+@pytest.mark.rt
+def test_a_10_mb_line_and_20000_pipelined_requests_leave_the_loop_alone(tmp_path):
+    import socket
+
+    d = Daemon(write_cfg(tmp_path), Notify(tmp_path))
+    try:
+        d.cli("arm")
+        before = d.wait_state("ENGAGED")
+        path = str(Path(os.environ["RUNTIME_DIRECTORY"]) / "control.sock")
+        big = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        big.connect(path)
+        big.settimeout(10)
+        try:
+            big.sendall(b"x" * (10 << 20) + b"\n")  # 10 MB in one line
+        except OSError:
+            pass  # dropped part-way: what it may do
+        big.close()
+        pipe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        pipe.connect(path)
+        pipe.settimeout(30)
+        got = [0]
+
+        import threading
+
+        def reader() -> None:
+            buf = b""
+            try:
+                while got[0] < 20000:
+                    chunk = pipe.recv(1 << 20)
+                    if not chunk:
+                        return
+                    buf += chunk
+                    *lines, buf = buf.split(b"\n")
+                    got[0] += len(lines)
+            except OSError:
+                return
+
+        t = threading.Thread(target=reader)
+        t.start()
+        try:
+            pipe.sendall(b'{"cmd": "status"}\n' * 20000)
+        except OSError:
+            pass  # dropped: more than 256 KiB of requests unread (docs/operator.md)
+        t.join(60)
+        pipe.close()
+        assert got[0] > 0  # answered as far as it let the daemon, then dropped
+        after = d.status()
+        assert after["state"] == "ENGAGED" and after["trip_cause"] == "none"
+        assert after["ticks"] > before["ticks"] and after["ring_drops"] == 0
+        assert d.stop() == 0
+    finally:
+        d.kill()
+
+
+@pytest.mark.rt
+def test_a_busy_second_core_costs_no_ring_drops_and_no_trip(tmp_path):
+    import shutil as _sh
+
+    d = Daemon(write_cfg(tmp_path), Notify(tmp_path))
+    hog = None
+    try:
+        d.cli("arm")
+        d.wait_state("ENGAGED")
+        if _sh.which("stress-ng"):
+            hog = subprocess.Popen(["stress-ng", "--cpu", "1", "--timeout", "3s", "--quiet"])
+        else:  # the same load without it: one process spinning on a core
+            hog = subprocess.Popen([sys.executable, "-c",
+                                    "import time\nend = time.time() + 3\nwhile time.time() < end: pass"])
+        hog.wait(30)
+        st = d.status()
+        assert st["state"] == "ENGAGED" and st["trip_cause"] == "none"
+        assert st["ring_drops"] == 0 and st["log_dropped_blocks"] == 0
+        assert d.stop() == 0
+    finally:
+        if hog is not None and hog.poll() is None:
+            hog.kill()
+        d.kill()
