@@ -375,3 +375,28 @@ def test_the_client_trusts_root_and_itself_without_daemon_user(tmp_path):
         assert dirs.trusted_socket_owner(path, cfg) == os.geteuid()
     finally:
         srv.close()
+
+
+@pytest.mark.root
+def test_a_non_root_daemon_refuses_a_ring_another_user_planted():
+    """In the sticky /dev/shm only the owner can remove a segment: a daemon
+    that is not root cannot reclaim one planted by someone else, and says so
+    instead of writing into it."""
+    need_nobody()
+    name = f"/furuta-rt-test-{os.getpid()}-theirs"
+    p = shm(name)
+    plant = as_nobody("import os, sys; os.umask(0); open(sys.argv[1], 'w').close()", str(p))
+    assert plant.returncode == 0, plant.stderr
+    try:
+        code = ("import sys\nfrom furuta_rt.core import CoreError, Ring\n"
+                "try:\n    Ring.create(64, sys.argv[1])\nexcept CoreError as e:\n"
+                "    print(e)\n    sys.exit(3)\n")
+        out = subprocess.run(["setpriv", "--reuid=65533", "--regid=65533", "--clear-groups",
+                              sys.executable, "-c", code, name], capture_output=True, text=True,
+                             cwd=ROOT, timeout=60, env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+        if out.returncode not in (0, 3):
+            pytest.skip(f"the package cannot run as uid 65533 here: {out.stderr[-200:]}")
+        assert out.returncode == 3 and "another user made it" in out.stdout
+        assert os.stat(p).st_uid == 65534 and os.stat(p).st_size == 0  # untouched
+    finally:
+        p.unlink()
