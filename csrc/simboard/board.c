@@ -233,6 +233,17 @@ int sb_map_board(const char *path, int *fd_out, struct sb_shm **out, int quiet)
         close(fd);
         return -ENODEV;
     }
+    /* a board someone else made, or anyone may write (and truncate under a
+     * mapping: SIGBUS), is not ours: as a device node of another owner */
+    if (!S_ISREG(st.st_mode) || (st.st_mode & S_IWOTH) ||
+        (st.st_uid != geteuid() && st.st_uid != 0)) {
+        if (!quiet)
+            sb_log("%s: belongs to uid %u (mode %04o): not a board of this user or root, or "
+                   "writable by others; remove it or run simboard_init", path,
+                   (unsigned)st.st_uid, (unsigned)(st.st_mode & 07777));
+        close(fd);
+        return -EACCES;
+    }
     void *m = mmap(NULL, sizeof(struct sb_shm), PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
     if (m == MAP_FAILED) {
         int e = errno;

@@ -145,9 +145,11 @@ TICKS = ("backend.simulated.time_base=ticks", "safety.heartbeat_timeout_s=0",
 
 @pytest.mark.parametrize("fault, cause", [
     ("insn_once", "backend"), ("insn_every", "backend"), ("dac_dead", "backend"),
-    ("stuck", "encoder_stuck"), ("glitch", "encoder_jump"), ("vanish", "backend")])
+    ("stuck", "encoder_stuck"), ("stuck_no_model", "encoder_stale"), ("glitch", "encoder_jump"),
+    ("vanish", "backend")])
 def test_each_injected_fault_trips_with_zero_torque(fault, cause):
-    cfg = load(*TICKS)
+    # stuck_no_model: the same stuck counter with the model-based check off
+    cfg = load(*TICKS, *(["safety.encoder_stuck_rad=0"] if fault == "stuck_no_model" else []))
     loop = ticks_loop(cfg)
     loop.arm()
     r = loop.stepped(500)
@@ -159,7 +161,7 @@ def test_each_injected_fault_trips_with_zero_torque(fault, cause):
         b.inject_insn_fail(2, every_list=True)  # [DAC, pump, enc A, enc B]
     elif fault == "dac_dead":  # the DAC write itself fails, in lists and alone
         b.inject_insn_fail(0, every_list=True)
-    elif fault == "stuck":
+    elif fault in ("stuck", "stuck_no_model"):
         b.inject_counter_stuck(1)
     elif fault == "glitch":
         b.inject_counter_glitch(0, 200)  # 1.26 rad in one tick

@@ -64,3 +64,22 @@ def test_the_stand_in_marker_is_not_written_through_a_symlink(victim):
     assert victim.read_bytes() == SECRET
     marker = path + ".stand-ins"
     assert not os.path.islink(marker) and "stand-in" in open(marker).read()
+
+
+def test_a_board_others_may_write_is_not_opened(tmp_path):
+    state = tmp_path / "board"
+    simboard.SimBoard.create(state, amp_gain_a_per_v=1.0, kt_nm_per_a=1.0)
+    os.chmod(state, 0o666)  # anyone could truncate it under the RT thread's mapping
+    with pytest.raises(simboard.SimboardError, match="Permission denied"):
+        simboard.SimBoard(state).state()
+
+
+@pytest.mark.root
+def test_a_board_planted_by_another_user_is_not_opened(tmp_path):
+    if os.geteuid() != 0:
+        pytest.skip("needs root to make a file owned by someone else")
+    state = tmp_path / "board"
+    simboard.SimBoard.create(state, amp_gain_a_per_v=1.0, kt_nm_per_a=1.0)
+    os.chown(state, 65534, 65534)
+    with pytest.raises(simboard.SimboardError, match="Permission denied"):
+        simboard.SimBoard(state).state()
