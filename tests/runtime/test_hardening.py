@@ -419,3 +419,25 @@ def test_a_busy_second_core_costs_no_ring_drops_and_no_trip(tmp_path):
         if hog is not None and hog.poll() is None:
             hog.kill()
         d.kill()
+
+
+@pytest.mark.rt
+@pytest.mark.parametrize("name", ["SIGHUP", "SIGTSTP"])
+def test_a_signal_during_run_stops_the_experiment_safely(tmp_path, name):
+    """`furuta-rt run` in a terminal that closes (SIGHUP) or gets ^Z."""
+    cfg = write_cfg(tmp_path, experiment={"duration_s": 20.0, "window_s": [1.0, 20.0]})
+    proc = subprocess.Popen([sys.executable, "-m", "furuta_rt", "run", "--config", str(cfg),
+                             "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(2.5)  # started, armed, engaged
+        proc.send_signal(getattr(signal, name))
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0 and "Traceback" not in err, err
+    run = latest_log()
+    assert run.complete and run.records[-1]["tau"] == 0.0
+    assert any(e["event"] == "engage" for e in run.events)
+    assert [e for e in run.events if e["event"] == "stop_requested"][0]["reason"] == name
