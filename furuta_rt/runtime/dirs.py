@@ -158,11 +158,34 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _mapped_rings(shm_dir: Path) -> Optional[Set[str]]:
+    """The ring segments some process maps (from /proc/*/maps), None if that
+    cannot be known."""
+    prefix = str(shm_dir / RING_PREFIX)
+    seen: Set[str] = set()
+    try:
+        procs = [d for d in os.listdir("/proc") if d.isdigit()]
+    except OSError:
+        return None
+    for pid in procs:
+        try:
+            with open(f"/proc/{pid}/maps", "rb") as f:
+                for line in f:
+                    i = line.find(prefix.encode())
+                    if i >= 0:
+                        seen.add(line[i:].split()[0].decode(errors="replace"))
+        except OSError:
+            continue  # gone, or not ours to read (then not ours to reclaim either)
+    return seen
+
+
 def reclaim_rings(shm_dir: Path = SHM_DIR) -> List[str]:
     """Unlink the log rings of runs that died (SIGKILL, a crash: nothing ran
-    their unlink): this user's segments whose writer process is gone.
-    Returns their names."""
+    their unlink): this user's segments whose writer process is gone (its pid
+    is in the header), or, for a segment of a version without that field,
+    that no process maps.  Returns their names."""
     out: List[str] = []
+    mapped: Optional[Set[str]] = None
     for p in sorted(shm_dir.glob(RING_PREFIX + "*")):
         try:
             fd = os.open(p, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
@@ -181,8 +204,13 @@ def reclaim_rings(shm_dir: Path = SHM_DIR) -> List[str]:
             continue
         magic = struct.unpack_from("<I", head, 0)[0]
         (pid,) = struct.unpack_from("<i", head, 24)
-        if magic != _RING_MAGIC or pid <= 0 or _alive(pid):
+        if magic != _RING_MAGIC or pid < 0 or (pid > 0 and _alive(pid)):
             continue
+        if pid == 0:  # written before the header had the writer's pid
+            if mapped is None:
+                mapped = _mapped_rings(shm_dir)
+            if mapped is None or str(p) in mapped:
+                continue
         try:
             os.unlink(p)
             out.append(p.name)

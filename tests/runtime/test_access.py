@@ -91,22 +91,36 @@ DIES = """
 import os, sys
 from furuta_rt.core import Ring
 Ring.create(64, sys.argv[1])
+if len(sys.argv) > 2:  # as a version before the writer's pid was in the header
+    fd = os.open("/dev/shm" + sys.argv[1], os.O_RDWR)
+    os.pwrite(fd, bytes(4), 24)
 os._exit(0)  # as SIGKILL would: no unlink
 """
 
 
 def test_rings_of_runs_that_died_are_reclaimed():
     dead = f"/furuta-rt-test-{os.getpid()}-dead"
+    dead_old = f"/furuta-rt-test-{os.getpid()}-dead-old"
     live = f"/furuta-rt-test-{os.getpid()}-live"
+    live_old = f"/furuta-rt-test-{os.getpid()}-live-old"
     subprocess.run([sys.executable, "-c", DIES, dead], check=True, cwd=ROOT, timeout=60)
-    assert shm(dead).exists()
+    subprocess.run([sys.executable, "-c", DIES, dead_old, "old"], check=True, cwd=ROOT,
+                   timeout=60)
+    assert shm(dead).exists() and shm(dead_old).exists()
     r = Ring.create(64, live)
+    r_old = Ring.create(64, live_old)
+    fd = os.open(shm(live_old), os.O_RDWR)
+    os.pwrite(fd, bytes(4), 24)  # no pid: alive because this process maps it
+    os.close(fd)
     try:
         gone = dirs.reclaim_rings()
-        assert dead.lstrip("/") in gone and not shm(dead).exists()
-        assert live.lstrip("/") not in gone and shm(live).exists()  # its writer lives
+        for name in (dead, dead_old):
+            assert name.lstrip("/") in gone and not shm(name).exists()
+        for name in (live, live_old):  # their writer lives
+            assert name.lstrip("/") not in gone and shm(name).exists()
     finally:
         r.unlink()
+        r_old.unlink()
 
 
 @pytest.mark.root
