@@ -7,7 +7,9 @@ parameter structs through the ``*_struct`` helpers below.
 """
 from __future__ import annotations
 
+import errno
 import os
+import time
 from typing import Any, Optional, Sequence
 
 import numpy as np
@@ -263,6 +265,12 @@ class Loop:
     def ticks(self) -> int:
         return int(lib.fr_loop_ticks(self._ptr))
 
+    @property
+    def output_unknown(self) -> bool:
+        """The last write and its safe-off both failed: the output may hold
+        torque (every tick tries the zero write again)."""
+        return bool(lib.fr_loop_output_unknown(self._ptr))
+
     def counts(self) -> tuple[int, int, int]:
         """(engagements, trips, parameter sets taken) since the loop was made,
         each counted once its record is in the ring: these count even when
@@ -352,9 +360,20 @@ class Loop:
         }
         return self.rt_info
 
-    def stop_rt(self) -> None:
-        if lib.fr_rt_alive(self._ptr):
-            lib.fr_rt_stop(self._ptr)
+    def stop_rt(self, timeout_s: Optional[float] = None) -> bool:
+        """Stop the RT thread (its last tick writes zero torque).  Waits in
+        small sleeps, so signals are handled meanwhile; with ``timeout_s``
+        gives up on a thread stuck in the backend (False) and leaves it."""
+        if not lib.fr_rt_alive(self._ptr):
+            return True
+        lib.fr_rt_request_stop(self._ptr)
+        end = None if timeout_s is None else time.monotonic() + timeout_s
+        while lib.fr_rt_alive(self._ptr):
+            if end is not None and time.monotonic() >= end:
+                return False
+            time.sleep(0.002)
+        lib.fr_rt_stop(self._ptr)  # joins a thread that has left its loop
+        return True
 
     @property
     def rt_alive(self) -> bool:
@@ -386,6 +405,7 @@ class Ring:
         self.owner = owner
         cap = int(lib.fr_ring_capacity(ptr))
         self.capacity = cap
+        self.owner_uid = int(lib.fr_ring_owner(ptr))
         raw = ffi.buffer(lib.fr_ring_slots(ptr), cap * RECORD_DTYPE.itemsize)
         self._slots = np.frombuffer(raw, dtype=RECORD_DTYPE)
         self._slots.flags.writeable = False
@@ -395,6 +415,11 @@ class Ring:
         out = ffi.new("fr_ring **")
         cname = ffi.NULL if name is None else name.encode()
         rc = lib.fr_ring_create(cname, capacity, out)
+        if rc == lib.FR_ESYS and ffi.errno == errno.EEXIST:
+            raise CoreError(f"create log ring {name}", rc,
+                            f"/dev/shm{name} exists and cannot be removed: another user made "
+                            "it (a run that must not share this runtime directory, or someone "
+                            "trying to read or break the log); remove it as root")
         check(rc, f"create log ring {name or '(private)'}",
               "capacity must be a power of two >= 2; check /dev/shm is writable")
         return cls(out[0], name, True)
@@ -406,7 +431,8 @@ class Ring:
         rc = lib.fr_ring_open(name.encode(), int(consumer), out)
         if rc == lib.FR_ESTATE:
             raise FileNotFoundError(f"no log ring {name}: is the loop running?")
-        check(rc, f"open log ring {name}", "the segment is not a furuta-rt ring of this version")
+        check(rc, f"open log ring {name}", "the segment is not a furuta-rt ring of this version, "
+              "or group or others may write it (then it is not the daemon's)")
         return cls(out[0], name, False)
 
     @property

@@ -51,9 +51,17 @@ backend:
     tau_max_nm: 10.0
     io: combined
     torque_sign: 1
+    charge_pump:        # toggled every tick; the amplifier's enable needs it (docs/safety.md)
+      enabled: true
+      subdevice: 2
+      channel: 0
   simulated:
     start: upright
     reset: true
+    # the simulated amplifier's enable drops this long after the pump stops
+    # (a stalled or killed process, a vanished board); a VM stall longer than
+    # this drops it too, as a real charge pump would
+    amp_enable_drop_s: 0.05
 
 loop:
   period_s: 0.001

@@ -61,6 +61,17 @@ def status(config_path: Optional[str], socket_path: Optional[str], as_json: bool
                + (f", tripped: {st['trip_cause']}" if st["state"] == "TRIPPED" else "")
                + (f", mode {st['mode']} ({st['catches']} catches, {st['falls']} falls)"
                   if st.get("mode") not in (None, "idle", "control") or st.get("catches") else ""))
+    if st.get("output_unknown"):
+        click.echo("OUTPUT UNKNOWN: zero torque could not be written (device gone or I/O "
+                   "failing); the amplifier may still drive the motor: cut its power or "
+                   "enable (docs/safety.md)")
+    if st.get("loop_stalled"):
+        click.echo(f"STALLED: the real-time loop has not ticked for {st['stalled_s']:.2f} s "
+                   f"(tick {st['ticks']}); the torque last written is held")
+    if st.get("log_incomplete"):
+        click.echo(f"LOG INCOMPLETE: {st['log_dropped_blocks']} blocks lost "
+                   f"({st.get('log_refused_blocks', 0)} refused by the disk): "
+                   f"{st.get('log_error') or 'the disk is too slow'}")
     if "t" in st:
         click.echo(f"t {st['t']:.3f} s  q1 {st['q1_m']:+.4f}  q2 {st['q2_m']:+.4f} rad  "
                    f"tau {st['tau']:+.4f} N·m")

@@ -27,6 +27,7 @@ from furuta_rt.hw import backends
 from furuta_rt.runtime import daemon as dmod
 from furuta_rt.runtime import logs
 from furuta_rt.runtime import run as rtrun
+from furuta_rt.runtime.errors import OutputUnknown
 from furuta_rt.runtime.realtime import StatusLine
 from furuta_rt.study import experiment, swingup
 
@@ -115,13 +116,16 @@ def run(config_path: str, sets: List[str], free_run: bool, duration_s: Optional[
         f"{cfg['experiment']['duration_s']:g} s, "
         f"T = {cfg['loop']['period_s'] * 1e3:g} ms, {rig}, {mode}"
     )
-    with runtime_errors("the run could not start"):
-        if mode == "free_run":
-            result = experiment.free_run(cfg)
-        else:
-            status = None if quiet or not sys.stderr.isatty() else StatusLine(sys.stderr)
-            result = rtrun.realtime(cfg, status_line=status,
-                                    warn=lambda m: click.echo(f"warning: {m}", err=True))
+    try:
+        with runtime_errors("the run could not start"):
+            if mode == "free_run":
+                result = experiment.free_run(cfg)
+            else:
+                status = None if quiet or not sys.stderr.isatty() else StatusLine(sys.stderr)
+                result = rtrun.realtime(cfg, status_line=status,
+                                        warn=lambda m: click.echo(f"warning: {m}", err=True))
+    except OutputUnknown as e:
+        _output_unknown(e)
     s = experiment.summary(result)
     s["controller"] = ctrl
     s["config"] = config_identity(config_path, sets)
@@ -167,5 +171,20 @@ def daemon(config_path: str, sets: List[str]) -> None:
     SIGINT exits at once, still writing zero torque."""
     cfg = load(config_path, sets, purpose="daemon")
     setup_logging()
-    with runtime_errors("the daemon could not start"):
-        dmod.serve(cfg, mode="daemon", warn=dmod.log.warning)
+    try:
+        with runtime_errors("the daemon could not start"):
+            dmod.serve(cfg, mode="daemon", warn=dmod.log.warning)
+    except OutputUnknown as e:
+        _output_unknown(e)
+
+
+#: the exit status when zero torque could not be written at the stop
+EXIT_OUTPUT_UNKNOWN = 4
+
+
+def _output_unknown(e: OutputUnknown) -> None:
+    try:
+        click.echo(f"error: {e}", err=True)
+    except OSError:
+        pass
+    sys.exit(EXIT_OUTPUT_UNKNOWN)

@@ -168,6 +168,9 @@ SCHEMA: Schema = {
         "on_q2_limit": F("str", "trip", "once caught, |q2| beyond the limit trips ('trip'), or "
                          "swings the pendulum up again ('swing_up', beyond "
                          "swing_up.fall_back_q2_rad)", choices=("trip", "swing_up")),
+        "encoder_stuck_rad": F("float", 0.15, "a joint's counter holding still while the model, "
+                               "under the applied torque, predicts it moved this far trips "
+                               "(encoder_stuck; 0 = off), rad", ge=0, le=10),
     },
     "experiment": {
         "duration_s": F("float", 15.0, "length of the run (its records are kept in memory: "
@@ -260,6 +263,14 @@ SCHEMA: Schema = {
             "torque_sign": F("int", None, "+1, or -1 when the motor turns against the DAC's "
                              "sign (wired backwards); `furuta-rt hw calibrate` measures it "
                              "(null: +1, with a warning)", ge=-1, le=1, nullable=True),
+            # a DIO bit toggled every tick; the amplifier's enable circuit
+            # needs the toggling (docs/safety.md)
+            "charge_pump": {
+                "enabled": F("bool", False, "toggle a digital output in every tick's write list "
+                             "(wire it to the amplifier's enable through a charge pump)"),
+                "subdevice": F("int", 2, "its DIO subdevice (s626: 2, 3 or 4)", ge=0, le=255),
+                "channel": F("int", 0, "its channel", ge=0, le=15),
+            },
         },
         # the simulated board (backend.s626.library: simulated)
         "simulated": {
@@ -284,6 +295,9 @@ SCHEMA: Schema = {
                                 "voltage turns the arm clockwise)"),
             "amp_gain_factor": F("float", 1.0, "the simulated amplifier's true gain over "
                                  "backend.s626.amp_gain_a_per_v", gt=0, le=100),
+            "amp_enable_drop_s": F("float", 0.02, "with backend.s626.charge_pump.enabled: the "
+                                   "simulated amplifier is disabled (no torque) this long after "
+                                   "the pump stops toggling, s", gt=0, le=60),
         },
     },
     # `furuta-rt identify`: the excitation and the fit (docs/commissioning.md);
@@ -336,6 +350,9 @@ SCHEMA: Schema = {
         "supervise_period_s": F("float", 0.01, "the supervisor's cycle, s", gt=0, le=0.1),
         "disarm_after_s": F("float", 0.0, "daemon: disarm this long after engaging "
                             "(0 = run until disarmed), s", ge=0, le=86400),
+        "user": F("str", None, "the user the daemon runs as (a name or uid, e.g. furuta-rt "
+                  "under systemd): clients trust a control socket owned by it, root or "
+                  "themselves only", nullable=True),
     },
 }
 

@@ -79,6 +79,11 @@ def findings(cfg: Config) -> List[Any]:
     if s["encoder_channels"][0] == s["encoder_channels"][1]:
         out.append(Finding("error", "backend.s626.encoder_channels", s["encoder_channels"],
                            "two different counter channels"))
+    if s["library"] != "simulated" and not s["charge_pump"]["enabled"]:
+        out.append(Finding("warning", "backend.s626.charge_pump.enabled", False,
+                           "true on real hardware, with the amplifier's enable wired to a "
+                           "charge pump on that DIO channel: otherwise nothing stops the motor "
+                           "when the process stalls or dies (docs/safety.md)"))
     if s["library"] != "simulated" and not cfg["loop"]["require_realtime"]:
         out.append(Finding("warning", "loop.require_realtime", False,
                            "true on real hardware: a loop without SCHED_FIFO can miss periods"))
@@ -121,6 +126,9 @@ def s626_params(cfg: Config) -> Any:
     p.combined_io = int(s["io"] == "combined")
     p.virtual_time = int(s["library"] == "simulated"
                          and cfg["backend"]["simulated"]["time_base"] == "ticks")
+    cp = s["charge_pump"]
+    p.charge_pump = int(cp["enabled"])
+    p.cp_subdev, p.cp_channel = cp["subdevice"], cp["channel"]
     return p
 
 
@@ -168,15 +176,17 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
     import os
 
     marker = path + ".stand-ins"
-    if os.path.exists(marker) and not stand_ins:
+    if os.path.lexists(marker) and not stand_ins:
         reset = True  # never drive a board whose gains were stand-ins
     if not (reset if reset is not None else sim["reset"]) and os.path.exists(path):
         return
+    if os.path.lexists(marker):
+        os.unlink(marker)  # never written through: it may be a planted symlink
     if stand_ins:
-        with open(marker, "w") as f:
+        fd = os.open(marker, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC,
+                     0o640)
+        with os.fdopen(fd, "w") as f:
             f.write("made from stand-in rig values by safe-off or hw probe\n")
-    elif os.path.exists(marker):
-        os.unlink(marker)
     pp = params.plant_params(cfg)
     theta, beta = params.plant_theta(cfg)  # the rig's own model (plant.model)
     # the board's own wiring (backend.simulated.*), whatever backend.s626 believes:
@@ -195,7 +205,10 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
         arm_counter=s["encoder_channels"][0], pend_counter=s["encoder_channels"][1],
         arm_sign=flip[bool(sim.get("arm_encoder_reversed", False))],
         pend_sign=flip[bool(sim.get("pendulum_encoder_reversed", False))],
-        tick_s=cfg["loop"]["period_s"] if sim["time_base"] == "ticks" else None)
+        tick_s=cfg["loop"]["period_s"] if sim["time_base"] == "ticks" else None,
+        enable=((s["charge_pump"]["subdevice"], s["charge_pump"]["channel"])
+                if s["charge_pump"]["enabled"] else None),
+        enable_drop_s=sim["amp_enable_drop_s"])
 
 
 def open_backend(cfg: Config, reset_simulated: bool = False,

@@ -104,6 +104,10 @@ def excitation_config(cfg: Config, variant: int = 0) -> Config:
     if out["backend"]["kind"] == "s626" and out["backend"]["s626"]["library"] == "simulated":
         out["backend"]["s626"]["pendulum_at_start"] = "hanging"
     out["arming"]["catch_speed_rad_s"] = max(out["arming"]["catch_speed_rad_s"], 0.5)
+    # the stuck-encoder check predicts the motion with the model, which is what
+    # identification is for: a wrong one (a 20 % amplifier gain error) false-trips
+    # it.  The stale-counter check and every limit stay (docs/commissioning.md).
+    out["safety"]["encoder_stuck_rad"] = 0.0
     return out
 
 

@@ -145,9 +145,11 @@ TICKS = ("backend.simulated.time_base=ticks", "safety.heartbeat_timeout_s=0",
 
 @pytest.mark.parametrize("fault, cause", [
     ("insn_once", "backend"), ("insn_every", "backend"), ("dac_dead", "backend"),
-    ("stuck", "encoder_stale"), ("glitch", "encoder_jump"), ("vanish", "backend")])
+    ("stuck", "encoder_stuck"), ("stuck_no_model", "encoder_stale"), ("glitch", "encoder_jump"),
+    ("vanish", "backend")])
 def test_each_injected_fault_trips_with_zero_torque(fault, cause):
-    cfg = load(*TICKS)
+    # stuck_no_model: the same stuck counter with the model-based check off
+    cfg = load(*TICKS, *(["safety.encoder_stuck_rad=0"] if fault == "stuck_no_model" else []))
     loop = ticks_loop(cfg)
     loop.arm()
     r = loop.stepped(500)
@@ -156,10 +158,10 @@ def test_each_injected_fault_trips_with_zero_torque(fault, cause):
     if fault == "insn_once":
         b.inject_insn_fail(0)
     elif fault == "insn_every":  # an encoder read fails in every list from now on
-        b.inject_insn_fail(1, every_list=True)
+        b.inject_insn_fail(2, every_list=True)  # [DAC, pump, enc A, enc B]
     elif fault == "dac_dead":  # the DAC write itself fails, in lists and alone
         b.inject_insn_fail(0, every_list=True)
-    elif fault == "stuck":
+    elif fault in ("stuck", "stuck_no_model"):
         b.inject_counter_stuck(1)
     elif fault == "glitch":
         b.inject_counter_glitch(0, 200)  # 1.26 rad in one tick
@@ -168,10 +170,16 @@ def test_each_injected_fault_trips_with_zero_torque(fault, cause):
     r = loop.stepped(600)
     assert loop.state == "TRIPPED" and loop.trip_cause == cause
     first = int(np.argmax(r["state"] == lib.FR_STATE_TRIPPED))
-    assert (r["tau"][first:] == 0).all()  # zero torque from the tripping tick on
+    unknown = (r["flags"][first:] & lib.FR_RECF_OUTPUT_UNKNOWN) != 0
     # a board that is gone, or a DAC that refuses every write, cannot be
-    # zeroed by software: that is what the amplifier's hardware inhibit is for
-    if fault not in ("vanish", "dac_dead"):
+    # zeroed by software: the records say so (tau NaN, OUTPUT UNKNOWN), and
+    # the amplifier's charge pump is what stops the motor (docs/safety.md)
+    if fault in ("vanish", "dac_dead"):
+        assert unknown.all() and np.isnan(r["tau"][first:]).all()
+        assert loop.output_unknown
+    else:
+        assert not unknown.any() and not loop.output_unknown
+        assert (r["tau"][first:] == 0).all()  # zero torque from the tripping tick on
         assert b.state().ao_code[0] == 8191
 
 
