@@ -3,6 +3,7 @@
 The C declarations are read from ``csrc/furuta.h``, the public contract of
 the core, between its ``FR_CDEF_BEGIN`` and ``FR_CDEF_END`` markers.
 """
+
 from __future__ import annotations
 
 import os

@@ -11,6 +11,7 @@ this registry and its tests.
 This module imports no config code (the schema imports it), so the registry
 can be read from anywhere.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -84,7 +85,10 @@ def _never(theta: Sequence[float], s: Mapping[str, Any]) -> Optional[float]:
 
 
 FL = ControllerKind(
-    name="fl", c_kind=lib.FR_CTRL_FL, label="tau_fl (eq. 11)", symbol="τ_fl",
+    name="fl",
+    c_kind=lib.FR_CTRL_FL,
+    label="tau_fl (eq. 11)",
+    symbol="τ_fl",
     keys={
         "kp": Key("float", 2.0, "K_p of eq. (11), 1/s", {"gt": 0, "le": 1000}),
         "delta1": Key("float", 6.0, "Δ1 of eq. (9), 1/s", {"gt": 0, "le": 1000}),
@@ -98,13 +102,23 @@ FL = ControllerKind(
 )
 
 PID = ControllerKind(
-    name="pid", c_kind=lib.FR_CTRL_PID, label="tau_pid (eq. 53)", symbol="τ_pid",
+    name="pid",
+    c_kind=lib.FR_CTRL_PID,
+    label="tau_pid (eq. 53)",
+    symbol="τ_pid",
     keys={
-        "k_pd": Key("floats", [1.62, 8.1, 0.89, 1.18],
-                    "[k_p1, k_p2] N·m/rad, [k_d1, k_d2] N·m·s/rad of eq. (49)",
-                    {"length": 4, "ge": -1000, "le": 1000}),
-        "k_i": Key("floats", [0.17, 1.75], "[k_i1, k_i2] N·m/(rad·s) of eq. (53)",
-                   {"length": 2, "ge": -1000, "le": 1000}),
+        "k_pd": Key(
+            "floats",
+            [1.62, 8.1, 0.89, 1.18],
+            "[k_p1, k_p2] N·m/rad, [k_d1, k_d2] N·m·s/rad of eq. (49)",
+            {"length": 4, "ge": -1000, "le": 1000},
+        ),
+        "k_i": Key(
+            "floats",
+            [0.17, 1.75],
+            "[k_i1, k_i2] N·m/(rad·s) of eq. (53)",
+            {"length": 2, "ge": -1000, "le": 1000},
+        ),
     },
     fill=_fill_pid,
     singular=_never,
@@ -113,15 +127,22 @@ PID = ControllerKind(
 )
 
 OT = ControllerKind(
-    name="ot", c_kind=lib.FR_CTRL_OT, label="tau_ot (eq. 56)", symbol="τ_ot",
+    name="ot",
+    c_kind=lib.FR_CTRL_OT,
+    label="tau_ot (eq. 56)",
+    symbol="τ_ot",
     keys={
         "r_star": Key("float", 0.55, "r* of eq. (55)", {"gt": 0, "le": 100}),
         "h": Key("float", 0.6, "h of eq. (55)", {"gt": 0, "le": 100}),
         "k1": Key("float", 6.0, "K1 of eq. (56), 1/s", {"gt": 0, "le": 1000}),
         "k2": Key("float", 8.0, "K2 of eq. (56), 1/s²", {"gt": 0, "le": 1000}),
         "k3": Key("float", 1.0, "K3 of eq. (56)", {"ge": 0, "le": 1000}),
-        "variant": Key("str", "printed", "theta2 (printed) or theta4 (exact) in G(q2)",
-                       {"choices": tuple(OT_VARIANT)}),
+        "variant": Key(
+            "str",
+            "printed",
+            "theta2 (printed) or theta4 (exact) in G(q2)",
+            {"choices": tuple(OT_VARIANT)},
+        ),
     },
     fill=_fill_ot,
     singular=lambda th, s: analysis.ot_singular_q2(th, s["r_star"], s["h"], s["variant"]),
@@ -129,17 +150,23 @@ OT = ControllerKind(
     checks=tuning.ot_checks,
 )
 
+
 def _fill_armpd(ctrl: Any, s: Mapping[str, Any]) -> None:
     ctrl.armpd.kp, ctrl.armpd.kd = s["kp_nm_per_rad"], s["kd_nm_s_per_rad"]
 
 
 ARMPD = ControllerKind(
-    name="armpd", c_kind=lib.FR_CTRL_ARMPD, label="arm PD (identification, pendulum hanging)",
+    name="armpd",
+    c_kind=lib.FR_CTRL_ARMPD,
+    label="arm PD (identification, pendulum hanging)",
     symbol="PD_arm",
     keys={
-        "kp_nm_per_rad": Key("float", 1.2, "arm PD proportional gain, N·m/rad", {"ge": 0, "le": 100}),
-        "kd_nm_s_per_rad": Key("float", 0.05, "arm PD derivative gain, N·m·s/rad",
-                               {"ge": 0, "le": 10}),
+        "kp_nm_per_rad": Key(
+            "float", 1.2, "arm PD proportional gain, N·m/rad", {"ge": 0, "le": 100}
+        ),
+        "kd_nm_s_per_rad": Key(
+            "float", 0.05, "arm PD derivative gain, N·m·s/rad", {"ge": 0, "le": 10}
+        ),
     },
     fill=_fill_armpd,
     singular=_never,
@@ -148,8 +175,15 @@ ARMPD = ControllerKind(
 )
 
 NONE = ControllerKind(
-    name="none", c_kind=lib.FR_CTRL_NONE, label="no control (zero torque)", symbol="none",
-    keys={}, fill=_fill_none, singular=_never, singular_what="", checks=tuning.none_checks,
+    name="none",
+    c_kind=lib.FR_CTRL_NONE,
+    label="no control (zero torque)",
+    symbol="none",
+    keys={},
+    fill=_fill_none,
+    singular=_never,
+    singular_what="",
+    checks=tuning.none_checks,
 )
 
 #: every controller kind, by its config name
@@ -174,5 +208,6 @@ def fill(ctrl: Any, cfg: Config) -> None:
 
 def runtime_prefixes() -> tuple:
     """The controller keys that may change while the loop runs."""
-    return tuple(f"controller.{k.name}." for k in REGISTRY.values()
-                 if k.keys and k.runtime_settable)
+    return tuple(
+        f"controller.{k.name}." for k in REGISTRY.values() if k.keys and k.runtime_settable
+    )

@@ -5,6 +5,7 @@ core's return codes into exceptions that say what to do.  Nothing here
 knows about YAML or the command line; :mod:`furuta_rt.config` builds the
 parameter structs through the ``*_struct`` helpers below.
 """
+
 from __future__ import annotations
 
 import errno
@@ -30,10 +31,12 @@ __all__ = [
 
 #: what a user outside systemd does about a refused SCHED_FIFO or mlockall
 #: (the C core's message names systemd's LimitRTPRIO= and the capabilities)
-RT_LIMITS_HINT = ("Outside systemd, as a user: raise the limits in the shell (`ulimit -r 99; "
-                  "ulimit -l unlimited`, up to the hard limits) or for good in "
-                  "/etc/security/limits.conf (`USER - rtprio 99` and `USER - memlock "
-                  "unlimited`, then log in again).")
+RT_LIMITS_HINT = (
+    "Outside systemd, as a user: raise the limits in the shell (`ulimit -r 99; "
+    "ulimit -l unlimited`, up to the hard limits) or for good in "
+    "/etc/security/limits.conf (`USER - rtprio 99` and `USER - memlock "
+    "unlimited`, then log in again)."
+)
 
 
 class CoreError(RuntimeError):
@@ -67,11 +70,26 @@ def check(rc: int, what: str, hint: str = "") -> int:
 def _record_dtype() -> np.dtype:
     """The numpy dtype of ``fr_record``, laid out from cffi's offsets."""
     fields = {
-        "tick": "u8", "t": "f8", "q1": "f8", "q2": "f8", "q1_m": "f8",
-        "q2_m": "f8", "dq1_est": "f8", "dq2_est": "f8", "qd1": "f8",
-        "dqd1": "f8", "ddqd1": "f8", "tau": "f8", "tau_cmd": "f8", "y": "f8",
-        "wake_latency_ns": "i8", "compute_ns": "i8", "state": "u4",
-        "trip_cause": "u4", "flags": "u4", "overruns": "u4",
+        "tick": "u8",
+        "t": "f8",
+        "q1": "f8",
+        "q2": "f8",
+        "q1_m": "f8",
+        "q2_m": "f8",
+        "dq1_est": "f8",
+        "dq2_est": "f8",
+        "qd1": "f8",
+        "dqd1": "f8",
+        "ddqd1": "f8",
+        "tau": "f8",
+        "tau_cmd": "f8",
+        "y": "f8",
+        "wake_latency_ns": "i8",
+        "compute_ns": "i8",
+        "state": "u4",
+        "trip_cause": "u4",
+        "flags": "u4",
+        "overruns": "u4",
     }
     ctype = ffi.typeof("fr_record")
     declared = [name for name, _ in ctype.fields]
@@ -131,8 +149,9 @@ def params_struct(theta: Sequence[float], beta: float) -> Any:
     return p
 
 
-def ctrl_in_struct(q: Sequence[float], dq: Sequence[float], qd1: float,
-                   dqd1: float, ddqd1: float) -> Any:
+def ctrl_in_struct(
+    q: Sequence[float], dq: Sequence[float], qd1: float, dqd1: float, ddqd1: float
+) -> Any:
     c = ffi.new("fr_ctrl_in *")
     c.q = list(map(float, q))
     c.dq = list(map(float, dq))
@@ -167,8 +186,11 @@ class Backend:
 
     def write(self, tau_nm: float) -> None:
         """One torque write outside a loop (tools and tests)."""
-        check(lib.fr_backend_write(self._ptr, float(tau_nm)), "backend write",
-              "the backend reported a fault")
+        check(
+            lib.fr_backend_write(self._ptr, float(tau_nm)),
+            "backend write",
+            "the backend reported a fault",
+        )
 
 
 class SimBackend(Backend):
@@ -176,8 +198,11 @@ class SimBackend(Backend):
 
     def __init__(self, plant: Any, period_s: float) -> None:
         out = ffi.new("fr_backend **")
-        check(lib.fr_sim_open(plant, float(period_s), out), "open sim backend",
-              "check plant.substeps >= 1, plant.tau_max_nm > 0 and loop.period_s > 0")
+        check(
+            lib.fr_sim_open(plant, float(period_s), out),
+            "open sim backend",
+            "check plant.substeps >= 1, plant.tau_max_nm > 0 and loop.period_s > 0",
+        )
         self._ptr = ffi.gc(out[0], lib.fr_backend_close)
 
     def disturb(self, tau_arm_nm: float = 0.0, tau_pend_nm: float = 0.0) -> None:
@@ -212,8 +237,11 @@ class Loop:
 
     def __init__(self, loop_params: Any, safety: Any, backend: Backend) -> None:
         out = ffi.new("fr_loop **")
-        check(lib.fr_loop_new(loop_params, safety, backend.ptr, out),
-              "create loop", "the configuration was not validated; run `furuta-rt check`")
+        check(
+            lib.fr_loop_new(loop_params, safety, backend.ptr, out),
+            "create loop",
+            "the configuration was not validated; run `furuta-rt check`",
+        )
         # the destructor holds the backend: it is closed only after the loop
         # (whose stop runs a last zero-torque tick on it) is gone
         self._ptr = ffi.gc(out[0], lambda p, _b=backend: _free_loop(p))
@@ -242,11 +270,15 @@ class Loop:
     def stage(self, loop_params: Any = None, safety: Any = None) -> None:
         """Stage loop parameters and/or safety limits, taken as one set at the
         next tick boundary (that tick's record has FR_RECF_PARAMS)."""
-        rc = lib.fr_loop_stage(self._ptr, loop_params if loop_params is not None else ffi.NULL,
-                               safety if safety is not None else ffi.NULL)
+        rc = lib.fr_loop_stage(
+            self._ptr,
+            loop_params if loop_params is not None else ffi.NULL,
+            safety if safety is not None else ffi.NULL,
+        )
         if rc == lib.FR_ESTATE:
-            raise CoreError("stage parameters", rc,
-                            "the previous set is still pending; wait one tick and retry")
+            raise CoreError(
+                "stage parameters", rc, "the previous set is still pending; wait one tick and retry"
+            )
         check(rc, "stage parameters", "a value is out of range or the period changed")
 
     @property
@@ -299,10 +331,8 @@ class Loop:
                 "mean": st.comp_sum_ns / n if n else 0.0,
                 "max": int(st.comp_max_ns) if n else 0,
             },
-            "latency_hist_us": np.frombuffer(
-                ffi.buffer(st.lat_hist), dtype=np.uint64).copy(),
-            "compute_hist_us": np.frombuffer(
-                ffi.buffer(st.comp_hist), dtype=np.uint64).copy(),
+            "latency_hist_us": np.frombuffer(ffi.buffer(st.lat_hist), dtype=np.uint64).copy(),
+            "compute_hist_us": np.frombuffer(ffi.buffer(st.comp_hist), dtype=np.uint64).copy(),
         }
 
     def last_record(self) -> np.ndarray:
@@ -319,22 +349,38 @@ class Loop:
         """Free-run: n ticks back to back in one C call."""
         buf = records(n) if out is None else out
         wall = ffi.new("double *")
-        check(lib.fr_loop_run(self._ptr, n, _rec_ptr(buf), wall), "free-run",
-              "free-run needs a simulated backend and no running real-time thread")
+        check(
+            lib.fr_loop_run(self._ptr, n, _rec_ptr(buf), wall),
+            "free-run",
+            "free-run needs a simulated backend and no running real-time thread",
+        )
         return buf, float(wall[0])
 
-    def stepped(self, n: int, wake_late_ns: Optional[Sequence[int]] = None,
-                compute_ns: Optional[Sequence[int]] = None) -> np.ndarray:
+    def stepped(
+        self,
+        n: int,
+        wake_late_ns: Optional[Sequence[int]] = None,
+        compute_ns: Optional[Sequence[int]] = None,
+    ) -> np.ndarray:
         """Stepped: n ticks on a virtual clock (deterministic)."""
         buf = records(n)
         late = ffi.NULL if wake_late_ns is None else ffi.new("int64_t[]", list(wake_late_ns))
         comp = ffi.NULL if compute_ns is None else ffi.new("int64_t[]", list(compute_ns))
-        check(lib.fr_loop_stepped(self._ptr, n, late, comp, _rec_ptr(buf)), "stepped run",
-              "stepped mode needs a simulated backend and no running real-time thread")
+        check(
+            lib.fr_loop_stepped(self._ptr, n, late, comp, _rec_ptr(buf)),
+            "stepped run",
+            "stepped mode needs a simulated backend and no running real-time thread",
+        )
         return buf
 
-    def start_rt(self, priority: int, cpu: int = -1, stack_kib: int = 256,
-                 require_realtime: bool = True, hold_dma_latency: bool = True) -> dict:
+    def start_rt(
+        self,
+        priority: int,
+        cpu: int = -1,
+        stack_kib: int = 256,
+        require_realtime: bool = True,
+        hold_dma_latency: bool = True,
+    ) -> dict:
         rp = ffi.new("fr_rt_params *")
         rp.priority, rp.cpu, rp.stack_kib = priority, cpu, stack_kib
         rp.require_realtime = int(require_realtime)
@@ -344,11 +390,17 @@ class Loop:
         message = ffi.string(info.message).decode().strip()
         if rc == lib.FR_EPERM:
             raise PermissionError(
-                "the real-time loop needs privileges: " + message + " " + RT_LIMITS_HINT
+                "the real-time loop needs privileges: "
+                + message
+                + " "
+                + RT_LIMITS_HINT
                 + " Or set loop.require_realtime: false to run without them."
             )
-        check(rc, "start the real-time thread",
-              "check loop.priority (1..99) and loop.stack_kib (64..65536)")
+        check(
+            rc,
+            "start the real-time thread",
+            "check loop.priority (1..99) and loop.stack_kib (64..65536)",
+        )
         self.rt_info = {
             "policy": "SCHED_FIFO" if info.fifo else "SCHED_OTHER",
             "priority": int(info.priority),
@@ -388,8 +440,11 @@ def batch_run(exps: Any, n: int, lanes: int = 4) -> tuple[Any, float]:
     ``fr_batch_result[n]`` and the wall time of the call (s)."""
     out = ffi.new("fr_batch_result[]", max(n, 1))
     wall = ffi.new("double *")
-    check(lib.fr_batch_run(exps if n else ffi.NULL, n, lanes, out, wall), "batch run",
-          f"lanes must be 1..{lib.FR_BATCH_MAX_LANES}")
+    check(
+        lib.fr_batch_run(exps if n else ffi.NULL, n, lanes, out, wall),
+        "batch run",
+        f"lanes must be 1..{lib.FR_BATCH_MAX_LANES}",
+    )
     return out, float(wall[0])
 
 
@@ -416,12 +471,18 @@ class Ring:
         cname = ffi.NULL if name is None else name.encode()
         rc = lib.fr_ring_create(cname, capacity, out)
         if rc == lib.FR_ESYS and ffi.errno == errno.EEXIST:
-            raise CoreError(f"create log ring {name}", rc,
-                            f"/dev/shm{name} exists and cannot be removed: another user made "
-                            "it (a run that must not share this runtime directory, or someone "
-                            "trying to read or break the log); remove it as root")
-        check(rc, f"create log ring {name or '(private)'}",
-              "capacity must be a power of two >= 2; check /dev/shm is writable")
+            raise CoreError(
+                f"create log ring {name}",
+                rc,
+                f"/dev/shm{name} exists and cannot be removed: another user made "
+                "it (a run that must not share this runtime directory, or someone "
+                "trying to read or break the log); remove it as root",
+            )
+        check(
+            rc,
+            f"create log ring {name or '(private)'}",
+            "capacity must be a power of two >= 2; check /dev/shm is writable",
+        )
         return cls(out[0], name, True)
 
     @classmethod
@@ -431,8 +492,12 @@ class Ring:
         rc = lib.fr_ring_open(name.encode(), int(consumer), out)
         if rc == lib.FR_ESTATE:
             raise FileNotFoundError(f"no log ring {name}: is the loop running?")
-        check(rc, f"open log ring {name}", "the segment is not a furuta-rt ring of this version, "
-              "or group or others may write it (then it is not the daemon's)")
+        check(
+            rc,
+            f"open log ring {name}",
+            "the segment is not a furuta-rt ring of this version, "
+            "or group or others may write it (then it is not the daemon's)",
+        )
         return cls(out[0], name, False)
 
     @property
@@ -499,4 +564,3 @@ class Ring:
     def unlink(self) -> None:
         if self.name and self.owner:
             lib.fr_ring_unlink(self.name.encode())
-

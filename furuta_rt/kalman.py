@@ -22,6 +22,7 @@ acceleration of the prediction is f_z + g_z τ of the controller's model
 (eqs. 2-4), and ``plant_process_noise`` (rad²/s³) is the density of the
 white acceleration that model misses.
 """
+
 from __future__ import annotations
 
 import math
@@ -71,9 +72,13 @@ def process_covariance(T: float, q: float, order: int = 3) -> np.ndarray:
     for order 2."""
     if order == 2:
         return q * np.array([[T**3 / 3.0, T**2 / 2.0], [T**2 / 2.0, T]])
-    return q * np.array([[T**5 / 20.0, T**4 / 8.0, T**3 / 6.0],
-                         [T**4 / 8.0, T**3 / 3.0, T**2 / 2.0],
-                         [T**3 / 6.0, T**2 / 2.0, T]])
+    return q * np.array(
+        [
+            [T**5 / 20.0, T**4 / 8.0, T**3 / 6.0],
+            [T**4 / 8.0, T**3 / 3.0, T**2 / 2.0],
+            [T**3 / 6.0, T**2 / 2.0, T],
+        ]
+    )
 
 
 def measurement_variance(delta_rad: float) -> float:
@@ -83,8 +88,9 @@ def measurement_variance(delta_rad: float) -> float:
     return d * d / 12.0
 
 
-def steady_state_gain(T: float, q: float, R: float, order: int = 3,
-                      stiffness: float = 0.0) -> Tuple[List[float], np.ndarray]:
+def steady_state_gain(
+    T: float, q: float, R: float, order: int = 3, stiffness: float = 0.0
+) -> Tuple[List[float], np.ndarray]:
     """(K, P): the steady-state Kalman gain [K_q, K_dq, K_ddq] (K_ddq = 0 for
     order 2) and the predicted covariance P of the discrete Riccati equation
     P = F P Fᵀ - F P Hᵀ (H P Hᵀ + R)⁻¹ H P Fᵀ + Q, H = [1, 0, ...].
@@ -95,8 +101,9 @@ def steady_state_gain(T: float, q: float, R: float, order: int = 3,
     too long for a `set` on a running daemon, whose supervisor must keep
     feeding the heartbeat).  In the form X = Aᵀ X (I + G X)⁻¹ A + Q of the
     doubling algorithm, A = Fᵀ and G = Hᵀ R⁻¹ H."""
-    if not (T > 0 and math.isfinite(T) and q > 0 and math.isfinite(q) and R > 0
-            and math.isfinite(R)) or order not in (2, 3):
+    if not (
+        T > 0 and math.isfinite(T) and q > 0 and math.isfinite(q) and R > 0 and math.isfinite(R)
+    ) or order not in (2, 3):
         raise ValueError(f"steady_state_gain needs T, q, R > 0 and finite; got {T}, {q}, {R}")
     A = transition(T, order, stiffness).T
     G = np.zeros((order, order))
@@ -141,6 +148,7 @@ def gains(cfg: Config) -> List[List[float]]:
     plant = k["model"] == "plant"
     qn: Sequence[float] = k["plant_process_noise"] if plant else k["process_noise"]
     a = plant_stiffness(cfg) if plant else [0.0, 0.0]
-    return [steady_state_gain(T, float(qn[j]), measurement_variance(d), 2 if plant else 3,
-                              a[j])[0]
-            for j, d in enumerate(resolution_rad(cfg))]
+    return [
+        steady_state_gain(T, float(qn[j]), measurement_variance(d), 2 if plant else 3, a[j])[0]
+        for j, d in enumerate(resolution_rad(cfg))
+    ]

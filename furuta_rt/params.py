@@ -2,6 +2,7 @@
 
 The one place that knows both the YAML names and the C struct fields.
 """
+
 from __future__ import annotations
 
 import math
@@ -12,12 +13,18 @@ from furuta_rt.core import ffi, lib
 
 Config = Dict[str, Any]
 
-VEL_METHOD = {"difference": lib.FR_VEL_DIFFERENCE, "filtered": lib.FR_VEL_FILTERED,
-              "kalman": lib.FR_VEL_KALMAN}
+VEL_METHOD = {
+    "difference": lib.FR_VEL_DIFFERENCE,
+    "filtered": lib.FR_VEL_FILTERED,
+    "kalman": lib.FR_VEL_KALMAN,
+}
 KALMAN_POSITION = {"measured": lib.FR_KPOS_MEASURED, "filtered": lib.FR_KPOS_FILTERED}
 KALMAN_MODEL = {"acceleration": lib.FR_KMODEL_ACCELERATION, "plant": lib.FR_KMODEL_PLANT}
-REF_SHAPE = {"sine": lib.FR_REF_SINE, "constant": lib.FR_REF_CONSTANT,
-             "multisine": lib.FR_REF_MULTISINE}
+REF_SHAPE = {
+    "sine": lib.FR_REF_SINE,
+    "constant": lib.FR_REF_CONSTANT,
+    "multisine": lib.FR_REF_MULTISINE,
+}
 
 
 def theta(cfg: Mapping[str, Any]) -> List[float]:
@@ -34,8 +41,10 @@ def plant_theta(cfg: Config) -> Tuple[List[float], float]:
     """The simulated rig's theta1..theta9 and beta: plant.model.<key>, or
     model.<key> where that is null (the controllers always use `model`)."""
     pm = cfg["plant"].get("model") or {}
-    th = [float(cfg["model"][f"theta{i}"] if pm.get(f"theta{i}") is None else pm[f"theta{i}"])
-          for i in range(1, 10)]
+    th = [
+        float(cfg["model"][f"theta{i}"] if pm.get(f"theta{i}") is None else pm[f"theta{i}"])
+        for i in range(1, 10)
+    ]
     beta = cfg["model"]["beta"] if pm.get("beta") is None else pm["beta"]
     return th, float(beta)
 
@@ -62,8 +71,7 @@ def swing_up_params(cfg: Config, su: Any) -> None:
     su.target_energy_j = s["target_energy_j"]
     su.catch_q2_rad, su.catch_energy_j = s["catch_q2_rad"], s["catch_energy_j"]
     su.catch_ramp_s = s["catch_ramp_s"]
-    su.fall_back_q2_rad = (fall_back_q2(cfg) if cfg["safety"]["on_q2_limit"] == "swing_up"
-                           else 0.0)
+    su.fall_back_q2_rad = fall_back_q2(cfg) if cfg["safety"]["on_q2_limit"] == "swing_up" else 0.0
     su.let_down_damping = s["let_down_damping"]
     su.let_down_k_energy = s["let_down_k_energy"]
     su.let_down_kp_arm, su.let_down_kd_arm = s["let_down_kp_arm"], s["let_down_kd_arm"]
@@ -85,7 +93,6 @@ def loop_params(cfg: Config) -> Any:
     lp.vel.method = VEL_METHOD[cfg["velocity"]["method"]]
     lp.vel.cutoff_hz = cfg["velocity"]["cutoff_hz"]
     if cfg["velocity"]["method"] == "kalman":  # the gain from the encoders' resolution
-
         lp.vel.kalman_gain = kalman.gains(cfg)
     lp.vel.kalman_position = KALMAN_POSITION[cfg["velocity"]["kalman"]["position"]]
     lp.vel.kalman_model = KALMAN_MODEL[cfg["velocity"]["kalman"]["model"]]

@@ -1,4 +1,5 @@
 """Shared helpers: the C core through cffi, the numpy reference beside it."""
+
 from __future__ import annotations
 
 import os

@@ -1,6 +1,7 @@
 """The house keeps its shape: no import cycle in the package (function-level
 imports included, so none can hide), no module past its size, and one
 registry entry per controller kind the C core knows."""
+
 from __future__ import annotations
 
 import ast
@@ -40,8 +41,9 @@ def import_graph() -> Dict[str, Set[str]]:
                     pkg = name.split(".") if is_pkg else name.split(".")[:-1]
                     pkg = pkg[: len(pkg) - node.level + 1]
                     base = ".".join(pkg + ([base] if base else []))
-                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in files else base
-                           for a in node.names]
+                targets = [
+                    f"{base}.{a.name}" if f"{base}.{a.name}" in files else base for a in node.names
+                ]
             edges |= {t for t in targets if t in files and t != name}
         graph[name] = edges
     return graph
@@ -58,7 +60,7 @@ def test_the_import_graph_has_no_cycle():
         stack.append(n)
         for m in sorted(graph[n]):
             if state.get(m) == 1:
-                cycle = stack[stack.index(m):] + [m]
+                cycle = stack[stack.index(m) :] + [m]
                 raise AssertionError("import cycle: " + " -> ".join(cycle))
             if m not in state:
                 visit(m)
@@ -72,10 +74,16 @@ def test_the_import_graph_has_no_cycle():
 
 def test_no_module_is_too_large():
     """Python modules up to 600 lines, C files up to 800 (the house rule)."""
-    big = [f"{p.relative_to(ROOT)}: {n}" for p in PKG.rglob("*.py")
-           if (n := len(p.read_text().splitlines())) > 600]
-    big += [f"{p.relative_to(ROOT)}: {n}" for p in (ROOT / "csrc").rglob("*.[ch]")
-            if (n := len(p.read_text().splitlines())) > 800]
+    big = [
+        f"{p.relative_to(ROOT)}: {n}"
+        for p in PKG.rglob("*.py")
+        if (n := len(p.read_text().splitlines())) > 600
+    ]
+    big += [
+        f"{p.relative_to(ROOT)}: {n}"
+        for p in (ROOT / "csrc").rglob("*.[ch]")
+        if (n := len(p.read_text().splitlines())) > 800
+    ]
     assert not big, big
 
 

@@ -2,6 +2,7 @@
 carries what the package reads at run time: the C core, the simulated board
 and the shipped configs, so that `furuta-rt report` works outside the
 source tree."""
+
 from __future__ import annotations
 
 import os
@@ -15,8 +16,9 @@ from conftest import ROOT
 
 pytestmark = [pytest.mark.slow]
 
-SKIP = shutil.ignore_patterns(".venv", "build", "dist", "*.egg-info", ".git", "__pycache__",
-                              "*.so", ".pytest_cache")
+SKIP = shutil.ignore_patterns(
+    ".venv", "build", "dist", "*.egg-info", ".git", "__pycache__", "*.so", ".pytest_cache"
+)
 
 
 @pytest.fixture(scope="module")
@@ -24,9 +26,22 @@ def wheel(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("wheel")
     src = tmp / "src"
     shutil.copytree(ROOT, src, ignore=SKIP)  # build in a copy: nothing lands in the checkout
-    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
-                           str(tmp / "dist"), str(src)], capture_output=True, text=True,
-                          timeout=600)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "-w",
+            str(tmp / "dist"),
+            str(src),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     (whl,) = (tmp / "dist").glob("furuta_rt-*.whl")
     return whl
@@ -46,11 +61,19 @@ def test_report_runs_from_the_installed_package(wheel, tmp_path):
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     env = {**os.environ, "PYTHONPATH": str(site)}
-    code = ("import furuta_rt, sys; from furuta_rt.cli import main; "
-            "assert furuta_rt.__file__.startswith(sys.argv[1]), furuta_rt.__file__; "
-            "main(['report', '--out', sys.argv[2], '--duration', '1'])")
-    proc = subprocess.run([sys.executable, "-c", code, str(site), str(tmp_path / "r")],
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    code = (
+        "import furuta_rt, sys; from furuta_rt.cli import main; "
+        "assert furuta_rt.__file__.startswith(sys.argv[1]), furuta_rt.__file__; "
+        "main(['report', '--out', sys.argv[2], '--duration', '1'])"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code, str(site), str(tmp_path / "r")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (tmp_path / "r" / "table2.md").is_file() and (tmp_path / "r" / "report.md").is_file()
 

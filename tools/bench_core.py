@@ -13,6 +13,7 @@ experiment <= 30 ms (>= 500x real time).  Issue 12: the Kalman velocity
 estimate <= 60 ns per step, printed beside eq. (60)'s.  Issue 14: the swing-up
 step <= 150 ns, next to the numpy swing-up law of tests/oracle/npref_swingup.py.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -78,11 +79,20 @@ def numpy_plant_ns(n: int) -> float:
 VELOCITY_METHODS = [
     ("eq. (60)", {"velocity": {"method": "difference"}}),
     ("filtered 50 Hz", {"velocity": {"method": "filtered"}}),
-    ("kalman (const. accel.)", {"plant": {"counts_per_rev": 1000},
-                               "velocity": {"method": "kalman",
-                                            "kalman": {"model": "acceleration"}}}),
-    ("kalman (plant model)", {"plant": {"counts_per_rev": 1000},
-                             "velocity": {"method": "kalman", "kalman": {"model": "plant"}}}),
+    (
+        "kalman (const. accel.)",
+        {
+            "plant": {"counts_per_rev": 1000},
+            "velocity": {"method": "kalman", "kalman": {"model": "acceleration"}},
+        },
+    ),
+    (
+        "kalman (plant model)",
+        {
+            "plant": {"counts_per_rev": 1000},
+            "velocity": {"method": "kalman", "kalman": {"model": "plant"}},
+        },
+    ),
 ]
 
 
@@ -91,8 +101,7 @@ def c_vel_ns(cfg: dict, n: int) -> float:
     its prediction, f_z + g_z tau (fr_vel_model_input), as the tick calls it."""
     lp = params.loop_params(cfg)
     sink = ffi.new("double *")
-    return lib.fr_bench_vel(ffi.addressof(lp, "vel"), ffi.addressof(lp, "model"),
-                            1e-3, n, sink)
+    return lib.fr_bench_vel(ffi.addressof(lp, "vel"), ffi.addressof(lp, "model"), 1e-3, n, sink)
 
 
 SU_Q, SU_DQ = [0.4, 2.6], [1.5, 4.0]  # mid-swing: the energy term, PFL, saturation
@@ -101,8 +110,14 @@ SU_Q, SU_DQ = [0.4, 2.6], [1.5, 4.0]  # mid-swing: the energy term, PFL, saturat
 def c_swingup_ns(cfg: dict, n: int) -> float:
     lp = params.loop_params(cfg)
     sink = ffi.new("double *")
-    return lib.fr_bench_swingup(ffi.addressof(lp, "model"), ffi.addressof(lp, "su"),
-                                ffi.new("double[2]", SU_Q), ffi.new("double[2]", SU_DQ), n, sink)
+    return lib.fr_bench_swingup(
+        ffi.addressof(lp, "model"),
+        ffi.addressof(lp, "su"),
+        ffi.new("double[2]", SU_Q),
+        ffi.new("double[2]", SU_DQ),
+        n,
+        sink,
+    )
 
 
 def numpy_swingup_ns(cfg: dict, n: int) -> float:
@@ -123,35 +138,44 @@ def best(f, repeat: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="repetitions; the best is shown")
-    ap.add_argument("--numpy-loop-seconds", type=float, default=15.0,
-                    help="length of the numpy closed loop (15 s = the paper's)")
+    ap.add_argument(
+        "--numpy-loop-seconds",
+        type=float,
+        default=15.0,
+        help="length of the numpy closed loop (15 s = the paper's)",
+    )
     a = ap.parse_args()
 
     print(f"{'':28} {'C core':>14} {'numpy':>14} {'ratio':>8}   target (C)")
     plant_c = best(lambda: c_plant_ns(config.validate({}), 200_000), a.repeat)
     plant_np = best(lambda: numpy_plant_ns(2_000), max(1, a.repeat // 2))
-    print(f"{'plant tick (RK4, 10 sub)':28} {plant_c:11.0f} ns {plant_np:11.0f} ns "
-          f"{plant_np / plant_c:7.0f}x   <= 2000 ns")
+    print(
+        f"{'plant tick (RK4, 10 sub)':28} {plant_c:11.0f} ns {plant_np:11.0f} ns "
+        f"{plant_np / plant_c:7.0f}x   <= 2000 ns"
+    )
     for kind in ("fl", "pid", "ot"):
         path = CONFIGS / f"{kind}-fast.yaml"
         cfg = config.load_config(path)
         c_ns = best(lambda: c_ctrl_ns(cfg, 2_000_000), a.repeat)
         np_ns = best(lambda: numpy_ctrl_ns(kind, 20_000), max(1, a.repeat // 2))
-        print(f"{'tau_' + kind + ' step':28} {c_ns:11.1f} ns {np_ns:11.0f} ns "
-              f"{np_ns / c_ns:7.0f}x   <= 200 ns")
+        print(
+            f"{'tau_' + kind + ' step':28} {c_ns:11.1f} ns {np_ns:11.0f} ns "
+            f"{np_ns / c_ns:7.0f}x   <= 200 ns"
+        )
     vel_ns = {}
     for label, sets in VELOCITY_METHODS:
         cfg = config.validate(dict(sets))
         vel_ns[label] = best(lambda: c_vel_ns(cfg, 2_000_000), a.repeat)
     ref = vel_ns["eq. (60)"]
     for label, ns in vel_ns.items():
-        print(f"{'vel. ' + label:28} {ns:11.1f} ns {'':>14} {ns / ref:7.2f}x   "
-              f"{'<= 60 ns' if 'kalman' in label else ''}  (ratio: to eq. (60), same run)")
+        print(
+            f"{'vel. ' + label:28} {ns:11.1f} ns {'':>14} {ns / ref:7.2f}x   "
+            f"{'<= 60 ns' if 'kalman' in label else ''}  (ratio: to eq. (60), same run)"
+        )
     su_cfg = config.load_config(CONFIGS / "fl-fast.yaml", ["arming.mode=swing_up"])
     su_c = best(lambda: c_swingup_ns(su_cfg, 2_000_000), a.repeat)
     su_np = best(lambda: numpy_swingup_ns(su_cfg, 20_000), max(1, a.repeat // 2))
-    print(f"{'swing-up step':28} {su_c:11.1f} ns {su_np:11.0f} ns "
-          f"{su_np / su_c:7.0f}x   <= 150 ns")
+    print(f"{'swing-up step':28} {su_c:11.1f} ns {su_np:11.0f} ns {su_np / su_c:7.0f}x   <= 150 ns")
     for kind in ("fl", "pid", "ot"):
         cfg = config.load_config(CONFIGS / f"{kind}-fast.yaml")
         walls = [experiment.free_run(cfg).sim_wall_s for _ in range(a.repeat)]
@@ -160,10 +184,12 @@ def main() -> None:
         t0 = time.perf_counter()
         npref.run_closed_loop(kind, duration=dur, omega=2.5, counts_per_rev=4000)
         np_wall = (time.perf_counter() - t0) * 15.0 / dur
-        print(f"{kind + '-fast 15 s loop':28} {c_wall * 1e3:11.1f} ms {np_wall * 1e3:11.0f} ms "
-              f"{np_wall / c_wall:7.0f}x   <= 30 ms  "
-              f"(C: {15.0 / c_wall:.0f}x real time, median {statistics.median(walls) * 1e3:.1f} ms;"
-              f" numpy: {15.0 / np_wall:.1f}x real time)")
+        print(
+            f"{kind + '-fast 15 s loop':28} {c_wall * 1e3:11.1f} ms {np_wall * 1e3:11.0f} ms "
+            f"{np_wall / c_wall:7.0f}x   <= 30 ms  "
+            f"(C: {15.0 / c_wall:.0f}x real time, median {statistics.median(walls) * 1e3:.1f} ms;"
+            f" numpy: {15.0 / np_wall:.1f}x real time)"
+        )
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ theta and Table I's.
 
     .venv/bin/python tools/bench_identify.py
 """
+
 from __future__ import annotations
 
 import sys
@@ -38,21 +39,36 @@ def main() -> None:
     c_fit = time.process_time() - c0
     ic = cfg["identify"]
     c0 = time.process_time()
-    X, y = npref_identify.regressor(runs[0].q1, runs[0].q2, runs[0].tau, 1e-3, 100.0,
-                                    ic["smooth_hz"], ic["filter_lambda_1_s"], ic["drop_s"])
+    X, y = npref_identify.regressor(
+        runs[0].q1,
+        runs[0].q2,
+        runs[0].tau,
+        1e-3,
+        100.0,
+        ic["smooth_hz"],
+        ic["filter_lambda_1_s"],
+        ic["drop_s"],
+    )
     npref_identify.fit(X, y)
     c_np = time.process_time() - c0
-    print(f"identification of two {ic['duration_s']:g} s runs: {c_fit:.3f} s CPU (acceptance "
-          f"<= 5 s); the two C free-runs {c_runs:.3f} s; numpy reference fit of one run "
-          f"{c_np:.3f} s")
+    print(
+        f"identification of two {ic['duration_s']:g} s runs: {c_fit:.3f} s CPU (acceptance "
+        f"<= 5 s); the two C free-runs {c_runs:.3f} s; numpy reference fit of one run "
+        f"{c_np:.3f} s"
+    )
     print(identify.table(res, TRUE))
     print(f"cond {res.cond:.1f}, validation {res.validation}")
-    for name, th in (("true theta", TRUE), ("identified", res.theta),
-                     ("Table I (wrong model)", None)):
+    for name, th in (
+        ("true theta", TRUE),
+        ("identified", res.theta),
+        ("Table I (wrong model)", None),
+    ):
         sets = [f"model.theta{i + 1}={th[i]}" for i in range(9)] if th else []
         r = experiment.free_run(config.load_config(FL_FAST, [*RIG, *sets]))
-        print(f"fl-fast on the perturbed rig, {name:22}: MAV{{e}} {r.indexes['mav_e']:.4f} rad "
-              f"({r.state})")
+        print(
+            f"fl-fast on the perturbed rig, {name:22}: MAV{{e}} {r.indexes['mav_e']:.4f} rad "
+            f"({r.state})"
+        )
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ Targets (issue 3): p50 and p99 within 1.5x of cyclictest's; tick compute
 p99 <= 10 us; zero ring drops at 1 kHz with the Python drain over 60 s
 (use --seconds 60).  Needs root or LimitRTPRIO/CAP_SYS_NICE for SCHED_FIFO.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,8 +41,10 @@ QS = {"p50": 50.0, "p99": 99.0, "p99.9": 99.9, "max": 100.0}
 
 
 def pct_from_samples(us: np.ndarray) -> Dict[str, float]:
-    return {k: float(np.max(us)) if q == 100 else float(np.percentile(us, q, method="higher"))
-            for k, q in QS.items()}
+    return {
+        k: float(np.max(us)) if q == 100 else float(np.percentile(us, q, method="higher"))
+        for k, q in QS.items()
+    }
 
 
 def pct_from_hist(counts: np.ndarray, overflow: int, max_us: float) -> Dict[str, float]:
@@ -59,20 +62,33 @@ def pct_from_hist(counts: np.ndarray, overflow: int, max_us: float) -> Dict[str,
 
 
 def run_ours(cfg_path: Path, seconds: float, priority: int, period_us: int, cpu: int) -> Dict:
-    cfg = config.load_config(cfg_path, [
-        f"experiment.duration_s={seconds}", f"experiment.window_s=[0, {seconds}]",
-        f"loop.priority={priority}", f"loop.period_s={period_us * 1e-6}", f"loop.cpu={cpu}",
-        "loop.require_realtime=true", "safety.max_consecutive_overruns=0",
-    ])
+    cfg = config.load_config(
+        cfg_path,
+        [
+            f"experiment.duration_s={seconds}",
+            f"experiment.window_s=[0, {seconds}]",
+            f"loop.priority={priority}",
+            f"loop.period_s={period_us * 1e-6}",
+            f"loop.cpu={cpu}",
+            "loop.require_realtime=true",
+            "safety.max_consecutive_overruns=0",
+        ],
+    )
     res = rtrun.realtime(cfg)
     r = res.records
     lat_us = np.floor(r["wake_latency_ns"] / 1000.0)
     comp_us = r["compute_ns"] / 1000.0
     return {
         "lat": pct_from_samples(lat_us),
-        "compute": {"p50": float(np.percentile(comp_us, 50)), "p99": float(np.percentile(comp_us, 99))},
-        "samples": len(r), "overruns": res.loop["overruns"], "drops": res.loop["ring_drops"],
-        "policy": res.loop["policy"], "engaged": int((r["state"] == lib.FR_STATE_ENGAGED).sum()),
+        "compute": {
+            "p50": float(np.percentile(comp_us, 50)),
+            "p99": float(np.percentile(comp_us, 99)),
+        },
+        "samples": len(r),
+        "overruns": res.loop["overruns"],
+        "drops": res.loop["ring_drops"],
+        "policy": res.loop["policy"],
+        "engaged": int((r["state"] == lib.FR_STATE_ENGAGED).sum()),
         "trip": res.trip_cause,
     }
 
@@ -80,8 +96,22 @@ def run_ours(cfg_path: Path, seconds: float, priority: int, period_us: int, cpu:
 def run_cyclictest(exe: str, seconds: float, priority: int, period_us: int, cpu: int) -> Dict:
     with tempfile.TemporaryDirectory() as d:
         hist = Path(d) / "hist.txt"
-        cmd = [exe, "-m", "-q", "-t", "1", "-p", str(priority), "-i", str(period_us),
-               "-D", f"{int(seconds)}", "-h", "10000", f"--histfile={hist}"]
+        cmd = [
+            exe,
+            "-m",
+            "-q",
+            "-t",
+            "1",
+            "-p",
+            str(priority),
+            "-i",
+            str(period_us),
+            "-D",
+            f"{int(seconds)}",
+            "-h",
+            "10000",
+            f"--histfile={hist}",
+        ]
         if cpu >= 0:
             cmd += ["-a", str(cpu)]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
@@ -113,8 +143,11 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     exe = shutil.which("cyclictest")
     if not exe:
-        print("cyclictest not found: install it with `sudo apt-get install rt-tests` "
-              "(Debian/Ubuntu package rt-tests)", file=sys.stderr)
+        print(
+            "cyclictest not found: install it with `sudo apt-get install rt-tests` "
+            "(Debian/Ubuntu package rt-tests)",
+            file=sys.stderr,
+        )
         return 2
     ours, theirs = [], []
     for i in range(a.rounds):
@@ -124,32 +157,66 @@ def main(argv: Optional[List[str]] = None) -> int:
         theirs.append(run_cyclictest(exe, a.seconds, a.priority, a.period_us, a.cpu))
 
     print()
-    print(f"wake-up latency, us (SCHED_FIFO prio {a.priority}, period {a.period_us} us, "
-          f"{a.seconds:g} s per run; cyclictest's integer-us convention for both)")
+    print(
+        f"wake-up latency, us (SCHED_FIFO prio {a.priority}, period {a.period_us} us, "
+        f"{a.seconds:g} s per run; cyclictest's integer-us convention for both)"
+    )
     print(f"{'round':>5} {'':10} " + " ".join(f"{k:>8}" for k in QS) + f" {'samples':>9}")
     for i, (o, t) in enumerate(zip(ours, theirs)):
-        print(f"{i + 1:>5} {'furuta-rt':10} " + " ".join(f"{o['lat'][k]:8.0f}" for k in QS)
-              + f" {o['samples']:9d}")
-        print(f"{'':>5} {'cyclictest':10} " + " ".join(f"{t['lat'][k]:8.0f}" for k in QS)
-              + f" {t['samples']:9d}")
-        print(f"{'':>5} {'ratio':10} " + " ".join(
-            f"{o['lat'][k] / max(t['lat'][k], 1.0):8.2f}" for k in QS))
+        print(
+            f"{i + 1:>5} {'furuta-rt':10} "
+            + " ".join(f"{o['lat'][k]:8.0f}" for k in QS)
+            + f" {o['samples']:9d}"
+        )
+        print(
+            f"{'':>5} {'cyclictest':10} "
+            + " ".join(f"{t['lat'][k]:8.0f}" for k in QS)
+            + f" {t['samples']:9d}"
+        )
+        print(
+            f"{'':>5} {'ratio':10} "
+            + " ".join(f"{o['lat'][k] / max(t['lat'][k], 1.0):8.2f}" for k in QS)
+        )
     print()
-    print("furuta-rt tick compute time, us: " + ", ".join(
-        f"round {i + 1}: p50 {o['compute']['p50']:.2f} p99 {o['compute']['p99']:.2f}"
-        for i, o in enumerate(ours)) + "   (target p99 <= 10)")
-    print("furuta-rt ring drops: " + ", ".join(str(o["drops"]) for o in ours)
-          + "   overruns (periods): " + ", ".join(str(o["overruns"]) for o in ours)
-          + f"   policy: {ours[0]['policy']}")
-    print("furuta-rt ticks with control engaged: " + ", ".join(
-        f"{o['engaged']}/{o['samples']}" + (f" (tripped: {o['trip']})" if o["trip"] != "none" else "")
-        for o in ours) + "   (a trip, e.g. after a long VM stall, leaves the loop ticking at "
-          "zero torque)")
-    med = {k: (float(np.median([o['lat'][k] for o in ours])),
-               float(np.median([t['lat'][k] for t in theirs]))) for k in QS}
-    print("median over rounds, ours / cyclictest: " + ", ".join(
-        f"{k} {m[0]:.0f}/{m[1]:.0f} = {m[0] / max(m[1], 1.0):.2f}x" for k, m in med.items())
-        + "   (target p50, p99 <= 1.5x)")
+    print(
+        "furuta-rt tick compute time, us: "
+        + ", ".join(
+            f"round {i + 1}: p50 {o['compute']['p50']:.2f} p99 {o['compute']['p99']:.2f}"
+            for i, o in enumerate(ours)
+        )
+        + "   (target p99 <= 10)"
+    )
+    print(
+        "furuta-rt ring drops: "
+        + ", ".join(str(o["drops"]) for o in ours)
+        + "   overruns (periods): "
+        + ", ".join(str(o["overruns"]) for o in ours)
+        + f"   policy: {ours[0]['policy']}"
+    )
+    print(
+        "furuta-rt ticks with control engaged: "
+        + ", ".join(
+            f"{o['engaged']}/{o['samples']}"
+            + (f" (tripped: {o['trip']})" if o["trip"] != "none" else "")
+            for o in ours
+        )
+        + "   (a trip, e.g. after a long VM stall, leaves the loop ticking at "
+        "zero torque)"
+    )
+    med = {
+        k: (
+            float(np.median([o["lat"][k] for o in ours])),
+            float(np.median([t["lat"][k] for t in theirs])),
+        )
+        for k in QS
+    }
+    print(
+        "median over rounds, ours / cyclictest: "
+        + ", ".join(
+            f"{k} {m[0]:.0f}/{m[1]:.0f} = {m[0] / max(m[1], 1.0):.2f}x" for k, m in med.items()
+        )
+        + "   (target p50, p99 <= 1.5x)"
+    )
     return 0
 
 

@@ -25,6 +25,7 @@ and zero ring drops.  On a shared VM the p99 swings between runs by more
 than that with nothing changed: compare the rounds, and cyclictest's.
 Needs root or LimitRTPRIO/CAP_SYS_NICE for SCHED_FIFO.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,20 +48,42 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_rt import QS, run_cyclictest  # noqa: E402
 
-FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def run_cmd(cfg: Path, seconds: float, priority: int, out: Path) -> List[str]:
-    sets = [f"experiment.duration_s={seconds}", f"experiment.window_s=[0, {seconds}]",
-            f"loop.priority={priority}", "loop.require_realtime=true",
-            "loop.ring_capacity=16384",
-            # a VM stall must not end the run early (the timing is what is measured)
-            "safety.max_consecutive_overruns=0", "safety.jump_limit_rad=0",
-            "safety.dq1_limit_rad_s=0", "safety.dq2_limit_rad_s=0",
-            "safety.heartbeat_timeout_s=2.0"]
-    cmd = [sys.executable, "-m", "furuta_rt", "run", "--config", str(cfg), "--quiet",
-           "--summary-json", str(out)]
+    sets = [
+        f"experiment.duration_s={seconds}",
+        f"experiment.window_s=[0, {seconds}]",
+        f"loop.priority={priority}",
+        "loop.require_realtime=true",
+        "loop.ring_capacity=16384",
+        # a VM stall must not end the run early (the timing is what is measured)
+        "safety.max_consecutive_overruns=0",
+        "safety.jump_limit_rad=0",
+        "safety.dq1_limit_rad_s=0",
+        "safety.dq2_limit_rad_s=0",
+        "safety.heartbeat_timeout_s=2.0",
+    ]
+    cmd = [
+        sys.executable,
+        "-m",
+        "furuta_rt",
+        "run",
+        "--config",
+        str(cfg),
+        "--quiet",
+        "--summary-json",
+        str(out),
+    ]
     for s in sets:
         cmd += ["--set", s]
     return cmd
@@ -93,8 +116,10 @@ class Viewer:
             page = b.new_page(viewport={"width": 1280, "height": 960})
             page.goto(self.url)
             while not self._stop.wait(1.0):
-                st = page.evaluate("({f: window.scopeState.frames, d: window.scopeState.dropped,"
-                                   " l: window.scopeState.last ? window.scopeState.last.lost : 0})")
+                st = page.evaluate(
+                    "({f: window.scopeState.frames, d: window.scopeState.dropped,"
+                    " l: window.scopeState.last ? window.scopeState.last.lost : 0})"
+                )
                 self.frames, self.last = st["f"], {"dropped": st["d"], "lost": st["l"]}
             b.close()
 
@@ -127,23 +152,35 @@ class Viewer:
         self._t.join(15)
 
 
-def one_run(cfg: Path, seconds: float, priority: int, scope: bool, viewer: str,
-            env: Dict[str, str]) -> Dict[str, Any]:
+def one_run(
+    cfg: Path, seconds: float, priority: int, scope: bool, viewer: str, env: Dict[str, str]
+) -> Dict[str, Any]:
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "summary.json"
         sc = v = None
         if scope:
-            sc = subprocess.Popen([sys.executable, "-m", "furuta_rt", "scope", "--config",
-                                   str(cfg), "--port", "0"], cwd=ROOT, env=env,
-                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+            sc = subprocess.Popen(
+                [sys.executable, "-m", "furuta_rt", "scope", "--config", str(cfg), "--port", "0"],
+                cwd=ROOT,
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                text=True,
+            )
             assert sc.stdout is not None
             line = sc.stdout.readline()
             url = "http://" + line.split("http://", 1)[1].split()[0]
             v = Viewer(url, viewer)
             time.sleep(2.0)  # the page is up before the run starts
         try:
-            subprocess.run(run_cmd(cfg, seconds, priority, out), cwd=ROOT, env=env, check=True,
-                           stdout=subprocess.DEVNULL, timeout=seconds + 120)
+            subprocess.run(
+                run_cmd(cfg, seconds, priority, out),
+                cwd=ROOT,
+                env=env,
+                check=True,
+                stdout=subprocess.DEVNULL,
+                timeout=seconds + 120,
+            )
         finally:
             if v is not None:
                 v.stop()
@@ -153,9 +190,13 @@ def one_run(cfg: Path, seconds: float, priority: int, scope: bool, viewer: str,
         s = json.loads(out.read_text())
     lp = s["loop"]
     lat = lp["wake_latency_us"]
-    res = {"lat": {"p50": lat["p50"], "p99": lat["p99"], "p99.9": lat["p999"], "max": lat["max"]},
-           "drops": lp["ring_drops"], "overruns": lp["overruns"], "ticks": lp["ticks"],
-           "policy": lp["policy"]}
+    res = {
+        "lat": {"p50": lat["p50"], "p99": lat["p99"], "p99.9": lat["p999"], "max": lat["max"]},
+        "drops": lp["ring_drops"],
+        "overruns": lp["overruns"],
+        "ticks": lp["ticks"],
+        "policy": lp["policy"],
+    }
     if v is not None:
         res["viewer"] = {"frames": v.frames, **v.last, "error": v.error}
     return res
@@ -182,8 +223,9 @@ def main(argv: Optional[List[str]] = None) -> int:
         r: Dict[str, Any] = {}
         print(f"round {i + 1}/{a.rounds}: run without the scope, {a.seconds:g} s ...", flush=True)
         r["without"] = one_run(a.config, a.seconds, a.priority, False, a.viewer, env)
-        print(f"round {i + 1}/{a.rounds}: run with the scope and a {a.viewer} viewer ...",
-              flush=True)
+        print(
+            f"round {i + 1}/{a.rounds}: run with the scope and a {a.viewer} viewer ...", flush=True
+        )
         r["with"] = one_run(a.config, a.seconds, a.priority, True, a.viewer, env)
         if exe:
             print(f"round {i + 1}/{a.rounds}: cyclictest ...", flush=True)
@@ -191,30 +233,53 @@ def main(argv: Optional[List[str]] = None) -> int:
         rows.append(r)
     print()
     print(f"wake-up latency, us (SCHED_FIFO prio {a.priority}, 1 ms, {a.seconds:g} s per run)")
-    print(f"{'round':>5} {'':18} " + " ".join(f"{k:>8}" for k in QS) + f" {'drops':>6}"
-          f" {'overruns':>9}")
+    print(
+        f"{'round':>5} {'':18} " + " ".join(f"{k:>8}" for k in QS) + f" {'drops':>6}"
+        f" {'overruns':>9}"
+    )
     for i, r in enumerate(rows):
-        for name, key in (("furuta-rt alone", "without"), ("with scope", "with"),
-                          ("cyclictest", "cyclictest")):
+        for name, key in (
+            ("furuta-rt alone", "without"),
+            ("with scope", "with"),
+            ("cyclictest", "cyclictest"),
+        ):
             if key not in r:
                 continue
             x = r[key]
-            extra = (f" {x['drops']:6d} {x['overruns']:9d}" if "drops" in x else "")
-            print(f"{i + 1 if key == 'without' else '':>5} {name:18} "
-                  + " ".join(f"{np.floor(x['lat'][k]):8.0f}" for k in QS) + extra)
-        print(f"{'':>5} {'ratio with/alone':18} " + " ".join(
-            f"{r['with']['lat'][k] / max(r['without']['lat'][k], 1.0):8.2f}" for k in QS))
+            extra = f" {x['drops']:6d} {x['overruns']:9d}" if "drops" in x else ""
+            print(
+                f"{i + 1 if key == 'without' else '':>5} {name:18} "
+                + " ".join(f"{np.floor(x['lat'][k]):8.0f}" for k in QS)
+                + extra
+            )
+        print(
+            f"{'':>5} {'ratio with/alone':18} "
+            + " ".join(f"{r['with']['lat'][k] / max(r['without']['lat'][k], 1.0):8.2f}" for k in QS)
+        )
         vw = r["with"].get("viewer", {})
-        print(f"{'':>5} viewer: {vw.get('frames', 0)} frames shown, scope lost "
-              f"{vw.get('lost', 0)} records, dropped {vw.get('dropped', 0)} frames for the page"
-              + (f", error: {vw['error']}" if vw.get("error") else ""))
-    med = {k: (float(np.median([r["with"]["lat"][k] for r in rows])),
-               float(np.median([r["without"]["lat"][k] for r in rows]))) for k in QS}
-    print("median over rounds, with / without the scope: " + ", ".join(
-        f"{k} {m[0]:.0f}/{m[1]:.0f} = {m[0] / max(m[1], 1.0):.2f}x" for k, m in med.items())
-        + "   (target p99 < 1.10x; ring drops 0)")
-    print("ring drops (RT side), without / with: " + ", ".join(
-        f"{r['without']['drops']}/{r['with']['drops']}" for r in rows))
+        print(
+            f"{'':>5} viewer: {vw.get('frames', 0)} frames shown, scope lost "
+            f"{vw.get('lost', 0)} records, dropped {vw.get('dropped', 0)} frames for the page"
+            + (f", error: {vw['error']}" if vw.get("error") else "")
+        )
+    med = {
+        k: (
+            float(np.median([r["with"]["lat"][k] for r in rows])),
+            float(np.median([r["without"]["lat"][k] for r in rows])),
+        )
+        for k in QS
+    }
+    print(
+        "median over rounds, with / without the scope: "
+        + ", ".join(
+            f"{k} {m[0]:.0f}/{m[1]:.0f} = {m[0] / max(m[1], 1.0):.2f}x" for k, m in med.items()
+        )
+        + "   (target p99 < 1.10x; ring drops 0)"
+    )
+    print(
+        "ring drops (RT side), without / with: "
+        + ", ".join(f"{r['without']['drops']}/{r['with']['drops']}" for r in rows)
+    )
     return 0
 
 

@@ -11,6 +11,7 @@ Per seed: caught, time to catch, max |q1| and |tau| while swinging, whether
 the 15 s experiment then ran without a trip, and the same experiment with
 fl-fast alone started upright at rest on the same plant (its own baseline).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,11 +34,15 @@ RIG = ["plant.counts_per_rev=1000", "velocity.method=filtered", "velocity.cutoff
 
 def plant_sets(seed: int, perturb: str) -> tuple:
     rng = np.random.default_rng(seed)
-    start = [f"plant.initial_state.q2_rad={math.pi + rng.uniform(-0.1, 0.1)!r}",
-             f"plant.initial_state.q1_rad={rng.uniform(-0.2, 0.2)!r}"]
+    start = [
+        f"plant.initial_state.q2_rad={math.pi + rng.uniform(-0.1, 0.1)!r}",
+        f"plant.initial_state.q1_rad={rng.uniform(-0.2, 0.2)!r}",
+    ]
     model = []
     for i in range(9):
-        f = 1.0 + 0.15 * (rng.uniform(-1, 1) if perturb != "extreme" else float(rng.choice([-1, 1])))
+        f = 1.0 + 0.15 * (
+            rng.uniform(-1, 1) if perturb != "extreme" else float(rng.choice([-1, 1]))
+        )
         if perturb != "none":
             model.append(f"plant.model.theta{i + 1}={config.THETA_PAPER[i] * f!r}")
     return start, model
@@ -65,33 +70,50 @@ def main() -> None:
     if a.tau_sweep:
         print(f"{'tau_max_nm':>10} {'caught<=10s':>12} {'t mean':>7} {'t max':>7} {'|q1| max':>9}")
         for tau in [float(x) for x in a.tau_sweep.split(",")]:
-            rows = [trial(s, a.perturb, [*a.sets, f"swing_up.tau_max_nm={tau}"])
-                    for s in range(a.seeds)]
+            rows = [
+                trial(s, a.perturb, [*a.sets, f"swing_up.tau_max_nm={tau}"]) for s in range(a.seeds)
+            ]
             ok = [r for r in rows if r["caught"] and r["time_to_catch_s"] <= 10]
             ts = [r["time_to_catch_s"] for r in ok]
-            print(f"{tau:10.2f} {len(ok):>9}/{a.seeds} {np.mean(ts) if ts else math.nan:7.2f} "
-                  f"{max(ts) if ts else math.nan:7.2f} "
-                  f"{max(r['q1_max_rad'] for r in rows if r['q1_max_rad'] is not None):9.2f}")
+            print(
+                f"{tau:10.2f} {len(ok):>9}/{a.seeds} {np.mean(ts) if ts else math.nan:7.2f} "
+                f"{max(ts) if ts else math.nan:7.2f} "
+                f"{max(r['q1_max_rad'] for r in rows if r['q1_max_rad'] is not None):9.2f}"
+            )
         return
-    print(f"{'seed':>4} {'caught':>6} {'t_catch':>8} {'|q1|max':>8} {'|tau|max':>8} "
-          f"{'15 s ran':>8} {'fl alone':>8}")
+    print(
+        f"{'seed':>4} {'caught':>6} {'t_catch':>8} {'|q1|max':>8} {'|tau|max':>8} "
+        f"{'15 s ran':>8} {'fl alone':>8}"
+    )
     rows = []
     for seed in range(a.seeds):
         r = trial(seed, a.perturb, a.sets)
         rows.append(r)
         t = r["time_to_catch_s"]
-        print(f"{seed:4d} {str(r['caught']):>6} {t if t is not None else math.nan:8.2f} "
-              f"{r['q1_max_rad']:8.2f} {r['tau_max_nm']:8.2f} {str(r['ran']):>8} "
-              f"{str(r['alone_ran']):>8}")
-    ok = [r for r in rows if r["caught"] and r["time_to_catch_s"] <= 10
-          and r["q1_max_rad"] <= math.pi and r["tau_max_nm"] <= 2.0 + 1e-12]
+        print(
+            f"{seed:4d} {str(r['caught']):>6} {t if t is not None else math.nan:8.2f} "
+            f"{r['q1_max_rad']:8.2f} {r['tau_max_nm']:8.2f} {str(r['ran']):>8} "
+            f"{str(r['alone_ran']):>8}"
+        )
+    ok = [
+        r
+        for r in rows
+        if r["caught"]
+        and r["time_to_catch_s"] <= 10
+        and r["q1_max_rad"] <= math.pi
+        and r["tau_max_nm"] <= 2.0 + 1e-12
+    ]
     ts = [r["time_to_catch_s"] for r in ok]
-    print(f"caught within 10 s inside the travel and torque: {len(ok)}/{len(rows)} "
-          f"(time to catch mean {np.mean(ts):.2f} s, max {max(ts):.2f} s; max |q1| "
-          f"{max(r['q1_max_rad'] for r in ok):.2f} rad)")
-    print(f"15 s experiment ran after the catch: {sum(r['ran'] for r in rows)}/{len(rows)}; "
-          f"fl-fast alone from upright on the same plants: "
-          f"{sum(r['alone_ran'] for r in rows)}/{len(rows)}")
+    print(
+        f"caught within 10 s inside the travel and torque: {len(ok)}/{len(rows)} "
+        f"(time to catch mean {np.mean(ts):.2f} s, max {max(ts):.2f} s; max |q1| "
+        f"{max(r['q1_max_rad'] for r in ok):.2f} rad)"
+    )
+    print(
+        f"15 s experiment ran after the catch: {sum(r['ran'] for r in rows)}/{len(rows)}; "
+        f"fl-fast alone from upright on the same plants: "
+        f"{sum(r['alone_ran'] for r in rows)}/{len(rows)}"
+    )
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """The ``furuta-rt`` command line: click commands only (parse, call, print),
 one module per command group; nothing below this package prints for the user.
 """
+
 from __future__ import annotations
 
 import click
@@ -25,10 +26,27 @@ def main() -> None:
     """furuta-rt: real-time arm trajectory tracking for a Furuta pendulum."""
 
 
-for _cmd in (run.run, run.daemon, control.status, *control.SIMPLE, control.set_cmd,
-             control.get_cmd, control.sim, configcmd.config_group, check.check, check.safe_off,
-             check.hw, logs.log, analysis.design, analysis.report, commission.identify,
-             velocity.velocity, scope.scope, sweep.sweep, sweep.tune):
+for _cmd in (
+    run.run,
+    run.daemon,
+    control.status,
+    *control.SIMPLE,
+    control.set_cmd,
+    control.get_cmd,
+    control.sim,
+    configcmd.config_group,
+    check.check,
+    check.safe_off,
+    check.hw,
+    logs.log,
+    analysis.design,
+    analysis.report,
+    commission.identify,
+    velocity.velocity,
+    scope.scope,
+    sweep.sweep,
+    sweep.tune,
+):
     main.add_command(_cmd)
 check.hw.add_command(commission.calibrate)
 

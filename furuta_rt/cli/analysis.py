@@ -3,6 +3,7 @@
 Registered in :mod:`furuta_rt.cli` with ``main.add_command(design)`` and
 ``main.add_command(report)``.
 """
+
 from __future__ import annotations
 
 import json
@@ -49,7 +50,9 @@ def spread_poles(args: Sequence[str], opt: str = "--poles") -> List[str]:
                 out.append(f"{opt}={args[j]}")
                 j += 1
             if j == i + 1:
-                raise click.UsageError(f"{opt} needs one or more poles, e.g. {opt} -7 -5 -5+5j -5-5j")
+                raise click.UsageError(
+                    f"{opt} needs one or more poles, e.g. {opt} -7 -5 -5+5j -5-5j"
+                )
             i = j
             continue
         if tok == "--":
@@ -62,6 +65,7 @@ def spread_poles(args: Sequence[str], opt: str = "--poles") -> List[str]:
 
 class PolesCommand(click.Command):
     """A command whose ``--poles`` takes any number of values, negative ones included."""
+
     def parse_args(self, ctx: click.Context, args: List[str]) -> List[str]:
         try:
             spread = spread_poles(list(args))
@@ -79,8 +83,9 @@ def parse_poles(values: Sequence[str]) -> List[complex]:
         try:
             poles.append(complex(v.replace(" ", "")))
         except ValueError:
-            raise click.BadParameter(f"{v!r} is not a number (write complex poles as -5+5j)",
-                                     param_hint="--poles") from None
+            raise click.BadParameter(
+                f"{v!r} is not a number (write complex poles as -5+5j)", param_hint="--poles"
+            ) from None
         if not (math.isfinite(poles[-1].real) and math.isfinite(poles[-1].imag)):
             raise click.BadParameter(f"{v!r} is not a finite pole", param_hint="--poles")
     try:
@@ -88,12 +93,16 @@ def parse_poles(values: Sequence[str]) -> List[complex]:
     except ValueError as e:
         raise click.BadParameter(str(e), param_hint="--poles") from None
     if len(poles) != 4:
-        raise click.BadParameter(f"the error state x = [e1, e2, de1, de2] has 4 states: give 4 poles, "
-                                 f"got {len(poles)}", param_hint="--poles")
+        raise click.BadParameter(
+            f"the error state x = [e1, e2, de1, de2] has 4 states: give 4 poles, got {len(poles)}",
+            param_hint="--poles",
+        )
     return poles
 
 
-def _load_model(config_path: Optional[str], write_path: Optional[str]) -> Tuple[Dict[str, Any], str]:
+def _load_model(
+    config_path: Optional[str], write_path: Optional[str]
+) -> Tuple[Dict[str, Any], str]:
     """The config whose model the gains are placed for: --config, else the --write file, else Table I."""
     path = config_path or (write_path if write_path and Path(write_path).exists() else None)
     try:
@@ -148,24 +157,51 @@ def design() -> None:
 
 
 @design.command("pid", cls=PolesCommand)
-@click.option("--poles", "poles", multiple=True, required=True, metavar="P...",
-              help="Closed-loop poles of (50), e.g. --poles -7 -5 -5+5j -5-5j (the paper's); "
-                   "complex ones in conjugate pairs, read with Python's complex().")
-@click.option("--friction", type=click.Choice(["none", "viscous", "full"]), default="viscous",
-              show_default=True,
-              help="Friction in the linearisation of (6) at x = 0: none; viscous θ6, θ7 (the "
-                   "paper's gains come closest with this); full: plus the Coulomb terms "
-                   "linearised, θ8 β, θ9 β.")
-@click.option("--config", "config_path", type=click.Path(dir_okay=False, exists=True), default=None,
-              help="Take θ1..θ9 and β from this config (default: the --write file if it exists, "
-                   "else Table I).")
-@click.option("--json", "as_json", is_flag=True, help='Print {"K_PD": [kp1, kp2, kd1, kd2], ...} as JSON.')
-@click.option("--write", "write_path", type=click.Path(dir_okay=False), default=None,
-              help="Put K_PD into this YAML config under controller.pid.k_pd (6 significant digits).  "
-                   "The rest of the file's content is kept, but PyYAML drops its comments and "
-                   "formatting.")
-def pid(poles: Sequence[str], friction: str, config_path: Optional[str], as_json: bool,
-        write_path: Optional[str]) -> None:
+@click.option(
+    "--poles",
+    "poles",
+    multiple=True,
+    required=True,
+    metavar="P...",
+    help="Closed-loop poles of (50), e.g. --poles -7 -5 -5+5j -5-5j (the paper's); "
+    "complex ones in conjugate pairs, read with Python's complex().",
+)
+@click.option(
+    "--friction",
+    type=click.Choice(["none", "viscous", "full"]),
+    default="viscous",
+    show_default=True,
+    help="Friction in the linearisation of (6) at x = 0: none; viscous θ6, θ7 (the "
+    "paper's gains come closest with this); full: plus the Coulomb terms "
+    "linearised, θ8 β, θ9 β.",
+)
+@click.option(
+    "--config",
+    "config_path",
+    type=click.Path(dir_okay=False, exists=True),
+    default=None,
+    help="Take θ1..θ9 and β from this config (default: the --write file if it exists, "
+    "else Table I).",
+)
+@click.option(
+    "--json", "as_json", is_flag=True, help='Print {"K_PD": [kp1, kp2, kd1, kd2], ...} as JSON.'
+)
+@click.option(
+    "--write",
+    "write_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Put K_PD into this YAML config under controller.pid.k_pd (6 significant digits).  "
+    "The rest of the file's content is kept, but PyYAML drops its comments and "
+    "formatting.",
+)
+def pid(
+    poles: Sequence[str],
+    friction: str,
+    config_path: Optional[str],
+    as_json: bool,
+    write_path: Optional[str],
+) -> None:
     """PD gains K_PD of (49) placing the closed-loop poles.
 
     K_PD of tau = -K_PD x (49) such that eig(A_lin - B K_PD) = POLES (50)-(51)."""
@@ -182,35 +218,77 @@ def pid(poles: Sequence[str], friction: str, config_path: Optional[str], as_json
     if write_path:
         write_k_pd(write_path, k)
     if as_json:
-        click.echo(json.dumps({"K_PD": k, "friction": friction,
-                               "poles": analysis.eig_pairs(eig), "model": source}))
+        click.echo(
+            json.dumps(
+                {"K_PD": k, "friction": friction, "poles": analysis.eig_pairs(eig), "model": source}
+            )
+        )
     else:
         click.echo(f"K_PD = [kp1, kp2, kd1, kd2] = [{', '.join(f'{v:.6g}' for v in k)}]")
-        click.echo(f"  model: {source}; friction '{friction}': {analysis.LIN_FRICTION_TERMS[friction]}")
-        click.echo("  poles of A_lin - B K_PD: " + ", ".join(_fmt_pole(a, b) for a, b in analysis.eig_pairs(eig)))
+        click.echo(
+            f"  model: {source}; friction '{friction}': {analysis.LIN_FRICTION_TERMS[friction]}"
+        )
+        click.echo(
+            "  poles of A_lin - B K_PD: "
+            + ", ".join(_fmt_pole(a, b) for a, b in analysis.eig_pairs(eig))
+        )
     if write_path:
         click.echo(f"wrote controller.pid.k_pd to {write_path}", err=as_json)
 
 
 @click.command("report")
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
-              help="Directory for table2/table3 (.md, .json), analysis.json, fig4..fig9.png, report.md.")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Run length, s (default: the paper's 15 s).  Shorter runs keep each window's "
-                   "length but end it at the duration, so their numbers are not the paper's.")
-@click.option("--config", "config_paths", multiple=True, type=click.Path(dir_okay=False),
-              help="Your own experiment (repeatable): run it free on the simulated rig and put "
-                   "it in the tables and figures instead of the paper's six.")
-@click.option("--from-logs", "log_runs", multiple=True, metavar="RUN",
-              help="Your own run log (repeatable; a name from `log ls`, `latest` or a path): "
-                   "its engagements go into the tables and figures.")
-@click.option("--log-config", "log_config", type=click.Path(dir_okay=False), default=None,
-              help="With --from-logs: the config whose log directory to look in.")
-@click.option("--swing-up", "swing_up", is_flag=True,
-              help="Also one swing-up-and-track run from hanging: swingup.png, swingup.json.")
-def report(out_dir: str, duration_s: Optional[float], config_paths: Sequence[str] = (),
-           log_runs: Sequence[str] = (), log_config: Optional[str] = None,
-           swing_up: bool = False) -> None:
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Directory for table2/table3 (.md, .json), analysis.json, fig4..fig9.png, report.md.",
+)
+@click.option(
+    "--duration",
+    "duration_s",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Run length, s (default: the paper's 15 s).  Shorter runs keep each window's "
+    "length but end it at the duration, so their numbers are not the paper's.",
+)
+@click.option(
+    "--config",
+    "config_paths",
+    multiple=True,
+    type=click.Path(dir_okay=False),
+    help="Your own experiment (repeatable): run it free on the simulated rig and put "
+    "it in the tables and figures instead of the paper's six.",
+)
+@click.option(
+    "--from-logs",
+    "log_runs",
+    multiple=True,
+    metavar="RUN",
+    help="Your own run log (repeatable; a name from `log ls`, `latest` or a path): "
+    "its engagements go into the tables and figures.",
+)
+@click.option(
+    "--log-config",
+    "log_config",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="With --from-logs: the config whose log directory to look in.",
+)
+@click.option(
+    "--swing-up",
+    "swing_up",
+    is_flag=True,
+    help="Also one swing-up-and-track run from hanging: swingup.png, swingup.json.",
+)
+def report(
+    out_dir: str,
+    duration_s: Optional[float],
+    config_paths: Sequence[str] = (),
+    log_runs: Sequence[str] = (),
+    log_config: Optional[str] = None,
+    swing_up: bool = False,
+) -> None:
     """Write the paper's tables and figures: its six runs, or yours.
 
     Runs the paper's six experiments on the simulated rig and writes the
@@ -219,8 +297,10 @@ def report(out_dir: str, duration_s: Optional[float], config_paths: Sequence[str
     if config_paths or log_runs:
         output_dir(out_dir, "--out")
         if duration_s is not None:
-            raise click.UsageError("--duration shortens the paper's six runs; for your own, set "
-                                   "experiment.duration_s and window_s in their configs")
+            raise click.UsageError(
+                "--duration shortens the paper's six runs; for your own, set "
+                "experiment.duration_s and window_s in their configs"
+            )
         logstudy.report_own(out_dir, config_paths, log_runs, log_config)
         return
     output_dir(out_dir, "--out")  # before the six runs
@@ -232,4 +312,6 @@ def report(out_dir: str, duration_s: Optional[float], config_paths: Sequence[str
     for path in paths.values():
         click.echo(str(path))
     if not any(n.endswith(".png") for n in paths):
-        click.echo("figures skipped: matplotlib is not installed (pip install 'furuta-rt[plot]')", err=True)
+        click.echo(
+            "figures skipped: matplotlib is not installed (pip install 'furuta-rt[plot]')", err=True
+        )

@@ -1,5 +1,6 @@
 """``furuta-rt check``, ``safe-off`` and ``hw`` (look at the board without
 moving anything)."""
+
 from __future__ import annotations
 
 import json
@@ -25,7 +26,9 @@ from furuta_rt.hw import backends, s626
 @click.command()
 @config_option
 @set_option
-@click.option("--json", "as_json", is_flag=True, help="Print the findings and tuning checks as JSON.")
+@click.option(
+    "--json", "as_json", is_flag=True, help="Print the findings and tuning checks as JSON."
+)
 def check(config_path: str, sets: List[str], as_json: bool) -> None:
     """Validate a config, every problem at once; check tuning.
 
@@ -38,8 +41,9 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
     except cfgmod.ConfigError as e:
         raise click.UsageError(f"config error: {e}\n{hint_for(e)}") from None
     paths = cfgmod.override_paths(sets)
-    errs = [str(x) for x in errors] + [str(cfgmod.blame(f.as_error(config_path), paths))
-                                       for f in found if f.level == "error"]
+    errs = [str(x) for x in errors] + [
+        str(cfgmod.blame(f.as_error(config_path), paths)) for f in found if f.level == "error"
+    ]
     warns = [str(f) for f in found if f.level == "warning"]
     tuning: Dict[str, Any] = {}
     estimate: Dict[str, Any] = {}
@@ -47,8 +51,19 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
         tuning = checks.tuning_for_check(cfg, found)
         estimate = budget.estimate(cfg)
     if as_json:
-        click.echo(json.dumps({"ok": not errs, "errors": errs, "warnings": warns,
-                               "tuning": tuning, "estimate": estimate}, indent=2, default=str))
+        click.echo(
+            json.dumps(
+                {
+                    "ok": not errs,
+                    "errors": errs,
+                    "warnings": warns,
+                    "tuning": tuning,
+                    "estimate": estimate,
+                },
+                indent=2,
+                default=str,
+            )
+        )
     else:
         for msg in errs:
             click.echo(f"error: {msg}")
@@ -57,10 +72,12 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
         for line in tuning.get("verdicts", []):
             click.echo(f"tuning: {line}")
         if estimate:
-            click.echo(f"estimate: {estimate['ticks']} ticks, records "
-                       f"{estimate['record_bytes'] / 2 ** 20:.1f} MiB, ring "
-                       f"{estimate['ring_bytes'] / 2 ** 20:.1f} MiB, free-run about "
-                       f"{estimate['free_run_s']:.2g} s")
+            click.echo(
+                f"estimate: {estimate['ticks']} ticks, records "
+                f"{estimate['record_bytes'] / 2**20:.1f} MiB, ring "
+                f"{estimate['ring_bytes'] / 2**20:.1f} MiB, free-run about "
+                f"{estimate['free_run_s']:.2g} s"
+            )
         if not errs:
             click.echo(f"{config_path}: ok")
     if errs:
@@ -91,8 +108,13 @@ def hw() -> None:
 @hw.command(name="probe")
 @config_option
 @set_option
-@click.option("--seconds", type=float, default=3.0, show_default=True,
-              help="How long to read the encoders, s.")
+@click.option(
+    "--seconds",
+    type=float,
+    default=3.0,
+    show_default=True,
+    help="How long to read the encoders, s.",
+)
 def hw_probe(config_path: str, sets: List[str], seconds: float) -> None:
     """Read the board's encoders; write zero torque, never more.
 

@@ -1,6 +1,7 @@
 """Commissioning commands: ``furuta-rt identify`` and ``furuta-rt hw calibrate``
 (registered in furuta_rt/cli/__init__.py).  docs/commissioning.md walks
 through them."""
+
 from __future__ import annotations
 
 import json
@@ -47,16 +48,36 @@ def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str,
 @click.command()
 @config_option
 @set_option
-@click.option("--from-log", "from_logs", multiple=True, metavar="RUN",
-              help="Fit logged runs instead of running the excitation (a run log name from "
-                   "`log ls`, `latest`, a path, or the npz of `run --log`); the first fits, "
-                   "the second validates; one run alone is split in halves.")
-@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Write the identified `model:` section here (YAML).")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
-              help="Write theta, theta_std, cond, validation and checks as JSON here.")
-def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
-             out_path: Optional[str], json_path: Optional[str]) -> None:
+@click.option(
+    "--from-log",
+    "from_logs",
+    multiple=True,
+    metavar="RUN",
+    help="Fit logged runs instead of running the excitation (a run log name from "
+    "`log ls`, `latest`, a path, or the npz of `run --log`); the first fits, "
+    "the second validates; one run alone is split in halves.",
+)
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write the identified `model:` section here (YAML).",
+)
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write theta, theta_std, cond, validation and checks as JSON here.",
+)
+def identify(
+    config_path: str,
+    sets: List[str],
+    from_logs: Sequence[str],
+    out_path: Optional[str],
+    json_path: Optional[str],
+) -> None:
     """Identify theta1..theta9 of the config's rig (pendulum hanging).
 
     Uses the config's rig (backend, plant, limits, encoders), not its
@@ -79,50 +100,67 @@ def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
         problems = idm.check_limits(cfg, xcfgs[0]) + idm.check_limits(cfg, xcfgs[1])
         if problems:
             lines = "\n".join(f"  {p}" for p in dict.fromkeys(problems))
-            raise click.UsageError("the excitation does not fit this config (its limits, or "
-                                   "where the pendulum starts); no run was started, no model "
-                                   f"written:\n{lines}\n"
-                                   "Lower the identify.* values named, or review the limits.")
-        hardware = (cfg["backend"]["kind"] == "s626"
-                    and cfg["backend"]["s626"]["library"] != "simulated")
+            raise click.UsageError(
+                "the excitation does not fit this config (its limits, or "
+                "where the pendulum starts); no run was started, no model "
+                f"written:\n{lines}\n"
+                "Lower the identify.* values named, or review the limits."
+            )
+        hardware = (
+            cfg["backend"]["kind"] == "s626" and cfg["backend"]["s626"]["library"] != "simulated"
+        )
         runs = []
         for name, x in zip(("fit", "validation"), xcfgs):
             if hardware:  # q2 = pi is where the pendulum hangs when the backend opens
-                click.prompt(f"Let the pendulum hang at rest for the {name} run, arm free, "
-                             "then press Enter", default="", show_default=False)
+                click.prompt(
+                    f"Let the pendulum hang at rest for the {name} run, arm free, then press Enter",
+                    default="",
+                    show_default=False,
+                )
             n = len(x["reference"]["multisine"]["amplitudes_rad"])
-            click.echo(f"excitation run ({name}): arm PD on a {n}-tone multisine, "
-                       f"{x['identify']['duration_s']:g} s, pendulum hanging", err=True)
+            click.echo(
+                f"excitation run ({name}): arm PD on a {n}-tone multisine, "
+                f"{x['identify']['duration_s']:g} s, pendulum hanging",
+                err=True,
+            )
             try:
                 runs.append(idm.run_excitation(x, realtime=_realtime))
             except (CoreError, DaemonError, PermissionError, OSError) as e:
-                raise click.ClickException(f"the {name} run could not start (zero torque): "
-                                           f"{e}") from None
+                raise click.ClickException(
+                    f"the {name} run could not start (zero torque): {e}"
+                ) from None
         fit_run, val_run = runs
     try:
         res = idm.identify_runs(fit_run, val_run, cfg)
     except idm.IdentifyError as e:
         raise click.ClickException(f"identification refused, no model written: {e}") from None
     click.echo(idm.table(res))
-    click.echo(f"condition number (column-scaled regressor) {res.cond:.1f}; fit CPU "
-               f"{res.fit_cpu_s:.2f} s")
-    click.echo(f"validation ({res.runs['validation']['source']}): normalised prediction error "
-               f"torque {res.validation['npe_torque']:.4f}, pendulum row "
-               f"{res.validation['npe_pendulum']:.4f}")
+    click.echo(
+        f"condition number (column-scaled regressor) {res.cond:.1f}; fit CPU {res.fit_cpu_s:.2f} s"
+    )
+    click.echo(
+        f"validation ({res.runs['validation']['source']}): normalised prediction error "
+        f"torque {res.validation['npe_torque']:.4f}, pendulum row "
+        f"{res.validation['npe_pendulum']:.4f}"
+    )
     for c in res.checks.values():
         mark = "ok " if c["ok"] else ("FAIL" if c.get("required", True) else "note")
         click.echo(f"  [{mark}] {c['what']}" + (f" (note: {c['note']})" if c.get("note") else ""))
     if res.poorly_determined:
-        click.echo("poorly determined (standard error > "
-                   f"{cfg['identify']['poor_rel_std']:.0%} of the value): "
-                   + ", ".join(res.poorly_determined))
+        click.echo(
+            "poorly determined (standard error > "
+            f"{cfg['identify']['poor_rel_std']:.0%} of the value): "
+            + ", ".join(res.poorly_determined)
+        )
     failures = idm.required_failures(res)
     if json_path:
         doc = json_safe({**res.as_json(), "written": not failures})
         Path(json_path).write_text(json.dumps(doc, indent=2) + "\n")
     if failures:
-        raise click.ClickException("the identified model is not physically consistent, no model "
-                                   "written: " + "; ".join(failures))
+        raise click.ClickException(
+            "the identified model is not physically consistent, no model "
+            "written: " + "; ".join(failures)
+        )
     if out_path:
         Path(out_path).write_text(idm.model_yaml(res, source=config_path))
         click.echo(f"model -> {out_path}")
@@ -131,13 +169,23 @@ def identify(config_path: str, sets: List[str], from_logs: Sequence[str],
 @click.command(name="calibrate")
 @config_option
 @set_option
-@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Write the measured rig values as a config snippet here (YAML).")
-@click.option("--pulse-fraction", type=float, default=None,
-              help="The torque pulse as a fraction of backend.s626.tau_max_nm "
-                   "(default: calibrate.pulse_fraction of the config).")
-def calibrate(config_path: str, sets: List[str], out_path: Optional[str],
-              pulse_fraction: Optional[float]) -> None:
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write the measured rig values as a config snippet here (YAML).",
+)
+@click.option(
+    "--pulse-fraction",
+    type=float,
+    default=None,
+    help="The torque pulse as a fraction of backend.s626.tau_max_nm "
+    "(default: calibrate.pulse_fraction of the config).",
+)
+def calibrate(
+    config_path: str, sets: List[str], out_path: Optional[str], pulse_fraction: Optional[float]
+) -> None:
     """Calibrate the s626 rig: its signs and counts per revolution.
 
     A guided procedure: encoder signs and counts per
@@ -146,12 +194,16 @@ def calibrate(config_path: str, sets: List[str], out_path: Optional[str],
     torque on; prints (and with --out writes) the values as a config snippet."""
     cfg = load(config_path, sets, full=False)
     if cfg["backend"]["kind"] != "s626":
-        raise click.UsageError("hw calibrate needs backend.kind: s626 (the sim backend has no "
-                               "wiring to find)")
+        raise click.UsageError(
+            "hw calibrate needs backend.kind: s626 (the sim backend has no wiring to find)"
+        )
     try:
-        result = cal.run(cfg, prompt=lambda m: click.echo(m),
-                         wait=lambda step, m: click.prompt(m, default="", show_default=False),
-                         pulse_fraction=pulse_fraction)
+        result = cal.run(
+            cfg,
+            prompt=lambda m: click.echo(m),
+            wait=lambda step, m: click.prompt(m, default="", show_default=False),
+            pulse_fraction=pulse_fraction,
+        )
     except cal.CalibrationError as e:
         raise click.ClickException(f"calibration stopped (zero torque written): {e}") from None
     except (CoreError, OSError) as e:

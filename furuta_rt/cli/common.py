@@ -2,6 +2,7 @@
 validating a config (a bad one is a usage error, exit 2, naming the key
 path, the value and what is allowed, before anything moves), client errors
 as messages, strict JSON."""
+
 from __future__ import annotations
 
 import contextlib
@@ -16,21 +17,34 @@ from furuta_rt.config import checks as validate
 from furuta_rt.runtime import dirs
 from furuta_rt.runtime.client import ClientError
 
-HINT = ("Hint: fix the file or override it with --set KEY.PATH=VALUE; "
-        "`furuta-rt check --config FILE` lists every problem.")
+HINT = (
+    "Hint: fix the file or override it with --set KEY.PATH=VALUE; "
+    "`furuta-rt check --config FILE` lists every problem."
+)
 
-config_option = click.option("--config", "config_path", required=True,
-                             type=click.Path(dir_okay=False),
-                             help="YAML config, e.g. configs/paper/fl-fast.yaml.")
-set_option = click.option("--set", "sets", multiple=True, metavar="KEY.PATH=VALUE",
-                          help="Override a config value (repeatable); beats the file.")
+config_option = click.option(
+    "--config",
+    "config_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="YAML config, e.g. configs/paper/fl-fast.yaml.",
+)
+set_option = click.option(
+    "--set",
+    "sets",
+    multiple=True,
+    metavar="KEY.PATH=VALUE",
+    help="Override a config value (repeatable); beats the file.",
+)
 
 
 def hint_for(e: cfgmod.ConfigError) -> str:
     """What to do about a config error: a missing file is not fixed with --set."""
     if e.path == "--config":
-        return ("Hint: check the path (the shipped configs are configs/paper/*.yaml and "
-                "configs/rig/*.yaml in the source tree).")
+        return (
+            "Hint: check the path (the shipped configs are configs/paper/*.yaml and "
+            "configs/rig/*.yaml in the source tree)."
+        )
     if e.source.startswith("--set"):
         return "Hint: fix the --set value; `furuta-rt config show` prints the merged config."
     if isinstance(e, cfgmod.DocumentError):
@@ -38,8 +52,9 @@ def hint_for(e: cfgmod.ConfigError) -> str:
     return HINT
 
 
-def load(config_path: str, sets: Sequence[str] = (), full: bool = True,
-         purpose: str = "check") -> Dict[str, Any]:
+def load(
+    config_path: str, sets: Sequence[str] = (), full: bool = True, purpose: str = "check"
+) -> Dict[str, Any]:
     """Load and validate a config; a bad one is a usage error (exit 2).
     ``purpose``: what the config is for (config/budget.py: run, free_run,
     daemon, ...), which selects the costs of a run that count."""
@@ -74,15 +89,12 @@ def client_call(fn: Any, *args: Any, **kw: Any) -> Any:
         raise click.ClickException(str(e)) from None
 
 
+force_option = click.option("--force", is_flag=True, help="Overwrite output files that exist.")
 
 
-
-force_option = click.option("--force", is_flag=True,
-                            help="Overwrite output files that exist.")
-
-
-def output_path(path: Optional[str], force: bool, option: str,
-                suffix: Optional[str] = None) -> Optional[Path]:
+def output_path(
+    path: Optional[str], force: bool, option: str, suffix: Optional[str] = None
+) -> Optional[Path]:
     """An output file checked before any work: its directory exists and is
     writable, it is not a directory, and it is not overwritten without
     --force.  ``suffix``: the name the writer really uses (numpy's savez
@@ -110,7 +122,9 @@ def output_dir(path: str, option: str) -> Path:
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise click.UsageError(f"{option} {p}: cannot create the directory ({e.strerror})") from None
+        raise click.UsageError(
+            f"{option} {p}: cannot create the directory ({e.strerror})"
+        ) from None
     if not os.access(p, os.W_OK | os.X_OK):
         raise click.UsageError(f"{option} {p}: the directory is not writable")
     return p
@@ -164,11 +178,16 @@ def format_indexes(s: Dict[str, Any], tripped: bool = False) -> str:
         ("IAE(t2)", "rad·s", s["iae"]),
         ("ISE(t2)", "rad²·s", s["ise"]),
     ]
-    lines = [f"indexes over [{t1:g}, {t2:g}] s ({s.get('positions', 'true')} positions, "
-             "applied torque)" + (" -- TRIPPED: of a run cut short, not comparable"
-                                  if tripped else "")]
+    lines = [
+        f"indexes over [{t1:g}, {t2:g}] s ({s.get('positions', 'true')} positions, "
+        "applied torque)" + (" -- TRIPPED: of a run cut short, not comparable" if tripped else "")
+    ]
     mark = "  (tripped)" if tripped else ""
     lines += [f"  {name:<10} {_fmt(v)}  [{unit}]{mark}" for name, unit, v in rows]
-    lines.append(f"  {'IAE fit':<10} m = {_fmt(s['iae_fit']['m'], 0)}  b = {_fmt(s['iae_fit']['b'], 0)}")
-    lines.append(f"  {'ISE fit':<10} m = {_fmt(s['ise_fit']['m'], 0)}  b = {_fmt(s['ise_fit']['b'], 0)}")
+    lines.append(
+        f"  {'IAE fit':<10} m = {_fmt(s['iae_fit']['m'], 0)}  b = {_fmt(s['iae_fit']['b'], 0)}"
+    )
+    lines.append(
+        f"  {'ISE fit':<10} m = {_fmt(s['ise_fit']['m'], 0)}  b = {_fmt(s['ise_fit']['b'], 0)}"
+    )
     return "\n".join(lines)

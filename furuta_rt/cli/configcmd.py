@@ -1,4 +1,5 @@
 """``furuta-rt config show``: the merged config of a file and ``--set``."""
+
 from __future__ import annotations
 
 from typing import List, Optional

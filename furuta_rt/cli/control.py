@@ -1,5 +1,6 @@
 """The control commands: status, arm, disarm, stop, set, and sim (act on the
 simulated rig of a running daemon)."""
+
 from __future__ import annotations
 
 import json
@@ -21,12 +22,20 @@ def daemon_option(f: Any) -> Any:
     """--config (optional) and --socket: where the daemon is.  Without either,
     the default runtime directory's socket ($RUNTIME_DIRECTORY, else
     $XDG_RUNTIME_DIR/furuta-rt, else /tmp/furuta-rt-UID)."""
-    f = click.option("--socket", "socket_path", type=click.Path(dir_okay=False), default=None,
-                     help="The daemon's control socket (default: control.sock in the "
-                          "runtime directory).")(f)
-    return click.option("--config", "config_path", type=click.Path(dir_okay=False),
-                        default=None, help="A config whose daemon.runtime_dir finds the "
-                        "daemon (only needed when it sets one).")(f)
+    f = click.option(
+        "--socket",
+        "socket_path",
+        type=click.Path(dir_okay=False),
+        default=None,
+        help="The daemon's control socket (default: control.sock in the runtime directory).",
+    )(f)
+    return click.option(
+        "--config",
+        "config_path",
+        type=click.Path(dir_okay=False),
+        default=None,
+        help="A config whose daemon.runtime_dir finds the daemon (only needed when it sets one).",
+    )(f)
 
 
 def _runs(reply: Dict[str, Any]) -> str:
@@ -43,8 +52,11 @@ def _compare(config_path: Optional[str], reply: Dict[str, Any]) -> None:
         return
     mine = load(config_path, full=False)["controller"]["kind"]
     if mine != reply["controller"]:
-        click.echo(f"warning: {config_path} configures controller {mine}, but the daemon "
-                   f"runs {reply['controller']}", err=True)
+        click.echo(
+            f"warning: {config_path} configures controller {mine}, but the daemon "
+            f"runs {reply['controller']}",
+            err=True,
+        )
 
 
 @click.command()
@@ -57,26 +69,41 @@ def status(config_path: Optional[str], socket_path: Optional[str], as_json: bool
     if as_json:
         click.echo(json.dumps(st, indent=2))
         return
-    click.echo(f"state {st['state']} (loop {st['loop_state']}), controller {st['controller']}"
-               + (f", tripped: {st['trip_cause']}" if st["state"] == "TRIPPED" else "")
-               + (f", mode {st['mode']} ({st['catches']} catches, {st['falls']} falls)"
-                  if st.get("mode") not in (None, "idle", "control") or st.get("catches") else ""))
+    click.echo(
+        f"state {st['state']} (loop {st['loop_state']}), controller {st['controller']}"
+        + (f", tripped: {st['trip_cause']}" if st["state"] == "TRIPPED" else "")
+        + (
+            f", mode {st['mode']} ({st['catches']} catches, {st['falls']} falls)"
+            if st.get("mode") not in (None, "idle", "control") or st.get("catches")
+            else ""
+        )
+    )
     if st.get("output_unknown"):
-        click.echo("OUTPUT UNKNOWN: zero torque could not be written (device gone or I/O "
-                   "failing); the amplifier may still drive the motor: cut its power or "
-                   "enable (docs/safety.md)")
+        click.echo(
+            "OUTPUT UNKNOWN: zero torque could not be written (device gone or I/O "
+            "failing); the amplifier may still drive the motor: cut its power or "
+            "enable (docs/safety.md)"
+        )
     if st.get("loop_stalled"):
-        click.echo(f"STALLED: the real-time loop has not ticked for {st['stalled_s']:.2f} s "
-                   f"(tick {st['ticks']}); the torque last written is held")
+        click.echo(
+            f"STALLED: the real-time loop has not ticked for {st['stalled_s']:.2f} s "
+            f"(tick {st['ticks']}); the torque last written is held"
+        )
     if st.get("log_incomplete"):
-        click.echo(f"LOG INCOMPLETE: {st['log_dropped_blocks']} blocks lost "
-                   f"({st.get('log_refused_blocks', 0)} refused by the disk): "
-                   f"{st.get('log_error') or 'the disk is too slow'}")
+        click.echo(
+            f"LOG INCOMPLETE: {st['log_dropped_blocks']} blocks lost "
+            f"({st.get('log_refused_blocks', 0)} refused by the disk): "
+            f"{st.get('log_error') or 'the disk is too slow'}"
+        )
     if "t" in st:
-        click.echo(f"t {st['t']:.3f} s  q1 {st['q1_m']:+.4f}  q2 {st['q2_m']:+.4f} rad  "
-                   f"tau {st['tau']:+.4f} N·m")
-    click.echo(f"ticks {st['ticks']}, overruns {st['overruns']}, ring drops {st['ring_drops']}, "
-               f"worst wake latency {st['wake_latency_us_max']:.0f} us")
+        click.echo(
+            f"t {st['t']:.3f} s  q1 {st['q1_m']:+.4f}  q2 {st['q2_m']:+.4f} rad  "
+            f"tau {st['tau']:+.4f} N·m"
+        )
+    click.echo(
+        f"ticks {st['ticks']}, overruns {st['overruns']}, ring drops {st['ring_drops']}, "
+        f"worst wake latency {st['wake_latency_us_max']:.0f} us"
+    )
     click.echo(f"log {st['log']}")
 
 
@@ -92,9 +119,12 @@ def _simple(cmd: str, doc: str) -> click.Command:
 
 
 SIMPLE = (
-    _simple("arm", "Arm the daemon: control engages at the catch.\n\nWith arming.mode: catch, "
-            "once the pendulum is held in the catch window; with arming.mode: swing_up, the "
-            "loop swings it up from hanging and catches it."),
+    _simple(
+        "arm",
+        "Arm the daemon: control engages at the catch.\n\nWith arming.mode: catch, "
+        "once the pendulum is held in the catch window; with arming.mode: swing_up, the "
+        "loop swings it up from hanging and catches it.",
+    ),
     _simple("disarm", "Disarm the daemon: zero torque, the loop keeps running."),
     _simple("stop", "Stop the daemon: zero torque, log flushed, the process exits."),
 )
@@ -107,8 +137,9 @@ def set_cmd(config_path: Optional[str], socket_path: Optional[str], assignments:
     """Change gains, reference or limits of a running daemon.
 
     All the assignments are applied as one set at one tick boundary."""
-    reply = client_call(client.request, target(config_path, socket_path), "set",
-                        set=list(assignments))
+    reply = client_call(
+        client.request, target(config_path, socket_path), "set", set=list(assignments)
+    )
     for k, v in reply["changed"].items():
         click.echo(f"set {k} = {v!r}")
     if reply.get("controller"):
@@ -122,10 +153,14 @@ def get_cmd(config_path: Optional[str], socket_path: Optional[str], key: Optiona
     """Print the live config of the running daemon (or one key of it).
 
     The config as the daemon runs it now, its `set` changes included, as YAML."""
-    reply = client_call(client.request, target(config_path, socket_path), "get",
-                        **({"key": key} if key else {}))
-    click.echo(yaml.safe_dump(reply["value"], sort_keys=False, default_flow_style=None)
-               .rstrip("\n").removesuffix("\n..."))
+    reply = client_call(
+        client.request, target(config_path, socket_path), "get", **({"key": key} if key else {})
+    )
+    click.echo(
+        yaml.safe_dump(reply["value"], sort_keys=False, default_flow_style=None)
+        .rstrip("\n")
+        .removesuffix("\n...")
+    )
 
 
 @click.group()
@@ -137,11 +172,24 @@ def sim() -> None:
 
 @sim.command(name="push")
 @daemon_option
-@click.option("--tau-arm", type=float, default=0.0, show_default=True, help="Torque on the arm, N·m.")
-@click.option("--tau-pend", type=float, default=0.0, show_default=True,
-              help="Torque on the pendulum joint, N·m.")
+@click.option(
+    "--tau-arm", type=float, default=0.0, show_default=True, help="Torque on the arm, N·m."
+)
+@click.option(
+    "--tau-pend",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Torque on the pendulum joint, N·m.",
+)
 @click.option("--seconds", type=float, default=0.1, show_default=True, help="How long, s.")
-def sim_push(config_path: Optional[str], socket_path: Optional[str], tau_arm: float, tau_pend: float, seconds: float) -> None:
+def sim_push(
+    config_path: Optional[str],
+    socket_path: Optional[str],
+    tau_arm: float,
+    tau_pend: float,
+    seconds: float,
+) -> None:
     """Push the simulated pendulum: an external torque for a while."""
     cfg = target(config_path, socket_path)
     client_call(client.request, cfg, "sim", disturb=[tau_arm, tau_pend], for_s=seconds)
@@ -151,7 +199,9 @@ def sim_push(config_path: Optional[str], socket_path: Optional[str], tau_arm: fl
 @sim.command(name="place")
 @daemon_option
 @click.argument("state", nargs=4, type=float, metavar="Q1 Q2 DQ1 DQ2")
-def sim_place(config_path: Optional[str], socket_path: Optional[str], state: Sequence[float]) -> None:
+def sim_place(
+    config_path: Optional[str], socket_path: Optional[str], state: Sequence[float]
+) -> None:
     """Put the simulated rig in a state (rad, rad/s).
 
     Q1 Q2 DQ1 DQ2, e.g. upright at rest: 0 0 0 0."""
@@ -163,8 +213,13 @@ def sim_place(config_path: Optional[str], socket_path: Optional[str], state: Seq
 
 @sim.command(name="stall")
 @daemon_option
-@click.option("--seconds", type=float, default=1.0, show_default=True,
-              help="How long the next backend read blocks, s (at most 60).")
+@click.option(
+    "--seconds",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="How long the next backend read blocks, s (at most 60).",
+)
 def sim_stall(config_path: Optional[str], socket_path: Optional[str], seconds: float) -> None:
     """Stall the real-time thread as a stuck driver would.
 

@@ -1,4 +1,5 @@
 """``furuta-rt log``: list run logs, dump one, or watch a running daemon."""
+
 from __future__ import annotations
 
 from typing import Any, Dict, Optional
@@ -23,8 +24,13 @@ def log() -> None:
 
 
 @log.command(name="ls")
-@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
-              help="The config whose log directory to list (default: the default one).")
+@click.option(
+    "--config",
+    "config_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="The config whose log directory to list (default: the default one).",
+)
 def log_ls(config_path: Optional[str]) -> None:
     """List the runs in the log directory."""
     d = log_dir_of(config_path)
@@ -36,43 +42,90 @@ def log_ls(config_path: Optional[str]) -> None:
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     right = {logs.SUMMARY_COLUMNS.index("RECORDS"), logs.SUMMARY_COLUMNS.index("LENGTH")}
     for r in rows:
-        cells = [c.rjust(w) if i in right else c.ljust(w)
-                 for i, (c, w) in enumerate(zip(r, widths))]
+        cells = [
+            c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))
+        ]
         click.echo("  ".join(cells + [r[-1]]))
 
 
 @log.command(name="dump")
 @click.argument("run_name", required=False, metavar="[RUN]")
-@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
-              help="The config whose log directory (or daemon, with --live) to use.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "npz", "json", "mcap", "mat"]),
-              default="csv", show_default=True,
-              help="csv (a header row, one row per tick; units and metadata in # lines), json "
-                   "(with --follow: JSON lines), npz (one array per column; needs --out), "
-                   "mcap (Foxglove, PlotJuggler) or mat (MATLAB v5); mcap and mat need the "
-                   "[export] extra.")
-@click.option("--from", "t_from", type=float, default=None,
-              help="From this trajectory time, s (t = 0 before control engages).")
+@click.option(
+    "--config",
+    "config_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="The config whose log directory (or daemon, with --live) to use.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "npz", "json", "mcap", "mat"]),
+    default="csv",
+    show_default=True,
+    help="csv (a header row, one row per tick; units and metadata in # lines), json "
+    "(with --follow: JSON lines), npz (one array per column; needs --out), "
+    "mcap (Foxglove, PlotJuggler) or mat (MATLAB v5); mcap and mat need the "
+    "[export] extra.",
+)
+@click.option(
+    "--from",
+    "t_from",
+    type=float,
+    default=None,
+    help="From this trajectory time, s (t = 0 before control engages).",
+)
 @click.option("--to", "t_to", type=float, default=None, help="Up to this trajectory time, s.")
-@click.option("--engagement", type=int, default=None,
-              help="Only the N-th engagement (1 = first, -1 = last): t restarts at 0 at each.")
-@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Write here instead of standard output (npz needs it; .npz is appended "
-                   "if missing).")
+@click.option(
+    "--engagement",
+    type=int,
+    default=None,
+    help="Only the N-th engagement (1 = first, -1 = last): t restarts at 0 at each.",
+)
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write here instead of standard output (npz needs it; .npz is appended if missing).",
+)
 @force_option
 @click.option("--live", is_flag=True, help="Read the ring of the running daemon instead.")
-@click.option("--socket", "socket_path", type=click.Path(dir_okay=False), default=None,
-              help="With --live: the daemon's control socket (default: the runtime "
-                   "directory's, or that of --config).")
-@click.option("--seconds", type=float, default=5.0, show_default=True,
-              help="With --live: how long to watch, s.")
-@click.option("--follow", is_flag=True,
-              help="With --live: stream rows as they arrive (csv, or json as JSON lines) until "
-                   "interrupted or the daemon stops.")
-def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_from: Optional[float],
-             t_to: Optional[float], engagement: Optional[int], out_path: Optional[str], live: bool,
-             seconds: float, force: bool, socket_path: Optional[str],
-             follow: bool = False) -> None:
+@click.option(
+    "--socket",
+    "socket_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="With --live: the daemon's control socket (default: the runtime "
+    "directory's, or that of --config).",
+)
+@click.option(
+    "--seconds",
+    type=float,
+    default=5.0,
+    show_default=True,
+    help="With --live: how long to watch, s.",
+)
+@click.option(
+    "--follow",
+    is_flag=True,
+    help="With --live: stream rows as they arrive (csv, or json as JSON lines) until "
+    "interrupted or the daemon stops.",
+)
+def log_dump(
+    run_name: Optional[str],
+    config_path: Optional[str],
+    fmt: str,
+    t_from: Optional[float],
+    t_to: Optional[float],
+    engagement: Optional[int],
+    out_path: Optional[str],
+    live: bool,
+    seconds: float,
+    force: bool,
+    socket_path: Optional[str],
+    follow: bool = False,
+) -> None:
     """Dump a run (csv, npz, json, mcap, mat), or watch the daemon.
 
     The daemon's ring is read with --live.
@@ -84,8 +137,9 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
 
     if fmt in ("npz", "mcap", "mat") and not out_path:
         raise click.UsageError(f"--format {fmt} needs --out PATH")
-    out = output_path(out_path, force, "--out",
-                      suffix={"npz": ".npz", "mcap": ".mcap", "mat": ".mat"}.get(fmt))
+    out = output_path(
+        out_path, force, "--out", suffix={"npz": ".npz", "mcap": ".mcap", "mat": ".mat"}.get(fmt)
+    )
     meta: Dict[str, Any] = {}
     if follow:
         logstudy.dump_follow(config_path, fmt, out_path, live)
@@ -98,8 +152,9 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
             lost += n_lost
         recs = np.concatenate(chunks) if chunks else np.zeros(0, dtype=logs.RECORD_DTYPE)
         if lost:
-            click.echo(f"warning: {lost} records were overwritten before they could be read",
-                       err=True)
+            click.echo(
+                f"warning: {lost} records were overwritten before they could be read", err=True
+            )
         # the daemon's live config (the target may be only its socket)
         live_cfg = client_call(client.request, cfg, "get").get("value", {})
         meta = {"source": "live", "lost": lost, "header": {"config": live_cfg}}
@@ -112,31 +167,43 @@ def log_dump(run_name: Optional[str], config_path: Optional[str], fmt: str, t_fr
         except logs.LogError as e:
             raise click.ClickException(str(e)) from None
         if run_log.truncated_at is not None:
-            click.echo(f"warning: {path} ends in an incomplete block at byte offset "
-                       f"{run_log.truncated_at} (the writer was killed?); the "
-                       f"{len(run_log.records)} complete records before it are dumped", err=True)
+            click.echo(
+                f"warning: {path} ends in an incomplete block at byte offset "
+                f"{run_log.truncated_at} (the writer was killed?); the "
+                f"{len(run_log.records)} complete records before it are dumped",
+                err=True,
+            )
         recs = run_log.records
         meta = {"source": str(path), "header": run_log.header, "events": run_log.events}
     n_rec = len(logs.engagements(recs))
     if engagement is not None:
         n_ev = sum(1 for e in meta.get("events", []) if e.get("event") == "engage")
         if meta.get("events") is not None and n_ev != n_rec:
-            click.echo(f"warning: the run's events show {n_ev} engagements but its records "
-                       f"{n_rec} (the ring dropped records); --engagement counts the records",
-                       err=True)
+            click.echo(
+                f"warning: the run's events show {n_ev} engagements but its records "
+                f"{n_rec} (the ring dropped records); --engagement counts the records",
+                err=True,
+            )
         try:
             recs = logs.select_engagement(recs, engagement)
         except logs.LogError as e:
             raise click.UsageError(f"--engagement {engagement}: {e}") from None
     elif (t_from is not None or t_to is not None) and n_rec > 1:
-        click.echo(f"warning: this run engaged {n_rec} times and t "
-                   "restarts at each; --engagement N selects one", err=True)
+        click.echo(
+            f"warning: this run engaged {n_rec} times and t "
+            "restarts at each; --engagement N selects one",
+            err=True,
+        )
     recs = logs.select(recs, t_from, t_to)
     if fmt == "npz":
         assert out is not None
         with runtime_errors("--out"):
-            logs.write_npz(out, recs, meta.get("header", {}).get("config", {}), {"dump": {
-                k: v for k, v in meta.items() if k != "header"}})
+            logs.write_npz(
+                out,
+                recs,
+                meta.get("header", {}).get("config", {}),
+                {"dump": {k: v for k, v in meta.items() if k != "header"}},
+            )
         click.echo(f"{len(recs)} records -> {out}", err=True)
         return
     if fmt in ("mcap", "mat"):

@@ -3,6 +3,7 @@ new formats (mcap, mat) and ``--follow``: click commands only.
 
 Registered in :mod:`furuta_rt.cli` with ``log.add_command(...)``.
 """
+
 from __future__ import annotations
 
 import json
@@ -16,15 +17,24 @@ from furuta_rt.cli.common import client_call, format_indexes, json_safe, load, l
 from furuta_rt.runtime import exports, logs
 from furuta_rt.study import logstudy as study_ls
 
-__all__ = ["log_summary", "log_plot", "log_compare", "dump_follow", "dump_binary",
-           "report_own"]
+__all__ = ["log_summary", "log_plot", "log_compare", "dump_follow", "dump_binary", "report_own"]
 
-window_option = click.option("--window", "window", type=float, nargs=2, default=None,
-                             metavar="T1 T2",
-                             help="Index window [t1, t2] in s of trajectory time (default: the "
-                                  "run's experiment.window_s).")
-config_option = click.option("--config", "config_path", type=click.Path(dir_okay=False),
-                             default=None, help="The config whose log directory to use.")
+window_option = click.option(
+    "--window",
+    "window",
+    type=float,
+    nargs=2,
+    default=None,
+    metavar="T1 T2",
+    help="Index window [t1, t2] in s of trajectory time (default: the run's experiment.window_s).",
+)
+config_option = click.option(
+    "--config",
+    "config_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="The config whose log directory to use.",
+)
 
 
 def _read(config_path: Optional[str], run_name: str) -> Any:
@@ -34,13 +44,20 @@ def _read(config_path: Optional[str], run_name: str) -> Any:
     except logs.LogError as e:
         raise click.ClickException(str(e)) from None
     if run.truncated_at is not None:
-        click.echo(f"warning: {run.path} ends in an incomplete block at byte offset "
-                   f"{run.truncated_at}; the records before it are used", err=True)
+        click.echo(
+            f"warning: {run.path} ends in an incomplete block at byte offset "
+            f"{run.truncated_at}; the records before it are used",
+            err=True,
+        )
     return run
 
 
-def _studies(config_path: Optional[str], runs: Sequence[str], engagement: Optional[int],
-             window: Optional[Tuple[float, float]]) -> List[Any]:
+def _studies(
+    config_path: Optional[str],
+    runs: Sequence[str],
+    engagement: Optional[int],
+    window: Optional[Tuple[float, float]],
+) -> List[Any]:
 
     out = []
     for name in runs:
@@ -69,11 +86,20 @@ def _need_matplotlib() -> None:
 @click.argument("run_name", metavar="RUN")
 @config_option
 @window_option
-@click.option("--engagement", type=int, default=None,
-              help="Only the N-th engagement (1 = first, -1 = last); default: each.")
+@click.option(
+    "--engagement",
+    type=int,
+    default=None,
+    help="Only the N-th engagement (1 = first, -1 = last); default: each.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the indexes as JSON (a list).")
-def log_summary(run_name: str, config_path: Optional[str], window: Optional[Tuple[float, float]],
-                engagement: Optional[int], as_json: bool) -> None:
+def log_summary(
+    run_name: str,
+    config_path: Optional[str],
+    window: Optional[Tuple[float, float]],
+    engagement: Optional[int],
+    as_json: bool,
+) -> None:
     """The paper's indexes of a run, per engagement.
 
     t restarts at each engagement."""
@@ -84,8 +110,10 @@ def log_summary(run_name: str, config_path: Optional[str], window: Optional[Tupl
         click.echo(json.dumps(json_safe(rows), indent=2))
         return
     for s, r in zip(studies, rows):
-        click.echo(f"{s.source}: engagement {s.engagement}, {r['controller']}, engaged for "
-                   f"{r['engaged_s']:.3f} s, {r['end']}")
+        click.echo(
+            f"{s.source}: engagement {s.engagement}, {r['controller']}, engaged for "
+            f"{r['engaged_s']:.3f} s, {r['end']}"
+        )
         click.echo(format_indexes({**s.indexes, "positions": r["positions"]}))
 
 
@@ -93,12 +121,27 @@ def log_summary(run_name: str, config_path: Optional[str], window: Optional[Tupl
 @click.argument("run_name", metavar="RUN")
 @config_option
 @window_option
-@click.option("--engagement", type=int, default=1, show_default=True,
-              help="Which engagement (1 = first, -1 = last).")
-@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Image file (.png, .pdf, .svg); default: RUN's name with .png, here.")
-def log_plot(run_name: str, config_path: Optional[str], window: Optional[Tuple[float, float]],
-             engagement: int, out_path: Optional[str]) -> None:
+@click.option(
+    "--engagement",
+    type=int,
+    default=1,
+    show_default=True,
+    help="Which engagement (1 = first, -1 = last).",
+)
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Image file (.png, .pdf, .svg); default: RUN's name with .png, here.",
+)
+def log_plot(
+    run_name: str,
+    config_path: Optional[str],
+    window: Optional[Tuple[float, float]],
+    engagement: int,
+    out_path: Optional[str],
+) -> None:
     """The paper's figure layout for one run: q1 and q_d1, q2, e1, τ."""
     _need_matplotlib()
     (s,) = _studies(config_path, [run_name], engagement, window)
@@ -111,14 +154,29 @@ def log_plot(run_name: str, config_path: Optional[str], window: Optional[Tuple[f
 @click.argument("run_names", nargs=-1, required=True, metavar="RUN RUN...")
 @config_option
 @window_option
-@click.option("--engagement", type=int, default=1, show_default=True,
-              help="Which engagement of each run (1 = first, -1 = last).")
-@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Also draw the runs overlaid into this image file.")
+@click.option(
+    "--engagement",
+    type=int,
+    default=1,
+    show_default=True,
+    help="Which engagement of each run (1 = first, -1 = last).",
+)
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also draw the runs overlaid into this image file.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the indexes as JSON (a list).")
-def log_compare(run_names: Sequence[str], config_path: Optional[str],
-                window: Optional[Tuple[float, float]], engagement: int, out_path: Optional[str],
-                as_json: bool) -> None:
+def log_compare(
+    run_names: Sequence[str],
+    config_path: Optional[str],
+    window: Optional[Tuple[float, float]],
+    engagement: int,
+    out_path: Optional[str],
+    as_json: bool,
+) -> None:
     """The indexes of several runs side by side.
 
     With --out, their plots overlaid."""
@@ -140,8 +198,12 @@ def log_compare(run_names: Sequence[str], config_path: Optional[str],
 # ---- report for one's own runs ------------------------------------------------------
 
 
-def report_own(out_dir: str, config_paths: Sequence[str], log_runs: Sequence[str],
-               log_config: Optional[str] = None) -> None:
+def report_own(
+    out_dir: str,
+    config_paths: Sequence[str],
+    log_runs: Sequence[str],
+    log_config: Optional[str] = None,
+) -> None:
     """`report --config CFG... --from-logs RUN...`: the paper's tables and
     figures for one's own experiments."""
     studies = []
@@ -173,23 +235,27 @@ def dump_binary(fmt: str, out_path: str, recs: Any, meta: Dict[str, Any]) -> Non
         else:
             exports.write_mat(out_path, recs, meta)
     except ImportError as e:
-        raise click.ClickException(f"--format {fmt} needs the [export] extra ({e.name} is "
-                                   "missing): pip install 'furuta-rt[export]'") from None
+        raise click.ClickException(
+            f"--format {fmt} needs the [export] extra ({e.name} is "
+            "missing): pip install 'furuta-rt[export]'"
+        ) from None
     click.echo(f"{len(recs)} records -> {out_path}", err=True)
 
 
 def dump_follow(config_path: Optional[str], fmt: str, out_path: Optional[str], live: bool) -> None:
 
     if not live or not config_path:
-        raise click.UsageError("--follow needs --live --config FILE (it follows the running "
-                               "daemon)")
+        raise click.UsageError(
+            "--follow needs --live --config FILE (it follows the running daemon)"
+        )
     if fmt not in ("csv", "json"):
         raise click.UsageError("--follow writes csv or json (JSON lines)")
     cfg = load(config_path, full=False)
     out = open(out_path, "w") if out_path else sys.stdout
     try:
-        lost = client_call(exports.follow, cfg, fmt, out,
-                            warn=lambda m: click.echo(f"warning: {m}", err=True))
+        lost = client_call(
+            exports.follow, cfg, fmt, out, warn=lambda m: click.echo(f"warning: {m}", err=True)
+        )
         if lost:
             click.echo(f"warning: {lost} records in all were lost", err=True)
     except KeyboardInterrupt:

@@ -1,4 +1,5 @@
 """``furuta-rt run`` and ``furuta-rt daemon``: an experiment, or the service."""
+
 from __future__ import annotations
 
 import hashlib
@@ -37,8 +38,11 @@ def setup_logging() -> None:
     and the level's priority), timestamped on a terminal."""
     h = logging.StreamHandler(sys.stderr)
     journal = bool(os.environ.get("JOURNAL_STREAM")) or not sys.stderr.isatty()
-    h.setFormatter(logging.Formatter("%(levelname)s: %(message)s" if journal else
-                                     "%(asctime)s %(levelname)s: %(message)s"))
+    h.setFormatter(
+        logging.Formatter(
+            "%(levelname)s: %(message)s" if journal else "%(asctime)s %(levelname)s: %(message)s"
+        )
+    )
     dmod.log.addHandler(h)
     dmod.log.setLevel(logging.INFO)
     dmod.log.propagate = False
@@ -51,9 +55,11 @@ def moved_window(window: Sequence[float], old_s: float, new_s: float) -> List[fl
     shift = new_s - old_s
     t1, t2 = float(window[0]) + shift, float(window[1]) + shift
     if t2 <= 0:
-        raise click.UsageError(f"--duration {new_s:g}: the window {list(window)} ends "
-                               f"{old_s - float(window[1]):g} s before the end of the run, "
-                               "before this run starts; set experiment.window_s too")
+        raise click.UsageError(
+            f"--duration {new_s:g}: the window {list(window)} ends "
+            f"{old_s - float(window[1]):g} s before the end of the run, "
+            "before this run starts; set experiment.window_s too"
+        )
     return [max(0.0, t1), t2]
 
 
@@ -69,19 +75,44 @@ def config_identity(config_path: str, sets: Sequence[str]) -> Dict[str, Any]:
 @click.command()
 @config_option
 @set_option
-@click.option("--free-run", is_flag=True,
-              help="Run the simulation as fast as possible instead of in real time.")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True),
-              default=None, help="Run length, s: sets experiment.duration_s and moves "
-              "experiment.window_s with it (same distance from the end).")
-@click.option("--summary-json", type=click.Path(dir_okay=False), default=None,
-              help="Write the indexes (and loop statistics) as JSON here.")
-@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
-              help="Also write every tick's record here (.npz is appended if missing).")
+@click.option(
+    "--free-run",
+    is_flag=True,
+    help="Run the simulation as fast as possible instead of in real time.",
+)
+@click.option(
+    "--duration",
+    "duration_s",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Run length, s: sets experiment.duration_s and moves "
+    "experiment.window_s with it (same distance from the end).",
+)
+@click.option(
+    "--summary-json",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write the indexes (and loop statistics) as JSON here.",
+)
+@click.option(
+    "--log",
+    "log_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also write every tick's record here (.npz is appended if missing).",
+)
 @force_option
 @click.option("--quiet", is_flag=True, help="No live status line.")
-def run(config_path: str, sets: List[str], free_run: bool, duration_s: Optional[float],
-        summary_json: Optional[str], log_path: Optional[str], force: bool, quiet: bool) -> None:
+def run(
+    config_path: str,
+    sets: List[str],
+    free_run: bool,
+    duration_s: Optional[float],
+    summary_json: Optional[str],
+    log_path: Optional[str],
+    force: bool,
+    quiet: bool,
+) -> None:
     """Run the configured experiment and print the paper's indexes.
 
     In real time (the default) the supervisor arms by itself once the catch
@@ -92,25 +123,34 @@ def run(config_path: str, sets: List[str], free_run: bool, duration_s: Optional[
         raise click.BadParameter(f"{duration_s} is not a finite duration", param_hint="--duration")
     if duration_s is not None:
         base = load(config_path, sets, full=False)
-        window = moved_window(base["experiment"]["window_s"],
-                              base["experiment"]["duration_s"], duration_s)
-        sets += [f"experiment.duration_s={duration_s!r}",
-                 f"experiment.window_s=[{window[0]!r}, {window[1]!r}]"]
+        window = moved_window(
+            base["experiment"]["window_s"], base["experiment"]["duration_s"], duration_s
+        )
+        sets += [
+            f"experiment.duration_s={duration_s!r}",
+            f"experiment.window_s=[{window[0]!r}, {window[1]!r}]",
+        ]
     cfg = load(config_path, sets, purpose="free_run" if free_run else "run")
     summary_out = output_path(summary_json, force, "--summary-json")
     log_out = output_path(log_path, force, "--log", suffix=".npz")
     mode = "free_run" if free_run or cfg["loop"]["pacing"] == "free_run" else "realtime"
 
     if mode == "free_run" and not backends.virtual_time_ok(cfg):
-        raise click.UsageError("--free-run needs a simulated clock: backend.kind: sim, or the "
-                               "simulated board with backend.simulated.time_base: ticks (hardware "
-                               "runs in real time)")
+        raise click.UsageError(
+            "--free-run needs a simulated clock: backend.kind: sim, or the "
+            "simulated board with backend.simulated.time_base: ticks (hardware "
+            "runs in real time)"
+        )
     ctrl = cfg["controller"]["kind"]
     ref = cfg["reference"]
-    rig = "simulated rig" if cfg["backend"]["kind"] == "sim" else f"backend {cfg['backend']['kind']}"
-    qd1 = (f"{ref['amplitude_rad']:g}·sin({ref['omega_rad_s']:g} t) rad"
-           if ref["shape"] != "multisine"
-           else f"a {len(ref['multisine']['amplitudes_rad'])}-tone multisine")
+    rig = (
+        "simulated rig" if cfg["backend"]["kind"] == "sim" else f"backend {cfg['backend']['kind']}"
+    )
+    qd1 = (
+        f"{ref['amplitude_rad']:g}·sin({ref['omega_rad_s']:g} t) rad"
+        if ref["shape"] != "multisine"
+        else f"a {len(ref['multisine']['amplitudes_rad'])}-tone multisine"
+    )
     click.echo(
         f"furuta-rt: {controllers.get(ctrl).label}, q_d1 = {qd1}, "
         f"{cfg['experiment']['duration_s']:g} s, "
@@ -122,8 +162,9 @@ def run(config_path: str, sets: List[str], free_run: bool, duration_s: Optional[
                 result = experiment.free_run(cfg)
             else:
                 status = None if quiet or not sys.stderr.isatty() else StatusLine(sys.stderr)
-                result = rtrun.realtime(cfg, status_line=status,
-                                        warn=lambda m: click.echo(f"warning: {m}", err=True))
+                result = rtrun.realtime(
+                    cfg, status_line=status, warn=lambda m: click.echo(f"warning: {m}", err=True)
+                )
     except OutputUnknown as e:
         _output_unknown(e)
     s = experiment.summary(result)
@@ -135,19 +176,26 @@ def run(config_path: str, sets: List[str], free_run: bool, duration_s: Optional[
         click.echo(swingup.format_summary(s["swing_up"]))
     tripped = result.state == "TRIPPED"
     if tripped:
-        click.echo(f"TRIPPED: {result.trip_cause} (torque was set to zero); the indexes below "
-                   "are of a run cut short", err=True)
+        click.echo(
+            f"TRIPPED: {result.trip_cause} (torque was set to zero); the indexes below "
+            "are of a run cut short",
+            err=True,
+        )
     click.echo(format_indexes(s, tripped=tripped))
     dur = cfg["experiment"]["duration_s"]
     if mode == "free_run":
-        click.echo(f"  C loop wall time {s['sim_wall_s'] * 1e3:.1f} ms "
-                   f"({dur / s['sim_wall_s']:.0f}× real time), {s['ticks']} ticks")
+        click.echo(
+            f"  C loop wall time {s['sim_wall_s'] * 1e3:.1f} ms "
+            f"({dur / s['sim_wall_s']:.0f}× real time), {s['ticks']} ticks"
+        )
     if result.loop:
         lp = result.loop
         lat = lp["wake_latency_us"]
-        click.echo(f"  loop {lp['policy']} prio {lp['priority']}: {lp['ticks']} ticks, "
-                   f"{lp['overruns']} overruns, {lp['ring_drops']} ring drops, wake latency "
-                   f"p50 {lat['p50']:.1f} / p99 {lat['p99']:.1f} / max {lat['max']:.1f} us")
+        click.echo(
+            f"  loop {lp['policy']} prio {lp['priority']}: {lp['ticks']} ticks, "
+            f"{lp['overruns']} overruns, {lp['ring_drops']} ring drops, wake latency "
+            f"p50 {lat['p50']:.1f} / p99 {lat['p99']:.1f} / max {lat['max']:.1f} us"
+        )
     if result.log_path:
         click.echo(f"  run log {result.log_path}")
     with runtime_errors("writing the outputs"):

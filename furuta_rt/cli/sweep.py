@@ -3,6 +3,7 @@ work is in :mod:`furuta_rt.study.sweep`, ``sweep_exec``, ``sweep_out`` and
 ``tune``).  Every problem with the config, the spec or the scheduler is a
 usage error (exit 2) before any point runs.
 """
+
 from __future__ import annotations
 
 import math
@@ -24,18 +25,32 @@ from furuta_rt.study.sweep_out import OUTPUT_COLS
 
 __all__ = ["sweep", "tune"]
 
-workers_option = click.option("--workers", type=click.IntRange(1, 4096), default=None,
-                              help="Local worker processes (default: the CPUs this process may "
-                                   "use; 1 runs in this process).")
-scheduler_option = click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                                help="Run on this Dask scheduler instead of a local pool "
-                                     "(needs the [cluster] extra).")
-timeout_option = click.option("--scheduler-timeout", type=click.FloatRange(0.1, 3600), default=10.0,
-                              show_default=True, metavar="S",
-                              help="How long to wait for the Dask scheduler to answer (s).")
-lanes_option = click.option("--lanes", type=click.IntRange(1, 8), default=None,
-                            help="Experiments side by side in one C call (default 4; the "
-                                 "numbers do not depend on it).")
+workers_option = click.option(
+    "--workers",
+    type=click.IntRange(1, 4096),
+    default=None,
+    help="Local worker processes (default: the CPUs this process may use; 1 runs in this process).",
+)
+scheduler_option = click.option(
+    "--scheduler",
+    default=None,
+    metavar="tcp://HOST:PORT",
+    help="Run on this Dask scheduler instead of a local pool (needs the [cluster] extra).",
+)
+timeout_option = click.option(
+    "--scheduler-timeout",
+    type=click.FloatRange(0.1, 3600),
+    default=10.0,
+    show_default=True,
+    metavar="S",
+    help="How long to wait for the Dask scheduler to answer (s).",
+)
+lanes_option = click.option(
+    "--lanes",
+    type=click.IntRange(1, 8),
+    default=None,
+    help="Experiments side by side in one C call (default 4; the numbers do not depend on it).",
+)
 
 
 def _client(scheduler: Optional[str], timeout_s: float) -> Any:
@@ -60,21 +75,45 @@ def _workers(workers: Optional[int]) -> int:
 @click.command()
 @config_option
 @set_option
-@click.option("--spec", "spec_path", required=True, type=click.Path(dir_okay=False),
-              help="The sweep spec (YAML; see docs/sweeps.md).")
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
-              help="Directory for results.csv, results.parquet, summary.md and figures.")
+@click.option(
+    "--spec",
+    "spec_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The sweep spec (YAML; see docs/sweeps.md).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Directory for results.csv, results.parquet, summary.md and figures.",
+)
 @workers_option
 @scheduler_option
 @timeout_option
-@click.option("--batch-size", type=click.IntRange(1, 100000), default=None,
-              help="Points per task (default: about 4 tasks per worker, at most 64 points).")
+@click.option(
+    "--batch-size",
+    type=click.IntRange(1, 100000),
+    default=None,
+    help="Points per task (default: about 4 tasks per worker, at most 64 points).",
+)
 @lanes_option
 @click.option("--no-plots", is_flag=True, help="No figures, even with matplotlib installed.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
-          workers: Optional[int], scheduler: Optional[str], scheduler_timeout: float,
-          batch_size: Optional[int], lanes: Optional[int], no_plots: bool, quiet: bool) -> None:
+def sweep(
+    config_path: str,
+    sets: List[str],
+    spec_path: str,
+    out_dir: str,
+    workers: Optional[int],
+    scheduler: Optional[str],
+    scheduler_timeout: float,
+    batch_size: Optional[int],
+    lanes: Optional[int],
+    no_plots: bool,
+    quiet: bool,
+) -> None:
     """Run every free-run experiment a spec describes.
 
     One row per point.
@@ -92,16 +131,23 @@ def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
     pts = sw.points(spec, base)
     bad = [p for p in pts if p.overrides is None]
     if len(bad) == len(pts):
-        raise click.UsageError(f"spec error: no point of {spec_path} can run; point 0: "
-                               f"{bad[0].error}")
+        raise click.UsageError(
+            f"spec error: no point of {spec_path} can run; point 0: {bad[0].error}"
+        )
     client = _client(scheduler, scheduler_timeout)
     n_workers = _workers(workers)
     lanes = lanes or spec.lanes
-    engine = (f"Dask at {scheduler}" if client is not None else
-              f"{n_workers} local worker{'s' if n_workers > 1 else ''}")
-    click.echo(f"furuta-rt sweep: {sw.describe(spec)}"
-               + (f", {len(bad)} of them not runnable (rows with their error)" if bad else "")
-               + f"; {engine}", err=True)
+    engine = (
+        f"Dask at {scheduler}"
+        if client is not None
+        else f"{n_workers} local worker{'s' if n_workers > 1 else ''}"
+    )
+    click.echo(
+        f"furuta-rt sweep: {sw.describe(spec)}"
+        + (f", {len(bad)} of them not runnable (rows with their error)" if bad else "")
+        + f"; {engine}",
+        err=True,
+    )
     rows: Dict[int, Dict[str, Any]] = {}
     for p in bad:
         rows[p.index] = {"error": p.error}
@@ -114,9 +160,15 @@ def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
     t0 = time.monotonic()
     good = [(p.index, p.overrides) for p in pts if p.overrides is not None]
     try:
-        done, interrupted = sweep_exec.execute(good, workers=n_workers, client=client,
-                                               size=batch_size, lanes=lanes, on_rows=on_rows,
-                                               base=sw.sweep_base(spec, base))
+        done, interrupted = sweep_exec.execute(
+            good,
+            workers=n_workers,
+            client=client,
+            size=batch_size,
+            lanes=lanes,
+            on_rows=on_rows,
+            base=sw.sweep_base(spec, base),
+        )
     finally:
         if client is not None:
             client.close()
@@ -129,58 +181,122 @@ def sweep(config_path: str, sets: List[str], spec_path: str, out_dir: str,
             table.append({"point": p.index, **p.inputs, **_blank_outputs(), **rows[p.index]})
     out = Path(out_dir)
     try:
-        files = sweep_out.write_all(out, spec, table, config_path, len(pts), interrupted, wall,
-                                    engine, plots=not no_plots,
-                                    warn=lambda m: click.echo(f"warning: {m}", err=True))
+        files = sweep_out.write_all(
+            out,
+            spec,
+            table,
+            config_path,
+            len(pts),
+            interrupted,
+            wall,
+            engine,
+            plots=not no_plots,
+            warn=lambda m: click.echo(f"warning: {m}", err=True),
+        )
     except OSError as e:
-        raise click.ClickException(f"cannot write the results to {out}: {e.strerror or e}; "
-                                   "give --out a directory you may write") from None
+        raise click.ClickException(
+            f"cannot write the results to {out}: {e.strerror or e}; "
+            "give --out a directory you may write"
+        ) from None
     n_err = sum(1 for r in table if r.get("error"))
-    click.echo(f"{len(table)} of {len(pts)} points in {wall:.1f} s "
-               f"({len(table) / wall if wall > 0 else math.inf:.1f}/s), {n_err} with errors -> "
-               f"{files['csv']}" + (f", {files['parquet']}" if files["parquet"] else "")
-               + f", {files['summary']}", err=True)
+    click.echo(
+        f"{len(table)} of {len(pts)} points in {wall:.1f} s "
+        f"({len(table) / wall if wall > 0 else math.inf:.1f}/s), {n_err} with errors -> "
+        f"{files['csv']}"
+        + (f", {files['parquet']}" if files["parquet"] else "")
+        + f", {files['summary']}",
+        err=True,
+    )
     if interrupted:
-        click.echo("interrupted: the points that finished are written; the rest did not run",
-                   err=True)
+        click.echo(
+            "interrupted: the points that finished are written; the rest did not run", err=True
+        )
         sys.exit(130)
     if n_err:
         sys.exit(1)
 
 
 def _blank_outputs() -> Dict[str, Any]:
-    return {c: (float("nan") if c not in ("state", "trip_cause", "error", "ticks") else "")
-            for c in OUTPUT_COLS}
+    return {
+        c: (float("nan") if c not in ("state", "trip_cause", "error", "ticks") else "")
+        for c in OUTPUT_COLS
+    }
 
 
 @click.command()
 @config_option
 @set_option
-@click.option("--budget-rms-tau", type=float, required=True, metavar="N·m",
-              help="RMS{tau} over the window may not exceed this (N·m).")
-@click.option("--keys", "keys_text", required=True, metavar="KEY,KEY,...",
-              help="The config values to tune, e.g. controller.fl.kp,controller.fl.delta1,"
-                   "controller.fl.delta2.")
-@click.option("--objective", default="mav_e", show_default=True,
-              type=click.Choice(["mav_e", "rms_e", "iae", "ise"]),
-              help="The index to minimise.")
-@click.option("--bounds", "bounds_text", multiple=True, metavar="KEY=LO:HI",
-              help="The search box of a key (repeatable; default nominal/5 .. nominal*5).")
+@click.option(
+    "--budget-rms-tau",
+    type=float,
+    required=True,
+    metavar="N·m",
+    help="RMS{tau} over the window may not exceed this (N·m).",
+)
+@click.option(
+    "--keys",
+    "keys_text",
+    required=True,
+    metavar="KEY,KEY,...",
+    help="The config values to tune, e.g. controller.fl.kp,controller.fl.delta1,"
+    "controller.fl.delta2.",
+)
+@click.option(
+    "--objective",
+    default="mav_e",
+    show_default=True,
+    type=click.Choice(["mav_e", "rms_e", "iae", "ise"]),
+    help="The index to minimise.",
+)
+@click.option(
+    "--bounds",
+    "bounds_text",
+    multiple=True,
+    metavar="KEY=LO:HI",
+    help="The search box of a key (repeatable; default nominal/5 .. nominal*5).",
+)
 @click.option("--seed", type=int, default=1, show_default=True, help="Seed of the optimiser.")
-@click.option("--maxiter", type=click.IntRange(1, 10000), default=25, show_default=True,
-              help="Generations of differential evolution.")
-@click.option("--popsize", type=click.IntRange(2, 1000), default=12, show_default=True,
-              help="Population per key (scipy's popsize).")
+@click.option(
+    "--maxiter",
+    type=click.IntRange(1, 10000),
+    default=25,
+    show_default=True,
+    help="Generations of differential evolution.",
+)
+@click.option(
+    "--popsize",
+    type=click.IntRange(2, 1000),
+    default=12,
+    show_default=True,
+    help="Population per key (scipy's popsize).",
+)
 @workers_option
 @scheduler_option
 @timeout_option
 @lanes_option
-@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Write the tuned keys here as a config snippet (nested YAML).")
-def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: str,
-         objective: str, bounds_text: List[str], seed: int, maxiter: int, popsize: int,
-         workers: Optional[int], scheduler: Optional[str], scheduler_timeout: float,
-         lanes: Optional[int], out_path: Optional[str]) -> None:
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write the tuned keys here as a config snippet (nested YAML).",
+)
+def tune(
+    config_path: str,
+    sets: List[str],
+    budget_rms_tau: float,
+    keys_text: str,
+    objective: str,
+    bounds_text: List[str],
+    seed: int,
+    maxiter: int,
+    popsize: int,
+    workers: Optional[int],
+    scheduler: Optional[str],
+    scheduler_timeout: float,
+    lanes: Optional[int],
+    out_path: Optional[str],
+) -> None:
     """Tune gains: minimise an index within a torque budget.
 
     Finds the values of --keys that minimise --objective with RMS{tau}
@@ -210,17 +326,31 @@ def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: st
     tty = sys.stderr.isatty()
 
     def progress(gen: int, best: Any) -> None:
-        b = (f"best {objective} {best.objective:.6g}, RMS{{tau}} {best.row['rms_tau']:.4g}"
-             if best else "nothing within the budget yet")
+        b = (
+            f"best {objective} {best.objective:.6g}, RMS{{tau}} {best.row['rms_tau']:.4g}"
+            if best
+            else "nothing within the budget yet"
+        )
         if tty:
             click.echo(f"\rgeneration {gen}/{maxiter + 1}: {b}        ", nl=False, err=True)
         elif gen % 5 == 0:
             click.echo(f"generation {gen}/{maxiter + 1}: {b}", err=True)
 
     try:
-        res = tn.tune(base, keys, budget_rms_tau, objective=objective, bounds=bounds, seed=seed,
-                      maxiter=maxiter, popsize=popsize, workers=n_workers, client=client,
-                      lanes=lanes or 4, progress=progress)
+        res = tn.tune(
+            base,
+            keys,
+            budget_rms_tau,
+            objective=objective,
+            bounds=bounds,
+            seed=seed,
+            maxiter=maxiter,
+            popsize=popsize,
+            workers=n_workers,
+            client=client,
+            lanes=lanes or 4,
+            progress=progress,
+        )
     except KeyboardInterrupt:
         click.echo("\ninterrupted: no answer", err=True)
         sys.exit(130)
@@ -231,47 +361,79 @@ def tune(config_path: str, sets: List[str], budget_rms_tau: float, keys_text: st
         click.echo("", err=True)
     wall = time.monotonic() - t0
     bl = res.baseline
-    click.echo(f"searched {len(res.trials)} points in {wall:.1f} s, box "
-               + ", ".join(f"{k} in [{lo:.4g}, {hi:.4g}]" for k, (lo, hi) in zip(keys, bounds)))
-    click.echo("config's own values: " + ", ".join(f"{k} = {v:g}" for k, v in bl.values.items())
-               + (f": {objective} = {bl.row.get(objective, math.nan):.6g}, RMS{{tau}} = "
-                  f"{bl.row.get('rms_tau', math.nan):.4g} N·m" if not bl.why or bl.row.get('rms_tau')
-                  else "")
-               + ("" if bl.feasible else f" (not within the constraints: {bl.why})"))
+    click.echo(
+        f"searched {len(res.trials)} points in {wall:.1f} s, box "
+        + ", ".join(f"{k} in [{lo:.4g}, {hi:.4g}]" for k, (lo, hi) in zip(keys, bounds))
+    )
+    click.echo(
+        "config's own values: "
+        + ", ".join(f"{k} = {v:g}" for k, v in bl.values.items())
+        + (
+            f": {objective} = {bl.row.get(objective, math.nan):.6g}, RMS{{tau}} = "
+            f"{bl.row.get('rms_tau', math.nan):.4g} N·m"
+            if not bl.why or bl.row.get("rms_tau")
+            else ""
+        )
+        + ("" if bl.feasible else f" (not within the constraints: {bl.why})")
+    )
     if res.best is None:
-        feas = [t for t in res.trials if t.row.get("rms_tau") == t.row.get("rms_tau")
-                and "rms_tau" in t.row and t.row.get("state") != "TRIPPED"]
+        feas = [
+            t
+            for t in res.trials
+            if t.row.get("rms_tau") == t.row.get("rms_tau")
+            and "rms_tau" in t.row
+            and t.row.get("state") != "TRIPPED"
+        ]
         closest = min(feas, key=lambda t: t.row["rms_tau"]) if feas else None
-        click.echo(f"no point of the box met RMS{{tau}} <= {budget_rms_tau:g} N·m"
-                   + (": the lowest RMS{tau} found was "
-                      f"{closest.row['rms_tau']:.4g} N·m at "
-                      + ", ".join(f"{k} = {v:.4g}" for k, v in closest.values.items())
-                      + f" ({objective} = {closest.objective:.6g})" if closest else ""))
+        click.echo(
+            f"no point of the box met RMS{{tau}} <= {budget_rms_tau:g} N·m"
+            + (
+                ": the lowest RMS{tau} found was "
+                f"{closest.row['rms_tau']:.4g} N·m at "
+                + ", ".join(f"{k} = {v:.4g}" for k, v in closest.values.items())
+                + f" ({objective} = {closest.objective:.6g})"
+                if closest
+                else ""
+            )
+        )
         sys.exit(1)
     b = res.best
-    click.echo("tuned: " + ", ".join(f"{k} = {v:g}" for k, v in b.values.items())
-               + f": {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
-               f"(budget {budget_rms_tau:g}), peak |tau| {b.row['peak_tau_nm']:.3g} N·m")
+    click.echo(
+        "tuned: "
+        + ", ".join(f"{k} = {v:g}" for k, v in b.values.items())
+        + f": {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
+        f"(budget {budget_rms_tau:g}), peak |tau| {b.row['peak_tau_nm']:.3g} N·m"
+    )
     if base["controller"]["kind"] == "fl":
         th = params.theta(base)
-        fl = {**base["controller"]["fl"], **{k.split(".")[-1]: v for k, v in b.values.items()
-                                              if k.startswith("controller.fl.")}}
+        fl = {
+            **base["controller"]["fl"],
+            **{k.split(".")[-1]: v for k, v in b.values.items() if k.startswith("controller.fl.")},
+        }
         k2 = analysis.kappa2(th, fl["delta1"])
         if k2 is not None:
             click.echo(f"  tuning condition: delta2 = {fl['delta2']:g} > kappa2 = {k2:.4f}")
     bl_obj = bl.row.get(objective, math.nan)
     if not math.isnan(bl_obj):
-        verdict = ("better than" if b.objective < bl_obj else
-                   "NOT better than: no values in the box meet the budget and beat")
-        click.echo(f"  {objective} {b.objective:.6g}: {verdict} the config's own values' "
-                   f"{bl_obj:.6g}" + ("" if bl.feasible else
-                                      f" (at RMS{{tau}} {bl.row.get('rms_tau', math.nan):.4g} "
-                                      "N·m, over the budget)"))
+        verdict = (
+            "better than"
+            if b.objective < bl_obj
+            else "NOT better than: no values in the box meet the budget and beat"
+        )
+        click.echo(
+            f"  {objective} {b.objective:.6g}: {verdict} the config's own values' "
+            f"{bl_obj:.6g}"
+            + (
+                ""
+                if bl.feasible
+                else f" (at RMS{{tau}} {bl.row.get('rms_tau', math.nan):.4g} N·m, over the budget)"
+            )
+        )
     if out_path:
         given = "".join(f" --set {s}" for s in sets)
         Path(out_path).write_text(
             f"# furuta-rt tune --config {config_path}{given}\n"
             f"# {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
-            f"<= {budget_rms_tau:g}\n"
-            + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False))
+            f"<= {budget_rms_tau:g}\n" + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False)
+        )
         click.echo(f"  -> {out_path}")

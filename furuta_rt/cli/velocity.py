@@ -1,6 +1,7 @@
 """``furuta-rt velocity compare RUN``: replay a logged run's measured positions
 through every velocity estimate of the C core and print each one's noise
 and lag (docs/velocity.md)."""
+
 from __future__ import annotations
 
 import json
@@ -26,15 +27,17 @@ def _load_run(run: str, config_path: Optional[str]) -> Tuple[np.ndarray, Dict[st
     """(records, the run's config, where): a run log (.frlog, from the log
     directory too, as `log dump` finds it) or an npz of `run --log`."""
 
-
     p = Path(run)
     if p.suffix == ".npz" and p.is_file():
         try:
             z = logs.read_npz(p)
         except (OSError, ValueError, KeyError) as e:
             raise click.ClickException(f"{p}: not a furuta-rt npz log ({e})") from None
-        missing = [c for c in ("tick", "t", "q1", "q2", "q1_m", "q2_m", "tau", "dq1_est",
-                               "dq2_est") if c not in z]
+        missing = [
+            c
+            for c in ("tick", "t", "q1", "q2", "q1_m", "q2_m", "tau", "dq1_est", "dq2_est")
+            if c not in z
+        ]
         if missing:
             raise click.ClickException(f"{p}: lacks the columns {', '.join(missing)}")
         n = len(z["tick"])
@@ -49,26 +52,52 @@ def _load_run(run: str, config_path: Optional[str]) -> Tuple[np.ndarray, Dict[st
     except logs.LogError as e:
         raise click.ClickException(str(e)) from None
     if rl.truncated_at is not None:
-        click.echo(f"warning: {path} ends in an incomplete block at byte offset "
-                   f"{rl.truncated_at}; the {len(rl.records)} records before it are used", err=True)
+        click.echo(
+            f"warning: {path} ends in an incomplete block at byte offset "
+            f"{rl.truncated_at}; the {len(rl.records)} records before it are used",
+            err=True,
+        )
     return rl.records, rl.header.get("config", {}), str(path)
 
 
 @velocity.command(name="compare")
 @click.argument("run", metavar="RUN")
-@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
-              help="The config whose log directory holds RUN (default: the default one).")
-@click.option("--set", "sets", multiple=True, metavar="KEY.PATH=VALUE",
-              help="Override a value of the run's config for the replay (e.g. "
-                   "velocity.kalman.process_noise=[300, 300]); repeatable.")
-@click.option("--from", "t_from", type=float, default=None,
-              help="Compare from this trajectory time, s.")
+@click.option(
+    "--config",
+    "config_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="The config whose log directory holds RUN (default: the default one).",
+)
+@click.option(
+    "--set",
+    "sets",
+    multiple=True,
+    metavar="KEY.PATH=VALUE",
+    help="Override a value of the run's config for the replay (e.g. "
+    "velocity.kalman.process_noise=[300, 300]); repeatable.",
+)
+@click.option(
+    "--from", "t_from", type=float, default=None, help="Compare from this trajectory time, s."
+)
 @click.option("--to", "t_to", type=float, default=None, help="Up to this trajectory time, s.")
-@click.option("--reference-ms", type=float, default=25.0, show_default=True,
-              help="Half width of the zero-phase reference fit, ms.")
+@click.option(
+    "--reference-ms",
+    type=float,
+    default=25.0,
+    show_default=True,
+    help="Half width of the zero-phase reference fit, ms.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the figures as JSON.")
-def compare(run: str, config_path: Optional[str], sets: Sequence[str], t_from: Optional[float],
-            t_to: Optional[float], reference_ms: float, as_json: bool) -> None:
+def compare(
+    run: str,
+    config_path: Optional[str],
+    sets: Sequence[str],
+    t_from: Optional[float],
+    t_to: Optional[float],
+    reference_ms: float,
+    as_json: bool,
+) -> None:
     """Replay RUN (a name from `log ls`, a unique part of it, `latest`, or a
     path to a run log or to the npz of `run --log`) through each velocity
     estimate: eq. (60), the filtered one, and the Kalman filter with each of

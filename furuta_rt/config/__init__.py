@@ -6,6 +6,7 @@ The names most callers need are re-exported here from :mod:`.schema`; the
 checks are imported from :mod:`furuta_rt.config.checks` explicitly, because
 they look at the hardware backends (which themselves read the schema).
 """
+
 from furuta_rt.config.schema import (
     SCHEMA,
     THETA_PAPER,

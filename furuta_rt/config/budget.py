@@ -10,6 +10,7 @@ a simulated plant that would ask more than :data:`MAX_STEPS_PER_S` RK4
 steps per second of real time, and a free-run past :data:`MAX_FREE_RUN_WORK`
 (docs/configs.md, "What check estimates").
 """
+
 from __future__ import annotations
 
 from typing import Any, Dict, List, Tuple
@@ -21,9 +22,9 @@ Config = Dict[str, Any]
 #: bytes of one record (furuta_rt.core.RECORD_DTYPE; tests/config holds them equal)
 RECORD_BYTES = 144
 #: the records a `run` keeps (a free-run allocates them at once), bytes
-MAX_RECORD_BYTES = 512 * 2 ** 20
+MAX_RECORD_BYTES = 512 * 2**20
 #: the log ring (POSIX shared memory, locked while the loop runs), bytes
-MAX_RING_BYTES = 256 * 2 ** 20
+MAX_RING_BYTES = 256 * 2**20
 #: RK4 substeps of the simulated plant per second of real time (each about
 #: 0.14-0.23 us on the 2-core VM of docs/configs.md: 1e6 per second is at most a
 #: quarter of a core)
@@ -52,13 +53,17 @@ def estimate(cfg: Config) -> Dict[str, Any]:
         "plant_steps_per_s": substeps / period,
         "free_run_work": work,
         "free_run_s": work * WORK_UNIT_S,
-        "bounds": {"record_bytes": MAX_RECORD_BYTES, "ring_bytes": MAX_RING_BYTES,
-                   "plant_steps_per_s": MAX_STEPS_PER_S, "free_run_work": MAX_FREE_RUN_WORK},
+        "bounds": {
+            "record_bytes": MAX_RECORD_BYTES,
+            "ring_bytes": MAX_RING_BYTES,
+            "plant_steps_per_s": MAX_STEPS_PER_S,
+            "free_run_work": MAX_FREE_RUN_WORK,
+        },
     }
 
 
 def _mib(n: float) -> str:
-    return f"{n / 2 ** 20:.0f} MiB"
+    return f"{n / 2**20:.0f} MiB"
 
 
 def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
@@ -74,24 +79,48 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     dur, period = cfg["experiment"]["duration_s"], cfg["loop"]["period_s"]
     if e["record_bytes"] > MAX_RECORD_BYTES and purpose in ("check", "run", "free_run"):
         most = (MAX_RECORD_BYTES // RECORD_BYTES - 1) * period
-        out.append(Finding("error", "experiment.duration_s", dur,
-                           f"<= {most:.0f} s at loop.period_s = {period:g}: a run keeps "
-                           f"{RECORD_BYTES} bytes per tick in memory, {_mib(e['record_bytes'])} "
-                           f"here, at most {_mib(MAX_RECORD_BYTES)}"))
+        out.append(
+            Finding(
+                "error",
+                "experiment.duration_s",
+                dur,
+                f"<= {most:.0f} s at loop.period_s = {period:g}: a run keeps "
+                f"{RECORD_BYTES} bytes per tick in memory, {_mib(e['record_bytes'])} "
+                f"here, at most {_mib(MAX_RECORD_BYTES)}",
+            )
+        )
     if e["ring_bytes"] > MAX_RING_BYTES:
-        out.append(Finding("error", "loop.ring_capacity", cfg["loop"]["ring_capacity"],
-                           f"<= {MAX_RING_BYTES // RECORD_BYTES} records: the ring is locked "
-                           f"shared memory, {_mib(e['ring_bytes'])} here, at most "
-                           f"{_mib(MAX_RING_BYTES)}"))
+        out.append(
+            Finding(
+                "error",
+                "loop.ring_capacity",
+                cfg["loop"]["ring_capacity"],
+                f"<= {MAX_RING_BYTES // RECORD_BYTES} records: the ring is locked "
+                f"shared memory, {_mib(e['ring_bytes'])} here, at most "
+                f"{_mib(MAX_RING_BYTES)}",
+            )
+        )
     if e["plant_steps_per_s"] > MAX_STEPS_PER_S:
-        out.append(Finding("error", "plant.substeps", cfg["plant"]["substeps"],
-                           f"<= {int(MAX_STEPS_PER_S * period)} at loop.period_s = {period:g}: "
-                           f"at most {MAX_STEPS_PER_S:.0e} RK4 steps of the simulated plant "
-                           "per second"))
+        out.append(
+            Finding(
+                "error",
+                "plant.substeps",
+                cfg["plant"]["substeps"],
+                f"<= {int(MAX_STEPS_PER_S * period)} at loop.period_s = {period:g}: "
+                f"at most {MAX_STEPS_PER_S:.0e} RK4 steps of the simulated plant "
+                "per second",
+            )
+        )
     if e["free_run_work"] > MAX_FREE_RUN_WORK and purpose in ("check", "free_run"):
         level = "error" if purpose == "free_run" or paced_free else "warning"
-        out.append(Finding(level, "experiment.duration_s", dur,
-                           f"a free-run of at most {MAX_FREE_RUN_WORK:.0e} steps (ticks x "
-                           f"(plant.substeps + 1)); this one is {e['free_run_work']:.2e}, some "
-                           f"{e['free_run_s']:.0f} s: shorten it or run it in real time"))
+        out.append(
+            Finding(
+                level,
+                "experiment.duration_s",
+                dur,
+                f"a free-run of at most {MAX_FREE_RUN_WORK:.0e} steps (ticks x "
+                f"(plant.substeps + 1)); this one is {e['free_run_work']:.2e}, some "
+                f"{e['free_run_s']:.0f} s: shorten it or run it in real time",
+            )
+        )
     return out

@@ -5,6 +5,7 @@ backend needs).  Each finding names the key path, the value and what is
 allowed.  Run by every command before anything moves, and by
 ``furuta-rt check``.
 """
+
 from __future__ import annotations
 
 import math
@@ -47,8 +48,10 @@ def tuning_for_check(cfg: Config, found: Sequence[Finding]) -> Dict[str, Any]:
     a numerical failure reported as a verdict, never raised."""
     kind = cfg["controller"]["kind"]
     if any(f.level == "error" and f.path.startswith("model.") for f in found):
-        return {"controller": kind,
-                "verdicts": ["not computed: the model is invalid (see the errors)"]}
+        return {
+            "controller": kind,
+            "verdicts": ["not computed: the model is invalid (see the errors)"],
+        }
     try:
         return tuning_checks(cfg)
     except (ArithmeticError, ValueError) as e:  # numpy's LinAlgError is a ValueError
@@ -66,38 +69,70 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     th = params.theta(cfg)
 
     if th[3] >= th[2]:
-        add(Finding("error", "model.theta4", th[3],
-                    f"< theta3 = {th[2]:g}: with theta4 >= theta3, g_z1 + g_z2 < 0 nowhere "
-                    "(eq. 14) and tau_fl has no valid region"))
+        add(
+            Finding(
+                "error",
+                "model.theta4",
+                th[3],
+                f"< theta3 = {th[2]:g}: with theta4 >= theta3, g_z1 + g_z2 < 0 nowhere "
+                "(eq. 14) and tau_fl has no valid region",
+            )
+        )
     model_ok = th[3] < th[2]  # else g_z is singular and what follows from it meaningless
     q2s = singular_q2(cfg) if model_ok else math.inf
     hanging = controllers.get(kind).hanging  # no q2 limit, no upright catch
     if s["q2_limit_rad"] >= q2s and not hanging:
         what = controllers.get(kind).singular_what
-        add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"],
-                    f"< {q2s:.4f} rad, {what}"))
+        add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"], f"< {q2s:.4f} rad, {what}"))
     if kind == "pid" and s["q2_limit_rad"] >= math.pi / 2:
-        add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"],
-                    "< pi/2 rad: beyond that the pendulum is below the horizontal"))
+        add(
+            Finding(
+                "error",
+                "safety.q2_limit_rad",
+                s["q2_limit_rad"],
+                "< pi/2 rad: beyond that the pendulum is below the horizontal",
+            )
+        )
     if kind == "fl" and model_ok:
         fl = cfg["controller"]["fl"]
         k2 = analysis.kappa2(th, fl["delta1"])
         if k2 is not None and not fl["delta2"] > k2:
             level = "warning" if fl["allow_untuned"] else "error"
-            add(Finding(level, "controller.fl.delta2", fl["delta2"],
-                        f"> kappa2 = {k2:.4f} of eq. (66) for delta1 = {fl['delta1']:g}: the tuning "
-                        "condition (48) that makes A of eq. (64) Hurwitz"
-                        + ("" if fl["allow_untuned"] else
-                           " (set controller.fl.allow_untuned: true to run anyway)")))
+            add(
+                Finding(
+                    level,
+                    "controller.fl.delta2",
+                    fl["delta2"],
+                    f"> kappa2 = {k2:.4f} of eq. (66) for delta1 = {fl['delta1']:g}: the tuning "
+                    "condition (48) that makes A of eq. (64) Hurwitz"
+                    + (
+                        ""
+                        if fl["allow_untuned"]
+                        else " (set controller.fl.allow_untuned: true to run anyway)"
+                    ),
+                )
+            )
     if cfg["arming"]["catch_q2_rad"] >= s["q2_limit_rad"] and not hanging:
-        add(Finding("error", "arming.catch_q2_rad", cfg["arming"]["catch_q2_rad"],
-                    f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: arming must happen inside the limits"))
+        add(
+            Finding(
+                "error",
+                "arming.catch_q2_rad",
+                cfg["arming"]["catch_q2_rad"],
+                f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: arming must happen inside the limits",
+            )
+        )
     t1, t2 = cfg["experiment"]["window_s"]
     dur = cfg["experiment"]["duration_s"]
     if not (t1 < t2 <= dur + 1e-9):
-        add(Finding("error", "experiment.window_s", [t1, t2],
-                    f"t1 < t2 <= experiment.duration_s = {dur:g} (`run --duration S` "
-                    "moves the window with the duration)"))
+        add(
+            Finding(
+                "error",
+                "experiment.window_s",
+                [t1, t2],
+                f"t1 < t2 <= experiment.duration_s = {dur:g} (`run --duration S` "
+                "moves the window with the duration)",
+            )
+        )
     out.extend(reference_findings(cfg))
     cpu, ncpu = cfg["loop"]["cpu"], os.cpu_count() or 1
     if cpu >= ncpu:
@@ -108,33 +143,70 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     hb = s["heartbeat_timeout_s"]
     sp = cfg["daemon"]["supervise_period_s"]
     if 0 < hb < 5 * sp:
-        add(Finding("error", "safety.heartbeat_timeout_s", hb,
-                    f">= 5 x daemon.supervise_period_s = {5 * sp:g} s (or 0 = off)"))
+        add(
+            Finding(
+                "error",
+                "safety.heartbeat_timeout_s",
+                hb,
+                f">= 5 x daemon.supervise_period_s = {5 * sp:g} s (or 0 = off)",
+            )
+        )
     if cfg["backend"]["kind"] != "sim" and hb == 0:
-        add(Finding("error", "safety.heartbeat_timeout_s", hb,
-                    "> 0 with a hardware backend: a stalled supervisor must trip the loop"))
+        add(
+            Finding(
+                "error",
+                "safety.heartbeat_timeout_s",
+                hb,
+                "> 0 with a hardware backend: a stalled supervisor must trip the loop",
+            )
+        )
     if cfg["safety"]["tau_max_nm"] > cfg["plant"]["tau_max_nm"] and cfg["backend"]["kind"] == "sim":
-        add(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
-                    f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
-                    "saturates first)"))
+        add(
+            Finding(
+                "warning",
+                "safety.tau_max_nm",
+                cfg["safety"]["tau_max_nm"],
+                f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
+                "saturates first)",
+            )
+        )
     out.extend(commissioning_findings(cfg))
     v = cfg["velocity"]
-    if (v["method"] == "kalman" and v["kalman"]["model"] == "plant"
-            and cfg["backend"]["kind"] == "s626"
-            and cfg["backend"]["s626"]["library"] != "simulated"):
-        add(Finding("warning", "velocity.kalman.model", "plant",
-                    "'acceleration' until model.theta1..9 are identified on this rig: the plant "
-                    "model predicts with them, and a wrong model biases the velocity estimate "
-                    "(docs/velocity.md)"))
+    if (
+        v["method"] == "kalman"
+        and v["kalman"]["model"] == "plant"
+        and cfg["backend"]["kind"] == "s626"
+        and cfg["backend"]["s626"]["library"] != "simulated"
+    ):
+        add(
+            Finding(
+                "warning",
+                "velocity.kalman.model",
+                "plant",
+                "'acceleration' until model.theta1..9 are identified on this rig: the plant "
+                "model predicts with them, and a wrong model biases the velocity estimate "
+                "(docs/velocity.md)",
+            )
+        )
     out.extend(swing_up_findings(cfg, q2s))
     out.extend(budget.findings(cfg, purpose))
     b = cfg["backend"]
-    if (purpose == "check" and b["kind"] == "s626" and b["s626"]["library"] != "simulated"
-            and not os.path.exists(b["s626"]["device"])):
-        out.append(Finding("warning", "backend.s626.device", b["s626"]["device"],
-                           "a comedi device of this machine: it does not exist here, so `run` "
-                           "and `daemon` would not open the backend (is the s626 driver "
-                           "loaded: modprobe s626? is this the rig?)"))
+    if (
+        purpose == "check"
+        and b["kind"] == "s626"
+        and b["s626"]["library"] != "simulated"
+        and not os.path.exists(b["s626"]["device"])
+    ):
+        out.append(
+            Finding(
+                "warning",
+                "backend.s626.device",
+                b["s626"]["device"],
+                "a comedi device of this machine: it does not exist here, so `run` "
+                "and `daemon` would not open the backend (is the s626 driver "
+                "loaded: modprobe s626? is this the rig?)",
+            )
+        )
     out.extend(backend_findings(cfg))
     return out
 
@@ -145,17 +217,35 @@ def commissioning_findings(cfg: Config) -> List[Finding]:
     ms = cfg["reference"]["multisine"]
     n = len(ms["amplitudes_rad"])
     if cfg["reference"]["shape"] == "multisine" and not 1 <= n <= 16:
-        out.append(Finding("error", "reference.multisine.amplitudes_rad", ms["amplitudes_rad"],
-                           "1 to 16 tones with reference.shape: multisine"))
+        out.append(
+            Finding(
+                "error",
+                "reference.multisine.amplitudes_rad",
+                ms["amplitudes_rad"],
+                "1 to 16 tones with reference.shape: multisine",
+            )
+        )
     for key in ("frequencies_hz", "phases_rad"):
         if len(ms[key]) != n:
-            out.append(Finding("error", f"reference.multisine.{key}", ms[key],
-                               f"as many values as reference.multisine.amplitudes_rad ({n})"))
+            out.append(
+                Finding(
+                    "error",
+                    f"reference.multisine.{key}",
+                    ms[key],
+                    f"as many values as reference.multisine.amplitudes_rad ({n})",
+                )
+            )
     th, _ = params.plant_theta(cfg)
     if not th[0] * th[3] > th[2] ** 2:
-        out.append(Finding("error", "plant.model", {f"theta{i + 1}": th[i] for i in (0, 2, 3)},
-                           "theta1·theta4 > theta3² for the simulated rig (M positive definite; "
-                           "otherwise M(q) is singular at q2 = 0)"))
+        out.append(
+            Finding(
+                "error",
+                "plant.model",
+                {f"theta{i + 1}": th[i] for i in (0, 2, 3)},
+                "theta1·theta4 > theta3² for the simulated rig (M positive definite; "
+                "otherwise M(q) is singular at q2 = 0)",
+            )
+        )
     return out
 
 
@@ -168,23 +258,47 @@ def swing_up_findings(cfg: Config, q2_singular: float) -> List[Finding]:
     if not (cfg["arming"]["mode"] == "swing_up" or fall_back or su["let_down"]):
         return out
     if su["catch_q2_rad"] >= s["q2_limit_rad"]:
-        out.append(Finding("error", "swing_up.catch_q2_rad", su["catch_q2_rad"],
-                           f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: the catch must "
-                           "happen inside the limits"))
+        out.append(
+            Finding(
+                "error",
+                "swing_up.catch_q2_rad",
+                su["catch_q2_rad"],
+                f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: the catch must "
+                "happen inside the limits",
+            )
+        )
     if s["q1_limit_rad"] > 0 and su["travel_rad"] > s["q1_limit_rad"]:
-        out.append(Finding("error", "swing_up.travel_rad", su["travel_rad"],
-                           f"<= safety.q1_limit_rad = {s['q1_limit_rad']:g}: the swing-up's arm "
-                           "travel must lie inside the arm limit"))
+        out.append(
+            Finding(
+                "error",
+                "swing_up.travel_rad",
+                su["travel_rad"],
+                f"<= safety.q1_limit_rad = {s['q1_limit_rad']:g}: the swing-up's arm "
+                "travel must lie inside the arm limit",
+            )
+        )
     if su["tau_max_nm"] > s["tau_max_nm"]:
-        out.append(Finding("warning", "swing_up.tau_max_nm", su["tau_max_nm"],
-                           f"<= safety.tau_max_nm = {s['tau_max_nm']:g} (the clamp binds first)"))
+        out.append(
+            Finding(
+                "warning",
+                "swing_up.tau_max_nm",
+                su["tau_max_nm"],
+                f"<= safety.tau_max_nm = {s['tau_max_nm']:g} (the clamp binds first)",
+            )
+        )
     if fall_back:
         fb = s["q2_limit_rad"] if su["fall_back_q2_rad"] is None else su["fall_back_q2_rad"]
         if not su["catch_q2_rad"] < fb < q2_singular:
-            out.append(Finding("error", "swing_up.fall_back_q2_rad", fb,
-                               f"> swing_up.catch_q2_rad = {su['catch_q2_rad']:g} and < "
-                               f"{q2_singular:.4f} rad, where the controller is singular "
-                               "(null = safety.q2_limit_rad)"))
+            out.append(
+                Finding(
+                    "error",
+                    "swing_up.fall_back_q2_rad",
+                    fb,
+                    f"> swing_up.catch_q2_rad = {su['catch_q2_rad']:g} and < "
+                    f"{q2_singular:.4f} rad, where the controller is singular "
+                    "(null = safety.q2_limit_rad)",
+                )
+            )
     return out
 
 
@@ -200,22 +314,39 @@ def reference_findings(cfg: Config) -> List[Finding]:
     peak = abs(r["offset_rad"]) + amp
     lim = s["q1_limit_rad"]
     if lim > 0 and peak >= lim:
-        what = ("reference.amplitude_rad" if amp >= abs(r["offset_rad"])
-                else "reference.offset_rad")
-        out.append(Finding("error", what, r[what.split(".")[1]],
-                           f"|offset_rad| + amplitude_rad < safety.q1_limit_rad = {lim:g} "
-                           f"(here {peak:g} rad): the reference must stay inside the arm's limit"))
+        what = "reference.amplitude_rad" if amp >= abs(r["offset_rad"]) else "reference.offset_rad"
+        out.append(
+            Finding(
+                "error",
+                what,
+                r[what.split(".")[1]],
+                f"|offset_rad| + amplitude_rad < safety.q1_limit_rad = {lim:g} "
+                f"(here {peak:g} rad): the reference must stay inside the arm's limit",
+            )
+        )
     speed = amp * r["omega_rad_s"]
     dlim = s["dq1_limit_rad_s"]
     if dlim > 0 and speed >= dlim:
-        out.append(Finding("error", "reference.omega_rad_s", r["omega_rad_s"],
-                           f"amplitude_rad x omega_rad_s < safety.dq1_limit_rad_s = {dlim:g} "
-                           f"(here {speed:g} rad/s): tracking it would trip the speed limit"))
+        out.append(
+            Finding(
+                "error",
+                "reference.omega_rad_s",
+                r["omega_rad_s"],
+                f"amplitude_rad x omega_rad_s < safety.dq1_limit_rad_s = {dlim:g} "
+                f"(here {speed:g} rad/s): tracking it would trip the speed limit",
+            )
+        )
     v = cfg["velocity"]
     nyq = 0.5 / cfg["loop"]["period_s"]
     if v["method"] == "filtered" and v["cutoff_hz"] >= nyq:
-        out.append(Finding("error", "velocity.cutoff_hz", v["cutoff_hz"],
-                           f"< {nyq:g} Hz, half the loop rate (Nyquist)"))
+        out.append(
+            Finding(
+                "error",
+                "velocity.cutoff_hz",
+                v["cutoff_hz"],
+                f"< {nyq:g} Hz, half the loop rate (Nyquist)",
+            )
+        )
     return out
 
 
@@ -226,6 +357,7 @@ def backend_findings(cfg: Config) -> List[Finding]:
 
 class ConfigErrors(ValueError):
     """Several config errors at once."""
+
     def __init__(self, errors: Sequence[ConfigError]) -> None:
         self.errors = list(errors)
         super().__init__("\n".join(str(e) for e in self.errors))
@@ -256,8 +388,9 @@ def check_text(text: str, overrides: Sequence[str] = (), source: str = "") -> tu
     return cfg, [], findings(cfg)
 
 
-def require_valid(cfg: Config, source: str = "", overrides: Sequence[str] = (),
-                  purpose: str = "check") -> List[Finding]:
+def require_valid(
+    cfg: Config, source: str = "", overrides: Sequence[str] = (), purpose: str = "check"
+) -> List[Finding]:
     """Raise ConfigErrors for every error finding (those of keys given in
     ``overrides`` said to come from --set); return the warnings."""
     found = findings(cfg, purpose)

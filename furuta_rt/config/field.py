@@ -2,6 +2,7 @@
 its type, default, documentation and allowed range, and how a raw YAML value
 is checked against it) and the error that names a key path, the value and
 what is allowed (:class:`ConfigError`)."""
+
 from __future__ import annotations
 
 import math
@@ -103,8 +104,12 @@ class Field:
         if self.kind == "bool":
             if not isinstance(value, bool):
                 if isinstance(value, str) and value.lower() in _YAML11_BOOLS:
-                    raise ConfigError(path, value, "true or false (yes, no, on and off are "
-                                      "strings in YAML 1.2)", source)
+                    raise ConfigError(
+                        path,
+                        value,
+                        "true or false (yes, no, on and off are strings in YAML 1.2)",
+                        source,
+                    )
                 raise bad()
             return value
         if self.kind in ("str", "path"):
@@ -115,15 +120,18 @@ class Field:
             return value
         if self.kind == "strs":
             if not isinstance(value, list) or not all(
-                    isinstance(v, (str, int)) and not isinstance(v, bool) for v in value):
+                isinstance(v, (str, int)) and not isinstance(v, bool) for v in value
+            ):
                 raise bad()
             return [str(v) for v in value]
         if self.kind == "ints":
             if isinstance(value, (list, tuple)):
                 value = [_integral(v) for v in value]
-            if not isinstance(value, (list, tuple)) or (
-                    self.length is not None and len(value) != self.length) or not all(
-                    isinstance(v, int) and not isinstance(v, bool) for v in value):
+            if (
+                not isinstance(value, (list, tuple))
+                or (self.length is not None and len(value) != self.length)
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+            ):
                 raise bad()
             for v in value:
                 self._check_bounds(v, bad)
@@ -174,7 +182,11 @@ _YAML11_BOOLS = {"yes", "no", "on", "off", "y", "n"}
 
 def _integral(value: Any) -> Any:
     """1e3 (a float in YAML 1.2) for an integer key: 1000, as written."""
-    if isinstance(value, float) and math.isfinite(value) and value.is_integer() \
-            and abs(value) < 2 ** 53:
+    if (
+        isinstance(value, float)
+        and math.isfinite(value)
+        and value.is_integer()
+        and abs(value) < 2**53
+    ):
         return int(value)
     return value

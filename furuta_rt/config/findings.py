@@ -4,6 +4,7 @@ Its own module so that both the cross-field checks (:mod:`.checks`) and the
 hardware backends (which report the rig values they miss) can use it without
 importing each other.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -1,6 +1,7 @@
 """The reference table of every config key (docs/configs.md): its type,
 default, allowed range and meaning, generated from SCHEMA so that the
 documented ranges are the ones enforced (a test compares the two)."""
+
 from __future__ import annotations
 
 from typing import Any, List
@@ -43,11 +44,14 @@ def rows(schema: Schema = SCHEMA, path: str = "") -> List[str]:
             out.extend(rows(node, sub))
         else:
             doc = node.doc.replace("|", "\\|")
-            out.append(f"| `{sub}` | {node.kind} | `{_fmt(node.default)}` | {_range(node)} | {doc} |")
+            out.append(
+                f"| `{sub}` | {node.kind} | `{_fmt(node.default)}` | {_range(node)} | {doc} |"
+            )
     return out
 
 
 def key_table() -> str:
     """The markdown table of docs/configs.md, "Every key"."""
-    return "\n".join(["| key | type | default | allowed | meaning |", "|---|---|---|---|---|",
-                      *rows()])
+    return "\n".join(
+        ["| key | type | default | allowed | meaning |", "|---|---|---|---|---|", *rows()]
+    )

@@ -8,6 +8,7 @@ This module imports nothing else of furuta_rt.  Units are in the key names
 (``_rad``, ``_s``, ``_nm``, ``_hz``) or, for the model parameters, in
 :data:`THETA_UNITS`.
 """
+
 from __future__ import annotations
 
 import copy
@@ -54,6 +55,9 @@ F = Field
 RENAMED = {"loop.clock": "loop.pacing", "backend.simulated.clock": "backend.simulated.time_base"}
 Schema = Dict[str, Any]  # nested dict of dicts and Fields
 
+# The table below is laid out by hand, one key a line or two, for reading:
+# the formatter leaves it alone.
+# fmt: off
 SCHEMA: Schema = {
     "model": {
         # the model used by the controllers, and by the simulated plant
@@ -355,6 +359,7 @@ SCHEMA: Schema = {
                   "themselves only", nullable=True),
     },
 }
+# fmt: on
 
 
 def _is_section(node: Any) -> bool:
@@ -378,8 +383,13 @@ def _known_keys(schema: Schema) -> str:
     return "keys " + ", ".join(sorted(schema))
 
 
-def validate(raw: Any, schema: Schema = SCHEMA, path: str = "", source: str = "",
-             errors: Optional[List[ConfigError]] = None) -> Dict[str, Any]:
+def validate(
+    raw: Any,
+    schema: Schema = SCHEMA,
+    path: str = "",
+    source: str = "",
+    errors: Optional[List[ConfigError]] = None,
+) -> Dict[str, Any]:
     """Check a raw mapping against the schema and fill in the defaults.
 
     Raises the first ConfigError, or, when ``errors`` is a list, appends
@@ -399,8 +409,11 @@ def validate(raw: Any, schema: Schema = SCHEMA, path: str = "", source: str = ""
     for key in raw:
         if not isinstance(key, str) or key not in schema:
             sub = f"{path}.{key}" if path else str(key)
-            hint = (f" ({sub} was renamed to {RENAMED[sub]}: see docs/changelog.md)"
-                    if sub in RENAMED else _suggest(str(key), list(schema)))
+            hint = (
+                f" ({sub} was renamed to {RENAMED[sub]}: see docs/changelog.md)"
+                if sub in RENAMED
+                else _suggest(str(key), list(schema))
+            )
             fail(ConfigError(sub, raw[key], "a known key: " + _known_keys(schema) + hint, source))
     for key, node in schema.items():
         sub = f"{path}.{key}" if path else key
@@ -425,16 +438,21 @@ def schema_node(dotted: str, schema: Schema = SCHEMA) -> Any:
         if not _is_section(node) or part not in node:
             where = ".".join(done) or "(top level)"
             options = list(node) if _is_section(node) else []
-            raise ConfigError(dotted, part, f"an existing key path; under {where} there are "
-                              + (", ".join(sorted(options)) if options else "no keys")
-                              + _suggest(part, options))
+            raise ConfigError(
+                dotted,
+                part,
+                f"an existing key path; under {where} there are "
+                + (", ".join(sorted(options)) if options else "no keys")
+                + _suggest(part, options),
+            )
         node = node[part]
         done.append(part)
     return node
 
 
-def apply_override(raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA,
-                   source: str = "--set") -> str:
+def apply_override(
+    raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA, source: str = "--set"
+) -> str:
     """Apply one ``KEY.PATH=VALUE`` (the value is read as YAML, bounded as a
     file is) to a raw config; returns the key path.  Its errors say they come
     from ``source`` (``--set``, or ``set`` over the control socket)."""
@@ -447,8 +465,13 @@ def apply_override(raw: Dict[str, Any], assignment: str, schema: Schema = SCHEMA
     except ConfigError as e:
         raise e.from_source(source) from None
     if _is_section(node):
-        raise ConfigError(dotted, text, "a value, not a section: use one of "
-                          + ", ".join(f"{dotted}.{k}" for k in sorted(node)), source)
+        raise ConfigError(
+            dotted,
+            text,
+            "a value, not a section: use one of "
+            + ", ".join(f"{dotted}.{k}" for k in sorted(node)),
+            source,
+        )
     try:
         value = load_yaml(text) if text.strip() else None
     except YamlError as e:
@@ -489,7 +512,9 @@ def parse_document(text: str, source: str = "<string>") -> Any:
         raise DocumentError(str(e), source, e.path) from None
 
 
-def load_config_text(text: str, overrides: Sequence[str] = (), source: str = "<string>") -> Dict[str, Any]:
+def load_config_text(
+    text: str, overrides: Sequence[str] = (), source: str = "<string>"
+) -> Dict[str, Any]:
     raw = parse_document(text, source)
     if raw is None:
         raw = {}
@@ -527,4 +552,3 @@ def get_path(cfg: Dict[str, Any], dotted: str) -> Any:
     for part in dotted.split("."):
         node = node[part]
     return node
-

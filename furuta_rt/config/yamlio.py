@@ -19,6 +19,7 @@ file, a ``--set`` value, a ``set`` over the control socket), so that:
 This module imports nothing else of furuta_rt but the error type, which
 lives here so that :mod:`.schema` can import it.
 """
+
 from __future__ import annotations
 
 import re
@@ -28,8 +29,16 @@ from typing import Any, Dict, List, Optional, Tuple
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
-__all__ = ["MAX_BYTES", "MAX_DEPTH", "MAX_ALIASES", "MAX_NODES", "YamlError", "load_yaml",
-           "decode", "brief"]
+__all__ = [
+    "MAX_BYTES",
+    "MAX_DEPTH",
+    "MAX_ALIASES",
+    "MAX_NODES",
+    "YamlError",
+    "load_yaml",
+    "decode",
+    "brief",
+]
 
 #: the largest document read, bytes (a config is about 1 KiB; the schema
 #: has about 130 keys)
@@ -47,8 +56,9 @@ BRIEF_CHARS = 80
 class YamlError(ValueError):
     """A document that is not read: where (line, column, 1-based) and why."""
 
-    def __init__(self, what: str, line: Optional[int] = None, column: Optional[int] = None,
-                 path: str = "") -> None:
+    def __init__(
+        self, what: str, line: Optional[int] = None, column: Optional[int] = None, path: str = ""
+    ) -> None:
         self.what = what
         self.line = line
         self.column = column
@@ -71,14 +81,16 @@ def brief(value: Any) -> str:
         s = _brief.repr(value)
     except Exception:  # a repr that fails must not hide the error being reported
         s = f"<{type(value).__name__}>"
-    return s if len(s) <= BRIEF_CHARS else s[:BRIEF_CHARS - 3] + "..."
+    return s if len(s) <= BRIEF_CHARS else s[: BRIEF_CHARS - 3] + "..."
 
 
 def decode(data: bytes) -> str:
     """Config bytes as text: UTF-8 (a BOM allowed), bounded; YamlError otherwise."""
     if len(data) > MAX_BYTES:
-        raise YamlError(f"the file is larger than {MAX_BYTES // 1024} KiB "
-                        f"({len(data)} bytes or more); a config is a few KiB")
+        raise YamlError(
+            f"the file is larger than {MAX_BYTES // 1024} KiB "
+            f"({len(data)} bytes or more); a config is a few KiB"
+        )
     if data.startswith((b"\xff\xfe", b"\xfe\xff")):
         raise YamlError("the file is UTF-16 text; save it as UTF-8")
     if b"\0" in data:
@@ -87,8 +99,9 @@ def decode(data: bytes) -> str:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise YamlError(f"the file is not UTF-8 text (byte offset {e.start}); "
-                        "save it as UTF-8") from None
+        raise YamlError(
+            f"the file is not UTF-8 text (byte offset {e.start}); save it as UTF-8"
+        ) from None
     return text[1:] if text.startswith("\ufeff") else text
 
 
@@ -164,8 +177,9 @@ class _Loader(yaml.SafeLoader):
 
     def _check_nodes(self, mark: Any) -> None:
         if self._nodes > MAX_NODES:
-            raise _limit(f"more than {MAX_NODES} values once aliases are expanded "
-                         "(an alias bomb?)", mark)
+            raise _limit(
+                f"more than {MAX_NODES} values once aliases are expanded (an alias bomb?)", mark
+            )
 
     # constructing
     def construct_core_int(self, node: Any) -> int:
@@ -191,11 +205,15 @@ class _Loader(yaml.SafeLoader):
         v = self.construct_scalar(node)
         m = node.start_mark
         if _SEXAGESIMAL.match(v):
-            why = (f"{v} is not a number in YAML 1.2 (YAML 1.1 reads it as base 60); "
-                   "write the value in seconds or as a plain number, or quote it")
+            why = (
+                f"{v} is not a number in YAML 1.2 (YAML 1.1 reads it as base 60); "
+                "write the value in seconds or as a plain number, or quote it"
+            )
         elif _LEADING_ZERO.match(v):
-            why = (f"{v} has a leading zero (YAML 1.1 reads it as octal, YAML 1.2 as decimal); "
-                   f"write {v.lstrip('+-0').replace('_', '') or '0'} or 0o{v.lstrip('+-0')}")
+            why = (
+                f"{v} has a leading zero (YAML 1.1 reads it as octal, YAML 1.2 as decimal); "
+                f"write {v.lstrip('+-0').replace('_', '') or '0'} or 0o{v.lstrip('+-0')}"
+            )
         else:
             why = f"{v} is not a number in YAML 1.2 (no 0b or _ in numbers); write it plainly"
         raise YamlError(why, m.line + 1, m.column + 1)
@@ -244,13 +262,22 @@ def _check_keys(node: Node, path: str) -> None:
             for k, v in n.value:
                 m = k.start_mark
                 if not isinstance(k, ScalarNode):
-                    raise YamlError("a mapping key that is a list or a mapping", m.line + 1,
-                                    m.column + 1, path=p)
+                    raise YamlError(
+                        "a mapping key that is a list or a mapping",
+                        m.line + 1,
+                        m.column + 1,
+                        path=p,
+                    )
                 sub = f"{p}.{k.value}" if p else str(k.value)
                 if k.value in seen:
-                    raise YamlError(f"duplicate key {sub}: first on line {seen[k.value]}, again "
-                                    f"on line {m.line + 1} (YAML would silently keep the last; "
-                                    "remove one)", m.line + 1, m.column + 1, path=sub)
+                    raise YamlError(
+                        f"duplicate key {sub}: first on line {seen[k.value]}, again "
+                        f"on line {m.line + 1} (YAML would silently keep the last; "
+                        "remove one)",
+                        m.line + 1,
+                        m.column + 1,
+                        path=sub,
+                    )
                 seen[k.value] = m.line + 1
                 stack.append((v, sub))
         elif isinstance(n, SequenceNode):
@@ -258,8 +285,11 @@ def _check_keys(node: Node, path: str) -> None:
 
 
 def _limit(what: str, mark: Any) -> YamlError:
-    return YamlError(f"the document is {what}; a config is refused past these bounds",
-                     mark.line + 1, mark.column + 1)
+    return YamlError(
+        f"the document is {what}; a config is refused past these bounds",
+        mark.line + 1,
+        mark.column + 1,
+    )
 
 
 def load_yaml(text: str) -> Any:

@@ -1,6 +1,7 @@
 """Opening the configured backend: the simulated plant, or the Sensoray 626
 through comedi (furuta_rt.s626).  The one place that maps ``backend.kind``
 to a backend object; the loop sees only the C interface (csrc/backend.h)."""
+
 from __future__ import annotations
 
 from typing import Any, Dict, List
@@ -22,16 +23,19 @@ def open_backend(cfg: Config, starting: bool = False, calibrated: bool = True) -
         return SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
 
     return s626.open_backend(
-        cfg, reset_simulated=starting and cfg["backend"]["simulated"]["reset"],
-        calibrated=calibrated)
+        cfg,
+        reset_simulated=starting and cfg["backend"]["simulated"]["reset"],
+        calibrated=calibrated,
+    )
 
 
 def virtual_time_ok(cfg: Config) -> bool:
     """Free-run and stepped clocks need a backend whose time is simulated:
     the sim, or the simulated board on its "ticks" clock."""
     b = cfg["backend"]
-    return b["kind"] == "sim" or (b["s626"]["library"] == "simulated"
-                                  and b["simulated"]["time_base"] == "ticks")
+    return b["kind"] == "sim" or (
+        b["s626"]["library"] == "simulated" and b["simulated"]["time_base"] == "ticks"
+    )
 
 
 def findings(cfg: Config) -> List[Any]:

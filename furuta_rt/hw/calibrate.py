@@ -20,6 +20,7 @@ Steps, each announced through ``prompt`` and waited for through ``wait``
 The backend is opened with encoder signs and torque sign +1 (the measured
 signs are absolute), so nothing here needs the values it measures.
 """
+
 from __future__ import annotations
 
 import copy
@@ -35,8 +36,27 @@ from furuta_rt.hw import backends, s626, simboard
 Config = Dict[str, Any]
 
 #: counts per revolution of common encoders after 1x, 2x or 4x decoding
-COMMON_COUNTS = (256, 360, 400, 500, 512, 1000, 1024, 1250, 2000, 2048, 2500, 4000, 4096,
-                 5000, 8000, 8192, 10000, 16384, 20000)
+COMMON_COUNTS = (
+    256,
+    360,
+    400,
+    500,
+    512,
+    1000,
+    1024,
+    1250,
+    2000,
+    2048,
+    2500,
+    4000,
+    4096,
+    5000,
+    8000,
+    8192,
+    10000,
+    16384,
+    20000,
+)
 
 
 class CalibrationError(Exception):
@@ -77,36 +97,58 @@ def provisional(cfg: Config) -> Config:
     return out
 
 
-def _turn(be: Any, c0: List[int], joint: int, name: str, direction: str,
-          prompt: Callable[[str], None], wait: Callable[[str, str], Any], step: str) -> int:
-    wait(step, f"Turn the {name} by hand exactly one full revolution {direction} and back "
-               f"to its mark, let it rest, then press Enter")
+def _turn(
+    be: Any,
+    c0: List[int],
+    joint: int,
+    name: str,
+    direction: str,
+    prompt: Callable[[str], None],
+    wait: Callable[[str, str], Any],
+    step: str,
+) -> int:
+    wait(
+        step,
+        f"Turn the {name} by hand exactly one full revolution {direction} and back "
+        f"to its mark, let it rest, then press Enter",
+    )
     be.read_positions()
     c1, _ = be.counts()
     d = int(c1[joint] - c0[joint])
     other = int(c1[1 - joint] - c0[1 - joint])
-    prompt(f"  {name}: {d:+d} counts for one revolution {direction}"
-           + (f" (the other joint moved {other:+d} counts)" if other else ""))
+    prompt(
+        f"  {name}: {d:+d} counts for one revolution {direction}"
+        + (f" (the other joint moved {other:+d} counts)" if other else "")
+    )
     if abs(d) < 16:
-        raise CalibrationError(f"the {name} encoder counted {d:+d} for a full turn: check its "
-                               f"cable and backend.s626.encoder_channels")
+        raise CalibrationError(
+            f"the {name} encoder counted {d:+d} for a full turn: check its "
+            f"cable and backend.s626.encoder_channels"
+        )
     return d
 
 
-def run(cfg: Config, prompt: Callable[[str], None], wait: Callable[[str, str], Any],
-        pulse_fraction: Optional[float] = None, sleep: Callable[[float], None] = time.sleep,
-        ) -> Result:
+def run(
+    cfg: Config,
+    prompt: Callable[[str], None],
+    wait: Callable[[str, str], Any],
+    pulse_fraction: Optional[float] = None,
+    sleep: Callable[[float], None] = time.sleep,
+) -> Result:
     """The whole procedure; always ends with zero torque."""
     s = cfg["backend"]["s626"]
     for key in ("amp_gain_a_per_v", "motor_kt_nm_per_a", "tau_max_nm"):
         if s[key] is None:
-            raise CalibrationError(f"backend.s626.{key} is not set: take it from the data sheet "
-                                   f"({s626.REQUIRED[key]}); the torque pulse needs it")
+            raise CalibrationError(
+                f"backend.s626.{key} is not set: take it from the data sheet "
+                f"({s626.REQUIRED[key]}); the torque pulse needs it"
+            )
     cc = cfg["calibrate"]
     frac = cc["pulse_fraction"] if pulse_fraction is None else pulse_fraction
     if not 0 < frac <= 0.5:
-        raise CalibrationError(f"pulse fraction {frac:g}: allowed 0 < fraction <= 0.5 of "
-                               "backend.s626.tau_max_nm")
+        raise CalibrationError(
+            f"pulse fraction {frac:g}: allowed 0 < fraction <= 0.5 of backend.s626.tau_max_nm"
+        )
     pcfg = provisional(cfg)
     virtual = backends.virtual_time_ok(pcfg)
     be = s626.open_backend(pcfg, reset_simulated=pcfg["backend"]["simulated"]["reset"])
@@ -116,20 +158,31 @@ def run(cfg: Config, prompt: Callable[[str], None], wait: Callable[[str, str], A
         wait("rest", "Let the pendulum hang at rest and keep the arm still, then press Enter")
         be.read_positions()
         c0, _ = be.counts()
-        d_arm = _turn(be, c0, 0, "arm", "counter-clockwise (seen from above)", prompt, wait,
-                      "arm_turn")
+        d_arm = _turn(
+            be, c0, 0, "arm", "counter-clockwise (seen from above)", prompt, wait, "arm_turn"
+        )
         be.read_positions()
         c0, _ = be.counts()
-        d_pend = _turn(be, c0, 1, "pendulum", "clockwise (seen facing the arm's end)",
-                       prompt, wait, "pendulum_turn")
+        d_pend = _turn(
+            be,
+            c0,
+            1,
+            "pendulum",
+            "clockwise (seen facing the arm's end)",
+            prompt,
+            wait,
+            "pendulum_turn",
+        )
         signs = [1 if d_arm > 0 else -1, 1 if d_pend > 0 else -1]
         cpr = [nominal_counts(d_arm), nominal_counts(d_pend)]
-        res = Result(encoder_signs=signs, counts_per_rev=cpr,
-                     counts_measured=[d_arm, d_pend], torque_sign=1)
+        res = Result(
+            encoder_signs=signs, counts_per_rev=cpr, counts_measured=[d_arm, d_pend], torque_sign=1
+        )
         for j, name in enumerate(("arm", "pendulum")):
             if cpr[j] != abs(res.counts_measured[j]):
-                res.notes.append(f"{name}: {abs(res.counts_measured[j])} counts measured, "
-                                 f"taken as {cpr[j]:g}")
+                res.notes.append(
+                    f"{name}: {abs(res.counts_measured[j])} counts measured, taken as {cpr[j]:g}"
+                )
         wait("hanging", "Let the pendulum hang at rest again (arm still), then press Enter")
         be.read_positions()
         c2, _ = be.counts()
@@ -138,25 +191,38 @@ def run(cfg: Config, prompt: Callable[[str], None], wait: Callable[[str, str], A
         if abs(res.hanging_offset_rad) > math.radians(5):
             raise CalibrationError(
                 f"the pendulum rests {math.degrees(res.hanging_offset_rad):+.1f} deg from where "
-                "it hung before: it was not at rest, or the encoder slips; repeat")
-        prompt(f"  pendulum at rest {math.degrees(res.hanging_offset_rad):+.2f} deg from where "
-               "it hung before the turn (its zero is where it hangs when the backend opens)")
+                "it hung before: it was not at rest, or the encoder slips; repeat"
+            )
+        prompt(
+            f"  pendulum at rest {math.degrees(res.hanging_offset_rad):+.2f} deg from where "
+            "it hung before the turn (its zero is where it hangs when the backend opens)"
+        )
         tau = frac * s["tau_max_nm"]
-        wait("pulse", f"The arm must be free to turn. Press Enter to apply {tau:.3g} N·m "
-                      f"for {cc['pulse_s']:g} s")
-        res.torque_sign, res.arm_response_rad, cut = _pulse(be, pcfg, tau, cc, signs, cpr,
-                                                            virtual, sleep)
-        prompt(f"  the arm moved {math.degrees(res.arm_response_rad):+.2f} deg for a pulse of "
-               f"{tau:+.3g} N·m: torque sign {res.torque_sign:+d}")
+        wait(
+            "pulse",
+            f"The arm must be free to turn. Press Enter to apply {tau:.3g} N·m "
+            f"for {cc['pulse_s']:g} s",
+        )
+        res.torque_sign, res.arm_response_rad, cut = _pulse(
+            be, pcfg, tau, cc, signs, cpr, virtual, sleep
+        )
+        prompt(
+            f"  the arm moved {math.degrees(res.arm_response_rad):+.2f} deg for a pulse of "
+            f"{tau:+.3g} N·m: torque sign {res.torque_sign:+d}"
+        )
         if cut:
-            res.notes.append("the pulse was cut at calibrate.max_travel_rad: no estimate of "
-                             "the torque scale (lower the pulse fraction for one)")
+            res.notes.append(
+                "the pulse was cut at calibrate.max_travel_rad: no estimate of "
+                "the torque scale (lower the pulse fraction for one)"
+            )
         else:
             res.predicted_response_rad = predicted_response(cfg, tau, cc)
             ratio = abs(res.arm_response_rad) / res.predicted_response_rad
-            res.notes.append(f"the arm moved {ratio:.2f} x what the config's model predicts "
-                             "for the pulse (amplifier gain x Kt against the model's inertia "
-                             "and friction; identification absorbs a gain error into theta)")
+            res.notes.append(
+                f"the arm moved {ratio:.2f} x what the config's model predicts "
+                "for the pulse (amplifier gain x Kt against the model's inertia "
+                "and friction; identification absorbs a gain error into theta)"
+            )
         return res
     finally:
         be.safe_off()
@@ -166,14 +232,21 @@ def _clock(pcfg: Config) -> Callable[[], float]:
     """The rig's time: the simulated board's own clock (it may run on the
     loop's reads, not the wall clock), else CLOCK_MONOTONIC."""
     if pcfg["backend"]["s626"]["library"] == "simulated":
-
         board = simboard.SimBoard(simboard.state_path_for(pcfg["backend"]["s626"]["device"]))
         return lambda: board.state().sim_time_s
     return time.monotonic
 
 
-def _pulse(be: Any, pcfg: Config, tau: float, cc: Dict[str, Any], signs: List[int],
-           cpr: List[float], virtual: bool, sleep: Callable[[float], None]) -> tuple:
+def _pulse(
+    be: Any,
+    pcfg: Config,
+    tau: float,
+    cc: Dict[str, Any],
+    signs: List[int],
+    cpr: List[float],
+    virtual: bool,
+    sleep: Callable[[float], None],
+) -> tuple:
     """A positive torque pulse of pulse_s, then observe_s at zero torque; the
     arm's move and its sign.  Cut to zero as soon as the arm moved
     max_travel_rad."""
@@ -202,9 +275,11 @@ def _pulse(be: Any, pcfg: Config, tau: float, cc: Dict[str, Any], signs: List[in
     finally:
         be.safe_off()
     if abs(moved) < 4 * 2 * math.pi / cpr[0]:
-        raise CalibrationError(f"the arm moved {math.degrees(moved):+.2f} deg for the pulse: "
-                               "too little to tell the torque sign; is the amplifier enabled? "
-                               "(or raise --pulse-fraction)")
+        raise CalibrationError(
+            f"the arm moved {math.degrees(moved):+.2f} deg for the pulse: "
+            "too little to tell the torque sign; is the amplifier enabled? "
+            "(or raise --pulse-fraction)"
+        )
     return (1 if moved > 0 else -1), moved, cut
 
 
@@ -212,7 +287,6 @@ def predicted_response(cfg: Config, tau: float, cc: Dict[str, Any]) -> float:
     """How far the config's model says the arm moves for the pulse (the sim
     backend, hanging pendulum, zero torque after pulse_s, observe_s more)."""
     import numpy as np
-
 
     p = copy.deepcopy(cfg)
     p["plant"]["model"] = {k: None for k in p["plant"]["model"]}
@@ -238,10 +312,13 @@ def snippet(res: Result) -> str:
     cpr = ", ".join(f"{v:g}" for v in res.counts_per_rev)
     lines = ["# measured by `furuta-rt hw calibrate`"]
     lines += [f"# {n}" for n in res.notes]
-    lines += ["backend:", "  s626:",
-              f"    encoder_signs: [{signs}]",
-              f"    counts_per_rev: [{cpr}]   # measured {res.counts_measured[0]:+d}, "
-              f"{res.counts_measured[1]:+d}",
-              f"    pendulum_at_start: {res.pendulum_at_start}",
-              f"    torque_sign: {res.torque_sign:d}"]
+    lines += [
+        "backend:",
+        "  s626:",
+        f"    encoder_signs: [{signs}]",
+        f"    counts_per_rev: [{cpr}]   # measured {res.counts_measured[0]:+d}, "
+        f"{res.counts_measured[1]:+d}",
+        f"    pendulum_at_start: {res.pendulum_at_start}",
+        f"    torque_sign: {res.torque_sign:d}",
+    ]
     return "\n".join(lines) + "\n"

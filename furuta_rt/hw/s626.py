@@ -1,6 +1,7 @@
 """The Sensoray 626 backend from Python: config -> ``fr_s626_params``, the
 rig values that must be measured, the simulated board for dry runs, and the
 probe.  The per-tick I/O is C (csrc/backend_s626.c)."""
+
 from __future__ import annotations
 
 import copy
@@ -18,21 +19,24 @@ Config = Dict[str, Any]
 #: rig values with no default: each could move a real motor if guessed
 REQUIRED = {
     "counts_per_rev": "count an encoder turn by hand, or read the encoder's data sheet and "
-                      "the driver's decoding (stock s626: 1x)",
+    "the driver's decoding (stock s626: 1x)",
     "pendulum_at_start": "where the pendulum rests when the daemon starts (normally 'hanging')",
     "amp_gain_a_per_v": "the servo amplifier's current-mode gain, from its DIP switches / manual",
     "motor_kt_nm_per_a": "the motor's torque constant, from its data sheet",
     "tau_max_nm": "the amplifier's current limit times Kt, or less",
     "encoder_signs": "+1 or -1 per joint: run `furuta-rt hw probe` and turn each joint by hand; "
-                     "q1 must grow counter-clockwise, q2 clockwise (Fig. 1)",
+    "q1 must grow counter-clockwise, q2 clockwise (Fig. 1)",
 }
 
 #: stand-ins for the rig values where nothing is driven: safe-off writes
 #: DAC code 8191 and hw probe only reads, and no value here changes that
 #: code; the torque limit is tiny all the same.
 STAND_INS: Dict[str, Any] = {
-    "counts_per_rev": [1000.0, 1000.0], "pendulum_at_start": "upright",
-    "amp_gain_a_per_v": 1.0, "motor_kt_nm_per_a": 1.0, "tau_max_nm": 1e-3,
+    "counts_per_rev": [1000.0, 1000.0],
+    "pendulum_at_start": "upright",
+    "amp_gain_a_per_v": 1.0,
+    "motor_kt_nm_per_a": 1.0,
+    "tau_max_nm": 1e-3,
     "encoder_signs": [1, 1],
 }
 
@@ -62,35 +66,83 @@ def findings(cfg: Config) -> List[Any]:
     out: List[Finding] = []
     for key, how in REQUIRED.items():
         if s[key] is None:
-            out.append(Finding("error", f"backend.s626.{key}", None,
-                               f"a value measured on the rig (required by backend.kind: s626): {how}"))
+            out.append(
+                Finding(
+                    "error",
+                    f"backend.s626.{key}",
+                    None,
+                    f"a value measured on the rig (required by backend.kind: s626): {how}",
+                )
+            )
     for sign in s["encoder_signs"] or []:
         if sign not in (1, -1):
-            out.append(Finding("error", "backend.s626.encoder_signs", s["encoder_signs"],
-                               "+1 or -1 for each joint"))
+            out.append(
+                Finding(
+                    "error",
+                    "backend.s626.encoder_signs",
+                    s["encoder_signs"],
+                    "+1 or -1 for each joint",
+                )
+            )
             break
     if s.get("torque_sign", 1) is None:
-        out.append(Finding("warning", "backend.s626.torque_sign", None,
-                           "+1 or -1 as measured by `furuta-rt hw calibrate` (+1 assumed: a "
-                           "motor wired backwards would drive the arm the wrong way)"))
+        out.append(
+            Finding(
+                "warning",
+                "backend.s626.torque_sign",
+                None,
+                "+1 or -1 as measured by `furuta-rt hw calibrate` (+1 assumed: a "
+                "motor wired backwards would drive the arm the wrong way)",
+            )
+        )
     elif s.get("torque_sign", 1) not in (1, -1):
-        out.append(Finding("error", "backend.s626.torque_sign", s["torque_sign"],
-                           "+1 or -1 (-1: the motor is wired backwards)"))
+        out.append(
+            Finding(
+                "error",
+                "backend.s626.torque_sign",
+                s["torque_sign"],
+                "+1 or -1 (-1: the motor is wired backwards)",
+            )
+        )
     if s["encoder_channels"][0] == s["encoder_channels"][1]:
-        out.append(Finding("error", "backend.s626.encoder_channels", s["encoder_channels"],
-                           "two different counter channels"))
+        out.append(
+            Finding(
+                "error",
+                "backend.s626.encoder_channels",
+                s["encoder_channels"],
+                "two different counter channels",
+            )
+        )
     if s["library"] != "simulated" and not s["charge_pump"]["enabled"]:
-        out.append(Finding("warning", "backend.s626.charge_pump.enabled", False,
-                           "true on real hardware, with the amplifier's enable wired to a "
-                           "charge pump on that DIO channel: otherwise nothing stops the motor "
-                           "when the process stalls or dies (docs/safety.md)"))
+        out.append(
+            Finding(
+                "warning",
+                "backend.s626.charge_pump.enabled",
+                False,
+                "true on real hardware, with the amplifier's enable wired to a "
+                "charge pump on that DIO channel: otherwise nothing stops the motor "
+                "when the process stalls or dies (docs/safety.md)",
+            )
+        )
     if s["library"] != "simulated" and not cfg["loop"]["require_realtime"]:
-        out.append(Finding("warning", "loop.require_realtime", False,
-                           "true on real hardware: a loop without SCHED_FIFO can miss periods"))
+        out.append(
+            Finding(
+                "warning",
+                "loop.require_realtime",
+                False,
+                "true on real hardware: a loop without SCHED_FIFO can miss periods",
+            )
+        )
     if s["tau_max_nm"] is not None and cfg["safety"]["tau_max_nm"] > s["tau_max_nm"]:
-        out.append(Finding("warning", "safety.tau_max_nm", cfg["safety"]["tau_max_nm"],
-                           f"<= backend.s626.tau_max_nm = {s['tau_max_nm']:g} (the clamp should "
-                           "bind before the amplifier saturates)"))
+        out.append(
+            Finding(
+                "warning",
+                "safety.tau_max_nm",
+                cfg["safety"]["tau_max_nm"],
+                f"<= backend.s626.tau_max_nm = {s['tau_max_nm']:g} (the clamp should "
+                "bind before the amplifier saturates)",
+            )
+        )
     return out
 
 
@@ -105,8 +157,11 @@ def s626_params(cfg: Config) -> Any:
     s = cfg["backend"]["s626"]
     missing = missing_rig_values(cfg)
     if missing:
-        raise ValueError("backend.s626 is missing rig values: " + ", ".join(missing)
-                         + "; run `furuta-rt check --config FILE`")
+        raise ValueError(
+            "backend.s626 is missing rig values: "
+            + ", ".join(missing)
+            + "; run `furuta-rt check --config FILE`"
+        )
     p = ffi.new("fr_s626_params *")
     p.device = s["device"].encode()
     p.library = library_path(cfg).encode()
@@ -124,8 +179,9 @@ def s626_params(cfg: Config) -> Any:
     p.tau_max_nm = s["tau_max_nm"]
     p.preload = s["preload"]
     p.combined_io = int(s["io"] == "combined")
-    p.virtual_time = int(s["library"] == "simulated"
-                         and cfg["backend"]["simulated"]["time_base"] == "ticks")
+    p.virtual_time = int(
+        s["library"] == "simulated" and cfg["backend"]["simulated"]["time_base"] == "ticks"
+    )
     cp = s["charge_pump"]
     p.charge_pump = int(cp["enabled"])
     p.cp_subdev, p.cp_channel = cp["subdevice"], cp["channel"]
@@ -163,8 +219,7 @@ class S626Backend(Backend):
         return [q[0], q[1]]
 
 
-def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
-                      stand_ins: bool = False) -> None:
+def prepare_simulated(cfg: Config, reset: Optional[bool] = None, stand_ins: bool = False) -> None:
     """Create the simulated board's state (from the config's model and plant)
     when it is missing, or always when ``reset``.  A board made from stand-in
     rig values (``stand_ins``: safe-off or the probe before calibration) is
@@ -183,8 +238,9 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
     if os.path.lexists(marker):
         os.unlink(marker)  # never written through: it may be a planted symlink
     if stand_ins:
-        fd = os.open(marker, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC,
-                     0o640)
+        fd = os.open(
+            marker, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o640
+        )
         with os.fdopen(fd, "w") as f:
             f.write("made from stand-in rig values by safe-off or hw probe\n")
     pp = params.plant_params(cfg)
@@ -193,26 +249,41 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None,
     # its encoders count with q (Fig. 1) unless reversed, a reversed motor or an
     # amplifier gain off by a factor scale the DAC's torque
     flip = {True: -1, False: 1}
-    gain = s["amp_gain_a_per_v"] * sim.get("amp_gain_factor", 1.0) \
+    gain = (
+        s["amp_gain_a_per_v"]
+        * sim.get("amp_gain_factor", 1.0)
         * flip[bool(sim.get("motor_reversed", False))]
+    )
     cpr = sim.get("counts_per_rev") or int(round(s["counts_per_rev"][1]))
     simboard.SimBoard.create(
         path,
-        amp_gain_a_per_v=gain, kt_nm_per_a=s["motor_kt_nm_per_a"],
-        theta=theta, beta=beta, substeps=cfg["plant"]["substeps"],
-        counts_per_rev=cpr, tau_max_nm=cfg["plant"]["tau_max_nm"],
-        x0=list(pp.x0), start=sim["start"], ao_channel=s["ao_channel"],
-        arm_counter=s["encoder_channels"][0], pend_counter=s["encoder_channels"][1],
+        amp_gain_a_per_v=gain,
+        kt_nm_per_a=s["motor_kt_nm_per_a"],
+        theta=theta,
+        beta=beta,
+        substeps=cfg["plant"]["substeps"],
+        counts_per_rev=cpr,
+        tau_max_nm=cfg["plant"]["tau_max_nm"],
+        x0=list(pp.x0),
+        start=sim["start"],
+        ao_channel=s["ao_channel"],
+        arm_counter=s["encoder_channels"][0],
+        pend_counter=s["encoder_channels"][1],
         arm_sign=flip[bool(sim.get("arm_encoder_reversed", False))],
         pend_sign=flip[bool(sim.get("pendulum_encoder_reversed", False))],
         tick_s=cfg["loop"]["period_s"] if sim["time_base"] == "ticks" else None,
-        enable=((s["charge_pump"]["subdevice"], s["charge_pump"]["channel"])
-                if s["charge_pump"]["enabled"] else None),
-        enable_drop_s=sim["amp_enable_drop_s"])
+        enable=(
+            (s["charge_pump"]["subdevice"], s["charge_pump"]["channel"])
+            if s["charge_pump"]["enabled"]
+            else None
+        ),
+        enable_drop_s=sim["amp_enable_drop_s"],
+    )
 
 
-def open_backend(cfg: Config, reset_simulated: bool = False,
-                 calibrated: bool = True) -> S626Backend:
+def open_backend(
+    cfg: Config, reset_simulated: bool = False, calibrated: bool = True
+) -> S626Backend:
     """Open the board; with the simulated board, create it if missing (and
     re-create it when ``reset_simulated``).  ``calibrated=False``: rig values
     not set yet get stand-ins (only for writing zero and reading)."""
@@ -220,8 +291,7 @@ def open_backend(cfg: Config, reset_simulated: bool = False,
     if not calibrated:
         cfg, missing = with_stand_ins(cfg)
     if cfg["backend"]["s626"]["library"] == "simulated":
-        prepare_simulated(cfg, reset=True if reset_simulated else False,
-                          stand_ins=bool(missing))
+        prepare_simulated(cfg, reset=True if reset_simulated else False, stand_ins=bool(missing))
     return S626Backend(s626_params(cfg))
 
 
@@ -233,10 +303,16 @@ def probe(cfg: Config, seconds: float, emit: Any, interval_s: float = 0.25) -> D
     be = open_backend(cfg, calibrated=False)
     emit(be.describe().rstrip())
     if missing:
-        emit("not calibrated yet: " + ", ".join(f"backend.s626.{k}" for k in missing)
-             + "; the degrees below use the stand-ins "
-             + ", ".join(f"{k}={STAND_INS[k]}" for k in missing if k in (
-                 "counts_per_rev", "encoder_signs", "pendulum_at_start")))
+        emit(
+            "not calibrated yet: "
+            + ", ".join(f"backend.s626.{k}" for k in missing)
+            + "; the degrees below use the stand-ins "
+            + ", ".join(
+                f"{k}={STAND_INS[k]}"
+                for k in missing
+                if k in ("counts_per_rev", "encoder_signs", "pendulum_at_start")
+            )
+        )
     be.safe_off()
     end = time.monotonic() + seconds
     last: List[float] = [0.0, 0.0]
@@ -244,9 +320,11 @@ def probe(cfg: Config, seconds: float, emit: Any, interval_s: float = 0.25) -> D
     while True:
         q = be.read_positions()
         counts, raw = be.counts()
-        emit(f"  arm {counts[0]:+8d} counts {math.degrees(q[0]):+9.2f} deg   "
-             f"pendulum {counts[1]:+8d} counts {math.degrees(q[1]):+9.2f} deg   "
-             f"(raw 0x{raw[0]:06x} 0x{raw[1]:06x})")
+        emit(
+            f"  arm {counts[0]:+8d} counts {math.degrees(q[0]):+9.2f} deg   "
+            f"pendulum {counts[1]:+8d} counts {math.degrees(q[1]):+9.2f} deg   "
+            f"(raw 0x{raw[0]:06x} 0x{raw[1]:06x})"
+        )
         last = q
         n += 1
         if time.monotonic() >= end:

@@ -19,6 +19,7 @@ The library is ``furuta_rt/_simboard*.so`` (built by ``pip install -e .``);
 comedilib binding over the same library (or the real ``libcomedi.so.0``),
 for tests and tools.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -26,7 +27,7 @@ import errno as _errno
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, List, Optional, Sequence, Tuple, Union
+from typing import Optional, Sequence, Tuple, Union
 
 __all__ = [
     "SimboardError",
@@ -36,8 +37,6 @@ __all__ = [
     "default_params",
     "SimBoard",
     "BoardState",
-    "Comedi",
-    "ComediError",
     "ComediInsn",
     "ComediInsnlist",
     "cr_pack",
@@ -207,7 +206,8 @@ def library_path() -> Path:
     if not found:
         raise FileNotFoundError(
             f"the simulated board library (_simboard*.so) is not built in {here}: "
-            f"run `pip install -e .` in the repository, or set {ENV_LIB}")
+            f"run `pip install -e .` in the repository, or set {ENV_LIB}"
+        )
     return found[0]
 
 
@@ -227,13 +227,18 @@ def load(path: Optional[PathLike] = None) -> ctypes.CDLL:
     lib.simboard_abi.argtypes = [ctypes.POINTER(ctypes.c_uint64)]
     lib.simboard_abi.restype = ctypes.c_uint32
     version = lib.simboard_abi(sizes)
-    want = (ctypes.sizeof(SimboardParams), ctypes.sizeof(SimboardState),
-            ctypes.sizeof(SimboardFault), ctypes.sizeof(_FrPlantParams))
+    want = (
+        ctypes.sizeof(SimboardParams),
+        ctypes.sizeof(SimboardState),
+        ctypes.sizeof(SimboardFault),
+        ctypes.sizeof(_FrPlantParams),
+    )
     if version != STATE_VERSION or tuple(sizes) != want:
         raise ImportError(
             f"{p} is simboard version {version} with struct sizes {tuple(sizes)}; this "
             f"module expects version {STATE_VERSION} with {want}: rebuild it with "
-            f"`pip install -e .`")
+            f"`pip install -e .`"
+        )
     lib.simboard_default_params.argtypes = [ctypes.POINTER(SimboardParams)]
     lib.simboard_default_params.restype = None
     lib.simboard_init.argtypes = [c_char_p, ctypes.POINTER(SimboardParams)]
@@ -243,9 +248,15 @@ def load(path: Optional[PathLike] = None) -> ctypes.CDLL:
     lib.simboard_set_plant_state.argtypes = [c_char_p, ctypes.POINTER(c_double)]
     lib.simboard_set_virtual_time.argtypes = [c_char_p, c_int]
     lib.simboard_state_path.argtypes = [c_char_p, ctypes.c_char_p, ctypes.c_size_t]
-    for name in ("simboard_init", "simboard_advance", "simboard_read_state",
-                 "simboard_inject", "simboard_set_plant_state",
-                 "simboard_set_virtual_time", "simboard_state_path"):
+    for name in (
+        "simboard_init",
+        "simboard_advance",
+        "simboard_read_state",
+        "simboard_inject",
+        "simboard_set_plant_state",
+        "simboard_set_virtual_time",
+        "simboard_state_path",
+    ):
         getattr(lib, name).restype = c_int
     _loaded[p] = lib
     return lib
@@ -328,16 +339,31 @@ class SimBoard:
         self.lib = load(lib_path)
 
     @classmethod
-    def create(cls, state_path: PathLike, *, amp_gain_a_per_v: float, kt_nm_per_a: float,
-               theta: Optional[Sequence[float]] = None, beta: Optional[float] = None,
-               substeps: Optional[int] = None, counts_per_rev: Optional[int] = None,
-               tau_max_nm: Optional[float] = None,
-               x0: Sequence[float] = (0.0, 0.0, 0.0, 0.0), start: str = "upright",
-               ao_channel: int = 0, arm_counter: int = 0, pend_counter: int = 1,
-               arm_sign: int = 1, pend_sign: int = 1, virtual_time: bool = False,
-               max_catchup_s: float = 10.0, tick_s: Optional[float] = None,
-               enable: Optional[Tuple[int, int]] = None, enable_drop_s: float = 0.02,
-               lib_path: Optional[PathLike] = None) -> SimBoard:
+    def create(
+        cls,
+        state_path: PathLike,
+        *,
+        amp_gain_a_per_v: float,
+        kt_nm_per_a: float,
+        theta: Optional[Sequence[float]] = None,
+        beta: Optional[float] = None,
+        substeps: Optional[int] = None,
+        counts_per_rev: Optional[int] = None,
+        tau_max_nm: Optional[float] = None,
+        x0: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+        start: str = "upright",
+        ao_channel: int = 0,
+        arm_counter: int = 0,
+        pend_counter: int = 1,
+        arm_sign: int = 1,
+        pend_sign: int = 1,
+        virtual_time: bool = False,
+        max_catchup_s: float = 10.0,
+        tick_s: Optional[float] = None,
+        enable: Optional[Tuple[int, int]] = None,
+        enable_drop_s: float = 0.02,
+        lib_path: Optional[PathLike] = None,
+    ) -> SimBoard:
         """simboard_init: a freshly attached board (DAC at 0 V, readback 0,
         counters 0).  Unset plant values take the C defaults (Table I, beta 100,
         10 substeps, 1000 counts/rev, 10 N*m).  ``start``: "upright" (x0 as given,
@@ -381,187 +407,104 @@ class SimBoard:
         return cls.create_from_params(state_path, p, lib_path=lib_path)
 
     @classmethod
-    def create_from_params(cls, state_path: PathLike, params: SimboardParams,
-                           lib_path: Optional[PathLike] = None) -> SimBoard:
+    def create_from_params(
+        cls, state_path: PathLike, params: SimboardParams, lib_path: Optional[PathLike] = None
+    ) -> SimBoard:
         board = cls(state_path, lib_path)
-        _check(board.lib.simboard_init(_b(board.path), ctypes.byref(params)),
-               f"simboard_init({board.path})")
+        _check(
+            board.lib.simboard_init(_b(board.path), ctypes.byref(params)),
+            f"simboard_init({board.path})",
+        )
         return board
 
     def state(self) -> BoardState:
         """simboard_read_state (catches the plant up to now unless virtual time)."""
         s = SimboardState()
-        _check(self.lib.simboard_read_state(_b(self.path), ctypes.byref(s)),
-               f"simboard_read_state({self.path})")
+        _check(
+            self.lib.simboard_read_state(_b(self.path), ctypes.byref(s)),
+            f"simboard_read_state({self.path})",
+        )
         return BoardState(
-            sim_time_s=s.sim_time_s, x=tuple(s.x), ao_readback=tuple(s.ao_readback),
-            ao_written=tuple(bool(v) for v in s.ao_written), ao_code=tuple(s.ao_code),
-            ao_volts=tuple(s.ao_volts), volts=s.volts, tau_cmd_nm=s.tau_cmd_nm,
-            tau_nm=s.tau_nm, counter=tuple(s.counter), lock_pid=tuple(s.lock_pid),
-            dio_state=tuple(s.dio_state), dio_io_bits=tuple(s.dio_io_bits),
-            n_insnlists=s.n_insnlists, n_single_insns=s.n_single_insns, n_insns=s.n_insns,
-            n_failed=s.n_failed, n_time_skips=s.n_time_skips, skipped_s=s.skipped_s,
-            fail_insn_index=s.fail_insn_index, fail_every_list=bool(s.fail_every_list),
-            fail_err=s.fail_err, stuck_mask=s.stuck_mask,
-            glitch_counts=tuple(s.glitch_counts), vanished=bool(s.vanished),
+            sim_time_s=s.sim_time_s,
+            x=tuple(s.x),
+            ao_readback=tuple(s.ao_readback),
+            ao_written=tuple(bool(v) for v in s.ao_written),
+            ao_code=tuple(s.ao_code),
+            ao_volts=tuple(s.ao_volts),
+            volts=s.volts,
+            tau_cmd_nm=s.tau_cmd_nm,
+            tau_nm=s.tau_nm,
+            counter=tuple(s.counter),
+            lock_pid=tuple(s.lock_pid),
+            dio_state=tuple(s.dio_state),
+            dio_io_bits=tuple(s.dio_io_bits),
+            n_insnlists=s.n_insnlists,
+            n_single_insns=s.n_single_insns,
+            n_insns=s.n_insns,
+            n_failed=s.n_failed,
+            n_time_skips=s.n_time_skips,
+            skipped_s=s.skipped_s,
+            fail_insn_index=s.fail_insn_index,
+            fail_every_list=bool(s.fail_every_list),
+            fail_err=s.fail_err,
+            stuck_mask=s.stuck_mask,
+            glitch_counts=tuple(s.glitch_counts),
+            vanished=bool(s.vanished),
             amp_enabled=bool(s.amp_enabled),
-            virtual_time=bool(s.virtual_time), ao_channel=s.params.ao_channel,
-            arm_counter=s.params.arm_counter, pend_counter=s.params.pend_counter,
-            counts_per_rev=s.params.plant.counts_per_rev)
+            virtual_time=bool(s.virtual_time),
+            ao_channel=s.params.ao_channel,
+            arm_counter=s.params.arm_counter,
+            pend_counter=s.params.pend_counter,
+            counts_per_rev=s.params.plant.counts_per_rev,
+        )
 
     def advance(self, seconds: float) -> None:
         """simboard_advance: integrate `seconds` more of simulated time now."""
-        _check(self.lib.simboard_advance(_b(self.path), float(seconds)),
-               f"simboard_advance({self.path}, {seconds})")
+        _check(
+            self.lib.simboard_advance(_b(self.path), float(seconds)),
+            f"simboard_advance({self.path}, {seconds})",
+        )
 
     def set_plant_state(self, x: Sequence[float]) -> None:
         arr = (ctypes.c_double * 4)(*[float(v) for v in x])
-        _check(self.lib.simboard_set_plant_state(_b(self.path), arr),
-               f"simboard_set_plant_state({self.path})")
+        _check(
+            self.lib.simboard_set_plant_state(_b(self.path), arr),
+            f"simboard_set_plant_state({self.path})",
+        )
 
     def set_virtual_time(self, on: bool) -> None:
-        _check(self.lib.simboard_set_virtual_time(_b(self.path), 1 if on else 0),
-               f"simboard_set_virtual_time({self.path})")
+        _check(
+            self.lib.simboard_set_virtual_time(_b(self.path), 1 if on else 0),
+            f"simboard_set_virtual_time({self.path})",
+        )
 
     # -- faults ------------------------------------------------------------------------
     def _inject(self, **fields: int) -> None:
         f = SimboardFault(**fields)
-        _check(self.lib.simboard_inject(_b(self.path), ctypes.byref(f)),
-               f"simboard_inject({self.path}, {fields})")
+        _check(
+            self.lib.simboard_inject(_b(self.path), ctypes.byref(f)),
+            f"simboard_inject({self.path}, {fields})",
+        )
 
     def clear_faults(self) -> None:
         self._inject(kind=FAULT_CLEAR)
 
-    def inject_insn_fail(self, insn_index: int = 0, every_list: bool = False,
-                         err: int = _errno.EIO) -> None:
+    def inject_insn_fail(
+        self, insn_index: int = 0, every_list: bool = False, err: int = _errno.EIO
+    ) -> None:
         """Instruction `insn_index` (0-based) of the next list that long fails
         with `err` (every list if `every_list`)."""
-        self._inject(kind=FAULT_INSN_FAIL, insn_index=insn_index,
-                     every_list=1 if every_list else 0, err=err)
+        self._inject(
+            kind=FAULT_INSN_FAIL, insn_index=insn_index, every_list=1 if every_list else 0, err=err
+        )
 
     def inject_counter_stuck(self, channel: int, on: bool = True) -> None:
         self._inject(kind=FAULT_COUNTER_STUCK, channel=channel, on=1 if on else 0)
 
     def inject_counter_glitch(self, channel: int, counts: int, sticky: bool = False) -> None:
-        self._inject(kind=FAULT_COUNTER_GLITCH, channel=channel, counts=counts,
-                     sticky=1 if sticky else 0)
+        self._inject(
+            kind=FAULT_COUNTER_GLITCH, channel=channel, counts=counts, sticky=1 if sticky else 0
+        )
 
     def inject_vanish(self, on: bool = True) -> None:
         self._inject(kind=FAULT_VANISH, on=1 if on else 0)
-
-
-# ---- a minimal comedilib binding -------------------------------------------------------
-class ComediError(OSError):
-    """A comedilib call returned an error (comedi_errno() in ``.errno``)."""
-
-
-class Comedi:
-    """comedilib through ctypes: the simulated board's library by default, or any
-    library with the comedilib ABI (e.g. ``libcomedi.so.0``).  One instance is
-    one comedi_open()."""
-
-    def __init__(self, device: str = "/dev/comedi0",
-                 lib_path: Optional[PathLike] = None) -> None:
-        self.lib = _comedi_lib(str(lib_path) if lib_path is not None else str(library_path()))
-        self.dev = self.lib.comedi_open(device.encode())
-        if not self.dev:
-            raise self._error(f"comedi_open({device})")
-
-    def _error(self, what: str) -> ComediError:
-        e = self.lib.comedi_errno()
-        msg = self.lib.comedi_strerror(e)
-        return ComediError(e, f"{what}: {msg.decode() if msg else e}")
-
-    def errno(self) -> int:
-        return self.lib.comedi_errno()
-
-    def close(self) -> None:
-        if self.dev:
-            self.lib.comedi_close(self.dev)
-            self.dev = None
-
-    def __enter__(self) -> Comedi:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def lock(self, subdev: int) -> None:
-        if self.lib.comedi_lock(self.dev, subdev) != 0:
-            raise self._error(f"comedi_lock({subdev})")
-
-    def unlock(self, subdev: int) -> None:
-        if self.lib.comedi_unlock(self.dev, subdev) != 0:
-            raise self._error(f"comedi_unlock({subdev})")
-
-    def data_read(self, subdev: int, chan: int, rng: int = 0, aref: int = 0) -> int:
-        v = ctypes.c_uint()
-        if self.lib.comedi_data_read(self.dev, subdev, chan, rng, aref, ctypes.byref(v)) != 1:
-            raise self._error(f"comedi_data_read({subdev}, {chan})")
-        return v.value
-
-    def data_write(self, subdev: int, chan: int, value: int, rng: int = 0,
-                   aref: int = 0) -> None:
-        if self.lib.comedi_data_write(self.dev, subdev, chan, rng, aref, value) != 1:
-            raise self._error(f"comedi_data_write({subdev}, {chan}, {value})")
-
-    def insnlist(self, insns: Iterable[Tuple[int, int, int, Sequence[int]]]
-                 ) -> Tuple[int, List[List[int]]]:
-        """Run [(insn, subdev, chanspec, data)] as one comedi_do_insnlist; returns
-        (its return value, the data arrays after the call).  Does not raise: a
-        failed list returns -1 (see :meth:`errno`)."""
-        items = list(insns)
-        arr = (ComediInsn * max(len(items), 1))()
-        bufs = []
-        for i, (code, subdev, chanspec, data) in enumerate(items):
-            buf = (ctypes.c_uint * max(len(data), 1))(*data)
-            bufs.append((buf, len(data)))
-            arr[i].insn, arr[i].n = code, len(data)
-            arr[i].data = ctypes.cast(buf, ctypes.POINTER(ctypes.c_uint))
-            arr[i].subdev, arr[i].chanspec = subdev, chanspec
-        il = ComediInsnlist(len(items), ctypes.cast(arr, ctypes.POINTER(ComediInsn)))
-        ret = self.lib.comedi_do_insnlist(self.dev, ctypes.byref(il))
-        return ret, [list(b[:n]) for b, n in bufs]
-
-    def n_subdevices(self) -> int:
-        return self.lib.comedi_get_n_subdevices(self.dev)
-
-    def subdevice_type(self, subdev: int) -> int:
-        return self.lib.comedi_get_subdevice_type(self.dev, subdev)
-
-    def n_channels(self, subdev: int) -> int:
-        return self.lib.comedi_get_n_channels(self.dev, subdev)
-
-    def maxdata(self, subdev: int, chan: int = 0) -> int:
-        return self.lib.comedi_get_maxdata(self.dev, subdev, chan)
-
-
-_comedi_libs: dict = {}
-
-
-def _comedi_lib(path: str) -> ctypes.CDLL:
-    lib = _comedi_libs.get(path)
-    if lib is not None:
-        return lib
-    lib = ctypes.CDLL(path, use_errno=True)
-    vp, u, i = ctypes.c_void_p, ctypes.c_uint, ctypes.c_int
-    protos = {
-        "comedi_open": (vp, [ctypes.c_char_p]),
-        "comedi_close": (i, [vp]),
-        "comedi_lock": (i, [vp, u]),
-        "comedi_unlock": (i, [vp, u]),
-        "comedi_do_insnlist": (i, [vp, ctypes.POINTER(ComediInsnlist)]),
-        "comedi_data_read": (i, [vp, u, u, u, u, ctypes.POINTER(ctypes.c_uint)]),
-        "comedi_data_write": (i, [vp, u, u, u, u, ctypes.c_uint]),
-        "comedi_get_maxdata": (ctypes.c_uint, [vp, u, u]),
-        "comedi_get_n_subdevices": (i, [vp]),
-        "comedi_get_subdevice_type": (i, [vp, u]),
-        "comedi_get_n_channels": (i, [vp, u]),
-        "comedi_errno": (i, []),
-        "comedi_strerror": (ctypes.c_char_p, [i]),
-    }
-    for name, (res, args) in protos.items():
-        fn = getattr(lib, name)
-        fn.restype, fn.argtypes = res, args
-    _comedi_libs[path] = lib
-    return lib

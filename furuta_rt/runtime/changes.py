@@ -3,6 +3,7 @@ keys may change while the loop runs, the whole new config validated as a
 file would be.  The supervisor stages the result; the RT thread takes it at
 one tick boundary as one set.
 """
+
 from __future__ import annotations
 
 import copy
@@ -20,8 +21,9 @@ RUNTIME_PREFIXES = (*controllers.runtime_prefixes(), "reference.", "velocity.", 
 IDLE_PREFIXES = ("controller.kind",)
 
 
-def prepare(cfg: Config, assignments: Sequence[str], *,
-            engaged: bool) -> Tuple[Config, Dict[str, Any], Dict[str, Any]]:
+def prepare(
+    cfg: Config, assignments: Sequence[str], *, engaged: bool
+) -> Tuple[Config, Dict[str, Any], Dict[str, Any]]:
     """(the new config, {key: new value}, {key: old value}); SupervisorError
     or ConfigError (naming the key) when the change is not allowed now."""
     raw = copy.deepcopy(cfg)
@@ -31,11 +33,14 @@ def prepare(cfg: Config, assignments: Sequence[str], *,
         key = a.partition("=")[0].strip()
         if key.startswith(IDLE_PREFIXES):
             if engaged:
-                raise SupervisorError(f"{key} can change only while control is not engaged "
-                                      "(disarm first)")
+                raise SupervisorError(
+                    f"{key} can change only while control is not engaged (disarm first)"
+                )
         elif not key.startswith(RUNTIME_PREFIXES):
-            raise SupervisorError(f"{key} cannot change while the loop runs; allowed: "
-                                  + ", ".join(p + "*" for p in RUNTIME_PREFIXES))
+            raise SupervisorError(
+                f"{key} cannot change while the loop runs; allowed: "
+                + ", ".join(p + "*" for p in RUNTIME_PREFIXES)
+            )
         changed[key] = None
     new = config.validate(raw)
     checks.require_valid(new, purpose="set")

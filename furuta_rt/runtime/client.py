@@ -1,4 +1,5 @@
 """The client side of the control socket: one JSON request, one JSON reply."""
+
 from __future__ import annotations
 
 import errno
@@ -62,15 +63,18 @@ def _connect(s: socket.socket, path: Path, retry_s: float) -> None:
             if e.errno not in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EINTR, None):
                 raise
             if time.monotonic() >= end:
-                raise ClientError(f"the daemon at {path} accepts no connection (its backlog "
-                                  f"stayed full for {retry_s:g} s): it is overloaded, or many "
-                                  "clients connect at once; retry") from None
+                raise ClientError(
+                    f"the daemon at {path} accepts no connection (its backlog "
+                    f"stayed full for {retry_s:g} s): it is overloaded, or many "
+                    "clients connect at once; retry"
+                ) from None
             time.sleep(delay)
             delay = min(delay * 2, 0.1)
 
 
-def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0,
-               owner: Optional[int] = None) -> Dict[str, Any]:
+def request_at(
+    path: Path, req: Dict[str, Any], timeout_s: float = 5.0, owner: Optional[int] = None
+) -> Dict[str, Any]:
     s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     s.settimeout(timeout_s)
     try:
@@ -80,13 +84,17 @@ def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0,
         raise
     except (FileNotFoundError, ConnectionRefusedError):
         s.close()
-        raise ClientError(f"no furuta-rt daemon at {path}: is it running "
-                          "(`furuta-rt daemon --config FILE`)? Give its socket with --socket PATH, "
-                          "or the daemon's --config") from None
+        raise ClientError(
+            f"no furuta-rt daemon at {path}: is it running "
+            "(`furuta-rt daemon --config FILE`)? Give its socket with --socket PATH, "
+            "or the daemon's --config"
+        ) from None
     except PermissionError:
         s.close()
-        raise ClientError(f"permission denied on {path}: join the daemon's group, or add your "
-                          "user to daemon.allow_users") from None
+        raise ClientError(
+            f"permission denied on {path}: join the daemon's group, or add your "
+            "user to daemon.allow_users"
+        ) from None
     except OSError as e:  # not a socket, a path too long for AF_UNIX, ...
         s.close()
         raise ClientError(f"cannot reach a daemon at {path}: {e.strerror or e}") from None
@@ -95,8 +103,10 @@ def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0,
             raw = s.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
             peer_uid = struct.unpack("3i", raw)[1]
             if peer_uid != owner:
-                raise ClientError(f"refusing to talk to {path}: the process answering runs as "
-                                  f"uid {peer_uid}, not as the socket's owner uid {owner}")
+                raise ClientError(
+                    f"refusing to talk to {path}: the process answering runs as "
+                    f"uid {peer_uid}, not as the socket's owner uid {owner}"
+                )
         s.sendall(json.dumps(req).encode() + b"\n")
         buf = b""
         while not buf.endswith(b"\n"):
@@ -107,8 +117,9 @@ def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0,
     except socket.timeout:
         raise ClientError(f"the daemon at {path} did not answer within {timeout_s:g} s") from None
     except OSError as e:
-        raise ClientError(f"the connection to the daemon at {path} failed: "
-                          f"{e.strerror or e}") from None
+        raise ClientError(
+            f"the connection to the daemon at {path} failed: {e.strerror or e}"
+        ) from None
     finally:
         s.close()
     if not buf:
@@ -118,8 +129,10 @@ def request_at(path: Path, req: Dict[str, Any], timeout_s: float = 5.0,
     except ValueError:
         reply = None
     if not isinstance(reply, dict):
-        raise ClientError(f"{path} answered something that is not a furuta-rt reply: is it "
-                          "a furuta-rt daemon's socket?")
+        raise ClientError(
+            f"{path} answered something that is not a furuta-rt reply: is it "
+            "a furuta-rt daemon's socket?"
+        )
     if not reply.get("ok"):
         raise ClientError(reply.get("error", "the daemon refused"))
     return reply
@@ -129,8 +142,9 @@ def status(target: Target) -> Dict[str, Any]:
     return request(target, "status")["status"]
 
 
-def live_records(cfg: Target, seconds: float, poll_s: float = 0.02,
-                 ring_name: Optional[str] = None):
+def live_records(
+    cfg: Target, seconds: float, poll_s: float = 0.02, ring_name: Optional[str] = None
+):
     """Observe the running daemon's ring for ``seconds`` without consuming:
     yields (records, lost) chunks."""
     name = ring_name or status(cfg)["ring"]
@@ -140,8 +154,10 @@ def live_records(cfg: Target, seconds: float, poll_s: float = 0.02,
         raise ClientError(f"the daemon's log ring {name} is gone: did it stop?") from None
     owner = _trusted(socket_of(cfg), cfg if not isinstance(cfg, Path) else config.defaults())
     if owner is not None and ring.owner_uid != owner:
-        raise ClientError(f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, "
-                          f"not to the daemon's user (uid {owner})")
+        raise ClientError(
+            f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, "
+            f"not to the daemon's user (uid {owner})"
+        )
     seen = ring.write_count
     end = time.monotonic() + seconds
     while time.monotonic() < end:

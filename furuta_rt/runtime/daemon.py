@@ -14,6 +14,7 @@ are checked against the daemon's own user, ``daemon.allow_users`` and
 ``daemon.allow_groups``; a malformed request gets an error reply and never
 reaches the loop.
 """
+
 from __future__ import annotations
 
 import logging
@@ -77,15 +78,27 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
         if cmd == "set":
             items = req.get("set")
             if not isinstance(items, list) or not all(isinstance(i, str) for i in items):
-                return {"ok": False, "error": 'malformed request: "set" must be a list of '
-                        '"KEY.PATH=VALUE" strings'}
+                return {
+                    "ok": False,
+                    "error": 'malformed request: "set" must be a list of "KEY.PATH=VALUE" strings',
+                }
             changed = sup.set(items)
             return {"ok": True, "changed": changed, "controller": sup.cfg["controller"]["kind"]}
         if cmd == "sim":
-            return {"ok": True, **sup.sim(disturb=req.get("disturb"), for_s=float(req.get("for_s", 0.1)),
-                                          state=req.get("state"), stall_s=req.get("stall_s"))}
-        return {"ok": False, "error": f"unknown command {brief(cmd)}; known: status, arm, "
-                "disarm, stop, set, get, sim"}
+            return {
+                "ok": True,
+                **sup.sim(
+                    disturb=req.get("disturb"),
+                    for_s=float(req.get("for_s", 0.1)),
+                    state=req.get("state"),
+                    stall_s=req.get("stall_s"),
+                ),
+            }
+        return {
+            "ok": False,
+            "error": f"unknown command {brief(cmd)}; known: status, arm, "
+            "disarm, stop, set, get, sim",
+        }
 
     return handle
 
@@ -97,9 +110,24 @@ def _stop_signals() -> List[int]:
     and SIGTRAP cannot go on safely either).  SIGPIPE and SIGXFSZ stay
     ignored, as Python sets them: a broken pipe or a file over the limit is
     an error of that call, not a reason to die."""
-    names = ["SIGTERM", "SIGINT", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM",
-             "SIGVTALRM", "SIGPROF", "SIGXCPU", "SIGIO", "SIGPWR", "SIGSTKFLT",
-             "SIGTSTP", "SIGTTIN", "SIGTTOU"]
+    names = [
+        "SIGTERM",
+        "SIGINT",
+        "SIGHUP",
+        "SIGQUIT",
+        "SIGUSR1",
+        "SIGUSR2",
+        "SIGALRM",
+        "SIGVTALRM",
+        "SIGPROF",
+        "SIGXCPU",
+        "SIGIO",
+        "SIGPWR",
+        "SIGSTKFLT",
+        "SIGTSTP",
+        "SIGTTIN",
+        "SIGTTOU",
+    ]
     out = [int(getattr(signal, n)) for n in names if hasattr(signal, n)]
     out += list(range(signal.SIGRTMIN, signal.SIGRTMAX + 1))
     return sorted(set(out))
@@ -139,16 +167,27 @@ class Signals:
             signal.signal(s, h)
 
 
-def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: None,
-          status_line: Optional[StatusLine] = None, keep_records: bool = False,
-          notifier: Optional[Notifier] = None) -> Supervisor:
+def serve(
+    cfg: Config,
+    *,
+    mode: str,
+    warn: Callable[[str], None] = lambda m: None,
+    status_line: Optional[StatusLine] = None,
+    keep_records: bool = False,
+    notifier: Optional[Notifier] = None,
+) -> Supervisor:
     """Run the supervisor until stopped; returns it (records, log path, events)."""
     run = mode == "run"
     warn = _quiet_on_error(warn)
-    sup = Supervisor(cfg, auto_arm=run,
-                     stop_after_s=cfg["experiment"]["duration_s"] if run else None,
-                     disarm_after_s=0.0 if run else cfg["daemon"]["disarm_after_s"],
-                     warn=warn, status=status_line, keep_records=keep_records)
+    sup = Supervisor(
+        cfg,
+        auto_arm=run,
+        stop_after_s=cfg["experiment"]["duration_s"] if run else None,
+        disarm_after_s=0.0 if run else cfg["daemon"]["disarm_after_s"],
+        warn=warn,
+        status=status_line,
+        keep_records=keep_records,
+    )
     notify = notifier or Notifier()
     say = log.info if not run else (lambda *a: None)
     server = ControlServer(dirs.socket_path(cfg), Access(cfg), handler(sup))
@@ -157,9 +196,13 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
     period = cfg["daemon"]["supervise_period_s"]
     try:
         sup.start()
-        say("started: controller %s, backend %s, %s, run log %s", cfg["controller"]["kind"],
-            cfg["backend"]["kind"], (sup.loop.rt_info or {}).get("policy", "?") if sup.loop
-            else "?", sup.log_path)
+        say(
+            "started: controller %s, backend %s, %s, run log %s",
+            cfg["controller"]["kind"],
+            cfg["backend"]["kind"],
+            (sup.loop.rt_info or {}).get("policy", "?") if sup.loop else "?",
+            sup.log_path,
+        )
         say("state %s", sup.state.value)
         notify.send(READY=1, STATUS=f"{sup.state.value}, {cfg['controller']['kind']}")
         last_state: Any = (sup.state, False, False)
@@ -177,8 +220,9 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
             if shown != last_state:
                 if sup.state != last_state[0]:
                     if sup.state == State.TRIPPED and not run:
-                        log.warning("TRIPPED: %s (zero torque; `furuta-rt arm` to re-arm)",
-                                    sup.trip_cause)
+                        log.warning(
+                            "TRIPPED: %s (zero torque; `furuta-rt arm` to re-arm)", sup.trip_cause
+                        )
                     else:
                         say("state %s -> %s", last_state[0].value, sup.state.value)
                 if sup.stalled and not last_state[1]:
@@ -206,10 +250,11 @@ def serve(cfg: Config, *, mode: str, warn: Callable[[str], None] = lambda m: Non
 
 def _quiet_on_error(warn: Callable[[str], None]) -> Callable[[str], None]:
     """A warning to a terminal that went away (SIGHUP) is lost, not fatal."""
+
     def w(msg: str) -> None:
         try:
             warn(msg)
         except (OSError, ValueError):
             pass
-    return w
 
+    return w

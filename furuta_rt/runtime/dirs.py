@@ -3,6 +3,7 @@
 As systemd sets them: $RUNTIME_DIRECTORY (socket, shared-memory names) and
 $LOGS_DIRECTORY (run logs) override the config's directories; the defaults
 work for a user without root."""
+
 from __future__ import annotations
 
 import hashlib
@@ -72,12 +73,14 @@ def check_parents(path: Path, owners: Iterable[int]) -> None:
                     f"{d} (above {path}) belongs to {_owner_name(st.st_uid)}, who could move "
                     f"{path} aside and put their own in its place; use a directory whose "
                     "parents belong to root (e.g. /run/furuta-rt under systemd) or to this "
-                    "user, or set daemon.runtime_dir")
+                    "user, or set daemon.runtime_dir"
+                )
             if st.st_mode & 0o022 and not st.st_mode & stat.S_ISVTX:
                 raise PermissionError(
                     f"{d} (above {path}) is writable by group or others and not sticky (mode "
                     f"{stat.S_IMODE(st.st_mode):04o}): anyone who may write it could replace "
-                    f"{path}; chmod go-w it (or +t) or set daemon.runtime_dir")
+                    f"{path}; chmod go-w it (or +t) or set daemon.runtime_dir"
+                )
 
 
 def ensure_private_dir(path: Path) -> Path:
@@ -89,15 +92,20 @@ def ensure_private_dir(path: Path) -> Path:
     check_parents(path, {os.geteuid()})
     st = os.lstat(path)
     if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
-        raise PermissionError(f"{path} is not a plain directory; remove it or set "
-                              "daemon.runtime_dir")
+        raise PermissionError(
+            f"{path} is not a plain directory; remove it or set daemon.runtime_dir"
+        )
     if st.st_uid != os.geteuid():
-        raise PermissionError(f"{path} belongs to uid {st.st_uid}, not to this user "
-                              f"({os.geteuid()}); remove it or set daemon.runtime_dir")
+        raise PermissionError(
+            f"{path} belongs to uid {st.st_uid}, not to this user "
+            f"({os.geteuid()}); remove it or set daemon.runtime_dir"
+        )
     if st.st_mode & 0o022:
-        raise PermissionError(f"{path} is writable by group or others (mode "
-                              f"{stat.S_IMODE(st.st_mode):04o}); chmod go-w it or set "
-                              "daemon.runtime_dir")
+        raise PermissionError(
+            f"{path} is writable by group or others (mode "
+            f"{stat.S_IMODE(st.st_mode):04o}); chmod go-w it or set "
+            "daemon.runtime_dir"
+        )
     return path
 
 
@@ -132,13 +140,15 @@ def trusted_socket_owner(path: Path, cfg: Config) -> int:
         raise PermissionError(
             f"the control socket {path} belongs to {_owner_name(owner)}, not to the daemon's "
             "user (root, you, or daemon.user): someone else may have put it there; check "
-            "who owns the runtime directory, or set daemon.user to the user the daemon runs as")
+            "who owns the runtime directory, or set daemon.user to the user the daemon runs as"
+        )
     dst = os.lstat(path.parent)
     if dst.st_uid != owner or dst.st_mode & 0o022:
         raise PermissionError(
             f"the runtime directory {path.parent} belongs to {_owner_name(dst.st_uid)} (mode "
             f"{stat.S_IMODE(dst.st_mode):04o}), not privately to the socket's owner "
-            f"{_owner_name(owner)}: someone else may have put the socket there")
+            f"{_owner_name(owner)}: someone else may have put the socket there"
+        )
     check_parents(path.parent, {owner})
     return owner
 

@@ -11,6 +11,7 @@ dropped, nor are the records handed over with ``keep=True`` (the last ones,
 with the zero-torque tick).  A block the disk refuses (full) is dropped and
 counted the same way; the file stays readable past it.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -88,17 +89,23 @@ class LogThread:
                     self.writer.records(item[1])
                 elif item[0] == "drops":
                     if self.dropped_blocks or self.failed_blocks:
-                        self.writer.event("log_dropped", blocks=self.dropped_blocks,
-                                          records=self.dropped_records,
-                                          refused_by_disk=self.failed_blocks)
+                        self.writer.event(
+                            "log_dropped",
+                            blocks=self.dropped_blocks,
+                            records=self.dropped_records,
+                            refused_by_disk=self.failed_blocks,
+                        )
                 else:
                     _, kind, when, data = item
                     if kind == "stop" and (self.dropped_blocks or self.failed_blocks):
                         # the last word on the file: what it lacks (the
                         # log_dropped event after it may not fit on a full disk)
-                        data = {**data, "log_incomplete": True,
-                                "log_dropped_blocks": self.dropped_blocks,
-                                "log_refused_blocks": self.failed_blocks}
+                        data = {
+                            **data,
+                            "log_incomplete": True,
+                            "log_dropped_blocks": self.dropped_blocks,
+                            "log_refused_blocks": self.failed_blocks,
+                        }
                     self.writer.event(kind, wall_time=when, **data)
             except Exception as e:  # keep going: control does not depend on the log
                 self.failed_blocks += 1

@@ -15,6 +15,7 @@ The CSV starts with ``#`` comment lines: the source, the run's metadata and
 each column's unit (read it with ``pandas.read_csv(path, comment="#")``).
 MCAP needs the ``mcap`` package and .mat ``scipy`` (the ``[export]`` extra).
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -37,19 +38,31 @@ Meta = Mapping[str, Any]
 RENAME = {"flags": "rec_flags"}
 
 UNITS: Dict[str, str] = {
-    "tick": "period index", "t": "s (trajectory time: 0 until engaged, restarts each engagement)",
+    "tick": "period index",
+    "t": "s (trajectory time: 0 until engaged, restarts each engagement)",
     "t_run": "s (since the run started, monotonic)",
-    "q1": "rad", "q2": "rad", "q1_m": "rad", "q2_m": "rad",
-    "dq1_est": "rad/s", "dq2_est": "rad/s", "qd1": "rad", "dqd1": "rad/s",
-    "ddqd1": "rad/s^2", "tau": "N*m", "tau_cmd": "N*m", "y": "rad/s",
-    "wake_latency_ns": "ns", "compute_ns": "ns",
+    "q1": "rad",
+    "q2": "rad",
+    "q1_m": "rad",
+    "q2_m": "rad",
+    "dq1_est": "rad/s",
+    "dq2_est": "rad/s",
+    "qd1": "rad",
+    "dqd1": "rad/s",
+    "ddqd1": "rad/s^2",
+    "tau": "N*m",
+    "tau_cmd": "N*m",
+    "y": "rad/s",
+    "wake_latency_ns": "ns",
+    "compute_ns": "ns",
     "state": "loop state code (state_name decodes it)",
     "trip_cause": "trip cause code (trip_cause_name decodes it)",
     "rec_flags": "bits: 1 torque clamped, 2 parameters applied, 4 engaged (t = 0), 8 tripped",
     "overruns": "periods (cumulative)",
     "state_name": "DISARMED, ARMED (control engaged) or TRIPPED",
     "trip_cause_name": "none, q1_limit, q2_limit, ...",
-    "e1": "rad", "e2": "rad",
+    "e1": "rad",
+    "e2": "rad",
 }
 
 
@@ -102,12 +115,14 @@ def _meta_lines(meta: Meta) -> List[str]:
         lines.append(f"start_time: {hdr['start_time']}")
     if cfg:
         ref = cfg.get("reference", {})
-        lines.append(f"controller: {cfg.get('controller', {}).get('kind')}; backend: "
-                     f"{cfg.get('backend', {}).get('kind')}; "
-                     f"period_s: {cfg.get('loop', {}).get('period_s')}; "
-                     f"reference: {ref.get('shape')} amplitude_rad {ref.get('amplitude_rad')} "
-                     f"omega_rad_s {ref.get('omega_rad_s')}; window_s: "
-                     f"{cfg.get('experiment', {}).get('window_s')}")
+        lines.append(
+            f"controller: {cfg.get('controller', {}).get('kind')}; backend: "
+            f"{cfg.get('backend', {}).get('kind')}; "
+            f"period_s: {cfg.get('loop', {}).get('period_s')}; "
+            f"reference: {ref.get('shape')} amplitude_rad {ref.get('amplitude_rad')} "
+            f"omega_rad_s {ref.get('omega_rad_s')}; window_s: "
+            f"{cfg.get('experiment', {}).get('window_s')}"
+        )
     if hdr.get("versions"):
         lines.append("versions: " + ", ".join(f"{k} {v}" for k, v in hdr["versions"].items()))
     for ev in meta.get("events") or []:
@@ -134,8 +149,11 @@ def csv_rows(recs: np.ndarray, period_s: float) -> Iterator[str]:
 
 
 def export_names(recs_dtype: np.dtype) -> List[str]:
-    return ([RENAME.get(n, n) for n in recs_dtype.names or ()]
-            + ["t_run", "state_name", "trip_cause_name"])
+    return [RENAME.get(n, n) for n in recs_dtype.names or ()] + [
+        "t_run",
+        "state_name",
+        "trip_cause_name",
+    ]
 
 
 def to_csv(recs: np.ndarray, out: io.TextIOBase, meta: Optional[Meta] = None) -> None:
@@ -163,8 +181,11 @@ def json_lines(recs: np.ndarray, period_s: float) -> Iterator[str]:
 def to_json(recs: np.ndarray, meta: Meta, out: io.TextIOBase) -> None:
 
     cols = columns(recs, period_of(meta))
-    body = {**meta, "units": {n: UNITS.get(n, "") for n in cols},
-            "columns": {n: [_json_safe(v) for v in c.tolist()] for n, c in cols.items()}}
+    body = {
+        **meta,
+        "units": {n: UNITS.get(n, "") for n in cols},
+        "columns": {n: [_json_safe(v) for v in c.tolist()] for n, c in cols.items()},
+    }
     json.dump(body, out, default=json_default, allow_nan=False)
     out.write("\n")
 
@@ -179,7 +200,6 @@ def write_mat(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
     struct, the config, the header and the events as JSON text)."""
     import scipy.io
 
-
     cols = columns(recs, period_of(meta))
     out: Dict[str, Any] = {}
     for n, c in cols.items():
@@ -193,10 +213,12 @@ def write_mat(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
     hdr = meta.get("header") or {}
     out["meta"] = {
         "units": {n: UNITS.get(n, "") for n in list(cols) + ["e1", "e1_measured"]},
-        "config_json": json.dumps(hdr.get("config") or meta.get("config") or {},
-                                  default=json_default),
-        "header_json": json.dumps({k: v for k, v in hdr.items() if k != "config"},
-                                  default=json_default),
+        "config_json": json.dumps(
+            hdr.get("config") or meta.get("config") or {}, default=json_default
+        ),
+        "header_json": json.dumps(
+            {k: v for k, v in hdr.items() if k != "config"}, default=json_default
+        ),
         "events_json": json.dumps(meta.get("events") or [], default=json_default),
         "source": str(meta.get("source", "")),
         "period_s": period_of(meta),
@@ -208,23 +230,56 @@ def write_mat(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
 
 #: one channel per signal group: (topic, title, [(field, record column or derived, unit)])
 MCAP_GROUPS: List[tuple] = [
-    ("/arm", "furuta_rt.Arm", [
-        ("q1", "q1", "rad"), ("q1_m", "q1_m", "rad"), ("qd1", "qd1", "rad"),
-        ("dqd1", "dqd1", "rad/s"), ("ddqd1", "ddqd1", "rad/s^2"), ("dq1_est", "dq1_est", "rad/s"),
-        ("e1", "e1", "rad")]),
-    ("/pendulum", "furuta_rt.Pendulum", [
-        ("q2", "q2", "rad"), ("q2_m", "q2_m", "rad"), ("dq2_est", "dq2_est", "rad/s"),
-        ("e2", "e2", "rad")]),
-    ("/torque", "furuta_rt.Torque", [
-        ("tau", "tau", "N*m"), ("tau_cmd", "tau_cmd", "N*m"), ("y", "y", "rad/s"),
-        ("clamped", "clamped", "1 if tau_cmd was clamped")]),
-    ("/loop", "furuta_rt.Loop", [
-        ("tick", "tick", "period index"), ("t", "t", "s (trajectory time)"),
-        ("t_run", "t_run", "s (since the run started)"),
-        ("wake_latency_us", "wake_latency_us", "us"), ("compute_us", "compute_us", "us"),
-        ("overruns", "overruns", "periods (cumulative)"), ("state", "state", "code"),
-        ("state_name", "state_name", ""), ("trip_cause", "trip_cause", "code"),
-        ("trip_cause_name", "trip_cause_name", ""), ("rec_flags", "rec_flags", "bits")]),
+    (
+        "/arm",
+        "furuta_rt.Arm",
+        [
+            ("q1", "q1", "rad"),
+            ("q1_m", "q1_m", "rad"),
+            ("qd1", "qd1", "rad"),
+            ("dqd1", "dqd1", "rad/s"),
+            ("ddqd1", "ddqd1", "rad/s^2"),
+            ("dq1_est", "dq1_est", "rad/s"),
+            ("e1", "e1", "rad"),
+        ],
+    ),
+    (
+        "/pendulum",
+        "furuta_rt.Pendulum",
+        [
+            ("q2", "q2", "rad"),
+            ("q2_m", "q2_m", "rad"),
+            ("dq2_est", "dq2_est", "rad/s"),
+            ("e2", "e2", "rad"),
+        ],
+    ),
+    (
+        "/torque",
+        "furuta_rt.Torque",
+        [
+            ("tau", "tau", "N*m"),
+            ("tau_cmd", "tau_cmd", "N*m"),
+            ("y", "y", "rad/s"),
+            ("clamped", "clamped", "1 if tau_cmd was clamped"),
+        ],
+    ),
+    (
+        "/loop",
+        "furuta_rt.Loop",
+        [
+            ("tick", "tick", "period index"),
+            ("t", "t", "s (trajectory time)"),
+            ("t_run", "t_run", "s (since the run started)"),
+            ("wake_latency_us", "wake_latency_us", "us"),
+            ("compute_us", "compute_us", "us"),
+            ("overruns", "overruns", "periods (cumulative)"),
+            ("state", "state", "code"),
+            ("state_name", "state_name", ""),
+            ("trip_cause", "trip_cause", "code"),
+            ("trip_cause_name", "trip_cause_name", ""),
+            ("rec_flags", "rec_flags", "bits"),
+        ],
+    ),
 ]
 
 
@@ -233,8 +288,11 @@ def _schema(title: str, fields: Sequence[tuple], values: Mapping[str, np.ndarray
     for name, src, unit in fields:
         kind = values[src].dtype.kind
         typ = "string" if kind == "O" else ("integer" if kind in "iu" else "number")
-        props[name] = {"type": typ if typ != "number" else ["number", "null"],
-                       "description": f"[{unit}]" if unit else name, "title": name}
+        props[name] = {
+            "type": typ if typ != "number" else ["number", "null"],
+            "description": f"[{unit}]" if unit else name,
+            "title": name,
+        }
     return json.dumps({"title": title, "type": "object", "properties": props}).encode()
 
 
@@ -253,7 +311,6 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
     time: the run's start time plus t_run."""
     from mcap.writer import CompressionType, Writer
 
-
     period = period_of(meta)
     cols = columns(recs, period)
     vals: Dict[str, np.ndarray] = dict(cols)
@@ -271,16 +328,25 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
         chans = []
         for topic, title, fields in MCAP_GROUPS:
             sid = w.register_schema(title, "jsonschema", _schema(title, fields, vals))
-            cid = w.register_channel(topic, "json", sid,
-                                     {"units": json.dumps({n: u for n, _, u in fields})})
+            cid = w.register_channel(
+                topic, "json", sid, {"units": json.dumps({n: u for n, _, u in fields})}
+            )
             chans.append((cid, [(n, vals[src].tolist()) for n, src, _ in fields]))
         for cid, fields in chans:
             for i, t in enumerate(times):
                 msg = {n: _json_safe(v[i]) for n, v in fields}
                 w.add_message(cid, t, json.dumps(msg).encode(), t, sequence=i)
-        ev_schema = w.register_schema("furuta_rt.Event", "jsonschema", json.dumps({
-            "title": "furuta_rt.Event", "type": "object",
-            "properties": {"event": {"type": "string"}, "wall_time": {"type": "string"}}}).encode())
+        ev_schema = w.register_schema(
+            "furuta_rt.Event",
+            "jsonschema",
+            json.dumps(
+                {
+                    "title": "furuta_rt.Event",
+                    "type": "object",
+                    "properties": {"event": {"type": "string"}, "wall_time": {"type": "string"}},
+                }
+            ).encode(),
+        )
         ev_chan = w.register_channel("/events", "json", ev_schema)
         for i, ev in enumerate(meta.get("events") or []):
             try:
@@ -290,27 +356,35 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
             w.add_message(ev_chan, t, json.dumps(ev, default=json_default).encode(), t, sequence=i)
         w.add_metadata("units", {n: u for _, _, fs in MCAP_GROUPS for n, _, u in fs})
         hdr = meta.get("header") or {}
-        w.add_metadata("run", {"source": str(meta.get("source", "")),
-                               "start_time": str(hdr.get("start_time", "")),
-                               "period_s": repr(period),
-                               "config": json.dumps(hdr.get("config") or {},
-                                                    default=json_default)})
+        w.add_metadata(
+            "run",
+            {
+                "source": str(meta.get("source", "")),
+                "start_time": str(hdr.get("start_time", "")),
+                "period_s": repr(period),
+                "config": json.dumps(hdr.get("config") or {}, default=json_default),
+            },
+        )
         w.finish()
-
 
 
 # ---- live: follow the ring ---------------------------------------------------------
 
 
-def follow(cfg: Mapping[str, Any], fmt: str, out: Any, poll_s: float = 0.02,
-           warn: Any = None, max_s: Optional[float] = None) -> int:
+def follow(
+    cfg: Mapping[str, Any],
+    fmt: str,
+    out: Any,
+    poll_s: float = 0.02,
+    warn: Any = None,
+    max_s: Optional[float] = None,
+) -> int:
     """Stream the running daemon's records as they arrive (CSV rows or JSON
     lines), observing its ring read-only, until interrupted or the daemon
     stops.  Each poll's rows are written and flushed at once (every
     ``poll_s``), so a row leaves within about poll_s of its tick.  Returns the
     number of records lost to overwrite (the reader was too slow)."""
     import time
-
 
     name = client.status(dict(cfg))["ring"]
     try:

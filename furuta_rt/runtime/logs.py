@@ -16,6 +16,7 @@ back up to its last complete block.  The reader checks every block's
 length and CRC: a file cut short (a crash) reads up to the cut, with a
 warning naming the offset; a damaged block is an error naming its offset.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -41,11 +42,26 @@ FORMAT_VERSION = 1
 SUFFIX = ".frlog"
 
 UNITS = {
-    "tick": "period index", "t": "s", "q1": "rad", "q2": "rad", "q1_m": "rad", "q2_m": "rad",
-    "dq1_est": "rad/s", "dq2_est": "rad/s", "qd1": "rad", "dqd1": "rad/s",
-    "ddqd1": "rad/s²", "tau": "N·m", "tau_cmd": "N·m", "y": "rad/s",
-    "wake_latency_ns": "ns", "compute_ns": "ns", "state": "0 disarmed, 1 armed, 2 tripped",
-    "trip_cause": "FR_TRIP_* code", "flags": "1 = torque clamped", "overruns": "periods",
+    "tick": "period index",
+    "t": "s",
+    "q1": "rad",
+    "q2": "rad",
+    "q1_m": "rad",
+    "q2_m": "rad",
+    "dq1_est": "rad/s",
+    "dq2_est": "rad/s",
+    "qd1": "rad",
+    "dqd1": "rad/s",
+    "ddqd1": "rad/s²",
+    "tau": "N·m",
+    "tau_cmd": "N·m",
+    "y": "rad/s",
+    "wake_latency_ns": "ns",
+    "compute_ns": "ns",
+    "state": "0 disarmed, 1 armed, 2 tripped",
+    "trip_cause": "FR_TRIP_* code",
+    "flags": "1 = torque clamped",
+    "overruns": "periods",
 }
 
 
@@ -65,8 +81,12 @@ def versions() -> Dict[str, str]:
         pkg = version("furuta-rt")
     except Exception:  # pragma: no cover - not installed as a distribution
         pkg = "unknown"
-    return {"furuta_rt": pkg, "record_size": str(RECORD_DTYPE.itemsize),
-            "python": platform.python_version(), "numpy": np.__version__}
+    return {
+        "furuta_rt": pkg,
+        "record_size": str(RECORD_DTYPE.itemsize),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
 
 
 #: the record's columns (RECORD_DTYPE is a structured dtype)
@@ -76,11 +96,14 @@ NAMES: Tuple[str, ...] = RECORD_DTYPE.names or ()
 
 def header(cfg: Dict[str, Any], extra: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
     return {
-        "format": "furuta-rt run log", "format_version": FORMAT_VERSION,
+        "format": "furuta-rt run log",
+        "format_version": FORMAT_VERSION,
         "start_time": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "versions": versions(),
-        "columns": [{"name": n, "dtype": FIELDS[n][0].str, "offset": FIELDS[n][1],
-                     "unit": UNITS.get(n, "")} for n in NAMES],
+        "columns": [
+            {"name": n, "dtype": FIELDS[n][0].str, "offset": FIELDS[n][1], "unit": UNITS.get(n, "")}
+            for n in NAMES
+        ],
         "record_size": RECORD_DTYPE.itemsize,
         "config": cfg,
         **(extra or {}),
@@ -92,8 +115,7 @@ def run_file_name(cfg: Dict[str, Any], now: Optional[_dt.datetime] = None) -> st
     return f"run-{now:%Y%m%d-%H%M%S}-{cfg['controller']['kind']}{SUFFIX}"
 
 
-def create_run(directory: Union[str, Path], cfg: Dict[str, Any],
-               hdr: Dict[str, Any]) -> LogWriter:
+def create_run(directory: Union[str, Path], cfg: Dict[str, Any], hdr: Dict[str, Any]) -> LogWriter:
     """A new run file in directory, never another run's: two runs started in
     the same second get -2, -3, ... appended to the name."""
     base = run_file_name(cfg)[: -len(SUFFIX)]
@@ -151,8 +173,11 @@ class LogWriter:
             self.records_written += len(recs)
 
     def event(self, kind: str, wall_time: Optional[str] = None, **data: Any) -> None:
-        ev = {"event": kind,
-              "wall_time": wall_time or _dt.datetime.now(_dt.timezone.utc).isoformat(), **data}
+        ev = {
+            "event": kind,
+            "wall_time": wall_time or _dt.datetime.now(_dt.timezone.utc).isoformat(),
+            **data,
+        }
         self._block(KIND_EVENT, json.dumps(ev, default=json_default).encode())
 
     def close(self) -> None:
@@ -186,13 +211,15 @@ class RunLog:
     @property
     def lost(self) -> bool:
         """Blocks are missing: dropped by a slow disk or refused by a full one."""
-        return any(e.get("event") == "log_dropped" or e.get("log_incomplete")
-                   for e in self.events)
+        return any(e.get("event") == "log_dropped" or e.get("log_incomplete") for e in self.events)
 
     @property
     def complete(self) -> bool:
-        return (self.truncated_at is None and not self.lost
-                and any(e.get("event") == "stop" for e in self.events))
+        return (
+            self.truncated_at is None
+            and not self.lost
+            and any(e.get("event") == "stop" for e in self.events)
+        )
 
 
 def read_run(path: Union[str, Path]) -> RunLog:
@@ -239,8 +266,10 @@ def read_run(path: Union[str, Path]) -> RunLog:
             raise LogError(f"{p}: corrupt block at offset {off} (checksum mismatch)")
         if kind == KIND_RECORDS:
             if n % dtype.itemsize:
-                raise LogError(f"{p}: corrupt block at offset {off} (size {n} is not a "
-                               f"multiple of the record size {dtype.itemsize})")
+                raise LogError(
+                    f"{p}: corrupt block at offset {off} (size {n} is not a "
+                    f"multiple of the record size {dtype.itemsize})"
+                )
             chunks.append(np.frombuffer(payload, dtype=dtype))
         elif kind == KIND_EVENT:
             try:
@@ -256,10 +285,14 @@ def read_run(path: Union[str, Path]) -> RunLog:
 def _dtype_from_header(p: Path, hdr: Dict[str, Any]) -> np.dtype:
     try:
         cols = hdr["columns"]
-        return np.dtype({"names": [c["name"] for c in cols],
-                         "formats": [c["dtype"] for c in cols],
-                         "offsets": [c["offset"] for c in cols],
-                         "itemsize": hdr["record_size"]})
+        return np.dtype(
+            {
+                "names": [c["name"] for c in cols],
+                "formats": [c["dtype"] for c in cols],
+                "offsets": [c["offset"] for c in cols],
+                "itemsize": hdr["record_size"],
+            }
+        )
     except (KeyError, TypeError, ValueError):
         raise LogError(f"{p}: the header does not describe its columns") from None
 
@@ -285,8 +318,10 @@ def find_run(log_dir: Union[str, Path], run: str) -> Path:
         return partial[0]
     if not partial:
         raise LogError(f"no run {run!r} in {log_dir}; `furuta-rt log ls` lists the runs")
-    raise LogError(f"{run!r} matches {len(partial)} runs in {log_dir}: "
-                   + ", ".join(r.name for r in partial[:5]))
+    raise LogError(
+        f"{run!r} matches {len(partial)} runs in {log_dir}: "
+        + ", ".join(r.name for r in partial[:5])
+    )
 
 
 def engagements(recs: np.ndarray) -> List[slice]:
@@ -301,8 +336,9 @@ def select_engagement(recs: np.ndarray, n: int) -> np.ndarray:
     """The n-th engagement (1 = first, -1 = last); LogError if there is none."""
     segs = engagements(recs)
     if not segs or n == 0 or not (-len(segs) <= n <= len(segs)):
-        raise LogError(f"no engagement {n}: this run has {len(segs)} "
-                       "(numbered 1.., or -1 for the last)")
+        raise LogError(
+            f"no engagement {n}: this run has {len(segs)} (numbered 1.., or -1 for the last)"
+        )
     return recs[segs[n - 1 if n > 0 else n]]
 
 
@@ -323,8 +359,12 @@ def _names(recs: np.ndarray) -> Tuple[str, ...]:
     return names
 
 
-def write_npz(path: Union[str, Path], records: np.ndarray, cfg: Dict[str, Any],
-              extra: Optional[Dict[str, Any]] = None) -> None:
+def write_npz(
+    path: Union[str, Path],
+    records: np.ndarray,
+    cfg: Dict[str, Any],
+    extra: Optional[Dict[str, Any]] = None,
+) -> None:
     """One array per column, plus the config and units as JSON in ``meta``."""
     cols = {name: np.ascontiguousarray(records[name]) for name in _names(records)}
     meta = {"config": cfg, "units": {k: UNITS.get(k, "") for k in cols}, **(extra or {})}
@@ -352,12 +392,22 @@ def summary_row(p: Path) -> Tuple[str, ...]:
     r = run.records
     ctrl = run.header.get("config", {}).get("controller", {}).get("kind", "?")
     start = run.header.get("start_time", "?")[:19]
-    dur = f"{(r['tick'][-1] - r['tick'][0] + 1) * run.header['config']['loop']['period_s']:.1f} s" \
-        if len(r) else "0 s"
-    status = "complete" if run.complete else (
-        f"truncated at byte {run.truncated_at}" if run.truncated_at is not None
-        else "incomplete: blocks lost (disk full or too slow)" if run.lost
-        else "incomplete: no stop event (killed, or the disk refused the end)")
+    dur = (
+        f"{(r['tick'][-1] - r['tick'][0] + 1) * run.header['config']['loop']['period_s']:.1f} s"
+        if len(r)
+        else "0 s"
+    )
+    status = (
+        "complete"
+        if run.complete
+        else (
+            f"truncated at byte {run.truncated_at}"
+            if run.truncated_at is not None
+            else "incomplete: blocks lost (disk full or too slow)"
+            if run.lost
+            else "incomplete: no stop event (killed, or the disk refused the end)"
+        )
+    )
     trips = [e for e in run.events if e.get("event") == "trip"]
     trip = f", tripped: {trips[0].get('cause')}" if trips else ""
     return (p.name, start, ctrl, str(len(r)), dur, status + trip)
@@ -375,7 +425,7 @@ def iter_blocks_for_test(path: Union[str, Path]) -> Iterator[Tuple[int, int, int
     (hlen,) = struct.unpack("<I", data[7:11])
     off = 11 + hlen
     while off + BLOCK_HDR.size <= len(data):
-        magic, kind, n, _ = BLOCK_HDR.unpack(data[off:off + BLOCK_HDR.size])
+        magic, kind, n, _ = BLOCK_HDR.unpack(data[off : off + BLOCK_HDR.size])
         if off + BLOCK_HDR.size + n > len(data):
             return
         yield off, kind, n

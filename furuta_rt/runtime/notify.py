@@ -1,6 +1,7 @@
 """sd_notify without libsystemd: datagrams to $NOTIFY_SOCKET (sd_notify(3)).
 
 Nothing happens when NOTIFY_SOCKET is unset (not started by systemd)."""
+
 from __future__ import annotations
 
 import os
@@ -14,12 +15,14 @@ class Notifier:
         self._sock: Optional[socket.socket] = None
         if self.path:
             # never block the supervisor on a slow reader: a full queue drops
-            self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC
-                                       | socket.SOCK_NONBLOCK)
+            self._sock = socket.socket(
+                socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC | socket.SOCK_NONBLOCK
+            )
         usec = os.environ.get("WATCHDOG_USEC", "")
         pid = os.environ.get("WATCHDOG_PID", "")
-        self.watchdog_s = (int(usec) / 1e6 if usec.isdigit() and (not pid or pid == str(os.getpid()))
-                           else 0.0)
+        self.watchdog_s = (
+            int(usec) / 1e6 if usec.isdigit() and (not pid or pid == str(os.getpid())) else 0.0
+        )
 
     @property
     def enabled(self) -> bool:

@@ -3,6 +3,7 @@ when it runs degraded), the live one-line status, and the loop's timing
 statistics of a run.  The supervision itself (arming, drain, heartbeat, stop)
 is :mod:`furuta_rt.runtime.supervisor`'s.
 """
+
 from __future__ import annotations
 
 import time
@@ -23,7 +24,9 @@ class StatusLine:
         self.interval_s = interval_s
         self._next = 0.0
 
-    def update(self, rec: np.void, overruns: int, worst_latency_us: float, force: bool = False) -> None:
+    def update(
+        self, rec: np.void, overruns: int, worst_latency_us: float, force: bool = False
+    ) -> None:
         now = time.monotonic()
         if not force and now < self._next:
             return
@@ -78,15 +81,25 @@ def loop_summary(loop: Loop, ring: Ring, recs: np.ndarray) -> Dict[str, Any]:
 def start(loop: Loop, cfg: Config, warn: Callable[[str], None]) -> Dict[str, Any]:
     """Start the RT thread as configured; warn once if it runs degraded."""
     lc = cfg["loop"]
-    info = loop.start_rt(priority=lc["priority"], cpu=lc["cpu"], stack_kib=lc["stack_kib"],
-                         require_realtime=lc["require_realtime"],
-                         hold_dma_latency=lc["hold_dma_latency"])
+    info = loop.start_rt(
+        priority=lc["priority"],
+        cpu=lc["cpu"],
+        stack_kib=lc["stack_kib"],
+        require_realtime=lc["require_realtime"],
+        hold_dma_latency=lc["hold_dma_latency"],
+    )
     if info["degraded"]:
-        warn("running without real-time guarantees (loop.require_realtime: false): "
-             + info["message"] + " " + RT_LIMITS_HINT)
+        warn(
+            "running without real-time guarantees (loop.require_realtime: false): "
+            + info["message"]
+            + " "
+            + RT_LIMITS_HINT
+        )
     if lc["hold_dma_latency"] and not info["dma_latency_held"]:
-        warn("loop.hold_dma_latency: /dev/cpu_dma_latency could not be opened for writing, so "
-             "the CPUs may enter deep idle states (wake-up latency of tens of µs); run as root "
-             "or give the service group write access (docs/operator.md: the udev rule for cpu_dma_latency), "
-             "or set loop.hold_dma_latency: false to silence this")
+        warn(
+            "loop.hold_dma_latency: /dev/cpu_dma_latency could not be opened for writing, so "
+            "the CPUs may enter deep idle states (wake-up latency of tens of µs); run as root "
+            "or give the service group write access (docs/operator.md: the udev rule for cpu_dma_latency), "
+            "or set loop.hold_dma_latency: false to silence this"
+        )
     return info

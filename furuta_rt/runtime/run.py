@@ -4,6 +4,7 @@ supervisor (as the daemon runs it, arming by itself and stopping after
 The tests and ``tools/bench_rt.py`` run experiments through here too, so they
 measure the path users run.
 """
+
 from __future__ import annotations
 
 import time
@@ -16,8 +17,12 @@ from furuta_rt.study import experiment
 Config = Dict[str, Any]
 
 
-def realtime(cfg: Config, *, status_line: Optional[StatusLine] = None,
-             warn: Callable[[str], None] = lambda m: None) -> experiment.RunResult:
+def realtime(
+    cfg: Config,
+    *,
+    status_line: Optional[StatusLine] = None,
+    warn: Callable[[str], None] = lambda m: None,
+) -> experiment.RunResult:
     """Run the experiment in real time; ``sim_wall_s`` is the whole run's wall
     time.  Raises PermissionError or DaemonError (what to grant or fix) when
     the loop cannot start."""
@@ -25,6 +30,11 @@ def realtime(cfg: Config, *, status_line: Optional[StatusLine] = None,
     sup = daemon.serve(cfg, mode="run", status_line=status_line, keep_records=True, warn=warn)
     recs = sup.records()
     assert sup.loop is not None and sup.ring is not None
-    return experiment.judge(cfg, recs, sup.trip_cause, time.monotonic() - t0,
-                            loop=loop_summary(sup.loop, sup.ring, recs),
-                            log_path=None if sup.log_path is None else str(sup.log_path))
+    return experiment.judge(
+        cfg,
+        recs,
+        sup.trip_cause,
+        time.monotonic() - t0,
+        loop=loop_summary(sup.loop, sup.ring, recs),
+        log_path=None if sup.log_path is None else str(sup.log_path),
+    )

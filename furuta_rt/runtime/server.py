@@ -8,6 +8,7 @@ request that is not JSON, too large or whose handling raises gets an error
 reply here.  Nothing here knows what the requests mean: the daemon
 (:mod:`furuta_rt.runtime.daemon`) does.
 """
+
 from __future__ import annotations
 
 import grp
@@ -120,7 +121,9 @@ class ControlServer:
     #: connections taken from the backlog per poll (listen's backlog is SOMAXCONN)
     MAX_ACCEPTS_PER_POLL = 64
 
-    def __init__(self, path: Path, access: Access, handle: Callable[[Dict[str, Any]], Dict[str, Any]]) -> None:
+    def __init__(
+        self, path: Path, access: Access, handle: Callable[[Dict[str, Any]], Dict[str, Any]]
+    ) -> None:
         self.path = path
         self.access = access
         self.handle = handle
@@ -158,13 +161,16 @@ class ControlServer:
             return
         finally:
             probe.close()
-        raise ServerError(f"another furuta-rt daemon answers on {path}; stop it first "
-                          "(`furuta-rt stop --config ...`)")
+        raise ServerError(
+            f"another furuta-rt daemon answers on {path}; stop it first "
+            "(`furuta-rt stop --config ...`)"
+        )
 
     def poll(self, timeout: float) -> None:
         # a client with complete requests still waiting is served without waiting
-        if any(b"\n" in c.inbuf and not c.outbuf and not c.close_when_sent
-               for c in self.conns.values()):
+        if any(
+            b"\n" in c.inbuf and not c.outbuf and not c.close_when_sent for c in self.conns.values()
+        ):
             timeout = 0.0
         for key, events in self.sel.select(timeout):
             if key.fileobj is self.sock:
@@ -184,8 +190,7 @@ class ControlServer:
             if c.linger_until and now > c.linger_until:
                 self._drop(c)
                 continue
-            if (now - c.last_active > self.IDLE_TIMEOUT_S and b"\n" not in c.inbuf
-                    and not c.outbuf):
+            if now - c.last_active > self.IDLE_TIMEOUT_S and b"\n" not in c.inbuf and not c.outbuf:
                 self.dropped_idle += 1  # it holds a slot and asks nothing
                 self._drop(c)
                 continue
@@ -223,12 +228,25 @@ class ControlServer:
         self.conns[sock] = c
         self.sel.register(sock, selectors.EVENT_READ)
         if not allowed:
-            self._queue(c, {"ok": False, "error": f"permission denied for uid {peer.uid} "
-                            f"gid {peer.gid}: not in daemon.allow_users / allow_groups"},
-                        close=True)
+            self._queue(
+                c,
+                {
+                    "ok": False,
+                    "error": f"permission denied for uid {peer.uid} "
+                    f"gid {peer.gid}: not in daemon.allow_users / allow_groups",
+                },
+                close=True,
+            )
         elif len(active) >= self.HARD_MAX_CLIENTS:
-            self._queue(c, {"ok": False, "error": f"too many clients (more than "
-                            f"{self.HARD_MAX_CLIENTS} active at once); retry later"}, close=True)
+            self._queue(
+                c,
+                {
+                    "ok": False,
+                    "error": f"too many clients (more than "
+                    f"{self.HARD_MAX_CLIENTS} active at once); retry later",
+                },
+                close=True,
+            )
         return True
 
     def _recv(self, c: Conn) -> None:
@@ -249,16 +267,23 @@ class ControlServer:
             self.dropped_slow += 1
             self._drop(c)
             return
-        if len(c.inbuf) > MAX_REQUEST and b"\n" not in c.inbuf[:MAX_REQUEST + 1]:
-            self._queue(c, {"ok": False, "error": f"request too large (over {MAX_REQUEST} "
-                            "bytes)"}, close=True)
+        if len(c.inbuf) > MAX_REQUEST and b"\n" not in c.inbuf[: MAX_REQUEST + 1]:
+            self._queue(
+                c,
+                {"ok": False, "error": f"request too large (over {MAX_REQUEST} bytes)"},
+                close=True,
+            )
 
     def _serve(self, c: Conn) -> None:
         """Answer up to MAX_LINES_PER_POLL complete requests, not while the
         client has not read the previous replies (it reads too slowly)."""
         n = 0
-        while (not c.close_when_sent and b"\n" in c.inbuf and n < self.MAX_LINES_PER_POLL
-               and len(c.outbuf) < MAX_REQUEST):
+        while (
+            not c.close_when_sent
+            and b"\n" in c.inbuf
+            and n < self.MAX_LINES_PER_POLL
+            and len(c.outbuf) < MAX_REQUEST
+        ):
             line, c.inbuf = c.inbuf.split(b"\n", 1)
             c.last_active = time.monotonic()
             self._queue(c, self._dispatch(line))
@@ -327,8 +352,9 @@ class ControlServer:
             if done_reading and not c.outbuf:
                 self._drop(c)
                 return
-        want = ((0 if c.read_closed else selectors.EVENT_READ)
-                | (selectors.EVENT_WRITE if c.outbuf else 0))
+        want = (0 if c.read_closed else selectors.EVENT_READ) | (
+            selectors.EVENT_WRITE if c.outbuf else 0
+        )
         if want == c.events:
             return
         if c.events and want:

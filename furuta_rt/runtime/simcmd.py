@@ -2,6 +2,7 @@
 state, stall the RT thread's next read (a stuck driver).  Checked here; the
 C sim backend carries them out.
 """
+
 from __future__ import annotations
 
 from typing import Any, Dict, Optional, Sequence
@@ -12,9 +13,14 @@ from furuta_rt.core import Backend, SimBackend
 from furuta_rt.runtime.errors import SupervisorError
 
 
-def apply(be: Backend, *, disturb: Optional[Sequence[float]] = None, for_s: float = 0.1,
-          state: Optional[Sequence[float]] = None,
-          stall_s: Optional[float] = None) -> Dict[str, Any]:
+def apply(
+    be: Backend,
+    *,
+    disturb: Optional[Sequence[float]] = None,
+    for_s: float = 0.1,
+    state: Optional[Sequence[float]] = None,
+    stall_s: Optional[float] = None,
+) -> Dict[str, Any]:
     """What was done, as {"state": ..., "stall_s": ..., "disturb": ...}."""
     if not isinstance(be, SimBackend):
         raise SupervisorError("sim commands need backend.kind: sim")
@@ -34,9 +40,9 @@ def apply(be: Backend, *, disturb: Optional[Sequence[float]] = None, for_s: floa
     if disturb is not None:
         d = [float(v) for v in disturb]
         if len(d) != 2 or not all(np.isfinite(d)) or not (0 < for_s <= 10):
-            raise SupervisorError("disturb must be [tau_arm, tau_pend] in N·m and "
-                                  "0 < for_s <= 10 s")
+            raise SupervisorError(
+                "disturb must be [tau_arm, tau_pend] in N·m and 0 < for_s <= 10 s"
+            )
         be.disturb(*d)
         out["disturb"] = d
     return out
-

@@ -26,6 +26,7 @@ the records to the drain thread that writes the run log (drain.py), advance
 the state machine.  Nothing here knows about sockets
 or signals (daemon.py does).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -40,7 +41,7 @@ import numpy as np
 from furuta_rt import params
 from furuta_rt.core import CoreError, Loop, Ring, SimBackend, lib, records, trip_name
 from furuta_rt.hw import backends
-from furuta_rt.runtime import changes, dirs, logs, simcmd
+from furuta_rt.runtime import changes, dirs, logs, simcmd, status
 from furuta_rt.runtime.drain import LogThread
 from furuta_rt.runtime.errors import OutputUnknown, SupervisorError
 from furuta_rt.runtime.realtime import StatusLine, loop_summary
@@ -54,10 +55,12 @@ STALL_AFTER_S = 0.25
 #: at the stop, zero torque is retried this often for this long before the
 #: output is declared unknown (the amplifier's charge pump is then what stops it)
 ZERO_RETRY_S, ZERO_RETRIES = 0.1, 20
-OUTPUT_UNKNOWN_MSG = ("OUTPUT UNKNOWN: the backend refused the zero-torque write (device "
-                      "gone or I/O failing): the amplifier may still drive the motor. Cut "
-                      "its power or its enable now; with backend.s626.charge_pump wired "
-                      "(docs/safety.md) it is disabled already")
+OUTPUT_UNKNOWN_MSG = (
+    "OUTPUT UNKNOWN: the backend refused the zero-torque write (device "
+    "gone or I/O failing): the amplifier may still drive the motor. Cut "
+    "its power or its enable now; with backend.s626.charge_pump wired "
+    "(docs/safety.md) it is disabled already"
+)
 
 
 class State(str, enum.Enum):
@@ -79,9 +82,17 @@ class Catch:
 
 
 class Supervisor:
-    def __init__(self, cfg: Config, *, auto_arm: bool = False, stop_after_s: Optional[float] = None,
-                 disarm_after_s: float = 0.0, warn: Callable[[str], None] = lambda m: None,
-                 status: Optional[StatusLine] = None, keep_records: bool = False) -> None:
+    def __init__(
+        self,
+        cfg: Config,
+        *,
+        auto_arm: bool = False,
+        stop_after_s: Optional[float] = None,
+        disarm_after_s: float = 0.0,
+        warn: Callable[[str], None] = lambda m: None,
+        status: Optional[StatusLine] = None,
+        keep_records: bool = False,
+    ) -> None:
         self.cfg = cfg
         self.auto_arm = auto_arm
         self.stop_after_s = stop_after_s
@@ -157,20 +168,28 @@ class Supervisor:
         self._drain()
         self._flush(force=True)
         assert self.ring is not None
-        summary = loop_summary(self.loop, self.ring, self.records() if self.keep_records
-                               else records(0))
+        summary = loop_summary(
+            self.loop, self.ring, self.records() if self.keep_records else records(0)
+        )
         zeroed = False
         try:
             zeroed = self._zero_output()
             if not zeroed:
                 self._mark_output_unknown("stop")
-            self._event("stop", ticks=summary["ticks"], overruns=summary["overruns"],
-                        ring_drops=summary["ring_drops"], output_zeroed=zeroed)
+            self._event(
+                "stop",
+                ticks=summary["ticks"],
+                overruns=summary["overruns"],
+                ring_drops=summary["ring_drops"],
+                output_zeroed=zeroed,
+            )
         finally:  # the log and the ring are closed even if the backend fails
             self.ring.unlink()
             if self.log and not self.log.close():
-                self.warn(f"the run log {self.log_path} was not fully written within 5 s "
-                          "(a stuck disk?); it is readable up to its last complete block")
+                self.warn(
+                    f"the run log {self.log_path} was not fully written within 5 s "
+                    "(a stuck disk?); it is readable up to its last complete block"
+                )
             if self.status_line:
                 self.status_line.close()
             self.state = State.STOPPED
@@ -240,8 +259,11 @@ class Supervisor:
         if self.state in (State.STOPPING, State.STOPPED):
             raise SupervisorError(f"cannot disarm while {self.state.value}")
         assert self.loop is not None
-        if (self.cfg["swing_up"]["let_down"] and self.state == State.ENGAGED
-                and not self._letting_down):
+        if (
+            self.cfg["swing_up"]["let_down"]
+            and self.state == State.ENGAGED
+            and not self._letting_down
+        ):
             self._let_down()  # DISARMED once a record shows the pendulum at rest
             return
         self._letting_down = False
@@ -266,25 +288,33 @@ class Supervisor:
             raise SupervisorError("nothing to set: give KEY.PATH=VALUE")
         assert self.loop is not None
         if self._staged is not None or self.loop.pending:
-            raise SupervisorError("the previous change is not applied yet (a change of the "
-                                  "reference waits for a running blend to end); retry")
-        new, changed, old = changes.prepare(self.cfg, assignments,
-                                            engaged=self.state == State.ENGAGED or self._engage_requested)
+            raise SupervisorError(
+                "the previous change is not applied yet (a change of the "
+                "reference waits for a running blend to end); retry"
+            )
+        new, changed, old = changes.prepare(
+            self.cfg, assignments, engaged=self.state == State.ENGAGED or self._engage_requested
+        )
         self._params_target = self.loop.counts()[2] + 1  # nothing is pending: stable
         self.loop.stage(params.loop_params(new), params.safety_params(new))
         self.cfg = new
         self._staged = {"changes": changed, "old": old}
         return changed
 
-    def sim(self, disturb: Optional[Sequence[float]] = None, for_s: float = 0.1,
-            state: Optional[Sequence[float]] = None,
-            stall_s: Optional[float] = None) -> Dict[str, Any]:
+    def sim(
+        self,
+        disturb: Optional[Sequence[float]] = None,
+        for_s: float = 0.1,
+        state: Optional[Sequence[float]] = None,
+        stall_s: Optional[float] = None,
+    ) -> Dict[str, Any]:
         """Sim backend only: push the simulated rig (a torque on each joint for
         ``for_s``), place it in a state [q1, q2, dq1, dq2], or stall the RT
         thread's next read for ``stall_s`` (a stuck driver)."""
         assert self.loop is not None
-        out = simcmd.apply(self.loop.backend, disturb=disturb, for_s=for_s, state=state,
-                           stall_s=stall_s)
+        out = simcmd.apply(
+            self.loop.backend, disturb=disturb, for_s=for_s, state=state, stall_s=stall_s
+        )
         if "state" in out:
             self._event("sim_state", x=out["state"])
         if "stall_s" in out:
@@ -311,13 +341,21 @@ class Supervisor:
         if self.state == State.STOPPING:
             self.stop()
             return
-        if (self._arm_deadline and self.state == State.ARMED and not self._engage_requested
-                and time.monotonic() > self._arm_deadline):
+        if (
+            self._arm_deadline
+            and self.state == State.ARMED
+            and not self._engage_requested
+            and time.monotonic() > self._arm_deadline
+        ):
             self._catch = None
             self.state = State.DISARMED
             self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"])
-        if (self._swing_deadline and self.state == State.ARMED and self._engage_requested
-                and time.monotonic() > self._swing_deadline):
+        if (
+            self._swing_deadline
+            and self.state == State.ARMED
+            and self._engage_requested
+            and time.monotonic() > self._swing_deadline
+        ):
             self._event("swing_up_timeout", timeout_s=self.cfg["swing_up"]["timeout_s"])
             self.disarm()
         if not self.loop.rt_alive:  # pragma: no cover - the thread only ends on stop
@@ -338,14 +376,18 @@ class Supervisor:
         elif not self.stalled and now - self._ticks_at > STALL_AFTER_S and self.loop.rt_alive:
             self.stalled = True
             self._event("loop_stalled", tick=ticks)
-            self.warn(f"the real-time loop is stalled: no tick for {now - self._ticks_at:.2f} s "
-                      "(a stuck driver or backend?); the torque last written is held")
+            self.warn(
+                f"the real-time loop is stalled: no tick for {now - self._ticks_at:.2f} s "
+                "(a stuck driver or backend?); the torque last written is held"
+            )
         if self.loop.output_unknown:
             self._mark_output_unknown("tick")
         if self.log and not self._disk_warned and self.log.failed_blocks:
             self._disk_warned = True
-            self.warn(f"the disk refused the run log ({self.log.error}): {self.log_path} is "
-                      "incomplete from here on; free space in the log directory")
+            self.warn(
+                f"the disk refused the run log ({self.log.error}): {self.log_path} is "
+                "incomplete from here on; free space in the log directory"
+            )
 
     def _drain(self) -> None:
         assert self.ring is not None and self.loop is not None
@@ -357,13 +399,15 @@ class Supervisor:
             self._pending.append(chunk)
             if self.keep_records:
                 self.kept.append(chunk)
-            self._worst_latency_ns = max(self._worst_latency_ns,
-                                         int(chunk["wake_latency_ns"].max()))
+            self._worst_latency_ns = max(
+                self._worst_latency_ns, int(chunk["wake_latency_ns"].max())
+            )
             self.last = chunk[-1]
             self._observe(chunk)
             if self.status_line:
-                self.status_line.update(self.last, int(self.last["overruns"]),
-                                        self._worst_latency_ns / 1e3)
+                self.status_line.update(
+                    self.last, int(self.last["overruns"]), self._worst_latency_ns / 1e3
+                )
         self._reconcile(engages, trips, sets)
 
     def _observe(self, chunk: np.ndarray) -> None:
@@ -387,8 +431,13 @@ class Supervisor:
                 self._on_switch(rec)
             if rec["flags"] & lib.FR_RECF_TRIPPED:
                 self._trips_seen += 1
-                self._on_trip(trip_name(int(rec["trip_cause"])), tick=int(rec["tick"]), t=float(rec["t"]),
-                              q1=float(rec["q1_m"]), q2=float(rec["q2_m"]))
+                self._on_trip(
+                    trip_name(int(rec["trip_cause"])),
+                    tick=int(rec["tick"]),
+                    t=float(rec["t"]),
+                    q1=float(rec["q1_m"]),
+                    q2=float(rec["q2_m"]),
+                )
             start = i + 1
         rest = chunk[start:]  # after the last mark: what the state machine watches
         if self.state == State.ARMED and self._catch is not None:
@@ -439,8 +488,13 @@ class Supervisor:
         """The tick's mode switches (swing-up -> controller, back, the
         let-down's end), each an event."""
         f = int(rec["flags"])
-        where = {"tick": int(rec["tick"]), "t": float(rec["t"]), "q1": float(rec["q1_m"]),
-                 "q2": float(rec["q2_m"]), "dq2": float(rec["dq2_est"])}
+        where = {
+            "tick": int(rec["tick"]),
+            "t": float(rec["t"]),
+            "q1": float(rec["q1_m"]),
+            "q2": float(rec["q2_m"]),
+            "dq2": float(rec["dq2_est"]),
+        }
         if f & lib.FR_RECF_CAUGHT:
             self.catches += 1
             self._swing_deadline = 0.0
@@ -474,9 +528,11 @@ class Supervisor:
         q2 = chunk["q2_m"]
         if params.hanging(self.cfg):  # the catch window is around q2 = pi
             q2 = np.angle(np.exp(1j * (q2 - np.pi)))
-        inside = ((np.abs(q2) <= a["catch_q2_rad"])
-                  & (np.abs(chunk["dq1_est"]) <= a["catch_speed_rad_s"])
-                  & (np.abs(chunk["dq2_est"]) <= a["catch_speed_rad_s"]))
+        inside = (
+            (np.abs(q2) <= a["catch_q2_rad"])
+            & (np.abs(chunk["dq1_est"]) <= a["catch_speed_rad_s"])
+            & (np.abs(chunk["dq2_est"]) <= a["catch_speed_rad_s"])
+        )
         assert self._catch is not None and self.loop is not None
         catch = self._catch
         for ok in inside:
@@ -491,7 +547,9 @@ class Supervisor:
 
     def _flush(self, force: bool = False) -> None:
         now = time.monotonic()
-        if not self._pending or (not force and now - self._last_flush < self.cfg["log"]["flush_interval_s"]):
+        if not self._pending or (
+            not force and now - self._last_flush < self.cfg["log"]["flush_interval_s"]
+        ):
             return
         if self.log:  # the last flush (stop) is kept even when the disk is behind
             self.log.records(np.concatenate(self._pending), keep=force)
@@ -510,41 +568,8 @@ class Supervisor:
         return np.concatenate(self.kept) if self.kept else records(0)
 
     def status(self) -> Dict[str, Any]:
-        assert self.loop is not None and self.ring is not None
-        st = self.loop.stats()
-        last = self.last
-        out: Dict[str, Any] = {
-            "state": self.state.value,
-            "loop_state": self.loop.state,
-            "trip_cause": self.trip_cause,
-            "controller": self.cfg["controller"]["kind"],
-            "ticks": st["ticks"],
-            "overruns": st["overruns"],
-            "ring_drops": self.ring.drops,
-            "ring": dirs.ring_name(self.cfg),
-            "log": str(self.log_path) if self.log_path else None,
-            "log_pending_blocks": self.log.pending if self.log else 0,
-            "log_dropped_blocks": (self.log.dropped_blocks + self.log.failed_blocks
-                                   if self.log else 0),
-            "log_refused_blocks": self.log.failed_blocks if self.log else 0,
-            "log_incomplete": bool(self.log and (self.log.dropped_blocks
-                                                 or self.log.failed_blocks)),
-            "log_error": self.log.error if self.log else None,
-            "loop_stalled": self.stalled,
-            "stalled_s": (round(time.monotonic() - self._ticks_at, 3) if self.stalled
-                          else 0.0),
-            "output_unknown": self.output_unknown or self.loop.output_unknown,
-            "wake_latency_us_max": st["wake_latency_ns"]["max"] / 1e3,
-            "compute_us_max": st["compute_ns"]["max"] / 1e3,
-            "rt": self.loop.rt_info,
-            "mode": _mode(last),
-            "catches": self.catches,
-            "falls": self.falls,
-        }
-        if last is not None:
-            out.update({k: float(last[k]) for k in ("t", "q1_m", "q2_m", "dq1_est", "dq2_est",
-                                                     "qd1", "tau")})
-        return out
+        """What `furuta-rt status` shows (runtime/status.py)."""
+        return status.of(self)
 
     @property
     def log_records_written(self) -> int:
@@ -553,16 +578,3 @@ class Supervisor:
 
 #: the records of the tick's mode switches
 SWITCH_FLAGS = lib.FR_RECF_CAUGHT | lib.FR_RECF_FELL | lib.FR_RECF_RESTED
-
-
-def _mode(last: Optional[np.void]) -> str:
-    """What the loop ran in its last tick: control, swing_up, let_down or idle."""
-    if last is None or int(last["state"]) != lib.FR_STATE_ENGAGED:
-        return "idle"
-    f = int(last["flags"])
-    if f & lib.FR_RECF_SWINGUP:
-        return "swing_up"
-    if f & lib.FR_RECF_LETDOWN:
-        return "let_down"
-    return "control"
-

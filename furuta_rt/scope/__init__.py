@@ -8,6 +8,7 @@ each browser at a fixed display rate through a bounded queue: a slow browser
 loses frames (counted), the loop loses nothing.  Needs the ``[scope]`` extra
 (aiohttp).
 """
+
 from __future__ import annotations
 
 from furuta_rt.scope.frames import SIGNALS, FrameBuilder  # noqa: F401  (numpy only)

@@ -5,6 +5,7 @@ each signal, its last value and its min and max over the frame's records,
 so a one-tick spike still shows at a 30 Hz display rate.  Positions are the
 measured ones (what the controller sees); e1 = q_d1 - q1_m.
 """
+
 from __future__ import annotations
 
 import math
@@ -31,10 +32,15 @@ SIGNALS: List[Tuple[str, str, str]] = [
 def signal_values(recs: np.ndarray) -> Dict[str, np.ndarray]:
     """Each signal of SIGNALS over an array of records."""
     return {
-        "q1": recs["q1_m"], "qd1": recs["qd1"], "q2": recs["q2_m"],
-        "e1": recs["qd1"] - recs["q1_m"], "tau": recs["tau"],
-        "dq1": recs["dq1_est"], "dq2": recs["dq2_est"],
-        "lat": recs["wake_latency_ns"] / 1e3, "comp": recs["compute_ns"] / 1e3,
+        "q1": recs["q1_m"],
+        "qd1": recs["qd1"],
+        "q2": recs["q2_m"],
+        "e1": recs["qd1"] - recs["q1_m"],
+        "tau": recs["tau"],
+        "dq1": recs["dq1_est"],
+        "dq2": recs["dq2_est"],
+        "lat": recs["wake_latency_ns"] / 1e3,
+        "comp": recs["compute_ns"] / 1e3,
     }
 
 
@@ -59,8 +65,10 @@ class FrameBuilder:
         last = recs[-1]
         self.seq += 1
         out: Dict[str, Any] = {
-            "type": "frame", "seq": self.seq,
-            "tick0": int(recs["tick"][0]), "tick": int(last["tick"]),
+            "type": "frame",
+            "seq": self.seq,
+            "tick0": int(recs["tick"][0]),
+            "tick": int(last["tick"]),
             "t_run": float(last["tick"]) * self.period_s,  # s since the loop started
             "t": float(last["t"]),  # trajectory time (0 until engaged, restarts each engagement)
             "n": int(len(recs)),
@@ -72,6 +80,9 @@ class FrameBuilder:
         }
         for k, v in vals.items():
             with np.errstate(invalid="ignore"):
-                out[k] = [_num(v[-1]), _num(np.nanmin(v)) if np.isfinite(v).any() else None,
-                          _num(np.nanmax(v)) if np.isfinite(v).any() else None]
+                out[k] = [
+                    _num(v[-1]),
+                    _num(np.nanmin(v)) if np.isfinite(v).any() else None,
+                    _num(np.nanmax(v)) if np.isfinite(v).any() else None,
+                ]
         return out

@@ -17,6 +17,7 @@ Frames are built at a fixed display rate (``rate_hz``, 30 by default) and
 put into a bounded queue per browser; a browser that does not keep up loses
 frames (counted, and shown on its page), never the server's time.
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -105,9 +106,14 @@ class Source:
 
 
 class Scope:
-    def __init__(self, cfg: Config, rate_hz: float = 30.0, window_s: float = 10.0,
-                 status: Optional[Callable[[], Dict[str, Any]]] = None,
-                 bind: str = "127.0.0.1") -> None:
+    def __init__(
+        self,
+        cfg: Config,
+        rate_hz: float = 30.0,
+        window_s: float = 10.0,
+        status: Optional[Callable[[], Dict[str, Any]]] = None,
+        bind: str = "127.0.0.1",
+    ) -> None:
         self.cfg = cfg
         self.rate_hz = rate_hz
         self.window_s = window_s
@@ -125,12 +131,17 @@ class Scope:
     def meta(self) -> Dict[str, Any]:
         s = self.cfg["safety"]
         return {
-            "type": "meta", "controller": self.cfg["controller"]["kind"],
-            "period_s": self.cfg["loop"]["period_s"], "rate_hz": self.rate_hz,
-            "window_s": self.window_s, "tau_max_nm": s["tau_max_nm"],
-            "q2_limit_rad": s["q2_limit_rad"], "q1_limit_rad": s["q1_limit_rad"],
+            "type": "meta",
+            "controller": self.cfg["controller"]["kind"],
+            "period_s": self.cfg["loop"]["period_s"],
+            "rate_hz": self.rate_hz,
+            "window_s": self.window_s,
+            "tau_max_nm": s["tau_max_nm"],
+            "q2_limit_rad": s["q2_limit_rad"],
+            "q1_limit_rad": s["q1_limit_rad"],
             "signals": [{"key": k, "label": lab, "unit": u} for k, lab, u in SIGNALS],
-            "audience": audience(self.bind), "read_only": True,
+            "audience": audience(self.bind),
+            "read_only": True,
         }
 
     def _socket_status(self) -> Dict[str, Any]:
@@ -143,9 +154,19 @@ class Scope:
         while True:
             try:
                 st = await loop.run_in_executor(None, self._status_fn)
-                self.status = {k: st.get(k) for k in ("state", "loop_state", "trip_cause",
-                                                       "ticks", "overruns", "ring_drops",
-                                                       "wake_latency_us_max", "log")}
+                self.status = {
+                    k: st.get(k)
+                    for k in (
+                        "state",
+                        "loop_state",
+                        "trip_cause",
+                        "ticks",
+                        "overruns",
+                        "ring_drops",
+                        "wake_latency_us_max",
+                        "log",
+                    )
+                }
             except Exception as e:  # no daemon: the page says so
                 self.status = {"state": "no daemon", "error": str(e)[:200]}
             await asyncio.sleep(1.0)
@@ -165,9 +186,17 @@ class Scope:
                 last_sent = now
             elif now - last_sent > 1.0:  # no records: say why, once a second (not kept)
                 last_sent = now
-                self.publish(json.dumps({"type": "idle", "daemon": self.status,
-                                         "ring": self.source.name,
-                                         "ring_error": self.source.error}), keep=False)
+                self.publish(
+                    json.dumps(
+                        {
+                            "type": "idle",
+                            "daemon": self.status,
+                            "ring": self.source.name,
+                            "ring_error": self.source.error,
+                        }
+                    ),
+                    keep=False,
+                )
             delay = nxt - time.monotonic()
             if delay < -1.0:  # far behind (suspended): do not catch up in a burst
                 nxt = time.monotonic()
@@ -232,8 +261,10 @@ class Scope:
         return app
 
     async def _start(self, app: web.Application) -> None:
-        self._tasks = [asyncio.ensure_future(self._produce()),
-                       asyncio.ensure_future(self._poll_status())]
+        self._tasks = [
+            asyncio.ensure_future(self._produce()),
+            asyncio.ensure_future(self._poll_status()),
+        ]
 
     async def _stop(self, app: web.Application) -> None:
         for t in self._tasks:
@@ -242,8 +273,9 @@ class Scope:
             await c.ws.close()
 
 
-def serve(cfg: Config, port: int, bind: str, rate_hz: float, window_s: float,
-          say: Callable[[str], None]) -> None:
+def serve(
+    cfg: Config, port: int, bind: str, rate_hz: float, window_s: float, say: Callable[[str], None]
+) -> None:
     """Run the scope until interrupted; prints the URL and who can see it."""
     scope = Scope(cfg, rate_hz=rate_hz, window_s=window_s, bind=bind)
 
@@ -255,8 +287,10 @@ def serve(cfg: Config, port: int, bind: str, rate_hz: float, window_s: float,
         addrs = runner.addresses
         real_port = addrs[0][1] if addrs else port
         host = f"[{bind}]" if ":" in bind else bind
-        say(f"furuta-rt scope: http://{host}:{real_port}/  ({audience(bind)}; read-only: it "
-            f"cannot arm, disarm or set; {rate_hz:g} Hz, ring {scope.source.name})")
+        say(
+            f"furuta-rt scope: http://{host}:{real_port}/  ({audience(bind)}; read-only: it "
+            f"cannot arm, disarm or set; {rate_hz:g} Hz, ring {scope.source.name})"
+        )
         try:
             while True:
                 await asyncio.sleep(3600)

@@ -33,6 +33,7 @@ Hurwitz for any Delta2 and (67) fails.  With Table I that bound is 725 1/s
 paper's Delta1 = 6 gives an A with a positive real eigenvalue.  The Hurwitz
 verdicts here come from the eigenvalues, not from (66) alone.
 """
+
 from __future__ import annotations
 
 import math
@@ -68,10 +69,10 @@ Array = np.ndarray
 #: what each friction option of :func:`internal_dynamics` includes.
 FRICTION_TERMS: Dict[str, str] = {
     "viscous": "viscous theta7 dq2 only, as eqs. (61)/(64) of the paper; "
-               "the Coulomb term theta9 tanh(beta dq2) is not included",
+    "the Coulomb term theta9 tanh(beta dq2) is not included",
     "coulomb_linearized": "viscous theta7 dq2 plus the Coulomb term linearised at dq2 = 0 "
-                          "(theta9 tanh(beta dq2) ~ theta9 beta dq2): theta7 -> theta7 + theta9 beta "
-                          "in (64)-(66); valid only for |dq2| << 1/beta",
+    "(theta9 tanh(beta dq2) ~ theta9 beta dq2): theta7 -> theta7 + theta9 beta "
+    "in (64)-(66); valid only for |dq2| << 1/beta",
 }
 
 #: what each friction option of :func:`linearize_error_dynamics` includes.
@@ -79,7 +80,7 @@ LIN_FRICTION_TERMS: Dict[str, str] = {
     "none": "no friction: theta6..theta9 set to zero",
     "viscous": "viscous theta6 dq1, theta7 dq2 (Table I); Coulomb terms not included",
     "full": "viscous plus the Coulomb terms linearised at dq = 0: damping "
-            "theta6 + theta8 beta, theta7 + theta9 beta; valid only for |dq| << 1/beta",
+    "theta6 + theta8 beta, theta7 + theta9 beta; valid only for |dq| << 1/beta",
 }
 
 
@@ -125,7 +126,9 @@ def gz_sum(theta: Theta, q2: Any) -> Array:
     return (th[3] - th[2] * c) / det
 
 
-def ot_singular_q2(theta: Theta, r_star: float, h: float, variant: str = "printed") -> Optional[float]:
+def ot_singular_q2(
+    theta: Theta, r_star: float, h: float, variant: str = "printed"
+) -> Optional[float]:
     """|q2| where the denominator of G(q2) in eq. (56) vanishes, or None if never.
 
     Denominator theta3 h cos^2 q2 - th r*, th = theta2 as printed (``"printed"``)
@@ -168,7 +171,9 @@ def theta7_effective(theta: Theta, friction: str, beta: float) -> float:
     raise ValueError(f"friction must be one of {sorted(FRICTION_TERMS)}, got {friction!r}")
 
 
-def internal_matrix(theta: Theta, delta1: float, delta2: float, theta7: Optional[float] = None) -> Array:
+def internal_matrix(
+    theta: Theta, delta1: float, delta2: float, theta7: Optional[float] = None
+) -> Array:
     """A of eq. (64) (= eq. (22), the Jacobian of w1(0, eta) at eta = 0).
 
     ``theta7`` overrides theta7 of ``theta`` (theta7 + theta9 beta for the
@@ -178,11 +183,13 @@ def internal_matrix(theta: Theta, delta1: float, delta2: float, theta7: Optional
     t4, t5 = th[3], th[4]
     t7 = th[6] if theta7 is None else float(theta7)
     G10, G20 = g_origin(th)
-    return np.array([
-        [delta1 * G10, delta2 * G10, G10],
-        [-delta1 * G20, -delta2 * G20, -G10],
-        [t7 * delta1 * G20 / t4, (t5 + t7 * delta2 * G20) / t4, t7 * G10 / t4],
-    ])
+    return np.array(
+        [
+            [delta1 * G10, delta2 * G10, G10],
+            [-delta1 * G20, -delta2 * G20, -G10],
+            [t7 * delta1 * G20 / t4, (t5 + t7 * delta2 * G20) / t4, t7 * G10 / t4],
+        ]
+    )
 
 
 def kappa1(theta: Theta, delta1: float, theta7: Optional[float] = None) -> float:
@@ -206,7 +213,7 @@ def kappa2(theta: Theta, delta1: float, theta7: Optional[float] = None) -> Optio
     den = G20 * t7 * delta1 - G20 * t5
     if den == 0.0:
         return None
-    num = G10 * t7 * delta1 ** 2 + (G10 * t7 ** 2 / t4 - G10 * t5 - t5) * delta1
+    num = G10 * t7 * delta1**2 + (G10 * t7**2 / t4 - G10 * t5 - t5) * delta1
     return float(num / den - G10 * t5 * t7 / t4 / den)
 
 
@@ -215,13 +222,21 @@ def routh_cubic(A: Array) -> Dict[str, Any]:
     A = np.asarray(A, dtype=float)
     c = np.real(np.poly(A))
     c2, c1, c0 = float(c[1]), float(c[2]), float(c[3])
-    return {"c2": c2, "c1": c1, "c0": c0,
-            "c2_pos": c2 > 0, "c1_pos": c1 > 0, "c0_pos": c0 > 0, "c2c1_gt_c0": c2 * c1 > c0,
-            "hurwitz": c2 > 0 and c1 > 0 and c0 > 0 and c2 * c1 > c0}
+    return {
+        "c2": c2,
+        "c1": c1,
+        "c0": c0,
+        "c2_pos": c2 > 0,
+        "c1_pos": c1 > 0,
+        "c0_pos": c0 > 0,
+        "c2c1_gt_c0": c2 * c1 > c0,
+        "hurwitz": c2 > 0 and c1 > 0 and c0 > 0 and c2 * c1 > c0,
+    }
 
 
-def internal_dynamics(theta: Theta, delta1: float, delta2: float, friction: str = "viscous",
-                      beta: float = 100.0) -> Dict[str, Any]:
+def internal_dynamics(
+    theta: Theta, delta1: float, delta2: float, friction: str = "viscous", beta: float = 100.0
+) -> Dict[str, Any]:
     """A of eq. (64), its eigenvalues, kappa1 (65), kappa2 (66) and the Hurwitz verdict.
 
     ``friction``: ``"viscous"`` (the paper's (64)) or ``"coulomb_linearized"``
@@ -264,15 +279,23 @@ def _G12(th: Array, eta2: Array) -> Tuple[Array, Array]:
     return th[3] / den, -th[2] * c / den
 
 
-def _eta_rates(th: Array, delta1: float, delta2: float, zeta1: Array, eta: Array) -> Tuple[Array, Array]:
+def _eta_rates(
+    th: Array, delta1: float, delta2: float, zeta1: Array, eta: Array
+) -> Tuple[Array, Array]:
     """deta1/dt = de1 and deta2/dt = de2 from the inverse transformation (17): w11, w12 of (61)."""
     G1, G2 = _G12(th, eta[..., 1])
     s = delta1 * eta[..., 0] + delta2 * eta[..., 1] - zeta1
     return -G1 * (s + eta[..., 2]), -G2 * s + G1 * eta[..., 2]
 
 
-def w1(theta: Theta, delta1: float, delta2: float, zeta1: Any, eta: Any,
-       coulomb_beta: Optional[float] = None) -> Array:
+def w1(
+    theta: Theta,
+    delta1: float,
+    delta2: float,
+    zeta1: Any,
+    eta: Any,
+    coulomb_beta: Optional[float] = None,
+) -> Array:
     """w1(zeta1, eta) of eq. (61), vectorised over the leading axes of ``eta`` (..., 3).
 
     w11 = -G1 (Delta1 eta1 + Delta2 eta2 + eta3 - zeta1), w12 = -G2 (Delta1 eta1
@@ -287,16 +310,20 @@ def w1(theta: Theta, delta1: float, delta2: float, zeta1: Any, eta: Any,
     zeta1 = np.asarray(zeta1, dtype=float)
     d1, d2 = _eta_rates(th, delta1, delta2, zeta1, eta)
     e2 = eta[..., 1]
-    w13 = (-(th[2] / th[3]) * np.sin(e2) * d1 * d2
-           + th[1] / (2.0 * th[3]) * np.sin(2.0 * e2) * d1 ** 2
-           + th[4] / th[3] * np.sin(e2)
-           - th[6] / th[3] * d2)
+    w13 = (
+        -(th[2] / th[3]) * np.sin(e2) * d1 * d2
+        + th[1] / (2.0 * th[3]) * np.sin(2.0 * e2) * d1**2
+        + th[4] / th[3] * np.sin(e2)
+        - th[6] / th[3] * d2
+    )
     if coulomb_beta is not None:
         w13 = w13 - th[8] / th[3] * np.tanh(coulomb_beta * d2)
     return np.stack([d1, d2, w13], axis=-1)
 
 
-def w2(theta: Theta, delta1: float, delta2: float, zeta1: Any, eta: Any, dqd1: Any, ddqd1: Any) -> Array:
+def w2(
+    theta: Theta, delta1: float, delta2: float, zeta1: Any, eta: Any, dqd1: Any, ddqd1: Any
+) -> Array:
     """w2(t, zeta1, eta) of eq. (62): [0, 0, w23], vectorised like :func:`w1`.
 
     w23 = (theta3/theta4) cos(eta2) ddqd1 + theta2/(2 theta4) sin(2 eta2) dqd1^2
@@ -309,9 +336,11 @@ def w2(theta: Theta, delta1: float, delta2: float, zeta1: Any, eta: Any, dqd1: A
     ddqd1 = np.asarray(ddqd1, dtype=float)
     d1, _ = _eta_rates(th, delta1, delta2, zeta1, eta)
     e2 = eta[..., 1]
-    w23 = (th[2] / th[3] * np.cos(e2) * ddqd1
-           + th[1] / (2.0 * th[3]) * np.sin(2.0 * e2) * dqd1 ** 2
-           - th[1] / th[3] * np.sin(2.0 * e2) * dqd1 * d1)
+    w23 = (
+        th[2] / th[3] * np.cos(e2) * ddqd1
+        + th[1] / (2.0 * th[3]) * np.sin(2.0 * e2) * dqd1**2
+        - th[1] / th[3] * np.sin(2.0 * e2) * dqd1 * d1
+    )
     zero = np.zeros_like(w23)
     return np.stack([zero, zero, w23], axis=-1)
 
@@ -321,8 +350,9 @@ def w2(theta: Theta, delta1: float, delta2: float, zeta1: Any, eta: Any, dqd1: A
 # ---------------------------------------------------------------------------
 
 
-def linearize_error_dynamics(theta: Theta, beta: float = 100.0,
-                             friction: str = "viscous") -> Tuple[Array, Array]:
+def linearize_error_dynamics(
+    theta: Theta, beta: float = 100.0, friction: str = "viscous"
+) -> Tuple[Array, Array]:
     """(A_lin, B) of the open-loop error dynamics (6) at x = 0, q_d = 0: eq. (51) is A_lin - B K_PD.
 
     Analytic Jacobian (the tests check it against finite differences of the
@@ -365,8 +395,10 @@ def check_conjugate_pairs(poles: Sequence[complex]) -> Array:
             continue
         match = [i for i, u in enumerate(rest) if abs(u - v.conjugate()) <= 1e-9 * scale]
         if not match:
-            raise ValueError(f"complex pole {v} has no conjugate partner {v.conjugate()} "
-                             "(give complex poles in conjugate pairs)")
+            raise ValueError(
+                f"complex pole {v} has no conjugate partner {v.conjugate()} "
+                "(give complex poles in conjugate pairs)"
+            )
         rest.pop(match[0])
     return p
 
@@ -395,8 +427,9 @@ def place_poles(A: Array, B: Array, poles: Sequence[complex]) -> Array:
     return np.linalg.solve(Co.T, last) @ phi
 
 
-def place_pid(poles: Sequence[complex], theta: Theta, beta: float = 100.0,
-              friction: str = "viscous") -> Array:
+def place_pid(
+    poles: Sequence[complex], theta: Theta, beta: float = 100.0, friction: str = "viscous"
+) -> Array:
     """K_PD = [kp1, kp2, kd1, kd2] of eq. (49), tau = -K_PD x, with eig(A_lin - B K_PD) = poles (50)-(51).
 
     A_lin, B from :func:`linearize_error_dynamics`.  For the paper's poles
@@ -410,8 +443,12 @@ def place_pid(poles: Sequence[complex], theta: Theta, beta: float = 100.0,
     return place_poles(A, B, poles)
 
 
-def closed_loop_eigenvalues(theta: Theta, k_pd: Union[Sequence[float], np.ndarray], beta: float = 100.0,
-                            friction: str = "viscous") -> Array:
+def closed_loop_eigenvalues(
+    theta: Theta,
+    k_pd: Union[Sequence[float], np.ndarray],
+    beta: float = 100.0,
+    friction: str = "viscous",
+) -> Array:
     """Eigenvalues of A_lin - B K_PD, eq. (51)."""
     A, B = linearize_error_dynamics(theta, beta, friction)
     K = np.asarray(k_pd, dtype=float).reshape(1, 4)

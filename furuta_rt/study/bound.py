@@ -3,6 +3,7 @@ of Aguilar-Avelar & Moreno-Valenzuela (2016), and whether its conditions can
 hold for a reference.  numpy only; the internal dynamics it bounds are in
 :mod:`furuta_rt.study.analysis`.
 """
+
 from __future__ import annotations
 
 import math
@@ -70,10 +71,19 @@ def _spec(J: Array) -> Array:
     return np.linalg.norm(J, ord=2, axis=(-2, -1))
 
 
-def ultimate_bound(theta: Theta, beta: float, gains: Mapping[str, float], r: float,
-                   Q: Optional[Any] = None, eps: float = 1.0, gamma: Optional[float] = None,
-                   delta: float = 1.0, n_samples: int = 4000, seed: int = 0,
-                   friction: str = "viscous") -> Dict[str, Any]:
+def ultimate_bound(
+    theta: Theta,
+    beta: float,
+    gains: Mapping[str, float],
+    r: float,
+    Q: Optional[Any] = None,
+    eps: float = 1.0,
+    gamma: Optional[float] = None,
+    delta: float = 1.0,
+    n_samples: int = 4000,
+    seed: int = 0,
+    friction: str = "viscous",
+) -> Dict[str, Any]:
     """An estimate of mu (42) and the ultimate bound b (45) of Proposition 1.
 
     ``gains``: ``kp``, ``delta1``, ``delta2`` of tau_fl.  ``delta`` bounds
@@ -99,8 +109,10 @@ def ultimate_bound(theta: Theta, beta: float, gains: Mapping[str, float], r: flo
     th = theta_array(theta)
     region = fl_region_q2(th)
     if not 0.0 < r < region:
-        raise ValueError(f"r must lie in (0, arccos(theta4/theta3) = {region:.4f}) rad so that "
-                         "H of (16) stays invertible on B_r")
+        raise ValueError(
+            f"r must lie in (0, arccos(theta4/theta3) = {region:.4f}) rad so that "
+            "H of (16) stays invertible on B_r"
+        )
     kp, d1, d2 = float(gains["kp"]), float(gains["delta1"]), float(gains["delta2"])
     t7 = theta7_effective(th, friction, beta)
     cb = beta if friction == "coulomb_linearized" else None
@@ -123,7 +135,10 @@ def ultimate_bound(theta: Theta, beta: float, gains: Mapping[str, float], r: flo
     def psi(eta: Array) -> Array:  # eq. (24)
         return w1(th, d1, d2, 0.0, eta, cb) - eta @ A.T
 
-    eta0 = Z[:, :3] * np.minimum(1.0, r / np.maximum(np.linalg.norm(Z[:, :3], axis=1), 1e-300))[:, None]
+    eta0 = (
+        Z[:, :3]
+        * np.minimum(1.0, r / np.maximum(np.linalg.norm(Z[:, :3], axis=1), 1e-300))[:, None]
+    )
     k0 = float(np.max(_spec(_jac(sigma, Z))))
     c0 = float(np.max(_spec(_jac(psi, eta0))))
     c1 = float(np.max(np.linalg.norm(w2(th, d1, d2, 0.0, eta0, T[:, 0], T[:, 1]), axis=1)))
@@ -140,11 +155,15 @@ def ultimate_bound(theta: Theta, beta: float, gains: Mapping[str, float], r: flo
         reasons.append("P of (31) is not positive definite")
     if lam_Q0 <= 0:
         if c0 * normP >= lam_Q:
-            reasons.append(f"lambda_min(Q0) = {lam_Q0:.4g} <= 0 for every eps: c0 ||P|| = "
-                           f"{c0 * normP:.4g} >= lambda_min(Q) = {lam_Q:.4g}")
+            reasons.append(
+                f"lambda_min(Q0) = {lam_Q0:.4g} <= 0 for every eps: c0 ||P|| = "
+                f"{c0 * normP:.4g} >= lambda_min(Q) = {lam_Q:.4g}"
+            )
         else:
-            reasons.append(f"lambda_min(Q0) = {lam_Q0:.4g} <= 0: the coupling eps ||P|| k0 / 2 = "
-                           f"{-off:.4g} is too large for this eps")
+            reasons.append(
+                f"lambda_min(Q0) = {lam_Q0:.4g} <= 0: the coupling eps ||P|| k0 / 2 = "
+                f"{-off:.4g} is too large for this eps"
+            )
     g = gamma
     if g is None:
         g = 0.5 * lam_Q0 if lam_Q0 > 0 else None
@@ -163,22 +182,39 @@ def ultimate_bound(theta: Theta, beta: float, gains: Mapping[str, float], r: flo
             reasons.append(f"r = {r:g} <= b = {b:.4g}: B_r does not contain the ultimate bound")
     return {
         "method": "k0, c0, c1 estimated by random sampling of ||d sigma/dz||, ||d Psi/d eta|| "
-                  "and ||w2(t, 0, eta)|| over B_r (and |dqd1|, |ddqd1| <= delta); an estimate: "
-                  "lower bounds on the true maxima, so mu and b are lower bounds too",
+        "and ||w2(t, 0, eta)|| over B_r (and |dqd1|, |ddqd1| <= delta); an estimate: "
+        "lower bounds on the true maxima, so mu and b are lower bounds too",
         "friction_terms": FRICTION_TERMS[friction],
-        "r": float(r), "eps": float(eps), "delta": float(delta),
-        "n_samples": int(n_samples), "seed": int(seed),
-        "A": A.tolist(), "P": P.tolist(), "norm_P": normP, "lambda_min_Q": lam_Q,
-        "k0": k0, "c0": c0, "c1": c1,
-        "Q0": Q0.tolist(), "lambda_min_Q0": lam_Q0,
+        "r": float(r),
+        "eps": float(eps),
+        "delta": float(delta),
+        "n_samples": int(n_samples),
+        "seed": int(seed),
+        "A": A.tolist(),
+        "P": P.tolist(),
+        "norm_P": normP,
+        "lambda_min_Q": lam_Q,
+        "k0": k0,
+        "c0": c0,
+        "c1": c1,
+        "Q0": Q0.tolist(),
+        "lambda_min_Q0": lam_Q0,
         "gamma": None if g is None else float(g),
-        "mu": None if mu is None else float(mu), "b": b,
-        "applies": not reasons, "reasons": reasons,
+        "mu": None if mu is None else float(mu),
+        "b": b,
+        "applies": not reasons,
+        "reasons": reasons,
     }
 
 
-def bound_feasibility(theta: Theta, delta1: float, delta2: float, ddqd1_max: float,
-                      beta: float = 100.0, friction: str = "viscous") -> Dict[str, Any]:
+def bound_feasibility(
+    theta: Theta,
+    delta1: float,
+    delta2: float,
+    ddqd1_max: float,
+    beta: float = 100.0,
+    friction: str = "viscous",
+) -> Dict[str, Any]:
     """A necessary condition of Proposition 1's bound, for every Q, eps, gamma and r (exact, no sampling).
 
     For an eigenvector v of A with Re(lambda) = -alpha (the slowest mode),
@@ -197,13 +233,28 @@ def bound_feasibility(theta: Theta, delta1: float, delta2: float, ddqd1_max: flo
     alpha = float(-np.max(np.linalg.eigvals(A).real))
     region = fl_region_q2(th)
     if alpha <= 0:
-        return {"alpha": alpha, "c1_lower": None, "b_lower": None, "r_max": region, "feasible": False,
-                "friction_terms": FRICTION_TERMS[friction],
-                "reason": "A is not Hurwitz"}
+        return {
+            "alpha": alpha,
+            "c1_lower": None,
+            "b_lower": None,
+            "r_max": region,
+            "feasible": False,
+            "friction_terms": FRICTION_TERMS[friction],
+            "reason": "A is not Hurwitz",
+        }
     c1_lower = float(th[2] / th[3] * abs(ddqd1_max))
     b_lower = c1_lower / alpha
     ok = b_lower < region
-    return {"alpha": alpha, "c1_lower": c1_lower, "b_lower": b_lower, "r_max": region,
-            "feasible": bool(ok), "friction_terms": FRICTION_TERMS[friction],
-            "reason": (f"b > (theta3/theta4) max|ddqd1| / alpha = {b_lower:.4f} rad "
-                       + ("<" if ok else ">=") + f" arccos(theta4/theta3) = {region:.4f} rad")}
+    return {
+        "alpha": alpha,
+        "c1_lower": c1_lower,
+        "b_lower": b_lower,
+        "r_max": region,
+        "feasible": bool(ok),
+        "friction_terms": FRICTION_TERMS[friction],
+        "reason": (
+            f"b > (theta3/theta4) max|ddqd1| / alpha = {b_lower:.4f} rad "
+            + ("<" if ok else ">=")
+            + f" arccos(theta4/theta3) = {region:.4f} rad"
+        ),
+    }

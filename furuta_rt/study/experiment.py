@@ -11,6 +11,7 @@ End states (:data:`END_STATES`): ``COMPLETED`` (control stayed engaged up to
 ``experiment.duration_s``), ``TRIPPED`` (a hard limit or fault latched zero
 torque), ``STOPPED`` (stopped before the end: a signal, ``stop``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -53,8 +54,7 @@ def run_window(cfg: Config, recs: np.ndarray) -> np.ndarray:
     swing-up before the first catch, whose t is 0)."""
     dur = cfg["experiment"]["duration_s"]
     before_catch = ((recs["flags"] & lib.FR_RECF_SWINGUP) != 0) & (recs["t"] == 0)
-    return recs[(recs["state"] == lib.FR_STATE_ENGAGED) & (recs["t"] <= dur + 1e-9)
-                & ~before_catch]
+    return recs[(recs["state"] == lib.FR_STATE_ENGAGED) & (recs["t"] <= dur + 1e-9) & ~before_catch]
 
 
 def end_state(cfg: Config, recs: np.ndarray, trip_cause: str = "none") -> str:
@@ -76,13 +76,25 @@ def batch_end_state(r: Any) -> str:
     return COMPLETED if r.state == lib.FR_STATE_ENGAGED else STOPPED
 
 
-def judge(cfg: Config, recs: np.ndarray, trip_cause: str, wall_s: float,
-          loop: Optional[Dict[str, Any]] = None, log_path: Optional[str] = None) -> RunResult:
+def judge(
+    cfg: Config,
+    recs: np.ndarray,
+    trip_cause: str,
+    wall_s: float,
+    loop: Optional[Dict[str, Any]] = None,
+    log_path: Optional[str] = None,
+) -> RunResult:
     """The indexes over the configured window and the end state of a run."""
     t1, t2 = cfg["experiment"]["window_s"]
-    return RunResult(recs, safe_indexes(run_window(cfg, recs), t1, t2), wall_s,
-                     loop=loop or {}, trip_cause=trip_cause,
-                     state=end_state(cfg, recs, trip_cause), log_path=log_path)
+    return RunResult(
+        recs,
+        safe_indexes(run_window(cfg, recs), t1, t2),
+        wall_s,
+        loop=loop or {},
+        trip_cause=trip_cause,
+        state=end_state(cfg, recs, trip_cause),
+        log_path=log_path,
+    )
 
 
 def free_run(cfg: Config) -> RunResult:
@@ -106,9 +118,16 @@ def safe_indexes(recs: np.ndarray, t1: float, t2: float) -> Dict[str, Any]:
         return metrics.run_indexes(recs, t1, t2)
     except ValueError:
         nan = float("nan")
-        return {"mav_e": nan, "rms_e": nan, "rms_tau": nan, "iae": nan, "ise": nan,
-                "iae_fit": {"m": nan, "b": nan}, "ise_fit": {"m": nan, "b": nan},
-                "window": [t1, t2]}
+        return {
+            "mav_e": nan,
+            "rms_e": nan,
+            "rms_tau": nan,
+            "iae": nan,
+            "ise": nan,
+            "iae_fit": {"m": nan, "b": nan},
+            "ise_fit": {"m": nan, "b": nan},
+            "window": [t1, t2],
+        }
 
 
 def summary(result: RunResult) -> Dict[str, Any]:

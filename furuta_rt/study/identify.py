@@ -22,6 +22,7 @@ Nothing here moves a motor: :func:`run_excitation` runs an experiment
 through the ordinary loop (free-run on a simulated rig; real time through
 the supervisor's arming on hardware), everything else is offline.
 """
+
 from __future__ import annotations
 
 import copy
@@ -38,15 +39,17 @@ from furuta_rt.core import lib, trip_name
 from furuta_rt.hw import backends
 from furuta_rt.runtime import logs
 from furuta_rt.study import experiment
+from furuta_rt.study.regression import (
+    THETA_NAMES,
+    IdentifyError,
+    consistency,
+    fit,
+    lambda_filter,
+    prediction_error,
+    zero_phase_lowpass,
+)
 
 Config = Dict[str, Any]
-
-THETA_NAMES = [f"theta{i}" for i in range(1, 10)]
-
-
-class IdentifyError(Exception):
-    """Identification refused: the message names what is wrong."""
-
 
 # ---- the excitation ---------------------------------------------------------------
 
@@ -90,11 +93,16 @@ def excitation_config(cfg: Config, variant: int = 0) -> Config:
     out = copy.deepcopy(cfg)
     amps, freqs, phases = tones(ic, variant)
     out["controller"]["kind"] = "armpd"
-    out["controller"]["armpd"] = {"kp_nm_per_rad": ic["kp_nm_per_rad"],
-                                  "kd_nm_s_per_rad": ic["kd_nm_s_per_rad"]}
-    out["reference"].update(shape="multisine", offset_rad=0.0, ramp_s=ic["ramp_s"],
-                            multisine={"amplitudes_rad": amps, "frequencies_hz": freqs,
-                                       "phases_rad": phases})
+    out["controller"]["armpd"] = {
+        "kp_nm_per_rad": ic["kp_nm_per_rad"],
+        "kd_nm_s_per_rad": ic["kd_nm_s_per_rad"],
+    }
+    out["reference"].update(
+        shape="multisine",
+        offset_rad=0.0,
+        ramp_s=ic["ramp_s"],
+        multisine={"amplitudes_rad": amps, "frequencies_hz": freqs, "phases_rad": phases},
+    )
     out["experiment"]["duration_s"] = ic["duration_s"]
     out["experiment"]["window_s"] = [0.0, ic["duration_s"]]
     # the simulated rigs start hanging; a real one must (backend.s626.pendulum_at_start)
@@ -120,8 +128,11 @@ def reference_peaks(ref: Dict[str, Any], duration_s: float) -> Tuple[float, floa
     t = np.arange(0.0, duration_s, 1e-3)
     arg = np.outer(t, w) + ph
     s, c = np.sin(arg), np.cos(arg)
-    return (float(np.max(np.abs(ref["offset_rad"] + s @ a))), float(np.max(np.abs(c @ (a * w)))),
-            float(np.max(np.abs(s @ (a * w * w)))))
+    return (
+        float(np.max(np.abs(ref["offset_rad"] + s @ a))),
+        float(np.max(np.abs(c @ (a * w)))),
+        float(np.max(np.abs(s @ (a * w * w)))),
+    )
 
 
 def predict_peaks(xcfg: Config) -> Dict[str, float]:
@@ -133,14 +144,22 @@ def predict_peaks(xcfg: Config) -> Dict[str, float]:
     p["plant"]["model"] = {k: None for k in p["plant"]["model"]}
     p["plant"]["counts_per_rev"] = 0
     p["plant"]["tau_max_nm"] = max(p["plant"]["tau_max_nm"], p["safety"]["tau_max_nm"])
-    p["safety"].update(q1_limit_rad=0.0, dq1_limit_rad_s=0.0, dq2_limit_rad_s=0.0,
-                       jump_limit_rad=0.0, max_consecutive_overruns=0, encoder_stale_s=0.0)
+    p["safety"].update(
+        q1_limit_rad=0.0,
+        dq1_limit_rad_s=0.0,
+        dq2_limit_rad_s=0.0,
+        jump_limit_rad=0.0,
+        max_consecutive_overruns=0,
+        encoder_stale_s=0.0,
+    )
     p["loop"]["pacing"] = "free_run"
     recs = experiment.free_run(p).records
-    return {"q1_rad": float(np.max(np.abs(recs["q1"]))),
-            "dq1_rad_s": float(np.max(np.abs(recs["dq1_est"]))),
-            "dq2_rad_s": float(np.max(np.abs(recs["dq2_est"]))),
-            "tau_cmd_nm": float(np.max(np.abs(recs["tau_cmd"])))}
+    return {
+        "q1_rad": float(np.max(np.abs(recs["q1"]))),
+        "dq1_rad_s": float(np.max(np.abs(recs["dq1_est"]))),
+        "dq2_rad_s": float(np.max(np.abs(recs["dq2_est"]))),
+        "tau_cmd_nm": float(np.max(np.abs(recs["tau_cmd"]))),
+    }
 
 
 def check_limits(cfg: Config, xcfg: Config) -> List[str]:
@@ -157,25 +176,38 @@ def check_limits(cfg: Config, xcfg: Config) -> List[str]:
     out = []
     q1 = max(qmax, pk["q1_rad"])
     if s["q1_limit_rad"] > 0 and q1 > 0.8 * s["q1_limit_rad"]:
-        out.append(f"identify.arm_amplitude_rad / reversal_amplitude_rad: the arm would reach "
-                   f"{q1:.3f} rad, beyond 80 % of safety.q1_limit_rad = {s['q1_limit_rad']:g} rad")
+        out.append(
+            f"identify.arm_amplitude_rad / reversal_amplitude_rad: the arm would reach "
+            f"{q1:.3f} rad, beyond 80 % of safety.q1_limit_rad = {s['q1_limit_rad']:g} rad"
+        )
     dq1 = max(dqmax, pk["dq1_rad_s"])
     if s["dq1_limit_rad_s"] > 0 and dq1 > 0.8 * s["dq1_limit_rad_s"]:
-        out.append(f"identify.f_max_hz / arm_amplitude_rad: the arm's speed would reach "
-                   f"{dq1:.2f} rad/s, beyond 80 % of safety.dq1_limit_rad_s = "
-                   f"{s['dq1_limit_rad_s']:g} rad/s")
+        out.append(
+            f"identify.f_max_hz / arm_amplitude_rad: the arm's speed would reach "
+            f"{dq1:.2f} rad/s, beyond 80 % of safety.dq1_limit_rad_s = "
+            f"{s['dq1_limit_rad_s']:g} rad/s"
+        )
     if s["dq2_limit_rad_s"] > 0 and pk["dq2_rad_s"] > 0.8 * s["dq2_limit_rad_s"]:
-        out.append(f"identify.arm_amplitude_rad: the pendulum's speed would reach "
-                   f"{pk['dq2_rad_s']:.2f} rad/s, beyond 80 % of safety.dq2_limit_rad_s = "
-                   f"{s['dq2_limit_rad_s']:g} rad/s")
+        out.append(
+            f"identify.arm_amplitude_rad: the pendulum's speed would reach "
+            f"{pk['dq2_rad_s']:.2f} rad/s, beyond 80 % of safety.dq2_limit_rad_s = "
+            f"{s['dq2_limit_rad_s']:g} rad/s"
+        )
     if pk["tau_cmd_nm"] > 1.5 * s["tau_max_nm"]:
-        out.append(f"identify.kp_nm_per_rad / arm_amplitude_rad: the PD would ask for "
-                   f"{pk['tau_cmd_nm']:.2f} N·m, more than 1.5 x safety.tau_max_nm = "
-                   f"{s['tau_max_nm']:g} N·m")
-    if cfg["backend"]["kind"] == "s626" and cfg["backend"]["s626"]["library"] != "simulated" \
-            and cfg["backend"]["s626"]["pendulum_at_start"] != "hanging":
-        out.append("backend.s626.pendulum_at_start: identification needs 'hanging' (the "
-                   "pendulum hangs at rest when the backend opens)")
+        out.append(
+            f"identify.kp_nm_per_rad / arm_amplitude_rad: the PD would ask for "
+            f"{pk['tau_cmd_nm']:.2f} N·m, more than 1.5 x safety.tau_max_nm = "
+            f"{s['tau_max_nm']:g} N·m"
+        )
+    if (
+        cfg["backend"]["kind"] == "s626"
+        and cfg["backend"]["s626"]["library"] != "simulated"
+        and cfg["backend"]["s626"]["pendulum_at_start"] != "hanging"
+    ):
+        out.append(
+            "backend.s626.pendulum_at_start: identification needs 'hanging' (the "
+            "pendulum hangs at rest when the backend opens)"
+        )
     return out
 
 
@@ -185,15 +217,16 @@ def check_limits(cfg: Config, xcfg: Config) -> List[str]:
 @dataclass
 class Run:
     """One excitation run's records (engaged ticks only) and how it ended."""
+
     t: np.ndarray
     q1: np.ndarray
     q2: np.ndarray
     tau: np.ndarray
     qd1: np.ndarray
-    tripped: str = ""          # the trip cause, "" if none
+    tripped: str = ""  # the trip cause, "" if none
     source: str = ""
-    tau_delay: float = 0.5     # periods from a record's position sample to the middle of
-                               # its torque's zero-order hold (torque_delay)
+    tau_delay: float = 0.5  # periods from a record's position sample to the middle of
+    # its torque's zero-order hold (torque_delay)
 
 
 def torque_delay(cfg: Config) -> float:
@@ -209,8 +242,9 @@ def torque_delay(cfg: Config) -> float:
     return 0.5
 
 
-def run_from_records(recs: np.ndarray, source: str, trip_name: Callable[[int], str],
-                     tau_delay: float = 0.5) -> Run:
+def run_from_records(
+    recs: np.ndarray, source: str, trip_name: Callable[[int], str], tau_delay: float = 0.5
+) -> Run:
     """The engaged part of a run's records; a trip is kept as its cause."""
     flags = np.asarray(recs["flags"])
     n = len(flags)
@@ -221,8 +255,12 @@ def run_from_records(recs: np.ndarray, source: str, trip_name: Callable[[int], s
     eng = np.asarray(recs["state"]) == lib.FR_STATE_ENGAGED
     idx = np.nonzero(eng)[0]
     if len(idx) == 0:
-        return Run(*(np.zeros(0),) * 5, tripped=tripped or "never engaged", source=source,
-                   tau_delay=tau_delay)
+        return Run(
+            *(np.zeros(0),) * 5,
+            tripped=tripped or "never engaged",
+            source=source,
+            tau_delay=tau_delay,
+        )
     # the first engagement's contiguous engaged ticks
     start = int(idx[0])
     off = np.nonzero(~eng[start:])[0]
@@ -231,8 +269,16 @@ def run_from_records(recs: np.ndarray, source: str, trip_name: Callable[[int], s
     def col(name: str) -> np.ndarray:
         return np.asarray(recs[name], float)[start:stop]
 
-    return Run(t=col("t"), q1=col("q1_m"), q2=np.unwrap(col("q2_m")), tau=col("tau"),
-               qd1=col("qd1"), tripped=tripped, source=source, tau_delay=tau_delay)
+    return Run(
+        t=col("t"),
+        q1=col("q1_m"),
+        q2=np.unwrap(col("q2_m")),
+        tau=col("tau"),
+        qd1=col("qd1"),
+        tripped=tripped,
+        source=source,
+        tau_delay=tau_delay,
+    )
 
 
 def load_logged_run(path: str, log_dir: Any = None) -> Run:
@@ -240,7 +286,6 @@ def load_logged_run(path: str, log_dir: Any = None) -> Run:
     or a path) or the npz of `furuta-rt run --log`.  Its torque timing
     comes from the config in the log's header."""
     from pathlib import Path
-
 
     p = Path(path)
     if p.suffix == ".npz":
@@ -265,8 +310,16 @@ def split_run(run: Run) -> Tuple[Run, Run]:
     h = len(run.t) // 2
 
     def part(sl: slice, what: str) -> Run:
-        return Run(run.t[sl], run.q1[sl], run.q2[sl], run.tau[sl], run.qd1[sl], run.tripped,
-                   f"{run.source} ({what} half)", run.tau_delay)
+        return Run(
+            run.t[sl],
+            run.q1[sl],
+            run.q2[sl],
+            run.tau[sl],
+            run.qd1[sl],
+            run.tripped,
+            f"{run.source} ({what} half)",
+            run.tau_delay,
+        )
 
     return part(slice(0, h), "first"), part(slice(h, None), "second")
 
@@ -284,50 +337,13 @@ def run_excitation(xcfg: Config, realtime: Optional[RealTimeRunner] = None) -> R
         res = experiment.free_run(xcfg)
         return run_from_records(res.records, "free-run", trip_name, torque_delay(xcfg))
     if realtime is None:
-        raise IdentifyError("this rig runs in real time (a hardware backend, or the simulated "
-                            "board on the wall clock): run `furuta-rt identify`, which runs it "
-                            "through the supervisor")
+        raise IdentifyError(
+            "this rig runs in real time (a hardware backend, or the simulated "
+            "board on the wall clock): run `furuta-rt identify`, which runs it "
+            "through the supervisor"
+        )
     recs, source = realtime(xcfg)
     return run_from_records(recs, source, trip_name, torque_delay(xcfg))
-
-
-# ---- signal processing ------------------------------------------------------------------
-
-
-def zero_phase_lowpass(x: np.ndarray, T: float, fc: float) -> np.ndarray:
-    """A zero-phase low-pass with the magnitude of a 4th-order Butterworth
-    run forwards and backwards (|H|^2 = 1/(1 + (f/fc)^8)), in the frequency
-    domain, the signal mirrored at both ends against edge effects."""
-    n = len(x)
-    pad = min(n - 1, int(round(1.0 / (fc * T))) * 4)
-    xp = np.concatenate([2 * x[0] - x[pad:0:-1], x, 2 * x[-1] - x[-2:-pad - 2:-1]])
-    f = np.fft.rfftfreq(len(xp), T)
-    h = 1.0 / (1.0 + (f / fc) ** 8)
-    y = np.fft.irfft(np.fft.rfft(xp) * h, len(xp))
-    return y[pad:pad + n]
-
-
-def lambda_filter(u: np.ndarray, T: float, lam: float) -> np.ndarray:
-    """F = lambda/(s + lambda) on each column of u (samples along axis 0),
-    discretised by the trapezoidal rule (Tustin), zero initial state:
-    y_k = a y_{k-1} + b (u_k + u_{k-1}), a = (2 - lam T)/(2 + lam T),
-    b = lam T/(2 + lam T)."""
-    a = (2.0 - lam * T) / (2.0 + lam * T)
-    b = lam * T / (2.0 + lam * T)
-    v = np.empty_like(u)
-    v[0] = b * u[0]
-    v[1:] = b * (u[1:] + u[:-1])
-    # y_k = a y_{k-1} + v_k in blocks: inside a block y = a^j (y0 + cumsum(v a^-j))
-    y = np.empty_like(u)
-    blk = max(1, min(len(u), int(20.0 / max(1e-12, -math.log(a))) if a > 0 else 1))
-    prev = np.zeros(u.shape[1:])
-    for s0 in range(0, len(u), blk):
-        seg = v[s0:s0 + blk]
-        j = np.arange(1, len(seg) + 1).reshape((-1,) + (1,) * (u.ndim - 1))
-        p = a ** j
-        y[s0:s0 + blk] = p * (prev + np.cumsum(seg / p, axis=0))
-        prev = y[s0 + len(seg) - 1]
-    return y
 
 
 def regressor(run: Run, T: float, beta: float, ic: Dict[str, Any]) -> Tuple[np.ndarray, ...]:
@@ -344,8 +360,10 @@ def regressor(run: Run, T: float, beta: float, ic: Dict[str, Any]) -> Tuple[np.n
     s, c = np.sin(q2), np.cos(q2)
     # the terms under d/dt (h) and the others (g), per column theta1..theta9
     h = np.stack([w1, s * s * w1, c * w2, c * w1, w2], axis=1)
-    g = np.stack([w1, np.tanh(beta * w1), s * w1 * w2, -s * c * w1 * w1, -s, w2,
-                  np.tanh(beta * w2), tau], axis=1)
+    g = np.stack(
+        [w1, np.tanh(beta * w1), s * w1 * w2, -s * c * w1 * w1, -s, w2, np.tanh(beta * w2), tau],
+        axis=1,
+    )
     Fh = lambda_filter(h, T, lam)
     Fg = lambda_filter(g, T, lam)
     dh = lam * (h - Fh)  # F[d/dt h]
@@ -371,110 +389,6 @@ def regressor(run: Run, T: float, beta: float, ic: Dict[str, Any]) -> Tuple[np.n
     return Phi1[sl], y1[sl], Phi2[sl]
 
 
-# ---- the fit ------------------------------------------------------------------------
-
-
-@dataclass
-class Fit:
-    theta: np.ndarray
-    theta_std: np.ndarray
-    cond: float
-    weights: Tuple[float, float]
-    residual_rms: Tuple[float, float]
-    rows: int
-
-
-def _newey_west(X: np.ndarray, r: np.ndarray, lags: int) -> np.ndarray:
-    g = X * r[:, None]
-    S = g.T @ g
-    for lag in range(1, lags + 1):
-        w = 1.0 - lag / (lags + 1.0)
-        G = g[lag:].T @ g[:-lag]
-        S += w * (G + G.T)
-    return S
-
-
-def fit(Phi1: np.ndarray, y1: np.ndarray, Phi2: np.ndarray, T_row: float = 0.005,
-        hac_s: float = 0.25) -> Fit:
-    """Weighted least squares over both rows (two passes: the second weights
-    each row by 1/its residual RMS), on column-scaled regressors."""
-    n = len(y1)
-    if n < 20:
-        raise IdentifyError(f"too few samples to fit ({n} rows after drop_s)")
-    X = np.vstack([Phi1, Phi2])
-    y = np.concatenate([y1, np.zeros(len(Phi2))])
-    scale = np.sqrt(np.mean(X * X, axis=0))
-    if np.any(scale == 0) or not np.all(np.isfinite(scale)):
-        dead = [THETA_NAMES[i] for i in np.nonzero(~(scale > 0))[0]]
-        raise IdentifyError("the run does not excite " + ", ".join(dead)
-                            + " at all (its regressor column is zero)")
-    w = np.ones(2)
-    for _ in range(2):
-        W = np.concatenate([np.full(len(Phi1), w[0]), np.full(len(Phi2), w[1])])
-        Xs = (X / scale) * W[:, None]
-        ys = y * W
-        sol, *_ = np.linalg.lstsq(Xs, ys, rcond=None)
-        theta = sol / scale
-        r = y - X @ theta
-        rms = (float(np.sqrt(np.mean(r[:n] ** 2))), float(np.sqrt(np.mean(r[n:] ** 2))))
-        w = np.array([1.0 / max(rms[0], 1e-15), 1.0 / max(rms[1], 1e-15)])
-        w = w / w[0]
-    sv = np.linalg.svd(Xs, compute_uv=False)
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
-    # Newey-West covariance of the scaled solution, per row block
-    rs = ys - Xs @ sol
-    lags = max(1, int(round(hac_s / T_row)))
-    A = np.linalg.pinv(Xs.T @ Xs)
-    S = _newey_west(Xs[:n], rs[:n], lags) + _newey_west(Xs[n:], rs[n:], lags)
-    cov = A @ S @ A
-    std = np.sqrt(np.maximum(np.diag(cov), 0.0)) / scale
-    return Fit(theta, std, cond, (float(w[0]), float(w[1])), rms, len(y))
-
-
-def prediction_error(theta: Any, Phi1: np.ndarray, y1: np.ndarray,
-                     Phi2: np.ndarray) -> Dict[str, float]:
-    """Normalised prediction errors on a run the fit did not see: the
-    filtered torque ||F tau - Phi1 theta|| / ||F tau||, and the pendulum row
-    ||Phi2 theta|| / ||its gravity term th5 F[-s]||."""
-    th = np.asarray(theta)
-    e1 = float(np.linalg.norm(y1 - Phi1 @ th)) / max(float(np.linalg.norm(y1)), 1e-300)
-    e2 = float(np.linalg.norm(Phi2 @ th)) / max(float(np.linalg.norm(Phi2[:, 4] * th[4])), 1e-300)
-    return {"npe_torque": e1, "npe_pendulum": e2}
-
-
-def consistency(theta: Sequence[float],
-                theta_std: Optional[Sequence[float]] = None) -> Dict[str, Any]:
-    """Physical consistency of an identified theta.  A friction coefficient
-    that comes out at or below zero but within two standard errors of zero
-    (``theta_std``) is indistinguishable from a tiny positive one (theta7 of
-    a well-made pendulum bearing): reported as a note on that check, not a
-    refusal; one that is significantly negative is a refusal."""
-    th = list(theta)
-    std = list(theta_std) if theta_std is not None else [0.0] * len(th)
-    nonpos = [i for i in range(5, 9) if not th[i] > 0]
-    significant = [i for i in nonpos if not abs(th[i]) <= 2.0 * std[i]]
-    friction = {"ok": not significant, "what": "theta6..theta9 > 0"}
-    if nonpos and not significant:
-        friction["note"] = ", ".join(f"theta{i + 1} = {th[i]:.3g} <= 0 but within two standard "
-                                     f"errors ({std[i]:.2g}) of zero" for i in nonpos)
-    return {
-        "M_positive_definite": {"ok": bool(th[0] * th[3] > th[2] ** 2),
-                                "what": "theta1·theta4 > theta3²",
-                                "value": th[0] * th[3] - th[2] ** 2},
-        "theta4_gt_theta2": {"ok": bool(th[3] > th[1]),
-                             "what": "theta4 > theta2 (a pendulum of point mass and rod about "
-                                     "its pivot; Table I itself has theta4 < theta2, so this "
-                                     "is reported, not required)",
-                             "value": th[3] - th[1], "required": False},
-        "positive_inertia_gravity": {"ok": bool(all(v > 0 for v in th[:5])),
-                                     "what": "theta1..theta5 > 0"},
-        "positive_friction": friction,
-        "fl_region": {"ok": bool(th[3] < th[2]),
-                      "what": "theta4 < theta3 (tau_fl has a valid region, eq. 14)",
-                      "required": False},
-    }
-
-
 # ---- the whole procedure -------------------------------------------------------------
 
 
@@ -491,29 +405,42 @@ class Result:
     fit_cpu_s: float = 0.0
 
     def as_json(self) -> Dict[str, Any]:
-        return {"theta": self.theta, "theta_std": self.theta_std, "cond": self.cond,
-                "validation": self.validation, "checks": self.checks, "beta": self.beta,
-                "poorly_determined": self.poorly_determined, "runs": self.runs,
-                "fit_cpu_s": self.fit_cpu_s}
+        return {
+            "theta": self.theta,
+            "theta_std": self.theta_std,
+            "cond": self.cond,
+            "validation": self.validation,
+            "checks": self.checks,
+            "beta": self.beta,
+            "poorly_determined": self.poorly_determined,
+            "runs": self.runs,
+            "fit_cpu_s": self.fit_cpu_s,
+        }
 
 
 def check_run(run: Run, ic: Dict[str, Any], T: float, what: str) -> None:
     """Refuse a run that tripped, is too short, or has no excitation."""
     if run.tripped:
-        raise IdentifyError(f"the {what} run ({run.source}) tripped: {run.tripped}; "
-                            "torque went to zero and the rest of it is not an excitation. "
-                            "Lower identify.arm_amplitude_rad or check the limits")
+        raise IdentifyError(
+            f"the {what} run ({run.source}) tripped: {run.tripped}; "
+            "torque went to zero and the rest of it is not an excitation. "
+            "Lower identify.arm_amplitude_rad or check the limits"
+        )
     need = 2 * ic["drop_s"] + 2.0
     if len(run.t) * T < need:
-        raise IdentifyError(f"the {what} run ({run.source}) has {len(run.t) * T:.2f} s of engaged "
-                            f"ticks; at least {need:g} s needed (2 x identify.drop_s + 2 s)")
+        raise IdentifyError(
+            f"the {what} run ({run.source}) has {len(run.t) * T:.2f} s of engaged "
+            f"ticks; at least {need:g} s needed (2 x identify.drop_s + 2 s)"
+        )
     dq = 2 * math.pi / 4000
     if np.ptp(run.qd1) < 1e-9 or np.std(run.q1) < 5 * dq or np.std(run.q2) < 5 * dq:
-        raise IdentifyError(f"the {what} run ({run.source}) has no excitation: the arm "
-                            f"reference spans {np.ptp(run.qd1):.3g} rad, the arm moved "
-                            f"{np.std(run.q1):.3g} rad RMS and the pendulum {np.std(run.q2):.3g} "
-                            "rad RMS; identification needs the multisine of `furuta-rt "
-                            "identify` (reference.shape: multisine)")
+        raise IdentifyError(
+            f"the {what} run ({run.source}) has no excitation: the arm "
+            f"reference spans {np.ptp(run.qd1):.3g} rad, the arm moved "
+            f"{np.std(run.q1):.3g} rad RMS and the pendulum {np.std(run.q2):.3g} "
+            "rad RMS; identification needs the multisine of `furuta-rt "
+            "identify` (reference.shape: multisine)"
+        )
 
 
 def identify_runs(fit_run: Run, val_run: Run, cfg: Config) -> Result:
@@ -530,55 +457,81 @@ def identify_runs(fit_run: Run, val_run: Run, cfg: Config) -> Result:
     val = prediction_error(f.theta, V1, v1, V2)
     cpu = time.process_time() - c0
     if not math.isfinite(f.cond) or f.cond > ic["max_cond"]:
-        raise IdentifyError(f"the fit is ill-conditioned: the column-scaled regressor's condition "
-                            f"number is {f.cond:.3g} > identify.max_cond = {ic['max_cond']:g}; "
-                            "its columns are nearly dependent, so the parameters cannot be "
-                            "told apart (more tones, a larger arm_amplitude_rad or larger "
-                            "pendulum swings; a model.beta so small that tanh(beta dq) is "
-                            "linear makes the Coulomb terms look viscous)")
+        raise IdentifyError(
+            f"the fit is ill-conditioned: the column-scaled regressor's condition "
+            f"number is {f.cond:.3g} > identify.max_cond = {ic['max_cond']:g}; "
+            "its columns are nearly dependent, so the parameters cannot be "
+            "told apart (more tones, a larger arm_amplitude_rad or larger "
+            "pendulum swings; a model.beta so small that tanh(beta dq) is "
+            "linear makes the Coulomb terms look viscous)"
+        )
     theta = [float(v) for v in f.theta]
     std = [float(v) for v in f.theta_std]
-    poor = [THETA_NAMES[i] for i in range(9)
-            if not (abs(theta[i]) > 0 and std[i] / abs(theta[i]) <= ic["poor_rel_std"])]
+    poor = [
+        THETA_NAMES[i]
+        for i in range(9)
+        if not (abs(theta[i]) > 0 and std[i] / abs(theta[i]) <= ic["poor_rel_std"])
+    ]
     checks = consistency(theta, std)
     val.update(rows=int(len(v1)))
-    return Result(theta=theta, theta_std=std, cond=f.cond, validation=val, checks=checks,
-                  beta=beta, poorly_determined=poor, fit_cpu_s=cpu,
-                  runs={"fit": _run_info(fit_run), "validation": _run_info(val_run)})
+    return Result(
+        theta=theta,
+        theta_std=std,
+        cond=f.cond,
+        validation=val,
+        checks=checks,
+        beta=beta,
+        poorly_determined=poor,
+        fit_cpu_s=cpu,
+        runs={"fit": _run_info(fit_run), "validation": _run_info(val_run)},
+    )
 
 
 def _run_info(run: Run) -> Dict[str, Any]:
-    return {"source": run.source, "seconds": float(len(run.t) and run.t[-1] - run.t[0]),
-            "q2_range_rad": [float(np.min(run.q2)), float(np.max(run.q2))],
-            "q1_range_rad": [float(np.min(run.q1)), float(np.max(run.q1))],
-            "tau_max_nm": float(np.max(np.abs(run.tau)))}
+    return {
+        "source": run.source,
+        "seconds": float(len(run.t) and run.t[-1] - run.t[0]),
+        "q2_range_rad": [float(np.min(run.q2)), float(np.max(run.q2))],
+        "q1_range_rad": [float(np.min(run.q1)), float(np.max(run.q1))],
+        "tau_max_nm": float(np.max(np.abs(run.tau))),
+    }
 
 
 def required_failures(res: Result) -> List[str]:
     """The consistency checks an identified model must pass to be written."""
-    return [f"{k}: {v['what']}" for k, v in res.checks.items()
-            if not v["ok"] and v.get("required", True)]
+    return [
+        f"{k}: {v['what']}"
+        for k, v in res.checks.items()
+        if not v["ok"] and v.get("required", True)
+    ]
 
 
 def model_yaml(res: Result, source: str = "") -> str:
     """A `model:` section, ready to paste into a config."""
-    lines = ["# identified by `furuta-rt identify`" + (f" ({source})" if source else ""),
-             f"# column-scaled condition number {res.cond:.1f}; validation NPE "
-             f"torque {res.validation['npe_torque']:.4f}, pendulum "
-             f"{res.validation['npe_pendulum']:.4f}", "model:"]
+    lines = [
+        "# identified by `furuta-rt identify`" + (f" ({source})" if source else ""),
+        f"# column-scaled condition number {res.cond:.1f}; validation NPE "
+        f"torque {res.validation['npe_torque']:.4f}, pendulum "
+        f"{res.validation['npe_pendulum']:.4f}",
+        "model:",
+    ]
 
     for i in range(9):
         note = "  POORLY DETERMINED" if THETA_NAMES[i] in res.poorly_determined else ""
-        lines.append(f"  theta{i + 1}: {res.theta[i]:.6g}   # ± {res.theta_std[i]:.2g} "
-                     f"{THETA_UNITS[i]}{note}")
+        lines.append(
+            f"  theta{i + 1}: {res.theta[i]:.6g}   # ± {res.theta_std[i]:.2g} "
+            f"{THETA_UNITS[i]}{note}"
+        )
     lines.append(f"  beta: {res.beta:g}   # given, not fitted")
     return "\n".join(lines) + "\n"
 
 
 def table(res: Result, truth: Optional[Sequence[float]] = None) -> str:
     """The identified theta as text."""
-    out = [f"{'':8} {'identified':>12} {'std err':>10} {'rel':>7}  {'Table I':>8}"
-           + ("  true" if truth is not None else "")]
+    out = [
+        f"{'':8} {'identified':>12} {'std err':>10} {'rel':>7}  {'Table I':>8}"
+        + ("  true" if truth is not None else "")
+    ]
     for i in range(9):
         th, sd = res.theta[i], res.theta_std[i]
         rel = sd / abs(th) if th else math.inf

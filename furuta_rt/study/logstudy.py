@@ -8,6 +8,7 @@ The indexes are computed exactly as ``furuta-rt run`` computes them
 so ``log summary`` of a run equals what ``run`` printed for it.  Figures
 need matplotlib (the ``[plot]`` extra).
 """
+
 from __future__ import annotations
 
 import json
@@ -24,8 +25,18 @@ from furuta_rt.runtime import logs
 from furuta_rt.study import experiment, metrics
 
 Config = Dict[str, Any]
-COLORS = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown",
-          "tab:pink", "tab:olive", "tab:cyan", "tab:gray"]
+COLORS = [
+    "tab:blue",
+    "tab:red",
+    "tab:green",
+    "tab:purple",
+    "tab:orange",
+    "tab:brown",
+    "tab:pink",
+    "tab:olive",
+    "tab:cyan",
+    "tab:gray",
+]
 
 
 @dataclass
@@ -52,20 +63,23 @@ def _cfg_of(run: logs.RunLog) -> Config:
 def _end_of(seg: np.ndarray) -> str:
     tripped = np.nonzero(seg["flags"] & lib.FR_RECF_TRIPPED)[0]
     if len(tripped):
-
         return f"tripped: {trip_name(int(seg['trip_cause'][tripped[0]]))}"
     if len(seg) and seg["state"][-1] != lib.FR_STATE_ENGAGED:
         return "disarmed or stopped"
     return "still engaged at the end of the log"
 
 
-def engagements(run: logs.RunLog, window: Optional[Sequence[float]] = None,
-                label: Optional[str] = None) -> List[Study]:
+def engagements(
+    run: logs.RunLog, window: Optional[Sequence[float]] = None, label: Optional[str] = None
+) -> List[Study]:
     """Each engagement of a run log with the paper's indexes over ``window``
     (default: the run's experiment.window_s), t restarting at each."""
     cfg = _cfg_of(run)
-    t1, t2 = (float(window[0]), float(window[1])) if window else tuple(
-        float(x) for x in cfg["experiment"]["window_s"])
+    t1, t2 = (
+        (float(window[0]), float(window[1]))
+        if window
+        else tuple(float(x) for x in cfg["experiment"]["window_s"])
+    )
     out: List[Study] = []
     segs = logs.engagements(run.records)
     for i, sl in enumerate(segs, start=1):
@@ -74,32 +88,58 @@ def engagements(run: logs.RunLog, window: Optional[Sequence[float]] = None,
         # experiment.duration_s, past every valid window: the indexes are the same)
         rec = seg[seg["state"] == lib.FR_STATE_ENGAGED]
         name = label or run.path.stem
-        out.append(Study(f"{name}" + (f" #{i}" if len(segs) > 1 else ""), cfg, rec, (t1, t2),
-                         experiment.safe_indexes(rec, t1, t2), str(run.path), i, _end_of(seg)))
+        out.append(
+            Study(
+                f"{name}" + (f" #{i}" if len(segs) > 1 else ""),
+                cfg,
+                rec,
+                (t1, t2),
+                experiment.safe_indexes(rec, t1, t2),
+                str(run.path),
+                i,
+                _end_of(seg),
+            )
+        )
     return out
 
 
-def study_of(run: logs.RunLog, engagement: int = 1, window: Optional[Sequence[float]] = None,
-             label: Optional[str] = None) -> Study:
+def study_of(
+    run: logs.RunLog,
+    engagement: int = 1,
+    window: Optional[Sequence[float]] = None,
+    label: Optional[str] = None,
+) -> Study:
     studies = engagements(run, window, label)
     if not studies:
         raise logs.LogError(f"{run.path}: control never engaged in this run (no engagement)")
     if engagement == 0 or not -len(studies) <= engagement <= len(studies):
-        raise logs.LogError(f"no engagement {engagement}: this run has {len(studies)} "
-                            "(numbered 1.., or -1 for the last)")
+        raise logs.LogError(
+            f"no engagement {engagement}: this run has {len(studies)} "
+            "(numbered 1.., or -1 for the last)"
+        )
     return studies[engagement - 1 if engagement > 0 else engagement]
 
 
 def study_of_config(cfg: Config, label: str) -> Study:
     """A config run free on the simulated rig (its run has no log file)."""
     if not backends.virtual_time_ok(cfg):
-        raise ValueError(f"{label}: not a simulated config that can run free; run it with "
-                         "`furuta-rt run --config ...` and give its log to --from-logs")
+        raise ValueError(
+            f"{label}: not a simulated config that can run free; run it with "
+            "`furuta-rt run --config ...` and give its log to --from-logs"
+        )
     res = experiment.free_run(cfg)
     t1, t2 = (float(x) for x in cfg["experiment"]["window_s"])
     rec = experiment.run_window(cfg, res.records)
-    return Study(label, cfg, rec, (t1, t2), res.indexes, label, 1,
-                 f"tripped: {res.trip_cause}" if res.state == "TRIPPED" else "completed")
+    return Study(
+        label,
+        cfg,
+        rec,
+        (t1, t2),
+        res.indexes,
+        label,
+        1,
+        f"tripped: {res.trip_cause}" if res.state == "TRIPPED" else "completed",
+    )
 
 
 # ---- tables ----------------------------------------------------------------------------
@@ -117,18 +157,26 @@ def summary_rows(studies: Sequence[Study]) -> List[Dict[str, Any]]:
     rows = []
     for s in studies:
         ix = s.indexes
-        rows.append({
-            "run": s.label, "source": s.source, "engagement": s.engagement,
-            "controller": s.cfg["controller"]["kind"],
-            "omega_rad_s": s.cfg["reference"]["omega_rad_s"],
-            "engaged_s": float(s.records["t"][-1]) if len(s.records) else 0.0,
-            "window": list(s.window), "positions": ix.get("positions", "true"),
-            "mav_e": _num(ix["mav_e"]), "rms_e": _num(ix["rms_e"]), "rms_tau": _num(ix["rms_tau"]),
-            "iae": _num(ix["iae"]), "ise": _num(ix["ise"]),
-            "iae_fit": {k: _num(v) for k, v in ix["iae_fit"].items()},
-            "ise_fit": {k: _num(v) for k, v in ix["ise_fit"].items()},
-            "end": s.end,
-        })
+        rows.append(
+            {
+                "run": s.label,
+                "source": s.source,
+                "engagement": s.engagement,
+                "controller": s.cfg["controller"]["kind"],
+                "omega_rad_s": s.cfg["reference"]["omega_rad_s"],
+                "engaged_s": float(s.records["t"][-1]) if len(s.records) else 0.0,
+                "window": list(s.window),
+                "positions": ix.get("positions", "true"),
+                "mav_e": _num(ix["mav_e"]),
+                "rms_e": _num(ix["rms_e"]),
+                "rms_tau": _num(ix["rms_tau"]),
+                "iae": _num(ix["iae"]),
+                "ise": _num(ix["ise"]),
+                "iae_fit": {k: _num(v) for k, v in ix["iae_fit"].items()},
+                "ise_fit": {k: _num(v) for k, v in ix["ise_fit"].items()},
+                "end": s.end,
+            }
+        )
     return rows
 
 
@@ -138,23 +186,33 @@ def _f(v: Optional[float], nd: int = 4) -> str:
 
 def table2_markdown(rows: Sequence[Dict[str, Any]]) -> str:
     """Table II's layout: MAV{e}, RMS{e}, RMS{tau}, one row per run."""
-    out = ["| run | controller | ω [rad/s] | window [s] | MAV{e} [rad] | RMS{e} [rad] | "
-           "RMS{τ} [N·m] | end |", "|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| run | controller | ω [rad/s] | window [s] | MAV{e} [rad] | RMS{e} [rad] | "
+        "RMS{τ} [N·m] | end |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        out.append(f"| {r['run']} | {r['controller']} | {r['omega_rad_s']:g} | "
-                   f"[{r['window'][0]:g}, {r['window'][1]:g}] | {_f(r['mav_e'])} | "
-                   f"{_f(r['rms_e'])} | {_f(r['rms_tau'])} | {r['end']} |")
+        out.append(
+            f"| {r['run']} | {r['controller']} | {r['omega_rad_s']:g} | "
+            f"[{r['window'][0]:g}, {r['window'][1]:g}] | {_f(r['mav_e'])} | "
+            f"{_f(r['rms_e'])} | {_f(r['rms_tau'])} | {r['end']} |"
+        )
     return "\n".join(out)
 
 
 def table3_markdown(rows: Sequence[Dict[str, Any]]) -> str:
     """Table III's layout: IAE(t2), ISE(t2) and the best-fit lines."""
-    out = ["| run | IAE(t2) [rad·s] | IAE fit m | IAE fit b | ISE(t2) [rad²·s] | ISE fit m | "
-           "ISE fit b |", "|---|---|---|---|---|---|---|"]
+    out = [
+        "| run | IAE(t2) [rad·s] | IAE fit m | IAE fit b | ISE(t2) [rad²·s] | ISE fit m | "
+        "ISE fit b |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        out.append(f"| {r['run']} | {_f(r['iae'])} | {_f(r['iae_fit']['m'], 5)} | "
-                   f"{_f(r['iae_fit']['b'], 5)} | {_f(r['ise'])} | {_f(r['ise_fit']['m'], 5)} | "
-                   f"{_f(r['ise_fit']['b'], 5)} |")
+        out.append(
+            f"| {r['run']} | {_f(r['iae'])} | {_f(r['iae_fit']['m'], 5)} | "
+            f"{_f(r['iae_fit']['b'], 5)} | {_f(r['ise'])} | {_f(r['ise_fit']['m'], 5)} | "
+            f"{_f(r['ise_fit']['b'], 5)} |"
+        )
     return "\n".join(out)
 
 
@@ -163,16 +221,18 @@ def side_by_side(rows: Sequence[Dict[str, Any]]) -> str:
     names = [r["run"] for r in rows]
     w = max([12] + [len(n) for n in names])
     lines = [f"{'':<22}" + "".join(f"{n:>{w + 2}}" for n in names)]
-    spec = [("controller", "", lambda r: r["controller"]),
-            ("window [s]", "", lambda r: f"[{r['window'][0]:g}, {r['window'][1]:g}]"),
-            ("MAV{e}", "rad", lambda r: _f(r["mav_e"])),
-            ("RMS{e}", "rad", lambda r: _f(r["rms_e"])),
-            ("RMS{tau}", "N·m", lambda r: _f(r["rms_tau"])),
-            ("IAE(t2)", "rad·s", lambda r: _f(r["iae"])),
-            ("ISE(t2)", "rad²·s", lambda r: _f(r["ise"])),
-            ("IAE fit m", "rad", lambda r: _f(r["iae_fit"]["m"], 5)),
-            ("ISE fit m", "rad²", lambda r: _f(r["ise_fit"]["m"], 5)),
-            ("end", "", lambda r: r["end"])]
+    spec = [
+        ("controller", "", lambda r: r["controller"]),
+        ("window [s]", "", lambda r: f"[{r['window'][0]:g}, {r['window'][1]:g}]"),
+        ("MAV{e}", "rad", lambda r: _f(r["mav_e"])),
+        ("RMS{e}", "rad", lambda r: _f(r["rms_e"])),
+        ("RMS{tau}", "N·m", lambda r: _f(r["rms_tau"])),
+        ("IAE(t2)", "rad·s", lambda r: _f(r["iae"])),
+        ("ISE(t2)", "rad²·s", lambda r: _f(r["ise"])),
+        ("IAE fit m", "rad", lambda r: _f(r["iae_fit"]["m"], 5)),
+        ("ISE fit m", "rad²", lambda r: _f(r["ise_fit"]["m"], 5)),
+        ("end", "", lambda r: r["end"]),
+    ]
     for name, unit, get in spec:
         head = f"{name} [{unit}]" if unit else name
         lines.append(f"{head:<22}" + "".join(f"{str(get(r)):>{w + 2}}" for r in rows))
@@ -192,16 +252,27 @@ def _plt() -> Any:
 
 
 def _shade(ax: Any, window: Tuple[float, float], label: bool) -> None:
-    ax.axvspan(window[0], window[1], color="0.85", alpha=0.5, lw=0,
-               label="index window" if label else None, zorder=0)
+    ax.axvspan(
+        window[0],
+        window[1],
+        color="0.85",
+        alpha=0.5,
+        lw=0,
+        label="index window" if label else None,
+        zorder=0,
+    )
 
 
-PANELS = [("q1 [rad]", lambda r: r["q1_m"] if metrics.uses_measured(r) else r["q1"],
-           "arm position q1"),
-          ("q2 [rad]", lambda r: r["q2_m"] if metrics.uses_measured(r) else r["q2"],
-           "pendulum position q2"),
-          ("e1 [rad]", lambda r: metrics.errors(r)[0], "tracking error e1 = q_d1 − q1"),
-          ("τ [N·m]", lambda r: r["tau"], "applied torque τ")]
+PANELS = [
+    ("q1 [rad]", lambda r: r["q1_m"] if metrics.uses_measured(r) else r["q1"], "arm position q1"),
+    (
+        "q2 [rad]",
+        lambda r: r["q2_m"] if metrics.uses_measured(r) else r["q2"],
+        "pendulum position q2",
+    ),
+    ("e1 [rad]", lambda r: metrics.errors(r)[0], "tracking error e1 = q_d1 − q1"),
+    ("τ [N·m]", lambda r: r["tau"], "applied torque τ"),
+]
 
 
 def plot_runs(studies: Sequence[Study], out: Union[str, Path], title: str = "") -> Path:
@@ -219,15 +290,22 @@ def plot_runs(studies: Sequence[Study], out: Union[str, Path], title: str = "") 
         for k, (_, get, _name) in enumerate(PANELS[:3]):
             ax[k].plot(r["t"], get(r), color=c, lw=0.9, label=s.label)
         if i == 0 or len(studies) > 1:
-            ax[0].plot(r["t"], r["qd1"], "--", color="k" if len(studies) == 1 else c, lw=0.8,
-                       label="q_d1" if len(studies) == 1 else f"q_d1 ({s.label})")
+            ax[0].plot(
+                r["t"],
+                r["qd1"],
+                "--",
+                color="k" if len(studies) == 1 else c,
+                lw=0.8,
+                label="q_d1" if len(studies) == 1 else f"q_d1 ({s.label})",
+            )
         tau_ax = ax[3 + (i if len(studies) > 1 else 0)]
         tau_ax.plot(r["t"], r["tau"], color=c, lw=0.5, label=s.label)
     for k, a in enumerate(ax):
         label, name = (PANELS[min(k, 3)][0], PANELS[min(k, 3)][2])
         a.set_ylabel(label)
-        a.set_title(name + (f" ({studies[k - 3].label})" if k >= 3 and len(studies) > 1 else ""),
-                    fontsize=9)
+        a.set_title(
+            name + (f" ({studies[k - 3].label})" if k >= 3 and len(studies) > 1 else ""), fontsize=9
+        )
         win = studies[min(max(k - 3, 0), len(studies) - 1)].window
         _shade(a, win, k == 0)
         a.grid(True, lw=0.3)
@@ -247,18 +325,27 @@ def own_figures(studies: Sequence[Study], out_dir: Path) -> Dict[str, Path]:
     one panel per run), units on every axis, the index window shaded."""
     plt = _plt()
     paths: Dict[str, Path] = {}
-    specs = [("fig4", "q1 [rad]", PANELS[0][1], "Fig. 4: arm position q1 and q_d1"),
-             ("fig5", "q2 [rad]", PANELS[1][1], "Fig. 5: pendulum position q2"),
-             ("fig7", "e1 [rad]", lambda r: metrics.errors(r)[0], "Fig. 7: tracking error e1"),
-             ("fig8", "e2 [rad]", lambda r: metrics.errors(r)[1], "Fig. 8: regulation error e2")]
+    specs = [
+        ("fig4", "q1 [rad]", PANELS[0][1], "Fig. 4: arm position q1 and q_d1"),
+        ("fig5", "q2 [rad]", PANELS[1][1], "Fig. 5: pendulum position q2"),
+        ("fig7", "e1 [rad]", lambda r: metrics.errors(r)[0], "Fig. 7: tracking error e1"),
+        ("fig8", "e2 [rad]", lambda r: metrics.errors(r)[1], "Fig. 8: regulation error e2"),
+    ]
     for name, ylabel, get, title in specs:
         fig, ax = plt.subplots(1, 1, figsize=(9, 3.4))
         for i, s in enumerate(studies):
             c = COLORS[i % len(COLORS)]
             ax.plot(s.records["t"], get(s.records), color=c, lw=0.8, label=s.label)
             if name == "fig4":
-                ax.plot(s.records["t"], s.records["qd1"], "--", color=c, lw=0.7, alpha=0.8,
-                        label=f"q_d1 ({s.label})")
+                ax.plot(
+                    s.records["t"],
+                    s.records["qd1"],
+                    "--",
+                    color=c,
+                    lw=0.7,
+                    alpha=0.8,
+                    label=f"q_d1 ({s.label})",
+                )
         _shade(ax, studies[0].window, True)
         ax.set_xlabel("t [s]")
         ax.set_ylabel(ylabel)
@@ -269,8 +356,9 @@ def own_figures(studies: Sequence[Study], out_dir: Path) -> Dict[str, Path]:
         paths[f"{name}.png"] = out_dir / f"{name}.png"
         fig.savefig(paths[f"{name}.png"], dpi=110)
         plt.close(fig)
-    fig, axes = plt.subplots(len(studies), 1, figsize=(9, 2.2 * len(studies) + 0.6),
-                             sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        len(studies), 1, figsize=(9, 2.2 * len(studies) + 0.6), sharex=True, squeeze=False
+    )
     for i, (a, s) in enumerate(zip(axes[:, 0], studies)):
         a.plot(s.records["t"], s.records["tau"], color=COLORS[i % len(COLORS)], lw=0.5)
         _shade(a, s.window, i == 0)
@@ -316,11 +404,30 @@ def write_own_report(out_dir: Union[str, Path], studies: Sequence[Study]) -> Dic
     out.mkdir(parents=True, exist_ok=True)
     rows = summary_rows(studies)
     paths: Dict[str, Path] = {}
-    t2 = [{k: r[k] for k in ("run", "source", "engagement", "controller", "omega_rad_s", "window",
-                             "positions", "mav_e", "rms_e", "rms_tau", "end")} for r in rows]
+    t2 = [
+        {
+            k: r[k]
+            for k in (
+                "run",
+                "source",
+                "engagement",
+                "controller",
+                "omega_rad_s",
+                "window",
+                "positions",
+                "mav_e",
+                "rms_e",
+                "rms_tau",
+                "end",
+            )
+        }
+        for r in rows
+    ]
     t3 = [{k: r[k] for k in ("run", "window", "iae", "ise", "iae_fit", "ise_fit")} for r in rows]
-    for name, obj, md in (("table2", t2, table2_markdown(rows)),
-                          ("table3", t3, table3_markdown(rows))):
+    for name, obj, md in (
+        ("table2", t2, table2_markdown(rows)),
+        ("table3", t3, table3_markdown(rows)),
+    ):
         paths[f"{name}.json"] = out / f"{name}.json"
         paths[f"{name}.json"].write_text(json.dumps(obj, indent=2, ensure_ascii=False) + "\n")
         paths[f"{name}.md"] = out / f"{name}.md"
@@ -330,20 +437,38 @@ def write_own_report(out_dir: Union[str, Path], studies: Sequence[Study]) -> Dic
         note = ""
     except ImportError:
         figs = {}
-        note = ("Figures skipped: matplotlib is not installed (`pip install 'furuta-rt[plot]'`).")
+        note = "Figures skipped: matplotlib is not installed (`pip install 'furuta-rt[plot]'`)."
     paths.update(figs)
-    text = ["# furuta-rt: the paper's indexes and figures for these runs", "",
-            "Runs: " + ", ".join(f"{s.label} ({s.source})" for s in studies) + ".", "",
-            "Indexes as the paper defines them (trapezoidal rule over the samples in the window, "
-            "both ends included); e from the true positions in simulation and the measured "
-            "ones on hardware.", "", "## Table II (tracking and torque)", "",
-            table2_markdown(rows), "", "## Table III (IAE, ISE and their best-fit lines)", "",
-            table3_markdown(rows), "", "## Figures", ""]
+    text = [
+        "# furuta-rt: the paper's indexes and figures for these runs",
+        "",
+        "Runs: " + ", ".join(f"{s.label} ({s.source})" for s in studies) + ".",
+        "",
+        "Indexes as the paper defines them (trapezoidal rule over the samples in the window, "
+        "both ends included); e from the true positions in simulation and the measured "
+        "ones on hardware.",
+        "",
+        "## Table II (tracking and torque)",
+        "",
+        table2_markdown(rows),
+        "",
+        "## Table III (IAE, ISE and their best-fit lines)",
+        "",
+        table3_markdown(rows),
+        "",
+        "## Figures",
+        "",
+    ]
     if note:
         text.append(note)
-    for name, caption in (("fig4", "Fig. 4: q1 and q_d1"), ("fig5", "Fig. 5: q2"),
-                          ("fig6", "Fig. 6: τ, one panel per run"), ("fig7", "Fig. 7: e1"),
-                          ("fig8", "Fig. 8: e2"), ("fig9", "Fig. 9: ISE(t) and IAE(t)")):
+    for name, caption in (
+        ("fig4", "Fig. 4: q1 and q_d1"),
+        ("fig5", "Fig. 5: q2"),
+        ("fig6", "Fig. 6: τ, one panel per run"),
+        ("fig7", "Fig. 7: e1"),
+        ("fig8", "Fig. 8: e2"),
+        ("fig9", "Fig. 9: ISE(t) and IAE(t)"),
+    ):
         if f"{name}.png" in figs:
             text += [f"![{caption}]({name}.png)", ""]
     paths["report.md"] = out / "report.md"

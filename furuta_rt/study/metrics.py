@@ -6,6 +6,7 @@ best-fit lines are least-squares fits l = m t + b against absolute time,
 as numpy.polyfit(t, IAE, 1).  In simulation e is taken from the true
 positions.  numpy only.
 """
+
 from __future__ import annotations
 
 from typing import Dict, Optional, Tuple
@@ -42,8 +43,9 @@ def window_mask(t: np.ndarray, t1: float, t2: float) -> np.ndarray:
     return (t >= t1 - WINDOW_TOL_S) & (t <= t2 + WINDOW_TOL_S)
 
 
-def indexes(t: np.ndarray, e1: np.ndarray, e2: np.ndarray, tau: np.ndarray,
-            t1: float, t2: float) -> Dict[str, object]:
+def indexes(
+    t: np.ndarray, e1: np.ndarray, e2: np.ndarray, tau: np.ndarray, t1: float, t2: float
+) -> Dict[str, object]:
     """MAV{e}, RMS{e}, RMS{tau}, IAE(t2), ISE(t2) and the fit lines."""
     m = window_mask(t, t1, t2)
     if m.sum() < 2:

@@ -25,6 +25,7 @@ here, in the parent, from ``numpy.random.default_rng([seed, sample])``:
 the same seed gives the same points bit for bit, however the work is
 split.
 """
+
 from __future__ import annotations
 
 import copy
@@ -114,8 +115,13 @@ def _leaf(path: str, key: str, source: str) -> cfgmod.Field:
     except cfgmod.ConfigError as e:
         raise SpecError(f"{path}.{key}", key, e.allowed, source) from None
     if not isinstance(node, cfgmod.Field):
-        raise SpecError(f"{path}.{key}", key, "a config value, not a section: one of "
-                        + ", ".join(f"{key}.{k}" for k in sorted(node)), source)
+        raise SpecError(
+            f"{path}.{key}",
+            key,
+            "a config value, not a section: one of "
+            + ", ".join(f"{key}.{k}" for k in sorted(node)),
+            source,
+        )
     return node
 
 
@@ -133,12 +139,20 @@ def _axis_values(path: str, v: Any, source: str) -> List[Any]:
     if isinstance(v, list):
         out = v
     elif isinstance(v, dict) and len(v) == 1:
-        (kind, a), = v.items()
-        ok = isinstance(a, list) and len(a) == 3 and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in a)
+        ((kind, a),) = v.items()
+        ok = (
+            isinstance(a, list)
+            and len(a) == 3
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in a)
+        )
         if kind not in ("linspace", "logspace", "range") or not ok:
-            raise SpecError(path, v, "a list of values, or {linspace: [a, b, n]}, "
-                            "{logspace: [a, b, n]}, {range: [start, stop, step]}", source)
+            raise SpecError(
+                path,
+                v,
+                "a list of values, or {linspace: [a, b, n]}, "
+                "{logspace: [a, b, n]}, {range: [start, stop, step]}",
+                source,
+            )
         if kind == "range":
             if a[2] == 0:
                 raise SpecError(path, v, "a step other than 0", source)
@@ -151,8 +165,13 @@ def _axis_values(path: str, v: Any, source: str) -> List[Any]:
             fn = np.linspace if kind == "linspace" else np.logspace
             out = [float(x) for x in fn(a[0], a[1], int(a[2]))]
     else:
-        raise SpecError(path, v, "a list of values, or {linspace: [a, b, n]}, "
-                        "{logspace: [a, b, n]}, {range: [start, stop, step]}", source)
+        raise SpecError(
+            path,
+            v,
+            "a list of values, or {linspace: [a, b, n]}, "
+            "{logspace: [a, b, n]}, {range: [start, stop, step]}",
+            source,
+        )
     if not out:
         raise SpecError(path, v, "at least one value (an empty axis makes no points)", source)
     return out
@@ -174,9 +193,14 @@ def _expand_plant_model(path: str, key: str, source: str) -> List[str]:
         return [f"plant.model.{k}" for k in PLANT_MODEL_KEYS]
     if not key.startswith("plant.model.") or key.split(".", 2)[2] not in PLANT_MODEL_KEYS:
         _leaf(path, key, source)  # an unknown key says so, with a suggestion
-        raise SpecError(f"{path}.{key}", key, "a key of the simulated rig's model: "
-                        "plant.model.theta1 .. theta9, plant.model.beta, or "
-                        "plant.model.theta* (all nine)", source)
+        raise SpecError(
+            f"{path}.{key}",
+            key,
+            "a key of the simulated rig's model: "
+            "plant.model.theta1 .. theta9, plant.model.beta, or "
+            "plant.model.theta* (all nine)",
+            source,
+        )
     return [key]
 
 
@@ -189,8 +213,14 @@ def parse_spec(raw: Any, source: str = "") -> Spec:
     for k in raw:
         if k not in SPEC_KEYS:
             close = difflib.get_close_matches(str(k), SPEC_KEYS, n=1)
-            raise SpecError(str(k), raw[k], "a spec key: " + ", ".join(SPEC_KEYS)
-                            + (f" (did you mean {close[0]!r}?)" if close else ""), source)
+            raise SpecError(
+                str(k),
+                raw[k],
+                "a spec key: "
+                + ", ".join(SPEC_KEYS)
+                + (f" (did you mean {close[0]!r}?)" if close else ""),
+                source,
+            )
     spec = Spec()
     for k, v in _mapping(raw, "set", source).items():
         spec.set[k] = _coerce(f"set.{k}", k, v, source)
@@ -203,19 +233,22 @@ def parse_spec(raw: Any, source: str = "") -> Spec:
 
     for k, v in _mapping(raw, "axes", source).items():
         claim("axes", k)
-        vals = [_coerce(f"axes.{k}[{i}]", k, x, source)
-                for i, x in enumerate(_axis_values(f"axes.{k}", v, source))]
+        vals = [
+            _coerce(f"axes.{k}[{i}]", k, x, source)
+            for i, x in enumerate(_axis_values(f"axes.{k}", v, source))
+        ]
         spec.axes.append(([k], [[x] for x in vals]))
     zipped = _mapping(raw, "zip", source)
     if zipped:
         cols, n = [], None
         for k, v in zipped.items():
             claim("zip", k)
-            vals = [_coerce(f"zip.{k}[{i}]", k, x, source)
-                    for i, x in enumerate(_axis_values(f"zip.{k}", v, source))]
+            vals = [
+                _coerce(f"zip.{k}[{i}]", k, x, source)
+                for i, x in enumerate(_axis_values(f"zip.{k}", v, source))
+            ]
             if n is not None and len(vals) != n:
-                raise SpecError(f"zip.{k}", v, f"{n} values, as many as the other zip keys",
-                                source)
+                raise SpecError(f"zip.{k}", v, f"{n} values, as many as the other zip keys", source)
             n = len(vals)
             cols.append(vals)
         spec.axes.append((list(zipped), [list(r) for r in zip(*cols)]))
@@ -232,11 +265,14 @@ def parse_spec(raw: Any, source: str = "") -> Spec:
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
         raise SpecError("samples", samples, "an integer >= 0", source)
     if (spec.random or spec.perturb) and samples < 1:
-        raise SpecError("samples", raw.get("samples"), "an integer >= 1: how many draws of "
-                        "random and perturb", source)
+        raise SpecError(
+            "samples",
+            raw.get("samples"),
+            "an integer >= 1: how many draws of random and perturb",
+            source,
+        )
     if samples and not (spec.random or spec.perturb):
-        raise SpecError("samples", samples, "0 without random or perturb (nothing to draw)",
-                        source)
+        raise SpecError("samples", samples, "0 without random or perturb (nothing to draw)", source)
     spec.samples = samples
     seed = raw.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -244,8 +280,13 @@ def parse_spec(raw: Any, source: str = "") -> Spec:
     spec.seed = seed
     lanes = raw.get("lanes", 4)
     if isinstance(lanes, bool) or not isinstance(lanes, int) or not 1 <= lanes <= 8:
-        raise SpecError("lanes", lanes, "an integer 1..8: experiments run side by side in one "
-                        "C call (the numbers do not depend on it)", source)
+        raise SpecError(
+            "lanes",
+            lanes,
+            "an integer 1..8: experiments run side by side in one "
+            "C call (the numbers do not depend on it)",
+            source,
+        )
     spec.lanes = lanes
     if spec.n_points > MAX_POINTS:
         raise SpecError("axes", spec.n_points, f"at most {MAX_POINTS} points", source)
@@ -254,22 +295,21 @@ def parse_spec(raw: Any, source: str = "") -> Spec:
 
 def _parse_dist(path: str, key: str, d: Any, source: str) -> Dict[str, Any]:
     f = _leaf("random", key, source)
-    allowed = ("{uniform: [lo, hi]}, {normal: [mean, sd]}, {loguniform: [lo, hi]} "
-               "or {choice: [values...]}")
+    allowed = (
+        "{uniform: [lo, hi]}, {normal: [mean, sd]}, {loguniform: [lo, hi]} or {choice: [values...]}"
+    )
     if not isinstance(d, dict) or len(d) != 1:
         raise SpecError(path, d, allowed, source)
-    (kind, a), = d.items()
+    ((kind, a),) = d.items()
     if kind not in DISTS or not isinstance(a, list):
         raise SpecError(path, d, allowed, source)
     if kind == "choice":
         if not a:
             raise SpecError(path, d, "at least one value to choose from", source)
-        return {"choice": [_coerce(f"{path}.choice[{i}]", key, x, source)
-                           for i, x in enumerate(a)]}
+        return {"choice": [_coerce(f"{path}.choice[{i}]", key, x, source) for i, x in enumerate(a)]}
     if f.kind not in ("float", "int"):
         raise SpecError(path, d, f"{{choice: [...]}} for a {f.kind} key", source)
-    if len(a) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                              for x in a):
+    if len(a) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in a):
         raise SpecError(path, d, allowed, source)
     lo, hi = float(a[0]), float(a[1])
     if kind in ("uniform", "loguniform") and not lo < hi:
@@ -296,8 +336,12 @@ def _parse_perturb(path: str, d: Any, source: str) -> Dict[str, Any]:
     if dist not in PERTURB_DISTS:
         raise SpecError(f"{path}.dist", dist, "normal or uniform", source)
     if dist == "uniform" and r >= 1:
-        raise SpecError(f"{path}.relative", r, "< 1 for a uniform perturbation: at 1 or more "
-                        "the parameter can reach 0 or below", source)
+        raise SpecError(
+            f"{path}.relative",
+            r,
+            "< 1 for a uniform perturbation: at 1 or more the parameter can reach 0 or below",
+            source,
+        )
     return {"relative": float(r), "dist": dist}
 
 
@@ -389,8 +433,9 @@ def points(spec: Spec, base: Config) -> List[Point]:
     return out
 
 
-def _make_point(index: int, base: Config, inputs: Dict[str, Any],
-                factors: Dict[str, float]) -> Point:
+def _make_point(
+    index: int, base: Config, inputs: Dict[str, Any], factors: Dict[str, float]
+) -> Point:
     cfg = copy.deepcopy(base)
     overrides: Dict[str, Any] = {}
     try:
@@ -418,8 +463,12 @@ def _make_point(index: int, base: Config, inputs: Dict[str, Any],
 def check_base(cfg: Config, source: str = "") -> None:
     """A sweep runs on the C plant (batch.c): backend.kind must be sim."""
     if cfg["backend"]["kind"] != "sim":
-        raise SpecError("backend.kind", cfg["backend"]["kind"],
-                        "sim: a sweep runs every point on the simulated plant in free-run", source)
+        raise SpecError(
+            "backend.kind",
+            cfg["backend"]["kind"],
+            "sim: a sweep runs every point on the simulated plant in free-run",
+            source,
+        )
 
 
 def input_columns(spec: Spec) -> List[str]:
@@ -433,8 +482,7 @@ def input_columns(spec: Spec) -> List[str]:
 def describe(spec: Spec) -> str:
     parts = []
     if spec.axes:
-        parts.append(" x ".join(
-            f"{'+'.join(keys)} ({len(vals)})" for keys, vals in spec.axes))
+        parts.append(" x ".join(f"{'+'.join(keys)} ({len(vals)})" for keys, vals in spec.axes))
     if spec.samples:
         parts.append(f"{spec.samples} samples (seed {spec.seed})")
     return f"{spec.n_points} points: " + (" x ".join(parts) if parts else "one point")
@@ -442,5 +490,14 @@ def describe(spec: Spec) -> str:
 
 def summary_keys() -> Sequence[str]:
     """The index names, as `run --summary-json` writes them (fits flattened)."""
-    return ("mav_e", "rms_e", "rms_tau", "iae", "ise", "iae_fit.m", "iae_fit.b",
-            "ise_fit.m", "ise_fit.b")
+    return (
+        "mav_e",
+        "rms_e",
+        "rms_tau",
+        "iae",
+        "ise",
+        "iae_fit.m",
+        "iae_fit.b",
+        "ise_fit.m",
+        "ise_fit.b",
+    )

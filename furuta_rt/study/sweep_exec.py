@@ -7,6 +7,7 @@ that fails (its parameters rejected by the core, or its batch lost with a
 worker) comes back as a row with its error; a Ctrl-C stops the sweep and
 keeps every row that finished.
 """
+
 from __future__ import annotations
 
 import math
@@ -54,10 +55,17 @@ def result_row(r: Any) -> Row:
     """The table row of one ``fr_batch_result``: the names of `run --summary-json`
     (``state`` its end state, as :func:`furuta_rt.study.experiment.judge` gives it)."""
     return {
-        "mav_e": r.mav_e, "rms_e": r.rms_e, "rms_tau": r.rms_tau, "iae": r.iae, "ise": r.ise,
-        "iae_fit.m": r.iae_fit_m, "iae_fit.b": r.iae_fit_b,
-        "ise_fit.m": r.ise_fit_m, "ise_fit.b": r.ise_fit_b,
-        "peak_tau_nm": r.peak_tau_nm, "peak_tau_window_nm": r.peak_tau_window_nm,
+        "mav_e": r.mav_e,
+        "rms_e": r.rms_e,
+        "rms_tau": r.rms_tau,
+        "iae": r.iae,
+        "ise": r.ise,
+        "iae_fit.m": r.iae_fit_m,
+        "iae_fit.b": r.iae_fit_b,
+        "ise_fit.m": r.ise_fit_m,
+        "ise_fit.b": r.ise_fit_b,
+        "peak_tau_nm": r.peak_tau_nm,
+        "peak_tau_window_nm": r.peak_tau_window_nm,
         "state": experiment.batch_end_state(r),
         "trip_cause": trip_name(r.trip_cause),
         "trip_t_s": r.trip_t_s,
@@ -66,8 +74,9 @@ def result_row(r: Any) -> Row:
     }
 
 
-def run_batch(items: Sequence[Item], lanes: int = 4,
-              base: Optional[Config] = None) -> List[Tuple[int, Row]]:
+def run_batch(
+    items: Sequence[Item], lanes: int = 4, base: Optional[Config] = None
+) -> List[Tuple[int, Row]]:
     """Every point of a batch in one call into C; (index, row) per point.
     An item is (index, config), or with ``base`` (index, the dotted-key
     values that point sets over base)."""
@@ -81,8 +90,10 @@ def run_batch(items: Sequence[Item], lanes: int = 4,
             if cfg["arming"]["mode"] == "swing_up":
                 # the batch runs its N + 1 ticks from the arm request; a swing-up run's
                 # clock starts at the catch (study/swingup.free_run): not batched yet
-                raise ValueError("arming.mode: swing_up is not batched: sweep from the catch "
-                                 "window (arming.mode: catch), or run it with `run --free-run`")
+                raise ValueError(
+                    "arming.mode: swing_up is not batched: sweep from the catch "
+                    "window (arming.mode: catch), or run it with `run --free-run`"
+                )
             params.batch_exp(exps[len(good)], cfg)
         except (KeyError, TypeError, ValueError, OverflowError) as e:
             out.append((idx, {"error": f"cannot build the experiment: {e}"}))
@@ -95,8 +106,15 @@ def run_batch(items: Sequence[Item], lanes: int = 4,
     for j, idx in enumerate(good):
         r = res[j]
         if r.status != 0:
-            out.append((idx, {"error": "the core rejected this point's parameters "
-                              f"(code {r.status}): run `furuta-rt check` on its config"}))
+            out.append(
+                (
+                    idx,
+                    {
+                        "error": "the core rejected this point's parameters "
+                        f"(code {r.status}): run `furuta-rt check` on its config"
+                    },
+                )
+            )
         else:
             out.append((idx, result_row(r)))
     return out
@@ -120,7 +138,7 @@ def batch_size(n_points: int, workers: int, lanes: int) -> int:
 
 
 def batches(items: Sequence[Item], size: int) -> List[List[Item]]:
-    return [list(items[i:i + size]) for i in range(0, len(items), size)]
+    return [list(items[i : i + size]) for i in range(0, len(items), size)]
 
 
 class Progress:
@@ -145,8 +163,10 @@ class Progress:
         fill = int(width * self.done / self.total) if self.total else width
         eta = "--:--" if math.isnan(left) else f"{int(left) // 60:d}:{int(left) % 60:02d}"
         err = f", {self.errors} errors" if self.errors else ""
-        return (f"[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} points, "
-                f"{rate:.1f}/s, {eta} left{err}")
+        return (
+            f"[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} points, "
+            f"{rate:.1f}/s, {eta} left{err}"
+        )
 
     def settled(self, n: int, errors: int = 0) -> None:
         """Points done before any work (rows of errors found up front)."""
@@ -185,10 +205,17 @@ def lost_rows(batch: Sequence[Item], why: str) -> List[Tuple[int, Row]]:
     return [(idx, {"error": why}) for idx, _ in batch]
 
 
-def execute(items: Sequence[Item], *, workers: int = 1, scheduler: Optional[str] = None,
-            size: Optional[int] = None, lanes: int = 4,
-            on_rows: Optional[Callable[[List[Tuple[int, Row]]], None]] = None,
-            client: Any = None, base: Optional[Config] = None) -> Tuple[Dict[int, Row], bool]:
+def execute(
+    items: Sequence[Item],
+    *,
+    workers: int = 1,
+    scheduler: Optional[str] = None,
+    size: Optional[int] = None,
+    lanes: int = 4,
+    on_rows: Optional[Callable[[List[Tuple[int, Row]]], None]] = None,
+    client: Any = None,
+    base: Optional[Config] = None,
+) -> Tuple[Dict[int, Row], bool]:
     """Run the items (see :func:`run_batch`); returns ({index: row},
     interrupted).  ``scheduler``: a Dask scheduler address (tcp://HOST:PORT);
     otherwise ``workers`` processes (1: this process)."""
@@ -222,14 +249,20 @@ def _pool_context() -> Any:
     return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
 
 
-def _run_pool(workers: int, bs: List[List[Item]], lanes: int, base: Optional[Config],
-              take: Callable[[List[Tuple[int, Row]]], None]) -> None:
+def _run_pool(
+    workers: int,
+    bs: List[List[Item]],
+    lanes: int,
+    base: Optional[Config],
+    take: Callable[[List[Tuple[int, Row]]], None],
+) -> None:
     """The batches on one pool of worker processes.  A worker that dies
     breaks the pool for every batch not yet finished: those are run again,
     each in a process of its own (so a batch that kills its process again
     loses only its own rows)."""
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(),
-                             initializer=_ignore_sigint)
+    ex = ProcessPoolExecutor(
+        max_workers=workers, mp_context=_pool_context(), initializer=_ignore_sigint
+    )
     futs = {ex.submit(run_batch, b, lanes, base): b for b in bs}
     taken = set()
     broken: List[List[Item]] = []
@@ -264,8 +297,13 @@ def _run_pool(workers: int, bs: List[List[Item]], lanes: int, base: Optional[Con
         _run_isolated(workers, broken, lanes, base, take)
 
 
-def _run_isolated(workers: int, bs: List[List[Item]], lanes: int, base: Optional[Config],
-                  take: Callable[[List[Tuple[int, Row]]], None]) -> None:
+def _run_isolated(
+    workers: int,
+    bs: List[List[Item]],
+    lanes: int,
+    base: Optional[Config],
+    take: Callable[[List[Tuple[int, Row]]], None],
+) -> None:
     """Each batch in a fresh process of its own, up to ``workers`` at once."""
     todo = list(bs)
     running: Dict[Any, Tuple[Any, List[Item]]] = {}
@@ -273,8 +311,9 @@ def _run_isolated(workers: int, bs: List[List[Item]], lanes: int, base: Optional
         while todo or running:
             while todo and len(running) < workers:
                 b = todo.pop(0)
-                ex = ProcessPoolExecutor(max_workers=1, mp_context=_pool_context(),
-                                         initializer=_ignore_sigint)
+                ex = ProcessPoolExecutor(
+                    max_workers=1, mp_context=_pool_context(), initializer=_ignore_sigint
+                )
                 running[ex.submit(run_batch, b, lanes, base)] = (ex, b)
             done, _ = wait(list(running), return_when=FIRST_COMPLETED)
             for f in done:
@@ -282,8 +321,13 @@ def _run_isolated(workers: int, bs: List[List[Item]], lanes: int, base: Optional
                 try:
                     take(f.result())
                 except BrokenProcessPool:
-                    take(lost_rows(b, "lost: the worker process died running this batch, "
-                                      "twice (the other batches ran)"))
+                    take(
+                        lost_rows(
+                            b,
+                            "lost: the worker process died running this batch, "
+                            "twice (the other batches ran)",
+                        )
+                    )
                 except Exception as e:
                     take(lost_rows(b, f"batch failed: {e.__class__.__name__}: {e}"))
                 ex.shutdown(wait=True)
@@ -301,14 +345,17 @@ def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
     try:
         from distributed import Client
     except ImportError:
-        raise ExecError("--scheduler needs Dask: pip install 'furuta-rt[cluster]' "
-                        "(dask[distributed])") from None
+        raise ExecError(
+            "--scheduler needs Dask: pip install 'furuta-rt[cluster]' (dask[distributed])"
+        ) from None
     try:
         return Client(address, timeout=f"{timeout_s}s", set_as_default=False)
     except (OSError, TimeoutError) as e:
-        raise ExecError(f"no Dask scheduler answered at {address} within {timeout_s:g} s "
-                        f"({e.__class__.__name__}): start one (`dask scheduler` and "
-                        "`dask worker ADDRESS` on each machine) or fix --scheduler") from None
+        raise ExecError(
+            f"no Dask scheduler answered at {address} within {timeout_s:g} s "
+            f"({e.__class__.__name__}): start one (`dask scheduler` and "
+            "`dask worker ADDRESS` on each machine) or fix --scheduler"
+        ) from None
     except ValueError as e:
         raise ExecError(f"--scheduler {address}: {e}; give tcp://HOST:PORT") from None
 
@@ -319,33 +366,45 @@ def _worker_version() -> str:
     return f"{version('furuta-rt')} (fr_batch_exp {ffi.sizeof('fr_batch_exp')} bytes)"
 
 
-def check_workers(client: Any, timeout_s: float = CONNECT_TIMEOUT_S,
-                  expected: Optional[str] = None) -> int:
+def check_workers(
+    client: Any, timeout_s: float = CONNECT_TIMEOUT_S, expected: Optional[str] = None
+) -> int:
     """The cluster's worker threads, once every worker has shown it can run
     a batch (furuta-rt of this version imports there); an ExecError
     otherwise, before any work."""
     deadline = time.monotonic() + timeout_s
     while not client.nthreads():
         if time.monotonic() > deadline:
-            raise ExecError(f"the Dask scheduler has no workers after {timeout_s:g} s: start "
-                            "some (`dask worker ADDRESS --nthreads 1`)")
+            raise ExecError(
+                f"the Dask scheduler has no workers after {timeout_s:g} s: start "
+                "some (`dask worker ADDRESS --nthreads 1`)"
+            )
         time.sleep(0.1)
     mine = expected or _worker_version()
     try:
         seen = client.run(_worker_version)
     except Exception as e:
-        raise ExecError(f"the Dask workers cannot run furuta-rt ({e.__class__.__name__}: {e}): "
-                        f"install furuta-rt[cluster] {mine.split()[0]} on every worker") from None
+        raise ExecError(
+            f"the Dask workers cannot run furuta-rt ({e.__class__.__name__}: {e}): "
+            f"install furuta-rt[cluster] {mine.split()[0]} on every worker"
+        ) from None
     wrong = {w: v for w, v in seen.items() if v != mine}
     if wrong:
         w, v = next(iter(wrong.items()))
-        raise ExecError(f"Dask worker {w} runs furuta-rt {v}, this is {mine}: install the same "
-                        "version on every worker")
+        raise ExecError(
+            f"Dask worker {w} runs furuta-rt {v}, this is {mine}: install the same "
+            "version on every worker"
+        )
     return max(1, sum(client.nthreads().values()))
 
 
-def _run_dask(client: Any, bs: List[List[Item]], lanes: int, base: Optional[Config],
-              take: Callable[[List[Tuple[int, Row]]], None]) -> None:
+def _run_dask(
+    client: Any,
+    bs: List[List[Item]],
+    lanes: int,
+    base: Optional[Config],
+    take: Callable[[List[Tuple[int, Row]]], None],
+) -> None:
     from distributed import as_completed
 
     futs = client.map(run_batch, bs, lanes=lanes, base=base, pure=False)
@@ -357,8 +416,11 @@ def _run_dask(client: Any, bs: List[List[Item]], lanes: int, base: Optional[Conf
             try:
                 take(f.result())
             except Exception as e:
-                take(lost_rows(batch_of[f.key], f"batch failed on the cluster: "
-                                                f"{e.__class__.__name__}: {e}"))
+                take(
+                    lost_rows(
+                        batch_of[f.key], f"batch failed on the cluster: {e.__class__.__name__}: {e}"
+                    )
+                )
     except KeyboardInterrupt:
         client.cancel([f for f in futs if f.status != "finished"])
         for f in futs:
@@ -374,8 +436,9 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def run_configs(cfgs: Iterable[Config], workers: int = 1, lanes: int = 4,
-                client: Any = None) -> List[Row]:
+def run_configs(
+    cfgs: Iterable[Config], workers: int = 1, lanes: int = 4, client: Any = None
+) -> List[Row]:
     """Rows for a list of configs, in order (for tune)."""
     items = list(enumerate(cfgs))
     rows, interrupted = execute(items, workers=workers, lanes=lanes, client=client)

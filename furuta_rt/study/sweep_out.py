@@ -1,6 +1,7 @@
 """A sweep's outputs: results.csv (and results.parquet with pyarrow),
 summary.md, and with matplotlib the figures (an index over a 2-D grid as
 a heat map; the distribution of MAV{e} and the trip rate over samples)."""
+
 from __future__ import annotations
 
 import csv
@@ -14,8 +15,15 @@ from furuta_rt.study.sweep import Spec, describe, input_columns, summary_keys
 
 Row = Dict[str, Any]
 
-OUTPUT_COLS = list(summary_keys()) + ["peak_tau_nm", "peak_tau_window_nm", "state",
-                                      "trip_cause", "trip_t_s", "ticks", "error"]
+OUTPUT_COLS = list(summary_keys()) + [
+    "peak_tau_nm",
+    "peak_tau_window_nm",
+    "state",
+    "trip_cause",
+    "trip_t_s",
+    "ticks",
+    "error",
+]
 
 
 def columns(spec: Spec) -> List[str]:
@@ -73,35 +81,56 @@ def _q(vals: List[float], q: float) -> float:
     return float(np.quantile(vals, q)) if vals else float("nan")
 
 
-def write_summary(path: Path, spec: Spec, rows: Sequence[Row], config_path: str,
-                  total: int, interrupted: bool, figures: Sequence[str],
-                  wall_s: float, engine: str) -> None:
+def write_summary(
+    path: Path,
+    spec: Spec,
+    rows: Sequence[Row],
+    config_path: str,
+    total: int,
+    interrupted: bool,
+    figures: Sequence[str],
+    wall_s: float,
+    engine: str,
+) -> None:
     ran = [r for r in rows if not r.get("error")]
     errors = [r for r in rows if r.get("error")]
     tripped = [r for r in ran if r.get("state") == "TRIPPED"]
-    lines = [f"# Sweep of {config_path}", "",
-             f"{describe(spec)}; {len(rows)} of {total} done"
-             + (" (interrupted: the rest did not run)" if interrupted else "")
-             + f", {len(errors)} with errors, {len(tripped)} tripped"
-             + (f" ({100.0 * len(tripped) / len(ran):.1f} % of those that ran)" if ran else "")
-             + f"; {engine}, {wall_s:.1f} s.", ""]
+    lines = [
+        f"# Sweep of {config_path}",
+        "",
+        f"{describe(spec)}; {len(rows)} of {total} done"
+        + (" (interrupted: the rest did not run)" if interrupted else "")
+        + f", {len(errors)} with errors, {len(tripped)} tripped"
+        + (f" ({100.0 * len(tripped) / len(ran):.1f} % of those that ran)" if ran else "")
+        + f"; {engine}, {wall_s:.1f} s.",
+        "",
+    ]
     kept = [r for r in ran if r.get("state") != "TRIPPED"]
     if kept:
-        lines += [f"Over the {len(kept)} points that ran without a trip:", "",
-                  "| index | min | p5 | median | p95 | max |", "|---|---|---|---|---|---|"]
+        lines += [
+            f"Over the {len(kept)} points that ran without a trip:",
+            "",
+            "| index | min | p5 | median | p95 | max |",
+            "|---|---|---|---|---|---|",
+        ]
         for k in ("mav_e", "rms_e", "rms_tau", "iae", "ise", "peak_tau_nm"):
             v = _finite(kept, k)
             if v:
-                lines.append(f"| {k} | {min(v):.6g} | {_q(v, 0.05):.6g} | {_q(v, 0.5):.6g} | "
-                             f"{_q(v, 0.95):.6g} | {max(v):.6g} |")
+                lines.append(
+                    f"| {k} | {min(v):.6g} | {_q(v, 0.05):.6g} | {_q(v, 0.5):.6g} | "
+                    f"{_q(v, 0.95):.6g} | {max(v):.6g} |"
+                )
         lines.append("")
         ok = [r for r in ran if r.get("state") != "TRIPPED" and _finite([r], "mav_e")]
         if ok:
             best = min(ok, key=lambda r: r["mav_e"])
             ins = ", ".join(f"{k} = {best[k]!r}" for k in input_columns(spec) if k in best)
-            lines += [f"Lowest MAV{{e}} without a trip: point {best['point']} "
-                      f"({ins or 'the base config'}): MAV{{e}} = {best['mav_e']:.6g} rad, "
-                      f"RMS{{tau}} = {best['rms_tau']:.6g} N·m.", ""]
+            lines += [
+                f"Lowest MAV{{e}} without a trip: point {best['point']} "
+                f"({ins or 'the base config'}): MAV{{e}} = {best['mav_e']:.6g} rad, "
+                f"RMS{{tau}} = {best['rms_tau']:.6g} N·m.",
+                "",
+            ]
     if tripped:
         causes: Dict[str, int] = {}
         for r in tripped:
@@ -113,10 +142,13 @@ def write_summary(path: Path, spec: Spec, rows: Sequence[Row], config_path: str,
         lines.append("")
     if figures:
         lines += ["Figures: " + ", ".join(f"[{f}]({f})" for f in figures), ""]
-    lines += ["Columns of results.csv: `point`, the inputs, then the indexes under the names of "
-              "`furuta-rt run --summary-json` (fits as `iae_fit.m` ...), `peak_tau_nm` (max |tau| "
-              "over the run), `peak_tau_window_nm`, `state`, `trip_cause`, `trip_t_s`, `ticks`, "
-              "`error`.", ""]
+    lines += [
+        "Columns of results.csv: `point`, the inputs, then the indexes under the names of "
+        "`furuta-rt run --summary-json` (fits as `iae_fit.m` ...), `peak_tau_nm` (max |tau| "
+        "over the run), `peak_tau_window_nm`, `state`, `trip_cause`, `trip_t_s`, `ticks`, "
+        "`error`.",
+        "",
+    ]
     path.write_text("\n".join(lines))
 
 
@@ -169,10 +201,23 @@ def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") ->
         ax.set_ylabel(ky)
         for i in range(len(ys)):
             for j in range(len(xs)):
-                txt = "trip" if count[i, j] and trip[i, j] == count[i, j] else (
-                    f"{z[i, j]:.3g}" if np.isfinite(z[i, j]) else "error" if errs[i, j] else "")
-                ax.text(j, i, txt, ha="center", va="center", color="k", fontsize=8,
-                        bbox={"facecolor": "w", "alpha": 0.6, "lw": 0})
+                txt = (
+                    "trip"
+                    if count[i, j] and trip[i, j] == count[i, j]
+                    else (
+                        f"{z[i, j]:.3g}" if np.isfinite(z[i, j]) else "error" if errs[i, j] else ""
+                    )
+                )
+                ax.text(
+                    j,
+                    i,
+                    txt,
+                    ha="center",
+                    va="center",
+                    color="k",
+                    fontsize=8,
+                    bbox={"facecolor": "w", "alpha": 0.6, "lw": 0},
+                )
         fig.colorbar(im, ax=ax, label=index + (" (mean over samples)" if spec.samples else ""))
         ax.set_title(f"{index} over {ky} x {kx}")
         fig.tight_layout()
@@ -189,19 +234,35 @@ def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") ->
         if len(groups) > 8:  # too many to tell apart: one distribution
             groups = {(): ran}
         fig, ax = plt.subplots(figsize=(6.5, 4))
-        allv = [r["mav_e"] for r in ran if isinstance(r.get("mav_e"), float)
-                and math.isfinite(r["mav_e"]) and r.get("state") != "TRIPPED"]
-        bins: Any = (list(np.histogram_bin_edges(allv, bins=min(50, max(5, len(allv) // 5))))
-                     if allv else 10)
+        allv = [
+            r["mav_e"]
+            for r in ran
+            if isinstance(r.get("mav_e"), float)
+            and math.isfinite(r["mav_e"])
+            and r.get("state") != "TRIPPED"
+        ]
+        bins: Any = (
+            list(np.histogram_bin_edges(allv, bins=min(50, max(5, len(allv) // 5)))) if allv else 10
+        )
         for g, rs in groups.items():
-            vals = [r["mav_e"] for r in rs if r.get("state") != "TRIPPED"
-                    and isinstance(r.get("mav_e"), float) and math.isfinite(r["mav_e"])]
+            vals = [
+                r["mav_e"]
+                for r in rs
+                if r.get("state") != "TRIPPED"
+                and isinstance(r.get("mav_e"), float)
+                and math.isfinite(r["mav_e"])
+            ]
             n_trip = sum(r.get("state") == "TRIPPED" for r in rs)
             label = ", ".join(f"{k.split('.')[-1]} = {_label(v)}" for k, v in zip(keys, g))
             label = (label + ": " if label else "") + f"trip rate {100.0 * n_trip / len(rs):.1f} %"
             if vals:
-                ax.hist(vals, bins=bins, histtype="stepfilled" if len(groups) == 1 else "step",
-                        lw=1.5, label=label)
+                ax.hist(
+                    vals,
+                    bins=bins,
+                    histtype="stepfilled" if len(groups) == 1 else "step",
+                    lw=1.5,
+                    label=label,
+                )
             else:
                 ax.plot([], [], label=label)
         ax.legend(fontsize=8)
@@ -218,9 +279,18 @@ def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") ->
     return made
 
 
-def write_all(out: Path, spec: Spec, rows: Sequence[Row], config_path: str, total: int,
-              interrupted: bool, wall_s: float, engine: str, plots: bool = True,
-              warn: Optional[Callable[[str], None]] = None) -> Dict[str, Optional[Path]]:
+def write_all(
+    out: Path,
+    spec: Spec,
+    rows: Sequence[Row],
+    config_path: str,
+    total: int,
+    interrupted: bool,
+    wall_s: float,
+    engine: str,
+    plots: bool = True,
+    warn: Optional[Callable[[str], None]] = None,
+) -> Dict[str, Optional[Path]]:
     """Every output into out; a figure that cannot be made is passed to warn
     (the command prints it), never an error."""
     out.mkdir(parents=True, exist_ok=True)
@@ -234,7 +304,11 @@ def write_all(out: Path, spec: Spec, rows: Sequence[Row], config_path: str, tota
         if warn:
             warn(f"no figures ({e.__class__.__name__}: {e})")
         figs = []
-    write_summary(out / "summary.md", spec, rows, config_path, total, interrupted, figs,
-                  wall_s, engine)
-    return {"csv": out / "results.csv", "parquet": pq if has_pq else None,
-            "summary": out / "summary.md"}
+    write_summary(
+        out / "summary.md", spec, rows, config_path, total, interrupted, figs, wall_s, engine
+    )
+    return {
+        "csv": out / "results.csv",
+        "parquet": pq if has_pq else None,
+        "summary": out / "summary.md",
+    }

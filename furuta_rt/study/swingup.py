@@ -4,6 +4,7 @@ records (``run --summary-json``'s ``swing_up``).  The swing-up law and the
 mode switch are in the C tick (csrc/ctrl_swingup.c, csrc/loop.c); this
 module only drives the free-run clock and reads the flags.
 """
+
 from __future__ import annotations
 
 from typing import Any, Dict, List, Tuple
@@ -85,8 +86,9 @@ def summary(cfg: Config, recs: np.ndarray) -> Dict[str, Any]:
     }
     first = np.nonzero(swing)[0]
     if len(caught) and len(first):
-        out["time_to_catch_s"] = float((int(recs["tick"][caught[0]])
-                                        - int(recs["tick"][first[0]])) * period)
+        out["time_to_catch_s"] = float(
+            (int(recs["tick"][caught[0]]) - int(recs["tick"][first[0]])) * period
+        )
     if cfg["swing_up"]["let_down"]:
         out["let_down_rested"] = bool(np.count_nonzero(flags & lib.FR_RECF_RESTED))
     return out
@@ -95,10 +97,13 @@ def summary(cfg: Config, recs: np.ndarray) -> Dict[str, Any]:
 def format_summary(s: Dict[str, Any]) -> str:
     """One line for `run`."""
     if not s["caught"]:
-        return "  swing-up: not caught" + (f" (|q1| up to {s['q1_max_rad']:.2f} rad)"
-                                            if s["q1_max_rad"] is not None else "")
-    line = (f"  swing-up: caught after {s['time_to_catch_s']:.2f} s, |q1| <= "
-            f"{s['q1_max_rad']:.2f} rad, |tau| <= {s['tau_max_nm']:.2f} N·m")
+        return "  swing-up: not caught" + (
+            f" (|q1| up to {s['q1_max_rad']:.2f} rad)" if s["q1_max_rad"] is not None else ""
+        )
+    line = (
+        f"  swing-up: caught after {s['time_to_catch_s']:.2f} s, |q1| <= "
+        f"{s['q1_max_rad']:.2f} rad, |tau| <= {s['tau_max_nm']:.2f} N·m"
+    )
     if s["falls"]:
         line += f", {s['falls']} fall(s) back to swing-up, {s['catches']} catches"
     if "let_down_rested" in s:

@@ -11,6 +11,7 @@ the logarithm of each value; the answer is the best feasible point that
 was actually run, rounded to 4 significant digits when that keeps it
 feasible (it is run again to check).
 """
+
 from __future__ import annotations
 
 import copy
@@ -60,7 +61,9 @@ class TuneResult:
     budget: float = math.inf
 
 
-def parse_bounds(texts: Sequence[str], keys: Sequence[str], base: Config) -> List[Tuple[float, float]]:
+def parse_bounds(
+    texts: Sequence[str], keys: Sequence[str], base: Config
+) -> List[Tuple[float, float]]:
     """``KEY=LO:HI`` for some keys; the others nominal/5 .. nominal*5."""
     given: Dict[str, Tuple[float, float]] = {}
     for t in texts:
@@ -69,7 +72,9 @@ def parse_bounds(texts: Sequence[str], keys: Sequence[str], base: Config) -> Lis
         try:
             lo, hi = float(lo_s), float(hi_s)
         except ValueError:
-            raise TuneError(f"--bounds {t!r}: give KEY=LO:HI, e.g. controller.fl.kp=0.5:8") from None
+            raise TuneError(
+                f"--bounds {t!r}: give KEY=LO:HI, e.g. controller.fl.kp=0.5:8"
+            ) from None
         if not (sep and sep2) or k.strip() not in keys:
             raise TuneError(f"--bounds {t!r}: KEY must be one of --keys ({', '.join(keys)})")
         if not 0 < lo < hi:
@@ -94,13 +99,19 @@ def check_keys(keys: Sequence[str], base: Config) -> None:
         except cfgmod.ConfigError as e:
             raise TuneError(f"--keys {k}: {e.allowed}") from None
         if not isinstance(node, cfgmod.Field) or node.kind != "float":
-            raise TuneError(f"--keys {k}: a number-valued config key (a {getattr(node, 'kind', 'section')})")
+            raise TuneError(
+                f"--keys {k}: a number-valued config key (a {getattr(node, 'kind', 'section')})"
+            )
         v = cfgmod.get_path(base, k)
         if v is None or not v > 0:
-            raise TuneError(f"--keys {k}: its value {v!r} must be > 0 (the search is over log values)")
+            raise TuneError(
+                f"--keys {k}: its value {v!r} must be > 0 (the search is over log values)"
+            )
 
 
-def point_config(base: Config, keys: Sequence[str], values: Sequence[float]) -> Tuple[Optional[Config], str]:
+def point_config(
+    base: Config, keys: Sequence[str], values: Sequence[float]
+) -> Tuple[Optional[Config], str]:
     """The config of a candidate, or None and why it is not allowed."""
     cfg = copy.deepcopy(base)
     try:
@@ -129,11 +140,21 @@ def _violation(base: Config, keys: Sequence[str], values: Sequence[float]) -> fl
     return 1.0
 
 
-def tune(base: Config, keys: Sequence[str], budget_rms_tau: float, *,
-         objective: str = "mav_e", bounds: Optional[List[Tuple[float, float]]] = None,
-         seed: int = 1, maxiter: int = 25, popsize: int = 12, workers: int = 1,
-         client: Any = None, lanes: int = 4,
-         progress: Optional[Callable[[int, Optional[Trial]], None]] = None) -> TuneResult:
+def tune(
+    base: Config,
+    keys: Sequence[str],
+    budget_rms_tau: float,
+    *,
+    objective: str = "mav_e",
+    bounds: Optional[List[Tuple[float, float]]] = None,
+    seed: int = 1,
+    maxiter: int = 25,
+    popsize: int = 12,
+    workers: int = 1,
+    client: Any = None,
+    lanes: int = 4,
+    progress: Optional[Callable[[int, Optional[Trial]], None]] = None,
+) -> TuneResult:
     """Search the box; see the module docstring."""
     from scipy.optimize import differential_evolution
 
@@ -153,9 +174,14 @@ def tune(base: Config, keys: Sequence[str], budget_rms_tau: float, *,
         for v in vals:
             cfg, why = point_config(base, keys, v)
             if cfg is None:
-                out.append(Trial(dict(zip(keys, v)), {"_objective": math.nan,
-                                                      "_penalty": 100.0 + _violation(base, keys, v)},
-                                 False, why))
+                out.append(
+                    Trial(
+                        dict(zip(keys, v)),
+                        {"_objective": math.nan, "_penalty": 100.0 + _violation(base, keys, v)},
+                        False,
+                        why,
+                    )
+                )
             else:
                 cfgs.append((len(out), cfg))
                 out.append(None)
@@ -170,13 +196,21 @@ def tune(base: Config, keys: Sequence[str], budget_rms_tau: float, *,
             if r.get("error"):
                 t = Trial(dict(zip(keys, v)), {**r, "_penalty": 100.0}, False, r["error"])
             elif r.get("state") == "TRIPPED":
-                t = Trial(dict(zip(keys, v)), {**r, "_penalty": 50.0}, False,
-                          f"tripped ({r.get('trip_cause')})")
+                t = Trial(
+                    dict(zip(keys, v)),
+                    {**r, "_penalty": 50.0},
+                    False,
+                    f"tripped ({r.get('trip_cause')})",
+                )
             elif not (isinstance(obj, float) and math.isfinite(obj)):
                 t = Trial(dict(zip(keys, v)), {**r, "_penalty": 100.0}, False, "no index")
             elif not tau <= budget_rms_tau:
-                t = Trial(dict(zip(keys, v)), {**r, "_penalty": 10.0 + (tau - budget_rms_tau)},
-                          False, f"RMS{{tau}} = {tau:.4g} N·m over the budget")
+                t = Trial(
+                    dict(zip(keys, v)),
+                    {**r, "_penalty": 10.0 + (tau - budget_rms_tau)},
+                    False,
+                    f"RMS{{tau}} = {tau:.4g} N·m over the budget",
+                )
             else:
                 t = Trial(dict(zip(keys, v)), {**r, "_penalty": obj}, True)
             out[i] = t
@@ -200,11 +234,21 @@ def tune(base: Config, keys: Sequence[str], budget_rms_tau: float, *,
             progress(gen[0], best[0])
         return np.array([t.row["_penalty"] for t in ts])
 
-    differential_evolution(f, list(zip(lo, hi)), seed=seed, maxiter=maxiter, popsize=popsize,
-                           vectorized=True, updating="deferred", polish=False, tol=1e-6,
-                           init="sobol" if popsize * len(keys) >= 4 else "latinhypercube")
-    result = TuneResult(best[0], baseline, trials, list(keys), list(bounds), objective,
-                        budget_rms_tau)
+    differential_evolution(
+        f,
+        list(zip(lo, hi)),
+        seed=seed,
+        maxiter=maxiter,
+        popsize=popsize,
+        vectorized=True,
+        updating="deferred",
+        polish=False,
+        tol=1e-6,
+        init="sobol" if popsize * len(keys) >= 4 else "latinhypercube",
+    )
+    result = TuneResult(
+        best[0], baseline, trials, list(keys), list(bounds), objective, budget_rms_tau
+    )
     if best[0] is not None:  # 4 significant digits, if that keeps it feasible
         rounded = [float(f"{v:.4g}") for v in best[0].values.values()]
         t = evaluate([rounded])[0]

@@ -5,6 +5,7 @@ lines.  Each takes the config and theta1..theta9 (read by
 :func:`furuta_rt.params.theta`); the registry (:mod:`furuta_rt.controllers`)
 says which check belongs to which controller kind.
 """
+
 from __future__ import annotations
 
 from typing import Any, Dict, List, Mapping, Sequence
@@ -34,16 +35,33 @@ def fl_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
     visc = internal_dynamics(th, d1, d2, "viscous", beta)
     coul = internal_dynamics(th, d1, d2, "coulomb_linearized", beta)
     region = fl_region_q2(th)
-    out.update({
-        "kappa1": visc["kappa1"], "kappa2": visc["kappa2"],
-        "A_eigenvalues": visc["eigenvalues"], "hurwitz": visc["hurwitz"],
-        "delta1_max": visc["delta1_max"], "friction_terms": visc["friction_terms"],
-        "A": visc["A"],
-        "region_q2_rad": region, "q2_limit_rad": q2_lim, "q2_limit_ok": bool(q2_lim < region),
-        "coulomb_linearized": {k: coul[k] for k in ("kappa1", "kappa2", "hurwitz", "delta1_max",
-                                                    "theta7_eff", "friction_terms", "A")}
-        | {"A_eigenvalues": coul["eigenvalues"]},
-    })
+    out.update(
+        {
+            "kappa1": visc["kappa1"],
+            "kappa2": visc["kappa2"],
+            "A_eigenvalues": visc["eigenvalues"],
+            "hurwitz": visc["hurwitz"],
+            "delta1_max": visc["delta1_max"],
+            "friction_terms": visc["friction_terms"],
+            "A": visc["A"],
+            "region_q2_rad": region,
+            "q2_limit_rad": q2_lim,
+            "q2_limit_ok": bool(q2_lim < region),
+            "coulomb_linearized": {
+                k: coul[k]
+                for k in (
+                    "kappa1",
+                    "kappa2",
+                    "hurwitz",
+                    "delta1_max",
+                    "theta7_eff",
+                    "friction_terms",
+                    "A",
+                )
+            }
+            | {"A_eigenvalues": coul["eigenvalues"]},
+        }
+    )
     v: List[str] = []
     for name, res in (("viscous (paper's (64))", visc), ("Coulomb linearised", coul)):
         k2 = res["kappa2"]
@@ -51,17 +69,25 @@ def fl_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
         cmp = ">" if k2 is not None and d2 > k2 else "<="
         head = f"{name}: Δ2 = {d2:g} {cmp} κ2 = {k2s} (κ1 = {res['kappa1']:.4f})"
         if res["hurwitz"]:
-            v.append(f"{head}: A is Hurwitz (tuning condition (48) holds), "
-                     f"max Re eig = {res['max_real_eig']:.4f}")
+            v.append(
+                f"{head}: A is Hurwitz (tuning condition (48) holds), "
+                f"max Re eig = {res['max_real_eig']:.4f}"
+            )
         elif not res["kappa_conditions_sufficient"]:
-            v.append(f"{head}: A is NOT Hurwitz for any Δ2: Δ1 = {d1:g} >= θ5/θ7 = "
-                     f"{res['delta1_max']:.4g} makes the s¹ Routh coefficient negative "
-                     f"(max Re eig = {res['max_real_eig']:.4f})")
+            v.append(
+                f"{head}: A is NOT Hurwitz for any Δ2: Δ1 = {d1:g} >= θ5/θ7 = "
+                f"{res['delta1_max']:.4g} makes the s¹ Routh coefficient negative "
+                f"(max Re eig = {res['max_real_eig']:.4f})"
+            )
         else:
-            v.append(f"{head}: A is NOT Hurwitz (max Re eig = {res['max_real_eig']:.4f}); "
-                     "raise Δ2 above κ2")
-    v.append(f"validity region (14): |q2| < arccos(θ4/θ3) = {region:.4f} rad; safety q2 limit "
-             f"{q2_lim:g} rad is {'inside' if q2_lim < region else 'NOT inside'} it")
+            v.append(
+                f"{head}: A is NOT Hurwitz (max Re eig = {res['max_real_eig']:.4f}); "
+                "raise Δ2 above κ2"
+            )
+    v.append(
+        f"validity region (14): |q2| < arccos(θ4/θ3) = {region:.4f} rad; safety q2 limit "
+        f"{q2_lim:g} rad is {'inside' if q2_lim < region else 'NOT inside'} it"
+    )
     out["verdicts"] = v
     return out
 
@@ -74,12 +100,19 @@ def ot_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
     other = "exact" if ot["variant"] == "printed" else "printed"
     sing_other = ot_singular_q2(th, float(ot["r_star"]), float(ot["h"]), other)
     ok = sing is None or q2_lim < sing
-    v = [f"tau_ot ({ot['variant']}): G(q2) of (56) is singular at |q2| = "
-         + (f"{sing:.4f} rad" if sing is not None else "never")
-         + f"; safety q2 limit {q2_lim:g} rad is {'below' if ok else 'NOT below'} it"]
-    return {"variant": ot["variant"], "singular_q2_rad": sing,
-            f"singular_q2_rad_{other}": sing_other,
-            "q2_limit_rad": q2_lim, "q2_limit_ok": bool(ok), "verdicts": v}
+    v = [
+        f"tau_ot ({ot['variant']}): G(q2) of (56) is singular at |q2| = "
+        + (f"{sing:.4f} rad" if sing is not None else "never")
+        + f"; safety q2 limit {q2_lim:g} rad is {'below' if ok else 'NOT below'} it"
+    ]
+    return {
+        "variant": ot["variant"],
+        "singular_q2_rad": sing,
+        f"singular_q2_rad_{other}": sing_other,
+        "q2_limit_rad": q2_lim,
+        "q2_limit_ok": bool(ok),
+        "verdicts": v,
+    }
 
 
 def pid_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
@@ -91,11 +124,16 @@ def pid_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
     for fr in ("none", "viscous", "full"):
         eig = closed_loop_eigenvalues(th, k_pd, beta, fr)
         hur = bool(np.max(eig.real) < 0)
-        out["closed_loop"][fr] = {"eigenvalues": eig_pairs(eig), "hurwitz": hur,
-                                  "friction_terms": LIN_FRICTION_TERMS[fr]}
+        out["closed_loop"][fr] = {
+            "eigenvalues": eig_pairs(eig),
+            "hurwitz": hur,
+            "friction_terms": LIN_FRICTION_TERMS[fr],
+        }
         poles = ", ".join(f"{complex(a, b):.3f}".strip("()") for a, b in eig_pairs(eig))
-        out["verdicts"].append(f"PD part, linearisation with friction '{fr}': poles of "
-                               f"A_lin - B K_PD (51) = {poles}: {'Hurwitz' if hur else 'NOT Hurwitz'}")
+        out["verdicts"].append(
+            f"PD part, linearisation with friction '{fr}': poles of "
+            f"A_lin - B K_PD (51) = {poles}: {'Hurwitz' if hur else 'NOT Hurwitz'}"
+        )
     return out
 
 
@@ -103,15 +141,24 @@ def none_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
     """No controller: the open loop's eigenvalues (viscous friction)."""
     A, _ = linearize_error_dynamics(th, float(cfg["model"]["beta"]), "viscous")
     eig = np.linalg.eigvals(A)
-    return {"open_loop_eigenvalues": eig_pairs(eig),
-            "verdicts": [f"no controller: the open loop (viscous) has max Re eig = "
-                         f"{float(np.max(eig.real)):.4f} (the upright pendulum is unstable)"]}
+    return {
+        "open_loop_eigenvalues": eig_pairs(eig),
+        "verdicts": [
+            f"no controller: the open loop (viscous) has max Re eig = "
+            f"{float(np.max(eig.real)):.4f} (the upright pendulum is unstable)"
+        ],
+    }
 
 
 def armpd_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
     """The arm PD of identification: the pendulum hangs, so there is no upright
     region to check; says so."""
     a = cfg["controller"]["armpd"]
-    return {"kp_nm_per_rad": a["kp_nm_per_rad"], "kd_nm_s_per_rad": a["kd_nm_s_per_rad"],
-            "verdicts": ["arm PD (identification): the pendulum hangs; the q2 limit does not "
-                         "apply and no upright tuning condition does"]}
+    return {
+        "kp_nm_per_rad": a["kp_nm_per_rad"],
+        "kd_nm_s_per_rad": a["kd_nm_s_per_rad"],
+        "verdicts": [
+            "arm PD (identification): the pendulum hangs; the q2 limit does not "
+            "apply and no upright tuning condition does"
+        ],
+    }

@@ -5,6 +5,7 @@ a zero-phase (non-causal) fit, and against the true velocity where the run
 has true positions (the simulated rig).  Used by ``furuta-rt velocity
 compare``; docs/velocity.md describes the figures.
 """
+
 from __future__ import annotations
 
 import copy
@@ -102,7 +103,7 @@ def zero_phase(q: np.ndarray, T: float, half_window: int) -> np.ndarray:
     c = i / (T * float(np.sum(i * i)))
     out = np.full(len(q), np.nan)
     if len(q) > 2 * half_window:
-        out[half_window:len(q) - half_window] = np.correlate(q, c, mode="valid")
+        out[half_window : len(q) - half_window] = np.correlate(q, c, mode="valid")
     return out
 
 
@@ -119,12 +120,13 @@ def _smooth(x: np.ndarray, half_window: int) -> np.ndarray:
     w = 2 * half_window + 1
     out = np.full(len(x), np.nan)
     if len(x) >= w:
-        out[half_window:len(x) - half_window] = np.convolve(x, np.ones(w) / w, mode="valid")
+        out[half_window : len(x) - half_window] = np.convolve(x, np.ones(w) / w, mode="valid")
     return out
 
 
-def noise_and_lag(est: np.ndarray, ref: np.ndarray, mask: np.ndarray, T: float,
-                  smooth_half_window: int = 25) -> Dict[str, float]:
+def noise_and_lag(
+    est: np.ndarray, ref: np.ndarray, mask: np.ndarray, T: float, smooth_half_window: int = 25
+) -> Dict[str, float]:
     """lag_s: the delay d of the estimate behind the reference, where the two
     agree best once both are smoothed by the same zero-phase average (which
     keeps the delay and removes the noise); noise: RMS(est(t) - ref(t - d)),
@@ -148,13 +150,20 @@ def noise_and_lag(est: np.ndarray, ref: np.ndarray, mask: np.ndarray, T: float,
     delayed = np.interp(idx - d, idx[ok], ref[ok])
     m = mask & np.isfinite(est) & ok
     m[:L] = False
-    return {"rms": math.sqrt(float(np.mean((est[m] - ref[m]) ** 2))),
-            "noise": math.sqrt(float(np.mean((est[m] - delayed[m]) ** 2))),
-            "lag_s": d * T}
+    return {
+        "rms": math.sqrt(float(np.mean((est[m] - ref[m]) ** 2))),
+        "noise": math.sqrt(float(np.mean((est[m] - delayed[m]) ** 2))),
+        "lag_s": d * T,
+    }
 
 
-def compare(recs: np.ndarray, cfg: Config, t_from: Optional[float] = None,
-            t_to: Optional[float] = None, half_window_s: float = 0.025) -> Dict[str, Any]:
+def compare(
+    recs: np.ndarray,
+    cfg: Config,
+    t_from: Optional[float] = None,
+    t_to: Optional[float] = None,
+    half_window_s: float = 0.025,
+) -> Dict[str, Any]:
     """Every method replayed over the records, with its noise and lag per
     joint against the zero-phase reference (and the true velocity where the
     records have true positions).  The run's own method is replayed too:
@@ -172,7 +181,8 @@ def compare(recs: np.ndarray, cfg: Config, t_from: Optional[float] = None,
     mask &= np.isfinite(recs["q1_m"]) & np.isfinite(recs["q2_m"])
     W = max(1, int(round(half_window_s / T)))
     refs: Dict[str, List[np.ndarray]] = {
-        "zero_phase": [zero_phase(np.asarray(recs[c], float), T, W) for c in ("q1_m", "q2_m")]}
+        "zero_phase": [zero_phase(np.asarray(recs[c], float), T, W) for c in ("q1_m", "q2_m")]
+    }
     if np.isfinite(recs["q1"]).all() and np.isfinite(recs["q2"]).all():
         refs["true"] = [true_velocity(np.asarray(recs[c], float), T) for c in ("q1", "q2")]
     own = replay(recs, cfg)
@@ -183,13 +193,22 @@ def compare(recs: np.ndarray, cfg: Config, t_from: Optional[float] = None,
     for name, over in METHODS:
         mcfg = _method_cfg(cfg, over)
         dq = own if describe(mcfg) == describe(cfg) else replay(recs, mcfg)
-        entry: Dict[str, Any] = {"describe": describe(mcfg), "run's own": describe(mcfg) == describe(cfg)}
+        entry: Dict[str, Any] = {
+            "describe": describe(mcfg),
+            "run's own": describe(mcfg) == describe(cfg),
+        }
         for rname, rv in refs.items():
             entry[rname] = [noise_and_lag(dq[:, j], rv[j], mask, T) for j in range(2)]
         methods[name] = entry
-    return {"records": int(mask.sum()), "period_s": T, "reference_half_window_s": W * T,
-            "resolution_rad": _resolution(cfg), "run_method": describe(cfg),
-            "replay_error_rad_s": replay_error, "methods": methods}
+    return {
+        "records": int(mask.sum()),
+        "period_s": T,
+        "reference_half_window_s": W * T,
+        "resolution_rad": _resolution(cfg),
+        "run_method": describe(cfg),
+        "replay_error_rad_s": replay_error,
+        "methods": methods,
+    }
 
 
 def _resolution(cfg: Config) -> List[float]:
@@ -201,26 +220,38 @@ def format_table(res: Dict[str, Any]) -> str:
     refs = [r for r in ("true", "zero_phase") if r in next(iter(res["methods"].values()))]
     d = res["resolution_rad"]
     cpr = [f"{2 * math.pi / x:.0f}" if x else "exact" for x in d]
-    lines = [f"{res['records']} records, T = {res['period_s'] * 1e3:g} ms, encoders "
-             f"[{cpr[0]}, {cpr[1]}] counts/rev; the run used: {res['run_method']} "
-             f"(its replay differs from the records by {res['replay_error_rad_s']:.1e} rad/s)"]
+    lines = [
+        f"{res['records']} records, T = {res['period_s'] * 1e3:g} ms, encoders "
+        f"[{cpr[0]}, {cpr[1]}] counts/rev; the run used: {res['run_method']} "
+        f"(its replay differs from the records by {res['replay_error_rad_s']:.1e} rad/s)"
+    ]
     for r in refs:
-        what = ("the true velocity (central difference of the true positions)" if r == "true"
-                else f"the zero-phase fit over ±{res['reference_half_window_s'] * 1e3:g} ms of "
-                     "the measured positions (the smoothest; non-causal)")
-        lines += ["", f"against {what}:",
-                  f"{'method':46} {'noise dq1':>10} {'noise dq2':>10} {'lag dq1':>8} "
-                  f"{'lag dq2':>8} {'rms dq1':>9} {'rms dq2':>9}",
-                  f"{'':46} {'rad/s':>10} {'rad/s':>10} {'ms':>8} {'ms':>8} "
-                  f"{'rad/s':>9} {'rad/s':>9}"]
+        what = (
+            "the true velocity (central difference of the true positions)"
+            if r == "true"
+            else f"the zero-phase fit over ±{res['reference_half_window_s'] * 1e3:g} ms of "
+            "the measured positions (the smoothest; non-causal)"
+        )
+        lines += [
+            "",
+            f"against {what}:",
+            f"{'method':46} {'noise dq1':>10} {'noise dq2':>10} {'lag dq1':>8} "
+            f"{'lag dq2':>8} {'rms dq1':>9} {'rms dq2':>9}",
+            f"{'':46} {'rad/s':>10} {'rad/s':>10} {'ms':>8} {'ms':>8} {'rad/s':>9} {'rad/s':>9}",
+        ]
         for m in res["methods"].values():
             a, b = m[r]
             label = m["describe"] + (" *" if m["run's own"] else "")
-            lines.append(f"{label:46} {a['noise']:10.4f} {b['noise']:10.4f} "
-                         f"{a['lag_s'] * 1e3:8.2f} {b['lag_s'] * 1e3:8.2f} "
-                         f"{a['rms']:9.4f} {b['rms']:9.4f}")
-    lines += ["", "noise: RMS of the estimate minus the reference delayed by the lag; lag: the "
-              "delay that fits best; rms: without the delay.  * the run's own method."]
+            lines.append(
+                f"{label:46} {a['noise']:10.4f} {b['noise']:10.4f} "
+                f"{a['lag_s'] * 1e3:8.2f} {b['lag_s'] * 1e3:8.2f} "
+                f"{a['rms']:9.4f} {b['rms']:9.4f}"
+            )
+    lines += [
+        "",
+        "noise: RMS of the estimate minus the reference delayed by the lag; lag: the "
+        "delay that fits best; rms: without the delay.  * the run's own method.",
+    ]
     return "\n".join(lines)
 
 

@@ -8,6 +8,7 @@ Skipped, with the reason, where the C compiler cannot build a TSan program
 or the kernel cannot run one (TSan's fixed shadow layout fails on kernels
 with a large vm.mmap_rnd_bits; then the harness runs under `setarch -R`,
 without address-space randomisation, if that works)."""
+
 from __future__ import annotations
 
 import os
@@ -59,13 +60,16 @@ def tsan(tmp_path_factory) -> tuple[str, list[str]]:
         pytest.skip("no C compiler (cc)")
     tmp = tmp_path_factory.mktemp("tsan")
     exe = tmp / "probe"
-    build = subprocess.run([cc, "-std=c11", *TSAN_FLAGS, "-x", "c", "-", "-lpthread", "-o",
-                            str(exe)], input=PROBE, capture_output=True, text=True,
-                           timeout=120)
+    build = subprocess.run(
+        [cc, "-std=c11", *TSAN_FLAGS, "-x", "c", "-", "-lpthread", "-o", str(exe)],
+        input=PROBE,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     if build.returncode != 0:
         pytest.skip(f"{cc} cannot build with -fsanitize=thread: {_tail(build.stderr)}")
-    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60,
-                         env=_tsan_env())
+    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60, env=_tsan_env())
     if run.returncode == 0:
         return cc, []
     why = f"a TSan program fails here (exit {run.returncode}: {_tail(run.stderr)})"
@@ -73,11 +77,14 @@ def tsan(tmp_path_factory) -> tuple[str, list[str]]:
     if not setarch:
         pytest.skip(f"{why}; no setarch to retry without ASLR")
     prefix = [setarch, os.uname().machine, "-R"]
-    retry = subprocess.run([*prefix, str(exe)], capture_output=True, text=True, timeout=60,
-                           env=_tsan_env())
+    retry = subprocess.run(
+        [*prefix, str(exe)], capture_output=True, text=True, timeout=60, env=_tsan_env()
+    )
     if retry.returncode != 0:
-        pytest.skip(f"{why}; under setarch -R too (exit {retry.returncode}: "
-                    f"{_tail(retry.stderr)}); see vm.mmap_rnd_bits")
+        pytest.skip(
+            f"{why}; under setarch -R too (exit {retry.returncode}: "
+            f"{_tail(retry.stderr)}); see vm.mmap_rnd_bits"
+        )
     return cc, prefix
 
 
@@ -86,10 +93,28 @@ def harness(tsan, tmp_path_factory) -> Path:
     cc, _ = tsan
     exe = tmp_path_factory.mktemp("tsan_harness") / "tsan_harness"
     sources = sorted(str(p) for p in CSRC.glob("*.c"))
-    build = subprocess.run([cc, "-std=c11", *TSAN_FLAGS, "-Wall", "-Wextra", "-D_GNU_SOURCE",
-                            f"-I{CSRC}", str(HARNESS), *sources, "-lm", "-lpthread", "-ldl",
-                            "-lrt", "-o", str(exe)], capture_output=True, text=True,
-                           timeout=300)
+    build = subprocess.run(
+        [
+            cc,
+            "-std=c11",
+            *TSAN_FLAGS,
+            "-Wall",
+            "-Wextra",
+            "-D_GNU_SOURCE",
+            f"-I{CSRC}",
+            str(HARNESS),
+            *sources,
+            "-lm",
+            "-lpthread",
+            "-ldl",
+            "-lrt",
+            "-o",
+            str(exe),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert build.returncode == 0, build.stderr
     return exe
 
@@ -98,8 +123,13 @@ def harness(tsan, tmp_path_factory) -> Path:
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_lock_free_code_under_thread_sanitizer(tsan, harness, scenario):
     _, prefix = tsan
-    proc = subprocess.run([*prefix, str(harness), scenario], capture_output=True, text=True,
-                          timeout=600, env=_tsan_env())
+    proc = subprocess.run(
+        [*prefix, str(harness), scenario],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=_tsan_env(),
+    )
     assert "WARNING: ThreadSanitizer" not in proc.stderr, proc.stderr[-8000:]
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert "tsan_harness: ok" in proc.stderr

@@ -1,6 +1,7 @@
 """Client commands find the daemon without a config (the runtime directory's
 socket, or --socket), say what the daemon runs, and `get` shows its live
 config; the daemon logs its socket, state changes and trips to stderr."""
+
 from __future__ import annotations
 
 import json
@@ -22,23 +23,39 @@ CFG = {
     "reference": {"omega_rad_s": 1.0},
     "loop": {"require_realtime": False, "ring_capacity": 16384, "priority": 70},
     # a shared VM can stall the loop: keep the trips a stall can cause out
-    "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 2.0,
-               "jump_limit_rad": 0.0, "dq1_limit_rad_s": 0.0, "dq2_limit_rad_s": 0.0},
+    "safety": {
+        "max_consecutive_overruns": 0,
+        "heartbeat_timeout_s": 2.0,
+        "jump_limit_rad": 0.0,
+        "dq1_limit_rad_s": 0.0,
+        "dq2_limit_rad_s": 0.0,
+    },
     "arming": {"catch_hold_s": 0.05},
 }
 
 
 def cli(*args: str, env=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "furuta_rt", *args], capture_output=True,
-                          text=True, timeout=60, cwd=ROOT, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "furuta_rt", *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+        env=env,
+    )
 
 
 @pytest.fixture
 def running(tmp_path):
     cfg = tmp_path / "d.yaml"
     cfg.write_text(yaml.safe_dump(CFG))
-    proc = subprocess.Popen([sys.executable, "-m", "furuta_rt", "daemon", "--config", str(cfg)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "furuta_rt", "daemon", "--config", str(cfg)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     sock = Path(os.environ["RUNTIME_DIRECTORY"]) / "control.sock"
     end = time.monotonic() + 30
     while time.monotonic() < end and cli("status").returncode != 0:
@@ -83,9 +100,14 @@ def test_get_shows_the_live_config(running):
 def test_a_runtime_set_out_of_range_is_refused(running):
     s = cli("set", "safety.tau_max_nm=1e300", "reference.amplitude_rad=1e300")
     assert s.returncode == 1 and "<= 100" in s.stderr
-    bomb = "{a: &a [1,1,1,1,1,1,1,1,1], " + ", ".join(
-        f"{chr(98 + i)}: &{chr(98 + i)} [" + ",".join([f"*{chr(97 + i)}"] * 9) + "]"
-        for i in range(8)) + "}"
+    bomb = (
+        "{a: &a [1,1,1,1,1,1,1,1,1], "
+        + ", ".join(
+            f"{chr(98 + i)}: &{chr(98 + i)} [" + ",".join([f"*{chr(97 + i)}"] * 9) + "]"
+            for i in range(8)
+        )
+        + "}"
+    )
     t0 = time.monotonic()
     s = cli("set", f"controller.pid.k_pd={bomb}")
     assert s.returncode == 1 and "alias" in s.stderr
@@ -122,20 +144,34 @@ def test_the_live_dump_finds_the_daemon_without_a_config(running, tmp_path):
     proc, sock = running
     out = tmp_path / "live.csv"
     env = {**os.environ, "RUNTIME_DIRECTORY": "/nonexistent"}
-    d = cli("log", "dump", "--live", "--seconds", "0.5", "--socket", str(sock), "--out", str(out),
-            env=env)
+    d = cli(
+        "log",
+        "dump",
+        "--live",
+        "--seconds",
+        "0.5",
+        "--socket",
+        str(sock),
+        "--out",
+        str(out),
+        env=env,
+    )
     assert d.returncode == 0, d.stderr
-    assert _data(out.read_text()).startswith("tick") and len(_data(out.read_text()).splitlines()) > 10
+    assert (
+        _data(out.read_text()).startswith("tick") and len(_data(out.read_text()).splitlines()) > 10
+    )
 
 
 def test_replies_never_echo_a_request_unbounded(running):
     import socket
 
     _, sock = running
-    for req in ({"cmd": "set", "set": ["controller.fl.kp=" + "x" * 50000]},
-                {"cmd": "set", "set": ["controller." + "x" * 50000 + "=1"]},
-                {"cmd": "sim", "for_s": "x" * 50000},
-                {"cmd": "y" * 50000}):
+    for req in (
+        {"cmd": "set", "set": ["controller.fl.kp=" + "x" * 50000]},
+        {"cmd": "set", "set": ["controller." + "x" * 50000 + "=1"]},
+        {"cmd": "sim", "for_s": "x" * 50000},
+        {"cmd": "y" * 50000},
+    ):
         s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         s.settimeout(5)
         s.connect(str(sock))

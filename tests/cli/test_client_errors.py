@@ -1,6 +1,7 @@
 """A client that cannot reach a daemon gets a message naming the socket and
 what to do, never a traceback: no daemon, a path that is no socket, a path
 too long for a Unix socket, a peer that answers something else."""
+
 from __future__ import annotations
 
 import socket

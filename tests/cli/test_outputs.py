@@ -2,6 +2,7 @@
 --force, and named as written; a tripped run says so before its indexes;
 the summary JSON names what ran; `log ls` has a header; help texts are whole;
 runtime failures are messages, not tracebacks."""
+
 from __future__ import annotations
 
 import json
@@ -55,8 +56,9 @@ def test_log_dump_names_the_npz_as_written_and_checks_the_directory(a_run_log, t
 
 
 def test_run_checks_its_outputs_before_the_run(tmp_path):
-    res = invoke("run", "--free-run", "--config", FL_FAST, *SHORT,
-                 "--summary-json", "/nonexistent/s.json")
+    res = invoke(
+        "run", "--free-run", "--config", FL_FAST, *SHORT, "--summary-json", "/nonexistent/s.json"
+    )
     assert res.exit_code == 2 and "does not exist" in res.output
     assert "indexes" not in res.output  # refused before any work
     s = tmp_path / "s.json"
@@ -84,9 +86,21 @@ def test_the_summary_names_controller_config_and_state(tmp_path):
 
 def test_a_tripped_run_is_marked_before_its_indexes(tmp_path):
     s = tmp_path / "s.json"
-    res = invoke("run", "--free-run", "--config", FL_FAST, *SHORT,
-                 "--set", "safety.q1_limit_rad=1.2", "--set", "reference.amplitude_rad=1.1",
-                 "--set", "controller.fl.kp=50", "--summary-json", str(s))
+    res = invoke(
+        "run",
+        "--free-run",
+        "--config",
+        FL_FAST,
+        *SHORT,
+        "--set",
+        "safety.q1_limit_rad=1.2",
+        "--set",
+        "reference.amplitude_rad=1.1",
+        "--set",
+        "controller.fl.kp=50",
+        "--summary-json",
+        str(s),
+    )
     assert res.exit_code == 3, res.output
     j = json.loads(s.read_text())
     assert j["state"] == "TRIPPED" and j["trip_cause"] != "none"
@@ -122,14 +136,14 @@ def test_help_texts_are_whole():
 
 
 def test_a_warning_is_said_once(tmp_path):
-    res = invoke("run", "--free-run", "--config", FL_FAST, *SHORT,
-                 "--set", "safety.tau_max_nm=20")
+    res = invoke("run", "--free-run", "--config", FL_FAST, *SHORT, "--set", "safety.tau_max_nm=20")
     assert "warning: safety.tau_max_nm" in res.output and "warning: warning" not in res.output
 
 
 def test_config_show_merges_file_and_set():
-    res = invoke("config", "show", "--config", FL_FAST, "--set", "controller.fl.kp=1e1",
-                 "controller.fl")
+    res = invoke(
+        "config", "show", "--config", FL_FAST, "--set", "controller.fl.kp=1e1", "controller.fl"
+    )
     assert res.exit_code == 0 and "kp: 10.0" in res.output
 
 
@@ -148,9 +162,16 @@ def test_runtime_failures_are_messages(tmp_path, monkeypatch):
 
 
 def test_a_backend_that_does_not_open_is_a_message():
-    res = invoke("run", "--config", str(CONFIGS / "rig" / "s626-simulated.yaml"), *SHORT,
-                 "--set", "backend.s626.library=/nonexistent/libcomedi.so.0",
-                 "--set", "loop.require_realtime=false")
+    res = invoke(
+        "run",
+        "--config",
+        str(CONFIGS / "rig" / "s626-simulated.yaml"),
+        *SHORT,
+        "--set",
+        "backend.s626.library=/nonexistent/libcomedi.so.0",
+        "--set",
+        "loop.require_realtime=false",
+    )
     assert res.exit_code == 1 and "could not start" in res.output, res.output
     assert isinstance(res.exception, SystemExit)
 
@@ -211,7 +232,9 @@ def test_design_write_keeps_yaml12_numbers(tmp_path):
 
 def test_config_show_reads_back_as_the_same_config(tmp_path):
     for name in ("paper/fl-fast.yaml", "paper/pid-slow.yaml", "rig/s626-simulated.yaml"):
-        res = invoke("config", "show", "--config", str(CONFIGS / name), "--set", "loop.period_s=1e-3")
+        res = invoke(
+            "config", "show", "--config", str(CONFIGS / name), "--set", "loop.period_s=1e-3"
+        )
         assert res.exit_code == 0, res.output
         p = tmp_path / "merged.yaml"
         p.write_text(res.output)

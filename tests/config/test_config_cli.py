@@ -1,4 +1,5 @@
 """Config loading, overrides and errors; the run command end to end."""
+
 from __future__ import annotations
 
 import json
@@ -18,7 +19,12 @@ def test_defaults_are_the_paper_values():
     d = config.defaults()
     assert [d["model"][f"theta{i}"] for i in range(1, 10)] == list(config.THETA_PAPER)
     assert d["model"]["beta"] == 100.0
-    assert d["controller"]["fl"] == {"kp": 2.0, "delta1": 6.0, "delta2": 8.0, "allow_untuned": False}
+    assert d["controller"]["fl"] == {
+        "kp": 2.0,
+        "delta1": 6.0,
+        "delta2": 8.0,
+        "allow_untuned": False,
+    }
     assert d["controller"]["pid"] == {"k_pd": [1.62, 8.1, 0.89, 1.18], "k_i": [0.17, 1.75]}
     assert d["loop"]["period_s"] == 0.001 and d["plant"]["substeps"] == 10
 
@@ -33,24 +39,30 @@ def test_file_then_override_precedence(tmp_path):
     assert cfg["plant"]["substeps"] == 10  # default
 
 
-@pytest.mark.parametrize("text, path, fragment", [
-    ("controller: {kindd: fl}", "controller.kindd", "did you mean 'kind'"),
-    ("plant: {substeps: 2.5}", "plant.substeps", "an integer >= 1"),
-    ("plant: {substeps: 0}", "plant.substeps", ">= 1"),
-    ("loop: {period_s: -0.001}", "loop.period_s", ">= 0.0001"),
-    ("loop: {period_s: fast}", "loop.period_s", "a finite number"),
-    ("controller: {kind: lqr}", "controller.kind", "one of 'fl', 'pid', 'ot', 'armpd', 'none'"),
-    ("controller: {pid: {k_pd: [1, 2, 3]}}", "controller.pid.k_pd", "a list of 4"),
-    ("loop: {require_realtime: 1}", "loop.require_realtime", "true or false"),
-    ("safety: 5", "safety", "a mapping"),
-    # values that would not fit the C structs (uint32 ticks, int counts)
-    ("safety: {max_consecutive_overruns: 99999999999999999999}",
-     "safety.max_consecutive_overruns", "<= 1e+06"),
-    ("safety: {heartbeat_timeout_s: 1.0e+30}", "safety.heartbeat_timeout_s", "<= 60"),
-    ("safety: {encoder_stale_s: 1.0e+30}", "safety.encoder_stale_s", "<= 60"),
-    ("plant: {counts_per_rev: 4294967296}", "plant.counts_per_rev", "<= 1.67772e+07"),
-    ("loop: {cpu: 100000}", "loop.cpu", "<= 4095"),
-])
+@pytest.mark.parametrize(
+    "text, path, fragment",
+    [
+        ("controller: {kindd: fl}", "controller.kindd", "did you mean 'kind'"),
+        ("plant: {substeps: 2.5}", "plant.substeps", "an integer >= 1"),
+        ("plant: {substeps: 0}", "plant.substeps", ">= 1"),
+        ("loop: {period_s: -0.001}", "loop.period_s", ">= 0.0001"),
+        ("loop: {period_s: fast}", "loop.period_s", "a finite number"),
+        ("controller: {kind: lqr}", "controller.kind", "one of 'fl', 'pid', 'ot', 'armpd', 'none'"),
+        ("controller: {pid: {k_pd: [1, 2, 3]}}", "controller.pid.k_pd", "a list of 4"),
+        ("loop: {require_realtime: 1}", "loop.require_realtime", "true or false"),
+        ("safety: 5", "safety", "a mapping"),
+        # values that would not fit the C structs (uint32 ticks, int counts)
+        (
+            "safety: {max_consecutive_overruns: 99999999999999999999}",
+            "safety.max_consecutive_overruns",
+            "<= 1e+06",
+        ),
+        ("safety: {heartbeat_timeout_s: 1.0e+30}", "safety.heartbeat_timeout_s", "<= 60"),
+        ("safety: {encoder_stale_s: 1.0e+30}", "safety.encoder_stale_s", "<= 60"),
+        ("plant: {counts_per_rev: 4294967296}", "plant.counts_per_rev", "<= 1.67772e+07"),
+        ("loop: {cpu: 100000}", "loop.cpu", "<= 4095"),
+    ],
+)
 def test_config_errors_name_the_key_path(text, path, fragment):
     with pytest.raises(config.ConfigError) as ei:
         config.load_config_text(text)
@@ -58,12 +70,15 @@ def test_config_errors_name_the_key_path(text, path, fragment):
     assert fragment in str(ei.value)
 
 
-@pytest.mark.parametrize("assignment, fragment", [
-    ("controller.fl.kq=3", "did you mean 'kp'"),
-    ("nosuch.key=1", "under (top level)"),
-    ("controller.fl=3", "not a section"),
-    ("controller.fl.kp", "KEY.PATH=VALUE"),
-])
+@pytest.mark.parametrize(
+    "assignment, fragment",
+    [
+        ("controller.fl.kq=3", "did you mean 'kp'"),
+        ("nosuch.key=1", "under (top level)"),
+        ("controller.fl=3", "not a section"),
+        ("controller.fl.kp", "KEY.PATH=VALUE"),
+    ],
+)
 def test_bad_set_paths(assignment, fragment):
     with pytest.raises(config.ConfigError) as ei:
         config.load_config_text("{}", [assignment])
@@ -73,10 +88,23 @@ def test_bad_set_paths(assignment, fragment):
 def test_run_prints_the_indexes_and_writes_json_and_log(tmp_path):
     out = tmp_path / "s.json"
     log = tmp_path / "l.npz"
-    res = CliRunner().invoke(main, ["run", "--config", str(CONFIGS / "paper" / "fl-fast.yaml"),
-                                    "--free-run", "--set", "experiment.duration_s=11",
-                                    "--set", "experiment.window_s=[9.97, 11]",
-                                    "--summary-json", str(out), "--log", str(log)])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--config",
+            str(CONFIGS / "paper" / "fl-fast.yaml"),
+            "--free-run",
+            "--set",
+            "experiment.duration_s=11",
+            "--set",
+            "experiment.window_s=[9.97, 11]",
+            "--summary-json",
+            str(out),
+            "--log",
+            str(log),
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert "MAV{e}" in res.output and "RMS{tau}" in res.output and "ISE fit" in res.output
     s = json.loads(out.read_text())
@@ -89,19 +117,40 @@ def test_run_prints_the_indexes_and_writes_json_and_log(tmp_path):
 
 
 def test_run_config_error_exits_2_and_names_the_key(tmp_path):
-    res = CliRunner().invoke(main, ["run", "--config", str(CONFIGS / "paper" / "fl-fast.yaml"),
-                                    "--free-run", "--set", "plant.substepz=3"])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--config",
+            str(CONFIGS / "paper" / "fl-fast.yaml"),
+            "--free-run",
+            "--set",
+            "plant.substepz=3",
+        ],
+    )
     assert res.exit_code == 2
     assert "plant.substepz" in res.output and "substeps" in res.output
 
 
-@pytest.mark.parametrize("assignment, path", [
-    ("safety.max_consecutive_overruns=99999999999999999999", "safety.max_consecutive_overruns"),
-    (f"loop.cpu={(__import__('os').cpu_count() or 1)}", "loop.cpu"),
-])
+@pytest.mark.parametrize(
+    "assignment, path",
+    [
+        ("safety.max_consecutive_overruns=99999999999999999999", "safety.max_consecutive_overruns"),
+        (f"loop.cpu={(__import__('os').cpu_count() or 1)}", "loop.cpu"),
+    ],
+)
 def test_out_of_range_values_exit_2_without_a_traceback(assignment, path):
-    res = CliRunner().invoke(main, ["run", "--config", str(CONFIGS / "paper" / "fl-fast.yaml"),
-                                    "--free-run", "--set", assignment])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--config",
+            str(CONFIGS / "paper" / "fl-fast.yaml"),
+            "--free-run",
+            "--set",
+            assignment,
+        ],
+    )
     assert res.exit_code == 2, res.output
     assert path in res.output and "Traceback" not in res.output
     assert not isinstance(res.exception, (OverflowError, RuntimeError))
@@ -115,9 +164,22 @@ def test_run_missing_config_file_exits_2(tmp_path):
 def test_console_script_runs_a_paper_config(tmp_path):
     """The installed entry point, as a user calls it."""
     out = tmp_path / "s.json"
-    proc = subprocess.run([sys.executable, "-m", "furuta_rt", "run", "--config",
-                           str(CONFIGS / "paper" / "pid-slow.yaml"), "--free-run",
-                           "--summary-json", str(out)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "run",
+            "--config",
+            str(CONFIGS / "paper" / "pid-slow.yaml"),
+            "--free-run",
+            "--summary-json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(out.read_text())["window"] == [8.71, 15.0]

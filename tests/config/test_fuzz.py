@@ -5,6 +5,7 @@ by construction), and a sample through the CLI in subprocesses.  Each ends
 in a config error naming a key (or a document error with its line), or in
 a config whose every value is inside its documented range; never a
 traceback, never a hang."""
+
 from __future__ import annotations
 
 import math
@@ -38,10 +39,39 @@ def leaves(schema: Dict[str, Any] = SCHEMA, path: str = "") -> List[Tuple[str, F
 
 
 LEAVES = leaves()
-ODD = ["1e300", "-1e300", "1.0e+300", ".inf", "-.inf", ".nan", "1:30", "010", "0o17", "0x1f",
-       "yes", "on", "~", "''", "abc", "[]", "[1, 2]", "[1, 2, 3, 4]", "{a: 1}", "1e-3", "1e3",
-       "-1", "0", "1", "4294967296", "99999999999999999999", "true", "&x [1, *x]", "!!binary AA",
-       "[" * 40 + "]" * 40, "'" + "x" * 5000 + "'"]
+ODD = [
+    "1e300",
+    "-1e300",
+    "1.0e+300",
+    ".inf",
+    "-.inf",
+    ".nan",
+    "1:30",
+    "010",
+    "0o17",
+    "0x1f",
+    "yes",
+    "on",
+    "~",
+    "''",
+    "abc",
+    "[]",
+    "[1, 2]",
+    "[1, 2, 3, 4]",
+    "{a: 1}",
+    "1e-3",
+    "1e3",
+    "-1",
+    "0",
+    "1",
+    "4294967296",
+    "99999999999999999999",
+    "true",
+    "&x [1, *x]",
+    "!!binary AA",
+    "[" * 40 + "]" * 40,
+    "'" + "x" * 5000 + "'",
+]
 
 
 def value_for(rng: random.Random, f: Field) -> str:
@@ -79,8 +109,7 @@ def mutate(rng: random.Random, text: str) -> Tuple[str, List[str]]:
         doc = value_for(rng, f)
         for p in reversed(parts):
             doc = "{" + f"{p}: {doc}" + "}"
-        lines.append(parts[0] + ": " + doc.split(": ", 1)[1][:-1] if rng.random() < 0.5
-                     else doc)
+        lines.append(parts[0] + ": " + doc.split(": ", 1)[1][:-1] if rng.random() < 0.5 else doc)
     elif kind < 0.85:  # a line dropped, doubled, or a key misspelt
         i = rng.randrange(len(lines))
         op = rng.choice(["drop", "double", "typo"])
@@ -163,7 +192,10 @@ def test_mutated_configs_through_check_set_and_free_run():
             outcomes["ok"] += 1
             assert cfg is not None
             for path, f in LEAVES:
-                assert in_range(path, f, config.get_path(cfg, path)), (path, config.get_path(cfg, path))
+                assert in_range(path, f, config.get_path(cfg, path)), (
+                    path,
+                    config.get_path(cfg, path),
+                )
             if cfg["experiment"]["duration_s"] <= 2 and experiment.backends.virtual_time_ok(cfg):
                 res = experiment.free_run(cfg)
                 assert res.state in experiment.END_STATES
@@ -194,8 +226,13 @@ def test_a_sample_through_the_cli(tmp_path, i):
     p.write_text(text)
     args = [a for s in sets for a in ("--set", s)]
     for cmd, allowed in ((["check"], (0, 2)), (["run", "--free-run"], (0, 2, 3))):
-        proc = subprocess.run([sys.executable, "-m", "furuta_rt", *cmd, "--config", str(p), *args],
-                              capture_output=True, text=True, cwd=ROOT, timeout=60)
+        proc = subprocess.run(
+            [sys.executable, "-m", "furuta_rt", *cmd, "--config", str(p), *args],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            timeout=60,
+        )
         out = proc.stdout + proc.stderr
         assert "Traceback" not in out, out[-3000:]
         assert proc.returncode in allowed, (cmd, sets, out[-2000:])

@@ -1,5 +1,6 @@
 """The free-run closed loop in C against the numpy loop, and the paper's six
 experiments on the simulated rig."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,9 +14,12 @@ from furuta_rt.study import experiment, metrics
 
 
 def cfg_for(kind, omega=1.0, duration=2.0, cpr=0, **extra):
-    raw = {"controller": {"kind": kind}, "reference": {"omega_rad_s": omega},
-           "plant": {"counts_per_rev": cpr}, "experiment": {"duration_s": duration,
-                                                            "window_s": [0.5, duration]}}
+    raw = {
+        "controller": {"kind": kind},
+        "reference": {"omega_rad_s": omega},
+        "plant": {"counts_per_rev": cpr},
+        "experiment": {"duration_s": duration, "window_s": [0.5, duration]},
+    }
     for k, v in extra.items():
         raw.setdefault(k, {}).update(v)
     return config.validate(raw)
@@ -41,8 +45,9 @@ def test_c_loop_matches_numpy_loop_with_quantised_encoders():
     """At 4000 counts/rev a one-count difference is a 1.57 rad/s velocity spike,
     so the runs can only agree until rounding differences reach a count
     boundary; over the first 0.5 s they agree to the count."""
-    res = experiment.free_run(cfg_for("fl", omega=2.5, duration=0.5, cpr=4000,
-                                      experiment={"window_s": [0.1, 0.5]}))
+    res = experiment.free_run(
+        cfg_for("fl", omega=2.5, duration=0.5, cpr=4000, experiment={"window_s": [0.1, 0.5]})
+    )
     ref = npref.run_closed_loop("fl", duration=0.5, omega=2.5, counts_per_rev=4000)
     delta = 2 * np.pi / 4000
     assert np.allclose(res.records["q1_m"], ref["q1_m"], atol=delta / 10)
@@ -62,9 +67,16 @@ def test_record_layout_and_sampling_conventions():
 
 
 def test_torque_clamp_is_applied_and_flagged():
-    res = experiment.free_run(cfg_for("fl", omega=2.5, duration=1.0, cpr=4000,
-                                      safety={"tau_max_nm": 0.3, "q2_limit_rad": 0.7},
-                                      experiment={"window_s": [0.1, 1.0]}))
+    res = experiment.free_run(
+        cfg_for(
+            "fl",
+            omega=2.5,
+            duration=1.0,
+            cpr=4000,
+            safety={"tau_max_nm": 0.3, "q2_limit_rad": 0.7},
+            experiment={"window_s": [0.1, 1.0]},
+        )
+    )
     r = res.records
     assert np.abs(r["tau"]).max() <= 0.3
     clamped = (r["flags"] & 1).astype(bool)

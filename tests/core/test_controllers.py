@@ -1,5 +1,6 @@
 """The three controllers, the velocity estimate and the reference in C,
 against the independent numpy reference; and eq. (12) for tau_fl."""
+
 from __future__ import annotations
 
 import math
@@ -56,8 +57,17 @@ def test_tau_ot_matches_numpy(rng, variant):
     for q, dq, qd1, dqd1, ddqd1 in random_inputs(rng):
         q = q * 0.7  # inside tau_ot's region (|q2| < 0.537 rad printed)
         tau = lib.fr_ot_step(P, g, ctrl_in_struct(q, dq, qd1, dqd1, ddqd1))
-        ref = npref.tau_ot(THETA, npref.BETA, q, dq, qd1, dqd1, ddqd1, variant=variant,
-                           **{k: v for k, v in G["ot"].items() if k != "variant"})
+        ref = npref.tau_ot(
+            THETA,
+            npref.BETA,
+            q,
+            dq,
+            qd1,
+            dqd1,
+            ddqd1,
+            variant=variant,
+            **{k: v for k, v in G["ot"].items() if k != "variant"},
+        )
         assert rel_close(tau, ref, atol_scale=1e-9)
 
 
@@ -71,7 +81,8 @@ def test_tau_ot_variants_differ_only_by_theta2_theta4():
     b = lib.fr_ot_step(p, ot_gains("exact"), cin)
     assert a == pytest.approx(b, rel=1e-14)
     assert lib.fr_ot_step(P, ot_gains("printed"), cin) != pytest.approx(
-        lib.fr_ot_step(P, ot_gains("exact"), cin), rel=1e-6)
+        lib.fr_ot_step(P, ot_gains("exact"), cin), rel=1e-6
+    )
 
 
 @pytest.mark.parametrize("late", [False, True])
@@ -88,8 +99,9 @@ def test_tau_pid_matches_numpy_over_a_sequence(rng, late):
         dt = float(rng.choice([1e-3, 2e-3, 5e-3])) if late else None
         if late:
             c.dt_s = dt
-        assert rel_close(lib.fr_pid_step(g, s, c), ref.step(q, dq, qd1, dqd1, dt=dt),
-                         atol_scale=1e-9)
+        assert rel_close(
+            lib.fr_pid_step(g, s, c), ref.step(q, dq, qd1, dqd1, dt=dt), atol_scale=1e-9
+        )
 
 
 def test_pid_integral_is_forward_euler():
@@ -111,7 +123,9 @@ def test_controller_dispatch_by_kind(rng):
     lib.fr_ctrl_reset(c, st, 1e-3)
     y = ffi.new("double *")
     cin = ctrl_in_struct([0.1, 0.05], [0.2, 0.1], 0.5, 0.1, 0.0)
-    assert lib.fr_ctrl_step(P, c, st, cin, y) == lib.fr_fl_step(P, ffi.addressof(c, "fl"), cin, ffi.NULL)
+    assert lib.fr_ctrl_step(P, c, st, cin, y) == lib.fr_fl_step(
+        P, ffi.addressof(c, "fl"), cin, ffi.NULL
+    )
     c.kind = lib.FR_CTRL_NONE
     assert lib.fr_ctrl_step(P, c, st, cin, y) == 0.0 and math.isnan(y[0])
     c.kind = 99

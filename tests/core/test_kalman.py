@@ -3,6 +3,7 @@ the independent numpy oracle (tests/npref_kalman.py): its gain, every step
 of a whole run, late ticks, runtime changes, the encoder resolution from the
 configured backend, config errors, and the closed-loop acceptance bounds on
 the simulated rig at 1000 and 4000 counts/rev."""
+
 from __future__ import annotations
 
 import math
@@ -30,8 +31,12 @@ def paper_cfg(name: str, *sets: str) -> dict:
 
 
 def kalman_sets(cpr: int, model: str = "plant", position: str = "measured") -> tuple:
-    return (f"plant.counts_per_rev={cpr}", "velocity.method=kalman",
-            f"velocity.kalman.model={model}", f"velocity.kalman.position={position}")
+    return (
+        f"plant.counts_per_rev={cpr}",
+        "velocity.method=kalman",
+        f"velocity.kalman.model={model}",
+        f"velocity.kalman.position={position}",
+    )
 
 
 def close_per_step(c: np.ndarray, ref: np.ndarray, tol: float = 1e-12) -> float:
@@ -58,8 +63,10 @@ def test_gain_solves_the_riccati_equation_as_the_oracle_does(order, a, cpr, q):
     K, P = kalman.steady_state_gain(1e-3, q, kalman.measurement_variance(d), order, a)
     ref = nk.gain(1e-3, q, cpr, order, a)
     assert np.allclose(K, ref, rtol=1e-10, atol=0), (K, ref)
-    assert nk.dare_residual(nk.f_matrix(1e-3, order, a), nk.q_matrix(1e-3, q, order),
-                            nk.r_of(cpr), P) < 1e-12
+    assert (
+        nk.dare_residual(nk.f_matrix(1e-3, order, a), nk.q_matrix(1e-3, q, order), nk.r_of(cpr), P)
+        < 1e-12
+    )
 
 
 def test_gain_at_the_schema_bounds_converges():
@@ -72,9 +79,12 @@ def test_gain_at_the_schema_bounds_converges():
 def test_the_counts_per_rev_of_the_configured_backend_set_the_measurement_noise():
     """Sim: plant.counts_per_rev for both joints; s626: backend.s626.counts_per_rev
     per joint (the plant's value then does not apply)."""
-    sim = config.validate({"plant": {"counts_per_rev": 1000},
-                           "velocity": {"method": "kalman",
-                                        "kalman": {"model": "acceleration"}}})
+    sim = config.validate(
+        {
+            "plant": {"counts_per_rev": 1000},
+            "velocity": {"method": "kalman", "kalman": {"model": "acceleration"}},
+        }
+    )
     K = kalman.gains(sim)
     q = sim["velocity"]["kalman"]["process_noise"]
     assert np.allclose(K[0], nk.gain(1e-3, q[0], 1000), rtol=1e-10)
@@ -98,9 +108,15 @@ def test_the_counts_per_rev_of_the_configured_backend_set_the_measurement_noise(
 # ---- the C estimator equals the oracle's, step by step ----------------------
 
 
-@pytest.mark.parametrize("model,position,cpr", [
-    ("plant", "measured", 1000), ("plant", "filtered", 4000),
-    ("acceleration", "measured", 1000), ("acceleration", "filtered", 4000)])
+@pytest.mark.parametrize(
+    "model,position,cpr",
+    [
+        ("plant", "measured", 1000),
+        ("plant", "filtered", 4000),
+        ("acceleration", "measured", 1000),
+        ("acceleration", "filtered", 4000),
+    ],
+)
 def test_c_estimator_equals_the_oracle_at_every_step_of_a_whole_run(model, position, cpr):
     """fl-fast, 15 s: the records' measured positions and torques replayed
     through the oracle give the C loop's estimates to 1e-12 at every step."""
@@ -121,17 +137,30 @@ def test_the_filtered_position_is_what_the_controller_uses():
     from oracle import npref
 
     for position in ("filtered", "measured"):
-        cfg = paper_cfg("fl-fast", *kalman_sets(1000, "plant", position),
-                        "experiment.duration_s=2.0", "experiment.window_s=[1.0, 2.0]")
+        cfg = paper_cfg(
+            "fl-fast",
+            *kalman_sets(1000, "plant", position),
+            "experiment.duration_s=2.0",
+            "experiment.window_s=[1.0, 2.0]",
+        )
         rec = experiment.free_run(cfg).records
         dq, qf = nk.replay(rec, 1e-3, kalman.gains(cfg), "plant")
         qm = np.stack([rec["q1_m"], rec["q2_m"]], axis=1)
         qc = qf if position == "filtered" else qm
         g = npref.PAPER_GAINS["fl"]
         for k in range(100, 2000, 97):
-            tau, _ = npref.tau_fl(npref.THETA_PAPER, npref.BETA, qc[k], dq[k], rec["qd1"][k],
-                                  rec["dqd1"][k], rec["ddqd1"][k], g["kp"], g["delta1"],
-                                  g["delta2"])
+            tau, _ = npref.tau_fl(
+                npref.THETA_PAPER,
+                npref.BETA,
+                qc[k],
+                dq[k],
+                rec["qd1"][k],
+                rec["dqd1"][k],
+                rec["ddqd1"][k],
+                g["kp"],
+                g["delta1"],
+                g["delta2"],
+            )
             assert tau == pytest.approx(rec["tau_cmd"][k], rel=1e-9, abs=1e-12), (position, k)
         assert np.max(np.abs(qf - qm)) > 1e-4  # the filtered position is not the reading
 
@@ -141,8 +170,12 @@ def test_a_late_tick_predicts_over_the_periods_that_passed(model):
     """The stepped clock wakes ticks 1.5 to 4.2 periods late: each predicts with
     F(nT) over the n periods that passed and corrects once with the
     steady-state gain, exactly as the oracle does (n from the record ticks)."""
-    cfg = paper_cfg("fl-fast", *kalman_sets(1000, model),
-                    "safety.max_consecutive_overruns=0", "safety.heartbeat_timeout_s=0")
+    cfg = paper_cfg(
+        "fl-fast",
+        *kalman_sets(1000, model),
+        "safety.max_consecutive_overruns=0",
+        "safety.heartbeat_timeout_s=0",
+    )
     be = SimBackend(params.plant_params(cfg), 1e-3)
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
@@ -160,8 +193,11 @@ def test_a_late_tick_predicts_over_the_periods_that_passed(model):
     k = int(np.flatnonzero(steps == 5)[0]) + 1
     est = nk.KalmanRef(1e-3, kalman.gains(cfg), model)
     for i in range(k):
-        est.step([rec["q1_m"][i], rec["q2_m"][i]], int(steps[i - 1]) if i else 1,
-                 float(rec["tau"][i - 1]) if i else 0.0)
+        est.step(
+            [rec["q1_m"][i], rec["q2_m"][i]],
+            int(steps[i - 1]) if i else 1,
+            float(rec["tau"][i - 1]) if i else 0.0,
+        )
     assert est.x is not None
     x = est.x.copy()
     h = 5e-3
@@ -170,8 +206,10 @@ def test_a_late_tick_predicts_over_the_periods_that_passed(model):
         from oracle import npref
 
         t_held = float(rec["tau"][k - 1])
-        acc = npref.fz(npref.THETA_PAPER, npref.BETA, x[:, 0], x[:, 1]) + \
-            npref.gz(npref.THETA_PAPER, x[:, 0]) * t_held
+        acc = (
+            npref.fz(npref.THETA_PAPER, npref.BETA, x[:, 0], x[:, 1])
+            + npref.gz(npref.THETA_PAPER, x[:, 0]) * t_held
+        )
     qp = x[0, 0] + h * x[0, 1] + h * h / 2 * acc[0]
     vp = x[0, 1] + h * acc[0]
     K = kalman.gains(cfg)[0]
@@ -181,15 +219,23 @@ def test_a_late_tick_predicts_over_the_periods_that_passed(model):
 def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     """difference -> kalman starts from the last reading and estimate; a noise
     change keeps the state and takes the new gain; both flagged ticks."""
-    cfg = paper_cfg("fl-fast", "plant.counts_per_rev=1000",
-                    "safety.heartbeat_timeout_s=0", "velocity.kalman.model=acceleration")
+    cfg = paper_cfg(
+        "fl-fast",
+        "plant.counts_per_rev=1000",
+        "safety.heartbeat_timeout_s=0",
+        "velocity.kalman.model=acceleration",
+    )
     be = SimBackend(params.plant_params(cfg), 1e-3)
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
     before = loop.stepped(2000)
     raw = config.load_config(PAPER / "fl-fast.yaml")
-    for s in ("plant.counts_per_rev=1000", "safety.heartbeat_timeout_s=0",
-              "velocity.method=kalman", "velocity.kalman.model=acceleration"):
+    for s in (
+        "plant.counts_per_rev=1000",
+        "safety.heartbeat_timeout_s=0",
+        "velocity.method=kalman",
+        "velocity.kalman.model=acceleration",
+    ):
         config.apply_override(raw, s)
     cfg2 = config.validate(raw)
     loop.stage(params.loop_params(cfg2))
@@ -208,8 +254,12 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     # the oracle: seeded with the last reading and the difference's estimate
     K2, K3, K4 = kalman.gains(cfg2), kalman.gains(cfg3), kalman.gains(cfg4)
     est = nk.KalmanRef(1e-3, K2, "acceleration")
-    est.x = np.array([[before["q1_m"][-1], before["dq1_est"][-1], 0.0],
-                      [before["q2_m"][-1], before["dq2_est"][-1], 0.0]])
+    est.x = np.array(
+        [
+            [before["q1_m"][-1], before["dq1_est"][-1], 0.0],
+            [before["q2_m"][-1], before["dq2_est"][-1], 0.0],
+        ]
+    )
     out = []
     for i in range(1000):
         out.append(est.step([mid["q1_m"][i], mid["q2_m"][i]])[0])
@@ -221,14 +271,18 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     est.K, est.model = np.array(K4), "plant"
     for i in range(1000):
         t_held = float(plant["tau"][i - 1]) if i else float(after["tau"][-1])
-        out.append(est.step([plant["q1_m"][i], plant["q2_m"][i]], 1, t_held,
-                            u=[0.0, 0.0] if i == 0 else None)[0])
+        out.append(
+            est.step(
+                [plant["q1_m"][i], plant["q2_m"][i]], 1, t_held, u=[0.0, 0.0] if i == 0 else None
+            )[0]
+        )
     dq = np.array(out)
     for j, name in enumerate(("dq1_est", "dq2_est")):
         c = np.concatenate([mid[name], after[name], plant[name]])
         assert close_per_step(c, dq[:, j]) <= 1e-12, name
-    assert (np.concatenate([mid["state"], after["state"], plant["state"]])
-            == lib.FR_STATE_ENGAGED).all()
+    assert (
+        np.concatenate([mid["state"], after["state"], plant["state"]]) == lib.FR_STATE_ENGAGED
+    ).all()
 
 
 def test_runtime_set_through_the_supervisor():
@@ -236,10 +290,12 @@ def test_runtime_set_through_the_supervisor():
 
     from furuta_rt.runtime.supervisor import State, Supervisor
 
-    raw = {"loop": {"require_realtime": False, "ring_capacity": 16384},
-           "plant": {"counts_per_rev": 1000},
-           "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 0.3},
-           "arming": {"catch_hold_s": 0.05}}
+    raw = {
+        "loop": {"require_realtime": False, "ring_capacity": 16384},
+        "plant": {"counts_per_rev": 1000},
+        "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 0.3},
+        "arming": {"catch_hold_s": 0.05},
+    }
     sup = Supervisor(config.validate(raw), keep_records=True)
     sup.start()
     try:
@@ -249,9 +305,13 @@ def test_runtime_set_through_the_supervisor():
             sup.cycle()
             time.sleep(0.01)
         assert sup.state == State.ENGAGED
-        got = sup.set(["velocity.method=kalman", "velocity.kalman.plant_process_noise=[1.0e-3, 1.0e-3]"])
-        assert got == {"velocity.method": "kalman",
-                       "velocity.kalman.plant_process_noise": [1e-3, 1e-3]}
+        got = sup.set(
+            ["velocity.method=kalman", "velocity.kalman.plant_process_noise=[1.0e-3, 1.0e-3]"]
+        )
+        assert got == {
+            "velocity.method": "kalman",
+            "velocity.kalman.plant_process_noise": [1e-3, 1e-3],
+        }
         for _ in range(30):
             sup.cycle()
             time.sleep(0.01)
@@ -269,9 +329,9 @@ def test_runtime_set_through_the_supervisor():
         # with the Kalman filter between the two sets the estimate is smooth:
         # no 6.3 rad/s steps of the backward difference at 1000 counts/rev
         k0, k1 = flagged
-        steps = np.abs(np.diff(r["dq1_est"][k0 + 50:k1]))
+        steps = np.abs(np.diff(r["dq1_est"][k0 + 50 : k1]))
         assert len(steps) > 100 and steps.max() < 0.5
-        after = np.abs(np.diff(r["dq1_est"][k1 + 1:]))
+        after = np.abs(np.diff(r["dq1_est"][k1 + 1 :]))
         assert after.max() > 3.0  # eq. (60) again
     finally:
         sup.stop()
@@ -280,15 +340,18 @@ def test_runtime_set_through_the_supervisor():
 # ---- config errors ----------------------------------------------------------
 
 
-@pytest.mark.parametrize("assignment,key", [
-    ("velocity.kalman.process_noise=[-1, 100]", "velocity.kalman.process_noise"),
-    ("velocity.kalman.process_noise=[.nan, 100]", "velocity.kalman.process_noise"),
-    ("velocity.kalman.plant_process_noise=[0, 1]", "velocity.kalman.plant_process_noise"),
-    ("velocity.kalman.plant_process_noise=[1, .inf]", "velocity.kalman.plant_process_noise"),
-    ("velocity.method=kalmann", "velocity.method"),
-    ("velocity.kalman.model=constant", "velocity.kalman.model"),
-    ("velocity.kalman.position=raw", "velocity.kalman.position"),
-])
+@pytest.mark.parametrize(
+    "assignment,key",
+    [
+        ("velocity.kalman.process_noise=[-1, 100]", "velocity.kalman.process_noise"),
+        ("velocity.kalman.process_noise=[.nan, 100]", "velocity.kalman.process_noise"),
+        ("velocity.kalman.plant_process_noise=[0, 1]", "velocity.kalman.plant_process_noise"),
+        ("velocity.kalman.plant_process_noise=[1, .inf]", "velocity.kalman.plant_process_noise"),
+        ("velocity.method=kalmann", "velocity.method"),
+        ("velocity.kalman.model=constant", "velocity.kalman.model"),
+        ("velocity.kalman.position=raw", "velocity.kalman.position"),
+    ],
+)
 def test_bad_values_are_config_errors_naming_the_key(assignment, key, tmp_path):
     raw: dict = {}
     config.apply_override(raw, assignment)
@@ -298,9 +361,13 @@ def test_bad_values_are_config_errors_naming_the_key(assignment, key, tmp_path):
     # and on the command line: exit 2, the key in the message, no traceback
     cfg = tmp_path / "c.yaml"
     cfg.write_text("{}\n")
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "check", "--config", str(cfg),
-                        "--set", assignment], capture_output=True, text=True, env=cli_env(),
-                       cwd=ROOT)
+    p = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", "check", "--config", str(cfg), "--set", assignment],
+        capture_output=True,
+        text=True,
+        env=cli_env(),
+        cwd=ROOT,
+    )
     assert p.returncode == 2, p.stdout + p.stderr
     assert key in p.stdout + p.stderr and "Traceback" not in p.stderr
 
@@ -328,8 +395,9 @@ EXPERIMENTS = [f"{k}-{s}" for k in ("fl", "pid", "ot") for s in ("fast", "slow")
 
 @pytest.fixture(scope="module")
 def exact_runs() -> dict:
-    return {n: experiment.free_run(paper_cfg(n, "plant.counts_per_rev=0")).indexes
-            for n in EXPERIMENTS}
+    return {
+        n: experiment.free_run(paper_cfg(n, "plant.counts_per_rev=0")).indexes for n in EXPERIMENTS
+    }
 
 
 #: relative changes of the process noise too small to matter to anyone: at
@@ -353,8 +421,11 @@ def test_kalman_at_coarse_encoders_is_near_exact_sensing(name, cpr, exact_runs):
     mav, tau = [], []
     for f in PERTURB:
         q = q0 * f
-        res = experiment.free_run(paper_cfg(name, *kalman_sets(cpr),
-                                            f"velocity.kalman.plant_process_noise=[{q!r}, {q!r}]"))
+        res = experiment.free_run(
+            paper_cfg(
+                name, *kalman_sets(cpr), f"velocity.kalman.plant_process_noise=[{q!r}, {q!r}]"
+            )
+        )
         assert res.trip_cause == "none"
         mav.append(res.indexes["mav_e"] / ex["mav_e"])
         tau.append(res.indexes["rms_tau"] / ex["rms_tau"])
@@ -387,7 +458,8 @@ def test_the_oracle_closed_loop_agrees_with_the_c_loop_fl_fast_1000():
     ref = nk.run_closed_loop_kalman("fl", omega=2.5, counts_per_rev=1000, q=q)
     ix = npref.closed_loop_metrics(ref, 9.97, 15.0)
     exact = npref.closed_loop_metrics(
-        npref.run_closed_loop("fl", omega=2.5, counts_per_rev=0, tau_max=10.0), 9.97, 15.0)
+        npref.run_closed_loop("fl", omega=2.5, counts_per_rev=0, tau_max=10.0), 9.97, 15.0
+    )
     for key in ("mav_e", "rms_tau"):
         assert ix[key] == pytest.approx(c[key], rel=0.01), key
     assert ix["rms_tau"] <= 1.10 * exact["rms_tau"]
@@ -425,13 +497,43 @@ def test_velocity_compare_replays_a_logged_run(tmp_path):
     far less noisy than both."""
     log = tmp_path / "run.npz"
     cfg = str(PAPER / "fl-fast.yaml")
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "run", "--config", cfg,
-                        "--free-run", "--set", "plant.counts_per_rev=1000", "--log", str(log)],
-                       capture_output=True, text=True, env=cli_env(), cwd=tmp_path)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "run",
+            "--config",
+            cfg,
+            "--free-run",
+            "--set",
+            "plant.counts_per_rev=1000",
+            "--log",
+            str(log),
+        ],
+        capture_output=True,
+        text=True,
+        env=cli_env(),
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stderr
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "velocity", "compare", str(log),
-                        "--from", "1", "--json"], capture_output=True, text=True, env=cli_env(),
-                       cwd=tmp_path)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "velocity",
+            "compare",
+            str(log),
+            "--from",
+            "1",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        env=cli_env(),
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stderr
     import json
 
@@ -451,15 +553,24 @@ def test_velocity_compare_replays_a_logged_run(tmp_path):
     tr = m["kalman-plant"]["true"]
     assert tr[0]["rms"] < 0.1 and tr[1]["rms"] < 0.1
     # the text form names every method
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "velocity", "compare", str(log)],
-                       capture_output=True, text=True, env=cli_env(), cwd=tmp_path)
+    p = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", "velocity", "compare", str(log)],
+        capture_output=True,
+        text=True,
+        env=cli_env(),
+        cwd=tmp_path,
+    )
     assert p.returncode == 0
     for word in ("backward difference", "filtered 50 Hz", "const. accel.", "plant model"):
         assert word in p.stdout
     # a missing run is an error without a traceback
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "velocity", "compare",
-                        str(tmp_path / "nope.frlog")], capture_output=True, text=True,
-                       env=cli_env(), cwd=tmp_path)
+    p = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", "velocity", "compare", str(tmp_path / "nope.frlog")],
+        capture_output=True,
+        text=True,
+        env=cli_env(),
+        cwd=tmp_path,
+    )
     assert p.returncode == 1 and "Traceback" not in p.stderr
 
 
@@ -486,8 +597,10 @@ def test_report_table2_has_a_kalman_row():
     from furuta_rt.study import report
 
     runs, _ = report.run_all(omegas=(2.5,), duration_s=2.0)
-    variants = {name: report.run_all(omegas=(2.5,), duration_s=2.0, overrides=ov)[0]
-                for name, ov in report.VARIANTS.items()}
+    variants = {
+        name: report.run_all(omegas=(2.5,), duration_s=2.0, overrides=ov)[0]
+        for name, ov in report.VARIANTS.items()
+    }
     t2 = report.table2(runs, variants)
     block = t2["omega=2.5"]
     assert set(block["sim_kalman_velocity"]) == {"pid", "ot", "fl"}
@@ -503,8 +616,9 @@ def test_velocity_compare_finds_a_run_log_in_the_log_directory(tmp_path, monkeyp
 
     from furuta_rt.runtime import logs
 
-    cfg = paper_cfg("fl-fast", *kalman_sets(1000), "experiment.duration_s=3.0",
-                    "experiment.window_s=[1.0, 3.0]")
+    cfg = paper_cfg(
+        "fl-fast", *kalman_sets(1000), "experiment.duration_s=3.0", "experiment.window_s=[1.0, 3.0]"
+    )
     rec = experiment.free_run(cfg).records
     logdir = tmp_path / "logs"
     monkeypatch.setenv("LOGS_DIRECTORY", str(logdir))
@@ -513,20 +627,52 @@ def test_velocity_compare_finds_a_run_log_in_the_log_directory(tmp_path, monkeyp
     w.records(rec[1500:])
     w.close()
     env = {**cli_env(), "LOGS_DIRECTORY": str(logdir)}
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "velocity", "compare", "latest",
-                        "--json"], capture_output=True, text=True, env=env, cwd=tmp_path)
+    p = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", "velocity", "compare", "latest", "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stderr
     res = json.loads(p.stdout)
     assert res["run"].endswith(".frlog") and res["replay_error_rad_s"] == 0.0
     assert res["methods"]["kalman-plant"]["run's own"]
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "velocity", "compare", "latest",
-                        "--json", "--set", "velocity.kalman.plant_process_noise=[1.0, 1.0]"],
-                       capture_output=True, text=True, env=env, cwd=tmp_path)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "velocity",
+            "compare",
+            "latest",
+            "--json",
+            "--set",
+            "velocity.kalman.plant_process_noise=[1.0, 1.0]",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     res = json.loads(p.stdout)
     assert res["replay_error_rad_s"] > 1e-3 and "q [1, 1]" in res["run_method"]
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "velocity", "compare", "latest",
-                        "--set", "velocity.kalman.plant_process_noise=[-1, 1]"],
-                       capture_output=True, text=True, env=env, cwd=tmp_path)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "velocity",
+            "compare",
+            "latest",
+            "--set",
+            "velocity.kalman.plant_process_noise=[-1, 1]",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     assert p.returncode == 2 and "velocity.kalman.plant_process_noise" in p.stderr
 
 
@@ -535,8 +681,10 @@ def test_the_plant_model_on_the_real_board_is_a_warning_not_on_the_simulated_one
 
     def warned(raw: dict) -> bool:
         cfg = config.validate(raw)
-        return any(f.path == "velocity.kalman.model" and f.level == "warning"
-                   for f in validate.findings(cfg))
+        return any(
+            f.path == "velocity.kalman.model" and f.level == "warning"
+            for f in validate.findings(cfg)
+        )
 
     raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml")
     assert raw["velocity"]["kalman"]["model"] == "plant" and not warned(raw)

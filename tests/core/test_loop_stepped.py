@@ -1,6 +1,7 @@
 """Deterministic tick tests in stepped mode: every trip cause, zero torque in
 the tripping tick, the latch until re-arm, clamping, overrun accounting
 against a virtual clock, parameters taken at a tick boundary."""
+
 from __future__ import annotations
 
 import math
@@ -15,8 +16,11 @@ PERIOD_NS = 1_000_000
 
 
 def make(kind="fl", safety=None, cpr=0, **sections):
-    raw = {"controller": {"kind": kind}, "plant": {"counts_per_rev": cpr},
-           "safety": {"heartbeat_timeout_s": 0.0, **(safety or {})}}
+    raw = {
+        "controller": {"kind": kind},
+        "plant": {"counts_per_rev": cpr},
+        "safety": {"heartbeat_timeout_s": 0.0, **(safety or {})},
+    }
     for k, v in sections.items():
         raw.setdefault(k, {}).update(v)
     cfg = config.validate(raw)
@@ -79,8 +83,14 @@ def test_trip_q1_limit():
 @pytest.mark.parametrize("joint, cause", [(0, "dq1_limit"), (1, "dq2_limit")])
 def test_trip_speed_limits(joint, cause):
     # speeds are checked on the estimate: a 0.02 rad step in 1 ms is 20 rad/s
-    loop, _ = armed_loop(safety={"dq1_limit_rad_s": 10, "dq2_limit_rad_s": 10,
-                                 "jump_limit_rad": 0, "q2_limit_rad": 0.7})
+    loop, _ = armed_loop(
+        safety={
+            "dq1_limit_rad_s": 10,
+            "dq2_limit_rad_s": 10,
+            "jump_limit_rad": 0,
+            "q2_limit_rad": 0.7,
+        }
+    )
     x = loop.backend.state
     x[joint] += 0.02
     loop.backend.state = x
@@ -177,7 +187,9 @@ def test_trip_latches_until_rearm():
     assert loop.state == "TRIPPED"
     loop.backend.state = [0.0, 0.0, 0.0, 0.0]  # the cause is gone...
     r = loop.stepped(50)
-    assert (r["state"] == lib.FR_STATE_TRIPPED).all() and (r["tau"] == 0).all()  # ...the latch holds
+    assert (r["state"] == lib.FR_STATE_TRIPPED).all() and (
+        r["tau"] == 0
+    ).all()  # ...the latch holds
     assert (r["trip_cause"] == lib.FR_TRIP_Q2).all()
     loop.arm()  # re-armed from outside the RT thread
     r = loop.stepped(3)
@@ -205,8 +217,9 @@ def test_parameters_change_at_a_tick_boundary():
     loop, cfg = make()
     loop.arm()
     loop.stepped(10)
-    cfg2 = config.validate({**cfg, "controller": {**cfg["controller"],
-                                                  "fl": {**cfg["controller"]["fl"], "kp": 5.0}}})
+    cfg2 = config.validate(
+        {**cfg, "controller": {**cfg["controller"], "fl": {**cfg["controller"]["fl"], "kp": 5.0}}}
+    )
     sp = params.safety_params(cfg2)
     sp.tau_max_nm = 0.01
     loop.stage(params.loop_params(cfg2), sp)
@@ -252,7 +265,7 @@ def test_a_late_tick_estimates_velocity_over_the_time_that_passed():
 
 def smoothstep(u):
     u = np.clip(u, 0.0, 1.0)
-    return u ** 3 * (10 - 15 * u + 6 * u ** 2)
+    return u**3 * (10 - 15 * u + 6 * u**2)
 
 
 def test_engagement_with_the_arm_off_the_reference_does_not_kick():
@@ -290,8 +303,9 @@ def test_a_reference_change_while_armed_is_blended_in():
     loop, cfg = make(reference={"ramp_s": ramp, "omega_rad_s": 1.0, "amplitude_rad": 1.0})
     loop.arm()
     before = loop.stepped(3000)
-    cfg2 = config.validate({**cfg, "reference": {**cfg["reference"], "amplitude_rad": 0.5,
-                                                  "omega_rad_s": 2.0}})
+    cfg2 = config.validate(
+        {**cfg, "reference": {**cfg["reference"], "amplitude_rad": 0.5, "omega_rad_s": 2.0}}
+    )
     loop.stage(params.loop_params(cfg2))
     r = loop.stepped(3000)
     assert r["flags"][0] & 2
@@ -300,8 +314,9 @@ def test_a_reference_change_while_armed_is_blended_in():
     old, new = np.sin(t), 0.5 * np.sin(2.0 * t)
     assert np.allclose(r["qd1"], old + s * (new - old), atol=1e-12)
     # no step at the change: the first step is the old reference's own
-    assert r["qd1"][0] - before["qd1"][-1] == pytest.approx(np.sin(t0) - np.sin(t0 - 1e-3),
-                                                           rel=1e-9)
+    assert r["qd1"][0] - before["qd1"][-1] == pytest.approx(
+        np.sin(t0) - np.sin(t0 - 1e-3), rel=1e-9
+    )
     assert loop.state == "ENGAGED"
 
 
@@ -310,14 +325,17 @@ def test_filtered_velocity_over_a_late_tick_uses_the_pole_to_the_nth():
     discretisation), so a late tick weighs the new sample as n on-time ticks
     with the same difference quotient would."""
     fc, T = 5.0, 1e-3
-    loop, _ = make(kind="none", velocity={"method": "filtered", "cutoff_hz": fc},
-                   safety={"max_consecutive_overruns": 0, "dq1_limit_rad_s": 0})
+    loop, _ = make(
+        kind="none",
+        velocity={"method": "filtered", "cutoff_hz": fc},
+        safety={"max_consecutive_overruns": 0, "dq1_limit_rad_s": 0},
+    )
     loop.backend.state = [0.0, 0.0, 2.0, 0.0]
     r = loop.stepped(3, wake_late_ns=[0, 0, int(2.5 * PERIOD_NS)])
     a = math.exp(-2 * math.pi * fc * T)
     q = r["q1_m"]
     d1 = (1 - a) * (q[1] - q[0]) / T
-    d4 = a ** 3 * d1 + (1 - a ** 3) * (q[2] - q[1]) / (3 * T)
+    d4 = a**3 * d1 + (1 - a**3) * (q[2] - q[1]) / (3 * T)
     assert r["dq1_est"][0] == 0.0
     assert r["dq1_est"][1] == pytest.approx(d1, rel=1e-12)
     assert r["dq1_est"][2] == pytest.approx(d4, rel=1e-12)
@@ -333,8 +351,9 @@ def test_a_reference_change_during_a_blend_waits_for_its_end():
     loop.stepped(2)
     loop.arm()
     loop.stepped(200)  # t = 0.2 s: blending from q1 = 0.3
-    gains = config.validate({**cfg, "controller": {**cfg["controller"],
-                                                   "fl": {**cfg["controller"]["fl"], "kp": 2.5}}})
+    gains = config.validate(
+        {**cfg, "controller": {**cfg["controller"], "fl": {**cfg["controller"]["fl"], "kp": 2.5}}}
+    )
     loop.stage(params.loop_params(gains))
     assert loop.stepped(1)["flags"][0] & 2  # taken at once
     new = config.validate({**gains, "reference": {**gains["reference"], "amplitude_rad": 0.5}})
@@ -371,8 +390,13 @@ def test_pid_in_the_loop_integrates_over_skipped_periods():
     prev = None
     for rec in r:
         dt = None if prev is None else (int(rec["tick"]) - prev) * 1e-3
-        tau = ref.step([rec["q1_m"], rec["q2_m"]], [rec["dq1_est"], rec["dq2_est"]],
-                       rec["qd1"], rec["dqd1"], dt=dt)
+        tau = ref.step(
+            [rec["q1_m"], rec["q2_m"]],
+            [rec["dq1_est"], rec["dq2_est"]],
+            rec["qd1"],
+            rec["dqd1"],
+            dt=dt,
+        )
         assert rec["tau_cmd"] == pytest.approx(tau, rel=1e-12, abs=1e-15)
         prev = int(rec["tick"])
     assert np.diff(r["tick"]).max() == 3  # the late tick skipped two periods

@@ -1,4 +1,5 @@
 """The C model, eqs. (1)-(4), against the independent numpy reference."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -51,8 +52,13 @@ def test_accel_satisfies_equation_1(rng):
     for q, dq in zip(*random_states(rng, 100)):
         tau = rng.uniform(-2, 2)
         ddq = c_vec(lambda p, out: lib.fr_model_accel(p, list(q), list(dq), tau, out))
-        lhs = (npref.M(THETA, q) @ ddq + npref.C(THETA, q, dq) @ dq + npref.g(THETA, q)
-               + npref.fv(THETA, dq) + npref.fc(THETA, npref.BETA, dq))
+        lhs = (
+            npref.M(THETA, q) @ ddq
+            + npref.C(THETA, q, dq) @ dq
+            + npref.g(THETA, q)
+            + npref.fv(THETA, dq)
+            + npref.fc(THETA, npref.BETA, dq)
+        )
         assert np.allclose(lhs, [tau, 0.0], rtol=0, atol=1e-12)
 
 
@@ -123,9 +129,15 @@ def test_coulomb_tanh_on_every_branch():
     |beta dq| = ln(3)/2, exp up to 20, +-1 beyond): each within 1e-15 of
     numpy's tanh, also at and next to the joins."""
     j = np.log(3) / 2
-    x = np.concatenate([np.linspace(-25, 25, 20001), np.geomspace(1e-12, 0.6, 2000),
-                        [j, -j, 20.0, -20.0, 1e-300, 0.0],
-                        np.nextafter(j, [0, 1]), np.nextafter(20.0, [0, 30])])
+    x = np.concatenate(
+        [
+            np.linspace(-25, 25, 20001),
+            np.geomspace(1e-12, 0.6, 2000),
+            [j, -j, 20.0, -20.0, 1e-300, 0.0],
+            np.nextafter(j, [0, 1]),
+            np.nextafter(20.0, [0, 30]),
+        ]
+    )
     for bx in x:
         fc = c_vec(lib.fr_model_fc, [bx / npref.BETA, bx / npref.BETA])
         want = THETA[7] * np.tanh(bx)

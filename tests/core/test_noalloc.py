@@ -2,6 +2,7 @@
 test process that runs the loop for 20 000 free-run ticks and >= 10 000
 ticks on the real-time thread, with the controller alone and with the
 swing-up (its law, the catch, the controller, the let-down)."""
+
 from __future__ import annotations
 
 import json
@@ -24,19 +25,49 @@ def build(tmp_path):
     shim = tmp_path / "malloc_count.so"
     probe = tmp_path / "alloc_probe"
     flags = ["-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-D_GNU_SOURCE"]
-    subprocess.run([cc, *flags, "-shared", "-fPIC", str(HERE / "c" / "malloc_count.c"),
-                    "-ldl", "-o", str(shim)], check=True)
+    subprocess.run(
+        [
+            cc,
+            *flags,
+            "-shared",
+            "-fPIC",
+            str(HERE / "c" / "malloc_count.c"),
+            "-ldl",
+            "-o",
+            str(shim),
+        ],
+        check=True,
+    )
     sources = sorted(str(p) for p in CSRC.glob("*.c"))
-    subprocess.run([cc, *flags, f"-I{CSRC}", str(HERE / "c" / "alloc_probe.c"), *sources,
-                    "-lm", "-lpthread", "-ldl", "-lrt", "-o", str(probe)], check=True)
+    subprocess.run(
+        [
+            cc,
+            *flags,
+            f"-I{CSRC}",
+            str(HERE / "c" / "alloc_probe.c"),
+            *sources,
+            "-lm",
+            "-lpthread",
+            "-ldl",
+            "-lrt",
+            "-o",
+            str(probe),
+        ],
+        check=True,
+    )
     return shim, probe
 
 
 @pytest.mark.parametrize("velocity", ["difference", "kalman"])
 def test_tick_allocates_nothing(tmp_path, velocity):
     shim, probe = build(tmp_path)
-    proc = subprocess.run([str(probe), velocity], env={**os.environ, "LD_PRELOAD": str(shim)},
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [str(probe), velocity],
+        env={**os.environ, "LD_PRELOAD": str(shim)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["control_allocs"] >= 1  # the shim works
@@ -45,8 +76,7 @@ def test_tick_allocates_nothing(tmp_path, velocity):
     assert out["rt_ticks"] >= 10000 and out["rt_allocs"] == 0
     assert out["kalman"] == (velocity == "kalman")
     # the swing-up path: the law, the catch, the controller, the let-down
-    want = (lib.FR_RECF_SWINGUP | lib.FR_RECF_CAUGHT | lib.FR_RECF_LETDOWN
-            | lib.FR_RECF_RESTED)
+    want = lib.FR_RECF_SWINGUP | lib.FR_RECF_CAUGHT | lib.FR_RECF_LETDOWN | lib.FR_RECF_RESTED
     assert out["swing_up_flags"] & want == want, out["swing_up_flags"]
     assert out["swing_up_freerun_allocs"] == 0
     assert out["swing_up_rt_ticks"] >= 10000 and out["swing_up_rt_allocs"] == 0

@@ -1,4 +1,5 @@
 """The SPSC log ring: wraparound, drop counting, a reader in another process."""
+
 from __future__ import annotations
 
 import os
@@ -32,12 +33,12 @@ def test_header_is_self_describing():
             raw = f.read()
         magic, version, size, cap = np.frombuffer(raw[:16], dtype="<u4")
         data_offset = int(np.frombuffer(raw[16:24], dtype="<u8")[0])
-        w, r, d = (int(np.frombuffer(raw[o:o + 8], dtype="<u8")[0]) for o in (64, 128, 192))
+        w, r, d = (int(np.frombuffer(raw[o : o + 8], dtype="<u8")[0]) for o in (64, 128, 192))
         assert magic == 0x474E5246 and version == 1
         assert size == RECORD_DTYPE.itemsize and cap == 8 and data_offset == 256
         assert (w, r, d) == (2, 1, 0)
         assert len(raw) == 256 + 8 * RECORD_DTYPE.itemsize
-        first = np.frombuffer(raw[256:256 + RECORD_DTYPE.itemsize], dtype=RECORD_DTYPE)
+        first = np.frombuffer(raw[256 : 256 + RECORD_DTYPE.itemsize], dtype=RECORD_DTYPE)
         assert first["tick"][0] == 1
     finally:
         ring.unlink()
@@ -111,8 +112,9 @@ def test_reader_in_another_process():
             out = r.drain()
             print(json.dumps([int(x) for x in out["tick"]]))
         """)
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                              timeout=60)
+        proc = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=60
+        )
         assert proc.returncode == 0, proc.stderr
         assert __import__("json").loads(proc.stdout) == list(range(300))
         # the other process consumed them: the read counter is shared

@@ -1,6 +1,7 @@
 """Swing-up from hanging, the catch and the fall-back in the tick, the
 let-down, and their config: the C core against the numpy reference
 (npref_swingup), and the closed loop on the simulated rig."""
+
 from __future__ import annotations
 
 import json
@@ -29,8 +30,11 @@ def hanging_cfg(seed: int, extra=(), perturb: bool = True):
     |q1| <= 0.2) and, with perturb, every theta of plant.model off by up to
     +-15 % (uniform)."""
     rng = np.random.default_rng(seed)
-    sets = [*SWING, f"plant.initial_state.q2_rad={math.pi + rng.uniform(-0.1, 0.1)!r}",
-            f"plant.initial_state.q1_rad={rng.uniform(-0.2, 0.2)!r}"]
+    sets = [
+        *SWING,
+        f"plant.initial_state.q2_rad={math.pi + rng.uniform(-0.1, 0.1)!r}",
+        f"plant.initial_state.q1_rad={rng.uniform(-0.2, 0.2)!r}",
+    ]
     for i in range(9):
         f = 1.0 + 0.15 * rng.uniform(-1.0, 1.0)
         if perturb:
@@ -55,8 +59,9 @@ def test_energy_matches_numpy(rng):
     th, _ = theta(cfg)
     lp, _ = su_struct(cfg)
     for q2, dq2 in rng.uniform([-7, -20], [7, 20], size=(200, 2)):
-        assert rel_close(lib.fr_swingup_energy(ffi.addressof(lp.model), q2, dq2),
-                         ref.energy(th, q2, dq2))
+        assert rel_close(
+            lib.fr_swingup_energy(ffi.addressof(lp.model), q2, dq2), ref.energy(th, q2, dq2)
+        )
     # upright at rest 0, hanging at rest -2 theta5
     assert lib.fr_swingup_energy(ffi.addressof(lp.model), 0.0, 0.0) == 0.0
     assert rel_close(lib.fr_swingup_energy(ffi.addressof(lp.model), math.pi, 0.0), -2 * th[4])
@@ -84,8 +89,9 @@ def test_swing_up_step_matches_numpy(rng, mode):
                 x = np.array([0.1, math.pi - 0.01, 0.0, 0.0])  # hanging, nearly at rest
         x = x + rng.normal(0, [0.01, 0.03, 0.2, 0.5])
         q, dq = ffi.new("double[2]", list(x[:2])), ffi.new("double[2]", list(x[2:]))
-        tau = lib.fr_swingup_step(ffi.addressof(lp.model), ffi.addressof(lp, "su"), st, cmode,
-                                  q, dq, v)
+        tau = lib.fr_swingup_step(
+            ffi.addressof(lp.model), ffi.addressof(lp, "su"), st, cmode, q, dq, v
+        )
         want = ref.law(th, beta, g, held, mode, x[:2], x[2:])
         assert rel_close(tau, want["tau"], 1e-11, 1e-9), (k, tau, want)
         assert rel_close(v[0], want["v"], 1e-12, 1e-9), (k, v[0], want)
@@ -96,8 +102,9 @@ def test_swing_up_step_matches_numpy(rng, mode):
     # when letting down
     lib.fr_swingup_reset(st)
     rest = ffi.new("double[2]", [0.0, math.pi]), ffi.new("double[2]", [0.0, 0.0])
-    tau = lib.fr_swingup_step(ffi.addressof(lp.model), ffi.addressof(lp, "su"), st, cmode,
-                              rest[0], rest[1], v)
+    tau = lib.fr_swingup_step(
+        ffi.addressof(lp.model), ffi.addressof(lp, "su"), st, cmode, rest[0], rest[1], v
+    )
     want = ref.law(th, beta, g, ref.HeldEnergy(), mode, [0.0, math.pi], [0.0, 0.0])
     assert v[0] == want["v"] == (su.accel_max_rad_s2 if mode == "pump" else 0.0)
     assert rel_close(tau, want["tau"], 1e-11, 1e-9) and (tau > 0) == (mode == "pump")
@@ -163,8 +170,8 @@ def test_fall_back_matches_numpy_and_recatches():
     while not any((p["flags"] & lib.FR_RECF_ENGAGED).any() for p in parts):
         parts.append(loop.run(500)[0])
         assert len(parts) < 40
-    parts.append(loop.run(3000)[0])          # balancing and tracking
-    loop.backend.disturb(0.0, 0.4)           # the push
+    parts.append(loop.run(3000)[0])  # balancing and tracking
+    loop.backend.disturb(0.0, 0.4)  # the push
     parts.append(loop.run(100)[0])
     loop.backend.disturb(0.0, 0.0)
     parts.append(loop.run(15000)[0])
@@ -180,8 +187,14 @@ def test_fall_back_matches_numpy_and_recatches():
     th, beta = theta(cfg)
     g = ref.Gains.from_config(cfg["swing_up"], params.fall_back_q2(cfg))
     armed = r[r["state"] == lib.FR_STATE_ENGAGED]
-    want = ref.replay(th, beta, g, np.stack([armed["q1_m"], armed["q2_m"]], 1),
-                      np.stack([armed["dq1_est"], armed["dq2_est"]], 1), cfg["loop"]["period_s"])
+    want = ref.replay(
+        th,
+        beta,
+        g,
+        np.stack([armed["q1_m"], armed["q2_m"]], 1),
+        np.stack([armed["dq1_est"], armed["dq2_est"]], 1),
+        cfg["loop"]["period_s"],
+    )
     np.testing.assert_array_equal((armed["flags"] & lib.FR_RECF_FELL) != 0, want.fell)
     np.testing.assert_array_equal((armed["flags"] & lib.FR_RECF_CAUGHT) != 0, want.caught)
     swing = np.array(want.mode) == "swing_up"
@@ -204,9 +217,12 @@ def test_swing_up_catches_on_perturbed_plants():
         cfg = hanging_cfg(seed)
         _, r = run_free(cfg)
         s = swingup.summary(cfg, r)
-        good.append(s["caught"] and s["time_to_catch_s"] <= 10.0
-                    and s["q1_max_rad"] <= cfg["swing_up"]["travel_rad"]
-                    and s["tau_max_nm"] <= cfg["swing_up"]["tau_max_nm"] + 1e-12)
+        good.append(
+            s["caught"]
+            and s["time_to_catch_s"] <= 10.0
+            and s["q1_max_rad"] <= cfg["swing_up"]["travel_rad"]
+            and s["tau_max_nm"] <= cfg["swing_up"]["tau_max_nm"] + 1e-12
+        )
     assert sum(good) >= 19, good
 
 
@@ -228,8 +244,13 @@ def test_swing_up_loses_no_run_fl_fast_survives_on_perturbed_plants():
     lost = []
     for seed in range(20):
         cfg = hanging_cfg(seed)
-        up = config.load_config(FL_FAST, [*RIG, "reference.ramp_s=2"] + [
-            f"plant.model.theta{i}={cfg['plant']['model'][f'theta{i}']!r}" for i in range(1, 10)])
+        up = config.load_config(
+            FL_FAST,
+            [*RIG, "reference.ramp_s=2"]
+            + [
+                f"plant.model.theta{i}={cfg['plant']['model'][f'theta{i}']!r}" for i in range(1, 10)
+            ],
+        )
         alone = experiment.free_run(up)
         res, _ = run_free(cfg)
         if alone.state != "TRIPPED" and res.state == "TRIPPED":
@@ -276,7 +297,11 @@ def test_safety_per_mode():
 def test_let_down_ends_hanging_still_at_zero_torque():
     cfg = hanging_cfg(2, ["swing_up.let_down=true"], perturb=False)
     res, r = run_free(cfg)
-    assert res.state == "COMPLETED" and r["state"][-1] == lib.FR_STATE_IDLE and res.trip_cause == "none"
+    assert (
+        res.state == "COMPLETED"
+        and r["state"][-1] == lib.FR_STATE_IDLE
+        and res.trip_cause == "none"
+    )
     f = r["flags"]
     k = int(np.nonzero(f & lib.FR_RECF_RESTED)[0][0])
     assert (f[:k] & lib.FR_RECF_LETDOWN).any()
@@ -294,16 +319,35 @@ def test_let_down_ends_hanging_still_at_zero_torque():
 # ---- config --------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("sets,key", [
-    (["swing_up.catch_q2_rad=0.6"], "swing_up.catch_q2_rad"),
-    (["swing_up.travel_rad=4", "safety.q1_limit_rad=3"], "swing_up.travel_rad"),
-    (["swing_up.k_energy=0"], "swing_up.k_energy"),
-    (["safety.on_q2_limit=swing_up", "swing_up.fall_back_q2_rad=0.1"], "swing_up.fall_back_q2_rad"),
-])
+@pytest.mark.parametrize(
+    "sets,key",
+    [
+        (["swing_up.catch_q2_rad=0.6"], "swing_up.catch_q2_rad"),
+        (["swing_up.travel_rad=4", "safety.q1_limit_rad=3"], "swing_up.travel_rad"),
+        (["swing_up.k_energy=0"], "swing_up.k_energy"),
+        (
+            ["safety.on_q2_limit=swing_up", "swing_up.fall_back_q2_rad=0.1"],
+            "swing_up.fall_back_q2_rad",
+        ),
+    ],
+)
 def test_bad_swing_up_config_is_an_error_naming_the_key(tmp_path, sets, key):
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "run", "--free-run", "--config",
-                        str(FL_FAST), *[a for s in [*SWING, *sets] for a in ("--set", s)]],
-                       capture_output=True, text=True, env=cli_env(), timeout=60)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "run",
+            "--free-run",
+            "--config",
+            str(FL_FAST),
+            *[a for s in [*SWING, *sets] for a in ("--set", s)],
+        ],
+        capture_output=True,
+        text=True,
+        env=cli_env(),
+        timeout=60,
+    )
     assert p.returncode == 2, p.stderr
     assert key in p.stderr
 
@@ -323,11 +367,26 @@ def test_plant_model_defaults_to_model_and_overrides_the_plant_only():
 
 def test_run_summary_json_has_the_swing_up(tmp_path):
     out = tmp_path / "s.json"
-    p = subprocess.run([sys.executable, "-m", "furuta_rt", "run", "--free-run", "--config",
-                        str(FL_FAST), *[a for s in SWING for a in ("--set", s)],
-                        "--set", f"plant.initial_state.q2_rad={math.pi - 0.05}",
-                        "--summary-json", str(out)],
-                       capture_output=True, text=True, env=cli_env(), timeout=120)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "run",
+            "--free-run",
+            "--config",
+            str(FL_FAST),
+            *[a for s in SWING for a in ("--set", s)],
+            "--set",
+            f"plant.initial_state.q2_rad={math.pi - 0.05}",
+            "--summary-json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        env=cli_env(),
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     s = json.loads(out.read_text())["swing_up"]
     assert s["caught"] is True and 0 < s["time_to_catch_s"] <= 10

@@ -2,6 +2,7 @@
 what the config believes: each reversal and the counts per revolution are
 found (a test drives the prompts: it turns the board's joints), the torque
 sign from a pulse that is always followed by zero torque, and the snippet."""
+
 from __future__ import annotations
 
 import math
@@ -14,8 +15,12 @@ from furuta_rt import config
 from furuta_rt.hw import calibrate, s626, simboard
 
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
-UNCALIBRATED = ["backend.s626.encoder_signs=null", "backend.s626.counts_per_rev=null",
-                "backend.s626.pendulum_at_start=null", "backend.s626.torque_sign=null"]
+UNCALIBRATED = [
+    "backend.s626.encoder_signs=null",
+    "backend.s626.counts_per_rev=null",
+    "backend.s626.pendulum_at_start=null",
+    "backend.s626.torque_sign=null",
+]
 
 
 def board() -> simboard.SimBoard:
@@ -57,13 +62,17 @@ def test_correct_wiring_is_found_as_is():
     assert res.pendulum_at_start == "hanging" and abs(res.hanging_offset_rad) < 0.01
 
 
-@pytest.mark.parametrize("arm,pend,motor", [(True, False, False), (False, True, False),
-                                            (False, False, True), (True, True, True)])
+@pytest.mark.parametrize(
+    "arm,pend,motor",
+    [(True, False, False), (False, True, False), (False, False, True), (True, True, True)],
+)
 def test_each_reversal_is_found(arm, pend, motor):
-    res = run("backend.simulated.counts_per_rev=2000",
-              f"backend.simulated.arm_encoder_reversed={str(arm).lower()}",
-              f"backend.simulated.pendulum_encoder_reversed={str(pend).lower()}",
-              f"backend.simulated.motor_reversed={str(motor).lower()}")
+    res = run(
+        "backend.simulated.counts_per_rev=2000",
+        f"backend.simulated.arm_encoder_reversed={str(arm).lower()}",
+        f"backend.simulated.pendulum_encoder_reversed={str(pend).lower()}",
+        f"backend.simulated.motor_reversed={str(motor).lower()}",
+    )
     assert res.encoder_signs == [-1 if arm else 1, -1 if pend else 1]
     assert res.torque_sign == (-1 if motor else 1)
     assert res.counts_per_rev == [2000.0, 2000.0]
@@ -79,8 +88,11 @@ def test_counts_per_rev_of_a_hand_turn_off_its_mark():
 def test_gain_off_by_a_factor_shows_in_the_arms_answer():
     # 0.02 x 10 N·m: the arm moves about 0.1 rad, below calibrate.max_travel_rad
     full = run("backend.simulated.counts_per_rev=1000", "calibrate.pulse_fraction=0.02")
-    half = run("backend.simulated.counts_per_rev=1000", "backend.simulated.amp_gain_factor=0.5",
-               "calibrate.pulse_fraction=0.02")
+    half = run(
+        "backend.simulated.counts_per_rev=1000",
+        "backend.simulated.amp_gain_factor=0.5",
+        "calibrate.pulse_fraction=0.02",
+    )
     r_full = abs(full.arm_response_rad) / full.predicted_response_rad
     r_half = abs(half.arm_response_rad) / half.predicted_response_rad
     assert r_full == pytest.approx(1.0, abs=0.15)
@@ -89,17 +101,29 @@ def test_gain_off_by_a_factor_shows_in_the_arms_answer():
 
 def test_calibrated_values_make_the_rig_work():
     """The snippet, merged into the config, gives q that follows the plant."""
-    res = run("backend.simulated.counts_per_rev=2000",
-              "backend.simulated.arm_encoder_reversed=true",
-              "backend.simulated.motor_reversed=true")
+    res = run(
+        "backend.simulated.counts_per_rev=2000",
+        "backend.simulated.arm_encoder_reversed=true",
+        "backend.simulated.motor_reversed=true",
+    )
     snip = yaml.safe_load(calibrate.snippet(res))["backend"]["s626"]
-    assert snip == {"encoder_signs": [-1, 1], "counts_per_rev": [2000, 2000],
-                    "pendulum_at_start": "hanging", "torque_sign": -1}
+    assert snip == {
+        "encoder_signs": [-1, 1],
+        "counts_per_rev": [2000, 2000],
+        "pendulum_at_start": "hanging",
+        "torque_sign": -1,
+    }
     sets = [f"backend.s626.{k}={v}" for k, v in snip.items()]
-    cfg = config.load_config(SIMCFG, [*sets, "backend.simulated.time_base=ticks",
-                                      "backend.simulated.counts_per_rev=2000",
-                                      "backend.simulated.arm_encoder_reversed=true",
-                                      "backend.simulated.motor_reversed=true"])
+    cfg = config.load_config(
+        SIMCFG,
+        [
+            *sets,
+            "backend.simulated.time_base=ticks",
+            "backend.simulated.counts_per_rev=2000",
+            "backend.simulated.arm_encoder_reversed=true",
+            "backend.simulated.motor_reversed=true",
+        ],
+    )
     be = s626.open_backend(cfg, reset_simulated=True)
     b = board()
     b.set_plant_state([0.5, math.pi - 0.2, 0.0, 0.0])
@@ -134,9 +158,25 @@ def test_cli_is_a_subcommand_of_hw_and_stops_cleanly(tmp_path):
 
     out = tmp_path / "rig.yaml"
     args = [a for s in [*UNCALIBRATED, "backend.simulated.time_base=ticks"] for a in ("--set", s)]
-    proc = subprocess.run([sys.executable, "-m", "furuta_rt", "hw", "calibrate", "--config",
-                           str(SIMCFG), *args, "--out", str(out)], input="\n" * 6,
-                          capture_output=True, text=True, cwd=ROOT, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "hw",
+            "calibrate",
+            "--config",
+            str(SIMCFG),
+            *args,
+            "--out",
+            str(out),
+        ],
+        input="\n" * 6,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert proc.returncode == 1
     assert "calibration stopped (zero torque written)" in proc.stderr
     assert "arm encoder counted +0" in proc.stderr and not out.exists()

@@ -4,6 +4,7 @@ toggles a digital output in every tick's instruction list and the
 amplifier is enabled only while the toggling lasts.  The simulated board
 models that enable; these tests show that a SIGKILL and a stall leave zero
 torque at the motor with no software help."""
+
 from __future__ import annotations
 
 import os
@@ -17,7 +18,7 @@ from test_s626 import _daemon, _wait_ready, _wait_running, _wait_torque, board
 
 from furuta_rt import config
 from furuta_rt.core import CoreError
-from furuta_rt.hw import s626, simboard
+from furuta_rt.hw import comedi, s626, simboard
 
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
 ONE_NM = 8191 + 819  # 1 V: 1 N·m with gain 1 A/V and Kt 1 N·m/A
@@ -25,10 +26,16 @@ ONE_NM = 8191 + 819  # 1 V: 1 N·m with gain 1 A/V and Kt 1 N·m/A
 
 def gated_board(tmp_path, enable=(2, 0), name="board"):
     path = tmp_path / name
-    b = simboard.SimBoard.create(path, amp_gain_a_per_v=1.0, kt_nm_per_a=1.0,
-                                 virtual_time=True, enable=enable, enable_drop_s=0.02)
+    b = simboard.SimBoard.create(
+        path,
+        amp_gain_a_per_v=1.0,
+        kt_nm_per_a=1.0,
+        virtual_time=True,
+        enable=enable,
+        enable_drop_s=0.02,
+    )
     os.environ["FURUTA_SIMBOARD_STATE"] = str(path)
-    return b, simboard.Comedi("/dev/comedi0")
+    return b, comedi.Comedi("/dev/comedi0")
 
 
 def test_the_simulated_amplifier_needs_the_pump(tmp_path):

@@ -2,6 +2,7 @@
 ways, wraparound, the zero code, saturation, the lock, each injected fault
 as a trip with zero torque, a closed loop that agrees with the sim backend,
 the probe, safe-off after a killed daemon, and clear errors."""
+
 from __future__ import annotations
 
 import json
@@ -19,7 +20,7 @@ from conftest import CONFIGS, ROOT
 
 from furuta_rt import config, params
 from furuta_rt.core import CoreError, Loop, lib
-from furuta_rt.hw import s626, simboard
+from furuta_rt.hw import comedi, s626, simboard
 from furuta_rt.study import experiment
 
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
@@ -56,8 +57,9 @@ def test_torque_to_dac_code():
 
 
 def test_counts_to_angle_and_wrap():
-    p = s626.s626_params(load("backend.s626.pendulum_at_start=hanging",
-                              "backend.s626.encoder_signs=[-1, 1]"))
+    p = s626.s626_params(
+        load("backend.s626.pendulum_at_start=hanging", "backend.s626.encoder_signs=[-1, 1]")
+    )
     assert lib.fr_s626_angle(p, 0, 250) == pytest.approx(-math.pi / 2)  # sign -1
     assert lib.fr_s626_angle(p, 0, 3000) == pytest.approx(-6 * math.pi)  # the arm is not wrapped
     assert lib.fr_s626_angle(p, 1, 0) == pytest.approx(math.pi)  # hanging at start
@@ -139,14 +141,26 @@ def ticks_loop(cfg):
     return Loop(params.loop_params(cfg), params.safety_params(cfg), be)
 
 
-TICKS = ("backend.simulated.time_base=ticks", "safety.heartbeat_timeout_s=0",
-         "safety.encoder_stale_s=0.3", "reference.omega_rad_s=1.0")
+TICKS = (
+    "backend.simulated.time_base=ticks",
+    "safety.heartbeat_timeout_s=0",
+    "safety.encoder_stale_s=0.3",
+    "reference.omega_rad_s=1.0",
+)
 
 
-@pytest.mark.parametrize("fault, cause", [
-    ("insn_once", "backend"), ("insn_every", "backend"), ("dac_dead", "backend"),
-    ("stuck", "encoder_stuck"), ("stuck_no_model", "encoder_stale"), ("glitch", "encoder_jump"),
-    ("vanish", "backend")])
+@pytest.mark.parametrize(
+    "fault, cause",
+    [
+        ("insn_once", "backend"),
+        ("insn_every", "backend"),
+        ("dac_dead", "backend"),
+        ("stuck", "encoder_stuck"),
+        ("stuck_no_model", "encoder_stale"),
+        ("glitch", "encoder_jump"),
+        ("vanish", "backend"),
+    ],
+)
 def test_each_injected_fault_trips_with_zero_torque(fault, cause):
     # stuck_no_model: the same stuck counter with the model-based check off
     cfg = load(*TICKS, *(["safety.encoder_stuck_rad=0"] if fault == "stuck_no_model" else []))
@@ -211,10 +225,28 @@ def test_hardware_backend_refuses_free_run_on_a_wall_clock():
 def test_realtime_run_through_the_board(tmp_path):
     out = tmp_path / "s.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "furuta_rt", "run", "--config", str(SIMCFG), "--quiet",
-         "--set", "experiment.duration_s=2", "--set", "experiment.window_s=[1, 2]",
-         "--set", "safety.max_consecutive_overruns=0", "--summary-json", str(out)],
-        capture_output=True, text=True, cwd=ROOT, timeout=120)
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "run",
+            "--config",
+            str(SIMCFG),
+            "--quiet",
+            "--set",
+            "experiment.duration_s=2",
+            "--set",
+            "experiment.window_s=[1, 2]",
+            "--set",
+            "safety.max_consecutive_overruns=0",
+            "--summary-json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert proc.returncode in (0, 3), proc.stderr  # 3: a VM stall tripped it
     s = json.loads(out.read_text())
     assert s["loop"]["ticks"] > 1000 and s["loop"]["ring_drops"] == 0
@@ -235,9 +267,23 @@ def test_probe_reads_and_never_applies_torque():
 
 
 def test_probe_cli(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "furuta_rt", "hw", "probe", "--config",
-                           str(SIMCFG), "--seconds", "0.3"], capture_output=True, text=True,
-                          cwd=ROOT, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "hw",
+            "probe",
+            "--config",
+            str(SIMCFG),
+            "--seconds",
+            "0.3",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "subdevices" in proc.stdout and "pendulum" in proc.stdout
 
@@ -254,31 +300,51 @@ def test_probe_and_safe_off_work_before_the_rig_is_calibrated(tmp_path):
     b = fresh(config.load_config(SIMCFG))
 
     def leave_output_on():
-        with simboard.Comedi() as c:
+        with comedi.Comedi() as c:
             c.data_write(1, 0, 12000)
         assert b.state().ao_code[0] == 12000
 
     leave_output_on()
     base = [sys.executable, "-m", "furuta_rt"]
-    probe = subprocess.run(base + ["hw", "probe", "--config", str(cfgfile), "--seconds", "0.2"],
-                           capture_output=True, text=True, cwd=ROOT, timeout=60)
+    probe = subprocess.run(
+        base + ["hw", "probe", "--config", str(cfgfile), "--seconds", "0.2"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert probe.returncode == 0, probe.stderr
     assert "not calibrated yet" in probe.stdout and "backend.s626.encoder_signs" in probe.stdout
     assert b.state().ao_code[0] == 8191
     leave_output_on()
-    off = subprocess.run(base + ["safe-off", "--config", str(cfgfile)], capture_output=True,
-                         text=True, cwd=ROOT, timeout=60)
+    off = subprocess.run(
+        base + ["safe-off", "--config", str(cfgfile)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert off.returncode == 0, off.stderr
     assert b.state().ao_code[0] == 8191
-    run = subprocess.run(base + ["run", "--config", str(cfgfile)], capture_output=True,
-                         text=True, cwd=ROOT, timeout=60)
+    run = subprocess.run(
+        base + ["run", "--config", str(cfgfile)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert run.returncode == 2 and "backend.s626.encoder_signs" in run.stderr + run.stdout
     # a board that safe-off had to make from stand-ins is re-made by the next
     # calibrated open, even with backend.simulated.reset: false
     path = simboard.state_path_for("/dev/comedi0")
     os.unlink(path)
-    off = subprocess.run(base + ["safe-off", "--config", str(cfgfile)], capture_output=True,
-                         text=True, cwd=ROOT, timeout=60)
+    off = subprocess.run(
+        base + ["safe-off", "--config", str(cfgfile)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert off.returncode == 0, off.stderr
     assert os.path.exists(path + ".stand-ins")
     calibrated = config.load_config(SIMCFG, ["backend.simulated.reset=false"])
@@ -294,24 +360,42 @@ def test_missing_library_says_what_to_install():
 
 
 def test_missing_device_says_what_to_check():
-    cfg = load(f"backend.s626.library={simboard.library_path()}", "backend.s626.device=/dev/comedi7")
+    cfg = load(
+        f"backend.s626.library={simboard.library_path()}", "backend.s626.device=/dev/comedi7"
+    )
     os.environ.pop("FURUTA_SIMBOARD_STATE", None)  # the board derives its file from the name
     with pytest.raises(CoreError, match="s626 kernel module.*iocard"):
         open_be(cfg)
 
 
 def test_rig_config_requires_every_calibration_value():
-    proc = subprocess.run([sys.executable, "-m", "furuta_rt", "check", "--config",
-                           str(CONFIGS / "rig" / "s626.yaml")], capture_output=True, text=True,
-                          cwd=ROOT, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "check",
+            "--config",
+            str(CONFIGS / "rig" / "s626.yaml"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert proc.returncode == 2
     for key in s626.REQUIRED:
         assert f"backend.s626.{key}" in proc.stdout
     # and with the values measured it passes
     raw = yaml.safe_load((CONFIGS / "rig" / "s626.yaml").read_text())
-    raw["backend"]["s626"].update(counts_per_rev=[1000, 1000], pendulum_at_start="hanging",
-                                  amp_gain_a_per_v=2.0, motor_kt_nm_per_a=0.5, tau_max_nm=2.0,
-                                  encoder_signs=[1, -1])
+    raw["backend"]["s626"].update(
+        counts_per_rev=[1000, 1000],
+        pendulum_at_start="hanging",
+        amp_gain_a_per_v=2.0,
+        motor_kt_nm_per_a=0.5,
+        tau_max_nm=2.0,
+        encoder_signs=[1, -1],
+    )
     cfg = config.validate(raw)
     from furuta_rt.config import checks as validate
 
@@ -322,19 +406,33 @@ def _daemon(tmp_path, extra=()):
     cfgfile = tmp_path / "rig.yaml"
     raw = yaml.safe_load(SIMCFG.read_text())
     # a VM stall of 100+ ms must not trip these tests: they are about the DAC
-    raw["safety"].update(max_consecutive_overruns=0, heartbeat_timeout_s=2.0,
-                         jump_limit_rad=0.0, dq1_limit_rad_s=0.0, dq2_limit_rad_s=0.0,
-                         q2_limit_rad=0.75)
+    raw["safety"].update(
+        max_consecutive_overruns=0,
+        heartbeat_timeout_s=2.0,
+        jump_limit_rad=0.0,
+        dq1_limit_rad_s=0.0,
+        dq2_limit_rad_s=0.0,
+        q2_limit_rad=0.75,
+    )
     cfgfile.write_text(yaml.safe_dump(raw))
-    proc = subprocess.Popen([sys.executable, "-m", "furuta_rt", "daemon", "--config",
-                             str(cfgfile)], cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "furuta_rt", "daemon", "--config", str(cfgfile)],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     return proc, cfgfile
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "furuta_rt", *args], capture_output=True,
-                          text=True, cwd=ROOT, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "furuta_rt", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
 
 
 def _wait_running(cfgfile, proc):

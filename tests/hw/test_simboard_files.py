@@ -4,6 +4,7 @@ planted there made a root `run` overwrite whatever it pointed at.  Now the
 new state is made with mkostemp (O_EXCL, a random name) and renamed over the
 path, a board is opened with O_NOFOLLOW, and the stand-in marker is made
 with O_EXCL|O_NOFOLLOW."""
+
 from __future__ import annotations
 
 import os
@@ -13,7 +14,7 @@ import pytest
 from conftest import CONFIGS
 
 from furuta_rt import config
-from furuta_rt.hw import s626, simboard
+from furuta_rt.hw import comedi, s626, simboard
 
 SECRET = b"root's 0600 file\n"
 
@@ -52,8 +53,8 @@ def test_a_board_behind_a_symlink_is_not_opened(tmp_path):
     with pytest.raises(simboard.SimboardError):
         simboard.SimBoard(link).state()
     os.environ["FURUTA_SIMBOARD_STATE"] = str(link)
-    with pytest.raises(simboard.ComediError):
-        simboard.Comedi("/dev/comedi0")
+    with pytest.raises(comedi.ComediError):
+        comedi.Comedi("/dev/comedi0")
 
 
 def test_the_stand_in_marker_is_not_written_through_a_symlink(victim):

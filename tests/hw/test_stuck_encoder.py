@@ -7,6 +7,7 @@ Through the simulated board on its deterministic "ticks" clock (the
 hardware path), with a counter stuck by fault injection, while tracking the
 paper's fast sine; and on the sim backend at 1000 counts/rev, regulation at
 a constant reference for a minute, free of false trips."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -21,16 +22,22 @@ from furuta_rt.study import experiment
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
 # the paper's fast tau_fl tracking (omega 2.5 rad/s) on the board's ticks clock;
 # the older, coarser check (encoder_stale) off, as it is by default
-TICKS = ("backend.simulated.time_base=ticks", "safety.heartbeat_timeout_s=0",
-         "safety.encoder_stale_s=0", "safety.q2_limit_rad=0.75")
+TICKS = (
+    "backend.simulated.time_base=ticks",
+    "safety.heartbeat_timeout_s=0",
+    "safety.encoder_stale_s=0",
+    "safety.q2_limit_rad=0.75",
+)
 
 
 def board_loop(*sets: str) -> tuple[Loop, simboard.SimBoard]:
     cfg = config.load_config(SIMCFG, [*TICKS, *sets])
     s626.prepare_simulated(cfg, reset=True)
     be = s626.S626Backend(s626.s626_params(cfg))
-    return (Loop(params.loop_params(cfg), params.safety_params(cfg), be),
-            simboard.SimBoard(simboard.state_path_for("/dev/comedi0")))
+    return (
+        Loop(params.loop_params(cfg), params.safety_params(cfg), be),
+        simboard.SimBoard(simboard.state_path_for("/dev/comedi0")),
+    )
 
 
 def run_stuck(channel: int, *sets: str) -> tuple[Loop, np.ndarray]:
@@ -43,9 +50,11 @@ def run_stuck(channel: int, *sets: str) -> tuple[Loop, np.ndarray]:
 
 
 @pytest.mark.parametrize("channel, joint", [(1, "pendulum"), (0, "arm")])
-@pytest.mark.parametrize("estimator", [(), ("velocity.method=filtered",),
-                                       ("velocity.kalman.model=acceleration",)],
-                         ids=["rig-kalman-plant", "filtered", "kalman-acceleration"])
+@pytest.mark.parametrize(
+    "estimator",
+    [(), ("velocity.method=filtered",), ("velocity.kalman.model=acceleration",)],
+    ids=["rig-kalman-plant", "filtered", "kalman-acceleration"],
+)
 def test_a_stuck_counter_while_tracking_trips_encoder_stuck_at_once(channel, joint, estimator):
     loop, r = run_stuck(channel, *estimator)
     assert loop.state == "TRIPPED" and loop.trip_cause == "encoder_stuck", joint
@@ -82,10 +91,17 @@ def test_regulation_at_a_constant_reference_never_trips(paper, q2_0):
     """A well-balanced pendulum at a constant reference stays within a count
     for long stretches (why encoder_stale is off by default): one minute at
     1000 counts/rev from a disturbed start, no trip of any kind."""
-    cfg = config.load_config(CONFIGS / "paper" / f"{paper}.yaml", [
-        "reference.shape=constant", "plant.counts_per_rev=1000",
-        f"plant.initial_state.q2_rad={q2_0}", "plant.initial_state.q1_rad=0.3",
-        "experiment.duration_s=60", "experiment.window_s=[1, 60]"])
+    cfg = config.load_config(
+        CONFIGS / "paper" / f"{paper}.yaml",
+        [
+            "reference.shape=constant",
+            "plant.counts_per_rev=1000",
+            f"plant.initial_state.q2_rad={q2_0}",
+            "plant.initial_state.q1_rad=0.3",
+            "experiment.duration_s=60",
+            "experiment.window_s=[1, 60]",
+        ],
+    )
     assert cfg["safety"]["encoder_stuck_rad"] == 0.15  # the default is on
     res = experiment.free_run(cfg)
     assert res.state == "COMPLETED", res.trip_cause

@@ -141,9 +141,7 @@ def gz(theta: ArrayLike, q: ArrayLike) -> FloatArray:
     return np.array([m[1, 1], -m[0, 1]]) / det
 
 
-def accel(
-    theta: ArrayLike, beta: float, q: ArrayLike, dq: ArrayLike, tau: float
-) -> FloatArray:
+def accel(theta: ArrayLike, beta: float, q: ArrayLike, dq: ArrayLike, tau: float) -> FloatArray:
     """Joint accelerations, eq. (2): d/dt dq = f_z(q, dq) + g_z(q) tau."""
     return fz(theta, beta, q, dq) + gz(theta, q) * tau
 
@@ -214,8 +212,9 @@ class PidRef:
         self.xi = np.zeros(2)
         self.e_prev = None
 
-    def step(self, q: ArrayLike, dq: ArrayLike, qd1: float, dqd1: float,
-             dt: Optional[float] = None) -> float:
+    def step(
+        self, q: ArrayLike, dq: ArrayLike, qd1: float, dqd1: float, dt: Optional[float] = None
+    ) -> float:
         """One control instant: return tau_k = -K_PD x_k - K_I xi_k, eq. (53)."""
         e1, e2, de1, de2 = _errors(q, dq, qd1, dqd1)
         if self.e_prev is not None:
@@ -226,9 +225,7 @@ class PidRef:
         return tau
 
 
-def ot_G(
-    theta: ArrayLike, q2: float, r_star: float, h: float, variant: str = "printed"
-) -> float:
+def ot_G(theta: ArrayLike, q2: float, r_star: float, h: float, variant: str = "printed") -> float:
     """G(q2) of eq. (56).
 
     printed: G = ([th1 + th2 s^2] h - th3 r*) / (th3 h c^2 - th2 r*)
@@ -248,9 +245,7 @@ def ot_G(
     return float(np.float64(num) / np.float64(den))
 
 
-def ot_N(
-    theta: ArrayLike, q2: float, r_star: float, h: float, variant: str = "printed"
-) -> float:
+def ot_N(theta: ArrayLike, q2: float, r_star: float, h: float, variant: str = "printed") -> float:
     """N(q2) of eq. (56): N = (1/r*) [(th1 + th2 s^2) - G(q2) th3 c^2]."""
     th = np.asarray(theta, dtype=float)
     s, c = math.sin(q2), math.cos(q2)
@@ -385,9 +380,7 @@ class FilteredDiffRef:
 # ---------------------------------------------------------------------------
 
 
-def sine_ref(
-    t: ArrayLike, amplitude: float = 1.0, omega: float = 1.0
-) -> Tuple[Any, Any, Any]:
+def sine_ref(t: ArrayLike, amplitude: float = 1.0, omega: float = 1.0) -> Tuple[Any, Any, Any]:
     """Desired arm trajectory, eq. (57) with amplitude A.
 
     Returns (qd1, dqd1, ddqd1) = (A sin wt, A w cos wt, -A w^2 sin wt).
@@ -475,8 +468,7 @@ def rk4_step(
             k3 = f(th, beta, tuple(y[i] + 0.5 * h * k2[i] for i in range(4)), tau)
             k4 = f(th, beta, tuple(y[i] + h * k3[i] for i in range(4)), tau)
             y = tuple(
-                y[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-                for i in range(4)
+                y[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(4)
             )
     except (ValueError, OverflowError, ZeroDivisionError):
         return np.full(4, np.nan)
@@ -541,8 +533,20 @@ def run_closed_loop(
 
     pid = PidRef(gn["k_pd"], gn["k_i"], T) if controller == "pid" else None
 
-    keys = ("t", "q1", "q2", "q1_m", "q2_m", "dq1_est", "dq2_est",
-            "qd1", "dqd1", "ddqd1", "tau", "y")
+    keys = (
+        "t",
+        "q1",
+        "q2",
+        "q1_m",
+        "q2_m",
+        "dq1_est",
+        "dq2_est",
+        "qd1",
+        "dqd1",
+        "ddqd1",
+        "tau",
+        "y",
+    )
     rec = {k: np.full(N + 1, np.nan) for k in keys}
 
     x = np.zeros(4) if x0 is None else np.array(x0, dtype=float).reshape(4)
@@ -555,15 +559,28 @@ def run_closed_loop(
 
         y = math.nan
         if controller == "fl":
-            tau, y = tau_fl(th, beta, q_m, dq_est, qd1, dqd1, ddqd1,
-                            gn["kp"], gn["delta1"], gn["delta2"])
+            tau, y = tau_fl(
+                th, beta, q_m, dq_est, qd1, dqd1, ddqd1, gn["kp"], gn["delta1"], gn["delta2"]
+            )
         elif controller == "pid":
             assert pid is not None
             tau = pid.step(q_m, dq_est, qd1, dqd1)
         else:
-            tau = tau_ot(th, beta, q_m, dq_est, qd1, dqd1, ddqd1,
-                         gn["r_star"], gn["h"], gn["k1"], gn["k2"], gn["k3"],
-                         gn.get("variant", "printed"))
+            tau = tau_ot(
+                th,
+                beta,
+                q_m,
+                dq_est,
+                qd1,
+                dqd1,
+                ddqd1,
+                gn["r_star"],
+                gn["h"],
+                gn["k1"],
+                gn["k2"],
+                gn["k3"],
+                gn.get("variant", "printed"),
+            )
         tau = min(max(tau, -tau_max), tau_max)  # NaN passes through
 
         rec["t"][k] = t

@@ -10,6 +10,7 @@ with M_j' = dM_j/dq2 q2' by a central difference in q2.  The filter is a
 plain sample-by-sample recursion, the smoothing its own FFT code, the
 weighted least squares the normal equations.
 """
+
 from __future__ import annotations
 
 import math
@@ -48,12 +49,12 @@ def smooth(x: np.ndarray, T: float, fc: float) -> np.ndarray:
     """Zero-phase |H|^2 = 1/(1 + (f/fc)^8), odd mirror extension at both ends."""
     n = len(x)
     m = min(n - 1, 4 * int(round(1.0 / (fc * T))))
-    head = 2.0 * x[0] - x[1:m + 1][::-1]
-    tail = 2.0 * x[-1] - x[n - m - 1:n - 1][::-1]
+    head = 2.0 * x[0] - x[1 : m + 1][::-1]
+    tail = 2.0 * x[-1] - x[n - m - 1 : n - 1][::-1]
     ext = np.concatenate([head, x, tail])
     X = np.fft.rfft(ext)
     f = np.arange(len(X)) / (len(ext) * T)
-    return np.fft.irfft(X / (1.0 + (f / fc) ** 8), len(ext))[m:m + n]
+    return np.fft.irfft(X / (1.0 + (f / fc) ** 8), len(ext))[m : m + n]
 
 
 def lam_filter(u: np.ndarray, T: float, lam: float) -> np.ndarray:
@@ -70,9 +71,18 @@ def lam_filter(u: np.ndarray, T: float, lam: float) -> np.ndarray:
     return y
 
 
-def regressor(q1: np.ndarray, q2: np.ndarray, tau: np.ndarray, T: float, beta: float,
-              smooth_hz: float, lam: float, drop_s: float, tau_delay: float = 0.5,
-              decimate_s: float = 0.005) -> Tuple[np.ndarray, np.ndarray]:
+def regressor(
+    q1: np.ndarray,
+    q2: np.ndarray,
+    tau: np.ndarray,
+    T: float,
+    beta: float,
+    smooth_hz: float,
+    lam: float,
+    drop_s: float,
+    tau_delay: float = 0.5,
+    decimate_s: float = 0.005,
+) -> Tuple[np.ndarray, np.ndarray]:
     """(X, y): both rows of every kept sample, X @ theta ~ y."""
     k = np.arange(len(tau), dtype=float)
     tau_al = np.interp(k, k + tau_delay, tau)
@@ -90,8 +100,11 @@ def regressor(q1: np.ndarray, q2: np.ndarray, tau: np.ndarray, T: float, beta: f
         dMj = (_M(e, q2s + eps) - _M(e, q2s - eps)) / (2 * eps) * dq[:, 1, None, None]
         hs.append(np.einsum("nij,nj->ni", Mj, dq))
         Cj = _C(e, q2s, dq[:, 0], dq[:, 1])
-        rs.append(-np.einsum("nij,nj->ni", dMj, dq) + np.einsum("nij,nj->ni", Cj, dq)
-                  + _rest(e, beta, q2s, dq))
+        rs.append(
+            -np.einsum("nij,nj->ni", dMj, dq)
+            + np.einsum("nij,nj->ni", Cj, dq)
+            + _rest(e, beta, q2s, dq)
+        )
     H = np.stack(hs, axis=2)  # (n, 2, 9)
     R = np.stack(rs, axis=2)
     U = np.stack([taus, np.zeros(n)], axis=1)
@@ -102,8 +115,7 @@ def regressor(q1: np.ndarray, q2: np.ndarray, tau: np.ndarray, T: float, beta: f
     i0 = int(round(drop_s / T))
     step = max(1, int(round(decimate_s / T)))
     sel = np.arange(i0, n - i0, step)
-    return (np.concatenate([X[sel, 0, :], X[sel, 1, :]]),
-            np.concatenate([FU[sel, 0], FU[sel, 1]]))
+    return (np.concatenate([X[sel, 0, :], X[sel, 1, :]]), np.concatenate([FU[sel, 0], FU[sel, 1]]))
 
 
 def fit(X: np.ndarray, y: np.ndarray) -> Dict[str, float]:
@@ -111,7 +123,7 @@ def fit(X: np.ndarray, y: np.ndarray) -> Dict[str, float]:
     the pendulum (second half) weighted by the ratio of the residual RMS of
     the first pass; columns scaled to unit RMS first."""
     n = len(y) // 2
-    scale = np.sqrt((X ** 2).mean(axis=0))
+    scale = np.sqrt((X**2).mean(axis=0))
     Z = X / scale
     w2 = 1.0
     for _ in range(2):

@@ -20,6 +20,7 @@ measured q_m = q + v, R = Delta^2/12.  A sample n periods after the last is
 predicted with F(nT) (the acceleration held) and corrected once with the
 steady-state gain.  The innovation is wrapped into (-pi, pi].
 """
+
 from __future__ import annotations
 
 import math
@@ -55,8 +56,11 @@ def stiffness(theta: Any = tuple(npref.THETA_PAPER)) -> FloatArray:
 
 def q_matrix(h: float, q: float, order: int) -> FloatArray:
     if order == 3:
-        m = [[h**5 / 20, h**4 / 8, h**3 / 6], [h**4 / 8, h**3 / 3, h**2 / 2],
-             [h**3 / 6, h**2 / 2, h]]
+        m = [
+            [h**5 / 20, h**4 / 8, h**3 / 6],
+            [h**4 / 8, h**3 / 3, h**2 / 2],
+            [h**3 / 6, h**2 / 2, h],
+        ]
     else:
         m = [[h**3 / 3, h**2 / 2], [h**2 / 2, h]]
     return q * np.array(m)
@@ -67,8 +71,7 @@ def r_of(counts_per_rev: float) -> float:
     return d * d / 12.0
 
 
-def dare_recursion(F: FloatArray, Q: FloatArray, R: float,
-                   max_iter: int = 2_000_000) -> FloatArray:
+def dare_recursion(F: FloatArray, Q: FloatArray, R: float, max_iter: int = 2_000_000) -> FloatArray:
     """The predicted covariance P of the steady state: the Riccati recursion
     P <- F (P - P Hᵀ (H P Hᵀ + R)⁻¹ H P) Fᵀ + Q, H = [1, 0, ...], iterated from
     P = Q until it stops changing (the filter's own covariance run to its
@@ -91,8 +94,7 @@ def dare_residual(F: FloatArray, Q: FloatArray, R: float, P: FloatArray) -> floa
     return float(np.max(np.abs(rhs - P)) / np.max(np.abs(P)))
 
 
-def gain(T: float, q: float, counts_per_rev: float, order: int = 3,
-         a: float = 0.0) -> FloatArray:
+def gain(T: float, q: float, counts_per_rev: float, order: int = 3, a: float = 0.0) -> FloatArray:
     """The steady-state gain [K_q, K_dq, K_ddq] (K_ddq = 0 for order 2, whose
     design has the plant's stiffness a, see :func:`stiffness`)."""
     F = f_matrix(T, order, a)
@@ -114,9 +116,14 @@ class KalmanRef:
     """The estimator of both joints.  step(q_m, periods, tau) -> (dq, q_f):
     tau is the torque held since the previous sample (the plant model)."""
 
-    def __init__(self, T: float, K: Any, model: str = "acceleration",
-                 theta: Any = tuple(npref.THETA_PAPER),
-                 beta: float = npref.BETA) -> None:
+    def __init__(
+        self,
+        T: float,
+        K: Any,
+        model: str = "acceleration",
+        theta: Any = tuple(npref.THETA_PAPER),
+        beta: float = npref.BETA,
+    ) -> None:
         self.T = float(T)
         self.K = np.array(K, dtype=float).reshape(2, 3)
         self.model = model
@@ -124,8 +131,13 @@ class KalmanRef:
         self.beta = float(beta)
         self.x: Optional[FloatArray] = None  # rows: joints; q, dq, ddq
 
-    def step(self, q_m: Sequence[float], periods: int = 1, tau: float = 0.0,
-             u: Optional[Sequence[float]] = None) -> Tuple[FloatArray, FloatArray]:
+    def step(
+        self,
+        q_m: Sequence[float],
+        periods: int = 1,
+        tau: float = 0.0,
+        u: Optional[Sequence[float]] = None,
+    ) -> Tuple[FloatArray, FloatArray]:
         """u: the plant model's acceleration for this prediction instead of
         f_z + g_z tau (the first step after switching to the plant model
         at run time predicts with none)."""
@@ -156,8 +168,13 @@ class KalmanRef:
         return self.x[:, 1].copy(), self.x[:, 0].copy()
 
 
-def replay(rec: Any, T: float, K: Sequence[Sequence[float]], model: str = "acceleration",
-           samples_at_write: bool = False) -> Tuple[FloatArray, FloatArray]:
+def replay(
+    rec: Any,
+    T: float,
+    K: Sequence[Sequence[float]],
+    model: str = "acceleration",
+    samples_at_write: bool = False,
+) -> Tuple[FloatArray, FloatArray]:
     """(dq, q_f), one row per record: the records' measured positions through
     KalmanRef, the periods from the tick indexes, the torque held since the
     previous sample from the records (the one before it when the positions
@@ -202,8 +219,20 @@ def run_closed_loop_kalman(
     est = KalmanRef(T, K, model, th, beta)
     pid = npref.PidRef(gn["k_pd"], gn["k_i"], T) if controller == "pid" else None
     N = int(round(duration / T))
-    keys = ("t", "q1", "q2", "q1_m", "q2_m", "dq1_est", "dq2_est", "qd1", "dqd1", "ddqd1",
-            "tau", "y")
+    keys = (
+        "t",
+        "q1",
+        "q2",
+        "q1_m",
+        "q2_m",
+        "dq1_est",
+        "dq2_est",
+        "qd1",
+        "dqd1",
+        "ddqd1",
+        "tau",
+        "y",
+    )
     rec = {k: np.full(N + 1, np.nan) for k in keys}
     x = np.zeros(4)
     tau_prev = 0.0
@@ -215,19 +244,43 @@ def run_closed_loop_kalman(
         qd1, dqd1, ddqd1 = npref.sine_ref(t, 1.0, omega)
         y = math.nan
         if controller == "fl":
-            tau, y = npref.tau_fl(th, beta, q_c, dq_est, qd1, dqd1, ddqd1,
-                                  gn["kp"], gn["delta1"], gn["delta2"])
+            tau, y = npref.tau_fl(
+                th, beta, q_c, dq_est, qd1, dqd1, ddqd1, gn["kp"], gn["delta1"], gn["delta2"]
+            )
         elif controller == "pid":
             assert pid is not None
             tau = pid.step(q_c, dq_est, qd1, dqd1)
         else:
-            tau = npref.tau_ot(th, beta, q_c, dq_est, qd1, dqd1, ddqd1, gn["r_star"], gn["h"],
-                               gn["k1"], gn["k2"], gn["k3"], gn.get("variant", "printed"))
+            tau = npref.tau_ot(
+                th,
+                beta,
+                q_c,
+                dq_est,
+                qd1,
+                dqd1,
+                ddqd1,
+                gn["r_star"],
+                gn["h"],
+                gn["k1"],
+                gn["k2"],
+                gn["k3"],
+                gn.get("variant", "printed"),
+            )
         tau = min(max(tau, -tau_max), tau_max)
-        for name, v in (("t", t), ("q1", x[0]), ("q2", x[1]), ("q1_m", q_m[0]),
-                        ("q2_m", q_m[1]), ("dq1_est", dq_est[0]), ("dq2_est", dq_est[1]),
-                        ("qd1", qd1), ("dqd1", dqd1), ("ddqd1", ddqd1), ("tau", tau),
-                        ("y", y)):
+        for name, v in (
+            ("t", t),
+            ("q1", x[0]),
+            ("q2", x[1]),
+            ("q1_m", q_m[0]),
+            ("q2_m", q_m[1]),
+            ("dq1_est", dq_est[0]),
+            ("dq2_est", dq_est[1]),
+            ("qd1", qd1),
+            ("dqd1", dqd1),
+            ("ddqd1", ddqd1),
+            ("tau", tau),
+            ("y", y),
+        ):
             rec[name][k] = v
         tau_prev = tau
         if k < N:

@@ -8,6 +8,7 @@ Written from Astrom and Furuta, "Swinging up a pendulum by energy control"
 comes from npref (eqs. (1)-(4) solved with numpy.linalg), nothing from
 furuta_rt.  q2 is measured from upright (the paper's convention).
 """
+
 from __future__ import annotations
 
 import math
@@ -30,7 +31,7 @@ def wrap(q: float) -> float:
 def energy(theta: Sequence[float], q2: float, dq2: float) -> float:
     """E = 1/2 theta4 dq2^2 + theta5 (cos q2 - 1): 0 upright at rest,
     -2 theta5 hanging at rest (J)."""
-    return 0.5 * theta[3] * dq2 ** 2 + theta[4] * (math.cos(q2) - 1.0)
+    return 0.5 * theta[3] * dq2**2 + theta[4] * (math.cos(q2) - 1.0)
 
 
 @dataclass
@@ -80,8 +81,15 @@ class HeldEnergy:
         return self.value
 
 
-def law(theta: Sequence[float], beta: float, g: Gains, held: HeldEnergy, mode: str,
-        q: Sequence[float], dq: Sequence[float]) -> Dict[str, float]:
+def law(
+    theta: Sequence[float],
+    beta: float,
+    g: Gains,
+    held: HeldEnergy,
+    mode: str,
+    q: Sequence[float],
+    dq: Sequence[float],
+) -> Dict[str, float]:
     """One step: the commanded arm acceleration v and the torque that
     realises it through the model, saturated at tau_max_nm."""
     e = energy(theta, q[1], dq[1])
@@ -115,7 +123,9 @@ def caught(theta: Sequence[float], g: Gains, q2: float, dq2: float) -> bool:
     """|q2| within the catch bound, moving towards upright (or still), and
     |E| within the catch energy."""
     w = wrap(q2)
-    return abs(w) <= g.catch_q2_rad and w * dq2 <= 0 and abs(energy(theta, w, dq2)) <= g.catch_energy_j
+    return (
+        abs(w) <= g.catch_q2_rad and w * dq2 <= 0 and abs(energy(theta, w, dq2)) <= g.catch_energy_j
+    )
 
 
 def fell(g: Gains, q2: float) -> bool:
@@ -126,7 +136,7 @@ def fell(g: Gains, q2: float) -> bool:
 class Expected:
     """What the tick must have done, tick by tick, from its inputs."""
 
-    mode: List[str] = field(default_factory=list)      # "swing_up" or "control"
+    mode: List[str] = field(default_factory=list)  # "swing_up" or "control"
     caught: List[bool] = field(default_factory=list)
     fell: List[bool] = field(default_factory=list)
     engaged: List[bool] = field(default_factory=list)
@@ -134,8 +144,9 @@ class Expected:
     t: List[float] = field(default_factory=list)
 
 
-def replay(theta: Sequence[float], beta: float, g: Gains, q_m: np.ndarray, dq: np.ndarray,
-           period_s: float) -> Expected:
+def replay(
+    theta: Sequence[float], beta: float, g: Gains, q_m: np.ndarray, dq: np.ndarray, period_s: float
+) -> Expected:
     """The mode machine over the inputs of consecutive armed ticks (measured
     positions and the velocity estimate), starting in swing-up: the tick the
     catch condition holds runs the controller (the first catch is t = 0),

@@ -6,6 +6,7 @@ the control plane cannot be locked out by idle or many clients (item 7).
 
 The tests that act as another user need root (as in CI) and setpriv; they
 skip with the reason elsewhere."""
+
 from __future__ import annotations
 
 import json
@@ -42,8 +43,13 @@ def need_nobody() -> None:
 
 
 def as_nobody(code: str, *args: str, timeout: float = 30) -> subprocess.CompletedProcess:
-    return subprocess.run([*NB, SYSPY, "-I", "-c", textwrap.dedent(code), *args],
-                          capture_output=True, text=True, timeout=timeout, cwd="/")
+    return subprocess.run(
+        [*NB, SYSPY, "-I", "-c", textwrap.dedent(code), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd="/",
+    )
 
 
 def shm(name: str) -> Path:
@@ -104,8 +110,7 @@ def test_rings_of_runs_that_died_are_reclaimed():
     live = f"/furuta-rt-test-{os.getpid()}-live"
     live_old = f"/furuta-rt-test-{os.getpid()}-live-old"
     subprocess.run([sys.executable, "-c", DIES, dead], check=True, cwd=ROOT, timeout=60)
-    subprocess.run([sys.executable, "-c", DIES, dead_old, "old"], check=True, cwd=ROOT,
-                   timeout=60)
+    subprocess.run([sys.executable, "-c", DIES, dead_old, "old"], check=True, cwd=ROOT, timeout=60)
     assert shm(dead).exists() and shm(dead_old).exists()
     r = Ring.create(64, live)
     r_old = Ring.create(64, live_old)
@@ -143,7 +148,8 @@ def test_another_user_can_neither_plant_nor_truncate_the_ring(tmp_path):
         d.wait_state("ENGAGED")
         st = os.stat(p)
         assert st.st_uid == 0 and stat.S_IMODE(st.st_mode) == 0o640
-        attack = as_nobody("""
+        attack = as_nobody(
+            """
             import os, sys
             for flags in (os.O_RDWR, os.O_RDONLY):
                 try:
@@ -156,7 +162,9 @@ def test_another_user_can_neither_plant_nor_truncate_the_ring(tmp_path):
                     print("TRUNCATED")
                 except OSError as e:
                     print("truncate", e.errno)
-            """, str(p))
+            """,
+            str(p),
+        )
         assert "TRUNCATED" not in attack.stdout, attack.stdout
         time.sleep(0.3)
         assert d.proc.poll() is None and d.status()["state"] == "ENGAGED"
@@ -228,14 +236,24 @@ def test_a_socket_planted_by_another_user_is_refused_by_the_client(tmp_path):
         run.mkdir(mode=0o755)
         os.chown(run, 65534, 65534)
         sock = run / "control.sock"
-        fake = subprocess.Popen([*NB, SYSPY, "-I", "-c", FAKE, str(sock)], text=True,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd="/")
+        fake = subprocess.Popen(
+            [*NB, SYSPY, "-I", "-c", FAKE, str(sock)],
+            text=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            cwd="/",
+        )
         try:
             assert fake.stdout.readline().strip() == "listening"
             cfg = write_cfg(tmp_path)
-            out = subprocess.run([sys.executable, "-m", "furuta_rt", "stop", "--config", str(cfg)],
-                                 capture_output=True, text=True, cwd=ROOT, timeout=60,
-                                 env={**os.environ, "RUNTIME_DIRECTORY": str(run)})
+            out = subprocess.run(
+                [sys.executable, "-m", "furuta_rt", "stop", "--config", str(cfg)],
+                capture_output=True,
+                text=True,
+                cwd=ROOT,
+                timeout=60,
+                env={**os.environ, "RUNTIME_DIRECTORY": str(run)},
+            )
             assert out.returncode != 0 and "STOPPING" not in out.stdout
             assert "belongs to uid 65534" in out.stderr and "Traceback" not in out.stderr
         finally:
@@ -254,8 +272,9 @@ def test_a_socket_planted_by_another_user_is_refused_by_the_client(tmp_path):
 
 class ServerThread:
     def __init__(self, path: Path, **attrs) -> None:
-        self.srv = ControlServer(path, Access(config.defaults()),
-                                 lambda r: {"ok": True, "status": {"state": "DISARMED"}})
+        self.srv = ControlServer(
+            path, Access(config.defaults()), lambda r: {"ok": True, "status": {"state": "DISARMED"}}
+        )
         for k, v in attrs.items():
             setattr(self.srv, k, v)
         self.path = path
@@ -402,12 +421,28 @@ def test_a_non_root_daemon_refuses_a_ring_another_user_planted():
     plant = as_nobody("import os, sys; os.umask(0); open(sys.argv[1], 'w').close()", str(p))
     assert plant.returncode == 0, plant.stderr
     try:
-        code = ("import sys\nfrom furuta_rt.core import CoreError, Ring\n"
-                "try:\n    Ring.create(64, sys.argv[1])\nexcept CoreError as e:\n"
-                "    print(e)\n    sys.exit(3)\n")
-        out = subprocess.run(["setpriv", "--reuid=65533", "--regid=65533", "--clear-groups",
-                              sys.executable, "-c", code, name], capture_output=True, text=True,
-                             cwd=ROOT, timeout=60, env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+        code = (
+            "import sys\nfrom furuta_rt.core import CoreError, Ring\n"
+            "try:\n    Ring.create(64, sys.argv[1])\nexcept CoreError as e:\n"
+            "    print(e)\n    sys.exit(3)\n"
+        )
+        out = subprocess.run(
+            [
+                "setpriv",
+                "--reuid=65533",
+                "--regid=65533",
+                "--clear-groups",
+                sys.executable,
+                "-c",
+                code,
+                name,
+            ],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            timeout=60,
+            env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"},
+        )
         if out.returncode not in (0, 3):
             pytest.skip(f"the package cannot run as uid 65533 here: {out.stderr[-200:]}")
         assert out.returncode == 3 and "another user made it" in out.stdout

@@ -1,5 +1,6 @@
 """The control socket server in-process: a refused client still gets to
 send its request and read why it was refused."""
+
 from __future__ import annotations
 
 import json

@@ -2,6 +2,7 @@
 socket, arming, runtime changes, the live dump, signals and sd_notify, trips
 and re-arming, crash-safe logs, bad configs, malformed requests and refused
 clients."""
+
 from __future__ import annotations
 
 import json
@@ -32,9 +33,14 @@ BASE = {
     "loop": {"require_realtime": False, "ring_capacity": 16384, "priority": 70},
     # a shared VM can stall the loop for 100+ ms: keep the trips such a stall
     # can cause out of these tests (the stepped tests cover every limit)
-    "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 2.0,
-               "jump_limit_rad": 0.0, "dq1_limit_rad_s": 0.0, "dq2_limit_rad_s": 0.0,
-               "q2_limit_rad": 0.75},
+    "safety": {
+        "max_consecutive_overruns": 0,
+        "heartbeat_timeout_s": 2.0,
+        "jump_limit_rad": 0.0,
+        "dq1_limit_rad_s": 0.0,
+        "dq2_limit_rad_s": 0.0,
+        "q2_limit_rad": 0.75,
+    },
     "arming": {"catch_hold_s": 0.05},
     "log": {"flush_interval_s": 0.05},
 }
@@ -49,9 +55,17 @@ def write_cfg(tmp_path: Path, **over) -> Path:
     return p
 
 
-def cli(*args: str, check: bool = True, timeout: float = 60, env=None) -> subprocess.CompletedProcess:
-    proc = subprocess.run([sys.executable, "-m", "furuta_rt", *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=ROOT, env=env)
+def cli(
+    *args: str, check: bool = True, timeout: float = 60, env=None
+) -> subprocess.CompletedProcess:
+    proc = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+        env=env,
+    )
     if check:
         assert proc.returncode == 0, (args, proc.stdout, proc.stderr)
     return proc
@@ -102,12 +116,21 @@ class Notify:
 class Daemon:
     def __init__(self, cfg_path: Path, notify: Notify, extra_env=None) -> None:
         self.cfg = str(cfg_path)
-        env = {**os.environ, "NOTIFY_SOCKET": notify.path, "WATCHDOG_USEC": "1000000",
-               **(extra_env or {})}
+        env = {
+            **os.environ,
+            "NOTIFY_SOCKET": notify.path,
+            "WATCHDOG_USEC": "1000000",
+            **(extra_env or {}),
+        }
         self.env = env
-        self.proc = subprocess.Popen([sys.executable, "-m", "furuta_rt", "daemon", "--config",
-                                      self.cfg], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "furuta_rt", "daemon", "--config", self.cfg],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         self.notify = notify
         try:
             notify.wait("READY=1")
@@ -176,8 +199,11 @@ def test_end_to_end(daemon):
     assert st["state"] == "ENGAGED" and st["t"] > 1.5
     human = d.cli("status").stdout
     assert "state ENGAGED" in human and "ticks" in human
-    live = [ln for ln in d.cli("log", "dump", "--live", "--seconds", "1").stdout.splitlines()
-            if not ln.startswith("#")]  # the metadata and units lines
+    live = [
+        ln
+        for ln in d.cli("log", "dump", "--live", "--seconds", "1").stdout.splitlines()
+        if not ln.startswith("#")
+    ]  # the metadata and units lines
     assert live[0].startswith("tick,t,q1,q2")
     assert len(live) > 500  # ~1000 ticks in a second
     assert d.stop(signal.SIGTERM) == 0
@@ -202,8 +228,9 @@ def test_end_to_end(daemon):
     # ls and dump see it
     ls = cli("log", "ls").stdout
     assert "complete" in ls
-    dumped = json.loads(cli("log", "dump", "latest", "--format", "json", "--from", "1",
-                            "--to", "1.5").stdout)
+    dumped = json.loads(
+        cli("log", "dump", "latest", "--format", "json", "--from", "1", "--to", "1.5").stdout
+    )
     t = np.array(dumped["columns"]["t"])
     assert t.min() >= 1 - 1e-9 and t.max() <= 1.5 + 1e-9 and len(t) > 400
 
@@ -266,12 +293,19 @@ def test_malformed_requests_get_errors_and_leave_the_loop_alone(daemon):
     d.cli("arm")
     before = d.wait_state("ENGAGED")
     path = Path(os.environ["RUNTIME_DIRECTORY"]) / "control.sock"
-    bad = [b"not json\n", b'{"cmd": 5}\n', b"[1, 2]\n", b'{"cmd": "set", "set": "x"}\n',
-           b'{"cmd": "set", "set": ["loop.period_s=0.002"]}\n',
-           b'{"cmd": "set", "set": ["controller.fl.kq=1"]}\n',
-           b'{"cmd": "sim", "state": [1, 2]}\n', b'{"cmd": "bogus"}\n', b"\xff\xfe\n",
-           b"[" * 30000 + b"]" * 30000 + b"\n",  # RecursionError in the parser
-           b'{"cmd": "sim", "for_s": 1' + b"0" * 4000 + b'}\n']  # OverflowError in float()
+    bad = [
+        b"not json\n",
+        b'{"cmd": 5}\n',
+        b"[1, 2]\n",
+        b'{"cmd": "set", "set": "x"}\n',
+        b'{"cmd": "set", "set": ["loop.period_s=0.002"]}\n',
+        b'{"cmd": "set", "set": ["controller.fl.kq=1"]}\n',
+        b'{"cmd": "sim", "state": [1, 2]}\n',
+        b'{"cmd": "bogus"}\n',
+        b"\xff\xfe\n",
+        b"[" * 30000 + b"]" * 30000 + b"\n",  # RecursionError in the parser
+        b'{"cmd": "sim", "for_s": 1' + b"0" * 4000 + b"}\n",
+    ]  # OverflowError in float()
     for req in bad:
         s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         s.settimeout(5)
@@ -337,8 +371,11 @@ def test_watchdog_stops_while_the_rt_thread_is_stuck(daemon):
     n = d.notify
 
     def pings(t0, t1):
-        return [t for t, m in zip(list(n.times), list(n.messages))
-                if "WATCHDOG=1" in m.split("\n") and t0 <= t <= t1]
+        return [
+            t
+            for t, m in zip(list(n.times), list(n.messages))
+            if "WATCHDOG=1" in m.split("\n") and t0 <= t <= t1
+        ]
 
     time.sleep(1.0)
     assert pings(0, time.monotonic())  # pinging while the loop runs
@@ -364,15 +401,22 @@ def test_watchdog_stops_while_the_rt_thread_is_stuck(daemon):
 def test_client_errors_say_what_to_do(tmp_path):
     cfg = write_cfg(tmp_path)
     out = cli("status", "--config", str(cfg), check=False)
-    assert out.returncode == 1 and "no furuta-rt daemon" in out.stderr and "is it running" in out.stderr
+    assert (
+        out.returncode == 1
+        and "no furuta-rt daemon" in out.stderr
+        and "is it running" in out.stderr
+    )
 
 
 BAD_CONFIGS = [
     ({"controller": {"kindd": "fl"}}, "controller.kindd", "did you mean 'kind'"),
     ({"loop": {"period_s": 0}}, "loop.period_s", ">= 0.0001"),
     ({"safety": {"q2_limit_rad": 0.8}}, "safety.q2_limit_rad", "arccos(theta4/theta3)"),
-    ({"controller": {"kind": "ot"}, "safety": {"q2_limit_rad": 0.55}}, "safety.q2_limit_rad",
-     "denominator of G(q2)"),
+    (
+        {"controller": {"kind": "ot"}, "safety": {"q2_limit_rad": 0.55}},
+        "safety.q2_limit_rad",
+        "denominator of G(q2)",
+    ),
     ({"controller": {"fl": {"delta2": 5.0}}}, "controller.fl.delta2", "kappa2"),
     ({"experiment": {"window_s": [8, 20]}}, "experiment.window_s", "duration_s"),
     ({"arming": {"catch_q2_rad": 0.76}}, "arming.catch_q2_rad", "q2_limit_rad"),
@@ -410,7 +454,9 @@ def test_check_reports_every_problem_and_the_tuning(tmp_path):
     assert j["tuning"]["kappa2"] < 8.0
     t = j["tuning"]
     assert {"kappa1", "kappa2", "A_eigenvalues", "hurwitz", "region_q2_rad"} <= set(t)
-    assert all(len(ev) == 2 for ev in t["A_eigenvalues"]) and len(t["A_eigenvalues"]) == 3  # A of eq. (64) is 3 x 3
+    assert (
+        all(len(ev) == 2 for ev in t["A_eigenvalues"]) and len(t["A_eigenvalues"]) == 3
+    )  # A of eq. (64) is 3 x 3
     assert t["region_q2_rad"] > 0
 
 
@@ -439,9 +485,23 @@ def peer_request(sock_path: str, uid: int = 65534) -> dict:
     if os.geteuid() != 0 or not shutil.which("setpriv") or not os.access(py, os.X_OK):
         pytest.skip("needs root, setpriv and a system python3")
     gid = os.stat(sock_path).st_gid
-    proc = subprocess.run(["setpriv", f"--reuid={uid}", f"--regid={uid}", f"--groups={gid}",
-                           py, "-I", "-c", PEER, sock_path], capture_output=True, text=True,
-                          timeout=30, cwd="/")
+    proc = subprocess.run(
+        [
+            "setpriv",
+            f"--reuid={uid}",
+            f"--regid={uid}",
+            f"--groups={gid}",
+            py,
+            "-I",
+            "-c",
+            PEER,
+            sock_path,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        cwd="/",
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
@@ -484,10 +544,20 @@ def test_systemd_unit_verifies(tmp_path):
     proc = subprocess.run([exe, "verify", str(p)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.strip() == "", proc.stderr  # no warnings either
-    for line in ("Type=notify", "ExecStopPost=", "WatchdogSec=", "Restart=no", "LimitRTPRIO=",
-                 "LimitMEMLOCK=infinity", "SupplementaryGroups=iocard", "DevicePolicy=closed",
-                 "DeviceAllow=/dev/comedi0", "DeviceAllow=/dev/cpu_dma_latency",
-                 "RuntimeDirectory=", "LogsDirectory="):
+    for line in (
+        "Type=notify",
+        "ExecStopPost=",
+        "WatchdogSec=",
+        "Restart=no",
+        "LimitRTPRIO=",
+        "LimitMEMLOCK=infinity",
+        "SupplementaryGroups=iocard",
+        "DevicePolicy=closed",
+        "DeviceAllow=/dev/comedi0",
+        "DeviceAllow=/dev/cpu_dma_latency",
+        "RuntimeDirectory=",
+        "LogsDirectory=",
+    ):
         assert line in unit
     assert "RestrictRealtime=yes" not in unit
 

@@ -1,5 +1,6 @@
 """Where the daemon keeps its socket and logs without systemd and without
 root, and a runtime directory someone else controls is refused."""
+
 from __future__ import annotations
 
 import os

@@ -1,5 +1,6 @@
 """The drain thread writes the run log off the supervisor's cycle: a slow
 disk delays the log, never the heartbeat; a full hand-off drops and counts."""
+
 from __future__ import annotations
 
 import threading
@@ -85,10 +86,18 @@ def test_a_slow_disk_does_not_trip_the_heartbeat(monkeypatch):
         real(self, recs)
 
     monkeypatch.setattr(logs.LogWriter, "records", slow)
-    raw = {"loop": {"require_realtime": False, "ring_capacity": 16384},
-           "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 0.3,
-                      "jump_limit_rad": 0.0, "dq1_limit_rad_s": 0.0, "dq2_limit_rad_s": 0.0},
-           "arming": {"catch_hold_s": 0.05}, "log": {"flush_interval_s": 0.2}}
+    raw = {
+        "loop": {"require_realtime": False, "ring_capacity": 16384},
+        "safety": {
+            "max_consecutive_overruns": 0,
+            "heartbeat_timeout_s": 0.3,
+            "jump_limit_rad": 0.0,
+            "dq1_limit_rad_s": 0.0,
+            "dq2_limit_rad_s": 0.0,
+        },
+        "arming": {"catch_hold_s": 0.05},
+        "log": {"flush_interval_s": 0.2},
+    }
     sup = Supervisor(config.validate(raw))
     sup.start()
     try:

@@ -1,5 +1,6 @@
 """Exports for analysis tools: CSV with units and metadata, JSON, MCAP
 (Foxglove, PlotJuggler), MATLAB .mat; and log dump --live --follow."""
+
 from __future__ import annotations
 
 import json
@@ -20,14 +21,34 @@ from furuta_rt.runtime import logs
 from furuta_rt.study import experiment
 
 #: DataFrame attributes a column name would shadow (df.flags is not the column)
-PANDAS_ATTRS = {"flags", "index", "columns", "values", "shape", "size", "T", "dtypes", "axes",
-                "ndim", "empty", "attrs", "style", "at", "iat", "loc", "iloc", "plot"}
+PANDAS_ATTRS = {
+    "flags",
+    "index",
+    "columns",
+    "values",
+    "shape",
+    "size",
+    "T",
+    "dtypes",
+    "axes",
+    "ndim",
+    "empty",
+    "attrs",
+    "style",
+    "at",
+    "iat",
+    "loc",
+    "iloc",
+    "plot",
+}
 
 
 def two_engagements() -> tuple:
     """A run log of two engagements (t restarts), the second ending in a q2 trip."""
-    cfg = config.load_config(CONFIGS / "paper" / "fl-slow.yaml",
-                             ["experiment.duration_s=1", "experiment.window_s=[0.5, 1]"])
+    cfg = config.load_config(
+        CONFIGS / "paper" / "fl-slow.yaml",
+        ["experiment.duration_s=1", "experiment.window_s=[0.5, 1]"],
+    )
     a = experiment.free_run(cfg).records
     b = experiment.free_run(cfg).records.copy()
     b["tick"] += a["tick"][-1] + 101
@@ -172,9 +193,23 @@ def test_follow_streams_rows_within_100_ms_of_their_tick(tmp_path):
     try:
         d.cli("arm")
         d.wait_state("ENGAGED")
-        f = subprocess.Popen([sys.executable, "-m", "furuta_rt", "log", "dump", "--live",
-                              "--follow", "--config", d.cfg], cwd=ROOT, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
+        f = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "furuta_rt",
+                "log",
+                "dump",
+                "--live",
+                "--follow",
+                "--config",
+                d.cfg,
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         cfg = config.load_config(d.cfg)
         ring = Ring.open(dirs.ring_name(cfg), consumer=False)
         header, lags, ticks = None, [], []

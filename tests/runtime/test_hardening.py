@@ -4,6 +4,7 @@ unknown and the process exits non-zero without a traceback (item 3), a
 stalled loop is seen and its trip named by what happened first (item 6),
 and a disk that refuses the log is counted, warned about and the file
 marked incomplete (item 11)."""
+
 from __future__ import annotations
 
 import errno
@@ -34,9 +35,23 @@ SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
 # ---- item 2: every signal that ends or stops the process stops safely ----------------
 
 #: default action ignore or continue, or not catchable, or a synchronous fault
-NOT_STOPPING = {"SIGKILL", "SIGSTOP", "SIGCHLD", "SIGCONT", "SIGURG", "SIGWINCH",
-                "SIGSEGV", "SIGBUS", "SIGILL", "SIGFPE", "SIGABRT", "SIGSYS", "SIGTRAP",
-                "SIGPIPE", "SIGXFSZ"}  # the last two: ignored, as Python sets them
+NOT_STOPPING = {
+    "SIGKILL",
+    "SIGSTOP",
+    "SIGCHLD",
+    "SIGCONT",
+    "SIGURG",
+    "SIGWINCH",
+    "SIGSEGV",
+    "SIGBUS",
+    "SIGILL",
+    "SIGFPE",
+    "SIGABRT",
+    "SIGSYS",
+    "SIGTRAP",
+    "SIGPIPE",
+    "SIGXFSZ",
+}  # the last two: ignored, as Python sets them
 
 
 def test_every_terminating_or_stopping_signal_is_handled():
@@ -55,9 +70,23 @@ def test_every_terminating_or_stopping_signal_is_handled():
         assert signal.getsignal(ign) == signal.SIG_IGN  # a failing call, not a death
 
 
-SIGNALS = ["SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGTSTP", "SIGTTIN", "SIGTTOU",
-           "SIGALRM", "SIGVTALRM", "SIGPROF", "SIGXCPU", "SIGIO", "SIGPWR", "SIGRTMIN",
-           "SIGRTMAX"]
+SIGNALS = [
+    "SIGHUP",
+    "SIGQUIT",
+    "SIGUSR1",
+    "SIGUSR2",
+    "SIGTSTP",
+    "SIGTTIN",
+    "SIGTTOU",
+    "SIGALRM",
+    "SIGVTALRM",
+    "SIGPROF",
+    "SIGXCPU",
+    "SIGIO",
+    "SIGPWR",
+    "SIGRTMIN",
+    "SIGRTMAX",
+]
 
 
 @pytest.mark.rt
@@ -90,9 +119,15 @@ def test_signal_during_a_run_stops_with_zero_torque_and_a_complete_log(tmp_path,
 
 def _board_daemon(tmp_path: Path, **safety):
     raw = yaml.safe_load(SIMCFG.read_text())
-    raw["safety"].update(max_consecutive_overruns=0, heartbeat_timeout_s=2.0,
-                         jump_limit_rad=0.0, dq1_limit_rad_s=0.0, dq2_limit_rad_s=0.0,
-                         q2_limit_rad=0.75, **safety)
+    raw["safety"].update(
+        max_consecutive_overruns=0,
+        heartbeat_timeout_s=2.0,
+        jump_limit_rad=0.0,
+        dq1_limit_rad_s=0.0,
+        dq2_limit_rad_s=0.0,
+        q2_limit_rad=0.75,
+        **safety,
+    )
     raw.setdefault("log", {})["flush_interval_s"] = 0.05
     p = tmp_path / "rig.yaml"
     p.write_text(yaml.safe_dump(raw))
@@ -179,11 +214,13 @@ def test_output_unknown_in_the_tick_and_cleared_when_the_write_works_again(tmp_p
     write; once it succeeds the output is known (zero) again."""
     from furuta_rt.hw import s626
 
-    cfg = config.load_config(SIMCFG, ["backend.simulated.time_base=ticks",
-                                      "safety.heartbeat_timeout_s=0"])
+    cfg = config.load_config(
+        SIMCFG, ["backend.simulated.time_base=ticks", "safety.heartbeat_timeout_s=0"]
+    )
     s626.prepare_simulated(cfg, reset=True)
-    loop = Loop(params.loop_params(cfg), params.safety_params(cfg),
-                s626.S626Backend(s626.s626_params(cfg)))
+    loop = Loop(
+        params.loop_params(cfg), params.safety_params(cfg), s626.S626Backend(s626.s626_params(cfg))
+    )
     loop.arm()
     loop.stepped(300)
     b = board()
@@ -201,8 +238,10 @@ def test_output_unknown_in_the_tick_and_cleared_when_the_write_works_again(tmp_p
 
 
 def test_a_late_tick_trips_overruns_not_the_jump_it_caused():
-    cfg = config.load_config(CONFIGS / "paper" / "fl-slow.yaml", [
-        "safety.max_consecutive_overruns=50", "safety.heartbeat_timeout_s=0"])
+    cfg = config.load_config(
+        CONFIGS / "paper" / "fl-slow.yaml",
+        ["safety.max_consecutive_overruns=50", "safety.heartbeat_timeout_s=0"],
+    )
     be = SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
@@ -276,8 +315,10 @@ class FullDisk(logs.LogWriter):
 def test_refused_blocks_are_counted_and_the_file_is_incomplete(tmp_path):
     from furuta_rt.core import records
 
-    w = FullDisk(tmp_path / "run.frlog", {"format": "x", "columns": [], "record_size": 0,
-                                          **logs.header(config.defaults())})
+    w = FullDisk(
+        tmp_path / "run.frlog",
+        {"format": "x", "columns": [], "record_size": 0, **logs.header(config.defaults())},
+    )
     t = LogThread(w)
     for i in range(10):
         r = records(10)
@@ -299,8 +340,11 @@ def tiny_tmpfs(tmp_path):
         pytest.skip("needs root to mount a 200 KB tmpfs")
     d = tmp_path / "tiny"
     d.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k,mode=0755", "tmpfs", str(d)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=200k,mode=0755", "tmpfs", str(d)],
+        capture_output=True,
+        text=True,
+    )
     if r.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
     yield d
@@ -332,9 +376,13 @@ def test_full_disk_is_counted_warned_once_and_marked(tmp_path, tiny_tmpfs, monke
     assert err.count("the disk refused the run log") == 1, err
     run = logs.read_run(logs.list_runs(tiny_tmpfs)[-1])
     assert not run.complete
-    out = subprocess.run([sys.executable, "-m", "furuta_rt", "log", "ls", "--config",
-                          d.cfg], capture_output=True, text=True, cwd=ROOT,
-                         env={**os.environ, "LOGS_DIRECTORY": str(tiny_tmpfs)})
+    out = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", "log", "ls", "--config", d.cfg],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "LOGS_DIRECTORY": str(tiny_tmpfs)},
+    )
     assert "incomplete" in out.stdout and "complete" not in out.stdout.replace("incomplete", "")
     json.dumps(st)  # status stays plain JSON
 
@@ -408,8 +456,13 @@ def test_a_busy_second_core_costs_no_ring_drops_and_no_trip(tmp_path):
         if _sh.which("stress-ng"):
             hog = subprocess.Popen(["stress-ng", "--cpu", "1", "--timeout", "3s", "--quiet"])
         else:  # the same load without it: one process spinning on a core
-            hog = subprocess.Popen([sys.executable, "-c",
-                                    "import time\nend = time.time() + 3\nwhile time.time() < end: pass"])
+            hog = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-c",
+                    "import time\nend = time.time() + 3\nwhile time.time() < end: pass",
+                ]
+            )
         hog.wait(30)
         st = d.status()
         assert st["state"] == "ENGAGED" and st["trip_cause"] == "none"
@@ -426,9 +479,13 @@ def test_a_busy_second_core_costs_no_ring_drops_and_no_trip(tmp_path):
 def test_a_signal_during_run_stops_the_experiment_safely(tmp_path, name):
     """`furuta-rt run` in a terminal that closes (SIGHUP) or gets ^Z."""
     cfg = write_cfg(tmp_path, experiment={"duration_s": 20.0, "window_s": [1.0, 20.0]})
-    proc = subprocess.Popen([sys.executable, "-m", "furuta_rt", "run", "--config", str(cfg),
-                             "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "furuta_rt", "run", "--config", str(cfg), "--quiet"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         time.sleep(2.5)  # started, armed, engaged
         proc.send_signal(getattr(signal, name))

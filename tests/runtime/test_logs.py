@@ -1,5 +1,6 @@
 """Run log files: what they hold, how a crash leaves them, and how a
 damaged one is reported."""
+
 from __future__ import annotations
 
 import json
@@ -151,8 +152,8 @@ def test_dump_one_engagement_and_every_format_to_a_file(logdir, tmp_path):
     r = records(300)
     r["tick"] = np.arange(300)
     r["t"] = 0.0
-    r["t"][50:150] = np.arange(100) * 1e-3    # engaged at tick 50, tripped at 150
-    r["t"][200:300] = np.arange(100) * 1e-3   # again at tick 200
+    r["t"][50:150] = np.arange(100) * 1e-3  # engaged at tick 50, tripped at 150
+    r["t"][200:300] = np.arange(100) * 1e-3  # again at tick 200
     r["flags"][[50, 200]] = 4
     w.event("engage", tick=50)
     w.records(r[:150])
@@ -165,19 +166,25 @@ def test_dump_one_engagement_and_every_format_to_a_file(logdir, tmp_path):
     assert "engaged 2 times" in res.output
     res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "2", "--to", "0.0099"])
     assert res.exit_code == 0 and "warning" not in res.output
-    ticks = [int(x.split(",")[0]) for x in [ln for ln in res.output.splitlines()
-                                            if not ln.startswith("#")][1:]]
+    ticks = [
+        int(x.split(",")[0])
+        for x in [ln for ln in res.output.splitlines() if not ln.startswith("#")][1:]
+    ]
     assert ticks == list(range(200, 210))
     res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "1"])
-    ticks = [int(x.split(",")[0]) for x in [ln for ln in res.output.splitlines()
-                                            if not ln.startswith("#")][1:]]
+    ticks = [
+        int(x.split(",")[0])
+        for x in [ln for ln in res.output.splitlines() if not ln.startswith("#")][1:]
+    ]
     assert ticks == list(range(50, 200))  # the trip and the idle ticks after it belong to it
     res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "3"])
     assert res.exit_code == 2 and "has 2" in res.output
     for fmt in ("csv", "json"):
         out = tmp_path / f"d.{fmt}"
-        res = runner.invoke(main, ["log", "dump", "latest", "--engagement", "-1", "--format", fmt,
-                                   "--out", str(out)])
+        res = runner.invoke(
+            main,
+            ["log", "dump", "latest", "--engagement", "-1", "--format", fmt, "--out", str(out)],
+        )
         assert res.exit_code == 0 and "100 records" in res.output
         text = out.read_text()
         if fmt == "csv":

@@ -1,5 +1,6 @@
 """The SCHED_FIFO loop thread on the sim backend, and what happens without
 the privileges it needs."""
+
 from __future__ import annotations
 
 import json
@@ -23,12 +24,15 @@ pytestmark = [pytest.mark.rt]
 
 
 def rt_cfg(**over):
-    raw = {"controller": {"kind": "fl"}, "reference": {"omega_rad_s": 1.0},
-           "experiment": {"duration_s": 2.0, "window_s": [0.5, 2.0]},
-           # a shared VM can stall for tens of ms: this test is about records,
-           # not about the overrun trip, which the stepped tests cover
-           "safety": {"max_consecutive_overruns": 0},
-           "loop": {"require_realtime": False, "ring_capacity": 8192}}
+    raw = {
+        "controller": {"kind": "fl"},
+        "reference": {"omega_rad_s": 1.0},
+        "experiment": {"duration_s": 2.0, "window_s": [0.5, 2.0]},
+        # a shared VM can stall for tens of ms: this test is about records,
+        # not about the overrun trip, which the stepped tests cover
+        "safety": {"max_consecutive_overruns": 0},
+        "loop": {"require_realtime": False, "ring_capacity": 8192},
+    }
     for k, v in over.items():
         raw.setdefault(k, {}).update(v)
     return config.validate(raw)
@@ -62,16 +66,39 @@ def test_two_second_realtime_run_has_a_record_for_every_tick():
 def test_cli_run_realtime_summary_has_loop_object(tmp_path):
     out = tmp_path / "s.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "furuta_rt", "run", "--config",
-         str(CONFIGS / "paper" / "pid-slow.yaml"), "--set", "experiment.duration_s=1.5",
-         "--set", "experiment.window_s=[0.5, 1.5]", "--set", "safety.max_consecutive_overruns=0",
-         "--summary-json", str(out)],
-        capture_output=True, text=True, cwd=ROOT, timeout=120)
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "run",
+            "--config",
+            str(CONFIGS / "paper" / "pid-slow.yaml"),
+            "--set",
+            "experiment.duration_s=1.5",
+            "--set",
+            "experiment.window_s=[0.5, 1.5]",
+            "--set",
+            "safety.max_consecutive_overruns=0",
+            "--summary-json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     s = json.loads(out.read_text())
     loop = s["loop"]
-    for k in ("policy", "priority", "ticks", "overruns", "ring_drops", "wake_latency_us",
-              "compute_us"):
+    for k in (
+        "policy",
+        "priority",
+        "ticks",
+        "overruns",
+        "ring_drops",
+        "wake_latency_us",
+        "compute_us",
+    ):
         assert k in loop
     assert loop["ticks"] + loop["overruns"] >= 1500  # periods run or skipped
 
@@ -107,10 +134,24 @@ def run_unprivileged(require: bool) -> dict:
     code = UNPRIV % ("True" if require else "False")
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "HOME": "/tmp"}
     proc = subprocess.run(
-        ["setpriv", "--bounding-set=-sys_nice,-ipc_lock", "--inh-caps=-sys_nice,-ipc_lock",
-         "prlimit", "--rtprio=0", "--memlock=65536", "--",
-         sys.executable, "-c", code],
-        capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
+        [
+            "setpriv",
+            "--bounding-set=-sys_nice,-ipc_lock",
+            "--inh-caps=-sys_nice,-ipc_lock",
+            "prlimit",
+            "--rtprio=0",
+            "--memlock=65536",
+            "--",
+            sys.executable,
+            "-c",
+            code,
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -162,9 +203,11 @@ def test_live_status_line_shows_the_state_a_few_times_a_second():
 
     buf = io.StringIO()
     status = realtime.StatusLine(buf, interval_s=0.1)
-    raw = {"loop": {"require_realtime": False, "ring_capacity": 16384},
-           "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 2.0},
-           "arming": {"catch_hold_s": 0.05}}
+    raw = {
+        "loop": {"require_realtime": False, "ring_capacity": 16384},
+        "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 2.0},
+        "arming": {"catch_hold_s": 0.05},
+    }
     sup = Supervisor(config.validate(raw), auto_arm=True, status=status)
     sup.start()
     t0 = _time.monotonic()
@@ -176,8 +219,10 @@ def test_live_status_line_shows_the_state_a_few_times_a_second():
         sup.stop()
     elapsed = _time.monotonic() - t0
     lines = [x for x in buf.getvalue().split("\r") if x.strip()]
-    pat = re.compile(r"t +[\d.]+ s  q1 [+-][\d.]+  q2 [+-][\d.]+ rad  tau [+-][\d.]+ N·m  "
-                     r"overruns \d+  worst latency \d+ us")
+    pat = re.compile(
+        r"t +[\d.]+ s  q1 [+-][\d.]+  q2 [+-][\d.]+ rad  tau [+-][\d.]+ N·m  "
+        r"overruns \d+  worst latency \d+ us"
+    )
     assert len(lines) >= 3 and all(pat.search(x) for x in lines), lines[:3]
     assert len(lines) <= elapsed / 0.1 + 2  # rewritten in place, not once per cycle
     assert buf.getvalue().endswith("\n")  # closed on stop

@@ -1,5 +1,6 @@
 """The supervisor in-process on the sim backend: the catch window, t = 0 at
 engagement, the smooth start, the heartbeat trip when Python stalls."""
+
 from __future__ import annotations
 
 import time
@@ -15,9 +16,11 @@ pytestmark = [pytest.mark.rt]
 
 
 def make(**over):
-    raw = {"loop": {"require_realtime": False, "ring_capacity": 16384},
-           "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 0.3},
-           "arming": {"catch_hold_s": 0.1}}
+    raw = {
+        "loop": {"require_realtime": False, "ring_capacity": 16384},
+        "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 0.3},
+        "arming": {"catch_hold_s": 0.1},
+    }
     for k, v in over.items():
         raw.setdefault(k, {}).update(v)
     sup = Supervisor(config.validate(raw), keep_records=True)
@@ -66,7 +69,7 @@ def test_arms_only_inside_the_catch_window(sup_factory):
     # had held for catch_hold_s
     assert engaged["t"][0] == 0.0
     first = int(np.nonzero(r["state"] == lib.FR_STATE_ENGAGED)[0][0])
-    before = r[first - 100:first]
+    before = r[first - 100 : first]
     assert (np.abs(before["q2_m"]) <= 0.05).all() and (before["tau"] == 0).all()
 
 

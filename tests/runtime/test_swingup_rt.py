@@ -2,6 +2,7 @@
 arming.mode swing_up (the switch is in the tick), the fall-back after a
 push, the let-down on disarm, and one run on the simulated Sensoray board.
 Timing trips are off (a shared VM)."""
+
 from __future__ import annotations
 
 import math
@@ -16,10 +17,16 @@ from furuta_rt.core import lib
 from furuta_rt.hw import simboard
 from furuta_rt.runtime.supervisor import State, Supervisor
 
-RIG = ["plant.counts_per_rev=1000", "velocity.method=filtered", "arming.mode=swing_up",
-       "loop.require_realtime=false", "loop.ring_capacity=65536",
-       "safety.max_consecutive_overruns=0", "safety.heartbeat_timeout_s=0.5",
-       f"plant.initial_state.q2_rad={math.pi - 0.05}"]
+RIG = [
+    "plant.counts_per_rev=1000",
+    "velocity.method=filtered",
+    "arming.mode=swing_up",
+    "loop.require_realtime=false",
+    "loop.ring_capacity=65536",
+    "safety.max_consecutive_overruns=0",
+    "safety.heartbeat_timeout_s=0.5",
+    f"plant.initial_state.q2_rad={math.pi - 0.05}",
+]
 
 
 def cfg_of(path, *extra):
@@ -51,8 +58,9 @@ def made():
 
 
 def test_run_swings_up_catches_in_the_tick_and_times_from_the_catch(made):
-    cfg = cfg_of(CONFIGS / "paper" / "fl-fast.yaml", "experiment.duration_s=3",
-                 "experiment.window_s=[1, 3]")
+    cfg = cfg_of(
+        CONFIGS / "paper" / "fl-fast.yaml", "experiment.duration_s=3", "experiment.window_s=[1, 3]"
+    )
     sup = Supervisor(cfg, auto_arm=True, stop_after_s=3.0, keep_records=True)
     made.append(sup)
     sup.start()
@@ -77,15 +85,24 @@ def test_run_swings_up_catches_in_the_tick_and_times_from_the_catch(made):
 
 
 def test_a_push_past_the_fall_back_bound_is_swung_up_and_caught_again(made):
-    cfg = cfg_of(CONFIGS / "paper" / "fl-fast.yaml", "experiment.duration_s=8",
-                 "experiment.window_s=[1, 8]", "safety.on_q2_limit=swing_up")
+    cfg = cfg_of(
+        CONFIGS / "paper" / "fl-fast.yaml",
+        "experiment.duration_s=8",
+        "experiment.window_s=[1, 8]",
+        "safety.on_q2_limit=swing_up",
+    )
     sup = Supervisor(cfg, auto_arm=True, stop_after_s=8.0, keep_records=True)
     made.append(sup)
     sup.start()
     assert spin(sup, 15, until=lambda s: s.state == State.ENGAGED)
     spin(sup, 1.0)
-    sup.sim(disturb=[0.0, 0.4], for_s=0.1)  # what `furuta-rt sim push` asks for
-    assert spin(sup, 15, until=lambda s: len(events(s, "fell")) and len(events(s, "caught")) >= 2)
+    # what `furuta-rt sim push` asks for; the push is timed on the wall clock, so
+    # a loaded VM that delays ticks weakens it: 0.2 s knocks it over either way
+    sup.sim(disturb=[0.0, 0.4], for_s=0.2)
+    fell_again = spin(
+        sup, 15, until=lambda s: len(events(s, "fell")) and len(events(s, "caught")) >= 2
+    )
+    assert fell_again, ([e["event"] for e in sup.events], sup.trip_cause)
     assert sup.status()["falls"] >= 1
     assert spin(sup, 20, until=lambda s: s.state == State.STOPPED)
     kinds = [e["event"] for e in sup.events]
@@ -113,16 +130,21 @@ def test_disarm_lets_the_pendulum_down_then_zero_torque(made):
 
 
 def test_run_with_let_down_ends_at_rest_after_the_duration(made):
-    cfg = cfg_of(CONFIGS / "paper" / "fl-fast.yaml", "experiment.duration_s=2",
-                 "experiment.window_s=[1, 2]", "swing_up.let_down=true")
+    cfg = cfg_of(
+        CONFIGS / "paper" / "fl-fast.yaml",
+        "experiment.duration_s=2",
+        "experiment.window_s=[1, 2]",
+        "swing_up.let_down=true",
+    )
     sup = Supervisor(cfg, auto_arm=True, stop_after_s=2.0, keep_records=True)
     made.append(sup)
     sup.start()
     assert spin(sup, 40, until=lambda s: s.state == State.STOPPED)
     kinds = [e["event"] for e in sup.events]
     assert "trip" not in kinds
-    order = [kinds.index(k) for k in ("caught", "duration_reached", "let_down",
-                                      "let_down_done", "stop")]
+    order = [
+        kinds.index(k) for k in ("caught", "duration_reached", "let_down", "let_down_done", "stop")
+    ]
     assert order == sorted(order)
     r = sup.records()
     k = int(np.nonzero(r["flags"] & lib.FR_RECF_RESTED)[0][0])
@@ -134,9 +156,16 @@ def test_swing_up_on_the_simulated_board_in_real_time(made, tmp_path):
         simboard.library_path()
     except FileNotFoundError:
         pytest.skip("the simulated board is not built")
-    cfg = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml", [
-        *RIG[:-1], "backend.s626.pendulum_at_start=hanging", "backend.simulated.start=hanging",
-        "experiment.duration_s=3", "experiment.window_s=[1, 3]"])
+    cfg = config.load_config(
+        CONFIGS / "rig" / "s626-simulated.yaml",
+        [
+            *RIG[:-1],
+            "backend.s626.pendulum_at_start=hanging",
+            "backend.simulated.start=hanging",
+            "experiment.duration_s=3",
+            "experiment.window_s=[1, 3]",
+        ],
+    )
     sup = Supervisor(cfg, auto_arm=True, stop_after_s=3.0, keep_records=True)
     made.append(sup)
     sup.start()
@@ -156,12 +185,17 @@ def test_daemon_sim_push_falls_back_and_catches_again(tmp_path):
     log show each switch."""
     from test_daemon import Daemon, Notify, latest_log, write_cfg
 
-    d = Daemon(write_cfg(tmp_path, arming={"mode": "swing_up"},
-                         safety={"on_q2_limit": "swing_up"}, swing_up={"fall_back_q2_rad": 0.5},
-                         velocity={"method": "filtered"},
-                         plant={"counts_per_rev": 1000,
-                                "initial_state": {"q2_rad": math.pi - 0.05}}),
-               Notify(tmp_path))
+    d = Daemon(
+        write_cfg(
+            tmp_path,
+            arming={"mode": "swing_up"},
+            safety={"on_q2_limit": "swing_up"},
+            swing_up={"fall_back_q2_rad": 0.5},
+            velocity={"method": "filtered"},
+            plant={"counts_per_rev": 1000, "initial_state": {"q2_rad": math.pi - 0.05}},
+        ),
+        Notify(tmp_path),
+    )
     try:
         d.cli("arm")
         st = d.wait_state("ENGAGED", timeout=20)
@@ -181,4 +215,8 @@ def test_daemon_sim_push_falls_back_and_catches_again(tmp_path):
         d.kill()
     kinds = [e["event"] for e in latest_log().events]
     assert "trip" not in kinds
-    assert kinds.index("sim_disturb") < kinds.index("fell") < len(kinds) - 1 - kinds[::-1].index("caught")
+    assert (
+        kinds.index("sim_disturb")
+        < kinds.index("fell")
+        < len(kinds) - 1 - kinds[::-1].index("caught")
+    )

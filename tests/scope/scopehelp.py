@@ -1,5 +1,6 @@
 """Helpers of the scope, export and log-study tests: a daemon on the
 simulated rig (as tests/test_daemon.py starts it) and the CLI in a subprocess."""
+
 from __future__ import annotations
 
 import json
@@ -23,9 +24,14 @@ BASE: Dict[str, Any] = {
     "loop": {"require_realtime": False, "ring_capacity": 16384, "priority": 70},
     # a shared VM can stall the loop for 100+ ms: keep the trips such a stall
     # can cause out of these tests
-    "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 2.0,
-               "jump_limit_rad": 0.0, "dq1_limit_rad_s": 0.0, "dq2_limit_rad_s": 0.0,
-               "q2_limit_rad": 0.75},
+    "safety": {
+        "max_consecutive_overruns": 0,
+        "heartbeat_timeout_s": 2.0,
+        "jump_limit_rad": 0.0,
+        "dq1_limit_rad_s": 0.0,
+        "dq2_limit_rad_s": 0.0,
+        "q2_limit_rad": 0.75,
+    },
     "arming": {"catch_hold_s": 0.05},
     "log": {"flush_interval_s": 0.05},
 }
@@ -41,8 +47,13 @@ def write_cfg(tmp_path: Path, name: str = "daemon.yaml", **over: Dict[str, Any])
 
 
 def cli(*args: str, check: bool = True, timeout: float = 60) -> subprocess.CompletedProcess:
-    proc = subprocess.run([sys.executable, "-m", "furuta_rt", *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
     if check:
         assert proc.returncode == 0, (args, proc.stdout, proc.stderr)
     return proc
@@ -83,9 +94,14 @@ class Daemon:
         self.cfg = str(cfg_path)
         self.notify = Notify(tmp_path)
         env = {**os.environ, "NOTIFY_SOCKET": self.notify.path}
-        self.proc = subprocess.Popen([sys.executable, "-m", "furuta_rt", "daemon",
-                                      "--config", self.cfg], cwd=ROOT, env=env,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "furuta_rt", "daemon", "--config", self.cfg],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         try:
             self.notify.wait("READY=1")
         except AssertionError:
@@ -129,9 +145,23 @@ def latest_log() -> Any:
 
 def start_scope(cfg_path: str, extra: Optional[List[str]] = None) -> tuple:
     """The scope process on a free port; returns (process, url, startup line)."""
-    proc = subprocess.Popen([sys.executable, "-m", "furuta_rt", "scope", "--config",
-                             cfg_path, "--port", "0", *(extra or [])], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "scope",
+            "--config",
+            cfg_path,
+            "--port",
+            "0",
+            *(extra or []),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert proc.stdout is not None
     line = proc.stdout.readline()
     if "http://" not in line:

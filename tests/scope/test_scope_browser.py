@@ -3,6 +3,7 @@ beside it, the page in headless Chromium (Debian's, driven by Playwright;
 no browser is downloaded).  The page must advance, draw what the run log
 holds, and stay live over a trip and a re-arm.  A screenshot is saved in
 artifacts/ (FURUTA_ARTIFACTS overrides)."""
+
 from __future__ import annotations
 
 import asyncio
@@ -20,8 +21,15 @@ from conftest import ROOT
 from scopehelp import Daemon, latest_log, start_scope, write_cfg
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def _browser_or_skip():
@@ -45,8 +53,9 @@ def _wait(page, expr: str, timeout_s: float, what: str):
         if v:
             return v
         time.sleep(0.1)
-    seen = page.evaluate("JSON.stringify({f: window.scopeState.frames, "
-                         "s: window.scopeState.shownState})")
+    seen = page.evaluate(
+        "JSON.stringify({f: window.scopeState.frames, s: window.scopeState.shownState})"
+    )
     raise AssertionError(f"{what}: {seen}")
 
 
@@ -124,7 +133,7 @@ def test_scope_page_follows_the_run_over_a_trip_and_a_rearm(tmp_path):
             i = by_tick[int(tick)]
             assert abs(vals[i] - last[k]) <= 1e-9 * max(1.0, abs(vals[i])), (plot, tick)
             # min and max over the frame's own ticks, spikes included
-            seg = vals[by_tick[first_of[int(tick)]]:i + 1]
+            seg = vals[by_tick[first_of[int(tick)]] : i + 1]
             assert abs(seg.min() - lo[k]) <= 1e-9 and abs(seg.max() - hi[k]) <= 1e-9, (plot, tick)
 
 

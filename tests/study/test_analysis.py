@@ -1,6 +1,7 @@
 """furuta_rt.analysis against the model of tests/npref.py: validity regions,
 A of (64) and the tuning condition (66), the linearisation of (6) and pole
 placement, the Lyapunov equation and the ultimate bound, tuning_checks."""
+
 from __future__ import annotations
 
 import json
@@ -83,7 +84,9 @@ def fd_jacobian(f, x0: np.ndarray, h: float) -> np.ndarray:
 
 def test_fl_region_is_where_gz_sum_changes_sign():
     region = an.fl_region_q2(TH)
-    assert region == pytest.approx(math.acos(0.0131 / 0.0185)) and region == pytest.approx(0.7840, abs=1e-4)
+    assert region == pytest.approx(math.acos(0.0131 / 0.0185)) and region == pytest.approx(
+        0.7840, abs=1e-4
+    )
     q2 = np.linspace(-1.2, 1.2, 241)
     s = an.gz_sum(TH, q2)
     ref = np.array([npref.gz(TH, [0.0, v]).sum() for v in q2])
@@ -126,7 +129,10 @@ def test_coulomb_linearized_A_is_the_jacobian_of_the_full_model():
     res = an.internal_dynamics(TH, 6.0, 8.0, "coulomb_linearized", BETA)
     assert res["theta7_eff"] == pytest.approx(TH[6] + TH[8] * BETA)
     assert np.allclose(np.array(res["A"]), J, rtol=1e-5, atol=1e-4)
-    assert "theta9" in res["friction_terms"] and "theta9" in an.internal_dynamics(TH, 6, 8)["friction_terms"]
+    assert (
+        "theta9" in res["friction_terms"]
+        and "theta9" in an.internal_dynamics(TH, 6, 8)["friction_terms"]
+    )
 
 
 def test_w1_w2_are_the_internal_dynamics_19(rng):
@@ -141,7 +147,9 @@ def test_w1_w2_are_the_internal_dynamics_19(rng):
         got = an.w1(TH, 6.0, 8.0, zeta1, eta) + an.w2(TH, 6.0, 8.0, zeta1, eta, qd[1], qd[2])
         assert np.allclose(got, ref, rtol=1e-7, atol=1e-7)
         ref_c = eta_dot_model(TH, BETA, 6.0, 8.0, zeta1, eta, qd, tau)
-        got_c = an.w1(TH, 6.0, 8.0, zeta1, eta, coulomb_beta=BETA) + an.w2(TH, 6.0, 8.0, zeta1, eta, qd[1], qd[2])
+        got_c = an.w1(TH, 6.0, 8.0, zeta1, eta, coulomb_beta=BETA) + an.w2(
+            TH, 6.0, 8.0, zeta1, eta, qd[1], qd[2]
+        )
         assert np.allclose(got_c, ref_c, rtol=1e-7, atol=1e-7)
 
 
@@ -168,7 +176,9 @@ def test_kappa2_is_the_hurwitz_boundary(d1):
 def test_paper_gains_are_hurwitz_and_delta2_below_kappa2_is_not():
     res = an.internal_dynamics(TH, 6.0, 8.0)
     assert res["hurwitz"] and res["routh"]["hurwitz"]
-    assert res["kappa2"] == pytest.approx(6.0524, abs=1e-4) and res["kappa1"] == pytest.approx(4.2865, abs=1e-4)
+    assert res["kappa2"] == pytest.approx(6.0524, abs=1e-4) and res["kappa1"] == pytest.approx(
+        4.2865, abs=1e-4
+    )
     eig = [complex(a, b) for a, b in res["eigenvalues"]]
     assert same_roots(np.linalg.eigvals(np.array(res["A"])), eig, 1e-12)
     below = an.internal_dynamics(TH, 6.0, res["kappa2"] - 0.05)
@@ -183,9 +193,13 @@ def test_kappa_conditions_need_delta1_below_theta5_over_theta7():
     for d2 in (1e2, 1e3, 1e4, 1e5):
         assert max_re(d1, d2) > 0
     res = an.internal_dynamics(TH, d1, 1e4)
-    assert not res["kappa_conditions_sufficient"] and not res["routh"]["c1_pos"] and not res["hurwitz"]
+    assert (
+        not res["kappa_conditions_sufficient"] and not res["routh"]["c1_pos"] and not res["hurwitz"]
+    )
     G10, _ = an.g_origin(TH)
-    assert an.internal_dynamics(TH, 6, 8)["routh"]["c1"] == pytest.approx(G10 * (TH[4] - TH[6] * 6) / TH[3])
+    assert an.internal_dynamics(TH, 6, 8)["routh"]["c1"] == pytest.approx(
+        G10 * (TH[4] - TH[6] * 6) / TH[3]
+    )
 
 
 def test_coulomb_linearized_A_is_not_hurwitz_for_any_delta2_at_delta1_6():
@@ -207,11 +221,14 @@ def f_open_loop(th, beta, x, tau=0.0):
     return np.concatenate([-dq, -npref.accel(th, beta, q, dq, tau)])
 
 
-@pytest.mark.parametrize("friction, th, h", [
-    ("none", theta_with(theta6=0.0, theta7=0.0, theta8=0.0, theta9=0.0), 1e-6),
-    ("viscous", theta_with(theta8=0.0, theta9=0.0), 1e-6),
-    ("full", TH, 1e-8),
-])
+@pytest.mark.parametrize(
+    "friction, th, h",
+    [
+        ("none", theta_with(theta6=0.0, theta7=0.0, theta8=0.0, theta9=0.0), 1e-6),
+        ("viscous", theta_with(theta8=0.0, theta9=0.0), 1e-6),
+        ("full", TH, 1e-8),
+    ],
+)
 def test_linearization_matches_finite_differences(friction, th, h):
     A, B = an.linearize_error_dynamics(TH, BETA, friction)
     J = fd_jacobian(lambda x: f_open_loop(th, BETA, x), np.zeros(4), h)
@@ -222,7 +239,9 @@ def test_linearization_matches_finite_differences(friction, th, h):
 
 
 @pytest.mark.parametrize("friction", ["none", "viscous", "full"])
-@pytest.mark.parametrize("poles", [PAPER_POLES, [-2, -3, -4, -10], [-1 + 2j, -1 - 2j, -3 + 1j, -3 - 1j]])
+@pytest.mark.parametrize(
+    "poles", [PAPER_POLES, [-2, -3, -4, -10], [-1 + 2j, -1 - 2j, -3 + 1j, -3 - 1j]]
+)
 def test_placed_gains_put_the_poles_where_asked(friction, poles):
     K = an.place_pid(poles, TH, BETA, friction)
     A, B = an.linearize_error_dynamics(TH, BETA, friction)
@@ -234,13 +253,16 @@ def test_viscous_placement_rounds_to_the_papers_gains():
     assert list(np.round(K, 2)) == [1.62, 8.07, 0.89, 1.18]
     assert round(K[1], 1) == 8.1  # the paper prints k_p2 with two digits
     for fr in ("none", "full"):
-        assert np.max(np.abs(an.place_pid(PAPER_POLES, TH, BETA, fr) - [1.62, 8.1, 0.89, 1.18])) > \
-            np.max(np.abs(K - [1.62, 8.1, 0.89, 1.18]))
+        assert np.max(
+            np.abs(an.place_pid(PAPER_POLES, TH, BETA, fr) - [1.62, 8.1, 0.89, 1.18])
+        ) > np.max(np.abs(K - [1.62, 8.1, 0.89, 1.18]))
     eig = an.closed_loop_eigenvalues(TH, [1.62, 8.1, 0.89, 1.18], BETA, "viscous")
     assert same_roots(eig, [-6.2412, -5.5249, -5.1308 + 4.9560j, -5.1308 - 4.9560j], 1e-3)
 
 
-@pytest.mark.parametrize("poles", [[-7, -5, -5 + 5j, -5 - 4j], [-7, -5, -5 + 5j], [-1, -2, -3, -4, -5]])
+@pytest.mark.parametrize(
+    "poles", [[-7, -5, -5 + 5j, -5 - 4j], [-7, -5, -5 + 5j], [-1, -2, -3, -4, -5]]
+)
 def test_place_rejects_bad_pole_sets(poles):
     with pytest.raises(ValueError):
         an.place_pid(poles, TH, BETA)
@@ -293,8 +315,17 @@ def test_ultimate_bound_applies_for_a_constant_reference():
 def test_tuning_checks_fl():
     res = checks.tuning_checks(config.validate({"controller": {"kind": "fl"}}))
     json.dumps(res, allow_nan=False)
-    for key in ("kappa1", "kappa2", "A_eigenvalues", "hurwitz", "region_q2_rad", "q2_limit_ok",
-                "friction_terms", "coulomb_linearized", "verdicts"):
+    for key in (
+        "kappa1",
+        "kappa2",
+        "A_eigenvalues",
+        "hurwitz",
+        "region_q2_rad",
+        "q2_limit_ok",
+        "friction_terms",
+        "coulomb_linearized",
+        "verdicts",
+    ):
         assert key in res
     assert res["hurwitz"] is True and res["q2_limit_ok"] is True
     assert res["region_q2_rad"] == pytest.approx(an.fl_region_q2(TH))
@@ -302,7 +333,9 @@ def test_tuning_checks_fl():
     assert max(p[0] for p in res["A_eigenvalues"]) == pytest.approx(-1.7414, abs=1e-4)
     assert res["coulomb_linearized"]["hurwitz"] is False
     assert any("κ2 = 6.0524" in v and "Hurwitz" in v for v in res["verdicts"])
-    untuned = checks.tuning_checks(config.validate({"controller": {"kind": "fl", "fl": {"delta2": 5.0}}}))
+    untuned = checks.tuning_checks(
+        config.validate({"controller": {"kind": "fl", "fl": {"delta2": 5.0}}})
+    )
     assert untuned["hurwitz"] is False and any("NOT Hurwitz" in v for v in untuned["verdicts"])
     wide = checks.tuning_checks(config.validate({"safety": {"q2_limit_rad": 0.8}}))
     assert wide["q2_limit_ok"] is False
@@ -311,8 +344,12 @@ def test_tuning_checks_fl():
 def test_tuning_checks_ot_and_pid():
     ot = checks.tuning_checks(config.validate({"controller": {"kind": "ot"}}))
     assert ot["singular_q2_rad"] == pytest.approx(0.5370, abs=1e-4) and ot["q2_limit_ok"] is True
-    assert checks.tuning_checks(config.validate({"controller": {"kind": "ot"},
-                                             "safety": {"q2_limit_rad": 0.6}}))["q2_limit_ok"] is False
+    assert (
+        checks.tuning_checks(
+            config.validate({"controller": {"kind": "ot"}, "safety": {"q2_limit_rad": 0.6}})
+        )["q2_limit_ok"]
+        is False
+    )
     pid = checks.tuning_checks(config.validate({"controller": {"kind": "pid"}}))
     json.dumps(pid, allow_nan=False)
     assert set(pid["closed_loop"]) == {"none", "viscous", "full"}

@@ -3,6 +3,7 @@ the arm PD kind and its hanging limits, the multisine reference, the fit
 against an independent numpy fit (npref_identify), what the identified
 model does for tau_fl, and every refusal (no excitation, a trip, an
 ill-conditioned fit, limits the excitation would exceed)."""
+
 from __future__ import annotations
 
 import json
@@ -34,8 +35,13 @@ def load(*sets: str) -> dict:
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "furuta_rt", *args], capture_output=True,
-                          text=True, cwd=ROOT, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "furuta_rt", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
 
 
 def rig_args() -> list:
@@ -63,8 +69,11 @@ def test_plant_model_resolves_per_key_and_leaves_the_controller_alone():
 
 
 def test_plant_model_changes_the_simulated_rig_only():
-    same = experiment.free_run(config.load_config(
-        FL_FAST, [f"plant.model.theta{i + 1}={THETA_PAPER[i]}" for i in range(9)]))
+    same = experiment.free_run(
+        config.load_config(
+            FL_FAST, [f"plant.model.theta{i + 1}={THETA_PAPER[i]}" for i in range(9)]
+        )
+    )
     base = experiment.free_run(config.load_config(FL_FAST))
     other = experiment.free_run(config.load_config(FL_FAST, ["plant.model.theta1=0.08"]))
     assert np.array_equal(same.records["q1"], base.records["q1"])
@@ -80,7 +89,8 @@ def test_plant_model_reaches_the_simulated_board(tmp_path):
     st = simboard.SimboardState()
     assert b.lib.simboard_read_state(simboard._b(b.path), __import__("ctypes").byref(st)) == 0
     assert list(st.params.plant.model.theta) == pytest.approx(
-        [0.0619, 0.02, *THETA_PAPER[2:]], rel=1e-15)
+        [0.0619, 0.02, *THETA_PAPER[2:]], rel=1e-15
+    )
 
 
 def test_plant_model_must_be_positive_definite():
@@ -108,8 +118,10 @@ def test_armpd_is_a_plain_pd(rng):
         assert rel_close(tau, 1.2 * (qd - q[0]) + 0.05 * (dqd - dq[0]))
         assert math.isnan(y[0])
     assert lib.fr_ctrl_hanging(lib.FR_CTRL_ARMPD) == 1
-    assert all(lib.fr_ctrl_hanging(k) == 0 for k in (lib.FR_CTRL_FL, lib.FR_CTRL_PID,
-                                                     lib.FR_CTRL_OT, lib.FR_CTRL_NONE))
+    assert all(
+        lib.fr_ctrl_hanging(k) == 0
+        for k in (lib.FR_CTRL_FL, lib.FR_CTRL_PID, lib.FR_CTRL_OT, lib.FR_CTRL_NONE)
+    )
     c.armpd.kp = -1.0
     assert lib.fr_ctrl_check(c) == lib.FR_EINVAL
 
@@ -164,8 +176,15 @@ def test_identify_recovers_the_perturbed_rig(runs):
     assert np.ptp(fit_run.q2) > 1.0  # the pendulum swings widely enough for theta2
     res = identify.identify_runs(fit_run, val_run, cfg)
     err = [(res.theta[i] - TRUE[i]) / TRUE[i] for i in range(9)]
-    print("relative errors", ["%+.2f%%" % (100 * e) for e in err], "cond", res.cond,
-          res.validation, "poorly determined", res.poorly_determined)
+    print(
+        "relative errors",
+        ["%+.2f%%" % (100 * e) for e in err],
+        "cond",
+        res.cond,
+        res.validation,
+        "poorly determined",
+        res.poorly_determined,
+    )
     for i in range(5):
         assert abs(err[i]) < 0.03, f"theta{i + 1}"
     for i in (5, 7):
@@ -182,9 +201,17 @@ def test_fit_agrees_with_an_independent_numpy_fit(runs):
     ic = cfg["identify"]
     P1, y1, P2 = identify.regressor(fit_run, 1e-3, 100.0, ic)
     ours = identify.fit(P1, y1, P2)
-    X, y = npref_identify.regressor(fit_run.q1, fit_run.q2, fit_run.tau, 1e-3, 100.0,
-                                    ic["smooth_hz"], ic["filter_lambda_1_s"], ic["drop_s"],
-                                    fit_run.tau_delay)
+    X, y = npref_identify.regressor(
+        fit_run.q1,
+        fit_run.q2,
+        fit_run.tau,
+        1e-3,
+        100.0,
+        ic["smooth_hz"],
+        ic["filter_lambda_1_s"],
+        ic["drop_s"],
+        fit_run.tau_delay,
+    )
     ref = npref_identify.fit(X, y)
     assert rel_close(ours.theta, ref["theta"], rtol=1e-8)
     assert ours.cond == pytest.approx(ref["cond"], rel=1e-8)
@@ -202,15 +229,18 @@ def test_identified_model_tracks_as_the_true_one(runs, capsys):
         assert r.state == "COMPLETED"
         mav[name] = r.indexes["mav_e"]
     with capsys.disabled():
-        print(f"\nfl-fast on the perturbed rig, MAV{{e}}: true theta {mav['true']:.4f}, "
-              f"identified {mav['identified']:.4f}, Table I (wrong model) {mav['Table I']:.4f} rad")
+        print(
+            f"\nfl-fast on the perturbed rig, MAV{{e}}: true theta {mav['true']:.4f}, "
+            f"identified {mav['identified']:.4f}, Table I (wrong model) {mav['Table I']:.4f} rad"
+        )
     assert mav["identified"] == pytest.approx(mav["true"], rel=0.03)
 
 
 def test_identify_cli_writes_the_model_and_json(tmp_path):
     out, js = tmp_path / "model.yaml", tmp_path / "id.json"
-    proc = cli("identify", "--config", str(FL_FAST), *rig_args(), "--out", str(out),
-               "--json", str(js))
+    proc = cli(
+        "identify", "--config", str(FL_FAST), *rig_args(), "--out", str(out), "--json", str(js)
+    )
     assert proc.returncode == 0, proc.stderr
     d = json.loads(js.read_text())
     assert set(d) >= {"theta", "theta_std", "cond", "validation", "checks"}
@@ -231,9 +261,18 @@ def test_identify_cli_writes_the_model_and_json(tmp_path):
 
 def test_limits_the_excitation_would_exceed(tmp_path):
     out = tmp_path / "model.yaml"
-    proc = cli("identify", "--config", str(FL_FAST), *rig_args(),
-               "--set", "safety.q1_limit_rad=1.0", "--set", "safety.tau_max_nm=0.5",
-               "--out", str(out))
+    proc = cli(
+        "identify",
+        "--config",
+        str(FL_FAST),
+        *rig_args(),
+        "--set",
+        "safety.q1_limit_rad=1.0",
+        "--set",
+        "safety.tau_max_nm=0.5",
+        "--out",
+        str(out),
+    )
     assert proc.returncode == 2
     assert "safety.q1_limit_rad = 1" in proc.stderr and "safety.tau_max_nm = 0.5" in proc.stderr
     assert "no model written" in proc.stderr and "no run was started" in proc.stderr
@@ -261,8 +300,17 @@ def test_log_of_a_run_that_tripped(tmp_path):
     tripped = _npz_of(x, tmp_path / "tripped.npz")
     ok = _npz_of(identify.excitation_config(load(), 1), tmp_path / "ok.npz")
     out = tmp_path / "model.yaml"
-    proc = cli("identify", "--config", str(FL_FAST), "--from-log", tripped, "--from-log", ok,
-               "--out", str(out))
+    proc = cli(
+        "identify",
+        "--config",
+        str(FL_FAST),
+        "--from-log",
+        tripped,
+        "--from-log",
+        ok,
+        "--out",
+        str(out),
+    )
     assert proc.returncode == 1
     assert "tripped: q1_limit" in proc.stderr and not out.exists()
 
@@ -272,8 +320,18 @@ def test_from_logs_identifies_like_the_runs(tmp_path, runs):
     a = _npz_of(identify.excitation_config(cfg, 0), tmp_path / "a.npz")
     b = _npz_of(identify.excitation_config(cfg, 1), tmp_path / "b.npz")
     js = tmp_path / "id.json"
-    proc = cli("identify", "--config", str(FL_FAST), *rig_args(), "--from-log", a,
-               "--from-log", b, "--json", str(js))
+    proc = cli(
+        "identify",
+        "--config",
+        str(FL_FAST),
+        *rig_args(),
+        "--from-log",
+        a,
+        "--from-log",
+        b,
+        "--json",
+        str(js),
+    )
     assert proc.returncode == 0, proc.stderr
     direct = identify.identify_runs(fit_run, val_run, cfg)
     assert json.loads(js.read_text())["theta"] == pytest.approx(direct.theta, rel=1e-12)
@@ -284,8 +342,18 @@ def test_ill_conditioned_fit(tmp_path):
     columns are the viscous ones again, and theta6/theta8 (theta7/theta9)
     cannot be told apart."""
     out = tmp_path / "model.yaml"
-    proc = cli("identify", "--config", str(FL_FAST), *rig_args(), "--set", "model.beta=0.001",
-               "--set", "plant.model.beta=100", "--out", str(out))
+    proc = cli(
+        "identify",
+        "--config",
+        str(FL_FAST),
+        *rig_args(),
+        "--set",
+        "model.beta=0.001",
+        "--set",
+        "plant.model.beta=100",
+        "--out",
+        str(out),
+    )
     assert proc.returncode == 1, proc.stdout
     assert "ill-conditioned" in proc.stderr and "identify.max_cond" in proc.stderr
     assert "no model written" in proc.stderr and not out.exists()
@@ -297,11 +365,23 @@ def test_identify_on_the_simulated_board_in_real_time(tmp_path):
     real time, 4.5 s each (limits that a shared VM's stalls could trip are
     off, as in the other real-time tests)."""
     js = tmp_path / "id.json"
-    sets = ["plant.model.theta1=0.077", "plant.model.theta5=0.66", "identify.duration_s=4.5",
-            "safety.tau_max_nm=1", "safety.max_consecutive_overruns=0",
-            "safety.jump_limit_rad=0", "safety.heartbeat_timeout_s=2"]
-    proc = cli("identify", "--config", str(CONFIGS / "rig" / "s626-simulated.yaml"),
-               *[a for s in sets for a in ("--set", s)], "--json", str(js))
+    sets = [
+        "plant.model.theta1=0.077",
+        "plant.model.theta5=0.66",
+        "identify.duration_s=4.5",
+        "safety.tau_max_nm=1",
+        "safety.max_consecutive_overruns=0",
+        "safety.jump_limit_rad=0",
+        "safety.heartbeat_timeout_s=2",
+    ]
+    proc = cli(
+        "identify",
+        "--config",
+        str(CONFIGS / "rig" / "s626-simulated.yaml"),
+        *[a for s in sets for a in ("--set", s)],
+        "--json",
+        str(js),
+    )
     assert proc.returncode == 0, proc.stderr
     d = json.loads(js.read_text())
     assert d["runs"]["fit"]["source"].endswith(".frlog")  # a real-time run with its run log
@@ -311,9 +391,18 @@ def test_identify_on_the_simulated_board_in_real_time(tmp_path):
     names = [p.name for p in logs.list_runs(logs_dir())][-2:]
     assert len(names) == 2 and all("armpd" in n for n in names)
     js2 = tmp_path / "id2.json"
-    proc = cli("identify", "--config", str(CONFIGS / "rig" / "s626-simulated.yaml"),
-               *[a for s in sets for a in ("--set", s)], "--from-log", names[0],
-               "--from-log", names[1], "--json", str(js2))
+    proc = cli(
+        "identify",
+        "--config",
+        str(CONFIGS / "rig" / "s626-simulated.yaml"),
+        *[a for s in sets for a in ("--set", s)],
+        "--from-log",
+        names[0],
+        "--from-log",
+        names[1],
+        "--json",
+        str(js2),
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(js2.read_text())["theta"] == pytest.approx(d["theta"], rel=1e-9)
 
@@ -333,17 +422,22 @@ def test_identification_absorbs_an_amplifier_gain_error():
     # a smooth start: with the step start of the paper (de1(0) = omega) this heavier rig
     # loses the pendulum at 0.65 s under the rig config's Kalman estimate (docs/findings.md)
     rig = [f"plant.model.theta{i + 1}={TRUE[i]}" for i in range(9)] + [
-        "backend.simulated.time_base=ticks", "reference.ramp_s=2"]
-    cfg = config.load_config(board, [*rig, "backend.simulated.amp_gain_factor=0.8",
-                                     "safety.tau_max_nm=1"])
-    res = identify.identify_runs(*[identify.run_excitation(identify.excitation_config(cfg, v))
-                                   for v in (0, 1)], cfg)
+        "backend.simulated.time_base=ticks",
+        "reference.ramp_s=2",
+    ]
+    cfg = config.load_config(
+        board, [*rig, "backend.simulated.amp_gain_factor=0.8", "safety.tau_max_nm=1"]
+    )
+    res = identify.identify_runs(
+        *[identify.run_excitation(identify.excitation_config(cfg, v)) for v in (0, 1)], cfg
+    )
     for i in range(5):
         assert res.theta[i] * 0.8 == pytest.approx(TRUE[i], rel=0.03), f"theta{i + 1}"
     ident = [f"model.theta{i + 1}={res.theta[i]}" for i in range(9)]
     true = [f"model.theta{i + 1}={TRUE[i]}" for i in range(9)]
-    off = experiment.free_run(config.load_config(board, [*rig, *ident,
-                                                         "backend.simulated.amp_gain_factor=0.8"]))
+    off = experiment.free_run(
+        config.load_config(board, [*rig, *ident, "backend.simulated.amp_gain_factor=0.8"])
+    )
     right = experiment.free_run(config.load_config(board, [*rig, *true]))
     assert off.state == right.state == "COMPLETED"
     assert off.indexes["mav_e"] == pytest.approx(right.indexes["mav_e"], rel=0.03)
@@ -352,27 +446,38 @@ def test_identification_absorbs_an_amplifier_gain_error():
 def test_multisine_config_is_checked():
     from furuta_rt.config import checks as validate
 
-    cfg = config.load_config(FL_FAST, ["reference.shape=multisine",
-                                       "reference.multisine.amplitudes_rad=[0.1, 0.2]",
-                                       "reference.multisine.frequencies_hz=[1.0]",
-                                       "reference.multisine.phases_rad=[0, 0]"])
+    cfg = config.load_config(
+        FL_FAST,
+        [
+            "reference.shape=multisine",
+            "reference.multisine.amplitudes_rad=[0.1, 0.2]",
+            "reference.multisine.frequencies_hz=[1.0]",
+            "reference.multisine.phases_rad=[0, 0]",
+        ],
+    )
     errs = {f.path for f in validate.findings(cfg) if f.level == "error"}
     assert "reference.multisine.frequencies_hz" in errs
     cfg = config.load_config(FL_FAST, ["reference.shape=multisine"])
     assert "reference.multisine.amplitudes_rad" in {
-        f.path for f in validate.findings(cfg) if f.level == "error"}
+        f.path for f in validate.findings(cfg) if f.level == "error"
+    }
 
 
 def test_consistency_checks():
     ok = identify.consistency(THETA_PAPER)
     assert ok["M_positive_definite"]["ok"] and ok["positive_friction"]["ok"]
     assert not ok["theta4_gt_theta2"]["ok"]  # Table I itself: a note, not a refusal
-    assert identify.required_failures(identify.Result(
-        list(THETA_PAPER), [0.0] * 9, 1.0, {}, ok, 100.0)) == []
+    assert (
+        identify.required_failures(
+            identify.Result(list(THETA_PAPER), [0.0] * 9, 1.0, {}, ok, 100.0)
+        )
+        == []
+    )
     bad = list(THETA_PAPER)
     bad[2], bad[7] = 0.03, -0.001  # theta1 theta4 < theta3^2, negative Coulomb friction
-    fails = identify.required_failures(identify.Result(bad, [0.0] * 9, 1.0, {},
-                                                       identify.consistency(bad), 100.0))
+    fails = identify.required_failures(
+        identify.Result(bad, [0.0] * 9, 1.0, {}, identify.consistency(bad), 100.0)
+    )
     assert any("theta1·theta4 > theta3²" in f for f in fails)
     assert any("theta6..theta9 > 0" in f for f in fails)
     # a tiny friction coefficient at zero within two standard errors is a note, not a refusal

@@ -1,5 +1,6 @@
 """One's own runs: log summary (the paper's indexes per engagement, equal to
 what `run` printed), log plot, log compare, report --config / --from-logs."""
+
 from __future__ import annotations
 
 import json
@@ -16,17 +17,32 @@ from furuta_rt.cli import main
 from furuta_rt.runtime import logs
 from furuta_rt.study import metrics
 
-RT_SETS = ["experiment.duration_s=2", "experiment.window_s=[1.0, 2.0]",
-           "loop.require_realtime=false", "safety.max_consecutive_overruns=0",
-           "safety.heartbeat_timeout_s=2.0", "safety.jump_limit_rad=0",
-           "safety.dq1_limit_rad_s=0", "safety.dq2_limit_rad_s=0"]
+RT_SETS = [
+    "experiment.duration_s=2",
+    "experiment.window_s=[1.0, 2.0]",
+    "loop.require_realtime=false",
+    "safety.max_consecutive_overruns=0",
+    "safety.heartbeat_timeout_s=2.0",
+    "safety.jump_limit_rad=0",
+    "safety.dq1_limit_rad_s=0",
+    "safety.dq2_limit_rad_s=0",
+]
 KEYS = ("mav_e", "rms_e", "rms_tau", "iae", "ise")
 
 
 def test_log_summary_equals_what_run_printed(tmp_path):
     summary = tmp_path / "s.json"
-    args = [sys.executable, "-m", "furuta_rt", "run", "--config",
-            str(CONFIGS / "paper" / "fl-slow.yaml"), "--quiet", "--summary-json", str(summary)]
+    args = [
+        sys.executable,
+        "-m",
+        "furuta_rt",
+        "run",
+        "--config",
+        str(CONFIGS / "paper" / "fl-slow.yaml"),
+        "--quiet",
+        "--summary-json",
+        str(summary),
+    ]
     for s in RT_SETS:
         args += ["--set", s]
     proc = subprocess.run(args, capture_output=True, text=True, cwd=ROOT, timeout=120)
@@ -43,8 +59,11 @@ def test_log_summary_equals_what_run_printed(tmp_path):
         assert rel_close(got["ise_fit"][k], ran["ise_fit"][k])
     # the text form prints the same numbers as run's
     text = CliRunner().invoke(main, ["log", "summary", "latest"]).output
-    run_lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("  MAV") or
-                 ln.startswith("  RMS") or ln.startswith("  I")]
+    run_lines = [
+        ln
+        for ln in proc.stdout.splitlines()
+        if ln.startswith("  MAV") or ln.startswith("  RMS") or ln.startswith("  I")
+    ]
     assert run_lines and all(ln in text for ln in run_lines)
 
 
@@ -60,8 +79,11 @@ def test_summary_is_per_engagement_over_the_window_given(logged):  # noqa: F811
         ix = metrics.run_indexes(seg[seg["state"] == 1], 0.2, 0.9)
         for k in KEYS:
             assert rel_close(row[k], ix[k])
-    one = json.loads(CliRunner().invoke(main, ["log", "summary", "latest", "--json",
-                                               "--engagement", "-1"]).output)
+    one = json.loads(
+        CliRunner()
+        .invoke(main, ["log", "summary", "latest", "--json", "--engagement", "-1"])
+        .output
+    )
     assert len(one) == 1 and one[0]["engagement"] == 2 and one[0]["window"] == [0.5, 1.0]
 
 
@@ -72,8 +94,9 @@ def test_plot_and_compare(logged, tmp_path):  # noqa: F811
     assert r.exit_code == 0, r.output
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000
     both = tmp_path / "both.png"
-    r = CliRunner().invoke(main, ["log", "compare", "latest", "latest", "--engagement", "2",
-                                  "--out", str(both)])
+    r = CliRunner().invoke(
+        main, ["log", "compare", "latest", "latest", "--engagement", "2", "--out", str(both)]
+    )
     assert r.exit_code == 0, r.output
     assert "MAV{e} [rad]" in r.output and r.output.count("run-20260201-000000-fl") >= 2
     assert both.stat().st_size > 20000
@@ -88,12 +111,16 @@ def test_report_for_ones_own_configs_and_logs(logged, tmp_path):  # noqa: F811
     text = re.sub(r"(?ms)^experiment:\n(?:[ #].*?\n|\n)*", "", text)  # one experiment: section
     cfg_file.write_text(text + "\nexperiment:\n  duration_s: 2\n  window_s: [1.0, 2.0]\n")
     out = tmp_path / "rep"
-    r = CliRunner().invoke(main, ["report", "--out", str(out), "--config", str(cfg_file),
-                                  "--from-logs", "latest"])
+    r = CliRunner().invoke(
+        main, ["report", "--out", str(out), "--config", str(cfg_file), "--from-logs", "latest"]
+    )
     assert r.exit_code == 0, r.output
     t2 = json.loads((out / "table2.json").read_text())
-    assert [x["run"] for x in t2] == ["mine", "run-20260201-000000-fl #1",
-                                      "run-20260201-000000-fl #2"]
+    assert [x["run"] for x in t2] == [
+        "mine",
+        "run-20260201-000000-fl #1",
+        "run-20260201-000000-fl #2",
+    ]
     assert t2[0]["controller"] == "pid" and t2[0]["mav_e"] > 0
     md = (out / "report.md").read_text()
     for n in range(4, 10):

@@ -1,4 +1,5 @@
 """The indexes of Tables II and III on signals with known integrals."""
+
 from __future__ import annotations
 
 import numpy as np

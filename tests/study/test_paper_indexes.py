@@ -1,6 +1,7 @@
 """The six paper experiments give the indexes `furuta-rt run` printed before
 the package was reorganised, to the last printed digit (4 decimals): the
 behaviour every later change must keep unless it says otherwise."""
+
 from __future__ import annotations
 
 import pytest
@@ -23,6 +24,15 @@ PRINTED = {
 @pytest.mark.parametrize("name", sorted(PRINTED))
 def test_paper_experiment_indexes_are_unchanged(name):
     ix = experiment.free_run(config.load_config(CONFIGS / "paper" / f"{name}.yaml")).indexes
-    got = (ix["mav_e"], ix["rms_e"], ix["rms_tau"], ix["iae"], ix["ise"], ix["iae_fit"]["m"],
-           ix["iae_fit"]["b"], ix["ise_fit"]["m"], ix["ise_fit"]["b"])
+    got = (
+        ix["mav_e"],
+        ix["rms_e"],
+        ix["rms_tau"],
+        ix["iae"],
+        ix["ise"],
+        ix["iae_fit"]["m"],
+        ix["iae_fit"]["b"],
+        ix["ise_fit"]["m"],
+        ix["ise_fit"]["b"],
+    )
     assert tuple(f"{x:.4f}" for x in got) == tuple(f"{x:.4f}" for x in PRINTED[name])

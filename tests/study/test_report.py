@@ -1,4 +1,5 @@
 """The paper report (furuta_rt.report) on short runs, and the design/report commands."""
+
 from __future__ import annotations
 
 import json
@@ -59,14 +60,16 @@ def test_table2_holds_sim_and_paper_side_by_side(short_report):
         for c in ("ot", "fl"):  # improvement over tau_pid as the paper computes it
             for k in ("mav_e", "rms_e", "rms_tau"):
                 assert block["sim_improvement_pct"][c][k] == pytest.approx(
-                    (sim["pid"][k] - sim[c][k]) / sim["pid"][k] * 100)
+                    (sim["pid"][k] - sim[c][k]) / sim["pid"][k] * 100
+                )
     assert t2["omega=1"]["paper"]["fl"] == {"mav_e": 0.0656, "rms_e": 0.0567, "rms_tau": 0.1151}
     assert t2["omega=2.5"]["paper_improvement_pct_printed"]["fl"]["rms_tau"] == 25.29
     for block in t2.values():  # the paper's percentages are (pid - x)/pid·100 of its indexes
         for c in ("ot", "fl"):
             for k in ("mav_e", "rms_e", "rms_tau"):
                 assert block["paper_improvement_pct_recomputed"][c][k] == pytest.approx(
-                    block["paper_improvement_pct_printed"][c][k], abs=0.05)
+                    block["paper_improvement_pct_printed"][c][k], abs=0.05
+                )
     md = (out / "table2.md").read_text()
     assert "0.1341" in md and "35.55%" in md and "exact encoders" in md
 
@@ -76,8 +79,14 @@ def test_table3_keeps_the_lost_entry_null(short_report):
     t3 = json.loads((out / "table3.json").read_text())
     assert t3["omega=2.5"]["paper"]["fl"]["iae"] is None
     assert t3["omega=2.5"]["paper"]["fl"]["iae_m"] == 0.3683
-    assert t3["omega=1"]["paper"]["pid"] == {"iae": 0.8428, "iae_m": 0.1361, "iae_b": -1.2436,
-                                             "ise": 0.1240, "ise_m": 0.0200, "ise_b": -0.1881}
+    assert t3["omega=1"]["paper"]["pid"] == {
+        "iae": 0.8428,
+        "iae_m": 0.1361,
+        "iae_b": -1.2436,
+        "ise": 0.1240,
+        "ise_m": 0.0200,
+        "ise_b": -0.1881,
+    }
     implied = t3["omega=2.5"]["paper_implied_by_table2"]["fl"]["iae"]
     assert implied == pytest.approx(0.3626 * (15 - 9.97))
     t2 = json.loads((out / "table2.json").read_text())
@@ -85,7 +94,9 @@ def test_table3_keeps_the_lost_entry_null(short_report):
         t1, t2_ = t3[om]["window_s"]
         for c in report.CONTROLLERS:  # IAE(t2) = MAV (t2 - t1), ISE(t2) = RMS{e}^2 (t2 - t1)
             assert t3[om]["sim"][c]["iae"] == pytest.approx(t2[om]["sim"][c]["mav_e"] * (t2_ - t1))
-            assert t3[om]["sim"][c]["ise"] == pytest.approx(t2[om]["sim"][c]["rms_e"] ** 2 * (t2_ - t1))
+            assert t3[om]["sim"][c]["ise"] == pytest.approx(
+                t2[om]["sim"][c]["rms_e"] ** 2 * (t2_ - t1)
+            )
     assert "—" in (out / "table3.md").read_text()
 
 
@@ -142,27 +153,36 @@ def test_design_pid_poles_as_written():
     res = CliRunner().invoke(cli, ["design", "pid", *POLES, "--json"])
     assert res.exit_code == 0, res.output
     k = json.loads(res.output)["K_PD"]
-    assert k == pytest.approx(list(analysis.place_pid([-7, -5, -5 + 5j, -5 - 5j], config.THETA_PAPER)))
+    assert k == pytest.approx(
+        list(analysis.place_pid([-7, -5, -5 + 5j, -5 - 5j], config.THETA_PAPER))
+    )
     assert [round(v, 2) for v in k] == [1.62, 8.07, 0.89, 1.18]
     res = CliRunner().invoke(cli, ["design", "pid", "--friction", "none", *POLES])
     assert res.exit_code == 0 and "K_PD" in res.output and "0.877" in res.output
 
 
-@pytest.mark.parametrize("args", [
-    ["--poles", "-7", "-5", "-5+5j", "-5-4j"],   # not a conjugate pair
-    ["--poles", "-7", "-5", "-5+5j"],            # 3 poles
-    ["--poles", "-7", "-5", "-4", "-3", "-2"],   # 5 poles
-    ["--poles", "--json"],                       # none
-    [],                                          # --poles missing
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--poles", "-7", "-5", "-5+5j", "-5-4j"],  # not a conjugate pair
+        ["--poles", "-7", "-5", "-5+5j"],  # 3 poles
+        ["--poles", "-7", "-5", "-4", "-3", "-2"],  # 5 poles
+        ["--poles", "--json"],  # none
+        [],  # --poles missing
+    ],
+)
 def test_design_pid_usage_errors(args):
     res = CliRunner().invoke(cli, ["design", "pid", *args])
     assert res.exit_code == 2, res.output
 
 
 def test_spread_poles_stops_at_the_next_option():
-    assert spread_poles(["--poles", "-7", "-5+5j", "--json", "x"]) == ["--poles=-7", "--poles=-5+5j",
-                                                                     "--json", "x"]
+    assert spread_poles(["--poles", "-7", "-5+5j", "--json", "x"]) == [
+        "--poles=-7",
+        "--poles=-5+5j",
+        "--json",
+        "x",
+    ]
 
 
 def test_design_pid_write_keeps_the_rest_of_the_config(tmp_path):

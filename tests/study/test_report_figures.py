@@ -1,5 +1,6 @@
 """The report's figures are readable: Fig. 6 one panel per controller, units
 on every axis, the index window shaded; report.md embeds them."""
+
 from __future__ import annotations
 
 import pytest

@@ -2,6 +2,7 @@
 (metrics.py, numpy), specs and their errors, the local pool and a Dask
 LocalCluster giving the same table, seeded Monte Carlo over plant.model,
 failed points and Ctrl-C."""
+
 from __future__ import annotations
 
 import csv
@@ -48,9 +49,10 @@ axes:
 
 def short(kind: str, *sets: str) -> dict:
     """A paper config cut to 4 s with the window [2, 4] s (test speed)."""
-    return config.load_config(CONFIGS / "paper" / f"{kind}-fast.yaml",
-                              ["experiment.duration_s=4", "experiment.window_s=[2.0, 4.0]",
-                               *sets])
+    return config.load_config(
+        CONFIGS / "paper" / f"{kind}-fast.yaml",
+        ["experiment.duration_s=4", "experiment.window_s=[2.0, 4.0]", *sets],
+    )
 
 
 def batch(cfgs, lanes=4):
@@ -100,12 +102,17 @@ def test_plant_lanes_step_like_fr_plant_step_bit_for_bit(rng):
         assert list(ref[i].x) == list(lanes[i].x)
 
 
-@pytest.mark.parametrize("kind, sets", [
-    ("fl", ()), ("pid", ()), ("ot", ()),
-    ("fl", ("plant.counts_per_rev=1000",)),
-    ("fl", ("velocity.method=filtered", "reference.ramp_s=0.5", "plant.substeps=2")),
-    ("fl", ("plant.model.theta1=0.07", "plant.model.beta=50")),
-])
+@pytest.mark.parametrize(
+    "kind, sets",
+    [
+        ("fl", ()),
+        ("pid", ()),
+        ("ot", ()),
+        ("fl", ("plant.counts_per_rev=1000",)),
+        ("fl", ("velocity.method=filtered", "reference.ramp_s=0.5", "plant.substeps=2")),
+        ("fl", ("plant.model.theta1=0.07", "plant.model.beta=50")),
+    ],
+)
 def test_batch_indexes_equal_free_run(kind, sets):
     """MAV, RMS, IAE, ISE bit for bit those of metrics.py over the records of
     the single free-run; the fit lines to rounding; every lane count."""
@@ -125,8 +132,13 @@ def test_batch_trip_and_window_before_it():
     """A run that trips: the same cause and tick as the single run, the end
     state TRIPPED, the indexes over the engaged samples before the trip (as
     experiment.judge); a window with fewer than two samples: NaN."""
-    cfg = short("fl", "plant.initial_state.q2_rad=0.04", "safety.q2_limit_rad=0.06",
-                "arming.catch_q2_rad=0.05", "controller.fl.kp=40")
+    cfg = short(
+        "fl",
+        "plant.initial_state.q2_rad=0.04",
+        "safety.q2_limit_rad=0.06",
+        "arming.catch_q2_rad=0.05",
+        "controller.fl.kp=40",
+    )
     single = experiment.free_run(cfg)
     assert single.state == "TRIPPED"
     (r,) = batch([cfg])
@@ -143,8 +155,12 @@ def test_batch_trip_and_window_before_it():
 def test_batch_mixed_experiments_in_one_call():
     """Lanes with different durations, periods and substeps in one call: each
     the same as alone."""
-    cfgs = [short("fl"), short("pid", "experiment.duration_s=3", "experiment.window_s=[1, 3]"),
-            short("ot", "plant.substeps=3"), short("fl", "loop.period_s=0.002")]
+    cfgs = [
+        short("fl"),
+        short("pid", "experiment.duration_s=3", "experiment.window_s=[1, 3]"),
+        short("ot", "plant.substeps=3"),
+        short("fl", "loop.period_s=0.002"),
+    ]
     for c, r in zip(cfgs, batch(cfgs, 4)):
         assert_same_indexes(r, experiment.free_run(c).indexes)
 
@@ -193,10 +209,18 @@ def test_grid_points_and_their_configs():
     s = spec(GRID)
     pts = sw.points(s, config.load_config(FL_FAST))
     assert len(pts) == 9 and all(p.cfg is not None for p in pts)
-    assert [(p.inputs["controller.fl.kp"], p.inputs["controller.fl.delta1"]) for p in pts[:4]] == \
-        [(1.0, 4.0), (1.0, 6.0), (1.0, 8.0), (2.0, 4.0)]
-    assert pts[4].cfg["controller"]["fl"] == {"kp": 2.0, "delta1": 6.0, "delta2": 10.0,
-                                              "allow_untuned": False}
+    assert [(p.inputs["controller.fl.kp"], p.inputs["controller.fl.delta1"]) for p in pts[:4]] == [
+        (1.0, 4.0),
+        (1.0, 6.0),
+        (1.0, 8.0),
+        (2.0, 4.0),
+    ]
+    assert pts[4].cfg["controller"]["fl"] == {
+        "kp": 2.0,
+        "delta1": 6.0,
+        "delta2": 10.0,
+        "allow_untuned": False,
+    }
 
 
 def test_axis_forms_zip_and_random():
@@ -217,27 +241,38 @@ random:
     kps = sorted({p.inputs["controller.fl.kp"] for p in pts})
     assert kps == [1.0, 1.5, 2.0]
     assert sorted({p.inputs["plant.counts_per_rev"] for p in pts}) == [1000, 2000, 3000, 4000]
-    assert {(p.inputs["plant.initial_state.q1_rad"], p.inputs["plant.initial_state.q2_rad"])
-            for p in pts} == {(0.0, 0.0), (0.1, 0.02)}
+    assert {
+        (p.inputs["plant.initial_state.q1_rad"], p.inputs["plant.initial_state.q2_rad"])
+        for p in pts
+    } == {(0.0, 0.0), (0.1, 0.02)}
     for p in pts:
-        assert p.cfg["plant"]["initial_state"]["dq1_rad_s"] == p.inputs["plant.initial_state.dq1_rad_s"]
+        assert (
+            p.cfg["plant"]["initial_state"]["dq1_rad_s"]
+            == p.inputs["plant.initial_state.dq1_rad_s"]
+        )
         assert p.cfg["plant"]["substeps"] in (2, 10)
 
 
-@pytest.mark.parametrize("text, fragment", [
-    ("axes: {controller.fl.kpp: [1, 2]}", "did you mean 'kp'"),
-    ("axes: {controller.fl.kp: []}", "at least one value"),
-    ("axes: {controller.fl: [1]}", "not a section"),
-    ("axes: {controller.fl.kp: [1, -2]}", "axes.controller.fl.kp[1]"),
-    ("axis: {controller.fl.kp: [1]}", "did you mean 'axes'"),
-    ("perturb: {plant.model.theta1: {relative: 0.1}}", "samples"),
-    ("samples: 3\nperturb: {model.theta1: {relative: 0.1}}", "simulated rig's model"),
-    ("samples: 3\nperturb: {plant.model.theta1: {relative: 1.5, dist: uniform}}", "< 1"),
-    ("samples: 3\nperturb: {plant.model.theta1: {relative: 0.1, dist: cauchy}}", "normal or uniform"),
-    ("samples: 3\nrandom: {controller.fl.kp: {uniform: [2, 1]}}", "lo < hi"),
-    ("zip: {controller.fl.kp: [1, 2], controller.fl.delta1: [4]}", "2 values"),
-    ("set: {controller.fl.kp: 2}\naxes: {controller.fl.kp: [1]}", "already varied"),
-])
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ("axes: {controller.fl.kpp: [1, 2]}", "did you mean 'kp'"),
+        ("axes: {controller.fl.kp: []}", "at least one value"),
+        ("axes: {controller.fl: [1]}", "not a section"),
+        ("axes: {controller.fl.kp: [1, -2]}", "axes.controller.fl.kp[1]"),
+        ("axis: {controller.fl.kp: [1]}", "did you mean 'axes'"),
+        ("perturb: {plant.model.theta1: {relative: 0.1}}", "samples"),
+        ("samples: 3\nperturb: {model.theta1: {relative: 0.1}}", "simulated rig's model"),
+        ("samples: 3\nperturb: {plant.model.theta1: {relative: 1.5, dist: uniform}}", "< 1"),
+        (
+            "samples: 3\nperturb: {plant.model.theta1: {relative: 0.1, dist: cauchy}}",
+            "normal or uniform",
+        ),
+        ("samples: 3\nrandom: {controller.fl.kp: {uniform: [2, 1]}}", "lo < hi"),
+        ("zip: {controller.fl.kp: [1, 2], controller.fl.delta1: [4]}", "2 values"),
+        ("set: {controller.fl.kp: 2}\naxes: {controller.fl.kp: [1]}", "already varied"),
+    ],
+)
 def test_bad_specs_are_errors_that_name_the_key(text, fragment):
     with pytest.raises(sw.SpecError) as e:
         spec(text)
@@ -257,9 +292,18 @@ def write(tmp_path: Path, text: str, name: str = "spec.yaml") -> str:
 
 def test_cli_bad_spec_is_exit_2_before_any_work(tmp_path):
     out = tmp_path / "out"
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec",
-                                  write(tmp_path, "axes: {controller.fl.kp: []}"),
-                                  "--out", str(out)])
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            "--config",
+            FL_FAST,
+            "--spec",
+            write(tmp_path, "axes: {controller.fl.kp: []}"),
+            "--out",
+            str(out),
+        ],
+    )
     assert r.exit_code == 2 and "axes.controller.fl.kp" in r.output and "empty axis" in r.output
     assert not out.exists()
 
@@ -267,15 +311,33 @@ def test_cli_bad_spec_is_exit_2_before_any_work(tmp_path):
 def test_cli_perturbation_that_makes_m_singular(tmp_path):
     """Every point singular: an error before any work.  Some points: rows."""
     out = tmp_path / "out"
-    all_bad = "set: {plant.model.theta3: 0.03}\nsamples: 4\nseed: 1\n" \
-              "perturb: {plant.model.theta1: {relative: 0.01}}"
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec",
-                                  write(tmp_path, all_bad), "--out", str(out)])
+    all_bad = (
+        "set: {plant.model.theta3: 0.03}\nsamples: 4\nseed: 1\n"
+        "perturb: {plant.model.theta1: {relative: 0.01}}"
+    )
+    r = CliRunner().invoke(
+        main, ["sweep", "--config", FL_FAST, "--spec", write(tmp_path, all_bad), "--out", str(out)]
+    )
     assert r.exit_code == 2 and "singular" in r.output and not out.exists()
     some = "samples: 40\nseed: 3\nperturb: {plant.model.theta3: {relative: 0.9, dist: uniform}}"
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--set",
-                                  "experiment.duration_s=1", "--set", "experiment.window_s=[0.5, 1]",
-                                  "--spec", write(tmp_path, some), "--out", str(out), "--workers", "1"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            "--config",
+            FL_FAST,
+            "--set",
+            "experiment.duration_s=1",
+            "--set",
+            "experiment.window_s=[0.5, 1]",
+            "--spec",
+            write(tmp_path, some),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+        ],
+    )
     assert r.exit_code == 1, r.output
     rows = read_rows(out / "results.csv")
     bad = [x for x in rows if x["error"]]
@@ -288,14 +350,29 @@ def test_cli_perturbation_that_makes_m_singular(tmp_path):
 
 
 def test_cli_scheduler_that_does_not_answer(tmp_path):
-    pytest.importorskip("distributed", reason="the [cluster] extra (dask[distributed]) is not installed")
+    pytest.importorskip(
+        "distributed", reason="the [cluster] extra (dask[distributed]) is not installed"
+    )
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     t0 = time.monotonic()
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec", write(tmp_path, GRID),
-                                  "--out", str(tmp_path / "out"), "--scheduler",
-                                  f"tcp://127.0.0.1:{port}", "--scheduler-timeout", "1"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            "--config",
+            FL_FAST,
+            "--spec",
+            write(tmp_path, GRID),
+            "--out",
+            str(tmp_path / "out"),
+            "--scheduler",
+            f"tcp://127.0.0.1:{port}",
+            "--scheduler-timeout",
+            "1",
+        ],
+    )
     assert r.exit_code == 2 and "no Dask scheduler answered" in r.output
     assert time.monotonic() - t0 < 30 and not (tmp_path / "out").exists()
 
@@ -305,9 +382,19 @@ def test_cli_scheduler_that_does_not_answer(tmp_path):
 
 def single_run_summary(tmp_path: Path, sets: list) -> dict:
     js = tmp_path / "s.json"
-    r = CliRunner().invoke(main, ["run", "--config", FL_FAST, "--free-run", "--force",
-                                  "--summary-json", str(js),
-                                  *sum((["--set", s] for s in sets), [])])
+    r = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--config",
+            FL_FAST,
+            "--free-run",
+            "--force",
+            "--summary-json",
+            str(js),
+            *sum((["--set", s] for s in sets), []),
+        ],
+    )
     assert r.exit_code in (0, 3), r.output
     return json.loads(js.read_text())
 
@@ -332,19 +419,35 @@ def check_rows_equal_single_runs(tmp_path: Path, rows: list, keys: list, extra: 
 
 @pytest.fixture(scope="module")
 def dask_cluster():
-    pytest.importorskip("distributed", reason="the [cluster] extra (dask[distributed]) is not installed")
+    pytest.importorskip(
+        "distributed", reason="the [cluster] extra (dask[distributed]) is not installed"
+    )
     from distributed import LocalCluster
 
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
+    cluster = LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+    )
     yield cluster
     cluster.close()
 
 
 def run_grid_locally(tmp_path: Path) -> Path:
     local = tmp_path / "local"
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec", write(tmp_path, GRID),
-                                  "--out", str(local), "--workers", "2", "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            "--config",
+            FL_FAST,
+            "--spec",
+            write(tmp_path, GRID),
+            "--out",
+            str(local),
+            "--workers",
+            "2",
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0, r.output
     return local
 
@@ -355,8 +458,9 @@ def test_grid_rows_equal_single_runs(tmp_path):
     local = run_grid_locally(tmp_path)
     rows = read_rows(local / "results.csv")
     assert len(rows) == 9 and not any(x["error"] for x in rows)
-    check_rows_equal_single_runs(tmp_path, rows, ["controller.fl.kp", "controller.fl.delta1"],
-                                 ["controller.fl.delta2=10"])
+    check_rows_equal_single_runs(
+        tmp_path, rows, ["controller.fl.kp", "controller.fl.delta1"], ["controller.fl.delta2=10"]
+    )
     summary = (local / "summary.md").read_text()
     assert "9 of 9 done" in summary and "Lowest MAV{e}" in summary
     try:
@@ -372,28 +476,62 @@ def test_grid_on_dask_identical_to_the_local_pool(tmp_path, dask_cluster):
     both workers take some): the same results.csv, byte for byte."""
     local = run_grid_locally(tmp_path)
     remote = tmp_path / "dask"
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec", str(tmp_path / "spec.yaml"),
-                                  "--out", str(remote), "--scheduler", dask_cluster.scheduler_address,
-                                  "--batch-size", "2", "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            "--config",
+            FL_FAST,
+            "--spec",
+            str(tmp_path / "spec.yaml"),
+            "--out",
+            str(remote),
+            "--scheduler",
+            dask_cluster.scheduler_address,
+            "--batch-size",
+            "2",
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert (local / "results.csv").read_bytes() == (remote / "results.csv").read_bytes()
     assert "Dask at tcp://" in (remote / "summary.md").read_text()
 
 
 def test_parquet_holds_the_same_table(tmp_path):
-    pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow (the [cluster] extra) is not "
-                             "installed: no results.parquet")
+    pq = pytest.importorskip(
+        "pyarrow.parquet",
+        reason="pyarrow (the [cluster] extra) is not installed: no results.parquet",
+    )
     out = tmp_path / "out"
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--set", "experiment.duration_s=2",
-                                  "--set", "experiment.window_s=[1, 2]", "--spec",
-                                  write(tmp_path, GRID), "--out", str(out), "--workers", "1",
-                                  "--quiet", "--no-plots"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            "--config",
+            FL_FAST,
+            "--set",
+            "experiment.duration_s=2",
+            "--set",
+            "experiment.window_s=[1, 2]",
+            "--spec",
+            write(tmp_path, GRID),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+            "--no-plots",
+        ],
+    )
     assert r.exit_code == 0, r.output
     table = pq.read_table(out / "results.parquet").to_pylist()
     rows = read_rows(out / "results.csv")
     assert len(table) == len(rows) == 9
     for t, c in zip(table, rows):
-        assert t["mav_e"] == float(c["mav_e"]) and t["controller.fl.kp"] == float(c["controller.fl.kp"])
+        assert t["mav_e"] == float(c["mav_e"]) and t["controller.fl.kp"] == float(
+            c["controller.fl.kp"]
+        )
         assert t["state"] == c["state"] and t["point"] == int(c["point"])
 
 
@@ -402,8 +540,21 @@ def test_grid_with_untuned_points_gives_error_rows(tmp_path):
     three points are rows with the config error, the other six run."""
     text = "axes:\n  controller.fl.kp: [1.0, 2.0, 3.0]\n  controller.fl.delta1: [4.0, 6.0, 8.0]\n"
     out = tmp_path / "out"
-    r = CliRunner().invoke(main, ["sweep", "--config", FL_FAST, "--spec", write(tmp_path, text),
-                                  "--out", str(out), "--workers", "1", "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            "--config",
+            FL_FAST,
+            "--spec",
+            write(tmp_path, text),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 1
     rows = read_rows(out / "results.csv")
     bad = [x for x in rows if x["error"]]
@@ -427,10 +578,16 @@ def test_monte_carlo_reproducible_bit_for_bit_from_its_seed(tmp_path):
     spec_path = write(tmp_path, MC)
     common = ["sweep", "--config", FL_FAST, "--spec", spec_path, "--quiet", "--no-plots"]
     r1 = CliRunner().invoke(main, common + ["--out", str(tmp_path / "a"), "--workers", "2"])
-    r2 = CliRunner().invoke(main, common + ["--out", str(tmp_path / "b"), "--workers", "1",
-                                            "--batch-size", "5", "--lanes", "3"])
+    r2 = CliRunner().invoke(
+        main,
+        common
+        + ["--out", str(tmp_path / "b"), "--workers", "1", "--batch-size", "5", "--lanes", "3"],
+    )
     assert r1.exit_code in (0, 1) and r2.exit_code == r1.exit_code
-    a, b = (tmp_path / "a" / "results.csv").read_bytes(), (tmp_path / "b" / "results.csv").read_bytes()
+    a, b = (
+        (tmp_path / "a" / "results.csv").read_bytes(),
+        (tmp_path / "b" / "results.csv").read_bytes(),
+    )
     assert a == b
     rows = read_rows(tmp_path / "a" / "results.csv")
     th1 = np.array([float(x["plant.model.theta1"]) for x in rows])
@@ -439,10 +596,16 @@ def test_monte_carlo_reproducible_bit_for_bit_from_its_seed(tmp_path):
     assert np.all(np.abs(beta / 100.0 - 1) <= 0.2)
     # another seed, other draws
     write(tmp_path, MC.replace("seed: 1", "seed: 2"), "spec2.yaml")
-    r3 = CliRunner().invoke(main, common[:4] + [str(tmp_path / "spec2.yaml"), "--quiet",
-                                                "--no-plots", "--out", str(tmp_path / "c")])
+    r3 = CliRunner().invoke(
+        main,
+        common[:4]
+        + [str(tmp_path / "spec2.yaml"), "--quiet", "--no-plots", "--out", str(tmp_path / "c")],
+    )
     assert r3.exit_code in (0, 1)
-    assert read_rows(tmp_path / "c" / "results.csv")[0]["plant.model.theta1"] != rows[0]["plant.model.theta1"]
+    assert (
+        read_rows(tmp_path / "c" / "results.csv")[0]["plant.model.theta1"]
+        != rows[0]["plant.model.theta1"]
+    )
     # a perturbed point is the single run with those plant.model values (the
     # controllers keep model): point 3, and the first that ran to its end
     completed = [x for x in rows if x["state"] == "COMPLETED"]
@@ -455,9 +618,11 @@ def test_samples_do_not_depend_on_the_grid():
     base = config.load_config(FL_FAST)
     alone = sw.points(spec(MC), base)
     gridded = sw.points(spec(MC + "axes: {controller.fl.kp: [1.0, 2.0]}\n"), base)
-    assert [p.inputs["plant.model.theta2"] for p in alone] == \
-        [p.inputs["plant.model.theta2"] for p in gridded[:24]] == \
-        [p.inputs["plant.model.theta2"] for p in gridded[24:]]
+    assert (
+        [p.inputs["plant.model.theta2"] for p in alone]
+        == [p.inputs["plant.model.theta2"] for p in gridded[:24]]
+        == [p.inputs["plant.model.theta2"] for p in gridded[24:]]
+    )
 
 
 # ---- progress and Ctrl-C -------------------------------------------------------------------
@@ -475,8 +640,10 @@ def test_progress_line_shows_done_rate_and_time_left():
 
 
 def test_interrupt_keeps_what_finished():
-    cfgs = [(i, short("pid", "experiment.duration_s=1", "experiment.window_s=[0.5, 1]"))
-            for i in range(12)]
+    cfgs = [
+        (i, short("pid", "experiment.duration_s=1", "experiment.window_s=[0.5, 1]"))
+        for i in range(12)
+    ]
     seen = []
 
     def stop_after_first(got):
@@ -486,8 +653,9 @@ def test_interrupt_keeps_what_finished():
 
     for workers in (1, 2):
         seen.clear()
-        rows, interrupted = sweep_exec.execute(cfgs, workers=workers, size=3, lanes=2,
-                                               on_rows=stop_after_first)
+        rows, interrupted = sweep_exec.execute(
+            cfgs, workers=workers, size=3, lanes=2, on_rows=stop_after_first
+        )
         assert interrupted and 6 <= len(rows)
         if workers == 1:  # in this process nothing runs after the interrupt
             assert len(rows) == 6
@@ -501,13 +669,32 @@ def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(tmp_path, e
     how = ["--workers", "2"]
     if engine == "dask":
         how = ["--scheduler", request.getfixturevalue("dask_cluster").scheduler_address]
-    spec_path = write(tmp_path, "samples: 4000\nseed: 1\n"
-                                "perturb: {plant.model.theta*: {relative: 0.05}}\n")
+    spec_path = write(
+        tmp_path, "samples: 4000\nseed: 1\nperturb: {plant.model.theta*: {relative: 0.05}}\n"
+    )
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "furuta_rt", "sweep", "--config", FL_FAST,
-                             "--spec", spec_path, "--out", str(out), *how,
-                             "--batch-size", "8", "--no-plots"],
-                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "furuta_rt",
+            "sweep",
+            "--config",
+            FL_FAST,
+            "--spec",
+            spec_path,
+            "--out",
+            str(out),
+            *how,
+            "--batch-size",
+            "8",
+            "--no-plots",
+        ],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
     deadline = time.monotonic() + 60
     buf = ""
     while time.monotonic() < deadline:  # wait for the first progress line (10 %)
@@ -535,12 +722,34 @@ def test_batch_allocates_per_experiment_not_per_tick(tmp_path):
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     probe = tmp_path / "alloc_probe_batch"
     csrc = ROOT / "csrc"
-    subprocess.run([cc, "-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-D_GNU_SOURCE",
-                    f"-I{csrc}", str(ROOT / "tests" / "c" / "alloc_probe_batch.c"),
-                    *sorted(str(p) for p in csrc.glob("*.c")), "-lm", "-lpthread", "-ldl", "-lrt",
-                    "-o", str(probe)], check=True)
-    proc = subprocess.run([str(probe)], env={**os.environ, "LD_PRELOAD": str(shim)},
-                          capture_output=True, text=True, timeout=120)
+    subprocess.run(
+        [
+            cc,
+            "-std=c11",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-D_GNU_SOURCE",
+            f"-I{csrc}",
+            str(ROOT / "tests" / "c" / "alloc_probe_batch.c"),
+            *sorted(str(p) for p in csrc.glob("*.c")),
+            "-lm",
+            "-lpthread",
+            "-ldl",
+            "-lrt",
+            "-o",
+            str(probe),
+        ],
+        check=True,
+    )
+    proc = subprocess.run(
+        [str(probe)],
+        env={**os.environ, "LD_PRELOAD": str(shim)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["armed"] == 1
@@ -585,19 +794,38 @@ def test_dask_workers_are_checked_before_any_work(dask_cluster):
 def test_list_valued_keys_as_axes(tmp_path):
     """An axis over a list-valued key (tau_pid's gains): its values in the
     table as written, the figures made, each row its own run."""
-    text = ("set: {experiment.duration_s: 2, experiment.window_s: [1, 2]}\n"
-            "axes:\n  controller.pid.k_pd: [[1.62, 8.1, 0.89, 1.18], [2.0, 9.0, 1.0, 1.3]]\n"
-            "  controller.pid.k_i: [[0.17, 1.75], [0.3, 2.0]]\n")
+    text = (
+        "set: {experiment.duration_s: 2, experiment.window_s: [1, 2]}\n"
+        "axes:\n  controller.pid.k_pd: [[1.62, 8.1, 0.89, 1.18], [2.0, 9.0, 1.0, 1.3]]\n"
+        "  controller.pid.k_i: [[0.17, 1.75], [0.3, 2.0]]\n"
+    )
     out = tmp_path / "out"
-    r = CliRunner().invoke(main, ["sweep", "--config", str(CONFIGS / "paper" / "pid-fast.yaml"),
-                                  "--spec", write(tmp_path, text), "--out", str(out),
-                                  "--workers", "1", "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            "--config",
+            str(CONFIGS / "paper" / "pid-fast.yaml"),
+            "--spec",
+            write(tmp_path, text),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0, r.output
     rows = read_rows(out / "results.csv")
     assert rows[3]["controller.pid.k_pd"] == "[2.0, 9.0, 1.0, 1.3]"
     assert len({x["mav_e"] for x in rows}) == 4
-    cfg = config.load_config(CONFIGS / "paper" / "pid-fast.yaml",
-                             ["experiment.duration_s=2", "experiment.window_s=[1, 2]",
-                              "controller.pid.k_pd=[2.0, 9.0, 1.0, 1.3]",
-                              "controller.pid.k_i=[0.3, 2.0]"])
+    cfg = config.load_config(
+        CONFIGS / "paper" / "pid-fast.yaml",
+        [
+            "experiment.duration_s=2",
+            "experiment.window_s=[1, 2]",
+            "controller.pid.k_pd=[2.0, 9.0, 1.0, 1.3]",
+            "controller.pid.k_i=[0.3, 2.0]",
+        ],
+    )
     assert float(rows[3]["mav_e"]) == experiment.free_run(cfg).indexes["mav_e"]

@@ -12,6 +12,7 @@ keep each window's length t2 - t1 but end it at the duration:
 [max(0, D - (t2 - t1)), D].  Such windows include the transient and their
 numbers are not comparable with the paper's; the report says so.
 """
+
 from __future__ import annotations
 
 import json
@@ -40,9 +41,22 @@ from furuta_rt.study.report.tables import (
 )
 from furuta_rt.study.report.text import report_text
 
-__all__ = ["PAPER_DIR", "CONTROLLERS", "PAPER_TABLE2", "PAPER_TABLE2_PCT", "PAPER_TABLE3",
-           "paper_config", "shrink_window", "run_all", "table2", "table3", "torque_parts",
-           "write_figures", "report_text", "write_report"]
+__all__ = [
+    "PAPER_DIR",
+    "CONTROLLERS",
+    "PAPER_TABLE2",
+    "PAPER_TABLE2_PCT",
+    "PAPER_TABLE3",
+    "paper_config",
+    "shrink_window",
+    "run_all",
+    "table2",
+    "table3",
+    "torque_parts",
+    "write_figures",
+    "report_text",
+    "write_report",
+]
 
 
 def _dump(path: Path, obj: Any) -> Path:
@@ -50,8 +64,11 @@ def _dump(path: Path, obj: Any) -> Path:
     return path
 
 
-def write_report(out_dir: Union[str, Path], duration_s: Optional[float] = None,
-                 omegas: Sequence[float] = (1.0, 2.5)) -> Dict[str, Path]:
+def write_report(
+    out_dir: Union[str, Path],
+    duration_s: Optional[float] = None,
+    omegas: Sequence[float] = (1.0, 2.5),
+) -> Dict[str, Path]:
     """Run the paper's experiments and write tables, figures and report.md into ``out_dir``.
 
     ``duration_s`` overrides the 15 s of the paper configs (windows shrink to
@@ -74,20 +91,33 @@ def write_report(out_dir: Union[str, Path], duration_s: Optional[float] = None,
     paths["table3.json"] = _dump(out / "table3.json", t3)
     (out / "table3.md").write_text(table3_markdown(t3) + "\n")
     paths["table3.md"] = out / "table3.md"
-    paths["analysis.json"] = _dump(out / "analysis.json", {"analysis": an, "torque_parts": {
-        f"omega={om:g}": v for om, v in parts.items()}})
+    paths["analysis.json"] = _dump(
+        out / "analysis.json",
+        {"analysis": an, "torque_parts": {f"omega={om:g}": v for om, v in parts.items()}},
+    )
     if _have_matplotlib():
         paths.update(write_figures(runs, out))
-        note = ("Figures: fig4.png … fig9.png (Figs. 4–9 of the paper, simulated; the index "
-                "window shaded).\n\n" + "\n\n".join(
-                    f"![Fig. {n}](fig{n}.png)" for n in range(4, 10)))
+        note = (
+            "Figures: fig4.png … fig9.png (Figs. 4–9 of the paper, simulated; the index "
+            "window shaded).\n\n" + "\n\n".join(f"![Fig. {n}](fig{n}.png)" for n in range(4, 10))
+        )
     else:
-        note = ("Figures skipped: matplotlib is not installed (install the `[plot]` extra, "
-                "`pip install 'furuta-rt[plot]'`, for fig4.png … fig9.png).")
-    dur = duration_s if duration_s is not None else next(iter(next(iter(cfgs.values())).values()))[
-        "experiment"]["duration_s"]
-    shortened = any(cfgs[om][c]["experiment"]["window_s"] != paper_config(c, om)["experiment"]["window_s"]
-                    for om in cfgs for c in CONTROLLERS)
-    (out / "report.md").write_text(report_text(t2, t3, parts, an, float(dur), shortened, note) + "\n")
+        note = (
+            "Figures skipped: matplotlib is not installed (install the `[plot]` extra, "
+            "`pip install 'furuta-rt[plot]'`, for fig4.png … fig9.png)."
+        )
+    dur = (
+        duration_s
+        if duration_s is not None
+        else next(iter(next(iter(cfgs.values())).values()))["experiment"]["duration_s"]
+    )
+    shortened = any(
+        cfgs[om][c]["experiment"]["window_s"] != paper_config(c, om)["experiment"]["window_s"]
+        for om in cfgs
+        for c in CONTROLLERS
+    )
+    (out / "report.md").write_text(
+        report_text(t2, t3, parts, an, float(dur), shortened, note) + "\n"
+    )
     paths["report.md"] = out / "report.md"
     return paths

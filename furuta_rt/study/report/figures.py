@@ -1,4 +1,5 @@
 """Figs. 4-9 of the paper from the simulated runs (matplotlib, Agg)."""
+
 from __future__ import annotations
 
 import math
@@ -42,13 +43,19 @@ def write_figures(runs: Runs, out_dir: Path) -> Dict[str, Path]:
 
     def shade(ax: Any, om: float, c: str = "fl", label: bool = True) -> None:
         t1, t2 = runs[om][c].indexes["window"]  # the index window
-        ax.axvspan(t1, t2, color="0.85", alpha=0.5, lw=0, zorder=0,
-                   label="index window" if label else None)
+        ax.axvspan(
+            t1, t2, color="0.85", alpha=0.5, lw=0, zorder=0, label="index window" if label else None
+        )
 
     for name, ylabel, get, title in specs:
         if name == "fig6":  # one panel per controller: three noisy traces would cover each other
-            fig, axes = plt.subplots(len(oms), len(CONTROLLERS), figsize=(12, 3.0 * len(oms)),
-                                     squeeze=False, sharey="row")
+            fig, axes = plt.subplots(
+                len(oms),
+                len(CONTROLLERS),
+                figsize=(12, 3.0 * len(oms)),
+                squeeze=False,
+                sharey="row",
+            )
             for row, om in enumerate(oms):
                 for col, c in enumerate(("fl", "ot", "pid")):
                     ax = axes[row, col]
@@ -109,5 +116,3 @@ def write_figures(runs: Runs, out_dir: Path) -> Dict[str, Path]:
     fig.savefig(paths["fig9.png"], dpi=110)
     plt.close(fig)
     return paths
-
-

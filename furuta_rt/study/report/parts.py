@@ -1,5 +1,6 @@
 """What the torque of a run is made of: the part that reaches tau through
 the gains and the part through the Coulomb compensation tanh(beta dq)."""
+
 from __future__ import annotations
 
 import math
@@ -16,8 +17,9 @@ from furuta_rt.study.report.tables import num_or_none
 # ---------------------------------------------------------------------------
 
 
-def _coulomb_part_fl(th: Sequence[float], beta: float, q2: np.ndarray, dq1: np.ndarray,
-                     dq2: np.ndarray) -> np.ndarray:
+def _coulomb_part_fl(
+    th: Sequence[float], beta: float, q2: np.ndarray, dq1: np.ndarray, dq2: np.ndarray
+) -> np.ndarray:
     """The Coulomb compensation in τ_fl (11): (fz1 + fz2)_Coulomb / (−(gz1 + gz2)), fz_C = −M⁻¹ f_c."""
     s, c = np.sin(q2), np.cos(q2)
     m11, m12, m22 = th[0] + th[1] * s * s, th[2] * c, th[3]
@@ -28,7 +30,9 @@ def _coulomb_part_fl(th: Sequence[float], beta: float, q2: np.ndarray, dq1: np.n
     return (fz1 + fz2) / (-analysis.gz_sum(th, q2))
 
 
-def _ot_G_N(th: Sequence[float], ot: Mapping[str, Any], q2: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+def _ot_G_N(
+    th: Sequence[float], ot: Mapping[str, Any], q2: np.ndarray
+) -> Tuple[np.ndarray, np.ndarray]:
     """G(q2), N(q2) of (56)."""
     s, c = np.sin(q2), np.cos(q2)
     th_den = th[1] if ot["variant"] == "printed" else th[3]
@@ -38,8 +42,9 @@ def _ot_G_N(th: Sequence[float], ot: Mapping[str, Any], q2: np.ndarray) -> Tuple
     return G, N
 
 
-def _parts(cfg: Mapping[str, Any], q2: np.ndarray, dq1: np.ndarray,
-           dq2: np.ndarray) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+def _parts(
+    cfg: Mapping[str, Any], q2: np.ndarray, dq1: np.ndarray, dq2: np.ndarray
+) -> Tuple[np.ndarray, Optional[np.ndarray]]:
     """(gain × velocity-estimate part, Coulomb-compensation part or None) of the configured τ."""
     th = params.theta(cfg)
     beta = float(cfg["model"]["beta"])
@@ -53,8 +58,12 @@ def _parts(cfg: Mapping[str, Any], q2: np.ndarray, dq1: np.ndarray,
         ot = ctrl["ot"]
         G, N = _ot_G_N(th, ot, q2)
         c = np.cos(q2)
-        vel = (-ot["k1"] * N * (ot["r_star"] * dq1 + ot["h"] * c * dq2) - N * ot["k3"] * dq2
-               + th[5] * dq1 - G * c * th[6] * dq2)
+        vel = (
+            -ot["k1"] * N * (ot["r_star"] * dq1 + ot["h"] * c * dq2)
+            - N * ot["k3"] * dq2
+            + th[5] * dq1
+            - G * c * th[6] * dq2
+        )
         coul = th[7] * np.tanh(beta * dq1) - G * c * th[8] * np.tanh(beta * dq2)
         return vel, coul
     kd1, kd2 = ctrl["pid"]["k_pd"][2:]
@@ -62,10 +71,14 @@ def _parts(cfg: Mapping[str, Any], q2: np.ndarray, dq1: np.ndarray,
 
 
 PART_NAMES = {
-    "fl": ("((Δ1 + K_p) q̇1 + (Δ2 + K_p) q̇2) / (−(g_z1 + g_z2)) of (9)–(11)",
-           "Coulomb compensation in f_z1 + f_z2 of (11)"),
-    "ot": ("−K1 N (r* q̇1 + h cos q2 q̇2) − K3 N q̇2 + θ6 q̇1 − G cos q2 θ7 q̇2 of (56)",
-           "Coulomb compensation θ8 tanh(β q̇1) − G cos q2 θ9 tanh(β q̇2) of (56)"),
+    "fl": (
+        "((Δ1 + K_p) q̇1 + (Δ2 + K_p) q̇2) / (−(g_z1 + g_z2)) of (9)–(11)",
+        "Coulomb compensation in f_z1 + f_z2 of (11)",
+    ),
+    "ot": (
+        "−K1 N (r* q̇1 + h cos q2 q̇2) − K3 N q̇2 + θ6 q̇1 − G cos q2 θ7 q̇2 of (56)",
+        "Coulomb compensation θ8 tanh(β q̇1) − G cos q2 θ9 tanh(β q̇2) of (56)",
+    ),
     "pid": ("k_d1 q̇1 + k_d2 q̇2 of (49)", None),
 }
 
@@ -105,12 +118,12 @@ def torque_parts(result: experiment.RunResult, cfg: Mapping[str, Any]) -> Dict[s
     step = (2.0 * math.pi / cpr) / T if cpr else 0.0
     vname, cname = PART_NAMES[kind]
     return {
-        "velocity_part": vname, "coulomb_part": cname,
+        "velocity_part": vname,
+        "coulomb_part": cname,
         "rms_tau": rms(rec["tau"][m]),
         "rms_velocity_noise_rad_s": [rms(est[0] - tru[0]), rms(est[1] - tru[1])],
         "rms_noise_through_gains": rms(v_est - v_tru),
         "rms_noise_through_coulomb": None if c_est is None else rms(c_est - c_tru),
-        "count_step_rad_s": step, "beta_times_count_step": float(cfg["model"]["beta"]) * step,
+        "count_step_rad_s": step,
+        "beta_times_count_step": float(cfg["model"]["beta"]) * step,
     }
-
-

@@ -1,5 +1,6 @@
 """The report's swing-up-and-track run: one free-run of fl-fast from the
 hanging pendulum, its figure (swingup.png) and paragraph (`report --swing-up`)."""
+
 from __future__ import annotations
 
 import json
@@ -21,10 +22,18 @@ def demo_config(extra: Tuple[str, ...] = ()) -> Config:
     """The paper's fast tau_fl experiment from the hanging pendulum on the
     rig's encoders (1000 counts/rev) and velocity estimate (50 Hz filtered),
     with the let-down at the end: the report's swing-up-and-track run."""
-    return config.load_config(PAPER_DIR / "fl-fast.yaml", [
-        "arming.mode=swing_up", "plant.counts_per_rev=1000", "velocity.method=filtered",
-        "plant.initial_state.q2_rad=3.1", "plant.initial_state.q1_rad=0.1",
-        "swing_up.let_down=true", *extra])
+    return config.load_config(
+        PAPER_DIR / "fl-fast.yaml",
+        [
+            "arming.mode=swing_up",
+            "plant.counts_per_rev=1000",
+            "velocity.method=filtered",
+            "plant.initial_state.q2_rad=3.1",
+            "plant.initial_state.q1_rad=0.1",
+            "swing_up.let_down=true",
+            *extra,
+        ],
+    )
 
 
 def write_figure(out_dir: Any, cfg: Optional[Config] = None) -> Dict[str, Any]:
@@ -47,13 +56,19 @@ def write_figure(out_dir: Any, cfg: Optional[Config] = None) -> Dict[str, Any]:
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     axes[0].plot(t, r["q1"], label="q1")
     ctrl = (flags & (lib.FR_RECF_SWINGUP | lib.FR_RECF_LETDOWN)) == 0
-    axes[0].plot(t[ctrl & (r["state"] == lib.FR_STATE_ENGAGED)],
-                 r["qd1"][ctrl & (r["state"] == lib.FR_STATE_ENGAGED)], "--", label="q_d1")
+    axes[0].plot(
+        t[ctrl & (r["state"] == lib.FR_STATE_ENGAGED)],
+        r["qd1"][ctrl & (r["state"] == lib.FR_STATE_ENGAGED)],
+        "--",
+        label="q_d1",
+    )
     axes[1].plot(t, r["q2"], label="q2 (0 upright)")
     axes[2].plot(t, r["tau"], label="τ")
     for ax, unit in zip(axes, ("rad", "rad", "N·m")):
-        for mask, color, name in ((flags & lib.FR_RECF_SWINGUP, "tab:orange", "swing-up"),
-                                  (flags & lib.FR_RECF_LETDOWN, "tab:green", "let-down")):
+        for mask, color, name in (
+            (flags & lib.FR_RECF_SWINGUP, "tab:orange", "swing-up"),
+            (flags & lib.FR_RECF_LETDOWN, "tab:green", "let-down"),
+        ):
             idx = np.nonzero(mask)[0]
             if len(idx):
                 ax.axvspan(t[idx[0]], t[idx[-1]], color=color, alpha=0.15, label=name)
@@ -63,9 +78,11 @@ def write_figure(out_dir: Any, cfg: Optional[Config] = None) -> Dict[str, Any]:
         ax.legend(loc="upper right", fontsize=8)
     axes[2].set_xlabel("time since arming [s]")
     tc = s["time_to_catch_s"]
-    axes[0].set_title("fl-fast from hanging: swing-up, catch"
-                      + (f" after {tc:.2f} s" if tc is not None else " (not caught)")
-                      + ", 15 s of tracking, let-down")
+    axes[0].set_title(
+        "fl-fast from hanging: swing-up, catch"
+        + (f" after {tc:.2f} s" if tc is not None else " (not caught)")
+        + ", 15 s of tracking, let-down"
+    )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     png = out / "swingup.png"
@@ -84,11 +101,16 @@ def report_section(s: Dict[str, Any]) -> str:
     """The report's paragraph on the swing-up-and-track run, from its numbers."""
     if not s["caught"]:
         return "fl-fast from hanging (swingup.png): the swing-up did not catch the pendulum."
-    text = (f"fl-fast from hanging (swingup.png, docs/swing-up.md): caught after "
-            f"{s['time_to_catch_s']:.2f} s of swing-up with |q1| <= {s['q1_max_rad']:.2f} rad "
-            f"and |τ| <= {s['tau_max_nm']:.2f} N·m; the 15 s experiment then gave MAV{{e}} = "
-            f"{s['mav_e']:.4f} rad over [{s['window_s'][0]:g}, {s['window_s'][1]:g}] s")
+    text = (
+        f"fl-fast from hanging (swingup.png, docs/swing-up.md): caught after "
+        f"{s['time_to_catch_s']:.2f} s of swing-up with |q1| <= {s['q1_max_rad']:.2f} rad "
+        f"and |τ| <= {s['tau_max_nm']:.2f} N·m; the 15 s experiment then gave MAV{{e}} = "
+        f"{s['mav_e']:.4f} rad over [{s['window_s'][0]:g}, {s['window_s'][1]:g}] s"
+    )
     if "let_down_rested" in s:
-        text += (", and the let-down brought the pendulum to rest" if s["let_down_rested"]
-                 else ", and the let-down timed out")
+        text += (
+            ", and the let-down brought the pendulum to rest"
+            if s["let_down_rested"]
+            else ", and the let-down timed out"
+        )
     return text + "."
