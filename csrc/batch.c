@@ -36,6 +36,7 @@
 
 #include "backend.h"
 #include "loop_internal.h"
+#include "plant_internal.h"
 
 /* ---- the batch plant backend -------------------------------------------------
  * As backend_sim.c without its cross-thread injections (state, pushes,
@@ -87,46 +88,10 @@ static const fr_backend_ops bsim_ops = {
 };
 
 /* ---- the plant, several lanes side by side -----------------------------------
- * The same arithmetic as plant.c (rotate, deriv without the push term,
- * fr_plant_step), per lane and in the same order.  Keep the two in step:
- * tests/study/test_sweep.py holds this to fr_plant_step bit for bit. */
-static inline void rotate(double s, double c, double d, double *so, double *co)
-{
-    double sd, cd;
-    if (fabs(d) > 0.005) {
-        sd = sin(d);
-        cd = cos(d);
-    } else {
-        double d2 = d * d;
-        sd = d * (1.0 + d2 * (-1.0 / 6 + d2 * (1.0 / 120)));
-        cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24 + d2 * (-1.0 / 720)));
-    }
-    *so = s * cd + c * sd;
-    *co = c * cd - s * sd;
-}
-
-static inline void deriv(const fr_plant *pl, const double x[4], double s, double c,
-                         double tau, double dx[4])
-{
-    double fz[2], gz[2];
-    fr_model_fz_gz_sc(&pl->p.model, s, c, x + 2, fz, gz);
-    double u = tau + pl->dist_tau[0];
-    dx[0] = x[2];
-    dx[1] = x[3];
-    dx[2] = fz[0] + gz[0] * u;
-    dx[3] = fz[1] + gz[1] * u;
-}
-
-static double clamp_tau(double tau, double tm)
-{
-    if (tau > tm)
-        tau = tm;
-    else if (tau < -tm)
-        tau = -tm;
-    else if (!(tau == tau))
-        tau = 0.0;
-    return tau;
-}
+ * The same arithmetic as plant.c (plant_internal.h: the rotation, the
+ * derivative without the pendulum's push, the amplifier's clamp), per lane
+ * and in fr_plant_step's order: tests/study/test_sweep.py holds this to
+ * fr_plant_step bit for bit. */
 
 /* m plants with equal substeps and T, no pushes (dist_tau[1] == 0) */
 static void plant_step_lanes(fr_plant *const *pl, const double *tau_in, int m, double T)
@@ -138,43 +103,43 @@ static void plant_step_lanes(fr_plant *const *pl, const double *tau_in, int m, d
     int n = pl[0]->p.substeps;
     double h = T / n, h2 = 0.5 * h, h6 = h / 6.0;
     for (int l = 0; l < m; l++) {
-        tau[l] = clamp_tau(tau_in[l], pl[l]->p.tau_max_nm);
+        tau[l] = fr_plant_clamp_tau(tau_in[l], pl[l]->p.tau_max_nm);
         s[l] = sin(pl[l]->x[1]);
         c[l] = cos(pl[l]->x[1]);
     }
     for (int k = 0; k < n; k++) {
         for (int l = 0; l < m; l++)
-            deriv(pl[l], pl[l]->x, s[l], c[l], tau[l], k1[l]);
+            fr_plant_deriv_arm(pl[l], pl[l]->x, s[l], c[l], tau[l], k1[l]);
         for (int l = 0; l < m; l++) {
             const double *x = pl[l]->x;
             for (int i = 0; i < 4; i++)
                 xt[l][i] = x[i] + h2 * k1[l][i];
-            rotate(s[l], c[l], xt[l][1] - x[1], &st[l], &ct[l]);
+            fr_plant_rotate(s[l], c[l], xt[l][1] - x[1], &st[l], &ct[l]);
         }
         for (int l = 0; l < m; l++)
-            deriv(pl[l], xt[l], st[l], ct[l], tau[l], k2[l]);
+            fr_plant_deriv_arm(pl[l], xt[l], st[l], ct[l], tau[l], k2[l]);
         for (int l = 0; l < m; l++) {
             const double *x = pl[l]->x;
             for (int i = 0; i < 4; i++)
                 xt[l][i] = x[i] + h2 * k2[l][i];
-            rotate(s[l], c[l], xt[l][1] - x[1], &st[l], &ct[l]);
+            fr_plant_rotate(s[l], c[l], xt[l][1] - x[1], &st[l], &ct[l]);
         }
         for (int l = 0; l < m; l++)
-            deriv(pl[l], xt[l], st[l], ct[l], tau[l], k3[l]);
+            fr_plant_deriv_arm(pl[l], xt[l], st[l], ct[l], tau[l], k3[l]);
         for (int l = 0; l < m; l++) {
             const double *x = pl[l]->x;
             for (int i = 0; i < 4; i++)
                 xt[l][i] = x[i] + h * k3[l][i];
-            rotate(s[l], c[l], xt[l][1] - x[1], &st[l], &ct[l]);
+            fr_plant_rotate(s[l], c[l], xt[l][1] - x[1], &st[l], &ct[l]);
         }
         for (int l = 0; l < m; l++)
-            deriv(pl[l], xt[l], st[l], ct[l], tau[l], k4[l]);
+            fr_plant_deriv_arm(pl[l], xt[l], st[l], ct[l], tau[l], k4[l]);
         for (int l = 0; l < m; l++) {
             double *x = pl[l]->x;
             double q2 = x[1];
             for (int i = 0; i < 4; i++)
                 x[i] += h6 * (k1[l][i] + 2.0 * k2[l][i] + 2.0 * k3[l][i] + k4[l][i]);
-            rotate(s[l], c[l], x[1] - q2, &st[l], &ct[l]);
+            fr_plant_rotate(s[l], c[l], x[1] - q2, &st[l], &ct[l]);
             s[l] = st[l];
             c[l] = ct[l];
         }

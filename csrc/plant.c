@@ -4,6 +4,7 @@
 #include <math.h>
 
 #include "furuta.h"
+#include "plant_internal.h"
 
 static const double FR_2PI = 6.28318530717958647692;
 
@@ -22,37 +23,11 @@ int fr_plant_init(fr_plant *pl, const fr_plant_params *p)
     return FR_OK;
 }
 
-/* sin and cos of q + d from those of q, for the small steps of one RK4
- * substep.  For |d| <= 0.005 rad the Taylor series to d^5 and d^6 (the
- * first terms left out, d^7/7! and d^8/8!, are below 3e-18 of sin d and
- * 1e-23): multiplications only, a short dependency chain.  Larger steps
- * (a pendulum beyond 50-100 rad/s at 10 substeps per ms) take libm's. */
-static inline void rotate(double s, double c, double d, double *so, double *co)
-{
-    double sd, cd;
-    if (fabs(d) > 0.005) {
-        sd = sin(d);
-        cd = cos(d);
-    } else {
-        double d2 = d * d;
-        sd = d * (1.0 + d2 * (-1.0 / 6 + d2 * (1.0 / 120)));
-        cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24 + d2 * (-1.0 / 720)));
-    }
-    *so = s * cd + c * sd;
-    *co = c * cd - s * sd;
-}
-
 /* dx/dt for x = [q1 q2 dq1 dq2] with s, c = sin q2, cos q2 */
 static void deriv(const fr_plant *pl, const double x[4], double s, double c, double tau,
                   double dx[4])
 {
-    double fz[2], gz[2];
-    fr_model_fz_gz_sc(&pl->p.model, s, c, x + 2, fz, gz);
-    double u = tau + pl->dist_tau[0];
-    dx[0] = x[2];
-    dx[1] = x[3];
-    dx[2] = fz[0] + gz[0] * u;
-    dx[3] = fz[1] + gz[1] * u;
+    fr_plant_deriv_arm(pl, x, s, c, tau, dx);
     if (pl->dist_tau[1] != 0.0) {
         /* a torque on the pendulum joint: M^-1 [0 d]^T = d [-M12, M11]/det
          * (test pushes only: M from model.c, sin and cos again) */
@@ -66,13 +41,7 @@ static void deriv(const fr_plant *pl, const double x[4], double s, double c, dou
 
 void fr_plant_step(fr_plant *pl, double tau, double T)
 {
-    double tm = pl->p.tau_max_nm;
-    if (tau > tm)
-        tau = tm;
-    else if (tau < -tm)
-        tau = -tm;
-    else if (!(tau == tau))
-        tau = 0.0; /* the amplifier cannot output NaN */
+    tau = fr_plant_clamp_tau(tau, pl->p.tau_max_nm);
 
     int n = pl->p.substeps;
     double h = T / n, h2 = 0.5 * h, h6 = h / 6.0;
@@ -86,20 +55,20 @@ void fr_plant_step(fr_plant *pl, double tau, double T)
         deriv(pl, x, s, c, tau, k1);
         for (int i = 0; i < 4; i++)
             xt[i] = x[i] + h2 * k1[i];
-        rotate(s, c, xt[1] - x[1], &st, &ct);
+        fr_plant_rotate(s, c, xt[1] - x[1], &st, &ct);
         deriv(pl, xt, st, ct, tau, k2);
         for (int i = 0; i < 4; i++)
             xt[i] = x[i] + h2 * k2[i];
-        rotate(s, c, xt[1] - x[1], &st, &ct);
+        fr_plant_rotate(s, c, xt[1] - x[1], &st, &ct);
         deriv(pl, xt, st, ct, tau, k3);
         for (int i = 0; i < 4; i++)
             xt[i] = x[i] + h * k3[i];
-        rotate(s, c, xt[1] - x[1], &st, &ct);
+        fr_plant_rotate(s, c, xt[1] - x[1], &st, &ct);
         deriv(pl, xt, st, ct, tau, k4);
         double q2 = x[1];
         for (int i = 0; i < 4; i++)
             x[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        rotate(s, c, x[1] - q2, &st, &ct);
+        fr_plant_rotate(s, c, x[1] - q2, &st, &ct);
         s = st;
         c = ct;
     }

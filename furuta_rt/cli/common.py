@@ -14,8 +14,11 @@ import click
 
 from furuta_rt import config as cfgmod
 from furuta_rt.config import checks as validate
+from furuta_rt.core import CoreError
 from furuta_rt.runtime import dirs
 from furuta_rt.runtime.client import ClientError
+from furuta_rt.runtime.logs import LogError
+from furuta_rt.runtime.server import ServerError
 
 HINT = (
     "Hint: fix the file or override it with --set KEY.PATH=VALUE; "
@@ -135,10 +138,6 @@ def runtime_errors(what: str) -> Iterator[None]:
     """What can go wrong once a run starts, as a message and exit 1, never a
     traceback: a backend that does not open (a missing /dev/comedi0), a log or
     runtime directory that cannot be written, the RT privileges missing."""
-    from furuta_rt.core import CoreError
-    from furuta_rt.runtime.logs import LogError
-    from furuta_rt.runtime.server import ServerError
-
     try:
         yield
     except (CoreError, LogError, ServerError) as e:

@@ -29,8 +29,8 @@ from typing import Any, Callable, Deque, Dict, List, Optional, Set
 
 from aiohttp import WSMsgType, web
 
-from furuta_rt.core import Ring
-from furuta_rt.runtime import dirs
+from furuta_rt.core import Ring, records
+from furuta_rt.runtime import client, dirs
 from furuta_rt.scope.frames import SIGNALS, FrameBuilder
 
 Config = Dict[str, Any]
@@ -71,7 +71,6 @@ class Source:
     def read(self) -> tuple:
         """(records, lost) observed since the last call; empty while no
         daemon runs."""
-        from furuta_rt.core import records as empty
 
         now = time.monotonic()
         if self.ring is None or now - self.idle_since > 1.0:
@@ -79,11 +78,11 @@ class Source:
                 self._next_open = now + 1.0
                 self._reopen()
             if self.ring is None:
-                return empty(0), 0
+                return records(0), 0
         recs, seen, lost = self.ring.peek_since(self.seen)
         if seen < self.seen:  # a new segment under the same name
             self.seen = 0
-            return empty(0), 0
+            return records(0), 0
         self.seen = seen
         if len(recs):
             self.idle_since = now
@@ -145,7 +144,6 @@ class Scope:
         }
 
     def _socket_status(self) -> Dict[str, Any]:
-        from furuta_rt.runtime import client
 
         return client.request(self.cfg, "status", timeout_s=1.0)["status"]
 

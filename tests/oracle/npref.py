@@ -496,6 +496,7 @@ def run_closed_loop(
     velocity: str = "difference",
     cutoff_hz: Optional[float] = None,
     x0: Optional[ArrayLike] = None,
+    estimator: Optional[Any] = None,
 ) -> Dict[str, FloatArray]:
     """Sampled-data closed loop of the plant (1) and one controller.
 
@@ -505,6 +506,9 @@ def run_closed_loop(
     velocity: "difference" (eq. (60), :class:`DiffRef`) or "filtered"
     (:class:`FilteredDiffRef`, needs ``cutoff_hz``).
     x0: initial true state [q1, q2, dq1, dq2], zero by default.
+    estimator: instead of ``velocity``, an object whose ``step(q_m, tau_prev)``
+    returns (dq_est, the position the controller uses), tau_prev the torque
+    applied over the last period (npref_kalman's Kalman references).
 
     At t_k = k*T, k = 0..N, N = round(duration/T): measure
     q_m = quantize(q(t_k)), estimate dq from q_m, evaluate the reference
@@ -550,26 +554,30 @@ def run_closed_loop(
     rec = {k: np.full(N + 1, np.nan) for k in keys}
 
     x = np.zeros(4) if x0 is None else np.array(x0, dtype=float).reshape(4)
+    tau_prev = 0.0
     for k in range(N + 1):
         t = k * T
         q_true = x[:2]
         q_m = quantize(q_true, counts_per_rev)
-        dq_est = vel.step(q_m)
+        if estimator is None:
+            dq_est, q_c = vel.step(q_m), q_m
+        else:
+            dq_est, q_c = estimator.step(q_m, tau_prev)
         qd1, dqd1, ddqd1 = sine_ref(t, amplitude, omega)
 
         y = math.nan
         if controller == "fl":
             tau, y = tau_fl(
-                th, beta, q_m, dq_est, qd1, dqd1, ddqd1, gn["kp"], gn["delta1"], gn["delta2"]
+                th, beta, q_c, dq_est, qd1, dqd1, ddqd1, gn["kp"], gn["delta1"], gn["delta2"]
             )
         elif controller == "pid":
             assert pid is not None
-            tau = pid.step(q_m, dq_est, qd1, dqd1)
+            tau = pid.step(q_c, dq_est, qd1, dqd1)
         else:
             tau = tau_ot(
                 th,
                 beta,
-                q_m,
+                q_c,
                 dq_est,
                 qd1,
                 dqd1,
@@ -595,6 +603,7 @@ def run_closed_loop(
         rec["ddqd1"][k] = ddqd1
         rec["tau"][k] = tau
         rec["y"][k] = y
+        tau_prev = tau
 
         if k < N:
             x = rk4_step(th, beta, x, tau, T, substeps)

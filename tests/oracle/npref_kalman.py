@@ -212,77 +212,29 @@ def run_closed_loop_kalman(
     ddqd1, tau, y)."""
     th = np.asarray(npref.THETA_PAPER, dtype=float)
     beta = npref.BETA
-    gn = dict(npref.PAPER_GAINS[controller])
     order = 2 if model == "plant" else 3
     a = stiffness(th) if model == "plant" else np.zeros(2)
     K = [gain(T, q[j], counts_per_rev, order, a[j]) for j in range(2)]
     est = KalmanRef(T, K, model, th, beta)
-    pid = npref.PidRef(gn["k_pd"], gn["k_i"], T) if controller == "pid" else None
-    N = int(round(duration / T))
-    keys = (
-        "t",
-        "q1",
-        "q2",
-        "q1_m",
-        "q2_m",
-        "dq1_est",
-        "dq2_est",
-        "qd1",
-        "dqd1",
-        "ddqd1",
-        "tau",
-        "y",
+
+    class Estimate:
+        """npref.run_closed_loop's estimator: the Kalman estimate, and the
+        measured or the filtered position for the controller."""
+
+        def step(self, q_m: Any, tau_prev: float) -> Tuple[Any, Any]:
+            dq_est, q_f = est.step(q_m, 1, tau_prev)
+            return dq_est, q_f if position == "filtered" else q_m
+
+    return npref.run_closed_loop(
+        controller,
+        theta=th,
+        beta=beta,
+        T=T,
+        duration=duration,
+        amplitude=1.0,
+        omega=omega,
+        counts_per_rev=counts_per_rev,
+        substeps=substeps,
+        tau_max=tau_max,
+        estimator=Estimate(),
     )
-    rec = {k: np.full(N + 1, np.nan) for k in keys}
-    x = np.zeros(4)
-    tau_prev = 0.0
-    for k in range(N + 1):
-        t = k * T
-        q_m = npref.quantize(x[:2], counts_per_rev)
-        dq_est, q_f = est.step(q_m, 1, tau_prev)
-        q_c = q_f if position == "filtered" else q_m
-        qd1, dqd1, ddqd1 = npref.sine_ref(t, 1.0, omega)
-        y = math.nan
-        if controller == "fl":
-            tau, y = npref.tau_fl(
-                th, beta, q_c, dq_est, qd1, dqd1, ddqd1, gn["kp"], gn["delta1"], gn["delta2"]
-            )
-        elif controller == "pid":
-            assert pid is not None
-            tau = pid.step(q_c, dq_est, qd1, dqd1)
-        else:
-            tau = npref.tau_ot(
-                th,
-                beta,
-                q_c,
-                dq_est,
-                qd1,
-                dqd1,
-                ddqd1,
-                gn["r_star"],
-                gn["h"],
-                gn["k1"],
-                gn["k2"],
-                gn["k3"],
-                gn.get("variant", "printed"),
-            )
-        tau = min(max(tau, -tau_max), tau_max)
-        for name, v in (
-            ("t", t),
-            ("q1", x[0]),
-            ("q2", x[1]),
-            ("q1_m", q_m[0]),
-            ("q2_m", q_m[1]),
-            ("dq1_est", dq_est[0]),
-            ("dq2_est", dq_est[1]),
-            ("qd1", qd1),
-            ("dqd1", dqd1),
-            ("ddqd1", ddqd1),
-            ("tau", tau),
-            ("y", y),
-        ):
-            rec[name][k] = v
-        tau_prev = tau
-        if k < N:
-            x = npref.rk4_step(th, beta, x, tau, T, substeps)
-    return rec

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 from conftest import ROOT
-from test_daemon import Daemon, Notify, write_cfg
+from daemonhelp import Daemon, Notify, write_cfg
 
 from furuta_rt import config
 from furuta_rt.core import CoreError, Ring

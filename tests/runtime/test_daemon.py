@@ -19,150 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from conftest import CONFIGS, ROOT
+from daemonhelp import BASE, Daemon, Notify, cli, latest_log, write_cfg  # noqa: F401
 
 from furuta_rt.core import lib
 from furuta_rt.runtime import logs
 
 pytestmark = [pytest.mark.rt]
-
-BASE = {
-    "controller": {"kind": "fl"},
-    "reference": {"omega_rad_s": 1.0},
-    "loop": {"require_realtime": False, "ring_capacity": 16384, "priority": 70},
-    # a shared VM can stall the loop for 100+ ms: keep the trips such a stall
-    # can cause out of these tests (the stepped tests cover every limit)
-    "safety": {
-        "max_consecutive_overruns": 0,
-        "heartbeat_timeout_s": 2.0,
-        "jump_limit_rad": 0.0,
-        "dq1_limit_rad_s": 0.0,
-        "dq2_limit_rad_s": 0.0,
-        "q2_limit_rad": 0.75,
-    },
-    "arming": {"catch_hold_s": 0.05},
-    "log": {"flush_interval_s": 0.05},
-}
-
-
-def write_cfg(tmp_path: Path, **over) -> Path:
-    cfg = json.loads(json.dumps(BASE))
-    for k, v in over.items():
-        cfg.setdefault(k, {}).update(v)
-    p = tmp_path / "daemon.yaml"
-    p.write_text(yaml.safe_dump(cfg))
-    return p
-
-
-def cli(
-    *args: str, check: bool = True, timeout: float = 60, env=None
-) -> subprocess.CompletedProcess:
-    proc = subprocess.run(
-        [sys.executable, "-m", "furuta_rt", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=ROOT,
-        env=env,
-    )
-    if check:
-        assert proc.returncode == 0, (args, proc.stdout, proc.stderr)
-    return proc
-
-
-class Notify:
-    """A real NOTIFY_SOCKET, read continuously as systemd does."""
-
-    def __init__(self, tmp_path: Path) -> None:
-        import threading
-
-        self.path = tempfile.mktemp(prefix="notify-", suffix=".sock", dir=tmp_path)
-        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        self.sock.bind(self.path)
-        self.sock.settimeout(0.1)
-        self.messages: list = []
-        self.times: list = []  # monotonic arrival time of each message
-        self._done = False
-        self._t = threading.Thread(target=self._read, daemon=True)
-        self._t.start()
-
-    def _read(self) -> None:
-        while not self._done:
-            try:
-                m = self.sock.recv(4096).decode()
-                self.times.append(time.monotonic())
-                self.messages.append(m)
-            except socket.timeout:
-                continue
-            except OSError:
-                return
-
-    def poll(self) -> list:
-        return list(self.messages)
-
-    def seen(self, field: str) -> bool:
-        return any(field in m.split("\n") for m in self.poll())
-
-    def wait(self, field: str, timeout: float = 30) -> None:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if self.seen(field):
-                return
-            time.sleep(0.02)
-        raise AssertionError(f"no {field} in {self.messages}")
-
-
-class Daemon:
-    def __init__(self, cfg_path: Path, notify: Notify, extra_env=None) -> None:
-        self.cfg = str(cfg_path)
-        env = {
-            **os.environ,
-            "NOTIFY_SOCKET": notify.path,
-            "WATCHDOG_USEC": "1000000",
-            **(extra_env or {}),
-        }
-        self.env = env
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "furuta_rt", "daemon", "--config", self.cfg],
-            cwd=ROOT,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        self.notify = notify
-        try:
-            notify.wait("READY=1")
-        except AssertionError:
-            self.proc.kill()
-            out, err = self.proc.communicate()
-            raise AssertionError(f"daemon did not get ready: {err}")
-
-    def cli(self, *args: str, check: bool = True) -> subprocess.CompletedProcess:
-        return cli(*args, "--config", self.cfg, check=check, env=self.env)
-
-    def status(self) -> dict:
-        return json.loads(self.cli("status", "--json").stdout)
-
-    def wait_state(self, state: str, timeout: float = 15) -> dict:
-        end = time.monotonic() + timeout
-        st = {}
-        while time.monotonic() < end:
-            st = self.status()
-            if st["state"] == state:
-                return st
-            time.sleep(0.05)
-        raise AssertionError(f"state {st.get('state')} != {state}: {st}")
-
-    def stop(self, sig=signal.SIGTERM, timeout: float = 30) -> int:
-        self.proc.send_signal(sig)
-        return self.proc.wait(timeout)
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(10)
 
 
 @pytest.fixture
@@ -177,12 +40,6 @@ def daemon(tmp_path):
     yield start
     for d in made:
         d.kill()
-
-
-def latest_log() -> logs.RunLog:
-    runs = logs.list_runs(os.environ["LOGS_DIRECTORY"])
-    assert runs, "no run log written"
-    return logs.read_run(runs[-1])
 
 
 def test_end_to_end(daemon):

@@ -184,7 +184,7 @@ def test_binary_formats_need_an_output_file(logged):
 
 
 def test_follow_streams_rows_within_100_ms_of_their_tick(tmp_path):
-    from scopehelp import Daemon, write_cfg
+    from scope.scopehelp import Daemon, write_cfg
 
     from furuta_rt.core import Ring
     from furuta_rt.runtime import dirs

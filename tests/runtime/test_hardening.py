@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 from conftest import CONFIGS, ROOT
-from test_daemon import Daemon, Notify, latest_log, write_cfg
+from daemonhelp import Daemon, Notify, latest_log, write_cfg
 
 from furuta_rt import config, params
 from furuta_rt.core import Loop, SimBackend, lib

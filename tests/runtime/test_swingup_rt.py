@@ -183,7 +183,7 @@ def test_daemon_sim_push_falls_back_and_catches_again(tmp_path):
     """The daemon: `arm` swings up, `sim push` knocks the pendulum past the
     fall-back bound, it is swung up and caught again; status and the run
     log show each switch."""
-    from test_daemon import Daemon, Notify, latest_log, write_cfg
+    from daemonhelp import Daemon, Notify, latest_log, write_cfg
 
     d = Daemon(
         write_cfg(
