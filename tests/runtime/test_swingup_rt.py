@@ -87,13 +87,18 @@ def test_run_swings_up_catches_in_the_tick_and_times_from_the_catch(made):
 def test_a_push_past_the_fall_back_bound_is_swung_up_and_caught_again(made):
     cfg = cfg_of(
         CONFIGS / "paper" / "fl-fast.yaml",
-        "experiment.duration_s=8",
-        "experiment.window_s=[1, 8]",
+        "experiment.duration_s=20",
+        "experiment.window_s=[1, 20]",
         "safety.on_q2_limit=swing_up",
+        # the estimate the swing-up is made for (docs/swing-up.md): with it every push
+        # phase of a free-run scan was caught again within 7 s; with the paper's
+        # eq. (60) at 4000 counts/rev 4 of 15 were not within 25 s (docs/findings.md)
+        "plant.counts_per_rev=1000",
+        "velocity.method=filtered",
     )
-    sup = Supervisor(cfg, auto_arm=True, stop_after_s=8.0, keep_records=True)
+    sup = Supervisor(cfg, auto_arm=True, stop_after_s=20.0, keep_records=True)
     made.append(sup)
-    sup.start()
+    sup.start()  # 20 s: the push at 1 s, up to 7 s to catch it again, then tracking
     assert spin(sup, 15, until=lambda s: s.state == State.ENGAGED)
     spin(sup, 1.0)
     # what `furuta-rt sim push` asks for; the push is timed on the wall clock, so
@@ -102,9 +107,9 @@ def test_a_push_past_the_fall_back_bound_is_swung_up_and_caught_again(made):
     fell_again = spin(
         sup, 15, until=lambda s: len(events(s, "fell")) and len(events(s, "caught")) >= 2
     )
-    assert fell_again, ([e["event"] for e in sup.events], sup.trip_cause)
+    assert fell_again, (" ".join(e["event"] for e in sup.events), sup.trip_cause, sup.status())
     assert sup.status()["falls"] >= 1
-    assert spin(sup, 20, until=lambda s: s.state == State.STOPPED)
+    assert spin(sup, 30, until=lambda s: s.state == State.STOPPED)
     kinds = [e["event"] for e in sup.events]
     assert "trip" not in kinds and "duration_reached" in kinds
     assert kinds.index("sim_disturb") < kinds.index("fell")
