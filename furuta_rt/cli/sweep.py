@@ -7,6 +7,7 @@ usage error (exit 2) before any point runs.
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -121,7 +122,7 @@ def sweep(
     The points are the spec's grid (axes, zip) crossed with its seeded
     samples (random, perturb of plant.model.*), each a `run --free-run` of
     the base config with those values.  Exit status 1 if any point failed,
-    130 if interrupted (what finished is written)."""
+    130 if interrupted by Ctrl-C, 143 by SIGTERM (what finished is written)."""
     base = load(config_path, sets)
     try:
         spec = sw.load_spec(spec_path)
@@ -160,15 +161,17 @@ def sweep(
     t0 = time.monotonic()
     good = [(p.index, p.overrides) for p in pts if p.overrides is not None]
     try:
-        done, interrupted = sweep_exec.execute(
-            good,
-            workers=n_workers,
-            client=client,
-            size=batch_size,
-            lanes=lanes,
-            on_rows=on_rows,
-            base=sw.sweep_base(spec, base),
-        )
+        with sweep_exec.stop_on_signals() as stop:
+            done, interrupted = sweep_exec.execute(
+                good,
+                workers=n_workers,
+                client=client,
+                size=batch_size,
+                lanes=lanes,
+                on_rows=on_rows,
+                base=sw.sweep_base(spec, base),
+                stop=stop,
+            )
     finally:
         if client is not None:
             client.close()
@@ -209,9 +212,11 @@ def sweep(
     )
     if interrupted:
         click.echo(
-            "interrupted: the points that finished are written; the rest did not run", err=True
+            f"interrupted ({signal.Signals(stop.signum).name}): the points that finished "
+            "are written; the rest did not run",
+            err=True,
         )
-        sys.exit(130)
+        sys.exit(128 + stop.signum)
     if n_err:
         sys.exit(1)
 

@@ -4,8 +4,16 @@ cluster (``dask.distributed``, the optional extra ``[cluster]``).
 
 A batch is a list of (index, config); its result a list of rows.  A point
 that fails (its parameters rejected by the core, or its batch lost with a
-worker) comes back as a row with its error; a Ctrl-C stops the sweep and
-keeps every row that finished.
+worker) comes back as a row with its error; a Ctrl-C (SIGINT) or a SIGTERM
+stops the sweep and keeps every row that finished.
+
+Why the signals set a flag instead of raising KeyboardInterrupt: the
+interrupt is raised wherever the main thread happens to be, and in
+``concurrent.futures.wait`` that can be between acquiring the futures'
+locks; a lock left held blocks the pool's manager thread on its next
+result, and ``shutdown(wait=True)`` then waits for ever (it hung a Ctrl-C
+test on a loaded machine).  So the engines wait with a short timeout and
+look at the flag; nothing is ever raised inside the library's locking.
 """
 
 from __future__ import annotations
@@ -15,15 +23,18 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from importlib.metadata import version
 from typing import (
     Any,
     Callable,
     Dict,
     Iterable,
+    Iterator,
     List,
     Optional,
     Sequence,
@@ -42,6 +53,7 @@ Item = Tuple[int, Config]
 
 MAX_BATCH = 64
 CONNECT_TIMEOUT_S = 10.0
+POLL_S = 0.1  # how often a waiting engine looks at the stop flag
 
 
 class ExecError(RuntimeError):
@@ -122,6 +134,51 @@ def run_batch(
 
 def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+
+
+# ---- stopping ---------------------------------------------------------------------
+
+
+class Stop:
+    """A request to stop, set by a signal (or by :meth:`request`): nothing
+    new starts, the batches under way finish.  ``signum`` is the signal that
+    asked (0: none), for the exit status 128 + signum."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self.signum = 0
+
+    def request(self, signum: int = signal.SIGINT) -> None:
+        if not self.signum:
+            self.signum = int(signum)
+        self._event.set()
+
+    def is_set(self) -> bool:
+        return self._event.is_set()
+
+    def wait(self, timeout: float) -> bool:
+        return self._event.wait(timeout)
+
+
+@contextmanager
+def stop_on_signals(
+    signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM),
+) -> Iterator[Stop]:
+    """A :class:`Stop` that SIGINT and SIGTERM set while the block runs (the
+    handlers before are put back after).  Off the main thread, where Python
+    cannot install handlers, the Stop is only set by :meth:`Stop.request`."""
+    stop = Stop()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    old = {s: signal.getsignal(s) for s in signals}
+    for s in signals:
+        signal.signal(s, lambda signum, _frame: stop.request(signum))
+    try:
+        yield stop
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 # ---- batching and progress -------------------------------------------------------
@@ -215,10 +272,26 @@ def execute(
     on_rows: Optional[Callable[[List[Tuple[int, Row]]], None]] = None,
     client: Any = None,
     base: Optional[Config] = None,
+    stop: Optional[Stop] = None,
 ) -> Tuple[Dict[int, Row], bool]:
     """Run the items (see :func:`run_batch`); returns ({index: row},
     interrupted).  ``scheduler``: a Dask scheduler address (tcp://HOST:PORT);
-    otherwise ``workers`` processes (1: this process)."""
+    otherwise ``workers`` processes (1: this process).  ``stop``: the caller's
+    stop request (see :func:`stop_on_signals`); without one, SIGINT and
+    SIGTERM stop the work while this runs."""
+    if stop is None:
+        with stop_on_signals() as own:
+            return execute(
+                items,
+                workers=workers,
+                scheduler=scheduler,
+                size=size,
+                lanes=lanes,
+                on_rows=on_rows,
+                client=client,
+                base=base,
+                stop=own,
+            )
     rows: Dict[int, Row] = {}
     n_workers = workers
     if client is None and scheduler:
@@ -232,17 +305,16 @@ def execute(
         if on_rows:
             on_rows(got)
 
-    try:
-        if client is not None:
-            _run_dask(client, bs, lanes, base, take)
-        elif workers <= 1:
-            for b in bs:
-                take(run_batch(b, lanes, base))
-        else:
-            _run_pool(workers, bs, lanes, base, take)
-    except KeyboardInterrupt:
-        return rows, True
-    return rows, False
+    if client is not None:
+        _run_dask(client, bs, lanes, base, take, stop)
+    elif workers <= 1:
+        for b in bs:
+            if stop.is_set():
+                break
+            take(run_batch(b, lanes, base))
+    else:
+        _run_pool(workers, bs, lanes, base, take, stop)
+    return rows, stop.is_set()
 
 
 def _pool_context() -> Any:
@@ -255,6 +327,7 @@ def _run_pool(
     lanes: int,
     base: Optional[Config],
     take: Callable[[List[Tuple[int, Row]]], None],
+    stop: Stop,
 ) -> None:
     """The batches on one pool of worker processes.  A worker that dies
     breaks the pool for every batch not yet finished: those are run again,
@@ -276,25 +349,24 @@ def _run_pool(
         except Exception as e:
             take(lost_rows(futs[f], f"batch failed: {e.__class__.__name__}: {e}"))
 
-    try:
-        pending = set(futs)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                collect(f)
-    except KeyboardInterrupt:
-        # stop: nothing new starts; the batches under way finish (under a
-        # second each) and are kept
+    pending = set(futs)
+    while pending and not stop.is_set():
+        done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+        for f in done:
+            collect(f)
+    if stop.is_set():
+        # nothing new starts; the batches under way finish (under a second
+        # each) and are kept
         for f in futs:
             f.cancel()
         ex.shutdown(wait=True, cancel_futures=True)
         for f in futs:
             if f not in taken and f.done() and not f.cancelled():
                 collect(f)
-        raise
+        return
     ex.shutdown(wait=True)
     if broken:
-        _run_isolated(workers, broken, lanes, base, take)
+        _run_isolated(workers, broken, lanes, base, take, stop)
 
 
 def _run_isolated(
@@ -303,41 +375,40 @@ def _run_isolated(
     lanes: int,
     base: Optional[Config],
     take: Callable[[List[Tuple[int, Row]]], None],
+    stop: Stop,
 ) -> None:
     """Each batch in a fresh process of its own, up to ``workers`` at once."""
     todo = list(bs)
     running: Dict[Any, Tuple[Any, List[Item]]] = {}
-    try:
-        while todo or running:
-            while todo and len(running) < workers:
-                b = todo.pop(0)
-                ex = ProcessPoolExecutor(
-                    max_workers=1, mp_context=_pool_context(), initializer=_ignore_sigint
-                )
-                running[ex.submit(run_batch, b, lanes, base)] = (ex, b)
-            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            for f in done:
-                ex, b = running.pop(f)
-                try:
-                    take(f.result())
-                except BrokenProcessPool:
-                    take(
-                        lost_rows(
-                            b,
-                            "lost: the worker process died running this batch, "
-                            "twice (the other batches ran)",
-                        )
-                    )
-                except Exception as e:
-                    take(lost_rows(b, f"batch failed: {e.__class__.__name__}: {e}"))
-                ex.shutdown(wait=True)
-    except KeyboardInterrupt:
-        for ex, _ in running.values():
-            ex.shutdown(wait=True, cancel_futures=True)
-        for f in running:
-            if f.done() and not f.cancelled() and f.exception() is None:
+    while (todo or running) and not stop.is_set():
+        while todo and len(running) < workers:
+            b = todo.pop(0)
+            ex = ProcessPoolExecutor(
+                max_workers=1, mp_context=_pool_context(), initializer=_ignore_sigint
+            )
+            running[ex.submit(run_batch, b, lanes, base)] = (ex, b)
+        done, _ = wait(list(running), timeout=POLL_S, return_when=FIRST_COMPLETED)
+        for f in done:
+            ex, b = running.pop(f)
+            try:
                 take(f.result())
-        raise
+            except BrokenProcessPool:
+                take(
+                    lost_rows(
+                        b,
+                        "lost: the worker process died running this batch, "
+                        "twice (the other batches ran)",
+                    )
+                )
+            except Exception as e:
+                take(lost_rows(b, f"batch failed: {e.__class__.__name__}: {e}"))
+            ex.shutdown(wait=True)
+    # stopped: the batches under way finish and are kept
+    for ex, _ in running.values():
+        ex.shutdown(wait=True, cancel_futures=True)
+    for f in running:
+        if f.done() and not f.cancelled() and f.exception() is None:
+            take(f.result())
 
 
 def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
@@ -404,14 +475,20 @@ def _run_dask(
     lanes: int,
     base: Optional[Config],
     take: Callable[[List[Tuple[int, Row]]], None],
+    stop: Stop,
 ) -> None:
     from distributed import as_completed
 
     futs = client.map(run_batch, bs, lanes=lanes, base=base, pure=False)
     batch_of = {f.key: b for f, b in zip(futs, bs)}
     taken = set()
-    try:
-        for f in as_completed(futs, loop=client.loop):
+    ac = as_completed(futs, loop=client.loop)
+    while not ac.is_empty() and not stop.is_set():
+        got = ac.next_batch(block=False)
+        if not got:
+            stop.wait(POLL_S)
+            continue
+        for f in got:
             taken.add(f.key)
             try:
                 take(f.result())
@@ -421,12 +498,11 @@ def _run_dask(
                         batch_of[f.key], f"batch failed on the cluster: {e.__class__.__name__}: {e}"
                     )
                 )
-    except KeyboardInterrupt:
+    if stop.is_set():
         client.cancel([f for f in futs if f.status != "finished"])
         for f in futs:
             if f.key not in taken and f.status == "finished":
                 take(f.result())
-        raise
 
 
 def default_workers() -> int:

@@ -646,15 +646,17 @@ def test_interrupt_keeps_what_finished():
     ]
     seen = []
 
-    def stop_after_first(got):
-        seen.append(len(got))
-        if len(seen) == 2:
-            raise KeyboardInterrupt
-
     for workers in (1, 2):
         seen.clear()
+        stop = sweep_exec.Stop()
+
+        def stop_after_first(got, stop=stop):
+            seen.append(len(got))
+            if len(seen) == 2:
+                stop.request()
+
         rows, interrupted = sweep_exec.execute(
-            cfgs, workers=workers, size=3, lanes=2, on_rows=stop_after_first
+            cfgs, workers=workers, size=3, lanes=2, on_rows=stop_after_first, stop=stop
         )
         assert interrupted and 6 <= len(rows)
         if workers == 1:  # in this process nothing runs after the interrupt
@@ -662,10 +664,25 @@ def test_interrupt_keeps_what_finished():
         assert all(r["mav_e"] > 0 for r in rows.values())
 
 
-@pytest.mark.parametrize("engine", ["pool", "dask"])
-def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(tmp_path, engine, request):
-    """Ctrl-C on a real `furuta-rt sweep` process: exit 130, the rows that
-    finished in results.csv, no traceback; on the pool and on Dask."""
+@pytest.mark.parametrize(
+    "engine, sig, times",
+    [
+        ("pool", signal.SIGINT, 1),
+        ("dask", signal.SIGINT, 1),
+        ("pool", signal.SIGTERM, 1),
+        ("pool", signal.SIGINT, 30),
+    ],
+    ids=["pool", "dask", "pool-sigterm", "pool-ctrl-c-held"],
+)
+def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(
+    tmp_path, engine, sig, times, request
+):
+    """Ctrl-C (or a batch system's SIGTERM) on a real `furuta-rt sweep`
+    process: exit 128 + the signal, the rows that finished in results.csv,
+    no traceback and no hang; on the pool and on Dask, and with Ctrl-C held
+    down (30 signals 2 ms apart, arriving while the pool shuts down: a
+    KeyboardInterrupt raised there left a traceback, or a future's lock
+    held and the shutdown waiting for ever)."""
     how = ["--workers", "2"]
     if engine == "dask":
         how = ["--scheduler", request.getfixturevalue("dask_cluster").scheduler_address]
@@ -702,10 +719,14 @@ def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(tmp_path, e
         buf += line
         if "points," in line:
             break
-    proc.send_signal(signal.SIGINT)
+    for k in range(times):
+        if proc.poll() is not None:
+            break
+        proc.send_signal(sig)
+        time.sleep(0.002)
     _, err = proc.communicate(timeout=60)
     err = buf + err
-    assert proc.returncode == 130, err
+    assert proc.returncode == 128 + sig, err
     assert "Traceback" not in err and "interrupted" in err
     rows = read_rows(out / "results.csv")
     assert 0 < len(rows) < 4000
