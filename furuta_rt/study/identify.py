@@ -46,6 +46,7 @@ from furuta_rt.study.regression import (
     fit,
     lambda_filter,
     prediction_error,
+    spoiled_by_gaps,
     zero_phase_lowpass,
 )
 
@@ -227,6 +228,13 @@ class Run:
     source: str = ""
     tau_delay: float = 0.5  # periods from a record's position sample to the middle of
     # its torque's zero-order hold (torque_delay)
+    # the periods the loop missed (overruns), filled in on the tick grid: one
+    # row (index of the first missed sample, how many) per run of them
+    gaps: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+
+    @property
+    def missed(self) -> int:
+        return int(self.gaps[:, 1].sum())
 
 
 def torque_delay(cfg: Config) -> float:
@@ -269,15 +277,37 @@ def run_from_records(
     def col(name: str) -> np.ndarray:
         return np.asarray(recs[name], float)[start:stop]
 
+    t, q1, q2, tau, qd1 = col("t"), col("q1_m"), np.unwrap(col("q2_m")), col("tau"), col("qd1")
+    names = getattr(getattr(recs, "dtype", None), "names", None) or list(recs)
+    gaps = np.zeros((0, 2), np.int64)
+    if "tick" in names and len(t) > 1:
+        k = np.asarray(recs["tick"], np.int64)[start:stop]
+        k = k - k[0]
+        d = np.diff(k) - 1
+        at = np.nonzero(d > 0)[0]
+        if len(at):
+            # The regression's filters take one sample a period.  A missed
+            # period has no record while the plant went on moving: put every
+            # record back on its own tick and fill the missed ones (positions
+            # and the reference by straight lines, the torque held: the DAC
+            # kept the last value written); `regressor` leaves out the rows
+            # that a longer gap's straight line would spoil.
+            grid = np.arange(int(k[-1]) + 1)
+            held = np.searchsorted(k, grid, side="right") - 1
+            t = np.interp(grid, k, t)
+            q1, q2, qd1 = (np.interp(grid, k, x) for x in (q1, q2, qd1))
+            tau = tau[held]
+            gaps = np.stack([k[at] + 1, d[at]], axis=1).astype(np.int64)
     return Run(
-        t=col("t"),
-        q1=col("q1_m"),
-        q2=np.unwrap(col("q2_m")),
-        tau=col("tau"),
-        qd1=col("qd1"),
+        t=t,
+        q1=q1,
+        q2=q2,
+        tau=tau,
+        qd1=qd1,
         tripped=tripped,
         source=source,
         tau_delay=tau_delay,
+        gaps=gaps,
     )
 
 
@@ -319,9 +349,16 @@ def split_run(run: Run) -> Tuple[Run, Run]:
             run.tripped,
             f"{run.source} ({what} half)",
             run.tau_delay,
+            _gaps_in(run.gaps, sl.start or 0, len(run.t) if sl.stop is None else sl.stop),
         )
 
     return part(slice(0, h), "first"), part(slice(h, None), "second")
+
+
+def _gaps_in(gaps: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """The gaps that start in samples [lo, hi), indexed from lo."""
+    keep = (gaps[:, 0] >= lo) & (gaps[:, 0] < hi)
+    return gaps[keep] - np.array([lo, 0], np.int64)
 
 
 #: runs an experiment in real time: config -> (its records, where they were logged)
@@ -385,8 +422,14 @@ def regressor(run: Run, T: float, beta: float, ic: Dict[str, Any]) -> Tuple[np.n
     k0 = int(round(ic["drop_s"] / T))
     k1 = n - k0
     dec = max(1, int(round(0.005 / T)))  # one row per 5 ms: the filtered rows are smooth
-    sl = slice(k0, k1, dec)
-    return Phi1[sl], y1[sl], Phi2[sl]
+    rows = np.arange(k0, max(k0, k1), dec)
+    rows = rows[~spoiled(run, T, ic)[rows]]
+    return Phi1[rows], y1[rows], Phi2[rows]
+
+
+def spoiled(run: Run, T: float, ic: Dict[str, Any]) -> np.ndarray:
+    """The samples whose filtered rows the run's long gaps reach."""
+    return spoiled_by_gaps(run.gaps, len(run.t), T, ic["smooth_hz"], ic["filter_lambda_1_s"])
 
 
 # ---- the whole procedure -------------------------------------------------------------
@@ -431,6 +474,16 @@ def check_run(run: Run, ic: Dict[str, Any], T: float, what: str) -> None:
         raise IdentifyError(
             f"the {what} run ({run.source}) has {len(run.t) * T:.2f} s of engaged "
             f"ticks; at least {need:g} s needed (2 x identify.drop_s + 2 s)"
+        )
+    k0 = int(round(ic["drop_s"] / T))
+    lost = float(spoiled(run, T, ic)[k0 : len(run.t) - k0].sum()) * T
+    if len(run.t) * T - 2 * ic["drop_s"] - lost < 2.0:
+        raise IdentifyError(
+            f"the {what} run ({run.source}) lost {lost:.2f} s of its rows to "
+            f"{len(run.gaps)} stalls of the loop ({run.missed} missed periods, the "
+            f"longest {int(run.gaps[:, 1].max()) * T * 1e3:.0f} ms); under 2 s is left "
+            "to fit. Run it again on a quieter machine (the loop's priority, "
+            "docs/operator.md), or with a longer identify.duration_s"
         )
     dq = 2 * math.pi / 4000
     if np.ptp(run.qd1) < 1e-9 or np.std(run.q1) < 5 * dq or np.std(run.q2) < 5 * dq:
@@ -494,6 +547,8 @@ def _run_info(run: Run) -> Dict[str, Any]:
         "q2_range_rad": [float(np.min(run.q2)), float(np.max(run.q2))],
         "q1_range_rad": [float(np.min(run.q1)), float(np.max(run.q1))],
         "tau_max_nm": float(np.max(np.abs(run.tau))),
+        "missed_periods": run.missed,
+        "stalls": int(len(run.gaps)),
     }
 
 

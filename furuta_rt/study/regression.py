@@ -58,6 +58,26 @@ def lambda_filter(u: np.ndarray, T: float, lam: float) -> np.ndarray:
     return y
 
 
+#: A gap of missed periods up to this long is filled by a straight line and
+#: kept: at 100 rad/s^2 the line is within 1e-4 rad of the arc, a tenth of a
+#: 4000-count encoder's step.  Longer ones spoil the rows around them.
+FILL_MAX_S = 0.003
+
+
+def spoiled_by_gaps(gaps: np.ndarray, n: int, T: float, smooth_hz: float, lam: float) -> np.ndarray:
+    """Which of n samples the filtered rows of a long gap reach (gaps: rows
+    of first missed sample, count): from 1/smooth_hz before it (the zero-
+    phase low-pass reaches both ways) to that plus five time constants of
+    the regression filter (5/lam) after it."""
+    bad = np.zeros(n, bool)
+    pre = int(math.ceil(1.0 / (smooth_hz * T)))
+    post = pre + int(math.ceil(5.0 / (lam * T)))
+    for start, count in gaps:
+        if count * T > FILL_MAX_S + 1e-12:
+            bad[max(0, start - pre) : start + count + post] = True
+    return bad
+
+
 # ---- the fit ------------------------------------------------------------------------
 
 

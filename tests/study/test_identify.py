@@ -19,7 +19,7 @@ from oracle import npref_identify
 
 from furuta_rt import config, params
 from furuta_rt.config import THETA_PAPER
-from furuta_rt.core import ctrl_in_struct, ffi, lib
+from furuta_rt.core import ctrl_in_struct, ffi, lib, trip_name
 from furuta_rt.runtime import logs
 from furuta_rt.study import experiment, identify
 
@@ -219,6 +219,70 @@ def test_fit_agrees_with_an_independent_numpy_fit(runs):
     assert np.all(np.abs(ref["theta"][:5] / TRUE[:5] - 1) < 0.03)
 
 
+def _stalled(recs, blocks):
+    """The records with blocks (first index, length) of ticks taken out: the
+    loop missed those periods (as after a stall of its machine)."""
+    keep = np.ones(len(recs), bool)
+    for a, n in blocks:
+        keep[a : a + n] = False
+    return recs[keep]
+
+
+def test_missed_periods_are_filled_or_left_out(runs):
+    """A loop that missed periods (overruns: no records while the plant moved
+    on) identifies as one that did not: single missed periods are filled on
+    the tick grid, and the rows that a stall of 150 ms spoils are left out
+    (kept, filled by straight lines, they put theta1..theta5 11 % off).
+    Taken together as if they were consecutive, the same records put
+    theta1..theta5 several per cent off."""
+    cfg, (fit_run, val_run) = runs
+    xcfg = identify.excitation_config(cfg, 0)
+    recs = experiment.free_run(xcfg).records
+    a = int(np.nonzero(recs["state"] == lib.FR_STATE_ENGAGED)[0][0])
+    T = cfg["loop"]["period_s"]
+    stalls = [(a + int(s / T), 150) for s in np.linspace(3.0, 17.0, 6)]
+    singles = [(a + k, 1) for k in range(2000, 17000, 97)]
+    stalled = _stalled(recs, stalls + singles)
+    run = identify.run_from_records(stalled, "stalled", trip_name, identify.torque_delay(xcfg))
+    assert run.missed == len(recs) - len(stalled) > 900 and len(run.t) == len(fit_run.t)
+    assert np.allclose(run.t, fit_run.t, rtol=0, atol=1e-9)  # back on the tick grid
+    halves = identify.split_run(run)  # `--from-log` of one run: each half its own gaps
+    assert sum(h.missed for h in halves) == run.missed
+    assert all(np.all(h.gaps[:, 0] < len(h.t)) for h in halves)
+    whole = identify.identify_runs(fit_run, val_run, cfg)
+    res = identify.identify_runs(run, val_run, cfg)
+    assert res.runs["fit"]["missed_periods"] == run.missed
+    for i in range(5):
+        assert res.theta[i] == pytest.approx(whole.theta[i], rel=0.01), f"theta{i + 1}"
+    # what the gaps do when nobody looks at them
+    blind = identify.Run(
+        *(np.asarray(stalled[c], float)[run_slice(stalled)] for c in ("t", "q1_m")),
+        np.unwrap(np.asarray(stalled["q2_m"], float)[run_slice(stalled)]),
+        *(np.asarray(stalled[c], float)[run_slice(stalled)] for c in ("tau", "qd1")),
+        tau_delay=run.tau_delay,
+    )
+    off = identify.identify_runs(blind, val_run, cfg)
+    assert max(abs(off.theta[i] / whole.theta[i] - 1) for i in range(5)) > 0.03
+
+
+def run_slice(recs):
+    eng = np.nonzero(recs["state"] == lib.FR_STATE_ENGAGED)[0]
+    return slice(int(eng[0]), int(eng[-1]) + 1)
+
+
+def test_a_run_stalled_too_often_is_refused(runs):
+    """Stalls that leave under 2 s of rows to fit: refused, saying how many
+    periods the loop missed and what to do."""
+    cfg, (_, val_run) = runs
+    xcfg = identify.excitation_config(cfg, 0)
+    recs = experiment.free_run(xcfg).records
+    a = int(np.nonzero(recs["state"] == lib.FR_STATE_ENGAGED)[0][0])
+    stalled = _stalled(recs, [(a + k, 40) for k in range(1500, 19000, 500)])
+    run = identify.run_from_records(stalled, "stalled", trip_name, identify.torque_delay(xcfg))
+    with pytest.raises(identify.IdentifyError, match=r"stalls of the loop \(\d+ missed periods"):
+        identify.identify_runs(run, val_run, cfg)
+
+
 def test_identified_model_tracks_as_the_true_one(runs, capsys):
     cfg, (fit_run, val_run) = runs
     res = identify.identify_runs(fit_run, val_run, cfg)
@@ -362,13 +426,15 @@ def test_ill_conditioned_fit(tmp_path):
 def test_identify_on_the_simulated_board_in_real_time(tmp_path):
     """The hardware path: both runs through the supervisor's arming (the
     catch window around the hanging position) on the simulated board in
-    real time, 4.5 s each (limits that a shared VM's stalls could trip are
-    off, as in the other real-time tests)."""
+    real time, 5 s each (limits that a shared VM's stalls could trip are
+    off, as in the other real-time tests; 0.5 s dropped at each end leaves
+    room for the rows a stall of the VM spoils)."""
     js = tmp_path / "id.json"
     sets = [
         "plant.model.theta1=0.077",
         "plant.model.theta5=0.66",
-        "identify.duration_s=4.5",
+        "identify.duration_s=5",
+        "identify.drop_s=0.5",
         "safety.tau_max_nm=1",
         "safety.max_consecutive_overruns=0",
         "safety.jump_limit_rad=0",
@@ -385,7 +451,8 @@ def test_identify_on_the_simulated_board_in_real_time(tmp_path):
     assert proc.returncode == 0, proc.stderr
     d = json.loads(js.read_text())
     assert d["runs"]["fit"]["source"].endswith(".frlog")  # a real-time run with its run log
-    assert d["theta"][0] == pytest.approx(0.077, rel=0.05)
+    missed = {k: d["runs"][k]["missed_periods"] for k in ("fit", "validation")}
+    assert d["theta"][0] == pytest.approx(0.077, rel=0.05), f"missed periods: {missed}"
     assert d["theta"][4] == pytest.approx(0.66, rel=0.05)
     # the two run logs identify the same, from the log directory by name
     names = [p.name for p in logs.list_runs(logs_dir())][-2:]
