@@ -160,8 +160,11 @@ def sweep(
 
     t0 = time.monotonic()
     good = [(p.index, p.overrides) for p in pts if p.overrides is not None]
-    try:
-        with sweep_exec.stop_on_signals() as stop:
+    # The signals set the stop flag from the start of the work to the exit: a
+    # Ctrl-C (or another one) while the results are written does not cut the
+    # writing short, nor one that arrives as the process exits its status.
+    with sweep_exec.stop_on_signals(restore=False) as stop:
+        try:
             done, interrupted = sweep_exec.execute(
                 good,
                 workers=n_workers,
@@ -172,53 +175,53 @@ def sweep(
                 base=sw.sweep_base(spec, base),
                 stop=stop,
             )
-    finally:
-        if client is not None:
-            client.close()
-    progress.close()
-    wall = time.monotonic() - t0
-    rows.update(done)
-    table = []
-    for p in pts:
-        if p.index in rows:
-            table.append({"point": p.index, **p.inputs, **_blank_outputs(), **rows[p.index]})
-    out = Path(out_dir)
-    try:
-        files = sweep_out.write_all(
-            out,
-            spec,
-            table,
-            config_path,
-            len(pts),
-            interrupted,
-            wall,
-            engine,
-            plots=not no_plots,
-            warn=lambda m: click.echo(f"warning: {m}", err=True),
-        )
-    except OSError as e:
-        raise click.ClickException(
-            f"cannot write the results to {out}: {e.strerror or e}; "
-            "give --out a directory you may write"
-        ) from None
-    n_err = sum(1 for r in table if r.get("error"))
-    click.echo(
-        f"{len(table)} of {len(pts)} points in {wall:.1f} s "
-        f"({len(table) / wall if wall > 0 else math.inf:.1f}/s), {n_err} with errors -> "
-        f"{files['csv']}"
-        + (f", {files['parquet']}" if files["parquet"] else "")
-        + f", {files['summary']}",
-        err=True,
-    )
-    if interrupted:
+        finally:
+            if client is not None:
+                client.close()
+        progress.close()
+        wall = time.monotonic() - t0
+        rows.update(done)
+        table = []
+        for p in pts:
+            if p.index in rows:
+                table.append({"point": p.index, **p.inputs, **_blank_outputs(), **rows[p.index]})
+        out = Path(out_dir)
+        try:
+            files = sweep_out.write_all(
+                out,
+                spec,
+                table,
+                config_path,
+                len(pts),
+                interrupted,
+                wall,
+                engine,
+                plots=not no_plots,
+                warn=lambda m: click.echo(f"warning: {m}", err=True),
+            )
+        except OSError as e:
+            raise click.ClickException(
+                f"cannot write the results to {out}: {e.strerror or e}; "
+                "give --out a directory you may write"
+            ) from None
+        n_err = sum(1 for r in table if r.get("error"))
         click.echo(
-            f"interrupted ({signal.Signals(stop.signum).name}): the points that finished "
-            "are written; the rest did not run",
+            f"{len(table)} of {len(pts)} points in {wall:.1f} s "
+            f"({len(table) / wall if wall > 0 else math.inf:.1f}/s), {n_err} with errors -> "
+            f"{files['csv']}"
+            + (f", {files['parquet']}" if files["parquet"] else "")
+            + f", {files['summary']}",
             err=True,
         )
-        sys.exit(128 + stop.signum)
-    if n_err:
-        sys.exit(1)
+        if interrupted:
+            click.echo(
+                f"interrupted ({signal.Signals(stop.signum).name}): the points that finished "
+                "are written; the rest did not run",
+                err=True,
+            )
+            sys.exit(128 + stop.signum)
+        if n_err:
+            sys.exit(1)
 
 
 def _blank_outputs() -> Dict[str, Any]:

@@ -132,8 +132,13 @@ def run_batch(
     return out
 
 
-def _ignore_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+def _worker_signals() -> None:
+    """A pool worker ignores Ctrl-C and SIGTERM (sent to the whole process
+    group by a terminal or a batch system): the parent stops the pool, and
+    the batch under way finishes and is kept.  A worker whose parent died
+    exits at its next read of the pool's queue."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 # ---- stopping ---------------------------------------------------------------------
@@ -142,31 +147,38 @@ def _ignore_sigint() -> None:
 class Stop:
     """A request to stop, set by a signal (or by :meth:`request`): nothing
     new starts, the batches under way finish.  ``signum`` is the signal that
-    asked (0: none), for the exit status 128 + signum."""
+    asked (0: none), for the exit status 128 + signum.
+
+    Plain attributes, no lock: a Python signal handler runs in the main
+    thread between any two bytecodes, also inside another handler (Ctrl-C
+    held down), and one that took a lock the interrupted code held (a
+    threading.Event's, say) would wait for ever."""
 
     def __init__(self) -> None:
-        self._event = threading.Event()
         self.signum = 0
+        self._set = False
 
     def request(self, signum: int = signal.SIGINT) -> None:
-        if not self.signum:
+        if not self._set:
             self.signum = int(signum)
-        self._event.set()
+        self._set = True
 
     def is_set(self) -> bool:
-        return self._event.is_set()
-
-    def wait(self, timeout: float) -> bool:
-        return self._event.wait(timeout)
+        return self._set
 
 
 @contextmanager
 def stop_on_signals(
-    signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM),
+    signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM), restore: bool = True
 ) -> Iterator[Stop]:
-    """A :class:`Stop` that SIGINT and SIGTERM set while the block runs (the
-    handlers before are put back after).  Off the main thread, where Python
-    cannot install handlers, the Stop is only set by :meth:`Stop.request`."""
+    """A :class:`Stop` that SIGINT and SIGTERM set while the block runs; the
+    handlers before are put back after, or with ``restore`` False the
+    signals are ignored from then on (a command about to exit: a Ctrl-C
+    still arriving changes nothing; a Python handler left in place would be
+    reset to the default one as the interpreter finalises, and that signal
+    would kill the process after all).
+    Off the main thread, where Python cannot install handlers, the Stop is
+    only set by :meth:`Stop.request`."""
     stop = Stop()
     if threading.current_thread() is not threading.main_thread():
         yield stop
@@ -178,7 +190,7 @@ def stop_on_signals(
         yield stop
     finally:
         for s, h in old.items():
-            signal.signal(s, h)
+            signal.signal(s, h if restore else signal.SIG_IGN)
 
 
 # ---- batching and progress -------------------------------------------------------
@@ -334,7 +346,7 @@ def _run_pool(
     each in a process of its own (so a batch that kills its process again
     loses only its own rows)."""
     ex = ProcessPoolExecutor(
-        max_workers=workers, mp_context=_pool_context(), initializer=_ignore_sigint
+        max_workers=workers, mp_context=_pool_context(), initializer=_worker_signals
     )
     futs = {ex.submit(run_batch, b, lanes, base): b for b in bs}
     taken = set()
@@ -384,7 +396,7 @@ def _run_isolated(
         while todo and len(running) < workers:
             b = todo.pop(0)
             ex = ProcessPoolExecutor(
-                max_workers=1, mp_context=_pool_context(), initializer=_ignore_sigint
+                max_workers=1, mp_context=_pool_context(), initializer=_worker_signals
             )
             running[ex.submit(run_batch, b, lanes, base)] = (ex, b)
         done, _ = wait(list(running), timeout=POLL_S, return_when=FIRST_COMPLETED)
@@ -486,7 +498,7 @@ def _run_dask(
     while not ac.is_empty() and not stop.is_set():
         got = ac.next_batch(block=False)
         if not got:
-            stop.wait(POLL_S)
+            time.sleep(POLL_S / 10)  # a result is taken within 10 ms of its end
             continue
         for f in got:
             taken.add(f.key)

@@ -670,7 +670,7 @@ def test_interrupt_keeps_what_finished():
         ("pool", signal.SIGINT, 1),
         ("dask", signal.SIGINT, 1),
         ("pool", signal.SIGTERM, 1),
-        ("pool", signal.SIGINT, 30),
+        ("pool", signal.SIGINT, 1000),
     ],
     ids=["pool", "dask", "pool-sigterm", "pool-ctrl-c-held"],
 )
@@ -680,9 +680,11 @@ def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(
     """Ctrl-C (or a batch system's SIGTERM) on a real `furuta-rt sweep`
     process: exit 128 + the signal, the rows that finished in results.csv,
     no traceback and no hang; on the pool and on Dask, and with Ctrl-C held
-    down (30 signals 2 ms apart, arriving while the pool shuts down: a
-    KeyboardInterrupt raised there left a traceback, or a future's lock
-    held and the shutdown waiting for ever)."""
+    down (up to 1000 signals 0.5 ms apart, until it exits: a
+    KeyboardInterrupt raised in the pool's locking left a future's lock held
+    and the shutdown waiting for ever; a handler that took a lock, as
+    threading.Event.set does, deadlocked when a second signal ran it inside
+    the first)."""
     how = ["--workers", "2"]
     if engine == "dask":
         how = ["--scheduler", request.getfixturevalue("dask_cluster").scheduler_address]
@@ -711,6 +713,7 @@ def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(
         stdout=subprocess.PIPE,
         text=True,
         cwd=ROOT,
+        start_new_session=True,  # its own process group, as a batch job's
     )
     deadline = time.monotonic() + 60
     buf = ""
@@ -722,8 +725,11 @@ def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(
     for k in range(times):
         if proc.poll() is not None:
             break
-        proc.send_signal(sig)
-        time.sleep(0.002)
+        if sig == signal.SIGTERM:  # a batch system signals the whole job
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+        time.sleep(0.0005)
     _, err = proc.communicate(timeout=60)
     err = buf + err
     assert proc.returncode == 128 + sig, err
