@@ -220,11 +220,14 @@ class ControlServer:
             # while; clients that all just connected share a few more slots
             now = time.monotonic()
             idle = [o for o in active if not o.outbuf and now - o.last_active > self.EVICT_IDLE_S]
-            if idle:
-                victim = min(idle, key=lambda o: o.last_active)
-                self.evicted += 1
-                self._drop(victim)
-                active.remove(victim)
+            for victim in sorted(idle, key=lambda o: o.last_active):
+                if self._idle_indeed(victim):
+                    self.evicted += 1
+                    self._drop(victim)
+                    active.remove(victim)
+                    break
+                if victim.sock not in self.conns or victim.close_when_sent:
+                    active.remove(victim)  # it left, or was answered for good
         self.conns[sock] = c
         self.sel.register(sock, selectors.EVENT_READ)
         if not allowed:
@@ -247,6 +250,19 @@ class ControlServer:
                 },
                 close=True,
             )
+        return True
+
+    def _idle_indeed(self, c: Conn) -> bool:
+        """Idle as the server saw it; is it still, once what the client sent
+        and this server has not read yet is read?  (A busy server reads late:
+        closing a connection whose request waits unread resets its client.)
+        A complete request found is answered now."""
+        self._recv(c)
+        if c.sock not in self.conns:
+            return False
+        if b"\n" in c.inbuf or c.read_closed:
+            self._serve(c)
+            return False
         return True
 
     def _recv(self, c: Conn) -> None:

@@ -327,6 +327,44 @@ def test_an_idle_client_is_closed_after_the_timeout(tmp_path):
         st.close()
 
 
+def test_a_client_whose_request_waits_unread_is_not_evicted(tmp_path):
+    """MAX_CLIENTS connections, idle for longer than EVICT_IDLE_S as the
+    server saw them, then one more connects and only then do they send their
+    requests (a busy server, which has not read them yet): every one is
+    answered, none evicted.  (Eviction by the server's view alone closed
+    connections whose request waited unread, and their clients saw
+    "Connection reset by peer": 91 of 200 in a CI run on a loaded VM.)"""
+    path = tmp_path / "run" / "control.sock"
+    srv = ControlServer(
+        path, Access(config.defaults()), lambda r: {"ok": True, "status": {"state": "DISARMED"}}
+    )
+    socks = []
+    try:
+        for _ in range(ControlServer.MAX_CLIENTS):
+            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            s.connect(str(path))
+            socks.append(s)
+        for _ in range(4):
+            srv.poll(0.0)
+        assert len(srv.conns) == ControlServer.MAX_CLIENTS
+        time.sleep(ControlServer.EVICT_IDLE_S + 0.1)
+        late = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        late.connect(str(path))
+        socks.append(late)
+        for s in socks:
+            s.sendall(b'{"cmd": "status"}\n')
+        for _ in range(20):
+            srv.poll(0.01)
+        for s in socks:
+            s.settimeout(2)
+            assert json.loads(s.makefile("rb").readline())["ok"] is True
+        assert srv.evicted == 0
+    finally:
+        for s in socks:
+            s.close()
+        srv.close()
+
+
 def test_two_hundred_concurrent_clients_are_all_answered(tmp_path):
     st = ServerThread(tmp_path / "run" / "control.sock")
     results: list = []
