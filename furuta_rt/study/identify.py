@@ -47,6 +47,7 @@ from furuta_rt.study.regression import (
     lambda_filter,
     prediction_error,
     spoiled_by_gaps,
+    tick_grid,
     zero_phase_lowpass,
 )
 
@@ -234,7 +235,10 @@ class Run:
 
     @property
     def missed(self) -> int:
-        return int(self.gaps[:, 1].sum())
+        """Missed periods within this run (a half's gaps may reach past it)."""
+        lo = np.maximum(self.gaps[:, 0], 0)
+        hi = np.minimum(self.gaps[:, 0] + self.gaps[:, 1], len(self.t))
+        return int(np.maximum(hi - lo, 0).sum())
 
 
 def torque_delay(cfg: Config) -> float:
@@ -282,22 +286,19 @@ def run_from_records(
     gaps = np.zeros((0, 2), np.int64)
     if "tick" in names and len(t) > 1:
         k = np.asarray(recs["tick"], np.int64)[start:stop]
-        k = k - k[0]
-        d = np.diff(k) - 1
-        at = np.nonzero(d > 0)[0]
-        if len(at):
+        # with io: combined (tau_delay 1.5) a record's encoders were read at
+        # the previous record's tick (loop.c: samples_at_write)
+        grid, kq, held, gaps = tick_grid(k - k[0], at_write=tau_delay > 1.0)
+        if len(gaps):
             # The regression's filters take one sample a period.  A missed
             # period has no record while the plant went on moving: put every
             # record back on its own tick and fill the missed ones (positions
             # and the reference by straight lines, the torque held: the DAC
             # kept the last value written); `regressor` leaves out the rows
             # that a longer gap's straight line would spoil.
-            grid = np.arange(int(k[-1]) + 1)
-            held = np.searchsorted(k, grid, side="right") - 1
-            t = np.interp(grid, k, t)
-            q1, q2, qd1 = (np.interp(grid, k, x) for x in (q1, q2, qd1))
+            t, qd1 = (np.interp(grid, k - k[0], x) for x in (t, qd1))
+            q1, q2 = (np.interp(grid, kq, x) for x in (q1, q2))
             tau = tau[held]
-            gaps = np.stack([k[at] + 1, d[at]], axis=1).astype(np.int64)
     return Run(
         t=t,
         q1=q1,
@@ -356,9 +357,9 @@ def split_run(run: Run) -> Tuple[Run, Run]:
 
 
 def _gaps_in(gaps: np.ndarray, lo: int, hi: int) -> np.ndarray:
-    """The gaps that start in samples [lo, hi), indexed from lo."""
-    keep = (gaps[:, 0] >= lo) & (gaps[:, 0] < hi)
-    return gaps[keep] - np.array([lo, 0], np.int64)
+    """Every gap, indexed from lo: one before or after [lo, hi) still spoils
+    the rows its filtered values reach inside it."""
+    return gaps - np.array([lo, 0], np.int64)
 
 
 #: runs an experiment in real time: config -> (its records, where they were logged)
@@ -481,7 +482,7 @@ def check_run(run: Run, ic: Dict[str, Any], T: float, what: str) -> None:
         raise IdentifyError(
             f"the {what} run ({run.source}) lost {lost:.2f} s of its rows to "
             f"{len(run.gaps)} stalls of the loop ({run.missed} missed periods, the "
-            f"longest {int(run.gaps[:, 1].max()) * T * 1e3:.0f} ms); under 2 s is left "
+            f"longest {int(run.gaps[:, 1].max(initial=0)) * T * 1e3:.0f} ms); under 2 s is left "
             "to fit. Run it again on a quieter machine (the loop's priority, "
             "docs/operator.md), or with a longer identify.duration_s"
         )

@@ -64,6 +64,23 @@ def lambda_filter(u: np.ndarray, T: float, lam: float) -> np.ndarray:
 FILL_MAX_S = 0.003
 
 
+def tick_grid(
+    k: np.ndarray, at_write: bool = False
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Records at ticks k (from 0, rising) on the grid of every tick:
+    (grid, the grid index each record's positions were sampled at, the
+    record whose torque was held at each grid tick, the gaps: rows of
+    (first missed tick, how many)).  ``at_write``: a record's positions were
+    read at the previous record's tick (Sensoray io: combined)."""
+    grid = np.arange(int(k[-1]) + 1)
+    kq = np.r_[k[0], k[:-1] + 1] if at_write else k
+    held = np.searchsorted(k, grid, side="right") - 1
+    d = np.diff(k) - 1
+    at = np.nonzero(d > 0)[0]
+    gaps = np.stack([k[at] + 1, d[at]], axis=1).astype(np.int64).reshape(-1, 2)
+    return grid, kq, held, gaps
+
+
 def spoiled_by_gaps(gaps: np.ndarray, n: int, T: float, smooth_hz: float, lam: float) -> np.ndarray:
     """Which of n samples the filtered rows of a long gap reach (gaps: rows
     of first missed sample, count): from 1/smooth_hz before it (the zero-
@@ -72,9 +89,9 @@ def spoiled_by_gaps(gaps: np.ndarray, n: int, T: float, smooth_hz: float, lam: f
     bad = np.zeros(n, bool)
     pre = int(math.ceil(1.0 / (smooth_hz * T)))
     post = pre + int(math.ceil(5.0 / (lam * T)))
-    for start, count in gaps:
+    for start, count in gaps:  # a start outside [0, n): a gap beyond this part of a run
         if count * T > FILL_MAX_S + 1e-12:
-            bad[max(0, start - pre) : start + count + post] = True
+            bad[max(0, start - pre) : max(0, start + count + post)] = True
     return bad
 
 

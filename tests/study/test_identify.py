@@ -21,7 +21,7 @@ from furuta_rt import config, params
 from furuta_rt.config import THETA_PAPER
 from furuta_rt.core import ctrl_in_struct, ffi, lib, trip_name
 from furuta_rt.runtime import logs
-from furuta_rt.study import experiment, identify
+from furuta_rt.study import experiment, identify, regression
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"
 #: the perturbed rig: every theta off Table I by 20-30 %, both signs
@@ -241,14 +241,19 @@ def test_missed_periods_are_filled_or_left_out(runs):
     a = int(np.nonzero(recs["state"] == lib.FR_STATE_ENGAGED)[0][0])
     T = cfg["loop"]["period_s"]
     stalls = [(a + int(s / T), 150) for s in np.linspace(3.0, 17.0, 6)]
+    stalls.append((a + int(9.95 / T), 100))  # across the middle, where --from-log splits
     singles = [(a + k, 1) for k in range(2000, 17000, 97)]
     stalled = _stalled(recs, stalls + singles)
     run = identify.run_from_records(stalled, "stalled", trip_name, identify.torque_delay(xcfg))
-    assert run.missed == len(recs) - len(stalled) > 900 and len(run.t) == len(fit_run.t)
+    assert run.missed == len(recs) - len(stalled) > 1000 and len(run.t) == len(fit_run.t)
     assert np.allclose(run.t, fit_run.t, rtol=0, atol=1e-9)  # back on the tick grid
     halves = identify.split_run(run)  # `--from-log` of one run: each half its own gaps
     assert sum(h.missed for h in halves) == run.missed
-    assert all(np.all(h.gaps[:, 0] < len(h.t)) for h in halves)
+    ic = cfg["identify"]
+    whole_mask = identify.spoiled(run, T, ic)
+    n0 = len(halves[0].t)
+    for h, part in zip(halves, (whole_mask[:n0], whole_mask[n0:])):
+        assert np.array_equal(identify.spoiled(h, T, ic), part)  # a gap near the split too
     whole = identify.identify_runs(fit_run, val_run, cfg)
     res = identify.identify_runs(run, val_run, cfg)
     assert res.runs["fit"]["missed_periods"] == run.missed
@@ -263,6 +268,21 @@ def test_missed_periods_are_filled_or_left_out(runs):
     )
     off = identify.identify_runs(blind, val_run, cfg)
     assert max(abs(off.theta[i] / whole.theta[i] - 1) for i in range(5)) > 0.03
+
+
+def test_the_tick_grid_of_records_that_missed_periods():
+    """Ticks 0 1 2 5 6: ticks 3 and 4 were missed.  The torque of tick 2 was
+    held through them; with io: combined a record's encoders were read with
+    the previous record's DAC write, so the record of tick 5 holds positions
+    of tick 2's write: grid index 3 (one period after tick 2, as every
+    record's positions sit one period after their reading)."""
+    grid, kq, held, gaps = regression.tick_grid(np.array([0, 1, 2, 5, 6]))
+    assert list(grid) == [0, 1, 2, 3, 4, 5, 6] and list(kq) == [0, 1, 2, 5, 6]
+    assert list(held) == [0, 1, 2, 2, 2, 3, 4] and gaps.tolist() == [[3, 2]]
+    _, kq, _, _ = regression.tick_grid(np.array([0, 1, 2, 5, 6]), at_write=True)
+    assert list(kq) == [0, 1, 2, 3, 6]
+    _, _, _, none = regression.tick_grid(np.arange(5))
+    assert none.shape == (0, 2)
 
 
 def run_slice(recs):
