@@ -227,7 +227,9 @@ class ControlServer:
                     active.remove(victim)
                     break
                 if victim.sock not in self.conns or victim.close_when_sent:
-                    active.remove(victim)  # it left, or was answered for good
+                    active.remove(victim)  # it left, or was answered for good:
+                    if len(active) < self.MAX_CLIENTS:
+                        break  # that made the room
         self.conns[sock] = c
         self.sel.register(sock, selectors.EVENT_READ)
         if not allowed:
@@ -258,8 +260,8 @@ class ControlServer:
         closing a connection whose request waits unread resets its client.)
         A complete request found is answered now."""
         self._recv(c)
-        if c.sock not in self.conns:
-            return False
+        if c.sock not in self.conns or c.close_when_sent:
+            return False  # gone, or refused ("too large") and answered
         if b"\n" in c.inbuf or c.read_closed:
             self._serve(c)
             return False

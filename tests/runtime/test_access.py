@@ -365,6 +365,37 @@ def test_a_client_whose_request_waits_unread_is_not_evicted(tmp_path):
         srv.close()
 
 
+def test_a_client_that_left_makes_the_room_and_nobody_is_evicted(tmp_path):
+    """MAX_CLIENTS idle connections, the oldest of which has hung up unseen:
+    a newcomer takes its place, and no client that is still there is cut off."""
+    path = tmp_path / "run" / "control.sock"
+    srv = ControlServer(
+        path, Access(config.defaults()), lambda r: {"ok": True, "status": {"state": "DISARMED"}}
+    )
+    socks = []
+    try:
+        for _ in range(ControlServer.MAX_CLIENTS):
+            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            s.connect(str(path))
+            socks.append(s)
+            srv.poll(0.0)  # accepted one by one: the first is the oldest
+        time.sleep(ControlServer.EVICT_IDLE_S + 0.1)
+        socks.pop(0).close()
+        late = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        late.connect(str(path))
+        late.sendall(b'{"cmd": "status"}\n')
+        socks.append(late)
+        for _ in range(10):
+            srv.poll(0.01)
+        late.settimeout(2)
+        assert json.loads(late.makefile("rb").readline())["ok"] is True
+        assert srv.evicted == 0 and len(srv.conns) == ControlServer.MAX_CLIENTS
+    finally:
+        for s in socks:
+            s.close()
+        srv.close()
+
+
 def test_two_hundred_concurrent_clients_are_all_answered(tmp_path):
     st = ServerThread(tmp_path / "run" / "control.sock")
     results: list = []
