@@ -1,5 +1,5 @@
 """python -m furuta_rt: the command line."""
 
-from furuta_rt.cli import main
+from furuta_rt.cli import entry
 
-main()
+entry()

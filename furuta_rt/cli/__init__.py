@@ -10,6 +10,7 @@ from furuta_rt.cli import (
     analysis,
     check,
     commission,
+    common,
     configcmd,
     control,
     logs,
@@ -50,5 +51,12 @@ for _cmd in (
     main.add_command(_cmd)
 check.hw.add_command(commission.calibrate)
 
-if __name__ == "__main__":  # pragma: no cover
+
+def entry() -> None:
+    """The console script and `python -m furuta_rt`: the command as a process."""
+    common.AS_COMMAND = True
     main()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    entry()

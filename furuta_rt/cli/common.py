@@ -20,6 +20,12 @@ from furuta_rt.runtime.client import ClientError
 from furuta_rt.runtime.logs import LogError
 from furuta_rt.runtime.server import ServerError
 
+#: True when this process is the furuta-rt command (its console script or
+#: `python -m furuta_rt`: :func:`furuta_rt.cli.entry`), not a caller that
+#: runs a command in its own process (click's CliRunner, a notebook): only
+#: then may a command leave process-wide signal dispositions changed.
+AS_COMMAND = False
+
 HINT = (
     "Hint: fix the file or override it with --set KEY.PATH=VALUE; "
     "`furuta-rt check --config FILE` lists every problem."

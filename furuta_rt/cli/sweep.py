@@ -17,6 +17,7 @@ import click
 import yaml
 
 from furuta_rt import params
+from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
 from furuta_rt.study import analysis, sweep_exec, sweep_out
 from furuta_rt.study import sweep as sw
@@ -162,8 +163,9 @@ def sweep(
     good = [(p.index, p.overrides) for p in pts if p.overrides is not None]
     # The signals set the stop flag from the start of the work to the exit: a
     # Ctrl-C (or another one) while the results are written does not cut the
-    # writing short, nor one that arrives as the process exits its status.
-    with sweep_exec.stop_on_signals(restore=False) as stop:
+    # writing short, nor (as the command's own process) one that arrives as
+    # the process exits with its status.
+    with sweep_exec.stop_on_signals(restore=not common.AS_COMMAND) as stop:
         try:
             done, interrupted = sweep_exec.execute(
                 good,
@@ -344,27 +346,31 @@ def tune(
         elif gen % 5 == 0:
             click.echo(f"generation {gen}/{maxiter + 1}: {b}", err=True)
 
-    try:
-        res = tn.tune(
-            base,
-            keys,
-            budget_rms_tau,
-            objective=objective,
-            bounds=bounds,
-            seed=seed,
-            maxiter=maxiter,
-            popsize=popsize,
-            workers=n_workers,
-            client=client,
-            lanes=lanes or 4,
-            progress=progress,
-        )
-    except KeyboardInterrupt:
-        click.echo("\ninterrupted: no answer", err=True)
-        sys.exit(130)
-    finally:
-        if client is not None:
-            client.close()
+    # Ctrl-C and SIGTERM set the stop flag (see `sweep`); the generation
+    # under way is cut short
+    with sweep_exec.stop_on_signals(restore=not common.AS_COMMAND) as stop:
+        try:
+            res = tn.tune(
+                base,
+                keys,
+                budget_rms_tau,
+                objective=objective,
+                bounds=bounds,
+                seed=seed,
+                maxiter=maxiter,
+                popsize=popsize,
+                workers=n_workers,
+                client=client,
+                lanes=lanes or 4,
+                progress=progress,
+                stop=stop,
+            )
+        except KeyboardInterrupt:
+            click.echo("\ninterrupted: no answer", err=True)
+            sys.exit(128 + (stop.signum or signal.SIGINT))
+        finally:
+            if client is not None:
+                client.close()
     if tty:
         click.echo("", err=True)
     wall = time.monotonic() - t0

@@ -26,7 +26,7 @@ from furuta_rt import params
 from furuta_rt.config import checks as validate
 from furuta_rt.study import analysis
 from furuta_rt.study.sweep import _set
-from furuta_rt.study.sweep_exec import Row, execute
+from furuta_rt.study.sweep_exec import Row, Stop, execute
 
 Config = Dict[str, Any]
 
@@ -154,8 +154,11 @@ def tune(
     client: Any = None,
     lanes: int = 4,
     progress: Optional[Callable[[int, Optional[Trial]], None]] = None,
+    stop: Optional[Stop] = None,
 ) -> TuneResult:
-    """Search the box; see the module docstring."""
+    """Search the box; see the module docstring.  ``stop``: the caller's stop
+    request (a generation under way is cut short and KeyboardInterrupt
+    raised)."""
     from scipy.optimize import differential_evolution
 
     if objective not in OBJECTIVES:
@@ -185,7 +188,7 @@ def tune(
             else:
                 cfgs.append((len(out), cfg))
                 out.append(None)
-        rows, interrupted = execute(cfgs, workers=workers, client=client, lanes=lanes)
+        rows, interrupted = execute(cfgs, workers=workers, client=client, lanes=lanes, stop=stop)
         if interrupted:
             raise KeyboardInterrupt
         for i, _ in cfgs:

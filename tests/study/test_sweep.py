@@ -290,6 +290,33 @@ def write(tmp_path: Path, text: str, name: str = "spec.yaml") -> str:
     return str(p)
 
 
+def test_a_sweep_in_this_process_leaves_its_signal_handlers_alone(tmp_path):
+    """`sweep` run in a caller's process (CliRunner here, a notebook) puts the
+    caller's SIGINT and SIGTERM handlers back; only as its own process does
+    the command leave them ignored as it exits (a child started after would
+    inherit an ignored signal)."""
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            "--config",
+            FL_FAST,
+            "--set",
+            "experiment.duration_s=1",
+            "--set",
+            "experiment.window_s=[0.5, 1]",
+            "--spec",
+            write(tmp_path, "axes: {controller.fl.kp: [1.0, 2.0]}"),
+            "--out",
+            str(tmp_path / "out"),
+            "--no-plots",
+        ],
+    )
+    assert r.exit_code == 0, r.output
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
 def test_cli_bad_spec_is_exit_2_before_any_work(tmp_path):
     out = tmp_path / "out"
     r = CliRunner().invoke(

@@ -5,11 +5,15 @@ from __future__ import annotations
 
 import json
 import math
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 import yaml
 from click.testing import CliRunner
-from conftest import CONFIGS
+from conftest import CONFIGS, ROOT
 
 from furuta_rt import config
 from furuta_rt.cli import main
@@ -149,3 +153,29 @@ def test_snippet_is_nested_yaml_of_the_tuned_keys_only():
     assert merged["controller"]["fl"]["kp"] == 3.0 and not math.isnan(
         merged["velocity"]["cutoff_hz"]
     )
+
+
+def test_sigterm_stops_tune_with_its_own_status():
+    """SIGTERM (a batch system's) during the search: the generation under way
+    is cut short, "interrupted: no answer", exit 143, no traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "furuta_rt", "tune", "--config", FL_FAST, *SHORT]
+        + ["--budget-rms-tau", "0.8", "--keys", KEYS, "--maxiter", "200", "--popsize", "4"]
+        + ["--workers", "1"],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
+    deadline = time.monotonic() + 120
+    buf = ""
+    while time.monotonic() < deadline:  # a progress line: the search is under way
+        line = proc.stderr.readline()
+        buf += line
+        if "generation" in line or not line:
+            break
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    err = buf + err
+    assert proc.returncode == 143, err
+    assert "interrupted: no answer" in err and "Traceback" not in err
