@@ -17,7 +17,8 @@ from pathlib import Path
 import yaml
 from conftest import ROOT
 
-from furuta_rt.runtime import logs
+from furuta_rt.cli.common import load
+from furuta_rt.runtime import client, logs
 
 BASE = {
     "controller": {"kind": "fl"},
@@ -133,7 +134,15 @@ class Daemon:
         return cli(*args, "--config", self.cfg, check=check, env=self.env)
 
     def status(self) -> dict:
-        return json.loads(self.cli("status", "--json").stdout)
+        """The daemon's status over its socket, from this process: a
+        `furuta-rt status` process would take a second or more to start on
+        a loaded VM, longer than some of the windows the tests look into
+        (the CLI's own output is tested through `cli`)."""
+        return client.status(load(self.cfg, full=False))
+
+    def request(self, cmd: str, **fields) -> dict:
+        """A request over the socket (as `furuta-rt CMD` sends it), its reply."""
+        return client.request(load(self.cfg, full=False), cmd, **fields)
 
     def wait_state(self, state: str, timeout: float = 15) -> dict:
         end = time.monotonic() + timeout

@@ -236,9 +236,9 @@ def test_watchdog_stops_while_the_rt_thread_is_stuck(daemon):
 
     time.sleep(1.0)
     assert pings(0, time.monotonic())  # pinging while the loop runs
-    d.cli("sim", "stall", "--seconds", "2")
+    d.request("sim", stall_s=2.0)  # over the socket: t_stall is within ms of the stall
     t_stall = time.monotonic()
-    ticks = d.status()["ticks"]  # after the request: the CLI's start-up is not counted
+    ticks = d.status()["ticks"]
     time.sleep(1.0)
     t0 = time.monotonic()
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as c:

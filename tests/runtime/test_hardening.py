@@ -260,8 +260,11 @@ def test_status_says_stalled_and_the_trip_is_overruns(tmp_path):
     try:
         d.cli("arm")
         d.wait_state("ENGAGED")
-        d.cli("sim", "stall", "--seconds", "2")
-        end = time.monotonic() + 1.8
+        # 5 s: long enough that the `status` command, a new process that
+        # starts in a second or more on a loaded VM, still asks during it (a
+        # 2 s stall had ended and tripped by then in a CI run)
+        d.cli("sim", "stall", "--seconds", "5")
+        end = time.monotonic() + 4.0
         st = d.status()
         while not st["loop_stalled"] and time.monotonic() < end:
             time.sleep(0.05)
