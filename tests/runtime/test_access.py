@@ -327,6 +327,19 @@ def test_an_idle_client_is_closed_after_the_timeout(tmp_path):
         st.close()
 
 
+def status_server(path: Path) -> ControlServer:
+    """A control server (polled by the test itself) that answers status."""
+    return ControlServer(
+        path, Access(config.defaults()), lambda r: {"ok": True, "status": {"state": "DISARMED"}}
+    )
+
+
+def connected(path: Path) -> socket.socket:
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.connect(str(path))
+    return s
+
+
 def test_a_client_whose_request_waits_unread_is_not_evicted(tmp_path):
     """MAX_CLIENTS connections, idle for longer than EVICT_IDLE_S as the
     server saw them, then one more connects and only then do they send their
@@ -335,21 +348,16 @@ def test_a_client_whose_request_waits_unread_is_not_evicted(tmp_path):
     connections whose request waited unread, and their clients saw
     "Connection reset by peer": 91 of 200 in a CI run on a loaded VM.)"""
     path = tmp_path / "run" / "control.sock"
-    srv = ControlServer(
-        path, Access(config.defaults()), lambda r: {"ok": True, "status": {"state": "DISARMED"}}
-    )
+    srv = status_server(path)
     socks = []
     try:
         for _ in range(ControlServer.MAX_CLIENTS):
-            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            s.connect(str(path))
-            socks.append(s)
+            socks.append(connected(path))
         for _ in range(4):
             srv.poll(0.0)
         assert len(srv.conns) == ControlServer.MAX_CLIENTS
         time.sleep(ControlServer.EVICT_IDLE_S + 0.1)
-        late = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        late.connect(str(path))
+        late = connected(path)
         socks.append(late)
         for s in socks:
             s.sendall(b'{"cmd": "status"}\n')
@@ -369,20 +377,15 @@ def test_a_client_that_left_makes_the_room_and_nobody_is_evicted(tmp_path):
     """MAX_CLIENTS idle connections, the oldest of which has hung up unseen:
     a newcomer takes its place, and no client that is still there is cut off."""
     path = tmp_path / "run" / "control.sock"
-    srv = ControlServer(
-        path, Access(config.defaults()), lambda r: {"ok": True, "status": {"state": "DISARMED"}}
-    )
+    srv = status_server(path)
     socks = []
     try:
         for _ in range(ControlServer.MAX_CLIENTS):
-            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            s.connect(str(path))
-            socks.append(s)
+            socks.append(connected(path))
             srv.poll(0.0)  # accepted one by one: the first is the oldest
         time.sleep(ControlServer.EVICT_IDLE_S + 0.1)
         socks.pop(0).close()
-        late = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        late.connect(str(path))
+        late = connected(path)
         late.sendall(b'{"cmd": "status"}\n')
         socks.append(late)
         for _ in range(10):
