@@ -18,6 +18,7 @@ look at the flag; nothing is ever raised inside the library's locking.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import multiprocessing as mp
 import os
@@ -135,10 +136,21 @@ def run_batch(
 def _worker_signals() -> None:
     """A pool worker ignores Ctrl-C and SIGTERM (sent to the whole process
     group by a terminal or a batch system): the parent stops the pool, and
-    the batch under way finishes and is kept.  A worker whose parent died
-    exits at its next read of the pool's queue."""
+    the batch under way finishes and is kept.  A worker whose parent dies
+    (SIGKILL, the OOM killer) is killed with it on Linux (PR_SET_PDEATHSIG):
+    forked siblings hold the pool's pipes open, so it would otherwise wait
+    on the queue for ever, and ignore a SIGTERM sent to clean it up."""
+    parent = os.getppid()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):  # pragma: no cover - not glibc/musl
+            pass
+    if os.getppid() != parent:  # the parent died before the line above
+        os._exit(1)
 
 
 # ---- stopping ---------------------------------------------------------------------

@@ -768,6 +768,44 @@ def test_sigint_stops_the_sweep_cleanly_and_writes_the_finished_rows(
     assert "interrupted" in (out / "summary.md").read_text()
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_workers_die_with_a_killed_sweep(tmp_path):
+    """SIGKILL of a `sweep` process (or the OOM killer): its pool workers,
+    which ignore SIGINT and SIGTERM, go with it instead of waiting on the
+    pool's queue for ever (as orphans of such a run once did for an hour)."""
+    spec_path = write(
+        tmp_path, "samples: 4000\nseed: 1\nperturb: {plant.model.theta1: {relative: 0.05}}\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "furuta_rt", "sweep", "--config", FL_FAST, "--spec", spec_path]
+        + ["--out", str(tmp_path / "out"), "--workers", "2", "--batch-size", "8", "--no-plots"],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+        cwd=ROOT,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and "points," not in proc.stderr.readline():
+        pass
+    kids = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+    assert len(kids) >= 2, kids
+    proc.kill()
+    proc.wait(10)
+    end = time.monotonic() + 10
+    alive = kids
+    while alive and time.monotonic() < end:
+        alive = [k for k in kids if Path(f"/proc/{k}").exists() and _not_zombie(k)]
+        time.sleep(0.05)
+    assert alive == [], alive
+
+
+def _not_zombie(pid: str) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
 def test_batch_allocates_per_experiment_not_per_tick(tmp_path):
     """The malloc-counting shim of test_noalloc around fr_batch_run: as many
     allocations for 20 000 ticks as for 1 000 (the loop and plant of each
