@@ -286,9 +286,10 @@ def run_from_records(
     gaps = np.zeros((0, 2), np.int64)
     if "tick" in names and len(t) > 1:
         k = np.asarray(recs["tick"], np.int64)[start:stop]
+        k = k - k[0]
         # with io: combined (tau_delay 1.5) a record's encoders were read at
         # the previous record's tick (loop.c: samples_at_write)
-        grid, kq, held, gaps = tick_grid(k - k[0], at_write=tau_delay > 1.0)
+        grid, kq, held, gaps = tick_grid(k, at_write=tau_delay > 1.0)
         if len(gaps):
             # The regression's filters take one sample a period.  A missed
             # period has no record while the plant went on moving: put every
@@ -296,7 +297,7 @@ def run_from_records(
             # and the reference by straight lines, the torque held: the DAC
             # kept the last value written); `regressor` leaves out the rows
             # that a longer gap's straight line would spoil.
-            t, qd1 = (np.interp(grid, k - k[0], x) for x in (t, qd1))
+            t, qd1 = (np.interp(grid, k, x) for x in (t, qd1))
             q1, q2 = (np.interp(grid, kq, x) for x in (q1, q2))
             tau = tau[held]
     return Run(
@@ -350,16 +351,12 @@ def split_run(run: Run) -> Tuple[Run, Run]:
             run.tripped,
             f"{run.source} ({what} half)",
             run.tau_delay,
-            _gaps_in(run.gaps, sl.start or 0, len(run.t) if sl.stop is None else sl.stop),
+            # every gap, indexed from the part's start: one outside the part
+            # still spoils the rows its filtered values reach inside it
+            run.gaps - np.array([sl.start or 0, 0], np.int64),
         )
 
     return part(slice(0, h), "first"), part(slice(h, None), "second")
-
-
-def _gaps_in(gaps: np.ndarray, lo: int, hi: int) -> np.ndarray:
-    """Every gap, indexed from lo: one before or after [lo, hi) still spoils
-    the rows its filtered values reach inside it."""
-    return gaps - np.array([lo, 0], np.int64)
 
 
 #: runs an experiment in real time: config -> (its records, where they were logged)

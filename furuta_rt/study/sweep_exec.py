@@ -28,7 +28,7 @@ import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from importlib.metadata import version
 from typing import (
     Any,
@@ -168,15 +168,13 @@ class Stop:
 
     def __init__(self) -> None:
         self.signum = 0
-        self._set = False
 
     def request(self, signum: int = signal.SIGINT) -> None:
-        if not self._set:
+        if not self.signum:  # the first one is the one that asked
             self.signum = int(signum)
-        self._set = True
 
     def is_set(self) -> bool:
-        return self._set
+        return self.signum != 0
 
 
 @contextmanager
@@ -303,42 +301,30 @@ def execute(
     otherwise ``workers`` processes (1: this process).  ``stop``: the caller's
     stop request (see :func:`stop_on_signals`); without one, SIGINT and
     SIGTERM stop the work while this runs."""
-    if stop is None:
-        with stop_on_signals() as own:
-            return execute(
-                items,
-                workers=workers,
-                scheduler=scheduler,
-                size=size,
-                lanes=lanes,
-                on_rows=on_rows,
-                client=client,
-                base=base,
-                stop=own,
-            )
-    rows: Dict[int, Row] = {}
-    n_workers = workers
-    if client is None and scheduler:
-        client = connect(scheduler)
-    if client is not None:
-        n_workers = check_workers(client)
-    bs = batches(items, size or batch_size(len(items), n_workers, lanes))
+    with stop_on_signals() if stop is None else nullcontext(stop) as stop:
+        rows: Dict[int, Row] = {}
+        n_workers = workers
+        if client is None and scheduler:
+            client = connect(scheduler)
+        if client is not None:
+            n_workers = check_workers(client)
+        bs = batches(items, size or batch_size(len(items), n_workers, lanes))
 
-    def take(got: List[Tuple[int, Row]]) -> None:
-        rows.update(got)
-        if on_rows:
-            on_rows(got)
+        def take(got: List[Tuple[int, Row]]) -> None:
+            rows.update(got)
+            if on_rows:
+                on_rows(got)
 
-    if client is not None:
-        _run_dask(client, bs, lanes, base, take, stop)
-    elif workers <= 1:
-        for b in bs:
-            if stop.is_set():
-                break
-            take(run_batch(b, lanes, base))
-    else:
-        _run_pool(workers, bs, lanes, base, take, stop)
-    return rows, stop.is_set()
+        if client is not None:
+            _run_dask(client, bs, lanes, base, take, stop)
+        elif workers <= 1:
+            for b in bs:
+                if stop.is_set():
+                    break
+                take(run_batch(b, lanes, base))
+        else:
+            _run_pool(workers, bs, lanes, base, take, stop)
+        return rows, stop.is_set()
 
 
 def _pool_context() -> Any:

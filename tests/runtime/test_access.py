@@ -327,76 +327,69 @@ def test_an_idle_client_is_closed_after_the_timeout(tmp_path):
         st.close()
 
 
-def status_server(path: Path) -> ControlServer:
-    """A control server (polled by the test itself) that answers status."""
-    return ControlServer(
+@pytest.fixture
+def polled(tmp_path):
+    """(a control server that the test polls itself and that answers status,
+    its socket path, the client sockets the test opens: closed after)."""
+    path = tmp_path / "run" / "control.sock"
+    srv = ControlServer(
         path, Access(config.defaults()), lambda r: {"ok": True, "status": {"state": "DISARMED"}}
     )
+    socks: list = []
+    yield srv, path, socks
+    for s in socks:
+        s.close()
+    srv.close()
 
 
-def connected(path: Path) -> socket.socket:
+def connected(path: Path, socks: list) -> socket.socket:
     s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     s.connect(str(path))
+    socks.append(s)
     return s
 
 
-def test_a_client_whose_request_waits_unread_is_not_evicted(tmp_path):
+def test_a_client_whose_request_waits_unread_is_not_evicted(polled):
     """MAX_CLIENTS connections, idle for longer than EVICT_IDLE_S as the
     server saw them, then one more connects and only then do they send their
     requests (a busy server, which has not read them yet): every one is
     answered, none evicted.  (Eviction by the server's view alone closed
     connections whose request waited unread, and their clients saw
     "Connection reset by peer": 91 of 200 in a CI run on a loaded VM.)"""
-    path = tmp_path / "run" / "control.sock"
-    srv = status_server(path)
-    socks = []
-    try:
-        for _ in range(ControlServer.MAX_CLIENTS):
-            socks.append(connected(path))
-        for _ in range(4):
-            srv.poll(0.0)
-        assert len(srv.conns) == ControlServer.MAX_CLIENTS
-        time.sleep(ControlServer.EVICT_IDLE_S + 0.1)
-        late = connected(path)
-        socks.append(late)
-        for s in socks:
-            s.sendall(b'{"cmd": "status"}\n')
-        for _ in range(20):
-            srv.poll(0.01)
-        for s in socks:
-            s.settimeout(2)
-            assert json.loads(s.makefile("rb").readline())["ok"] is True
-        assert srv.evicted == 0
-    finally:
-        for s in socks:
-            s.close()
-        srv.close()
+    srv, path, socks = polled
+    for _ in range(ControlServer.MAX_CLIENTS):
+        connected(path, socks)
+    for _ in range(4):
+        srv.poll(0.0)
+    assert len(srv.conns) == ControlServer.MAX_CLIENTS
+    time.sleep(ControlServer.EVICT_IDLE_S + 0.1)
+    connected(path, socks)
+    for s in socks:
+        s.sendall(b'{"cmd": "status"}\n')
+    for _ in range(20):
+        srv.poll(0.01)
+    for s in socks:
+        s.settimeout(2)
+        assert json.loads(s.makefile("rb").readline())["ok"] is True
+    assert srv.evicted == 0
 
 
-def test_a_client_that_left_makes_the_room_and_nobody_is_evicted(tmp_path):
+def test_a_client_that_left_makes_the_room_and_nobody_is_evicted(polled):
     """MAX_CLIENTS idle connections, the oldest of which has hung up unseen:
     a newcomer takes its place, and no client that is still there is cut off."""
-    path = tmp_path / "run" / "control.sock"
-    srv = status_server(path)
-    socks = []
-    try:
-        for _ in range(ControlServer.MAX_CLIENTS):
-            socks.append(connected(path))
-            srv.poll(0.0)  # accepted one by one: the first is the oldest
-        time.sleep(ControlServer.EVICT_IDLE_S + 0.1)
-        socks.pop(0).close()
-        late = connected(path)
-        late.sendall(b'{"cmd": "status"}\n')
-        socks.append(late)
-        for _ in range(10):
-            srv.poll(0.01)
-        late.settimeout(2)
-        assert json.loads(late.makefile("rb").readline())["ok"] is True
-        assert srv.evicted == 0 and len(srv.conns) == ControlServer.MAX_CLIENTS
-    finally:
-        for s in socks:
-            s.close()
-        srv.close()
+    srv, path, socks = polled
+    for _ in range(ControlServer.MAX_CLIENTS):
+        connected(path, socks)
+        srv.poll(0.0)  # accepted one by one: the first is the oldest
+    time.sleep(ControlServer.EVICT_IDLE_S + 0.1)
+    socks.pop(0).close()
+    late = connected(path, socks)
+    late.sendall(b'{"cmd": "status"}\n')
+    for _ in range(10):
+        srv.poll(0.01)
+    late.settimeout(2)
+    assert json.loads(late.makefile("rb").readline())["ok"] is True
+    assert srv.evicted == 0 and len(srv.conns) == ControlServer.MAX_CLIENTS
 
 
 def test_two_hundred_concurrent_clients_are_all_answered(tmp_path):

@@ -47,6 +47,10 @@ axes:
 """
 
 
+#: a 1 s experiment, for CLI sweeps that only need some rows
+SHORT = ["--set", "experiment.duration_s=1", "--set", "experiment.window_s=[0.5, 1]"]
+
+
 def short(kind: str, *sets: str) -> dict:
     """A paper config cut to 4 s with the window [2, 4] s (test speed)."""
     return config.load_config(
@@ -302,10 +306,7 @@ def test_a_sweep_in_this_process_leaves_its_signal_handlers_alone(tmp_path):
             "sweep",
             "--config",
             FL_FAST,
-            "--set",
-            "experiment.duration_s=1",
-            "--set",
-            "experiment.window_s=[0.5, 1]",
+            *SHORT,
             "--spec",
             write(tmp_path, "axes: {controller.fl.kp: [1.0, 2.0]}"),
             "--out",
@@ -353,10 +354,7 @@ def test_cli_perturbation_that_makes_m_singular(tmp_path):
             "sweep",
             "--config",
             FL_FAST,
-            "--set",
-            "experiment.duration_s=1",
-            "--set",
-            "experiment.window_s=[0.5, 1]",
+            *SHORT,
             "--spec",
             write(tmp_path, some),
             "--out",
