@@ -435,9 +435,36 @@ class Loop:
 # ---- batches of free-run experiments ------------------------------------------
 
 
-def batch_run(exps: Any, n: int, lanes: int = 4) -> tuple[Any, float]:
-    """Run n ``fr_batch_exp`` in one call (csrc/batch.c); returns the
-    ``fr_batch_result[n]`` and the wall time of the call (s)."""
+class BatchResults(Sequence[Any]):
+    """The ``fr_batch_result[n]`` of one batch call, owned here.
+
+    cffi's item ``out[i]`` of an array made by ``ffi.new`` does not keep the
+    array alive: kept past the array (a list of items returned from a
+    helper), it reads freed memory once anything else allocates.  Each item
+    taken from here is its own copy (an owning ``fr_batch_result *``), so it
+    outlives this sequence and the array.
+    """
+
+    def __init__(self, arr: Any, n: int) -> None:
+        self._arr = arr
+        self._n = n
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i: Any) -> Any:
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(self._n))]
+        j = int(i) + self._n if int(i) < 0 else int(i)
+        if not 0 <= j < self._n:
+            raise IndexError(f"batch result {i} of {self._n}")
+        return ffi.new("fr_batch_result *", self._arr[j])
+
+
+def batch_run(exps: Any, n: int, lanes: int = 4) -> tuple[BatchResults, float]:
+    """Run n ``fr_batch_exp`` in one call (csrc/batch.c); returns the n
+    results (each item an owned copy: see :class:`BatchResults`) and the
+    wall time of the call (s)."""
     out = ffi.new("fr_batch_result[]", max(n, 1))
     wall = ffi.new("double *")
     check(
@@ -445,7 +472,7 @@ def batch_run(exps: Any, n: int, lanes: int = 4) -> tuple[Any, float]:
         "batch run",
         f"lanes must be 1..{lib.FR_BATCH_MAX_LANES}",
     )
-    return out, float(wall[0])
+    return BatchResults(out, n), float(wall[0])
 
 
 # ---- the ring ---------------------------------------------------------------

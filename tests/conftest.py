@@ -13,6 +13,14 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))  # npref
 
+# the suite runs in a seeded shuffled order (the seed is in the header)
+from shuffle_order import (  # noqa: E402,F401
+    pytest_addoption,
+    pytest_collection_modifyitems,
+    pytest_configure,
+    pytest_report_header,
+)
+
 CONFIGS = ROOT / "configs"
 
 
