@@ -208,7 +208,7 @@ def calibrate(
         raise click.ClickException(f"calibration stopped (zero torque written): {e}") from None
     except (CoreError, OSError) as e:
         raise click.ClickException(f"calibration could not start: {e}") from None
-    snippet = cal.snippet(result)
+    snippet = cal.snippet(result, cfg["backend"]["s626"]["library"] == "simulated")
     click.echo(snippet)
     if out_path:
         Path(out_path).write_text(snippet)

@@ -306,8 +306,9 @@ def predicted_response(cfg: Config, tau: float, cc: Dict[str, Any]) -> float:
     return float(abs(qa[over[0]] if len(over) else qa[-1]))
 
 
-def snippet(res: Result) -> str:
-    """The measured values as a config snippet."""
+def snippet(res: Result, simulated: bool = False) -> str:
+    """The measured values as a config snippet (on the simulated board also
+    its ``backend.simulated.start``, kept in step with pendulum_at_start)."""
     signs = ", ".join(f"{v:d}" for v in res.encoder_signs)
     cpr = ", ".join(f"{v:g}" for v in res.counts_per_rev)
     lines = ["# measured by `furuta-rt hw calibrate`"]
@@ -321,4 +322,6 @@ def snippet(res: Result) -> str:
         f"    pendulum_at_start: {res.pendulum_at_start}",
         f"    torque_sign: {res.torque_sign:d}",
     ]
+    if simulated:
+        lines += ["  simulated:", f"    start: {res.pendulum_at_start}"]
     return "\n".join(lines) + "\n"

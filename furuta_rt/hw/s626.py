@@ -113,6 +113,22 @@ def findings(cfg: Config) -> List[Any]:
                 "two different counter channels",
             )
         )
+    start = cfg["backend"]["simulated"]["start"]
+    if s["library"] == "simulated" and s["pendulum_at_start"] not in (None, start):
+        # the backend's zero (q2 = pi where it hangs) must be where the simulated
+        # pendulum is: else it reads q2 = pi upright and trips q2_limit far out
+        out.append(
+            Finding(
+                "error",
+                "backend.s626.pendulum_at_start",
+                s["pendulum_at_start"],
+                f"backend.simulated.start ({start}) on the simulated board: the "
+                "simulated pendulum starts there, so the encoder's zero must "
+                f"assume it; set backend.simulated.start: {s['pendulum_at_start']} "
+                "(what `hw calibrate` writes in its snippet) or pendulum_at_start: "
+                f"{start}",
+            )
+        )
     if s["library"] != "simulated" and not s["charge_pump"]["enabled"]:
         out.append(
             Finding(
