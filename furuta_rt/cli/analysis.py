@@ -17,7 +17,8 @@ import yaml
 from furuta_rt import config as cfgmod
 from furuta_rt import params
 from furuta_rt.cli import logstudy
-from furuta_rt.cli.common import output_dir, runtime_errors
+from furuta_rt.cli.common import LAYERED, LAYERED_HELP, output_dir, runtime_errors
+from furuta_rt.config import layers
 from furuta_rt.study import analysis
 from furuta_rt.study import report as reportmod
 from furuta_rt.study.report import swingup as swingup_report
@@ -107,7 +108,7 @@ def _load_model(
     path = config_path or (write_path if write_path and Path(write_path).exists() else None)
     try:
         if path:
-            return cfgmod.load_config(path), path
+            return layers.load(path), path
         return cfgmod.validate({}), "defaults (Table I)"
     except cfgmod.ConfigError as e:
         raise click.UsageError(f"config error: {e}") from None
@@ -179,9 +180,9 @@ def design() -> None:
     "--config",
     "config_path",
     type=click.Path(dir_okay=False, exists=True),
-    default=None,
     help="Take θ1..θ9 and β from this config (default: the --write file if it exists, "
-    "else Table I).",
+    "else Table I)." + LAYERED_HELP,
+    **LAYERED,
 )
 @click.option(
     "--json", "as_json", is_flag=True, help='Print {"K_PD": [kp1, kp2, kd1, kd2], ...} as JSON.'

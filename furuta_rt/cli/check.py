@@ -17,8 +17,7 @@ from furuta_rt.cli.common import (
     load,
     set_option,
 )
-from furuta_rt.config import budget, checks
-from furuta_rt.config import checks as validate
+from furuta_rt.config import budget, checks, layers
 from furuta_rt.core import CoreError
 from furuta_rt.hw import backends, s626
 
@@ -36,8 +35,7 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
     configured controller and an estimate of what a run costs."""
 
     try:
-        text = cfgmod.read_text(config_path)
-        cfg, errors, found = validate.check_text(text, sets, config_path)
+        cfg, errors, found = layers.check(config_path, sets)
     except cfgmod.ConfigError as e:
         raise click.UsageError(f"config error: {e}\n{hint_for(e)}") from None
     paths = cfgmod.override_paths(sets)

@@ -14,6 +14,7 @@ import click
 
 from furuta_rt import config as cfgmod
 from furuta_rt.config import checks as validate
+from furuta_rt.config import layers
 from furuta_rt.core import CoreError
 from furuta_rt.runtime import dirs
 from furuta_rt.runtime.client import ClientError
@@ -31,12 +32,18 @@ HINT = (
     "`furuta-rt check --config FILE` lists every problem."
 )
 
+#: every --config may be given more than once: the files are layered, the
+#: later winning, mappings merged key by key (furuta_rt/config/layers.py)
+LAYERED: Dict[str, Any] = {"multiple": True, "callback": layers.click_callback}
+LAYERED_HELP = " Repeatable: later files win, mappings merged key by key."
+
 config_option = click.option(
     "--config",
     "config_path",
     required=True,
     type=click.Path(dir_okay=False),
-    help="YAML config, e.g. configs/paper/fl-fast.yaml.",
+    help="YAML config, e.g. configs/paper/fl-fast.yaml." + LAYERED_HELP,
+    **LAYERED,
 )
 set_option = click.option(
     "--set",
@@ -68,7 +75,7 @@ def load(
     ``purpose``: what the config is for (config/budget.py: run, free_run,
     daemon, ...), which selects the costs of a run that count."""
     try:
-        cfg = cfgmod.load_config(config_path, sets)
+        cfg = layers.load(config_path, sets)
         if full:
             for w in validate.require_valid(cfg, config_path, sets, purpose):
                 click.echo(f"warning: {w.text}", err=True)

@@ -11,6 +11,8 @@ import yaml
 
 from furuta_rt import controllers
 from furuta_rt.cli.common import (
+    LAYERED,
+    LAYERED_HELP,
     client_call,
     load,
     target,
@@ -33,8 +35,9 @@ def daemon_option(f: Any) -> Any:
         "--config",
         "config_path",
         type=click.Path(dir_okay=False),
-        default=None,
-        help="A config whose daemon.runtime_dir finds the daemon (only needed when it sets one).",
+        help="A config whose daemon.runtime_dir finds the daemon (only needed when it sets one)."
+        + LAYERED_HELP,
+        **LAYERED,
     )(f)
 
 

@@ -8,6 +8,8 @@ import click
 
 from furuta_rt.cli import logstudy
 from furuta_rt.cli.common import (
+    LAYERED,
+    LAYERED_HELP,
     client_call,
     force_option,
     log_dir_of,
@@ -28,8 +30,8 @@ def log() -> None:
     "--config",
     "config_path",
     type=click.Path(dir_okay=False),
-    default=None,
-    help="The config whose log directory to list (default: the default one).",
+    help="The config whose log directory to list (default: the default one)." + LAYERED_HELP,
+    **LAYERED,
 )
 def log_ls(config_path: Optional[str]) -> None:
     """List the runs in the log directory."""
@@ -54,8 +56,8 @@ def log_ls(config_path: Optional[str]) -> None:
     "--config",
     "config_path",
     type=click.Path(dir_okay=False),
-    default=None,
-    help="The config whose log directory (or daemon, with --live) to use.",
+    help="The config whose log directory (or daemon, with --live) to use." + LAYERED_HELP,
+    **LAYERED,
 )
 @click.option(
     "--format",

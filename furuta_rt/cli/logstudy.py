@@ -13,7 +13,15 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import click
 
-from furuta_rt.cli.common import client_call, format_indexes, json_safe, load, log_dir_of
+from furuta_rt.cli.common import (
+    LAYERED,
+    LAYERED_HELP,
+    client_call,
+    format_indexes,
+    json_safe,
+    load,
+    log_dir_of,
+)
 from furuta_rt.runtime import exports, logs
 from furuta_rt.study import logstudy as study_ls
 
@@ -32,8 +40,8 @@ config_option = click.option(
     "--config",
     "config_path",
     type=click.Path(dir_okay=False),
-    default=None,
-    help="The config whose log directory to use.",
+    help="The config whose log directory to use." + LAYERED_HELP,
+    **LAYERED,
 )
 
 

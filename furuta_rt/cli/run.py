@@ -24,6 +24,7 @@ from furuta_rt.cli.common import (
     runtime_errors,
     set_option,
 )
+from furuta_rt.config import layers
 from furuta_rt.hw import backends
 from furuta_rt.runtime import daemon as dmod
 from furuta_rt.runtime import logs
@@ -64,12 +65,22 @@ def moved_window(window: Sequence[float], old_s: float, new_s: float) -> List[fl
 
 
 def config_identity(config_path: str, sets: Sequence[str]) -> Dict[str, Any]:
-    """The config a run used: its path, the SHA-256 of the file and the --set."""
-    try:
-        digest = hashlib.sha256(Path(config_path).read_bytes()).hexdigest()
-    except OSError:
-        digest = None
-    return {"path": str(Path(config_path).resolve()), "sha256": digest, "sets": list(sets)}
+    """The config a run used: its path, the SHA-256 of the file and the --set;
+    for a config layered from several files also ``layers``, each file's path
+    and SHA-256 in order (``path`` and ``sha256`` then are the last file's)."""
+
+    def one(p: str) -> Dict[str, Any]:
+        try:
+            digest: Optional[str] = hashlib.sha256(Path(p).read_bytes()).hexdigest()
+        except OSError:
+            digest = None
+        return {"path": str(Path(p).resolve()), "sha256": digest}
+
+    files = [one(p) for p in layers.paths_of(config_path)]
+    out: Dict[str, Any] = {**files[-1], "sets": list(sets)}
+    if len(files) > 1:
+        out["layers"] = files
+    return out
 
 
 @click.command()

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import click
 
-from furuta_rt.cli.common import load
+from furuta_rt.cli.common import LAYERED, LAYERED_HELP, load
 
 __all__ = ["scope"]
 
@@ -18,7 +18,8 @@ __all__ = ["scope"]
     "config_path",
     required=True,
     type=click.Path(dir_okay=False),
-    help="The daemon's config (finds its log ring and control socket).",
+    help="The daemon's config (finds its log ring and control socket)." + LAYERED_HELP,
+    **LAYERED,
 )
 @click.option(
     "--port",

@@ -19,6 +19,7 @@ import yaml
 from furuta_rt import params
 from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
+from furuta_rt.config import layers
 from furuta_rt.study import analysis, sweep_exec, sweep_out
 from furuta_rt.study import sweep as sw
 from furuta_rt.study import tune as tn
@@ -446,7 +447,7 @@ def tune(
     if out_path:
         given = "".join(f" --set {s}" for s in sets)
         Path(out_path).write_text(
-            f"# furuta-rt tune --config {config_path}{given}\n"
+            f"# furuta-rt tune {' '.join(f'--config {c}' for c in layers.paths_of(config_path))}{given}\n"
             f"# {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
             f"<= {budget_rms_tau:g}\n" + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False)
         )

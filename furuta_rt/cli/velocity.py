@@ -12,6 +12,7 @@ import click
 import numpy as np
 
 from furuta_rt import config as cfgmod
+from furuta_rt.cli.common import LAYERED, LAYERED_HELP
 from furuta_rt.cli.logs import log_dir_of
 from furuta_rt.core import RECORD_DTYPE
 from furuta_rt.runtime import logs
@@ -66,8 +67,8 @@ def _load_run(run: str, config_path: Optional[str]) -> Tuple[np.ndarray, Dict[st
     "--config",
     "config_path",
     type=click.Path(dir_okay=False),
-    default=None,
-    help="The config whose log directory holds RUN (default: the default one).",
+    help="The config whose log directory holds RUN (default: the default one)." + LAYERED_HELP,
+    **LAYERED,
 )
 @click.option(
     "--set",

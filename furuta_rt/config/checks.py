@@ -367,11 +367,16 @@ def check_text(text: str, overrides: Sequence[str] = (), source: str = "") -> tu
     """(cfg or None, schema errors, findings) for `furuta-rt check`: every
     problem at once; the errors of keys given with --set say so."""
 
-    errors: List[ConfigError] = []
     try:
         raw = parse_document(text, source)
     except ConfigError as e:
         return None, [e], []
+    return check_raw(raw, overrides, source)
+
+
+def check_raw(raw: Any, overrides: Sequence[str] = (), source: str = "") -> tuple:
+    """check_text of a parsed document (config/layers.py: merged layers)."""
+    errors: List[ConfigError] = []
     if raw is None:
         raw = {}
     if isinstance(raw, dict):
