@@ -24,6 +24,8 @@ typedef struct {
     _Atomic int x_pending;
     _Atomic int fail_reads; /* fault injection: reads left that fail */
     _Atomic int64_t stall_ns; /* fault injection: the next read blocks this long */
+    _Atomic uint32_t hold_mask; /* bit j: joint j held at hold_bits[j], at rest */
+    _Atomic uint64_t hold_bits[2];
 } fr_sim;
 
 static uint64_t bits(double d)
@@ -41,6 +43,17 @@ static double from_bits(uint64_t u)
 }
 
 static const fr_backend_ops sim_ops;
+
+/* a hand holding joints (fr_sim_hold): where they are held, at rest */
+static void apply_hold(fr_sim *s)
+{
+    uint32_t m = atomic_load_explicit(&s->hold_mask, memory_order_acquire);
+    for (int j = 0; j < 2; j++)
+        if (m & (1u << j)) {
+            s->plant.x[j] = from_bits(atomic_load(&s->hold_bits[j]));
+            s->plant.x[j + 2] = 0.0;
+        }
+}
 
 static fr_sim *as_sim(const fr_backend *b)
 {
@@ -79,6 +92,7 @@ static int sim_write(fr_backend *b, double tau)
     s->plant.dist_tau[0] = from_bits(atomic_load(&s->dist_bits[0]));
     s->plant.dist_tau[1] = from_bits(atomic_load(&s->dist_bits[1]));
     fr_plant_step(&s->plant, tau, s->T);
+    apply_hold(s);
     return FR_OK;
 }
 
@@ -93,8 +107,10 @@ static void sim_close(fr_backend *b) { free(b); }
 static void sim_advance(fr_backend *b, uint64_t periods)
 {
     fr_sim *s = (fr_sim *)b;
-    for (uint64_t i = 0; i < periods; i++)
+    for (uint64_t i = 0; i < periods; i++) {
         fr_plant_step(&s->plant, b->last_tau, s->T);
+        apply_hold(s);
+    }
 }
 
 static const fr_backend_ops sim_ops = {
@@ -129,6 +145,21 @@ int fr_sim_disturb(fr_backend *b, double tau_arm_nm, double tau_pend_nm)
         return FR_EINVAL;
     atomic_store(&s->dist_bits[0], bits(tau_arm_nm));
     atomic_store(&s->dist_bits[1], bits(tau_pend_nm));
+    return FR_OK;
+}
+
+int fr_sim_hold(fr_backend *b, unsigned mask, const double q[2])
+{
+    fr_sim *s = as_sim(b);
+    if (!s || mask > 3u || (mask && !q))
+        return FR_EINVAL;
+    for (int j = 0; j < 2; j++)
+        if ((mask & (1u << j)) && !isfinite(q[j]))
+            return FR_EINVAL;
+    atomic_store_explicit(&s->hold_mask, 0u, memory_order_release);
+    for (int j = 0; j < 2; j++)
+        atomic_store(&s->hold_bits[j], bits((mask & (1u << j)) ? q[j] : 0.0));
+    atomic_store_explicit(&s->hold_mask, (uint32_t)mask, memory_order_release);
     return FR_OK;
 }
 

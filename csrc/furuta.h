@@ -439,6 +439,10 @@ double fr_backend_last_tau(const fr_backend *b);
 /* sim only, from any thread: hold an external torque on each joint (N*m),
  * e.g. a push; taken at the next write (tick).                          */
 int fr_sim_disturb(fr_backend *b, double tau_arm_nm, double tau_pend_nm);
+/* sim only, from any thread: a hand holds the joints of mask (bit 0 the
+ * arm, bit 1 the pendulum) at q[j], at rest, after every plant step from
+ * the next write on; mask 0 lets go.  The other joint moves on.          */
+int fr_sim_hold(fr_backend *b, unsigned mask, const double q[2]);
 /* sim only: make the next n reads fail with FR_EIO (fault injection).  */
 int fr_sim_fail_reads(fr_backend *b, int n);
 /* sim only, from any thread: the next read blocks for this long (<= 60 s),

@@ -208,6 +208,13 @@ class SimBackend(Backend):
     def disturb(self, tau_arm_nm: float = 0.0, tau_pend_nm: float = 0.0) -> None:
         check(lib.fr_sim_disturb(self._ptr, tau_arm_nm, tau_pend_nm), "disturb")
 
+    def hold(self, q1: Optional[float] = None, q2: Optional[float] = None) -> None:
+        """A hand holds the arm at q1 and/or the pendulum at q2 (rad), at rest,
+        from the next tick on; None: that joint is free (both None: let go)."""
+        mask = (0 if q1 is None else 1) | (0 if q2 is None else 2)
+        q = [0.0 if q1 is None else float(q1), 0.0 if q2 is None else float(q2)]
+        check(lib.fr_sim_hold(self._ptr, mask, q), "hold", "finite angles in rad")
+
     def stall(self, seconds: float) -> None:
         """The next read blocks this long (fault injection: a stuck driver)."""
         check(lib.fr_sim_stall(self._ptr, seconds), "stall", "0 <= seconds <= 60")

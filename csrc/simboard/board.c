@@ -104,6 +104,16 @@ static void update_counters(struct sb_shm *s)
     }
 }
 
+/* the hand's hold: held joints where they are held, at rest */
+static void apply_hold(struct sb_shm *s)
+{
+    for (int j = 0; j < 2; j++)
+        if (s->hold_mask & (1u << j)) {
+            s->plant.x[j] = s->hold_q[j];
+            s->plant.x[j + 2] = 0.0;
+        }
+}
+
 /* integrate `seconds` with the DAC torque held, 1 ms steps and a remainder */
 void sb_integrate(struct sb_shm *s, double seconds)
 {
@@ -119,7 +129,14 @@ void sb_integrate(struct sb_shm *s, double seconds)
             else if (h > left)
                 h = left;
         }
+        double push_left = s->push_until_t - s->plant.t;
+        int pushing = push_left >= 1e-9;
+        if (pushing && h > push_left)
+            h = push_left; /* the push ends on a step boundary */
+        s->plant.dist_tau[0] = pushing ? s->push_tau[0] : 0.0;
+        s->plant.dist_tau[1] = pushing ? s->push_tau[1] : 0.0;
         fr_plant_step(&s->plant, u, h);
+        apply_hold(s);
         rem -= h;
     }
     update_counters(s);
@@ -515,6 +532,13 @@ int simboard_read_state(const char *state_path, simboard_state *out)
     memcpy(out->glitch_counts, s->glitch_counts, sizeof out->glitch_counts);
     out->vanished = s->vanished;
     out->amp_enabled = amp_enabled(s);
+    out->hold_mask = s->hold_mask;
+    out->hold_q[0] = s->hold_q[0];
+    out->hold_q[1] = s->hold_q[1];
+    double push_left = s->push_until_t - s->plant.t;
+    for (int j = 0; j < 2; j++)
+        out->push_tau[j] = push_left >= 1e-9 ? s->push_tau[j] : 0.0;
+    out->push_left_s = push_left >= 1e-9 ? push_left : 0.0;
     out->params = s->params;
     sb_end(fd, s);
     return 0;
@@ -589,6 +613,42 @@ int simboard_set_plant_state(const char *state_path, const double x[4])
         return -1;
     for (int i = 0; i < 4; i++)
         s->plant.x[i] = x[i];
+    update_counters(s);
+    sb_end(fd, s);
+    return 0;
+}
+
+int simboard_push(const char *state_path, double tau_arm, double tau_pend, double seconds)
+{
+    if (!isfinite(tau_arm) || !isfinite(tau_pend) || fabs(tau_arm) > 10.0 ||
+        fabs(tau_pend) > 10.0 || !(seconds > 0.0 && seconds <= 10.0))
+        return errno = EINVAL, -1;
+    int fd;
+    struct sb_shm *s;
+    if (sb_begin(state_path, &fd, &s) != 0)
+        return -1;
+    s->push_tau[0] = tau_arm;
+    s->push_tau[1] = tau_pend;
+    s->push_until_t = s->plant.t + seconds;
+    sb_end(fd, s);
+    return 0;
+}
+
+int simboard_hold(const char *state_path, uint32_t mask, const double q[2])
+{
+    if (mask > 3u || (mask && !q))
+        return errno = EINVAL, -1;
+    for (int j = 0; j < 2; j++)
+        if ((mask & (1u << j)) && !isfinite(q[j]))
+            return errno = EINVAL, -1;
+    int fd;
+    struct sb_shm *s;
+    if (sb_begin(state_path, &fd, &s) != 0)
+        return -1;
+    s->hold_mask = mask;
+    for (int j = 0; j < 2; j++)
+        s->hold_q[j] = (mask & (1u << j)) ? q[j] : 0.0;
+    apply_hold(s);
     update_counters(s);
     sb_end(fd, s);
     return 0;

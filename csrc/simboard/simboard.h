@@ -111,7 +111,7 @@
 
 #include "furuta.h"
 
-#define SIMBOARD_STATE_VERSION 2
+#define SIMBOARD_STATE_VERSION 3
 
 #define SIMBOARD_N_SUBDEV 6
 #define SIMBOARD_N_AO 4
@@ -218,6 +218,10 @@ typedef struct {
     int32_t vanished;
     int32_t amp_enabled;           /* 1: the amplifier is enabled (no enable
                                       input, or its pump toggles) */
+    uint32_t hold_mask;            /* bit j: joint j held (simboard_hold) */
+    double hold_q[2];              /* where the held joints are held (rad) */
+    double push_tau[2];            /* the push in force (N*m), 0 after it */
+    double push_left_s;            /* plant time left of it */
     simboard_params params;
 } simboard_state;
 
@@ -238,6 +242,16 @@ int simboard_read_state(const char *state_path, simboard_state *out);
 int simboard_inject(const char *state_path, const simboard_fault *f);
 /* teleport the plant to x (the encoders see the move).                  */
 int simboard_set_plant_state(const char *state_path, const double x[4]);
+/* a hand on the rig, as on a real one during commissioning:
+ * push: an external torque on the arm and the pendulum (N*m, finite, each
+ *   at most 10) for `seconds` of plant time (0 < seconds <= 10), the plant's
+ *   dist_tau; a new push replaces one in force.
+ * hold: joints of `mask` (bit 0 the arm, bit 1 the pendulum) held at q[j]
+ *   at rest: after every integration step the held joint's angle is q[j]
+ *   and its speed 0 (the encoders see the move); mask 0 releases both.
+ *   The other joint moves on with the plant.                            */
+int simboard_push(const char *state_path, double tau_arm, double tau_pend, double seconds);
+int simboard_hold(const char *state_path, uint32_t mask, const double q[2]);
 /* switch the time mode; leaving virtual time restarts the clock at now. */
 int simboard_set_virtual_time(const char *state_path, int on);
 /* the state path comedi_open(device) would use, into buf (size len).    */

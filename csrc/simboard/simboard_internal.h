@@ -88,6 +88,12 @@ struct sb_shm {
                                         amplifier-enable input (the pump) */
     int32_t enable_seen;             /* 1 once an edge was seen */
     int32_t _pad1;
+    /* a hand on the rig (simboard_push, simboard_hold) */
+    double push_tau[2];              /* external torque on arm, pendulum (N*m) */
+    double push_until_t;             /* plant time the push ends */
+    uint32_t hold_mask;              /* bit j: joint j held at hold_q[j], at rest */
+    int32_t _pad2;
+    double hold_q[2];
 };
 
 /* one comedi_open */

@@ -170,7 +170,10 @@ def get_cmd(config_path: Optional[str], socket_path: Optional[str], key: Optiona
 def sim() -> None:
     """Act on the simulated rig of a running daemon.
 
-    For backend.kind: sim."""
+    For backend.kind: sim, and for backend.kind: s626 on the simulated
+    board (backend.s626.library: simulated): place, push, hold and release
+    move its joints as a hand would (turn the arm for `hw calibrate`, lift
+    the pendulum into the catch window after `arm`); stall is sim only."""
 
 
 @sim.command(name="push")
@@ -231,3 +234,34 @@ def sim_stall(config_path: Optional[str], socket_path: Optional[str], seconds: f
     cfg = target(config_path, socket_path)
     client_call(client.request, cfg, "sim", stall_s=seconds)
     click.echo(f"stalled: the next tick blocks for {seconds:g} s")
+
+
+@sim.command(name="hold")
+@daemon_option
+@click.option("--q1", type=float, default=None, help="Hold the arm here, rad.")
+@click.option("--q2", type=float, default=None, help="Hold the pendulum here, rad (0 = upright).")
+def sim_hold(
+    config_path: Optional[str],
+    socket_path: Optional[str],
+    q1: Optional[float],
+    q2: Optional[float],
+) -> None:
+    """Hold joints of the simulated rig at rest, as a hand would, until `sim release`.
+
+    E.g. after `arm`: `sim hold --q2 0` holds the pendulum upright in the
+    catch window; `sim release` lets go and the controller takes it."""
+    if q1 is None and q2 is None:
+        raise click.UsageError("give --q1 and/or --q2 (rad): the joints to hold")
+    cfg = target(config_path, socket_path)
+    client_call(client.request, cfg, "sim", hold=[q1, q2])
+    held = [f"{n} at {v:g} rad" for n, v in (("arm", q1), ("pendulum", q2)) if v is not None]
+    click.echo("holding: " + ", ".join(held) + " (at rest; `sim release` lets go)")
+
+
+@sim.command(name="release")
+@daemon_option
+def sim_release(config_path: Optional[str], socket_path: Optional[str]) -> None:
+    """Let go of the joints `sim hold` holds."""
+    cfg = target(config_path, socket_path)
+    client_call(client.request, cfg, "sim", release=True)
+    click.echo("released: both joints move freely")

@@ -55,7 +55,7 @@ __all__ = [
 
 PathLike = Union[str, "os.PathLike[str]"]
 
-STATE_VERSION = 2
+STATE_VERSION = 3
 ENV_LIB = "FURUTA_SIMBOARD_LIB"
 ENV_STATE = "FURUTA_SIMBOARD_STATE"
 SHM_PREFIX = "/dev/shm/furuta-simboard-"
@@ -161,6 +161,10 @@ class SimboardState(ctypes.Structure):
         ("glitch_counts", ctypes.c_int32 * N_COUNTERS),
         ("vanished", ctypes.c_int32),
         ("amp_enabled", ctypes.c_int32),
+        ("hold_mask", ctypes.c_uint32),
+        ("hold_q", ctypes.c_double * 2),
+        ("push_tau", ctypes.c_double * 2),
+        ("push_left_s", ctypes.c_double),
         ("params", SimboardParams),
     ]
 
@@ -247,6 +251,8 @@ def load(path: Optional[PathLike] = None) -> ctypes.CDLL:
     lib.simboard_inject.argtypes = [c_char_p, ctypes.POINTER(SimboardFault)]
     lib.simboard_set_plant_state.argtypes = [c_char_p, ctypes.POINTER(c_double)]
     lib.simboard_set_virtual_time.argtypes = [c_char_p, c_int]
+    lib.simboard_push.argtypes = [c_char_p, c_double, c_double, c_double]
+    lib.simboard_hold.argtypes = [c_char_p, ctypes.c_uint32, ctypes.POINTER(c_double)]
     lib.simboard_state_path.argtypes = [c_char_p, ctypes.c_char_p, ctypes.c_size_t]
     for name in (
         "simboard_init",
@@ -256,6 +262,8 @@ def load(path: Optional[PathLike] = None) -> ctypes.CDLL:
         "simboard_set_plant_state",
         "simboard_set_virtual_time",
         "simboard_state_path",
+        "simboard_push",
+        "simboard_hold",
     ):
         getattr(lib, name).restype = c_int
     _loaded[p] = lib
@@ -325,6 +333,10 @@ class BoardState:
     arm_counter: int
     pend_counter: int
     counts_per_rev: int
+    hold_mask: int = 0  # bit j: joint j held by the hand (simboard_hold)
+    hold_q: Tuple[float, float] = (0.0, 0.0)
+    push_tau: Tuple[float, float] = (0.0, 0.0)  # the push in force, N·m
+    push_left_s: float = 0.0
 
     def signed_count(self, channel: int, preload: int = 0x800000) -> int:
         """counter[channel] - preload, wrapped to [-2^23, 2^23)."""
@@ -456,6 +468,10 @@ class SimBoard:
             arm_counter=s.params.arm_counter,
             pend_counter=s.params.pend_counter,
             counts_per_rev=s.params.plant.counts_per_rev,
+            hold_mask=s.hold_mask,
+            hold_q=(s.hold_q[0], s.hold_q[1]),
+            push_tau=(s.push_tau[0], s.push_tau[1]),
+            push_left_s=s.push_left_s,
         )
 
     def advance(self, seconds: float) -> None:
@@ -471,6 +487,28 @@ class SimBoard:
             self.lib.simboard_set_plant_state(_b(self.path), arr),
             f"simboard_set_plant_state({self.path})",
         )
+
+    def push(self, tau_arm_nm: float, tau_pend_nm: float, seconds: float) -> None:
+        """simboard_push: an external torque on each joint for ``seconds``
+        of plant time (|tau| <= 10 N·m, 0 < seconds <= 10)."""
+        _check(
+            self.lib.simboard_push(
+                _b(self.path), float(tau_arm_nm), float(tau_pend_nm), float(seconds)
+            ),
+            f"simboard_push({self.path}, {tau_arm_nm}, {tau_pend_nm}, {seconds})",
+        )
+
+    def hold(self, q1: Optional[float] = None, q2: Optional[float] = None) -> None:
+        """simboard_hold: hold the arm at q1 and/or the pendulum at q2 (rad),
+        at rest, until :meth:`release` (None: that joint is free)."""
+        mask = (0 if q1 is None else 1) | (0 if q2 is None else 2)
+        arr = (ctypes.c_double * 2)(0.0 if q1 is None else q1, 0.0 if q2 is None else q2)
+        _check(self.lib.simboard_hold(_b(self.path), mask, arr), f"simboard_hold({self.path})")
+
+    def release(self) -> None:
+        """Let go of both joints."""
+        arr = (ctypes.c_double * 2)(0.0, 0.0)
+        _check(self.lib.simboard_hold(_b(self.path), 0, arr), f"simboard_release({self.path})")
 
     def set_virtual_time(self, on: bool) -> None:
         _check(

@@ -92,6 +92,8 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
                     for_s=float(req.get("for_s", 0.1)),
                     state=req.get("state"),
                     stall_s=req.get("stall_s"),
+                    hold=req.get("hold"),
+                    release=bool(req.get("release", False)),
                 ),
             }
         return {

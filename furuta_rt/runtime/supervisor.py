@@ -307,16 +307,30 @@ class Supervisor:
         for_s: float = 0.1,
         state: Optional[Sequence[float]] = None,
         stall_s: Optional[float] = None,
+        hold: Optional[Sequence[Optional[float]]] = None,
+        release: bool = False,
     ) -> Dict[str, Any]:
-        """Sim backend only: push the simulated rig (a torque on each joint for
-        ``for_s``), place it in a state [q1, q2, dq1, dq2], or stall the RT
-        thread's next read for ``stall_s`` (a stuck driver)."""
+        """A simulated rig only (the sim backend or the simulated board): push
+        it (a torque on each joint for ``for_s``), place it in a state [q1, q2,
+        dq1, dq2], hold joints [q1, q2] (None: free) or release them, or (sim
+        backend) stall the RT thread's next read for ``stall_s``."""
         assert self.loop is not None
         out = simcmd.apply(
-            self.loop.backend, disturb=disturb, for_s=for_s, state=state, stall_s=stall_s
+            self.loop.backend,
+            self.cfg,
+            disturb=disturb,
+            for_s=for_s,
+            state=state,
+            stall_s=stall_s,
+            hold=hold,
+            release=release,
         )
         if "state" in out:
             self._event("sim_state", x=out["state"])
+        if "release" in out:
+            self._event("sim_release")
+        if "hold" in out:
+            self._event("sim_hold", q=out["hold"])
         if "stall_s" in out:
             self._event("sim_stall", stall_s=out["stall_s"])
         if "disturb" in out:

@@ -1,0 +1,103 @@
+"""`furuta-rt sim` on the simulated Sensoray board (backend.kind: s626,
+backend.s626.library: simulated) through the daemon: a rehearsal of
+docs/commissioning.md needs to lift the pendulum into the catch window after
+`arm`, and `sim place` answered "sim commands need backend.kind: sim".
+place, push, hold and release act on the board's state file; hold and
+release on the C sim backend too."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+import yaml
+from conftest import CONFIGS
+from daemonhelp import BASE, Daemon, Notify
+
+from furuta_rt import config, core, params
+from furuta_rt.config import layers
+from furuta_rt.config.layers import read_raw
+from furuta_rt.hw import simboard
+from furuta_rt.runtime import simcmd
+from furuta_rt.runtime.errors import SupervisorError
+
+SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
+HANGING = {
+    "backend": {"s626": {"pendulum_at_start": "hanging"}, "simulated": {"start": "hanging"}},
+    "safety": {**BASE["safety"], "heartbeat_timeout_s": 2.0},
+}
+
+
+def board() -> simboard.SimBoard:
+    return simboard.SimBoard(simboard.state_path_for("/dev/comedi0"))
+
+
+def test_hold_and_release_on_the_sim_backend():
+    cfg = config.load_config(CONFIGS / "paper" / "fl-fast.yaml")
+    be = core.SimBackend(params.plant_params(cfg), 1e-3)
+    be.state = [0.0, 0.3, 0.0, 0.0]
+    be.read()
+    simcmd.apply(be, cfg, hold=[None, 0.3])
+    for _ in range(200):
+        be.write(0.0)
+    assert be.state[1] == 0.3 and be.state[3] == 0.0  # held, at rest
+    assert simcmd.apply(be, cfg, release=True) == {"release": True}
+    for _ in range(200):
+        be.write(0.0)
+    assert be.state[1] > 0.35  # falls once let go
+
+
+def test_a_real_board_has_no_sim_verbs():
+    cfg = config.load_config(CONFIGS / "rig" / "s626.yaml")
+    with pytest.raises(SupervisorError, match="backend.s626.library: simulated"):
+        simcmd.apply(object(), cfg, release=True)  # type: ignore[arg-type]
+
+
+def test_bad_holds_are_refused():
+    cfg = config.load_config(CONFIGS / "paper" / "fl-fast.yaml")
+    be = core.SimBackend(params.plant_params(cfg), 1e-3)
+    for bad in ([None, None], [0.0], [math.nan, 0.0], ["a", 0.0], 3):
+        with pytest.raises(SupervisorError, match="hold"):
+            simcmd.apply(be, cfg, hold=bad)
+
+
+def test_commissioning_rehearsal_through_the_daemon(tmp_path):
+    """arm waits for the catch with the pendulum hanging; `sim hold --q2 0`
+    lifts it upright into the window and the loop engages; `sim release`
+    lets go and the controller keeps it up; push and place reach the board;
+    stall (sim only) is refused with a message."""
+    p = tmp_path / "rig.yaml"
+    p.write_text(yaml.safe_dump(layers.merge(read_raw(SIMCFG), HANGING)))
+    d = Daemon(p, Notify(tmp_path))
+    try:
+        d.cli("arm")
+        time.sleep(0.5)
+        assert d.status()["state"] == "ARMED"  # hanging: waiting for the catch
+        r = d.cli("sim", "hold", "--q2", "0")
+        assert "holding: pendulum at 0 rad" in r.stdout
+        assert board().state().hold_mask == 2
+        # let go as soon as it engages: the controller acts on a held pendulum
+        # that cannot move, and a long hold trips encoder_stuck (as on a rig)
+        end = time.monotonic() + 20
+        while d.status()["state"] != "ENGAGED" and time.monotonic() < end:
+            time.sleep(0.01)
+        assert d.request("sim", release=True) == {"ok": True, "release": True}
+        assert board().state().hold_mask == 0
+        time.sleep(1.0)
+        assert d.status()["state"] == "ENGAGED"  # balanced once let go
+        r = d.cli("sim", "push", "--tau-arm", "0.05", "--seconds", "0.2")
+        assert "pushed" in r.stdout
+        assert board().state().push_tau[0] in (0.05, 0.0)  # in force, or just over
+        r = d.cli("sim", "release")
+        assert "released: both joints move freely" in r.stdout
+        d.cli("disarm")
+        d.wait_state("DISARMED", timeout=20)
+        d.cli("sim", "place", "0.5", "3.0", "0", "0")
+        q = board().state().x
+        assert abs(q[0] - 0.5) < 0.05 and abs(q[1] - 3.0) < 0.2
+        r = d.cli("sim", "stall", "--seconds", "0.1", check=False)
+        assert r.returncode != 0 and "stall is for backend.kind: sim" in r.stderr
+        assert "Traceback" not in r.stderr
+    finally:
+        d.stop()
