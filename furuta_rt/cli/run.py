@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
 import click
+import numpy as np
 
 from furuta_rt import controllers
 from furuta_rt.cli.common import (
@@ -25,12 +26,13 @@ from furuta_rt.cli.common import (
     set_option,
 )
 from furuta_rt.config import layers
+from furuta_rt.core import lib
 from furuta_rt.hw import backends
 from furuta_rt.runtime import daemon as dmod
 from furuta_rt.runtime import logs
 from furuta_rt.runtime import run as rtrun
 from furuta_rt.runtime.errors import OutputUnknown
-from furuta_rt.runtime.realtime import StatusLine
+from furuta_rt.runtime.realtime import StatusLine, catch_text
 from furuta_rt.study import experiment, swingup
 
 
@@ -172,7 +174,13 @@ def run(
             if mode == "free_run":
                 result = experiment.free_run(cfg)
             else:
-                status = None if quiet or not sys.stderr.isatty() else StatusLine(sys.stderr)
+                status = (
+                    None
+                    if quiet or not sys.stderr.isatty()
+                    else StatusLine(sys.stderr, waiting_for=catch_text(cfg))
+                )
+                if catch_text(cfg) and not quiet:
+                    click.echo(f"armed: waiting for {catch_text(cfg)}", err=True)
                 result = rtrun.realtime(
                     cfg, status_line=status, warn=lambda m: click.echo(f"warning: {m}", err=True)
                 )
@@ -186,6 +194,14 @@ def run(
         s["swing_up"] = swingup.summary(cfg, result.records)
         click.echo(swingup.format_summary(s["swing_up"]))
     tripped = result.state == "TRIPPED"
+    if mode == "realtime" and not tripped and never_engaged(result.records):
+        click.echo(
+            "never engaged: stopped while waiting for "
+            + (catch_text(cfg) or "control to engage")
+            + "; no indexes (nothing was tracked)",
+            err=True,
+        )
+        sys.exit(EXIT_NEVER_ENGAGED)
     if tripped:
         click.echo(
             f"TRIPPED: {result.trip_cause} (torque was set to zero); the indexes below "
@@ -239,6 +255,13 @@ def daemon(config_path: str, sets: List[str]) -> None:
 
 #: the exit status when zero torque could not be written at the stop
 EXIT_OUTPUT_UNKNOWN = 4
+#: the exit status of a run stopped (Ctrl-C, SIGTERM) before control engaged
+EXIT_NEVER_ENGAGED = 5
+
+
+def never_engaged(recs: Any) -> bool:
+    """No tick of the run engaged control (FR_RECF_ENGAGED)."""
+    return not bool(np.any(np.asarray(recs["flags"]) & lib.FR_RECF_ENGAGED))
 
 
 def _output_unknown(e: OutputUnknown) -> None:

@@ -11,7 +11,9 @@ from typing import Any, Callable, Dict, Optional, TextIO
 
 import numpy as np
 
-from furuta_rt.core import RT_LIMITS_HINT, Loop, Ring
+from furuta_rt.core import RT_LIMITS_HINT, Loop, Ring, lib
+
+FR_STATE_IDLE = int(lib.FR_STATE_IDLE)
 
 Config = Dict[str, Any]
 
@@ -19,10 +21,14 @@ Config = Dict[str, Any]
 class StatusLine:
     """A one-line live status, rewritten in place a few times a second."""
 
-    def __init__(self, stream: TextIO, interval_s: float = 0.25) -> None:
+    def __init__(
+        self, stream: TextIO, interval_s: float = 0.25, waiting_for: Optional[str] = None
+    ) -> None:
         self.stream: Optional[TextIO] = stream
         self.interval_s = interval_s
         self._next = 0.0
+        #: what an armed loop that has not engaged waits for (see catch_text)
+        self.waiting_for = waiting_for
 
     def update(
         self, rec: np.void, overruns: int, worst_latency_us: float, force: bool = False
@@ -31,6 +37,12 @@ class StatusLine:
         if not force and now < self._next:
             return
         self._next = now + self.interval_s
+        if self.waiting_for and int(rec["state"]) == FR_STATE_IDLE:
+            self._write(
+                f"\r waiting for {self.waiting_for}: now q2 {rec['q2_m']:+.3f} rad, "
+                f"dq2 {rec['dq2_est']:+.2f} rad/s "
+            )
+            return
         self._write(
             f"\r t {rec['t']:7.3f} s  q1 {rec['q1_m']:+.3f}  q2 {rec['q2_m']:+.3f} rad  "
             f"tau {rec['tau']:+.3f} N·m  overruns {overruns}  worst latency {worst_latency_us:.0f} us "
@@ -49,6 +61,18 @@ class StatusLine:
             self.stream.flush()
         except (OSError, ValueError):
             self.stream = None
+
+
+def catch_text(cfg: Config) -> Optional[str]:
+    """What an armed run waits for before control engages (arming.mode:
+    catch): the catch window; None for a swing-up (it engages at once)."""
+    a = cfg["arming"]
+    if a["mode"] != "catch":
+        return None
+    return (
+        f"the catch: |q2| <= {a['catch_q2_rad']:g} rad and both speeds <= "
+        f"{a['catch_speed_rad_s']:g} rad/s for {a['catch_hold_s']:g} s (lift the pendulum upright)"
+    )
 
 
 def percentiles_us(values_ns: np.ndarray, qs: Dict[str, float]) -> Dict[str, float]:
