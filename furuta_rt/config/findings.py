@@ -27,7 +27,8 @@ class Finding:
     @property
     def text(self) -> str:
         """The finding without its level (a caller that prints "warning:" adds it)."""
-        return f"{self.path}: got {brief(self.value)}; allowed: {self.allowed}"
+        got = "null" if self.value is None else brief(self.value)  # YAML's word for None
+        return f"{self.path}: got {got}; allowed: {self.allowed}"
 
     def as_error(self, source: str = "") -> ConfigError:
         return ConfigError(self.path, self.value, self.allowed, source)

@@ -75,14 +75,15 @@ def fl_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
             )
         elif not res["kappa_conditions_sufficient"]:
             v.append(
-                f"{head}: A is NOT Hurwitz for any Δ2: Δ1 = {d1:g} >= θ5/θ7 = "
+                f"{head}: A is NOT Hurwitz for any Δ2: Δ1 = {d1:g} >= "
+                f"θ5/{'θ7_eff' if name.startswith('Coulomb') else 'θ7'} = "
                 f"{res['delta1_max']:.4g} makes the s¹ Routh coefficient negative "
-                f"(max Re eig = {res['max_real_eig']:.4f})"
+                f"(max Re eig = {res['max_real_eig']:.4f})" + _coulomb_note(name, res)
             )
         else:
             v.append(
                 f"{head}: A is NOT Hurwitz (max Re eig = {res['max_real_eig']:.4f}); "
-                "raise Δ2 above κ2"
+                "raise Δ2 above κ2" + _coulomb_note(name, res)
             )
     v.append(
         f"validity region (14): |q2| < arccos(θ4/θ3) = {region:.4f} rad; safety q2 limit "
@@ -90,6 +91,21 @@ def fl_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
     )
     out["verdicts"] = v
     return out
+
+
+def _coulomb_note(name: str, res: Dict[str, Any]) -> str:
+    """Why a failed Coulomb-linearised check does not fail the config."""
+    if not name.startswith("Coulomb"):
+        return ""
+    t7 = res.get("theta7_eff")
+    eff = f" θ7_eff = {t7:.4g}" if isinstance(t7, (int, float)) else ""
+    return (
+        ". Informative only, not an error: the paper's condition (48) is the "
+        "viscous one above; Coulomb friction linearised at zero speed (θ8 β, θ9 β) "
+        f"counts as viscous damping{eff}, far more than the friction does once "
+        "the joint moves, and with it the linear A is unstable at these gains; "
+        "the config is judged on the viscous check"
+    )
 
 
 def ot_checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
