@@ -115,7 +115,13 @@ def _simple(cmd: str, doc: str) -> click.Command:
     @daemon_option
     def _cmd(config_path: Optional[str], socket_path: Optional[str]) -> None:
         reply = client_call(client.request, target(config_path, socket_path), cmd)
-        click.echo(f"{cmd}: {reply.get('state', 'ok')}{_runs(reply)}")
+        state = reply.get("state", "ok")
+        if reply.get("letting_down"):
+            state = (
+                f"{state}, letting the pendulum down (swing_up.let_down): zero torque "
+                "and DISARMED once it rests"
+            )
+        click.echo(f"{cmd}: {state}{_runs(reply)}")
         _compare(config_path, reply)
 
     return _cmd

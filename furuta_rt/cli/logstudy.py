@@ -118,10 +118,14 @@ def log_summary(
         click.echo(json.dumps(json_safe(rows), indent=2))
         return
     for s, r in zip(studies, rows):
+        down = f" (then a let-down of {s.let_down_s:.3f} s, not counted)" if s.let_down_s else ""
         click.echo(
             f"{s.source}: engagement {s.engagement}, {r['controller']}, engaged for "
-            f"{r['engaged_s']:.3f} s, {r['end']}"
+            f"{r['engaged_s']:.3f} s{down}, {r['end']}"
         )
+        if s.note:
+            click.echo(f"  {s.note}")
+            continue
         click.echo(format_indexes({**s.indexes, "positions": r["positions"]}))
 
 

@@ -63,7 +63,9 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
             return {"ok": True, "state": sup.state.value, **runs}
         if cmd == "disarm":
             sup.disarm()
-            return {"ok": True, "state": sup.state.value, **runs}
+            # with swing_up.let_down the state stays ENGAGED until the pendulum rests
+            down = {"letting_down": True} if sup.letting_down else {}
+            return {"ok": True, "state": sup.state.value, **down, **runs}
         if cmd == "stop":
             sup.request_stop()
             return {"ok": True, "state": sup.state.value, **runs}

@@ -492,6 +492,11 @@ class Supervisor:
             self.state = State.ENGAGED
             self._event("engage", tick=tick)
 
+    @property
+    def letting_down(self) -> bool:
+        """A disarm's let-down runs: ENGAGED until a record shows the rest."""
+        return bool(self._letting_down)
+
     def _let_down(self) -> None:
         assert self.loop is not None
         self.loop.let_down()

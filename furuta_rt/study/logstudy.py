@@ -51,6 +51,37 @@ class Study:
     source: str = ""
     engagement: int = 1
     end: str = ""  # how the engagement ended: "tripped: q2_limit", "disarmed", "stopped"
+    note: str = ""  # why there are no indexes (a window outside the engagement), or ""
+    let_down_s: float = 0.0  # the let-down after it, not counted as engaged time
+
+
+def controlled(seg: np.ndarray) -> np.ndarray:
+    """The ticks under control of one engagement: ENGAGED, and before the
+    let-down (the swing-down law after a disarm, FR_RECF_LETDOWN, runs in
+    the ENGAGED state but tracks nothing)."""
+    eng = seg["state"] == lib.FR_STATE_ENGAGED
+    down = np.nonzero(seg["flags"] & lib.FR_RECF_LETDOWN)[0]
+    if len(down):
+        eng[int(down[0]) :] = False
+    return seg[eng]
+
+
+def let_down_s(seg: np.ndarray, period_s: float) -> float:
+    return float(np.count_nonzero(seg["flags"] & lib.FR_RECF_LETDOWN)) * period_s
+
+
+def window_note(rec: np.ndarray, t1: float, t2: float) -> str:
+    """A message when [t1, t2] is not inside the controlled ticks (the
+    indexes are then NaN), else ""."""
+    if not len(rec):
+        return f"no indexes: control was never engaged for the window [{t1:g}, {t2:g}] s"
+    end = float(rec["t"][-1])
+    if t2 > end + 1e-9 or t1 < -1e-9:
+        return (
+            f"no indexes: the window [{t1:g}, {t2:g}] s is outside this engagement "
+            f"(controlled for [0, {end:.3f}] s); give --window T1 T2 within it"
+        )
+    return ""
 
 
 def _cfg_of(run: logs.RunLog) -> Config:
@@ -86,18 +117,22 @@ def engagements(
         seg = run.records[sl]
         # the engaged ticks, as `run` takes them (experiment.run_window also cuts at
         # experiment.duration_s, past every valid window: the indexes are the same)
-        rec = seg[seg["state"] == lib.FR_STATE_ENGAGED]
+        rec = controlled(seg)
         name = label or run.path.stem
+        ix = experiment.safe_indexes(rec, t1, t2)
+        ix.setdefault("positions", "measured" if metrics.uses_measured(rec) else "true")
         out.append(
             Study(
                 f"{name}" + (f" #{i}" if len(segs) > 1 else ""),
                 cfg,
                 rec,
                 (t1, t2),
-                experiment.safe_indexes(rec, t1, t2),
+                ix,
                 str(run.path),
                 i,
                 _end_of(seg),
+                window_note(rec, t1, t2),
+                let_down_s(seg, float(cfg["loop"]["period_s"])),
             )
         )
     return out
@@ -175,6 +210,8 @@ def summary_rows(studies: Sequence[Study]) -> List[Dict[str, Any]]:
                 "iae_fit": {k: _num(v) for k, v in ix["iae_fit"].items()},
                 "ise_fit": {k: _num(v) for k, v in ix["ise_fit"].items()},
                 "end": s.end,
+                "note": s.note,
+                "let_down_s": s.let_down_s,
             }
         )
     return rows
