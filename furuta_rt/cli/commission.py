@@ -5,6 +5,7 @@ through them."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -18,13 +19,31 @@ from furuta_rt.hw import calibrate as cal
 from furuta_rt.runtime import dirs, logs
 from furuta_rt.runtime import run as rtrun
 from furuta_rt.runtime.daemon import DaemonError
+from furuta_rt.runtime.realtime import LineProgress
 from furuta_rt.study import identify as idm
 
 
 def _realtime(xcfg: Dict[str, Any]) -> Tuple[Any, str]:
-    """An excitation run in real time, the way `furuta-rt run` runs one."""
-    res = rtrun.realtime(xcfg, warn=lambda m: click.echo(f"warning: {m}", err=True))
+    """An excitation run in real time, the way `furuta-rt run` runs one, with
+    its progress on stderr every 5 s (it lasts identify.duration_s)."""
+    progress = LineProgress(sys.stderr, "excitation run", float(xcfg["identify"]["duration_s"]))
+    res = rtrun.realtime(
+        xcfg, status_line=progress, warn=lambda m: click.echo(f"warning: {m}", err=True)
+    )
     return res.records, res.log_path or "real time"
+
+
+def stall_lines(runs: Dict[str, Dict[str, Any]]) -> List[str]:
+    """The loop's stalls in each run, said (they were only in the JSON)."""
+    out = []
+    for name, info in runs.items():
+        if info.get("stalls"):
+            out.append(
+                f"{name} run: {info['stalls']} stalls of the loop, {info['missed_periods']} "
+                "missed periods (the rows around them are left out of the fit); a "
+                "quieter machine or the loop's priority avoids them (docs/operator.md)"
+            )
+    return out
 
 
 def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str, Any]]:
@@ -143,6 +162,8 @@ def identify(
         f"torque {res.validation['npe_torque']:.4f}, pendulum row "
         f"{res.validation['npe_pendulum']:.4f}"
     )
+    for line in stall_lines(res.runs):
+        click.echo(f"warning: {line}", err=True)
     for c in res.checks.values():
         mark = "ok " if c["ok"] else ("FAIL" if c.get("required", True) else "note")
         click.echo(f"  [{mark}] {c['what']}" + (f" (note: {c['note']})" if c.get("note") else ""))

@@ -419,6 +419,8 @@ def tune(
         + f": {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
         f"(budget {budget_rms_tau:g}), peak |tau| {b.row['peak_tau_nm']:.3g} N·m"
     )
+    for note in tn.edge_notes(b.values, keys, bounds):
+        click.echo(f"  note: {note}")
     if base["controller"]["kind"] == "fl":
         th = params.theta(base)
         fl = {

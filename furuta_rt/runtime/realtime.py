@@ -63,6 +63,31 @@ class StatusLine:
             self.stream = None
 
 
+class LineProgress(StatusLine):
+    """Progress of a long real-time run as whole lines (a log, a pipe, a
+    terminal alike): ``what: t 5.0 of 20 s`` every ``every_s`` of run time."""
+
+    def __init__(self, stream: TextIO, what: str, total_s: float, every_s: float = 5.0) -> None:
+        super().__init__(stream)
+        self.what, self.total_s, self.every_s = what, total_s, every_s
+        self._next_t = every_s
+
+    def update(
+        self, rec: np.void, overruns: int, worst_latency_us: float, force: bool = False
+    ) -> None:
+        t = float(rec["t"])
+        if int(rec["state"]) == FR_STATE_IDLE or (t < self._next_t and not force):
+            return
+        self._next_t = (t // self.every_s + 1) * self.every_s
+        self._write(
+            f"  {self.what}: t {t:.1f} of {self.total_s:g} s, q1 {rec['q1_m']:+.3f} rad, "
+            f"overruns {overruns}\n"
+        )
+
+    def close(self) -> None:
+        pass
+
+
 def catch_text(cfg: Config) -> Optional[str]:
     """What an armed run waits for before control engages (arming.mode:
     catch): the catch window; None for a swing-up (it engages at once)."""

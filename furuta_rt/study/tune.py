@@ -260,6 +260,33 @@ def tune(
     return result
 
 
+#: a tuned value within this fraction of its box's (log) width of an edge is "on the edge"
+EDGE_FRACTION = 0.02
+
+
+def edge_notes(
+    values: Dict[str, float], keys: Sequence[str], bounds: Sequence[Tuple[float, float]]
+) -> List[str]:
+    """The tuned values that sit on an edge of the search box (within
+    EDGE_FRACTION of its log width): the best may lie outside the box."""
+    out = []
+    for k, (lo, hi) in zip(keys, bounds):
+        v = values.get(k)
+        if v is None or not (v > 0):
+            continue
+        w = math.log(hi) - math.log(lo)
+        for edge, name, opt in (
+            (lo, "lower", f"{lo / 2:.4g}:{hi:.4g}"),
+            (hi, "upper", f"{lo:.4g}:{hi * 2:.4g}"),
+        ):
+            if abs(math.log(v) - math.log(edge)) <= EDGE_FRACTION * w:
+                out.append(
+                    f"{k} = {v:g} is on the {name} edge of the search box ({edge:.4g}): the "
+                    f"best value may lie outside it; widen it, e.g. --bounds {k}={opt}"
+                )
+    return out
+
+
 def snippet(keys: Sequence[str], values: Dict[str, float]) -> Dict[str, Any]:
     """The tuned keys as the nested mapping of a config file."""
     out: Dict[str, Any] = {}

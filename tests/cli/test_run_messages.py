@@ -65,3 +65,33 @@ def test_ctrl_c_before_engaging_says_never_engaged_and_exits_non_zero():
     assert p.returncode == EXIT_NEVER_ENGAGED, out + err
     assert "never engaged" in err and "|q2| <= 0.05 rad" in err
     assert "MAV{e}" not in out  # no table of NaN indexes
+
+
+# ---- identify: progress of its real-time runs, stalls said -----------------------
+
+
+def test_identify_real_time_progress_is_whole_lines_every_5_s():
+    from furuta_rt.runtime.realtime import LineProgress
+
+    out = io.StringIO()
+    p = LineProgress(out, "excitation run", 20.0)
+    rec = records(1)[0]
+    rec["state"] = lib.FR_STATE_ENGAGED
+    for k in range(0, 20001, 10):
+        rec["t"] = k * 1e-3
+        p.update(rec, 0, 0.0)
+    lines = out.getvalue().splitlines()
+    assert [ln.split(",")[0] for ln in lines] == [
+        f"  excitation run: t {t:.1f} of 20 s" for t in (5, 10, 15, 20)
+    ]
+
+
+def test_identify_says_the_stalls_of_its_runs():
+    from furuta_rt.cli.commission import stall_lines
+
+    runs = {
+        "fit": {"stalls": 0, "missed_periods": 0},
+        "validation": {"stalls": 3, "missed_periods": 41},
+    }
+    (line,) = stall_lines(runs)
+    assert line.startswith("validation run: 3 stalls of the loop, 41 missed periods")
