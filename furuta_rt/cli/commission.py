@@ -33,6 +33,22 @@ def _realtime(xcfg: Dict[str, Any]) -> Tuple[Any, str]:
     return res.records, res.log_path or "real time"
 
 
+def excitation_text(x: Dict[str, Any]) -> str:
+    """What an excitation run runs, as docs/commissioning.md says it: the
+    identify.tones tones and, apart, the slow reversal sweep (the reference
+    carries it as one more sine, so the reference has tones + 1 of them)."""
+    ic = x["identify"]
+    sweep = (
+        f" plus a {ic['reversal_hz']:g} Hz reversal sweep"
+        if ic["reversal_amplitude_rad"] > 0
+        else ""
+    )
+    return (
+        f"arm PD on a {ic['tones']}-tone multisine ({ic['f_min_hz']:g}..{ic['f_max_hz']:g} Hz)"
+        f"{sweep}, {ic['duration_s']:g} s, pendulum hanging"
+    )
+
+
 def stall_lines(runs: Dict[str, Dict[str, Any]]) -> List[str]:
     """The loop's stalls in each run, said (they were only in the JSON)."""
     out = []
@@ -136,12 +152,7 @@ def identify(
                     default="",
                     show_default=False,
                 )
-            n = len(x["reference"]["multisine"]["amplitudes_rad"])
-            click.echo(
-                f"excitation run ({name}): arm PD on a {n}-tone multisine, "
-                f"{x['identify']['duration_s']:g} s, pendulum hanging",
-                err=True,
-            )
+            click.echo(f"excitation run ({name}): {excitation_text(x)}", err=True)
             try:
                 runs.append(idm.run_excitation(x, realtime=_realtime))
             except (CoreError, DaemonError, PermissionError, OSError) as e:

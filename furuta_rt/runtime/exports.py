@@ -59,7 +59,7 @@ UNITS: Dict[str, str] = {
     "trip_cause": "trip cause code (trip_cause_name decodes it)",
     "rec_flags": "bits: 1 torque clamped, 2 parameters applied, 4 engaged (t = 0), 8 tripped",
     "overruns": "periods (cumulative)",
-    "state_name": "DISARMED, ARMED (control engaged) or TRIPPED",
+    "state_name": "IDLE, ENGAGED (control engaged) or TRIPPED",
     "trip_cause_name": "none, q1_limit, q2_limit, ...",
     "e1": "rad",
     "e2": "rad",
