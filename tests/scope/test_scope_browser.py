@@ -90,6 +90,20 @@ def test_scope_page_follows_the_run_over_a_trip_and_a_rearm(tmp_path):
             time.sleep(0.5)
             assert page.evaluate("window.scopeState.lastTick") > t0 + 200  # ticks since
             _wait(page, "window.scopeState.shownState === 'ENGAGED'", 10, "not ENGAGED")
+            # the torque axis is scaled to the data, not to ±tau_max (10 N·m here)
+            time.sleep(0.5)
+            tau_scale = page.evaluate(
+                "(() => { const u = window.scopeState.plots.tau; const d = u.data;"
+                " let m = 0; for (let i = 1; i < d.length; i++) for (const v of d[i])"
+                " if (v != null) m = Math.max(m, Math.abs(v));"
+                " return [u.scales.y.min, u.scales.y.max, m, u.series.length]; })()"
+            )
+            assert tau_scale[2] < 5 and max(abs(tau_scale[0]), abs(tau_scale[1])) < 8, tau_scale
+            assert tau_scale[3] == 4  # x, and tau's last, min and max: no ±tau_max lines
+            assert "limit ±10 N·m" in page.text_content("#plot-tau")
+            # the header's loop t is the plots' x axis (t since engagement beside it)
+            t_run = float(page.text_content("#t_run"))
+            assert abs(t_run - page.evaluate("window.scopeState.last.t_run")) < 0.5
             # a trip: the page shows it and keeps going
             d.cli("sim", "push", "--tau-pend", "0.6", "--seconds", "0.5")
             d.wait_state("TRIPPED", timeout=10)

@@ -15,7 +15,7 @@
     {id: "q1", title: "arm: q1 and q_d1", unit: "rad", sig: ["q1"], extra: ["qd1"]},
     {id: "q2", title: "pendulum: q2", unit: "rad", sig: ["q2"]},
     {id: "e1", title: "tracking error e1", unit: "rad", sig: ["e1"]},
-    {id: "tau", title: "torque τ (dashed: ±tau_max)", unit: "N·m", sig: ["tau"], limits: true},
+    {id: "tau", title: "torque τ", unit: "N·m", sig: ["tau"], limits: true},
     {id: "vel", title: "velocity estimates", unit: "rad/s", sig: ["dq1", "dq2"]},
     {id: "loop", title: "loop: wake latency and compute time (max per frame)", unit: "µs",
      sig: ["lat", "comp"], maxOnly: true},
@@ -54,20 +54,16 @@
                      dash: [6, 3]});
         p.columns.push([k, 0]);
       }
-      if (p.limits) {
-        for (const sgn of [1, -1]) {
-          series.push({label: (sgn > 0 ? "+" : "−") + "tau_max", stroke: "#999", width: 1,
-                       dash: [4, 4]});
-          p.columns.push(["limit", sgn]);
-        }
-      }
+      // the torque's axis is scaled to the data: ±tau_max (often 10 N·m) would
+      // flatten a 0.5 N·m trace; the limit is named in the title instead
+      const title = p.limits ? p.title + " (limit ±" + meta.tau_max_nm + " N·m)" : p.title;
       const el = document.createElement("div");
       el.className = "plot";
       el.id = "plot-" + p.id;
       root.appendChild(el);
       const width = Math.max(520, Math.floor(el.getBoundingClientRect().width || 560) - 4);
       const opts = {
-        title: p.title, width: width, height: 210, bands: bands,
+        title: title, width: width, height: 210, bands: bands,
         scales: {x: {time: false}},
         series: series,
         axes: [{label: "t since the loop started [s]"}, {label: p.unit, size: 60}],
@@ -121,8 +117,7 @@
       const u = S.plots[id], p = u._spec;
       const data = [X.slice()];
       for (const [k, part] of p.columns) {
-        if (k === "limit") data.push(X.map(() => part * meta.tau_max_nm));
-        else data.push(cols[k] ? cols[k][part].slice() : X.map(() => null));
+        data.push(cols[k] ? cols[k][part].slice() : X.map(() => null));
       }
       u.setData(data);
     }
@@ -137,6 +132,7 @@
     S.shownState = shown;
     document.getElementById("trip").textContent = fr.trip_cause;
     document.getElementById("t").textContent = fr.t.toFixed(3);
+    document.getElementById("t_run").textContent = fr.t_run.toFixed(3);
     document.getElementById("tick").textContent = fr.tick;
     document.getElementById("overruns").textContent = fr.overruns;
     document.getElementById("latmax").textContent =
