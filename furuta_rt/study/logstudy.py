@@ -53,6 +53,23 @@ class Study:
     end: str = ""  # how the engagement ended: "tripped: q2_limit", "disarmed", "stopped"
     note: str = ""  # why there are no indexes (a window outside the engagement), or ""
     let_down_s: float = 0.0  # the let-down after it, not counted as engaged time
+    let_down: Optional[np.ndarray] = None  # its ticks (plotted apart, marked)
+
+
+def let_down_ticks(seg: np.ndarray) -> np.ndarray:
+    """The let-down's ticks of one engagement (FR_RECF_LETDOWN)."""
+    return seg[(seg["flags"] & lib.FR_RECF_LETDOWN) != 0]
+
+
+def break_wraps(t: np.ndarray, y: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """(t, y) with a NaN between samples where y jumps by more than pi (q2
+    wrapping at +-pi), so a line plot leaves a gap there, not a vertical line."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    jumps = np.nonzero(np.abs(np.diff(y)) > math.pi)[0] + 1
+    if not len(jumps):
+        return t, y
+    return np.insert(t, jumps, np.nan), np.insert(y, jumps, np.nan)
 
 
 def controlled(seg: np.ndarray) -> np.ndarray:
@@ -133,6 +150,7 @@ def engagements(
                 _end_of(seg),
                 window_note(rec, t1, t2),
                 let_down_s(seg, float(cfg["loop"]["period_s"])),
+                let_down_ticks(seg),
             )
         )
     return out
@@ -317,6 +335,32 @@ def plot_runs(studies: Sequence[Study], out: Union[str, Path], title: str = "") 
     q_d1, q2, e1, τ against t, the index window shaded.  τ of several runs
     gets one panel per run, so noisy traces do not cover each other."""
     plt = _plt()
+    fig = figure_runs(studies, title)
+    p = Path(out)
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def _mark_let_down(ax: Any, s: Study, k: int, first: bool) -> None:
+    """The let-down's ticks after the engagement: grey, its span hatched."""
+    d = s.let_down
+    if d is None or not len(d):
+        return
+    t = d["t"]
+    if k < 3:
+        ax.plot(*break_wraps(t, PANELS[k][1](d)), color="0.45", lw=0.8, ls=":")
+    else:
+        ax.plot(t, d["tau"], color="0.45", lw=0.5, ls=":")
+    ax.axvspan(
+        float(t[0]), float(t[-1]), color="0.6", alpha=0.15, hatch="//", lw=0,
+        label="let-down (not indexed)" if first else None, zorder=0,
+    )  # fmt: skip
+
+
+def figure_runs(studies: Sequence[Study], title: str = "") -> Any:
+    """The figure of :func:`plot_runs` (matplotlib), not yet saved."""
+    plt = _plt()
     n_tau = len(studies) if len(studies) > 1 else 1
     rows = 3 + n_tau
     fig, axes = plt.subplots(rows, 1, figsize=(9, 2.2 * rows), sharex=True, squeeze=False)
@@ -325,7 +369,9 @@ def plot_runs(studies: Sequence[Study], out: Union[str, Path], title: str = "") 
         c = COLORS[i % len(COLORS)]
         r = s.records
         for k, (_, get, _name) in enumerate(PANELS[:3]):
-            ax[k].plot(r["t"], get(r), color=c, lw=0.9, label=s.label)
+            # q2 wraps at +-pi: a gap there, not a vertical line across the panel
+            ax[k].plot(*break_wraps(r["t"], get(r)), color=c, lw=0.9, label=s.label)
+            _mark_let_down(ax[k], s, k, first=i == 0 and k == 0)
         if i == 0 or len(studies) > 1:
             ax[0].plot(
                 r["t"],
@@ -337,6 +383,12 @@ def plot_runs(studies: Sequence[Study], out: Union[str, Path], title: str = "") 
             )
         tau_ax = ax[3 + (i if len(studies) > 1 else 0)]
         tau_ax.plot(r["t"], r["tau"], color=c, lw=0.5, label=s.label)
+        _mark_let_down(tau_ax, s, 3, first=False)
+        if s.note:  # an empty window: say so on the figure, not an empty shade
+            ax[0].text(
+                0.01, 0.04 + 0.1 * i, f"{s.label}: {s.note}", transform=ax[0].transAxes,
+                fontsize=7, color="#c62828", va="bottom",
+            )  # fmt: skip
     for k, a in enumerate(ax):
         label, name = (PANELS[min(k, 3)][0], PANELS[min(k, 3)][2])
         a.set_ylabel(label)
@@ -351,10 +403,7 @@ def plot_runs(studies: Sequence[Study], out: Union[str, Path], title: str = "") 
         a.tick_params(labelbottom=True)
     fig.suptitle(title or ", ".join(s.label for s in studies))
     fig.tight_layout()
-    p = Path(out)
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return fig
 
 
 def own_figures(studies: Sequence[Study], out_dir: Path) -> Dict[str, Path]:
