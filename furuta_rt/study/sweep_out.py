@@ -160,6 +160,29 @@ def _label(v: Any) -> str:
     return str(v)
 
 
+#: the unit of each index a sweep table has (the names of `run --summary-json`)
+INDEX_UNITS = {
+    "mav_e": "rad",
+    "rms_e": "rad",
+    "rms_tau": "N·m",
+    "iae": "rad·s",
+    "ise": "rad²·s",
+    "iae_fit.m": "rad",
+    "iae_fit.b": "rad·s",
+    "ise_fit.m": "rad²",
+    "ise_fit.b": "rad²·s",
+    "peak_tau_nm": "N·m",
+    "peak_tau_window_nm": "N·m",
+    "trip_t_s": "s",
+}
+
+
+def colorbar_label(index: str, samples: bool) -> str:
+    """A heatmap's colour-bar label: the index and its unit."""
+    unit = INDEX_UNITS.get(index)
+    return index + (f" [{unit}]" if unit else "") + (" (mean over samples)" if samples else "")
+
+
 def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") -> List[str]:
     """The figures that fit the spec, written as PNG; [] without matplotlib."""
     try:
@@ -218,7 +241,7 @@ def figures(out: Path, spec: Spec, rows: Sequence[Row], index: str = "mav_e") ->
                     fontsize=8,
                     bbox={"facecolor": "w", "alpha": 0.6, "lw": 0},
                 )
-        fig.colorbar(im, ax=ax, label=index + (" (mean over samples)" if spec.samples else ""))
+        fig.colorbar(im, ax=ax, label=colorbar_label(index, bool(spec.samples)))
         ax.set_title(f"{index} over {ky} x {kx}")
         fig.tight_layout()
         name = f"heatmap_{index}.png"

@@ -74,7 +74,7 @@ def write_figures(runs: Runs, out_dir: Path) -> Dict[str, Path]:
             fig.savefig(paths[f"{name}.png"], dpi=110)
             plt.close(fig)
             continue
-        fig, axes = plt.subplots(len(oms), 1, figsize=(8, 3.2 * len(oms)), squeeze=False)
+        fig, axes = plt.subplots(len(oms), 1, figsize=(9.5, 3.2 * len(oms)), squeeze=False)
         for ax, om in zip(axes[:, 0], oms):
             for c in ("fl", "ot", "pid"):
                 rec = runs[om][c].records
@@ -87,7 +87,8 @@ def write_figures(runs: Runs, out_dir: Path) -> Dict[str, Path]:
             ax.set_xlabel("t [s]")
             ax.set_title(f"ω = {om:g} rad/s", fontsize=9)
             ax.grid(True, lw=0.3)
-            ax.legend(fontsize=7, loc="upper right")
+            # beside the axes: inside, it covered the curves (Fig. 4's q1 and q_d1)
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
         fig.suptitle(title + " (simulated rig)")
         fig.tight_layout()
         paths[f"{name}.png"] = out_dir / f"{name}.png"
