@@ -17,7 +17,8 @@ from furuta_rt.cli.common import (
     load,
     target,
 )
-from furuta_rt.runtime import client
+from furuta_rt.runtime import client, simcmd
+from furuta_rt.runtime.errors import SupervisorError
 
 
 def daemon_option(f: Any) -> Any:
@@ -172,6 +173,27 @@ def get_cmd(config_path: Optional[str], socket_path: Optional[str], key: Optiona
     )
 
 
+def _sim(where: Any, config_path: Optional[str], socket_path: Optional[str], **fields: Any) -> None:
+    """A sim request to the daemon; with no daemon running and a --config of
+    the simulated board (e.g. while `hw calibrate` has the board), on the
+    board's state file directly: the board outlives processes, as a rig does."""
+    try:
+        client.request(where, "sim", **fields)
+        return
+    except client.ClientError as e:
+        if socket_path or not config_path or not str(e).startswith("no furuta-rt daemon"):
+            raise click.ClickException(str(e)) from None
+        cfg = load(config_path, full=False)
+        b = cfg["backend"]
+        if b["kind"] != "s626" or b["s626"]["library"] != "simulated":
+            raise click.ClickException(str(e)) from None
+    try:
+        simcmd.apply(None, cfg, **fields)  # type: ignore[arg-type]
+    except SupervisorError as e:
+        raise click.ClickException(str(e)) from None
+    click.echo("(no daemon running: done on the simulated board's state file)")
+
+
 @click.group()
 def sim() -> None:
     """Act on the simulated rig of a running daemon.
@@ -204,7 +226,7 @@ def sim_push(
 ) -> None:
     """Push the simulated pendulum: an external torque for a while."""
     cfg = target(config_path, socket_path)
-    client_call(client.request, cfg, "sim", disturb=[tau_arm, tau_pend], for_s=seconds)
+    _sim(cfg, config_path, socket_path, disturb=[tau_arm, tau_pend], for_s=seconds)
     click.echo(f"pushed: arm {tau_arm:g} N·m, pendulum {tau_pend:g} N·m for {seconds:g} s")
 
 
@@ -219,7 +241,7 @@ def sim_place(
     Q1 Q2 DQ1 DQ2, e.g. upright at rest: 0 0 0 0."""
 
     cfg = target(config_path, socket_path)
-    client_call(client.request, cfg, "sim", state=list(state))
+    _sim(cfg, config_path, socket_path, state=list(state))
     click.echo("placed: q1 {:g} q2 {:g} rad, dq1 {:g} dq2 {:g} rad/s".format(*state))
 
 
@@ -259,7 +281,7 @@ def sim_hold(
     if q1 is None and q2 is None:
         raise click.UsageError("give --q1 and/or --q2 (rad): the joints to hold")
     cfg = target(config_path, socket_path)
-    client_call(client.request, cfg, "sim", hold=[q1, q2])
+    _sim(cfg, config_path, socket_path, hold=[q1, q2])
     held = [f"{n} at {v:g} rad" for n, v in (("arm", q1), ("pendulum", q2)) if v is not None]
     click.echo("holding: " + ", ".join(held) + " (at rest; `sim release` lets go)")
 
@@ -269,5 +291,5 @@ def sim_hold(
 def sim_release(config_path: Optional[str], socket_path: Optional[str]) -> None:
     """Let go of the joints `sim hold` holds."""
     cfg = target(config_path, socket_path)
-    client_call(client.request, cfg, "sim", release=True)
+    _sim(cfg, config_path, socket_path, release=True)
     click.echo("released: both joints move freely")

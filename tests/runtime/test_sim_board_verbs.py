@@ -101,3 +101,20 @@ def test_commissioning_rehearsal_through_the_daemon(tmp_path):
         assert "Traceback" not in r.stderr
     finally:
         d.stop()
+
+
+def test_without_a_daemon_sim_acts_on_the_board_for_hw_calibrate(tmp_path):
+    """`hw calibrate` has the board and no daemon runs: `sim place` (the
+    hand turning the arm a full turn) goes to the board's state file."""
+    from daemonhelp import cli
+
+    from furuta_rt.hw import s626
+
+    cfg = config.load_config(SIMCFG)
+    s626.prepare_simulated(cfg, reset=True)
+    r = cli("sim", "place", "--config", str(SIMCFG), str(2 * math.pi), "0", "0", "0")
+    assert "no daemon running: done on the simulated board's state file" in r.stdout
+    assert abs(board().state().x[0] - 2 * math.pi) < 0.05
+    r = cli("sim", "place", "--config", str(CONFIGS / "paper" / "fl-fast.yaml"),
+            "0", "0", "0", "0", check=False)  # fmt: skip
+    assert r.returncode == 1 and "no furuta-rt daemon" in r.stderr
