@@ -127,6 +127,9 @@ def safe_indexes(recs: np.ndarray, t1: float, t2: float) -> Dict[str, Any]:
             "iae_fit": {"m": nan, "b": nan},
             "ise_fit": {"m": nan, "b": nan},
             "window": [t1, t2],
+            # what the indexes would be of: the hardware path (the simulated board
+            # too) has measured positions only, so never "true" by default there
+            "positions": "measured" if metrics.uses_measured(recs) else "true",
         }
 
 

@@ -72,3 +72,11 @@ def test_daemon_disarm_and_log_summary_with_a_let_down(tmp_path):
     r = d.cli("log", "summary", run, "--window", "100", "200")
     assert "no indexes: the window [100, 200] s is outside this engagement" in r.stdout
     assert "nan" not in r.stdout.lower()
+
+
+def test_no_indexes_of_a_simulated_board_run_are_not_said_true():
+    from furuta_rt.study import experiment
+
+    rec = logstudy.controlled(_segment(1000, 0))  # q1 NaN: the hardware path
+    ix = experiment.safe_indexes(rec, 5.0, 8.0)
+    assert math.isnan(ix["mav_e"]) and ix["positions"] == "measured"
