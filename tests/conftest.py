@@ -19,6 +19,7 @@ from shuffle_order import (  # noqa: E402,F401
     pytest_collection_modifyitems,
     pytest_configure,
     pytest_report_header,
+    pytest_terminal_summary,
 )
 
 CONFIGS = ROOT / "configs"

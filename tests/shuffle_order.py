@@ -5,7 +5,8 @@ happens to be intact: see tests/core/test_cffi_lifetimes.py).
 Our own small hook rather than pytest-randomly: the modules are shuffled,
 and inside each module its groups (a class, or the module's free tests),
 and inside each group its tests, so module- and class-scoped fixtures are
-still set up once.  The seed is printed in the header; ``--shuffle-seed N``
+still set up once.  The seed is printed in the header and again at the end
+(``-q`` prints no header); ``--shuffle-seed N``
 repeats an order, ``--shuffle-seed off`` keeps the file order.  Without the
 option the seed is ``FURUTA_TEST_SEED`` when set, else a fresh one.
 """
@@ -57,6 +58,12 @@ def pytest_report_header(config: Any) -> str:
     if seed is None:
         return "test order: file order (--shuffle-seed off)"
     return f"test order: shuffled, seed {seed} (repeat it with --shuffle-seed {seed})"
+
+
+def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: Any) -> None:
+    """The seed again at the end: `pytest -q` (the README's command) prints
+    no header, and a failure's order is what one wants to repeat."""
+    terminalreporter.write_line(pytest_report_header(config))
 
 
 def _groups(items: Sequence[T], key: Any) -> List[List[T]]:

@@ -155,3 +155,9 @@ def test_the_suite_command_shuffles_and_prints_its_seed():
         timeout=120,
     )
     assert "test order: shuffled, seed 4242 (repeat it with --shuffle-seed 4242)" in p.stdout
+    p = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", f"{target}::test_shuffle_seed_from_option_then_environment"],
+        cwd=ROOT, env={**cli_env(), "FURUTA_TEST_SEED": "77"}, capture_output=True, text=True,
+        timeout=120,
+    )  # fmt: skip
+    assert p.returncode == 0 and "test order: shuffled, seed 77" in p.stdout, p.stdout
