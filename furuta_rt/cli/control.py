@@ -274,9 +274,9 @@ def sim_hold(
     q1: Optional[float],
     q2: Optional[float],
 ) -> None:
-    """Hold joints of the simulated rig at rest, as a hand would, until `sim release`.
+    """Hold joints of the simulated rig at rest, as a hand would.
 
-    E.g. after `arm`: `sim hold --q2 0` holds the pendulum upright in the
+    Until `sim release`.  E.g. after `arm`: `sim hold --q2 0` holds the pendulum upright in the
     catch window; `sim release` lets go and the controller takes it."""
     if q1 is None and q2 is None:
         raise click.UsageError("give --q1 and/or --q2 (rad): the joints to hold")
