@@ -102,8 +102,12 @@ def test_scope_page_follows_the_run_over_a_trip_and_a_rearm(tmp_path):
             assert tau_scale[3] == 4  # x, and tau's last, min and max: no ±tau_max lines
             assert "limit ±10 N·m" in page.text_content("#plot-tau")
             # the header's loop t is the plots' x axis (t since engagement beside it)
-            t_run = float(page.text_content("#t_run"))
-            assert abs(t_run - page.evaluate("window.scopeState.last.t_run")) < 0.5
+            # both are set by one render: read them in one evaluate, no timing involved
+            shown, drawn_x = page.evaluate(
+                "[document.getElementById('t_run').textContent,"
+                " window.scopeState.plots.q1.data[0].at(-1)]"
+            )
+            assert abs(float(shown) - drawn_x) < 1e-3, (shown, drawn_x)
             # a trip: the page shows it and keeps going
             d.cli("sim", "push", "--tau-pend", "0.6", "--seconds", "0.5")
             d.wait_state("TRIPPED", timeout=10)
