@@ -5,8 +5,9 @@ through them."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, NoReturn, Optional, Sequence, Tuple
 
 import click
 
@@ -15,16 +16,27 @@ from furuta_rt.cli.common import HINT, config_option, json_safe, load, set_optio
 from furuta_rt.config import checks as validate
 from furuta_rt.core import CoreError
 from furuta_rt.hw import calibrate as cal
-from furuta_rt.runtime import dirs, logs
+from furuta_rt.runtime import dirs, logs, safestop
 from furuta_rt.runtime import run as rtrun
 from furuta_rt.runtime.daemon import DaemonError
 from furuta_rt.study import identify as idm
 
 
-def _realtime(xcfg: Dict[str, Any]) -> Tuple[Any, str]:
-    """An excitation run in real time, the way `furuta-rt run` runs one."""
-    res = rtrun.realtime(xcfg, warn=lambda m: click.echo(f"warning: {m}", err=True))
-    return res.records, res.log_path or "real time"
+def _realtime(guard: safestop.Guard) -> Callable[[Dict[str, Any]], Tuple[Any, str]]:
+    """An excitation run in real time, the way `furuta-rt run` runs one; a
+    stop signal the daemon's loop took for its safe stop ends the command."""
+
+    def run(xcfg: Dict[str, Any]) -> Tuple[Any, str]:
+        res = rtrun.realtime(xcfg, warn=lambda m: click.echo(f"warning: {m}", err=True))
+        guard.check()
+        return res.records, res.log_path or "real time"
+
+    return run
+
+
+def _stopped(what: str, e: safestop.StopSignal) -> NoReturn:
+    click.echo(f"{what}: stopped by {e.name} (zero torque written); nothing written", err=True)
+    sys.exit(e.exit_code)
 
 
 def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str, Any]]:
@@ -86,6 +98,21 @@ def identify(
     simulated rig, real time on hardware), or logged runs; then the
     filtered-regression least-squares fit.  Nothing is written unless the
     fit is well conditioned and physically consistent."""
+    try:
+        with safestop.torque_guard() as guard:
+            _identify(guard, config_path, sets, from_logs, out_path, json_path)
+    except safestop.StopSignal as e:
+        _stopped("identify", e)
+
+
+def _identify(
+    guard: safestop.Guard,
+    config_path: str,
+    sets: List[str],
+    from_logs: Sequence[str],
+    out_path: Optional[str],
+    json_path: Optional[str],
+) -> None:
     cfg = load(config_path, sets, full=False)
     if len(from_logs) > 2:
         raise click.UsageError("--from-log: one run (split in halves) or two (fit, validation)")
@@ -124,7 +151,8 @@ def identify(
                 err=True,
             )
             try:
-                runs.append(idm.run_excitation(x, realtime=_realtime))
+                runs.append(idm.run_excitation(x, realtime=_realtime(guard)))
+                guard.check()
             except (CoreError, DaemonError, PermissionError, OSError) as e:
                 raise click.ClickException(
                     f"the {name} run could not start (zero torque): {e}"
@@ -153,6 +181,7 @@ def identify(
             + ", ".join(res.poorly_determined)
         )
     failures = idm.required_failures(res)
+    guard.check()
     if json_path:
         doc = json_safe({**res.as_json(), "written": not failures})
         Path(json_path).write_text(json.dumps(doc, indent=2) + "\n")
@@ -206,6 +235,8 @@ def calibrate(
         )
     except cal.CalibrationError as e:
         raise click.ClickException(f"calibration stopped (zero torque written): {e}") from None
+    except safestop.StopSignal as e:
+        _stopped("hw calibrate", e)
     except (CoreError, OSError) as e:
         raise click.ClickException(f"calibration could not start: {e}") from None
     snippet = cal.snippet(result)

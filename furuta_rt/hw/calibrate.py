@@ -23,6 +23,7 @@ signs are absolute), so nothing here needs the values it measures.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
@@ -32,6 +33,7 @@ from typing import Any, Callable, Dict, List, Optional
 from furuta_rt import params
 from furuta_rt.core import SimBackend
 from furuta_rt.hw import backends, s626, simboard
+from furuta_rt.runtime import safestop
 
 Config = Dict[str, Any]
 
@@ -151,7 +153,15 @@ def run(
         )
     pcfg = provisional(cfg)
     virtual = backends.virtual_time_ok(pcfg)
-    be = s626.open_backend(pcfg, reset_simulated=pcfg["backend"]["simulated"]["reset"])
+    # every terminating signal: zero torque at once, then StopSignal (docs/safety.md)
+    stack = contextlib.ExitStack()
+    guard = stack.enter_context(safestop.torque_guard())
+    try:
+        be = s626.open_backend(pcfg, reset_simulated=pcfg["backend"]["simulated"]["reset"])
+    except BaseException:
+        stack.close()
+        raise
+    guard.zero = be.safe_off
     try:
         be.safe_off()
         prompt("furuta-rt hw calibrate: zero torque written (DAC code 8191).")
@@ -226,6 +236,7 @@ def run(
         return res
     finally:
         be.safe_off()
+        stack.close()
 
 
 def _clock(pcfg: Config) -> Callable[[], float]:

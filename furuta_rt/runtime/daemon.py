@@ -21,11 +21,11 @@ import logging
 import os
 import signal
 import time
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, Optional
 
 from furuta_rt import config
 from furuta_rt.config.yamlio import brief
-from furuta_rt.runtime import dirs
+from furuta_rt.runtime import dirs, safestop
 from furuta_rt.runtime.notify import Notifier, WatchdogGate
 from furuta_rt.runtime.realtime import StatusLine
 from furuta_rt.runtime.server import Access, ControlServer, ServerError
@@ -103,38 +103,9 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
     return handle
 
 
-def _stop_signals() -> List[int]:
-    """Every signal whose default action ends or stops the process and that
-    can be caught (SIGKILL and SIGSTOP cannot: the charge pump covers them;
-    the synchronous faults SIGSEGV, SIGBUS, SIGILL, SIGFPE, SIGABRT, SIGSYS
-    and SIGTRAP cannot go on safely either).  SIGPIPE and SIGXFSZ stay
-    ignored, as Python sets them: a broken pipe or a file over the limit is
-    an error of that call, not a reason to die."""
-    names = [
-        "SIGTERM",
-        "SIGINT",
-        "SIGHUP",
-        "SIGQUIT",
-        "SIGUSR1",
-        "SIGUSR2",
-        "SIGALRM",
-        "SIGVTALRM",
-        "SIGPROF",
-        "SIGXCPU",
-        "SIGIO",
-        "SIGPWR",
-        "SIGSTKFLT",
-        "SIGTSTP",
-        "SIGTTIN",
-        "SIGTTOU",
-    ]
-    out = [int(getattr(signal, n)) for n in names if hasattr(signal, n)]
-    out += list(range(signal.SIGRTMIN, signal.SIGRTMAX + 1))
-    return sorted(set(out))
-
-
-#: the signals that take the safe stop (as SIGTERM does)
-STOP_SIGNALS = _stop_signals()
+#: the signals that take the safe stop (as SIGTERM does): one list, shared
+#: with the torque-writing commands (furuta_rt/runtime/safestop.py)
+STOP_SIGNALS = safestop.STOP_SIGNALS
 
 
 class Signals:
@@ -147,24 +118,20 @@ class Signals:
         self.stop_requested = False
         self.signal_name: Optional[str] = None
         self.ints = 0
-        self._old = {s: signal.signal(s, self._on) for s in STOP_SIGNALS}
+        self._handlers = safestop.StopSignals(self._on)
 
-    def _on(self, signum: int, frame: Any) -> None:
+    def _on(self, signum: int) -> None:
         if signum == signal.SIGINT:
             self.ints += 1
             if self.ints >= 2:
                 self.sup.emergency_off()
                 os._exit(130)
         if not self.stop_requested:
-            try:
-                self.signal_name = signal.Signals(signum).name
-            except ValueError:
-                self.signal_name = f"signal {signum}"
+            self.signal_name = safestop.signal_name(signum)
         self.stop_requested = True
 
     def restore(self) -> None:
-        for s, h in self._old.items():
-            signal.signal(s, h)
+        self._handlers.restore()
 
 
 def serve(
