@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any, Callable, Deque, Dict, List, Optional, Set
@@ -31,6 +32,7 @@ from aiohttp import WSMsgType, web
 
 from furuta_rt.core import Ring, records
 from furuta_rt.runtime import client, dirs
+from furuta_rt.scope import guard
 from furuta_rt.scope.frames import SIGNALS, FrameBuilder
 
 Config = Dict[str, Any]
@@ -62,7 +64,9 @@ class Source:
 
     def __init__(self, cfg: Config, ring_name: Optional[str] = None) -> None:
         self.name = ring_name or dirs.ring_name(cfg)
+        self.cfg = cfg
         self.ring: Optional[Ring] = None
+        self._fd = -1  # the segment's descriptor: its size is checked before each read
         self.seen = 0
         self.idle_since = time.monotonic()
         self._next_open = 0.0
@@ -79,6 +83,9 @@ class Source:
                 self._reopen()
             if self.ring is None:
                 return records(0), 0
+        if not guard.intact(self._fd, self.ring):  # truncated under the mapping: SIGBUS if read
+            self._drop(f"the log ring {self.name} was truncated; not read")
+            return records(0), 0
         recs, seen, lost = self.ring.peek_since(self.seen)
         if seen < self.seen:  # a new segment under the same name
             self.seen = 0
@@ -88,17 +95,25 @@ class Source:
             self.idle_since = now
         return recs, lost
 
+    def _drop(self, why: str) -> None:
+        self.ring = None
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+        self.error = why
+
     def _reopen(self) -> None:
         try:
-            ring = Ring.open(self.name, consumer=False)
-        except Exception as e:  # not there (yet), unreadable, or not a ring of this version
-            self.ring = None
-            self.error = str(e)
+            ring, fd = guard.open_ring(self.name, self.cfg)
+        except Exception as e:  # not there (yet), unreadable, not the daemon's, not a ring
+            self._drop(str(e))
             return
         self.error = ""
         if self.ring is not None and ring.write_count == self.ring.write_count:
+            os.close(fd)
             return  # the same (stalled or stopped) segment
-        self.ring = ring
+        self._drop("")
+        self.ring, self._fd = ring, fd
         # start at the newest records: what came before is the log's business
         self.seen = max(0, ring.write_count - 1)
         self.idle_since = time.monotonic()
@@ -117,6 +132,7 @@ class Scope:
         self.rate_hz = rate_hz
         self.window_s = window_s
         self.bind = bind
+        self.port = 0  #: the port served (set once bound): the WebSocket's Host must name it
         self.source = Source(cfg)
         self.frames = FrameBuilder(cfg["loop"]["period_s"])
         self.history: Deque[str] = collections.deque(maxlen=HISTORY)
@@ -218,6 +234,14 @@ class Scope:
         return web.Response(status=204)
 
     async def websocket(self, request: web.Request) -> web.StreamResponse:
+        host, origin = request.headers.get("Host"), request.headers.get("Origin")
+        port = self.port or (request.url.port or 80)
+        if not guard.host_ok(host, self.bind, port) or not guard.origin_ok(origin, host):
+            return web.Response(
+                status=403,
+                text=f"refused: Host {host!r}, Origin {origin!r} are not this scope's "
+                f"({self.bind}:{port}); open the page at the address the scope printed\n",
+            )
         ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=4096)
         await ws.prepare(request)
         c = Client(ws)
@@ -284,6 +308,7 @@ def serve(
         await site.start()
         addrs = runner.addresses
         real_port = addrs[0][1] if addrs else port
+        scope.port = real_port
         host = f"[{bind}]" if ":" in bind else bind
         say(
             f"furuta-rt scope: http://{host}:{real_port}/  ({audience(bind)}; read-only: it "
