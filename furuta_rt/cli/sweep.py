@@ -16,7 +16,7 @@ from typing import Any, Dict, List, Optional
 import click
 import yaml
 
-from furuta_rt import params
+from furuta_rt import outfiles, params
 from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
 from furuta_rt.study import analysis, sweep_exec, sweep_out
@@ -103,6 +103,7 @@ def _workers(workers: Optional[int]) -> int:
 @lanes_option
 @click.option("--no-plots", is_flag=True, help="No figures, even with matplotlib installed.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--force", is_flag=True, help="Write into an --out directory that is not empty.")
 def sweep(
     config_path: str,
     sets: List[str],
@@ -115,6 +116,7 @@ def sweep(
     lanes: Optional[int],
     no_plots: bool,
     quiet: bool,
+    force: bool,
 ) -> None:
     """Run every free-run experiment a spec describes.
 
@@ -136,6 +138,10 @@ def sweep(
         raise click.UsageError(
             f"spec error: no point of {spec_path} can run; point 0: {bad[0].error}"
         )
+    try:  # before any work: an output that cannot be written loses nothing
+        out = outfiles.check_dir(out_dir, force, "--out", create=False)
+    except outfiles.OutputError as e:
+        raise click.UsageError(str(e)) from None
     client = _client(scheduler, scheduler_timeout)
     n_workers = _workers(workers)
     lanes = lanes or spec.lanes
@@ -187,8 +193,8 @@ def sweep(
         for p in pts:
             if p.index in rows:
                 table.append({"point": p.index, **p.inputs, **_blank_outputs(), **rows[p.index]})
-        out = Path(out_dir)
         try:
+            outfiles.check_dir(out, True, "--out")  # made now; whose it is, again
             files = sweep_out.write_all(
                 out,
                 spec,
@@ -201,6 +207,8 @@ def sweep(
                 plots=not no_plots,
                 warn=lambda m: click.echo(f"warning: {m}", err=True),
             )
+        except outfiles.OutputError as e:
+            raise click.ClickException(str(e)) from None
         except OSError as e:
             raise click.ClickException(
                 f"cannot write the results to {out}: {e.strerror or e}; "

@@ -11,6 +11,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
+from furuta_rt import outfiles
 from furuta_rt.study.sweep import Spec, describe, input_columns, summary_keys
 
 Row = Dict[str, Any]
@@ -295,18 +296,22 @@ def write_all(
     (the command prints it), never an error."""
     out.mkdir(parents=True, exist_ok=True)
     cols = columns(spec)
-    write_csv(out / "results.csv", rows, cols)
+    # written in a private directory, then renamed in: a link planted at a
+    # name in out is replaced, never followed (furuta_rt/outfiles.py)
+    with outfiles.staging_dir(out) as tmp:
+        write_csv(tmp / "results.csv", rows, cols)
+        has_pq = write_parquet(tmp / "results.parquet", rows, cols)
+        try:
+            figs = figures(tmp, spec, rows) if plots else []
+        except Exception as e:  # a figure never costs the table
+            if warn:
+                warn(f"no figures ({e.__class__.__name__}: {e})")
+            figs = []
+        write_summary(
+            tmp / "summary.md", spec, rows, config_path, total, interrupted, figs, wall_s, engine
+        )
+        outfiles.replace_all(tmp, out)
     pq = out / "results.parquet"
-    has_pq = write_parquet(pq, rows, cols)
-    try:
-        figs = figures(out, spec, rows) if plots else []
-    except Exception as e:  # a figure never costs the table
-        if warn:
-            warn(f"no figures ({e.__class__.__name__}: {e})")
-        figs = []
-    write_summary(
-        out / "summary.md", spec, rows, config_path, total, interrupted, figs, wall_s, engine
-    )
     return {
         "csv": out / "results.csv",
         "parquet": pq if has_pq else None,
