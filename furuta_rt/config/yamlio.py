@@ -120,6 +120,8 @@ _BOOL = {"true": True, "True": True, "TRUE": True, "false": False, "False": Fals
 _NULL = {"", "~", "null", "Null", "NULL"}
 
 T_STR = "tag:yaml.org,2002:str"
+#: what YAML's reader refuses (yaml.reader.Reader.NON_PRINTABLE)
+_NON_PRINTABLE = re.compile("[^\x09\x0a\x0d\x20-\x7e\x85\xa0-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
 
 
 class _Loader(yaml.SafeLoader):
@@ -297,6 +299,16 @@ def load_yaml(text: str) -> Any:
     line, the column and the parser's description of the problem."""
     if len(text) > MAX_BYTES:
         raise YamlError(f"the document is larger than {MAX_BYTES // 1024} KiB")
+    bad = _NON_PRINTABLE.search(text)
+    if bad is not None:  # YAML's reader refuses them too, with a traceback-shaped error
+        line = text.count("\n", 0, bad.start()) + 1
+        col = bad.start() - (text.rfind("\n", 0, bad.start()) + 1) + 1
+        raise YamlError(
+            f"a control character (U+{ord(bad.group()):04X}) is not allowed in YAML, "
+            "not even in a comment; remove it (a tab or a newline is fine)",
+            line,
+            col,
+        )
     loader = _Loader(text)
     try:
         node = loader.get_single_node()

@@ -37,11 +37,11 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
-import yaml
 
 from furuta_rt import config as cfgmod
 from furuta_rt import params
 from furuta_rt.config import checks as validate
+from furuta_rt.config import yamlio
 
 Config = Dict[str, Any]
 
@@ -49,7 +49,12 @@ SPEC_KEYS = ("set", "axes", "zip", "samples", "seed", "random", "perturb", "lane
 DISTS = ("uniform", "normal", "loguniform", "choice")
 PERTURB_DISTS = ("normal", "uniform")
 PLANT_MODEL_KEYS = tuple(f"theta{i}" for i in range(1, 10)) + ("beta",)
-MAX_POINTS = 10_000_000
+#: the most points a spec may make.  Each point is built and checked here
+#: before any runs (about 0.3 ms and 1 KiB each) and runs for about 10 ms of
+#: CPU: 250 000 points are about 40 minutes on two workers, 250 MiB of
+#: points and about a minute of building; a larger study is several sweeps.
+#: Counted from the spec's numbers before anything is allocated.
+MAX_POINTS = 250_000
 
 
 class SpecError(ValueError):
@@ -58,7 +63,7 @@ class SpecError(ValueError):
     def __init__(self, path: str, value: Any, allowed: str, source: str = "") -> None:
         self.path, self.value, self.allowed = path, value, allowed
         where = f" in {source}" if source else ""
-        super().__init__(f"{path}{where}: got {value!r}; allowed: {allowed}")
+        super().__init__(f"{path}{where}: got {yamlio.brief(value)}; allowed: {allowed}")
 
 
 @dataclass
@@ -153,15 +158,22 @@ def _axis_values(path: str, v: Any, source: str) -> List[Any]:
                 "{logspace: [a, b, n]}, {range: [start, stop, step]}",
                 source,
             )
+        if not all(math.isfinite(x) for x in a):
+            raise SpecError(path, v, "finite numbers (no .inf or .nan)", source)
         if kind == "range":
             if a[2] == 0:
                 raise SpecError(path, v, "a step other than 0", source)
+            count = max(0, math.ceil((a[1] - a[0]) / a[2]))
+            if count > MAX_POINTS:
+                raise SpecError(path, v, f"at most {MAX_POINTS} values ({count} asked)", source)
             out = [float(x) for x in np.arange(a[0], a[1], a[2])]
             if all(isinstance(x, int) for x in a):
                 out = [int(x) for x in out]
         else:
             if int(a[2]) != a[2] or a[2] < 1:
                 raise SpecError(path, v, "n, the number of values, an integer >= 1", source)
+            if a[2] > MAX_POINTS:
+                raise SpecError(path, v, f"n at most {MAX_POINTS} (values of one axis)", source)
             fn = np.linspace if kind == "linspace" else np.logspace
             out = [float(x) for x in fn(a[0], a[1], int(a[2]))]
     else:
@@ -183,6 +195,11 @@ def _mapping(raw: Dict[str, Any], key: str, source: str) -> Dict[str, Any]:
         return {}
     if not isinstance(v, dict):
         raise SpecError(key, v, "a mapping of config keys (dotted) to values", source)
+    for k in v:
+        if not isinstance(k, str):
+            raise SpecError(
+                f"{key}.{k}", k, "a dotted config key (text), e.g. controller.fl.kp", source
+            )
     return v
 
 
@@ -215,7 +232,7 @@ def parse_spec(raw: Any, source: str = "") -> Spec:
             close = difflib.get_close_matches(str(k), SPEC_KEYS, n=1)
             raise SpecError(
                 str(k),
-                raw[k],
+                k,
                 "a spec key: "
                 + ", ".join(SPEC_KEYS)
                 + (f" (did you mean {close[0]!r}?)" if close else ""),
@@ -223,6 +240,7 @@ def parse_spec(raw: Any, source: str = "") -> Spec:
             )
     spec = Spec()
     for k, v in _mapping(raw, "set", source).items():
+        _leaf("set", k, source)
         spec.set[k] = _coerce(f"set.{k}", k, v, source)
     seen: Dict[str, str] = {k: "set" for k in spec.set}
 
@@ -232,6 +250,7 @@ def parse_spec(raw: Any, source: str = "") -> Spec:
         seen[k] = section
 
     for k, v in _mapping(raw, "axes", source).items():
+        _leaf("axes", k, source)  # an unknown key named as axes.KEY
         claim("axes", k)
         vals = [
             _coerce(f"axes.{k}[{i}]", k, x, source)
@@ -242,6 +261,7 @@ def parse_spec(raw: Any, source: str = "") -> Spec:
     if zipped:
         cols, n = [], None
         for k, v in zipped.items():
+            _leaf("zip", k, source)
             claim("zip", k)
             vals = [
                 _coerce(f"zip.{k}[{i}]", k, x, source)
@@ -346,17 +366,41 @@ def _parse_perturb(path: str, d: Any, source: str) -> Dict[str, Any]:
 
 
 def load_spec(path: Union[str, Path]) -> Spec:
+    """Read a spec as configs are read (furuta_rt/config/yamlio.py): bounded
+    (size, nesting, aliases, expanded nodes), YAML 1.2 numbers, no duplicate
+    keys, no control characters; every refusal a SpecError naming the line."""
     p = Path(path)
     try:
-        raw = yaml.safe_load(p.read_text())
+        with open(p, "rb") as f:
+            data = f.read(yamlio.MAX_BYTES + 1)
     except OSError as e:
         raise SpecError("--spec", str(p), f"a readable YAML file ({e.strerror})") from None
-    except yaml.YAMLError as e:
-        raise SpecError("--spec", str(p), f"valid YAML ({e.__class__.__name__})") from None
+    try:
+        raw = yamlio.load_yaml(yamlio.decode(data))
+    except yamlio.YamlError as e:
+        raise SpecError("--spec", str(p), f"a sweep spec read as configs are: {e}") from None
     return parse_spec(raw, str(p))
 
 
 # ---- points ---------------------------------------------------------------------
+
+
+def _copy_paths(base: Config, keys: Sequence[str]) -> Config:
+    """base with every mapping on the way to each dotted key copied (so
+    :func:`_set` of those keys leaves base alone): much cheaper than a deep
+    copy of the whole config for every point."""
+    out = dict(base)
+    for k in keys:
+        node: Dict[str, Any] = out
+        src: Dict[str, Any] = base
+        for part in k.split(".")[:-1]:
+            child: Any = src.get(part)
+            if not isinstance(child, dict):
+                break
+            if node.get(part) is child:  # not copied yet
+                node[part] = copy.copy(child)
+            node, src = node[part], child
+    return out
 
 
 def _set(cfg: Config, dotted: str, value: Any) -> None:
@@ -436,7 +480,8 @@ def points(spec: Spec, base: Config) -> List[Point]:
 def _make_point(
     index: int, base: Config, inputs: Dict[str, Any], factors: Dict[str, float]
 ) -> Point:
-    cfg = copy.deepcopy(base)
+    # the sections a point sets are copied, the rest shared with base (read only)
+    cfg = _copy_paths(base, [k for k in inputs if k != "sample"] + list(factors))
     overrides: Dict[str, Any] = {}
     try:
         for k, v in inputs.items():
