@@ -149,3 +149,41 @@ def test_fuzzed_specs_give_a_spec_error_or_a_spec_never_a_traceback(tmp_path):
             continue
         if spec.n_points <= 50:
             sw.points(spec, base)  # points that cannot run are rows with their error
+
+
+# ---- the docs' own specs (issue 20: the doc's example grid made error rows) ---------------
+
+
+def _doc_specs() -> list:
+    import re
+
+    doc = (ROOT / "docs" / "sweeps.md").read_text()
+    return re.findall(r"```yaml\n(.*?)```", doc, re.S)
+
+
+def test_every_spec_in_the_sweep_docs_makes_only_runnable_points(tmp_path):
+    from furuta_rt.config import yamlio
+
+    base = config.load_config(CONFIGS / "paper" / "fl-fast.yaml")
+    blocks = _doc_specs()
+    assert len(blocks) >= 2
+    for text in blocks:
+        spec = sw.parse_spec(yamlio.load_yaml(text), "docs/sweeps.md")
+        bad = [p.error for p in sw.points(spec, base) if p.overrides is None]
+        assert not bad, bad[:3]
+
+
+def test_the_first_sweep_of_the_docs_exits_0(tmp_path):
+    from click.testing import CliRunner
+
+    from furuta_rt.cli import main
+
+    spec = tmp_path / "grid.yaml"
+    spec.write_text(_doc_specs()[0])
+    r = CliRunner().invoke(
+        main,
+        ["sweep", "--config", str(CONFIGS / "paper" / "fl-fast.yaml"), "--spec", str(spec),
+         "--out", str(tmp_path / "grid"), "--workers", "1", "--quiet", "--no-plots"],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "0 with errors" in r.output
