@@ -45,7 +45,7 @@ from typing import (
 
 from furuta_rt import params
 from furuta_rt.core import CoreError, batch_run, ffi, trip_name
-from furuta_rt.study import experiment
+from furuta_rt.study import experiment, scheduler_addr
 from furuta_rt.study.sweep import apply
 
 Config = Dict[str, Any]
@@ -430,11 +430,14 @@ def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
             "--scheduler needs Dask: pip install 'furuta-rt[cluster]' (dask[distributed])"
         ) from None
     try:
+        scheduler_addr.probe(address, timeout_s)  # bounded; the client's timeout is not
         return Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+    except scheduler_addr.AddressError as e:
+        raise ExecError(str(e)) from None
     except (OSError, TimeoutError) as e:
         raise ExecError(
             f"no Dask scheduler answered at {address} within {timeout_s:g} s "
-            f"({e.__class__.__name__}): start one (`dask scheduler` and "
+            f"({e.__class__.__name__}: {e}): start one (`dask scheduler` and "
             "`dask worker ADDRESS` on each machine) or fix --scheduler"
         ) from None
     except ValueError as e:
