@@ -12,7 +12,16 @@ from typing import Any, Callable, Dict, List, NoReturn, Optional, Sequence, Tupl
 import click
 
 from furuta_rt import config as cfgmod
-from furuta_rt.cli.common import HINT, config_option, json_safe, load, set_option
+from furuta_rt import outfiles
+from furuta_rt.cli.common import (
+    HINT,
+    config_option,
+    force_option,
+    json_safe,
+    load,
+    output_path,
+    set_option,
+)
 from furuta_rt.config import checks as validate
 from furuta_rt.core import CoreError
 from furuta_rt.hw import calibrate as cal
@@ -32,6 +41,13 @@ def _realtime(guard: safestop.Guard) -> Callable[[Dict[str, Any]], Tuple[Any, st
         return res.records, res.log_path or "real time"
 
     return run
+
+
+def _write(path: Path, option: str, text: str) -> None:
+    try:
+        outfiles.write_text(path, text)
+    except OSError as e:
+        raise click.ClickException(f"{option} {path}: cannot write it ({e.strerror})") from None
 
 
 def _stopped(what: str, e: safestop.StopSignal) -> NoReturn:
@@ -83,12 +99,14 @@ def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str,
     default=None,
     help="Write theta, theta_std, cond, validation and checks as JSON here.",
 )
+@force_option
 def identify(
     config_path: str,
     sets: List[str],
     from_logs: Sequence[str],
     out_path: Optional[str],
     json_path: Optional[str],
+    force: bool,
 ) -> None:
     """Identify theta1..theta9 of the config's rig (pendulum hanging).
 
@@ -98,9 +116,12 @@ def identify(
     simulated rig, real time on hardware), or logged runs; then the
     filtered-regression least-squares fit.  Nothing is written unless the
     fit is well conditioned and physically consistent."""
+    # both outputs checked before any run (on hardware: before the excitation)
+    out_checked = output_path(out_path, force, "--out")
+    json_checked = output_path(json_path, force, "--json")
     try:
         with safestop.torque_guard() as guard:
-            _identify(guard, config_path, sets, from_logs, out_path, json_path)
+            _identify(guard, config_path, sets, from_logs, out_checked, json_checked)
     except safestop.StopSignal as e:
         _stopped("identify", e)
 
@@ -110,8 +131,8 @@ def _identify(
     config_path: str,
     sets: List[str],
     from_logs: Sequence[str],
-    out_path: Optional[str],
-    json_path: Optional[str],
+    out_path: Optional[Path],
+    json_path: Optional[Path],
 ) -> None:
     cfg = load(config_path, sets, full=False)
     if len(from_logs) > 2:
@@ -184,14 +205,14 @@ def _identify(
     guard.check()
     if json_path:
         doc = json_safe({**res.as_json(), "written": not failures})
-        Path(json_path).write_text(json.dumps(doc, indent=2) + "\n")
+        _write(json_path, "--json", json.dumps(doc, indent=2) + "\n")
     if failures:
         raise click.ClickException(
             "the identified model is not physically consistent, no model "
             "written: " + "; ".join(failures)
         )
     if out_path:
-        Path(out_path).write_text(idm.model_yaml(res, source=config_path))
+        _write(out_path, "--out", idm.model_yaml(res, source=config_path))
         click.echo(f"model -> {out_path}")
 
 
@@ -212,8 +233,13 @@ def _identify(
     help="The torque pulse as a fraction of backend.s626.tau_max_nm "
     "(default: calibrate.pulse_fraction of the config).",
 )
+@force_option
 def calibrate(
-    config_path: str, sets: List[str], out_path: Optional[str], pulse_fraction: Optional[float]
+    config_path: str,
+    sets: List[str],
+    out_path: Optional[str],
+    pulse_fraction: Optional[float],
+    force: bool,
 ) -> None:
     """Calibrate the s626 rig: its signs and counts per revolution.
 
@@ -222,6 +248,7 @@ def calibrate(
     pulse with the arm free) and the pendulum's hanging zero.  Never leaves
     torque on; prints (and with --out writes) the values as a config snippet."""
     cfg = load(config_path, sets, full=False)
+    out = output_path(out_path, force, "--out")  # before the first torque
     if cfg["backend"]["kind"] != "s626":
         raise click.UsageError(
             "hw calibrate needs backend.kind: s626 (the sim backend has no wiring to find)"
@@ -241,6 +268,6 @@ def calibrate(
         raise click.ClickException(f"calibration could not start: {e}") from None
     snippet = cal.snippet(result)
     click.echo(snippet)
-    if out_path:
-        Path(out_path).write_text(snippet)
-        click.echo(f"rig values -> {out_path}")
+    if out is not None:
+        _write(out, "--out", snippet)
+        click.echo(f"rig values -> {out}")

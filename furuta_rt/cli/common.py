@@ -13,6 +13,7 @@ from typing import Any, Dict, Iterator, Optional, Sequence
 import click
 
 from furuta_rt import config as cfgmod
+from furuta_rt import outfiles
 from furuta_rt.config import checks as validate
 from furuta_rt.core import CoreError
 from furuta_rt.runtime import dirs
@@ -110,19 +111,10 @@ def output_path(
     appends .npz), which is the one returned (and printed)."""
     if path is None:
         return None
-    p = Path(path)
-    if suffix and p.suffix != suffix:
-        p = p.with_name(p.name + suffix)
-    if p.is_dir():
-        raise click.UsageError(f"{option} {p}: is a directory; give a file name")
-    if p.exists() and not force:
-        raise click.UsageError(f"{option} {p}: the file exists; use --force to overwrite it")
-    parent = p.parent
-    if not parent.is_dir():
-        raise click.UsageError(f"{option} {p}: the directory {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise click.UsageError(f"{option} {p}: the directory {parent} is not writable")
-    return p
+    try:  # a dangling link, another user's link on the way: furuta_rt/outfiles.py
+        return outfiles.check_file(path, force, option, suffix)
+    except outfiles.OutputError as e:
+        raise click.UsageError(str(e)) from None
 
 
 def output_dir(path: str, option: str) -> Path:

@@ -6,6 +6,7 @@ from typing import Any, Dict, Optional
 
 import click
 
+from furuta_rt import outfiles
 from furuta_rt.cli import logstudy
 from furuta_rt.cli.common import (
     client_call,
@@ -142,7 +143,7 @@ def log_dump(
     )
     meta: Dict[str, Any] = {}
     if follow:
-        logstudy.dump_follow(config_path, fmt, out_path, live)
+        logstudy.dump_follow(config_path, fmt, None if out is None else str(out), live)
         return
     if live:
         cfg = target(config_path, socket_path)
@@ -197,9 +198,9 @@ def log_dump(
     recs = logs.select(recs, t_from, t_to)
     if fmt == "npz":
         assert out is not None
-        with runtime_errors("--out"):
+        with runtime_errors("--out"), outfiles.atomic_path(out) as tmp:
             logs.write_npz(
-                out,
+                tmp,
                 recs,
                 meta.get("header", {}).get("config", {}),
                 {"dump": {k: v for k, v in meta.items() if k != "header"}},
@@ -207,7 +208,8 @@ def log_dump(
         click.echo(f"{len(recs)} records -> {out}", err=True)
         return
     if fmt in ("mcap", "mat"):
-        logstudy.dump_binary(fmt, str(out_path), recs, meta)
+        assert out is not None
+        logstudy.dump_binary(fmt, out, recs, meta)  # the name checked: NAME.mcap, NAME.mat
         return
     buf = io.StringIO()
     if fmt == "csv":
@@ -216,7 +218,7 @@ def log_dump(
         exports.to_json(recs, {k: v for k, v in meta.items()}, buf)
     if out:
         with runtime_errors("--out"):
-            out.write_text(buf.getvalue())
+            outfiles.write_text(out, buf.getvalue())
         click.echo(f"{len(recs)} records -> {out}", err=True)
     else:
         click.echo(buf.getvalue(), nl=False)

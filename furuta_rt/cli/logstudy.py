@@ -7,13 +7,23 @@ Registered in :mod:`furuta_rt.cli` with ``log.add_command(...)``.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import click
 
-from furuta_rt.cli.common import client_call, format_indexes, json_safe, load, log_dir_of
+from furuta_rt import outfiles
+from furuta_rt.cli.common import (
+    client_call,
+    force_option,
+    format_indexes,
+    json_safe,
+    load,
+    log_dir_of,
+    output_path,
+)
 from furuta_rt.runtime import exports, logs
 from furuta_rt.study import logstudy as study_ls
 
@@ -135,19 +145,25 @@ def log_summary(
     default=None,
     help="Image file (.png, .pdf, .svg); default: RUN's name with .png, here.",
 )
+@force_option
 def log_plot(
     run_name: str,
     config_path: Optional[str],
     window: Optional[Tuple[float, float]],
     engagement: int,
     out_path: Optional[str],
+    force: bool,
 ) -> None:
     """The paper's figure layout for one run: q1 and q_d1, q2, e1, τ."""
     _need_matplotlib()
+    if out_path:
+        output_path(out_path, force, "--out")  # before reading the run
     (s,) = _studies(config_path, [run_name], engagement, window)
-    out = out_path or f"{Path(s.source).stem}.png"
-    study_ls.plot_runs([s], out, title=f"{Path(s.source).name}, engagement {s.engagement}")
-    click.echo(out)
+    out = output_path(out_path or f"{Path(s.source).stem}.png", force, "--out")
+    assert out is not None
+    with outfiles.atomic_path(out) as tmp:
+        study_ls.plot_runs([s], tmp, title=f"{Path(s.source).name}, engagement {s.engagement}")
+    click.echo(str(out))
 
 
 @click.command("compare")
@@ -169,6 +185,7 @@ def log_plot(
     help="Also draw the runs overlaid into this image file.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the indexes as JSON (a list).")
+@force_option
 def log_compare(
     run_names: Sequence[str],
     config_path: Optional[str],
@@ -176,10 +193,12 @@ def log_compare(
     engagement: int,
     out_path: Optional[str],
     as_json: bool,
+    force: bool,
 ) -> None:
     """The indexes of several runs side by side.
 
     With --out, their plots overlaid."""
+    out = output_path(out_path, force, "--out")  # before any work
 
     studies = _studies(config_path, run_names, engagement, window)
     for s in studies:
@@ -189,10 +208,11 @@ def log_compare(
         click.echo(json.dumps(json_safe(rows), indent=2))
     else:
         click.echo(study_ls.side_by_side(rows))
-    if out_path:
+    if out is not None:
         _need_matplotlib()
-        study_ls.plot_runs(studies, out_path)
-        click.echo(out_path, err=as_json)
+        with outfiles.atomic_path(out) as tmp:
+            study_ls.plot_runs(studies, tmp)
+        click.echo(str(out), err=as_json)
 
 
 # ---- report for one's own runs ------------------------------------------------------
@@ -227,19 +247,28 @@ def report_own(
 # ---- log dump helpers ------------------------------------------------------------------
 
 
-def dump_binary(fmt: str, out_path: str, recs: Any, meta: Dict[str, Any]) -> None:
+def dump_binary(fmt: str, out_path: Path, recs: Any, meta: Dict[str, Any]) -> None:
 
     try:
-        if fmt == "mcap":
-            exports.write_mcap(out_path, recs, meta)
-        else:
-            exports.write_mat(out_path, recs, meta)
+        with outfiles.atomic_path(out_path) as tmp:  # a link there replaced, not followed
+            if fmt == "mcap":
+                exports.write_mcap(str(tmp), recs, meta)
+            else:
+                exports.write_mat(str(tmp), recs, meta)
     except ImportError as e:
         raise click.ClickException(
             f"--format {fmt} needs the [export] extra ({e.name} is "
             "missing): pip install 'furuta-rt[export]'"
         ) from None
     click.echo(f"{len(recs)} records -> {out_path}", err=True)
+
+
+def _open_new(path: str) -> int:
+    """Open an output for writing without following a link at its name."""
+    try:
+        return os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o666)
+    except OSError as e:
+        raise click.UsageError(f"--out {path}: cannot open it ({e.strerror})") from None
 
 
 def dump_follow(config_path: Optional[str], fmt: str, out_path: Optional[str], live: bool) -> None:
@@ -251,7 +280,8 @@ def dump_follow(config_path: Optional[str], fmt: str, out_path: Optional[str], l
     if fmt not in ("csv", "json"):
         raise click.UsageError("--follow writes csv or json (JSON lines)")
     cfg = load(config_path, full=False)
-    out = open(out_path, "w") if out_path else sys.stdout
+    # checked by the caller (exists: --force); never opened through a link
+    out = os.fdopen(_open_new(out_path), "w") if out_path else sys.stdout
     try:
         lost = client_call(
             exports.follow, cfg, fmt, out, warn=lambda m: click.echo(f"warning: {m}", err=True)

@@ -13,7 +13,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import click
 
-from furuta_rt import controllers
+from furuta_rt import controllers, outfiles
 from furuta_rt.cli.common import (
     config_option,
     force_option,
@@ -200,10 +200,11 @@ def run(
         click.echo(f"  run log {result.log_path}")
     with runtime_errors("writing the outputs"):
         if summary_out:
-            summary_out.write_text(json.dumps(json_safe(s), indent=2) + "\n")
+            outfiles.write_text(summary_out, json.dumps(json_safe(s), indent=2) + "\n")
             click.echo(f"  summary {summary_out}")
         if log_out:
-            logs.write_npz(log_out, result.records, cfg)
+            with outfiles.atomic_path(log_out) as tmp:  # a link there replaced, not followed
+                logs.write_npz(tmp, result.records, cfg)
             click.echo(f"  records {log_out}")
     if tripped:
         sys.exit(3)

@@ -10,7 +10,6 @@ import math
 import signal
 import sys
 import time
-from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import click
@@ -299,6 +298,7 @@ def _blank_outputs() -> Dict[str, Any]:
     default=None,
     help="Write the tuned keys here as a config snippet (nested YAML).",
 )
+@common.force_option
 def tune(
     config_path: str,
     sets: List[str],
@@ -314,6 +314,7 @@ def tune(
     scheduler_timeout: float,
     lanes: Optional[int],
     out_path: Optional[str],
+    force: bool,
 ) -> None:
     """Tune gains: minimise an index within a torque budget.
 
@@ -327,6 +328,7 @@ def tune(
     except ImportError:
         raise click.UsageError("tune needs scipy: pip install 'furuta-rt[cluster]'") from None
     base = load(config_path, sets)
+    out_checked = common.output_path(out_path, force, "--out")  # before any work
     if base["backend"]["kind"] != "sim":
         raise click.UsageError("tune runs the simulated plant: backend.kind must be sim")
     if not budget_rms_tau > 0:
@@ -453,9 +455,12 @@ def tune(
         )
     if out_path:
         given = "".join(f" --set {s}" for s in sets)
-        Path(out_path).write_text(
+        assert out_checked is not None
+        outfiles.write_text(
+            out_checked,
             f"# furuta-rt tune --config {config_path}{given}\n"
             f"# {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
-            f"<= {budget_rms_tau:g}\n" + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False)
+            f"<= {budget_rms_tau:g}\n"
+            + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False),
         )
         click.echo(f"  -> {out_path}")

@@ -112,3 +112,72 @@ def test_atomic_write_replaces_a_link(tmp_path):
     link.symlink_to(victim)
     outfiles.write_text(link, "new")
     assert victim.read_text() == "keep" and link.read_text() == "new" and not link.is_symlink()
+
+
+# ---- item 10: every command's outputs ---------------------------------------------------
+
+
+@pytest.fixture
+def a_run_log():
+    from furuta_rt import config
+    from furuta_rt.runtime import logs
+    from furuta_rt.study import experiment
+
+    cfg = config.load_config(FL_FAST, SHORT[1::2])
+    res = experiment.free_run(cfg)
+    w = logs.create_run(os.environ["LOGS_DIRECTORY"], cfg, logs.header(cfg))
+    w.records(res.records)
+    w.event("stop")
+    w.close()
+    return w.path
+
+
+def invoke(*args: str):
+    return CliRunner().invoke(main, list(args))
+
+
+@pytest.mark.parametrize("fmt", ["mcap", "mat"])
+def test_log_dump_checks_the_name_it_writes(a_run_log, tmp_path, fmt):
+    (tmp_path / f"r.{fmt}").write_text("precious")
+    r = invoke("log", "dump", "latest", "--format", fmt, "--out", str(tmp_path / "r"))
+    assert r.exit_code == 2 and f"r.{fmt}: the file exists" in r.output
+    assert (tmp_path / f"r.{fmt}").read_text() == "precious" and not (tmp_path / "r").exists()
+    pytest.importorskip("scipy" if fmt == "mat" else "mcap")
+    r = invoke("log", "dump", "latest", "--format", fmt, "--out", str(tmp_path / "new"))
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / f"new.{fmt}").stat().st_size > 0 and not (tmp_path / "new").exists()
+
+
+def test_log_dump_refuses_a_dangling_link_and_never_follows_one(a_run_log, tmp_path):
+    link = tmp_path / "x.csv"
+    link.symlink_to(tmp_path / "elsewhere.csv")
+    r = invoke("log", "dump", "latest", "--out", str(link))
+    assert r.exit_code == 2 and "dangling symbolic link" in r.output
+    r = invoke("log", "dump", "latest", "--out", str(link), "--force")
+    assert r.exit_code == 0, r.output
+    assert not link.is_symlink() and not (tmp_path / "elsewhere.csv").exists()
+
+
+def test_log_plot_and_compare_do_not_overwrite_without_force(a_run_log, tmp_path):
+    pytest.importorskip("matplotlib")
+    png = tmp_path / "p.png"
+    png.write_text("precious")
+    for cmd in (["plot", "latest"], ["compare", "latest", "latest"]):
+        r = invoke("log", *cmd, "--out", str(png))
+        assert r.exit_code == 2 and "--force" in r.output, (cmd, r.output)
+        assert png.read_text() == "precious"
+    r = invoke("log", "plot", "latest", "--out", str(png), "--force")
+    assert r.exit_code == 0 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_identify_checks_json_and_out_before_the_fit(tmp_path):
+    """Before: a traceback after the fit (on hardware, after 40 s of
+    excitation) for --json /nonexistent/x.json; --out overwritten silently."""
+    base = ["identify", "--config", FL_FAST]
+    r = invoke(*base, "--json", "/nonexistent/x.json")
+    assert r.exit_code == 2 and "does not exist" in r.output
+    assert "excitation run" not in r.output  # refused before any run
+    keep = tmp_path / "model.yaml"
+    keep.write_text("precious")
+    r = invoke(*base, "--out", str(keep))
+    assert r.exit_code == 2 and "--force" in r.output and keep.read_text() == "precious"
