@@ -121,7 +121,9 @@ _NULL = {"", "~", "null", "Null", "NULL"}
 
 T_STR = "tag:yaml.org,2002:str"
 #: what YAML's reader refuses (yaml.reader.Reader.NON_PRINTABLE)
-_NON_PRINTABLE = re.compile("[^\x09\x0a\x0d\x20-\x7e\x85\xa0-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+_NON_PRINTABLE = re.compile(
+    "[^\x09\x0a\x0d\x20-\x7e\x85\xa0-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]"
+)
 
 
 class _Loader(yaml.SafeLoader):
