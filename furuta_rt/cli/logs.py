@@ -174,6 +174,12 @@ def log_dump(
                 f"{len(run_log.records)} complete records before it are dumped",
                 err=True,
             )
+        if not run_log.header_verified:
+            click.echo(
+                f"warning: {path} is a log of before the header checksum (FRLOG1): "
+                "its header cannot be checked for edits",
+                err=True,
+            )
         recs = run_log.records
         meta = {"source": str(path), "header": run_log.header, "events": run_log.events}
     n_rec = len(logs.engagements(recs))

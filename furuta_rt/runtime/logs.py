@@ -2,9 +2,10 @@
 
 A run file (``<log dir>/run-YYYYmmdd-HHMMSS-<controller>.frlog``) is
 
-* ``FRLOG1\\n`` (7 bytes), then a u32 length and a JSON header: format
-  version, start time, the config, package and core versions, the record
-  dtype (numpy ``descr``) with one unit per column;
+* ``FRLOG2\\n`` (7 bytes), then a u32 length, the u32 CRC-32 of the header
+  and the JSON header: format version, start time, the config, package and
+  core versions, the record dtype (numpy ``descr``) with one unit per
+  column (``FRLOG1`` files, without the CRC, still read: logstream.py);
 * then blocks, each ``u32 magic, u32 kind, u32 payload bytes, u32 crc32`` and
   the payload.  kind 1: records (``n * record_size`` bytes, the C
   ``fr_record`` layout); kind 2: an event (JSON: a state change, a
@@ -20,10 +21,8 @@ warning naming the offset; a damaged block is an error naming its offset.
 from __future__ import annotations
 
 import datetime as _dt
-import io
 import json
 import os
-import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,13 +31,14 @@ from typing import Any, BinaryIO, Dict, Iterator, List, Mapping, Optional, Tuple
 import numpy as np
 
 from furuta_rt.core import RECORD_DTYPE, lib
+from furuta_rt.runtime import logstream
 
-FILE_MAGIC = b"FRLOG1\n"
-BLOCK_MAGIC = 0x4B4C4246  # "FBLK" little-endian
-KIND_RECORDS = 1
-KIND_EVENT = 2
-BLOCK_HDR = struct.Struct("<IIII")
-FORMAT_VERSION = 1
+FILE_MAGIC = logstream.MAGIC_V2
+BLOCK_MAGIC = logstream.BLOCK_MAGIC
+KIND_RECORDS = logstream.KIND_RECORDS
+KIND_EVENT = logstream.KIND_EVENT
+BLOCK_HDR = logstream.BLOCK_HDR
+FORMAT_VERSION = 2
 SUFFIX = ".frlog"
 
 UNITS = {
@@ -65,7 +65,7 @@ UNITS = {
 }
 
 
-class LogError(Exception):
+class LogError(logstream.LogFormatError):
     """A log file that cannot be read; says where."""
 
 
@@ -136,9 +136,8 @@ class LogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o640)
         self._f: Optional[BinaryIO] = os.fdopen(fd, "wb", buffering=0)
-        body = json.dumps(hdr, default=json_default).encode()
         try:
-            self._f.write(FILE_MAGIC + struct.pack("<I", len(body)) + body)
+            self._f.write(logstream.header_bytes(hdr, json_default))
         except OSError:  # a full disk: no header-less (0-byte) log left behind
             self._f.close()
             self.path.unlink()
@@ -207,6 +206,7 @@ class RunLog:
     records: np.ndarray
     events: List[Dict[str, Any]] = field(default_factory=list)
     truncated_at: Optional[int] = None  # byte offset of an incomplete last block
+    header_verified: bool = True  #: False for a log of before the header checksum
 
     @property
     def lost(self) -> bool:
@@ -223,78 +223,18 @@ class RunLog:
 
 
 def read_run(path: Union[str, Path]) -> RunLog:
-    """Read a run file; truncation is reported in ``truncated_at``."""
-    p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as e:
-        raise LogError(f"{p}: cannot read ({e.strerror})") from None
-    f = io.BytesIO(data)
-    if f.read(len(FILE_MAGIC)) != FILE_MAGIC:
-        raise LogError(f"{p}: not a furuta-rt run log (bad magic at offset 0)")
-    raw = f.read(4)
-    if len(raw) < 4:
-        raise LogError(f"{p}: truncated in the header at offset {len(FILE_MAGIC)}")
-    (hlen,) = struct.unpack("<I", raw)
-    body = f.read(hlen)
-    if len(body) < hlen:
-        raise LogError(f"{p}: truncated in the header at offset {len(FILE_MAGIC) + 4}")
-    try:
-        hdr = json.loads(body)
-    except ValueError:
-        raise LogError(f"{p}: corrupt header at offset {len(FILE_MAGIC) + 4}") from None
-    dtype = _dtype_from_header(p, hdr)
+    """Read a run file; truncation is reported in ``truncated_at``.  The
+    header is checked first (its checksum, its columns: logstream.py)."""
+    st = logstream.open_run(path, LogError, NAMES)
     chunks: List[np.ndarray] = []
     events: List[Dict[str, Any]] = []
-    truncated: Optional[int] = None
-    while True:
-        off = f.tell()
-        bh = f.read(BLOCK_HDR.size)
-        if not bh:
-            break
-        if len(bh) < BLOCK_HDR.size:
-            truncated = off
-            break
-        magic, kind, n, crc = BLOCK_HDR.unpack(bh)
-        if magic != BLOCK_MAGIC:
-            raise LogError(f"{p}: corrupt block at offset {off} (bad block magic)")
-        payload = f.read(n)
-        if len(payload) < n:
-            truncated = off
-            break
-        if zlib.crc32(payload) & 0xFFFFFFFF != crc:
-            raise LogError(f"{p}: corrupt block at offset {off} (checksum mismatch)")
+    for kind, item in st.blocks():
         if kind == KIND_RECORDS:
-            if n % dtype.itemsize:
-                raise LogError(
-                    f"{p}: corrupt block at offset {off} (size {n} is not a "
-                    f"multiple of the record size {dtype.itemsize})"
-                )
-            chunks.append(np.frombuffer(payload, dtype=dtype))
-        elif kind == KIND_EVENT:
-            try:
-                events.append(json.loads(payload))
-            except ValueError:
-                raise LogError(f"{p}: corrupt event at offset {off}") from None
+            chunks.append(item)
         else:
-            raise LogError(f"{p}: unknown block kind {kind} at offset {off}")
-    recs = np.concatenate(chunks) if chunks else np.zeros(0, dtype=dtype)
-    return RunLog(p, hdr, recs, events, truncated)
-
-
-def _dtype_from_header(p: Path, hdr: Dict[str, Any]) -> np.dtype:
-    try:
-        cols = hdr["columns"]
-        return np.dtype(
-            {
-                "names": [c["name"] for c in cols],
-                "formats": [c["dtype"] for c in cols],
-                "offsets": [c["offset"] for c in cols],
-                "itemsize": hdr["record_size"],
-            }
-        )
-    except (KeyError, TypeError, ValueError):
-        raise LogError(f"{p}: the header does not describe its columns") from None
+            events.append(item)
+    recs = np.concatenate(chunks) if chunks else np.zeros(0, dtype=st.dtype)
+    return RunLog(st.path, st.header, recs, events, st.truncated_at, st.header_verified)
 
 
 def list_runs(log_dir: Union[str, Path]) -> List[Path]:
@@ -387,8 +327,18 @@ def summary_row(p: Path) -> Tuple[str, ...]:
     """The :data:`SUMMARY_COLUMNS` of a run for `log ls`; never raises."""
     try:
         run = read_run(p)
+        return _summary_row(p, run)
     except LogError as e:
         return (p.name, "?", "?", "?", "?", f"unreadable: {e}")
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
+        return (p.name, "?", "?", "?", "?", f"unreadable: the header lacks {brief_err(e)}")
+
+
+def brief_err(e: BaseException) -> str:
+    return f"{type(e).__name__} {str(e)[:60]}"
+
+
+def _summary_row(p: Path, run: RunLog) -> Tuple[str, ...]:
     r = run.records
     ctrl = run.header.get("config", {}).get("controller", {}).get("kind", "?")
     start = run.header.get("start_time", "?")[:19]
@@ -421,9 +371,8 @@ def summary_line(p: Path) -> Tuple[str, str]:
 
 def iter_blocks_for_test(path: Union[str, Path]) -> Iterator[Tuple[int, int, int]]:
     """(offset, kind, payload bytes) of every complete block; for tests."""
+    off = logstream.open_run(path, LogError).data_offset
     data = Path(path).read_bytes()
-    (hlen,) = struct.unpack("<I", data[7:11])
-    off = 11 + hlen
     while off + BLOCK_HDR.size <= len(data):
         magic, kind, n, _ = BLOCK_HDR.unpack(data[off : off + BLOCK_HDR.size])
         if off + BLOCK_HDR.size + n > len(data):

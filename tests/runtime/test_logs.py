@@ -39,7 +39,7 @@ def test_round_trip(tmp_path):
     assert np.array_equal(run.records, recs)
     assert [e["event"] for e in run.events] == ["start", "stop"]
     assert run.complete and run.truncated_at is None
-    assert run.header["format_version"] == 1
+    assert run.header["format_version"] == logs.FORMAT_VERSION
     units = {c["name"]: c["unit"] for c in run.header["columns"]}
     assert units["tau"] == "N·m" and units["t"] == "s" and units["q2"] == "rad"
 
@@ -141,7 +141,7 @@ def test_runs_started_in_the_same_second_get_their_own_files(tmp_path):
     # within one second: the base name, then -2, -3 (unless the clock ticked over)
     if names[0][:19] == names[2][:19]:
         assert names[1].endswith("-fl-2.frlog") and names[2].endswith("-fl-3.frlog")
-    assert all(logs.read_run(w.path).header["format_version"] == 1 for w in ws)
+    assert all(logs.read_run(w.path).header["format_version"] == logs.FORMAT_VERSION for w in ws)
 
 
 def test_dump_one_engagement_and_every_format_to_a_file(logdir, tmp_path):
