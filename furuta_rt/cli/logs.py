@@ -164,24 +164,11 @@ def log_dump(
             raise click.UsageError("give a RUN (see `furuta-rt log ls`) or --live")
         try:
             path = logs.find_run(log_dir_of(config_path), run_name)
-            run_log = logs.read_run(path)
         except logs.LogError as e:
             raise click.ClickException(str(e)) from None
-        if run_log.truncated_at is not None:
-            click.echo(
-                f"warning: {path} ends in an incomplete block at byte offset "
-                f"{run_log.truncated_at} (the writer was killed?); the "
-                f"{len(run_log.records)} complete records before it are dumped",
-                err=True,
-            )
-        if not run_log.header_verified:
-            click.echo(
-                f"warning: {path} is a log of before the header checksum (FRLOG1): "
-                "its header cannot be checked for edits",
-                err=True,
-            )
-        recs = run_log.records
-        meta = {"source": str(path), "header": run_log.header, "events": run_log.events}
+        # read block by block, never whole (furuta_rt/runtime/logexport.py)
+        logstudy.dump_run_streamed(path, fmt, out, t_from, t_to, engagement)
+        return
     n_rec = len(logs.engagements(recs))
     if engagement is not None:
         n_ev = sum(1 for e in meta.get("events", []) if e.get("event") == "engage")

@@ -23,8 +23,9 @@ from furuta_rt.cli.common import (
     load,
     log_dir_of,
     output_path,
+    runtime_errors,
 )
-from furuta_rt.runtime import exports, logs
+from furuta_rt.runtime import exports, logexport, logs, logstream
 from furuta_rt.study import logstudy as study_ls
 
 __all__ = ["log_summary", "log_plot", "log_compare", "dump_follow", "dump_binary", "report_own"]
@@ -298,3 +299,79 @@ def dump_follow(config_path: Optional[str], fmt: str, out_path: Optional[str], l
     finally:
         if out_path:
             out.close()
+
+
+def dump_run_streamed(
+    path: Path,
+    fmt: str,
+    out: Optional[Path],
+    t_from: Optional[float],
+    t_to: Optional[float],
+    engagement: Optional[int],
+) -> None:
+    """`log dump RUN`: the run read block by block (furuta_rt/runtime/logexport.py),
+    never whole for csv, json and npz; a MemoryError is a message."""
+    try:
+        st = logstream.open_run(path, logs.LogError, logs.NAMES)
+        sel = logexport.Selection(st, engagement, t_from, t_to)
+    except logs.LogError as e:
+        if engagement is not None and str(e).startswith("no engagement"):
+            raise click.UsageError(f"--engagement {engagement}: {e}") from None
+        raise click.ClickException(str(e)) from None
+    if st.truncated_at is not None:
+        click.echo(
+            f"warning: {path} ends in an incomplete block at byte offset "
+            f"{st.truncated_at} (the writer was killed?); the "
+            f"{sel.n_records} complete records before it are dumped",
+            err=True,
+        )
+    if not st.header_verified:
+        click.echo(
+            f"warning: {path} is a log of before the header checksum (FRLOG1): "
+            "its header cannot be checked for edits",
+            err=True,
+        )
+    n_ev = sum(1 for e in sel.events if e.get("event") == "engage")
+    if engagement is not None and n_ev != sel.n_engagements:
+        click.echo(
+            f"warning: the run's events show {n_ev} engagements but its records "
+            f"{sel.n_engagements} (the ring dropped records); --engagement counts the records",
+            err=True,
+        )
+    elif engagement is None and (t_from is not None or t_to is not None) and sel.n_engagements > 1:
+        click.echo(
+            f"warning: this run engaged {sel.n_engagements} times and t "
+            "restarts at each; --engagement N selects one",
+            err=True,
+        )
+    meta: Dict[str, Any] = {"source": str(path), "header": st.header, "events": sel.events}
+    try:
+        with runtime_errors("--out"):
+            if fmt == "npz":
+                assert out is not None
+                extra = {"dump": {k: v for k, v in meta.items() if k != "header"}}
+                with outfiles.atomic_path(out) as tmp:
+                    n = logexport.write_npz(sel, tmp, st.header.get("config", {}), extra)
+            elif fmt in ("mcap", "mat"):
+                assert out is not None
+                dump_binary(fmt, out, sel.gather(), meta)
+                return
+            elif out is not None:
+                with outfiles.atomic_path(out) as tmp, open(tmp, "w") as f:
+                    n = _text(fmt, sel, f, meta)
+            else:
+                n = _text(fmt, sel, sys.stdout, meta)
+                sys.stdout.flush()
+    except MemoryError:
+        raise click.ClickException(
+            f"not enough memory to export {path} as {fmt}; csv, json and npz are "
+            "streamed: use one of them, or --from/--to or --engagement for a part"
+        ) from None
+    if out is not None:
+        click.echo(f"{n} records -> {out}", err=True)
+
+
+def _text(fmt: str, sel: Any, f: Any, meta: Dict[str, Any]) -> int:
+    if fmt == "csv":
+        return logexport.write_csv(sel, f, meta)
+    return logexport.write_json(sel, f, meta)

@@ -324,29 +324,38 @@ SUMMARY_COLUMNS = ("RUN", "STARTED", "CTRL", "RECORDS", "LENGTH", "STATUS")
 
 
 def summary_row(p: Path) -> Tuple[str, ...]:
-    """The :data:`SUMMARY_COLUMNS` of a run for `log ls`; never raises."""
+    """The :data:`SUMMARY_COLUMNS` of a run for `log ls`; never raises.  The
+    file is read block by block: only the count, the first and the last
+    tick and the events are kept (a day-long log is not held)."""
     try:
-        run = read_run(p)
-        return _summary_row(p, run)
+        st = logstream.open_run(p, LogError, NAMES)
+        n, first, last, events = 0, 0, 0, []
+        for kind, item in st.blocks():
+            if kind == KIND_RECORDS:
+                if len(item):
+                    first = int(item["tick"][0]) if n == 0 else first
+                    last = int(item["tick"][-1])
+                    n += len(item)
+            else:
+                events.append(item)
+        run = RunLog(st.path, st.header, np.zeros(0, dtype=st.dtype), events, st.truncated_at)
+        return _summary_row(p, run, n, last - first + 1)
     except LogError as e:
         return (p.name, "?", "?", "?", "?", f"unreadable: {e}")
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
         return (p.name, "?", "?", "?", "?", f"unreadable: the header lacks {brief_err(e)}")
+    except MemoryError:
+        return (p.name, "?", "?", "?", "?", "unreadable: not enough memory for one block")
 
 
 def brief_err(e: BaseException) -> str:
     return f"{type(e).__name__} {str(e)[:60]}"
 
 
-def _summary_row(p: Path, run: RunLog) -> Tuple[str, ...]:
-    r = run.records
+def _summary_row(p: Path, run: RunLog, n: int, ticks: int) -> Tuple[str, ...]:
     ctrl = run.header.get("config", {}).get("controller", {}).get("kind", "?")
     start = run.header.get("start_time", "?")[:19]
-    dur = (
-        f"{(r['tick'][-1] - r['tick'][0] + 1) * run.header['config']['loop']['period_s']:.1f} s"
-        if len(r)
-        else "0 s"
-    )
+    dur = f"{ticks * run.header['config']['loop']['period_s']:.1f} s" if n else "0 s"
     status = (
         "complete"
         if run.complete
@@ -360,7 +369,7 @@ def _summary_row(p: Path, run: RunLog) -> Tuple[str, ...]:
     )
     trips = [e for e in run.events if e.get("event") == "trip"]
     trip = f", tripped: {trips[0].get('cause')}" if trips else ""
-    return (p.name, start, ctrl, str(len(r)), dur, status + trip)
+    return (p.name, start, ctrl, str(n), dur, status + trip)
 
 
 def summary_line(p: Path) -> Tuple[str, str]:
