@@ -38,7 +38,7 @@ from furuta_rt.config import THETA_PAPER, THETA_UNITS
 from furuta_rt.core import lib, trip_name
 from furuta_rt.hw import backends
 from furuta_rt.runtime import logs
-from furuta_rt.study import experiment
+from furuta_rt.study import excitation, experiment
 from furuta_rt.study.regression import (
     THETA_NAMES,
     IdentifyError,
@@ -232,6 +232,7 @@ class Run:
     # the periods the loop missed (overruns), filled in on the tick grid: one
     # row (index of the first missed sample, how many) per run of them
     gaps: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    controller: str = ""  # the controller that drove it (a logged run's header; "" unknown)
 
     @property
     def missed(self) -> int:
@@ -334,7 +335,7 @@ def load_logged_run(path: str, log_dir: Any = None) -> Run:
         delay = torque_delay(cfgmod.validate(hdr_cfg))
     except cfgmod.ConfigError:
         delay = 0.5
-    return run_from_records(recs, str(p), trip_name, delay)
+    return excitation.with_controller(run_from_records(recs, str(p), trip_name, delay), hdr_cfg)
 
 
 def split_run(run: Run) -> Tuple[Run, Run]:
@@ -354,6 +355,7 @@ def split_run(run: Run) -> Tuple[Run, Run]:
             # every gap, indexed from the part's start: one outside the part
             # still spoils the rows its filtered values reach inside it
             run.gaps - np.array([sl.start or 0, 0], np.int64),
+            run.controller,
         )
 
     return part(slice(0, h), "first"), part(slice(h, None), "second")
@@ -461,6 +463,9 @@ class Result:
 
 def check_run(run: Run, ic: Dict[str, Any], T: float, what: str) -> None:
     """Refuse a run that tripped, is too short, or has no excitation."""
+    why = excitation.never_engaged(run, what)
+    if why:
+        raise IdentifyError(why)
     if run.tripped:
         raise IdentifyError(
             f"the {what} run ({run.source}) tripped: {run.tripped}; "
@@ -483,15 +488,9 @@ def check_run(run: Run, ic: Dict[str, Any], T: float, what: str) -> None:
             "to fit. Run it again on a quieter machine (the loop's priority, "
             "docs/operator.md), or with a longer identify.duration_s"
         )
-    dq = 2 * math.pi / 4000
-    if np.ptp(run.qd1) < 1e-9 or np.std(run.q1) < 5 * dq or np.std(run.q2) < 5 * dq:
-        raise IdentifyError(
-            f"the {what} run ({run.source}) has no excitation: the arm "
-            f"reference spans {np.ptp(run.qd1):.3g} rad, the arm moved "
-            f"{np.std(run.q1):.3g} rad RMS and the pendulum {np.std(run.q2):.3g} "
-            "rad RMS; identification needs the multisine of `furuta-rt "
-            "identify` (reference.shape: multisine)"
-        )
+    why = excitation.cannot_identify(run, what, T)
+    if why:
+        raise IdentifyError(why)
 
 
 def identify_runs(fit_run: Run, val_run: Run, cfg: Config) -> Result:
