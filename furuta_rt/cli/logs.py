@@ -35,7 +35,10 @@ def log() -> None:
 def log_ls(config_path: Optional[str]) -> None:
     """List the runs in the log directory."""
     d = log_dir_of(config_path)
-    runs = logs.list_runs(d)
+    try:
+        runs = logs.list_runs(d)
+    except logs.LogError as e:
+        raise click.ClickException(str(e)) from None
     if not runs:
         click.echo(f"no runs in {d}")
         return

@@ -7,7 +7,7 @@ one tick boundary as one set.
 from __future__ import annotations
 
 import copy
-from typing import Any, Dict, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 from furuta_rt import config, controllers
 from furuta_rt.config import checks
@@ -49,3 +49,16 @@ def prepare(
     changed = {k: config.get_path(new, k) for k in changed}
     old = {k: config.get_path(cfg, k) for k in changed}
     return new, changed, old
+
+
+def pending_message(staged: Optional[Dict[str, Any]]) -> str:
+    """Why a new change is refused while the last one is not applied: what
+    it was, and what it waits for (only a reference change waits for a
+    running blend; any other is taken at the loop's next tick)."""
+    keys = list((staged or {}).get("changes", {}))
+    what = ", ".join(keys[:4]) + (", ..." if len(keys) > 4 else "") if keys else "the last change"
+    if any(k.startswith("reference.") for k in keys):
+        why = "a change of the reference waits for the running blend to end"
+    else:
+        why = "the loop takes it at its next tick; if this persists the loop is not ticking"
+    return f"the previous change ({what}) is not applied yet ({why}); retry"

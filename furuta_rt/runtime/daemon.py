@@ -25,7 +25,7 @@ from typing import Any, Callable, Dict, Optional
 
 from furuta_rt import config
 from furuta_rt.config.yamlio import brief
-from furuta_rt.runtime import dirs, safestop
+from furuta_rt.runtime import dirs, safestop, simcmd
 from furuta_rt.runtime.notify import Notifier, WatchdogGate
 from furuta_rt.runtime.realtime import StatusLine
 from furuta_rt.runtime.server import Access, ControlServer, ServerError
@@ -85,6 +85,9 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
             changed = sup.set(items)
             return {"ok": True, "changed": changed, "controller": sup.cfg["controller"]["kind"]}
         if cmd == "sim":
+            bad = simcmd.request_error(req)
+            if bad:
+                return {"ok": False, "error": bad}
             return {
                 "ok": True,
                 **sup.sim(

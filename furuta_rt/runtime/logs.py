@@ -238,8 +238,19 @@ def read_run(path: Union[str, Path]) -> RunLog:
 
 
 def list_runs(log_dir: Union[str, Path]) -> List[Path]:
+    """The runs in log_dir (none if it does not exist); LogError if it
+    cannot be read, rather than "no runs"."""
     d = Path(log_dir)
-    return sorted(d.glob(f"*{SUFFIX}")) if d.is_dir() else []
+    try:
+        if not d.is_dir():
+            return []
+        names = [n for n in os.listdir(d) if n.endswith(SUFFIX) and not n.startswith(".")]
+        return sorted(d / n for n in names)
+    except OSError as e:
+        raise LogError(
+            f"cannot list the log directory {d} ({e.strerror}): check its permissions "
+            "(the daemon's logs are 0640 in a directory of its group)"
+        ) from None
 
 
 def find_run(log_dir: Union[str, Path], run: str) -> Path:

@@ -46,3 +46,23 @@ def apply(
         be.disturb(*d)
         out["disturb"] = d
     return out
+
+
+def request_error(req: Dict[str, Any]) -> Optional[str]:
+    """A ``sim`` request's fields of the wrong type, as the error to send
+    back (None if they are usable): never Python's own text ("'int' object
+    is not iterable")."""
+
+    def num(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    for key, n, what in (("disturb", 2, "[tau_arm, tau_pend] in N·m"),
+                         ("state", 4, "[q1, q2, dq1, dq2] in rad and rad/s")):  # fmt: skip
+        v = req.get(key)
+        if v is not None and not (isinstance(v, list) and len(v) == n and all(map(num, v))):
+            return f'malformed request: "{key}" must be a list of {n} numbers, {what}'
+    for key in ("for_s", "stall_s"):
+        v = req.get(key)
+        if v is not None and not num(v):
+            return f'malformed request: "{key}" must be a number of seconds'
+    return None

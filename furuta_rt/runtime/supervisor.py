@@ -288,10 +288,7 @@ class Supervisor:
             raise SupervisorError("nothing to set: give KEY.PATH=VALUE")
         assert self.loop is not None
         if self._staged is not None or self.loop.pending:
-            raise SupervisorError(
-                "the previous change is not applied yet (a change of the "
-                "reference waits for a running blend to end); retry"
-            )
+            raise SupervisorError(changes.pending_message(self._staged))
         new, changed, old = changes.prepare(
             self.cfg, assignments, engaged=self.state == State.ENGAGED or self._engage_requested
         )

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Callable, Deque, Dict, List, Optional, Set
 
 from aiohttp import WSMsgType, web
+from aiohttp.web_runner import GracefulExit
 
 from furuta_rt.core import Ring, records
 from furuta_rt.runtime import client, dirs
@@ -320,7 +321,9 @@ def serve(
         finally:
             await runner.cleanup()
 
+    # SIGTERM and SIGINT end the scope normally: exit 0 once the pages are
+    # closed (aiohttp turns both into GracefulExit, a SystemExit of code 1)
     try:
         asyncio.run(main())
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, GracefulExit):
         pass
