@@ -50,11 +50,11 @@ DISTS = ("uniform", "normal", "loguniform", "choice")
 PERTURB_DISTS = ("normal", "uniform")
 PLANT_MODEL_KEYS = tuple(f"theta{i}" for i in range(1, 10)) + ("beta",)
 #: the most points a spec may make.  Each point is built and checked here
-#: before any runs (about 0.3 ms and 1 KiB each) and runs for about 10 ms of
-#: CPU: 250 000 points are about 40 minutes on two workers, 250 MiB of
-#: points and about a minute of building; a larger study is several sweeps.
-#: Counted from the spec's numbers before anything is allocated.
-MAX_POINTS = 250_000
+#: before any runs (about 0.3 ms and 1 KiB each: 100 000 points are about
+#: 30 s and 100 MiB) and runs for about 10 ms of CPU (100 000 points: about
+#: 8 minutes on two workers); a larger study is several sweeps.  Counted
+#: from the spec's numbers before anything is allocated.
+MAX_POINTS = 100_000
 
 
 class SpecError(ValueError):

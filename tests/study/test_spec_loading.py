@@ -55,7 +55,7 @@ def spec_error(tmp_path, text, binary: bytes = b"") -> str:
         ("[" * 100000 + "]" * 100000, "nested deeper"),
         ("axes:\n  controller.fl.kp: {range: [1, .inf, 1]}\n", "finite numbers"),
         ("axes:\n  controller.fl.kp: {linspace: [1, 3, 1e9]}\n", "n at most"),
-        ("axes:\n  controller.fl.kp: {range: [0, 1.0e12, 1]}\n", "at most 250000 values"),
+        ("axes:\n  controller.fl.kp: {range: [0, 1.0e12, 1]}\n", "at most 100000 values"),
     ],
 )
 def test_refused_as_the_config_loader_refuses(tmp_path, text, fragment):
@@ -99,9 +99,9 @@ def test_a_binary_file_is_a_message(tmp_path):
 
 def test_a_grid_over_the_cap_is_refused_before_building(tmp_path):
     text = "axes:\n" + "".join(
-        f"  {k}: {{linspace: [1, 2, 3000]}}\n" for k in ("controller.fl.kp", "controller.fl.delta1")
+        f"  {k}: {{linspace: [1, 2, 400]}}\n" for k in ("controller.fl.kp", "controller.fl.delta1")
     )
-    assert "at most 250000 points" in spec_error(tmp_path, text)
+    assert "at most 100000 points" in spec_error(tmp_path, text)
 
 
 def test_an_unknown_key_under_axes_is_named_plainly(tmp_path):
