@@ -213,15 +213,17 @@ def test_follow_streams_rows_within_100_ms_of_their_tick(tmp_path):
         cfg = config.load_config(d.cfg)
         ring = Ring.open(dirs.ring_name(cfg), consumer=False)
         header, lags, ticks = None, [], []
-        end = time.monotonic() + 3.0
         assert f.stdout is not None
+        # The 3 s window starts at the header: the command's start-up (a second or
+        # more on a loaded VM) is not what this test measures.
+        while header is None:
+            line = f.stdout.readline()
+            assert line, f"log dump --follow ended before its header: {f.stderr.read()}"
+            if not line.startswith("#"):
+                header = line.strip().split(",")
+        end = time.monotonic() + 3.0
         while time.monotonic() < end:
             line = f.stdout.readline()
-            if line.startswith("#"):
-                continue
-            if header is None:
-                header = line.strip().split(",")
-                continue
             now_tick = int(ring.peek_latest(1)["tick"][0])
             tick = int(line.split(",")[0])
             ticks.append(tick)
