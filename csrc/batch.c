@@ -7,7 +7,7 @@
  * changes a number:
  *
  *  - no per-tick record leaves C: the paper's indexes are accumulated from
- *    each tick's record (a stack scratch) as furuta_rt/study/experiment.py
+ *    each tick's record (a stack scratch) as furuta_rt/engine/experiment.py
  *    judges a run (metrics.py over its engaged ticks): the trapezoidal rule
  *    over the ENGAGED samples in [t1 - 1e-9, t2 + 1e-9], both ends included
  *    (a run that trips is judged on the samples before its trip), in the same order of operations as numpy's
@@ -176,7 +176,7 @@ typedef struct {
     double t_first, su, suu, s_iae, su_iae, s_ise, su_ise;
 } fr_lane;
 
-#define FR_WINDOW_TOL_S 1e-9 /* study/metrics.py WINDOW_TOL_S */
+#define FR_WINDOW_TOL_S 1e-9 /* engine/metrics.py WINDOW_TOL_S */
 
 static void lane_add(fr_lane *ln, const fr_record *rec)
 {

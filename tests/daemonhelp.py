@@ -18,7 +18,8 @@ import yaml
 from conftest import ROOT
 
 from furuta_rt.cli.common import load
-from furuta_rt.runtime import client, logs
+from furuta_rt.engine import logs
+from furuta_rt.runtime import client
 
 BASE = {
     "controller": {"kind": "fl"},

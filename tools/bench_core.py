@@ -33,7 +33,7 @@ from oracle import (
 
 from furuta_rt import config, params
 from furuta_rt.core import ctrl_in_struct, ffi, lib  # noqa: E402
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment
 
 CONFIGS = ROOT / "configs" / "paper"
 IN = dict(q=[0.3, 0.05], dq=[0.4, -0.2], qd1=0.5, dqd1=0.8, ddqd1=-0.3)

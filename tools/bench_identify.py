@@ -19,7 +19,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from furuta_rt import config
 from furuta_rt.config import THETA_PAPER  # noqa: E402
-from furuta_rt.study import experiment, identify
+from furuta_rt.engine import experiment
+from furuta_rt.study import identify
 
 PERTURB = [1.25, 0.75, 1.2, 0.8, 1.3, 0.7, 1.3, 1.25, 0.75]
 TRUE = [t * p for t, p in zip(THETA_PAPER, PERTURB)]

@@ -32,8 +32,9 @@ from pathlib import Path
 
 from furuta_rt import config, core, params
 from furuta_rt.core import ffi
-from furuta_rt.study import experiment, sweep_exec
+from furuta_rt.engine import experiment
 from furuta_rt.study import sweep as sw
+from furuta_rt.study import sweep_exec
 
 ROOT = Path(__file__).resolve().parent.parent
 

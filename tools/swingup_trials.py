@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from furuta_rt import config
-from furuta_rt.study import experiment, swingup
+from furuta_rt.engine import experiment, swingup
 
 FL_FAST = ROOT / "configs" / "paper" / "fl-fast.yaml"
 RIG = ["plant.counts_per_rev=1000", "velocity.method=filtered", "velocity.cutoff_hz=50"]

@@ -7,12 +7,12 @@ from __future__ import annotations
 import click
 
 from furuta_rt.cli import (
-    analysis,
     check,
     commission,
     common,
     configcmd,
     control,
+    design,
     logs,
     run,
     scope,
@@ -40,8 +40,8 @@ for _cmd in (
     check.safe_off,
     check.hw,
     logs.log,
-    analysis.design,
-    analysis.report,
+    design.design,
+    design.report,
     commission.identify,
     velocity.velocity,
     scope.scope,

@@ -17,9 +17,10 @@ from furuta_rt.cli.common import (
     load,
     set_option,
 )
-from furuta_rt.config import budget, checks
-from furuta_rt.config import checks as validate
+from furuta_rt.config import budget
 from furuta_rt.core import CoreError
+from furuta_rt.engine import checks
+from furuta_rt.engine import checks as validate
 from furuta_rt.hw import backends, s626
 
 

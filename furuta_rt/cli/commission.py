@@ -12,10 +12,11 @@ import click
 
 from furuta_rt import config as cfgmod
 from furuta_rt.cli.common import HINT, config_option, json_safe, load, set_option
-from furuta_rt.config import checks as validate
 from furuta_rt.core import CoreError
+from furuta_rt.engine import checks as validate
+from furuta_rt.engine import logs
 from furuta_rt.hw import calibrate as cal
-from furuta_rt.runtime import dirs, logs
+from furuta_rt.runtime import dirs
 from furuta_rt.runtime import run as rtrun
 from furuta_rt.runtime.daemon import DaemonError
 from furuta_rt.study import identify as idm

@@ -13,11 +13,11 @@ from typing import Any, Dict, Iterator, Optional, Sequence
 import click
 
 from furuta_rt import config as cfgmod
-from furuta_rt.config import checks as validate
 from furuta_rt.core import CoreError
+from furuta_rt.engine import checks as validate
+from furuta_rt.engine.logs import LogError
 from furuta_rt.runtime import dirs
 from furuta_rt.runtime.client import ClientError
-from furuta_rt.runtime.logs import LogError
 from furuta_rt.runtime.server import ServerError
 
 #: True when this process is the furuta-rt command (its console script or

@@ -15,7 +15,8 @@ from furuta_rt.cli.common import (
     runtime_errors,
     target,
 )
-from furuta_rt.runtime import client, exports, logs
+from furuta_rt.engine import logs
+from furuta_rt.runtime import client, exports
 
 
 @click.group()

@@ -14,7 +14,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import click
 
 from furuta_rt.cli.common import client_call, format_indexes, json_safe, load, log_dir_of
-from furuta_rt.runtime import exports, logs
+from furuta_rt.engine import logs
+from furuta_rt.runtime import exports
 from furuta_rt.study import logstudy as study_ls
 
 __all__ = ["log_summary", "log_plot", "log_compare", "dump_follow", "dump_binary", "report_own"]

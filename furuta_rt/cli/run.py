@@ -24,13 +24,12 @@ from furuta_rt.cli.common import (
     runtime_errors,
     set_option,
 )
+from furuta_rt.engine import experiment, logs, swingup
 from furuta_rt.hw import backends
 from furuta_rt.runtime import daemon as dmod
-from furuta_rt.runtime import logs
 from furuta_rt.runtime import run as rtrun
 from furuta_rt.runtime.errors import OutputUnknown
 from furuta_rt.runtime.realtime import StatusLine
-from furuta_rt.study import experiment, swingup
 
 
 def setup_logging() -> None:

@@ -19,8 +19,9 @@ import yaml
 from furuta_rt import params
 from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
-from furuta_rt.study import analysis, sweep_exec, sweep_out
+from furuta_rt.controllers import analysis
 from furuta_rt.study import sweep as sw
+from furuta_rt.study import sweep_exec, sweep_out
 from furuta_rt.study import tune as tn
 from furuta_rt.study.sweep_exec import ExecError, check_workers, connect, default_workers
 from furuta_rt.study.sweep_out import OUTPUT_COLS

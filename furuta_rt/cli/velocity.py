@@ -14,7 +14,7 @@ import numpy as np
 from furuta_rt import config as cfgmod
 from furuta_rt.cli.logs import log_dir_of
 from furuta_rt.core import RECORD_DTYPE
-from furuta_rt.runtime import logs
+from furuta_rt.engine import logs
 from furuta_rt.study import velocity_replay
 
 

@@ -3,7 +3,7 @@ cross-field checks (:mod:`.checks`) and the findings they report
 (:mod:`.findings`).
 
 The names most callers need are re-exported here from :mod:`.schema`; the
-checks are imported from :mod:`furuta_rt.config.checks` explicitly, because
+checks are imported from :mod:`furuta_rt.engine.checks` explicitly, because
 they look at the hardware backends (which themselves read the schema).
 """
 

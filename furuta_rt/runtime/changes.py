@@ -10,7 +10,7 @@ import copy
 from typing import Any, Dict, Sequence, Tuple
 
 from furuta_rt import config, controllers
-from furuta_rt.config import checks
+from furuta_rt.engine import checks
 from furuta_rt.runtime.errors import SupervisorError
 
 Config = Dict[str, Any]

@@ -22,7 +22,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from furuta_rt.runtime.logs import LogWriter
+from furuta_rt.engine.logs import LogWriter
 
 _STOP = object()
 

@@ -28,9 +28,9 @@ from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Union
 import numpy as np
 
 from furuta_rt.core import STATE_NAMES, Ring, lib, trip_name
+from furuta_rt.engine import metrics
+from furuta_rt.engine.logs import json_default
 from furuta_rt.runtime import client
-from furuta_rt.runtime.logs import json_default
-from furuta_rt.study import metrics
 
 Meta = Mapping[str, Any]
 

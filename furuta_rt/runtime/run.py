@@ -1,6 +1,6 @@
 """``furuta-rt run`` in real time: the configured experiment through the
 supervisor (as the daemon runs it, arming by itself and stopping after
-``experiment.duration_s``), judged by :mod:`furuta_rt.study.experiment`.
+``experiment.duration_s``), judged by :mod:`furuta_rt.engine.experiment`.
 The tests and ``tools/bench_rt.py`` run experiments through here too, so they
 measure the path users run.
 """
@@ -10,9 +10,9 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, Dict, Optional
 
+from furuta_rt.engine import experiment
 from furuta_rt.runtime import daemon
 from furuta_rt.runtime.realtime import StatusLine, loop_summary
-from furuta_rt.study import experiment
 
 Config = Dict[str, Any]
 

@@ -40,13 +40,13 @@ import numpy as np
 
 from furuta_rt import params
 from furuta_rt.core import CoreError, Loop, Ring, SimBackend, lib, records, trip_name
+from furuta_rt.engine import experiment, logs
 from furuta_rt.hw import backends
-from furuta_rt.runtime import changes, dirs, logs, simcmd, status
+from furuta_rt.runtime import changes, dirs, simcmd, status
 from furuta_rt.runtime.drain import LogThread
 from furuta_rt.runtime.errors import OutputUnknown, SupervisorError
 from furuta_rt.runtime.realtime import StatusLine, loop_summary
 from furuta_rt.runtime.realtime import start as start_rt
-from furuta_rt.study import experiment
 
 Config = Dict[str, Any]
 

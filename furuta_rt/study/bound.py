@@ -1,7 +1,7 @@
 """An estimate of the ultimate bound of tau_fl's closed loop, eqs. (25)-(45)
 of Aguilar-Avelar & Moreno-Valenzuela (2016), and whether its conditions can
 hold for a reference.  numpy only; the internal dynamics it bounds are in
-:mod:`furuta_rt.study.analysis`.
+:mod:`furuta_rt.controllers.analysis`.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
-from furuta_rt.study.analysis import (
+from furuta_rt.controllers.analysis import (
     FRICTION_TERMS,
     fl_region_q2,
     internal_matrix,

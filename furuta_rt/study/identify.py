@@ -36,9 +36,8 @@ import numpy as np
 from furuta_rt import config as cfgmod
 from furuta_rt.config import THETA_PAPER, THETA_UNITS
 from furuta_rt.core import lib, trip_name
+from furuta_rt.engine import experiment, logs
 from furuta_rt.hw import backends
-from furuta_rt.runtime import logs
-from furuta_rt.study import experiment
 from furuta_rt.study.regression import (
     THETA_NAMES,
     IdentifyError,

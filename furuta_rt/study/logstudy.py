@@ -20,9 +20,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from furuta_rt.core import lib, trip_name
+from furuta_rt.engine import experiment, logs, metrics
 from furuta_rt.hw import backends
-from furuta_rt.runtime import logs
-from furuta_rt.study import experiment, metrics
 
 Config = Dict[str, Any]
 COLORS = [

@@ -41,7 +41,7 @@ import yaml
 
 from furuta_rt import config as cfgmod
 from furuta_rt import params
-from furuta_rt.config import checks as validate
+from furuta_rt.engine import checks as validate
 
 Config = Dict[str, Any]
 

@@ -45,7 +45,7 @@ from typing import (
 
 from furuta_rt import params
 from furuta_rt.core import CoreError, batch_run, ffi, trip_name
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment
 from furuta_rt.study.sweep import apply
 
 Config = Dict[str, Any]
@@ -66,7 +66,7 @@ class ExecError(RuntimeError):
 
 def result_row(r: Any) -> Row:
     """The table row of one ``fr_batch_result``: the names of `run --summary-json`
-    (``state`` its end state, as :func:`furuta_rt.study.experiment.judge` gives it)."""
+    (``state`` its end state, as :func:`furuta_rt.engine.experiment.judge` gives it)."""
     return {
         "mav_e": r.mav_e,
         "rms_e": r.rms_e,
@@ -102,7 +102,7 @@ def run_batch(
                 cfg = apply(base, cfg)
             if cfg["arming"]["mode"] == "swing_up":
                 # the batch runs its N + 1 ticks from the arm request; a swing-up run's
-                # clock starts at the catch (study/swingup.free_run): not batched yet
+                # clock starts at the catch (engine/swingup.free_run): not batched yet
                 raise ValueError(
                     "arming.mode: swing_up is not batched: sweep from the catch "
                     "window (arming.mode: catch), or run it with `run --free-run`"

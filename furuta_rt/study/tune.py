@@ -23,8 +23,8 @@ import numpy as np
 
 from furuta_rt import config as cfgmod
 from furuta_rt import params
-from furuta_rt.config import checks as validate
-from furuta_rt.study import analysis
+from furuta_rt.controllers import analysis
+from furuta_rt.engine import checks as validate
 from furuta_rt.study.sweep import _set
 from furuta_rt.study.sweep_exec import Row, Stop, execute
 

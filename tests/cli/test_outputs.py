@@ -15,8 +15,7 @@ from conftest import CONFIGS
 
 from furuta_rt import config
 from furuta_rt.cli import main
-from furuta_rt.runtime import logs
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment, logs
 
 FL_FAST = str(CONFIGS / "paper" / "fl-fast.yaml")
 SHORT = ["--set", "experiment.duration_s=1", "--set", "experiment.window_s=[0.5, 1]"]

@@ -11,7 +11,7 @@ import pytest
 from conftest import ROOT
 
 from furuta_rt import config
-from furuta_rt.config import checks
+from furuta_rt.engine import checks
 
 TWO_SAFETY_BLOCKS = """\
 controller: {kind: fl}

@@ -1,5 +1,5 @@
 """A seeded fuzz of configs: mutated copies of the shipped configs through
-`check` (in process: furuta_rt.config.checks.check_text), a runtime `set`
+`check` (in process: furuta_rt.engine.checks.check_text), a runtime `set`
 (furuta_rt.runtime.changes.prepare), a free-run of those that pass (short
 by construction), and a sample through the CLI in subprocesses.  Each ends
 in a config error naming a key (or a document error with its line), or in
@@ -18,11 +18,10 @@ import pytest
 from conftest import CONFIGS, ROOT
 
 from furuta_rt import config
-from furuta_rt.config import checks
 from furuta_rt.config.schema import SCHEMA, Field
+from furuta_rt.engine import checks, experiment
 from furuta_rt.runtime import changes
 from furuta_rt.runtime.errors import SupervisorError
-from furuta_rt.study import experiment
 
 SEED = 20161
 N_MUTATIONS = 600

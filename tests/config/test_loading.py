@@ -13,7 +13,8 @@ from conftest import CONFIGS
 
 from furuta_rt import config, core
 from furuta_rt.cli import main
-from furuta_rt.config import budget, checks, yamlio
+from furuta_rt.config import budget, yamlio
+from furuta_rt.engine import checks
 from furuta_rt.runtime import changes
 from furuta_rt.runtime.errors import SupervisorError
 

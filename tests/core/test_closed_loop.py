@@ -10,7 +10,7 @@ from oracle import npref
 
 from furuta_rt import config
 from furuta_rt.core import lib
-from furuta_rt.study import experiment, metrics
+from furuta_rt.engine import experiment, metrics
 
 
 def cfg_for(kind, omega=1.0, duration=2.0, cpr=0, **extra):

@@ -17,7 +17,7 @@ from oracle import npref_kalman as nk
 
 from furuta_rt import config, kalman, params
 from furuta_rt.core import Loop, SimBackend, ffi, lib
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment
 
 PERIOD_NS = 1_000_000
 PAPER = CONFIGS / "paper"
@@ -623,7 +623,7 @@ def test_velocity_compare_finds_a_run_log_in_the_log_directory(tmp_path, monkeyp
     changes the replayed noise (the run's own method no longer matches)."""
     import json
 
-    from furuta_rt.runtime import logs
+    from furuta_rt.engine import logs
 
     cfg = paper_cfg(
         "fl-fast", *kalman_sets(1000), "experiment.duration_s=3.0", "experiment.window_s=[1.0, 3.0]"
@@ -686,7 +686,7 @@ def test_velocity_compare_finds_a_run_log_in_the_log_directory(tmp_path, monkeyp
 
 
 def test_the_plant_model_on_the_real_board_is_a_warning_not_on_the_simulated_one():
-    from furuta_rt.config import checks as validate
+    from furuta_rt.engine import checks as validate
 
     def warned(raw: dict) -> bool:
         cfg = config.validate(raw)

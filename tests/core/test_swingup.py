@@ -16,7 +16,7 @@ from oracle import npref_swingup as ref
 
 from furuta_rt import config, params
 from furuta_rt.core import ffi, lib
-from furuta_rt.study import experiment, swingup
+from furuta_rt.engine import experiment, swingup
 from furuta_rt.study.report import swingup as swingup_report
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"

@@ -184,8 +184,8 @@ def test_cli_is_a_subcommand_of_hw_and_stops_cleanly(tmp_path):
 
 
 def test_torque_sign_flips_the_dac_code_and_is_a_rig_value():
-    from furuta_rt.config import checks as validate
     from furuta_rt.core import lib
+    from furuta_rt.engine import checks as validate
 
     plus = s626.s626_params(config.load_config(SIMCFG))
     minus = s626.s626_params(config.load_config(SIMCFG, ["backend.s626.torque_sign=-1"]))

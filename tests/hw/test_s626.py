@@ -20,8 +20,8 @@ from conftest import CONFIGS, ROOT
 
 from furuta_rt import config, params
 from furuta_rt.core import CoreError, Loop, lib
+from furuta_rt.engine import experiment
 from furuta_rt.hw import comedi, s626, simboard
-from furuta_rt.study import experiment
 
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
 GAIN_KT = 2.0 * 0.5  # A/V x N·m/A in s626-simulated.yaml: 1 V is 1 N·m
@@ -397,7 +397,7 @@ def test_rig_config_requires_every_calibration_value():
         encoder_signs=[1, -1],
     )
     cfg = config.validate(raw)
-    from furuta_rt.config import checks as validate
+    from furuta_rt.engine import checks as validate
 
     assert [f for f in validate.findings(cfg) if f.level == "error"] == []
 

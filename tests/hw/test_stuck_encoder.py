@@ -16,8 +16,8 @@ from conftest import CONFIGS
 
 from furuta_rt import config, params
 from furuta_rt.core import Loop, lib
+from furuta_rt.engine import experiment
 from furuta_rt.hw import s626, simboard
-from furuta_rt.study import experiment
 
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
 # the paper's fast tau_fl tracking (omega 2.5 rad/s) on the board's ticks clock;

@@ -23,7 +23,7 @@ from conftest import CONFIGS, ROOT
 from daemonhelp import BASE, Daemon, Notify, cli, latest_log, write_cfg  # noqa: F401
 
 from furuta_rt.core import lib
-from furuta_rt.runtime import logs
+from furuta_rt.engine import logs
 
 pytestmark = [pytest.mark.rt]
 

@@ -11,7 +11,7 @@ import pytest
 
 from furuta_rt import config
 from furuta_rt.core import records
-from furuta_rt.runtime import logs
+from furuta_rt.engine import logs
 from furuta_rt.runtime.drain import LogThread
 from furuta_rt.runtime.supervisor import State, Supervisor
 

@@ -17,8 +17,7 @@ from conftest import CONFIGS, ROOT
 from furuta_rt import config
 from furuta_rt.cli import main
 from furuta_rt.core import lib
-from furuta_rt.runtime import logs
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment, logs
 
 #: DataFrame attributes a column name would shadow (df.flags is not the column)
 PANDAS_ATTRS = {

@@ -24,9 +24,9 @@ from daemonhelp import Daemon, Notify, latest_log, write_cfg
 
 from furuta_rt import config, params
 from furuta_rt.core import Loop, SimBackend, lib
+from furuta_rt.engine import logs
 from furuta_rt.hw import simboard
 from furuta_rt.runtime import daemon as dmod
-from furuta_rt.runtime import logs
 from furuta_rt.runtime.drain import LogThread
 
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"

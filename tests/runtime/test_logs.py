@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from furuta_rt import config
 from furuta_rt.cli import main
 from furuta_rt.core import records
-from furuta_rt.runtime import logs
+from furuta_rt.engine import logs
 
 
 def make_log(path, n_blocks=4, per_block=50):

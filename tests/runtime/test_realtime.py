@@ -16,9 +16,9 @@ from conftest import CONFIGS, ROOT
 
 from furuta_rt import config
 from furuta_rt.core import lib
+from furuta_rt.engine import experiment
 from furuta_rt.runtime import realtime
 from furuta_rt.runtime import run as rtrun
-from furuta_rt.study import experiment
 
 pytestmark = [pytest.mark.rt]
 
@@ -118,7 +118,7 @@ UNPRIV = textwrap.dedent("""
         print(json.dumps({"error": str(e)}))
         sys.exit(0)
     # and the run log records it in its start event
-    from furuta_rt.runtime import logs
+    from furuta_rt.engine import logs
     start = [e for e in logs.read_run(res.log_path).events if e["event"] == "start"][0]
     print(json.dumps({"policy": res.loop["policy"], "degraded": res.loop["degraded"],
                       "warned": warned, "ticks": res.loop["ticks"],

@@ -124,7 +124,7 @@ def test_runtime_set_rules(sup_factory):
         sup.set(["controller.kind=pid"])
     with pytest.raises(config.ConfigError, match="controller.fl.kq"):
         sup.set(["controller.fl.kq=1"])
-    from furuta_rt.config.checks import ConfigErrors
+    from furuta_rt.engine.checks import ConfigErrors
 
     with pytest.raises(ConfigErrors, match="kappa2"):
         sup.set(["controller.fl.delta2=4"])  # validated in Python, never staged
@@ -172,7 +172,8 @@ def test_trips_and_applied_sets_are_seen_when_the_ring_dropped_their_records(sup
 def test_a_failed_start_leaves_no_ring_and_zero_torque(monkeypatch):
     import os
 
-    from furuta_rt.runtime import dirs, logs, supervisor
+    from furuta_rt.engine import logs
+    from furuta_rt.runtime import dirs, supervisor
 
     def refuse(loop, cfg, warn):
         raise RuntimeError("SCHED_FIFO refused")

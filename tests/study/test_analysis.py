@@ -12,8 +12,8 @@ import pytest
 from oracle import npref
 
 from furuta_rt import config
-from furuta_rt.config import checks
-from furuta_rt.study import analysis as an
+from furuta_rt.controllers import analysis as an
+from furuta_rt.engine import checks
 from furuta_rt.study import bound
 
 TH = np.array(config.THETA_PAPER)

@@ -20,8 +20,8 @@ from oracle import npref_identify
 from furuta_rt import config, params
 from furuta_rt.config import THETA_PAPER
 from furuta_rt.core import ctrl_in_struct, ffi, lib, trip_name
-from furuta_rt.runtime import logs
-from furuta_rt.study import experiment, identify, regression
+from furuta_rt.engine import experiment, logs
+from furuta_rt.study import identify, regression
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"
 #: the perturbed rig: every theta off Table I by 20-30 %, both signs
@@ -94,7 +94,7 @@ def test_plant_model_reaches_the_simulated_board(tmp_path):
 
 
 def test_plant_model_must_be_positive_definite():
-    from furuta_rt.config import checks as validate
+    from furuta_rt.engine import checks as validate
 
     cfg = config.load_config(FL_FAST, ["plant.model.theta3=0.05"])
     errs = [f for f in validate.findings(cfg) if f.level == "error"]
@@ -531,7 +531,7 @@ def test_identification_absorbs_an_amplifier_gain_error():
 
 
 def test_multisine_config_is_checked():
-    from furuta_rt.config import checks as validate
+    from furuta_rt.engine import checks as validate
 
     cfg = config.load_config(
         FL_FAST,

@@ -14,8 +14,7 @@ from conftest import CONFIGS, ROOT, rel_close
 from runtime.test_exports import logged  # noqa: F401  (fixture: a log of two engagements)
 
 from furuta_rt.cli import main
-from furuta_rt.runtime import logs
-from furuta_rt.study import metrics
+from furuta_rt.engine import logs, metrics
 
 RT_SETS = [
     "experiment.duration_s=2",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from furuta_rt.study import metrics
+from furuta_rt.engine import metrics
 
 
 def test_constant_errors_give_exact_indexes():

@@ -8,7 +8,7 @@ import pytest
 from conftest import CONFIGS
 
 from furuta_rt import config
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment
 
 #: MAV{e}, RMS{e}, RMS{tau}, IAE(t2), ISE(t2), IAE fit m, b, ISE fit m, b as printed
 PRINTED = {

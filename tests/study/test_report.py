@@ -12,9 +12,10 @@ from click.testing import CliRunner
 from conftest import CONFIGS
 
 from furuta_rt import config
-from furuta_rt.cli.analysis import design, spread_poles
-from furuta_rt.cli.analysis import report as report_cmd
-from furuta_rt.study import analysis, report
+from furuta_rt.cli.design import design, spread_poles
+from furuta_rt.cli.design import report as report_cmd
+from furuta_rt.controllers import analysis
+from furuta_rt.study import report
 
 pytestmark = [pytest.mark.slow]
 

@@ -28,10 +28,11 @@ from core.test_noalloc import build  # tests/core: the malloc-counting shim
 
 from furuta_rt import config, core, params
 from furuta_rt.cli import main
-from furuta_rt.config import checks as validate
 from furuta_rt.core import ffi, lib
-from furuta_rt.study import experiment, sweep_exec
+from furuta_rt.engine import checks as validate
+from furuta_rt.engine import experiment
 from furuta_rt.study import sweep as sw
+from furuta_rt.study import sweep_exec
 
 FL_FAST = str(CONFIGS / "paper" / "fl-fast.yaml")
 EXACT = ("mav_e", "rms_e", "rms_tau", "iae", "ise")

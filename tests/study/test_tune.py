@@ -17,7 +17,7 @@ from conftest import CONFIGS, ROOT
 
 from furuta_rt import config
 from furuta_rt.cli import main
-from furuta_rt.study import analysis
+from furuta_rt.controllers import analysis
 from furuta_rt.study import tune as tn
 
 pytest.importorskip(

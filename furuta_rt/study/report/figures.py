@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 from typing import Any, Dict
 
-from furuta_rt.study import metrics
+from furuta_rt.engine import metrics
 from furuta_rt.study.report.paper import CONTROLLERS, NAMES, Runs
 
 # ---------------------------------------------------------------------------

@@ -8,8 +8,9 @@ from typing import Any, Dict, Mapping, Sequence, Tuple
 import numpy as np
 
 from furuta_rt import params
-from furuta_rt.config import checks
-from furuta_rt.study import analysis, bound
+from furuta_rt.controllers import analysis
+from furuta_rt.engine import checks
+from furuta_rt.study import bound
 from furuta_rt.study.report.paper import CONTROLLERS, Cfgs
 
 # ---------------------------------------------------------------------------

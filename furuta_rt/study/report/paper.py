@@ -9,7 +9,7 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import furuta_rt
 from furuta_rt import config, controllers
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment
 
 
 def _paper_dir() -> Path:

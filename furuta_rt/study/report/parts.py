@@ -9,7 +9,8 @@ from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from furuta_rt import params
-from furuta_rt.study import analysis, experiment, metrics
+from furuta_rt.controllers import analysis
+from furuta_rt.engine import experiment, metrics
 from furuta_rt.study.report.tables import num_or_none
 
 # ---------------------------------------------------------------------------

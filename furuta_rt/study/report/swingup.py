@@ -11,9 +11,9 @@ import numpy as np
 
 from furuta_rt import config
 from furuta_rt.core import lib
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment
+from furuta_rt.engine.swingup import summary
 from furuta_rt.study.report.paper import PAPER_DIR
-from furuta_rt.study.swingup import summary
 
 Config = Dict[str, Any]
 

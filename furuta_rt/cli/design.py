@@ -18,7 +18,7 @@ from furuta_rt import config as cfgmod
 from furuta_rt import params
 from furuta_rt.cli import logstudy
 from furuta_rt.cli.common import output_dir, runtime_errors
-from furuta_rt.study import analysis
+from furuta_rt.controllers import analysis
 from furuta_rt.study import report as reportmod
 from furuta_rt.study.report import swingup as swingup_report
 

@@ -3,7 +3,7 @@
 tau_fl and its tuning condition, the linearised error dynamics and pole
 placement for tau_pid.  numpy only.  The ultimate bound is in
 :mod:`furuta_rt.study.bound`, the checks of a configuration in
-:mod:`furuta_rt.study.tuning`.
+:mod:`furuta_rt.controllers.tuning`.
 
 Conventions (docs/conventions.md): e = q_d - q with q_d2 = 0, x = [e1, e2, de1, de2],
 eta = [e1, e2, (theta3/theta4) cos(e2) de1 + de2] and zeta1 = y (eq. 16).

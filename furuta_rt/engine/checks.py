@@ -23,8 +23,8 @@ from furuta_rt.config import (
     validate,
 )
 from furuta_rt.config.findings import Finding
+from furuta_rt.controllers import analysis
 from furuta_rt.hw import backends
-from furuta_rt.study import analysis
 
 Config = Dict[str, Any]
 
@@ -37,7 +37,7 @@ def singular_q2(cfg: Config) -> float:
 
 
 def tuning_checks(cfg: Config) -> Dict[str, Any]:
-    """The tuning checks of the configured controller (:mod:`furuta_rt.study.tuning`)."""
+    """The tuning checks of the configured controller (:mod:`furuta_rt.controllers.tuning`)."""
     kind = cfg["controller"]["kind"]
     return {"controller": kind, **controllers.get(kind).checks(cfg, params.theta(cfg))}
 

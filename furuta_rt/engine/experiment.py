@@ -21,8 +21,8 @@ import numpy as np
 
 from furuta_rt import params
 from furuta_rt.core import Backend, Loop, lib
+from furuta_rt.engine import metrics, swingup
 from furuta_rt.hw import backends
-from furuta_rt.study import metrics, swingup
 
 Config = Dict[str, Any]
 

@@ -12,7 +12,7 @@ from typing import Any, Dict, List, Mapping, Sequence
 
 import numpy as np
 
-from furuta_rt.study.analysis import (
+from furuta_rt.controllers.analysis import (
     LIN_FRICTION_TERMS,
     closed_loop_eigenvalues,
     eig_pairs,

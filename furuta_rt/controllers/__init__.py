@@ -17,8 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, Mapping, Optional, Sequence
 
+from furuta_rt.controllers import analysis, tuning
 from furuta_rt.core import lib
-from furuta_rt.study import analysis, tuning
 
 Config = Mapping[str, Any]
 
