@@ -5,6 +5,10 @@ registry entry per controller kind the C core knows."""
 from __future__ import annotations
 
 import ast
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 from typing import Dict, List, Set
 
@@ -98,3 +102,37 @@ def test_every_controller_kind_of_the_c_core_is_registered_once():
         if k.keys:
             assert set(sec[k.name]) == set(k.keys)
             assert f"controller.{k.name}." in controllers.runtime_prefixes()
+
+
+def _lint_imports(cwd: Path) -> "subprocess.CompletedProcess[str]":
+    env = {**os.environ, "PYTHONPATH": str(cwd)}
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from importlinter.cli import lint_imports_command as c; sys.exit(c())",
+    ]
+    return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_the_layer_contract_holds():
+    """pyproject.toml's import-linter contract (cli -> scope -> runtime|study ->
+    engine -> hw -> config|params -> controllers|kalman -> core) is kept."""
+    r = _lint_imports(ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "furuta_rt layers only point down KEPT" in r.stdout
+
+
+def test_the_layer_contract_catches_an_upward_import(tmp_path):
+    """The contract is real: a copy of the package where core imports the
+    engine (even inside a function) breaks it."""
+    shutil.copytree(
+        PKG, tmp_path / "furuta_rt", ignore=shutil.ignore_patterns("*.so", "__pycache__")
+    )
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    core = tmp_path / "furuta_rt" / "core.py"
+    core.write_text(
+        core.read_text() + "\n\ndef _up():\n    from furuta_rt.engine import metrics  # noqa\n"
+    )
+    r = _lint_imports(tmp_path)
+    assert r.returncode != 0, r.stdout
+    assert "BROKEN" in r.stdout and "furuta_rt.core -> furuta_rt.engine" in r.stdout
