@@ -349,38 +349,40 @@ void fr_plant_measure(const fr_plant *pl, double q_m[2]);
 double fr_quantize(double q, int counts_per_rev);                      /* RT */
 
 /* ---- records ----------------------------------------------------------------
- * One per tick; the same struct in the free-run buffer and the log ring.  */
+ * One per tick; the same struct in the free-run buffer and the log ring.
+ * Each field's unit and meaning, each FR_RECF_* bit's and each FR_STATE_*
+ * state's are described once, in furuta_rt/recschema.py (the numpy dtype,
+ * the log header's units, the exports' units and docs/design.md "The record"
+ * are derived from it; furuta_rt/core.py checks the names and values here
+ * against it at import).                                                   */
 typedef struct {
     uint64_t tick;
-    double t;                    /* trajectory time (s): k T since control last
-                                    engaged; 0 before it ever did */
-    double q1, q2;               /* true positions (NaN on hardware) */
-    double q1_m, q2_m;           /* measured positions (rad); q2 and q2_m are
-                                    wrapped into (-pi, pi] by the tick */
-    double dq1_est, dq2_est;     /* velocity estimate (rad/s) */
-    double qd1, dqd1, ddqd1;     /* reference */
-    double tau;                  /* torque written to the output (N*m) */
-    double tau_cmd;              /* torque the controller asked for (N*m) */
-    double y;                    /* eq. (9) for tau_fl, NaN otherwise */
-    int64_t wake_latency_ns;     /* actual wake - deadline (0 unless realtime) */
-    int64_t compute_ns;          /* time from wake to the end of the tick */
-    uint32_t state;              /* FR_STATE_* at the end of the tick */
-    uint32_t trip_cause;         /* FR_TRIP_* latched, 0 if none */
-    uint32_t flags;              /* FR_RECF_* */
-    uint32_t overruns;           /* cumulative skipped periods */
+    double t;
+    double q1, q2;
+    double q1_m, q2_m;
+    double dq1_est, dq2_est;
+    double qd1, dqd1, ddqd1;
+    double tau;
+    double tau_cmd;
+    double y;
+    int64_t wake_latency_ns;
+    int64_t compute_ns;
+    uint32_t state;
+    uint32_t trip_cause;
+    uint32_t flags;
+    uint32_t overruns;
 } fr_record;
 
-#define FR_RECF_CLAMPED 1        /* tau_cmd was clamped to tau_max */
-#define FR_RECF_PARAMS 2         /* a staged parameter set took effect here */
-#define FR_RECF_ENGAGED 4        /* control engaged at this tick (t = 0) */
-#define FR_RECF_TRIPPED 8        /* this tick tripped (its zero torque is here) */
-#define FR_RECF_SWINGUP 16       /* the swing-up law ran this tick (the mode) */
-#define FR_RECF_CAUGHT 32        /* caught here: swing-up -> the controller */
-#define FR_RECF_FELL 64          /* fell here: the controller -> swing-up */
-#define FR_RECF_LETDOWN 128      /* the let-down law ran this tick */
-#define FR_RECF_RESTED 256       /* the let-down ended here: zero torque, DISARMED */
-#define FR_RECF_OUTPUT_UNKNOWN 512 /* the write AND the safe-off failed: what the
-                                      output holds is unknown (tau is NaN) */
+#define FR_RECF_CLAMPED 1
+#define FR_RECF_PARAMS 2
+#define FR_RECF_ENGAGED 4
+#define FR_RECF_TRIPPED 8
+#define FR_RECF_SWINGUP 16
+#define FR_RECF_CAUGHT 32
+#define FR_RECF_FELL 64
+#define FR_RECF_LETDOWN 128
+#define FR_RECF_RESTED 256
+#define FR_RECF_OUTPUT_UNKNOWN 512
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */
@@ -394,7 +396,7 @@ typedef struct {
     uint32_t max_consecutive_overruns;  /* K periods missed in a row trip */
     uint32_t heartbeat_timeout_ticks;   /* no heartbeat for this long trips */
     uint32_t stale_timeout_ticks;       /* an encoder that has not changed for
-                                           this long while armed trips */
+                                           this long while ENGAGED trips */
     uint32_t _pad;
     double stuck_limit_rad;       /* a joint's counter standing still while the
                                      model, under the applied torque, predicts it
@@ -553,11 +555,11 @@ int fr_loop_stage(fr_loop *L, const fr_loop_params *lp,
                   const fr_safety_params *sp);
 int fr_loop_pending(const fr_loop *L);     /* 1 while a set is staged */
 /* requests taken at the next tick boundary.                        non-RT */
-void fr_loop_arm(fr_loop *L);       /* from DISARMED or TRIPPED: t = 0 there */
-void fr_loop_disarm(fr_loop *L);    /* zero torque, DISARMED */
+void fr_loop_arm(fr_loop *L);       /* engage, from IDLE or TRIPPED: t = 0 there */
+void fr_loop_disarm(fr_loop *L);    /* zero torque, IDLE */
 void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
 /* with su.let_down: let the pendulum down (energy removed until it hangs
- * still), then zero torque, DISARMED (flag FR_RECF_RESTED); without it, or
+ * still), then zero torque, IDLE (flag FR_RECF_RESTED); without it, or
  * when not engaged, the same as fr_loop_disarm.                        */
 void fr_loop_let_down(fr_loop *L);
 void fr_loop_heartbeat(fr_loop *L);
@@ -643,7 +645,7 @@ typedef struct {
 
 /* start the thread; the loop ticks on it until fr_rt_stop.         setup */
 int fr_rt_start(fr_loop *L, const fr_rt_params *rp, fr_rt_info *info);
-/* stop: one last tick writes zero torque (DISARMED), then join.   setup */
+/* stop: one last tick writes zero torque (IDLE), then join.       setup */
 int fr_rt_stop(fr_loop *L);
 /* ask the thread to stop (its last tick writes zero torque) and return at
  * once; fr_rt_alive turns 0 when it has, fr_rt_stop then joins.  A caller
@@ -656,7 +658,7 @@ int fr_rt_error(const fr_loop *L);
 
 /* ---- batches of free-run experiments (batch.c), for sweeps ------------------
  * Each experiment: the loop (loop params, safety limits) over the simulated
- * plant, armed before its first tick, n_ticks free-run ticks, as `furuta-rt
+ * plant, engaged at its first tick, n_ticks free-run ticks, as `furuta-rt
  * run --free-run` runs it; out of it only the paper's indexes over the
  * engaged ticks in window_s (true positions, applied torque; NaN when
  * fewer than two samples fall in the window) and how it ended.  Up to `lanes` (1 ..

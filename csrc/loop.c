@@ -233,11 +233,11 @@ static void take_staged(fr_loop *L, uint64_t index)
         engage(L, index);
 }
 
-/* while ARMED, before the reference: swing-up -> controller the tick the
+/* while ENGAGED, before the reference: swing-up -> controller the tick the
  * catch condition holds (the first catch starts the trajectory's clock,
  * t = 0; the reference is blended in from the arm's position there),
  * controller -> swing-up past the fall-back bound, and the let-down's end
- * (zero torque from this tick, DISARMED) */
+ * (zero torque from this tick, IDLE) */
 static void switch_mode(fr_loop *L, uint64_t index, const double q_m[2],
                         const double dq[2])
 {

@@ -15,6 +15,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from furuta_rt import recschema
 from furuta_rt._core import ffi, lib
 
 __all__ = [
@@ -68,35 +69,21 @@ def check(rc: int, what: str, hint: str = "") -> int:
 
 
 def _record_dtype() -> np.dtype:
-    """The numpy dtype of ``fr_record``, laid out from cffi's offsets."""
-    fields = {
-        "tick": "u8",
-        "t": "f8",
-        "q1": "f8",
-        "q2": "f8",
-        "q1_m": "f8",
-        "q2_m": "f8",
-        "dq1_est": "f8",
-        "dq2_est": "f8",
-        "qd1": "f8",
-        "dqd1": "f8",
-        "ddqd1": "f8",
-        "tau": "f8",
-        "tau_cmd": "f8",
-        "y": "f8",
-        "wake_latency_ns": "i8",
-        "compute_ns": "i8",
-        "state": "u4",
-        "trip_cause": "u4",
-        "flags": "u4",
-        "overruns": "u4",
-    }
+    """The numpy dtype of ``fr_record``: types from :mod:`furuta_rt.recschema`,
+    laid out from cffi's offsets."""
+    fields = {f.name: f.dtype for f in recschema.FIELDS}
     ctype = ffi.typeof("fr_record")
     declared = [name for name, _ in ctype.fields]
-    if sorted(declared) != sorted(fields):
+    flags = {n[len("FR_RECF_") :]: getattr(lib, n) for n in dir(lib) if n.startswith("FR_RECF_")}
+    states = {n[len("FR_STATE_") :]: getattr(lib, n) for n in dir(lib) if n.startswith("FR_STATE_")}
+    if (
+        declared != list(fields)
+        or flags != {f.name: f.bit for f in recschema.FLAGS}
+        or states != {s.name: s.code for s in recschema.STATES}
+    ):
         raise ImportError(
-            "furuta_rt: fr_record in csrc/furuta.h and core.py disagree; "
-            "rebuild with `pip install -e .`"
+            "furuta_rt: fr_record, FR_RECF_* or FR_STATE_* in csrc/furuta.h and "
+            "furuta_rt/recschema.py disagree; rebuild with `pip install -e .`"
         )
     return np.dtype(
         {
@@ -110,14 +97,9 @@ def _record_dtype() -> np.dtype:
 
 RECORD_DTYPE: np.dtype = _record_dtype()
 
-#: the loop's per-tick state (docs/design.md, "States"): IDLE (zero torque,
-#: control not applied), ENGAGED (the controller applies torque), TRIPPED (a
-#: limit or fault latched zero torque until re-armed)
-STATE_NAMES = {
-    lib.FR_STATE_IDLE: "IDLE",
-    lib.FR_STATE_ENGAGED: "ENGAGED",
-    lib.FR_STATE_TRIPPED: "TRIPPED",
-}
+#: the loop's per-tick state (docs/design.md, "State vocabulary"), from
+#: :data:`furuta_rt.recschema.STATES`
+STATE_NAMES = {s.code: s.name for s in recschema.STATES}
 
 
 def trip_name(cause: int) -> str:

@@ -104,7 +104,7 @@ def test_every_controller_kind_of_the_c_core_is_registered_once():
             assert f"controller.{k.name}." in controllers.runtime_prefixes()
 
 
-def _lint_imports(cwd: Path) -> "subprocess.CompletedProcess[str]":
+def _lint_imports(cwd: Path) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "PYTHONPATH": str(cwd)}
     cmd = [
         sys.executable,

@@ -31,6 +31,7 @@ from typing import Any, BinaryIO, Dict, Iterator, List, Mapping, Optional, Tuple
 
 import numpy as np
 
+from furuta_rt import recschema
 from furuta_rt.core import RECORD_DTYPE, lib
 
 FILE_MAGIC = b"FRLOG1\n"
@@ -41,28 +42,8 @@ BLOCK_HDR = struct.Struct("<IIII")
 FORMAT_VERSION = 1
 SUFFIX = ".frlog"
 
-UNITS = {
-    "tick": "period index",
-    "t": "s",
-    "q1": "rad",
-    "q2": "rad",
-    "q1_m": "rad",
-    "q2_m": "rad",
-    "dq1_est": "rad/s",
-    "dq2_est": "rad/s",
-    "qd1": "rad",
-    "dqd1": "rad/s",
-    "ddqd1": "rad/s²",
-    "tau": "N·m",
-    "tau_cmd": "N·m",
-    "y": "rad/s",
-    "wake_latency_ns": "ns",
-    "compute_ns": "ns",
-    "state": "0 disarmed, 1 armed, 2 tripped",
-    "trip_cause": "FR_TRIP_* code",
-    "flags": "1 = torque clamped",
-    "overruns": "periods",
-}
+#: each record field's unit, from the record schema (one description)
+UNITS: Dict[str, str] = recschema.units()
 
 
 class LogError(Exception):

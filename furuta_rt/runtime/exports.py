@@ -7,7 +7,7 @@ Every export carries, besides the record columns:
   monotonic over the whole run (``t`` is the trajectory time: 0 until control
   engages, and it restarts at 0 at every engagement);
 * ``state_name`` and ``trip_cause_name``: the loop state and the latched
-  trip cause decoded (``DISARMED``/``ARMED``/``TRIPPED``; ``q2_limit`` ...);
+  trip cause decoded (``IDLE``/``ENGAGED``/``TRIPPED``; ``q2_limit`` ...);
 * ``rec_flags`` instead of the record's ``flags`` (a column named ``flags``
   collides with pandas' ``DataFrame.flags``).
 
@@ -27,6 +27,7 @@ from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
+from furuta_rt import recschema
 from furuta_rt.core import STATE_NAMES, Ring, lib, trip_name
 from furuta_rt.engine import metrics
 from furuta_rt.engine.logs import json_default
@@ -37,32 +38,19 @@ Meta = Mapping[str, Any]
 #: renamed columns (record name -> export name)
 RENAME = {"flags": "rec_flags"}
 
+#: each column's unit: the record's fields from the record schema (one
+#: description, renamed as exported), then the columns the exports derive
 UNITS: Dict[str, str] = {
-    "tick": "period index",
-    "t": "s (trajectory time: 0 until engaged, restarts each engagement)",
+    **{RENAME.get(n, n): u for n, u in recschema.units().items()},
     "t_run": "s (since the run started, monotonic)",
-    "q1": "rad",
-    "q2": "rad",
-    "q1_m": "rad",
-    "q2_m": "rad",
-    "dq1_est": "rad/s",
-    "dq2_est": "rad/s",
-    "qd1": "rad",
-    "dqd1": "rad/s",
-    "ddqd1": "rad/s^2",
-    "tau": "N*m",
-    "tau_cmd": "N*m",
-    "y": "rad/s",
-    "wake_latency_ns": "ns",
-    "compute_ns": "ns",
-    "state": "loop state code (state_name decodes it)",
-    "trip_cause": "trip cause code (trip_cause_name decodes it)",
-    "rec_flags": "bits: 1 torque clamped, 2 parameters applied, 4 engaged (t = 0), 8 tripped",
-    "overruns": "periods (cumulative)",
-    "state_name": "DISARMED, ARMED (control engaged) or TRIPPED",
+    "state_name": "loop state: " + ", ".join(s.name for s in recschema.STATES),
     "trip_cause_name": "none, q1_limit, q2_limit, ...",
     "e1": "rad",
     "e2": "rad",
+    "e1_measured": "rad",
+    "clamped": "1 if tau_cmd was clamped",
+    "wake_latency_us": "us",
+    "compute_us": "us",
 }
 
 
@@ -228,65 +216,36 @@ def write_mat(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
 
 # ---- MCAP ------------------------------------------------------------------------------
 
-#: one channel per signal group: (topic, title, [(field, record column or derived, unit)])
+#: one channel per signal group: (topic, title, [fields]); each field's unit is UNITS'
 MCAP_GROUPS: List[tuple] = [
-    (
-        "/arm",
-        "furuta_rt.Arm",
-        [
-            ("q1", "q1", "rad"),
-            ("q1_m", "q1_m", "rad"),
-            ("qd1", "qd1", "rad"),
-            ("dqd1", "dqd1", "rad/s"),
-            ("ddqd1", "ddqd1", "rad/s^2"),
-            ("dq1_est", "dq1_est", "rad/s"),
-            ("e1", "e1", "rad"),
-        ],
-    ),
-    (
-        "/pendulum",
-        "furuta_rt.Pendulum",
-        [
-            ("q2", "q2", "rad"),
-            ("q2_m", "q2_m", "rad"),
-            ("dq2_est", "dq2_est", "rad/s"),
-            ("e2", "e2", "rad"),
-        ],
-    ),
-    (
-        "/torque",
-        "furuta_rt.Torque",
-        [
-            ("tau", "tau", "N*m"),
-            ("tau_cmd", "tau_cmd", "N*m"),
-            ("y", "y", "rad/s"),
-            ("clamped", "clamped", "1 if tau_cmd was clamped"),
-        ],
-    ),
+    ("/arm", "furuta_rt.Arm", ["q1", "q1_m", "qd1", "dqd1", "ddqd1", "dq1_est", "e1"]),
+    ("/pendulum", "furuta_rt.Pendulum", ["q2", "q2_m", "dq2_est", "e2"]),
+    ("/torque", "furuta_rt.Torque", ["tau", "tau_cmd", "y", "clamped"]),
     (
         "/loop",
         "furuta_rt.Loop",
         [
-            ("tick", "tick", "period index"),
-            ("t", "t", "s (trajectory time)"),
-            ("t_run", "t_run", "s (since the run started)"),
-            ("wake_latency_us", "wake_latency_us", "us"),
-            ("compute_us", "compute_us", "us"),
-            ("overruns", "overruns", "periods (cumulative)"),
-            ("state", "state", "code"),
-            ("state_name", "state_name", ""),
-            ("trip_cause", "trip_cause", "code"),
-            ("trip_cause_name", "trip_cause_name", ""),
-            ("rec_flags", "rec_flags", "bits"),
+            "tick",
+            "t",
+            "t_run",
+            "wake_latency_us",
+            "compute_us",
+            "overruns",
+            "state",
+            "state_name",
+            "trip_cause",
+            "trip_cause_name",
+            "rec_flags",
         ],
     ),
 ]
 
 
-def _schema(title: str, fields: Sequence[tuple], values: Mapping[str, np.ndarray]) -> bytes:
+def _schema(title: str, fields: Sequence[str], values: Mapping[str, np.ndarray]) -> bytes:
     props = {}
-    for name, src, unit in fields:
-        kind = values[src].dtype.kind
+    for name in fields:
+        unit = UNITS.get(name, "")
+        kind = values[name].dtype.kind
         typ = "string" if kind == "O" else ("integer" if kind in "iu" else "number")
         props[name] = {
             "type": typ if typ != "number" else ["number", "null"],
@@ -329,9 +288,9 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
         for topic, title, fields in MCAP_GROUPS:
             sid = w.register_schema(title, "jsonschema", _schema(title, fields, vals))
             cid = w.register_channel(
-                topic, "json", sid, {"units": json.dumps({n: u for n, _, u in fields})}
+                topic, "json", sid, {"units": json.dumps({n: UNITS.get(n, "") for n in fields})}
             )
-            chans.append((cid, [(n, vals[src].tolist()) for n, src, _ in fields]))
+            chans.append((cid, [(n, vals[n].tolist()) for n in fields]))
         for cid, fields in chans:
             for i, t in enumerate(times):
                 msg = {n: _json_safe(v[i]) for n, v in fields}
@@ -354,7 +313,7 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
             except (KeyError, TypeError, ValueError):
                 t = t0
             w.add_message(ev_chan, t, json.dumps(ev, default=json_default).encode(), t, sequence=i)
-        w.add_metadata("units", {n: u for _, _, fs in MCAP_GROUPS for n, _, u in fs})
+        w.add_metadata("units", {n: UNITS.get(n, "") for _, _, fs in MCAP_GROUPS for n in fs})
         hdr = meta.get("header") or {}
         w.add_metadata(
             "run",

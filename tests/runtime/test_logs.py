@@ -41,7 +41,7 @@ def test_round_trip(tmp_path):
     assert run.complete and run.truncated_at is None
     assert run.header["format_version"] == 1
     units = {c["name"]: c["unit"] for c in run.header["columns"]}
-    assert units["tau"] == "N·m" and units["t"] == "s" and units["q2"] == "rad"
+    assert units["tau"] == "N*m" and units["t"] == "s" and units["q2"] == "rad"
 
 
 def test_a_file_cut_anywhere_reads_up_to_its_last_complete_block(tmp_path):
