@@ -1,73 +1,51 @@
-/* controller.c -- the controller selected by kind from the config. */
+/* controller.c -- the controller selected by kind: its operations table
+ * (controller.h), found among those the kinds' files registered.  No switch
+ * over the kinds: each kind's law, check and state live in its own file. */
 #include <math.h>
+#include <stddef.h>
 
-#include "furuta.h"
+#include "controller.h"
 
-static int all_finite(const double *v, int n)
+/* the linker set of the registered tables (controller.h) */
+extern const fr_ctrl_ops *const __start_fr_ctrl_ops[];
+extern const fr_ctrl_ops *const __stop_fr_ctrl_ops[];
+
+const fr_ctrl_ops *fr_ctrl_ops_of(int kind)
 {
-    for (int i = 0; i < n; i++)
-        if (!isfinite(v[i]))
-            return 0;
-    return 1;
+    for (const fr_ctrl_ops *const *o = __start_fr_ctrl_ops; o < __stop_fr_ctrl_ops; o++)
+        if ((*o)->kind == kind)
+            return *o;
+    return NULL;
+}
+
+int fr_ctrl_known(int kind)
+{
+    return fr_ctrl_ops_of(kind) != NULL;
 }
 
 int fr_ctrl_check(const fr_ctrl_params *c)
 {
-    switch (c->kind) {
-    case FR_CTRL_NONE:
-        return FR_OK;
-    case FR_CTRL_FL:
-        return all_finite(&c->fl.kp, 1) && all_finite(&c->fl.delta1, 1) &&
-                       all_finite(&c->fl.delta2, 1)
-                   ? FR_OK
-                   : FR_EINVAL;
-    case FR_CTRL_PID:
-        return all_finite(c->pid.k_pd, 4) && all_finite(c->pid.k_i, 2)
-                   ? FR_OK
-                   : FR_EINVAL;
-    case FR_CTRL_OT:
-        if (c->ot.variant != FR_OT_PRINTED && c->ot.variant != FR_OT_EXACT)
-            return FR_EINVAL;
-        if (!(c->ot.r_star != 0.0) || !isfinite(c->ot.r_star) ||
-            !isfinite(c->ot.h) || !isfinite(c->ot.k1) ||
-            !isfinite(c->ot.k2) || !isfinite(c->ot.k3))
-            return FR_EINVAL;
-        return FR_OK;
-    case FR_CTRL_ARMPD:
-        return all_finite(&c->armpd.kp, 1) && all_finite(&c->armpd.kd, 1) &&
-                       c->armpd.kp >= 0.0 && c->armpd.kd >= 0.0
-                   ? FR_OK
-                   : FR_EINVAL;
-    default:
-        return FR_EINVAL;
-    }
+    const fr_ctrl_ops *o = fr_ctrl_ops_of(c->kind);
+    return o ? o->check(c) : FR_EINVAL;
 }
 
 int fr_ctrl_hanging(int kind)
 {
-    return kind == FR_CTRL_ARMPD;
+    const fr_ctrl_ops *o = fr_ctrl_ops_of(kind);
+    return o ? o->hanging : 0;
 }
 
 void fr_ctrl_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T)
 {
-    (void)c;
-    fr_pid_reset(&s->pid, T);
+    const fr_ctrl_ops *o = fr_ctrl_ops_of(c->kind);
+    if (o && o->reset)
+        o->reset(c, s, T);
 }
 
 double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
                     fr_ctrl_state *s, const fr_ctrl_in *in, double *y)
 {
     *y = NAN;
-    switch (c->kind) {
-    case FR_CTRL_FL:
-        return fr_fl_step(p, &c->fl, in, y);
-    case FR_CTRL_PID:
-        return fr_pid_step(&c->pid, &s->pid, in);
-    case FR_CTRL_OT:
-        return fr_ot_step(p, &c->ot, in);
-    case FR_CTRL_ARMPD:
-        return fr_armpd_step(&c->armpd, in);
-    default:
-        return 0.0;
-    }
+    const fr_ctrl_ops *o = fr_ctrl_ops_of(c->kind);
+    return o ? o->step(p, c, s, in, y) : 0.0;
 }

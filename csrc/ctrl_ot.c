@@ -9,7 +9,7 @@
  * paper's controller); FR_OT_EXACT uses theta4 (the exact linearisation). */
 #include <math.h>
 
-#include "furuta.h"
+#include "controller.h"
 
 #define TH(i) (p->theta[(i) - 1])
 
@@ -43,3 +43,24 @@ double fr_ot_step(const fr_params *p, const fr_ot_gains *g,
            (N * h - TH(3)) * s * dq2 * dq2 + TH(2) * sin(2.0 * q2) * dq1 * dq2 -
            g->k1 * N * dZ - g->k2 * N * Z + N * v;
 }
+
+/* ---- the kind's operations (controller.h) ---- */
+static int ot_check(const fr_ctrl_params *c)
+{
+    if (c->ot.variant != FR_OT_PRINTED && c->ot.variant != FR_OT_EXACT)
+        return FR_EINVAL;
+    if (!(c->ot.r_star != 0.0) || !isfinite(c->ot.r_star) || !isfinite(c->ot.h) ||
+        !isfinite(c->ot.k1) || !isfinite(c->ot.k2) || !isfinite(c->ot.k3))
+        return FR_EINVAL;
+    return FR_OK;
+}
+
+static double ot_step(const fr_params *p, const fr_ctrl_params *c, fr_ctrl_state *s,
+                      const fr_ctrl_in *in, double *y)
+{
+    (void)s, (void)y;
+    return fr_ot_step(p, &c->ot, in);
+}
+
+static const fr_ctrl_ops ot_ops = {FR_CTRL_OT, 0, ot_check, NULL, ot_step};
+FR_CTRL_REGISTER(ot_ops);

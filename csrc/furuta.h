@@ -160,7 +160,7 @@ void fr_vel_model_input(fr_vel_state *s, const fr_params *model, double tau);
 /* 1 if a gain is one fr_vel_configure accepts.                        any */
 int fr_kalman_check(const double K[3]);
 
-/* ---- controllers (ctrl_fl.c, ctrl_pid.c, ctrl_ot.c, controller.c) -------
+/* ---- controllers (ctrl_<kind>.c, each behind its ops table: controller.h) -
  * Every controller sees the same input: measured positions, estimated
  * velocities, and the reference at this tick.                           */
 typedef struct {
@@ -235,6 +235,8 @@ typedef struct {
  * tick skips the q2 limit for them (it guards the upright controllers'
  * singular region); the arm, speed, jump and torque limits stay.     any */
 int fr_ctrl_hanging(int kind);
+/* 1 if the kind registered its operations table (controller.h).    any */
+int fr_ctrl_known(int kind);
 typedef struct {
     fr_pid_state pid;
 } fr_ctrl_state;

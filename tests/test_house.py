@@ -93,6 +93,8 @@ def test_no_module_is_too_large():
 
 def test_every_controller_kind_of_the_c_core_is_registered_once():
     c_kinds = {getattr(lib, n) for n in dir(lib) if n.startswith("FR_CTRL_")}
+    # each kind of the header registered its C operations table (controller.h)
+    assert all(lib.fr_ctrl_known(k) for k in c_kinds) and not lib.fr_ctrl_known(max(c_kinds) + 1)
     assert {k.c_kind for k in controllers.REGISTRY.values()} == c_kinds
     assert len({k.c_kind for k in controllers.REGISTRY.values()}) == len(controllers.REGISTRY)
     # the schema's controller section is the registry's, key for key
