@@ -89,7 +89,8 @@ def loop_params(cfg: Config) -> Any:
     lp = ffi.new("fr_loop_params *")
     lp.period_s = cfg["loop"]["period_s"]
     fill_model(lp.model, cfg)
-    controllers.fill(lp.ctrl, cfg)
+    m = controllers.Model(tuple(theta(cfg)), float(cfg["model"]["beta"]), lp.period_s)
+    controllers.fill(lp.ctrl, cfg, m)
     lp.vel.method = VEL_METHOD[cfg["velocity"]["method"]]
     lp.vel.cutoff_hz = cfg["velocity"]["cutoff_hz"]
     if cfg["velocity"]["method"] == "kalman":  # the gain from the encoders' resolution

@@ -16,10 +16,9 @@ from typing import Any, Dict, List, Optional
 import click
 import yaml
 
-from furuta_rt import params
+from furuta_rt import controllers, params
 from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
-from furuta_rt.controllers import analysis
 from furuta_rt.study import sweep as sw
 from furuta_rt.study import sweep_exec, sweep_out
 from furuta_rt.study import tune as tn
@@ -419,15 +418,16 @@ def tune(
         + f": {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
         f"(budget {budget_rms_tau:g}), peak |tau| {b.row['peak_tau_nm']:.3g} N·m"
     )
-    if base["controller"]["kind"] == "fl":
-        th = params.theta(base)
-        fl = {
-            **base["controller"]["fl"],
-            **{k.split(".")[-1]: v for k, v in b.values.items() if k.startswith("controller.fl.")},
+    kind = controllers.get(base["controller"]["kind"])
+    if kind.note is not None:
+        prefix = f"controller.{kind.name}."
+        sec = {
+            **base["controller"].get(kind.name, {}),
+            **{k[len(prefix) :]: v for k, v in b.values.items() if k.startswith(prefix)},
         }
-        k2 = analysis.kappa2(th, fl["delta1"])
-        if k2 is not None:
-            click.echo(f"  tuning condition: delta2 = {fl['delta2']:g} > kappa2 = {k2:.4f}")
+        line = kind.note(sec, params.theta(base))
+        if line:
+            click.echo(f"  {line}")
     bl_obj = bl.row.get(objective, math.nan)
     if not math.isnan(bl_obj):
         verdict = (

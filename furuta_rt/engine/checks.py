@@ -23,7 +23,6 @@ from furuta_rt.config import (
     validate,
 )
 from furuta_rt.config.findings import Finding
-from furuta_rt.controllers import analysis
 from furuta_rt.hw import backends
 
 Config = Dict[str, Any]
@@ -84,34 +83,8 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     if s["q2_limit_rad"] >= q2s and not hanging:
         what = controllers.get(kind).singular_what
         add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"], f"< {q2s:.4f} rad, {what}"))
-    if kind == "pid" and s["q2_limit_rad"] >= math.pi / 2:
-        add(
-            Finding(
-                "error",
-                "safety.q2_limit_rad",
-                s["q2_limit_rad"],
-                "< pi/2 rad: beyond that the pendulum is below the horizontal",
-            )
-        )
-    if kind == "fl" and model_ok:
-        fl = cfg["controller"]["fl"]
-        k2 = analysis.kappa2(th, fl["delta1"])
-        if k2 is not None and not fl["delta2"] > k2:
-            level = "warning" if fl["allow_untuned"] else "error"
-            add(
-                Finding(
-                    level,
-                    "controller.fl.delta2",
-                    fl["delta2"],
-                    f"> kappa2 = {k2:.4f} of eq. (66) for delta1 = {fl['delta1']:g}: the tuning "
-                    "condition (48) that makes A of eq. (64) Hurwitz"
-                    + (
-                        ""
-                        if fl["allow_untuned"]
-                        else " (set controller.fl.allow_untuned: true to run anyway)"
-                    ),
-                )
-            )
+    # the configured kind's own cross-field problems (controllers/<kind>.py)
+    out += [Finding(*issue) for issue in controllers.get(kind).findings(cfg, th)]
     if cfg["arming"]["catch_q2_rad"] >= s["q2_limit_rad"] and not hanging:
         add(
             Finding(

@@ -22,8 +22,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from furuta_rt import config as cfgmod
-from furuta_rt import params
-from furuta_rt.controllers import analysis
+from furuta_rt import controllers, params
 from furuta_rt.engine import checks as validate
 from furuta_rt.study.sweep import _set
 from furuta_rt.study.sweep_exec import Row, Stop, execute
@@ -131,12 +130,11 @@ def _violation(base: Config, keys: Sequence[str], values: Sequence[float]) -> fl
     cfg = copy.deepcopy(base)
     for k, v in zip(keys, values):
         _set(cfg, k, float(v))
-    if cfg["controller"]["kind"] == "fl":
-        fl = cfg["controller"]["fl"]
-        th = params.theta(cfg)
-        k2 = analysis.kappa2(th, fl["delta1"])
-        if k2 is not None and not fl["delta2"] > k2:
-            return float(k2 - fl["delta2"]) + 1e-3
+    kind = controllers.get(cfg["controller"]["kind"])
+    if kind.tuning_margin is not None:
+        margin = kind.tuning_margin(cfg["controller"][kind.name], params.theta(cfg))
+        if margin is not None and not margin > 0:
+            return -margin + 1e-3
     return 1.0
 
 
@@ -164,8 +162,9 @@ def tune(
     if objective not in OBJECTIVES:
         raise TuneError(f"--objective {objective!r}: one of {', '.join(OBJECTIVES)}")
     base = copy.deepcopy(base)
-    if base["controller"]["kind"] == "fl":
-        base["controller"]["fl"]["allow_untuned"] = False
+    kind = controllers.get(base["controller"]["kind"])
+    if kind.strict:
+        base["controller"][kind.name] = {**base["controller"][kind.name], **kind.strict}
     check_keys(keys, base)
     bounds = bounds or parse_bounds([], keys, base)
     trials: List[Trial] = []
