@@ -23,7 +23,6 @@ __all__ = [
     "lib",
     "CoreError",
     "RECORD_DTYPE",
-    "SimBackend",
     "Loop",
     "Ring",
     "trip_name",
@@ -173,36 +172,6 @@ class Backend:
             "backend write",
             "the backend reported a fault",
         )
-
-
-class SimBackend(Backend):
-    """The C plant behind the backend interface."""
-
-    def __init__(self, plant: Any, period_s: float) -> None:
-        out = ffi.new("fr_backend **")
-        check(
-            lib.fr_sim_open(plant, float(period_s), out),
-            "open sim backend",
-            "check plant.substeps >= 1, plant.tau_max_nm > 0 and loop.period_s > 0",
-        )
-        self._ptr = ffi.gc(out[0], lib.fr_backend_close)
-
-    def disturb(self, tau_arm_nm: float = 0.0, tau_pend_nm: float = 0.0) -> None:
-        check(lib.fr_sim_disturb(self._ptr, tau_arm_nm, tau_pend_nm), "disturb")
-
-    def stall(self, seconds: float) -> None:
-        """The next read blocks this long (fault injection: a stuck driver)."""
-        check(lib.fr_sim_stall(self._ptr, seconds), "stall", "0 <= seconds <= 60")
-
-    @property
-    def state(self) -> np.ndarray:
-        x = ffi.new("double[4]")
-        check(lib.fr_sim_get_state(self._ptr, x), "sim state")
-        return np.array(list(x))
-
-    @state.setter
-    def state(self, x: Sequence[float]) -> None:
-        check(lib.fr_sim_set_state(self._ptr, list(map(float, x))), "sim state")
 
 
 # ---- the loop ----------------------------------------------------------------

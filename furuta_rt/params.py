@@ -6,10 +6,11 @@ The one place that knows both the YAML names and the C struct fields.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Mapping, Tuple
+from typing import Any, Dict, List, Mapping
 
 from furuta_rt import controllers, kalman
 from furuta_rt.core import ffi, lib
+from furuta_rt.hw import plant
 
 Config = Dict[str, Any]
 
@@ -35,18 +36,6 @@ def theta(cfg: Mapping[str, Any]) -> List[float]:
 def fill_model(p: Any, cfg: Config) -> None:
     p.theta = theta(cfg)
     p.beta = cfg["model"]["beta"]
-
-
-def plant_theta(cfg: Config) -> Tuple[List[float], float]:
-    """The simulated rig's theta1..theta9 and beta: plant.model.<key>, or
-    model.<key> where that is null (the controllers always use `model`)."""
-    pm = cfg["plant"].get("model") or {}
-    th = [
-        float(cfg["model"][f"theta{i}"] if pm.get(f"theta{i}") is None else pm[f"theta{i}"])
-        for i in range(1, 10)
-    ]
-    beta = cfg["model"]["beta"] if pm.get("beta") is None else pm["beta"]
-    return th, float(beta)
 
 
 def hanging(cfg: Config) -> bool:
@@ -131,18 +120,6 @@ def safety_params(cfg: Config) -> Any:
     return sp
 
 
-def plant_params(cfg: Config) -> Any:
-    pl = cfg["plant"]
-    pp = ffi.new("fr_plant_params *")
-    pp.model.theta, pp.model.beta = plant_theta(cfg)
-    pp.substeps = pl["substeps"]
-    pp.counts_per_rev = pl["counts_per_rev"]
-    pp.tau_max_nm = pl["tau_max_nm"]
-    x0 = pl["initial_state"]
-    pp.x0 = [x0["q1_rad"], x0["q2_rad"], x0["dq1_rad_s"], x0["dq2_rad_s"]]
-    return pp
-
-
 def n_ticks(cfg: Config) -> int:
     """Ticks k = 0..N for a run of duration_s: N + 1 records."""
     return int(round(cfg["experiment"]["duration_s"] / cfg["loop"]["period_s"])) + 1
@@ -154,6 +131,6 @@ def batch_exp(e: Any, cfg: Config) -> None:
     free = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
     e.loop = loop_params(free)[0]
     e.safety = safety_params(free)[0]
-    e.plant = plant_params(free)[0]
+    e.plant = plant.plant_params(free)[0]
     e.n_ticks = n_ticks(free)
     e.window_s = list(free["experiment"]["window_s"])

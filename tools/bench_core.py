@@ -34,6 +34,7 @@ from oracle import (
 from furuta_rt import config, params
 from furuta_rt.core import ctrl_in_struct, ffi, lib  # noqa: E402
 from furuta_rt.engine import experiment
+from furuta_rt.hw import plant
 
 CONFIGS = ROOT / "configs" / "paper"
 IN = dict(q=[0.3, 0.05], dq=[0.4, -0.2], qd1=0.5, dqd1=0.8, ddqd1=-0.3)
@@ -63,7 +64,7 @@ def c_ctrl_ns(cfg: dict, n: int) -> float:
 
 def c_plant_ns(cfg: dict, n: int) -> float:
     pl = ffi.new("fr_plant *")
-    lib.fr_plant_init(pl, params.plant_params(cfg))
+    lib.fr_plant_init(pl, plant.plant_params(cfg))
     return lib.fr_bench_plant(pl, 0.05, 1e-3, n)
 
 

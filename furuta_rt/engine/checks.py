@@ -23,7 +23,7 @@ from furuta_rt.config import (
     validate,
 )
 from furuta_rt.config.findings import Finding
-from furuta_rt.hw import backends
+from furuta_rt.hw import backends, plant
 
 Config = Dict[str, Any]
 
@@ -208,7 +208,7 @@ def commissioning_findings(cfg: Config) -> List[Finding]:
                     f"as many values as reference.multisine.amplitudes_rad ({n})",
                 )
             )
-    th, _ = params.plant_theta(cfg)
+    th, _ = plant.plant_theta(cfg)
     if not th[0] * th[3] > th[2] ** 2:
         out.append(
             Finding(

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from typing import Any, Dict, List
 
-from furuta_rt import params
-from furuta_rt.core import Backend, SimBackend
-from furuta_rt.hw import s626
+from furuta_rt.core import Backend
+from furuta_rt.hw import plant, s626
+from furuta_rt.hw.sim import SimBackend
 
 Config = Dict[str, Any]
 
@@ -20,7 +20,7 @@ def open_backend(cfg: Config, starting: bool = False, calibrated: bool = True) -
     yet get stand-ins that do not change the zero-torque code."""
     kind = cfg["backend"]["kind"]
     if kind == "sim":
-        return SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
+        return SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
 
     return s626.open_backend(
         cfg,

@@ -29,9 +29,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, List, Optional
 
-from furuta_rt import params
-from furuta_rt.core import SimBackend
-from furuta_rt.hw import backends, s626, simboard
+from furuta_rt.hw import backends, plant, s626, simboard
+from furuta_rt.hw.sim import SimBackend
 
 Config = Dict[str, Any]
 
@@ -293,7 +292,7 @@ def predicted_response(cfg: Config, tau: float, cc: Dict[str, Any]) -> float:
     p["plant"]["counts_per_rev"] = 0
     p["plant"]["initial_state"].update(q1_rad=0.0, q2_rad=math.pi, dq1_rad_s=0.0, dq2_rad_s=0.0)
     T = p["loop"]["period_s"]
-    be = SimBackend(params.plant_params(p), T)
+    be = SimBackend(plant.plant_params(p), T)
     n_on = max(1, int(math.ceil(cc["pulse_s"] / T - 1e-9)))
     n_all = n_on + int(round(cc["observe_s"] / T))
     q = []

@@ -9,10 +9,10 @@ import math
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
-from furuta_rt import params
+from furuta_rt import controllers
 from furuta_rt.config.findings import Finding
 from furuta_rt.core import Backend, CoreError, ffi, lib
-from furuta_rt.hw import simboard
+from furuta_rt.hw import plant, simboard
 
 Config = Dict[str, Any]
 
@@ -172,7 +172,7 @@ def s626_params(cfg: Config) -> Any:
     p.counts_per_rev = s["counts_per_rev"]
     p.zero_rad = [0.0, math.pi if s["pendulum_at_start"] == "hanging" else 0.0]
     # a hanging experiment (identification) would cross the wrap at +-pi
-    p.wrap_q2 = 0 if params.hanging(cfg) else 1
+    p.wrap_q2 = 0 if controllers.get(cfg["controller"]["kind"]).hanging else 1
     p.torque_sign = -1 if s.get("torque_sign") == -1 else 1
     p.amp_gain_a_per_v = s["amp_gain_a_per_v"]
     p.kt_nm_per_a = s["motor_kt_nm_per_a"]
@@ -243,8 +243,8 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None, stand_ins: bool
         )
         with os.fdopen(fd, "w") as f:
             f.write("made from stand-in rig values by safe-off or hw probe\n")
-    pp = params.plant_params(cfg)
-    theta, beta = params.plant_theta(cfg)  # the rig's own model (plant.model)
+    pp = plant.plant_params(cfg)
+    theta, beta = plant.plant_theta(cfg)  # the rig's own model (plant.model)
     # the board's own wiring (backend.simulated.*), whatever backend.s626 believes:
     # its encoders count with q (Fig. 1) unless reversed, a reversed motor or an
     # amplifier gain off by a factor scale the DAC's torque

@@ -9,7 +9,8 @@ from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
-from furuta_rt.core import Backend, SimBackend
+from furuta_rt.core import Backend
+from furuta_rt.hw.sim import SimBackend
 from furuta_rt.runtime.errors import SupervisorError
 
 

@@ -39,9 +39,10 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from furuta_rt import params
-from furuta_rt.core import CoreError, Loop, Ring, SimBackend, lib, records, trip_name
+from furuta_rt.core import CoreError, Loop, Ring, lib, records, trip_name
 from furuta_rt.engine import experiment, logs
 from furuta_rt.hw import backends
+from furuta_rt.hw.sim import SimBackend
 from furuta_rt.runtime import changes, dirs, simcmd, status
 from furuta_rt.runtime.drain import LogThread
 from furuta_rt.runtime.errors import OutputUnknown, SupervisorError

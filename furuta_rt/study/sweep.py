@@ -40,8 +40,8 @@ import numpy as np
 import yaml
 
 from furuta_rt import config as cfgmod
-from furuta_rt import params
 from furuta_rt.engine import checks as validate
+from furuta_rt.hw import plant
 
 Config = Dict[str, Any]
 
@@ -444,7 +444,7 @@ def _make_point(
                 overrides[k] = _leaf("", k, "").coerce(k, v)
                 _set(cfg, k, overrides[k])
         if factors:
-            th, beta = params.plant_theta(cfg)
+            th, beta = plant.plant_theta(cfg)
             nominal = dict(zip(PLANT_MODEL_KEYS, list(th) + [beta]))
             for k, f in factors.items():
                 name = k.split(".", 2)[2]

@@ -16,8 +16,10 @@ from conftest import CONFIGS, ROOT, cli_env
 from oracle import npref_kalman as nk
 
 from furuta_rt import config, kalman, params
-from furuta_rt.core import Loop, SimBackend, ffi, lib
+from furuta_rt.core import Loop, ffi, lib
 from furuta_rt.engine import experiment
+from furuta_rt.hw import plant
+from furuta_rt.hw.sim import SimBackend
 
 PERIOD_NS = 1_000_000
 PAPER = CONFIGS / "paper"
@@ -176,7 +178,7 @@ def test_a_late_tick_predicts_over_the_periods_that_passed(model):
         "safety.max_consecutive_overruns=0",
         "safety.heartbeat_timeout_s=0",
     )
-    be = SimBackend(params.plant_params(cfg), 1e-3)
+    be = SimBackend(plant.plant_params(cfg), 1e-3)
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
     late = [0] * 3000
@@ -225,7 +227,7 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
         "safety.heartbeat_timeout_s=0",
         "velocity.kalman.model=acceleration",
     )
-    be = SimBackend(params.plant_params(cfg), 1e-3)
+    be = SimBackend(plant.plant_params(cfg), 1e-3)
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
     before = loop.stepped(2000)
@@ -249,8 +251,8 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     config.apply_override(raw, "velocity.kalman.model=plant")
     cfg4 = config.validate(raw)
     loop.stage(params.loop_params(cfg4))
-    plant = loop.stepped(1000)
-    assert plant["flags"][0] & lib.FR_RECF_PARAMS
+    recs_p = loop.stepped(1000)
+    assert recs_p["flags"][0] & lib.FR_RECF_PARAMS
     # the oracle: seeded with the last reading and the difference's estimate
     K2, K3, K4 = kalman.gains(cfg2), kalman.gains(cfg3), kalman.gains(cfg4)
     est = nk.KalmanRef(1e-3, K2, "acceleration")

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from furuta_rt import config, params
-from furuta_rt.core import Loop, SimBackend, lib
+from furuta_rt.core import Loop, lib
+from furuta_rt.hw import plant
+from furuta_rt.hw.sim import SimBackend
 
 PERIOD_NS = 1_000_000
 
@@ -24,7 +26,7 @@ def make(kind="fl", safety=None, cpr=0, **sections):
     for k, v in sections.items():
         raw.setdefault(k, {}).update(v)
     cfg = config.validate(raw)
-    be = SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
+    be = SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
     return Loop(params.loop_params(cfg), params.safety_params(cfg), be), cfg
 
 

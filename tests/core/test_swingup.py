@@ -17,6 +17,7 @@ from oracle import npref_swingup as ref
 from furuta_rt import config, params
 from furuta_rt.core import ffi, lib
 from furuta_rt.engine import experiment, swingup
+from furuta_rt.hw import plant
 from furuta_rt.study.report import swingup as swingup_report
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"
@@ -354,11 +355,11 @@ def test_bad_swing_up_config_is_an_error_naming_the_key(tmp_path, sets, key):
 
 def test_plant_model_defaults_to_model_and_overrides_the_plant_only():
     cfg = config.load_config(FL_FAST)
-    assert params.plant_theta(cfg) == (params.theta(cfg), cfg["model"]["beta"])
+    assert plant.plant_theta(cfg) == (params.theta(cfg), cfg["model"]["beta"])
     cfg = config.load_config(FL_FAST, ["plant.model.theta5=0.6", "plant.model.beta=50"])
-    th, beta = params.plant_theta(cfg)
+    th, beta = plant.plant_theta(cfg)
     assert th[4] == 0.6 and beta == 50 and th[:4] == params.theta(cfg)[:4]
-    assert list(params.plant_params(cfg).model.theta)[4] == 0.6
+    assert list(plant.plant_params(cfg).model.theta)[4] == 0.6
     assert list(params.loop_params(cfg).model.theta)[4] == cfg["model"]["theta5"]
 
 

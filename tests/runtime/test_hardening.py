@@ -23,9 +23,10 @@ from conftest import CONFIGS, ROOT
 from daemonhelp import Daemon, Notify, latest_log, write_cfg
 
 from furuta_rt import config, params
-from furuta_rt.core import Loop, SimBackend, lib
+from furuta_rt.core import Loop, lib
 from furuta_rt.engine import logs
-from furuta_rt.hw import simboard
+from furuta_rt.hw import plant, simboard
+from furuta_rt.hw.sim import SimBackend
 from furuta_rt.runtime import daemon as dmod
 from furuta_rt.runtime.drain import LogThread
 
@@ -242,7 +243,7 @@ def test_a_late_tick_trips_overruns_not_the_jump_it_caused():
         CONFIGS / "paper" / "fl-slow.yaml",
         ["safety.max_consecutive_overruns=50", "safety.heartbeat_timeout_s=0"],
     )
-    be = SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
+    be = SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
     loop.stepped(500)

@@ -21,6 +21,7 @@ from furuta_rt import config, params
 from furuta_rt.config import THETA_PAPER
 from furuta_rt.core import ctrl_in_struct, ffi, lib, trip_name
 from furuta_rt.engine import experiment, logs
+from furuta_rt.hw import plant
 from furuta_rt.study import identify, regression
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"
@@ -59,10 +60,10 @@ def runs():
 
 def test_plant_model_resolves_per_key_and_leaves_the_controller_alone():
     cfg = config.load_config(FL_FAST, ["plant.model.theta5=0.6", "plant.model.beta=50"])
-    th, beta = params.plant_theta(cfg)
+    th, beta = plant.plant_theta(cfg)
     assert th[4] == 0.6 and beta == 50.0
     assert th[:4] == list(THETA_PAPER[:4]) and th[5:] == list(THETA_PAPER[5:])  # null = model
-    pp = params.plant_params(cfg)
+    pp = plant.plant_params(cfg)
     assert list(pp.model.theta) == th and pp.model.beta == 50.0
     lp = params.loop_params(cfg)
     assert list(lp.model.theta) == list(THETA_PAPER) and lp.model.beta == 100.0

@@ -31,6 +31,7 @@ from furuta_rt.cli import main
 from furuta_rt.core import ffi, lib
 from furuta_rt.engine import checks as validate
 from furuta_rt.engine import experiment
+from furuta_rt.hw import plant
 from furuta_rt.study import sweep as sw
 from furuta_rt.study import sweep_exec
 
@@ -184,12 +185,12 @@ def test_run_batch_bad_point_is_a_row_not_a_lost_batch():
 
 def test_plant_model_defaults_to_model_and_only_the_plant_takes_it():
     cfg = config.load_config(FL_FAST)
-    th, beta = params.plant_theta(cfg)
+    th, beta = plant.plant_theta(cfg)
     assert th == params.theta(cfg) and beta == cfg["model"]["beta"]
     cfg2 = config.load_config(FL_FAST, ["plant.model.theta5=0.6", "plant.model.beta=40"])
-    th2, beta2 = params.plant_theta(cfg2)
+    th2, beta2 = plant.plant_theta(cfg2)
     assert th2[4] == 0.6 and beta2 == 40 and th2[:4] == th[:4]
-    assert list(params.plant_params(cfg2).model.theta)[4] == 0.6
+    assert list(plant.plant_params(cfg2).model.theta)[4] == 0.6
     assert list(params.loop_params(cfg2).model.theta)[4] == cfg2["model"]["theta5"]
     # a different plant gives a different run; the controller is the same
     a = experiment.free_run(short("fl")).indexes["mav_e"]
