@@ -51,6 +51,7 @@ class CoreError(RuntimeError):
             lib.FR_EIO: "I/O error",
             lib.FR_EPERM: "permission denied",
             lib.FR_ESYS: "system error",
+            lib.FR_EAGAIN: "nothing new yet",
         }
         msg = f"{what}: {names.get(code, f'error {code}')}"
         if code == lib.FR_ESYS:

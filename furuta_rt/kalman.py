@@ -30,6 +30,8 @@ from typing import Any, Dict, List, Sequence, Tuple
 
 import numpy as np
 
+from furuta_rt.hw import backends
+
 Config = Dict[str, Any]
 
 #: the finest resolution a configured encoder can have (2^24 counts/rev, the
@@ -131,14 +133,9 @@ def steady_state_gain(
 
 def resolution_rad(cfg: Config) -> List[float]:
     """Δ per joint [arm, pendulum] (rad) of the configured backend's encoders;
-    0 for exact encoders."""
-    if cfg["backend"]["kind"] == "s626":
-        cpr = cfg["backend"]["s626"]["counts_per_rev"]
-        if cpr is None:  # not calibrated yet: validate refuses to start then
-            return [0.0, 0.0]
-        return [2.0 * math.pi / float(c) for c in cpr]
-    c = int(cfg["plant"]["counts_per_rev"])
-    return [2.0 * math.pi / c if c > 0 else 0.0] * 2
+    0 for exact encoders.  The backend says (its unit's resolution_rad): a new
+    backend never gets gains designed for another one's encoders."""
+    return backends.resolution_rad(cfg)
 
 
 def gains(cfg: Config) -> List[List[float]]:

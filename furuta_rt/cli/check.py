@@ -21,7 +21,7 @@ from furuta_rt.config import budget
 from furuta_rt.core import CoreError
 from furuta_rt.engine import checks
 from furuta_rt.engine import checks as validate
-from furuta_rt.hw import backends, s626
+from furuta_rt.hw import backends
 
 
 @click.command()
@@ -122,14 +122,15 @@ def hw_probe(config_path: str, sets: List[str], seconds: float) -> None:
     Opens the board, lists its subdevices, reads both encoders (counts and
     degrees) for a few seconds, writes zero torque.  Never applies torque."""
     cfg = load(config_path, sets, full=False)
-    if cfg["backend"]["kind"] != "s626":
-        raise click.UsageError("hw probe needs backend.kind: s626")
-
-    uncalibrated = {f"backend.s626.{k}" for k in s626.missing_rig_values(cfg)}
-    for f in s626.findings(cfg):  # the probe is how a rig gets calibrated
-        if f.level == "error" and f.path not in uncalibrated:
-            raise click.UsageError(f"config error: {f.as_error(config_path)}\n{HINT}")
+    kind = backends.of(cfg)
+    if kind.probe is None:
+        with_probe = [k.name for k in backends.registry().values() if k.probe is not None]
+        raise click.UsageError(
+            f"hw probe: backend.kind {kind.name} has no probe (one of: {', '.join(with_probe)})"
+        )
+    for f in kind.probe_errors(cfg):  # the probe is how a rig gets calibrated
+        raise click.UsageError(f"config error: {f.as_error(config_path)}\n{HINT}")
     try:
-        s626.probe(cfg, seconds, click.echo)
+        kind.probe(cfg, seconds, click.echo)
     except (CoreError, OSError, ValueError) as e:
         raise click.ClickException(str(e)) from None

@@ -15,6 +15,7 @@ from furuta_rt.cli.common import HINT, config_option, json_safe, load, set_optio
 from furuta_rt.core import CoreError
 from furuta_rt.engine import checks as validate
 from furuta_rt.engine import logs
+from furuta_rt.hw import backends
 from furuta_rt.hw import calibrate as cal
 from furuta_rt.runtime import dirs
 from furuta_rt.runtime import run as rtrun
@@ -107,9 +108,7 @@ def identify(
                 f"written:\n{lines}\n"
                 "Lower the identify.* values named, or review the limits."
             )
-        hardware = (
-            cfg["backend"]["kind"] == "s626" and cfg["backend"]["s626"]["library"] != "simulated"
-        )
+        hardware = backends.of(cfg).drives_hardware(cfg)
         runs = []
         for name, x in zip(("fit", "validation"), xcfgs):
             if hardware:  # q2 = pi is where the pendulum hangs when the backend opens
@@ -194,12 +193,15 @@ def calibrate(
     pulse with the arm free) and the pendulum's hanging zero.  Never leaves
     torque on; prints (and with --out writes) the values as a config snippet."""
     cfg = load(config_path, sets, full=False)
-    if cfg["backend"]["kind"] != "s626":
+    kind = backends.of(cfg)
+    if kind.calibrate is None:
+        with_cal = [k.name for k in backends.registry().values() if k.calibrate is not None]
         raise click.UsageError(
-            "hw calibrate needs backend.kind: s626 (the sim backend has no wiring to find)"
+            f"hw calibrate: backend.kind {kind.name} has no wiring to find "
+            f"(one of: {', '.join(with_cal)})"
         )
     try:
-        result = cal.run(
+        result = kind.calibrate(
             cfg,
             prompt=lambda m: click.echo(m),
             wait=lambda step, m: click.prompt(m, default="", show_default=False),

@@ -142,9 +142,7 @@ def run(
         )
     ctrl = cfg["controller"]["kind"]
     ref = cfg["reference"]
-    rig = (
-        "simulated rig" if cfg["backend"]["kind"] == "sim" else f"backend {cfg['backend']['kind']}"
-    )
+    rig = backends.of(cfg).label(cfg)
     qd1 = (
         f"{ref['amplitude_rad']:g}·sin({ref['omega_rad_s']:g} t) rad"
         if ref["shape"] != "multisine"

@@ -19,6 +19,7 @@ import yaml
 from furuta_rt import controllers, params
 from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
+from furuta_rt.hw import backends
 from furuta_rt.study import sweep as sw
 from furuta_rt.study import sweep_exec, sweep_out
 from furuta_rt.study import tune as tn
@@ -319,8 +320,11 @@ def tune(
     except ImportError:
         raise click.UsageError("tune needs scipy: pip install 'furuta-rt[cluster]'") from None
     base = load(config_path, sets)
-    if base["backend"]["kind"] != "sim":
-        raise click.UsageError("tune runs the simulated plant: backend.kind must be sim")
+    if not backends.of(base).batchable:
+        batchable = [k.name for k in backends.registry().values() if k.batchable]
+        raise click.UsageError(
+            f"tune runs the simulated plant: backend.kind must be one of {', '.join(batchable)}"
+        )
     if not budget_rms_tau > 0:
         raise click.UsageError(f"--budget-rms-tau {budget_rms_tau}: a torque > 0 N·m")
     keys = [k.strip() for k in keys_text.split(",") if k.strip()]

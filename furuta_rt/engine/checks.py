@@ -124,7 +124,8 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
                 f">= 5 x daemon.supervise_period_s = {5 * sp:g} s (or 0 = off)",
             )
         )
-    if cfg["backend"]["kind"] != "sim" and hb == 0:
+    backend = backends.of(cfg)
+    if backend.needs_heartbeat and hb == 0:
         add(
             Finding(
                 "error",
@@ -133,24 +134,9 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
                 "> 0 with a hardware backend: a stalled supervisor must trip the loop",
             )
         )
-    if cfg["safety"]["tau_max_nm"] > cfg["plant"]["tau_max_nm"] and cfg["backend"]["kind"] == "sim":
-        add(
-            Finding(
-                "warning",
-                "safety.tau_max_nm",
-                cfg["safety"]["tau_max_nm"],
-                f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
-                "saturates first)",
-            )
-        )
     out.extend(commissioning_findings(cfg))
     v = cfg["velocity"]
-    if (
-        v["method"] == "kalman"
-        and v["kalman"]["model"] == "plant"
-        and cfg["backend"]["kind"] == "s626"
-        and cfg["backend"]["s626"]["library"] != "simulated"
-    ):
+    if v["method"] == "kalman" and v["kalman"]["model"] == "plant" and backend.drives_hardware(cfg):
         add(
             Finding(
                 "warning",
@@ -163,24 +149,7 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
         )
     out.extend(swing_up_findings(cfg, q2s))
     out.extend(budget.findings(cfg, purpose))
-    b = cfg["backend"]
-    if (
-        purpose == "check"
-        and b["kind"] == "s626"
-        and b["s626"]["library"] != "simulated"
-        and not os.path.exists(b["s626"]["device"])
-    ):
-        out.append(
-            Finding(
-                "warning",
-                "backend.s626.device",
-                b["s626"]["device"],
-                "a comedi device of this machine: it does not exist here, so `run` "
-                "and `daemon` would not open the backend (is the s626 driver "
-                "loaded: modprobe s626? is this the rig?)",
-            )
-        )
-    out.extend(backend_findings(cfg))
+    out.extend(backends.findings(cfg, purpose))
     return out
 
 
@@ -321,11 +290,6 @@ def reference_findings(cfg: Config) -> List[Finding]:
             )
         )
     return out
-
-
-def backend_findings(cfg: Config) -> List[Finding]:
-    """Rig values a hardware backend needs (see furuta_rt.backends)."""
-    return backends.findings(cfg)
 
 
 class ConfigErrors(ValueError):

@@ -1,46 +1,134 @@
-"""Opening the configured backend: the simulated plant, or the Sensoray 626
-through comedi (furuta_rt.s626).  The one place that maps ``backend.kind``
-to a backend object; the loop sees only the C interface (csrc/backend.h)."""
+"""The backend registry: one unit per ``backend.kind``.
+
+A backend is a unit: its C side behind the I/O interface (``csrc/backend.h``,
+``csrc/backend_<kind>.c``) and one module here whose ``KIND``
+(:class:`BackendKind`) says everything the Python side knows about it: how it
+opens, its encoders' resolution (the Kalman gains are designed for it),
+whether it runs on virtual time (free-run and stepped clocks), its safety
+facts (does it drive a real amplifier, must a stalled supervisor trip it),
+its own config findings, and its commissioning tools.  Nothing outside a
+unit branches on the kind: callers ask :func:`get`.
+
+The units are found by their ``KIND`` among the modules of this package
+(:func:`registry`, on first use: a unit imports this module for
+:class:`BackendKind`).  docs/design.md, "Adding a backend", has the
+checklist, and the pattern for a backend whose I/O is asynchronous.
+"""
 
 from __future__ import annotations
 
-from typing import Any, Dict, List
+import importlib
+import pkgutil
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Optional
 
+from furuta_rt.config.findings import Finding
 from furuta_rt.core import Backend
-from furuta_rt.hw import plant, s626
-from furuta_rt.hw.sim import SimBackend
 
 Config = Dict[str, Any]
 
 
-def open_backend(cfg: Config, starting: bool = False, calibrated: bool = True) -> Backend:
-    """The configured backend.  ``starting``: for `run`/`daemon`, which may
-    re-create the simulated board (backend.simulated.reset); safe-off and
-    the probe never do.  ``calibrated=False`` (safe-off): rig values not set
-    yet get stand-ins that do not change the zero-torque code."""
-    kind = cfg["backend"]["kind"]
-    if kind == "sim":
-        return SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
+def _never(cfg: Config) -> bool:
+    return False
 
-    return s626.open_backend(
-        cfg,
-        reset_simulated=starting and cfg["backend"]["simulated"]["reset"],
-        calibrated=calibrated,
-    )
+
+def _no_findings(cfg: Config, purpose: str) -> List[Finding]:
+    return []
+
+
+def _no_overrides(cfg: Config) -> Dict[str, Any]:
+    return {}
+
+
+def _no_problem(cfg: Config) -> Optional[str]:
+    return None
+
+
+def _no_lag(cfg: Config) -> int:
+    return 0
+
+
+@dataclass(frozen=True)
+class BackendKind:
+    name: str  #: the value of backend.kind
+    #: what the CLI calls the I/O of a config, e.g. "simulated rig"
+    label: Callable[[Config], str]
+    #: open it: (config, starting, calibrated) -> Backend.  ``starting``: for
+    #: run/daemon (a simulation may be re-created); ``calibrated=False``
+    #: (safe-off, probe): rig values not set yet get stand-ins that do not
+    #: change the zero-torque code
+    open: Callable[[Config, bool, bool], Backend]
+    #: Δ per joint [arm, pendulum] (rad) of its encoders; 0 for exact ones
+    resolution_rad: Callable[[Config], List[float]]
+    #: its time is simulated, so the free-run and stepped clocks may drive it
+    virtual_time: Callable[[Config], bool]
+    #: safety fact: it drives a real amplifier (not a simulation)
+    drives_hardware: Callable[[Config], bool]
+    #: safety fact: a stalled supervisor must trip its loop (safety.heartbeat_timeout_s > 0)
+    needs_heartbeat: bool
+    #: the many-experiment batch (csrc/batch.c: the C plant, no board) reproduces it
+    batchable: bool
+    #: its own config findings: (config, purpose of config/budget.py)
+    findings: Callable[[Config, str], List[Finding]] = _no_findings
+    #: the dotted overrides that make it start with the pendulum hanging
+    #: (identification), and why it cannot, if it cannot
+    hanging_start: Callable[[Config], Dict[str, Any]] = _no_overrides
+    hanging_start_problem: Callable[[Config], Optional[str]] = _no_problem
+    #: ticks by which a record's positions precede its tick (sampled with the
+    #: previous tick's write)
+    read_lag_ticks: Callable[[Config], int] = _no_lag
+    #: `hw probe`: (config, seconds, emit) -> summary; None if it has none
+    probe: Optional[Callable[[Config, float, Callable[[str], None]], Dict[str, Any]]] = None
+    #: the errors that keep `hw probe` from starting (rig values it can do without excepted)
+    probe_errors: Callable[[Config], List[Finding]] = lambda cfg: []
+    #: `hw calibrate`: (config, prompt, wait, pulse_fraction) -> result; None if it has none
+    calibrate: Optional[Callable[..., Any]] = None
+
+
+_REGISTRY: Dict[str, BackendKind] = {}
+
+
+def registry() -> Dict[str, BackendKind]:
+    """Every backend kind, by its config name (found on first use)."""
+    if not _REGISTRY:
+        for m in pkgutil.iter_modules(_package_path()):
+            mod = importlib.import_module(f"furuta_rt.hw.{m.name}")
+            kind = getattr(mod, "KIND", None)
+            if isinstance(kind, BackendKind):
+                _REGISTRY[kind.name] = kind
+    return _REGISTRY
+
+
+def _package_path() -> List[str]:
+    import furuta_rt.hw as pkg
+
+    return list(pkg.__path__)
+
+
+def get(name: str) -> BackendKind:
+    return registry()[name]
+
+
+def of(cfg: Config) -> BackendKind:
+    """The configured backend's kind."""
+    return get(cfg["backend"]["kind"])
+
+
+def open_backend(cfg: Config, starting: bool = False, calibrated: bool = True) -> Backend:
+    """The configured backend (see :attr:`BackendKind.open`)."""
+    return of(cfg).open(cfg, starting, calibrated)
 
 
 def virtual_time_ok(cfg: Config) -> bool:
-    """Free-run and stepped clocks need a backend whose time is simulated:
-    the sim, or the simulated board on its "ticks" clock."""
-    b = cfg["backend"]
-    return b["kind"] == "sim" or (
-        b["s626"]["library"] == "simulated" and b["simulated"]["time_base"] == "ticks"
-    )
+    """Free-run and stepped clocks need a backend whose time is simulated."""
+    return of(cfg).virtual_time(cfg)
 
 
-def findings(cfg: Config) -> List[Any]:
-    """Rig values the configured backend needs (validate.Finding list)."""
-    if cfg["backend"]["kind"] == "sim":
-        return []
+def resolution_rad(cfg: Config) -> List[float]:
+    """Δ per joint [arm, pendulum] (rad) of the configured backend's encoders."""
+    return of(cfg).resolution_rad(cfg)
 
-    return s626.findings(cfg)
+
+def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
+    """The configured backend's own findings."""
+    return of(cfg).findings(cfg, purpose)

@@ -3,11 +3,17 @@
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+import math
+from typing import Any, Dict, List, Sequence
 
 import numpy as np
 
+from furuta_rt.config.findings import Finding
 from furuta_rt.core import Backend, check, ffi, lib
+from furuta_rt.hw import plant
+from furuta_rt.hw.backends import BackendKind
+
+Config = Dict[str, Any]
 
 
 class SimBackend(Backend):
@@ -38,3 +44,42 @@ class SimBackend(Backend):
     @state.setter
     def state(self, x: Sequence[float]) -> None:
         check(lib.fr_sim_set_state(self._ptr, list(map(float, x))), "sim state")
+
+
+# ---- the unit (hw/backends.py) ------------------------------------------------
+
+
+def _open(cfg: Config, starting: bool, calibrated: bool) -> SimBackend:
+    return SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
+
+
+def _resolution(cfg: Config) -> List[float]:
+    c = int(cfg["plant"]["counts_per_rev"])
+    return [2.0 * math.pi / c if c > 0 else 0.0] * 2
+
+
+def _findings(cfg: Config, purpose: str) -> List[Finding]:
+    tau, sat = cfg["safety"]["tau_max_nm"], cfg["plant"]["tau_max_nm"]
+    if tau <= sat:
+        return []
+    return [
+        Finding(
+            "warning",
+            "safety.tau_max_nm",
+            tau,
+            f"<= plant.tau_max_nm = {sat:g} (the simulated amplifier saturates first)",
+        )
+    ]
+
+
+KIND = BackendKind(
+    name="sim",
+    label=lambda cfg: "simulated rig",
+    open=_open,
+    resolution_rad=_resolution,
+    virtual_time=lambda cfg: True,
+    drives_hardware=lambda cfg: False,
+    needs_heartbeat=False,
+    batchable=True,
+    findings=_findings,
+)

@@ -109,9 +109,12 @@ def excitation_config(cfg: Config, variant: int = 0) -> Config:
     # the simulated rigs start hanging; a real one must (backend.s626.pendulum_at_start)
     out["plant"]["initial_state"]["q2_rad"] = math.pi
     out["plant"]["initial_state"]["dq2_rad_s"] = 0.0
-    out["backend"]["simulated"]["start"] = "hanging"
-    if out["backend"]["kind"] == "s626" and out["backend"]["s626"]["library"] == "simulated":
-        out["backend"]["s626"]["pendulum_at_start"] = "hanging"
+    for key, value in backends.of(out).hanging_start(out).items():
+        node = out
+        *path, last = key.split(".")
+        for k in path:
+            node = node[k]
+        node[last] = value
     out["arming"]["catch_speed_rad_s"] = max(out["arming"]["catch_speed_rad_s"], 0.5)
     # the stuck-encoder check predicts the motion with the model, which is what
     # identification is for: a wrong one (a 20 % amplifier gain error) false-trips
@@ -200,15 +203,9 @@ def check_limits(cfg: Config, xcfg: Config) -> List[str]:
             f"{pk['tau_cmd_nm']:.2f} N·m, more than 1.5 x safety.tau_max_nm = "
             f"{s['tau_max_nm']:g} N·m"
         )
-    if (
-        cfg["backend"]["kind"] == "s626"
-        and cfg["backend"]["s626"]["library"] != "simulated"
-        and cfg["backend"]["s626"]["pendulum_at_start"] != "hanging"
-    ):
-        out.append(
-            "backend.s626.pendulum_at_start: identification needs 'hanging' (the "
-            "pendulum hangs at rest when the backend opens)"
-        )
+    problem = backends.of(cfg).hanging_start_problem(cfg)
+    if problem:
+        out.append(problem)
     return out
 
 
@@ -247,10 +244,7 @@ def torque_delay(cfg: Config) -> float:
     with s626 io: combined (the encoders of a record were read with the
     previous tick's DAC write, one period before this tick's torque goes
     out).  A misalignment shows as a bias of the velocity terms (theta6)."""
-    b = cfg["backend"]
-    if b["kind"] == "s626" and b["s626"]["io"] == "combined":
-        return 1.5
-    return 0.5
+    return 0.5 + backends.of(cfg).read_lag_ticks(cfg)
 
 
 def run_from_records(

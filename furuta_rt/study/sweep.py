@@ -41,7 +41,7 @@ import yaml
 
 from furuta_rt import config as cfgmod
 from furuta_rt.engine import checks as validate
-from furuta_rt.hw import plant
+from furuta_rt.hw import backends, plant
 
 Config = Dict[str, Any]
 
@@ -461,12 +461,14 @@ def _make_point(
 
 
 def check_base(cfg: Config, source: str = "") -> None:
-    """A sweep runs on the C plant (batch.c): backend.kind must be sim."""
-    if cfg["backend"]["kind"] != "sim":
+    """A sweep runs on the C plant (batch.c): the backend must be one the
+    batch reproduces (backend.kind sim)."""
+    if not backends.of(cfg).batchable:
+        ok = [k.name for k in backends.registry().values() if k.batchable]
         raise SpecError(
             "backend.kind",
             cfg["backend"]["kind"],
-            "sim: a sweep runs every point on the simulated plant in free-run",
+            f"{', '.join(ok)}: a sweep runs every point on the simulated plant in free-run",
             source,
         )
 

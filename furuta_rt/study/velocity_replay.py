@@ -17,6 +17,7 @@ import numpy as np
 
 from furuta_rt import config, kalman, params
 from furuta_rt.core import ffi, lib
+from furuta_rt.hw import backends
 
 Config = Dict[str, Any]
 
@@ -62,7 +63,7 @@ def describe(cfg: Config) -> str:
 def samples_at_write(cfg: Config) -> bool:
     """The positions of a tick were read with the previous tick's write (the
     s626 with one insnlist per tick): dated one tick back, as the loop does."""
-    return cfg["backend"]["kind"] == "s626" and cfg["backend"]["s626"]["io"] == "combined"
+    return backends.of(cfg).read_lag_ticks(cfg) > 0
 
 
 def replay(recs: np.ndarray, cfg: Config) -> np.ndarray:

@@ -22,7 +22,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 CSRC = ROOT / "csrc"
 HARNESS = HERE / "tsan_harness.c"
-SCENARIOS = ["ring_spsc", "ring_observe", "seqlock", "rt_loop"]
+SCENARIOS = ["ring_spsc", "ring_observe", "seqlock", "rt_loop", "aio"]
 TSAN_OPTIONS = "halt_on_error=1 exitcode=66"
 TSAN_FLAGS = ["-fsanitize=thread", "-O1", "-g"]
 

@@ -493,6 +493,61 @@ static void rt_loop(void)
     fr_backend_close(b);
 }
 
+/* ---- the asynchronous backend's mailbox (aio.c) ------------------------------
+ * An I/O thread publishes samples (q0 = k, q1 = -k, t = k) and takes the
+ * torques the "tick" posts; the tick reads the latest sample and posts. A
+ * sample is never torn, counts and times never go back, every torque taken
+ * is one that was posted. */
+#define AIO_N 200000u
+static fr_aio aio_box;
+static _Atomic int aio_done;
+
+static void *aio_io_thread(void *arg)
+{
+    (void)arg;
+    uint32_t seen = 0;
+    double tau, last_tau = -1.0;
+    for (uint32_t k = 1; k <= AIO_N; k++) {
+        double q[2] = {(double)k, -(double)k};
+        fr_aio_publish(&aio_box, q, (int64_t)k);
+        if (fr_aio_take_tau(&aio_box, &seen, &tau)) {
+            CHECK(tau >= last_tau && tau == (double)(int64_t)tau, "torque %g after %g", tau,
+                  last_tau);
+            last_tau = tau;
+        }
+    }
+    atomic_store(&aio_done, 1);
+    return NULL;
+}
+
+static void aio(void)
+{
+    fr_aio_init(&aio_box);
+    pthread_t t = spawn(aio_io_thread, NULL);
+    fr_aio_sample s;
+    uint64_t last = 0, got = 0, again = 0;
+    double posted = 0.0;
+    while (!atomic_load(&aio_done)) {
+        int rc = fr_aio_latest(&aio_box, &s);
+        if (rc == FR_OK) {
+            CHECK(s.q[1] == -s.q[0] && s.t_ns == (int64_t)s.q[0] && s.count == (uint64_t)s.q[0],
+                  "torn sample %g %g %" PRId64 " %" PRIu64, s.q[0], s.q[1], s.t_ns, s.count);
+            CHECK(s.count >= last, "count went back");
+            last = s.count;
+            got++;
+        } else {
+            CHECK(rc == FR_EAGAIN, "rc %d", rc);
+            again++;
+        }
+        fr_aio_post_tau(&aio_box, posted);
+        posted += 1.0;
+    }
+    pthread_join(t, NULL);
+    CHECK(fr_aio_latest(&aio_box, &s) == FR_OK && s.count == AIO_N, "last sample");
+    fprintf(stderr, "aio: %u published, %" PRIu64 " read, %" PRIu64 " retried out\n", AIO_N,
+            got, again);
+}
+
 int main(int argc, char **argv)
 {
     /* argv[1]: one scenario by name (default: all) */
@@ -501,7 +556,7 @@ int main(int argc, char **argv)
         const char *name;
         void (*fn)(void);
     } scen[] = {{"ring_spsc", ring_spsc}, {"ring_observe", ring_observe},
-                {"seqlock", seqlock}, {"rt_loop", rt_loop}};
+                {"seqlock", seqlock}, {"rt_loop", rt_loop}, {"aio", aio}};
     int ran = 0;
     for (size_t i = 0; i < sizeof scen / sizeof scen[0]; i++) {
         if (only && strcmp(only, scen[i].name) != 0)

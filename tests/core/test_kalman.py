@@ -272,18 +272,18 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     # acceleration, then f_z + g_z tau with the torque of the tick before
     est.K, est.model = np.array(K4), "plant"
     for i in range(1000):
-        t_held = float(plant["tau"][i - 1]) if i else float(after["tau"][-1])
+        t_held = float(recs_p["tau"][i - 1]) if i else float(after["tau"][-1])
         out.append(
             est.step(
-                [plant["q1_m"][i], plant["q2_m"][i]], 1, t_held, u=[0.0, 0.0] if i == 0 else None
+                [recs_p["q1_m"][i], recs_p["q2_m"][i]], 1, t_held, u=[0.0, 0.0] if i == 0 else None
             )[0]
         )
     dq = np.array(out)
     for j, name in enumerate(("dq1_est", "dq2_est")):
-        c = np.concatenate([mid[name], after[name], plant[name]])
+        c = np.concatenate([mid[name], after[name], recs_p[name]])
         assert close_per_step(c, dq[:, j]) <= 1e-12, name
     assert (
-        np.concatenate([mid["state"], after["state"], plant["state"]]) == lib.FR_STATE_ENGAGED
+        np.concatenate([mid["state"], after["state"], recs_p["state"]]) == lib.FR_STATE_ENGAGED
     ).all()
 
 

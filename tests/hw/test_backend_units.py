@@ -1,0 +1,80 @@
+"""A backend is a unit: one KIND per backend module of furuta_rt/hw, asked
+for everything backend-specific (no branch on the kind outside hw/)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+
+import pytest
+from conftest import CONFIGS, ROOT
+
+from furuta_rt import config, kalman
+from furuta_rt.config import SCHEMA
+from furuta_rt.hw import backends
+
+
+def test_the_schema_offers_the_registered_kinds():
+    assert set(SCHEMA["backend"]["kind"].choices) == set(backends.registry())
+    for name, k in backends.registry().items():
+        assert k.name == name
+
+
+def test_the_kalman_gains_ask_the_backend_for_its_resolution(monkeypatch):
+    """A backend's own encoders, never plant.counts_per_rev for another one."""
+    cfg = config.load_config(
+        CONFIGS / "paper" / "fl-fast.yaml",
+        ["velocity.method=kalman", "plant.counts_per_rev=1000"],
+    )
+    assert kalman.resolution_rad(cfg) == [2 * math.pi / 1000] * 2
+    k_sim = kalman.gains(cfg)
+    fine = dataclasses.replace(backends.get("sim"), resolution_rad=lambda c: [1e-5, 1e-5])
+    monkeypatch.setitem(backends.registry(), "sim", fine)
+    assert kalman.resolution_rad(cfg) == [1e-5, 1e-5]
+    assert kalman.gains(cfg) != k_sim
+
+
+@pytest.mark.parametrize("kind", ["sim", "s626"])
+def test_each_kind_answers_its_facts(kind):
+    rig = CONFIGS / "rig" / "s626-simulated.yaml"
+    cfg = config.load_config(rig if kind == "s626" else CONFIGS / "paper" / "fl-fast.yaml", [])
+    k = backends.of(cfg)
+    assert k.name == kind
+    assert len(k.resolution_rad(cfg)) == 2
+    assert isinstance(k.virtual_time(cfg), bool) and not k.drives_hardware(cfg)
+    assert k.needs_heartbeat == (kind != "sim") and k.batchable == (kind == "sim")
+
+
+def test_no_backend_branch_outside_hw():
+    """backend.kind is compared nowhere outside furuta_rt/hw (config/budget
+    and the study's deliberate sim re-run excepted: see docs/design.md)."""
+    allowed = {"furuta_rt/config/budget.py"}
+    pat = re.compile(r"""\["kind"\]\s*[!=]=\s*["'](sim|s626)|== ["']s626["']""")
+    hits = [
+        f"{p.relative_to(ROOT)}"
+        for p in (ROOT / "furuta_rt").rglob("*.py")
+        if "hw" not in p.relative_to(ROOT).parts
+        and str(p.relative_to(ROOT)) not in allowed
+        and pat.search(p.read_text())
+    ]
+    assert not hits, hits
+
+
+def test_the_async_mailbox_gives_the_latest_sample_and_the_posted_torque():
+    """csrc/aio.c (its concurrency: the "aio" scenario of tests/c/tsan_harness.c)."""
+    from furuta_rt.core import ffi, lib
+
+    m, s = ffi.new("fr_aio *"), ffi.new("fr_aio_sample *")
+    lib.fr_aio_init(m)
+    assert lib.fr_aio_latest(m, s) == lib.FR_EAGAIN  # nothing received yet
+    lib.fr_aio_publish(m, [0.1, -0.2], 1000)
+    lib.fr_aio_publish(m, [0.3, -0.4], 2000)
+    assert lib.fr_aio_latest(m, s) == lib.FR_OK
+    assert (s.q[0], s.q[1], s.t_ns, s.count) == (0.3, -0.4, 2000, 2)
+    seen, tau = ffi.new("uint32_t *"), ffi.new("double *")
+    assert lib.fr_aio_take_tau(m, seen, tau) == 0  # nothing posted
+    lib.fr_aio_post_tau(m, 0.25)
+    lib.fr_aio_post_tau(m, 0.5)
+    assert lib.fr_aio_take_tau(m, seen, tau) == 1 and tau[0] == 0.5
+    assert lib.fr_aio_take_tau(m, seen, tau) == 0
