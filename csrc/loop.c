@@ -190,7 +190,7 @@ static int ref_equal(const fr_ref_params *a, const fr_ref_params *b)
  * taken flags the tick FR_RECF_PARAMS */
 static void take_staged(fr_loop *L, uint64_t index)
 {
-    int armed = L->state == FR_STATE_ENGAGED;
+    int engaged = L->state == FR_STATE_ENGAGED;
     if (atomic_load_explicit(&L->pending, memory_order_acquire)) {
         int ref_changes = L->has_p_next && !ref_equal(&L->p.ref, &L->p_next.ref);
         int ramp_changes = L->has_p_next && L->p.ramp_s != L->p_next.ramp_s;
@@ -198,9 +198,9 @@ static void take_staged(fr_loop *L, uint64_t index)
          * blend to end: taken mid-blend it would step q_d1 from the blended
          * value.  Otherwise one consistent set; the controller and
          * estimator states stay. */
-        if (!(armed && L->blending && (ref_changes || ramp_changes))) {
+        if (!(engaged && L->blending && (ref_changes || ramp_changes))) {
             if (L->has_p_next) {
-                if (armed && ref_changes && L->p_next.ramp_s > 0.0) {
+                if (engaged && ref_changes && L->p_next.ramp_s > 0.0) {
                     /* a runtime change of reference is blended in from the old */
                     L->ref_from = L->p.ref;
                     L->blend_t0 = (double)(index - L->index0) * L->p.period_s;
@@ -223,11 +223,11 @@ static void take_staged(fr_loop *L, uint64_t index)
     else if (req & FR_REQ_DISARM)
         L->state = FR_STATE_IDLE;
     else if (req & FR_REQ_LETDOWN) {
-        if (armed && L->p.su.let_down && L->mode != FR_MODE_LETDOWN) {
+        if (engaged && L->p.su.let_down && L->mode != FR_MODE_LETDOWN) {
             L->mode = FR_MODE_LETDOWN;
             fr_swingup_reset(&L->su);
             L->letdown_index = index;
-        } else if (!(armed && L->mode == FR_MODE_LETDOWN))
+        } else if (!(engaged && L->mode == FR_MODE_LETDOWN))
             L->state = FR_STATE_IDLE;
     } else if (req & FR_REQ_ARM)
         engage(L, index);
@@ -273,6 +273,104 @@ static void switch_mode(fr_loop *L, uint64_t index, const double q_m[2],
     }
 }
 
+/* the positions of this tick: FR_OK, or the backend's error with the last
+ * good reading held (the limits trip on the error).  The pendulum's angle
+ * is wrapped into (-pi, pi]: a pendulum that swung over is upright at 0
+ * whichever way it went.                                                 RT */
+static int read_backend(fr_loop *L, double q_m[2], double q_true[2])
+{
+    int io = L->b->ops->read(L->b, q_m, q_true);
+    if (io != FR_OK) {
+        q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
+        q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
+    }
+    q_m[1] = fr_wrap_pi(q_m[1]);
+    q_true[1] = fr_wrap_pi(q_true[1]);
+    return io;
+}
+
+/* write tau; on a failed write trip, and if zero cannot be written either
+ * the output is unknown: said so (flag, tau NaN in the record), and every
+ * next tick tries the zero write again.  Returns the torque now held.   RT */
+static double write_backend(fr_loop *L, double tau)
+{
+    if (L->b->ops->write(L->b, tau) != FR_OK) {
+        trip(L, FR_TRIP_BACKEND);
+        L->out_unknown = L->b->ops->safe_off(L->b) != FR_OK;
+        tau = 0.0;
+    } else {
+        L->out_unknown = 0;
+    }
+    L->tau_prev = tau;
+    return tau;
+}
+
+/* a stuck counter: since a joint's counter last moved, integrate twice
+ * what the model says that joint does under the torque written last tick
+ * (less the arm's Coulomb level, which stiction may hold), from rest; a
+ * counter that holds still while that grows past the limit is stuck.  A
+ * well-balanced pendulum moves its counter, or is told to stay by a torque
+ * too small to predict much.  Returns FR_TRIP_STUCK or FR_TRIP_NONE.    RT */
+static uint32_t stuck_check(fr_loop *L, int engaged, int io, const double q_m[2],
+                            const double dq[2], uint64_t periods)
+{
+    int both_moved = L->have_prev && q_m[0] != L->q_prev[0] && q_m[1] != L->q_prev[1];
+    if (!(engaged && io == FR_OK && L->have_prev && L->sp.stuck_limit_rad > 0.0 && !both_moved)) {
+        L->stuck_v[0] = L->stuck_v[1] = L->stuck_d[0] = L->stuck_d[1] = 0.0;
+        return FR_TRIP_NONE;
+    }
+    double Tp = (double)periods * L->p.period_s, ddq[2];
+    double te = fabs(L->tau_prev) - L->p.model.theta[7];
+    te = te > 0.0 ? copysign(te, L->tau_prev) : 0.0;
+    fr_model_accel(&L->p.model, q_m, dq, te, ddq);
+    for (int j = 0; j < 2; j++) {
+        if (q_m[j] != L->q_prev[j] || !isfinite(ddq[j])) {
+            L->stuck_v[j] = L->stuck_d[j] = 0.0;
+        } else {
+            L->stuck_v[j] += ddq[j] * Tp;
+            L->stuck_d[j] += L->stuck_v[j] * Tp;
+        }
+    }
+    return fr_safety_check_stuck(&L->sp, L->stuck_d);
+}
+
+/* the hard limits of this tick, the cause that happened first named: missed
+ * periods (a stall) before what the stall did to the readings, a failed
+ * read before the limits its held reading might break, then the stale and
+ * the stuck counters; the upright q2 limit only while the controller runs
+ * (and not when a fall-back to swing-up replaces it).                    RT */
+static uint32_t limits_cause(fr_loop *L, int engaged, int io, uint64_t index,
+                             const double q_m[2], const double dq[2], uint64_t periods)
+{
+    const fr_safety_params *sp = &L->sp;
+    fr_safety_params sp_mode;
+    if (engaged && (L->mode != FR_MODE_CONTROL || L->p.su.fall_back_q2_rad > 0.0)) {
+        sp_mode = L->sp;
+        sp_mode.q2_limit_rad = 0.0;
+        sp = &sp_mode;
+    }
+    uint64_t hb = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
+    if (hb != L->hb_seen) {
+        L->hb_seen = hb;
+        L->hb_index = index;
+    }
+    uint32_t cause = fr_safety_check_timing(&L->sp, L->n_consecutive, index - L->hb_index);
+    if (!cause && io != FR_OK)
+        cause = FR_TRIP_BACKEND;
+    if (!cause)
+        cause = fr_safety_check_inputs(sp, q_m, L->have_prev ? L->q_prev : NULL, dq,
+                                       !fr_ctrl_hanging(L->p.ctrl.kind));
+    for (int j = 0; j < 2; j++)
+        if (!L->have_prev || q_m[j] != L->q_prev[j] || !engaged)
+            L->changed_index[j] = index;
+    if (!cause && engaged) {
+        uint64_t unchanged[2] = {index - L->changed_index[0], index - L->changed_index[1]};
+        cause = fr_safety_check_stale(&L->sp, unchanged);
+    }
+    uint32_t stuck = stuck_check(L, engaged, io, q_m, dq, periods);
+    return cause ? cause : stuck;
+}
+
 void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 {
     /* the tick counts in its own fields (n_*); fr_loop_emit publishes them
@@ -299,15 +397,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 
     /* 1. read the backend */
     double q_m[2], q_true[2] = {NAN, NAN};
-    int io = L->b->ops->read(L->b, q_m, q_true);
-    if (io != FR_OK) { /* hold the last good reading; the limits trip below */
-        q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
-        q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
-    }
-    /* the pendulum's angle wrapped into (-pi, pi]: a pendulum that swung
-     * over is upright at 0 whichever way it went */
-    q_m[1] = fr_wrap_pi(q_m[1]);
-    q_true[1] = fr_wrap_pi(q_true[1]);
+    int io = read_backend(L, q_m, q_true);
     if ((L->events & FR_RECF_ENGAGED) && io == FR_OK && isfinite(q_m[0]))
         L->ref_from.offset_rad = q_m[0]; /* the blend starts at this reading */
 
@@ -331,10 +421,10 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
             : q_m;
 
     /* 3. the mode switches (swing-up <-> controller, the let-down's end) */
-    int armed = L->state == FR_STATE_ENGAGED;
-    if (armed)
+    int engaged = L->state == FR_STATE_ENGAGED;
+    if (engaged)
         switch_mode(L, index, q_m, dq);
-    armed = L->state == FR_STATE_ENGAGED;
+    engaged = L->state == FR_STATE_ENGAGED;
 
     /* 4. reference, on the trajectory clock (t = 0 where control engaged) */
     double t = L->engaged ? (double)(index - L->index0) * L->p.period_s : 0.0;
@@ -348,11 +438,11 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 
     /* 5. controller, or the swing-up law */
     double y = NAN, tau_cmd = 0.0;
-    if (armed && L->mode == FR_MODE_CONTROL) {
+    if (engaged && L->mode == FR_MODE_CONTROL) {
         fr_ctrl_in in = {{q_c[0], q_c[1]}, {dq[0], dq[1]}, r.qd1, r.dqd1,
                          r.ddqd1, (double)periods * L->p.period_s};
         tau_cmd = fr_ctrl_step(&L->p.model, &L->p.ctrl, &L->cs, &in, &y);
-    } else if (armed) {
+    } else if (engaged) {
         int letdown = L->mode == FR_MODE_LETDOWN;
         double v;
         tau_cmd = fr_swingup_step(&L->p.model, &L->p.su, &L->su,
@@ -360,71 +450,15 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         L->events |= letdown ? FR_RECF_LETDOWN : FR_RECF_SWINGUP;
     }
 
-    /* 6. hard limits, the cause that happened first named: missed periods
-     * (a stall) before what the stall did to the readings, a failed read
-     * before the limits its held reading might break; the upright q2 limit
-     * only while the controller runs (and not when a fall-back to swing-up
-     * replaces it) */
-    const fr_safety_params *sp = &L->sp;
-    fr_safety_params sp_mode;
-    if (armed && (L->mode != FR_MODE_CONTROL || L->p.su.fall_back_q2_rad > 0.0)) {
-        sp_mode = L->sp;
-        sp_mode.q2_limit_rad = 0.0;
-        sp = &sp_mode;
-    }
-    uint32_t cause = FR_TRIP_NONE;
-    uint64_t hb = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
-    if (hb != L->hb_seen) {
-        L->hb_seen = hb;
-        L->hb_index = index;
-    }
-    cause = fr_safety_check_timing(&L->sp, L->n_consecutive, index - L->hb_index);
-    if (!cause && io != FR_OK)
-        cause = FR_TRIP_BACKEND;
-    if (!cause)
-        cause = fr_safety_check_inputs(sp, q_m,
-                                       L->have_prev ? L->q_prev : NULL, dq,
-                                       !fr_ctrl_hanging(L->p.ctrl.kind));
-    for (int j = 0; j < 2; j++)
-        if (!L->have_prev || q_m[j] != L->q_prev[j] || !armed)
-            L->changed_index[j] = index;
-    if (!cause && armed) {
-        uint64_t unchanged[2] = {index - L->changed_index[0],
-                                 index - L->changed_index[1]};
-        cause = fr_safety_check_stale(&L->sp, unchanged);
-    }
-    /* a stuck counter: since a joint's counter last moved, integrate twice
-     * what the model says that joint does under the torque written last
-     * tick (less the arm's Coulomb level, which stiction may hold), from
-     * rest; a counter that holds still while that grows past the limit is
-     * stuck.  A well-balanced pendulum moves its counter, or is told to
-     * stay by a torque too small to predict much. */
-    int both_moved = L->have_prev && q_m[0] != L->q_prev[0] && q_m[1] != L->q_prev[1];
-    if (armed && io == FR_OK && L->have_prev && L->sp.stuck_limit_rad > 0.0 && !both_moved) {
-        double Tp = (double)periods * L->p.period_s, ddq[2];
-        double te = fabs(L->tau_prev) - L->p.model.theta[7];
-        te = te > 0.0 ? copysign(te, L->tau_prev) : 0.0;
-        fr_model_accel(&L->p.model, q_m, dq, te, ddq);
-        for (int j = 0; j < 2; j++) {
-            if (q_m[j] != L->q_prev[j] || !isfinite(ddq[j])) {
-                L->stuck_v[j] = L->stuck_d[j] = 0.0;
-            } else {
-                L->stuck_v[j] += ddq[j] * Tp;
-                L->stuck_d[j] += L->stuck_v[j] * Tp;
-            }
-        }
-        if (!cause)
-            cause = fr_safety_check_stuck(&L->sp, L->stuck_d);
-    } else {
-        L->stuck_v[0] = L->stuck_v[1] = L->stuck_d[0] = L->stuck_d[1] = 0.0;
-    }
+    /* 6. hard limits (limits_cause), then the torque clamp */
+    uint32_t cause = limits_cause(L, engaged, io, index, q_m, dq, periods);
     double tau = tau_cmd;
     int clamped = 0;
     if (!cause)
         cause = fr_safety_limit_tau(&L->sp, &tau, &clamped);
     /* a limit trips only while control is engaged; a backend fault or a
      * non-finite reading latches in any state */
-    if (cause && (armed || cause == FR_TRIP_BACKEND ||
+    if (cause && (engaged || cause == FR_TRIP_BACKEND ||
                   cause == FR_TRIP_NONFINITE))
         trip(L, cause);
     if (L->state != FR_STATE_ENGAGED) {
@@ -435,16 +469,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         L->n_clamped++;
 
     /* 7. write the backend */
-    if (L->b->ops->write(L->b, tau) != FR_OK) {
-        trip(L, FR_TRIP_BACKEND);
-        /* if zero cannot be written either, the output is unknown: said so
-         * (flag, tau NaN), and every next tick tries the zero write again */
-        L->out_unknown = L->b->ops->safe_off(L->b) != FR_OK;
-        tau = 0.0;
-    } else {
-        L->out_unknown = 0;
-    }
-    L->tau_prev = tau;
+    tau = write_backend(L, tau);
 
     L->q_prev[0] = q_m[0];
     L->q_prev[1] = q_m[1];
