@@ -7,6 +7,7 @@ checks are imported from :mod:`furuta_rt.engine.checks` explicitly, because
 they look at the hardware backends (which themselves read the schema).
 """
 
+from furuta_rt.config.derive import replace
 from furuta_rt.config.schema import (
     SCHEMA,
     THETA_PAPER,
@@ -43,6 +44,7 @@ __all__ = [
     "override_paths",
     "parse_document",
     "read_text",
+    "replace",
     "schema_node",
     "validate",
 ]

@@ -4,12 +4,12 @@ probe.  The per-tick I/O is C (csrc/backend_s626.c)."""
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
 from furuta_rt import controllers
+from furuta_rt.config import replace
 from furuta_rt.config.findings import Finding
 from furuta_rt.core import Backend, CoreError, ffi, lib
 from furuta_rt.hw import plant, simboard
@@ -54,10 +54,8 @@ def with_stand_ins(cfg: Config) -> Tuple[Config, List[str]]:
     missing = missing_rig_values(cfg)
     if not missing:
         return cfg, []
-    out = copy.deepcopy(cfg)
-    for k in missing:
-        out["backend"]["s626"][k] = copy.deepcopy(STAND_INS[k])
-    return out, missing
+    stand_ins = {f"backend.s626.{k}": STAND_INS[k] for k in missing}
+    return replace(cfg, stand_ins, "the stand-ins of an uncalibrated rig"), missing
 
 
 def findings(cfg: Config) -> List[Any]:

@@ -143,20 +143,20 @@ def predict_peaks(xcfg: Config) -> Dict[str, float]:
     """The excitation run on the config's own model (the sim backend, exact
     encoders, no limits but the torque clamp): the peaks of |q1|, |dq1|,
     |dq2| and of the torque the PD asks for, as the config believes them."""
-    p = copy.deepcopy(xcfg)
-    p["backend"]["kind"] = "sim"
-    p["plant"]["model"] = {k: None for k in p["plant"]["model"]}
-    p["plant"]["counts_per_rev"] = 0
-    p["plant"]["tau_max_nm"] = max(p["plant"]["tau_max_nm"], p["safety"]["tau_max_nm"])
-    p["safety"].update(
-        q1_limit_rad=0.0,
-        dq1_limit_rad_s=0.0,
-        dq2_limit_rad_s=0.0,
-        jump_limit_rad=0.0,
-        max_consecutive_overruns=0,
-        encoder_stale_s=0.0,
+    changes: Dict[str, Any] = {f"plant.model.{k}": None for k in xcfg["plant"]["model"]}
+    changes.update(
+        {
+            "backend.kind": "sim",
+            "plant.counts_per_rev": 0,
+            "plant.tau_max_nm": max(xcfg["plant"]["tau_max_nm"], xcfg["safety"]["tau_max_nm"]),
+            "loop.pacing": "free_run",
+        }
     )
-    p["loop"]["pacing"] = "free_run"
+    for k in ("q1_limit_rad", "dq1_limit_rad_s", "dq2_limit_rad_s", "jump_limit_rad"):
+        changes[f"safety.{k}"] = 0.0
+    changes["safety.max_consecutive_overruns"] = 0
+    changes["safety.encoder_stale_s"] = 0.0
+    p = cfgmod.replace(xcfg, changes, "identify's prediction run")
     recs = experiment.free_run(p).records
     return {
         "q1_rad": float(np.max(np.abs(recs["q1"]))),

@@ -161,10 +161,9 @@ def tune(
 
     if objective not in OBJECTIVES:
         raise TuneError(f"--objective {objective!r}: one of {', '.join(OBJECTIVES)}")
-    base = copy.deepcopy(base)
     kind = controllers.get(base["controller"]["kind"])
-    if kind.strict:
-        base["controller"][kind.name] = {**base["controller"][kind.name], **kind.strict}
+    strict = {f"controller.{kind.name}.{k}": v for k, v in kind.strict.items()}
+    base = cfgmod.replace(base, strict, "tune's strict values")
     check_keys(keys, base)
     bounds = bounds or parse_bounds([], keys, base)
     trials: List[Trial] = []

@@ -295,3 +295,16 @@ def test_check_warns_when_the_rigs_device_is_missing_here(tmp_path):
     warned = [f for f in checks.findings(cfg) if f.path == "backend.s626.device"]
     assert warned and warned[0].level == "warning" and "modprobe s626" in warned[0].allowed
     assert not [f for f in checks.findings(cfg, "run") if f.path == "backend.s626.device"]
+
+
+def test_a_derived_config_is_a_replace_that_validates_again():
+    base = config.load_config_text("controller: {kind: fl}\n")
+    d = config.replace(base, {"controller.fl.kp": 3.0, "plant.counts_per_rev": 0})
+    assert d["controller"]["fl"]["kp"] == 3.0 and d["plant"]["counts_per_rev"] == 0
+    assert base["controller"]["fl"]["kp"] == 2.0  # the original is untouched
+    with pytest.raises(config.ConfigError) as ei:
+        config.replace(base, {"controller.fl.kp": -1.0}, "a test")
+    assert ei.value.path == "controller.fl.kp" and "a test" in str(ei.value)
+    with pytest.raises(config.ConfigError) as ei:
+        config.replace(base, {"controller.fl.kpp": 1.0})
+    assert ei.value.path == "controller.fl.kpp" and "did you mean" in str(ei.value)
