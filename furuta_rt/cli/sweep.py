@@ -16,11 +16,12 @@ from typing import Any, Dict, List, Optional
 import click
 import yaml
 
-from furuta_rt import params
+from furuta_rt import controllers, params
 from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
-from furuta_rt.study import analysis, sweep_exec, sweep_out
+from furuta_rt.hw import backends
 from furuta_rt.study import sweep as sw
+from furuta_rt.study import sweep_exec, sweep_out
 from furuta_rt.study import tune as tn
 from furuta_rt.study.sweep_exec import ExecError, check_workers, connect, default_workers
 from furuta_rt.study.sweep_out import OUTPUT_COLS
@@ -319,8 +320,11 @@ def tune(
     except ImportError:
         raise click.UsageError("tune needs scipy: pip install 'furuta-rt[cluster]'") from None
     base = load(config_path, sets)
-    if base["backend"]["kind"] != "sim":
-        raise click.UsageError("tune runs the simulated plant: backend.kind must be sim")
+    if not backends.of(base).batchable:
+        batchable = [k.name for k in backends.registry().values() if k.batchable]
+        raise click.UsageError(
+            f"tune runs the simulated plant: backend.kind must be one of {', '.join(batchable)}"
+        )
     if not budget_rms_tau > 0:
         raise click.UsageError(f"--budget-rms-tau {budget_rms_tau}: a torque > 0 N·m")
     keys = [k.strip() for k in keys_text.split(",") if k.strip()]
@@ -418,15 +422,16 @@ def tune(
         + f": {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
         f"(budget {budget_rms_tau:g}), peak |tau| {b.row['peak_tau_nm']:.3g} N·m"
     )
-    if base["controller"]["kind"] == "fl":
-        th = params.theta(base)
-        fl = {
-            **base["controller"]["fl"],
-            **{k.split(".")[-1]: v for k, v in b.values.items() if k.startswith("controller.fl.")},
+    kind = controllers.get(base["controller"]["kind"])
+    if kind.note is not None:
+        prefix = f"controller.{kind.name}."
+        sec = {
+            **base["controller"].get(kind.name, {}),
+            **{k[len(prefix) :]: v for k, v in b.values.items() if k.startswith(prefix)},
         }
-        k2 = analysis.kappa2(th, fl["delta1"])
-        if k2 is not None:
-            click.echo(f"  tuning condition: delta2 = {fl['delta2']:g} > kappa2 = {k2:.4f}")
+        line = kind.note(sec, params.theta(base))
+        if line:
+            click.echo(f"  {line}")
     bl_obj = bl.row.get(objective, math.nan)
     if not math.isnan(bl_obj):
         verdict = (

@@ -3,10 +3,11 @@ cross-field checks (:mod:`.checks`) and the findings they report
 (:mod:`.findings`).
 
 The names most callers need are re-exported here from :mod:`.schema`; the
-checks are imported from :mod:`furuta_rt.config.checks` explicitly, because
+checks are imported from :mod:`furuta_rt.engine.checks` explicitly, because
 they look at the hardware backends (which themselves read the schema).
 """
 
+from furuta_rt.config.derive import replace
 from furuta_rt.config.schema import (
     SCHEMA,
     THETA_PAPER,
@@ -43,6 +44,7 @@ __all__ = [
     "override_paths",
     "parse_document",
     "read_text",
+    "replace",
     "schema_node",
     "validate",
 ]

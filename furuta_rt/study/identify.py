@@ -36,9 +36,8 @@ import numpy as np
 from furuta_rt import config as cfgmod
 from furuta_rt.config import THETA_PAPER, THETA_UNITS
 from furuta_rt.core import lib, trip_name
+from furuta_rt.engine import experiment, logs
 from furuta_rt.hw import backends
-from furuta_rt.runtime import logs
-from furuta_rt.study import experiment
 from furuta_rt.study.regression import (
     THETA_NAMES,
     IdentifyError,
@@ -110,9 +109,12 @@ def excitation_config(cfg: Config, variant: int = 0) -> Config:
     # the simulated rigs start hanging; a real one must (backend.s626.pendulum_at_start)
     out["plant"]["initial_state"]["q2_rad"] = math.pi
     out["plant"]["initial_state"]["dq2_rad_s"] = 0.0
-    out["backend"]["simulated"]["start"] = "hanging"
-    if out["backend"]["kind"] == "s626" and out["backend"]["s626"]["library"] == "simulated":
-        out["backend"]["s626"]["pendulum_at_start"] = "hanging"
+    for key, value in backends.of(out).hanging_start(out).items():
+        node = out
+        *path, last = key.split(".")
+        for k in path:
+            node = node[k]
+        node[last] = value
     out["arming"]["catch_speed_rad_s"] = max(out["arming"]["catch_speed_rad_s"], 0.5)
     # the stuck-encoder check predicts the motion with the model, which is what
     # identification is for: a wrong one (a 20 % amplifier gain error) false-trips
@@ -141,20 +143,20 @@ def predict_peaks(xcfg: Config) -> Dict[str, float]:
     """The excitation run on the config's own model (the sim backend, exact
     encoders, no limits but the torque clamp): the peaks of |q1|, |dq1|,
     |dq2| and of the torque the PD asks for, as the config believes them."""
-    p = copy.deepcopy(xcfg)
-    p["backend"]["kind"] = "sim"
-    p["plant"]["model"] = {k: None for k in p["plant"]["model"]}
-    p["plant"]["counts_per_rev"] = 0
-    p["plant"]["tau_max_nm"] = max(p["plant"]["tau_max_nm"], p["safety"]["tau_max_nm"])
-    p["safety"].update(
-        q1_limit_rad=0.0,
-        dq1_limit_rad_s=0.0,
-        dq2_limit_rad_s=0.0,
-        jump_limit_rad=0.0,
-        max_consecutive_overruns=0,
-        encoder_stale_s=0.0,
+    changes: Dict[str, Any] = {f"plant.model.{k}": None for k in xcfg["plant"]["model"]}
+    changes.update(
+        {
+            "backend.kind": "sim",
+            "plant.counts_per_rev": 0,
+            "plant.tau_max_nm": max(xcfg["plant"]["tau_max_nm"], xcfg["safety"]["tau_max_nm"]),
+            "loop.pacing": "free_run",
+        }
     )
-    p["loop"]["pacing"] = "free_run"
+    for k in ("q1_limit_rad", "dq1_limit_rad_s", "dq2_limit_rad_s", "jump_limit_rad"):
+        changes[f"safety.{k}"] = 0.0
+    changes["safety.max_consecutive_overruns"] = 0
+    changes["safety.encoder_stale_s"] = 0.0
+    p = cfgmod.replace(xcfg, changes, "identify's prediction run")
     recs = experiment.free_run(p).records
     return {
         "q1_rad": float(np.max(np.abs(recs["q1"]))),
@@ -201,15 +203,9 @@ def check_limits(cfg: Config, xcfg: Config) -> List[str]:
             f"{pk['tau_cmd_nm']:.2f} N·m, more than 1.5 x safety.tau_max_nm = "
             f"{s['tau_max_nm']:g} N·m"
         )
-    if (
-        cfg["backend"]["kind"] == "s626"
-        and cfg["backend"]["s626"]["library"] != "simulated"
-        and cfg["backend"]["s626"]["pendulum_at_start"] != "hanging"
-    ):
-        out.append(
-            "backend.s626.pendulum_at_start: identification needs 'hanging' (the "
-            "pendulum hangs at rest when the backend opens)"
-        )
+    problem = backends.of(cfg).hanging_start_problem(cfg)
+    if problem:
+        out.append(problem)
     return out
 
 
@@ -248,10 +244,7 @@ def torque_delay(cfg: Config) -> float:
     with s626 io: combined (the encoders of a record were read with the
     previous tick's DAC write, one period before this tick's torque goes
     out).  A misalignment shows as a bias of the velocity terms (theta6)."""
-    b = cfg["backend"]
-    if b["kind"] == "s626" and b["s626"]["io"] == "combined":
-        return 1.5
-    return 0.5
+    return 0.5 + backends.of(cfg).read_lag_ticks(cfg)
 
 
 def run_from_records(

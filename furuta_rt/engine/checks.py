@@ -23,8 +23,7 @@ from furuta_rt.config import (
     validate,
 )
 from furuta_rt.config.findings import Finding
-from furuta_rt.hw import backends
-from furuta_rt.study import analysis
+from furuta_rt.hw import backends, plant
 
 Config = Dict[str, Any]
 
@@ -37,7 +36,7 @@ def singular_q2(cfg: Config) -> float:
 
 
 def tuning_checks(cfg: Config) -> Dict[str, Any]:
-    """The tuning checks of the configured controller (:mod:`furuta_rt.study.tuning`)."""
+    """The tuning checks of the configured controller (:mod:`furuta_rt.controllers.tuning`)."""
     kind = cfg["controller"]["kind"]
     return {"controller": kind, **controllers.get(kind).checks(cfg, params.theta(cfg))}
 
@@ -84,34 +83,8 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     if s["q2_limit_rad"] >= q2s and not hanging:
         what = controllers.get(kind).singular_what
         add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"], f"< {q2s:.4f} rad, {what}"))
-    if kind == "pid" and s["q2_limit_rad"] >= math.pi / 2:
-        add(
-            Finding(
-                "error",
-                "safety.q2_limit_rad",
-                s["q2_limit_rad"],
-                "< pi/2 rad: beyond that the pendulum is below the horizontal",
-            )
-        )
-    if kind == "fl" and model_ok:
-        fl = cfg["controller"]["fl"]
-        k2 = analysis.kappa2(th, fl["delta1"])
-        if k2 is not None and not fl["delta2"] > k2:
-            level = "warning" if fl["allow_untuned"] else "error"
-            add(
-                Finding(
-                    level,
-                    "controller.fl.delta2",
-                    fl["delta2"],
-                    f"> kappa2 = {k2:.4f} of eq. (66) for delta1 = {fl['delta1']:g}: the tuning "
-                    "condition (48) that makes A of eq. (64) Hurwitz"
-                    + (
-                        ""
-                        if fl["allow_untuned"]
-                        else " (set controller.fl.allow_untuned: true to run anyway)"
-                    ),
-                )
-            )
+    # the configured kind's own cross-field problems (controllers/<kind>.py)
+    out += [Finding(*issue) for issue in controllers.get(kind).findings(cfg, th)]
     if cfg["arming"]["catch_q2_rad"] >= s["q2_limit_rad"] and not hanging:
         add(
             Finding(
@@ -151,7 +124,8 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
                 f">= 5 x daemon.supervise_period_s = {5 * sp:g} s (or 0 = off)",
             )
         )
-    if cfg["backend"]["kind"] != "sim" and hb == 0:
+    backend = backends.of(cfg)
+    if backend.needs_heartbeat and hb == 0:
         add(
             Finding(
                 "error",
@@ -160,24 +134,9 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
                 "> 0 with a hardware backend: a stalled supervisor must trip the loop",
             )
         )
-    if cfg["safety"]["tau_max_nm"] > cfg["plant"]["tau_max_nm"] and cfg["backend"]["kind"] == "sim":
-        add(
-            Finding(
-                "warning",
-                "safety.tau_max_nm",
-                cfg["safety"]["tau_max_nm"],
-                f"<= plant.tau_max_nm = {cfg['plant']['tau_max_nm']:g} (the simulated amplifier "
-                "saturates first)",
-            )
-        )
     out.extend(commissioning_findings(cfg))
     v = cfg["velocity"]
-    if (
-        v["method"] == "kalman"
-        and v["kalman"]["model"] == "plant"
-        and cfg["backend"]["kind"] == "s626"
-        and cfg["backend"]["s626"]["library"] != "simulated"
-    ):
+    if v["method"] == "kalman" and v["kalman"]["model"] == "plant" and backend.drives_hardware(cfg):
         add(
             Finding(
                 "warning",
@@ -190,24 +149,7 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
         )
     out.extend(swing_up_findings(cfg, q2s))
     out.extend(budget.findings(cfg, purpose))
-    b = cfg["backend"]
-    if (
-        purpose == "check"
-        and b["kind"] == "s626"
-        and b["s626"]["library"] != "simulated"
-        and not os.path.exists(b["s626"]["device"])
-    ):
-        out.append(
-            Finding(
-                "warning",
-                "backend.s626.device",
-                b["s626"]["device"],
-                "a comedi device of this machine: it does not exist here, so `run` "
-                "and `daemon` would not open the backend (is the s626 driver "
-                "loaded: modprobe s626? is this the rig?)",
-            )
-        )
-    out.extend(backend_findings(cfg))
+    out.extend(backends.findings(cfg, purpose))
     return out
 
 
@@ -235,7 +177,7 @@ def commissioning_findings(cfg: Config) -> List[Finding]:
                     f"as many values as reference.multisine.amplitudes_rad ({n})",
                 )
             )
-    th, _ = params.plant_theta(cfg)
+    th, _ = plant.plant_theta(cfg)
     if not th[0] * th[3] > th[2] ** 2:
         out.append(
             Finding(
@@ -348,11 +290,6 @@ def reference_findings(cfg: Config) -> List[Finding]:
             )
         )
     return out
-
-
-def backend_findings(cfg: Config) -> List[Finding]:
-    """Rig values a hardware backend needs (see furuta_rt.backends)."""
-    return backends.findings(cfg)
 
 
 class ConfigErrors(ValueError):
