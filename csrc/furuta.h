@@ -30,6 +30,7 @@
 #define FR_EIO -4        /* the backend failed */
 #define FR_EPERM -5      /* the OS refused (scheduling, memory locking) */
 #define FR_ESYS -6       /* another OS error; see errno */
+#define FR_EAGAIN -7     /* nothing (new) yet: try again at the next tick */
 
 /* ---- model (model.c) ------------------------------------------------------
  * Eqs. (1)-(4) of Aguilar-Avelar & Moreno-Valenzuela (2016).
@@ -160,7 +161,7 @@ void fr_vel_model_input(fr_vel_state *s, const fr_params *model, double tau);
 /* 1 if a gain is one fr_vel_configure accepts.                        any */
 int fr_kalman_check(const double K[3]);
 
-/* ---- controllers (ctrl_fl.c, ctrl_pid.c, ctrl_ot.c, controller.c) -------
+/* ---- controllers (ctrl_<kind>.c, each behind its ops table: controller.h) -
  * Every controller sees the same input: measured positions, estimated
  * velocities, and the reference at this tick.                           */
 typedef struct {
@@ -235,6 +236,8 @@ typedef struct {
  * tick skips the q2 limit for them (it guards the upright controllers'
  * singular region); the arm, speed, jump and torque limits stay.     any */
 int fr_ctrl_hanging(int kind);
+/* 1 if the kind registered its operations table (controller.h).    any */
+int fr_ctrl_known(int kind);
 typedef struct {
     fr_pid_state pid;
 } fr_ctrl_state;
@@ -349,38 +352,40 @@ void fr_plant_measure(const fr_plant *pl, double q_m[2]);
 double fr_quantize(double q, int counts_per_rev);                      /* RT */
 
 /* ---- records ----------------------------------------------------------------
- * One per tick; the same struct in the free-run buffer and the log ring.  */
+ * One per tick; the same struct in the free-run buffer and the log ring.
+ * Each field's unit and meaning, each FR_RECF_* bit's and each FR_STATE_*
+ * state's are described once, in furuta_rt/recschema.py (the numpy dtype,
+ * the log header's units, the exports' units and docs/design.md "The record"
+ * are derived from it; furuta_rt/core.py checks the names and values here
+ * against it at import).                                                   */
 typedef struct {
     uint64_t tick;
-    double t;                    /* trajectory time (s): k T since control last
-                                    engaged; 0 before it ever did */
-    double q1, q2;               /* true positions (NaN on hardware) */
-    double q1_m, q2_m;           /* measured positions (rad); q2 and q2_m are
-                                    wrapped into (-pi, pi] by the tick */
-    double dq1_est, dq2_est;     /* velocity estimate (rad/s) */
-    double qd1, dqd1, ddqd1;     /* reference */
-    double tau;                  /* torque written to the output (N*m) */
-    double tau_cmd;              /* torque the controller asked for (N*m) */
-    double y;                    /* eq. (9) for tau_fl, NaN otherwise */
-    int64_t wake_latency_ns;     /* actual wake - deadline (0 unless realtime) */
-    int64_t compute_ns;          /* time from wake to the end of the tick */
-    uint32_t state;              /* FR_STATE_* at the end of the tick */
-    uint32_t trip_cause;         /* FR_TRIP_* latched, 0 if none */
-    uint32_t flags;              /* FR_RECF_* */
-    uint32_t overruns;           /* cumulative skipped periods */
+    double t;
+    double q1, q2;
+    double q1_m, q2_m;
+    double dq1_est, dq2_est;
+    double qd1, dqd1, ddqd1;
+    double tau;
+    double tau_cmd;
+    double y;
+    int64_t wake_latency_ns;
+    int64_t compute_ns;
+    uint32_t state;
+    uint32_t trip_cause;
+    uint32_t flags;
+    uint32_t overruns;
 } fr_record;
 
-#define FR_RECF_CLAMPED 1        /* tau_cmd was clamped to tau_max */
-#define FR_RECF_PARAMS 2         /* a staged parameter set took effect here */
-#define FR_RECF_ENGAGED 4        /* control engaged at this tick (t = 0) */
-#define FR_RECF_TRIPPED 8        /* this tick tripped (its zero torque is here) */
-#define FR_RECF_SWINGUP 16       /* the swing-up law ran this tick (the mode) */
-#define FR_RECF_CAUGHT 32        /* caught here: swing-up -> the controller */
-#define FR_RECF_FELL 64          /* fell here: the controller -> swing-up */
-#define FR_RECF_LETDOWN 128      /* the let-down law ran this tick */
-#define FR_RECF_RESTED 256       /* the let-down ended here: zero torque, DISARMED */
-#define FR_RECF_OUTPUT_UNKNOWN 512 /* the write AND the safe-off failed: what the
-                                      output holds is unknown (tau is NaN) */
+#define FR_RECF_CLAMPED 1
+#define FR_RECF_PARAMS 2
+#define FR_RECF_ENGAGED 4
+#define FR_RECF_TRIPPED 8
+#define FR_RECF_SWINGUP 16
+#define FR_RECF_CAUGHT 32
+#define FR_RECF_FELL 64
+#define FR_RECF_LETDOWN 128
+#define FR_RECF_RESTED 256
+#define FR_RECF_OUTPUT_UNKNOWN 512
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */
@@ -394,7 +399,7 @@ typedef struct {
     uint32_t max_consecutive_overruns;  /* K periods missed in a row trip */
     uint32_t heartbeat_timeout_ticks;   /* no heartbeat for this long trips */
     uint32_t stale_timeout_ticks;       /* an encoder that has not changed for
-                                           this long while armed trips */
+                                           this long while ENGAGED trips */
     uint32_t _pad;
     double stuck_limit_rad;       /* a joint's counter standing still while the
                                      model, under the applied torque, predicts it
@@ -450,6 +455,44 @@ int fr_sim_stall(fr_backend *b, double seconds);
  * next tick), from any thread; FR_ESTATE while the previous one pends.   */
 int fr_sim_get_state(const fr_backend *b, double x[4]);
 int fr_sim_set_state(fr_backend *b, const double x[4]);
+
+/* ---- asynchronous backends (aio.c) -------------------------------------------
+ * For a board on a slow or jittery bus (USB serial, CAN), whose reply may
+ * take longer than the tick may wait: the backend owns an I/O thread (or a
+ * non-blocking fd it polls) that talks to the device and meets the tick only
+ * in this mailbox.  The I/O thread publishes every sample it receives; the
+ * tick's read takes the latest one (with its receive time and count, so the
+ * backend can report a stale or missing sample as FR_EIO) and its write posts
+ * the torque, which the I/O thread sends.  Neither side ever waits for the
+ * other: the samples are a seqlock with one writer (the I/O thread), the
+ * command a single atomic word with one writer (the tick).  Every field is
+ * accessed with atomic builtins only (aio.c); treat the struct as opaque.
+ * docs/design.md, "Adding a backend", has the pattern.                     */
+typedef struct {
+    uint32_t seq;          /* even: the sample below is whole */
+    uint32_t tau_seq;      /* bumped by every fr_aio_post_tau */
+    uint64_t q_bits[2];    /* positions (rad), as double bits */
+    int64_t t_ns;          /* when the I/O thread received it (CLOCK_MONOTONIC) */
+    uint64_t count;        /* samples published so far */
+    uint64_t tau_bits;     /* the last torque posted (N*m), as double bits */
+} fr_aio;
+typedef struct {
+    double q[2];
+    int64_t t_ns;
+    uint64_t count;
+} fr_aio_sample;
+void fr_aio_init(fr_aio *m);                                          /* setup */
+/* the I/O thread (the only publisher): one received sample.            any */
+void fr_aio_publish(fr_aio *m, const double q[2], int64_t t_ns);
+/* the tick: the latest whole sample; FR_EAGAIN if none was published yet or
+ * the publisher was mid-copy on every one of a few bounded attempts (out
+ * is then untouched: keep the previous one).                            RT */
+int fr_aio_latest(fr_aio *m, fr_aio_sample *out);
+/* the tick (the only poster): the torque to send.                      RT */
+void fr_aio_post_tau(fr_aio *m, double tau_nm);
+/* the I/O thread: 1 and *tau_nm if a torque was posted since *seen (which
+ * it updates), else 0.                                                  any */
+int fr_aio_take_tau(fr_aio *m, uint32_t *seen, double *tau_nm);
 
 /* ---- the Sensoray 626 backend (backend_s626.c) -------------------------------
  * comedilib is dlopen()ed from `library` (e.g. "libcomedi.so.0", or the
@@ -553,11 +596,11 @@ int fr_loop_stage(fr_loop *L, const fr_loop_params *lp,
                   const fr_safety_params *sp);
 int fr_loop_pending(const fr_loop *L);     /* 1 while a set is staged */
 /* requests taken at the next tick boundary.                        non-RT */
-void fr_loop_arm(fr_loop *L);       /* from DISARMED or TRIPPED: t = 0 there */
-void fr_loop_disarm(fr_loop *L);    /* zero torque, DISARMED */
+void fr_loop_arm(fr_loop *L);       /* engage, from IDLE or TRIPPED: t = 0 there */
+void fr_loop_disarm(fr_loop *L);    /* zero torque, IDLE */
 void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
 /* with su.let_down: let the pendulum down (energy removed until it hangs
- * still), then zero torque, DISARMED (flag FR_RECF_RESTED); without it, or
+ * still), then zero torque, IDLE (flag FR_RECF_RESTED); without it, or
  * when not engaged, the same as fr_loop_disarm.                        */
 void fr_loop_let_down(fr_loop *L);
 void fr_loop_heartbeat(fr_loop *L);
@@ -643,7 +686,7 @@ typedef struct {
 
 /* start the thread; the loop ticks on it until fr_rt_stop.         setup */
 int fr_rt_start(fr_loop *L, const fr_rt_params *rp, fr_rt_info *info);
-/* stop: one last tick writes zero torque (DISARMED), then join.   setup */
+/* stop: one last tick writes zero torque (IDLE), then join.       setup */
 int fr_rt_stop(fr_loop *L);
 /* ask the thread to stop (its last tick writes zero torque) and return at
  * once; fr_rt_alive turns 0 when it has, fr_rt_stop then joins.  A caller
@@ -656,7 +699,7 @@ int fr_rt_error(const fr_loop *L);
 
 /* ---- batches of free-run experiments (batch.c), for sweeps ------------------
  * Each experiment: the loop (loop params, safety limits) over the simulated
- * plant, armed before its first tick, n_ticks free-run ticks, as `furuta-rt
+ * plant, engaged at its first tick, n_ticks free-run ticks, as `furuta-rt
  * run --free-run` runs it; out of it only the paper's indexes over the
  * engaged ticks in window_s (true positions, applied torque; NaN when
  * fewer than two samples fall in the window) and how it ended.  Up to `lanes` (1 ..

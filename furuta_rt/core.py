@@ -15,6 +15,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from furuta_rt import recschema
 from furuta_rt._core import ffi, lib
 
 __all__ = [
@@ -22,7 +23,6 @@ __all__ = [
     "lib",
     "CoreError",
     "RECORD_DTYPE",
-    "SimBackend",
     "Loop",
     "Ring",
     "trip_name",
@@ -51,6 +51,7 @@ class CoreError(RuntimeError):
             lib.FR_EIO: "I/O error",
             lib.FR_EPERM: "permission denied",
             lib.FR_ESYS: "system error",
+            lib.FR_EAGAIN: "nothing new yet",
         }
         msg = f"{what}: {names.get(code, f'error {code}')}"
         if code == lib.FR_ESYS:
@@ -68,35 +69,21 @@ def check(rc: int, what: str, hint: str = "") -> int:
 
 
 def _record_dtype() -> np.dtype:
-    """The numpy dtype of ``fr_record``, laid out from cffi's offsets."""
-    fields = {
-        "tick": "u8",
-        "t": "f8",
-        "q1": "f8",
-        "q2": "f8",
-        "q1_m": "f8",
-        "q2_m": "f8",
-        "dq1_est": "f8",
-        "dq2_est": "f8",
-        "qd1": "f8",
-        "dqd1": "f8",
-        "ddqd1": "f8",
-        "tau": "f8",
-        "tau_cmd": "f8",
-        "y": "f8",
-        "wake_latency_ns": "i8",
-        "compute_ns": "i8",
-        "state": "u4",
-        "trip_cause": "u4",
-        "flags": "u4",
-        "overruns": "u4",
-    }
+    """The numpy dtype of ``fr_record``: types from :mod:`furuta_rt.recschema`,
+    laid out from cffi's offsets."""
+    fields = {f.name: f.dtype for f in recschema.FIELDS}
     ctype = ffi.typeof("fr_record")
     declared = [name for name, _ in ctype.fields]
-    if sorted(declared) != sorted(fields):
+    flags = {n[len("FR_RECF_") :]: getattr(lib, n) for n in dir(lib) if n.startswith("FR_RECF_")}
+    states = {n[len("FR_STATE_") :]: getattr(lib, n) for n in dir(lib) if n.startswith("FR_STATE_")}
+    if (
+        declared != list(fields)
+        or flags != {f.name: f.bit for f in recschema.FLAGS}
+        or states != {s.name: s.code for s in recschema.STATES}
+    ):
         raise ImportError(
-            "furuta_rt: fr_record in csrc/furuta.h and core.py disagree; "
-            "rebuild with `pip install -e .`"
+            "furuta_rt: fr_record, FR_RECF_* or FR_STATE_* in csrc/furuta.h and "
+            "furuta_rt/recschema.py disagree; rebuild with `pip install -e .`"
         )
     return np.dtype(
         {
@@ -110,14 +97,9 @@ def _record_dtype() -> np.dtype:
 
 RECORD_DTYPE: np.dtype = _record_dtype()
 
-#: the loop's per-tick state (docs/design.md, "States"): IDLE (zero torque,
-#: control not applied), ENGAGED (the controller applies torque), TRIPPED (a
-#: limit or fault latched zero torque until re-armed)
-STATE_NAMES = {
-    lib.FR_STATE_IDLE: "IDLE",
-    lib.FR_STATE_ENGAGED: "ENGAGED",
-    lib.FR_STATE_TRIPPED: "TRIPPED",
-}
+#: the loop's per-tick state (docs/design.md, "State vocabulary"), from
+#: :data:`furuta_rt.recschema.STATES`
+STATE_NAMES = {s.code: s.name for s in recschema.STATES}
 
 
 def trip_name(cause: int) -> str:
@@ -191,36 +173,6 @@ class Backend:
             "backend write",
             "the backend reported a fault",
         )
-
-
-class SimBackend(Backend):
-    """The C plant behind the backend interface."""
-
-    def __init__(self, plant: Any, period_s: float) -> None:
-        out = ffi.new("fr_backend **")
-        check(
-            lib.fr_sim_open(plant, float(period_s), out),
-            "open sim backend",
-            "check plant.substeps >= 1, plant.tau_max_nm > 0 and loop.period_s > 0",
-        )
-        self._ptr = ffi.gc(out[0], lib.fr_backend_close)
-
-    def disturb(self, tau_arm_nm: float = 0.0, tau_pend_nm: float = 0.0) -> None:
-        check(lib.fr_sim_disturb(self._ptr, tau_arm_nm, tau_pend_nm), "disturb")
-
-    def stall(self, seconds: float) -> None:
-        """The next read blocks this long (fault injection: a stuck driver)."""
-        check(lib.fr_sim_stall(self._ptr, seconds), "stall", "0 <= seconds <= 60")
-
-    @property
-    def state(self) -> np.ndarray:
-        x = ffi.new("double[4]")
-        check(lib.fr_sim_get_state(self._ptr, x), "sim state")
-        return np.array(list(x))
-
-    @state.setter
-    def state(self, x: Sequence[float]) -> None:
-        check(lib.fr_sim_set_state(self._ptr, list(map(float, x))), "sim state")
 
 
 # ---- the loop ----------------------------------------------------------------

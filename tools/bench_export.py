@@ -30,7 +30,7 @@ pid = os.fork()
 if pid == 0:
     try:
         if sys.argv[1] == "--whole":
-            from furuta_rt.runtime import logs
+            from furuta_rt.engine import logs
             logs.read_run(sys.argv[2])
         else:
             from furuta_rt.cli import main
@@ -46,7 +46,7 @@ print(os.waitstatus_to_exitcode(status), ru.ru_maxrss)
 def make_log(path: Path, n: int) -> Path:
     from furuta_rt import config
     from furuta_rt.core import RECORD_DTYPE, lib
-    from furuta_rt.runtime import logs
+    from furuta_rt.engine import logs
 
     w = logs.LogWriter(path, logs.header(config.defaults()))
     for a in range(0, n, 1000):

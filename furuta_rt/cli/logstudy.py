@@ -25,7 +25,8 @@ from furuta_rt.cli.common import (
     output_path,
     runtime_errors,
 )
-from furuta_rt.runtime import exports, logexport, logs, logstream
+from furuta_rt.engine import logs, logstream
+from furuta_rt.runtime import exports, logexport
 from furuta_rt.study import logstudy as study_ls
 
 __all__ = ["log_summary", "log_plot", "log_compare", "dump_follow", "dump_binary", "report_own"]

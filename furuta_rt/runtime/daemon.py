@@ -23,9 +23,9 @@ import signal
 import time
 from typing import Any, Callable, Dict, Optional
 
-from furuta_rt import config
+from furuta_rt import config, safestop
 from furuta_rt.config.yamlio import brief
-from furuta_rt.runtime import dirs, safestop, simcmd
+from furuta_rt.runtime import dirs, simcmd
 from furuta_rt.runtime.notify import Notifier, WatchdogGate
 from furuta_rt.runtime.realtime import StatusLine
 from furuta_rt.runtime.server import Access, ControlServer, ServerError

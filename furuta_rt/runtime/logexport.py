@@ -2,7 +2,7 @@
 
 A day-long daemon log is hundreds of MB of records; converted whole to
 Python values for csv or json it took ten times that.  Here the records
-are read block by block (:mod:`furuta_rt.runtime.logstream`), selected
+are read block by block (:mod:`furuta_rt.engine.logstream`), selected
 (``--engagement``, ``--from``/``--to``) as they pass and written in chunks
 of :data:`CHUNK` records:
 
@@ -29,7 +29,8 @@ from typing import Any, Dict, Iterator, List, Optional, Tuple, Union
 import numpy as np
 
 from furuta_rt.core import lib
-from furuta_rt.runtime import exports, logs, logstream
+from furuta_rt.engine import logs, logstream
+from furuta_rt.runtime import exports
 
 Meta = Dict[str, Any]
 #: records converted to Python values at a time

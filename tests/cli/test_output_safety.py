@@ -120,8 +120,7 @@ def test_atomic_write_replaces_a_link(tmp_path):
 @pytest.fixture
 def a_run_log():
     from furuta_rt import config
-    from furuta_rt.runtime import logs
-    from furuta_rt.study import experiment
+    from furuta_rt.engine import experiment, logs
 
     cfg = config.load_config(FL_FAST, SHORT[1::2])
     res = experiment.free_run(cfg)

@@ -10,7 +10,7 @@ import numpy as np
 
 from furuta_rt import config
 from furuta_rt.core import RECORD_DTYPE, lib
-from furuta_rt.runtime import logs
+from furuta_rt.engine import logs
 
 
 def make_log(path: Path, n: int, block: int = 1000) -> Path:

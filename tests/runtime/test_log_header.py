@@ -18,8 +18,8 @@ from conftest import CONFIGS
 
 from furuta_rt import config
 from furuta_rt.cli import main
-from furuta_rt.runtime import exports, logs, logstream
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment, logs, logstream
+from furuta_rt.runtime import exports
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"
 

@@ -15,8 +15,9 @@ import time
 import pytest
 from conftest import CONFIGS, ROOT
 
+from furuta_rt import safestop
 from furuta_rt.hw import simboard
-from furuta_rt.runtime import daemon, safestop
+from furuta_rt.runtime import daemon
 
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
 

@@ -17,7 +17,8 @@ from conftest import ROOT
 from loggen import make_log
 
 from furuta_rt.cli import main
-from furuta_rt.runtime import exports, logexport, logs, logstream
+from furuta_rt.engine import logs, logstream
+from furuta_rt.runtime import exports, logexport
 
 
 @pytest.fixture(scope="module")

@@ -18,8 +18,8 @@ from conftest import CONFIGS
 from furuta_rt import config
 from furuta_rt.cli import main
 from furuta_rt.core import trip_name
-from furuta_rt.runtime import logs
-from furuta_rt.study import excitation, experiment, identify
+from furuta_rt.engine import experiment, logs
+from furuta_rt.study import excitation, identify
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"
 

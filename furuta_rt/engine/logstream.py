@@ -1,4 +1,4 @@
-"""Reading a run log block by block (furuta_rt/runtime/logs.py has the format).
+"""Reading a run log block by block (furuta_rt/engine/logs.py has the format).
 
 :func:`open_run` reads and checks the header only; :meth:`RunStream.blocks`
 then yields the records and events one block at a time, so that an
