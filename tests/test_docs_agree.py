@@ -12,7 +12,8 @@ from conftest import CONFIGS, ROOT
 from furuta_rt import config
 from furuta_rt.cli.commission import excitation_text
 from furuta_rt.core import STATE_NAMES, lib, records, trip_name
-from furuta_rt.runtime import exports, logs
+from furuta_rt.engine import logs
+from furuta_rt.runtime import exports
 from furuta_rt.runtime.supervisor import State
 from furuta_rt.study import identify as idm
 

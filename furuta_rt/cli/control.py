@@ -17,6 +17,7 @@ from furuta_rt.cli.common import (
     load,
     target,
 )
+from furuta_rt.hw import backends
 from furuta_rt.runtime import client, simcmd
 from furuta_rt.runtime.errors import SupervisorError
 
@@ -184,11 +185,10 @@ def _sim(where: Any, config_path: Optional[str], socket_path: Optional[str], **f
         if socket_path or not config_path or not str(e).startswith("no furuta-rt daemon"):
             raise click.ClickException(str(e)) from None
         cfg = load(config_path, full=False)
-        b = cfg["backend"]
-        if b["kind"] != "s626" or b["s626"]["library"] != "simulated":
+        if backends.sim_rig(cfg) is None:  # the rig lives in the daemon, or is real
             raise click.ClickException(str(e)) from None
     try:
-        simcmd.apply(None, cfg, **fields)  # type: ignore[arg-type]
+        simcmd.apply(None, cfg, **fields)
     except SupervisorError as e:
         raise click.ClickException(str(e)) from None
     click.echo("(no daemon running: done on the simulated board's state file)")

@@ -14,7 +14,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import click
 import numpy as np
 
-from furuta_rt import controllers
+from furuta_rt import controllers, outfiles
 from furuta_rt.cli.common import (
     config_option,
     force_option,
@@ -27,13 +27,12 @@ from furuta_rt.cli.common import (
 )
 from furuta_rt.config import layers
 from furuta_rt.core import lib
+from furuta_rt.engine import experiment, logs, swingup
 from furuta_rt.hw import backends
 from furuta_rt.runtime import daemon as dmod
-from furuta_rt.runtime import logs
 from furuta_rt.runtime import run as rtrun
 from furuta_rt.runtime.errors import OutputUnknown
 from furuta_rt.runtime.realtime import StatusLine, catch_text
-from furuta_rt.study import experiment, swingup
 
 
 def setup_logging() -> None:
@@ -156,9 +155,7 @@ def run(
         )
     ctrl = cfg["controller"]["kind"]
     ref = cfg["reference"]
-    rig = (
-        "simulated rig" if cfg["backend"]["kind"] == "sim" else f"backend {cfg['backend']['kind']}"
-    )
+    rig = backends.of(cfg).label(cfg)
     qd1 = (
         f"{ref['amplitude_rad']:g}·sin({ref['omega_rad_s']:g} t) rad"
         if ref["shape"] != "multisine"
@@ -227,10 +224,11 @@ def run(
         click.echo(f"  run log {result.log_path}")
     with runtime_errors("writing the outputs"):
         if summary_out:
-            summary_out.write_text(json.dumps(json_safe(s), indent=2) + "\n")
+            outfiles.write_text(summary_out, json.dumps(json_safe(s), indent=2) + "\n")
             click.echo(f"  summary {summary_out}")
         if log_out:
-            logs.write_npz(log_out, result.records, cfg)
+            with outfiles.atomic_path(log_out) as tmp:  # a link there replaced, not followed
+                logs.write_npz(tmp, result.records, cfg)
             click.echo(f"  records {log_out}")
     if tripped:
         sys.exit(3)

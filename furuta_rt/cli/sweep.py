@@ -10,18 +10,18 @@ import math
 import signal
 import sys
 import time
-from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import click
 import yaml
 
-from furuta_rt import params
+from furuta_rt import controllers, outfiles, params
 from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
 from furuta_rt.config import layers
-from furuta_rt.study import analysis, sweep_exec, sweep_out
+from furuta_rt.hw import backends
 from furuta_rt.study import sweep as sw
+from furuta_rt.study import sweep_exec, sweep_out
 from furuta_rt.study import tune as tn
 from furuta_rt.study.sweep_exec import ExecError, check_workers, connect, default_workers
 from furuta_rt.study.sweep_out import OUTPUT_COLS
@@ -104,6 +104,7 @@ def _workers(workers: Optional[int]) -> int:
 @lanes_option
 @click.option("--no-plots", is_flag=True, help="No figures, even with matplotlib installed.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--force", is_flag=True, help="Write into an --out directory that is not empty.")
 def sweep(
     config_path: str,
     sets: List[str],
@@ -116,6 +117,7 @@ def sweep(
     lanes: Optional[int],
     no_plots: bool,
     quiet: bool,
+    force: bool,
 ) -> None:
     """Run every free-run experiment a spec describes.
 
@@ -137,6 +139,10 @@ def sweep(
         raise click.UsageError(
             f"spec error: no point of {spec_path} can run; point 0: {bad[0].error}"
         )
+    try:  # before any work: an output that cannot be written loses nothing
+        out = outfiles.check_dir(out_dir, force, "--out", create=False)
+    except outfiles.OutputError as e:
+        raise click.UsageError(str(e)) from None
     client = _client(scheduler, scheduler_timeout)
     n_workers = _workers(workers)
     lanes = lanes or spec.lanes
@@ -188,8 +194,8 @@ def sweep(
         for p in pts:
             if p.index in rows:
                 table.append({"point": p.index, **p.inputs, **_blank_outputs(), **rows[p.index]})
-        out = Path(out_dir)
         try:
+            outfiles.check_dir(out, True, "--out")  # made now; whose it is, again
             files = sweep_out.write_all(
                 out,
                 spec,
@@ -202,6 +208,8 @@ def sweep(
                 plots=not no_plots,
                 warn=lambda m: click.echo(f"warning: {m}", err=True),
             )
+        except outfiles.OutputError as e:
+            raise click.ClickException(str(e)) from None
         except OSError as e:
             raise click.ClickException(
                 f"cannot write the results to {out}: {e.strerror or e}; "
@@ -292,6 +300,7 @@ def _blank_outputs() -> Dict[str, Any]:
     default=None,
     help="Write the tuned keys here as a config snippet (nested YAML).",
 )
+@common.force_option
 def tune(
     config_path: str,
     sets: List[str],
@@ -307,6 +316,7 @@ def tune(
     scheduler_timeout: float,
     lanes: Optional[int],
     out_path: Optional[str],
+    force: bool,
 ) -> None:
     """Tune gains: minimise an index within a torque budget.
 
@@ -320,8 +330,12 @@ def tune(
     except ImportError:
         raise click.UsageError("tune needs scipy: pip install 'furuta-rt[cluster]'") from None
     base = load(config_path, sets)
-    if base["backend"]["kind"] != "sim":
-        raise click.UsageError("tune runs the simulated plant: backend.kind must be sim")
+    out_checked = common.output_path(out_path, force, "--out")  # before any work
+    if not backends.of(base).batchable:
+        batchable = [k.name for k in backends.registry().values() if k.batchable]
+        raise click.UsageError(
+            f"tune runs the simulated plant: backend.kind must be one of {', '.join(batchable)}"
+        )
     if not budget_rms_tau > 0:
         raise click.UsageError(f"--budget-rms-tau {budget_rms_tau}: a torque > 0 N·m")
     keys = [k.strip() for k in keys_text.split(",") if k.strip()]
@@ -421,15 +435,16 @@ def tune(
     )
     for note in tn.edge_notes(b.values, keys, bounds):
         click.echo(f"  note: {note}")
-    if base["controller"]["kind"] == "fl":
-        th = params.theta(base)
-        fl = {
-            **base["controller"]["fl"],
-            **{k.split(".")[-1]: v for k, v in b.values.items() if k.startswith("controller.fl.")},
+    kind = controllers.get(base["controller"]["kind"])
+    if kind.note is not None:
+        prefix = f"controller.{kind.name}."
+        sec = {
+            **base["controller"].get(kind.name, {}),
+            **{k[len(prefix) :]: v for k, v in b.values.items() if k.startswith(prefix)},
         }
-        k2 = analysis.kappa2(th, fl["delta1"])
-        if k2 is not None:
-            click.echo(f"  tuning condition: delta2 = {fl['delta2']:g} > kappa2 = {k2:.4f}")
+        line = kind.note(sec, params.theta(base))
+        if line:
+            click.echo(f"  {line}")
     bl_obj = bl.row.get(objective, math.nan)
     if not math.isnan(bl_obj):
         verdict = (
@@ -448,9 +463,12 @@ def tune(
         )
     if out_path:
         given = "".join(f" --set {s}" for s in sets)
-        Path(out_path).write_text(
+        assert out_checked is not None
+        outfiles.write_text(
+            out_checked,
             f"# furuta-rt tune {' '.join(f'--config {c}' for c in layers.paths_of(config_path))}{given}\n"
             f"# {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
-            f"<= {budget_rms_tau:g}\n" + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False)
+            f"<= {budget_rms_tau:g}\n"
+            + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False),
         )
         click.echo(f"  -> {out_path}")

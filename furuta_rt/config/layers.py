@@ -128,20 +128,14 @@ def load(config_path: PathLike, overrides: Sequence[str] = ()) -> Config:
         raise owner(blame(e, paths), files, raws) from None
 
 
-def check(config_path: PathLike, overrides: Sequence[str] = ()) -> tuple:
-    """config.checks.check_text for one or more files: (cfg or None, schema
-    errors, findings)."""
-    from furuta_rt.config import checks  # the checks look at the backends
-
-    files = paths_of(config_path)
-    if len(files) == 1:
-        return checks.check_text(read_text(files[0]), overrides, files[0])
-    try:
-        raw, raws = merged_raw(files)
-    except ConfigError as e:
-        return None, [e], []
-    cfg, errors, found = checks.check_raw(raw, overrides, " + ".join(files))
-    return cfg, [owner(e, files, raws) for e in errors], found
-
-
-__all__ = ["Layers", "paths_of", "click_callback", "merge", "load", "check", "override_paths"]
+__all__ = [
+    "Layers",
+    "paths_of",
+    "click_callback",
+    "merge",
+    "load",
+    "override_paths",
+    "merged_raw",
+    "owner",
+    "read_text",
+]

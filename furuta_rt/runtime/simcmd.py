@@ -1,9 +1,10 @@
 """The simulated rig's commands (``furuta-rt sim``): push it, place it in a
 state, hold joints and release them (a hand on the rig), stall the RT
-thread's next read (a stuck driver).  Checked here; carried out by the C
-sim backend (``backend.kind: sim``) or by the simulated Sensoray board
-(``backend.kind: s626`` with ``backend.s626.library: simulated``), whose
-state file the daemon's backend reads through comedi.
+thread's next read (a stuck driver).  Checked here; carried out by the
+simulated rig its backend unit offers (hw/backends.py ``sim_rig``): the C sim
+backend (``backend.kind: sim``) or the simulated Sensoray board
+(``backend.kind: s626`` with ``backend.s626.library: simulated``), whose state
+file the daemon's backend reads through comedi.
 """
 
 from __future__ import annotations
@@ -12,25 +13,14 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from furuta_rt.core import Backend, SimBackend
+from furuta_rt.core import Backend
+from furuta_rt.hw import backends
 from furuta_rt.runtime.errors import SupervisorError
 
 NOT_SIMULATED = (
     "sim commands need a simulated rig: backend.kind: sim, or backend.kind: s626 "
     "with backend.s626.library: simulated (the simulated board)"
 )
-
-
-def _board(cfg: Optional[Dict[str, Any]]) -> Any:
-    """The simulated board of ``cfg``, or None when it has none."""
-    if cfg is None:
-        return None
-    b = cfg["backend"]
-    if b["kind"] != "s626" or b["s626"]["library"] != "simulated":
-        return None
-    from furuta_rt.hw import simboard
-
-    return simboard.SimBoard(simboard.state_path_for(b["s626"]["device"]))
 
 
 def _hold_q(hold: Any) -> list:
@@ -51,7 +41,7 @@ def _hold_q(hold: Any) -> list:
 
 
 def apply(
-    be: Backend,
+    be: Optional[Backend],
     cfg: Optional[Dict[str, Any]] = None,
     *,
     disturb: Optional[Sequence[float]] = None,
@@ -62,19 +52,21 @@ def apply(
     release: bool = False,
 ) -> Dict[str, Any]:
     """What was done, as {"state": ..., "hold": ..., "release": ...,
-    "stall_s": ..., "disturb": ...}; ``cfg`` finds the simulated board."""
-    board = None if isinstance(be, SimBackend) else _board(cfg)
-    if not isinstance(be, SimBackend) and board is None:
+    "stall_s": ..., "disturb": ...}; the backend unit of ``cfg`` says which
+    simulated rig takes them (``be``: the open backend, None without a daemon)."""
+    rig = None if cfg is None else backends.sim_rig(cfg, be)
+    if rig is None:
         raise SupervisorError(NOT_SIMULATED)
     try:
-        return _apply(be, board, disturb, for_s, state, stall_s, hold, release)
+        return _apply(rig, disturb, for_s, state, stall_s, hold, release)
+    except ValueError as e:  # a verb this rig cannot do, said by its unit
+        raise SupervisorError(str(e)) from None
     except OSError as e:  # the board's state file (SimboardError)
         raise SupervisorError(f"the simulated board did not take it: {e}") from None
 
 
 def _apply(
-    be: Any,
-    board: Any,
+    rig: backends.SimRig,
     disturb: Optional[Sequence[float]],
     for_s: float,
     state: Optional[Sequence[float]],
@@ -87,34 +79,20 @@ def _apply(
         x = [float(v) for v in state]
         if len(x) != 4 or not all(np.isfinite(x)):
             raise SupervisorError("state must be 4 finite numbers [q1, q2, dq1, dq2]")
-        if board is not None:
-            board.set_plant_state(x)
-        else:
-            be.state = x
+        rig.place(x)
         out["state"] = x
     if release:
-        if board is not None:
-            board.release()
-        else:
-            be.hold()
+        rig.release()
         out["release"] = True
     if hold is not None:
         q = _hold_q(hold)
-        if board is not None:
-            board.hold(q[0], q[1])
-        else:
-            be.hold(q[0], q[1])
+        rig.hold(q[0], q[1])
         out["hold"] = q
     if stall_s is not None:
-        if board is not None:
-            raise SupervisorError(
-                "stall is for backend.kind: sim; the simulated board fails the way a "
-                "board does (furuta_rt.hw.simboard: inject_insn_fail, inject_vanish)"
-            )
         st = float(stall_s)
         if not (0 < st <= 60):
             raise SupervisorError("stall_s must be 0 < stall_s <= 60 s")
-        be.stall(st)
+        rig.stall(st)
         out["stall_s"] = st
     if disturb is not None:
         d = [float(v) for v in disturb]
@@ -122,11 +100,26 @@ def _apply(
             raise SupervisorError(
                 "disturb must be [tau_arm, tau_pend] in N·m and 0 < for_s <= 10 s"
             )
-        if board is not None:
-            if max(abs(v) for v in d) > 10:
-                raise SupervisorError("disturb on the simulated board: |tau| <= 10 N·m")
-            board.push(d[0], d[1], for_s)
-        else:
-            be.disturb(*d)
+        rig.push(d[0], d[1], float(for_s))
         out["disturb"] = d
     return out
+
+
+def request_error(req: Dict[str, Any]) -> Optional[str]:
+    """A ``sim`` request's fields of the wrong type, as the error to send
+    back (None if they are usable): never Python's own text ("'int' object
+    is not iterable")."""
+
+    def num(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    for key, n, what in (("disturb", 2, "[tau_arm, tau_pend] in N·m"),
+                         ("state", 4, "[q1, q2, dq1, dq2] in rad and rad/s")):  # fmt: skip
+        v = req.get(key)
+        if v is not None and not (isinstance(v, list) and len(v) == n and all(map(num, v))):
+            return f'malformed request: "{key}" must be a list of {n} numbers, {what}'
+    for key in ("for_s", "stall_s"):
+        v = req.get(key)
+        if v is not None and not num(v):
+            return f'malformed request: "{key}" must be a number of seconds'
+    return None

@@ -39,14 +39,15 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from furuta_rt import params
-from furuta_rt.core import CoreError, Loop, Ring, SimBackend, lib, records, trip_name
+from furuta_rt.core import CoreError, Loop, Ring, lib, records, trip_name
+from furuta_rt.engine import experiment, logs
 from furuta_rt.hw import backends
-from furuta_rt.runtime import changes, dirs, logs, simcmd, status
+from furuta_rt.hw.sim import SimBackend
+from furuta_rt.runtime import changes, dirs, simcmd, status
 from furuta_rt.runtime.drain import LogThread
 from furuta_rt.runtime.errors import OutputUnknown, SupervisorError
 from furuta_rt.runtime.realtime import StatusLine, loop_summary
 from furuta_rt.runtime.realtime import start as start_rt
-from furuta_rt.study import experiment
 
 Config = Dict[str, Any]
 
@@ -288,10 +289,7 @@ class Supervisor:
             raise SupervisorError("nothing to set: give KEY.PATH=VALUE")
         assert self.loop is not None
         if self._staged is not None or self.loop.pending:
-            raise SupervisorError(
-                "the previous change is not applied yet (a change of the "
-                "reference waits for a running blend to end); retry"
-            )
+            raise SupervisorError(changes.pending_message(self._staged))
         new, changed, old = changes.prepare(
             self.cfg, assignments, engaged=self.state == State.ENGAGED or self._engage_requested
         )

@@ -14,7 +14,7 @@ from conftest import CONFIGS, ROOT, cli_env
 from hw.test_calibrate import run
 
 from furuta_rt import config
-from furuta_rt.config import checks
+from furuta_rt.engine import checks
 from furuta_rt.hw import calibrate
 
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"

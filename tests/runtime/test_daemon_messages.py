@@ -75,7 +75,7 @@ def test_daemon_disarm_and_log_summary_with_a_let_down(tmp_path):
 
 
 def test_no_indexes_of_a_simulated_board_run_are_not_said_true():
-    from furuta_rt.study import experiment
+    from furuta_rt.engine import experiment
 
     rec = logstudy.controlled(_segment(1000, 0))  # q1 NaN: the hardware path
     ix = experiment.safe_indexes(rec, 5.0, 8.0)

@@ -15,10 +15,11 @@ import yaml
 from conftest import CONFIGS
 from daemonhelp import BASE, Daemon, Notify
 
-from furuta_rt import config, core, params
+from furuta_rt import config
 from furuta_rt.config import layers
 from furuta_rt.config.layers import read_raw
-from furuta_rt.hw import simboard
+from furuta_rt.hw import plant, simboard
+from furuta_rt.hw.sim import SimBackend
 from furuta_rt.runtime import simcmd
 from furuta_rt.runtime.errors import SupervisorError
 
@@ -35,7 +36,7 @@ def board() -> simboard.SimBoard:
 
 def test_hold_and_release_on_the_sim_backend():
     cfg = config.load_config(CONFIGS / "paper" / "fl-fast.yaml")
-    be = core.SimBackend(params.plant_params(cfg), 1e-3)
+    be = SimBackend(plant.plant_params(cfg), 1e-3)
     be.state = [0.0, 0.3, 0.0, 0.0]
     be.read()
     simcmd.apply(be, cfg, hold=[None, 0.3])
@@ -56,7 +57,7 @@ def test_a_real_board_has_no_sim_verbs():
 
 def test_bad_holds_are_refused():
     cfg = config.load_config(CONFIGS / "paper" / "fl-fast.yaml")
-    be = core.SimBackend(params.plant_params(cfg), 1e-3)
+    be = SimBackend(plant.plant_params(cfg), 1e-3)
     for bad in ([None, None], [0.0], [math.nan, 0.0], ["a", 0.0], 3):
         with pytest.raises(SupervisorError, match="hold"):
             simcmd.apply(be, cfg, hold=bad)
