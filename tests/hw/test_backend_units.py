@@ -78,3 +78,28 @@ def test_the_async_mailbox_gives_the_latest_sample_and_the_posted_torque():
     lib.fr_aio_post_tau(m, 0.5)
     assert lib.fr_aio_take_tau(m, seen, tau) == 1 and tau[0] == 0.5
     assert lib.fr_aio_take_tau(m, seen, tau) == 0
+
+
+def test_each_kind_says_which_simulated_rig_takes_the_sim_verbs():
+    """The sim verbs go to the unit's rig: the C plant only while a daemon
+    holds it open, the simulated board with or without a daemon (its state
+    file outlives processes), a real board never."""
+    from furuta_rt.hw import plant
+    from furuta_rt.hw.sim import SimBackend
+
+    sim = config.load_config(CONFIGS / "paper" / "fl-fast.yaml", [])
+    assert backends.sim_rig(sim) is None
+    be = SimBackend(plant.plant_params(sim), sim["loop"]["period_s"])
+    rig = backends.sim_rig(sim, be)
+    assert rig is not None
+    rig.place([0.1, 0.2, 0.0, 0.0])  # taken at the backend's next read
+    be.read()
+    assert list(be.state) == [0.1, 0.2, 0.0, 0.0]
+    board = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml", [])
+    assert backends.sim_rig(board) is not None
+    with pytest.raises(ValueError, match="stall is for backend.kind: sim"):
+        backends.sim_rig(board).stall(1.0)  # type: ignore[union-attr]
+    real = config.load_config(
+        CONFIGS / "rig" / "s626-simulated.yaml", ["backend.s626.library=libcomedi.so.0"]
+    )
+    assert backends.sim_rig(real, be) is None
