@@ -38,6 +38,13 @@ int fr_ctrl_check(const fr_ctrl_params *c)
                        c->armpd.kp >= 0.0 && c->armpd.kd >= 0.0
                    ? FR_OK
                    : FR_EINVAL;
+    case FR_CTRL_LQR:
+        return all_finite(c->lqr.K, 4) && all_finite(c->lqr.ff, 3) &&
+                       all_finite(c->lqr.xr, 2)
+                   ? FR_OK
+                   : FR_EINVAL;
+    case FR_CTRL_MPC:
+        return fr_mpc_check(&c->mpc);
     default:
         return FR_EINVAL;
     }
@@ -52,6 +59,7 @@ void fr_ctrl_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T)
 {
     (void)c;
     fr_pid_reset(&s->pid, T);
+    fr_mpc_reset(&s->mpc);
 }
 
 double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
@@ -67,6 +75,10 @@ double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
         return fr_ot_step(p, &c->ot, in);
     case FR_CTRL_ARMPD:
         return fr_armpd_step(&c->armpd, in);
+    case FR_CTRL_LQR:
+        return fr_lqr_step(p, &c->lqr, in);
+    case FR_CTRL_MPC:
+        return fr_mpc_step(p, &c->mpc, &s->mpc, in);
     default:
         return 0.0;
     }

@@ -218,18 +218,69 @@ typedef struct {
 } fr_armpd_gains;
 double fr_armpd_step(const fr_armpd_gains *g, const fr_ctrl_in *in);   /* RT */
 
+/* the discrete LQR around upright (ctrl_lqr.c): with the reference state
+ * x_ref = (q_d1, xr[0] ddq_d1, dq_d1, xr[1] dq_d1) (the pendulum's lean that
+ * accelerates the arm; zeros: upright) and e = x - x_ref,
+ *   tau = -K e + ff[0] ddq_d1 + ff[1] dq_d1 + ff[2] tanh(beta dq_d1),
+ * K from the discrete Riccati equation, K, xr and ff computed at
+ * configuration (furuta_rt/design/lqr.py), never in the tick.             */
+typedef struct {
+    double K[4];      /* N*m/rad, N*m/rad, N*m*s/rad, N*m*s/rad */
+    double ff[3];     /* kg*m^2, N*m*s/rad, N*m */
+    double xr[2];     /* s^2, s^-1 */
+} fr_lqr_gains;
+double fr_lqr_step(const fr_params *p, const fr_lqr_gains *g,
+                   const fr_ctrl_in *in);                               /* RT */
+
+/* the constrained linear MPC (ctrl_mpc.c): the condensed QP of
+ * furuta_rt/design/mpc.py, min 1/2 v'Hv + v'F e over the horizon's moves
+ * v = u - u_ff with |v_k + u_ff| <= tau_max_nm, by accelerated projected
+ * gradient (step 1/L, constant momentum), warm started from the last
+ * tick's sequence shifted by one, at most max_iter iterations; converged
+ * when the largest move of an iteration is <= tol (N*m).  Not converged
+ * within the budget: the LQR law of lqr (the same Q, R), clamped to
+ * +-tau_max_nm, for that tick (counted).  Never outside +-tau_max_nm.    */
+#define FR_MPC_MAX_N 50
+typedef struct {
+    int horizon;          /* N, 1..FR_MPC_MAX_N */
+    int max_iter;         /* the iteration budget per tick, >= 1 */
+    double tol;           /* N*m, > 0 */
+    double tau_max_nm;    /* the torque bound, > 0 */
+    double step;          /* 1/L, L = the largest eigenvalue of H */
+    double momentum;      /* in [0, 1) */
+    fr_lqr_gains lqr;     /* the fall-back law and the feedforward */
+    double H[2500];       /* N x N, row-major (FR_MPC_MAX_N^2 slots) */
+    double F[200];        /* N x 4, row-major (FR_MPC_MAX_N * 4 slots) */
+} fr_mpc_params;
+typedef struct {
+    double u[50];         /* the last solution, torques (N*m) */
+    int primed;           /* 1 once u holds a solution */
+    uint32_t iters;       /* iterations of the last solve */
+    int64_t solve_ns;     /* its time (CLOCK_MONOTONIC) */
+    int fell_back;        /* 1: the last tick took the LQR law */
+    uint64_t fallbacks;   /* ticks that fell back, since the loop was made */
+} fr_mpc_state;
+int fr_mpc_check(const fr_mpc_params *m);                             /* any */
+void fr_mpc_reset(fr_mpc_state *s);                                    /* RT */
+double fr_mpc_step(const fr_params *p, const fr_mpc_params *m,
+                   fr_mpc_state *s, const fr_ctrl_in *in);              /* RT */
+
 /* The controller selected by name (kind) from the config.                 */
 #define FR_CTRL_NONE 0     /* zero torque */
 #define FR_CTRL_FL 1
 #define FR_CTRL_PID 2
 #define FR_CTRL_OT 3
 #define FR_CTRL_ARMPD 4    /* arm PD, pendulum hanging (a "hanging" kind) */
+#define FR_CTRL_LQR 5      /* the discrete LQR (LQG with velocity.method kalman) */
+#define FR_CTRL_MPC 6      /* the constrained linear MPC */
 typedef struct {
     int kind;
     fr_fl_gains fl;
     fr_pid_gains pid;
     fr_ot_gains ot;
     fr_armpd_gains armpd;
+    fr_lqr_gains lqr;
+    fr_mpc_params mpc;
 } fr_ctrl_params;
 /* 1 for the kinds that run with the pendulum hanging (FR_CTRL_ARMPD): the
  * tick skips the q2 limit for them (it guards the upright controllers'
@@ -237,6 +288,7 @@ typedef struct {
 int fr_ctrl_hanging(int kind);
 typedef struct {
     fr_pid_state pid;
+    fr_mpc_state mpc;
 } fr_ctrl_state;
 int fr_ctrl_check(const fr_ctrl_params *c);                          /* any */
 void fr_ctrl_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T); /* RT */
@@ -368,6 +420,10 @@ typedef struct {
     uint32_t trip_cause;         /* FR_TRIP_* latched, 0 if none */
     uint32_t flags;              /* FR_RECF_* */
     uint32_t overruns;           /* cumulative skipped periods */
+    int64_t solve_ns;            /* the MPC's solve time this tick, 0 otherwise */
+    uint32_t solve_iters;        /* and its iterations */
+    uint32_t solve_fallbacks;    /* MPC ticks that fell back to the LQR law,
+                                    cumulative since the loop was made */
 } fr_record;
 
 #define FR_RECF_CLAMPED 1        /* tau_cmd was clamped to tau_max */
@@ -381,6 +437,7 @@ typedef struct {
 #define FR_RECF_RESTED 256       /* the let-down ended here: zero torque, DISARMED */
 #define FR_RECF_OUTPUT_UNKNOWN 512 /* the write AND the safe-off failed: what the
                                       output holds is unknown (tau is NaN) */
+#define FR_RECF_FALLBACK 1024    /* the MPC's budget ran out: the LQR law ran */
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */

@@ -348,10 +348,18 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 
     /* 5. controller, or the swing-up law */
     double y = NAN, tau_cmd = 0.0;
+    int64_t solve_ns = 0;
+    uint32_t solve_iters = 0;
     if (armed && L->mode == FR_MODE_CONTROL) {
         fr_ctrl_in in = {{q_c[0], q_c[1]}, {dq[0], dq[1]}, r.qd1, r.dqd1,
                          r.ddqd1, (double)periods * L->p.period_s};
         tau_cmd = fr_ctrl_step(&L->p.model, &L->p.ctrl, &L->cs, &in, &y);
+        if (L->p.ctrl.kind == FR_CTRL_MPC) {
+            solve_ns = L->cs.mpc.solve_ns;
+            solve_iters = L->cs.mpc.iters;
+            if (L->cs.mpc.fell_back)
+                L->events |= FR_RECF_FALLBACK;
+        }
     } else if (armed) {
         int letdown = L->mode == FR_MODE_LETDOWN;
         double v;
@@ -481,6 +489,9 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | L->events |
                  (L->out_unknown ? (uint32_t)FR_RECF_OUTPUT_UNKNOWN : 0u);
     rec->overruns = (uint32_t)L->n_overruns;
+    rec->solve_ns = solve_ns;
+    rec->solve_iters = solve_iters;
+    rec->solve_fallbacks = (uint32_t)L->cs.mpc.fallbacks;
 }
 
 static void hist_add(uint64_t *hist, int64_t ns)

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, Mapping, Optional, Sequence
 
 from furuta_rt.core import lib
+from furuta_rt.design import kinds as design_kinds
 from furuta_rt.study import analysis, tuning
 
 Config = Mapping[str, Any]
@@ -50,6 +51,9 @@ class ControllerKind:
     #: the tuning checks of `check`: (config, theta1..9) -> JSON-able dict with verdicts
     checks: Callable[[Config, Sequence[float]], Dict[str, Any]]
     runtime_settable: bool = True  #: controller.<name>.* may change while running
+    #: fills from the whole config instead of ``fill`` (a design from the model
+    #: and the period: lqr, mpc); run at configuration and at every runtime set
+    fill_config: Optional[Callable[[Any, Config], None]] = None
 
     @property
     def hanging(self) -> bool:
@@ -186,8 +190,40 @@ NONE = ControllerKind(
     checks=tuning.none_checks,
 )
 
+def _keys(specs: Mapping[str, Any]) -> Dict[str, Key]:
+    return {k: Key(kind, default, doc, bounds) for k, (kind, default, doc, bounds) in specs.items()}
+
+
+LQR = ControllerKind(
+    name="lqr",
+    c_kind=lib.FR_CTRL_LQR,
+    label="discrete LQR around upright (furuta_rt/design/lqr.py)",
+    symbol="LQR",
+    keys=_keys(design_kinds.LQR_KEYS),
+    fill=_fill_none,
+    singular=_never,
+    singular_what="",
+    checks=design_kinds.lqr_checks,
+    fill_config=design_kinds.fill_lqr,
+)
+
+MPC = ControllerKind(
+    name="mpc",
+    c_kind=lib.FR_CTRL_MPC,
+    label="constrained linear MPC (furuta_rt/design/mpc.py)",
+    symbol="MPC",
+    keys=_keys(design_kinds.MPC_KEYS),
+    fill=_fill_none,
+    singular=_never,
+    singular_what="",
+    checks=design_kinds.mpc_checks,
+    fill_config=design_kinds.fill_mpc,
+)
+
 #: every controller kind, by its config name
-REGISTRY: Dict[str, ControllerKind] = {k.name: k for k in (FL, PID, OT, ARMPD, NONE)}
+REGISTRY: Dict[str, ControllerKind] = {
+    k.name: k for k in (FL, PID, OT, ARMPD, NONE, LQR, MPC)
+}
 #: the paper's three controllers, in the order of its tables
 PAPER_KINDS = ("pid", "ot", "fl")
 
@@ -202,7 +238,9 @@ def fill(ctrl: Any, cfg: Config) -> None:
     c = cfg["controller"]
     ctrl.kind = REGISTRY[c["kind"]].c_kind
     for k in REGISTRY.values():
-        if k.keys:
+        if k.fill_config is not None:
+            k.fill_config(ctrl, cfg)
+        elif k.keys:
             k.fill(ctrl, c[k.name])
 
 

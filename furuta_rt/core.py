@@ -90,6 +90,9 @@ def _record_dtype() -> np.dtype:
         "trip_cause": "u4",
         "flags": "u4",
         "overruns": "u4",
+        "solve_ns": "i8",
+        "solve_iters": "u4",
+        "solve_fallbacks": "u4",
     }
     ctype = ffi.typeof("fr_record")
     declared = [name for name, _ in ctype.fields]

@@ -23,6 +23,7 @@ from furuta_rt.config import (
     validate,
 )
 from furuta_rt.config.findings import Finding
+from furuta_rt.design import kinds as design_kinds
 from furuta_rt.hw import backends
 from furuta_rt.study import analysis
 
@@ -121,6 +122,7 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
                 f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: arming must happen inside the limits",
             )
         )
+    out.extend(Finding("error", *f) for f in design_kinds.findings(cfg))  # lqr, mpc
     t1, t2 = cfg["experiment"]["window_s"]
     dur = cfg["experiment"]["duration_s"]
     if not (t1 < t2 <= dur + 1e-9):

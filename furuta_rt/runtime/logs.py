@@ -62,6 +62,9 @@ UNITS = {
     "trip_cause": "FR_TRIP_* code",
     "flags": "1 = torque clamped",
     "overruns": "periods",
+    "solve_ns": "ns (the MPC's solve, 0 for other kinds)",
+    "solve_iters": "iterations (the MPC's solve)",
+    "solve_fallbacks": "MPC ticks that fell back to the LQR law (cumulative)",
 }
 
 

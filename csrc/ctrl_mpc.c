@@ -1,0 +1,145 @@
+/* ctrl_mpc.c -- the constrained linear MPC's QP solved in the tick:
+ * accelerated projected gradient on the condensed, box-constrained QP of
+ * furuta_rt/design/mpc.py (the reasons for the method are there), warm
+ * started, with a fixed iteration budget and the LQR law as the fall-back.
+ * Everything on the stack, sized FR_MPC_MAX_N: nothing allocates. */
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L
+#endif
+#include <math.h>
+#include <time.h>
+
+#include "furuta.h"
+
+int fr_mpc_check(const fr_mpc_params *m)
+{
+    if (m->horizon < 1 || m->horizon > FR_MPC_MAX_N || m->max_iter < 1)
+        return FR_EINVAL;
+    if (!(isfinite(m->tol) && m->tol > 0.0) ||
+        !(isfinite(m->tau_max_nm) && m->tau_max_nm > 0.0) ||
+        !(isfinite(m->step) && m->step > 0.0) ||
+        !(isfinite(m->momentum) && m->momentum >= 0.0 && m->momentum < 1.0))
+        return FR_EINVAL;
+    for (int i = 0; i < 4; i++)
+        if (!isfinite(m->lqr.K[i]))
+            return FR_EINVAL;
+    for (int i = 0; i < 3; i++)
+        if (!isfinite(m->lqr.ff[i]))
+            return FR_EINVAL;
+    for (int i = 0; i < 2; i++)
+        if (!isfinite(m->lqr.xr[i]))
+            return FR_EINVAL;
+    int N = m->horizon;
+    for (int i = 0; i < N * N; i++)
+        if (!isfinite(m->H[i]))
+            return FR_EINVAL;
+    for (int i = 0; i < N * 4; i++)
+        if (!isfinite(m->F[i]))
+            return FR_EINVAL;
+    return FR_OK;
+}
+
+void fr_mpc_reset(fr_mpc_state *s)
+{
+    s->primed = 0;
+    s->iters = 0;
+    s->solve_ns = 0;
+    s->fell_back = 0;
+    /* fallbacks counts for the life of the loop */
+}
+
+static inline double clampd(double x, double lo, double hi)
+{
+    return x < lo ? lo : (x > hi ? hi : x);
+}
+
+static int64_t now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
+}
+
+double fr_mpc_step(const fr_params *p, const fr_mpc_params *m,
+                   fr_mpc_state *s, const fr_ctrl_in *in)
+{
+    int64_t t0 = now_ns();
+    const int N = m->horizon;
+    const double *xr = m->lqr.xr;
+    const double e[4] = {in->q[0] - in->qd1, in->q[1] - xr[0] * in->ddqd1,
+                         in->dq[0] - in->dqd1, in->dq[1] - xr[1] * in->dqd1};
+    /* the feedforward: the LQR law's own, at zero error */
+    fr_ctrl_in ref = *in;
+    ref.q[0] = in->qd1;
+    ref.q[1] = xr[0] * in->ddqd1;
+    ref.dq[0] = in->dqd1;
+    ref.dq[1] = xr[1] * in->dqd1;
+    const double uff = fr_lqr_step(p, &m->lqr, &ref);
+    const double tmax = m->tau_max_nm;
+    const double lo = -tmax - uff, hi = tmax - uff;
+
+    double f[FR_MPC_MAX_N], v[FR_MPC_MAX_N], vp[FR_MPC_MAX_N], y[FR_MPC_MAX_N];
+    for (int i = 0; i < N; i++) {
+        const double *Fi = &m->F[i * 4];
+        f[i] = Fi[0] * e[0] + Fi[1] * e[1] + Fi[2] * e[2] + Fi[3] * e[3];
+    }
+    /* warm start: the last sequence shifted by one tick, its last move
+     * repeated; cold: the LQR law's first move held */
+    if (s->primed) {
+        for (int i = 0; i + 1 < N; i++)
+            v[i] = s->u[i + 1] - uff;
+        v[N - 1] = s->u[N - 1] - uff;
+    } else {
+        double u0 = fr_lqr_step(p, &m->lqr, in) - uff;
+        for (int i = 0; i < N; i++)
+            v[i] = u0;
+    }
+    for (int i = 0; i < N; i++) {
+        v[i] = clampd(v[i], lo, hi);
+        vp[i] = v[i];
+    }
+
+    const double a = m->step, b = m->momentum;
+    uint32_t it = 0;
+    int converged = 0;
+    while (it < (uint32_t)m->max_iter) {
+        it++;
+        for (int i = 0; i < N; i++)
+            y[i] = v[i] + b * (v[i] - vp[i]);
+        double moved = 0.0;
+        for (int i = 0; i < N; i++) {
+            const double *Hi = &m->H[i * N];
+            double g = f[i];
+            for (int j = 0; j < N; j++)
+                g += Hi[j] * y[j];
+            double vn = clampd(y[i] - a * g, lo, hi);
+            double d = fabs(vn - y[i]);
+            if (d > moved)
+                moved = d;
+            vp[i] = v[i];
+            v[i] = vn;
+        }
+        if (moved <= m->tol) {
+            converged = 1;
+            break;
+        }
+    }
+
+    double tau;
+    for (int i = 0; i < N; i++)
+        s->u[i] = v[i] + uff;
+    s->primed = 1;
+    if (converged) {
+        tau = s->u[0];
+        s->fell_back = 0;
+    } else {
+        tau = fr_lqr_step(p, &m->lqr, in);
+        s->fell_back = 1;
+        s->fallbacks++;
+    }
+    /* never outside the bound (the sum v + uff may round past it) */
+    tau = clampd(tau, -tmax, tmax);
+    s->iters = it;
+    s->solve_ns = now_ns() - t0;
+    return tau;
+}

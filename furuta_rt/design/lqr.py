@@ -1,0 +1,227 @@
+"""The discrete LQR of the linearisation at upright: K of u = -K (x - x_ref)
++ u_ff, from the discrete algebraic Riccati equation
+
+    P = Ad' P Ad - Ad' P Bd (R + Bd' P Bd)^-1 Bd' P Ad + Q,
+    K = (R + Bd' P Bd)^-1 Bd' P Ad,
+
+solved by the structure-preserving doubling algorithm (Chu, Fan, Lin and
+Wang, "Structure-preserving algorithms for periodic discrete-time algebraic
+Riccati equations", Int. J. Control 77, 2004; quadratic convergence, no
+inverse of Ad needed), in numpy, so that configuring the law needs no scipy.
+The tests hold its closed-loop eigenvalues against python-control's dlqr.
+
+Q: 4 diagonal values or 16 (a 4x4, row-major), in the state order (q1, q2,
+dq1, dq2): 1/rad^2 and s^2/rad^2; R in 1/(N*m)^2.
+
+The reference's feedforward (``feedforward``):
+
+* ``arm``: the torque that drives the arm along q_d1 with the pendulum
+  upright, the first row of eq. (1) at q2 = dq2 = ddq2 = 0: u_ff = theta1
+  ddq_d1 + theta6 dq_d1 + theta8 tanh(beta dq_d1), x_ref = (q_d1, 0, dq_d1,
+  0).  That reference is not a motion of the plant (the arm cannot
+  accelerate with the pendulum held upright), so the feedback fights it.
+* ``sine``: the motion of the linearised plant whose arm follows the sine
+  q_d1 = offset + A sin(w t) exactly (stable inversion at w =
+  reference.omega_rad_s): the pendulum's second row, theta3 ddq1 + theta4
+  ddq2 = theta5 q2 (theta7 neglected), gives the periodic lean q2_ref =
+  a ddq_d1 with a = theta3 / (theta4 w^2 + theta5), so dq2_ref = -a w^2
+  dq_d1, and the first row u_ff = (theta1 - theta3 a w^2) ddq_d1 + theta6
+  dq_d1 + theta8 tanh(beta dq_d1).  Exact for the paper's trajectories;
+  for a constant reference it is the same as ``arm`` (both vanish at rest).
+* ``none``: u = -K (x_ref - x) with x_ref = (q_d1, 0, dq_d1, 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, List, Mapping, Sequence, Tuple
+
+import numpy as np
+
+from furuta_rt.design import linearize as lin
+
+Array = np.ndarray
+
+FEEDFORWARD = {
+    "sine": "the linearised plant's motion that follows the sine reference exactly (stable "
+    "inversion at reference.omega_rad_s)",
+    "arm": "theta1 ddq_d1 + theta6 dq_d1 + theta8 tanh(beta dq_d1): the arm's inverse dynamics "
+    "with the pendulum upright",
+    "none": "no feedforward: u = -K (x - x_ref), x_ref = (q_d1, 0, dq_d1, 0)",
+}
+
+
+class DesignError(ValueError):
+    """A design that cannot be made; ``path`` names the config key to fix."""
+
+    def __init__(self, path: str, value: Any, allowed: str) -> None:
+        self.path, self.value, self.allowed = path, value, allowed
+        super().__init__(f"{path}: got {value!r}; allowed: {allowed}")
+
+
+def weight_matrix(values: Sequence[float], path: str) -> Array:
+    """Q from its config form: 4 diagonal values or 16 (4x4 row-major);
+    DesignError unless finite, symmetric and positive semi-definite."""
+    v = np.asarray([float(x) for x in values], dtype=float)
+    if v.size == 4:
+        Q = np.diag(v)
+    elif v.size == 16:
+        Q = v.reshape(4, 4)
+    else:
+        raise DesignError(
+            path,
+            list(values),
+            "4 diagonal values or 16 (a 4x4 matrix, row-major) in the state order "
+            "(q1, q2, dq1, dq2)",
+        )
+    if not np.all(np.isfinite(Q)):
+        raise DesignError(path, list(values), "finite numbers")
+    if not np.allclose(Q, Q.T, rtol=0, atol=1e-12 * max(1.0, float(np.abs(Q).max()))):
+        raise DesignError(path, list(values), "a symmetric matrix (Q = Q^T)")
+    ev = np.linalg.eigvalsh(Q)
+    if ev.min() < -1e-12 * max(1.0, float(np.abs(ev).max())):
+        raise DesignError(
+            path,
+            list(values),
+            f"a positive semi-definite matrix (its smallest eigenvalue is {ev.min():.4g})",
+        )
+    return Q
+
+
+def dare(A: Array, B: Array, Q: Array, R: Array, tol: float = 1e-13, iters: int = 100) -> Array:
+    """The stabilising solution P of the DARE by doubling; ValueError if it
+    does not converge (not stabilisable or not detectable)."""
+    n = A.shape[0]
+    Ak = A.copy()
+    Gk = B @ np.linalg.solve(R, B.T)
+    Hk = Q.copy()
+    I_ = np.eye(n)
+    for _ in range(iters):
+        W = I_ + Gk @ Hk
+        WA = np.linalg.solve(W, Ak)
+        WG = np.linalg.solve(W, Gk)
+        H_new = Hk + Ak.T @ Hk @ WA
+        Gk = Gk + Ak @ WG @ Ak.T
+        Ak = Ak @ WA
+        if not np.all(np.isfinite(H_new)):
+            break
+        done = np.abs(H_new - Hk).max() <= tol * max(1.0, float(np.abs(H_new).max()))
+        Hk = H_new
+        if done:
+            P = 0.5 * (Hk + Hk.T)
+            return P
+    raise ValueError("the Riccati equation has no stabilising solution (doubling did not converge)")
+
+
+def gain(Ad: Array, Bd: Array, P: Array, R: Array) -> Array:
+    return np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+
+
+@dataclass(frozen=True)
+class Design:
+    K: Array  # 1x4, N*m/rad and N*m*s/rad
+    P: Array  # 4x4, the Riccati solution (the MPC's terminal cost)
+    Q: Array
+    R: Array  # 1x1
+    poles: Array  # eig(Ad - Bd K), discrete
+    lin: lin.Linearization
+    ff: Tuple[float, float, float]  # u_ff = ff0 ddq_d1 + ff1 dq_d1 + ff2 tanh(beta dq_d1)
+    xr: Tuple[float, float]  # q2_ref = xr0 ddq_d1, dq2_ref = xr1 dq_d1
+
+
+def unstable_uncontrollable(Ad: Array, Bd: Array) -> List[complex]:
+    """The eigenvalues of Ad with |z| >= 1 the input cannot move (PBH test)."""
+    out: List[complex] = []
+    n = Ad.shape[0]
+    for z in np.linalg.eigvals(Ad):
+        if abs(z) >= 1.0 - 1e-12:
+            M = np.hstack([Ad - z * np.eye(n), Bd])
+            sv = np.linalg.svd(M, compute_uv=False)
+            if sv[-1] <= 1e-9 * sv[0]:
+                out.append(complex(z))
+    return out
+
+
+def undetectable(Ad: Array, Q: Array) -> List[complex]:
+    """The eigenvalues of Ad with |z| >= 1 the cost Q does not see (PBH test):
+    the Riccati equation has no stabilising solution then."""
+    out: List[complex] = []
+    w, V = np.linalg.eig(Ad)
+    for z, v in zip(w, V.T):
+        if abs(z) >= 1.0 - 1e-12:
+            if np.linalg.norm(Q @ v) <= 1e-12 * max(1.0, float(np.abs(Q).max())):
+                out.append(complex(z))
+    return out
+
+
+Feedforward = Tuple[Tuple[float, float, float], Tuple[float, float]]
+
+
+def feedforward(theta: Sequence[float], kind: str, omega_rad_s: float = 0.0) -> Feedforward:
+    """((ff0, ff1, ff2), (xr0, xr1)) of fr_lqr_gains for ``kind``."""
+    th = [float(t) for t in theta]
+    if kind == "arm":
+        return (th[0], th[5], th[7]), (0.0, 0.0)
+    if kind == "sine":
+        w2 = float(omega_rad_s) ** 2
+        a = th[2] / (th[3] * w2 + th[4])
+        return (th[0] - th[2] * a * w2, th[5], th[7]), (a, -a * w2)
+    if kind == "none":
+        return (0.0, 0.0, 0.0), (0.0, 0.0)
+    raise ValueError(f"feedforward must be one of {sorted(FEEDFORWARD)}, got {kind!r}")
+
+
+def design(
+    linz: lin.Linearization,
+    q: Sequence[float],
+    r: float,
+    feedforward_kind: str = "sine",
+    path: str = "controller.lqr",
+    omega_rad_s: float = 0.0,
+) -> Design:
+    """K and P for Q = ``q`` and R = ``r``; DesignError naming ``path``.q/.r or
+    the model when it cannot be made."""
+    Q = weight_matrix(q, f"{path}.q")
+    if not (np.isfinite(r) and r > 0):
+        raise DesignError(f"{path}.r", r, "a finite number > 0 (the torque's weight, 1/(N*m)^2)")
+    R = np.array([[float(r)]])
+    bad = unstable_uncontrollable(linz.Ad, linz.Bd)
+    if bad:
+        raise DesignError(
+            "model",
+            list(linz.theta),
+            "a model whose linearisation at upright is stabilisable: the eigenvalue(s) "
+            + ", ".join(f"{abs(z):.6g}" for z in bad)
+            + " of Ad cannot be moved by the torque",
+        )
+    blind = undetectable(linz.Ad, Q)
+    if blind:
+        raise DesignError(
+            f"{path}.q",
+            list(q),
+            "weights that see every unstable mode (the pendulum's angle): Q v = 0 for the "
+            "unstable eigenvector(s) of Ad, so no stabilising K minimises the cost",
+        )
+    P = dare(linz.Ad, linz.Bd, Q, R)
+    K = gain(linz.Ad, linz.Bd, P, R)
+    poles = np.linalg.eigvals(linz.Ad - linz.Bd @ K)
+    if not np.all(np.abs(poles) < 1.0):
+        raise DesignError(f"{path}.q", list(q), "weights whose LQR stabilises the model")
+    ff, xr = feedforward(linz.theta, feedforward_kind, omega_rad_s)
+    return Design(K, P, Q, R, poles, linz, ff, xr)
+
+
+def from_section(cfg: Mapping[str, Any], name: str) -> Design:
+    """The design of controller.<name> (lqr or mpc) of a validated config."""
+    s = cfg["controller"][name]
+    linz = lin.from_config(cfg, "upright", s["friction"])
+    ref = cfg["reference"]
+    omega = float(ref["omega_rad_s"]) if ref["shape"] == "sine" else 0.0
+    return design(linz, s["q"], s["r"], s["feedforward"], f"controller.{name}", omega)
+
+
+def fill_gains(g: Any, d: Design) -> None:
+    """Write K and the feedforward into fr_lqr_gains."""
+    g.K = [float(v) for v in d.K.reshape(-1)]
+    g.ff = list(d.ff)
+    g.xr = list(d.xr)

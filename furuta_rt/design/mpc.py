@@ -1,0 +1,103 @@
+"""The constrained linear MPC's QP, condensed at configuration time.
+
+In the error coordinates e = x - x_ref and v = u - u_ff (both held over the
+horizon, the reference's own motion left to the next tick), the prediction
+e_{k+1} = Ad e_k + Bd v_k and the cost
+
+    sum_{k=0}^{N-1} (e_k' Q e_k + v_k' R v_k) + e_N' P e_N,
+
+P the Riccati solution of the same Q and R (so that without active bounds
+the first move is the LQR's), condense into the box-constrained QP
+
+    min_v  1/2 v' H v + v' F e_0,   -tau_max - u_ff <= v_k <= tau_max - u_ff,
+
+with e = Phi e_0 + Gamma v, H = Gamma' Qbar Gamma + Rbar, F = Gamma' Qbar
+Phi (a common factor 2 dropped).  The C core (csrc/ctrl_mpc.c) solves it
+every tick by Nesterov's accelerated projected gradient with the constant
+momentum of a strongly convex objective, (sqrt(L) - sqrt(mu)) / (sqrt(L) +
+sqrt(mu)), step 1/L, L and mu the extreme eigenvalues of H, all of them
+computed here.
+
+Why this solver: the only constraints are bounds on the inputs, so the
+projection is a clamp and each iteration is one N x N matrix-vector product
+(400 multiply-adds at N = 20) with nothing to factor in the tick; the
+Hessian is constant, so the step and the momentum are fixed at
+configuration, the iteration count bounds the tick's worst case
+deterministically, and the warm start (last tick's sequence shifted) leaves
+few iterations to do.  An ADMM solver (OSQP) handles general constraints
+but needs a KKT factorisation and a generated-code toolchain for what a
+clamp does here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from furuta_rt.core import lib
+from furuta_rt.design import lqr
+
+Array = np.ndarray
+MAX_N = int(lib.FR_MPC_MAX_N)
+
+
+@dataclass(frozen=True)
+class Condensed:
+    H: Array  # N x N
+    F: Array  # N x 4
+    L: float  # largest eigenvalue of H
+    mu: float  # smallest
+    design: lqr.Design
+    horizon: int
+
+    @property
+    def step(self) -> float:
+        return 1.0 / self.L
+
+    @property
+    def momentum(self) -> float:
+        a, b = np.sqrt(self.L), np.sqrt(self.mu)
+        return float((a - b) / (a + b))
+
+
+def condense(d: lqr.Design, N: int) -> Condensed:
+    Ad, Bd, Q, R, P = d.lin.Ad, d.lin.Bd, d.Q, d.R, d.P
+    n = Ad.shape[0]
+    Phi = np.zeros((N * n, n))  # rows k = 1..N
+    Gam = np.zeros((N * n, N))
+    Ak = np.eye(n)
+    for k in range(N):
+        Ak = Ad @ Ak
+        Phi[k * n : (k + 1) * n] = Ak
+    for k in range(N):  # e_{k+1} = sum_{j<=k} Ad^{k-j} Bd v_j
+        for j in range(k + 1):
+            Gam[k * n : (k + 1) * n, j] = (np.linalg.matrix_power(Ad, k - j) @ Bd)[:, 0]
+    Qbar = np.zeros((N * n, N * n))
+    for k in range(N):
+        Qbar[k * n : (k + 1) * n, k * n : (k + 1) * n] = P if k == N - 1 else Q
+    H = Gam.T @ Qbar @ Gam + float(R[0, 0]) * np.eye(N)
+    H = 0.5 * (H + H.T)
+    F = Gam.T @ Qbar @ Phi
+    ev = np.linalg.eigvalsh(H)
+    return Condensed(H, F, float(ev[-1]), float(ev[0]), d, N)
+
+
+def from_config(cfg: Mapping[str, Any]) -> Condensed:
+    s = cfg["controller"]["mpc"]
+    return condense(lqr.from_section(cfg, "mpc"), int(s["horizon"]))
+
+
+def fill(m: Any, c: Condensed, s: Mapping[str, Any]) -> None:
+    """Write the condensed QP into fr_mpc_params."""
+    N = c.horizon
+    m.horizon = N
+    m.max_iter = int(s["max_iter"])
+    m.tol = float(s["tol_nm"])
+    m.tau_max_nm = float(s["tau_max_nm"])
+    m.step = c.step
+    m.momentum = c.momentum
+    m.H[0 : N * N] = [float(v) for v in c.H.reshape(-1)]
+    m.F[0 : N * 4] = [float(v) for v in c.F.reshape(-1)]
+    lqr.fill_gains(m.lqr, c.design)
