@@ -13,6 +13,7 @@ from furuta_rt.cli import (
     common,
     configcmd,
     control,
+    designcmd,
     logs,
     run,
     scope,
@@ -47,9 +48,11 @@ for _cmd in (
     scope.scope,
     sweep.sweep,
     sweep.tune,
+    designcmd.model,
 ):
     main.add_command(_cmd)
 check.hw.add_command(commission.calibrate)
+analysis.design.add_command(designcmd.design_lqr)
 
 
 def entry() -> None:

@@ -231,8 +231,17 @@ def linearize(
     Ad, Bd = zoh(A, B, period_s)
     x0 = np.array([0.0, OPERATING_POINTS[at], 0.0, 0.0])
     return Linearization(
-        A, B, Ad, Bd, x0, float(period_s), tuple(float(t) for t in theta), float(beta), at,
-        friction, diff,
+        A,
+        B,
+        Ad,
+        Bd,
+        x0,
+        float(period_s),
+        tuple(float(t) for t in theta),
+        float(beta),
+        at,
+        friction,
+        diff,
     )
 
 

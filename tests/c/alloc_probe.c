@@ -2,7 +2,10 @@
  * ticks) and on the real-time thread (>= 10 000 ticks at 200 us) while the
  * malloc_count shim is armed, and prints what it counted as JSON.
  * `alloc_probe kalman`: with the Kalman velocity estimate (the plant model,
- * switched to the constant-acceleration model half-way through free-run). */
+ * switched to the constant-acceleration model half-way through free-run).
+ * `alloc_probe mpc FILE_1MS FILE_200US`: with the MPC controller, its
+ * fr_ctrl_params read from the files (furuta_rt/design/mpc.py wrote them
+ * for the two periods), the warm start, the solve and the fall-back. */
 #ifndef _GNU_SOURCE
 #define _GNU_SOURCE
 #endif
@@ -18,6 +21,16 @@ static void (*shim_arm)(int);
 static unsigned long (*shim_count)(void);
 static void (*shim_reset)(void);
 static int kalman; /* 1: velocity.method kalman */
+static fr_ctrl_params mpc_ctrl[2]; /* [1 ms, 200 us] */
+static int mpc;                    /* 1: controller.kind mpc */
+
+static void read_ctrl(const char *path, fr_ctrl_params *c)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f || fread(c, sizeof *c, 1, f) != 1)
+        exit(6);
+    fclose(f);
+}
 
 static void kalman_params(fr_vel_params *v, int model)
 {
@@ -46,6 +59,8 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
     lp->period_s = period;
     lp->ctrl.kind = FR_CTRL_FL;
     lp->ctrl.fl = (fr_fl_gains){2.0, 6.0, 8.0};
+    if (mpc)
+        lp->ctrl = mpc_ctrl[period < 5e-4 ? 1 : 0];
     lp->vel.method = FR_VEL_DIFFERENCE;
     if (kalman)
         kalman_params(&lp->vel, FR_KMODEL_PLANT);
@@ -135,6 +150,8 @@ static unsigned long freerun_swing_up(uint32_t *flags)
     return n;
 }
 
+static uint32_t last_iters; /* the MPC's iterations in free-run's last tick */
+
 static unsigned long freerun(int hanging)
 {
     fr_backend *b;
@@ -157,6 +174,10 @@ static unsigned long freerun(int hanging)
     unsigned long n = shim_count();
     if (fr_loop_ticks(L) != 20000 || fr_loop_state(L) != FR_STATE_ENGAGED)
         exit(3);
+    fr_record last;
+    fr_loop_last_record(L, &last);
+    if (!hanging)
+        last_iters = last.solve_iters;
     fr_loop_free(L);
     fr_ring_close(r);
     fr_backend_close(b);
@@ -194,6 +215,11 @@ static unsigned long realtime(int swing_up, uint64_t *ticks)
 int main(int argc, char **argv)
 {
     kalman = argc > 1 && strcmp(argv[1], "kalman") == 0;
+    mpc = argc > 3 && strcmp(argv[1], "mpc") == 0;
+    if (mpc) {
+        read_ctrl(argv[2], &mpc_ctrl[0]);
+        read_ctrl(argv[3], &mpc_ctrl[1]);
+    }
     shim_arm = (void (*)(int))dlsym(RTLD_DEFAULT, "shim_arm");
     shim_count = (unsigned long (*)(void))dlsym(RTLD_DEFAULT, "shim_count");
     shim_reset = (void (*)(void))dlsym(RTLD_DEFAULT, "shim_reset");
@@ -219,8 +245,9 @@ int main(int argc, char **argv)
     printf("{\"control_allocs\": %lu, \"freerun_allocs\": %lu, \"freerun_ticks\": 20000, "
            "\"armpd_allocs\": %lu, \"rt_allocs\": %lu, \"rt_ticks\": %llu, \"kalman\": %d, "
            "\"swing_up_freerun_allocs\": %lu, \"swing_up_flags\": %u, "
-           "\"swing_up_rt_allocs\": %lu, \"swing_up_rt_ticks\": %llu}\n",
+           "\"swing_up_rt_allocs\": %lu, \"swing_up_rt_ticks\": %llu, \"mpc\": %d, "
+           "\"last_solve_iters\": %u}\n",
            control, fr, hang, rt, (unsigned long long)ticks, kalman, su_fr, (unsigned)su_flags,
-           su_rt, (unsigned long long)su_ticks);
+           su_rt, (unsigned long long)su_ticks, mpc, (unsigned)last_iters);
     return 0;
 }
