@@ -190,6 +190,7 @@ NONE = ControllerKind(
     checks=tuning.none_checks,
 )
 
+
 def _keys(specs: Mapping[str, Any]) -> Dict[str, Key]:
     return {k: Key(kind, default, doc, bounds) for k, (kind, default, doc, bounds) in specs.items()}
 
@@ -221,9 +222,7 @@ MPC = ControllerKind(
 )
 
 #: every controller kind, by its config name
-REGISTRY: Dict[str, ControllerKind] = {
-    k.name: k for k in (FL, PID, OT, ARMPD, NONE, LQR, MPC)
-}
+REGISTRY: Dict[str, ControllerKind] = {k.name: k for k in (FL, PID, OT, ARMPD, NONE, LQR, MPC)}
 #: the paper's three controllers, in the order of its tables
 PAPER_KINDS = ("pid", "ot", "fl")
 

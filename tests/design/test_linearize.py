@@ -57,8 +57,19 @@ def test_cli_formats(tmp_path):
     r = CliRunner()
     for fmt, name in (("json", "l.json"), ("mat", "l.mat"), ("python-control", "l.py")):
         res = r.invoke(
-            main, ["model", "linearize", "--config", cfg, "--format", fmt, "--out",
-                   str(tmp_path / name), "--set", "loop.period_s=0.002"],
+            main,
+            [
+                "model",
+                "linearize",
+                "--config",
+                cfg,
+                "--format",
+                fmt,
+                "--out",
+                str(tmp_path / name),
+                "--set",
+                "loop.period_s=0.002",
+            ],
         )
         assert res.exit_code == 0, res.output
     d = json.loads((tmp_path / "l.json").read_text())
@@ -73,8 +84,19 @@ def test_cli_formats(tmp_path):
     assert isinstance(ns["sys_d"], control.StateSpace) and ns["sys_d"].dt == 0.002
     assert np.abs(np.asarray(ns["sys_c"].A) - np.array(d["A"])).max() == 0.0
     # hanging: the operating point says so
-    res = r.invoke(main, ["model", "linearize", "--config", cfg, "--at", "hanging", "--out",
-                          str(tmp_path / "h.json")])
+    res = r.invoke(
+        main,
+        [
+            "model",
+            "linearize",
+            "--config",
+            cfg,
+            "--at",
+            "hanging",
+            "--out",
+            str(tmp_path / "h.json"),
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / "h.json").read_text())["x0"][1] == pytest.approx(math.pi)
 
@@ -82,6 +104,15 @@ def test_cli_formats(tmp_path):
 def test_cli_refuses_to_overwrite(tmp_path):
     out = tmp_path / "l.json"
     out.write_text("keep")
-    res = CliRunner().invoke(main, ["model", "linearize", "--config",
-                                    str(CONFIGS / "paper" / "fl-fast.yaml"), "--out", str(out)])
+    res = CliRunner().invoke(
+        main,
+        [
+            "model",
+            "linearize",
+            "--config",
+            str(CONFIGS / "paper" / "fl-fast.yaml"),
+            "--out",
+            str(out),
+        ],
+    )
     assert res.exit_code == 2 and "--force" in res.output and out.read_text() == "keep"
