@@ -1,0 +1,163 @@
+"""The mpc kind: the C solve against the exact QP solution (scipy's BVLS on
+a QP built independently), the same first move as the LQR law where no
+bound is active, the bound held on every tick of every run here, the
+budget's fall-back counted and flagged, the solve's time and iterations in
+the record, the bound's config errors, and no allocation on the tick path
+(the probe of tests/c with the MPC)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import CONFIGS
+
+from furuta_rt import config, params
+from furuta_rt.cli import main
+from furuta_rt.config import checks
+from furuta_rt.core import ffi, lib
+from furuta_rt.design import mpc
+from furuta_rt.study import experiment
+from oracle import npref_design as ref
+
+MPC_FAST = str(CONFIGS / "design" / "mpc-fast.yaml")
+
+
+def load(sets=()):
+    cfg = config.load_config(MPC_FAST, list(sets))
+    checks.require_valid(cfg)
+    return cfg
+
+
+def run(cfg):
+    """A free-run, with the MPC's bound checked on every tick."""
+    r = experiment.free_run(cfg)
+    rec = r.records
+    tmax = cfg["controller"]["mpc"]["tau_max_nm"]
+    assert np.all(np.abs(rec["tau_cmd"]) <= tmax), np.abs(rec["tau_cmd"]).max()
+    return r
+
+
+def solve(cfg, x, ref_in, primed=None):
+    lp = params.loop_params(cfg)
+    st = ffi.new("fr_ctrl_state *")
+    lib.fr_ctrl_reset(ffi.addressof(lp.ctrl), st, cfg["loop"]["period_s"])
+    y = ffi.new("double *")
+    inp = ffi.new("fr_ctrl_in *", [list(x[:2]), list(x[2:]), *ref_in, 0.0])
+    tau = lib.fr_ctrl_step(ffi.addressof(lp.model), ffi.addressof(lp.ctrl), st, inp, y)
+    return tau, st, lp
+
+
+@pytest.mark.parametrize("N", [1, 5, 20])
+def test_first_move_is_the_qps_exact_solution(rng, N):
+    cfg = load([f"controller.mpc.horizon={N}", "controller.mpc.max_iter=100000",
+                "controller.mpc.tol_nm=1e-13", "controller.mpc.tau_max_nm=0.5"])
+    c = mpc.from_config(cfg)
+    d = c.design
+    Q, R = np.diag(cfg["controller"]["mpc"]["q"]), np.array([[cfg["controller"]["mpc"]["r"]]])
+    active = 0
+    for _ in range(25):
+        x = np.concatenate([rng.uniform(-0.3, 0.3, 2), rng.uniform(-2, 2, 2)])
+        qd1, dqd1, ddqd1 = rng.uniform(-1, 1), rng.uniform(-2, 2), rng.uniform(-5, 5)
+        tau, st, lp = solve(cfg, x, (qd1, dqd1, ddqd1))
+        assert st.mpc.fell_back == 0 and st.mpc.iters >= 1
+        uff = d.ff[0] * ddqd1 + d.ff[1] * dqd1 + d.ff[2] * np.tanh(100.0 * dqd1)
+        e0 = x - np.array([qd1, d.xr[0] * ddqd1, dqd1, d.xr[1] * dqd1])
+        v = ref.mpc_first_move(d.lin.Ad, d.lin.Bd, Q, R, N, e0, -0.5 - uff, 0.5 - uff)
+        assert tau == pytest.approx(v[0] + uff, abs=1e-6)
+        got = np.array([st.mpc.u[i] for i in range(N)])
+        assert np.abs(got - (v + uff)).max() < 1e-5
+        active += np.any(np.abs(v + uff) >= 0.5 - 1e-9)
+        assert abs(tau) <= 0.5
+    assert active >= 10  # the bounds were active in most of them
+
+
+def test_unbounded_first_move_is_the_lqr_law(rng):
+    cfg = load(["controller.mpc.tau_max_nm=100", "controller.mpc.tol_nm=1e-12",
+                "controller.mpc.max_iter=100000", "safety.tau_max_nm=100"])
+    for _ in range(10):
+        x = np.concatenate([rng.uniform(-0.1, 0.1, 2), rng.uniform(-0.5, 0.5, 2)])
+        tau, st, lp = solve(cfg, x, (0.2, 0.5, -1.0))
+        inp = ffi.new("fr_ctrl_in *", [list(x[:2]), list(x[2:]), 0.2, 0.5, -1.0, 0.0])
+        want = lib.fr_lqr_step(ffi.addressof(lp.model), ffi.addressof(lp.ctrl.mpc.lqr), inp)
+        assert tau == pytest.approx(want, abs=1e-8)
+
+
+def test_fast_trajectory_within_the_bound():
+    r = run(load())
+    rec = r.records
+    assert r.state == "COMPLETED"
+    on = rec["state"] == lib.FR_STATE_ENGAGED
+    assert (rec["solve_iters"][on] >= 1).all() and (rec["solve_ns"][on] > 0).all()
+    assert rec["solve_iters"].max() <= 200 and rec["solve_fallbacks"][-1] == 0
+    assert (np.abs(rec["tau_cmd"]) >= 2.0 - 1e-12).any()  # the bound was reached
+    s = experiment.summary(r)
+    assert s["rms_e"] < 0.2
+
+
+def test_exhausted_budget_falls_back_and_is_counted():
+    cfg = load(["controller.mpc.max_iter=1", "controller.mpc.tol_nm=1e-12"])
+    r = run(cfg)
+    rec = r.records
+    fb = (rec["flags"] & lib.FR_RECF_FALLBACK) != 0
+    assert fb.sum() > 0 and rec["solve_fallbacks"][-1] == fb.sum()
+    assert (rec["solve_iters"][fb] == 1).all()
+    # a fall-back tick's command is the LQR law, clamped to the bound
+    lp = params.loop_params(cfg)
+    k = np.flatnonzero(fb)[len(np.flatnonzero(fb)) // 2]
+    x = rec[k]
+    inp = ffi.new("fr_ctrl_in *", [[x["q1_m"], x["q2_m"]], [x["dq1_est"], x["dq2_est"]],
+                                   x["qd1"], x["dqd1"], x["ddqd1"], 0.0])
+    want = lib.fr_lqr_step(ffi.addressof(lp.model), ffi.addressof(lp.ctrl.mpc.lqr), inp)
+    assert x["tau_cmd"] == pytest.approx(float(np.clip(want, -2.0, 2.0)), abs=1e-12)
+
+
+def test_balance_from_rest_within_a_tight_bound():
+    cfg = load(["reference.shape=constant", "plant.initial_state.q2_rad=0.1",
+                "controller.mpc.tau_max_nm=0.5", "experiment.duration_s=4",
+                "experiment.window_s=[3, 4]"])
+    r = run(cfg)
+    assert r.state == "COMPLETED" and np.abs(r.records["q2"][-500:]).max() < 0.05
+
+
+@pytest.mark.parametrize(
+    "sets, path, what",
+    [
+        (["controller.mpc.tau_max_nm=20"], "controller.mpc.tau_max_nm", "<= safety.tau_max_nm"),
+        (["controller.mpc.horizon=0"], "controller.mpc.horizon", ">= 1"),
+        (["controller.mpc.horizon=51"], "controller.mpc.horizon", "<= 50"),
+        (["controller.mpc.q=[1, 2]"], "controller.mpc.q", "4 diagonal values"),
+        (["controller.mpc.r=-1"], "controller.mpc.r", "> 0"),
+    ],
+)
+def test_bad_mpc_is_a_config_error(sets, path, what):
+    res = CliRunner().invoke(main, ["run", "--free-run", "--config", MPC_FAST,
+                                    *[f"--set={s}" for s in sets]])
+    assert res.exit_code == 2 and path in res.output and what in res.output, res.output
+
+
+def test_tick_allocates_nothing_with_the_mpc(tmp_path):
+    from core.test_noalloc import build
+
+    shim, probe = build(tmp_path)
+    files = []
+    for T in (1e-3, 2e-4):
+        cfg = load([f"loop.period_s={T}", "reference.omega_rad_s=1.0",
+                    "controller.mpc.tau_max_nm=5", "velocity.method=difference"])
+        lp = params.loop_params(cfg)
+        f = tmp_path / f"ctrl-{T}.bin"
+        f.write_bytes(bytes(ffi.buffer(ffi.addressof(lp.ctrl), ffi.sizeof("fr_ctrl_params"))))
+        files.append(str(f))
+    proc = subprocess.run([str(probe), "mpc", *files], env={**os.environ, "LD_PRELOAD": str(shim)},
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["mpc"] == 1 and out["last_solve_iters"] >= 1
+    assert out["control_allocs"] >= 1
+    assert out["freerun_ticks"] == 20000 and out["freerun_allocs"] == 0
+    assert out["rt_ticks"] >= 10000 and out["rt_allocs"] == 0
+    assert out["swing_up_freerun_allocs"] == 0 and out["swing_up_rt_allocs"] == 0
