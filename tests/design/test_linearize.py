@@ -14,8 +14,8 @@ import pytest
 import scipy.io
 from click.testing import CliRunner
 from conftest import CONFIGS
-
 from oracle import npref_design as ref
+
 from furuta_rt.cli import main
 from furuta_rt.design import linearize as lin
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import CONFIGS
+from oracle import npref_design as ref
 
 from furuta_rt import config, params
 from furuta_rt.cli import main
@@ -21,7 +22,6 @@ from furuta_rt.core import ffi, lib
 from furuta_rt.design import lqr
 from furuta_rt.runtime import changes
 from furuta_rt.study import experiment
-from oracle import npref_design as ref
 
 LQR_FAST = str(CONFIGS / "design" / "lqr-fast.yaml")
 

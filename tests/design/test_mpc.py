@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import CONFIGS
+from oracle import npref_design as ref
 
 from furuta_rt import config, params
 from furuta_rt.cli import main
@@ -22,7 +23,6 @@ from furuta_rt.config import checks
 from furuta_rt.core import ffi, lib
 from furuta_rt.design import mpc
 from furuta_rt.study import experiment
-from oracle import npref_design as ref
 
 MPC_FAST = str(CONFIGS / "design" / "mpc-fast.yaml")
 
@@ -54,8 +54,14 @@ def solve(cfg, x, ref_in, primed=None):
 
 @pytest.mark.parametrize("N", [1, 5, 20])
 def test_first_move_is_the_qps_exact_solution(rng, N):
-    cfg = load([f"controller.mpc.horizon={N}", "controller.mpc.max_iter=100000",
-                "controller.mpc.tol_nm=1e-13", "controller.mpc.tau_max_nm=0.5"])
+    cfg = load(
+        [
+            f"controller.mpc.horizon={N}",
+            "controller.mpc.max_iter=100000",
+            "controller.mpc.tol_nm=1e-13",
+            "controller.mpc.tau_max_nm=0.5",
+        ]
+    )
     c = mpc.from_config(cfg)
     d = c.design
     Q, R = np.diag(cfg["controller"]["mpc"]["q"]), np.array([[cfg["controller"]["mpc"]["r"]]])
@@ -77,8 +83,14 @@ def test_first_move_is_the_qps_exact_solution(rng, N):
 
 
 def test_unbounded_first_move_is_the_lqr_law(rng):
-    cfg = load(["controller.mpc.tau_max_nm=100", "controller.mpc.tol_nm=1e-12",
-                "controller.mpc.max_iter=100000", "safety.tau_max_nm=100"])
+    cfg = load(
+        [
+            "controller.mpc.tau_max_nm=100",
+            "controller.mpc.tol_nm=1e-12",
+            "controller.mpc.max_iter=100000",
+            "safety.tau_max_nm=100",
+        ]
+    )
     for _ in range(10):
         x = np.concatenate([rng.uniform(-0.1, 0.1, 2), rng.uniform(-0.5, 0.5, 2)])
         tau, st, lp = solve(cfg, x, (0.2, 0.5, -1.0))
@@ -110,16 +122,31 @@ def test_exhausted_budget_falls_back_and_is_counted():
     lp = params.loop_params(cfg)
     k = np.flatnonzero(fb)[len(np.flatnonzero(fb)) // 2]
     x = rec[k]
-    inp = ffi.new("fr_ctrl_in *", [[x["q1_m"], x["q2_m"]], [x["dq1_est"], x["dq2_est"]],
-                                   x["qd1"], x["dqd1"], x["ddqd1"], 0.0])
+    inp = ffi.new(
+        "fr_ctrl_in *",
+        [
+            [x["q1_m"], x["q2_m"]],
+            [x["dq1_est"], x["dq2_est"]],
+            x["qd1"],
+            x["dqd1"],
+            x["ddqd1"],
+            0.0,
+        ],
+    )
     want = lib.fr_lqr_step(ffi.addressof(lp.model), ffi.addressof(lp.ctrl.mpc.lqr), inp)
     assert x["tau_cmd"] == pytest.approx(float(np.clip(want, -2.0, 2.0)), abs=1e-12)
 
 
 def test_balance_from_rest_within_a_tight_bound():
-    cfg = load(["reference.shape=constant", "plant.initial_state.q2_rad=0.1",
-                "controller.mpc.tau_max_nm=0.5", "experiment.duration_s=4",
-                "experiment.window_s=[3, 4]"])
+    cfg = load(
+        [
+            "reference.shape=constant",
+            "plant.initial_state.q2_rad=0.1",
+            "controller.mpc.tau_max_nm=0.5",
+            "experiment.duration_s=4",
+            "experiment.window_s=[3, 4]",
+        ]
+    )
     r = run(cfg)
     assert r.state == "COMPLETED" and np.abs(r.records["q2"][-500:]).max() < 0.05
 
@@ -135,8 +162,9 @@ def test_balance_from_rest_within_a_tight_bound():
     ],
 )
 def test_bad_mpc_is_a_config_error(sets, path, what):
-    res = CliRunner().invoke(main, ["run", "--free-run", "--config", MPC_FAST,
-                                    *[f"--set={s}" for s in sets]])
+    res = CliRunner().invoke(
+        main, ["run", "--free-run", "--config", MPC_FAST, *[f"--set={s}" for s in sets]]
+    )
     assert res.exit_code == 2 and path in res.output and what in res.output, res.output
 
 
@@ -146,14 +174,25 @@ def test_tick_allocates_nothing_with_the_mpc(tmp_path):
     shim, probe = build(tmp_path)
     files = []
     for T in (1e-3, 2e-4):
-        cfg = load([f"loop.period_s={T}", "reference.omega_rad_s=1.0",
-                    "controller.mpc.tau_max_nm=5", "velocity.method=difference"])
+        cfg = load(
+            [
+                f"loop.period_s={T}",
+                "reference.omega_rad_s=1.0",
+                "controller.mpc.tau_max_nm=5",
+                "velocity.method=difference",
+            ]
+        )
         lp = params.loop_params(cfg)
         f = tmp_path / f"ctrl-{T}.bin"
         f.write_bytes(bytes(ffi.buffer(ffi.addressof(lp.ctrl), ffi.sizeof("fr_ctrl_params"))))
         files.append(str(f))
-    proc = subprocess.run([str(probe), "mpc", *files], env={**os.environ, "LD_PRELOAD": str(shim)},
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [str(probe), "mpc", *files],
+        env={**os.environ, "LD_PRELOAD": str(shim)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["mpc"] == 1 and out["last_solve_iters"] >= 1
