@@ -206,3 +206,50 @@ def test_balance_recovers_on_the_plant_box():
             and np.abs(end["q1"]).max() < 0.3
         )
     assert ok >= 0.95 * len(boxes), ok
+
+
+def test_design_lqr_cli(tmp_path):
+    js, out = tmp_path / "d.json", tmp_path / "gains.yaml"
+    res = CliRunner().invoke(
+        main,
+        [
+            "design",
+            "lqr",
+            "--config",
+            LQR_FAST,
+            "--q",
+            "[50, 80, 2, 1]",
+            "--r",
+            "0.5",
+            "--json",
+            str(js),
+            "--out",
+            str(out),
+            "--set",
+            "experiment.duration_s=10",
+            "--set",
+            "experiment.window_s=[5, 10]",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert "poles" in res.output and "margins" in res.output and "rms tau" in res.output
+    d = json.loads(js.read_text())
+    lz = lqr.from_section(load(), "lqr").lin
+    K, _, E = ref.dlqr(lz.Ad, lz.Bd, np.diag([50.0, 80.0, 2.0, 1.0]), np.array([[0.5]]))
+    assert np.abs(np.array(d["K"]) - K[0]).max() < 1e-9 * np.abs(K).max()
+    poles = np.sort_complex(np.array([complex(a, b) for a, b in d["poles"]]))
+    assert np.abs(poles - np.sort_complex(E)).max() < 1e-9
+    assert d["expected"]["state"] == "COMPLETED" and d["expected"]["rms_tau_nm"] > 0
+    assert (
+        0 < d["margins"]["return_difference_min"] <= 1.0 + 1e-9
+    )  # LQR: |1 + L| >= 1 in continuous time
+    # the fragment, laid over the config, is the same design
+    frag = config.load_config(LQR_FAST, [])
+    import yaml
+
+    sec = yaml.safe_load(out.read_text())["controller"]["lqr"]
+    cfg = load([f"controller.lqr.q={json.dumps(sec['q'])}", f"controller.lqr.r={sec['r']}"])
+    assert np.abs(lqr.from_section(cfg, "lqr").K - K).max() < 1e-9 * np.abs(K).max()
+    assert frag["controller"]["kind"] == "lqr"
+    bad = CliRunner().invoke(main, ["design", "lqr", "--config", LQR_FAST, "--q", "[1, 2]"])
+    assert bad.exit_code == 2 and "controller.lqr.q" in bad.output
