@@ -30,7 +30,7 @@ FORMATS = ("json", "mat", "python-control")
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 def model() -> None:
-    """The controllers' model (model.*): its linearisation, exported."""
+    """The controllers' model: its linearisation, exported."""
 
 
 def _python_control_text(L: lin.Linearization) -> str:
@@ -191,7 +191,7 @@ def design_lqr(
     no_sim: bool,
     force: bool,
 ) -> None:
-    """The discrete LQR of the configured model: K, poles, margins, RMS torque.
+    """Discrete LQR from the model: K, poles, margins, RMS torque.
 
     The expected RMS torque is the configured experiment (the paper's
     trajectory in configs/paper/*) free-run with this K on the nominal model."""
