@@ -13,7 +13,8 @@
 
 int fr_mpc_check(const fr_mpc_params *m)
 {
-    if (m->horizon < 1 || m->horizon > FR_MPC_MAX_N || m->max_iter < 1)
+    if (m->horizon < 1 || m->horizon > FR_MPC_MAX_N || m->max_iter < 1 ||
+        m->block < 1)
         return FR_EINVAL;
     if (!(isfinite(m->tol) && m->tol > 0.0) ||
         !(isfinite(m->tau_max_nm) && m->tau_max_nm > 0.0) ||
@@ -42,6 +43,7 @@ int fr_mpc_check(const fr_mpc_params *m)
 void fr_mpc_reset(fr_mpc_state *s)
 {
     s->primed = 0;
+    s->phase = 0;
     s->iters = 0;
     s->solve_ns = 0;
     s->fell_back = 0;
@@ -83,12 +85,15 @@ double fr_mpc_step(const fr_params *p, const fr_mpc_params *m,
         const double *Fi = &m->F[i * 4];
         f[i] = Fi[0] * e[0] + Fi[1] * e[1] + Fi[2] * e[2] + Fi[3] * e[3];
     }
-    /* warm start: the last sequence shifted by one tick, its last move
-     * repeated; cold: the LQR law's first move held */
+    /* warm start: the last sequence, shifted by one move (its last move
+     * repeated) once a move's block of ticks has passed; cold: the LQR
+     * law's first move held */
     if (s->primed) {
-        for (int i = 0; i + 1 < N; i++)
-            v[i] = s->u[i + 1] - uff;
-        v[N - 1] = s->u[N - 1] - uff;
+        int shift = ++s->phase >= m->block;
+        if (shift)
+            s->phase = 0;
+        for (int i = 0; i < N; i++)
+            v[i] = s->u[shift && i + 1 < N ? i + 1 : i] - uff;
     } else {
         double u0 = fr_lqr_step(p, &m->lqr, in) - uff;
         for (int i = 0; i < N; i++)

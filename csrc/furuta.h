@@ -236,14 +236,17 @@ double fr_lqr_step(const fr_params *p, const fr_lqr_gains *g,
  * furuta_rt/design/mpc.py, min 1/2 v'Hv + v'F e over the horizon's moves
  * v = u - u_ff with |v_k + u_ff| <= tau_max_nm, by accelerated projected
  * gradient (step 1/L, constant momentum), warm started from the last
- * tick's sequence shifted by one, at most max_iter iterations; converged
+ * tick's sequence (shifted by one move every block ticks), at most
+ * max_iter iterations; converged
  * when the largest move of an iteration is <= tol (N*m).  Not converged
  * within the budget: the LQR law of lqr (the same Q, R), clamped to
  * +-tau_max_nm, for that tick (counted).  Never outside +-tau_max_nm.    */
 #define FR_MPC_MAX_N 50
 typedef struct {
-    int horizon;          /* N, 1..FR_MPC_MAX_N */
+    int horizon;          /* N moves, 1..FR_MPC_MAX_N */
     int max_iter;         /* the iteration budget per tick, >= 1 */
+    int block;            /* ticks each move is held in the prediction, >= 1
+                             (the horizon is N * block periods) */
     double tol;           /* N*m, > 0 */
     double tau_max_nm;    /* the torque bound, > 0 */
     double step;          /* 1/L, L = the largest eigenvalue of H */
@@ -255,6 +258,7 @@ typedef struct {
 typedef struct {
     double u[50];         /* the last solution, torques (N*m) */
     int primed;           /* 1 once u holds a solution */
+    int phase;            /* ticks since the sequence was last shifted */
     uint32_t iters;       /* iterations of the last solve */
     int64_t solve_ns;     /* its time (CLOCK_MONOTONIC) */
     int fell_back;        /* 1: the last tick took the LQR law */

@@ -4,7 +4,8 @@ measured in the same run:
 
 * ns per ``lqr`` step (fr_bench_ctrl: the C step in a tight loop) beside
   tau_fl's and tau_pid's (target: lqr <= 50 ns);
-* the ``mpc`` solve at N = 20 with its torque bound, from the record of
+* the ``mpc`` solve of configs/design/mpc-fast.yaml (N = 20), the whole
+  budget every step (the worst a tick can take), and from the record of
   every tick (solve_ns, solve_iters, fall-backs) of the paper's two
   trajectories, exact and at 1000 counts/rev, free-run; and on the
   real-time thread (1 ms, SCHED_FIFO where allowed) over the simulated rig
@@ -123,7 +124,11 @@ def main() -> None:
         f"  mpc N = 20, the whole budget of {cfg['controller']['mpc']['max_iter']} iterations "
         f"every step (the worst case): {worst:.1f} us"
     )
-    print("\nmpc N = 20, |tau| <= 2 N*m, free-run, every engaged tick's record (us):")
+    m = config.load_config(DESIGN / "mpc-fast.yaml")["controller"]["mpc"]
+    print(
+        f"\nmpc-fast (N = {m['horizon']} moves of {m['block']} periods, |tau| <= "
+        f"{m['tau_max_nm']:g} N*m, budget {m['max_iter']}), free-run, every engaged tick's record (us):"
+    )
     print("  traj  counts   p50     p99     max    iters p99/max  fall-backs  ticks  end")
     for r in mpc_runs():
         print(

@@ -4,12 +4,14 @@ controllers on the paper's experiments, a tune box for Q/R under tau_fl's
 torque budget, and a +-15 % plant box.  Free-runs of the simulated rig;
 prints markdown tables (docs/findings.md quotes them).
 
-    .venv/bin/python tools/design_compare.py [--part table|tune|box|all] [--plants 20]
+    .venv/bin/python tools/design_compare.py [--part table|tune|box|bound|all] [--plants 20]
 
 Rows: pid, ot, fl as configs/paper ships them (eq. 60's difference
-estimate); fl+kalman: tau_fl with the Kalman estimate; lqr with eq. (60); lqg = lqr with velocity.method kalman;
-mpc with the Kalman estimate and |tau| <= 2 N*m.  Q = diag(20, 60, 1, 1),
-R = 1 (the design configs') unless the tune box says otherwise.
+estimate); fl+kalman: tau_fl with the Kalman estimate; lqr with eq. (60);
+lqg = lqr with velocity.method kalman; mpc with the Kalman estimate, N = 20
+moves of one period and |tau| <= 2 N*m (the schema's defaults); mpc-200ms
+the same with each move held 10 periods (a 200 ms horizon).  Q = diag(20,
+60, 1, 1), R = 1 (the design configs') unless the tune box says otherwise.
 """
 
 from __future__ import annotations
@@ -37,6 +39,13 @@ KINDS: Dict[str, List[str]] = {
     "lqr": ["controller.kind=lqr"],
     "lqg": ["controller.kind=lqr", "velocity.method=kalman"],
     "mpc": ["controller.kind=mpc", "velocity.method=kalman"],
+    "mpc-200ms": [
+        "controller.kind=mpc",
+        "velocity.method=kalman",
+        "controller.mpc.block=10",
+        "controller.mpc.tol_nm=1e-5",
+        "controller.mpc.max_iter=300",
+    ],
 }
 
 
@@ -142,27 +151,37 @@ def box(plants: int, traj: str = "fast", counts: int = 1000) -> None:
 
 def bound(traj: str = "fast", counts: int = 1000) -> None:
     """The torque bound: the LQG clamped by safety.tau_max_nm against the MPC
-    planning with the same bound, on the trajectory and from a lean at rest."""
+    planning with the same bound (horizon 20 ms and 200 ms), on the
+    trajectory and from a lean at rest."""
     print(
         f"a torque bound X: the LQG clamped at X (safety.tau_max_nm) against the MPC with "
         f"tau_max_nm = X, {traj} at {counts} counts/rev, Kalman estimate"
     )
-    print("| X N·m | LQG MAV{e} rad | LQG end | MPC MAV{e} rad | MPC end | MPC fall-backs |")
-    print("|---|---|---|---|---|---|")
-    for X in (0.3, 0.5, 0.75, 1.0, 2.0):
+    print(
+        "| X N·m | LQG MAV{e} rad | MPC 20 ms MAV{e} rad | MPC 200 ms MAV{e} rad | 200 ms: iterations p99/max, fall-backs |"
+    )
+    print("|---|---|---|---|---|")
+
+    def mav(m: dict) -> str:
+        return f"{m['mav_e']:.4f}" if m["state"] == "COMPLETED" else m["state"]
+
+    for X in (0.3, 0.4, 0.5, 0.75, 1.0, 2.0):
         lq = run(cfg_of("lqg", traj, counts, [f"safety.tau_max_nm={X}"]))
-        c = cfg_of(
-            "mpc", traj, counts, [f"safety.tau_max_nm={X}", f"controller.mpc.tau_max_nm={X}"]
-        )
+        b = [f"safety.tau_max_nm={X}", f"controller.mpc.tau_max_nm={X}"]
+        m1 = run(cfg_of("mpc", traj, counts, b))
+        c = cfg_of("mpc-200ms", traj, counts, b)
         r = experiment.free_run(c)
         s = experiment.summary(r)
+        on = r.records["state"] == 1
+        it = r.records["solve_iters"][on]
         fb = int(r.records["solve_fallbacks"][-1])
+        m2 = {"mav_e": s["mav_e"], "state": s["state"]}
         print(
-            f"| {X} | {lq['mav_e']:.4f} | {lq['state']} | {s['mav_e']:.4f} | {s['state']} | {fb} |"
+            f"| {X} | {mav(lq)} | {mav(m1)} | {mav(m2)} | {np.percentile(it, 99):.0f}/{it.max()}, {fb} |"
         )
     print("\nfrom a lean q2(0) at rest, constant reference, 4 s, at the bound X:")
-    print("| X N·m | q2(0) rad | LQG end | MPC end |")
-    print("|---|---|---|---|")
+    print("| X N·m | q2(0) rad | LQG | MPC 20 ms | MPC 200 ms |")
+    print("|---|---|---|---|---|")
     for X in (0.25, 0.5, 1.0):
         for q20 in (0.1, 0.2, 0.3):
             sets = [
@@ -175,8 +194,10 @@ def bound(traj: str = "fast", counts: int = 1000) -> None:
                 "safety.q2_limit_rad=0.7",
             ]
             lq = run(cfg_of("lqg", traj, counts, sets))
-            mp = run(cfg_of("mpc", traj, counts, [*sets, f"controller.mpc.tau_max_nm={X}"]))
-            print(f"| {X} | {q20} | {lq['state']} | {mp['state']} |")
+            mb = [*sets, f"controller.mpc.tau_max_nm={X}"]
+            m1 = run(cfg_of("mpc", traj, counts, mb))
+            m2 = run(cfg_of("mpc-200ms", traj, counts, mb))
+            print(f"| {X} | {q20} | {lq['state']} | {m1['state']} | {m2['state']} |")
 
 
 def main() -> None:

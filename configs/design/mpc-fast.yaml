@@ -1,5 +1,5 @@
 # The constrained linear MPC on the paper's fast trajectory, q_d1 = sin(2.5 t) (eq. 57), the
-# paper's model and rig; Table II window.  |tau| <= 2 N·m on every move, solved in the tick.
+# paper's model and rig; Table II window.  |tau| <= 0.5 N·m on every move, solved in the tick.
 model:               # Table I
   theta1: 0.0619      # kg·m²
   theta2: 0.0149      # kg·m²
@@ -15,12 +15,15 @@ model:               # Table I
 controller:
   kind: mpc
   mpc:
-    horizon: 20                 # N, periods (20 ms); terminal cost from the Riccati solution
+    horizon: 20                 # N moves; terminal cost from the Riccati solution
+    block: 10                   # each move held 10 periods: a 200 ms horizon
     q: [20.0, 60.0, 1.0, 1.0]   # Q diagonal (q1, q2, dq1, dq2): 1/rad², s²/rad²
     r: 1.0                      # R, 1/(N·m)²
-    tau_max_nm: 2.0             # the hard bound of every move, N·m (<= safety.tau_max_nm)
-    max_iter: 200               # the iteration budget per tick; more falls back to the LQR law
-    tol_nm: 1.0e-6              # converged when no move changes by more than this, N·m
+    tau_max_nm: 0.5             # the hard bound of every move, N·m (<= safety.tau_max_nm);
+                                # the LQG clamped at 0.5 N·m loses this trajectory
+    max_iter: 300               # the iteration budget per tick; more falls back to the LQR law
+    tol_nm: 1.0e-5              # converged when no move changes by more than this, N·m
+                                # (the DAC's step is 1.2e-3 N·m at 10 N·m full scale)
     friction: viscous
     feedforward: sine
 

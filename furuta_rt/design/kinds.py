@@ -45,6 +45,13 @@ LQR_KEYS: Dict[str, KeySpec] = dict(_COMMON)
 MPC_KEYS: Dict[str, KeySpec] = {
     **_COMMON,
     "horizon": ("int", 20, "the horizon N, periods", {"ge": 1, "le": mpc.MAX_N}),
+    "block": (
+        "int",
+        1,
+        "periods each move is held in the prediction (the horizon is horizon × block "
+        "periods); 1: the LQR's terminal cost, the unbounded first move is the LQR law's",
+        {"ge": 1, "le": 1000},
+    ),
     "tau_max_nm": (
         "float",
         2.0,
@@ -93,7 +100,8 @@ def _checks(cfg: Config, name: str) -> Dict[str, Any]:
         ],
     }
     if name == "mpc":
-        c = mpc.condense(d, int(cfg["controller"]["mpc"]["horizon"]))
+        m = cfg["controller"]["mpc"]
+        c = mpc.condense(d, int(m["horizon"]), int(m["block"]))
         out.update({"hessian_L": c.L, "hessian_mu": c.mu, "momentum": c.momentum})
         out["verdicts"].append(
             f"mpc: condensed Hessian condition {c.L / c.mu:.4g}, momentum {c.momentum:.4f}"

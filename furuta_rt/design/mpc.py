@@ -37,6 +37,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from furuta_rt.core import lib
+from furuta_rt.design import linearize as lin
 from furuta_rt.design import lqr
 
 Array = np.ndarray
@@ -51,6 +52,7 @@ class Condensed:
     mu: float  # smallest
     design: lqr.Design
     horizon: int
+    block: int = 1
 
     @property
     def step(self) -> float:
@@ -62,8 +64,19 @@ class Condensed:
         return float((a - b) / (a + b))
 
 
-def condense(d: lqr.Design, N: int) -> Condensed:
-    Ad, Bd, Q, R, P = d.lin.Ad, d.lin.Bd, d.Q, d.R, d.P
+def condense(d: lqr.Design, N: int, block: int = 1) -> Condensed:
+    """The QP of N moves, each held ``block`` periods in the prediction.
+    With block > 1 the prediction steps by block periods (the ZOH at
+    block T), the stage weights are block Q and block R (the cost of the
+    block's periods) and the terminal cost is that coarse step's Riccati
+    solution; with block = 1 it is the LQR's own P, so that without active
+    bounds the first move is the LQR law's."""
+    Q, R = d.Q * block, d.R * block
+    if block == 1:
+        Ad, Bd, P = d.lin.Ad, d.lin.Bd, d.P
+    else:
+        Ad, Bd = lin.zoh(d.lin.A, d.lin.B, d.lin.period_s * block)
+        P = lqr.dare(Ad, Bd, Q, R)
     n = Ad.shape[0]
     Phi = np.zeros((N * n, n))  # rows k = 1..N
     Gam = np.zeros((N * n, N))
@@ -81,12 +94,12 @@ def condense(d: lqr.Design, N: int) -> Condensed:
     H = 0.5 * (H + H.T)
     F = Gam.T @ Qbar @ Phi
     ev = np.linalg.eigvalsh(H)
-    return Condensed(H, F, float(ev[-1]), float(ev[0]), d, N)
+    return Condensed(H, F, float(ev[-1]), float(ev[0]), d, N, block)
 
 
 def from_config(cfg: Mapping[str, Any]) -> Condensed:
     s = cfg["controller"]["mpc"]
-    return condense(lqr.from_section(cfg, "mpc"), int(s["horizon"]))
+    return condense(lqr.from_section(cfg, "mpc"), int(s["horizon"]), int(s["block"]))
 
 
 def fill(m: Any, c: Condensed, s: Mapping[str, Any]) -> None:
@@ -94,6 +107,7 @@ def fill(m: Any, c: Condensed, s: Mapping[str, Any]) -> None:
     N = c.horizon
     m.horizon = N
     m.max_iter = int(s["max_iter"])
+    m.block = c.block
     m.tol = float(s["tol_nm"])
     m.tau_max_nm = float(s["tau_max_nm"])
     m.step = c.step

@@ -52,11 +52,12 @@ def solve(cfg, x, ref_in, primed=None):
     return tau, st, lp
 
 
-@pytest.mark.parametrize("N", [1, 5, 20])
-def test_first_move_is_the_qps_exact_solution(rng, N):
+@pytest.mark.parametrize("N, block", [(1, 1), (5, 1), (20, 1), (20, 10), (7, 3)])
+def test_first_move_is_the_qps_exact_solution(rng, N, block):
     cfg = load(
         [
             f"controller.mpc.horizon={N}",
+            f"controller.mpc.block={block}",
             "controller.mpc.max_iter=100000",
             "controller.mpc.tol_nm=1e-13",
             "controller.mpc.tau_max_nm=0.5",
@@ -65,6 +66,8 @@ def test_first_move_is_the_qps_exact_solution(rng, N):
     c = mpc.from_config(cfg)
     d = c.design
     Q, R = np.diag(cfg["controller"]["mpc"]["q"]), np.array([[cfg["controller"]["mpc"]["r"]]])
+    # the prediction's own step: the ZOH over block periods (python-control's c2d)
+    Ad, Bd = ref.c2d_control(d.lin.A, d.lin.B, block * cfg["loop"]["period_s"])
     active = 0
     for _ in range(25):
         x = np.concatenate([rng.uniform(-0.3, 0.3, 2), rng.uniform(-2, 2, 2)])
@@ -73,7 +76,7 @@ def test_first_move_is_the_qps_exact_solution(rng, N):
         assert st.mpc.fell_back == 0 and st.mpc.iters >= 1
         uff = d.ff[0] * ddqd1 + d.ff[1] * dqd1 + d.ff[2] * np.tanh(100.0 * dqd1)
         e0 = x - np.array([qd1, d.xr[0] * ddqd1, dqd1, d.xr[1] * dqd1])
-        v = ref.mpc_first_move(d.lin.Ad, d.lin.Bd, Q, R, N, e0, -0.5 - uff, 0.5 - uff)
+        v = ref.mpc_first_move(Ad, Bd, block * Q, block * R, N, e0, -0.5 - uff, 0.5 - uff)
         assert tau == pytest.approx(v[0] + uff, abs=1e-6)
         got = np.array([st.mpc.u[i] for i in range(N)])
         assert np.abs(got - (v + uff)).max() < 1e-5
@@ -86,6 +89,7 @@ def test_unbounded_first_move_is_the_lqr_law(rng):
     cfg = load(
         [
             "controller.mpc.tau_max_nm=100",
+            "controller.mpc.block=1",
             "controller.mpc.tol_nm=1e-12",
             "controller.mpc.max_iter=100000",
             "safety.tau_max_nm=100",
@@ -105,8 +109,8 @@ def test_fast_trajectory_within_the_bound():
     assert r.state == "COMPLETED"
     on = rec["state"] == lib.FR_STATE_ENGAGED
     assert (rec["solve_iters"][on] >= 1).all() and (rec["solve_ns"][on] > 0).all()
-    assert rec["solve_iters"].max() <= 200 and rec["solve_fallbacks"][-1] == 0
-    assert (np.abs(rec["tau_cmd"]) >= 2.0 - 1e-12).any()  # the bound was reached
+    assert rec["solve_iters"].max() <= 300 and rec["solve_fallbacks"][-1] == 0
+    assert (np.abs(rec["tau_cmd"]) >= 0.5 - 1e-12).any()  # the bound was reached
     s = experiment.summary(r)
     assert s["rms_e"] < 0.2
 
@@ -134,7 +138,7 @@ def test_exhausted_budget_falls_back_and_is_counted():
         ],
     )
     want = lib.fr_lqr_step(ffi.addressof(lp.model), ffi.addressof(lp.ctrl.mpc.lqr), inp)
-    assert x["tau_cmd"] == pytest.approx(float(np.clip(want, -2.0, 2.0)), abs=1e-12)
+    assert x["tau_cmd"] == pytest.approx(float(np.clip(want, -0.5, 0.5)), abs=1e-12)
 
 
 def test_balance_from_rest_within_a_tight_bound():
@@ -149,6 +153,22 @@ def test_balance_from_rest_within_a_tight_bound():
     )
     r = run(cfg)
     assert r.state == "COMPLETED" and np.abs(r.records["q2"][-500:]).max() < 0.05
+
+
+@pytest.mark.parametrize("counts", [0, 1000])
+def test_the_long_horizon_keeps_what_the_clamped_lqg_loses(counts):
+    """The fast trajectory at |tau| <= 0.5 N*m: the LQG clamped there trips,
+    and so does the MPC with a 20 ms horizon; with 200 ms (20 moves of 10
+    periods) the MPC completes it."""
+    r = run(load([f"plant.counts_per_rev={counts}"]))
+    assert r.state == "COMPLETED" and r.records["solve_fallbacks"][-1] == 0
+    lqg = config.load_config(
+        str(CONFIGS / "design" / "lqr-fast.yaml"),
+        [f"plant.counts_per_rev={counts}", "safety.tau_max_nm=0.5"],
+    )
+    assert experiment.free_run(lqg).state == "TRIPPED"
+    short = run(load([f"plant.counts_per_rev={counts}", "controller.mpc.block=1"]))
+    assert short.state == "TRIPPED"
 
 
 @pytest.mark.parametrize(
