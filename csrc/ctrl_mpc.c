@@ -113,10 +113,19 @@ double fr_mpc_step(const fr_params *p, const fr_mpc_params *m,
             y[i] = v[i] + b * (v[i] - vp[i]);
         double moved = 0.0;
         for (int i = 0; i < N; i++) {
+            /* four partial sums: the row's product is latency-bound with one */
             const double *Hi = &m->H[i * N];
-            double g = f[i];
-            for (int j = 0; j < N; j++)
-                g += Hi[j] * y[j];
+            double g0 = f[i], g1 = 0.0, g2 = 0.0, g3 = 0.0;
+            int j = 0;
+            for (; j + 3 < N; j += 4) {
+                g0 += Hi[j] * y[j];
+                g1 += Hi[j + 1] * y[j + 1];
+                g2 += Hi[j + 2] * y[j + 2];
+                g3 += Hi[j + 3] * y[j + 3];
+            }
+            for (; j < N; j++)
+                g0 += Hi[j] * y[j];
+            double g = (g0 + g1) + (g2 + g3);
             double vn = clampd(y[i] - a * g, lo, hi);
             double d = fabs(vn - y[i]);
             if (d > moved)

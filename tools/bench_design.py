@@ -103,6 +103,36 @@ def rt_run(cfg: dict, seconds: float) -> dict:
     return {"rec": rec[on], "policy": info.get("policy"), "degraded": info.get("degraded")}
 
 
+def worst_case(repeat: int) -> dict:
+    """Cold solves of mpc-fast from random states with a tight tolerance: the
+    time per iteration as the C solve measures it (solve_ns / iters, no cffi
+    call in it) and so the cost of the whole budget, the worst a tick takes."""
+    cfg = config.load_config(DESIGN / "mpc-fast.yaml", ["controller.mpc.tol_nm=1e-12"])
+    lp = params.loop_params(cfg)
+    st = ffi.new("fr_ctrl_state *")
+    y = ffi.new("double *")
+    rng = np.random.default_rng(1)
+    per, iters, us = [], [], []
+    for _ in range(200 * repeat):
+        lib.fr_ctrl_reset(ffi.addressof(lp.ctrl), st, 1e-3)
+        x = np.concatenate([rng.uniform(-0.3, 0.3, 2), rng.uniform(-2, 2, 2)])
+        inp = ctrl_in_struct(list(x[:2]), list(x[2:]), 0.5, 1.0, -2.0)
+        lib.fr_ctrl_step(ffi.addressof(lp.model), ffi.addressof(lp.ctrl), st, inp, y)
+        per.append(st.mpc.solve_ns / st.mpc.iters)
+        iters.append(st.mpc.iters)
+        us.append(st.mpc.solve_ns / 1e3)
+    budget = cfg["controller"]["mpc"]["max_iter"]
+    k = int(np.argmax(iters))
+    return {
+        "n": len(per),
+        "ns_per_iter": float(np.median(per)),
+        "budget": budget,
+        "budget_us": float(np.median(per)) * budget / 1e3,
+        "max_iters": int(iters[k]),
+        "max_us": float(us[k]),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=5)
@@ -118,11 +148,11 @@ def main() -> None:
         cfg = config.load_config(path)
         t = statistics.median(step_ns(cfg, n) for _ in range(a.repeat))
         print(f"  {name:4s} {t:7.1f} ns" + ("   (target <= 50 ns)" if name == "lqr" else ""))
-    cfg = config.load_config(DESIGN / "mpc-fast.yaml", ["controller.mpc.tol_nm=1e-300"])
-    worst = statistics.median(step_ns(cfg, 20000) for _ in range(a.repeat)) / 1e3
+    w = worst_case(a.repeat)
     print(
-        f"  mpc N = 20, the whole budget of {cfg['controller']['mpc']['max_iter']} iterations "
-        f"every step (the worst case): {worst:.1f} us"
+        f"  mpc-fast cold solves (tol 1e-12, {w['n']} random states): {w['ns_per_iter']:.0f} ns per "
+        f"iteration (median), so the whole budget of {w['budget']} iterations is "
+        f"{w['budget_us']:.1f} us; the longest solve took {w['max_iters']} iterations, {w['max_us']:.1f} us"
     )
     m = config.load_config(DESIGN / "mpc-fast.yaml")["controller"]["mpc"]
     print(
