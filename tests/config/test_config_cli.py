@@ -47,7 +47,11 @@ def test_file_then_override_precedence(tmp_path):
         ("plant: {substeps: 0}", "plant.substeps", ">= 1"),
         ("loop: {period_s: -0.001}", "loop.period_s", ">= 0.0001"),
         ("loop: {period_s: fast}", "loop.period_s", "a finite number"),
-        ("controller: {kind: lqg}", "controller.kind", "one of 'fl', 'pid', 'ot', 'armpd', 'none', 'lqr', 'mpc'"),
+        (
+            "controller: {kind: lqg}",
+            "controller.kind",
+            "one of 'fl', 'pid', 'ot', 'armpd', 'none', 'lqr', 'mpc'",
+        ),
         ("controller: {pid: {k_pd: [1, 2, 3]}}", "controller.pid.k_pd", "a list of 4"),
         ("loop: {require_realtime: 1}", "loop.require_realtime", "true or false"),
         ("safety: 5", "safety", "a mapping"),
