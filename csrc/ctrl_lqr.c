@@ -1,9 +1,9 @@
 /* ctrl_lqr.c -- the discrete LQR around upright with the arm's reference
  * feedforward: tau = -K e + u_ff (furuta.h).  K is designed at
- * configuration (furuta_rt/design/lqr.py); this is the tick's part. */
+ * configuration (furuta_rt/controllers/lqr.py); this is the tick's part. */
 #include <math.h>
 
-#include "furuta.h"
+#include "controller.h"
 
 double fr_lqr_step(const fr_params *p, const fr_lqr_gains *g,
                    const fr_ctrl_in *in)
@@ -15,3 +15,22 @@ double fr_lqr_step(const fr_params *p, const fr_lqr_gains *g,
         ff += g->ff[2] * tanh(p->beta * in->dqd1);
     return ff - (g->K[0] * e0 + g->K[1] * e1 + g->K[2] * e2 + g->K[3] * e3);
 }
+
+/* ---- the kind's operations (controller.h) ---- */
+static int lqr_check(const fr_ctrl_params *c)
+{
+    const fr_lqr_gains *g = &c->lqr;
+    return fr_all_finite(g->K, 4) && fr_all_finite(g->ff, 3) && fr_all_finite(g->xr, 2)
+               ? FR_OK
+               : FR_EINVAL;
+}
+
+static double lqr_step(const fr_params *p, const fr_ctrl_params *c, fr_ctrl_state *s,
+                       const fr_ctrl_in *in, double *y)
+{
+    (void)s, (void)y;
+    return fr_lqr_step(p, &c->lqr, in);
+}
+
+static const fr_ctrl_ops lqr_ops = {FR_CTRL_LQR, 0, lqr_check, NULL, lqr_step};
+FR_CTRL_REGISTER(lqr_ops);

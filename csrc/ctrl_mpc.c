@@ -1,6 +1,6 @@
 /* ctrl_mpc.c -- the constrained linear MPC's QP solved in the tick:
  * accelerated projected gradient on the condensed, box-constrained QP of
- * furuta_rt/design/mpc.py (the reasons for the method are there), warm
+ * furuta_rt/controllers/mpc.py (the reasons for the method are there), warm
  * started, with a fixed iteration budget and the LQR law as the fall-back.
  * Everything on the stack, sized FR_MPC_MAX_N: nothing allocates. */
 #ifndef _POSIX_C_SOURCE
@@ -9,9 +9,9 @@
 #include <math.h>
 #include <time.h>
 
-#include "furuta.h"
+#include "controller.h"
 
-int fr_mpc_check(const fr_mpc_params *m)
+static int fr_mpc_check(const fr_mpc_params *m)
 {
     if (m->horizon < 1 || m->horizon > FR_MPC_MAX_N || m->max_iter < 1 ||
         m->block < 1)
@@ -21,33 +21,18 @@ int fr_mpc_check(const fr_mpc_params *m)
         !(isfinite(m->step) && m->step > 0.0) ||
         !(isfinite(m->momentum) && m->momentum >= 0.0 && m->momentum < 1.0))
         return FR_EINVAL;
-    for (int i = 0; i < 4; i++)
-        if (!isfinite(m->lqr.K[i]))
-            return FR_EINVAL;
-    for (int i = 0; i < 3; i++)
-        if (!isfinite(m->lqr.ff[i]))
-            return FR_EINVAL;
-    for (int i = 0; i < 2; i++)
-        if (!isfinite(m->lqr.xr[i]))
-            return FR_EINVAL;
+    if (!fr_all_finite(m->lqr.K, 4) || !fr_all_finite(m->lqr.ff, 3) ||
+        !fr_all_finite(m->lqr.xr, 2))
+        return FR_EINVAL;
     int N = m->horizon;
-    for (int i = 0; i < N * N; i++)
-        if (!isfinite(m->H[i]))
-            return FR_EINVAL;
-    for (int i = 0; i < N * 4; i++)
-        if (!isfinite(m->F[i]))
-            return FR_EINVAL;
-    return FR_OK;
+    return fr_all_finite(m->H, N * N) && fr_all_finite(m->F, N * 4) ? FR_OK : FR_EINVAL;
 }
 
-void fr_mpc_reset(fr_mpc_state *s)
+static void fr_mpc_reset(fr_mpc_state *s)
 {
     s->primed = 0;
     s->phase = 0;
-    s->iters = 0;
-    s->solve_ns = 0;
-    s->fell_back = 0;
-    /* fallbacks counts for the life of the loop */
+    /* fr_ctrl_solve.fallbacks counts for the life of the loop */
 }
 
 static inline double clampd(double x, double lo, double hi)
@@ -62,8 +47,9 @@ static int64_t now_ns(void)
     return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
 }
 
-double fr_mpc_step(const fr_params *p, const fr_mpc_params *m,
-                   fr_mpc_state *s, const fr_ctrl_in *in)
+/* the solve's time, iterations and fall-back go to *solve */
+static double fr_mpc_step(const fr_params *p, const fr_mpc_params *m, fr_mpc_state *s,
+                          fr_ctrl_solve *solve, const fr_ctrl_in *in)
 {
     int64_t t0 = now_ns();
     const int N = m->horizon;
@@ -145,15 +131,37 @@ double fr_mpc_step(const fr_params *p, const fr_mpc_params *m,
     s->primed = 1;
     if (converged) {
         tau = s->u[0];
-        s->fell_back = 0;
+        solve->fell_back = 0;
     } else {
         tau = fr_lqr_step(p, &m->lqr, in);
-        s->fell_back = 1;
-        s->fallbacks++;
+        solve->fell_back = 1;
+        solve->fallbacks++;
     }
     /* never outside the bound (the sum v + uff may round past it) */
     tau = clampd(tau, -tmax, tmax);
-    s->iters = it;
-    s->solve_ns = now_ns() - t0;
+    solve->iters = it;
+    solve->ns = now_ns() - t0;
     return tau;
 }
+
+/* ---- the kind's operations (controller.h) ---- */
+static int mpc_check(const fr_ctrl_params *c)
+{
+    return fr_mpc_check(&c->mpc);
+}
+
+static void mpc_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T)
+{
+    (void)c, (void)T;
+    fr_mpc_reset(&s->mpc);
+}
+
+static double mpc_step(const fr_params *p, const fr_ctrl_params *c, fr_ctrl_state *s,
+                       const fr_ctrl_in *in, double *y)
+{
+    (void)y;
+    return fr_mpc_step(p, &c->mpc, &s->mpc, &s->solve, in);
+}
+
+static const fr_ctrl_ops mpc_ops = {FR_CTRL_MPC, 0, mpc_check, mpc_reset, mpc_step};
+FR_CTRL_REGISTER(mpc_ops);

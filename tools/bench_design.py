@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 
 from furuta_rt import config, params  # noqa: E402
 from furuta_rt.core import Ring, ctrl_in_struct, ffi, lib  # noqa: E402
-from furuta_rt.study import experiment  # noqa: E402
+from furuta_rt.engine import experiment  # noqa: E402
 
 PAPER = ROOT / "configs" / "paper"
 DESIGN = ROOT / "configs" / "design"
@@ -118,9 +118,9 @@ def worst_case(repeat: int) -> dict:
         x = np.concatenate([rng.uniform(-0.3, 0.3, 2), rng.uniform(-2, 2, 2)])
         inp = ctrl_in_struct(list(x[:2]), list(x[2:]), 0.5, 1.0, -2.0)
         lib.fr_ctrl_step(ffi.addressof(lp.model), ffi.addressof(lp.ctrl), st, inp, y)
-        per.append(st.mpc.solve_ns / st.mpc.iters)
-        iters.append(st.mpc.iters)
-        us.append(st.mpc.solve_ns / 1e3)
+        per.append(st.solve.ns / st.solve.iters)
+        iters.append(st.solve.iters)
+        us.append(st.solve.ns / 1e3)
     budget = cfg["controller"]["mpc"]["max_iter"]
     k = int(np.argmax(iters))
     return {

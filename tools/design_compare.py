@@ -25,8 +25,7 @@ from typing import Dict, List, Sequence
 import numpy as np
 
 from furuta_rt import config
-from furuta_rt.config import checks
-from furuta_rt.study import experiment
+from furuta_rt.engine import checks, experiment
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "configs" / "paper"

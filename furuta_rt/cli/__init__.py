@@ -7,12 +7,12 @@ from __future__ import annotations
 import click
 
 from furuta_rt.cli import (
-    analysis,
     check,
     commission,
     common,
     configcmd,
     control,
+    design,
     designcmd,
     logs,
     run,
@@ -41,8 +41,8 @@ for _cmd in (
     check.safe_off,
     check.hw,
     logs.log,
-    analysis.design,
-    analysis.report,
+    design.design,
+    design.report,
     commission.identify,
     velocity.velocity,
     scope.scope,
@@ -52,7 +52,7 @@ for _cmd in (
 ):
     main.add_command(_cmd)
 check.hw.add_command(commission.calibrate)
-analysis.design.add_command(designcmd.design_lqr)
+design.design.add_command(designcmd.design_lqr)
 
 
 def entry() -> None:

@@ -1,7 +1,8 @@
 """``furuta-rt model linearize`` and ``furuta-rt design lqr``: click commands
-only (the design is :mod:`furuta_rt.design`).  Registered in
+only (the design is the lqr unit's, :mod:`furuta_rt.controllers.lqr`; the
+linearisation :mod:`furuta_rt.controllers.linearize`).  Registered in
 :mod:`furuta_rt.cli`: ``model`` as a group of its own, ``lqr`` under the
-``design`` group of :mod:`furuta_rt.cli.analysis`."""
+``design`` group of :mod:`furuta_rt.cli.design` (beside ``design pid``)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import click
 import numpy as np
 import yaml
 
+from furuta_rt import params
 from furuta_rt.cli.common import (
     config_option,
     force_option,
@@ -22,8 +24,9 @@ from furuta_rt.cli.common import (
     output_path,
     set_option,
 )
-from furuta_rt.design import linearize as lin
-from furuta_rt.design import lqr, margins
+from furuta_rt.controllers import linearize as lin
+from furuta_rt.controllers import lqr
+from furuta_rt.engine import experiment
 
 FORMATS = ("json", "mat", "python-control")
 
@@ -121,7 +124,13 @@ def linearize(
     out = output_path(out_path, force, "--out")
     assert out is not None
     try:
-        L = lin.from_config(cfg, at, friction)
+        L = lin.linearize(
+            params.theta(cfg),
+            float(cfg["model"]["beta"]),
+            float(cfg["loop"]["period_s"]),
+            at,
+            friction,
+        )
     except ValueError as e:
         raise click.ClickException(str(e)) from None
     write_linearization(L, fmt, out)
@@ -140,6 +149,22 @@ def _floats(text: str, opt: str) -> list:
     ):
         raise click.UsageError(f"{opt} {text!r}: give a list of numbers, e.g. [20, 60, 1, 1]")
     return [float(x) for x in v]
+
+
+def expected_rms_torque(cfg: Dict[str, Any]) -> Dict[str, Any]:
+    """The configured experiment free-run on the nominal model (the plant's
+    model set to the controllers' model): rms_tau, rms_e and the peak torque
+    over experiment.window_s."""
+    nominal = {**cfg, "plant": {**cfg["plant"], "model": {}}}
+    r = experiment.free_run(nominal)
+    s = experiment.summary(r)
+    return {
+        "rms_tau_nm": s["rms_tau"],
+        "rms_e_rad": s["rms_e"],
+        "peak_tau_nm": float(np.nanmax(np.abs(r.records["tau"]))),
+        "state": s["state"],
+        "window_s": list(cfg["experiment"]["window_s"]),
+    }
 
 
 def _pole_rows(d: lqr.Design) -> list:
@@ -203,8 +228,8 @@ def design_lqr(
     out = output_path(out_path, force, "--out")
     jout = output_path(json_path, force, "--json")
     cfg = load(config_path, [*sets, *extra])  # bad Q/R: a config error naming the key
-    d = lqr.from_section(cfg, "lqr")
-    mg = margins.margins(d)
+    d = lqr.design_of(cfg["controller"]["lqr"], lqr.model_of(cfg, params.theta(cfg)))
+    mg = lqr.margins(d)
     res: Dict[str, Any] = {
         "K": d.K.reshape(-1).tolist(),
         "poles": [[float(z.real), float(z.imag)] for z in d.poles],
@@ -220,7 +245,7 @@ def design_lqr(
         },
     }
     if not no_sim:
-        res["expected"] = margins.expected_rms_torque(cfg)
+        res["expected"] = expected_rms_torque(cfg)
     click.echo("K = [" + ", ".join(f"{k:.6g}" for k in res["K"]) + "]  (u = -K (x - x_ref) + u_ff)")
     click.echo("poles (discrete z, continuous equivalent s = ln z / T):")
     for p in res["poles_detail"]:

@@ -15,12 +15,15 @@ from __future__ import annotations
 
 from typing import Any, Dict, List, Tuple
 
+from furuta_rt import recschema
 from furuta_rt.config.findings import Finding
 
 Config = Dict[str, Any]
 
-#: bytes of one record (furuta_rt.core.RECORD_DTYPE; tests/config holds them equal)
-RECORD_BYTES = 160
+#: bytes of one record, from the record schema laid out as C lays out fr_record
+#: (furuta_rt.core.RECORD_DTYPE; tests/config holds them equal), so that a new
+#: record field changes it without an edit here
+RECORD_BYTES = recschema.record_bytes()
 #: the records a `run` keeps (a free-run allocates them at once), bytes
 MAX_RECORD_BYTES = 512 * 2**20
 #: the log ring (POSIX shared memory, locked while the loop runs), bytes

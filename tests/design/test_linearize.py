@@ -17,7 +17,7 @@ from conftest import CONFIGS
 from oracle import npref_design as ref
 
 from furuta_rt.cli import main
-from furuta_rt.design import linearize as lin
+from furuta_rt.controllers import linearize as lin
 
 TH = [0.0619, 0.0149, 0.0185, 0.0131, 0.5076, 0.0083, 0.0007, 0.0188, 0.0087]
 

@@ -17,13 +17,17 @@ from oracle import npref_design as ref
 
 from furuta_rt import config, params
 from furuta_rt.cli import main
-from furuta_rt.config import checks
+from furuta_rt.controllers import lqr
 from furuta_rt.core import ffi, lib
-from furuta_rt.design import lqr
+from furuta_rt.engine import checks, experiment
 from furuta_rt.runtime import changes
-from furuta_rt.study import experiment
 
 LQR_FAST = str(CONFIGS / "design" / "lqr-fast.yaml")
+
+
+def design(cfg, name="lqr"):
+    """The design of controller.<name> of a validated config."""
+    return lqr.design_of(cfg["controller"][name], lqr.model_of(cfg, params.theta(cfg)))
 
 
 def load(sets=()):
@@ -43,9 +47,7 @@ def load(sets=()):
     ],
 )
 def test_poles_match_dlqr(q, r):
-    d = lqr.from_section(
-        load([f"controller.lqr.q={json.dumps(q)}", f"controller.lqr.r={r}"]), "lqr"
-    )
+    d = design(load([f"controller.lqr.q={json.dumps(q)}", f"controller.lqr.r={r}"]), "lqr")
     Q = np.diag(q) if len(q) == 4 else np.array(q, float).reshape(4, 4)
     K, S, E = ref.dlqr(d.lin.Ad, d.lin.Bd, Q, np.array([[r]]))
     assert np.abs(d.K - K).max() <= 1e-9 * max(1.0, np.abs(K).max())
@@ -57,7 +59,7 @@ def test_poles_match_dlqr(q, r):
 def test_c_law_matches_numpy(rng):
     cfg = load()
     lp = params.loop_params(cfg)
-    d = lqr.from_section(cfg, "lqr")
+    d = design(cfg, "lqr")
     st = ffi.new("fr_ctrl_state *")
     y = ffi.new("double *")
     assert lp.ctrl.kind == lib.FR_CTRL_LQR and lib.fr_ctrl_check(ffi.addressof(lp.ctrl)) == 0
@@ -79,7 +81,7 @@ def test_sine_feedforward_is_the_linear_plants_motion():
     """Along x_ref(t) with u_ff the linearised plant's derivative is x_ref's
     own (theta7 neglected): the feedforward asks for a motion the plant has."""
     cfg = load(["model.theta7=1e-12"])
-    d = lqr.from_section(cfg, "lqr")
+    d = design(cfg, "lqr")
     A, B = d.lin.A, d.lin.B
     w = cfg["reference"]["omega_rad_s"]
     for t in np.linspace(0, 2.5, 11):
@@ -100,7 +102,7 @@ def test_runtime_set_of_q_stages_a_new_k():
     new, changed, old = changes.prepare(cfg, ["controller.lqr.q=[50, 80, 2, 1]"], engaged=True)
     assert changed == {"controller.lqr.q": [50.0, 80.0, 2.0, 1.0]}
     lp_old, lp_new = params.loop_params(cfg), params.loop_params(new)
-    d = lqr.from_section(new, "lqr")
+    d = design(new, "lqr")
     K, _, _ = ref.dlqr(d.lin.Ad, d.lin.Bd, np.diag([50.0, 80.0, 2.0, 1.0]), np.array([[1.0]]))
     assert np.abs(np.array(list(lp_new.ctrl.lqr.K)) - K[0]).max() < 1e-9 * np.abs(K).max()
     assert list(lp_new.ctrl.lqr.K) != list(lp_old.ctrl.lqr.K)
@@ -234,7 +236,7 @@ def test_design_lqr_cli(tmp_path):
     assert res.exit_code == 0, res.output
     assert "poles" in res.output and "margins" in res.output and "rms tau" in res.output
     d = json.loads(js.read_text())
-    lz = lqr.from_section(load(), "lqr").lin
+    lz = design(load(), "lqr").lin
     K, _, E = ref.dlqr(lz.Ad, lz.Bd, np.diag([50.0, 80.0, 2.0, 1.0]), np.array([[0.5]]))
     assert np.abs(np.array(d["K"]) - K[0]).max() < 1e-9 * np.abs(K).max()
     poles = np.sort_complex(np.array([complex(a, b) for a, b in d["poles"]]))
@@ -249,7 +251,7 @@ def test_design_lqr_cli(tmp_path):
 
     sec = yaml.safe_load(out.read_text())["controller"]["lqr"]
     cfg = load([f"controller.lqr.q={json.dumps(sec['q'])}", f"controller.lqr.r={sec['r']}"])
-    assert np.abs(lqr.from_section(cfg, "lqr").K - K).max() < 1e-9 * np.abs(K).max()
+    assert np.abs(design(cfg, "lqr").K - K).max() < 1e-9 * np.abs(K).max()
     assert frag["controller"]["kind"] == "lqr"
     bad = CliRunner().invoke(main, ["design", "lqr", "--config", LQR_FAST, "--q", "[1, 2]"])
     assert bad.exit_code == 2 and "controller.lqr.q" in bad.output

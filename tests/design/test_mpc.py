@@ -19,10 +19,9 @@ from oracle import npref_design as ref
 
 from furuta_rt import config, params
 from furuta_rt.cli import main
-from furuta_rt.config import checks
+from furuta_rt.controllers import lqr, mpc
 from furuta_rt.core import ffi, lib
-from furuta_rt.design import mpc
-from furuta_rt.study import experiment
+from furuta_rt.engine import checks, experiment
 
 MPC_FAST = str(CONFIGS / "design" / "mpc-fast.yaml")
 
@@ -63,7 +62,7 @@ def test_first_move_is_the_qps_exact_solution(rng, N, block):
             "controller.mpc.tau_max_nm=0.5",
         ]
     )
-    c = mpc.from_config(cfg)
+    c = mpc.condensed_of(cfg["controller"]["mpc"], lqr.model_of(cfg, params.theta(cfg)))
     d = c.design
     Q, R = np.diag(cfg["controller"]["mpc"]["q"]), np.array([[cfg["controller"]["mpc"]["r"]]])
     # the prediction's own step: the ZOH over block periods (python-control's c2d)
@@ -73,7 +72,7 @@ def test_first_move_is_the_qps_exact_solution(rng, N, block):
         x = np.concatenate([rng.uniform(-0.3, 0.3, 2), rng.uniform(-2, 2, 2)])
         qd1, dqd1, ddqd1 = rng.uniform(-1, 1), rng.uniform(-2, 2), rng.uniform(-5, 5)
         tau, st, lp = solve(cfg, x, (qd1, dqd1, ddqd1))
-        assert st.mpc.fell_back == 0 and st.mpc.iters >= 1
+        assert st.solve.fell_back == 0 and st.solve.iters >= 1
         uff = d.ff[0] * ddqd1 + d.ff[1] * dqd1 + d.ff[2] * np.tanh(100.0 * dqd1)
         e0 = x - np.array([qd1, d.xr[0] * ddqd1, dqd1, d.xr[1] * dqd1])
         v = ref.mpc_first_move(Ad, Bd, block * Q, block * R, N, e0, -0.5 - uff, 0.5 - uff)
@@ -220,3 +219,17 @@ def test_tick_allocates_nothing_with_the_mpc(tmp_path):
     assert out["freerun_ticks"] == 20000 and out["freerun_allocs"] == 0
     assert out["rt_ticks"] >= 10000 and out["rt_allocs"] == 0
     assert out["swing_up_freerun_allocs"] == 0 and out["swing_up_rt_allocs"] == 0
+
+
+def test_other_kinds_report_no_solve_and_are_not_designed():
+    """The record's solve fields are the solving kind's alone (fr_ctrl_solve is
+    zeroed before every step), and a design kind not configured is not designed."""
+    sets = ["experiment.duration_s=1", "experiment.window_s=[0.5, 1]"]
+    cfg = config.load_config(str(CONFIGS / "paper" / "fl-fast.yaml"), sets)
+    checks.require_valid(cfg)
+    lp = params.loop_params(cfg)
+    assert list(lp.ctrl.lqr.K) == [0.0] * 4 and lp.ctrl.mpc.horizon == 0
+    rec = experiment.free_run(cfg).records
+    assert (rec["solve_ns"] == 0).all() and (rec["solve_iters"] == 0).all()
+    assert (rec["solve_fallbacks"] == 0).all()
+    assert not (rec["flags"] & lib.FR_RECF_FALLBACK).any()

@@ -1,4 +1,6 @@
-"""The constrained linear MPC's QP, condensed at configuration time.
+"""The ``mpc`` controller kind: the constrained linear MPC's QP, condensed at
+configuration time (in :func:`fill`, and again at every runtime `set`), solved
+in the tick by csrc/ctrl_mpc.c.
 
 In the error coordinates e = x - x_ref and v = u - u_ff (both held over the
 horizon, the reference's own motion left to the next tick), the prediction
@@ -32,13 +34,14 @@ clamp does here.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Dict, List, Mapping, Sequence
 
 import numpy as np
 
+from furuta_rt.controllers import linearize as lin
+from furuta_rt.controllers import lqr
+from furuta_rt.controllers.base import ControllerKind, Issue, Key, Model, never
 from furuta_rt.core import lib
-from furuta_rt.design import linearize as lin
-from furuta_rt.design import lqr
 
 Array = np.ndarray
 MAX_N = int(lib.FR_MPC_MAX_N)
@@ -97,12 +100,13 @@ def condense(d: lqr.Design, N: int, block: int = 1) -> Condensed:
     return Condensed(H, F, float(ev[-1]), float(ev[0]), d, N, block)
 
 
-def from_config(cfg: Mapping[str, Any]) -> Condensed:
-    s = cfg["controller"]["mpc"]
-    return condense(lqr.from_section(cfg, "mpc"), int(s["horizon"]), int(s["block"]))
+def condensed_of(s: Mapping[str, Any], model: Model) -> Condensed:
+    """The QP of a validated controller.mpc section on the model."""
+    d = lqr.design_of(s, model, "controller.mpc")
+    return condense(d, int(s["horizon"]), int(s["block"]))
 
 
-def fill(m: Any, c: Condensed, s: Mapping[str, Any]) -> None:
+def fill_params(m: Any, c: Condensed, s: Mapping[str, Any]) -> None:
     """Write the condensed QP into fr_mpc_params."""
     N = c.horizon
     m.horizon = N
@@ -115,3 +119,87 @@ def fill(m: Any, c: Condensed, s: Mapping[str, Any]) -> None:
     m.H[0 : N * N] = [float(v) for v in c.H.reshape(-1)]
     m.F[0 : N * 4] = [float(v) for v in c.F.reshape(-1)]
     lqr.fill_gains(m.lqr, c.design)
+
+
+# ---- the kind ------------------------------------------------------------------
+
+KEYS: Dict[str, Key] = {
+    **lqr.KEYS,
+    "horizon": Key("int", 20, "the horizon N, periods", {"ge": 1, "le": MAX_N}),
+    "block": Key(
+        "int",
+        1,
+        "periods each move is held in the prediction (the horizon is horizon × block "
+        "periods); 1: the LQR's terminal cost, the unbounded first move is the LQR law's",
+        {"ge": 1, "le": 1000},
+    ),
+    "tau_max_nm": Key(
+        "float",
+        2.0,
+        "the hard torque bound of every move, N·m (<= safety.tau_max_nm)",
+        {"gt": 0, "le": 1000},
+    ),
+    "max_iter": Key(
+        "int",
+        200,
+        "the iteration budget per tick; a solve that needs more falls back to the LQR law",
+        {"ge": 1, "le": 100000},
+    ),
+    "tol_nm": Key(
+        "float",
+        1e-6,
+        "converged when no move changes by more than this in an iteration, N·m",
+        {"gt": 0, "le": 1},
+    ),
+}
+
+
+def fill(ctrl: Any, s: Mapping[str, Any], model: Model) -> None:
+    """The condensed QP, only when mpc is the configured kind (as lqr.fill)."""
+    if ctrl.kind != lib.FR_CTRL_MPC:
+        return
+    fill_params(ctrl.mpc, condensed_of(s, model), s)
+
+
+def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
+    out = lqr.design_checks(cfg, th, "mpc")
+    if "K" not in out:
+        return out
+    c = condensed_of(cfg["controller"]["mpc"], lqr.model_of(cfg, th))
+    out.update({"hessian_L": c.L, "hessian_mu": c.mu, "momentum": c.momentum})
+    out["verdicts"].append(
+        f"mpc: condensed Hessian condition {c.L / c.mu:.4g}, momentum {c.momentum:.4f}"
+    )
+    return out
+
+
+def findings(cfg: Mapping[str, Any], th: Sequence[float]) -> List[Issue]:
+    """The design's errors (lqr's) and a bound the output clamp would cut."""
+    out = lqr.design_findings(cfg, th, "mpc")
+    m = cfg["controller"]["mpc"]
+    lim = float(cfg["safety"]["tau_max_nm"])
+    if m["tau_max_nm"] > lim:
+        out.append(
+            (
+                "error",
+                "controller.mpc.tau_max_nm",
+                m["tau_max_nm"],
+                f"<= safety.tau_max_nm = {lim:g}: the MPC's bound must be one the output "
+                "clamp does not cut",
+            )
+        )
+    return out
+
+
+KIND = ControllerKind(
+    name="mpc",
+    c_kind=lib.FR_CTRL_MPC,
+    label="constrained linear MPC (controllers/mpc.py)",
+    symbol="MPC",
+    keys=KEYS,
+    fill=fill,
+    singular=never,
+    singular_what="",
+    checks=checks,
+    findings=findings,
+)

@@ -1,4 +1,4 @@
-"""The discrete LQR of the linearisation at upright: K of u = -K (x - x_ref)
+"""The ``lqr`` controller kind: the discrete LQR of the linearisation at upright, K of u = -K (x - x_ref)
 + u_ff, from the discrete algebraic Riccati equation
 
     P = Ad' P Ad - Ad' P Bd (R + Bd' P Bd)^-1 Bd' P Ad + Q,
@@ -29,16 +29,26 @@ The reference's feedforward (``feedforward``):
   dq_d1 + theta8 tanh(beta dq_d1).  Exact for the paper's trajectories;
   for a constant reference it is the same as ``arm`` (both vanish at rest).
 * ``none``: u = -K (x_ref - x) with x_ref = (q_d1, 0, dq_d1, 0).
+
+The design runs in :func:`fill`, at configuration and again at every runtime
+`set` (the house rebuilds the parameters), never in the tick; the law is
+csrc/ctrl_lqr.c.  With ``velocity.method: kalman`` the loop is an LQG.  The
+`check` output and the config errors (Q, R, the model's stabilisability) are
+:func:`checks` and :func:`findings`; the margins of `design lqr` are
+:func:`margins`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any, List, Mapping, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Sequence, Tuple
 
 import numpy as np
 
-from furuta_rt.design import linearize as lin
+from furuta_rt.controllers import linearize as lin
+from furuta_rt.controllers.base import ControllerKind, Issue, Key, Model, never
+from furuta_rt.core import lib
 
 Array = np.ndarray
 
@@ -211,13 +221,25 @@ def design(
     return Design(K, P, Q, R, poles, linz, ff, xr)
 
 
-def from_section(cfg: Mapping[str, Any], name: str) -> Design:
-    """The design of controller.<name> (lqr or mpc) of a validated config."""
-    s = cfg["controller"][name]
-    linz = lin.from_config(cfg, "upright", s["friction"])
-    ref = cfg["reference"]
-    omega = float(ref["omega_rad_s"]) if ref["shape"] == "sine" else 0.0
-    return design(linz, s["q"], s["r"], s["feedforward"], f"controller.{name}", omega)
+def design_of(s: Mapping[str, Any], model: Model, path: str = "controller.lqr") -> Design:
+    """The design of a validated section (lqr's, or mpc's: the same keys) on
+    the model at its period; the sine feedforward follows the model's
+    reference."""
+    linz = lin.linearize(model.theta, model.beta, model.period_s, "upright", s["friction"])
+    ref = model.reference
+    omega = float(ref["omega_rad_s"]) if ref.get("shape") == "sine" else 0.0
+    return design(linz, s["q"], s["r"], s["feedforward"], path, omega)
+
+
+def model_of(cfg: Mapping[str, Any], th: Sequence[float]) -> Model:
+    """The Model of a validated config, for the checks and findings (which
+    see the config and theta1..9, where fill sees the Model)."""
+    return Model(
+        tuple(float(t) for t in th),
+        float(cfg["model"]["beta"]),
+        float(cfg["loop"]["period_s"]),
+        cfg["reference"],
+    )
 
 
 def fill_gains(g: Any, d: Design) -> None:
@@ -225,3 +247,129 @@ def fill_gains(g: Any, d: Design) -> None:
     g.K = [float(v) for v in d.K.reshape(-1)]
     g.ff = list(d.ff)
     g.xr = list(d.xr)
+
+
+# ---- the margins `design lqr` prints -----------------------------------------
+
+
+def loop_gain(d: Design, n: int = 4000) -> Dict[str, np.ndarray]:
+    """L(z) = K (zI - Ad)^-1 Bd, the loop broken at the plant input, on the
+    unit circle up to Nyquist."""
+    T = d.lin.period_s
+    w = np.logspace(-2, math.log10(math.pi / T), n)  # rad/s up to Nyquist
+    z = np.exp(1j * w * T)
+    Ad, Bd, K = d.lin.Ad, d.lin.Bd, d.K
+    L = np.array([(K @ np.linalg.solve(zz * np.eye(4) - Ad, Bd))[0, 0] for zz in z])
+    return {"w": w, "L": L}
+
+
+def margins(d: Design) -> Dict[str, Any]:
+    """The smallest return difference min |1 + L| (the disk margin: every
+    gain in [1/(1 + m), 1/(1 - m)] and every phase within 2 asin(m/2) keeps
+    the loop stable) and the classic gain-crossover phase margin."""
+    lg = loop_gain(d)
+    w, L = lg["w"], lg["L"]
+    rd = np.abs(1.0 + L)
+    i = int(np.argmin(rd))
+    m = float(rd[i])
+    out: Dict[str, Any] = {
+        "return_difference_min": m,
+        "at_rad_s": float(w[i]),
+        "disk_gain_margin": [1.0 / (1.0 + m), (1.0 / (1.0 - m)) if m < 1 else math.inf],
+        "disk_phase_margin_deg": math.degrees(2 * math.asin(min(1.0, m / 2))),
+    }
+    mag = np.abs(L)
+    cross = np.where((mag[:-1] - 1.0) * (mag[1:] - 1.0) < 0)[0]
+    pms = [180.0 + math.degrees(float(np.angle(L[k]))) for k in cross]
+    pms = [(p + 180.0) % 360.0 - 180.0 for p in pms]
+    out["phase_margin_deg"] = min((abs(p) for p in pms), default=None)
+    out["crossover_rad_s"] = [float(w[k]) for k in cross]
+    return out
+
+
+# ---- the kind ------------------------------------------------------------------
+
+#: the keys lqr and mpc share (mpc.py adds its own)
+KEYS: Dict[str, Key] = {
+    "q": Key(
+        "floats",
+        [20.0, 60.0, 1.0, 1.0],
+        "the state weight Q: 4 diagonal values or 16 (a 4x4, row-major) in the order "
+        "(q1, q2, dq1, dq2), 1/rad² and s²/rad²; symmetric positive semi-definite",
+        {"ge": -1e9, "le": 1e9},
+    ),
+    "r": Key("float", 1.0, "the torque weight R, 1/(N·m)²", {"gt": 0, "le": 1e9}),
+    "friction": Key(
+        "str",
+        "viscous",
+        "the friction terms of the linearisation designed on",
+        {"choices": tuple(lin.FRICTION)},
+    ),
+    "feedforward": Key(
+        "str",
+        "sine",
+        "the reference's feedforward: sine (the linear plant's exact motion along the sine "
+        "reference), arm (the arm's inverse dynamics, pendulum upright) or none",
+        {"choices": tuple(FEEDFORWARD)},
+    ),
+}
+
+
+def fill(ctrl: Any, s: Mapping[str, Any], model: Model) -> None:
+    """K from the Riccati equation, only when lqr is the configured kind
+    (controllers.fill sets ctrl.kind first): a design costs milliseconds and
+    may be refused, and a section not in use is the schema's to check alone.
+    A runtime change of kind rebuilds the parameters, so it is designed then."""
+    if ctrl.kind != lib.FR_CTRL_LQR:
+        return
+    fill_gains(ctrl.lqr, design_of(s, model))
+
+
+def design_checks(cfg: Mapping[str, Any], th: Sequence[float], name: str) -> Dict[str, Any]:
+    """K and the discrete poles of controller.<name> (lqr or mpc), for `check`."""
+    try:
+        d = design_of(cfg["controller"][name], model_of(cfg, th), f"controller.{name}")
+    except ValueError as e:
+        return {"verdicts": [f"not designed: {e}"]}
+    return {
+        "K": d.K.reshape(-1).tolist(),
+        "poles": [[float(z.real), float(z.imag)] for z in d.poles],
+        "max_abs_pole": float(np.abs(d.poles).max()),
+        "verdicts": [
+            f"{name}: K = [{', '.join(f'{k:.5g}' for k in d.K.reshape(-1))}]; discrete poles "
+            f"|z| <= {float(np.abs(d.poles).max()):.6f} (stable)",
+        ],
+    }
+
+
+def design_findings(cfg: Mapping[str, Any], th: Sequence[float], name: str) -> List[Issue]:
+    """The errors of controller.<name>'s design: Q/R, the model's stabilisability."""
+    try:
+        design_of(cfg["controller"][name], model_of(cfg, th), f"controller.{name}")
+    except DesignError as e:
+        return [("error", e.path, e.value, e.allowed)]
+    except ValueError as e:  # the Riccati equation or the linearisation
+        return [("error", f"controller.{name}.q", cfg["controller"][name]["q"], str(e))]
+    return []
+
+
+def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
+    return design_checks(cfg, th, "lqr")
+
+
+def findings(cfg: Mapping[str, Any], th: Sequence[float]) -> List[Issue]:
+    return design_findings(cfg, th, "lqr")
+
+
+KIND = ControllerKind(
+    name="lqr",
+    c_kind=lib.FR_CTRL_LQR,
+    label="discrete LQR around upright (controllers/lqr.py)",
+    symbol="LQR",
+    keys=KEYS,
+    fill=fill,
+    singular=never,
+    singular_what="",
+    checks=checks,
+    findings=findings,
+)

@@ -245,13 +245,6 @@ def linearize(
     )
 
 
-def from_config(cfg: Any, at: str = "upright", friction: str = "viscous") -> Linearization:
-    """The linearisation of a validated config's controller model (model.*)
-    at its loop period."""
-    th = [float(cfg["model"][f"theta{i}"]) for i in range(1, 10)]
-    return linearize(th, float(cfg["model"]["beta"]), float(cfg["loop"]["period_s"]), at, friction)
-
-
 def controllability(A: Array, B: Array) -> Tuple[int, float]:
     """(rank, smallest singular value relative to the largest) of [B AB A^2B A^3B]."""
     n = A.shape[0]
