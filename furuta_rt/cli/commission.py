@@ -5,13 +5,23 @@ through them."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, NoReturn, Optional, Sequence, Tuple
 
 import click
 
 from furuta_rt import config as cfgmod
-from furuta_rt.cli.common import HINT, config_option, json_safe, load, set_option
+from furuta_rt import outfiles, safestop
+from furuta_rt.cli.common import (
+    HINT,
+    config_option,
+    force_option,
+    json_safe,
+    load,
+    output_path,
+    set_option,
+)
 from furuta_rt.core import CoreError
 from furuta_rt.engine import checks as validate
 from furuta_rt.engine import logs
@@ -23,10 +33,28 @@ from furuta_rt.runtime.daemon import DaemonError
 from furuta_rt.study import identify as idm
 
 
-def _realtime(xcfg: Dict[str, Any]) -> Tuple[Any, str]:
-    """An excitation run in real time, the way `furuta-rt run` runs one."""
-    res = rtrun.realtime(xcfg, warn=lambda m: click.echo(f"warning: {m}", err=True))
-    return res.records, res.log_path or "real time"
+def _realtime(guard: safestop.Guard) -> Callable[[Dict[str, Any]], Tuple[Any, str]]:
+    """An excitation run in real time, the way `furuta-rt run` runs one; a
+    stop signal the daemon's loop took for its safe stop ends the command."""
+
+    def run(xcfg: Dict[str, Any]) -> Tuple[Any, str]:
+        res = rtrun.realtime(xcfg, warn=lambda m: click.echo(f"warning: {m}", err=True))
+        guard.check()
+        return res.records, res.log_path or "real time"
+
+    return run
+
+
+def _write(path: Path, option: str, text: str) -> None:
+    try:
+        outfiles.write_text(path, text)
+    except OSError as e:
+        raise click.ClickException(f"{option} {path}: cannot write it ({e.strerror})") from None
+
+
+def _stopped(what: str, e: safestop.StopSignal) -> NoReturn:
+    click.echo(f"{what}: stopped by {e.name} (zero torque written); nothing written", err=True)
+    sys.exit(e.exit_code)
 
 
 def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str, Any]]:
@@ -73,12 +101,14 @@ def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str,
     default=None,
     help="Write theta, theta_std, cond, validation and checks as JSON here.",
 )
+@force_option
 def identify(
     config_path: str,
     sets: List[str],
     from_logs: Sequence[str],
     out_path: Optional[str],
     json_path: Optional[str],
+    force: bool,
 ) -> None:
     """Identify theta1..theta9 of the config's rig (pendulum hanging).
 
@@ -88,6 +118,24 @@ def identify(
     simulated rig, real time on hardware), or logged runs; then the
     filtered-regression least-squares fit.  Nothing is written unless the
     fit is well conditioned and physically consistent."""
+    # both outputs checked before any run (on hardware: before the excitation)
+    out_checked = output_path(out_path, force, "--out")
+    json_checked = output_path(json_path, force, "--json")
+    try:
+        with safestop.torque_guard() as guard:
+            _identify(guard, config_path, sets, from_logs, out_checked, json_checked)
+    except safestop.StopSignal as e:
+        _stopped("identify", e)
+
+
+def _identify(
+    guard: safestop.Guard,
+    config_path: str,
+    sets: List[str],
+    from_logs: Sequence[str],
+    out_path: Optional[Path],
+    json_path: Optional[Path],
+) -> None:
     cfg = load(config_path, sets, full=False)
     if len(from_logs) > 2:
         raise click.UsageError("--from-log: one run (split in halves) or two (fit, validation)")
@@ -124,7 +172,8 @@ def identify(
                 err=True,
             )
             try:
-                runs.append(idm.run_excitation(x, realtime=_realtime))
+                runs.append(idm.run_excitation(x, realtime=_realtime(guard)))
+                guard.check()
             except (CoreError, DaemonError, PermissionError, OSError) as e:
                 raise click.ClickException(
                     f"the {name} run could not start (zero torque): {e}"
@@ -153,16 +202,17 @@ def identify(
             + ", ".join(res.poorly_determined)
         )
     failures = idm.required_failures(res)
+    guard.check()
     if json_path:
         doc = json_safe({**res.as_json(), "written": not failures})
-        Path(json_path).write_text(json.dumps(doc, indent=2) + "\n")
+        _write(json_path, "--json", json.dumps(doc, indent=2) + "\n")
     if failures:
         raise click.ClickException(
             "the identified model is not physically consistent, no model "
             "written: " + "; ".join(failures)
         )
     if out_path:
-        Path(out_path).write_text(idm.model_yaml(res, source=config_path))
+        _write(out_path, "--out", idm.model_yaml(res, source=config_path))
         click.echo(f"model -> {out_path}")
 
 
@@ -183,8 +233,13 @@ def identify(
     help="The torque pulse as a fraction of backend.s626.tau_max_nm "
     "(default: calibrate.pulse_fraction of the config).",
 )
+@force_option
 def calibrate(
-    config_path: str, sets: List[str], out_path: Optional[str], pulse_fraction: Optional[float]
+    config_path: str,
+    sets: List[str],
+    out_path: Optional[str],
+    pulse_fraction: Optional[float],
+    force: bool,
 ) -> None:
     """Calibrate the s626 rig: its signs and counts per revolution.
 
@@ -193,6 +248,7 @@ def calibrate(
     pulse with the arm free) and the pendulum's hanging zero.  Never leaves
     torque on; prints (and with --out writes) the values as a config snippet."""
     cfg = load(config_path, sets, full=False)
+    out = output_path(out_path, force, "--out")  # before the first torque
     kind = backends.of(cfg)
     if kind.calibrate is None:
         with_cal = [k.name for k in backends.registry().values() if k.calibrate is not None]
@@ -209,10 +265,12 @@ def calibrate(
         )
     except cal.CalibrationError as e:
         raise click.ClickException(f"calibration stopped (zero torque written): {e}") from None
+    except safestop.StopSignal as e:
+        _stopped("hw calibrate", e)
     except (CoreError, OSError) as e:
         raise click.ClickException(f"calibration could not start: {e}") from None
     snippet = cal.snippet(result)
     click.echo(snippet)
-    if out_path:
-        Path(out_path).write_text(snippet)
-        click.echo(f"rig values -> {out_path}")
+    if out is not None:
+        _write(out, "--out", snippet)
+        click.echo(f"rig values -> {out}")

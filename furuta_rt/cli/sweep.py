@@ -10,13 +10,12 @@ import math
 import signal
 import sys
 import time
-from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import click
 import yaml
 
-from furuta_rt import controllers, params
+from furuta_rt import controllers, outfiles, params
 from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
 from furuta_rt.hw import backends
@@ -104,6 +103,7 @@ def _workers(workers: Optional[int]) -> int:
 @lanes_option
 @click.option("--no-plots", is_flag=True, help="No figures, even with matplotlib installed.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--force", is_flag=True, help="Write into an --out directory that is not empty.")
 def sweep(
     config_path: str,
     sets: List[str],
@@ -116,6 +116,7 @@ def sweep(
     lanes: Optional[int],
     no_plots: bool,
     quiet: bool,
+    force: bool,
 ) -> None:
     """Run every free-run experiment a spec describes.
 
@@ -137,6 +138,10 @@ def sweep(
         raise click.UsageError(
             f"spec error: no point of {spec_path} can run; point 0: {bad[0].error}"
         )
+    try:  # before any work: an output that cannot be written loses nothing
+        out = outfiles.check_dir(out_dir, force, "--out", create=False)
+    except outfiles.OutputError as e:
+        raise click.UsageError(str(e)) from None
     client = _client(scheduler, scheduler_timeout)
     n_workers = _workers(workers)
     lanes = lanes or spec.lanes
@@ -188,8 +193,8 @@ def sweep(
         for p in pts:
             if p.index in rows:
                 table.append({"point": p.index, **p.inputs, **_blank_outputs(), **rows[p.index]})
-        out = Path(out_dir)
         try:
+            outfiles.check_dir(out, True, "--out")  # made now; whose it is, again
             files = sweep_out.write_all(
                 out,
                 spec,
@@ -202,6 +207,8 @@ def sweep(
                 plots=not no_plots,
                 warn=lambda m: click.echo(f"warning: {m}", err=True),
             )
+        except outfiles.OutputError as e:
+            raise click.ClickException(str(e)) from None
         except OSError as e:
             raise click.ClickException(
                 f"cannot write the results to {out}: {e.strerror or e}; "
@@ -292,6 +299,7 @@ def _blank_outputs() -> Dict[str, Any]:
     default=None,
     help="Write the tuned keys here as a config snippet (nested YAML).",
 )
+@common.force_option
 def tune(
     config_path: str,
     sets: List[str],
@@ -307,6 +315,7 @@ def tune(
     scheduler_timeout: float,
     lanes: Optional[int],
     out_path: Optional[str],
+    force: bool,
 ) -> None:
     """Tune gains: minimise an index within a torque budget.
 
@@ -320,6 +329,7 @@ def tune(
     except ImportError:
         raise click.UsageError("tune needs scipy: pip install 'furuta-rt[cluster]'") from None
     base = load(config_path, sets)
+    out_checked = common.output_path(out_path, force, "--out")  # before any work
     if not backends.of(base).batchable:
         batchable = [k.name for k in backends.registry().values() if k.batchable]
         raise click.UsageError(
@@ -450,9 +460,12 @@ def tune(
         )
     if out_path:
         given = "".join(f" --set {s}" for s in sets)
-        Path(out_path).write_text(
+        assert out_checked is not None
+        outfiles.write_text(
+            out_checked,
             f"# furuta-rt tune --config {config_path}{given}\n"
             f"# {objective} = {b.objective:.6g}, RMS{{tau}} = {b.row['rms_tau']:.4g} N·m "
-            f"<= {budget_rms_tau:g}\n" + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False)
+            f"<= {budget_rms_tau:g}\n"
+            + yaml.safe_dump(tn.snippet(keys, b.values), sort_keys=False),
         )
         click.echo(f"  -> {out_path}")

@@ -23,12 +23,14 @@ signs are absolute), so nothing here needs the values it measures.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, List, Optional
 
+from furuta_rt import safestop
 from furuta_rt.hw import backends, plant, s626, simboard
 from furuta_rt.hw.sim import SimBackend
 
@@ -150,7 +152,15 @@ def run(
         )
     pcfg = provisional(cfg)
     virtual = backends.virtual_time_ok(pcfg)
-    be = s626.open_backend(pcfg, reset_simulated=pcfg["backend"]["simulated"]["reset"])
+    # every terminating signal: zero torque at once, then StopSignal (docs/safety.md)
+    stack = contextlib.ExitStack()
+    guard = stack.enter_context(safestop.torque_guard())
+    try:
+        be = s626.open_backend(pcfg, reset_simulated=pcfg["backend"]["simulated"]["reset"])
+    except BaseException:
+        stack.close()
+        raise
+    guard.zero = be.safe_off
     try:
         be.safe_off()
         prompt("furuta-rt hw calibrate: zero torque written (DAC code 8191).")
@@ -225,6 +235,7 @@ def run(
         return res
     finally:
         be.safe_off()
+        stack.close()
 
 
 def _clock(pcfg: Config) -> Callable[[], float]:
