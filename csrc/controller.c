@@ -11,9 +11,20 @@ static int all_finite(const double *v, int n)
     return 1;
 }
 
+static int check_kind(const fr_ctrl_params *c, int kind);
+
 int fr_ctrl_check(const fr_ctrl_params *c)
 {
-    switch (c->kind) {
+    if (c->kind == FR_EXTERNAL_CTRL)
+        return c->external_base != FR_EXTERNAL_CTRL && check_kind(c, c->external_base) == FR_OK
+                   ? FR_OK
+                   : FR_EINVAL;
+    return check_kind(c, c->kind);
+}
+
+static int check_kind(const fr_ctrl_params *c, int kind)
+{
+    switch (kind) {
     case FR_CTRL_NONE:
         return FR_OK;
     case FR_CTRL_FL:
@@ -54,11 +65,22 @@ void fr_ctrl_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T)
     fr_pid_reset(&s->pid, T);
 }
 
+static double step_kind(const fr_params *p, const fr_ctrl_params *c, int kind,
+                        fr_ctrl_state *s, const fr_ctrl_in *in, double *y);
+
 double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
                     fr_ctrl_state *s, const fr_ctrl_in *in, double *y)
 {
     *y = NAN;
-    switch (c->kind) {
+    if (c->kind == FR_EXTERNAL_CTRL)
+        return c->external_tau_nm + step_kind(p, c, c->external_base, s, in, y);
+    return step_kind(p, c, c->kind, s, in, y);
+}
+
+static double step_kind(const fr_params *p, const fr_ctrl_params *c, int kind,
+                        fr_ctrl_state *s, const fr_ctrl_in *in, double *y)
+{
+    switch (kind) {
     case FR_CTRL_FL:
         return fr_fl_step(p, &c->fl, in, y);
     case FR_CTRL_PID:

@@ -224,12 +224,19 @@ double fr_armpd_step(const fr_armpd_gains *g, const fr_ctrl_in *in);   /* RT */
 #define FR_CTRL_PID 2
 #define FR_CTRL_OT 3
 #define FR_CTRL_ARMPD 4    /* arm PD, pendulum hanging (a "hanging" kind) */
+/* the torque written from outside the tick (external_tau_nm: an agent's
+ * action, csrc/vecenv.c), added to what the kind external_base (FR_CTRL_NONE:
+ * nothing; not FR_EXTERNAL_CTRL) commands: a residual on the paper's laws.
+ * Not a config kind (no FR_CTRL_ name): furuta_rt.envs sets it.            */
+#define FR_EXTERNAL_CTRL 5
 typedef struct {
     int kind;
     fr_fl_gains fl;
     fr_pid_gains pid;
     fr_ot_gains ot;
     fr_armpd_gains armpd;
+    double external_tau_nm;   /* FR_EXTERNAL_CTRL: the torque written from outside */
+    int external_base;        /* FR_EXTERNAL_CTRL: the kind it is added to */
 } fr_ctrl_params;
 /* 1 for the kinds that run with the pendulum hanging (FR_CTRL_ARMPD): the
  * tick skips the q2 limit for them (it guards the upright controllers'

@@ -28,10 +28,11 @@ def read_cdef(header: Path = CSRC / "furuta.h") -> str:
 SOURCES = sorted(p.name for p in CSRC.glob("*.c"))
 
 ffibuilder = FFI()
-ffibuilder.cdef(read_cdef())
+# vecenv.h: the vectorised environments' contract (furuta_rt.envs), its own header
+ffibuilder.cdef(read_cdef() + read_cdef(CSRC / "vecenv.h"))
 ffibuilder.set_source(
     "furuta_rt._core",
-    '#include "furuta.h"\n',
+    '#include "furuta.h"\n#include "vecenv.h"\n',
     sources=[os.path.join(_REL, name) for name in SOURCES],
     include_dirs=[_REL],
     # hidden: the C core's functions are called only from within this module

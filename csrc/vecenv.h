@@ -1,0 +1,75 @@
+/*
+ * vecenv.h -- the contract of vecenv.c: N reinforcement-learning
+ * environments over the simulated plant, stepped in one call (setup side:
+ * Python's furuta_rt.envs calls it; nothing here runs on the RT thread).
+ *
+ * Each environment is the loop of loop.c (the same fr_loop_tick: velocity
+ * estimate, reference, controller, hard limits) over the plant of plant.c,
+ * with its controller replaced by FR_EXTERNAL_CTRL: the torque an agent
+ * writes (its action, N*m) plus what the spec's own controller kind commands
+ * (FR_CTRL_NONE: the action alone).  One step runs ticks_per_step ticks with
+ * the action held; an environment whose loop trips stops at that tick.
+ *
+ * Between FR_CDEF_BEGIN and FR_CDEF_END this is also a cffi cdef
+ * (furuta_rt/_build.py): plain declarations only.
+ */
+#ifndef FURUTA_VECENV_H
+#define FURUTA_VECENV_H
+
+#include "furuta.h"
+
+/* FR_CDEF_BEGIN */
+
+#define FR_VENV_MAX_DELAY 63     /* action delay, ticks */
+
+typedef struct {
+    fr_loop_params loop;         /* loop.ctrl.kind: the controller the action is
+                                    added to (FR_CTRL_NONE: the action alone) */
+    fr_safety_params safety;
+    fr_plant_params plant;
+    uint32_t delay_ticks;        /* the action reaches the tick this many ticks
+                                    late (0..FR_VENV_MAX_DELAY; zero before) */
+    uint32_t _pad;
+    double torque_gain;          /* the plant gets gain * tau + offset_nm */
+    double torque_offset_nm;     /* (an amplifier's gain error and bias) */
+} fr_venv_spec;
+
+typedef struct {
+    double q_m[2];               /* the last tick's measured positions (rad;
+                                    q2 wrapped into (-pi, pi]) */
+    double dq[2];                /* and its velocity estimate (rad/s) */
+    double qd1, dqd1, ddqd1;     /* and its reference */
+    double tau;                  /* the torque it wrote (N*m) */
+    double x[4];                 /* the true state after it (q1 q2 dq1 dq2) */
+    double t;                    /* its trajectory time (s, 0 at the reset tick) */
+    double tau_sq_s;             /* the integral of tau^2 over this step (N^2 m^2 s) */
+    uint32_t state;              /* FR_STATE_* after it */
+    uint32_t trip_cause;         /* FR_TRIP_*, 0 if none */
+    uint32_t ticks;              /* ticks this step ran */
+    uint32_t flags;              /* the OR of their FR_RECF_* */
+} fr_venv_out;
+
+typedef struct fr_venv fr_venv;
+
+/* n environments (>= 1) of ticks_per_step ticks per step, none started. */
+int fr_venv_new(int n, uint32_t ticks_per_step, fr_venv **out);
+void fr_venv_free(fr_venv *v);
+/* (re)start environment i from spec: a new plant at spec->plant.x0 and a
+ * new loop, armed; one tick at zero action gives its first observation
+ * (out, and rec when not NULL).  FR_EINVAL for a bad spec (the environment
+ * is then not running).                                                   */
+int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
+                  fr_record *rec);
+/* one step of every running environment whose active[i] is nonzero (active
+ * NULL: all) with action_nm[i]; out[i] of each stepped one is rewritten.
+ * recs: NULL, or n * ticks_per_step records (environment i's from
+ * recs[i * ticks_per_step], out[i].ticks of them).  An environment that
+ * tripped, or was never reset, is not stepped (out[i].ticks = 0).          */
+int fr_venv_step(fr_venv *v, const double *action_nm, const uint8_t *active,
+                 fr_venv_out *out, fr_record *recs);
+/* the true state of environment i (q1 q2 dq1 dq2) and its plant's time.  */
+int fr_venv_state(const fr_venv *v, int i, double x[4], double *t_s);
+
+/* FR_CDEF_END */
+
+#endif

@@ -1,0 +1,199 @@
+"""N environments of one task over the C core (csrc/vecenv.c), shared by the
+single environment (N = 1) and the vector environment.
+
+It holds what both need: the config, the tick count of a control period,
+the C object and its output rows as a numpy view, each environment's random
+generator, and the start and plant draw of a reset.  Each environment draws
+its start and then its plant from its own generator, in that order, so the
+vector environment's environment i and a single environment seeded alike
+draw the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, Optional, Union
+
+import numpy as np
+
+from furuta_rt.config import ConfigError
+from furuta_rt.core import RECORD_DTYPE, CoreError, check, ffi, lib, trip_name
+
+from . import tasks
+from .config import (
+    Config,
+    Overrides,
+    Plant,
+    SpecTemplate,
+    assignments,
+    load,
+    nominal_plant,
+    ticks_per_step,
+)
+from .randomize import Randomizer
+
+#: the paper's three controllers, which ArmTracking can run under the action
+PAPER_KINDS = ("pid", "ot", "fl")
+
+
+def _out_dtype() -> np.dtype:
+    """The numpy dtype of ``fr_venv_out``, laid out from cffi's offsets."""
+    shapes = {"q_m": ("f8", 2), "dq": ("f8", 2), "x": ("f8", 4)}
+    u4 = {"state", "trip_cause", "ticks", "flags"}
+    names = [name for name, _ in ffi.typeof("fr_venv_out").fields]
+    formats: list = [shapes.get(n, "u4" if n in u4 else "f8") for n in names]
+    return np.dtype(
+        {
+            "names": names,
+            "formats": formats,
+            "offsets": [ffi.offsetof("fr_venv_out", n) for n in names],
+            "itemsize": ffi.sizeof("fr_venv_out"),
+        }
+    )
+
+
+OUT_DTYPE = _out_dtype()
+#: the end of an episode: its trajectory time reached episode_s to within this
+TIME_TOL_S = 1e-9
+
+
+def _free(ptr: Any) -> None:
+    lib.fr_venv_free(ptr)
+
+
+class Engine:
+    def __init__(
+        self,
+        task: tasks.Task,
+        num_envs: int,
+        config: Union[None, str, Any] = None,
+        overrides: Overrides = None,
+        control_period_s: float = 0.01,
+        randomize: Any = None,
+        controller: Optional[str] = None,
+        episode_s: Optional[float] = None,
+        record: bool = False,
+    ) -> None:
+        if controller is not None:
+            if not task.tracking:
+                raise ConfigError(
+                    "controller", controller, f"None for {task.name} (ArmTracking only)"
+                )
+            if controller not in PAPER_KINDS:
+                raise ConfigError(
+                    "controller", controller, "None or one of " + ", ".join(PAPER_KINDS)
+                )
+            overrides = [*assignments(overrides), f"controller.kind={controller}"]
+        self.cfg: Config = load(config, overrides)
+        if controller is not None:
+            from furuta_rt.config.checks import require_valid
+
+            require_valid(self.cfg, str(config or "<defaults>"))
+        self.task = task
+        self.n = int(num_envs)
+        if self.n < 1:
+            raise ConfigError("num_envs", num_envs, "an integer >= 1")
+        self.ticks = ticks_per_step(self.cfg, control_period_s)
+        self.tick_s = float(self.cfg["loop"]["period_s"])
+        self.control_period_s = self.ticks * self.tick_s
+        if episode_s is None:
+            episode_s = (
+                float(self.cfg["experiment"]["duration_s"]) if task.tracking else task.episode_s
+            )
+        if not (isinstance(episode_s, (int, float)) and math.isfinite(episode_s) and episode_s > 0):
+            raise ConfigError("episode_s", episode_s, "a positive number of seconds")
+        self.episode_s = float(episode_s)
+        self.template = SpecTemplate(self.cfg, controller, task.q2_limit)
+        self.tau_max_nm = self.template.tau_max_nm
+        self.randomizer = Randomizer(randomize, self.cfg)
+        self.nominal = nominal_plant(self.cfg)
+        self.start = tasks.Start(task, self.cfg)
+        p = ffi.new("fr_venv **")
+        check(lib.fr_venv_new(self.n, self.ticks, p), "fr_venv_new")
+        self._v = ffi.gc(p[0], _free)
+        self._out_c = ffi.new("fr_venv_out[]", self.n)
+        self.out = np.frombuffer(ffi.buffer(self._out_c), dtype=OUT_DTYPE)
+        self._act_c = ffi.new("double[]", self.n)
+        self.act = np.frombuffer(ffi.buffer(self._act_c), dtype=np.float64)
+        self._mask_c = ffi.new("uint8_t[]", self.n)
+        self.mask = np.frombuffer(ffi.buffer(self._mask_c), dtype=np.uint8)
+        self._spec = ffi.new("fr_venv_spec *")
+        self.recs: Optional[np.ndarray] = None
+        self._recs_ptr: Any = ffi.NULL
+        if record:
+            self.recs = np.zeros(self.n * self.ticks, dtype=RECORD_DTYPE)
+            self._recs_ptr = ffi.cast("fr_record *", ffi.from_buffer(self.recs))
+        self._rec1 = np.zeros(1, dtype=RECORD_DTYPE)
+        self._rec1_ptr = ffi.cast("fr_record *", ffi.from_buffer(self._rec1))
+        self.rngs: list = [np.random.default_rng() for _ in range(self.n)]
+        self.plants: list = [self.nominal] * self.n
+        #: what each environment's last reset drew, as arrays (the vector info)
+        self.drawn: Dict[str, np.ndarray] = {
+            k: np.zeros((self.n, *np.shape(v))) for k, v in self.nominal.as_info().items()
+        }
+
+    def draw(self, i: int) -> Plant:
+        rng = self.rngs[i]
+        x0 = self.start.draw(rng)
+        if self.randomizer.active:
+            return self.randomizer.draw(rng, self.nominal, x0)
+        n = self.nominal
+        return Plant(n.theta, n.beta, n.counts_per_rev, 0, 1.0, 0.0, x0)
+
+    def reset(self, i: int) -> Plant:
+        """Start environment i anew: out[i] gets its first observation (and
+        self.first_record its reset tick's record)."""
+        plant = self.draw(i)
+        self.template.fill(self._spec, plant)
+        rc = lib.fr_venv_reset(self._v, i, self._spec, self._out_c + i, self._rec1_ptr)
+        if rc != lib.FR_OK:
+            raise CoreError(
+                "fr_venv_reset",
+                rc,
+                "the drawn plant or the config's loop was refused: " + repr(plant),
+            )
+        self.plants[i] = plant
+        d = self.drawn
+        d["theta"][i] = plant.theta
+        d["beta"][i] = plant.beta
+        d["counts_per_rev"][i] = plant.counts_per_rev
+        d["delay_ticks"][i] = plant.delay_ticks
+        d["torque_gain"][i] = plant.torque_gain
+        d["torque_offset_nm"][i] = plant.torque_offset_nm
+        d["initial_state"][i] = plant.x0
+        return plant
+
+    def step(self, mask: Optional[np.ndarray] = None) -> None:
+        """One step of the environments in ``mask`` (None: all) with the
+        torques already in self.act."""
+        if mask is None:
+            check(
+                lib.fr_venv_step(self._v, self._act_c, ffi.NULL, self._out_c, self._recs_ptr),
+                "fr_venv_step",
+            )
+        else:
+            self.mask[:] = mask
+            check(
+                lib.fr_venv_step(self._v, self._act_c, self._mask_c, self._out_c, self._recs_ptr),
+                "fr_venv_step",
+            )
+
+    def state(self, i: int) -> np.ndarray:
+        x = ffi.new("double[4]")
+        check(lib.fr_venv_state(self._v, i, x, ffi.NULL), "fr_venv_state")
+        return np.array(list(x))
+
+    def env_records(self, i: int) -> np.ndarray:
+        """The records of environment i's last step (a copy)."""
+        assert self.recs is not None
+        k = int(self.out["ticks"][i])
+        return self.recs[i * self.ticks : i * self.ticks + k].copy()
+
+
+def cause_name(cause: int) -> str:
+    return trip_name(int(cause)) if cause else "none"
+
+
+def plant_info(engine: Engine) -> Dict[str, Any]:
+    """What was drawn for each environment, as arrays (the vector env's info)."""
+    return {k: v.copy() for k, v in engine.drawn.items()}

@@ -1,0 +1,129 @@
+"""N environments stepped in one call into C: :class:`FurutaVectorEnv`, a
+``gymnasium.vector.VectorEnv`` (``gymnasium.make_vec(id, num_envs=N,
+vectorization_mode="vector_entry_point")``).
+
+Autoreset is Gymnasium's default, ``AutoresetMode.NEXT_STEP``: the step after
+an environment's episode ended resets it (its action is ignored; reward 0,
+terminated and truncated False) and returns its first observation.  Seeds:
+``reset(seed=s)`` seeds environment i with ``s + i`` (a list: one each), as
+SyncVectorEnv does, so environment i is the single environment reset with
+seed ``s + i`` and then, after each of its episodes, reset without one.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from furuta_rt.config import ConfigError
+from furuta_rt.core import lib
+
+from . import tasks
+from .engine import Engine, cause_name, plant_info
+
+
+class FurutaVectorEnv(VectorEnv):
+    """``num_envs`` environments of one task (the arguments of
+    :class:`furuta_rt.envs.env.FurutaEnv`), stepped together in C."""
+
+    metadata: Dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int,
+        task: str = "Balance",
+        config: Any = None,
+        overrides: Any = None,
+        control_period_s: float = 0.01,
+        randomize: Any = None,
+        controller: Optional[str] = None,
+        episode_s: Optional[float] = None,
+        render_mode: Optional[str] = None,
+    ) -> None:
+        if task not in tasks.TASKS:
+            raise ConfigError("task", task, "one of " + ", ".join(tasks.TASKS))
+        t = tasks.TASKS[task]
+        self.task = t
+        self.engine = Engine(
+            t, num_envs, config, overrides, control_period_s, randomize, controller, episode_s
+        )
+        self.cfg = self.engine.cfg
+        self.num_envs = self.engine.n
+        lo, hi = tasks.bounds(t, self.cfg)
+        self.single_observation_space = spaces.Box(lo, hi, dtype=np.float64)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = render_mode
+        # the C output rows as doubles: the observation is their first columns
+        self._rows = self.engine.out.view(np.float64).reshape(self.num_envs, -1)
+        self._dim = t.obs_dim
+        self._end_t = self.engine.episode_s - 1e-9
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
+
+    def reset(
+        self,
+        *,
+        seed: Union[None, int, Sequence[Optional[int]]] = None,
+        options: Optional[Dict[str, Any]] = None,
+    ) -> Tuple[np.ndarray, Dict[str, Any]]:
+        n = self.num_envs
+        if seed is None:
+            seeds: List[Optional[int]] = [None] * n
+        elif isinstance(seed, int):
+            seeds = [seed + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ConfigError("seed", seed, f"an integer or {n} seeds")
+        if seed is not None or not self._started:
+            for i, s in enumerate(seeds):
+                self.engine.rngs[i], _ = seeding.np_random(s)
+            self._np_random_seed = seeds[0]
+        for i in range(n):
+            self.engine.reset(i)
+        self._needs_reset[:] = False
+        self._started = True
+        info = {"plant": plant_info(self.engine), "_plant": np.ones(n, dtype=bool)}
+        return self._rows[:, : self._dim].copy(), info
+
+    def step(
+        self, actions: Any
+    ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Dict[str, Any]]:
+        e = self.engine
+        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
+        e.act[:] = a
+        e.act *= e.tau_max_nm
+        resets = self._needs_reset
+        if resets.any():
+            idx = np.flatnonzero(resets)
+            for i in idx:
+                e.reset(int(i))
+            e.step(~resets)
+        else:
+            e.step()
+        out = e.out
+        reward = tasks.reward(self.task, out, a)
+        terminated = out["state"] != lib.FR_STATE_ENGAGED
+        truncated = ~terminated & (out["t"] >= self._end_t)
+        info: Dict[str, Any] = {}
+        if resets.any():
+            reward[resets] = 0.0
+            terminated[resets] = False
+            truncated[resets] = False
+            info["plant"] = plant_info(e)
+            info["_plant"] = resets.copy()
+        ended = terminated | truncated
+        if ended.any():
+            info["trip_cause"] = np.array(
+                [cause_name(c) if d else "" for c, d in zip(out["trip_cause"], ended)], dtype=object
+            )
+            info["_trip_cause"] = ended
+        self._needs_reset = ended
+        return self._rows[:, : self._dim].copy(), reward, terminated, truncated, info
