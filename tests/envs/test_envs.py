@@ -13,10 +13,11 @@ import pytest
 
 gym = pytest.importorskip("gymnasium")
 
+from oracle import npref
+
 import furuta_rt.envs  # noqa: F401  (registers the ids)
 from furuta_rt.config import ConfigError, load_config
 from furuta_rt.study import experiment
-from oracle import npref
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper"

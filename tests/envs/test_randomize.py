@@ -14,7 +14,9 @@ from furuta_rt.config import ConfigError
 
 
 def make(randomize, **kw):
-    return gym.make("FurutaRT/Balance-v0", overrides={"plant.substeps": 1}, randomize=randomize, **kw)
+    return gym.make(
+        "FurutaRT/Balance-v0", overrides={"plant.substeps": 1}, randomize=randomize, **kw
+    )
 
 
 @pytest.mark.parametrize(
@@ -52,7 +54,9 @@ def test_draws_are_seeded_reported_and_within_their_ranges():
         "initial_state": {"q2_rad": [0.1, 0.2]},
     }
     env = make(rnd)
-    a = [env.reset(seed=7)[1]["plant"] for _ in range(1)] + [env.reset()[1]["plant"] for _ in range(30)]
+    a = [env.reset(seed=7)[1]["plant"] for _ in range(1)] + [
+        env.reset()[1]["plant"] for _ in range(30)
+    ]
     b = [env.reset(seed=7)[1]["plant"]] + [env.reset()[1]["plant"] for _ in range(30)]
     assert a == b
     th5 = [p["theta"][4] for p in a]
