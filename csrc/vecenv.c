@@ -191,6 +191,24 @@ int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
     return FR_OK;
 }
 
+int fr_venv_reset_many(fr_venv *v, int m, const int *idx, const fr_venv_spec *spec,
+                       const double *x0, fr_venv_out *out)
+{
+    if (!v || m < 0 || (m && (!idx || !spec || !x0 || !out)))
+        return FR_EINVAL;
+    fr_venv_spec s = *spec;
+    for (int k = 0; k < m; k++) {
+        if (idx[k] < 0 || idx[k] >= v->n)
+            return FR_EINVAL;
+        for (int j = 0; j < 4; j++)
+            s.plant.x0[j] = x0[4 * k + j];
+        int rc = fr_venv_reset(v, idx[k], &s, &out[idx[k]], NULL);
+        if (rc != FR_OK)
+            return rc;
+    }
+    return FR_OK;
+}
+
 /* one tick of up to FR_BATCH_MAX_LANES running environments, then their
  * plants side by side; an environment that trips stops here */
 static void tick_group(fr_venv *v, venv_env **g, fr_venv_out **og, fr_record **rg, int m)

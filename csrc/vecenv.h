@@ -60,6 +60,11 @@ void fr_venv_free(fr_venv *v);
  * is then not running).                                                   */
 int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
                   fr_record *rec);
+/* the same for the m environments idx[0..m-1], each from spec with its
+ * plant.x0 replaced by x0[4k..4k+3] (out[idx[k]] gets its observation): the
+ * autoreset of a vector step in one call.  Stops at the first bad one.   */
+int fr_venv_reset_many(fr_venv *v, int m, const int *idx, const fr_venv_spec *spec,
+                       const double *x0, fr_venv_out *out);
 /* one step of every running environment whose active[i] is nonzero (active
  * NULL: all) with action_nm[i]; out[i] of each stepped one is rewritten.
  * recs: NULL, or n * ticks_per_step records (environment i's from

@@ -45,11 +45,17 @@ def assignments(overrides: Overrides) -> List[str]:
     return [str(a) for a in overrides]
 
 
+#: the environments' own config when none is given: the defaults (the
+#: paper's Table I rig) integrated by RK4 at the 1 ms tick, one substep (the
+#: accuracy figures in docs/envs.md); a config file given is taken as it is
+DEFAULT_TEXT = "plant:\n  substeps: 1\n"
+
+
 def load(config: Union[None, str, Path], overrides: Overrides = None) -> Config:
-    """The validated config: the file ``config`` (None: the defaults, the
-    paper's Table I rig) with ``overrides`` applied as ``--set`` applies them."""
+    """The validated config: the file ``config`` (None: DEFAULT_TEXT) with
+    ``overrides`` applied as ``--set`` applies them."""
     sets = assignments(overrides)
-    text = "" if config is None else read_text(config)
+    text = DEFAULT_TEXT if config is None else read_text(config)
     source = "<defaults>" if config is None else str(config)
     try:
         return load_config_text(text, sets, source=source)

@@ -53,6 +53,12 @@ def _out_dtype() -> np.dtype:
 
 
 OUT_DTYPE = _out_dtype()
+#: the observation is the first doubles of an output row, in this order
+OBS_COLUMNS = ("q_m", "q_m", "dq", "dq", "qd1", "dqd1")
+if [OUT_DTYPE.fields[n][1] for n in ("q_m", "dq", "qd1", "dqd1")] != [0, 16, 32, 40] or (
+    OUT_DTYPE.itemsize % 8
+):
+    raise ImportError("furuta_rt.envs: fr_venv_out in csrc/vecenv.h is not the layout expected")
 #: the end of an episode: its trajectory time reached episode_s to within this
 TIME_TOL_S = 1e-9
 
@@ -118,6 +124,10 @@ class Engine:
         self._mask_c = ffi.new("uint8_t[]", self.n)
         self.mask = np.frombuffer(ffi.buffer(self._mask_c), dtype=np.uint8)
         self._spec = ffi.new("fr_venv_spec *")
+        self._idx_c = ffi.new("int[]", self.n)
+        self._idx_buf = np.frombuffer(ffi.buffer(self._idx_c), dtype=np.intc)
+        self._x0_c = ffi.new("double[]", 4 * self.n)
+        self._x0_buf = np.frombuffer(ffi.buffer(self._x0_c), dtype=np.float64).reshape(self.n, 4)
         self.recs: Optional[np.ndarray] = None
         self._recs_ptr: Any = ffi.NULL
         if record:
@@ -162,6 +172,28 @@ class Engine:
         d["torque_offset_nm"][i] = plant.torque_offset_nm
         d["initial_state"][i] = plant.x0
         return plant
+
+    def reset_many(self, idx: np.ndarray) -> None:
+        """Start the environments ``idx`` anew, as :meth:`reset` each (the
+        same draws, in the same order), in one C call when nothing is
+        randomised but the start."""
+        if self.randomizer.active or self.start.fixed:
+            for i in idx:
+                self.reset(int(i))
+            return
+        u = np.array([self.rngs[i].random(4) for i in idx])
+        x0 = self.start.lo + self.span_rows(len(idx)) * u
+        self._idx_buf[: len(idx)] = idx
+        self._x0_buf[: len(idx)] = x0
+        rc = lib.fr_venv_reset_many(
+            self._v, len(idx), self._idx_c, self.template.spec, self._x0_c, self._out_c
+        )
+        if rc != lib.FR_OK:
+            raise CoreError("fr_venv_reset_many", rc, "the config's loop or plant was refused")
+        self.drawn["initial_state"][idx] = x0
+
+    def span_rows(self, m: int) -> np.ndarray:
+        return np.broadcast_to(self.start.span, (m, 4))
 
     def step(self, mask: Optional[np.ndarray] = None) -> None:
         """One step of the environments in ``mask`` (None: all) with the

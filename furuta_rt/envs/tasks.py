@@ -62,17 +62,16 @@ W_TRACK = 10.0
 W_SWING_Q1 = 0.05
 
 
-def reward(task: Task, out: np.ndarray, action: np.ndarray) -> np.ndarray:
-    """The reward of each environment's step, from its observation (``out``:
-    fr_venv_out rows) and its action in [-1, 1]."""
-    q1 = out["q_m"][:, 0]
-    q2 = out["q_m"][:, 1]
-    a2 = np.square(np.clip(action, -1.0, 1.0))
+def reward(task: Task, q1: np.ndarray, q2: np.ndarray, qd1: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The reward of each environment's step, from its observation (measured
+    q1, q2, the reference qd1) and its action in [-1, 1]."""
+    a = np.clip(a, -1.0, 1.0)
+    a2 = a * a
     if task is SWING_UP:
         return 0.5 * (1.0 + np.cos(q2)) - W_SWING_Q1 * q1 * q1 - W_ACTION * a2
     if task is BALANCE:
         return 1.0 - W_Q2 * q2 * q2 - W_Q1 * q1 * q1 - W_ACTION * a2
-    e1 = out["qd1"] - q1
+    e1 = qd1 - q1
     return 1.0 - W_TRACK * (e1 * e1 + q2 * q2) - W_ACTION * a2
 
 
@@ -86,15 +85,6 @@ def reward_one(task: Task, q1: float, q2: float, qd1: float, a: float) -> float:
         return 1.0 - W_Q2 * q2 * q2 - W_Q1 * q1 * q1 - W_ACTION * a * a
     e1 = qd1 - q1
     return 1.0 - W_TRACK * (e1 * e1 + q2 * q2) - W_ACTION * a * a
-
-
-def observe(task: Task, out: np.ndarray, obs: np.ndarray) -> None:
-    """Write each environment's observation into the rows of ``obs``."""
-    obs[:, 0:2] = out["q_m"]
-    obs[:, 2:4] = out["dq"]
-    if task.tracking:
-        obs[:, 4] = out["qd1"]
-        obs[:, 5] = out["dqd1"]
 
 
 #: the bound of the observed speeds and reference (rad/s, rad): far beyond what

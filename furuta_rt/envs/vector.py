@@ -63,6 +63,10 @@ class FurutaVectorEnv(VectorEnv):
         # the C output rows as doubles: the observation is their first columns
         self._rows = self.engine.out.view(np.float64).reshape(self.num_envs, -1)
         self._dim = t.obs_dim
+        # views of the output rows, made once (the buffer lives with the engine)
+        out = self.engine.out
+        self._q1, self._q2, self._qd1 = self._rows[:, 0], self._rows[:, 1], self._rows[:, 4]
+        self._state, self._t, self._cause = out["state"], out["t"], out["trip_cause"]
         self._end_t = self.engine.episode_s - 1e-9
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._started = False
@@ -86,8 +90,7 @@ class FurutaVectorEnv(VectorEnv):
             for i, s in enumerate(seeds):
                 self.engine.rngs[i], _ = seeding.np_random(s)
             self._np_random_seed = seeds[0]
-        for i in range(n):
-            self.engine.reset(i)
+        self.engine.reset_many(np.arange(n))
         self._needs_reset[:] = False
         self._started = True
         info = {"plant": plant_info(self.engine), "_plant": np.ones(n, dtype=bool)}
@@ -102,16 +105,13 @@ class FurutaVectorEnv(VectorEnv):
         e.act *= e.tau_max_nm
         resets = self._needs_reset
         if resets.any():
-            idx = np.flatnonzero(resets)
-            for i in idx:
-                e.reset(int(i))
+            e.reset_many(np.flatnonzero(resets))
             e.step(~resets)
         else:
             e.step()
-        out = e.out
-        reward = tasks.reward(self.task, out, a)
-        terminated = out["state"] != lib.FR_STATE_ENGAGED
-        truncated = ~terminated & (out["t"] >= self._end_t)
+        reward = tasks.reward(self.task, self._q1, self._q2, self._qd1, a)
+        terminated = self._state != lib.FR_STATE_ENGAGED
+        truncated = ~terminated & (self._t >= self._end_t)
         info: Dict[str, Any] = {}
         if resets.any():
             reward[resets] = 0.0
@@ -121,9 +121,10 @@ class FurutaVectorEnv(VectorEnv):
             info["_plant"] = resets.copy()
         ended = terminated | truncated
         if ended.any():
-            info["trip_cause"] = np.array(
-                [cause_name(c) if d else "" for c, d in zip(out["trip_cause"], ended)], dtype=object
-            )
+            names = np.full(self.num_envs, "", dtype=object)
+            for i in np.flatnonzero(ended):
+                names[i] = cause_name(self._cause[i])
+            info["trip_cause"] = names
             info["_trip_cause"] = ended
         self._needs_reset = ended
         return self._rows[:, : self._dim].copy(), reward, terminated, truncated, info

@@ -1,0 +1,208 @@
+#!/usr/bin/env python3
+"""Environment steps per second: furuta_rt.envs' C vector environment (64
+environments) beside Gymnasium's Pendulum-v1 and MuJoCo's InvertedPendulum-v5,
+each in SyncVectorEnv with 64 copies, measured in the same run on one core.
+
+Ours runs at each one's control period (Pendulum-v1: dt = 0.05 s, our
+SwingUp; InvertedPendulum-v5: 0.04 s, our Balance), integrating the plant at
+the 1 ms tick with RK4 (plant.substeps = 1: the accuracy figures are printed
+too).  Every environment takes uniform random actions (seeded) and resets
+when its episode ends, so each side pays for its resets.
+
+All times are this thread's CPU time (time.thread_time).  Also: the Python share of one vector step (the time outside the C calls,
+against the time in them, at 64 environments), and a single environment's
+step against the C time of its ticks.
+
+    nice -n 10 python tools/bench_envs.py [--steps 400] [--rounds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any, Callable, Dict, Tuple
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import gymnasium as gym
+
+import furuta_rt.envs  # noqa: F401
+from furuta_rt.core import ffi, lib
+
+N = 64
+#: CPU time of this thread: the machine is shared, and wall time would count
+#: the other processes' turns against whichever side was running
+CLOCK = time.thread_time
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def rate(venv: Any, steps: int, seed: int = 0) -> float:
+    """Env steps per CPU second of ``steps`` vector steps of random actions."""
+    venv.action_space.seed(seed)
+    acts = [venv.action_space.sample() for _ in range(steps)]
+    venv.reset(seed=seed)
+    for a in acts[:20]:  # warm up
+        venv.step(a)
+    t0 = CLOCK()
+    for a in acts:
+        venv.step(a)
+    return venv.num_envs * steps / (CLOCK() - t0)
+
+
+def best(f: Callable[[], float], rounds: int) -> float:
+    return max(f() for _ in range(rounds))
+
+
+def python_share(env_id: str, period: float, steps: int) -> Tuple[float, float]:
+    """(C time, time outside C) per vector step at 64 environments: the run
+    once through VectorEnv.step, then its C calls alone replayed (the same
+    resets and steps: the environments are deterministic), the difference
+    being Python's."""
+    venv = gym.make_vec(
+        env_id, num_envs=N, vectorization_mode="vector_entry_point", control_period_s=period
+    )
+    eng = venv.unwrapped.engine
+    venv.action_space.seed(1)
+    acts = [venv.action_space.sample() for _ in range(steps)]
+    venv.reset(seed=1)
+    calls = []  # (reset idx, x0, action, mask) of each step
+    real = eng.reset_many
+
+    def logged(idx: np.ndarray) -> None:
+        real(idx)
+        calls[-1][0] = (idx.astype(np.intc), eng._x0_buf[: len(idx)].copy())
+
+    eng.reset_many = logged  # type: ignore[method-assign]
+    for a in acts:
+        calls.append([None, None])
+        venv.step(a)
+        calls[-1][1] = eng.act.copy()
+    eng.reset_many = real  # type: ignore[method-assign]
+    t0 = CLOCK()
+    venv.reset(seed=1)
+    for a in acts:
+        venv.step(a)
+    full = CLOCK() - t0
+    # the replay: the same C calls from prepared buffers
+    venv.reset(seed=1)
+    prepared = []
+    for r, act in calls:
+        idx_c = ffi.new("int[]", list(r[0])) if r else ffi.NULL
+        x0_c = ffi.new("double[]", list(r[1].ravel())) if r else ffi.NULL
+        mask = np.ones(N, dtype=np.uint8)
+        if r:
+            mask[r[0]] = 0
+        prepared.append((len(r[0]) if r else 0, idx_c, x0_c, ffi.new("double[]", list(act)),
+                         ffi.new("uint8_t[]", list(mask))))
+    t0 = CLOCK()
+    for m, idx_c, x0_c, act_c, mask_c in prepared:
+        if m:
+            lib.fr_venv_reset_many(eng._v, m, idx_c, eng.template.spec, x0_c, eng._out_c)
+        lib.fr_venv_step(eng._v, act_c, mask_c, eng._out_c, ffi.NULL)
+    c = CLOCK() - t0
+    return c / steps, (full - c) / steps
+
+
+def single_step(period: float, steps: int) -> Dict[str, float]:
+    """A single env's step against the C call of its ticks alone (ArmTracking
+    with a zero action: no episode ends in the measurement)."""
+    kw = dict(control_period_s=period, episode_s=1e4, record=False)
+    env = gym.make("FurutaRT/ArmTracking-v0", **kw)
+    raw = env.unwrapped
+    a = np.zeros(1, dtype=np.float32)
+    out: Dict[str, float] = {}
+    for name, e in (("gym.make", env), ("unwrapped", raw)):
+        e.reset(seed=0)
+        for _ in range(50):
+            e.step(a)
+        t0 = CLOCK()
+        for _ in range(steps):
+            e.step(a)
+        out[name] = (CLOCK() - t0) / steps
+    raw.reset(seed=0)
+    eng = raw.engine
+    t0 = CLOCK()
+    for _ in range(steps):
+        lib.fr_venv_step(eng._v, eng._act_c, ffi.NULL, eng._out_c, ffi.NULL)
+    out["c"] = (CLOCK() - t0) / steps
+    return out
+
+
+def accuracy() -> str:
+    """The paper's fl-fast run at RK4 1 and 2 substeps against 10, exact encoders."""
+    from furuta_rt.config import load_config
+    from furuta_rt.study import experiment
+
+    res = {}
+    for sub in (1, 2, 10):
+        cfg = load_config(
+            ROOT / "configs/paper/fl-fast.yaml",
+            [f"plant.substeps={sub}", "plant.counts_per_rev=0"],
+        )
+        res[sub] = experiment.free_run(cfg)
+    lines = []
+    for sub in (1, 2):
+        dm = abs(res[sub].indexes["mav_e"] - res[10].indexes["mav_e"])
+        dq = float(np.max(np.abs(res[sub].records["q2"] - res[10].records["q2"])))
+        lines.append(
+            f"RK4 {sub} substep(s) per 1 ms tick against 10 (fl-fast, exact encoders): "
+            f"MAV{{e}} differs by {dm:.1e} rad, q2 by at most {dq:.1e} rad "
+            f"(one encoder count: {2 * np.pi / 4000:.1e} rad)"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=400, help="vector steps per measurement")
+    ap.add_argument("--rounds", type=int, default=3, help="best of this many")
+    args = ap.parse_args()
+    warnings.filterwarnings("ignore")
+    print(accuracy())
+    print()
+    rows = []
+    for ref_id, ours_id, period in (
+        ("Pendulum-v1", "FurutaRT/SwingUp-v0", 0.05),
+        ("InvertedPendulum-v5", "FurutaRT/Balance-v0", 0.04),
+    ):
+        ref = gym.make_vec(ref_id, num_envs=N, vectorization_mode="sync")
+        ours = gym.make_vec(
+            ours_id, num_envs=N, vectorization_mode="vector_entry_point", control_period_s=period
+        )
+        r_ref = best(lambda: rate(ref, args.steps), args.rounds)
+        r_ours = best(lambda: rate(ours, args.steps), args.rounds)
+        rows.append((ref_id, ours_id, period, r_ref, r_ours))
+        ref.close()
+        ours.close()
+    print(f"{'':42s}{'env steps/s':>14s}")
+    for ref_id, ours_id, period, r_ref, r_ours in rows:
+        target = 1.5 if ref_id == "Pendulum-v1" else 3.0
+        print(f"{ref_id + ', SyncVectorEnv x64':42s}{r_ref:14,.0f}")
+        print(
+            f"{ours_id + f' x{N}, {period:g} s':42s}{r_ours:14,.0f}"
+            f"   {r_ours / r_ref:.2f}x (target >= {target}x)"
+        )
+    print()
+    for env_id, period in (("FurutaRT/SwingUp-v0", 0.05), ("FurutaRT/Balance-v0", 0.04)):
+        c, py = python_share(env_id, period, args.steps)
+        print(
+            f"{env_id} x{N}, {period:g} s: C {c * 1e6:.0f} us a vector step, Python around it "
+            f"{py * 1e6:.0f} us ({100 * py / c:.1f} % of C; target <= 10 %)"
+        )
+    for period in (0.001, 0.01):
+        s = single_step(period, 20 * args.steps)
+        print(
+            f"single env, {period:g} s ({round(period / 0.001)} ticks): C {s['c'] * 1e6:.2f} us, "
+            f"env.step unwrapped {s['unwrapped'] * 1e6:.2f} us (+{(s['unwrapped'] - s['c']) * 1e6:.2f}), "
+            f"through gym.make's wrappers {s['gym.make'] * 1e6:.2f} us "
+            f"(+{(s['gym.make'] - s['c']) * 1e6:.2f}; target <= +5 us)"
+        )
+
+
+if __name__ == "__main__":
+    main()
