@@ -71,7 +71,11 @@ typedef struct {
     double T;
     uint32_t delay;
     double gain, offset;
-    double action;                         /* the action being written */
+    double scale;                          /* N*m per unit action */
+    double end_t;                          /* truncated from this t (inf: never) */
+    double w[6];                           /* the reward's weights */
+    double a;                              /* the step's action */
+    double action;                         /* the torque being written */
     double hist[FR_VENV_MAX_DELAY + 1];    /* the actions of the last ticks */
     uint64_t n;                            /* ticks since the reset */
     int running;
@@ -122,6 +126,19 @@ static void put_action(venv_env *e)
 
 static double plant_tau(const venv_env *e) { return e->gain * e->b.tau + e->offset; }
 
+/* the step's reward (vecenv.h) */
+static double reward(const venv_env *e, const fr_record *rec)
+{
+    const double *w = e->w;
+    double a = e->a;
+    a = !isfinite(a) ? 1.0 : (a > 1.0 ? 1.0 : (a < -1.0 ? -1.0 : a));
+    double q1 = rec->q1_m, q2 = rec->q2_m, e1 = rec->qd1 - q1;
+    double r = w[0] - w[2] * q1 * q1 - w[3] * q2 * q2 - w[4] * e1 * e1 - w[5] * a * a;
+    if (w[1] != 0.0)
+        r += w[1] * 0.5 * (1.0 + cos(q2));
+    return r;
+}
+
 static void out_from(const venv_env *e, const fr_record *rec, fr_venv_out *o)
 {
     o->q_m[0] = rec->q1_m;
@@ -137,6 +154,7 @@ static void out_from(const venv_env *e, const fr_record *rec, fr_venv_out *o)
     o->t = rec->t;
     o->state = rec->state;
     o->trip_cause = rec->trip_cause;
+    o->truncated = rec->state == FR_STATE_ENGAGED && rec->t >= e->end_t;
 }
 
 int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
@@ -152,8 +170,13 @@ int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
     }
     memset(out, 0, sizeof *out);
     if (spec->delay_ticks > FR_VENV_MAX_DELAY || !isfinite(spec->torque_gain) ||
-        !isfinite(spec->torque_offset_nm) || spec->loop.ctrl.kind == FR_EXTERNAL_CTRL)
+        !isfinite(spec->torque_offset_nm) || spec->loop.ctrl.kind == FR_EXTERNAL_CTRL ||
+        !(spec->action_scale_nm > 0.0) || !isfinite(spec->action_scale_nm) ||
+        !(spec->episode_s >= 0.0) || !isfinite(spec->episode_s))
         return FR_EINVAL;
+    for (int k = 0; k < 6; k++)
+        if (!isfinite(spec->reward_w[k]))
+            return FR_EINVAL;
     fr_loop_params lp = spec->loop;
     lp.ctrl.external_base = lp.ctrl.kind;
     lp.ctrl.kind = FR_EXTERNAL_CTRL;
@@ -172,6 +195,11 @@ int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
     e->delay = spec->delay_ticks;
     e->gain = spec->torque_gain;
     e->offset = spec->torque_offset_nm;
+    e->scale = spec->action_scale_nm;
+    e->end_t = spec->episode_s > 0.0 ? spec->episode_s - 1e-9 : INFINITY;
+    for (int k = 0; k < 6; k++)
+        e->w[k] = spec->reward_w[k];
+    e->a = 0.0;
     e->action = 0.0;
     memset(e->hist, 0, sizeof e->hist);
     e->n = 0;
@@ -228,6 +256,7 @@ static void tick_group(fr_venv *v, venv_env **g, fr_venv_out **og, fr_record **r
         if (rec->state != FR_STATE_ENGAGED || og[l]->ticks == v->ticks_per_step) {
             e->running = rec->state == FR_STATE_ENGAGED;
             out_from(e, rec, og[l]); /* x is set again after the plant step */
+            og[l]->reward = reward(e, rec);
         }
         pl[l] = &e->b.plant;
         tau[l] = plant_tau(e);
@@ -244,16 +273,17 @@ static void tick_group(fr_venv *v, venv_env **g, fr_venv_out **og, fr_record **r
                 og[l]->x[k] = pl[l]->x[k];
 }
 
-int fr_venv_step(fr_venv *v, const double *action_nm, const uint8_t *active,
+int fr_venv_step(fr_venv *v, const double *action, const uint8_t *active,
                  fr_venv_out *out, fr_record *recs)
 {
-    if (!v || !action_nm || !out)
+    if (!v || !action || !out)
         return FR_EINVAL;
     for (int i = 0; i < v->n; i++) {
         if (active && !active[i])
             continue;
         venv_env *e = &v->env[i];
-        e->action = action_nm[i];
+        e->a = action[i];
+        e->action = e->scale * action[i];
         out[i].ticks = 0;
         out[i].flags = 0;
         out[i].tau_sq_s = 0.0;

@@ -32,6 +32,14 @@ typedef struct {
     uint32_t _pad;
     double torque_gain;          /* the plant gets gain * tau + offset_nm */
     double torque_offset_nm;     /* (an amplifier's gain error and bias) */
+    double action_scale_nm;      /* the torque of a unit action (> 0), N*m */
+    double episode_s;            /* truncated once the trajectory time reaches
+                                    this (to within 1e-9 s; 0 = never) */
+    /* the reward of a step, from its last tick's measured q1, q2, the
+     * reference qd1 and the action a clipped to [-1, 1] (non-finite: 1):
+     * r = w[0] + w[1] (1 + cos q2)/2 - w[2] q1^2 - w[3] q2^2
+     *     - w[4] (qd1 - q1)^2 - w[5] a^2                                    */
+    double reward_w[6];
 } fr_venv_spec;
 
 typedef struct {
@@ -43,10 +51,13 @@ typedef struct {
     double x[4];                 /* the true state after it (q1 q2 dq1 dq2) */
     double t;                    /* its trajectory time (s, 0 at the reset tick) */
     double tau_sq_s;             /* the integral of tau^2 over this step (N^2 m^2 s) */
+    double reward;               /* spec.reward_w's reward of this step (0 at a reset) */
     uint32_t state;              /* FR_STATE_* after it */
     uint32_t trip_cause;         /* FR_TRIP_*, 0 if none */
     uint32_t ticks;              /* ticks this step ran */
     uint32_t flags;              /* the OR of their FR_RECF_* */
+    uint32_t truncated;          /* 1: still engaged and t reached spec.episode_s */
+    uint32_t _pad;
 } fr_venv_out;
 
 typedef struct fr_venv fr_venv;
@@ -66,11 +77,12 @@ int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
 int fr_venv_reset_many(fr_venv *v, int m, const int *idx, const fr_venv_spec *spec,
                        const double *x0, fr_venv_out *out);
 /* one step of every running environment whose active[i] is nonzero (active
- * NULL: all) with action_nm[i]; out[i] of each stepped one is rewritten.
+ * NULL: all) with action[i] (the torque action[i] * spec.action_scale_nm);
+ * out[i] of each stepped one is rewritten.
  * recs: NULL, or n * ticks_per_step records (environment i's from
  * recs[i * ticks_per_step], out[i].ticks of them).  An environment that
  * tripped, or was never reset, is not stepped (out[i].ticks = 0).          */
-int fr_venv_step(fr_venv *v, const double *action_nm, const uint8_t *active,
+int fr_venv_step(fr_venv *v, const double *action, const uint8_t *active,
                  fr_venv_out *out, fr_record *recs);
 /* the true state of environment i (q1 q2 dq1 dq2) and its plant's time.  */
 int fr_venv_state(const fr_venv *v, int i, double x[4], double *t_s);

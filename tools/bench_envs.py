@@ -23,7 +23,7 @@ import sys
 import time
 import warnings
 from pathlib import Path
-from typing import Any, Callable, Dict, Tuple
+from typing import Any, Dict, Tuple
 
 import numpy as np
 
@@ -54,11 +54,9 @@ def rate(venv: Any, steps: int, seed: int = 0) -> float:
     return venv.num_envs * steps / (CLOCK() - t0)
 
 
-def best(f: Callable[[], float], rounds: int) -> float:
-    return max(f() for _ in range(rounds))
-
-
-def python_share(env_id: str, period: float, steps: int) -> Tuple[float, float]:
+def python_share(
+    env_id: str, period: float, steps: int, rounds: int, zero: bool = False
+) -> Tuple[float, float]:
     """(C time, time outside C) per vector step at 64 environments: the run
     once through VectorEnv.step, then its C calls alone replayed (the same
     resets and steps: the environments are deterministic), the difference
@@ -68,7 +66,7 @@ def python_share(env_id: str, period: float, steps: int) -> Tuple[float, float]:
     )
     eng = venv.unwrapped.engine
     venv.action_space.seed(1)
-    acts = [venv.action_space.sample() for _ in range(steps)]
+    acts = [venv.action_space.sample() * (0.0 if zero else 1.0) for _ in range(steps)]
     venv.reset(seed=1)
     calls = []  # (reset idx, x0, action, mask) of each step
     real = eng.reset_many
@@ -83,11 +81,6 @@ def python_share(env_id: str, period: float, steps: int) -> Tuple[float, float]:
         venv.step(a)
         calls[-1][1] = eng.act.copy()
     eng.reset_many = real  # type: ignore[method-assign]
-    t0 = CLOCK()
-    venv.reset(seed=1)
-    for a in acts:
-        venv.step(a)
-    full = CLOCK() - t0
     # the replay: the same C calls from prepared buffers
     venv.reset(seed=1)
     prepared = []
@@ -97,15 +90,65 @@ def python_share(env_id: str, period: float, steps: int) -> Tuple[float, float]:
         mask = np.ones(N, dtype=np.uint8)
         if r:
             mask[r[0]] = 0
-        prepared.append((len(r[0]) if r else 0, idx_c, x0_c, ffi.new("double[]", list(act)),
-                         ffi.new("uint8_t[]", list(mask))))
-    t0 = CLOCK()
-    for m, idx_c, x0_c, act_c, mask_c in prepared:
-        if m:
-            lib.fr_venv_reset_many(eng._v, m, idx_c, eng.template.spec, x0_c, eng._out_c)
-        lib.fr_venv_step(eng._v, act_c, mask_c, eng._out_c, ffi.NULL)
-    c = CLOCK() - t0
-    return c / steps, (full - c) / steps
+        prepared.append(
+            (
+                len(r[0]) if r else 0,
+                idx_c,
+                x0_c,
+                ffi.new("double[]", list(act)),
+                ffi.new("uint8_t[]", list(mask)),
+            )
+        )
+    full, c = [], []
+    for _ in range(rounds):  # alternated, the least of each (a shared machine)
+        venv.reset(seed=1)
+        t0 = CLOCK()
+        for a in acts:
+            venv.step(a)
+        full.append(CLOCK() - t0)
+        x_full = eng.out["x"].copy()
+        venv.reset(seed=1)
+        t0 = CLOCK()
+        for m, idx_c, x0_c, act_c, mask_c in prepared:
+            if m:
+                lib.fr_venv_reset_many(eng._v, m, idx_c, eng.template.spec, x0_c, eng._out_c)
+            lib.fr_venv_step(eng._v, act_c, mask_c, eng._out_c, ffi.NULL)
+        c.append(CLOCK() - t0)
+        if not np.array_equal(eng.out["x"], x_full):
+            raise AssertionError("the replay of the C calls did not reproduce the run")
+    return min(c) / steps, (min(full) - min(c)) / steps
+
+
+class _NoStep:
+    """lib with fr_venv_step a no-op: what a vector step costs in Python."""
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(lib, name)
+
+    def fr_venv_step(self, *a: Any) -> int:
+        return 0
+
+
+def python_alone(env_id: str, period: float, steps: int, rounds: int) -> float:
+    """CPU time of a vector step with its C call a no-op (no episode ends)."""
+    from furuta_rt.envs import engine as engine_mod
+
+    venv = gym.make_vec(
+        env_id, num_envs=N, vectorization_mode="vector_entry_point", control_period_s=period
+    )
+    venv.reset(seed=1)
+    a = np.zeros((N, 1), dtype=np.float32)
+    engine_mod.lib = _NoStep()
+    try:
+        times = []
+        for _ in range(rounds):
+            t0 = CLOCK()
+            for _ in range(steps):
+                venv.step(a)
+            times.append(CLOCK() - t0)
+    finally:
+        engine_mod.lib = lib
+    return min(times) / steps
 
 
 def single_step(period: float, steps: int) -> Dict[str, float]:
@@ -174,8 +217,10 @@ def main() -> None:
         ours = gym.make_vec(
             ours_id, num_envs=N, vectorization_mode="vector_entry_point", control_period_s=period
         )
-        r_ref = best(lambda: rate(ref, args.steps), args.rounds)
-        r_ours = best(lambda: rate(ours, args.steps), args.rounds)
+        r_ref, r_ours = 0.0, 0.0
+        for _ in range(args.rounds):  # alternated, the best of each
+            r_ref = max(r_ref, rate(ref, args.steps))
+            r_ours = max(r_ours, rate(ours, args.steps))
         rows.append((ref_id, ours_id, period, r_ref, r_ours))
         ref.close()
         ours.close()
@@ -188,11 +233,21 @@ def main() -> None:
             f"   {r_ours / r_ref:.2f}x (target >= {target}x)"
         )
     print()
-    for env_id, period in (("FurutaRT/SwingUp-v0", 0.05), ("FurutaRT/Balance-v0", 0.04)):
-        c, py = python_share(env_id, period, args.steps)
+    for env_id, period, zero in (
+        ("FurutaRT/ArmTracking-v0", 0.05, True),
+        ("FurutaRT/ArmTracking-v0", 0.04, True),
+        ("FurutaRT/SwingUp-v0", 0.05, False),
+        ("FurutaRT/Balance-v0", 0.04, False),
+    ):
+        c, py = python_share(env_id, period, args.steps, args.rounds, zero)
+        if zero:
+            py = python_alone(env_id, period, 5 * args.steps, args.rounds)
+            what = "zero action, no episode ends; Python: the step with its C call a no-op"
+        else:
+            what = "random actions with their autoresets; Python: the run less its C calls"
         print(
-            f"{env_id} x{N}, {period:g} s: C {c * 1e6:.0f} us a vector step, Python around it "
-            f"{py * 1e6:.0f} us ({100 * py / c:.1f} % of C; target <= 10 %)"
+            f"{env_id} x{N}, {period:g} s ({what}):\n    C {c * 1e6:.0f} us a vector step, "
+            f"Python {py * 1e6:.0f} us ({100 * py / c:.1f} % of C; target <= 10 %)"
         )
     for period in (0.001, 0.01):
         s = single_step(period, 20 * args.steps)

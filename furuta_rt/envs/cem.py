@@ -58,7 +58,7 @@ def train(
     the ``elite`` best mean returns."""
     rng = np.random.default_rng(seed)
     venv = FurutaVectorEnv(population * starts, task=task, **env_kwargs)
-    dim = venv.single_observation_space.shape[0]
+    dim = venv.task.obs_dim
     mean, std = np.zeros(dim), np.full(dim, init_std)
     res = CemResult(mean)
     for g in range(generations):

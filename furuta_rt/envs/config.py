@@ -124,7 +124,14 @@ class SpecTemplate:
     """The C spec of a config for a task, filled once; :meth:`fill` writes one
     episode's plant into a copy."""
 
-    def __init__(self, cfg: Config, base_controller: Optional[str], q2_limit: bool) -> None:
+    def __init__(
+        self,
+        cfg: Config,
+        base_controller: Optional[str],
+        q2_limit: bool,
+        episode_s: float,
+        reward_w: Sequence[float],
+    ) -> None:
         # free-run as a sweep runs it: no supervisor, so no heartbeat; the
         # environment is the controller: no swing-up, catch or fall-back
         free = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
@@ -141,6 +148,9 @@ class SpecTemplate:
             s.safety.q2_limit_rad = 0.0
         s.torque_gain = 1.0
         self.tau_max_nm = float(cfg["safety"]["tau_max_nm"])
+        s.action_scale_nm = self.tau_max_nm  # the action: torque / safety.tau_max_nm
+        s.episode_s = episode_s
+        s.reward_w = list(reward_w)
 
     def fill(self, out: Any, plant: Plant) -> None:
         """Write ``plant`` into ``out`` (an ``fr_venv_spec`` cdata)."""

@@ -39,7 +39,7 @@ PAPER_KINDS = ("pid", "ot", "fl")
 def _out_dtype() -> np.dtype:
     """The numpy dtype of ``fr_venv_out``, laid out from cffi's offsets."""
     shapes = {"q_m": ("f8", 2), "dq": ("f8", 2), "x": ("f8", 4)}
-    u4 = {"state", "trip_cause", "ticks", "flags"}
+    u4 = {"state", "trip_cause", "ticks", "flags", "truncated", "_pad"}
     names = [name for name, _ in ffi.typeof("fr_venv_out").fields]
     formats: list = [shapes.get(n, "u4" if n in u4 else "f8") for n in names]
     return np.dtype(
@@ -55,7 +55,7 @@ def _out_dtype() -> np.dtype:
 OUT_DTYPE = _out_dtype()
 #: the observation is the first doubles of an output row, in this order
 OBS_COLUMNS = ("q_m", "q_m", "dq", "dq", "qd1", "dqd1")
-if [OUT_DTYPE.fields[n][1] for n in ("q_m", "dq", "qd1", "dqd1")] != [0, 16, 32, 40] or (
+if [ffi.offsetof("fr_venv_out", n) for n in ("q_m", "dq", "qd1", "dqd1")] != [0, 16, 32, 40] or (
     OUT_DTYPE.itemsize % 8
 ):
     raise ImportError("furuta_rt.envs: fr_venv_out in csrc/vecenv.h is not the layout expected")
@@ -109,7 +109,9 @@ class Engine:
         if not (isinstance(episode_s, (int, float)) and math.isfinite(episode_s) and episode_s > 0):
             raise ConfigError("episode_s", episode_s, "a positive number of seconds")
         self.episode_s = float(episode_s)
-        self.template = SpecTemplate(self.cfg, controller, task.q2_limit)
+        self.template = SpecTemplate(
+            self.cfg, controller, task.q2_limit, self.episode_s, tasks.REWARD_W[task.name]
+        )
         self.tau_max_nm = self.template.tau_max_nm
         self.randomizer = Randomizer(randomize, self.cfg)
         self.nominal = nominal_plant(self.cfg)
@@ -127,6 +129,7 @@ class Engine:
         self._idx_c = ffi.new("int[]", self.n)
         self._idx_buf = np.frombuffer(ffi.buffer(self._idx_c), dtype=np.intc)
         self._x0_c = ffi.new("double[]", 4 * self.n)
+        self._u_buf = np.zeros((self.n, 4))
         self._x0_buf = np.frombuffer(ffi.buffer(self._x0_c), dtype=np.float64).reshape(self.n, 4)
         self.recs: Optional[np.ndarray] = None
         self._recs_ptr: Any = ffi.NULL
@@ -181,23 +184,23 @@ class Engine:
             for i in idx:
                 self.reset(int(i))
             return
-        u = np.array([self.rngs[i].random(4) for i in idx])
-        x0 = self.start.lo + self.span_rows(len(idx)) * u
-        self._idx_buf[: len(idx)] = idx
-        self._x0_buf[: len(idx)] = x0
+        m = len(idx)
+        u = self._u_buf[:m]
+        for k, i in enumerate(idx):  # each environment's generator, as draw()
+            self.rngs[i].random(out=u[k])
+        x0 = self.start.lo + self.start.span * u  # draw()'s arithmetic, row by row
+        self._idx_buf[:m] = idx
+        self._x0_buf[:m] = x0
         rc = lib.fr_venv_reset_many(
-            self._v, len(idx), self._idx_c, self.template.spec, self._x0_c, self._out_c
+            self._v, m, self._idx_c, self.template.spec, self._x0_c, self._out_c
         )
         if rc != lib.FR_OK:
             raise CoreError("fr_venv_reset_many", rc, "the config's loop or plant was refused")
         self.drawn["initial_state"][idx] = x0
 
-    def span_rows(self, m: int) -> np.ndarray:
-        return np.broadcast_to(self.start.span, (m, 4))
-
     def step(self, mask: Optional[np.ndarray] = None) -> None:
         """One step of the environments in ``mask`` (None: all) with the
-        torques already in self.act."""
+        actions already in self.act."""
         if mask is None:
             check(
                 lib.fr_venv_step(self._v, self._act_c, ffi.NULL, self._out_c, self._recs_ptr),
@@ -222,10 +225,20 @@ class Engine:
         return self.recs[i * self.ticks : i * self.ticks + k].copy()
 
 
+_NAMES: Dict[int, str] = {}
+
+
 def cause_name(cause: int) -> str:
-    return trip_name(int(cause)) if cause else "none"
+    """The trip cause's name ("none" for 0)."""
+    c = int(cause)
+    if c not in _NAMES:
+        _NAMES[c] = trip_name(c) if c else "none"
+    return _NAMES[c]
 
 
 def plant_info(engine: Engine) -> Dict[str, Any]:
-    """What was drawn for each environment, as arrays (the vector env's info)."""
+    """What was drawn for each environment, as arrays (the vector env's info):
+    everything randomised, or the start alone when nothing else is."""
+    if not engine.randomizer.active:
+        return {"initial_state": engine.drawn["initial_state"].copy()}
     return {k: v.copy() for k, v in engine.drawn.items()}

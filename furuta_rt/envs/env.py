@@ -1,8 +1,8 @@
 """One environment: :class:`FurutaEnv`, a ``gymnasium.Env`` over the C tick.
 
 The step is kept short on the Python side (cffi fields read directly, the
-observation a copy of the first doubles of the C output row, the reward in
-scalar arithmetic): tools/bench_envs.py measures what it adds to the ticks.
+observation a copy of the first doubles of the C output row; the reward and
+the time limit are the C step's): tools/bench_envs.py measures what it adds to the ticks.
 """
 
 from __future__ import annotations
@@ -65,8 +65,6 @@ class FurutaEnv(gym.Env):
         self._o = self.engine._out_c[0]  # the row's fields (engine keeps it alive)
         self._obs = np.frombuffer(ffi.buffer(self.engine._out_c, 8 * t.obs_dim), dtype=np.float64)
         self._act = self.engine._act_c
-        self._tau = self.engine.tau_max_nm
-        self._end_t = self.engine.episode_s - 1e-9
         self._records: List[np.ndarray] = []
         self._done = True
 
@@ -85,14 +83,13 @@ class FurutaEnv(gym.Env):
 
     def step(self, action: Any) -> Tuple[np.ndarray, float, bool, bool, Dict[str, Any]]:
         e = self.engine
-        a = float(action[0]) if hasattr(action, "__len__") else float(action)
-        self._act[0] = a * self._tau
+        self._act[0] = float(action[0]) if hasattr(action, "__len__") else float(action)
         lib.fr_venv_step(e._v, self._act, ffi.NULL, e._out_c, e._recs_ptr)
         o = self._o
-        r = tasks.reward_one(self.task, o.q_m[0], o.q_m[1], o.qd1, a)
+        r = o.reward
         terminated = o.state != lib.FR_STATE_ENGAGED
         t = o.t
-        truncated = not terminated and t >= self._end_t
+        truncated = bool(o.truncated)
         info: Dict[str, Any] = {"t": t}
         if self.record:
             self._records.append(e.env_records(0))

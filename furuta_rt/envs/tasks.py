@@ -56,35 +56,14 @@ BALANCE = Task(
 ARM_TRACKING = Task("ArmTracking", None, True, True, math.nan)
 TASKS = {t.name: t for t in (SWING_UP, BALANCE, ARM_TRACKING)}
 
-#: weights of the rewards (docs/envs.md)
-W_Q1, W_Q2, W_ACTION = 0.1, 4.0, 0.01
-W_TRACK = 10.0
-W_SWING_Q1 = 0.05
-
-
-def reward(task: Task, q1: np.ndarray, q2: np.ndarray, qd1: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """The reward of each environment's step, from its observation (measured
-    q1, q2, the reference qd1) and its action in [-1, 1]."""
-    a = np.clip(a, -1.0, 1.0)
-    a2 = a * a
-    if task is SWING_UP:
-        return 0.5 * (1.0 + np.cos(q2)) - W_SWING_Q1 * q1 * q1 - W_ACTION * a2
-    if task is BALANCE:
-        return 1.0 - W_Q2 * q2 * q2 - W_Q1 * q1 * q1 - W_ACTION * a2
-    e1 = qd1 - q1
-    return 1.0 - W_TRACK * (e1 * e1 + q2 * q2) - W_ACTION * a2
-
-
-def reward_one(task: Task, q1: float, q2: float, qd1: float, a: float) -> float:
-    """:func:`reward` of one environment in scalar arithmetic (the single
-    environment's step; equal to it to rounding)."""
-    a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
-    if task is SWING_UP:
-        return 0.5 * (1.0 + math.cos(q2)) - W_SWING_Q1 * q1 * q1 - W_ACTION * a * a
-    if task is BALANCE:
-        return 1.0 - W_Q2 * q2 * q2 - W_Q1 * q1 * q1 - W_ACTION * a * a
-    e1 = qd1 - q1
-    return 1.0 - W_TRACK * (e1 * e1 + q2 * q2) - W_ACTION * a * a
+#: the reward of a step (computed in C, csrc/vecenv.h), from the step's last
+#: tick: r = w0 + w1 (1 + cos q2)/2 - w2 q1^2 - w3 q2^2 - w4 (qd1 - q1)^2 - w5 a^2,
+#: a the action clipped to [-1, 1] (docs/envs.md)
+REWARD_W = {
+    "SwingUp": (0.0, 1.0, 0.05, 0.0, 0.0, 0.01),
+    "Balance": (1.0, 0.0, 0.1, 4.0, 0.0, 0.01),
+    "ArmTracking": (1.0, 0.0, 0.0, 10.0, 10.0, 0.01),
+}
 
 
 #: the bound of the observed speeds and reference (rad/s, rad): far beyond what

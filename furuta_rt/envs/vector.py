@@ -21,7 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from furuta_rt.config import ConfigError
-from furuta_rt.core import lib
+from furuta_rt.core import ffi, lib
 
 from . import tasks
 from .engine import Engine, cause_name, plant_info
@@ -65,9 +65,8 @@ class FurutaVectorEnv(VectorEnv):
         self._dim = t.obs_dim
         # views of the output rows, made once (the buffer lives with the engine)
         out = self.engine.out
-        self._q1, self._q2, self._qd1 = self._rows[:, 0], self._rows[:, 1], self._rows[:, 4]
-        self._state, self._t, self._cause = out["state"], out["t"], out["trip_cause"]
-        self._end_t = self.engine.episode_s - 1e-9
+        self._reward = self._rows[:, ffi.offsetof("fr_venv_out", "reward") // 8]
+        self._state, self._trunc, self._cause = out["state"], out["truncated"], out["trip_cause"]
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._started = False
 
@@ -100,23 +99,19 @@ class FurutaVectorEnv(VectorEnv):
         self, actions: Any
     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Dict[str, Any]]:
         e = self.engine
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
-        e.act[:] = a
-        e.act *= e.tau_max_nm
+        e.act[:] = np.reshape(actions, self.num_envs)
         resets = self._needs_reset
-        if resets.any():
+        any_reset = bool(resets.any())
+        if any_reset:
             e.reset_many(np.flatnonzero(resets))
             e.step(~resets)
         else:
             e.step()
-        reward = tasks.reward(self.task, self._q1, self._q2, self._qd1, a)
+        reward = self._reward.copy()
         terminated = self._state != lib.FR_STATE_ENGAGED
-        truncated = ~terminated & (self._t >= self._end_t)
+        truncated = self._trunc != 0
         info: Dict[str, Any] = {}
-        if resets.any():
-            reward[resets] = 0.0
-            terminated[resets] = False
-            truncated[resets] = False
+        if any_reset:  # a reset's row: reward 0, running, t = 0
             info["plant"] = plant_info(e)
             info["_plant"] = resets.copy()
         ended = terminated | truncated

@@ -151,7 +151,7 @@ def test_the_vector_env_is_n_single_envs_bit_for_bit(env_id):
             else:
                 o, r, term, trunc, info = s.step(actions[k, i])
             assert np.array_equal(vobs[i], o), (k, i)
-            assert vr[i] == pytest.approx(r, rel=1e-12, abs=1e-12)
+            assert vr[i] == r
             assert (vterm[i], vtrunc[i]) == (term, trunc)
             if term:
                 assert vinfo["trip_cause"][i] == info["trip_cause"]
