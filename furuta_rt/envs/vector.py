@@ -4,7 +4,10 @@ vectorization_mode="vector_entry_point")``).
 
 Autoreset is Gymnasium's default, ``AutoresetMode.NEXT_STEP``: the step after
 an environment's episode ended resets it (its action is ignored; reward 0,
-terminated and truncated False) and returns its first observation.  Seeds:
+terminated and truncated False) and returns its first observation.  With
+``autoreset_mode="SameStep"`` the step that ends an episode resets it at once:
+it returns the next episode's first observation, the last one in
+``info["final_obs"]`` (what stable-baselines3's VecEnv expects).  Seeds:
 ``reset(seed=s)`` seeds environment i with ``s + i`` (a list: one each), as
 SyncVectorEnv does, so environment i is the single environment reset with
 seed ``s + i`` and then, after each of its episodes, reset without one.
@@ -44,11 +47,17 @@ class FurutaVectorEnv(VectorEnv):
         controller: Optional[str] = None,
         episode_s: Optional[float] = None,
         render_mode: Optional[str] = None,
+        autoreset_mode: Union[str, AutoresetMode] = AutoresetMode.NEXT_STEP,
     ) -> None:
         if task not in tasks.TASKS:
             raise ConfigError("task", task, "one of " + ", ".join(tasks.TASKS))
         t = tasks.TASKS[task]
         self.task = t
+        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+        mode = next((m for m in modes if autoreset_mode in (m, m.value)), None)
+        if mode is None:
+            raise ConfigError("autoreset_mode", autoreset_mode, "NextStep or SameStep")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.engine = Engine(
             t, num_envs, config, overrides, control_period_s, randomize, controller, episode_s
         )
@@ -115,11 +124,22 @@ class FurutaVectorEnv(VectorEnv):
             info["plant"] = plant_info(e)
             info["_plant"] = resets.copy()
         ended = terminated | truncated
+        obs = self._rows[:, : self._dim].copy()
         if ended.any():
             names = np.full(self.num_envs, "", dtype=object)
-            for i in np.flatnonzero(ended):
+            idx = np.flatnonzero(ended)
+            for i in idx:
                 names[i] = cause_name(self._cause[i])
             info["trip_cause"] = names
             info["_trip_cause"] = ended
+            if self.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP:
+                # reset now: the final observation in info, the first one returned
+                info["final_obs"] = obs
+                info["_final_obs"] = ended
+                e.reset_many(idx)
+                obs = self._rows[:, : self._dim].copy()
+                info["plant"] = plant_info(e)
+                info["_plant"] = ended.copy()
+                ended = np.zeros_like(ended)
         self._needs_reset = ended
-        return self._rows[:, : self._dim].copy(), reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info

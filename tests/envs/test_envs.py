@@ -237,3 +237,29 @@ def test_the_vector_envs_plant_is_the_oracles(delay):
         # last tick (tick j P), the reset tick's first
         got_q = np.array([o[i][:2] for o in obs])
         assert np.allclose(got_q, qm[0::P][: steps + 1], rtol=0, atol=1e-12)
+
+
+def test_same_step_autoreset_returns_the_final_observation_in_info():
+    kw = dict(overrides=FAST, control_period_s=0.02, episode_s=0.2)
+    nxt = gym.make_vec(
+        "FurutaRT/SwingUp-v0", num_envs=3, vectorization_mode="vector_entry_point", **kw
+    )
+    same = gym.make_vec(
+        "FurutaRT/SwingUp-v0",
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode="SameStep",
+        **kw,
+    )
+    assert same.metadata["autoreset_mode"].value == "SameStep"
+    a = np.full((3, 1), 0.01)
+    nxt.reset(seed=0)
+    same.reset(seed=0)
+    for k in range(10):
+        o1, r1, te1, tr1, i1 = nxt.step(a)
+        o2, r2, te2, tr2, i2 = same.step(a)
+        assert np.array_equal(r1, r2) and np.array_equal(tr1, tr2)
+    assert tr2.all()  # 10 steps of 0.02 s: the time limit
+    assert np.array_equal(i2["final_obs"], o1)
+    o3, *_ = nxt.step(a)  # NEXT_STEP: the reset comes now, the same draw
+    assert np.array_equal(o3, o2)
