@@ -56,17 +56,6 @@ def features(obs: np.ndarray) -> np.ndarray:
     return np.stack([q1, np.sin(q2), np.cos(q2), dq1 / 10, dq2 / 10], axis=-1)
 
 
-class Features(gym.vector.VectorObservationWrapper):
-    def __init__(self, env: gym.vector.VectorEnv) -> None:
-        super().__init__(env)
-        box = gym.spaces.Box(-np.inf, np.inf, (5,), np.float32)
-        self.single_observation_space = box
-        self.observation_space = gym.vector.utils.batch_space(box, env.num_envs)
-
-    def observations(self, observations: np.ndarray) -> np.ndarray:
-        return features(observations)
-
-
 def evaluate(model, episodes: int = 20, seed: int = 1000) -> dict:
     env = gym.make("FurutaRT/SwingUp-v0", randomize=PERTURBED, **ENV_KW)
     ok, returns, causes = 0, [], []
@@ -97,6 +86,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=60000, help="environment steps to train")
     ap.add_argument("--envs", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gradient-steps", type=int, default=4, help="SAC updates per vector step")
     ap.add_argument("--out", default="sac_swingup.zip")
     args = ap.parse_args()
     try:
@@ -108,14 +98,12 @@ def main() -> None:
             "this example needs stable-baselines3 (and PyTorch): pip install stable-baselines3"
         )
 
-    venv = Features(
-        gym.make_vec(
-            "FurutaRT/SwingUp-v0",
-            num_envs=args.envs,
-            vectorization_mode="vector_entry_point",
-            autoreset_mode="SameStep",
-            **ENV_KW,
-        )
+    venv = gym.make_vec(
+        "FurutaRT/SwingUp-v0",
+        num_envs=args.envs,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode="SameStep",
+        **ENV_KW,
     )
     sb3_env = VecMonitor(GymnasiumVecEnv(venv, VecEnv))
     model = SAC(
@@ -125,7 +113,7 @@ def main() -> None:
         verbose=0,
         learning_starts=2000,
         train_freq=1,
-        gradient_steps=1,
+        gradient_steps=args.gradient_steps,
         batch_size=256,
     )
     t0 = time.time()
@@ -133,7 +121,10 @@ def main() -> None:
     wall = time.time() - t0
     model.save(args.out)
     res = evaluate(model)
-    print(f"SAC, {args.steps} environment steps ({args.envs} environments), {wall:.0f} s wall")
+    print(
+        f"SAC, {args.steps} environment steps ({args.envs} environments, "
+        f"{args.gradient_steps} updates a vector step), {wall:.0f} s wall"
+    )
     print(
         f"perturbed plants: {res['succeeded']}/{res['episodes']} swung up and held, "
         f"mean return {res['mean_return']:.1f}; ends: {sorted(set(res['causes']))}"
@@ -147,13 +138,14 @@ def GymnasiumVecEnv(venv, VecEnv):  # noqa: N802 - a class made on demand (SB3 i
 
     class _Adapter(VecEnv):
         def __init__(self) -> None:
-            super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+            box = gym.spaces.Box(-np.inf, np.inf, (5,), np.float32)
+            super().__init__(venv.num_envs, box, venv.single_action_space)
             self._actions = None
             self._seed = None
 
         def reset(self):
             obs, _ = venv.reset(seed=self._seed)
-            return obs
+            return features(obs)
 
         def step_async(self, actions):
             self._actions = actions
@@ -165,12 +157,14 @@ def GymnasiumVecEnv(venv, VecEnv):  # noqa: N802 - a class made on demand (SB3 i
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = features(info["final_obs"][i])
                 infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-            return obs, r.astype(np.float32), done, infos
+            return features(obs), r.astype(np.float32), done, infos
 
         def close(self):
             venv.close()
 
         def get_attr(self, name, indices=None):
+            if name in ("observation_space", "action_space"):
+                return [getattr(self, name)] * self.num_envs
             return [getattr(venv, name, None)] * self.num_envs
 
         def set_attr(self, name, value, indices=None):
