@@ -128,9 +128,27 @@ class _NoStep:
     def fr_venv_step(self, *a: Any) -> int:
         return 0
 
+    def fr_venv_reset_many(self, *a: Any) -> int:
+        return 0
 
-def python_alone(env_id: str, period: float, steps: int, rounds: int) -> float:
-    """CPU time of a vector step with its C call a no-op (no episode ends)."""
+
+def resets_per_step(env_id: str, period: float, steps: int) -> float:
+    """How many environments a vector step of random actions resets."""
+    venv = gym.make_vec(
+        env_id, num_envs=N, vectorization_mode="vector_entry_point", control_period_s=period
+    )
+    venv.action_space.seed(1)
+    venv.reset(seed=1)
+    n = 0
+    for _ in range(steps):
+        n += int(venv.unwrapped._needs_reset.sum())
+        venv.step(venv.action_space.sample())
+    return n / steps
+
+
+def python_alone(env_id: str, period: float, steps: int, rounds: int, resets: int = 0) -> float:
+    """CPU time of a vector step with its C calls no-ops; ``resets``
+    environments reset in each step (none: no episode ends)."""
     from furuta_rt.envs import engine as engine_mod
 
     venv = gym.make_vec(
@@ -141,9 +159,11 @@ def python_alone(env_id: str, period: float, steps: int, rounds: int) -> float:
     engine_mod.lib = _NoStep()
     try:
         times = []
+        raw = venv.unwrapped
         for _ in range(rounds):
             t0 = CLOCK()
             for _ in range(steps):
+                raw._needs_reset[:resets] = True
                 venv.step(a)
             times.append(CLOCK() - t0)
     finally:
@@ -249,6 +269,13 @@ def main() -> None:
             f"{env_id} x{N}, {period:g} s ({what}):\n    C {c * 1e6:.0f} us a vector step, "
             f"Python {py * 1e6:.0f} us ({100 * py / c:.1f} % of C; target <= 10 %)"
         )
+        if not zero:
+            m = resets_per_step(env_id, period, args.steps)
+            py = python_alone(env_id, period, 5 * args.steps, args.rounds, int(round(m)))
+            print(
+                f"    the same Python alone (C calls no-ops, {round(m)} resets a step, as the "
+                f"run's {m:.1f}): {py * 1e6:.0f} us ({100 * py / c:.1f} % of C)"
+            )
     for period in (0.001, 0.01):
         s = single_step(period, 20 * args.steps)
         print(
