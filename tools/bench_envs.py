@@ -13,6 +13,7 @@ All times are this thread's CPU time (time.thread_time).  Also: the Python share
 against the time in them, at 64 environments), and a single environment's
 step against the C time of its ticks.
 
+    pip install mujoco imageio   # InvertedPendulum-v5 (for this benchmark only)
     nice -n 10 python tools/bench_envs.py [--steps 400] [--rounds 3]
 """
 

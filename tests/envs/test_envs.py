@@ -263,3 +263,15 @@ def test_same_step_autoreset_returns_the_final_observation_in_info():
     assert np.array_equal(i2["final_obs"], o1)
     o3, *_ = nxt.step(a)  # NEXT_STEP: the reset comes now, the same draw
     assert np.array_equal(o3, o2)
+
+
+def test_a_non_finite_action_trips_the_tick_with_zero_torque():
+    env = gym.make("FurutaRT/Balance-v0", overrides=FAST, disable_env_checker=True)
+    env.reset(seed=0)
+    obs, r, term, trunc, info = env.step(np.array([np.nan]))
+    assert term and info["trip_cause"] == "nonfinite"
+    recs_env = gym.make("FurutaRT/Balance-v0", overrides=FAST, record=True, disable_env_checker=True)
+    recs_env.reset(seed=0)
+    recs_env.step(np.array([np.inf]))
+    rec = recs_env.unwrapped.records()
+    assert rec["tau"][-1] == 0.0 and len(rec) == 2  # the reset tick, the tripping tick
