@@ -270,7 +270,9 @@ def test_a_non_finite_action_trips_the_tick_with_zero_torque():
     env.reset(seed=0)
     obs, r, term, trunc, info = env.step(np.array([np.nan]))
     assert term and info["trip_cause"] == "nonfinite"
-    recs_env = gym.make("FurutaRT/Balance-v0", overrides=FAST, record=True, disable_env_checker=True)
+    recs_env = gym.make(
+        "FurutaRT/Balance-v0", overrides=FAST, record=True, disable_env_checker=True
+    )
     recs_env.reset(seed=0)
     recs_env.step(np.array([np.inf]))
     rec = recs_env.unwrapped.records()
