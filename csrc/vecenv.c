@@ -4,9 +4,9 @@
  * Each environment is an fr_loop (loop.c's fr_loop_tick, unchanged: the
  * velocity estimate, reference, controller, hard limits and records of
  * every other clock mode) over a plant of plant.c behind the small backend
- * below.  The controller is FR_EXTERNAL_CTRL (controller.c): the agent's
- * torque, written here into the loop's parameters before each tick, plus
- * the spec's own controller kind.  As in batch.c, the ticks of up to
+ * below.  Its controller is the spec's own kind plus the agent's torque:
+ * written here into the loop's fr_ctrl_params.external_tau_nm before each
+ * tick, which controller.c adds to whatever the kind commands.  As in batch.c, the ticks of up to
  * FR_BATCH_MAX_LANES environments advance together and their plants take
  * each RK4 stage side by side (fr_plant_step_lanes, bit for bit
  * fr_plant_step); so N environments stepped here are, number for number,
@@ -170,7 +170,7 @@ int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
     }
     memset(out, 0, sizeof *out);
     if (spec->delay_ticks > FR_VENV_MAX_DELAY || !isfinite(spec->torque_gain) ||
-        !isfinite(spec->torque_offset_nm) || spec->loop.ctrl.kind == FR_EXTERNAL_CTRL ||
+        !isfinite(spec->torque_offset_nm) ||
         !(spec->action_scale_nm > 0.0) || !isfinite(spec->action_scale_nm) ||
         !(spec->episode_s >= 0.0) || !isfinite(spec->episode_s))
         return FR_EINVAL;
@@ -178,9 +178,7 @@ int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
         if (!isfinite(spec->reward_w[k]))
             return FR_EINVAL;
     fr_loop_params lp = spec->loop;
-    lp.ctrl.external_base = lp.ctrl.kind;
-    lp.ctrl.kind = FR_EXTERNAL_CTRL;
-    lp.ctrl.external_tau_nm = 0.0;
+    lp.ctrl.external_tau_nm = 0.0; /* the actions write it (put_action) */
     memset(&e->b, 0, sizeof e->b);
     int rc = fr_plant_init(&e->b.plant, &spec->plant);
     if (rc != FR_OK)

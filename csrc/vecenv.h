@@ -5,9 +5,9 @@
  *
  * Each environment is the loop of loop.c (the same fr_loop_tick: velocity
  * estimate, reference, controller, hard limits) over the plant of plant.c,
- * with its controller replaced by FR_EXTERNAL_CTRL: the torque an agent
- * writes (its action, N*m) plus what the spec's own controller kind commands
- * (FR_CTRL_NONE: the action alone).  One step runs ticks_per_step ticks with
+ * with the torque an agent writes (its action, N*m) added to what the spec's
+ * own controller kind commands (fr_ctrl_params.external_tau_nm, which
+ * controller.c adds for every kind; FR_CTRL_NONE: the action alone).  One step runs ticks_per_step ticks with
  * the action held; an environment whose loop trips stops at that tick.
  *
  * Between FR_CDEF_BEGIN and FR_CDEF_END this is also a cffi cdef
@@ -24,7 +24,9 @@
 
 typedef struct {
     fr_loop_params loop;         /* loop.ctrl.kind: the controller the action is
-                                    added to (FR_CTRL_NONE: the action alone) */
+                                    added to (FR_CTRL_NONE: the action alone);
+                                    loop.ctrl.external_tau_nm is ignored (the
+                                    actions write it) */
     fr_safety_params safety;
     fr_plant_params plant;
     uint32_t delay_ticks;        /* the action reaches the tick this many ticks

@@ -200,7 +200,7 @@ def single_step(period: float, steps: int) -> Dict[str, float]:
 def accuracy() -> str:
     """The paper's fl-fast run at RK4 1 and 2 substeps against 10, exact encoders."""
     from furuta_rt.config import load_config
-    from furuta_rt.study import experiment
+    from furuta_rt.engine import experiment
 
     res = {}
     for sub in (1, 2, 10):

@@ -6,6 +6,7 @@ from typing import Any, Dict, Optional
 
 import click
 
+from furuta_rt import outfiles
 from furuta_rt.cli import logstudy
 from furuta_rt.cli.common import (
     client_call,
@@ -15,7 +16,8 @@ from furuta_rt.cli.common import (
     runtime_errors,
     target,
 )
-from furuta_rt.runtime import client, exports, logs
+from furuta_rt.engine import logs
+from furuta_rt.runtime import client, exports
 
 
 @click.group()
@@ -34,7 +36,10 @@ def log() -> None:
 def log_ls(config_path: Optional[str]) -> None:
     """List the runs in the log directory."""
     d = log_dir_of(config_path)
-    runs = logs.list_runs(d)
+    try:
+        runs = logs.list_runs(d)
+    except logs.LogError as e:
+        raise click.ClickException(str(e)) from None
     if not runs:
         click.echo(f"no runs in {d}")
         return
@@ -142,7 +147,7 @@ def log_dump(
     )
     meta: Dict[str, Any] = {}
     if follow:
-        logstudy.dump_follow(config_path, fmt, out_path, live)
+        logstudy.dump_follow(config_path, fmt, None if out is None else str(out), live)
         return
     if live:
         cfg = target(config_path, socket_path)
@@ -163,18 +168,11 @@ def log_dump(
             raise click.UsageError("give a RUN (see `furuta-rt log ls`) or --live")
         try:
             path = logs.find_run(log_dir_of(config_path), run_name)
-            run_log = logs.read_run(path)
         except logs.LogError as e:
             raise click.ClickException(str(e)) from None
-        if run_log.truncated_at is not None:
-            click.echo(
-                f"warning: {path} ends in an incomplete block at byte offset "
-                f"{run_log.truncated_at} (the writer was killed?); the "
-                f"{len(run_log.records)} complete records before it are dumped",
-                err=True,
-            )
-        recs = run_log.records
-        meta = {"source": str(path), "header": run_log.header, "events": run_log.events}
+        # read block by block, never whole (furuta_rt/runtime/logexport.py)
+        logstudy.dump_run_streamed(path, fmt, out, t_from, t_to, engagement)
+        return
     n_rec = len(logs.engagements(recs))
     if engagement is not None:
         n_ev = sum(1 for e in meta.get("events", []) if e.get("event") == "engage")
@@ -197,9 +195,9 @@ def log_dump(
     recs = logs.select(recs, t_from, t_to)
     if fmt == "npz":
         assert out is not None
-        with runtime_errors("--out"):
+        with runtime_errors("--out"), outfiles.atomic_path(out) as tmp:
             logs.write_npz(
-                out,
+                tmp,
                 recs,
                 meta.get("header", {}).get("config", {}),
                 {"dump": {k: v for k, v in meta.items() if k != "header"}},
@@ -207,7 +205,8 @@ def log_dump(
         click.echo(f"{len(recs)} records -> {out}", err=True)
         return
     if fmt in ("mcap", "mat"):
-        logstudy.dump_binary(fmt, str(out_path), recs, meta)
+        assert out is not None
+        logstudy.dump_binary(fmt, out, recs, meta)  # the name checked: NAME.mcap, NAME.mat
         return
     buf = io.StringIO()
     if fmt == "csv":
@@ -216,7 +215,7 @@ def log_dump(
         exports.to_json(recs, {k: v for k, v in meta.items()}, buf)
     if out:
         with runtime_errors("--out"):
-            out.write_text(buf.getvalue())
+            outfiles.write_text(out, buf.getvalue())
         click.echo(f"{len(recs)} records -> {out}", err=True)
     else:
         click.echo(buf.getvalue(), nl=False)

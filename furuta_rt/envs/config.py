@@ -18,6 +18,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
 from furuta_rt import params
 from furuta_rt.config import ConfigError, apply_override, blame, load_config_text, read_text
 from furuta_rt.core import ffi, lib
+from furuta_rt.hw import plant as hw_plant
 
 Config = Dict[str, Any]
 Overrides = Union[None, Mapping[str, Any], Sequence[str]]
@@ -112,7 +113,7 @@ class Plant:
 
 
 def nominal_plant(cfg: Config, x0: Optional[Sequence[float]] = None) -> Plant:
-    th, beta = params.plant_theta(cfg)
+    th, beta = hw_plant.plant_theta(cfg)
     s = cfg["plant"]["initial_state"]
     x = x0 if x0 is not None else (s["q1_rad"], s["q2_rad"], s["dq1_rad_s"], s["dq2_rad_s"])
     return Plant(
@@ -139,7 +140,7 @@ class SpecTemplate:
         s = self.spec
         s.loop = params.loop_params(free)[0]
         s.safety = params.safety_params(free)[0]
-        s.plant = params.plant_params(free)[0]
+        s.plant = hw_plant.plant_params(free)[0]
         s.loop.su.start = lib.FR_SU_OFF
         s.loop.su.fall_back_q2_rad = 0.0
         if base_controller is None:

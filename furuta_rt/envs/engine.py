@@ -16,6 +16,7 @@ from typing import Any, Dict, Optional, Union
 
 import numpy as np
 
+from furuta_rt import controllers
 from furuta_rt.config import ConfigError
 from furuta_rt.core import RECORD_DTYPE, CoreError, check, ffi, lib, trip_name
 
@@ -33,7 +34,7 @@ from .config import (
 from .randomize import Randomizer
 
 #: the paper's three controllers, which ArmTracking can run under the action
-PAPER_KINDS = ("pid", "ot", "fl")
+PAPER_KINDS = controllers.PAPER_KINDS
 
 
 def _out_dtype() -> np.dtype:
@@ -92,7 +93,7 @@ class Engine:
             overrides = [*assignments(overrides), f"controller.kind={controller}"]
         self.cfg: Config = load(config, overrides)
         if controller is not None:
-            from furuta_rt.config.checks import require_valid
+            from furuta_rt.engine.checks import require_valid
 
             require_valid(self.cfg, str(config or "<defaults>"))
         self.task = task

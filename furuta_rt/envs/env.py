@@ -108,9 +108,9 @@ class FurutaEnv(gym.Env):
         return np.concatenate(self._records)
 
     def indexes(self) -> Dict[str, Any]:
-        """The paper's indexes (study/metrics.py) of the episode so far, over
+        """The paper's indexes (engine/metrics.py) of the episode so far, over
         experiment.window_s, as `furuta-rt run` judges a run."""
-        from furuta_rt.study import experiment
+        from furuta_rt.engine import experiment
 
         t1, t2 = self.cfg["experiment"]["window_s"]
         return experiment.safe_indexes(experiment.run_window(self.cfg, self.records()), t1, t2)

@@ -45,7 +45,8 @@ from typing import (
 
 from furuta_rt import params
 from furuta_rt.core import CoreError, batch_run, ffi, trip_name
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment
+from furuta_rt.study import scheduler_addr
 from furuta_rt.study.sweep import apply
 
 Config = Dict[str, Any]
@@ -66,7 +67,7 @@ class ExecError(RuntimeError):
 
 def result_row(r: Any) -> Row:
     """The table row of one ``fr_batch_result``: the names of `run --summary-json`
-    (``state`` its end state, as :func:`furuta_rt.study.experiment.judge` gives it)."""
+    (``state`` its end state, as :func:`furuta_rt.engine.experiment.judge` gives it)."""
     return {
         "mav_e": r.mav_e,
         "rms_e": r.rms_e,
@@ -102,7 +103,7 @@ def run_batch(
                 cfg = apply(base, cfg)
             if cfg["arming"]["mode"] == "swing_up":
                 # the batch runs its N + 1 ticks from the arm request; a swing-up run's
-                # clock starts at the catch (study/swingup.free_run): not batched yet
+                # clock starts at the catch (engine/swingup.free_run): not batched yet
                 raise ValueError(
                     "arming.mode: swing_up is not batched: sweep from the catch "
                     "window (arming.mode: catch), or run it with `run --free-run`"
@@ -430,11 +431,14 @@ def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
             "--scheduler needs Dask: pip install 'furuta-rt[cluster]' (dask[distributed])"
         ) from None
     try:
+        scheduler_addr.probe(address, timeout_s)  # bounded; the client's timeout is not
         return Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+    except scheduler_addr.AddressError as e:
+        raise ExecError(str(e)) from None
     except (OSError, TimeoutError) as e:
         raise ExecError(
             f"no Dask scheduler answered at {address} within {timeout_s:g} s "
-            f"({e.__class__.__name__}): start one (`dask scheduler` and "
+            f"({e.__class__.__name__}: {e}): start one (`dask scheduler` and "
             "`dask worker ADDRESS` on each machine) or fix --scheduler"
         ) from None
     except ValueError as e:

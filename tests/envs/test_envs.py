@@ -17,7 +17,7 @@ from oracle import npref
 
 import furuta_rt.envs  # noqa: F401  (registers the ids)
 from furuta_rt.config import ConfigError, load_config
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper"
