@@ -270,6 +270,12 @@ typedef struct {
     fr_armpd_gains armpd;
     fr_lqr_gains lqr;
     fr_mpc_params mpc;
+    /* a torque (N*m) added to what the kind commands, whatever the kind
+     * (controller.c): written from outside the tick by code that owns the
+     * loop (csrc/vecenv.c: an agent's action; with kind FR_CTRL_NONE the
+     * action alone, with a paper law a residual on it).  No config key
+     * writes it: params.py's fill leaves it 0.  Finite (fr_ctrl_check).   */
+    double external_tau_nm;
 } fr_ctrl_params;
 /* 1 for the kinds that run with the pendulum hanging (FR_CTRL_ARMPD): the
  * tick skips the q2 limit for them (it guards the upright controllers'
