@@ -17,6 +17,8 @@
 #include "furuta.h"
 
 #define FR_BK_VIRTUAL_TIME 1 /* may run in free-run and stepped modes */
+#define FR_BK_TIMED_IO 2     /* real I/O: the loop times read + write (the
+                                I/O round trip histogram of fr_stats) */
 
 typedef struct fr_backend_ops {
     const char *name;

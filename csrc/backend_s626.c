@@ -229,7 +229,7 @@ static void s626_close(fr_backend *b)
 }
 
 static const fr_backend_ops s626_ops = {
-    "s626", 0, s626_read, s626_write, s626_safe_off, s626_close, NULL,
+    "s626", FR_BK_TIMED_IO, s626_read, s626_write, s626_safe_off, s626_close, NULL,
 };
 
 static int load_api(fr_s626 *s, char *err, size_t n)

@@ -521,6 +521,25 @@ typedef struct {
     fr_swingup_params su;     /* swing-up, catch, fall-back, let-down (zeros: off) */
 } fr_loop_params;
 
+/* ---- timing histograms (timing.c) -----------------------------------------
+ * Log-spaced, as an HDR histogram with 2 bits of mantissa: bucket 0 holds
+ * [0, 1024) ns; bucket i >= 1 holds [2^o (4 + s) / 4, 2^o (5 + s) / 4) ns
+ * with o = 10 + (i - 1) / 4 and s = (i - 1) % 4 (4 buckets per octave, each
+ * at most 25 % wide); the last bucket also holds everything above it
+ * (2^36 ns, 68 s).  The index is integer arithmetic (no log, no division),
+ * cheap enough for every tick.  The worst ticks: the FR_WORST_TICKS largest
+ * values with their tick index, unsorted; an empty slot has ns = -1.      */
+#define FR_LOGH_BUCKETS 105
+#define FR_WORST_TICKS 8
+typedef struct {
+    uint64_t tick;
+    int64_t ns;
+} fr_worst;
+int fr_logh_index(int64_t ns);                                        /* RT */
+/* the lower edge of bucket i (0 .. FR_LOGH_BUCKETS: the last is the
+ * nominal upper edge of the last bucket), ns.                         any */
+int64_t fr_logh_edge_ns(int i);
+
 #define FR_HIST_BUCKETS 1000  /* 1 us buckets; the last one holds >= 999 us */
 typedef struct {
     uint64_t ticks;               /* ticks executed */
@@ -536,6 +555,15 @@ typedef struct {
     double comp_sum_ns;
     uint64_t lat_hist[FR_HIST_BUCKETS];
     uint64_t comp_hist[FR_HIST_BUCKETS];
+    /* log-spaced histograms and the worst ticks (timing.c) */
+    uint64_t lat_log[FR_LOGH_BUCKETS];
+    uint64_t comp_log[FR_LOGH_BUCKETS];
+    uint64_t io_log[FR_LOGH_BUCKETS];   /* the backend's I/O per tick */
+    uint64_t io_count;            /* ticks whose I/O was timed (0: no timed I/O) */
+    int64_t io_max_ns;
+    fr_worst worst_lat[FR_WORST_TICKS];
+    fr_worst worst_comp[FR_WORST_TICKS];
+    fr_worst worst_io[FR_WORST_TICKS];
 } fr_stats;
 
 typedef struct fr_loop fr_loop;

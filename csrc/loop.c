@@ -11,6 +11,13 @@
 #include "loop_internal.h"
 #include "safety.h"
 
+static int64_t mono_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
 static int check_loop_params(const fr_loop_params *lp)
 {
     if (!(lp->period_s > 0.0) || !isfinite(lp->period_s) ||
@@ -43,6 +50,7 @@ int fr_loop_new(const fr_loop_params *lp, const fr_safety_params *sp,
     L->state = FR_STATE_IDLE;
     L->stats.lat_min_ns = L->stats.comp_min_ns = INT64_MAX;
     L->stats.lat_max_ns = L->stats.comp_max_ns = INT64_MIN;
+    fr_timing_reset(&L->stats);
     *out = L;
     return FR_OK;
 }
@@ -299,7 +307,10 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 
     /* 1. read the backend */
     double q_m[2], q_true[2] = {NAN, NAN};
+    int timed = (L->b->ops->caps & FR_BK_TIMED_IO) != 0;
+    int64_t io_t0 = timed ? mono_ns() : 0;
     int io = L->b->ops->read(L->b, q_m, q_true);
+    L->io_ns = timed ? mono_ns() - io_t0 : -1;
     if (io != FR_OK) { /* hold the last good reading; the limits trip below */
         q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
         q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
@@ -435,7 +446,11 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         L->n_clamped++;
 
     /* 7. write the backend */
-    if (L->b->ops->write(L->b, tau) != FR_OK) {
+    io_t0 = timed ? mono_ns() : 0;
+    int wrc = L->b->ops->write(L->b, tau);
+    if (timed)
+        L->io_ns += mono_ns() - io_t0;
+    if (wrc != FR_OK) {
         trip(L, FR_TRIP_BACKEND);
         /* if zero cannot be written either, the output is unknown: said so
          * (flag, tau NaN), and every next tick tries the zero write again */
@@ -518,6 +533,14 @@ void fr_loop_emit(fr_loop *L, fr_record *rec)
     FR_PUB_STORE(st->comp_sum_ns, st->comp_sum_ns + (double)comp);
     hist_add(st->lat_hist, lat);
     hist_add(st->comp_hist, comp);
+    fr_timing_add(st->lat_log, st->worst_lat, rec->tick, lat);
+    fr_timing_add(st->comp_log, st->worst_comp, rec->tick, comp);
+    if (L->io_ns >= 0) {
+        FR_PUB_STORE(st->io_count, st->io_count + 1);
+        if (L->io_ns > st->io_max_ns)
+            FR_PUB_STORE(st->io_max_ns, L->io_ns);
+        fr_timing_add(st->io_log, st->worst_io, rec->tick, L->io_ns);
+    }
     fr_pub_store_words(&L->last, rec, sizeof *rec);
     atomic_fetch_add_explicit(&L->seq, 1, memory_order_release); /* even */
     atomic_store_explicit(&L->state_pub, L->state, memory_order_release);

@@ -69,6 +69,7 @@ struct fr_loop {
     uint32_t events; /* FR_RECF_ENGAGED / _TRIPPED / _PARAMS of this tick */
     /* the tick's own counters, published into stats by fr_loop_emit */
     uint64_t n_overruns, n_late, n_clamped, n_params;
+    int64_t io_ns;        /* this tick's backend read + write, ns; -1 untimed */
     uint32_t n_consecutive;
 
     /* published by the tick: a seqlock over stats and last */
@@ -135,6 +136,10 @@ static inline void fr_pub_load_words(void *dst, const void *src, size_t size)
 /* one tick, woken late_ns after its deadline (0 in free-run).  Fills rec
  * except compute_ns; the caller sets that and calls fr_loop_emit. RT */
 void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec);
+/* timing.c: one value into a log histogram and its worst ticks (stores
+ * for the seqlock), and the empty worst-tick slots.                    RT */
+void fr_timing_add(uint64_t *hist, fr_worst *worst, uint64_t tick, int64_t ns);
+void fr_timing_reset(fr_stats *st);
 /* account compute time, publish stats and last record, push the ring. RT */
 void fr_loop_emit(fr_loop *L, fr_record *rec);
 

@@ -333,6 +333,20 @@ class Loop:
             },
             "latency_hist_us": np.frombuffer(ffi.buffer(st.lat_hist), dtype=np.uint64).copy(),
             "compute_hist_us": np.frombuffer(ffi.buffer(st.comp_hist), dtype=np.uint64).copy(),
+            # log-spaced (furuta_rt.runtime.timing): counts, worst (tick, ns) pairs
+            "log_hist": {
+                k: np.frombuffer(ffi.buffer(getattr(st, k)), dtype=np.uint64).copy()
+                for k in ("lat_log", "comp_log", "io_log")
+            },
+            "worst": {
+                k: sorted(
+                    ((int(w.tick), int(w.ns)) for w in getattr(st, k) if w.ns >= 0),
+                    key=lambda tw: (-tw[1], tw[0]),
+                )
+                for k in ("worst_lat", "worst_comp", "worst_io")
+            },
+            "io_count": int(st.io_count),
+            "io_max_ns": int(st.io_max_ns) if st.io_count else 0,
         }
 
     def last_record(self) -> np.ndarray:

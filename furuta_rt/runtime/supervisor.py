@@ -182,6 +182,7 @@ class Supervisor:
                 overruns=summary["overruns"],
                 ring_drops=summary["ring_drops"],
                 output_zeroed=zeroed,
+                timing=summary["timing"],
             )
         finally:  # the log and the ring are closed even if the backend fails
             self.ring.unlink()

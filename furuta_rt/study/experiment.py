@@ -137,5 +137,9 @@ def summary(result: RunResult) -> Dict[str, Any]:
     out["state"] = result.state
     out["trip_cause"] = result.trip_cause
     if result.loop:
-        out["loop"] = result.loop
+        # the histograms (furuta_rt.runtime.timing) are the summary's own section; a
+        # free-run has no clock, so no timing
+        out["loop"] = {k: v for k, v in result.loop.items() if k != "timing"}
+        if "timing" in result.loop:
+            out["timing"] = result.loop["timing"]
     return out
