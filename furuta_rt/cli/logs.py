@@ -6,7 +6,8 @@ from typing import Any, Dict, Optional
 
 import click
 
-from furuta_rt.cli import logstudy
+from furuta_rt import data
+from furuta_rt.cli import logstudy, logtiming
 from furuta_rt.cli.common import (
     client_call,
     force_option,
@@ -34,11 +35,14 @@ def log() -> None:
 def log_ls(config_path: Optional[str]) -> None:
     """List the runs in the log directory."""
     d = log_dir_of(config_path)
-    runs = logs.list_runs(d)
-    if not runs:
+    try:
+        infos = data.runs(d, indexes=False) if d.exists() else []
+    except data.DataError as e:
+        raise click.ClickException(str(e)) from None
+    if not infos:
         click.echo(f"no runs in {d}")
         return
-    rows = [logs.SUMMARY_COLUMNS] + [logs.summary_row(p) for p in runs]
+    rows = [logs.SUMMARY_COLUMNS] + [i.row() for i in infos]
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     right = {logs.SUMMARY_COLUMNS.index("RECORDS"), logs.SUMMARY_COLUMNS.index("LENGTH")}
     for r in rows:
@@ -162,10 +166,10 @@ def log_dump(
         if not run_name:
             raise click.UsageError("give a RUN (see `furuta-rt log ls`) or --live")
         try:
-            path = logs.find_run(log_dir_of(config_path), run_name)
-            run_log = logs.read_run(path)
+            run_log = data.open_run(run_name, log_dir_of(config_path)).log
         except logs.LogError as e:
             raise click.ClickException(str(e)) from None
+        path = run_log.path
         if run_log.truncated_at is not None:
             click.echo(
                 f"warning: {path} ends in an incomplete block at byte offset "
@@ -222,5 +226,5 @@ def log_dump(
         click.echo(buf.getvalue(), nl=False)
 
 
-for _cmd in (logstudy.log_summary, logstudy.log_plot, logstudy.log_compare):
+for _cmd in (logstudy.log_summary, logstudy.log_plot, logstudy.log_compare, logtiming.log_timing):
     log.add_command(_cmd)

@@ -13,6 +13,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import click
 
+from furuta_rt import data
 from furuta_rt.cli.common import client_call, format_indexes, json_safe, load, log_dir_of
 from furuta_rt.runtime import exports, logs
 from furuta_rt.study import logstudy as study_ls
@@ -40,7 +41,7 @@ config_option = click.option(
 def _read(config_path: Optional[str], run_name: str) -> Any:
 
     try:
-        run = logs.read_run(logs.find_run(log_dir_of(config_path), run_name))
+        run = data.open_run(run_name, log_dir_of(config_path)).log
     except logs.LogError as e:
         raise click.ClickException(str(e)) from None
     if run.truncated_at is not None:

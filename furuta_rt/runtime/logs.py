@@ -397,20 +397,21 @@ def summary_row(p: Path) -> Tuple[str, ...]:
         if len(r)
         else "0 s"
     )
-    status = (
-        "complete"
-        if run.complete
-        else (
-            f"truncated at byte {run.truncated_at}"
-            if run.truncated_at is not None
-            else "incomplete: blocks lost (disk full or too slow)"
-            if run.lost
-            else "incomplete: no stop event (killed, or the disk refused the end)"
-        )
-    )
+    status = status_of(run)
     trips = [e for e in run.events if e.get("event") == "trip"]
     trip = f", tripped: {trips[0].get('cause')}" if trips else ""
     return (p.name, start, ctrl, str(len(r)), dur, status + trip)
+
+
+def status_of(run: RunLog) -> str:
+    """How complete a run's file is, in words (the STATUS of `log ls`)."""
+    if run.complete:
+        return "complete"
+    if run.truncated_at is not None:
+        return f"truncated at byte {run.truncated_at}"
+    if run.lost:
+        return "incomplete: blocks lost (disk full or too slow)"
+    return "incomplete: no stop event (killed, or the disk refused the end)"
 
 
 def summary_line(p: Path) -> Tuple[str, str]:
