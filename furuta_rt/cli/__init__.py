@@ -13,6 +13,7 @@ from furuta_rt.cli import (
     common,
     configcmd,
     control,
+    foxglove,
     logs,
     run,
     scope,
@@ -45,6 +46,7 @@ for _cmd in (
     commission.identify,
     velocity.velocity,
     scope.scope,
+    foxglove.foxglove,
     sweep.sweep,
     sweep.tune,
 ):

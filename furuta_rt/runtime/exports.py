@@ -283,6 +283,15 @@ MCAP_GROUPS: List[tuple] = [
 ]
 
 
+EVENT_SCHEMA = json.dumps(
+    {
+        "title": "furuta_rt.Event",
+        "type": "object",
+        "properties": {"event": {"type": "string"}, "wall_time": {"type": "string"}},
+    }
+).encode()
+
+
 def _schema(title: str, fields: Sequence[tuple], values: Mapping[str, np.ndarray]) -> bytes:
     props = {}
     for name, src, unit in fields:
@@ -304,6 +313,17 @@ def _start_ns(meta: Meta) -> int:
         return 0
 
 
+def mcap_values(recs: np.ndarray, period: float) -> Dict[str, np.ndarray]:
+    """Every field of :data:`MCAP_GROUPS`, by name (the MCAP file's and the
+    live Foxglove stream's, furuta_rt.runtime.foxglove_live)."""
+    vals: Dict[str, np.ndarray] = dict(columns(recs, period))
+    vals["e1"], vals["e2"] = metrics.errors(recs)  # true positions in simulation
+    vals["clamped"] = (recs["flags"] & lib.FR_RECF_CLAMPED).astype(np.int64)
+    vals["wake_latency_us"] = recs["wake_latency_ns"] / 1e3
+    vals["compute_us"] = recs["compute_ns"] / 1e3
+    return vals
+
+
 def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
     """MCAP with JSON-schema channels (one per signal group: /arm,
     /pendulum, /torque, /loop; and /events), each field's unit in its schema
@@ -312,13 +332,7 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
     from mcap.writer import CompressionType, Writer
 
     period = period_of(meta)
-    cols = columns(recs, period)
-    vals: Dict[str, np.ndarray] = dict(cols)
-
-    vals["e1"], vals["e2"] = metrics.errors(recs)  # true positions in simulation
-    vals["clamped"] = (recs["flags"] & lib.FR_RECF_CLAMPED).astype(np.int64)
-    vals["wake_latency_us"] = recs["wake_latency_ns"] / 1e3
-    vals["compute_us"] = recs["compute_ns"] / 1e3
+    vals = mcap_values(recs, period)
     t0 = _start_ns(meta)
     t_ns = np.round(recs["tick"].astype(np.float64) * period * 1e9)
     times = (t0 + t_ns).astype(np.int64).tolist()
@@ -336,17 +350,7 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
             for i, t in enumerate(times):
                 msg = {n: _json_safe(v[i]) for n, v in fields}
                 w.add_message(cid, t, json.dumps(msg).encode(), t, sequence=i)
-        ev_schema = w.register_schema(
-            "furuta_rt.Event",
-            "jsonschema",
-            json.dumps(
-                {
-                    "title": "furuta_rt.Event",
-                    "type": "object",
-                    "properties": {"event": {"type": "string"}, "wall_time": {"type": "string"}},
-                }
-            ).encode(),
-        )
+        ev_schema = w.register_schema("furuta_rt.Event", "jsonschema", EVENT_SCHEMA)
         ev_chan = w.register_channel("/events", "json", ev_schema)
         for i, ev in enumerate(meta.get("events") or []):
             try:

@@ -1,0 +1,129 @@
+"""The live Foxglove stream (issue 26, item 3): `furuta-rt foxglove` serves
+the running daemon's ring over foxglove.websocket.v1 with the MCAP export's
+channels and schemas; a WebSocket client subscribes and gets the values the
+log has; garbage from a client and a port in use are a message, and the
+daemon runs on untouched."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT
+
+pytest.importorskip("foxglove")
+pytest.importorskip("websockets")
+
+from fxclient import SUBPROTOCOLS, Client, start_server  # noqa: E402
+from scope.scopehelp import Daemon, latest_log, write_cfg  # noqa: E402
+from websockets.sync.client import connect  # noqa: E402
+
+from furuta_rt.runtime import exports  # noqa: E402
+
+TOPICS = ["/arm", "/pendulum", "/torque", "/loop"]
+
+
+@pytest.mark.rt
+def test_a_client_subscribes_and_gets_the_logged_values(tmp_path):
+    d = Daemon(write_cfg(tmp_path), tmp_path)
+    fx = None
+    try:
+        d.cli("arm")
+        d.wait_state("ENGAGED")
+        fx, port = start_server(d.cfg)
+        c = Client(port)
+        c.handshake(TOPICS + ["/events"])
+        assert c.server_info.get("capabilities", []) == []  # read-only: nothing to publish to
+        got = c.collect(1.5)
+        # a client sending garbage: the server goes on, the other client too
+        with connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS) as bad:
+            for junk in ("garbage{", json.dumps({"op": "publish", "x": 1}), b"\xff\x00\x01"):
+                try:
+                    bad.send(junk)
+                except Exception:
+                    break
+        more = c.collect(0.5)
+        c.close()
+        assert d.status()["state"] == "ENGAGED"  # the daemon untouched
+        # a second server on the same port: a message, exit 1
+        p2 = subprocess.run(
+            [sys.executable, "-m", "furuta_rt", "foxglove", "--config", d.cfg, "--port", str(port)],
+            capture_output=True, text=True, cwd=ROOT, timeout=60,
+        )  # fmt: skip
+        assert p2.returncode == 1 and "in use" in p2.stderr and "Traceback" not in p2.stderr
+        assert d.status()["state"] == "ENGAGED"
+    finally:
+        if fx is not None:
+            fx.send_signal(signal.SIGINT)
+            fx.wait(10)
+        assert d.stop() == 0
+    out, err = fx.communicate(timeout=10)
+    assert fx.returncode == 0, err
+    # nothing the daemon wrote was missed by the server (a slow client may lose
+    # messages to the SDK's per-client backlog: its loss, never the server's)
+    assert " 0 overwritten before they could be read" in out, out
+    assert len(more["/loop"]) > 100, "no messages after the garbage"
+    run = latest_log()
+    by_tick = {int(r["tick"]): r for r in run.records}
+    loop = got["/loop"]
+    assert len(loop) > 500
+    ticks = [m["tick"] for _, m in loop]
+    assert all(b > a for a, b in zip(ticks, ticks[1:]))  # in order
+    assert len(set(ticks)) > 0.5 * (ticks[-1] - ticks[0])
+    # one time origin for every channel: log time = origin + tick * period
+    origin = loop[0][0] - loop[0][1]["tick"] * 1_000_000
+    assert all(t == origin + m["tick"] * 1_000_000 for t, m in loop)
+
+    def tick_at(t):
+        assert (t - origin) % 1_000_000 == 0
+        return (t - origin) // 1_000_000
+
+    for t, m in loop:
+        r = by_tick[m["tick"]]
+        assert m["t"] == float(r["t"]) and m["overruns"] == int(r["overruns"])
+        assert m["wake_latency_us"] == r["wake_latency_ns"] / 1e3
+    n = 0
+    for t, m in got["/pendulum"]:
+        r = by_tick[tick_at(t)]
+        assert m["q2_m"] == float(r["q2_m"]) and m["dq2_est"] == float(r["dq2_est"])
+        n += 1
+    for t, m in got["/torque"]:
+        assert m["tau"] == float(by_tick[tick_at(t)]["tau"])
+    for t, m in got["/arm"]:
+        r = by_tick[tick_at(t)]
+        assert m["q1_m"] == float(r["q1_m"]) and m["qd1"] == float(r["qd1"])
+    assert n > 500
+    # the schemas are the MCAP export's, channel by channel
+    vals = exports.mcap_values(run.records, 1e-3)
+    for topic, title, fields in exports.MCAP_GROUPS:
+        ch = c.channels[topic]
+        assert ch["encoding"] == "json" and ch["schemaName"] == title
+        assert json.loads(ch["schema"]) == json.loads(exports._schema(title, fields, vals))
+
+
+def test_the_layout_uses_only_the_exported_channels_and_fields():
+    layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
+    fields = {t: {f for f, _, _ in fs} for t, _, fs in exports.MCAP_GROUPS}
+    fields["/events"] = {"event", "wall_time", "tick", "cause"}
+    paths = []
+
+    def walk(v):
+        if isinstance(v, dict):
+            for k, x in v.items():
+                if k in ("value", "topicPath") and isinstance(x, str) and x.startswith("/"):
+                    paths.append(x)
+                walk(x)
+        elif isinstance(v, list):
+            for x in v:
+                walk(x)
+
+    walk(layout["configById"])
+    assert len(paths) >= 8
+    for p in paths:
+        topic, _, rest = p.partition(".")
+        assert topic in fields, p
+        if rest:
+            assert rest.split(".")[0].split("[")[0] in fields[topic], p
