@@ -11,7 +11,11 @@ the absolute CLOCK_MONOTONIC deadline; cyclictest in whole microseconds, so
 our figures are truncated to whole microseconds too before comparing.
 
     sudo apt-get install rt-tests      # for cyclictest
-    .venv/bin/python tools/bench_rt.py --seconds 20 --rounds 3
+    .venv/bin/python tools/bench_rt.py --seconds 20 --rounds 3 [--figure hist.png]
+
+It also prints both histograms (cyclictest's ``-h``, 1 us buckets; the
+loop's log-spaced one from its C statistics, the run summary's ``timing``)
+and with --figure draws them in one PNG.
 
 Targets (issue 3): p50 and p99 within 1.5x of cyclictest's; tick compute
 p99 <= 10 us; zero ring drops at 1 kHz with the Python drain over 60 s
@@ -90,6 +94,7 @@ def run_ours(cfg_path: Path, seconds: float, priority: int, period_us: int, cpu:
         "policy": res.loop["policy"],
         "engaged": int((r["state"] == lib.FR_STATE_ENGAGED).sum()),
         "trip": res.trip_cause,
+        "timing": res.loop["timing"],  # the loop's own log-spaced histograms
     }
 
 
@@ -128,7 +133,48 @@ def run_cyclictest(exe: str, seconds: float, priority: int, period_us: int, cpu:
             if len(parts) >= 2 and parts[0].isdigit():
                 counts.append(int(parts[1]))
         c = np.array(counts, dtype=np.int64)
-        return {"lat": pct_from_hist(c, overflow, max_us), "samples": int(c.sum() + overflow)}
+        return {
+            "lat": pct_from_hist(c, overflow, max_us),
+            "samples": int(c.sum() + overflow),
+            "hist": c,  # 1 us buckets from 0 (`cyclictest -h`)
+            "overflow": overflow,
+        }
+
+
+def figure(path: str, ours: List[Dict], theirs: List[Dict], title: str) -> None:
+    """One PNG: cyclictest's histogram (`-h`, 1 us buckets) beside ours (the
+    loop's log-spaced one), each as ticks per us of bucket width, summed over
+    the rounds, on log-log axes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    c = np.sum([np.pad(t["hist"], (0, 10000 - len(t["hist"]))) for t in theirs], axis=0)
+    nz = np.nonzero(c)[0]
+    if len(nz):
+        top = int(nz[-1]) + 2
+        edges = np.arange(top + 1, dtype=float)
+        ax.stairs(c[:top] / c.sum(), np.maximum(edges, 0.1), label="cyclictest -h (1 µs buckets)")
+    h = [o["timing"]["wake_latency_us"] for o in ours]
+    n = max(len(x["counts"]) for x in h)
+    counts = np.sum([np.pad(x["counts"], (0, n - len(x["counts"]))) for x in h], axis=0)
+    e = np.array(max(h, key=lambda x: len(x["edges"]))["edges"], dtype=float)
+    ax.stairs(
+        counts / np.diff(e) / counts.sum(),
+        np.maximum(e, 0.1),
+        label="furuta-rt loop (log-spaced, C stats)",
+    )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wake-up latency (µs)")
+    ax.set_ylabel("fraction of ticks per µs")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -139,6 +185,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--period-us", type=int, default=1000)
     ap.add_argument("--cpu", type=int, default=-1, help="pin both to this CPU (-1 = no)")
     ap.add_argument("--config", type=Path, default=ROOT / "configs" / "paper" / "fl-fast.yaml")
+    ap.add_argument(
+        "--figure", default=None, help="PNG: cyclictest's histogram beside ours (all rounds)"
+    )
     a = ap.parse_args(argv)
 
     exe = shutil.which("cyclictest")
@@ -217,6 +266,32 @@ def main(argv: Optional[List[str]] = None) -> int:
         )
         + "   (target p50, p99 <= 1.5x)"
     )
+    print()
+    print("wake-up latency histograms, ticks per bucket (all rounds):")
+    for i, (o, t) in enumerate(zip(ours, theirs)):
+        h = o["timing"]["wake_latency_us"]
+        cells = [
+            f"[{lo:g},{hi:g}) {c}"
+            for lo, hi, c in zip(h["edges"], h["edges"][1:], h["counts"])
+            if c
+        ]
+        print(f"  round {i + 1} furuta-rt (log-spaced): " + ", ".join(cells))
+        ct = t["hist"]
+        cells = [f"{us} {int(c)}" for us, c in enumerate(ct) if c]
+        print(
+            f"  round {i + 1} cyclictest (1 us): "
+            + ", ".join(cells[:40])
+            + (" ..." if len(cells) > 40 else "")
+            + (f", overflow {t['overflow']}" if t["overflow"] else "")
+        )
+    if a.figure:
+        figure(
+            a.figure,
+            ours,
+            theirs,
+            f"SCHED_FIFO prio {a.priority}, {a.period_us} µs, {a.rounds} x {a.seconds:g} s",
+        )
+        print(a.figure)
     return 0
 
 
