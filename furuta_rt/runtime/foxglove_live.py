@@ -66,6 +66,27 @@ def _sdk() -> Any:
     return foxglove
 
 
+def _tokens(col: np.ndarray) -> List[str]:
+    """A column as JSON value tokens, by one C-speed json.dumps of the whole
+    column (floats as repr: every digit kept; non-finite as null, as the
+    MCAP file has them)."""
+    text = json.dumps(col.tolist())[1:-1]
+    toks = text.split(", ") if text else []
+    if col.dtype.kind == "f":
+        for i in np.nonzero(~np.isfinite(col))[0].tolist():
+            toks[i] = "null"
+    return toks
+
+
+def encode_rows(vals: Dict[str, np.ndarray], fields: List[tuple]) -> List[bytes]:
+    """One JSON object per record of one channel, as the MCAP export writes
+    it (the same field names and values), a few µs per message: a format
+    string over the columns' tokens instead of a dict per message."""
+    fmt = "{" + ",".join(f"{json.dumps(n)}:%s" for n, _, _ in fields) + "}"
+    cols = [_tokens(vals[src]) for _, src, _ in fields]
+    return [(fmt % row).encode() for row in zip(*cols)]
+
+
 class LiveStream:
     """The Foxglove server over one daemon's ring."""
 
@@ -165,10 +186,10 @@ class LiveStream:
         live = [(ch, f) for ch, f in self.channels if ch.has_sinks()]
         if live:
             vals = exports.mcap_values(recs, self.period)
+            tl = times.tolist()
             for ch, fields in live:
-                cols = [(n, vals[src].tolist()) for n, src, _ in fields]
-                for i, t in enumerate(times.tolist()):
-                    ch.log({n: exports._json_safe(v[i]) for n, v in cols}, log_time=t)
+                for msg, t in zip(encode_rows(vals, fields), tl):
+                    ch.log(msg, log_time=t)
         if self.events.has_sinks():
             for const, name in FLAG_EVENTS:
                 for j in np.nonzero(recs["flags"] & getattr(lib, const))[0].tolist():

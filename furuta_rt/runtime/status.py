@@ -11,7 +11,7 @@ from typing import Any, Dict, Optional
 import numpy as np
 
 from furuta_rt.core import lib
-from furuta_rt.runtime import dirs
+from furuta_rt.runtime import dirs, timing
 
 
 def of(sup: Any) -> Dict[str, Any]:
@@ -41,6 +41,7 @@ def of(sup: Any) -> Dict[str, Any]:
         "output_unknown": sup.output_unknown or sup.loop.output_unknown,
         "wake_latency_us_max": st["wake_latency_ns"]["max"] / 1e3,
         "compute_us_max": st["compute_ns"]["max"] / 1e3,
+        "timing": timing.from_stats(st),  # the loop's histograms (the scope draws them)
         "rt": sup.loop.rt_info,
         "mode": _mode(last),
         "catches": sup.catches,

@@ -163,6 +163,7 @@ class Scope:
                         "ring_drops",
                         "wake_latency_us_max",
                         "log",
+                        "timing",
                     )
                 }
             except Exception as e:  # no daemon: the page says so

@@ -144,6 +144,45 @@
     document.getElementById("frames").textContent = S.frames;
     document.getElementById("lost").textContent = fr.lost;
     document.getElementById("dropped").textContent = S.dropped;
+    // the daemon's status (and so its histograms) changes once a second
+    if (d.timing && Date.now() - (S.timingAt || 0) > 900) {
+      S.timingAt = Date.now();
+      drawTiming(d.timing);
+    }
+  }
+
+  // the loop's timing histograms (status.timing: {edges, counts, p50, p99, max} in us)
+  const TCOL = {wake_latency_us: "#1565c0", compute_us: "#e65100", io_round_trip_us: "#2e7d32"};
+  function drawTiming(t) {
+    const c = document.getElementById("timingc");
+    if (!c || !t) return;
+    const g = c.getContext("2d"), W = c.width, H = c.height, pad = 18;
+    g.clearRect(0, 0, W, H);
+    const lx = (us) => Math.log10(Math.max(us, 0.5));
+    const x0 = lx(0.5), x1 = lx(1e5);
+    let cmax = 1;
+    for (const k in TCOL) if (t[k]) for (const n of t[k].counts) cmax = Math.max(cmax, n);
+    const X = (us) => pad + (W - 2 * pad) * (lx(us) - x0) / (x1 - x0);
+    const Y = (n) => H - pad - (H - 2 * pad) * (n > 0 ? Math.log10(n) / Math.log10(cmax + 1) : 0);
+    g.strokeStyle = "#bbb"; g.fillStyle = "#777"; g.font = "10px system-ui";
+    for (const us of [1, 10, 100, 1000, 10000, 100000]) {
+      g.beginPath(); g.moveTo(X(us), H - pad); g.lineTo(X(us), pad); g.stroke();
+      g.fillText(us >= 1000 ? us / 1000 + " ms" : us + " µs", X(us) + 2, H - 4);
+    }
+    const parts = [];
+    for (const k in TCOL) {
+      const h = t[k];
+      if (!h || !h.counts.length) continue;
+      g.strokeStyle = TCOL[k]; g.lineWidth = 1.5; g.beginPath();
+      g.moveTo(X(h.edges[0]), Y(0));
+      h.counts.forEach((n, i) => { g.lineTo(X(h.edges[i]), Y(n)); g.lineTo(X(h.edges[i + 1]), Y(n)); });
+      g.lineTo(X(h.edges[h.edges.length - 1]), Y(0)); g.stroke();
+      parts.push(k.replace("_us", "").replace(/_/g, " ") + " p99 " + h.p99.toFixed(0) +
+                 " max " + h.max.toFixed(0) + " µs");
+    }
+    document.getElementById("timingtext").textContent = parts.join(" · ") || "–";
+    S.timing = t;
+    S.timingDrawn = (S.timingDrawn || 0) + 1;
   }
 
   function connect() {
