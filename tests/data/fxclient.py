@@ -58,11 +58,14 @@ class Client:
         self.subs = {s["id"]: t for s, t in zip(subs, topics)}
         self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
 
-    def collect(self, seconds: float) -> Dict[str, List[Tuple[int, Dict]]]:
-        """(log time ns, message) per topic for ``seconds``."""
+    def collect(
+        self, n: int, topic: str = "/loop", timeout_s: float = 30.0
+    ) -> Dict[str, List[Tuple[int, Dict]]]:
+        """(log time ns, message) per topic until ``topic`` has ``n`` messages
+        (or ``timeout_s`` passed: a loaded machine is slow, never wrong)."""
         out: Dict[str, List[Tuple[int, Dict]]] = {t: [] for t in self.subs.values()}
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and len(out[topic]) < n:
             try:
                 msg = self.ws.recv(timeout=max(0.01, end - time.monotonic()))
             except TimeoutError:
