@@ -51,7 +51,9 @@ def foxglove(config_path: str, port: int, bind: str) -> None:
     from furuta_rt.runtime import foxglove_live
 
     try:
-        live = foxglove_live.LiveStream(cfg, host=bind, port=port)
+        live = foxglove_live.LiveStream(
+            cfg, host=bind, port=port, warn=lambda m: click.echo(m, err=True)
+        )
     except foxglove_live.FoxgloveError as e:
         raise click.ClickException(str(e)) from None
     stopping = []

@@ -6,13 +6,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Optional
+from typing import Any, Dict, Optional
 
 import click
 
 from furuta_rt import data
 from furuta_rt.cli.common import json_safe, log_dir_of
-from furuta_rt.runtime import logs, timing
+from furuta_rt.engine import logs
+from furuta_rt.hw import backends
+from furuta_rt.runtime import timing
 
 
 @click.command("timing")
@@ -58,6 +60,9 @@ def log_timing(
             )
         )
         click.echo(timing.format_table(t))
+        note = _io_note(run.config, t, source)
+        if note:
+            click.echo(note)
     if no_plot:
         return
     try:
@@ -67,3 +72,18 @@ def log_timing(
     out = out_path or f"{Path(run.path).stem}-timing.png"
     timing.plot(t, out, title=run.path.name)
     click.echo(out, err=as_json)
+
+
+def _io_note(cfg: Any, t: Dict[str, Any], source: str) -> Optional[str]:
+    """Why a run has no I/O round trip: its backend does no timed I/O (its
+    unit says so), or the run has only its records, which do not hold it."""
+    if "io_round_trip_us" in t:
+        return None
+    kind = ((cfg or {}).get("backend") or {}).get("kind")
+    if kind not in backends.registry():
+        return None
+    if not backends.get(kind).timed_io:
+        return f"io_round_trip: none (backend {kind} does no I/O the loop times)"
+    if source == "records":
+        return "io_round_trip: the records do not hold it (only the loop's histograms do)"
+    return "io_round_trip: none timed (the loop ran no tick)"

@@ -10,11 +10,11 @@ one, and get it (or one engagement of it) as a pandas DataFrame.
     >>> data.compare(["run-a", "run-b"], directory="...")   # one row per run
 
 This is a thin layer over the one reader of run files,
-:mod:`furuta_rt.runtime.logs` (and the export columns of
+:mod:`furuta_rt.engine.logs` (and the export columns of
 :mod:`furuta_rt.runtime.exports`, the indexes of
 :mod:`furuta_rt.study.logstudy`); ``furuta-rt log`` goes through here too.
 The DataFrame is documented in docs/data.md.  Bad input raises
-:class:`DataError` (a :class:`~furuta_rt.runtime.logs.LogError`) naming the
+:class:`DataError` (a :class:`~furuta_rt.engine.logs.LogError`) naming the
 file or directory and what to do; :func:`runs` never raises for one bad run:
 its :class:`RunInfo` carries the error and the other runs stay readable.
 """

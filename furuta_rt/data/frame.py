@@ -15,36 +15,29 @@ from typing import TYPE_CHECKING, Any, Dict, Optional, Tuple
 
 import numpy as np
 
+from furuta_rt import recschema
 from furuta_rt.core import lib
-from furuta_rt.runtime import exports, logs
-from furuta_rt.study import metrics
+from furuta_rt.engine import logs, metrics
+from furuta_rt.runtime import exports
 
 if TYPE_CHECKING:
     import pandas as pd
 
-#: the record's flag bits, decoded into one boolean column each
-FLAGS: Tuple[Tuple[str, str], ...] = (
-    ("clamped", "FR_RECF_CLAMPED"),
-    ("params_applied", "FR_RECF_PARAMS"),
-    ("engaged", "FR_RECF_ENGAGED"),
-    ("tripped", "FR_RECF_TRIPPED"),
-    ("swing_up", "FR_RECF_SWINGUP"),
-    ("caught", "FR_RECF_CAUGHT"),
-    ("fell", "FR_RECF_FELL"),
-    ("let_down", "FR_RECF_LETDOWN"),
-    ("rested", "FR_RECF_RESTED"),
-    ("output_unknown", "FR_RECF_OUTPUT_UNKNOWN"),
+#: readable column names of a few flag bits (the others: the flag's name, lower case)
+_FLAG_COLUMNS = {"PARAMS": "params_applied", "SWINGUP": "swing_up", "LETDOWN": "let_down"}
+
+#: the record's flag bits (furuta_rt.recschema), decoded into one boolean
+#: column each: (column, FR_RECF_ constant)
+FLAGS: Tuple[Tuple[str, str], ...] = tuple(
+    (_FLAG_COLUMNS.get(f.name, f.name.lower()), f"FR_RECF_{f.name}") for f in recschema.FLAGS
 )
 
 
 #: the mode of a tick: control off (its state), or which law ran
 MODES = ("disarmed", "tripped", "control", "swing_up", "let_down")
 
+#: the units of the frame's own columns (the others: the exports', from the record schema)
 EXTRA_UNITS = {
-    "e1": "rad (q_d1 - q1; measured positions on hardware)",
-    "e2": "rad (0 - q2)",
-    "wake_latency_us": "µs",
-    "compute_us": "µs",
     "engagement": "engagement number (1..; 0 before the first)",
     "mode": "what ran this tick: " + ", ".join(MODES),
 }
@@ -99,9 +92,9 @@ def to_dataframe(run: Any, engagement: Optional[int] = None) -> pd.DataFrame:
     df = pd.DataFrame(cols)
     df = df.set_index("tick", drop=False)
     df.index.name = "tick"
-    units = {k: exports.UNITS.get(k, logs.UNITS.get(k, "")) for k in df.columns}
+    units = {k: exports.UNITS.get(k, "") for k in df.columns}
     units.update({k: v for k, v in EXTRA_UNITS.items() if k in units})
-    units.update({name: "bool (flag bit)" for name, _ in FLAGS})
+    units.update({name: f"bool ({const})" for name, const in FLAGS})
     meta: Dict[str, Any] = {
         "run": run.name,
         "path": str(run.path),

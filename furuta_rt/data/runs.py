@@ -11,7 +11,8 @@ from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Un
 
 import numpy as np
 
-from furuta_rt.runtime import logs, timing
+from furuta_rt.engine import logs
+from furuta_rt.runtime import timing
 
 if TYPE_CHECKING:  # pandas is optional (the [data] extra)
     import pandas as pd
@@ -48,7 +49,7 @@ class RunInfo:
         return asdict(self)
 
     def row(self) -> Tuple[str, ...]:
-        """The :data:`~furuta_rt.runtime.logs.SUMMARY_COLUMNS` of `log ls`."""
+        """The :data:`~furuta_rt.engine.logs.SUMMARY_COLUMNS` of `log ls`."""
         if self.error is not None:
             return (self.name, "?", "?", "?", "?", f"unreadable: {self.error}")
         trip = f", tripped: {self.trip_cause}" if self.trip_cause else ""

@@ -21,6 +21,10 @@ class ClientError(RuntimeError):
     """The daemon could not be reached or refused; the message says what to do."""
 
 
+class NoDaemon(ClientError):
+    """No daemon to observe: no control socket, or no log ring (not started yet, stopped)."""
+
+
 #: where a client finds the daemon: its config, or the socket's path
 Target = Union[Config, Path]
 #: a full listen backlog (EAGAIN on connect) is retried this long
@@ -142,22 +146,41 @@ def status(target: Target) -> Dict[str, Any]:
     return request(target, "status")["status"]
 
 
+def observe_ring(target: Target, name: str, require_socket: bool = False) -> Ring:
+    """The daemon's log ring ``name``, mapped read-only (an observer), once
+    it is known to be the daemon's: its owner must be the control socket's,
+    and the socket must belong to the daemon's user (:func:`_trusted`), or
+    another user may have put a ring of made-up records under that name.
+
+    With no socket there is no owner to compare with: ``require_socket``
+    makes that :class:`NoDaemon` (a server that outlives daemons waits for
+    the next one); otherwise the ring is opened as named (the caller asked
+    the daemon for its name, or gave it).  A ring that is not there is
+    :class:`NoDaemon`; a refused one :class:`ClientError`; a segment that is
+    not a private ring CoreError (furuta_rt.core)."""
+    cfg = target if not isinstance(target, Path) else config.defaults()
+    owner = _trusted(socket_of(target), cfg)
+    if owner is None and require_socket:
+        raise NoDaemon(f"no daemon: no control socket at {socket_of(target)}")
+    try:
+        ring = Ring.open(name, consumer=False)
+    except FileNotFoundError:
+        raise NoDaemon(f"the daemon's log ring {name} is gone: did it stop?") from None
+    if owner is not None and ring.owner_uid != owner:
+        raise ClientError(
+            f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, "
+            f"not to the daemon's user (uid {owner})"
+        )
+    return ring
+
+
 def live_records(
     cfg: Target, seconds: float, poll_s: float = 0.02, ring_name: Optional[str] = None
 ):
     """Observe the running daemon's ring for ``seconds`` without consuming:
     yields (records, lost) chunks."""
     name = ring_name or status(cfg)["ring"]
-    try:
-        ring = Ring.open(name, consumer=False)
-    except FileNotFoundError:
-        raise ClientError(f"the daemon's log ring {name} is gone: did it stop?") from None
-    owner = _trusted(socket_of(cfg), cfg if not isinstance(cfg, Path) else config.defaults())
-    if owner is not None and ring.owner_uid != owner:
-        raise ClientError(
-            f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, "
-            f"not to the daemon's user (uid {owner})"
-        )
+    ring = observe_ring(cfg, name)
     seen = ring.write_count
     end = time.monotonic() + seconds
     while time.monotonic() < end:

@@ -4,7 +4,10 @@ Foxglove's protocol (foxglove.websocket.v1) through the official
 
 * The records come from the daemon's log ring opened as an *observer*
   (read-only mapping, never committing), polled every ``poll_s`` as the scope
-  and ``log dump --live --follow`` do: the daemon's drain, and so its log and
+  and ``log dump --live --follow`` do, and only once the ring is known to be
+  the daemon's (its owner is the trusted control socket's:
+  :func:`furuta_rt.runtime.client.observe_ring`; a refused ring is reported
+  through ``warn`` and never served): the daemon's drain, and so its log and
   its ring-drop count, are untouched; records the ring overwrote before they
   were read are counted (``lost``), never invented.
 * The channels and schemas are those of the MCAP export
@@ -28,12 +31,12 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import time
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from furuta_rt.core import Ring, lib, records, trip_name
-from furuta_rt.runtime import dirs, exports
+from furuta_rt.core import CoreError, Ring, lib, records, trip_name
+from furuta_rt.runtime import client, dirs, exports
 
 Config = Dict[str, Any]
 
@@ -78,12 +81,12 @@ def _tokens(col: np.ndarray) -> List[str]:
     return toks
 
 
-def encode_rows(vals: Dict[str, np.ndarray], fields: List[tuple]) -> List[bytes]:
+def encode_rows(vals: Dict[str, np.ndarray], fields: Sequence[str]) -> List[bytes]:
     """One JSON object per record of one channel, as the MCAP export writes
     it (the same field names and values), a few µs per message: a format
     string over the columns' tokens instead of a dict per message."""
-    fmt = "{" + ",".join(f"{json.dumps(n)}:%s" for n, _, _ in fields) + "}"
-    cols = [_tokens(vals[src]) for _, src, _ in fields]
+    fmt = "{" + ",".join(f"{json.dumps(n)}:%s" for n in fields) + "}"
+    cols = [_tokens(vals[n]) for n in fields]
     return [(fmt % row).encode() for row in zip(*cols)]
 
 
@@ -97,12 +100,15 @@ class LiveStream:
         port: int = 8765,
         ring_name: Optional[str] = None,
         poll_s: float = 0.02,
+        warn: Callable[[str], None] = lambda msg: None,
     ) -> None:
         fg = _sdk()
         self.cfg = cfg
         self.period = float(cfg["loop"]["period_s"])
         self.ring_name = ring_name or dirs.ring_name(cfg)
         self.poll_s = poll_s
+        self.warn = warn  # a refused ring, once per reason
+        self.refused: Optional[str] = None
         self.ring: Optional[Ring] = None
         self.seen = 0
         self.lost = 0
@@ -132,14 +138,14 @@ class LiveStream:
         self.channels: List[tuple] = []
         for topic, title, fields in exports.MCAP_GROUPS:
             schema = fg.Schema(
-                name=title, encoding="jsonschema", data=exports._schema(title, fields, vals)
+                name=title, encoding="jsonschema", data=exports.mcap_schema(title, fields, vals)
             )
             ch = fg.Channel(
                 topic,
                 schema=schema,
                 message_encoding="json",
                 context=self.ctx,
-                metadata={"units": json.dumps({n: u for n, _, u in fields})},
+                metadata=exports.mcap_metadata(fields),
             )
             self.channels.append((ch, fields))
         self.events = fg.Channel(
@@ -156,10 +162,16 @@ class LiveStream:
         return int(self.server.port)
 
     def _open(self) -> bool:
-        try:
-            ring = Ring.open(self.ring_name, consumer=False)
-        except Exception:  # not there (yet): the daemon is not running
+        try:  # the ring's owner checked as `log dump --live` checks it
+            ring = client.observe_ring(self.cfg, self.ring_name, require_socket=True)
+        except client.NoDaemon:  # not there (yet): the daemon is not running
             return False
+        except (client.ClientError, CoreError) as e:  # not the daemon's: never served
+            if str(e) != self.refused:
+                self.refused = str(e)
+                self.warn(f"furuta-rt foxglove: {e}")
+            return False
+        self.refused = None
         self.ring = ring
         self.seen = max(0, ring.write_count - 1)
         self.t0_ns = None

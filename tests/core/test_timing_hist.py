@@ -13,9 +13,9 @@ from oracle import nptiming
 
 from furuta_rt import config, params
 from furuta_rt.core import Loop, lib
+from furuta_rt.engine import experiment
 from furuta_rt.hw import s626
 from furuta_rt.runtime import timing
-from furuta_rt.study import experiment
 
 PAPER = CONFIGS / "paper" / "fl-slow.yaml"
 

@@ -17,10 +17,11 @@ from click.testing import CliRunner
 from conftest import ROOT
 from runtime.test_exports import logged, two_engagements  # noqa: F401  (fixture)
 
-from furuta_rt import data
+from furuta_rt import data, recschema
 from furuta_rt.cli import main
 from furuta_rt.core import lib
-from furuta_rt.runtime import logs
+from furuta_rt.engine import logs
+from furuta_rt.runtime import exports
 
 pd = pytest.importorskip("pandas")
 
@@ -65,8 +66,15 @@ def test_the_dataframe_decodes_flags_modes_and_carries_units(logged):  # noqa: F
     assert df["state_name"].iloc[-1] == "TRIPPED" and df["trip_cause_name"].iloc[-1] == "q2_limit"
     assert (df["e1"] == df["qd1"] - df["q1"]).all()
     u = df.attrs["units"]
-    assert u["tau"] == "N*m" and u["q1"] == "rad" and u["wake_latency_us"] == "µs"
-    assert set(u) == set(df.columns)
+    assert u["tau"] == "N*m" and u["q1"] == "rad" and u["wake_latency_us"] == "us"
+    assert set(u) == set(df.columns) and all(u.values())  # a unit for every column
+    # the units are the exports' (derived from the record schema), ASCII
+    flag_cols = {n for n, _ in data.FLAGS}  # `clamped` here is the flag bit, a bool
+    assert all(u[k] == exports.UNITS[k] for k in set(df.columns) & set(exports.UNITS) - flag_cols)
+    assert u["clamped"] == "bool (FR_RECF_CLAMPED)"
+    assert all(v.isascii() for v in u.values())
+    # one boolean column per flag bit of the record schema
+    assert [c for _, c in data.FLAGS] == [f"FR_RECF_{f.name}" for f in recschema.FLAGS]
     assert df.attrs["controller"] == "fl" and df.attrs["period_s"] == 1e-3
     assert df.attrs["trip_cause"] == "q2_limit" and df.attrs["sha256"] == run.sha256
 

@@ -7,9 +7,12 @@ daemon runs on untouched."""
 from __future__ import annotations
 
 import json
+import os
 import signal
+import socket
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from conftest import ROOT
@@ -21,7 +24,9 @@ from fxclient import SUBPROTOCOLS, Client, start_server  # noqa: E402
 from scope.scopehelp import Daemon, latest_log, write_cfg  # noqa: E402
 from websockets.sync.client import connect  # noqa: E402
 
-from furuta_rt.runtime import exports  # noqa: E402
+from furuta_rt import config  # noqa: E402
+from furuta_rt.core import Ring  # noqa: E402
+from furuta_rt.runtime import dirs, exports, foxglove_live  # noqa: E402
 
 TOPICS = ["/arm", "/pendulum", "/torque", "/loop"]
 
@@ -100,12 +105,12 @@ def test_a_client_subscribes_and_gets_the_logged_values(tmp_path):
     for topic, title, fields in exports.MCAP_GROUPS:
         ch = c.channels[topic]
         assert ch["encoding"] == "json" and ch["schemaName"] == title
-        assert json.loads(ch["schema"]) == json.loads(exports._schema(title, fields, vals))
+        assert json.loads(ch["schema"]) == json.loads(exports.mcap_schema(title, fields, vals))
 
 
 def test_the_layout_uses_only_the_exported_channels_and_fields():
     layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
-    fields = {t: {f for f, _, _ in fs} for t, _, fs in exports.MCAP_GROUPS}
+    fields = {t: set(fs) for t, _, fs in exports.MCAP_GROUPS}
     fields["/events"] = {"event", "wall_time", "tick", "cause"}
     paths = []
 
@@ -126,3 +131,61 @@ def test_the_layout_uses_only_the_exported_channels_and_fields():
         assert topic in fields, p
         if rest:
             assert rest.split(".")[0].split("[")[0] in fields[topic], p
+
+
+def _fake_daemon_socket(cfg) -> socket.socket:
+    """A control socket of this user where the daemon's would be (the trusted
+    owner the ring's is compared with)."""
+    path = dirs.socket_path(cfg)
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.bind(str(path))
+    return s
+
+
+def test_without_a_daemon_socket_no_ring_is_served():
+    """The ring's owner cannot be checked without the daemon's socket: a ring
+    under the daemon's name is not opened then (the server waits)."""
+    cfg = config.defaults()
+    ring = Ring.create(64, dirs.ring_name(cfg))
+    warned = []
+    live = foxglove_live.LiveStream(cfg, port=0, warn=warned.append)
+    try:
+        assert live.poll() == 0 and live.ring is None and not warned
+        sock = _fake_daemon_socket(cfg)  # the daemon (this user) is there: served
+        try:
+            assert live.poll() == 0 and live.ring is not None and not warned
+        finally:
+            sock.close()
+    finally:
+        live.close()
+        ring.unlink()
+
+
+@pytest.mark.root
+def test_a_ring_of_another_user_is_refused():
+    """As `log dump --live` (client.live_records): a ring under the daemon's
+    name that belongs to someone else than the daemon's socket is refused,
+    said once, and never served; the daemon's own ring then is."""
+    if os.geteuid() != 0:
+        pytest.skip("needs root to give the ring to another user")
+    cfg = config.defaults()
+    name = dirs.ring_name(cfg)
+    ring = Ring.create(64, name)
+    os.chown(Path("/dev/shm") / name.lstrip("/"), 65534, 65534)  # planted by uid 65534
+    sock = _fake_daemon_socket(cfg)
+    warned = []
+    live = foxglove_live.LiveStream(cfg, port=0, warn=warned.append)
+    try:
+        for _ in range(3):
+            assert live.poll() == 0 and live.ring is None
+        assert len(warned) == 1, warned
+        assert f"refusing the log ring {name}" in warned[0]
+        assert "belongs to uid 65534" in warned[0] and f"uid {os.geteuid()}" in warned[0]
+        os.chown(Path("/dev/shm") / name.lstrip("/"), os.geteuid(), os.getegid())
+        assert live.poll() == 0 and live.ring is not None  # the daemon's user's: served
+        assert live.refused is None
+    finally:
+        live.close()
+        sock.close()
+        ring.unlink()

@@ -11,6 +11,7 @@ import sys
 import pytest
 from click.testing import CliRunner
 from conftest import CONFIGS, ROOT
+from runtime.test_exports import logged  # noqa: F401  (fixture)
 
 from furuta_rt import data
 from furuta_rt.cli import main
@@ -51,6 +52,16 @@ def test_summary_and_log_carry_the_histograms_and_log_timing_shows_them(tmp_path
     r = CliRunner().invoke(main, ["log", "timing", s["run_log"], "--out", str(tmp_path / "t.png")])
     assert r.exit_code == 0, r.output
     assert "the loop's histograms" in r.output and "wake_latency (µs)" in r.output
+    assert "io_round_trip: none (backend sim does no I/O the loop times)" in r.output
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     r = CliRunner().invoke(main, ["log", "timing", s["run_log"], "--json", "--no-plot"])
     assert json.loads(r.output)["compute_us"] == t["compute_us"]
+
+
+def test_log_timing_says_why_a_run_has_no_io_round_trip(logged):  # noqa: F811
+    """The backend unit's timed_io: the sim backend's run has no I/O round
+    trip because the sim does no I/O the loop times, and `log timing` says so."""
+    r = CliRunner().invoke(main, ["log", "timing", "latest", "--no-plot"])
+    assert r.exit_code == 0, r.output
+    assert "from the records" in r.output
+    assert "io_round_trip: none (backend sim does no I/O the loop times)" in r.output
