@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import socket
 import struct
 import time
@@ -22,7 +23,7 @@ class ClientError(RuntimeError):
 
 
 class NoDaemon(ClientError):
-    """No daemon to observe: no control socket, or no log ring (not started yet, stopped)."""
+    """No run to observe: its log ring is not there (not started yet, or stopped)."""
 
 
 #: where a client finds the daemon: its config, or the socket's path
@@ -146,22 +147,17 @@ def status(target: Target) -> Dict[str, Any]:
     return request(target, "status")["status"]
 
 
-def observe_ring(target: Target, name: str, require_socket: bool = False) -> Ring:
+def observe_ring(target: Target, name: str) -> Ring:
     """The daemon's log ring ``name``, mapped read-only (an observer), once
-    it is known to be the daemon's: its owner must be the control socket's,
-    and the socket must belong to the daemon's user (:func:`_trusted`), or
-    another user may have put a ring of made-up records under that name.
-
-    With no socket there is no owner to compare with: ``require_socket``
-    makes that :class:`NoDaemon` (a server that outlives daemons waits for
-    the next one); otherwise the ring is opened as named (the caller asked
-    the daemon for its name, or gave it).  A ring that is not there is
-    :class:`NoDaemon`; a refused one :class:`ClientError`; a segment that is
-    not a private ring CoreError (furuta_rt.core)."""
+    it is known to be the daemon's, or another user may have put a ring of
+    made-up records under that name: its owner must be the control socket's
+    (the socket itself belonging to the daemon's user, :func:`_trusted`);
+    with no socket (a ``run``, which serves none) root, this user or
+    ``daemon.user``, the users a socket may belong to.  A ring that is not
+    there is :class:`NoDaemon`; a refused one :class:`ClientError`; a segment
+    that is not a private ring CoreError (furuta_rt.core)."""
     cfg = target if not isinstance(target, Path) else config.defaults()
     owner = _trusted(socket_of(target), cfg)
-    if owner is None and require_socket:
-        raise NoDaemon(f"no daemon: no control socket at {socket_of(target)}")
     try:
         ring = Ring.open(name, consumer=False)
     except FileNotFoundError:
@@ -170,6 +166,11 @@ def observe_ring(target: Target, name: str, require_socket: bool = False) -> Rin
         raise ClientError(
             f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, "
             f"not to the daemon's user (uid {owner})"
+        )
+    if owner is None and ring.owner_uid not in (0, os.geteuid(), dirs.daemon_uid(cfg)):
+        raise ClientError(
+            f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, not to "
+            "root, you or daemon.user (and no control socket says whose it should be)"
         )
     return ring
 

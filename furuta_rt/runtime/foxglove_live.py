@@ -5,7 +5,8 @@ Foxglove's protocol (foxglove.websocket.v1) through the official
 * The records come from the daemon's log ring opened as an *observer*
   (read-only mapping, never committing), polled every ``poll_s`` as the scope
   and ``log dump --live --follow`` do, and only once the ring is known to be
-  the daemon's (its owner is the trusted control socket's:
+  the daemon's (its owner is the trusted control socket's, or with no socket
+  root, this user or ``daemon.user``:
   :func:`furuta_rt.runtime.client.observe_ring`; a refused ring is reported
   through ``warn`` and never served): the daemon's drain, and so its log and
   its ring-drop count, are untouched; records the ring overwrote before they
@@ -163,7 +164,7 @@ class LiveStream:
 
     def _open(self) -> bool:
         try:  # the ring's owner checked as `log dump --live` checks it
-            ring = client.observe_ring(self.cfg, self.ring_name, require_socket=True)
+            ring = client.observe_ring(self.cfg, self.ring_name)
         except client.NoDaemon:  # not there (yet): the daemon is not running
             return False
         except (client.ClientError, CoreError) as e:  # not the daemon's: never served

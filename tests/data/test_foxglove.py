@@ -26,7 +26,7 @@ from websockets.sync.client import connect  # noqa: E402
 
 from furuta_rt import config  # noqa: E402
 from furuta_rt.core import Ring  # noqa: E402
-from furuta_rt.runtime import dirs, exports, foxglove_live  # noqa: E402
+from furuta_rt.runtime import client, dirs, exports, foxglove_live  # noqa: E402
 
 TOPICS = ["/arm", "/pendulum", "/torque", "/loop"]
 
@@ -143,16 +143,17 @@ def _fake_daemon_socket(cfg) -> socket.socket:
     return s
 
 
-def test_without_a_daemon_socket_no_ring_is_served():
-    """The ring's owner cannot be checked without the daemon's socket: a ring
-    under the daemon's name is not opened then (the server waits)."""
+def test_the_ring_of_a_run_of_this_user_is_served():
+    """`furuta-rt run` serves no control socket: its ring (this user's) is
+    served; so is a daemon's beside its socket."""
     cfg = config.defaults()
     ring = Ring.create(64, dirs.ring_name(cfg))
     warned = []
     live = foxglove_live.LiveStream(cfg, port=0, warn=warned.append)
     try:
-        assert live.poll() == 0 and live.ring is None and not warned
-        sock = _fake_daemon_socket(cfg)  # the daemon (this user) is there: served
+        assert live.poll() == 0 and live.ring is not None and not warned
+        live.ring = None
+        sock = _fake_daemon_socket(cfg)
         try:
             assert live.poll() == 0 and live.ring is not None and not warned
         finally:
@@ -163,29 +164,51 @@ def test_without_a_daemon_socket_no_ring_is_served():
 
 
 @pytest.mark.root
-def test_a_ring_of_another_user_is_refused():
+@pytest.mark.parametrize("with_socket", [True, False])
+def test_a_ring_of_another_user_is_refused(with_socket):
     """As `log dump --live` (client.live_records): a ring under the daemon's
-    name that belongs to someone else than the daemon's socket is refused,
-    said once, and never served; the daemon's own ring then is."""
+    name that belongs to another user than the daemon's socket (or, with no
+    socket, than root, this user or daemon.user) is refused, said once, and
+    never served; the daemon's own ring then is."""
     if os.geteuid() != 0:
         pytest.skip("needs root to give the ring to another user")
     cfg = config.defaults()
     name = dirs.ring_name(cfg)
+    shm = Path("/dev/shm") / name.lstrip("/")
     ring = Ring.create(64, name)
-    os.chown(Path("/dev/shm") / name.lstrip("/"), 65534, 65534)  # planted by uid 65534
-    sock = _fake_daemon_socket(cfg)
+    os.chown(shm, 65534, 65534)  # planted by uid 65534
+    sock = _fake_daemon_socket(cfg) if with_socket else None
     warned = []
     live = foxglove_live.LiveStream(cfg, port=0, warn=warned.append)
     try:
         for _ in range(3):
             assert live.poll() == 0 and live.ring is None
         assert len(warned) == 1, warned
-        assert f"refusing the log ring {name}" in warned[0]
-        assert "belongs to uid 65534" in warned[0] and f"uid {os.geteuid()}" in warned[0]
-        os.chown(Path("/dev/shm") / name.lstrip("/"), os.geteuid(), os.getegid())
+        assert f"refusing the log ring {name}: it belongs to uid 65534" in warned[0]
+        assert (f"daemon's user (uid {os.geteuid()})" in warned[0]) == with_socket
+        os.chown(shm, os.geteuid(), os.getegid())
         assert live.poll() == 0 and live.ring is not None  # the daemon's user's: served
-        assert live.refused is None
+        assert live.refused is None and len(warned) == 1
     finally:
         live.close()
+        if sock is not None:
+            sock.close()
+        ring.unlink()
+
+
+@pytest.mark.root
+def test_log_dump_live_refuses_a_ring_of_another_user():
+    """The same check in client.live_records (`log dump --live`)."""
+    if os.geteuid() != 0:
+        pytest.skip("needs root to give the ring to another user")
+    cfg = config.defaults()
+    name = dirs.ring_name(cfg)
+    ring = Ring.create(64, name)
+    os.chown(Path("/dev/shm") / name.lstrip("/"), 65534, 65534)
+    sock = _fake_daemon_socket(cfg)
+    try:
+        with pytest.raises(client.ClientError, match="belongs to uid 65534"):
+            next(client.live_records(cfg, 0.1, ring_name=name))
+    finally:
         sock.close()
         ring.unlink()
