@@ -348,20 +348,21 @@ def _summary_row(p: Path, run: RunLog, n: int, ticks: int) -> Tuple[str, ...]:
     ctrl = run.header.get("config", {}).get("controller", {}).get("kind", "?")
     start = run.header.get("start_time", "?")[:19]
     dur = f"{ticks * run.header['config']['loop']['period_s']:.1f} s" if n else "0 s"
-    status = (
-        "complete"
-        if run.complete
-        else (
-            f"truncated at byte {run.truncated_at}"
-            if run.truncated_at is not None
-            else "incomplete: blocks lost (disk full or too slow)"
-            if run.lost
-            else "incomplete: no stop event (killed, or the disk refused the end)"
-        )
-    )
+    status = status_of(run)
     trips = [e for e in run.events if e.get("event") == "trip"]
     trip = f", tripped: {trips[0].get('cause')}" if trips else ""
     return (p.name, start, ctrl, str(n), dur, status + trip)
+
+
+def status_of(run: RunLog) -> str:
+    """How complete a run's file is, in words (the STATUS of `log ls`)."""
+    if run.complete:
+        return "complete"
+    if run.truncated_at is not None:
+        return f"truncated at byte {run.truncated_at}"
+    if run.lost:
+        return "incomplete: blocks lost (disk full or too slow)"
+    return "incomplete: no stop event (killed, or the disk refused the end)"
 
 
 def summary_line(p: Path) -> Tuple[str, str]:

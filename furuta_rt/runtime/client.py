@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import socket
 import struct
 import time
@@ -19,6 +20,10 @@ Config = Dict[str, Any]
 
 class ClientError(RuntimeError):
     """The daemon could not be reached or refused; the message says what to do."""
+
+
+class NoDaemon(ClientError):
+    """No run to observe: its log ring is not there (not started yet, or stopped)."""
 
 
 #: where a client finds the daemon: its config, or the socket's path
@@ -142,22 +147,41 @@ def status(target: Target) -> Dict[str, Any]:
     return request(target, "status")["status"]
 
 
+def observe_ring(target: Target, name: str) -> Ring:
+    """The daemon's log ring ``name``, mapped read-only (an observer), once
+    it is known to be the daemon's, or another user may have put a ring of
+    made-up records under that name: its owner must be the control socket's
+    (the socket itself belonging to the daemon's user, :func:`_trusted`);
+    with no socket (a ``run``, which serves none) root, this user or
+    ``daemon.user``, the users a socket may belong to.  A ring that is not
+    there is :class:`NoDaemon`; a refused one :class:`ClientError`; a segment
+    that is not a private ring CoreError (furuta_rt.core)."""
+    cfg = target if not isinstance(target, Path) else config.defaults()
+    owner = _trusted(socket_of(target), cfg)
+    try:
+        ring = Ring.open(name, consumer=False)
+    except FileNotFoundError:
+        raise NoDaemon(f"the daemon's log ring {name} is gone: did it stop?") from None
+    if owner is not None and ring.owner_uid != owner:
+        raise ClientError(
+            f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, "
+            f"not to the daemon's user (uid {owner})"
+        )
+    if owner is None and ring.owner_uid not in (0, os.geteuid(), dirs.daemon_uid(cfg)):
+        raise ClientError(
+            f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, not to "
+            "root, you or daemon.user (and no control socket says whose it should be)"
+        )
+    return ring
+
+
 def live_records(
     cfg: Target, seconds: float, poll_s: float = 0.02, ring_name: Optional[str] = None
 ):
     """Observe the running daemon's ring for ``seconds`` without consuming:
     yields (records, lost) chunks."""
     name = ring_name or status(cfg)["ring"]
-    try:
-        ring = Ring.open(name, consumer=False)
-    except FileNotFoundError:
-        raise ClientError(f"the daemon's log ring {name} is gone: did it stop?") from None
-    owner = _trusted(socket_of(cfg), cfg if not isinstance(cfg, Path) else config.defaults())
-    if owner is not None and ring.owner_uid != owner:
-        raise ClientError(
-            f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, "
-            f"not to the daemon's user (uid {owner})"
-        )
+    ring = observe_ring(cfg, name)
     seen = ring.write_count
     end = time.monotonic() + seconds
     while time.monotonic() < end:

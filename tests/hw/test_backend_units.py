@@ -46,6 +46,20 @@ def test_each_kind_answers_its_facts(kind):
     assert k.needs_heartbeat == (kind != "sim") and k.batchable == (kind == "sim")
 
 
+@pytest.mark.parametrize("kind", ["sim", "s626"])
+def test_the_unit_and_its_c_ops_agree_on_timed_io(kind):
+    """BackendKind.timed_io (what the Python side reports) is the C ops'
+    FR_BK_TIMED_IO (what the loop times): the s626 times its I/O, the C plant
+    does not."""
+    rig = CONFIGS / "rig" / "s626-simulated.yaml"
+    cfg = config.load_config(rig if kind == "s626" else CONFIGS / "paper" / "fl-fast.yaml", [])
+    b = backends.open_backend(cfg)
+    try:
+        assert b.timed_io == backends.of(cfg).timed_io == (kind == "s626")
+    finally:
+        b.safe_off()
+
+
 def test_no_backend_branch_outside_hw():
     """backend.kind is compared nowhere outside furuta_rt/hw (config/budget
     and the study's deliberate sim re-run excepted: see docs/design.md)."""
