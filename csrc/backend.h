@@ -35,6 +35,11 @@ struct fr_backend {
                              tick's write (one insnlist per tick), so the loop
                              dates them to that tick */
     int virtual_time;     /* 1: this instance's time is simulated (as caps) */
+    int64_t io_ns;        /* set by read: the round trip of its sample (ns; 0 =
+                             none, -1 = missed), copied into the record */
+    double sample_dt_s;   /* set by read: the device's own time since its
+                             previous sample (s; 0 = not known): the periods
+                             the estimator and controller see */
 };
 
 #endif

@@ -368,6 +368,9 @@ typedef struct {
     uint32_t trip_cause;         /* FR_TRIP_* latched, 0 if none */
     uint32_t flags;              /* FR_RECF_* */
     uint32_t overruns;           /* cumulative skipped periods */
+    int64_t io_ns;               /* the backend's round trip for this tick's
+                                    sample (the serial link), ns; 0 where the
+                                    backend has none, -1 when it was missed */
 } fr_record;
 
 #define FR_RECF_CLAMPED 1        /* tau_cmd was clamped to tau_max */
@@ -497,6 +500,84 @@ int fr_s626_poll(fr_backend *b, double q[2]);
 uint32_t fr_s626_code(const fr_s626_params *p, double tau_nm);
 double fr_s626_angle(const fr_s626_params *p, int joint, int64_t count);
 int64_t fr_s626_unwrap(uint32_t raw_prev, uint32_t raw);
+
+/* ---- the serial-link backend (backend_link.c) -------------------------------
+ * A microcontroller board (or the emulated device, firmware/ports/host) over
+ * a serial line: the protocol of docs/link-protocol.md, raw termios, a
+ * non-blocking fd.  A receive thread timestamps and parses the device's
+ * frames; the tick takes the sample that answers its last command without
+ * waiting (a sample not there by the next tick is missed), so the round
+ * trip of every command is measured.  Faults are counted and trip by name
+ * (fr_link_fault_name): a latched link fault makes read() fail (FR_EIO, the
+ * loop trips "backend") until the backend is reopened.                    */
+#define FR_LINK_PROTOCOL 1       /* the protocol version this host speaks */
+#define FR_LINK_F_NONE 0
+#define FR_LINK_F_CRC 1          /* "crc": bad frames beyond max_crc_errors */
+#define FR_LINK_F_SEQ_GAP 2      /* "sequence_gap": device frames lost beyond max_seq_gaps */
+#define FR_LINK_F_STALE_CLOCK 3  /* "stale_clock": the device clock stood still */
+#define FR_LINK_F_MISSED 4       /* "missed_frames": more than max_missed in a row */
+#define FR_LINK_F_GONE 5         /* "device_gone": the line closed or failed */
+#define FR_LINK_F_DEVICE_FAULT 6 /* "device_fault": the device latched its own fault */
+#define FR_LINK_F_DEVICE_RESET 7 /* "device_reset": the device rebooted */
+#define FR_LINK_F_REFUSED 8      /* "device_refused": the device refused to enable */
+#define FR_LINK_HIST 2000        /* round-trip histogram: 1 us buckets */
+typedef struct {
+    char device[256];            /* the serial device (/dev/ttyACM0, a pty link) */
+    uint32_t baud;               /* 0: leave the speed (USB CDC, pty) */
+    double period_s;             /* the loop period (the device is told) */
+    uint32_t watchdog_us;        /* asked of the device (0: its default) */
+    double handshake_timeout_s;  /* the device must answer within this */
+    int32_t enc_sign[2];         /* +1 or -1 */
+    double zero_rad[2];          /* each joint's angle at open */
+    int wrap_q2;                 /* 1: q2 wrapped into (-pi, pi] */
+    int32_t torque_sign;         /* -1: the motor turns against the output's sign */
+    uint32_t max_missed;         /* more than this many missed samples in a row trip */
+    uint32_t max_crc_errors;     /* more than this many bad frames trip */
+    uint32_t max_seq_gaps;       /* more than this many device frames lost trip */
+    uint32_t max_stale;          /* more than this many samples in a row with the
+                                    device clock standing still trip */
+    int lockstep;                /* 1: free-run/stepped with a device on the ticks
+                                    time base: read waits for the reply */
+    double lockstep_timeout_s;   /* ... at most this long (then missed) */
+    int rx_priority;             /* SCHED_FIFO priority of the receive thread (0: none) */
+    uint32_t expect_counts_per_rev[2]; /* the device must report these (0: any) */
+} fr_link_params;
+
+typedef struct {
+    uint8_t version, fw_major, fw_minor, fw_patch;
+    char board[16];
+    uint32_t serial;
+    uint32_t counts_per_rev[2];
+    double output_lsb;           /* N*m (or V) per LSB */
+    double output_max;           /* the device's clamp */
+    double arm_limit_rad;        /* the device's arm limit (0 = off) */
+    uint32_t watchdog_us;        /* the watchdog in force */
+    int output_kind;             /* 0 torque, 1 voltage */
+} fr_link_ident;
+
+typedef struct {
+    uint64_t sent, received, missed, late;   /* late: answers after their tick */
+    uint64_t crc_errors, junk_bytes, seq_gaps, stale_clock;
+    uint64_t rtt_n;
+    int64_t rtt_last_ns, rtt_min_ns, rtt_max_ns;
+    double rtt_sum_ns;
+    double cost_sum_ns;          /* host time in read + write (not lockstep waits) */
+    int64_t cost_max_ns;
+    uint64_t cost_n;
+    uint32_t consecutive_missed, fault;      /* FR_LINK_F_* latched */
+    uint32_t device_state, device_faults;    /* of the last sample */
+    uint64_t rtt_hist[2000];     /* FR_LINK_HIST buckets of 1 us, the last >= */
+} fr_link_stats;
+
+/* open the line, handshake, read the first sample; err says why not. setup */
+int fr_link_open(const fr_link_params *p, fr_backend **out, char *err,
+                 size_t errlen);
+int fr_link_get_ident(const fr_backend *b, fr_link_ident *out);     /* any */
+int fr_link_get_stats(const fr_backend *b, fr_link_stats *out);     /* any */
+/* counts since open of the last sample.                               any */
+int fr_link_counts(const fr_backend *b, int32_t counts[2]);
+/* the name of a link fault, e.g. "crc".                               any */
+const char *fr_link_fault_name(uint32_t fault);
 
 /* ---- the loop (loop.c) ---------------------------------------------------
  * One tick: read backend -> velocity estimate -> reference -> controller

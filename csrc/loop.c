@@ -318,6 +318,12 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     uint64_t periods = L->have_prev && sample_index > L->prev_sample_index
                            ? sample_index - L->prev_sample_index
                            : 1;
+    if (io == FR_OK && L->have_prev && L->b->sample_dt_s > 0.0) {
+        /* a device that dates its samples (the serial link): its clock says
+         * how many periods passed between them */
+        double n = floor(L->b->sample_dt_s / L->p.period_s + 0.5);
+        periods = n >= 1.0 ? (uint64_t)n : 1;
+    }
     L->prev_sample_index = sample_index;
     L->prev_index = index;
     double dq[2], q_f[2];
@@ -481,6 +487,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | L->events |
                  (L->out_unknown ? (uint32_t)FR_RECF_OUTPUT_UNKNOWN : 0u);
     rec->overruns = (uint32_t)L->n_overruns;
+    rec->io_ns = L->b->io_ns;
 }
 
 static void hist_add(uint64_t *hist, int64_t ns)

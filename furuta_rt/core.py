@@ -90,6 +90,7 @@ def _record_dtype() -> np.dtype:
         "trip_cause": "u4",
         "flags": "u4",
         "overruns": "u4",
+        "io_ns": "i8",
     }
     ctype = ffi.typeof("fr_record")
     declared = [name for name, _ in ctype.fields]
@@ -291,7 +292,9 @@ class Loop:
 
     @property
     def trip_cause(self) -> str:
-        return trip_name(lib.fr_loop_trip_cause(self._ptr))
+        name = trip_name(lib.fr_loop_trip_cause(self._ptr))
+        detail = getattr(self.backend, "trip_detail", None)  # e.g. the link's "link_crc"
+        return (detail() or name) if name == "backend" and detail else name
 
     @property
     def ticks(self) -> int:

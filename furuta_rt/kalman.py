@@ -137,6 +137,10 @@ def resolution_rad(cfg: Config) -> List[float]:
         if cpr is None:  # not calibrated yet: validate refuses to start then
             return [0.0, 0.0]
         return [2.0 * math.pi / float(c) for c in cpr]
+    if cfg["backend"]["kind"] == "link":
+        lk = cfg["backend"]["link"]
+        cpr = lk["counts_per_rev"] or [lk["emulated"]["counts_per_rev"]] * 2
+        return [2.0 * math.pi / float(c) for c in cpr]
     c = int(cfg["plant"]["counts_per_rev"])
     return [2.0 * math.pi / c if c > 0 else 0.0] * 2
 

@@ -20,7 +20,7 @@ from furuta_rt.config.findings import Finding
 Config = Dict[str, Any]
 
 #: bytes of one record (furuta_rt.core.RECORD_DTYPE; tests/config holds them equal)
-RECORD_BYTES = 144
+RECORD_BYTES = 152
 #: the records a `run` keeps (a free-run allocates them at once), bytes
 MAX_RECORD_BYTES = 512 * 2**20
 #: the log ring (POSIX shared memory, locked while the loop runs), bytes

@@ -19,6 +19,7 @@ from typing import Any, Dict, List, Optional, Sequence, Union
 
 from furuta_rt import controllers
 from furuta_rt.config.field import ConfigError, DocumentError, Field
+from furuta_rt.config.link_schema import LINK
 from furuta_rt.config.yamlio import MAX_BYTES, YamlError, brief, decode, load_yaml
 
 __all__ = [
@@ -234,8 +235,9 @@ SCHEMA: Schema = {
                                 "this, s", gt=0, le=600),
     },
     "backend": {
-        "kind": F("str", "sim", "the I/O: the simulated plant or the Sensoray 626",
-                  choices=("sim", "s626")),
+        "kind": F("str", "sim", "the I/O: the simulated plant, the Sensoray 626, or a "
+                  "microcontroller board over a serial link", choices=("sim", "s626", "link")),
+        "link": LINK,
         # the Sensoray 626 through comedi; null = must be measured on the rig
         "s626": {
             "device": F("str", "/dev/comedi0", "the comedi device node"),

@@ -8,7 +8,7 @@ from typing import Any, Dict, List
 
 from furuta_rt import params
 from furuta_rt.core import Backend, SimBackend
-from furuta_rt.hw import s626
+from furuta_rt.hw import link, s626
 
 Config = Dict[str, Any]
 
@@ -21,6 +21,8 @@ def open_backend(cfg: Config, starting: bool = False, calibrated: bool = True) -
     kind = cfg["backend"]["kind"]
     if kind == "sim":
         return SimBackend(params.plant_params(cfg), cfg["loop"]["period_s"])
+    if kind == "link":
+        return link.open_backend(cfg)
 
     return s626.open_backend(
         cfg,
@@ -33,6 +35,8 @@ def virtual_time_ok(cfg: Config) -> bool:
     """Free-run and stepped clocks need a backend whose time is simulated:
     the sim, or the simulated board on its "ticks" clock."""
     b = cfg["backend"]
+    if b["kind"] == "link":
+        return link.virtual_time_ok(cfg)
     return b["kind"] == "sim" or (
         b["s626"]["library"] == "simulated" and b["simulated"]["time_base"] == "ticks"
     )
@@ -42,5 +46,7 @@ def findings(cfg: Config) -> List[Any]:
     """Rig values the configured backend needs (validate.Finding list)."""
     if cfg["backend"]["kind"] == "sim":
         return []
+    if cfg["backend"]["kind"] == "link":
+        return link.findings(cfg)
 
     return s626.findings(cfg)

@@ -12,6 +12,7 @@ from typing import Any, Callable, Dict, Optional, TextIO
 import numpy as np
 
 from furuta_rt.core import RT_LIMITS_HINT, Loop, Ring
+from furuta_rt.hw import link
 
 Config = Dict[str, Any]
 
@@ -75,6 +76,7 @@ def loop_summary(loop: Loop, ring: Ring, recs: np.ndarray) -> Dict[str, Any]:
         "clamped": st["clamped"],
         "wake_latency_us": percentiles_us(lat, {"p50": 50, "p99": 99, "p999": 99.9, "max": 100}),
         "compute_us": percentiles_us(comp, {"p50": 50, "p99": 99, "max": 100}),
+        **link.backend_summary(loop.backend),
     }
 
 

@@ -510,6 +510,8 @@ class Supervisor:
                 self.request_stop()
 
     def _on_trip(self, cause: str, **where: Any) -> None:
+        if cause == "backend" and self.loop is not None:
+            cause = self.loop.trip_cause  # named by the backend, e.g. "link_crc"
         self._engage_requested = False
         self._letting_down = False
         self._swing_deadline = 0.0

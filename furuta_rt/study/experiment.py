@@ -21,7 +21,7 @@ import numpy as np
 
 from furuta_rt import params
 from furuta_rt.core import Backend, Loop, lib
-from furuta_rt.hw import backends
+from furuta_rt.hw import backends, link
 from furuta_rt.study import metrics, swingup
 
 Config = Dict[str, Any]
@@ -39,6 +39,7 @@ class RunResult:
     trip_cause: str = "none"
     state: str = COMPLETED  #: one of END_STATES
     log_path: Optional[str] = None
+    link: Dict[str, Any] = field(default_factory=dict)  #: the serial link's statistics
 
 
 def build_loop(cfg: Config, backend: Optional[Backend] = None) -> Loop:
@@ -109,7 +110,9 @@ def free_run(cfg: Config) -> RunResult:
         recs, wall = swingup.free_run(cfg, loop)
     else:
         recs, wall = loop.run(params.n_ticks(cfg))
-    return judge(cfg, recs, loop.trip_cause, wall)
+    result = judge(cfg, recs, loop.trip_cause, wall)
+    result.link = link.backend_summary(loop.backend).get("link", {})
+    return result
 
 
 def safe_indexes(recs: np.ndarray, t1: float, t2: float) -> Dict[str, Any]:
@@ -137,5 +140,8 @@ def summary(result: RunResult) -> Dict[str, Any]:
     out["state"] = result.state
     out["trip_cause"] = result.trip_cause
     if result.loop:
-        out["loop"] = result.loop
+        out["loop"] = {k: v for k, v in result.loop.items() if k != "link"}
+    link_stats = result.link or result.loop.get("link")
+    if link_stats:  # the serial link's round trips and missed frames
+        out["link"] = link_stats
     return out

@@ -1,0 +1,24 @@
+/* status.h -- what the host port publishes in its --status file (mmap'ed,
+ * a seqlock: even seq = consistent), for tests and tools that check the
+ * device's own output independently of the host. */
+#ifndef FURUTA_FW_HOST_STATUS_H
+#define FURUTA_FW_HOST_STATUS_H
+
+#include <stdint.h>
+
+typedef struct {
+    uint32_t seq;
+    uint32_t state;        /* FL_ST_* */
+    uint32_t latched;      /* FL_F_* causes of FAULT */
+    uint32_t enable;       /* the amplifier enable output */
+    float output;          /* the output driven (0 when enable is off) */
+    uint32_t t_us;         /* device clock at this update */
+    uint32_t last_cmd_us;  /* device clock of the last valid command */
+    uint32_t n_cmds, n_watchdog, n_arm_limit, n_refused;
+    uint32_t watchdog_us;
+    uint32_t unplugged;
+    uint32_t _pad;
+    double x[4];           /* the plant's true state */
+} fd_status;               /* 64 + 32 bytes */
+
+#endif
