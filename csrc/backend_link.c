@@ -19,6 +19,7 @@
 #include <pthread.h>
 #include <sched.h>
 #include <stdatomic.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -121,18 +122,29 @@ static int send_cmd(fr_link *L, uint32_t tick, int16_t out, uint8_t flags)
     return send_all(L->fd, f, n);
 }
 
+/* the scalars go out under a seqlock after every read and write; the
+ * histogram is kept in the published copy itself (one writer, relaxed
+ * atomic words), so a tick never copies its 16 KB */
+#define FR_LINK_SCALARS offsetof(fr_link_stats, rtt_hist)
+_Static_assert(FR_LINK_SCALARS % 8 == 0, "stats are copied in words");
+
 static void publish(fr_link *L)
 {
     atomic_fetch_add_explicit(&L->pub_seq, 1, memory_order_acq_rel);
     atomic_thread_fence(memory_order_release);
     uint64_t *d = (uint64_t *)(void *)&L->pub;
     const uint64_t *s = (const uint64_t *)(const void *)&L->st;
-    for (size_t i = 0; i < sizeof L->st / 8; i++)
+    for (size_t i = 0; i < FR_LINK_SCALARS / 8; i++)
         __atomic_store_n(&d[i], s[i], __ATOMIC_RELAXED);
     atomic_fetch_add_explicit(&L->pub_seq, 1, memory_order_release);
 }
 
-_Static_assert(sizeof(fr_link_stats) % 8 == 0, "stats are copied in words");
+static void hist_add(fr_link *L, int64_t us)
+{
+    size_t i = us < 0 ? 0 : us >= FR_LINK_HIST ? FR_LINK_HIST - 1 : (size_t)us;
+    uint64_t v = __atomic_load_n(&L->pub.rtt_hist[i], __ATOMIC_RELAXED);
+    __atomic_store_n(&L->pub.rtt_hist[i], v + 1, __ATOMIC_RELAXED);
+}
 
 int fr_link_get_stats(const fr_backend *b, fr_link_stats *out)
 {
@@ -145,12 +157,14 @@ int fr_link_get_stats(const fr_backend *b, fr_link_stats *out)
             continue;
         uint64_t *d = (uint64_t *)(void *)out;
         const uint64_t *s = (const uint64_t *)(const void *)&L->pub;
-        for (size_t i = 0; i < sizeof *out / 8; i++)
+        for (size_t i = 0; i < FR_LINK_SCALARS / 8; i++)
             d[i] = __atomic_load_n(&s[i], __ATOMIC_RELAXED);
         atomic_thread_fence(memory_order_acquire);
         if (atomic_load_explicit(&L->pub_seq, memory_order_relaxed) == s0)
             break;
     }
+    for (size_t i = 0; i < FR_LINK_HIST; i++)
+        out->rtt_hist[i] = __atomic_load_n(&L->pub.rtt_hist[i], __ATOMIC_RELAXED);
     out->crc_errors = atomic_load(&L->crc_errors);
     out->junk_bytes = atomic_load(&L->junk);
     return FR_OK;
@@ -241,8 +255,11 @@ static void latch(fr_link *L, uint32_t f)
         L->st.fault = f;
 }
 
-static void take_sample(fr_link *L, const rx_item *it)
+/* the sample that answers the last command; returns the device's own fault
+ * it reports (FR_LINK_F_*, 0 if none) */
+static uint32_t take_sample(fr_link *L, const rx_item *it)
 {
+    uint32_t dev_fault = 0;
     const fl_sample *s = &it->s;
     int64_t rtt = it->rx_ns - L->tx_ns;
     L->st.received++;
@@ -253,16 +270,14 @@ static void take_sample(fr_link *L, const rx_item *it)
     if (rtt > L->st.rtt_max_ns)
         L->st.rtt_max_ns = rtt;
     L->st.rtt_sum_ns += (double)rtt;
-    int64_t us = rtt / 1000;
-    L->st.rtt_hist[us < 0 ? 0 : us >= FR_LINK_HIST ? FR_LINK_HIST - 1 : us]++;
+    hist_add(L, rtt / 1000);
     L->base.io_ns = rtt;
     L->st.consecutive_missed = 0;
     /* the device's clock: the time between its samples */
     uint32_t dt = s->t_us - L->last_t_us;
     if (L->have_t && dt == 0) {
         L->st.stale_clock++;
-        if (++L->stale_run > L->p.max_stale)
-            latch(L, FR_LINK_F_STALE_CLOCK);
+        ++L->stale_run;
         L->base.sample_dt_s = 0.0;
     } else {
         L->stale_run = 0;
@@ -274,13 +289,13 @@ static void take_sample(fr_link *L, const rx_item *it)
     L->st.device_faults = s->faults;
     /* what the device did with the command: an enable it did not take */
     if (s->faults & FL_F_RESET)
-        latch(L, FR_LINK_F_DEVICE_RESET);
+        dev_fault = FR_LINK_F_DEVICE_RESET;
     else if (s->state == FL_ST_FAULT)
-        latch(L, FR_LINK_F_DEVICE_FAULT);
+        dev_fault = FR_LINK_F_DEVICE_FAULT;
     else if (s->state == FL_ST_BOOT_SAFE)
-        latch(L, FR_LINK_F_DEVICE_RESET);
+        dev_fault = FR_LINK_F_DEVICE_RESET;
     else if (L->sent_enable && s->state != FL_ST_ARMED)
-        latch(L, FR_LINK_F_REFUSED);
+        dev_fault = FR_LINK_F_REFUSED;
     L->count[0] = s->count[0];
     L->count[1] = s->count[1];
     for (int j = 0; j < 2; j++) {
@@ -288,6 +303,7 @@ static void take_sample(fr_link *L, const rx_item *it)
         L->q[j] = L->p.zero_rad[j] + (double)L->p.enc_sign[j] * (double)s->count[j] *
                                          (6.283185307179586 / cpr);
     }
+    return dev_fault;
 }
 
 static void wait_lockstep(fr_link *L)
@@ -311,35 +327,48 @@ static int link_read(fr_backend *b, double q_m[2], double q_true[2])
     b->io_ns = 0;
     b->sample_dt_s = 0.0;
     int fresh = 0;
+    uint32_t dev_fault = 0;
     uint32_t tl = atomic_load_explicit(&L->q_tail, memory_order_relaxed);
     uint32_t h = atomic_load_explicit(&L->q_head, memory_order_acquire);
     for (; tl != h; tl++) {
         rx_item it = L->rxq[tl % RXQ];
-        if (L->rx_primed && it.seq != L->rx_expect)
-            L->st.seq_gaps += (uint16_t)(it.seq - L->rx_expect);
-        L->rx_expect = (uint16_t)(it.seq + 1);
-        L->rx_primed = 1;
+        int16_t ahead = (int16_t)(uint16_t)(it.seq - L->rx_expect);
+        if (L->rx_primed && ahead > 0)
+            L->st.seq_gaps += (uint64_t)ahead; /* frames lost on the way */
+        if (!L->rx_primed || ahead >= 0) {
+            L->rx_expect = (uint16_t)(it.seq + 1);
+            L->rx_primed = 1;
+        } /* behind: one overtaken (reordered), counted late below */
         if (L->outstanding && it.s.host_tick == L->tick && !fresh) {
-            take_sample(L, &it);
+            dev_fault = take_sample(L, &it);
             fresh = 1;
         } else {
             L->st.late++; /* an answer after its tick, or one reordered */
         }
     }
     atomic_store_explicit(&L->q_tail, tl, memory_order_release);
+    int missed_out = 0;
     if (L->outstanding && !fresh) {
         L->st.missed++;
         b->io_ns = -1;
-        if (++L->st.consecutive_missed > L->p.max_missed)
-            latch(L, FR_LINK_F_MISSED);
+        missed_out = ++L->st.consecutive_missed > L->p.max_missed;
     }
     L->outstanding = 0;
+    /* the first cause named: what the device says of itself, then the line
+     * (gone, bad frames, lost frames, a clock standing still), then the
+     * misses those cause */
+    if (dev_fault)
+        latch(L, dev_fault);
+    if (atomic_load(&L->gone))
+        latch(L, FR_LINK_F_GONE);
     if (atomic_load(&L->crc_errors) > L->p.max_crc_errors)
         latch(L, FR_LINK_F_CRC);
     if (L->st.seq_gaps > L->p.max_seq_gaps)
         latch(L, FR_LINK_F_SEQ_GAP);
-    if (atomic_load(&L->gone))
-        latch(L, FR_LINK_F_GONE);
+    if (L->stale_run > L->p.max_stale)
+        latch(L, FR_LINK_F_STALE_CLOCK);
+    if (missed_out)
+        latch(L, FR_LINK_F_MISSED);
     q_m[0] = L->q[0];
     q_m[1] = L->p.wrap_q2 ? fr_wrap_pi(L->q[1]) : L->q[1];
     int64_t c = now_ns() - t0;
@@ -384,6 +413,7 @@ static int link_write(fr_backend *b, double tau)
     L->st.cost_sum_ns += (double)c;
     if (c > L->st.cost_max_ns)
         L->st.cost_max_ns = c;
+    publish(L);
     return rc == 0 ? FR_OK : FR_EIO;
 }
 
@@ -566,13 +596,13 @@ int fr_link_open(const fr_link_params *p, fr_backend **out, char *err, size_t er
              p->device, s.state, FL_ST_IDLE);
     rx_item it = {s, m.seq, now_ns()};
     L->tx_ns = it.rx_ns;
-    take_sample(L, &it);
+    (void)take_sample(L, &it);
     L->st.received = 0;
     L->st.rtt_n = 0;
-    memset(L->st.rtt_hist, 0, sizeof L->st.rtt_hist);
     L->st.rtt_min_ns = INT64_MAX;
     L->st.rtt_max_ns = INT64_MIN;
     L->st.rtt_sum_ns = 0.0;
+    memset(L->pub.rtt_hist, 0, sizeof L->pub.rtt_hist);
     L->base.io_ns = 0;
     L->rx_expect = (uint16_t)(m.seq + 1);
     L->rx_primed = 1;

@@ -149,11 +149,14 @@ static void read_counts(void *ctx, int32_t c[2])
                          llround((H.plant.x[j] - H.zero[j]) * cpr[j] / 6.283185307179586));
 }
 
+static void publish(void);
+
 static void apply(void *ctx, float out, int enable)
 {
     (void)ctx;
     H.out_now = enable ? out : 0.0f;
     H.enable = enable;
+    publish(); /* before the sample that reports it goes out */
 }
 
 static void raw_write(const uint8_t *p, size_t n)
@@ -538,9 +541,10 @@ int main(int argc, char **argv)
                     tcflush(H.fd, TCIFLUSH);
                     break;
                 }
-                if (active("reset", k)) {
+                if (active("reset", k)) { /* the command in flight is lost with it */
                     fprintf(stderr, "furuta-dev: reset at command %u\n", k);
                     do_reset();
+                    break;
                 }
                 if (active("unplug", k)) {
                     fprintf(stderr, "furuta-dev: unplugged at command %u\n", k);
