@@ -40,6 +40,9 @@ struct fr_backend {
     double sample_dt_s;   /* set by read: the device's own time since its
                              previous sample (s; 0 = not known): the periods
                              the estimator and controller see */
+    int sample_held;      /* set by read: 1 = no new sample this tick (its
+                             positions are the last ones): the loop holds its
+                             velocity estimate instead of seeing no motion */
 };
 
 #endif

@@ -58,6 +58,7 @@ typedef struct {
     /* the tick's */
     uint32_t tick;          /* host_tick of the last command sent */
     int64_t tx_ns;          /* when it was sent */
+    int64_t tx_ring[64];    /* send times of the last 64 ticks (late answers' round trips) */
     int outstanding;        /* 1 while its answer is due */
     int sent_enable;        /* the last command had ENABLE */
     _Atomic uint32_t tx_seq;
@@ -326,6 +327,7 @@ static int link_read(fr_backend *b, double q_m[2], double q_true[2])
     q_true[0] = q_true[1] = NAN;
     b->io_ns = 0;
     b->sample_dt_s = 0.0;
+    b->sample_held = 0;
     int fresh = 0;
     uint32_t dev_fault = 0;
     uint32_t tl = atomic_load_explicit(&L->q_tail, memory_order_relaxed);
@@ -344,6 +346,15 @@ static int link_read(fr_backend *b, double q_m[2], double q_true[2])
             fresh = 1;
         } else {
             L->st.late++; /* an answer after its tick, or one reordered */
+            uint32_t age = L->tick - it.s.host_tick;
+            if (age < 64 && it.s.host_tick) { /* its round trip still counts */
+                int64_t rtt = it.rx_ns - L->tx_ring[it.s.host_tick % 64];
+                L->st.rtt_n++;
+                if (rtt > L->st.rtt_max_ns)
+                    L->st.rtt_max_ns = rtt;
+                L->st.rtt_sum_ns += (double)rtt;
+                hist_add(L, rtt / 1000);
+            }
         }
     }
     atomic_store_explicit(&L->q_tail, tl, memory_order_release);
@@ -351,6 +362,7 @@ static int link_read(fr_backend *b, double q_m[2], double q_true[2])
     if (L->outstanding && !fresh) {
         L->st.missed++;
         b->io_ns = -1;
+        b->sample_held = 1;
         missed_out = ++L->st.consecutive_missed > L->p.max_missed;
     }
     L->outstanding = 0;
@@ -401,6 +413,7 @@ static int link_write(fr_backend *b, double tau)
     L->tick++;
     L->sent_enable = on;
     L->tx_ns = now_ns();
+    L->tx_ring[L->tick % 64] = L->tx_ns;
     int rc = send_cmd(L, L->tick, out, on ? FL_CMD_ENABLE : 0);
     L->outstanding = rc == 0;
     if (rc == 0) {

@@ -324,10 +324,23 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         double n = floor(L->b->sample_dt_s / L->p.period_s + 0.5);
         periods = n >= 1.0 ? (uint64_t)n : 1;
     }
-    L->prev_sample_index = sample_index;
-    L->prev_index = index;
     double dq[2], q_f[2];
-    fr_vel_step_q(&L->vel, q_m, periods, dq, q_f);
+    if (io == FR_OK && L->b->sample_held && L->have_prev) {
+        /* no new sample this tick (a link frame missed): the estimate holds,
+         * and the next sample's difference spans the periods since the last */
+        for (int j = 0; j < 2; j++) {
+            dq[j] = L->dq_held[j];
+            q_f[j] = L->qf_held[j];
+        }
+    } else {
+        L->prev_sample_index = sample_index;
+        fr_vel_step_q(&L->vel, q_m, periods, dq, q_f);
+        for (int j = 0; j < 2; j++) {
+            L->dq_held[j] = dq[j];
+            L->qf_held[j] = q_f[j];
+        }
+    }
+    L->prev_index = index;
     /* the position the controllers use: the measurement, or the Kalman
      * filter's (velocity.kalman.position); the limits check the measurement */
     const double *q_c =

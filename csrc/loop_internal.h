@@ -50,6 +50,8 @@ struct fr_loop {
                                       the velocity and displacement the model
                                       predicts under the applied torque */
     int out_unknown;            /* the write and the safe-off failed */
+    double dq_held[2], qf_held[2]; /* the last estimate, held over a tick
+                                      without a new sample (backend.h) */
 
     /* staged by other threads, taken at a tick boundary */
     fr_loop_params p_next;

@@ -20,6 +20,7 @@ from furuta_rt.cli.common import (
 from furuta_rt.config import budget, checks
 from furuta_rt.config import checks as validate
 from furuta_rt.core import CoreError
+from furuta_rt.cli import linkprobe
 from furuta_rt.hw import backends, s626
 
 
@@ -121,8 +122,11 @@ def hw_probe(config_path: str, sets: List[str], seconds: float) -> None:
     Opens the board, lists its subdevices, reads both encoders (counts and
     degrees) for a few seconds, writes zero torque.  Never applies torque."""
     cfg = load(config_path, sets, full=False)
+    if cfg["backend"]["kind"] == "link":  # the serial link: identity, versions, encoders
+        linkprobe.probe(cfg, config_path, seconds, click.echo)
+        return
     if cfg["backend"]["kind"] != "s626":
-        raise click.UsageError("hw probe needs backend.kind: s626")
+        raise click.UsageError("hw probe needs backend.kind: s626 or link")
 
     uncalibrated = {f"backend.s626.{k}" for k in s626.missing_rig_values(cfg)}
     for f in s626.findings(cfg):  # the probe is how a rig gets calibrated

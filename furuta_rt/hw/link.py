@@ -131,7 +131,7 @@ class EmulatedDevice:
             [("seq", "u4"), ("state", "u4"), ("latched", "u4"), ("enable", "u4"),
              ("output", "f4"), ("t_us", "u4"), ("last_cmd_us", "u4"), ("n_cmds", "u4"),
              ("n_watchdog", "u4"), ("n_arm_limit", "u4"), ("n_refused", "u4"),
-             ("watchdog_us", "u4"), ("unplugged", "u4"), ("_pad", "u4"), ("x", "f8", 4)]
+             ("watchdog_us", "u4"), ("unplugged", "u4"), ("fault_us", "u4"), ("x", "f8", 4)]
         )  # fmt: skip
         for _ in range(1000):
             with open(self.status_path, "rb") as f:

@@ -80,6 +80,8 @@ typedef struct {
     uint8_t prev_state;
     uint32_t cmd_no;           /* commands seen on the wire */
     double zero[2];            /* the angles where the counters read 0 */
+    uint32_t fault_us;         /* when FAULT was entered */
+    uint8_t fault_state;
 } host;
 
 static host H;
@@ -123,6 +125,10 @@ static void publish(void)
     for (int i = 0; i < 4; i++)
         s->x[i] = H.plant.x[i];
     s->unplugged = (uint32_t)H.unplugged;
+    if (H.dev.state == FL_ST_FAULT && H.fault_state != FL_ST_FAULT)
+        H.fault_us = now_us();
+    H.fault_state = H.dev.state;
+    s->fault_us = H.fault_us;
     __atomic_thread_fence(__ATOMIC_RELEASE);
     s->seq++;
 }

@@ -17,7 +17,7 @@ typedef struct {
     uint32_t n_cmds, n_watchdog, n_arm_limit, n_refused;
     uint32_t watchdog_us;
     uint32_t unplugged;
-    uint32_t _pad;
+    uint32_t fault_us;     /* device clock when FAULT was last entered */
     double x[4];           /* the plant's true state */
 } fd_status;               /* 64 + 32 bytes */
 

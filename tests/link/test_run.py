@@ -1,0 +1,67 @@
+"""Everything through the link: `furuta-rt run` on the emulated config
+starts the device, runs, stops it, and reports the link in its summary; the
+paper's fl-fast through the emulated device (ticks time base, free-run)
+tracks as the sim backend does at the same resolution."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from furuta_rt.config import schema
+from furuta_rt.study import experiment
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+CFG = os.path.join(ROOT, "configs", "rig", "link-emulated.yaml")
+
+
+def test_run_starts_and_stops_the_device(tmp_path):
+    out = tmp_path / "s.json"
+    r = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", "run", "--config", CFG, "--quiet",
+         "--duration", "1.5", "--summary-json", str(out),
+         "--set", "backend.link.emulated.time_base=ticks"],  # deterministic plant
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = json.loads(out.read_text())
+    lk = s["link"]
+    assert lk["ident"]["board"] == "furuta-dev-host" and lk["ident"]["protocol"] == 1
+    assert lk["sent"] > 1000 and lk["round_trip_us"]["p50"] > 0
+    assert lk["missed"] >= 0 and lk["fault"] == "none"
+    pid = lk["ident"]["serial"]  # the host port reports its pid as its serial
+    try:
+        os.kill(pid, 0)
+        alive = True
+    except ProcessLookupError:
+        alive = False
+    assert not alive, "the emulated device outlived the run"
+
+
+def fl_fast(kind: str) -> experiment.RunResult:
+    cfg = schema.load_config(CFG)
+    cfg["backend"]["link"]["emulated"]["time_base"] = "ticks"
+    cfg["experiment"]["duration_s"] = 6.0
+    cfg["experiment"]["window_s"] = [0.97, 6.0]
+    if kind == "sim":
+        cfg["backend"]["kind"] = "sim"
+        cfg["plant"]["counts_per_rev"] = 4096
+        cfg["plant"]["tau_max_nm"] = 2.0  # the device's clamp
+    return experiment.free_run(cfg)
+
+
+def test_fl_fast_through_the_device_tracks_as_sim():
+    link_r, sim_r = fl_fast("link"), fl_fast("sim")
+    assert link_r.state == sim_r.state == "COMPLETED"
+    a, b = link_r.indexes["mav_e"], sim_r.indexes["mav_e"]
+    assert math.isfinite(a) and abs(a - b) <= 0.02 * b, (a, b)
+    io = link_r.records["io_ns"]
+    # every tick's round trip recorded (the first uses the sample of the open)
+    assert io[0] == 0 and (io[1:] > 0).all()
+    assert link_r.link["missed"] == 0 and link_r.link["received"] == len(io) - 1
+    assert np.all(sim_r.records["io_ns"] == 0)  # the sim has no link
