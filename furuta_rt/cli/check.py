@@ -10,6 +10,7 @@ from typing import Any, Dict, List
 import click
 
 from furuta_rt import config as cfgmod
+from furuta_rt.cli import linkprobe
 from furuta_rt.cli.common import (
     HINT,
     config_option,
@@ -20,7 +21,6 @@ from furuta_rt.cli.common import (
 from furuta_rt.config import budget, checks
 from furuta_rt.config import checks as validate
 from furuta_rt.core import CoreError
-from furuta_rt.cli import linkprobe
 from furuta_rt.hw import backends, s626
 
 
