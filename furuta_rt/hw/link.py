@@ -324,6 +324,13 @@ def open_backend(cfg: Config) -> LinkBackend:
         raise
 
 
+def samples_at_write(cfg: Config) -> bool:
+    """A link whose positions were sampled when the previous tick's command
+    arrived (all but the emulated device on its ticks time base)."""
+    em = cfg["backend"]["link"]["emulated"]
+    return cfg["backend"]["kind"] == "link" and not (em["enabled"] and em["time_base"] == "ticks")
+
+
 def virtual_time_ok(cfg: Config) -> bool:
     em = cfg["backend"]["link"]["emulated"]
     return bool(em["enabled"] and em["time_base"] == "ticks")

@@ -36,7 +36,7 @@ import numpy as np
 from furuta_rt import config as cfgmod
 from furuta_rt.config import THETA_PAPER, THETA_UNITS
 from furuta_rt.core import lib, trip_name
-from furuta_rt.hw import backends
+from furuta_rt.hw import backends, link
 from furuta_rt.runtime import logs
 from furuta_rt.study import experiment
 from furuta_rt.study.regression import (
@@ -249,7 +249,7 @@ def torque_delay(cfg: Config) -> float:
     previous tick's DAC write, one period before this tick's torque goes
     out).  A misalignment shows as a bias of the velocity terms (theta6)."""
     b = cfg["backend"]
-    if b["kind"] == "s626" and b["s626"]["io"] == "combined":
+    if (b["kind"] == "s626" and b["s626"]["io"] == "combined") or link.samples_at_write(cfg):
         return 1.5
     return 0.5
 

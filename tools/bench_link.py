@@ -1,0 +1,178 @@
+#!/usr/bin/env python3
+"""The serial link at 1 kHz beside cyclictest and the sim backend, measured
+in one run on the same machine.
+
+1. Round trip over the pseudo-terminal (command sent -> sample received, the
+   receive thread's timestamp) p50/p99/max and missed frames over --seconds
+   of `furuta-rt run` on configs/rig/link-emulated.yaml (the emulated
+   device on its wall-clock time base, SCHED_FIFO), beside the same run on
+   the sim backend and cyclictest (wake-up latency at the same priority);
+   the host link cost per tick (time inside the link's read and write).
+2. The paper's fl-fast through the emulated device vs the sim backend at
+   the same resolution (4096 counts/rev): MAV{e} in free-run (the device's
+   ticks time base, no delay either side) and in real time.
+3. A killed host: --kills times, `furuta-rt run` on the emulated device is
+   SIGKILLed while the device drives; the device's own clock says how long
+   after the last command its watchdog cut the drive.
+
+    sudo apt-get install rt-tests     # cyclictest
+    .venv/bin/python tools/bench_link.py --seconds 60 --kills 20
+
+Targets (issue 22): round trip p99 <= 250 us and 0 missed over 60 s on a
+quiet machine; host link cost <= 10 us per tick; fl-fast within 2 % of the
+sim's MAV{e}; zero drive within the watchdog in every kill.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+import bench_rt
+
+from furuta_rt import config
+from furuta_rt.hw import link
+from furuta_rt.runtime import run as rtrun
+from furuta_rt.study import experiment
+
+EMU = ROOT / "configs" / "rig" / "link-emulated.yaml"
+
+
+def run_link(seconds: float, priority: int) -> Dict[str, Any]:
+    cfg = config.load_config(
+        EMU,
+        [
+            f"experiment.duration_s={seconds}",
+            f"experiment.window_s=[{max(seconds - 5.03, 0.0)}, {seconds}]",
+            f"loop.priority={priority}",
+            f"backend.link.rx_priority={priority + 1}",
+            f"backend.link.emulated.rt_priority={priority - 1}",
+        ],
+    )
+    res = rtrun.realtime(cfg)
+    lk = res.loop["link"]
+    return {
+        "round_trip_us": lk["round_trip_us"],
+        "missed": lk["missed"],
+        "sent": lk["sent"],
+        "host_cost_us": lk["host_cost_us"],
+        "wake_latency_us": res.loop["wake_latency_us"],
+        "mav_e": res.indexes["mav_e"],
+        "state": res.state,
+        "trip": res.trip_cause,
+    }
+
+
+def mav_free_run() -> Dict[str, float]:
+    out = {}
+    for kind in ("link", "sim"):
+        cfg = config.load_config(EMU, ["backend.link.emulated.time_base=ticks"])
+        if kind == "sim":
+            cfg["backend"]["kind"] = "sim"
+            cfg["plant"]["counts_per_rev"] = 4096
+            cfg["plant"]["tau_max_nm"] = 2.0
+        out[kind] = experiment.free_run(cfg).indexes["mav_e"]
+    return out
+
+
+def mav_realtime_sim(seconds: float, priority: int) -> float:
+    cfg = config.load_config(
+        EMU,
+        [
+            "backend.kind=sim",
+            "plant.counts_per_rev=4096",
+            f"experiment.duration_s={seconds}",
+            f"experiment.window_s=[{max(seconds - 5.03, 0.0)}, {seconds}]",
+            f"loop.priority={priority}",
+        ],
+    )
+    return float(rtrun.realtime(cfg).indexes["mav_e"])
+
+
+def kill_tries(n: int) -> List[Dict[str, Any]]:
+    out = []
+    for _ in range(n):
+        dev = link.EmulatedDevice(["--rt-priority", "79"])
+        host = subprocess.Popen(
+            [sys.executable, "-m", "furuta_rt", "run", "--config", str(EMU), "--quiet",
+             "--duration", "30", "--set", "backend.link.emulated.enabled=false",
+             "--set", f"backend.link.device={dev.link}"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        try:
+            end = time.monotonic() + 30
+            while dev.status()["state_name"] != "ARMED" and time.monotonic() < end:
+                time.sleep(0.002)
+            time.sleep(0.2)  # driving for a while
+            host.send_signal(signal.SIGKILL)
+            end = time.monotonic() + 5
+            while dev.status()["state_name"] != "FAULT" and time.monotonic() < end:
+                time.sleep(0.001)
+            st = dev.status()
+            out.append(
+                {
+                    "zero": st["enable"] == 0 and st["output"] == 0.0,
+                    "after_last_command_us": st["fault_us"] - st["last_cmd_us"],
+                    "watchdog_us": st["watchdog_us"],
+                }
+            )
+        finally:
+            host.kill()
+            host.wait()
+            dev.stop()
+    return out
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--priority", type=int, default=80)
+    ap.add_argument("--kills", type=int, default=20)
+    ap.add_argument("--json", type=Path, help="write the figures here too")
+    a = ap.parse_args(argv)
+    exe = shutil.which("cyclictest")
+    fig: Dict[str, Any] = {"seconds": a.seconds}
+    print(f"link: furuta-rt run through the emulated device, {a.seconds:g} s ...", flush=True)
+    fig["link"] = run_link(a.seconds, a.priority)
+    print(f"sim: furuta-rt run on the sim backend, {a.seconds:g} s ...", flush=True)
+    ours = bench_rt.run_ours(EMU.parent.parent / "paper" / "fl-fast.yaml", a.seconds,
+                             a.priority, 1000, -1)  # fmt: skip
+    fig["sim"] = {"wake_latency_us": ours["lat"], "compute_us": ours["compute"]}
+    if exe:
+        print(f"cyclictest {a.seconds:g} s ...", flush=True)
+        fig["cyclictest"] = bench_rt.run_cyclictest(exe, a.seconds, a.priority, 1000, -1)["lat"]
+    else:
+        fig["cyclictest"] = "not installed (apt-get install rt-tests)"
+    print("fl-fast MAV{e}: free-run through the device and on sim; real time on sim ...")
+    fig["mav_free_run"] = mav_free_run()
+    fig["mav_realtime"] = {
+        "link": fig["link"]["mav_e"],
+        "sim": mav_realtime_sim(a.seconds, a.priority),
+    }
+    print(f"{a.kills} killed hosts ...", flush=True)
+    kills = kill_tries(a.kills)
+    fig["kills"] = {
+        "tries": len(kills),
+        "zero_drive": sum(k["zero"] for k in kills),
+        "after_last_command_us": sorted(k["after_last_command_us"] for k in kills),
+        "watchdog_us": kills[0]["watchdog_us"] if kills else None,
+    }
+    print(json.dumps(fig, indent=2))
+    if a.json:
+        a.json.write_text(json.dumps(fig, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
