@@ -103,7 +103,8 @@ def mav_realtime_sim(seconds: float, priority: int) -> float:
 def kill_tries(n: int) -> List[Dict[str, Any]]:
     out = []
     for _ in range(n):
-        dev = link.EmulatedDevice(["--rt-priority", "79"])
+        # the config's plant: upright at rest, the counters zero there
+        dev = link.EmulatedDevice(["--rt-priority", "79", "--x0", "0,0,0,0", "--zero", "0,0"])
         host = subprocess.Popen(
             [sys.executable, "-m", "furuta_rt", "run", "--config", str(EMU), "--quiet",
              "--duration", "30", "--set", "backend.link.emulated.enabled=false",
@@ -115,6 +116,7 @@ def kill_tries(n: int) -> List[Dict[str, Any]]:
             while dev.status()["state_name"] != "ARMED" and time.monotonic() < end:
                 time.sleep(0.002)
             time.sleep(0.2)  # driving for a while
+            armed = dev.status()["state_name"] == "ARMED"  # else it faulted before the kill
             host.send_signal(signal.SIGKILL)
             end = time.monotonic() + 5
             while dev.status()["state_name"] != "FAULT" and time.monotonic() < end:
@@ -122,6 +124,7 @@ def kill_tries(n: int) -> List[Dict[str, Any]]:
             st = dev.status()
             out.append(
                 {
+                    "armed_at_kill": armed,
                     "zero": st["enable"] == 0 and st["output"] == 0.0,
                     "after_last_command_us": st["fault_us"] - st["last_cmd_us"],
                     "watchdog_us": st["watchdog_us"],
@@ -164,8 +167,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     kills = kill_tries(a.kills)
     fig["kills"] = {
         "tries": len(kills),
+        "armed_at_kill": sum(k["armed_at_kill"] for k in kills),
         "zero_drive": sum(k["zero"] for k in kills),
-        "after_last_command_us": sorted(k["after_last_command_us"] for k in kills),
+        "after_last_command_us": sorted(
+            k["after_last_command_us"] for k in kills if k["armed_at_kill"]
+        ),
         "watchdog_us": kills[0]["watchdog_us"] if kills else None,
     }
     print(json.dumps(fig, indent=2))

@@ -44,7 +44,10 @@ backend:
     counts_per_rev: [4096, 4096]
     encoder_signs: [1, 1]
     pendulum_at_start: upright  # the paper's experiments start upright
-    watchdog_s: 0.005           # the device drops its output 5 ms after the last command
+    # the device drops its output this long after the last command.  On a real
+    # board keep the default 5 ms (5 periods); a shared VM's pseudo-terminal
+    # can hold bytes back for several ms (its kernel worker is not real-time)
+    watchdog_s: 0.02
     # a shared VM can stall a process for tens of ms; on a real rig keep this at 3
     max_missed: 50
     rx_priority: 81             # the receive thread, just above the loop

@@ -50,4 +50,4 @@ def test_dead_host_leaves_zero_drive(device, sig):
     st = kill_while_driving(dev, sig)
     assert st["enable"] == 0 and st["output"] == 0.0
     assert st["latched"] & 1 and st["n_watchdog"] == 1  # its watchdog, nothing else
-    assert st["watchdog_us"] == 5000
+    assert st["watchdog_us"] == 20000  # configs/rig/link-emulated.yaml's
