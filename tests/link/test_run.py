@@ -65,3 +65,38 @@ def test_fl_fast_through_the_device_tracks_as_sim():
     assert io[0] == 0 and (io[1:] > 0).all()
     assert link_r.link["missed"] == 0 and link_r.link["received"] == len(io) - 1
     assert np.all(sim_r.records["io_ns"] == 0)  # the sim has no link
+
+
+def test_hw_probe_prints_identity_and_versions():
+    r = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", "hw", "probe", "--config", CFG, "--seconds", "0.3"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "device: furuta-dev-host" in r.stdout and "firmware 1.0.0" in r.stdout
+    assert "protocol 1 (host protocol 1)" in r.stdout and "counts/rev 4096 / 4096" in r.stdout
+    assert "zero output, enable off" in r.stdout
+
+
+def test_hw_probe_names_a_missing_board():
+    real = os.path.join(ROOT, "configs", "rig", "link.yaml")
+    r = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", "hw", "probe", "--config", real, "--seconds", "0.1",
+         "--set", "backend.link.device=/nonexistent/ttyACM9"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 1 and "cannot open /nonexistent/ttyACM9" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_swing_up_through_the_device():
+    cfg = schema.load_config(CFG)
+    cfg["backend"]["link"]["emulated"]["time_base"] = "ticks"
+    cfg["backend"]["link"]["pendulum_at_start"] = "hanging"
+    cfg["plant"]["initial_state"]["q2_rad"] = math.pi
+    cfg["arming"]["mode"] = "swing_up"
+    cfg["experiment"]["duration_s"] = 3.0
+    cfg["experiment"]["window_s"] = [1.0, 3.0]
+    r = experiment.free_run(cfg)
+    assert r.state == "COMPLETED" and r.trip_cause == "none"
+    assert (r.records["flags"] & 32).any()  # FR_RECF_CAUGHT: caught upright
