@@ -282,7 +282,9 @@ static uint32_t take_sample(fr_link *L, const rx_item *it)
         L->base.sample_dt_s = 0.0;
     } else {
         L->stale_run = 0;
-        L->base.sample_dt_s = L->have_t ? (double)dt * 1e-6 : 0.0;
+        /* more than a second between samples: a clock that jumped, not time
+         * that passed (the host would have missed 1000 frames first) */
+        L->base.sample_dt_s = L->have_t && dt <= 1000000u ? (double)dt * 1e-6 : 0.0;
     }
     L->last_t_us = s->t_us;
     L->have_t = 1;

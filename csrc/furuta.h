@@ -574,7 +574,7 @@ int fr_link_open(const fr_link_params *p, fr_backend **out, char *err,
                  size_t errlen);
 int fr_link_get_ident(const fr_backend *b, fr_link_ident *out);     /* any */
 int fr_link_get_stats(const fr_backend *b, fr_link_stats *out);     /* any */
-/* counts since open of the last sample.                               any */
+/* counts since boot of the last sample (not while a loop runs). non-RT */
 int fr_link_counts(const fr_backend *b, int32_t counts[2]);
 /* the name of a link fault, e.g. "crc".                               any */
 const char *fr_link_fault_name(uint32_t fault);

@@ -64,7 +64,7 @@ LINK: Dict[str, Any] = {
         "rt_priority": F("int", 0, "SCHED_FIFO priority of the emulated device's process "
                          "(0 = normal scheduling; a board's firmware is never descheduled: "
                          "just below loop.priority)", ge=0, le=99),
-        "inject": F("strs", [], "faults to inject (firmware/README.md), e.g. 'drop@500x3'"),
+        "inject": F("strs", [], "faults to inject (docs/firmware.md), e.g. 'drop@500x3'"),
     },
 }
 # fmt: on

@@ -254,7 +254,7 @@ static void advance_to(uint64_t t_ns)
 
 static void usage(void)
 {
-    fprintf(stderr, "usage: furuta-dev --link PATH [options]; see firmware/README.md\n");
+    fprintf(stderr, "usage: furuta-dev --link PATH [options]; see docs/firmware.md\n");
     exit(2);
 }
 
