@@ -96,10 +96,13 @@ def test_host_side_against_the_image(board):
         assert i["board"] == "mps2-an385-qemu" and i["protocol"] == 1
         assert i["firmware"] == "1.0.0" and i["arm_limit_rad"] == 1.0
         q0, _ = be.read()
-        for _ in range(200):  # the arm turns under a small torque
-            q, _ = be.read()
-            be.write(0.2)
-        assert q[0] > q0[0] and be.stats()["device_state"] == "ARMED"
+        q = q0
+        for _ in range(500):  # the arm turns under a small torque (the plant runs
+            q, _ = be.read()  # on the board's clock: how far per command varies)
+            if q[0] > q0[0] + 0.01:
+                break
+            be.write(0.05)
+        assert q[0] > q0[0] + 0.01 and be.stats()["device_state"] == "ARMED"
         # the board's own arm limit (1 rad) stops it: a named trip on the host
         with pytest.raises(CoreError):
             for _ in range(5000):
