@@ -186,7 +186,9 @@ def link_params(cfg: Config, device: Optional[str] = None, lockstep: bool = Fals
     p.max_seq_gaps = lk["max_seq_gaps"]
     p.max_stale = lk["max_stale"]
     p.lockstep = int(lockstep)
-    p.lockstep_timeout_s = 1.0
+    # an answer lost in free-run is missed after this, well inside the
+    # device's watchdog there (LOCKSTEP_WATCHDOG_US)
+    p.lockstep_timeout_s = 0.2
     p.rx_priority = lk["rx_priority"]
     p.expect_counts_per_rev = counts_per_rev(cfg) or [0, 0]
     return p

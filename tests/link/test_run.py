@@ -100,3 +100,29 @@ def test_swing_up_through_the_device():
     r = experiment.free_run(cfg)
     assert r.state == "COMPLETED" and r.trip_cause == "none"
     assert (r.records["flags"] & 32).any()  # FR_RECF_CAUGHT: caught upright
+
+
+def run_fl(inject):
+    cfg = schema.load_config(CFG)
+    cfg["backend"]["link"]["emulated"]["time_base"] = "ticks"
+    cfg["backend"]["link"]["emulated"]["inject"] = inject
+    cfg["velocity"]["method"] = "difference"  # eq. (60): the periods show directly
+    # (at 4096 counts/rev its noise makes tau_fl trip on q2 after 0.5 s: enough here)
+    cfg["experiment"]["duration_s"] = 1.2
+    cfg["experiment"]["window_s"] = [0.5, 1.2]
+    return experiment.free_run(cfg)
+
+
+def test_a_missed_sample_holds_the_estimate_and_the_next_spans_both_periods():
+    clean, dropped = run_fl([]), run_fl(["drop@300"])  # the answer to tick 299's command
+    rc, rd = clean.records, dropped.records
+    (k,) = np.nonzero(rd["io_ns"] < 0)[0]  # the one tick without a new sample
+    assert dropped.link["missed"] == 1 and (rd["state"][k - 1 : k + 2] == 1).all()  # engaged
+    assert rd["q1_m"][k] == rd["q1_m"][k - 1]  # the positions held ...
+    assert abs(rc["dq1_est"][k]) > 1.0  # (the arm is moving)
+    # ... and the estimate too, not "no motion"; the next sample's difference
+    # spans the two periods that passed (eq. 60 over 2T, not T)
+    assert rd["dq1_est"][k] == rd["dq1_est"][k - 1]
+    T = 1e-3
+    two = (rd["q1_m"][k + 1] - rd["q1_m"][k - 1]) / (2 * T)
+    assert abs(two) > 1.0 and math.isclose(rd["dq1_est"][k + 1], two, rel_tol=1e-9)
