@@ -15,6 +15,7 @@ import signal
 import subprocess
 import tempfile
 import time
+import weakref
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
 
@@ -229,6 +230,8 @@ class LinkBackend(Backend):
         self.params = p
         self.device = device
         self.virtual = bool(p.lockstep)
+        if device is not None:  # the device goes with the backend, however it goes
+            weakref.finalize(self, device.stop)
 
     def close(self) -> None:
         """Zero output, close the line, stop the emulated device."""
