@@ -28,6 +28,7 @@
 #include <unistd.h>
 
 #include "backend.h"
+#include "backend_link.h"
 #include "link_proto.h"
 
 _Static_assert(FR_LINK_PROTOCOL == FL_VERSION, "furuta.h and link_proto.h agree");

@@ -1,7 +1,8 @@
 """The cffi builder (API mode, out-of-line) for the C core in ``csrc/``.
 
 The C declarations are read from ``csrc/furuta.h``, the public contract of
-the core, between its ``FR_CDEF_BEGIN`` and ``FR_CDEF_END`` markers.
+the core, and from the public headers of the backends that have their own
+(``HEADERS``), between their ``FR_CDEF_BEGIN`` and ``FR_CDEF_END`` markers.
 """
 
 from __future__ import annotations
@@ -26,12 +27,14 @@ def read_cdef(header: Path = CSRC / "furuta.h") -> str:
 
 
 SOURCES = sorted(p.name for p in CSRC.glob("*.c"))
+#: the public headers, the core's first (the others declare against it)
+HEADERS = ("furuta.h", "backend_link.h")
 
 ffibuilder = FFI()
-ffibuilder.cdef(read_cdef())
+ffibuilder.cdef("".join(read_cdef(CSRC / h) for h in HEADERS))
 ffibuilder.set_source(
     "furuta_rt._core",
-    '#include "furuta.h"\n',
+    "".join(f'#include "{h}"\n' for h in HEADERS),
     sources=[os.path.join(_REL, name) for name in SOURCES],
     include_dirs=[_REL],
     # hidden: the C core's functions are called only from within this module

@@ -44,3 +44,34 @@ def isolated_dirs(tmp_path_factory, monkeypatch):
     # the simulated Sensoray board's state file (not /dev/shm's shared one)
     monkeypatch.setenv("FURUTA_SIMBOARD_STATE", str(base / "simboard"))
     return base
+
+
+# ---- the serial link's emulated device (tests/link) -----------------------
+# here, not in a tests/link/conftest.py: the test modules import this one as
+# `conftest`, and a second module of that name would shadow it
+
+
+@pytest.fixture(scope="session")
+def device_bin() -> str:
+    """The firmware's host port, built by make when missing or stale."""
+    from furuta_rt.hw import link
+
+    return str(link.device_binary())
+
+
+@pytest.fixture
+def device(device_bin: str):
+    """A factory of emulated devices behind pseudo-terminals, each stopped
+    after the test."""
+    from furuta_rt.hw import link
+
+    made = []
+
+    def make(*args: str) -> link.EmulatedDevice:
+        d = link.EmulatedDevice(list(args))
+        made.append(d)
+        return d
+
+    yield make
+    for d in made:
+        d.stop()

@@ -42,9 +42,9 @@ sys.path.insert(0, str(ROOT / "tools"))
 import bench_rt
 
 from furuta_rt import config
+from furuta_rt.engine import experiment
 from furuta_rt.hw import link
 from furuta_rt.runtime import run as rtrun
-from furuta_rt.study import experiment
 
 EMU = ROOT / "configs" / "rig" / "link-emulated.yaml"
 
@@ -61,7 +61,7 @@ def run_link(seconds: float, priority: int) -> Dict[str, Any]:
         ],
     )
     res = rtrun.realtime(cfg)
-    lk = res.loop["link"]
+    lk = res.backend["link"]
     return {
         "round_trip_us": lk["round_trip_us"],
         "missed": lk["missed"],

@@ -21,9 +21,9 @@ from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
 
-from furuta_rt import params
-from furuta_rt.config.findings import Finding
+from furuta_rt import controllers
 from furuta_rt.core import Backend, CoreError, ffi, lib
+from furuta_rt.hw import plant
 
 Config = Dict[str, Any]
 
@@ -67,8 +67,8 @@ def device_binary() -> Path:
 def device_args(cfg: Config) -> List[str]:
     """furuta-dev's options for the configured plant and emulated board."""
     em = cfg["backend"]["link"]["emulated"]
-    pp = params.plant_params(cfg)
-    theta, beta = params.plant_theta(cfg)  # the rig's own model (plant.model)
+    pp = plant.plant_params(cfg)
+    theta, beta = plant.plant_theta(cfg)  # the rig's own model (plant.model)
     args = [
         "--period", repr(cfg["loop"]["period_s"]),
         "--time-base", em["time_base"],
@@ -180,7 +180,7 @@ def link_params(cfg: Config, device: Optional[str] = None, lockstep: bool = Fals
     p.handshake_timeout_s = lk["handshake_timeout_s"]
     p.enc_sign = lk["encoder_signs"]
     p.zero_rad = [0.0, math.pi if lk["pendulum_at_start"] == "hanging" else 0.0]
-    p.wrap_q2 = 0 if params.hanging(cfg) else 1
+    p.wrap_q2 = 0 if controllers.get(cfg["controller"]["kind"]).hanging else 1
     p.torque_sign = -1 if lk["torque_sign"] == -1 else 1
     p.max_missed = lk["max_missed"]
     p.max_crc_errors = lk["max_crc_errors"]
@@ -230,6 +230,7 @@ class LinkBackend(Backend):
         self.params = p
         self.device = device
         self.virtual = bool(p.lockstep)
+        self._final: Dict[str, Any] = {}  # the report and trip detail at close
         if device is not None:  # the device goes with the backend, however it goes
             weakref.finalize(self, device.stop)
 
@@ -238,6 +239,7 @@ class LinkBackend(Backend):
         if self._ptr is not None:
             with contextlib.suppress(CoreError):
                 self.safe_off()
+            self._final = {"report": self.report(), "trip_detail": self.trip_detail()}
             ptr = self._ptr
             ffi.gc(ptr, None)  # closed here, not again by the collector
             lib.fr_backend_close(ptr)
@@ -291,11 +293,17 @@ class LinkBackend(Backend):
             },
         }
 
-    def link_summary(self) -> Dict[str, Any]:
-        return {**self.stats(), "ident": self.ident()}
+    def report(self) -> Dict[str, Any]:
+        """The run summary's ``link``: round trips, missed frames, faults, the
+        device's identity (as they were at close, once closed)."""
+        if self._ptr is None:
+            return dict(self._final.get("report", {}))
+        return {"link": {**self.stats(), "ident": self.ident()}}
 
     def trip_detail(self) -> str:
         """The link fault behind a "backend" trip, e.g. "link_crc" ('' if none)."""
+        if self._ptr is None:
+            return str(self._final.get("trip_detail", ""))
         s = ffi.new("fr_link_stats *")
         lib.fr_link_get_stats(self._ptr, s)
         return f"link_{fault_name(int(s.fault))}" if s.fault else ""
@@ -304,12 +312,6 @@ class LinkBackend(Backend):
         c = ffi.new("int32_t[2]")
         lib.fr_link_counts(self._ptr, c)
         return [int(c[0]), int(c[1])]
-
-
-def backend_summary(backend: Backend) -> Dict[str, Any]:
-    """What a backend reports of itself for the run summary: the serial
-    link's round trips, missed frames and faults under ``link``."""
-    return {"link": backend.link_summary()} if isinstance(backend, LinkBackend) else {}
 
 
 def open_backend(cfg: Config) -> LinkBackend:
@@ -327,50 +329,6 @@ def open_backend(cfg: Config) -> LinkBackend:
     except Exception:
         dev.stop()
         raise
-
-
-def samples_at_write(cfg: Config) -> bool:
-    """A link whose positions were sampled when the previous tick's command
-    arrived (all but the emulated device on its ticks time base)."""
-    em = cfg["backend"]["link"]["emulated"]
-    return cfg["backend"]["kind"] == "link" and not (em["enabled"] and em["time_base"] == "ticks")
-
-
-def virtual_time_ok(cfg: Config) -> bool:
-    em = cfg["backend"]["link"]["emulated"]
-    return bool(em["enabled"] and em["time_base"] == "ticks")
-
-
-def findings(cfg: Config) -> List[Any]:
-    lk = cfg["backend"]["link"]
-    out: List[Finding] = []
-    for key in ("encoder_signs",):
-        if any(s not in (1, -1) for s in lk[key]):
-            out.append(Finding("error", f"backend.link.{key}", lk[key], "+1 or -1 for each joint"))
-    if lk["torque_sign"] not in (1, -1):
-        out.append(Finding("error", "backend.link.torque_sign", lk["torque_sign"], "+1 or -1"))
-    em = lk["emulated"]
-    if em["enabled"] and cfg["safety"]["tau_max_nm"] > em["output_max_nm"]:
-        out.append(
-            Finding(
-                "warning",
-                "safety.tau_max_nm",
-                cfg["safety"]["tau_max_nm"],
-                f"<= backend.link.emulated.output_max_nm = {em['output_max_nm']:g} (the "
-                "host's clamp should bind before the device's)",
-            )
-        )
-    period = cfg["loop"]["period_s"]
-    if lk["watchdog_s"] < 2 * period:
-        out.append(
-            Finding(
-                "error",
-                "backend.link.watchdog_s",
-                lk["watchdog_s"],
-                f">= 2 periods ({2 * period:g} s): one late command must not trip the device",
-            )
-        )
-    return out
 
 
 def probe(cfg: Config, seconds: float, emit: Callable[[str], None]) -> Dict[str, Any]:

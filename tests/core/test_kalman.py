@@ -16,8 +16,10 @@ from conftest import CONFIGS, ROOT, cli_env
 from oracle import npref_kalman as nk
 
 from furuta_rt import config, kalman, params
-from furuta_rt.core import Loop, SimBackend, ffi, lib
-from furuta_rt.study import experiment
+from furuta_rt.core import Loop, ffi, lib
+from furuta_rt.engine import experiment
+from furuta_rt.hw import plant
+from furuta_rt.hw.sim import SimBackend
 
 PERIOD_NS = 1_000_000
 PAPER = CONFIGS / "paper"
@@ -176,7 +178,7 @@ def test_a_late_tick_predicts_over_the_periods_that_passed(model):
         "safety.max_consecutive_overruns=0",
         "safety.heartbeat_timeout_s=0",
     )
-    be = SimBackend(params.plant_params(cfg), 1e-3)
+    be = SimBackend(plant.plant_params(cfg), 1e-3)
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
     late = [0] * 3000
@@ -225,7 +227,7 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
         "safety.heartbeat_timeout_s=0",
         "velocity.kalman.model=acceleration",
     )
-    be = SimBackend(params.plant_params(cfg), 1e-3)
+    be = SimBackend(plant.plant_params(cfg), 1e-3)
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
     before = loop.stepped(2000)
@@ -249,8 +251,8 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     config.apply_override(raw, "velocity.kalman.model=plant")
     cfg4 = config.validate(raw)
     loop.stage(params.loop_params(cfg4))
-    plant = loop.stepped(1000)
-    assert plant["flags"][0] & lib.FR_RECF_PARAMS
+    recs_p = loop.stepped(1000)
+    assert recs_p["flags"][0] & lib.FR_RECF_PARAMS
     # the oracle: seeded with the last reading and the difference's estimate
     K2, K3, K4 = kalman.gains(cfg2), kalman.gains(cfg3), kalman.gains(cfg4)
     est = nk.KalmanRef(1e-3, K2, "acceleration")
@@ -270,18 +272,18 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     # acceleration, then f_z + g_z tau with the torque of the tick before
     est.K, est.model = np.array(K4), "plant"
     for i in range(1000):
-        t_held = float(plant["tau"][i - 1]) if i else float(after["tau"][-1])
+        t_held = float(recs_p["tau"][i - 1]) if i else float(after["tau"][-1])
         out.append(
             est.step(
-                [plant["q1_m"][i], plant["q2_m"][i]], 1, t_held, u=[0.0, 0.0] if i == 0 else None
+                [recs_p["q1_m"][i], recs_p["q2_m"][i]], 1, t_held, u=[0.0, 0.0] if i == 0 else None
             )[0]
         )
     dq = np.array(out)
     for j, name in enumerate(("dq1_est", "dq2_est")):
-        c = np.concatenate([mid[name], after[name], plant[name]])
+        c = np.concatenate([mid[name], after[name], recs_p[name]])
         assert close_per_step(c, dq[:, j]) <= 1e-12, name
     assert (
-        np.concatenate([mid["state"], after["state"], plant["state"]]) == lib.FR_STATE_ENGAGED
+        np.concatenate([mid["state"], after["state"], recs_p["state"]]) == lib.FR_STATE_ENGAGED
     ).all()
 
 
@@ -623,7 +625,7 @@ def test_velocity_compare_finds_a_run_log_in_the_log_directory(tmp_path, monkeyp
     changes the replayed noise (the run's own method no longer matches)."""
     import json
 
-    from furuta_rt.runtime import logs
+    from furuta_rt.engine import logs
 
     cfg = paper_cfg(
         "fl-fast", *kalman_sets(1000), "experiment.duration_s=3.0", "experiment.window_s=[1.0, 3.0]"
@@ -686,7 +688,7 @@ def test_velocity_compare_finds_a_run_log_in_the_log_directory(tmp_path, monkeyp
 
 
 def test_the_plant_model_on_the_real_board_is_a_warning_not_on_the_simulated_one():
-    from furuta_rt.config import checks as validate
+    from furuta_rt.engine import checks as validate
 
     def warned(raw: dict) -> bool:
         cfg = config.validate(raw)

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 
 from furuta_rt.config import schema
-from furuta_rt.study import experiment
+from furuta_rt.engine import experiment
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CFG = os.path.join(ROOT, "configs", "rig", "link-emulated.yaml")
@@ -63,7 +63,9 @@ def test_fl_fast_through_the_device_tracks_as_sim():
     io = link_r.records["io_ns"]
     # every tick's round trip recorded (the first uses the sample of the open)
     assert io[0] == 0 and (io[1:] > 0).all()
-    assert link_r.link["missed"] == 0 and link_r.link["received"] == len(io) - 1
+    assert (
+        link_r.backend["link"]["missed"] == 0 and link_r.backend["link"]["received"] == len(io) - 1
+    )
     assert np.all(sim_r.records["io_ns"] == 0)  # the sim has no link
 
 
@@ -117,7 +119,9 @@ def test_a_missed_sample_holds_the_estimate_and_the_next_spans_both_periods():
     clean, dropped = run_fl([]), run_fl(["drop@300"])  # the answer to tick 299's command
     rc, rd = clean.records, dropped.records
     (k,) = np.nonzero(rd["io_ns"] < 0)[0]  # the one tick without a new sample
-    assert dropped.link["missed"] == 1 and (rd["state"][k - 1 : k + 2] == 1).all()  # engaged
+    assert (
+        dropped.backend["link"]["missed"] == 1 and (rd["state"][k - 1 : k + 2] == 1).all()
+    )  # engaged
     assert rd["q1_m"][k] == rd["q1_m"][k - 1]  # the positions held ...
     assert abs(rc["dq1_est"][k]) > 1.0  # (the arm is moving)
     # ... and the estimate too, not "no motion"; the next sample's difference

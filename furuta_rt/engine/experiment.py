@@ -21,8 +21,8 @@ import numpy as np
 
 from furuta_rt import params
 from furuta_rt.core import Backend, Loop, lib
-from furuta_rt.hw import backends, link
-from furuta_rt.study import metrics, swingup
+from furuta_rt.engine import metrics, swingup
+from furuta_rt.hw import backends
 
 Config = Dict[str, Any]
 
@@ -39,7 +39,9 @@ class RunResult:
     trip_cause: str = "none"
     state: str = COMPLETED  #: one of END_STATES
     log_path: Optional[str] = None
-    link: Dict[str, Any] = field(default_factory=dict)  #: the serial link's statistics
+    #: what the backend reported of itself (Backend.report), under its own
+    #: keys: the serial link's round trips and missed frames under ``link``
+    backend: Dict[str, Any] = field(default_factory=dict)
 
 
 def build_loop(cfg: Config, backend: Optional[Backend] = None) -> Loop:
@@ -84,6 +86,7 @@ def judge(
     wall_s: float,
     loop: Optional[Dict[str, Any]] = None,
     log_path: Optional[str] = None,
+    backend: Optional[Dict[str, Any]] = None,
 ) -> RunResult:
     """The indexes over the configured window and the end state of a run."""
     t1, t2 = cfg["experiment"]["window_s"]
@@ -95,6 +98,7 @@ def judge(
         trip_cause=trip_cause,
         state=end_state(cfg, recs, trip_cause),
         log_path=log_path,
+        backend=backend or {},
     )
 
 
@@ -110,9 +114,7 @@ def free_run(cfg: Config) -> RunResult:
         recs, wall = swingup.free_run(cfg, loop)
     else:
         recs, wall = loop.run(params.n_ticks(cfg))
-    result = judge(cfg, recs, loop.trip_cause, wall)
-    result.link = link.backend_summary(loop.backend).get("link", {})
-    return result
+    return judge(cfg, recs, loop.trip_cause, wall, backend=loop.backend.report())
 
 
 def safe_indexes(recs: np.ndarray, t1: float, t2: float) -> Dict[str, Any]:
@@ -140,8 +142,6 @@ def summary(result: RunResult) -> Dict[str, Any]:
     out["state"] = result.state
     out["trip_cause"] = result.trip_cause
     if result.loop:
-        out["loop"] = {k: v for k, v in result.loop.items() if k != "link"}
-    link_stats = result.link or result.loop.get("link")
-    if link_stats:  # the serial link's round trips and missed frames
-        out["link"] = link_stats
+        out["loop"] = result.loop
+    out.update(result.backend)  # e.g. the serial link's "link"
     return out
