@@ -39,6 +39,7 @@
 #include <string.h>
 
 #include "backend.h"
+#include "backend_s626.h"
 #include "comedi_abi.h"
 
 #define S626_DAC_ZERO ((unsigned)FR_S626_DAC_ZERO)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import errno
 import os
 import time
-from typing import Any, Optional, Sequence
+from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
@@ -179,6 +179,17 @@ class Backend:
             "the backend reported a fault",
         )
 
+    def trip_detail(self) -> str:
+        """What a "backend" trip was, named by the backend (e.g. the serial
+        link's "link_crc"); '' when it has nothing more to say."""
+        return ""
+
+    def report(self) -> Dict[str, Any]:
+        """What the backend reports of itself for a run's summary, under its
+        own keys (the serial link: ``link``, its round trips and missed
+        frames); empty when it has nothing to add."""
+        return {}
+
 
 # ---- the loop ----------------------------------------------------------------
 
@@ -248,7 +259,10 @@ class Loop:
 
     @property
     def trip_cause(self) -> str:
-        return trip_name(lib.fr_loop_trip_cause(self._ptr))
+        name = trip_name(lib.fr_loop_trip_cause(self._ptr))
+        if name == "backend":
+            return self.backend.trip_detail() or name  # e.g. the link's "link_crc"
+        return name
 
     @property
     def ticks(self) -> int:

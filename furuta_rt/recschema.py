@@ -134,6 +134,13 @@ FIELDS: Tuple[RecField, ...] = (
         "ticks",
         "ticks whose solve fell back (FR_RECF_FALLBACK), cumulative since the loop was made",
     ),
+    RecField(
+        "io_ns",
+        "i8",
+        "ns",
+        "the backend's round trip for this tick's sample (the serial link: command sent to "
+        "its answer received); 0 where the backend has none, -1 when the answer was missed",
+    ),
 )
 
 

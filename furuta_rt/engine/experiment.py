@@ -39,6 +39,9 @@ class RunResult:
     trip_cause: str = "none"
     state: str = COMPLETED  #: one of END_STATES
     log_path: Optional[str] = None
+    #: what the backend reported of itself (Backend.report), under its own
+    #: keys: the serial link's round trips and missed frames under ``link``
+    backend: Dict[str, Any] = field(default_factory=dict)
 
 
 def build_loop(cfg: Config, backend: Optional[Backend] = None) -> Loop:
@@ -83,6 +86,7 @@ def judge(
     wall_s: float,
     loop: Optional[Dict[str, Any]] = None,
     log_path: Optional[str] = None,
+    backend: Optional[Dict[str, Any]] = None,
 ) -> RunResult:
     """The indexes over the configured window and the end state of a run."""
     t1, t2 = cfg["experiment"]["window_s"]
@@ -94,6 +98,7 @@ def judge(
         trip_cause=trip_cause,
         state=end_state(cfg, recs, trip_cause),
         log_path=log_path,
+        backend=backend or {},
     )
 
 
@@ -109,7 +114,7 @@ def free_run(cfg: Config) -> RunResult:
         recs, wall = swingup.free_run(cfg, loop)
     else:
         recs, wall = loop.run(params.n_ticks(cfg))
-    return judge(cfg, recs, loop.trip_cause, wall)
+    return judge(cfg, recs, loop.trip_cause, wall, backend=loop.backend.report())
 
 
 def safe_indexes(recs: np.ndarray, t1: float, t2: float) -> Dict[str, Any]:
@@ -142,4 +147,5 @@ def summary(result: RunResult) -> Dict[str, Any]:
         out["loop"] = {k: v for k, v in result.loop.items() if k != "timing"}
         if "timing" in result.loop:
             out["timing"] = result.loop["timing"]
+    out.update(result.backend)  # e.g. the serial link's "link"
     return out
