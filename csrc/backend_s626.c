@@ -39,6 +39,7 @@
 #include <string.h>
 
 #include "backend.h"
+#include "backend_s626.h"
 #include "comedi_abi.h"
 
 #define S626_DAC_ZERO ((unsigned)FR_S626_DAC_ZERO)
@@ -229,7 +230,7 @@ static void s626_close(fr_backend *b)
 }
 
 static const fr_backend_ops s626_ops = {
-    "s626", 0, s626_read, s626_write, s626_safe_off, s626_close, NULL,
+    "s626", FR_BK_TIMED_IO, s626_read, s626_write, s626_safe_off, s626_close, NULL,
 };
 
 static int load_api(fr_s626 *s, char *err, size_t n)

@@ -1,6 +1,13 @@
 /* controller.c -- the controller selected by kind: its operations table
  * (controller.h), found among those the kinds' files registered.  No switch
- * over the kinds: each kind's law, check and state live in its own file. */
+ * over the kinds: each kind's law, check and state live in its own file.
+ *
+ * One thing here applies to every kind alike: the torque written from
+ * outside the tick, c->external_tau_nm, is added to whatever the kind
+ * commands (furuta.h; csrc/vecenv.c writes an agent's action there, the
+ * config never does).  It is a wrapper around every kind's step, not a kind
+ * of its own: the kind's check, reset, hanging flag and output y stay the
+ * kind's (docs/design.md, "The external torque").                        */
 #include <math.h>
 #include <stddef.h>
 
@@ -26,7 +33,9 @@ int fr_ctrl_known(int kind)
 int fr_ctrl_check(const fr_ctrl_params *c)
 {
     const fr_ctrl_ops *o = fr_ctrl_ops_of(c->kind);
-    return o ? o->check(c) : FR_EINVAL;
+    if (!o || !isfinite(c->external_tau_nm))
+        return FR_EINVAL;
+    return o->check(c);
 }
 
 int fr_ctrl_hanging(int kind)
@@ -46,6 +55,10 @@ double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
                     fr_ctrl_state *s, const fr_ctrl_in *in, double *y)
 {
     *y = NAN;
+    s->solve.ns = 0; /* only a kind that solves writes them (fr_ctrl_solve) */
+    s->solve.iters = 0;
+    s->solve.fell_back = 0;
     const fr_ctrl_ops *o = fr_ctrl_ops_of(c->kind);
-    return o ? o->step(p, c, s, in, y) : 0.0;
+    /* an unknown kind commands nothing, the external torque included */
+    return o ? o->step(p, c, s, in, y) + c->external_tau_nm : 0.0;
 }

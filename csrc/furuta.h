@@ -219,18 +219,63 @@ typedef struct {
 } fr_armpd_gains;
 double fr_armpd_step(const fr_armpd_gains *g, const fr_ctrl_in *in);   /* RT */
 
+/* A kind that solves a problem every tick (the MPC) reports it for the record:
+ * time (ns), iterations, 1 if the budget ran out (the fall-back law ran), the
+ * ticks that fell back since the loop was made.  fr_ctrl_step zeroes the first 3. */
+typedef struct {
+    int64_t ns;
+    uint32_t iters, fell_back;
+    uint64_t fallbacks;
+} fr_ctrl_solve;
+
+/* the discrete LQR (ctrl_lqr.c; designed in furuta_rt/controllers/lqr.py):
+ * tau = -K (x - x_ref) + ff[0] ddq_d1 + ff[1] dq_d1 + ff[2] tanh(beta dq_d1),
+ * x_ref = (q_d1, xr[0] ddq_d1, dq_d1, xr[1] dq_d1): the lean that moves the arm */
+typedef struct {
+    double K[4];      /* N*m/rad, N*m/rad, N*m*s/rad, N*m*s/rad */
+    double ff[3];     /* kg*m^2, N*m*s/rad, N*m */
+    double xr[2];     /* s^2, s^-1 */
+} fr_lqr_gains;
+double fr_lqr_step(const fr_params *p, const fr_lqr_gains *g, const fr_ctrl_in *in); /* RT */
+
+/* the constrained linear MPC (ctrl_mpc.c): the QP of furuta_rt/controllers/mpc.py,
+ * min 1/2 v'Hv + v'F e, v = u - u_ff, |v_k + u_ff| <= tau_max_nm, at most max_iter
+ * iterations, else the LQR law lqr for that tick (counted).  Never outside the bound. */
+#define FR_MPC_MAX_N 50
+typedef struct {
+    int horizon, max_iter; /* N moves, 1..FR_MPC_MAX_N; the budget per tick, >= 1 */
+    int block;            /* ticks each move is held (horizon N * block) */
+    double tol, tau_max_nm; /* N*m, > 0: the convergence test, the bound */
+    double step, momentum;  /* 1/L (L: H's largest eigenvalue); in [0, 1) */
+    fr_lqr_gains lqr;     /* the fall-back law and the feedforward */
+    double H[2500], F[200]; /* N x N, N x 4, row-major (FR_MPC_MAX_N^2, *4 slots) */
+} fr_mpc_params;
+typedef struct {
+    double u[50];         /* the last solution, torques (N*m) */
+    int primed, phase;    /* u holds one; ticks since it was last shifted */
+} fr_mpc_state;
 /* The controller selected by name (kind) from the config.                 */
 #define FR_CTRL_NONE 0     /* zero torque */
 #define FR_CTRL_FL 1
 #define FR_CTRL_PID 2
 #define FR_CTRL_OT 3
 #define FR_CTRL_ARMPD 4    /* arm PD, pendulum hanging (a "hanging" kind) */
+#define FR_CTRL_LQR 5      /* the discrete LQR (LQG with velocity.method kalman) */
+#define FR_CTRL_MPC 6      /* the constrained linear MPC */
 typedef struct {
     int kind;
     fr_fl_gains fl;
     fr_pid_gains pid;
     fr_ot_gains ot;
     fr_armpd_gains armpd;
+    fr_lqr_gains lqr;
+    fr_mpc_params mpc;
+    /* a torque (N*m) added to what the kind commands, whatever the kind
+     * (controller.c): written from outside the tick by code that owns the
+     * loop (csrc/vecenv.c: an agent's action; with kind FR_CTRL_NONE the
+     * action alone, with a paper law a residual on it).  No config key
+     * writes it: params.py's fill leaves it 0.  Finite (fr_ctrl_check).   */
+    double external_tau_nm;
 } fr_ctrl_params;
 /* 1 for the kinds that run with the pendulum hanging (FR_CTRL_ARMPD): the
  * tick skips the q2 limit for them (it guards the upright controllers'
@@ -240,6 +285,8 @@ int fr_ctrl_hanging(int kind);
 int fr_ctrl_known(int kind);
 typedef struct {
     fr_pid_state pid;
+    fr_mpc_state mpc;
+    fr_ctrl_solve solve;
 } fr_ctrl_state;
 int fr_ctrl_check(const fr_ctrl_params *c);                          /* any */
 void fr_ctrl_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T); /* RT */
@@ -374,6 +421,9 @@ typedef struct {
     uint32_t trip_cause;
     uint32_t flags;
     uint32_t overruns;
+    int64_t solve_ns;
+    uint32_t solve_iters, solve_fallbacks;
+    int64_t io_ns;
 } fr_record;
 
 #define FR_RECF_CLAMPED 1
@@ -386,6 +436,7 @@ typedef struct {
 #define FR_RECF_LETDOWN 128
 #define FR_RECF_RESTED 256
 #define FR_RECF_OUTPUT_UNKNOWN 512
+#define FR_RECF_FALLBACK 1024
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */
@@ -441,6 +492,9 @@ int fr_backend_read(fr_backend *b, double q_m[2], double q_true[2]);
 int fr_backend_write(fr_backend *b, double tau_nm);
 /* the last torque written to the output (N*m).                        any */
 double fr_backend_last_tau(const fr_backend *b);
+/* 1 if the loop times this backend's read + write (its ops' FR_BK_TIMED_IO:
+ * real I/O, fr_stats' I/O histogram), else 0.                          any */
+int fr_backend_timed_io(const fr_backend *b);
 /* sim only, from any thread: hold an external torque on each joint (N*m),
  * e.g. a push; taken at the next write (tick).                          */
 int fr_sim_disturb(fr_backend *b, double tau_arm_nm, double tau_pend_nm);
@@ -498,53 +552,6 @@ void fr_aio_post_tau(fr_aio *m, double tau_nm);
  * it updates), else 0.                                                  any */
 int fr_aio_take_tau(fr_aio *m, uint32_t *seen, double *tau_nm);
 
-/* ---- the Sensoray 626 backend (backend_s626.c) -------------------------------
- * comedilib is dlopen()ed from `library` (e.g. "libcomedi.so.0", or the
- * simulated board).  Joint 0 is the arm, 1 the pendulum.                   */
-typedef struct {
-    char device[256];            /* e.g. "/dev/comedi0" */
-    char library[512];           /* dlopen path of comedilib */
-    uint32_t ao_subdev, ao_channel;       /* the DAC driving the amplifier */
-    uint32_t counter_subdev;
-    uint32_t enc_channel[2];     /* counter channels: 0 = 0A, 1 = 1A */
-    int32_t enc_sign[2];         /* +1 or -1 */
-    double counts_per_rev[2];    /* after the driver's decoding (stock: 1x) */
-    double zero_rad[2];          /* each joint's angle at open (q2: 0 upright, pi hanging) */
-    int wrap_q2;                 /* 1: q2 wrapped into (-pi, pi] */
-    double amp_gain_a_per_v;     /* amplifier, current mode (A/V) */
-    double kt_nm_per_a;          /* motor torque constant (N*m/A) */
-    double tau_max_nm;           /* saturation, applied before the DAC code */
-    uint32_t preload;            /* counter preload, e.g. 0x800000 */
-    int combined_io;             /* 1: one insnlist per tick (see backend_s626.c) */
-    int virtual_time;            /* 1: the board is simulated with its clock driven
-                                    by the loop's reads (free-run and stepped allowed) */
-    int32_t torque_sign;         /* -1: the motor turns against the DAC's sign (wired
-                                    backwards); anything else: +1 */
-    int charge_pump;             /* 1: toggle a digital output in every tick's write
-                                    list (the amplifier's enable circuit) and set it
-                                    to 0 on safe-off (docs/safety.md) */
-    uint32_t cp_subdev, cp_channel;  /* the DIO subdevice and channel of the pump */
-} fr_s626_params;
-
-/* the DAC code of 0 V, zero torque (the s626 driver's 14-bit bipolar DAC,
- * 8191 = 0 V; not the 8192 comedi_from_phys(0) gives): docs/sensoray626.md */
-#define FR_S626_DAC_ZERO 8191
-
-/* open, lock, zero the DAC, preload the counters; err gets what to do. setup */
-int fr_s626_open(const fr_s626_params *p, fr_backend **out, char *err,
-                 size_t errlen);
-/* the subdevices found, as text (for `furuta-rt hw probe`).          setup */
-int fr_s626_describe(fr_backend *b, char *buf, size_t n);
-/* counts since open (unwrapped) and the last raw 24-bit readings.     any */
-int fr_s626_counts(const fr_backend *b, int64_t counts[2], uint32_t raw[2]);
-uint64_t fr_s626_faults(const fr_backend *b);
-/* read both encoders now, outside the loop (no DAC write).         non-RT */
-int fr_s626_poll(fr_backend *b, double q[2]);
-/* the conversions, pure functions (for tests and tools).              any */
-uint32_t fr_s626_code(const fr_s626_params *p, double tau_nm);
-double fr_s626_angle(const fr_s626_params *p, int joint, int64_t count);
-int64_t fr_s626_unwrap(uint32_t raw_prev, uint32_t raw);
-
 /* ---- the loop (loop.c) ---------------------------------------------------
  * One tick: read backend -> velocity estimate -> reference -> controller
  * -> hard limits -> write backend -> record.  The same tick serves every
@@ -568,6 +575,25 @@ typedef struct {
     fr_swingup_params su;     /* swing-up, catch, fall-back, let-down (zeros: off) */
 } fr_loop_params;
 
+/* ---- timing histograms (timing.c) -----------------------------------------
+ * Log-spaced, as an HDR histogram with 2 bits of mantissa: bucket 0 holds
+ * [0, 1024) ns; bucket i >= 1 holds [2^o (4 + s) / 4, 2^o (5 + s) / 4) ns
+ * with o = 10 + (i - 1) / 4 and s = (i - 1) % 4 (4 buckets per octave, each
+ * at most 25 % wide); the last bucket also holds everything above it
+ * (2^36 ns, 68 s).  The index is integer arithmetic (no log, no division),
+ * cheap enough for every tick.  The worst ticks: the FR_WORST_TICKS largest
+ * values with their tick index, unsorted; an empty slot has ns = -1.      */
+#define FR_LOGH_BUCKETS 105
+#define FR_WORST_TICKS 8
+typedef struct {
+    uint64_t tick;
+    int64_t ns;
+} fr_worst;
+int fr_logh_index(int64_t ns);                                        /* RT */
+/* the lower edge of bucket i (0 .. FR_LOGH_BUCKETS: the last is the
+ * nominal upper edge of the last bucket), ns.                         any */
+int64_t fr_logh_edge_ns(int i);
+
 #define FR_HIST_BUCKETS 1000  /* 1 us buckets; the last one holds >= 999 us */
 typedef struct {
     uint64_t ticks;               /* ticks executed */
@@ -583,6 +609,15 @@ typedef struct {
     double comp_sum_ns;
     uint64_t lat_hist[FR_HIST_BUCKETS];
     uint64_t comp_hist[FR_HIST_BUCKETS];
+    /* log-spaced histograms and the worst ticks (timing.c) */
+    uint64_t lat_log[FR_LOGH_BUCKETS];
+    uint64_t comp_log[FR_LOGH_BUCKETS];
+    uint64_t io_log[FR_LOGH_BUCKETS];   /* the backend's I/O per tick */
+    uint64_t io_count;            /* ticks whose I/O was timed (0: no timed I/O) */
+    int64_t io_max_ns;
+    fr_worst worst_lat[FR_WORST_TICKS];
+    fr_worst worst_comp[FR_WORST_TICKS];
+    fr_worst worst_io[FR_WORST_TICKS];
 } fr_stats;
 
 typedef struct fr_loop fr_loop;

@@ -117,7 +117,7 @@ def _lint_imports(cwd: Path) -> subprocess.CompletedProcess[str]:
 
 
 def test_the_layer_contract_holds():
-    """pyproject.toml's import-linter contract (cli -> scope -> runtime|study ->
+    """pyproject.toml's import-linter contract (cli -> scope -> runtime|study|envs ->
     engine -> hw -> config|params -> controllers|kalman -> core) is kept."""
     r = _lint_imports(ROOT)
     assert r.returncode == 0, r.stdout + r.stderr

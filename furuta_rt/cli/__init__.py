@@ -13,6 +13,8 @@ from furuta_rt.cli import (
     configcmd,
     control,
     design,
+    designcmd,
+    foxglove,
     logs,
     run,
     scope,
@@ -45,11 +47,14 @@ for _cmd in (
     commission.identify,
     velocity.velocity,
     scope.scope,
+    foxglove.foxglove,
     sweep.sweep,
     sweep.tune,
+    designcmd.model,
 ):
     main.add_command(_cmd)
 check.hw.add_command(commission.calibrate)
+design.design.add_command(designcmd.design_lqr)
 
 
 def entry() -> None:

@@ -14,7 +14,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import click
 
-from furuta_rt import outfiles
+from furuta_rt import data, outfiles
 from furuta_rt.cli.common import (
     LAYERED,
     LAYERED_HELP,
@@ -54,7 +54,7 @@ config_option = click.option(
 def _read(config_path: Optional[str], run_name: str) -> Any:
 
     try:
-        run = logs.read_run(logs.find_run(log_dir_of(config_path), run_name))
+        run = data.open_run(run_name, log_dir_of(config_path)).log
     except logs.LogError as e:
         raise click.ClickException(str(e)) from None
     if run.truncated_at is not None:

@@ -31,13 +31,20 @@ class Key:
 @dataclass(frozen=True)
 class Model:
     """What a kind's fill sees of the plant: the controllers' model
-    (``model.*``: theta1..theta9 of Table I, beta of the tanh friction) and
-    the loop period, so that gains computed from the model at configuration
-    time (an LQR from Q and R, a discretisation) have their inputs."""
+    (``model.*``: theta1..theta9 of Table I, beta of the tanh friction), the
+    loop period and the reference the loop tracks, so that gains computed
+    from the model at configuration time (an LQR from Q and R, a
+    discretisation, a feedforward that inverts the model along q_d1(t)) have
+    their inputs.  ``reference`` is the validated ``reference`` section
+    (shape, amplitude_rad, omega_rad_s, ...): a design that follows the
+    trajectory needs its shape and frequency, which are not the kind's own
+    keys; empty when the caller has none (a design then treats q_d1 as
+    constant)."""
 
     theta: Tuple[float, ...]
     beta: float
     period_s: float
+    reference: Mapping[str, Any] = field(default_factory=dict)
 
 
 def never(theta: Sequence[float], s: Mapping[str, Any]) -> Optional[float]:

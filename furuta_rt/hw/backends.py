@@ -93,6 +93,12 @@ class BackendKind:
     needs_heartbeat: bool
     #: the many-experiment batch (csrc/batch.c: the C plant, no board) reproduces it
     batchable: bool
+    #: its I/O is real work the tick waits on, so the loop times its read +
+    #: write (the I/O round trip histogram of the loop's timing,
+    #: furuta_rt.runtime.timing); the C side says the same with FR_BK_TIMED_IO
+    #: in its ops (csrc/backend.h), and tests/hw/test_backend_units.py holds
+    #: the two equal
+    timed_io: bool = False
     #: its own config findings: (config, purpose of config/budget.py)
     findings: Callable[[Config, str], List[Finding]] = _no_findings
     #: the dotted overrides that make it start with the pendulum hanging

@@ -120,6 +120,7 @@ KIND = BackendKind(
     drives_hardware=lambda cfg: not _simulated(cfg),
     needs_heartbeat=True,
     batchable=False,
+    timed_io=True,  # comedi instructions: the board's I/O is the tick's largest wait
     findings=_findings,
     hanging_start=_hanging_start,
     hanging_start_problem=_hanging_start_problem,

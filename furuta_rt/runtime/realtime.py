@@ -12,6 +12,7 @@ from typing import Any, Callable, Dict, Optional, TextIO
 import numpy as np
 
 from furuta_rt.core import RT_LIMITS_HINT, Loop, Ring, lib
+from furuta_rt.runtime import timing
 
 FR_STATE_IDLE = int(lib.FR_STATE_IDLE)
 
@@ -124,6 +125,7 @@ def loop_summary(loop: Loop, ring: Ring, recs: np.ndarray) -> Dict[str, Any]:
         "clamped": st["clamped"],
         "wake_latency_us": percentiles_us(lat, {"p50": 50, "p99": 99, "p999": 99.9, "max": 100}),
         "compute_us": percentiles_us(comp, {"p50": 50, "p99": 99, "max": 100}),
+        "timing": timing.from_stats(st),  # the loop's own log-spaced histograms
     }
 
 

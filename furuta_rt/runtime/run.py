@@ -37,4 +37,5 @@ def realtime(
         time.monotonic() - t0,
         loop=loop_summary(sup.loop, sup.ring, recs),
         log_path=None if sup.log_path is None else str(sup.log_path),
+        backend=sup.loop.backend.report(),
     )

@@ -183,6 +183,7 @@ class Supervisor:
                 overruns=summary["overruns"],
                 ring_drops=summary["ring_drops"],
                 output_zeroed=zeroed,
+                timing=summary["timing"],
             )
         finally:  # the log and the ring are closed even if the backend fails
             self.ring.unlink()
@@ -527,6 +528,8 @@ class Supervisor:
                 self.request_stop()
 
     def _on_trip(self, cause: str, **where: Any) -> None:
+        if cause == "backend" and self.loop is not None:
+            cause = self.loop.trip_cause  # named by the backend, e.g. "link_crc"
         self._engage_requested = False
         self._letting_down = False
         self._swing_deadline = 0.0

@@ -36,6 +36,7 @@ def test_fill_sees_the_model(monkeypatch):
     (m,) = seen
     assert m.theta == tuple(params.theta(cfg)) and m.theta[2] == 0.0051
     assert m.beta == cfg["model"]["beta"] and m.period_s == cfg["loop"]["period_s"]
+    assert m.reference == cfg["reference"]  # a design along q_d1(t) needs it (lqr's sine)
     assert lp.ctrl.kind == lib.FR_CTRL_FL and lp.ctrl.fl.delta1 == cfg["controller"]["fl"]["delta1"]
 
 

@@ -7,9 +7,10 @@ import math
 
 import numpy as np
 import pytest
-from conftest import rel_close
+from conftest import CONFIGS, rel_close
 from oracle import npref
 
+from furuta_rt import config, controllers, params
 from furuta_rt.core import ctrl_in_struct, ffi, lib, params_struct
 
 THETA = npref.THETA_PAPER
@@ -130,6 +131,49 @@ def test_controller_dispatch_by_kind(rng):
     assert lib.fr_ctrl_step(P, c, st, cin, y) == 0.0 and math.isnan(y[0])
     c.kind = 99
     assert lib.fr_ctrl_check(c) == lib.FR_EINVAL
+
+
+def test_the_external_torque_is_added_to_every_kind_alike(rng):
+    """fr_ctrl_params.external_tau_nm (an agent's action, csrc/vecenv.c) is a
+    wrapper of controller.c around every registered kind: the kind's torque
+    plus it, the kind's output y unchanged; the config never sets it; a
+    non-finite one fails the check."""
+    cfg = config.load_config(CONFIGS / "paper" / "fl-fast.yaml")
+    y = ffi.new("double *")
+    for name, kind in controllers.REGISTRY.items():
+        lp = params.loop_params(config.replace(cfg, {"controller.kind": name}))
+        c, pc, pm = lp.ctrl, ffi.addressof(lp, "ctrl"), ffi.addressof(lp, "model")
+        assert c.kind == kind.c_kind and c.external_tau_nm == 0.0  # never configured
+        for q, dq, qd1, dqd1, ddqd1 in random_inputs(rng, 20):
+            q = q * 0.7  # inside every upright law's region (tau_ot's the smallest)
+            cin = ctrl_in_struct(q, dq, qd1, dqd1, ddqd1)
+            a = float(rng.uniform(-0.1, 0.1))
+            taus, ys = [], []
+            for ext in (0.0, a):
+                c.external_tau_nm = ext
+                st = ffi.new("fr_ctrl_state *")
+                lib.fr_ctrl_reset(pc, st, 1e-3)
+                taus.append(lib.fr_ctrl_step(pm, pc, st, cin, y))
+                ys.append(y[0])
+            assert taus[1] == taus[0] + a, name
+            assert ys[1] == ys[0] or (math.isnan(ys[0]) and math.isnan(ys[1])), name
+            if name == "fl":  # against the oracle, not only against itself
+                ref, _ = npref.tau_fl(
+                    params.theta(cfg),
+                    cfg["model"]["beta"],
+                    q,
+                    dq,
+                    qd1,
+                    dqd1,
+                    ddqd1,
+                    **{k: cfg["controller"]["fl"][k] for k in ("kp", "delta1", "delta2")},
+                )
+                assert rel_close(taus[1], ref + a, atol_scale=1e-9)
+        for bad in (math.nan, math.inf):
+            c.external_tau_nm = bad
+            assert lib.fr_ctrl_check(pc) == lib.FR_EINVAL, name
+        c.external_tau_nm = 0.25
+        assert lib.fr_ctrl_check(pc) == lib.FR_OK, name
 
 
 def test_fl_output_derivative_is_minus_kp_y_exactly(rng):
