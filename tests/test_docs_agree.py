@@ -5,6 +5,7 @@ scope.md's states and export columns, the multisine's number of tones."""
 from __future__ import annotations
 
 import re
+from typing import Any
 
 import numpy as np
 from conftest import CONFIGS, ROOT
@@ -13,6 +14,7 @@ from furuta_rt import config
 from furuta_rt.cli.commission import excitation_text
 from furuta_rt.core import STATE_NAMES, lib, records, trip_name
 from furuta_rt.engine import logs
+from furuta_rt.hw import link as link_unit
 from furuta_rt.runtime import exports
 from furuta_rt.runtime.supervisor import State
 from furuta_rt.study import identify as idm
@@ -31,12 +33,24 @@ def _table_after(text: str, heading: str) -> list:
     return rows[2:]  # past the header and its rule
 
 
+def _named(name_of: Any) -> list:
+    """The names of codes 1, 2, ... up to the first the C core calls unknown."""
+    out = []
+    for i in range(1, 100):
+        if name_of(i) == "unknown":
+            return out
+        out.append(name_of(i))
+    raise AssertionError("no end of the codes")
+
+
 def test_operator_trip_cause_table_is_the_trip_causes():
     rows = _table_after((DOCS / "operator.md").read_text(), "### Hard limits and trip causes")
     named = set()
     for r in rows:
         named |= set(re.findall(r"`([a-z0-9_]+)`", r.split("|")[1]))
-    causes = {trip_name(i) for i in range(1, 13)}
+    causes = set(_named(trip_name))
+    # a "backend" trip of the serial link is named by its fault (hw/link.py)
+    causes |= {f"link_{n}" for n in _named(link_unit.fault_name)}
     assert named == causes, (named - causes, causes - named)
 
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import click
 
-from furuta_rt.cli.common import load
+from furuta_rt.cli.common import LAYERED, LAYERED_HELP, load
 
 __all__ = ["foxglove"]
 
@@ -21,7 +21,8 @@ __all__ = ["foxglove"]
     "config_path",
     required=True,
     type=click.Path(dir_okay=False),
-    help="The daemon's config (finds its log ring).",
+    help="The daemon's config (finds its log ring)." + LAYERED_HELP,
+    **LAYERED,
 )
 @click.option(
     "--port",

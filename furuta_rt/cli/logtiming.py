@@ -11,7 +11,7 @@ from typing import Any, Dict, Optional
 import click
 
 from furuta_rt import data
-from furuta_rt.cli.common import json_safe, log_dir_of
+from furuta_rt.cli.common import LAYERED, LAYERED_HELP, json_safe, log_dir_of
 from furuta_rt.engine import logs
 from furuta_rt.hw import backends
 from furuta_rt.runtime import timing
@@ -23,8 +23,8 @@ from furuta_rt.runtime import timing
     "--config",
     "config_path",
     type=click.Path(dir_okay=False),
-    default=None,
-    help="The config whose log directory to use.",
+    help="The config whose log directory to use." + LAYERED_HELP,
+    **LAYERED,
 )
 @click.option(
     "--out",
