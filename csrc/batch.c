@@ -174,9 +174,62 @@ typedef struct {
     double t_prev, ae_prev, se_prev, ts_prev;
     double iae, ise, tsq;
     double t_first, su, suu, s_iae, su_iae, s_ise, su_ise;
+    /* the run's phases (swing-up runs: study/swingup.free_run's chunks) */
+    int phase;
+    uint64_t done;        /* ticks run */
+    uint64_t chunk_end;   /* the phase is looked at again when done reaches this */
+    uint64_t caught_at;   /* the tick count of the first catch, UINT64_MAX before */
+    uint64_t ld_start;    /* done when the let-down began */
+    uint64_t first_swing; /* the record tick of the first swing-up tick */
+    uint64_t fell_tick;   /* the record tick of the push's fall */
+    double dur, t_end;    /* duration (s); last t engaged within it */
+    int have_swing;
 } fr_lane;
 
+enum { PH_PLAIN, PH_SWING, PH_RUN, PH_LETDOWN, PH_DISARM, PH_DONE };
+
 #define FR_WINDOW_TOL_S 1e-9 /* study/metrics.py WINDOW_TOL_S */
+
+/* the swing-up figures of study/swingup.summary, and the push's fall and
+ * re-catch, from one tick's record */
+static void lane_swingup(fr_lane *ln, const fr_record *rec, double a, int before_catch)
+{
+    fr_batch_result *r = ln->r;
+    uint32_t f = rec->flags;
+    double T = ln->b->T;
+    if (f & FR_RECF_SWINGUP) {
+        if (!ln->have_swing) {
+            ln->have_swing = 1;
+            ln->first_swing = rec->tick;
+            r->su_q1_max_rad = r->su_tau_max_nm = 0.0;
+        }
+        if (fabs(rec->q1_m) > r->su_q1_max_rad || isnan(rec->q1_m))
+            r->su_q1_max_rad = fabs(rec->q1_m);
+        if (a > r->su_tau_max_nm || isnan(a))
+            r->su_tau_max_nm = a;
+    }
+    if (f & FR_RECF_CAUGHT) {
+        if (!r->caught && ln->have_swing)
+            r->time_to_catch_s = (double)(rec->tick - ln->first_swing) * T;
+        r->caught = 1;
+        r->catches++;
+        if (!isnan(r->push_fell_t_s) && isnan(r->recatch_s))
+            r->recatch_s = (double)(rec->tick - ln->fell_tick) * T;
+    }
+    if (f & FR_RECF_FELL) {
+        r->falls++;
+        const fr_batch_exp *e = ln->e;
+        if (e->push_ticks && ln->caught_at != UINT64_MAX &&
+            ln->done >= ln->caught_at + e->push_tick && isnan(r->push_fell_t_s)) {
+            r->push_fell_t_s = rec->t;
+            ln->fell_tick = rec->tick;
+        }
+    }
+    if (f & FR_RECF_RESTED)
+        r->let_down_rested = 1;
+    if (rec->state == FR_STATE_ENGAGED && !before_catch && rec->t <= ln->dur + 1e-9)
+        ln->t_end = rec->t;
+}
 
 static void lane_add(fr_lane *ln, const fr_record *rec)
 {
@@ -189,9 +242,14 @@ static void lane_add(fr_lane *ln, const fr_record *rec)
         r->trip_t_s = rec->t;
     }
     double t = rec->t;
+    /* experiment.run_window leaves out the swing-up before the first catch
+     * (flagged, t = 0) */
+    int before_catch = (rec->flags & FR_RECF_SWINGUP) && t == 0.0;
+    if (r->su_run)
+        lane_swingup(ln, rec, a, before_catch);
     /* experiment.run_window: engaged ticks only (t <= duration_s follows
      * from t2 <= duration_s, a config check) */
-    if (rec->state != FR_STATE_ENGAGED || !(t >= ln->lo && t <= ln->hi))
+    if (rec->state != FR_STATE_ENGAGED || before_catch || !(t >= ln->lo && t <= ln->hi))
         return;
     if (a > r->peak_tau_window_nm)
         r->peak_tau_window_nm = a;
@@ -234,10 +292,13 @@ static void fit(double n, double su, double suu, double sy, double suy, double t
 static void lane_finish(fr_lane *ln)
 {
     fr_batch_result *r = ln->r;
-    r->ticks = ln->e->n_ticks;
     r->state = ln->L->state;
     r->trip_cause = ln->L->cause;
     r->n_window = ln->nw;
+    r->ticks = ln->done;
+    if (r->su_run)
+        r->completed = r->state != FR_STATE_TRIPPED && !isnan(ln->t_end) &&
+                       ln->t_end >= ln->dur - 1e-9;
     if (ln->nw < 2)
         return; /* the indexes stay NaN: the window held fewer than two samples */
     double span = ln->e->window_s[1] - ln->e->window_s[0];
@@ -258,6 +319,8 @@ static void result_init(fr_batch_result *r)
     r->iae_fit_m = r->iae_fit_b = r->ise_fit_m = r->ise_fit_b = NAN;
     r->trip_t_s = NAN;
     r->trip_tick = UINT64_MAX;
+    r->time_to_catch_s = r->su_q1_max_rad = r->su_tau_max_nm = NAN;
+    r->push_fell_t_s = r->recatch_s = NAN;
 }
 
 static int lane_open(fr_lane *ln, const fr_batch_exp *e, fr_batch_result *r)
@@ -288,8 +351,101 @@ static int lane_open(fr_lane *ln, const fr_batch_exp *e, fr_batch_result *r)
     ln->b = s;
     ln->lo = e->window_s[0] - FR_WINDOW_TOL_S;
     ln->hi = e->window_s[1] + FR_WINDOW_TOL_S;
+    ln->caught_at = UINT64_MAX;
+    ln->dur = (double)(e->n_ticks - 1) * s->T;
+    ln->t_end = NAN;
+    if (e->loop.su.start == FR_SU_START) {
+        r->su_run = 1;
+        ln->phase = PH_SWING;
+        ln->chunk_end = e->su_give_up_ticks < FR_BATCH_SU_CHUNK ? e->su_give_up_ticks
+                                                                : FR_BATCH_SU_CHUNK;
+        if (ln->chunk_end == 0)
+            ln->phase = PH_DONE;
+    } else {
+        ln->phase = PH_PLAIN;
+        ln->chunk_end = e->n_ticks;
+    }
     fr_loop_arm(ln->L);
     return FR_OK;
+}
+
+static uint64_t chunk(uint64_t left)
+{
+    return left < FR_BATCH_SU_CHUNK ? left : FR_BATCH_SU_CHUNK;
+}
+
+static void to_let_down(fr_lane *ln)
+{
+    const fr_batch_exp *e = ln->e;
+    if (e->loop.su.let_down && ln->L->state == FR_STATE_ENGAGED && e->su_let_down_ticks) {
+        fr_loop_let_down(ln->L);
+        ln->phase = PH_LETDOWN;
+        ln->ld_start = ln->done;
+        ln->chunk_end = ln->done + chunk(e->su_let_down_ticks);
+    } else {
+        ln->phase = PH_DONE;
+    }
+}
+
+/* at the end of a chunk: what study/swingup.free_run does next */
+static void lane_next(fr_lane *ln)
+{
+    const fr_batch_exp *e = ln->e;
+    int engaged = ln->L->state == FR_STATE_ENGAGED;
+    switch (ln->phase) {
+    case PH_SWING:
+        if (ln->caught_at != UINT64_MAX) {
+            uint64_t end = ln->caught_at + e->n_ticks;
+            if (end > ln->done && engaged) {
+                ln->phase = PH_RUN;
+                ln->chunk_end = end;
+            } else {
+                to_let_down(ln);
+            }
+        } else if (ln->done < e->su_give_up_ticks && engaged) {
+            ln->chunk_end = ln->done + chunk(e->su_give_up_ticks - ln->done);
+        } else if (engaged) {
+            fr_loop_disarm(ln->L); /* given up: the zero-torque tick that disarms */
+            ln->phase = PH_DISARM;
+            ln->chunk_end = ln->done + 1;
+        } else {
+            ln->phase = PH_DONE;
+        }
+        break;
+    case PH_RUN:
+        to_let_down(ln);
+        break;
+    case PH_LETDOWN: {
+        uint64_t n = ln->done - ln->ld_start;
+        if (engaged && n < e->su_let_down_ticks)
+            ln->chunk_end = ln->done + chunk(e->su_let_down_ticks - n);
+        else
+            ln->phase = PH_DONE;
+        break;
+    }
+    default:
+        ln->phase = PH_DONE;
+    }
+}
+
+/* one tick of a lane; its plant is stepped by the caller */
+static void lane_tick(fr_lane *ln)
+{
+    fr_record rec;
+    const fr_batch_exp *e = ln->e;
+    if (ln->caught_at != UINT64_MAX && e->push_ticks) {
+        uint64_t p0 = ln->caught_at + e->push_tick;
+        ln->b->plant.dist_tau[1] =
+            ln->done >= p0 && ln->done - p0 < e->push_ticks &&
+                    ln->done < ln->caught_at + e->n_ticks
+                ? e->push_tau_nm
+                : 0.0;
+    }
+    fr_loop_tick(ln->L, 0, &rec);
+    if ((rec.flags & FR_RECF_ENGAGED) && ln->caught_at == UINT64_MAX && ln->r->su_run)
+        ln->caught_at = ln->done;
+    lane_add(ln, &rec);
+    ln->done++;
 }
 
 static void lane_close(fr_lane *ln)
@@ -318,29 +474,29 @@ int fr_batch_run(const fr_batch_exp *exps, size_t n, int lanes, fr_batch_result 
     fr_lane ln[FR_BATCH_MAX_LANES];
     for (size_t g = 0; g < n; g += (size_t)lanes) {
         int k = (n - g) < (size_t)lanes ? (int)(n - g) : lanes;
-        uint64_t most = 0;
-        for (int l = 0; l < k; l++) {
+        for (int l = 0; l < k; l++)
             out[g + l].status = lane_open(&ln[l], &exps[g + l], &out[g + l]);
-            if (out[g + l].status == FR_OK && exps[g + l].n_ticks > most)
-                most = exps[g + l].n_ticks;
-        }
-        for (uint64_t i = 0; i < most; i++) {
+        for (;;) {
             fr_plant *pl[FR_BATCH_MAX_LANES];
             double tau[FR_BATCH_MAX_LANES], T[FR_BATCH_MAX_LANES];
             int m = 0, same_T = 1;
             for (int l = 0; l < k; l++) {
-                if (!ln[l].L || i >= ln[l].e->n_ticks)
+                if (!ln[l].L)
                     continue;
-                fr_record rec;
-                fr_loop_tick(ln[l].L, 0, &rec);
-                lane_add(&ln[l], &rec);
+                while (ln[l].phase != PH_DONE && ln[l].done >= ln[l].chunk_end)
+                    lane_next(&ln[l]);
+                if (ln[l].phase == PH_DONE)
+                    continue;
+                lane_tick(&ln[l]);
                 pl[m] = &ln[l].b->plant;
                 tau[m] = ln[l].b->tau;
                 T[m] = ln[l].b->T;
                 same_T = same_T && T[m] == T[0];
                 m++;
             }
-            if (m && same_T)
+            if (!m)
+                break;
+            if (same_T)
                 fr_plant_step_lanes(pl, tau, m, T[0]);
             else
                 for (int j = 0; j < m; j++)

@@ -670,7 +670,18 @@ typedef struct {
     fr_plant_params plant;
     uint64_t n_ticks;
     double window_s[2];          /* [t1, t2] of the indexes, s */
+    /* swing-up (loop.su.start == FR_SU_START), as study/swingup.free_run
+     * drives it: chunks of FR_BATCH_SU_CHUNK ticks until the catch (at most
+     * su_give_up_ticks, then disarmed), n_ticks from the catch tick, then
+     * with su.let_down the let-down (at most su_let_down_ticks).  A push:
+     * push_tau_nm on the pendulum for push_ticks ticks from push_tick ticks
+     * after the first catch (push_ticks 0: none).                         */
+    uint64_t su_give_up_ticks;
+    uint64_t su_let_down_ticks;
+    uint64_t push_tick, push_ticks;
+    double push_tau_nm;
 } fr_batch_exp;
+#define FR_BATCH_SU_CHUNK 500
 
 typedef struct {
     int status;                  /* FR_OK, or why the experiment did not run */
@@ -685,6 +696,17 @@ typedef struct {
     double iae_fit_m, iae_fit_b, ise_fit_m, ise_fit_b;
     double peak_tau_nm;          /* max |applied torque| over the run */
     double peak_tau_window_nm;   /* and over the window */
+    /* swing-up runs only (zeros and NaN otherwise): as study/swingup.summary */
+    uint32_t su_run;             /* 1: a swing-up run */
+    uint32_t caught;             /* 1: caught at least once */
+    uint32_t catches, falls;
+    uint32_t let_down_rested;    /* 1: the let-down came to rest */
+    uint32_t completed;          /* 1: engaged up to duration after the catch */
+    double time_to_catch_s;      /* first swing-up tick to the first catch */
+    double su_q1_max_rad;        /* max |q1| measured over the swing-up ticks */
+    double su_tau_max_nm;        /* max |tau| over the swing-up ticks */
+    double push_fell_t_s;        /* trajectory t of the first fall from the push on */
+    double recatch_s;            /* from that fall to the next catch, s */
 } fr_batch_result;
 
 int fr_batch_run(const fr_batch_exp *exps, size_t n, int lanes,

@@ -156,3 +156,8 @@ def batch_exp(e: Any, cfg: Config) -> None:
     e.plant = plant_params(free)[0]
     e.n_ticks = n_ticks(free)
     e.window_s = list(free["experiment"]["window_s"])
+    # a swing-up run as study/swingup.free_run drives it
+    period = free["loop"]["period_s"]
+    su = free["swing_up"]
+    e.su_give_up_ticks = int(round(su["timeout_s"] / period))
+    e.su_let_down_ticks = int(round(su["let_down_timeout_s"] / period)) + 2

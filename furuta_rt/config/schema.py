@@ -139,6 +139,15 @@ SCHEMA: Schema = {
             "dq1_rad_s": F("float", 0.0, "arm speed at t = 0, rad/s", ge=-1000, le=1000),
             "dq2_rad_s": F("float", 0.0, "pendulum speed at t = 0, rad/s", ge=-1000, le=1000),
         },
+        # a push on the simulated pendulum after the first catch (arming.mode: swing_up;
+        # docs/swing-up.md): how the fall-back re-catch is tried
+        "push": {
+            "after_catch_s": F("float", 1.0, "the push starts this long after the first "
+                               "catch, s", ge=0, le=86400),
+            "tau_nm": F("float", 0.0, "torque on the pendulum while it lasts, N·m", ge=-10,
+                        le=10),
+            "duration_s": F("float", 0.0, "how long it lasts (0 = no push), s", ge=0, le=10),
+        },
     },
     "loop": {
         "period_s": F("float", 0.001, "control period T, s", ge=1e-4, le=0.1),

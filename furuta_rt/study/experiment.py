@@ -73,6 +73,8 @@ def batch_end_state(r: Any) -> str:
     which batch.c arms before its first tick and runs to its last."""
     if r.trip_cause != lib.FR_TRIP_NONE or r.state == lib.FR_STATE_TRIPPED:
         return TRIPPED
+    if r.su_run:  # from the catch, and maybe let down (DISARMED) after
+        return COMPLETED if r.completed else STOPPED
     return COMPLETED if r.state == lib.FR_STATE_ENGAGED else STOPPED
 
 

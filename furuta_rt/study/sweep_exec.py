@@ -45,7 +45,7 @@ from typing import (
 
 from furuta_rt import params
 from furuta_rt.core import CoreError, batch_run, ffi, trip_name
-from furuta_rt.study import experiment
+from furuta_rt.study import experiment, swingup_batch
 from furuta_rt.study.sweep import apply
 
 Config = Dict[str, Any]
@@ -83,6 +83,7 @@ def result_row(r: Any) -> Row:
         "trip_cause": trip_name(r.trip_cause),
         "trip_t_s": r.trip_t_s,
         "ticks": int(r.ticks),
+        **swingup_batch.row(r),
         "error": "",
     }
 
@@ -100,14 +101,8 @@ def run_batch(
         try:
             if base is not None:
                 cfg = apply(base, cfg)
-            if cfg["arming"]["mode"] == "swing_up":
-                # the batch runs its N + 1 ticks from the arm request; a swing-up run's
-                # clock starts at the catch (study/swingup.free_run): not batched yet
-                raise ValueError(
-                    "arming.mode: swing_up is not batched: sweep from the catch "
-                    "window (arming.mode: catch), or run it with `run --free-run`"
-                )
             params.batch_exp(exps[len(good)], cfg)
+            swingup_batch.set_push(exps[len(good)], cfg)
         except (KeyError, TypeError, ValueError, OverflowError) as e:
             out.append((idx, {"error": f"cannot build the experiment: {e}"}))
             continue
