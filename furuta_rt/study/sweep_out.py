@@ -11,6 +11,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
+from furuta_rt.study import swingup_batch
 from furuta_rt.study.sweep import Spec, describe, input_columns, summary_keys
 
 Row = Dict[str, Any]
@@ -131,6 +132,7 @@ def write_summary(
                 f"RMS{{tau}} = {best['rms_tau']:.6g} N·m.",
                 "",
             ]
+    lines += swingup_batch.summary_lines(ran, input_columns(spec))
     if tripped:
         causes: Dict[str, int] = {}
         for r in tripped:
@@ -295,6 +297,8 @@ def write_all(
     (the command prints it), never an error."""
     out.mkdir(parents=True, exist_ok=True)
     cols = columns(spec)
+    if swingup_batch.has_swing_up(rows):
+        cols = cols[:-1] + list(swingup_batch.COLUMNS) + cols[-1:]
     write_csv(out / "results.csv", rows, cols)
     pq = out / "results.parquet"
     has_pq = write_parquet(pq, rows, cols)

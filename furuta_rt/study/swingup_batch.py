@@ -8,9 +8,12 @@ and re-catch).  The batch drives a swing-up run as
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Tuple
+from typing import Any, Dict, Iterable, List, Sequence, Tuple
+
+import numpy as np
 
 Config = Dict[str, Any]
+Row = Dict[str, Any]
 
 #: the swing-up columns of a sweep's row
 COLUMNS = (
@@ -57,3 +60,90 @@ def row(r: Any) -> Dict[str, Any]:
         "swing_up.push_fell_t_s": r.push_fell_t_s,
         "swing_up.recatch_s": r.recatch_s,
     }
+
+
+# ---- the catch statistics of a sweep (summary.md) -------------------------------
+
+#: what a catch must meet to count in the summary: within this time, s ...
+CATCH_WITHIN_S = 10.0
+#: ... with the arm within this, rad; a push's re-catch within RECATCH_WITHIN_S
+Q1_WITHIN_RAD = math.pi
+RECATCH_WITHIN_S = 5.0
+
+
+def has_swing_up(rows: Sequence[Row]) -> bool:
+    return any(r.get("swing_up.caught") in (True, False) for r in rows)
+
+
+def _fin(vals: Iterable[Any]) -> List[float]:
+    return [float(v) for v in vals if isinstance(v, (int, float)) and math.isfinite(v)]
+
+
+def stats(rows: Sequence[Row]) -> Dict[str, Any]:
+    """Catch rate, time to catch, |q1| and |tau| while swinging, and the
+    push's re-catch over the swing-up rows that ran."""
+    su = [r for r in rows if not r.get("error") and r.get("swing_up.caught") in (True, False)]
+    good = [
+        r
+        for r in su
+        if r["swing_up.caught"]
+        and r["swing_up.time_to_catch_s"] <= CATCH_WITHIN_S
+        and r["swing_up.q1_max_rad"] <= Q1_WITHIN_RAD
+    ]
+    fell = [r for r in su if _fin([r.get("swing_up.push_fell_t_s")])]
+    re = [r for r in fell if _fin([r.get("swing_up.recatch_s")])]
+    re_ok = [r for r in re if r["swing_up.recatch_s"] <= RECATCH_WITHIN_S]
+    t = _fin(r["swing_up.time_to_catch_s"] for r in su)
+    return {
+        "runs": len(su),
+        "caught": sum(1 for r in su if r["swing_up.caught"]),
+        "good": len(good),
+        "t": t,
+        "q1": _fin(r["swing_up.q1_max_rad"] for r in su),
+        "tau": _fin(r["swing_up.tau_max_nm"] for r in su),
+        "fell": len(fell),
+        "recaught": len(re),
+        "recaught_ok": len(re_ok),
+        "rt": _fin(r["swing_up.recatch_s"] for r in re),
+    }
+
+
+def _pct(n: int, d: int) -> str:
+    return f"{n}/{d} ({100.0 * n / d:.2f} %)" if d else "0/0"
+
+
+def _q(v: List[float], q: float) -> str:
+    return f"{float(np.quantile(v, q)):.3g}" if v else "-"
+
+
+def stats_line(label: str, s: Dict[str, Any]) -> str:
+    return (
+        f"| {label} | {s['runs']} | {_pct(s['good'], s['runs'])} | {_pct(s['caught'], s['runs'])} "
+        f"| {_q(s['t'], 0.5)} / {_q(s['t'], 0.99)} / {_q(s['t'], 1.0)} "
+        f"| {_q(s['q1'], 1.0)} | {_q(s['tau'], 1.0)} "
+        f"| {_pct(s['recaught_ok'], s['fell'])} | {_q(s['rt'], 0.5)} / {_q(s['rt'], 1.0)} |"
+    )
+
+
+def summary_lines(rows: Sequence[Row], inputs: Sequence[str], max_values: int = 8) -> List[str]:
+    """The swing-up section of a sweep's summary.md: over all swing-up rows,
+    then per value of each input column with at most max_values values."""
+    if not has_swing_up(rows):
+        return []
+    lines = [
+        "Swing-up (caught: within "
+        f"{CATCH_WITHIN_S:g} s with |q1| <= {Q1_WITHIN_RAD:.4g} rad while swinging; re-caught: "
+        f"a push's fall caught again within {RECATCH_WITHIN_S:g} s):",
+        "",
+        "| points | runs | caught | caught at all | time to catch median / p99 / max, s "
+        "| max \\|q1\\|, rad | max \\|tau\\|, N·m | pushes past the fall-back re-caught "
+        "| re-catch median / max, s |",
+        "|---|---|---|---|---|---|---|---|---|",
+        stats_line("all", stats(rows)),
+    ]
+    for k in inputs:
+        vals = sorted({str(r.get(k)) for r in rows})
+        if 1 < len(vals) <= max_values:
+            for v in vals:
+                lines.append(stats_line(f"{k} = {v}", stats([r for r in rows if str(r.get(k)) == v])))
+    return lines + [""]
