@@ -54,13 +54,89 @@ int fr_swingup_check(const fr_swingup_params *s)
 void fr_swingup_reset(fr_swingup_state *st)
 {
     st->e_hold = 0.0;
-    st->dq2_prev = 0.0;
+    st->q2_prev = 0.0;
+    st->a1_prev = 0.0;
+    st->d_min = 4.0; /* above any |q2| in (-pi, pi]: nothing seen yet */
+    st->approaching = 0;
+    st->e_at_min = 0.0;
+    st->e_min = 0.0;
+    st->sgn_min = 0;
     st->primed = 0;
 }
 
 double fr_swingup_energy(const fr_params *p, double q2, double dq2)
 {
     return 0.5 * TH(4) * dq2 * dq2 + TH(5) * (cos(q2) - 1.0);
+}
+
+/* a closest approach to upright counts once |q2| has grown this far past it
+ * (a few counts of a 1000-count encoder: a quantised position that sits on
+ * a count edge does not make one) */
+#define FR_SU_TURN_HYST_RAD 0.02
+#define FR_SU_PI_ 3.14159265358979323846
+/* the bias is learnt from closest approaches within this of upright, and
+ * held within +-FR_SU_BIAS_MAX_J */
+#define FR_SU_LEARN_Q2_RAD 0.8
+#define FR_SU_BIAS_MAX_J 0.1
+
+/* the energy estimate of the tick (see furuta.h) */
+static double energy_estimate(const fr_params *p, const fr_swingup_params *s,
+                              fr_swingup_state *st, double qw, double c,
+                              const double dq[2], double E)
+{
+    double d = fabs(qw);
+    int sg = qw >= 0.0 ? 1 : -1;
+    if (!st->primed) {
+        st->e_hold = E;
+        st->primed = 1;
+    } else {
+        /* the work of the arm (the acceleration the model makes of the
+         * last torque) and of the pendulum's friction over the step */
+        double dq2 = fr_wrap_pi(qw - st->q2_prev);
+        double cm = 0.5 * (c + cos(st->q2_prev));
+        st->e_hold += dq2 * (-TH(3) * cm * st->a1_prev - TH(7) * dq[1] -
+                             TH(9) * tanh(p->beta * dq[1]));
+    }
+    if (!st->approaching) {
+        /* going down: its farthest point from upright (d_min holds it) */
+        if (d >= st->d_min || st->d_min > FR_SU_PI_)
+            st->d_min = d;
+        else if (d < st->d_min - FR_SU_TURN_HYST_RAD) {
+            st->approaching = 1;
+            st->d_min = 4.0;
+            st->sgn_min = sg; /* the side it comes from */
+        }
+    }
+    if (st->approaching) {
+        if (d <= st->d_min) { /* still approaching upright */
+            st->d_min = d;
+            st->e_at_min = st->e_hold;
+            st->e_min = E;
+        } else if (d > st->d_min + FR_SU_TURN_HYST_RAD) {
+            /* past the closest point: on the same side after it a turning
+             * point (its height), over the top the model's energy there
+             * (nearly all kinetic) */
+            double e = sg == st->sgn_min ? TH(5) * (cos(st->d_min) - 1.0) : st->e_min;
+            /* what the estimate missed over the swing before (friction,
+             * a theta3 or the amplifier the model gets wrong, the centring
+             * terms) is what the next one would miss as well: learnt from
+             * the swings that ended near the top, half of it each time */
+            if (st->d_min < FR_SU_LEARN_Q2_RAD) {
+                st->e_bias = 0.5 * st->e_bias + 0.5 * (st->e_at_min - e);
+                if (st->e_bias > FR_SU_BIAS_MAX_J)
+                    st->e_bias = FR_SU_BIAS_MAX_J;
+                else if (st->e_bias < -FR_SU_BIAS_MAX_J)
+                    st->e_bias = -FR_SU_BIAS_MAX_J;
+            }
+            st->e_hold = e + (st->e_hold - st->e_at_min);
+            st->approaching = 0;
+            st->d_min = d;
+        }
+    }
+    if (d <= s->energy_top_q2_rad)
+        st->e_hold = E;
+    st->q2_prev = qw;
+    return st->e_hold - st->e_bias;
 }
 
 double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
@@ -70,16 +146,7 @@ double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
     double sn = sin(q[1]), c = cos(q[1]);
     double E = 0.5 * TH(4) * dq[1] * dq[1] + TH(5) * (c - 1.0);
     double E_hang = -2.0 * TH(5);
-    /* the held energy: E near the top, the height at each turning point */
-    if (!st->primed) {
-        st->e_hold = E;
-        st->primed = 1;
-    } else if (fabs(fr_wrap_pi(q[1])) <= s->energy_top_q2_rad) {
-        st->e_hold = E;
-    } else if ((dq[1] > 0.0) != (st->dq2_prev > 0.0)) {
-        st->e_hold = TH(5) * (c - 1.0);
-    }
-    st->dq2_prev = dq[1];
+    double eh = energy_estimate(p, s, st, fr_wrap_pi(q[1]), c, dq, E);
     double amax = s->accel_max_rad_s2;
     int up = mode == FR_SU_PUMP;
     double kE = up ? s->k_energy : s->let_down_k_energy;
@@ -90,7 +157,7 @@ double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
         fabs(dq[1]) < s->kick_speed_rad_s) {
         pump = amax; /* hanging at rest: nothing to pump with yet */
     } else {
-        double err = st->e_hold - (up ? s->target_energy_j : E_hang);
+        double err = eh - (up ? s->target_energy_j : E_hang);
         double w = dq[1] * c;
         double sg = (w > 0.0) - (w < 0.0);
         pump = kE * err * sg;
@@ -118,6 +185,11 @@ double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
         tau = tm;
     else if (tau < -tm)
         tau = -tm;
+    /* the energy term's part of the arm acceleration the model makes of
+     * the torque (all of it, or what the torque limit left) */
+    /* the arm's acceleration the model makes of the torque (v, or what the
+     * limit leaves of it): the next step's energy balance */
+    st->a1_prev = fz[0] + gz[0] * tau;
     return tau;
 }
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from typing import Any, Dict, List, Mapping, Tuple
 
-from furuta_rt import controllers, kalman
+from furuta_rt import controllers, kalman, swingup_gains
 from furuta_rt.core import ffi, lib
 
 Config = Dict[str, Any]
@@ -61,7 +61,7 @@ def swing_up_params(cfg: Config, su: Any) -> None:
     period = cfg["loop"]["period_s"]
     su.start = lib.FR_SU_START if cfg["arming"]["mode"] == "swing_up" else lib.FR_SU_OFF
     su.let_down = 1 if s["let_down"] else 0
-    su.k_energy = s["k_energy"]
+    su.k_energy = swingup_gains.k_energy(cfg)
     su.accel_max_rad_s2 = s["accel_max_rad_s2"]
     su.kp_arm, su.kd_arm = s["kp_arm"], s["kd_arm"]
     su.travel_rad = s["travel_rad"]
@@ -69,7 +69,7 @@ def swing_up_params(cfg: Config, su: Any) -> None:
     su.kick_speed_rad_s, su.kick_energy_j = s["kick_speed_rad_s"], s["kick_energy_j"]
     su.energy_top_q2_rad = s["energy_top_q2_rad"]
     su.target_energy_j = s["target_energy_j"]
-    su.catch_q2_rad, su.catch_energy_j = s["catch_q2_rad"], s["catch_energy_j"]
+    su.catch_q2_rad, su.catch_energy_j = swingup_gains.catch_q2(cfg), s["catch_energy_j"]
     su.catch_ramp_s = s["catch_ramp_s"]
     su.fall_back_q2_rad = fall_back_q2(cfg) if cfg["safety"]["on_q2_limit"] == "swing_up" else 0.0
     su.let_down_damping = s["let_down_damping"]

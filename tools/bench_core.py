@@ -121,7 +121,7 @@ def c_swingup_ns(cfg: dict, n: int) -> float:
 
 
 def numpy_swingup_ns(cfg: dict, n: int) -> float:
-    g = npref_swingup.Gains.from_config(cfg["swing_up"])
+    g = npref_swingup.Gains.from_config(cfg)
     held = npref_swingup.HeldEnergy()
     th, be = params.theta(cfg), cfg["model"]["beta"]
     t0 = time.perf_counter_ns()

@@ -12,7 +12,7 @@ import math
 import os
 from typing import Any, Dict, List, Sequence
 
-from furuta_rt import controllers, params
+from furuta_rt import controllers, params, swingup_gains
 from furuta_rt.config import (
     ConfigError,
     apply_override,
@@ -257,12 +257,13 @@ def swing_up_findings(cfg: Config, q2_singular: float) -> List[Finding]:
     fall_back = s["on_q2_limit"] == "swing_up"
     if not (cfg["arming"]["mode"] == "swing_up" or fall_back or su["let_down"]):
         return out
-    if su["catch_q2_rad"] >= s["q2_limit_rad"]:
+    catch = swingup_gains.catch_q2(cfg)  # null: derived, inside the bound
+    if catch >= s["q2_limit_rad"]:
         out.append(
             Finding(
                 "error",
                 "swing_up.catch_q2_rad",
-                su["catch_q2_rad"],
+                catch,
                 f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: the catch must "
                 "happen inside the limits",
             )
@@ -288,13 +289,13 @@ def swing_up_findings(cfg: Config, q2_singular: float) -> List[Finding]:
         )
     if fall_back:
         fb = s["q2_limit_rad"] if su["fall_back_q2_rad"] is None else su["fall_back_q2_rad"]
-        if not su["catch_q2_rad"] < fb < q2_singular:
+        if not catch < fb < q2_singular:
             out.append(
                 Finding(
                     "error",
                     "swing_up.fall_back_q2_rad",
                     fb,
-                    f"> swing_up.catch_q2_rad = {su['catch_q2_rad']:g} and < "
+                    f"> swing_up.catch_q2_rad = {catch:g} and < "
                     f"{q2_singular:.4f} rad, where the controller is singular "
                     "(null = safety.q2_limit_rad)",
                 )

@@ -206,8 +206,9 @@ SCHEMA: Schema = {
     # swing-up by energy control (docs/swing-up.md); used by arming.mode: swing_up,
     # safety.on_q2_limit: swing_up and swing_up.let_down
     "swing_up": {
-        "k_energy": F("float", 300.0, "k_E: commanded arm acceleration per joule of energy "
-                      "error, (rad/s²)/J", gt=0, le=1e5),
+        "k_energy": F("float", None, "k_E: commanded arm acceleration per joule of energy "
+                      "error (null: accel_max_rad_s2 / (0.015 · 2 theta5), from the model), "
+                      "(rad/s²)/J", gt=0, le=1e5, nullable=True),
         "accel_max_rad_s2": F("float", 15.0, "saturation of the energy term, rad/s²", gt=0, le=1000),
         "kp_arm": F("float", 10.0, "arm centring, 1/s²", ge=0, le=1e4),
         "kd_arm": F("float", 3.0, "arm damping, 1/s", ge=0, le=1e3),
@@ -216,13 +217,15 @@ SCHEMA: Schema = {
         "kick_speed_rad_s": F("float", 0.3, "a pendulum slower than this ...", ge=0, le=100),
         "kick_energy_j": F("float", 0.02, "... with less energy than hanging + this is kicked "
                            "(full arm acceleration) to start, J", ge=0, le=10),
-        "energy_top_q2_rad": F("float", 0.5, "the energy term uses E itself within this |q2| "
-                               "and the height of the last turning point below it, rad", ge=0, le=3.2),
+        "energy_top_q2_rad": F("float", 0.0, "the energy term uses the model's E itself within "
+                               "this |q2| (0: never; the estimate of docs/swing-up.md "
+                               "elsewhere), rad", ge=0, le=3.2),
         "target_energy_j": F("float", 0.0025, "the swing-up pumps E towards this (a little above "
                              "upright at rest, so the pendulum arrives with a little speed), J",
                              ge=0, le=10),
-        "catch_q2_rad": F("float", 0.25, "caught: |q2| within this ..., rad", gt=0, le=3.2),
-        "catch_energy_j": F("float", 0.015, "... and |E| (0 upright at rest) within this, J", gt=0, le=10),
+        "catch_q2_rad": F("float", None, "caught: |q2| within this (null: 0.6 × the fall-back "
+                          "bound, at most 0.25) ..., rad", gt=0, le=3.2, nullable=True),
+        "catch_energy_j": F("float", 0.03, "... and |E| (0 upright at rest) within this, J", gt=0, le=10),
         "catch_ramp_s": F("float", 2.0, "at the catch the reference is blended in from the "
                           "arm's position over this (0 = a step), s", ge=0, le=3600),
         "fall_back_q2_rad": F("float", None, "with safety.on_q2_limit: swing_up, |q2| beyond "

@@ -145,5 +145,7 @@ def summary_lines(rows: Sequence[Row], inputs: Sequence[str], max_values: int = 
         vals = sorted({str(r.get(k)) for r in rows})
         if 1 < len(vals) <= max_values:
             for v in vals:
-                lines.append(stats_line(f"{k} = {v}", stats([r for r in rows if str(r.get(k)) == v])))
+                lines.append(
+                    stats_line(f"{k} = {v}", stats([r for r in rows if str(r.get(k)) == v]))
+                )
     return lines + [""]

@@ -74,7 +74,7 @@ def test_swing_up_step_matches_numpy(rng, mode):
     cfg = config.load_config(FL_FAST, SWING)
     th, beta = theta(cfg)
     lp, su = su_struct(cfg)
-    g = ref.Gains.from_config(cfg["swing_up"])
+    g = ref.Gains.from_config(cfg)
     st = ffi.new("fr_swingup_state *")
     lib.fr_swingup_reset(st)
     held = ref.HeldEnergy()
@@ -95,7 +95,7 @@ def test_swing_up_step_matches_numpy(rng, mode):
         want = ref.law(th, beta, g, held, mode, x[:2], x[2:])
         assert rel_close(tau, want["tau"], 1e-11, 1e-9), (k, tau, want)
         assert rel_close(v[0], want["v"], 1e-12, 1e-9), (k, v[0], want)
-        assert rel_close(st.e_hold, want["E_held"], 1e-12, 1e-9)
+        assert rel_close(st.e_hold - st.e_bias, want["E_held"], 1e-12, 1e-9)
         sat += abs(tau) == su.tau_max_nm
     assert 0 < sat < 3000  # both branches of the saturation were exercised
     # hanging at rest: the kick (full arm acceleration) when swinging up, nothing to remove
@@ -114,7 +114,7 @@ def test_catch_and_fall_conditions_match_numpy(rng):
     cfg = config.load_config(FL_FAST, [*SWING, "safety.on_q2_limit=swing_up"])
     th, _ = theta(cfg)
     lp, _ = su_struct(cfg)
-    g = ref.Gains.from_config(cfg["swing_up"], params.fall_back_q2(cfg))
+    g = ref.Gains.from_config(cfg, params.fall_back_q2(cfg))
     hits = 0
     for q2, dq2 in rng.uniform([-7, -3], [7, 3], size=(4000, 2)):
         c = lib.fr_swingup_caught(ffi.addressof(lp.model), ffi.addressof(lp, "su"), q2, dq2)
@@ -139,7 +139,7 @@ def test_tick_mode_switch_matches_numpy():
     cfg = hanging_cfg(3, perturb=False)
     _, r = run_free(cfg)
     th, beta = theta(cfg)
-    g = ref.Gains.from_config(cfg["swing_up"])
+    g = ref.Gains.from_config(cfg)
     armed = r[r["state"] == lib.FR_STATE_ENGAGED]
     q_m = np.stack([armed["q1_m"], armed["q2_m"]], 1)
     dq = np.stack([armed["dq1_est"], armed["dq2_est"]], 1)
@@ -185,7 +185,7 @@ def test_fall_back_matches_numpy_and_recatches():
     assert abs(r["q2_m"][kf]) > params.fall_back_q2(cfg) >= abs(r["q2_m"][kf - 1])
     assert np.all(np.diff(r["t"][r["t"] > 0]) > 0)  # the clock never restarts
     th, beta = theta(cfg)
-    g = ref.Gains.from_config(cfg["swing_up"], params.fall_back_q2(cfg))
+    g = ref.Gains.from_config(cfg, params.fall_back_q2(cfg))
     armed = r[r["state"] == lib.FR_STATE_ENGAGED]
     want = ref.replay(
         th,
@@ -326,7 +326,11 @@ def test_let_down_ends_hanging_still_at_zero_torque():
         (["swing_up.travel_rad=4", "safety.q1_limit_rad=3"], "swing_up.travel_rad"),
         (["swing_up.k_energy=0"], "swing_up.k_energy"),
         (
-            ["safety.on_q2_limit=swing_up", "swing_up.fall_back_q2_rad=0.1"],
+            [
+                "safety.on_q2_limit=swing_up",
+                "swing_up.catch_q2_rad=0.25",
+                "swing_up.fall_back_q2_rad=0.1",
+            ],
             "swing_up.fall_back_q2_rad",
         ),
     ],

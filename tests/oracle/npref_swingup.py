@@ -57,28 +57,86 @@ class Gains:
     fall_back_q2_rad: float = 0.0  # 0: no fall-back
 
     @classmethod
-    def from_config(cls, su: Mapping[str, Any], fall_back_q2_rad: float = 0.0) -> Gains:
+    def from_config(cls, cfg: Mapping[str, Any], fall_back_q2_rad: float = 0.0) -> Gains:
+        """From a whole config; the nulls derived as docs/swing-up.md says
+        (k_E = a_max / (0.015 2 theta5); the catch bound 0.6 x the fall-back
+        bound, at most 0.25 rad)."""
+        su = dict(cfg["swing_up"])
+        if su["k_energy"] is None:
+            su["k_energy"] = su["accel_max_rad_s2"] / (0.015 * 2.0 * cfg["model"]["theta5"])
+        if su["catch_q2_rad"] is None:
+            fb = su["fall_back_q2_rad"]
+            bound = cfg["safety"]["q2_limit_rad"] if fb is None else fb
+            su["catch_q2_rad"] = min(0.25, 0.6 * bound)
         keys = [k for k in cls.__dataclass_fields__ if k != "fall_back_q2_rad"]
         return cls(**{k: float(su[k]) for k in keys}, fall_back_q2_rad=fall_back_q2_rad)
 
 
+HYST = 0.02  # rad past the closest approach before it counts
+LEARN_Q2 = 0.8  # rad: the bias is learnt from approaches closer than this
+BIAS_MAX = 0.1  # J
+
+
 @dataclass
 class HeldEnergy:
-    """The energy the law pumps with: E near the top (|q2| within
-    energy_top_q2_rad), the potential energy of each turning point (dq2
-    changes sign) elsewhere; the first sample primes it with E."""
+    """The energy estimate the law pumps with (docs/swing-up.md): primed
+    with E; then the model's energy balance of the arm acceleration the
+    model makes of the torque and the pendulum's friction over each
+    measured step of q2; at each closest
+    approach to upright (|q2| back up by HYST past its least value) reset
+    to the height there (approached and left on the same side: a turning
+    point) or E there (over the top), the increments since kept; a bias,
+    half the last miss plus half the old bias, learnt from approaches
+    within LEARN_Q2, is taken off.  E itself within energy_top_q2_rad."""
 
     value: Optional[float] = None
-    dq2_prev: float = 0.0
+    q2_prev: float = 0.0
+    a1_prev: float = 0.0
+    approaching: bool = False
+    d_min: float = 4.0
+    side: int = 0
+    at_min: float = 0.0
+    e_at: float = 0.0
+    bias: float = 0.0
 
-    def update(self, theta: Sequence[float], g: Gains, q2: float, dq2: float) -> float:
-        e = energy(theta, q2, dq2)
-        if self.value is None or abs(wrap(q2)) <= g.energy_top_q2_rad:
+    def update(
+        self, theta: Sequence[float], beta: float, g: Gains, q2: float, dq: Sequence[float]
+    ) -> float:
+        qw = wrap(q2)
+        d = abs(qw)
+        sg = 1 if qw >= 0 else -1
+        e = energy(theta, q2, dq[1])
+        if self.value is None:
             self.value = e
-        elif (dq2 > 0) != (self.dq2_prev > 0):
-            self.value = theta[4] * (math.cos(q2) - 1.0)
-        self.dq2_prev = dq2
-        return self.value
+        else:
+            step = wrap(qw - self.q2_prev)
+            cm = 0.5 * (math.cos(qw) + math.cos(self.q2_prev))
+            power = (
+                -theta[2] * cm * self.a1_prev
+                - theta[6] * dq[1]
+                - theta[8] * math.tanh(beta * dq[1])
+            )
+            self.value += step * power
+        if not self.approaching:
+            if d >= self.d_min or self.d_min > math.pi:
+                self.d_min = d
+            elif d < self.d_min - HYST:
+                self.approaching, self.d_min, self.side = True, 4.0, sg
+        if self.approaching:
+            if d <= self.d_min:
+                self.d_min, self.at_min, self.e_at = d, self.value, e
+            elif d > self.d_min + HYST:
+                there = theta[4] * (math.cos(self.d_min) - 1.0) if sg == self.side else self.e_at
+                if self.d_min < LEARN_Q2:
+                    self.bias = float(
+                        np.clip(0.5 * self.bias + 0.5 * (self.at_min - there), -BIAS_MAX, BIAS_MAX)
+                    )
+                self.value = there + (self.value - self.at_min)
+                self.approaching, self.d_min = False, d
+        if d <= g.energy_top_q2_rad:
+            self.value = e
+        self.q2_prev = qw
+        return self.value - self.bias
 
 
 def law(
@@ -94,7 +152,7 @@ def law(
     realises it through the model, saturated at tau_max_nm."""
     e = energy(theta, q[1], dq[1])
     e_hang = -2.0 * theta[4]
-    eh = held.update(theta, g, q[1], dq[1])
+    eh = held.update(theta, beta, g, q[1], dq)
     up = mode == PUMP
     k_e = g.k_energy if up else g.let_down_k_energy
     kp = g.kp_arm if up else g.let_down_kp_arm
@@ -115,7 +173,10 @@ def law(
     # collocated PFL: ddq1 = fz1 + gz1 tau = v
     f = npref.fz(theta, beta, q, dq)
     b = npref.gz(theta, q)
-    tau = float(np.clip((v - f[0]) / b[0], -g.tau_max_nm, g.tau_max_nm))
+    raw = (v - f[0]) / b[0]
+    tau = float(np.clip(raw, -g.tau_max_nm, g.tau_max_nm))
+    # the arm acceleration the model makes of the torque, for the next step's balance
+    held.a1_prev = f[0] + b[0] * tau
     return {"v": v, "tau": tau, "E": e, "E_held": eh}
 
 

@@ -14,7 +14,7 @@ from oracle import npref_swingup as ref
 
 from furuta_rt import config, params
 from furuta_rt.core import lib
-from furuta_rt.study import experiment, swingup, sweep_exec
+from furuta_rt.study import experiment, sweep_exec, swingup
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"
 BASE = [
@@ -37,7 +37,9 @@ CORNER = [0.88, 1.13, 0.9, 1.1, 0.87, 1.14, 1.15, 0.86, 0.9]
 
 
 def cfg_of(*sets: str, corner: bool = False):
-    plant = [f"plant.model.theta{i + 1}={config.THETA_PAPER[i] * f!r}" for i, f in enumerate(CORNER)]
+    plant = [
+        f"plant.model.theta{i + 1}={config.THETA_PAPER[i] * f!r}" for i, f in enumerate(CORNER)
+    ]
     return config.load_config(FL_FAST, [*BASE, *(plant if corner else []), *sets])
 
 
@@ -54,7 +56,8 @@ CASES = {
 def batch_row(cfg, lanes=4):
     rows = sweep_exec.run_batch([(0, cfg), (1, cfg)], lanes=lanes)
     assert rows[0][1] == rows[1][1] or all(
-        (isinstance(v, float) and math.isnan(v)) or v == rows[1][1][k] for k, v in rows[0][1].items()
+        (isinstance(v, float) and math.isnan(v)) or v == rows[1][1][k]
+        for k, v in rows[0][1].items()
     )
     return rows[0][1]
 
@@ -106,9 +109,11 @@ def test_batch_swing_up_equals_the_free_run(case):
         assert s["catches"] >= 2
         kc = k + int(np.nonzero(f[k:] & lib.FR_RECF_CAUGHT)[0][0])
         assert row["swing_up.push_fell_t_s"] == res.records["t"][k]
-        assert row["swing_up.recatch_s"] == (
-            int(res.records["tick"][kc]) - int(res.records["tick"][k])
-        ) * cfg["loop"]["period_s"]
+        assert (
+            row["swing_up.recatch_s"]
+            == (int(res.records["tick"][kc]) - int(res.records["tick"][k]))
+            * cfg["loop"]["period_s"]
+        )
     else:
         assert math.isnan(row["swing_up.push_fell_t_s"])
 
@@ -121,7 +126,7 @@ def test_batch_swing_up_matches_the_numpy_oracle(case):
     res = experiment.free_run(cfg)
     r = res.records
     armed = r[r["state"] == lib.FR_STATE_ENGAGED]
-    g = ref.Gains.from_config(cfg["swing_up"], params.fall_back_q2(cfg) if "push" in case else 0.0)
+    g = ref.Gains.from_config(cfg, params.fall_back_q2(cfg) if "push" in case else 0.0)
     want = ref.replay(
         params.theta(cfg),
         cfg["model"]["beta"],
@@ -134,16 +139,19 @@ def test_batch_swing_up_matches_the_numpy_oracle(case):
     period = cfg["loop"]["period_s"]
     caught = np.nonzero(want.caught)[0]
     assert row["swing_up.catches"] == len(caught)
-    assert row["swing_up.time_to_catch_s"] == (
-        int(armed["tick"][caught[0]]) - int(armed["tick"][0])
-    ) * period
+    assert (
+        row["swing_up.time_to_catch_s"]
+        == (int(armed["tick"][caught[0]]) - int(armed["tick"][0])) * period
+    )
     assert row["swing_up.falls"] == sum(want.fell)
     swing = np.array(want.mode) == "swing_up"
     assert row["swing_up.q1_max_rad"] == np.abs(armed["q1_m"][swing]).max()
     if "push" in case:
         kf = int(np.nonzero(want.fell)[0][0])
         kc = int(caught[caught > kf][0])
-        assert row["swing_up.recatch_s"] == (int(armed["tick"][kc]) - int(armed["tick"][kf])) * period
+        assert (
+            row["swing_up.recatch_s"] == (int(armed["tick"][kc]) - int(armed["tick"][kf])) * period
+        )
 
 
 def test_batch_lanes_do_not_change_a_swing_up_row():

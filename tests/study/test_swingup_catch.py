@@ -1,0 +1,107 @@
+"""The catch into each upright controller and the fall-back re-catch after
+a push, through the C batch (csrc/batch.c), on the model's plant and on a
+corner of the +-15 % box; and a seeded few-corner subset of the swing-up
+map of docs/swing-up.md (tools/swingup_box.py) held to its targets.
+
+Every upright kind of the controller registry is tried, so a controller
+added there (the LQR of issue 23) is caught into, pushed and re-caught here
+without a new test: it needs a `configs/paper/<kind>-fast.yaml`, or runs
+from fl-fast's with `controller.kind` set."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import CONFIGS
+
+from furuta_rt import config, controllers
+from furuta_rt.study import sweep_exec
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+import swingup_box  # noqa: E402
+
+UPRIGHT = sorted(k.name for k in controllers.REGISTRY.values() if not k.hanging and k.keys)
+CORNER = [0.88, 1.13, 0.9, 1.1, 0.87, 1.14, 1.15, 0.86, 0.9]  # issue 24's rig
+
+
+def kind_cfg(kind: str, method: str, corner: bool, push: bool = True):
+    path = CONFIGS / "paper" / f"{kind}-fast.yaml"
+    sets = [f"controller.kind={kind}"] if not path.exists() else []
+    sets += [f"{k}={v}" for k, v in swingup_box.SET.items() if not isinstance(v, list)]
+    sets += ["experiment.window_s=[0,6.5]", f"velocity.method={method}"]
+    sets += ["plant.initial_state.q2_rad=3.1", "plant.initial_state.q1_rad=0.1"]
+    if not push:
+        sets.append("plant.push.duration_s=0")
+    if corner:
+        th = config.THETA_PAPER
+        sets += [f"plant.model.theta{i + 1}={th[i] * f!r}" for i, f in enumerate(CORNER)]
+    base = path if path.exists() else CONFIGS / "paper" / "fl-fast.yaml"
+    return config.load_config(base, sets)
+
+
+@pytest.mark.parametrize("kind", UPRIGHT)
+@pytest.mark.parametrize("method", ["filtered", "kalman"])
+@pytest.mark.parametrize("corner", [False, True], ids=["model", "corner"])
+def test_catch_into_each_controller_and_recatch_after_a_push(kind, method, corner):
+    """Swung up, caught into the controller within 10 s with the arm inside
+    +-pi; pushed past the fall-back bound 1 s later, swung up and caught
+    again within 5 s; no trip; the controller then holds it to the end."""
+    cfg = kind_cfg(kind, method, corner)
+    row = sweep_exec.run_batch([(0, cfg)], lanes=1)[0][1]
+    assert row["error"] == "", row["error"]
+    assert row["swing_up.caught"] and row["swing_up.time_to_catch_s"] <= 10.0
+    assert row["swing_up.q1_max_rad"] <= math.pi
+    assert row["swing_up.tau_max_nm"] <= cfg["swing_up"]["tau_max_nm"] + 1e-12
+    assert math.isfinite(row["swing_up.push_fell_t_s"]), "the push did not pass the bound"
+    assert row["swing_up.recatch_s"] <= 5.0
+    assert row["state"] == "COMPLETED" and row["trip_cause"] == "none"
+
+
+def test_without_a_push_each_controller_holds_the_catch():
+    for kind in UPRIGHT:
+        row = sweep_exec.run_batch([(0, kind_cfg(kind, "kalman", False, push=False))])[0][1]
+        assert row["swing_up.caught"] and row["swing_up.falls"] == 0, kind
+        assert row["state"] == "COMPLETED", kind
+
+
+def test_box_corners_subset_meets_the_targets():
+    """A seeded few-corner subset of the map (the spec of
+    configs/sweeps/swingup-box.yaml): 8 corners, each with Table I's and its
+    own model, both estimates, the map's first 2 hanging starts."""
+    spec = swingup_box.spec(0, ["filtered", "kalman"], corners_only=0)
+    z = spec["zip"]
+    n = len(z["model.theta1"]) // 2
+    pick = [0, 73, 146, 219, 292, 365, 438, 511]  # spread over the 512 corners
+    rows = [i for i in pick] + [n + i for i in pick]
+    base = config.load_config(CONFIGS / "paper" / "fl-fast.yaml", [])
+    items = []
+    for method in ("filtered", "kalman"):
+        for r in rows:
+            for q1, q2 in ((0.1, math.pi - 0.05), (-0.15, math.pi + 0.08)):
+                sets = {**spec["set"], **{k: v[r] for k, v in z.items()}}
+                sets.update(
+                    {
+                        "velocity.method": method,
+                        "plant.initial_state.q1_rad": q1,
+                        "plant.initial_state.q2_rad": q2,
+                    }
+                )
+                items.append((len(items), sets))
+    got = dict(sweep_exec.run_batch(items, lanes=8, base=base))
+    good = [
+        r
+        for r in got.values()
+        if not r["error"]
+        and r["swing_up.caught"]
+        and r["swing_up.time_to_catch_s"] <= 10.0
+        and r["swing_up.q1_max_rad"] <= math.pi
+    ]
+    assert len(good) >= len(items) - 2, len(good)
+    fell = [
+        r for r in got.values() if not r["error"] and math.isfinite(r["swing_up.push_fell_t_s"])
+    ]
+    recaught = [r for r in fell if r["swing_up.recatch_s"] <= 5.0]
+    assert len(fell) >= len(items) // 2 and len(recaught) >= len(fell) - 2
