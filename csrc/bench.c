@@ -77,8 +77,11 @@ double fr_bench_swingup(const fr_params *p, const fr_swingup_params *s,
     fr_swingup_reset(&st);
     double t0 = now_ns();
     for (uint64_t i = 0; i < n; i++) {
-        x[1] = q[1] + 1e-9 * (double)(i & 1023); /* defeat hoisting */
-        w[1] = (i & 64) ? dq[1] : -dq[1];        /* turning points too */
+        /* a triangle of 1 rad in 1 mrad steps: the energy estimate's
+         * approaches and turning points, and no hoisting */
+        uint64_t k = i & 2047;
+        x[1] = q[1] + 1e-3 * (double)(k < 1024 ? k : 2047 - k);
+        w[1] = k < 1024 ? dq[1] : -dq[1];
         acc += fr_swingup_step(p, s, &st, FR_SU_PUMP, x, w, &v);
     }
     double dt = now_ns() - t0;

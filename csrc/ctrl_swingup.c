@@ -55,6 +55,7 @@ void fr_swingup_reset(fr_swingup_state *st)
 {
     st->e_hold = 0.0;
     st->q2_prev = 0.0;
+    st->c_prev = 1.0;
     st->a1_prev = 0.0;
     st->d_min = 4.0; /* above any |q2| in (-pi, pi]: nothing seen yet */
     st->approaching = 0;
@@ -73,7 +74,6 @@ double fr_swingup_energy(const fr_params *p, double q2, double dq2)
  * (a few counts of a 1000-count encoder: a quantised position that sits on
  * a count edge does not make one) */
 #define FR_SU_TURN_HYST_RAD 0.02
-#define FR_SU_PI_ 3.14159265358979323846
 /* the bias is learnt from closest approaches within this of upright, and
  * held within +-FR_SU_BIAS_MAX_J */
 #define FR_SU_LEARN_Q2_RAD 0.8
@@ -93,13 +93,14 @@ static double energy_estimate(const fr_params *p, const fr_swingup_params *s,
         /* the work of the arm (the acceleration the model makes of the
          * last torque) and of the pendulum's friction over the step */
         double dq2 = fr_wrap_pi(qw - st->q2_prev);
-        double cm = 0.5 * (c + cos(st->q2_prev));
+        double cm = 0.5 * (c + st->c_prev);
+        st->path += fabs(dq2);
         st->e_hold += dq2 * (-TH(3) * cm * st->a1_prev - TH(7) * dq[1] -
                              TH(9) * tanh(p->beta * dq[1]));
     }
     if (!st->approaching) {
         /* going down: its farthest point from upright (d_min holds it) */
-        if (d >= st->d_min || st->d_min > FR_SU_PI_)
+        if (d >= st->d_min || st->d_min > FR_PI)
             st->d_min = d;
         else if (d < st->d_min - FR_SU_TURN_HYST_RAD) {
             st->approaching = 1;
@@ -117,10 +118,10 @@ static double energy_estimate(const fr_params *p, const fr_swingup_params *s,
              * point (its height), over the top the model's energy there
              * (nearly all kinetic) */
             double e = sg == st->sgn_min ? TH(5) * (cos(st->d_min) - 1.0) : st->e_min;
-            /* what the estimate missed over the swing before (friction,
-             * a theta3 or the amplifier the model gets wrong, the centring
-             * terms) is what the next one would miss as well: learnt from
-             * the swings that ended near the top, half of it each time */
+            /* what the estimate missed over the swing before (the model's
+             * theta3, friction or arm off the rig's) is about what the next
+             * one misses: learnt from the swings that ended near the top,
+             * half of it each time */
             if (st->d_min < FR_SU_LEARN_Q2_RAD) {
                 st->e_bias = 0.5 * st->e_bias + 0.5 * (st->e_at_min - e);
                 if (st->e_bias > FR_SU_BIAS_MAX_J)
@@ -130,13 +131,19 @@ static double energy_estimate(const fr_params *p, const fr_swingup_params *s,
             }
             st->e_hold = e + (st->e_hold - st->e_at_min);
             st->approaching = 0;
+            /* the next approach: about the way down and up again away */
+            st->path = d - st->d_min;
+            st->path_swing = 2.0 * (FR_PI - st->d_min);
             st->d_min = d;
         }
     }
     if (d <= s->energy_top_q2_rad)
         st->e_hold = E;
     st->q2_prev = qw;
-    return st->e_hold - st->e_bias;
+    st->c_prev = c;
+    /* the bias is what a whole swing misses: taken off as the swing goes */
+    double f = st->path_swing > 0.0 ? st->path / st->path_swing : 1.0;
+    return st->e_hold - st->e_bias * (f < 1.0 ? f : 1.0);
 }
 
 double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,

@@ -262,14 +262,16 @@ double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
  * energy term has little left).  Angles: q2 from upright, any winding.
  * The E of the energy term is an estimate (fr_swingup_state, docs/swing-up.md):
  * the energy balance of the model integrated over the measured steps of q2
- * (dE = dq2 (-theta3 cos q2 ddq1 + theta2 s c dq1^2 - theta7 dq2
+ * (dE = dq2 (-theta3 cos q2 ddq1 - theta7 dq2
  * - theta9 tanh(beta dq2)), ddq1 what the model makes of the torque), set
  * at each closest approach to upright (found from the positions, past a
  * hysteresis) to the model's energy there: theta5 (cos q2 - 1) at a turning
  * point, 1/2 theta4 dq2^2 + theta5 (cos q2 - 1) over the top; and E itself
- * while |q2| <= energy_top_q2_rad (0: never).  Neither needs the velocity
- * estimate to be right at speed, and a turning point's height is zero
- * exactly when the swing reaches the top, whatever theta4 and theta5 are. */
+ * while |q2| <= energy_top_q2_rad (0: never); less a learnt bias (what the
+ * estimate missed at the last approaches near the top), taken off as the
+ * swing goes.  Neither needs the velocity estimate to be right at speed,
+ * and a turning point's height is zero exactly when the swing reaches the
+ * top, whatever theta4 and theta5 are. */
 #define FR_SU_OFF 0          /* arming starts the controller (catch window) */
 #define FR_SU_START 1        /* arming starts the swing-up */
 #define FR_SU_PUMP 0         /* fr_swingup_step: swing up (E -> 0) */
@@ -305,6 +307,7 @@ typedef struct {
 typedef struct {
     double e_hold;               /* the energy estimate the law pumps with (J) */
     double q2_prev;              /* the previous tick's q2 (rad, wrapped) */
+    double c_prev;               /* and its cosine */
     double a1_prev;              /* the arm acceleration the model gives the
                                     previous tick's torque (rad/s^2) */
     double d_min;                /* the closest |q2| to upright of this approach */
@@ -313,6 +316,8 @@ typedef struct {
                                     turning point, its kinetic energy over the top */
     int sgn_min;                 /* the side q2 approached from */
     double e_bias;               /* what the estimate over-counts, learnt (J) */
+    double path;                 /* |q2| travelled since the last approach (rad) */
+    double path_swing;           /* and what a swing travels (0: none yet) */
     int approaching;             /* 1: |q2| decreasing (towards upright) */
     int primed;
 } fr_swingup_state;

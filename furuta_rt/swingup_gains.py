@@ -21,7 +21,7 @@ Config = Dict[str, Any]
 
 K_ENERGY_SWING_FRACTION = 0.015
 CATCH_FRACTION = 0.6
-CATCH_Q2_MAX_RAD = 0.25
+CATCH_Q2_MAX_RAD = 0.35
 
 
 def bound_q2(cfg: Config) -> float:

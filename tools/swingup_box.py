@@ -89,7 +89,7 @@ def spec(
             th3, th4 = zip_["model.theta3"][-1], zip_["model.theta4"][-1]
             zip_["safety.q2_limit_rad"].append(round(min(0.5, 0.9 * math.acos(th4 / th3)), 4))
     return {
-        "set": dict(SET),
+        "set": {k: v for k, v in SET.items() if not (taus and k == "swing_up.tau_max_nm")},
         "axes": {
             **({"swing_up.tau_max_nm": [float(t) for t in taus]} if taus else {}),
             "velocity.method": list(methods),
@@ -141,14 +141,14 @@ def table(path: Path) -> str:
         ok = [
             r
             for r in rs
-            if r.get("swing_up.caught") == "True"
-            and num(r["swing_up.time_to_catch_s"]) <= 10.0
-            and num(r["swing_up.q1_max_rad"]) <= math.pi
+            if r.get("swingup.caught") == "True"
+            and num(r["swingup.time_to_catch_s"]) <= 10.0
+            and num(r["swingup.q1_max_rad"]) <= math.pi
         ]
-        t = [num(r["swing_up.time_to_catch_s"]) for r in ok]
-        q1 = [num(r["swing_up.q1_max_rad"]) for r in rs if not r["error"]]
-        fell = [r for r in rs if math.isfinite(num(r.get("swing_up.push_fell_t_s", "")))]
-        re = [num(r["swing_up.recatch_s"]) for r in fell]
+        t = [num(r["swingup.time_to_catch_s"]) for r in ok]
+        q1 = [num(r["swingup.q1_max_rad"]) for r in rs if not r["error"]]
+        fell = [r for r in rs if math.isfinite(num(r.get("swingup.push_fell_t_s", "")))]
+        re = [num(r["swingup.recatch_s"]) for r in fell]
         re_ok = [x for x in re if x <= 5.0]
 
         def q(v: List[float], p: float) -> str:

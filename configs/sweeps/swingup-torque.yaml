@@ -4,7 +4,6 @@ set:
   plant.counts_per_rev: 1000
   plant.substeps: 5
   velocity.cutoff_hz: 50.0
-  swing_up.tau_max_nm: 2.0
   swing_up.timeout_s: 10.0
   safety.on_q2_limit: swing_up
   experiment.duration_s: 6.5

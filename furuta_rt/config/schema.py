@@ -224,7 +224,7 @@ SCHEMA: Schema = {
                              "upright at rest, so the pendulum arrives with a little speed), J",
                              ge=0, le=10),
         "catch_q2_rad": F("float", None, "caught: |q2| within this (null: 0.6 × the fall-back "
-                          "bound, at most 0.25) ..., rad", gt=0, le=3.2, nullable=True),
+                          "bound, at most 0.35) ..., rad", gt=0, le=3.2, nullable=True),
         "catch_energy_j": F("float", 0.03, "... and |E| (0 upright at rest) within this, J", gt=0, le=10),
         "catch_ramp_s": F("float", 2.0, "at the catch the reference is blended in from the "
                           "arm's position over this (0 = a step), s", ge=0, le=3600),

@@ -1,7 +1,8 @@
 """A swing-up run in the C batch (csrc/batch.c, a sweep's point): the push
 after the first catch (``plant.push``) into its ``fr_batch_exp``, and the
 swing-up columns of its table row (the names of ``run --summary-json``'s
-``swing_up``, flattened with the ``swing_up.`` prefix, and the push's fall
+``swing_up``, flattened with the ``swingup.`` prefix (not ``swing_up.``: that is
+the config section, and ``swing_up.tau_max_nm`` is also an input), and the push's fall
 and re-catch).  The batch drives a swing-up run as
 :func:`furuta_rt.study.swingup.free_run` does, chunk for chunk."""
 
@@ -17,15 +18,15 @@ Row = Dict[str, Any]
 
 #: the swing-up columns of a sweep's row
 COLUMNS = (
-    "swing_up.caught",
-    "swing_up.time_to_catch_s",
-    "swing_up.q1_max_rad",
-    "swing_up.tau_max_nm",
-    "swing_up.falls",
-    "swing_up.catches",
-    "swing_up.let_down_rested",
-    "swing_up.push_fell_t_s",
-    "swing_up.recatch_s",
+    "swingup.caught",
+    "swingup.time_to_catch_s",
+    "swingup.q1_max_rad",
+    "swingup.tau_max_nm",
+    "swingup.falls",
+    "swingup.catches",
+    "swingup.let_down_rested",
+    "swingup.push_fell_t_s",
+    "swingup.recatch_s",
 )
 
 
@@ -50,15 +51,15 @@ def row(r: Any) -> Dict[str, Any]:
     if not r.su_run:
         return {k: math.nan for k in COLUMNS}
     return {
-        "swing_up.caught": bool(r.caught),
-        "swing_up.time_to_catch_s": r.time_to_catch_s,
-        "swing_up.q1_max_rad": r.su_q1_max_rad,
-        "swing_up.tau_max_nm": r.su_tau_max_nm,
-        "swing_up.falls": int(r.falls),
-        "swing_up.catches": int(r.catches),
-        "swing_up.let_down_rested": bool(r.let_down_rested),
-        "swing_up.push_fell_t_s": r.push_fell_t_s,
-        "swing_up.recatch_s": r.recatch_s,
+        "swingup.caught": bool(r.caught),
+        "swingup.time_to_catch_s": r.time_to_catch_s,
+        "swingup.q1_max_rad": r.su_q1_max_rad,
+        "swingup.tau_max_nm": r.su_tau_max_nm,
+        "swingup.falls": int(r.falls),
+        "swingup.catches": int(r.catches),
+        "swingup.let_down_rested": bool(r.let_down_rested),
+        "swingup.push_fell_t_s": r.push_fell_t_s,
+        "swingup.recatch_s": r.recatch_s,
     }
 
 
@@ -72,7 +73,7 @@ RECATCH_WITHIN_S = 5.0
 
 
 def has_swing_up(rows: Sequence[Row]) -> bool:
-    return any(r.get("swing_up.caught") in (True, False) for r in rows)
+    return any(r.get("swingup.caught") in (True, False) for r in rows)
 
 
 def _fin(vals: Iterable[Any]) -> List[float]:
@@ -82,29 +83,29 @@ def _fin(vals: Iterable[Any]) -> List[float]:
 def stats(rows: Sequence[Row]) -> Dict[str, Any]:
     """Catch rate, time to catch, |q1| and |tau| while swinging, and the
     push's re-catch over the swing-up rows that ran."""
-    su = [r for r in rows if not r.get("error") and r.get("swing_up.caught") in (True, False)]
+    su = [r for r in rows if not r.get("error") and r.get("swingup.caught") in (True, False)]
     good = [
         r
         for r in su
-        if r["swing_up.caught"]
-        and r["swing_up.time_to_catch_s"] <= CATCH_WITHIN_S
-        and r["swing_up.q1_max_rad"] <= Q1_WITHIN_RAD
+        if r["swingup.caught"]
+        and r["swingup.time_to_catch_s"] <= CATCH_WITHIN_S
+        and r["swingup.q1_max_rad"] <= Q1_WITHIN_RAD
     ]
-    fell = [r for r in su if _fin([r.get("swing_up.push_fell_t_s")])]
-    re = [r for r in fell if _fin([r.get("swing_up.recatch_s")])]
-    re_ok = [r for r in re if r["swing_up.recatch_s"] <= RECATCH_WITHIN_S]
-    t = _fin(r["swing_up.time_to_catch_s"] for r in su)
+    fell = [r for r in su if _fin([r.get("swingup.push_fell_t_s")])]
+    re = [r for r in fell if _fin([r.get("swingup.recatch_s")])]
+    re_ok = [r for r in re if r["swingup.recatch_s"] <= RECATCH_WITHIN_S]
+    t = _fin(r["swingup.time_to_catch_s"] for r in su)
     return {
         "runs": len(su),
-        "caught": sum(1 for r in su if r["swing_up.caught"]),
+        "caught": sum(1 for r in su if r["swingup.caught"]),
         "good": len(good),
         "t": t,
-        "q1": _fin(r["swing_up.q1_max_rad"] for r in su),
-        "tau": _fin(r["swing_up.tau_max_nm"] for r in su),
+        "q1": _fin(r["swingup.q1_max_rad"] for r in su),
+        "tau": _fin(r["swingup.tau_max_nm"] for r in su),
         "fell": len(fell),
         "recaught": len(re),
         "recaught_ok": len(re_ok),
-        "rt": _fin(r["swing_up.recatch_s"] for r in re),
+        "rt": _fin(r["swingup.recatch_s"] for r in re),
     }
 
 

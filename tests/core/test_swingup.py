@@ -95,7 +95,8 @@ def test_swing_up_step_matches_numpy(rng, mode):
         want = ref.law(th, beta, g, held, mode, x[:2], x[2:])
         assert rel_close(tau, want["tau"], 1e-11, 1e-9), (k, tau, want)
         assert rel_close(v[0], want["v"], 1e-12, 1e-9), (k, v[0], want)
-        assert rel_close(st.e_hold - st.e_bias, want["E_held"], 1e-12, 1e-9)
+        assert rel_close(st.e_hold, held.value, 1e-12, 1e-9)
+        assert rel_close(st.e_bias, held.bias, 1e-12, 1e-9)
         sat += abs(tau) == su.tau_max_nm
     assert 0 < sat < 3000  # both branches of the saturation were exercised
     # hanging at rest: the kick (full arm acceleration) when swinging up, nothing to remove

@@ -60,14 +60,14 @@ class Gains:
     def from_config(cls, cfg: Mapping[str, Any], fall_back_q2_rad: float = 0.0) -> Gains:
         """From a whole config; the nulls derived as docs/swing-up.md says
         (k_E = a_max / (0.015 2 theta5); the catch bound 0.6 x the fall-back
-        bound, at most 0.25 rad)."""
+        bound, at most 0.35 rad)."""
         su = dict(cfg["swing_up"])
         if su["k_energy"] is None:
             su["k_energy"] = su["accel_max_rad_s2"] / (0.015 * 2.0 * cfg["model"]["theta5"])
         if su["catch_q2_rad"] is None:
             fb = su["fall_back_q2_rad"]
             bound = cfg["safety"]["q2_limit_rad"] if fb is None else fb
-            su["catch_q2_rad"] = min(0.25, 0.6 * bound)
+            su["catch_q2_rad"] = min(0.35, 0.6 * bound)
         keys = [k for k in cls.__dataclass_fields__ if k != "fall_back_q2_rad"]
         return cls(**{k: float(su[k]) for k in keys}, fall_back_q2_rad=fall_back_q2_rad)
 
@@ -87,7 +87,8 @@ class HeldEnergy:
     to the height there (approached and left on the same side: a turning
     point) or E there (over the top), the increments since kept; a bias,
     half the last miss plus half the old bias, learnt from approaches
-    within LEARN_Q2, is taken off.  E itself within energy_top_q2_rad."""
+    within LEARN_Q2, is taken off in proportion to the path travelled since
+    the last approach (of 2 (pi - its |q2|), a swing's).  E itself within energy_top_q2_rad."""
 
     value: Optional[float] = None
     q2_prev: float = 0.0
@@ -98,6 +99,8 @@ class HeldEnergy:
     at_min: float = 0.0
     e_at: float = 0.0
     bias: float = 0.0
+    path: float = 0.0
+    path_swing: float = 0.0
 
     def update(
         self, theta: Sequence[float], beta: float, g: Gains, q2: float, dq: Sequence[float]
@@ -111,6 +114,7 @@ class HeldEnergy:
         else:
             step = wrap(qw - self.q2_prev)
             cm = 0.5 * (math.cos(qw) + math.cos(self.q2_prev))
+            self.path += abs(step)
             power = (
                 -theta[2] * cm * self.a1_prev
                 - theta[6] * dq[1]
@@ -132,11 +136,13 @@ class HeldEnergy:
                         np.clip(0.5 * self.bias + 0.5 * (self.at_min - there), -BIAS_MAX, BIAS_MAX)
                     )
                 self.value = there + (self.value - self.at_min)
+                self.path, self.path_swing = d - self.d_min, 2.0 * (math.pi - self.d_min)
                 self.approaching, self.d_min = False, d
         if d <= g.energy_top_q2_rad:
             self.value = e
         self.q2_prev = qw
-        return self.value - self.bias
+        f = self.path / self.path_swing if self.path_swing > 0 else 1.0
+        return self.value - self.bias * min(f, 1.0)
 
 
 def law(

@@ -78,11 +78,11 @@ def test_batch_swing_up_equals_the_free_run(case):
     assert row["error"] == ""
     assert row["ticks"] == len(res.records)
     assert row["state"] == res.state
-    assert row["swing_up.caught"] == s["caught"]
+    assert row["swingup.caught"] == s["caught"]
     for k in ("time_to_catch_s", "q1_max_rad", "tau_max_nm", "falls", "catches"):
-        assert same(s[k], row[f"swing_up.{k}"]), k
+        assert same(s[k], row[f"swingup.{k}"]), k
     if "let_down_rested" in s:
-        assert row["swing_up.let_down_rested"] == s["let_down_rested"]
+        assert row["swingup.let_down_rested"] == s["let_down_rested"]
     for k in ("mav_e", "rms_e", "rms_tau", "iae", "ise"):
         a, b = res.indexes[k], row[k]
         assert (math.isnan(a) and math.isnan(b)) or a == b, k
@@ -98,24 +98,24 @@ def test_batch_swing_up_equals_the_free_run(case):
         t0 = cfg["plant"]["push"]["after_catch_s"] - 1e-9  # the push's start
         fell = np.nonzero(((f & lib.FR_RECF_FELL) != 0) & (res.records["t"] >= t0))[0]
         if case != "push" and not len(fell):  # fell before, not caught again by then
-            assert math.isnan(row["swing_up.push_fell_t_s"])
+            assert math.isnan(row["swingup.push_fell_t_s"])
             return
         assert len(fell) >= 1
         k = int(fell[0])
-        assert row["swing_up.push_fell_t_s"] == res.records["t"][k]
+        assert row["swingup.push_fell_t_s"] == res.records["t"][k]
         if case != "push" and s["catches"] < 2:
-            assert math.isnan(row["swing_up.recatch_s"])  # not re-caught within duration
+            assert math.isnan(row["swingup.recatch_s"])  # not re-caught within duration
             return
         assert s["catches"] >= 2
         kc = k + int(np.nonzero(f[k:] & lib.FR_RECF_CAUGHT)[0][0])
-        assert row["swing_up.push_fell_t_s"] == res.records["t"][k]
+        assert row["swingup.push_fell_t_s"] == res.records["t"][k]
         assert (
-            row["swing_up.recatch_s"]
+            row["swingup.recatch_s"]
             == (int(res.records["tick"][kc]) - int(res.records["tick"][k]))
             * cfg["loop"]["period_s"]
         )
     else:
-        assert math.isnan(row["swing_up.push_fell_t_s"])
+        assert math.isnan(row["swingup.push_fell_t_s"])
 
 
 @pytest.mark.parametrize("case", ["filtered", "push"])
@@ -138,19 +138,19 @@ def test_batch_swing_up_matches_the_numpy_oracle(case):
     row = batch_row(cfg)
     period = cfg["loop"]["period_s"]
     caught = np.nonzero(want.caught)[0]
-    assert row["swing_up.catches"] == len(caught)
+    assert row["swingup.catches"] == len(caught)
     assert (
-        row["swing_up.time_to_catch_s"]
+        row["swingup.time_to_catch_s"]
         == (int(armed["tick"][caught[0]]) - int(armed["tick"][0])) * period
     )
-    assert row["swing_up.falls"] == sum(want.fell)
+    assert row["swingup.falls"] == sum(want.fell)
     swing = np.array(want.mode) == "swing_up"
-    assert row["swing_up.q1_max_rad"] == np.abs(armed["q1_m"][swing]).max()
+    assert row["swingup.q1_max_rad"] == np.abs(armed["q1_m"][swing]).max()
     if "push" in case:
         kf = int(np.nonzero(want.fell)[0][0])
         kc = int(caught[caught > kf][0])
         assert (
-            row["swing_up.recatch_s"] == (int(armed["tick"][kc]) - int(armed["tick"][kf])) * period
+            row["swingup.recatch_s"] == (int(armed["tick"][kc]) - int(armed["tick"][kf])) * period
         )
 
 
