@@ -7,7 +7,7 @@
  * changes a number:
  *
  *  - no per-tick record leaves C: the paper's indexes are accumulated from
- *    each tick's record (a stack scratch) as furuta_rt/study/experiment.py
+ *    each tick's record (a stack scratch) as furuta_rt/engine/experiment.py
  *    judges a run (metrics.py over its engaged ticks): the trapezoidal rule
  *    over the ENGAGED samples in [t1 - 1e-9, t2 + 1e-9], both ends included
  *    (a run that trips is judged on the samples before its trip), in the same order of operations as numpy's
@@ -174,7 +174,7 @@ typedef struct {
     double t_prev, ae_prev, se_prev, ts_prev;
     double iae, ise, tsq;
     double t_first, su, suu, s_iae, su_iae, s_ise, su_ise;
-    /* the run's phases (swing-up runs: study/swingup.free_run's chunks) */
+    /* the run's phases (swing-up runs: engine/swingup.free_run's chunks) */
     int phase;
     uint64_t done;        /* ticks run */
     uint64_t chunk_end;   /* the phase is looked at again when done reaches this */
@@ -188,9 +188,9 @@ typedef struct {
 
 enum { PH_PLAIN, PH_SWING, PH_RUN, PH_LETDOWN, PH_DISARM, PH_DONE };
 
-#define FR_WINDOW_TOL_S 1e-9 /* study/metrics.py WINDOW_TOL_S */
+#define FR_WINDOW_TOL_S 1e-9 /* engine/metrics.py WINDOW_TOL_S */
 
-/* the swing-up figures of study/swingup.summary, and the push's fall and
+/* the swing-up figures of engine/swingup.summary, and the push's fall and
  * re-catch, from one tick's record */
 static void lane_swingup(fr_lane *ln, const fr_record *rec, double a, int before_catch)
 {
@@ -387,7 +387,7 @@ static void to_let_down(fr_lane *ln)
     }
 }
 
-/* at the end of a chunk: what study/swingup.free_run does next */
+/* at the end of a chunk: what engine/swingup.free_run does next */
 static void lane_next(fr_lane *ln)
 {
     const fr_batch_exp *e = ln->e;

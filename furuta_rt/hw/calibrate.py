@@ -23,15 +23,16 @@ signs are absolute), so nothing here needs the values it measures.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, List, Optional
 
-from furuta_rt import params
-from furuta_rt.core import SimBackend
-from furuta_rt.hw import backends, s626, simboard
+from furuta_rt import safestop
+from furuta_rt.hw import backends, plant, s626, simboard
+from furuta_rt.hw.sim import SimBackend
 
 Config = Dict[str, Any]
 
@@ -151,7 +152,15 @@ def run(
         )
     pcfg = provisional(cfg)
     virtual = backends.virtual_time_ok(pcfg)
-    be = s626.open_backend(pcfg, reset_simulated=pcfg["backend"]["simulated"]["reset"])
+    # every terminating signal: zero torque at once, then StopSignal (docs/safety.md)
+    stack = contextlib.ExitStack()
+    guard = stack.enter_context(safestop.torque_guard())
+    try:
+        be = s626.open_backend(pcfg, reset_simulated=pcfg["backend"]["simulated"]["reset"])
+    except BaseException:
+        stack.close()
+        raise
+    guard.zero = be.safe_off
     try:
         be.safe_off()
         prompt("furuta-rt hw calibrate: zero torque written (DAC code 8191).")
@@ -226,6 +235,7 @@ def run(
         return res
     finally:
         be.safe_off()
+        stack.close()
 
 
 def _clock(pcfg: Config) -> Callable[[], float]:
@@ -293,7 +303,7 @@ def predicted_response(cfg: Config, tau: float, cc: Dict[str, Any]) -> float:
     p["plant"]["counts_per_rev"] = 0
     p["plant"]["initial_state"].update(q1_rad=0.0, q2_rad=math.pi, dq1_rad_s=0.0, dq2_rad_s=0.0)
     T = p["loop"]["period_s"]
-    be = SimBackend(params.plant_params(p), T)
+    be = SimBackend(plant.plant_params(p), T)
     n_on = max(1, int(math.ceil(cc["pulse_s"] / T - 1e-9)))
     n_all = n_on + int(round(cc["observe_s"] / T))
     q = []

@@ -45,7 +45,8 @@ from typing import (
 
 from furuta_rt import params
 from furuta_rt.core import CoreError, batch_run, ffi, trip_name
-from furuta_rt.study import experiment, swingup_batch
+from furuta_rt.engine import experiment
+from furuta_rt.study import scheduler_addr, swingup_batch
 from furuta_rt.study.sweep import apply
 
 Config = Dict[str, Any]
@@ -66,7 +67,7 @@ class ExecError(RuntimeError):
 
 def result_row(r: Any) -> Row:
     """The table row of one ``fr_batch_result``: the names of `run --summary-json`
-    (``state`` its end state, as :func:`furuta_rt.study.experiment.judge` gives it)."""
+    (``state`` its end state, as :func:`furuta_rt.engine.experiment.judge` gives it)."""
     return {
         "mav_e": r.mav_e,
         "rms_e": r.rms_e,
@@ -102,7 +103,6 @@ def run_batch(
             if base is not None:
                 cfg = apply(base, cfg)
             params.batch_exp(exps[len(good)], cfg)
-            swingup_batch.set_push(exps[len(good)], cfg)
         except (KeyError, TypeError, ValueError, OverflowError) as e:
             out.append((idx, {"error": f"cannot build the experiment: {e}"}))
             continue
@@ -425,11 +425,14 @@ def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
             "--scheduler needs Dask: pip install 'furuta-rt[cluster]' (dask[distributed])"
         ) from None
     try:
+        scheduler_addr.probe(address, timeout_s)  # bounded; the client's timeout is not
         return Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+    except scheduler_addr.AddressError as e:
+        raise ExecError(str(e)) from None
     except (OSError, TimeoutError) as e:
         raise ExecError(
             f"no Dask scheduler answered at {address} within {timeout_s:g} s "
-            f"({e.__class__.__name__}): start one (`dask scheduler` and "
+            f"({e.__class__.__name__}: {e}): start one (`dask scheduler` and "
             "`dask worker ADDRESS` on each machine) or fix --scheduler"
         ) from None
     except ValueError as e:

@@ -1,15 +1,16 @@
-"""A swing-up run in the C batch (csrc/batch.c, a sweep's point): the push
-after the first catch (``plant.push``) into its ``fr_batch_exp``, and the
+"""A swing-up run in the C batch (csrc/batch.c, a sweep's point): the
 swing-up columns of its table row (the names of ``run --summary-json``'s
 ``swing_up``, flattened with the ``swingup.`` prefix (not ``swing_up.``: that is
 the config section, and ``swing_up.tau_max_nm`` is also an input), and the push's fall
-and re-catch).  The batch drives a swing-up run as
-:func:`furuta_rt.study.swingup.free_run` does, chunk for chunk."""
+and re-catch), and the catch statistics of a sweep's summary.  The batch
+drives a swing-up run as :func:`furuta_rt.engine.swingup.free_run` does,
+chunk for chunk; the push after the first catch (``plant.push``) enters its
+``fr_batch_exp`` in :func:`furuta_rt.params.batch_exp`."""
 
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Iterable, List, Sequence, Tuple
+from typing import Any, Dict, Iterable, List, Sequence
 
 import numpy as np
 
@@ -28,21 +29,6 @@ COLUMNS = (
     "swingup.push_fell_t_s",
     "swingup.recatch_s",
 )
-
-
-def push_ticks(cfg: Config) -> Tuple[int, int, float]:
-    """(start after the first catch, length, torque) of the push in ticks;
-    length 0: none (also outside a swing-up run, whose clock has no catch)."""
-    p = cfg["plant"]["push"]
-    period = cfg["loop"]["period_s"]
-    n = int(round(p["duration_s"] / period))
-    if cfg["arming"]["mode"] != "swing_up" or n == 0 or p["tau_nm"] == 0.0:
-        return 0, 0, 0.0
-    return int(round(p["after_catch_s"] / period)), n, float(p["tau_nm"])
-
-
-def set_push(e: Any, cfg: Config) -> None:
-    e.push_tick, e.push_ticks, e.push_tau_nm = push_ticks(cfg)
 
 
 def row(r: Any) -> Dict[str, Any]:

@@ -1,6 +1,6 @@
 """Swing-up runs in the C batch (csrc/batch.c, a sweep's points): the catch
 clock, falls and re-catches after a push, the let-down, against the single
-free-run of the same config (study/swingup.free_run) and the numpy oracle
+free-run of the same config (engine/swingup.free_run) and the numpy oracle
 (npref_swingup.replay of the free-run's tick inputs)."""
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from oracle import npref_swingup as ref
 
 from furuta_rt import config, params
 from furuta_rt.core import lib
-from furuta_rt.study import experiment, sweep_exec, swingup
+from furuta_rt.engine import experiment, swingup
+from furuta_rt.study import sweep_exec
 
 FL_FAST = CONFIGS / "paper" / "fl-fast.yaml"
 BASE = [

@@ -12,8 +12,8 @@ from typing import Any, Dict, List, Tuple
 import numpy as np
 
 from furuta_rt import params
-from furuta_rt.core import Loop, SimBackend, lib, records
-from furuta_rt.study import swingup_batch
+from furuta_rt.core import Loop, lib, records
+from furuta_rt.hw.sim import SimBackend
 
 Config = Dict[str, Any]
 
@@ -55,7 +55,7 @@ def free_run(cfg: Config, loop: Loop) -> Tuple[np.ndarray, float]:
     rest = caught_at + params.n_ticks(cfg) - done
     if rest > 0 and loop.state == "ENGAGED":
         # plant.push: the pendulum's torque on ticks caught_at + p0 .. + n - 1
-        p0, n, tau = swingup_batch.push_ticks(cfg)
+        p0, n, tau = params.push_ticks(cfg)
         sim = loop.backend if isinstance(loop.backend, SimBackend) else None
         if n and sim is None:
             raise ValueError("plant.push needs the sim backend (backend.kind: sim)")
