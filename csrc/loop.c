@@ -11,6 +11,13 @@
 #include "loop_internal.h"
 #include "safety.h"
 
+static int64_t mono_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
 static int check_loop_params(const fr_loop_params *lp)
 {
     if (!(lp->period_s > 0.0) || !isfinite(lp->period_s) ||
@@ -43,6 +50,7 @@ int fr_loop_new(const fr_loop_params *lp, const fr_safety_params *sp,
     L->state = FR_STATE_IDLE;
     L->stats.lat_min_ns = L->stats.comp_min_ns = INT64_MAX;
     L->stats.lat_max_ns = L->stats.comp_max_ns = INT64_MIN;
+    fr_timing_reset(&L->stats);
     *out = L;
     return FR_OK;
 }
@@ -276,10 +284,15 @@ static void switch_mode(fr_loop *L, uint64_t index, const double q_m[2],
 /* the positions of this tick: FR_OK, or the backend's error with the last
  * good reading held (the limits trip on the error).  The pendulum's angle
  * is wrapped into (-pi, pi]: a pendulum that swung over is upright at 0
- * whichever way it went.                                                 RT */
+ * whichever way it went.  A backend whose I/O is real work
+ * (FR_BK_TIMED_IO) has it timed: read here plus write in write_backend is
+ * this tick's io_ns (-1: untimed), fr_stats' I/O histogram.              RT */
 static int read_backend(fr_loop *L, double q_m[2], double q_true[2])
 {
+    int timed = (L->b->ops->caps & FR_BK_TIMED_IO) != 0;
+    int64_t t0 = timed ? mono_ns() : 0;
     int io = L->b->ops->read(L->b, q_m, q_true);
+    L->io_ns = timed ? mono_ns() - t0 : -1;
     if (io != FR_OK) {
         q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
         q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
@@ -294,7 +307,11 @@ static int read_backend(fr_loop *L, double q_m[2], double q_true[2])
  * next tick tries the zero write again.  Returns the torque now held.   RT */
 static double write_backend(fr_loop *L, double tau)
 {
-    if (L->b->ops->write(L->b, tau) != FR_OK) {
+    int64_t t0 = L->io_ns >= 0 ? mono_ns() : 0;
+    int rc = L->b->ops->write(L->b, tau);
+    if (L->io_ns >= 0)
+        L->io_ns += mono_ns() - t0;
+    if (rc != FR_OK) {
         trip(L, FR_TRIP_BACKEND);
         L->out_unknown = L->b->ops->safe_off(L->b) != FR_OK;
         tau = 0.0;
@@ -438,10 +455,16 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 
     /* 5. controller, or the swing-up law */
     double y = NAN, tau_cmd = 0.0;
+    int64_t solve_ns = 0; /* a solving kind's report (fr_ctrl_solve) */
+    uint32_t solve_iters = 0;
     if (engaged && L->mode == FR_MODE_CONTROL) {
         fr_ctrl_in in = {{q_c[0], q_c[1]}, {dq[0], dq[1]}, r.qd1, r.dqd1,
                          r.ddqd1, (double)periods * L->p.period_s};
         tau_cmd = fr_ctrl_step(&L->p.model, &L->p.ctrl, &L->cs, &in, &y);
+        solve_ns = L->cs.solve.ns;
+        solve_iters = L->cs.solve.iters;
+        if (L->cs.solve.fell_back)
+            L->events |= FR_RECF_FALLBACK;
     } else if (engaged) {
         int letdown = L->mode == FR_MODE_LETDOWN;
         double v;
@@ -506,6 +529,9 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     rec->flags = (clamped ? FR_RECF_CLAMPED : 0u) | L->events |
                  (L->out_unknown ? (uint32_t)FR_RECF_OUTPUT_UNKNOWN : 0u);
     rec->overruns = (uint32_t)L->n_overruns;
+    rec->solve_ns = solve_ns;
+    rec->solve_iters = solve_iters;
+    rec->solve_fallbacks = (uint32_t)L->cs.solve.fallbacks;
 }
 
 static void hist_add(uint64_t *hist, int64_t ns)
@@ -543,6 +569,14 @@ void fr_loop_emit(fr_loop *L, fr_record *rec)
     FR_PUB_STORE(st->comp_sum_ns, st->comp_sum_ns + (double)comp);
     hist_add(st->lat_hist, lat);
     hist_add(st->comp_hist, comp);
+    fr_timing_add(st->lat_log, st->worst_lat, rec->tick, lat);
+    fr_timing_add(st->comp_log, st->worst_comp, rec->tick, comp);
+    if (L->io_ns >= 0) {
+        FR_PUB_STORE(st->io_count, st->io_count + 1);
+        if (L->io_ns > st->io_max_ns)
+            FR_PUB_STORE(st->io_max_ns, L->io_ns);
+        fr_timing_add(st->io_log, st->worst_io, rec->tick, L->io_ns);
+    }
     fr_pub_store_words(&L->last, rec, sizeof *rec);
     atomic_fetch_add_explicit(&L->seq, 1, memory_order_release); /* even */
     atomic_store_explicit(&L->state_pub, L->state, memory_order_release);

@@ -29,6 +29,7 @@ __all__ = [
     "FLAGS",
     "STATES",
     "units",
+    "record_bytes",
     "flag_text",
     "state_text",
     "doc_table",
@@ -80,6 +81,12 @@ FLAGS: Tuple[RecFlag, ...] = (
         512,
         "the write and the safe-off both failed: what the output holds is unknown (tau is NaN)",
     ),
+    RecFlag(
+        "FALLBACK",
+        1024,
+        "the controller's solve ran out of its iteration budget: its fall-back law ran "
+        "(the MPC: the LQR law)",
+    ),
 )
 
 
@@ -117,7 +124,28 @@ FIELDS: Tuple[RecField, ...] = (
     RecField("trip_cause", "u4", "code: FR_TRIP_*, 0 none", "the latched trip cause (FR_TRIP_*)"),
     RecField("flags", "u4", flag_text(), "the tick's events and modes (FR_RECF_*)"),
     RecField("overruns", "u4", "periods", "skipped periods, cumulative"),
+    RecField(
+        "solve_ns", "i8", "ns", "the controller's solve time this tick (the MPC's QP), 0 otherwise"
+    ),
+    RecField("solve_iters", "u4", "iterations", "the iterations of that solve, 0 otherwise"),
+    RecField(
+        "solve_fallbacks",
+        "u4",
+        "ticks",
+        "ticks whose solve fell back (FR_RECF_FALLBACK), cumulative since the loop was made",
+    ),
 )
+
+
+def record_bytes() -> int:
+    """sizeof(fr_record) as C lays the fields out: each aligned to its own
+    size (all are 4 or 8 bytes), the whole to the largest."""
+    off, most = 0, 1
+    for f in FIELDS:
+        size = int(f.dtype[1:])
+        off = -(-off // size) * size + size
+        most = max(most, size)
+    return -(-off // most) * most
 
 
 def units() -> Dict[str, str]:

@@ -7,7 +7,7 @@ from typing import Any, Dict, Optional
 import click
 
 from furuta_rt import outfiles
-from furuta_rt.cli import logstudy
+from furuta_rt.cli import logstudy, logtiming
 from furuta_rt.cli.common import (
     client_call,
     force_option,
@@ -37,6 +37,8 @@ def log_ls(config_path: Optional[str]) -> None:
     """List the runs in the log directory."""
     d = log_dir_of(config_path)
     try:
+        # block by block (engine/logs.summary_row): furuta_rt.data holds a run
+        # whole, and a day-long log must list in little memory
         runs = logs.list_runs(d)
     except logs.LogError as e:
         raise click.ClickException(str(e)) from None
@@ -221,5 +223,5 @@ def log_dump(
         click.echo(buf.getvalue(), nl=False)
 
 
-for _cmd in (logstudy.log_summary, logstudy.log_plot, logstudy.log_compare):
+for _cmd in (logstudy.log_summary, logstudy.log_plot, logstudy.log_compare, logtiming.log_timing):
     log.add_command(_cmd)

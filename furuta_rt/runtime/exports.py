@@ -28,7 +28,7 @@ from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Union
 import numpy as np
 
 from furuta_rt import recschema
-from furuta_rt.core import STATE_NAMES, Ring, lib, trip_name
+from furuta_rt.core import STATE_NAMES, lib, trip_name
 from furuta_rt.engine import metrics
 from furuta_rt.engine.logs import json_default
 from furuta_rt.runtime import client
@@ -241,7 +241,19 @@ MCAP_GROUPS: List[tuple] = [
 ]
 
 
-def _schema(title: str, fields: Sequence[str], values: Mapping[str, np.ndarray]) -> bytes:
+#: the /events channel's schema (the MCAP file's and the live stream's)
+EVENT_SCHEMA = json.dumps(
+    {
+        "title": "furuta_rt.Event",
+        "type": "object",
+        "properties": {"event": {"type": "string"}, "wall_time": {"type": "string"}},
+    }
+).encode()
+
+
+def mcap_schema(title: str, fields: Sequence[str], values: Mapping[str, np.ndarray]) -> bytes:
+    """One channel's JSON schema: each field's type from its column, its unit
+    (:data:`UNITS`) in its description (the MCAP file's and the live stream's)."""
     props = {}
     for name in fields:
         unit = UNITS.get(name, "")
@@ -255,12 +267,28 @@ def _schema(title: str, fields: Sequence[str], values: Mapping[str, np.ndarray])
     return json.dumps({"title": title, "type": "object", "properties": props}).encode()
 
 
+def mcap_metadata(fields: Sequence[str]) -> Dict[str, str]:
+    """One channel's metadata: its fields' units as JSON."""
+    return {"units": json.dumps({n: UNITS.get(n, "") for n in fields})}
+
+
 def _start_ns(meta: Meta) -> int:
     st = (meta.get("header") or {}).get("start_time")
     try:
         return int(_dt.datetime.fromisoformat(st).timestamp() * 1e9) if st else 0
     except ValueError:
         return 0
+
+
+def mcap_values(recs: np.ndarray, period: float) -> Dict[str, np.ndarray]:
+    """Every field of :data:`MCAP_GROUPS`, by name (the MCAP file's and the
+    live Foxglove stream's, furuta_rt.runtime.foxglove_live)."""
+    vals: Dict[str, np.ndarray] = dict(columns(recs, period))
+    vals["e1"], vals["e2"] = metrics.errors(recs)  # true positions in simulation
+    vals["clamped"] = (recs["flags"] & lib.FR_RECF_CLAMPED).astype(np.int64)
+    vals["wake_latency_us"] = recs["wake_latency_ns"] / 1e3
+    vals["compute_us"] = recs["compute_ns"] / 1e3
+    return vals
 
 
 def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
@@ -271,13 +299,7 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
     from mcap.writer import CompressionType, Writer
 
     period = period_of(meta)
-    cols = columns(recs, period)
-    vals: Dict[str, np.ndarray] = dict(cols)
-
-    vals["e1"], vals["e2"] = metrics.errors(recs)  # true positions in simulation
-    vals["clamped"] = (recs["flags"] & lib.FR_RECF_CLAMPED).astype(np.int64)
-    vals["wake_latency_us"] = recs["wake_latency_ns"] / 1e3
-    vals["compute_us"] = recs["compute_ns"] / 1e3
+    vals = mcap_values(recs, period)
     t0 = _start_ns(meta)
     t_ns = np.round(recs["tick"].astype(np.float64) * period * 1e9)
     times = (t0 + t_ns).astype(np.int64).tolist()
@@ -286,26 +308,14 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
         w.start(profile="", library="furuta-rt")
         chans = []
         for topic, title, fields in MCAP_GROUPS:
-            sid = w.register_schema(title, "jsonschema", _schema(title, fields, vals))
-            cid = w.register_channel(
-                topic, "json", sid, {"units": json.dumps({n: UNITS.get(n, "") for n in fields})}
-            )
+            sid = w.register_schema(title, "jsonschema", mcap_schema(title, fields, vals))
+            cid = w.register_channel(topic, "json", sid, mcap_metadata(fields))
             chans.append((cid, [(n, vals[n].tolist()) for n in fields]))
         for cid, fields in chans:
             for i, t in enumerate(times):
                 msg = {n: _json_safe(v[i]) for n, v in fields}
                 w.add_message(cid, t, json.dumps(msg).encode(), t, sequence=i)
-        ev_schema = w.register_schema(
-            "furuta_rt.Event",
-            "jsonschema",
-            json.dumps(
-                {
-                    "title": "furuta_rt.Event",
-                    "type": "object",
-                    "properties": {"event": {"type": "string"}, "wall_time": {"type": "string"}},
-                }
-            ).encode(),
-        )
+        ev_schema = w.register_schema("furuta_rt.Event", "jsonschema", EVENT_SCHEMA)
         ev_chan = w.register_channel("/events", "json", ev_schema)
         for i, ev in enumerate(meta.get("events") or []):
             try:
@@ -346,10 +356,7 @@ def follow(
     import time
 
     name = client.status(dict(cfg))["ring"]
-    try:
-        ring = Ring.open(name, consumer=False)
-    except FileNotFoundError:
-        raise client.ClientError(f"the daemon's log ring {name} is gone: did it stop?") from None
+    ring = client.observe_ring(dict(cfg), name)  # the daemon's, as live_records checks
     period = float(cfg["loop"]["period_s"])
     meta = {"source": f"live ring {name}", "config": cfg}
     if fmt == "csv":
