@@ -35,6 +35,7 @@
 #include <time.h>
 
 #include "backend.h"
+#include "batch.h"
 #include "loop_internal.h"
 #include "plant_internal.h"
 

@@ -7,7 +7,7 @@
 #include <math.h>
 #include <time.h>
 
-#include "furuta.h"
+#include "bench.h"
 
 static double now_ns(void)
 {

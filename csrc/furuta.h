@@ -311,17 +311,12 @@ double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
  * let_down_damping (dq2 cos q2)^2 <= 0: it still removes energy where the
  * energy term has little left).  Angles: q2 from upright, any winding.
  * The E of the energy term is an estimate (fr_swingup_state, docs/swing-up.md):
- * the energy balance of the model integrated over the measured steps of q2
- * (dE = dq2 (-theta3 cos q2 ddq1 - theta7 dq2
- * - theta9 tanh(beta dq2)), ddq1 what the model makes of the torque), set
- * at each closest approach to upright (found from the positions, past a
- * hysteresis) to the model's energy there: theta5 (cos q2 - 1) at a turning
- * point, 1/2 theta4 dq2^2 + theta5 (cos q2 - 1) over the top; and E itself
- * while |q2| <= energy_top_q2_rad (0: never); less a learnt bias (what the
- * estimate missed at the last approaches near the top), taken off as the
- * swing goes.  Neither needs the velocity estimate to be right at speed,
- * and a turning point's height is zero exactly when the swing reaches the
- * top, whatever theta4 and theta5 are. */
+ * the model's energy balance over the measured steps of q2 (dE = dq2
+ * (-theta3 cos q2 ddq1 - theta7 dq2 - theta9 tanh(beta dq2))), set at each
+ * closest approach to upright (from the positions) to the model's energy
+ * there, E itself while |q2| <= energy_top_q2_rad (0: never), less a learnt
+ * bias.  It needs no velocity estimate right at speed, and a turning point's
+ * height is zero exactly at the top whatever theta4 and theta5 are. */
 #define FR_SU_OFF 0          /* arming starts the controller (catch window) */
 #define FR_SU_START 1        /* arming starts the swing-up */
 #define FR_SU_PUMP 0         /* fr_swingup_step: swing up (E -> 0) */
@@ -356,14 +351,12 @@ typedef struct {
 
 typedef struct {
     double e_hold;               /* the energy estimate the law pumps with (J) */
-    double q2_prev;              /* the previous tick's q2 (rad, wrapped) */
-    double c_prev;               /* and its cosine */
-    double a1_prev;              /* the arm acceleration the model gives the
-                                    previous tick's torque (rad/s^2) */
+    double q2_prev, c_prev;      /* the previous tick's q2 (rad, wrapped), its cos */
+    double a1_prev;              /* the model's arm acceleration of its torque, rad/s^2 */
     double d_min;                /* the closest |q2| to upright of this approach */
     double e_at_min;             /* e_hold at that tick (J) */
-    double e_min;                /* the model's energy there: its height at a
-                                    turning point, its kinetic energy over the top */
+    double e_min;                /* the model's energy there (J): the height at a
+                                    turning point, 1/2 theta4 dq2^2 + height over the top */
     int sgn_min;                 /* the side q2 approached from */
     double e_bias;               /* what the estimate over-counts, learnt (J) */
     double path;                 /* |q2| travelled since the last approach (rad) */
@@ -796,81 +789,6 @@ void fr_rt_request_stop(fr_loop *L);
 int fr_rt_alive(const fr_loop *L);
 /* why the thread ended on its own (FR_*), 0 if it did not.          any */
 int fr_rt_error(const fr_loop *L);
-
-/* ---- batches of free-run experiments (batch.c), for sweeps ------------------
- * Each experiment: the loop (loop params, safety limits) over the simulated
- * plant, engaged at its first tick, n_ticks free-run ticks, as `furuta-rt
- * run --free-run` runs it; out of it only the paper's indexes over the
- * engaged ticks in window_s (true positions, applied torque; NaN when
- * fewer than two samples fall in the window) and how it ended.  Up to `lanes` (1 ..
- * FR_BATCH_MAX_LANES) experiments run side by side; every number is the
- * same as one at a time.  A bad experiment gets its FR_* code in status and
- * the others run.                                                    setup */
-#define FR_BATCH_MAX_LANES 8
-typedef struct {
-    fr_loop_params loop;
-    fr_safety_params safety;
-    fr_plant_params plant;
-    uint64_t n_ticks;
-    double window_s[2];          /* [t1, t2] of the indexes, s */
-    /* swing-up (loop.su.start == FR_SU_START), as engine/swingup.free_run
-     * drives it: chunks of FR_BATCH_SU_CHUNK ticks until the catch (at most
-     * su_give_up_ticks, then disarmed), n_ticks from the catch tick, then
-     * with su.let_down the let-down (at most su_let_down_ticks).  A push:
-     * push_tau_nm on the pendulum for push_ticks ticks from push_tick ticks
-     * after the first catch (push_ticks 0: none).                         */
-    uint64_t su_give_up_ticks;
-    uint64_t su_let_down_ticks;
-    uint64_t push_tick, push_ticks;
-    double push_tau_nm;
-} fr_batch_exp;
-#define FR_BATCH_SU_CHUNK 500
-
-typedef struct {
-    int status;                  /* FR_OK, or why the experiment did not run */
-    uint32_t state;              /* FR_STATE_* after the last tick */
-    uint32_t trip_cause;         /* FR_TRIP_*, 0 if it did not trip */
-    uint32_t _pad;
-    uint64_t ticks;
-    uint64_t n_window;           /* samples in the window */
-    uint64_t trip_tick;          /* the tick that tripped, UINT64_MAX if none */
-    double trip_t_s;             /* its trajectory time, NaN if none */
-    double mav_e, rms_e, rms_tau, iae, ise;   /* rad, rad, N*m, rad*s, rad^2*s */
-    double iae_fit_m, iae_fit_b, ise_fit_m, ise_fit_b;
-    double peak_tau_nm;          /* max |applied torque| over the run */
-    double peak_tau_window_nm;   /* and over the window */
-    /* swing-up runs only (zeros and NaN otherwise): as engine/swingup.summary */
-    uint32_t su_run;             /* 1: a swing-up run */
-    uint32_t caught;             /* 1: caught at least once */
-    uint32_t catches, falls;
-    uint32_t let_down_rested;    /* 1: the let-down came to rest */
-    uint32_t completed;          /* 1: engaged up to duration after the catch */
-    double time_to_catch_s;      /* first swing-up tick to the first catch */
-    double su_q1_max_rad;        /* max |q1| measured over the swing-up ticks */
-    double su_tau_max_nm;        /* max |tau| over the swing-up ticks */
-    double push_fell_t_s;        /* trajectory t of the first fall from the push on */
-    double recatch_s;            /* from that fall to the next catch, s */
-} fr_batch_result;
-
-int fr_batch_run(const fr_batch_exp *exps, size_t n, int lanes,
-                 fr_batch_result *out, double *wall_s);
-/* m plants advanced by T with their torques held, side by side (the same
- * numbers as fr_plant_step on each).                                  RT */
-void fr_plant_step_lanes(fr_plant *const *plants, const double *tau, int m,
-                         double T);
-
-/* ---- benchmarks (bench.c), for tools/bench_core.py ---------------------------
- * ns per call of n calls in a tight C loop.                         setup */
-double fr_bench_ctrl(const fr_params *p, const fr_ctrl_params *c,
-                     const fr_ctrl_in *in, uint64_t n, double *sink);
-double fr_bench_plant(fr_plant *pl, double tau, double T, uint64_t n);
-/* ns per velocity estimate (both joints, with fr_vel_model_input as the
- * tick calls it) of n estimates on a moving, quantised position.    setup */
-double fr_bench_vel(const fr_vel_params *p, const fr_params *model, double T,
-                    uint64_t n, double *sink);
-double fr_bench_swingup(const fr_params *p, const fr_swingup_params *s,
-                        const double q[2], const double dq[2], uint64_t n,
-                        double *sink);
 
 /* FR_CDEF_END */
 

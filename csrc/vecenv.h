@@ -16,7 +16,7 @@
 #ifndef FURUTA_VECENV_H
 #define FURUTA_VECENV_H
 
-#include "furuta.h"
+#include "batch.h" /* fr_plant_step_lanes */
 
 /* FR_CDEF_BEGIN */
 

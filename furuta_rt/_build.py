@@ -28,11 +28,13 @@ def read_cdef(header: Path = CSRC / "furuta.h") -> str:
 SOURCES = sorted(p.name for p in CSRC.glob("*.c"))
 
 ffibuilder = FFI()
-# vecenv.h: the vectorised environments' contract (furuta_rt.envs), its own header
-ffibuilder.cdef(read_cdef() + read_cdef(CSRC / "vecenv.h"))
+# the modules with their own contract header: batch.h (sweeps), bench.h
+# (tools/bench_core.py), vecenv.h (the vectorised environments, furuta_rt.envs)
+HEADERS = ("batch.h", "bench.h", "vecenv.h")
+ffibuilder.cdef(read_cdef() + "".join(read_cdef(CSRC / h) for h in HEADERS))
 ffibuilder.set_source(
     "furuta_rt._core",
-    '#include "furuta.h"\n#include "vecenv.h"\n',
+    '#include "furuta.h"\n' + "".join(f'#include "{h}"\n' for h in HEADERS),
     sources=[os.path.join(_REL, name) for name in SOURCES],
     include_dirs=[_REL],
     # hidden: the C core's functions are called only from within this module

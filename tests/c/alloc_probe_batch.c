@@ -9,7 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-#include "furuta.h"
+#include "batch.h"
 
 static void (*shim_arm)(int);
 static unsigned long (*shim_count)(void);
