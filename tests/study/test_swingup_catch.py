@@ -3,9 +3,9 @@ a push, through the C batch (csrc/batch.c), on the model's plant and on a
 corner of the +-15 % box; and a seeded few-corner subset of the swing-up
 map of docs/swing-up.md (tools/swingup_box.py) held to its targets.
 
-Every upright kind of the controller registry is tried, so a controller
-added there (the LQR of issue 23) is caught into, pushed and re-caught here
-without a new test: it needs a `configs/paper/<kind>-fast.yaml`, or runs
+Every upright kind of the controller registry is tried (fl, pid, ot and
+issue 23's lqr and mpc today), so a controller unit added there is caught
+into, pushed and re-caught here without a new test: it needs a `configs/paper/<kind>-fast.yaml`, or runs
 from fl-fast's with `controller.kind` set."""
 
 from __future__ import annotations
