@@ -27,10 +27,11 @@ def read_cdef(header: Path = CSRC / "furuta.h") -> str:
 
 
 SOURCES = sorted(p.name for p in CSRC.glob("*.c"))
-#: the public headers, the core's first (the others declare against it):
-#: the two hardware backends (the Sensoray 626, the serial link), the
-#: vectorised environments (furuta_rt.envs)
-HEADERS = ("furuta.h", "backend_s626.h", "backend_link.h", "vecenv.h")
+#: the public headers, the core's first (the others declare against it): the
+#: two hardware backends (the Sensoray 626, the serial link), the modules with
+#: their own contract: batch.h (sweeps), bench.h (tools/bench_core.py) and
+#: vecenv.h (the vectorised environments, furuta_rt.envs; after batch.h)
+HEADERS = ("furuta.h", "backend_s626.h", "backend_link.h", "batch.h", "bench.h", "vecenv.h")
 
 ffibuilder = FFI()
 ffibuilder.cdef("".join(read_cdef(CSRC / h) for h in HEADERS))

@@ -140,6 +140,15 @@ SCHEMA: Schema = {
             "dq1_rad_s": F("float", 0.0, "arm speed at t = 0, rad/s", ge=-1000, le=1000),
             "dq2_rad_s": F("float", 0.0, "pendulum speed at t = 0, rad/s", ge=-1000, le=1000),
         },
+        # a push on the simulated pendulum after the first catch (arming.mode: swing_up;
+        # docs/swing-up.md): how the fall-back re-catch is tried
+        "push": {
+            "after_catch_s": F("float", 1.0, "the push starts this long after the first "
+                               "catch, s", ge=0, le=86400),
+            "tau_nm": F("float", 0.0, "torque on the pendulum while it lasts, N·m", ge=-10,
+                        le=10),
+            "duration_s": F("float", 0.0, "how long it lasts (0 = no push), s", ge=0, le=10),
+        },
     },
     "loop": {
         "period_s": F("float", 0.001, "control period T, s", ge=1e-4, le=0.1),
@@ -198,8 +207,9 @@ SCHEMA: Schema = {
     # swing-up by energy control (docs/swing-up.md); used by arming.mode: swing_up,
     # safety.on_q2_limit: swing_up and swing_up.let_down
     "swing_up": {
-        "k_energy": F("float", 300.0, "k_E: commanded arm acceleration per joule of energy "
-                      "error, (rad/s²)/J", gt=0, le=1e5),
+        "k_energy": F("float", None, "k_E: commanded arm acceleration per joule of energy "
+                      "error (null: accel_max_rad_s2 / (0.015 · 2 theta5), from the model), "
+                      "(rad/s²)/J", gt=0, le=1e5, nullable=True),
         "accel_max_rad_s2": F("float", 15.0, "saturation of the energy term, rad/s²", gt=0, le=1000),
         "kp_arm": F("float", 10.0, "arm centring, 1/s²", ge=0, le=1e4),
         "kd_arm": F("float", 3.0, "arm damping, 1/s", ge=0, le=1e3),
@@ -208,13 +218,15 @@ SCHEMA: Schema = {
         "kick_speed_rad_s": F("float", 0.3, "a pendulum slower than this ...", ge=0, le=100),
         "kick_energy_j": F("float", 0.02, "... with less energy than hanging + this is kicked "
                            "(full arm acceleration) to start, J", ge=0, le=10),
-        "energy_top_q2_rad": F("float", 0.5, "the energy term uses E itself within this |q2| "
-                               "and the height of the last turning point below it, rad", ge=0, le=3.2),
+        "energy_top_q2_rad": F("float", 0.0, "the energy term uses the model's E itself within "
+                               "this |q2| (0: never; the estimate of docs/swing-up.md "
+                               "elsewhere), rad", ge=0, le=3.2),
         "target_energy_j": F("float", 0.0025, "the swing-up pumps E towards this (a little above "
                              "upright at rest, so the pendulum arrives with a little speed), J",
                              ge=0, le=10),
-        "catch_q2_rad": F("float", 0.25, "caught: |q2| within this ..., rad", gt=0, le=3.2),
-        "catch_energy_j": F("float", 0.015, "... and |E| (0 upright at rest) within this, J", gt=0, le=10),
+        "catch_q2_rad": F("float", None, "caught: |q2| within this (null: 0.6 × the fall-back "
+                          "bound, at most 0.35) ..., rad", gt=0, le=3.2, nullable=True),
+        "catch_energy_j": F("float", 0.03, "... and |E| (0 upright at rest) within this, J", gt=0, le=10),
         "catch_ramp_s": F("float", 2.0, "at the catch the reference is blended in from the "
                           "arm's position over this (0 = a step), s", ge=0, le=3600),
         "fall_back_q2_rad": F("float", None, "with safety.on_q2_limit: swing_up, |q2| beyond "

@@ -12,6 +12,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from furuta_rt import outfiles
+from furuta_rt.study import swingup_batch
 from furuta_rt.study.sweep import Spec, describe, input_columns, summary_keys
 
 Row = Dict[str, Any]
@@ -132,6 +133,7 @@ def write_summary(
                 f"RMS{{tau}} = {best['rms_tau']:.6g} N·m.",
                 "",
             ]
+    lines += swingup_batch.summary_lines(ran, input_columns(spec))
     if tripped:
         causes: Dict[str, int] = {}
         for r in tripped:
@@ -296,6 +298,8 @@ def write_all(
     (the command prints it), never an error."""
     out.mkdir(parents=True, exist_ok=True)
     cols = columns(spec)
+    if swingup_batch.has_swing_up(rows):
+        cols = cols[:-1] + list(swingup_batch.COLUMNS) + cols[-1:]
     # written in a private directory, then renamed in: a link planted at a
     # name in out is replaced, never followed (furuta_rt/outfiles.py)
     with outfiles.staging_dir(out) as tmp:
