@@ -230,7 +230,8 @@ def _identify(
     "--pulse-fraction",
     type=float,
     default=None,
-    help="The torque pulse as a fraction of backend.s626.tau_max_nm "
+    help="The torque pulse as a fraction of the backend's torque limit "
+    "(backend.s626.tau_max_nm; the link: the board's clamp) "
     "(default: calibrate.pulse_fraction of the config).",
 )
 @force_option
@@ -241,7 +242,7 @@ def calibrate(
     pulse_fraction: Optional[float],
     force: bool,
 ) -> None:
-    """Calibrate the s626 rig: its signs and counts per revolution.
+    """Calibrate the rig (s626 or link): its signs and counts per revolution.
 
     A guided procedure: encoder signs and counts per
     revolution (you turn each joint, prompted), the torque sign (a short
@@ -249,15 +250,12 @@ def calibrate(
     torque on; prints (and with --out writes) the values as a config snippet."""
     cfg = load(config_path, sets, full=False)
     out = output_path(out_path, force, "--out")  # before the first torque
-    kind = backends.of(cfg)
-    if kind.calibrate is None:
-        with_cal = [k.name for k in backends.registry().values() if k.calibrate is not None]
-        raise click.UsageError(
-            f"hw calibrate: backend.kind {kind.name} has no wiring to find "
-            f"(one of: {', '.join(with_cal)})"
-        )
     try:
-        result = kind.calibrate(
+        cal.port_of(cfg)
+    except cal.CalibrationError as e:
+        raise click.UsageError(f"hw calibrate: {e}") from None
+    try:
+        result = cal.run(
             cfg,
             prompt=lambda m: click.echo(m),
             wait=lambda step, m: click.prompt(m, default="", show_default=False),

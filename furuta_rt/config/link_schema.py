@@ -51,6 +51,10 @@ LINK: Dict[str, Any] = {
                        choices=("wall", "ticks")),
         "counts_per_rev": F("int", 4096, "the emulated encoders' counts per revolution",
                             ge=1, le=1 << 24),
+        "encoder_counts_per_rev": F("int", None, "the emulated encoders' true counts per "
+                                    "revolution, whatever the device reports (a firmware built "
+                                    "for another encoder; null = counts_per_rev)", ge=1,
+                                    le=1 << 24, nullable=True),
         "output_max_nm": F("float", 2.0, "the emulated device's output clamp, N·m",
                            gt=0, le=3.2),
         "arm_limit_rad": F("float", 3.0, "the emulated device's own arm limit (0 = off), rad",

@@ -333,7 +333,8 @@ SCHEMA: Schema = {
     },
     # `furuta-rt hw calibrate`: the torque pulse that finds the torque sign
     "calibrate": {
-        "pulse_fraction": F("float", 0.2, "the pulse as a fraction of backend.s626.tau_max_nm",
+        "pulse_fraction": F("float", 0.2, "the pulse as a fraction of the backend's torque "
+                            "limit (backend.s626.tau_max_nm; the link: the board's clamp)",
                             gt=0, le=0.5),
         "pulse_s": F("float", 0.1, "how long the pulse lasts, s", gt=0, le=1),
         "observe_s": F("float", 0.2, "how long the arm's answer is watched after it, s",

@@ -20,10 +20,13 @@ from __future__ import annotations
 import importlib
 import pkgutil
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, List, Optional
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional
 
 from furuta_rt.config.findings import Finding
 from furuta_rt.core import Backend
+
+if TYPE_CHECKING:
+    from furuta_rt.hw.calibrate import Port
 
 Config = Dict[str, Any]
 
@@ -87,8 +90,10 @@ class BackendKind:
     probe: Optional[Callable[[Config, float, Callable[[str], None]], Dict[str, Any]]] = None
     #: the errors that keep `hw probe` from starting (rig values it can do without excepted)
     probe_errors: Callable[[Config], List[Finding]] = lambda cfg: []
-    #: `hw calibrate`: (config, prompt, wait, pulse_fraction) -> result; None if it has none
-    calibrate: Optional[Callable[..., Any]] = None
+    #: `hw calibrate`: how the guided procedure (hw/calibrate.py) reads its
+    #: encoders outside the loop, applies a short torque pulse and zeroes it,
+    #: and where the values go in the snippet; None if it has none
+    calibrate: Optional[Port] = None
 
 
 _REGISTRY: Dict[str, BackendKind] = {}

@@ -1,7 +1,11 @@
-"""The guided calibration of a Sensoray 626 rig (``furuta-rt hw calibrate``).
+"""The guided calibration of a rig (``furuta-rt hw calibrate``), on any
+backend whose unit declares a :class:`Port` (``BackendKind.calibrate``): the
+Sensoray 626 (:mod:`furuta_rt.hw.s626_cal`) and the serial link
+(:mod:`furuta_rt.hw.link_cal`).
 
 Steps, each announced through ``prompt`` and waited for through ``wait``
-(both injectable, so a test drives them on the simulated board):
+(both injectable, so a test drives them on the simulated board or the
+emulated device):
 
 1. rest: the pendulum hangs at rest, the arm still; both counters read.
 2. arm_turn: the user turns the arm one full revolution counter-clockwise
@@ -11,14 +15,19 @@ Steps, each announced through ``prompt`` and waited for through ``wait``
    facing the arm's end, Fig. 1: q2 grows clockwise).
 4. hanging: the pendulum hangs at rest again: its zero (q2 = pi there,
    ``pendulum_at_start: hanging``) and how far the rest moved.
-5. pulse: with the arm free, a torque pulse of calibrate.pulse_fraction x
-   backend.s626.tau_max_nm for calibrate.pulse_s; the arm's answer gives the
-   torque sign (and how far it moved against the config's model's
-   prediction: a rough check of the amplifier gain x Kt).  Zero torque is
-   written after the pulse, on every error and at the end.
+5. arm_back (only where the backend asks for it, :meth:`Rig.pulse_problem`:
+   a board whose own arm limit counts from where it booted): the arm back.
+6. pulse: with the arm free, a torque pulse of calibrate.pulse_fraction x
+   the backend's torque limit (:attr:`Rig.tau_max_nm`) for calibrate.pulse_s;
+   the arm's answer gives the torque sign (and how far it moved against the
+   config's model's prediction: a rough check of the amplifier gain x Kt).
+   Zero torque is written after the pulse, on every error and at the end,
+   and at once on every terminating signal (:mod:`furuta_rt.safestop`).
 
-The backend is opened with encoder signs and torque sign +1 (the measured
-signs are absolute), so nothing here needs the values it measures.
+A board that reports its counts per revolution (the link's handshake) must
+count what it reports: a hand turn that disagrees is refused.  The backend
+is opened with encoder signs and torque sign +1 (the measured signs are
+absolute), so nothing here needs the values it measures.
 """
 
 from __future__ import annotations
@@ -28,10 +37,10 @@ import copy
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional, Protocol
 
 from furuta_rt import safestop
-from furuta_rt.hw import backends, plant, s626, simboard
+from furuta_rt.hw import backends, plant
 from furuta_rt.hw.sim import SimBackend
 
 Config = Dict[str, Any]
@@ -64,6 +73,59 @@ class CalibrationError(Exception):
     """The procedure cannot go on; zero torque has been written."""
 
 
+class Rig(Protocol):
+    """A backend opened for calibration (signs +1), as its unit gives it."""
+
+    #: the pulse's 100 % (N·m) and its name in messages
+    tau_max_nm: float
+    tau_max_name: str
+    #: its time is simulated: the pulse does not sleep between periods
+    virtual: bool
+    #: [arm, pendulum] counts per revolution the board reports (None: it does not)
+    reported_counts: Optional[List[int]]
+    #: what "zero" is on this backend, for the first prompt
+    zero_message: str
+    #: what to check when an encoder does not count
+    encoder_hint: str
+
+    def counts(self) -> List[int]:
+        """Both encoders now, outside the loop, at zero torque."""
+
+    def drive(self, tau_nm: float) -> List[int]:
+        """One period of the pulse: apply tau_nm (0: zero), the counts."""
+
+    def clock(self) -> float:
+        """The rig's time, s (a simulation's own clock where it has one)."""
+
+    def zero(self) -> None:
+        """Zero torque; the rig may be driven again."""
+
+    def safe_off(self) -> None:
+        """Zero torque for good (also what a stop signal writes)."""
+
+    def pulse_problem(self, travel_rad: float) -> Optional[str]:
+        """Why a pulse moving the arm up to travel_rad cannot go now (what to
+        do about it), or None."""
+
+    def notes(self) -> List[str]:
+        """What the snippet should say of this backend, after the procedure."""
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class Port:
+    """What a backend unit declares for `hw calibrate`."""
+
+    #: the snippet goes under backend.<section>
+    section: str
+    #: the config with signs +1 and stand-ins for what calibration measures;
+    #: raises CalibrationError for what the procedure needs but is not set
+    provisional: Callable[[Config], Config]
+    #: open the backend (the provisional config) for calibration
+    open: Callable[[Config], Rig]
+
+
 @dataclass
 class Result:
     encoder_signs: List[int]
@@ -75,6 +137,8 @@ class Result:
     arm_response_rad: float = 0.0
     predicted_response_rad: float = math.nan
     notes: List[str] = field(default_factory=list)
+    #: the snippet goes under backend.<section> (Port.section)
+    section: str = "s626"
 
 
 def nominal_counts(measured: int) -> float:
@@ -85,21 +149,8 @@ def nominal_counts(measured: int) -> float:
     return float(best if abs(best - m) <= 0.02 * best else m)
 
 
-def provisional(cfg: Config) -> Config:
-    """cfg with signs +1 and placeholders for what calibration measures."""
-    out = copy.deepcopy(cfg)
-    s = out["backend"]["s626"]
-    s["encoder_signs"] = [1, 1]
-    s["torque_sign"] = 1
-    if s["counts_per_rev"] is None:
-        s["counts_per_rev"] = [1000.0, 1000.0]
-    s["pendulum_at_start"] = "hanging"
-    out["backend"]["simulated"]["start"] = "hanging"
-    return out
-
-
 def _turn(
-    be: Any,
+    rig: Rig,
     c0: List[int],
     joint: int,
     name: str,
@@ -113,8 +164,7 @@ def _turn(
         f"Turn the {name} by hand exactly one full revolution {direction} and back "
         f"to its mark, let it rest, then press Enter",
     )
-    be.read_positions()
-    c1, _ = be.counts()
+    c1 = rig.counts()
     d = int(c1[joint] - c0[joint])
     other = int(c1[1 - joint] - c0[1 - joint])
     prompt(
@@ -124,9 +174,39 @@ def _turn(
     if abs(d) < 16:
         raise CalibrationError(
             f"the {name} encoder counted {d:+d} for a full turn: check its "
-            f"cable and backend.s626.encoder_channels"
+            f"cable and {rig.encoder_hint}"
         )
     return d
+
+
+def port_of(cfg: Config) -> Port:
+    """The configured backend's calibration, or why it has none."""
+    port = backends.of(cfg).calibrate
+    if port is None:
+        with_cal = [k.name for k in backends.registry().values() if k.calibrate is not None]
+        raise CalibrationError(
+            f"backend.kind {cfg['backend']['kind']} has no wiring to find "
+            f"(one of: {', '.join(with_cal)})"
+        )
+    return port
+
+
+def taken_counts(name: str, measured: int, reported: Optional[int]) -> float:
+    """The counts per revolution a hand turn stands for: the board's own
+    figure when it reports one (refused when the turn disagrees with it by
+    more than a hand turn's 2 %), else the nearest common resolution."""
+    if reported is None:
+        return nominal_counts(measured)
+    m = abs(measured)
+    if abs(m - reported) <= 0.02 * reported:
+        return float(reported)
+    raise CalibrationError(
+        f"the {name} encoder counted {m} for one revolution, but the board reports "
+        f"{reported} counts per revolution (the host turns counts into angles with the "
+        f"board's figure: every {name} angle would be {m / reported:.3g} x the true one); "
+        "the firmware is built for another encoder or decoding, or the turn was not one "
+        "revolution: fix the board's counts (docs/firmware.md) or repeat the turn"
+    )
 
 
 def run(
@@ -137,83 +217,47 @@ def run(
     sleep: Callable[[float], None] = time.sleep,
 ) -> Result:
     """The whole procedure; always ends with zero torque."""
-    s = cfg["backend"]["s626"]
-    for key in ("amp_gain_a_per_v", "motor_kt_nm_per_a", "tau_max_nm"):
-        if s[key] is None:
-            raise CalibrationError(
-                f"backend.s626.{key} is not set: take it from the data sheet "
-                f"({s626.REQUIRED[key]}); the torque pulse needs it"
-            )
+    port = port_of(cfg)
     cc = cfg["calibrate"]
     frac = cc["pulse_fraction"] if pulse_fraction is None else pulse_fraction
-    if not 0 < frac <= 0.5:
-        raise CalibrationError(
-            f"pulse fraction {frac:g}: allowed 0 < fraction <= 0.5 of backend.s626.tau_max_nm"
-        )
-    pcfg = provisional(cfg)
-    virtual = backends.virtual_time_ok(pcfg)
+    pcfg = port.provisional(cfg)
     # every terminating signal: zero torque at once, then StopSignal (docs/safety.md)
     stack = contextlib.ExitStack()
     guard = stack.enter_context(safestop.torque_guard())
     try:
-        be = s626.open_backend(pcfg, reset_simulated=pcfg["backend"]["simulated"]["reset"])
+        rig = port.open(pcfg)
     except BaseException:
         stack.close()
         raise
-    guard.zero = be.safe_off
+    guard.zero = rig.safe_off
     try:
-        be.safe_off()
-        prompt("furuta-rt hw calibrate: zero torque written (DAC code 8191).")
-        wait("rest", "Let the pendulum hang at rest and keep the arm still, then press Enter")
-        be.read_positions()
-        c0, _ = be.counts()
-        d_arm = _turn(
-            be, c0, 0, "arm", "counter-clockwise (seen from above)", prompt, wait, "arm_turn"
-        )
-        be.read_positions()
-        c0, _ = be.counts()
-        d_pend = _turn(
-            be,
-            c0,
-            1,
-            "pendulum",
-            "clockwise (seen facing the arm's end)",
-            prompt,
-            wait,
-            "pendulum_turn",
-        )
-        signs = [1 if d_arm > 0 else -1, 1 if d_pend > 0 else -1]
-        cpr = [nominal_counts(d_arm), nominal_counts(d_pend)]
-        res = Result(
-            encoder_signs=signs, counts_per_rev=cpr, counts_measured=[d_arm, d_pend], torque_sign=1
-        )
-        for j, name in enumerate(("arm", "pendulum")):
-            if cpr[j] != abs(res.counts_measured[j]):
-                res.notes.append(
-                    f"{name}: {abs(res.counts_measured[j])} counts measured, taken as {cpr[j]:g}"
-                )
-        wait("hanging", "Let the pendulum hang at rest again (arm still), then press Enter")
-        be.read_positions()
-        c2, _ = be.counts()
-        off = signs[1] * 2 * math.pi * (c2[1] - c0[1]) / cpr[1]
-        res.hanging_offset_rad = math.remainder(off, 2 * math.pi)  # whole turns are no offset
-        if abs(res.hanging_offset_rad) > math.radians(5):
+        if not 0 < frac <= 0.5:
             raise CalibrationError(
-                f"the pendulum rests {math.degrees(res.hanging_offset_rad):+.1f} deg from where "
-                "it hung before: it was not at rest, or the encoder slips; repeat"
+                f"pulse fraction {frac:g}: allowed 0 < fraction <= 0.5 of {rig.tau_max_name}"
             )
-        prompt(
-            f"  pendulum at rest {math.degrees(res.hanging_offset_rad):+.2f} deg from where "
-            "it hung before the turn (its zero is where it hangs when the backend opens)"
-        )
-        tau = frac * s["tau_max_nm"]
+        rig.zero()
+        prompt(f"furuta-rt hw calibrate: {rig.zero_message}.")
+        res = _measure(rig, prompt, wait)
+        res.section = port.section
+        if cfg["backend"][port.section].get("counts_per_rev") not in (None, res.counts_per_rev):
+            res.notes.append(
+                f"the config said counts_per_rev "
+                f"{cfg['backend'][port.section]['counts_per_rev']}: replace it"
+            )
+        problem = rig.pulse_problem(cc["max_travel_rad"])
+        if problem is not None:
+            wait("arm_back", f"{problem}, then press Enter")
+            problem = rig.pulse_problem(cc["max_travel_rad"])
+            if problem is not None:
+                raise CalibrationError(problem)
+        tau = frac * rig.tau_max_nm
         wait(
             "pulse",
             f"The arm must be free to turn. Press Enter to apply {tau:.3g} N·m "
             f"for {cc['pulse_s']:g} s",
         )
         res.torque_sign, res.arm_response_rad, cut = _pulse(
-            be, pcfg, tau, cc, signs, cpr, virtual, sleep
+            rig, pcfg["loop"]["period_s"], tau, cc, res.encoder_signs, res.counts_per_rev, sleep
         )
         prompt(
             f"  the arm moved {math.degrees(res.arm_response_rad):+.2f} deg for a pulse of "
@@ -232,58 +276,90 @@ def run(
                 "for the pulse (amplifier gain x Kt against the model's inertia "
                 "and friction; identification absorbs a gain error into theta)"
             )
+        res.notes += rig.notes()
         return res
     finally:
-        be.safe_off()
-        stack.close()
+        try:
+            rig.safe_off()
+        finally:
+            rig.close()
+            stack.close()
 
 
-def _clock(pcfg: Config) -> Callable[[], float]:
-    """The rig's time: the simulated board's own clock (it may run on the
-    loop's reads, not the wall clock), else CLOCK_MONOTONIC."""
-    if pcfg["backend"]["s626"]["library"] == "simulated":
-        board = simboard.SimBoard(simboard.state_path_for(pcfg["backend"]["s626"]["device"]))
-        return lambda: board.state().sim_time_s
-    return time.monotonic
+def _measure(rig: Rig, prompt: Callable[[str], None], wait: Callable[[str, str], Any]) -> Result:
+    """Steps 1 to 4: the signs, the counts per revolution, the hanging zero."""
+    wait("rest", "Let the pendulum hang at rest and keep the arm still, then press Enter")
+    c0 = rig.counts()
+    d_arm = _turn(
+        rig, c0, 0, "arm", "counter-clockwise (seen from above)", prompt, wait, "arm_turn"
+    )
+    c0 = rig.counts()
+    d_pend = _turn(
+        rig, c0, 1, "pendulum", "clockwise (seen facing the arm's end)", prompt, wait,
+        "pendulum_turn",
+    )  # fmt: skip
+    signs = [1 if d_arm > 0 else -1, 1 if d_pend > 0 else -1]
+    rep = rig.reported_counts
+    cpr = [
+        taken_counts(name, d, rep[j] if rep else None)
+        for j, (name, d) in enumerate((("arm", d_arm), ("pendulum", d_pend)))
+    ]
+    res = Result(
+        encoder_signs=signs, counts_per_rev=cpr, counts_measured=[d_arm, d_pend], torque_sign=1
+    )
+    for j, name in enumerate(("arm", "pendulum")):
+        if cpr[j] != abs(res.counts_measured[j]):
+            res.notes.append(
+                f"{name}: {abs(res.counts_measured[j])} counts measured, taken as {cpr[j]:g}"
+                + (" (the board's own figure)" if rep else "")
+            )
+    wait("hanging", "Let the pendulum hang at rest again (arm still), then press Enter")
+    c2 = rig.counts()
+    off = signs[1] * 2 * math.pi * (c2[1] - c0[1]) / cpr[1]
+    res.hanging_offset_rad = math.remainder(off, 2 * math.pi)  # whole turns are no offset
+    if abs(res.hanging_offset_rad) > math.radians(5):
+        raise CalibrationError(
+            f"the pendulum rests {math.degrees(res.hanging_offset_rad):+.1f} deg from where "
+            "it hung before: it was not at rest, or the encoder slips; repeat"
+        )
+    prompt(
+        f"  pendulum at rest {math.degrees(res.hanging_offset_rad):+.2f} deg from where "
+        "it hung before the turn (its zero is where it hangs when the backend opens)"
+    )
+    return res
 
 
 def _pulse(
-    be: Any,
-    pcfg: Config,
+    rig: Rig,
+    T: float,
     tau: float,
     cc: Dict[str, Any],
     signs: List[int],
     cpr: List[float],
-    virtual: bool,
     sleep: Callable[[float], None],
 ) -> tuple:
     """A positive torque pulse of pulse_s, then observe_s at zero torque; the
     arm's move and its sign.  Cut to zero as soon as the arm moved
     max_travel_rad."""
-    T = pcfg["loop"]["period_s"]
-    clock = _clock(pcfg)
-    be.read_positions()
-    c0, _ = be.counts()
+    c0 = rig.counts()
     limit = cc["max_travel_rad"]
     moved = 0.0
     cut = False
     try:
-        t0 = clock()
+        t0 = rig.clock()
         while True:
-            el = clock() - t0
+            el = rig.clock() - t0
             if el >= cc["pulse_s"] + cc["observe_s"]:
                 break
-            be.write(tau if el < cc["pulse_s"] else 0.0)
-            be.read_positions()
-            c, _ = be.counts()
+            c = rig.drive(tau if el < cc["pulse_s"] else 0.0)
             moved = signs[0] * 2 * math.pi * (c[0] - c0[0]) / cpr[0]
             if abs(moved) > limit:
                 cut = True
                 break  # far enough: zero now
-            if not virtual:
+            if not rig.virtual:
                 sleep(T)
     finally:
-        be.safe_off()
+        rig.zero()
     if abs(moved) < 4 * 2 * math.pi / cpr[0]:
         raise CalibrationError(
             f"the arm moved {math.degrees(moved):+.2f} deg for the pulse: "
@@ -324,7 +400,7 @@ def snippet(res: Result) -> str:
     lines += [f"# {n}" for n in res.notes]
     lines += [
         "backend:",
-        "  s626:",
+        f"  {res.section}:",
         f"    encoder_signs: [{signs}]",
         f"    counts_per_rev: [{cpr}]   # measured {res.counts_measured[0]:+d}, "
         f"{res.counts_measured[1]:+d}",

@@ -83,6 +83,8 @@ def device_args(cfg: Config) -> List[str]:
         "--arm-limit", repr(float(em["arm_limit_rad"])),
         "--gain-factor", repr(float(em["amp_gain_factor"])),
     ]  # fmt: skip
+    if em["encoder_counts_per_rev"] is not None:
+        args += ["--encoder-counts", str(em["encoder_counts_per_rev"])]
     for key, flag in (
         ("motor_reversed", "--motor-reversed"),
         ("arm_encoder_reversed", "--arm-encoder-reversed"),
@@ -106,7 +108,10 @@ class EmulatedDevice:
         self.link = os.path.join(self.dir, "tty")
         self.status_path = os.path.join(self.dir, "status")
         self.stderr_path = os.path.join(self.dir, "device.log")
+        self.hand_path = os.path.join(self.dir, "hand")
+        self._hand_seq = 0
         cmd = [str(device_binary()), "--link", self.link, "--status", self.status_path]
+        cmd += ["--hand", self.hand_path]
         if own:  # it dies with this process, however this process ends
             cmd += ["--parent", str(os.getpid())]
         cmd += args
@@ -132,7 +137,8 @@ class EmulatedDevice:
             [("seq", "u4"), ("state", "u4"), ("latched", "u4"), ("enable", "u4"),
              ("output", "f4"), ("t_us", "u4"), ("last_cmd_us", "u4"), ("n_cmds", "u4"),
              ("n_watchdog", "u4"), ("n_arm_limit", "u4"), ("n_refused", "u4"),
-             ("watchdog_us", "u4"), ("unplugged", "u4"), ("fault_us", "u4"), ("x", "f8", 4)]
+             ("watchdog_us", "u4"), ("unplugged", "u4"), ("fault_us", "u4"),
+             ("hand_seq", "u4"), ("pad", "u4"), ("x", "f8", 4)]
         )  # fmt: skip
         for _ in range(1000):
             with open(self.status_path, "rb") as f:
@@ -148,6 +154,21 @@ class EmulatedDevice:
                 out["state_name"] = STATE_NAMES.get(int(out["state"]), "?")
                 return out
         raise LinkError("the emulated device's status stayed inconsistent")
+
+    def turn(self, dq1_rad: float, dq2_rad: float, timeout_s: float = 5.0) -> None:
+        """Turn the emulated joints by hand (as a user does for `hw
+        calibrate`): the plant's q1, q2 move by these; back once applied."""
+        self._hand_seq += 1
+        tmp = self.hand_path + ".new"
+        with open(tmp, "w") as f:
+            f.write(f"{self._hand_seq} {dq1_rad!r} {dq2_rad!r}\n")
+        os.replace(tmp, self.hand_path)
+        self.signal(signal.SIGUSR1)
+        end = time.monotonic() + timeout_s
+        while self.status()["hand_seq"] != self._hand_seq:
+            if not self.alive() or time.monotonic() > end:
+                raise LinkError("the emulated device did not take the turn by hand")
+            time.sleep(0.002)
 
     def alive(self) -> bool:
         return self.proc.poll() is None

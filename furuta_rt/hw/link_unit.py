@@ -1,7 +1,7 @@
 """The serial link as a backend unit (hw/backends.py): what the rest of the
 package may ask of it.  The link itself: :mod:`furuta_rt.hw.link` (params,
-the emulated device, the backend, the probe) and csrc/backend_link.c; the
-protocol: docs/link-protocol.md."""
+the emulated device, the backend, the probe) and csrc/backend_link.c; its
+calibration: :mod:`furuta_rt.hw.link_cal`; the protocol: docs/link-protocol.md."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import os
 from typing import Any, Dict, List, Optional
 
 from furuta_rt.config.findings import Finding
-from furuta_rt.hw import link
+from furuta_rt.hw import link, link_cal
 from furuta_rt.hw.backends import BackendKind
 
 Config = Dict[str, Any]
@@ -146,8 +146,6 @@ KIND = BackendKind(
     read_lag_ticks=_read_lag_ticks,
     probe=link.probe,
     probe_errors=_probe_errors,
-    # hw calibrate is the Sensoray 626's guided procedure: the board reports
-    # its counts per revolution at the handshake, and its signs are checked
-    # with hw probe and a small arm PD (docs/firmware.md, bring-up)
-    calibrate=None,
+    # hw calibrate's guided procedure, through the link (hw/link_cal.py)
+    calibrate=link_cal.PORT,
 )

@@ -1,7 +1,7 @@
 """The Sensoray 626 as a backend unit (hw/backends.py): what the rest of the
 package may ask of it.  The board itself: :mod:`furuta_rt.hw.s626` (rig
 values, the backend, the probe) and csrc/backend_s626.c; its calibration:
-:mod:`furuta_rt.hw.calibrate`."""
+:mod:`furuta_rt.hw.s626_cal` (the procedure: :mod:`furuta_rt.hw.calibrate`)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import os
 from typing import Any, Dict, List, Optional
 
 from furuta_rt.config.findings import Finding
-from furuta_rt.hw import calibrate, s626
+from furuta_rt.hw import s626, s626_cal
 from furuta_rt.hw.backends import BackendKind
 
 Config = Dict[str, Any]
@@ -92,5 +92,5 @@ KIND = BackendKind(
     read_lag_ticks=lambda cfg: 1 if cfg["backend"]["s626"]["io"] == "combined" else 0,
     probe=s626.probe,
     probe_errors=_probe_errors,
-    calibrate=calibrate.run,
+    calibrate=s626_cal.PORT,
 )

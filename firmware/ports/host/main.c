@@ -24,7 +24,14 @@
  *   noident           HELLO is never answered
  *   slowident:MS      HELLO is answered MS ms late
  * The device's state is published in --status FILE (struct fd_status, see
- * status.h) and every transition is logged on stderr. */
+ * status.h) and every transition is logged on stderr.
+ *
+ * A hand on the joints (--hand FILE): on SIGUSR1 the device reads "SEQ DQ1
+ * DQ2" from FILE and, when SEQ is new, turns the plant's joints by DQ1, DQ2
+ * rad (as a user turns them for `hw calibrate`); status hand_seq says done.
+ * --encoder-counts N: the encoders fitted count N per revolution, whatever
+ * --counts-per-rev (what the firmware reports) says (a firmware built for
+ * another encoder). */
 #ifndef _GNU_SOURCE
 #define _GNU_SOURCE
 #endif
@@ -82,10 +89,13 @@ typedef struct {
     double zero[2];            /* the angles where the counters read 0 */
     uint32_t fault_us;         /* when FAULT was entered */
     uint8_t fault_state;
+    double enc_cpr;            /* the encoders' true counts per revolution (0: reported) */
+    const char *hand_path;     /* --hand FILE */
+    uint32_t hand_seq;
 } host;
 
 static host H;
-static volatile sig_atomic_t stop_flag;
+static volatile sig_atomic_t stop_flag, hand_flag;
 
 static uint64_t mono_ns(void)
 {
@@ -129,6 +139,7 @@ static void publish(void)
         H.fault_us = now_us();
     H.fault_state = H.dev.state;
     s->fault_us = H.fault_us;
+    s->hand_seq = H.hand_seq;
     __atomic_thread_fence(__ATOMIC_RELEASE);
     s->seq++;
 }
@@ -149,6 +160,8 @@ static void read_counts(void *ctx, int32_t c[2])
 {
     (void)ctx;
     double cpr[2] = {(double)H.dev.cfg.counts_per_rev[0], (double)H.dev.cfg.counts_per_rev[1]};
+    if (H.enc_cpr > 0)
+        cpr[0] = cpr[1] = H.enc_cpr;
     /* q2 is 0 upright; the counter counts from where the device booted */
     for (int j = 0; j < 2; j++)
         c[j] = (int32_t)(H.enc_sign[j] *
@@ -319,6 +332,31 @@ static void on_signal(int sig)
     stop_flag = 1;
 }
 
+static void on_hand(int sig)
+{
+    (void)sig;
+    hand_flag = 1;
+}
+
+/* --hand: a turn of the joints by hand, applied once per new SEQ */
+static void take_hand(void)
+{
+    hand_flag = 0;
+    FILE *f = H.hand_path ? fopen(H.hand_path, "r") : NULL;
+    if (!f)
+        return;
+    unsigned seq;
+    double d1, d2;
+    if (fscanf(f, "%u %lf %lf", &seq, &d1, &d2) == 3 && seq != H.hand_seq && isfinite(d1) &&
+        isfinite(d2)) {
+        H.plant.x[0] += d1;
+        H.plant.x[1] += d2;
+        H.hand_seq = seq;
+        fprintf(stderr, "furuta-dev: turned by hand %+.4f, %+.4f rad (%u)\n", d1, d2, seq);
+    }
+    fclose(f);
+}
+
 static int open_pty(void)
 {
     int m = posix_openpt(O_RDWR | O_NOCTTY);
@@ -429,6 +467,10 @@ int main(int argc, char **argv)
             cfg.watchdog_us = (uint32_t)num(v);
         else if (OPT("--iwdg-ms"))
             H.iwdg_ms = (uint32_t)num(v);
+        else if (OPT("--encoder-counts"))
+            H.enc_cpr = num(v);
+        else if (OPT("--hand"))
+            H.hand_path = v;
         else if (OPT("--gain-factor"))
             H.gain = num(v);
         else if (OPT("--rt-priority")) {
@@ -483,6 +525,8 @@ int main(int argc, char **argv)
     sigaction(SIGTERM, &sa, NULL);
     sigaction(SIGINT, &sa, NULL);
     signal(SIGPIPE, SIG_IGN);
+    sa.sa_handler = on_hand;
+    sigaction(SIGUSR1, &sa, NULL);
     H.t0_ns = mono_ns();
     plant_ns = H.t0_ns;
     fd_port port = {NULL, read_counts, apply, port_send};
@@ -509,6 +553,8 @@ int main(int argc, char **argv)
         struct pollfd pf = {H.fd, POLLIN, 0};
         int r = poll(&pf, 1, (int)poll_ms);
         advance_to(mono_ns());
+        if (hand_flag)
+            take_hand();
         if (r > 0 && (pf.revents & POLLIN)) {
             ssize_t n = read(H.fd, buf, sizeof buf);
             for (ssize_t i = 0; i < n && !H.unplugged; i++) {

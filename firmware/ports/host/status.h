@@ -18,6 +18,8 @@ typedef struct {
     uint32_t watchdog_us;
     uint32_t unplugged;
     uint32_t fault_us;     /* device clock when FAULT was last entered */
+    uint32_t hand_seq;     /* the last --hand turn applied */
+    uint32_t pad;
     double x[4];           /* the plant's true state */
 } fd_status;               /* 64 + 32 bytes */
 
