@@ -26,7 +26,7 @@ from furuta_rt.config.findings import Finding
 from furuta_rt.core import Backend
 
 if TYPE_CHECKING:
-    from furuta_rt.hw.calibrate import Port
+    from furuta_rt.hw.calport import Port
 
 Config = Dict[str, Any]
 
@@ -90,7 +90,7 @@ class BackendKind:
     probe: Optional[Callable[[Config, float, Callable[[str], None]], Dict[str, Any]]] = None
     #: the errors that keep `hw probe` from starting (rig values it can do without excepted)
     probe_errors: Callable[[Config], List[Finding]] = lambda cfg: []
-    #: `hw calibrate`: how the guided procedure (hw/calibrate.py) reads its
+    #: `hw calibrate` (hw/calport.py): how the guided procedure (hw/calibrate.py) reads its
     #: encoders outside the loop, applies a short torque pulse and zeroes it,
     #: and where the values go in the snippet; None if it has none
     calibrate: Optional[Port] = None

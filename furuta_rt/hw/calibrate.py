@@ -1,7 +1,7 @@
 """The guided calibration of a rig (``furuta-rt hw calibrate``), on any
-backend whose unit declares a :class:`Port` (``BackendKind.calibrate``): the
-Sensoray 626 (:mod:`furuta_rt.hw.s626_cal`) and the serial link
-(:mod:`furuta_rt.hw.link_cal`).
+backend whose unit declares a :class:`~furuta_rt.hw.calport.Port`
+(``BackendKind.calibrate``): the Sensoray 626 (:mod:`furuta_rt.hw.s626_cal`)
+and the serial link (:mod:`furuta_rt.hw.link_cal`).
 
 Steps, each announced through ``prompt`` and waited for through ``wait``
 (both injectable, so a test drives them on the simulated board or the
@@ -37,10 +37,11 @@ import copy
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Optional, Protocol
+from typing import Any, Callable, Dict, List, Optional
 
 from furuta_rt import safestop
 from furuta_rt.hw import backends, plant
+from furuta_rt.hw.calport import CalibrationError, Port, Rig
 from furuta_rt.hw.sim import SimBackend
 
 Config = Dict[str, Any]
@@ -67,63 +68,6 @@ COMMON_COUNTS = (
     16384,
     20000,
 )
-
-
-class CalibrationError(Exception):
-    """The procedure cannot go on; zero torque has been written."""
-
-
-class Rig(Protocol):
-    """A backend opened for calibration (signs +1), as its unit gives it."""
-
-    #: the pulse's 100 % (N·m) and its name in messages
-    tau_max_nm: float
-    tau_max_name: str
-    #: its time is simulated: the pulse does not sleep between periods
-    virtual: bool
-    #: [arm, pendulum] counts per revolution the board reports (None: it does not)
-    reported_counts: Optional[List[int]]
-    #: what "zero" is on this backend, for the first prompt
-    zero_message: str
-    #: what to check when an encoder does not count
-    encoder_hint: str
-
-    def counts(self) -> List[int]:
-        """Both encoders now, outside the loop, at zero torque."""
-
-    def drive(self, tau_nm: float) -> List[int]:
-        """One period of the pulse: apply tau_nm (0: zero), the counts."""
-
-    def clock(self) -> float:
-        """The rig's time, s (a simulation's own clock where it has one)."""
-
-    def zero(self) -> None:
-        """Zero torque; the rig may be driven again."""
-
-    def safe_off(self) -> None:
-        """Zero torque for good (also what a stop signal writes)."""
-
-    def pulse_problem(self, travel_rad: float) -> Optional[str]:
-        """Why a pulse moving the arm up to travel_rad cannot go now (what to
-        do about it), or None."""
-
-    def notes(self) -> List[str]:
-        """What the snippet should say of this backend, after the procedure."""
-
-    def close(self) -> None: ...
-
-
-@dataclass(frozen=True)
-class Port:
-    """What a backend unit declares for `hw calibrate`."""
-
-    #: the snippet goes under backend.<section>
-    section: str
-    #: the config with signs +1 and stand-ins for what calibration measures;
-    #: raises CalibrationError for what the procedure needs but is not set
-    provisional: Callable[[Config], Config]
-    #: open the backend (the provisional config) for calibration
-    open: Callable[[Config], Rig]
 
 
 @dataclass

@@ -23,7 +23,7 @@ from typing import Any, Callable, Dict, List, Optional
 
 from furuta_rt.core import CoreError
 from furuta_rt.hw import link
-from furuta_rt.hw.calibrate import CalibrationError, Port
+from furuta_rt.hw.calport import CalibrationError, Port
 
 Config = Dict[str, Any]
 
@@ -63,6 +63,7 @@ class LinkRig:
         self.period_s = float(pcfg["loop"]["period_s"])
         self._ticks = 0
         self._sleep = sleep
+        self._off = False  # safe-off sent: no enable again, no more commands
         self._last = self.be.counts()
 
     def _io(self, what: str, fn: Callable[[], Any]) -> Any:
@@ -87,6 +88,8 @@ class LinkRig:
     def counts(self) -> List[int]:
         """A zero command (enable off) and its answer; asked again when the
         answer came too late to be this one's (a missed frame)."""
+        if self._off:
+            raise CalibrationError("the link is off (safe-off): nothing more is read")
         for _ in range(5):
             missed = self.be.stats()["missed"]
             self._write(0.0)
@@ -112,9 +115,11 @@ class LinkRig:
         return self._ticks * self.period_s if self.virtual else time.monotonic()
 
     def zero(self) -> None:
-        self.counts()
+        if not self._off:  # after safe-off the board is off for good already
+            self.counts()
 
     def safe_off(self) -> None:
+        self._off = True
         self.be.safe_off()
 
     def pulse_problem(self, travel_rad: float) -> Optional[str]:
@@ -123,6 +128,11 @@ class LinkRig:
         q1 = c[0] * 2 * math.pi / self.ident["counts_per_rev"][0]  # as the board sees it
         if lim <= 0 or abs(q1) + travel_rad < lim:
             return None
+        if travel_rad >= lim:
+            return (
+                f"calibrate.max_travel_rad {travel_rad:g} is not below the board's own arm "
+                f"limit ±{lim:g} rad: lower it"
+            )
         return (
             f"The arm is {q1:+.2f} rad from where the board started, and the board's own arm "
             f"limit is ±{lim:g} rad from there (the pulse may move it {travel_rad:g} rad): "

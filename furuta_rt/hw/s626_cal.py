@@ -10,7 +10,7 @@ import time
 from typing import Any, Callable, Dict, List, Optional
 
 from furuta_rt.hw import backends, s626, simboard
-from furuta_rt.hw.calibrate import CalibrationError, Port
+from furuta_rt.hw.calport import CalibrationError, Port
 
 Config = Dict[str, Any]
 

@@ -183,3 +183,57 @@ def _step(message):
         if key in message:
             return step
     return "rest"
+
+
+def test_a_travel_beyond_the_boards_arm_limit_is_refused(devices):
+    with pytest.raises(calibrate.CalibrationError, match="max_travel_rad 3.2 is not below"):
+        run(devices, "calibrate.max_travel_rad=3.2")
+
+
+def test_gain_off_by_a_factor_shows_in_the_arms_answer(devices):
+    full = run(devices)
+    half = run(devices, "backend.link.emulated.amp_gain_factor=0.5")
+    r_full = abs(full.arm_response_rad) / full.predicted_response_rad
+    r_half = abs(half.arm_response_rad) / half.predicted_response_rad
+    assert r_full == pytest.approx(1.0, abs=0.15)
+    assert 0.25 < r_half < 0.7 * r_full
+
+
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP", "SIGUSR1"])
+def test_a_stop_signal_mid_pulse_leaves_zero_drive(devices, monkeypatch, tmp_path, name):
+    """The signal comes at the pulse's 50th command (deterministic: the
+    device's plant steps per command): the safe stop of safestop, exit
+    128 + the signal, no snippet, the device's drive off."""
+    import os
+    import signal
+
+    from furuta_rt.cli import main
+    from furuta_rt.hw import link_cal
+
+    seen = []
+    drive = link_cal.LinkRig.drive
+
+    def drive_then_signal(self, tau):
+        c = drive(self, tau)
+        if tau != 0.0 and len(seen) < 50:
+            seen.append(devices[-1].status()["output"])
+            if len(seen) == 50:
+                os.kill(os.getpid(), getattr(signal, name))
+        return c
+
+    monkeypatch.setattr(link_cal.LinkRig, "drive", drive_then_signal)
+    hand = Hand(devices)
+    monkeypatch.setattr("click.prompt", lambda m, **kw: hand(_step(m), m))
+    out = tmp_path / "wiring.yaml"
+    sets = [*TICKS, "calibrate.pulse_s=1", "calibrate.pulse_fraction=0.01",
+            "calibrate.max_travel_rad=1.0"]  # fmt: skip
+    res = CliRunner().invoke(
+        main,
+        ["hw", "calibrate", "--config", str(EMU), "--out", str(out),
+         *[a for s in sets for a in ("--set", s)]],
+    )  # fmt: skip
+    assert len(seen) == 50 and seen[-1] != 0.0, res.output  # mid-pulse, the device driving
+    assert res.exit_code == 128 + getattr(signal, name), res.output
+    assert f"stopped by {name}" in res.output and not out.exists()
+    final = devices[-1].final
+    assert final["output"] == 0.0 and final["enable"] == 0
