@@ -44,10 +44,12 @@ def test_the_real_board_has_no_simulated_start():
 
 def test_calibrate_snippet_on_the_simulated_board_keeps_them_in_step():
     res = run()
-    snip = yaml.safe_load(calibrate.snippet(res, simulated=True))["backend"]
+    sim = config.load_config(SIMCFG, [])
+    snip = yaml.safe_load(calibrate.snippet_of(res, sim))["backend"]
     assert snip["s626"]["pendulum_at_start"] == "hanging"
     assert snip["simulated"] == {"start": "hanging"}
-    assert "simulated" not in yaml.safe_load(calibrate.snippet(res))["backend"]
+    real = config.load_config(CONFIGS / "rig" / "s626.yaml", [])
+    assert "simulated" not in yaml.safe_load(calibrate.snippet_of(res, real))["backend"]
 
 
 def test_check_refuses_the_mismatch_with_exit_2():

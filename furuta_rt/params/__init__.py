@@ -6,11 +6,12 @@ The one place that knows both the YAML names and the C struct fields.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Mapping
+from typing import Any, Dict, List, Mapping, Tuple
 
 from furuta_rt import controllers, kalman
 from furuta_rt.core import ffi, lib
 from furuta_rt.hw import plant
+from furuta_rt.params import swingup_gains
 
 Config = Dict[str, Any]
 
@@ -50,7 +51,7 @@ def swing_up_params(cfg: Config, su: Any) -> None:
     period = cfg["loop"]["period_s"]
     su.start = lib.FR_SU_START if cfg["arming"]["mode"] == "swing_up" else lib.FR_SU_OFF
     su.let_down = 1 if s["let_down"] else 0
-    su.k_energy = s["k_energy"]
+    su.k_energy = swingup_gains.k_energy(cfg)
     su.accel_max_rad_s2 = s["accel_max_rad_s2"]
     su.kp_arm, su.kd_arm = s["kp_arm"], s["kd_arm"]
     su.travel_rad = s["travel_rad"]
@@ -58,7 +59,7 @@ def swing_up_params(cfg: Config, su: Any) -> None:
     su.kick_speed_rad_s, su.kick_energy_j = s["kick_speed_rad_s"], s["kick_energy_j"]
     su.energy_top_q2_rad = s["energy_top_q2_rad"]
     su.target_energy_j = s["target_energy_j"]
-    su.catch_q2_rad, su.catch_energy_j = s["catch_q2_rad"], s["catch_energy_j"]
+    su.catch_q2_rad, su.catch_energy_j = swingup_gains.catch_q2(cfg), s["catch_energy_j"]
     su.catch_ramp_s = s["catch_ramp_s"]
     su.fall_back_q2_rad = fall_back_q2(cfg) if cfg["safety"]["on_q2_limit"] == "swing_up" else 0.0
     su.let_down_damping = s["let_down_damping"]
@@ -136,3 +137,22 @@ def batch_exp(e: Any, cfg: Config) -> None:
     e.plant = plant.plant_params(free)[0]
     e.n_ticks = n_ticks(free)
     e.window_s = list(free["experiment"]["window_s"])
+    # a swing-up run as engine/swingup.free_run drives it
+    period = free["loop"]["period_s"]
+    su = free["swing_up"]
+    e.su_give_up_ticks = int(round(su["timeout_s"] / period))
+    e.su_let_down_ticks = int(round(su["let_down_timeout_s"] / period)) + 2
+    e.push_tick, e.push_ticks, e.push_tau_nm = push_ticks(free)
+
+
+def push_ticks(cfg: Config) -> Tuple[int, int, float]:
+    """plant.push in ticks: (start after the first catch, length, torque on
+    the pendulum, N*m); length 0: none (also outside a swing-up run, whose
+    clock has no catch).  The batch (csrc/batch.c) and engine/swingup.free_run
+    push on the same ticks."""
+    p = cfg["plant"]["push"]
+    period = cfg["loop"]["period_s"]
+    n = int(round(p["duration_s"] / period))
+    if cfg["arming"]["mode"] != "swing_up" or n == 0 or p["tau_nm"] == 0.0:
+        return 0, 0, 0.0
+    return int(round(p["after_catch_s"] / period)), n, float(p["tau_nm"])
