@@ -75,7 +75,9 @@ def test_watchdog_zeroes_output(device, watchdog_us):
 
 
 def test_arm_limit_faults(device):
-    d = device("--arm-limit", "0.2", "--plant-tau-max", "1.0")
+    # on the ticks time base every command is one period of the plant: the arm
+    # reaches the limit after a fixed number of commands, however loaded the host
+    d = device("--arm-limit", "0.2", "--plant-tau-max", "1.0", "--time-base", "ticks")
     c = w.Client(d.link)
     c.hello(watchdog_us=200000)
     tick = 0

@@ -478,11 +478,23 @@ def test_a_busy_second_core_costs_no_ring_drops_and_no_trip(tmp_path):
         d.kill()
 
 
+def _engaged(before: set) -> bool:
+    """A run log not in ``before`` has an engage event."""
+    for p in set(logs.list_runs(os.environ["LOGS_DIRECTORY"])) - before:
+        try:
+            if any(e.get("event") == "engage" for e in logs.read_run(p).events):
+                return True
+        except logs.LogError:  # its header not written yet
+            pass
+    return False
+
+
 @pytest.mark.rt
 @pytest.mark.parametrize("name", ["SIGHUP", "SIGTSTP"])
 def test_a_signal_during_run_stops_the_experiment_safely(tmp_path, name):
     """`furuta-rt run` in a terminal that closes (SIGHUP) or gets ^Z."""
     cfg = write_cfg(tmp_path, experiment={"duration_s": 20.0, "window_s": [1.0, 20.0]})
+    before = set(logs.list_runs(os.environ["LOGS_DIRECTORY"]))
     proc = subprocess.Popen(
         [sys.executable, "-m", "furuta_rt", "run", "--config", str(cfg), "--quiet"],
         cwd=ROOT,
@@ -491,7 +503,12 @@ def test_a_signal_during_run_stops_the_experiment_safely(tmp_path, name):
         text=True,
     )
     try:
-        time.sleep(2.5)  # started, armed, engaged
+        # the signal comes once the run has engaged (its log says so), not after
+        # a fixed sleep: the start-up takes seconds on a loaded machine
+        deadline = time.monotonic() + 60.0
+        while not _engaged(before) and proc.poll() is None:
+            assert time.monotonic() < deadline, "the run did not engage within 60 s"
+            time.sleep(0.1)
         proc.send_signal(getattr(signal, name))
         out, err = proc.communicate(timeout=30)
     finally:
