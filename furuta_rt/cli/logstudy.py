@@ -10,7 +10,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import click
 
@@ -250,19 +250,21 @@ def report_own(
 
 
 def dump_binary(fmt: str, out_path: Path, recs: Any, meta: Dict[str, Any]) -> None:
+    """`log dump --live --format mcap|mat`: records in memory (seconds of the ring)."""
+    writer = exports.write_mcap if fmt == "mcap" else exports.write_mat
+    _write_binary(fmt, out_path, lambda tmp: writer(str(tmp), recs, meta))
+    click.echo(f"{len(recs)} records -> {out_path}", err=True)
 
+
+def _write_binary(fmt: str, out_path: Path, write: Callable[[Path], Any]) -> Any:
     try:
         with outfiles.atomic_path(out_path) as tmp:  # a link there replaced, not followed
-            if fmt == "mcap":
-                exports.write_mcap(str(tmp), recs, meta)
-            else:
-                exports.write_mat(str(tmp), recs, meta)
+            return write(tmp)
     except ImportError as e:
         raise click.ClickException(
             f"--format {fmt} needs the [export] extra ({e.name} is "
             "missing): pip install 'furuta-rt[export]'"
         ) from None
-    click.echo(f"{len(recs)} records -> {out_path}", err=True)
 
 
 def _open_new(path: str) -> int:
@@ -311,7 +313,7 @@ def dump_run_streamed(
     engagement: Optional[int],
 ) -> None:
     """`log dump RUN`: the run read block by block (furuta_rt/runtime/logexport.py),
-    never whole for csv, json and npz; a MemoryError is a message."""
+    never whole, in every format; a MemoryError is a message."""
     try:
         st = logstream.open_run(path, logs.LogError, logs.NAMES)
         sel = logexport.Selection(st, engagement, t_from, t_to)
@@ -355,8 +357,8 @@ def dump_run_streamed(
                     n = logexport.write_npz(sel, tmp, st.header.get("config", {}), extra)
             elif fmt in ("mcap", "mat"):
                 assert out is not None
-                dump_binary(fmt, out, sel.gather(), meta)
-                return
+                binary = logexport.write_mcap if fmt == "mcap" else logexport.write_mat
+                n = _write_binary(fmt, out, lambda tmp: binary(sel, tmp, meta))
             elif out is not None:
                 with outfiles.atomic_path(out) as tmp, open(tmp, "w") as f:
                     n = _text(fmt, sel, f, meta)
@@ -365,8 +367,8 @@ def dump_run_streamed(
                 sys.stdout.flush()
     except MemoryError:
         raise click.ClickException(
-            f"not enough memory to export {path} as {fmt}; csv, json and npz are "
-            "streamed: use one of them, or --from/--to or --engagement for a part"
+            f"not enough memory to export {path} as {fmt} (every format is read "
+            "block by block): export a part with --from/--to or --engagement"
         ) from None
     if out is not None:
         click.echo(f"{n} records -> {out}", err=True)

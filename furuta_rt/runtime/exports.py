@@ -22,8 +22,23 @@ import datetime as _dt
 import io
 import json
 import math
+import struct
+import tempfile
+import zlib
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Union
+from typing import (
+    Any,
+    BinaryIO,
+    Dict,
+    Iterable,
+    Iterator,
+    List,
+    Mapping,
+    Optional,
+    Sequence,
+    Tuple,
+    Union,
+)
 
 import numpy as np
 
@@ -180,38 +195,104 @@ def to_json(recs: np.ndarray, meta: Meta, out: io.TextIOBase) -> None:
 
 # ---- MATLAB ----------------------------------------------------------------------------
 
+#: the zlib-compressed element of MAT v5 (its tag: this type, then the byte count)
+MI_COMPRESSED = 15
+#: a MAT v5 file's header is 128 bytes
+MAT_HEADER_BYTES = 128
+
+
+def mat_columns(
+    recs: np.ndarray, period_s: float, measured: Optional[bool] = None
+) -> Dict[str, np.ndarray]:
+    """The .mat's variables but ``meta``, 1-D, in order: :func:`columns`,
+    then e1 (true q1 in simulation, else measured: ``measured`` decides for
+    a part of a run, as :func:`metrics.errors` would for the whole) and
+    e1_measured."""
+    cols = dict(columns(recs, period_s))
+    cols["e1"] = metrics.errors(recs, measured)[0]
+    cols["e1_measured"] = recs["qd1"] - recs["q1_m"]
+    return cols
+
+
+def mat_names(recs_dtype: np.dtype) -> List[str]:
+    return export_names(recs_dtype) + ["e1", "e1_measured"]
+
 
 def write_mat(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
-    """MATLAB v5 (scipy.io.savemat): one variable per column (the npz's
-    values, same names but ``rec_flags``), t_run, e1, state_name and
+    """MATLAB v5 of records in memory (see :func:`write_mat_columns`)."""
+    cols = mat_columns(recs, period_of(meta))
+    write_mat_columns(path, cols.items(), list(cols), meta)
+
+
+def write_mat_columns(
+    path: Union[str, Path],
+    columns_: Iterable[Tuple[str, np.ndarray]],
+    names: Sequence[str],
+    meta: Meta,
+) -> None:
+    """MATLAB v5, compressed: one variable per column (the npz's values,
+    same names but ``rec_flags``), t_run, e1, state_name and
     trip_cause_name as cell arrays of strings, and ``meta`` (units as a
-    struct, the config, the header and the events as JSON text)."""
+    struct, the config, the header and the events as JSON text).
+
+    ``columns_`` gives (name, 1-D array) pairs, one column at a time: each
+    is written and let go before the next is asked for.  savemat would
+    compress a variable in memory (its serialisation, a cell array of 1.2 M
+    strings about 77 MB, then compressed): here each is serialised by
+    scipy.io.savemat, uncompressed, into an unnamed temporary file beside
+    ``path`` and deflated from there into the file in 1 MiB pieces, as the
+    compressed element savemat writes (tag ``miCOMPRESSED`` and byte count,
+    then the zlib stream)."""
     import scipy.io
 
-    cols = columns(recs, period_of(meta))
-    out: Dict[str, Any] = {}
-    for n, c in cols.items():
-        if c.dtype == object:
-            out[n] = np.array(c.tolist(), dtype=object).reshape(-1, 1)
-        else:
-            out[n] = np.ascontiguousarray(c).reshape(-1, 1)
+    out = Path(path)
+    with open(out, "wb") as f:
+        scipy.io.savemat(f, {}, format="5")  # at offset 0: the file's header only
+        for name, col in columns_:
+            if col.dtype == object:
+                var = np.array(col.tolist(), dtype=object).reshape(-1, 1)
+            else:
+                var = np.ascontiguousarray(col).reshape(-1, 1)
+            del col
+            _put_compressed(f, name, var, out.parent)
+            del var
+        hdr = meta.get("header") or {}
+        mvar = {
+            "units": {n: UNITS.get(n, "") for n in names},
+            "config_json": json.dumps(
+                hdr.get("config") or meta.get("config") or {}, default=json_default
+            ),
+            "header_json": json.dumps(
+                {k: v for k, v in hdr.items() if k != "config"}, default=json_default
+            ),
+            "events_json": json.dumps(meta.get("events") or [], default=json_default),
+            "source": str(meta.get("source", "")),
+            "period_s": period_of(meta),
+        }
+        _put_compressed(f, "meta", mvar, out.parent)
 
-    out["e1"] = metrics.errors(recs)[0].reshape(-1, 1)  # true q1 in simulation, else measured
-    out["e1_measured"] = (recs["qd1"] - recs["q1_m"]).reshape(-1, 1)
-    hdr = meta.get("header") or {}
-    out["meta"] = {
-        "units": {n: UNITS.get(n, "") for n in list(cols) + ["e1", "e1_measured"]},
-        "config_json": json.dumps(
-            hdr.get("config") or meta.get("config") or {}, default=json_default
-        ),
-        "header_json": json.dumps(
-            {k: v for k, v in hdr.items() if k != "config"}, default=json_default
-        ),
-        "events_json": json.dumps(meta.get("events") or [], default=json_default),
-        "source": str(meta.get("source", "")),
-        "period_s": period_of(meta),
-    }
-    scipy.io.savemat(str(path), out, format="5", do_compression=True, oned_as="column")
+
+def _put_compressed(f: BinaryIO, name: str, value: Any, spool: Path) -> None:
+    import scipy.io
+
+    with tempfile.TemporaryFile(dir=spool) as raw:
+        # a file of one variable: its header (128 bytes), then the variable's element
+        scipy.io.savemat(raw, {name: value}, format="5", do_compression=False, oned_as="column")
+        raw.seek(MAT_HEADER_BYTES)
+        at = f.tell()
+        f.write(bytes(8))  # the tag, once its byte count is known
+        z, n = zlib.compressobj(), 0
+        while block := raw.read(1 << 20):
+            part = z.compress(block)
+            f.write(part)
+            n += len(part)
+        part = z.flush()
+        f.write(part)
+        n += len(part)
+        end = f.tell()
+        f.seek(at)
+        f.write(struct.pack("=II", MI_COMPRESSED, n))  # native order, as savemat's header says
+        f.seek(end)
 
 
 # ---- MCAP ------------------------------------------------------------------------------
@@ -280,11 +361,15 @@ def _start_ns(meta: Meta) -> int:
         return 0
 
 
-def mcap_values(recs: np.ndarray, period: float) -> Dict[str, np.ndarray]:
+def mcap_values(
+    recs: np.ndarray, period: float, measured: Optional[bool] = None
+) -> Dict[str, np.ndarray]:
     """Every field of :data:`MCAP_GROUPS`, by name (the MCAP file's and the
-    live Foxglove stream's, furuta_rt.runtime.foxglove_live)."""
+    live Foxglove stream's, furuta_rt.runtime.foxglove_live).  e1, e2: the
+    true positions in simulation, else the measured (``measured`` decides
+    for a part of a run, as :func:`metrics.errors` would for the whole)."""
     vals: Dict[str, np.ndarray] = dict(columns(recs, period))
-    vals["e1"], vals["e2"] = metrics.errors(recs)  # true positions in simulation
+    vals["e1"], vals["e2"] = metrics.errors(recs, measured)
     vals["clamped"] = (recs["flags"] & lib.FR_RECF_CLAMPED).astype(np.int64)
     vals["wake_latency_us"] = recs["wake_latency_ns"] / 1e3
     vals["compute_us"] = recs["compute_ns"] / 1e3
@@ -292,29 +377,48 @@ def mcap_values(recs: np.ndarray, period: float) -> Dict[str, np.ndarray]:
 
 
 def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
+    """MCAP of records in memory (see :func:`write_mcap_chunks`)."""
+    write_mcap_chunks(path, [recs], recs.dtype, meta)
+
+
+def write_mcap_chunks(
+    path: Union[str, Path],
+    chunks: Iterable[np.ndarray],
+    dtype: np.dtype,
+    meta: Meta,
+    measured: Optional[bool] = None,
+) -> int:
     """MCAP with JSON-schema channels (one per signal group: /arm,
     /pendulum, /torque, /loop; and /events), each field's unit in its schema
     description, the units and the config as metadata records.  Message
-    time: the run's start time plus t_run."""
+    time: the run's start time plus t_run; sequence: the record's index.
+
+    The records come in ``chunks`` (of ``dtype``), each written, message by
+    message, before the next is read: the writer holds one MCAP chunk
+    (1 MiB) and its index.  Returns the number of records."""
     from mcap.writer import CompressionType, Writer
 
     period = period_of(meta)
-    vals = mcap_values(recs, period)
     t0 = _start_ns(meta)
-    t_ns = np.round(recs["tick"].astype(np.float64) * period * 1e9)
-    times = (t0 + t_ns).astype(np.int64).tolist()
+    kinds = mcap_values(np.zeros(0, dtype=dtype), period)  # the schemas' types
+    n = 0
     with open(path, "wb") as f:
         w = Writer(f, compression=CompressionType.ZSTD)
         w.start(profile="", library="furuta-rt")
         chans = []
         for topic, title, fields in MCAP_GROUPS:
-            sid = w.register_schema(title, "jsonschema", mcap_schema(title, fields, vals))
-            cid = w.register_channel(topic, "json", sid, mcap_metadata(fields))
-            chans.append((cid, [(n, vals[n].tolist()) for n in fields]))
-        for cid, fields in chans:
-            for i, t in enumerate(times):
-                msg = {n: _json_safe(v[i]) for n, v in fields}
-                w.add_message(cid, t, json.dumps(msg).encode(), t, sequence=i)
+            sid = w.register_schema(title, "jsonschema", mcap_schema(title, fields, kinds))
+            chans.append((w.register_channel(topic, "json", sid, mcap_metadata(fields)), fields))
+        for recs in chunks:
+            vals = mcap_values(recs, period, measured)
+            t_ns = np.round(recs["tick"].astype(np.float64) * period * 1e9)
+            times = (t0 + t_ns).astype(np.int64).tolist()
+            for cid, names in chans:
+                cols = [(name, vals[name].tolist()) for name in names]
+                for i, t in enumerate(times):
+                    msg = {name: _json_safe(v[i]) for name, v in cols}
+                    w.add_message(cid, t, json.dumps(msg).encode(), t, sequence=n + i)
+            n += len(times)
         ev_schema = w.register_schema("furuta_rt.Event", "jsonschema", EVENT_SCHEMA)
         ev_chan = w.register_channel("/events", "json", ev_schema)
         for i, ev in enumerate(meta.get("events") or []):
@@ -335,6 +439,7 @@ def write_mcap(path: Union[str, Path], recs: np.ndarray, meta: Meta) -> None:
             },
         )
         w.finish()
+    return n
 
 
 # ---- live: follow the ring ---------------------------------------------------------

@@ -12,10 +12,16 @@ of :data:`CHUNK` records:
   per column, so only a chunk of one column is ever held as Python values;
 * npz: one column at a time (a pass each) into the zip, never the whole
   record array and its copies at once;
-* mat and mcap need every column at once (their writers take whole
-  arrays): only the *selected* records are gathered, as one array.
+* mat: one column at a time (a pass each), each variable written and
+  compressed through a temporary file before the next column is read
+  (:func:`exports.write_mat_columns`);
+* mcap: one pass, the records fed to the MCAP writer chunk by chunk, a
+  message at a time (:func:`exports.write_mcap_chunks`).
 
-The engagement is found by a first pass over the flags only.
+The engagement is found by a first pass over the flags only.  e1 and e2
+(mat, mcap) use the true positions unless the selection has none (a
+hardware run): that is decided over the whole selection
+(:meth:`Selection.measured`), as for the whole array, never chunk by chunk.
 """
 
 from __future__ import annotations
@@ -86,9 +92,15 @@ class Selection:
             for i in range(0, len(part), CHUNK):
                 yield part[i : i + CHUNK]
 
-    def gather(self) -> np.ndarray:
-        got = list(self.chunks())
-        return np.concatenate(got) if got else np.zeros(0, dtype=self.stream.dtype)
+    def measured(self) -> bool:
+        """True when the selected records have no true positions (on
+        hardware they are NaN): ``metrics.uses_measured`` of them all."""
+        seen = False
+        for c in self.chunks():
+            if not np.isnan(c["q1"]).all():
+                return False
+            seen = seen or len(c) > 0
+        return seen
 
 
 def write_csv(sel: Selection, out: io.TextIOBase, meta: Meta) -> int:
@@ -147,3 +159,31 @@ def write_npz(sel: Selection, path: Union[str, Path], cfg: Any, extra: Meta) -> 
                 f, np.array(json.dumps(meta, default=logs.json_default)), allow_pickle=False
             )
     return n
+
+
+def write_mat(sel: Selection, path: Union[str, Path], meta: Meta) -> int:
+    """What exports.write_mat writes, a column at a time (a pass each)."""
+    period, measured = exports.period_of(meta), sel.measured()
+    names = exports.mat_names(sel.stream.dtype)
+    empty = exports.mat_columns(np.zeros(0, sel.stream.dtype), period, measured)
+    n = 0
+
+    def one_by_one() -> Iterator[Tuple[str, np.ndarray]]:
+        nonlocal n
+        for name in names:
+            parts = [empty[name]]
+            # copies: a record column is a view that would keep its whole block
+            parts += [exports.mat_columns(c, period, measured)[name].copy() for c in sel.chunks()]
+            col = np.concatenate(parts)
+            del parts
+            n = len(col)
+            yield name, col
+            del col  # before the next column is read
+
+    exports.write_mat_columns(path, one_by_one(), names, meta)
+    return n
+
+
+def write_mcap(sel: Selection, path: Union[str, Path], meta: Meta) -> int:
+    """What exports.write_mcap writes, in one pass, chunk by chunk."""
+    return exports.write_mcap_chunks(path, sel.chunks(), sel.stream.dtype, meta, sel.measured())
