@@ -6,7 +6,6 @@ as messages, strict JSON."""
 from __future__ import annotations
 
 import contextlib
-import os
 from pathlib import Path
 from typing import Any, Dict, Iterator, Optional, Sequence
 
@@ -117,18 +116,14 @@ def output_path(
         raise click.UsageError(str(e)) from None
 
 
-def output_dir(path: str, option: str) -> Path:
-    """An output directory made (or found writable) before any work."""
-    p = Path(path)
+def output_dir(path: str, force: bool, option: str) -> Path:
+    """An output directory made (this user's) or checked before any work: one
+    that exists must be this user's, not writable by others, and empty unless
+    --force (furuta_rt/outfiles.py)."""
     try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise click.UsageError(
-            f"{option} {p}: cannot create the directory ({e.strerror})"
-        ) from None
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise click.UsageError(f"{option} {p}: the directory is not writable")
-    return p
+        return outfiles.check_dir(path, force, option)
+    except outfiles.OutputError as e:
+        raise click.UsageError(str(e)) from None
 
 
 @contextlib.contextmanager

@@ -281,6 +281,11 @@ def pid(
     is_flag=True,
     help="Also one swing-up-and-track run from hanging: swingup.png, swingup.json.",
 )
+@click.option(
+    "--force",
+    is_flag=True,
+    help="Write into an --out directory that holds files (those of the same names are replaced).",
+)
 def report(
     out_dir: str,
     duration_s: Optional[float],
@@ -288,6 +293,7 @@ def report(
     log_runs: Sequence[str] = (),
     log_config: Optional[str] = None,
     swing_up: bool = False,
+    force: bool = False,
 ) -> None:
     """Write the paper's tables and figures: its six runs, or yours.
 
@@ -295,7 +301,7 @@ def report(
     report (or, with --config / --from-logs, the paper's tables and figures
     for your own experiments)."""
     if config_paths or log_runs:
-        output_dir(out_dir, "--out")
+        output_dir(out_dir, force, "--out")  # before any run is read
         if duration_s is not None:
             raise click.UsageError(
                 "--duration shortens the paper's six runs; for your own, set "
@@ -303,7 +309,7 @@ def report(
             )
         logstudy.report_own(out_dir, config_paths, log_runs, log_config)
         return
-    output_dir(out_dir, "--out")  # before the six runs
+    output_dir(out_dir, force, "--out")  # before the six runs
     with runtime_errors("report --out"):
         paths = reportmod.write_report(out_dir, duration_s=duration_s)
     if swing_up and reportmod._have_matplotlib():

@@ -72,6 +72,19 @@ def test_report_out_is_checked_first():
     assert not isinstance(res.exception, OSError)
 
 
+def test_report_does_not_write_into_a_directory_with_files_without_force(tmp_path):
+    out = tmp_path / "rep"
+    out.mkdir()
+    (out / "table2.md").write_text("mine")
+    for extra in ((), ("--config", FL_FAST)):
+        res = invoke("report", "--out", str(out), *extra)
+        assert res.exit_code == 2 and "--force" in res.output, res.output
+        assert (out / "table2.md").read_text() == "mine"  # refused before any work
+    res = invoke("report", "--out", str(out), "--duration", "0.1", "--force")
+    assert res.exit_code == 0, res.output
+    assert (out / "table2.md").read_text() != "mine"
+
+
 def test_the_summary_names_controller_config_and_state(tmp_path):
     s = tmp_path / "s.json"
     res = invoke("run", "--free-run", "--config", FL_FAST, *SHORT, "--summary-json", str(s))
