@@ -9,10 +9,10 @@ import socket
 import struct
 import time
 from pathlib import Path
-from typing import Any, Dict, Optional, Union
+from typing import Any, Dict, Optional, Set, Tuple, Union
 
 from furuta_rt import config
-from furuta_rt.core import Ring
+from furuta_rt.core import RECORD_DTYPE, Ring
 from furuta_rt.runtime import dirs
 
 Config = Dict[str, Any]
@@ -147,31 +147,94 @@ def status(target: Target) -> Dict[str, Any]:
     return request(target, "status")["status"]
 
 
-def observe_ring(target: Target, name: str) -> Ring:
-    """The daemon's log ring ``name``, mapped read-only (an observer), once
-    it is known to be the daemon's, or another user may have put a ring of
-    made-up records under that name: its owner must be the control socket's
-    (the socket itself belonging to the daemon's user, :func:`_trusted`);
-    with no socket (a ``run``, which serves none) root, this user or
-    ``daemon.user``, the users a socket may belong to.  A ring that is not
-    there is :class:`NoDaemon`; a refused one :class:`ClientError`; a segment
-    that is not a private ring CoreError (furuta_rt.core)."""
+#: csrc/ring.h FR_RING_DATA_OFFSET: the header before the slots
+RING_DATA_OFFSET = 256
+
+
+class RingRefused(ClientError):
+    """The segment is not the daemon's: the message names its owner."""
+
+
+def ring_owners(target: Target) -> Tuple[Set[int], str]:
+    """Whose log ring may be shown: the one rule of every observer (the
+    scope, ``log dump --live``, the Foxglove server), with the words for a
+    refusal.  Anyone else could create the ring's name while no daemon runs
+    and feed fake records.
+
+    * The control socket is there: it must be the daemon's user's
+      (:func:`dirs.trusted_socket_owner`, else ClientError: nothing in the
+      daemon's name can be trusted then) and the ring must be its owner's.
+    * No socket (no daemon, or a ``run``, which serves none): root, this
+      user or ``daemon.user`` (a ``daemon.user`` that names no user adds
+      nobody), the users a socket may belong to."""
     cfg = target if not isinstance(target, Path) else config.defaults()
     owner = _trusted(socket_of(target), cfg)
+    if owner is not None:
+        return {owner}, f"the daemon's user (uid {owner}), the control socket's owner"
+    out = {0, os.geteuid()}
     try:
-        ring = Ring.open(name, consumer=False)
+        d = dirs.daemon_uid(cfg)
+    except PermissionError:
+        d = None
+    if d is not None:
+        out.add(d)
+    uids = ", ".join(str(u) for u in sorted(out))
+    return out, (
+        f"the daemon's user: root, you or daemon.user (uid {uids}); no control socket "
+        "says whose it should be"
+    )
+
+
+def open_ring(target: Target, name: str) -> Tuple[Ring, int]:
+    """The daemon's log ring ``name``, mapped read-only (an observer), and a
+    descriptor of its segment, held open for :func:`ring_intact`; opened
+    only once its owner is one :func:`ring_owners` allows.  A ring that is
+    not there is :class:`NoDaemon`; a refused one :class:`RingRefused`; a
+    segment that is not a private ring CoreError (furuta_rt.core)."""
+    owners, who = ring_owners(target)
+    path = dirs.SHM_DIR / name.lstrip("/")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK)
     except FileNotFoundError:
-        raise NoDaemon(f"the daemon's log ring {name} is gone: did it stop?") from None
-    if owner is not None and ring.owner_uid != owner:
-        raise ClientError(
-            f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, "
-            f"not to the daemon's user (uid {owner})"
-        )
-    if owner is None and ring.owner_uid not in (0, os.geteuid(), dirs.daemon_uid(cfg)):
-        raise ClientError(
-            f"refusing the log ring {name}: it belongs to uid {ring.owner_uid}, not to "
-            "root, you or daemon.user (and no control socket says whose it should be)"
-        )
+        raise NoDaemon(f"the daemon's log ring {name} is not there: is it running?") from None
+    except OSError as e:
+        raise RingRefused(f"cannot open the log ring {path} ({e.strerror})") from None
+    try:
+        st = os.fstat(fd)
+        if st.st_uid not in owners:
+            raise RingRefused(
+                f"refusing the log ring {name}: it belongs to uid {st.st_uid}, not to {who}; "
+                "someone else may have made it to show fake records"
+            )
+        try:
+            ring = Ring.open(name, consumer=False)
+        except FileNotFoundError:
+            raise NoDaemon(f"the daemon's log ring {name} is gone: did it stop?") from None
+        if ring.owner_uid != st.st_uid or os.stat(path).st_ino != st.st_ino:
+            raise RingRefused(f"the log ring {name} was replaced while it was opened")
+        if not ring_intact(fd, ring):
+            raise RingRefused(f"the log ring {name} is shorter than its header says")
+        return ring, fd
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def ring_intact(fd: int, ring: Ring) -> bool:
+    """The segment still holds every slot the mapping covers: one truncated
+    under the mapping (by its owner) would kill the reader with SIGBUS."""
+    need = RING_DATA_OFFSET + ring.capacity * RECORD_DTYPE.itemsize
+    try:
+        return os.fstat(fd).st_size >= need
+    except OSError:
+        return False
+
+
+def observe_ring(target: Target, name: str) -> Ring:
+    """:func:`open_ring` for a short look (``log dump --live``, ``--follow``):
+    the descriptor is not kept."""
+    ring, fd = open_ring(target, name)
+    os.close(fd)
     return ring
 
 

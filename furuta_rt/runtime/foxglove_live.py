@@ -6,11 +6,14 @@ Foxglove's protocol (foxglove.websocket.v1) through the official
   (read-only mapping, never committing), polled every ``poll_s`` as the scope
   and ``log dump --live --follow`` do, and only once the ring is known to be
   the daemon's (its owner is the trusted control socket's, or with no socket
-  root, this user or ``daemon.user``:
-  :func:`furuta_rt.runtime.client.observe_ring`; a refused ring is reported
+  root, this user or ``daemon.user``: the observers' one rule,
+  :func:`furuta_rt.runtime.client.ring_owners`; a refused ring is reported
   through ``warn`` and never served): the daemon's drain, and so its log and
   its ring-drop count, are untouched; records the ring overwrote before they
-  were read are counted (``lost``), never invented.
+  were read are counted (``lost``), never invented.  As in the scope, the
+  segment is held open by descriptor and its size checked before every
+  read: one truncated under the mapping (which would kill the server with
+  SIGBUS) is dropped, said through ``warn``, instead of read.
 * The channels and schemas are those of the MCAP export
   (:data:`furuta_rt.runtime.exports.MCAP_GROUPS`: /arm, /pendulum, /torque,
   /loop, /events), built by the same code (``exports.mcap_values``), so one
@@ -31,6 +34,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
@@ -111,6 +115,7 @@ class LiveStream:
         self.warn = warn  # a refused ring, once per reason
         self.refused: Optional[str] = None
         self.ring: Optional[Ring] = None
+        self._fd = -1  # the ring's segment, for client.ring_intact
         self.seen = 0
         self.lost = 0
         self.sent = 0  # records published
@@ -163,8 +168,8 @@ class LiveStream:
         return int(self.server.port)
 
     def _open(self) -> bool:
-        try:  # the ring's owner checked as `log dump --live` checks it
-            ring = client.observe_ring(self.cfg, self.ring_name)
+        try:  # the ring's owner checked as `log dump --live` and the scope check it
+            ring, fd = client.open_ring(self.cfg, self.ring_name)
         except client.NoDaemon:  # not there (yet): the daemon is not running
             return False
         except (client.ClientError, CoreError) as e:  # not the daemon's: never served
@@ -173,7 +178,8 @@ class LiveStream:
                 self.warn(f"furuta-rt foxglove: {e}")
             return False
         self.refused = None
-        self.ring = ring
+        self._drop()
+        self.ring, self._fd = ring, fd
         self.seen = max(0, ring.write_count - 1)
         self.t0_ns = None
         return True
@@ -183,6 +189,10 @@ class LiveStream:
         if self.ring is None and not self._open():
             return 0
         assert self.ring is not None
+        if not client.ring_intact(self._fd, self.ring):  # truncated: SIGBUS if read
+            self.warn(f"furuta-rt foxglove: the log ring {self.ring_name} was truncated; not read")
+            self._drop()
+            return 0
         recs, self.seen, lost = self.ring.peek_since(self.seen)
         self.lost += lost
         if not len(recs):
@@ -230,7 +240,14 @@ class LiveStream:
             elif self.ring is not None and time.monotonic() - idle_since > 2.0:
                 # nothing for 2 s: the daemon stopped or restarted (a new ring)
                 idle_since = time.monotonic()
-                self.ring = None
+                self._drop()
+
+    def _drop(self) -> None:
+        self.ring = None
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
 
     def close(self) -> None:
+        self._drop()
         self.server.stop()

@@ -1,13 +1,16 @@
 """What the scope trusts (docs/safety.md, "who can read the scope").
 
-* The ring: only a segment of the daemon's user is shown.  When the
-  daemon's socket is there and trusted, the ring must belong to the
-  socket's owner (as ``log dump --live`` checks); without a daemon, to
-  root, this user or ``daemon.user``.  Anyone else could create the ring's
-  name while no daemon runs and feed the page fake records.  The segment
-  is also held open by descriptor and its size checked before every read:
-  a segment truncated under the mapping (which would kill the scope with
-  SIGBUS) is dropped, with the reason shown, instead of read.
+* The ring: only a segment of the daemon's user is shown, by the rule
+  every observer of the ring follows (``log dump --live``, the Foxglove
+  server): :func:`furuta_rt.runtime.client.ring_owners`.  When the daemon's
+  socket is there it must be trusted and the ring must belong to its
+  owner; without a daemon, to root, this user or ``daemon.user``.  Anyone
+  else could create the ring's name while no daemon runs and feed the page
+  fake records.  The segment is held open by descriptor
+  (:func:`~furuta_rt.runtime.client.open_ring`) and its size checked before
+  every read (:func:`intact`): a segment truncated under the mapping (which
+  would kill the scope with SIGBUS) is dropped, with the reason shown,
+  instead of read.
 * The WebSocket: the ``Host`` header must name the bound address (or, for
   a loopback bind, ``localhost``; for a bind to all interfaces, an address
   literal or this machine's name) with the scope's port, and an ``Origin``,
@@ -21,73 +24,27 @@
 from __future__ import annotations
 
 import ipaddress
-import os
 import socket
-from pathlib import Path
-from typing import Any, Dict, Optional, Set, Tuple
+from typing import Any, Dict, Optional, Tuple
 from urllib.parse import urlsplit
 
-from furuta_rt.core import RECORD_DTYPE, Ring
-from furuta_rt.runtime import dirs
+from furuta_rt.core import Ring
+from furuta_rt.runtime import client
 
 Config = Dict[str, Any]
-#: csrc/ring.h FR_RING_DATA_OFFSET: the header before the slots
-RING_DATA_OFFSET = 256
-
-
-class RingRefused(Exception):
-    """The segment is not the daemon's: the message names its owner."""
-
-
-def trusted_ring_owners(cfg: Config) -> Set[int]:
-    """The uids a ring the scope shows may belong to."""
-    try:
-        owner = dirs.trusted_socket_owner(dirs.socket_path(cfg), cfg)
-        return {owner}
-    except (FileNotFoundError, PermissionError, OSError):
-        pass
-    out = {0, os.geteuid()}
-    try:
-        d = dirs.daemon_uid(cfg)
-    except PermissionError:
-        d = None
-    if d is not None:
-        out.add(d)
-    return out
 
 
 def open_ring(name: str, cfg: Config) -> Tuple[Ring, int]:
-    """The ring observed, and a descriptor of its segment (for :func:`intact`).
-    FileNotFoundError if there is none; RingRefused if it is not the daemon's."""
-    path = Path("/dev/shm") / name.lstrip("/")
-    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK)
-    try:
-        st = os.fstat(fd)
-        owners = trusted_ring_owners(cfg)
-        if st.st_uid not in owners:
-            raise RingRefused(
-                f"refusing the log ring {path}: it belongs to uid {st.st_uid}, not to the "
-                f"daemon's user (uid {', '.join(str(u) for u in sorted(owners))}); someone "
-                "else may have made it to show fake records"
-            )
-        ring = Ring.open(name, consumer=False)
-        if ring.owner_uid != st.st_uid or os.stat(path).st_ino != st.st_ino:
-            raise RingRefused(f"the log ring {path} was replaced while it was opened")
-        if not intact(fd, ring):
-            raise RingRefused(f"the log ring {path} is shorter than its header says")
-        return ring, fd
-    except BaseException:
-        os.close(fd)
-        raise
+    """The ring observed and a descriptor of its segment (for :func:`intact`):
+    :func:`client.open_ring`, the observers' one rule.  NoDaemon if there is
+    none; RingRefused if it is not the daemon's."""
+    return client.open_ring(cfg, name)
 
 
 def intact(fd: int, ring: Ring) -> bool:
-    """The segment still holds every slot the mapping covers."""
-    need = RING_DATA_OFFSET + ring.capacity * RECORD_DTYPE.itemsize
-    try:
-        return os.fstat(fd).st_size >= need
-    except OSError:
-        return False
+    """The segment still holds every slot the mapping covers (checked before
+    every read)."""
+    return client.ring_intact(fd, ring)
 
 
 # ---- the WebSocket's Origin and Host ---------------------------------------------------

@@ -212,3 +212,72 @@ def test_log_dump_live_refuses_a_ring_of_another_user():
     finally:
         sock.close()
         ring.unlink()
+
+
+FX_TRUNC = """
+import os, sys
+from furuta_rt import config
+from furuta_rt.core import Ring, records
+from furuta_rt.runtime import foxglove_live
+name = sys.argv[1]
+ring = Ring.create(1024, name)
+r = records(1); r["tau"] = 1.0
+ring.push(r[0])
+warned = []
+live = foxglove_live.LiveStream(config.defaults(), port=0, ring_name=name, warn=warned.append)
+live.poll()
+assert live.ring is not None, warned
+ring.push(r[0])
+os.truncate("/dev/shm" + name, 0)  # as its owner could
+for _ in range(3):
+    assert live.poll() == 0
+print("ALIVE", warned)
+live.close()
+ring.unlink()
+"""
+
+
+def test_a_ring_truncated_under_the_server_is_dropped_without_sigbus():
+    """The scope's guard (client.ring_intact before every read), here too."""
+    name = f"/furuta-rt-fxtrunc-{os.getpid()}"
+    proc = subprocess.run(
+        [sys.executable, "-c", FX_TRUNC, name], capture_output=True, text=True, cwd=ROOT, timeout=60
+    )
+    if os.path.exists(f"/dev/shm{name}"):
+        os.unlink(f"/dev/shm{name}")
+    assert proc.returncode != -signal.SIGBUS, "killed by SIGBUS"
+    assert proc.returncode == 0, proc.stderr
+    assert "ALIVE" in proc.stdout and "was truncated; not read" in proc.stdout
+
+
+@pytest.mark.root
+def test_every_observer_follows_one_ring_owner_rule():
+    """The scope, `log dump --live` and this server ask client.ring_owners:
+    beside a control socket of another user, even this user's ring is not
+    shown (the scope used to fall back to root, this user or daemon.user);
+    the same refusal words everywhere."""
+    from furuta_rt.scope import server as scope_server
+
+    if os.geteuid() != 0:
+        pytest.skip("needs root to give the socket to another user")
+    cfg = config.defaults()
+    name = dirs.ring_name(cfg)
+    ring = Ring.create(64, name)
+    sock = _fake_daemon_socket(cfg)
+    os.chown(dirs.socket_path(cfg), 65534, 65534)
+    warned = []
+    live = foxglove_live.LiveStream(cfg, port=0, warn=warned.append)
+    try:
+        with pytest.raises(client.ClientError, match="refusing to talk to") as e:
+            client.ring_owners(cfg)
+        assert live.poll() == 0 and live.ring is None and str(e.value) in warned[0]
+        src = scope_server.Source(cfg, ring_name=name)
+        src.read()
+        assert src.ring is None and src.error == str(e.value)
+        with pytest.raises(client.ClientError, match="refusing to talk to"):
+            client.observe_ring(cfg, name)
+    finally:
+        live.close()
+        sock.close()
+        os.unlink(dirs.socket_path(cfg))
+        ring.unlink()

@@ -16,6 +16,7 @@ from conftest import ROOT
 
 from furuta_rt import config
 from furuta_rt.core import Ring, records
+from furuta_rt.runtime import client
 from furuta_rt.scope import guard, server
 
 
@@ -54,7 +55,7 @@ def test_a_ring_of_another_user_is_refused(tmp_path):
 
 def test_trusted_owners_without_a_daemon(tmp_path):
     cfg = config.defaults()
-    assert guard.trusted_ring_owners(cfg) == {0, os.geteuid()}
+    assert client.ring_owners(cfg)[0] == {0, os.geteuid()}
 
 
 CHILD = textwrap.dedent(
