@@ -4,11 +4,13 @@
 
 Makes a log of ``--records`` records (blocks of 1000, as the drain writes
 them), then runs, each in a child of its own (peak RSS from wait4's
-ru_maxrss): `log dump` as csv, json and npz, `log ls`, and as the
-reference in the same run, reading the whole log into memory (what the
-exports did before, plus their per-value conversion on top).
+ru_maxrss): `log dump` as csv, json and npz (``--formats``: also mat and
+mcap, each a few minutes), `log ls`, and as the reference in the same run,
+reading the whole log into memory (what the exports did before, plus their
+per-value conversion on top).
 
     .venv/bin/python tools/bench_export.py --records 1200000
+    .venv/bin/python tools/bench_export.py --records 1200000 --formats mat,mcap
 """
 
 from __future__ import annotations
