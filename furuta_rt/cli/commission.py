@@ -242,7 +242,7 @@ def calibrate(
     pulse_fraction: Optional[float],
     force: bool,
 ) -> None:
-    """Calibrate the rig (s626 or link): its signs and counts per revolution.
+    """Find the rig's encoder and motor signs and counts per revolution.
 
     A guided procedure: encoder signs and counts per
     revolution (you turn each joint, prompted), the torque sign (a short
