@@ -26,7 +26,11 @@ from furuta_rt.runtime.errors import SupervisorError
 SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
 HANGING = {
     "backend": {"s626": {"pendulum_at_start": "hanging"}, "simulated": {"start": "hanging"}},
-    "safety": {**BASE["safety"], "heartbeat_timeout_s": 2.0},
+    # the stuck-encoder check off: `sim hold` pins the pendulum, and once the loop
+    # engages on it the check trips unless the release comes within a time that
+    # depends on the machine's load, which this test cannot control (the check
+    # has its own tests: tests/hw/test_stuck_encoder.py)
+    "safety": {**BASE["safety"], "heartbeat_timeout_s": 2.0, "encoder_stuck_rad": 0.0},
 }
 
 
@@ -78,15 +82,16 @@ def test_commissioning_rehearsal_through_the_daemon(tmp_path):
         r = d.cli("sim", "hold", "--q2", "0")
         assert "holding: pendulum at 0 rad" in r.stdout
         assert board().state().hold_mask == 2
-        # let go as soon as it engages: the controller acts on a held pendulum
-        # that cannot move, and a long hold trips encoder_stuck (as on a rig)
+        # let go once it engages: the controller acts on a held pendulum that
+        # cannot move (on a rig a long hold trips encoder_stuck; off here)
         end = time.monotonic() + 20
         while d.status()["state"] != "ENGAGED" and time.monotonic() < end:
             time.sleep(0.01)
         assert d.request("sim", release=True) == {"ok": True, "release": True}
         assert board().state().hold_mask == 0
         time.sleep(1.0)
-        assert d.status()["state"] == "ENGAGED"  # balanced once let go
+        st = d.status()
+        assert st["state"] == "ENGAGED", st  # balanced once let go (else: the cause)
         r = d.cli("sim", "push", "--tau-arm", "0.05", "--seconds", "0.2")
         assert "pushed" in r.stdout
         assert board().state().push_tau[0] in (0.05, 0.0)  # in force, or just over
