@@ -16,7 +16,9 @@ def test_crc_is_ccitt_false():
 
 
 def test_boot_safe_until_hello_and_enable(device):
-    d = device()
+    # the ticks time base: the device's clock (and so its 5 ms watchdog) moves
+    # with the commands, not with how fast a loaded host sends them
+    d = device("--time-base", "ticks")
     c = w.Client(d.link)
     st = d.status()
     assert st["state_name"] == "BOOT_SAFE" and st["enable"] == 0 and st["output"] == 0.0
