@@ -327,7 +327,16 @@ static double write_backend(fr_loop *L, double tau)
  * (less the arm's Coulomb level, which stiction may hold), from rest; a
  * counter that holds still while that grows past the limit is stuck.  A
  * well-balanced pendulum moves its counter, or is told to stay by a torque
- * too small to predict much.  Returns FR_TRIP_STUCK or FR_TRIP_NONE.    RT */
+ * too small to predict much.  A held joint's model is evaluated at the
+ * state the prediction has taken it to (the held reading plus the predicted
+ * displacement, and the predicted speed, so its friction acts), not at the
+ * held reading and the estimate: a pendulum resting at the bottom, read a
+ * fraction of a count off pi, is predicted to swing about the bottom within
+ * that fraction as it would, and an arm nudged by the pendulum's swing is
+ * predicted to be stopped by its friction; a constant pull from the held
+ * reading, or a predicted speed nothing brakes, grows without bound and
+ * tripped healthy counters at rest in 1.5-11 s.  Near upright the
+ * prediction falls away faster, as the pendulum would.  Returns FR_TRIP_STUCK or FR_TRIP_NONE.               RT */
 static uint32_t stuck_check(fr_loop *L, int engaged, int io, const double q_m[2],
                             const double dq[2], uint64_t periods)
 {
@@ -339,7 +348,13 @@ static uint32_t stuck_check(fr_loop *L, int engaged, int io, const double q_m[2]
     double Tp = (double)periods * L->p.period_s, ddq[2];
     double te = fabs(L->tau_prev) - L->p.model.theta[7];
     te = te > 0.0 ? copysign(te, L->tau_prev) : 0.0;
-    fr_model_accel(&L->p.model, q_m, dq, te, ddq);
+    double q_pred[2], dq_pred[2];
+    for (int j = 0; j < 2; j++) {
+        int held = q_m[j] == L->q_prev[j];
+        q_pred[j] = q_m[j] + (held ? L->stuck_d[j] : 0.0);
+        dq_pred[j] = held ? L->stuck_v[j] : dq[j];
+    }
+    fr_model_accel(&L->p.model, q_pred, dq_pred, te, ddq);
     for (int j = 0; j < 2; j++) {
         if (q_m[j] != L->q_prev[j] || !isfinite(ddq[j])) {
             L->stuck_v[j] = L->stuck_d[j] = 0.0;

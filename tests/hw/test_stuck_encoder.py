@@ -116,3 +116,33 @@ def test_regulation_at_a_constant_reference_never_trips(paper, q2_0):
 def test_tracking_the_paper_experiments_never_trips(paper):
     res = experiment.free_run(config.load_config(CONFIGS / "paper" / f"{paper}.yaml", []))
     assert res.state == "COMPLETED", res.trip_cause
+
+
+@pytest.mark.parametrize("q2_0", [3.145, 3.1400, 3.10])
+@pytest.mark.parametrize(
+    "estimator", ["velocity.method=difference", "velocity.method=kalman"], ids=["diff", "kalman"]
+)
+def test_a_pendulum_resting_at_the_bottom_never_trips(q2_0, estimator):
+    """A hanging-pendulum kind engaged with the pendulum at rest at the
+    bottom (read a fraction of a count off pi, its counter standing still for
+    many seconds, the arm's counter never moving): the stuck prediction swings
+    the pendulum about the bottom and lets friction stop the arm, so no
+    healthy counter trips (before, the held reading's pull and an arm speed
+    nothing braked tripped encoder_stuck after 1.5-11 s)."""
+    cfg = config.load_config_text(
+        "",
+        [
+            "controller.kind=armpd",
+            "reference.shape=constant",
+            "plant.counts_per_rev=1000",
+            f"plant.initial_state.q2_rad={q2_0}",
+            estimator,
+            "safety.q2_limit_rad=3.14159",
+            "experiment.duration_s=40",
+            "experiment.window_s=[1, 40]",
+        ],
+    )
+    res = experiment.free_run(cfg)
+    assert res.state == "COMPLETED", res.trip_cause
+    q2 = res.records["q2_m"]
+    assert (np.diff(q2[-20000:]) == 0).all()  # the last 20 s without a count
