@@ -30,8 +30,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
 import struct
 import subprocess
 import sys
@@ -41,13 +39,12 @@ import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from bench_rt import QS, run_cyclictest  # noqa: E402
+from bench_alongside import bench_env, median_lines, ratio_line, rounds  # noqa: E402
+from bench_rt import QS  # noqa: E402
 from bench_scope import run_cmd  # noqa: E402
 
 TOPICS = ["/arm", "/pendulum", "/torque", "/loop", "/events"]
@@ -158,22 +155,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--priority", type=int, default=80)
     ap.add_argument("--config", type=Path, default=ROOT / "configs" / "paper" / "fl-fast.yaml")
     a = ap.parse_args(argv)
-    exe = shutil.which("cyclictest")
-    env = dict(os.environ)
-    tmp = tempfile.mkdtemp(prefix="bench-foxglove-")
-    env.setdefault("RUNTIME_DIRECTORY", str(Path(tmp) / "run"))
-    env.setdefault("LOGS_DIRECTORY", str(Path(tmp) / "logs"))
-    rows: List[Dict[str, Any]] = []
-    for i in range(a.rounds):
-        r: Dict[str, Any] = {}
-        print(f"round {i + 1}/{a.rounds}: run alone, {a.seconds:g} s ...", flush=True)
-        r["without"] = one_run(a.config, a.seconds, a.priority, False, env)
-        print(f"round {i + 1}/{a.rounds}: run with the Foxglove stream ...", flush=True)
-        r["with"] = one_run(a.config, a.seconds, a.priority, True, env)
-        if exe:
-            print(f"round {i + 1}/{a.rounds}: cyclictest ...", flush=True)
-            r["cyclictest"] = run_cyclictest(exe, a.seconds, a.priority, 1000, -1)
-        rows.append(r)
+    env = bench_env("bench-foxglove-")
+    rows = rounds(
+        a.rounds,
+        a.seconds,
+        a.priority,
+        lambda stream: one_run(a.config, a.seconds, a.priority, stream, env),
+        "the Foxglove stream",
+    )
     print()
     print(f"wake-up latency, us (SCHED_FIFO prio {a.priority}, 1 ms, {a.seconds:g} s per run)")
     print(f"{'round':>5} {'':18} " + " ".join(f"{k:>8}" for k in QS) + f" {'drops':>6}")
@@ -188,33 +177,17 @@ def main(argv: Optional[List[str]] = None) -> int:
                 + " ".join(f"{x['lat'][k]:8.1f}" for k in QS)
                 + (f" {x['drops']:6d}" if "drops" in x else "")
             )
-        print(
-            f"{'':>5} {'ratio with/alone':18} "
-            + " ".join(f"{r['with']['lat'][k] / max(r['without']['lat'][k], 1.0):8.2f}" for k in QS)
-        )
+        print(ratio_line(r))
         st = r["with"]["stream"]
         print(
             f"{'':>5} stream: {st['published']} records published, {st['lost']} missed in the "
             f"ring, {st['received']} messages received"
             + (f", client error: {st['error']}" if st["error"] else "")
         )
-    med = {
-        k: (
-            float(np.median([r["with"]["lat"][k] for r in rows])),
-            float(np.median([r["without"]["lat"][k] for r in rows])),
-        )
-        for k in QS
-    }
+    lines = median_lines(rows, "the stream", 1)
+    print(lines[0])
     print(
-        "median over rounds, with / without the stream: "
-        + ", ".join(
-            f"{k} {m[0]:.1f}/{m[1]:.1f} = {m[0] / max(m[1], 1.0):.2f}x" for k, m in med.items()
-        )
-        + "   (target p99 < 1.10x; ring drops 0)"
-    )
-    print(
-        "ring drops (RT side), without / with: "
-        + ", ".join(f"{r['without']['drops']}/{r['with']['drops']}" for r in rows)
+        lines[1]
         + "; records the stream missed: "
         + ", ".join(str(r["with"]["stream"]["lost"]) for r in rows)
     )

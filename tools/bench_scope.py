@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -46,7 +45,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from bench_rt import QS, run_cyclictest  # noqa: E402
+from bench_alongside import bench_env, median_lines, ratio_line, rounds  # noqa: E402
+from bench_rt import QS  # noqa: E402
 
 FLAGS = [
     "--no-sandbox",
@@ -213,24 +213,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     if a.viewer == "browser" and not (shutil.which("chromium") or shutil.which("chromium-browser")):
         print("no chromium: apt-get install chromium, or use --viewer ws", file=sys.stderr)
         return 2
-    exe = shutil.which("cyclictest")
-    env = dict(os.environ)
-    tmp = tempfile.mkdtemp(prefix="bench-scope-")
-    env.setdefault("RUNTIME_DIRECTORY", str(Path(tmp) / "run"))
-    env.setdefault("LOGS_DIRECTORY", str(Path(tmp) / "logs"))
-    rows: List[Dict[str, Any]] = []
-    for i in range(a.rounds):
-        r: Dict[str, Any] = {}
-        print(f"round {i + 1}/{a.rounds}: run without the scope, {a.seconds:g} s ...", flush=True)
-        r["without"] = one_run(a.config, a.seconds, a.priority, False, a.viewer, env)
-        print(
-            f"round {i + 1}/{a.rounds}: run with the scope and a {a.viewer} viewer ...", flush=True
-        )
-        r["with"] = one_run(a.config, a.seconds, a.priority, True, a.viewer, env)
-        if exe:
-            print(f"round {i + 1}/{a.rounds}: cyclictest ...", flush=True)
-            r["cyclictest"] = run_cyclictest(exe, a.seconds, a.priority, 1000, -1)
-        rows.append(r)
+    env = bench_env("bench-scope-")
+    rows = rounds(
+        a.rounds,
+        a.seconds,
+        a.priority,
+        lambda scope: one_run(a.config, a.seconds, a.priority, scope, a.viewer, env),
+        f"the scope and a {a.viewer} viewer",
+    )
     print()
     print(f"wake-up latency, us (SCHED_FIFO prio {a.priority}, 1 ms, {a.seconds:g} s per run)")
     print(
@@ -252,34 +242,15 @@ def main(argv: Optional[List[str]] = None) -> int:
                 + " ".join(f"{np.floor(x['lat'][k]):8.0f}" for k in QS)
                 + extra
             )
-        print(
-            f"{'':>5} {'ratio with/alone':18} "
-            + " ".join(f"{r['with']['lat'][k] / max(r['without']['lat'][k], 1.0):8.2f}" for k in QS)
-        )
+        print(ratio_line(r))
         vw = r["with"].get("viewer", {})
         print(
             f"{'':>5} viewer: {vw.get('frames', 0)} frames shown, scope lost "
             f"{vw.get('lost', 0)} records, dropped {vw.get('dropped', 0)} frames for the page"
             + (f", error: {vw['error']}" if vw.get("error") else "")
         )
-    med = {
-        k: (
-            float(np.median([r["with"]["lat"][k] for r in rows])),
-            float(np.median([r["without"]["lat"][k] for r in rows])),
-        )
-        for k in QS
-    }
-    print(
-        "median over rounds, with / without the scope: "
-        + ", ".join(
-            f"{k} {m[0]:.0f}/{m[1]:.0f} = {m[0] / max(m[1], 1.0):.2f}x" for k, m in med.items()
-        )
-        + "   (target p99 < 1.10x; ring drops 0)"
-    )
-    print(
-        "ring drops (RT side), without / with: "
-        + ", ".join(f"{r['without']['drops']}/{r['with']['drops']}" for r in rows)
-    )
+    for line in median_lines(rows, "the scope", 0):
+        print(line)
     return 0
 
 
