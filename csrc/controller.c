@@ -58,6 +58,7 @@ double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
     s->solve.ns = 0; /* only a kind that solves writes them (fr_ctrl_solve) */
     s->solve.iters = 0;
     s->solve.fell_back = 0;
+    s->trip = 0; /* a kind's own trip (FR_CTRL_EXTERNAL's stale action) */
     const fr_ctrl_ops *o = fr_ctrl_ops_of(c->kind);
     /* an unknown kind commands nothing, the external torque included */
     return o ? o->step(p, c, s, in, y) + c->external_tau_nm : 0.0;

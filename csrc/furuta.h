@@ -262,6 +262,26 @@ typedef struct {
 #define FR_CTRL_ARMPD 4    /* arm PD, pendulum hanging (a "hanging" kind) */
 #define FR_CTRL_LQR 5      /* the discrete LQR (LQG with velocity.method kalman) */
 #define FR_CTRL_MPC 6      /* the constrained linear MPC */
+/* ---- the external torque kind (ctrl_external.c; csrc/action.h) --------------
+ * FR_CTRL_EXTERNAL applies a torque written from outside the process into a
+ * shared-memory action slot (an agent on the rig, furuta_rt/rig): the newest
+ * whole action it reads, until no new one came for more than stale_ticks
+ * ticks; then zero torque and the trip FR_TRIP_ACTION_STALE ("action_stale").
+ * A "hanging" kind (no upright q2 limit: the policy may swing up); the arm,
+ * speed, jump and torque limits of the tick stay.                         */
+#define FR_CTRL_EXTERNAL 7
+typedef struct fr_action_slot fr_action_slot;
+typedef struct {
+    uint32_t stale_ticks;     /* > 0: no new action for more than this trips */
+    uint32_t _pad;
+} fr_ext_params;
+typedef struct {
+    fr_action_slot *slot;     /* fr_loop_attach_action; NULL: trips at once */
+    uint64_t seen;            /* the slot's count last taken */
+    uint32_t age;             /* ticks since a new action was taken */
+    uint32_t _pad;
+    double tau_nm;            /* the action last taken, N*m */
+} fr_ext_state;
 typedef struct {
     int kind;
     fr_fl_gains fl;
@@ -276,6 +296,8 @@ typedef struct {
      * action alone, with a paper law a residual on it).  No config key
      * writes it: params.py's fill leaves it 0.  Finite (fr_ctrl_check).   */
     double external_tau_nm;
+    /* FR_CTRL_EXTERNAL's section (controller.external) */
+    fr_ext_params ext;
 } fr_ctrl_params;
 /* 1 for the kinds that run with the pendulum hanging (FR_CTRL_ARMPD): the
  * tick skips the q2 limit for them (it guards the upright controllers'
@@ -287,6 +309,10 @@ typedef struct {
     fr_pid_state pid;
     fr_mpc_state mpc;
     fr_ctrl_solve solve;
+    /* FR_CTRL_EXTERNAL's state, and a kind's own trip request (FR_TRIP_*,
+     * 0 none; fr_ctrl_step zeroes it, the tick trips on it) */
+    fr_ext_state ext;
+    uint32_t trip;
 } fr_ctrl_state;
 int fr_ctrl_check(const fr_ctrl_params *c);                          /* any */
 void fr_ctrl_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T); /* RT */
@@ -482,6 +508,7 @@ typedef struct {
 #define FR_TRIP_EXTERNAL 10
 #define FR_TRIP_STALE 11
 #define FR_TRIP_STUCK 12     /* "encoder_stuck": the model predicts motion, the counter holds still */
+#define FR_TRIP_ACTION_STALE 13 /* "action_stale": FR_CTRL_EXTERNAL got no new action in time */
 
 int fr_safety_check_params(const fr_safety_params *s);               /* any */
 /* the name of a trip cause, e.g. "q2_limit".                          any */

@@ -476,6 +476,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     double y = NAN, tau_cmd = 0.0;
     int64_t solve_ns = 0; /* a solving kind's report (fr_ctrl_solve) */
     uint32_t solve_iters = 0;
+    uint32_t kind_trip = 0; /* a kind's own trip (fr_ctrl_state.trip) */
     if (engaged && L->mode == FR_MODE_CONTROL) {
         fr_ctrl_in in = {{q_c[0], q_c[1]}, {dq[0], dq[1]}, r.qd1, r.dqd1,
                          r.ddqd1, (double)periods * L->p.period_s};
@@ -484,6 +485,7 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         solve_iters = L->cs.solve.iters;
         if (L->cs.solve.fell_back)
             L->events |= FR_RECF_FALLBACK;
+        kind_trip = L->cs.trip;
     } else if (engaged) {
         int letdown = L->mode == FR_MODE_LETDOWN;
         double v;
@@ -494,6 +496,8 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
 
     /* 6. hard limits (limits_cause), then the torque clamp */
     uint32_t cause = limits_cause(L, engaged, io, index, q_m, dq, periods);
+    if (!cause)
+        cause = kind_trip;
     double tau = tau_cmd;
     int clamped = 0;
     if (!cause)

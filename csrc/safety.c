@@ -82,7 +82,7 @@ const char *fr_trip_name(uint32_t cause)
         "none",      "q1_limit", "q2_limit",  "dq1_limit",
         "dq2_limit", "nonfinite", "encoder_jump", "overruns",
         "heartbeat", "backend",  "external", "encoder_stale",
-        "encoder_stuck",
+        "encoder_stuck", "action_stale",
     };
     if (cause < sizeof names / sizeof names[0])
         return names[cause];

@@ -30,8 +30,17 @@ SOURCES = sorted(p.name for p in CSRC.glob("*.c"))
 #: the public headers, the core's first (the others declare against it): the
 #: two hardware backends (the Sensoray 626, the serial link), the modules with
 #: their own contract: batch.h (sweeps), bench.h (tools/bench_core.py) and
-#: vecenv.h (the vectorised environments, furuta_rt.envs; after batch.h)
-HEADERS = ("furuta.h", "backend_s626.h", "backend_link.h", "batch.h", "bench.h", "vecenv.h")
+#: vecenv.h (the vectorised environments, furuta_rt.envs; after batch.h),
+#: action.h (the action slot of FR_CTRL_EXTERNAL, furuta_rt/rig)
+HEADERS = (
+    "furuta.h",
+    "backend_s626.h",
+    "backend_link.h",
+    "batch.h",
+    "bench.h",
+    "vecenv.h",
+    "action.h",
+)
 
 ffibuilder = FFI()
 ffibuilder.cdef("".join(read_cdef(CSRC / h) for h in HEADERS))
