@@ -169,4 +169,9 @@ uint64_t fr_action_acked(const fr_action_slot *s)
     return __atomic_load_n(&s->ack_count, __ATOMIC_ACQUIRE);
 }
 
-void fr_loop_attach_action(fr_loop *L, fr_action_slot *s) { L->cs.ext.slot = s; }
+/* atomic: the daemon attaches the slot to a loop whose RT thread runs (its
+ * kind reads the pointer each tick); a slot is never freed while attached */
+void fr_loop_attach_action(fr_loop *L, fr_action_slot *s)
+{
+    __atomic_store_n(&L->cs.ext.slot, s, __ATOMIC_RELEASE);
+}

@@ -59,8 +59,8 @@ uint64_t fr_action_write(fr_action_slot *s, double tau_nm, int64_t t_ns);
 int fr_action_read(const fr_action_slot *s, double *tau_nm, uint64_t *count, int64_t *t_ns);
 void fr_action_ack(fr_action_slot *s, uint64_t count);                 /* RT */
 uint64_t fr_action_acked(const fr_action_slot *s);                     /* any */
-/* FR_CTRL_EXTERNAL of this loop reads this slot (NULL detaches; before
- * the RT thread starts).                                              setup */
+/* FR_CTRL_EXTERNAL of this loop reads this slot (NULL detaches); may be
+ * called while the RT thread runs.  The slot must outlive the loop.  any */
 void fr_loop_attach_action(fr_loop *L, fr_action_slot *s);
 
 /* FR_CDEF_END */

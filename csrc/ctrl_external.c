@@ -21,10 +21,11 @@ static void ext_reset(const fr_ctrl_params *c, fr_ctrl_state *s, double T)
 {
     (void)c, (void)T;
     fr_ext_state *e = &s->ext;
+    const fr_action_slot *slot = __atomic_load_n(&e->slot, __ATOMIC_ACQUIRE);
     double tau;
     int64_t t;
     uint64_t n = 0;
-    if (e->slot && fr_action_read(e->slot, &tau, &n, &t) != FR_OK)
+    if (slot && fr_action_read(slot, &tau, &n, &t) != FR_OK)
         n = e->seen; /* mid-write: the next read takes it as new */
     e->seen = n;
     e->age = 0;
@@ -36,18 +37,19 @@ static double ext_step(const fr_params *p, const fr_ctrl_params *c, fr_ctrl_stat
 {
     (void)p, (void)in, (void)y;
     fr_ext_state *e = &s->ext;
+    fr_action_slot *slot = __atomic_load_n(&e->slot, __ATOMIC_ACQUIRE);
     double tau;
     uint64_t n;
     int64_t t;
-    if (e->slot && fr_action_read(e->slot, &tau, &n, &t) == FR_OK && n != e->seen) {
+    if (slot && fr_action_read(slot, &tau, &n, &t) == FR_OK && n != e->seen) {
         e->seen = n;
         e->age = 0;
         e->tau_nm = tau; /* a non-finite one trips in the tick's clamp */
-        fr_action_ack(e->slot, n);
+        fr_action_ack(slot, n);
     } else if (e->age < UINT32_MAX) {
         e->age++;
     }
-    if (!e->slot || e->age > c->ext.stale_ticks) {
+    if (!slot || e->age > c->ext.stale_ticks) {
         s->trip = FR_TRIP_ACTION_STALE;
         return 0.0;
     }

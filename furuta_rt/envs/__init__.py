@@ -37,4 +37,11 @@ for _id, _task in IDS.items():
             kwargs={"task": _task},
         )
 
-__all__ = ["IDS", "FurutaEnv", "FurutaVectorEnv"]
+#: the same tasks on the rig, through the daemon (furuta_rt/rig: a layer above
+#: this one, named here by a string only)
+RIG_IDS = {"FurutaRT/RigSwingUp-v0": "SwingUp", "FurutaRT/RigBalance-v0": "Balance"}
+for _id, _task in RIG_IDS.items():
+    if _id not in gym.registry:
+        gym.register(id=_id, entry_point="furuta_rt.rig.env:RigEnv", kwargs={"task": _task})
+
+__all__ = ["IDS", "RIG_IDS", "FurutaEnv", "FurutaVectorEnv"]

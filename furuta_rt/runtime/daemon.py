@@ -7,7 +7,7 @@ daemon`` (service: waits for ``arm``) are both :func:`serve`.
 
 The control socket is a Unix stream socket, mode 0660, in the runtime
 directory.  A client sends one JSON object per line and gets one JSON
-object back: ``{"cmd": "status" | "arm" | "disarm" | "stop" | "set",
+object back: ``{"cmd": "status" | "arm" | "disarm" | "rest" | "stop" | "set",
 "set": ["KEY.PATH=VALUE", ...]}`` -> ``{"ok": true, ...}`` or
 ``{"ok": false, "error": "..."}``.  The peer's credentials (SO_PEERCRED)
 are checked against the daemon's own user, ``daemon.allow_users`` and
@@ -26,6 +26,7 @@ from typing import Any, Callable, Dict, Optional
 from furuta_rt import config, safestop
 from furuta_rt.config.yamlio import brief
 from furuta_rt.runtime import dirs, simcmd
+from furuta_rt.runtime.agent import AgentSupervisor
 from furuta_rt.runtime.notify import Notifier, WatchdogGate
 from furuta_rt.runtime.realtime import StatusLine
 from furuta_rt.runtime.server import Access, ControlServer, ServerError
@@ -66,6 +67,9 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
             # with swing_up.let_down the state stays ENGAGED until the pendulum rests
             down = {"letting_down": True} if sup.letting_down else {}
             return {"ok": True, "state": sup.state.value, **down, **runs}
+        if cmd == "rest" and isinstance(sup, AgentSupervisor):  # an env's reset
+            sup.rest()
+            return {"ok": True, "state": sup.state.value, **runs}
         if cmd == "stop":
             sup.request_stop()
             return {"ok": True, "state": sup.state.value, **runs}
@@ -104,7 +108,7 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
         return {
             "ok": False,
             "error": f"unknown command {brief(cmd)}; known: status, arm, "
-            "disarm, stop, set, get, sim",
+            "disarm, rest, stop, set, get, sim",
         }
 
     return handle
@@ -153,7 +157,7 @@ def serve(
     """Run the supervisor until stopped; returns it (records, log path, events)."""
     run = mode == "run"
     warn = _quiet_on_error(warn)
-    sup = Supervisor(
+    sup = AgentSupervisor(  # a Supervisor, with the action slot and rest
         cfg,
         auto_arm=run,
         stop_after_s=cfg["experiment"]["duration_s"] if run else None,

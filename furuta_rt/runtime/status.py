@@ -30,6 +30,7 @@ def of(sup: Any) -> Dict[str, Any]:
         "overruns": st["overruns"],
         "ring_drops": sup.ring.drops,
         "ring": dirs.ring_name(sup.cfg),
+        "action_slot": sup.action.name if getattr(sup, "action", None) else None,
         "log": str(sup.log_path) if sup.log_path else None,
         "log_pending_blocks": sup.log.pending if sup.log else 0,
         "log_dropped_blocks": (sup.log.dropped_blocks + sup.log.failed_blocks if sup.log else 0),
