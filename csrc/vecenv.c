@@ -235,6 +235,26 @@ int fr_venv_reset_many(fr_venv *v, int m, const int *idx, const fr_venv_spec *sp
     return FR_OK;
 }
 
+int fr_venv_reset_drawn(fr_venv *v, int m, const int *idx, const fr_venv_spec *spec,
+                        void *const *states, void *const *next_double, const double lo[4],
+                        const double span[4], double *x0, fr_venv_out *out)
+{
+    if (!v || m < 0 || (m && (!idx || !states || !next_double || !lo || !span || !x0)))
+        return FR_EINVAL;
+    typedef double (*next_fn)(void *);
+    for (int k = 0; k < m; k++) {
+        int i = idx[k];
+        if (i < 0 || i >= v->n || !states[i] || !next_double[i])
+            return FR_EINVAL;
+        next_fn next = (next_fn)(uintptr_t)next_double[i];
+        for (int j = 0; j < 4; j++) {
+            double u = next(states[i]);
+            x0[4 * k + j] = lo[j] + span[j] * u; /* no FMA: -std=c11 */
+        }
+    }
+    return fr_venv_reset_many(v, m, idx, spec, x0, out);
+}
+
 /* one tick of up to FR_BATCH_MAX_LANES running environments, then their
  * plants side by side; an environment that trips stops here */
 static void tick_group(fr_venv *v, venv_env **g, fr_venv_out **og, fr_record **rg, int m)
@@ -328,4 +348,30 @@ int fr_venv_state(const fr_venv *v, int i, double x[4], double *t_s)
     if (t_s)
         *t_s = v->env[i].b.plant.t;
     return FR_OK;
+}
+
+int fr_venv_step_auto(fr_venv *v, const double *action, const uint8_t *needs_reset,
+                      uint8_t *scratch, int *idx, int *n_reset, const fr_venv_spec *spec,
+                      void *const *states, void *const *next_double, const double lo[4],
+                      const double span[4], double *x0, fr_venv_out *out, fr_record *recs,
+                      uint8_t *terminated, uint8_t *truncated)
+{
+    if (!v || !needs_reset || !scratch || !idx || !n_reset || !terminated || !truncated)
+        return FR_EINVAL;
+    int m = 0;
+    for (int i = 0; i < v->n; i++) {
+        scratch[i] = !needs_reset[i];
+        if (needs_reset[i])
+            idx[m++] = i;
+    }
+    *n_reset = m;
+    int rc = m ? fr_venv_reset_drawn(v, m, idx, spec, states, next_double, lo, span, x0, out)
+               : FR_OK;
+    if (rc == FR_OK)
+        rc = fr_venv_step(v, action, m ? scratch : NULL, out, recs);
+    for (int i = 0; i < v->n; i++) {
+        terminated[i] = out[i].state != FR_STATE_ENGAGED;
+        truncated[i] = out[i].truncated != 0;
+    }
+    return rc;
 }

@@ -78,6 +78,27 @@ int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
  * autoreset of a vector step in one call.  Stops at the first bad one.   */
 int fr_venv_reset_many(fr_venv *v, int m, const int *idx, const fr_venv_spec *spec,
                        const double *x0, fr_venv_out *out);
+/* the same with each start drawn here, from environment idx[k]'s own numpy
+ * bit generator (its state states[idx[k]] and its next_double
+ * next_double[idx[k]], a double (*)(void *) as a pointer): four uniforms u,
+ * x0 = lo + span * u, in the order and arithmetic of numpy's
+ * Generator.random (furuta_rt/envs/engine.py), so a vector environment's
+ * resets draw what its single twin draws, without a Python call each.
+ * x0[4k..4k+3] gets what was drawn.                                     */
+int fr_venv_reset_drawn(fr_venv *v, int m, const int *idx, const fr_venv_spec *spec,
+                        void *const *states, void *const *next_double, const double lo[4],
+                        const double span[4], double *x0, fr_venv_out *out);
+/* a vector step with its autoreset (NEXT_STEP), in one call: the
+ * environments with needs_reset[i] are reset as fr_venv_reset_drawn resets
+ * them (idx[0..*n_reset-1] gets which, x0 their starts; scratch: n ints,
+ * n bytes), the others stepped with their action; then terminated[i] =
+ * state != ENGAGED and truncated[i] = out[i].truncated, for every i (a reset
+ * row: 0, 0).  needs_reset is only read.                                 */
+int fr_venv_step_auto(fr_venv *v, const double *action, const uint8_t *needs_reset,
+                      uint8_t *scratch, int *idx, int *n_reset, const fr_venv_spec *spec,
+                      void *const *states, void *const *next_double, const double lo[4],
+                      const double span[4], double *x0, fr_venv_out *out, fr_record *recs,
+                      uint8_t *terminated, uint8_t *truncated);
 /* one step of every running environment whose active[i] is nonzero (active
  * NULL: all) with action[i] (the torque action[i] * spec.action_scale_nm);
  * out[i] of each stepped one is rewritten.

@@ -76,12 +76,22 @@ def python_share(
         real(idx)
         calls[-1][0] = (idx.astype(np.intc), eng._x0_buf[: len(idx)].copy())
 
+    real_auto = eng.step_auto
+
+    def logged_auto(*a: Any) -> int:  # the one-call step: its resets
+        m = real_auto(*a)
+        if m > 0:
+            calls[-1][0] = (eng.reset_idx[:m].astype(np.intc), eng._x0_buf[:m].copy())
+        return m
+
     eng.reset_many = logged  # type: ignore[method-assign]
+    eng.step_auto = logged_auto  # type: ignore[method-assign]
     for a in acts:
         calls.append([None, None])
         venv.step(a)
         calls[-1][1] = eng.act.copy()
     eng.reset_many = real  # type: ignore[method-assign]
+    eng.step_auto = real_auto  # type: ignore[method-assign]
     # the replay: the same C calls from prepared buffers
     venv.reset(seed=1)
     prepared = []
@@ -132,6 +142,16 @@ class _NoStep:
     def fr_venv_reset_many(self, *a: Any) -> int:
         return 0
 
+    #: how many environments the one-call step says it reset (python_alone
+    #: sets it, and the indexes 0..resets-1 once)
+    resets = 0
+
+    def fr_venv_step_auto(
+        self, v: Any, act: Any, needs: Any, scratch: Any, idx: Any, m: Any, *rest: Any
+    ) -> int:
+        m[0] = self.resets
+        return 0
+
 
 def resets_per_step(env_id: str, period: float, steps: int) -> float:
     """How many environments a vector step of random actions resets."""
@@ -157,7 +177,10 @@ def python_alone(env_id: str, period: float, steps: int, rounds: int, resets: in
     )
     venv.reset(seed=1)
     a = np.zeros((N, 1), dtype=np.float32)
-    engine_mod.lib = _NoStep()
+    stub = _NoStep()
+    stub.resets = resets
+    venv.unwrapped.engine.reset_idx[:resets] = np.arange(resets)
+    engine_mod.lib = stub
     try:
         times = []
         raw = venv.unwrapped

@@ -11,6 +11,7 @@ draw the same numbers.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from typing import Any, Dict, Optional, Union
 
@@ -62,6 +63,16 @@ if [ffi.offsetof("fr_venv_out", n) for n in ("q_m", "dq", "qd1", "dqd1")] != [0,
     raise ImportError("furuta_rt.envs: fr_venv_out in csrc/vecenv.h is not the layout expected")
 #: the end of an episode: its trajectory time reached episode_s to within this
 TIME_TOL_S = 1e-9
+
+
+class _Rngs(list):
+    """Each environment's generator; ``changed`` once one is replaced."""
+
+    changed = True
+
+    def __setitem__(self, i: Any, rng: Any) -> None:
+        super().__setitem__(i, rng)
+        self.changed = True
 
 
 def _free(ptr: Any) -> None:
@@ -139,7 +150,14 @@ class Engine:
             self._recs_ptr = ffi.cast("fr_record *", ffi.from_buffer(self.recs))
         self._rec1 = np.zeros(1, dtype=RECORD_DTYPE)
         self._rec1_ptr = ffi.cast("fr_record *", ffi.from_buffer(self._rec1))
-        self.rngs: list = [np.random.default_rng() for _ in range(self.n)]
+        self.rngs: _Rngs = _Rngs(np.random.default_rng() for _ in range(self.n))
+        # each generator's bit generator for fr_venv_reset_drawn (refreshed
+        # when a generator is replaced: _Rngs marks it)
+        self._bg_state_c = ffi.new("void *[]", self.n)
+        self._bg_next_c = ffi.new("void *[]", self.n)
+        self._lo_c = ffi.new("double[4]", list(self.start.lo))
+        self._span_c = ffi.new("double[4]", list(self.start.span))
+        self._m_c = ffi.new("int *")
         self.plants: list = [self.nominal] * self.n
         #: what each environment's last reset drew, as arrays (the vector info)
         self.drawn: Dict[str, np.ndarray] = {
@@ -186,18 +204,91 @@ class Engine:
                 self.reset(int(i))
             return
         m = len(idx)
-        u = self._u_buf[:m]
-        for k, i in enumerate(idx):  # each environment's generator, as draw()
-            self.rngs[i].random(out=u[k])
-        x0 = self.start.lo + self.start.span * u  # draw()'s arithmetic, row by row
         self._idx_buf[:m] = idx
-        self._x0_buf[:m] = x0
-        rc = lib.fr_venv_reset_many(
-            self._v, m, self._idx_c, self.template.spec, self._x0_c, self._out_c
-        )
+        if self.rngs.changed and not self._bind_bit_generators():
+            u = self._u_buf[:m]
+            for k, i in enumerate(idx):  # each environment's generator, as draw()
+                self.rngs[i].random(out=u[k])
+            self._x0_buf[:m] = self.start.lo + self.start.span * u  # draw()'s arithmetic
+            rc = lib.fr_venv_reset_many(
+                self._v, m, self._idx_c, self.template.spec, self._x0_c, self._out_c
+            )
+        else:  # the same draws, in C (the Python share of a vector step, #25)
+            rc = lib.fr_venv_reset_drawn(
+                self._v,
+                m,
+                self._idx_c,
+                self.template.spec,
+                self._bg_state_c,
+                self._bg_next_c,
+                self._lo_c,
+                self._span_c,
+                self._x0_c,
+                self._out_c,
+            )
         if rc != lib.FR_OK:
             raise CoreError("fr_venv_reset_many", rc, "the config's loop or plant was refused")
-        self.drawn["initial_state"][idx] = x0
+        self.drawn["initial_state"][idx] = self._x0_buf[:m]
+
+    def _bind_bit_generators(self) -> bool:
+        """Point fr_venv_reset_drawn at each environment's bit generator
+        (numpy's ctypes interface: its state and next_double, what
+        Generator.random calls per number); False if one has none (the
+        Python draw then)."""
+        try:
+            for i, rng in enumerate(self.rngs):
+                ct = rng.bit_generator.ctypes
+                self._bg_state_c[i] = ffi.cast("void *", ct.state_address)
+                self._bg_next_c[i] = ffi.cast(
+                    "void *", ctypes.cast(ct.next_double, ctypes.c_void_p).value
+                )
+        except (AttributeError, TypeError):
+            return False
+        self.rngs.changed = False
+        return True
+
+    def step_auto(self, needs_reset_c: Any, term_c: Any, trunc_c: Any) -> int:
+        """One vector step with its autoreset in one C call
+        (fr_venv_step_auto): the environments flagged in needs_reset_c reset
+        (their starts drawn in C from their own generators), the others
+        stepped with self.act; term_c, trunc_c get the ends.  Returns how
+        many reset (their indexes: self.reset_idx[:m]); -1 when a generator
+        has no ctypes interface, or a reset draws more than the start
+        (randomisation; a fixed start): then nothing was done, step as before."""
+        if self.randomizer.active or self.start.fixed:
+            return -1
+        if self.rngs.changed and not self._bind_bit_generators():
+            return -1
+        m = self._m_c
+        check(
+            lib.fr_venv_step_auto(
+                self._v,
+                self._act_c,
+                needs_reset_c,
+                self._mask_c,
+                self._idx_c,
+                m,
+                self.template.spec,
+                self._bg_state_c,
+                self._bg_next_c,
+                self._lo_c,
+                self._span_c,
+                self._x0_c,
+                self._out_c,
+                self._recs_ptr,
+                term_c,
+                trunc_c,
+            ),
+            "fr_venv_step_auto",
+        )
+        n = int(m[0])
+        if n:
+            self.drawn["initial_state"][self._idx_buf[:n]] = self._x0_buf[:n]
+        return n
+
+    @property
+    def reset_idx(self) -> np.ndarray:
+        return self._idx_buf
 
     def step(self, mask: Optional[np.ndarray] = None) -> None:
         """One step of the environments in ``mask`` (None: all) with the
@@ -235,6 +326,18 @@ def cause_name(cause: int) -> str:
     if c not in _NAMES:
         _NAMES[c] = trip_name(c) if c else "none"
     return _NAMES[c]
+
+
+#: cause_names' code for "no end" (its name is ""); the tick's causes are all
+#: below it (fr_trip_name names 0..13), a code above it is "unknown"
+NO_CAUSE = 255
+_TABLE = np.array([cause_name(c) for c in range(NO_CAUSE)] + ["", "unknown"], dtype=object)
+
+
+def cause_names(causes: np.ndarray) -> np.ndarray:
+    """The names of an array of trip causes (NO_CAUSE: ""), as objects, by
+    one table lookup."""
+    return _TABLE.take(causes, mode="clip")
 
 
 def plant_info(engine: Engine) -> Dict[str, Any]:

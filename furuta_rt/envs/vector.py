@@ -27,7 +27,7 @@ from furuta_rt.config import ConfigError
 from furuta_rt.core import ffi, lib
 
 from . import tasks
-from .engine import Engine, cause_name, plant_info
+from .engine import NO_CAUSE, Engine, cause_names, plant_info
 
 
 class FurutaVectorEnv(VectorEnv):
@@ -76,7 +76,12 @@ class FurutaVectorEnv(VectorEnv):
         out = self.engine.out
         self._reward = self._rows[:, ffi.offsetof("fr_venv_out", "reward") // 8]
         self._state, self._trunc, self._cause = out["state"], out["truncated"], out["trip_cause"]
-        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        # the autoreset flags and the ends as bools over C bytes (step_auto)
+        n = self.num_envs
+        self._needs_c, self._term_c, self._trunc_c = (ffi.new("uint8_t[]", n) for _ in range(3))
+        self._needs_reset = np.frombuffer(ffi.buffer(self._needs_c), dtype=np.bool_)
+        self._term = np.frombuffer(ffi.buffer(self._term_c), dtype=np.bool_)
+        self._trunc_b = np.frombuffer(ffi.buffer(self._trunc_c), dtype=np.bool_)
         self._started = False
 
     def reset(
@@ -107,30 +112,42 @@ class FurutaVectorEnv(VectorEnv):
     def step(
         self, actions: Any
     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Dict[str, Any]]:
+        """The autoreset and the step in one C call (Engine.step_auto), the
+        Python kept to the copies the caller gets and, when something reset
+        or ended, the info (the Python share of a vector step, #25)."""
         e = self.engine
-        e.act[:] = np.reshape(actions, self.num_envs)
-        resets = self._needs_reset
-        any_reset = bool(resets.any())
-        if any_reset:
-            e.reset_many(np.flatnonzero(resets))
-            e.step(~resets)
+        if isinstance(actions, np.ndarray):
+            e.act[:] = actions.reshape(self.num_envs)
         else:
-            e.step()
+            e.act[:] = np.reshape(actions, self.num_envs)
+        was_reset = self._needs_reset.copy()
+        m = e.step_auto(self._needs_c, self._term_c, self._trunc_c)
+        if m < 0:
+            return self._step_python(actions)
         reward = self._reward.copy()
-        terminated = self._state != lib.FR_STATE_ENGAGED
-        truncated = self._trunc != 0
+        terminated = self._term.copy()
+        truncated = self._trunc_b.copy()
         info: Dict[str, Any] = {}
-        if any_reset:  # a reset's row: reward 0, running, t = 0
+        if m:  # a reset's row: reward 0, running, t = 0
             info["plant"] = plant_info(e)
-            info["_plant"] = resets.copy()
+            info["_plant"] = was_reset
+        return self._ends((reward, info), terminated, truncated)
+
+    def _ends(
+        self,
+        reward_info: Tuple[np.ndarray, Dict[str, Any]],
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+    ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Dict[str, Any]]:
+        """The ended environments' causes, SameStep's reset, the next autoreset."""
+        e = self.engine
+        reward, info = reward_info
         ended = terminated | truncated
         obs = self._rows[:, : self._dim].copy()
-        if ended.any():
-            names = np.full(self.num_envs, "", dtype=object)
-            idx = np.flatnonzero(ended)
-            for i in idx:
-                names[i] = cause_name(self._cause[i])
-            info["trip_cause"] = names
+        idx = ended.nonzero()[0]
+        if len(idx):
+            # the causes' names by one table lookup ("" where nothing ended)
+            info["trip_cause"] = cause_names(np.where(ended, self._cause, NO_CAUSE))
             info["_trip_cause"] = ended
             if self.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP:
                 # reset now: the final observation in info, the first one returned
@@ -141,5 +158,31 @@ class FurutaVectorEnv(VectorEnv):
                 info["plant"] = plant_info(e)
                 info["_plant"] = ended.copy()
                 ended = np.zeros_like(ended)
-        self._needs_reset = ended
+        self._needs_reset[:] = ended
         return obs, reward, terminated, truncated, info
+
+    def _step_python(
+        self, actions: Any
+    ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Dict[str, Any]]:
+        """The step with its autoreset from Python (a generator without
+        numpy's ctypes interface)."""
+        e = self.engine
+        if isinstance(actions, np.ndarray):
+            e.act[:] = actions.reshape(self.num_envs)
+        else:
+            e.act[:] = np.reshape(actions, self.num_envs)
+        resets = self._needs_reset
+        reset_idx = resets.nonzero()[0]
+        if len(reset_idx):
+            e.reset_many(reset_idx)
+            e.step(~resets)
+        else:
+            e.step()
+        reward = self._reward.copy()
+        terminated = self._state != lib.FR_STATE_ENGAGED
+        truncated = self._trunc != 0
+        info: Dict[str, Any] = {}
+        if len(reset_idx):  # a reset's row: reward 0, running, t = 0
+            info["plant"] = plant_info(e)
+            info["_plant"] = resets.copy()
+        return self._ends((reward, info), terminated, truncated)

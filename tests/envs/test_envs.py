@@ -160,6 +160,42 @@ def test_the_vector_env_is_n_single_envs_bit_for_bit(env_id):
     assert ends >= n  # autoresets were exercised
 
 
+@pytest.mark.parametrize("env_id", ["FurutaRT/SwingUp-v0", "FurutaRT/Balance-v0"])
+def test_the_one_call_step_draws_what_the_single_envs_draw(env_id):
+    """Not randomised: the vector step and its autoreset are one C call
+    (fr_venv_step_auto, the starts drawn in C from each environment's own
+    bit generator); still bit for bit the single environments."""
+    n, seed, steps = 6, 3, 150
+    kw = dict(overrides=FAST, control_period_s=0.02, episode_s=0.5)
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    singles = [gym.make(env_id, **kw) for _ in range(n)]
+    actions = np.random.default_rng(9).uniform(-1, 1, (steps, n, 1))
+    vobs, vinfo = venv.reset(seed=seed)
+    sobs = [s.reset(seed=seed + i)[0] for i, s in enumerate(singles)]
+    assert np.array_equal(vobs, np.array(sobs))
+    done, ends = [False] * n, 0
+    for k in range(steps):
+        vobs, vr, vterm, vtrunc, vinfo = venv.step(actions[k])
+        for i, s in enumerate(singles):
+            if done[i]:
+                o, info = s.reset()
+                r, term, trunc = 0.0, False, False
+                assert vinfo["_plant"][i]
+                assert np.array_equal(
+                    vinfo["plant"]["initial_state"][i], info["plant"]["initial_state"]
+                )
+            else:
+                o, r, term, trunc, info = s.step(actions[k, i])
+            assert np.array_equal(vobs[i], o), (k, i)
+            assert vr[i] == r and (vterm[i], vtrunc[i]) == (term, trunc)
+            if term or trunc:
+                assert vinfo["trip_cause"][i] == info["trip_cause"]
+            done[i] = term or trunc
+            ends += done[i]
+    assert ends >= n
+    assert venv.unwrapped.engine.rngs.changed is False  # the C draw was the one used
+
+
 def test_the_vector_env_is_seeded_and_reproducible():
     def run(seed):
         v = gym.make_vec(
