@@ -169,3 +169,33 @@ def test_a_daemon_that_cannot_serve_the_task_is_named(rig):
         RigEnv("Balance", config=d.cfg)  # Balance starts by the swing-up
     with pytest.raises(ConfigError, match="control_period_s"):
         RigEnv("SwingUp", config=d.cfg, control_period_s=0.5)  # not below stale_s
+
+
+def test_balance_starts_by_the_swing_up_and_a_fall_ends_it(tmp_path):
+    """arming.mode swing_up: reset() swings the pendulum up and the tick
+    hands over to the external kind at the catch; with zero actions it
+    falls, the episode ends with cause q2_limit and the rig is let down."""
+    cfg = layers.merge(read_raw(SIMCFG), RIG)
+    cfg["arming"]["mode"] = "swing_up"
+    p = tmp_path / "rig.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    d = Daemon(p, Notify(tmp_path))
+    env = RigEnv("Balance", config=p, control_period_s=0.02, episode_s=5.0)
+    try:
+        obs, _ = env.reset()
+        st = d.status()
+        assert st["state"] == "ENGAGED" and st["mode"] == "control" and st["catches"] == 1
+        assert abs(obs[1]) < 1.0  # caught near upright (swing_up.catch_q2_rad)
+        for _ in range(250):
+            obs, r, term, trunc, info = env.step([0.0])
+            if term or trunc:
+                break
+        assert term and info["trip_cause"] == "q2_limit"
+        assert abs(obs[1]) > env.q2_limit
+        end = time.monotonic() + 30
+        while d.status()["mode"] != "let_down" and d.status()["state"] != "DISARMED":
+            assert time.monotonic() < end
+            time.sleep(0.02)
+    finally:
+        env.close()
+        d.stop()
