@@ -158,6 +158,7 @@ class Engine:
         self._lo_c = ffi.new("double[4]", list(self.start.lo))
         self._span_c = ffi.new("double[4]", list(self.start.span))
         self._m_c = ffi.new("int *")
+        self._auto_args: Optional[tuple] = None  # fr_venv_step_auto's, made once
         self.plants: list = [self.nominal] * self.n
         #: what each environment's last reset drew, as arrays (the vector info)
         self.drawn: Dict[str, np.ndarray] = {
@@ -260,8 +261,9 @@ class Engine:
         if self.rngs.changed and not self._bind_bit_generators():
             return -1
         m = self._m_c
-        check(
-            lib.fr_venv_step_auto(
+        args = self._auto_args
+        if args is None or args[2] is not needs_reset_c:
+            args = self._auto_args = (
                 self._v,
                 self._act_c,
                 needs_reset_c,
@@ -278,9 +280,10 @@ class Engine:
                 self._recs_ptr,
                 term_c,
                 trunc_c,
-            ),
-            "fr_venv_step_auto",
-        )
+            )
+        rc = lib.fr_venv_step_auto(*args)
+        if rc != lib.FR_OK:
+            check(rc, "fr_venv_step_auto")
         n = int(m[0])
         if n:
             self.drawn["initial_state"][self._idx_buf[:n]] = self._x0_buf[:n]

@@ -120,8 +120,7 @@ class FurutaVectorEnv(VectorEnv):
             e.act[:] = actions.reshape(self.num_envs)
         else:
             e.act[:] = np.reshape(actions, self.num_envs)
-        was_reset = self._needs_reset.copy()
-        m = e.step_auto(self._needs_c, self._term_c, self._trunc_c)
+        m = e.step_auto(self._needs_c, self._term_c, self._trunc_c)  # reads, never writes
         if m < 0:
             return self._step_python(actions)
         reward = self._reward.copy()
@@ -130,7 +129,7 @@ class FurutaVectorEnv(VectorEnv):
         info: Dict[str, Any] = {}
         if m:  # a reset's row: reward 0, running, t = 0
             info["plant"] = plant_info(e)
-            info["_plant"] = was_reset
+            info["_plant"] = self._needs_reset.copy()
         return self._ends((reward, info), terminated, truncated)
 
     def _ends(
