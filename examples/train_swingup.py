@@ -6,6 +6,7 @@ Optional (not in CI): ``pip install 'furuta-rt[rl]' stable-baselines3``
 (which needs PyTorch; a CPU build is enough).
 
     nice -n 10 python examples/train_swingup.py --steps 60000 --out sac_swingup.zip
+    python examples/train_swingup.py --eval-only --out sac_swingup.zip --episodes 50
 
 Training runs the C vector environment (``make_vec``, 8 environments); the
 policy sees (q1, sin q2, cos q2, dq1, dq2) of the measured angles and the
@@ -88,15 +89,28 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gradient-steps", type=int, default=4, help="SAC updates per vector step")
     ap.add_argument("--out", default="sac_swingup.zip")
+    ap.add_argument(
+        "--checkpoint-every", type=int, default=0, help="save the model every N steps (0: never)"
+    )
+    ap.add_argument("--eval-only", action="store_true", help="evaluate --out, do not train")
+    ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
     args = ap.parse_args()
     try:
+        import torch
         from stable_baselines3 import SAC
+        from stable_baselines3.common.callbacks import CheckpointCallback
         from stable_baselines3.common.vec_env import VecMonitor
         from stable_baselines3.common.vec_env.base_vec_env import VecEnv
     except ImportError:
         sys.exit(
             "this example needs stable-baselines3 (and PyTorch): pip install stable-baselines3"
         )
+    # one thread: the networks are small, and on a loaded shared machine a
+    # pool of threads competes with the environments and everyone else
+    torch.set_num_threads(1)
+    if args.eval_only:
+        report(evaluate(SAC.load(args.out), args.episodes))
+        return
 
     venv = gym.make_vec(
         "FurutaRT/SwingUp-v0",
@@ -116,18 +130,27 @@ def main() -> None:
         gradient_steps=args.gradient_steps,
         batch_size=256,
     )
-    t0 = time.time()
-    model.learn(total_timesteps=args.steps)
-    wall = time.time() - t0
+    callback = None
+    if args.checkpoint_every > 0:
+        every = max(1, args.checkpoint_every // args.envs)
+        callback = CheckpointCallback(every, str(Path(args.out).with_suffix("")) + "_ckpt")
+    t0, c0 = time.time(), time.process_time()
+    model.learn(total_timesteps=args.steps, callback=callback)
+    wall, cpu = time.time() - t0, time.process_time() - c0
     model.save(args.out)
-    res = evaluate(model)
     print(
         f"SAC, {args.steps} environment steps ({args.envs} environments, "
-        f"{args.gradient_steps} updates a vector step), {wall:.0f} s wall"
+        f"{args.gradient_steps} updates a vector step), {wall:.0f} s wall, {cpu:.0f} s CPU",
+        flush=True,
     )
+    report(evaluate(model, args.episodes))
+
+
+def report(res: dict) -> None:
     print(
         f"perturbed plants: {res['succeeded']}/{res['episodes']} swung up and held, "
-        f"mean return {res['mean_return']:.1f}; ends: {sorted(set(res['causes']))}"
+        f"mean return {res['mean_return']:.1f}; ends: {sorted(set(res['causes']))}",
+        flush=True,
     )
 
 
