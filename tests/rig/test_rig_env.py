@@ -34,9 +34,9 @@ SIMCFG = CONFIGS / "rig" / "s626-simulated.yaml"
 RIG = {
     "controller": {"kind": "external", "external": {"stale_s": 0.5}},
     "backend": {"s626": {"pendulum_at_start": "hanging"}, "simulated": {"start": "hanging"}},
-    # the stuck-encoder check off: a pendulum resting at the bottom under zero
-    # torque trips it (docs/envs.md, "On the rig"); the rest as the daemon tests
-    "safety": {**BASE["safety"], "encoder_stuck_rad": 0.0},
+    # the stuck-encoder check on, as on a rig (a pendulum resting at the bottom
+    # no longer trips it); the rest as the daemon tests
+    "safety": BASE["safety"],
     "swing_up": {"let_down": True},
     "arming": {"catch_hold_s": 0.05, "catch_q2_rad": 0.1},
     "loop": BASE["loop"],
