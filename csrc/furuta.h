@@ -449,6 +449,8 @@ typedef struct {
 #define FR_RECF_RESTED 256
 #define FR_RECF_OUTPUT_UNKNOWN 512
 #define FR_RECF_FALLBACK 1024
+#define FR_RECF_CATCHING 2048      /* a catch request waited (catch.c) */
+#define FR_RECF_CATCH_TIMEOUT 4096 /* and gave up at this tick */
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */
@@ -564,6 +566,27 @@ void fr_aio_post_tau(fr_aio *m, double tau_nm);
  * it updates), else 0.                                                  any */
 int fr_aio_take_tau(fr_aio *m, uint32_t *seen, double *tau_nm);
 
+/* ---- the hand-lifted catch (catch.c) ----------------------------------------
+ * arming.mode catch: the operator lifts the pendulum upright by hand and the
+ * tick decides when control engages.  A catch request (fr_loop_arm_on_catch)
+ * makes every tick look at its own fresh reading: inside the window when
+ * |q2| <= catch_q2_rad (|q2 - pi|, wrapped, for a hanging kind:
+ * fr_ctrl_hanging) and both speed estimates |dq1|, |dq2| <= catch_speed_rad_s.
+ * The tick that makes hold_ticks in a row inside engages (t = 0 there, as
+ * fr_loop_arm); a tick outside, a failed read, a held sample (no new one) or
+ * an overdue heartbeat (heartbeat_timeout_ticks) sets the count back to 0.  With timeout_ticks > 0 a request that has looked
+ * at that many ticks without engaging gives up in the last of them
+ * (FR_RECF_CATCH_TIMEOUT); the loop stays as it was, at zero torque.  The
+ * tick decides both, so a catch and a timeout never cross.              */
+typedef struct {
+    double catch_q2_rad;        /* >= 0 */
+    double catch_speed_rad_s;   /* >= 0 */
+    uint32_t hold_ticks;        /* ticks in a row inside (0 counts as 1) */
+    uint32_t timeout_ticks;     /* a request gives up after this many (0 = never) */
+} fr_arming_params;
+/* FR_OK for finite, non-negative bounds (all zeros: no catch configured). any */
+int fr_arming_check(const fr_arming_params *a);
+
 /* ---- the loop (loop.c) ---------------------------------------------------
  * One tick: read backend -> velocity estimate -> reference -> controller
  * -> hard limits -> write backend -> record.  The same tick serves every
@@ -585,6 +608,7 @@ typedef struct {
                                  staged during a blend is taken, whole, at the
                                  first tick boundary after the blend */
     fr_swingup_params su;     /* swing-up, catch, fall-back, let-down (zeros: off) */
+    fr_arming_params arming;  /* the hand-lifted catch's window (fr_loop_arm_on_catch) */
 } fr_loop_params;
 
 /* ---- timing histograms (timing.c) -----------------------------------------
@@ -630,6 +654,12 @@ typedef struct {
     fr_worst worst_lat[FR_WORST_TICKS];
     fr_worst worst_comp[FR_WORST_TICKS];
     fr_worst worst_io[FR_WORST_TICKS];
+    /* the hand-lifted catch (catch.c) */
+    uint64_t catch_requests;      /* catch requests the tick took */
+    uint64_t catch_window_ticks;  /* ticks a waiting request found inside the window */
+    uint64_t catch_timeouts;      /* requests that gave up (timeout_ticks) */
+    uint32_t catch_waiting;       /* 1 while a request waits (after this tick) */
+    uint32_t catch_count;         /* its ticks in a row inside the window now */
 } fr_stats;
 
 typedef struct fr_loop fr_loop;
@@ -654,6 +684,17 @@ void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
  * still), then zero torque, IDLE (flag FR_RECF_RESTED); without it, or
  * when not engaged, the same as fr_loop_disarm.                        */
 void fr_loop_let_down(fr_loop *L);
+/* engage on the catch (arming.mode catch): from IDLE or TRIPPED, wait at zero
+ * torque until the window of fr_loop_params.arming has held, and engage on
+ * that tick (fr_arming_params); each tick that waits and does not engage is
+ * flagged FR_RECF_CATCHING.  A trip, disarm, let-down or arm request ends
+ * the wait; ignored while ENGAGED.                                         */
+void fr_loop_arm_on_catch(fr_loop *L);
+/* 1 while a catch request waits (as of the last tick).                 any */
+int fr_loop_catch_waiting(const fr_loop *L);
+/* the catch requests that gave up since the loop was made, each counted once
+ * its record is in the ring (or dropped), as fr_loop_counts.           any */
+uint64_t fr_loop_catch_timeouts(const fr_loop *L);
 void fr_loop_heartbeat(fr_loop *L);
 uint32_t fr_loop_state(const fr_loop *L);
 uint32_t fr_loop_trip_cause(const fr_loop *L);

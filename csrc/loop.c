@@ -26,7 +26,7 @@ static int check_loop_params(const fr_loop_params *lp)
     if (!isfinite(lp->ramp_s) || lp->ramp_s < 0.0)
         return FR_EINVAL;
     if (fr_ctrl_check(&lp->ctrl) != FR_OK || fr_ref_check(&lp->ref) != FR_OK ||
-        fr_swingup_check(&lp->su) != FR_OK)
+        fr_swingup_check(&lp->su) != FR_OK || fr_arming_check(&lp->arming) != FR_OK)
         return FR_EINVAL;
     fr_vel_state v;
     return fr_vel_init(&v, &lp->vel, lp->period_s);
@@ -85,6 +85,12 @@ void fr_loop_arm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_ARM); }
 void fr_loop_disarm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_DISARM); }
 void fr_loop_trip(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_TRIP); }
 void fr_loop_let_down(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_LETDOWN); }
+void fr_loop_arm_on_catch(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_CATCH); }
+int fr_loop_catch_waiting(const fr_loop *L) { return atomic_load(&L->catch_waiting_pub); }
+uint64_t fr_loop_catch_timeouts(const fr_loop *L)
+{
+    return atomic_load_explicit(&L->catch_timeouts_pub, memory_order_acquire);
+}
 void fr_loop_heartbeat(fr_loop *L) { atomic_fetch_add(&L->heartbeat, 1); }
 uint32_t fr_loop_state(const fr_loop *L) { return atomic_load(&L->state_pub); }
 uint32_t fr_loop_trip_cause(const fr_loop *L)
@@ -138,6 +144,7 @@ void fr_loop_last_record(const fr_loop *L, fr_record *out)
 
 static void engage(fr_loop *L, uint64_t index)
 {
+    fr_catch_cancel(&L->hc); /* an arm request ends a catch request's wait */
     L->state = FR_STATE_ENGAGED;
     L->cause = FR_TRIP_NONE;
     if (L->p.su.start == FR_SU_START) {
@@ -174,6 +181,7 @@ static void trip(fr_loop *L, uint32_t cause)
         return; /* keep the first cause */
     L->state = FR_STATE_TRIPPED;
     L->cause = cause;
+    fr_catch_cancel(&L->hc);
     L->events |= FR_RECF_TRIPPED;
 }
 
@@ -226,6 +234,8 @@ static void take_staged(fr_loop *L, uint64_t index)
         }
     }
     uint32_t req = atomic_exchange_explicit(&L->req, 0, memory_order_acq_rel);
+    if (req & (FR_REQ_TRIP | FR_REQ_DISARM | FR_REQ_LETDOWN))
+        fr_catch_cancel(&L->hc); /* (an arm cancels it in engage) */
     if (req & FR_REQ_TRIP)
         trip(L, FR_TRIP_EXTERNAL);
     else if (req & FR_REQ_DISARM)
@@ -239,6 +249,35 @@ static void take_staged(fr_loop *L, uint64_t index)
             L->state = FR_STATE_IDLE;
     } else if (req & FR_REQ_ARM)
         engage(L, index);
+    else if ((req & FR_REQ_CATCH) && !engaged)
+        fr_catch_request(&L->hc); /* this tick is the first it looks at */
+}
+
+/* a waiting catch request looks at this tick's fresh reading (catch.c) and
+ * engages in this very tick when the window has held; each tick that waits
+ * is flagged FR_RECF_CATCHING, the one that gives up FR_RECF_CATCH_TIMEOUT.
+ * A supervisor whose heartbeat is overdue (as the last tick saw it) counts
+ * as outside: a stalled supervisor never gets control engaged. */
+static void catch_tick(fr_loop *L, uint64_t index, int io, const double q_m[2],
+                       const double dq[2])
+{
+    uint32_t hb_limit = L->sp.heartbeat_timeout_ticks;
+    int alive = hb_limit == 0 || index - L->hb_index < hb_limit;
+    int fresh = alive && io == FR_OK && !(L->b->sample_held && L->have_prev);
+    switch (fr_catch_step(&L->hc, &L->p.arming, fr_ctrl_hanging(L->p.ctrl.kind), fresh,
+                          q_m[1], dq)) {
+    case FR_CATCH_HELD:
+        engage(L, index);
+        break;
+    case FR_CATCH_GAVE_UP:
+        L->events |= FR_RECF_CATCH_TIMEOUT;
+        break;
+    case FR_CATCH_WAIT:
+        L->events |= FR_RECF_CATCHING;
+        break;
+    default:
+        break;
+    }
 }
 
 /* while ENGAGED, before the reference: swing-up -> controller the tick the
@@ -415,8 +454,6 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
     /* 1. read the backend */
     double q_m[2], q_true[2] = {NAN, NAN};
     int io = read_backend(L, q_m, q_true);
-    if ((L->events & FR_RECF_ENGAGED) && io == FR_OK && isfinite(q_m[0]))
-        L->ref_from.offset_rad = q_m[0]; /* the blend starts at this reading */
 
     /* 2. velocity estimate */
     /* the period index the positions were sampled at, and the velocity over
@@ -455,6 +492,11 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
                 L->p.vel.kalman_position == FR_KPOS_FILTERED
             ? q_f
             : q_m;
+
+    /* 2b. a catch request: engages in this tick when the window has held */
+    catch_tick(L, index, io, q_m, dq);
+    if ((L->events & FR_RECF_ENGAGED) && io == FR_OK && isfinite(q_m[0]))
+        L->ref_from.offset_rad = q_m[0]; /* the blend starts at this reading */
 
     /* 3. the mode switches (swing-up <-> controller, the let-down's end) */
     int engaged = L->state == FR_STATE_ENGAGED;
@@ -576,6 +618,11 @@ void fr_loop_emit(fr_loop *L, fr_record *rec)
     FR_PUB_STORE(st->consecutive_missed, L->n_consecutive);
     FR_PUB_STORE(st->clamped, L->n_clamped);
     FR_PUB_STORE(st->params_applied, L->n_params);
+    FR_PUB_STORE(st->catch_requests, L->hc.requests);
+    FR_PUB_STORE(st->catch_window_ticks, L->hc.window_ticks);
+    FR_PUB_STORE(st->catch_timeouts, L->hc.timeouts);
+    FR_PUB_STORE(st->catch_waiting, (uint32_t)L->hc.waiting);
+    FR_PUB_STORE(st->catch_count, L->hc.count);
     int64_t lat = rec->wake_latency_ns, comp = rec->compute_ns;
     if (lat < st->lat_min_ns)
         FR_PUB_STORE(st->lat_min_ns, lat);
@@ -603,6 +650,7 @@ void fr_loop_emit(fr_loop *L, fr_record *rec)
     atomic_store_explicit(&L->cause_pub, L->cause, memory_order_release);
     atomic_store_explicit(&L->out_unknown_pub, L->out_unknown, memory_order_release);
     atomic_store_explicit(&L->ticks_pub, st->ticks, memory_order_release);
+    atomic_store_explicit(&L->catch_waiting_pub, L->hc.waiting, memory_order_release);
     if (L->ring)
         fr_ring_push(L->ring, rec);
     /* counted after the record is in the ring (or dropped): a reader that
@@ -613,6 +661,8 @@ void fr_loop_emit(fr_loop *L, fr_record *rec)
         atomic_fetch_add_explicit(&L->trips_pub, 1, memory_order_release);
     if (rec->flags & FR_RECF_PARAMS)
         atomic_fetch_add_explicit(&L->params_pub, 1, memory_order_release);
+    if (rec->flags & FR_RECF_CATCH_TIMEOUT)
+        atomic_fetch_add_explicit(&L->catch_timeouts_pub, 1, memory_order_release);
 }
 
 /* ---- free-run and stepped clocks ----------------------------------------- */

@@ -10,12 +10,14 @@
 #include <stdint.h>
 
 #include "backend.h"
+#include "catch.h"
 #include "furuta.h"
 
 #define FR_REQ_ARM 1u
 #define FR_REQ_DISARM 2u
 #define FR_REQ_TRIP 4u
 #define FR_REQ_LETDOWN 8u
+#define FR_REQ_CATCH 16u
 
 /* what runs while ARMED (loop.c): the configured controller, the swing-up,
  * or the let-down (fr_loop_params.su) */
@@ -79,6 +81,10 @@ struct fr_loop {
     _Atomic uint32_t state_pub, cause_pub;
     _Atomic int out_unknown_pub;
     _Atomic uint64_t ticks_pub;
+    /* the hand-lifted catch (catch.h): owned by the tick, published */
+    fr_catch_state hc;
+    _Atomic int catch_waiting_pub;
+    _Atomic uint64_t catch_timeouts_pub; /* after the push */
     _Atomic uint32_t seq;
     fr_stats stats;
     fr_record last;

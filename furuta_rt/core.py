@@ -232,6 +232,10 @@ class Loop:
         """With swing_up.let_down: let the pendulum down, then DISARMED."""
         lib.fr_loop_let_down(self._ptr)
 
+    def arm_on_catch(self) -> None:
+        """Engage in the tick the catch window (loop params' arming) has held."""
+        lib.fr_loop_arm_on_catch(self._ptr)
+
     def heartbeat(self) -> None:
         lib.fr_loop_heartbeat(self._ptr)
 
@@ -274,6 +278,16 @@ class Loop:
         torque (every tick tries the zero write again)."""
         return bool(lib.fr_loop_output_unknown(self._ptr))
 
+    @property
+    def catch_waiting(self) -> bool:
+        """A catch request waits for the window (as of the last tick)."""
+        return bool(lib.fr_loop_catch_waiting(self._ptr))
+
+    @property
+    def catch_timeouts(self) -> int:
+        """Catch requests that gave up, counted once their record is in the ring."""
+        return int(lib.fr_loop_catch_timeouts(self._ptr))
+
     def counts(self) -> tuple[int, int, int]:
         """(engagements, trips, parameter sets taken) since the loop was made,
         each counted once its record is in the ring: these count even when
@@ -315,6 +329,10 @@ class Loop:
                     key=lambda tw: (-tw[1], tw[0]),
                 )
                 for k in ("worst_lat", "worst_comp", "worst_io")
+            },
+            "catch": {
+                k: int(getattr(st, "catch_" + k))
+                for k in ("requests", "window_ticks", "timeouts", "waiting", "count")
             },
             "io_count": int(st.io_count),
             "io_max_ns": int(st.io_max_ns) if st.io_count else 0,

@@ -87,6 +87,17 @@ FLAGS: Tuple[RecFlag, ...] = (
         "the controller's solve ran out of its iteration budget: its fall-back law ran "
         "(the MPC: the LQR law)",
     ),
+    RecFlag(
+        "CATCHING",
+        2048,
+        "a catch request (arming.mode catch) waited this tick at zero torque for the "
+        "window to hold",
+    ),
+    RecFlag(
+        "CATCH_TIMEOUT",
+        4096,
+        "the catch request gave up at this tick (arming.timeout_s): zero torque, no request",
+    ),
 )
 
 

@@ -69,6 +69,20 @@ def swing_up_params(cfg: Config, su: Any) -> None:
     su.let_down_ticks = int(math.ceil(s["let_down_timeout_s"] / period))
 
 
+def arming_params(cfg: Config, a: Any) -> None:
+    """Fill fr_arming_params (the hand-lifted catch's window, decided in the
+    tick: csrc/catch.c) from arming.*; the hold and the timeout in ticks."""
+    arming, period = cfg["arming"], cfg["loop"]["period_s"]
+    a.catch_q2_rad, a.catch_speed_rad_s = arming["catch_q2_rad"], arming["catch_speed_rad_s"]
+    a.hold_ticks = catch_hold_ticks(cfg)
+    a.timeout_ticks = int(math.ceil(arming["timeout_s"] / period - 1e-9))
+
+
+def catch_hold_ticks(cfg: Config) -> int:
+    """arming.catch_hold_s in ticks in a row inside the window (at least 1)."""
+    return max(1, int(round(cfg["arming"]["catch_hold_s"] / cfg["loop"]["period_s"])))
+
+
 def fall_back_q2(cfg: Config) -> float:
     """swing_up.fall_back_q2_rad, null meaning safety.q2_limit_rad."""
     fb = cfg["swing_up"]["fall_back_q2_rad"]
@@ -103,6 +117,7 @@ def loop_params(cfg: Config) -> Any:
         lp.ref.tone_omega_rad_s[0:n] = [2 * math.pi * f for f in ms["frequencies_hz"]]
         lp.ref.tone_phase_rad[0:n] = ms["phases_rad"]
     swing_up_params(cfg, lp.su)
+    arming_params(cfg, lp.arming)
     return lp
 
 

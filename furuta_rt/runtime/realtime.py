@@ -38,7 +38,7 @@ class StatusLine:
         if not force and now < self._next:
             return
         self._next = now + self.interval_s
-        if self.waiting_for and int(rec["state"]) == FR_STATE_IDLE:
+        if self.waiting_for and int(rec["flags"]) & lib.FR_RECF_CATCHING:  # the tick waits
             self._write(
                 f"\r waiting for {self.waiting_for}: now q2 {rec['q2_m']:+.3f} rad, "
                 f"dq2 {rec['dq2_est']:+.2f} rad/s "

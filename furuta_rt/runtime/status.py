@@ -10,6 +10,7 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
+from furuta_rt import params
 from furuta_rt.core import lib
 from furuta_rt.runtime import dirs, timing
 
@@ -44,6 +45,13 @@ def of(sup: Any) -> Dict[str, Any]:
         "timing": timing.from_stats(st),  # the loop's histograms (the scope draws them)
         "rt": sup.loop.rt_info,
         "mode": _mode(last),
+        # what the tick says, not what was asked: a catch request waiting now
+        "waiting_for": "catch" if st["catch"]["waiting"] else None,
+        "catch": {
+            "in_window_ticks": st["catch"]["count"],
+            "hold_ticks": params.catch_hold_ticks(sup.cfg),
+            "timeouts": st["catch"]["timeouts"],
+        },
         "catches": sup.catches,
         "falls": sup.falls,
     }

@@ -5,10 +5,13 @@
         +----disarm-----+-------------disarm---------+-------arm-------+ (to ARMED)
     any --stop--> STOPPING --loop stopped, log closed--> STOPPED
 
-ARMED waits until the pendulum is inside the catch window (|q2| and both
-speed estimates small for ``arming.catch_hold_s``); then it asks the C loop to
-engage, and the tick where it does is t = 0 of the trajectory; the state is
-ENGAGED once a record flagged FR_RECF_ENGAGED shows it.  The C loop trips by
+Arm (arming.mode catch) posts a catch request to the C loop, which decides
+in its tick: it counts the consecutive ticks the pendulum is inside the
+catch window (|q2| and both speed estimates small) and engages in the tick
+that makes ``arming.catch_hold_s``, t = 0 of the trajectory; or, with
+``arming.timeout_s``, gives up in the tick (FR_RECF_CATCH_TIMEOUT: back to
+DISARMED).  The state is ENGAGED once a record flagged FR_RECF_ENGAGED
+shows it.  The supervisor only posts the request and observes.  The C loop trips by
 itself (hard limits, a missing heartbeat) and flags the tripping tick
 FR_RECF_TRIPPED; the supervisor latches TRIPPED until the next arm.  The
 loop's engage and trip counters back the records up: a trip whose record
@@ -32,7 +35,6 @@ from __future__ import annotations
 import contextlib
 import enum
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
@@ -73,15 +75,6 @@ class State(str, enum.Enum):
     STOPPED = "STOPPED"
 
 
-@dataclass
-class Catch:
-    """Consecutive ticks inside the catch window."""
-
-    needed: int
-    count: int = 0
-    since: float = field(default_factory=time.monotonic)
-
-
 class Supervisor:
     def __init__(
         self,
@@ -108,8 +101,7 @@ class Supervisor:
         self.last: Optional[np.void] = None
         self.events: List[Dict[str, Any]] = []
         self._pending: List[np.ndarray] = []
-        self._catch: Optional[Catch] = None
-        self._arm_deadline = 0.0
+        self._catch_timeouts_seen = 0
         self._last_flush = 0.0
         self._worst_latency_ns = 0
         self._staged: Optional[Dict[str, Any]] = None
@@ -238,10 +230,12 @@ class Supervisor:
         if self.cfg["arming"]["mode"] == "swing_up":
             self._arm_swing_up()
             return
-        hold = self.cfg["arming"]["catch_hold_s"]
-        self._catch = Catch(max(1, int(round(hold / self.cfg["loop"]["period_s"]))))
-        t = self.cfg["arming"]["timeout_s"]
-        self._arm_deadline = time.monotonic() + t if t > 0 else 0.0
+        assert self.loop is not None
+        # the tick engages at the catch (or gives up at arming.timeout_s): control
+        # may run from any tick on, before a record shows it
+        self.loop.arm_on_catch()
+        self.trip_cause = "none"
+        self._engage_requested = True
         self.state = State.ARMED
         self._event("arm_requested")
 
@@ -250,7 +244,6 @@ class Supervisor:
         and switches to the controller in the tick (ENGAGED at the catch)."""
         assert self.loop is not None
         self.loop.arm()
-        self._catch = None
         self.trip_cause = "none"
         self._engage_requested = True
         self._swing_deadline = time.monotonic() + self.cfg["swing_up"]["timeout_s"]
@@ -271,7 +264,6 @@ class Supervisor:
         self._letting_down = False
         self._swing_deadline = 0.0
         self.loop.disarm()
-        self._catch = None
         self._engage_requested = False
         if self.state != State.DISARMED:
             self.state = State.DISARMED
@@ -355,15 +347,6 @@ class Supervisor:
             self.stop()
             return
         if (
-            self._arm_deadline
-            and self.state == State.ARMED
-            and not self._engage_requested
-            and time.monotonic() > self._arm_deadline
-        ):
-            self._catch = None
-            self.state = State.DISARMED
-            self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"])
-        if (
             self._swing_deadline
             and self.state == State.ARMED
             and self._engage_requested
@@ -407,6 +390,7 @@ class Supervisor:
         # read before draining: every engagement, trip and parameter set these
         # counted has its record in the ring already, or dropped
         engages, trips, sets = self.loop.counts()
+        timeouts = self.loop.catch_timeouts
         chunk = self.ring.drain()
         if len(chunk):
             self._pending.append(chunk)
@@ -421,7 +405,7 @@ class Supervisor:
                 self.status_line.update(
                     self.last, int(self.last["overruns"]), self._worst_latency_ns / 1e3
                 )
-        self._reconcile(engages, trips, sets)
+        self._reconcile(engages, trips, sets, timeouts)
 
     def _observe(self, chunk: np.ndarray) -> None:
         """Advance the state machine over the new records, tick by tick: the
@@ -433,7 +417,7 @@ class Supervisor:
             if len(hit):
                 self._event("set", applied_at_tick=int(chunk["tick"][hit[0]]), **self._staged)
                 self._staged = None
-        marks = np.nonzero(flags & (lib.FR_RECF_ENGAGED | lib.FR_RECF_TRIPPED | SWITCH_FLAGS))[0]
+        marks = np.nonzero(flags & (lib.FR_RECF_ENGAGED | lib.FR_RECF_TRIPPED | MARK_FLAGS))[0]
         start = 0
         for i in (int(j) for j in marks):
             rec = chunk[i]
@@ -442,6 +426,9 @@ class Supervisor:
                 self._on_engaged(int(rec["tick"]))
             if rec["flags"] & SWITCH_FLAGS:
                 self._on_switch(rec)
+            if rec["flags"] & lib.FR_RECF_CATCH_TIMEOUT:
+                self._catch_timeouts_seen += 1
+                self._on_catch_timeout(int(rec["tick"]))
             if rec["flags"] & lib.FR_RECF_TRIPPED:
                 self._trips_seen += 1
                 self._on_trip(
@@ -453,9 +440,7 @@ class Supervisor:
                 )
             start = i + 1
         rest = chunk[start:]  # after the last mark: what the state machine watches
-        if self.state == State.ARMED and self._catch is not None:
-            self._watch_catch(rest)
-        elif self.state == State.ENGAGED:
+        if self.state == State.ENGAGED:
             engaged = rest[rest["state"] == lib.FR_STATE_ENGAGED]
             if len(engaged):
                 t = float(engaged["t"][-1])
@@ -470,7 +455,7 @@ class Supervisor:
                 elif self.disarm_after_s and t >= self.disarm_after_s - 1e-9:
                     self.disarm()
 
-    def _reconcile(self, engages: int, trips: int, sets: int) -> None:
+    def _reconcile(self, engages: int, trips: int, sets: int, timeouts: int) -> None:
         """What the counters show and the records did not (the ring dropped
         them): a trip is never missed, an engagement and an applied set are
         noticed all the same."""
@@ -481,6 +466,9 @@ class Supervisor:
         if trips > self._trips_seen:
             self._trips_seen = trips
             self._on_trip(self.loop.trip_cause, tick=None)
+        if timeouts > self._catch_timeouts_seen:
+            self._catch_timeouts_seen = timeouts
+            self._on_catch_timeout(None)
         if self._staged is not None and sets >= self._params_target:
             self._event("set", applied_at_tick=None, **self._staged)  # record dropped
             self._staged = None
@@ -490,6 +478,13 @@ class Supervisor:
             self._engage_requested = False
             self.state = State.ENGAGED
             self._event("engage", tick=tick)
+
+    def _on_catch_timeout(self, tick: Optional[int]) -> None:
+        """The tick gave the catch request up (arming.timeout_s)."""
+        if self.state == State.ARMED and self._engage_requested:
+            self._engage_requested = False
+            self.state = State.DISARMED
+            self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"], tick=tick)
 
     @property
     def letting_down(self) -> bool:
@@ -538,32 +533,9 @@ class Supervisor:
             return
         self.trip_cause = cause
         self.state = State.TRIPPED
-        self._catch = None
         self._event("trip", cause=self.trip_cause, **where)
         if self.auto_arm:  # an experiment ends at a trip
             self.request_stop()
-
-    def _watch_catch(self, chunk: np.ndarray) -> None:
-        a = self.cfg["arming"]
-        q2 = chunk["q2_m"]
-        if params.hanging(self.cfg):  # the catch window is around q2 = pi
-            q2 = np.angle(np.exp(1j * (q2 - np.pi)))
-        inside = (
-            (np.abs(q2) <= a["catch_q2_rad"])
-            & (np.abs(chunk["dq1_est"]) <= a["catch_speed_rad_s"])
-            & (np.abs(chunk["dq2_est"]) <= a["catch_speed_rad_s"])
-        )
-        assert self._catch is not None and self.loop is not None
-        catch = self._catch
-        for ok in inside:
-            catch.count = catch.count + 1 if ok else 0
-            if catch.count >= catch.needed:
-                self.loop.arm()  # engages at the next tick boundary: t = 0 there
-                self._catch = None
-                self.trip_cause = "none"
-                self._engage_requested = True  # ENGAGED once a record shows it
-                self._event("engage_requested")
-                return
 
     def _flush(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -598,3 +570,5 @@ class Supervisor:
 
 #: the records of the tick's mode switches
 SWITCH_FLAGS = lib.FR_RECF_CAUGHT | lib.FR_RECF_FELL | lib.FR_RECF_RESTED
+#: the records the state machine acts on besides engagements and trips
+MARK_FLAGS = SWITCH_FLAGS | lib.FR_RECF_CATCH_TIMEOUT

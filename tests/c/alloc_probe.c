@@ -71,6 +71,9 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp,
     sp->q2_limit_rad = 0.5;
     sp->tau_max_nm = 10.0;
     sp->stuck_limit_rad = 0.15; /* the stuck-encoder model runs every tick */
+    /* the hand-lifted catch: the upright loops engage through it (200 ticks) */
+    lp->arming = (fr_arming_params){.catch_q2_rad = 0.05, .catch_speed_rad_s = 0.5,
+                                    .hold_ticks = 200, .timeout_ticks = 0};
 }
 
 /* the swing-up from hanging with its catch, fall-back and let-down (the
@@ -118,7 +121,10 @@ static fr_loop *make_loop(double period, int swing_up, int hanging, fr_backend *
         fr_ring_create(NULL, 1u << 15, r))
         exit(2);
     fr_loop_attach_ring(L, *r);
-    fr_loop_arm(L);
+    if (swing_up || hanging)
+        fr_loop_arm(L);
+    else
+        fr_loop_arm_on_catch(L); /* the tick waits for the catch, then engages */
     return L;
 }
 
@@ -151,6 +157,7 @@ static unsigned long freerun_swing_up(uint32_t *flags)
 }
 
 static uint32_t last_iters; /* the MPC's iterations in free-run's last tick */
+static uint64_t catch_ticks;  /* free-run: the ticks the catch found in its window */
 
 static unsigned long freerun(int hanging)
 {
@@ -176,8 +183,12 @@ static unsigned long freerun(int hanging)
         exit(3);
     fr_record last;
     fr_loop_last_record(L, &last);
-    if (!hanging)
+    if (!hanging) {
         last_iters = last.solve_iters;
+        static fr_stats st;
+        fr_loop_get_stats(L, &st);
+        catch_ticks = st.catch_window_ticks;
+    }
     fr_loop_free(L);
     fr_ring_close(r);
     fr_backend_close(b);
@@ -246,8 +257,9 @@ int main(int argc, char **argv)
            "\"armpd_allocs\": %lu, \"rt_allocs\": %lu, \"rt_ticks\": %llu, \"kalman\": %d, "
            "\"swing_up_freerun_allocs\": %lu, \"swing_up_flags\": %u, "
            "\"swing_up_rt_allocs\": %lu, \"swing_up_rt_ticks\": %llu, \"mpc\": %d, "
-           "\"last_solve_iters\": %u}\n",
+           "\"last_solve_iters\": %u, \"catch_window_ticks\": %llu}\n",
            control, fr, hang, rt, (unsigned long long)ticks, kalman, su_fr, (unsigned)su_flags,
-           su_rt, (unsigned long long)su_ticks, mpc, (unsigned)last_iters);
+           su_rt, (unsigned long long)su_ticks, mpc, (unsigned)last_iters,
+           (unsigned long long)catch_ticks);
     return 0;
 }

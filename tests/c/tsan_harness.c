@@ -408,6 +408,8 @@ static void setup_params(fr_loop_params *lp, fr_plant_params *pp, fr_safety_para
     pp->tau_max_nm = 10.0;
     sp->q2_limit_rad = 0.5;
     sp->tau_max_nm = 10.0;
+    lp->arming = (fr_arming_params){.catch_q2_rad = 0.05, .catch_speed_rad_s = 0.5,
+                                    .hold_ticks = 20, .timeout_ticks = 400};
 }
 
 static void rt_loop(void)
@@ -435,7 +437,7 @@ static void rt_loop(void)
         die("fr_rt_start");
     static fr_stats st;
     fr_record last, buf[64];
-    uint64_t drained = 0, next = 0, staged = 0, reads = 0;
+    uint64_t drained = 0, next = 0, staged = 0, reads = 0, catch_seen = 0;
     int have = 0;
     struct timespec t0, now;
     clock_gettime(CLOCK_MONOTONIC, &t0);
@@ -452,6 +454,11 @@ static void rt_loop(void)
         }
         if ((reads & 255u) == 128u)
             fr_loop_arm(L); /* re-arm after a trip (the sim may fall) */
+        if ((reads & 255u) == 0u) /* or through the tick's catch */
+            fr_loop_disarm(L);
+        if ((reads & 255u) == 32u)
+            fr_loop_arm_on_catch(L);
+        catch_seen += (uint64_t)fr_loop_catch_waiting(L) + fr_loop_catch_timeouts(L);
         uint64_t ticks = fr_loop_ticks(L);
         fr_loop_get_stats(L, &st);
         CHECK(st.ticks >= ticks, "stats.ticks %" PRIu64 " < ticks %" PRIu64, st.ticks, ticks);
@@ -485,9 +492,11 @@ static void rt_loop(void)
     CHECK(fr_ring_write_count(r) + fr_ring_drop_count(r) == st.ticks,
           "ring written %" PRIu64 " + dropped %" PRIu64 " != ticks %" PRIu64,
           fr_ring_write_count(r), fr_ring_drop_count(r), st.ticks);
+    CHECK(st.catch_requests > 0, "no catch request was taken");
     fprintf(stderr, "rt_loop: %" PRIu64 " ticks, %" PRIu64 " drained, %" PRIu64
-            " dropped, %" PRIu64 " sets staged, %" PRIu64 " reads\n", st.ticks, drained,
-            fr_ring_drop_count(r), staged, reads);
+            " dropped, %" PRIu64 " sets staged, %" PRIu64 " reads, %" PRIu64
+            " catch requests (%" PRIu64 " seen waiting or timed out)\n", st.ticks, drained,
+            fr_ring_drop_count(r), staged, reads, st.catch_requests, catch_seen);
     fr_loop_free(L);
     fr_ring_close(r);
     fr_backend_close(b);

@@ -27,9 +27,15 @@ def test_the_status_line_of_an_armed_run_names_the_window_and_q2():
     line = StatusLine(out, waiting_for=catch_text(cfg))
     rec = records(1)[0]
     rec["state"], rec["q2_m"] = lib.FR_STATE_IDLE, math.pi
+    line.update(rec, 0, 0.0, force=True)  # idle, but the tick does not wait: no claim
+    assert "waiting" not in out.getvalue()
+    rec["flags"] = lib.FR_RECF_CATCHING  # the tick waits for the catch
     line.update(rec, 0, 0.0, force=True)
     text = out.getvalue()
     assert "waiting for the catch: |q2| <= 0.05 rad" in text and "q2 +3.142 rad" in text
+    rec["flags"] = lib.FR_RECF_CATCH_TIMEOUT  # it gave up
+    line.update(rec, 0, 0.0, force=True)
+    assert "waiting" not in out.getvalue().split("\r")[-1]
     rec["state"] = lib.FR_STATE_ENGAGED
     line.update(rec, 0, 0.0, force=True)
     assert out.getvalue().splitlines()[-1].count("t ") and "tau" in out.getvalue()

@@ -1,7 +1,8 @@
 """No allocation on the RT path: a malloc-counting shim preloaded into a C
 test process that runs the loop for 20 000 free-run ticks and >= 10 000
 ticks on the real-time thread, with the controller alone and with the
-swing-up (its law, the catch, the controller, the let-down)."""
+swing-up (its law, the catch, the controller, the let-down); the upright
+loops engage through the hand-lifted catch's wait in the tick."""
 
 from __future__ import annotations
 
@@ -72,6 +73,7 @@ def test_tick_allocates_nothing(tmp_path, velocity):
     out = json.loads(proc.stdout)
     assert out["control_allocs"] >= 1  # the shim works
     assert out["freerun_ticks"] == 20000 and out["freerun_allocs"] == 0
+    assert out["catch_window_ticks"] == 200  # it engaged through the tick's catch
     assert out["armpd_allocs"] == 0  # the arm PD on a multisine, pendulum hanging
     assert out["rt_ticks"] >= 10000 and out["rt_allocs"] == 0
     assert out["kalman"] == (velocity == "kalman")

@@ -38,6 +38,13 @@ def spin(sup, seconds, until=None):
     return False
 
 
+def wait_for(cond, seconds=10.0):
+    end = time.monotonic() + seconds
+    while not cond():
+        assert time.monotonic() < end
+        time.sleep(0.005)
+
+
 @pytest.fixture
 def sup_factory():
     made = []
@@ -190,19 +197,35 @@ def test_a_failed_start_leaves_no_ring_and_zero_torque(monkeypatch):
     assert "refused" in run.events[0]["error"]
 
 
-def test_between_the_engage_request_and_its_record(sup_factory):
-    """Once the supervisor has asked the C loop to engage, control may be
-    running before a record shows it: the arm timeout does not fire and the
-    controller kind cannot change in that window."""
-    sup = sup_factory(arming={"timeout_s": 0.05})
+def test_between_the_catch_request_and_its_record(sup_factory):
+    """Once armed, the C tick may engage at any tick, before a record shows it:
+    the controller kind cannot change while ARMED, and status says "waiting
+    for catch" only while the tick says it waits."""
+    sup = sup_factory()
+    sup.loop.backend.state = [0.0, 0.3, 0.0, 0.0]  # outside the window
+    assert spin(sup, 0.05) is False and sup.status()["waiting_for"] is None
     sup.arm()
-    sup._catch = None
-    sup._engage_requested = True  # as _watch_catch leaves it, the record not yet seen
-    time.sleep(0.1)  # past the arm deadline
     with pytest.raises(SupervisorError, match="disarm first"):
         sup.set(["controller.kind=pid"])
+    spin(sup, 0.1)
+    st = sup.status()
+    assert st["state"] == "ARMED" and st["waiting_for"] == "catch" and sup.loop.catch_waiting
+    assert st["catch"]["in_window_ticks"] == 0 and st["catch"]["hold_ticks"] == 100
+    assert sup.last["flags"] & lib.FR_RECF_CATCHING
+    sup.disarm()
+    spin(sup, 0.05)
+    assert sup.status()["waiting_for"] is None and not sup.loop.catch_waiting
+    assert not sup.last["flags"] & lib.FR_RECF_CATCHING
+
+
+def test_the_arm_timeout_is_the_ticks_and_seen_when_its_record_is_dropped(sup_factory):
+    sup = sup_factory(arming={"timeout_s": 0.05}, loop={"ring_capacity": 64})
+    sup.loop.backend.state = [0.0, 3.0, 0.0, 0.0]  # hanging
+    wait_for(lambda: sup.loop.ticks > 70)  # no draining: the ring (64) is full ...
+    sup.arm()
+    wait_for(lambda: sup.loop.catch_timeouts > 0)  # ... and drops the record that gave up
+    assert not sup.loop.catch_waiting and sup.loop.catch_timeouts == 1
     sup.cycle()
-    assert sup.state == State.ARMED  # no arm timeout while the engagement is under way
-    sup.loop.arm()  # the request _watch_catch made reaches the loop
-    assert spin(sup, 1.0, until=State.ENGAGED)
-    assert not any(e["event"] == "arm_timeout" for e in sup.events)
+    assert sup.ring.drops > 0 and sup.state == State.DISARMED
+    (ev,) = [e for e in sup.events if e["event"] == "arm_timeout"]
+    assert ev["tick"] is None  # from the counter, not a record
