@@ -48,7 +48,7 @@ def check(config_path: str, sets: List[str], as_json: bool) -> None:
     estimate: Dict[str, Any] = {}
     if cfg is not None and not errors:
         tuning = checks.tuning_for_check(cfg, found)
-        estimate = budget.estimate(cfg)
+        estimate = budget.estimate(cfg, backends.plant_substeps(cfg))
     if as_json:
         click.echo(
             json.dumps(

@@ -42,12 +42,12 @@ WORK_UNIT_S = 0.23e-6
 PURPOSES: Tuple[str, ...] = ("check", "run", "free_run", "daemon", "set")
 
 
-def estimate(cfg: Config) -> Dict[str, Any]:
-    """The figures ``check --json`` shows as ``estimate``."""
+def estimate(cfg: Config, substeps: int) -> Dict[str, Any]:
+    """The figures ``check --json`` shows as ``estimate``; ``substeps``: the
+    RK4 steps per tick of a plant simulated in the tick, as the backend unit
+    says (hw/backends.py ``plant_substeps``: config sits below hw)."""
     period = cfg["loop"]["period_s"]
     ticks = int(round(cfg["experiment"]["duration_s"] / period)) + 1
-    sim = cfg["backend"]["kind"] == "sim"
-    substeps = cfg["plant"]["substeps"] if sim else 0
     work = ticks * (substeps + 1)
     return {
         "ticks": ticks,
@@ -69,12 +69,13 @@ def _mib(n: float) -> str:
     return f"{n / 2**20:.0f} MiB"
 
 
-def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
+def findings(cfg: Config, purpose: str, substeps: int) -> List[Finding]:
     """Errors for what a run could not afford (see :data:`PURPOSES`): the
     records count for `check` and `run`; a free-run's work is an error for
-    `run --free-run` or a config paced free-run, a warning in `check`."""
+    `run --free-run` or a config paced free-run, a warning in `check`
+    (``substeps``: as :func:`estimate`)."""
     assert purpose in PURPOSES, purpose
-    e = estimate(cfg)
+    e = estimate(cfg, substeps)
     paced_free = cfg["loop"]["pacing"] == "free_run"
     if purpose == "run" and paced_free:
         purpose = "free_run"

@@ -149,7 +149,7 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
             )
         )
     out.extend(swing_up_findings(cfg, q2s))
-    out.extend(budget.findings(cfg, purpose))
+    out.extend(budget.findings(cfg, purpose, backends.plant_substeps(cfg)))
     out.extend(backends.findings(cfg, purpose))
     return out
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from furuta_rt import params
 from furuta_rt.core import Loop, lib, records
-from furuta_rt.hw.sim import SimBackend
+from furuta_rt.hw import backends
 
 Config = Dict[str, Any]
 
@@ -56,22 +56,22 @@ def free_run(cfg: Config, loop: Loop) -> Tuple[np.ndarray, float]:
     if rest > 0 and loop.state == "ENGAGED":
         # plant.push: the pendulum's torque on ticks caught_at + p0 .. + n - 1
         p0, n, tau = params.push_ticks(cfg)
-        sim = loop.backend if isinstance(loop.backend, SimBackend) else None
+        sim = backends.sim_rig(cfg, loop.backend) if n else None
         if n and sim is None:
-            raise ValueError("plant.push needs the sim backend (backend.kind: sim)")
+            raise ValueError("plant.push needs a simulated rig (backend.kind: sim)")
         end = done + rest
         s0 = min(max(caught_at + p0, done), end)
         s1 = min(max(caught_at + p0 + n, done), end)
         for a, b, on in ((done, s0, False), (s0, s1, True), (s1, end, False)):
             if b <= a:
                 continue
-            if sim is not None and n:
-                sim.disturb(0.0, tau if on else 0.0)
+            if sim is not None:
+                sim.held_push(0.0, tau if on else 0.0)
             chunk, w = loop.run(b - a)
             parts.append(chunk)
             wall += w
-        if sim is not None and n:
-            sim.disturb(0.0, 0.0)
+        if sim is not None:
+            sim.held_push(0.0, 0.0)
     if cfg["swing_up"]["let_down"] and loop.state == "ENGAGED":
         loop.let_down()
         limit = int(round(cfg["swing_up"]["let_down_timeout_s"] / period)) + 2

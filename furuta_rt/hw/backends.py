@@ -51,6 +51,10 @@ def _no_lag(cfg: Config) -> int:
     return 0
 
 
+def _no_plant(cfg: Config) -> int:
+    return 0
+
+
 class SimRig(Protocol):
     """The `furuta-rt sim` verbs, carried out by a simulated rig (the values
     checked already by runtime/simcmd.py).  A verb the rig cannot do raises
@@ -70,6 +74,15 @@ class SimRig(Protocol):
 
     def stall(self, seconds: float) -> None:
         """The RT thread's next read blocks this long (a stuck driver)."""
+
+    def end_push(self) -> None:
+        """A push's ``seconds`` have passed: end it, if the rig does not time
+        its pushes itself (the supervisor calls this)."""
+
+    def held_push(self, tau_arm_nm: float, tau_pend_nm: float) -> None:
+        """An external torque on each joint from the next tick on, held until
+        the next call: exact in ticks on virtual time (plant.push of a free
+        run).  ValueError if the rig times its pushes in seconds only."""
 
 
 def _no_sim_rig(cfg: Config, be: Optional[Backend]) -> Optional[SimRig]:
@@ -123,6 +136,13 @@ class BackendKind:
     #: open backend or None when no daemon runs) -> rig, or None if it has none
     #: (a real board; the C plant when no daemon holds it)
     sim_rig: Callable[[Config, Optional[Backend]], Optional[SimRig]] = _no_sim_rig
+    #: RK4 steps per tick of a simulated plant integrated inside the loop's own
+    #: tick (config/budget.py's plant-step and free-run bounds); 0: none
+    plant_substeps: Callable[[Config], int] = _no_plant
+    #: it simulates the controllers' own model: the dotted overrides that run a
+    #: config on that model exactly (identification's prediction run,
+    #: :func:`model_run`), or None for a kind that cannot
+    model_run: Optional[Callable[[Config], Dict[str, Any]]] = None
 
 
 _REGISTRY: Dict[str, BackendKind] = {}
@@ -172,6 +192,22 @@ def resolution_rad(cfg: Config) -> List[float]:
 def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     """The configured backend's own findings."""
     return of(cfg).findings(cfg, purpose)
+
+
+def plant_substeps(cfg: Config) -> int:
+    """RK4 steps per tick the configured backend's simulated plant takes in
+    the tick (see :attr:`BackendKind.plant_substeps`)."""
+    return of(cfg).plant_substeps(cfg)
+
+
+def model_run(cfg: Config) -> Dict[str, Any]:
+    """The dotted overrides (``backend.kind`` among them) that run ``cfg`` on
+    the controllers' own model, exactly, whatever its backend: asked of the
+    kind that simulates the model (:attr:`BackendKind.model_run`)."""
+    for kind in registry().values():
+        if kind.model_run is not None:
+            return {"backend.kind": kind.name, **kind.model_run(cfg)}
+    raise LookupError("no backend kind simulates the model")  # pragma: no cover
 
 
 def sim_rig(cfg: Config, be: Optional[Backend] = None) -> Optional[SimRig]:

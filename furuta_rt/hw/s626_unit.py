@@ -99,6 +99,15 @@ class _BoardRig:
             "board does (furuta_rt.hw.simboard: inject_insn_fail, inject_vanish)"
         )
 
+    def end_push(self) -> None:
+        pass  # the board times its pushes itself
+
+    def held_push(self, tau_arm_nm: float, tau_pend_nm: float) -> None:
+        raise ValueError(
+            "plant.push needs backend.kind: sim (the simulated board times a push "
+            "in seconds, not ticks)"
+        )
+
 
 def _sim_rig(cfg: Config, be: Any) -> Optional[_BoardRig]:
     """The simulated board, daemon or not (its state outlives processes)."""

@@ -77,6 +77,21 @@ class _Rig:
     def stall(self, seconds: float) -> None:
         self._be.stall(seconds)
 
+    def end_push(self) -> None:
+        self._be.disturb(0.0, 0.0)  # the C plant holds a push until told
+
+    def held_push(self, tau_arm_nm: float, tau_pend_nm: float) -> None:
+        self._be.disturb(tau_arm_nm, tau_pend_nm)  # taken at the next write
+
+
+def _model_run(cfg: Config) -> Dict[str, Any]:
+    """The C plant with the controllers' model (plant.model.* null), exact
+    encoders and an amplifier that does not saturate before the safety clamp."""
+    out: Dict[str, Any] = {f"plant.model.{k}": None for k in cfg["plant"]["model"]}
+    out["plant.counts_per_rev"] = 0
+    out["plant.tau_max_nm"] = max(cfg["plant"]["tau_max_nm"], cfg["safety"]["tau_max_nm"])
+    return out
+
 
 def _sim_rig(cfg: Config, be: Optional[Backend]) -> Optional[_Rig]:
     """The C plant lives in the daemon's process: without it, no rig."""
@@ -117,4 +132,6 @@ KIND = BackendKind(
     batchable=True,
     findings=_findings,
     sim_rig=_sim_rig,
+    plant_substeps=lambda cfg: int(cfg["plant"]["substeps"]),
+    model_run=_model_run,
 )

@@ -44,7 +44,6 @@ from furuta_rt import params
 from furuta_rt.core import CoreError, Loop, Ring, lib, records, trip_name
 from furuta_rt.engine import experiment, logs
 from furuta_rt.hw import backends
-from furuta_rt.hw.sim import SimBackend
 from furuta_rt.runtime import changes, dirs, simcmd, status
 from furuta_rt.runtime.drain import LogThread
 from furuta_rt.runtime.errors import OutputUnknown, SupervisorError
@@ -337,8 +336,9 @@ class Supervisor:
             return
         self.loop.heartbeat()
         if self._disturb_until and time.monotonic() >= self._disturb_until:
-            if isinstance(self.loop.backend, SimBackend):
-                self.loop.backend.disturb(0.0, 0.0)
+            rig = backends.sim_rig(self.cfg, self.loop.backend)
+            if rig is not None:
+                rig.end_push()
             self._disturb_until = 0.0
         self._drain()
         self._flush()

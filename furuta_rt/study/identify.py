@@ -144,15 +144,8 @@ def predict_peaks(xcfg: Config) -> Dict[str, float]:
     """The excitation run on the config's own model (the sim backend, exact
     encoders, no limits but the torque clamp): the peaks of |q1|, |dq1|,
     |dq2| and of the torque the PD asks for, as the config believes them."""
-    changes: Dict[str, Any] = {f"plant.model.{k}": None for k in xcfg["plant"]["model"]}
-    changes.update(
-        {
-            "backend.kind": "sim",
-            "plant.counts_per_rev": 0,
-            "plant.tau_max_nm": max(xcfg["plant"]["tau_max_nm"], xcfg["safety"]["tau_max_nm"]),
-            "loop.pacing": "free_run",
-        }
-    )
+    changes = backends.model_run(xcfg)  # the backend unit that simulates the model
+    changes["loop.pacing"] = "free_run"
     for k in ("q1_limit_rad", "dq1_limit_rad_s", "dq2_limit_rad_s", "jump_limit_rad"):
         changes[f"safety.{k}"] = 0.0
     changes["safety.max_consecutive_overruns"] = 0

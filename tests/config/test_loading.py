@@ -15,6 +15,7 @@ from furuta_rt import config, core
 from furuta_rt.cli import main
 from furuta_rt.config import budget, yamlio
 from furuta_rt.engine import checks
+from furuta_rt.hw import backends
 from furuta_rt.runtime import changes
 from furuta_rt.runtime.errors import SupervisorError
 
@@ -229,11 +230,25 @@ def test_the_record_size_of_the_estimate_is_the_cores():
 )
 def test_check_estimates_memory_and_work(sets, path, level):
     cfg = config.load_config(FL_FAST, sets)
-    found = [f for f in budget.findings(cfg) if f.path == path]
+    n = backends.plant_substeps(cfg)  # the sim backend's: plant.substeps
+    found = [f for f in budget.findings(cfg, "check", n) if f.path == path]
     assert found and found[0].level == level
     if path == "experiment.duration_s":  # a daemon keeps no records and never free-runs
-        assert not [f for f in budget.findings(cfg, "daemon") if f.path == path]
-        assert [f.level for f in budget.findings(cfg, "free_run") if f.path == path][-1] == "error"
+        assert not [f for f in budget.findings(cfg, "daemon", n) if f.path == path]
+        assert [f.level for f in budget.findings(cfg, "free_run", n) if f.path == path][
+            -1
+        ] == "error"
+
+
+def test_the_plant_step_bound_is_for_a_plant_in_the_tick():
+    """The backend unit says how many plant steps its tick takes: none for a
+    board (the simulated board's plant is not the loop's), so its
+    plant.substeps is not bounded."""
+    rig = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml", ["plant.substeps=5000"])
+    sim = config.load_config(FL_FAST, ["plant.substeps=5000"])
+    assert backends.plant_substeps(sim) == 5000 and backends.plant_substeps(rig) == 0
+    assert not [f for f in checks.findings(rig) if f.path == "plant.substeps"]
+    assert [f for f in checks.findings(sim) if f.path == "plant.substeps"]
 
 
 def test_check_json_has_the_estimate_and_a_free_run_past_it_is_refused():

@@ -7,6 +7,7 @@ import dataclasses
 import math
 import re
 
+import numpy as np
 import pytest
 from conftest import CONFIGS, ROOT
 
@@ -70,18 +71,58 @@ def test_the_unit_and_its_c_ops_agree_on_timed_io(kind):
         b.safe_off()
 
 
-def test_no_backend_branch_outside_hw():
-    """backend.kind is compared nowhere outside furuta_rt/hw (config/budget
-    and the study's deliberate sim re-run excepted: see docs/design.md)."""
-    allowed = {"furuta_rt/config/budget.py"}
+def _backend_branch_patterns():
+    """What a branch on the backend outside its unit looks like: the kind
+    compared with a kind's name (either side, or in a tuple), an isinstance
+    on a backend class of furuta_rt/hw, a config forced to a kind by name."""
     names = "|".join(sorted(backends.registry()))
-    pat = re.compile(rf"""(\["kind"\]|\bkind|\.name)\s*[!=]=\s*["']({names})["']""")
+    classes = sorted(
+        m.group(1)
+        for p in (ROOT / "furuta_rt" / "hw").glob("*.py")
+        for m in re.finditer(r"^class (\w+)\((?:\w+\.)?Backend\)", p.read_text(), re.M)
+    )
+    assert {"SimBackend", "S626Backend", "LinkBackend"} <= set(classes)
+    kind = r"""(?:\bkind\b|["']kind["']\]|\.name\b)"""
+    lit = rf"""["']({names})["']"""
+    return [
+        re.compile(rf"{kind}\s*\)?\s*[!=]=\s*{lit}"),
+        re.compile(rf"{lit}\s*[!=]=\s*[\w.\[\]\"'()]*{kind}"),
+        re.compile(rf"{kind}\s*\)?\s+(?:not\s+)?in\s+[(\[{{][^)\]}}]*{lit}"),
+        re.compile(rf"isinstance\([^)]*\b({'|'.join(classes)})\b"),
+        re.compile(rf"""["']backend\.kind["']\s*:\s*{lit}"""),  # a dict of overrides
+        re.compile(rf"""["']backend\.kind=({names})["']"""),  # a --set
+    ]
+
+
+def _branches(text):
+    return [m.group(0) for pat in _backend_branch_patterns() for m in pat.finditer(text)]
+
+
+def test_the_branch_grep_catches_each_form():
+    caught = [
+        'sim = cfg["backend"]["kind"] == "sim"',
+        "if backends.of(cfg).name != 's626':",
+        'if "link" == cfg["backend"]["kind"]:',
+        'if cfg["backend"]["kind"] in ("sim", "link"):',
+        "if isinstance(self.loop.backend, SimBackend):",
+        "ok = isinstance(be, (S626Backend, LinkBackend))",
+        'changes = {"backend.kind": "sim"}',
+        'config.load_config(path, ["backend.kind=s626"])',
+    ]
+    for line in caught:
+        assert _branches(line), line
+    for line in ('if cmd == "sim":', "kind = backends.of(cfg)", 'for src in ("sim", "paper"):'):
+        assert not _branches(line), line
+
+
+def test_no_backend_branch_outside_hw():
+    """Nothing outside furuta_rt/hw branches on the backend: it asks the
+    unit (hw/backends.py), in every form _backend_branch_patterns knows."""
     hits = [
-        f"{p.relative_to(ROOT)}"
+        f"{p.relative_to(ROOT)}: {b}"
         for p in (ROOT / "furuta_rt").rglob("*.py")
         if "hw" not in p.relative_to(ROOT).parts
-        and str(p.relative_to(ROOT)) not in allowed
-        and pat.search(p.read_text())
+        for b in _branches(p.read_text())
     ]
     assert not hits, hits
 
@@ -128,3 +169,40 @@ def test_each_kind_says_which_simulated_rig_takes_the_sim_verbs():
         CONFIGS / "rig" / "s626-simulated.yaml", ["backend.s626.library=libcomedi.so.0"]
     )
     assert backends.sim_rig(real, be) is None
+
+
+def test_the_model_run_is_asked_of_the_unit_that_simulates_the_model():
+    """identify's prediction runs any config on its own model: the overrides
+    come from the unit that declares model_run (the C plant), not a name."""
+    cfg = config.load_config(RIGS["s626"], [])
+    ch = backends.model_run(cfg)
+    assert ch["backend.kind"] == "sim" and ch["plant.counts_per_rev"] == 0
+    run = config.replace(cfg, ch, "test")
+    assert backends.of(run).model_run is not None
+    assert all(v is None for v in run["plant"]["model"].values())
+
+
+def test_the_sim_rigs_held_push_is_exact_in_ticks_and_ended_by_end_push():
+    from furuta_rt.core import Loop
+    from furuta_rt.engine import experiment
+
+    cfg = config.load_config(RIGS["sim"], ["plant.initial_state.q2_rad=3.0"])
+
+    def run(push, end):
+        loop = experiment.build_loop(cfg, backends.open_backend(cfg))
+        assert isinstance(loop, Loop)
+        rig = backends.sim_rig(cfg, loop.backend)
+        if push:
+            rig.held_push(0.0, 0.2)
+        r1 = loop.run(50)[0]["q2"].copy()
+        if end:
+            rig.end_push()
+        return r1, loop.run(50)[0]["q2"].copy()
+
+    free, pushed, ended = run(False, False), run(True, False), run(True, True)
+    assert free[0][0] == pushed[0][0] and (free[0][1:] != pushed[0][1:]).all()  # from its write
+    np.testing.assert_array_equal(pushed[0], ended[0])
+    assert (ended[1] != pushed[1]).any()  # ended: the plant runs free again
+    board = backends.sim_rig(config.load_config(RIGS["s626"], []))
+    with pytest.raises(ValueError, match="plant.push needs backend.kind: sim"):
+        board.held_push(0.0, 0.1)
