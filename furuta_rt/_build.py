@@ -7,6 +7,7 @@ the core, and from the public headers of the backends that have their own
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -33,11 +34,27 @@ SOURCES = sorted(p.name for p in CSRC.glob("*.c"))
 #: vecenv.h (the vectorised environments, furuta_rt.envs; after batch.h)
 HEADERS = ("furuta.h", "backend_s626.h", "backend_link.h", "batch.h", "bench.h", "vecenv.h")
 
+
+def _source_hash() -> str:
+    """furuta_rt/_srchash.py, loaded by its path (the package is not
+    importable while it is being built)."""
+    spec = importlib.util.spec_from_file_location("_srchash", ROOT / "furuta_rt" / "_srchash.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return str(mod.source_hash(CSRC))
+
+
+#: the hash of the sources this build compiles, which the import checks against
+#: the tree beside an editable install (furuta_rt/_srchash.py)
+BUILD_HASH_CDEF = "const char *fr_build_source_hash(void);\n"
+
 ffibuilder = FFI()
-ffibuilder.cdef("".join(read_cdef(CSRC / h) for h in HEADERS))
+ffibuilder.cdef("".join(read_cdef(CSRC / h) for h in HEADERS) + BUILD_HASH_CDEF)
 ffibuilder.set_source(
     "furuta_rt._core",
-    "".join(f'#include "{h}"\n' for h in HEADERS),
+    "".join(f'#include "{h}"\n' for h in HEADERS)
+    + f'const char *fr_build_source_hash(void) {{ return "{_source_hash()}"; }}\n',
     sources=[os.path.join(_REL, name) for name in SOURCES],
     include_dirs=[_REL],
     # hidden: the C core's functions are called only from within this module

@@ -11,12 +11,15 @@ from __future__ import annotations
 import errno
 import os
 import time
+from pathlib import Path
 from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
-from furuta_rt import recschema
+from furuta_rt import _srchash, recschema
 from furuta_rt._core import ffi, lib
+
+_srchash.check_fresh(ffi, lib, Path(__file__).resolve().parent)  # no stale C core
 
 __all__ = [
     "ffi",
