@@ -83,6 +83,12 @@ def status(config_path: Optional[str], socket_path: Optional[str], as_json: bool
             else ""
         )
     )
+    if st.get("waiting_for") == "catch":  # what the tick says it does now
+        c = st["catch"]
+        click.echo(
+            f"waiting for the catch: {c['in_window_ticks']} of {c['hold_ticks']} ticks "
+            "in a row inside the window (lift the pendulum upright)"
+        )
     if st.get("output_unknown"):
         click.echo(
             "OUTPUT UNKNOWN: zero torque could not be written (device gone or I/O "

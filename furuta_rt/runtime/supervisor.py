@@ -1,8 +1,8 @@
 """The supervisor: the state machine around the real-time loop.
 
-    DISARMED --arm--> ARMED --catch window held--> ENGAGED --trip--> TRIPPED
+    DISARMED --arm--> ARMED --the tick engaged--> ENGAGED --trip--> TRIPPED
         ^               |                            |                 |
-        +----disarm-----+-------------disarm---------+-------arm-------+ (to ARMED)
+        +-disarm/timeout+-------------disarm---------+-------arm-------+ (to ARMED)
     any --stop--> STOPPING --loop stopped, log closed--> STOPPED
 
 Arm (arming.mode catch) posts a catch request to the C loop, which decides

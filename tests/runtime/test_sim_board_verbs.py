@@ -78,7 +78,9 @@ def test_commissioning_rehearsal_through_the_daemon(tmp_path):
     try:
         d.cli("arm")
         time.sleep(0.5)
-        assert d.status()["state"] == "ARMED"  # hanging: waiting for the catch
+        st = d.status()
+        assert st["state"] == "ARMED" and st["waiting_for"] == "catch"  # hanging: the tick waits
+        assert "waiting for the catch: 0 of 50 ticks" in d.cli("status").stdout
         r = d.cli("sim", "hold", "--q2", "0")
         assert "holding: pendulum at 0 rad" in r.stdout
         assert board().state().hold_mask == 2
@@ -92,6 +94,7 @@ def test_commissioning_rehearsal_through_the_daemon(tmp_path):
         time.sleep(1.0)
         st = d.status()
         assert st["state"] == "ENGAGED", st  # balanced once let go (else: the cause)
+        assert st["waiting_for"] is None and "waiting" not in d.cli("status").stdout
         r = d.cli("sim", "push", "--tau-arm", "0.05", "--seconds", "0.2")
         assert "pushed" in r.stdout
         assert board().state().push_tau[0] in (0.05, 0.0)  # in force, or just over
