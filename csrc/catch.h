@@ -2,7 +2,20 @@
  * request keeps between ticks, and the one step per tick that decides.  Not
  * part of the public contract (furuta.h has fr_arming_params and the
  * request); the loop holds one fr_catch_state and calls fr_catch_step from
- * its tick.  Every function here is RT (no allocation, no lock, no I/O).  */
+ * its tick.  Every function here is RT (no allocation, no lock, no I/O).
+ *
+ * The rule (arming.mode catch: the operator lifts the pendulum upright by
+ * hand): a request taken at a tick boundary looks at that tick and every
+ * next one.  A tick is inside the window when its reading is fresh and
+ * |q2| <= catch_q2_rad (|q2 - pi|, wrapped, for a hanging kind:
+ * fr_ctrl_hanging) and both speed estimates |dq1|, |dq2| <=
+ * catch_speed_rad_s; a tick outside, a failed read, a held sample (no new
+ * one) or an overdue heartbeat (safety heartbeat_timeout_ticks) sets the
+ * count back to 0.  The tick that makes hold_ticks in a row engages (t = 0
+ * there, as fr_loop_arm).  With timeout_ticks > 0 a request that has looked
+ * at that many ticks without engaging gives up in the last of them
+ * (FR_RECF_CATCH_TIMEOUT); the loop stays as it was, at zero torque.  One
+ * tick decides both, so a catch and a timeout never cross.              */
 #ifndef FURUTA_CATCH_H
 #define FURUTA_CATCH_H
 

@@ -566,18 +566,11 @@ void fr_aio_post_tau(fr_aio *m, double tau_nm);
  * it updates), else 0.                                                  any */
 int fr_aio_take_tau(fr_aio *m, uint32_t *seen, double *tau_nm);
 
-/* ---- the hand-lifted catch (catch.c) ----------------------------------------
- * arming.mode catch: the operator lifts the pendulum upright by hand and the
- * tick decides when control engages.  A catch request (fr_loop_arm_on_catch)
- * makes every tick look at its own fresh reading: inside the window when
- * |q2| <= catch_q2_rad (|q2 - pi|, wrapped, for a hanging kind:
- * fr_ctrl_hanging) and both speed estimates |dq1|, |dq2| <= catch_speed_rad_s.
- * The tick that makes hold_ticks in a row inside engages (t = 0 there, as
- * fr_loop_arm); a tick outside, a failed read, a held sample (no new one) or
- * an overdue heartbeat (heartbeat_timeout_ticks) sets the count back to 0.  With timeout_ticks > 0 a request that has looked
- * at that many ticks without engaging gives up in the last of them
- * (FR_RECF_CATCH_TIMEOUT); the loop stays as it was, at zero torque.  The
- * tick decides both, so a catch and a timeout never cross.              */
+/* ---- the hand-lifted catch (catch.c; the rule in catch.h) -------------------
+ * A catch request (fr_loop_arm_on_catch) engages in the tick that makes
+ * hold_ticks in a row with a fresh reading inside the window: |q2| (|q2 - pi|
+ * for a hanging kind) <= catch_q2_rad, |dq1|, |dq2| <= catch_speed_rad_s, the
+ * heartbeat not overdue; or gives up after timeout_ticks (0 = never).   */
 typedef struct {
     double catch_q2_rad;        /* >= 0 */
     double catch_speed_rad_s;   /* >= 0 */
@@ -684,11 +677,9 @@ void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
  * still), then zero torque, IDLE (flag FR_RECF_RESTED); without it, or
  * when not engaged, the same as fr_loop_disarm.                        */
 void fr_loop_let_down(fr_loop *L);
-/* engage on the catch (arming.mode catch): from IDLE or TRIPPED, wait at zero
- * torque until the window of fr_loop_params.arming has held, and engage on
- * that tick (fr_arming_params); each tick that waits and does not engage is
- * flagged FR_RECF_CATCHING.  A trip, disarm, let-down or arm request ends
- * the wait; ignored while ENGAGED.                                         */
+/* engage on the catch (fr_arming_params): from IDLE or TRIPPED, wait at zero
+ * torque (FR_RECF_CATCHING); a trip, disarm, let-down or arm request ends
+ * the wait; ignored while ENGAGED.                                        */
 void fr_loop_arm_on_catch(fr_loop *L);
 /* 1 while a catch request waits (as of the last tick).                 any */
 int fr_loop_catch_waiting(const fr_loop *L);
