@@ -669,7 +669,8 @@ void fr_loop_free(fr_loop *L);                                      /* setup */
 int fr_loop_stage(fr_loop *L, const fr_loop_params *lp,
                   const fr_safety_params *sp);
 int fr_loop_pending(const fr_loop *L);     /* 1 while a set is staged */
-/* requests taken at the next tick boundary.                        non-RT */
+/* requests taken at the next tick boundary; of arm, engage on the catch and
+ * disarm posted before one boundary the last counts (a trip always does). non-RT */
 void fr_loop_arm(fr_loop *L);       /* engage, from IDLE or TRIPPED: t = 0 there */
 void fr_loop_disarm(fr_loop *L);    /* zero torque, IDLE */
 void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
@@ -683,9 +684,11 @@ void fr_loop_let_down(fr_loop *L);
 void fr_loop_arm_on_catch(fr_loop *L);
 /* 1 while a catch request waits (as of the last tick).                 any */
 int fr_loop_catch_waiting(const fr_loop *L);
-/* the catch requests that gave up since the loop was made, each counted once
- * its record is in the ring (or dropped), as fr_loop_counts.           any */
-uint64_t fr_loop_catch_timeouts(const fr_loop *L);
+/* since the loop was made: the catch requests taken, those that gave up
+ * (counted once the record is in the ring, as fr_loop_counts), and the number
+ * (1, 2, ...: the order taken) of the last one that gave up (0: none).  any */
+void fr_loop_catch_counts(const fr_loop *L, uint64_t *requests, uint64_t *timeouts,
+                          uint64_t *last_timed_out);
 void fr_loop_heartbeat(fr_loop *L);
 uint32_t fr_loop_state(const fr_loop *L);
 uint32_t fr_loop_trip_cause(const fr_loop *L);

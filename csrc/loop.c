@@ -81,15 +81,30 @@ int fr_loop_stage(fr_loop *L, const fr_loop_params *lp,
 
 int fr_loop_pending(const fr_loop *L) { return atomic_load(&L->pending); }
 
-void fr_loop_arm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_ARM); }
-void fr_loop_disarm(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_DISARM); }
+/* post `set` and withdraw `clear` in one step: of arm, catch and disarm
+ * posted before one tick boundary the last counts */
+static void post_req(fr_loop *L, uint32_t set, uint32_t clear)
+{
+    uint32_t old = atomic_load(&L->req);
+    while (!atomic_compare_exchange_weak(&L->req, &old, (old | set) & ~clear))
+        ;
+}
+
+void fr_loop_arm(fr_loop *L) { post_req(L, FR_REQ_ARM, FR_REQ_DISARM | FR_REQ_CATCH); }
+void fr_loop_disarm(fr_loop *L) { post_req(L, FR_REQ_DISARM, FR_REQ_ARM | FR_REQ_CATCH); }
 void fr_loop_trip(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_TRIP); }
 void fr_loop_let_down(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_LETDOWN); }
-void fr_loop_arm_on_catch(fr_loop *L) { atomic_fetch_or(&L->req, FR_REQ_CATCH); }
-int fr_loop_catch_waiting(const fr_loop *L) { return atomic_load(&L->catch_waiting_pub); }
-uint64_t fr_loop_catch_timeouts(const fr_loop *L)
+void fr_loop_arm_on_catch(fr_loop *L)
 {
-    return atomic_load_explicit(&L->catch_timeouts_pub, memory_order_acquire);
+    post_req(L, FR_REQ_CATCH, FR_REQ_DISARM | FR_REQ_ARM);
+}
+int fr_loop_catch_waiting(const fr_loop *L) { return atomic_load(&L->catch_waiting_pub); }
+void fr_loop_catch_counts(const fr_loop *L, uint64_t *requests, uint64_t *timeouts,
+                          uint64_t *last_timed_out)
+{
+    *timeouts = atomic_load_explicit(&L->catch_timeouts_pub, memory_order_acquire);
+    *last_timed_out = atomic_load_explicit(&L->catch_last_out_pub, memory_order_acquire);
+    *requests = atomic_load_explicit(&L->catch_requests_pub, memory_order_acquire);
 }
 void fr_loop_heartbeat(fr_loop *L) { atomic_fetch_add(&L->heartbeat, 1); }
 uint32_t fr_loop_state(const fr_loop *L) { return atomic_load(&L->state_pub); }
@@ -651,6 +666,7 @@ void fr_loop_emit(fr_loop *L, fr_record *rec)
     atomic_store_explicit(&L->out_unknown_pub, L->out_unknown, memory_order_release);
     atomic_store_explicit(&L->ticks_pub, st->ticks, memory_order_release);
     atomic_store_explicit(&L->catch_waiting_pub, L->hc.waiting, memory_order_release);
+    atomic_store_explicit(&L->catch_requests_pub, L->hc.requests, memory_order_release);
     if (L->ring)
         fr_ring_push(L->ring, rec);
     /* counted after the record is in the ring (or dropped): a reader that
@@ -661,8 +677,10 @@ void fr_loop_emit(fr_loop *L, fr_record *rec)
         atomic_fetch_add_explicit(&L->trips_pub, 1, memory_order_release);
     if (rec->flags & FR_RECF_PARAMS)
         atomic_fetch_add_explicit(&L->params_pub, 1, memory_order_release);
-    if (rec->flags & FR_RECF_CATCH_TIMEOUT)
+    if (rec->flags & FR_RECF_CATCH_TIMEOUT) { /* the request taken last gave up */
+        atomic_store_explicit(&L->catch_last_out_pub, L->hc.requests, memory_order_release);
         atomic_fetch_add_explicit(&L->catch_timeouts_pub, 1, memory_order_release);
+    }
 }
 
 /* ---- free-run and stepped clocks ----------------------------------------- */

@@ -84,7 +84,7 @@ struct fr_loop {
     /* the hand-lifted catch (catch.h): owned by the tick, published */
     fr_catch_state hc;
     _Atomic int catch_waiting_pub;
-    _Atomic uint64_t catch_timeouts_pub; /* after the push */
+    _Atomic uint64_t catch_timeouts_pub, catch_requests_pub, catch_last_out_pub;
     _Atomic uint32_t seq;
     fr_stats stats;
     fr_record last;

@@ -286,10 +286,11 @@ class Loop:
         """A catch request waits for the window (as of the last tick)."""
         return bool(lib.fr_loop_catch_waiting(self._ptr))
 
-    @property
-    def catch_timeouts(self) -> int:
-        """Catch requests that gave up, counted once their record is in the ring."""
-        return int(lib.fr_loop_catch_timeouts(self._ptr))
+    def catch_counts(self) -> tuple[int, int, int]:
+        """(catch requests taken, gave up, the number of the last that gave up)."""
+        r, t, n = (ffi.new("uint64_t *") for _ in range(3))
+        lib.fr_loop_catch_counts(self._ptr, r, t, n)
+        return int(r[0]), int(t[0]), int(n[0])
 
     def counts(self) -> tuple[int, int, int]:
         """(engagements, trips, parameter sets taken) since the loop was made,

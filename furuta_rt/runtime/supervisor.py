@@ -101,6 +101,7 @@ class Supervisor:
         self.events: List[Dict[str, Any]] = []
         self._pending: List[np.ndarray] = []
         self._catch_timeouts_seen = 0
+        self._catch_request = 0  # the number our catch request gets when taken
         self._last_flush = 0.0
         self._worst_latency_ns = 0
         self._staged: Optional[Dict[str, Any]] = None
@@ -232,6 +233,7 @@ class Supervisor:
         assert self.loop is not None
         # the tick engages at the catch (or gives up at arming.timeout_s): control
         # may run from any tick on, before a record shows it
+        self._catch_request = self.loop.catch_counts()[0] + 1  # we are the only poster
         self.loop.arm_on_catch()
         self.trip_cause = "none"
         self._engage_requested = True
@@ -390,7 +392,7 @@ class Supervisor:
         # read before draining: every engagement, trip and parameter set these
         # counted has its record in the ring already, or dropped
         engages, trips, sets = self.loop.counts()
-        timeouts = self.loop.catch_timeouts
+        timeouts = self.loop.catch_counts()[1]
         chunk = self.ring.drain()
         if len(chunk):
             self._pending.append(chunk)
@@ -480,8 +482,10 @@ class Supervisor:
             self._event("engage", tick=tick)
 
     def _on_catch_timeout(self, tick: Optional[int]) -> None:
-        """The tick gave the catch request up (arming.timeout_s)."""
-        if self.state == State.ARMED and self._engage_requested:
+        """The tick gave the catch request up (arming.timeout_s): ours, not one
+        before a disarm and a new arm (its record may come after the arm)."""
+        mine = self.loop is not None and self.loop.catch_counts()[2] >= self._catch_request
+        if self.state == State.ARMED and self._engage_requested and mine:
             self._engage_requested = False
             self.state = State.DISARMED
             self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"], tick=tick)

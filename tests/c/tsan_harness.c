@@ -458,7 +458,9 @@ static void rt_loop(void)
             fr_loop_disarm(L);
         if ((reads & 255u) == 32u)
             fr_loop_arm_on_catch(L);
-        catch_seen += (uint64_t)fr_loop_catch_waiting(L) + fr_loop_catch_timeouts(L);
+        uint64_t creq, cout, clast;
+        fr_loop_catch_counts(L, &creq, &cout, &clast);
+        catch_seen += (uint64_t)fr_loop_catch_waiting(L) + cout + (clast > creq);
         uint64_t ticks = fr_loop_ticks(L);
         fr_loop_get_stats(L, &st);
         CHECK(st.ticks >= ticks, "stats.ticks %" PRIu64 " < ticks %" PRIu64, st.ticks, ticks);

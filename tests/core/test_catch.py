@@ -131,7 +131,7 @@ def test_the_timeout_gives_up_in_the_tick_and_a_catch_on_its_last_tick_engages()
     assert not want.engaged and gave_up.tolist() == [want.tick] == [50 + 300 - 1]
     assert engaged_tick(recs) == -1 and (recs["tau"] == 0).all()
     assert not (recs["flags"][want.tick :] & lib.FR_RECF_CATCHING).any()
-    assert loop.catch_timeouts == 1 and not loop.catch_waiting
+    assert loop.catch_counts() == (1, 1, 1) and not loop.catch_waiting
     # a lift whose hold completes on the last tick the request looks at
     script = lift()
     plain = oracle(script, 3.0, 100, HOLD)[1]
@@ -141,7 +141,7 @@ def test_the_timeout_gives_up_in_the_tick_and_a_catch_on_its_last_tick_engages()
     recs, _ = drive(loop, script, request_tick=100)
     _, want = oracle(script, 3.0, 100, HOLD, timeout_ticks=ticks)
     assert want.engaged and want.tick == 100 + ticks - 1
-    assert engaged_tick(recs) == want.tick and loop.catch_timeouts == 0
+    assert engaged_tick(recs) == want.tick and loop.catch_counts() == (1, 0, 0)
 
 
 def test_a_hanging_kind_catches_around_pi():
@@ -194,3 +194,17 @@ def test_a_stalled_supervisor_gets_no_engagement():
     loop.heartbeat()
     r = loop.run(1)[0]
     assert r["flags"][0] & lib.FR_RECF_ENGAGED and loop.state == "ENGAGED"
+
+
+def test_of_disarm_and_a_catch_request_before_one_tick_the_last_counts():
+    loop, _ = make(q2_0=0.3)
+    loop.arm_on_catch()
+    loop.run(3)
+    loop.disarm()
+    loop.arm_on_catch()  # a quick re-arm: not lost to the disarm
+    loop.run(1)
+    assert loop.catch_waiting and loop.catch_counts()[0] == 2
+    loop.arm_on_catch()
+    loop.disarm()  # a quick cancel
+    loop.run(1)
+    assert not loop.catch_waiting and loop.state == "IDLE"

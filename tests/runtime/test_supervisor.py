@@ -223,9 +223,25 @@ def test_the_arm_timeout_is_the_ticks_and_seen_when_its_record_is_dropped(sup_fa
     sup.loop.backend.state = [0.0, 3.0, 0.0, 0.0]  # hanging
     wait_for(lambda: sup.loop.ticks > 70)  # no draining: the ring (64) is full ...
     sup.arm()
-    wait_for(lambda: sup.loop.catch_timeouts > 0)  # ... and drops the record that gave up
-    assert not sup.loop.catch_waiting and sup.loop.catch_timeouts == 1
+    wait_for(lambda: sup.loop.catch_counts()[1] > 0)  # ... and drops the record that gave up
+    assert not sup.loop.catch_waiting and sup.loop.catch_counts() == (1, 1, 1)
     sup.cycle()
     assert sup.ring.drops > 0 and sup.state == State.DISARMED
     (ev,) = [e for e in sup.events if e["event"] == "arm_timeout"]
     assert ev["tick"] is None  # from the counter, not a record
+
+
+def test_a_timeout_of_the_request_before_a_rearm_does_not_end_the_new_one(sup_factory):
+    sup = sup_factory(arming={"timeout_s": 1.0})
+    sup.loop.backend.state = [0.0, 3.0, 0.0, 0.0]  # hanging
+    sup.arm()
+    wait_for(lambda: sup.loop.catch_counts()[1] == 1)  # gave up; its record not drained
+    sup.disarm()
+    sup.arm()  # request 2; the ring still holds request 1's timeout
+    wait_for(lambda: sup.loop.catch_counts()[0] == 2)
+    if sup.loop.catch_counts()[2] != 1:  # pragma: no cover - a stall of over 1 s
+        pytest.skip("request 2 gave up too before the cycle could look")
+    sup.cycle()
+    assert sup.state == State.ARMED and sup.loop.catch_waiting
+    assert not [e for e in sup.events if e["event"] == "arm_timeout"]
+    assert sup.status()["waiting_for"] == "catch"
