@@ -475,6 +475,8 @@ typedef struct {
 #define FR_RECF_RESTED 256
 #define FR_RECF_OUTPUT_UNKNOWN 512
 #define FR_RECF_FALLBACK 1024
+#define FR_RECF_CATCHING 2048      /* a catch request waited (catch.c) */
+#define FR_RECF_CATCH_TIMEOUT 4096 /* and gave up at this tick */
 
 /* ---- safety limits (safety.c) ---------------------------------------------
  * Checked inside every tick.  A limit of 0 disables that check.          */
@@ -591,6 +593,20 @@ void fr_aio_post_tau(fr_aio *m, double tau_nm);
  * it updates), else 0.                                                  any */
 int fr_aio_take_tau(fr_aio *m, uint32_t *seen, double *tau_nm);
 
+/* ---- the hand-lifted catch (catch.c; the rule in catch.h) -------------------
+ * A catch request (fr_loop_arm_on_catch) engages in the tick that makes
+ * hold_ticks in a row with a fresh reading inside the window: |q2| (|q2 - pi|
+ * for a hanging kind) <= catch_q2_rad, |dq1|, |dq2| <= catch_speed_rad_s, the
+ * heartbeat not overdue; or gives up after timeout_ticks (0 = never).   */
+typedef struct {
+    double catch_q2_rad;        /* >= 0 */
+    double catch_speed_rad_s;   /* >= 0 */
+    uint32_t hold_ticks;        /* ticks in a row inside (0 counts as 1) */
+    uint32_t timeout_ticks;     /* a request gives up after this many (0 = never) */
+} fr_arming_params;
+/* FR_OK for finite, non-negative bounds (all zeros: no catch configured). any */
+int fr_arming_check(const fr_arming_params *a);
+
 /* ---- the loop (loop.c) ---------------------------------------------------
  * One tick: read backend -> velocity estimate -> reference -> controller
  * -> hard limits -> write backend -> record.  The same tick serves every
@@ -612,6 +628,7 @@ typedef struct {
                                  staged during a blend is taken, whole, at the
                                  first tick boundary after the blend */
     fr_swingup_params su;     /* swing-up, catch, fall-back, let-down (zeros: off) */
+    fr_arming_params arming;  /* the hand-lifted catch's window (fr_loop_arm_on_catch) */
 } fr_loop_params;
 
 /* ---- timing histograms (timing.c) -----------------------------------------
@@ -657,6 +674,12 @@ typedef struct {
     fr_worst worst_lat[FR_WORST_TICKS];
     fr_worst worst_comp[FR_WORST_TICKS];
     fr_worst worst_io[FR_WORST_TICKS];
+    /* the hand-lifted catch (catch.c) */
+    uint64_t catch_requests;      /* catch requests the tick took */
+    uint64_t catch_window_ticks;  /* ticks a waiting request found inside the window */
+    uint64_t catch_timeouts;      /* requests that gave up (timeout_ticks) */
+    uint32_t catch_waiting;       /* 1 while a request waits (after this tick) */
+    uint32_t catch_count;         /* its ticks in a row inside the window now */
 } fr_stats;
 
 typedef struct fr_loop fr_loop;
@@ -673,7 +696,8 @@ void fr_loop_free(fr_loop *L);                                      /* setup */
 int fr_loop_stage(fr_loop *L, const fr_loop_params *lp,
                   const fr_safety_params *sp);
 int fr_loop_pending(const fr_loop *L);     /* 1 while a set is staged */
-/* requests taken at the next tick boundary.                        non-RT */
+/* requests taken at the next tick boundary; of arm, engage on the catch and
+ * disarm posted before one boundary the last counts (a trip always does). non-RT */
 void fr_loop_arm(fr_loop *L);       /* engage, from IDLE or TRIPPED: t = 0 there */
 void fr_loop_disarm(fr_loop *L);    /* zero torque, IDLE */
 void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
@@ -681,6 +705,17 @@ void fr_loop_trip(fr_loop *L);      /* zero torque, TRIPPED (external) */
  * still), then zero torque, IDLE (flag FR_RECF_RESTED); without it, or
  * when not engaged, the same as fr_loop_disarm.                        */
 void fr_loop_let_down(fr_loop *L);
+/* engage on the catch (fr_arming_params): from IDLE or TRIPPED, wait at zero
+ * torque (FR_RECF_CATCHING); a trip, disarm, let-down or arm request ends
+ * the wait; ignored while ENGAGED.                                        */
+void fr_loop_arm_on_catch(fr_loop *L);
+/* 1 while a catch request waits (as of the last tick).                 any */
+int fr_loop_catch_waiting(const fr_loop *L);
+/* since the loop was made: the catch requests taken, those that gave up
+ * (counted once the record is in the ring, as fr_loop_counts), and the number
+ * (1, 2, ...: the order taken) of the last one that gave up (0: none).  any */
+void fr_loop_catch_counts(const fr_loop *L, uint64_t *requests, uint64_t *timeouts,
+                          uint64_t *last_timed_out);
 void fr_loop_heartbeat(fr_loop *L);
 uint32_t fr_loop_state(const fr_loop *L);
 uint32_t fr_loop_trip_cause(const fr_loop *L);

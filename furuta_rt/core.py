@@ -11,12 +11,15 @@ from __future__ import annotations
 import errno
 import os
 import time
+from pathlib import Path
 from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
-from furuta_rt import recschema
+from furuta_rt import _srchash, recschema
 from furuta_rt._core import ffi, lib
+
+_srchash.check_fresh(ffi, lib, Path(__file__).resolve().parent)  # no stale C core
 
 __all__ = [
     "ffi",
@@ -232,6 +235,10 @@ class Loop:
         """With swing_up.let_down: let the pendulum down, then DISARMED."""
         lib.fr_loop_let_down(self._ptr)
 
+    def arm_on_catch(self) -> None:
+        """Engage in the tick the catch window (loop params' arming) has held."""
+        lib.fr_loop_arm_on_catch(self._ptr)
+
     def heartbeat(self) -> None:
         lib.fr_loop_heartbeat(self._ptr)
 
@@ -274,6 +281,17 @@ class Loop:
         torque (every tick tries the zero write again)."""
         return bool(lib.fr_loop_output_unknown(self._ptr))
 
+    @property
+    def catch_waiting(self) -> bool:
+        """A catch request waits for the window (as of the last tick)."""
+        return bool(lib.fr_loop_catch_waiting(self._ptr))
+
+    def catch_counts(self) -> tuple[int, int, int]:
+        """(catch requests taken, gave up, the number of the last that gave up)."""
+        r, t, n = (ffi.new("uint64_t *") for _ in range(3))
+        lib.fr_loop_catch_counts(self._ptr, r, t, n)
+        return int(r[0]), int(t[0]), int(n[0])
+
     def counts(self) -> tuple[int, int, int]:
         """(engagements, trips, parameter sets taken) since the loop was made,
         each counted once its record is in the ring: these count even when
@@ -315,6 +333,10 @@ class Loop:
                     key=lambda tw: (-tw[1], tw[0]),
                 )
                 for k in ("worst_lat", "worst_comp", "worst_io")
+            },
+            "catch": {
+                k: int(getattr(st, "catch_" + k))
+                for k in ("requests", "window_ticks", "timeouts", "waiting", "count")
             },
             "io_count": int(st.io_count),
             "io_max_ns": int(st.io_max_ns) if st.io_count else 0,
