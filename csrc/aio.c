@@ -15,7 +15,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "furuta.h"
+#include "aio.h"
 
 #define FR_AIO_TRIES 4
 

@@ -35,6 +35,7 @@ SOURCES = sorted(p.name for p in CSRC.glob("*.c"))
 #: action.h (the action slot of FR_CTRL_EXTERNAL, furuta_rt/rig)
 HEADERS = (
     "furuta.h",
+    "aio.h",
     "backend_s626.h",
     "backend_link.h",
     "batch.h",

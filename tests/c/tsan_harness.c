@@ -71,6 +71,7 @@
 #include <time.h>
 
 #include "furuta.h"
+#include "aio.h"
 #include "loop_internal.h"
 #include "ring.h"
 
