@@ -1,5 +1,5 @@
 """python -m furuta_rt: the command line."""
 
-from furuta_rt.cli import entry
+from furuta_rt.entry import main
 
-entry()
+main()

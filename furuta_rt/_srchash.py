@@ -36,6 +36,12 @@ def source_tree(package_dir: Path) -> Optional[Path]:
     return None
 
 
+class StaleBuildError(ImportError):
+    """The built C core is not the one the tree's sources (or the record
+    schema) describe: rebuild it.  The command line reports it in one line
+    (furuta_rt/entry.py), never as a traceback."""
+
+
 def check_fresh(ffi: Any, lib: Any, package_dir: Path) -> None:
     """Raise ImportError if the built core's sources are not the tree's."""
     csrc = source_tree(package_dir)
@@ -44,7 +50,7 @@ def check_fresh(ffi: Any, lib: Any, package_dir: Path) -> None:
     embedded = getattr(lib, "fr_build_source_hash", None)  # None: built before the check
     built = ffi.string(embedded()).decode() if embedded is not None else None
     if built != source_hash(csrc):
-        raise ImportError(
+        raise StaleBuildError(
             f"furuta_rt: the C core ({package_dir}) was built from other sources than "
             f"those in {csrc} now (edited since the build?): rebuild it with "
             f"`{REBUILD}` in {csrc.parent}"

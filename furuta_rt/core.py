@@ -84,7 +84,7 @@ def _record_dtype() -> np.dtype:
         or flags != {f.name: f.bit for f in recschema.FLAGS}
         or states != {s.name: s.code for s in recschema.STATES}
     ):
-        raise ImportError(
+        raise _srchash.StaleBuildError(
             "furuta_rt: fr_record, FR_RECF_* or FR_STATE_* in csrc/furuta.h and "
             "furuta_rt/recschema.py disagree; rebuild with `pip install -e .`"
         )

@@ -44,7 +44,7 @@ def test_an_edited_csrc_beside_the_package_refuses_the_import(tmp_path):
         f.write("/* an edit after the build */\n")
     stale = _import_core(tmp_path)
     assert stale.returncode != 0
-    assert "ImportError" in stale.stderr and "built from other sources" in stale.stderr
+    assert "StaleBuildError" in stale.stderr and "built from other sources" in stale.stderr
     assert f"`{_srchash.REBUILD}`" in stale.stderr and str(tmp_path / "csrc") in stale.stderr
     # an installed package has no source tree beside it: nothing to compare
     shutil.rmtree(tmp_path / "csrc")
@@ -62,3 +62,25 @@ def test_a_core_built_before_the_check_is_stale_too(tmp_path):
 
     with pytest.raises(ImportError, match="rebuild it with `pip install -e .`"):
         _srchash.check_fresh(ffi, OldLib(), tmp_path / "furuta_rt")
+
+
+def test_the_command_line_reports_a_stale_core_in_one_line(tmp_path):
+    """`furuta-rt` (and `python -m furuta_rt`) on a stale core: the error and
+    the command that rebuilds, exit status 2, no traceback."""
+    shutil.copytree(
+        ROOT / "furuta_rt", tmp_path / "furuta_rt", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    shutil.copytree(ROOT / "csrc", tmp_path / "csrc")
+    shutil.copy(ROOT / "pyproject.toml", tmp_path)
+    with open(tmp_path / "csrc" / "loop.c", "a") as f:
+        f.write("/* an edit after the build */\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "furuta_rt", "status"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert r.stderr.startswith("error: furuta_rt: the C core") and _srchash.REBUILD in r.stderr
