@@ -60,6 +60,8 @@ typedef struct {
     uint32_t tick;          /* host_tick of the last command sent */
     int64_t tx_ns;          /* when it was sent */
     int64_t tx_ring[64];    /* send times of the last 64 ticks (late answers' round trips) */
+    int64_t miss_ring[64];  /* when each of those was declared missed (0: not) */
+    int64_t cost_read_ns;   /* this tick's read, added to its write's */
     int outstanding;        /* 1 while its answer is due */
     int sent_enable;        /* the last command had ENABLE */
     _Atomic uint32_t tx_seq;
@@ -141,11 +143,22 @@ static void publish(fr_link *L)
     atomic_fetch_add_explicit(&L->pub_seq, 1, memory_order_release);
 }
 
-static void hist_add(fr_link *L, int64_t us)
+static void hist_add(uint64_t *hist, int64_t bucket)
 {
-    size_t i = us < 0 ? 0 : us >= FR_LINK_HIST ? FR_LINK_HIST - 1 : (size_t)us;
-    uint64_t v = __atomic_load_n(&L->pub.rtt_hist[i], __ATOMIC_RELAXED);
-    __atomic_store_n(&L->pub.rtt_hist[i], v + 1, __ATOMIC_RELAXED);
+    size_t i = bucket < 0 ? 0 : bucket >= FR_LINK_HIST ? FR_LINK_HIST - 1 : (size_t)bucket;
+    uint64_t v = __atomic_load_n(&hist[i], __ATOMIC_RELAXED);
+    __atomic_store_n(&hist[i], v + 1, __ATOMIC_RELAXED);
+}
+
+/* the device's time (host CLOCK_MONOTONIC, ns) of a sample dated t_us on
+ * its clock, unwrapped near `near_ns` (its command's send time); the middle
+ * of its microsecond (the device's clock truncates) */
+static int64_t device_ns(const fr_link *L, uint32_t t_us, int64_t near_ns)
+{
+    int64_t o = L->p.clock_origin_ns;
+    int64_t ref_us = (near_ns - o) / 1000;
+    int32_t d = (int32_t)(t_us - (uint32_t)ref_us);
+    return o + (ref_us + d) * 1000 + 500;
 }
 
 int fr_link_get_stats(const fr_backend *b, fr_link_stats *out)
@@ -165,8 +178,12 @@ int fr_link_get_stats(const fr_backend *b, fr_link_stats *out)
         if (atomic_load_explicit(&L->pub_seq, memory_order_relaxed) == s0)
             break;
     }
-    for (size_t i = 0; i < FR_LINK_HIST; i++)
+    for (size_t i = 0; i < FR_LINK_HIST; i++) {
         out->rtt_hist[i] = __atomic_load_n(&L->pub.rtt_hist[i], __ATOMIC_RELAXED);
+        out->up_hist[i] = __atomic_load_n(&L->pub.up_hist[i], __ATOMIC_RELAXED);
+        out->down_hist[i] = __atomic_load_n(&L->pub.down_hist[i], __ATOMIC_RELAXED);
+        out->cost_hist[i] = __atomic_load_n(&L->pub.cost_hist[i], __ATOMIC_RELAXED);
+    }
     out->crc_errors = atomic_load(&L->crc_errors);
     out->junk_bytes = atomic_load(&L->junk);
     return FR_OK;
@@ -272,8 +289,21 @@ static uint32_t take_sample(fr_link *L, const rx_item *it)
     if (rtt > L->st.rtt_max_ns)
         L->st.rtt_max_ns = rtt;
     L->st.rtt_sum_ns += (double)rtt;
-    hist_add(L, rtt / 1000);
+    hist_add(L->pub.rtt_hist, rtt / 1000);
     L->base.io_ns = rtt;
+    if (L->p.clock_origin_ns) { /* the two crossings */
+        int64_t dev = device_ns(L, s->t_us, L->tx_ns);
+        int64_t up = dev - L->tx_ns, down = it->rx_ns - dev;
+        L->st.split_n++;
+        L->st.up_sum_ns += (double)up;
+        L->st.down_sum_ns += (double)down;
+        if (up > L->st.up_max_ns)
+            L->st.up_max_ns = up;
+        if (down > L->st.down_max_ns)
+            L->st.down_max_ns = down;
+        hist_add(L->pub.up_hist, up / 1000);
+        hist_add(L->pub.down_hist, down / 1000);
+    }
     L->st.consecutive_missed = 0;
     /* the device's clock: the time between its samples */
     uint32_t dt = s->t_us - L->last_t_us;
@@ -356,7 +386,16 @@ static int link_read(fr_backend *b, double q_m[2], double q_true[2])
                 if (rtt > L->st.rtt_max_ns)
                     L->st.rtt_max_ns = rtt;
                 L->st.rtt_sum_ns += (double)rtt;
-                hist_add(L, rtt / 1000);
+                hist_add(L->pub.rtt_hist, rtt / 1000);
+                int64_t *miss = &L->miss_ring[it.s.host_tick % 64];
+                if (*miss && L->p.clock_origin_ns) { /* where it lost the time */
+                    int64_t dev = device_ns(L, it.s.t_us, L->tx_ring[it.s.host_tick % 64]);
+                    if (dev > *miss)
+                        L->st.missed_up++;
+                    else
+                        L->st.missed_down++;
+                }
+                *miss = 0;
             }
         }
     }
@@ -364,6 +403,7 @@ static int link_read(fr_backend *b, double q_m[2], double q_true[2])
     int missed_out = 0;
     if (L->outstanding && !fresh) {
         L->st.missed++;
+        L->miss_ring[L->tick % 64] = t0;
         b->io_ns = -1;
         b->sample_held = 1;
         missed_out = ++L->st.consecutive_missed > L->p.max_missed;
@@ -391,6 +431,10 @@ static int link_read(fr_backend *b, double q_m[2], double q_true[2])
     if (c > L->st.cost_max_ns)
         L->st.cost_max_ns = c;
     L->st.cost_n++;
+    L->st.cost_read_sum_ns += (double)c;
+    if (c > L->st.cost_read_max_ns)
+        L->st.cost_read_max_ns = c;
+    L->cost_read_ns = c;
     publish(L);
     return L->st.fault ? FR_EIO : FR_OK;
 }
@@ -417,6 +461,7 @@ static int link_write(fr_backend *b, double tau)
     L->sent_enable = on;
     L->tx_ns = now_ns();
     L->tx_ring[L->tick % 64] = L->tx_ns;
+    L->miss_ring[L->tick % 64] = 0;
     int rc = send_cmd(L, L->tick, out, on ? FL_CMD_ENABLE : 0);
     L->outstanding = rc == 0;
     if (rc == 0) {
@@ -429,6 +474,14 @@ static int link_write(fr_backend *b, double tau)
     L->st.cost_sum_ns += (double)c;
     if (c > L->st.cost_max_ns)
         L->st.cost_max_ns = c;
+    L->st.cost_write_sum_ns += (double)c;
+    if (c > L->st.cost_write_max_ns)
+        L->st.cost_write_max_ns = c;
+    int64_t tick_cost = L->cost_read_ns + c; /* this tick's read + write */
+    L->cost_read_ns = 0;
+    if (tick_cost > L->st.cost_tick_max_ns)
+        L->st.cost_tick_max_ns = tick_cost;
+    hist_add(L->pub.cost_hist, tick_cost / 100);
     publish(L);
     return rc == 0 ? FR_OK : FR_EIO;
 }
@@ -618,7 +671,12 @@ int fr_link_open(const fr_link_params *p, fr_backend **out, char *err, size_t er
     L->st.rtt_min_ns = INT64_MAX;
     L->st.rtt_max_ns = INT64_MIN;
     L->st.rtt_sum_ns = 0.0;
+    L->st.split_n = 0;
+    L->st.up_sum_ns = L->st.down_sum_ns = 0.0;
+    L->st.up_max_ns = L->st.down_max_ns = INT64_MIN;
     memset(L->pub.rtt_hist, 0, sizeof L->pub.rtt_hist);
+    memset(L->pub.up_hist, 0, sizeof L->pub.up_hist);
+    memset(L->pub.down_hist, 0, sizeof L->pub.down_hist);
     L->base.io_ns = 0;
     L->rx_expect = (uint16_t)(m.seq + 1);
     L->rx_primed = 1;
@@ -630,6 +688,14 @@ int fr_link_open(const fr_link_params *p, fr_backend **out, char *err, size_t er
     if (p->rx_priority > 0) {
         struct sched_param sp = {.sched_priority = p->rx_priority};
         pthread_setschedparam(L->rx, SCHED_FIFO, &sp); /* best effort */
+    }
+    if (p->rx_cpu_mask) {
+        cpu_set_t set;
+        CPU_ZERO(&set);
+        for (int c = 0; c < 64; c++)
+            if (p->rx_cpu_mask >> c & 1u)
+                CPU_SET(c, &set);
+        pthread_setaffinity_np(L->rx, sizeof set, &set); /* best effort, as the priority */
     }
     publish(L);
     *out = &L->base;

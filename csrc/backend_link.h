@@ -53,6 +53,11 @@ typedef struct {
     double lockstep_timeout_s;   /* ... at most this long (then missed) */
     int rx_priority;             /* SCHED_FIFO priority of the receive thread (0: none) */
     uint32_t expect_counts_per_rev[2]; /* the device must report these (0: any) */
+    /* the two crossings of the round trip (the emulated device, whose clock
+     * is this host's CLOCK_MONOTONIC less its origin): */
+    int64_t clock_origin_ns;     /* CLOCK_MONOTONIC at device clock 0 (0: not
+                                    known, a real board: no split) */
+    uint64_t rx_cpu_mask;        /* CPUs the receive thread may run on (0: any) */
 } fr_link_params;
 
 typedef struct {
@@ -78,7 +83,23 @@ typedef struct {
     uint64_t cost_n;
     uint32_t consecutive_missed, fault;      /* FR_LINK_F_* latched */
     uint32_t device_state, device_faults;    /* of the last sample */
+    /* the round trip split at the device's sample time (clock_origin_ns
+     * given): up = command sent -> the device took it, down = the device
+     * took it -> its answer received here (the device's own work included) */
+    uint64_t split_n;
+    double up_sum_ns, down_sum_ns;
+    int64_t up_max_ns, down_max_ns;
+    /* missed answers that came later (within 64 ticks), by where they lost
+     * the time: the command reached the device after the deadline (up), or
+     * in time and the answer came back after it (down) */
+    uint64_t missed_up, missed_down;
+    /* the host's cost per tick: read + write of one tick (cost_hist) */
+    double cost_read_sum_ns, cost_write_sum_ns;
+    int64_t cost_read_max_ns, cost_write_max_ns, cost_tick_max_ns;
     uint64_t rtt_hist[2000];     /* FR_LINK_HIST buckets of 1 us, the last >= */
+    uint64_t up_hist[2000];      /* the same for the crossings */
+    uint64_t down_hist[2000];
+    uint64_t cost_hist[2000];    /* read + write per tick, 100 ns buckets */
 } fr_link_stats;
 
 /* open the line, handshake, read the first sample; err says why not. setup */

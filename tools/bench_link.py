@@ -67,6 +67,8 @@ def run_link(seconds: float, priority: int) -> Dict[str, Any]:
         "missed": lk["missed"],
         "sent": lk["sent"],
         "host_cost_us": lk["host_cost_us"],
+        "crossings": lk.get("crossings"),
+        "device_us": lk.get("device_us"),
         "wake_latency_us": res.loop["wake_latency_us"],
         "mav_e": res.indexes["mav_e"],
         "state": res.state,

@@ -40,6 +40,8 @@ LINK: Dict[str, Any] = {
                    "standing still trip (stale_clock)", ge=0, le=1000),
     "rx_priority": F("int", 0, "SCHED_FIFO priority of the receive thread (0 = normal "
                      "scheduling; on a rig: just above loop.priority)", ge=0, le=99),
+    "rx_cpu": F("int", -1, "CPU to pin the receive thread to (-1 = any; docs/link-protocol.md "
+                "says where it goes best)", ge=-1, le=63),
     # the emulated device (firmware/build/furuta-dev): started and stopped by
     # the command that runs the config; its plant is plant.* (plant.model)
     "emulated": {
@@ -68,6 +70,8 @@ LINK: Dict[str, Any] = {
         "rt_priority": F("int", 0, "SCHED_FIFO priority of the emulated device's process "
                          "(0 = normal scheduling; a board's firmware is never descheduled: "
                          "just below loop.priority)", ge=0, le=99),
+        "cpu": F("int", -1, "CPU to pin the emulated device's process to (-1 = any)",
+                 ge=-1, le=4095),
         "inject": F("strs", [], "faults to inject (docs/firmware.md), e.g. 'drop@500x3'"),
     },
 }

@@ -94,6 +94,8 @@ def device_args(cfg: Config) -> List[str]:
             args.append(flag)
     if em["rt_priority"]:
         args += ["--rt-priority", str(em["rt_priority"])]
+    if em["cpu"] >= 0:
+        args += ["--cpu", str(em["cpu"])]
     for spec in em["inject"]:
         args += ["--inject", str(spec)]
     return args
@@ -138,7 +140,8 @@ class EmulatedDevice:
              ("output", "f4"), ("t_us", "u4"), ("last_cmd_us", "u4"), ("n_cmds", "u4"),
              ("n_watchdog", "u4"), ("n_arm_limit", "u4"), ("n_refused", "u4"),
              ("watchdog_us", "u4"), ("unplugged", "u4"), ("fault_us", "u4"),
-             ("hand_seq", "u4"), ("pad", "u4"), ("x", "f8", 4)]
+             ("hand_seq", "u4"), ("pad", "u4"), ("x", "f8", 4), ("t0_ns", "u8"),
+             ("proc_n", "u8"), ("proc_sum_ns", "u8"), ("proc_max_ns", "u8")]
         )  # fmt: skip
         for _ in range(1000):
             with open(self.status_path, "rb") as f:
@@ -212,6 +215,7 @@ def link_params(cfg: Config, device: Optional[str] = None, lockstep: bool = Fals
     # device's watchdog there (LOCKSTEP_WATCHDOG_US)
     p.lockstep_timeout_s = 0.2
     p.rx_priority = lk["rx_priority"]
+    p.rx_cpu_mask = 0 if lk["rx_cpu"] < 0 else 1 << lk["rx_cpu"]
     p.expect_counts_per_rev = counts_per_rev(cfg) or [0, 0]
     return p
 
@@ -232,6 +236,41 @@ def percentile_us(hist: Any, n: int, q: float) -> Optional[float]:
         return None
     c = np.cumsum(np.frombuffer(ffi.buffer(hist), dtype=np.uint64))
     return float(np.searchsorted(c, math.ceil(q / 100.0 * n)))
+
+
+def _cost(s: Any) -> Dict[str, Any]:
+    """The host's time in the link per tick (read + write of one tick), µs."""
+    n = int(s.cost_n)
+    p99 = percentile_us(s.cost_hist, n, 99)  # 100 ns buckets
+    return {
+        "mean": s.cost_sum_ns / n / 1e3 if n else None,
+        "p99": p99 / 10.0 if p99 is not None else None,
+        "max": s.cost_tick_max_ns / 1e3 if n else None,
+        "read_mean": s.cost_read_sum_ns / n / 1e3 if n else None,
+        "read_max": s.cost_read_max_ns / 1e3 if n else None,
+        "write_mean": s.cost_write_sum_ns / n / 1e3 if n else None,
+        "write_max": s.cost_write_max_ns / 1e3 if n else None,
+    }
+
+
+def _split(s: Any) -> Dict[str, Any]:
+    """The round trip's two crossings (where the device's clock is known)."""
+    n = int(s.split_n)
+    if not n:
+        return {}
+    out: Dict[str, Any] = {}
+    for key, hist, total, mx in (
+        ("up_us", s.up_hist, s.up_sum_ns, s.up_max_ns),
+        ("down_us", s.down_hist, s.down_sum_ns, s.down_max_ns),
+    ):
+        out[key] = {
+            "p50": percentile_us(hist, n, 50),
+            "p99": percentile_us(hist, n, 99),
+            "max": mx / 1e3,
+            "mean": total / n / 1e3,
+        }
+    out["missed_by"] = {"up": int(s.missed_up), "down": int(s.missed_down)}
+    return {"crossings": out}
 
 
 class LinkBackend(Backend):
@@ -308,10 +347,8 @@ class LinkBackend(Backend):
                 "max": s.rtt_max_ns / 1e3 if n else None,
                 "mean": s.rtt_sum_ns / n / 1e3 if n else None,
             },
-            "host_cost_us": {
-                "mean": s.cost_sum_ns / s.cost_n / 1e3 if s.cost_n else None,
-                "max": s.cost_max_ns / 1e3 if s.cost_n else None,
-            },
+            "host_cost_us": _cost(s),
+            **_split(s),
         }
 
     def report(self) -> Dict[str, Any]:
@@ -319,7 +356,16 @@ class LinkBackend(Backend):
         device's identity (as they were at close, once closed)."""
         if self._ptr is None:
             return dict(self._final.get("report", {}))
-        return {"link": {**self.stats(), "ident": self.ident()}}
+        out = {**self.stats(), "ident": self.ident()}
+        if self.device is not None and self.device.alive():
+            st = self.device.status()  # the emulated device's own share of the round trip
+            n = int(st["proc_n"])
+            out["device_us"] = {
+                "n": n,
+                "mean": st["proc_sum_ns"] / n / 1e3 if n else None,
+                "max": st["proc_max_ns"] / 1e3 if n else None,
+            }
+        return {"link": out}
 
     def trip_detail(self) -> str:
         """The link fault behind a "backend" trip, e.g. "link_crc" ('' if none)."""
@@ -344,9 +390,10 @@ def open_backend(cfg: Config) -> LinkBackend:
         return LinkBackend(link_params(cfg))
     dev = EmulatedDevice(device_args(cfg))
     try:
-        return LinkBackend(
-            link_params(cfg, device=dev.link, lockstep=em["time_base"] == "ticks"), dev
-        )
+        p = link_params(cfg, device=dev.link, lockstep=em["time_base"] == "ticks")
+        if em["time_base"] == "wall":  # its clock is ours: the round trip splits
+            p.clock_origin_ns = int(dev.status()["t0_ns"])
+        return LinkBackend(p, dev)
     except Exception:
         dev.stop()
         raise

@@ -14,6 +14,8 @@
  *   corrupt@N[xK]     a byte of K replies is flipped
  *   garbage@N         64 random bytes go out before reply N
  *   delay@N:US        reply N leaves US microseconds late
+ *   hold@N:US         command N waits US microseconds in the line before the
+ *                     device reads it (the device busy after command N-1)
  *   reorder@N         reply N is sent after reply N+1
  *   stale@N[xK]       the device clock stands still for K replies
  *   freeze@N:MS       the firmware hangs MS ms at command N (no replies, no
@@ -92,6 +94,7 @@ typedef struct {
     double enc_cpr;            /* the encoders' true counts per revolution (0: reported) */
     const char *hand_path;     /* --hand FILE */
     uint32_t hand_seq;
+    uint64_t proc_n, proc_sum_ns, proc_max_ns; /* poll() returned -> answer written */
 } host;
 
 static host H;
@@ -140,6 +143,10 @@ static void publish(void)
     H.fault_state = H.dev.state;
     s->fault_us = H.fault_us;
     s->hand_seq = H.hand_seq;
+    s->t0_ns = H.t0_ns;
+    s->proc_n = H.proc_n;
+    s->proc_sum_ns = H.proc_sum_ns;
+    s->proc_max_ns = H.proc_max_ns;
     __atomic_thread_fence(__ATOMIC_RELEASE);
     s->seq++;
 }
@@ -304,7 +311,7 @@ static void parse_inject(const char *s)
     if (*end == ':')
         e->arg = (uint32_t)strtoul(end + 1, &end, 10);
     static const char *known[] = {"drop", "cmdloss", "corrupt", "garbage", "delay", "reorder",
-                                  "stale", "freeze", "reset", "unplug"};
+                                  "stale", "freeze", "reset", "unplug", "hold"};
     int ok = 0;
     for (size_t i = 0; i < sizeof known / sizeof *known; i++)
         ok |= !strcmp(e->kind, known[i]);
@@ -479,6 +486,13 @@ int main(int argc, char **argv)
             if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0 || mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
                 fprintf(stderr, "furuta-dev: no SCHED_FIFO/mlockall (%s): timing as it comes\n",
                         strerror(errno));
+        } else if (OPT("--cpu")) {
+            /* pinned, as a board's core is its own */
+            cpu_set_t set;
+            CPU_ZERO(&set);
+            CPU_SET((int)num(v), &set);
+            if (sched_setaffinity(0, sizeof set, &set) != 0)
+                fprintf(stderr, "furuta-dev: not pinned to CPU %s (%s)\n", v, strerror(errno));
         } else if (OPT("--parent")) {
             /* die with the process that started us (it owns the pty link) */
             prctl(PR_SET_PDEATHSIG, SIGTERM);
@@ -532,6 +546,8 @@ int main(int argc, char **argv)
     fd_port port = {NULL, read_counts, apply, port_send};
     fd_init(&H.dev, &cfg, &port);
     H.prev_state = H.dev.state;
+    H.fd = -1;
+    publish(); /* t0_ns there before the link appears */
     H.fd = open_pty();
     if (H.fd < 0) {
         fprintf(stderr, "furuta-dev: cannot make the pseudo-terminal\n");
@@ -552,7 +568,9 @@ int main(int argc, char **argv)
         }
         struct pollfd pf = {H.fd, POLLIN, 0};
         int r = poll(&pf, 1, (int)poll_ms);
-        advance_to(mono_ns());
+        uint64_t woke_ns = mono_ns();
+        uint64_t answered = H.dev.n_cmds;
+        advance_to(woke_ns);
         if (hand_flag)
             take_hand();
         if (r > 0 && (pf.revents & POLLIN)) {
@@ -608,11 +626,25 @@ int main(int argc, char **argv)
                     break;
                 }
                 fd_handle(&H.dev, &m, now_us());
+                inj *hd = active("hold", k + 1);
+                if (hd) { /* busy: the next command lies in the line meanwhile */
+                    struct timespec ts = {(time_t)(hd->arg / 1000000u),
+                                          (long)(hd->arg % 1000000u) * 1000};
+                    nanosleep(&ts, NULL);
+                    fd_poll(&H.dev, now_us());
+                }
             }
         } else if (r > 0 && (pf.revents & (POLLHUP | POLLERR))) {
             /* no host has the slave open: nothing arrives; keep the watchdog */
             struct timespec ts = {0, 1000000};
             nanosleep(&ts, NULL);
+        }
+        if (H.dev.n_cmds != answered) { /* the device's own share of the round trip */
+            uint64_t d = mono_ns() - woke_ns;
+            H.proc_n++;
+            H.proc_sum_ns += d;
+            if (d > H.proc_max_ns)
+                H.proc_max_ns = d;
         }
         fd_poll(&H.dev, now_us()); /* the watchdog runs on the wall clock */
         log_transition();

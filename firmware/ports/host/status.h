@@ -21,6 +21,12 @@ typedef struct {
     uint32_t hand_seq;     /* the last --hand turn applied */
     uint32_t pad;
     double x[4];           /* the plant's true state */
-} fd_status;               /* 64 + 32 bytes */
+    /* the link's timing seen from the device (tools/bench_link.py splits
+     * the round trip with it): */
+    uint64_t t0_ns;        /* CLOCK_MONOTONIC at device clock 0 (t_us = 0) */
+    uint64_t proc_n;       /* commands answered */
+    uint64_t proc_sum_ns;  /* poll() returned -> the answer written, summed */
+    uint64_t proc_max_ns;  /* ... the longest */
+} fd_status;               /* 64 + 32 + 32 bytes */
 
 #endif
