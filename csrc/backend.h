@@ -21,6 +21,11 @@
                                 I/O round trip histogram of fr_stats); the
                                 Python unit's BackendKind.timed_io says the
                                 same (tests/hw/test_backend_units.py) */
+#define FR_BK_OWN_RTT 4      /* with FR_BK_TIMED_IO: the backend measures its
+                                own round trip (the serial link: command sent
+                                to its answer received, in io_ns after read),
+                                and the loop counts that, not read + write;
+                                a missed answer (io_ns -1) is not counted */
 
 typedef struct fr_backend_ops {
     const char *name;

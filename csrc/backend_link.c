@@ -509,7 +509,9 @@ static void link_close(fr_backend *b)
 }
 
 static const fr_backend_ops link_ops = {
-    "link", 0, link_read, link_write, link_safe_off, link_close, NULL,
+    /* the round trip it measures goes into fr_stats' I/O histogram */
+    "link", FR_BK_TIMED_IO | FR_BK_OWN_RTT, link_read, link_write, link_safe_off, link_close,
+    NULL,
 };
 
 /* ---- open: the line, the handshake, the first sample ---------------------- */

@@ -290,9 +290,10 @@ static void switch_mode(fr_loop *L, uint64_t index, const double q_m[2],
 static int read_backend(fr_loop *L, double q_m[2], double q_true[2])
 {
     int timed = (L->b->ops->caps & FR_BK_TIMED_IO) != 0;
+    int own = (L->b->ops->caps & FR_BK_OWN_RTT) != 0; /* its round trip, not ours */
     int64_t t0 = timed ? mono_ns() : 0;
     int io = L->b->ops->read(L->b, q_m, q_true);
-    L->io_ns = timed ? mono_ns() - t0 : -1;
+    L->io_ns = !timed ? -1 : own ? (L->b->io_ns > 0 ? L->b->io_ns : -1) : mono_ns() - t0;
     if (io != FR_OK) {
         q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
         q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
@@ -307,9 +308,10 @@ static int read_backend(fr_loop *L, double q_m[2], double q_true[2])
  * next tick tries the zero write again.  Returns the torque now held.   RT */
 static double write_backend(fr_loop *L, double tau)
 {
-    int64_t t0 = L->io_ns >= 0 ? mono_ns() : 0;
+    int add = L->io_ns >= 0 && !(L->b->ops->caps & FR_BK_OWN_RTT);
+    int64_t t0 = add ? mono_ns() : 0;
     int rc = L->b->ops->write(L->b, tau);
-    if (L->io_ns >= 0)
+    if (add)
         L->io_ns += mono_ns() - t0;
     if (rc != FR_OK) {
         trip(L, FR_TRIP_BACKEND);

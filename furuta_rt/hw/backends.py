@@ -100,7 +100,8 @@ class BackendKind:
     #: write (the I/O round trip histogram of the loop's timing,
     #: furuta_rt.runtime.timing); the C side says the same with FR_BK_TIMED_IO
     #: in its ops (csrc/backend.h), and tests/hw/test_backend_units.py holds
-    #: the two equal
+    #: the two equal; the serial link's is the round trip it measures itself
+    #: (FR_BK_OWN_RTT: command sent -> answer received)
     timed_io: bool = False
     #: its own config findings: (config, purpose of config/budget.py)
     findings: Callable[[Config, str], List[Finding]] = _no_findings

@@ -140,6 +140,9 @@ KIND = BackendKind(
     drives_hardware=lambda cfg: not _emulated(cfg),
     needs_heartbeat=True,
     batchable=False,
+    # the round trip it measures (command sent -> answer received) is the
+    # loop's I/O round trip (csrc/backend.h FR_BK_OWN_RTT)
+    timed_io=True,
     findings=_findings,
     hanging_start=_hanging_start,
     hanging_start_problem=_hanging_start_problem,

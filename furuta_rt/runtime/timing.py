@@ -1,6 +1,7 @@
 """The loop's timing, as histograms one can see: wake latency, tick compute
 time and, where the backend does real I/O, the I/O round trip (its read plus
-its write in the tick).
+its write in the tick; the serial link's own round trip, command sent to its
+answer received).
 
 The C tick counts every value into log-spaced buckets in the loop's
 statistics (csrc/timing.c: 4 buckets per octave from 1.024 µs, each at most

@@ -56,16 +56,20 @@ def test_each_kind_answers_its_facts(kind):
     assert k.needs_heartbeat == (kind != "sim") and k.batchable == (kind == "sim")
 
 
-@pytest.mark.parametrize("kind", ["sim", "s626"])
+@pytest.mark.parametrize("kind", ["sim", "s626", "link"])
 def test_the_unit_and_its_c_ops_agree_on_timed_io(kind):
     """BackendKind.timed_io (what the Python side reports) is the C ops'
-    FR_BK_TIMED_IO (what the loop times): the s626 times its I/O, the C plant
-    does not."""
-    rig = CONFIGS / "rig" / "s626-simulated.yaml"
-    cfg = config.load_config(rig if kind == "s626" else CONFIGS / "paper" / "fl-fast.yaml", [])
+    FR_BK_TIMED_IO (what the loop times): the s626 times its I/O, the link
+    its round trip, the C plant does not."""
+    rigs = {
+        "s626": CONFIGS / "rig" / "s626-simulated.yaml",
+        "link": CONFIGS / "rig" / "link-emulated.yaml",
+        "sim": CONFIGS / "paper" / "fl-fast.yaml",
+    }
+    cfg = config.load_config(rigs[kind], [])
     b = backends.open_backend(cfg)
     try:
-        assert b.timed_io == backends.of(cfg).timed_io == (kind == "s626")
+        assert b.timed_io == backends.of(cfg).timed_io == (kind != "sim")
     finally:
         b.safe_off()
 
