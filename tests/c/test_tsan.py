@@ -1,7 +1,9 @@
 """ThreadSanitizer over the lock-free code: tests/c/tsan_harness.c, built with
 -fsanitize=thread together with the real sources of csrc/, runs the log ring
 (producer and drain, producer and observer), the seqlock over the published
-stats and last record, and the loop on its real-time thread, each in its own
+stats and last record, the asynchronous backend's mailbox, the serial link's
+receive queue and statistics (tests/c/tsan_link.c, on a pseudo-terminal),
+and the loop on its real-time thread, each in its own
 process, and must end with exit 0 and no ThreadSanitizer report.
 
 Skipped, with the reason, where the C compiler cannot build a TSan program
@@ -22,7 +24,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 CSRC = ROOT / "csrc"
 HARNESS = HERE / "tsan_harness.c"
-SCENARIOS = ["ring_spsc", "ring_observe", "seqlock", "rt_loop", "aio"]
+LINK = HERE / "tsan_link.c"  # the "link" scenario
+SCENARIOS = ["ring_spsc", "ring_observe", "seqlock", "rt_loop", "aio", "link"]
 TSAN_OPTIONS = "halt_on_error=1 exitcode=66"
 TSAN_FLAGS = ["-fsanitize=thread", "-O1", "-g"]
 
@@ -43,8 +46,11 @@ int main(void)
 """
 
 
-def _tsan_env() -> dict:
-    return {**os.environ, "TSAN_OPTIONS": TSAN_OPTIONS}
+def _tsan_env(scenario: str = "") -> dict:
+    # the link's threads also meet through the line's fd, which TSan would
+    # take as an order (io_sync=1) and so hide a missing release in the queue
+    extra = " io_sync=0" if scenario == "link" else ""
+    return {**os.environ, "TSAN_OPTIONS": TSAN_OPTIONS + extra}
 
 
 def _tail(text: str, n: int = 3) -> str:
@@ -103,6 +109,7 @@ def harness(tsan, tmp_path_factory) -> Path:
             "-D_GNU_SOURCE",
             f"-I{CSRC}",
             str(HARNESS),
+            str(LINK),
             *sources,
             "-lm",
             "-lpthread",
@@ -128,7 +135,7 @@ def test_lock_free_code_under_thread_sanitizer(tsan, harness, scenario):
         capture_output=True,
         text=True,
         timeout=600,
-        env=_tsan_env(),
+        env=_tsan_env(scenario),
     )
     assert "WARNING: ThreadSanitizer" not in proc.stderr, proc.stderr[-8000:]
     assert proc.returncode == 0, proc.stderr[-4000:]

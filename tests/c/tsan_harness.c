@@ -23,6 +23,8 @@
  *                 histograms hold k entries, every field of the last record
  *                 follows from its tick); another reads with
  *                 fr_loop_get_stats / fr_loop_last_record and checks them.
+ *   link          the serial link's receive thread -> tick queue and its
+ *                 published statistics, on a pseudo-terminal (tsan_link.c).
  *   rt_loop       the real thing: the loop on its real-time thread (rt.c)
  *                 over the sim backend with a ring attached, while this
  *                 thread arms, heartbeats, stages parameter sets, reads the
@@ -548,6 +550,10 @@ static void aio(void)
             got, again);
 }
 
+/* the serial link's receive queue and statistics: tests/c/tsan_link.c */
+int tsan_link(void);
+static void link_queue(void) { atomic_fetch_add(&failures, tsan_link()); }
+
 int main(int argc, char **argv)
 {
     /* argv[1]: one scenario by name (default: all) */
@@ -556,7 +562,8 @@ int main(int argc, char **argv)
         const char *name;
         void (*fn)(void);
     } scen[] = {{"ring_spsc", ring_spsc}, {"ring_observe", ring_observe},
-                {"seqlock", seqlock}, {"rt_loop", rt_loop}, {"aio", aio}};
+                {"seqlock", seqlock}, {"rt_loop", rt_loop}, {"aio", aio},
+                {"link", link_queue}};
     int ran = 0;
     for (size_t i = 0; i < sizeof scen / sizeof scen[0]; i++) {
         if (only && strcmp(only, scen[i].name) != 0)
