@@ -7,7 +7,14 @@ in one run on the same machine.
    of `furuta-rt run` on configs/rig/link-emulated.yaml (the emulated
    device on its wall-clock time base, SCHED_FIFO), beside the same run on
    the sim backend and cyclictest (wake-up latency at the same priority);
-   the host link cost per tick (time inside the link's read and write).
+   the host link cost per tick (time inside the link's read and write: mean,
+   p99, max; read and write apart).  The round trip is split at the device
+   (the emulated device's clock is this host's): up = command sent -> the
+   device took it, down = -> its answer received, and each missed answer
+   that came later is put down to the crossing that lost the time.
+   Beside it, the floor of the kernel path: tools/pty_echo.c, a bare C echo
+   over a pseudo-terminal with the same threads and priorities and no
+   furuta-rt at all, split and missed counted the same way.
 2. The paper's fl-fast through the emulated device vs the sim backend at
    the same resolution (4096 counts/rev): MAV{e} in free-run (the device's
    ticks time base, no delay either side) and in real time.
@@ -19,8 +26,11 @@ in one run on the same machine.
     .venv/bin/python tools/bench_link.py --seconds 60 --kills 20
 
 Targets (issue 22): round trip p99 <= 250 us and 0 missed over 60 s on a
-quiet machine; host link cost <= 10 us per tick; fl-fast within 2 % of the
-sim's MAV{e}; zero drive within the watchdog in every kill.
+quiet machine; host link cost <= 10 us per tick (held to the mean; p99 and
+max printed); fl-fast within 2 % of the sim's MAV{e}; zero drive within the
+watchdog in every kill.  --set pins the loop, the receive thread and
+the emulated device (--set loop.cpu=0 --set backend.link.rx_cpu=0 --set
+backend.link.emulated.cpu=1; docs/link-protocol.md, "Timing").
 """
 
 from __future__ import annotations
@@ -31,6 +41,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional
@@ -49,7 +60,7 @@ from furuta_rt.runtime import run as rtrun
 EMU = ROOT / "configs" / "rig" / "link-emulated.yaml"
 
 
-def run_link(seconds: float, priority: int) -> Dict[str, Any]:
+def run_link(seconds: float, priority: int, sets: List[str]) -> Dict[str, Any]:
     cfg = config.load_config(
         EMU,
         [
@@ -58,9 +69,11 @@ def run_link(seconds: float, priority: int) -> Dict[str, Any]:
             f"loop.priority={priority}",
             f"backend.link.rx_priority={priority + 1}",
             f"backend.link.emulated.rt_priority={priority - 1}",
+            *sets,
         ],
     )
     res = rtrun.realtime(cfg)
+    io = res.loop.get("timing", {}).get("io_round_trip_us", {})
     lk = res.backend["link"]
     return {
         "round_trip_us": lk["round_trip_us"],
@@ -70,10 +83,27 @@ def run_link(seconds: float, priority: int) -> Dict[str, Any]:
         "crossings": lk.get("crossings"),
         "device_us": lk.get("device_us"),
         "wake_latency_us": res.loop["wake_latency_us"],
+        # the loop's own I/O histogram (log buckets: upper bounds) holds the same
+        "loop_io_round_trip_us": {k: io.get(k) for k in ("p50", "p99", "max")},
+        "overrides": sets,
         "mav_e": res.indexes["mav_e"],
         "state": res.state,
         "trip": res.trip_cause,
     }
+
+
+def pty_echo(seconds: float, priority: int) -> Dict[str, Any]:
+    """tools/pty_echo.c built and run: the pseudo-terminal's own round trip."""
+    cc = shutil.which("cc")
+    if cc is None:
+        return {"error": "no C compiler (cc)"}
+    with tempfile.TemporaryDirectory() as d:
+        exe = Path(d) / "pty_echo"
+        subprocess.run([cc, "-O2", "-o", str(exe), str(ROOT / "tools" / "pty_echo.c"),
+                        "-lpthread"], check=True)  # fmt: skip
+        out = subprocess.run([str(exe), repr(seconds), str(priority)], check=True,
+                             capture_output=True, text=True).stdout  # fmt: skip
+    return dict(json.loads(out))
 
 
 def mav_free_run() -> Dict[str, float]:
@@ -145,11 +175,15 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--priority", type=int, default=80)
     ap.add_argument("--kills", type=int, default=20)
     ap.add_argument("--json", type=Path, help="write the figures here too")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config override of the link run, e.g. backend.link.rx_cpu=0")  # fmt: skip
     a = ap.parse_args(argv)
     exe = shutil.which("cyclictest")
     fig: Dict[str, Any] = {"seconds": a.seconds}
     print(f"link: furuta-rt run through the emulated device, {a.seconds:g} s ...", flush=True)
-    fig["link"] = run_link(a.seconds, a.priority)
+    fig["link"] = run_link(a.seconds, a.priority, a.set)
+    print(f"pty_echo: the bare pseudo-terminal round trip, {a.seconds:g} s ...", flush=True)
+    fig["pty_echo"] = pty_echo(a.seconds, a.priority)
     print(f"sim: furuta-rt run on the sim backend, {a.seconds:g} s ...", flush=True)
     ours = bench_rt.run_ours(EMU.parent.parent / "paper" / "fl-fast.yaml", a.seconds,
                              a.priority, 1000, -1)  # fmt: skip
