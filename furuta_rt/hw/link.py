@@ -241,7 +241,8 @@ def percentile_us(hist: Any, n: int, q: float) -> Optional[float]:
 def _cost(s: Any) -> Dict[str, Any]:
     """The host's time in the link per tick (read + write of one tick), µs."""
     n = int(s.cost_n)
-    p99 = percentile_us(s.cost_hist, n, 99)  # 100 ns buckets
+    ticks = int(np.frombuffer(ffi.buffer(s.cost_hist), dtype=np.uint64).sum())  # one per write
+    p99 = percentile_us(s.cost_hist, ticks, 99)  # 100 ns buckets
     return {
         "mean": s.cost_sum_ns / n / 1e3 if n else None,
         "p99": p99 / 10.0 if p99 is not None else None,

@@ -70,7 +70,9 @@ def test_a_command_held_in_the_line_is_missed_up(device):
         s = _late_answer(dev, be)  # command 3 lies in the line 0.8 s
     finally:
         be.close()
-    assert s["late"] == 1 and s["missed"] == 1 and s["crossings"]["missed_by"] == {"up": 1, "down": 0}
+    assert (
+        s["late"] == 1 and s["missed"] == 1 and s["crossings"]["missed_by"] == {"up": 1, "down": 0}
+    )
 
 
 def test_an_answer_that_left_late_is_missed_down(device):
@@ -82,4 +84,6 @@ def test_an_answer_that_left_late_is_missed_down(device):
         s = _late_answer(dev, be)  # reply 3 leaves 0.8 s late
     finally:
         be.close()
-    assert s["late"] == 1 and s["missed"] == 1 and s["crossings"]["missed_by"] == {"up": 0, "down": 1}
+    assert (
+        s["late"] == 1 and s["missed"] == 1 and s["crossings"]["missed_by"] == {"up": 0, "down": 1}
+    )
