@@ -86,14 +86,23 @@ def bucket_of(ns: np.ndarray) -> np.ndarray:
 
 def from_records(recs: np.ndarray, n_worst: int = int(lib.FR_WORST_TICKS)) -> Dict[str, Any]:
     """The same section from a run's records (a log written before the
-    histograms were, or a part of a run): wake latency and compute time
-    only, since the records do not hold the I/O time."""
+    histograms were, or a part of a run): wake latency and compute time; the
+    I/O round trip only where the records hold it (the serial link's own
+    round trip, ``io_ns`` > 0 on its answered ticks; other backends' I/O
+    time is not in the records)."""
     out: Dict[str, Any] = {}
-    for key, col in (("wake_latency_us", "wake_latency_ns"), ("compute_us", "compute_ns")):
-        v = recs[col].astype(np.int64) if len(recs) else np.zeros(0, np.int64)
+    cols: List[Tuple[str, str, Optional[np.ndarray]]] = [
+        ("wake_latency_us", "wake_latency_ns", None),
+        ("compute_us", "compute_ns", None),
+    ]
+    if "io_ns" in (recs.dtype.names or ()) and len(recs) and bool((recs["io_ns"] > 0).any()):
+        cols.append(("io_round_trip_us", "io_ns", recs["io_ns"] > 0))
+    for key, col, keep in cols:
+        sel = recs if keep is None else recs[keep]
+        v = sel[col].astype(np.int64) if len(sel) else np.zeros(0, np.int64)
         counts = np.bincount(bucket_of(v), minlength=N_BUCKETS)[:N_BUCKETS]
         order = np.argsort(-v, kind="stable")[:n_worst]
-        worst = [(int(recs["tick"][i]), int(v[i])) for i in order]
+        worst = [(int(sel["tick"][i]), int(v[i])) for i in order]
         out[key] = summarize(counts, float(v.max()) if len(v) else 0.0, worst)
     return out
 

@@ -50,3 +50,10 @@ def test_the_round_trip_of_every_answered_tick_is_in_the_io_histogram(device):
     assert np.array_equal(hist, want[: len(hist)])
     t = timing.from_stats(st)
     assert t["io_round_trip_us"]["max"] == st["io_max_ns"] / 1e3
+    # a log without the loop's histograms gets the same from its records
+    r = timing.from_records(recs)["io_round_trip_us"]
+    assert (
+        r["counts"] == t["io_round_trip_us"]["counts"] and r["max"] == t["io_round_trip_us"]["max"]
+    )
+    # the worst values (in ties the two may list other ticks)
+    assert sorted(w[1] for w in r["worst"]) == sorted(w[1] for w in t["io_round_trip_us"]["worst"])
