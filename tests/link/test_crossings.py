@@ -4,25 +4,23 @@ down (-> its answer received) add up to the round trip exactly, and a missed
 answer that comes later is put down to the crossing that lost the time: a
 command that lay in the line (hold) is "up", an answer that left late
 (delay) is "down".  Each wait below is a bound the other way round: the
-device holds or delays by 0.8 s, the host reads well before."""
+device holds or delays by 0.8 s, the host gives up on it after 0.3 s."""
 
 from __future__ import annotations
 
 import time
 
-from wire import wait_for
-
 from furuta_rt.config import schema
 from furuta_rt.hw import link
 
 
-def _open(dev, lockstep):
+def _open(dev, lockstep, timeout=2.0):
     cfg = schema.defaults()
     cfg["backend"]["kind"] = "link"
     p = link.link_params(cfg, device=dev.link, lockstep=lockstep)
     p.watchdog_us = 1_000_000
     p.max_missed = 1000
-    p.lockstep_timeout_s = 2.0
+    p.lockstep_timeout_s = timeout
     p.clock_origin_ns = int(dev.status()["t0_ns"])
     return link.LinkBackend(p)
 
@@ -46,12 +44,16 @@ def test_up_and_down_add_up_to_the_round_trip(device):
     assert c["missed_by"] == {"up": 0, "down": 0}
 
 
-def _late_answer(dev, be):
-    """Missed now (read at once), then reads (no command more, so nothing
-    else is missed) until the late answer is in."""
+def _late_answer(be):
+    """Command 2 answered (the read waits for it), command 3 missed (the
+    read gives up after 0.3 s, the device holds or delays it 0.8 s), then
+    reads (no command more, so nothing else is missed) until its late
+    answer is in."""
     be.read()
-    be.write(0.0)  # the command held or delayed
-    time.sleep(0.02)
+    be.write(0.0)  # command 2 (the handshake's first command is 1)
+    be.read()
+    assert be.stats()["received"] == 1
+    be.write(0.0)  # command 3, held or delayed
     be.read()
     assert be.stats()["missed"] == 1
     end = time.monotonic() + 10
@@ -63,11 +65,9 @@ def _late_answer(dev, be):
 
 def test_a_command_held_in_the_line_is_missed_up(device):
     dev = device("--watchdog-us", "1000000", "--inject", "hold@3:800000")
-    be = _open(dev, lockstep=False)
+    be = _open(dev, lockstep=True, timeout=0.3)
     try:
-        be.write(0.0)  # command 2 (the handshake's first command is 1)
-        assert wait_for(lambda: dev.status()["n_cmds"] >= 2)
-        s = _late_answer(dev, be)  # command 3 lies in the line 0.8 s
+        s = _late_answer(be)  # command 3 lies in the line 0.8 s
     finally:
         be.close()
     assert (
@@ -77,11 +77,9 @@ def test_a_command_held_in_the_line_is_missed_up(device):
 
 def test_an_answer_that_left_late_is_missed_down(device):
     dev = device("--watchdog-us", "1000000", "--inject", "delay@3:800000")
-    be = _open(dev, lockstep=False)
+    be = _open(dev, lockstep=True, timeout=0.3)
     try:
-        be.write(0.0)
-        assert wait_for(lambda: dev.status()["n_cmds"] >= 2)
-        s = _late_answer(dev, be)  # reply 3 leaves 0.8 s late
+        s = _late_answer(be)  # reply 3 leaves 0.8 s late
     finally:
         be.close()
     assert (
