@@ -63,6 +63,9 @@ void fr_swingup_reset(fr_swingup_state *st)
     st->e_min = 0.0;
     st->sgn_min = 0;
     st->primed = 0;
+    st->e_bias = 0.0;
+    st->path = 0.0;
+    st->path_swing = 0.0;
 }
 
 double fr_swingup_energy(const fr_params *p, double q2, double dq2)

@@ -160,3 +160,28 @@ def test_batch_lanes_do_not_change_a_swing_up_row():
     a = sweep_exec.run_batch([(0, cfg)], lanes=1)[0][1]
     b = batch_row(cfg, lanes=8)
     assert {k: v for k, v in a.items() if v == v} == {k: v for k, v in b.items() if v == v}
+
+
+def test_swing_up_torque_after_a_fall_is_the_oracles():
+    """After a fall the swing-up starts afresh (its learnt bias and path
+    too, as the oracle's new HeldEnergy does): every swing-up tick's
+    commanded torque, before the catch and after the fall, is the numpy
+    law's on the same tick inputs."""
+    cfg = cfg_of(*CASES["corner_push"], corner=True)
+    g = ref.Gains.from_config(cfg, params.fall_back_q2(cfg))
+    r = experiment.free_run(cfg).records
+    armed = r[r["state"] == lib.FR_STATE_ENGAGED]
+    want = ref.replay(
+        params.theta(cfg),
+        cfg["model"]["beta"],
+        g,
+        np.stack([armed["q1_m"], armed["q2_m"]], 1),
+        np.stack([armed["dq1_est"], armed["dq2_est"]], 1),
+        cfg["loop"]["period_s"],
+    )
+    assert sum(want.fell) >= 1
+    swing = np.array(want.mode) == "swing_up"
+    kf = int(np.nonzero(want.fell)[0][0])
+    got, exp = armed["tau_cmd"][swing], np.array(want.tau_cmd)[swing]
+    assert np.count_nonzero(swing[kf:]) > 100  # the swing after the fall is compared
+    np.testing.assert_allclose(got, exp, rtol=0, atol=1e-9)
