@@ -34,6 +34,8 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_ALIASES",
     "MAX_NODES",
+    "SPEC_MAX_BYTES",
+    "SPEC_MAX_NODES",
     "YamlError",
     "load_yaml",
     "decode",
@@ -49,6 +51,11 @@ MAX_DEPTH = 16
 MAX_ALIASES = 64
 #: nodes in a document, with every alias expanded
 MAX_NODES = 5000
+#: the bounds of a sweep spec (furuta_rt/study/sweep.py), a table of points
+#: rather than a config: issue 24's map zips 19 keys over 3,024 rigs
+#: (about 0.9 MB, 58,000 values); nesting and aliases are bounded as for a config
+SPEC_MAX_BYTES = 8 * 1024 * 1024
+SPEC_MAX_NODES = 1_000_000
 #: the longest a value is shown in a message, characters
 BRIEF_CHARS = 80
 
@@ -84,11 +91,11 @@ def brief(value: Any) -> str:
     return s if len(s) <= BRIEF_CHARS else s[: BRIEF_CHARS - 3] + "..."
 
 
-def decode(data: bytes) -> str:
+def decode(data: bytes, max_bytes: int = MAX_BYTES) -> str:
     """Config bytes as text: UTF-8 (a BOM allowed), bounded; YamlError otherwise."""
-    if len(data) > MAX_BYTES:
+    if len(data) > max_bytes:
         raise YamlError(
-            f"the file is larger than {MAX_BYTES // 1024} KiB "
+            f"the file is larger than {max_bytes // 1024} KiB "
             f"({len(data)} bytes or more); a config is a few KiB"
         )
     if data.startswith((b"\xff\xfe", b"\xfe\xff")):
@@ -137,6 +144,7 @@ class _Loader(yaml.SafeLoader):
         self._depth = 0
         self._nodes = 0
         self._aliases = 0
+        self.max_nodes = MAX_NODES
         self._sizes: Dict[int, Tuple[int, int]] = {}  # id(node): (expanded nodes, height)
 
     # resolving: every plain scalar is one of the core schema's, else a string
@@ -180,9 +188,10 @@ class _Loader(yaml.SafeLoader):
         self._check_nodes(mark)
 
     def _check_nodes(self, mark: Any) -> None:
-        if self._nodes > MAX_NODES:
+        if self._nodes > self.max_nodes:
             raise _limit(
-                f"more than {MAX_NODES} values once aliases are expanded (an alias bomb?)", mark
+                f"more than {self.max_nodes} values once aliases are expanded (an alias bomb?)",
+                mark,
             )
 
     # constructing
@@ -296,11 +305,12 @@ def _limit(what: str, mark: Any) -> YamlError:
     )
 
 
-def load_yaml(text: str) -> Any:
-    """One YAML document, bounded (see the module's doc); YamlError with the
-    line, the column and the parser's description of the problem."""
-    if len(text) > MAX_BYTES:
-        raise YamlError(f"the document is larger than {MAX_BYTES // 1024} KiB")
+def load_yaml(text: str, max_bytes: int = MAX_BYTES, max_nodes: int = MAX_NODES) -> Any:
+    """One YAML document, bounded (see the module's doc; a sweep spec passes
+    its own size and node bounds); YamlError with the line, the column and
+    the parser's description of the problem."""
+    if len(text) > max_bytes:
+        raise YamlError(f"the document is larger than {max_bytes // 1024} KiB")
     bad = _NON_PRINTABLE.search(text)
     if bad is not None:  # YAML's reader refuses them too, with a traceback-shaped error
         line = text.count("\n", 0, bad.start()) + 1
@@ -312,6 +322,7 @@ def load_yaml(text: str) -> Any:
             col,
         )
     loader = _Loader(text)
+    loader.max_nodes = max_nodes
     try:
         node = loader.get_single_node()
         if node is None:

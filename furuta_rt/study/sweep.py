@@ -372,11 +372,12 @@ def load_spec(path: Union[str, Path]) -> Spec:
     p = Path(path)
     try:
         with open(p, "rb") as f:
-            data = f.read(yamlio.MAX_BYTES + 1)
+            data = f.read(yamlio.SPEC_MAX_BYTES + 1)
     except OSError as e:
         raise SpecError("--spec", str(p), f"a readable YAML file ({e.strerror})") from None
     try:
-        raw = yamlio.load_yaml(yamlio.decode(data))
+        text = yamlio.decode(data, yamlio.SPEC_MAX_BYTES)
+        raw = yamlio.load_yaml(text, yamlio.SPEC_MAX_BYTES, yamlio.SPEC_MAX_NODES)
     except yamlio.YamlError as e:
         raise SpecError("--spec", str(p), f"a sweep spec read as configs are: {e}") from None
     return parse_spec(raw, str(p))

@@ -187,3 +187,20 @@ def test_the_first_sweep_of_the_docs_exits_0(tmp_path):
     )  # fmt: skip
     assert r.exit_code == 0, r.output
     assert "0 with errors" in r.output
+
+
+def test_the_swing_up_maps_spec_loads_past_a_configs_bounds(tmp_path):
+    """Issue 24's map (configs/sweeps/swingup-box.yaml, about 0.9 MB and
+    58,000 values: 3,024 rigs zipped over 19 keys) is one spec: a spec has
+    its own size and node bounds, a config keeps its own."""
+    from furuta_rt.config import yamlio
+
+    path = CONFIGS / "sweeps" / "swingup-box.yaml"
+    assert path.stat().st_size > yamlio.MAX_BYTES
+    s = sw.load_spec(path)
+    assert s.n_points == 30240 and s.samples == 5  # 3,024 rigs x 2 estimates x 5 starts
+    with pytest.raises(yamlio.YamlError, match="larger than"):
+        yamlio.load_yaml(path.read_text())  # read as a config: refused
+    big = tmp_path / "big.yaml"
+    big.write_text("# " + "x" * yamlio.SPEC_MAX_BYTES + "\n")
+    assert "larger than" in spec_error(tmp_path, big.read_text())
