@@ -73,7 +73,7 @@ double fr_bench_swingup(const fr_params *p, const fr_swingup_params *s,
                         double *sink)
 {
     double x[2] = {q[0], q[1]}, w[2] = {dq[0], dq[1]}, acc = 0.0, v;
-    fr_swingup_state st;
+    fr_swingup_state st = {0};
     fr_swingup_reset(&st);
     double t0 = now_ns();
     for (uint64_t i = 0; i < n; i++) {

@@ -63,7 +63,8 @@ void fr_swingup_reset(fr_swingup_state *st)
     st->e_min = 0.0;
     st->sgn_min = 0;
     st->primed = 0;
-    st->e_bias = 0.0;
+    /* e_bias is kept: what the model misses is the rig's, not the swing's
+     * (a fall swings up again with it; arming a new experiment clears it) */
     st->path = 0.0;
     st->path_swing = 0.0;
 }
