@@ -11,11 +11,16 @@ chooses"): an identified rig gets them from its own theta, no hand tuning.
   at most :data:`CATCH_Q2_MAX_RAD`: a catch leaves the controller room
   before the bound, which on a rig whose theta4/theta3 is near 1 is small
   (tau_fl's region arccos(theta4/theta3)).
+
+And one figure the user's torque limit is judged by (``furuta-rt check``
+warns): :func:`bottom_torque_nm`, the torque the swing-up's partial feedback
+linearisation needs to hold the arm against the pendulum on its last swing.
 """
 
 from __future__ import annotations
 
-from typing import Any, Dict
+import math
+from typing import Any, Dict, Sequence
 
 Config = Dict[str, Any]
 
@@ -44,3 +49,25 @@ def catch_q2(cfg: Config) -> float:
     if c is not None:
         return float(c)
     return min(CATCH_Q2_MAX_RAD, CATCH_FRACTION * bound_q2(cfg))
+
+
+#: max over q2 of |sin q2 (2 - 3 cos q2)| (at q2 = 2.16 rad, 124 deg from upright)
+_BOTTOM_SHAPE = max(
+    abs(math.sin(q) * (2.0 - 3.0 * math.cos(q))) for q in (i * math.pi / 2000 for i in range(2001))
+)
+#: ``check`` warns when bottom_torque_nm exceeds swing_up.tau_max_nm by this
+#: factor: on issue 24's map the rigs at 1.26 x caught 99.9 % (identified
+#: model), those at 1.7 x 46 % (docs/swing-up.md)
+BOTTOM_TORQUE_WARN_RATIO = 1.5
+
+
+def bottom_torque_nm(theta: Sequence[float]) -> float:
+    """The torque (N·m) that holds the arm still (ddq1 = 0) against the
+    pendulum on the swing that reaches upright (E = 0, the arm at rest),
+    at its largest along the swing, friction left out: from eq. (1) with
+    dq2^2 = 2 theta5 (1 - cos q2) / theta4 it is theta3 theta5 / theta4 *
+    |sin q2 (2 - 3 cos q2)|, at most 3.05 theta3 theta5 / theta4 (2.19 N·m for
+    Table I).  Above the swing-up's torque limit the PFL saturates through
+    the bottom of the swing, holds the arm against the pendulum's reaction
+    (tau dq1 < 0) and the energy it pumps in the upper half goes out there."""
+    return float(theta[2] * theta[4] / theta[3] * _BOTTOM_SHAPE)
