@@ -63,10 +63,9 @@ void fr_swingup_reset(fr_swingup_state *st)
     st->e_min = 0.0;
     st->sgn_min = 0;
     st->primed = 0;
-    /* e_bias is kept: what the model misses is the rig's, not the swing's
-     * (a fall swings up again with it; arming a new experiment clears it) */
-    st->path = 0.0;
-    st->path_swing = 0.0;
+    /* e_bias, path and path_swing are kept: what the model misses is the
+     * rig's, not the swing's (a fall swings up again with it, taken off as
+     * on the swing before; arming a new experiment clears it, loop.c) */
 }
 
 double fr_swingup_energy(const fr_params *p, double q2, double dq2)

@@ -145,7 +145,7 @@ static void engage(fr_loop *L, uint64_t index)
          * engagement) starts at the catch, in the tick */
         L->mode = FR_MODE_SWINGUP;
         fr_swingup_reset(&L->su);
-        L->su.e_bias = 0.0; /* a new experiment: no miss learnt yet (a fall keeps it) */
+        L->su.e_bias = L->su.path = L->su.path_swing = 0.0; /* new: nothing learnt yet */
         L->engaged = 0;
         L->blending = 0;
         L->hb_seen = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
