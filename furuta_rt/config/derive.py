@@ -1,41 +1,90 @@
-"""A derived config: a replace that validates again.
+"""A derived config: a replace that validates again, and the typed lookups
+that depend on a value (the controller's section by ``controller.kind``, the
+backend's by ``backend.kind``).
 
 Code that needs a config like another one but for a few values (the
 excitation run of identification, the stand-ins of an uncalibrated rig, a
-tuner's strict values) asks :func:`replace` instead of deep-copying and
-mutating, so that the derived config obeys the same schema (types, bounds,
-choices) as one read from a file, and an error names the key path.
+tuner's strict values, a sweep point) asks :func:`replace` instead of
+deep-copying and mutating, so that the derived config obeys the same schema
+(types, bounds, choices) as one read from a file, and an error names the key
+path.  The schema's checks are per key (cross-field findings are
+engine/checks'), so checking the changed keys is checking the whole config:
+the others were checked when ``cfg`` was built.
 """
 
 from __future__ import annotations
 
-import copy
-from typing import Any, Dict, Mapping
+import dataclasses
+from typing import Any, List, Mapping, Optional
 
 from furuta_rt.config.field import ConfigError
-from furuta_rt.config.schema import SCHEMA, Schema, _is_section, schema_node, validate
+from furuta_rt.config.frozen import build, freeze
+from furuta_rt.config.schema import SCHEMA, _is_section, defaults, schema_node, validate
+from furuta_rt.config.section import Section
+from furuta_rt.config.types import Config
+
+_DEFAULT: List[Config] = []
 
 
-def replace(
-    cfg: Mapping[str, Any],
-    changes: Mapping[str, Any],
-    source: str = "a derived config",
-    schema: Schema = SCHEMA,
-) -> Dict[str, Any]:
+def default_config() -> Config:
+    """The full default configuration (built once: it is immutable)."""
+    if not _DEFAULT:
+        _DEFAULT.append(build(defaults()))
+    return _DEFAULT[0]
+
+
+def validate_config(raw: Any, source: str = "") -> Config:
+    """A raw mapping checked by the schema (defaults filled in), typed."""
+    return build(validate(raw, SCHEMA, source=source))
+
+
+def _set(sec: Section, parts: List[str], value: Any) -> Section:
+    head = parts[0]
+    if len(parts) == 1:
+        return dataclasses.replace(sec, **{head: value})  # type: ignore[type-var]
+    child = getattr(sec, head)
+    return dataclasses.replace(sec, **{head: _set(child, parts[1:], value)})  # type: ignore[type-var]
+
+
+def _raw(value: Any) -> Any:
+    """A value as YAML would give it (a tuple of a Config as a list)."""
+    if isinstance(value, tuple):
+        return [_raw(v) for v in value]
+    return value
+
+
+def replace(cfg: Config, changes: Mapping[str, Any], source: str = "a derived config") -> Config:
     """``cfg`` with each dotted key of ``changes`` set to its value, checked by
     the schema again (a ConfigError names the key path and says it comes from
-    ``source``).  ``cfg`` is not changed."""
-    raw: Dict[str, Any] = copy.deepcopy(dict(cfg))
+    ``source``).  ``cfg`` is not changed (it cannot be)."""
+    if not isinstance(cfg, Config):
+        raise TypeError(f"replace: a Config, not {type(cfg).__name__}")
+    out: Section = cfg
     for dotted, value in changes.items():
         try:
-            node = schema_node(dotted, schema)
+            node = schema_node(dotted, SCHEMA)
         except ConfigError as e:
             raise e.from_source(source) from None
         if _is_section(node):
             raise ConfigError(dotted, value, "a key, not a section", source)
-        *path, last = dotted.split(".")
-        at = raw
-        for part in path:
-            at = at.setdefault(part, {})
-        at[last] = copy.deepcopy(value)
-    return validate(raw, schema, source=source)
+        checked = node.coerce(dotted, _raw(value), source)
+        out = _set(out, dotted.split("."), freeze(checked))
+    assert isinstance(out, Config)
+    return out
+
+
+def controller_section(cfg: Config, kind: Optional[str] = None) -> Section:
+    """The section ``controller.<kind>`` (``controller.kind`` by default)."""
+    name = cfg.controller.kind if kind is None else kind
+    sec = getattr(cfg.controller, name, None)
+    if not isinstance(sec, Section):
+        raise KeyError(f"controller.{name}: no such section")
+    return sec
+
+
+def backend_section(cfg: Config, kind: Optional[str] = None) -> Optional[Section]:
+    """The section ``backend.<kind>`` (``backend.kind`` by default), or None
+    for a kind without one (sim: plant.*)."""
+    name = cfg.backend.kind if kind is None else kind
+    sec = getattr(cfg.backend, name, None)
+    return sec if isinstance(sec, Section) else None

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 from furuta_rt.config.field import ConfigError
+from furuta_rt.config.frozen import build
 from furuta_rt.config.schema import (
     apply_override,
     blame,
@@ -28,8 +29,8 @@ from furuta_rt.config.schema import (
     read_text,
     validate,
 )
+from furuta_rt.config.types import Config
 
-Config = Dict[str, Any]
 PathLike = Union[str, Path]
 
 
@@ -123,7 +124,7 @@ def load(config_path: PathLike, overrides: Sequence[str] = ()) -> Config:
     raw, raws = merged_raw(files)
     paths = [apply_override(raw, ov) for ov in overrides]
     try:
-        return validate(raw, source=" + ".join(files))
+        return build(validate(raw, source=" + ".join(files)))
     except ConfigError as e:
         raise owner(blame(e, paths), files, raws) from None
 

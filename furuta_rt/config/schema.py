@@ -19,7 +19,10 @@ from typing import Any, Dict, List, Optional, Sequence, Union
 
 from furuta_rt import controllers
 from furuta_rt.config.field import ConfigError, DocumentError, Field
+from furuta_rt.config.frozen import build
 from furuta_rt.config.link_schema import LINK
+from furuta_rt.config.section import plain
+from furuta_rt.config.types import Config
 from furuta_rt.config.yamlio import MAX_BYTES, YamlError, brief, decode, load_yaml
 
 __all__ = [
@@ -527,9 +530,7 @@ def parse_document(text: str, source: str = "<string>") -> Any:
         raise DocumentError(str(e), source, e.path) from None
 
 
-def load_config_text(
-    text: str, overrides: Sequence[str] = (), source: str = "<string>"
-) -> Dict[str, Any]:
+def load_config_text(text: str, overrides: Sequence[str] = (), source: str = "<string>") -> Config:
     raw = parse_document(text, source)
     if raw is None:
         raw = {}
@@ -537,7 +538,7 @@ def load_config_text(
         raise ConfigError("", raw, "a YAML mapping at the top level", source)
     paths = [apply_override(raw, ov) for ov in overrides]
     try:
-        return validate(raw, source=source)
+        return build(validate(raw, source=source))
     except ConfigError as e:
         raise blame(e, paths) from None
 
@@ -557,13 +558,14 @@ def read_text(path: Union[str, Path]) -> str:
         raise DocumentError(str(e), str(p)) from None
 
 
-def load_config(path: Union[str, Path], overrides: Sequence[str] = ()) -> Dict[str, Any]:
+def load_config(path: Union[str, Path], overrides: Sequence[str] = ()) -> Config:
     """Read, override and validate a YAML config file."""
     return load_config_text(read_text(path), overrides, source=str(path))
 
 
-def get_path(cfg: Dict[str, Any], dotted: str) -> Any:
+def get_path(cfg: Any, dotted: str) -> Any:
+    """The value at a dotted key path of a Config (or of a checked mapping)."""
     node: Any = cfg
     for part in dotted.split("."):
-        node = node[part]
-    return node
+        node = node[part] if isinstance(node, dict) else getattr(node, part)
+    return plain(node)

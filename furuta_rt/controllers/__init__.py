@@ -19,10 +19,13 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
-from typing import Any, Dict, Mapping
+from typing import TYPE_CHECKING, Any, Dict
 
-from furuta_rt.controllers.base import Config, ControllerKind, Key, Model
+from furuta_rt.controllers.base import ControllerKind, Key, Model
 from furuta_rt.core import lib
+
+if TYPE_CHECKING:
+    from furuta_rt.config.types import Config
 
 __all__ = ["REGISTRY", "PAPER_KINDS", "ControllerKind", "Key", "Model", "get", "fill"]
 
@@ -52,11 +55,11 @@ def get(name: str) -> ControllerKind:
 def fill(ctrl: Any, cfg: Config, model: Model) -> None:
     """Write controller.kind and every controller's section into fr_ctrl_params
     (all of them, so that a runtime change of kind finds its gains set)."""
-    c: Mapping[str, Any] = cfg["controller"]
-    ctrl.kind = REGISTRY[c["kind"]].c_kind
+    c = cfg.controller
+    ctrl.kind = REGISTRY[c.kind].c_kind
     for k in REGISTRY.values():
         if k.keys:
-            k.fill(ctrl, c[k.name], model)
+            k.fill(ctrl, getattr(c, k.name), model)  # the section controller.<name>
 
 
 def runtime_prefixes() -> tuple:

@@ -6,11 +6,13 @@ the config keys it declares (:class:`Key`) and the model its fill sees
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from furuta_rt.core import lib
 
-Config = Mapping[str, Any]
+if TYPE_CHECKING:
+    from furuta_rt.config.types import Config, Reference
+
 #: a cross-field problem of a kind's section: (level "error" | "warning", key
 #: path, value, what is allowed); engine/checks makes a Finding of it
 Issue = Tuple[str, str, Any, str]
@@ -44,10 +46,10 @@ class Model:
     theta: Tuple[float, ...]
     beta: float
     period_s: float
-    reference: Mapping[str, Any] = field(default_factory=dict)
+    reference: Optional[Reference] = None
 
 
-def never(theta: Sequence[float], s: Mapping[str, Any]) -> Optional[float]:
+def never(theta: Sequence[float], s: Any) -> Optional[float]:
     """singular for a law that is singular nowhere."""
     return None
 
@@ -65,9 +67,9 @@ class ControllerKind:
     keys: Mapping[str, Key]  #: the section controller.<name>
     #: writes the section into the C struct fr_ctrl_params (``ctrl.<name>``),
     #: seeing the model: (ctrl, section, model)
-    fill: Callable[[Any, Mapping[str, Any], Model], None]
+    fill: Callable[[Any, Any, Model], None]
     #: the |q2| (rad) where the law is singular, or None: (theta1..9, section)
-    singular: Callable[[Sequence[float], Mapping[str, Any]], Optional[float]]
+    singular: Callable[[Sequence[float], Any], Optional[float]]
     singular_what: str  #: the reason, for a config error
     #: the tuning checks of `check`: (config, theta1..9) -> JSON-able dict with verdicts
     checks: Callable[[Config, Sequence[float]], Dict[str, Any]]
@@ -75,11 +77,11 @@ class ControllerKind:
     findings: Callable[[Config, Sequence[float]], List[Issue]] = no_findings
     #: how far inside its tuning condition a section is (> 0 inside), for the
     #: tuner's penalty; None: no such condition
-    tuning_margin: Optional[Callable[[Mapping[str, Any], Sequence[float]], Optional[float]]] = None
+    tuning_margin: Optional[Callable[[Any, Sequence[float]], Optional[float]]] = None
     #: the section's values a tuner imposes (no "run anyway" switches)
     strict: Mapping[str, Any] = field(default_factory=dict)
     #: one line on a tuned section (its tuning condition), or None
-    note: Optional[Callable[[Mapping[str, Any], Sequence[float]], Optional[str]]] = None
+    note: Optional[Callable[[Any, Sequence[float]], Optional[str]]] = None
     runtime_settable: bool = True  #: controller.<name>.* may change while running
 
     @property

@@ -5,25 +5,28 @@ The law itself: csrc/ctrl_fl.c."""
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional, Sequence
 
 from furuta_rt.controllers import analysis
 from furuta_rt.controllers.base import ControllerKind, Issue, Key, Model
 from furuta_rt.core import lib
 
+if TYPE_CHECKING:
+    from furuta_rt.config.types import Config, ControllerFl
 
-def fill(ctrl: Any, s: Mapping[str, Any], model: Model) -> None:
-    ctrl.fl.kp, ctrl.fl.delta1, ctrl.fl.delta2 = s["kp"], s["delta1"], s["delta2"]
+
+def fill(ctrl: Any, s: ControllerFl, model: Model) -> None:
+    ctrl.fl.kp, ctrl.fl.delta1, ctrl.fl.delta2 = s.kp, s.delta1, s.delta2
 
 
-def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
+def checks(cfg: Config, th: Sequence[float]) -> Dict[str, Any]:
     """tau_fl: ``kappa1``, ``kappa2``, ``A_eigenvalues`` ([re, im] pairs), ``hurwitz``
     (paper's (64), viscous), ``region_q2_rad`` (eq. 14), ``q2_limit_ok``
     (safety.q2_limit_rad < region), ``friction_terms`` and the same under
     ``coulomb_linearized``."""
-    beta, q2_lim = float(cfg["model"]["beta"]), float(cfg["safety"]["q2_limit_rad"])
-    fl = cfg["controller"]["fl"]
-    d1, d2 = float(fl["delta1"]), float(fl["delta2"])
+    beta, q2_lim = float(cfg.model.beta), float(cfg.safety.q2_limit_rad)
+    fl = cfg.controller.fl
+    d1, d2 = float(fl.delta1), float(fl.delta2)
     out: Dict[str, Any] = {}
     visc = analysis.internal_dynamics(th, d1, d2, "viscous", beta)
     coul = analysis.internal_dynamics(th, d1, d2, "coulomb_linearized", beta)
@@ -101,43 +104,41 @@ def _coulomb_note(name: str, res: Mapping[str, Any]) -> str:
     )
 
 
-def tuning_margin(s: Mapping[str, Any], th: Sequence[float]) -> Optional[float]:
+def tuning_margin(s: ControllerFl, th: Sequence[float]) -> Optional[float]:
     """delta2 - kappa2 of eq. (66) (> 0: condition (48) holds), None where kappa2
     is undefined."""
-    k2 = analysis.kappa2(th, s["delta1"])
-    return None if k2 is None else float(s["delta2"] - k2)
+    k2 = analysis.kappa2(th, s.delta1)
+    return None if k2 is None else float(s.delta2 - k2)
 
 
-def findings(cfg: Mapping[str, Any], th: Sequence[float]) -> List[Issue]:
+def findings(cfg: Config, th: Sequence[float]) -> List[Issue]:
     """Delta2 > kappa2 (the tuning condition (48)): an error unless
     allow_untuned makes it a warning."""
     if th[3] >= th[2]:  # g_z singular: the model's own error says so
         return []
-    fl = cfg["controller"]["fl"]
-    k2 = analysis.kappa2(th, fl["delta1"])
-    if k2 is None or fl["delta2"] > k2:
+    fl = cfg.controller.fl
+    k2 = analysis.kappa2(th, fl.delta1)
+    if k2 is None or fl.delta2 > k2:
         return []
-    level = "warning" if fl["allow_untuned"] else "error"
+    level = "warning" if fl.allow_untuned else "error"
     return [
         (
             level,
             "controller.fl.delta2",
-            fl["delta2"],
-            f"> kappa2 = {k2:.4f} of eq. (66) for delta1 = {fl['delta1']:g}: the tuning "
+            fl.delta2,
+            f"> kappa2 = {k2:.4f} of eq. (66) for delta1 = {fl.delta1:g}: the tuning "
             "condition (48) that makes A of eq. (64) Hurwitz"
             + (
-                ""
-                if fl["allow_untuned"]
-                else " (set controller.fl.allow_untuned: true to run anyway)"
+                "" if fl.allow_untuned else " (set controller.fl.allow_untuned: true to run anyway)"
             ),
         )
     ]
 
 
-def note(s: Mapping[str, Any], th: Sequence[float]) -> Optional[str]:
+def note(s: ControllerFl, th: Sequence[float]) -> Optional[str]:
     """One line on the tuning condition, for a tuned result."""
-    k2 = analysis.kappa2(th, s["delta1"])
-    return None if k2 is None else f"tuning condition: delta2 = {s['delta2']:g} > kappa2 = {k2:.4f}"
+    k2 = analysis.kappa2(th, s.delta1)
+    return None if k2 is None else f"tuning condition: delta2 = {s.delta2:g} > kappa2 = {k2:.4f}"
 
 
 KIND = ControllerKind(

@@ -42,13 +42,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Dict, List, Sequence, Tuple, Union
 
 import numpy as np
 
 from furuta_rt.controllers import linearize as lin
 from furuta_rt.controllers.base import ControllerKind, Issue, Key, Model, never
 from furuta_rt.core import lib
+
+if TYPE_CHECKING:
+    from furuta_rt.config.types import Config, ControllerLqr, ControllerMpc
 
 Array = np.ndarray
 
@@ -221,24 +224,26 @@ def design(
     return Design(K, P, Q, R, poles, linz, ff, xr)
 
 
-def design_of(s: Mapping[str, Any], model: Model, path: str = "controller.lqr") -> Design:
+def design_of(
+    s: Union[ControllerLqr, ControllerMpc], model: Model, path: str = "controller.lqr"
+) -> Design:
     """The design of a validated section (lqr's, or mpc's: the same keys) on
     the model at its period; the sine feedforward follows the model's
     reference."""
-    linz = lin.linearize(model.theta, model.beta, model.period_s, "upright", s["friction"])
+    linz = lin.linearize(model.theta, model.beta, model.period_s, "upright", s.friction)
     ref = model.reference
-    omega = float(ref["omega_rad_s"]) if ref.get("shape") == "sine" else 0.0
-    return design(linz, s["q"], s["r"], s["feedforward"], path, omega)
+    omega = float(ref.omega_rad_s) if ref is not None and ref.shape == "sine" else 0.0
+    return design(linz, s.q, s.r, s.feedforward, path, omega)
 
 
-def model_of(cfg: Mapping[str, Any], th: Sequence[float]) -> Model:
+def model_of(cfg: Config, th: Sequence[float]) -> Model:
     """The Model of a validated config, for the checks and findings (which
     see the config and theta1..9, where fill sees the Model)."""
     return Model(
         tuple(float(t) for t in th),
-        float(cfg["model"]["beta"]),
-        float(cfg["loop"]["period_s"]),
-        cfg["reference"],
+        float(cfg.model.beta),
+        float(cfg.loop.period_s),
+        cfg.reference,
     )
 
 
@@ -315,7 +320,7 @@ KEYS: Dict[str, Key] = {
 }
 
 
-def fill(ctrl: Any, s: Mapping[str, Any], model: Model) -> None:
+def fill(ctrl: Any, s: ControllerLqr, model: Model) -> None:
     """K from the Riccati equation, only when lqr is the configured kind
     (controllers.fill sets ctrl.kind first): a design costs milliseconds and
     may be refused, and a section not in use is the schema's to check alone.
@@ -325,10 +330,15 @@ def fill(ctrl: Any, s: Mapping[str, Any], model: Model) -> None:
     fill_gains(ctrl.lqr, design_of(s, model))
 
 
-def design_checks(cfg: Mapping[str, Any], th: Sequence[float], name: str) -> Dict[str, Any]:
+def _section(cfg: Config, name: str) -> Union[ControllerLqr, ControllerMpc]:
+    """``controller.<name>`` of a design kind (lqr, or mpc: the same design keys)."""
+    return cfg.controller.mpc if name == "mpc" else cfg.controller.lqr
+
+
+def design_checks(cfg: Config, th: Sequence[float], name: str) -> Dict[str, Any]:
     """K and the discrete poles of controller.<name> (lqr or mpc), for `check`."""
     try:
-        d = design_of(cfg["controller"][name], model_of(cfg, th), f"controller.{name}")
+        d = design_of(_section(cfg, name), model_of(cfg, th), f"controller.{name}")
     except ValueError as e:
         return {"verdicts": [f"not designed: {e}"]}
     return {
@@ -342,22 +352,22 @@ def design_checks(cfg: Mapping[str, Any], th: Sequence[float], name: str) -> Dic
     }
 
 
-def design_findings(cfg: Mapping[str, Any], th: Sequence[float], name: str) -> List[Issue]:
+def design_findings(cfg: Config, th: Sequence[float], name: str) -> List[Issue]:
     """The errors of controller.<name>'s design: Q/R, the model's stabilisability."""
     try:
-        design_of(cfg["controller"][name], model_of(cfg, th), f"controller.{name}")
+        design_of(_section(cfg, name), model_of(cfg, th), f"controller.{name}")
     except DesignError as e:
         return [("error", e.path, e.value, e.allowed)]
     except ValueError as e:  # the Riccati equation or the linearisation
-        return [("error", f"controller.{name}.q", cfg["controller"][name]["q"], str(e))]
+        return [("error", f"controller.{name}.q", _section(cfg, name).q, str(e))]
     return []
 
 
-def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
+def checks(cfg: Config, th: Sequence[float]) -> Dict[str, Any]:
     return design_checks(cfg, th, "lqr")
 
 
-def findings(cfg: Mapping[str, Any], th: Sequence[float]) -> List[Issue]:
+def findings(cfg: Config, th: Sequence[float]) -> List[Issue]:
     return design_findings(cfg, th, "lqr")
 
 

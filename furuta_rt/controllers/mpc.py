@@ -34,7 +34,7 @@ clamp does here.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Dict, List, Sequence
 
 import numpy as np
 
@@ -42,6 +42,9 @@ from furuta_rt.controllers import linearize as lin
 from furuta_rt.controllers import lqr
 from furuta_rt.controllers.base import ControllerKind, Issue, Key, Model, never
 from furuta_rt.core import lib
+
+if TYPE_CHECKING:
+    from furuta_rt.config.types import Config, ControllerMpc
 
 Array = np.ndarray
 MAX_N = int(lib.FR_MPC_MAX_N)
@@ -100,20 +103,20 @@ def condense(d: lqr.Design, N: int, block: int = 1) -> Condensed:
     return Condensed(H, F, float(ev[-1]), float(ev[0]), d, N, block)
 
 
-def condensed_of(s: Mapping[str, Any], model: Model) -> Condensed:
+def condensed_of(s: ControllerMpc, model: Model) -> Condensed:
     """The QP of a validated controller.mpc section on the model."""
     d = lqr.design_of(s, model, "controller.mpc")
-    return condense(d, int(s["horizon"]), int(s["block"]))
+    return condense(d, int(s.horizon), int(s.block))
 
 
-def fill_params(m: Any, c: Condensed, s: Mapping[str, Any]) -> None:
+def fill_params(m: Any, c: Condensed, s: ControllerMpc) -> None:
     """Write the condensed QP into fr_mpc_params."""
     N = c.horizon
     m.horizon = N
-    m.max_iter = int(s["max_iter"])
+    m.max_iter = int(s.max_iter)
     m.block = c.block
-    m.tol = float(s["tol_nm"])
-    m.tau_max_nm = float(s["tau_max_nm"])
+    m.tol = float(s.tol_nm)
+    m.tau_max_nm = float(s.tau_max_nm)
     m.step = c.step
     m.momentum = c.momentum
     m.H[0 : N * N] = [float(v) for v in c.H.reshape(-1)]
@@ -154,18 +157,18 @@ KEYS: Dict[str, Key] = {
 }
 
 
-def fill(ctrl: Any, s: Mapping[str, Any], model: Model) -> None:
+def fill(ctrl: Any, s: ControllerMpc, model: Model) -> None:
     """The condensed QP, only when mpc is the configured kind (as lqr.fill)."""
     if ctrl.kind != lib.FR_CTRL_MPC:
         return
     fill_params(ctrl.mpc, condensed_of(s, model), s)
 
 
-def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
+def checks(cfg: Config, th: Sequence[float]) -> Dict[str, Any]:
     out = lqr.design_checks(cfg, th, "mpc")
     if "K" not in out:
         return out
-    c = condensed_of(cfg["controller"]["mpc"], lqr.model_of(cfg, th))
+    c = condensed_of(cfg.controller.mpc, lqr.model_of(cfg, th))
     out.update({"hessian_L": c.L, "hessian_mu": c.mu, "momentum": c.momentum})
     out["verdicts"].append(
         f"mpc: condensed Hessian condition {c.L / c.mu:.4g}, momentum {c.momentum:.4f}"
@@ -173,17 +176,17 @@ def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
     return out
 
 
-def findings(cfg: Mapping[str, Any], th: Sequence[float]) -> List[Issue]:
+def findings(cfg: Config, th: Sequence[float]) -> List[Issue]:
     """The design's errors (lqr's) and a bound the output clamp would cut."""
     out = lqr.design_findings(cfg, th, "mpc")
-    m = cfg["controller"]["mpc"]
-    lim = float(cfg["safety"]["tau_max_nm"])
-    if m["tau_max_nm"] > lim:
+    m = cfg.controller.mpc
+    lim = float(cfg.safety.tau_max_nm)
+    if m.tau_max_nm > lim:
         out.append(
             (
                 "error",
                 "controller.mpc.tau_max_nm",
-                m["tau_max_nm"],
+                m.tau_max_nm,
                 f"<= safety.tau_max_nm = {lim:g}: the MPC's bound must be one the output "
                 "clamp does not cut",
             )

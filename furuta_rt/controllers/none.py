@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Dict, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Dict, Sequence
 
 import numpy as np
 
@@ -10,14 +10,17 @@ from furuta_rt.controllers import analysis
 from furuta_rt.controllers.base import ControllerKind, Model, never
 from furuta_rt.core import lib
 
+if TYPE_CHECKING:
+    from furuta_rt.config.types import Config
 
-def fill(ctrl: Any, s: Mapping[str, Any], model: Model) -> None:
+
+def fill(ctrl: Any, s: Any, model: Model) -> None:
     pass
 
 
-def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
+def checks(cfg: Config, th: Sequence[float]) -> Dict[str, Any]:
     """No controller: the open loop's eigenvalues (viscous friction)."""
-    A, _ = analysis.linearize_error_dynamics(th, float(cfg["model"]["beta"]), "viscous")
+    A, _ = analysis.linearize_error_dynamics(th, float(cfg.model.beta), "viscous")
     eig = np.linalg.eigvals(A)
     return {
         "open_loop_eigenvalues": analysis.eig_pairs(eig),

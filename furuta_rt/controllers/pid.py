@@ -4,7 +4,7 @@ The law itself: csrc/ctrl_pid.c."""
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Dict, List, Sequence
 
 import numpy as np
 
@@ -12,17 +12,20 @@ from furuta_rt.controllers import analysis
 from furuta_rt.controllers.base import ControllerKind, Issue, Key, Model, never
 from furuta_rt.core import lib
 
-
-def fill(ctrl: Any, s: Mapping[str, Any], model: Model) -> None:
-    ctrl.pid.k_pd = s["k_pd"]
-    ctrl.pid.k_i = s["k_i"]
+if TYPE_CHECKING:
+    from furuta_rt.config.types import Config, ControllerPid
 
 
-def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
+def fill(ctrl: Any, s: ControllerPid, model: Model) -> None:
+    ctrl.pid.k_pd = s.k_pd
+    ctrl.pid.k_i = s.k_i
+
+
+def checks(cfg: Config, th: Sequence[float]) -> Dict[str, Any]:
     """tau_pid: ``closed_loop[friction]`` eigenvalues of A_lin - B K_PD and
     ``hurwitz`` for friction none, viscous, full."""
-    beta = float(cfg["model"]["beta"])
-    k_pd = [float(k) for k in cfg["controller"]["pid"]["k_pd"]]
+    beta = float(cfg.model.beta)
+    k_pd = [float(k) for k in cfg.controller.pid.k_pd]
     out: Dict[str, Any] = {"k_pd": k_pd, "closed_loop": {}, "verdicts": []}
     for fr in ("none", "viscous", "full"):
         eig = analysis.closed_loop_eigenvalues(th, k_pd, beta, fr)
@@ -40,9 +43,9 @@ def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
     return out
 
 
-def findings(cfg: Mapping[str, Any], th: Sequence[float]) -> List[Issue]:
+def findings(cfg: Config, th: Sequence[float]) -> List[Issue]:
     """The linearisation the gains are designed on holds above the horizontal only."""
-    q2_lim = cfg["safety"]["q2_limit_rad"]
+    q2_lim = cfg.safety.q2_limit_rad
     if q2_lim < np.pi / 2:
         return []
     return [
