@@ -26,13 +26,13 @@ white acceleration that model misses.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Sequence, Tuple
+from typing import List, Sequence, Tuple
 
 import numpy as np
 
+from furuta_rt import config
+from furuta_rt.config.types import Config
 from furuta_rt.hw import backends
-
-Config = Dict[str, Any]
 
 #: the finest resolution a configured encoder can have (2^24 counts/rev, the
 #: schema's bound), used for exact encoders (counts_per_rev 0): the filter
@@ -64,7 +64,7 @@ def plant_stiffness(cfg: Config) -> List[float]:
     (1)-(4)).  The gain of the plant model is designed with it, so that the
     filter's error dynamics are stable about the unstable upright however
     little process noise is configured."""
-    th = [cfg["model"][f"theta{i}"] for i in range(1, 10)]
+    th = config.model_theta(cfg)
     return [0.0, th[0] * th[4] / (th[0] * th[3] - th[2] ** 2)]
 
 
@@ -140,10 +140,10 @@ def resolution_rad(cfg: Config) -> List[float]:
 
 def gains(cfg: Config) -> List[List[float]]:
     """K per joint [arm, pendulum] for a validated config."""
-    T = float(cfg["loop"]["period_s"])
-    k = cfg["velocity"]["kalman"]
-    plant = k["model"] == "plant"
-    qn: Sequence[float] = k["plant_process_noise"] if plant else k["process_noise"]
+    T = float(cfg.loop.period_s)
+    k = cfg.velocity.kalman
+    plant = k.model == "plant"
+    qn: Sequence[float] = k.plant_process_noise if plant else k.process_noise
     a = plant_stiffness(cfg) if plant else [0.0, 0.0]
     return [
         steady_state_gain(T, float(qn[j]), measurement_variance(d), 2 if plant else 3, a[j])[0]

@@ -41,7 +41,7 @@ def _node(path: List[str]) -> Any:
 def rewrite(text: str, names: str, sections: Dict[str, str]) -> str:
     pat = re.compile(r"(?<![\w.])(" + names + r")((?:" + _SUB.pattern + r")+)")
 
-    def repl(m: "re.Match[str]") -> str:
+    def repl(m: re.Match[str]) -> str:
         var, chain = m.group(1), m.group(2)
         keys = _SUB.findall(chain)
         base = sections.get(var, "")

@@ -96,7 +96,7 @@ def safe_off(config_path: str, sets: List[str]) -> None:
         be.safe_off()
     except Exception as e:  # every failure here must be loud
         raise click.ClickException(f"safe-off failed: {e}") from None
-    click.echo(f"safe-off: zero torque written ({cfg['backend']['kind']} backend)")
+    click.echo(f"safe-off: zero torque written ({cfg.backend.kind} backend)")
 
 
 @click.group()

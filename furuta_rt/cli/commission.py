@@ -22,6 +22,7 @@ from furuta_rt.cli.common import (
     output_path,
     set_option,
 )
+from furuta_rt.config.types import Config
 from furuta_rt.core import CoreError
 from furuta_rt.engine import checks as validate
 from furuta_rt.engine import logs
@@ -34,13 +35,13 @@ from furuta_rt.runtime.realtime import LineProgress
 from furuta_rt.study import identify as idm
 
 
-def _realtime(guard: safestop.Guard) -> Callable[[Dict[str, Any]], Tuple[Any, str]]:
+def _realtime(guard: safestop.Guard) -> Callable[[Config], Tuple[Any, str]]:
     """An excitation run in real time, the way `furuta-rt run` runs one, with
     its progress on stderr every 5 s (it lasts identify.duration_s); a stop
     signal the daemon's loop took for its safe stop ends the command."""
 
-    def run(xcfg: Dict[str, Any]) -> Tuple[Any, str]:
-        progress = LineProgress(sys.stderr, "excitation run", float(xcfg["identify"]["duration_s"]))
+    def run(xcfg: Config) -> Tuple[Any, str]:
+        progress = LineProgress(sys.stderr, "excitation run", float(xcfg.identify.duration_s))
         res = rtrun.realtime(
             xcfg, status_line=progress, warn=lambda m: click.echo(f"warning: {m}", err=True)
         )
@@ -62,19 +63,15 @@ def _stopped(what: str, e: safestop.StopSignal) -> NoReturn:
     sys.exit(e.exit_code)
 
 
-def excitation_text(x: Dict[str, Any]) -> str:
+def excitation_text(x: Config) -> str:
     """What an excitation run runs, as docs/commissioning.md says it: the
     identify.tones tones and, apart, the slow reversal sweep (the reference
     carries it as one more sine, so the reference has tones + 1 of them)."""
-    ic = x["identify"]
-    sweep = (
-        f" plus a {ic['reversal_hz']:g} Hz reversal sweep"
-        if ic["reversal_amplitude_rad"] > 0
-        else ""
-    )
+    ic = x.identify
+    sweep = f" plus a {ic.reversal_hz:g} Hz reversal sweep" if ic.reversal_amplitude_rad > 0 else ""
     return (
-        f"arm PD on a {ic['tones']}-tone multisine ({ic['f_min_hz']:g}..{ic['f_max_hz']:g} Hz)"
-        f"{sweep}, {ic['duration_s']:g} s, pendulum hanging"
+        f"arm PD on a {ic.tones}-tone multisine ({ic.f_min_hz:g}..{ic.f_max_hz:g} Hz)"
+        f"{sweep}, {ic.duration_s:g} s, pendulum hanging"
     )
 
 
@@ -91,7 +88,7 @@ def stall_lines(runs: Dict[str, Dict[str, Any]]) -> List[str]:
     return out
 
 
-def _excitation_configs(cfg: Dict[str, Any], config_path: str) -> List[Dict[str, Any]]:
+def _excitation_configs(cfg: Config, config_path: str) -> List[Config]:
     """The two excitation runs' configs, validated; a bad one is exit 2."""
     out = []
     for variant in (0, 1):
@@ -229,8 +226,7 @@ def _identify(
     if res.poorly_determined:
         click.echo(
             "poorly determined (standard error > "
-            f"{cfg['identify']['poor_rel_std']:.0%} of the value): "
-            + ", ".join(res.poorly_determined)
+            f"{cfg.identify.poor_rel_std:.0%} of the value): " + ", ".join(res.poorly_determined)
         )
     failures = idm.required_failures(res)
     guard.check()

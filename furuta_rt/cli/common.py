@@ -70,7 +70,7 @@ def hint_for(e: cfgmod.ConfigError) -> str:
 
 def load(
     config_path: str, sets: Sequence[str] = (), full: bool = True, purpose: str = "check"
-) -> Dict[str, Any]:
+) -> cfgmod.Config:
     """Load and validate a config; a bad one is a usage error (exit 2).
     ``purpose``: what the config is for (config/budget.py: run, free_run,
     daemon, ...), which selects the costs of a run that count."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import List, Optional
+from typing import Any, List, Optional
 
 import click
 import yaml
@@ -25,7 +25,7 @@ def show(config_path: str, sets: List[str], key: Optional[str]) -> None:
 
     Only the schema is checked here; `furuta-rt check` checks the rest."""
     cfg = load(config_path, sets, full=False)
-    value = cfg
+    value: Any = cfg.to_dict()
     if key:
         try:
             cfgmod.schema_node(key)

@@ -55,7 +55,7 @@ def _compare(config_path: Optional[str], reply: Dict[str, Any]) -> None:
     """Say so when --config names another controller than the daemon runs."""
     if not config_path or "controller" not in reply:
         return
-    mine = load(config_path, full=False)["controller"]["kind"]
+    mine = load(config_path, full=False).controller.kind
     if mine != reply["controller"]:
         click.echo(
             f"warning: {config_path} configures controller {mine}, but the daemon "

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, List, Optional, Sequence, Tuple
 
 import click
 import yaml
@@ -101,9 +101,7 @@ def parse_poles(values: Sequence[str]) -> List[complex]:
     return poles
 
 
-def _load_model(
-    config_path: Optional[str], write_path: Optional[str]
-) -> Tuple[Dict[str, Any], str]:
+def _load_model(config_path: Optional[str], write_path: Optional[str]) -> Tuple[cfgmod.Config, str]:
     """The config whose model the gains are placed for: --config, else the --write file, else Table I."""
     path = config_path or (write_path if write_path and Path(write_path).exists() else None)
     try:
@@ -209,7 +207,7 @@ def pid(
     pl = parse_poles(poles)
     cfg, source = _load_model(config_path, write_path)
     th = params.theta(cfg)
-    beta = float(cfg["model"]["beta"])
+    beta = float(cfg.model.beta)
     try:
         K = analysis.place_pid(pl, th, beta, friction)
     except ValueError as e:

@@ -15,6 +15,7 @@ import click
 import numpy as np
 import yaml
 
+from furuta_rt import config as cfgmod
 from furuta_rt import params
 from furuta_rt.cli.common import (
     config_option,
@@ -24,6 +25,7 @@ from furuta_rt.cli.common import (
     output_path,
     set_option,
 )
+from furuta_rt.config.types import Config
 from furuta_rt.controllers import linearize as lin
 from furuta_rt.controllers import lqr
 from furuta_rt.engine import experiment
@@ -126,8 +128,8 @@ def linearize(
     try:
         L = lin.linearize(
             params.theta(cfg),
-            float(cfg["model"]["beta"]),
-            float(cfg["loop"]["period_s"]),
+            float(cfg.model.beta),
+            float(cfg.loop.period_s),
             at,
             friction,
         )
@@ -151,11 +153,13 @@ def _floats(text: str, opt: str) -> list:
     return [float(x) for x in v]
 
 
-def expected_rms_torque(cfg: Dict[str, Any]) -> Dict[str, Any]:
+def expected_rms_torque(cfg: Config) -> Dict[str, Any]:
     """The configured experiment free-run on the nominal model (the plant's
     model set to the controllers' model): rms_tau, rms_e and the peak torque
     over experiment.window_s."""
-    nominal = {**cfg, "plant": {**cfg["plant"], "model": {}}}
+    nominal = cfgmod.replace(
+        cfg, {f"plant.model.{k}": None for k in cfg.plant.model.to_dict()}, "the nominal model"
+    )
     r = experiment.free_run(nominal)
     s = experiment.summary(r)
     return {
@@ -163,7 +167,7 @@ def expected_rms_torque(cfg: Dict[str, Any]) -> Dict[str, Any]:
         "rms_e_rad": s["rms_e"],
         "peak_tau_nm": float(np.nanmax(np.abs(r.records["tau"]))),
         "state": s["state"],
-        "window_s": list(cfg["experiment"]["window_s"]),
+        "window_s": list(cfg.experiment.window_s),
     }
 
 
@@ -228,18 +232,18 @@ def design_lqr(
     out = output_path(out_path, force, "--out")
     jout = output_path(json_path, force, "--json")
     cfg = load(config_path, [*sets, *extra])  # bad Q/R: a config error naming the key
-    d = lqr.design_of(cfg["controller"]["lqr"], lqr.model_of(cfg, params.theta(cfg)))
+    d = lqr.design_of(cfg.controller.lqr, lqr.model_of(cfg, params.theta(cfg)))
     mg = lqr.margins(d)
     res: Dict[str, Any] = {
         "K": d.K.reshape(-1).tolist(),
         "poles": [[float(z.real), float(z.imag)] for z in d.poles],
         "poles_detail": _pole_rows(d),
-        "q": cfg["controller"]["lqr"]["q"],
-        "r": cfg["controller"]["lqr"]["r"],
+        "q": cfg.controller.lqr.q,
+        "r": cfg.controller.lqr.r,
         "period_s": d.lin.period_s,
         "margins": mg,
         "feedforward": {
-            "kind": cfg["controller"]["lqr"]["feedforward"],
+            "kind": cfg.controller.lqr.feedforward,
             "ff": list(d.ff),
             "xr": list(d.xr),
         },
@@ -265,11 +269,16 @@ def design_lqr(
             f"rms e1 {e['rms_e_rad']:.4g} rad ({e['state']})"
         )
     if out is not None:
-        s = cfg["controller"]["lqr"]
+        s = cfg.controller.lqr
         frag = {
             "controller": {
                 "kind": "lqr",
-                "lqr": {k: s[k] for k in ("q", "r", "friction", "feedforward")},
+                "lqr": {
+                    "q": list(s.q),
+                    "r": s.r,
+                    "friction": s.friction,
+                    "feedforward": s.feedforward,
+                },
             }
         }
         head = (

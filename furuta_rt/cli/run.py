@@ -135,9 +135,7 @@ def run(
         raise click.BadParameter(f"{duration_s} is not a finite duration", param_hint="--duration")
     if duration_s is not None:
         base = load(config_path, sets, full=False)
-        window = moved_window(
-            base["experiment"]["window_s"], base["experiment"]["duration_s"], duration_s
-        )
+        window = moved_window(base.experiment.window_s, base.experiment.duration_s, duration_s)
         sets += [
             f"experiment.duration_s={duration_s!r}",
             f"experiment.window_s=[{window[0]!r}, {window[1]!r}]",
@@ -145,7 +143,7 @@ def run(
     cfg = load(config_path, sets, purpose="free_run" if free_run else "run")
     summary_out = output_path(summary_json, force, "--summary-json")
     log_out = output_path(log_path, force, "--log", suffix=".npz")
-    mode = "free_run" if free_run or cfg["loop"]["pacing"] == "free_run" else "realtime"
+    mode = "free_run" if free_run or cfg.loop.pacing == "free_run" else "realtime"
 
     if mode == "free_run" and not backends.virtual_time_ok(cfg):
         raise click.UsageError(
@@ -153,18 +151,18 @@ def run(
             "simulated board with backend.simulated.time_base: ticks (hardware "
             "runs in real time)"
         )
-    ctrl = cfg["controller"]["kind"]
-    ref = cfg["reference"]
+    ctrl = cfg.controller.kind
+    ref = cfg.reference
     rig = backends.of(cfg).label(cfg)
     qd1 = (
-        f"{ref['amplitude_rad']:g}·sin({ref['omega_rad_s']:g} t) rad"
-        if ref["shape"] != "multisine"
-        else f"a {len(ref['multisine']['amplitudes_rad'])}-tone multisine"
+        f"{ref.amplitude_rad:g}·sin({ref.omega_rad_s:g} t) rad"
+        if ref.shape != "multisine"
+        else f"a {len(ref.multisine.amplitudes_rad)}-tone multisine"
     )
     click.echo(
         f"furuta-rt: {controllers.get(ctrl).label}, q_d1 = {qd1}, "
-        f"{cfg['experiment']['duration_s']:g} s, "
-        f"T = {cfg['loop']['period_s'] * 1e3:g} ms, {rig}, {mode}"
+        f"{cfg.experiment.duration_s:g} s, "
+        f"T = {cfg.loop.period_s * 1e3:g} ms, {rig}, {mode}"
     )
     try:
         with runtime_errors("the run could not start"):
@@ -187,7 +185,7 @@ def run(
     s["controller"] = ctrl
     s["config"] = config_identity(config_path, sets)
     s["run_log"] = result.log_path
-    if cfg["arming"]["mode"] == "swing_up" or cfg["safety"]["on_q2_limit"] == "swing_up":
+    if cfg.arming.mode == "swing_up" or cfg.safety.on_q2_limit == "swing_up":
         s["swing_up"] = swingup.summary(cfg, result.records)
         click.echo(swingup.format_summary(s["swing_up"]))
     tripped = result.state == "TRIPPED"
@@ -206,7 +204,7 @@ def run(
             err=True,
         )
     click.echo(format_indexes(s, tripped=tripped))
-    dur = cfg["experiment"]["duration_s"]
+    dur = cfg.experiment.duration_s
     if mode == "free_run":
         click.echo(
             f"  C loop wall time {s['sim_wall_s'] * 1e3:.1f} ms "

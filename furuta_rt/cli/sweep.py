@@ -15,6 +15,7 @@ from typing import Any, Dict, List, Optional
 import click
 import yaml
 
+from furuta_rt import config as cfgmod
 from furuta_rt import controllers, outfiles, params
 from furuta_rt.cli import common
 from furuta_rt.cli.common import config_option, load, set_option
@@ -435,13 +436,11 @@ def tune(
     )
     for note in tn.edge_notes(b.values, keys, bounds):
         click.echo(f"  note: {note}")
-    kind = controllers.get(base["controller"]["kind"])
+    kind = controllers.get(base.controller.kind)
     if kind.note is not None:
         prefix = f"controller.{kind.name}."
-        sec = {
-            **base["controller"].get(kind.name, {}),
-            **{k[len(prefix) :]: v for k, v in b.values.items() if k.startswith(prefix)},
-        }
+        mine = {k: v for k, v in b.values.items() if k.startswith(prefix)}
+        sec = cfgmod.controller_section(cfgmod.replace(base, mine, "the tuned values"), kind.name)
         line = kind.note(sec, params.theta(base))
         if line:
             click.echo(f"  {line}")

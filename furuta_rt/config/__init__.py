@@ -18,6 +18,8 @@ from furuta_rt.config.derive import (
     backend_section,
     controller_section,
     default_config,
+    model_theta,
+    plant_model_theta,
     replace,
 )
 from furuta_rt.config.derive import default_config as defaults
@@ -48,6 +50,8 @@ __all__ = [
     "backend_section",
     "controller_section",
     "default_config",
+    "model_theta",
+    "plant_model_theta",
     "SCHEMA",
     "THETA_PAPER",
     "THETA_UNITS",

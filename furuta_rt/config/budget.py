@@ -17,8 +17,7 @@ from typing import Any, Dict, List, Tuple
 
 from furuta_rt import recschema
 from furuta_rt.config.findings import Finding
-
-Config = Dict[str, Any]
+from furuta_rt.config.types import Config
 
 #: bytes of one record, from the record schema laid out as C lays out fr_record
 #: (furuta_rt.core.RECORD_DTYPE; tests/config holds them equal), so that a new
@@ -44,15 +43,15 @@ PURPOSES: Tuple[str, ...] = ("check", "run", "free_run", "daemon", "set")
 
 def estimate(cfg: Config) -> Dict[str, Any]:
     """The figures ``check --json`` shows as ``estimate``."""
-    period = cfg["loop"]["period_s"]
-    ticks = int(round(cfg["experiment"]["duration_s"] / period)) + 1
-    sim = cfg["backend"]["kind"] == "sim"
-    substeps = cfg["plant"]["substeps"] if sim else 0
+    period = cfg.loop.period_s
+    ticks = int(round(cfg.experiment.duration_s / period)) + 1
+    sim = cfg.backend.kind == "sim"
+    substeps = cfg.plant.substeps if sim else 0
     work = ticks * (substeps + 1)
     return {
         "ticks": ticks,
         "record_bytes": ticks * RECORD_BYTES,
-        "ring_bytes": cfg["loop"]["ring_capacity"] * RECORD_BYTES,
+        "ring_bytes": cfg.loop.ring_capacity * RECORD_BYTES,
         "plant_steps_per_s": substeps / period,
         "free_run_work": work,
         "free_run_s": work * WORK_UNIT_S,
@@ -75,11 +74,11 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     `run --free-run` or a config paced free-run, a warning in `check`."""
     assert purpose in PURPOSES, purpose
     e = estimate(cfg)
-    paced_free = cfg["loop"]["pacing"] == "free_run"
+    paced_free = cfg.loop.pacing == "free_run"
     if purpose == "run" and paced_free:
         purpose = "free_run"
     out: List[Finding] = []
-    dur, period = cfg["experiment"]["duration_s"], cfg["loop"]["period_s"]
+    dur, period = cfg.experiment.duration_s, cfg.loop.period_s
     if e["record_bytes"] > MAX_RECORD_BYTES and purpose in ("check", "run", "free_run"):
         most = (MAX_RECORD_BYTES // RECORD_BYTES - 1) * period
         out.append(
@@ -97,7 +96,7 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
             Finding(
                 "error",
                 "loop.ring_capacity",
-                cfg["loop"]["ring_capacity"],
+                cfg.loop.ring_capacity,
                 f"<= {MAX_RING_BYTES // RECORD_BYTES} records: the ring is locked "
                 f"shared memory, {_mib(e['ring_bytes'])} here, at most "
                 f"{_mib(MAX_RING_BYTES)}",
@@ -108,7 +107,7 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
             Finding(
                 "error",
                 "plant.substeps",
-                cfg["plant"]["substeps"],
+                cfg.plant.substeps,
                 f"<= {int(MAX_STEPS_PER_S * period)} at loop.period_s = {period:g}: "
                 f"at most {MAX_STEPS_PER_S:.0e} RK4 steps of the simulated plant "
                 "per second",

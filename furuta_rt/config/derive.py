@@ -15,13 +15,16 @@ the others were checked when ``cfg`` was built.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, List, Mapping, Optional
+from typing import TYPE_CHECKING, Any, List, Mapping, Optional
 
 from furuta_rt.config.field import ConfigError
 from furuta_rt.config.frozen import build, freeze
 from furuta_rt.config.schema import SCHEMA, _is_section, defaults, schema_node, validate
 from furuta_rt.config.section import Section
 from furuta_rt.config.types import Config
+
+if TYPE_CHECKING:  # (not at import: the generator runs while types.py may be stale)
+    from furuta_rt.config.types import BackendSection, ControllerSection
 
 _DEFAULT: List[Config] = []
 
@@ -73,18 +76,50 @@ def replace(cfg: Config, changes: Mapping[str, Any], source: str = "a derived co
     return out
 
 
-def controller_section(cfg: Config, kind: Optional[str] = None) -> Section:
+def controller_section(cfg: Config, kind: Optional[str] = None) -> ControllerSection:
     """The section ``controller.<kind>`` (``controller.kind`` by default)."""
     name = cfg.controller.kind if kind is None else kind
     sec = getattr(cfg.controller, name, None)
     if not isinstance(sec, Section):
         raise KeyError(f"controller.{name}: no such section")
-    return sec
+    return sec  # type: ignore[return-value]  # a section of controller: one of the Union
 
 
-def backend_section(cfg: Config, kind: Optional[str] = None) -> Optional[Section]:
+def backend_section(cfg: Config, kind: Optional[str] = None) -> Optional[BackendSection]:
     """The section ``backend.<kind>`` (``backend.kind`` by default), or None
     for a kind without one (sim: plant.*)."""
     name = cfg.backend.kind if kind is None else kind
     sec = getattr(cfg.backend, name, None)
-    return sec if isinstance(sec, Section) else None
+    return sec if isinstance(sec, Section) else None  # type: ignore[return-value]
+
+
+def model_theta(cfg: Config) -> List[float]:
+    """theta1..theta9 of the controllers' model (``model.theta1..9``)."""
+    m = cfg.model
+    return [
+        m.theta1,
+        m.theta2,
+        m.theta3,
+        m.theta4,
+        m.theta5,
+        m.theta6,
+        m.theta7,
+        m.theta8,
+        m.theta9,
+    ]
+
+
+def plant_model_theta(cfg: Config) -> List[Optional[float]]:
+    """``plant.model.theta1..9`` of the simulated rig (None: model.<key>)."""
+    m = cfg.plant.model
+    return [
+        m.theta1,
+        m.theta2,
+        m.theta3,
+        m.theta4,
+        m.theta5,
+        m.theta6,
+        m.theta7,
+        m.theta8,
+        m.theta9,
+    ]

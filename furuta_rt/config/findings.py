@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from furuta_rt.config.field import ConfigError
+from furuta_rt.config.section import plain
 from furuta_rt.config.yamlio import brief
 
 
@@ -20,6 +21,9 @@ class Finding:
     path: str
     value: Any
     allowed: str
+
+    def __post_init__(self) -> None:  # a Config's tuple shown and compared as YAML's list
+        object.__setattr__(self, "value", plain(self.value))
 
     def __str__(self) -> str:
         return f"{self.level}: {self.text}"

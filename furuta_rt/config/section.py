@@ -23,13 +23,6 @@ class Section:
             out[f.name] = plain(getattr(self, f.name))
         return out
 
-    # TRANSITIONAL (removed once every read is an attribute): the dict reads
-    def __getitem__(self, key: str) -> Any:
-        return getattr(self, key)
-
-    def get(self, key: str, default: Any = None) -> Any:
-        return getattr(self, key, default)
-
 
 def plain(value: Any) -> Any:
     """A config value as plain data: a section as a dict, a tuple as a list."""

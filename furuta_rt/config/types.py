@@ -5,7 +5,7 @@ furuta_rt.config.schema.SCHEMA: do not edit; change the schema and run it again.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, Optional, Tuple, Type
+from typing import Dict, Optional, Tuple, Type, Union
 
 from furuta_rt.config.section import Section
 
@@ -432,6 +432,12 @@ class Config(Section):
     calibrate: Calibrate
     log: Log
     daemon: Daemon
+
+#: any section controller.<kind> (config.controller_section)
+ControllerSection = Union[ControllerFl, ControllerPid, ControllerOt, ControllerArmpd, ControllerLqr, ControllerMpc]
+
+#: any section backend.<kind> (config.backend_section)
+BackendSection = Union[BackendLink, BackendS626, BackendSimulated]
 
 
 #: the class of each section, by its dotted key path ('' is the root)

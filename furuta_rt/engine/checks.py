@@ -12,7 +12,7 @@ import math
 import os
 from typing import Any, Dict, List, Sequence
 
-from furuta_rt import controllers, params
+from furuta_rt import config, controllers, params
 from furuta_rt.config import (
     ConfigError,
     apply_override,
@@ -21,24 +21,25 @@ from furuta_rt.config import (
     layers,
     override_paths,
     parse_document,
-    validate,
 )
 from furuta_rt.config.findings import Finding
+from furuta_rt.config.frozen import build
+from furuta_rt.config.schema import validate
+from furuta_rt.config.types import Config
 from furuta_rt.hw import backends, plant
-
-Config = Dict[str, Any]
 
 
 def singular_q2(cfg: Config) -> float:
     """The |q2| (rad) where the configured controller becomes singular (inf if never)."""
-    kind = controllers.get(cfg["controller"]["kind"])
-    q = kind.singular(params.theta(cfg), cfg["controller"].get(kind.name, {}))
+    kind = controllers.get(cfg.controller.kind)
+    section = config.controller_section(cfg, kind.name) if kind.keys else None
+    q = kind.singular(params.theta(cfg), section)
     return math.inf if q is None else q
 
 
 def tuning_checks(cfg: Config) -> Dict[str, Any]:
     """The tuning checks of the configured controller (:mod:`furuta_rt.controllers.tuning`)."""
-    kind = cfg["controller"]["kind"]
+    kind = cfg.controller.kind
     return {"controller": kind, **controllers.get(kind).checks(cfg, params.theta(cfg))}
 
 
@@ -46,7 +47,7 @@ def tuning_for_check(cfg: Config, found: Sequence[Finding]) -> Dict[str, Any]:
     """The tuning checks as `check` shows them beside the findings: not
     computed for an invalid model (theta4 >= theta3 makes g_z singular), and
     a numerical failure reported as a verdict, never raised."""
-    kind = cfg["controller"]["kind"]
+    kind = cfg.controller.kind
     if any(f.level == "error" and f.path.startswith("model.") for f in found):
         return {
             "controller": kind,
@@ -64,8 +65,8 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     run's costs count."""
     out: List[Finding] = []
     add = out.append
-    kind = cfg["controller"]["kind"]
-    s = cfg["safety"]
+    kind = cfg.controller.kind
+    s = cfg.safety
     th = params.theta(cfg)
 
     if th[3] >= th[2]:
@@ -81,22 +82,22 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
     model_ok = th[3] < th[2]  # else g_z is singular and what follows from it meaningless
     q2s = singular_q2(cfg) if model_ok else math.inf
     hanging = controllers.get(kind).hanging  # no q2 limit, no upright catch
-    if s["q2_limit_rad"] >= q2s and not hanging:
+    if s.q2_limit_rad >= q2s and not hanging:
         what = controllers.get(kind).singular_what
-        add(Finding("error", "safety.q2_limit_rad", s["q2_limit_rad"], f"< {q2s:.4f} rad, {what}"))
+        add(Finding("error", "safety.q2_limit_rad", s.q2_limit_rad, f"< {q2s:.4f} rad, {what}"))
     # the configured kind's own cross-field problems (controllers/<kind>.py)
     out += [Finding(*issue) for issue in controllers.get(kind).findings(cfg, th)]
-    if cfg["arming"]["catch_q2_rad"] >= s["q2_limit_rad"] and not hanging:
+    if cfg.arming.catch_q2_rad >= s.q2_limit_rad and not hanging:
         add(
             Finding(
                 "error",
                 "arming.catch_q2_rad",
-                cfg["arming"]["catch_q2_rad"],
-                f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: arming must happen inside the limits",
+                cfg.arming.catch_q2_rad,
+                f"< safety.q2_limit_rad = {s.q2_limit_rad:g}: arming must happen inside the limits",
             )
         )
-    t1, t2 = cfg["experiment"]["window_s"]
-    dur = cfg["experiment"]["duration_s"]
+    t1, t2 = cfg.experiment.window_s
+    dur = cfg.experiment.duration_s
     if not (t1 < t2 <= dur + 1e-9):
         add(
             Finding(
@@ -108,14 +109,14 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
             )
         )
     out.extend(reference_findings(cfg))
-    cpu, ncpu = cfg["loop"]["cpu"], os.cpu_count() or 1
+    cpu, ncpu = cfg.loop.cpu, os.cpu_count() or 1
     if cpu >= ncpu:
         add(Finding("error", "loop.cpu", cpu, f"-1 (any) or a CPU of this machine, 0..{ncpu - 1}"))
-    cap = cfg["loop"]["ring_capacity"]
+    cap = cfg.loop.ring_capacity
     if cap & (cap - 1):
         add(Finding("error", "loop.ring_capacity", cap, "a power of two"))
-    hb = s["heartbeat_timeout_s"]
-    sp = cfg["daemon"]["supervise_period_s"]
+    hb = s.heartbeat_timeout_s
+    sp = cfg.daemon.supervise_period_s
     if 0 < hb < 5 * sp:
         add(
             Finding(
@@ -136,8 +137,8 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
             )
         )
     out.extend(commissioning_findings(cfg))
-    v = cfg["velocity"]
-    if v["method"] == "kalman" and v["kalman"]["model"] == "plant" and backend.drives_hardware(cfg):
+    v = cfg.velocity
+    if v.method == "kalman" and v.kalman.model == "plant" and backend.drives_hardware(cfg):
         add(
             Finding(
                 "warning",
@@ -157,24 +158,24 @@ def findings(cfg: Config, purpose: str = "check") -> List[Finding]:
 def commissioning_findings(cfg: Config) -> List[Finding]:
     """The multisine reference, the simulated rig's own model (plant.model)."""
     out: List[Finding] = []
-    ms = cfg["reference"]["multisine"]
-    n = len(ms["amplitudes_rad"])
-    if cfg["reference"]["shape"] == "multisine" and not 1 <= n <= 16:
+    ms = cfg.reference.multisine
+    n = len(ms.amplitudes_rad)
+    if cfg.reference.shape == "multisine" and not 1 <= n <= 16:
         out.append(
             Finding(
                 "error",
                 "reference.multisine.amplitudes_rad",
-                ms["amplitudes_rad"],
+                ms.amplitudes_rad,
                 "1 to 16 tones with reference.shape: multisine",
             )
         )
-    for key in ("frequencies_hz", "phases_rad"):
-        if len(ms[key]) != n:
+    for key, values in (("frequencies_hz", ms.frequencies_hz), ("phases_rad", ms.phases_rad)):
+        if len(values) != n:
             out.append(
                 Finding(
                     "error",
                     f"reference.multisine.{key}",
-                    ms[key],
+                    values,
                     f"as many values as reference.multisine.amplitudes_rad ({n})",
                 )
             )
@@ -196,42 +197,42 @@ def swing_up_findings(cfg: Config, q2_singular: float) -> List[Finding]:
     """The swing-up's bounds against the limits, when a swing-up is used
     (arming.mode: swing_up, safety.on_q2_limit: swing_up or swing_up.let_down)."""
     out: List[Finding] = []
-    su, s = cfg["swing_up"], cfg["safety"]
-    fall_back = s["on_q2_limit"] == "swing_up"
-    if not (cfg["arming"]["mode"] == "swing_up" or fall_back or su["let_down"]):
+    su, s = cfg.swing_up, cfg.safety
+    fall_back = s.on_q2_limit == "swing_up"
+    if not (cfg.arming.mode == "swing_up" or fall_back or su.let_down):
         return out
     catch = params.swingup_gains.catch_q2(cfg)  # null: derived, inside the bound
-    if catch >= s["q2_limit_rad"]:
+    if catch >= s.q2_limit_rad:
         out.append(
             Finding(
                 "error",
                 "swing_up.catch_q2_rad",
                 catch,
-                f"< safety.q2_limit_rad = {s['q2_limit_rad']:g}: the catch must "
+                f"< safety.q2_limit_rad = {s.q2_limit_rad:g}: the catch must "
                 "happen inside the limits",
             )
         )
-    if s["q1_limit_rad"] > 0 and su["travel_rad"] > s["q1_limit_rad"]:
+    if s.q1_limit_rad > 0 and su.travel_rad > s.q1_limit_rad:
         out.append(
             Finding(
                 "error",
                 "swing_up.travel_rad",
-                su["travel_rad"],
-                f"<= safety.q1_limit_rad = {s['q1_limit_rad']:g}: the swing-up's arm "
+                su.travel_rad,
+                f"<= safety.q1_limit_rad = {s.q1_limit_rad:g}: the swing-up's arm "
                 "travel must lie inside the arm limit",
             )
         )
-    if su["tau_max_nm"] > s["tau_max_nm"]:
+    if su.tau_max_nm > s.tau_max_nm:
         out.append(
             Finding(
                 "warning",
                 "swing_up.tau_max_nm",
-                su["tau_max_nm"],
-                f"<= safety.tau_max_nm = {s['tau_max_nm']:g} (the clamp binds first)",
+                su.tau_max_nm,
+                f"<= safety.tau_max_nm = {s.tau_max_nm:g} (the clamp binds first)",
             )
         )
     if fall_back:
-        fb = s["q2_limit_rad"] if su["fall_back_q2_rad"] is None else su["fall_back_q2_rad"]
+        fb = s.q2_limit_rad if su.fall_back_q2_rad is None else su.fall_back_q2_rad
         if not catch < fb < q2_singular:
             out.append(
                 Finding(
@@ -251,43 +252,44 @@ def reference_findings(cfg: Config) -> List[Finding]:
     largest |q_d1| inside safety.q1_limit_rad, its largest speed inside
     safety.dq1_limit_rad_s; a filtered estimate's cutoff below Nyquist."""
     out: List[Finding] = []
-    r, s = cfg["reference"], cfg["safety"]
+    r, s = cfg.reference, cfg.safety
     # a multisine is the identification excitation: `identify` predicts its travel,
     # speed and torque against the limits itself (study/identify.py, check_limits)
-    amp = r["amplitude_rad"] if r["shape"] == "sine" else 0.0
-    peak = abs(r["offset_rad"]) + amp
-    lim = s["q1_limit_rad"]
+    amp = r.amplitude_rad if r.shape == "sine" else 0.0
+    peak = abs(r.offset_rad) + amp
+    lim = s.q1_limit_rad
     if lim > 0 and peak >= lim:
-        what = "reference.amplitude_rad" if amp >= abs(r["offset_rad"]) else "reference.offset_rad"
+        big = amp >= abs(r.offset_rad)
+        what = "reference.amplitude_rad" if big else "reference.offset_rad"
         out.append(
             Finding(
                 "error",
                 what,
-                r[what.split(".")[1]],
+                r.amplitude_rad if big else r.offset_rad,
                 f"|offset_rad| + amplitude_rad < safety.q1_limit_rad = {lim:g} "
                 f"(here {peak:g} rad): the reference must stay inside the arm's limit",
             )
         )
-    speed = amp * r["omega_rad_s"]
-    dlim = s["dq1_limit_rad_s"]
+    speed = amp * r.omega_rad_s
+    dlim = s.dq1_limit_rad_s
     if dlim > 0 and speed >= dlim:
         out.append(
             Finding(
                 "error",
                 "reference.omega_rad_s",
-                r["omega_rad_s"],
+                r.omega_rad_s,
                 f"amplitude_rad x omega_rad_s < safety.dq1_limit_rad_s = {dlim:g} "
                 f"(here {speed:g} rad/s): tracking it would trip the speed limit",
             )
         )
-    v = cfg["velocity"]
-    nyq = 0.5 / cfg["loop"]["period_s"]
-    if v["method"] == "filtered" and v["cutoff_hz"] >= nyq:
+    v = cfg.velocity
+    nyq = 0.5 / cfg.loop.period_s
+    if v.method == "filtered" and v.cutoff_hz >= nyq:
         out.append(
             Finding(
                 "error",
                 "velocity.cutoff_hz",
-                v["cutoff_hz"],
+                v.cutoff_hz,
                 f"< {nyq:g} Hz, half the loop rate (Nyquist)",
             )
         )
@@ -325,7 +327,7 @@ def check_raw(raw: Any, overrides: Sequence[str] = (), source: str = "") -> tupl
             except ConfigError as e:
                 errors.append(e)
     paths = override_paths(overrides)
-    cfg = validate(raw, source=source, errors=errors)
+    cfg = build(validate(raw, source=source, errors=errors))
     errors = [blame(e, paths) for e in errors]
     if errors:
         return cfg, errors, []

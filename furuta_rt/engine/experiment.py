@@ -19,12 +19,11 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from furuta_rt import params
+from furuta_rt import config, params
+from furuta_rt.config.types import Config
 from furuta_rt.core import Backend, Loop, lib
 from furuta_rt.engine import metrics, swingup
 from furuta_rt.hw import backends
-
-Config = Dict[str, Any]
 
 COMPLETED, TRIPPED, STOPPED = "COMPLETED", "TRIPPED", "STOPPED"
 END_STATES = (COMPLETED, TRIPPED, STOPPED)
@@ -55,7 +54,7 @@ def build_loop(cfg: Config, backend: Optional[Backend] = None) -> Loop:
 def run_window(cfg: Config, recs: np.ndarray) -> np.ndarray:
     """The engaged ticks of an experiment, t in [0, duration_s] (without the
     swing-up before the first catch, whose t is 0)."""
-    dur = cfg["experiment"]["duration_s"]
+    dur = cfg.experiment.duration_s
     before_catch = ((recs["flags"] & lib.FR_RECF_SWINGUP) != 0) & (recs["t"] == 0)
     return recs[(recs["state"] == lib.FR_STATE_ENGAGED) & (recs["t"] <= dur + 1e-9) & ~before_catch]
 
@@ -65,7 +64,7 @@ def end_state(cfg: Config, recs: np.ndarray, trip_cause: str = "none") -> str:
     if trip_cause != "none" or (len(recs) and (recs["state"] == lib.FR_STATE_TRIPPED).any()):
         return TRIPPED
     run = run_window(cfg, recs)
-    if len(run) and run["t"][-1] >= cfg["experiment"]["duration_s"] - 1e-9:
+    if len(run) and run["t"][-1] >= cfg.experiment.duration_s - 1e-9:
         return COMPLETED
     return STOPPED
 
@@ -91,7 +90,7 @@ def judge(
     backend: Optional[Dict[str, Any]] = None,
 ) -> RunResult:
     """The indexes over the configured window and the end state of a run."""
-    t1, t2 = cfg["experiment"]["window_s"]
+    t1, t2 = cfg.experiment.window_s
     return RunResult(
         recs,
         safe_indexes(run_window(cfg, recs), t1, t2),
@@ -109,10 +108,10 @@ def free_run(cfg: Config) -> RunResult:
 
     The heartbeat check is off here: no supervisor runs alongside a free-run
     simulation, and the loop is not paced by a clock it could miss."""
-    cfg = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
+    cfg = config.replace(cfg, {"safety.heartbeat_timeout_s": 0.0}, "a free run")
     loop = build_loop(cfg)
     loop.arm()
-    if cfg["arming"]["mode"] == "swing_up":
+    if cfg.arming.mode == "swing_up":
         recs, wall = swingup.free_run(cfg, loop)
     else:
         recs, wall = loop.run(params.n_ticks(cfg))

@@ -31,6 +31,8 @@ from typing import Any, BinaryIO, Dict, Iterator, List, Mapping, Optional, Tuple
 import numpy as np
 
 from furuta_rt import recschema
+from furuta_rt.config.section import Section
+from furuta_rt.config.types import Config
 from furuta_rt.core import RECORD_DTYPE, lib
 from furuta_rt.engine import logstream
 
@@ -75,7 +77,7 @@ FIELDS: Mapping[str, Any] = RECORD_DTYPE.fields or {}
 NAMES: Tuple[str, ...] = RECORD_DTYPE.names or ()
 
 
-def header(cfg: Dict[str, Any], extra: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+def header(cfg: Config, extra: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
     return {
         "format": "furuta-rt run log",
         "format_version": FORMAT_VERSION,
@@ -86,17 +88,17 @@ def header(cfg: Dict[str, Any], extra: Optional[Dict[str, Any]] = None) -> Dict[
             for n in NAMES
         ],
         "record_size": RECORD_DTYPE.itemsize,
-        "config": cfg,
+        "config": cfg.to_dict(),
         **(extra or {}),
     }
 
 
-def run_file_name(cfg: Dict[str, Any], now: Optional[_dt.datetime] = None) -> str:
+def run_file_name(cfg: Config, now: Optional[_dt.datetime] = None) -> str:
     now = now or _dt.datetime.now()
-    return f"run-{now:%Y%m%d-%H%M%S}-{cfg['controller']['kind']}{SUFFIX}"
+    return f"run-{now:%Y%m%d-%H%M%S}-{cfg.controller.kind}{SUFFIX}"
 
 
-def create_run(directory: Union[str, Path], cfg: Dict[str, Any], hdr: Dict[str, Any]) -> LogWriter:
+def create_run(directory: Union[str, Path], cfg: Config, hdr: Dict[str, Any]) -> LogWriter:
     """A new run file in directory, never another run's: two runs started in
     the same second get -2, -3, ... appended to the name."""
     base = run_file_name(cfg)[: -len(SUFFIX)]
@@ -168,6 +170,8 @@ class LogWriter:
 
 
 def json_default(o: Any) -> Any:
+    if isinstance(o, Section):  # a Config (or a section of one) as plain data
+        return o.to_dict()
     if isinstance(o, (np.integer,)):
         return int(o)
     if isinstance(o, (np.floating,)):
@@ -294,12 +298,12 @@ def _names(recs: np.ndarray) -> Tuple[str, ...]:
 def write_npz(
     path: Union[str, Path],
     records: np.ndarray,
-    cfg: Dict[str, Any],
+    cfg: Config,
     extra: Optional[Dict[str, Any]] = None,
 ) -> None:
     """One array per column, plus the config and units as JSON in ``meta``."""
     cols = {name: np.ascontiguousarray(records[name]) for name in _names(records)}
-    meta = {"config": cfg, "units": {k: UNITS.get(k, "") for k in cols}, **(extra or {})}
+    meta = {"config": cfg.to_dict(), "units": {k: UNITS.get(k, "") for k in cols}, **(extra or {})}
     cols["meta"] = np.array(json.dumps(meta, default=json_default))
     np.savez(path, **cols)  # type: ignore[arg-type]  # numpy's stub types savez's kwargs as bool
 

@@ -12,10 +12,9 @@ from typing import Any, Dict, List, Tuple
 import numpy as np
 
 from furuta_rt import params
+from furuta_rt.config.types import Config
 from furuta_rt.core import Loop, lib, records
 from furuta_rt.hw.sim import SimBackend
-
-Config = Dict[str, Any]
 
 #: free-run chunk, ticks (the loop is asked again between chunks)
 CHUNK = 500
@@ -30,8 +29,8 @@ def free_run(cfg: Config, loop: Loop) -> Tuple[np.ndarray, float]:
     swing_up.timeout_s, then disarmed), the experiment's N + 1 ticks from
     the catch tick (t = 0), and with swing_up.let_down the let-down until
     the loop disarms.  Returns (records, C wall time)."""
-    period = cfg["loop"]["period_s"]
-    give_up = int(round(cfg["swing_up"]["timeout_s"] / period))
+    period = cfg.loop.period_s
+    give_up = int(round(cfg.swing_up.timeout_s / period))
     parts: List[np.ndarray] = []
     wall = 0.0
     done = 0
@@ -72,9 +71,9 @@ def free_run(cfg: Config, loop: Loop) -> Tuple[np.ndarray, float]:
             wall += w
         if sim is not None and n:
             sim.disturb(0.0, 0.0)
-    if cfg["swing_up"]["let_down"] and loop.state == "ENGAGED":
+    if cfg.swing_up.let_down and loop.state == "ENGAGED":
         loop.let_down()
-        limit = int(round(cfg["swing_up"]["let_down_timeout_s"] / period)) + 2
+        limit = int(round(cfg.swing_up.let_down_timeout_s / period)) + 2
         n = 0
         while loop.state == "ENGAGED" and n < limit:
             chunk, w = loop.run(min(CHUNK, limit - n))
@@ -91,7 +90,7 @@ def summary(cfg: Config, recs: np.ndarray) -> Dict[str, Any]:
     flags = recs["flags"] if len(recs) else np.zeros(0, dtype=np.uint32)
     swing = (flags & lib.FR_RECF_SWINGUP) != 0
     caught = np.nonzero(flags & lib.FR_RECF_CAUGHT)[0]
-    period = cfg["loop"]["period_s"]
+    period = cfg.loop.period_s
     out: Dict[str, Any] = {
         "caught": bool(len(caught)),
         "time_to_catch_s": None,
@@ -105,7 +104,7 @@ def summary(cfg: Config, recs: np.ndarray) -> Dict[str, Any]:
         out["time_to_catch_s"] = float(
             (int(recs["tick"][caught[0]]) - int(recs["tick"][first[0]])) * period
         )
-    if cfg["swing_up"]["let_down"]:
+    if cfg.swing_up.let_down:
         out["let_down_rested"] = bool(np.count_nonzero(flags & lib.FR_RECF_RESTED))
     return out
 

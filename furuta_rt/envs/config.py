@@ -16,11 +16,18 @@ from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
 
 from furuta_rt import params
-from furuta_rt.config import ConfigError, apply_override, blame, load_config_text, read_text
+from furuta_rt.config import (
+    ConfigError,
+    apply_override,
+    blame,
+    load_config_text,
+    read_text,
+    replace,
+)
+from furuta_rt.config.types import Config
 from furuta_rt.core import ffi, lib
 from furuta_rt.hw import plant as hw_plant
 
-Config = Dict[str, Any]
 Overrides = Union[None, Mapping[str, Any], Sequence[str]]
 
 #: a control period is a whole number of ticks to within this (relative)
@@ -73,7 +80,7 @@ def validate_overrides(overrides: Overrides) -> None:
 def ticks_per_step(cfg: Config, control_period_s: float) -> int:
     """The control period as a whole number (>= 1) of ticks of loop.period_s,
     or a ConfigError naming control_period_s."""
-    tick = float(cfg["loop"]["period_s"])
+    tick = float(cfg.loop.period_s)
     try:
         cp = float(control_period_s)
     except (TypeError, ValueError):
@@ -114,11 +121,9 @@ class Plant:
 
 def nominal_plant(cfg: Config, x0: Optional[Sequence[float]] = None) -> Plant:
     th, beta = hw_plant.plant_theta(cfg)
-    s = cfg["plant"]["initial_state"]
-    x = x0 if x0 is not None else (s["q1_rad"], s["q2_rad"], s["dq1_rad_s"], s["dq2_rad_s"])
-    return Plant(
-        tuple(th), beta, int(cfg["plant"]["counts_per_rev"]), 0, 1.0, 0.0, tuple(map(float, x))
-    )
+    s = cfg.plant.initial_state
+    x = x0 if x0 is not None else (s.q1_rad, s.q2_rad, s.dq1_rad_s, s.dq2_rad_s)
+    return Plant(tuple(th), beta, int(cfg.plant.counts_per_rev), 0, 1.0, 0.0, tuple(map(float, x)))
 
 
 class SpecTemplate:
@@ -135,7 +140,7 @@ class SpecTemplate:
     ) -> None:
         # free-run as a sweep runs it: no supervisor, so no heartbeat; the
         # environment is the controller: no swing-up, catch or fall-back
-        free = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
+        free = replace(cfg, {"safety.heartbeat_timeout_s": 0.0}, "a free run")
         self.spec = ffi.new("fr_venv_spec *")
         s = self.spec
         s.loop = params.loop_params(free)[0]
@@ -148,7 +153,7 @@ class SpecTemplate:
         if not q2_limit:
             s.safety.q2_limit_rad = 0.0
         s.torque_gain = 1.0
-        self.tau_max_nm = float(cfg["safety"]["tau_max_nm"])
+        self.tau_max_nm = float(cfg.safety.tau_max_nm)
         s.action_scale_nm = self.tau_max_nm  # the action: torque / safety.tau_max_nm
         s.episode_s = episode_s
         s.reward_w = list(reward_w)

@@ -101,12 +101,10 @@ class Engine:
         if self.n < 1:
             raise ConfigError("num_envs", num_envs, "an integer >= 1")
         self.ticks = ticks_per_step(self.cfg, control_period_s)
-        self.tick_s = float(self.cfg["loop"]["period_s"])
+        self.tick_s = float(self.cfg.loop.period_s)
         self.control_period_s = self.ticks * self.tick_s
         if episode_s is None:
-            episode_s = (
-                float(self.cfg["experiment"]["duration_s"]) if task.tracking else task.episode_s
-            )
+            episode_s = float(self.cfg.experiment.duration_s) if task.tracking else task.episode_s
         if not (isinstance(episode_s, (int, float)) and math.isfinite(episode_s) and episode_s > 0):
             raise ConfigError("episode_s", episode_s, "a positive number of seconds")
         self.episode_s = float(episode_s)

@@ -112,7 +112,7 @@ class FurutaEnv(gym.Env):
         experiment.window_s, as `furuta-rt run` judges a run."""
         from furuta_rt.engine import experiment
 
-        t1, t2 = self.cfg["experiment"]["window_s"]
+        t1, t2 = self.cfg.experiment.window_s
         return experiment.safe_indexes(experiment.run_window(self.cfg, self.records()), t1, t2)
 
     def state(self) -> np.ndarray:

@@ -38,11 +38,11 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from furuta_rt.config import ConfigError, schema_node
+from furuta_rt.config.types import Config
 from furuta_rt.core import lib
 
 from .config import Plant
 
-Config = Dict[str, Any]
 Range = Tuple[float, float]
 KEYS = (
     "theta",
@@ -99,7 +99,7 @@ class Randomizer:
         self.theta_std: Optional[np.ndarray] = None
         self.theta_box: Dict[int, Range] = {}
         self._theta(spec.get("theta"))
-        tau = float(cfg["safety"]["tau_max_nm"])
+        tau = float(cfg.safety.tau_max_nm)
         f = spec.get("friction")
         self.friction = (
             None if f is None else _range("randomize.friction", f, 0.0, 10.0, "a factor")

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, Tuple
+from typing import Any, Tuple
 
 import numpy as np
 
-Config = Dict[str, Any]
+from furuta_rt.config.types import Config
+
 Box4 = Tuple[Tuple[float, float], ...]
 
 
@@ -75,7 +76,7 @@ def bounds(task: Task, cfg: Config) -> Tuple[np.ndarray, np.ndarray]:
     """The observation space's bounds: q2 in [-pi, pi]; q1 within the arm's
     limit plus 1 rad (the tripping tick is observed), OBS_BOUND without one;
     the speeds and the reference within OBS_BOUND."""
-    q1_lim = float(cfg["safety"]["q1_limit_rad"])
+    q1_lim = float(cfg.safety.q1_limit_rad)
     q1 = q1_lim + 1.0 if q1_lim > 0 else OBS_BOUND
     hi = [q1, math.pi, OBS_BOUND, OBS_BOUND] + ([OBS_BOUND, OBS_BOUND] if task.tracking else [])
     high = np.array(hi, dtype=np.float64)
@@ -87,8 +88,8 @@ class Start:
     plant.initial_state (SwingUp: around hanging, q2 = pi)."""
 
     def __init__(self, task: Task, cfg: Config) -> None:
-        s = cfg["plant"]["initial_state"]
-        base = np.array([s["q1_rad"], s["q2_rad"], s["dq1_rad_s"], s["dq2_rad_s"]], dtype=float)
+        s = cfg.plant.initial_state
+        base = np.array([s.q1_rad, s.q2_rad, s.dq1_rad_s, s.dq2_rad_s], dtype=float)
         if task is SWING_UP:  # plant.initial_state's q2 is not the task's
             base[1] = 0.0
         self.fixed = task.start is None

@@ -23,12 +23,11 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional, Protocol
 
 from furuta_rt.config.findings import Finding
+from furuta_rt.config.types import Config
 from furuta_rt.core import Backend
 
 if TYPE_CHECKING:
     from furuta_rt.hw.calport import Port
-
-Config = Dict[str, Any]
 
 
 def _never(cfg: Config) -> bool:
@@ -151,7 +150,7 @@ def get(name: str) -> BackendKind:
 
 def of(cfg: Config) -> BackendKind:
     """The configured backend's kind."""
-    return get(cfg["backend"]["kind"])
+    return get(cfg.backend.kind)
 
 
 def open_backend(cfg: Config, starting: bool = False, calibrated: bool = True) -> Backend:

@@ -33,18 +33,16 @@ absolute), so nothing here needs the values it measures.
 from __future__ import annotations
 
 import contextlib
-import copy
 import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
-from furuta_rt import safestop
+from furuta_rt import config, safestop
+from furuta_rt.config.types import Calibrate, Config
 from furuta_rt.hw import backends, plant
-from furuta_rt.hw.calport import CalibrationError, Port, Rig
+from furuta_rt.hw.calport import HANGING_AT_REST, CalibrationError, Port, Rig
 from furuta_rt.hw.sim import SimBackend
-
-Config = Dict[str, Any]
 
 #: counts per revolution of common encoders after 1x, 2x or 4x decoding
 COMMON_COUNTS = (
@@ -129,8 +127,7 @@ def port_of(cfg: Config) -> Port:
     if port is None:
         with_cal = [k.name for k in backends.registry().values() if k.calibrate is not None]
         raise CalibrationError(
-            f"backend.kind {cfg['backend']['kind']} has no wiring to find "
-            f"(one of: {', '.join(with_cal)})"
+            f"backend.kind {cfg.backend.kind} has no wiring to find (one of: {', '.join(with_cal)})"
         )
     return port
 
@@ -162,8 +159,8 @@ def run(
 ) -> Result:
     """The whole procedure; always ends with zero torque."""
     port = port_of(cfg)
-    cc = cfg["calibrate"]
-    frac = cc["pulse_fraction"] if pulse_fraction is None else pulse_fraction
+    cc = cfg.calibrate
+    frac = cc.pulse_fraction if pulse_fraction is None else pulse_fraction
     pcfg = port.provisional(cfg)
     # every terminating signal: zero torque at once, then StopSignal (docs/safety.md)
     stack = contextlib.ExitStack()
@@ -183,25 +180,24 @@ def run(
         prompt(f"furuta-rt hw calibrate: {rig.zero_message}.")
         res = _measure(rig, prompt, wait)
         res.section = port.section
-        if cfg["backend"][port.section].get("counts_per_rev") not in (None, res.counts_per_rev):
-            res.notes.append(
-                f"the config said counts_per_rev "
-                f"{cfg['backend'][port.section]['counts_per_rev']}: replace it"
-            )
-        problem = rig.pulse_problem(cc["max_travel_rad"])
+        sec = config.backend_section(cfg, port.section)
+        said = sec.counts_per_rev if sec is not None else None
+        if isinstance(said, tuple) and list(said) != list(res.counts_per_rev):
+            res.notes.append(f"the config said counts_per_rev {list(said)}: replace it")
+        problem = rig.pulse_problem(cc.max_travel_rad)
         if problem is not None:
             wait("arm_back", f"{problem}, then press Enter")
-            problem = rig.pulse_problem(cc["max_travel_rad"])
+            problem = rig.pulse_problem(cc.max_travel_rad)
             if problem is not None:
                 raise CalibrationError(problem)
         tau = frac * rig.tau_max_nm
         wait(
             "pulse",
             f"The arm must be free to turn. Press Enter to apply {tau:.3g} N·m "
-            f"for {cc['pulse_s']:g} s",
+            f"for {cc.pulse_s:g} s",
         )
         res.torque_sign, res.arm_response_rad, cut = _pulse(
-            rig, pcfg["loop"]["period_s"], tau, cc, res.encoder_signs, res.counts_per_rev, sleep
+            rig, pcfg.loop.period_s, tau, cc, res.encoder_signs, res.counts_per_rev, sleep
         )
         prompt(
             f"  the arm moved {math.degrees(res.arm_response_rad):+.2f} deg for a pulse of "
@@ -277,7 +273,7 @@ def _pulse(
     rig: Rig,
     T: float,
     tau: float,
-    cc: Dict[str, Any],
+    cc: Calibrate,
     signs: List[int],
     cpr: List[float],
     sleep: Callable[[float], None],
@@ -286,16 +282,16 @@ def _pulse(
     arm's move and its sign.  Cut to zero as soon as the arm moved
     max_travel_rad."""
     c0 = rig.counts()
-    limit = cc["max_travel_rad"]
+    limit = cc.max_travel_rad
     moved = 0.0
     cut = False
     try:
         t0 = rig.clock()
         while True:
             el = rig.clock() - t0
-            if el >= cc["pulse_s"] + cc["observe_s"]:
+            if el >= cc.pulse_s + cc.observe_s:
                 break
-            c = rig.drive(tau if el < cc["pulse_s"] else 0.0)
+            c = rig.drive(tau if el < cc.pulse_s else 0.0)
             moved = signs[0] * 2 * math.pi * (c[0] - c0[0]) / cpr[0]
             if abs(moved) > limit:
                 cut = True
@@ -313,30 +309,30 @@ def _pulse(
     return (1 if moved > 0 else -1), moved, cut
 
 
-def predicted_response(cfg: Config, tau: float, cc: Dict[str, Any]) -> float:
+def predicted_response(cfg: Config, tau: float, cc: Calibrate) -> float:
     """How far the config's model says the arm moves for the pulse (the sim
     backend, hanging pendulum, zero torque after pulse_s, observe_s more)."""
     import numpy as np
 
-    p = copy.deepcopy(cfg)
-    p["plant"]["model"] = {k: None for k in p["plant"]["model"]}
-    p["plant"]["counts_per_rev"] = 0
-    p["plant"]["initial_state"].update(q1_rad=0.0, q2_rad=math.pi, dq1_rad_s=0.0, dq2_rad_s=0.0)
-    T = p["loop"]["period_s"]
+    changes: Dict[str, Any] = {f"plant.model.{k}": None for k in cfg.plant.model.to_dict()}
+    changes["plant.counts_per_rev"] = 0
+    changes.update(HANGING_AT_REST)
+    p = config.replace(cfg, changes, "hw calibrate's prediction")
+    T = p.loop.period_s
     be = SimBackend(plant.plant_params(p), T)
-    n_on = max(1, int(math.ceil(cc["pulse_s"] / T - 1e-9)))
-    n_all = n_on + int(round(cc["observe_s"] / T))
+    n_on = max(1, int(math.ceil(cc.pulse_s / T - 1e-9)))
+    n_all = n_on + int(round(cc.observe_s / T))
     q = []
     for k in range(n_all):
         be.write(tau if k < n_on else 0.0)
         q.append(be.read()[0][0])
     qa = np.asarray(q)
-    limit = cc["max_travel_rad"]
+    limit = cc.max_travel_rad
     over = np.nonzero(np.abs(qa) > limit)[0]
     return float(abs(qa[over[0]] if len(over) else qa[-1]))
 
 
-def snippet_of(res: Result, cfg: Dict[str, Any]) -> str:
+def snippet_of(res: Result, cfg: Config) -> str:
     """:func:`snippet` with what the backend unit of ``cfg`` adds to it
     (calport.Port.snippet_extra: the simulated board's start)."""
     port = backends.of(cfg).calibrate

@@ -6,10 +6,19 @@ the procedure."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, List, Optional, Protocol
+from typing import Callable, List, Optional, Protocol
 
-Config = Dict[str, Any]
+from furuta_rt.config.types import Config
+
+#: the simulated plant hanging at rest (a calibration's provisional start)
+HANGING_AT_REST = {
+    "plant.initial_state.q1_rad": 0.0,
+    "plant.initial_state.q2_rad": math.pi,
+    "plant.initial_state.dq1_rad_s": 0.0,
+    "plant.initial_state.dq2_rad_s": 0.0,
+}
 
 
 class CalibrationError(Exception):

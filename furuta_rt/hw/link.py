@@ -22,10 +22,9 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from furuta_rt import controllers
+from furuta_rt.config.types import Config
 from furuta_rt.core import Backend, CoreError, ffi, lib
 from furuta_rt.hw import plant
-
-Config = Dict[str, Any]
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 FIRMWARE = ROOT / "firmware"
@@ -66,35 +65,35 @@ def device_binary() -> Path:
 
 def device_args(cfg: Config) -> List[str]:
     """furuta-dev's options for the configured plant and emulated board."""
-    em = cfg["backend"]["link"]["emulated"]
+    em = cfg.backend.link.emulated
     pp = plant.plant_params(cfg)
     theta, beta = plant.plant_theta(cfg)  # the rig's own model (plant.model)
     args = [
-        "--period", repr(cfg["loop"]["period_s"]),
-        "--time-base", em["time_base"],
+        "--period", repr(cfg.loop.period_s),
+        "--time-base", em.time_base,
         "--theta", ",".join(repr(float(t)) for t in theta),
         "--beta", repr(float(beta)),
-        "--substeps", str(cfg["plant"]["substeps"]),
-        "--plant-tau-max", repr(float(cfg["plant"]["tau_max_nm"])),
+        "--substeps", str(cfg.plant.substeps),
+        "--plant-tau-max", repr(float(cfg.plant.tau_max_nm)),
         "--x0", ",".join(repr(float(x)) for x in pp.x0),
-        "--counts-per-rev", str(em["counts_per_rev"]),
+        "--counts-per-rev", str(em.counts_per_rev),
         "--zero", ",".join(repr(z) for z in link_params(cfg).zero_rad),
-        "--output-max", repr(float(em["output_max_nm"])),
-        "--arm-limit", repr(float(em["arm_limit_rad"])),
-        "--gain-factor", repr(float(em["amp_gain_factor"])),
+        "--output-max", repr(float(em.output_max_nm)),
+        "--arm-limit", repr(float(em.arm_limit_rad)),
+        "--gain-factor", repr(float(em.amp_gain_factor)),
     ]  # fmt: skip
-    if em["encoder_counts_per_rev"] is not None:
-        args += ["--encoder-counts", str(em["encoder_counts_per_rev"])]
-    for key, flag in (
-        ("motor_reversed", "--motor-reversed"),
-        ("arm_encoder_reversed", "--arm-encoder-reversed"),
-        ("pendulum_encoder_reversed", "--pendulum-encoder-reversed"),
+    if em.encoder_counts_per_rev is not None:
+        args += ["--encoder-counts", str(em.encoder_counts_per_rev)]
+    for on, flag in (
+        (em.motor_reversed, "--motor-reversed"),
+        (em.arm_encoder_reversed, "--arm-encoder-reversed"),
+        (em.pendulum_encoder_reversed, "--pendulum-encoder-reversed"),
     ):
-        if em[key]:
+        if on:
             args.append(flag)
-    if em["rt_priority"]:
-        args += ["--rt-priority", str(em["rt_priority"])]
-    for spec in em["inject"]:
+    if em.rt_priority:
+        args += ["--rt-priority", str(em.rt_priority)]
+    for spec in em.inject:
         args += ["--inject", str(spec)]
     return args
 
@@ -190,39 +189,39 @@ class EmulatedDevice:
 
 
 def link_params(cfg: Config, device: Optional[str] = None, lockstep: bool = False) -> Any:
-    lk = cfg["backend"]["link"]
+    lk = cfg.backend.link
     p = ffi.new("fr_link_params *")
-    p.device = (device or lk["device"]).encode()
-    p.baud = lk["baud"]
-    p.period_s = cfg["loop"]["period_s"]
-    p.watchdog_us = int(round(lk["watchdog_s"] * 1e6))
+    p.device = (device or lk.device).encode()
+    p.baud = lk.baud
+    p.period_s = cfg.loop.period_s
+    p.watchdog_us = int(round(lk.watchdog_s * 1e6))
     if lockstep:  # free-run is not paced by a clock: a stall of the host is no fault there
         p.watchdog_us = max(p.watchdog_us, LOCKSTEP_WATCHDOG_US)
-    p.handshake_timeout_s = lk["handshake_timeout_s"]
-    p.enc_sign = lk["encoder_signs"]
-    p.zero_rad = [0.0, math.pi if lk["pendulum_at_start"] == "hanging" else 0.0]
-    p.wrap_q2 = 0 if controllers.get(cfg["controller"]["kind"]).hanging else 1
-    p.torque_sign = -1 if lk["torque_sign"] == -1 else 1
-    p.max_missed = lk["max_missed"]
-    p.max_crc_errors = lk["max_crc_errors"]
-    p.max_seq_gaps = lk["max_seq_gaps"]
-    p.max_stale = lk["max_stale"]
+    p.handshake_timeout_s = lk.handshake_timeout_s
+    p.enc_sign = lk.encoder_signs
+    p.zero_rad = [0.0, math.pi if lk.pendulum_at_start == "hanging" else 0.0]
+    p.wrap_q2 = 0 if controllers.get(cfg.controller.kind).hanging else 1
+    p.torque_sign = -1 if lk.torque_sign == -1 else 1
+    p.max_missed = lk.max_missed
+    p.max_crc_errors = lk.max_crc_errors
+    p.max_seq_gaps = lk.max_seq_gaps
+    p.max_stale = lk.max_stale
     p.lockstep = int(lockstep)
     # an answer lost in free-run is missed after this, well inside the
     # device's watchdog there (LOCKSTEP_WATCHDOG_US)
     p.lockstep_timeout_s = 0.2
-    p.rx_priority = lk["rx_priority"]
+    p.rx_priority = lk.rx_priority
     p.expect_counts_per_rev = counts_per_rev(cfg) or [0, 0]
     return p
 
 
 def counts_per_rev(cfg: Config) -> Optional[List[int]]:
     """The counts per revolution the config expects of the board (None: any)."""
-    lk = cfg["backend"]["link"]
-    if lk["counts_per_rev"] is not None:
-        return [int(c) for c in lk["counts_per_rev"]]
-    if lk["emulated"]["enabled"]:
-        return [int(lk["emulated"]["counts_per_rev"])] * 2
+    lk = cfg.backend.link
+    if lk.counts_per_rev is not None:
+        return [int(c) for c in lk.counts_per_rev]
+    if lk.emulated.enabled:
+        return [int(lk.emulated.counts_per_rev)] * 2
     return None
 
 
@@ -338,15 +337,13 @@ class LinkBackend(Backend):
 def open_backend(cfg: Config) -> LinkBackend:
     """The configured link; with backend.link.emulated.enabled, the emulated
     device is started first (and stopped when the backend closes)."""
-    lk = cfg["backend"]["link"]
-    em = lk["emulated"]
-    if not em["enabled"]:
+    lk = cfg.backend.link
+    em = lk.emulated
+    if not em.enabled:
         return LinkBackend(link_params(cfg))
     dev = EmulatedDevice(device_args(cfg))
     try:
-        return LinkBackend(
-            link_params(cfg, device=dev.link, lockstep=em["time_base"] == "ticks"), dev
-        )
+        return LinkBackend(link_params(cfg, device=dev.link, lockstep=em.time_base == "ticks"), dev)
     except Exception:
         dev.stop()
         raise

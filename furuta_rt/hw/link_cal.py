@@ -16,16 +16,15 @@ needs of this backend.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from typing import Any, Callable, Dict, List, Optional
 
+from furuta_rt import config
+from furuta_rt.config.types import Config
 from furuta_rt.core import CoreError
 from furuta_rt.hw import link
-from furuta_rt.hw.calport import CalibrationError, Port
-
-Config = Dict[str, Any]
+from furuta_rt.hw.calport import HANGING_AT_REST, CalibrationError, Port
 
 #: how long an answer to a command outside the loop may take on the wall clock, s
 ANSWER_S = 0.02
@@ -33,17 +32,15 @@ ANSWER_S = 0.02
 
 def provisional(cfg: Config) -> Config:
     """cfg with signs +1, the board's own counts taken, the pendulum hanging."""
-    out = copy.deepcopy(cfg)
-    lk = out["backend"]["link"]
-    lk["encoder_signs"] = [1, 1]
-    lk["torque_sign"] = 1
-    lk["counts_per_rev"] = None  # what the board reports; the turns check it
-    lk["pendulum_at_start"] = "hanging"
-    if lk["emulated"]["enabled"]:  # its plant starts hanging at rest
-        out["plant"]["initial_state"].update(
-            q1_rad=0.0, q2_rad=math.pi, dq1_rad_s=0.0, dq2_rad_s=0.0
-        )
-    return out
+    changes: Dict[str, Any] = {
+        "backend.link.encoder_signs": [1, 1],
+        "backend.link.torque_sign": 1,
+        "backend.link.counts_per_rev": None,  # what the board reports; the turns check it
+        "backend.link.pendulum_at_start": "hanging",
+    }
+    if cfg.backend.link.emulated.enabled:  # its plant starts hanging at rest
+        changes.update(HANGING_AT_REST)
+    return config.replace(cfg, changes, "hw calibrate's provisional values")
 
 
 class LinkRig:
@@ -60,7 +57,7 @@ class LinkRig:
         self.tau_max_name = f"the board's output clamp ({i['output_max_nm']:g} N·m)"
         self.reported_counts: Optional[List[int]] = list(i["counts_per_rev"])
         self.virtual = self.be.virtual
-        self.period_s = float(pcfg["loop"]["period_s"])
+        self.period_s = float(pcfg.loop.period_s)
         self._ticks = 0
         self._sleep = sleep
         self._off = False  # safe-off sent: no enable again, no more commands

@@ -10,19 +10,18 @@ import os
 from typing import Any, Dict, List, Optional
 
 from furuta_rt.config.findings import Finding
+from furuta_rt.config.types import Config
 from furuta_rt.hw import link, link_cal
 from furuta_rt.hw.backends import BackendKind
 
-Config = Dict[str, Any]
-
 
 def _emulated(cfg: Config) -> bool:
-    return bool(cfg["backend"]["link"]["emulated"]["enabled"])
+    return bool(cfg.backend.link.emulated.enabled)
 
 
 def _lockstep(cfg: Config) -> bool:
     """The emulated device on its "ticks" time base: one period per command."""
-    return _emulated(cfg) and cfg["backend"]["link"]["emulated"]["time_base"] == "ticks"
+    return _emulated(cfg) and cfg.backend.link.emulated.time_base == "ticks"
 
 
 def _open(cfg: Config, starting: bool, calibrated: bool) -> link.LinkBackend:
@@ -42,41 +41,41 @@ def _resolution(cfg: Config) -> List[float]:
 
 
 def _findings(cfg: Config, purpose: str) -> List[Finding]:
-    lk = cfg["backend"]["link"]
+    lk = cfg.backend.link
     out: List[Finding] = []
-    if any(s not in (1, -1) for s in lk["encoder_signs"]):
+    if any(s not in (1, -1) for s in lk.encoder_signs):
         out.append(
             Finding(
                 "error",
                 "backend.link.encoder_signs",
-                lk["encoder_signs"],
+                lk.encoder_signs,
                 "+1 or -1 for each joint",
             )
         )
-    if lk["torque_sign"] not in (1, -1):
-        out.append(Finding("error", "backend.link.torque_sign", lk["torque_sign"], "+1 or -1"))
-    period = cfg["loop"]["period_s"]
-    if lk["watchdog_s"] < 2 * period:
+    if lk.torque_sign not in (1, -1):
+        out.append(Finding("error", "backend.link.torque_sign", lk.torque_sign, "+1 or -1"))
+    period = cfg.loop.period_s
+    if lk.watchdog_s < 2 * period:
         out.append(
             Finding(
                 "error",
                 "backend.link.watchdog_s",
-                lk["watchdog_s"],
+                lk.watchdog_s,
                 f">= 2 periods ({2 * period:g} s): one late command must not trip the device",
             )
         )
-    em = lk["emulated"]
-    if em["enabled"] and cfg["safety"]["tau_max_nm"] > em["output_max_nm"]:
+    em = lk.emulated
+    if em.enabled and cfg.safety.tau_max_nm > em.output_max_nm:
         out.append(
             Finding(
                 "warning",
                 "safety.tau_max_nm",
-                cfg["safety"]["tau_max_nm"],
-                f"<= backend.link.emulated.output_max_nm = {em['output_max_nm']:g} (the "
+                cfg.safety.tau_max_nm,
+                f"<= backend.link.emulated.output_max_nm = {em.output_max_nm:g} (the "
                 "host's clamp should bind before the device's)",
             )
         )
-    if cfg["velocity"]["method"] == "kalman" and link.counts_per_rev(cfg) is None:
+    if cfg.velocity.method == "kalman" and link.counts_per_rev(cfg) is None:
         out.append(
             Finding(
                 "error",
@@ -87,12 +86,12 @@ def _findings(cfg: Config, purpose: str) -> List[Finding]:
                 "the board's)",
             )
         )
-    if purpose == "check" and not em["enabled"] and not os.path.exists(lk["device"]):
+    if purpose == "check" and not em.enabled and not os.path.exists(lk.device):
         out.append(
             Finding(
                 "warning",
                 "backend.link.device",
-                lk["device"],
+                lk.device,
                 "a serial device of this machine: it does not exist here, so `run` and "
                 "`daemon` would not open the link (is the board plugged in? is this the rig?)",
             )
@@ -107,7 +106,7 @@ def _hanging_start(cfg: Config) -> Dict[str, Any]:
 
 
 def _hanging_start_problem(cfg: Config) -> Optional[str]:
-    if _emulated(cfg) or cfg["backend"]["link"]["pendulum_at_start"] == "hanging":
+    if _emulated(cfg) or cfg.backend.link.pendulum_at_start == "hanging":
         return None
     return (
         "backend.link.pendulum_at_start: identification needs 'hanging' (the "

@@ -11,10 +11,9 @@ from typing import Any, Dict, List, Optional, Tuple
 from furuta_rt import controllers
 from furuta_rt.config import replace
 from furuta_rt.config.findings import Finding
+from furuta_rt.config.types import Config
 from furuta_rt.core import Backend, CoreError, ffi, lib
 from furuta_rt.hw import plant, simboard
-
-Config = Dict[str, Any]
 
 #: rig values with no default: each could move a real motor if guessed
 REQUIRED = {
@@ -43,7 +42,7 @@ STAND_INS: Dict[str, Any] = {
 
 def missing_rig_values(cfg: Config) -> List[str]:
     """The REQUIRED rig values the config does not set yet."""
-    s = cfg["backend"]["s626"]
+    s = cfg.backend.s626.to_dict()  # the keys by name
     return [k for k in REQUIRED if s[k] is None]
 
 
@@ -60,10 +59,11 @@ def with_stand_ins(cfg: Config) -> Tuple[Config, List[str]]:
 
 def findings(cfg: Config) -> List[Any]:
 
-    s = cfg["backend"]["s626"]
+    s = cfg.backend.s626
     out: List[Finding] = []
+    named = s.to_dict()  # the required keys by name
     for key, how in REQUIRED.items():
-        if s[key] is None:
+        if named[key] is None:
             out.append(
                 Finding(
                     "error",
@@ -72,18 +72,18 @@ def findings(cfg: Config) -> List[Any]:
                     f"a value measured on the rig (required by backend.kind: s626): {how}",
                 )
             )
-    for sign in s["encoder_signs"] or []:
+    for sign in s.encoder_signs or []:
         if sign not in (1, -1):
             out.append(
                 Finding(
                     "error",
                     "backend.s626.encoder_signs",
-                    s["encoder_signs"],
+                    s.encoder_signs,
                     "+1 or -1 for each joint",
                 )
             )
             break
-    if s.get("torque_sign", 1) is None:
+    if s.torque_sign is None:
         out.append(
             Finding(
                 "warning",
@@ -93,41 +93,41 @@ def findings(cfg: Config) -> List[Any]:
                 "motor wired backwards would drive the arm the wrong way)",
             )
         )
-    elif s.get("torque_sign", 1) not in (1, -1):
+    elif s.torque_sign not in (1, -1):
         out.append(
             Finding(
                 "error",
                 "backend.s626.torque_sign",
-                s["torque_sign"],
+                s.torque_sign,
                 "+1 or -1 (-1: the motor is wired backwards)",
             )
         )
-    if s["encoder_channels"][0] == s["encoder_channels"][1]:
+    if s.encoder_channels[0] == s.encoder_channels[1]:
         out.append(
             Finding(
                 "error",
                 "backend.s626.encoder_channels",
-                s["encoder_channels"],
+                s.encoder_channels,
                 "two different counter channels",
             )
         )
-    start = cfg["backend"]["simulated"]["start"]
-    if s["library"] == "simulated" and s["pendulum_at_start"] not in (None, start):
+    start = cfg.backend.simulated.start
+    if s.library == "simulated" and s.pendulum_at_start not in (None, start):
         # the backend's zero (q2 = pi where it hangs) must be where the simulated
         # pendulum is: else it reads q2 = pi upright and trips q2_limit far out
         out.append(
             Finding(
                 "error",
                 "backend.s626.pendulum_at_start",
-                s["pendulum_at_start"],
+                s.pendulum_at_start,
                 f"backend.simulated.start ({start}) on the simulated board: the "
                 "simulated pendulum starts there, so the encoder's zero must "
-                f"assume it; set backend.simulated.start: {s['pendulum_at_start']} "
+                f"assume it; set backend.simulated.start: {s.pendulum_at_start} "
                 "(what `hw calibrate` writes in its snippet) or pendulum_at_start: "
                 f"{start}",
             )
         )
-    if s["library"] != "simulated" and not s["charge_pump"]["enabled"]:
+    if s.library != "simulated" and not s.charge_pump.enabled:
         out.append(
             Finding(
                 "warning",
@@ -138,7 +138,7 @@ def findings(cfg: Config) -> List[Any]:
                 "when the process stalls or dies (docs/safety.md)",
             )
         )
-    if s["library"] != "simulated" and not cfg["loop"]["require_realtime"]:
+    if s.library != "simulated" and not cfg.loop.require_realtime:
         out.append(
             Finding(
                 "warning",
@@ -147,13 +147,13 @@ def findings(cfg: Config) -> List[Any]:
                 "true on real hardware: a loop without SCHED_FIFO can miss periods",
             )
         )
-    if s["tau_max_nm"] is not None and cfg["safety"]["tau_max_nm"] > s["tau_max_nm"]:
+    if s.tau_max_nm is not None and cfg.safety.tau_max_nm > s.tau_max_nm:
         out.append(
             Finding(
                 "warning",
                 "safety.tau_max_nm",
-                cfg["safety"]["tau_max_nm"],
-                f"<= backend.s626.tau_max_nm = {s['tau_max_nm']:g} (the clamp should "
+                cfg.safety.tau_max_nm,
+                f"<= backend.s626.tau_max_nm = {s.tau_max_nm:g} (the clamp should "
                 "bind before the amplifier saturates)",
             )
         )
@@ -161,14 +161,14 @@ def findings(cfg: Config) -> List[Any]:
 
 
 def library_path(cfg: Config) -> str:
-    lib_name = cfg["backend"]["s626"]["library"]
+    lib_name = cfg.backend.s626.library
     if lib_name == "simulated":
         return str(simboard.library_path())
     return lib_name
 
 
 def s626_params(cfg: Config) -> Any:
-    s = cfg["backend"]["s626"]
+    s = cfg.backend.s626
     missing = missing_rig_values(cfg)
     if missing:
         raise ValueError(
@@ -177,28 +177,26 @@ def s626_params(cfg: Config) -> Any:
             + "; run `furuta-rt check --config FILE`"
         )
     p = ffi.new("fr_s626_params *")
-    p.device = s["device"].encode()
+    p.device = s.device.encode()
     p.library = library_path(cfg).encode()
-    p.ao_subdev, p.ao_channel = s["ao_subdevice"], s["ao_channel"]
-    p.counter_subdev = s["counter_subdevice"]
-    p.enc_channel = s["encoder_channels"]
-    p.enc_sign = s["encoder_signs"]
-    p.counts_per_rev = s["counts_per_rev"]
-    p.zero_rad = [0.0, math.pi if s["pendulum_at_start"] == "hanging" else 0.0]
+    p.ao_subdev, p.ao_channel = s.ao_subdevice, s.ao_channel
+    p.counter_subdev = s.counter_subdevice
+    p.enc_channel = s.encoder_channels
+    p.enc_sign = s.encoder_signs
+    p.counts_per_rev = s.counts_per_rev
+    p.zero_rad = [0.0, math.pi if s.pendulum_at_start == "hanging" else 0.0]
     # a hanging experiment (identification) would cross the wrap at +-pi
-    p.wrap_q2 = 0 if controllers.get(cfg["controller"]["kind"]).hanging else 1
-    p.torque_sign = -1 if s.get("torque_sign") == -1 else 1
-    p.amp_gain_a_per_v = s["amp_gain_a_per_v"]
-    p.kt_nm_per_a = s["motor_kt_nm_per_a"]
-    p.tau_max_nm = s["tau_max_nm"]
-    p.preload = s["preload"]
-    p.combined_io = int(s["io"] == "combined")
-    p.virtual_time = int(
-        s["library"] == "simulated" and cfg["backend"]["simulated"]["time_base"] == "ticks"
-    )
-    cp = s["charge_pump"]
-    p.charge_pump = int(cp["enabled"])
-    p.cp_subdev, p.cp_channel = cp["subdevice"], cp["channel"]
+    p.wrap_q2 = 0 if controllers.get(cfg.controller.kind).hanging else 1
+    p.torque_sign = -1 if s.torque_sign == -1 else 1
+    p.amp_gain_a_per_v = s.amp_gain_a_per_v
+    p.kt_nm_per_a = s.motor_kt_nm_per_a
+    p.tau_max_nm = s.tau_max_nm
+    p.preload = s.preload
+    p.combined_io = int(s.io == "combined")
+    p.virtual_time = int(s.library == "simulated" and cfg.backend.simulated.time_base == "ticks")
+    cp = s.charge_pump
+    p.charge_pump = int(cp.enabled)
+    p.cp_subdev, p.cp_channel = cp.subdevice, cp.channel
     return p
 
 
@@ -239,15 +237,15 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None, stand_ins: bool
     rig values (``stand_ins``: safe-off or the probe before calibration) is
     marked so, and re-created by the next calibrated open."""
 
-    s = cfg["backend"]["s626"]
-    sim = cfg["backend"]["simulated"]
-    path = simboard.state_path_for(s["device"])
+    s = cfg.backend.s626
+    sim = cfg.backend.simulated
+    path = simboard.state_path_for(s.device)
     import os
 
     marker = path + ".stand-ins"
     if os.path.lexists(marker) and not stand_ins:
         reset = True  # never drive a board whose gains were stand-ins
-    if not (reset if reset is not None else sim["reset"]) and os.path.exists(path):
+    if not (reset if reset is not None else sim.reset) and os.path.exists(path):
         return
     if os.path.lexists(marker):
         os.unlink(marker)  # never written through: it may be a planted symlink
@@ -263,35 +261,32 @@ def prepare_simulated(cfg: Config, reset: Optional[bool] = None, stand_ins: bool
     # its encoders count with q (Fig. 1) unless reversed, a reversed motor or an
     # amplifier gain off by a factor scale the DAC's torque
     flip = {True: -1, False: 1}
-    gain = (
-        s["amp_gain_a_per_v"]
-        * sim.get("amp_gain_factor", 1.0)
-        * flip[bool(sim.get("motor_reversed", False))]
-    )
-    cpr = sim.get("counts_per_rev") or int(round(s["counts_per_rev"][1]))
+    # set, or stand-ins (with_stand_ins)
+    assert s.amp_gain_a_per_v is not None and s.motor_kt_nm_per_a is not None
+    assert s.counts_per_rev is not None
+    gain = s.amp_gain_a_per_v * sim.amp_gain_factor * flip[sim.motor_reversed]
+    cpr = sim.counts_per_rev or int(round(s.counts_per_rev[1]))
     simboard.SimBoard.create(
         path,
         amp_gain_a_per_v=gain,
-        kt_nm_per_a=s["motor_kt_nm_per_a"],
+        kt_nm_per_a=s.motor_kt_nm_per_a,
         theta=theta,
         beta=beta,
-        substeps=cfg["plant"]["substeps"],
+        substeps=cfg.plant.substeps,
         counts_per_rev=cpr,
-        tau_max_nm=cfg["plant"]["tau_max_nm"],
+        tau_max_nm=cfg.plant.tau_max_nm,
         x0=list(pp.x0),
-        start=sim["start"],
-        ao_channel=s["ao_channel"],
-        arm_counter=s["encoder_channels"][0],
-        pend_counter=s["encoder_channels"][1],
-        arm_sign=flip[bool(sim.get("arm_encoder_reversed", False))],
-        pend_sign=flip[bool(sim.get("pendulum_encoder_reversed", False))],
-        tick_s=cfg["loop"]["period_s"] if sim["time_base"] == "ticks" else None,
+        start=sim.start,
+        ao_channel=s.ao_channel,
+        arm_counter=s.encoder_channels[0],
+        pend_counter=s.encoder_channels[1],
+        arm_sign=flip[sim.arm_encoder_reversed],
+        pend_sign=flip[sim.pendulum_encoder_reversed],
+        tick_s=cfg.loop.period_s if sim.time_base == "ticks" else None,
         enable=(
-            (s["charge_pump"]["subdevice"], s["charge_pump"]["channel"])
-            if s["charge_pump"]["enabled"]
-            else None
+            (s.charge_pump.subdevice, s.charge_pump.channel) if s.charge_pump.enabled else None
         ),
-        enable_drop_s=sim["amp_enable_drop_s"],
+        enable_drop_s=sim.amp_enable_drop_s,
     )
 
 
@@ -304,7 +299,7 @@ def open_backend(
     missing: List[str] = []
     if not calibrated:
         cfg, missing = with_stand_ins(cfg)
-    if cfg["backend"]["s626"]["library"] == "simulated":
+    if cfg.backend.s626.library == "simulated":
         prepare_simulated(cfg, reset=True if reset_simulated else False, stand_ins=bool(missing))
     return S626Backend(s626_params(cfg))
 

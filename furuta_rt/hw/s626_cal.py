@@ -5,34 +5,34 @@ is a fraction of backend.s626.tau_max_nm; zero torque is the DAC's zero code
 
 from __future__ import annotations
 
-import copy
 import time
 from typing import Any, Callable, Dict, List, Optional
 
+from furuta_rt import config
+from furuta_rt.config.types import Config
 from furuta_rt.hw import backends, s626, simboard
 from furuta_rt.hw.calport import CalibrationError, Port
-
-Config = Dict[str, Any]
 
 
 def provisional(cfg: Config) -> Config:
     """cfg with signs +1 and placeholders for what calibration measures."""
-    s = cfg["backend"]["s626"]
+    s = cfg.backend.s626
+    named = s.to_dict()  # the keys by name
     for key in ("amp_gain_a_per_v", "motor_kt_nm_per_a", "tau_max_nm"):
-        if s[key] is None:
+        if named[key] is None:
             raise CalibrationError(
                 f"backend.s626.{key} is not set: take it from the data sheet "
                 f"({s626.REQUIRED[key]}); the torque pulse needs it"
             )
-    out = copy.deepcopy(cfg)
-    s = out["backend"]["s626"]
-    s["encoder_signs"] = [1, 1]
-    s["torque_sign"] = 1
-    if s["counts_per_rev"] is None:
-        s["counts_per_rev"] = [1000.0, 1000.0]
-    s["pendulum_at_start"] = "hanging"
-    out["backend"]["simulated"]["start"] = "hanging"
-    return out
+    changes: Dict[str, Any] = {
+        "backend.s626.encoder_signs": [1, 1],
+        "backend.s626.torque_sign": 1,
+        "backend.s626.pendulum_at_start": "hanging",
+        "backend.simulated.start": "hanging",
+    }
+    if s.counts_per_rev is None:
+        changes["backend.s626.counts_per_rev"] = [1000.0, 1000.0]
+    return config.replace(cfg, changes, "hw calibrate's provisional values")
 
 
 class S626Rig:
@@ -44,13 +44,14 @@ class S626Rig:
     reported_counts: Optional[List[int]] = None
 
     def __init__(self, pcfg: Config) -> None:
-        s = pcfg["backend"]["s626"]
-        self.be = s626.open_backend(pcfg, reset_simulated=pcfg["backend"]["simulated"]["reset"])
-        self.tau_max_nm = float(s["tau_max_nm"])
+        s = pcfg.backend.s626
+        self.be = s626.open_backend(pcfg, reset_simulated=pcfg.backend.simulated.reset)
+        assert s.tau_max_nm is not None  # provisional() refuses a config without it
+        self.tau_max_nm = float(s.tau_max_nm)
         self.virtual = backends.virtual_time_ok(pcfg)
         self.clock: Callable[[], float] = time.monotonic
-        if s["library"] == "simulated":  # its own clock (it may run on the reads)
-            board = simboard.SimBoard(simboard.state_path_for(s["device"]))
+        if s.library == "simulated":  # its own clock (it may run on the reads)
+            board = simboard.SimBoard(simboard.state_path_for(s.device))
             self.clock = lambda: board.state().sim_time_s
 
     def counts(self) -> List[int]:
@@ -78,10 +79,10 @@ class S626Rig:
         pass  # the board is closed with its wrapper
 
 
-def _snippet_extra(cfg: Dict[str, Any], pendulum_at_start: str) -> List[str]:
+def _snippet_extra(cfg: Config, pendulum_at_start: str) -> List[str]:
     """The simulated board starts its pendulum where pendulum_at_start says
     (hw/s626.py refuses the two apart)."""
-    if cfg["backend"]["s626"]["library"] != "simulated":
+    if cfg.backend.s626.library != "simulated":
         return []
     return ["  simulated:", f"    start: {pendulum_at_start}"]
 

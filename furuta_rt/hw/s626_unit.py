@@ -10,23 +10,22 @@ import os
 from typing import Any, Dict, List, Optional
 
 from furuta_rt.config.findings import Finding
+from furuta_rt.config.types import Config
 from furuta_rt.hw import s626, s626_cal
 from furuta_rt.hw.backends import BackendKind
 
-Config = Dict[str, Any]
-
 
 def _simulated(cfg: Config) -> bool:
-    return cfg["backend"]["s626"]["library"] == "simulated"
+    return cfg.backend.s626.library == "simulated"
 
 
 def _open(cfg: Config, starting: bool, calibrated: bool) -> s626.S626Backend:
-    reset = starting and cfg["backend"]["simulated"]["reset"]
+    reset = starting and cfg.backend.simulated.reset
     return s626.open_backend(cfg, reset_simulated=reset, calibrated=calibrated)
 
 
 def _resolution(cfg: Config) -> List[float]:
-    cpr = cfg["backend"]["s626"]["counts_per_rev"]
+    cpr = cfg.backend.s626.counts_per_rev
     if cpr is None:  # not calibrated yet: the checks refuse to start then
         return [0.0, 0.0]
     return [2.0 * math.pi / float(c) for c in cpr]
@@ -34,12 +33,12 @@ def _resolution(cfg: Config) -> List[float]:
 
 def _virtual_time(cfg: Config) -> bool:
     """The simulated board on its "ticks" clock."""
-    return _simulated(cfg) and cfg["backend"]["simulated"]["time_base"] == "ticks"
+    return _simulated(cfg) and cfg.backend.simulated.time_base == "ticks"
 
 
 def _findings(cfg: Config, purpose: str) -> List[Finding]:
     out: List[Finding] = []
-    dev = cfg["backend"]["s626"]["device"]
+    dev = cfg.backend.s626.device
     if purpose == "check" and not _simulated(cfg) and not os.path.exists(dev):
         out.append(
             Finding(
@@ -62,7 +61,7 @@ def _hanging_start(cfg: Config) -> Dict[str, Any]:
 
 
 def _hanging_start_problem(cfg: Config) -> Optional[str]:
-    if _simulated(cfg) or cfg["backend"]["s626"]["pendulum_at_start"] == "hanging":
+    if _simulated(cfg) or cfg.backend.s626.pendulum_at_start == "hanging":
         return None
     return (
         "backend.s626.pendulum_at_start: identification needs 'hanging' (the "
@@ -77,7 +76,7 @@ class _BoardRig:
     def __init__(self, cfg: Config) -> None:
         from furuta_rt.hw import simboard
 
-        self._board = simboard.SimBoard(simboard.state_path_for(cfg["backend"]["s626"]["device"]))
+        self._board = simboard.SimBoard(simboard.state_path_for(cfg.backend.s626.device))
 
     def place(self, x: List[float]) -> None:
         self._board.set_plant_state(x)
@@ -124,7 +123,7 @@ KIND = BackendKind(
     findings=_findings,
     hanging_start=_hanging_start,
     hanging_start_problem=_hanging_start_problem,
-    read_lag_ticks=lambda cfg: 1 if cfg["backend"]["s626"]["io"] == "combined" else 0,
+    read_lag_ticks=lambda cfg: 1 if cfg.backend.s626.io == "combined" else 0,
     probe=s626.probe,
     probe_errors=_probe_errors,
     calibrate=s626_cal.PORT,

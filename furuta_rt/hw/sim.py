@@ -4,16 +4,15 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, List, Optional, Sequence
 
 import numpy as np
 
 from furuta_rt.config.findings import Finding
+from furuta_rt.config.types import Config
 from furuta_rt.core import Backend, check, ffi, lib
 from furuta_rt.hw import plant
 from furuta_rt.hw.backends import BackendKind
-
-Config = Dict[str, Any]
 
 
 class SimBackend(Backend):
@@ -84,16 +83,16 @@ def _sim_rig(cfg: Config, be: Optional[Backend]) -> Optional[_Rig]:
 
 
 def _open(cfg: Config, starting: bool, calibrated: bool) -> SimBackend:
-    return SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
+    return SimBackend(plant.plant_params(cfg), cfg.loop.period_s)
 
 
 def _resolution(cfg: Config) -> List[float]:
-    c = int(cfg["plant"]["counts_per_rev"])
+    c = int(cfg.plant.counts_per_rev)
     return [2.0 * math.pi / c if c > 0 else 0.0] * 2
 
 
 def _findings(cfg: Config, purpose: str) -> List[Finding]:
-    tau, sat = cfg["safety"]["tau_max_nm"], cfg["plant"]["tau_max_nm"]
+    tau, sat = cfg.safety.tau_max_nm, cfg.plant.tau_max_nm
     if tau <= sat:
         return []
     return [

@@ -15,9 +15,7 @@ chooses"): an identified rig gets them from its own theta, no hand tuning.
 
 from __future__ import annotations
 
-from typing import Any, Dict
-
-Config = Dict[str, Any]
+from furuta_rt.config.types import Config
 
 K_ENERGY_SWING_FRACTION = 0.015
 CATCH_FRACTION = 0.6
@@ -27,20 +25,20 @@ CATCH_Q2_MAX_RAD = 0.35
 def bound_q2(cfg: Config) -> float:
     """The |q2| a caught pendulum must stay within: the fall-back bound
     (null: safety.q2_limit_rad)."""
-    fb = cfg["swing_up"]["fall_back_q2_rad"]
-    return float(cfg["safety"]["q2_limit_rad"] if fb is None else fb)
+    fb = cfg.swing_up.fall_back_q2_rad
+    return float(cfg.safety.q2_limit_rad if fb is None else fb)
 
 
 def k_energy(cfg: Config) -> float:
-    k = cfg["swing_up"]["k_energy"]
+    k = cfg.swing_up.k_energy
     if k is not None:
         return float(k)
-    theta5 = float(cfg["model"]["theta5"])
-    return float(cfg["swing_up"]["accel_max_rad_s2"]) / (K_ENERGY_SWING_FRACTION * 2.0 * theta5)
+    theta5 = float(cfg.model.theta5)
+    return float(cfg.swing_up.accel_max_rad_s2) / (K_ENERGY_SWING_FRACTION * 2.0 * theta5)
 
 
 def catch_q2(cfg: Config) -> float:
-    c = cfg["swing_up"]["catch_q2_rad"]
+    c = cfg.swing_up.catch_q2_rad
     if c is not None:
         return float(c)
     return min(CATCH_Q2_MAX_RAD, CATCH_FRACTION * bound_q2(cfg))

@@ -6,14 +6,12 @@ one tick boundary as one set.
 
 from __future__ import annotations
 
-import copy
 from typing import Any, Dict, Optional, Sequence, Tuple
 
 from furuta_rt import config, controllers
+from furuta_rt.config.types import Config
 from furuta_rt.engine import checks
 from furuta_rt.runtime.errors import SupervisorError
-
-Config = Dict[str, Any]
 
 #: keys that may change while the loop runs (gains, reference, limits)
 RUNTIME_PREFIXES = (*controllers.runtime_prefixes(), "reference.", "velocity.", "safety.")
@@ -26,11 +24,10 @@ def prepare(
 ) -> Tuple[Config, Dict[str, Any], Dict[str, Any]]:
     """(the new config, {key: new value}, {key: old value}); SupervisorError
     or ConfigError (naming the key) when the change is not allowed now."""
-    raw = copy.deepcopy(cfg)
+    values: Dict[str, Any] = {}  # each assignment's key and value (read as YAML)
     changed: Dict[str, Any] = {}
     for a in assignments:
-        config.apply_override(raw, a, source="set")  # ConfigError names the path
-        key = a.partition("=")[0].strip()
+        key = config.apply_override(values, a, source="set")  # ConfigError names the path
         if key.startswith(IDLE_PREFIXES):
             if engaged:
                 raise SupervisorError(
@@ -42,9 +39,9 @@ def prepare(
                 + ", ".join(p + "*" for p in RUNTIME_PREFIXES)
             )
         changed[key] = None
-    new = config.validate(raw)
+    new = config.replace(cfg, {k: config.get_path(values, k) for k in changed}, source="set")
     checks.require_valid(new, purpose="set")
-    if new["loop"]["period_s"] != cfg["loop"]["period_s"]:  # pragma: no cover
+    if new.loop.period_s != cfg.loop.period_s:  # pragma: no cover
         raise SupervisorError("loop.period_s cannot change")
     changed = {k: config.get_path(new, k) for k in changed}
     old = {k: config.get_path(cfg, k) for k in changed}

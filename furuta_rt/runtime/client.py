@@ -12,10 +12,9 @@ from pathlib import Path
 from typing import Any, Dict, Optional, Set, Tuple, Union
 
 from furuta_rt import config
+from furuta_rt.config.types import Config
 from furuta_rt.core import RECORD_DTYPE, Ring
 from furuta_rt.runtime import dirs
-
-Config = Dict[str, Any]
 
 
 class ClientError(RuntimeError):

@@ -24,15 +24,13 @@ import time
 from typing import Any, Callable, Dict, Optional
 
 from furuta_rt import config, safestop
+from furuta_rt.config.types import Config
 from furuta_rt.config.yamlio import brief
 from furuta_rt.runtime import dirs, simcmd
 from furuta_rt.runtime.notify import Notifier, WatchdogGate
 from furuta_rt.runtime.realtime import StatusLine
 from furuta_rt.runtime.server import Access, ControlServer, ServerError
 from furuta_rt.runtime.supervisor import State, Supervisor, SupervisorError
-
-Config = Dict[str, Any]
-
 
 #: the daemon cannot start (its control socket); the message says what to do
 DaemonError = ServerError
@@ -55,7 +53,7 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
 
     def answer(req: Dict[str, Any]) -> Dict[str, Any]:
         cmd = req["cmd"]
-        runs = {"controller": sup.cfg["controller"]["kind"]}  # what it runs, in every reply
+        runs = {"controller": sup.cfg.controller.kind}  # what it runs, in every reply
         if cmd == "status":
             return {"ok": True, "status": sup.status()}
         if cmd == "arm":
@@ -72,7 +70,7 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
         if cmd == "get":
             key = req.get("key")
             if key is None:
-                return {"ok": True, "value": sup.cfg, **runs}
+                return {"ok": True, "value": sup.cfg.to_dict(), **runs}
             if not isinstance(key, str):
                 return {"ok": False, "error": 'malformed request: "key" must be a string'}
             config.schema_node(key)  # a ConfigError naming the path if there is none
@@ -85,7 +83,7 @@ def handler(sup: Supervisor) -> Callable[[Dict[str, Any]], Dict[str, Any]]:
                     "error": 'malformed request: "set" must be a list of "KEY.PATH=VALUE" strings',
                 }
             changed = sup.set(items)
-            return {"ok": True, "changed": changed, "controller": sup.cfg["controller"]["kind"]}
+            return {"ok": True, "changed": changed, "controller": sup.cfg.controller.kind}
         if cmd == "sim":
             bad = simcmd.request_error(req)
             if bad:
@@ -156,8 +154,8 @@ def serve(
     sup = Supervisor(
         cfg,
         auto_arm=run,
-        stop_after_s=cfg["experiment"]["duration_s"] if run else None,
-        disarm_after_s=0.0 if run else cfg["daemon"]["disarm_after_s"],
+        stop_after_s=cfg.experiment.duration_s if run else None,
+        disarm_after_s=0.0 if run else cfg.daemon.disarm_after_s,
         warn=warn,
         status=status_line,
         keep_records=keep_records,
@@ -167,18 +165,18 @@ def serve(
     server = ControlServer(dirs.socket_path(cfg), Access(cfg), handler(sup))
     say("control socket %s", server.path)
     signals = Signals(sup)
-    period = cfg["daemon"]["supervise_period_s"]
+    period = cfg.daemon.supervise_period_s
     try:
         sup.start()
         say(
             "started: controller %s, backend %s, %s, run log %s",
-            cfg["controller"]["kind"],
-            cfg["backend"]["kind"],
+            cfg.controller.kind,
+            cfg.backend.kind,
             (sup.loop.rt_info or {}).get("policy", "?") if sup.loop else "?",
             sup.log_path,
         )
         say("state %s", sup.state.value)
-        notify.send(READY=1, STATUS=f"{sup.state.value}, {cfg['controller']['kind']}")
+        notify.send(READY=1, STATUS=f"{sup.state.value}, {cfg.controller.kind}")
         last_state: Any = (sup.state, False, False)
         watchdog = WatchdogGate(notify.watchdog_s / 4)
         stopping_sent = False

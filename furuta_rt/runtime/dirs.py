@@ -12,9 +12,10 @@ import pwd
 import stat
 import struct
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Optional, Set
+from typing import Iterable, List, Optional, Set
 
-Config = Dict[str, Any]
+from furuta_rt.config.types import Config
+
 SOCKET_NAME = "control.sock"
 
 
@@ -27,8 +28,8 @@ def runtime_dir(cfg: Config) -> Path:
     env = _env_dir("RUNTIME_DIRECTORY")
     if env:
         return Path(env)
-    if cfg["daemon"]["runtime_dir"]:
-        return Path(cfg["daemon"]["runtime_dir"]).expanduser()
+    if cfg.daemon.runtime_dir:
+        return Path(cfg.daemon.runtime_dir).expanduser()
     xdg = os.environ.get("XDG_RUNTIME_DIR")
     if xdg:
         return Path(xdg) / "furuta-rt"
@@ -39,8 +40,8 @@ def log_dir(cfg: Config) -> Path:
     env = _env_dir("LOGS_DIRECTORY")
     if env:
         return Path(env)
-    if cfg["log"]["dir"]:
-        return Path(cfg["log"]["dir"]).expanduser()
+    if cfg.log.dir:
+        return Path(cfg.log.dir).expanduser()
     state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
     return Path(state) / "furuta-rt" / "runs"
 
@@ -115,7 +116,7 @@ def socket_path(cfg: Config) -> Path:
 
 def daemon_uid(cfg: Config) -> Optional[int]:
     """The uid of ``daemon.user`` (a name or a uid), None if not set."""
-    user = cfg["daemon"].get("user")
+    user = cfg.daemon.user
     if not user:
         return None
     if str(user).isdigit():

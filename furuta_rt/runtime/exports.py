@@ -42,7 +42,9 @@ from typing import (
 
 import numpy as np
 
+from furuta_rt import config as cfgmod
 from furuta_rt import recschema
+from furuta_rt.config.types import Config
 from furuta_rt.core import STATE_NAMES, lib, trip_name
 from furuta_rt.engine import metrics
 from furuta_rt.engine.logs import json_default
@@ -70,9 +72,9 @@ UNITS: Dict[str, str] = {
 
 
 def period_of(meta: Meta, default: float = 1e-3) -> float:
-    cfg = (meta.get("header") or {}).get("config") or meta.get("config") or {}
+    saved = (meta.get("header") or {}).get("config") or meta.get("config") or {}
     try:
-        return float(cfg["loop"]["period_s"])
+        return float(cfgmod.validate(saved).loop.period_s)  # a ConfigError is a ValueError
     except (KeyError, TypeError, ValueError):
         return default
 
@@ -446,7 +448,7 @@ def write_mcap_chunks(
 
 
 def follow(
-    cfg: Mapping[str, Any],
+    cfg: Config,
     fmt: str,
     out: Any,
     poll_s: float = 0.02,
@@ -460,12 +462,13 @@ def follow(
     number of records lost to overwrite (the reader was too slow)."""
     import time
 
-    name = client.status(dict(cfg))["ring"]
-    ring = client.observe_ring(dict(cfg), name)  # the daemon's, as live_records checks
-    period = float(cfg["loop"]["period_s"])
-    meta = {"source": f"live ring {name}", "config": cfg}
+    name = client.status(cfg)["ring"]
+    ring = client.observe_ring(cfg, name)  # the daemon's, as live_records checks
+    period = float(cfg.loop.period_s)
+    meta = {"source": f"live ring {name}", "config": cfg.to_dict()}
     if fmt == "csv":
-        out.write(csv_header(export_names(ring._slots.dtype), {**meta, "header": {"config": cfg}}))
+        header = {**meta, "header": {"config": cfg.to_dict()}}
+        out.write(csv_header(export_names(ring._slots.dtype), header))
         out.flush()
     seen = max(0, ring.write_count - 1)
     lost_total = 0
@@ -485,7 +488,7 @@ def follow(
             out.flush()
         elif time.monotonic() - idle_since > 2.0:
             try:  # nothing for 2 s: is the daemon still there?
-                client.status(dict(cfg))
+                client.status(cfg)
                 idle_since = time.monotonic()
             except client.ClientError:
                 break

@@ -40,10 +40,9 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
+from furuta_rt.config.types import Config
 from furuta_rt.core import CoreError, Ring, lib, records, trip_name
 from furuta_rt.runtime import client, dirs, exports
-
-Config = Dict[str, Any]
 
 #: what a flag bit in a record says happened, for /events
 FLAG_EVENTS = (
@@ -109,7 +108,7 @@ class LiveStream:
     ) -> None:
         fg = _sdk()
         self.cfg = cfg
-        self.period = float(cfg["loop"]["period_s"])
+        self.period = float(cfg.loop.period_s)
         self.ring_name = ring_name or dirs.ring_name(cfg)
         self.poll_s = poll_s
         self.warn = warn  # a refused ring, once per reason

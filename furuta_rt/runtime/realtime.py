@@ -11,12 +11,11 @@ from typing import Any, Callable, Dict, Optional, TextIO
 
 import numpy as np
 
+from furuta_rt.config.types import Config
 from furuta_rt.core import RT_LIMITS_HINT, Loop, Ring, lib
 from furuta_rt.runtime import timing
 
 FR_STATE_IDLE = int(lib.FR_STATE_IDLE)
-
-Config = Dict[str, Any]
 
 
 class StatusLine:
@@ -92,12 +91,12 @@ class LineProgress(StatusLine):
 def catch_text(cfg: Config) -> Optional[str]:
     """What an armed run waits for before control engages (arming.mode:
     catch): the catch window; None for a swing-up (it engages at once)."""
-    a = cfg["arming"]
-    if a["mode"] != "catch":
+    a = cfg.arming
+    if a.mode != "catch":
         return None
     return (
-        f"the catch: |q2| <= {a['catch_q2_rad']:g} rad and both speeds <= "
-        f"{a['catch_speed_rad_s']:g} rad/s for {a['catch_hold_s']:g} s (lift the pendulum upright)"
+        f"the catch: |q2| <= {a.catch_q2_rad:g} rad and both speeds <= "
+        f"{a.catch_speed_rad_s:g} rad/s for {a.catch_hold_s:g} s (lift the pendulum upright)"
     )
 
 
@@ -131,13 +130,13 @@ def loop_summary(loop: Loop, ring: Ring, recs: np.ndarray) -> Dict[str, Any]:
 
 def start(loop: Loop, cfg: Config, warn: Callable[[str], None]) -> Dict[str, Any]:
     """Start the RT thread as configured; warn once if it runs degraded."""
-    lc = cfg["loop"]
+    lc = cfg.loop
     info = loop.start_rt(
-        priority=lc["priority"],
-        cpu=lc["cpu"],
-        stack_kib=lc["stack_kib"],
-        require_realtime=lc["require_realtime"],
-        hold_dma_latency=lc["hold_dma_latency"],
+        priority=lc.priority,
+        cpu=lc.cpu,
+        stack_kib=lc.stack_kib,
+        require_realtime=lc.require_realtime,
+        hold_dma_latency=lc.hold_dma_latency,
     )
     if info["degraded"]:
         warn(
@@ -146,7 +145,7 @@ def start(loop: Loop, cfg: Config, warn: Callable[[str], None]) -> Dict[str, Any
             + " "
             + RT_LIMITS_HINT
         )
-    if lc["hold_dma_latency"] and not info["dma_latency_held"]:
+    if lc.hold_dma_latency and not info["dma_latency_held"]:
         warn(
             "loop.hold_dma_latency: /dev/cpu_dma_latency could not be opened for writing, so "
             "the CPUs may enter deep idle states (wake-up latency of tens of µs); run as root "

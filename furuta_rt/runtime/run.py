@@ -8,13 +8,12 @@ measure the path users run.
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Dict, Optional
+from typing import Callable, Optional
 
+from furuta_rt.config.types import Config
 from furuta_rt.engine import experiment
 from furuta_rt.runtime import daemon
 from furuta_rt.runtime.realtime import StatusLine, loop_summary
-
-Config = Dict[str, Any]
 
 
 def realtime(

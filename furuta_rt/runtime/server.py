@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Set
 
+from furuta_rt.config.types import Config
 from furuta_rt.runtime import dirs
 
-Config = Dict[str, Any]
 MAX_REQUEST = 64 * 1024
 
 
@@ -74,11 +74,11 @@ class Access:
     """Who may use the control socket."""
 
     def __init__(self, cfg: Config) -> None:
-        d = cfg["daemon"]
+        d = cfg.daemon
         # root may always (it could take the socket anyway), and so may the
         # daemon's own user
-        self.uids = {0, os.getuid()} | _ids(d["allow_users"], lambda n: pwd.getpwnam(n).pw_uid)
-        self.gids = _ids(d["allow_groups"], lambda n: grp.getgrnam(n).gr_gid)
+        self.uids = {0, os.getuid()} | _ids(list(d.allow_users), lambda n: pwd.getpwnam(n).pw_uid)
+        self.gids = _ids(list(d.allow_groups), lambda n: grp.getgrnam(n).gr_gid)
 
     def allows(self, peer: Peer) -> bool:
         if peer.uid in self.uids:

@@ -13,6 +13,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
+from furuta_rt.config.types import Config
 from furuta_rt.core import Backend
 from furuta_rt.hw import backends
 from furuta_rt.runtime.errors import SupervisorError
@@ -42,7 +43,7 @@ def _hold_q(hold: Any) -> list:
 
 def apply(
     be: Optional[Backend],
-    cfg: Optional[Dict[str, Any]] = None,
+    cfg: Optional[Config] = None,
     *,
     disturb: Optional[Sequence[float]] = None,
     for_s: float = 0.1,

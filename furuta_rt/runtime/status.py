@@ -25,7 +25,7 @@ def of(sup: Any) -> Dict[str, Any]:
         "state": sup.state.value,
         "loop_state": sup.loop.state,
         "trip_cause": sup.trip_cause,
-        "controller": sup.cfg["controller"]["kind"],
+        "controller": sup.cfg.controller.kind,
         "ticks": st["ticks"],
         "overruns": st["overruns"],
         "ring_drops": sup.ring.drops,

@@ -39,6 +39,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from furuta_rt import params
+from furuta_rt.config.types import Config
 from furuta_rt.core import CoreError, Loop, Ring, lib, records, trip_name
 from furuta_rt.engine import experiment, logs
 from furuta_rt.hw import backends
@@ -48,8 +49,6 @@ from furuta_rt.runtime.drain import LogThread
 from furuta_rt.runtime.errors import OutputUnknown, SupervisorError
 from furuta_rt.runtime.realtime import StatusLine, loop_summary
 from furuta_rt.runtime.realtime import start as start_rt
-
-Config = Dict[str, Any]
 
 #: the RT tick counter standing still this long is a stalled loop (status, event)
 STALL_AFTER_S = 0.25
@@ -143,7 +142,7 @@ class Supervisor:
         with contextlib.ExitStack() as undo:  # on failure: in reverse order
             undo.callback(backend.safe_off)
             self.loop = experiment.build_loop(cfg, backend)
-            self.ring = ring = Ring.create(cfg["loop"]["ring_capacity"], dirs.ring_name(cfg))
+            self.ring = ring = Ring.create(cfg.loop.ring_capacity, dirs.ring_name(cfg))
             undo.callback(ring.unlink)
             self.loop.attach_ring(ring)
             self.log = log = LogThread(logs.create_run(dirs.log_dir(cfg), cfg, logs.header(cfg)))
@@ -235,12 +234,12 @@ class Supervisor:
             return
         if self.state not in (State.DISARMED, State.TRIPPED):
             raise SupervisorError(f"cannot arm while {self.state.value}")
-        if self.cfg["arming"]["mode"] == "swing_up":
+        if self.cfg.arming.mode == "swing_up":
             self._arm_swing_up()
             return
-        hold = self.cfg["arming"]["catch_hold_s"]
-        self._catch = Catch(max(1, int(round(hold / self.cfg["loop"]["period_s"]))))
-        t = self.cfg["arming"]["timeout_s"]
+        hold = self.cfg.arming.catch_hold_s
+        self._catch = Catch(max(1, int(round(hold / self.cfg.loop.period_s))))
+        t = self.cfg.arming.timeout_s
         self._arm_deadline = time.monotonic() + t if t > 0 else 0.0
         self.state = State.ARMED
         self._event("arm_requested")
@@ -253,7 +252,7 @@ class Supervisor:
         self._catch = None
         self.trip_cause = "none"
         self._engage_requested = True
-        self._swing_deadline = time.monotonic() + self.cfg["swing_up"]["timeout_s"]
+        self._swing_deadline = time.monotonic() + self.cfg.swing_up.timeout_s
         self.state = State.ARMED
         self._event("arm_requested", mode="swing_up")
 
@@ -261,11 +260,7 @@ class Supervisor:
         if self.state in (State.STOPPING, State.STOPPED):
             raise SupervisorError(f"cannot disarm while {self.state.value}")
         assert self.loop is not None
-        if (
-            self.cfg["swing_up"]["let_down"]
-            and self.state == State.ENGAGED
-            and not self._letting_down
-        ):
+        if self.cfg.swing_up.let_down and self.state == State.ENGAGED and not self._letting_down:
             self._let_down()  # DISARMED once a record shows the pendulum at rest
             return
         self._letting_down = False
@@ -362,14 +357,14 @@ class Supervisor:
         ):
             self._catch = None
             self.state = State.DISARMED
-            self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"])
+            self._event("arm_timeout", timeout_s=self.cfg.arming.timeout_s)
         if (
             self._swing_deadline
             and self.state == State.ARMED
             and self._engage_requested
             and time.monotonic() > self._swing_deadline
         ):
-            self._event("swing_up_timeout", timeout_s=self.cfg["swing_up"]["timeout_s"])
+            self._event("swing_up_timeout", timeout_s=self.cfg.swing_up.timeout_s)
             self.disarm()
         if not self.loop.rt_alive:  # pragma: no cover - the thread only ends on stop
             self.warn("the real-time thread ended; stopping")
@@ -463,7 +458,7 @@ class Supervisor:
                     pass  # the let-down ends with a FR_RECF_RESTED record
                 elif self.stop_after_s is not None and t >= self.stop_after_s - 1e-9:
                     self._event("duration_reached", t=t)
-                    if self.cfg["swing_up"]["let_down"]:
+                    if self.cfg.swing_up.let_down:
                         self._let_down()
                     else:
                         self.request_stop()
@@ -544,14 +539,14 @@ class Supervisor:
             self.request_stop()
 
     def _watch_catch(self, chunk: np.ndarray) -> None:
-        a = self.cfg["arming"]
+        a = self.cfg.arming
         q2 = chunk["q2_m"]
         if params.hanging(self.cfg):  # the catch window is around q2 = pi
             q2 = np.angle(np.exp(1j * (q2 - np.pi)))
         inside = (
-            (np.abs(q2) <= a["catch_q2_rad"])
-            & (np.abs(chunk["dq1_est"]) <= a["catch_speed_rad_s"])
-            & (np.abs(chunk["dq2_est"]) <= a["catch_speed_rad_s"])
+            (np.abs(q2) <= a.catch_q2_rad)
+            & (np.abs(chunk["dq1_est"]) <= a.catch_speed_rad_s)
+            & (np.abs(chunk["dq2_est"]) <= a.catch_speed_rad_s)
         )
         assert self._catch is not None and self.loop is not None
         catch = self._catch
@@ -568,7 +563,7 @@ class Supervisor:
     def _flush(self, force: bool = False) -> None:
         now = time.monotonic()
         if not self._pending or (
-            not force and now - self._last_flush < self.cfg["log"]["flush_interval_s"]
+            not force and now - self._last_flush < self.cfg.log.flush_interval_s
         ):
             return
         if self.log:  # the last flush (stop) is kept even when the disk is behind

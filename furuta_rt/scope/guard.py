@@ -25,13 +25,12 @@ from __future__ import annotations
 
 import ipaddress
 import socket
-from typing import Any, Dict, Optional, Tuple
+from typing import Optional, Tuple
 from urllib.parse import urlsplit
 
+from furuta_rt.config.types import Config
 from furuta_rt.core import Ring
 from furuta_rt.runtime import client
-
-Config = Dict[str, Any]
 
 
 def open_ring(name: str, cfg: Config) -> Tuple[Ring, int]:

@@ -31,12 +31,12 @@ from typing import Any, Callable, Deque, Dict, List, Optional, Set
 from aiohttp import WSMsgType, web
 from aiohttp.web_runner import GracefulExit
 
+from furuta_rt.config.types import Config
 from furuta_rt.core import Ring, records
 from furuta_rt.runtime import client, dirs
 from furuta_rt.scope import guard
 from furuta_rt.scope.frames import SIGNALS, FrameBuilder
 
-Config = Dict[str, Any]
 STATIC = Path(__file__).resolve().parent / "static"
 #: frames a browser may have waiting before new ones are dropped for it
 CLIENT_QUEUE = 16
@@ -135,7 +135,7 @@ class Scope:
         self.bind = bind
         self.port = 0  #: the port served (set once bound): the WebSocket's Host must name it
         self.source = Source(cfg)
-        self.frames = FrameBuilder(cfg["loop"]["period_s"])
+        self.frames = FrameBuilder(cfg.loop.period_s)
         self.history: Deque[str] = collections.deque(maxlen=HISTORY)
         self.clients: Set[Client] = set()
         self.status: Dict[str, Any] = {"state": "no daemon"}
@@ -145,16 +145,16 @@ class Scope:
     # ---- what the page gets ----------------------------------------------------------
 
     def meta(self) -> Dict[str, Any]:
-        s = self.cfg["safety"]
+        s = self.cfg.safety
         return {
             "type": "meta",
-            "controller": self.cfg["controller"]["kind"],
-            "period_s": self.cfg["loop"]["period_s"],
+            "controller": self.cfg.controller.kind,
+            "period_s": self.cfg.loop.period_s,
             "rate_hz": self.rate_hz,
             "window_s": self.window_s,
-            "tau_max_nm": s["tau_max_nm"],
-            "q2_limit_rad": s["q2_limit_rad"],
-            "q1_limit_rad": s["q1_limit_rad"],
+            "tau_max_nm": s.tau_max_nm,
+            "q2_limit_rad": s.q2_limit_rad,
+            "q1_limit_rad": s.q1_limit_rad,
             "signals": [{"key": k, "label": lab, "unit": u} for k, lab, u in SIGNALS],
             "audience": audience(self.bind),
             "read_only": True,

@@ -25,7 +25,6 @@ the supervisor's arming on hardware), everything else is offline.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -35,6 +34,7 @@ import numpy as np
 
 from furuta_rt import config as cfgmod
 from furuta_rt.config import THETA_PAPER, THETA_UNITS
+from furuta_rt.config.types import Config, Identify, Reference
 from furuta_rt.core import lib, trip_name
 from furuta_rt.engine import experiment, logs
 from furuta_rt.hw import backends
@@ -51,8 +51,6 @@ from furuta_rt.study.regression import (
     zero_phase_lowpass,
 )
 
-Config = Dict[str, Any]
-
 # ---- the excitation ---------------------------------------------------------------
 
 
@@ -63,7 +61,7 @@ def schroeder_phases(n: int, sign: float = 1.0) -> List[float]:
     return [sign * (-math.pi * k * (k - 1) / n) % (2 * math.pi) for k in range(1, n + 1)]
 
 
-def tones(ic: Dict[str, Any], variant: int = 0) -> Tuple[List[float], List[float], List[float]]:
+def tones(ic: Identify, variant: int = 0) -> Tuple[List[float], List[float], List[float]]:
     """(amplitudes_rad, frequencies_hz, phases_rad) of the excitation.
 
     Log-spaced tones from f_min_hz to f_max_hz, each amplitude ~ 1/sqrt(f)
@@ -71,17 +69,17 @@ def tones(ic: Dict[str, Any], variant: int = 0) -> Tuple[List[float], List[float
     scaled so that the peak of the multisine over the run is
     arm_amplitude_rad; plus the slow sweep (reversal_hz) on top.
     variant 0: the fit run; 1: the validation run (mirrored phases)."""
-    n = ic["tones"]
-    f = np.geomspace(ic["f_min_hz"], ic["f_max_hz"], n)
+    n = ic.tones
+    f = np.geomspace(ic.f_min_hz, ic.f_max_hz, n)
     a = 1.0 / np.sqrt(f)
     ph = np.array(schroeder_phases(n, 1.0 if variant == 0 else -1.0))
-    t = np.arange(0.0, ic["duration_s"], 1e-3)
+    t = np.arange(0.0, ic.duration_s, 1e-3)
     peak = np.max(np.abs(np.sin(2 * np.pi * np.outer(t, f) + ph) @ a))
-    a = a * ic["arm_amplitude_rad"] / peak
+    a = a * ic.arm_amplitude_rad / peak
     amps, freqs, phases = list(a), list(f), list(ph)
-    if ic["reversal_hz"] > 0 and ic["reversal_amplitude_rad"] > 0:
-        amps.append(ic["reversal_amplitude_rad"])
-        freqs.append(ic["reversal_hz"])
+    if ic.reversal_hz > 0 and ic.reversal_amplitude_rad > 0:
+        amps.append(ic.reversal_amplitude_rad)
+        freqs.append(ic.reversal_hz)
         phases.append(0.0 if variant == 0 else math.pi)
     return [float(v) for v in amps], [float(v) for v in freqs], [float(v) for v in phases]
 
@@ -91,50 +89,44 @@ def excitation_config(cfg: Config, variant: int = 0) -> Config:
     limits, encoders, loop) with the arm PD and the multisine of
     ``identify``; the pendulum hanging.  Not the config's controller or
     reference."""
-    ic = cfg["identify"]
-    out = copy.deepcopy(cfg)
+    ic = cfg.identify
     amps, freqs, phases = tones(ic, variant)
-    out["controller"]["kind"] = "armpd"
-    out["controller"]["armpd"] = {
-        "kp_nm_per_rad": ic["kp_nm_per_rad"],
-        "kd_nm_s_per_rad": ic["kd_nm_s_per_rad"],
+    changes: Dict[str, Any] = {
+        "controller.kind": "armpd",
+        "controller.armpd.kp_nm_per_rad": ic.kp_nm_per_rad,
+        "controller.armpd.kd_nm_s_per_rad": ic.kd_nm_s_per_rad,
+        "reference.shape": "multisine",
+        "reference.offset_rad": 0.0,
+        "reference.ramp_s": ic.ramp_s,
+        "reference.multisine.amplitudes_rad": amps,
+        "reference.multisine.frequencies_hz": freqs,
+        "reference.multisine.phases_rad": phases,
+        "experiment.duration_s": ic.duration_s,
+        "experiment.window_s": [0.0, ic.duration_s],
+        # the simulated rigs start hanging; a real one must (backend.s626.pendulum_at_start)
+        "plant.initial_state.q2_rad": math.pi,
+        "plant.initial_state.dq2_rad_s": 0.0,
+        "arming.catch_speed_rad_s": max(cfg.arming.catch_speed_rad_s, 0.5),
+        # the stuck-encoder check predicts the motion with the model, which is what
+        # identification is for: a wrong one (a 20 % amplifier gain error) false-trips
+        # it.  The stale-counter check and every limit stay (docs/commissioning.md).
+        "safety.encoder_stuck_rad": 0.0,
     }
-    out["reference"].update(
-        shape="multisine",
-        offset_rad=0.0,
-        ramp_s=ic["ramp_s"],
-        multisine={"amplitudes_rad": amps, "frequencies_hz": freqs, "phases_rad": phases},
-    )
-    out["experiment"]["duration_s"] = ic["duration_s"]
-    out["experiment"]["window_s"] = [0.0, ic["duration_s"]]
-    # the simulated rigs start hanging; a real one must (backend.s626.pendulum_at_start)
-    out["plant"]["initial_state"]["q2_rad"] = math.pi
-    out["plant"]["initial_state"]["dq2_rad_s"] = 0.0
-    for key, value in backends.of(out).hanging_start(out).items():
-        node = out
-        *path, last = key.split(".")
-        for k in path:
-            node = node[k]
-        node[last] = value
-    out["arming"]["catch_speed_rad_s"] = max(out["arming"]["catch_speed_rad_s"], 0.5)
-    # the stuck-encoder check predicts the motion with the model, which is what
-    # identification is for: a wrong one (a 20 % amplifier gain error) false-trips
-    # it.  The stale-counter check and every limit stay (docs/commissioning.md).
-    out["safety"]["encoder_stuck_rad"] = 0.0
-    return out
+    changes.update(backends.of(cfg).hanging_start(cfg))  # (the backend keys stay as they are)
+    return cfgmod.replace(cfg, changes, "identify's excitation run")
 
 
-def reference_peaks(ref: Dict[str, Any], duration_s: float) -> Tuple[float, float, float]:
+def reference_peaks(ref: Reference, duration_s: float) -> Tuple[float, float, float]:
     """max |q_d1|, |dq_d1|, |ddq_d1| of a multisine over the run."""
-    ms = ref["multisine"]
-    a = np.asarray(ms["amplitudes_rad"])
-    w = 2 * np.pi * np.asarray(ms["frequencies_hz"])
-    ph = np.asarray(ms["phases_rad"])
+    ms = ref.multisine
+    a = np.asarray(ms.amplitudes_rad)
+    w = 2 * np.pi * np.asarray(ms.frequencies_hz)
+    ph = np.asarray(ms.phases_rad)
     t = np.arange(0.0, duration_s, 1e-3)
     arg = np.outer(t, w) + ph
     s, c = np.sin(arg), np.cos(arg)
     return (
-        float(np.max(np.abs(ref["offset_rad"] + s @ a))),
+        float(np.max(np.abs(ref.offset_rad + s @ a))),
         float(np.max(np.abs(c @ (a * w)))),
         float(np.max(np.abs(s @ (a * w * w)))),
     )
@@ -144,12 +136,12 @@ def predict_peaks(xcfg: Config) -> Dict[str, float]:
     """The excitation run on the config's own model (the sim backend, exact
     encoders, no limits but the torque clamp): the peaks of |q1|, |dq1|,
     |dq2| and of the torque the PD asks for, as the config believes them."""
-    changes: Dict[str, Any] = {f"plant.model.{k}": None for k in xcfg["plant"]["model"]}
+    changes: Dict[str, Any] = {f"plant.model.{k}": None for k in xcfg.plant.model.to_dict()}
     changes.update(
         {
             "backend.kind": "sim",
             "plant.counts_per_rev": 0,
-            "plant.tau_max_nm": max(xcfg["plant"]["tau_max_nm"], xcfg["safety"]["tau_max_nm"]),
+            "plant.tau_max_nm": max(xcfg.plant.tau_max_nm, xcfg.safety.tau_max_nm),
             "loop.pacing": "free_run",
         }
     )
@@ -175,34 +167,34 @@ def check_limits(cfg: Config, xcfg: Config) -> List[str]:
     safety.q1_limit_rad, both joint speeds within 80 % of their limits, and
     the torque the PD asks for within 1.5 x safety.tau_max_nm (a little
     clamping distorts nothing the fit sees: it uses the applied torque)."""
-    s, ic = cfg["safety"], cfg["identify"]
-    qmax, dqmax, _ = reference_peaks(xcfg["reference"], ic["duration_s"])
+    s, ic = cfg.safety, cfg.identify
+    qmax, dqmax, _ = reference_peaks(xcfg.reference, ic.duration_s)
     pk = predict_peaks(xcfg)
     out = []
     q1 = max(qmax, pk["q1_rad"])
-    if s["q1_limit_rad"] > 0 and q1 > 0.8 * s["q1_limit_rad"]:
+    if s.q1_limit_rad > 0 and q1 > 0.8 * s.q1_limit_rad:
         out.append(
             f"identify.arm_amplitude_rad / reversal_amplitude_rad: the arm would reach "
-            f"{q1:.3f} rad, beyond 80 % of safety.q1_limit_rad = {s['q1_limit_rad']:g} rad"
+            f"{q1:.3f} rad, beyond 80 % of safety.q1_limit_rad = {s.q1_limit_rad:g} rad"
         )
     dq1 = max(dqmax, pk["dq1_rad_s"])
-    if s["dq1_limit_rad_s"] > 0 and dq1 > 0.8 * s["dq1_limit_rad_s"]:
+    if s.dq1_limit_rad_s > 0 and dq1 > 0.8 * s.dq1_limit_rad_s:
         out.append(
             f"identify.f_max_hz / arm_amplitude_rad: the arm's speed would reach "
             f"{dq1:.2f} rad/s, beyond 80 % of safety.dq1_limit_rad_s = "
-            f"{s['dq1_limit_rad_s']:g} rad/s"
+            f"{s.dq1_limit_rad_s:g} rad/s"
         )
-    if s["dq2_limit_rad_s"] > 0 and pk["dq2_rad_s"] > 0.8 * s["dq2_limit_rad_s"]:
+    if s.dq2_limit_rad_s > 0 and pk["dq2_rad_s"] > 0.8 * s.dq2_limit_rad_s:
         out.append(
             f"identify.arm_amplitude_rad: the pendulum's speed would reach "
             f"{pk['dq2_rad_s']:.2f} rad/s, beyond 80 % of safety.dq2_limit_rad_s = "
-            f"{s['dq2_limit_rad_s']:g} rad/s"
+            f"{s.dq2_limit_rad_s:g} rad/s"
         )
-    if pk["tau_cmd_nm"] > 1.5 * s["tau_max_nm"]:
+    if pk["tau_cmd_nm"] > 1.5 * s.tau_max_nm:
         out.append(
             f"identify.kp_nm_per_rad / arm_amplitude_rad: the PD would ask for "
             f"{pk['tau_cmd_nm']:.2f} N·m, more than 1.5 x safety.tau_max_nm = "
-            f"{s['tau_max_nm']:g} N·m"
+            f"{s.tau_max_nm:g} N·m"
         )
     problem = backends.of(cfg).hanging_start_problem(cfg)
     if problem:
@@ -377,11 +369,11 @@ def run_excitation(xcfg: Config, realtime: Optional[RealTimeRunner] = None) -> R
     return run_from_records(recs, source, trip_name, torque_delay(xcfg))
 
 
-def regressor(run: Run, T: float, beta: float, ic: Dict[str, Any]) -> Tuple[np.ndarray, ...]:
+def regressor(run: Run, T: float, beta: float, ic: Identify) -> Tuple[np.ndarray, ...]:
     """(Phi1, y1, Phi2): the filtered rows of the linear-in-parameters model,
     every `decimate`-th sample after drop_s at each end.  Phi1 @ theta ~ y1
     (the filtered torque), Phi2 @ theta ~ 0."""
-    lam, fc = ic["filter_lambda_1_s"], ic["smooth_hz"]
+    lam, fc = ic.filter_lambda_1_s, ic.smooth_hz
     q1 = zero_phase_lowpass(run.q1, T, fc)
     q2 = zero_phase_lowpass(run.q2, T, fc)
     k = np.arange(len(run.tau), dtype=float)
@@ -413,7 +405,7 @@ def regressor(run: Run, T: float, beta: float, ic: Dict[str, Any]) -> Tuple[np.n
     Phi2[:, 4] = Fg[:, 4]
     Phi2[:, 6] = Fg[:, 5]
     Phi2[:, 8] = Fg[:, 6]
-    k0 = int(round(ic["drop_s"] / T))
+    k0 = int(round(ic.drop_s / T))
     k1 = n - k0
     dec = max(1, int(round(0.005 / T)))  # one row per 5 ms: the filtered rows are smooth
     rows = np.arange(k0, max(k0, k1), dec)
@@ -421,9 +413,9 @@ def regressor(run: Run, T: float, beta: float, ic: Dict[str, Any]) -> Tuple[np.n
     return Phi1[rows], y1[rows], Phi2[rows]
 
 
-def spoiled(run: Run, T: float, ic: Dict[str, Any]) -> np.ndarray:
+def spoiled(run: Run, T: float, ic: Identify) -> np.ndarray:
     """The samples whose filtered rows the run's long gaps reach."""
-    return spoiled_by_gaps(run.gaps, len(run.t), T, ic["smooth_hz"], ic["filter_lambda_1_s"])
+    return spoiled_by_gaps(run.gaps, len(run.t), T, ic.smooth_hz, ic.filter_lambda_1_s)
 
 
 # ---- the whole procedure -------------------------------------------------------------
@@ -455,7 +447,7 @@ class Result:
         }
 
 
-def check_run(run: Run, ic: Dict[str, Any], T: float, what: str) -> None:
+def check_run(run: Run, ic: Identify, T: float, what: str) -> None:
     """Refuse a run that tripped, is too short, or has no excitation."""
     why = excitation.never_engaged(run, what)
     if why:
@@ -466,15 +458,15 @@ def check_run(run: Run, ic: Dict[str, Any], T: float, what: str) -> None:
             "torque went to zero and the rest of it is not an excitation. "
             "Lower identify.arm_amplitude_rad or check the limits"
         )
-    need = 2 * ic["drop_s"] + 2.0
+    need = 2 * ic.drop_s + 2.0
     if len(run.t) * T < need:
         raise IdentifyError(
             f"the {what} run ({run.source}) has {len(run.t) * T:.2f} s of engaged "
             f"ticks; at least {need:g} s needed (2 x identify.drop_s + 2 s)"
         )
-    k0 = int(round(ic["drop_s"] / T))
+    k0 = int(round(ic.drop_s / T))
     lost = float(spoiled(run, T, ic)[k0 : len(run.t) - k0].sum()) * T
-    if len(run.t) * T - 2 * ic["drop_s"] - lost < 2.0:
+    if len(run.t) * T - 2 * ic.drop_s - lost < 2.0:
         raise IdentifyError(
             f"the {what} run ({run.source}) lost {lost:.2f} s of its rows to "
             f"{len(run.gaps)} stalls of the loop ({run.missed} missed periods, the "
@@ -489,9 +481,9 @@ def check_run(run: Run, ic: Dict[str, Any], T: float, what: str) -> None:
 
 def identify_runs(fit_run: Run, val_run: Run, cfg: Config) -> Result:
     """Fit on one run, validate on the other; refuse what cannot be trusted."""
-    ic = cfg["identify"]
-    T = cfg["loop"]["period_s"]
-    beta = cfg["model"]["beta"]
+    ic = cfg.identify
+    T = cfg.loop.period_s
+    beta = cfg.model.beta
     check_run(fit_run, ic, T, "fit")
     check_run(val_run, ic, T, "validation")
     c0 = time.process_time()
@@ -500,10 +492,10 @@ def identify_runs(fit_run: Run, val_run: Run, cfg: Config) -> Result:
     V1, v1, V2 = regressor(val_run, T, beta, ic)
     val = prediction_error(f.theta, V1, v1, V2)
     cpu = time.process_time() - c0
-    if not math.isfinite(f.cond) or f.cond > ic["max_cond"]:
+    if not math.isfinite(f.cond) or f.cond > ic.max_cond:
         raise IdentifyError(
             f"the fit is ill-conditioned: the column-scaled regressor's condition "
-            f"number is {f.cond:.3g} > identify.max_cond = {ic['max_cond']:g}; "
+            f"number is {f.cond:.3g} > identify.max_cond = {ic.max_cond:g}; "
             "its columns are nearly dependent, so the parameters cannot be "
             "told apart (more tones, a larger arm_amplitude_rad or larger "
             "pendulum swings; a model.beta so small that tanh(beta dq) is "
@@ -514,7 +506,7 @@ def identify_runs(fit_run: Run, val_run: Run, cfg: Config) -> Result:
     poor = [
         THETA_NAMES[i]
         for i in range(9)
-        if not (abs(theta[i]) > 0 and std[i] / abs(theta[i]) <= ic["poor_rel_std"])
+        if not (abs(theta[i]) > 0 and std[i] / abs(theta[i]) <= ic.poor_rel_std)
     ]
     checks = consistency(theta, std)
     val.update(rows=int(len(v1)))

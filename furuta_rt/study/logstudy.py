@@ -19,11 +19,12 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from furuta_rt import config as cfgmod
+from furuta_rt.config.types import Config
 from furuta_rt.core import lib, trip_name
 from furuta_rt.engine import experiment, logs, metrics
 from furuta_rt.hw import backends
 
-Config = Dict[str, Any]
 COLORS = [
     "tab:blue",
     "tab:red",
@@ -101,10 +102,13 @@ def window_note(rec: np.ndarray, t1: float, t2: float) -> str:
 
 
 def _cfg_of(run: logs.RunLog) -> Config:
-    cfg = run.header.get("config")
-    if not isinstance(cfg, dict):
+    raw = run.header.get("config")
+    if not isinstance(raw, dict):
         raise logs.LogError(f"{run.path}: the header holds no config")
-    return cfg
+    try:
+        return cfgmod.validate(raw, source=f"{run.path} (the config in its header)")
+    except cfgmod.ConfigError as e:
+        raise logs.LogError(str(e)) from None
 
 
 def _end_of(seg: np.ndarray) -> str:
@@ -125,7 +129,7 @@ def engagements(
     t1, t2 = (
         (float(window[0]), float(window[1]))
         if window
-        else tuple(float(x) for x in cfg["experiment"]["window_s"])
+        else tuple(float(x) for x in cfg.experiment.window_s)
     )
     out: List[Study] = []
     segs = logs.engagements(run.records)
@@ -148,7 +152,7 @@ def engagements(
                 i,
                 _end_of(seg),
                 window_note(rec, t1, t2),
-                let_down_s(seg, float(cfg["loop"]["period_s"])),
+                let_down_s(seg, float(cfg.loop.period_s)),
                 let_down_ticks(seg),
             )
         )
@@ -180,7 +184,7 @@ def study_of_config(cfg: Config, label: str) -> Study:
             "`furuta-rt run --config ...` and give its log to --from-logs"
         )
     res = experiment.free_run(cfg)
-    t1, t2 = (float(x) for x in cfg["experiment"]["window_s"])
+    t1, t2 = (float(x) for x in cfg.experiment.window_s)
     rec = experiment.run_window(cfg, res.records)
     return Study(
         label,
@@ -214,8 +218,8 @@ def summary_rows(studies: Sequence[Study]) -> List[Dict[str, Any]]:
                 "run": s.label,
                 "source": s.source,
                 "engagement": s.engagement,
-                "controller": s.cfg["controller"]["kind"],
-                "omega_rad_s": s.cfg["reference"]["omega_rad_s"],
+                "controller": s.cfg.controller.kind,
+                "omega_rad_s": s.cfg.reference.omega_rad_s,
                 "engaged_s": float(s.records["t"][-1]) if len(s.records) else 0.0,
                 "window": list(s.window),
                 "positions": ix.get("positions", "true"),

@@ -28,22 +28,20 @@ split.
 
 from __future__ import annotations
 
-import copy
 import difflib
 import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from furuta_rt import config as cfgmod
 from furuta_rt.config import yamlio
+from furuta_rt.config.types import Config
 from furuta_rt.engine import checks as validate
 from furuta_rt.hw import backends, plant
-
-Config = Dict[str, Any]
 
 SPEC_KEYS = ("set", "axes", "zip", "samples", "seed", "random", "perturb", "lanes")
 DISTS = ("uniform", "normal", "loguniform", "choice")
@@ -385,32 +383,6 @@ def load_spec(path: Union[str, Path]) -> Spec:
 # ---- points ---------------------------------------------------------------------
 
 
-def _copy_paths(base: Config, keys: Sequence[str]) -> Config:
-    """base with every mapping on the way to each dotted key copied (so
-    :func:`_set` of those keys leaves base alone): much cheaper than a deep
-    copy of the whole config for every point."""
-    out = dict(base)
-    for k in keys:
-        node: Dict[str, Any] = out
-        src: Dict[str, Any] = base
-        for part in k.split(".")[:-1]:
-            child: Any = src.get(part)
-            if not isinstance(child, dict):
-                break
-            if node.get(part) is child:  # not copied yet
-                node[part] = copy.copy(child)
-            node, src = node[part], child
-    return out
-
-
-def _set(cfg: Config, dotted: str, value: Any) -> None:
-    node = cfg
-    parts = dotted.split(".")
-    for part in parts[:-1]:
-        node = node[part]
-    node[parts[-1]] = copy.deepcopy(value)
-
-
 def _draw(rng: np.random.Generator, d: Dict[str, Any]) -> Any:
     if "choice" in d:
         return d["choice"][int(rng.integers(len(d["choice"])))]
@@ -443,12 +415,9 @@ def sample_values(spec: Spec, sample: int, base: Config) -> Tuple[Dict[str, Any]
     return rand, factors
 
 
-def apply(base: Config, overrides: Dict[str, Any]) -> Config:
-    """A copy of base with the (already coerced) dotted-key values set."""
-    cfg = copy.deepcopy(base)
-    for k, v in overrides.items():
-        _set(cfg, k, v)
-    return cfg
+def apply(base: Config, overrides: Mapping[str, Any]) -> Config:
+    """base with the dotted-key values set (config.replace: checked again)."""
+    return cfgmod.replace(base, overrides, "the sweep")
 
 
 def sweep_base(spec: Spec, base: Config) -> Config:
@@ -480,23 +449,23 @@ def points(spec: Spec, base: Config) -> List[Point]:
 def _make_point(
     index: int, base: Config, inputs: Dict[str, Any], factors: Dict[str, float]
 ) -> Point:
-    # the sections a point sets are copied, the rest shared with base (read only)
-    cfg = _copy_paths(base, [k for k in inputs if k != "sample"] + list(factors))
+    # config.replace: the sections a point sets are new, the rest shared with base
     overrides: Dict[str, Any] = {}
     try:
         for k, v in inputs.items():
             if k != "sample":
                 overrides[k] = _leaf("", k, "").coerce(k, v)
-                _set(cfg, k, overrides[k])
+        cfg = cfgmod.replace(base, overrides, "")
         if factors:
             th, beta = plant.plant_theta(cfg)
             nominal = dict(zip(PLANT_MODEL_KEYS, list(th) + [beta]))
+            drawn: Dict[str, Any] = {}
             for k, f in factors.items():
                 name = k.split(".", 2)[2]
                 v = nominal[name] * f
                 inputs[k] = v
-                overrides[k] = cfgmod.schema_node(k).coerce(k, v)
-                _set(cfg, k, overrides[k])
+                drawn[k] = overrides[k] = cfgmod.schema_node(k).coerce(k, v)
+            cfg = cfgmod.replace(cfg, drawn, "")
     except cfgmod.ConfigError as e:
         return Point(index, inputs, None, f"config error: {e}")
     errs = [f for f in validate.findings(cfg) if f.level == "error"]
@@ -512,7 +481,7 @@ def check_base(cfg: Config, source: str = "") -> None:
         ok = [k.name for k in backends.registry().values() if k.batchable]
         raise SpecError(
             "backend.kind",
-            cfg["backend"]["kind"],
+            cfg.backend.kind,
             f"{', '.join(ok)}: a sweep runs every point on the simulated plant in free-run",
             source,
         )

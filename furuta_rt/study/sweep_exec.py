@@ -41,17 +41,19 @@ from typing import (
     Sequence,
     TextIO,
     Tuple,
+    Union,
 )
 
 from furuta_rt import params
+from furuta_rt.config.types import Config
 from furuta_rt.core import CoreError, batch_run, ffi, trip_name
 from furuta_rt.engine import experiment
 from furuta_rt.study import scheduler_addr, swingup_batch
 from furuta_rt.study.sweep import apply
 
-Config = Dict[str, Any]
 Row = Dict[str, Any]
-Item = Tuple[int, Config]
+#: (index, its config), or with a base (index, the dotted-key values it sets)
+Item = Tuple[int, Union[Config, Dict[str, Any]]]
 
 MAX_BATCH = 64
 CONNECT_TIMEOUT_S = 10.0
@@ -98,10 +100,13 @@ def run_batch(
     out: List[Tuple[int, Row]] = []
     good: List[int] = []
     exps = ffi.new("fr_batch_exp[]", max(len(items), 1))
-    for idx, cfg in items:
+    for idx, item in items:
         try:
-            if base is not None:
-                cfg = apply(base, cfg)
+            if isinstance(item, Config):
+                cfg = item
+            else:
+                assert base is not None, "an item of dotted-key values needs the base"
+                cfg = apply(base, item)
             params.batch_exp(exps[len(good)], cfg)
         except (KeyError, TypeError, ValueError, OverflowError) as e:
             out.append((idx, {"error": f"cannot build the experiment: {e}"}))

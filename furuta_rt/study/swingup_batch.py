@@ -14,7 +14,6 @@ from typing import Any, Dict, Iterable, List, Sequence
 
 import numpy as np
 
-Config = Dict[str, Any]
 Row = Dict[str, Any]
 
 #: the swing-up columns of a sweep's row

@@ -14,7 +14,7 @@ feasible (it is run again to check).
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
@@ -23,11 +23,9 @@ import numpy as np
 
 from furuta_rt import config as cfgmod
 from furuta_rt import controllers, params
+from furuta_rt.config.types import Config
 from furuta_rt.engine import checks as validate
-from furuta_rt.study.sweep import _set
 from furuta_rt.study.sweep_exec import Row, Stop, execute
-
-Config = Dict[str, Any]
 
 OBJECTIVES = ("mav_e", "rms_e", "iae", "ise", "rms_tau")
 BOX_FACTOR = 5.0  # default box: nominal / 5 .. nominal * 5
@@ -112,10 +110,8 @@ def point_config(
     base: Config, keys: Sequence[str], values: Sequence[float]
 ) -> Tuple[Optional[Config], str]:
     """The config of a candidate, or None and why it is not allowed."""
-    cfg = copy.deepcopy(base)
     try:
-        for k, v in zip(keys, values):
-            _set(cfg, k, cfgmod.schema_node(k).coerce(k, float(v)))
+        cfg = cfgmod.replace(base, {k: float(v) for k, v in zip(keys, values)}, "")
     except cfgmod.ConfigError as e:
         return None, str(e)
     errs = [f for f in validate.findings(cfg) if f.level == "error"]
@@ -127,12 +123,18 @@ def point_config(
 def _violation(base: Config, keys: Sequence[str], values: Sequence[float]) -> float:
     """How far a config-invalid candidate is from the tuning condition (for
     the optimiser's penalty: it then moves towards feasibility)."""
-    cfg = copy.deepcopy(base)
-    for k, v in zip(keys, values):
-        _set(cfg, k, float(v))
-    kind = controllers.get(cfg["controller"]["kind"])
+    kind = controllers.get(base.controller.kind)
     if kind.tuning_margin is not None:
-        margin = kind.tuning_margin(cfg["controller"][kind.name], params.theta(cfg))
+        # the candidate is invalid (no config.replace): only what the margin
+        # reads, its controller section and theta, with the candidate's values
+        prefix, th = f"controller.{kind.name}.", params.theta(base)
+        mine = {k[len(prefix) :]: float(v) for k, v in zip(keys, values) if k.startswith(prefix)}
+        for k, v in zip(keys, values):
+            if k.startswith("model.theta"):
+                th[int(k[len("model.theta") :]) - 1] = float(v)
+        own: Any = cfgmod.controller_section(base, kind.name)
+        section = dataclasses.replace(own, **mine)
+        margin = kind.tuning_margin(section, th)
         if margin is not None and not margin > 0:
             return -margin + 1e-3
     return 1.0
@@ -161,7 +163,7 @@ def tune(
 
     if objective not in OBJECTIVES:
         raise TuneError(f"--objective {objective!r}: one of {', '.join(OBJECTIVES)}")
-    kind = controllers.get(base["controller"]["kind"])
+    kind = controllers.get(base.controller.kind)
     strict = {f"controller.{kind.name}.{k}": v for k, v in kind.strict.items()}
     base = cfgmod.replace(base, strict, "tune's strict values")
     check_keys(keys, base)

@@ -8,7 +8,6 @@ compare``; docs/velocity.md describes the figures.
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Sequence, Tuple
@@ -16,10 +15,9 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from furuta_rt import config, kalman, params
+from furuta_rt.config.types import Config
 from furuta_rt.core import ffi, lib
 from furuta_rt.hw import backends
-
-Config = Dict[str, Any]
 
 #: the methods compared, with the overrides that select them
 METHODS: List[Tuple[str, Dict[str, Any]]] = [
@@ -39,24 +37,22 @@ class Replay:
 
 
 def _method_cfg(cfg: Config, over: Dict[str, Any]) -> Config:
-    raw = copy.deepcopy(cfg)
-    v = raw["velocity"]
-    v["method"] = over["method"]
-    v["kalman"] = {**v["kalman"], **over.get("kalman", {})}
-    return config.validate(raw)
+    changes = {"velocity.method": over["method"]}
+    changes.update({f"velocity.kalman.{k}": v for k, v in over.get("kalman", {}).items()})
+    return config.replace(cfg, changes, "")
 
 
 def describe(cfg: Config) -> str:
-    v = cfg["velocity"]
-    if v["method"] == "difference":
+    v = cfg.velocity
+    if v.method == "difference":
         return "eq. (60) backward difference"
-    if v["method"] == "filtered":
-        return f"filtered {v['cutoff_hz']:g} Hz"
-    k = v["kalman"]
-    if k["model"] == "plant":
-        q = ", ".join(f"{x:g}" for x in k["plant_process_noise"])
+    if v.method == "filtered":
+        return f"filtered {v.cutoff_hz:g} Hz"
+    k = v.kalman
+    if k.model == "plant":
+        q = ", ".join(f"{x:g}" for x in k.plant_process_noise)
         return f"kalman plant model, q [{q}] rad²/s³"
-    q = ", ".join(f"{x:g}" for x in k["process_noise"])
+    q = ", ".join(f"{x:g}" for x in k.process_noise)
     return f"kalman const. accel., q [{q}] rad²/s⁵"
 
 
@@ -171,7 +167,7 @@ def compare(
     ``replay_error`` is how far that replay is from the recorded estimate
     (0 up to rounding when the records are complete and the config is the
     run's)."""
-    T = float(cfg["loop"]["period_s"])
+    T = float(cfg.loop.period_s)
     n = len(recs)
     t = np.asarray(recs["t"], float)
     mask = np.ones(n, bool)

@@ -109,10 +109,10 @@ def write_report(
     dur = (
         duration_s
         if duration_s is not None
-        else next(iter(next(iter(cfgs.values())).values()))["experiment"]["duration_s"]
+        else next(iter(next(iter(cfgs.values())).values())).experiment.duration_s
     )
     shortened = any(
-        cfgs[om][c]["experiment"]["window_s"] != paper_config(c, om)["experiment"]["window_s"]
+        cfgs[om][c].experiment.window_s != paper_config(c, om).experiment.window_s
         for om in cfgs
         for c in CONTROLLERS
     )

@@ -65,7 +65,7 @@ def analysis_block(cfgs: Cfgs) -> Dict[str, Any]:
     any_om = next(iter(cfgs))
     c = cfgs[any_om]
     th = params.theta(c["fl"])
-    beta = float(c["fl"]["model"]["beta"])
+    beta = float(c["fl"].model.beta)
     place: Dict[str, Dict[str, Any]] = {}
     for fr in ("none", "viscous", "full"):
         K = analysis.place_pid(PAPER_POLES, th, beta, fr)
@@ -79,8 +79,8 @@ def analysis_block(cfgs: Cfgs) -> Dict[str, Any]:
     viscous_k = np.array(place["viscous"]["K_PD"])
     only_kp2 = viscous_k.copy()
     only_kp2[1] = PAPER_K_PD[1]
-    fl = c["fl"]["controller"]["fl"]
-    gains = {"kp": fl["kp"], "delta1": fl["delta1"], "delta2": fl["delta2"]}
+    fl = c["fl"].controller.fl
+    gains = {"kp": fl.kp, "delta1": fl.delta1, "delta2": fl.delta2}
     scan = [_bound_row(th, beta, gains, om, r) for om in cfgs for r in BOUND_RADII]
     return {
         "tuning_checks": {k: checks.tuning_checks(c[k]) for k in CONTROLLERS},
@@ -103,7 +103,7 @@ def analysis_block(cfgs: Cfgs) -> Dict[str, Any]:
                     th,
                     gains["delta1"],
                     gains["delta2"],
-                    om * om * c["fl"]["reference"]["amplitude_rad"],
+                    om * om * c["fl"].reference.amplitude_rad,
                     beta,
                 ),
             }

@@ -5,7 +5,7 @@ simulated rig."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 import furuta_rt
 from furuta_rt import config, controllers
@@ -86,7 +86,7 @@ PAPER_TABLE3[2.5]["fl"] = dict(
 )
 
 Runs = Dict[float, Dict[str, experiment.RunResult]]
-Cfgs = Dict[float, Dict[str, Dict[str, Any]]]
+Cfgs = Dict[float, Dict[str, config.Config]]
 #: the variants run besides the paper configuration, as config overrides.
 VARIANTS: Dict[str, Tuple[str, ...]] = {
     "exact_encoders": ("plant.counts_per_rev=0",),
@@ -110,13 +110,17 @@ def shrink_window(window: Sequence[float], duration_s: float) -> List[float]:
 
 def paper_config(
     ctrl: str, omega: float, duration_s: Optional[float] = None, overrides: Sequence[str] = ()
-) -> Dict[str, Any]:
+) -> config.Config:
     """configs/paper/{ctrl}-{slow|fast}.yaml with overrides, and the duration (window shrunk to fit)."""
     key = _omega_key(omega)
     cfg = config.load_config(PAPER_DIR / f"{ctrl}-{FILE_OF_OMEGA[key]}.yaml", overrides)
     if duration_s is not None:
-        cfg["experiment"]["duration_s"] = float(duration_s)
-        cfg["experiment"]["window_s"] = shrink_window(cfg["experiment"]["window_s"], duration_s)
+        window = shrink_window(cfg.experiment.window_s, duration_s)
+        cfg = config.replace(
+            cfg,
+            {"experiment.duration_s": float(duration_s), "experiment.window_s": window},
+            "the report's duration",
+        )
     return cfg
 
 

@@ -4,11 +4,12 @@ the gains and the part through the Coulomb compensation tanh(beta dq)."""
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
 from furuta_rt import params
+from furuta_rt.config.types import Config, ControllerOt
 from furuta_rt.controllers import analysis
 from furuta_rt.engine import experiment, metrics
 from furuta_rt.study.report.tables import num_or_none
@@ -31,43 +32,41 @@ def _coulomb_part_fl(
     return (fz1 + fz2) / (-analysis.gz_sum(th, q2))
 
 
-def _ot_G_N(
-    th: Sequence[float], ot: Mapping[str, Any], q2: np.ndarray
-) -> Tuple[np.ndarray, np.ndarray]:
+def _ot_G_N(th: Sequence[float], ot: ControllerOt, q2: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """G(q2), N(q2) of (56)."""
     s, c = np.sin(q2), np.cos(q2)
-    th_den = th[1] if ot["variant"] == "printed" else th[3]
+    th_den = th[1] if ot.variant == "printed" else th[3]
     m11 = th[0] + th[1] * s * s
-    G = (m11 * ot["h"] - th[2] * ot["r_star"]) / (th[2] * ot["h"] * c * c - th_den * ot["r_star"])
-    N = (m11 - G * th[2] * c * c) / ot["r_star"]
+    G = (m11 * ot.h - th[2] * ot.r_star) / (th[2] * ot.h * c * c - th_den * ot.r_star)
+    N = (m11 - G * th[2] * c * c) / ot.r_star
     return G, N
 
 
 def _parts(
-    cfg: Mapping[str, Any], q2: np.ndarray, dq1: np.ndarray, dq2: np.ndarray
+    cfg: Config, q2: np.ndarray, dq1: np.ndarray, dq2: np.ndarray
 ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
     """(gain × velocity-estimate part, Coulomb-compensation part or None) of the configured τ."""
     th = params.theta(cfg)
-    beta = float(cfg["model"]["beta"])
-    ctrl = cfg["controller"]
-    if ctrl["kind"] == "fl":
-        g = ctrl["fl"]
+    beta = float(cfg.model.beta)
+    ctrl = cfg.controller
+    if ctrl.kind == "fl":
+        g = ctrl.fl
         den = -analysis.gz_sum(th, q2)
-        vel = ((g["delta1"] + g["kp"]) * dq1 + (g["delta2"] + g["kp"]) * dq2) / den
+        vel = ((g.delta1 + g.kp) * dq1 + (g.delta2 + g.kp) * dq2) / den
         return vel, _coulomb_part_fl(th, beta, q2, dq1, dq2)
-    if ctrl["kind"] == "ot":
-        ot = ctrl["ot"]
+    if ctrl.kind == "ot":
+        ot = ctrl.ot
         G, N = _ot_G_N(th, ot, q2)
         c = np.cos(q2)
         vel = (
-            -ot["k1"] * N * (ot["r_star"] * dq1 + ot["h"] * c * dq2)
-            - N * ot["k3"] * dq2
+            -ot.k1 * N * (ot.r_star * dq1 + ot.h * c * dq2)
+            - N * ot.k3 * dq2
             + th[5] * dq1
             - G * c * th[6] * dq2
         )
         coul = th[7] * np.tanh(beta * dq1) - G * c * th[8] * np.tanh(beta * dq2)
         return vel, coul
-    kd1, kd2 = ctrl["pid"]["k_pd"][2:]
+    kd1, kd2 = ctrl.pid.k_pd[2:]
     return kd1 * dq1 + kd2 * dq2, None
 
 
@@ -84,7 +83,7 @@ PART_NAMES = {
 }
 
 
-def torque_parts(result: experiment.RunResult, cfg: Mapping[str, Any]) -> Dict[str, Any]:
+def torque_parts(result: experiment.RunResult, cfg: Config) -> Dict[str, Any]:
     """How much of τ the noise of the velocity estimate makes, and by which path.
 
     The noise is n = q̇_est − (q_k − q_{k−1})/T of the *true* recorded
@@ -97,10 +96,10 @@ def torque_parts(result: experiment.RunResult, cfg: Mapping[str, Any]) -> Dict[s
     in (60), Δ/T, and β Δ/T.
     """
     rec = result.records
-    t1, t2 = cfg["experiment"]["window_s"]
+    t1, t2 = cfg.experiment.window_s
     m = metrics.window_mask(rec["t"], t1, t2)
-    kind = cfg["controller"]["kind"]
-    T = float(cfg["loop"]["period_s"])
+    kind = cfg.controller.kind
+    T = float(cfg.loop.period_s)
     true = [np.diff(rec[k], prepend=rec[k][:1]) / T for k in ("q1", "q2")]
     q2 = rec["q2_m"][m]
     est = (rec["dq1_est"][m], rec["dq2_est"][m])
@@ -115,7 +114,7 @@ def torque_parts(result: experiment.RunResult, cfg: Mapping[str, Any]) -> Dict[s
             return None
         return num_or_none(math.sqrt(metrics.cumtrapz(tw, v * v)[-1] / span))
 
-    cpr = int(cfg["plant"]["counts_per_rev"])
+    cpr = int(cfg.plant.counts_per_rev)
     step = (2.0 * math.pi / cpr) / T if cpr else 0.0
     vname, cname = PART_NAMES[kind]
     return {
@@ -126,5 +125,5 @@ def torque_parts(result: experiment.RunResult, cfg: Mapping[str, Any]) -> Dict[s
         "rms_noise_through_gains": rms(v_est - v_tru),
         "rms_noise_through_coulomb": None if c_est is None else rms(c_est - c_tru),
         "count_step_rad_s": step,
-        "beta_times_count_step": float(cfg["model"]["beta"]) * step,
+        "beta_times_count_step": float(cfg.model.beta) * step,
     }

@@ -10,12 +10,11 @@ from typing import Any, Dict, Optional, Tuple
 import numpy as np
 
 from furuta_rt import config
+from furuta_rt.config.types import Config
 from furuta_rt.core import lib
 from furuta_rt.engine import experiment
 from furuta_rt.engine.swingup import summary
 from furuta_rt.study.report.paper import PAPER_DIR
-
-Config = Dict[str, Any]
 
 
 def demo_config(extra: Tuple[str, ...] = ()) -> Config:
@@ -50,8 +49,8 @@ def write_figure(out_dir: Any, cfg: Optional[Config] = None) -> Dict[str, Any]:
     r = res.records
     s = summary(cfg, r)
     s["mav_e"] = res.indexes["mav_e"]
-    s["window_s"] = cfg["experiment"]["window_s"]
-    t = (r["tick"] - r["tick"][0]) * cfg["loop"]["period_s"]
+    s["window_s"] = cfg.experiment.window_s
+    t = (r["tick"] - r["tick"][0]) * cfg.loop.period_s
     flags = r["flags"]
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     axes[0].plot(t, r["q1"], label="q1")
