@@ -88,8 +88,8 @@ def test_npz_has_the_records_columns_as_scope_md_says(tmp_path):
 def test_the_multisine_has_the_tones_the_docs_say():
     cfg = config.load_config(CONFIGS / "paper" / "fl-fast.yaml")
     x = idm.excitation_config(cfg, 0)
-    n = cfg["identify"]["tones"]
+    n = cfg.identify.tones
     assert f"a {n}-tone multisine" in excitation_text(x) and "reversal sweep" in excitation_text(x)
     assert f"`identify.tones` = {n} tones" in (DOCS / "commissioning.md").read_text()
     # the reference carries the sweep as one more sine
-    assert len(np.atleast_1d(x["reference"]["multisine"]["amplitudes_rad"])) == n + 1
+    assert len(np.atleast_1d(x.reference["multisine"]["amplitudes_rad"])) == n + 1

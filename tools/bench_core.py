@@ -124,7 +124,7 @@ def c_swingup_ns(cfg: dict, n: int) -> float:
 def numpy_swingup_ns(cfg: dict, n: int) -> float:
     g = npref_swingup.Gains.from_config(cfg)
     held = npref_swingup.HeldEnergy()
-    th, be = params.theta(cfg), cfg["model"]["beta"]
+    th, be = params.theta(cfg), cfg.model.beta
     t0 = time.perf_counter_ns()
     for i in range(n):
         dq = [SU_DQ[0], SU_DQ[1] if i & 64 else -SU_DQ[1]]

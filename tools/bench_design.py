@@ -84,7 +84,7 @@ def mpc_runs(sets=()) -> list:
 
 
 def rt_run(cfg: dict, seconds: float) -> dict:
-    cfg = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
+    cfg = config.replace(cfg, {"safety.heartbeat_timeout_s": 0.0})
     loop = experiment.build_loop(cfg)
 
     ring = Ring.create(1 << 15)
@@ -121,7 +121,7 @@ def worst_case(repeat: int) -> dict:
         per.append(st.solve.ns / st.solve.iters)
         iters.append(st.solve.iters)
         us.append(st.solve.ns / 1e3)
-    budget = cfg["controller"]["mpc"]["max_iter"]
+    budget = cfg.controller.mpc.max_iter
     k = int(np.argmax(iters))
     return {
         "n": len(per),
@@ -154,10 +154,10 @@ def main() -> None:
         f"iteration (median), so the whole budget of {w['budget']} iterations is "
         f"{w['budget_us']:.1f} us; the longest solve took {w['max_iters']} iterations, {w['max_us']:.1f} us"
     )
-    m = config.load_config(DESIGN / "mpc-fast.yaml")["controller"]["mpc"]
+    m = config.load_config(DESIGN / "mpc-fast.yaml").controller.mpc
     print(
-        f"\nmpc-fast (N = {m['horizon']} moves of {m['block']} periods, |tau| <= "
-        f"{m['tau_max_nm']:g} N*m, budget {m['max_iter']}), free-run, every engaged tick's record (us):"
+        f"\nmpc-fast (N = {m.horizon} moves of {m.block} periods, |tau| <= "
+        f"{m.tau_max_nm:g} N*m, budget {m.max_iter}), free-run, every engaged tick's record (us):"
     )
     print("  traj  counts   p50     p99     max    iters p99/max  fall-backs  ticks  end")
     for r in mpc_runs():

@@ -38,7 +38,7 @@ def main() -> None:
     c0 = time.process_time()
     res = identify.identify_runs(runs[0], runs[1], cfg)
     c_fit = time.process_time() - c0
-    ic = cfg["identify"]
+    ic = cfg.identify
     c0 = time.process_time()
     X, y = npref_identify.regressor(
         runs[0].q1,
@@ -46,14 +46,14 @@ def main() -> None:
         runs[0].tau,
         1e-3,
         100.0,
-        ic["smooth_hz"],
-        ic["filter_lambda_1_s"],
-        ic["drop_s"],
+        ic.smooth_hz,
+        ic.filter_lambda_1_s,
+        ic.drop_s,
     )
     npref_identify.fit(X, y)
     c_np = time.process_time() - c0
     print(
-        f"identification of two {ic['duration_s']:g} s runs: {c_fit:.3f} s CPU (acceptance "
+        f"identification of two {ic.duration_s:g} s runs: {c_fit:.3f} s CPU (acceptance "
         f"<= 5 s); the two C free-runs {c_runs:.3f} s; numpy reference fit of one run "
         f"{c_np:.3f} s"
     )

@@ -79,9 +79,9 @@ def mav_free_run() -> Dict[str, float]:
     for kind in ("link", "sim"):
         cfg = config.load_config(EMU, ["backend.link.emulated.time_base=ticks"])
         if kind == "sim":
-            cfg["backend"]["kind"] = "sim"
-            cfg["plant"]["counts_per_rev"] = 4096
-            cfg["plant"]["tau_max_nm"] = 2.0
+            cfg.backend.kind = "sim"
+            cfg.plant.counts_per_rev = 4096
+            cfg.plant.tau_max_nm = 2.0
         out[kind] = experiment.free_run(cfg).indexes["mav_e"]
     return out
 

@@ -123,8 +123,8 @@ def main() -> None:
     cfg = config.load_config(a.config)
     n = a.n
     print(
-        f"{a.config}: {cfg['experiment']['duration_s']:g} s experiments, RK4 "
-        f"{cfg['plant']['substeps']} substeps, {cfg['plant']['counts_per_rev']} counts/rev; "
+        f"{a.config}: {cfg.experiment.duration_s:g} s experiments, RK4 "
+        f"{cfg.plant.substeps} substeps, {cfg.plant.counts_per_rev} counts/rev; "
         f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}"
     )
     print(f"{'':44} {'exps':>6} {'wall':>10} {'rate':>11} {'per core':>16} {'CPU/exp':>12}")
@@ -261,7 +261,7 @@ def main() -> None:
     b2 = batch_cpu(ex, m, 4)[1]
     b10 = batch_cpu(exps, m, 4)[1]
     print(
-        f"RK4 2 substeps against {cfg['plant']['substeps']}: batch {b2 / m * 1e3:.2f} against "
+        f"RK4 2 substeps against {cfg.plant.substeps}: batch {b2 / m * 1e3:.2f} against "
         f"{b10 / m * 1e3:.2f} ms of one core per experiment ({b10 / b2:.1f}x); MAV{{e}} "
         f"{e2['mav_e']:.12g} against {e10['mav_e']:.12g} (difference "
         f"{abs(e2['mav_e'] - e10['mav_e']):.1e} rad), RMS{{tau}} difference "

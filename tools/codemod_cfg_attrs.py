@@ -2,7 +2,7 @@
 
     python tools/codemod_cfg_attrs.py [--names cfg,base,...] FILE...
 
-rewrites ``cfg["loop"]["period_s"]`` as ``cfg.loop.period_s`` wherever the
+rewrites ``cfg.loop.period_s`` as ``cfg.loop.period_s`` wherever the
 subscript chain is a key path of the schema (furuta_rt.config.SCHEMA) and
 the variable's name is one of ``--names`` (default: names that hold a whole
 config in this code base).  ``--section VAR=dotted.path`` also rewrites a

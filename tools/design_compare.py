@@ -59,7 +59,7 @@ def run(cfg: dict) -> dict:
     r = experiment.free_run(cfg)
     s = experiment.summary(r)
     rec = r.records
-    t1, t2 = cfg["experiment"]["window_s"]
+    t1, t2 = cfg.experiment.window_s
     w = (rec["t"] >= t1) & (rec["t"] <= t2)
     return {
         "mav_e": s["mav_e"],
@@ -130,7 +130,7 @@ def box(plants: int, traj: str = "fast", counts: int = 1000) -> None:
     )
     print("| controller | completed | median MAV{e} rad | worst MAV{e} rad | median RMS{τ} N·m |")
     print("|---|---|---|---|---|")
-    nominal = config.load_config(PAPER / "fl-fast.yaml")["model"]
+    nominal = config.load_config(PAPER / "fl-fast.yaml").model
     for kind in KINDS:
         res = []
         for f in factors:

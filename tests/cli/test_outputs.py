@@ -122,7 +122,7 @@ def test_a_tripped_run_is_marked_before_its_indexes(tmp_path):
 
 def test_run_duration_moves_the_window():
     cfg = config.load_config(FL_FAST)
-    assert cfg["experiment"]["window_s"] == [9.97, 15.0]
+    assert cfg.experiment.window_s == (9.97, 15.0)
     res = invoke("run", "--free-run", "--config", FL_FAST, "--duration", "12")
     assert res.exit_code == 0, res.output
     assert "indexes over [6.97, 12] s" in res.output
@@ -239,7 +239,7 @@ def test_design_write_keeps_yaml12_numbers(tmp_path):
     res = invoke("design", "pid", "--poles", "-7", "-5", "-5+5j", "-5-5j", "--write", str(p))
     assert res.exit_code == 0, res.output
     cfg = config.load_config(p)
-    assert cfg["loop"]["period_s"] == 0.001 and len(cfg["controller"]["pid"]["k_pd"]) == 4
+    assert cfg.loop.period_s == 0.001 and len(cfg.controller.pid.k_pd) == 4
 
 
 def test_config_show_reads_back_as_the_same_config(tmp_path):

@@ -17,26 +17,26 @@ from furuta_rt.cli import main
 
 def test_defaults_are_the_paper_values():
     d = config.defaults()
-    assert [d["model"][f"theta{i}"] for i in range(1, 10)] == list(config.THETA_PAPER)
-    assert d["model"]["beta"] == 100.0
-    assert d["controller"]["fl"] == {
+    assert config.model_theta(d) == list(config.THETA_PAPER)
+    assert d.model.beta == 100.0
+    assert d.controller.fl.to_dict() == {
         "kp": 2.0,
         "delta1": 6.0,
         "delta2": 8.0,
         "allow_untuned": False,
     }
-    assert d["controller"]["pid"] == {"k_pd": [1.62, 8.1, 0.89, 1.18], "k_i": [0.17, 1.75]}
-    assert d["loop"]["period_s"] == 0.001 and d["plant"]["substeps"] == 10
+    assert d.controller.pid.to_dict() == {"k_pd": [1.62, 8.1, 0.89, 1.18], "k_i": [0.17, 1.75]}
+    assert d.loop.period_s == 0.001 and d.plant.substeps == 10
 
 
 def test_file_then_override_precedence(tmp_path):
     p = tmp_path / "c.yaml"
     p.write_text("controller: {kind: pid}\nreference: {omega_rad_s: 2.5}\n")
     cfg = config.load_config(p, ["reference.omega_rad_s=1.5", "controller.fl.kp=3"])
-    assert cfg["controller"]["kind"] == "pid"  # file beats default
-    assert cfg["reference"]["omega_rad_s"] == 1.5  # --set beats file
-    assert cfg["controller"]["fl"]["kp"] == 3.0
-    assert cfg["plant"]["substeps"] == 10  # default
+    assert cfg.controller.kind == "pid"  # file beats default
+    assert cfg.reference.omega_rad_s == 1.5  # --set beats file
+    assert cfg.controller.fl.kp == 3.0
+    assert cfg.plant.substeps == 10  # default
 
 
 @pytest.mark.parametrize(

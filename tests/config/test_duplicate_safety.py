@@ -69,4 +69,4 @@ def test_any_duplicate_key_is_an_error_naming_its_path(text, path):
 
 def test_the_limits_of_a_single_block_are_kept():
     cfg = config.load_config_text(TWO_SAFETY_BLOCKS.rsplit("safety:", 1)[0])
-    assert cfg["safety"]["q1_limit_rad"] == 1.5 and cfg["safety"]["tau_max_nm"] == 2.0
+    assert cfg.safety.q1_limit_rad == 1.5 and cfg.safety.tau_max_nm == 2.0

@@ -195,7 +195,7 @@ def test_mutated_configs_through_check_set_and_free_run():
                     path,
                     config.get_path(cfg, path),
                 )
-            if cfg["experiment"]["duration_s"] <= 2 and experiment.backends.virtual_time_ok(cfg):
+            if cfg.experiment.duration_s <= 2 and experiment.backends.virtual_time_ok(cfg):
                 res = experiment.free_run(cfg)
                 assert res.state in experiment.END_STATES
                 outcomes["ran"] += 1
@@ -239,5 +239,5 @@ def test_a_sample_through_the_cli(tmp_path, i):
             assert "error:" in out
         if proc.returncode == 0 and cmd == ["check"]:
             cfg = config.load_config(p, sets)
-            if cfg["experiment"]["duration_s"] > 2:
+            if cfg.experiment.duration_s > 2:
                 break  # only short runs are free-run here

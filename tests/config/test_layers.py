@@ -14,6 +14,7 @@ import yaml
 from click.testing import CliRunner
 from conftest import CONFIGS
 
+from furuta_rt import config
 from furuta_rt.cli import main
 from furuta_rt.config import layers
 
@@ -41,10 +42,10 @@ def test_merge_is_deep_for_mappings_and_whole_for_the_rest():
 def test_the_later_file_wins_and_the_earlier_one_stays(over):
     r = cli("config", "show", "--config", FL_FAST, "--config", over)
     assert r.exit_code == 0, r.output
-    cfg = yaml.safe_load(r.output)
-    assert cfg["controller"]["fl"]["kp"] == 3.5  # over.yaml
-    assert cfg["reference"]["omega_rad_s"] == 2.5  # fl-fast.yaml, not the default 1
-    assert cfg["controller"]["fl"]["delta1"] == 6.0  # the rest of the fl mapping kept
+    cfg = config.validate(yaml.safe_load(r.output))  # what it shows is a config
+    assert cfg.controller.fl.kp == 3.5  # over.yaml
+    assert cfg.reference.omega_rad_s == 2.5  # fl-fast.yaml, not the default 1
+    assert cfg.controller.fl.delta1 == 6.0  # the rest of the fl mapping kept
 
 
 def test_set_beats_every_file(over):

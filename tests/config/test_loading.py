@@ -38,7 +38,7 @@ def alias_bomb(levels: int = 8) -> str:
     ],
 )
 def test_exponents_are_numbers(text, value):
-    assert config.load_config_text(text)["loop"]["period_s"] == value
+    assert config.load_config_text(text).loop.period_s == value
 
 
 def test_set_takes_exponents_and_integral_floats_for_integers():
@@ -52,11 +52,9 @@ def test_set_takes_exponents_and_integral_floats_for_integers():
             "loop.ring_capacity=0x1000",
         ],
     )
-    assert cfg["loop"]["period_s"] == 0.001 and cfg["experiment"]["duration_s"] == 100.0
-    assert cfg["plant"]["counts_per_rev"] == 1000 and isinstance(
-        cfg["plant"]["counts_per_rev"], int
-    )
-    assert cfg["loop"]["ring_capacity"] == 4096
+    assert cfg.loop.period_s == 0.001 and cfg.experiment.duration_s == 100.0
+    assert cfg.plant.counts_per_rev == 1000 and isinstance(cfg.plant.counts_per_rev, int)
+    assert cfg.loop.ring_capacity == 4096
 
 
 @pytest.mark.parametrize(
@@ -74,7 +72,7 @@ def test_yaml11_readings_are_never_silent(text, fragment):
 
 
 def test_octal_written_as_such_and_yes_is_not_a_boolean():
-    assert config.load_config_text("plant: {counts_per_rev: 0o10}")["plant"]["counts_per_rev"] == 8
+    assert config.load_config_text("plant: {counts_per_rev: 0o10}").plant.counts_per_rev == 8
     with pytest.raises(config.ConfigError) as ei:
         config.load_config_text("loop: {require_realtime: yes}")
     assert ei.value.path == "loop.require_realtime" and "YAML 1.2" in str(ei.value)
@@ -300,8 +298,8 @@ def test_check_warns_when_the_rigs_device_is_missing_here(tmp_path):
 def test_a_derived_config_is_a_replace_that_validates_again():
     base = config.load_config_text("controller: {kind: fl}\n")
     d = config.replace(base, {"controller.fl.kp": 3.0, "plant.counts_per_rev": 0})
-    assert d["controller"]["fl"]["kp"] == 3.0 and d["plant"]["counts_per_rev"] == 0
-    assert base["controller"]["fl"]["kp"] == 2.0  # the original is untouched
+    assert d.controller.fl.kp == 3.0 and d.plant.counts_per_rev == 0
+    assert base.controller.fl.kp == 2.0  # the original is untouched
     with pytest.raises(config.ConfigError) as ei:
         config.replace(base, {"controller.fl.kp": -1.0}, "a test")
     assert ei.value.path == "controller.fl.kp" and "a test" in str(ei.value)

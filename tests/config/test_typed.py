@@ -62,9 +62,7 @@ def test_replace_sets_dotted_keys_and_leaves_the_original():
     assert new.experiment.window_s == (1.0, 2.0)
     assert base.controller.fl.kp == 2.0
     assert new.model is base.model  # the untouched sections are shared
-    assert new == config.load_config(
-        FL_FAST, ["controller.fl.kp=3", "experiment.window_s=[1, 2]"]
-    )
+    assert new == config.load_config(FL_FAST, ["controller.fl.kp=3", "experiment.window_s=[1, 2]"])
 
 
 @pytest.mark.parametrize(

@@ -103,9 +103,9 @@ def test_six_paper_configs_exist():
 def test_paper_experiment_runs_bounded(path):
     cfg = config.load_config(path)
     fast = path.stem.endswith("fast")
-    assert cfg["reference"]["omega_rad_s"] == (2.5 if fast else 1.0)
-    assert cfg["experiment"]["window_s"] == ([9.97, 15.0] if fast else [8.71, 15.0])
-    assert cfg["plant"]["counts_per_rev"] == 4000 and cfg["loop"]["period_s"] == 0.001
+    assert cfg.reference.omega_rad_s == (2.5 if fast else 1.0)
+    assert cfg.experiment.window_s == ((9.97, 15.0) if fast else (8.71, 15.0))
+    assert cfg.plant.counts_per_rev == 4000 and cfg.loop.period_s == 0.001
     res = experiment.free_run(cfg)
     r = res.records
     assert len(r) == 15001
@@ -131,7 +131,7 @@ def test_paper_ranking_pid_worst():
 def test_metric_identities_on_a_paper_run():
     cfg = config.load_config(CONFIGS / "paper" / "fl-slow.yaml")
     res = experiment.free_run(cfg)
-    t1, t2 = cfg["experiment"]["window_s"]
+    t1, t2 = cfg.experiment.window_s
     s = res.indexes
     assert s["iae"] == pytest.approx(s["mav_e"] * (t2 - t1), rel=1e-12)
     assert s["ise"] == pytest.approx(s["rms_e"] ** 2 * (t2 - t1), rel=1e-12)

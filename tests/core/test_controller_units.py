@@ -35,9 +35,9 @@ def test_fill_sees_the_model(monkeypatch):
     lp = params.loop_params(cfg)
     (m,) = seen
     assert m.theta == tuple(params.theta(cfg)) and m.theta[2] == 0.0051
-    assert m.beta == cfg["model"]["beta"] and m.period_s == cfg["loop"]["period_s"]
-    assert m.reference == cfg["reference"]  # a design along q_d1(t) needs it (lqr's sine)
-    assert lp.ctrl.kind == lib.FR_CTRL_FL and lp.ctrl.fl.delta1 == cfg["controller"]["fl"]["delta1"]
+    assert m.beta == cfg.model.beta and m.period_s == cfg.loop.period_s
+    assert m.reference == cfg.reference  # a design along q_d1(t) needs it (lqr's sine)
+    assert lp.ctrl.kind == lib.FR_CTRL_FL and lp.ctrl.fl.delta1 == cfg.controller.fl.delta1
 
 
 def test_a_kinds_findings_reach_the_checks():

@@ -160,13 +160,15 @@ def test_the_external_torque_is_added_to_every_kind_alike(rng):
             if name == "fl":  # against the oracle, not only against itself
                 ref, _ = npref.tau_fl(
                     params.theta(cfg),
-                    cfg["model"]["beta"],
+                    cfg.model.beta,
                     q,
                     dq,
                     qd1,
                     dqd1,
                     ddqd1,
-                    **{k: cfg["controller"]["fl"][k] for k in ("kp", "delta1", "delta2")},
+                    kp=cfg.controller.fl.kp,
+                    delta1=cfg.controller.fl.delta1,
+                    delta2=cfg.controller.fl.delta2,
                 )
                 assert rel_close(taus[1], ref + a, atol_scale=1e-9)
         for bad in (math.nan, math.inf):

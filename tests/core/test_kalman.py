@@ -26,7 +26,7 @@ PAPER = CONFIGS / "paper"
 
 
 def paper_cfg(name: str, *sets: str) -> dict:
-    raw = config.load_config(PAPER / f"{name}.yaml")
+    raw = config.load_config(PAPER / f"{name}.yaml").to_dict()
     for s in sets:
         config.apply_override(raw, s)
     return config.validate(raw)
@@ -88,17 +88,17 @@ def test_the_counts_per_rev_of_the_configured_backend_set_the_measurement_noise(
         }
     )
     K = kalman.gains(sim)
-    q = sim["velocity"]["kalman"]["process_noise"]
+    q = sim.velocity.kalman.process_noise
     assert np.allclose(K[0], nk.gain(1e-3, q[0], 1000), rtol=1e-10)
     assert np.allclose(K[1], nk.gain(1e-3, q[1], 1000), rtol=1e-10)
-    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml")
+    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml").to_dict()
     config.apply_override(raw, "backend.s626.counts_per_rev=[1000, 4000]")
     config.apply_override(raw, "plant.counts_per_rev=0")
     config.apply_override(raw, "velocity.method=kalman")
     rig = config.validate(raw)
-    qp = rig["velocity"]["kalman"]["plant_process_noise"]
-    order = 2 if rig["velocity"]["kalman"]["model"] == "plant" else 3
-    qn = qp if order == 2 else rig["velocity"]["kalman"]["process_noise"]
+    qp = rig.velocity.kalman.plant_process_noise
+    order = 2 if rig.velocity.kalman.model == "plant" else 3
+    qn = qp if order == 2 else rig.velocity.kalman.process_noise
     lp = params.loop_params(rig)
     got = [[lp.vel.kalman_gain[j][i] for i in range(3)] for j in range(2)]
     a = nk.stiffness() if order == 2 else np.zeros(2)
@@ -231,7 +231,7 @@ def test_runtime_change_of_method_and_noise_at_a_tick_boundary():
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
     before = loop.stepped(2000)
-    raw = config.load_config(PAPER / "fl-fast.yaml")
+    raw = config.load_config(PAPER / "fl-fast.yaml").to_dict()
     for s in (
         "plant.counts_per_rev=1000",
         "safety.heartbeat_timeout_s=0",
@@ -317,7 +317,7 @@ def test_runtime_set_through_the_supervisor():
         for _ in range(30):
             sup.cycle()
             time.sleep(0.01)
-        assert sup.cfg["velocity"]["method"] == "kalman"
+        assert sup.cfg.velocity.method == "kalman"
         assert any(e["event"] == "set" for e in sup.events)
         with pytest.raises(config.ConfigError, match="velocity.kalman.process_noise"):
             sup.set(["velocity.kalman.process_noise=[-1, 1]"])  # never staged
@@ -424,7 +424,7 @@ def test_kalman_at_coarse_encoders_is_near_exact_sensing(name, cpr, exact_runs):
     sensing (median 0.977 on an AMD EPYC VM, 0.986 on a Xeon), which meets
     it."""
     ex = exact_runs[name]
-    q0 = config.validate({})["velocity"]["kalman"]["plant_process_noise"][0]
+    q0 = config.validate({}).velocity.kalman.plant_process_noise[0]
     mav, tau = [], []
     for f in PERTURB:
         q = q0 * f
@@ -472,7 +472,7 @@ def test_the_oracle_closed_loop_agrees_with_the_c_loop_fl_fast_1000():
 
     cfg = paper_cfg("fl-fast", *kalman_sets(1000))
     c = experiment.free_run(cfg).indexes
-    q = tuple(cfg["velocity"]["kalman"]["plant_process_noise"])
+    q = tuple(cfg.velocity.kalman.plant_process_noise)
     ref = nk.run_closed_loop_kalman("fl", omega=2.5, counts_per_rev=1000, q=q)
     ix = npref.closed_loop_metrics(ref, 9.97, 15.0)
     exact = npref.closed_loop_metrics(
@@ -488,10 +488,10 @@ def test_through_the_simulated_board_the_experiment_agrees_with_the_sim_backend(
     """configs/rig/s626-simulated.yaml (fl-fast at 1000 counts/rev, the Kalman
     filter by default) on its ticks clock, against the same experiment on the
     sim backend: within 5 %."""
-    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml")
+    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml").to_dict()
     config.apply_override(raw, "backend.simulated.time_base=ticks")
     board = config.validate(raw)
-    assert board["velocity"]["method"] == "kalman"
+    assert board.velocity.method == "kalman"
     rb = experiment.free_run(board)
     config.apply_override(raw, "backend.kind=sim")
     config.apply_override(raw, "plant.counts_per_rev=1000")
@@ -598,12 +598,12 @@ def test_velocity_compare_on_a_combined_io_board_run_matches_its_records():
     two ticks before: the replay reproduces the run exactly."""
     from furuta_rt.study import velocity_replay
 
-    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml")
+    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml").to_dict()
     config.apply_override(raw, "backend.simulated.time_base=ticks")
     config.apply_override(raw, "experiment.duration_s=3.0")
     config.apply_override(raw, "experiment.window_s=[1.0, 3.0]")
     cfg = config.validate(raw)
-    assert cfg["backend"]["s626"]["io"] == "combined"
+    assert cfg.backend.s626.io == "combined"
     rec = experiment.free_run(cfg).records
     dq = velocity_replay.replay(rec, cfg)
     assert np.array_equal(dq[:, 0], rec["dq1_est"]) and np.array_equal(dq[:, 1], rec["dq2_est"])
@@ -704,8 +704,8 @@ def test_the_plant_model_on_the_real_board_is_a_warning_not_on_the_simulated_one
             for f in validate.findings(cfg)
         )
 
-    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml")
-    assert raw["velocity"]["kalman"]["model"] == "plant" and not warned(raw)
+    raw = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml").to_dict()
+    assert config.validate(raw).velocity.kalman.model == "plant" and not warned(raw)
     config.apply_override(raw, "backend.s626.library=libcomedi.so.0")
     assert warned(raw)
     config.apply_override(raw, "velocity.kalman.model=acceleration")

@@ -26,7 +26,7 @@ def make(kind="fl", safety=None, cpr=0, **sections):
     for k, v in sections.items():
         raw.setdefault(k, {}).update(v)
     cfg = config.validate(raw)
-    be = SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
+    be = SimBackend(plant.plant_params(cfg), cfg.loop.period_s)
     return Loop(params.loop_params(cfg), params.safety_params(cfg), be), cfg
 
 
@@ -219,9 +219,7 @@ def test_parameters_change_at_a_tick_boundary():
     loop, cfg = make()
     loop.arm()
     loop.stepped(10)
-    cfg2 = config.validate(
-        {**cfg, "controller": {**cfg["controller"], "fl": {**cfg["controller"]["fl"], "kp": 5.0}}}
-    )
+    cfg2 = config.replace(cfg, {"controller.fl.kp": 5.0})
     sp = params.safety_params(cfg2)
     sp.tau_max_nm = 0.01
     loop.stage(params.loop_params(cfg2), sp)
@@ -305,9 +303,7 @@ def test_a_reference_change_while_armed_is_blended_in():
     loop, cfg = make(reference={"ramp_s": ramp, "omega_rad_s": 1.0, "amplitude_rad": 1.0})
     loop.arm()
     before = loop.stepped(3000)
-    cfg2 = config.validate(
-        {**cfg, "reference": {**cfg["reference"], "amplitude_rad": 0.5, "omega_rad_s": 2.0}}
-    )
+    cfg2 = config.replace(cfg, {"reference.amplitude_rad": 0.5, "reference.omega_rad_s": 2.0})
     loop.stage(params.loop_params(cfg2))
     r = loop.stepped(3000)
     assert r["flags"][0] & 2
@@ -353,12 +349,10 @@ def test_a_reference_change_during_a_blend_waits_for_its_end():
     loop.stepped(2)
     loop.arm()
     loop.stepped(200)  # t = 0.2 s: blending from q1 = 0.3
-    gains = config.validate(
-        {**cfg, "controller": {**cfg["controller"], "fl": {**cfg["controller"]["fl"], "kp": 2.5}}}
-    )
+    gains = config.replace(cfg, {"controller.fl.kp": 2.5})
     loop.stage(params.loop_params(gains))
     assert loop.stepped(1)["flags"][0] & 2  # taken at once
-    new = config.validate({**gains, "reference": {**gains["reference"], "amplitude_rad": 0.5}})
+    new = config.replace(gains, {"reference.amplitude_rad": 0.5})
     loop.stage(params.loop_params(new))
     r = loop.stepped(1500)
     taken = np.nonzero(r["flags"] & 2)[0]
@@ -387,8 +381,8 @@ def test_pid_in_the_loop_integrates_over_skipped_periods():
     loop.arm()
     late = [0] * 5 + [int(2.5 * PERIOD_NS)] + [0] * 4 + [int(1.2 * PERIOD_NS)] + [0] * 3
     r = loop.stepped(len(late), wake_late_ns=late)
-    pid = cfg["controller"]["pid"]
-    ref = npref.PidRef(pid["k_pd"], pid["k_i"], 1e-3)
+    pid = cfg.controller.pid
+    ref = npref.PidRef(list(pid.k_pd), list(pid.k_i), 1e-3)
     prev = None
     for rec in r:
         dt = None if prev is None else (int(rec["tick"]) - prev) * 1e-3

@@ -44,7 +44,7 @@ def hanging_cfg(seed: int, extra=(), perturb: bool = True):
 
 
 def theta(cfg):
-    return params.theta(cfg), cfg["model"]["beta"]
+    return params.theta(cfg), cfg.model.beta
 
 
 def su_struct(cfg):
@@ -145,7 +145,7 @@ def test_tick_mode_switch_matches_numpy():
     armed = r[r["state"] == lib.FR_STATE_ENGAGED]
     q_m = np.stack([armed["q1_m"], armed["q2_m"]], 1)
     dq = np.stack([armed["dq1_est"], armed["dq2_est"]], 1)
-    want = ref.replay(th, beta, g, q_m, dq, cfg["loop"]["period_s"])
+    want = ref.replay(th, beta, g, q_m, dq, cfg.loop.period_s)
     f = armed["flags"]
     swing = np.array(want.mode) == "swing_up"
     assert swing[0] and not swing[-1]
@@ -165,7 +165,7 @@ def test_fall_back_matches_numpy_and_recatches():
     swings the pendulum up again (flagged), it is caught again, and the
     experiment's clock runs on through it; the q2 limit never trips."""
     cfg = hanging_cfg(1, ["safety.on_q2_limit=swing_up"], perturb=False)
-    cfg = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
+    cfg = config.replace(cfg, {"safety.heartbeat_timeout_s": 0.0})
     loop = experiment.build_loop(cfg)
     loop.arm()
     parts = []
@@ -195,7 +195,7 @@ def test_fall_back_matches_numpy_and_recatches():
         g,
         np.stack([armed["q1_m"], armed["q2_m"]], 1),
         np.stack([armed["dq1_est"], armed["dq2_est"]], 1),
-        cfg["loop"]["period_s"],
+        cfg.loop.period_s,
     )
     np.testing.assert_array_equal((armed["flags"] & lib.FR_RECF_FELL) != 0, want.fell)
     np.testing.assert_array_equal((armed["flags"] & lib.FR_RECF_CAUGHT) != 0, want.caught)
@@ -222,8 +222,8 @@ def test_swing_up_catches_on_perturbed_plants():
         good.append(
             s["caught"]
             and s["time_to_catch_s"] <= 10.0
-            and s["q1_max_rad"] <= cfg["swing_up"]["travel_rad"]
-            and s["tau_max_nm"] <= cfg["swing_up"]["tau_max_nm"] + 1e-12
+            and s["q1_max_rad"] <= cfg.swing_up.travel_rad
+            and s["tau_max_nm"] <= cfg.swing_up.tau_max_nm + 1e-12
         )
     assert sum(good) >= 19, good
 
@@ -235,7 +235,7 @@ def test_fl_fast_runs_after_the_catch():
         cfg = hanging_cfg(seed, perturb=False)
         res, r = run_free(cfg)
         assert res.state == "COMPLETED" and res.trip_cause == "none", seed
-        assert r["t"].max() >= cfg["experiment"]["duration_s"] - 1e-9
+        assert r["t"].max() >= cfg.experiment.duration_s - 1e-9
         s = swingup.summary(cfg, r)
         assert s["time_to_catch_s"] <= 10.0 and s["falls"] == 0
 
@@ -250,7 +250,8 @@ def test_swing_up_loses_no_run_fl_fast_survives_on_perturbed_plants():
             FL_FAST,
             [*RIG, "reference.ramp_s=2"]
             + [
-                f"plant.model.theta{i}={cfg['plant']['model'][f'theta{i}']!r}" for i in range(1, 10)
+                f"plant.model.theta{i}={t!r}"
+                for i, t in enumerate(config.plant_model_theta(cfg), 1)
             ],
         )
         alone = experiment.free_run(up)
@@ -286,7 +287,7 @@ def test_safety_per_mode():
     assert res2.trip_cause == "dq1_limit"
     assert r2["flags"][r2["flags"] & lib.FR_RECF_TRIPPED != 0][0] & lib.FR_RECF_SWINGUP
     # caught, then pushed over: the paper's q2 limit trips (on_q2_limit: trip)
-    c = {**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}}
+    c = config.replace(cfg, {"safety.heartbeat_timeout_s": 0.0})
     loop = experiment.build_loop(c)
     loop.arm()
     recs = loop.run(6000)[0]
@@ -309,11 +310,11 @@ def test_let_down_ends_hanging_still_at_zero_torque():
     assert (f[:k] & lib.FR_RECF_LETDOWN).any()
     th, _ = theta(cfg)
     E = ref.energy(th, r["q2_m"][k], r["dq2_est"][k])
-    assert abs(E + 2 * th[4]) <= cfg["swing_up"]["rest_energy_j"]
+    assert abs(E + 2 * th[4]) <= cfg.swing_up.rest_energy_j
     assert np.all(r["tau"][k:] == 0.0) and r["state"][k] == lib.FR_STATE_IDLE
     # the let-down started after the experiment's duration and took < its timeout
     t_start = r["t"][np.nonzero(f & lib.FR_RECF_LETDOWN)[0][0]]
-    assert t_start >= cfg["experiment"]["duration_s"] - 1e-9
+    assert t_start >= cfg.experiment.duration_s - 1e-9
     assert (r["tick"][k] - r["tick"][np.nonzero(f & lib.FR_RECF_LETDOWN)[0][0]]) * 1e-3 < 15
     assert swingup.summary(cfg, r)["let_down_rested"]
 
@@ -360,12 +361,12 @@ def test_bad_swing_up_config_is_an_error_naming_the_key(tmp_path, sets, key):
 
 def test_plant_model_defaults_to_model_and_overrides_the_plant_only():
     cfg = config.load_config(FL_FAST)
-    assert plant.plant_theta(cfg) == (params.theta(cfg), cfg["model"]["beta"])
+    assert plant.plant_theta(cfg) == (params.theta(cfg), cfg.model.beta)
     cfg = config.load_config(FL_FAST, ["plant.model.theta5=0.6", "plant.model.beta=50"])
     th, beta = plant.plant_theta(cfg)
     assert th[4] == 0.6 and beta == 50 and th[:4] == params.theta(cfg)[:4]
     assert list(plant.plant_params(cfg).model.theta)[4] == 0.6
-    assert list(params.loop_params(cfg).model.theta)[4] == cfg["model"]["theta5"]
+    assert list(params.loop_params(cfg).model.theta)[4] == cfg.model.theta5
 
 
 # ---- the command line ----------------------------------------------------------------------

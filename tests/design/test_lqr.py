@@ -27,7 +27,7 @@ LQR_FAST = str(CONFIGS / "design" / "lqr-fast.yaml")
 
 def design(cfg, name="lqr"):
     """The design of controller.<name> of a validated config."""
-    return lqr.design_of(cfg["controller"][name], lqr.model_of(cfg, params.theta(cfg)))
+    return lqr.design_of(cfg.controller[name], lqr.model_of(cfg, params.theta(cfg)))
 
 
 def load(sets=()):
@@ -63,7 +63,7 @@ def test_c_law_matches_numpy(rng):
     st = ffi.new("fr_ctrl_state *")
     y = ffi.new("double *")
     assert lp.ctrl.kind == lib.FR_CTRL_LQR and lib.fr_ctrl_check(ffi.addressof(lp.ctrl)) == 0
-    beta = cfg["model"]["beta"]
+    beta = cfg.model.beta
     for _ in range(200):
         q, dq = rng.uniform(-0.5, 0.5, 2), rng.uniform(-3, 3, 2)
         qd1, dqd1, ddqd1 = rng.uniform(-1, 1), rng.uniform(-2.5, 2.5), rng.uniform(-6, 6)
@@ -83,7 +83,7 @@ def test_sine_feedforward_is_the_linear_plants_motion():
     cfg = load(["model.theta7=1e-12"])
     d = design(cfg, "lqr")
     A, B = d.lin.A, d.lin.B
-    w = cfg["reference"]["omega_rad_s"]
+    w = cfg.reference.omega_rad_s
     for t in np.linspace(0, 2.5, 11):
         qd, dqd, ddqd, dddqd = (
             np.sin(w * t),
@@ -107,7 +107,7 @@ def test_runtime_set_of_q_stages_a_new_k():
     assert np.abs(np.array(list(lp_new.ctrl.lqr.K)) - K[0]).max() < 1e-9 * np.abs(K).max()
     assert list(lp_new.ctrl.lqr.K) != list(lp_old.ctrl.lqr.K)
     # staged into a running loop, taken at one tick boundary
-    loop = experiment.build_loop({**cfg, "safety": {**cfg["safety"], "heartbeat_timeout_s": 0.0}})
+    loop = experiment.build_loop(config.replace(cfg, {"safety.heartbeat_timeout_s": 0.0}))
     loop.arm()
     loop.run(10)
     loop.stage(lp_new)
@@ -252,6 +252,6 @@ def test_design_lqr_cli(tmp_path):
     sec = yaml.safe_load(out.read_text())["controller"]["lqr"]
     cfg = load([f"controller.lqr.q={json.dumps(sec['q'])}", f"controller.lqr.r={sec['r']}"])
     assert np.abs(design(cfg, "lqr").K - K).max() < 1e-9 * np.abs(K).max()
-    assert frag["controller"]["kind"] == "lqr"
+    assert frag.controller.kind == "lqr"
     bad = CliRunner().invoke(main, ["design", "lqr", "--config", LQR_FAST, "--q", "[1, 2]"])
     assert bad.exit_code == 2 and "controller.lqr.q" in bad.output

@@ -36,7 +36,7 @@ def run(cfg):
     """A free-run, with the MPC's bound checked on every tick."""
     r = experiment.free_run(cfg)
     rec = r.records
-    tmax = cfg["controller"]["mpc"]["tau_max_nm"]
+    tmax = cfg.controller.mpc.tau_max_nm
     assert np.all(np.abs(rec["tau_cmd"]) <= tmax), np.abs(rec["tau_cmd"]).max()
     return r
 
@@ -44,7 +44,7 @@ def run(cfg):
 def solve(cfg, x, ref_in, primed=None):
     lp = params.loop_params(cfg)
     st = ffi.new("fr_ctrl_state *")
-    lib.fr_ctrl_reset(ffi.addressof(lp.ctrl), st, cfg["loop"]["period_s"])
+    lib.fr_ctrl_reset(ffi.addressof(lp.ctrl), st, cfg.loop.period_s)
     y = ffi.new("double *")
     inp = ffi.new("fr_ctrl_in *", [list(x[:2]), list(x[2:]), *ref_in, 0.0])
     tau = lib.fr_ctrl_step(ffi.addressof(lp.model), ffi.addressof(lp.ctrl), st, inp, y)
@@ -62,11 +62,11 @@ def test_first_move_is_the_qps_exact_solution(rng, N, block):
             "controller.mpc.tau_max_nm=0.5",
         ]
     )
-    c = mpc.condensed_of(cfg["controller"]["mpc"], lqr.model_of(cfg, params.theta(cfg)))
+    c = mpc.condensed_of(cfg.controller.mpc, lqr.model_of(cfg, params.theta(cfg)))
     d = c.design
-    Q, R = np.diag(cfg["controller"]["mpc"]["q"]), np.array([[cfg["controller"]["mpc"]["r"]]])
+    Q, R = np.diag(cfg.controller.mpc.q), np.array([[cfg.controller.mpc.r]])
     # the prediction's own step: the ZOH over block periods (python-control's c2d)
-    Ad, Bd = ref.c2d_control(d.lin.A, d.lin.B, block * cfg["loop"]["period_s"])
+    Ad, Bd = ref.c2d_control(d.lin.A, d.lin.B, block * cfg.loop.period_s)
     active = 0
     for _ in range(25):
         x = np.concatenate([rng.uniform(-0.3, 0.3, 2), rng.uniform(-2, 2, 2)])

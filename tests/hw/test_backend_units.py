@@ -114,7 +114,7 @@ def test_each_kind_says_which_simulated_rig_takes_the_sim_verbs():
 
     sim = config.load_config(CONFIGS / "paper" / "fl-fast.yaml", [])
     assert backends.sim_rig(sim) is None
-    be = SimBackend(plant.plant_params(sim), sim["loop"]["period_s"])
+    be = SimBackend(plant.plant_params(sim), sim.loop.period_s)
     rig = backends.sim_rig(sim, be)
     assert rig is not None
     rig.place([0.1, 0.2, 0.0, 0.0])  # taken at the backend's next read

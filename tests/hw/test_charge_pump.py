@@ -82,7 +82,7 @@ def test_without_an_enable_input_the_amplifier_is_always_on(tmp_path):
 
 def test_the_backend_toggles_the_pump_every_write_and_stops_it_on_safe_off():
     cfg = config.load_config(SIMCFG, ["backend.simulated.time_base=ticks"])
-    assert cfg["backend"]["s626"]["charge_pump"]["enabled"]  # the shipped rig config uses it
+    assert cfg.backend.s626.charge_pump.enabled  # the shipped rig config uses it
     s626.prepare_simulated(cfg, reset=True)
     be = s626.S626Backend(s626.s626_params(cfg))
     b = board()
@@ -166,7 +166,7 @@ def test_a_stalled_process_leaves_zero_torque_at_the_motor(tmp_path):
 
 def test_check_warns_when_real_hardware_has_no_charge_pump():
     rig = CONFIGS / "rig" / "s626.yaml"
-    assert config.load_config(rig, [])["backend"]["s626"]["charge_pump"]["enabled"]
+    assert config.load_config(rig, []).backend.s626.charge_pump.enabled
     paths = [f.path for f in s626.findings(config.load_config(rig, []))]
     assert "backend.s626.charge_pump.enabled" not in paths
     off = s626.findings(config.load_config(rig, ["backend.s626.charge_pump.enabled=false"]))

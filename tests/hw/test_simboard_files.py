@@ -59,7 +59,7 @@ def test_a_board_behind_a_symlink_is_not_opened(tmp_path):
 
 def test_the_stand_in_marker_is_not_written_through_a_symlink(victim):
     cfg = config.load_config(CONFIGS / "rig" / "s626-simulated.yaml", [])
-    path = simboard.state_path_for(cfg["backend"]["s626"]["device"])
+    path = simboard.state_path_for(cfg.backend.s626.device)
     os.symlink(victim, path + ".stand-ins")
     s626.prepare_simulated(cfg, reset=True, stand_ins=True)
     assert victim.read_bytes() == SECRET

@@ -102,7 +102,7 @@ def test_regulation_at_a_constant_reference_never_trips(paper, q2_0):
             "experiment.window_s=[1, 60]",
         ],
     )
-    assert cfg["safety"]["encoder_stuck_rad"] == 0.15  # the default is on
+    assert cfg.safety.encoder_stuck_rad == 0.15  # the default is on
     res = experiment.free_run(cfg)
     assert res.state == "COMPLETED", res.trip_cause
     # the counter really stood still for long stretches meanwhile

@@ -20,8 +20,8 @@ from furuta_rt.hw import link
 
 def cfg_for(**link_over):
     cfg = schema.defaults()
-    cfg["backend"]["kind"] = "link"
-    cfg["backend"]["link"].update(link_over)
+    cfg.backend.kind = "link"
+    cfg.backend.link.update(link_over)
     return cfg
 
 

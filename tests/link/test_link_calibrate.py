@@ -139,7 +139,7 @@ def test_the_snippet_makes_the_rig_work(devices):
     }
     sets = [f"backend.link.{k}={v}" for k, v in snip.items()]
     cfg = config.load_config(EMU, [*TICKS, *wiring, *sets, "controller.kind=armpd"])
-    cfg["plant"]["initial_state"].update(q2_rad=math.pi)
+    cfg = config.replace(cfg, {"plant.initial_state.q2_rad": math.pi})
     be = link.open_backend(cfg)
     try:
         d = devices[-1]

@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from furuta_rt.config import schema
+from furuta_rt.config import replace, schema
 from furuta_rt.engine import experiment
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -44,14 +44,16 @@ def test_run_starts_and_stops_the_device(tmp_path):
 
 
 def fl_fast(kind: str) -> experiment.RunResult:
-    cfg = schema.load_config(CFG)
-    cfg["backend"]["link"]["emulated"]["time_base"] = "ticks"
-    cfg["experiment"]["duration_s"] = 6.0
-    cfg["experiment"]["window_s"] = [0.97, 6.0]
+    changes = {
+        "backend.link.emulated.time_base": "ticks",
+        "experiment.duration_s": 6.0,
+        "experiment.window_s": [0.97, 6.0],
+    }
     if kind == "sim":
-        cfg["backend"]["kind"] = "sim"
-        cfg["plant"]["counts_per_rev"] = 4096
-        cfg["plant"]["tau_max_nm"] = 2.0  # the device's clamp
+        changes["backend.kind"] = "sim"
+        changes["plant.counts_per_rev"] = 4096
+        changes["plant.tau_max_nm"] = 2.0  # the device's clamp
+    cfg = replace(schema.load_config(CFG), changes)
     return experiment.free_run(cfg)
 
 
@@ -92,26 +94,30 @@ def test_hw_probe_names_a_missing_board():
 
 
 def test_swing_up_through_the_device():
-    cfg = schema.load_config(CFG)
-    cfg["backend"]["link"]["emulated"]["time_base"] = "ticks"
-    cfg["backend"]["link"]["pendulum_at_start"] = "hanging"
-    cfg["plant"]["initial_state"]["q2_rad"] = math.pi
-    cfg["arming"]["mode"] = "swing_up"
-    cfg["experiment"]["duration_s"] = 3.0
-    cfg["experiment"]["window_s"] = [1.0, 3.0]
+    changes = {
+        "backend.link.emulated.time_base": "ticks",
+        "backend.link.pendulum_at_start": "hanging",
+        "plant.initial_state.q2_rad": math.pi,
+        "arming.mode": "swing_up",
+        "experiment.duration_s": 3.0,
+        "experiment.window_s": [1.0, 3.0],
+    }
+    cfg = replace(schema.load_config(CFG), changes)
     r = experiment.free_run(cfg)
     assert r.state == "COMPLETED" and r.trip_cause == "none"
     assert (r.records["flags"] & 32).any()  # FR_RECF_CAUGHT: caught upright
 
 
 def run_fl(inject):
-    cfg = schema.load_config(CFG)
-    cfg["backend"]["link"]["emulated"]["time_base"] = "ticks"
-    cfg["backend"]["link"]["emulated"]["inject"] = inject
-    cfg["velocity"]["method"] = "difference"  # eq. (60): the periods show directly
-    # (at 4096 counts/rev its noise makes tau_fl trip on q2 after 0.5 s: enough here)
-    cfg["experiment"]["duration_s"] = 1.2
-    cfg["experiment"]["window_s"] = [0.5, 1.2]
+    changes = {
+        "backend.link.emulated.time_base": "ticks",
+        "backend.link.emulated.inject": inject,
+        "velocity.method": "difference",  # eq. (60): the periods show directly
+        # (at 4096 counts/rev its noise makes tau_fl trip on q2 after 0.5 s: enough here)
+        "experiment.duration_s": 1.2,
+        "experiment.window_s": [0.5, 1.2],
+    }
+    cfg = replace(schema.load_config(CFG), changes)
     return experiment.free_run(cfg)
 
 

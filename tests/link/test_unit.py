@@ -76,7 +76,7 @@ def test_the_links_findings_reach_check():
 def test_identification_starts_hanging():
     emu = config.load_config(EMU, ["backend.link.pendulum_at_start=upright"])
     x = identify.excitation_config(emu, 0)
-    assert x["backend"]["link"]["pendulum_at_start"] == "hanging"  # the emulated plant hangs
+    assert x.backend.link.pendulum_at_start == "hanging"  # the emulated plant hangs
     assert backends.of(emu).hanging_start_problem(emu) is None
     rig = config.load_config(RIG, [])  # upright
     problem = backends.of(rig).hanging_start_problem(rig)

@@ -61,12 +61,12 @@ class Gains:
         """From a whole config; the nulls derived as docs/swing-up.md says
         (k_E = a_max / (0.015 2 theta5); the catch bound 0.6 x the fall-back
         bound, at most 0.35 rad)."""
-        su = dict(cfg["swing_up"])
+        su = cfg.swing_up.to_dict()
         if su["k_energy"] is None:
-            su["k_energy"] = su["accel_max_rad_s2"] / (0.015 * 2.0 * cfg["model"]["theta5"])
+            su["k_energy"] = su["accel_max_rad_s2"] / (0.015 * 2.0 * cfg.model.theta5)
         if su["catch_q2_rad"] is None:
             fb = su["fall_back_q2_rad"]
-            bound = cfg["safety"]["q2_limit_rad"] if fb is None else fb
+            bound = cfg.safety.q2_limit_rad if fb is None else fb
             su["catch_q2_rad"] = min(0.35, 0.6 * bound)
         keys = [k for k in cls.__dataclass_fields__ if k != "fall_back_q2_rad"]
         return cls(**{k: float(su[k]) for k in keys}, fall_back_q2_rad=fall_back_q2_rad)

@@ -468,8 +468,8 @@ def test_the_client_trusts_root_and_itself_without_daemon_user(tmp_path):
     path = tmp_path / "run" / "control.sock"
     srv = _server(path)
     try:
-        cfg = config.defaults()
-        cfg["daemon"]["user"] = "no-such-user-here"  # not even resolved when not needed
+        # not even resolved when not needed
+        cfg = config.replace(config.defaults(), {"daemon.user": "no-such-user-here"})
         assert dirs.trusted_socket_owner(path, cfg) == os.geteuid()
     finally:
         srv.close()

@@ -30,8 +30,9 @@ def test_defaults_for_a_user_without_root(no_env, monkeypatch):
     monkeypatch.setenv("XDG_STATE_HOME", str(no_env / "state"))
     assert dirs.runtime_dir(cfg) == no_env / "xdg" / "furuta-rt"
     assert dirs.log_dir(cfg) == no_env / "state" / "furuta-rt" / "runs"
-    cfg["daemon"]["runtime_dir"] = str(no_env / "mine")
-    cfg["log"]["dir"] = str(no_env / "logs")
+    cfg = config.replace(
+        cfg, {"daemon.runtime_dir": str(no_env / "mine"), "log.dir": str(no_env / "logs")}
+    )
     assert dirs.runtime_dir(cfg) == no_env / "mine" and dirs.log_dir(cfg) == no_env / "logs"
     monkeypatch.setenv("RUNTIME_DIRECTORY", "/run/furuta-rt:/run/other")  # systemd's list
     monkeypatch.setenv("LOGS_DIRECTORY", "/var/log/furuta-rt")

@@ -243,7 +243,7 @@ def test_a_late_tick_trips_overruns_not_the_jump_it_caused():
         CONFIGS / "paper" / "fl-slow.yaml",
         ["safety.max_consecutive_overruns=50", "safety.heartbeat_timeout_s=0"],
     )
-    be = SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
+    be = SimBackend(plant.plant_params(cfg), cfg.loop.period_s)
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     loop.arm()
     loop.stepped(500)

@@ -185,8 +185,7 @@ def test_warns_when_dma_latency_is_asked_for_but_not_held():
     warned = []
     realtime.start(FakeLoop(), config.defaults(), warned.append)
     assert len(warned) == 1 and "cpu_dma_latency" in warned[0] and "udev" in warned[0]
-    cfg = config.defaults()
-    cfg["loop"]["hold_dma_latency"] = False
+    cfg = config.replace(config.defaults(), {"loop.hold_dma_latency": False})
     warned.clear()
     realtime.start(FakeLoop(), cfg, warned.append)
     assert warned == []

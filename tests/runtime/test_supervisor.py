@@ -131,7 +131,7 @@ def test_runtime_set_rules(sup_factory):
     assert sup.set(["controller.fl.kp=2.5"]) == {"controller.fl.kp": 2.5}
     spin(sup, 0.1)
     assert any(e["event"] == "set" for e in sup.events)
-    assert sup.cfg["controller"]["fl"]["kp"] == 2.5
+    assert sup.cfg.controller.fl.kp == 2.5
 
 
 def test_a_trip_in_the_engaging_tick_after_a_rearm_is_seen(sup_factory):

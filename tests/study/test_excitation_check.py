@@ -50,7 +50,7 @@ def test_closed_loop_data_is_refused_whatever_the_header_says(upright):
     run = identify.run_from_records(recs, "fl (unnamed)", trip_name, 0.5)
     assert run.controller == ""
     with pytest.raises(identify.IdentifyError, match="the arm reference explains"):
-        identify.check_run(run, cfg["identify"], 1e-3, "fit")
+        identify.check_run(run, cfg.identify, 1e-3, "fit")
 
 
 def test_the_excitation_itself_passes():
@@ -71,5 +71,5 @@ def test_too_little_pendulum_motion_is_refused():
 def test_a_run_that_never_engaged_says_so():
     run = identify.Run(*(np.zeros(0),) * 5, tripped="never engaged", source="x.frlog")
     with pytest.raises(identify.IdentifyError) as e:
-        identify.check_run(run, config.defaults()["identify"], 1e-3, "fit")
+        identify.check_run(run, config.defaults().identify, 1e-3, "fit")
     assert "never engaged" in str(e.value) and "arm_amplitude_rad" not in str(e.value)

@@ -149,10 +149,11 @@ def test_multisine_reference_against_numpy(rng):
 
 def test_hanging_kind_skips_only_the_q2_limit():
     cfg = identify.excitation_config(load(), 0)
-    cfg["safety"]["q2_limit_rad"] = 0.5  # the upright limit; the pendulum hangs at pi
-    res = experiment.free_run({**cfg, "experiment": {**cfg["experiment"], "duration_s": 3.0}})
+    # the upright limit; the pendulum hangs at pi
+    cfg = config.replace(cfg, {"safety.q2_limit_rad": 0.5})
+    res = experiment.free_run(config.replace(cfg, {"experiment.duration_s": 3.0}))
     assert res.state == "COMPLETED" and res.trip_cause == "none"
-    cfg["safety"]["q1_limit_rad"] = 0.3  # the arm's limit still trips
+    cfg = config.replace(cfg, {"safety.q1_limit_rad": 0.3})  # the arm's limit still trips
     res = experiment.free_run(cfg)
     assert res.trip_cause == "q1_limit"
     fl = load("safety.q2_limit_rad=0.5", "plant.initial_state.q2_rad=3.1")
@@ -192,14 +193,14 @@ def test_identify_recovers_the_perturbed_rig(runs):
         assert abs(err[i]) < 0.10, f"theta{i + 1}"
     for i in (6, 8):
         assert abs(err[i]) < 0.30 or f"theta{i + 1}" in res.poorly_determined
-    assert res.cond < cfg["identify"]["max_cond"]
+    assert res.cond < cfg.identify.max_cond
     assert res.validation["npe_torque"] < 0.1
     assert all(c["ok"] for c in res.checks.values() if c.get("required", True))
 
 
 def test_fit_agrees_with_an_independent_numpy_fit(runs):
     cfg, (fit_run, _) = runs
-    ic = cfg["identify"]
+    ic = cfg.identify
     P1, y1, P2 = identify.regressor(fit_run, 1e-3, 100.0, ic)
     ours = identify.fit(P1, y1, P2)
     X, y = npref_identify.regressor(
@@ -240,7 +241,7 @@ def test_missed_periods_are_filled_or_left_out(runs):
     xcfg = identify.excitation_config(cfg, 0)
     recs = experiment.free_run(xcfg).records
     a = int(np.nonzero(recs["state"] == lib.FR_STATE_ENGAGED)[0][0])
-    T = cfg["loop"]["period_s"]
+    T = cfg.loop.period_s
     stalls = [(a + int(s / T), 150) for s in np.linspace(3.0, 17.0, 6)]
     stalls.append((a + int(9.95 / T), 100))  # across the middle, where --from-log splits
     singles = [(a + k, 1) for k in range(2000, 17000, 97)]
@@ -250,7 +251,7 @@ def test_missed_periods_are_filled_or_left_out(runs):
     assert np.allclose(run.t, fit_run.t, rtol=0, atol=1e-9)  # back on the tick grid
     halves = identify.split_run(run)  # `--from-log` of one run: each half its own gaps
     assert sum(h.missed for h in halves) == run.missed
-    ic = cfg["identify"]
+    ic = cfg.identify
     whole_mask = identify.spoiled(run, T, ic)
     n0 = len(halves[0].t)
     for h, part in zip(halves, (whole_mask[:n0], whole_mask[n0:])):
@@ -380,8 +381,7 @@ def test_log_without_excitation(tmp_path):
 
 
 def test_log_of_a_run_that_tripped(tmp_path):
-    x = identify.excitation_config(load(), 0)
-    x["safety"]["q1_limit_rad"] = 0.4
+    x = config.replace(identify.excitation_config(load(), 0), {"safety.q1_limit_rad": 0.4})
     tripped = _npz_of(x, tmp_path / "tripped.npz")
     ok = _npz_of(identify.excitation_config(load(), 1), tmp_path / "ok.npz")
     out = tmp_path / "model.yaml"

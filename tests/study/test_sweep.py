@@ -6,6 +6,7 @@ failed points and Ctrl-C."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -173,8 +174,8 @@ def test_batch_mixed_experiments_in_one_call():
 
 def test_run_batch_bad_point_is_a_row_not_a_lost_batch():
     good = short("fl")
-    bad = short("fl")
-    bad["plant"]["substeps"] = 0  # past validation: the core refuses it
+    # past validation (no config.replace, which refuses it): the core refuses it
+    bad = dataclasses.replace(good, plant=dataclasses.replace(good.plant, substeps=0))
     rows = dict(sweep_exec.run_batch([(0, good), (1, bad), (2, good)], lanes=2))
     assert rows[1]["error"] and "rejected" in rows[1]["error"]
     assert rows[0]["mav_e"] == rows[2]["mav_e"] == experiment.free_run(good).indexes["mav_e"]
@@ -186,12 +187,12 @@ def test_run_batch_bad_point_is_a_row_not_a_lost_batch():
 def test_plant_model_defaults_to_model_and_only_the_plant_takes_it():
     cfg = config.load_config(FL_FAST)
     th, beta = plant.plant_theta(cfg)
-    assert th == params.theta(cfg) and beta == cfg["model"]["beta"]
+    assert th == params.theta(cfg) and beta == cfg.model.beta
     cfg2 = config.load_config(FL_FAST, ["plant.model.theta5=0.6", "plant.model.beta=40"])
     th2, beta2 = plant.plant_theta(cfg2)
     assert th2[4] == 0.6 and beta2 == 40 and th2[:4] == th[:4]
     assert list(plant.plant_params(cfg2).model.theta)[4] == 0.6
-    assert list(params.loop_params(cfg2).model.theta)[4] == cfg2["model"]["theta5"]
+    assert list(params.loop_params(cfg2).model.theta)[4] == cfg2.model.theta5
     # a different plant gives a different run; the controller is the same
     a = experiment.free_run(short("fl")).indexes["mav_e"]
     b = experiment.free_run(short("fl", "plant.model.theta5=0.6")).indexes["mav_e"]
@@ -221,7 +222,7 @@ def test_grid_points_and_their_configs():
         (1.0, 8.0),
         (2.0, 4.0),
     ]
-    assert pts[4].cfg["controller"]["fl"] == {
+    assert pts[4].cfg.controller.fl.to_dict() == {
         "kp": 2.0,
         "delta1": 6.0,
         "delta2": 10.0,
@@ -252,11 +253,8 @@ random:
         for p in pts
     } == {(0.0, 0.0), (0.1, 0.02)}
     for p in pts:
-        assert (
-            p.cfg["plant"]["initial_state"]["dq1_rad_s"]
-            == p.inputs["plant.initial_state.dq1_rad_s"]
-        )
-        assert p.cfg["plant"]["substeps"] in (2, 10)
+        assert p.cfg.plant.initial_state.dq1_rad_s == p.inputs["plant.initial_state.dq1_rad_s"]
+        assert p.cfg.plant.substeps in (2, 10)
 
 
 @pytest.mark.parametrize(

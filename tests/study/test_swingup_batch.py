@@ -96,7 +96,7 @@ def test_batch_swing_up_equals_the_free_run(case):
     if "push" in case:
         # the push's fall and its re-catch, as the records show them
         f = res.records["flags"]
-        t0 = cfg["plant"]["push"]["after_catch_s"] - 1e-9  # the push's start
+        t0 = cfg.plant.push.after_catch_s - 1e-9  # the push's start
         fell = np.nonzero(((f & lib.FR_RECF_FELL) != 0) & (res.records["t"] >= t0))[0]
         if case != "push" and not len(fell):  # fell before, not caught again by then
             assert math.isnan(row["swingup.push_fell_t_s"])
@@ -112,8 +112,7 @@ def test_batch_swing_up_equals_the_free_run(case):
         assert row["swingup.push_fell_t_s"] == res.records["t"][k]
         assert (
             row["swingup.recatch_s"]
-            == (int(res.records["tick"][kc]) - int(res.records["tick"][k]))
-            * cfg["loop"]["period_s"]
+            == (int(res.records["tick"][kc]) - int(res.records["tick"][k])) * cfg.loop.period_s
         )
     else:
         assert math.isnan(row["swingup.push_fell_t_s"])
@@ -130,14 +129,14 @@ def test_batch_swing_up_matches_the_numpy_oracle(case):
     g = ref.Gains.from_config(cfg, params.fall_back_q2(cfg) if "push" in case else 0.0)
     want = ref.replay(
         params.theta(cfg),
-        cfg["model"]["beta"],
+        cfg.model.beta,
         g,
         np.stack([armed["q1_m"], armed["q2_m"]], 1),
         np.stack([armed["dq1_est"], armed["dq2_est"]], 1),
-        cfg["loop"]["period_s"],
+        cfg.loop.period_s,
     )
     row = batch_row(cfg)
-    period = cfg["loop"]["period_s"]
+    period = cfg.loop.period_s
     caught = np.nonzero(want.caught)[0]
     assert row["swingup.catches"] == len(caught)
     assert (

@@ -53,7 +53,7 @@ def test_catch_into_each_controller_and_recatch_after_a_push(
     assert row["error"] == "", row["error"]
     assert row["swingup.caught"] and row["swingup.time_to_catch_s"] <= 10.0
     assert row["swingup.q1_max_rad"] <= math.pi
-    assert row["swingup.tau_max_nm"] <= cfg["swing_up"]["tau_max_nm"] + 1e-12
+    assert row["swingup.tau_max_nm"] <= cfg.swing_up.tau_max_nm + 1e-12
     if math.isfinite(row["swingup.push_fell_t_s"]):
         assert row["swingup.recatch_s"] <= 5.0
     else:  # held through the push, or fell before it and was caught again

@@ -29,8 +29,8 @@ KEYS = "controller.fl.kp,controller.fl.delta1,controller.fl.delta2"
 SHORT = ["--set", "experiment.duration_s=6", "--set", "experiment.window_s=[3.0, 6.0]"]
 
 
-def kappa2(cfg: dict, delta1: float) -> float:
-    return analysis.kappa2([cfg["model"][f"theta{i}"] for i in range(1, 10)], delta1)
+def kappa2(cfg: config.Config, delta1: float) -> float:
+    return analysis.kappa2(config.model_theta(cfg), delta1)
 
 
 def test_tune_meets_the_budget_and_the_snippet_reproduces_it(tmp_path):
@@ -150,9 +150,7 @@ def test_snippet_is_nested_yaml_of_the_tuned_keys_only():
     )
     assert s == {"controller": {"fl": {"kp": 3.0}}, "velocity": {"cutoff_hz": 12.5}}
     merged = config.validate(s)
-    assert merged["controller"]["fl"]["kp"] == 3.0 and not math.isnan(
-        merged["velocity"]["cutoff_hz"]
-    )
+    assert merged.controller.fl.kp == 3.0 and not math.isnan(merged.velocity.cutoff_hz)
 
 
 def test_sigterm_stops_tune_with_its_own_status():
