@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -138,3 +139,64 @@ def test_the_layer_contract_catches_an_upward_import(tmp_path):
     r = _lint_imports(tmp_path)
     assert r.returncode != 0, r.stdout
     assert "BROKEN" in r.stdout and "furuta_rt.core -> furuta_rt.engine" in r.stdout
+
+
+# ---- the configuration is read as typed attributes --------------------------------
+
+#: a subscript of a variable holding a config (cfg[...], base_cfg[...], cfg2[...])
+_CFG_SUBSCRIPT = re.compile(r"(?<![\w.])(?:cfg|\w+_cfg|cfg\d)\s*\[")
+#: a dict copy or merge of one ({**cfg, ...}, dict(cfg), copy.deepcopy(...))
+_CFG_COPY = re.compile(r"\{\s*\*\*\s*(?:cfg|base)\b|\bdict\(\s*(?:cfg|base)\s*\)|deepcopy\(")
+_SECTIONS = "|".join(re.escape(k) for k in SCHEMA)
+#: a chain of two schema keys under any name (c["loop"]["period_s"])
+_KEY_CHAIN = re.compile(r"""\[\s*["'](""" + _SECTIONS + r""")["']\s*\]\s*\[\s*["'](\w+)["']\s*\]""")
+#: lines that look like a config subscript but are not one: (file, text in the line)
+_NOT_CONFIG = [
+    # a run log's header: the config as saved in a file, read back as data
+    ("furuta_rt/engine/logs.py", "run.header['config']['loop']['period_s']"),
+]
+
+
+def _config_reads(files: List[Path], chains: bool) -> List[str]:
+    out = []
+    for p in files:
+        rel = p.relative_to(ROOT).as_posix() if ROOT in p.parents else p.name
+        for n, line in enumerate(p.read_text().splitlines(), 1):
+            code = line.split("#", 1)[0]
+            hits = _CFG_SUBSCRIPT.search(code) or _CFG_COPY.search(code)
+            if chains and not hits:
+                m = _KEY_CHAIN.search(code)
+                hits = m if m and m.group(2) in SCHEMA[m.group(1)] else None
+            if hits and not any(rel == f and t in line for f, t in _NOT_CONFIG):
+                out.append(f"{rel}:{n}: {line.strip()}")
+    return out
+
+
+def test_the_config_is_read_as_attributes_below_the_edges():
+    """Outside furuta_rt/config/ a config is a frozen Config read as
+    attributes (mypy checks each: a section is not subscriptable) and derived
+    by config.replace (which checks again), never a dict subscripted, merged
+    or deep-copied.  The grep finds what mypy cannot see (a value typed Any);
+    tools/codemod_cfg_attrs.py rewrites most of what it finds."""
+    pkg = [p for p in PKG.rglob("*.py") if "config" not in p.relative_to(PKG).parts[:1]]
+    tools = [p for p in sorted((ROOT / "tools").glob("*.py")) if p.name != "codemod_cfg_attrs.py"]
+    found = _config_reads(pkg + tools, chains=True)
+    # the tests: their YAML documents (raw, doc) are data; a cfg is a Config
+    tests = [p for p in sorted((ROOT / "tests").rglob("*.py")) if p.name != "test_house.py"]
+    found += _config_reads(tests, chains=False)
+    assert found == [], "config subscripts or copies:\n" + "\n".join(found)
+
+
+def test_the_config_grep_finds_a_subscript(tmp_path):
+    p = tmp_path / "x.py"
+    lines = [
+        'a = cfg["loop"]',
+        'b = c["loop"]["period_s"]',
+        'd = {**cfg, "x": 1}',
+        "e = copy.deepcopy(base)",
+        'f = out["verdicts"]["loop"]  # not a key path of the schema',
+        "g = cfg.loop.period_s",
+    ]
+    p.write_text("\n".join(lines) + "\n")
+    assert [x.split(": ", 1)[1] for x in _config_reads([p], True)] == lines[:4]
+    assert len(_config_reads([p], False)) == 3  # the tests' chains are their documents

@@ -2,13 +2,18 @@
 
     python tools/codemod_cfg_attrs.py [--names cfg,base,...] FILE...
 
-rewrites ``cfg.loop.period_s`` as ``cfg.loop.period_s`` wherever the
-subscript chain is a key path of the schema (furuta_rt.config.SCHEMA) and
-the variable's name is one of ``--names`` (default: names that hold a whole
-config in this code base).  ``--section VAR=dotted.path`` also rewrites a
-variable holding a section (``--section s=controller.fl``: ``s["kp"]`` as
-``s.kp``).  It prints what it changed; mypy finds the rest (a Config is not
-subscriptable).  Kept for the merge of branches written against the dict.
+rewrites a subscript chain such as ``cfg["loop"]["period_s"]`` as
+``cfg.loop.period_s`` wherever the chain is a key path of the
+schema (furuta_rt.config.SCHEMA) and the variable's name is one of
+``--names`` (default: names that hold a whole config in this code base).
+``--section VAR=dotted.path`` also rewrites a variable holding a section
+(``--section s=controller.fl``: ``s["kp"]`` as ``s.kp``).  It prints what it
+changed.  ``--mypy [PATH...]`` then runs mypy and rewrites each subscript it
+reports on a config section ("Value of type ControllerFl is not
+indexable"), by its column; run it until it fixes nothing.  The rest is by
+hand: dynamic keys, dict merges ({**cfg, ...}) and deep-copy-and-mutate,
+which become config.replace(cfg, {dotted: value}).
+Kept for the merge of branches written against the dict config.
 """
 
 from __future__ import annotations
@@ -61,7 +66,42 @@ def rewrite(text: str, names: str, sections: Dict[str, str]) -> str:
     return pat.sub(repl, text)
 
 
+_MYPY_ERR = re.compile(r'(.+?):(\d+):(\d+): error: Value of type "([A-Z]\w*)" is not indexable')
+_AT_COLUMN = re.compile(r"^((?:[\w.]+|\([^()]*\))(?:\([^()]*\)(?:\.\w+)*)*)" + _SUB.pattern)
+
+
+def fix_by_mypy(paths: List[str]) -> int:
+    """Rewrite the subscripts mypy reports on a config section; how many."""
+    import subprocess
+    from collections import defaultdict
+
+    cmd = [sys.executable, "-m", "mypy", "--show-column-numbers", "--no-error-summary", *paths]
+    out = subprocess.run(cmd, capture_output=True, text=True).stdout
+    errs: Dict[str, set] = defaultdict(set)
+    for line in out.splitlines():
+        m = _MYPY_ERR.match(line)
+        if m:
+            errs[m.group(1)].add((int(m.group(2)), int(m.group(3))))
+    n = 0
+    for f, locs in errs.items():
+        lines = Path(f).read_text().split("\n")
+        for ln, col in sorted(locs, key=lambda x: (x[0], -x[1])):
+            s, rest = lines[ln - 1], lines[ln - 1][col - 1 :]
+            m = _AT_COLUMN.match(rest)
+            if m:
+                lines[ln - 1] = s[: col - 1] + m.group(1) + "." + m.group(2) + rest[m.end() :]
+                n += 1
+            else:
+                print(f"{f}:{ln}:{col}: by hand: {rest[:60]}")
+        Path(f).write_text("\n".join(lines))
+    print(f"fixed {n}")
+    return n
+
+
 def main(argv: List[str]) -> int:
+    if argv[:1] == ["--mypy"]:
+        fix_by_mypy(argv[1:])
+        return 0
     ap = argparse.ArgumentParser()
     ap.add_argument("--names", default=NAMES, help="regex alternatives of config variables")
     ap.add_argument("--section", action="append", default=[], help="VAR=dotted.section")

@@ -14,8 +14,8 @@ the others were checked when ``cfg`` was built.
 
 from __future__ import annotations
 
-import dataclasses
-from typing import TYPE_CHECKING, Any, List, Mapping, Optional
+import functools
+from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional
 
 from furuta_rt.config.field import ConfigError
 from furuta_rt.config.frozen import build, freeze
@@ -41,12 +41,23 @@ def validate_config(raw: Any, source: str = "") -> Config:
     return build(validate(raw, SCHEMA, source=source))
 
 
-def _set(sec: Section, parts: List[str], value: Any) -> Section:
-    head = parts[0]
-    if len(parts) == 1:
-        return dataclasses.replace(sec, **{head: value})  # type: ignore[type-var]
-    child = getattr(sec, head)
-    return dataclasses.replace(sec, **{head: _set(child, parts[1:], value)})  # type: ignore[type-var]
+def _with(sec: Section, changes: Dict[str, Any]) -> Section:
+    """``sec`` with its fields in ``changes`` (a value, or for a section the
+    changes below it) replaced: a new frozen section sharing the rest.  The
+    values are checked already, so the copy skips __init__ (dataclasses.replace
+    costs about ten times as much, and a sweep point sets some 20 keys)."""
+    fields = dict(sec.__dict__)
+    for key, value in changes.items():
+        fields[key] = _with(fields[key], value) if isinstance(value, dict) else value
+    out = object.__new__(type(sec))
+    out.__dict__.update(fields)
+    return out
+
+
+@functools.lru_cache(maxsize=4096)
+def _node(dotted: str) -> Any:
+    """The schema node at a dotted key (or a ConfigError naming it)."""
+    return schema_node(dotted, SCHEMA)
 
 
 def _raw(value: Any) -> Any:
@@ -62,16 +73,21 @@ def replace(cfg: Config, changes: Mapping[str, Any], source: str = "a derived co
     ``source``).  ``cfg`` is not changed (it cannot be)."""
     if not isinstance(cfg, Config):
         raise TypeError(f"replace: a Config, not {type(cfg).__name__}")
-    out: Section = cfg
+    tree: Dict[str, Any] = {}  # the checked values by section
     for dotted, value in changes.items():
         try:
-            node = schema_node(dotted, SCHEMA)
+            node = _node(dotted)
         except ConfigError as e:
             raise e.from_source(source) from None
         if _is_section(node):
             raise ConfigError(dotted, value, "a key, not a section", source)
-        checked = node.coerce(dotted, _raw(value), source)
-        out = _set(out, dotted.split("."), freeze(checked))
+        checked = freeze(node.coerce(dotted, _raw(value), source))
+        *path, last = dotted.split(".")
+        at = tree
+        for part in path:
+            at = at.setdefault(part, {})
+        at[last] = checked
+    out = _with(cfg, tree)
     assert isinstance(out, Config)
     return out
 

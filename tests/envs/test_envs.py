@@ -66,7 +66,7 @@ def test_a_control_period_off_the_tick_is_named(period):
 
 def test_a_config_file_is_the_base():
     env = gym.make("FurutaRT/Balance-v0", config=PAPER / "pid-fast.yaml")
-    assert env.unwrapped.cfg["controller"]["kind"] == "pid"
+    assert env.unwrapped.cfg.controller.kind == "pid"
     with pytest.raises(ConfigError, match="controller"):
         gym.make("FurutaRT/Balance-v0", controller="fl")
 
