@@ -92,4 +92,4 @@ def test_the_multisine_has_the_tones_the_docs_say():
     assert f"a {n}-tone multisine" in excitation_text(x) and "reversal sweep" in excitation_text(x)
     assert f"`identify.tones` = {n} tones" in (DOCS / "commissioning.md").read_text()
     # the reference carries the sweep as one more sine
-    assert len(np.atleast_1d(x.reference["multisine"]["amplitudes_rad"])) == n + 1
+    assert len(np.atleast_1d(x.reference.multisine.amplitudes_rad)) == n + 1

@@ -31,7 +31,7 @@ from typing import Any, BinaryIO, Dict, Iterator, List, Mapping, Optional, Tuple
 import numpy as np
 
 from furuta_rt import recschema
-from furuta_rt.config.section import Section
+from furuta_rt.config.section import Section, plain
 from furuta_rt.config.types import Config
 from furuta_rt.core import RECORD_DTYPE, lib
 from furuta_rt.engine import logstream
@@ -298,12 +298,13 @@ def _names(recs: np.ndarray) -> Tuple[str, ...]:
 def write_npz(
     path: Union[str, Path],
     records: np.ndarray,
-    cfg: Config,
+    cfg: Union[Config, Mapping[str, Any]],
     extra: Optional[Dict[str, Any]] = None,
 ) -> None:
-    """One array per column, plus the config and units as JSON in ``meta``."""
+    """One array per column, plus the config (a Config, or the saved one of a
+    log header) and units as JSON in ``meta``."""
     cols = {name: np.ascontiguousarray(records[name]) for name in _names(records)}
-    meta = {"config": cfg.to_dict(), "units": {k: UNITS.get(k, "") for k in cols}, **(extra or {})}
+    meta = {"config": plain(cfg), "units": {k: UNITS.get(k, "") for k in cols}, **(extra or {})}
     cols["meta"] = np.array(json.dumps(meta, default=json_default))
     np.savez(path, **cols)  # type: ignore[arg-type]  # numpy's stub types savez's kwargs as bool
 

@@ -13,16 +13,14 @@ import tty
 import pytest
 from wire import IDENT, frame, wait_for
 
-from furuta_rt.config import schema
+from furuta_rt import config
 from furuta_rt.core import CoreError
 from furuta_rt.hw import link
 
 
 def cfg_for(**link_over):
-    cfg = schema.defaults()
-    cfg.backend.kind = "link"
-    cfg.backend.link.update(link_over)
-    return cfg
+    changes = {"backend.kind": "link", **{f"backend.link.{k}": v for k, v in link_over.items()}}
+    return config.replace(config.defaults(), changes)
 
 
 def open_on(dev, lockstep=True, timeout=0.2, **over):

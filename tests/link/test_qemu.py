@@ -18,7 +18,7 @@ from typing import Iterator
 import pytest
 import wire as w
 
-from furuta_rt.config import schema
+from furuta_rt import config
 from furuta_rt.core import CoreError
 from furuta_rt.hw import link
 
@@ -83,10 +83,14 @@ def test_image_speaks_the_protocol_and_is_safe(board):
 
 
 def test_host_side_against_the_image(board):
-    cfg = schema.defaults()
-    cfg.backend.kind = "link"
-    cfg.backend.link.watchdog_s = 0.2
-    cfg.backend.link.handshake_timeout_s = 5.0
+    cfg = config.replace(
+        config.defaults(),
+        {
+            "backend.kind": "link",
+            "backend.link.watchdog_s": 0.2,
+            "backend.link.handshake_timeout_s": 5.0,
+        },
+    )
     p = link.link_params(cfg, device=board, lockstep=True)
     p.lockstep_timeout_s = 1.0  # emulation answers in milliseconds
     p.watchdog_us = 200000

@@ -209,9 +209,9 @@ def test_fit_agrees_with_an_independent_numpy_fit(runs):
         fit_run.tau,
         1e-3,
         100.0,
-        ic["smooth_hz"],
-        ic["filter_lambda_1_s"],
-        ic["drop_s"],
+        ic.smooth_hz,
+        ic.filter_lambda_1_s,
+        ic.drop_s,
         fit_run.tau_delay,
     )
     ref = npref_identify.fit(X, y)

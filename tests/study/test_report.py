@@ -198,7 +198,7 @@ def test_design_pid_write_keeps_the_rest_of_the_config(tmp_path):
     before["controller"]["pid"].pop("k_pd")
     assert after == before
     cfg = config.load_config(path)
-    assert cfg.controller.pid.k_pd == k
+    assert list(cfg.controller.pid.k_pd) == k
     eig = analysis.closed_loop_eigenvalues(config.model_theta(cfg), k)
     assert max(e.real for e in eig) < -4.99
 
