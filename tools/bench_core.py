@@ -55,14 +55,14 @@ def numpy_ctrl_ns(kind: str, n: int) -> float:
     return (time.perf_counter_ns() - t0) / n
 
 
-def c_ctrl_ns(cfg: dict, n: int) -> float:
+def c_ctrl_ns(cfg: config.Config, n: int) -> float:
     lp = params.loop_params(cfg)
     sink = ffi.new("double *")
     cin = ctrl_in_struct(IN["q"], IN["dq"], IN["qd1"], IN["dqd1"], IN["ddqd1"])
     return lib.fr_bench_ctrl(ffi.addressof(lp, "model"), ffi.addressof(lp, "ctrl"), cin, n, sink)
 
 
-def c_plant_ns(cfg: dict, n: int) -> float:
+def c_plant_ns(cfg: config.Config, n: int) -> float:
     pl = ffi.new("fr_plant *")
     lib.fr_plant_init(pl, plant.plant_params(cfg))
     return lib.fr_bench_plant(pl, 0.05, 1e-3, n)
@@ -97,7 +97,7 @@ VELOCITY_METHODS = [
 ]
 
 
-def c_vel_ns(cfg: dict, n: int) -> float:
+def c_vel_ns(cfg: config.Config, n: int) -> float:
     """ns per velocity estimate of both joints; the plant model's includes
     its prediction, f_z + g_z tau (fr_vel_model_input), as the tick calls it."""
     lp = params.loop_params(cfg)
@@ -108,7 +108,7 @@ def c_vel_ns(cfg: dict, n: int) -> float:
 SU_Q, SU_DQ = [0.4, 2.6], [1.5, 4.0]  # mid-swing: the energy term, PFL, saturation
 
 
-def c_swingup_ns(cfg: dict, n: int) -> float:
+def c_swingup_ns(cfg: config.Config, n: int) -> float:
     lp = params.loop_params(cfg)
     sink = ffi.new("double *")
     return lib.fr_bench_swingup(
@@ -121,7 +121,7 @@ def c_swingup_ns(cfg: dict, n: int) -> float:
     )
 
 
-def numpy_swingup_ns(cfg: dict, n: int) -> float:
+def numpy_swingup_ns(cfg: config.Config, n: int) -> float:
     g = npref_swingup.Gains.from_config(cfg)
     held = npref_swingup.HeldEnergy()
     th, be = params.theta(cfg), cfg.model.beta

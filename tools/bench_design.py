@@ -35,7 +35,7 @@ DESIGN = ROOT / "configs" / "design"
 IN = dict(q=[0.3, 0.05], dq=[0.4, -0.2], qd1=0.5, dqd1=0.8, ddqd1=-0.3)
 
 
-def step_ns(cfg: dict, n: int) -> float:
+def step_ns(cfg: config.Config, n: int) -> float:
     lp = params.loop_params(cfg)
     sink = ffi.new("double *")
     cin = ctrl_in_struct(IN["q"], IN["dq"], IN["qd1"], IN["dqd1"], IN["ddqd1"])
@@ -83,7 +83,7 @@ def mpc_runs(sets=()) -> list:
     return rows
 
 
-def rt_run(cfg: dict, seconds: float) -> dict:
+def rt_run(cfg: config.Config, seconds: float) -> dict:
     cfg = config.replace(cfg, {"safety.heartbeat_timeout_s": 0.0})
     loop = experiment.build_loop(cfg)
 

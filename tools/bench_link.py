@@ -79,9 +79,8 @@ def mav_free_run() -> Dict[str, float]:
     for kind in ("link", "sim"):
         cfg = config.load_config(EMU, ["backend.link.emulated.time_base=ticks"])
         if kind == "sim":
-            cfg.backend.kind = "sim"
-            cfg.plant.counts_per_rev = 4096
-            cfg.plant.tau_max_nm = 2.0
+            sim = {"backend.kind": "sim", "plant.counts_per_rev": 4096, "plant.tau_max_nm": 2.0}
+            cfg = config.replace(cfg, sim)
         out[kind] = experiment.free_run(cfg).indexes["mav_e"]
     return out
 

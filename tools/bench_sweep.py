@@ -74,14 +74,14 @@ def same(a: dict, b: dict) -> bool:
     return {k: repr(v) for k, v in a.items()} == {k: repr(v) for k, v in b.items()}
 
 
-def items_for(cfg: dict, n: int) -> list:
+def items_for(cfg: config.Config, n: int) -> list:
     """n points: a grid over kp (1 .. 3), so every experiment differs."""
     spec = sw.parse_spec({"axes": {"controller.fl.kp": {"linspace": [1.0, 3.0, n]}}})
     pts = sw.points(spec, cfg)
     return [(p.index, p.cfg) for p in pts if p.cfg is not None]
 
 
-def overrides_for(cfg: dict, n: int) -> tuple:
+def overrides_for(cfg: config.Config, n: int) -> tuple:
     """The same points as `furuta-rt sweep` ships them: (index, overrides)
     items over one base config."""
     spec = sw.parse_spec({"axes": {"controller.fl.kp": {"linspace": [1.0, 3.0, n]}}})

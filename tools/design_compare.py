@@ -48,14 +48,14 @@ KINDS: Dict[str, List[str]] = {
 }
 
 
-def cfg_of(kind: str, traj: str, counts: int, extra: Sequence[str] = ()) -> dict:
+def cfg_of(kind: str, traj: str, counts: int, extra: Sequence[str] = ()) -> config.Config:
     base = PAPER / f"{kind if kind in ('pid', 'ot') else 'fl'}-{traj}.yaml"
     cfg = config.load_config(base, [*KINDS[kind], f"plant.counts_per_rev={counts}", *extra])
     checks.require_valid(cfg)
     return cfg
 
 
-def run(cfg: dict) -> dict:
+def run(cfg: config.Config) -> dict:
     r = experiment.free_run(cfg)
     s = experiment.summary(r)
     rec = r.records
@@ -130,14 +130,11 @@ def box(plants: int, traj: str = "fast", counts: int = 1000) -> None:
     )
     print("| controller | completed | median MAV{e} rad | worst MAV{e} rad | median RMS{τ} N·m |")
     print("|---|---|---|---|---|")
-    nominal = config.load_config(PAPER / "fl-fast.yaml").model
+    nominal = config.model_theta(config.load_config(PAPER / "fl-fast.yaml"))
     for kind in KINDS:
         res = []
         for f in factors:
-            sets = [
-                f"plant.model.theta{i + 1}={nominal[f'theta{i + 1}'] * float(x)!r}"
-                for i, x in enumerate(f)
-            ]
+            sets = [f"plant.model.theta{i + 1}={nominal[i] * float(x)!r}" for i, x in enumerate(f)]
             res.append(run(cfg_of(kind, traj, counts, sets)))
         done = [m for m in res if m["state"] == "COMPLETED"]
         mav = [m["mav_e"] for m in done]

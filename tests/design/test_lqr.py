@@ -27,7 +27,8 @@ LQR_FAST = str(CONFIGS / "design" / "lqr-fast.yaml")
 
 def design(cfg, name="lqr"):
     """The design of controller.<name> of a validated config."""
-    return lqr.design_of(cfg.controller[name], lqr.model_of(cfg, params.theta(cfg)))
+    sec = config.controller_section(cfg, name)
+    return lqr.design_of(sec, lqr.model_of(cfg, params.theta(cfg)))
 
 
 def load(sets=()):
@@ -182,8 +183,9 @@ def recovery_cfg(th_factors, q2_0):
         "arming.catch_q2_rad=0.3",
         "safety.q2_limit_rad=0.7",
     ]
+    nominal = config.model_theta(load())
     for i, f in enumerate(th_factors):
-        sets.append(f"plant.model.theta{i + 1}={load()['model'][f'theta{i + 1}'] * float(f)!r}")
+        sets.append(f"plant.model.theta{i + 1}={nominal[i] * float(f)!r}")
     return load(sets)
 
 
