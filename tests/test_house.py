@@ -154,6 +154,8 @@ _KEY_CHAIN = re.compile(r"""\[\s*["'](""" + _SECTIONS + r""")["']\s*\]\s*\[\s*["
 _NOT_CONFIG = [
     # a run log's header: the config as saved in a file, read back as data
     ("furuta_rt/engine/logs.py", "run.header['config']['loop']['period_s']"),
+    # the reference tools/bench_config.py measures: the deep copy replace replaced
+    ("tools/bench_config.py", "copy.deepcopy(plain)"),
 ]
 
 
