@@ -17,8 +17,7 @@ from typing import Any, Dict, List, Tuple
 
 from furuta_rt import recschema
 from furuta_rt.config.findings import Finding
-
-Config = Dict[str, Any]
+from furuta_rt.config.types import Config
 
 #: bytes of one record, from the record schema laid out as C lays out fr_record
 #: (furuta_rt.core.RECORD_DTYPE; tests/config holds them equal), so that a new
@@ -46,13 +45,13 @@ def estimate(cfg: Config, substeps: int) -> Dict[str, Any]:
     """The figures ``check --json`` shows as ``estimate``; ``substeps``: the
     RK4 steps per tick of a plant simulated in the tick, as the backend unit
     says (hw/backends.py ``plant_substeps``: config sits below hw)."""
-    period = cfg["loop"]["period_s"]
-    ticks = int(round(cfg["experiment"]["duration_s"] / period)) + 1
+    period = cfg.loop.period_s
+    ticks = int(round(cfg.experiment.duration_s / period)) + 1
     work = ticks * (substeps + 1)
     return {
         "ticks": ticks,
         "record_bytes": ticks * RECORD_BYTES,
-        "ring_bytes": cfg["loop"]["ring_capacity"] * RECORD_BYTES,
+        "ring_bytes": cfg.loop.ring_capacity * RECORD_BYTES,
         "plant_steps_per_s": substeps / period,
         "free_run_work": work,
         "free_run_s": work * WORK_UNIT_S,
@@ -76,11 +75,11 @@ def findings(cfg: Config, purpose: str, substeps: int) -> List[Finding]:
     (``substeps``: as :func:`estimate`)."""
     assert purpose in PURPOSES, purpose
     e = estimate(cfg, substeps)
-    paced_free = cfg["loop"]["pacing"] == "free_run"
+    paced_free = cfg.loop.pacing == "free_run"
     if purpose == "run" and paced_free:
         purpose = "free_run"
     out: List[Finding] = []
-    dur, period = cfg["experiment"]["duration_s"], cfg["loop"]["period_s"]
+    dur, period = cfg.experiment.duration_s, cfg.loop.period_s
     if e["record_bytes"] > MAX_RECORD_BYTES and purpose in ("check", "run", "free_run"):
         most = (MAX_RECORD_BYTES // RECORD_BYTES - 1) * period
         out.append(
@@ -98,7 +97,7 @@ def findings(cfg: Config, purpose: str, substeps: int) -> List[Finding]:
             Finding(
                 "error",
                 "loop.ring_capacity",
-                cfg["loop"]["ring_capacity"],
+                cfg.loop.ring_capacity,
                 f"<= {MAX_RING_BYTES // RECORD_BYTES} records: the ring is locked "
                 f"shared memory, {_mib(e['ring_bytes'])} here, at most "
                 f"{_mib(MAX_RING_BYTES)}",
@@ -109,7 +108,7 @@ def findings(cfg: Config, purpose: str, substeps: int) -> List[Finding]:
             Finding(
                 "error",
                 "plant.substeps",
-                cfg["plant"]["substeps"],
+                cfg.plant.substeps,
                 f"<= {int(MAX_STEPS_PER_S * period)} at loop.period_s = {period:g}: "
                 f"at most {MAX_STEPS_PER_S:.0e} RK4 steps of the simulated plant "
                 "per second",

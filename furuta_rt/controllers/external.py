@@ -7,10 +7,13 @@ csrc/action.h (docs/envs.md, "On the rig"; docs/safety.md)."""
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Dict, Sequence
 
 from furuta_rt.controllers.base import ControllerKind, Key, Model, never
 from furuta_rt.core import lib
+
+if TYPE_CHECKING:
+    from furuta_rt.config.types import Config, ControllerExternal
 
 
 def stale_ticks(stale_s: float, period_s: float) -> int:
@@ -19,18 +22,18 @@ def stale_ticks(stale_s: float, period_s: float) -> int:
     return max(1, math.ceil(stale_s / period_s - 1e-9))
 
 
-def fill(ctrl: Any, s: Mapping[str, Any], model: Model) -> None:
-    ctrl.ext.stale_ticks = stale_ticks(float(s["stale_s"]), model.period_s)
+def fill(ctrl: Any, s: ControllerExternal, model: Model) -> None:
+    ctrl.ext.stale_ticks = stale_ticks(float(s.stale_s), model.period_s)
 
 
-def checks(cfg: Mapping[str, Any], th: Sequence[float]) -> Dict[str, Any]:
+def checks(cfg: Config, th: Sequence[float]) -> Dict[str, Any]:
     """Nothing to tune: the torque is the agent's; says what bounds it."""
-    e = cfg["controller"]["external"]
+    e = cfg.controller.external
     return {
-        "stale_s": e["stale_s"],
+        "stale_s": e.stale_s,
         "verdicts": [
             "external torque: the agent's action, clamped at safety.tau_max_nm in the "
-            f"tick; no new action for {e['stale_s']:g} s trips action_stale (zero torque)"
+            f"tick; no new action for {e.stale_s:g} s trips action_stale (zero torque)"
         ],
     }
 

@@ -9,11 +9,10 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from furuta_rt.config.findings import Finding
+from furuta_rt.config.types import Config
 from furuta_rt.core import Backend, check, ffi, lib
 from furuta_rt.hw import plant
 from furuta_rt.hw.backends import BackendKind
-
-Config = Dict[str, Any]
 
 
 class SimBackend(Backend):
@@ -87,9 +86,9 @@ class _Rig:
 def _model_run(cfg: Config) -> Dict[str, Any]:
     """The C plant with the controllers' model (plant.model.* null), exact
     encoders and an amplifier that does not saturate before the safety clamp."""
-    out: Dict[str, Any] = {f"plant.model.{k}": None for k in cfg["plant"]["model"]}
+    out: Dict[str, Any] = {f"plant.model.{k}": None for k in cfg.plant.model.to_dict()}
     out["plant.counts_per_rev"] = 0
-    out["plant.tau_max_nm"] = max(cfg["plant"]["tau_max_nm"], cfg["safety"]["tau_max_nm"])
+    out["plant.tau_max_nm"] = max(cfg.plant.tau_max_nm, cfg.safety.tau_max_nm)
     return out
 
 
@@ -99,16 +98,16 @@ def _sim_rig(cfg: Config, be: Optional[Backend]) -> Optional[_Rig]:
 
 
 def _open(cfg: Config, starting: bool, calibrated: bool) -> SimBackend:
-    return SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
+    return SimBackend(plant.plant_params(cfg), cfg.loop.period_s)
 
 
 def _resolution(cfg: Config) -> List[float]:
-    c = int(cfg["plant"]["counts_per_rev"])
+    c = int(cfg.plant.counts_per_rev)
     return [2.0 * math.pi / c if c > 0 else 0.0] * 2
 
 
 def _findings(cfg: Config, purpose: str) -> List[Finding]:
-    tau, sat = cfg["safety"]["tau_max_nm"], cfg["plant"]["tau_max_nm"]
+    tau, sat = cfg.safety.tau_max_nm, cfg.plant.tau_max_nm
     if tau <= sat:
         return []
     return [
@@ -132,6 +131,6 @@ KIND = BackendKind(
     batchable=True,
     findings=_findings,
     sim_rig=_sim_rig,
-    plant_substeps=lambda cfg: int(cfg["plant"]["substeps"]),
+    plant_substeps=lambda cfg: int(cfg.plant.substeps),
     model_run=_model_run,
 )

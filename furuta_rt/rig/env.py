@@ -43,14 +43,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from furuta_rt.config import ConfigError, load_config
+from furuta_rt.config import ConfigError, load_config, validate
+from furuta_rt.config.types import Config
 from furuta_rt.core import lib, trip_name
 from furuta_rt.envs import tasks
 from furuta_rt.envs.config import ticks_per_step
 from furuta_rt.runtime import client
 from furuta_rt.runtime.action import ActionSlot
 
-Config = Dict[str, Any]
 #: the daemon's arming.mode per task: how the tick reaches the task's start
 ARMING = {"SwingUp": "catch", "Balance": "swing_up"}
 #: how often reset() polls (and writes its zero action), s
@@ -90,12 +90,13 @@ class RigEnv(gym.Env):
         got = client.request(local, "get")
         if not got.get("ok"):
             raise RigError(f"the daemon refused get: {got.get('error')}")
-        self.cfg: Config = got["value"]  # what the daemon runs
+        # what the daemon runs, checked and typed as a file would be
+        self.cfg: Config = validate(got["value"], source="the daemon's get")
         _check_daemon(self.cfg, task)
         self.ticks = ticks_per_step(self.cfg, control_period_s)
-        self.period_s = float(self.cfg["loop"]["period_s"])
+        self.period_s = float(self.cfg.loop.period_s)
         self.control_period_s = self.ticks * self.period_s
-        stale = float(self.cfg["controller"]["external"]["stale_s"])
+        stale = float(self.cfg.controller.external.stale_s)
         if self.control_period_s >= stale:
             raise ConfigError(
                 "control_period_s",
@@ -109,10 +110,10 @@ class RigEnv(gym.Env):
         self.start_speed_rad_s = float(start_speed_rad_s)
         # the arm centring of SwingUp's reset, a PD through the slot tuned on
         # the arm's inertia theta1: omega 2.5 rad/s, critically damped
-        th1 = float(self.cfg["model"]["theta1"])
+        th1 = float(self.cfg.model.theta1)
         self._centre_kp, self._centre_kd = th1 * 2.5**2, 2 * th1 * 2.5
-        self.tau_max_nm = float(self.cfg["safety"]["tau_max_nm"])
-        self.q2_limit = float(self.cfg["safety"]["q2_limit_rad"]) if self.task.q2_limit else 0.0
+        self.tau_max_nm = float(self.cfg.safety.tau_max_nm)
+        self.q2_limit = float(self.cfg.safety.q2_limit_rad) if self.task.q2_limit else 0.0
         self._w = tasks.REWARD_W[task]
         self._target: Any = local
         st = self._status()
@@ -286,15 +287,15 @@ class RigEnv(gym.Env):
 
 def _check_daemon(cfg: Config, task: str) -> None:
     """The daemon runs what the task needs, or a ConfigError naming the key."""
-    if cfg["controller"]["kind"] != "external":
+    if cfg.controller.kind != "external":
         raise ConfigError(
-            "controller.kind", cfg["controller"]["kind"], "external (the daemon's, for the rig env)"
+            "controller.kind", cfg.controller.kind, "external (the daemon's, for the rig env)"
         )
-    if not cfg["swing_up"]["let_down"]:
+    if not cfg.swing_up.let_down:
         raise ConfigError("swing_up.let_down", False, "true: reset() lets the pendulum down")
-    if cfg["arming"]["mode"] != ARMING[task]:
+    if cfg.arming.mode != ARMING[task]:
         raise ConfigError(
             "arming.mode",
-            cfg["arming"]["mode"],
+            cfg.arming.mode,
             f"{ARMING[task]!r} for {task} (how the tick reaches its start)",
         )

@@ -15,12 +15,12 @@ import errno
 import hashlib
 import os
 import time
-from typing import Any, Dict, Optional, Set
+from typing import Any, Optional, Set
 
+from furuta_rt.config.types import Config
 from furuta_rt.core import CoreError, check, ffi, lib
 from furuta_rt.runtime import dirs
 
-Config = Dict[str, Any]
 #: not the log ring's prefix: dirs.reclaim_rings reads those as rings
 PREFIX = "/furuta-act-"
 
@@ -33,7 +33,7 @@ def slot_name(cfg: Config) -> str:
 
 def wanted(cfg: Config) -> bool:
     """The daemon makes a slot when it runs the external kind."""
-    return bool(cfg["controller"]["kind"] == "external")
+    return bool(cfg.controller.kind == "external")
 
 
 def _alive(pid: int) -> bool:

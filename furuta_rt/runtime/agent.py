@@ -45,7 +45,7 @@ class AgentSupervisor(Supervisor):
         and is let down at once (the tick's let-down: the energy out, the arm
         pulled towards 0).  DISARMED once a record shows the rest
         (FR_RECF_RESTED, the let-down's end)."""
-        if not self.cfg["swing_up"]["let_down"]:
+        if not self.cfg.swing_up.let_down:
             raise SupervisorError("rest needs swing_up.let_down: true (the tick's let-down)")
         if self.state in (State.STOPPING, State.STOPPED):
             raise SupervisorError(f"cannot rest while {self.state.value}")

@@ -41,6 +41,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from furuta_rt import params
+from furuta_rt.config.types import Config
 from furuta_rt.core import CoreError, Loop, Ring, lib, records, trip_name
 from furuta_rt.engine import experiment, logs
 from furuta_rt.hw import backends
@@ -49,8 +50,6 @@ from furuta_rt.runtime.drain import LogThread
 from furuta_rt.runtime.errors import OutputUnknown, SupervisorError
 from furuta_rt.runtime.realtime import StatusLine, loop_summary
 from furuta_rt.runtime.realtime import start as start_rt
-
-Config = Dict[str, Any]
 
 #: the RT tick counter standing still this long is a stalled loop (status, event)
 STALL_AFTER_S = 0.25
@@ -135,7 +134,7 @@ class Supervisor:
         with contextlib.ExitStack() as undo:  # on failure: in reverse order
             undo.callback(backend.safe_off)
             self.loop = experiment.build_loop(cfg, backend)
-            self.ring = ring = Ring.create(cfg["loop"]["ring_capacity"], dirs.ring_name(cfg))
+            self.ring = ring = Ring.create(cfg.loop.ring_capacity, dirs.ring_name(cfg))
             undo.callback(ring.unlink)
             self.loop.attach_ring(ring)
             self.log = log = LogThread(logs.create_run(dirs.log_dir(cfg), cfg, logs.header(cfg)))
@@ -227,7 +226,7 @@ class Supervisor:
             return
         if self.state not in (State.DISARMED, State.TRIPPED):
             raise SupervisorError(f"cannot arm while {self.state.value}")
-        if self.cfg["arming"]["mode"] == "swing_up":
+        if self.cfg.arming.mode == "swing_up":
             self._arm_swing_up()
             return
         assert self.loop is not None
@@ -247,7 +246,7 @@ class Supervisor:
         self.loop.arm()
         self.trip_cause = "none"
         self._engage_requested = True
-        self._swing_deadline = time.monotonic() + self.cfg["swing_up"]["timeout_s"]
+        self._swing_deadline = time.monotonic() + self.cfg.swing_up.timeout_s
         self.state = State.ARMED
         self._event("arm_requested", mode="swing_up")
 
@@ -255,11 +254,7 @@ class Supervisor:
         if self.state in (State.STOPPING, State.STOPPED):
             raise SupervisorError(f"cannot disarm while {self.state.value}")
         assert self.loop is not None
-        if (
-            self.cfg["swing_up"]["let_down"]
-            and self.state == State.ENGAGED
-            and not self._letting_down
-        ):
+        if self.cfg.swing_up.let_down and self.state == State.ENGAGED and not self._letting_down:
             self._let_down()  # DISARMED once a record shows the pendulum at rest
             return
         self._letting_down = False
@@ -354,7 +349,7 @@ class Supervisor:
             and self._engage_requested
             and time.monotonic() > self._swing_deadline
         ):
-            self._event("swing_up_timeout", timeout_s=self.cfg["swing_up"]["timeout_s"])
+            self._event("swing_up_timeout", timeout_s=self.cfg.swing_up.timeout_s)
             self.disarm()
         if not self.loop.rt_alive:  # pragma: no cover - the thread only ends on stop
             self.warn("the real-time thread ended; stopping")
@@ -450,7 +445,7 @@ class Supervisor:
                     pass  # the let-down ends with a FR_RECF_RESTED record
                 elif self.stop_after_s is not None and t >= self.stop_after_s - 1e-9:
                     self._event("duration_reached", t=t)
-                    if self.cfg["swing_up"]["let_down"]:
+                    if self.cfg.swing_up.let_down:
                         self._let_down()
                     else:
                         self.request_stop()
@@ -488,7 +483,7 @@ class Supervisor:
         if self.state == State.ARMED and self._engage_requested and mine:
             self._engage_requested = False
             self.state = State.DISARMED
-            self._event("arm_timeout", timeout_s=self.cfg["arming"]["timeout_s"], tick=tick)
+            self._event("arm_timeout", timeout_s=self.cfg.arming.timeout_s, tick=tick)
 
     @property
     def letting_down(self) -> bool:
@@ -544,7 +539,7 @@ class Supervisor:
     def _flush(self, force: bool = False) -> None:
         now = time.monotonic()
         if not self._pending or (
-            not force and now - self._last_flush < self.cfg["log"]["flush_interval_s"]
+            not force and now - self._last_flush < self.cfg.log.flush_interval_s
         ):
             return
         if self.log:  # the last flush (stop) is kept even when the disk is behind

@@ -31,7 +31,7 @@ def make(kind="fl", q2_0=3.0, heartbeat_s=0.0, **arming):
         "arming": {**WINDOW, **arming},
     }
     cfg = config.validate(raw)
-    be = SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
+    be = SimBackend(plant.plant_params(cfg), cfg.loop.period_s)
     return Loop(params.loop_params(cfg), params.safety_params(cfg), be), cfg
 
 
@@ -137,7 +137,8 @@ def test_the_timeout_gives_up_in_the_tick_and_a_catch_on_its_last_tick_engages()
     plain = oracle(script, 3.0, 100, HOLD)[1]
     timeout_s = (plain.tick - 100 + 1) * T
     loop, cfg = make(timeout_s=timeout_s)
-    ticks = params.loop_params(cfg).arming.timeout_ticks
+    lp = params.loop_params(cfg)  # owns the struct: keep it while reading it
+    ticks = lp.arming.timeout_ticks
     recs, _ = drive(loop, script, request_tick=100)
     _, want = oracle(script, 3.0, 100, HOLD, timeout_ticks=ticks)
     assert want.engaged and want.tick == 100 + ticks - 1

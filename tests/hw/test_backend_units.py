@@ -104,10 +104,10 @@ def _branches(text):
 
 def test_the_branch_grep_catches_each_form():
     caught = [
-        'sim = cfg["backend"]["kind"] == "sim"',
+        'sim = cfg.backend.kind == "sim"',
         "if backends.of(cfg).name != 's626':",
-        'if "link" == cfg["backend"]["kind"]:',
-        'if cfg["backend"]["kind"] in ("sim", "link"):',
+        'if "link" == cfg.backend.kind:',
+        'if cfg.backend.kind in ("sim", "link"):',
         "if isinstance(self.loop.backend, SimBackend):",
         "ok = isinstance(be, (S626Backend, LinkBackend))",
         'changes = {"backend.kind": "sim"}',
@@ -159,7 +159,7 @@ def test_each_kind_says_which_simulated_rig_takes_the_sim_verbs():
 
     sim = config.load_config(CONFIGS / "paper" / "fl-fast.yaml", [])
     assert backends.sim_rig(sim) is None
-    be = SimBackend(plant.plant_params(sim), sim["loop"]["period_s"])
+    be = SimBackend(plant.plant_params(sim), sim.loop.period_s)
     rig = backends.sim_rig(sim, be)
     assert rig is not None
     rig.place([0.1, 0.2, 0.0, 0.0])  # taken at the backend's next read
@@ -183,7 +183,7 @@ def test_the_model_run_is_asked_of_the_unit_that_simulates_the_model():
     assert ch["backend.kind"] == "sim" and ch["plant.counts_per_rev"] == 0
     run = config.replace(cfg, ch, "test")
     assert backends.of(run).model_run is not None
-    assert all(v is None for v in run["plant"]["model"].values())
+    assert all(v is None for v in run.plant.model.to_dict().values())
 
 
 def test_the_sim_rigs_held_push_is_exact_in_ticks_and_ended_by_end_push():

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import time
 
-from furuta_rt.config import schema
+from furuta_rt import config
 from furuta_rt.hw import link
 
 
 def _open(dev, lockstep, timeout=2.0):
-    cfg = schema.defaults()
-    cfg["backend"]["kind"] = "link"
+    cfg = config.replace(config.default_config(), {"backend.kind": "link"})
     p = link.link_params(cfg, device=dev.link, lockstep=lockstep)
     p.watchdog_us = 1_000_000
     p.max_missed = 1000

@@ -32,7 +32,7 @@ def _cfg(*extra):
 
 
 def _loop(cfg, slot):
-    be = SimBackend(plant.plant_params(cfg), cfg["loop"]["period_s"])
+    be = SimBackend(plant.plant_params(cfg), cfg.loop.period_s)
     be.state = [0.0, math.pi, 0.0, 0.0]  # hanging: a hanging kind has no q2 limit
     loop = Loop(params.loop_params(cfg), params.safety_params(cfg), be)
     if slot is not None:

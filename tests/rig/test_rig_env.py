@@ -175,10 +175,10 @@ def test_balance_starts_by_the_swing_up_and_a_fall_ends_it(tmp_path):
     """arming.mode swing_up: reset() swings the pendulum up and the tick
     hands over to the external kind at the catch; with zero actions it
     falls, the episode ends with cause q2_limit and the rig is let down."""
-    cfg = layers.merge(read_raw(SIMCFG), RIG)
-    cfg["arming"]["mode"] = "swing_up"
+    raw = layers.merge(read_raw(SIMCFG), RIG)
+    raw["arming"]["mode"] = "swing_up"
     p = tmp_path / "rig.yaml"
-    p.write_text(yaml.safe_dump(cfg))
+    p.write_text(yaml.safe_dump(raw))
     d = Daemon(p, Notify(tmp_path))
     env = RigEnv("Balance", config=p, control_period_s=0.02, episode_s=5.0)
     try:
