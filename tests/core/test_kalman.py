@@ -294,7 +294,12 @@ def test_runtime_set_through_the_supervisor():
 
     raw = {
         "loop": {"require_realtime": False, "ring_capacity": 16384},
-        "plant": {"counts_per_rev": 1000},
+        # the pendulum hanging under the arm PD: the loop thread here is not
+        # SCHED_FIFO and may run tens of ms late (numpy's threads designing
+        # the Kalman gain beside it), which let an upright pendulum fall
+        # (q2_limit) in about one run in six; what is tested is the staged set
+        "controller": {"kind": "armpd"},
+        "plant": {"counts_per_rev": 1000, "initial_state": {"q2_rad": 3.14159}},
         "safety": {"max_consecutive_overruns": 0, "heartbeat_timeout_s": 0.3},
         "arming": {"catch_hold_s": 0.05},
     }
