@@ -228,7 +228,10 @@ def test_follow_streams_rows_within_100_ms_of_their_tick(tmp_path):
             ticks.append(tick)
             lags.append((now_tick - tick) * 1e-3)
         f.send_signal(signal.SIGINT)
-        assert f.wait(10) == 0
+        # read on until it exits: a follower blocked writing into a full pipe
+        # (this test stopped reading) could not reach its Ctrl-C handling
+        _, err = f.communicate(timeout=30)
+        assert f.returncode == 0, err
         assert header[:3] == ["tick", "t", "q1"] and "t_run" in header
         assert len(ticks) > 1000 and (np.diff(ticks) > 0).all()  # every tick, in order
         assert np.median(lags) < 0.1, np.percentile(lags, [50, 90, 99])
