@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
@@ -273,6 +274,9 @@ def _write_binary(fmt: str, out_path: Path, write: Callable[[Path], Any]) -> Any
         ) from None
 
 
+STOP = (signal.SIGINT, signal.SIGTERM)
+
+
 def _open_new(path: str) -> int:
     """Open an output for writing without following a link at its name."""
     try:
@@ -292,9 +296,20 @@ def dump_follow(config_path: Optional[str], fmt: str, out_path: Optional[str], l
     cfg = load(config_path, full=False)
     # checked by the caller (exists: --force); never opened through a link
     out = os.fdopen(_open_new(out_path), "w") if out_path else sys.stdout
+    # Ctrl-C and SIGTERM end the stream at its next poll: a flag the loop
+    # reads, not a KeyboardInterrupt raised wherever the signal lands (the
+    # follower did not exit on SIGINT in 2 fresh-clone runs; where the
+    # exception went was not pinned down)
+    stopped: List[int] = []
+    old = {s: signal.signal(s, lambda n, _f: stopped.append(n)) for s in STOP}
     try:
         lost = client_call(
-            exports.follow, cfg, fmt, out, warn=lambda m: click.echo(f"warning: {m}", err=True)
+            exports.follow,
+            cfg,
+            fmt,
+            out,
+            warn=lambda m: click.echo(f"warning: {m}", err=True),
+            stop=lambda: bool(stopped),
         )
         if lost:
             click.echo(f"warning: {lost} records in all were lost", err=True)
@@ -306,6 +321,8 @@ def dump_follow(config_path: Optional[str], fmt: str, out_path: Optional[str], l
         except OSError:
             pass
     finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
         if out_path:
             out.close()
 

@@ -454,12 +454,14 @@ def follow(
     poll_s: float = 0.02,
     warn: Any = None,
     max_s: Optional[float] = None,
+    stop: Any = None,
 ) -> int:
     """Stream the running daemon's records as they arrive (CSV rows or JSON
     lines), observing its ring read-only, until interrupted or the daemon
     stops.  Each poll's rows are written and flushed at once (every
-    ``poll_s``), so a row leaves within about poll_s of its tick.  Returns the
-    number of records lost to overwrite (the reader was too slow)."""
+    ``poll_s``), so a row leaves within about poll_s of its tick; ``stop()``
+    true ends it at the next poll.  Returns the number of records lost to
+    overwrite (the reader was too slow)."""
     import time
 
     name = client.status(cfg)["ring"]
@@ -474,7 +476,7 @@ def follow(
     lost_total = 0
     idle_since = time.monotonic()
     end = None if max_s is None else time.monotonic() + max_s
-    while end is None or time.monotonic() < end:
+    while (end is None or time.monotonic() < end) and not (stop is not None and stop()):
         time.sleep(poll_s)
         recs, seen, lost = ring.peek_since(seen)
         if lost:
