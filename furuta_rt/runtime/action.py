@@ -36,16 +36,6 @@ def wanted(cfg: Config) -> bool:
     return bool(cfg.controller.kind == "external")
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 class ActionSlot:
     """One mapping of the slot (the daemon's, or a writer's)."""
 
@@ -110,7 +100,7 @@ class ActionSlot:
             if lib.fr_action_claim(self._ptr, pid, expect, holder) == lib.FR_OK:
                 self._pid = pid
                 return
-            if _alive(int(holder[0])):
+            if dirs.pid_alive(int(holder[0])):
                 raise RuntimeError(
                     f"the action slot {self.name} is written by process {holder[0]}: "
                     "one agent at a time; stop that one first"

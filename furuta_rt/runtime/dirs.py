@@ -159,7 +159,8 @@ RING_PREFIX = "furuta-rt-"
 _RING_MAGIC = 0x474E5246  # csrc/ring.h: 'FRNG'; writer_pid at offset 24
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """A process with this pid exists (ours or another user's)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -215,7 +216,7 @@ def reclaim_rings(shm_dir: Path = SHM_DIR) -> List[str]:
             continue
         magic = struct.unpack_from("<I", head, 0)[0]
         (pid,) = struct.unpack_from("<i", head, 24)
-        if magic != _RING_MAGIC or pid < 0 or (pid > 0 and _alive(pid)):
+        if magic != _RING_MAGIC or pid < 0 or (pid > 0 and pid_alive(pid)):
             continue
         if pid == 0:  # written before the header had the writer's pid
             if mapped is None:
