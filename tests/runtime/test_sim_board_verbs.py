@@ -102,9 +102,12 @@ def test_commissioning_rehearsal_through_the_daemon(tmp_path):
         assert "released: both joints move freely" in r.stdout
         d.cli("disarm")
         d.wait_state("DISARMED", timeout=20)
-        d.cli("sim", "place", "0.5", "3.0", "0", "0")
+        # placed hanging at rest, where it stays: a pendulum placed off the
+        # bottom swings, and where it is when the state is read would depend
+        # on the machine's load (0.2019 rad off once, at 3.0 rad)
+        d.cli("sim", "place", "0.5", str(math.pi), "0", "0")
         q = board().state().x
-        assert abs(q[0] - 0.5) < 0.05 and abs(q[1] - 3.0) < 0.2
+        assert abs(q[0] - 0.5) < 0.05 and abs(abs(q[1]) - math.pi) < 0.05
         r = d.cli("sim", "stall", "--seconds", "0.1", check=False)
         assert r.returncode != 0 and "stall is for backend.kind: sim" in r.stderr
         assert "Traceback" not in r.stderr
