@@ -13,6 +13,7 @@
 
 #include "action.h"
 #include "loop_internal.h"
+#include "shm.h"
 
 #define LD(x) __atomic_load_n(&(x), __ATOMIC_RELAXED)
 #define ST(x, v) __atomic_store_n(&(x), (v), __ATOMIC_RELAXED)
@@ -36,35 +37,12 @@ int fr_action_create(const char *shm_name, fr_action_slot **out)
         *out = s;
         return FR_OK;
     }
-    /* as the log ring (ring.c): exclusive, private, one left behind by a run
+    /* as the log ring (shm.h): exclusive, private, one left behind by a run
      * that died unlinked first; but 0600: writing it commands torque */
-    int fd = shm_open(shm_name, O_RDWR | O_CREAT | O_EXCL, 0600);
-    if (fd < 0 && errno == EEXIST) {
-        if (shm_unlink(shm_name) != 0) {
-            errno = EEXIST;
-            return FR_ESYS;
-        }
-        fd = shm_open(shm_name, O_RDWR | O_CREAT | O_EXCL, 0600);
-    }
-    if (fd < 0)
+    void *m;
+    if (fr_shm_create(shm_name, 0600, sizeof(fr_action_slot), &m) != FR_OK)
         return FR_ESYS;
-    struct stat st;
-    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || st.st_uid != geteuid() ||
-        fchmod(fd, 0600) != 0 || ftruncate(fd, (off_t)sizeof(fr_action_slot)) != 0) {
-        int e = errno;
-        close(fd);
-        shm_unlink(shm_name);
-        errno = e ? e : EPERM;
-        return FR_ESYS;
-    }
-    fr_action_slot *s = mmap(NULL, sizeof *s, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
-    close(fd);
-    if (s == MAP_FAILED) {
-        int e = errno;
-        shm_unlink(shm_name);
-        errno = e;
-        return FR_ESYS;
-    }
+    fr_action_slot *s = m;
     init(s, 1);
     *out = s;
     return FR_OK;

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "ring.h"
+#include "shm.h"
 
 _Static_assert(sizeof(fr_ring_hdr) == FR_RING_DATA_OFFSET,
                "ring header must fill the data offset exactly");
@@ -77,33 +78,10 @@ int fr_ring_create(const char *shm_name, uint32_t capacity, fr_ring **out)
          * nobody else may write or truncate it (a truncated mapping is a
          * SIGBUS in the RT thread).  One left behind by a run that died is
          * unlinked first; in a sticky /dev/shm only its owner (or root) can. */
-        int fd = shm_open(shm_name, O_RDWR | O_CREAT | O_EXCL, 0600);
-        if (fd < 0 && errno == EEXIST) {
-            if (shm_unlink(shm_name) != 0) {
-                errno = EEXIST;
-                return FR_ESYS;
-            }
-            fd = shm_open(shm_name, O_RDWR | O_CREAT | O_EXCL, 0600);
-        }
-        if (fd < 0)
+        void *m;
+        if (fr_shm_create(shm_name, 0640, size, &m) != FR_OK)
             return FR_ESYS;
-        struct stat st;
-        if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || st.st_uid != geteuid() ||
-            fchmod(fd, 0640) != 0 || ftruncate(fd, (off_t)size) != 0) {
-            int e = errno;
-            close(fd);
-            shm_unlink(shm_name);
-            errno = e ? e : EPERM;
-            return FR_ESYS;
-        }
-        h = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
-        close(fd);
-        if (h == MAP_FAILED) {
-            int e = errno;
-            shm_unlink(shm_name);
-            errno = e;
-            return FR_ESYS;
-        }
+        h = m;
         memset(h, 0, size); /* prefault every page now, not on the RT path */
         h->writer_pid = (int32_t)getpid();
     } else {
