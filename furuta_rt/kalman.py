@@ -32,13 +32,13 @@ import numpy as np
 
 from furuta_rt import config
 from furuta_rt.config.types import Config
+from furuta_rt.controllers import riccati
 from furuta_rt.hw import backends
 
 #: the finest resolution a configured encoder can have (2^24 counts/rev, the
 #: schema's bound), used for exact encoders (counts_per_rev 0): the filter
 #: needs some R, and this one makes it follow the measurement closely.
 EXACT_DELTA_RAD = 2.0 * math.pi / float(1 << 24)
-MAX_DOUBLINGS = 200
 
 
 class KalmanError(ValueError):
@@ -101,33 +101,18 @@ def steady_state_gain(
     tens of steps where the plain recursion P <- F (P - ...) Fᵀ + Q needs as
     many as its slowest pole takes (10⁵ steps and seconds for a slow filter:
     too long for a `set` on a running daemon, whose supervisor must keep
-    feeding the heartbeat).  In the form X = Aᵀ X (I + G X)⁻¹ A + Q of the
-    doubling algorithm, A = Fᵀ and G = Hᵀ R⁻¹ H."""
+    feeding the heartbeat).  In the form X = Aᵀ X (I + G X)⁻¹ A + Q of
+    `controllers.riccati.doubling`, A = Fᵀ and G = Hᵀ R⁻¹ H."""
     if not (
         T > 0 and math.isfinite(T) and q > 0 and math.isfinite(q) and R > 0 and math.isfinite(R)
     ) or order not in (2, 3):
         raise ValueError(f"steady_state_gain needs T, q, R > 0 and finite; got {T}, {q}, {R}")
-    A = transition(T, order, stiffness).T
     G = np.zeros((order, order))
     G[0, 0] = 1.0 / R
-    P = process_covariance(T, q, order)
-    eye = np.eye(order)
-    for _ in range(MAX_DOUBLINGS):
-        M = eye + G @ P
-        MA = np.linalg.solve(M, A)
-        MG = np.linalg.solve(M, G)
-        P_next = P + A.T @ P @ MA
-        G = G + A @ MG @ A.T
-        A = A @ MA
-        P_next = 0.5 * (P_next + P_next.T)
-        G = 0.5 * (G + G.T)
-        if not np.all(np.isfinite(P_next)):
-            break
-        done = bool(np.all(np.abs(P_next - P) <= 1e-15 * np.abs(P_next)))
-        P = P_next
-        if done:
-            K = [float(k) for k in P[:, 0] / (P[0, 0] + R)]
-            return K + [0.0] * (3 - order), P
+    P = riccati.doubling(transition(T, order, stiffness).T, G, process_covariance(T, q, order))
+    if P is not None:
+        K = [float(k) for k in P[:, 0] / (P[0, 0] + R)]
+        return K + [0.0] * (3 - order), P
     raise KalmanError(f"the Riccati equation did not converge for q = {q:g}, R = {R:g}")
 
 

@@ -4,7 +4,7 @@
     P = Ad' P Ad - Ad' P Bd (R + Bd' P Bd)^-1 Bd' P Ad + Q,
     K = (R + Bd' P Bd)^-1 Bd' P Ad,
 
-solved by the structure-preserving doubling algorithm (Chu, Fan, Lin and
+solved by the structure-preserving doubling algorithm (`controllers.riccati`; Chu, Fan, Lin and
 Wang, "Structure-preserving algorithms for periodic discrete-time algebraic
 Riccati equations", Int. J. Control 77, 2004; quadratic convergence, no
 inverse of Ad needed), in numpy, so that configuring the law needs no scipy.
@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING, Any, Dict, List, Sequence, Tuple, Union
 import numpy as np
 
 from furuta_rt.controllers import linearize as lin
+from furuta_rt.controllers import riccati
 from furuta_rt.controllers.base import ControllerKind, Issue, Key, Model, never
 from furuta_rt.core import lib
 
@@ -101,29 +102,15 @@ def weight_matrix(values: Sequence[float], path: str) -> Array:
     return Q
 
 
-def dare(A: Array, B: Array, Q: Array, R: Array, tol: float = 1e-13, iters: int = 100) -> Array:
-    """The stabilising solution P of the DARE by doubling; ValueError if it
-    does not converge (not stabilisable or not detectable)."""
-    n = A.shape[0]
-    Ak = A.copy()
-    Gk = B @ np.linalg.solve(R, B.T)
-    Hk = Q.copy()
-    I_ = np.eye(n)
-    for _ in range(iters):
-        W = I_ + Gk @ Hk
-        WA = np.linalg.solve(W, Ak)
-        WG = np.linalg.solve(W, Gk)
-        H_new = Hk + Ak.T @ Hk @ WA
-        Gk = Gk + Ak @ WG @ Ak.T
-        Ak = Ak @ WA
-        if not np.all(np.isfinite(H_new)):
-            break
-        done = np.abs(H_new - Hk).max() <= tol * max(1.0, float(np.abs(H_new).max()))
-        Hk = H_new
-        if done:
-            P = 0.5 * (Hk + Hk.T)
-            return P
-    raise ValueError("the Riccati equation has no stabilising solution (doubling did not converge)")
+def dare(A: Array, B: Array, Q: Array, R: Array) -> Array:
+    """The stabilising solution P of the DARE (`controllers.riccati`);
+    ValueError if there is none (not stabilisable or not detectable)."""
+    P = riccati.doubling(A, B @ np.linalg.solve(R, B.T), Q)
+    if P is None:
+        raise ValueError(
+            "the Riccati equation has no stabilising solution (doubling did not converge)"
+        )
+    return P
 
 
 def gain(Ad: Array, Bd: Array, P: Array, R: Array) -> Array:
