@@ -102,6 +102,29 @@ def test_plant_rk4_matches_numpy(rng, speed):
         assert rel_close(list(pl.x), x, atol_scale=1e-9)
 
 
+@pytest.mark.parametrize("speed", [3.0, 8.0, 20.0, 50.0, 90.0, 150.0])
+def test_plant_rk4_one_substep_matches_numpy(rng, speed):
+    """At one RK4 substep per 1 ms tick (the environments') a stage turns q2
+    by up to 0.5-1 ms of its speed: the longer series (0.005-0.1 rad, up to
+    100 rad/s) and sincos beyond match numpy's RK4 over 20 ticks."""
+    pp = ffi.new("fr_plant_params *")
+    pp.model = P[0]
+    pp.substeps = 1
+    pp.counts_per_rev = 0
+    pp.tau_max_nm = 100.0
+    pl = ffi.new("fr_plant *")
+    for _ in range(10):
+        x0 = [*rng.uniform(-3, 3, size=2), *rng.uniform(-speed, speed, size=2)]
+        pp.x0 = x0
+        assert lib.fr_plant_init(pl, pp) == 0
+        x = np.array(x0)
+        for _ in range(20):
+            tau = rng.uniform(-1, 1)
+            lib.fr_plant_step(pl, tau, 1e-3)
+            x = npref.rk4_step(THETA, npref.BETA, x, tau, 1e-3, 1)
+        assert rel_close(list(pl.x), x, atol_scale=1e-9)
+
+
 def test_plant_saturates_torque():
     pp = ffi.new("fr_plant_params *")
     pp.model = P[0]
