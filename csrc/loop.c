@@ -342,6 +342,20 @@ static void switch_mode(fr_loop *L, uint64_t index, const double q_m[2],
  * whichever way it went.  A backend whose I/O is real work
  * (FR_BK_TIMED_IO) has it timed: read here plus write in write_backend is
  * this tick's io_ns (-1: untimed), fr_stats' I/O histogram.              RT */
+static const double LOOP_PI = 3.14159265358979323846; /* ctrl_swingup.c's FR_PI */
+
+/* fr_wrap_pi's number, without its call and division where a reading is
+ * within 9 rad: there floor((q + pi) / 2 pi) is 1 above pi and -1 below
+ * -pi (a pendulum hanging at pi wraps in every other tick).            RT */
+static inline double wrap_pi(double q)
+{
+    if (q > LOOP_PI && q < 9.0)
+        return q - 2.0 * LOOP_PI;
+    if (q < -LOOP_PI && q > -9.0)
+        return q + 2.0 * LOOP_PI;
+    return q > -LOOP_PI && q <= LOOP_PI ? q : fr_wrap_pi(q);
+}
+
 static int read_backend(fr_loop *L, double q_m[2], double q_true[2])
 {
     int timed = (L->b->ops->caps & FR_BK_TIMED_IO) != 0;
@@ -353,8 +367,8 @@ static int read_backend(fr_loop *L, double q_m[2], double q_true[2])
         q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
         q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
     }
-    q_m[1] = fr_wrap_pi(q_m[1]);
-    q_true[1] = fr_wrap_pi(q_true[1]);
+    q_m[1] = wrap_pi(q_m[1]);
+    q_true[1] = wrap_pi(q_true[1]);
     return io;
 }
 

@@ -33,14 +33,25 @@ typedef struct {
     fr_backend base; /* first */
     fr_plant plant;
     double tau;      /* the torque the last tick wrote */
+    double count;    /* one encoder count (rad; 0: exact encoders) */
 } venv_bk;
 
+/* fr_plant_measure's reading (fr_quantize: count * floor(q / count + 0.5),
+ * its 2 pi / counts_per_rev divided out once at the reset, not per joint and
+ * tick: the same numbers, one division fewer in the tick's chain) */
 static int bk_read(fr_backend *b, double q_m[2], double q_true[2])
 {
     venv_bk *s = (venv_bk *)b;
-    fr_plant_measure(&s->plant, q_m);
-    q_true[0] = s->plant.x[0];
-    q_true[1] = s->plant.x[1];
+    const double *x = s->plant.x, d = s->count;
+    if (d > 0.0) {
+        q_m[0] = d * floor(x[0] / d + 0.5);
+        q_m[1] = d * floor(x[1] / d + 0.5);
+    } else {
+        q_m[0] = x[0];
+        q_m[1] = x[1];
+    }
+    q_true[0] = x[0];
+    q_true[1] = x[1];
     return FR_OK;
 }
 
@@ -184,6 +195,11 @@ int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
     if (rc != FR_OK)
         return rc;
     e->b.base.ops = &bk_ops;
+    /* plant.c's 2 pi, and fr_quantize's division (tests/envs hold the
+     * readings to the oracle's quantised state) */
+    e->b.count = spec->plant.counts_per_rev > 0
+                     ? 6.28318530717958647692 / spec->plant.counts_per_rev
+                     : 0.0;
     rc = fr_loop_new(&lp, &spec->safety, &e->b.base, &e->L);
     if (rc != FR_OK) {
         e->L = NULL;
