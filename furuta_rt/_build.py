@@ -69,8 +69,20 @@ ffibuilder.set_source(
     include_dirs=[_REL],
     # hidden: the C core's functions are called only from within this module
     # (cffi's wrappers are compiled into it), so calls between its files go
-    # direct instead of through the PLT (40 model calls per plant tick)
-    extra_compile_args=["-std=c11", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden"],
+    # direct instead of through the PLT (40 model calls per plant tick).
+    # -flto: the small calls between files (the tick's safety checks, the
+    # controller's table, the wrap of q2) are inlined as calls within one
+    # file are; the same arithmetic (no FP contraction under -std=c11), 5 %
+    # off a vector environment's tick (docs/benchmarks.md, "Environments")
+    extra_compile_args=[
+        "-std=c11",
+        "-O2",
+        "-Wall",
+        "-Wextra",
+        "-fvisibility=hidden",
+        "-flto=auto",
+    ],
+    extra_link_args=["-O2", "-flto=auto"],
     libraries=["m", "pthread", "rt"],
 )
 
