@@ -240,6 +240,7 @@ static void take_staged(fr_loop *L, uint64_t index)
                     L->blending = 1;
                 }
                 L->p = L->p_next;
+                L->ref_tab_n = 0; /* a table of the old reference */
                 fr_vel_configure(&L->vel, &L->p.vel, L->p.period_s);
             }
             if (L->has_sp_next)
@@ -558,7 +559,11 @@ void fr_loop_tick(fr_loop *L, int64_t late_ns, fr_record *rec)
         fr_ref_blend(&L->ref_from, &L->p.ref, L->blend_t0, L->blend_s, t, &r);
     else {
         L->blending = 0;
-        fr_ref_eval(&L->p.ref, t, &r);
+        uint64_t k = L->engaged ? index - L->index0 : 0; /* t = k T */
+        if (k < L->ref_tab_n)
+            r = L->ref_tab[k]; /* this very evaluation, made once (loop_internal.h) */
+        else
+            fr_ref_eval(&L->p.ref, t, &r);
     }
 
     /* 5. controller, or the swing-up law */

@@ -63,6 +63,13 @@ struct fr_loop {
     _Atomic uint32_t req;
     _Atomic uint64_t heartbeat;
 
+    /* the reference q_d1(k T) of the first ref_tab_n ticks, ref_tab[k] =
+     * fr_ref_eval(&p.ref, (double)k * p.period_s) (0: none; taking a new
+     * p drops it): a simulation's many loops of one reference share one
+     * (vecenv.c), set before the first tick, outliving the loop.        */
+    const fr_ref_out *ref_tab;
+    uint64_t ref_tab_n;
+
     /* reference blending (p.ramp_s > 0): from ref_from, starting at t0 */
     fr_ref_params ref_from;
     double blend_t0;

@@ -96,7 +96,49 @@ struct fr_venv {
     int n;
     uint32_t ticks_per_step;
     venv_env *env;
+    /* the loops' reference q_d1(k T), tabulated at the first reset for all
+     * (ref_table) */
+    fr_ref_out *ref_tab;
+    uint64_t ref_n;
+    fr_ref_params ref_of;
+    double ref_T;
 };
+
+/* at most this many ticks of the reference are tabulated (24 B each) */
+#define VENV_REF_MAX 65536
+
+/* the reference of the loops, evaluated once for all of them: q_d1(t) was
+ * a sincos of every tick of every environment (7 % of a swinging
+ * pendulum's tick), the same numbers each episode.  The first reset
+ * tabulates its spec's reference over its episode (fr_ref_eval at t = k T,
+ * as the tick evaluates it: loop_internal.h); a loop of that reference and
+ * period reads the table, any other (or past the table, or without the
+ * memory) evaluates its own.  The table lives as long as the vector env. */
+static void ref_table(fr_venv *v, fr_loop *L, const fr_venv_spec *spec)
+{
+    const fr_ref_params *ref = &spec->loop.ref;
+    double T = spec->loop.period_s;
+    if (!v->ref_tab) {
+        double n = spec->episode_s > 0.0
+                       ? ceil(spec->episode_s / T) + v->ticks_per_step + FR_VENV_MAX_DELAY
+                       : VENV_REF_MAX;
+        uint64_t m = n < VENV_REF_MAX ? (uint64_t)n : VENV_REF_MAX;
+        fr_ref_out *tab = malloc((size_t)m * sizeof *tab);
+        if (!tab)
+            return;
+        for (uint64_t k = 0; k < m; k++)
+            fr_ref_eval(ref, (double)k * T, &tab[k]);
+        v->ref_tab = tab;
+        v->ref_n = m;
+        memcpy(&v->ref_of, ref, sizeof *ref);
+        v->ref_T = T;
+    }
+    /* the same bytes: the same reference (a mismatch only costs the table) */
+    if (memcmp(ref, &v->ref_of, sizeof *ref) == 0 && T == v->ref_T) {
+        L->ref_tab = v->ref_tab;
+        L->ref_tab_n = v->ref_n;
+    }
+}
 
 int fr_venv_new(int n, uint32_t ticks_per_step, fr_venv **out)
 {
@@ -124,6 +166,7 @@ void fr_venv_free(fr_venv *v)
         if (v->env[i].L)
             fr_loop_free(v->env[i].L);
     free(v->env);
+    free(v->ref_tab);
     free(v);
 }
 
@@ -205,6 +248,7 @@ int fr_venv_reset(fr_venv *v, int i, const fr_venv_spec *spec, fr_venv_out *out,
         e->L = NULL;
         return rc;
     }
+    ref_table(v, e->L, spec);
     e->T = lp.period_s;
     e->delay = spec->delay_ticks;
     e->gain = spec->torque_gain;
