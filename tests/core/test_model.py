@@ -79,14 +79,12 @@ def test_quantize_matches_numpy(rng, cpr):
         assert lib.fr_quantize(q, cpr) == pytest.approx(float(npref.quantize(q, cpr)), abs=1e-15)
 
 
-@pytest.mark.parametrize("speed", [0.01, 1.0, 5.0, 40.0, 80.0, 150.0, 400.0])
-def test_plant_rk4_matches_numpy(rng, speed):
-    """The plant carries sin/cos q2 through a tick by angle addition (a
-    series up to 0.005 rad per stage, sincos above, i.e. beyond 50-100
-    rad/s): slow and fast pendulums alike match numpy's RK4 over 20 ticks."""
+def _plant_against_numpy(rng, speed, substeps):
+    """10 random starts within +-speed, 20 ticks of random torques each: the
+    C plant at `substeps` RK4 substeps per 1 ms tick against numpy's RK4."""
     pp = ffi.new("fr_plant_params *")
     pp.model = P[0]
-    pp.substeps = 10
+    pp.substeps = substeps
     pp.counts_per_rev = 0
     pp.tau_max_nm = 100.0
     pl = ffi.new("fr_plant *")
@@ -98,8 +96,16 @@ def test_plant_rk4_matches_numpy(rng, speed):
         for _ in range(20):
             tau = rng.uniform(-1, 1)
             lib.fr_plant_step(pl, tau, 1e-3)
-            x = npref.rk4_step(THETA, npref.BETA, x, tau, 1e-3, 10)
+            x = npref.rk4_step(THETA, npref.BETA, x, tau, 1e-3, substeps)
         assert rel_close(list(pl.x), x, atol_scale=1e-9)
+
+
+@pytest.mark.parametrize("speed", [0.01, 1.0, 5.0, 40.0, 80.0, 150.0, 400.0])
+def test_plant_rk4_matches_numpy(rng, speed):
+    """The plant carries sin/cos q2 through a tick by angle addition (a
+    series up to 0.005 rad per stage, sincos above, i.e. beyond 50-100
+    rad/s): slow and fast pendulums alike match numpy's RK4 over 20 ticks."""
+    _plant_against_numpy(rng, speed, 10)
 
 
 @pytest.mark.parametrize("speed", [3.0, 8.0, 20.0, 50.0, 90.0, 150.0])
@@ -107,22 +113,7 @@ def test_plant_rk4_one_substep_matches_numpy(rng, speed):
     """At one RK4 substep per 1 ms tick (the environments') a stage turns q2
     by up to 0.5-1 ms of its speed: the longer series (0.005-0.1 rad, up to
     100 rad/s) and sincos beyond match numpy's RK4 over 20 ticks."""
-    pp = ffi.new("fr_plant_params *")
-    pp.model = P[0]
-    pp.substeps = 1
-    pp.counts_per_rev = 0
-    pp.tau_max_nm = 100.0
-    pl = ffi.new("fr_plant *")
-    for _ in range(10):
-        x0 = [*rng.uniform(-3, 3, size=2), *rng.uniform(-speed, speed, size=2)]
-        pp.x0 = x0
-        assert lib.fr_plant_init(pl, pp) == 0
-        x = np.array(x0)
-        for _ in range(20):
-            tau = rng.uniform(-1, 1)
-            lib.fr_plant_step(pl, tau, 1e-3)
-            x = npref.rk4_step(THETA, npref.BETA, x, tau, 1e-3, 1)
-        assert rel_close(list(pl.x), x, atol_scale=1e-9)
+    _plant_against_numpy(rng, speed, 1)
 
 
 def test_plant_saturates_torque():

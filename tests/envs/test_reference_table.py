@@ -22,6 +22,17 @@ REF = {
 }
 
 
+def make(n, period, **kw):
+    return gym.make_vec(
+        "FurutaRT/ArmTracking-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        overrides=REF,
+        control_period_s=period,
+        **kw,
+    )
+
+
 def q_d1(t, a=A):
     """q_d1 = offset + a sin(w t) and its derivative (numpy)."""
     t = np.asarray(t, dtype=float)
@@ -32,14 +43,7 @@ def test_the_observed_reference_is_q_d1_at_the_trajectory_time():
     """Over episodes that end (the pendulum falls, or the time limit) and
     restart at different steps, each observation's reference is q_d1 at its
     tick's t (0 at each reset)."""
-    venv = gym.make_vec(
-        "FurutaRT/ArmTracking-v0",
-        num_envs=3,
-        vectorization_mode="vector_entry_point",
-        overrides=REF,
-        control_period_s=0.007,
-        episode_s=0.3,
-    )
+    venv = make(3, 0.007, episode_s=0.3)
     obs, _ = venv.reset(seed=4)
     eng = venv.unwrapped.engine
     rng = np.random.default_rng(1)
@@ -58,13 +62,7 @@ def test_the_observed_reference_is_q_d1_at_the_trajectory_time():
 def test_a_loop_reset_with_another_reference_evaluates_its_own():
     """Environment 1 reset (through the C call) with twice the amplitude
     observes its own reference, not the table of the first reset's."""
-    venv = gym.make_vec(
-        "FurutaRT/ArmTracking-v0",
-        num_envs=2,
-        vectorization_mode="vector_entry_point",
-        overrides=REF,
-        control_period_s=0.005,
-    )
+    venv = make(2, 0.005)
     venv.reset(seed=0)
     eng = venv.unwrapped.engine
     spec = ffi.new("fr_venv_spec *")
