@@ -337,12 +337,6 @@ static void switch_mode(fr_loop *L, uint64_t index, const double q_m[2],
     }
 }
 
-/* the positions of this tick: FR_OK, or the backend's error with the last
- * good reading held (the limits trip on the error).  The pendulum's angle
- * is wrapped into (-pi, pi]: a pendulum that swung over is upright at 0
- * whichever way it went.  A backend whose I/O is real work
- * (FR_BK_TIMED_IO) has it timed: read here plus write in write_backend is
- * this tick's io_ns (-1: untimed), fr_stats' I/O histogram.              RT */
 static const double LOOP_PI = 3.14159265358979323846; /* ctrl_swingup.c's FR_PI */
 
 /* fr_wrap_pi's number, without its call and division where a reading is
@@ -357,6 +351,12 @@ static inline double wrap_pi(double q)
     return q > -LOOP_PI && q <= LOOP_PI ? q : fr_wrap_pi(q);
 }
 
+/* the positions of this tick: FR_OK, or the backend's error with the last
+ * good reading held (the limits trip on the error).  The pendulum's angle
+ * is wrapped into (-pi, pi]: a pendulum that swung over is upright at 0
+ * whichever way it went.  A backend whose I/O is real work
+ * (FR_BK_TIMED_IO) has it timed: read here plus write in write_backend is
+ * this tick's io_ns (-1: untimed), fr_stats' I/O histogram.              RT */
 static int read_backend(fr_loop *L, double q_m[2], double q_true[2])
 {
     int timed = (L->b->ops->caps & FR_BK_TIMED_IO) != 0;
