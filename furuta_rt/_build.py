@@ -9,7 +9,12 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import shlex
+import subprocess
+import sysconfig
+import tempfile
 from pathlib import Path
+from typing import List
 
 from cffi import FFI
 
@@ -55,6 +60,34 @@ def _source_hash() -> str:
     return str(mod.source_hash(CSRC))
 
 
+def _lto_flags() -> List[str]:
+    """["-flto=auto"] if the compiler that builds the module can compile and
+    link a shared object with it (GCC; a clang without the LLVM gold plugin
+    or lld cannot), else []: link-time optimisation is a speed-up, never a
+    reason for the build to fail on a fresh machine."""
+    cc = shlex.split(os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc")
+    with tempfile.TemporaryDirectory() as d:
+        src = Path(d) / "lto.c"
+        src.write_text("int fr_lto_probe(int x) { return x + 1; }\n")
+        cmd = [
+            *cc,
+            "-O2",
+            "-fPIC",
+            "-shared",
+            "-flto=auto",
+            str(src),
+            "-o",
+            str(Path(d) / "lto.so"),
+        ]
+        try:
+            ok = subprocess.run(cmd, capture_output=True, timeout=60).returncode == 0
+        except (OSError, subprocess.SubprocessError):
+            ok = False
+    return ["-flto=auto"] if ok else []
+
+
+LTO = _lto_flags()
+
 #: the hash of the sources this build compiles, which the import checks against
 #: the tree beside an editable install (furuta_rt/_srchash.py)
 BUILD_HASH_CDEF = "const char *fr_build_source_hash(void);\n"
@@ -73,16 +106,17 @@ ffibuilder.set_source(
     # -flto: the small calls between files (the tick's safety checks, the
     # controller's table, the wrap of q2) are inlined as calls within one
     # file are; the same arithmetic (no FP contraction under -std=c11), 5 %
-    # off a vector environment's tick (docs/benchmarks.md, "Environments")
+    # off a vector environment's tick (docs/benchmarks.md, "Environments");
+    # left out where the compiler cannot (_lto_flags)
     extra_compile_args=[
         "-std=c11",
         "-O2",
         "-Wall",
         "-Wextra",
         "-fvisibility=hidden",
-        "-flto=auto",
+        *LTO,
     ],
-    extra_link_args=["-O2", "-flto=auto"],
+    extra_link_args=["-O2", *LTO],
     libraries=["m", "pthread", "rt"],
 )
 
