@@ -8,11 +8,15 @@
  * bytes at once; a "receive" thread in poll()+read() on the slave stamps
  * the answer.  An answer not in by the next tick is missed (the link's own
  * rule).  Printed as JSON: the round trip and its two crossings (the device
- * stamps when its read returned, on the same clock), p50/p99/max in us, and
- * the missed answers.
+ * stamps when its read returned, on the same clock), p50/p99/max in us, the
+ * missed answers, and the tick's write() cost (mean/p99/max in us: the
+ * reference of the link's host cost).  Optional CPUs pin the three threads
+ * as a run's loop.cpu, backend.link.rx_cpu and backend.link.emulated.cpu
+ * do (-1 = any).
  *
  *   cc -O2 -o pty_echo tools/pty_echo.c -lpthread
- *   ./pty_echo SECONDS TICK_PRIO            (receive +1, device -1)    */
+ *   ./pty_echo SECONDS TICK_PRIO [TICK_CPU RX_CPU DEV_CPU]
+ *                                           (receive +1, device -1)    */
 #define _GNU_SOURCE
 #include <fcntl.h>
 #include <poll.h>
@@ -29,7 +33,7 @@
 #include <unistd.h>
 
 #define MAXN 700000
-static int64_t *tx, *devrx, *rx; /* per tick, ns (0 = not yet) */
+static int64_t *tx, *devrx, *rx, *wr; /* per tick, ns (0 = not yet); wr: write() cost */
 static int mfd, sfd;
 static _Atomic int stop;
 
@@ -46,9 +50,24 @@ static void fifo(int prio)
     pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
 }
 
+static void pin(int cpu)
+{
+    if (cpu < 0)
+        return;
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(cpu, &set);
+    pthread_setaffinity_np(pthread_self(), sizeof set, &set); /* best effort */
+}
+
+typedef struct {
+    int prio, cpu;
+} place;
+
 static void *device(void *a)
 {
-    fifo(*(int *)a);
+    fifo(((place *)a)->prio);
+    pin(((place *)a)->cpu);
     uint8_t b[16], out[28] = {0};
     size_t have = 0;
     while (!atomic_load(&stop)) {
@@ -76,7 +95,8 @@ static void *device(void *a)
 
 static void *receiver(void *a)
 {
-    fifo(*(int *)a);
+    fifo(((place *)a)->prio);
+    pin(((place *)a)->cpu);
     uint8_t b[28];
     size_t have = 0;
     while (!atomic_load(&stop)) {
@@ -105,24 +125,34 @@ static int cmp(const void *a, const void *b)
     return x < y ? -1 : x > y;
 }
 
-static void stats(const char *name, int64_t *v, int n, int last)
+static void pcts(int64_t *v, int n)
 {
     qsort(v, (size_t)n, sizeof *v, cmp);
-    printf("\"%s\": {\"p50\": %.1f, \"p99\": %.1f, \"max\": %.1f}%s", name,
-           n ? v[n / 2] / 1e3 : 0.0, n ? v[(int)((n - 1) * 0.99)] / 1e3 : 0.0,
-           n ? v[n - 1] / 1e3 : 0.0, last ? "" : ", ");
+    printf("\"p50\": %.1f, \"p99\": %.1f, \"max\": %.1f", n ? v[n / 2] / 1e3 : 0.0,
+           n ? v[(int)((n - 1) * 0.99)] / 1e3 : 0.0, n ? v[n - 1] / 1e3 : 0.0);
+}
+
+static void stats(const char *name, int64_t *v, int n, int last)
+{
+    printf("\"%s\": {", name);
+    pcts(v, n);
+    printf("}%s", last ? "" : ", ");
 }
 
 int main(int argc, char **argv)
 {
     double secs = argc > 1 ? atof(argv[1]) : 10.0;
-    int prio = argc > 2 ? atoi(argv[2]) : 80, prx = prio + 1, pdev = prio - 1;
+    int prio = argc > 2 ? atoi(argv[2]) : 80;
+    int tcpu = argc > 5 ? atoi(argv[3]) : -1;
+    place prx = {prio + 1, argc > 5 ? atoi(argv[4]) : -1};
+    place pdev = {prio - 1, argc > 5 ? atoi(argv[5]) : -1};
     int n = (int)(secs * 1000.0);
     if (n < 1 || n >= MAXN)
         return 2;
     tx = calloc(MAXN, 8);
     devrx = calloc(MAXN, 8);
     rx = calloc(MAXN, 8);
+    wr = calloc(MAXN, 8);
     mlockall(MCL_CURRENT | MCL_FUTURE);
     mfd = posix_openpt(O_RDWR | O_NOCTTY);
     if (mfd < 0 || grantpt(mfd) || unlockpt(mfd))
@@ -140,6 +170,7 @@ int main(int argc, char **argv)
     pthread_create(&d, NULL, device, &pdev);
     pthread_create(&r, NULL, receiver, &prx);
     fifo(prio);
+    pin(tcpu);
     struct timespec next;
     clock_gettime(CLOCK_MONOTONIC, &next);
     int missed = 0;
@@ -157,12 +188,16 @@ int main(int argc, char **argv)
         tx[k] = now();
         if (write(sfd, f, sizeof f) < 0)
             return 1;
+        wr[k] = now() - tx[k];
     }
     usleep(100000);
     atomic_store(&stop, 1);
     pthread_join(d, NULL);
     pthread_join(r, NULL);
     int64_t *rt = calloc((size_t)n, 8), *up = calloc((size_t)n, 8), *dn = calloc((size_t)n, 8);
+    double wsum = 0;
+    for (int k = 1; k <= n; k++)
+        wsum += (double)wr[k];
     int m = 0;
     for (int k = 1; k <= n; k++)
         if (rx[k] && devrx[k]) {
@@ -174,7 +209,9 @@ int main(int argc, char **argv)
     printf("{\"n\": %d, \"answered\": %d, \"missed\": %d, ", n, m, missed);
     stats("round_trip_us", rt, m, 0);
     stats("up_us", up, m, 0);
-    stats("down_us", dn, m, 1);
-    printf("}\n");
+    stats("down_us", dn, m, 0);
+    printf("\"write_us\": {\"mean\": %.2f, ", wsum / n / 1e3);
+    pcts(wr + 1, n);
+    printf("}}\n");
     return 0;
 }
