@@ -51,6 +51,11 @@ backend:
     # a shared VM can stall a process for tens of ms; on a real rig keep this at 3
     max_missed: 50
     rx_priority: 81             # the receive thread, just above the loop
+    # placement (docs/link-protocol.md, "Timing"): the loop and the receive
+    # thread on CPU 0; the device and this process's other threads (kept off
+    # loop.cpu) on CPU 1, so the tty worker a tick's write wakes on CPU 0
+    # does not wait behind a thread of ours
+    rx_cpu: 0
     emulated:
       enabled: true
       time_base: wall           # 'ticks' for free-run (deterministic)
@@ -58,9 +63,11 @@ backend:
       output_max_nm: 2.0        # the device's own clamp
       arm_limit_rad: 3.0        # the device's own arm limit
       rt_priority: 79           # the device process, just below the loop
+      cpu: 1                    # with this process's non-RT threads (best effort)
 
 loop:
   period_s: 0.001
+  cpu: 0
   pacing: realtime
   require_realtime: false
 

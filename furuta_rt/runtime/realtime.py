@@ -6,6 +6,7 @@ is :mod:`furuta_rt.runtime.supervisor`'s.
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any, Callable, Dict, Optional, TextIO
 
@@ -126,6 +127,43 @@ def loop_summary(loop: Loop, ring: Ring, recs: np.ndarray) -> Dict[str, Any]:
         "compute_us": percentiles_us(comp, {"p50": 50, "p99": 99, "max": 100}),
         "timing": timing.from_stats(st),  # the loop's own log-spaced histograms
     }
+
+
+def keep_off_cpu(cpu: int) -> Callable[[], None]:
+    """Give a pinned loop its CPU: move this process's threads that are not
+    real-time (the supervisor, the log writer; threads they start inherit it)
+    off `cpu`, and return what puts them back.
+
+    Why (docs/link-protocol.md, "Timing"): a tick's write to a tty wakes the
+    kernel's tty worker, a normal-priority kworker, on the tick's CPU.  A
+    normal thread of ours that the tick preempted there resumes first (it
+    keeps the rest of its slice, even at SCHED_IDLE) and the worker waits
+    for it: 0.4 ms now and then, measured.  Nothing to move with cpu -1,
+    one CPU, or where the scheduler refuses (best effort, as the pinning)."""
+    saved: Dict[int, Any] = {}
+    if cpu >= 0 and hasattr(os, "sched_setaffinity"):
+        for name in os.listdir("/proc/self/task"):
+            tid = int(name)
+            try:
+                if os.sched_getscheduler(tid) in (os.SCHED_FIFO, os.SCHED_RR):
+                    continue  # an RT thread has its own placement
+                mask = os.sched_getaffinity(tid)
+                rest = mask - {cpu}
+                if rest and rest != mask:
+                    os.sched_setaffinity(tid, rest)
+                    saved[tid] = mask
+            except OSError:  # ended meanwhile, or not ours to move
+                continue
+
+    def restore() -> None:
+        for tid, mask in saved.items():
+            try:
+                os.sched_setaffinity(tid, mask)
+            except OSError:
+                pass
+        saved.clear()
+
+    return restore
 
 
 def start(loop: Loop, cfg: Config, warn: Callable[[str], None]) -> Dict[str, Any]:

@@ -48,7 +48,7 @@ from furuta_rt.hw import backends
 from furuta_rt.runtime import changes, dirs, simcmd, status
 from furuta_rt.runtime.drain import LogThread
 from furuta_rt.runtime.errors import OutputUnknown, SupervisorError
-from furuta_rt.runtime.realtime import StatusLine, loop_summary
+from furuta_rt.runtime.realtime import StatusLine, keep_off_cpu, loop_summary
 from furuta_rt.runtime.realtime import start as start_rt
 
 #: the RT tick counter standing still this long is a stalled loop (status, event)
@@ -121,6 +121,7 @@ class Supervisor:
         self._ticks_at = time.monotonic()
         self.stalled = False
         self._disk_warned = False
+        self._restore_affinity: Callable[[], None] = lambda: None
 
     # ---- life cycle ----------------------------------------------------------
 
@@ -140,6 +141,8 @@ class Supervisor:
             self.log = log = LogThread(logs.create_run(dirs.log_dir(cfg), cfg, logs.header(cfg)))
             self.log_path = log.path
             undo.callback(log.close)
+            self._restore_affinity = keep_off_cpu(cfg.loop.cpu)  # the loop's CPU is its own
+            undo.callback(self._restore_affinity)
             try:
                 info = start_rt(self.loop, cfg, self.warn)
             except Exception as e:
@@ -157,6 +160,7 @@ class Supervisor:
             return
         self.state = State.STOPPING
         self.loop.stop_rt()  # its last tick writes zero torque, and is recorded
+        self._restore_affinity()
         self._drain()
         self._flush(force=True)
         assert self.ring is not None

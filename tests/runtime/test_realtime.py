@@ -225,3 +225,68 @@ def test_live_status_line_shows_the_state_a_few_times_a_second():
     assert len(lines) >= 3 and all(pat.search(x) for x in lines), lines[:3]
     assert len(lines) <= elapsed / 0.1 + 2  # rewritten in place, not once per cycle
     assert buf.getvalue().endswith("\n")  # closed on stop
+
+
+two_cpus = pytest.mark.skipif(
+    not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs two CPUs this process may run on",
+)
+
+
+@two_cpus
+def test_keep_off_cpu_moves_the_normal_threads_and_puts_them_back():
+    import threading
+
+    before = os.sched_getaffinity(0)
+    cpu = min(before)
+    seen = {}
+    go, done = threading.Event(), threading.Event()
+
+    def other():  # a thread that exists before the move (the log writer's case)
+        go.wait(5)
+        seen["during"] = os.sched_getaffinity(0)
+        done.set()
+
+    t = threading.Thread(target=other)
+    t.start()
+    restore = realtime.keep_off_cpu(cpu)
+    try:
+        assert os.sched_getaffinity(0) == before - {cpu}
+        go.set()
+        assert done.wait(5)
+        assert seen["during"] == before - {cpu}
+    finally:
+        restore()
+        t.join()
+    assert os.sched_getaffinity(0) == before
+    restore()  # twice: nothing more
+    assert os.sched_getaffinity(0) == before
+    nothing = realtime.keep_off_cpu(-1)  # an unpinned loop moves nothing
+    assert os.sched_getaffinity(0) == before
+    nothing()
+
+
+@two_cpus
+def test_a_pinned_loop_has_its_cpu_to_itself_while_it_runs():
+    import threading
+
+    before = os.sched_getaffinity(0)
+    cpu = min(before)
+    main = threading.get_native_id()
+    seen = []
+    stop = threading.Event()
+
+    def watch():
+        while not stop.wait(0.05):
+            seen.append(os.sched_getaffinity(main))
+
+    w = threading.Thread(target=watch)
+    w.start()
+    try:
+        res = rtrun.realtime(rt_cfg(loop={"cpu": cpu}))
+    finally:
+        stop.set()
+        w.join()
+    assert res.state == experiment.COMPLETED
+    assert before - {cpu} in seen  # the supervisor kept off the loop's CPU ...
+    assert os.sched_getaffinity(0) == before  # ... and back after the run
