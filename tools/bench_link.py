@@ -13,8 +13,10 @@ in one run on the same machine.
    device took it, down = -> its answer received, and each missed answer
    that came later is put down to the crossing that lost the time.
    Beside it, the floor of the kernel path: tools/pty_echo.c, a bare C echo
-   over a pseudo-terminal with the same threads and priorities and no
-   furuta-rt at all, split and missed counted the same way.
+   over a pseudo-terminal with the same threads, priorities and CPUs as the
+   link run (and once more not pinned, pty_echo_any) and no furuta-rt at
+   all, split and missed counted the same way; its write_us (the tick's
+   write() into the pty) is the reference of the link's host cost.
 2. The paper's fl-fast through the emulated device vs the sim backend at
    the same resolution (4096 counts/rev): MAV{e} in free-run (the device's
    ticks time base, no delay either side) and in real time.
@@ -28,9 +30,12 @@ in one run on the same machine.
 Targets (issue 22): round trip p99 <= 250 us and 0 missed over 60 s on a
 quiet machine; host link cost <= 10 us per tick (held to the mean; p99 and
 max printed); fl-fast within 2 % of the sim's MAV{e}; zero drive within the
-watchdog in every kill.  --set pins the loop, the receive thread and
-the emulated device (--set loop.cpu=0 --set backend.link.rx_cpu=0 --set
-backend.link.emulated.cpu=1; docs/link-protocol.md, "Timing").
+watchdog in every kill.  configs/rig/link-emulated.yaml pins the loop and
+the receive thread to CPU 0 and the device to CPU 1 (this process's other
+threads are kept off loop.cpu); --set overrides it, e.g. --set loop.cpu=-1
+--set backend.link.rx_cpu=-1 --set backend.link.emulated.cpu=-1 (docs/
+link-protocol.md, "Timing").  --only-link: the link run and the echoes only
+(a quick comparison, e.g. --seconds 15 --only-link).
 """
 
 from __future__ import annotations
@@ -73,6 +78,8 @@ def run_link(seconds: float, priority: int, sets: List[str]) -> Dict[str, Any]:
         ],
     )
     res = rtrun.realtime(cfg)
+    lkc = cfg.backend.link
+    place = [cfg.loop.cpu, lkc.rx_cpu, lkc.emulated.cpu]  # loop, receive thread, device
     io = res.loop.get("timing", {}).get("io_round_trip_us", {})
     lk = res.backend["link"]
     return {
@@ -86,14 +93,16 @@ def run_link(seconds: float, priority: int, sets: List[str]) -> Dict[str, Any]:
         # the loop's own I/O histogram (log buckets: upper bounds) holds the same
         "loop_io_round_trip_us": {k: io.get(k) for k in ("p50", "p99", "max")},
         "overrides": sets,
+        "placement_cpus": place,
         "mav_e": res.indexes["mav_e"],
         "state": res.state,
         "trip": res.trip_cause,
     }
 
 
-def pty_echo(seconds: float, priority: int) -> Dict[str, Any]:
-    """tools/pty_echo.c built and run: the pseudo-terminal's own round trip."""
+def pty_echo(seconds: float, priority: int, cpus: Optional[List[int]] = None) -> Dict[str, Any]:
+    """tools/pty_echo.c built and run: the pseudo-terminal's own round trip,
+    its three threads pinned to `cpus` (tick, receive, device; -1 = any)."""
     cc = shutil.which("cc")
     if cc is None:
         return {"error": "no C compiler (cc)"}
@@ -101,9 +110,32 @@ def pty_echo(seconds: float, priority: int) -> Dict[str, Any]:
         exe = Path(d) / "pty_echo"
         subprocess.run([cc, "-O2", "-o", str(exe), str(ROOT / "tools" / "pty_echo.c"),
                         "-lpthread"], check=True)  # fmt: skip
-        out = subprocess.run([str(exe), repr(seconds), str(priority)], check=True,
-                             capture_output=True, text=True).stdout  # fmt: skip
+        args = [str(exe), repr(seconds), str(priority)] + [str(c) for c in cpus or []]
+        out = subprocess.run(args, check=True, capture_output=True, text=True).stdout
     return dict(json.loads(out))
+
+
+def targets(link_fig: Dict[str, Any], echoes: List[Dict[str, Any]]) -> Dict[str, Any]:
+    """Issue 22's timing targets beside the bare echo's figures of the same run."""
+    rt_p99 = link_fig["round_trip_us"]["p99"]
+    cost = link_fig["host_cost_us"]["mean"]
+    ok = [e for e in echoes if "missed" in e]
+    floor = min((e["missed"] for e in ok), default=None)
+    out: Dict[str, Any] = {
+        "round_trip_p99_us": {"value": rt_p99, "target_le": 250, "met": rt_p99 <= 250,
+                              "echo": [e["round_trip_us"]["p99"] for e in ok]},
+        "missed": {"value": link_fig["missed"], "target": 0, "met": link_fig["missed"] == 0,
+                   "echo": [e["missed"] for e in ok]},
+        "host_cost_mean_us": {"value": round(cost, 2), "target_le": 10, "met": cost <= 10,
+                              "echo_write_mean": [e.get("write_us", {}).get("mean") for e in ok]},
+    }  # fmt: skip
+    if floor:
+        out["missed"]["note"] = (
+            f"the bare pty echo itself missed {floor} answers in this run: zero missed is "
+            "not reachable through this machine's pseudo-terminal (its kernel worker is "
+            "SCHED_OTHER; docs/link-protocol.md, Timing)"
+        )
+    return out
 
 
 def mav_free_run() -> Dict[str, float]:
@@ -174,6 +206,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--priority", type=int, default=80)
     ap.add_argument("--kills", type=int, default=20)
     ap.add_argument("--json", type=Path, help="write the figures here too")
+    ap.add_argument("--only-link", action="store_true",
+                    help="only the link run and the bare echo beside it (a quick comparison)")  # fmt: skip
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a config override of the link run, e.g. backend.link.rx_cpu=0")  # fmt: skip
     a = ap.parse_args(argv)
@@ -181,8 +215,19 @@ def main(argv: Optional[List[str]] = None) -> int:
     fig: Dict[str, Any] = {"seconds": a.seconds}
     print(f"link: furuta-rt run through the emulated device, {a.seconds:g} s ...", flush=True)
     fig["link"] = run_link(a.seconds, a.priority, a.set)
-    print(f"pty_echo: the bare pseudo-terminal round trip, {a.seconds:g} s ...", flush=True)
-    fig["pty_echo"] = pty_echo(a.seconds, a.priority)
+    place = fig["link"]["placement_cpus"]
+    print(f"pty_echo: the bare pseudo-terminal round trip, {a.seconds:g} s, "
+          f"pinned as the link run (CPUs {place}) ...", flush=True)  # fmt: skip
+    fig["pty_echo"] = pty_echo(a.seconds, a.priority, place)
+    if any(c >= 0 for c in place):
+        print(f"pty_echo_any: the same, not pinned, {a.seconds:g} s ...", flush=True)
+        fig["pty_echo_any"] = pty_echo(a.seconds, a.priority)
+    fig["targets"] = targets(fig["link"], [fig["pty_echo"], fig.get("pty_echo_any", {})])
+    if a.only_link:
+        print(json.dumps(fig, indent=2))
+        if a.json:
+            a.json.write_text(json.dumps(fig, indent=2))
+        return 0
     print(f"sim: furuta-rt run on the sim backend, {a.seconds:g} s ...", flush=True)
     ours = bench_rt.run_ours(EMU.parent.parent / "paper" / "fl-fast.yaml", a.seconds,
                              a.priority, 1000, -1)  # fmt: skip
