@@ -158,7 +158,9 @@ SCHEMA: Schema = {
         "pacing": F("str", "realtime", "how ticks are paced: by the SCHED_FIFO thread, or "
                     "flat out in one call (as `run --free-run`)", choices=("realtime", "free_run")),
         "priority": F("int", 80, "SCHED_FIFO priority of the loop thread", ge=1, le=99),
-        "cpu": F("int", -1, "CPU to pin the loop thread to (-1 = any)", ge=-1, le=4095),
+        "cpu": F("int", -1, "CPU to pin the loop thread to (-1 = any); while it runs "
+                 "the process's other, non-real-time threads are kept off it", ge=-1,
+                 le=4095),
         "stack_kib": F("int", 256, "loop thread stack, KiB (prefaulted)", ge=64, le=65536),
         "require_realtime": F("bool", True, "refuse to run without SCHED_FIFO and mlockall"),
         "hold_dma_latency": F("bool", True, "hold /dev/cpu_dma_latency at 0 while running"),

@@ -204,7 +204,7 @@ class Loop(Section):
     period_s: float  #: control period T, s
     pacing: str  #: how ticks are paced: by the SCHED_FIFO thread, or flat out in one call (as `run --free-run`)
     priority: int  #: SCHED_FIFO priority of the loop thread
-    cpu: int  #: CPU to pin the loop thread to (-1 = any)
+    cpu: int  #: CPU to pin the loop thread to (-1 = any); while it runs the process's other, non-real-time threads are kept off it
     stack_kib: int  #: loop thread stack, KiB (prefaulted)
     require_realtime: bool  #: refuse to run without SCHED_FIFO and mlockall
     hold_dma_latency: bool  #: hold /dev/cpu_dma_latency at 0 while running
