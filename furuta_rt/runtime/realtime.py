@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Any, Callable, Dict, Optional, TextIO
+from typing import Any, Callable, Dict, Optional, Set, TextIO
 
 import numpy as np
 
@@ -135,12 +135,13 @@ def keep_off_cpu(cpu: int) -> Callable[[], None]:
     off `cpu`, and return what puts them back.
 
     Why (docs/link-protocol.md, "Timing"): a tick's write to a tty wakes the
-    kernel's tty worker, a normal-priority kworker, on the tick's CPU.  A
-    normal thread of ours that the tick preempted there resumes first (it
-    keeps the rest of its slice, even at SCHED_IDLE) and the worker waits
-    for it: 0.4 ms now and then, measured.  Nothing to move with cpu -1,
-    one CPU, or where the scheduler refuses (best effort, as the pinning)."""
-    saved: Dict[int, Any] = {}
+    kernel's tty worker, a normal-priority kworker, often on the tick's CPU.
+    A normal thread of ours that the tick preempted there resumes first (it
+    keeps the rest of its slice; under autogroups even at SCHED_IDLE) and
+    the worker waits for it: 0.4 ms now and then, measured.  Nothing to
+    move with cpu -1, one CPU, or where the scheduler refuses (best effort,
+    as the pinning)."""
+    saved: Dict[int, Set[int]] = {}
     if cpu >= 0 and hasattr(os, "sched_setaffinity"):
         for name in os.listdir("/proc/self/task"):
             tid = int(name)
