@@ -57,6 +57,7 @@ void fr_swingup_reset(fr_swingup_state *st)
     st->q2_prev = 0.0;
     st->c_prev = 1.0;
     st->a1_prev = 0.0;
+    st->m_prev = 0.0;
     st->d_min = 4.0; /* above any |q2| in (-pi, pi]: nothing seen yet */
     st->approaching = 0;
     st->e_at_min = 0.0;
@@ -73,6 +74,12 @@ double fr_swingup_energy(const fr_params *p, double q2, double dq2)
     return 0.5 * TH(4) * dq2 * dq2 + TH(5) * (cos(q2) - 1.0);
 }
 
+double fr_swingup_reduced_energy(const fr_params *p, double q2, double dq2)
+{
+    double c = cos(q2), M11 = TH(1) + TH(2) * (1.0 - c * c);
+    return 0.5 * (TH(4) - TH(3) * TH(3) * c * c / M11) * dq2 * dq2 + TH(5) * (c - 1.0);
+}
+
 /* a closest approach to upright counts once |q2| has grown this far past it
  * (a few counts of a 1000-count encoder: a quantised position that sits on
  * a count edge does not make one) */
@@ -85,7 +92,7 @@ double fr_swingup_energy(const fr_params *p, double q2, double dq2)
 /* the energy estimate of the tick (see furuta.h) */
 static double energy_estimate(const fr_params *p, const fr_swingup_params *s,
                               fr_swingup_state *st, double qw, double c,
-                              const double dq[2], double E)
+                              const double dq[2], double E, double extra)
 {
     double d = fabs(qw);
     int sg = qw >= 0.0 ? 1 : -1;
@@ -98,8 +105,8 @@ static double energy_estimate(const fr_params *p, const fr_swingup_params *s,
         double dq2 = fr_wrap_pi(qw - st->q2_prev);
         double cm = 0.5 * (c + st->c_prev);
         st->path += fabs(dq2);
-        st->e_hold += dq2 * (-TH(3) * cm * st->a1_prev - TH(7) * dq[1] -
-                             TH(9) * tanh(p->beta * dq[1]));
+        st->e_hold += extra + dq2 * (-TH(3) * cm * st->a1_prev - TH(7) * dq[1] -
+                                     TH(9) * tanh(p->beta * dq[1]));
     }
     if (!st->approaching) {
         /* going down: its farthest point from upright (d_min holds it) */
@@ -149,35 +156,101 @@ static double energy_estimate(const fr_params *p, const fr_swingup_params *s,
     return st->e_hold - st->e_bias * (f < 1.0 ? f : 1.0);
 }
 
+/* the swing-up (FR_SU_PUMP): energy control of the reduced pendulum in
+ * torque, no PFL.  With the arm's momentum about the vertical axis
+ * p1 = M11 dq1 + theta3 cos q2 dq2 (dp1/dt = tau - the arm's friction: q1 is
+ * cyclic) the total energy is H = p1^2 / (2 M11) + Er with
+ * Er = 1/2 (theta4 - theta3^2 cos^2 q2 / M11) dq2^2 + theta5 (cos q2 - 1),
+ * and dEr/dt = -theta3 cos q2 dq2 (tau - f1) / M11 + p1^2 dM11/dt / (2 M11^2)
+ * - the pendulum's friction: the torque pumps Er directly, whatever the
+ * arm does, so nothing needs holding the arm against the pendulum */
+/* the swing-up (FR_SU_PUMP): energy control of the reduced pendulum in
+ * torque, no PFL (docs/swing-up.md, "The law").  q1 is cyclic, so the arm's
+ * momentum about the vertical axis p1 = M11 dq1 + theta3 cos q2 dq2 changes
+ * only by the torque and the arm's friction f1 (dp1/dt = tau - f1), and the
+ * total energy is H = p1^2 / (2 M11) + Er with the reduced pendulum's
+ *   Er = 1/2 (theta4 - theta3^2 cos^2 q2 / M11) dq2^2 + theta5 (cos q2 - 1),
+ *   dEr/dt = -theta3 cos q2 dq2 (tau - f1) / M11 + p1^2 dM11/dt / (2 M11^2)
+ *            - the pendulum's friction:
+ * the torque pumps Er directly whatever the arm does, so nothing holds the
+ * arm against the pendulum's reaction (the PFL's torque at the bottom of a
+ * fast swing, beyond 2 N·m on heavy rigs) and nothing swaps with the arm.
+ * The energy term saturates at the torque that gives the arm alone
+ * accel_max (theta1 a_max, within tau_max); the centring acts on p1 and q1
+ * (tau = f1 + energy term - kd_arm p1 - kp_arm M11 q1: on the arm's mean
+ * motion dq1 = p1 / M11 the PD of kp_arm, kd_arm). */
+static double pump_step(const fr_params *p, const fr_swingup_params *s,
+                        fr_swingup_state *st, const double q[2], const double dq[2])
+{
+    double sn = sin(q[1]), c = cos(q[1]);
+    double M11 = TH(1) + TH(2) * sn * sn;
+    double Er = 0.5 * (TH(4) - TH(3) * TH(3) * c * c / M11) * dq[1] * dq[1] +
+                TH(5) * (c - 1.0);
+    double p1 = M11 * dq[0] + TH(3) * c * dq[1];
+    double f1 = TH(6) * dq[0] + TH(8) * tanh(p->beta * dq[0]);
+    /* the arm's rotation energy p1^2 / (2 M11) the pendulum's sweep moves
+     * into Er over the step */
+    double sweep = st->m_prev > 0.0 ? 0.5 * p1 * p1 / (M11 * M11) * (M11 - st->m_prev) : 0.0;
+    st->m_prev = M11;
+    double eh = energy_estimate(p, s, st, fr_wrap_pi(q[1]), c, dq, Er, sweep);
+    double tm = s->tau_max_nm;
+    double te_max = s->accel_max_rad_s2 * TH(1);
+    if (te_max > tm)
+        te_max = tm;
+    double tE;
+    if (Er + 2.0 * TH(5) < s->kick_energy_j && fabs(dq[1]) < s->kick_speed_rad_s) {
+        tE = te_max; /* hanging at rest: nothing to pump with yet */
+    } else {
+        double w = dq[1] * c;
+        double sg = (w > 0.0) - (w < 0.0);
+        tE = s->k_energy * TH(1) * (eh - s->target_energy_j) * sg;
+        if (tE > te_max)
+            tE = te_max;
+        else if (tE < -te_max)
+            tE = -te_max;
+    }
+    /* the arm's travel: an energy term that pushes the arm further out
+     * fades to zero at the travel, and the centring terms pull it back */
+    double r = fabs(q[0]) / s->travel_rad;
+    if (tE * q[0] > 0.0)
+        tE *= r < 1.0 ? 1.0 - r * r : 0.0;
+    double tau = f1 + tE - s->kd_arm * p1 - s->kp_arm * M11 * q[0];
+    if (tau > tm)
+        tau = tm;
+    else if (tau < -tm)
+        tau = -tm;
+    /* the next step's energy balance: (tau - f1) / M11 in the place of the
+     * let-down's arm acceleration */
+    st->a1_prev = (tau - f1) / M11;
+    return tau;
+}
+
 double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
                        fr_swingup_state *st, int mode, const double q[2],
                        const double dq[2], double *v_out)
 {
+    if (mode == FR_SU_PUMP) {
+        double tau = pump_step(p, s, st, q, dq);
+        if (v_out)
+            *v_out = st->a1_prev;
+        return tau;
+    }
     double sn = sin(q[1]), c = cos(q[1]);
     double E = 0.5 * TH(4) * dq[1] * dq[1] + TH(5) * (c - 1.0);
     double E_hang = -2.0 * TH(5);
-    double eh = energy_estimate(p, s, st, fr_wrap_pi(q[1]), c, dq, E);
+    double eh = energy_estimate(p, s, st, fr_wrap_pi(q[1]), c, dq, E, 0.0);
     double amax = s->accel_max_rad_s2;
-    int up = mode == FR_SU_PUMP;
-    double kE = up ? s->k_energy : s->let_down_k_energy;
-    double kp = up ? s->kp_arm : s->let_down_kp_arm;
-    double kd = up ? s->kd_arm : s->let_down_kd_arm;
-    double pump;
-    if (mode == FR_SU_PUMP && E - E_hang < s->kick_energy_j &&
-        fabs(dq[1]) < s->kick_speed_rad_s) {
-        pump = amax; /* hanging at rest: nothing to pump with yet */
-    } else {
-        double err = eh - (up ? s->target_energy_j : E_hang);
-        double w = dq[1] * c;
-        double sg = (w > 0.0) - (w < 0.0);
-        pump = kE * err * sg;
-        if (mode != FR_SU_PUMP)
-            pump += s->let_down_damping * w;
-        if (pump > amax)
-            pump = amax;
-        else if (pump < -amax)
-            pump = -amax;
-    }
+    double kE = s->let_down_k_energy;
+    double kp = s->let_down_kp_arm;
+    double kd = s->let_down_kd_arm;
+    double err = eh - E_hang;
+    double w = dq[1] * c;
+    double sg = (w > 0.0) - (w < 0.0);
+    double pump = kE * err * sg + s->let_down_damping * w;
+    if (pump > amax)
+        pump = amax;
+    else if (pump < -amax)
+        pump = -amax;
     /* the arm's travel: an energy term that pushes the arm further out
      * fades to zero at the travel, and the centring terms pull it back */
     double r = fabs(q[0]) / s->travel_rad;
@@ -195,8 +268,6 @@ double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
         tau = tm;
     else if (tau < -tm)
         tau = -tm;
-    /* the energy term's part of the arm acceleration the model makes of
-     * the torque (all of it, or what the torque limit left) */
     /* the arm's acceleration the model makes of the torque (v, or what the
      * limit leaves of it): the next step's energy balance */
     st->a1_prev = fz[0] + gz[0] * tau;
@@ -211,7 +282,7 @@ int fr_swingup_caught(const fr_params *p, const fr_swingup_params *s,
      * moving away from upright would be caught on its way down */
     if (!(fabs(qw) <= s->catch_q2_rad) || qw * dq2 > 0.0)
         return 0;
-    return fabs(fr_swingup_energy(p, qw, dq2)) <= s->catch_energy_j;
+    return fabs(fr_swingup_reduced_energy(p, qw, dq2)) <= s->catch_energy_j;
 }
 
 int fr_swingup_fell(const fr_swingup_params *s, double q2)

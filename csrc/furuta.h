@@ -379,6 +379,7 @@ typedef struct {
     double e_hold;               /* the energy estimate the law pumps with (J) */
     double q2_prev, c_prev;      /* the previous tick's q2 (rad, wrapped), its cos */
     double a1_prev;              /* the model's arm acceleration of its torque, rad/s^2 */
+    double m_prev;               /* the arm's inertia M11 at the last tick (0: none) */
     double d_min;                /* the closest |q2| to upright of this approach */
     double e_at_min;             /* e_hold at that tick (J) */
     double e_min;                /* the model's energy there (J): the height at a
@@ -395,6 +396,10 @@ int fr_swingup_check(const fr_swingup_params *s);                     /* any */
 void fr_swingup_reset(fr_swingup_state *st);                           /* RT */
 /* E of the pendulum (J).                                               RT */
 double fr_swingup_energy(const fr_params *p, double q2, double dq2);
+/* Er of the reduced pendulum (the arm's momentum p1 = 0), J: 1/2 (theta4 -
+ * theta3^2 cos^2 q2 / M11) dq2^2 + theta5 (cos q2 - 1); the swing-up pumps
+ * it and the catch judges it.                                          RT */
+double fr_swingup_reduced_energy(const fr_params *p, double q2, double dq2);
 /* the swing-up (FR_SU_PUMP) or let-down (FR_SU_LETDOWN) torque, saturated
  * at s->tau_max_nm; *v gets the commanded arm acceleration (rad/s^2).  RT */
 double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,

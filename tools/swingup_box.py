@@ -68,9 +68,11 @@ def spec(
     corners_only: int = 0,
     taus: Sequence[float] = (),
     every: int = 1,
+    starts: int = 5,
 ) -> Dict[str, object]:
     """The map's spec; ``taus``: an axis over swing_up.tau_max_nm; ``every``:
-    every n-th rig only (the torque map)."""
+    every n-th rig only (the torque map); ``starts``: hanging starts per
+    point (5 in the map; fewer for a quick subset)."""
     fs = factors(samples)
     if corners_only:
         fs = fs[:corners_only]
@@ -95,7 +97,7 @@ def spec(
             "velocity.method": list(methods),
         },
         "zip": zip_,
-        "samples": 5,
+        "samples": starts,
         "seed": SEED,
         "random": {
             "plant.initial_state.q1_rad": {"uniform": [-0.2, 0.2]},
@@ -174,12 +176,13 @@ def main() -> None:
     s.add_argument("--methods", default="filtered,kalman")
     s.add_argument("--taus", default="", help="comma-separated swing_up.tau_max_nm axis")
     s.add_argument("--every", type=int, default=1, help="every n-th rig only")
+    s.add_argument("--starts", type=int, default=5, help="hanging starts per point")
     t = sub.add_parser("table")
     t.add_argument("csv", type=Path)
     a = ap.parse_args()
     if a.cmd == "spec":
         taus = [float(t) for t in a.taus.split(",") if t]
-        d = spec(a.samples, a.methods.split(","), a.corners_only, taus, a.every)
+        d = spec(a.samples, a.methods.split(","), a.corners_only, taus, a.every, a.starts)
         sys.stdout.write(write_spec(d))
     else:
         print(table(a.csv))
