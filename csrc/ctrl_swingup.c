@@ -177,8 +177,10 @@ static double energy_estimate(const fr_params *p, const fr_swingup_params *s,
  * fast swing, beyond 2 N·m on heavy rigs) and nothing swaps with the arm.
  * The energy term saturates at the torque that gives the arm alone
  * accel_max (theta1 a_max, within tau_max); the centring acts on p1 and q1
- * (tau = f1 + energy term - kd_arm p1 - kp_arm M11 q1: on the arm's mean
- * motion dq1 = p1 / M11 the PD of kp_arm, kd_arm). */
+ * (tau = f1 + energy term - kd p1 - kp_arm M11 q1: on the arm's mean
+ * motion dq1 = p1 / M11 the PD of kp_arm, kd; kd = kd_arm below horizontal,
+ * kd_arm (1 + 2 cos^2 q2) above it). */
+#define FR_SU_TOP_DAMPING 2.0
 static double pump_step(const fr_params *p, const fr_swingup_params *s,
                         fr_swingup_state *st, const double q[2], const double dq[2])
 {
@@ -214,7 +216,10 @@ static double pump_step(const fr_params *p, const fr_swingup_params *s,
     double r = fabs(q[0]) / s->travel_rad;
     if (tE * q[0] > 0.0)
         tE *= r < 1.0 ? 1.0 - r * r : 0.0;
-    double tau = f1 + tE - s->kd_arm * p1 - s->kp_arm * M11 * q[0];
+    /* above horizontal the momentum is damped up to 1 + FR_SU_TOP_DAMPING
+     * times harder: the catch finds the arm slow, not flung */
+    double kd = s->kd_arm * (c > 0.0 ? 1.0 + FR_SU_TOP_DAMPING * c * c : 1.0);
+    double tau = f1 + tE - kd * p1 - s->kp_arm * M11 * q[0];
     if (tau > tm)
         tau = tm;
     else if (tau < -tm)

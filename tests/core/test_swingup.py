@@ -100,15 +100,16 @@ def test_swing_up_step_matches_numpy(rng, mode):
         assert rel_close(st.e_bias, held.bias, 1e-12, 1e-9)
         sat += abs(tau) == su.tau_max_nm
     assert 0 < sat < 3000  # both branches of the saturation were exercised
-    # hanging at rest: the kick (full arm acceleration) when swinging up, nothing to remove
-    # when letting down
+    # hanging at rest: the kick (the energy term's limit theta1 a_max, the arm's acceleration
+    # a_max) when swinging up, nothing to remove when letting down
     lib.fr_swingup_reset(st)
     rest = ffi.new("double[2]", [0.0, math.pi]), ffi.new("double[2]", [0.0, 0.0])
     tau = lib.fr_swingup_step(
         ffi.addressof(lp.model), ffi.addressof(lp, "su"), st, cmode, rest[0], rest[1], v
     )
     want = ref.law(th, beta, g, ref.HeldEnergy(), mode, [0.0, math.pi], [0.0, 0.0])
-    assert v[0] == want["v"] == (su.accel_max_rad_s2 if mode == "pump" else 0.0)
+    assert rel_close(v[0], want["v"], 1e-12, 1e-9)
+    assert rel_close(v[0], su.accel_max_rad_s2 if mode == "pump" else 0.0, 1e-12, 1e-9)
     assert rel_close(tau, want["tau"], 1e-11, 1e-9) and (tau > 0) == (mode == "pump")
 
 

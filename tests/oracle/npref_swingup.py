@@ -34,6 +34,23 @@ def energy(theta: Sequence[float], q2: float, dq2: float) -> float:
     return 0.5 * theta[3] * dq2**2 + theta[4] * (math.cos(q2) - 1.0)
 
 
+def arm_inertia(theta: Sequence[float], q2: float) -> float:
+    """M11 = theta1 + theta2 sin^2 q2 (kg m^2), the arm's inertia about the
+    vertical axis with the pendulum at q2."""
+    return theta[0] + theta[1] * math.sin(q2) ** 2
+
+
+def reduced_energy(theta: Sequence[float], q2: float, dq2: float) -> float:
+    """Er, the total energy 1/2 dq^T M dq + theta5 (cos q2 - 1) less the
+    arm's rotation energy p1^2 / (2 M11), p1 = M11 dq1 + theta3 cos q2 dq2
+    (worked out from the inertia matrix M of eq. (2): it leaves
+    1/2 det M / M11 dq2^2 + theta5 (cos q2 - 1))."""
+    m = np.array(
+        [[arm_inertia(theta, q2), theta[2] * math.cos(q2)], [theta[2] * math.cos(q2), theta[3]]]
+    )
+    return 0.5 * float(np.linalg.det(m)) / m[0, 0] * dq2**2 + theta[4] * (math.cos(q2) - 1.0)
+
+
 @dataclass
 class Gains:
     """The swing_up section (units as in the config)."""
@@ -75,6 +92,7 @@ class Gains:
 HYST = 0.02  # rad past the closest approach before it counts
 LEARN_Q2 = 0.8  # rad: the bias is learnt from approaches closer than this
 BIAS_MAX = 0.1  # J
+TOP_DAMPING = 2.0  # the pump's momentum damping above horizontal: kd_arm (1 + this cos^2 q2)
 
 
 @dataclass
@@ -93,6 +111,7 @@ class HeldEnergy:
     value: Optional[float] = None
     q2_prev: float = 0.0
     a1_prev: float = 0.0
+    m_prev: float = 0.0  # the arm inertia of the last pump step (0: none)
     approaching: bool = False
     d_min: float = 4.0
     side: int = 0
@@ -103,12 +122,23 @@ class HeldEnergy:
     path_swing: float = 0.0
 
     def update(
-        self, theta: Sequence[float], beta: float, g: Gains, q2: float, dq: Sequence[float]
+        self,
+        theta: Sequence[float],
+        beta: float,
+        g: Gains,
+        q2: float,
+        dq: Sequence[float],
+        e: Optional[float] = None,
+        sweep: float = 0.0,
     ) -> float:
+        """``e``: the energy the estimate follows (E, or the pump's Er);
+        ``sweep``: what the step moved into it besides the torque's and the
+        friction's work (the pump's p1^2 dM11 / (2 M11^2))."""
         qw = wrap(q2)
         d = abs(qw)
         sg = 1 if qw >= 0 else -1
-        e = energy(theta, q2, dq[1])
+        if e is None:
+            e = energy(theta, q2, dq[1])
         if self.value is None:
             self.value = e
         else:
@@ -120,7 +150,7 @@ class HeldEnergy:
                 - theta[6] * dq[1]
                 - theta[8] * math.tanh(beta * dq[1])
             )
-            self.value += step * power
+            self.value += sweep + step * power
         if not self.approaching:
             if d >= self.d_min or self.d_min > math.pi:
                 self.d_min = d
@@ -145,6 +175,50 @@ class HeldEnergy:
         return self.value - self.bias * min(f, 1.0)
 
 
+def pump(
+    theta: Sequence[float],
+    beta: float,
+    g: Gains,
+    held: HeldEnergy,
+    q: Sequence[float],
+    dq: Sequence[float],
+) -> Dict[str, float]:
+    """The swing-up step (docs/swing-up.md, "The law"): energy control of
+    the reduced pendulum in torque.  With the arm's momentum
+    p1 = M11 dq1 + theta3 cos q2 dq2 (d p1/dt = tau - the arm's friction f1)
+    dEr/dt = -theta3 cos q2 dq2 (tau - f1) / M11 + p1^2 dM11/dt / (2 M11^2)
+    less the pendulum's friction; the held estimate integrates that over
+    the measured steps.  tau = f1 + sat(k_E theta1 (Er_hat - E_t) sign(dq2
+    cos q2), theta1 a_max) (faded outwards near the travel) - kd_arm p1 -
+    kp_arm M11 q1, within tau_max; hanging at rest the energy term is its
+    limit."""
+    m11 = arm_inertia(theta, q[1])
+    er = reduced_energy(theta, q[1], dq[1])
+    p1 = m11 * dq[0] + theta[2] * math.cos(q[1]) * dq[1]
+    f1 = theta[5] * dq[0] + theta[7] * math.tanh(beta * dq[0])
+    sweep = 0.5 * p1**2 / m11**2 * (m11 - held.m_prev) if held.m_prev > 0 else 0.0
+    held.m_prev = m11
+    eh = held.update(theta, beta, g, q[1], dq, e=er, sweep=sweep)
+    limit = min(g.accel_max_rad_s2 * theta[0], g.tau_max_nm)
+    if er + 2.0 * theta[4] < g.kick_energy_j and abs(dq[1]) < g.kick_speed_rad_s:
+        t_e = limit
+    else:
+        w = dq[1] * math.cos(q[1])
+        t_e = float(
+            np.clip(
+                g.k_energy * theta[0] * (eh - g.target_energy_j) * np.sign(w), -limit, limit
+            )
+        )
+    if t_e * q[0] > 0:
+        t_e *= max(0.0, 1.0 - (abs(q[0]) / g.travel_rad) ** 2)
+    c = math.cos(q[1])
+    kd = g.kd_arm * (1.0 + TOP_DAMPING * c * c if c > 0 else 1.0)  # the arm slow at the catch
+    raw = f1 + t_e - kd * p1 - g.kp_arm * m11 * q[0]
+    tau = float(np.clip(raw, -g.tau_max_nm, g.tau_max_nm))
+    held.a1_prev = (tau - f1) / m11
+    return {"v": held.a1_prev, "tau": tau, "E": er, "E_held": eh}
+
+
 def law(
     theta: Sequence[float],
     beta: float,
@@ -154,28 +228,22 @@ def law(
     q: Sequence[float],
     dq: Sequence[float],
 ) -> Dict[str, float]:
-    """One step: the commanded arm acceleration v and the torque that
-    realises it through the model, saturated at tau_max_nm."""
+    """One step: the swing-up's torque (:func:`pump`), or the let-down's:
+    the commanded arm acceleration v and the torque that realises it
+    through the model, saturated at tau_max_nm."""
+    if mode == PUMP:
+        return pump(theta, beta, g, held, q, dq)
     e = energy(theta, q[1], dq[1])
     e_hang = -2.0 * theta[4]
     eh = held.update(theta, beta, g, q[1], dq)
-    up = mode == PUMP
-    k_e = g.k_energy if up else g.let_down_k_energy
-    kp = g.kp_arm if up else g.let_down_kp_arm
-    kd = g.kd_arm if up else g.let_down_kd_arm
-    if mode == PUMP and e - e_hang < g.kick_energy_j and abs(dq[1]) < g.kick_speed_rad_s:
-        pump = g.accel_max_rad_s2  # at rest hanging: a deterministic kick
-    else:
-        target = g.target_energy_j if mode == PUMP else e_hang
-        w = dq[1] * math.cos(q[1])
-        a = k_e * (eh - target) * np.sign(w)
-        if mode == LETDOWN:  # and a damping term: d/dt E of it is -theta3 c w^2
-            a += g.let_down_damping * w
-        pump = float(np.clip(a, -g.accel_max_rad_s2, g.accel_max_rad_s2))
-    if pump * q[0] > 0:  # outwards: fades to nothing at the travel
+    w = dq[1] * math.cos(q[1])
+    a = g.let_down_k_energy * (eh - e_hang) * np.sign(w)
+    a += g.let_down_damping * w  # d/dt E of it is -theta3 c w^2
+    t_e = float(np.clip(a, -g.accel_max_rad_s2, g.accel_max_rad_s2))
+    if t_e * q[0] > 0:  # outwards: fades to nothing at the travel
         r = abs(q[0]) / g.travel_rad
-        pump *= max(0.0, 1.0 - r * r)
-    v = pump - kp * q[0] - kd * dq[0]
+        t_e *= max(0.0, 1.0 - r * r)
+    v = t_e - g.let_down_kp_arm * q[0] - g.let_down_kd_arm * dq[0]
     # collocated PFL: ddq1 = fz1 + gz1 tau = v
     f = npref.fz(theta, beta, q, dq)
     b = npref.gz(theta, q)
@@ -188,10 +256,12 @@ def law(
 
 def caught(theta: Sequence[float], g: Gains, q2: float, dq2: float) -> bool:
     """|q2| within the catch bound, moving towards upright (or still), and
-    |E| within the catch energy."""
+    |Er| (the energy the swing-up pumps) within the catch energy."""
     w = wrap(q2)
     return (
-        abs(w) <= g.catch_q2_rad and w * dq2 <= 0 and abs(energy(theta, w, dq2)) <= g.catch_energy_j
+        abs(w) <= g.catch_q2_rad
+        and w * dq2 <= 0
+        and abs(reduced_energy(theta, w, dq2)) <= g.catch_energy_j
     )
 
 
