@@ -205,9 +205,7 @@ def pump(
     else:
         w = dq[1] * math.cos(q[1])
         t_e = float(
-            np.clip(
-                g.k_energy * theta[0] * (eh - g.target_energy_j) * np.sign(w), -limit, limit
-            )
+            np.clip(g.k_energy * theta[0] * (eh - g.target_energy_j) * np.sign(w), -limit, limit)
         )
     if t_e * q[0] > 0:
         t_e *= max(0.0, 1.0 - (abs(q[0]) / g.travel_rad) ** 2)
