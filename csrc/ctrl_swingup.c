@@ -64,9 +64,15 @@ void fr_swingup_reset(fr_swingup_state *st)
     st->e_min = 0.0;
     st->sgn_min = 0;
     st->primed = 0;
-    /* e_bias, path and path_swing are kept: what the model misses is the
-     * rig's, not the swing's (a fall swings up again with it, taken off as
-     * on the swing before; arming a new experiment clears it, loop.c) */
+    /* and what was learnt: a fall swings up from near the top, spinning
+     * over it, not from hanging as the bias was learnt, and a bias kept
+     * held the estimate at the target while the pendulum went round with
+     * +0.1 J (the map: Table I's model, filtered, 97.3 % of the pushes
+     * re-caught with it kept, 99.6 % cleared; the let-down's E is not the
+     * swing-up's Er) */
+    st->e_bias = 0.0;
+    st->path = 0.0;
+    st->path_swing = 0.0;
 }
 
 double fr_swingup_energy(const fr_params *p, double q2, double dq2)

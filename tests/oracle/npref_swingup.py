@@ -286,8 +286,7 @@ def replay(
     positions and the velocity estimate), starting in swing-up: the tick the
     catch condition holds runs the controller (the first catch is t = 0),
     the tick |q2| leaves the fall-back bound runs the swing-up again with
-    its held energy started afresh but for the learnt bias and the path it
-    is taken off along (the rig's miss, not the swing's)."""
+    its held energy started afresh, the learnt bias with it."""
     out = Expected()
     mode = "swing_up"
     held = HeldEnergy()
@@ -301,7 +300,7 @@ def replay(
                 k0, e = k, True
         elif mode == "control" and fell(g, q[1]):
             mode, f = "swing_up", True
-            held = HeldEnergy(bias=held.bias, path=held.path, path_swing=held.path_swing)
+            held = HeldEnergy()
         tau = law(theta, beta, g, held, PUMP, q, w)["tau"] if mode == "swing_up" else math.nan
         out.mode.append(mode)
         out.caught.append(c)

@@ -162,9 +162,9 @@ def test_batch_lanes_do_not_change_a_swing_up_row():
 
 
 def test_swing_up_torque_after_a_fall_is_the_oracles():
-    """After a fall the swing-up starts its energy estimate afresh but keeps
-    the learnt bias, the rig's miss, and the path it is taken off along, as
-    the oracle's mode machine does: every swing-up tick's commanded torque,
+    """After a fall the swing-up starts its energy estimate afresh, the
+    learnt bias with it, as the oracle's mode machine does: every swing-up
+    tick's commanded torque,
     before the catch and after the fall, is the numpy law's on the same
     tick inputs."""
     cfg = cfg_of(*CASES["corner_push"], corner=True)

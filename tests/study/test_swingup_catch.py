@@ -107,13 +107,14 @@ def box_subset() -> tuple:
 
 
 def test_box_corners_subset_meets_the_measured_rates():
-    """The corners are the box's hardest rigs: measured 58 of 64 caught and
-    52 of the 53 pushes past the fall-back bound re-caught within 5 s (the
-    law of 2026-12-22, second pass; the map of all 1,512 rigs:
-    docs/swing-up.md); held to at least those, so that a change of the law
-    that loses a catch or a re-catch shows (the runs are seeded, no timing)."""
+    """The corners are the box's hardest rigs: measured 64 of 64 caught and
+    64 of the 64 pushes past the fall-back bound re-caught within 5 s (the
+    torque law of 2026-12-22, third pass; the PFL law before it: 58 of 64
+    and 52 of 53; the map of all 1,512 rigs: docs/swing-up.md); held to at
+    least those, so that a change of the law that loses a catch or a
+    re-catch shows (the runs are seeded, no timing)."""
     n, good, fell, recaught = box_subset()
     assert n == 64
-    assert good >= 58, good
+    assert good >= 64, good
     assert fell >= 32, fell  # the push does take the pendulum past the bound
-    assert recaught >= 52, (fell, recaught)
+    assert recaught >= 64, (fell, recaught)
