@@ -222,20 +222,6 @@ def swing_up_findings(cfg: Config, q2_singular: float) -> List[Finding]:
                 "travel must lie inside the arm limit",
             )
         )
-    th = config.model_theta(cfg)
-    need = params.swingup_gains.bottom_torque_nm(th)
-    if need > params.swingup_gains.BOTTOM_TORQUE_WARN_RATIO * su.tau_max_nm:
-        out.append(
-            Finding(
-                "warning",
-                "swing_up.tau_max_nm",
-                su.tau_max_nm,
-                f"at least {need / params.swingup_gains.BOTTOM_TORQUE_WARN_RATIO:.2f} N·m: "
-                f"the model's pendulum needs {need:.2f} N·m (3.05 theta3 theta5/theta4) to hold "
-                "the arm through the bottom of its last swing, and far below that the swing-up "
-                "saturates there and often does not reach the top (docs/swing-up.md)",
-            )
-        )
     if su.tau_max_nm > s.tau_max_nm:
         out.append(
             Finding(

@@ -12,9 +12,10 @@ chooses"): an identified rig gets them from its own theta, no hand tuning.
   before the bound, which on a rig whose theta4/theta3 is near 1 is small
   (tau_fl's region arccos(theta4/theta3)).
 
-And one figure the user's torque limit is judged by (``furuta-rt check``
-warns): :func:`bottom_torque_nm`, the torque the swing-up's partial feedback
-linearisation needs to hold the arm against the pendulum on its last swing.
+And one figure of the rig: :func:`bottom_torque_nm`, the torque a partial
+feedback linearisation needs to hold the arm against the pendulum on its
+last swing (the swing-up's law until issue 24's third pass; the torque law
+does not hold the arm, and catches rigs at 1.7 x the limit: docs/swing-up.md).
 """
 
 from __future__ import annotations
@@ -55,10 +56,6 @@ def catch_q2(cfg: Config) -> float:
 _BOTTOM_SHAPE = max(
     abs(math.sin(q) * (2.0 - 3.0 * math.cos(q))) for q in (i * math.pi / 2000 for i in range(2001))
 )
-#: ``check`` warns when bottom_torque_nm exceeds swing_up.tau_max_nm by this
-#: factor: on issue 24's map the rigs at 1.26 x caught 99.9 % (identified
-#: model), those at 1.7 x 46 % (docs/swing-up.md)
-BOTTOM_TORQUE_WARN_RATIO = 1.5
 
 
 def bottom_torque_nm(theta: Sequence[float]) -> float:
@@ -67,7 +64,8 @@ def bottom_torque_nm(theta: Sequence[float]) -> float:
     at its largest along the swing, friction left out: from eq. (1) with
     dq2^2 = 2 theta5 (1 - cos q2) / theta4 it is theta3 theta5 / theta4 *
     |sin q2 (2 - 3 cos q2)|, at most 3.05 theta3 theta5 / theta4 (2.19 N·m for
-    Table I).  Above the swing-up's torque limit the PFL saturates through
-    the bottom of the swing, holds the arm against the pendulum's reaction
-    (tau dq1 < 0) and the energy it pumps in the upper half goes out there."""
+    Table I).  Above the torque limit a PFL saturates through the bottom of
+    the swing, holds the arm against the pendulum's reaction (tau dq1 < 0)
+    and the energy it pumps in the upper half goes out there: why the
+    swing-up works in torque instead (csrc/ctrl_swingup.c)."""
     return float(theta[2] * theta[4] / theta[3] * _BOTTOM_SHAPE)

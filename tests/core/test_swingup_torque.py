@@ -1,7 +1,7 @@
-"""The torque the swing-up's PFL needs at the bottom of its last swing
+"""The torque a PFL swing-up would need at the bottom of its last swing
 (params.swingup_gains.bottom_torque_nm, docs/swing-up.md) against the numpy
-model of eqs. (1)-(4), and the config check's warning when the swing-up's
-torque limit is far below it."""
+model of eqs. (1)-(4), and that the torque law catches the heavy corner far
+above it at 2 N·m, so the config check no longer warns about it."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from conftest import CONFIGS
 from oracle import npref
 
 from furuta_rt import config
-from furuta_rt.engine import checks
+from furuta_rt.engine import checks, experiment, swingup
 from furuta_rt.params import swingup_gains
 
 TH = np.array(config.THETA_PAPER)
@@ -47,13 +47,41 @@ def warnings_of(sets):
     return [f for f in checks.findings(cfg) if f.level == "warning"]
 
 
-def test_check_warns_when_the_torque_limit_is_far_below_the_bottom_torque():
-    heavy = [f"model.theta{i + 1}={float(HEAVY[i])!r}" for i in range(9)]
-    q2 = "safety.q2_limit_rad=0.5"
-    assert not [w for w in warnings_of([q2]) if "bottom" in w.allowed]  # Table I at 2 N·m
-    got = [w for w in warnings_of([*heavy, q2]) if "bottom" in w.allowed]
-    assert len(got) == 1 and got[0].path == "swing_up.tau_max_nm"
-    assert "needs 3.40 N·m" in got[0].allowed and "at least 2.27 N·m" in got[0].allowed
-    assert not [
-        w for w in warnings_of([*heavy, q2, "swing_up.tau_max_nm=2.5"]) if "bottom" in w.allowed
+HEAVY_SETS = [f"plant.model.theta{i + 1}={float(HEAVY[i])!r}" for i in range(9)]
+
+
+@pytest.mark.parametrize("identified", [False, True], ids=["table1", "identified"])
+@pytest.mark.parametrize("method", ["filtered", "kalman"])
+def test_heavy_corner_is_caught_at_2_nm_without_a_warning(identified, method):
+    """The corner that needs 3.40 N·m to hold the arm through the bottom
+    (1.7 x the swing-up's 2 N·m; the PFL law caught 46 % of its runs with the
+    identified model) is caught within 10 s from 3 hanging starts with the
+    arm inside pi, and the check does not warn about the torque limit."""
+    model = [f"model.theta{i + 1}={float(HEAVY[i])!r}" for i in range(9)] if identified else []
+    # the operator's q2 limit inside tau_fl's region of the model, as the map's
+    th = HEAVY if identified else TH
+    q2_limit = round(min(0.5, 0.9 * math.acos(th[3] / th[2])), 4)
+    sets = [
+        *HEAVY_SETS,
+        *model,
+        "plant.counts_per_rev=1000",
+        f"velocity.method={method}",
+        "velocity.cutoff_hz=50",
+        "swing_up.tau_max_nm=2",
+        f"safety.q2_limit_rad={q2_limit}",
+        "experiment.duration_s=2",
     ]
+    assert not [w for w in warnings_of(sets) if w.path == "swing_up.tau_max_nm"]
+    for q1, q2 in ((0.1, math.pi - 0.05), (-0.15, math.pi + 0.08), (0.0, math.pi)):
+        cfg = config.load_config(
+            CONFIGS / "paper" / "fl-fast.yaml",
+            [
+                "arming.mode=swing_up",
+                *sets,
+                f"plant.initial_state.q1_rad={q1}",
+                f"plant.initial_state.q2_rad={q2}",
+            ],
+        )
+        s = swingup.summary(cfg, experiment.free_run(cfg).records)
+        assert s["caught"] and s["time_to_catch_s"] <= 10.0, (q1, q2, s)
+        assert s["q1_max_rad"] <= math.pi, s
