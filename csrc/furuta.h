@@ -321,28 +321,33 @@ double fr_ctrl_step(const fr_params *p, const fr_ctrl_params *c,
                     fr_ctrl_state *s, const fr_ctrl_in *in, double *y); /* RT */
 
 /* ---- swing-up (ctrl_swingup.c) ----------------------------------------------
- * Energy control (Astrom & Furuta, Automatica 36, 2000) through the arm:
- * the pendulum's energy E = 1/2 theta4 dq2^2 + theta5 (cos q2 - 1) (0 upright
- * at rest, -2 theta5 hanging at rest, J) is driven towards a target (0 to
- * swing up, -2 theta5 to let down) by the commanded arm acceleration
- *   v = sat_amax(k_E (E - E_target) sgn(dq2 cos q2)) fade(q1) - kp_arm q1
- *       - kd_arm dq1   (E_target = target_energy_j, or -2 theta5 to let down;
- *   fade: an outward energy term times 1 - (q1/travel)^2, 0 beyond),
- * realised by collocated partial feedback linearisation through the model,
- * tau = (v - f_z1)/g_z1, saturated at tau_max_nm.  A pendulum hanging at
- * rest (E within kick_energy_j of -2 theta5, |dq2| below kick_speed_rad_s)
- * is kicked with v = +accel_max.  The let-down uses its own k_E, kp_arm
- * and kd_arm (let_down_*) and adds let_down_damping *
- * dq2 cos q2 inside the saturation (dE/dt of that term is -theta3
- * let_down_damping (dq2 cos q2)^2 <= 0: it still removes energy where the
- * energy term has little left).  Angles: q2 from upright, any winding.
- * The E of the energy term is an estimate (fr_swingup_state, docs/swing-up.md):
- * the model's energy balance over the measured steps of q2 (dE = dq2
- * (-theta3 cos q2 ddq1 - theta7 dq2 - theta9 tanh(beta dq2))), set at each
- * closest approach to upright (from the positions) to the model's energy
- * there, E itself while |q2| <= energy_top_q2_rad (0: never), less a learnt
- * bias.  It needs no velocity estimate right at speed, and a turning point's
- * height is zero exactly at the top whatever theta4 and theta5 are. */
+ * Energy control (Astrom & Furuta, Automatica 36, 2000).  The swing-up
+ * works in torque on the reduced pendulum's energy Er (below; 0 upright at
+ * rest, -2 theta5 hanging at rest, J), with the arm's momentum
+ * p1 = M11 dq1 + theta3 cos q2 dq2 (M11 = theta1 + theta2 sin^2 q2):
+ *   tau = f1 + sat_{theta1 amax}(k_E theta1 (Er - E_target) sgn(dq2 cos q2))
+ *         fade(q1) - kd p1 - kp_arm M11 q1,   saturated at tau_max_nm,
+ * f1 the model's arm friction, kd = kd_arm (1 + 2 cos^2 q2) above
+ * horizontal and kd_arm below (fade: an outward energy term times
+ * 1 - (q1/travel)^2, 0 beyond); hanging at rest (Er within kick_energy_j
+ * of -2 theta5, |dq2| below kick_speed_rad_s) the energy term is
+ * +theta1 accel_max.  The let-down drives the pendulum's own E =
+ * 1/2 theta4 dq2^2 + theta5 (cos q2 - 1) to -2 theta5 with the commanded
+ * arm acceleration v = sat_amax(k_E (E + 2 theta5) sgn(dq2 cos q2) +
+ * let_down_damping dq2 cos q2) fade(q1) - kp_arm q1 - kd_arm dq1 (its own
+ * let_down_* gains; dE/dt of the damping term is -theta3 let_down_damping
+ * (dq2 cos q2)^2 <= 0), realised by collocated partial feedback
+ * linearisation through the model, tau = (v - f_z1)/g_z1, saturated at
+ * tau_max_nm.  Angles: q2 from upright, any winding.
+ * The energy of the energy term is an estimate (fr_swingup_state,
+ * docs/swing-up.md): the model's balance over the measured steps of q2
+ * (swing-up: dEr = dq2 (-theta3 cos q2 (tau - f1)/M11 - theta7 dq2 -
+ * theta9 tanh(beta dq2)) + p1^2/(2 M11^2) dM11; let-down: dE = dq2
+ * (-theta3 cos q2 ddq1 - ...)), set at each closest approach to upright
+ * (from the positions) to the model's energy there, itself while
+ * |q2| <= energy_top_q2_rad (0: never), less a learnt bias.  It needs no
+ * velocity estimate right at speed, and a turning point's height is zero
+ * exactly at the top whatever theta4 and theta5 are. */
 #define FR_SU_OFF 0          /* arming starts the controller (catch window) */
 #define FR_SU_START 1        /* arming starts the swing-up */
 #define FR_SU_PUMP 0         /* fr_swingup_step: swing up (E -> 0) */
@@ -378,7 +383,8 @@ typedef struct {
 typedef struct {
     double e_hold;               /* the energy estimate the law pumps with (J) */
     double q2_prev, c_prev;      /* the previous tick's q2 (rad, wrapped), its cos */
-    double a1_prev;              /* the model's arm acceleration of its torque, rad/s^2 */
+    double a1_prev;              /* the arm acceleration of the last torque: the model's (let-down)
+                                    or (tau - f1)/M11 (swing-up), rad/s^2 */
     double m_prev;               /* the arm's inertia M11 at the last tick (0: none) */
     double d_min;                /* the closest |q2| to upright of this approach */
     double e_at_min;             /* e_hold at that tick (J) */
@@ -401,11 +407,12 @@ double fr_swingup_energy(const fr_params *p, double q2, double dq2);
  * it and the catch judges it.                                          RT */
 double fr_swingup_reduced_energy(const fr_params *p, double q2, double dq2);
 /* the swing-up (FR_SU_PUMP) or let-down (FR_SU_LETDOWN) torque, saturated
- * at s->tau_max_nm; *v gets the commanded arm acceleration (rad/s^2).  RT */
+ * at s->tau_max_nm; *v gets the let-down's commanded arm acceleration, or
+ * the swing-up's (tau - f1)/M11 (rad/s^2).                             RT */
 double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
                        fr_swingup_state *st, int mode, const double q[2],
                        const double dq[2], double *v);
-/* the catch condition (|q2| wrapped, energy error), the fall-back
+/* the catch condition (|q2| wrapped, moving up, |Er|), the fall-back
  * condition, the let-down's end (1 or 0).                                RT */
 int fr_swingup_caught(const fr_params *p, const fr_swingup_params *s,
                       double q2, double dq2);

@@ -210,17 +210,20 @@ SCHEMA: Schema = {
     # swing-up by energy control (docs/swing-up.md); used by arming.mode: swing_up,
     # safety.on_q2_limit: swing_up and swing_up.let_down
     "swing_up": {
-        "k_energy": F("float", None, "k_E: commanded arm acceleration per joule of energy "
-                      "error (null: accel_max_rad_s2 / (0.015 · 2 theta5), from the model), "
-                      "(rad/s²)/J", gt=0, le=1e5, nullable=True),
-        "accel_max_rad_s2": F("float", 15.0, "saturation of the energy term, rad/s²", gt=0, le=1000),
-        "kp_arm": F("float", 10.0, "arm centring, 1/s²", ge=0, le=1e4),
-        "kd_arm": F("float", 3.0, "arm damping, 1/s", ge=0, le=1e3),
+        "k_energy": F("float", None, "k_E: arm acceleration per joule of energy error, the "
+                      "swing-up's torque k_E theta1 (null: accel_max_rad_s2 / (0.015 · 2 theta5), "
+                      "from the model), (rad/s²)/J", gt=0, le=1e5, nullable=True),
+        "accel_max_rad_s2": F("float", 15.0, "saturation of the energy term (the swing-up's "
+                              "torque theta1 × this), rad/s²", gt=0, le=1000),
+        "kp_arm": F("float", 10.0, "arm centring (the swing-up's torque M11 q1 × this), 1/s²",
+                    ge=0, le=1e4),
+        "kd_arm": F("float", 3.0, "arm damping (the swing-up's on the arm's momentum, × 1 + "
+                    "2 cos² q2 above horizontal), 1/s", ge=0, le=1e3),
         "travel_rad": F("float", math.pi, "|q1| the arm stays within while swinging, rad", gt=0, le=100),
         "tau_max_nm": F("float", 2.0, "the swing-up's own torque limit, N·m", gt=0, le=100),
         "kick_speed_rad_s": F("float", 0.3, "a pendulum slower than this ...", ge=0, le=100),
         "kick_energy_j": F("float", 0.02, "... with less energy than hanging + this is kicked "
-                           "(full arm acceleration) to start, J", ge=0, le=10),
+                           "(the energy term's limit) to start, J", ge=0, le=10),
         "energy_top_q2_rad": F("float", 0.0, "the energy term uses the model's E itself within "
                                "this |q2| (0: never; the estimate of docs/swing-up.md "
                                "elsewhere), rad", ge=0, le=3.2),
@@ -229,7 +232,8 @@ SCHEMA: Schema = {
                              ge=0, le=10),
         "catch_q2_rad": F("float", None, "caught: |q2| within this (null: 0.6 × the fall-back "
                           "bound, at most 0.35) ..., rad", gt=0, le=3.2, nullable=True),
-        "catch_energy_j": F("float", 0.03, "... and |E| (0 upright at rest) within this, J", gt=0, le=10),
+        "catch_energy_j": F("float", 0.03, "... and |Er|, the reduced energy the swing-up "
+                            "pumps (0 upright at rest), within this, J", gt=0, le=10),
         "catch_ramp_s": F("float", 2.0, "at the catch the reference is blended in from the "
                           "arm's position over this (0 = a step), s", ge=0, le=3600),
         "fall_back_q2_rad": F("float", None, "with safety.on_q2_limit: swing_up, |q2| beyond "
