@@ -4,7 +4,7 @@
 its results per controller's model and velocity estimate.
 
     .venv/bin/python tools/swingup_box.py spec [--samples 1000] [--corners-only N]
-        > configs/sweeps/swingup-box.yaml
+        [--every N] [--starts 5] > configs/sweeps/swingup-box.yaml
     nice -n 10 furuta-rt sweep --config configs/paper/fl-fast.yaml \
         --spec configs/sweeps/swingup-box.yaml --out runs/swingup-box --no-plots
     .venv/bin/python tools/swingup_box.py table runs/swingup-box/results.csv
