@@ -251,18 +251,18 @@ class Arming(Section):
 class SwingUp(Section):
     """``swing_up``"""
 
-    k_energy: Optional[float]  #: k_E: commanded arm acceleration per joule of energy error (null: accel_max_rad_s2 / (0.015 · 2 theta5), from the model), (rad/s²)/J
-    accel_max_rad_s2: float  #: saturation of the energy term, rad/s²
-    kp_arm: float  #: arm centring, 1/s²
-    kd_arm: float  #: arm damping, 1/s
+    k_energy: Optional[float]  #: k_E: arm acceleration per joule of energy error, the swing-up's torque k_E theta1 (null: accel_max_rad_s2 / (0.015 · 2 theta5), from the model), (rad/s²)/J
+    accel_max_rad_s2: float  #: saturation of the energy term (the swing-up's torque theta1 × this), rad/s²
+    kp_arm: float  #: arm centring (the swing-up's torque M11 q1 × this), 1/s²
+    kd_arm: float  #: arm damping (the swing-up's on the arm's momentum, × 1 + 2 cos² q2 above horizontal), 1/s
     travel_rad: float  #: |q1| the arm stays within while swinging, rad
     tau_max_nm: float  #: the swing-up's own torque limit, N·m
     kick_speed_rad_s: float  #: a pendulum slower than this ...
-    kick_energy_j: float  #: ... with less energy than hanging + this is kicked (full arm acceleration) to start, J
+    kick_energy_j: float  #: ... with less energy than hanging + this is kicked (the energy term's limit) to start, J
     energy_top_q2_rad: float  #: the energy term uses the model's E itself within this |q2| (0: never; the estimate of docs/swing-up.md elsewhere), rad
     target_energy_j: float  #: the swing-up pumps E towards this (a little above upright at rest, so the pendulum arrives with a little speed), J
     catch_q2_rad: Optional[float]  #: caught: |q2| within this (null: 0.6 × the fall-back bound, at most 0.35) ..., rad
-    catch_energy_j: float  #: ... and |E| (0 upright at rest) within this, J
+    catch_energy_j: float  #: ... and |Er|, the reduced energy the swing-up pumps (0 upright at rest), within this, J
     catch_ramp_s: float  #: at the catch the reference is blended in from the arm's position over this (0 = a step), s
     fall_back_q2_rad: Optional[float]  #: with safety.on_q2_limit: swing_up, |q2| beyond this swings up again (null = safety.q2_limit_rad), rad
     timeout_s: float  #: a swing-up not caught after this is given up (zero torque, disarmed), s
