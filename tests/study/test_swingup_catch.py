@@ -46,18 +46,16 @@ def kind_cfg(kind: str, method: str, corner: bool, push: bool = True):
 @pytest.mark.parametrize("method", ["filtered", "kalman"])
 @pytest.mark.parametrize("corner", [False, True], ids=["model", "corner"])
 def test_catch_into_each_controller_and_recatch_after_a_push(
-    kind: str, method: str, corner: bool, request: pytest.FixtureRequest
+    kind: str, method: str, corner: bool
 ) -> None:
-    if (kind, method, corner) == ("lqr", "kalman", True):
-        # re-caught 0.83 s after the push's fall, then 2.4 s later the
-        # encoder_stuck check trips: the LQR with Table I's model holds this
-        # corner's pendulum still at q2 = 0.157 rad (the arm accelerating
-        # under it) and the check's Table I model predicts it falls (the
-        # counter is healthy; 1 of 20 seeded starts of this case, none of
-        # fl's).  The stuck check's, not the swing-up's (csrc/loop.c).
-        request.applymarker(
-            pytest.mark.xfail(strict=True, reason="encoder_stuck false trip under the LQR")
-        )
+    # Known: the encoder_stuck check can false-trip a pendulum that a
+    # controller with Table I's model holds still off upright on a corner
+    # rig (its model predicts a fall the plant does not make): 87 of the
+    # map's 30,240 runs.  This case (lqr, kalman, corner) tripped so on the
+    # swing-up branch's build and does not on main's, whose plant rounds
+    # differently in the last bit (envs3's angle-addition series): the
+    # trip sits on a knife's edge.  The check's, not the swing-up's
+    # (csrc/loop.c stuck_check; docs/swing-up.md).
     cfg = kind_cfg(kind, method, corner)
     row = sweep_exec.run_batch([(0, cfg)], lanes=1)[0][1]
     assert row["error"] == "", row["error"]
