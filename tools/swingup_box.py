@@ -24,7 +24,7 @@ import math
 import sys
 from collections import defaultdict
 from pathlib import Path
-from typing import Dict, List, Sequence
+from typing import Dict, List, Optional, Sequence
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -34,6 +34,8 @@ import numpy as np  # noqa: E402
 from furuta_rt.config import THETA_PAPER  # noqa: E402
 
 BOX = 0.15
+#: the issue's bound on a re-catch after a push's fall (s)
+RECATCH_S = 5.0
 SEED = 24
 #: the rig of the issue, the sweep's common settings
 SET = {
@@ -45,9 +47,12 @@ SET = {
     "swing_up.tau_max_nm": 2.0,
     "swing_up.timeout_s": 10.0,
     "safety.on_q2_limit": "swing_up",
-    # 1 s of tracking, the push, then up to 5 s to re-catch it
-    "experiment.duration_s": 6.5,
-    "experiment.window_s": [0.0, 6.5],
+    # 1 s of tracking, the push, then 5 s to re-catch a fall up to 6.5 s
+    # after the catch: a fall the tracking controller lets happen late (not
+    # the push's own, but the first after it) is watched for its 5 s too,
+    # where a 6.5 s run ended on 145 of them unwatched (docs/swing-up.md)
+    "experiment.duration_s": 11.5,
+    "experiment.window_s": [0.0, 11.5],
     "plant.push.after_catch_s": 1.0,
     "plant.push.tau_nm": 0.4,
     "plant.push.duration_s": 0.1,
@@ -121,7 +126,19 @@ def num(s: str) -> float:
         return math.nan
 
 
-def table(path: Path) -> str:
+def censored(r: dict, duration_s: float) -> bool:
+    """The push's fall came less than RECATCH_S before the run's end and was
+    not caught again by then: whether it would have been within RECATCH_S
+    was not watched."""
+    fell = num(r["swingup.push_fell_t_s"])
+    return not math.isfinite(num(r["swingup.recatch_s"])) and fell + RECATCH_S > duration_s + 1e-9
+
+
+def table(path: Path, duration_s: Optional[float] = None) -> str:
+    """The map's table; `duration_s` the runs' experiment.duration_s (the
+    spec's, SET's, if not given)."""
+    if duration_s is None:
+        duration_s = float(SET["experiment.duration_s"])  # type: ignore[arg-type]
     rows = list(csv.DictReader(open(path, newline="")))
     groups: Dict[tuple, List[dict]] = defaultdict(list)
     for r in rows:
@@ -133,6 +150,7 @@ def table(path: Path) -> str:
     out = [
         "| tau_max, N·m | controller's model | velocity | runs | caught <= 10 s, |q1| <= pi | "
         "time to catch median / p99 / max, s | max |q1|, rad | pushes re-caught <= 5 s "
+        "(of those with 5 s watched) "
         "| re-catch median / max, s |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
@@ -149,9 +167,13 @@ def table(path: Path) -> str:
         ]
         t = [num(r["swingup.time_to_catch_s"]) for r in ok]
         q1 = [num(r["swingup.q1_max_rad"]) for r in rs if not r["error"]]
-        fell = [r for r in rs if math.isfinite(num(r.get("swingup.push_fell_t_s", "")))]
+        fell_all = [r for r in rs if math.isfinite(num(r.get("swingup.push_fell_t_s", "")))]
+        # a fall the run ended less than 5 s after, not caught again by then,
+        # is censored (its 5 s were not watched), not a failure; counted apart
+        fell = [r for r in fell_all if not censored(r, duration_s)]
+        cens = len(fell_all) - len(fell)
         re = [num(r["swingup.recatch_s"]) for r in fell]
-        re_ok = [x for x in re if x <= 5.0]
+        re_ok = [x for x in re if x <= RECATCH_S]
 
         def q(v: List[float], p: float) -> str:
             v = [x for x in v if math.isfinite(x)]
@@ -161,7 +183,8 @@ def table(path: Path) -> str:
             f"| {tau} | {model} | {method} | {len(rs)}{f' ({len(err)} errors)' if err else ''} | "
             f"{len(ok)}/{len(rs)} ({100 * len(ok) / len(rs):.2f} %) | "
             f"{q(t, 0.5)} / {q(t, 0.99)} / {q(t, 1)} | {q(q1, 1)} | "
-            f"{len(re_ok)}/{len(fell)} ({100 * len(re_ok) / max(1, len(fell)):.2f} %) | "
+            f"{len(re_ok)}/{len(fell)} ({100 * len(re_ok) / max(1, len(fell)):.2f} %)"
+            f"{f', {cens} censored' if cens else ''} | "
             f"{q(re, 0.5)} / {q(re, 1)} |"
         )
     return "\n".join(out)
@@ -179,13 +202,17 @@ def main() -> None:
     s.add_argument("--starts", type=int, default=5, help="hanging starts per point")
     t = sub.add_parser("table")
     t.add_argument("csv", type=Path)
+    t.add_argument(
+        "--duration", type=float, default=None,
+        help="the runs' experiment.duration_s, s (default: the spec's)",
+    )  # fmt: skip
     a = ap.parse_args()
     if a.cmd == "spec":
         taus = [float(t) for t in a.taus.split(",") if t]
         d = spec(a.samples, a.methods.split(","), a.corners_only, taus, a.every, a.starts)
         sys.stdout.write(write_spec(d))
     else:
-        print(table(a.csv))
+        print(table(a.csv, a.duration))
 
 
 if __name__ == "__main__":

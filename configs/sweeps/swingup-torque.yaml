@@ -6,8 +6,8 @@ set:
   velocity.cutoff_hz: 50.0
   swing_up.timeout_s: 10.0
   safety.on_q2_limit: swing_up
-  experiment.duration_s: 6.5
-  experiment.window_s: [0.0, 6.5]
+  experiment.duration_s: 11.5
+  experiment.window_s: [0.0, 11.5]
   plant.push.after_catch_s: 1.0
   plant.push.tau_nm: 0.4
   plant.push.duration_s: 0.1

@@ -126,3 +126,16 @@ def test_box_corners_subset_meets_the_measured_rates():
     assert good >= 64, good
     assert fell >= 32, fell  # the push does take the pendulum past the bound
     assert recaught >= 64, (fell, recaught)
+
+
+def test_a_fall_the_run_ended_on_is_censored_not_a_failed_recatch():
+    """The map's table (tools/swingup_box.py): a push's fall with less than
+    5 s of the run left and no re-catch by its end was not watched for its
+    5 s: it is counted apart, not as a re-catch that failed; one that was
+    watched and not re-caught (or re-caught late) is a failure."""
+    nan = "nan"
+    row = {"swingup.push_fell_t_s": "2.0", "swingup.recatch_s": nan}
+    assert swingup_box.censored(row, 6.5)  # 4.5 s watched, not caught again
+    assert not swingup_box.censored(row, 7.0)  # its 5 s watched: a failure
+    assert not swingup_box.censored({**row, "swingup.recatch_s": "0.7"}, 6.5)
+    assert not swingup_box.censored({"swingup.push_fell_t_s": "1.2", "swingup.recatch_s": nan}, 6.5)
