@@ -35,12 +35,15 @@ the receive thread to CPU 0 and the device to CPU 1 (this process's other
 threads are kept off loop.cpu); --set overrides it, e.g. --set loop.cpu=-1
 --set backend.link.rx_cpu=-1 --set backend.link.emulated.cpu=-1 (docs/
 link-protocol.md, "Timing").  --only-link: the link run and the echoes only
-(a quick comparison, e.g. --seconds 15 --only-link).
+(a quick comparison, e.g. --seconds 15 --only-link).  --workqueue-cpus 0:
+the kernel's unbound workqueues on the loop's CPU for the whole bench (the
+host tuning docs/link-protocol.md recommends; root, undone after).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import signal
@@ -49,7 +52,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, Iterator, List, Optional
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -200,6 +203,34 @@ def kill_tries(n: int) -> List[Dict[str, Any]]:
     return out
 
 
+WQ_CPUMASK = Path("/sys/devices/virtual/workqueue/cpumask")
+
+
+@contextlib.contextmanager
+def unbound_workqueues_on(cpus: Optional[str]) -> Iterator[Optional[str]]:
+    """The kernel's unbound workqueues (among them the tty layer's flush of
+    a write to the device's side, which wakes the device) on `cpus` ("0",
+    "0,2") for the block, the old mask put back after it; None: as they are.
+
+    Why (docs/link-protocol.md, "Timing"): the worker of a tick's write is a
+    SCHED_OTHER kworker; on the loop's CPU, where only SCHED_FIFO threads of
+    ours run (the rest are kept off it), it runs as soon as the tick sleeps;
+    elsewhere it can wait behind any normal thread.  Root only; a system
+    setting, so the bench says it made it and undoes it."""
+    if cpus is None:
+        yield None
+        return
+    mask = 0
+    for c in cpus.split(","):
+        mask |= 1 << int(c)
+    old = WQ_CPUMASK.read_text().strip()
+    WQ_CPUMASK.write_text(f"{mask:x}\n")
+    try:
+        yield WQ_CPUMASK.read_text().strip()
+    finally:
+        WQ_CPUMASK.write_text(old + "\n")
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
@@ -210,9 +241,17 @@ def main(argv: Optional[List[str]] = None) -> int:
                     help="only the link run and the bare echo beside it (a quick comparison)")  # fmt: skip
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a config override of the link run, e.g. backend.link.rx_cpu=0")  # fmt: skip
+    ap.add_argument("--workqueue-cpus", metavar="LIST", default=None,
+                    help="put the kernel's unbound workqueues on these CPUs for the whole "
+                         "bench (root; e.g. 0, the loop's CPU), put back after it")  # fmt: skip
     a = ap.parse_args(argv)
+    with unbound_workqueues_on(a.workqueue_cpus) as wq:
+        return bench(a, wq)
+
+
+def bench(a: argparse.Namespace, wq: Optional[str]) -> int:
     exe = shutil.which("cyclictest")
-    fig: Dict[str, Any] = {"seconds": a.seconds}
+    fig: Dict[str, Any] = {"seconds": a.seconds, "unbound_workqueue_cpumask": wq or "as found"}
     print(f"link: furuta-rt run through the emulated device, {a.seconds:g} s ...", flush=True)
     fig["link"] = run_link(a.seconds, a.priority, a.set)
     place = fig["link"]["placement_cpus"]
