@@ -55,79 +55,74 @@ def rate(venv: Any, steps: int, seed: int = 0) -> float:
     return venv.num_envs * steps / (CLOCK() - t0)
 
 
+class _TimedLib:
+    """lib with the vector env's C entry points timed (CPU time of this
+    thread): what a run spends inside C, measured in the run itself."""
+
+    TIMED = (
+        "fr_venv_step_auto",
+        "fr_venv_step",
+        "fr_venv_reset",
+        "fr_venv_reset_many",
+        "fr_venv_reset_drawn",
+    )
+
+    def __init__(self) -> None:
+        self.c = 0.0
+
+    def __getattr__(self, name: str) -> Any:
+        fn = getattr(lib, name)
+        if name not in self.TIMED:
+            return fn
+
+        def timed(*a: Any) -> Any:
+            t0 = CLOCK()
+            try:
+                return fn(*a)
+            finally:
+                self.c += CLOCK() - t0
+
+        return timed
+
+
 def python_share(
     env_id: str, period: float, steps: int, rounds: int, zero: bool = False
 ) -> Tuple[float, float]:
     """(C time, time outside C) per vector step at 64 environments: the run
-    once through VectorEnv.step, then its C calls alone replayed (the same
-    resets and steps: the environments are deterministic), the difference
-    being Python's."""
+    through VectorEnv.step, the time inside its C calls counted as they are
+    made (_TimedLib), the rest being Python's (the timer's own calls
+    included, against Python).  The round with the least total time counts
+    (a shared machine).
+
+    Not a replay of the C calls from prepared buffers (the way before): the
+    one-call autoreset draws the new starts in C from the environments' own
+    generators, which a replay handed the drawn starts does not, so the
+    replay's C was cheaper than the run's and the difference, charged to
+    Python, was 12.9 % for Balance where the time outside C is 5 %."""
+    from furuta_rt.envs import engine as engine_mod
+
     venv = gym.make_vec(
         env_id, num_envs=N, vectorization_mode="vector_entry_point", control_period_s=period
     )
-    eng = venv.unwrapped.engine
     venv.action_space.seed(1)
     acts = [venv.action_space.sample() * (0.0 if zero else 1.0) for _ in range(steps)]
-    venv.reset(seed=1)
-    calls = []  # (reset idx, x0, action, mask) of each step
-    real = eng.reset_many
-
-    def logged(idx: np.ndarray) -> None:
-        real(idx)
-        calls[-1][0] = (idx.astype(np.intc), eng._x0_buf[: len(idx)].copy())
-
-    real_auto = eng.step_auto
-
-    def logged_auto(*a: Any) -> int:  # the one-call step: its resets
-        m = real_auto(*a)
-        if m > 0:
-            calls[-1][0] = (eng.reset_idx[:m].astype(np.intc), eng._x0_buf[:m].copy())
-        return m
-
-    eng.reset_many = logged  # type: ignore[method-assign]
-    eng.step_auto = logged_auto  # type: ignore[method-assign]
-    for a in acts:
-        calls.append([None, None])
-        venv.step(a)
-        calls[-1][1] = eng.act.copy()
-    eng.reset_many = real  # type: ignore[method-assign]
-    eng.step_auto = real_auto  # type: ignore[method-assign]
-    # the replay: the same C calls from prepared buffers
-    venv.reset(seed=1)
-    prepared = []
-    for r, act in calls:
-        idx_c = ffi.new("int[]", list(r[0])) if r else ffi.NULL
-        x0_c = ffi.new("double[]", list(r[1].ravel())) if r else ffi.NULL
-        mask = np.ones(N, dtype=np.uint8)
-        if r:
-            mask[r[0]] = 0
-        prepared.append(
-            (
-                len(r[0]) if r else 0,
-                idx_c,
-                x0_c,
-                ffi.new("double[]", list(act)),
-                ffi.new("uint8_t[]", list(mask)),
-            )
-        )
-    full, c = [], []
-    for _ in range(rounds):  # alternated, the least of each (a shared machine)
-        venv.reset(seed=1)
-        t0 = CLOCK()
-        for a in acts:
-            venv.step(a)
-        full.append(CLOCK() - t0)
-        x_full = eng.out["x"].copy()
-        venv.reset(seed=1)
-        t0 = CLOCK()
-        for m, idx_c, x0_c, act_c, mask_c in prepared:
-            if m:
-                lib.fr_venv_reset_many(eng._v, m, idx_c, eng.template.spec, x0_c, eng._out_c)
-            lib.fr_venv_step(eng._v, act_c, mask_c, eng._out_c, ffi.NULL)
-        c.append(CLOCK() - t0)
-        if not np.array_equal(eng.out["x"], x_full):
-            raise AssertionError("the replay of the C calls did not reproduce the run")
-    return min(c) / steps, (min(full) - min(c)) / steps
+    timed = _TimedLib()
+    best = (float("inf"), 0.0)
+    engine_mod.lib = timed
+    try:
+        for _ in range(rounds):
+            venv.reset(seed=1)
+            timed.c = 0.0
+            t0 = CLOCK()
+            for a in acts:
+                venv.step(a)
+            full = CLOCK() - t0
+            if full < best[0]:
+                best = (full, timed.c)
+    finally:
+        engine_mod.lib = lib
+    full, c = best
+    return c / steps, (full - c) / steps
 
 
 class _NoStep:
@@ -288,7 +283,9 @@ def main() -> None:
             py = python_alone(env_id, period, 5 * args.steps, args.rounds)
             what = "zero action, no episode ends; Python: the step with its C call a no-op"
         else:
-            what = "random actions with their autoresets; Python: the run less its C calls"
+            what = (
+                "random actions with their autoresets; Python: the run less the time in its C calls"
+            )
         print(
             f"{env_id} x{N}, {period:g} s ({what}):\n    C {c * 1e6:.0f} us a vector step, "
             f"Python {py * 1e6:.0f} us ({100 * py / c:.1f} % of C; target <= 10 %)"
