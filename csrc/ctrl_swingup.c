@@ -21,6 +21,22 @@ double fr_wrap_pi(double q)
 static int ok_pos(double x) { return isfinite(x) && x > 0.0; }
 static int ok_nonneg(double x) { return isfinite(x) && x >= 0.0; }
 
+/* x within [-lim, lim] */
+static double clamp_sym(double x, double lim)
+{
+    return x > lim ? lim : (x < -lim ? -lim : x);
+}
+
+/* the arm's travel: a term that pushes the arm further out (term * q1 > 0)
+ * fades to zero at the travel; the centring terms pull it back */
+static double travel_fade(double term, double q1, double travel)
+{
+    double r = fabs(q1) / travel;
+    if (term * q1 > 0.0)
+        term *= r < 1.0 ? 1.0 - r * r : 0.0;
+    return term;
+}
+
 int fr_swingup_check(const fr_swingup_params *s)
 {
     if ((s->start != FR_SU_OFF && s->start != FR_SU_START) ||
@@ -211,25 +227,13 @@ static double pump_step(const fr_params *p, const fr_swingup_params *s,
     } else {
         double w = dq[1] * c;
         double sg = (w > 0.0) - (w < 0.0);
-        tE = s->k_energy * TH(1) * (eh - s->target_energy_j) * sg;
-        if (tE > te_max)
-            tE = te_max;
-        else if (tE < -te_max)
-            tE = -te_max;
+        tE = clamp_sym(s->k_energy * TH(1) * (eh - s->target_energy_j) * sg, te_max);
     }
-    /* the arm's travel: an energy term that pushes the arm further out
-     * fades to zero at the travel, and the centring terms pull it back */
-    double r = fabs(q[0]) / s->travel_rad;
-    if (tE * q[0] > 0.0)
-        tE *= r < 1.0 ? 1.0 - r * r : 0.0;
+    tE = travel_fade(tE, q[0], s->travel_rad);
     /* above horizontal the momentum is damped up to 1 + FR_SU_TOP_DAMPING
      * times harder: the catch finds the arm slow, not flung */
     double kd = s->kd_arm * (c > 0.0 ? 1.0 + FR_SU_TOP_DAMPING * c * c : 1.0);
-    double tau = f1 + tE - kd * p1 - s->kp_arm * M11 * q[0];
-    if (tau > tm)
-        tau = tm;
-    else if (tau < -tm)
-        tau = -tm;
+    double tau = clamp_sym(f1 + tE - kd * p1 - s->kp_arm * M11 * q[0], tm);
     /* the next step's energy balance: (tau - f1) / M11 in the place of the
      * let-down's arm acceleration */
     st->a1_prev = (tau - f1) / M11;
@@ -257,28 +261,15 @@ double fr_swingup_step(const fr_params *p, const fr_swingup_params *s,
     double err = eh - E_hang;
     double w = dq[1] * c;
     double sg = (w > 0.0) - (w < 0.0);
-    double pump = kE * err * sg + s->let_down_damping * w;
-    if (pump > amax)
-        pump = amax;
-    else if (pump < -amax)
-        pump = -amax;
-    /* the arm's travel: an energy term that pushes the arm further out
-     * fades to zero at the travel, and the centring terms pull it back */
-    double r = fabs(q[0]) / s->travel_rad;
-    if (pump * q[0] > 0.0)
-        pump *= r < 1.0 ? 1.0 - r * r : 0.0;
+    double pump = clamp_sym(kE * err * sg + s->let_down_damping * w, amax);
+    pump = travel_fade(pump, q[0], s->travel_rad);
     double v = pump - kp * q[0] - kd * dq[0];
     if (v_out)
         *v_out = v;
     /* collocated PFL: ddq1 = f_z1 + g_z1 tau = v, with g_z1 = theta4/det > 0 */
     double fz[2], gz[2];
     fr_model_fz_gz_sc(p, sn, c, dq, fz, gz);
-    double tau = (v - fz[0]) / gz[0];
-    double tm = s->tau_max_nm;
-    if (tau > tm)
-        tau = tm;
-    else if (tau < -tm)
-        tau = -tm;
+    double tau = clamp_sym((v - fz[0]) / gz[0], s->tau_max_nm);
     /* the arm's acceleration the model makes of the torque (v, or what the
      * limit leaves of it): the next step's energy balance */
     st->a1_prev = fz[0] + gz[0] * tau;
