@@ -11,8 +11,15 @@
 
 static const double FR_PI = 3.14159265358979323846;
 
+/* Within 9 rad, where floor((q + pi) / 2 pi) is 1 above pi and -1 below
+ * -pi, the same number without the division (a pendulum hanging at pi
+ * wraps in every other tick of the loop).                               RT */
 double fr_wrap_pi(double q)
 {
+    if (q > FR_PI && q < 9.0)
+        return q - 2.0 * FR_PI;
+    if (q < -FR_PI && q > -9.0)
+        return q + 2.0 * FR_PI;
     if (q > FR_PI || q <= -FR_PI)
         q -= 2.0 * FR_PI * floor((q + FR_PI) / (2.0 * FR_PI));
     return q;

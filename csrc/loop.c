@@ -337,20 +337,6 @@ static void switch_mode(fr_loop *L, uint64_t index, const double q_m[2],
     }
 }
 
-static const double LOOP_PI = 3.14159265358979323846; /* ctrl_swingup.c's FR_PI */
-
-/* fr_wrap_pi's number, without its call and division where a reading is
- * within 9 rad: there floor((q + pi) / 2 pi) is 1 above pi and -1 below
- * -pi (a pendulum hanging at pi wraps in every other tick).            RT */
-static inline double wrap_pi(double q)
-{
-    if (q > LOOP_PI && q < 9.0)
-        return q - 2.0 * LOOP_PI;
-    if (q < -LOOP_PI && q > -9.0)
-        return q + 2.0 * LOOP_PI;
-    return q > -LOOP_PI && q <= LOOP_PI ? q : fr_wrap_pi(q);
-}
-
 /* the positions of this tick: FR_OK, or the backend's error with the last
  * good reading held (the limits trip on the error).  The pendulum's angle
  * is wrapped into (-pi, pi]: a pendulum that swung over is upright at 0
@@ -368,8 +354,8 @@ static int read_backend(fr_loop *L, double q_m[2], double q_true[2])
         q_m[0] = L->have_prev ? L->q_prev[0] : 0.0;
         q_m[1] = L->have_prev ? L->q_prev[1] : 0.0;
     }
-    q_m[1] = wrap_pi(q_m[1]);
-    q_true[1] = wrap_pi(q_true[1]);
+    q_m[1] = fr_wrap_pi(q_m[1]);
+    q_true[1] = fr_wrap_pi(q_true[1]);
     return io;
 }
 
