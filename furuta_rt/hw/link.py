@@ -21,10 +21,9 @@ from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
 
-from furuta_rt import controllers
 from furuta_rt.config.types import Config
 from furuta_rt.core import Backend, CoreError, ffi, lib
-from furuta_rt.hw import plant
+from furuta_rt.hw import plant, wiring
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 FIRMWARE = ROOT / "firmware"
@@ -202,9 +201,9 @@ def link_params(cfg: Config, device: Optional[str] = None, lockstep: bool = Fals
         p.watchdog_us = max(p.watchdog_us, LOCKSTEP_WATCHDOG_US)
     p.handshake_timeout_s = lk.handshake_timeout_s
     p.enc_sign = lk.encoder_signs
-    p.zero_rad = [0.0, math.pi if lk.pendulum_at_start == "hanging" else 0.0]
-    p.wrap_q2 = 0 if controllers.get(cfg.controller.kind).hanging else 1
-    p.torque_sign = -1 if lk.torque_sign == -1 else 1
+    p.zero_rad, p.wrap_q2, p.torque_sign = wiring.joint_frame(
+        cfg, lk.pendulum_at_start, lk.torque_sign
+    )
     p.max_missed = lk.max_missed
     p.max_crc_errors = lk.max_crc_errors
     p.max_seq_gaps = lk.max_seq_gaps

@@ -8,12 +8,11 @@ import math
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
-from furuta_rt import controllers
 from furuta_rt.config import replace
 from furuta_rt.config.findings import Finding
 from furuta_rt.config.types import Config
 from furuta_rt.core import Backend, CoreError, ffi, lib
-from furuta_rt.hw import plant, simboard
+from furuta_rt.hw import plant, simboard, wiring
 
 #: rig values with no default: each could move a real motor if guessed
 REQUIRED = {
@@ -184,10 +183,9 @@ def s626_params(cfg: Config) -> Any:
     p.enc_channel = s.encoder_channels
     p.enc_sign = s.encoder_signs
     p.counts_per_rev = s.counts_per_rev
-    p.zero_rad = [0.0, math.pi if s.pendulum_at_start == "hanging" else 0.0]
-    # a hanging experiment (identification) would cross the wrap at +-pi
-    p.wrap_q2 = 0 if controllers.get(cfg.controller.kind).hanging else 1
-    p.torque_sign = -1 if s.torque_sign == -1 else 1
+    p.zero_rad, p.wrap_q2, p.torque_sign = wiring.joint_frame(
+        cfg, s.pendulum_at_start, s.torque_sign
+    )
     p.amp_gain_a_per_v = s.amp_gain_a_per_v
     p.kt_nm_per_a = s.motor_kt_nm_per_a
     p.tau_max_nm = s.tau_max_nm
