@@ -15,6 +15,7 @@ from furuta_rt.cli import (
     design,
     designcmd,
     foxglove,
+    isolatecmd,
     logs,
     run,
     scope,
@@ -54,6 +55,7 @@ for _cmd in (
 ):
     main.add_command(_cmd)
 check.hw.add_command(commission.calibrate)
+check.hw.add_command(isolatecmd.isolate)
 design.design.add_command(designcmd.design_lqr)
 
 
