@@ -388,7 +388,8 @@ def test_client_in_allowed_users_is_served(tmp_path, open_rundir, monkeypatch):
         d.stop()
 
 
-def test_systemd_unit_verifies(tmp_path):
+@pytest.mark.parametrize("isolate", [False, True], ids=["as-shipped", "isolate-lines-on"])
+def test_systemd_unit_verifies(tmp_path, isolate):
     exe = shutil.which("systemd-analyze")
     if not exe:
         pytest.skip("systemd-analyze is not installed (.ci/run installs it)")
@@ -396,6 +397,16 @@ def test_systemd_unit_verifies(tmp_path):
     if not (bindir / "furuta-rt").exists():
         pytest.skip("the furuta-rt console script is not installed next to python")
     unit = (ROOT / "systemd" / "furuta-rt.service").read_text().replace("@BINDIR@", str(bindir))
+    if isolate:  # a link rig's lines (furuta-rt hw isolate), commented out as shipped
+        assert unit.count("#ExecStartPre=+") == 1 and unit.count("#ExecStopPost=+") == 1
+        unit = unit.replace("#ExecStartPre=+", "ExecStartPre=+")
+        unit = unit.replace("#ExecStopPost=+", "ExecStopPost=+")
+        for line in unit.splitlines():
+            if line.startswith(("ExecStartPre=+", "ExecStopPost=+")):
+                argv = line.split("=", 1)[1][1:].split()
+                state = ["--state", str(tmp_path / "none.json"), "--undo"]
+                proc = subprocess.run(argv + state, capture_output=True, text=True, timeout=60)
+                assert "nothing to undo" in proc.stderr, proc.stderr  # the command exists
     p = tmp_path / "furuta-rt.service"
     p.write_text(unit)
     proc = subprocess.run([exe, "verify", str(p)], capture_output=True, text=True, timeout=60)
