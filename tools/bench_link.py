@@ -30,14 +30,16 @@ in one run on the same machine.
 Targets (issue 22): round trip p99 <= 250 us and 0 missed over 60 s on a
 quiet machine; host link cost <= 10 us per tick (held to the mean; p99 and
 max printed); fl-fast within 2 % of the sim's MAV{e}; zero drive within the
-watchdog in every kill.  configs/rig/link-emulated.yaml pins the loop and
-the receive thread to CPU 0 and the device to CPU 1 (this process's other
-threads are kept off loop.cpu); --set overrides it, e.g. --set loop.cpu=-1
+watchdog in every kill.  configs/rig/link-emulated.yaml pins the loop, the
+receive thread and the device to CPU 0 (this process's other threads are
+kept off loop.cpu); --set overrides it, e.g. --set loop.cpu=-1
 --set backend.link.rx_cpu=-1 --set backend.link.emulated.cpu=-1 (docs/
 link-protocol.md, "Timing").  --only-link: the link run and the echoes only
-(a quick comparison, e.g. --seconds 15 --only-link).  --workqueue-cpus 0:
-the kernel's unbound workqueues on the loop's CPU for the whole bench (the
-host tuning docs/link-protocol.md recommends; root, undone after).
+(a quick comparison, e.g. --seconds 15 --only-link).  --isolate 0: the
+host tuning docs/link-protocol.md recommends, `furuta-rt hw isolate --cpu
+0` (the kernel's unbound workqueues on the loop's CPU, the movable kernel
+threads off it), for the whole bench (root, undone after; the figures say
+what moved).  --workqueue-cpus 0: the workqueue mask alone.
 """
 
 from __future__ import annotations
@@ -244,14 +246,38 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--workqueue-cpus", metavar="LIST", default=None,
                     help="put the kernel's unbound workqueues on these CPUs for the whole "
                          "bench (root; e.g. 0, the loop's CPU), put back after it")  # fmt: skip
+    ap.add_argument("--isolate", metavar="CPU", type=int, default=None,
+                    help="`furuta-rt hw isolate --cpu CPU` for the whole bench (root: the "
+                         "workqueues on CPU, the movable kernel threads off it), undone after")  # fmt: skip
     a = ap.parse_args(argv)
-    with unbound_workqueues_on(a.workqueue_cpus) as wq:
-        return bench(a, wq)
+    if a.isolate is not None and a.workqueue_cpus is not None:
+        ap.error("--isolate sets the workqueue mask itself: give one of the two")
+    with unbound_workqueues_on(a.workqueue_cpus) as wq, isolated(a.isolate) as iso_fig:
+        return bench(a, wq or (iso_fig or {}).get("workqueue_mask"), iso_fig)
 
 
-def bench(a: argparse.Namespace, wq: Optional[str]) -> int:
+@contextlib.contextmanager
+def isolated(cpu: Optional[int]) -> Iterator[Optional[Dict[str, Any]]]:
+    """furuta_rt.runtime.isolate for the block (None: nothing changed)."""
+    if cpu is None:
+        yield None
+        return
+    from furuta_rt.runtime import isolate as iso
+
+    saved = iso.isolate(cpu)
+    try:
+        yield {**iso.summary(saved), "workqueue_mask": f"{1 << cpu:x}"}
+    finally:
+        iso.restore(saved)
+
+
+def bench(
+    a: argparse.Namespace, wq: Optional[str], iso_fig: Optional[Dict[str, Any]] = None
+) -> int:
     exe = shutil.which("cyclictest")
     fig: Dict[str, Any] = {"seconds": a.seconds, "unbound_workqueue_cpumask": wq or "as found"}
+    if iso_fig is not None:
+        fig["isolate"] = iso_fig
     print(f"link: furuta-rt run through the emulated device, {a.seconds:g} s ...", flush=True)
     fig["link"] = run_link(a.seconds, a.priority, a.set)
     place = fig["link"]["placement_cpus"]
