@@ -51,10 +51,14 @@ backend:
     # a shared VM can stall a process for tens of ms; on a real rig keep this at 3
     max_missed: 50
     rx_priority: 81             # the receive thread, just above the loop
-    # placement (docs/link-protocol.md, "Timing"): the loop and the receive
-    # thread on CPU 0; the device and this process's other threads (kept off
-    # loop.cpu) on CPU 1, so the tty worker a tick's write wakes on CPU 0
-    # does not wait behind a thread of ours
+    # placement (docs/link-protocol.md, "Timing"): the loop, the receive
+    # thread and the device on CPU 0 (their work is one sequence, command ->
+    # device -> answer, so one CPU serves it; on CPU 1 the device waited
+    # behind kernel threads there); this process's other threads are kept
+    # off loop.cpu, so the tty worker a tick's write wakes on CPU 0 waits
+    # behind no thread of ours.  On the host, `furuta-rt hw isolate --config
+    # THIS` (root) gives CPU 0 to the loop: the unbound workqueues on it, the
+    # movable kernel threads off it
     rx_cpu: 0
     emulated:
       enabled: true
@@ -63,7 +67,7 @@ backend:
       output_max_nm: 2.0        # the device's own clamp
       arm_limit_rad: 3.0        # the device's own arm limit
       rt_priority: 79           # the device process, just below the loop
-      cpu: 1                    # with this process's non-RT threads (best effort)
+      cpu: 0                    # with the loop (above)
 
 loop:
   period_s: 0.001
