@@ -185,6 +185,19 @@ def design(
     if not (np.isfinite(r) and r > 0):
         raise DesignError(f"{path}.r", r, "a finite number > 0 (the torque's weight, 1/(N*m)^2)")
     R = np.array([[float(r)]])
+    if not (np.all(np.isfinite(linz.Ad)) and np.all(np.isfinite(linz.Bd))):
+        # an unstable pole so fast that exp(p T) overflows: nothing to design
+        # on (numpy's eig would refuse the matrix; whether the ZOH overflows
+        # to inf or not at all depends on the BLAS, so the check is ours)
+        pole = ""
+        if np.all(np.isfinite(linz.A)):
+            pole = f" (a pole at {float(np.max(np.linalg.eigvals(linz.A).real)):.3g} 1/s)"
+        raise DesignError(
+            "model",
+            list(linz.theta),
+            "a model whose linearisation at upright is stabilisable and finite: its "
+            f"zero-order hold at {linz.period_s:g} s overflows{pole}",
+        )
     bad = unstable_uncontrollable(linz.Ad, linz.Bd)
     if bad:
         raise DesignError(
