@@ -101,7 +101,7 @@ def safe_off(config_path: str, sets: List[str]) -> None:
 
 @click.group()
 def hw() -> None:
-    """The hardware: look at the board without moving anything; the host: isolate."""
+    """The board (probe, calibrate) and the host (isolate)."""
 
 
 @hw.command(name="probe")

@@ -51,9 +51,11 @@ def isolate(
     undo: bool,
     state_path: str,
 ) -> None:
-    """Give the loop's CPU to the loop: the kernel's unbound workqueues on it,
-    the movable kernel threads off it (root; a link rig's tty worker then
-    runs as soon as the tick sleeps: docs/link-protocol.md, "Timing").
+    """Give the loop's CPU to the loop (root), or --undo it.
+
+    The kernel's unbound workqueues go on it and the movable kernel threads
+    off it: a link rig's tty worker then runs as soon as the tick sleeps
+    (docs/link-protocol.md, "Timing").
 
     Writes what it changed to --state; `--undo` puts it back.  Threads bound
     to one CPU (ksoftirqd/N, kworker/N:*) cannot move and are listed."""
