@@ -187,6 +187,7 @@ static void engage(fr_loop *L, uint64_t index)
     L->events |= FR_RECF_ENGAGED; /* counted once its record is out */
     fr_ctrl_reset(&L->p.ctrl, &L->cs, L->p.period_s);
     L->stuck_v[0] = L->stuck_v[1] = L->stuck_d[0] = L->stuck_d[1] = 0.0;
+    L->stuck_t[0] = L->stuck_t[1] = 0.0;
     L->hb_seen = atomic_load_explicit(&L->heartbeat, memory_order_relaxed);
     L->hb_index = index;
 }
@@ -380,9 +381,24 @@ static double write_backend(fr_loop *L, double tau)
     return tau;
 }
 
+/* how far ahead the stuck check predicts, s.  The prediction is open loop:
+ * it integrates the model under the torques written, not under the ones
+ * the controller would have written for the predicted motion, so a long
+ * hold grows any error without bound: a pendulum near upright (its model
+ * unstable, about 9 rad/s at Table I) held in one count by a controller
+ * was predicted to fall 0.15 rad after 0.4 s (pid-slow, 1000 counts/rev,
+ * Kalman estimate), and a model that is not the rig's adds its error times
+ * t^2/2.  A stuck counter while tracking is predicted past the limit in
+ * 0.11-0.21 s (tests/hw/test_stuck_encoder.py), so the prediction starts
+ * afresh from rest (at the held reading) every STUCK_HORIZON_S of a hold:
+ * a counter stuck where no 0.3 s of the model's motion reaches the limit
+ * is left to the other checks (limits, encoder_stale). */
+#define STUCK_HORIZON_S 0.3
+
 /* a stuck counter: since a joint's counter last moved, integrate twice
  * what the model says that joint does under the torque written last tick
- * (less the arm's Coulomb level, which stiction may hold), from rest; a
+ * (none while it is within the Coulomb level and the arm's counter holds:
+ * stiction holds it), from rest, for at most STUCK_HORIZON_S at a time; a
  * counter that holds still while that grows past the limit is stuck.  A
  * well-balanced pendulum moves its counter, or is told to stay by a torque
  * too small to predict much.  A held joint's model is evaluated at the
@@ -394,18 +410,29 @@ static double write_backend(fr_loop *L, double tau)
  * predicted to be stopped by its friction; a constant pull from the held
  * reading, or a predicted speed nothing brakes, grows without bound and
  * tripped healthy counters at rest in 1.5-11 s.  Near upright the
- * prediction falls away faster, as the pendulum would.  Returns FR_TRIP_STUCK or FR_TRIP_NONE.               RT */
+ * prediction falls away faster, as the pendulum would.  Returns
+ * FR_TRIP_STUCK or FR_TRIP_NONE.                                        RT */
 static uint32_t stuck_check(fr_loop *L, int engaged, int io, const double q_m[2],
                             const double dq[2], uint64_t periods)
 {
     int both_moved = L->have_prev && q_m[0] != L->q_prev[0] && q_m[1] != L->q_prev[1];
     if (!(engaged && io == FR_OK && L->have_prev && L->sp.stuck_limit_rad > 0.0 && !both_moved)) {
         L->stuck_v[0] = L->stuck_v[1] = L->stuck_d[0] = L->stuck_d[1] = 0.0;
+        L->stuck_t[0] = L->stuck_t[1] = 0.0;
         return FR_TRIP_NONE;
     }
     double Tp = (double)periods * L->p.period_s, ddq[2];
-    double te = fabs(L->tau_prev) - L->p.model.theta[7];
-    te = te > 0.0 ? copysign(te, L->tau_prev) : 0.0;
+    /* stiction: a held arm does not move under a torque within its Coulomb
+     * level (the model's tanh friction, near zero at rest, would let it
+     * creep), so such a torque is taken as none.  Above it the torque is
+     * taken whole: the model's own friction brakes the predicted motion.
+     * Taking the Coulomb level off every torque (as before) counted it
+     * twice once the arm moved, a bias of g_z * theta8 (about 3 rad/s^2) on
+     * the pendulum's prediction that tripped healthy pendulums held in one
+     * count for 0.2-0.3 s off upright (the swing-up map, docs/swing-up.md) */
+    double te = L->tau_prev;
+    if (q_m[0] == L->q_prev[0] && fabs(te) <= L->p.model.theta[7])
+        te = 0.0;
     double q_pred[2], dq_pred[2];
     for (int j = 0; j < 2; j++) {
         int held = q_m[j] == L->q_prev[j];
@@ -415,10 +442,13 @@ static uint32_t stuck_check(fr_loop *L, int engaged, int io, const double q_m[2]
     fr_model_accel(&L->p.model, q_pred, dq_pred, te, ddq);
     for (int j = 0; j < 2; j++) {
         if (q_m[j] != L->q_prev[j] || !isfinite(ddq[j])) {
-            L->stuck_v[j] = L->stuck_d[j] = 0.0;
+            L->stuck_v[j] = L->stuck_d[j] = L->stuck_t[j] = 0.0;
         } else {
+            if (L->stuck_t[j] >= STUCK_HORIZON_S) /* a fresh prediction, from rest */
+                L->stuck_v[j] = L->stuck_d[j] = L->stuck_t[j] = 0.0;
             L->stuck_v[j] += ddq[j] * Tp;
             L->stuck_d[j] += L->stuck_v[j] * Tp;
+            L->stuck_t[j] += Tp;
         }
     }
     return fr_safety_check_stuck(&L->sp, L->stuck_d);

@@ -48,9 +48,11 @@ struct fr_loop {
                                    the one before (the Kalman plant model) */
     int64_t period_ns;
     double tau_prev;            /* the torque written by the previous tick */
-    double stuck_v[2], stuck_d[2]; /* per joint, since its counter last moved:
-                                      the velocity and displacement the model
-                                      predicts under the applied torque */
+    double stuck_v[2], stuck_d[2]; /* per joint, since its counter last moved
+                                      (at most STUCK_HORIZON_S): the velocity
+                                      and displacement the model predicts
+                                      under the applied torque */
+    double stuck_t[2];          /* s, how long that prediction has run */
     int out_unknown;            /* the write and the safe-off failed */
     double dq_held[2], qf_held[2]; /* the last estimate, held over a tick
                                       without a new sample (backend.h) */

@@ -146,3 +146,81 @@ def test_a_pendulum_resting_at_the_bottom_never_trips(q2_0, estimator):
     assert res.state == "COMPLETED", res.trip_cause
     q2 = res.records["q2_m"]
     assert (np.diff(q2[-20000:]) == 0).all()  # the last 20 s without a count
+
+
+def longest_hold_while_the_arm_moves(r: np.ndarray) -> int:
+    """Ticks, the longest stretch the pendulum's count held while the arm's moved."""
+    held = np.diff(r["q2_m"]) == 0
+    edges = np.flatnonzero(np.diff(np.r_[0, held.astype(int), 0]))
+    best = 0
+    for a, b in zip(edges[::2], edges[1::2]):
+        if np.any(np.diff(r["q1_m"][a : b + 1]) != 0):
+            best = max(best, int(b - a))
+    return best
+
+
+def test_a_long_hold_near_upright_while_tracking_never_trips():
+    """pid-slow at 1000 counts/rev with the Kalman estimate (test_kalman.py's
+    seven noise levels) holds the pendulum in one count for over 0.3 s while
+    the arm tracks: the model near upright is unstable, and an open-loop
+    prediction of it from a held reading grows without bound (it tripped
+    encoder_stuck after a 0.4 s hold, 13.3 s into the run at noise 1 - 1e-5,
+    on a Xeon), so the prediction starts afresh every 0.3 s of a hold
+    (csrc/loop.c, STUCK_HORIZON_S); a stuck counter while tracking is still
+    found within 0.25 s (above)."""
+    q0 = config.validate({}).velocity.kalman.plant_process_noise[0]
+    longest = 0
+    for noise in (1.0, 1 + 1e-6, 1 - 1e-6, 1 + 1e-5, 1 - 1e-5, 1 + 1e-4, 1 - 1e-4):
+        q = q0 * noise
+        cfg = config.load_config(
+            CONFIGS / "paper" / "pid-slow.yaml",
+            [
+                "plant.counts_per_rev=1000",
+                "velocity.method=kalman",
+                "velocity.kalman.model=plant",
+                "velocity.kalman.position=measured",
+                f"velocity.kalman.plant_process_noise=[{q!r}, {q!r}]",
+            ],
+        )
+        assert cfg.safety.encoder_stuck_rad == 0.15
+        res = experiment.free_run(cfg)
+        assert res.state == "COMPLETED", (noise, res.trip_cause)
+        longest = max(longest, longest_hold_while_the_arm_moves(res.records))
+    assert longest > 300  # ticks: some hold outlasted the horizon
+
+
+def test_a_healthy_pendulum_held_off_upright_while_the_arm_creeps_never_trips():
+    """The swing-up map's commonest false trip (docs/swing-up.md): a rig at a
+    corner of the +-15 % box with the controller's model its own, the
+    filtered estimate, swing-up, catch and push; 2.4 s in, tau_fl holds the
+    pendulum in one count at 0.157 rad for 0.25 s while the arm creeps.  The
+    check took the arm's Coulomb level off every torque though the model has
+    the arm's friction at its speed already, a bias of about 3 rad/s^2 on the
+    pendulum's prediction, and tripped encoder_stuck."""
+    from furuta_rt.config import THETA_PAPER
+
+    corner = (0.85, 0.85, 1.15, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85)
+    theta = [t * f for t, f in zip(THETA_PAPER, corner)]
+    sets = [
+        "arming.mode=swing_up",
+        "plant.counts_per_rev=1000",
+        "plant.substeps=5",
+        "velocity.method=filtered",
+        "velocity.cutoff_hz=50.0",
+        "swing_up.tau_max_nm=2.0",
+        "swing_up.timeout_s=10.0",
+        "safety.on_q2_limit=swing_up",
+        "experiment.duration_s=4",
+        "experiment.window_s=[0.0,4.0]",
+        "plant.push.after_catch_s=1.0",
+        "plant.push.tau_nm=0.4",
+        "plant.push.duration_s=0.1",
+        "safety.q2_limit_rad=0.5",
+        "plant.initial_state.q1_rad=-0.06522952246750235",
+        "plant.initial_state.q2_rad=3.1741641664842906",
+    ]
+    for i, t in enumerate(theta, 1):
+        sets += [f"model.theta{i}={t!r}", f"plant.model.theta{i}={t!r}"]
+    res = experiment.free_run(config.load_config(CONFIGS / "paper" / "fl-fast.yaml", sets))
+    assert res.trip_cause == "none", res.trip_cause
+    assert longest_hold_while_the_arm_moves(res.records) > 200  # the hold is there
