@@ -262,11 +262,15 @@ def isolated(cpu: Optional[int]) -> Iterator[Optional[Dict[str, Any]]]:
     if cpu is None:
         yield None
         return
+    from furuta_rt.cli.isolatecmd import STATE
     from furuta_rt.runtime import isolate as iso
 
+    if Path(STATE).exists():  # isolated already: its "before" is not ours to save
+        sys.exit(f"{STATE} exists: the host is isolated already (furuta-rt hw isolate "
+                 "--undo first, or bench without --isolate)")  # fmt: skip
     saved = iso.isolate(cpu)
     try:
-        yield {**iso.summary(saved), "workqueue_mask": f"{1 << cpu:x}"}
+        yield {**iso.summary(saved), "workqueue_mask": iso.cpumask({cpu})}
     finally:
         iso.restore(saved)
 

@@ -58,7 +58,8 @@ def isolate(
     (docs/link-protocol.md, "Timing").
 
     Writes what it changed to --state; `--undo` puts it back.  Threads bound
-    to one CPU (ksoftirqd/N, kworker/N:*) cannot move and are listed."""
+    to one CPU (ksoftirqd/N, kworker/N:*) cannot move and stay; those the
+    kernel refused to move are listed."""
     state = Path(state_path)
     if undo:
         _undo(state)
@@ -72,7 +73,7 @@ def isolate(
                 "hw isolate: loop.cpu is -1 (the loop is not pinned): set loop.cpu "
                 "in the config or give --cpu N"
             )
-    ncpu = os.cpu_count() or 1
+    ncpu = cpu_count()
     if not 0 <= cpu < ncpu:
         raise click.UsageError(f"hw isolate: --cpu {cpu}: this machine has CPUs 0-{ncpu - 1}")
     if ncpu < 2:
@@ -86,14 +87,27 @@ def isolate(
         saved = iso.isolate(cpu)
     except iso.IsolateError as e:
         raise click.ClickException(str(e)) from None
-    try:
-        state.write_text(saved.to_json() + "\n")
+    try:  # whole or not at all: a half-written state file would undo nothing
+        tmp = state.with_name(state.name + ".tmp")
+        tmp.write_text(saved.to_json() + "\n")
+        os.replace(tmp, state)
     except OSError as e:
-        iso.restore(saved)
+        try:
+            iso.restore(saved)
+        except OSError:
+            raise click.ClickException(
+                f"cannot write {state} ({e.strerror}), nor undo: the workqueue mask was "
+                f"{saved.workqueue_mask}; write it back to /sys/devices/virtual/workqueue/cpumask"
+            ) from None
         raise click.ClickException(
             f"cannot write {state} ({e.strerror}): nothing left changed; give --state PATH"
         ) from None
     click.echo(json.dumps(iso.summary(saved)))
+
+
+def cpu_count() -> int:
+    """The CPUs this machine has (a function, so tests can give it some)."""
+    return os.cpu_count() or 1
 
 
 def _undo(state: Path) -> None:
@@ -109,5 +123,10 @@ def _undo(state: Path) -> None:
         raise click.ClickException(
             f"cannot put the workqueue mask back ({e.strerror}): run as root"
         ) from None
-    state.unlink()
+    try:
+        state.unlink()
+    except OSError as e:
+        raise click.ClickException(
+            f"put back, but cannot remove {state} ({e.strerror}): remove it by hand"
+        ) from None
     click.echo(json.dumps({"workqueue_mask": saved.workqueue_mask, "kernel_threads_back": back}))

@@ -18,7 +18,10 @@ What it does, for one CPU (the loop's, ``loop.cpu``), and what undoes it:
    cannot move and stay.
 
 User processes are left where they are: a process moved and put back would
-leave its children, started meanwhile, on the narrower set.  On a rig keep
+leave its children, started meanwhile, on the narrower set.  (kthreadd is
+moved, so a kernel thread it starts while isolated keeps the narrower set
+after the undo; kernel threads come and go with the work, and the kernel
+re-binds the per-CPU ones itself.)  On a rig keep
 them off the loop's CPU with ``isolcpus=`` or systemd's ``CPUAffinity=``.
 
 ``isolate`` returns a :class:`Saved`, which :func:`restore` undoes and which
@@ -78,15 +81,29 @@ class Saved:
         )
 
 
+def cpumask(cpus: Set[int]) -> str:
+    """The kernel's hex form of a CPU set: 32-bit groups, the highest first,
+    joined by commas (a group over 8 digits is refused with EOVERFLOW)."""
+    bits = sum(1 << c for c in cpus)
+    groups = []
+    while True:
+        groups.append(f"{bits & 0xFFFFFFFF:x}")
+        bits >>= 32
+        if not bits:
+            break
+    return ",".join(reversed(groups))
+
+
 def _stat(proc: Path, pid: int) -> Optional[Tuple[str, int, int]]:
-    """comm, flags and scheduling policy of /proc/<pid>/stat, None if gone."""
+    """comm, flags and scheduling policy of /proc/<pid>/stat, None if gone
+    (or not the shape the kernel writes)."""
     try:
         text = (proc / str(pid) / "stat").read_text()
-    except OSError:
+        comm = text[text.index("(") + 1 : text.rindex(")")]  # a comm may hold ")"
+        rest = text[text.rindex(")") + 2 :].split()  # from field 3, the state
+        return comm, int(rest[9 - 3]), int(rest[41 - 3])
+    except (OSError, ValueError, IndexError):
         return None
-    comm = text[text.index("(") + 1 : text.rindex(")")]
-    rest = text[text.rindex(")") + 2 :].split()  # from field 3, the state
-    return comm, int(rest[9 - 3]), int(rest[41 - 3])
 
 
 def kernel_threads(proc: Path) -> List[Tuple[int, str]]:
@@ -112,7 +129,7 @@ def isolate(
     wq = root / WQ_MASK
     try:
         old_mask = wq.read_text().strip()
-        wq.write_text(f"{1 << cpu:x}\n")
+        wq.write_text(cpumask({cpu}) + "\n")
     except OSError as e:
         raise IsolateError(
             f"cannot put the unbound workqueues on CPU {cpu} ({wq}: {e.strerror}); "
@@ -120,20 +137,24 @@ def isolate(
         ) from None
     moved: List[Tuple[int, str, Tuple[int, ...]]] = []
     stayed: List[str] = []
-    for pid, comm in kernel_threads(root / "proc"):
-        try:
-            mask = set(getaff(pid))
-        except OSError:
-            continue  # ended meanwhile
-        rest = mask - {cpu}
-        if not rest or rest == mask:
-            continue  # bound to the loop's CPU alone, or not on it
-        try:
-            setaff(pid, rest)
-        except OSError:  # a per-CPU or pinned kernel thread (PF_NO_SETAFFINITY)
-            stayed.append(comm)
-            continue
-        moved.append((pid, comm, tuple(sorted(mask))))
+    try:
+        for pid, comm in kernel_threads(root / "proc"):
+            try:
+                mask = set(getaff(pid))
+            except OSError:
+                continue  # ended meanwhile
+            rest = mask - {cpu}
+            if not rest or rest == mask:
+                continue  # bound to the loop's CPU alone, or not on it
+            try:
+                setaff(pid, rest)
+            except OSError:  # a per-CPU or pinned kernel thread (PF_NO_SETAFFINITY)
+                stayed.append(comm)
+                continue
+            moved.append((pid, comm, tuple(sorted(mask))))
+    except BaseException:  # Ctrl-C, or anything unforeseen: leave nothing changed
+        restore(Saved(cpu, old_mask, tuple(moved), ()), root, setaff)
+        raise
     return Saved(cpu, old_mask, tuple(moved), tuple(sorted(set(stayed))))
 
 

@@ -398,12 +398,12 @@ def test_systemd_unit_verifies(tmp_path, isolate):
         pytest.skip("the furuta-rt console script is not installed next to python")
     unit = (ROOT / "systemd" / "furuta-rt.service").read_text().replace("@BINDIR@", str(bindir))
     if isolate:  # a link rig's lines (furuta-rt hw isolate), commented out as shipped
-        assert unit.count("#ExecStartPre=+") == 1 and unit.count("#ExecStopPost=+") == 1
+        assert unit.count("#ExecStartPre=+") == 1 and unit.count("#ExecStopPost=-+") == 1
         unit = unit.replace("#ExecStartPre=+", "ExecStartPre=+")
-        unit = unit.replace("#ExecStopPost=+", "ExecStopPost=+")
+        unit = unit.replace("#ExecStopPost=-+", "ExecStopPost=-+")
         for line in unit.splitlines():
-            if line.startswith(("ExecStartPre=+", "ExecStopPost=+")):
-                argv = line.split("=", 1)[1][1:].split()
+            if line.startswith(("ExecStartPre=+", "ExecStopPost=-+")):
+                argv = line.split("=", 1)[1].lstrip("-+").split()
                 state = ["--state", str(tmp_path / "none.json"), "--undo"]
                 proc = subprocess.run(argv + state, capture_output=True, text=True, timeout=60)
                 assert "nothing to undo" in proc.stderr, proc.stderr  # the command exists

@@ -73,6 +73,8 @@ def host(tmp_path: Path) -> Host:
     h.proc(60, "kthrd_pinned", {0, 1})
     h.pinned.add(60)
     h.proc(900, "python", {0, 1}, kthread=False)  # a user process: left alone
+    h.proc(77, "kworker/u8:3-ev (x) y", {0, 1})  # a comm with spaces and ")": parsed whole
+    h.pinned.add(77)
     (tmp_path / "proc" / "self").mkdir()  # not a pid
     return h
 
@@ -88,11 +90,11 @@ def test_isolate_moves_only_movable_kernel_threads_off_the_cpu(host: Host) -> No
     assert host.aff[18] == {0} and host.aff[30] == {0, 1}  # real-time: untouched
     assert host.aff[900] == {0, 1}  # the user process: untouched
     assert host.aff[14] == {0} and host.aff[24] == {1}
-    assert saved.stayed == ("kthrd_pinned",)
+    assert saved.stayed == ("kthrd_pinned", "kworker/u8:3-ev (x) y")
     touched = {pid for pid, _ in host.calls}
-    assert touched == moved | {60}
+    assert touched == moved | {60, 77}
     s = iso.summary(saved)
-    assert s["kernel_threads_refused"] == ["kthrd_pinned"]
+    assert s["kernel_threads_refused"] == ["kthrd_pinned", "kworker/u8:3-ev (x) y"]
     assert "kdamond.0" in s["kernel_threads_moved"]
 
 
@@ -126,15 +128,55 @@ def test_unwritable_mask_is_a_clear_error_and_nothing_moves(host: Host) -> None:
     assert host.calls == []
 
 
+def test_cpumask_is_the_kernels_32_bit_groups() -> None:
+    assert iso.cpumask({0}) == "1"
+    assert iso.cpumask({1}) == "2"
+    assert iso.cpumask({32}) == "1,0"
+    assert iso.cpumask({0, 33}) == "2,1"
+    assert iso.cpumask({70}) == "40,0,0"
+
+
+def test_isolate_cpu32_writes_the_grouped_mask(host: Host) -> None:
+    host.proc(5, "kswapd0", {0, 32})
+    iso.isolate(32, host.root, host.getaff, host.setaff)
+    assert host.mask() == "1,0"  # not "100000000", which the kernel refuses
+    assert host.aff[5] == {0}
+
+
+def test_an_interruption_midway_puts_back_what_was_done(host: Host) -> None:
+    real = host.setaff
+
+    def setaff(pid: int, cpus: Set[int]) -> None:
+        if pid == 343:  # the third thread in pid order
+            raise KeyboardInterrupt
+        real(pid, cpus)
+
+    with pytest.raises(KeyboardInterrupt):
+        iso.isolate(0, host.root, host.getaff, setaff)
+    assert host.mask() == "3"
+    assert host.aff[2] == {0, 1} and host.aff[15] == {0, 1} and host.aff[41] == {0, 1}
+
+
+def test_an_odd_stat_line_is_skipped(host: Host) -> None:
+    (host.root / "proc" / "15" / "stat").write_text("15 (rcu_preempt S 0\n")
+    saved = iso.isolate(0, host.root, host.getaff, host.setaff)
+    assert 15 not in {pid for pid, _, _ in saved.threads} and host.aff[15] == {0, 1}
+
+
 def test_the_real_proc_parses() -> None:
     threads = dict((c, p) for p, c in iso.kernel_threads(Path("/proc")))
+    if "kthreadd" not in threads:
+        pytest.skip("no kernel threads visible here (a PID namespace of its own)")
     assert threads.get("kthreadd") == 2  # the kernel threads' parent
     assert os.getpid() not in threads.values()  # a user process is not one
     assert not any(c.startswith("migration/") for c in threads)  # SCHED_FIFO
 
 
 def fake(monkeypatch: pytest.MonkeyPatch, host: Host) -> None:
-    """The command on the made-up machine."""
+    """The command on the made-up machine (four CPUs)."""
+    from furuta_rt.cli import isolatecmd
+
+    monkeypatch.setattr(isolatecmd, "cpu_count", lambda: 4)
     real_iso, real_restore = iso.isolate, iso.restore
     monkeypatch.setattr(
         iso, "isolate", lambda cpu: real_iso(cpu, host.root, host.getaff, host.setaff)
@@ -174,7 +216,7 @@ def test_command_takes_the_cpu_from_the_config(host: Host, monkeypatch: pytest.M
     [
         ([], "give --cpu N or --config FILE"),
         (["--config", str(CONFIGS / "paper" / "fl-fast.yaml")], "loop.cpu is -1"),
-        (["--cpu", "64"], "this machine has CPUs"),
+        (["--cpu", "4"], "this machine has CPUs 0-3"),
     ],
 )
 def test_command_refuses_what_it_cannot_do(
@@ -184,3 +226,24 @@ def test_command_refuses_what_it_cannot_do(
     r = CliRunner().invoke(cli, ["hw", "isolate", "--state", str(host.root / "s.json"), *args])
     assert r.exit_code == 2 and says in r.output, r.output
     assert host.mask() == "3" and host.calls == []
+
+
+def test_command_that_cannot_write_its_state_leaves_nothing_changed(
+    host: Host, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fake(monkeypatch, host)
+    state = host.root / "no" / "such" / "dir" / "isolate.json"
+    r = CliRunner().invoke(cli, ["hw", "isolate", "--cpu", "0", "--state", str(state)])
+    assert r.exit_code == 1 and "nothing left changed" in r.output, r.output
+    assert host.mask() == "3" and host.aff[343] == {0, 1}
+
+
+def test_command_with_a_corrupt_state_file_says_so(
+    host: Host, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fake(monkeypatch, host)
+    state = host.root / "isolate.json"
+    state.write_text("{not json")
+    r = CliRunner().invoke(cli, ["hw", "isolate", "--undo", "--state", str(state)])
+    assert r.exit_code == 1 and "cannot read" in r.output and "by hand" in r.output, r.output
+    assert "Traceback" not in r.output
