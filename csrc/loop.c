@@ -436,6 +436,8 @@ static uint32_t stuck_check(fr_loop *L, int engaged, int io, const double q_m[2]
     double q_pred[2], dq_pred[2];
     for (int j = 0; j < 2; j++) {
         int held = q_m[j] == L->q_prev[j];
+        if (held && L->stuck_t[j] >= STUCK_HORIZON_S) /* a fresh prediction, from rest */
+            L->stuck_v[j] = L->stuck_d[j] = L->stuck_t[j] = 0.0;
         q_pred[j] = q_m[j] + (held ? L->stuck_d[j] : 0.0);
         dq_pred[j] = held ? L->stuck_v[j] : dq[j];
     }
@@ -444,8 +446,6 @@ static uint32_t stuck_check(fr_loop *L, int engaged, int io, const double q_m[2]
         if (q_m[j] != L->q_prev[j] || !isfinite(ddq[j])) {
             L->stuck_v[j] = L->stuck_d[j] = L->stuck_t[j] = 0.0;
         } else {
-            if (L->stuck_t[j] >= STUCK_HORIZON_S) /* a fresh prediction, from rest */
-                L->stuck_v[j] = L->stuck_d[j] = L->stuck_t[j] = 0.0;
             L->stuck_v[j] += ddq[j] * Tp;
             L->stuck_d[j] += L->stuck_v[j] * Tp;
             L->stuck_t[j] += Tp;

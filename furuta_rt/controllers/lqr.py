@@ -190,8 +190,10 @@ def design(
         # on (numpy's eig would refuse the matrix; whether the ZOH overflows
         # to inf or not at all depends on the BLAS, so the check is ours)
         pole = ""
-        if np.all(np.isfinite(linz.A)):
+        try:
             pole = f" (a pole at {float(np.max(np.linalg.eigvals(linz.A).real)):.3g} 1/s)"
+        except (np.linalg.LinAlgError, ValueError):
+            pass  # A itself is not finite, or eig gives up: the message goes without it
         raise DesignError(
             "model",
             list(linz.theta),
