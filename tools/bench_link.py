@@ -205,9 +205,6 @@ def kill_tries(n: int) -> List[Dict[str, Any]]:
     return out
 
 
-WQ_CPUMASK = Path("/sys/devices/virtual/workqueue/cpumask")
-
-
 @contextlib.contextmanager
 def unbound_workqueues_on(cpus: Optional[str]) -> Iterator[Optional[str]]:
     """The kernel's unbound workqueues (among them the tty layer's flush of
@@ -222,15 +219,15 @@ def unbound_workqueues_on(cpus: Optional[str]) -> Iterator[Optional[str]]:
     if cpus is None:
         yield None
         return
-    mask = 0
-    for c in cpus.split(","):
-        mask |= 1 << int(c)
-    old = WQ_CPUMASK.read_text().strip()
-    WQ_CPUMASK.write_text(f"{mask:x}\n")
+    from furuta_rt.runtime import isolate as iso
+
+    wq = Path("/") / iso.WQ_MASK
+    old = wq.read_text().strip()
+    wq.write_text(iso.cpumask({int(c) for c in cpus.split(",")}) + "\n")
     try:
-        yield WQ_CPUMASK.read_text().strip()
+        yield wq.read_text().strip()
     finally:
-        WQ_CPUMASK.write_text(old + "\n")
+        wq.write_text(old + "\n")
 
 
 def main(argv: Optional[List[str]] = None) -> int:
